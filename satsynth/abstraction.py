@@ -1,0 +1,317 @@
+"""The finite abstraction (paper Sec. 5, Thm. 3; SPEC §3): Φ, S1, S2, Fo and Fu.
+
+For every cell x̂ and input u, :func:`phi` encloses ``f(cl(x̂), u)`` by three sound methods and
+keeps their intersection:
+
+* ``natural`` — the natural interval extension of f over the cell;
+* ``centred`` — the mean-value form ``f(c) + J(X)·(X − c)`` with an interval Jacobian;
+* ``monotone`` — the mixed-monotone enclosure of Sec. 5.1 (Prop. 6): wherever an entry
+  ``J_ij`` has a fixed sign over the cell, f_i is monotone in x_j and its extremes lie on a
+  face, so that coordinate is fixed to the face before evaluating (natural and centred forms).
+
+Then ``S1 = Φ ⊕ D̄`` (rounded outward), ``S2 = D̲ ⊖ (−Φ)`` (rounded inward) and the successor
+index boxes with sink flags, vectorised over all cells of a chunk.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import expr as E
+from .grid import Grid
+from .interval import Interval, IntervalOps, add_down, add_up, fraction_bounds, iv_add, iv_mul, iv_sub
+from .relation import BoxRelation, ListRelation, Relation
+from .system import System
+
+METHODS = ("natural", "centred", "monotone")
+_CHUNK = 1 << 17
+
+
+@dataclass
+class Abstraction:
+    """A finite abstraction (X̂, U, Fo, Fu) with its target sets and the cell validity mask.
+
+    ``valid`` marks the cells that are states (not removed by an obstacle); φ is implicit.
+    ``grid`` is ``None`` for a finite abstraction given directly (then there is no geometry).
+    """
+
+    n_cells: int
+    n_inputs: int
+    valid: np.ndarray
+    b_under: np.ndarray
+    b_over: np.ndarray
+    f_over: Relation
+    f_under: Relation
+    grid: Grid | None = None
+    inputs: list | None = None
+    cell_names: list[str] | None = None
+    phi_lo: np.ndarray | None = None   # float[N, U, n] when computed from a system
+    phi_hi: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    def relation(self, which: str) -> Relation:
+        return {"fo": self.f_over, "fu": self.f_under}[which]
+
+    def stats(self) -> dict:
+        return {
+            "cells": int(self.valid.sum()),
+            "grid_cells": int(self.n_cells),
+            "inputs": int(self.n_inputs),
+            "fo_successor_cells": int(self.f_over.n_edges()),
+            "fu_successor_cells": int(self.f_under.n_edges()),
+            "b_under": int(self.b_under.sum()),
+            "b_over": int(self.b_over.sum()),
+        }
+
+
+# -- Φ ---------------------------------------------------------------------------------------
+def _env(names, lo, hi):
+    return {x: Interval(lo[:, j], hi[:, j]) for j, x in enumerate(names)}
+
+
+def phi(system: System, k: int, lo: np.ndarray, hi: np.ndarray,
+        methods=METHODS) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of f(box, inputs[k]) for boxes ``[lo, hi]`` (arrays ``(M, n)``): (Φ_lo, Φ_hi).
+
+    Every method is sound; the result is their intersection (the tightest sound box).
+    """
+    names = system.state_names
+    fs = system.dynamics[k]
+    n = len(names)
+    M = lo.shape[0]
+    X = _env(names, lo, hi)
+    out_lo = np.full((M, n), -np.inf)
+    out_hi = np.full((M, n), np.inf)
+
+    def meet(i, iv):
+        out_lo[:, i] = np.fmax(out_lo[:, i], np.broadcast_to(iv.lo, (M,)))
+        out_hi[:, i] = np.fmin(out_hi[:, i], np.broadcast_to(iv.hi, (M,)))
+
+    def ev(e, env):
+        return E.evaluate(e, env, IntervalOps)
+
+    need_jac = "centred" in methods or "monotone" in methods
+    jac_exprs = [[E.diff(f, x) for x in names] for f in fs] if need_jac else None
+    c = np.clip(lo + (hi - lo) / 2, lo, hi)
+    C = _env(names, c, c)
+
+    def centred(i, env, box_lo, box_hi, jrow):
+        cc = np.clip(box_lo + (box_hi - box_lo) / 2, box_lo, box_hi)
+        val = ev(fs[i], _env(names, cc, cc))
+        for j in range(n):
+            if jac_exprs[i][j].op == "const" and jac_exprs[i][j].value == 0:
+                continue
+            dx = iv_sub(env[names[j]], Interval(cc[:, j]))
+            val = iv_add(val, iv_mul(jrow[j], dx))
+        return val
+
+    jac = None
+    if need_jac:
+        jac = [[ev(jac_exprs[i][j], X) for j in range(n)] for i in range(n)]
+    for i in range(n):
+        if "natural" in methods:
+            meet(i, ev(fs[i], X))
+        if "centred" in methods:
+            meet(i, centred(i, X, lo, hi, jac[i]))
+        if "monotone" in methods:
+            inc = np.stack([np.broadcast_to(jac[i][j].lo >= 0, (M,)) for j in range(n)], axis=1)
+            dec = np.stack([np.broadcast_to(jac[i][j].hi <= 0, (M,)) for j in range(n)], axis=1)
+            if not (inc | dec).any():
+                continue
+            # lower bound: fix increasing coordinates at lo, decreasing at hi (and vice versa)
+            for side in ("lo", "hi"):
+                a = np.where(inc, lo, np.where(dec, hi, lo)) if side == "lo" else \
+                    np.where(inc, hi, np.where(dec, lo, lo))
+                b = np.where(inc, lo, np.where(dec, hi, hi)) if side == "lo" else \
+                    np.where(inc, hi, np.where(dec, lo, hi))
+                env = _env(names, a, b)
+                cand = [ev(fs[i], env)]
+                if "centred" in methods:
+                    jr = [ev(jac_exprs[i][j], env) for j in range(n)]
+                    cand.append(centred(i, env, a, b, jr))
+                for iv in cand:
+                    if side == "lo":
+                        out_lo[:, i] = np.fmax(out_lo[:, i], np.broadcast_to(iv.lo, (M,)))
+                    else:
+                        out_hi[:, i] = np.fmin(out_hi[:, i], np.broadcast_to(iv.hi, (M,)))
+    out_lo = np.nan_to_num(out_lo, nan=-np.inf)
+    out_hi = np.nan_to_num(out_hi, nan=np.inf)
+    return out_lo, out_hi
+
+
+# -- boxes -----------------------------------------------------------------------------------
+def successor_boxes(grid: Grid, s_lo: np.ndarray, s_hi: np.ndarray):
+    """Index boxes of the cells overlapping [s_lo, s_hi] with positive volume, + outside flag."""
+    M, n = s_lo.shape
+    lo = np.empty((M, n), dtype=np.int32)
+    hi = np.empty((M, n), dtype=np.int32)
+    outside = np.zeros(M, dtype=bool)
+    empty = np.zeros(M, dtype=bool)
+    for d in range(n):
+        f, l, out = grid.overlap(s_lo[:, d], s_hi[:, d], d)
+        lo[:, d], hi[:, d] = f, l
+        outside |= out
+        empty |= ~(s_lo[:, d] < s_hi[:, d])
+    # an S with zero volume in some dimension has no positive-volume overlap at all
+    outside &= ~empty
+    lo[empty] = 0
+    hi[empty] = -1
+    return lo, hi, outside
+
+
+def _noise_bounds(box):
+    lo = np.array([fraction_bounds(v) for v in box[0]])  # (n, 2): lower/upper float of each
+    hi = np.array([fraction_bounds(v) for v in box[1]])
+    return lo, hi
+
+
+def abstract(system: System, methods=METHODS, progress: Callable[[int, int], None] | None = None,
+             keep_phi: bool = True, phi_override=None) -> Abstraction:
+    """Compute the abstraction of ``system`` on its grid (SPEC §3), vectorised in chunks.
+
+    ``phi_override(k, ids, lo, hi) -> (Φ_lo, Φ_hi)`` replaces Φ (z3-tightened boxes).
+    """
+    t0 = time.perf_counter()
+    grid = system.grid
+    N, U, n = grid.size, len(system.inputs), grid.dim
+    valid = system.valid_mask()
+    removed = ~valid
+    b_under, b_over = system.target_masks()
+    d_lo, d_hi = _noise_bounds(system.noise)
+    du_lo, du_hi = _noise_bounds(system.noise_under)
+    fo_lo = np.zeros((N, U, n), dtype=np.int32)
+    fo_hi = np.full((N, U, n), -1, dtype=np.int32)
+    fu_lo = np.zeros((N, U, n), dtype=np.int32)
+    fu_hi = np.full((N, U, n), -1, dtype=np.int32)
+    fo_sink = np.ones((N, U), dtype=bool)
+    fu_sink = np.zeros((N, U), dtype=bool)
+    phi_lo = np.full((N, U, n), np.nan) if keep_phi else None
+    phi_hi = np.full((N, U, n), np.nan) if keep_phi else None
+    ids_all = np.flatnonzero(valid)
+    done, total = 0, len(ids_all) * U
+    for start in range(0, len(ids_all), _CHUNK):
+        ids = ids_all[start:start + _CHUNK]
+        clo, chi = grid.cell_box(ids)
+        for k in range(U):
+            if phi_override is not None:
+                p_lo, p_hi = phi_override(k, ids, clo, chi)
+            else:
+                p_lo, p_hi = phi(system, k, clo, chi, methods)
+            if keep_phi:
+                phi_lo[ids, k], phi_hi[ids, k] = p_lo, p_hi
+            s1_lo = add_down(p_lo, d_lo[:, 0])
+            s1_hi = add_up(p_hi, d_hi[:, 1])
+            s2_lo = add_up(p_hi, du_lo[:, 1])
+            s2_hi = add_down(p_lo, du_hi[:, 0])
+            lo, hi, out = successor_boxes(grid, s1_lo, s1_hi)
+            fo_lo[ids, k], fo_hi[ids, k], fo_sink[ids, k] = lo, hi, out
+            lo, hi, out = successor_boxes(grid, s2_lo, s2_hi)
+            fu_lo[ids, k], fu_hi[ids, k], fu_sink[ids, k] = lo, hi, out
+            done += len(ids)
+            if progress:
+                progress(done, total)
+    f_over = BoxRelation(grid, U, fo_lo.reshape(N * U, n), fo_hi.reshape(N * U, n),
+                         fo_sink.reshape(-1))
+    f_under = BoxRelation(grid, U, fu_lo.reshape(N * U, n), fu_hi.reshape(N * U, n),
+                          fu_sink.reshape(-1))
+    if removed.any():  # S overlapping a removed cell with positive volume reaches φ
+        f_over.sink |= f_over.count_in(removed) > 0
+        f_under.sink |= f_under.count_in(removed) > 0
+    _check_fu_in_fo(f_over, f_under, valid)
+    info = {"phi_methods": list(methods), "seconds": time.perf_counter() - t0,
+            "eta_effective": [float(e) for e in grid.eta], "grid_n": list(grid.n)}
+    return Abstraction(N, U, valid, b_under, b_over, f_over, f_under, grid=grid,
+                       inputs=[[float(v) for v in u] for u in system.inputs],
+                       phi_lo=phi_lo, phi_hi=phi_hi, info=info)
+
+
+def _check_fu_in_fo(fo: BoxRelation, fu: BoxRelation, valid: np.ndarray):
+    """Fu ⊆ Fo always (S2 ⊆ S1); a violation would be a soundness bug, so it is checked."""
+    pv = np.repeat(valid, fo.n_inputs)
+    fu_nonempty = ~fu.empty() & pv
+    if not fu_nonempty.any():
+        return
+    n = fo.grid.n
+    bad = np.zeros(len(pv), dtype=bool)
+    for d, k in enumerate(n):
+        # box [a, b] within [c, e] modulo k (a, c in [0, k))
+        a, b = fu.lo[:, d].astype(np.int64), fu.hi[:, d].astype(np.int64)
+        c, e = fo.lo[:, d].astype(np.int64), fo.hi[:, d].astype(np.int64)
+        off = (a - c) % k if fo.grid.periodic[d] else a - c
+        bad |= (off < 0) | (off + (b - a) > e - c)
+    bad &= fu_nonempty
+    bad |= fu.sink & ~fo.sink & pv
+    if bad.any():
+        p = int(np.flatnonzero(bad)[0])
+        raise AssertionError(f"Fu ⊄ Fo at pair {p}: Fu box {fu.lo[p]}..{fu.hi[p]} sink "
+                             f"{fu.sink[p]}, Fo box {fo.lo[p]}..{fo.hi[p]} sink {fo.sink[p]}")
+
+
+# -- finite abstractions given directly (SPEC §6.1) ----------------------------------------
+def finite(cells: list[str], inputs: list[str], f_over: dict, f_under: dict,
+           target_under: list[str], target_over: list[str] | None = None,
+           removed: list[str] = ()) -> Abstraction:
+    """An abstraction from explicit successor lists: ``f_over[(cell, input)] = [names]``,
+    where the name ``"sink"`` (or ``"phi"``) stands for φ. Missing pairs mean the empty set
+    for Fu and ``{φ}`` for Fo (a pair with no declared successor leaves the working region).
+    """
+    from .errors import SpecError
+
+    index = {c: i for i, c in enumerate(cells)}
+    if len(index) != len(cells):
+        raise SpecError("abstraction.cells", "a cell name is listed twice", "name each cell once")
+    for reserved in ("sink", "phi"):
+        if reserved in index:
+            raise SpecError("abstraction.cells", f"{reserved!r} is reserved for the sink φ",
+                            "rename that cell")
+    N, U = len(cells), len(inputs)
+
+    def build(spec: dict, default_sink: bool, what: str) -> ListRelation:
+        succ = [[] for _ in range(N * U)]
+        sink = [default_sink] * (N * U)
+        for (c, u), targets in spec.items():
+            if c not in index:
+                raise SpecError(f"abstraction.{what}", f"unknown cell {c!r}",
+                                f"use one of {cells}")
+            if u not in inputs:
+                raise SpecError(f"abstraction.{what}", f"unknown input {u!r}",
+                                f"use one of {inputs}")
+            p = index[c] * U + inputs.index(u)
+            sink[p] = False
+            for t in targets:
+                if t in ("sink", "phi"):
+                    sink[p] = True
+                elif t in index:
+                    succ[p].append(index[t])
+                else:
+                    raise SpecError(f"abstraction.{what}", f"unknown successor {t!r} of {c!r}",
+                                    f"use one of {cells} or 'sink'")
+        return ListRelation.from_lists(N, U, succ, sink)
+
+    fo = build(f_over, True, "f_over")
+    fu = build(f_under, False, "f_under")
+    for p in range(N * U):
+        if not set(fu.members(p)) <= set(fo.members(p)) or (fu.sink[p] and not fo.sink[p]):
+            c, u = cells[p // U], inputs[p % U]
+            raise SpecError("abstraction.f_under", f"Fu({c}, {u}) is not a subset of Fo({c}, {u})",
+                            "Fu ⊆ Fo must hold: add the missing successors to f_over")
+
+    def mask(names, what):
+        m = np.zeros(N, dtype=bool)
+        for c in names:
+            if c not in index:
+                raise SpecError(f"abstraction.{what}", f"unknown cell {c!r}", f"use one of {cells}")
+            m[index[c]] = True
+        return m
+
+    valid = ~mask(removed, "removed")
+    bu = mask(target_under, "target") & valid
+    bo = (mask(target_over, "target_over") if target_over is not None else bu.copy()) & valid
+    if not (bu <= bo).all():
+        raise SpecError("abstraction.target_over", "does not contain the target",
+                        "B̲ ⊆ B̄ must hold")
+    return Abstraction(N, U, valid, bu, bo, fo, fu, grid=None, inputs=list(inputs),
+                       cell_names=list(cells), info={"kind": "finite"})

@@ -1,0 +1,109 @@
+"""The set-algebra interface every backend implements (SPEC §4), and a registry of backends.
+
+A backend represents sets of cells of one :class:`~satsynth.abstraction.Abstraction` (φ is
+never in a set) in its own way — numpy masks, Boolean formulas, BDDs — and implements the Boolean
+operations and the four predecessor operators. The fixed points in :mod:`satsynth.fixpoints`
+are written once against this interface.
+
+Predecessor operators take ``rel`` in ``{"fo", "fu"}`` (``pre`` also ``"fo-fu"``, the
+successors in Fo but not in Fu), an optional input index ``u`` (``None``: there exists an input)
+and an optional ``within`` set: the caller needs only ``result ∩ within``, and a backend may
+use it to skip work (a μ-loop passes the cells not yet in Z). Backends are free to keep state
+between calls (incremental counters, live solvers) as long as every answer is exact.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class SetAlgebra(Protocol):
+    name: str
+
+    def empty(self) -> Any: ...
+    def full(self) -> Any: ...
+    def from_mask(self, mask: np.ndarray) -> Any: ...
+    def to_mask(self, s: Any) -> np.ndarray: ...
+    def union(self, a: Any, b: Any) -> Any: ...
+    def intersection(self, a: Any, b: Any) -> Any: ...
+    def difference(self, a: Any, b: Any) -> Any: ...
+    def equal(self, a: Any, b: Any) -> bool: ...
+    def count(self, a: Any) -> int: ...
+
+    def cpre(self, rel: str, t: Any, u: int | None = None, within: Any = None) -> Any:
+        """Cpre_F(T) = {x | ∃u. F(x,u) ⊆ T} (φ ∉ T, so a pair reaching φ never qualifies)."""
+
+    def pre(self, rel: str, t: Any, u: int | None = None, within: Any = None) -> Any:
+        """Pre_F(T) = {x | ∃u. F(x,u) ∩ T ≠ ∅}; ``rel="fo-fu"`` is Pre_{Fo∖Fu}."""
+
+    def apre(self, t: Any, s: Any, u: int | None = None, within: Any = None) -> Any:
+        """Apre(T,S) = {x | ∃u. Fo(x,u) ⊆ T ∧ Fu(x,u) ∩ S ≠ ∅}."""
+
+    def upre(self, t: Any, s: Any, u: int | None = None, within: Any = None) -> Any:
+        """Upre(T,S) = {x | ∃u. Fu(x,u) ⊆ T ∧ Fo(x,u) ∩ S ≠ ∅}."""
+
+    def stats(self) -> dict: ...
+
+
+class SetAlgebraBase:
+    """Conveniences derived from the primitive operations."""
+
+    n_inputs: int
+
+    def complement(self, a):
+        return self.difference(self.full(), a)
+
+    def is_empty(self, a) -> bool:
+        return self.count(a) == 0
+
+    def subset(self, a, b) -> bool:
+        return self.is_empty(self.difference(a, b))
+
+    def members(self, a) -> np.ndarray:
+        return np.flatnonzero(self.to_mask(a))
+
+    def union_all(self, sets):
+        out = self.empty()
+        for s in sets:
+            out = self.union(out, s)
+        return out
+
+    def stats(self) -> dict:
+        return {}
+
+
+_BACKENDS: dict[str, Callable] = {}
+
+
+def register(name: str):
+    """Decorator: ``@register("explicit")`` on a factory ``f(abstraction, **options)``."""
+    def deco(factory):
+        _BACKENDS[name] = factory
+        return factory
+    return deco
+
+
+def backend_names() -> list[str]:
+    _load_all()
+    return sorted(_BACKENDS)
+
+
+def make_backend(name: str, abstraction, **options) -> SetAlgebra:
+    from .errors import SpecError
+    _load_all()
+    if name not in _BACKENDS:
+        raise SpecError("--backend", f"unknown backend {name!r}",
+                        f"choose one of {sorted(_BACKENDS)}")
+    return _BACKENDS[name](abstraction, **options)
+
+
+def _load_all():
+    import importlib
+    for mod in ("explicit", "sat_backend", "bdd_backend"):
+        try:
+            importlib.import_module(f"satsynth.{mod}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"satsynth.{mod}":
+                raise

@@ -1,0 +1,244 @@
+"""The uniform grid: cell count, cell ids, cell bounds, point location, overlaps (SPEC §2).
+
+Cell ids are flat integers with **dimension 0 varying fastest** (SCOTS's convention):
+``id = i_0 + n_0·(i_1 + n_1·(i_2 + ...))``. Sets of cells are boolean masks over ids.
+
+Grid lines are exact rationals ``lo_d + k·(hi_d - lo_d)/n_d``. Every question "which cells does
+this real interval overlap with positive volume" is answered exactly: a float estimate, and an
+exact rational check wherever the estimate is within rounding distance of a grid line.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Sequence
+
+import numpy as np
+
+from .errors import SpecError
+from .interval import fraction_bounds, iv_add, iv_mul, Interval
+
+_EPS_REL = 1e-9
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A uniform grid over the box ``[lo, hi]``; ``periodic[d]`` makes dimension d wrap."""
+
+    lo: tuple[Fraction, ...]
+    hi: tuple[Fraction, ...]
+    n: tuple[int, ...]
+    periodic: tuple[bool, ...]
+
+    @staticmethod
+    def from_eta(lo: Sequence[Fraction], hi: Sequence[Fraction], eta: Sequence[Fraction],
+                 periodic: Sequence[bool]) -> "Grid":
+        """``n_d = ceil((hi_d - lo_d)/η_d - 1e-9)`` cells; the effective size is never larger."""
+        n = []
+        for d, (a, b, e) in enumerate(zip(lo, hi, eta)):
+            if e <= 0:
+                raise SpecError(f"grid.eta[{d}]", f"η = {float(e)} is not positive",
+                                "give a positive cell size")
+            if b <= a:
+                raise SpecError(f"region.hi[{d}]", f"hi = {float(b)} is not above lo = {float(a)}",
+                                "give lo < hi in every dimension")
+            n.append(max(1, math.ceil((b - a) / e - Fraction(1, 10 ** 9))))
+        return Grid(tuple(lo), tuple(hi), tuple(n), tuple(bool(p) for p in periodic))
+
+    # -- sizes and ids ---------------------------------------------------------------------
+    @property
+    def dim(self) -> int:
+        return len(self.n)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.n))
+
+    @property
+    def eta(self) -> tuple[Fraction, ...]:
+        """The effective cell size per dimension (exact)."""
+        return tuple((b - a) / k for a, b, k in zip(self.lo, self.hi, self.n))
+
+    @property
+    def strides(self) -> np.ndarray:
+        return np.concatenate([[1], np.cumprod(self.n[:-1])]).astype(np.int64)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """numpy shape of a mask reshaped to the grid (``order='F'``: dim 0 fastest)."""
+        return tuple(self.n)
+
+    @property
+    def cell_volume(self) -> float:
+        return float(np.prod([float(e) for e in self.eta]))
+
+    def flat(self, idx: np.ndarray) -> np.ndarray:
+        """Multi-indices ``(..., dim)`` → flat ids."""
+        return np.asarray(idx, dtype=np.int64) @ self.strides
+
+    def unflat(self, ids) -> np.ndarray:
+        """Flat ids → multi-indices ``(..., dim)``."""
+        ids = np.asarray(ids, dtype=np.int64)
+        out = np.empty(ids.shape + (self.dim,), dtype=np.int64)
+        rem = ids
+        for d, k in enumerate(self.n):
+            out[..., d] = rem % k
+            rem = rem // k
+        return out
+
+    def to_grid(self, mask: np.ndarray) -> np.ndarray:
+        return np.asarray(mask).reshape(self.shape, order="F")
+
+    def from_grid(self, arr: np.ndarray) -> np.ndarray:
+        return np.asarray(arr).reshape(-1, order="F")
+
+    # -- geometry --------------------------------------------------------------------------
+    def line(self, d: int, k) -> Fraction:
+        """The exact k-th grid line of dimension d."""
+        return self.lo[d] + Fraction(k) * (self.hi[d] - self.lo[d]) / self.n[d]
+
+    def cell_box(self, ids) -> tuple[np.ndarray, np.ndarray]:
+        """Float bounds enclosing the closures of the cells (lower rounded down, upper up)."""
+        idx = self.unflat(ids)
+        lo = np.empty(idx.shape, dtype=float)
+        hi = np.empty(idx.shape, dtype=float)
+        for d in range(self.dim):
+            lo[..., d], hi[..., d] = self._line_bounds(d, idx[..., d])
+            hi[..., d] = self._line_bounds(d, idx[..., d] + 1)[1]
+        return lo, hi
+
+    def _line_bounds(self, d: int, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Enclosure of the grid lines lo + k·(hi-lo)/n as floats."""
+        a = Interval(*fraction_bounds(self.lo[d]))
+        step = Interval(*fraction_bounds((self.hi[d] - self.lo[d]) / self.n[d]))
+        iv = iv_add(a, iv_mul(Interval(np.asarray(k, dtype=float)), step))
+        return iv.lo, iv.hi
+
+    def cell_center(self, ids) -> np.ndarray:
+        lo, hi = self.cell_box(ids)
+        return (lo + hi) / 2
+
+    def box_volume(self) -> float:
+        return float(np.prod([float(b - a) for a, b in zip(self.lo, self.hi)]))
+
+    # -- exact floors ----------------------------------------------------------------------
+    def _floor_ratio(self, a: np.ndarray, d: int, ceil: bool = False) -> np.ndarray:
+        """floor (or ceil) of (a - lo_d)/η_d, exactly, for float arrays a (inf clamped)."""
+        a = np.asarray(a, dtype=float)
+        lo, span, n = self.lo[d], self.hi[d] - self.lo[d], self.n[d]
+        big = 4 * n + 8
+        with np.errstate(invalid="ignore", over="ignore"):
+            t = (a - float(lo)) * (n / float(span))
+        t = np.clip(np.nan_to_num(t, nan=0.0, posinf=big, neginf=-big), -big, big)
+        r = np.ceil(t) if ceil else np.floor(t)
+        near = np.abs(t - np.round(t)) <= _EPS_REL * (1.0 + np.abs(t))
+        near &= np.isfinite(a) & (np.abs(t) < big)
+        if near.any():
+            flat_r = r.reshape(-1)
+            for i in np.flatnonzero(near.reshape(-1)):
+                q = (Fraction(float(a.reshape(-1)[i])) - lo) * n / span
+                flat_r[i] = math.ceil(q) if ceil else math.floor(q)
+            r = flat_r.reshape(r.shape)
+        return r.astype(np.int64)
+
+    def overlap(self, a: np.ndarray, b: np.ndarray, d: int):
+        """Cells of dimension d overlapping ``(a, b)`` with positive length, as an index range.
+
+        Returns ``(first, last, outside)``: indices unwrapped on periodic dimensions (the caller
+        wraps), clamped to ``[0, n-1]`` otherwise, ``last < first`` when nothing overlaps;
+        ``outside`` says the interval has positive length beyond the working box (never on a
+        periodic dimension). ``a >= b`` means an empty interval.
+        """
+        a = np.asarray(a, dtype=float)
+        b = np.asarray(b, dtype=float)
+        n = self.n[d]
+        empty = ~(a < b)
+        first = self._floor_ratio(a, d)            # smallest i with line(i+1) > a
+        last = self._floor_ratio(b, d, ceil=True) - 1   # largest i with line(i) < b
+        if self.periodic[d]:
+            full = (last - first + 1) >= n
+            shift = np.floor_divide(first, n) * n
+            first, last = first - shift, last - shift
+            first = np.where(full, 0, first)
+            last = np.where(full, n - 1, last)
+            outside = np.zeros(a.shape, dtype=bool)
+        else:
+            outside = (first < 0) | (last > n - 1)
+            first = np.maximum(first, 0)
+            last = np.minimum(last, n - 1)
+        outside &= ~empty
+        first = np.where(empty, 0, first)
+        last = np.where(empty, -1, last)
+        return first, last, outside
+
+    def overlap_exact(self, a: Fraction, b: Fraction, d: int) -> tuple[int, int, bool]:
+        """:meth:`overlap` for one exact interval (obstacles, targets)."""
+        n, span = self.n[d], self.hi[d] - self.lo[d]
+        if a >= b:
+            return 0, -1, False
+        first = math.floor((a - self.lo[d]) * n / span)
+        last = math.ceil((b - self.lo[d]) * n / span) - 1
+        if self.periodic[d]:
+            if last - first + 1 >= n:
+                return 0, n - 1, False
+            shift = (first // n) * n
+            return first - shift, last - shift, False
+        outside = first < 0 or last > n - 1
+        return max(first, 0), min(last, n - 1), outside
+
+    def inside_exact(self, a: Fraction, b: Fraction, d: int) -> tuple[int, int]:
+        """Cells of dimension d whose closure lies inside [a, b] (for B̲)."""
+        n, span = self.n[d], self.hi[d] - self.lo[d]
+        first = math.ceil((a - self.lo[d]) * n / span)         # line(first) >= a
+        last = math.floor((b - self.lo[d]) * n / span) - 1     # line(last+1) <= b
+        return max(first, 0), min(last, n - 1)
+
+    def meet_closed_exact(self, a: Fraction, b: Fraction, d: int) -> tuple[int, int]:
+        """Cells of dimension d whose closure meets the closed interval [a, b] (for B̄)."""
+        n, span = self.n[d], self.hi[d] - self.lo[d]
+        first = math.ceil((a - self.lo[d]) * n / span) - 1     # line(first+1) >= a
+        last = math.floor((b - self.lo[d]) * n / span)          # line(last) <= b
+        return max(first, 0), min(last, n - 1)
+
+    def box_mask(self, ranges: Sequence[tuple[int, int]]) -> np.ndarray:
+        """Mask of the cells in an index box given per dimension as inclusive (first, last)."""
+        g = np.zeros(self.shape, dtype=bool)
+        sl = []
+        for (f, l) in ranges:
+            if l < f:
+                return self.from_grid(g)
+            sl.append(slice(f, l + 1))
+        g[tuple(sl)] = True
+        return self.from_grid(g)
+
+    # -- locating points (the quantizer Q of Sec. 4.4) --------------------------------------
+    def wrap(self, points: np.ndarray) -> np.ndarray:
+        """Wrap periodic coordinates into [lo, hi)."""
+        p = np.array(points, dtype=float, copy=True)
+        for d in range(self.dim):
+            if self.periodic[d]:
+                lo, span = float(self.lo[d]), float(self.hi[d] - self.lo[d])
+                p[..., d] = lo + np.mod(p[..., d] - lo, span)
+        return p
+
+    def cell_of(self, points) -> np.ndarray:
+        """Flat id of the cell containing each point, −1 outside the working box.
+
+        Cells are half-open ``[line(i), line(i+1))`` except the last, which is closed (SPEC §2).
+        """
+        p = self.wrap(np.atleast_2d(np.asarray(points, dtype=float)))
+        idx = np.empty(p.shape, dtype=np.int64)
+        outside = np.zeros(p.shape[:-1], dtype=bool)
+        for d in range(self.dim):
+            i = self._floor_ratio(p[..., d], d)
+            at_hi = p[..., d] == float(self.hi[d])
+            exact_hi = np.array([Fraction(float(v)) == self.hi[d] for v in p[..., d][at_hi]], dtype=bool)
+            if at_hi.any():
+                tmp = i[at_hi]
+                tmp[exact_hi] = self.n[d] - 1
+                i[at_hi] = tmp
+            outside |= (i < 0) | (i >= self.n[d]) | ~np.isfinite(p[..., d])
+            idx[..., d] = np.clip(i, 0, self.n[d] - 1)
+        ids = self.flat(idx)
+        return np.where(outside, -1, ids)

@@ -1,0 +1,301 @@
+"""Vectorised interval arithmetic with exact directed rounding (the abstraction's Φ, SPEC §3).
+
+Every operation returns an interval that contains the exact real result for every point of its
+operands. ``+ - * /`` and ``sqrt`` are rounded *exactly* in the right direction: an error-free
+transformation (TwoSum, Dekker's TwoProduct) tells whether the rounded float is above or below
+the true value, and only then is the bound moved one ulp. So results that are exact in floating
+point stay exact — numbers on grid lines do not grow spurious successors — and inexact ones are
+always enclosed. ``sin cos exp`` come from libm/numpy, which is not correctly rounded: they are
+padded by :data:`TRANSCENDENTAL_ULPS` ulps (SPEC §8). Overflow, underflow and NaN fall back to
+padding or to ``±inf``, which is always sound.
+"""
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+
+TRANSCENDENTAL_ULPS = 4
+_INF = np.inf
+_SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitter
+_TINY = 2.0 ** -960    # below this, products may lose the exactness of TwoProduct
+
+
+def _down(x, n=1):
+    for _ in range(n):
+        x = np.nextafter(x, -_INF)
+    return x
+
+
+def _up(x, n=1):
+    for _ in range(n):
+        x = np.nextafter(x, _INF)
+    return x
+
+
+def _two_sum(a, b):
+    s = a + b
+    bb = s - a
+    e = (a - (s - bb)) + (b - bb)
+    return s, e
+
+
+def _two_prod(a, b):
+    p = a * b
+    c = _SPLIT * a
+    ah = c - (c - a)
+    al = a - ah
+    c = _SPLIT * b
+    bh = c - (c - b)
+    bl = b - bh
+    e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    return p, e
+
+
+def _directed(s, e, exact_ok):
+    """Bounds of the real value s + e (e the exact error), padding where exactness is lost."""
+    bad = ~exact_ok | ~np.isfinite(e)
+    lo = np.where(bad | (e < 0), _down(s), s)
+    hi = np.where(bad | (e > 0), _up(s), s)
+    return lo, hi
+
+
+def add_down(a, b):
+    with np.errstate(invalid="ignore", over="ignore"):
+        s, e = _two_sum(a, b)
+        return _directed(s, e, np.isfinite(s))[0]
+
+
+def add_up(a, b):
+    with np.errstate(invalid="ignore", over="ignore"):
+        s, e = _two_sum(a, b)
+        return _directed(s, e, np.isfinite(s))[1]
+
+
+def _mul_bounds(a, b):
+    with np.errstate(invalid="ignore", over="ignore", under="ignore"):
+        p, e = _two_prod(a, b)
+        ok = np.isfinite(p) & ((np.abs(p) > _TINY) | (p == 0)) & (np.abs(a) < 1e290) & (np.abs(b) < 1e290)
+        ok &= ~((p == 0) & (a != 0) & (b != 0))  # underflow to zero
+        lo, hi = _directed(p, e, ok)
+        # 0 * inf and friends: be safe
+        nan = np.isnan(p)
+        return np.where(nan, -_INF, lo), np.where(nan, _INF, hi)
+
+
+def _div_bounds(a, b):
+    with np.errstate(invalid="ignore", over="ignore", under="ignore", divide="ignore"):
+        q = a / b
+        p, e = _two_prod(q, b)
+        r = (a - p) - e          # sign of a - q*b, exact in sign (Sterbenz)
+        err = np.where(b > 0, r, -r)  # > 0: the true quotient is above q
+        ok = np.isfinite(q) & (np.abs(q) > _TINY) & (np.abs(b) < 1e290) & (np.abs(a) < 1e290)
+        ok |= (a == 0) & (b != 0)
+        lo, hi = _directed(q, np.where(ok, err, np.nan), ok)
+        nan = np.isnan(q)
+        return np.where(nan, -_INF, lo), np.where(nan, _INF, hi)
+
+
+def fraction_bounds(q: Fraction) -> tuple[float, float]:
+    """The two doubles enclosing the rational q (equal when q is a double)."""
+    f = float(q)
+    fq = Fraction(f)
+    if fq == q:
+        return f, f
+    if fq < q:
+        return f, math.nextafter(f, math.inf)
+    return math.nextafter(f, -math.inf), f
+
+
+class Interval:
+    """A vector of closed intervals ``[lo, hi]`` (numpy arrays of one shape)."""
+
+    __slots__ = ("lo", "hi")
+
+    def __init__(self, lo, hi=None):
+        lo = np.asarray(lo, dtype=float)
+        self.lo = lo
+        self.hi = lo if hi is None else np.asarray(hi, dtype=float)
+
+    @property
+    def width(self):
+        return self.hi - self.lo
+
+    def __repr__(self):
+        return f"Interval({self.lo!r}, {self.hi!r})"
+
+    def contains(self, x):
+        return (self.lo <= x) & (x <= self.hi)
+
+    def meet(self, other: "Interval") -> "Interval":
+        """Intersection of two enclosures of the same quantity (both sound ⇒ so is this)."""
+        return Interval(np.maximum(self.lo, other.lo), np.minimum(self.hi, other.hi))
+
+
+def _as_iv(x) -> Interval:
+    if isinstance(x, Interval):
+        return x
+    if isinstance(x, Fraction):
+        lo, hi = fraction_bounds(x)
+        return Interval(lo, hi)
+    return Interval(x)
+
+
+def iv_add(a, b):
+    a, b = _as_iv(a), _as_iv(b)
+    return Interval(add_down(a.lo, b.lo), add_up(a.hi, b.hi))
+
+
+def iv_neg(a):
+    a = _as_iv(a)
+    return Interval(-a.hi, -a.lo)
+
+
+def iv_sub(a, b):
+    return iv_add(a, iv_neg(b))
+
+
+def iv_mul(a, b):
+    a, b = _as_iv(a), _as_iv(b)
+    los, his = [], []
+    for x in (a.lo, a.hi):
+        for y in (b.lo, b.hi):
+            lo, hi = _mul_bounds(x, y)
+            los.append(lo)
+            his.append(hi)
+    lo = np.minimum(np.minimum(los[0], los[1]), np.minimum(los[2], los[3]))
+    hi = np.maximum(np.maximum(his[0], his[1]), np.maximum(his[2], his[3]))
+    return Interval(lo, hi)
+
+
+def iv_div(a, b):
+    a, b = _as_iv(a), _as_iv(b)
+    zero_in = (b.lo <= 0) & (b.hi >= 0)
+    los, his = [], []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for x in (a.lo, a.hi):
+            for y in (b.lo, b.hi):
+                lo, hi = _div_bounds(x, np.where(zero_in, 1.0, y))
+                los.append(lo)
+                his.append(hi)
+    lo = np.minimum(np.minimum(los[0], los[1]), np.minimum(los[2], los[3]))
+    hi = np.maximum(np.maximum(his[0], his[1]), np.maximum(his[2], his[3]))
+    # a divisor interval containing 0: the quotient is unbounded — sound, and it sends the
+    # cell to the sink downstream.
+    return Interval(np.where(zero_in, -_INF, lo), np.where(zero_in, _INF, hi))
+
+
+def _pow_nonneg(m_lo, m_hi, k):
+    """[m_lo^k, m_hi^k] rounded outward, for 0 <= m_lo <= m_hi and k >= 1."""
+    lo, hi = m_lo, m_hi
+    for _ in range(k - 1):
+        lo = _mul_bounds(lo, m_lo)[0]
+        hi = _mul_bounds(hi, m_hi)[1]
+    return np.maximum(lo, 0.0), hi
+
+
+def iv_pow(a, k: int):
+    a = _as_iv(a)
+    if k == 0:
+        return Interval(np.ones_like(a.lo))
+    if k < 0:
+        return iv_div(Interval(np.ones_like(a.lo)), iv_pow(a, -k))
+    if k == 1:
+        return a
+    if k % 2 == 0:
+        absl, absh = np.abs(a.lo), np.abs(a.hi)
+        m_hi = np.maximum(absl, absh)
+        m_lo = np.where((a.lo <= 0) & (a.hi >= 0), 0.0, np.minimum(absl, absh))
+        return Interval(*_pow_nonneg(m_lo, m_hi, k))
+    # odd: increasing; x^k = sign(x) |x|^k
+    lo_mag = _pow_nonneg(np.abs(a.lo), np.abs(a.lo), k)
+    hi_mag = _pow_nonneg(np.abs(a.hi), np.abs(a.hi), k)
+    lo = np.where(a.lo >= 0, lo_mag[0], -lo_mag[1])
+    hi = np.where(a.hi >= 0, hi_mag[1], -hi_mag[0])
+    return Interval(lo, hi)
+
+
+def _pad(lo, hi, exact):
+    n = TRANSCENDENTAL_ULPS
+    return np.where(exact, lo, _down(lo, n)), np.where(exact, hi, _up(hi, n))
+
+
+def _contains_point(a, b, phase, period=2 * math.pi):
+    """Whether [a, b] contains phase + k·period for some integer k (erring towards yes)."""
+    slack = 1e-12 * (1.0 + np.abs(a) + np.abs(b))
+    k = np.ceil((a - slack - phase) / period)
+    return phase + k * period <= b + slack
+
+
+def iv_sin(a):
+    a = _as_iv(a)
+    with np.errstate(invalid="ignore"):
+        sa, sb = np.sin(a.lo), np.sin(a.hi)
+        lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
+        exact = (a.lo == 0) & (a.hi == 0)
+        lo, hi = _pad(lo, hi, exact)
+        hi = np.where(_contains_point(a.lo, a.hi, math.pi / 2), 1.0, hi)
+        lo = np.where(_contains_point(a.lo, a.hi, -math.pi / 2), -1.0, lo)
+        wide = ~np.isfinite(a.lo) | ~np.isfinite(a.hi) | (a.hi - a.lo >= 6.28)
+        return Interval(np.where(wide, -1.0, np.maximum(lo, -1.0)),
+                        np.where(wide, 1.0, np.minimum(hi, 1.0)))
+
+
+def iv_cos(a):
+    a = _as_iv(a)
+    with np.errstate(invalid="ignore"):
+        ca, cb = np.cos(a.lo), np.cos(a.hi)
+        lo, hi = np.minimum(ca, cb), np.maximum(ca, cb)
+        exact = (a.lo == 0) & (a.hi == 0)
+        lo, hi = _pad(lo, hi, exact)
+        hi = np.where(_contains_point(a.lo, a.hi, 0.0), 1.0, hi)
+        lo = np.where(_contains_point(a.lo, a.hi, math.pi), -1.0, lo)
+        wide = ~np.isfinite(a.lo) | ~np.isfinite(a.hi) | (a.hi - a.lo >= 6.28)
+        return Interval(np.where(wide, -1.0, np.maximum(lo, -1.0)),
+                        np.where(wide, 1.0, np.minimum(hi, 1.0)))
+
+
+def iv_exp(a):
+    a = _as_iv(a)
+    with np.errstate(over="ignore"):
+        lo, hi = np.exp(a.lo), np.exp(a.hi)
+    exact_lo, exact_hi = a.lo == 0, a.hi == 0
+    lo = np.where(exact_lo, lo, np.maximum(_down(lo, TRANSCENDENTAL_ULPS), 0.0))
+    hi = np.where(exact_hi, hi, _up(hi, TRANSCENDENTAL_ULPS))
+    return Interval(lo, hi)
+
+
+def _sqrt_bounds(x):
+    with np.errstate(invalid="ignore"):
+        r = np.sqrt(x)
+        p, e = _two_prod(r, r)
+        d = (p - x) + e                 # sign of r² - x
+        ok = np.isfinite(r) & ((r > 1e-150) | (r == 0)) & (r < 1e150)
+        lo, hi = _directed(r, np.where(ok, -d, np.nan), ok)
+        return np.maximum(lo, 0.0), hi
+
+
+def iv_sqrt(a):
+    """sqrt over the part of the interval where it is defined (the dynamics' domain)."""
+    a = _as_iv(a)
+    lo = _sqrt_bounds(np.maximum(a.lo, 0.0))[0]
+    hi = _sqrt_bounds(np.maximum(a.hi, 0.0))[1]
+    hi = np.where(np.isnan(a.hi), _INF, hi)
+    return Interval(lo, hi)
+
+
+class IntervalOps:
+    """The interval interpretation of :mod:`satsynth.expr`."""
+
+    const = staticmethod(lambda v: _as_iv(v))
+    add = staticmethod(iv_add)
+    sub = staticmethod(iv_sub)
+    mul = staticmethod(iv_mul)
+    div = staticmethod(iv_div)
+    neg = staticmethod(iv_neg)
+    pow = staticmethod(iv_pow)
+    sin = staticmethod(iv_sin)
+    cos = staticmethod(iv_cos)
+    exp = staticmethod(iv_exp)
+    sqrt = staticmethod(iv_sqrt)

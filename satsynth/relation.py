@@ -1,0 +1,197 @@
+"""Successor relations F(x, u) of an abstraction: index boxes plus sink flags (SPEC §3).
+
+A relation holds, for every pair ``p = x·|U| + u`` (cell-major), a successor set of cells and a
+flag for the sink φ. Two storage forms, one interface:
+
+* :class:`BoxRelation` — per pair an index box ``[lo_d, hi_d]`` per dimension (unwrapped on
+  periodic dimensions, so ``lo_d`` in ``[0, n_d)`` and ``hi_d < lo_d + n_d``); a box with
+  ``hi_d < lo_d`` in some dimension is empty. This is what the grid abstraction produces and it
+  is never expanded into an edge list unless a backend asks for :meth:`reverse`.
+* :class:`ListRelation` — explicit successor lists (CSR), for finite abstractions given
+  directly (the two-cell example) or imported from elsewhere.
+
+Counting a set's members inside every box costs O(2^n) per pair with a summed-area table.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from .grid import Grid
+
+_EDGE_CHUNK = 1 << 22
+
+
+class Relation:
+    """Interface shared by both storage forms."""
+
+    n_cells: int
+    n_inputs: int
+    sink: np.ndarray  # bool[P]
+
+    @property
+    def n_pairs(self) -> int:
+        return self.n_cells * self.n_inputs
+
+    def sizes(self) -> np.ndarray:
+        """Number of cells in each successor set (φ not counted), int64[P]."""
+        raise NotImplementedError
+
+    def count_in(self, mask: np.ndarray, pairs: np.ndarray | None = None) -> np.ndarray:
+        """For each pair (or the given ones), how many of its successor cells are in ``mask``."""
+        raise NotImplementedError
+
+    def members(self, p: int) -> np.ndarray:
+        """The successor cell ids of pair p."""
+        raise NotImplementedError
+
+    def edges(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Chunks of (pair ids, cell ids), every (p, successor) once."""
+        raise NotImplementedError
+
+    def n_edges(self) -> int:
+        return int(self.sizes().sum())
+
+    def reverse(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR from cell to the pairs whose successor set contains it: (indptr, pairs:int32)."""
+        counts = np.zeros(self.n_cells, dtype=np.int64)
+        for _, cells in self.edges():
+            counts += np.bincount(cells, minlength=self.n_cells)
+        indptr = np.zeros(self.n_cells + 1, dtype=np.int64)
+        np.cumsum(counts, out=indptr[1:])
+        out = np.empty(int(indptr[-1]), dtype=np.int32)
+        fill = indptr[:-1].copy()
+        for pairs, cells in self.edges():
+            order = np.argsort(cells, kind="stable")
+            c = cells[order]
+            starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
+            run = np.repeat(starts, np.diff(np.r_[starts, len(c)]))
+            pos = fill[c] + (np.arange(len(c)) - run)
+            out[pos] = pairs[order]
+            np.add.at(fill, c[starts], np.diff(np.r_[starts, len(c)]))
+        return indptr, out
+
+    def select_inputs(self, u: int) -> np.ndarray:
+        """Pair ids of input u for every cell."""
+        return np.arange(self.n_cells, dtype=np.int64) * self.n_inputs + u
+
+
+@dataclass
+class BoxRelation(Relation):
+    grid: Grid
+    n_inputs: int
+    lo: np.ndarray     # int32[P, dim]
+    hi: np.ndarray     # int32[P, dim]
+    sink: np.ndarray   # bool[P]
+
+    @property
+    def n_cells(self) -> int:
+        return self.grid.size
+
+    def empty(self) -> np.ndarray:
+        return (self.hi < self.lo).any(axis=1)
+
+    def sizes(self) -> np.ndarray:
+        ext = np.maximum(self.hi.astype(np.int64) - self.lo + 1, 0)
+        return ext.prod(axis=1)
+
+    def _table(self, mask: np.ndarray) -> np.ndarray:
+        """Summed-area table of mask, tiled twice along periodic dimensions, zero-padded."""
+        g = self.grid.to_grid(mask).astype(np.int32)
+        for d, per in enumerate(self.grid.periodic):
+            if per:
+                g = np.concatenate([g, g], axis=d)
+        pad = np.zeros(tuple(s + 1 for s in g.shape), dtype=np.int32)
+        pad[tuple(slice(1, None) for _ in g.shape)] = g
+        for d in range(g.ndim):
+            np.cumsum(pad, axis=d, out=pad)
+        return pad
+
+    def count_in(self, mask, pairs=None):
+        table = self._table(mask)
+        lo = self.lo if pairs is None else self.lo[pairs]
+        hi = self.hi if pairs is None else self.hi[pairs]
+        empty = (hi < lo).any(axis=1)
+        strides = np.array(table.strides, dtype=np.int64) // table.itemsize
+        flat = table.reshape(-1)
+        lo64 = lo.astype(np.int64)
+        hi64 = hi.astype(np.int64) + 1
+        total = np.zeros(len(lo), dtype=np.int64)
+        for corner in itertools.product((0, 1), repeat=self.grid.dim):
+            idx = np.zeros(len(lo), dtype=np.int64)
+            sign = 1
+            for d, c in enumerate(corner):
+                if c:
+                    idx += hi64[:, d] * strides[d]
+                else:
+                    idx += lo64[:, d] * strides[d]
+                    sign = -sign
+            total += sign * flat[np.where(empty, 0, idx)]
+        return np.where(empty, 0, total)
+
+    def members(self, p: int) -> np.ndarray:
+        lo, hi = self.lo[p], self.hi[p]
+        if (hi < lo).any():
+            return np.zeros(0, dtype=np.int64)
+        axes = [np.arange(a, b + 1) % k for a, b, k in zip(lo, hi, self.grid.n)]
+        mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.grid.dim)
+        return np.sort(self.grid.flat(mesh))
+
+    def edges(self):
+        sizes = self.sizes()
+        P = len(sizes)
+        start = 0
+        n = np.array(self.grid.n, dtype=np.int64)
+        strides = self.grid.strides
+        while start < P:
+            csum = np.cumsum(sizes[start:])
+            stop = start + max(1, int(np.searchsorted(csum, _EDGE_CHUNK, side="right")))
+            stop = min(stop, P)
+            sz = sizes[start:stop]
+            pairs = np.repeat(np.arange(start, stop, dtype=np.int64), sz)
+            if len(pairs):
+                offs = np.arange(len(pairs), dtype=np.int64) - np.repeat(np.cumsum(sz) - sz, sz)
+                lo = self.lo[pairs].astype(np.int64)
+                ext = (self.hi[pairs].astype(np.int64) - lo + 1)
+                cells = np.zeros(len(pairs), dtype=np.int64)
+                for d in range(self.grid.dim):
+                    i = lo[:, d] + offs % ext[:, d]
+                    offs //= ext[:, d]
+                    cells += (i % n[d]) * strides[d]
+                yield pairs.astype(np.int32), cells
+            start = stop
+
+
+@dataclass
+class ListRelation(Relation):
+    n_cells: int
+    n_inputs: int
+    indptr: np.ndarray   # int64[P+1]
+    indices: np.ndarray  # int64[E]
+    sink: np.ndarray     # bool[P]
+
+    @staticmethod
+    def from_lists(n_cells: int, n_inputs: int, succ: list[list[int]], sink: list[bool]):
+        idx = np.array([c for s in succ for c in sorted(set(s))], dtype=np.int64)
+        indptr = np.zeros(len(succ) + 1, dtype=np.int64)
+        np.cumsum([len(set(s)) for s in succ], out=indptr[1:])
+        return ListRelation(n_cells, n_inputs, indptr, idx, np.asarray(sink, dtype=bool))
+
+    def sizes(self):
+        return np.diff(self.indptr)
+
+    def count_in(self, mask, pairs=None):
+        hit = np.asarray(mask, dtype=np.int64)[self.indices]
+        c = np.concatenate([[0], np.cumsum(hit)])
+        tot = c[self.indptr[1:]] - c[self.indptr[:-1]]
+        return tot if pairs is None else tot[pairs]
+
+    def members(self, p):
+        return self.indices[self.indptr[p]:self.indptr[p + 1]]
+
+    def edges(self):
+        pairs = np.repeat(np.arange(self.n_pairs, dtype=np.int32), self.sizes())
+        yield pairs, self.indices.astype(np.int64)

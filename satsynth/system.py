@@ -1,0 +1,267 @@
+"""A stochastic control system s⁺ = f(s, u) + w (SPEC §1) and its validation.
+
+Build one in Python with :func:`make_system` (dynamics as a function ``f(x, u)`` traced into
+expressions, or as expression strings) or from a TOML file with :func:`satsynth.spec.load`.
+Either way every field is checked here and a bad one raises :class:`SpecError` naming it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from fractions import Fraction
+from functools import cached_property
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from . import expr as E
+from .errors import SpecError
+from .grid import Grid
+
+Box = tuple[tuple[Fraction, ...], tuple[Fraction, ...]]
+
+
+@dataclass(frozen=True)
+class System:
+    """Everything the abstraction needs, with exact rational geometry.
+
+    ``dynamics[k]`` is the list of n expressions of ``f(·, inputs[k])`` over ``x1..xn`` (inputs
+    and parameters already substituted).
+    """
+
+    name: str
+    region: Box
+    eta: tuple[Fraction, ...]
+    periodic: tuple[bool, ...]
+    obstacles: tuple[Box, ...]
+    inputs: tuple[tuple[Fraction, ...], ...]
+    noise: Box
+    noise_under: Box
+    target: Box
+    dynamics: tuple[tuple[E.Expr, ...], ...]
+    source: Mapping[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def dim(self) -> int:
+        return len(self.eta)
+
+    @property
+    def state_names(self) -> list[str]:
+        return [f"x{i + 1}" for i in range(self.dim)]
+
+    @cached_property
+    def grid(self) -> Grid:
+        return Grid.from_eta(self.region[0], self.region[1], self.eta, self.periodic)
+
+    def with_eta(self, eta: Sequence[Any]) -> "System":
+        """The same system on another grid (``--eta``); one value applies to every dimension."""
+        eta = [E.to_fraction(e, "--eta") for e in eta]
+        if len(eta) == 1:
+            eta = eta * self.dim
+        if len(eta) != self.dim:
+            raise SpecError("--eta", f"{len(eta)} values for a {self.dim}-dimensional state",
+                            f"give one value or {self.dim}")
+        for d, e in enumerate(eta):
+            if e <= 0:
+                raise SpecError("--eta", f"η = {float(e)} is not positive", "give a positive size")
+        new = replace(self, eta=tuple(eta))
+        new.__dict__.pop("grid", None)
+        return new
+
+    # -- derived cell sets (SPEC §2) -------------------------------------------------------
+    def removed_mask(self) -> np.ndarray:
+        """Cells whose interior meets an obstacle: not states, they belong to φ."""
+        g = self.grid
+        m = np.zeros(g.size, dtype=bool)
+        for lo, hi in self.obstacles:
+            ranges = [g.overlap_exact(a, b, d)[:2] for d, (a, b) in enumerate(zip(lo, hi))]
+            m |= g.box_mask(ranges)
+        return m
+
+    def valid_mask(self) -> np.ndarray:
+        return ~self.removed_mask()
+
+    def target_masks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(B̲, B̄): cells whose closure lies inside B, cells whose closure meets B."""
+        g = self.grid
+        lo, hi = self.target
+        under = g.box_mask([g.inside_exact(a, b, d) for d, (a, b) in enumerate(zip(lo, hi))])
+        over = g.box_mask([g.meet_closed_exact(a, b, d) for d, (a, b) in enumerate(zip(lo, hi))])
+        valid = self.valid_mask()
+        return under & valid, over & valid
+
+    def f_float(self, k: int, states: np.ndarray) -> np.ndarray:
+        """f(s, inputs[k]) in floats for an array of states ``(..., n)``."""
+        s = np.asarray(states, dtype=float)
+        env = {f"x{i + 1}": s[..., i] for i in range(self.dim)}
+        out = [np.broadcast_to(np.asarray(E.evaluate(e, env, E.FloatOps), dtype=float),
+                               s.shape[:-1]) for e in self.dynamics[k]]
+        return np.stack(out, axis=-1)
+
+
+def _box(value: Any, n: int, field_: str, params: Mapping[str, Fraction]) -> Box:
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise SpecError(field_, f"expected [lo, hi] (two lists of {n} numbers), got {value!r}",
+                        f"write {field_} = {{ lo = [...], hi = [...] }}") from None
+    lo = _vector(lo, n, f"{field_}.lo", params)
+    hi = _vector(hi, n, f"{field_}.hi", params)
+    return lo, hi
+
+
+def _vector(value: Any, n: int | None, field_: str, params: Mapping[str, Fraction]
+            ) -> tuple[Fraction, ...]:
+    if isinstance(value, (str, int, float, Fraction)) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, (list, tuple)):
+        raise SpecError(field_, f"expected a list of numbers, got {value!r}", "write [a, b, ...]")
+    out = tuple(E.eval_constant(v, f"{field_}[{i}]", params) for i, v in enumerate(value))
+    if n is not None and len(out) != n:
+        raise SpecError(field_, f"has {len(out)} entries, expected {n}",
+                        f"give one entry per state dimension ({n})")
+    return out
+
+
+def _inside(box: Box, region: Box, field_: str, what: str):
+    for d, (a, b, ra, rb) in enumerate(zip(box[0], box[1], region[0], region[1])):
+        if a > b:
+            raise SpecError(f"{field_}.lo[{d}]", f"lo = {float(a)} is above hi = {float(b)}",
+                            "give lo <= hi")
+        if a < ra or b > rb:
+            raise SpecError(field_, f"the {what} [{float(a)}, {float(b)}] in dimension {d} is "
+                            f"outside the working region [{float(ra)}, {float(rb)}]",
+                            f"move the {what} inside region or enlarge region")
+
+
+def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), periodic=(),
+                noise_under=None, params: Mapping[str, Any] | None = None, name: str = "system",
+                source: Mapping[str, Any] | None = None) -> System:
+    """Validate and build a :class:`System` (the Python API).
+
+    ``region``, ``noise``, ``target`` and each obstacle are ``(lo, hi)`` pairs of vectors;
+    ``eta`` is one number or one per dimension; ``inputs`` a list of input vectors (an
+    autonomous system has one, e.g. ``[[]]`` or ``[[0]]``); ``periodic`` lists the dimensions
+    (0-based) that wrap; ``dynamics`` is either a function ``f(x, u)`` returning n expressions
+    (``x`` symbolic, ``u`` a tuple of floats) or a list of n expression strings over
+    ``x1..xn``, ``u1..um`` and ``params``.
+    """
+    params = {str(k): E.eval_constant(v, f"parameters.{k}") for k, v in (params or {}).items()}
+    for k in params:
+        if k in E.FUNCTIONS or k in E.NAMED_CONSTANTS or k.startswith(("x", "u")) and k[1:].isdigit():
+            raise SpecError(f"parameters.{k}", "this name is reserved", "rename the parameter")
+    region = _box(region, None or _len_of(region, "region"), "region", params)
+    n = len(region[0])
+    for d, (a, b) in enumerate(zip(*region)):
+        if b <= a:
+            raise SpecError(f"region.hi[{d}]", f"hi = {float(b)} is not above lo = {float(a)}",
+                            "give lo < hi in every dimension")
+    eta_v = _vector(eta, None, "grid.eta", params)
+    if len(eta_v) == 1:
+        eta_v = eta_v * n
+    if len(eta_v) != n:
+        raise SpecError("grid.eta", f"has {len(eta_v)} entries for a {n}-dimensional state",
+                        f"give one value or {n}")
+    for d, e in enumerate(eta_v):
+        if e <= 0:
+            raise SpecError(f"grid.eta[{d}]", f"η = {float(e)} is not positive",
+                            "give a positive cell size")
+    per = [False] * n
+    for p in periodic:
+        if isinstance(p, bool) or not isinstance(p, int) or not 0 <= p < n:
+            raise SpecError("region.periodic", f"{p!r} is not a dimension index 0..{n - 1}",
+                            "list the 0-based indices of the dimensions that wrap")
+        per[p] = True
+    obstacles_b = []
+    for i, ob in enumerate(obstacles):
+        box = _box(ob, n, f"obstacles[{i}]", params)
+        _inside(box, region, f"obstacles[{i}]", "obstacle")
+        obstacles_b.append(box)
+    if not isinstance(inputs, (list, tuple)) or len(inputs) == 0:
+        raise SpecError("inputs", "the input list is empty",
+                        "give at least one input vector (an autonomous system has one, e.g. [[]])")
+    ins = [_vector(u, None, f"inputs[{i}]", params) for i, u in enumerate(inputs)]
+    m = len(ins[0])
+    for i, u in enumerate(ins):
+        if len(u) != m:
+            raise SpecError(f"inputs[{i}]", f"has {len(u)} components, inputs[0] has {m}",
+                            "give every input vector the same arity")
+    if len(set(ins)) != len(ins):
+        raise SpecError("inputs", "an input vector is listed twice", "remove the duplicate")
+    noise_b = _box(noise, n, "noise", params)
+    for d, (a, b) in enumerate(zip(*noise_b)):
+        if a >= b:
+            raise SpecError(f"noise.lo[{d}]", f"the noise box is inverted or flat: [{float(a)}, "
+                            f"{float(b)}]", "give lo < hi (the noise density is positive on D)")
+    if noise_under is None:
+        nu = noise_b
+    else:
+        nu = _box(noise_under, n, "noise_under", params)
+        for d in range(n):
+            if not (noise_b[0][d] <= nu[0][d] <= nu[1][d] <= noise_b[1][d]):
+                raise SpecError("noise_under", f"dimension {d} is not inside the noise box",
+                                "give a sub-box of noise on which the density is positive")
+    target_b = _box(target, n, "target", params)
+    _inside(target_b, region, "target", "target")
+
+    names = [f"x{i + 1}" for i in range(n)]
+    unames = [f"u{j + 1}" for j in range(m)]
+    if callable(dynamics):
+        dyn = [tuple(E.trace(dynamics, n, u)) for u in ins]
+        for k, fs in enumerate(dyn):
+            for i, e in enumerate(fs):
+                extra = E.variables(e) - set(names)
+                if extra:
+                    raise SpecError(f"dynamics.x{i + 1}", f"unknown variables {sorted(extra)}",
+                                    f"use x1..x{n}")
+    else:
+        if isinstance(dynamics, Mapping):
+            missing = [x for x in names if x not in dynamics]
+            if missing:
+                raise SpecError(f"dynamics.{missing[0]}", "missing",
+                                f"give one expression for each of {names}")
+            unknown = [k for k in dynamics if k not in names]
+            if unknown:
+                raise SpecError(f"dynamics.{unknown[0]}", "is not a state variable",
+                                f"the state variables are {names}")
+            texts = [dynamics[x] for x in names]
+        else:
+            texts = list(dynamics)
+            if len(texts) != n:
+                raise SpecError("dynamics", f"{len(texts)} expressions for {n} state variables",
+                                "give one expression per state dimension")
+        parsed = [E.parse(t, names + unames + list(params), f"dynamics.x{i + 1}")
+                  for i, t in enumerate(texts)]
+        dyn = []
+        for k, u in enumerate(ins):
+            env = dict(params)
+            env.update({f"u{j + 1}": u[j] for j in range(m)})
+            fs = []
+            for i, e in enumerate(parsed):
+                try:
+                    s = E.substitute(e, env)
+                except SpecError as exc:
+                    raise SpecError(f"dynamics.x{i + 1}", f"{exc.problem} for input {k} "
+                                    f"{[float(v) for v in u]}", exc.fix) from None
+                extra = E.variables(s) - set(names)
+                if extra:
+                    raise SpecError(f"dynamics.x{i + 1}", f"unknown variables {sorted(extra)}",
+                                    f"use {names + unames} or declare parameters")
+                if any(nd.op == "if" for nd in E._postorder(s)):
+                    raise SpecError(f"dynamics.x{i + 1}", "a condition depends on the state",
+                                    "branch only on inputs and parameters")
+                fs.append(s)
+            dyn.append(tuple(fs))
+    return System(name=name, region=region, eta=tuple(eta_v), periodic=tuple(per),
+                  obstacles=tuple(obstacles_b), inputs=tuple(ins), noise=noise_b,
+                  noise_under=nu, target=target_b, dynamics=tuple(dyn),
+                  source=dict(source or {}))
+
+
+def _len_of(box, field_):
+    try:
+        lo, hi = box
+        lo = [lo] if isinstance(lo, (int, float, str)) else lo
+        return len(lo)
+    except (TypeError, ValueError):
+        raise SpecError(field_, f"expected [lo, hi], got {box!r}",
+                        f"write {field_} = {{ lo = [...], hi = [...] }}") from None
