@@ -268,37 +268,38 @@ def substitute(e: Expr, env: Mapping[str, Any]) -> Expr:
     A condition must fold to constants (it may not depend on the state): that is checked.
     """
     memo: dict[int, Expr] = {}
-    for n in _postorder(e):
-        a = [memo[id(c)] for c in n.args]
+
+    def go(n: Expr) -> Expr:
+        r = memo.get(id(n))
+        if r is not None:
+            return r
         op = n.op
         if op == "const":
             r = n
         elif op == "var":
             r = lift(env[n.value]) if n.value in env else n
-        elif op == "neg":
-            r = neg(a[0])
-        elif op == "add":
-            r = add(*a)
-        elif op == "sub":
-            r = sub(*a)
-        elif op == "mul":
-            r = mul(*a)
-        elif op == "div":
-            r = div(*a)
-        elif op == "pow":
-            r = power(a[0], n.value)
-        elif op in FUNCTIONS:
-            r = func(op, a[0])
-        elif op == "if":
-            lhs, rhs, then, other = a
+        elif op == "if":   # resolve the condition first: the other branch may not be defined
+            lhs, rhs = go(n.args[0]), go(n.args[1])
             if lhs.op == "const" and rhs.op == "const":
-                r = then if _compare(n.value, lhs.value, rhs.value) else other
+                r = go(n.args[2]) if _compare(n.value, lhs.value, rhs.value) else go(n.args[3])
             else:
-                r = Expr("if", (lhs, rhs, then, other), n.value)
+                r = Expr("if", (lhs, rhs, go(n.args[2]), go(n.args[3])), n.value)
         else:
-            raise AssertionError(op)
+            a = [go(c) for c in n.args]
+            if op == "neg":
+                r = neg(a[0])
+            elif op in ("add", "sub", "mul", "div"):
+                r = {"add": add, "sub": sub, "mul": mul, "div": div}[op](*a)
+            elif op == "pow":
+                r = power(a[0], n.value)
+            elif op in FUNCTIONS:
+                r = func(op, a[0])
+            else:
+                raise AssertionError(op)
         memo[id(n)] = r
-    return memo[id(e)]
+        return r
+
+    return go(e)
 
 
 def _compare(op: str, a: Fraction, b: Fraction) -> bool:

@@ -1,0 +1,154 @@
+"""satsynth's own file formats (docs/file-formats.md): abstraction, sets, controller, summary.
+
+All are numpy ``.npz`` archives with a JSON ``meta`` entry (format name and version, the grid
+with exact rational bounds as ``"p/q"`` strings, cell-id convention) plus plain arrays, so any
+tool can read them with numpy alone. A run directory holds ``summary.json``, ``sets.npz`` and
+``controller.npz`` (and ``abstraction.npz`` with ``--save-abstraction``).
+"""
+from __future__ import annotations
+
+import json
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from .abstraction import Abstraction
+from .controller import Controller
+from .errors import SpecError
+from .grid import Grid
+from .relation import BoxRelation, ListRelation
+
+VERSION = 1
+CELL_ORDER = "flat id = i0 + n0*(i1 + n1*(i2 + ...)): dimension 0 varies fastest"
+
+
+def grid_to_json(g: Grid | None):
+    if g is None:
+        return None
+    return {"lo": [str(v) for v in g.lo], "hi": [str(v) for v in g.hi], "n": list(g.n),
+            "periodic": list(g.periodic), "cell_order": CELL_ORDER}
+
+
+def grid_from_json(d) -> Grid | None:
+    if d is None:
+        return None
+    return Grid(tuple(Fraction(v) for v in d["lo"]), tuple(Fraction(v) for v in d["hi"]),
+                tuple(int(v) for v in d["n"]), tuple(bool(v) for v in d["periodic"]))
+
+
+def _meta(arch, fmt: str, path) -> dict:
+    if "meta" not in arch:
+        raise SpecError(str(path), "is not a satsynth file (no meta entry)",
+                        "give a file written by satsynth")
+    meta = json.loads(str(arch["meta"]))
+    if meta.get("format") != fmt:
+        raise SpecError(str(path), f"is a {meta.get('format')!r} file, expected {fmt!r}",
+                        "give the right file")
+    if meta.get("version", 0) > VERSION:
+        raise SpecError(str(path), f"format version {meta['version']} is newer than {VERSION}",
+                        "upgrade satsynth")
+    return meta
+
+
+def _open(path):
+    p = Path(path)
+    if not p.exists():
+        raise SpecError(str(path), "no such file", "check the path")
+    try:
+        return np.load(p, allow_pickle=False)
+    except Exception as exc:  # corrupt archive: bad input
+        raise SpecError(str(path), f"cannot be read as .npz ({exc})", "give a satsynth file") from None
+
+
+# -- abstraction ----------------------------------------------------------------------------
+def save_abstraction(a: Abstraction, path) -> None:
+    arrays = {"valid": a.valid, "b_under": a.b_under, "b_over": a.b_over}
+    kinds = {}
+    for key, rel in (("fo", a.f_over), ("fu", a.f_under)):
+        arrays[f"{key}_sink"] = rel.sink
+        if isinstance(rel, BoxRelation):
+            kinds[key] = "box"
+            arrays[f"{key}_lo"], arrays[f"{key}_hi"] = rel.lo, rel.hi
+        else:
+            kinds[key] = "list"
+            arrays[f"{key}_indptr"], arrays[f"{key}_indices"] = rel.indptr, rel.indices
+    if a.phi_lo is not None:
+        arrays["phi_lo"], arrays["phi_hi"] = a.phi_lo, a.phi_hi
+    meta = {"format": "satsynth-abstraction", "version": VERSION, "n_cells": a.n_cells,
+            "n_inputs": a.n_inputs, "relations": kinds, "grid": grid_to_json(a.grid),
+            "inputs": a.inputs, "cell_names": a.cell_names, "info": a.info,
+            "pair_order": "pair id = cell * n_inputs + input",
+            "box_convention": "per pair and dimension an inclusive index range [lo, hi], "
+                              "unwrapped on periodic dimensions; hi < lo in a dimension: empty"}
+    np.savez_compressed(path, meta=json.dumps(meta), **arrays)
+
+
+def load_abstraction(path) -> Abstraction:
+    arch = _open(path)
+    meta = _meta(arch, "satsynth-abstraction", path)
+    grid = grid_from_json(meta["grid"])
+    N, U = meta["n_cells"], meta["n_inputs"]
+    rels = {}
+    for key in ("fo", "fu"):
+        if meta["relations"][key] == "box":
+            rels[key] = BoxRelation(grid, U, arch[f"{key}_lo"], arch[f"{key}_hi"],
+                                    arch[f"{key}_sink"].copy())
+        else:
+            rels[key] = ListRelation(N, U, arch[f"{key}_indptr"], arch[f"{key}_indices"],
+                                     arch[f"{key}_sink"].copy())
+    return Abstraction(N, U, arch["valid"], arch["b_under"], arch["b_over"], rels["fo"],
+                       rels["fu"], grid=grid, inputs=meta["inputs"],
+                       cell_names=meta["cell_names"],
+                       phi_lo=arch["phi_lo"] if "phi_lo" in arch else None,
+                       phi_hi=arch["phi_hi"] if "phi_hi" in arch else None, info=meta["info"])
+
+
+# -- sets and controller --------------------------------------------------------------------
+def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None) -> None:
+    meta = {"format": "satsynth-sets", "version": VERSION, "grid": grid_to_json(grid),
+            "sets": sorted(sets), "cell_names": cell_names}
+    np.savez_compressed(path, meta=json.dumps(meta), **{k: np.asarray(v, bool) for k, v in sets.items()})
+
+
+def load_sets(path) -> tuple[dict[str, np.ndarray], Grid | None]:
+    arch = _open(path)
+    meta = _meta(arch, "satsynth-sets", path)
+    return {k: arch[k] for k in meta["sets"]}, grid_from_json(meta["grid"])
+
+
+def save_controller(c: Controller, path) -> None:
+    meta = {"format": "satsynth-controller", "version": VERSION, "grid": grid_to_json(c.grid),
+            "inputs": c.inputs, "no_input": -1}
+    np.savez_compressed(path, meta=json.dumps(meta), table=c.table)
+
+
+def load_controller(path) -> Controller:
+    arch = _open(path)
+    meta = _meta(arch, "satsynth-controller", path)
+    return Controller(grid_from_json(meta["grid"]), meta["inputs"], arch["table"])
+
+
+def save_run(result, out_dir, save_abstraction_file: bool = False) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = result.summary()
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    save_sets(result.sets, result.abstraction.grid, out / "sets.npz",
+              result.abstraction.cell_names)
+    save_controller(result.controller, out / "controller.npz")
+    if save_abstraction_file:
+        save_abstraction(result.abstraction, out / "abstraction.npz")
+    return out
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Fraction):
+        return str(o)
+    raise TypeError(type(o).__name__)

@@ -1,0 +1,201 @@
+"""The declarative TOML format of a system or of a finite abstraction (docs/spec-format.md).
+
+A *system* file (``kind = "system"``, the default)::
+
+    name = "vanderpol"
+    [parameters]
+    tau = 0.1
+    [region]
+    lo = [-5, -5]
+    hi = [5, 5]
+    periodic = []            # 0-based indices (or names x1..xn) of the dimensions that wrap
+    [grid]
+    eta = 0.02               # one number or one per dimension
+    [[obstacles]]            # optional, any number
+    lo = [0.6, 0.6]
+    hi = [1.2, 1.0]
+    [inputs]
+    values = [[]]            # the finite input set U, one vector each; [[]] when autonomous
+    [noise]                  # the support D of the noise density
+    lo = [-0.02, -0.02]
+    hi = [0.02, 0.02]
+    [target]                 # the Büchi target box B
+    lo = [-1.2, -2.9]
+    hi = [-0.9, -2.0]
+    [dynamics]               # f(x, u) over x1..xn, u1..um, parameters, pi
+    x1 = "x1 + tau*x2"
+    x2 = "x2 + tau*(-x1 + (1 - x1^2)*x2)"
+
+A *finite* file (``kind = "finite"``) gives the abstraction directly::
+
+    kind = "finite"
+    cells = ["q0", "q1"]
+    inputs = ["a"]           # optional, default one input "u0"
+    target = ["q1"]
+    [[transitions]]
+    cell = "q0"
+    input = "a"              # optional with a single input
+    f_over = ["q0", "q1"]    # "sink" names φ
+    f_under = ["q0", "q1"]
+
+Every problem raises :class:`SpecError` naming the field.
+"""
+from __future__ import annotations
+
+import difflib
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from .abstraction import Abstraction, finite
+from .errors import SpecError
+from .system import System, make_system
+
+SYSTEM_KEYS = {"name", "kind", "description", "parameters", "region", "grid", "obstacles",
+               "inputs", "noise", "noise_under", "target", "dynamics"}
+FINITE_KEYS = {"name", "kind", "description", "cells", "inputs", "target", "target_over",
+               "removed", "transitions"}
+
+
+def _unknown(keys, allowed, where):
+    for k in keys:
+        if k not in allowed:
+            close = difflib.get_close_matches(k, sorted(allowed), n=1)
+            hint = f"did you mean {close[0]!r}?" if close else f"allowed: {sorted(allowed)}"
+            raise SpecError(f"{where}{k}", "unknown field", hint)
+
+
+def _table(data: dict, key: str, required=True) -> dict:
+    if key not in data:
+        if required:
+            raise SpecError(key, "missing", f"add a [{key}] table (see docs/spec-format.md)")
+        return {}
+    v = data[key]
+    if not isinstance(v, dict):
+        raise SpecError(key, f"expected a table, got {type(v).__name__}",
+                        f"write it as [{key}] with its fields below")
+    return v
+
+
+def _box(data: dict, key: str, required=True):
+    t = _table(data, key, required)
+    if not t:
+        return None
+    _unknown(t.keys(), {"lo", "hi", "periodic"} if key == "region" else {"lo", "hi"}, f"{key}.")
+    for side in ("lo", "hi"):
+        if side not in t:
+            raise SpecError(f"{key}.{side}", "missing", f"give {key}.lo and {key}.hi")
+    return t["lo"], t["hi"]
+
+
+def read_toml(path: str | Path) -> dict:
+    p = Path(path)
+    if not p.exists():
+        raise SpecError(str(path), "no such file", "give the path of a .toml spec")
+    try:
+        return tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(str(path), f"is not valid TOML: {exc}", "fix the TOML syntax") from None
+    except UnicodeDecodeError:
+        raise SpecError(str(path), "is not a text file", "give a .toml spec") from None
+
+
+def load(path: str | Path) -> System | Abstraction:
+    """Read a spec file: a :class:`System`, or an :class:`Abstraction` for ``kind="finite"``."""
+    data = read_toml(path)
+    return from_dict(data, default_name=Path(path).stem)
+
+
+def from_dict(data: dict, default_name: str = "system") -> System | Abstraction:
+    kind = data.get("kind", "system")
+    if kind == "finite":
+        a = _finite(data)
+        a.info["name"] = data.get("name", default_name)
+        return a
+    if kind != "system":
+        raise SpecError("kind", f"unknown kind {kind!r}", 'use "system" or "finite"')
+    _unknown(data.keys(), SYSTEM_KEYS, "")
+    name = data.get("name", default_name)
+    if not isinstance(name, str):
+        raise SpecError("name", "expected a string", 'write name = "..."')
+    params = _table(data, "parameters", required=False)
+    region = _box(data, "region")
+    periodic = _table(data, "region").get("periodic", [])
+    if not isinstance(periodic, list):
+        raise SpecError("region.periodic", "expected a list", "write periodic = [2] or []")
+    per = []
+    for p in periodic:
+        if isinstance(p, str) and p.startswith("x") and p[1:].isdigit():
+            per.append(int(p[1:]) - 1)
+        else:
+            per.append(p)
+    grid = _table(data, "grid")
+    _unknown(grid.keys(), {"eta"}, "grid.")
+    if "eta" not in grid:
+        raise SpecError("grid.eta", "missing", "give the cell size, e.g. eta = 0.1")
+    inputs_t = _table(data, "inputs")
+    _unknown(inputs_t.keys(), {"values"}, "inputs.")
+    if "values" not in inputs_t:
+        raise SpecError("inputs.values", "missing",
+                        "list the input vectors, e.g. values = [[0.2, 0], [0, 0.2]] or [[]]")
+    values = inputs_t["values"]
+    if not isinstance(values, list):
+        raise SpecError("inputs.values", "expected a list of input vectors", "write [[...], ...]")
+    obstacles = data.get("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise SpecError("obstacles", "expected a list of boxes", "write [[obstacles]] tables")
+    obs = []
+    for i, o in enumerate(obstacles):
+        if not isinstance(o, dict):
+            raise SpecError(f"obstacles[{i}]", "expected a table", "write [[obstacles]] lo/hi")
+        _unknown(o.keys(), {"lo", "hi", "name"}, f"obstacles[{i}].")
+        if "lo" not in o or "hi" not in o:
+            raise SpecError(f"obstacles[{i}]", "needs lo and hi", "give both corners")
+        obs.append((o["lo"], o["hi"]))
+    dyn = _table(data, "dynamics")
+    return make_system(region=region, eta=grid["eta"], inputs=values, noise=_box(data, "noise"),
+                       target=_box(data, "target"), dynamics=dyn, obstacles=obs,
+                       periodic=per, noise_under=_box(data, "noise_under", required=False),
+                       params=params, name=name, source=data)
+
+
+def _names(data, key, required=True) -> list[str]:
+    v = data.get(key)
+    if v is None:
+        if required:
+            raise SpecError(key, "missing", f"list the {key}, e.g. {key} = [\"q0\", \"q1\"]")
+        return []
+    if not isinstance(v, list) or not all(isinstance(c, str) for c in v):
+        raise SpecError(key, "expected a list of names (strings)", f'write {key} = ["q0", ...]')
+    return v
+
+
+def _finite(data: dict) -> Abstraction:
+    _unknown(data.keys(), FINITE_KEYS, "")
+    cells = _names(data, "cells")
+    if not cells:
+        raise SpecError("cells", "is empty", "list at least one cell")
+    inputs = _names(data, "inputs", required=False) or ["u0"]
+    trans = data.get("transitions", [])
+    if not isinstance(trans, list):
+        raise SpecError("transitions", "expected a list of tables", "write [[transitions]]")
+    f_over, f_under = {}, {}
+    for i, t in enumerate(trans):
+        if not isinstance(t, dict):
+            raise SpecError(f"transitions[{i}]", "expected a table", "write [[transitions]]")
+        _unknown(t.keys(), {"cell", "input", "f_over", "f_under"}, f"transitions[{i}].")
+        if "cell" not in t:
+            raise SpecError(f"transitions[{i}].cell", "missing", "name the source cell")
+        if "input" not in t and len(inputs) > 1:
+            raise SpecError(f"transitions[{i}].input", "missing", f"name one of {inputs}")
+        key = (t["cell"], t.get("input", inputs[0]))
+        if key in f_over:
+            raise SpecError(f"transitions[{i}]", f"pair {key} given twice", "merge the entries")
+        for rel, store in (("f_over", f_over), ("f_under", f_under)):
+            v = t.get(rel, [])
+            if not isinstance(v, list) or not all(isinstance(c, str) for c in v):
+                raise SpecError(f"transitions[{i}].{rel}", "expected a list of cell names",
+                                '["q0", "sink"]')
+            store[key] = v
+    return finite(cells, inputs, f_over, f_under, _names(data, "target"),
+                  data.get("target_over"), _names(data, "removed", required=False))
