@@ -43,7 +43,7 @@ def mu(alg, step: Callable[[Any, Any], Any], keep: list | None = None) -> tuple[
         n += 1
         outside = alg.difference(alg.full(), z)
         new = alg.intersection(step(z, outside), outside)
-        if alg.count(new) == 0:
+        if alg.is_empty(new):
             return z, n
         z = alg.union(z, new)
         if keep is not None:
@@ -54,7 +54,8 @@ def nu_mu(alg, name: str, y0, const: Callable[[Any], Any], step: Callable[[Any, 
           progress: Progress = None, keep_iterates: bool = False) -> Result:
     """νY. μZ. const(Y) ∪ step(Y, Z, within) — the shape of every Büchi-type formula here."""
     t0 = time.perf_counter()
-    log.info("%s: start, |Y0| = %d", name, alg.count(y0))
+    if log.isEnabledFor(logging.INFO):
+        log.info("%s: start, |Y0| = %d", name, alg.count(y0))
     res = Result(name, y0)
     y = y0
     while True:
@@ -74,8 +75,9 @@ def nu_mu(alg, name: str, y0, const: Callable[[Any], Any], step: Callable[[Any, 
         y = y_next
     res.set = y
     res.seconds = time.perf_counter() - t0
-    log.info("%s: done, %d cells, %d outer / %d inner iterations, %.3fs", name, alg.count(y),
-             res.outer, res.inner, res.seconds)
+    if log.isEnabledFor(logging.INFO):
+        log.info("%s: done, %d cells, %d outer / %d inner iterations, %.3fs", name,
+                 alg.count(y), res.outer, res.inner, res.seconds)
     return res
 
 
@@ -86,7 +88,8 @@ def _timed_mu(alg, name, step, keep_iterates=False) -> Result:
     z, n = mu(alg, step, keep)
     res = Result(name, z, outer=1, inner=n, seconds=time.perf_counter() - t0,
                  iterates=keep or [])
-    log.info("%s: done, %d cells, %d iterations, %.3fs", name, alg.count(z), n, res.seconds)
+    if log.isEnabledFor(logging.INFO):
+        log.info("%s: done, %d cells, %d iterations, %.3fs", name, alg.count(z), n, res.seconds)
     return res
 
 
@@ -181,29 +184,29 @@ def controller(alg, b_under, w) -> list:
     while True:
         outside = alg.difference(alg.full(), z)
         new = alg.intersection(alg.union(alg.intersection(c, outside), step(w, z, outside)), outside)
-        if alg.count(new) == 0:
+        if alg.is_empty(new):
             break
         fresh = alg.intersection(new, not_b)
         for u in range(n_u):
-            if alg.count(fresh) == 0:
+            if alg.is_empty(fresh):
                 break
             got = alg.union(alg.apre(w, z, u=u, within=fresh), alg.cpre("fo", z, u=u, within=fresh))
             got = alg.intersection(got, fresh)
             per_input[u] = alg.union(per_input[u], got)
             dom = alg.union(dom, got)
             fresh = alg.difference(fresh, got)
-        assert alg.count(fresh) == 0, "a cell entered Z without an input that puts it there"
+        assert alg.is_empty(fresh), "a cell entered Z without an input that puts it there"
         z = alg.union(z, new)
     assert alg.equal(z, w), "the replayed iteration did not reproduce W̲ (not a fixed point?)"
     rest = alg.intersection(b_under, w)
     for u in range(n_u):
-        if alg.count(rest) == 0:
+        if alg.is_empty(rest):
             break
         got = alg.intersection(alg.cpre("fo", w, u=u, within=rest), rest)
         per_input[u] = alg.union(per_input[u], got)
         dom = alg.union(dom, got)
         rest = alg.difference(rest, got)
-    assert alg.count(rest) == 0, "a target cell of W̲ has no input keeping it in W̲"
+    assert alg.is_empty(rest), "a target cell of W̲ has no input keeping it in W̲"
     assert alg.equal(dom, w)
-    log.info("controller: %d cells, %.3fs", alg.count(dom), time.perf_counter() - t0)
+    log.info("controller: %.3fs", time.perf_counter() - t0)
     return per_input
