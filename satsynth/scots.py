@@ -1,0 +1,561 @@
+"""SCOTS v0.2 interoperability: the state grid, sets of cells and the controller as ``.scs`` text.
+
+SCOTS (Rungger & Zamani, HSCC 2016; v0.2 by Rungger and Kunik) stores its objects in line-based
+text files (``FileHandler.hh``/``InputOutput.hh``).  The pieces used here (docs/scots-interop.md):
+
+* a header ``#SCOTS:v0.2`` and a type line ``#TYPE:<TYPE>``;
+* ``#MEMBER:<NAME>`` followed by one value line;
+* ``#VECTOR:<NAME>`` / ``#BEGIN:<k>`` / k value lines / ``#END``;
+* ``#MATRIX:DATA`` / ``#BEGIN:<N> <M>`` / one line ``i j_0 j_1 ...`` per winning state / ``#END``
+  (with ``M = 1`` a line is ``i j``: state i with the one input j).
+
+A **UNIFORMGRID** holds ``DIM``, ``ETA``, ``LOWER_LEFT`` and ``UPPER_RIGHT``: the *grid points*,
+which SCOTS reads as cell centres (a cell is ``[x - η/2, x + η/2]``), and grid-point ids with
+dimension 0 varying fastest — the same id order as satsynth's cells, so ids carry over unchanged.
+A set of cells is a UNIFORMGRID followed by ``#TYPE:SET_OF_GRIDPOINTS`` and
+``#VECTOR:GRIDPOINTS`` (SCOTS's ``write_to_file(grid, predicate, name)``). A controller is a
+**STATICCONTROLLER**: ``#SCOTS:STATE_SPACE`` + grid, ``#SCOTS:INPUT_SPACE`` + grid of inputs,
+then a **WINNINGDOMAIN** matrix.
+
+SCOTS has no periodic dimensions, no sink and no list of arbitrary inputs: satsynth writes the
+smallest uniform grid that contains every input vector (an autonomous system gets a one-point
+input grid ``{0}``), and notes periodic dimensions in a trailing ``#SCOTS:satsynth-periodic:``
+line that SCOTS ignores. SCOTS's own C++ reader re-aligns every grid to the origin (its grid
+points are integer multiples of η); a satsynth grid whose centres are not multiples of η is
+written exactly but SCOTS's reader would shift it — :func:`scots_aligned` says whether it is, and
+the export warns when it is not.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from .controller import NO_INPUT, Controller
+from .errors import SpecError
+from .grid import Grid
+
+VERSION_LINE = "#SCOTS:v0.2"
+PERIODIC_KEY = "#SCOTS:satsynth-periodic:"
+_ALIGN_TOL = 1e-6
+
+
+def _num(x) -> str:
+    """A double as SCOTS writes it (``std::setprecision(max_digits10)``: 17 significant digits)."""
+    return f"{float(x):.17g}"
+
+
+# -- grids ----------------------------------------------------------------------------------
+@dataclass
+class ScotsGrid:
+    """A SCOTS UniformGrid: grid points ``first + k·eta`` for ``k < n`` per dimension.
+
+    Values are kept as exact :class:`Fraction` of the decimal text of the file.
+    """
+
+    eta: tuple[Fraction, ...]
+    lower_left: tuple[Fraction, ...]
+    upper_right: tuple[Fraction, ...]
+
+    @property
+    def dim(self) -> int:
+        return len(self.eta)
+
+    @property
+    def n(self) -> tuple[int, ...]:
+        out = []
+        for e, a, b in zip(self.eta, self.lower_left, self.upper_right):
+            k = (b - a) / e
+            r = round(k)
+            if abs(k - r) > _ALIGN_TOL:
+                raise SpecError("UPPER_RIGHT", f"{float(b)} is not a grid point: "
+                                f"(upper_right - lower_left)/eta = {float(k)} is not an integer",
+                                "write UPPER_RIGHT = LOWER_LEFT + (n - 1)·ETA")
+            if r < 0:
+                raise SpecError("UPPER_RIGHT", "lies below LOWER_LEFT", "swap them")
+            out.append(int(r) + 1)
+        return tuple(out)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.n)) if self.dim else 1
+
+    def points(self, ids) -> np.ndarray:
+        """Grid points of the given ids (dimension 0 fastest), as floats ``(len, dim)``."""
+        ids = np.asarray(ids, dtype=np.int64)
+        out = np.empty(ids.shape + (self.dim,))
+        rem = ids.copy()
+        for d, k in enumerate(self.n):
+            out[..., d] = float(self.lower_left[d]) + (rem % k) * float(self.eta[d])
+            rem //= k
+        return out
+
+    def to_grid(self, periodic=None) -> Grid:
+        """The satsynth grid whose cell centres are these grid points."""
+        lo = tuple(a - e / 2 for a, e in zip(self.lower_left, self.eta))
+        hi = tuple(b + e / 2 for b, e in zip(self.upper_right, self.eta))
+        per = tuple(bool(p) for p in periodic) if periodic is not None else (False,) * self.dim
+        return Grid(lo, hi, self.n, per)
+
+    @staticmethod
+    def from_grid(g: Grid) -> "ScotsGrid":
+        eta = g.eta
+        ll = tuple(a + e / 2 for a, e in zip(g.lo, eta))
+        ur = tuple(a + (k - Fraction(1, 2)) * e for a, e, k in zip(g.lo, eta, g.n))
+        return ScotsGrid(tuple(eta), ll, ur)
+
+    def lines(self) -> list[str]:
+        out = ["#TYPE:UNIFORMGRID", "#MEMBER:DIM", str(self.dim)]
+        for key, vec in (("ETA", self.eta), ("LOWER_LEFT", self.lower_left),
+                         ("UPPER_RIGHT", self.upper_right)):
+            out += [f"#VECTOR:{key}", f"#BEGIN:{len(vec)}", *(_num(v) for v in vec), "#END"]
+        return out
+
+
+def scots_aligned(g: Grid) -> bool:
+    """True when every cell centre is an integer multiple of η (SCOTS's grid-point alignment).
+
+    SCOTS's ``read_from_file(UniformGrid&)`` rebuilds a grid from LOWER_LEFT/UPPER_RIGHT with
+    the origin as a grid point; only an aligned grid survives that unchanged.
+    """
+    for a, e in zip(ScotsGrid.from_grid(g).lower_left, g.eta):
+        k = a / e
+        if abs(k - round(k)) > _ALIGN_TOL:
+            return False
+    return True
+
+
+def same_grid(a: Grid, b: Grid, rel: float = 1e-9) -> bool:
+    """Equal cell counts and bounds equal up to ``rel`` of a cell (file values are doubles)."""
+    if a.n != b.n:
+        return False
+    for d in range(a.dim):
+        tol = rel * float(a.eta[d])
+        if abs(float(a.lo[d] - b.lo[d])) > tol or abs(float(a.hi[d] - b.hi[d])) > tol:
+            return False
+    return True
+
+
+def input_grid(inputs) -> tuple[ScotsGrid, np.ndarray]:
+    """The smallest uniform grid holding every input vector, and each input's grid-point id.
+
+    An autonomous system (one input of dimension 0) gets the one-point grid {0}.
+    """
+    vecs = [[float(v) for v in u] for u in (inputs or [[]])]
+    m = len(vecs[0])
+    if any(len(v) != m for v in vecs):
+        raise SpecError("inputs", "input vectors of different lengths", "give every input m numbers")
+    if m == 0:
+        return ScotsGrid((Fraction(1),), (Fraction(0),), (Fraction(0),)), np.zeros(len(vecs), np.int64)
+    arr = np.array(vecs)
+    eta, ll, ur, idx = [], [], [], np.zeros(arr.shape, dtype=np.int64)
+    for d in range(m):
+        vals = np.unique(arr[:, d])
+        v0 = vals[0]
+        if len(vals) == 1:
+            step = 1.0
+        else:
+            diffs = np.diff(vals)
+            step = None
+            for k in range(1, 65):
+                cand = diffs.min() / k
+                q = (vals - v0) / cand
+                if np.all(np.abs(q - np.round(q)) < 1e-9 * max(1.0, np.abs(q).max())):
+                    step = cand
+                    break
+            if step is None:
+                raise SpecError("inputs", f"the values of input coordinate {d} ({vals.tolist()}) "
+                                "do not lie on a uniform grid", "SCOTS needs inputs on a grid")
+        q = np.round((arr[:, d] - v0) / step).astype(np.int64)
+        idx[:, d] = q
+        # store the step and the end points as the exact decimal of the shortest repr
+        eta.append(Fraction(repr(float(step))))
+        ll.append(Fraction(repr(float(v0))))
+        ur.append(Fraction(repr(float(vals[-1]))))
+    g = ScotsGrid(tuple(eta), tuple(ll), tuple(ur))
+    n = g.n
+    strides = np.concatenate([[1], np.cumprod(n[:-1])]).astype(np.int64)
+    return g, idx @ strides
+
+
+# -- writing --------------------------------------------------------------------------------
+def _trailer(grid: Grid) -> list[str]:
+    if any(grid.periodic):
+        return [PERIODIC_KEY + " ".join(str(int(p)) for p in grid.periodic)]
+    return []
+
+
+def _warn_alignment(grid: Grid, path, warn) -> None:
+    if warn and not scots_aligned(grid):
+        print(f"satsynth: note: {path}: the cell centres are not integer multiples of eta; the "
+              "file is exact, but SCOTS's C++ reader re-aligns grids to the origin and would "
+              "shift this one (docs/scots-interop.md)", file=sys.stderr)
+
+
+def write_grid(grid: Grid, path, warn: bool = True) -> Path:
+    """The state grid as a SCOTS UNIFORMGRID file."""
+    p = Path(path)
+    lines = [VERSION_LINE, *ScotsGrid.from_grid(grid).lines(), *_trailer(grid)]
+    p.write_text("\n".join(lines) + "\n")
+    _warn_alignment(grid, p, warn)
+    return p
+
+
+def write_set(grid: Grid, mask, path, warn: bool = True) -> Path:
+    """A set of cells as UNIFORMGRID + SET_OF_GRIDPOINTS (ids, dimension 0 fastest)."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != (grid.size,):
+        raise ValueError(f"mask of shape {mask.shape} for a grid of {grid.size} cells")
+    ids = np.flatnonzero(mask)
+    p = Path(path)
+    lines = [VERSION_LINE, *ScotsGrid.from_grid(grid).lines(), "#TYPE:SET_OF_GRIDPOINTS",
+             "#VECTOR:GRIDPOINTS", f"#BEGIN:{len(ids)}", *map(str, ids.tolist()), "#END",
+             *_trailer(grid)]
+    p.write_text("\n".join(lines) + "\n")
+    _warn_alignment(grid, p, warn)
+    return p
+
+
+def write_controller(ctrl: Controller, path, warn: bool = True) -> Path:
+    """The controller as a SCOTS STATICCONTROLLER (one valid input per winning state).
+
+    The WINNINGDOMAIN matrix is written in its ``N M`` form, M the number of input grid points,
+    each winning state listing its one input's grid-point id.
+    """
+    if ctrl.grid is None:
+        raise SpecError("controller", "a finite abstraction has no grid", "SCOTS files need a grid")
+    ig, ids = input_grid(ctrl.inputs)
+    table = np.asarray(ctrl.table)
+    rows = np.flatnonzero(table != NO_INPUT)
+    lines = [VERSION_LINE, "#TYPE:STATICCONTROLLER", "#SCOTS:STATE_SPACE",
+             *ScotsGrid.from_grid(ctrl.grid).lines(), "#SCOTS:INPUT_SPACE", *ig.lines(),
+             "#TYPE:WINNINGDOMAIN", "#SCOTS:i (state) j_0 ... j_n (valid inputs)",
+             "#MATRIX:DATA", f"#BEGIN:{len(table)} {ig.size}"]
+    lines += [f"{i} {j} " for i, j in zip(rows.tolist(), ids[table[rows]].tolist())]
+    lines += ["#END", *_trailer(ctrl.grid)]
+    p = Path(path)
+    p.write_text("\n".join(lines) + "\n")
+    _warn_alignment(ctrl.grid, p, warn)
+    return p
+
+
+def export_run(run_dir, out_dir, sets=("w_under",), warn: bool = True) -> list[Path]:
+    """A run directory of ``satsynth run`` → grid.scs, one SET_OF_GRIDPOINTS file per set,
+    controller.scs."""
+    from . import io
+    run = Path(run_dir)
+    masks, grid = io.load_sets(run / "sets.npz")
+    ctrl = io.load_controller(run / "controller.npz")
+    if grid is None:
+        raise SpecError(str(run), "is a run of a finite abstraction (no grid)",
+                        "SCOTS files need a uniform grid")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [write_grid(grid, out / "grid.scs", warn=warn)]
+    names = sorted(masks) if "all" in sets else list(sets)
+    for k in names:
+        if k not in masks:
+            raise SpecError("--sets", f"the run has no set {k!r}", f"choose from {sorted(masks)}")
+        written.append(write_set(grid, masks[k], out / f"{k}.scs", warn=False))
+    written.append(write_controller(ctrl, out / "controller.scs", warn=False))
+    return written
+
+
+# -- reading --------------------------------------------------------------------------------
+@dataclass
+class ScotsFile:
+    """What a ``.scs`` file holds: its type, the state grid, and (by type) a set or a domain."""
+
+    path: str
+    type: str
+    version: str | None
+    grid: ScotsGrid | None = None
+    input_grid: ScotsGrid | None = None
+    points: np.ndarray | None = None               # SET_OF_GRIDPOINTS ids
+    domain_rows: int | None = None                  # WINNINGDOMAIN N
+    domain_cols: int | None = None                  # WINNINGDOMAIN M
+    domain: dict[int, list[int]] = field(default_factory=dict)   # state -> valid input ids
+    periodic: tuple[bool, ...] | None = None
+
+    def satsynth_grid(self) -> Grid:
+        if self.grid is None:
+            raise SpecError(self.path, f"a {self.type} file without a state grid",
+                            "give a UNIFORMGRID, SET_OF_GRIDPOINTS or STATICCONTROLLER file")
+        return self.grid.to_grid(self.periodic)
+
+    def mask(self) -> np.ndarray:
+        """The set (SET_OF_GRIDPOINTS) or the winning domain, as a mask over grid ids."""
+        n = self.grid.size if self.grid is not None else self.domain_rows
+        m = np.zeros(n, dtype=bool)
+        ids = self.points if self.points is not None else np.array(sorted(self.domain), np.int64)
+        if len(ids) and (ids.min() < 0 or ids.max() >= n):
+            raise SpecError(self.path, f"grid-point id {int(ids.max())} outside 0..{n - 1}",
+                            "check the grid and the ids")
+        m[ids] = True
+        return m
+
+    def valid_inputs(self) -> list[list[int]]:
+        """Per state the valid input grid-point ids (empty outside the winning domain)."""
+        return [self.domain.get(i, []) for i in range(self.domain_rows or 0)]
+
+    def input_points(self) -> np.ndarray:
+        return self.input_grid.points(np.arange(self.input_grid.size))
+
+    def controller(self, inputs=None, grid: Grid | None = None) -> Controller:
+        """A satsynth controller: per state the **lowest** valid input (SCOTS may list several).
+
+        ``inputs`` (the system's input vectors) maps input grid points to input indices; without
+        it the inputs are the input grid points that occur, in id order.
+        """
+        if self.type != "STATICCONTROLLER":
+            raise SpecError(self.path, f"is a {self.type} file, not a STATICCONTROLLER",
+                            "give a controller file")
+        g = grid if grid is not None else self.satsynth_grid()
+        pts = self.input_points()
+        used = sorted({j for js in self.domain.values() for j in js})
+        if inputs is None:
+            index = {j: k for k, j in enumerate(used)}
+            in_vecs = [pts[j].tolist() for j in used]
+        else:
+            ig, ids = input_grid(inputs)
+            in_vecs = inputs
+            index = {}
+            for j in used:
+                x = pts[j]
+                hit = [k for k, u in enumerate(inputs) if len(u) == len(x)
+                       and np.allclose([float(v) for v in u], x, rtol=0, atol=1e-9)]
+                if not hit and len(inputs[0]) == 0 and self.input_grid.size == 1:
+                    hit = [0]   # an autonomous system: the one-point input grid
+                if not hit:
+                    raise SpecError(self.path, f"input grid point {x.tolist()} is not one of "
+                                    f"the system's inputs {inputs}", "check the input space")
+                index[j] = hit[0]
+        table = np.full(self.domain_rows, NO_INPUT, dtype=np.int32)
+        for i, js in self.domain.items():
+            if js:
+                table[i] = min(index[j] for j in js)
+        return Controller(g, in_vecs, table)
+
+
+def _parse_block(lines, i, path):
+    """A ``#VECTOR`` block starting at line i (the ``#VECTOR:`` line): (values, next index)."""
+    if i + 1 >= len(lines) or not lines[i + 1].startswith("#BEGIN:"):
+        raise SpecError(f"{path}:{i + 2}", f"{lines[i]} is not followed by #BEGIN:<size>",
+                        "write #BEGIN:<number of values>")
+    k = int(lines[i + 1].split(":", 1)[1].split()[0])
+    vals = lines[i + 2:i + 2 + k]
+    if len(vals) < k or any(v.startswith("#") for v in vals):
+        raise SpecError(f"{path}:{i + 3}", f"{lines[i]}: expected {k} values", "fix #BEGIN or the values")
+    j = i + 2 + k
+    if j >= len(lines) or lines[j] != "#END":
+        raise SpecError(f"{path}:{j + 1}", f"{lines[i]}: expected #END after {k} values",
+                        "close the block with #END")
+    return vals, j + 1
+
+
+def _parse_grid(lines, i, path) -> tuple[ScotsGrid, int]:
+    """A UNIFORMGRID whose ``#TYPE:UNIFORMGRID`` line is line i."""
+    dim = None
+    vec = {}
+    j = i + 1
+    while j < len(lines) and len(vec) < 3:
+        ln = lines[j]
+        if ln == "#MEMBER:DIM":
+            dim = int(lines[j + 1])
+            j += 2
+        elif ln.startswith("#VECTOR:") and ln[8:] in ("ETA", "LOWER_LEFT", "UPPER_RIGHT"):
+            vals, j = _parse_block(lines, j, path)
+            try:
+                vec[ln[8:]] = tuple(Fraction(v.strip()) for v in vals)
+            except ValueError:
+                raise SpecError(f"{path}:{j}", f"{ln}: a value is not a number", "fix it") from None
+        elif ln.startswith("#TYPE:") or ln.startswith("#SCOTS:"):
+            break
+        else:
+            j += 1
+    missing = [k for k in ("ETA", "LOWER_LEFT", "UPPER_RIGHT") if k not in vec]
+    if dim is None or missing:
+        raise SpecError(f"{path}:{i + 1}", "UNIFORMGRID without "
+                        + ", ".join((["DIM"] if dim is None else []) + missing),
+                        "a grid needs #MEMBER:DIM and the vectors ETA, LOWER_LEFT, UPPER_RIGHT")
+    if any(len(v) != dim for v in vec.values()):
+        raise SpecError(f"{path}:{i + 1}", f"DIM = {dim} but a vector has another length",
+                        "give DIM values in ETA, LOWER_LEFT and UPPER_RIGHT")
+    if any(e <= 0 for e in vec["ETA"]):
+        raise SpecError(f"{path}:{i + 1}", "ETA has a non-positive entry", "give positive ETA")
+    g = ScotsGrid(vec["ETA"], vec["LOWER_LEFT"], vec["UPPER_RIGHT"])
+    g.n  # validates
+    return g, j
+
+
+def read(path) -> ScotsFile:
+    """Read a SCOTS v0.2 ``.scs`` file: UNIFORMGRID, SET_OF_GRIDPOINTS, STATICCONTROLLER or a
+    bare WINNINGDOMAIN."""
+    p = Path(path)
+    if not p.exists():
+        raise SpecError(str(path), "no such file", "check the path")
+    lines = [ln.strip() for ln in p.read_text().splitlines()]
+    lines = [ln for ln in lines if ln != ""]
+    version = None
+    for ln in lines:
+        if ln.startswith("#SCOTS:v"):
+            version = ln.split(":", 1)[1]
+            break
+    types = [(i, ln.split(":", 1)[1].strip()) for i, ln in enumerate(lines) if ln.startswith("#TYPE:")]
+    if not types:
+        raise SpecError(str(path), "has no #TYPE: line", "is it a SCOTS v0.2 .scs file?")
+    kind = types[0][1]
+    if kind == "UNIFORMGRID" and len(types) > 1:
+        kind = types[1][1]          # a grid followed by SET_OF_GRIDPOINTS (or a domain)
+    f = ScotsFile(str(path), kind, version)
+    for ln in lines:
+        if ln.startswith(PERIODIC_KEY):
+            f.periodic = tuple(bool(int(v)) for v in ln[len(PERIODIC_KEY):].split())
+    i = 0
+    section = None
+    while i < len(lines):
+        ln = lines[i]
+        if ln in ("#SCOTS:STATE_SPACE", "#SCOTS:INPUT_SPACE"):
+            section = ln[7:]
+            i += 1
+        elif ln == "#TYPE:UNIFORMGRID":
+            g, i = _parse_grid(lines, i, path)
+            if section == "INPUT_SPACE":
+                f.input_grid = g
+            elif f.grid is None:
+                f.grid = g
+            section = None
+        elif ln.startswith("#VECTOR:GRIDPOINTS"):
+            vals, i = _parse_block(lines, i, path)
+            f.points = np.array([int(v) for v in vals], dtype=np.int64)
+        elif ln == "#MATRIX:DATA":
+            i = _parse_domain(f, lines, i, path)
+        else:
+            i += 1
+    if f.type == "STATICCONTROLLER" and (f.grid is None or f.input_grid is None or f.domain_rows is None):
+        raise SpecError(str(path), "STATICCONTROLLER without STATE_SPACE, INPUT_SPACE or "
+                        "WINNINGDOMAIN", "write all three parts")
+    if f.type == "SET_OF_GRIDPOINTS" and f.points is None:
+        raise SpecError(str(path), "SET_OF_GRIDPOINTS without #VECTOR:GRIDPOINTS", "add the ids")
+    if f.grid is not None and f.domain_rows is not None and f.domain_rows != f.grid.size:
+        raise SpecError(str(path), f"WINNINGDOMAIN has {f.domain_rows} states but the grid has "
+                        f"{f.grid.size} grid points", "the #BEGIN:N M line must match the grid")
+    if f.input_grid is not None and f.domain_cols not in (None, 1) and f.domain_cols != f.input_grid.size:
+        raise SpecError(str(path), f"WINNINGDOMAIN has {f.domain_cols} input columns but the "
+                        f"input grid has {f.input_grid.size} points", "fix #BEGIN:N M")
+    if f.periodic is not None and f.grid is not None and len(f.periodic) != f.grid.dim:
+        f.periodic = None
+    return f
+
+
+def _parse_domain(f: ScotsFile, lines, i, path) -> int:
+    """SCOTS's get_WINNINGDOMAIN: ``#BEGIN:N M``, then ``i j...`` lines until ``#END``."""
+    if i + 1 >= len(lines) or not lines[i + 1].startswith("#BEGIN:"):
+        raise SpecError(f"{path}:{i + 2}", "#MATRIX:DATA without #BEGIN:N M", "add it")
+    try:
+        n, m = (int(v) for v in lines[i + 1].split(":", 1)[1].split())
+    except ValueError:
+        raise SpecError(f"{path}:{i + 2}", f"{lines[i + 1]!r} is not #BEGIN:N M", "fix it") from None
+    f.domain_rows, f.domain_cols = n, m
+    j = i + 2
+    while j < len(lines) and lines[j] != "#END":
+        try:
+            nums = [int(v) for v in lines[j].split()]
+        except ValueError:
+            raise SpecError(f"{path}:{j + 1}", f"{lines[j]!r} is not 'state input...'",
+                            "one line per winning state: i j_0 j_1 ...") from None
+        if not nums:
+            j += 1
+            continue
+        s, js = nums[0], nums[1:]
+        if not 0 <= s < n:
+            raise SpecError(f"{path}:{j + 1}", f"state {s} outside 0..{n - 1}", "fix the id")
+        if m == 1:   # vector form: exactly one input written directly
+            if len(js) != 1:
+                raise SpecError(f"{path}:{j + 1}", "with M = 1 a line is 'i j'", "fix the line")
+        elif any(not 0 <= x < m for x in js):
+            raise SpecError(f"{path}:{j + 1}", f"an input id outside 0..{m - 1}", "fix the id")
+        f.domain[s] = sorted(set(f.domain.get(s, [])) | set(js))
+        j += 1
+    if j >= len(lines):
+        raise SpecError(str(path), "WINNINGDOMAIN is not closed by #END", "add #END")
+    return j + 1
+
+
+# -- CLI -------------------------------------------------------------------------------------
+def _cmd_export(args) -> int:
+    sets = [s for s in args.sets.split(",") if s]
+    written = export_run(args.run_dir, args.output, sets=sets)
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def _cmd_import(args) -> int:
+    from . import io
+    f = read(args.file)
+    grid = f.satsynth_grid() if f.grid is not None else None
+    inputs = None
+    if args.spec:
+        from .cli import load_spec
+        spec = load_spec(args)
+        if not hasattr(spec, "grid"):
+            raise SpecError("--spec", "is a finite abstraction", "give a system spec")
+        if grid is not None and not same_grid(grid, spec.grid):
+            raise SpecError(args.file, f"its grid ({list(grid.n)} cells, lo "
+                            f"{[float(v) for v in grid.lo]}) differs from the spec's "
+                            f"({list(spec.grid.n)} cells, lo {[float(v) for v in spec.grid.lo]})",
+                            "pass the spec and --eta the file was made with")
+        grid = spec.grid
+        inputs = [[float(v) for v in u] for u in spec.inputs]
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"{args.file}: SCOTS {f.version or '?'} {f.type}"
+          + (f", grid {list(grid.n)} ({grid.size} cells)" if grid is not None else ""))
+    if f.type == "STATICCONTROLLER":
+        c = f.controller(inputs=inputs, grid=grid)
+        io.save_controller(c, out / "controller.npz")
+        io.save_sets({"w_under": c.domain}, grid, out / "sets.npz")
+        many = sum(1 for js in f.domain.values() if len(js) > 1)
+        print(f"winning domain: {int(c.domain.sum())} cells; inputs {c.inputs}"
+              + (f"; {many} states list several inputs: kept the lowest" if many else ""))
+        print(f"wrote {out}/controller.npz, {out}/sets.npz (set w_under = the winning domain)")
+    elif f.points is not None or f.domain_rows is not None:
+        name = args.name or Path(args.file).stem
+        m = f.mask()
+        io.save_sets({name: m}, grid, out / "sets.npz")
+        print(f"set {name!r}: {int(m.sum())} cells; wrote {out}/sets.npz")
+    else:
+        print(f"grid only: lo {[float(v) for v in grid.lo]}, hi {[float(v) for v in grid.hi]}, "
+              f"eta {[float(v) for v in grid.eta]}")
+    return 0
+
+
+def register_cli(sub) -> None:
+    e = sub.add_parser("scots-export", help="write a run as SCOTS v0.2 .scs files",
+                       description="Write the grid (grid.scs), sets of cells (SET_OF_GRIDPOINTS) "
+                       "and the controller (controller.scs, STATICCONTROLLER) of a `satsynth run` "
+                       "directory as SCOTS v0.2 text files (docs/scots-interop.md).")
+    e.add_argument("run_dir", metavar="RUNDIR", help="a directory written by `satsynth run`")
+    e.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    e.add_argument("--sets", default="w_under", help="comma-separated sets to write, or 'all' "
+                   "(default w_under)")
+    e.set_defaults(func=_cmd_export)
+
+    i = sub.add_parser("scots-import", help="read a SCOTS v0.2 .scs file into satsynth files",
+                       description="Read a SCOTS STATICCONTROLLER (→ controller.npz + sets.npz), "
+                       "SET_OF_GRIDPOINTS or WINNINGDOMAIN (→ sets.npz) or UNIFORMGRID file.")
+    i.add_argument("file", metavar="FILE.scs")
+    i.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    i.add_argument("--spec", metavar="SPEC.toml", help="check the grid against this system and "
+                   "map input grid points to its inputs")
+    i.add_argument("--eta", type=float, nargs="+", metavar="E", help="cell size for --spec")
+    i.add_argument("--name", help="name of the imported set (default: the file name)")
+    i.set_defaults(func=_cmd_import)
+
+    from . import abstraction_json
+    abstraction_json.register_cli(sub)
