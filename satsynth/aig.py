@@ -1,0 +1,463 @@
+"""A small hash-consed And-Inverter Graph (AIG): the store of every formula of the SAT backend.
+
+Literals are integers ``2·node + negated``; node 0 is the constant, so literal 0 is FALSE and 1
+is TRUE. Input nodes carry a variable number (the DIMACS numbering of
+:class:`satsynth.encoding.Encoding`). AND nodes are hash-consed on their (ordered) children, and
+constants, ``x ∧ x`` and ``x ∧ ¬x`` fold on construction.
+
+Every traversal (cofactor, composition, Tseitin, simulation, writers) is iterative — AIGs of
+fixed-point iterates are deep, and Python recursion would overflow.
+"""
+from __future__ import annotations
+
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+FALSE = 0
+TRUE = 1
+
+
+def neg(a: int) -> int:
+    return a ^ 1
+
+
+class AIG:
+    def __init__(self):
+        self.left: list[int] = [-1]     # node 0 = constant
+        self.right: list[int] = [-1]
+        self.input_var: dict[int, int] = {}   # node -> variable number
+        self.var_node: dict[int, int] = {}    # variable number -> node
+        self._hash: dict[tuple[int, int], int] = {}
+
+    # -- construction ----------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return len(self.left)
+
+    def var(self, v: int) -> int:
+        """The (positive) literal of input variable v (created on first use)."""
+        n = self.var_node.get(v)
+        if n is None:
+            n = len(self.left)
+            self.left.append(-1)
+            self.right.append(-1)
+            self.input_var[n] = v
+            self.var_node[v] = n
+        return 2 * n
+
+    def lit(self, dimacs: int) -> int:
+        """AIG literal of a signed variable number (DIMACS style)."""
+        return self.var(abs(dimacs)) ^ (1 if dimacs < 0 else 0)
+
+    def is_and(self, node: int) -> bool:
+        return self.left[node] >= 0
+
+    def AND(self, a: int, b: int) -> int:
+        if a == FALSE or b == FALSE or a == neg(b):
+            return FALSE
+        if a == TRUE:
+            return b
+        if b == TRUE or a == b:
+            return a
+        if a > b:
+            a, b = b, a
+        key = (a, b)
+        n = self._hash.get(key)
+        if n is None:
+            n = len(self.left)
+            self.left.append(a)
+            self.right.append(b)
+            self._hash[key] = n
+        return 2 * n
+
+    def OR(self, a: int, b: int) -> int:
+        return neg(self.AND(neg(a), neg(b)))
+
+    def XOR(self, a: int, b: int) -> int:
+        return self.OR(self.AND(a, neg(b)), self.AND(neg(a), b))
+
+    def MUX(self, s: int, t: int, e: int) -> int:
+        """s ? t : e."""
+        if t == e:
+            return t
+        if s == TRUE:
+            return t
+        if s == FALSE:
+            return e
+        if t == TRUE:
+            return self.OR(s, e)
+        if t == FALSE:
+            return self.AND(neg(s), e)
+        if e == TRUE:
+            return self.OR(neg(s), t)
+        if e == FALSE:
+            return self.AND(s, t)
+        if t == neg(e):
+            return neg(self.XOR(s, t))
+        return self.OR(self.AND(s, t), self.AND(neg(s), e))
+
+    def and_all(self, lits: Iterable[int]) -> int:
+        """Balanced conjunction (keeps depth logarithmic)."""
+        xs = list(lits)
+        if not xs:
+            return TRUE
+        while len(xs) > 1:
+            nxt = [self.AND(xs[i], xs[i + 1]) for i in range(0, len(xs) - 1, 2)]
+            if len(xs) % 2:
+                nxt.append(xs[-1])
+            xs = nxt
+        return xs[0]
+
+    def or_all(self, lits: Iterable[int]) -> int:
+        return neg(self.and_all(neg(a) for a in lits))
+
+    def cube(self, dimacs_lits: Iterable[int]) -> int:
+        return self.and_all(self.lit(l) for l in dimacs_lits)
+
+    def cover(self, cubes: Iterable[Iterable[int]]) -> int:
+        return self.or_all(self.cube(c) for c in cubes)
+
+    def leq(self, a: Sequence[int], b: Sequence[int]) -> int:
+        """a ≤ b for unsigned bit vectors given LSB first (equal lengths)."""
+        le = TRUE
+        for ak, bk in zip(a, b):
+            diff = self.XOR(ak, bk)
+            le = self.MUX(diff, bk, le)
+        return le
+
+    def leq_const(self, a: Sequence[int], c: int) -> int:
+        """a ≤ c for an unsigned bit vector a (LSB first) and an integer constant c ≥ 0."""
+        if c >= (1 << len(a)) - 1:
+            return TRUE
+        if c < 0:
+            return FALSE
+        return self.leq(a, [TRUE if (c >> k) & 1 else FALSE for k in range(len(a))])
+
+    def geq_const(self, a: Sequence[int], c: int) -> int:
+        if c <= 0:
+            return TRUE
+        return neg(self.leq_const(a, c - 1))
+
+    def from_truth_table(self, table: np.ndarray, var_lits: Sequence[int]) -> int:
+        """The function with truth table ``table`` (bool, length 2^k; index bit j is the value
+        of ``var_lits[j]``) as a reduced, shared decision diagram turned into multiplexers: the
+        lowest index bit is the bottom variable. Identical sub-functions become one node."""
+        return self.from_truth_tables([table], var_lits)[0]
+
+    def from_truth_tables(self, tables: Sequence[np.ndarray], var_lits: Sequence[int]) -> list[int]:
+        k = len(var_lits)
+        cur = np.stack([np.asarray(t, dtype=bool).astype(np.int64) for t in tables])  # 0/1 = lits
+        assert cur.shape[1] == 1 << k, (cur.shape, k)
+        cur = cur.reshape(-1)
+        m = len(tables)
+        for j in range(k):
+            lo_, hi_ = cur[0::2], cur[1::2]
+            keys = lo_ * (1 << 31) + hi_
+            uniq, inv = np.unique(keys, return_inverse=True)
+            v = var_lits[j]
+            out = np.empty(len(uniq), dtype=np.int64)
+            for i, key in enumerate(uniq.tolist()):
+                l, h = divmod(key, 1 << 31)
+                out[i] = self.MUX(v, h, l)
+            cur = out[inv.reshape(-1)]
+        return [int(x) for x in cur.reshape(m)]
+
+    # -- traversal -------------------------------------------------------------------------
+    def cone(self, roots: Iterable[int]) -> list[int]:
+        """The AND nodes in the cone of the root literals, children before parents."""
+        seen = set()
+        order = []
+        stack = [(r >> 1, False) for r in roots]
+        while stack:
+            n, expanded = stack.pop()
+            if expanded:
+                order.append(n)
+                continue
+            if n in seen or not self.is_and(n):
+                continue
+            seen.add(n)
+            stack.append((n, True))
+            for c in (self.left[n] >> 1, self.right[n] >> 1):
+                if c not in seen and self.is_and(c):
+                    stack.append((c, False))
+        return order
+
+    def size(self, roots: Iterable[int]) -> int:
+        """Number of AND gates in the cone."""
+        return len(self.cone(roots))
+
+    def support(self, roots: Iterable[int]) -> list[int]:
+        """Variable numbers the roots depend on."""
+        out = set()
+        stack = [r >> 1 for r in roots]
+        seen = set()
+        while stack:
+            n = stack.pop()
+            if n in seen:
+                continue
+            seen.add(n)
+            if n in self.input_var:
+                out.add(self.input_var[n])
+            elif self.is_and(n):
+                stack.append(self.left[n] >> 1)
+                stack.append(self.right[n] >> 1)
+        return sorted(out)
+
+    def compose(self, root: int, sub: dict[int, int], memo: dict | None = None) -> int:
+        """Substitute literals for variables (``sub``: variable number → literal)."""
+        memo = {} if memo is None else memo
+        for n in self.cone([root]):
+            if n in memo:
+                continue
+            a, b = self.left[n], self.right[n]
+            memo[n] = self.AND(self._map(a, sub, memo), self._map(b, sub, memo))
+        return self._map(root, sub, memo)
+
+    def _map(self, lit: int, sub, memo) -> int:
+        n = lit >> 1
+        if n == 0:
+            return lit
+        if n in self.input_var:
+            v = self.input_var[n]
+            base = sub.get(v, 2 * n)
+        else:
+            base = memo[n]
+        return base ^ (lit & 1)
+
+    def cofactor(self, root: int, var: int, value: bool, memo: dict | None = None) -> int:
+        return self.compose(root, {var: TRUE if value else FALSE}, memo)
+
+    def evaluate(self, roots: Sequence[int], values: dict[int, np.ndarray]) -> list[np.ndarray]:
+        """Bit-parallel simulation: ``values`` maps variable → bool array (all the same length);
+        variables not given are False. Intermediate arrays are freed after their last use."""
+        length = len(next(iter(values.values()))) if values else 1
+        order = self.cone(roots)
+        last = {}
+        for i, n in enumerate(order):
+            last[self.left[n] >> 1] = i
+            last[self.right[n] >> 1] = i
+        val: dict[int, np.ndarray] = {}
+        zeros = np.zeros(length, dtype=bool)
+
+        def get(lit):
+            n = lit >> 1
+            if n == 0:
+                x = zeros
+            elif n in self.input_var:
+                x = values.get(self.input_var[n], zeros)
+            else:
+                x = val[n]
+            return ~x if lit & 1 else x
+
+        keep = {r >> 1 for r in roots}
+        for i, n in enumerate(order):
+            val[n] = get(self.left[n]) & get(self.right[n])
+            for c in (self.left[n] >> 1, self.right[n] >> 1):
+                if last.get(c) == i and c in val and c not in keep:
+                    del val[c]
+        return [np.asarray(get(r), dtype=bool) for r in roots]
+
+    # -- CNF -------------------------------------------------------------------------------
+    def tseitin(self, roots: Iterable[int], var_of: dict[int, int], new_var: Callable[[], int],
+                emit: Callable[[list[int]], None], const_var: int) -> None:
+        """Tseitin clauses (full equivalence, 3 per AND) for every gate of the cone not yet in
+        ``var_of`` (node → CNF variable; inputs map to their own variable number). Iterative."""
+        for n in self.cone(roots):
+            if n in var_of:
+                continue
+            v = new_var()
+            var_of[n] = v
+            a = self.cnf_lit(self.left[n], var_of, const_var)
+            b = self.cnf_lit(self.right[n], var_of, const_var)
+            emit([-v, a])
+            emit([-v, b])
+            emit([v, -a, -b])
+
+    def cnf_lit(self, lit: int, var_of: dict[int, int], const_var: int) -> int:
+        n = lit >> 1
+        if n == 0:
+            v = -const_var       # node 0 is FALSE; const_var is forced TRUE
+        elif n in self.input_var:
+            v = self.input_var[n]
+        else:
+            v = var_of[n]
+        return -v if lit & 1 else v
+
+
+# -- writers and readers -------------------------------------------------------------------------
+def to_cnf(aig: AIG, root: int, n_vars: int) -> tuple[int, list[list[int]]]:
+    """A CNF equisatisfiable with ``root`` whose models, projected on variables 1..n_vars, are
+    exactly the root's models (Tseitin gates are functionally determined, so the model count is
+    preserved as long as every one of 1..n_vars is declared). Returns (total variables, clauses)."""
+    clauses: list[list[int]] = []
+    nxt = [n_vars]
+
+    def new_var():
+        nxt[0] += 1
+        return nxt[0]
+
+    const = new_var()
+    clauses.append([const])
+    var_of: dict[int, int] = {}
+    aig.tseitin([root], var_of, new_var, clauses.append, const)
+    clauses.append([aig.cnf_lit(root, var_of, const)])
+    return nxt[0], clauses
+
+
+def write_dimacs(path, aig: AIG, root: int, n_vars: int, names: Sequence[str] = (),
+                 comments: Sequence[str] = ()) -> dict:
+    total, clauses = to_cnf(aig, root, n_vars)
+    with open(path, "w") as f:
+        for c in comments:
+            f.write(f"c {c}\n")
+        for i, name in enumerate(names):
+            f.write(f"c var {i + 1} {name}\n")
+        f.write("c ind " + " ".join(str(i) for i in range(1, n_vars + 1)) + " 0\n")
+        f.write(f"p cnf {total} {len(clauses)}\n")
+        for cl in clauses:
+            f.write(" ".join(map(str, cl)) + " 0\n")
+    return {"variables": total, "clauses": len(clauses), "projection_vars": n_vars}
+
+
+def read_dimacs(path) -> tuple[int, list[list[int]]]:
+    clauses, n = [], 0
+    with open(path) as f:
+        for line in f:
+            t = line.split()
+            if not t or t[0] == "c":
+                continue
+            if t[0] == "p":
+                n = int(t[2])
+                continue
+            lits = [int(x) for x in t]
+            assert lits[-1] == 0
+            clauses.append(lits[:-1])
+    return n, clauses
+
+
+def write_aiger(path, aig: AIG, roots: Sequence[int], n_vars: int,
+                names: Sequence[str] = (), out_names: Sequence[str] = ()) -> dict:
+    """ASCII AIGER (aag): inputs are variables 1..n_vars (AIGER input i = variable i+1), the
+    roots are outputs, the gates of their cone in topological order."""
+    order = aig.cone(roots)
+    idx = {}
+    for v in range(1, n_vars + 1):
+        node = aig.var_node.get(v)
+        if node is not None:
+            idx[node] = v
+    for i, n in enumerate(order):
+        idx[n] = n_vars + 1 + i
+
+    def alit(lit):
+        n = lit >> 1
+        if n == 0:
+            return lit & 1
+        if n in aig.input_var and n not in idx:
+            raise ValueError(f"variable {aig.input_var[n]} outside 1..{n_vars}")
+        return 2 * idx[n] + (lit & 1)
+
+    M = n_vars + len(order)
+    with open(path, "w") as f:
+        f.write(f"aag {M} {n_vars} 0 {len(roots)} {len(order)}\n")
+        for v in range(1, n_vars + 1):
+            f.write(f"{2 * v}\n")
+        for r in roots:
+            f.write(f"{alit(r)}\n")
+        for n in order:
+            a, b = alit(aig.left[n]), alit(aig.right[n])
+            if a < b:
+                a, b = b, a
+            f.write(f"{2 * idx[n]} {a} {b}\n")
+        for i, name in enumerate(names):
+            f.write(f"i{i} {name}\n")
+        for i, name in enumerate(out_names):
+            f.write(f"o{i} {name}\n")
+        f.write("c\nwritten by satsynth\n")
+    return {"inputs": n_vars, "ands": len(order), "outputs": len(roots)}
+
+
+def read_aiger(path, aig: AIG | None = None) -> tuple[AIG, list[int], list[str]]:
+    """Read an ASCII AIGER file (combinational: no latches). AIGER input i becomes variable
+    i+1 of the returned AIG. Returns (aig, output literals, input names)."""
+    aig = aig or AIG()
+    with open(path) as f:
+        lines = f.read().split("\n")
+    head = lines[0].split()
+    if head[0] != "aag":
+        raise ValueError("not an ASCII AIGER file")
+    M, I, L, O, A = map(int, head[1:6])
+    if L:
+        raise ValueError("latches are not supported")
+    mp = {0: FALSE, 1: TRUE}
+    pos = 1
+    inputs = []
+    for i in range(I):
+        x = int(lines[pos]); pos += 1
+        inputs.append(x)
+        mp[x] = aig.var(i + 1)
+        mp[x + 1] = neg(mp[x])
+    outs = [int(lines[pos + i]) for i in range(O)]
+    pos += O
+    gates = []
+    for i in range(A):
+        lhs, a, b = map(int, lines[pos + i].split())
+        gates.append((lhs, a, b))
+    pos += A
+    pending = {lhs: (a, b) for lhs, a, b in gates}
+
+    def resolve(x):
+        # iterative resolution of a literal (gates may be listed in any order)
+        stack = [x & ~1]
+        while stack:
+            y = stack[-1]
+            if y in mp:
+                stack.pop()
+                continue
+            a, b = pending[y]
+            need = [z & ~1 for z in (a, b) if (z & ~1) not in mp]
+            if need:
+                stack.extend(need)
+                continue
+            g = aig.AND(mp[a], mp[b])
+            mp[y], mp[y + 1] = g, neg(g)
+            stack.pop()
+        return mp[x]
+
+    for lhs, _, _ in gates:
+        resolve(lhs)
+    names = [""] * I
+    for line in lines[pos:]:
+        if line == "c":
+            break
+        if line.startswith("i"):
+            k, _, name = line[1:].partition(" ")
+            if k.isdigit() and int(k) < I:
+                names[int(k)] = name
+    return aig, [resolve(o) for o in outs], names
+
+
+def to_smt2(aig: AIG, root: int, names: dict[int, str], comments: Sequence[str] = ()) -> str:
+    """SMT-LIB2 text: one Bool constant per variable, one ``define-fun`` per gate (shared, so the
+    text stays linear in the AIG), and an assertion of the root."""
+    out = [f"; {c}" for c in comments]
+    out.append("(set-logic QF_UF)")
+    sup = aig.support([root])
+    for v in sup:
+        out.append(f"(declare-const {names.get(v, f'v{v}')} Bool)")
+
+    def term(lit):
+        n = lit >> 1
+        if n == 0:
+            t = "false"
+        elif n in aig.input_var:
+            t = names.get(aig.input_var[n], f"v{aig.input_var[n]}")
+        else:
+            t = f"g{n}"
+        return f"(not {t})" if lit & 1 else t
+
+    for n in aig.cone([root]):
+        out.append(f"(define-fun g{n} () Bool (and {term(aig.left[n])} {term(aig.right[n])}))")
+    out.append(f"(assert {term(root)})")
+    out.append("(check-sat)")
+    return "\n".join(out) + "\n"

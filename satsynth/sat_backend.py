@@ -1,0 +1,588 @@
+"""The SAT backend (``--backend sat``) and its quantifier-elimination twin (``--backend sat-qe``).
+
+Sets of cells are Boolean formulas over the state bits of :class:`~satsynth.encoding.Encoding`,
+stored as literals of one hash-consed :class:`~satsynth.aig.AIG`. A set literal ``a`` denotes
+the cells ``{x | valid(x) ∧ a(x)}``: the validity constraint (no phantom code, no removed cell,
+sink bit 0) is conjoined in every query, so ``full()`` is TRUE and ``¬a`` is the complement.
+
+Relations. For each of Fo, Fu the abstraction's per-pair index boxes become bound functions
+``lo_d(x,u)``, ``hi_d(x,u) mod n_d``, a wrap flag (periodic dimensions), a non-empty flag and the
+sink flag, each bit built as a reduced decision diagram over the (x,u) bits turned into
+multiplexers (identical sub-functions shared through the AIG's hash table); membership of x′ is
+``lo_d ≤ x′_d ≤ hi_d`` (or the wrapped union) by comparator circuits. A
+:class:`~satsynth.relation.ListRelation` (finite abstraction) is a decision diagram over
+(x,u,x′) directly.
+
+Predecessors by incremental SAT (CaDiCaL 1.9.5 through pysat; one solver kept alive, every AIG
+node Tseitin-encoded once, queries by assumptions, blocking clauses under an activation
+literal that is retired afterwards):
+
+* ``Pre_u(T) ∩ G``: enumerate solutions of ``G(x) ∧ valid(x) ∧ valid(u) ∧ F(x,u,x′) ∧
+  T(x′) ∧ valid(x′)``; each solution (x*,u*,x′*) is lifted to a cube over x by the unsat core
+  of ``x* ∧ u* ∧ x′* ∧ ¬(G(x) ∧ valid(x) ∧ F(x,u,x′))`` (every x of the cube has x′* ∈ T as
+  an F-successor under u*, and lies in G), then blocked.
+* ``Cpre_u(T) ∩ W`` = ``W₁ ∖ Pre_u(¬T)`` with ``W₁ = W ∧ ¬sink_u ∧ (F_u = ∅ ∨ Pre_u(T))``
+  — the valid, enabled complement of ``Pre_u(¬T)``; first restricting to ``Pre_u(T)`` keeps a
+  μ-loop's enumeration on the frontier band.
+* ``Apre``/``Upre`` per input: ``Cpre_{Fo,u}(T) ∩ Pre_{Fu,u}(S)`` and symmetrically.
+
+``equal`` is a SAT miter, ``is_empty`` a SAT call. ``to_mask``/``count`` decode by bit-parallel
+simulation of the AIG on every cell code (exact; used for output, never for fixed points).
+
+The ``sat-qe`` engine computes the same operators by z3 quantifier elimination (tactic
+``qe``) of ∃x′ / ∀x′ per input and re-canonicalises every result into a cube cover
+(:meth:`Encoding.code_mask_cubes` of its truth table) so iterates do not grow.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .aig import AIG, FALSE, TRUE, neg
+from .algebra import SetAlgebraBase, register
+from .encoding import Encoding
+from .errors import SolverFailure
+from .relation import BoxRelation, ListRelation
+
+#: truth tables larger than this (entries) are refused (the relation would not fit anyway)
+MAX_TABLE = 1 << 27
+
+
+def _ffill(vals: np.ndarray, care: np.ndarray) -> np.ndarray:
+    """Fill don't-care entries with the previous cared-for value (keeps diagrams small)."""
+    if care.all():
+        return vals
+    idx = np.where(care, np.arange(len(vals)), 0)
+    np.maximum.accumulate(idx, out=idx)
+    return vals[idx]
+
+
+class Circuits:
+    """Validity and relation circuits of one abstraction in an AIG."""
+
+    def __init__(self, enc: Encoding, aig: AIG):
+        self.enc, self.aig = enc, aig
+        e = enc
+        self.x_bits = [aig.var(v) for v in range(1, e.n_index_bits + 1)]
+        self.u_bits = [aig.var(e.input_var(k)) for k in range(e.n_input_bits)]
+        self.xp_bits = [aig.var(e.state_var(*e._bit_owner(j), primed=True))
+                        for j in range(e.n_index_bits)]
+        s, sp = aig.var(e.sink_var()), aig.var(e.sink_var(True))
+        vc = e.valid_code_mask()
+        self.valid_x = aig.AND(neg(s), aig.from_truth_table(vc, self.x_bits))
+        self.valid_xp = aig.AND(neg(sp), aig.from_truth_table(vc, self.xp_bits))
+        ucodes = np.arange(1 << e.n_input_bits) < e.n_inputs
+        self.valid_u = aig.from_truth_table(ucodes, self.u_bits) if e.n_input_bits else TRUE
+        self.box, self.sink, self.nonempty = {}, {}, {}
+        a = enc.abstraction
+        for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
+            if isinstance(rel, BoxRelation):
+                self._box_relation(r, rel)
+            elif isinstance(rel, ListRelation):
+                self._list_relation(r, rel)
+            else:
+                raise TypeError(f"unsupported relation {type(rel).__name__}")
+        self.box["fo-fu"] = aig.AND(self.box["fo"], neg(self.box["fu"]))
+        self._cof: dict = {}
+
+    # -- tables over (x code, u code) ------------------------------------------------------
+    def _pair_index(self):
+        e = self.enc
+        cells = np.arange(e.n_cells)
+        codes = e.code_of_cells(cells)
+        U = e.n_inputs
+        idx = (codes[:, None] | (np.arange(U)[None, :] << e.n_index_bits)).reshape(-1)
+        size = 1 << (e.n_index_bits + e.n_input_bits)
+        if size > MAX_TABLE:
+            raise SolverFailure(f"relation tables of 2^{e.n_index_bits + e.n_input_bits} entries "
+                                "are too large for the SAT backend")
+        care = np.zeros(size, dtype=bool)
+        care[idx] = np.repeat(e.valid, U)
+        return idx, size, care
+
+    def _table_fn(self, values: np.ndarray, width: int, idx, size, care) -> list[int]:
+        """Bit vector (LSB first) of an integer function of pairs as shared diagrams."""
+        full = np.zeros(size, dtype=np.int64)
+        full[idx] = values
+        full = _ffill(full, care)
+        tables = [((full >> k) & 1).astype(bool) for k in range(width)]
+        return self.aig.from_truth_tables(tables, self.x_bits + self.u_bits)
+
+    def _box_relation(self, r, rel: BoxRelation):
+        e, aig = self.enc, self.aig
+        idx, size, care = self._pair_index()
+        lo = rel.lo.astype(np.int64)
+        hi = rel.hi.astype(np.int64)
+        empty = (hi < lo).any(axis=1)
+        ne_care = care.copy()
+        # bounds of empty boxes are don't-cares too
+        pcare = np.zeros(size, dtype=bool)
+        pcare[idx] = np.repeat(e.valid, e.n_inputs) & ~empty
+        self.nonempty[r] = self._table_fn((~empty).astype(np.int64), 1, idx, size, ne_care)[0]
+        self.sink[r] = self._table_fn(rel.sink.astype(np.int64), 1, idx, size, ne_care)[0]
+        members = [self.nonempty[r]]
+        for d in range(e.dim):
+            n = e.n[d]
+            l, h = lo[:, d].copy(), hi[:, d].copy()
+            l[empty], h[empty] = 0, 0
+            wrap = h >= n
+            if e.periodic[d]:
+                full_circle = (h - l + 1) >= n
+                l = np.where(full_circle, 0, l)
+                h = np.where(full_circle, n - 1, h)
+                wrap = h >= n
+                hw = np.where(wrap, h - n, h)
+            else:
+                assert not wrap.any() and (l >= 0).all(), "non-periodic box outside the grid"
+                hw = h
+            lo_bits = self._table_fn(l, e.bits[d], idx, size, pcare)
+            hi_bits = self._table_fn(hw, e.bits[d], idx, size, pcare)
+            xp = [self.xp_bits[e.offsets[d] + k] for k in range(e.bits[d])]
+            ge_lo = aig.leq(lo_bits, xp)
+            le_hi = aig.leq(xp, hi_bits)
+            inside = aig.AND(ge_lo, le_hi)
+            if e.periodic[d] and wrap.any():
+                w = self._table_fn(wrap.astype(np.int64), 1, idx, size, pcare)[0]
+                inside = aig.MUX(w, aig.OR(ge_lo, le_hi), inside)
+            members.append(inside)
+        self.box[r] = aig.and_all(members)
+
+    def _list_relation(self, r, rel: ListRelation):
+        e, aig = self.enc, self.aig
+        idx, size, care = self._pair_index()
+        total = size << e.n_index_bits
+        if total > MAX_TABLE:
+            raise SolverFailure("the finite relation is too large for a truth table")
+        sizes = rel.sizes()
+        self.nonempty[r] = self._table_fn((sizes > 0).astype(np.int64), 1, idx, size, care)[0]
+        self.sink[r] = self._table_fn(rel.sink.astype(np.int64), 1, idx, size, care)[0]
+        tab = np.zeros(total, dtype=bool)
+        pairs = np.repeat(np.arange(rel.n_pairs), sizes)
+        pidx = idx[pairs]
+        succ = e.code_of_cells(rel.indices)
+        tab[pidx | (succ << (e.n_index_bits + e.n_input_bits))] = True
+        self.box[r] = aig.from_truth_table(tab, self.x_bits + self.u_bits + self.xp_bits)
+
+    # -- per-input cofactors -----------------------------------------------------------------
+    def fix_u(self, lit: int, u: int) -> int:
+        """``lit`` with the input bits set to the code of u (a formula over x, x′)."""
+        if not self.u_bits:
+            return lit
+        key = (lit, u)
+        if key not in self._cof:
+            sub = {self.enc.input_var(k): (TRUE if (u >> k) & 1 else FALSE)
+                   for k in range(self.enc.n_input_bits)}
+            memo = self._cof.setdefault(("memo", u), {})
+            self._cof[key] = self.aig.compose(lit, sub, memo)
+        return self._cof[key]
+
+
+class SatAlgebra(SetAlgebraBase):
+    """Sets as AIG literals over the state bits; predecessors by incremental SAT enumeration."""
+
+    name = "sat"
+
+    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 400_000,
+                 minimize_cores: bool = True):
+        t0 = time.perf_counter()
+        self.abstraction = abstraction
+        self.enc = Encoding(abstraction)
+        self.aig = AIG()
+        self.c = Circuits(self.enc, self.aig)
+        self.n_cells, self.n_inputs = abstraction.n_cells, abstraction.n_inputs
+        self.solver_name = solver
+        self.refresh_vars = refresh_vars
+        self.minimize_cores = minimize_cores
+        e = self.enc
+        self._prime_sub = {e.state_var(*e._bit_owner(j)): self.aig.var(e.state_var(*e._bit_owner(j), True))
+                           for j in range(e.n_index_bits)}
+        self._prime_sub[e.sink_var()] = self.aig.var(e.sink_var(True))
+        self._prime_memo: dict = {}
+        self._n_enc = len(e.all_vars)
+        self._solver = None
+        self._st = {"sat_calls": 0, "lift_calls": 0, "cubes": 0, "enumerations": 0,
+                    "solver_rebuilds": 0, "operators": {}}
+        self._codes = None
+        self._new_solver()
+        rel_gates = self.aig.size([self.c.box["fo"], self.c.box["fu"], self.c.sink["fo"],
+                                   self.c.sink["fu"], self.c.valid_x, self.c.valid_xp,
+                                   self.c.valid_u])
+        self._st["relation"] = {
+            "aig_gates": rel_gates,
+            "fo_gates": self.aig.size([self.c.box["fo"], self.c.sink["fo"]]),
+            "fu_gates": self.aig.size([self.c.box["fu"], self.c.sink["fu"]]),
+            "encoding_vars": self._n_enc,
+            "cnf_vars": self._solver.nof_vars(),
+            "cnf_clauses": self._solver.nof_clauses(),
+        }
+        self._st["setup_seconds"] = round(time.perf_counter() - t0, 4)
+
+    # -- the solver ------------------------------------------------------------------------
+    def _new_solver(self):
+        from pysat.solvers import Solver
+        if self._solver is not None:
+            self._solver.delete()
+            self._st["solver_rebuilds"] += 1
+        self._solver = Solver(name=self.solver_name)
+        self._next = self._n_enc
+        self._const = self._fresh()
+        self._solver.add_clause([self._const])
+        self._var_of: dict[int, int] = {}
+        c = self.c
+        # the relation circuits are encoded once per solver
+        self._slit([c.box["fo"], c.box["fu"], c.box["fo-fu"], c.sink["fo"], c.sink["fu"],
+                    c.nonempty["fo"], c.nonempty["fu"], c.valid_x, c.valid_xp, c.valid_u])
+        self._base_vars = self._next
+
+    def _fresh(self) -> int:
+        self._next += 1
+        return self._next
+
+    def _slit(self, lits):
+        """Solver literals of AIG literals (Tseitin-encoding new gates, iteratively)."""
+        single = isinstance(lits, int)
+        roots = [lits] if single else list(lits)
+        aig = self.aig
+        todo = []
+        var_of = self._var_of
+        stack = [r >> 1 for r in roots]
+        while stack:                       # gates not yet in the solver, children first
+            n = stack[-1]
+            if n in var_of or not aig.is_and(n):
+                stack.pop()
+                continue
+            l, r = aig.left[n] >> 1, aig.right[n] >> 1
+            pend = [ch for ch in (l, r) if aig.is_and(ch) and ch not in var_of]
+            if pend:
+                stack.extend(pend)
+                continue
+            stack.pop()
+            v = self._fresh()
+            var_of[n] = v
+            a = aig.cnf_lit(aig.left[n], var_of, self._const)
+            b = aig.cnf_lit(aig.right[n], var_of, self._const)
+            todo.append([-v, a])
+            todo.append([-v, b])
+            todo.append([v, -a, -b])
+        if todo:
+            self._solver.append_formula(todo)
+        out = [aig.cnf_lit(r, self._var_of, self._const) for r in roots]
+        return out[0] if single else out
+
+    def _maybe_refresh(self):
+        if self._next - self._base_vars > self.refresh_vars:
+            self._new_solver()
+
+    def _solve(self, assumptions, lift=False) -> bool:
+        if lift:
+            self._st["lift_calls"] += 1
+        else:
+            self._st["sat_calls"] += 1
+        res = self._solver.solve(assumptions=assumptions)
+        if res is None:
+            raise SolverFailure("the SAT solver returned unknown")
+        return res
+
+    # -- Boolean operations ----------------------------------------------------------------
+    def empty(self):
+        return FALSE
+
+    def full(self):
+        return TRUE
+
+    def from_mask(self, mask):
+        m = np.asarray(mask, dtype=bool)
+        assert m.shape == (self.n_cells,), f"mask of shape {m.shape}, expected ({self.n_cells},)"
+        return self.aig.cover(self.enc.mask_cubes(m))
+
+    def _cell_codes(self):
+        if self._codes is None:
+            e = self.enc
+            codes = e.code_of_cells(np.arange(self.n_cells))
+            self._codes = {v: ((codes >> (v - 1)) & 1).astype(bool)
+                           for v in range(1, e.n_index_bits + 1)}
+        return self._codes
+
+    def to_mask(self, s):
+        """Decode by simulating the formula on every cell's code (∧ validity)."""
+        val = self.aig.evaluate([s], self._cell_codes())[0]
+        return val & self.enc.valid
+
+    def union(self, a, b):
+        return self.aig.OR(a, b)
+
+    def intersection(self, a, b):
+        return self.aig.AND(a, b)
+
+    def difference(self, a, b):
+        return self.aig.AND(a, neg(b))
+
+    def is_empty(self, a):
+        if a == FALSE:
+            return True
+        self._maybe_refresh()
+        return not self._solve(self._slit([self.c.valid_x, a]))
+
+    def equal(self, a, b):
+        if a == b:
+            return True
+        return self.is_empty(self.aig.XOR(a, b))
+
+    def count(self, a):
+        return int(np.count_nonzero(self.to_mask(a)))
+
+    def formula_size(self, a) -> int:
+        return self.aig.size([a])
+
+    def prime(self, a):
+        """The set formula over the successor bits."""
+        return self.aig.compose(a, self._prime_sub, self._prime_memo)
+
+    # -- enumeration ---------------------------------------------------------------------------
+    def _enumerate(self, guard: int, rel: str, target: int, u: int | None) -> int:
+        """The cube cover of ``{x ∈ guard | ∃u′ (= u if given). F_rel(x,u′) ∩ target ≠ ∅}``."""
+        if guard == FALSE or target == FALSE:
+            return FALSE
+        self._maybe_refresh()
+        aig, c, e = self.aig, self.c, self.enc
+        g = aig.AND(guard, c.valid_x)
+        core_f = aig.AND(g, c.box[rel])
+        q = aig.and_all([core_f, c.valid_u, self.prime(target), c.valid_xp])
+        sq, sneg = self._slit([q, neg(core_f)])
+        ulits = list(e.input_cube(u)) if u is not None else []
+        act = self._fresh()
+        base = [sq, act] + ulits
+        xs = list(range(1, e.n_state_bits + 1))
+        us = [e.input_var(k) for k in range(e.n_input_bits)]
+        xps = [e.state_var(*e._bit_owner(j), True) for j in range(e.n_index_bits)] + [e.sink_var(True)]
+        xset = set(xs)
+        cubes = []
+        self._st["enumerations"] += 1
+        solver = self._solver
+        while self._solve(base):
+            m = solver.get_model()
+            xstar = [m[v - 1] for v in xs]
+            fix = xstar + [m[v - 1] for v in us] + [m[v - 1] for v in xps]
+            ok = self._solve(fix + [sneg], lift=True)
+            assert not ok, "lifting query satisfiable: the solution is not in the guard"
+            core = solver.get_core() or []
+            cube = [l for l in core if abs(l) in xset]
+            if self.minimize_cores and len(cube) > 1:
+                rest = [l for l in core if abs(l) not in xset]
+                ok = self._solve(cube + rest, lift=True)
+                if not ok:
+                    core2 = solver.get_core() or []
+                    cube2 = [l for l in core2 if abs(l) in xset]
+                    if len(cube2) < len(cube):
+                        cube = cube2
+            cubes.append(tuple(cube))
+            solver.add_clause([-act] + [-l for l in cube])
+        solver.add_clause([-act])
+        self._st["cubes"] += len(cubes)
+        return aig.cover(cubes)
+
+    def _pre_cover(self, guard, rel, target, u):
+        return self._enumerate(guard, rel, target, u)
+
+    def _cpre_u(self, rel, t, u, within, restrict=True):
+        c, aig = self.c, self.aig
+        w = TRUE if within is None else within
+        w = aig.AND(w, neg(c.fix_u(c.sink[rel], u)))
+        if w == FALSE:
+            return FALSE
+        if restrict:
+            hit = self._pre_cover(w, rel, t, u)
+            w = aig.OR(hit, aig.AND(w, neg(c.fix_u(c.nonempty[rel], u))))
+        bad = self._pre_cover(w, rel, neg(t), u)
+        return aig.AND(w, neg(bad))
+
+    # -- the operators -------------------------------------------------------------------------
+    def _timed(self, op, fn):
+        t0 = time.perf_counter()
+        c0, k0 = self._st["sat_calls"] + self._st["lift_calls"], self._st["cubes"]
+        out = fn()
+        rec = self._st["operators"].setdefault(op, {"calls": 0, "seconds": 0.0, "sat_calls": 0,
+                                                    "cubes": 0})
+        rec["calls"] += 1
+        rec["seconds"] += time.perf_counter() - t0
+        rec["sat_calls"] += self._st["sat_calls"] + self._st["lift_calls"] - c0
+        rec["cubes"] += self._st["cubes"] - k0
+        return out
+
+    def _inputs(self, u):
+        return range(self.n_inputs) if u is None else [u]
+
+    def cpre(self, rel, t, u=None, within=None):
+        def run():
+            out = FALSE
+            w = TRUE if within is None else within
+            for uu in self._inputs(u):
+                got = self._cpre_u(rel, t, uu, self.aig.AND(w, neg(out)))
+                out = self.aig.OR(out, got)
+            return out
+        return self._timed(f"cpre_{rel}", run)
+
+    def pre(self, rel, t, u=None, within=None):
+        w = TRUE if within is None else within
+        return self._timed(f"pre_{rel}", lambda: self._pre_cover(w, rel, t, u))
+
+    def _two_stage(self, first, second, t, s, u, within):
+        out = FALSE
+        w = TRUE if within is None else within
+        for uu in self._inputs(u):
+            band = self._pre_cover(self.aig.AND(w, neg(out)), first, s, uu)
+            got = self._cpre_u(second, t, uu, band, restrict=False)
+            out = self.aig.OR(out, got)
+        return out
+
+    def apre(self, t, s, u=None, within=None):
+        return self._timed("apre", lambda: self._two_stage("fu", "fo", t, s, u, within))
+
+    def upre(self, t, s, u=None, within=None):
+        return self._timed("upre", lambda: self._two_stage("fo", "fu", t, s, u, within))
+
+    def stats(self):
+        st = dict(self._st)
+        st["operators"] = {k: dict(v, seconds=round(v["seconds"], 4))
+                           for k, v in self._st["operators"].items()}
+        st["aig_nodes"] = self.aig.n_nodes
+        st["solver_vars"] = self._solver.nof_vars()
+        st["solver_clauses"] = self._solver.nof_clauses()
+        st["engine"] = self.name
+        return st
+
+
+class SatQEAlgebra(SatAlgebra):
+    """The same operators by z3 quantifier elimination of ∃x′ / ∀x′ (small cases)."""
+
+    name = "sat-qe"
+
+    def __init__(self, abstraction, max_index_bits: int = 14, **kw):
+        enc = Encoding(abstraction)
+        if enc.n_index_bits > max_index_bits:
+            raise SolverFailure(f"sat-qe is for small abstractions: {enc.n_index_bits} index bits "
+                                f"> {max_index_bits} (use --backend sat)")
+        super().__init__(abstraction, **kw)
+        import z3
+        self.z3 = z3
+        self._zvars = {v: z3.Bool(name) for v, name in enumerate(self.enc.all_vars, start=1)}
+        self._zmemo: dict = {}
+        self._st["qe_calls"] = 0
+        xs = list(range(1, self.enc.n_index_bits + 1))
+        self._all_codes = {v: ((np.arange(self.enc.code_space) >> (v - 1)) & 1).astype(bool)
+                           for v in xs}
+
+    def _z3(self, lit):
+        z3, aig = self.z3, self.aig
+        memo = self._zmemo
+
+        def term(l):
+            n = l >> 1
+            if n == 0:
+                t = z3.BoolVal(False)
+            elif n in aig.input_var:
+                t = self._zvars[aig.input_var[n]]
+            else:
+                t = memo[n]
+            return z3.Not(t) if l & 1 else t
+
+        for n in aig.cone([lit]):
+            if n not in memo:
+                memo[n] = z3.And(term(aig.left[n]), term(aig.right[n]))
+        return term(lit)
+
+    def _from_z3(self, expr) -> int:
+        """A quantifier-free z3 Boolean term → AIG literal (iterative)."""
+        z3, aig = self.z3, self.aig
+        names = {name: v for v, name in enumerate(self.enc.all_vars, start=1)}
+        memo = {}
+        stack = [expr]
+        while stack:
+            t = stack[-1]
+            key = t.get_id()
+            if key in memo:
+                stack.pop()
+                continue
+            kids = [ch for ch in t.children() if ch.get_id() not in memo]
+            if kids:
+                stack.extend(kids)
+                continue
+            stack.pop()
+            ch = [memo[c.get_id()] for c in t.children()]
+            if z3.is_true(t):
+                r = TRUE
+            elif z3.is_false(t):
+                r = FALSE
+            elif z3.is_const(t):
+                r = aig.var(names[str(t)])
+            elif z3.is_not(t):
+                r = neg(ch[0])
+            elif z3.is_and(t):
+                r = aig.and_all(ch)
+            elif z3.is_or(t):
+                r = aig.or_all(ch)
+            elif z3.is_app_of(t, z3.Z3_OP_IFF) or z3.is_eq(t):
+                r = neg(aig.XOR(ch[0], ch[1]))
+            elif z3.is_app_of(t, z3.Z3_OP_XOR):
+                r = aig.XOR(ch[0], ch[1])
+            elif z3.is_app_of(t, z3.Z3_OP_ITE):
+                r = aig.MUX(ch[0], ch[1], ch[2])
+            elif z3.is_implies(t):
+                r = aig.OR(neg(ch[0]), ch[1])
+            else:
+                raise SolverFailure(f"unexpected term from z3 qe: {t.decl()}")
+            memo[key] = r
+        return memo[expr.get_id()]
+
+    def _qe(self, body, forall: bool) -> int:
+        z3 = self.z3
+        e = self.enc
+        xps = [self._zvars[e.state_var(*e._bit_owner(j), True)] for j in range(e.n_index_bits)]
+        xps.append(self._zvars[e.sink_var(True)])
+        q = z3.ForAll(xps, body) if forall else z3.Exists(xps, body)
+        self._st["qe_calls"] += 1
+        goal = z3.Goal()
+        goal.add(q)
+        res = z3.Then(z3.Tactic("simplify"), z3.Tactic("qe"), z3.Tactic("simplify"))(goal)
+        parts = [f for sub in res for f in sub]
+        out = self.aig.and_all(self._from_z3(f) for f in parts) if parts else TRUE
+        return self._canonical(out)
+
+    def _canonical(self, lit) -> int:
+        """Re-canonicalise: the exact cube cover of the set's truth table over index codes."""
+        e = self.enc
+        vals = self.aig.evaluate([lit], self._all_codes)[0]
+        cm = vals & e.valid_code_mask()
+        return self.aig.cover(e.code_mask_cubes(cm))
+
+    def _pre_cover(self, guard, rel, target, u):
+        if guard == FALSE or target == FALSE:
+            return FALSE
+        c, aig = self.c, self.aig
+        us = [u] if u is not None else range(self.n_inputs)
+        out = FALSE
+        for uu in us:
+            body = aig.and_all([c.fix_u(c.box[rel], uu), self.prime(target), c.valid_xp])
+            ex = self._qe(self._z3(body), forall=False)
+            out = aig.OR(out, aig.AND(ex, aig.AND(guard, c.valid_x)))
+        return self._canonical(out)
+
+    def _cpre_u(self, rel, t, u, within, restrict=True):
+        c, aig = self.c, self.aig
+        w = TRUE if within is None else within
+        w = aig.and_all([w, c.valid_x, neg(c.fix_u(c.sink[rel], u))])
+        # ∀x′. (F(x,u,x′) ∧ valid(x′)) → T(x′); an empty successor set satisfies it vacuously
+        body = aig.OR(neg(aig.AND(c.fix_u(c.box[rel], u), c.valid_xp)), self.prime(t))
+        allin = self._qe(self._z3(body), forall=True)
+        return self._canonical(aig.AND(w, allin))
+
+
+@register("sat")
+def _factory(abstraction, **options):
+    return SatAlgebra(abstraction, **options)
+
+
+@register("sat-qe")
+def _factory_qe(abstraction, **options):
+    return SatQEAlgebra(abstraction, **options)
