@@ -393,6 +393,12 @@ class FloatOps:
 
 
 # -- parsing ---------------------------------------------------------------------------------
+def _caret_to_pow(text: str) -> str:
+    """``text`` with every ``^`` operator token replaced by ``**`` (strings are not allowed in
+    an expression, so a plain replacement cannot change a literal)."""
+    return text.replace("^", "**")
+
+
 def parse(text: str, names: Iterable[str], field: str) -> Expr:
     """Parse ``text`` into an :class:`Expr`; only ``names`` (and ``pi``, ``e``) may appear.
 
@@ -405,7 +411,9 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
         raise SpecError(field, f"expected an expression string, got {text!r}",
                         'write it as a string, e.g. "x1 + 0.1*x2"')
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        # ``^`` means a power, with the precedence of ``**`` (Python's ``^`` is XOR and binds
+        # looser than + - * /: "1 - x1^2" would read as "(1 - x1)**2"). Rewrite it before parsing.
+        tree = ast.parse(_caret_to_pow(text.strip()), mode="eval")
     except SyntaxError as exc:
         raise SpecError(field, f"syntax error in {text!r} at column {exc.offset}",
                         "write an arithmetic expression such as x1 + tau*x2") from None
