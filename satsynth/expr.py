@@ -98,6 +98,13 @@ class Expr:
         raise SpecError("dynamics", "a condition on the state is not allowed",
                         "branch only on inputs and parameters (they are constant per input)")
 
+    # ordering a traced state variable is a state-dependent condition: say so (not TypeError)
+    def _no_order(self, other):
+        raise SpecError("dynamics", "a condition on the state is not allowed",
+                        "branch only on inputs and parameters (they are constant per input)")
+
+    __lt__ = __le__ = __gt__ = __ge__ = _no_order
+
 
 def const(v) -> Expr:
     return Expr("const", (), to_fraction(v))
