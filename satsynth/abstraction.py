@@ -241,7 +241,9 @@ def _check_fu_in_fo(fo: BoxRelation, fu: BoxRelation, valid: np.ndarray):
         a, b = fu.lo[:, d].astype(np.int64), fu.hi[:, d].astype(np.int64)
         c, e = fo.lo[:, d].astype(np.int64), fo.hi[:, d].astype(np.int64)
         off = (a - c) % k if fo.grid.periodic[d] else a - c
-        bad |= (off < 0) | (off + (b - a) > e - c)
+        # a periodic Fo box spanning the whole circle contains every Fu box, wrapped or not
+        full = (e - c + 1 >= k) if fo.grid.periodic[d] else np.zeros(len(a), dtype=bool)
+        bad |= ~full & ((off < 0) | (off + (b - a) > e - c))
     bad &= fu_nonempty
     bad |= fu.sink & ~fo.sink & pv
     if bad.any():
