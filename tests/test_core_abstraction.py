@@ -1,0 +1,327 @@
+"""SPEC §2-3 by hand: Φ, S1, S2, Fo/Fu index boxes and sink flags, cell by cell.
+
+Every expected value below is computed by hand in the comments, with dyadic numbers so that
+floating point is exact and the positive-volume rule of SPEC §3 is exercised on grid lines.
+Notation: cell i of dimension d is [lo + iη, lo + (i+1)η]; S1 = [Φlo + dlo, Φhi + dhi],
+S2 = [Φhi + dlo, Φlo + dhi]; a cell is a successor iff its overlap with S has positive volume.
+"""
+from __future__ import annotations
+
+from fractions import Fraction as Fr
+
+import numpy as np
+import pytest
+
+from satsynth.abstraction import abstract, phi
+from satsynth.system import make_system
+
+from conftest import succ, table
+
+S = frozenset
+
+
+def system1d(f, noise, region=(0, 1), eta=0.25, periodic=(), target=(0.75, 1), obstacles=()):
+    return make_system(region=([region[0]], [region[1]]), eta=eta, inputs=[[]],
+                       noise=([noise[0]], [noise[1]]), target=([target[0]], [target[1]]),
+                       dynamics=[f], periodic=periodic,
+                       obstacles=[([a], [b]) for a, b in obstacles])
+
+
+def rows(a, u=0):
+    """[(Fo cells, Fo sink, Fu cells, Fu sink)] per valid cell (by id)."""
+    t = table(a)
+    return {x: (fo[0], fo[1], fu[0], fu[1]) for (x, uu), (fo, fu) in t.items() if uu == u}
+
+
+def test_1d_grid_aligned_shift():
+    """region [0,1], η = 0.25 (n = 4), f = x + 0.25, D = [-0.25, 0.25].
+
+    cell i = [i/4, (i+1)/4];  Φ = [(i+1)/4, (i+2)/4]  (exact: dyadic);
+    S1 = [i/4, (i+3)/4]: overlaps cells i, i+1, i+2 with positive length; its faces i/4 and
+         (i+3)/4 lie ON grid lines, so cells i-1 and i+3 (which only touch) are NOT successors.
+         sink iff S1_hi = (i+3)/4 > 1, i.e. i >= 2 (i = 1: S1_hi = 1 = hi exactly: no sink).
+    S2 = [(i+2)/4 - 1/4, (i+1)/4 + 1/4] = [(i+1)/4, (i+2)/4] = exactly cell i+1;
+         sink iff (i+2)/4 > 1, i.e. i = 3 (then S2 = [1, 1.25] lies wholly outside: Fu = {φ}).
+      i   Fo             Fu
+      0   {0,1,2}        {1}
+      1   {1,2,3}        {2}
+      2   {2,3} + φ      {3}
+      3   {3} + φ        {} + φ
+    """
+    a = abstract(system1d("x1 + 0.25", (-0.25, 0.25)))
+    assert rows(a) == {
+        0: (S({0, 1, 2}), False, S({1}), False),
+        1: (S({1, 2, 3}), False, S({2}), False),
+        2: (S({2, 3}), True, S({3}), False),
+        3: (S({3}), True, S(), True),
+    }
+    # Φ exactly [(i+1)/4, (i+2)/4]
+    assert a.phi_lo[:, 0, 0].tolist() == [0.25, 0.5, 0.75, 1.0]
+    assert a.phi_hi[:, 0, 0].tolist() == [0.5, 0.75, 1.0, 1.25]
+    # the boxes themselves (inclusive index ranges)
+    assert a.f_over.lo[:, 0].tolist() == [0, 1, 2, 3]
+    assert a.f_over.hi[:, 0].tolist() == [2, 3, 3, 3]
+    assert a.f_under.lo[:3, 0].tolist() == [1, 2, 3]
+    assert a.f_under.hi[:3, 0].tolist() == [1, 2, 3]
+    assert a.f_under.empty()[3]
+
+
+def test_1d_periodic_wrap():
+    """As above but the dimension wraps (period 1): nothing reaches φ.
+    S1 = [i/4, (i+3)/4] → cells i, i+1, i+2 (mod 4); S2 = cell i+1 (mod 4).
+      i = 2: S1 = [0.5, 1.25] → cells 2, 3, and [1, 1.25] ≡ [0, 0.25] = cell 0
+      i = 3: S1 = [0.75, 1.5] → cells 3, 0, 1;  S2 = [1, 1.25] ≡ cell 0
+    """
+    a = abstract(system1d("x1 + 0.25", (-0.25, 0.25), periodic=[0]))
+    assert rows(a) == {
+        0: (S({0, 1, 2}), False, S({1}), False),
+        1: (S({1, 2, 3}), False, S({2}), False),
+        2: (S({2, 3, 0}), False, S({3}), False),
+        3: (S({3, 0, 1}), False, S({0}), False),
+    }
+    # unwrapped boxes: lo in [0, n), hi < lo + n
+    assert a.f_over.lo[:, 0].tolist() == [0, 1, 2, 3]
+    assert a.f_over.hi[:, 0].tolist() == [2, 3, 4, 5]
+
+
+def test_1d_periodic_whole_circle():
+    """A wrapping S1 longer than the period covers every cell exactly once, no φ:
+    f = x, D = [-0.5, 0.5], period 1: S1 = [i/4 - 1/2, (i+1)/4 + 1/2], length 1.25 > 1 → all 4;
+    (This also checks the Fu ⊆ Fo sanity check accepts a wrapped Fu inside a full-circle Fo.)"""
+    a = abstract(system1d("x1", (-0.5, 0.5), periodic=[0]))
+    r = rows(a)
+    for i in range(4):
+        assert r[i][:2] == (S({0, 1, 2, 3}), False)
+        assert a.f_over.sizes()[i] == 4
+    # S2 = [(i+1)/4 - 2/4, i/4 + 2/4] = [(i-1)/4, (i+2)/4] → cells i-1, i, i+1 (mod 4)
+    for i in range(4):
+        assert r[i][2:] == (S({(i - 1) % 4, i, (i + 1) % 4}), False)
+
+
+def test_1d_s2_empty():
+    """f = x, D = [-0.1, 0.1] narrower than the cell (η = 0.25): Φ = cell i = [i/4, (i+1)/4];
+    S1 = [i/4 - 0.1, (i+1)/4 + 0.1] → cells i-1, i, i+1; sink at i = 0 (S1_lo = -0.1 < 0) and
+    i = 3 (S1_hi = 1.1 > 1).
+    S2 = [(i+1)/4 - 0.1, i/4 + 0.1] = [i/4 + 0.15, i/4 + 0.1]: lower > upper, EMPTY: Fu = ∅ and
+    no φ either — even at the borders (an empty S2 has no volume outside the box)."""
+    a = abstract(system1d("x1", (-0.1, 0.1)))
+    assert rows(a) == {
+        0: (S({0, 1}), True, S(), False),
+        1: (S({0, 1, 2}), False, S(), False),
+        2: (S({1, 2, 3}), False, S(), False),
+        3: (S({2, 3}), True, S(), False),
+    }
+    assert a.f_under.empty().all() and not a.f_under.sink.any()
+
+
+def test_1d_contraction_s2_on_grid_lines():
+    """f = x/2 + 1/4, D = [-1/4, 1/4], η = 1/4 on [0,1].
+    Φ(i) = [i/8 + 2/8, i/8 + 3/8];  S1 = [i/8, i/8 + 5/8];  S2 = [i/8 + 1/8, i/8 + 4/8].
+      i = 0: S1 = [0, 5/8]   → cells 0, 1, 2          S2 = [1/8, 4/8] → cells 0, 1 (4/8 on a line)
+      i = 1: S1 = [1/8, 6/8] → cells 0, 1, 2 (6/8 on a line)   S2 = [2/8, 5/8] → cells 1, 2
+      i = 2: S1 = [2/8, 7/8] → cells 1, 2, 3          S2 = [3/8, 6/8] → cells 1, 2
+      i = 3: S1 = [3/8, 1]   → cells 1, 2, 3 (S1_hi = 1 = hi: no φ)   S2 = [4/8, 7/8] → 2, 3
+    """
+    a = abstract(system1d("x1/2 + 1/4", (-0.25, 0.25)))
+    assert rows(a) == {
+        0: (S({0, 1, 2}), False, S({0, 1}), False),
+        1: (S({0, 1, 2}), False, S({1, 2}), False),
+        2: (S({1, 2, 3}), False, S({1, 2}), False),
+        3: (S({1, 2, 3}), False, S({2, 3}), False),
+    }
+    assert a.phi_lo[:, 0, 0].tolist() == [0.25, 0.375, 0.5, 0.625]
+    assert a.phi_hi[:, 0, 0].tolist() == [0.375, 0.5, 0.625, 0.75]
+
+
+def test_1d_square():
+    """f = x², D = [-1/16, 1/16], η = 1/4: Φ(i) = [i²/16, (i+1)²/16] exactly (x ≥ 0, monotone).
+      i = 0: Φ = [0, 1/16]     S1 = [-1/16, 2/16] → cell 0 + φ   S2 = [1/16 - 1/16, 0 + 1/16]
+                                                                 = [0, 1/16] → cell 0
+      i = 1: Φ = [1/16, 4/16]  S1 = [0, 5/16]     → cells 0, 1   S2 = [3/16, 2/16]: empty
+      i = 2: Φ = [4/16, 9/16]  S1 = [3/16, 10/16] → cells 0,1,2  S2 = [8/16, 5/16]: empty
+      i = 3: Φ = [9/16, 1]     S1 = [8/16, 17/16] → cells 2,3 + φ  S2: empty
+    """
+    a = abstract(system1d("x1^2", (-0.0625, 0.0625)))
+    assert rows(a) == {
+        0: (S({0}), True, S({0}), False),
+        1: (S({0, 1}), False, S(), False),
+        2: (S({0, 1, 2}), False, S(), False),
+        3: (S({2, 3}), True, S(), False),
+    }
+    assert a.phi_lo[:, 0, 0].tolist() == [0, 1 / 16, 4 / 16, 9 / 16]
+    assert a.phi_hi[:, 0, 0].tolist() == [1 / 16, 4 / 16, 9 / 16, 1.0]
+
+
+def test_1d_obstacle_removes_cell_and_feeds_sink():
+    """Obstacle [0.5, 0.6] meets the interior of cell 2 = [0.5, 0.75] only (cell 1 = [0.25, 0.5]
+    merely touches it at 0.5): cell 2 is removed (→ φ). f = x + 1/4, D = [-1/4, 1/4]:
+      cell 0: S1 = [0, 3/4] overlaps removed cell 2 → Fo = {0, 1} + φ; S2 = cell 1 → Fu = {1}
+      cell 1: S1 = [1/4, 1] → {1, 3} + φ (cell 2 removed);    S2 = cell 2 (removed) → Fu = {φ}
+      cell 3: S1 = [3/4, 3/2] → {3} + φ;                      S2 = [1, 5/4] outside → Fu = {φ}
+    """
+    s = system1d("x1 + 0.25", (-0.25, 0.25), obstacles=[(0.5, 0.6)])
+    assert s.valid_mask().tolist() == [True, True, False, True]
+    a = abstract(s)
+    assert rows(a) == {
+        0: (S({0, 1}), True, S({1}), False),
+        1: (S({1, 3}), True, S(), True),
+        3: (S({3}), True, S(), True),
+    }
+
+
+def test_1d_flat_obstacle_removes_nothing():
+    """An obstacle of zero width, or one lying on a grid line, has no interior to meet."""
+    s = system1d("x1", (-0.1, 0.1), obstacles=[(0.5, 0.5)])
+    assert s.valid_mask().all()
+    s = system1d("x1", (-0.1, 0.1), obstacles=[(0.25, 0.5)])   # exactly cell 1
+    assert s.valid_mask().tolist() == [True, False, True, True]
+
+
+# -- 2-D: obstacle, a periodic dimension, two inputs -----------------------------------------
+def system2d():
+    """region [0,1]², η = 1/4 (4×4 cells, id = i + 4j), x2 periodic, obstacle
+    [1/4,1/2]×[1/4,1/2] = exactly cell (1,1) = id 5; f = x + u, U = {(0,0), (1/4, 1/2)},
+    D = [-1/4, 1/4]²."""
+    return make_system(region=([0, 0], [1, 1]), eta=0.25, periodic=[1],
+                       obstacles=[([0.25, 0.25], [0.5, 0.5])],
+                       inputs=[[0, 0], [0.25, 0.5]], noise=([-0.25, -0.25], [0.25, 0.25]),
+                       target=([0.3, 0.5], [0.75, 1]), dynamics=["x1 + u1", "x2 + u2"])
+
+
+def _hand_2d(i, j, a, b):
+    """Per SPEC §3, for cell (i,j) and the input shifting by (a, b) cells:
+    Φ = [(i+a)/4, (i+a+1)/4] × [(j+b)/4, (j+b+1)/4];
+    S1 = [(i+a-1)/4, (i+a+2)/4] × [(j+b-1)/4, (j+b+2)/4]   (faces on grid lines)
+       → dim 0: cells i+a-1 .. i+a+1 clipped to 0..3, φ if i+a-1 < 0 or i+a+1 > 3;
+         dim 1: cells j+b-1 .. j+b+1 mod 4 (periodic);
+    S2 = [(i+a)/4, (i+a+1)/4] × [(j+b)/4, (j+b+1)/4] = the single cell (i+a, j+b mod 4),
+       φ if i+a > 3 (then S2 lies outside the box).
+    Any successor box touching removed cell (1,1) (id 5) also gets φ (and loses that cell)."""
+    i0 = [k for k in range(i + a - 1, i + a + 2) if 0 <= k <= 3]
+    out1 = (i + a - 1 < 0) or (i + a + 1 > 3)
+    j0 = [k % 4 for k in range(j + b - 1, j + b + 2)]
+    fo = {p + 4 * q for p in i0 for q in j0}
+    fo_sink = out1 or 5 in fo
+    if i + a > 3:
+        fu, fu_sink = set(), True
+    else:
+        fu = {(i + a) + 4 * ((j + b) % 4)}
+        fu_sink = 5 in fu
+    return (S(fo - {5}), fo_sink, S(fu - {5}), fu_sink)
+
+
+def test_2d_hand_cells():
+    a = abstract(system2d())
+    assert a.valid.sum() == 15 and not a.valid[5]
+    r0, r1 = rows(a, 0), rows(a, 1)
+    # cell (0,0) = id 0, u = (0,0): S1 = [-1/4, 1/2] × [-1/4, 1/2]
+    #   dim 0: cells 0, 1 and φ (S1_lo < 0); dim 1 wraps: [-1/4, 0] ≡ cell 3, then 0, 1
+    #   → {(0,3),(1,3),(0,0),(1,0),(0,1),(1,1)} = ids {12, 13, 0, 1, 4, 5}; 5 is removed → φ
+    #   S2 = [0, 1/4]² = cell (0,0) → Fu = {0}
+    assert r0[0] == (S({12, 13, 0, 1, 4}), True, S({0}), False)
+    # cell (3,3) = id 15, u = (1/4,1/2) (a=1, b=2): Φ = [1, 5/4] × [5/4, 3/2]
+    #   S1 = [3/4, 3/2] × [1, 7/4]: dim 0 cell 3 + φ; dim 1 cells 4,5,6 ≡ 0,1,2 → ids 3, 7, 11
+    #   S2 = [1, 5/4] × [5/4, 3/2]: wholly outside in dim 0 → Fu = {φ}
+    assert r1[15] == (S({3, 7, 11}), True, S(), True)
+    # cell (0,3) = id 12, u = (1/4,1/2): Φ = [1/4, 1/2] × [5/4, 3/2]
+    #   S1 = [0, 3/4] × [1, 7/4] → dim 0 cells 0,1,2 (no φ: S1_lo = 0 = lo), dim 1 cells 0,1,2
+    #   → 9 cells, one of them the removed (1,1) → φ; S2 = cell (1, 5 mod 4 = 1) = removed → {φ}
+    assert r1[12] == (S({0, 1, 2, 4, 6, 8, 9, 10}), True, S(), True)
+    # cell (2,1) = id 6, u = (0,0): S1 = [1/4, 1] × [0, 3/4] → dim 0 cells 1,2,3 (S1_hi = 1:
+    #   no φ), dim 1 cells 0,1,2 → includes (1,1) → φ.  S2 = cell (2,1) = {6}
+    #   = {(1,0),(2,0),(3,0),(1,1),(2,1),(3,1),(1,2),(2,2),(3,2)} = ids {1,2,3,5,6,7,9,10,11}
+    assert r0[6] == (S({1, 2, 3, 6, 7, 9, 10, 11}), True, S({6}), False)
+
+
+def test_2d_all_cells_match_hand_formula():
+    a = abstract(system2d())
+    r = [rows(a, 0), rows(a, 1)]
+    for j in range(4):
+        for i in range(4):
+            x = i + 4 * j
+            if x == 5:
+                assert x not in r[0]
+                continue
+            assert r[0][x] == _hand_2d(i, j, 0, 0), (i, j)
+            assert r[1][x] == _hand_2d(i, j, 1, 2), (i, j)
+
+
+def test_2d_targets():
+    """B = [0.3, 0.75] × [0.5, 1] on the 4×4 grid of system2d.
+    dim 0: closure inside [0.3, 0.75]: cell 2 = [0.5, 0.75] only (cell 1 starts at 0.25 < 0.3);
+           closure meets it: cells 1 ([.25,.5] ∋ 0.3), 2, 3 ([.75, 1] touches 0.75).
+    dim 1: inside [0.5, 1]: cells 2, 3;  meets: cells 1 (touches 0.5), 2, 3.
+    B̲ = {(2,2), (2,3)} = {10, 14};  B̄ = {1,2,3} × {1,2,3} minus removed (1,1) = id 5."""
+    s = system2d()
+    bu, bo = s.target_masks()
+    assert set(np.flatnonzero(bu)) == {10, 14}
+    assert set(np.flatnonzero(bo)) == {6, 7, 9, 10, 11, 13, 14, 15}
+    a = abstract(s)
+    assert set(np.flatnonzero(a.b_under)) == {10, 14}
+    assert set(np.flatnonzero(a.b_over)) == {6, 7, 9, 10, 11, 13, 14, 15}
+
+
+def test_point_target():
+    """B = the point (1/2, 1/2): no closure inside it (B̲ = ∅); the closures that meet it are
+    the four cells around it, (1,1) (removed here: id 5 dropped), (2,1), (1,2), (2,2)."""
+    s = make_system(region=([0, 0], [1, 1]), eta=0.25, obstacles=[([0.25, 0.25], [0.5, 0.5])],
+                    inputs=[[0]], noise=([-0.25, -0.25], [0.25, 0.25]),
+                    target=([0.5, 0.5], [0.5, 0.5]), dynamics=["x1", "x2"])
+    bu, bo = s.target_masks()
+    assert not bu.any()
+    assert set(np.flatnonzero(bo)) == {6, 9, 10}
+
+
+def test_fu_subset_fo_everywhere():
+    """SPEC §3: Fu ⊆ Fo (cells and φ) for every pair of a non-trivial 2-D system."""
+    s = make_system(region=([-1, -1], [1, 1]), eta=[0.25, 0.2], periodic=[0],
+                    obstacles=[([0.1, -0.3], [0.4, 0.2])], inputs=[[0.3], [-0.7], [0]],
+                    noise=([-0.3, -0.2], [0.3, 0.2]), target=([0, 0], [1, 1]),
+                    dynamics=["x1 + u1*cos(x2)", "0.8*x2 + 0.2*sin(3*x1) + u1*x1*x2"])
+    a = abstract(s)
+    for (x, u), (fo, fu) in table(a).items():
+        assert fu[0] <= fo[0], (x, u)
+        assert fo[1] or not fu[1], (x, u)
+
+
+# -- Φ by the three methods, by hand ---------------------------------------------------------
+def _phi1(f, lo, hi):
+    s = system1d(f, (-0.25, 0.25), region=(-4, 4))
+    p_lo, p_hi = phi(s, 0, np.array([[lo]]), np.array([[hi]]))
+    return float(p_lo[0, 0]), float(p_hi[0, 0])
+
+
+def test_phi_monotone_beats_natural():
+    """f = x - x² on [0, 1/4]: natural extension [0 - 1/16, 1/4 - 0] = [-1/16, 1/4];
+    f' = 1 - 2x ∈ [1/2, 1] > 0 → monotone: [f(0), f(1/4)] = [0, 3/16] exactly (the true range)."""
+    assert _phi1("x1 - x1^2", 0.0, 0.25) == (0.0, 0.1875)
+
+
+def test_phi_centred_beats_natural():
+    """f = x(1 - x) on [1/4, 3/4] (true range [3/16, 1/4]); f' = 1 - 2x ∈ [-1/2, 1/2] has no sign.
+    natural: [1/4·1/4, 3/4·3/4] = [1/16, 9/16]; centred at c = 1/2: f(c) = 1/4,
+    J·(X - c) = [-1/2, 1/2]·[-1/4, 1/4] = [-1/8, 1/8] → [1/8, 3/8]; intersection [1/8, 3/8]."""
+    assert _phi1("x1*(1 - x1)", 0.25, 0.75) == (0.125, 0.375)
+
+
+def test_phi_even_power_through_zero():
+    """x² over [-1/4, 1/2]: [0, 1/4] exactly (natural extension of an even power)."""
+    assert _phi1("x1^2", -0.25, 0.5) == (0.0, 0.25)
+
+
+def test_phi_2d_exact_product():
+    """f1 = x1·x2 on [1/4,1/2]×[1/2,3/4]: both partials positive → [1/8, 3/8] exactly;
+    f2 = x1 - x2: [1/4 - 3/4, 1/2 - 1/2] = [-1/2, 0]."""
+    s = make_system(region=([-1, -1], [1, 1]), eta=0.25, inputs=[[]],
+                    noise=([-0.1, -0.1], [0.1, 0.1]), target=([0, 0], [1, 1]),
+                    dynamics=["x1*x2", "x1 - x2"])
+    p_lo, p_hi = phi(s, 0, np.array([[0.25, 0.5]]), np.array([[0.5, 0.75]]))
+    assert p_lo[0].tolist() == [0.125, -0.5]
+    assert p_hi[0].tolist() == [0.375, 0.0]
+
+
+def test_effective_eta_in_info():
+    """n = ceil(1/0.3 - 1e-9) = 4 cells of effective size 1/4, reported."""
+    a = abstract(system1d("x1", (-0.1, 0.1), eta=0.3))
+    assert a.info["grid_n"] == [4]
+    assert a.info["eta_effective"] == [0.25]
