@@ -23,16 +23,25 @@ REVERSE_BUDGET = int(os.environ.get("SATSYNTH_REVERSE_BUDGET", 700_000_000))
 
 
 class _Counts:
-    """count_T(F(p)) for every pair p, cached for the last few sets T."""
+    """count_T(F(p)) for every pair p, and the two predicates derived from it, for recent T.
 
-    def __init__(self, relation, n_slots=4, budget=REVERSE_BUDGET):
+    A slot is ``[mask, counts, subset, meets]``: ``subset[p]`` is F(p) ⊆ T (no sink, every
+    successor in T), ``meets[p]`` is F(p) ∩ T ≠ ∅. A new T is derived from the slot whose mask
+    it is closest to — found through the provenance the algebra records for unions and
+    differences (``hint``), else by comparing with every slot — by applying the cells added
+    and removed; only the pairs with a successor among them are touched.
+    """
+
+    def __init__(self, relation, sizes, subset_ok, n_slots=4, budget=REVERSE_BUDGET):
         self.rel = relation
-        self.slots: list[list] = []   # [mask, counts], most recent last
+        self.sizes = sizes.astype(np.int32)
+        self.ok = subset_ok
+        self.slots: list[list] = []
         self.n_slots = n_slots
         self.budget = budget
         self._rev = None
         self._rev_ok = None
-        self.n_edges = None
+        self.n_edges = int(sizes.sum())
         self.stats = {"full": 0, "incremental": 0, "touched": 0, "seconds": 0.0}
 
     def _reverse(self):
@@ -42,37 +51,60 @@ class _Counts:
                 self._rev = self.rel.reverse()
         return self._rev if self._rev_ok else None
 
-    def get(self, t: np.ndarray) -> np.ndarray:
+    def get(self, t: np.ndarray, hint=None) -> list:
         for i, slot in enumerate(self.slots):
             if slot[0] is t:
                 self.slots.append(self.slots.pop(i))
-                return slot[1]
+                return slot
         t0 = time.perf_counter()
-        best, best_d = None, None
-        for slot in self.slots:
-            d = int(np.count_nonzero(slot[0] != t))
-            if best_d is None or d < best_d:
-                best, best_d = slot, d
-        if self.n_edges is None:
-            self.n_edges = self.rel.n_edges()
-        avg_in = self.n_edges / max(len(t), 1)
-        cheap = best is not None and best_d * avg_in < self.rel.n_pairs
-        rev = self._reverse() if cheap else None
+        best, plus, minus, in_place = None, None, None, False
+        if hint is not None:   # t = base ∪ cells or t = base ∖ cells
+            base, cells, added = hint
+            for slot in self.slots:
+                if slot[0] is base:
+                    best = slot
+                    if added:
+                        plus, minus = cells & ~base, None
+                    else:
+                        plus, minus = None, cells & base
+                    in_place = True   # a set grown or shrunk from base: base is usually dead
+                    break
+        if best is None and self.slots:
+            best_d = None
+            for slot in self.slots:
+                d = int(np.count_nonzero(slot[0] != t))
+                if best_d is None or d < best_d:
+                    best, best_d = slot, d
+            plus, minus = t & ~best[0], best[0] & ~t
+        rev = None
+        if best is not None:
+            n_delta = (int(np.count_nonzero(plus)) if plus is not None else 0) + \
+                      (int(np.count_nonzero(minus)) if minus is not None else 0)
+            if n_delta * self.n_edges / max(len(t), 1) < self.rel.n_pairs:
+                rev = self._reverse()
         if rev is not None:
-            old, counts = best[0], best[1].copy()
-            self._apply(counts, np.flatnonzero(t & ~old), rev, +1)
-            self._apply(counts, np.flatnonzero(old & ~t), rev, -1)
+            if in_place:
+                self.slots.pop(next(i for i, sl in enumerate(self.slots) if sl is best))
+                counts, subset, meets = best[1], best[2], best[3]
+            else:
+                counts, subset, meets = best[1].copy(), best[2].copy(), best[3].copy()
+            for cells, sign in ((plus, 1), (minus, -1)):
+                if cells is None:
+                    continue
+                self._apply(counts, subset, meets, np.flatnonzero(cells), rev, sign)
             self.stats["incremental"] += 1
         else:
             counts = self.rel.count_in(t).astype(np.int32)
+            subset = (counts == self.sizes) & self.ok
+            meets = counts > 0
             self.stats["full"] += 1
         if len(self.slots) >= self.n_slots:
             self.slots.pop(0)
-        self.slots.append([t, counts])
+        self.slots.append([t, counts, subset, meets])
         self.stats["seconds"] += time.perf_counter() - t0
-        return self.slots[-1][1]
+        return self.slots[-1]
 
-    def _apply(self, counts, cells, rev, sign):
+    def _apply(self, counts, subset, meets, cells, rev, sign):
         if len(cells) == 0:
             return
         indptr, pairs = rev
@@ -81,13 +113,19 @@ class _Counts:
         total = int(lens.sum())
         if total == 0:
             return
-        idx = np.repeat(starts - np.concatenate([[0], np.cumsum(lens)[:-1]]), lens) + np.arange(total)
-        hit = pairs[idx]
+        offs = np.repeat(starts - (np.cumsum(lens) - lens), lens) + np.arange(total)
+        hit = pairs[offs]
         self.stats["touched"] += total
-        if sign > 0:
-            np.add.at(counts, hit, 1)
-        else:
-            np.subtract.at(counts, hit, 1)
+        if total * 80 < len(counts):   # ~150 ns per scattered update vs ~6 dense passes
+            (np.add if sign > 0 else np.subtract).at(counts, hit, 1)
+            subset[hit] = (counts[hit] == self.sizes[hit]) & self.ok[hit]
+            meets[hit] = counts[hit] > 0
+        else:   # a large delta: one pass over the pairs beats scattered updates
+            delta = np.bincount(hit, minlength=len(counts)).astype(np.int32)
+            (np.add if sign > 0 else np.subtract)(counts, delta, out=counts)
+            np.equal(counts, self.sizes, out=subset)
+            subset &= self.ok
+            np.greater(counts, 0, out=meets)
 
 
 class ExplicitAlgebra(SetAlgebraBase):
@@ -101,13 +139,13 @@ class ExplicitAlgebra(SetAlgebraBase):
         self.n_cells, self.n_inputs = a.n_cells, a.n_inputs
         self.valid = a.valid.copy()
         self._empty = np.zeros(a.n_cells, dtype=bool)
-        self._counts = {"fo": _Counts(a.f_over, budget=reverse_budget),
-                        "fu": _Counts(a.f_under, budget=reverse_budget)}
-        self._sizes = {"fo": a.f_over.sizes(), "fu": a.f_under.sizes()}
-        self._sink = {"fo": a.f_over.sink, "fu": a.f_under.sink}
         pair_valid = np.repeat(self.valid, self.n_inputs)
-        self._sub_ok = {r: pair_valid & ~self._sink[r] for r in ("fo", "fu")}
+        self._counts = {}
+        for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
+            self._counts[r] = _Counts(rel, rel.sizes(), pair_valid & ~rel.sink,
+                                      budget=reverse_budget)
         self._calls: dict[str, list] = {}
+        self._provenance: dict[int, tuple] = {}   # id(result) -> (result, base, cells, added)
 
     # -- Boolean operations --------------------------------------------------------------
     def empty(self):
@@ -124,14 +162,29 @@ class ExplicitAlgebra(SetAlgebraBase):
     def to_mask(self, s):
         return np.asarray(s, dtype=bool)
 
+    def _record(self, out, base, cells, added):
+        """Remember that out = base ∪ cells (added) or base ∖ cells, to update counts cheaply."""
+        if len(self._provenance) > 64:
+            self._provenance.clear()
+        self._provenance[id(out)] = (out, base, cells, added)
+        return out
+
+    def _hint(self, t):
+        rec = self._provenance.get(id(t))
+        if rec is not None and rec[0] is t:
+            return rec[1:]
+        return None
+
     def union(self, a, b):
-        return a | b
+        out = a | b
+        n_a, n_b = np.count_nonzero(a), np.count_nonzero(b)
+        return self._record(out, a, b, True) if n_a >= n_b else self._record(out, b, a, True)
 
     def intersection(self, a, b):
         return a & b
 
     def difference(self, a, b):
-        return a & ~b
+        return self._record(a & ~b, a, b, False)
 
     def equal(self, a, b):
         return a is b or bool(np.array_equal(a, b))
@@ -142,18 +195,21 @@ class ExplicitAlgebra(SetAlgebraBase):
     # -- per-pair predicates ---------------------------------------------------------------
     def _subset(self, rel, t):
         """F(p) ⊆ T for every pair (no sink, every successor cell in T)."""
-        return (self._counts[rel].get(t) == self._sizes[rel]) & self._sub_ok[rel]
+        return self._counts[rel].get(t, self._hint(t))[2]
 
     def _meets(self, rel, t):
-        if rel == "fo-fu":
-            return self._counts["fo"].get(t) > self._counts["fu"].get(t)
-        return self._counts[rel].get(t) > 0
+        if rel == "fo-fu":   # Fu(p) ⊆ Fo(p), so (Fo∖Fu) ∩ T ≠ ∅ iff Fo has more cells in T
+            h = self._hint(t)
+            return self._counts["fo"].get(t, h)[1] > self._counts["fu"].get(t, h)[1]
+        return self._counts[rel].get(t, self._hint(t))[3]
 
     def _reduce(self, op, pairs, u, within):
         t0 = time.perf_counter()
-        grid = pairs.reshape(self.n_cells, self.n_inputs)
-        out = grid[:, u] if u is not None else grid.any(axis=1)
-        out = out & self.valid
+        if self.n_inputs == 1:
+            out = pairs & self.valid
+        else:
+            grid = pairs.reshape(self.n_cells, self.n_inputs)
+            out = (grid[:, u] if u is not None else grid.any(axis=1)) & self.valid
         if within is not None:
             out &= within
         rec = self._calls.setdefault(op, [0, 0.0])

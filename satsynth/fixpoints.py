@@ -1,11 +1,16 @@
 """The fixed points of SPEC §4 and the controller of SPEC §5, written once over the set algebra.
 
-Each function reads like its formula. A μ-loop asks the backend only for the cells outside the
-current iterate (``within = ¬Z``): the iterates of a monotone operator started at ∅ grow, so
-``Z ∪ (F(Z) ∩ ¬Z) = F(Z)`` and no answer changes. A ν-loop intersects each new iterate with the
-previous one: from ``Y₀ = X̂`` this changes nothing (the iterates already shrink), and from a
-warm start ``Y₀ ⊇ gfp`` (W̲ from W̄, as the paper does) it makes the iterates shrink to the same
-greatest fixed point: every iterate contains the gfp, and the limit is a post-fixed point.
+Each function reads like its formula. Two exact rewrites keep the work small:
+
+* A μ-loop asks the backend only for the cells outside the current iterate (``within = ¬Z``):
+  the iterates of a monotone operator started at ∅ grow, so ``Z ∪ (F(Z) ∩ ¬Z) = F(Z)``.
+* A ν-loop ``νY.μZ.F(Y,Z)`` runs its inner loop inside Y, i.e. computes
+  ``H(Y) = μZ.(Y ∩ F(Y,Z))`` instead of ``G(Y) = μZ.F(Y,Z)``. For F monotone in both
+  arguments the greatest fixed points agree: at ``Y* = gfp G`` the iterates of G stay inside
+  Y*, so ``H(Y*) = Y*`` and ``Y* ⊆ gfp H``; conversely ``H ⊆ G`` makes ``gfp H`` a post-fixed
+  point of G, so ``gfp H ⊆ Y*``. H is monotone and ``H(Y) ⊆ Y``, so its iteration shrinks from
+  any ``Y₀ ⊇ gfp`` — which is what makes the paper's warm start of W̲ from W̄ exact — and in the
+  last iteration (Y = W̲) the inner iterates, hence the controller, are those of Alg. 1.
 """
 from __future__ import annotations
 
@@ -62,8 +67,7 @@ def nu_mu(alg, name: str, y0, const: Callable[[Any], Any], step: Callable[[Any, 
         res.outer += 1
         c = const(y)
         keep = [] if keep_iterates else None
-        z, n = mu(alg, lambda z, within: alg.union(alg.intersection(c, within), step(y, z, within)),
-                  keep)
+        z, n = mu(alg, lambda z, within: _inside(alg, y, c, step, z, within), keep)
         res.inner += n
         y_next = alg.intersection(z, y)
         if keep_iterates:
@@ -79,6 +83,12 @@ def nu_mu(alg, name: str, y0, const: Callable[[Any], Any], step: Callable[[Any, 
         log.info("%s: done, %d cells, %d outer / %d inner iterations, %.3fs", name,
                  alg.count(y), res.outer, res.inner, res.seconds)
     return res
+
+
+def _inside(alg, y, c, step, z, within):
+    """(Y ∩ (const ∪ step(Y, Z))) ∩ within — the inner step restricted to Y."""
+    w = alg.intersection(within, y)
+    return alg.union(alg.intersection(c, w), step(y, z, w))
 
 
 def _timed_mu(alg, name, step, keep_iterates=False) -> Result:
