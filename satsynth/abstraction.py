@@ -258,7 +258,8 @@ def finite(cells: list[str], inputs: list[str], f_over: dict, f_under: dict,
            removed: list[str] = ()) -> Abstraction:
     """An abstraction from explicit successor lists: ``f_over[(cell, input)] = [names]``,
     where the name ``"sink"`` (or ``"phi"``) stands for φ. Missing pairs mean the empty set
-    for Fu and ``{φ}`` for Fo (a pair with no declared successor leaves the working region).
+    for Fu and ``{φ}`` for Fo (a pair with no declared successor leaves the working region);
+    an explicitly empty Fo is refused (the system always moves somewhere).
     """
     from .errors import SpecError
 
@@ -282,6 +283,11 @@ def finite(cells: list[str], inputs: list[str], f_over: dict, f_under: dict,
                 raise SpecError(f"abstraction.{what}", f"unknown input {u!r}",
                                 f"use one of {inputs}")
             p = index[c] * U + inputs.index(u)
+            if what == "f_over" and not targets:
+                # S1 has positive volume: the system always goes somewhere (a cell or φ). An
+                # empty Fo would make Cpre_Fo(∅) hold vacuously, so W̲ ⊄ W̄.
+                raise SpecError("abstraction.f_over", f"Fo({c}, {u}) is empty",
+                                "list its successor cells, or 'sink' if it leaves the region")
             sink[p] = False
             for t in targets:
                 if t in ("sink", "phi"):
