@@ -316,6 +316,9 @@ def finite(cells: list[str], inputs: list[str], f_over: dict, f_under: dict,
         return m
 
     valid = ~mask(removed, "removed")
+    if not valid.all():   # a removed cell is φ (SPEC §2): flag it, as abstract() does
+        fo.sink |= fo.count_in(~valid) > 0
+        fu.sink |= fu.count_in(~valid) > 0
     bu = mask(target_under, "target") & valid
     bo = (mask(target_over, "target_over") if target_over is not None else bu.copy()) & valid
     if not (bu <= bo).all():
