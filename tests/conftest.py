@@ -19,10 +19,12 @@ DATA = Path(__file__).resolve().parent / "data"
 
 
 def succ(rel, valid, cell, u, n_inputs):
-    """Successor set of (cell, u): the valid cells in it and whether φ is in it."""
+    """Successor set of (cell, u): the valid cells in it and whether φ is in it (a removed
+    cell is φ, SPEC §2)."""
     p = cell * n_inputs + u
-    cells = frozenset(int(c) for c in rel.members(p) if valid[int(c)])
-    return cells, bool(rel.sink[p])
+    members = [int(c) for c in rel.members(p)]
+    cells = frozenset(c for c in members if valid[c])
+    return cells, bool(rel.sink[p]) or len(cells) < len(members)
 
 
 def table(a):

@@ -1,0 +1,237 @@
+"""SPEC §4-5 on small finite abstractions: hand-computed fixed points and the canonical
+controller, then random abstractions against the independent reference in conftest.py."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings, strategies as st, HealthCheck
+
+from satsynth import fixpoints as fp
+from satsynth import pipeline
+from satsynth.abstraction import finite
+from satsynth.algebra import make_backend
+from satsynth.controller import NO_INPUT
+
+from conftest import RefSolver, mask_set
+
+CELLS = ["a", "b", "c", "d", "e", "t", "t2"]
+A, B, C, D, E_, T, T2 = range(7)
+
+
+def hand_case():
+    """Seven cells, three inputs u0 < u1 < u2, B̲ = B̄ = {t, t2}. Pairs not listed: Fo = {φ}, Fu = ∅.
+
+      t : u0 Fo {t,c} Fu {t};   u1 Fo {t} Fu {t};   u2 Fo {t} Fu {t}
+      t2: every input Fo {φ} Fu {φ}                (a target cell that cannot be left safely)
+      b : u0 Fo {φ};            u1 Fo {t} Fu {t};   u2 Fo {t} Fu {t}
+      a : u0 Fo {a,b} Fu {b};   u1 Fo {a,t} Fu {t}
+      e : u0 Fo {e,b} Fu {b};   u1 Fo {b} Fu {b}
+      d : u0 Fo {d,t,c} Fu {t}
+      c : nothing (every input: Fo = {φ})
+
+    W̲ = νY.μZ.(¬B ∩ (Apre(Y,Z) ∪ Cpre_Fo(Z))) ∪ (B ∩ Cpre_Fo(Y)):
+      outer 1, Y = all:  Z1 = {t}  (t by u0: {t,c} ⊆ Y; t2 never: φ)
+                         Z2 = Z1 + b (u1: {t} ⊆ Z1) + a (u1: {a,t} ⊆ Y, {t} ∩ Z1) + d (u0: {d,t,c} ⊆ Y, {t} ∩ Z1)
+                         Z3 = Z2 + e (u0: {e,b} ⊆ Y, {b} ∩ Z2)        → Y1 = {a,b,d,e,t}
+      outer 2, Y1:       Z1 = {t} (now only by u1: c ∉ Y1), Z2 = {t,b,a} (d: c ∉ Y1), Z3 = + e
+                                                                       → Y2 = {a,b,e,t}
+      outer 3:           the same                                     → W̲ = {a,b,e,t}
+    controller (last outer iteration): t ∈ B̲: lowest u with Fo ⊆ W̲ → u1 (u0 reaches c);
+      b enters at Z2 by u1 (u0 → φ); a enters at Z2 by u1 — NOT u0, which qualifies only one
+      step later (Fu(a,u0) = {b} misses Z1 = {t}); e enters at Z3, u0 and u1 both qualify → u0.
+    W̄ = νY.μZ.(¬B̄ ∩ Upre(Y,Z)) ∪ (B̄ ∩ (Cpre_Fu(Y) ∪ Pre_{Fo∖Fu}(Y))):
+      Z1 = {t} (Fu(t,u0) = {t} ⊆ Y; t2: Fu = {φ}, Fo∖Fu has no cell);
+      Z2 = + a, b, d (Fu ⊆ Y, Fo ∋ t);  Z3 = + e (Fo(e,u0) ∋ b);  c never  → {a,b,d,e,t},
+      and again from Y1 = {a,b,d,e,t} (d: Fu(d,u0) = {t} ⊆ Y1)        → W̄ = {a,b,d,e,t} ⊋ W̲.
+    L̄ = ¬ μX.(Pre_Fu(X) ∪ W̲): X = W̲ + d (Fu(d,u0) = {t}); c, t2 have no Fu cells → L̄ = {c, t2}.
+    almost-sure reach: like W̲ but every B̲ cell is in: outer 1 {a,b,d,e,t,t2}, outer 2 drops d
+      (c ∉ Y)                                                         → {a,b,e,t,t2}.
+    worst-case reach μZ.Cpre_Fo(Z) ∪ B̲: {t,t2}, + b (u1), + e (u1: {b}); a never ({a,..} ⊄ Z),
+      d never (c)                                                     → {b,e,t,t2}.
+    worst-case Büchi: Y = all: Z = {t} (u0), + b, + e → Y1 = {b,e,t}; again the same → {b,e,t}.
+    """
+    fo = {("t", "u0"): ["t", "c"], ("t", "u1"): ["t"], ("t", "u2"): ["t"],
+          ("t2", "u0"): ["sink"], ("t2", "u1"): ["sink"], ("t2", "u2"): ["sink"],
+          ("b", "u0"): ["sink"], ("b", "u1"): ["t"], ("b", "u2"): ["t"],
+          ("a", "u0"): ["a", "b"], ("a", "u1"): ["a", "t"],
+          ("e", "u0"): ["e", "b"], ("e", "u1"): ["b"], ("d", "u0"): ["d", "t", "c"]}
+    fu = {("t", "u0"): ["t"], ("t", "u1"): ["t"], ("t", "u2"): ["t"],
+          ("t2", "u0"): ["sink"], ("t2", "u1"): ["sink"], ("t2", "u2"): ["sink"],
+          ("b", "u1"): ["t"], ("b", "u2"): ["t"], ("a", "u0"): ["b"], ("a", "u1"): ["t"],
+          ("e", "u0"): ["b"], ("e", "u1"): ["b"], ("d", "u0"): ["t"]}
+    return finite(CELLS, ["u0", "u1", "u2"], fo, fu, ["t", "t2"])
+
+
+HAND = dict(w_under={A, B, E_, T}, w_over={A, B, D, E_, T}, l_over={C, T2},
+            almost_sure_reach={A, B, E_, T, T2}, worst_case_reach={B, E_, T, T2},
+            worst_case={B, E_, T}, b_under={T, T2}, b_over={T, T2})
+HAND_CONTROLLER = [1, 1, NO_INPUT, NO_INPUT, 0, 1, NO_INPUT]
+
+
+@pytest.mark.parametrize("warm", [True, False])
+@pytest.mark.parametrize("budget", [None, -1])
+def test_hand_case(warm, budget):
+    opts = {} if budget is None else {"reverse_budget": budget}
+    r = pipeline.synthesize(hand_case(), warm_start=warm, backend_options=opts)
+    for k, v in HAND.items():
+        assert mask_set(r.sets[k]) == v, k
+    assert r.controller.table.tolist() == HAND_CONTROLLER
+
+
+def test_hand_case_reference_agrees():
+    """The reference solver of conftest.py reproduces the hand computation (it is independent)."""
+    ref = RefSolver.from_abstraction(hand_case())
+    wu = ref.w_under()
+    assert wu == HAND["w_under"]
+    assert ref.w_over() == HAND["w_over"]
+    assert ref.l_over(wu) == HAND["l_over"]
+    assert ref.as_reach() == HAND["almost_sure_reach"]
+    assert ref.wc_reach() == HAND["worst_case_reach"]
+    assert ref.wc_buchi() == HAND["worst_case"]
+    c = ref.controller(wu)
+    assert [c.get(x, NO_INPUT) for x in range(7)] == HAND_CONTROLLER
+
+
+def test_hand_case_iterates():
+    """The outer iterates of W̲ from Y = all are {all} → {a,b,d,e,t} → {a,b,e,t} (fixed)."""
+    a = hand_case()
+    alg = make_backend("explicit", a)
+    res = fp.w_under(alg, alg.from_mask(a.b_under), keep_iterates=True)
+    ys = [mask_set(alg.to_mask(it["Y"])) for it in res.iterates]
+    assert ys == [set(range(7)), {A, B, D, E_, T}, {A, B, E_, T}]
+    zs = [mask_set(alg.to_mask(z)) for z in res.iterates[0]["Z"]]
+    assert zs == [{T}, {T, A, B, D}, {T, A, B, D, E_}]
+
+
+def test_apre_needs_progress_cell_in_z():
+    """A chain q0 → q1 → q2 = target with self-loops (Fo = Fu = {qi, qi+1}): Cpre_Fo never
+    holds outside B (each cell may stay), Apre makes progress one cell per inner step.
+    W̲ = {q0,q1,q2}; worst-case reach = {q2}; the controller is input 0 everywhere."""
+    a = finite(["q0", "q1", "q2"], ["s"],
+               {("q0", "s"): ["q0", "q1"], ("q1", "s"): ["q1", "q2"], ("q2", "s"): ["q2"]},
+               {("q0", "s"): ["q0", "q1"], ("q1", "s"): ["q1", "q2"], ("q2", "s"): ["q2"]},
+               ["q2"])
+    r = pipeline.synthesize(a)
+    assert mask_set(r.sets["w_under"]) == {0, 1, 2}
+    assert mask_set(r.sets["worst_case_reach"]) == {2}
+    assert r.controller.table.tolist() == [0, 0, 0]
+    alg = make_backend("explicit", a)
+    res = fp.w_under(alg, alg.from_mask(a.b_under), keep_iterates=True)
+    assert [mask_set(alg.to_mask(z)) for z in res.iterates[-1]["Z"]] == [{2}, {1, 2}, {0, 1, 2}]
+
+
+def test_removed_cells_never_in_sets():
+    """A removed cell is φ: never in any set, even if its (ignored) transitions look good."""
+    a = finite(["q0", "q1"], ["a"], {("q0", "a"): ["q0"], ("q1", "a"): ["q1"]},
+               {("q0", "a"): ["q0"], ("q1", "a"): ["q1"]}, ["q0"], removed=["q1"])
+    r = pipeline.synthesize(a)
+    for k, v in r.sets.items():
+        assert not v[1], k
+    assert mask_set(r.sets["w_under"]) == {0}
+
+
+def test_empty_fo_refused():
+    """Fo(x,u) = ∅ (not even φ) cannot come from a kernel; accepting it made Cpre_Fo(∅) hold
+    vacuously, so W̲ = {q0} ⊄ W̄ = ∅ and the warm-started W̲ differed from the cold one."""
+    from satsynth.errors import SpecError
+    with pytest.raises(SpecError) as ei:
+        finite(["q0", "q1"], ["u0"], {("q0", "u0"): [], ("q1", "u0"): ["q0", "sink"]},
+               {("q1", "u0"): ["q0"]}, [])
+    assert ei.value.field == "abstraction.f_over"
+
+
+@pytest.mark.xfail(strict=True, reason="relation.py: ListRelation.reverse() raises IndexError "
+                   "when the relation has no successor cell at all (edges() yields an empty "
+                   "chunk; c[starts] with c empty)")
+def test_relation_without_edges():
+    """q0 with Fo = {φ}, Fu = ∅: a valid abstraction whose Fu has no edge. Expected: W̲ = W̄ = ∅,
+    L̄ = {q0}. Today pipeline.synthesize crashes in the explicit backend's reverse adjacency."""
+    a = finite(["q0"], ["u0"], {("q0", "u0"): ["sink"]}, {}, [])
+    r = pipeline.synthesize(a)
+    assert mask_set(r.sets["w_under"]) == set() and mask_set(r.sets["l_over"]) == {0}
+
+
+def test_relation_without_edges_reverse_direct():
+    from satsynth.relation import ListRelation
+    r = ListRelation.from_lists(2, 1, [[], [1]], [True, False])
+    indptr, pairs = r.reverse()
+    assert indptr.tolist() == [0, 0, 1] and pairs.tolist() == [1]
+
+
+# -- random finite abstractions vs the reference ---------------------------------------------
+@st.composite
+def finite_abstractions(draw):
+    n = draw(st.integers(1, 6))
+    m = draw(st.integers(1, 3))
+    cells = [f"q{i}" for i in range(n)]
+    inputs = [f"u{j}" for j in range(m)]
+    fo, fu = {}, {}
+    for c in cells:
+        for u in inputs:
+            if draw(st.integers(0, 9)) == 0:
+                continue                                   # missing pair: Fo = {φ}, Fu = ∅
+            o = draw(st.lists(st.sampled_from(cells), max_size=3, unique=True))
+            sink = draw(st.integers(0, 4)) == 0 or not o     # Fo is never empty
+            un = [x for x in o if draw(st.booleans())]
+            usink = sink and draw(st.booleans())
+            fo[(c, u)] = o + (["sink"] if sink else [])
+            fu[(c, u)] = un + (["sink"] if usink else [])
+    bu = draw(st.lists(st.sampled_from(cells), max_size=n, unique=True))
+    bo = sorted(set(bu) | set(draw(st.lists(st.sampled_from(cells), max_size=n, unique=True))))
+    removed = draw(st.lists(st.sampled_from(cells), max_size=1, unique=True))
+    return finite(cells, inputs, fo, fu, bu, bo, removed)
+
+
+def check_against_reference(a, **opts):
+    ref = RefSolver.from_abstraction(a)
+    wu = ref.w_under()
+    exp = dict(w_under=wu, w_over=ref.w_over(), l_over=ref.l_over(wu),
+               almost_sure_reach=ref.as_reach(), worst_case_reach=ref.wc_reach(),
+               worst_case=ref.wc_buchi())
+    ctrl = ref.controller(wu)
+    for warm in (True, False):
+        r = pipeline.synthesize(a, warm_start=warm, backend_options=opts)
+        for k, v in exp.items():
+            assert mask_set(r.sets[k]) == v, k
+        assert r.controller.table.tolist() == [ctrl.get(x, NO_INPUT) for x in range(a.n_cells)]
+    # the invariants SPEC §4 promises
+    assert wu <= exp["w_over"]
+    assert not (wu & exp["l_over"])
+    return exp
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(finite_abstractions())
+def test_random_finite_vs_reference(a):
+    # relations without any edge crash relation.reverse (xfail test above): keep them out here
+    assume(a.f_over.n_edges() > 0 and a.f_under.n_edges() > 0)
+    check_against_reference(a)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(finite_abstractions())
+def test_random_finite_vs_reference_no_reverse(a):
+    """The explicit backend's full-recount path (no reverse adjacency) gives the same sets."""
+    check_against_reference(a, reverse_budget=-1)     # -1: never build a reverse adjacency
+
+
+@pytest.mark.parametrize("name,eta", [("robot", [0.2]), ("robot", [0.1]), ("vanderpol", [0.25]),
+                                      ("vanderpol", [0.5])])
+def test_grid_examples_vs_reference(name, eta):
+    """Box relations from real abstractions (incremental counters exercised) vs the reference."""
+    from conftest import load_example
+    from satsynth.abstraction import abstract
+    a = abstract(load_example(name, eta))
+    check_against_reference(a)
+
+
+def test_finite_removed_successor_is_sink():
+    """SPEC §2: a removed cell belongs to φ, so a pair listing it as a successor has φ in its
+    successor set (the sink flag), as the grid abstraction does for obstacle cells."""
+    a = finite(["q0", "q1", "q2"], ["u0"],
+               {("q1", "u0"): ["q0"], ("q2", "u0"): ["q0", "q1", "q2"]},
+               {("q2", "u0"): ["q2"]}, [], removed=["q0"])
+    assert a.f_over.sink.tolist() == [True, True, True]      # q0: missing pair → {φ}
+    assert a.f_under.sink.tolist() == [False, False, False]
+    r = pipeline.synthesize(a)
+    assert mask_set(r.sets["w_over"]) == set() and mask_set(r.sets["l_over"]) == {1, 2}
