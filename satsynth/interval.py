@@ -90,7 +90,9 @@ def _div_bounds(a, b):
         p, e = _two_prod(q, b)
         r = (a - p) - e          # sign of a - q*b, exact in sign (Sterbenz)
         err = np.where(b > 0, r, -r)  # > 0: the true quotient is above q
+        # the residual a - q·b is exact only if q·b (≈ a) does not underflow either
         ok = np.isfinite(q) & (np.abs(q) > _TINY) & (np.abs(b) < 1e290) & (np.abs(a) < 1e290)
+        ok &= (np.abs(a) > _TINY) & (np.abs(b) > _TINY)
         ok |= (a == 0) & (b != 0)
         lo, hi = _directed(q, np.where(ok, err, np.nan), ok)
         nan = np.isnan(q)
