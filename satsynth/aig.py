@@ -18,6 +18,17 @@ FALSE = 0
 TRUE = 1
 
 
+class _Union(set):
+    """A visited set that also contains every key of ``base`` (without copying it)."""
+
+    def __init__(self, base):
+        super().__init__()
+        self.base = base
+
+    def __contains__(self, n):
+        return n in self.base or set.__contains__(self, n)
+
+
 def neg(a: int) -> int:
     return a ^ 1
 
@@ -164,9 +175,10 @@ class AIG:
         return [int(x) for x in cur.reshape(m)]
 
     # -- traversal -------------------------------------------------------------------------
-    def cone(self, roots: Iterable[int]) -> list[int]:
-        """The AND nodes in the cone of the root literals, children before parents."""
-        seen = set()
+    def cone(self, roots: Iterable[int], stop=None) -> list[int]:
+        """The AND nodes in the cone of the root literals, children before parents; nodes in
+        ``stop`` (a set or dict) are treated as leaves and left out."""
+        seen = set() if stop is None else _Union(stop)
         order = []
         stack = [(r >> 1, False) for r in roots]
         while stack:
@@ -207,7 +219,7 @@ class AIG:
     def compose(self, root: int, sub: dict[int, int], memo: dict | None = None) -> int:
         """Substitute literals for variables (``sub``: variable number → literal)."""
         memo = {} if memo is None else memo
-        for n in self.cone([root]):
+        for n in self.cone([root], stop=memo):
             if n in memo:
                 continue
             a, b = self.left[n], self.right[n]

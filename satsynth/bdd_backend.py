@@ -89,6 +89,15 @@ class _Manager:
         m = len(bit_vars)
         table = np.asarray(table, dtype=bool)
         assert table.shape == (1 << m,), (table.shape, m)
+        # find_or_add needs the variable above its children: no reordering meanwhile
+        dyn = self.bdd.configure(reordering=False)["reordering"]
+        try:
+            return self._from_table(table, bit_vars, m)
+        finally:
+            if dyn:
+                self.bdd.configure(reordering=True)
+
+    def _from_table(self, table, bit_vars, m):
         if m == 0:
             return self.true if table[0] else self.false
         if not table.any():
@@ -201,7 +210,7 @@ class BddAlgebra(SetAlgebraBase):
     name = "bdd"
 
     def __init__(self, abstraction, reorder: str = "off", memory_gb: float | None = None,
-                 cache_slots: int = 6):
+                 cache_slots: int = 4, incremental: bool = True):
         if reorder not in REORDER_MODES:
             from .errors import SpecError
             raise SpecError("reorder", f"unknown mode {reorder!r}", f"choose one of {REORDER_MODES}")
@@ -229,9 +238,10 @@ class BddAlgebra(SetAlgebraBase):
             self._rel[key] = self._relation(rel)
         self._t_relations = time.perf_counter() - tr
         self._derived: dict = {}
-        self._cache: dict = {}
-        self._cache_order: list = []
+        self._hist: dict = {}
+        self._inc = [0, 0, 0]          # cache hits, incremental updates, full computations
         self._cache_slots = cache_slots
+        self._incremental = incremental
         self._calls: dict = {}
         self._reorder = reorder
         if reorder == "once":
@@ -376,17 +386,6 @@ class BddAlgebra(SetAlgebraBase):
     def _primed(self, t):
         return self.bdd.let(self.rename, t)
 
-    def _cached(self, key, key_set, fn):
-        hit = self._cache.get(key)
-        if hit is not None and hit[0] == key_set:
-            return hit[1]
-        r = fn()
-        self._cache[key] = (key_set, r)   # holding the set keeps its node id from being reused
-        self._cache_order.append(key)
-        while len(self._cache_order) > self._cache_slots * 4:
-            self._cache.pop(self._cache_order.pop(0), None)
-        return r
-
     def _rel_of(self, rel):
         if rel == "fo-fu":
             r = self._derived.get("fo-fu")
@@ -395,18 +394,76 @@ class BddAlgebra(SetAlgebraBase):
             return r
         return self._rel[rel]
 
+    def _meets_raw(self, R, t):
+        """(x, u) with R(x, u, ·) ∩ T ≠ ∅."""
+        return self.mgr.and_exists(R, self._primed(t), self.next_vars)
+
+    def _part(self, kind: str, rel: str, t):
+        """The per-pair part of an operator for the set T, over (x, u):
+
+        ``kind = "sub"``: F(x,u) ⊆ T (valid inputs only); ``kind = "meet"``: F(x,u) ∩ T ≠ ∅.
+
+        Computed incrementally from a recent set S with S ⊆ T or T ⊆ S (μ-loops grow Z, ν-loops
+        shrink Y), from the difference D only — ∃x' distributes over ∨:
+        meet(S ∪ D) = meet(S) ∨ meet(D) and sub(S ∖ D) = sub(S) ∧ ¬meet(D); in the two other
+        directions only pairs that meet D can change, and only those are recomputed, on the
+        relation restricted to them.
+        """
+        key = (kind, rel)
+        hist = self._hist.setdefault(key, [])
+        for s_, r_ in hist:
+            if s_ == t:
+                self._inc[0] += 1
+                return r_
+        R = self._rel_of(rel)
+        F = self.mgr.false
+        r = None
+        for s_, r_ in reversed(hist):
+            if (s_ & ~t) == F:                       # T ⊇ S: D = T ∖ S
+                d = t & ~s_
+                if kind == "meet":
+                    r = r_ | self._meets_raw(R, d)
+                else:
+                    cand = self._meets_raw(R, d) & ~r_ & self._valid_u
+                    if cand != F:
+                        bad = self.mgr.and_exists(R & cand, ~self._primed(t), self.next_vars)
+                        r = r_ | (cand & ~bad)
+                    else:
+                        r = r_
+                break
+            if (t & ~s_) == F:                       # T ⊆ S: D = S ∖ T
+                d = s_ & ~t
+                if kind == "sub":
+                    r = r_ & ~self._meets_raw(R, d)
+                else:
+                    cand = r_ & self._meets_raw(R, d)
+                    if cand != F:
+                        again = self.mgr.and_exists(R & cand, self._primed(t), self.next_vars)
+                        r = (r_ & ~cand) | (cand & again)
+                    else:
+                        r = r_
+                break
+        if r is None or not self._incremental:
+            self._inc[2] += 1
+            if kind == "meet":
+                r = self._meets_raw(R, t)
+            else:
+                bad = self.mgr.and_exists(R, ~self._primed(t), self.next_vars)
+                r = self._valid_u & ~bad
+        else:
+            self._inc[1] += 1
+        hist.append((t, r))      # holding the set keeps its node (and id) alive
+        if len(hist) > self._cache_slots:
+            hist.pop(0)
+        return r
+
     def _subset_part(self, rel, t):
         """(x, u) with F(x,u) ⊆ T, for valid inputs: valid(u) ∧ ¬∃x'. F ∧ ¬T'."""
-        def fn():
-            bad = self.mgr.and_exists(self._rel[rel], ~self._primed(t), self.next_vars)
-            return self._valid_u & ~bad
-        return self._cached(("sub", rel, int(t)), t, fn)
+        return self._part("sub", rel, t)
 
     def _meet_part(self, rel, t):
         """(x, u) with F(x,u) ∩ T ≠ ∅: ∃x'. F ∧ T'."""
-        def fn():
-            return self.mgr.and_exists(self._rel_of(rel), self._primed(t), self.next_vars)
-        return self._cached(("meet", rel, int(t)), t, fn)
+        return self._part("meet", rel, t)
 
     def _reduce(self, op, xu, u, within):
         t0 = time.perf_counter()
@@ -427,16 +484,6 @@ class BddAlgebra(SetAlgebraBase):
         return self._reduce(f"cpre_{rel}", self._subset_part(rel, t), u, within)
 
     def pre(self, rel, t, u=None, within=None):
-        if u is None:
-            t0 = time.perf_counter()
-            out = self.mgr.and_exists(self._rel_of(rel), self._primed(t), self.input_next_vars)
-            out = out & self._valid
-            if within is not None:
-                out = out & within
-            rec = self._calls.setdefault(f"pre_{rel}", [0, 0.0])
-            rec[0] += 1
-            rec[1] += time.perf_counter() - t0
-            return out
         return self._reduce(f"pre_{rel}", self._meet_part(rel, t), u, within)
 
     def apre(self, t, s, u=None, within=None):
@@ -462,6 +509,7 @@ class BddAlgebra(SetAlgebraBase):
             "n_reorderings": int(st.get("n_reorderings", 0)),
             "reordering_seconds": float(st.get("reordering_time", 0.0)),
             "operator_calls": {k: v[0] for k, v in self._calls.items()},
+            "parts": {"cached": self._inc[0], "incremental": self._inc[1], "full": self._inc[2]},
         }
 
 

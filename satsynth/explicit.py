@@ -20,6 +20,8 @@ from .algebra import SetAlgebraBase, register
 
 #: the largest reverse adjacency (successor cells, int32 each) built by default
 REVERSE_BUDGET = int(os.environ.get("SATSYNTH_REVERSE_BUDGET", 700_000_000))
+#: bytes for the slots of the last two μ-loops' iterates (see :meth:`_Counts.get`)
+CHAIN_BUDGET = int(os.environ.get("SATSYNTH_CHAIN_BUDGET", 1_500_000_000))
 
 
 class _Counts:
@@ -32,8 +34,13 @@ class _Counts:
     and removed; only the pairs with a successor among them are touched.
     """
 
-    def __init__(self, relation, sizes, subset_ok, n_slots=4, budget=REVERSE_BUDGET):
+    def __init__(self, relation, sizes, subset_ok, empty_ref, n_slots=4, budget=REVERSE_BUDGET,
+                 chain_budget=CHAIN_BUDGET):
         self.rel = relation
+        self.empty_ref = empty_ref
+        self.chain: list[list] = []
+        self.prev_chain: list[list] = []
+        self.max_chain = max(0, int(chain_budget // (2 * 6 * max(relation.n_pairs, 1))))
         self.sizes = sizes.astype(np.int32)
         self.ok = subset_ok
         self.slots: list[list] = []
@@ -52,35 +59,53 @@ class _Counts:
         return self._rev if self._rev_ok else None
 
     def get(self, t: np.ndarray, hint=None) -> list:
+        """The slot ``[mask, counts, subset, meets]`` of T, derived as cheaply as possible.
+
+        Besides recent sets, the slots of the growing iterates of the last two μ-loops are kept
+        as *chains* (a set ``∅ ∪ Δ₁ ∪ Δ₂ …`` queried step by step). The j-th iterate of a μ-loop
+        is usually almost equal to the j-th iterate of the previous outer iteration's μ-loop
+        (Y changed by a few cells), so it is derived from that slot instead of from its
+        predecessor: the work per outer iteration becomes what changed, not all of Z. Every
+        derivation applies the exact difference, so the choice only affects the cost.
+        """
         for i, slot in enumerate(self.slots):
             if slot[0] is t:
                 self.slots.append(self.slots.pop(i))
                 return slot
+        for slot in reversed(self.chain):
+            if slot[0] is t:
+                return slot
         t0 = time.perf_counter()
-        best, plus, minus, in_place = None, None, None, False
-        if hint is not None:   # t = base ∪ cells or t = base ∖ cells
+        cands = []      # (cost, slot, plus, minus, may_update_in_place)
+        pos = None
+        if hint is not None:   # t = base ∪ cells (added) or t = base ∖ cells
             base, cells, added = hint
+            base_slot = next((sl for sl in self.slots if sl[0] is base), None)
+            in_chain = base_slot is None and self.chain and self.chain[-1][0] is base
+            if in_chain:
+                base_slot = self.chain[-1]
+            if added and base is self.empty_ref:
+                pos = 0
+            elif added and in_chain:
+                pos = len(self.chain)
+            if base_slot is not None:
+                plus, minus = (cells & ~base, None) if added else (None, cells & base)
+                n = int(np.count_nonzero(plus if added else minus))
+                cands.append((n, base_slot, plus, minus, not in_chain))
+        if pos is not None and pos < len(self.prev_chain):
+            old = self.prev_chain[pos]
+            plus, minus = t & ~old[0], old[0] & ~t
+            cands.append((int(np.count_nonzero(plus)) + int(np.count_nonzero(minus)),
+                          old, plus, minus, False))
+        if not cands and self.slots:
             for slot in self.slots:
-                if slot[0] is base:
-                    best = slot
-                    if added:
-                        plus, minus = cells & ~base, None
-                    else:
-                        plus, minus = None, cells & base
-                    in_place = True   # a set grown or shrunk from base: base is usually dead
-                    break
-        if best is None and self.slots:
-            best_d = None
-            for slot in self.slots:
-                d = int(np.count_nonzero(slot[0] != t))
-                if best_d is None or d < best_d:
-                    best, best_d = slot, d
-            plus, minus = t & ~best[0], best[0] & ~t
+                plus, minus = t & ~slot[0], slot[0] & ~t
+                cands.append((int(np.count_nonzero(plus)) + int(np.count_nonzero(minus)),
+                              slot, plus, minus, False))
         rev = None
-        if best is not None:
-            n_delta = (int(np.count_nonzero(plus)) if plus is not None else 0) + \
-                      (int(np.count_nonzero(minus)) if minus is not None else 0)
-            if n_delta * self.n_edges / max(len(t), 1) < self.rel.n_pairs:
+        if cands:
+            cost, best, plus, minus, in_place = min(cands, key=lambda c: c[0])
+            if cost * self.n_edges / max(len(t), 1) < self.rel.n_pairs:
                 rev = self._reverse()
         if rev is not None:
             if in_place:
@@ -89,20 +114,27 @@ class _Counts:
             else:
                 counts, subset, meets = best[1].copy(), best[2].copy(), best[3].copy()
             for cells, sign in ((plus, 1), (minus, -1)):
-                if cells is None:
-                    continue
-                self._apply(counts, subset, meets, np.flatnonzero(cells), rev, sign)
+                if cells is not None:
+                    self._apply(counts, subset, meets, np.flatnonzero(cells), rev, sign)
             self.stats["incremental"] += 1
         else:
             counts = self.rel.count_in(t).astype(np.int32)
             subset = (counts == self.sizes) & self.ok
             meets = counts > 0
             self.stats["full"] += 1
+        slot = [t, counts, subset, meets]
+        if pos is not None:
+            if pos == 0:
+                self.prev_chain, self.chain = self.chain, []
+            if len(self.chain) < self.max_chain:
+                self.chain.append(slot)
+                self.stats["seconds"] += time.perf_counter() - t0
+                return slot
         if len(self.slots) >= self.n_slots:
             self.slots.pop(0)
-        self.slots.append([t, counts, subset, meets])
+        self.slots.append(slot)
         self.stats["seconds"] += time.perf_counter() - t0
-        return self.slots[-1]
+        return slot
 
     def _apply(self, counts, subset, meets, cells, rev, sign):
         if len(cells) == 0:
@@ -142,7 +174,7 @@ class ExplicitAlgebra(SetAlgebraBase):
         pair_valid = np.repeat(self.valid, self.n_inputs)
         self._counts = {}
         for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
-            self._counts[r] = _Counts(rel, rel.sizes(), pair_valid & ~rel.sink,
+            self._counts[r] = _Counts(rel, rel.sizes(), pair_valid & ~rel.sink, self._empty,
                                       budget=reverse_budget)
         self._calls: dict[str, list] = {}
         self._provenance: dict[int, tuple] = {}   # id(result) -> (result, base, cells, added)
@@ -176,9 +208,7 @@ class ExplicitAlgebra(SetAlgebraBase):
         return None
 
     def union(self, a, b):
-        out = a | b
-        n_a, n_b = np.count_nonzero(a), np.count_nonzero(b)
-        return self._record(out, a, b, True) if n_a >= n_b else self._record(out, b, a, True)
+        return self._record(a | b, a, b, True)
 
     def intersection(self, a, b):
         return a & b

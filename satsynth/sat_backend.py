@@ -183,7 +183,7 @@ class SatAlgebra(SetAlgebraBase):
 
     name = "sat"
 
-    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 400_000,
+    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 20_000,
                  minimize_cores: bool = True):
         t0 = time.perf_counter()
         self.abstraction = abstraction
@@ -340,62 +340,71 @@ class SatAlgebra(SetAlgebraBase):
         return self.aig.compose(a, self._prime_sub, self._prime_memo)
 
     # -- enumeration ---------------------------------------------------------------------------
-    def _enumerate(self, guard: int, rel: str, target: int, u: int | None) -> int:
-        """The cube cover of ``{x ∈ guard | ∃u′ (= u if given). F_rel(x,u′) ∩ target ≠ ∅}``."""
+    def _enumerate(self, guard: int, rel: str, target: int) -> list[tuple]:
+        """Cubes over (x, u) covering exactly ``{(x,u) ∈ guard | valid(x) ∧ valid(u) ∧
+        F_rel(x,u) ∩ target ≠ ∅}`` (``guard`` a formula over x and u, ``target`` over x)."""
         if guard == FALSE or target == FALSE:
-            return FALSE
+            return []
         self._maybe_refresh()
         aig, c, e = self.aig, self.c, self.enc
-        g = aig.AND(guard, c.valid_x)
+        g = aig.and_all([guard, c.valid_x, c.valid_u])
         core_f = aig.AND(g, c.box[rel])
-        q = aig.and_all([core_f, c.valid_u, self.prime(target), c.valid_xp])
+        q = aig.and_all([core_f, self.prime(target), c.valid_xp])
+        if q == FALSE:
+            return []
         sq, sneg = self._slit([q, neg(core_f)])
-        ulits = list(e.input_cube(u)) if u is not None else []
         act = self._fresh()
-        base = [sq, act] + ulits
+        base = [sq, act]
         xs = list(range(1, e.n_state_bits + 1))
         us = [e.input_var(k) for k in range(e.n_input_bits)]
         xps = [e.state_var(*e._bit_owner(j), True) for j in range(e.n_index_bits)] + [e.sink_var(True)]
-        xset = set(xs)
+        keep = set(xs) | set(us)
         cubes = []
         self._st["enumerations"] += 1
         solver = self._solver
         while self._solve(base):
             m = solver.get_model()
-            xstar = [m[v - 1] for v in xs]
-            fix = xstar + [m[v - 1] for v in us] + [m[v - 1] for v in xps]
+            fix = [m[v - 1] for v in xs] + [m[v - 1] for v in us] + [m[v - 1] for v in xps]
             ok = self._solve(fix + [sneg], lift=True)
             assert not ok, "lifting query satisfiable: the solution is not in the guard"
             core = solver.get_core() or []
-            cube = [l for l in core if abs(l) in xset]
+            cube = [l for l in core if abs(l) in keep]
             if self.minimize_cores and len(cube) > 1:
-                rest = [l for l in core if abs(l) not in xset]
-                ok = self._solve(cube + rest, lift=True)
-                if not ok:
-                    core2 = solver.get_core() or []
-                    cube2 = [l for l in core2 if abs(l) in xset]
+                rest = [l for l in core if abs(l) not in keep]
+                if not self._solve(cube + rest, lift=True):
+                    cube2 = [l for l in (solver.get_core() or []) if abs(l) in keep]
                     if len(cube2) < len(cube):
                         cube = cube2
             cubes.append(tuple(cube))
             solver.add_clause([-act] + [-l for l in cube])
         solver.add_clause([-act])
         self._st["cubes"] += len(cubes)
-        return aig.cover(cubes)
+        return cubes
 
-    def _pre_cover(self, guard, rel, target, u):
-        return self._enumerate(guard, rel, target, u)
+    def _pairs_hit(self, guard: int, rel: str, target: int) -> int:
+        """{(x,u) ∈ guard | F_rel(x,u) ∩ target ≠ ∅} as a formula over (x, u)."""
+        return self.aig.cover(self._enumerate(guard, rel, target))
 
-    def _cpre_u(self, rel, t, u, within, restrict=True):
-        c, aig = self.c, self.aig
-        w = TRUE if within is None else within
-        w = aig.AND(w, neg(c.fix_u(c.sink[rel], u)))
-        if w == FALSE:
-            return FALSE
-        if restrict:
-            hit = self._pre_cover(w, rel, t, u)
-            w = aig.OR(hit, aig.AND(w, neg(c.fix_u(c.nonempty[rel], u))))
-        bad = self._pre_cover(w, rel, neg(t), u)
-        return aig.AND(w, neg(bad))
+    def _pairs_subset(self, guard: int, rel: str, target: int) -> int:
+        """{(x,u) ∈ guard | F_rel(x,u) ⊆ target} (cells only; the caller excludes sinks): the
+        complement inside ``guard`` of the pairs with a successor outside ``target``, after
+        restricting the guard to pairs that are empty or hit the target (the frontier band)."""
+        aig, c = self.aig, self.c
+        hit = self._pairs_hit(guard, rel, target)
+        g = aig.OR(hit, aig.AND(guard, neg(c.nonempty[rel])))
+        bad = self._pairs_hit(g, rel, neg(target))
+        return aig.AND(g, neg(bad))
+
+    def _ucond(self, u):
+        if u is None:
+            return self.c.valid_u
+        return self.aig.cube(self.enc.input_cube(u))
+
+    def _project(self, lit: int, u) -> int:
+        """∃u of a formula over (x, u) (or its cofactor at the given input)."""
+        if u is not None:
+            return self.c.fix_u(lit, u)
+        return self.aig.or_all(self.c.fix_u(lit, uu) for uu in range(self.n_inputs))
 
     # -- the operators -------------------------------------------------------------------------
     def _timed(self, op, fn):
@@ -410,36 +419,32 @@ class SatAlgebra(SetAlgebraBase):
         rec["cubes"] += self._st["cubes"] - k0
         return out
 
-    def _inputs(self, u):
-        return range(self.n_inputs) if u is None else [u]
+    def _guard(self, within, u, no_sink=None):
+        aig = self.aig
+        g = aig.AND(TRUE if within is None else within, self._ucond(u))
+        if no_sink is not None:
+            g = aig.AND(g, neg(self.c.sink[no_sink]))
+        return g
 
     def cpre(self, rel, t, u=None, within=None):
         def run():
-            out = FALSE
-            w = TRUE if within is None else within
-            for uu in self._inputs(u):
-                got = self._cpre_u(rel, t, uu, self.aig.AND(w, neg(out)))
-                out = self.aig.OR(out, got)
-            return out
+            return self._project(self._pairs_subset(self._guard(within, u, rel), rel, t), u)
         return self._timed(f"cpre_{rel}", run)
 
     def pre(self, rel, t, u=None, within=None):
-        w = TRUE if within is None else within
-        return self._timed(f"pre_{rel}", lambda: self._pre_cover(w, rel, t, u))
+        return self._timed(f"pre_{rel}",
+                           lambda: self._project(self._pairs_hit(self._guard(within, u), rel, t), u))
 
     def _two_stage(self, first, second, t, s, u, within):
-        out = FALSE
-        w = TRUE if within is None else within
-        for uu in self._inputs(u):
-            band = self._pre_cover(self.aig.AND(w, neg(out)), first, s, uu)
-            got = self._cpre_u(second, t, uu, band, restrict=False)
-            out = self.aig.OR(out, got)
-        return out
+        band = self._pairs_hit(self._guard(within, u, second), first, s)
+        return self._project(self._pairs_subset(band, second, t), u)
 
     def apre(self, t, s, u=None, within=None):
+        """Fo(x,u) ⊆ T (no sink) and Fu(x,u) ∩ S ≠ ∅."""
         return self._timed("apre", lambda: self._two_stage("fu", "fo", t, s, u, within))
 
     def upre(self, t, s, u=None, within=None):
+        """Fu(x,u) ⊆ T (no sink) and Fo(x,u) ∩ S ≠ ∅."""
         return self._timed("upre", lambda: self._two_stage("fo", "fu", t, s, u, within))
 
     def stats(self):
@@ -556,26 +561,36 @@ class SatQEAlgebra(SatAlgebra):
         cm = vals & e.valid_code_mask()
         return self.aig.cover(e.code_mask_cubes(cm))
 
-    def _pre_cover(self, guard, rel, target, u):
+    def _per_input(self, guard, fn) -> int:
+        """OR over inputs of (u-code ∧ canonical(guard[u] ∧ valid ∧ fn(u))), over (x, u)."""
+        c, aig = self.c, self.aig
+        out = FALSE
+        for uu in range(self.n_inputs):
+            gu = c.fix_u(guard, uu)
+            if gu == FALSE:
+                continue
+            part = self._canonical(aig.and_all([gu, c.valid_x, fn(uu)]))
+            out = aig.OR(out, aig.AND(self._ucond(uu), part))
+        return out
+
+    def _pairs_hit(self, guard, rel, target):
+        """∃x′. F(x,u,x′) ∧ target(x′) ∧ valid(x′), eliminated by z3 per input."""
         if guard == FALSE or target == FALSE:
             return FALSE
         c, aig = self.c, self.aig
-        us = [u] if u is not None else range(self.n_inputs)
-        out = FALSE
-        for uu in us:
-            body = aig.and_all([c.fix_u(c.box[rel], uu), self.prime(target), c.valid_xp])
-            ex = self._qe(self._z3(body), forall=False)
-            out = aig.OR(out, aig.AND(ex, aig.AND(guard, c.valid_x)))
-        return self._canonical(out)
+        tp = self.prime(target)
+        return self._per_input(guard, lambda uu: self._qe(self._z3(
+            aig.and_all([c.fix_u(c.box[rel], uu), tp, c.valid_xp])), forall=False))
 
-    def _cpre_u(self, rel, t, u, within, restrict=True):
+    def _pairs_subset(self, guard, rel, target):
+        """∀x′. (F(x,u,x′) ∧ valid(x′)) → target(x′), eliminated by z3 per input (an empty
+        successor set satisfies it vacuously)."""
+        if guard == FALSE:
+            return FALSE
         c, aig = self.c, self.aig
-        w = TRUE if within is None else within
-        w = aig.and_all([w, c.valid_x, neg(c.fix_u(c.sink[rel], u))])
-        # ∀x′. (F(x,u,x′) ∧ valid(x′)) → T(x′); an empty successor set satisfies it vacuously
-        body = aig.OR(neg(aig.AND(c.fix_u(c.box[rel], u), c.valid_xp)), self.prime(t))
-        allin = self._qe(self._z3(body), forall=True)
-        return self._canonical(aig.AND(w, allin))
+        tp = self.prime(target)
+        return self._per_input(guard, lambda uu: self._qe(self._z3(
+            aig.OR(neg(aig.AND(c.fix_u(c.box[rel], uu), c.valid_xp)), tp)), forall=True))
 
 
 @register("sat")

@@ -829,20 +829,58 @@ def tighten_pairs(system, pairs, P_lo, P_hi, S_lo, S_hi, *, steps: int = 8,
     return T_lo, T_hi, stats
 
 
-def tightened_phi(system, *, sample: int | None = None, cells=None, seed: int = 0,
-                  steps: int = 8, timeout: float = 10.0, jobs: int | None = 0, methods=None,
-                  progress=None):
+def _successors(system, p_lo, p_hi):
+    """The successor index boxes and sink flags of S1 and S2 for boxes Φ (as the abstraction
+    computes them), to tell where a tighter Φ can change anything."""
+    from .abstraction import _noise_bounds, successor_boxes
+    from .interval import add_down, add_up
+    d_lo, d_hi = _noise_bounds(system.noise)
+    du_lo, du_hi = _noise_bounds(system.noise_under)
+    g = system.grid
+    fo = successor_boxes(g, add_down(p_lo, d_lo[:, 0]), add_up(p_hi, d_hi[:, 1]))
+    fu = successor_boxes(g, add_up(p_hi, du_lo[:, 1]), add_down(p_lo, du_hi[:, 0]))
+    return fo + fu
+
+
+def could_change(system, p_lo, p_hi, s_lo, s_hi) -> np.ndarray:
+    """Rows where the successors of the sampled hull [s_lo, s_hi] differ from those of Φ.
+
+    A certified tighter box lies between the two (f(cell) ⊇ the samples, up to their float
+    error) and successor boxes are monotone in Φ, so on the other rows tightening cannot change
+    Fo or Fu. Only a selection heuristic: it never affects soundness.
+    """
+    a = _successors(system, p_lo, p_hi)
+    b = _successors(system, np.minimum(s_lo, p_hi), np.maximum(s_hi, p_lo))
+    out = np.zeros(len(p_lo), dtype=bool)
+    for x, y in zip(a, b):
+        x, y = np.asarray(x), np.asarray(y)
+        out |= (x != y).any(axis=1) if x.ndim > 1 else (x != y)
+    return out
+
+
+def tightened_phi(system, *, sample: int | None = None, cells=None, where: str = "useful",
+                  seed: int = 0, steps: int = 8, timeout: float = 10.0, jobs: int | None = 0,
+                  methods=None, progress=None):
     """The ``phi_override`` of :func:`satsynth.abstraction.abstract` with z3-tightened boxes.
 
-    Φ is the interval enclosure (``methods``, default all) except on the selected cells —
-    every valid cell by default, or ``cells`` (ids), or a seeded ``sample`` of cells — where
-    each face is shrunk by certified bisection (:func:`tighten_pairs`). The callable has a
-    ``stats`` dict (pairs, faces, queries, proofs, seconds).
+    Φ is the interval enclosure (``methods``, default all); on the selected (cell, input)
+    pairs each face is shrunk by certified bisection (:func:`tighten_pairs`). Selection:
+    ``cells`` (ids) or a seeded ``sample`` of cells, each with every input; otherwise
+    ``where="all"`` — every valid cell — or ``where="useful"`` (default) — the pairs where
+    tightening can change the successors (:func:`could_change`, judged against sampled f
+    values). The callable has ``stats`` (cells, pairs, faces, queries, proofs, seconds) and
+    ``chosen`` (the cell mask of the explicit selection).
     """
     from .abstraction import METHODS, phi
     _check_options(timeout, sample, jobs)
+    if where not in ("useful", "all"):
+        raise SpecError("tighten.where", f"unknown selection {where!r}", "use useful or all")
+    if isinstance(steps, bool) or int(steps) != steps or steps < 1:
+        raise SpecError("tighten.steps", f"{steps!r} is not a positive number of steps",
+                        "give e.g. 8")
     methods = methods or METHODS
     valid = system.valid_mask()
+    explicit = cells is not None or sample is not None
     if cells is not None:
         chosen = np.zeros(len(valid), dtype=bool)
         chosen[np.asarray(cells, dtype=np.int64)] = True
@@ -855,15 +893,21 @@ def tightened_phi(system, *, sample: int | None = None, cells=None, seed: int = 
     else:
         chosen = valid.copy()
     stats = {"pairs": 0, "faces": 0, "queries": 0, "proofs": 0, "z3_seconds": 0.0,
-             "seconds": 0.0, "cells": int(chosen.sum())}
+             "seconds": 0.0, "cells": int(chosen.sum()), "selection":
+             "cells" if cells is not None else "sample" if sample is not None else where}
 
     def override(k, ids, lo, hi):
         p_lo, p_hi = phi(system, k, lo, hi, methods)
         sel = np.flatnonzero(chosen[ids])
         if len(sel) == 0:
             return p_lo, p_hi
-        pairs = np.stack([ids[sel], np.full(len(sel), k)], axis=1)
         s_lo, s_hi = sample_range(system, k, ids[sel], seed=seed)
+        if not explicit and where == "useful":
+            keep = could_change(system, p_lo[sel], p_hi[sel], s_lo, s_hi)
+            sel, s_lo, s_hi = sel[keep], s_lo[keep], s_hi[keep]
+            if len(sel) == 0:
+                return p_lo, p_hi
+        pairs = np.stack([ids[sel], np.full(len(sel), k)], axis=1)
         t_lo, t_hi, st = tighten_pairs(system, pairs, p_lo[sel], p_hi[sel], s_lo, s_hi,
                                        steps=steps, timeout=timeout, jobs=jobs, progress=progress)
         for key in ("pairs", "faces", "queries", "proofs", "z3_seconds", "seconds"):
@@ -910,6 +954,10 @@ def cmd_verify_reach(args) -> int:
     from .cli import Progress, load_spec
     from .system import System
     _check_options(args.timeout, args.sample, args.jobs)
+    if args.seed < 0:
+        raise SpecError("--seed", f"{args.seed} is negative", "give a seed >= 0")
+    if args.show < 0:
+        raise SpecError("--show", f"{args.show} is negative", "give a count >= 0")
     spec = load_spec(args)
     if not isinstance(spec, System):
         raise SpecError("spec", "a finite abstraction has no dynamics to verify",

@@ -201,7 +201,8 @@ def _run(argv, capsys):
                                    ["--sample", "0"], ["--sample", "-2"], ["--jobs", "-1"],
                                    ["--mutate", "x9:hi"], ["--mutate", "x1:up"],
                                    ["--mutate", "nope"], ["--eta", "0"],
-                                   ["--all", "--sample", "3"]])
+                                   ["--all", "--sample", "3"], ["--seed", "-1"],
+                                   ["--show", "-1"]])
 def test_bad_options_exit_2(extra, capsys):
     code, out, err = _run(["verify-reach", str(EX / "robot.toml")] + extra, capsys)
     assert code == 2, (extra, out, err)
@@ -222,3 +223,34 @@ def test_cli_unknown_exits_1(capsys):
     code, out, _ = _run(["verify-reach", str(EX / "dubins.toml"), "--sample", "2", "--jobs", "1",
                          "-q", "--timeout", "0.001"], capsys)
     assert code == 1 and "NOT all boxes proved" in out
+
+
+def test_verified_phi_is_the_abstractions_phi(vdp):
+    from satsynth.abstraction import abstract
+    a = abstract(vdp)
+    pairs = Z.select_pairs(vdp, sample=50, seed=7)
+    P_lo, P_hi = Z._phi_for(vdp, pairs)
+    assert np.array_equal(P_lo, a.phi_lo[pairs[:, 0], pairs[:, 1]])
+    assert np.array_equal(P_hi, a.phi_hi[pairs[:, 0], pairs[:, 1]])
+
+
+def test_useful_tightening_is_certified_and_inside(vdp):
+    from satsynth.abstraction import abstract
+    ov = Z.tightened_phi(vdp, jobs=1, steps=4)
+    t = abstract(vdp, phi_override=ov)
+    d = abstract(vdp)
+    v = vdp.valid_mask()
+    assert (t.phi_lo[v] >= d.phi_lo[v]).all() and (t.phi_hi[v] <= d.phi_hi[v]).all()
+    changed = np.flatnonzero(((t.phi_lo != d.phi_lo) | (t.phi_hi != d.phi_hi)).any(axis=(1, 2)))
+    assert ov.stats["selection"] == "useful"
+    if len(changed):   # every shrunk box passes an independent proof
+        rep = Z.verify(vdp, cells=changed, jobs=1,
+                       phi_fn=lambda k, ids, lo, hi: (t.phi_lo[ids, k], t.phi_hi[ids, k]))
+        assert rep.all_proved
+
+
+@pytest.mark.parametrize("kw", [dict(where="some"), dict(steps=0), dict(timeout=0),
+                                dict(sample=0)])
+def test_tightening_bad_options(kw, robot):
+    with pytest.raises(Z.SpecError):
+        Z.tightened_phi(robot, **kw)
