@@ -1,0 +1,153 @@
+"""What z3 tightening buys (issue 4): λ(W̲)/λ(W̄) and |W̲| for several Φ.
+
+    python benchmarks/tighten_gain.py [--only vdp|dubins] [--limit N] [--steps S] [--jobs N]
+
+Rows, for VdP at η = 0.02 and dubins at η = 0.1:
+
+* natural        — interval arithmetic only (``phi(..., methods=("natural",))``)
+* centred        — the mean-value form only
+* natural∩centred
+* default        — natural ∩ centred ∩ mixed-monotone (what ``satsynth run`` uses)
+* z3-tightened   — the default Φ, each face shrunk by certified bisection on the cells of the
+                   *region* R (below); every shrunk bound is an unsat proof
+* hull (UNSOUND) — the hull of f over a dense grid of points per cell: the ceiling
+
+Tightening every cell is too slow for these grids, so it is done on R = the cells whose successor
+sets (Fo, Fu, sink flags, any input) differ between the default and the hull abstraction. On any
+other cell a tightened Φ lies between the hull and the default box (hull ⊆ f(cell) ⊆ tightened ⊆
+default, up to the float error of the sampled hull), and successor boxes are monotone in Φ, so
+its successors cannot change. If R has more than ``--limit`` cells, a seeded sample of R is
+tightened and the row says so.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from satsynth import spec                      # noqa: E402
+from satsynth import z3check as Z              # noqa: E402
+from satsynth.abstraction import abstract     # noqa: E402
+from satsynth.pipeline import synthesize       # noqa: E402
+
+
+def log(*a):
+    print(*a, file=sys.stderr, flush=True)
+
+
+def measure(label, a):
+    t = time.perf_counter()
+    r = synthesize(a, extras=False)
+    s = r.summary()
+    log(f"  {label}: |W_under| {s['w_under']}, |W_over| {s['w_over']}, synthesis "
+        f"{time.perf_counter() - t:.1f} s")
+    return {"label": label, "w_under": s["w_under"], "w_over": s["w_over"],
+            "ratio": s["ratio"], "abstraction_s": a.info.get("seconds", 0.0)}
+
+
+def successor_diff(a, b):
+    """Valid cells whose Fo / Fu boxes or sink flags differ between two abstractions."""
+    U = a.n_inputs
+    diff = np.zeros(a.n_cells * U, dtype=bool)
+    for ra, rb in ((a.f_over, b.f_over), (a.f_under, b.f_under)):
+        for x, y in ((ra.lo, rb.lo), (ra.hi, rb.hi)):
+            diff |= (np.asarray(x) != np.asarray(y)).any(axis=1)
+        diff |= np.asarray(ra.sink) != np.asarray(rb.sink)
+    # (two empty boxes stored with different bounds count as different: R only grows)
+    cells = np.unique(np.flatnonzero(diff) // U)
+    return cells[a.valid[cells]]
+
+
+def run(name, system, hull_points, limit, steps, jobs, timeout, seed):
+    log(f"{name}: {int(system.valid_mask().sum())} cells, {len(system.inputs)} inputs")
+    rows, abstr = [], {}
+    for label, kw in (("natural", dict(methods=("natural",))),
+                      ("centred", dict(methods=("centred",))),
+                      ("natural∩centred", dict(methods=("natural", "centred"))),
+                      ("default (∩ monotone)", {})):
+        abstr[label] = a = abstract(system, **kw)
+        rows.append(measure(label, a))
+    hull = abstract(system, phi_override=Z.hull_phi(system, per_dim=hull_points))
+    hull_row = measure(f"hull of {hull_points}^{system.dim} points (UNSOUND ceiling)", hull)
+    default = abstr["default (∩ monotone)"]
+    region = successor_diff(default, hull)
+    n_region = len(region)
+    if n_region > limit:
+        rng = np.random.default_rng(seed)
+        cells = np.sort(rng.choice(region, size=limit, replace=False))
+        what = f"seeded sample of {limit} of the {n_region} region cells"
+    else:
+        cells = region
+        what = f"all {n_region} region cells"
+    log(f"  region R: {n_region} cells; tightening {what}, {steps} bisection steps per face")
+    ov = Z.tightened_phi(system, cells=cells, steps=steps, jobs=jobs, timeout=timeout, seed=seed)
+    t = time.perf_counter()
+    tight = abstract(system, phi_override=ov)
+    t_tight = time.perf_counter() - t
+    row = measure(f"z3-tightened ({what})", tight)
+    row["abstraction_s"] = t_tight
+    rows.append(row)
+    rows.append(hull_row)
+    # how far the tightened faces moved from the default towards the hull, on the tightened cells
+    m = ov.chosen & system.valid_mask()
+    wd = (default.phi_hi - default.phi_lo)[m]
+    wt = (tight.phi_hi - tight.phi_lo)[m]
+    wh = (hull.phi_hi - hull.phi_lo)[m]
+    gap = wd - wh
+    use = gap > 0
+    closed = float(np.mean((wd - wt)[use] / gap[use])) if use.any() else float("nan")
+    st = dict(ov.stats)
+    st.update(region=n_region, tightened_cells=int(m.sum()), gap_closed=closed,
+              gap_default=float(np.mean(wd - wh)), gap_tight=float(np.mean(wt - wh)))
+    return rows, st
+
+
+def table(name, rows, st):
+    out = [f"### {name}", "",
+           "| Φ | abstraction s | W̲ cells | W̄ cells | λ(W̲)/λ(W̄) |", "|---|---|---|---|---|"]
+    for r in rows:
+        ratio = "n/a" if r["ratio"] is None else f"{100 * r['ratio']:.1f} %"
+        out.append(f"| {r['label']} | {r['abstraction_s']:.1f} | {r['w_under']} | "
+                   f"{r['w_over']} | {ratio} |")
+    out += ["", f"Tightening: {st['tightened_cells']} cells ({st['region']} in the region R), "
+            f"{st['pairs']} boxes, {st['faces']} faces bisected, {st['queries']} z3 queries, "
+            f"{st['proofs']} accepted (unsat) steps, z3 time {st['z3_seconds']:.0f} s, wall "
+            f"{st['seconds']:.0f} s. On the tightened cells, per (cell, input, dimension), the mean "
+            f"excess width of Φ over the hull went from {st['gap_default']:.3g} (default) to "
+            f"{st['gap_tight']:.3g} (tightened): the tightening closed "
+            f"{100 * st['gap_closed']:.1f} % of the default-to-hull gap on average.", ""]
+    return "\n".join(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", choices=("vdp", "dubins"))
+    ap.add_argument("--limit", type=int, default=4000, help="max cells to tighten per system")
+    ap.add_argument("--dubins-limit", type=int, default=150)
+    ap.add_argument("--steps", type=int, default=8)
+    ap.add_argument("--jobs", type=int, default=0)
+    ap.add_argument("--timeout", type=float, default=10.0)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    ex = ROOT / "examples"
+    todo = []
+    if args.only in (None, "vdp"):
+        todo.append(("Van der Pol, η = 0.02", spec.load(ex / "vanderpol.toml").with_eta([0.02]),
+                     9, args.limit))
+    if args.only in (None, "dubins"):
+        todo.append(("dubins (V = 0.2, periodic heading), η = 0.1",
+                     spec.load(ex / "dubins.toml").with_eta([0.1]), 7, args.dubins_limit))
+    for name, system, pts, limit in todo:
+        rows, st = run(name, system, pts, limit, args.steps, args.jobs, args.timeout, args.seed)
+        print(table(name, rows, st), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
