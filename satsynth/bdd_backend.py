@@ -141,41 +141,49 @@ class _Manager:
         lv = [self.level(v) for v in bit_vars]
         top_first = sorted(range(m), key=lambda j: lv[j])
         levels = [lv[j] for j in top_first]
-        memo: dict = {}
-        true = self.true
-
-        def val(f, i):
-            """Table over variables top_first[i:], the top one as most significant index bit."""
-            size = 1 << (m - i)
-            if f == true:
-                return np.ones(size, dtype=bool)
-            if f == self.false:
-                return np.zeros(size, dtype=bool)
-            key = (int(f), i)
-            r = memo.get(key)
-            if r is not None:
-                return r
-            flev = f.level
-            if flev < levels[i]:
-                raise ValueError(f"the BDD depends on {f.var}, outside {bit_vars}")
-            if flev == levels[i]:
-                lo, hi = f.low, f.high
-                if f.negated:
-                    lo, hi = ~lo, ~hi
-                r = np.concatenate([val(lo, i + 1), val(hi, i + 1)])
-            else:
-                sub = val(f, i + 1)
-                r = np.concatenate([sub, sub])
-            memo[key] = r
-            return r
-
-        t = val(u, 0)
+        t = _TableWalker(self, m, levels, bit_vars).val(u, 0)
         # axis a of the reshape is variable top_first[a]; reorder so axis i is index bit m-1-i
         pos = {j: a for a, j in enumerate(top_first)}
         return t.reshape((2,) * m).transpose([pos[m - 1 - i] for i in range(m)]).reshape(-1)
 
     def cube(self, lits: dict):
         return self.bdd.cube(lits) if lits else self.true
+
+
+class _TableWalker:
+    """Truth tables of BDD nodes over a list of levels (memoised; a class, not a recursive
+    closure, so that no reference cycle holds BDD nodes: a cycle collected by the garbage
+    collector may free the manager before its nodes)."""
+
+    def __init__(self, mgr, m, levels, bit_vars):
+        self.true, self.false = mgr.true, mgr.false
+        self.m, self.levels, self.bit_vars = m, levels, bit_vars
+        self.memo: dict = {}
+
+    def val(self, f, i):
+        """Table over variables top_first[i:], the top one as most significant index bit."""
+        size = 1 << (self.m - i)
+        if f == self.true:
+            return np.ones(size, dtype=bool)
+        if f == self.false:
+            return np.zeros(size, dtype=bool)
+        key = (int(f), i)
+        r = self.memo.get(key)
+        if r is not None:
+            return r
+        flev = f.level
+        if flev < self.levels[i]:
+            raise ValueError(f"the BDD depends on {f.var}, outside {self.bit_vars}")
+        if flev == self.levels[i]:
+            lo, hi = f.low, f.high
+            if f.negated:
+                lo, hi = ~lo, ~hi
+            r = np.concatenate([self.val(lo, i + 1), self.val(hi, i + 1)])
+        else:
+            sub = self.val(f, i + 1)
+            r = np.concatenate([sub, sub])
+        self.memo[key] = r
+        return r
 
 
 def _ge(mgr, ys, bits):
