@@ -217,7 +217,7 @@ class BddAlgebra(SetAlgebraBase):
 
     name = "bdd"
 
-    def __init__(self, abstraction, reorder: str = "off", memory_gb: float | None = None,
+    def __init__(self, abstraction, reorder: str = "once", memory_gb: float | None = None,
                  cache_slots: int = 4, incremental: bool = True):
         if reorder not in REORDER_MODES:
             from .errors import SpecError
