@@ -22,10 +22,12 @@ from satsynth import z3check as Z              # noqa: E402
 
 
 def row(label, rep):
-    t = rep.query_times()
+    t, c = rep.query_times(), rep.query_times(cpu=True)
     return (label, rep.boxes, len(rep.results), rep.proved, rep.refuted, rep.unknown,
             f"{rep.seconds:.1f}", f"{1000 * statistics.fmean(t):.2f}",
-            f"{1000 * statistics.median(t):.2f}", f"{1000 * max(t):.1f}")
+            f"{1000 * statistics.median(t):.2f}", f"{1000 * max(t):.1f}",
+            f"{1000 * statistics.fmean(c):.2f}", f"{1000 * statistics.median(c):.2f}",
+            f"{1000 * max(c):.1f}")
 
 
 def main(argv=None):
@@ -54,9 +56,10 @@ def main(argv=None):
             print(rep.format(system.state_names), file=sys.stderr)
         print(" | ".join(str(v) for v in rows[-1]), file=sys.stderr, flush=True)
     headers = ("run", "boxes", "queries", "proved", "refuted", "unknown", "wall s",
-               "mean ms", "median ms", "max ms")
+               "z3 mean ms", "median ms", "max ms", "z3 CPU mean ms", "median ms", "max ms")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"jobs {Z._jobs(args.jobs)}, z3 {Z.z3.get_version_string()}, timeout {args.timeout} s")
+          f"jobs {Z._jobs(args.jobs)}, z3 {Z.z3.get_version_string()}, timeout {args.timeout} s, "
+          f"load average at the end {os.getloadavg()[0]:.1f}")
     print("| " + " | ".join(headers) + " |")
     print("|" + "|".join("---" for _ in headers) + "|")
     for r in rows:

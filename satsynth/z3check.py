@@ -237,8 +237,9 @@ class Z3Ops:
     relaxation was used (then a model may be spurious); ``tol`` is the target remainder.
     """
 
-    def __init__(self, tol: Fraction = Fraction(1, 10 ** 20)):
+    def __init__(self, tol: Fraction = Fraction(1, 10 ** 20), intervals: bool = True):
         self.tol = tol
+        self.intervals = intervals    # False: skip the enclosures (no function needs them)
         self.side: list = []
         self.relaxed = False
         self.taylor: list[TaylorModel] = []
@@ -250,25 +251,25 @@ class Z3Ops:
 
     def const(self, v: Fraction):
         v = Fraction(v)
-        return _Val(rval(v), IntervalOps.const(v), v)
+        return _Val(rval(v), IntervalOps.const(v) if self.intervals else None, v)
 
     def add(self, a, b):
         q = a.q + b.q if a.q is not None and b.q is not None else None
-        return _Val(a.t + b.t, iv_add(a.iv, b.iv), q)
+        return _Val(a.t + b.t, iv_add(a.iv, b.iv) if self.intervals else None, q)
 
     def sub(self, a, b):
         q = a.q - b.q if a.q is not None and b.q is not None else None
-        return _Val(a.t - b.t, iv_sub(a.iv, b.iv), q)
+        return _Val(a.t - b.t, iv_sub(a.iv, b.iv) if self.intervals else None, q)
 
     def mul(self, a, b):
         q = a.q * b.q if a.q is not None and b.q is not None else None
-        return _Val(a.t * b.t, iv_mul(a.iv, b.iv), q)
+        return _Val(a.t * b.t, iv_mul(a.iv, b.iv) if self.intervals else None, q)
 
     def neg(self, a):
-        return _Val(-a.t, iv_neg(a.iv), None if a.q is None else -a.q)
+        return _Val(-a.t, iv_neg(a.iv) if self.intervals else None, None if a.q is None else -a.q)
 
     def div(self, a, b):
-        iv = iv_div(a.iv, b.iv)
+        iv = iv_div(a.iv, b.iv) if self.intervals else None
         if b.q is not None:
             if b.q == 0:
                 raise SpecError("dynamics", "division by zero", "fix the expression")
@@ -289,7 +290,8 @@ class Z3Ops:
             e >>= 1
             if e:
                 base = base * base
-        return _Val(t, iv_pow(a.iv, k), None if a.q is None else a.q ** k)
+        return _Val(t, iv_pow(a.iv, k) if self.intervals else None,
+                    None if a.q is None else a.q ** k)
 
     def sqrt(self, a):
         y = self._fresh("sqrt")
@@ -388,11 +390,12 @@ class QueryResult:
     side: str
     bound: float
     status: str
-    seconds: float               # z3 time (all attempts)
+    seconds: float               # z3 wall time (all attempts)
     attempts: int = 1
     point: list | None = None    # counterexample (rationals as strings) for a refutation
     value: str | None = None     # f_dim(point) at 60 digits
     reason: str = ""
+    cpu: float = 0.0             # z3 CPU time (all attempts; robust to a loaded machine)
 
     @property
     def ok(self) -> bool:
@@ -423,27 +426,44 @@ def check_face(e: E.Expr, names: Sequence[str], lo: Sequence[Fraction], hi: Sequ
         tol = Fraction(1, 10 ** 30) if hint is not None and math.isfinite(hint) else Fraction(1, 10 ** 8)
     else:
         tol = min(max(Fraction(hint) / 64, Fraction(1, 10 ** 30)), Fraction(1, 10 ** 6))
-    stats = {"seconds": 0.0, "attempts": 0}
+    stats = {"seconds": 0.0, "cpu": 0.0, "attempts": 0}
     res = _check_rec(e, names, list(lo), list(hi), side, B, timeout, tol, split_depth, retries,
                      stats)
     res.update(stats)
     return res
 
 
+_NEEDS_ENCLOSURE = ("sin", "cos", "exp", "sqrt")
+
+
+@lru_cache(maxsize=256)
+def _needs_enclosure(e: E.Expr) -> bool:
+    return any(n.op in _NEEDS_ENCLOSURE for n in E._postorder(e))
+
+
+@lru_cache(maxsize=64)
+def _encode(e: E.Expr, names: tuple, lo: tuple, hi: tuple, tol):
+    """(box and side constraints, the term of e, relaxed?) — reused by the faces of a box."""
+    ops = Z3Ops(tol if tol is not None else Fraction(1, 10 ** 20), intervals=tol is not None)
+    xs = [z3.Real(x) for x in names]
+    box = _float_box(lo, hi) if tol is not None else [None] * len(names)
+    env = {x: _Val(v, iv) for x, v, iv in zip(names, xs, box)}
+    f = E.evaluate(e, env, ops)
+    return xs, _box_constraints(xs, lo, hi) + ops.side, f.t, ops.relaxed
+
+
 def _check_rec(e, names, lo, hi, side, B, timeout, tol, depth, retries, stats):
     for attempt in range(retries + 1):
-        ops = Z3Ops(tol)
-        xs = [z3.Real(x) for x in names]
-        env = {x: _Val(v, iv) for x, v, iv in zip(names, xs, _float_box(lo, hi))}
-        f = E.evaluate(e, env, ops)
+        key_tol = tol if _needs_enclosure(e) else None
+        xs, constraints, ft, relaxed = _encode(e, tuple(names), tuple(lo), tuple(hi), key_tol)
         s = z3.Tactic(TACTIC).solver()
         s.set("timeout", max(1, int(math.ceil(timeout * 1000))))
-        s.add(*_box_constraints(xs, lo, hi))
-        s.add(*ops.side)
-        s.add(f.t > rval(B) if side == "hi" else f.t < rval(B))
-        t0 = time.perf_counter()
+        s.add(constraints)
+        s.add(ft > rval(B) if side == "hi" else ft < rval(B))
+        t0, c0 = time.perf_counter(), time.process_time()
         r = s.check()
         stats["seconds"] += time.perf_counter() - t0
+        stats["cpu"] += time.process_time() - c0
         stats["attempts"] += 1
         if r == z3.unsat:
             return {"status": PROVED}
@@ -460,7 +480,7 @@ def _check_rec(e, names, lo, hi, side, B, timeout, tol, depth, retries, stats):
             Bm = mpmath.mpf(B.numerator) / B.denominator
             margin = (val - Bm) if side == "hi" else (Bm - val)
             genuine = margin > mpmath.mpf(10) ** (-40) * max(1, abs(Bm))
-        if genuine or not ops.relaxed:
+        if genuine or not relaxed:
             return {"status": REFUTED, "point": [str(p) for p in point],
                     "point_float": [float(p) for p in point],
                     "value": mpmath.nstr(val, 30), "margin": mpmath.nstr(margin, 5),
@@ -508,7 +528,7 @@ def _work_verify(task):
                        split_depth=depth)
         out.append(QueryResult(cell, k, dim, side, bound, r["status"], r["seconds"],
                                r["attempts"], r.get("point"), r.get("value"),
-                               r.get("reason", "")))
+                               r.get("reason", ""), r["cpu"]))
     return out
 
 
@@ -691,8 +711,8 @@ class Report:
     def all_refuted(self) -> bool:
         return bool(self.results) and all(r.status == REFUTED for r in self.results)
 
-    def query_times(self):
-        return [r.seconds for r in self.results if r.status != TRIVIAL]
+    def query_times(self, cpu: bool = False):
+        return [r.cpu if cpu else r.seconds for r in self.results if r.status != TRIVIAL]
 
     def format(self, names, show: int = 10) -> str:
         t = self.query_times()
@@ -706,8 +726,11 @@ class Report:
                         if self.count(TRIVIAL) else "")
                      + f" — {self.seconds:.1f} s wall on {self.jobs} process(es)")
         if t:
+            c = self.query_times(cpu=True)
             lines.append(f"z3 time per query: mean {1000 * statistics.fmean(t):.2f} ms, median "
-                         f"{1000 * statistics.median(t):.2f} ms, max {1000 * max(t):.1f} ms")
+                         f"{1000 * statistics.median(t):.2f} ms, max {1000 * max(t):.1f} ms "
+                         f"(CPU: mean {1000 * statistics.fmean(c):.2f} ms, median "
+                         f"{1000 * statistics.median(c):.2f} ms, max {1000 * max(c):.1f} ms)")
         bad = [r for r in self.results if not r.ok]
         for r in bad[:show]:
             lines.append("  " + describe(r, names))
