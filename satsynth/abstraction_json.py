@@ -26,6 +26,7 @@ computes every set and the controller on any backend.
 from __future__ import annotations
 
 import gzip
+import sys
 import json
 from pathlib import Path
 
@@ -167,7 +168,7 @@ def _cmd_run(args) -> int:
     a = load(args.file)
     r = pipeline.synthesize(a, backend=args.backend, name=a.info.get("name", Path(args.file).stem))
     s = r.summary()
-    print_summary(s)
+    print_summary(s, out=sys.stdout)
     if args.out:
         io.save_run(r, args.out)
         print(f"wrote {args.out}/summary.json, sets.npz, controller.npz")
