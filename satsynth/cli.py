@@ -141,7 +141,7 @@ def cmd_run(args) -> int:
             return 1
     r = pipeline.run(spec, backend=args.backend, warm_start=not args.cold,
                      progress=prog.fixpoint, abstraction_progress=prog.bar("abstraction"),
-                     tighten=args.tighten)
+                     tighten=args.tighten, extras=args.all_sets)
     prog.done()
     s = r.summary()
     if not args.quiet:
@@ -260,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
     r.add_argument("--jobs", type=int, default=0, help="processes for z3 (default: all cores)")
     r.add_argument("--save-abstraction", action="store_true", help="also write abstraction.npz")
+    r.add_argument("--all-sets", action="store_true", help="also compute the almost-sure and "
+                   "worst-case reach sets (another nested fixed point: about doubles the time)")
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing")
     r.set_defaults(func=cmd_run)
 

@@ -72,6 +72,10 @@ class Circuits:
         vc = e.valid_code_mask()
         self.valid_x = aig.AND(neg(s), aig.from_truth_table(vc, self.x_bits))
         self.valid_xp = aig.AND(neg(sp), aig.from_truth_table(vc, self.xp_bits))
+        # a successor code naming a grid cell, removed or not (a box may contain removed cells:
+        # such a pair never has F ⊆ T, exactly as in the explicit backend)
+        cells = e.code_mask(np.ones(e.n_cells, dtype=bool))
+        self.cell_xp = aig.AND(neg(sp), aig.from_truth_table(cells, self.xp_bits))
         ucodes = np.arange(1 << e.n_input_bits) < e.n_inputs
         self.valid_u = aig.from_truth_table(ucodes, self.u_bits) if e.n_input_bits else TRUE
         self.box, self.sink, self.nonempty = {}, {}, {}
@@ -184,7 +188,7 @@ class SatAlgebra(SetAlgebraBase):
     name = "sat"
 
     def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 20_000,
-                 minimize_cores: bool = True):
+                 minimize_cores: bool = False):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -232,7 +236,8 @@ class SatAlgebra(SetAlgebraBase):
         c = self.c
         # the relation circuits are encoded once per solver
         self._slit([c.box["fo"], c.box["fu"], c.box["fo-fu"], c.sink["fo"], c.sink["fu"],
-                    c.nonempty["fo"], c.nonempty["fu"], c.valid_x, c.valid_xp, c.valid_u])
+                    c.nonempty["fo"], c.nonempty["fu"], c.valid_x, c.valid_xp, c.cell_xp,
+                    c.valid_u])
         self._base_vars = self._next
 
     def _fresh(self) -> int:
@@ -340,16 +345,20 @@ class SatAlgebra(SetAlgebraBase):
         return self.aig.compose(a, self._prime_sub, self._prime_memo)
 
     # -- enumeration ---------------------------------------------------------------------------
-    def _enumerate(self, guard: int, rel: str, target: int) -> list[tuple]:
+    def _enumerate(self, guard: int, rel: str, target: int, outside: bool = False) -> list[tuple]:
         """Cubes over (x, u) covering exactly ``{(x,u) ∈ guard | valid(x) ∧ valid(u) ∧
-        F_rel(x,u) ∩ target ≠ ∅}`` (``guard`` a formula over x and u, ``target`` over x)."""
+        F_rel(x,u) ∩ target ≠ ∅}`` (``guard`` a formula over x and u, ``target`` over x).
+        With ``outside``: successors that are grid cells not in ``valid ∧ target``."""
         if guard == FALSE or target == FALSE:
             return []
         self._maybe_refresh()
         aig, c, e = self.aig, self.c, self.enc
         g = aig.and_all([guard, c.valid_x, c.valid_u])
         core_f = aig.AND(g, c.box[rel])
-        q = aig.and_all([core_f, self.prime(target), c.valid_xp])
+        if outside:
+            q = aig.and_all([core_f, neg(aig.AND(self.prime(target), c.valid_xp)), c.cell_xp])
+        else:
+            q = aig.and_all([core_f, self.prime(target), c.valid_xp])
         if q == FALSE:
             return []
         sq, sneg = self._slit([q, neg(core_f)])
@@ -392,7 +401,7 @@ class SatAlgebra(SetAlgebraBase):
         aig, c = self.aig, self.c
         hit = self._pairs_hit(guard, rel, target)
         g = aig.OR(hit, aig.AND(guard, neg(c.nonempty[rel])))
-        bad = self._pairs_hit(g, rel, neg(target))
+        bad = aig.cover(self._enumerate(g, rel, target, outside=True))
         return aig.AND(g, neg(bad))
 
     def _ucond(self, u):
@@ -590,7 +599,8 @@ class SatQEAlgebra(SatAlgebra):
         c, aig = self.c, self.aig
         tp = self.prime(target)
         return self._per_input(guard, lambda uu: self._qe(self._z3(
-            aig.OR(neg(aig.AND(c.fix_u(c.box[rel], uu), c.valid_xp)), tp)), forall=True))
+            aig.OR(neg(aig.AND(c.fix_u(c.box[rel], uu), c.cell_xp)),
+                   aig.AND(tp, c.valid_xp))), forall=True))
 
 
 @register("sat")

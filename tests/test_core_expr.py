@@ -133,20 +133,6 @@ def test_derivative_against_mpmath(text):
             assert float(d) == pytest.approx(float(ref), rel=1e-12, abs=1e-12), (name, p, q)
 
 
-class MpOps:
-    """mpmath interpretation (high precision) for the tests."""
-    const = staticmethod(lambda v: mpmath.mpf(v.numerator) / v.denominator)
-    add = staticmethod(lambda a, b: a + b)
-    sub = staticmethod(lambda a, b: a - b)
-    mul = staticmethod(lambda a, b: a * b)
-    div = staticmethod(lambda a, b: a / b)
-    neg = staticmethod(lambda a: -a)
-    pow = staticmethod(lambda a, k: a ** k)
-    sin = staticmethod(mpmath.sin)
-    cos = staticmethod(mpmath.cos)
-    exp = staticmethod(mpmath.exp)
-    sqrt = staticmethod(mpmath.sqrt)
-
-
 def _mp_eval(e, env):
-    return E.evaluate(e, env, MpOps)
+    from conftest import mp_ops
+    return E.evaluate(e, env, mp_ops())
