@@ -137,8 +137,10 @@ def phi(system: System, k: int, lo: np.ndarray, hi: np.ndarray,
                         out_lo[:, i] = np.fmax(out_lo[:, i], np.broadcast_to(iv.lo, (M,)))
                     else:
                         out_hi[:, i] = np.fmin(out_hi[:, i], np.broadcast_to(iv.hi, (M,)))
-    out_lo = np.nan_to_num(out_lo, nan=-np.inf)
-    out_hi = np.nan_to_num(out_hi, nan=np.inf)
+    # (posinf/neginf given: by default nan_to_num turns ±inf into ±max float, which is unsound
+    # for an unbounded f — e.g. 1/x on [5e-324, 0.5] — Φ_hi would be 1.8e308 < 1/5e-324)
+    out_lo = np.nan_to_num(out_lo, nan=-np.inf, posinf=np.inf, neginf=-np.inf)
+    out_hi = np.nan_to_num(out_hi, nan=np.inf, posinf=np.inf, neginf=-np.inf)
     return out_lo, out_hi
 
 
