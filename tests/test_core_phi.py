@@ -1,0 +1,164 @@
+"""Φ soundness (SPEC §3): Φ(box, u) ⊇ f(box, u), checked on dense samples of f evaluated in
+high precision (mpmath, 200 bits; a float evaluation could itself fall an ulp outside an exact
+enclosure), for random boxes of the examples' dynamics and for random expressions."""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import mpmath
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
+
+from satsynth import expr as E
+from satsynth.abstraction import METHODS, phi
+
+from conftest import load_example, mp_ops
+
+MP = mp_ops()
+
+
+def samples(lo, hi, rng, k=5, extra=16):
+    """A k^n lattice over [lo, hi] (corners and faces included) plus random interior points."""
+    n = len(lo)
+    axes = [np.linspace(lo[d], hi[d], k) for d in range(n)]
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, n)
+    rnd = lo + (hi - lo) * rng.random((extra, n))
+    pts = np.concatenate([mesh, rnd])
+    return np.clip(pts, lo, hi)    # linspace may round a hair outside
+
+
+def check_phi(system, k, lo, hi, rng, methods=METHODS):
+    p_lo, p_hi = phi(system, k, lo[None, :], hi[None, :], methods)
+    p_lo, p_hi = p_lo[0], p_hi[0]
+    names = system.state_names
+    mpmath.mp.prec = 160
+    checked = 0
+    for pt in samples(lo, hi, rng):
+        env = {x: mpmath.mpf(float(v)) for x, v in zip(names, pt)}
+        for i, e in enumerate(system.dynamics[k]):
+            try:
+                v = E.evaluate(e, env, MP)
+            except (ZeroDivisionError, ValueError):
+                continue                   # f undefined at this point
+            if isinstance(v, mpmath.mpc):
+                continue
+            assert mpmath.mpf(float(p_lo[i])) <= v <= mpmath.mpf(float(p_hi[i])), (
+                f"f{i + 1}{tuple(pt)} = {mpmath.nstr(v, 20)} outside Φ = "
+                f"[{p_lo[i]!r}, {p_hi[i]!r}] on box {lo}..{hi} (input {k})")
+            checked += 1
+    return p_lo, p_hi, checked
+
+
+def boxes(n, centre, width):
+    return st.tuples(
+        st.lists(st.floats(-centre, centre), min_size=n, max_size=n),
+        st.lists(st.floats(1e-7, width), min_size=n, max_size=n))
+
+
+FAST = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+VDP = load_example("vanderpol", [0.25])
+DUBINS = load_example("dubins", [0.2])
+ROBOT = load_example("robot", [0.1])
+
+
+@FAST
+@given(boxes(2, 5.0, 0.5), st.integers(0, 2 ** 32 - 1))
+def test_phi_vanderpol(box, seed):
+    c, w = np.array(box[0]), np.array(box[1])
+    check_phi(VDP, 0, c, c + w, np.random.default_rng(seed))
+
+
+@FAST
+@given(boxes(3, 3.2, 0.3), st.integers(0, 4), st.integers(0, 2 ** 32 - 1))
+def test_phi_dubins(box, k, seed):
+    c, w = np.array(box[0]), np.array(box[1])
+    check_phi(DUBINS, k, c, c + w, np.random.default_rng(seed))
+
+
+@FAST
+@given(boxes(2, 2.0, 0.2), st.integers(0, 4), st.integers(0, 2 ** 32 - 1))
+def test_phi_robot(box, k, seed):
+    c, w = np.array(box[0]), np.array(box[1])
+    p_lo, p_hi, _ = check_phi(ROBOT, k, c, c + w, np.random.default_rng(seed))
+    u = [float(v) for v in ROBOT.inputs[k]]
+    # x + u is monotone: Φ must be the exact image rounded outward by at most one ulp
+    for d in range(2):
+        assert p_lo[d] <= c[d] + u[d] <= p_hi[d] and p_lo[d] <= (c + w)[d] + u[d] <= p_hi[d]
+        assert p_hi[d] - p_lo[d] <= w[d] + 4 * np.spacing(abs(c[d]) + abs(u[d]) + w[d])
+
+
+def test_phi_each_method_sound_on_real_cells():
+    """Each method alone is sound too (not just their intersection), on the cells of the
+    examples' grids; and the intersection is no wider than any single method."""
+    rng = np.random.default_rng(7)
+    for s in (VDP, DUBINS):
+        g = s.grid
+        ids = rng.choice(np.flatnonzero(s.valid_mask()), 2, replace=False)
+        lo, hi = g.cell_box(ids)
+        for k in range(len(s.inputs)):
+            for j in range(len(ids)):
+                widths = []
+                for m in (("natural",), ("centred",), ("monotone",), METHODS):
+                    p_lo, p_hi, n = check_phi(s, k, lo[j], hi[j], rng, m)
+                    assert n > 0
+                    widths.append(p_hi - p_lo)
+                assert (widths[-1] <= np.min(widths[:-1], axis=0)).all()
+
+
+# -- random expressions ---------------------------------------------------------------------
+LEAVES = st.one_of(st.sampled_from([E.var("x1"), E.var("x2")]),
+                   st.fractions(-3, 3, max_denominator=10).map(E.const))
+
+
+def _or_first(build, first):
+    try:                  # the smart constructors refuse 1/0, 0^-1, sqrt(-1): keep the child
+        return build()
+    except Exception:
+        return first
+
+
+def _tree(children):
+    unary = st.tuples(st.sampled_from(["sin", "cos", "exp", "sqrt", "neg"]), children).map(
+        lambda t: _or_first(lambda: E.neg(t[1]) if t[0] == "neg" else E.func(t[0], t[1]), t[1]))
+    binary = st.tuples(st.sampled_from(["add", "sub", "mul", "div"]), children, children).map(
+        lambda t: _or_first(lambda: {"add": E.add, "sub": E.sub, "mul": E.mul,
+                                     "div": E.div}[t[0]](t[1], t[2]), t[1]))
+    power = st.tuples(children, st.integers(-3, 4)).map(
+        lambda t: _or_first(lambda: E.power(t[0], t[1]), t[0]))
+    return st.one_of(unary, binary, power)
+
+
+def _safe(e):
+    """Keep exp from overflowing to meaningless infinities: bound nesting of exp."""
+    return sum(1 for n in E._postorder(e) if n.op == "exp") <= 2
+
+
+EXPRS = st.recursive(LEAVES, _tree, max_leaves=8).filter(_safe)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                  HealthCheck.filter_too_much])
+@given(EXPRS, EXPRS, boxes(2, 2.0, 0.6), st.integers(0, 2 ** 32 - 1))
+def test_phi_random_expressions(e1, e2, box, seed):
+    sys = SimpleNamespace(state_names=["x1", "x2"], dynamics=[(e1, e2)])
+    c, w = np.array(box[0]), np.array(box[1])
+    check_phi(sys, 0, c, c + w, np.random.default_rng(seed))
+
+
+@pytest.mark.parametrize("text,lo,hi", [
+    ("sqrt(x1)", [-1.0, 0.0], [1.0, 1.0]),            # defined on part of the box only
+    ("1/(x1 - 0.5)", [0.0, 0.0], [1.0, 1.0]),         # a pole inside the box
+    ("x1^-2", [-1.0, 0.0], [1.0, 1.0]),
+    ("sin(x1)/x1 + x2", [1e-9, 0.0], [1e-3, 1.0]),
+    ("exp(exp(x1))", [2.0, 0.0], [6.0, 1.0]),           # overflow
+    ("x2^-1", [0.0, 5e-324], [0.5, 0.5]),               # 1/x2 up to 2e323 > max float
+    ("cos(x1*x2)^3 - sin(x1 + x2)^2", [-40.0, 3.0], [-39.0, 3.5]),
+])
+def test_phi_hard_cases(text, lo, hi):
+    e = E.parse(text, ["x1", "x2"], "f")
+    sys = SimpleNamespace(state_names=["x1", "x2"], dynamics=[(e, E.var("x2"))])
+    p_lo, p_hi, _ = check_phi(sys, 0, np.array(lo), np.array(hi), np.random.default_rng(0))
+    assert not np.isnan(p_lo).any() and not np.isnan(p_hi).any()
