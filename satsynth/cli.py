@@ -306,6 +306,8 @@ def main(argv=None) -> int:
     except SpecError as exc:
         print(f"satsynth: error: {exc}", file=sys.stderr)
         return 2
+    except SystemExit as exc:   # argparse: --help (0) or a usage error (2); main returns codes
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     logging.basicConfig(level=logging.DEBUG if args.debug else
                         logging.INFO if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s")
