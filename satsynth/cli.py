@@ -221,19 +221,29 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_plot(args) -> int:
+    from .controller import simulate
     from .plot import plot_run
-    args.samples = args.trajectories
-    spec, states, used, status, in_b, in_w = simulate_cmd(args)
-    ctrl, sets = _controller_for(args, spec) if args.run else (None, None)
-    if sets is None:
-        from . import pipeline
-        sets = pipeline.run(spec, extras=False).sets
-    dims = [int(d) for d in args.dims.split(",")]
+    from .system import System
+    try:
+        dims = [int(d) for d in args.dims.split(",")]
+    except ValueError:
+        dims = []
+    spec = load_spec(args)
+    if not isinstance(spec, System):
+        raise SpecError("spec", "a finite abstraction has no geometry to plot", "give a system spec")
     if len(dims) != 2 or not all(0 <= d < spec.dim for d in dims) or dims[0] == dims[1]:
         raise SpecError("--dims", f"{args.dims!r} is not two distinct dimensions of 0..{spec.dim - 1}",
                         "e.g. --dims 0,1")
+    ctrl, sets = _controller_for(args, spec)    # synthesise once (or load --run)
+    states = None
+    if args.x0 or (args.trajectories > 0 and sets["w_under"].any()):
+        args.samples = args.trajectories
+        x0 = _initial_states(args, spec, sets, np.random.default_rng(args.seed))
+        states = simulate(spec, ctrl, x0, args.steps, seed=args.seed)[0]
+    elif args.trajectories > 0:
+        print("W_under is empty: no trajectory to draw (give --x0 to draw one anyway)")
     out = Path(args.output)
-    plot_run(spec, sets, states if args.trajectories or args.x0 else None, dims, out)
+    plot_run(spec, sets, states, dims, out)
     print(f"wrote {out}")
     return 0
 
