@@ -95,7 +95,8 @@ def _fmt_table(rows, headers) -> str:
     return f"{line}\n{sep}\n{body}"
 
 
-def print_summary(s: dict, out=sys.stdout):
+def print_summary(s: dict, out=None):
+    out = sys.stdout if out is None else out   # (a default of sys.stdout binds at import time)
     cells = s["cells"]
     rows = []
     for key, label in (("b_under", "B_under (target, inside)"), ("b_over", "B_over (target, meets)"),
