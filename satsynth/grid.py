@@ -134,11 +134,16 @@ class Grid:
         r = np.ceil(t) if ceil else np.floor(t)
         near = np.abs(t - np.round(t)) <= _EPS_REL * (1.0 + np.abs(t))
         near &= np.isfinite(a) & (np.abs(t) < big)
-        if near.any():
+        if near.any():   # decide exactly: t = (a - lo)·n/span with a = an/ad exactly
             flat_r = r.reshape(-1)
+            ln, ld = lo.numerator, lo.denominator
+            sn, sd = span.numerator, span.denominator
+            flat_a = a.reshape(-1)
             for i in np.flatnonzero(near.reshape(-1)):
-                q = (Fraction(float(a.reshape(-1)[i])) - lo) * n / span
-                flat_r[i] = math.ceil(q) if ceil else math.floor(q)
+                an, ad = float(flat_a[i]).as_integer_ratio()
+                num = (an * ld - ln * ad) * n * sd
+                den = ad * ld * sn
+                flat_r[i] = -((-num) // den) if ceil else num // den
             r = flat_r.reshape(r.shape)
         return r.astype(np.int64)
 
