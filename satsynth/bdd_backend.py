@@ -218,7 +218,7 @@ class BddAlgebra(SetAlgebraBase):
     name = "bdd"
 
     def __init__(self, abstraction, reorder: str = "once", memory_gb: float | None = None,
-                 cache_slots: int = 4, incremental: bool = True):
+                 cache_slots: int = 4, incremental: bool = True, restrict: bool = True):
         if reorder not in REORDER_MODES:
             from .errors import SpecError
             raise SpecError("reorder", f"unknown mode {reorder!r}", f"choose one of {REORDER_MODES}")
@@ -250,6 +250,7 @@ class BddAlgebra(SetAlgebraBase):
         self._inc = [0, 0, 0]          # cache hits, incremental updates, full computations
         self._cache_slots = cache_slots
         self._incremental = incremental
+        self._restrict = restrict
         self._calls: dict = {}
         self._reorder = reorder
         if reorder == "once":
@@ -402,6 +403,12 @@ class BddAlgebra(SetAlgebraBase):
             return r
         return self._rel[rel]
 
+    def _simplify(self, f, care):
+        """A BDD equal to f wherever ``care`` holds (Coudert's restrict), when enabled."""
+        if not self._restrict or not HAVE_CUDD:
+            return f & care
+        return _dd.restrict(f, care)
+
     def _meets_raw(self, R, t):
         """(x, u) with R(x, u, ·) ∩ T ≠ ∅."""
         return self.mgr.and_exists(R, self._primed(t), self.next_vars)
@@ -428,25 +435,30 @@ class BddAlgebra(SetAlgebraBase):
         r = None
         for s_, r_ in reversed(hist):
             if (s_ & ~t) == F:                       # T ⊇ S: D = T ∖ S
-                d = t & ~s_
+                # any D* with D ⊆ D* ⊆ T will do (meet(S) is already in): the smallest BDD
+                # agreeing with D outside S
+                d = self._simplify(t & ~s_, ~s_)
                 if kind == "meet":
                     r = r_ | self._meets_raw(R, d)
                 else:
                     cand = self._meets_raw(R, d) & ~r_ & self._valid_u
                     if cand != F:
-                        bad = self.mgr.and_exists(R & cand, ~self._primed(t), self.next_vars)
+                        bad = self.mgr.and_exists(self._simplify(R, cand), ~self._primed(t),
+                                                  self.next_vars)
                         r = r_ | (cand & ~bad)
                     else:
                         r = r_
                 break
             if (t & ~s_) == F:                       # T ⊆ S: D = S ∖ T
-                d = s_ & ~t
                 if kind == "sub":
+                    # pairs of sub(S) have F ⊆ S: any D* agreeing with D inside S will do
+                    d = self._simplify(s_ & ~t, s_)
                     r = r_ & ~self._meets_raw(R, d)
                 else:
-                    cand = r_ & self._meets_raw(R, d)
+                    cand = r_ & self._meets_raw(R, s_ & ~t)
                     if cand != F:
-                        again = self.mgr.and_exists(R & cand, self._primed(t), self.next_vars)
+                        again = self.mgr.and_exists(self._simplify(R, cand), self._primed(t),
+                                                    self.next_vars)
                         r = (r_ & ~cand) | (cand & again)
                     else:
                         r = r_

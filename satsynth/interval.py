@@ -230,32 +230,28 @@ def _contains_point(a, b, phase, period=2 * math.pi):
     return phase + k * period <= b + slack
 
 
-def iv_sin(a):
+def _trig(a, fn, max_at: float, min_at: float):
+    """sin/cos over intervals: endpoint values padded, ±1 wherever a maximum (at
+    ``max_at + 2kπ``) or a minimum (at ``min_at + 2kπ``) lies inside."""
     a = _as_iv(a)
     with np.errstate(invalid="ignore"):
-        sa, sb = np.sin(a.lo), np.sin(a.hi)
-        lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
+        fa, fb = fn(a.lo), fn(a.hi)
+        lo, hi = np.minimum(fa, fb), np.maximum(fa, fb)
         exact = (a.lo == 0) & (a.hi == 0)
         lo, hi = _pad(lo, hi, exact)
-        hi = np.where(_contains_point(a.lo, a.hi, math.pi / 2), 1.0, hi)
-        lo = np.where(_contains_point(a.lo, a.hi, -math.pi / 2), -1.0, lo)
+        hi = np.where(_contains_point(a.lo, a.hi, max_at), 1.0, hi)
+        lo = np.where(_contains_point(a.lo, a.hi, min_at), -1.0, lo)
         wide = ~np.isfinite(a.lo) | ~np.isfinite(a.hi) | (a.hi - a.lo >= 6.28)
         return Interval(np.where(wide, -1.0, np.maximum(lo, -1.0)),
                         np.where(wide, 1.0, np.minimum(hi, 1.0)))
+
+
+def iv_sin(a):
+    return _trig(a, np.sin, math.pi / 2, -math.pi / 2)
 
 
 def iv_cos(a):
-    a = _as_iv(a)
-    with np.errstate(invalid="ignore"):
-        ca, cb = np.cos(a.lo), np.cos(a.hi)
-        lo, hi = np.minimum(ca, cb), np.maximum(ca, cb)
-        exact = (a.lo == 0) & (a.hi == 0)
-        lo, hi = _pad(lo, hi, exact)
-        hi = np.where(_contains_point(a.lo, a.hi, 0.0), 1.0, hi)
-        lo = np.where(_contains_point(a.lo, a.hi, math.pi), -1.0, lo)
-        wide = ~np.isfinite(a.lo) | ~np.isfinite(a.hi) | (a.hi - a.lo >= 6.28)
-        return Interval(np.where(wide, -1.0, np.maximum(lo, -1.0)),
-                        np.where(wide, 1.0, np.minimum(hi, 1.0)))
+    return _trig(a, np.cos, 0.0, math.pi)
 
 
 def iv_exp(a):
