@@ -17,7 +17,8 @@ sets (Fo, Fu, sink flags, any input) differ between the default and the hull abs
 other cell a tightened Φ lies between the hull and the default box (hull ⊆ f(cell) ⊆ tightened ⊆
 default, up to the float error of the sampled hull), and successor boxes are monotone in Φ, so
 its successors cannot change. If R has more than ``--limit`` cells, a seeded sample of R is
-tightened and the row says so.
+tightened and the row says so. A further row tightens a seeded sample of cells (``--vdp-sample``,
+``--dubins-sample``) to show the cost and the width gain where the region is small or empty.
 """
 from __future__ import annotations
 
@@ -64,7 +65,7 @@ def successor_diff(a, b):
     return cells[a.valid[cells]]
 
 
-def run(name, system, hull_points, limit, steps, jobs, timeout, seed):
+def run(name, system, hull_points, limit, steps, jobs, timeout, seed, sample_cells=0):
     log(f"{name}: {int(system.valid_mask().sum())} cells, {len(system.inputs)} inputs")
     rows, abstr = [], {}
     for label, kw in (("natural", dict(methods=("natural",))),
@@ -87,41 +88,65 @@ def run(name, system, hull_points, limit, steps, jobs, timeout, seed):
         what = f"all {n_region} region cells"
     log(f"  region R: {n_region} cells; tightening {what}, {steps} bisection steps per face")
     ov = Z.tightened_phi(system, cells=cells, steps=steps, jobs=jobs, timeout=timeout, seed=seed)
+    tight, row = _tightened_row(system, ov, f"z3-tightened ({what})")
+    rows.append(row)
+    stats = [_tightening_stats(system, ov, default, tight, hull, f"region R ({n_region} cells)")]
+    if sample_cells:
+        ov2 = Z.tightened_phi(system, sample=sample_cells, steps=steps, jobs=jobs,
+                              timeout=timeout, seed=seed)
+        label = f"seeded sample of {sample_cells} cells (all inputs)"
+        log(f"  tightening a {label}")
+        tight2, row2 = _tightened_row(system, ov2, f"z3-tightened ({label})")
+        rows.append(row2)
+        stats.append(_tightening_stats(system, ov2, default, tight2, hull, label))
+    rows.append(hull_row)
+    return rows, stats
+
+
+def _tightened_row(system, ov, label):
     t = time.perf_counter()
     tight = abstract(system, phi_override=ov)
-    t_tight = time.perf_counter() - t
-    row = measure(f"z3-tightened ({what})", tight)
-    row["abstraction_s"] = t_tight
-    rows.append(row)
-    rows.append(hull_row)
-    # how far the tightened faces moved from the default towards the hull, on the tightened cells
+    row = measure(label, tight)
+    row["abstraction_s"] = time.perf_counter() - t
+    return tight, row
+
+
+def _tightening_stats(system, ov, default, tight, hull, label):
+    """How far the tightened faces moved from the default towards the hull (tightened cells)."""
     m = ov.chosen & system.valid_mask()
     wd = (default.phi_hi - default.phi_lo)[m]
     wt = (tight.phi_hi - tight.phi_lo)[m]
     wh = (hull.phi_hi - hull.phi_lo)[m]
     gap = wd - wh
     use = gap > 0
-    closed = float(np.mean((wd - wt)[use] / gap[use])) if use.any() else float("nan")
     st = dict(ov.stats)
-    st.update(region=n_region, tightened_cells=int(m.sum()), gap_closed=closed,
-              gap_default=float(np.mean(wd - wh)), gap_tight=float(np.mean(wt - wh)))
-    return rows, st
+    st.update(label=label, tightened_cells=int(m.sum()),
+              gap_closed=float(np.sum(wd - wt) / np.sum(gap[use])) if use.any() else None,
+              gap_default=float(np.mean(gap)) if m.any() else None,
+              gap_tight=float(np.mean(wt - wh)) if m.any() else None)
+    return st
 
 
-def table(name, rows, st):
+def table(name, rows, stats):
     out = [f"### {name}", "",
            "| Φ | abstraction s | W̲ cells | W̄ cells | λ(W̲)/λ(W̄) |", "|---|---|---|---|---|"]
     for r in rows:
         ratio = "n/a" if r["ratio"] is None else f"{100 * r['ratio']:.1f} %"
         out.append(f"| {r['label']} | {r['abstraction_s']:.1f} | {r['w_under']} | "
                    f"{r['w_over']} | {ratio} |")
-    out += ["", f"Tightening: {st['tightened_cells']} cells ({st['region']} in the region R), "
-            f"{st['pairs']} boxes, {st['faces']} faces bisected, {st['queries']} z3 queries, "
-            f"{st['proofs']} accepted (unsat) steps, z3 time {st['z3_seconds']:.0f} s, wall "
-            f"{st['seconds']:.0f} s. On the tightened cells, per (cell, input, dimension), the mean "
-            f"excess width of Φ over the hull went from {st['gap_default']:.3g} (default) to "
-            f"{st['gap_tight']:.3g} (tightened): the tightening closed "
-            f"{100 * st['gap_closed']:.1f} % of the default-to-hull gap on average.", ""]
+    out.append("")
+    for st in stats:
+        line = (f"Tightening, {st['label']}: {st['tightened_cells']} cells, {st['pairs']} boxes "
+                f"bisected (the others had no face with a gap over the samples), {st['faces']} "
+                f"faces, {st['queries']} z3 queries, {st['proofs']} accepted (unsat) steps, "
+                f"z3 time {st['z3_seconds']:.0f} s, wall {st['seconds']:.0f} s.")
+        if st["gap_default"] is not None:
+            line += (f" Per (cell, input, dimension) the mean excess width of Φ over the hull "
+                     f"went from {st['gap_default']:.3g} (default) to {st['gap_tight']:.3g} "
+                     "(tightened)")
+            line += (f": {100 * st['gap_closed']:.1f} % of the summed gap closed."
+                     if st["gap_closed"] is not None else ".")
+        out += [line, ""]
     return "\n".join(out)
 
 
@@ -130,6 +155,10 @@ def main(argv=None):
     ap.add_argument("--only", choices=("vdp", "dubins"))
     ap.add_argument("--limit", type=int, default=4000, help="max cells to tighten per system")
     ap.add_argument("--dubins-limit", type=int, default=150)
+    ap.add_argument("--vdp-sample", type=int, default=0,
+                    help="also tighten a seeded sample of this many VdP cells")
+    ap.add_argument("--dubins-sample", type=int, default=40,
+                    help="also tighten a seeded sample of this many dubins cells")
     ap.add_argument("--steps", type=int, default=8)
     ap.add_argument("--jobs", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=10.0)
@@ -139,12 +168,14 @@ def main(argv=None):
     todo = []
     if args.only in (None, "vdp"):
         todo.append(("Van der Pol, η = 0.02", spec.load(ex / "vanderpol.toml").with_eta([0.02]),
-                     9, args.limit))
+                     9, args.limit, args.vdp_sample))
     if args.only in (None, "dubins"):
         todo.append(("dubins (V = 0.2, periodic heading), η = 0.1",
-                     spec.load(ex / "dubins.toml").with_eta([0.1]), 7, args.dubins_limit))
-    for name, system, pts, limit in todo:
-        rows, st = run(name, system, pts, limit, args.steps, args.jobs, args.timeout, args.seed)
+                     spec.load(ex / "dubins.toml").with_eta([0.1]), 7, args.dubins_limit,
+                     args.dubins_sample))
+    for name, system, pts, limit, sample in todo:
+        rows, st = run(name, system, pts, limit, args.steps, args.jobs, args.timeout, args.seed,
+                       sample)
         print(table(name, rows, st), flush=True)
     return 0
 
