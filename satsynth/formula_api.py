@@ -105,6 +105,7 @@ class Formula:
     # -- queries (SAT calls on the backend's solver) --------------------------------------------
     def _sat(self, assumptions_lits: list[int], extra: int = TRUE) -> bool:
         alg = self.alg
+        alg._use("sets")
         alg._maybe_refresh()
         return alg._solve(alg._slit([self.root, extra]) + assumptions_lits)
 
@@ -147,6 +148,7 @@ class Formula:
         if self.kind != "set":
             raise ValueError("cubes() is defined for sets")
         alg, aig = self.alg, self.alg.aig
+        alg._use("sets")
         alg._maybe_refresh()
         e = self.enc
         sroot, sneg = alg._slit([self.root, neg(self.root)])

@@ -187,8 +187,8 @@ class SatAlgebra(SetAlgebraBase):
 
     name = "sat"
 
-    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 20_000,
-                 minimize_cores: bool = False):
+    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 5_000,
+                 minimize_cores: bool = False, compact_gates: int = 600):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -205,10 +205,17 @@ class SatAlgebra(SetAlgebraBase):
         self._prime_memo: dict = {}
         self._n_enc = len(e.all_vars)
         self._solver = None
+        self._ctxs: dict = {}
+        self._ctx_key = None
         self._st = {"sat_calls": 0, "lift_calls": 0, "cubes": 0, "enumerations": 0,
                     "solver_rebuilds": 0, "operators": {}}
         self._codes = None
-        self._new_solver()
+        self._sizes: dict[int, int] = {}
+        self._compacted: dict[int, int] = {}
+        self.compact_gates = compact_gates
+        self._st["compactions"] = 0
+        self._st["compaction_cubes"] = 0
+        self._use("fo")
         rel_gates = self.aig.size([self.c.box["fo"], self.c.box["fu"], self.c.sink["fo"],
                                    self.c.sink["fu"], self.c.valid_x, self.c.valid_xp,
                                    self.c.valid_u])
@@ -223,6 +230,33 @@ class SatAlgebra(SetAlgebraBase):
         self._st["setup_seconds"] = round(time.perf_counter() - t0, 4)
 
     # -- the solver ------------------------------------------------------------------------
+    _CTX_ATTRS = ("_solver", "_var_of", "_next", "_const", "_base_vars")
+
+    def _roots(self, key):
+        c = self.c
+        common = [c.valid_x, c.valid_xp, c.cell_xp, c.valid_u]
+        if key == "sets":
+            return [c.valid_x]
+        rels = ["fo", "fu"] if key == "fo-fu" else [key]
+        return common + [c.box[key]] + [f(r) for r in rels
+                                        for f in (lambda r: c.sink[r], lambda r: c.nonempty[r])]
+
+    def _use(self, key):
+        """Switch to the solver of one relation ("fo", "fu", "fo-fu") or of plain set queries
+        ("sets"). Separate solvers keep each one small: a SAT call assigns every variable of
+        its solver, so its cost grows with everything the solver holds."""
+        if key == self._ctx_key:
+            return
+        if self._ctx_key is not None:
+            self._ctxs[self._ctx_key] = {k: getattr(self, k) for k in self._CTX_ATTRS}
+        self._ctx_key = key
+        if key in self._ctxs:
+            for k, v in self._ctxs[key].items():
+                setattr(self, k, v)
+        else:
+            self._solver = None
+            self._new_solver()
+
     def _new_solver(self):
         from pysat.solvers import Solver
         if self._solver is not None:
@@ -233,11 +267,8 @@ class SatAlgebra(SetAlgebraBase):
         self._const = self._fresh()
         self._solver.add_clause([self._const])
         self._var_of: dict[int, int] = {}
-        c = self.c
         # the relation circuits are encoded once per solver
-        self._slit([c.box["fo"], c.box["fu"], c.box["fo-fu"], c.sink["fo"], c.sink["fu"],
-                    c.nonempty["fo"], c.nonempty["fu"], c.valid_x, c.valid_xp, c.cell_xp,
-                    c.valid_u])
+        self._slit(self._roots(self._ctx_key))
         self._base_vars = self._next
 
     def _fresh(self) -> int:
@@ -276,7 +307,7 @@ class SatAlgebra(SetAlgebraBase):
         return out[0] if single else out
 
     def _maybe_refresh(self):
-        if self._next - self._base_vars > self.refresh_vars:
+        if self._next - self._base_vars > max(self.refresh_vars, self._base_vars):
             self._new_solver()
 
     def _solve(self, assumptions, lift=False) -> bool:
@@ -315,17 +346,72 @@ class SatAlgebra(SetAlgebraBase):
         return val & self.enc.valid
 
     def union(self, a, b):
-        return self.aig.OR(a, b)
+        return self._keep_small(self.aig.OR(a, b), a, b)
 
     def intersection(self, a, b):
-        return self.aig.AND(a, b)
+        return self._keep_small(self.aig.AND(a, b), a, b)
 
     def difference(self, a, b):
-        return self.aig.AND(a, neg(b))
+        return self._keep_small(self.aig.AND(a, neg(b)), a, b)
+
+    # -- compaction ----------------------------------------------------------------------------
+    def _size_of(self, lit) -> int:
+        n = self._sizes.get(lit >> 1)
+        if n is None:
+            n = self.aig.size([lit])
+            self._sizes[lit >> 1] = n
+        return n
+
+    def _keep_small(self, out, a, b):
+        """Iterates are re-canonicalised into a SAT-enumerated cube cover when their AIG grows
+        (every SAT call pays for the cone of its formulas)."""
+        if out >> 1 in self._sizes:
+            return out
+        est = self._size_of(a) + self._size_of(b) + 1
+        if est <= self.compact_gates:
+            self._sizes[out >> 1] = est
+            return out
+        real = self.aig.size([out])
+        if real <= self.compact_gates:
+            self._sizes[out >> 1] = real
+            return out
+        small = self.compact(out)
+        self._sizes[small >> 1] = self.aig.size([small])
+        self._sizes[out >> 1] = self._sizes[small >> 1]
+        self._st["compactions"] += 1
+        self._compacted[out] = small
+        self.compact_gates = max(self.compact_gates, 2 * self._sizes[small >> 1])
+        return small
+
+    def compact(self, a) -> int:
+        """An equivalent (on valid codes) cube cover of a set: enumerate its valid models, lift
+        each by the unsat core of ``x* ∧ valid(x) ∧ ¬a(x)`` (invalid codes are don't-cares),
+        block the cube."""
+        if a in (TRUE, FALSE):
+            return a
+        self._use("sets")
+        self._maybe_refresh()
+        c, e = self.c, self.enc
+        sq, sneg = self._slit([self.aig.AND(a, c.valid_x), self.aig.AND(neg(a), c.valid_x)])
+        act = self._fresh()
+        xs = list(range(1, e.n_state_bits + 1))
+        cubes = []
+        solver = self._solver
+        while self._solve([sq, act]):
+            m = solver.get_model()
+            ok = self._solve([m[v - 1] for v in xs] + [sneg], lift=True)
+            assert not ok
+            cube = tuple(l for l in (solver.get_core() or []) if abs(l) <= len(xs))
+            cubes.append(cube)
+            solver.add_clause([-act] + [-l for l in cube])
+        solver.add_clause([-act])
+        self._st["compaction_cubes"] += len(cubes)
+        return self.aig.cover(cubes)
 
     def is_empty(self, a):
         if a == FALSE:
             return True
+        self._use("sets")
         self._maybe_refresh()
         return not self._solve(self._slit([self.c.valid_x, a]))
 
@@ -351,6 +437,7 @@ class SatAlgebra(SetAlgebraBase):
         With ``outside``: successors that are grid cells not in ``valid ∧ target``."""
         if guard == FALSE or target == FALSE:
             return []
+        self._use(rel)
         self._maybe_refresh()
         aig, c, e = self.aig, self.c, self.enc
         g = aig.and_all([guard, c.valid_x, c.valid_u])
@@ -361,7 +448,10 @@ class SatAlgebra(SetAlgebraBase):
             q = aig.and_all([core_f, self.prime(target), c.valid_xp])
         if q == FALSE:
             return []
-        sq, sneg = self._slit([q, neg(core_f)])
+        # the guard-including negation; invalid (x,u) codes are don't-cares, so the lifted
+        # cube may span phantom codes (every query conjoins the validity anyway)
+        lift_f = aig.and_all([c.valid_x, c.valid_u, neg(aig.AND(guard, c.box[rel]))])
+        sq, sneg = self._slit([q, lift_f])
         act = self._fresh()
         base = [sq, act]
         xs = list(range(1, e.n_state_bits + 1))
@@ -461,8 +551,9 @@ class SatAlgebra(SetAlgebraBase):
         st["operators"] = {k: dict(v, seconds=round(v["seconds"], 4))
                            for k, v in self._st["operators"].items()}
         st["aig_nodes"] = self.aig.n_nodes
-        st["solver_vars"] = self._solver.nof_vars()
-        st["solver_clauses"] = self._solver.nof_clauses()
+        self._ctxs[self._ctx_key] = {k: getattr(self, k) for k in self._CTX_ATTRS}
+        st["solvers"] = {k: {"vars": v["_solver"].nof_vars(), "clauses": v["_solver"].nof_clauses()}
+                         for k, v in self._ctxs.items()}
         st["engine"] = self.name
         return st
 
