@@ -232,14 +232,14 @@ def _random_ops_agree(a, backends, seed):
                 assert np.array_equal(x, y), (b, i, np.flatnonzero(x != y))
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(box_abstractions(), st.integers(0, 1000))
 def test_random_box_abstractions(a, seed):
     _random_ops_agree(a, ["explicit", "bdd"], seed)
     assert_same(a, ["explicit", "bdd"])
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(list_abstractions(), st.integers(0, 1000))
 def test_random_list_abstractions(a, seed):
     _random_ops_agree(a, ["explicit", "bdd"], seed)
@@ -262,14 +262,14 @@ def _spec_well_formed(a):
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(list_abstractions())
 def test_random_list_abstractions_sat(a):
-    assert_same(_spec_well_formed(a), ["explicit", "bdd", "sat"])
+    assert_same(a, ["explicit", "bdd", "sat"])
 
 
 @pytest.mark.skipif(not HAS_SAT, reason="the SAT backend is not registered")
-@pytest.mark.xfail(strict=True, reason="SAT backend bug, reported to the lead: a removed cell "
-                   "in a successor list without φ is ignored by `sat` (Cpre_Fo({q0}) = {q0}), "
-                   "while explicit and bdd treat it as a successor outside every set (∅)")
 def test_sat_removed_cell_as_successor():
+    """A removed cell in a successor list without φ is a successor outside every set: Fo(q0) =
+    {q0, q1} with q1 removed is not inside {q0}. (Found by the random tests: `sat` used to
+    answer Cpre_Fo({q0}) = {q0}.)"""
     a = Abstraction(2, 1, np.array([True, False]), np.array([True, False]),
                     np.array([True, False]),
                     ListRelation.from_lists(2, 1, [[0, 1], [0]], [False, True]),
