@@ -43,7 +43,10 @@ except ImportError:  # pragma: no cover - the dd wheel ships dd.cudd
     import dd.autoref as _dd
     HAVE_CUDD = False
 
-REORDER_MODES = ("off", "once", "dynamic")
+REORDER_MODES = ("auto", "off", "once", "dynamic")
+#: "auto" sifts once only when the relations are at most this many nodes together (sifting
+#: half a million nodes — Van der Pol at η = 0.02 — takes longer than the whole synthesis)
+AUTO_SIFT_NODES = 100_000
 
 
 class _Manager:
@@ -217,7 +220,7 @@ class BddAlgebra(SetAlgebraBase):
 
     name = "bdd"
 
-    def __init__(self, abstraction, reorder: str = "once", memory_gb: float | None = None,
+    def __init__(self, abstraction, reorder: str = "auto", memory_gb: float | None = None,
                  cache_slots: int = 4, incremental: bool = True, restrict: bool = True):
         if reorder not in REORDER_MODES:
             from .errors import SpecError
@@ -252,7 +255,11 @@ class BddAlgebra(SetAlgebraBase):
         self._incremental = incremental
         self._restrict = restrict
         self._calls: dict = {}
+        if reorder == "auto":
+            total = sum(r.dag_size for r in self._rel.values())
+            reorder = "once" if total <= AUTO_SIFT_NODES else "off"
         self._reorder = reorder
+        self._t_reorder = 0.0
         if reorder == "once":
             tr = time.perf_counter()
             mgr.bdd.reorder()
@@ -525,6 +532,7 @@ class BddAlgebra(SetAlgebraBase):
             "setup_seconds": round(self._t_setup, 4),
             "relation_seconds": round(self._t_relations, 4),
             "reorder": self._reorder,
+            "sift_seconds": round(self._t_reorder, 4),
             "peak_nodes": int(st.get("peak_nodes", 0)),
             "n_reorderings": int(st.get("n_reorderings", 0)),
             "reordering_seconds": float(st.get("reordering_time", 0.0)),

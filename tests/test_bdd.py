@@ -68,7 +68,7 @@ def test_robot_nontrivial():
     assert r.sets["w_under"].sum() == 372 and r.sets["worst_case"].sum() == 0
 
 
-@pytest.mark.parametrize("mode", ["off", "once", "dynamic"])
+@pytest.mark.parametrize("mode", ["auto", "off", "once", "dynamic"])
 def test_reordering_changes_nothing(mode):
     a = _abstraction("robot", [0.1])
     ref = pipeline.synthesize(a, backend="explicit")
