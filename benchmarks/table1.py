@@ -167,9 +167,9 @@ def _fmt_s(v) -> str:
 
 
 def markdown(results: dict) -> str:
-    head = ("| row | cells | worst-case volume | λ(W̲)/λ(W̄) | abstraction | backend | W̄ | W̲ "
+    head = ("| row | cells | worst-case volume | λ(W̲)/λ(W̄) | abstraction | backend | setup | W̄ | W̲ "
             "| paper: worst-case | paper: ratio | paper: abstraction / W̄ / W̲ (min) |")
-    lines = [head, "|---" * 11 + "|"]
+    lines = [head, "|---" * 12 + "|"]
     for row in ROWS:
         if row not in results:
             continue
@@ -182,17 +182,21 @@ def markdown(results: dict) -> str:
             st = r.get("status", "?")
             lim = r.get("time_limit_s")
 
+            order = ["setup", "w_over", "w_under", "worst_case"]
+            first_missing = next((k for k in order if k not in ph), None)
+
             def t(k):
                 if k in ph:
                     return _fmt_s(ph[k])
                 if st == "timeout":
-                    return f"> {_fmt_s(lim)} (limit)"
+                    return f"> {_fmt_s(lim)} (cut off)" if k == first_missing else "not reached"
                 if st.startswith("failed"):
                     return "failed"
                 return "-"
 
             wc = sets.get("worst_case")
-            wc_txt = "-" if wc is None else ("empty" if wc == 0 else f"{wc * e['cell_volume']:.4g}")
+            wc_txt = t("worst_case") if wc is None else ("empty" if wc == 0 else
+                                                         f"{wc * e['cell_volume']:.4g}")
             if "w_under" in sets and sets.get("w_over"):
                 ratio = f"{100 * sets['w_under'] / sets['w_over']:.1f} %"
             elif sets.get("w_over") == 0:
@@ -205,7 +209,8 @@ def markdown(results: dict) -> str:
                      if pk else "-")
             lines.append(
                 f"| {row if first else ''} | {e['cells'] if first else ''} | {wc_txt} | {ratio} | "
-                f"{_fmt_s(e['abstraction_s']) if first else ''} | {b} | {t('w_over')} | {t('w_under')} | "
+                f"{_fmt_s(e['abstraction_s']) if first else ''} | {b} | {t('setup')} | {t('w_over')} | "
+                f"{t('w_under')} | "
                 f"{pk.get('worst_case', '-') if first else ''} | "
                 f"{(str(pk['ratio']) + ' %') if first and pk else ''} | {paper if first else ''} |")
             first = False
