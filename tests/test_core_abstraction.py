@@ -325,3 +325,89 @@ def test_effective_eta_in_info():
     a = abstract(system1d("x1", (-0.1, 0.1), eta=0.3))
     assert a.info["grid_n"] == [4]
     assert a.info["eta_effective"] == [0.25]
+
+
+# -- random affine systems vs an exact rational reference ----------------------------------
+from hypothesis import given, settings, strategies as st, HealthCheck  # noqa: E402
+
+
+def _ref_overlap(a, b, lo, eta, n, periodic):
+    """Cells (indices) of one dimension overlapping [a, b] with positive length, + outside flag,
+    straight from the definition (exact rationals): every candidate cell k near [a, b] is
+    tested for min(b, line(k+1)) > max(a, line(k)); on a periodic dimension cell k is k mod n."""
+    if not a < b:
+        return set(), False
+    cells = set()
+    import math as _m
+    for k in range(_m.floor((a - lo) / eta) - 2, _m.ceil((b - lo) / eta) + 2):
+        c_lo = lo + k * eta
+        if min(b, c_lo + eta) > max(a, c_lo):
+            if periodic:
+                cells.add(k % n)
+            elif 0 <= k < n:
+                cells.add(k)
+    return cells, (not periodic and (a < lo or b > lo + n * eta))
+
+
+@st.composite
+def affine_systems(draw):
+    n = draw(st.integers(1, 2))
+    quarter = st.integers(-6, 6).map(lambda k: Fr(k, 4))
+    A = [[draw(quarter) for _ in range(n)] for _ in range(n)]
+    b = [draw(st.integers(-8, 8).map(lambda k: Fr(k, 8))) for _ in range(n)]
+    eta = [Fr(1, draw(st.sampled_from([2, 4, 8]))) for _ in range(n)]
+    hi = [Fr(1)] * n
+    lo = [-h for h in hi]
+    noise = [Fr(draw(st.integers(1, 6)), 8) for _ in range(n)]
+    periodic = [d for d in range(n) if draw(st.booleans())]
+    obstacles = []
+    if draw(st.booleans()):
+        c = [draw(st.integers(-4, 3).map(lambda k: Fr(k, 4))) for _ in range(n)]
+        obstacles.append((c, [x + Fr(1, 4) for x in c]))
+    return A, b, eta, lo, hi, noise, periodic, obstacles
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(affine_systems())
+def test_affine_abstraction_vs_exact_reference(sysdef):
+    """f(x) = A x + b with dyadic data: Φ is exact in floating point, so Fo/Fu must match the
+    positive-volume definition of SPEC §3 computed in exact rationals — with many faces of S1
+    and S2 on grid lines, obstacles (removed cells → φ) and wrapping dimensions."""
+    A, b, eta, lo, hi, noise, periodic, obstacles = sysdef
+    n = len(b)
+    names = [f"x{i + 1}" for i in range(n)]
+    dyn = [" + ".join([f"({A[i][j]})*{names[j]}" for j in range(n)] + [f"({b[i]})"])
+           for i in range(n)]
+    s = make_system(region=(lo, hi), eta=eta, inputs=[[]], noise=([-v for v in noise], noise),
+                    target=(lo, hi), dynamics=dyn, periodic=periodic, obstacles=obstacles)
+    a = abstract(s)
+    g = s.grid
+    valid = s.valid_mask()
+    got = table(a)
+    for x in range(g.size):
+        if not valid[x]:
+            continue
+        idx = g.unflat(np.array(x))
+        c_lo = [g.line(d, int(idx[d])) for d in range(n)]
+        c_hi = [g.line(d, int(idx[d]) + 1) for d in range(n)]
+        # exact image of the box under the affine map
+        p_lo = [b[i] + sum(min(A[i][j] * c_lo[j], A[i][j] * c_hi[j]) for j in range(n))
+                for i in range(n)]
+        p_hi = [b[i] + sum(max(A[i][j] * c_lo[j], A[i][j] * c_hi[j]) for j in range(n))
+                for i in range(n)]
+        assert a.phi_lo[x, 0].tolist() == [float(v) for v in p_lo]
+        assert a.phi_hi[x, 0].tolist() == [float(v) for v in p_hi]
+        exp = []
+        for s_lo, s_hi in (([p_lo[i] - noise[i] for i in range(n)], [p_hi[i] + noise[i] for i in range(n)]),
+                           ([p_hi[i] - noise[i] for i in range(n)], [p_lo[i] + noise[i] for i in range(n)])):
+            per_dim = [_ref_overlap(s_lo[d], s_hi[d], g.lo[d], g.eta[d], g.n[d], g.periodic[d])
+                       for d in range(n)]
+            if any(not s_lo[d] < s_hi[d] for d in range(n)):   # zero volume: nothing, not even φ
+                exp.append((S(), False))
+                continue
+            import itertools
+            ids = {sum(t[d] * int(g.strides[d]) for d in range(n))
+                   for t in itertools.product(*[sorted(c) for c, _ in per_dim])}
+            sink = any(o for _, o in per_dim) or any(not valid[i] for i in ids)
+            exp.append((S(i for i in ids if valid[i]), sink))
+        assert got[(x, 0)] == tuple(exp), (x, [str(v) for v in c_lo])
