@@ -166,3 +166,33 @@ def test_obstacle_interior_exact():
     assert set(np.flatnonzero(~s.valid_mask())) == {3, 4}
     bu, bo = s.target_masks()
     assert set(np.flatnonzero(bu)) == {0} and set(np.flatnonzero(bo)) == {0, 1}
+
+
+near_lines = st.tuples(st.integers(-25, 25), st.integers(-2, 2)).map(
+    lambda t: float(np.nextafter(float(Fr(t[0], 10)), np.inf if t[1] > 0 else -np.inf))
+    if t[1] else float(Fr(t[0], 10)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.one_of(near_lines, st.floats(-2.5, 2.5)), st.one_of(near_lines, st.floats(-2.5, 2.5)),
+       st.booleans())
+def test_overlap_non_dyadic_lines(a, b, periodic):
+    """η = 1/10 on [-1, 1]: grid lines are not doubles; endpoints near them (the nearest double
+    and its neighbours) must be classified by exact comparison with the rational line."""
+    g = g1(-1, 1, "0.1", periodic)
+    n = g.n[0]
+    first, last, out = (int(v[0]) for v in g.overlap(np.array([a]), np.array([b]), 0))
+    A, B = Fr(a), Fr(b)
+    if not A < B:
+        assert last < first and not out
+        return
+    want = set()
+    for k in range(math.floor((A + 1) * 10) - 2, math.ceil((B + 1) * 10) + 2):
+        lo_k, hi_k = Fr(-1) + Fr(k, 10), Fr(-1) + Fr(k + 1, 10)
+        if min(B, hi_k) > max(A, lo_k):
+            if periodic:
+                want.add(k % n)
+            elif 0 <= k < n:
+                want.add(k)
+    assert {i % n for i in range(first, last + 1)} == want
+    assert out == (not periodic and (A < -1 or B > 1))
