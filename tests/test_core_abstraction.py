@@ -411,3 +411,22 @@ def test_affine_abstraction_vs_exact_reference(sysdef):
             sink = any(o for _, o in per_dim) or any(not valid[i] for i in ids)
             exp.append((S(i for i in ids if valid[i]), sink))
         assert got[(x, 0)] == tuple(exp), (x, [str(v) for v in c_lo])
+
+
+def test_noise_under_shrinks_s2_only():
+    """SPEC §1/§3 with a smaller D̲ = [-1/4, 1/4] inside D = [-1/2, 1/2]; f = x + 1/4, η = 1/4 on
+    [0, 2] (8 cells). Φ(i) = [(i+1)/4, (i+2)/4].
+    S1 = [Φlo - 1/2, Φhi + 1/2] = [(i-1)/4, (i+4)/4] → cells i-1 .. i+3 (uses D̄ = D)
+    S2 = [Φhi - 1/4, Φlo + 1/4] = [(i+1)/4, (i+2)/4] → cell i+1 (uses D̲)
+    (with D̲ = D it would be [i/4, (i+3)/4] → cells i, i+1, i+2)."""
+    kw = dict(region=([0], [2]), eta=0.25, inputs=[[]], noise=([-0.5], [0.5]),
+              target=([1.5], [2]), dynamics=["x1 + 0.25"])
+    a = abstract(make_system(noise_under=([-0.25], [0.25]), **kw))
+    b = abstract(make_system(**kw))
+    ra, rb = rows(a), rows(b)
+    for i in range(1, 4):
+        assert ra[i] == (S(range(i - 1, i + 4)), False, S({i + 1}), False)
+        assert rb[i] == (S(range(i - 1, i + 4)), False, S({i, i + 1, i + 2}), False)
+    # cell 0: S1 = [-1/4, 1] → φ; cell 7: S2 (D̲) = [2, 9/4] wholly outside → Fu = {φ}
+    assert ra[0] == (S({0, 1, 2, 3}), True, S({1}), False)
+    assert ra[7] == (S({6, 7}), True, S(), True)
