@@ -37,16 +37,16 @@ import os
 import statistics
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
-from typing import Callable, Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 import z3
 
 from . import expr as E
-from .errors import SolverFailure, SpecError
+from .errors import SpecError
 from .interval import Interval, IntervalOps, fraction_bounds, iv_add, iv_cos, iv_div, iv_exp, \
     iv_mul, iv_neg, iv_pow, iv_sin, iv_sqrt, iv_sub
 

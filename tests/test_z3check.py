@@ -1,7 +1,6 @@
 """z3-certified reachable boxes (issue 4): proofs, refutations, exact numbers, Taylor models."""
 from __future__ import annotations
 
-import math
 from fractions import Fraction
 from pathlib import Path
 
