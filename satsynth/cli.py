@@ -88,7 +88,7 @@ def add_spec_args(p, eta=True, backend=True):
 
 
 def _fmt_table(rows, headers) -> str:
-    cols = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(headers)]
+    cols = [max([len(str(h))] + [len(str(r[i])) for r in rows]) for i, h in enumerate(headers)]
     line = "  ".join(str(h).ljust(c) for h, c in zip(headers, cols))
     sep = "  ".join("-" * c for c in cols)
     body = "\n".join("  ".join(str(v).ljust(c) for v, c in zip(r, cols)) for r in rows)
