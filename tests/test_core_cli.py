@@ -167,3 +167,19 @@ def test_help_everywhere(capsys):
     for cmd in (["--help"], ["run", "--help"], ["simulate", "--help"], ["plot", "--help"]):
         assert main(cmd) == 0
     assert "usage" in capsys.readouterr().out
+
+
+def test_simulate_zero_samples(robot_run, capsys):
+    """--samples 0 is allowed (>= 0): an empty table, exit 0 (was an internal error: max() of
+    an empty column)."""
+    rc = main(["simulate", str(EXAMPLES / "robot.toml"), "--run", str(robot_run), "--samples", "0",
+               "--steps", "5"])
+    assert rc == 0 and "traj" in capsys.readouterr().out
+
+
+def test_periodic_given_by_name(tmp_path):
+    from satsynth.spec import load
+    text = (EXAMPLES / "dubins.toml").read_text().replace("periodic = [2]", 'periodic = ["x3"]')
+    p = tmp_path / "d.toml"
+    p.write_text(text)
+    assert load(p).periodic == (False, False, True)
