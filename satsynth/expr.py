@@ -38,8 +38,12 @@ def to_fraction(value: Any, field: str = "value") -> Fraction:
         raise SpecError(field, f"expected a number, got {value!r}", "write a number")
     if isinstance(value, Fraction):
         return value
-    if isinstance(value, int):
-        return Fraction(value)
+    if isinstance(value, np.bool_):
+        raise SpecError(field, f"expected a number, got {value!r}", "write a number")
+    if isinstance(value, (int, np.integer)):
+        return Fraction(int(value))
+    if isinstance(value, np.floating):
+        value = float(value)
     if isinstance(value, float):
         if not math.isfinite(value):
             raise SpecError(field, f"{value!r} is not a finite number", "write a finite number")

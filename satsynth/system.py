@@ -111,7 +111,9 @@ def _box(value: Any, n: int, field_: str, params: Mapping[str, Fraction]) -> Box
 
 def _vector(value: Any, n: int | None, field_: str, params: Mapping[str, Fraction]
             ) -> tuple[Fraction, ...]:
-    if isinstance(value, (str, int, float, Fraction)) and not isinstance(value, bool):
+    if isinstance(value, np.ndarray):     # the Python API: numpy vectors are vectors
+        value = value.tolist() if value.ndim else [value.item()]
+    if isinstance(value, (str, int, float, Fraction, np.number)) and not isinstance(value, bool):
         value = [value]
     if not isinstance(value, (list, tuple)):
         raise SpecError(field_, f"expected a list of numbers, got {value!r}", "write [a, b, ...]")
@@ -176,7 +178,12 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
         box = _box(ob, n, f"obstacles[{i}]", params)
         _inside(box, region, f"obstacles[{i}]", "obstacle")
         obstacles_b.append(box)
-    if not isinstance(inputs, (list, tuple)) or len(inputs) == 0:
+    if isinstance(inputs, np.ndarray):
+        inputs = list(inputs)
+    if not isinstance(inputs, (list, tuple)):
+        raise SpecError("inputs", f"expected a list of input vectors, got {inputs!r}",
+                        "give a list such as [[0.2, 0], [0, 0.2]] (or [[]] when autonomous)")
+    if len(inputs) == 0:
         raise SpecError("inputs", "the input list is empty",
                         "give at least one input vector (an autonomous system has one, e.g. [[]])")
     ins = [_vector(u, None, f"inputs[{i}]", params) for i, u in enumerate(inputs)]
