@@ -4,6 +4,9 @@ API (:class:`satsynth.errors.SpecError` with ``.field`` set)."""
 from __future__ import annotations
 
 import copy
+from fractions import Fraction as Fr
+
+import numpy as np
 
 import pytest
 
@@ -263,3 +266,22 @@ def test_bad_finite_files(tmp_path, capsys, text, field):
     p.write_text(text)
     rc, out, err = run_cli(capsys, ["run", str(p)])
     assert_clean(rc, err, field)
+
+
+def test_python_api_accepts_numpy():
+    """numpy vectors and scalars are numbers and vectors (they were refused: 'expected a list
+    of numbers, got array(...)', 'expected a number, got int64', inputs 'empty')."""
+    kw = _api_kwargs(BASE)
+    kw.update(region=(np.array([0, 0]), np.array([2.0, 2.0])), eta=np.float64(0.25),
+              inputs=np.array([[0, 0], [0.25, 0]]), noise=([np.float64(-0.1), -0.1], [0.1, 0.1]),
+              target=([np.int64(1), 1.5], [2, 2]))
+    s = make_system(**kw)
+    ref = make_system(**_api_kwargs(BASE))
+    assert s.grid == ref.grid and s.inputs == ref.inputs and s.noise == ref.noise
+    assert s.target == ((1, Fr(3, 2)), (2, 2))
+    with pytest.raises(SpecError) as ei:
+        make_system(**{**kw, "region": ([np.bool_(True), 0], [2, 2])})
+    assert ei.value.field == "region.lo[0]"
+    with pytest.raises(SpecError) as ei:
+        make_system(**{**kw, "inputs": 5})
+    assert ei.value.field == "inputs"
