@@ -136,9 +136,9 @@ def table(name, rows, stats):
                    f"{r['w_over']} | {ratio} |")
     out.append("")
     for st in stats:
-        line = (f"Tightening, {st['label']}: {st['tightened_cells']} cells, {st['pairs']} boxes "
-                f"bisected (the others had no face with a gap over the samples), {st['faces']} "
-                f"faces, {st['queries']} z3 queries, {st['proofs']} accepted (unsat) steps, "
+        line = (f"Tightening, {st['label']}: {st['tightened_cells']} cells, {st['pairs']} boxes, "
+                f"{st['faces']} faces with a gap over the samples bisected, "
+                f"{st['queries']} z3 queries, {st['proofs']} accepted (unsat) steps, "
                 f"z3 time {st['z3_seconds']:.0f} s, wall {st['seconds']:.0f} s.")
         if st["gap_default"] is not None:
             line += (f" Per (cell, input, dimension) the mean excess width of Φ over the hull "
