@@ -253,3 +253,17 @@ def test_useful_tightening_is_certified_and_inside(vdp):
 def test_tightening_bad_options(kw, robot):
     with pytest.raises(Z.SpecError):
         Z.tightened_phi(robot, **kw)
+
+
+def test_spurious_model_is_neither_a_pass_nor_a_refutation():
+    # sin(x) - x/2 on [0, 1/10] is maximal at 1/10; with a deliberately loose Taylor model
+    # (hint = 1) z3 finds a model of the relaxation that is no real violation
+    x = E.var("x1")
+    e = E.sin(x) - x / 2
+    top = float(mpmath.sin(mpmath.mpf(1) / 10) - mpmath.mpf(1) / 20)
+    lo, hi = [Fraction(0)], [Fraction(1, 10)]
+    r = Z.check_face(e, ["x1"], lo, hi, "hi", top + 1e-15, timeout=10, hint=1.0, retries=0,
+                     split_depth=0)
+    assert r["status"] == Z.UNKNOWN and "spurious" in r["reason"]
+    r = Z.check_face(e, ["x1"], lo, hi, "hi", top + 1e-15, timeout=10, hint=1.0)
+    assert r["status"] == Z.PROVED and r["attempts"] >= 2      # a tighter model settles it
