@@ -513,11 +513,24 @@ class BddAlgebra(SetAlgebraBase):
     def pre(self, rel, t, u=None, within=None):
         return self._reduce(f"pre_{rel}", self._meet_part(rel, t), u, within)
 
+    def _reduce2(self, op, a, b, u, within):
+        """∃u. a ∧ b (one fused relational product) or, per input, the cofactor of a ∧ b."""
+        if u is not None or not self.input_vars:
+            return self._reduce(op, a & b, u, within)
+        t0 = time.perf_counter()
+        out = self.mgr.and_exists(a, b, self.input_vars) & self._valid
+        if within is not None:
+            out = out & within
+        rec = self._calls.setdefault(op, [0, 0.0])
+        rec[0] += 1
+        rec[1] += time.perf_counter() - t0
+        return out
+
     def apre(self, t, s, u=None, within=None):
-        return self._reduce("apre", self._subset_part("fo", t) & self._meet_part("fu", s), u, within)
+        return self._reduce2("apre", self._subset_part("fo", t), self._meet_part("fu", s), u, within)
 
     def upre(self, t, s, u=None, within=None):
-        return self._reduce("upre", self._subset_part("fu", t) & self._meet_part("fo", s), u, within)
+        return self._reduce2("upre", self._subset_part("fu", t), self._meet_part("fo", s), u, within)
 
     # -- statistics ------------------------------------------------------------------------------
     def stats(self):
