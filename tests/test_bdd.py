@@ -297,3 +297,19 @@ def test_core_reverse_without_edges():
                     ListRelation.from_lists(1, 2, [[0], [0]], [False, False]),
                     ListRelation.from_lists(1, 2, [[], []], [False, False]), inputs=["a", "b"])
     assert_same(a, ["explicit", "bdd"])
+
+
+def test_autoref_fallback(monkeypatch):
+    """Without dd.cudd the backend runs on dd.autoref, warns, and still agrees."""
+    import dd.autoref
+    from satsynth import bdd_backend as bb
+    monkeypatch.setattr(bb, "_dd", dd.autoref)
+    monkeypatch.setattr(bb, "HAVE_CUDD", False)
+    a = _abstraction("robot", [0.2])
+    with pytest.warns(RuntimeWarning, match="dd.cudd is not available"):
+        r = pipeline.synthesize(a, backend="bdd")
+    assert r.stats["library"].startswith("dd.autoref")
+    e = pipeline.synthesize(a)
+    for k in e.sets:
+        assert np.array_equal(r.sets[k], e.sets[k]), k
+    assert np.array_equal(r.controller.table, e.controller.table)
