@@ -136,3 +136,25 @@ def test_derivative_against_mpmath(text):
 def _mp_eval(e, env):
     from conftest import mp_ops
     return E.evaluate(e, env, mp_ops())
+
+
+@pytest.mark.parametrize("name,V", [("dubins", 0.2), ("dubins-paper", 0.1)])
+def test_dubins_example_dynamics_are_the_spec_ones(name, V):
+    """SPEC §6.3: x1⁺ = x1 + (V/u)(sin(x3+uτ) − sin x3), x2⁺ = x2 − (V/u)(cos(x3+uτ) − cos x3),
+    x3⁺ = x3 + uτ, τ = 1; for u = 0 the limit x1 + Vτ cos x3, x2 + Vτ sin x3."""
+    import math
+    from conftest import load_example
+    s = load_example(name, [0.5])
+    assert [float(u[0]) for u in s.inputs] == [-1, -0.5, 0, 0.5, 1]
+    x = np.array([[0.3, 1.7, 0.9], [1.1, 0.2, -2.5]])
+    for k, (u,) in enumerate(s.inputs):
+        u = float(u)
+        got = s.f_float(k, x)
+        for row, (x1, x2, x3) in zip(got, x):
+            if u == 0:
+                exp = [x1 + V * math.cos(x3), x2 + V * math.sin(x3), x3]
+            else:
+                exp = [x1 + V / u * (math.sin(x3 + u) - math.sin(x3)),
+                       x2 - V / u * (math.cos(x3 + u) - math.cos(x3)), x3 + u]
+            assert row.tolist() == pytest.approx(exp, abs=1e-14)
+    assert s.periodic == ((False, False, True) if name == "dubins" else (False, False, False))
