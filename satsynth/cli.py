@@ -135,14 +135,18 @@ def cmd_run(args) -> int:
         if not isinstance(spec, System):
             raise SpecError("--verify-reach", "a finite abstraction has no dynamics to verify",
                             "drop --verify-reach")
+        import io as _io
         if not verify_before_run(spec, timeout=args.timeout, jobs=args.jobs,
-                                 progress=prog.bar("verify-reach")):
+                                 progress=prog.bar("verify-reach"),
+                                 out=_io.StringIO() if args.quiet else None):
             print("satsynth: verify-reach found boxes it could not prove; not synthesising",
                   file=sys.stderr)
             return 1
     r = pipeline.run(spec, backend=args.backend, warm_start=not args.cold,
                      progress=prog.fixpoint, abstraction_progress=prog.bar("abstraction"),
-                     tighten=args.tighten, extras=args.all_sets)
+                     tighten=args.tighten, extras=args.all_sets,
+                     tighten_options={"timeout": args.timeout, "jobs": args.jobs,
+                                      "where": args.tighten_where})
     prog.done()
     s = r.summary()
     if not args.quiet:
@@ -267,7 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "of warm-starting from W_over (same result, more work)")
     r.add_argument("--verify-reach", action="store_true",
                    help="prove every reachable box with z3 first; refuse to synthesise on failure")
-    r.add_argument("--tighten", action="store_true", help="shrink every Φ by z3-certified bisection")
+    r.add_argument("--tighten", action="store_true", help="shrink Φ by z3-certified bisection "
+                   "(see --tighten-where) and build the abstraction from the certified boxes")
+    r.add_argument("--tighten-where", choices=("useful", "all"), default="useful",
+                   help="tighten only the (cell, input) pairs whose successors could change "
+                   "(default), or every pair")
     r.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
     r.add_argument("--jobs", type=int, default=0, help="processes for z3 (default: all cores)")
     r.add_argument("--save-abstraction", action="store_true", help="also write abstraction.npz")

@@ -138,8 +138,10 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
 
 def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool = True,
         progress=None, abstraction_progress=None, tighten: bool = False,
-        extras: bool = True, backend_options: dict | None = None) -> RunResult:
-    a, t_abs = build_abstraction(spec, abstraction_progress, tighten=tighten)
+        extras: bool = True, backend_options: dict | None = None,
+        tighten_options: dict | None = None) -> RunResult:
+    a, t_abs = build_abstraction(spec, abstraction_progress, tighten=tighten,
+                                 **(tighten_options or {}))
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
     r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,
                    backend_options=backend_options)

@@ -132,6 +132,8 @@ class Circuits:
             l[empty], h[empty] = 0, 0
             wrap = h >= n
             if e.periodic[d]:
+                shift = np.floor_divide(l, n) * n      # normalise lo into [0, n)
+                l, h = l - shift, h - shift
                 full_circle = (h - l + 1) >= n
                 l = np.where(full_circle, 0, l)
                 h = np.where(full_circle, n - 1, h)
@@ -484,13 +486,15 @@ class SatAlgebra(SetAlgebraBase):
         """{(x,u) ∈ guard | F_rel(x,u) ∩ target ≠ ∅} as a formula over (x, u)."""
         return self.aig.cover(self._enumerate(guard, rel, target))
 
-    def _pairs_subset(self, guard: int, rel: str, target: int) -> int:
+    def _pairs_subset(self, guard: int, rel: str, target: int, restrict: bool = True) -> int:
         """{(x,u) ∈ guard | F_rel(x,u) ⊆ target} (cells only; the caller excludes sinks): the
         complement inside ``guard`` of the pairs with a successor outside ``target``, after
         restricting the guard to pairs that are empty or hit the target (the frontier band)."""
         aig, c = self.aig, self.c
-        hit = self._pairs_hit(guard, rel, target)
-        g = aig.OR(hit, aig.AND(guard, neg(c.nonempty[rel])))
+        g = guard
+        if restrict:
+            hit = self._pairs_hit(guard, rel, target)
+            g = aig.OR(hit, aig.AND(guard, neg(c.nonempty[rel])))
         bad = aig.cover(self._enumerate(g, rel, target, outside=True))
         return aig.AND(g, neg(bad))
 
@@ -536,7 +540,8 @@ class SatAlgebra(SetAlgebraBase):
 
     def _two_stage(self, first, second, t, s, u, within):
         band = self._pairs_hit(self._guard(within, u, second), first, s)
-        return self._project(self._pairs_subset(band, second, t), u)
+        # the band already lies on the frontier: no restriction to Pre(T) first
+        return self._project(self._pairs_subset(band, second, t, restrict=False), u)
 
     def apre(self, t, s, u=None, within=None):
         """Fo(x,u) ⊆ T (no sink) and Fu(x,u) ∩ S ≠ ∅."""
@@ -682,7 +687,7 @@ class SatQEAlgebra(SatAlgebra):
         return self._per_input(guard, lambda uu: self._qe(self._z3(
             aig.and_all([c.fix_u(c.box[rel], uu), tp, c.valid_xp])), forall=False))
 
-    def _pairs_subset(self, guard, rel, target):
+    def _pairs_subset(self, guard, rel, target, restrict=True):
         """∀x′. (F(x,u,x′) ∧ valid(x′)) → target(x′), eliminated by z3 per input (an empty
         successor set satisfies it vacuously)."""
         if guard == FALSE:

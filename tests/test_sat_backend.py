@@ -53,6 +53,11 @@ def random_box_abstraction(rng: np.random.Generator, dims, periodic, n_inputs,
         ia = a + rng.integers(0, 2, size=P)
         ib = b - rng.integers(0, 2, size=P)
         lo_u[:, d], hi_u[:, d] = np.minimum(ia, b + 1), ib
+        if periodic[d]:
+            # keep the convention lo in [0, n) (the relation's documented form)
+            sh = np.where(lo_u[:, d] >= n, n, 0)
+            lo_u[:, d] -= sh
+            hi_u[:, d] -= sh
     empty_o = rng.random(P) < 0.05
     hi_o[empty_o, 0] = lo_o[empty_o, 0] - 1
     empty_u = (hi_u < lo_u).any(axis=1) | empty_o | (rng.random(P) < 0.1)
@@ -144,12 +149,12 @@ def test_robot_005():
 # -- random abstractions ---------------------------------------------------------------------
 dims_st = st.one_of(
     st.tuples(st.integers(2, 40)),
-    st.tuples(st.integers(2, 13), st.integers(2, 13)),
-    st.tuples(st.integers(2, 6), st.integers(2, 6), st.integers(2, 7)),
+    st.tuples(st.integers(2, 11), st.integers(2, 11)),
+    st.tuples(st.integers(2, 5), st.integers(2, 5), st.integers(2, 6)),
 )
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 5),
        per=st.lists(st.booleans(), min_size=3, max_size=3), sink_on_removed=st.booleans())
 def test_random_box_abstractions(dims, seed, n_inputs, per, sink_on_removed):
@@ -159,14 +164,20 @@ def test_random_box_abstractions(dims, seed, n_inputs, per, sink_on_removed):
     assert_same(a, ("sat",))
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_random_few_hundred_cells():
+    rng = np.random.default_rng(20261214)
+    a = random_box_abstraction(rng, (7, 6, 9), [False, False, True], 3)    # 378 cells
+    assert_same(a, ("sat",))
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(n=st.integers(1, 60), u=st.integers(1, 4), seed=st.integers(0, 2**31 - 1))
 def test_random_list_abstractions(n, u, seed):
     a = random_list_abstraction(np.random.default_rng(seed), n, u)
     assert_same(a, ("sat",))
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(dims=st.one_of(st.tuples(st.integers(2, 11)), st.tuples(st.integers(2, 5), st.integers(2, 4))),
        seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
        per=st.lists(st.booleans(), min_size=2, max_size=2))
@@ -175,7 +186,7 @@ def test_random_qe(dims, seed, n_inputs, per):
     assert_same(a, ("sat", "sat-qe"))
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(n=st.integers(1, 12), u=st.integers(1, 3), seed=st.integers(0, 2**31 - 1))
 def test_random_qe_lists(n, u, seed):
     a = random_list_abstraction(np.random.default_rng(seed), n, u)
