@@ -65,6 +65,8 @@ class Relation:
         out = np.empty(int(indptr[-1]), dtype=np.int32)
         fill = indptr[:-1].copy()
         for pairs, cells in self.edges():
+            if len(cells) == 0:
+                continue
             order = np.argsort(cells, kind="stable")
             c = cells[order]
             starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])

@@ -140,12 +140,9 @@ def test_empty_fo_refused():
     assert ei.value.field == "abstraction.f_over"
 
 
-@pytest.mark.xfail(strict=True, reason="relation.py: ListRelation.reverse() raises IndexError "
-                   "when the relation has no successor cell at all (edges() yields an empty "
-                   "chunk; c[starts] with c empty)")
 def test_relation_without_edges():
     """q0 with Fo = {φ}, Fu = ∅: a valid abstraction whose Fu has no edge. Expected: W̲ = W̄ = ∅,
-    L̄ = {q0}. Today pipeline.synthesize crashes in the explicit backend's reverse adjacency."""
+    L̄ = {q0} (relation.reverse() once crashed on a relation without edges)."""
     a = finite(["q0"], ["u0"], {("q0", "u0"): ["sink"]}, {}, [])
     r = pipeline.synthesize(a)
     assert mask_set(r.sets["w_under"]) == set() and mask_set(r.sets["l_over"]) == {0}
@@ -203,8 +200,6 @@ def check_against_reference(a, **opts):
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(finite_abstractions())
 def test_random_finite_vs_reference(a):
-    # relations without any edge crash relation.reverse (xfail test above): keep them out here
-    assume(a.f_over.n_edges() > 0 and a.f_under.n_edges() > 0)
     check_against_reference(a)
 
 
