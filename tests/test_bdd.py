@@ -194,11 +194,6 @@ def list_abstractions(draw):
         fu.append(t)
         fos.append(sk)
         fus.append(sk and bool(rng.random() < 0.5))
-    if not any(fu):
-        # a relation without a single edge crashes Relation.reverse() in the core (see
-        # test_core_reverse_without_edges below): keep one edge until that is fixed
-        fo[0] = sorted(set(fo[0]) | {0})
-        fu[0] = [0]
     bo = valid & (rng.random(N) < 0.5)
     bu = bo & (rng.random(N) < 0.7)
     return Abstraction(N, U, valid, bu, bo, ListRelation.from_lists(N, U, fo, fos),
@@ -289,10 +284,9 @@ def test_random_box_abstractions_sat(a):
     assert_same(_spec_well_formed(a), ["explicit", "bdd", "sat"])
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError,
-                   reason="core bug (satsynth/relation.py, Relation.reverse): a ListRelation "
-                   "with no edge at all raises IndexError in np.add.at; reported to the lead")
 def test_core_reverse_without_edges():
+    """A relation without a single edge (Fu = ∅ everywhere); Relation.reverse() used to raise
+    IndexError on it (found by the random tests, fixed in the core)."""
     a = Abstraction(1, 2, np.array([True]), np.array([False]), np.array([False]),
                     ListRelation.from_lists(1, 2, [[0], [0]], [False, False]),
                     ListRelation.from_lists(1, 2, [[], []], [False, False]), inputs=["a", "b"])
