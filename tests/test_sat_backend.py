@@ -104,11 +104,6 @@ def random_list_abstraction(rng, N, U) -> Abstraction:
             sk = bool(rng.random() < 0.15) or any(not valid[c] for c in so) or not so
             succ_o.append(so); succ_u.append(su)
             sink_o.append(sk); sink_u.append(sk and bool(rng.random() < 0.5))
-    # relation.reverse() fails on a relation without any edge (reported to the lead):
-    # keep one edge in both relations
-    if not any(succ_u):
-        succ_o[0] = sorted(set(succ_o[0]) | {0})
-        succ_u[0] = [0]
     fo = ListRelation.from_lists(N, U, succ_o, sink_o)
     fu = ListRelation.from_lists(N, U, succ_u, sink_u)
     bu = (rng.random(N) < 0.25) & valid
