@@ -160,7 +160,8 @@ class Formula:
             m = solver.get_model()
             fix = [m[v - 1] for v in xs]
             assert not alg._solve(fix + [sneg], lift=True)
-            cube = tuple(l for l in (solver.get_core() or []) if abs(l) <= len(xs))
+            fixset = set(fix)          # (the negation's literal may itself be a state variable)
+            cube = tuple(l for l in (solver.get_core() or []) if l in fixset)
             out.append(cube)
             solver.add_clause([-act] + [-l for l in cube])
         solver.add_clause([-act])

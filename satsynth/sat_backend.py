@@ -401,9 +401,11 @@ class SatAlgebra(SetAlgebraBase):
         solver = self._solver
         while self._solve([sq, act]):
             m = solver.get_model()
-            ok = self._solve([m[v - 1] for v in xs] + [sneg], lift=True)
+            fix = [m[v - 1] for v in xs]
+            ok = self._solve(fix + [sneg], lift=True)
             assert not ok
-            cube = tuple(l for l in (solver.get_core() or []) if abs(l) <= len(xs))
+            fixset = set(fix)          # (sneg may itself be a state literal)
+            cube = tuple(l for l in (solver.get_core() or []) if l in fixset)
             cubes.append(cube)
             solver.add_clause([-act] + [-l for l in cube])
         solver.add_clause([-act])
@@ -469,11 +471,12 @@ class SatAlgebra(SetAlgebraBase):
             ok = self._solve(fix + [sneg], lift=True)
             assert not ok, "lifting query satisfiable: the solution is not in the guard"
             core = solver.get_core() or []
-            cube = [l for l in core if abs(l) in keep]
+            keepl = set(l for l in fix if abs(l) in keep)   # x and u literals of the solution
+            cube = [l for l in core if l in keepl]
             if self.minimize_cores and len(cube) > 1:
-                rest = [l for l in core if abs(l) not in keep]
+                rest = [l for l in core if l not in keepl]
                 if not self._solve(cube + rest, lift=True):
-                    cube2 = [l for l in (solver.get_core() or []) if abs(l) in keep]
+                    cube2 = [l for l in (solver.get_core() or []) if l in keepl]
                     if len(cube2) < len(cube):
                         cube = cube2
             cubes.append(tuple(cube))
