@@ -1,6 +1,14 @@
 """The fixed points of SPEC §4 and the controller of SPEC §5, written once over the set algebra.
 
-Each function reads like its formula. Two exact rewrites keep the work small:
+Every μ-loop of SPEC §4 has the same shape, a *step* ``F(Z) = seed ∪ ⋃ᵢ (Wᵢ ∩ opᵢ(Z))`` with
+``opᵢ`` one of the predecessor operators whose other arguments are fixed while Z varies
+(``Cpre_F(Z)``, ``Pre_F(Z)``, ``Apre(Y, Z)``, ``Upre(Y, Z)``). The formulas below build that
+step as data (:class:`Step`); :func:`mu` evaluates it by Kleene iteration over the algebra's
+operations, or hands it to the backend (``alg.lfp(step)``) when the backend can compute the
+least fixed point in one pass — the explicit backend does it with a worklist whose levels are
+exactly the Kleene iterates, so both give the same set and the same iteration count.
+
+Three exact rewrites keep the work small:
 
 * A μ-loop asks the backend only for the cells outside the current iterate (``within = ¬Z``):
   the iterates of a monotone operator started at ∅ grow, so ``Z ∪ (F(Z) ∩ ¬Z) = F(Z)``.
@@ -11,6 +19,12 @@ Each function reads like its formula. Two exact rewrites keep the work small:
   point of G, so ``gfp H ⊆ Y*``. H is monotone and ``H(Y) ⊆ Y``, so its iteration shrinks from
   any ``Y₀ ⊇ gfp`` — which is what makes the paper's warm start of W̲ from W̄ exact — and in the
   last iteration (Y = W̲) the inner iterates, hence the controller, are those of Alg. 1.
+* In ``Apre(Y,Z) ∪ Cpre_Fo(Z)`` with ``Z ⊆ Y`` (W̲ and almost-sure reach), ``Cpre_Fo(Z)`` adds
+  only cells of ``D = Cpre_Fu(∅)`` (the cells with an input whose Fu is empty): if
+  ``Fo(x,u) ⊆ Z`` and ``Fu(x,u) ≠ ∅`` then ``Fu(x,u) ⊆ Fo(x,u) ⊆ Z ⊆ Y`` meets Z and
+  ``Fo(x,u) ⊆ Y``, so x is in ``Apre(Y,Z)`` already; if ``Fu(x,u)`` is empty, it has no sink
+  either (``Fu ⊆ Fo`` with φ, SPEC §3, and Fo(x,u) has none), so x ∈ D. The Cpre term is
+  therefore asked only within D — the same sets, a fraction of the work.
 """
 from __future__ import annotations
 
@@ -22,6 +36,50 @@ from typing import Any, Callable
 log = logging.getLogger("satsynth.fixpoints")
 
 Progress = Callable[[str, int, int, int], None] | None   # (name, outer, inner, |Y|)
+
+
+@dataclass(frozen=True)
+class Term:
+    """``within ∩ op(Z)``: one Z-dependent term of a μ-step.
+
+    ``op`` is ``"cpre"`` or ``"pre"`` (with ``rel`` in ``{"fo", "fu"}``), or ``"apre"`` /
+    ``"upre"`` (with ``t``, the fixed first argument, e.g. Y).
+    """
+
+    op: str
+    within: Any
+    rel: str | None = None
+    t: Any = None
+
+    def __post_init__(self):
+        assert self.op in ("cpre", "pre", "apre", "upre"), self.op
+        assert (self.rel is not None) == (self.op in ("cpre", "pre")), (self.op, self.rel)
+        assert (self.t is not None) == (self.op in ("apre", "upre")), self.op
+
+
+@dataclass(frozen=True)
+class Step:
+    """A μ-step ``F(Z) = seed ∪ ⋃ terms(Z)`` — the shape of every μ-loop of SPEC §4."""
+
+    seed: Any
+    terms: tuple[Term, ...]
+
+
+def apply(alg, step: Step, z, within):
+    """``F(Z) ∩ within`` by the algebra's operators."""
+    out = alg.intersection(step.seed, within)
+    for term in step.terms:
+        w = alg.intersection(term.within, within)
+        if term.op == "cpre":
+            r = alg.cpre(term.rel, z, within=w)
+        elif term.op == "pre":
+            r = alg.pre(term.rel, z, within=w)
+        elif term.op == "apre":
+            r = alg.apre(term.t, z, within=w)
+        else:
+            r = alg.upre(term.t, z, within=w)
+        out = alg.union(out, alg.intersection(r, w))
+    return out
 
 
 @dataclass
@@ -40,14 +98,22 @@ class Result:
                 "inner_iterations": self.inner, "seconds": round(self.seconds, 4)}
 
 
-def mu(alg, step: Callable[[Any, Any], Any], keep: list | None = None) -> tuple[Any, int]:
-    """μZ. step(Z) from Z = ∅; ``step(Z, within)`` returns (at least) step(Z) ∩ within."""
+def mu(alg, step: Step, keep: list | None = None) -> tuple[Any, int]:
+    """μZ. F(Z) from Z = ∅ and the number of evaluations of F (the last one adds nothing).
+
+    A backend with ``lfp(step)`` computes both in one pass (it may decline with ``None``);
+    when the iterates are to be kept, the Kleene iteration runs here.
+    """
+    if keep is None and hasattr(alg, "lfp"):
+        got = alg.lfp(step)
+        if got is not None:
+            return got
     z = alg.empty()
     n = 0
     while True:
         n += 1
         outside = alg.difference(alg.full(), z)
-        new = alg.intersection(step(z, outside), outside)
+        new = apply(alg, step, z, outside)
         if alg.is_empty(new):
             return z, n
         z = alg.union(z, new)
@@ -55,9 +121,9 @@ def mu(alg, step: Callable[[Any, Any], Any], keep: list | None = None) -> tuple[
             keep.append(z)
 
 
-def nu_mu(alg, name: str, y0, const: Callable[[Any], Any], step: Callable[[Any, Any, Any], Any],
-          progress: Progress = None, keep_iterates: bool = False) -> Result:
-    """νY. μZ. const(Y) ∪ step(Y, Z, within) — the shape of every Büchi-type formula here."""
+def nu_mu(alg, name: str, y0, step_of: Callable[[Any], Step], progress: Progress = None,
+          keep_iterates: bool = False) -> Result:
+    """νY. μZ. F(Y, Z), with ``step_of(Y)`` the μ-step for Y; every term lies inside Y."""
     t0 = time.perf_counter()
     if log.isEnabledFor(logging.INFO):
         log.info("%s: start, |Y0| = %d", name, alg.count(y0))
@@ -65,9 +131,8 @@ def nu_mu(alg, name: str, y0, const: Callable[[Any], Any], step: Callable[[Any, 
     y = y0
     while True:
         res.outer += 1
-        c = const(y)
         keep = [] if keep_iterates else None
-        z, n = mu(alg, lambda z, within: _inside(alg, y, c, step, z, within), keep)
+        z, n = mu(alg, step_of(y), keep)
         res.inner += n
         y_next = alg.intersection(z, y)
         if keep_iterates:
@@ -85,13 +150,7 @@ def nu_mu(alg, name: str, y0, const: Callable[[Any], Any], step: Callable[[Any, 
     return res
 
 
-def _inside(alg, y, c, step, z, within):
-    """(Y ∩ (const ∪ step(Y, Z))) ∩ within — the inner step restricted to Y."""
-    w = alg.intersection(within, y)
-    return alg.union(alg.intersection(c, w), step(y, z, w))
-
-
-def _timed_mu(alg, name, step, keep_iterates=False) -> Result:
+def _timed_mu(alg, name, step: Step, keep_iterates=False) -> Result:
     t0 = time.perf_counter()
     log.info("%s: start", name)
     keep = [] if keep_iterates else None
@@ -106,39 +165,45 @@ def _timed_mu(alg, name, step, keep_iterates=False) -> Result:
 # -- the formulas --------------------------------------------------------------------------
 def worst_case_reach(alg, b, **kw) -> Result:
     """μZ. Cpre_Fo(Z) ∪ B."""
-    return _timed_mu(alg, "worst_case_reach",
-                     lambda z, w: alg.union(alg.intersection(b, w), alg.cpre("fo", z, within=w)), **kw)
+    return _timed_mu(alg, "worst_case_reach", Step(b, (Term("cpre", alg.full(), rel="fo"),)),
+                     **kw)
 
 
 def worst_case_buchi(alg, b, progress: Progress = None, **kw) -> Result:
     """νY. μZ. (B ∩ Cpre_Fo(Y)) ∪ Cpre_Fo(Z)."""
-    return nu_mu(alg, "worst_case_buchi", alg.full(),
-                 lambda y: alg.intersection(b, alg.cpre("fo", y)),
-                 lambda y, z, w: alg.cpre("fo", z, within=w), progress, **kw)
+    def step_of(y):
+        by = alg.intersection(b, y)
+        return Step(alg.intersection(alg.cpre("fo", y, within=by), by),
+                    (Term("cpre", y, rel="fo"),))
+
+    return nu_mu(alg, "worst_case_buchi", alg.full(), step_of, progress, **kw)
+
+
+def _almost_sure_terms(alg, y, not_b, no_fu):
+    """``(¬B ∩ (Apre(Y,Z) ∪ Cpre_Fo(Z)))`` inside Y, the Cpre term within D (module doc)."""
+    w = alg.intersection(y, not_b)
+    return (Term("apre", w, t=y), Term("cpre", alg.intersection(w, no_fu), rel="fo"))
+
+
+def _no_fu(alg):
+    """D = Cpre_Fu(∅): the cells with an input whose Fu is empty (and has no sink)."""
+    return alg.cpre("fu", alg.empty())
 
 
 def almost_sure_reach(alg, b, progress: Progress = None, **kw) -> Result:
     """νY. μZ. (¬B ∩ (Apre(Y,Z) ∪ Cpre_Fo(Z))) ∪ B  (paper eq. 3)."""
-    not_b = alg.difference(alg.full(), b)
-
-    def step(y, z, w):
-        w = alg.intersection(w, not_b)
-        return alg.union(alg.apre(y, z, within=w), alg.cpre("fo", z, within=w))
-
-    return nu_mu(alg, "almost_sure_reach", alg.full(), lambda y: b, step, progress, **kw)
+    not_b, no_fu = alg.difference(alg.full(), b), _no_fu(alg)
+    return nu_mu(alg, "almost_sure_reach", alg.full(),
+                 lambda y: Step(alg.intersection(b, y), _almost_sure_terms(alg, y, not_b, no_fu)),
+                 progress, **kw)
 
 
-def _w_under_parts(alg, b_under):
-    not_b = alg.difference(alg.full(), b_under)
-
-    def const(y):
-        return alg.intersection(b_under, alg.cpre("fo", y, within=b_under))
-
-    def step(y, z, w):
-        w = alg.intersection(w, not_b)
-        return alg.union(alg.apre(y, z, within=w), alg.cpre("fo", z, within=w))
-
-    return const, step
+def _w_under_step(alg, b_under, not_b, no_fu) -> Callable[[Any], Step]:
+    def step_of(y):
+        by = alg.intersection(b_under, y)
+        return Step(alg.intersection(alg.cpre("fo", y, within=by), by),
+                    _almost_sure_terms(alg, y, not_b, no_fu))
+    return step_of
 
 
 def w_under(alg, b_under, start=None, progress: Progress = None, **kw) -> Result:
@@ -146,8 +211,8 @@ def w_under(alg, b_under, start=None, progress: Progress = None, **kw) -> Result
 
     ``start`` warm-starts Y (the paper uses W̄ ⊇ W̲); the result is the same.
     """
-    const, step = _w_under_parts(alg, b_under)
-    return nu_mu(alg, "w_under", alg.full() if start is None else start, const, step,
+    step_of = _w_under_step(alg, b_under, alg.difference(alg.full(), b_under), _no_fu(alg))
+    return nu_mu(alg, "w_under", alg.full() if start is None else start, step_of,
                  progress, **kw)
 
 
@@ -155,21 +220,19 @@ def w_over(alg, b_over, progress: Progress = None, **kw) -> Result:
     """W̄ = νY. μZ. (¬B̄ ∩ Upre(Y,Z)) ∪ (B̄ ∩ (Cpre_Fu(Y) ∪ Pre_{Fo∖Fu}(Y)))  (paper eq. 5)."""
     not_b = alg.difference(alg.full(), b_over)
 
-    def const(y):
-        return alg.intersection(b_over, alg.union(alg.cpre("fu", y, within=b_over),
-                                                  alg.pre("fo-fu", y, within=b_over)))
+    def step_of(y):
+        by = alg.intersection(b_over, y)
+        seed = alg.union(alg.cpre("fu", y, within=by), alg.pre("fo-fu", y, within=by))
+        return Step(alg.intersection(seed, by),
+                    (Term("upre", alg.intersection(y, not_b), t=y),))
 
-    def step(y, z, w):
-        return alg.upre(y, z, within=alg.intersection(w, not_b))
-
-    return nu_mu(alg, "w_over", alg.full(), const, step, progress, **kw)
+    return nu_mu(alg, "w_over", alg.full(), step_of, progress, **kw)
 
 
 def l_over(alg, w_under_set, **kw) -> Result:
     """L̄ = ¬ μX. (Pre_Fu(X) ∪ W̲)  (paper Sec. 4.5); φ is in L̄ too but never in a set."""
     res = _timed_mu(alg, "l_over_complement",
-                    lambda x, w: alg.union(alg.intersection(w_under_set, w),
-                                           alg.pre("fu", x, within=w)), **kw)
+                    Step(w_under_set, (Term("pre", alg.full(), rel="fu"),)), **kw)
     res.name = "l_over"
     res.set = alg.difference(alg.full(), res.set)
     return res
@@ -187,13 +250,12 @@ def controller(alg, b_under, w) -> list:
     n_u = alg.n_inputs
     per_input = [alg.empty() for _ in range(n_u)]
     dom = alg.empty()
-    const, step = _w_under_parts(alg, b_under)
-    c = const(w)
     not_b = alg.difference(alg.full(), b_under)
+    step = _w_under_step(alg, b_under, not_b, _no_fu(alg))(w)
     z = alg.empty()
     while True:
         outside = alg.difference(alg.full(), z)
-        new = alg.intersection(alg.union(alg.intersection(c, outside), step(w, z, outside)), outside)
+        new = apply(alg, step, z, outside)
         if alg.is_empty(new):
             break
         fresh = alg.intersection(new, not_b)

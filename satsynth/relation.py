@@ -48,23 +48,25 @@ class Relation:
         """The successor cell ids of pair p."""
         raise NotImplementedError
 
-    def edges(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Chunks of (pair ids, cell ids), every (p, successor) once."""
+    def edges(self, pairs: np.ndarray | None = None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Chunks of (pair ids, cell ids), every (p, successor) once — of the given pairs
+        (increasing ids) or of all."""
         raise NotImplementedError
 
     def n_edges(self) -> int:
         return int(self.sizes().sum())
 
-    def reverse(self) -> tuple[np.ndarray, np.ndarray]:
-        """CSR from cell to the pairs whose successor set contains it: (indptr, pairs:int32)."""
+    def reverse(self, pairs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """CSR from cell to the pairs whose successor set contains it: (indptr, pairs:int32);
+        with ``pairs``, of the relation restricted to those pairs."""
         counts = np.zeros(self.n_cells, dtype=np.int64)
-        for _, cells in self.edges():
+        for _, cells in self.edges(pairs):
             counts += np.bincount(cells, minlength=self.n_cells)
         indptr = np.zeros(self.n_cells + 1, dtype=np.int64)
         np.cumsum(counts, out=indptr[1:])
         out = np.empty(int(indptr[-1]), dtype=np.int32)
         fill = indptr[:-1].copy()
-        for pairs, cells in self.edges():
+        for pairs, cells in self.edges(pairs):
             if len(cells) == 0:
                 continue
             order = np.argsort(cells, kind="stable")
@@ -142,18 +144,20 @@ class BoxRelation(Relation):
         mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.grid.dim)
         return np.sort(self.grid.flat(mesh))
 
-    def edges(self):
-        sizes = self.sizes()
+    def edges(self, pairs=None):
+        ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else np.asarray(pairs, np.int64)
+        sizes = self.sizes()[ids]
         P = len(sizes)
         start = 0
         n = np.array(self.grid.n, dtype=np.int64)
         strides = self.grid.strides
+        csum_all = np.cumsum(sizes)
         while start < P:
-            csum = np.cumsum(sizes[start:])
-            stop = start + max(1, int(np.searchsorted(csum, _EDGE_CHUNK, side="right")))
-            stop = min(stop, P)
+            base = csum_all[start - 1] if start else 0
+            stop = int(np.searchsorted(csum_all, base + _EDGE_CHUNK, side="right"))
+            stop = min(max(stop, start + 1), P)
             sz = sizes[start:stop]
-            pairs = np.repeat(np.arange(start, stop, dtype=np.int64), sz)
+            pairs = np.repeat(ids[start:stop], sz)
             if len(pairs):
                 offs = np.arange(len(pairs), dtype=np.int64) - np.repeat(np.cumsum(sz) - sz, sz)
                 lo = self.lo[pairs].astype(np.int64)
@@ -194,6 +198,13 @@ class ListRelation(Relation):
     def members(self, p):
         return self.indices[self.indptr[p]:self.indptr[p + 1]]
 
-    def edges(self):
-        pairs = np.repeat(np.arange(self.n_pairs, dtype=np.int32), self.sizes())
-        yield pairs, self.indices.astype(np.int64)
+    def edges(self, pairs=None):
+        if pairs is None:
+            ids = np.repeat(np.arange(self.n_pairs, dtype=np.int32), self.sizes())
+            yield ids, self.indices.astype(np.int64)
+            return
+        pairs = np.asarray(pairs, dtype=np.int64)
+        sz = self.sizes()[pairs]
+        starts = self.indptr[pairs]
+        offs = np.repeat(starts - (np.cumsum(sz) - sz), sz) + np.arange(int(sz.sum()))
+        yield np.repeat(pairs, sz).astype(np.int32), self.indices[offs].astype(np.int64)

@@ -230,3 +230,58 @@ def test_finite_removed_successor_is_sink():
     assert a.f_under.sink.tolist() == [False, False, False]
     r = pipeline.synthesize(a)
     assert mask_set(r.sets["w_over"]) == set() and mask_set(r.sets["l_over"]) == {1, 2}
+
+
+# -- the explicit backend's one-pass μ (a worklist) against the generic Kleene loop ----------
+def _all_fixpoints(a, **opts):
+    """Every fixed point's set and iteration counts on one backend configuration."""
+    alg = make_backend("explicit", a, **opts)
+    bu, bo = alg.from_mask(a.b_under), alg.from_mask(a.b_over)
+    out = {}
+    wo = fp.w_over(alg, bo)
+    for r in (wo, fp.w_under(alg, bu), fp.w_under(alg, bu, start=wo.set),
+              fp.almost_sure_reach(alg, bu), fp.worst_case_reach(alg, bu),
+              fp.worst_case_buchi(alg, bu), fp.l_over(alg, fp.w_under(alg, bu).set)):
+        out.setdefault(r.name, []).append((mask_set(alg.to_mask(r.set)), r.outer, r.inner))
+    return out, alg.stats()
+
+
+def check_worklist_is_kleene(a):
+    one_pass, stats = _all_fixpoints(a)
+    kleene, _ = _all_fixpoints(a, worklist=False)
+    assert one_pass == kleene          # same sets, same outer AND inner iteration counts
+    return stats
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(finite_abstractions())
+def test_worklist_lfp_equals_kleene_random(a):
+    stats = check_worklist_is_kleene(a)
+    assert stats["lfp"]["calls"] > 0
+
+
+@pytest.mark.parametrize("name,eta", [("robot", [0.1]), ("vanderpol", [0.1]), ("dubins", [0.4])])
+def test_worklist_lfp_equals_kleene_grid(name, eta):
+    """Box relations of real abstractions, periodic wrap and obstacles included (dubins)."""
+    from conftest import load_example
+    from satsynth.abstraction import abstract
+    check_worklist_is_kleene(abstract(load_example(name, eta)))
+
+
+def test_worklist_restricted_reverse_adjacency():
+    """A Cpre term whose pairs hold few of the relation's edges gets a restricted reverse
+    adjacency; the set and the count still equal Kleene's."""
+    every = ["q0", "q1", "q2", "q3"]
+    a = finite(every, ["s"],
+               {("q0", "s"): every, ("q1", "s"): every, ("q2", "s"): ["q3"], ("q3", "s"): every},
+               {("q0", "s"): ["q0"], ("q1", "s"): ["q2"], ("q2", "s"): ["q3"],
+                ("q3", "s"): ["q3"]}, ["q3"])
+    alg = make_backend("explicit", a)
+    q2, q3 = (alg.from_mask(np.arange(4) == i) for i in (2, 3))
+    step = fp.Step(q3, (fp.Term("cpre", q2, rel="fo"),))     # μZ. {q3} ∪ ({q2} ∩ Cpre_Fo(Z))
+    z, n = alg.lfp(step)
+    assert (mask_set(z), n) == ({2, 3}, 3)
+    assert alg._counts["fo"]._restricted is not None        # 1 of 13 edges: restricted
+    kleene = make_backend("explicit", a, worklist=False)
+    z, n = fp.mu(kleene, step)
+    assert (mask_set(kleene.to_mask(z)), n) == ({2, 3}, 3)
