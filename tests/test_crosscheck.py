@@ -34,7 +34,8 @@ class _Buggy(ExplicitAlgebra):
 
 @pytest.fixture
 def buggy():
-    algebra.register("buggy-test")(lambda a, **kw: _Buggy(a, **kw))
+    # worklist=False: the μ-loops go through the (wrong) operators, not the one-pass lfp
+    algebra.register("buggy-test")(lambda a, **kw: _Buggy(a, worklist=False, **kw))
     yield _Buggy
     algebra._BACKENDS.pop("buggy-test", None)
     _Buggy.victim = None
@@ -103,7 +104,7 @@ def test_failing_backend_exit_1(capfd):
         class B(ExplicitAlgebra):
             def upre(self, *args, **kwargs):
                 raise RuntimeError("boom")
-        return B(a)
+        return B(a, worklist=False)      # W̄'s μ-loop calls upre
     algebra.register("broken-test")(broken)
     try:
         rc = cli.main(["crosscheck", str(EXAMPLES / "two-cell.toml"),
