@@ -21,6 +21,7 @@ from typing import Callable
 import numpy as np
 
 from . import expr as E
+from .errors import SpecError
 from .grid import Grid
 from .interval import Interval, IntervalOps, add_down, add_up, fraction_bounds, iv_add, iv_mul, iv_sub
 from .relation import BoxRelation, ListRelation, Relation
@@ -28,6 +29,7 @@ from .system import System
 
 METHODS = ("natural", "centred", "monotone")
 _CHUNK = 1 << 17
+_SLAB = 1 << 15   # cells per slab of the grid evaluation (temporaries stay in cache)
 
 
 @dataclass
@@ -69,7 +71,136 @@ class Abstraction:
 
 # -- Φ ---------------------------------------------------------------------------------------
 def _env(names, lo, hi):
-    return {x: Interval(lo[:, j], hi[:, j]) for j, x in enumerate(names)}
+    return {x: Interval(lo[j], hi[j]) for j, x in enumerate(names)}
+
+
+def _evaluate(e: E.Expr, env, memo: dict):
+    """:func:`satsynth.expr.evaluate` with :class:`IntervalOps`, sharing ``memo`` between all
+    expressions evaluated over the same ``env`` (keyed by structure, so the Jacobian and f reuse
+    each other's common subexpressions). A pure function of the node and env: sharing changes
+    no result."""
+    r = memo.get(e)
+    if r is not None:
+        return r
+    for node in E._postorder(e):
+        if node in memo:
+            continue
+        op = node.op
+        if op == "const":
+            r = IntervalOps.const(node.value)
+        elif op == "var":
+            try:
+                r = env[node.value]
+            except KeyError:
+                raise SpecError("dynamics", f"unknown variable {node.value!r}",
+                                "use x1..xn, u1..um or a declared parameter") from None
+        elif op == "if":
+            raise SpecError("dynamics", "a condition depends on the state",
+                              "branch only on inputs and parameters")
+        else:
+            a = [memo[c] for c in node.args]
+            r = IntervalOps.pow(a[0], node.value) if op == "pow" else getattr(IntervalOps, op)(*a)
+        memo[node] = r
+    return memo[e]
+
+
+def _is_zero(e: E.Expr) -> bool:
+    return e.op == "const" and e.value == 0
+
+
+def jacobian(fs, names):
+    """The symbolic Jacobian ∂f_i/∂x_j (for the centred and mixed-monotone forms)."""
+    return [[E.diff(f, x) for x in names] for f in fs]
+
+
+def _phi_vars(fs, names, lo, hi, methods=METHODS, jac_exprs=None):
+    """Φ of the boxes ``Π_j [lo[j], hi[j]]``: ``lo[j]``, ``hi[j]`` are arrays that broadcast to
+    one common shape (a column per box, or one axis per grid dimension, so that a subexpression
+    is evaluated once per value of the variables it depends on). Returns two lists of n arrays
+    (each broadcastable to that shape): Φ_lo[i], Φ_hi[i], the intersection of the methods.
+
+    Every array operation is elementwise, so each box gets exactly the floating-point operations
+    it would get alone: sharing over broadcast axes, and between expressions through
+    :func:`_evaluate`'s memo, changes no bit of the result.
+    """
+    n = len(names)
+    out_lo: list = [-np.inf] * n
+    out_hi: list = [np.inf] * n
+    X = _env(names, lo, hi)
+    mX: dict = {}
+    need_jac = "centred" in methods or "monotone" in methods
+    if need_jac and jac_exprs is None:
+        jac_exprs = jacobian(fs, names)
+
+    def mid(blo, bhi):
+        return [np.clip(a + (b - a) / 2, a, b) for a, b in zip(blo, bhi)]
+
+    class _Centre:
+        """The point env at the box centre and the offsets X − c, shared by every output i."""
+
+        def __init__(self, env, blo, bhi):
+            self.env, self.cc = env, mid(blo, bhi)
+            self.cenv = _env(names, self.cc, self.cc)
+            self.memo: dict = {}
+            self.dx: dict = {}
+
+        def form(self, i, jrow):
+            val = _evaluate(fs[i], self.cenv, self.memo)
+            for j in range(n):
+                if _is_zero(jac_exprs[i][j]):
+                    continue
+                dx = self.dx.get(j)
+                if dx is None:
+                    dx = self.dx[j] = iv_sub(self.env[names[j]], Interval(self.cc[j]))
+                val = iv_add(val, iv_mul(jrow[j], dx))
+            return val
+
+    jac = None
+    if need_jac:
+        jac = [[_evaluate(jac_exprs[i][j], X, mX) for j in range(n)] for i in range(n)]
+    cX = _Centre(X, lo, hi) if "centred" in methods else None
+    for i in range(n):
+        if "natural" in methods:
+            iv = _evaluate(fs[i], X, mX)
+            out_lo[i] = np.fmax(out_lo[i], iv.lo)
+            out_hi[i] = np.fmin(out_hi[i], iv.hi)
+        if "centred" in methods:
+            iv = cX.form(i, jac[i])
+            out_lo[i] = np.fmax(out_lo[i], iv.lo)
+            out_hi[i] = np.fmin(out_hi[i], iv.hi)
+        if "monotone" in methods:
+            inc = [jac[i][j].lo >= 0 for j in range(n)]
+            dec = [jac[i][j].hi <= 0 for j in range(n)]
+            # nowhere a fixed sign: the face boxes are the cell itself (nothing to gain)
+            if not any(np.any(a | b) for a, b in zip(inc, dec)):
+                continue
+            # lower bound: fix increasing coordinates at lo, decreasing at hi (and vice versa)
+            for side in ("lo", "hi"):
+                if side == "lo":
+                    a = [np.where(inc[j], lo[j], np.where(dec[j], hi[j], lo[j])) for j in range(n)]
+                    b = [np.where(inc[j], lo[j], np.where(dec[j], hi[j], hi[j])) for j in range(n)]
+                else:
+                    a = [np.where(inc[j], hi[j], np.where(dec[j], lo[j], lo[j])) for j in range(n)]
+                    b = [np.where(inc[j], hi[j], np.where(dec[j], lo[j], hi[j])) for j in range(n)]
+                env = _env(names, a, b)
+                memo: dict = {}
+                cand = [_evaluate(fs[i], env, memo)]
+                if "centred" in methods:
+                    jr = [None if _is_zero(jac_exprs[i][j]) else
+                          _evaluate(jac_exprs[i][j], env, memo) for j in range(n)]
+                    cand.append(_Centre(env, a, b).form(i, jr))
+                for iv in cand:
+                    if side == "lo":
+                        out_lo[i] = np.fmax(out_lo[i], iv.lo)
+                    else:
+                        out_hi[i] = np.fmin(out_hi[i], iv.hi)
+    # (posinf/neginf given: by default nan_to_num turns ±inf into ±max float, which is unsound
+    # for an unbounded f — e.g. 1/x on [5e-324, 0.5] — Φ_hi would be 1.8e308 < 1/5e-324)
+    out_lo = [np.nan_to_num(np.asarray(v, dtype=float), nan=-np.inf, posinf=np.inf, neginf=-np.inf)
+              for v in out_lo]
+    out_hi = [np.nan_to_num(np.asarray(v, dtype=float), nan=np.inf, posinf=np.inf, neginf=-np.inf)
+              for v in out_hi]
+    return out_lo, out_hi
 
 
 def phi(system: System, k: int, lo: np.ndarray, hi: np.ndarray,
@@ -79,68 +210,15 @@ def phi(system: System, k: int, lo: np.ndarray, hi: np.ndarray,
     Every method is sound; the result is their intersection (the tightest sound box).
     """
     names = system.state_names
-    fs = system.dynamics[k]
     n = len(names)
     M = lo.shape[0]
-    X = _env(names, lo, hi)
-    out_lo = np.full((M, n), -np.inf)
-    out_hi = np.full((M, n), np.inf)
-
-    def meet(i, iv):
-        out_lo[:, i] = np.fmax(out_lo[:, i], np.broadcast_to(iv.lo, (M,)))
-        out_hi[:, i] = np.fmin(out_hi[:, i], np.broadcast_to(iv.hi, (M,)))
-
-    def ev(e, env):
-        return E.evaluate(e, env, IntervalOps)
-
-    need_jac = "centred" in methods or "monotone" in methods
-    jac_exprs = [[E.diff(f, x) for x in names] for f in fs] if need_jac else None
-    c = np.clip(lo + (hi - lo) / 2, lo, hi)
-    C = _env(names, c, c)
-
-    def centred(i, env, box_lo, box_hi, jrow):
-        cc = np.clip(box_lo + (box_hi - box_lo) / 2, box_lo, box_hi)
-        val = ev(fs[i], _env(names, cc, cc))
-        for j in range(n):
-            if jac_exprs[i][j].op == "const" and jac_exprs[i][j].value == 0:
-                continue
-            dx = iv_sub(env[names[j]], Interval(cc[:, j]))
-            val = iv_add(val, iv_mul(jrow[j], dx))
-        return val
-
-    jac = None
-    if need_jac:
-        jac = [[ev(jac_exprs[i][j], X) for j in range(n)] for i in range(n)]
+    p_lo, p_hi = _phi_vars(system.dynamics[k], names, [lo[:, j] for j in range(n)],
+                           [hi[:, j] for j in range(n)], methods)
+    out_lo = np.empty((M, n))
+    out_hi = np.empty((M, n))
     for i in range(n):
-        if "natural" in methods:
-            meet(i, ev(fs[i], X))
-        if "centred" in methods:
-            meet(i, centred(i, X, lo, hi, jac[i]))
-        if "monotone" in methods:
-            inc = np.stack([np.broadcast_to(jac[i][j].lo >= 0, (M,)) for j in range(n)], axis=1)
-            dec = np.stack([np.broadcast_to(jac[i][j].hi <= 0, (M,)) for j in range(n)], axis=1)
-            if not (inc | dec).any():
-                continue
-            # lower bound: fix increasing coordinates at lo, decreasing at hi (and vice versa)
-            for side in ("lo", "hi"):
-                a = np.where(inc, lo, np.where(dec, hi, lo)) if side == "lo" else \
-                    np.where(inc, hi, np.where(dec, lo, lo))
-                b = np.where(inc, lo, np.where(dec, hi, hi)) if side == "lo" else \
-                    np.where(inc, hi, np.where(dec, lo, hi))
-                env = _env(names, a, b)
-                cand = [ev(fs[i], env)]
-                if "centred" in methods:
-                    jr = [ev(jac_exprs[i][j], env) for j in range(n)]
-                    cand.append(centred(i, env, a, b, jr))
-                for iv in cand:
-                    if side == "lo":
-                        out_lo[:, i] = np.fmax(out_lo[:, i], np.broadcast_to(iv.lo, (M,)))
-                    else:
-                        out_hi[:, i] = np.fmin(out_hi[:, i], np.broadcast_to(iv.hi, (M,)))
-    # (posinf/neginf given: by default nan_to_num turns ±inf into ±max float, which is unsound
-    # for an unbounded f — e.g. 1/x on [5e-324, 0.5] — Φ_hi would be 1.8e308 < 1/5e-324)
-    out_lo = np.nan_to_num(out_lo, nan=-np.inf, posinf=np.inf, neginf=-np.inf)
-    out_hi = np.nan_to_num(out_hi, nan=np.inf, posinf=np.inf, neginf=-np.inf)
+        out_lo[:, i] = p_lo[i]
+        out_hi[:, i] = p_hi[i]
     return out_lo, out_hi
 
 
@@ -162,6 +240,46 @@ def successor_boxes(grid: Grid, s_lo: np.ndarray, s_hi: np.ndarray):
     lo[empty] = 0
     hi[empty] = -1
     return lo, hi, outside
+
+
+def _reduced_boxes(grid: Grid, s_lo: list, s_hi: list):
+    """:func:`successor_boxes` for S given per dimension as arrays that broadcast over a slab
+    of the grid (each decided once per distinct value): first/last index per dimension, and
+    the outside flag, still broadcastable."""
+    firsts, lasts = [], []
+    outside, empty = False, False
+    for d in range(grid.dim):
+        f, l, out = grid.overlap(s_lo[d], s_hi[d], d)
+        firsts.append(f)
+        lasts.append(l)
+        outside = outside | out
+        empty = empty | ~(s_lo[d] < s_hi[d])
+    # an S with zero volume in some dimension has no positive-volume overlap at all
+    outside = outside & ~empty
+    return ([np.where(empty, 0, f) for f in firsts], [np.where(empty, -1, l) for l in lasts],
+            outside)
+
+
+def _slab_vars(grid: Grid, r0: int, r1: int):
+    """Float bounds of the cells of rows ``r0:r1`` of the last dimension, one array per
+    dimension shaped to broadcast over the slab (axis ``dim-1-d`` for dimension d, so that the
+    slab in C order is in cell-id order). The same bounds as :meth:`Grid.cell_box`."""
+    n = grid.dim
+    lo, hi = [], []
+    for d in range(n):
+        k = np.arange(r0, r1) if d == n - 1 else np.arange(grid.n[d])
+        shape = [1] * n
+        shape[n - 1 - d] = len(k)
+        lo.append(grid._line_bounds(d, k)[0].reshape(shape))
+        hi.append(grid._line_bounds(d, k + 1)[1].reshape(shape))
+    return lo, hi
+
+
+def _put(dst: np.ndarray, src, shape):
+    """Write the broadcastable ``src`` into the strided 1-D view ``dst`` seen as ``shape``."""
+    view = dst.view()
+    view.shape = shape    # raises instead of copying if the view cannot be reshaped
+    view[...] = src
 
 
 def _noise_bounds(box):
@@ -194,27 +312,67 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
     phi_hi = np.full((N, U, n), np.nan) if keep_phi else None
     ids_all = np.flatnonzero(valid)
     done, total = 0, len(ids_all) * U
-    for start in range(0, len(ids_all), _CHUNK):
-        ids = ids_all[start:start + _CHUNK]
-        clo, chi = grid.cell_box(ids)
-        for k in range(U):
-            if phi_override is not None:
+    if phi_override is not None:   # per-cell boxes from elsewhere (z3-tightened)
+        for start in range(0, len(ids_all), _CHUNK):
+            ids = ids_all[start:start + _CHUNK]
+            clo, chi = grid.cell_box(ids)
+            for k in range(U):
                 p_lo, p_hi = phi_override(k, ids, clo, chi)
-            else:
-                p_lo, p_hi = phi(system, k, clo, chi, methods)
+                if keep_phi:
+                    phi_lo[ids, k], phi_hi[ids, k] = p_lo, p_hi
+                s1_lo = add_down(p_lo, d_lo[:, 0])
+                s1_hi = add_up(p_hi, d_hi[:, 1])
+                s2_lo = add_up(p_hi, du_lo[:, 1])
+                s2_hi = add_down(p_lo, du_hi[:, 0])
+                lo, hi, out = successor_boxes(grid, s1_lo, s1_hi)
+                fo_lo[ids, k], fo_hi[ids, k], fo_sink[ids, k] = lo, hi, out
+                lo, hi, out = successor_boxes(grid, s2_lo, s2_hi)
+                fu_lo[ids, k], fu_hi[ids, k], fu_sink[ids, k] = lo, hi, out
+                done += len(ids)
+                if progress:
+                    progress(done, total)
+    else:
+        # Slabs of whole rows of the last dimension (contiguous cell ids), every cell of the
+        # slab at once with the variables on broadcast axes: a subexpression that depends on
+        # few variables is evaluated once per value of those (sin x3 once per heading row).
+        # Removed cells are computed too and reset below.
+        names = system.state_names
+        row = grid.size // grid.n[-1]
+        rows = max(1, _SLAB // row)
+        full = tuple(reversed(grid.n))
+        jacs = [jacobian(system.dynamics[k], names) if ("centred" in methods or
+                "monotone" in methods) else None for k in range(U)]
+        for r0 in range(0, grid.n[-1], rows):
+            r1 = min(grid.n[-1], r0 + rows)
+            sl = slice(r0 * row, r1 * row)
+            shape = (r1 - r0,) + full[1:]
+            clo, chi = _slab_vars(grid, r0, r1)
+            for k in range(U):
+                p_lo, p_hi = _phi_vars(system.dynamics[k], names, clo, chi, methods, jacs[k])
+                s1_lo = [add_down(p_lo[d], d_lo[d, 0]) for d in range(n)]
+                s1_hi = [add_up(p_hi[d], d_hi[d, 1]) for d in range(n)]
+                s2_lo = [add_up(p_hi[d], du_lo[d, 1]) for d in range(n)]
+                s2_hi = [add_down(p_lo[d], du_hi[d, 0]) for d in range(n)]
+                o_lo, o_hi, o_out = _reduced_boxes(grid, s1_lo, s1_hi)
+                u_lo, u_hi, u_out = _reduced_boxes(grid, s2_lo, s2_hi)
+                for d in range(n):
+                    if keep_phi:
+                        _put(phi_lo[sl, k, d], p_lo[d], shape)
+                        _put(phi_hi[sl, k, d], p_hi[d], shape)
+                    _put(fo_lo[sl, k, d], o_lo[d], shape)
+                    _put(fo_hi[sl, k, d], o_hi[d], shape)
+                    _put(fu_lo[sl, k, d], u_lo[d], shape)
+                    _put(fu_hi[sl, k, d], u_hi[d], shape)
+                _put(fo_sink[sl, k], o_out, shape)
+                _put(fu_sink[sl, k], u_out, shape)
+                done += int(valid[sl].sum())
+                if progress:
+                    progress(done, total)
+        if removed.any():   # removed cells are φ: no successor box, Φ undefined
+            fo_lo[removed], fo_hi[removed], fo_sink[removed] = 0, -1, True
+            fu_lo[removed], fu_hi[removed], fu_sink[removed] = 0, -1, False
             if keep_phi:
-                phi_lo[ids, k], phi_hi[ids, k] = p_lo, p_hi
-            s1_lo = add_down(p_lo, d_lo[:, 0])
-            s1_hi = add_up(p_hi, d_hi[:, 1])
-            s2_lo = add_up(p_hi, du_lo[:, 1])
-            s2_hi = add_down(p_lo, du_hi[:, 0])
-            lo, hi, out = successor_boxes(grid, s1_lo, s1_hi)
-            fo_lo[ids, k], fo_hi[ids, k], fo_sink[ids, k] = lo, hi, out
-            lo, hi, out = successor_boxes(grid, s2_lo, s2_hi)
-            fu_lo[ids, k], fu_hi[ids, k], fu_sink[ids, k] = lo, hi, out
-            done += len(ids)
-            if progress:
-                progress(done, total)
+                phi_lo[removed], phi_hi[removed] = np.nan, np.nan
     f_over = BoxRelation(grid, U, fo_lo.reshape(N * U, n), fo_hi.reshape(N * U, n),
                          fo_sink.reshape(-1))
     f_under = BoxRelation(grid, U, fu_lo.reshape(N * U, n), fu_hi.reshape(N * U, n),
