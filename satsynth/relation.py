@@ -56,26 +56,35 @@ class Relation:
     def n_edges(self) -> int:
         return int(self.sizes().sum())
 
-    def reverse(self, pairs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """CSR from cell to the pairs whose successor set contains it: (indptr, pairs:int32);
-        with ``pairs``, of the relation restricted to those pairs."""
+    def cover_counts(self, pairs: np.ndarray | None = None) -> np.ndarray:
+        """For every cell, how many of the (given) pairs have it as a successor, int64[N]."""
         counts = np.zeros(self.n_cells, dtype=np.int64)
         for _, cells in self.edges(pairs):
             counts += np.bincount(cells, minlength=self.n_cells)
+        return counts
+
+    def reverse(self, pairs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """CSR from cell to the pairs whose successor set contains it: (indptr, pairs:int32);
+        with ``pairs``, of the relation restricted to those pairs.
+
+        The edges arrive in chunks; each chunk is sorted by the key ``cell·2³² + pair`` (one
+        integer sort, far cheaper than an argsort) and written behind what earlier chunks
+        wrote for the same cells.
+        """
         indptr = np.zeros(self.n_cells + 1, dtype=np.int64)
-        np.cumsum(counts, out=indptr[1:])
+        np.cumsum(self.cover_counts(pairs), out=indptr[1:])
         out = np.empty(int(indptr[-1]), dtype=np.int32)
         fill = indptr[:-1].copy()
-        for pairs, cells in self.edges(pairs):
+        for chunk_pairs, cells in self.edges(pairs):
             if len(cells) == 0:
                 continue
-            order = np.argsort(cells, kind="stable")
-            c = cells[order]
+            key = np.sort((cells.astype(np.int64) << 32) | chunk_pairs.astype(np.int64))
+            c = key >> 32
             starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
-            run = np.repeat(starts, np.diff(np.r_[starts, len(c)]))
-            pos = fill[c] + (np.arange(len(c)) - run)
-            out[pos] = pairs[order]
-            np.add.at(fill, c[starts], np.diff(np.r_[starts, len(c)]))
+            runs = np.diff(np.r_[starts, len(c)])
+            pos = np.repeat(fill[c[starts]] - starts, runs) + np.arange(len(c))
+            out[pos] = (key & 0xFFFFFFFF).astype(np.int32)
+            fill[c[starts]] += runs
         return indptr, out
 
     def select_inputs(self, u: int) -> np.ndarray:
@@ -144,31 +153,76 @@ class BoxRelation(Relation):
         mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.grid.dim)
         return np.sort(self.grid.flat(mesh))
 
-    def edges(self, pairs=None):
+    def _shape_groups(self, pairs):
+        """The given (or all) non-empty pairs grouped by their box's extent per dimension."""
         ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else np.asarray(pairs, np.int64)
-        sizes = self.sizes()[ids]
-        P = len(sizes)
-        start = 0
-        n = np.array(self.grid.n, dtype=np.int64)
+        ext = self.hi[ids].astype(np.int64) - self.lo[ids] + 1
+        keep = (ext > 0).all(axis=1)
+        ids, ext = ids[keep], ext[keep]
+        if len(ids) == 0:
+            return
+        base = int(ext.max()) + 1
+        key = ext @ (base ** np.arange(self.grid.dim, dtype=np.int64))
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        cut = np.flatnonzero(np.r_[True, key[1:] != key[:-1], True])
+        for a, b in zip(cut[:-1], cut[1:]):
+            yield ids[order[a:b]], tuple(int(e) for e in ext[order[a]])
+
+    def edges(self, pairs=None):
+        """Chunks of (pair ids int32, cell ids int64); within a pair, dimension 0 fastest.
+
+        Pairs are taken group by group of equal box extents, so a chunk is one broadcast sum
+        of per-dimension index rows (wrapped on periodic dimensions) — no per-edge division.
+        """
+        n = self.grid.n
         strides = self.grid.strides
-        csum_all = np.cumsum(sizes)
-        while start < P:
-            base = csum_all[start - 1] if start else 0
-            stop = int(np.searchsorted(csum_all, base + _EDGE_CHUNK, side="right"))
-            stop = min(max(stop, start + 1), P)
-            sz = sizes[start:stop]
-            pairs = np.repeat(ids[start:stop], sz)
-            if len(pairs):
-                offs = np.arange(len(pairs), dtype=np.int64) - np.repeat(np.cumsum(sz) - sz, sz)
-                lo = self.lo[pairs].astype(np.int64)
-                ext = (self.hi[pairs].astype(np.int64) - lo + 1)
-                cells = np.zeros(len(pairs), dtype=np.int64)
-                for d in range(self.grid.dim):
-                    i = lo[:, d] + offs % ext[:, d]
-                    offs //= ext[:, d]
-                    cells += (i % n[d]) * strides[d]
-                yield pairs.astype(np.int32), cells
-            start = stop
+        dim = self.grid.dim
+        for group, ext in self._shape_groups(pairs):
+            size = int(np.prod(ext))
+            step = max(1, _EDGE_CHUNK // size)
+            for a in range(0, len(group), step):
+                g = group[a:a + step]
+                cells = np.zeros((len(g),) + tuple(reversed(ext)), dtype=np.int64)
+                for d in range(dim):
+                    idx = self.lo[g, d].astype(np.int64)[:, None] + np.arange(ext[d])
+                    if self.grid.periodic[d]:
+                        idx %= n[d]
+                    shape = [len(g)] + [1] * dim
+                    shape[dim - d] = ext[d]
+                    cells += (idx * strides[d]).reshape(shape)
+                yield np.repeat(g, size).astype(np.int32), cells.reshape(-1)
+
+    def cover_counts(self, pairs=None):
+        """Per cell, the number of boxes containing it: ±1 at the 2^n corners of every box in
+        a difference array (periodic dimensions doubled, then folded), then prefix sums."""
+        ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else np.asarray(pairs, np.int64)
+        lo = self.lo[ids].astype(np.int64)
+        hi = self.hi[ids].astype(np.int64) + 1
+        keep = (hi > lo).all(axis=1)
+        lo, hi = lo[keep], hi[keep]
+        n = self.grid.n
+        per = self.grid.periodic
+        shape = [(2 * k if p else k) + 1 for k, p in zip(n, per)]
+        strides = np.cumprod([1] + shape[:-1])          # axis 0 fastest, as the grid's ids
+        flat_idx, signs = [], []
+        for corner in itertools.product((0, 1), repeat=self.grid.dim):
+            idx = np.zeros(len(lo), dtype=np.int64)
+            for d, c in enumerate(corner):
+                idx += (hi[:, d] if c else lo[:, d]) * strides[d]
+            flat_idx.append(idx)
+            signs.append((-1) ** sum(corner))
+        acc = np.zeros(int(np.prod(shape)), dtype=np.int64)
+        for idx, sign in zip(flat_idx, signs):
+            acc += sign * np.bincount(idx, minlength=len(acc))
+        acc = acc.reshape(shape, order="F")
+        for d in range(self.grid.dim):
+            np.cumsum(acc, axis=d, out=acc)
+        acc = acc[tuple(slice(0, (2 * k if p else k)) for k, p in zip(n, per))]
+        for d, (k, p) in enumerate(zip(n, per)):
+            if p:
+                acc = np.take(acc, range(k), axis=d) + np.take(acc, range(k, 2 * k), axis=d)
+        return acc.reshape(-1, order="F")
 
 
 @dataclass
