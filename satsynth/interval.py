@@ -20,18 +20,55 @@ TRANSCENDENTAL_ULPS = 4
 _INF = np.inf
 _SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitter
 _TINY = 2.0 ** -960    # below this, products may lose the exactness of TwoProduct
+_ULPS_SMALL = 512      # below this size, _ulps calls np.nextafter directly
+_MODERATE = 2.0 ** 470  # iv_mul's fast path: endpoints 0 or of magnitude in [2^-470, 2^470]
+
+
+def _ulps(x, move, steps):
+    """``np.where(move, x moved |steps| ulps up (steps > 0) or down (steps < 0), x)``, bit for
+    bit what repeated ``np.nextafter`` gives, at the cost of a few integer operations.
+
+    On the int64 view of a double, moving away from zero is +1 and towards zero −1 (for either
+    sign), so one ulp up is ``i + sgn`` and one down ``i − sgn`` with ``sgn = (i >> 63) | 1``
+    (+1 for a clear sign bit, −1 for a set one). That is exact for every finite double except
+    where the move crosses zero (+0 down, −0 up, subnormals moved past 0): there the integer
+    wraps into the NaN patterns ±0x7FF…F. A move past ±max lands on ±inf or on NaN patterns.
+    So wherever the result or x is not finite (±0 crossings, ±inf, NaN, overflow) it is redone
+    by np.nextafter — rare, and exactly the reference.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    toward = _INF if steps > 0 else -_INF
+    if x.size < _ULPS_SMALL:   # fewer numpy calls win on small arrays
+        r = x
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(abs(steps)):
+                r = np.nextafter(r, toward)
+        return np.where(move, r, x)
+    i = x.view(np.int64)
+    sgn = (i >> 63) | 1
+    if abs(steps) != 1:
+        sgn *= abs(steps)
+    d = move * sgn
+    r = (i + d if steps > 0 else i - d).view(np.float64)
+    fix = ~(np.isfinite(r) & np.isfinite(x))
+    if fix.any():
+        xs = np.broadcast_to(x, r.shape)[fix]
+        ref = xs
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(abs(steps)):
+                ref = np.nextafter(ref, toward)
+        r[fix] = np.where(np.broadcast_to(move, r.shape)[fix], ref, xs)
+    return r
 
 
 def _down(x, n=1):
-    for _ in range(n):
-        x = np.nextafter(x, -_INF)
-    return x
+    """x moved n ulps down (np.nextafter towards −inf, n times)."""
+    return _ulps(x, True, -n)
 
 
 def _up(x, n=1):
-    for _ in range(n):
-        x = np.nextafter(x, _INF)
-    return x
+    """x moved n ulps up (np.nextafter towards +inf, n times)."""
+    return _ulps(x, True, n)
 
 
 def _two_sum(a, b):
@@ -56,21 +93,21 @@ def _two_prod(a, b):
 def _directed(s, e, exact_ok):
     """Bounds of the real value s + e (e the exact error), padding where exactness is lost."""
     bad = ~exact_ok | ~np.isfinite(e)
-    lo = np.where(bad | (e < 0), _down(s), s)
-    hi = np.where(bad | (e > 0), _up(s), s)
-    return lo, hi
+    return _ulps(s, bad | (e < 0), -1), _ulps(s, bad | (e > 0), 1)
 
 
 def add_down(a, b):
+    """a + b rounded down exactly (``_directed(s, e, isfinite(s))[0]``, one side only)."""
     with np.errstate(invalid="ignore", over="ignore"):
         s, e = _two_sum(a, b)
-        return _directed(s, e, np.isfinite(s))[0]
+        return _ulps(s, ~np.isfinite(s) | ~np.isfinite(e) | (e < 0), -1)
 
 
 def add_up(a, b):
+    """a + b rounded up exactly (``_directed(s, e, isfinite(s))[1]``, one side only)."""
     with np.errstate(invalid="ignore", over="ignore"):
         s, e = _two_sum(a, b)
-        return _directed(s, e, np.isfinite(s))[1]
+        return _ulps(s, ~np.isfinite(s) | ~np.isfinite(e) | (e > 0), 1)
 
 
 def _mul_bounds(a, b):
@@ -158,8 +195,67 @@ def iv_sub(a, b):
     return iv_add(a, iv_neg(b))
 
 
+def _split(x):
+    """Dekker's split x = h + l (as in :func:`_two_prod`)."""
+    c = _SPLIT * x
+    h = c - (c - x)
+    return h, x - h
+
+
+def _moderate(x) -> bool:
+    """Every element is 0 or of magnitude in [2^-470, 2^470]. A product of two such numbers is
+    exactly 0 (a zero factor) or of magnitude in [2^-940, 2^940]: TwoProduct is exact, no split
+    overflows, nothing is NaN or infinite — :func:`_mul_bounds`' exactness test holds for it."""
+    ax = np.abs(x)
+    return bool(np.all((ax <= _MODERATE) & ((ax >= 1.0 / _MODERATE) | (ax == 0))))
+
+
+def _min2(x, y):
+    return x if x is y else np.minimum(x, y)
+
+
+def _max2(x, y):
+    return x if x is y else np.maximum(x, y)
+
+
 def iv_mul(a, b):
+    """Interval product: the hull of the four endpoint products, each rounded exactly.
+
+    Fast path (every endpoint moderate, :func:`_moderate`): rounding down is monotone, so the
+    minimum of the four products rounded down is the minimum m of the four float products,
+    moved one ulp down iff a product equal to m has a negative TwoProduct error (any other
+    product p > m rounds down to at least m). That is the same double as the minimum of the
+    four directed roundings, without rounding each; likewise for the maximum. Each endpoint is
+    split once, and a point operand (``lo is hi``) contributes one endpoint, not two.
+    """
     a, b = _as_iv(a), _as_iv(b)
+    xs = (a.lo,) if a.lo is a.hi else (a.lo, a.hi)
+    ys = (b.lo,) if b.lo is b.hi else (b.lo, b.hi)
+    if all(_moderate(v) for v in xs + ys):
+        sx = [_split(x) for x in xs]
+        sy = [_split(y) for y in ys]
+        ps, es = [], []
+        for x, (xh, xl) in zip(xs, sx):
+            for y, (yh, yl) in zip(ys, sy):
+                p = x * y
+                ps.append(p)
+                es.append(((xh * yh - p) + xh * yl + xl * yh) + xl * yl)
+        ny = len(ys)
+        # the four products (alo·blo, alo·bhi, ahi·blo, ahi·bhi), duplicates for point operands,
+        # reduced in the same order as the general path (the same zero sign on ties)
+        four = [ps[i * ny + j] for i in (0, len(xs) - 1) for j in (0, ny - 1)]
+        m_lo = _min2(_min2(four[0], four[1]), _min2(four[2], four[3]))
+        m_hi = _max2(_max2(four[0], four[1]), _max2(four[2], four[3]))
+        mv_lo = mv_hi = False
+        for p, e in zip(ps, es):
+            mv_lo = mv_lo | ((p == m_lo) & (e < 0))
+            mv_hi = mv_hi | ((p == m_hi) & (e > 0))
+        return Interval(_ulps(m_lo, mv_lo, -1), _ulps(m_hi, mv_hi, 1))
+    return _iv_mul_hull(a, b)
+
+
+def _iv_mul_hull(a, b):
+    """The general product: each of the four endpoint products rounded by _mul_bounds."""
     los, his = [], []
     for x in (a.lo, a.hi):
         for y in (b.lo, b.hi):
@@ -220,7 +316,7 @@ def iv_pow(a, k: int):
 
 def _pad(lo, hi, exact):
     n = TRANSCENDENTAL_ULPS
-    return np.where(exact, lo, _down(lo, n)), np.where(exact, hi, _up(hi, n))
+    return _ulps(lo, ~exact, -n), _ulps(hi, ~exact, n)
 
 
 def _contains_point(a, b, phase, period=2 * math.pi):
@@ -259,8 +355,8 @@ def iv_exp(a):
     with np.errstate(over="ignore"):
         lo, hi = np.exp(a.lo), np.exp(a.hi)
     exact_lo, exact_hi = a.lo == 0, a.hi == 0
-    lo = np.where(exact_lo, lo, np.maximum(_down(lo, TRANSCENDENTAL_ULPS), 0.0))
-    hi = np.where(exact_hi, hi, _up(hi, TRANSCENDENTAL_ULPS))
+    lo = np.maximum(_ulps(lo, ~exact_lo, -TRANSCENDENTAL_ULPS), 0.0)   # exp(0) = 1 stays
+    hi = _ulps(hi, ~exact_hi, TRANSCENDENTAL_ULPS)
     return Interval(lo, hi)
 
 

@@ -296,3 +296,131 @@ def test_div_subnormal_numerator_regression():
     a, b = 1.1125369292536007e-308, -1.009168055999505e-163
     r = I.iv_div(iv(a), iv(b))
     assert encl(r, Fr(a) / Fr(b))
+
+
+# -- the fast primitives against their plain references, bit for bit ------------------------
+def _bits(x):
+    """int64 bit patterns, every NaN mapped to one pattern (payloads are not compared)."""
+    x = np.asarray(x, dtype=float)
+    return np.where(np.isnan(x), np.nan, x).view(np.int64)
+
+
+def _ref_ulps(x, move, steps):
+    r = np.asarray(x, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(abs(steps)):
+            r = np.nextafter(r, math.inf if steps > 0 else -math.inf)
+    return np.where(move, r, x)
+
+
+_SPECIAL = np.concatenate([
+    np.array([0.0, -0.0, math.inf, -math.inf, math.nan, 1.0, -1.0, 2.0, 0.5,
+              np.finfo(float).max, -np.finfo(float).max, np.finfo(float).tiny,
+              -np.finfo(float).tiny, np.finfo(float).eps]),
+    np.arange(-6, 7) * 5e-324,                                  # subnormals around zero
+    np.nextafter(np.finfo(float).max, 0) * np.array([1.0, -1.0]),
+    # NaN payloads whose integer neighbours wrap (0x7FF…1, 0x7FF…F, 0xFFF…F, 0xFFF8…)
+    np.array([0x7FF0000000000001, 0x7FFFFFFFFFFFFFFF, -1, -0x8000000000000, -0x7FFFFFFFFFFFF],
+             dtype=np.int64).view(np.float64)])
+
+
+@pytest.mark.parametrize("n", [1, 100, 5000])
+@pytest.mark.parametrize("steps", [1, -1, 4, -4, 2, -3])
+def test_ulps_equals_nextafter(n, steps):
+    """_ulps moves by integer steps on the bit pattern; it must equal np.nextafter applied
+    |steps| times, where ``move`` says so, on doubles of every magnitude and sign, subnormals,
+    ±0, ±max, ±inf and NaNs (both the small-array and the integer path: n < / ≥ 512)."""
+    rng = np.random.default_rng(n * 10 + steps)
+    x = np.concatenate([_log_uniform(rng, n), _SPECIAL])
+    rng.shuffle(x)
+    for move in (rng.random(len(x)) < 0.6, True, False):
+        got = I._ulps(x, move, steps)
+        assert np.array_equal(_bits(got), _bits(_ref_ulps(x, move, steps))), (steps, move)
+    for v in _SPECIAL:                                           # 0-d
+        assert _bits(I._ulps(np.float64(v), True, steps)) == _bits(_ref_ulps(v, True, steps))
+
+
+@SET
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=1,
+                max_size=700), st.sampled_from([1, -1, 4, -4]))
+def test_ulps_equals_nextafter_hypothesis(xs, steps):
+    x = np.array(xs)
+    move = np.arange(len(x)) % 3 != 0
+    assert np.array_equal(_bits(I._ulps(x, move, steps)), _bits(_ref_ulps(x, move, steps)))
+
+
+def _ref_directed(s, e, ok):
+    """The directed rounding as first written: np.nextafter on whole arrays, then np.where."""
+    bad = ~ok | ~np.isfinite(e)
+    with np.errstate(over="ignore", invalid="ignore"):
+        return (np.where(bad | (e < 0), np.nextafter(s, -math.inf), s),
+                np.where(bad | (e > 0), np.nextafter(s, math.inf), s))
+
+
+def _ref_mul_bounds(a, b):
+    with np.errstate(invalid="ignore", over="ignore", under="ignore"):
+        p, e = I._two_prod(a, b)
+        ok = (np.isfinite(p) & ((np.abs(p) > I._TINY) | (p == 0)) & (np.abs(a) < 1e290)
+              & (np.abs(b) < 1e290))
+        ok &= ~((p == 0) & (a != 0) & (b != 0))
+        lo, hi = _ref_directed(p, e, ok)
+        nan = np.isnan(p)
+        return np.where(nan, -math.inf, lo), np.where(nan, math.inf, hi)
+
+
+def _ref_mul(a, b):
+    los, his = [], []
+    for x in (a.lo, a.hi):
+        for y in (b.lo, b.hi):
+            lo, hi = _ref_mul_bounds(x, y)
+            los.append(lo)
+            his.append(hi)
+    return (np.minimum(np.minimum(los[0], los[1]), np.minimum(los[2], los[3])),
+            np.maximum(np.maximum(his[0], his[1]), np.maximum(his[2], his[3])))
+
+
+def _random_intervals(rng, n, kind):
+    if kind == "moderate":
+        a = rng.uniform(-3, 3, n) * 2.0 ** rng.integers(-60, 60, n)
+    elif kind == "dyadic":   # exact products and ties between the four products
+        a = rng.integers(-8, 9, n) / 4.0
+    else:                    # every magnitude, outside the fast path too
+        a = _log_uniform(rng, n)
+    b = a + np.abs(rng.uniform(-3, 3, n) * 2.0 ** rng.integers(-60, 3, n))
+    a[rng.random(n) < 0.1] = 0.0
+    b[rng.random(n) < 0.05] = -0.0
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    return I.Interval(lo, hi)
+
+
+@pytest.mark.parametrize("kind", ["moderate", "dyadic", "any"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_mul_equals_reference(kind, seed):
+    """iv_mul's fast path (minimum of the float products, one ulp down iff a product attaining
+    it has a negative error) gives the same doubles — zero signs included — as rounding each of
+    the four products (the reference: nextafter on whole arrays), for intervals, point
+    intervals (lo is hi), 0-d constants, and broadcast shapes; so does add_down / add_up."""
+    rng = np.random.default_rng(seed)
+    n = 3000
+    a, b = _random_intervals(rng, n, kind), _random_intervals(rng, n, kind)
+    pt = I.Interval(rng.integers(-9, 9, n) / 8.0)        # a point: lo is hi
+    assert pt.lo is pt.hi
+    const = I._as_iv(Fr(1, 10))                           # a 0-d constant, lo < hi
+    col = I.Interval(a.lo[:50, None], a.hi[:50, None])    # broadcasting (50, 1) x (n,)
+    for x, y in ((a, b), (a, pt), (pt, b), (pt, pt), (const, a), (b, const), (col, b),
+                 (a, a)):
+        got = I.iv_mul(x, y)
+        ref = _ref_mul(x, y)
+        assert np.array_equal(_bits(got.lo), _bits(ref[0]))
+        assert np.array_equal(_bits(got.hi), _bits(ref[1]))
+    with np.errstate(invalid="ignore", over="ignore"):
+        s, e = I._two_sum(a.lo, b.hi)
+        ref = _ref_directed(s, e, np.isfinite(s))
+    assert np.array_equal(_bits(I.add_down(a.lo, b.hi)), _bits(ref[0]))
+    assert np.array_equal(_bits(I.add_up(a.lo, b.hi)), _bits(ref[1]))
+
+
+def test_moderate_bounds():
+    assert I._moderate(np.array([0.0, -0.0, 2.0 ** 470, -(2.0 ** -470), 1.0]))
+    for bad in (2.0 ** 471, 2.0 ** -471, math.inf, math.nan, 5e-324):
+        assert not I._moderate(np.array([1.0, bad]))
