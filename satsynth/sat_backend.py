@@ -79,6 +79,11 @@ class Circuits:
         ucodes = np.arange(1 << e.n_input_bits) < e.n_inputs
         self.valid_u = aig.from_truth_table(ucodes, self.u_bits) if e.n_input_bits else TRUE
         self.box, self.sink, self.nonempty = {}, {}, {}
+        # a code naming a grid cell (removed or not): the don't-care frame of cell-exact covers
+        self.cell_x = aig.AND(neg(s), aig.from_truth_table(cells, self.x_bits))
+        # per box relation and dimension: the bound bit vectors over (x, u) and the wrap flag
+        self.bounds: dict = {}
+        self._meet: dict = {}
         a = enc.abstraction
         for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
             if isinstance(rel, BoxRelation):
@@ -126,6 +131,7 @@ class Circuits:
         self.nonempty[r] = self._table_fn((~empty).astype(np.int64), 1, idx, size, ne_care)[0]
         self.sink[r] = self._table_fn(rel.sink.astype(np.int64), 1, idx, size, ne_care)[0]
         members = [self.nonempty[r]]
+        bounds = []
         for d in range(e.dim):
             n = e.n[d]
             l, h = lo[:, d].copy(), hi[:, d].copy()
@@ -148,11 +154,14 @@ class Circuits:
             ge_lo = aig.leq(lo_bits, xp)
             le_hi = aig.leq(xp, hi_bits)
             inside = aig.AND(ge_lo, le_hi)
+            w = FALSE
             if e.periodic[d] and wrap.any():
                 w = self._table_fn(wrap.astype(np.int64), 1, idx, size, pcare)[0]
                 inside = aig.MUX(w, aig.OR(ge_lo, le_hi), inside)
             members.append(inside)
+            bounds.append((lo_bits, hi_bits, w))
         self.box[r] = aig.and_all(members)
+        self.bounds[r] = bounds
 
     def _list_relation(self, r, rel: ListRelation):
         e, aig = self.enc, self.aig
@@ -169,6 +178,42 @@ class Circuits:
         succ = e.code_of_cells(rel.indices)
         tab[pidx | (succ << (e.n_index_bits + e.n_input_bits))] = True
         self.box[r] = aig.from_truth_table(tab, self.x_bits + self.u_bits + self.xp_bits)
+
+    # -- box meets box, structurally -----------------------------------------------------------
+    def meets(self, r: str, u: int, ranges) -> int:
+        """``F_r(x, u) ∩ R ≠ ∅`` as a formula over x, for a fixed input u and a target
+        ``R = Π_d ∪ ranges[d]`` (per dimension a tuple of inclusive index ranges inside
+        [0, n_d)): the successor box is non-empty and, in every dimension, meets one of the
+        ranges — ``lo_d ≤ b ∧ a ≤ hi_d`` for a plain box, ``lo_d ≤ b ∨ a ≤ hi_d`` for a box
+        wrapping around a periodic dimension ([lo_d, n_d) ∪ [0, hi_d]). This is ∃x′ eliminated
+        exactly: a box meets a product of ranges iff each of its projections does."""
+        key = (r, u, ranges)
+        out = self._meet.get(key)
+        if out is not None:
+            return out
+        aig, e = self.aig, self.enc
+        parts = [self.fix_u(self.nonempty[r], u)]
+        for d, rs in enumerate(ranges):
+            if rs == ((0, e.n[d] - 1),):
+                continue            # a non-empty box always meets the whole dimension
+            dk = (r, u, d, rs)
+            m = self._meet.get(dk)
+            if m is None:
+                lo_bits, hi_bits, w = self.bounds[r][d]
+                lo_u = [self.fix_u(b, u) for b in lo_bits]
+                hi_u = [self.fix_u(b, u) for b in hi_bits]
+                w_u = self.fix_u(w, u)
+                alts = []
+                for a, b in rs:
+                    A = aig.leq_const(lo_u, b)
+                    B = aig.geq_const(hi_u, a)
+                    alts.append(aig.MUX(w_u, aig.OR(A, B), aig.AND(A, B)))
+                m = aig.or_all(alts)
+                self._meet[dk] = m
+            parts.append(m)
+        out = aig.and_all(parts)
+        self._meet[key] = out
+        return out
 
     # -- per-input cofactors -----------------------------------------------------------------
     def fix_u(self, lit: int, u: int) -> int:
@@ -188,6 +233,8 @@ class SatAlgebra(SetAlgebraBase):
     """Sets as AIG literals over the state bits; predecessors by incremental SAT enumeration."""
 
     name = "sat"
+    #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
+    structural = True
 
     def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 5_000,
                  minimize_cores: bool = False, compact_gates: int = 600):
@@ -217,6 +264,20 @@ class SatAlgebra(SetAlgebraBase):
         self.compact_gates = compact_gates
         self._st["compactions"] = 0
         self._st["compaction_cubes"] = 0
+        # the structural engine (box relations): predecessors over x only, see _box_query
+        self.structural = (self.structural and isinstance(abstraction.f_over, BoxRelation)
+                           and isinstance(abstraction.f_under, BoxRelation))
+        self._covers: dict[int, list] = {FALSE: []}     # set literal -> cell-exact cube cover
+        self._bad: dict[int, list] = {}                 # set literal -> cover of cells ∖ set
+        self._union_of: dict[int, tuple[int, int]] = {}
+        self._sup: dict[int, frozenset] = {}            # set literal -> literals containing it
+        self._ranges: dict[tuple, tuple | None] = {}
+        self._grown: dict[int, tuple[int, int]] = {}    # r -> (a, b) with r = a ∪ b
+        self._cube_masks: dict[tuple, tuple[int, int]] = {}
+        self._last: dict = {}                           # semi-naive memory, see _increment
+        for k in ("cover_cubes", "target_enumerations", "shortcuts", "kept_cubes",
+                  "seminaive", "seminaive_checks"):
+            self._st[k] = 0
         self._use("fo")
         rel_gates = self.aig.size([self.c.box["fo"], self.c.box["fu"], self.c.sink["fo"],
                                    self.c.sink["fu"], self.c.valid_x, self.c.valid_xp,
@@ -237,8 +298,8 @@ class SatAlgebra(SetAlgebraBase):
     def _roots(self, key):
         c = self.c
         common = [c.valid_x, c.valid_xp, c.cell_xp, c.valid_u]
-        if key == "sets":
-            return [c.valid_x]
+        if key in ("sets", "x"):
+            return [c.valid_x, c.cell_x]
         rels = ["fo", "fu"] if key == "fo-fu" else [key]
         return common + [c.box[key]] + [f(r) for r in rels
                                         for f in (lambda r: c.sink[r], lambda r: c.nonempty[r])]
@@ -347,14 +408,55 @@ class SatAlgebra(SetAlgebraBase):
         val = self.aig.evaluate([s], self._cell_codes())[0]
         return val & self.enc.valid
 
+    # Bookkeeping that saves SAT calls without changing any set: ``_sup[r]`` holds literals
+    # known to contain r (r ⊆ a for r = a ∩ b or a ∖ b, r ⊆ within for an operator result), so
+    # ``r ∩ a`` is r itself; ``_union_of`` remembers unions, whose cover is the concatenation.
+    def _contains(self, big, small) -> bool:
+        return big == TRUE or big == small or big in self._sup.get(small, ())
+
+    def _note_sup(self, r, *sups):
+        if r in (TRUE, FALSE):
+            return
+        acc = set(self._sup.get(r, ()))
+        for a in sups:
+            if a not in (TRUE, r):
+                acc.add(a)
+                acc |= self._sup.get(a, frozenset())
+        acc.discard(r)
+        if len(acc) > 64:           # keep the bookkeeping small (it is only a shortcut)
+            acc = set(list(acc)[-64:])
+        self._sup[r] = frozenset(acc)
+
     def union(self, a, b):
-        return self._keep_small(self.aig.OR(a, b), a, b)
+        if self._contains(a, b):
+            return a
+        if self._contains(b, a):
+            return b
+        out = self._keep_small(self.aig.OR(a, b), a, b)
+        if out not in (TRUE, FALSE, a, b):
+            self._grown.setdefault(out, (a, b))
+            if out not in self._covers:
+                self._union_of.setdefault(out, (a, b))
+        common = self._sup.get(a, frozenset()) & self._sup.get(b, frozenset())
+        if common:
+            self._sup[out] = self._sup.get(out, frozenset()) | common
+        return out
 
     def intersection(self, a, b):
-        return self._keep_small(self.aig.AND(a, b), a, b)
+        if self._contains(b, a):
+            self._st["shortcuts"] += 1
+            return a
+        if self._contains(a, b):
+            self._st["shortcuts"] += 1
+            return b
+        out = self._keep_small(self.aig.AND(a, b), a, b)
+        self._note_sup(out, a, b)
+        return out
 
     def difference(self, a, b):
-        return self._keep_small(self.aig.AND(a, neg(b)), a, b)
+        out = self._keep_small(self.aig.AND(a, neg(b)), a, b)
+        self._note_sup(out, a)
+        return out
 
     # -- compaction ----------------------------------------------------------------------------
     def _size_of(self, lit) -> int:
@@ -386,31 +488,117 @@ class SatAlgebra(SetAlgebraBase):
         return small
 
     def compact(self, a) -> int:
-        """An equivalent (on valid codes) cube cover of a set: enumerate its valid models, lift
-        each by the unsat core of ``x* ∧ valid(x) ∧ ¬a(x)`` (invalid codes are don't-cares),
-        block the cube."""
+        """An equivalent cube cover of a set: its cells enumerated by SAT, each lifted to a cube
+        by an unsat core (see :meth:`_enum_cells`); the cover is remembered for later use as a
+        predecessor target."""
         if a in (TRUE, FALSE):
             return a
-        self._use("sets")
+        cubes = self._cover(a)
+        out = self.aig.cover(cubes)
+        self._covers.setdefault(out, cubes)
+        self._st["compaction_cubes"] += len(cubes)
+        return out
+
+    def _enum_cells(self, q: int, ctx: str, blocked=()) -> list[tuple]:
+        """Cubes over the state bits covering exactly the grid-cell codes that satisfy ``q``
+        (a formula over x): enumerate solutions of ``cell(x) ∧ q`` and lift each solution x* to
+        a cube by the unsat core of ``x* ∧ cell(x) ∧ ¬q`` — phantom codes (index ≥ n_d, sink
+        bit) are don't-cares, removed cells are not, so every cube is cell-exact and decodes
+        into index boxes that may serve as a predecessor target — then block the cube.
+        Cubes in ``blocked`` (known to lie inside ``q``) are blocked from the start: the new
+        cubes cover the rest (they may overlap the blocked ones)."""
+        if q == FALSE:
+            return []
+        self._use(ctx)
         self._maybe_refresh()
-        c, e = self.c, self.enc
-        sq, sneg = self._slit([self.aig.AND(a, c.valid_x), self.aig.AND(neg(a), c.valid_x)])
+        e = self.enc
+        sq, scell = self._slit([q, self.c.cell_x])
         act = self._fresh()
-        xs = list(range(1, e.n_state_bits + 1))
+        xs = range(1, e.n_state_bits + 1)
         cubes = []
         solver = self._solver
-        while self._solve([sq, act]):
+        self._st["enumerations"] += 1
+        for cube in blocked:
+            solver.add_clause([-act] + [-l for l in cube])
+        while self._solve([sq, scell, act]):
             m = solver.get_model()
             fix = [m[v - 1] for v in xs]
-            ok = self._solve(fix + [sneg], lift=True)
-            assert not ok
-            fixset = set(fix)          # (sneg may itself be a state literal)
+            ok = self._solve(fix + [-sq, scell], lift=True)
+            assert not ok, "lifting query satisfiable"
+            fixset = set(fix)
             cube = tuple(l for l in (solver.get_core() or []) if l in fixset)
             cubes.append(cube)
             solver.add_clause([-act] + [-l for l in cube])
         solver.add_clause([-act])
-        self._st["compaction_cubes"] += len(cubes)
-        return self.aig.cover(cubes)
+        self._st["cubes"] += len(cubes)
+        return cubes
+
+    def _cover(self, a) -> list[tuple]:
+        """The cell-exact cube cover of the set ``a`` (cached; unions concatenate)."""
+        got = self._covers.get(a)
+        if got is not None:
+            return got
+        stack = [a]
+        while stack:                          # expand remembered unions, children first
+            x = stack[-1]
+            if x in self._covers:
+                stack.pop()
+                continue
+            if x in self._union_of:
+                l, r = self._union_of[x]
+                pend = [y for y in (l, r) if y not in self._covers]
+                if pend:
+                    stack.extend(pend)
+                    continue
+                self._covers[x] = self._covers[l] + self._covers[r]
+                stack.pop()
+                continue
+            self._st["target_enumerations"] += 1
+            self._covers[x] = self._enum_cells(self.aig.AND(self.c.valid_x, x), "sets")
+            self._st["cover_cubes"] += len(self._covers[x])
+            stack.pop()
+        return self._covers[a]
+
+    def _bad_cover(self, a) -> list[tuple]:
+        """Cover of the grid cells (removed ones included) outside the set ``a``: the
+        successors that make ``F ⊆ a`` fail. When ``a = p ∪ n`` and the cover of ``p`` is
+        known, its cubes disjoint from every cube of ``n`` are kept (they lie outside a) and
+        only the rest is enumerated."""
+        got = self._bad.get(a)
+        if got is not None:
+            return got
+        kept = []
+        grown = self._grown.get(a)
+        if grown is not None:
+            p, n = grown
+            if p not in self._bad and n in self._bad:
+                p, n = n, p
+            if p in self._bad:
+                ncov = [self._masks(c) for c in self._cover(n)]
+                for c in self._bad[p]:
+                    cp, cn = self._masks(c)
+                    if all((cp & dn) | (cn & dp) for dp, dn in ncov):
+                        kept.append(c)
+        self._st["target_enumerations"] += 1
+        got = kept + self._enum_cells(neg(self.aig.AND(self.c.valid_x, a)), "sets", kept)
+        self._st["cover_cubes"] += len(got) - len(kept)
+        self._st["kept_cubes"] += len(kept)
+        self._bad[a] = got
+        return got
+
+    def _masks(self, cube) -> tuple[int, int]:
+        """(positive, negative) literal bit masks of a cube: two cubes are disjoint iff one
+        has a literal whose negation the other has."""
+        got = self._cube_masks.get(cube)
+        if got is None:
+            pos = neg_ = 0
+            for l in cube:
+                if l > 0:
+                    pos |= 1 << l
+                else:
+                    neg_ |= 1 << -l
+            got = self._cube_masks[cube] = (pos, neg_)
+        return got
 
     def is_empty(self, a):
         if a == FALSE:
@@ -532,12 +720,89 @@ class SatAlgebra(SetAlgebraBase):
             g = aig.AND(g, neg(self.c.sink[no_sink]))
         return g
 
+    # -- the structural engine (box relations) -------------------------------------------------
+    def _cube_ranges(self, cube):
+        r = self._ranges.get(cube, 0)
+        if r == 0:
+            rr = self.enc.cube_ranges(cube)
+            r = None if rr is None or any(len(x) == 0 for x in rr) else \
+                tuple(tuple(x) for x in rr)
+            self._ranges[cube] = r
+        return r
+
+    def _hits(self, rel: str, u: int, cubes) -> int:
+        """``F_rel(x, u) ∩ ∪cubes ≠ ∅`` over x (cubes cell-exact, so no removed cell counts)."""
+        parts = []
+        for cube in cubes:
+            rg = self._cube_ranges(cube)
+            if rg is not None:
+                parts.append(self.c.meets(rel, u, rg))
+        return self.aig.or_all(parts)
+
+    def _stays(self, rel: str, u: int, t) -> int:
+        """``F_rel(x, u) ⊆ t`` over x: no sink and no successor cell outside t."""
+        return self.aig.AND(neg(self.c.fix_u(self.c.sink[rel], u)),
+                            neg(self._hits(rel, u, self._bad_cover(t))))
+
+    def _box_query(self, within, u, per_u) -> int:
+        """``{x ∈ within | ∃u. per_u(u)(x)}`` by SAT enumeration over x (lifted cubes)."""
+        us = range(self.n_inputs) if u is None else [u]
+        body = self.aig.or_all(per_u(uu) for uu in us)
+        q = self.aig.and_all([self.c.valid_x, TRUE if within is None else within, body])
+        cubes = self._enum_cells(q, "x")
+        out = self.aig.cover(cubes)
+        self._covers.setdefault(out, cubes)
+        if within is not None:
+            self._note_sup(out, within)
+        return out
+
+    def _increment(self, key, s, within) -> int:
+        """Semi-naive evaluation of an operator ``Op(s) = {x | ∃u. A_u(x) ∧ F_u(x) ∩ s ≠ ∅}``
+        (pre, and apre/upre with the same T). If the previous call of the same key had
+        ``(s₀, w₀, R₀ = Op(s₀) ∩ w₀)``, the new target is ``s = s₀ ∪ d`` and SAT shows
+        ``w ⊆ w₀`` and ``w ∩ R₀ = ∅``, then no x of w is in Op(s₀), so a witness u of
+        ``x ∈ Op(s)`` meets d: ``Op(s) ∩ w = Op(d) ∩ w`` (d ⊆ s). Returns the target to use."""
+        prev = self._last.get(key)
+        if prev is None or within is None:
+            return s
+        s0, w0, r0 = prev
+        if s0 == s:
+            d = FALSE
+        else:
+            g = self._grown.get(s)
+            if g is None or s0 not in g or s0 == FALSE:
+                return s
+            d = g[1] if g[0] == s0 else g[0]
+        self._st["seminaive_checks"] += 1
+        aig = self.aig
+        if not (self.is_empty(aig.AND(within, neg(w0))) and self.is_empty(aig.AND(within, r0))):
+            return s
+        self._st["seminaive"] += 1
+        return d
+
+    def _structural(self, rel) -> bool:
+        return self.structural and rel in ("fo", "fu")
+
+    # -- the operators -------------------------------------------------------------------------
     def cpre(self, rel, t, u=None, within=None):
+        if self._structural(rel):
+            return self._timed(f"cpre_{rel}", lambda: self._box_query(
+                within, u, lambda uu: self._stays(rel, uu, t)))
+
         def run():
             return self._project(self._pairs_subset(self._guard(within, u, rel), rel, t), u)
         return self._timed(f"cpre_{rel}", run)
 
     def pre(self, rel, t, u=None, within=None):
+        if self._structural(rel):
+            def run():
+                key = ("pre", rel, u)
+                cov = self._cover(self._increment(key, t, within))
+                out = self._box_query(within, u, lambda uu: self._hits(rel, uu, cov)) \
+                    if cov else FALSE
+                self._last[key] = (t, within, out)
+                return out
+            return self._timed(f"pre_{rel}", run)
         return self._timed(f"pre_{rel}",
                            lambda: self._project(self._pairs_hit(self._guard(within, u), rel, t), u))
 
@@ -546,12 +811,25 @@ class SatAlgebra(SetAlgebraBase):
         # the band already lies on the frontier: no restriction to Pre(T) first
         return self._project(self._pairs_subset(band, second, t, restrict=False), u)
 
+    def _mixed(self, stay, hit, t, s, u, within):
+        """``∃u. F_stay(x,u) ⊆ t ∧ F_hit(x,u) ∩ s ≠ ∅`` inside ``within``."""
+        key = (stay, t, u)
+        cov = self._cover(self._increment(key, s, within))
+        out = self._box_query(within, u, lambda uu: self.aig.AND(
+            self._hits(hit, uu, cov), self._stays(stay, uu, t))) if cov else FALSE
+        self._last[key] = (s, within, out)
+        return out
+
     def apre(self, t, s, u=None, within=None):
         """Fo(x,u) ⊆ T (no sink) and Fu(x,u) ∩ S ≠ ∅."""
+        if self.structural:
+            return self._timed("apre", lambda: self._mixed("fo", "fu", t, s, u, within))
         return self._timed("apre", lambda: self._two_stage("fu", "fo", t, s, u, within))
 
     def upre(self, t, s, u=None, within=None):
         """Fu(x,u) ⊆ T (no sink) and Fo(x,u) ∩ S ≠ ∅."""
+        if self.structural:
+            return self._timed("upre", lambda: self._mixed("fu", "fo", t, s, u, within))
         return self._timed("upre", lambda: self._two_stage("fo", "fu", t, s, u, within))
 
     def stats(self):
@@ -570,6 +848,7 @@ class SatQEAlgebra(SatAlgebra):
     """The same operators by z3 quantifier elimination of ∃x′ / ∀x′ (small cases)."""
 
     name = "sat-qe"
+    structural = False
 
     def __init__(self, abstraction, max_index_bits: int = 14, **kw):
         enc = Encoding(abstraction)
