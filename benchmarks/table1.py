@@ -78,17 +78,20 @@ def worker(abs_path: str, backend: str, out_path: str, cold: bool) -> int:
         Path(out_path).write_text(json.dumps(rec))
 
     a = io.load_abstraction(abs_path)
-    t0 = time.perf_counter()
+    rec["cpu"] = {}
+    t0, c0 = time.perf_counter(), time.process_time()
     alg = make_backend(backend, a)
     rec["phases"]["setup"] = time.perf_counter() - t0
+    rec["cpu"]["setup"] = time.process_time() - c0
     dump()
     bo, bu = alg.from_mask(a.b_over), alg.from_mask(a.b_under)
     for key, fn in (("w_over", lambda: fp.w_over(alg, bo)),
                     ("w_under", lambda: fp.w_under(alg, bu, start=None if cold else wo.set)),
                     ("worst_case", lambda: fp.worst_case_buchi(alg, bu))):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = fn()
         rec["phases"][key] = time.perf_counter() - t
+        rec["cpu"][key] = time.process_time() - c
         m = alg.to_mask(r.set)
         rec["sets"][key] = int(m.sum())
         rec["digests"][key] = _digest(m)
@@ -114,10 +117,13 @@ def run_row(row: str, backends, time_limit: float, memory_gb: float, cold: bool,
     name, eta = row_spec(row)
     s = spec.load(EXAMPLES / f"{name}.toml").with_eta([eta])
     print(f"[{row}] abstraction ...", flush=True)
+    c_abs = time.process_time()
     a, t_abs = build_abstraction(s)
+    c_abs = time.process_time() - c_abs
     entry = results.setdefault(row, {})
     entry.update({"cells": int(a.valid.sum()), "grid_n": list(a.grid.n),
                   "cell_volume": a.grid.cell_volume, "abstraction_s": t_abs,
+                  "abstraction_cpu_s": c_abs,
                   "eta_effective": [float(e) for e in a.grid.eta]})
     entry.setdefault("backends", {})
     save()
@@ -166,10 +172,18 @@ def _fmt_s(v) -> str:
     return f"{v / 60:.1f} min"
 
 
-def markdown(results: dict) -> str:
+def _speedup(paper_min, ours_s) -> str:
+    if not isinstance(paper_min, (int, float)) or ours_s is None or ours_s <= 0:
+        return "-"
+    return f"{paper_min * 60 / ours_s:.0f}×"
+
+
+def markdown(results: dict, clock: str = "cpu") -> str:
+    """The table; times are CPU seconds (``clock="cpu"``, where recorded) or wall-clock."""
     head = ("| row | cells | worst-case volume | λ(W̲)/λ(W̄) | abstraction | backend | setup | W̄ | W̲ "
-            "| paper: worst-case | paper: ratio | paper: abstraction / W̄ / W̲ (min) |")
-    lines = [head, "|---" * 12 + "|"]
+            "| paper: worst-case | paper: ratio | paper: abstraction / W̄ / W̲ (min) "
+            "| speed-up vs paper: abstraction / W̄ / W̲ |")
+    lines = [head, "|---" * 13 + "|"]
     for row in ROWS:
         if row not in results:
             continue
@@ -179,6 +193,8 @@ def markdown(results: dict) -> str:
         bs = e.get("backends", {}) or {"-": {"phases": {}, "sets": {}, "status": "not run"}}
         for b, r in bs.items():
             sets, ph = r.get("sets", {}), r.get("phases", {})
+            if clock == "cpu" and r.get("cpu"):
+                ph = {k: r["cpu"].get(k, v) for k, v in ph.items()}
             st = r.get("status", "?")
             lim = r.get("time_limit_s")
 
@@ -207,12 +223,18 @@ def markdown(results: dict) -> str:
                 ratio += " (W̲ = ∅)"
             paper = ("/".join(str(pk.get(k, "-")) for k in ("abstraction", "w_over", "w_under"))
                      if pk else "-")
+            t_abs = (e.get("abstraction_cpu_s", e["abstraction_s"]) if clock == "cpu"
+                     else e["abstraction_s"])
+            speed = " / ".join(_speedup(pk.get(k), v) for k, v in (
+                ("abstraction", t_abs), ("w_over", ph.get("w_over")),
+                ("w_under", ph.get("w_under")))) if pk else "-"
             lines.append(
                 f"| {row if first else ''} | {e['cells'] if first else ''} | {wc_txt} | {ratio} | "
-                f"{_fmt_s(e['abstraction_s']) if first else ''} | {b} | {t('setup')} | {t('w_over')} | "
+                f"{_fmt_s(t_abs) if first else ''} | {b} | {t('setup')} | {t('w_over')} | "
                 f"{t('w_under')} | "
                 f"{pk.get('worst_case', '-') if first else ''} | "
-                f"{(str(pk['ratio']) + ' %') if first and pk else ''} | {paper if first else ''} |")
+                f"{(str(pk['ratio']) + ' %') if first and pk else ''} | {paper if first else ''} | "
+                f"{speed} |")
             first = False
     return "\n".join(lines)
 
@@ -245,6 +267,9 @@ def main(argv=None) -> int:
     p.add_argument("--json", default="benchmarks/results/table1.json",
                    help="results file (read, updated, written)")
     p.add_argument("--markdown", action="store_true", help="only print the table from --json")
+    p.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                   help="times in the table: CPU seconds of the process (default; robust on a "
+                        "shared machine) or wall-clock")
     p.add_argument("--worker", nargs=3, metavar=("ABS", "BACKEND", "OUT"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
@@ -266,7 +291,7 @@ def main(argv=None) -> int:
         backends = [b.strip() for b in args.backends.split(",") if b.strip()]
         for row in rows:
             run_row(row, backends, args.time_limit, args.memory_gb, args.cold, results, save)
-    print(markdown(results))
+    print(markdown(results, args.clock))
     for line in agreement(results):
         print(line)
     return 0
