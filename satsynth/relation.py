@@ -75,17 +75,25 @@ class Relation:
         np.cumsum(self.cover_counts(pairs), out=indptr[1:])
         out = np.empty(int(indptr[-1]), dtype=np.int32)
         fill = indptr[:-1].copy()
-        for chunk_pairs, cells in self.edges(pairs):
-            if len(cells) == 0:
+        for key in self.edge_keys(pairs):
+            if len(key) == 0:
                 continue
-            key = np.sort((cells.astype(np.int64) << 32) | chunk_pairs.astype(np.int64))
-            c = key >> 32
+            key.sort()
+            halves = key.view(np.int32)          # little-endian: [pair, cell] per key
+            assert halves.dtype.byteorder in "=<" and np.little_endian
+            c = halves[1::2]
             starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
             runs = np.diff(np.r_[starts, len(c)])
-            pos = np.repeat(fill[c[starts]] - starts, runs) + np.arange(len(c))
-            out[pos] = (key & 0xFFFFFFFF).astype(np.int32)
-            fill[c[starts]] += runs
+            first = c[starts].astype(np.int64)
+            pos = np.repeat(fill[first] - starts, runs) + np.arange(len(c))
+            out[pos] = halves[0::2]
+            fill[first] += runs
         return indptr, out
+
+    def edge_keys(self, pairs: np.ndarray | None = None) -> Iterator[np.ndarray]:
+        """The edges as int64 keys ``cell·2³² + pair``, in chunks (what :meth:`reverse` sorts)."""
+        for chunk_pairs, cells in self.edges(pairs):
+            yield (cells.astype(np.int64) << 32) | chunk_pairs.astype(np.int64)
 
     def select_inputs(self, u: int) -> np.ndarray:
         """Pair ids of input u for every cell."""
@@ -192,6 +200,28 @@ class BoxRelation(Relation):
                     shape[dim - d] = ext[d]
                     cells += (idx * strides[d]).reshape(shape)
                 yield np.repeat(g, size).astype(np.int32), cells.reshape(-1)
+
+    def edge_keys(self, pairs=None):
+        """As :meth:`edges`, but each chunk is one broadcast sum that yields the keys
+        ``cell·2³² + pair`` directly (no repeated pair ids, no shifts)."""
+        n = self.grid.n
+        strides = self.grid.strides
+        dim = self.grid.dim
+        for group, ext in self._shape_groups(pairs):
+            size = int(np.prod(ext))
+            step = max(1, _EDGE_CHUNK // size)
+            for a in range(0, len(group), step):
+                g = group[a:a + step]
+                keys = np.zeros((len(g),) + tuple(reversed(ext)), dtype=np.int64)
+                keys += g.reshape((len(g),) + (1,) * dim)
+                for d in range(dim):
+                    idx = self.lo[g, d].astype(np.int64)[:, None] + np.arange(ext[d])
+                    if self.grid.periodic[d]:
+                        idx %= n[d]
+                    shape = [len(g)] + [1] * dim
+                    shape[dim - d] = ext[d]
+                    keys += (idx * (int(strides[d]) << 32)).reshape(shape)
+                yield keys.reshape(-1)
 
     def cover_counts(self, pairs=None):
         """Per cell, the number of boxes containing it: ±1 at the 2^n corners of every box in
