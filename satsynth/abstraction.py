@@ -254,10 +254,46 @@ def _reduced_boxes(grid: Grid, s_lo: list, s_hi: list):
         lasts.append(l)
         outside = outside | out
         empty = empty | ~(s_lo[d] < s_hi[d])
-    # an S with zero volume in some dimension has no positive-volume overlap at all
-    outside = outside & ~empty
-    return ([np.where(empty, 0, f) for f in firsts], [np.where(empty, -1, l) for l in lasts],
-            outside)
+    # an S with zero volume in some dimension has no positive-volume overlap at all (where no
+    # S is empty, the arrays keep their reduced shapes)
+    if np.any(empty):
+        outside = outside & ~empty
+        firsts = [np.where(empty, 0, f) for f in firsts]
+        lasts = [np.where(empty, -1, l) for l in lasts]
+    return ([np.asarray(f, dtype=np.int32) for f in firsts],
+            [np.asarray(l, dtype=np.int32) for l in lasts], outside)
+
+
+def _removed_boxes(system: System, grid: Grid, removed: np.ndarray):
+    """The removed cells as index boxes ``[(first, last) per dimension]`` (one per obstacle
+    that removes cells), or ``None`` unless their union is exactly ``removed``."""
+    boxes = []
+    for lo, hi in system.obstacles:
+        r = [grid.overlap_exact(a, b, d)[:2] for d, (a, b) in enumerate(zip(lo, hi))]
+        r = [(max(f, 0), min(l, k - 1)) for (f, l), k in zip(r, grid.n)]
+        if all(f <= l for f, l in r):
+            boxes.append(r)
+    union = np.zeros(grid.size, dtype=bool)
+    for r in boxes:
+        union |= grid.box_mask(r)
+    return boxes if np.array_equal(union, removed) else None
+
+
+def _meets_boxes(grid: Grid, lo: list, hi: list, boxes) -> np.ndarray | bool:
+    """Whether the successor index boxes ``[lo_d, hi_d]`` (broadcastable, unwrapped on periodic
+    dimensions: ``0 <= lo_d < n_d``, ``hi_d < lo_d + n_d``; empty: ``hi_d = -1``) share a cell
+    with one of ``boxes`` — what ``count_in(removed) > 0`` says, without the summed-area
+    table. On a periodic dimension cell k of the box is k mod n_d, k < 2 n_d."""
+    hit = False
+    for box in boxes:
+        h = True
+        for d, (f, l) in enumerate(box):
+            m = (lo[d] <= l) & (hi[d] >= f)
+            if grid.periodic[d]:
+                m = m | (hi[d] >= f + grid.n[d])
+            h = h & m
+        hit = hit | h
+    return hit
 
 
 def _slab_vars(grid: Grid, r0: int, r1: int):
@@ -302,14 +338,21 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
     b_under, b_over = system.target_masks()
     d_lo, d_hi = _noise_bounds(system.noise)
     du_lo, du_hi = _noise_bounds(system.noise_under)
-    fo_lo = np.zeros((N, U, n), dtype=np.int32)
-    fo_hi = np.full((N, U, n), -1, dtype=np.int32)
-    fu_lo = np.zeros((N, U, n), dtype=np.int32)
-    fu_hi = np.full((N, U, n), -1, dtype=np.int32)
-    fo_sink = np.ones((N, U), dtype=bool)
-    fu_sink = np.zeros((N, U), dtype=bool)
-    phi_lo = np.full((N, U, n), np.nan) if keep_phi else None
-    phi_hi = np.full((N, U, n), np.nan) if keep_phi else None
+    if phi_override is not None:
+        fo_lo = np.zeros((N, U, n), dtype=np.int32)
+        fo_hi = np.full((N, U, n), -1, dtype=np.int32)
+        fu_lo = np.zeros((N, U, n), dtype=np.int32)
+        fu_hi = np.full((N, U, n), -1, dtype=np.int32)
+        fo_sink = np.ones((N, U), dtype=bool)
+        fu_sink = np.zeros((N, U), dtype=bool)
+        phi_lo = np.full((N, U, n), np.nan) if keep_phi else None
+        phi_hi = np.full((N, U, n), np.nan) if keep_phi else None
+    else:   # the slabs write every cell (removed ones are reset below)
+        fo_lo, fo_hi, fu_lo, fu_hi = (np.empty((N, U, n), dtype=np.int32) for _ in range(4))
+        fo_sink, fu_sink = np.empty((N, U), dtype=bool), np.empty((N, U), dtype=bool)
+        phi_lo = np.empty((N, U, n)) if keep_phi else None
+        phi_hi = np.empty((N, U, n)) if keep_phi else None
+    boxes = None
     ids_all = np.flatnonzero(valid)
     done, total = 0, len(ids_all) * U
     if phi_override is not None:   # per-cell boxes from elsewhere (z3-tightened)
@@ -340,6 +383,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
         row = grid.size // grid.n[-1]
         rows = max(1, _SLAB // row)
         full = tuple(reversed(grid.n))
+        boxes = _removed_boxes(system, grid, removed) if removed.any() else []
         jacs = [jacobian(system.dynamics[k], names) if ("centred" in methods or
                 "monotone" in methods) else None for k in range(U)]
         for r0 in range(0, grid.n[-1], rows):
@@ -355,6 +399,9 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
                 s2_hi = [add_down(p_lo[d], du_hi[d, 0]) for d in range(n)]
                 o_lo, o_hi, o_out = _reduced_boxes(grid, s1_lo, s1_hi)
                 u_lo, u_hi, u_out = _reduced_boxes(grid, s2_lo, s2_hi)
+                if boxes:   # S overlapping a removed cell with positive volume reaches φ
+                    o_out = o_out | _meets_boxes(grid, o_lo, o_hi, boxes)
+                    u_out = u_out | _meets_boxes(grid, u_lo, u_hi, boxes)
                 for d in range(n):
                     if keep_phi:
                         _put(phi_lo[sl, k, d], p_lo[d], shape)
@@ -377,7 +424,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
                          fo_sink.reshape(-1))
     f_under = BoxRelation(grid, U, fu_lo.reshape(N * U, n), fu_hi.reshape(N * U, n),
                           fu_sink.reshape(-1))
-    if removed.any():  # S overlapping a removed cell with positive volume reaches φ
+    if removed.any() and boxes is None:  # S overlapping a removed cell reaches φ
         f_over.sink |= f_over.count_in(removed) > 0
         f_under.sink |= f_under.count_in(removed) > 0
     _check_fu_in_fo(f_over, f_under, valid)
