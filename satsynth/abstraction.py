@@ -29,7 +29,8 @@ from .system import System
 
 METHODS = ("natural", "centred", "monotone")
 _CHUNK = 1 << 17
-_SLAB = 1 << 15   # cells per slab of the grid evaluation (temporaries stay in cache)
+_SLAB = 1 << 15       # elements per array of the Φ evaluation of a slab (stay in cache)
+_SLAB_MAX = 1 << 20   # cells per slab at most (the boxes and flags are full-size)
 
 
 @dataclass
@@ -311,6 +312,22 @@ def _slab_vars(grid: Grid, r0: int, r1: int):
     return lo, hi
 
 
+def _slab_rows(system: System, grid: Grid) -> int:
+    """Rows of the last dimension per slab. An array of the Φ evaluation of output i depends
+    only on the variables of f_i (the Jacobian, the centre and the face boxes have no others),
+    so it has ``Π n_d`` elements per row over those d < last: as many rows as keep that near
+    :data:`_SLAB`, and at most :data:`_SLAB_MAX` cells in all."""
+    names = system.state_names
+    row = grid.size // grid.n[-1]
+    per_row = 1
+    for fs in system.dynamics:
+        for f in fs:
+            used = E.variables(f)
+            per_row = max(per_row, int(np.prod([grid.n[d] for d, x in enumerate(names[:-1])
+                                                if x in used])))
+    return max(1, min(_SLAB // per_row, _SLAB_MAX // row))
+
+
 def _put(dst: np.ndarray, src, shape):
     """Write the broadcastable ``src`` into the strided 1-D view ``dst`` seen as ``shape``."""
     view = dst.view()
@@ -381,7 +398,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
         # Removed cells are computed too and reset below.
         names = system.state_names
         row = grid.size // grid.n[-1]
-        rows = max(1, _SLAB // row)
+        rows = _slab_rows(system, grid)
         full = tuple(reversed(grid.n))
         boxes = _removed_boxes(system, grid, removed) if removed.any() else []
         jacs = [jacobian(system.dynamics[k], names) if ("centred" in methods or
