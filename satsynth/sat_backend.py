@@ -237,7 +237,7 @@ class SatAlgebra(SetAlgebraBase):
     structural = True
 
     def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 5_000,
-                 minimize_cores: bool = False, compact_gates: int = 600):
+                 minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -247,6 +247,7 @@ class SatAlgebra(SetAlgebraBase):
         self.solver_name = solver
         self.refresh_vars = refresh_vars
         self.minimize_cores = minimize_cores
+        self.expand = expand
         e = self.enc
         self._prime_sub = {e.state_var(*e._bit_owner(j)): self.aig.var(e.state_var(*e._bit_owner(j), True))
                            for j in range(e.n_index_bits)}
@@ -275,7 +276,13 @@ class SatAlgebra(SetAlgebraBase):
         self._grown: dict[int, tuple[int, int]] = {}    # r -> (a, b) with r = a ∪ b
         self._cube_masks: dict[tuple, tuple[int, int]] = {}
         self._last: dict = {}                           # semi-naive memory, see _increment
-        for k in ("cover_cubes", "target_enumerations", "shortcuts", "kept_cubes",
+        # bit significance of every state variable (expansion drops low bits first)
+        self._bit_rank = {e.sink_var(): 10 ** 6}
+        for d in range(e.dim):
+            for k in range(e.bits[d]):
+                self._bit_rank[e.state_var(d, k)] = k * e.dim + d
+        self._bit_dim = {e.state_var(d, k): d for d in range(e.dim) for k in range(e.bits[d])}
+        for k in ("cover_cubes", "target_enumerations", "shortcuts", "kept_cubes", "expanded",
                   "seminaive", "seminaive_checks"):
             self._st[k] = 0
         self._use("fo")
@@ -526,12 +533,41 @@ class SatAlgebra(SetAlgebraBase):
             ok = self._solve(fix + [-sq, scell], lift=True)
             assert not ok, "lifting query satisfiable"
             fixset = set(fix)
-            cube = tuple(l for l in (solver.get_core() or []) if l in fixset)
+            cube = [l for l in (solver.get_core() or []) if l in fixset]
+            if self.expand and len(cube) > 1:
+                cube = self._expand(cube, [-sq, scell], fixset)
+            cube = tuple(cube)
             cubes.append(cube)
             solver.add_clause([-act] + [-l for l in cube])
         solver.add_clause([-act])
         self._st["cubes"] += len(cubes)
         return cubes
+
+    def _expand(self, cube, frame, fixset):
+        """Greedy expansion of a lifted cube towards a larger implicant: drop one literal at a
+        time, least significant index bits first, keeping the drop when ``cube ∖ {l} ∧ frame``
+        is still unsatisfiable (and narrowing to the new core). Once a bit of a dimension must
+        stay, the higher bits of that dimension are kept too (cubes stay box-like and a failed
+        trial — a satisfiable call, the expensive kind — is paid once per dimension). The sink
+        literal ¬s goes without a call: the frame fixes it."""
+        sink = -self.enc.sink_var()
+        order = sorted((l for l in cube if l != sink), key=lambda l: self._bit_rank[abs(l)])
+        keep = set(order)
+        stuck = set()
+        for l in order:
+            if l not in keep or len(keep) <= 1:
+                continue
+            d = self._bit_dim[abs(l)]
+            if d in stuck:
+                continue
+            trial = [m for m in order if m in keep and m != l]
+            if not self._solve(trial + frame, lift=True):
+                core = set(self._solver.get_core() or [])
+                keep = {m for m in trial if m in core}
+                self._st["expanded"] += 1
+            else:
+                stuck.add(d)
+        return [m for m in order if m in keep]
 
     def _cover(self, a) -> list[tuple]:
         """The cell-exact cube cover of the set ``a`` (cached; unions concatenate)."""
