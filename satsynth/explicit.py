@@ -72,6 +72,7 @@ class _Counts:
         self._rev = None
         self._rev_ok = None
         self._restricted = None      # (pair mask R, edges of R, reverse adjacency of F|R)
+        self._degree = None
         self.n_edges = int(sizes.sum())
         self.stats = {"full": 0, "incremental": 0, "touched": 0, "seconds": 0.0}
 
@@ -83,6 +84,16 @@ class _Counts:
                 self._rev = self.rel.reverse()
         return self._rev if self._rev_ok else None
 
+    def degree(self) -> np.ndarray:
+        """Per cell, the number of pairs with it as a successor (cached)."""
+        if self._degree is None:
+            self._degree = self.rel.cover_counts()
+        return self._degree
+
+    def can_reverse(self, ok: np.ndarray) -> bool:
+        """Whether :meth:`reverse_within` would give an adjacency for ``ok``."""
+        return bool(self._rev_ok) or int(self.sizes[ok].sum()) <= self.budget
+
     def reverse_within(self, ok: np.ndarray):
         """A reverse adjacency that holds at least the edges of the pairs in ``ok``.
 
@@ -91,7 +102,7 @@ class _Counts:
         shrink) that still use half its edges.
         """
         edges = int(self.sizes[ok].sum())
-        if edges * 3 >= self.n_edges * 2:
+        if edges * 3 >= self.n_edges * 2 and self.n_edges <= self.budget:
             return self.reverse()
         r = self._restricted
         if r is not None and edges * 2 >= r[1] and not (ok & ~r[0]).any():
@@ -167,14 +178,108 @@ class _Counts:
             np.greater(counts, 0, out=meets)
 
 
+#: rough costs (ns) behind the push/pull choice of :class:`_Term`; only speed depends on them
+_NS_PUSH_EDGE, _NS_BUILD_EDGE, _NS_PULL_CORNER, _NS_TABLE_CELL = 15, 60, 9, 5
+
+
+class _Term:
+    """One term of a μ-step inside :meth:`ExplicitAlgebra.lfp`: the pairs that may still fire.
+
+    ``ok[p]``: p may fire and has not (its cell in the term's within, the static half holds).
+    A Pre-type term fires p when F(p) meets the newest level; a Cpre term (``subset``) when
+    F(p) ⊆ Z. *Push*: the reverse edges of the newest level hit their pairs (a Cpre pair
+    counts its successors outside Z down, ``remaining``). *Pull*: the waiting pairs count
+    their successors in the newest level / in Z in a summed-area table — no reverse
+    adjacency needed, so a relation too large for one, or whose adjacency would cost more to
+    build than the pulls, is never expanded. A pull recounts the waiting Cpre pairs' counters
+    exactly, so push and pull levels mix freely (pairs whose cell is already in Z may keep
+    stale counters: whatever they fire is dropped, the cell being in Z).
+    """
+
+    def __init__(self, counts: "_Counts", ok: np.ndarray, subset: bool, n_u: int,
+                 mode: str = "auto"):
+        self.c, self.ok, self.subset, self.n_u, self.mode = counts, ok, subset, n_u, mode
+        self.can_push = None if mode != "pull" else False
+        self.remaining = counts.sizes.copy() if subset else None
+        self.rev = None
+        self.waiting = np.flatnonzero(ok)
+        self.build_ns = int(counts.sizes[ok].sum()) * _NS_BUILD_EDGE
+        rel = counts.rel
+        if hasattr(rel, "_corners"):
+            table = rel.n_cells * 2 ** sum(getattr(rel.grid, "periodic", ()))
+            self.pull_ns = lambda k: k * _NS_PULL_CORNER * 2 ** rel.grid.dim + table * _NS_TABLE_CELL
+        else:
+            self.pull_ns = lambda k: counts.n_edges * _NS_TABLE_CELL
+        self.stats = {"touched": 0, "push": 0, "pull": 0}
+
+    def _cells(self, pairs):
+        return pairs // self.n_u if self.n_u > 1 else pairs
+
+    def first_level(self) -> np.ndarray:
+        """Cells of Cpre pairs with F(p) = ∅ (they fire at Z = ∅)."""
+        if not self.subset:
+            return self.waiting[:0]
+        fired = self.waiting[self.remaining[self.waiting] == 0]
+        self.ok[fired] = False
+        return self._cells(fired)
+
+    def fire(self, frontier: np.ndarray, in_z: np.ndarray) -> np.ndarray:
+        """The cells of the pairs that fire now that ``frontier`` has entered Z (in ``in_z``)."""
+        if self.can_push is None:
+            self.can_push = self.c.can_reverse(self.ok)
+        if not self.can_push or (self.mode == "auto" and self.prefer_pull(frontier)):
+            return self._pull(frontier, in_z)
+        if self.rev is None:
+            self.rev = self.c.reverse_within(self.ok)
+        hit = _gather(self.rev, frontier)
+        self.stats["touched"] += len(hit)
+        self.stats["push"] += 1
+        hit = hit[self.ok[hit]]
+        if self.subset:
+            np.subtract.at(self.remaining, hit, _ONE)
+            hit = _unique(hit[self.remaining[hit] == 0])
+        self.ok[hit] = False
+        return self._cells(hit)
+
+    def prefer_pull(self, frontier) -> bool:
+        """The cost model: pull the waiting pairs, or push the frontier's reverse edges (and
+        build the adjacency first if there is none yet)?"""
+        push_ns = int(self.c.degree()[frontier].sum()) * _NS_PUSH_EDGE
+        if self.rev is None:
+            push_ns += self.build_ns
+        return self.pull_ns(len(self.waiting)) < push_ns
+
+    def _pull(self, frontier, in_z):
+        w = self.waiting
+        w = w[self.ok[w] & ~in_z[self._cells(w)]]
+        self.waiting = w
+        self.stats["pull"] += 1
+        self.stats["touched"] += len(w)
+        if len(w) == 0:
+            return w
+        if self.subset:
+            inside = self.c.rel.count_in(in_z, w)
+            self.remaining[w] = self.c.sizes[w] - inside
+            fired = w[self.remaining[w] == 0]
+        else:
+            new = np.zeros(len(in_z), dtype=bool)
+            new[frontier] = True
+            fired = w[self.c.rel.count_in(new, w) > 0]
+        self.ok[fired] = False
+        return self._cells(fired)
+
+
 class ExplicitAlgebra(SetAlgebraBase):
     """numpy masks; exact, incremental predecessor operators."""
 
     name = "explicit"
 
-    def __init__(self, abstraction, reverse_budget: int = REVERSE_BUDGET, worklist: bool = True):
+    def __init__(self, abstraction, reverse_budget: int = REVERSE_BUDGET, worklist: bool = True,
+                 lfp_mode: str = "auto"):
         a = abstraction
         self.worklist = worklist   # False: μ-loops iterate through the generic Kleene loop
+        assert lfp_mode in ("auto", "push", "pull"), lfp_mode
+        self.lfp_mode = lfp_mode   # push/pull: force one way for every level (tests)
         self.abstraction = a
         self.n_cells, self.n_inputs = a.n_cells, a.n_inputs
         self.valid = a.valid.copy()
@@ -185,7 +290,7 @@ class ExplicitAlgebra(SetAlgebraBase):
             self._counts[r] = _Counts(rel, rel.sizes(), pair_valid & ~rel.sink, self._empty,
                                       budget=reverse_budget)
         self._calls: dict[str, list] = {}
-        self._lfp_stats = {"levels": 0, "touched": 0}
+        self._lfp_stats = {"levels": 0, "touched": 0, "push": 0, "pull": 0}
         self._provenance: dict[int, tuple] = {}   # id(result) -> (result, base, cells, added)
 
     # -- Boolean operations --------------------------------------------------------------
@@ -276,11 +381,13 @@ class ExplicitAlgebra(SetAlgebraBase):
         (so the result and the count equal :func:`satsynth.fixpoints.mu`'s). Per term, the
         pairs that may fire are fixed first (the cell in the term's ``within``; for Apre/Upre
         the "stay" half ``Fo ⊆ T`` / ``Fu ⊆ T``; for Cpre no sink and ``F(p) ⊆ bound``, with
-        bound ⊇ every iterate). When the cells of a level enter Z, the reverse edges of F hit
-        their pairs: a Pre-type term (Pre_F, the progress half of Apre/Upre) fires at its first
-        hit, a Cpre term counts its successors outside Z down and fires at zero (pairs with
-        F(p) = ∅ fire at level 1). Each reverse edge is looked at once per call. Returns None
-        (the caller iterates) for ``Pre_{Fo∖Fu}`` terms or relations over the memory budget.
+        bound ⊇ every iterate). A Pre-type term (Pre_F, the progress half of Apre/Upre) fires
+        a pair when a successor enters Z, a Cpre term when its last successor does (pairs with
+        F(p) = ∅ at level 1). Each level finds its pairs the cheaper of two exact ways
+        (:class:`_Term`): *push* along the reverse edges of the cells that just entered, or
+        *pull* — count, for the pairs still waiting, their successors in the new cells (Pre) or
+        in Z (Cpre) with a summed-area table. Returns None (the caller iterates) for
+        ``Pre_{Fo∖Fu}`` terms.
         """
         if not self.worklist:
             return None
@@ -289,7 +396,7 @@ class ExplicitAlgebra(SetAlgebraBase):
         bound = step.seed
         for term in step.terms:
             bound = bound | term.within
-        parts = []   # (reverse adjacency, ok pairs, remaining counts or None)
+        parts = []
         for term in step.terms:
             if not term.within.any():
                 continue
@@ -304,34 +411,16 @@ class ExplicitAlgebra(SetAlgebraBase):
             else:
                 rel = "fu" if term.op == "apre" else "fo"
                 ok = wp & self._subset("fo" if term.op == "apre" else "fu", term.t)
-            if not ok.any():
-                continue
-            rev = self._counts[rel].reverse_within(ok)
-            if rev is None:
-                return None
-            remaining = self._counts[rel].sizes.copy() if term.op == "cpre" else None
-            parts.append((rev, ok, remaining))
+            if ok.any():
+                parts.append(_Term(self._counts[rel], ok, term.op == "cpre", n_u, self.lfp_mode))
         in_z = np.zeros(self.n_cells, dtype=bool)
-        level = [np.flatnonzero(step.seed)]
-        for _, ok, remaining in parts:
-            if remaining is not None:
-                level.append(np.flatnonzero(ok & (remaining == 0)) // n_u)
-        frontier = _unique(np.concatenate(level)) if len(level) > 1 else level[0]
-        n, touched = 1, 0
+        level = [np.flatnonzero(step.seed)] + [part.first_level() for part in parts]
+        frontier = _unique(np.concatenate(level))
+        n = 1
         while len(frontier):
             in_z[frontier] = True
             n += 1
-            level = []
-            for rev, ok, remaining in parts:
-                hit = _gather(rev, frontier)
-                touched += len(hit)
-                hit = hit[ok[hit]]
-                if remaining is None:
-                    ok[hit] = False          # a Pre-type pair fires once
-                else:
-                    np.subtract.at(remaining, hit, _ONE)
-                    hit = hit[remaining[hit] == 0]
-                level.append(hit // n_u if n_u > 1 else hit)
+            level = [part.fire(frontier, in_z) for part in parts]
             if not level:
                 break
             cand = np.concatenate(level) if len(level) > 1 else level[0]
@@ -340,7 +429,9 @@ class ExplicitAlgebra(SetAlgebraBase):
         rec[0] += 1
         rec[1] += time.perf_counter() - t0
         self._lfp_stats["levels"] += n
-        self._lfp_stats["touched"] += touched
+        for part in parts:
+            for k in ("touched", "push", "pull"):
+                self._lfp_stats[k] += part.stats[k]
         return in_z, n
 
     def stats(self):

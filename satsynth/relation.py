@@ -15,7 +15,7 @@ Counting a set's members inside every box costs O(2^n) per pair with a summed-ar
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Iterator
 
 import numpy as np
@@ -107,6 +107,7 @@ class BoxRelation(Relation):
     lo: np.ndarray     # int32[P, dim]
     hi: np.ndarray     # int32[P, dim]
     sink: np.ndarray   # bool[P]
+    _corner_cache: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_cells(self) -> int:
@@ -131,27 +132,40 @@ class BoxRelation(Relation):
             np.cumsum(pad, axis=d, out=pad)
         return pad
 
+    def _corners(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per corner of every pair's box, its flat index into :meth:`_table` (int32[2^n, P],
+        0 for empty boxes, whose table entry is 0) and the corner's sign — computed once."""
+        if self._corner_cache is None:
+            shape = [(2 * k if p else k) + 1 for k, p in zip(self.grid.n, self.grid.periodic)]
+            strides = np.ones(len(shape), dtype=np.int64)      # C order, as _table's array
+            for d in range(len(shape) - 2, -1, -1):
+                strides[d] = strides[d + 1] * shape[d + 1]
+            dtype = np.int32 if int(np.prod(shape)) < 2 ** 31 else np.int64
+            empty = self.empty()
+            corners = list(itertools.product((0, 1), repeat=self.grid.dim))
+            idx = np.empty((len(corners), self.n_pairs), dtype=dtype)
+            signs = np.empty(len(corners), dtype=np.int64)
+            for k, corner in enumerate(corners):
+                acc = np.zeros(self.n_pairs, dtype=np.int64)
+                for d, c in enumerate(corner):
+                    acc += ((self.hi[:, d].astype(np.int64) + 1) if c else self.lo[:, d]) * strides[d]
+                acc[empty] = 0
+                idx[k] = acc
+                signs[k] = (-1) ** (self.grid.dim - sum(corner))
+            self._corner_cache = (idx, signs)
+        return self._corner_cache
+
     def count_in(self, mask, pairs=None):
-        table = self._table(mask)
-        lo = self.lo if pairs is None else self.lo[pairs]
-        hi = self.hi if pairs is None else self.hi[pairs]
-        empty = (hi < lo).any(axis=1)
-        strides = np.array(table.strides, dtype=np.int64) // table.itemsize
-        flat = table.reshape(-1)
-        lo64 = lo.astype(np.int64)
-        hi64 = hi.astype(np.int64) + 1
-        total = np.zeros(len(lo), dtype=np.int64)
-        for corner in itertools.product((0, 1), repeat=self.grid.dim):
-            idx = np.zeros(len(lo), dtype=np.int64)
-            sign = 1
-            for d, c in enumerate(corner):
-                if c:
-                    idx += hi64[:, d] * strides[d]
-                else:
-                    idx += lo64[:, d] * strides[d]
-                    sign = -sign
-            total += sign * flat[np.where(empty, 0, idx)]
-        return np.where(empty, 0, total)
+        flat = self._table(mask).reshape(-1)
+        idx, signs = self._corners()
+        total = np.zeros(self.n_pairs if pairs is None else len(pairs), dtype=np.int64)
+        for k in range(len(signs)):
+            v = flat[idx[k] if pairs is None else idx[k, pairs]]
+            if signs[k] > 0:
+                total += v
+            else:
+                total -= v
+        return total
 
     def members(self, p: int) -> np.ndarray:
         lo, hi = self.lo[p], self.hi[p]

@@ -247,9 +247,12 @@ def _all_fixpoints(a, **opts):
 
 
 def check_worklist_is_kleene(a):
-    one_pass, stats = _all_fixpoints(a)
     kleene, _ = _all_fixpoints(a, worklist=False)
-    assert one_pass == kleene          # same sets, same outer AND inner iteration counts
+    for mode in ("auto", "push", "pull"):
+        one_pass, stats = _all_fixpoints(a, lfp_mode=mode)
+        assert one_pass == kleene, mode  # same sets, same outer AND inner iteration counts
+        if mode != "auto":     # a forced mode is the only one used
+            assert stats["lfp"]["pull" if mode == "push" else "push"] == 0, stats["lfp"]
     return stats
 
 
@@ -276,7 +279,7 @@ def test_worklist_restricted_reverse_adjacency():
                {("q0", "s"): every, ("q1", "s"): every, ("q2", "s"): ["q3"], ("q3", "s"): every},
                {("q0", "s"): ["q0"], ("q1", "s"): ["q2"], ("q2", "s"): ["q3"],
                 ("q3", "s"): ["q3"]}, ["q3"])
-    alg = make_backend("explicit", a)
+    alg = make_backend("explicit", a, lfp_mode="push")
     q2, q3 = (alg.from_mask(np.arange(4) == i) for i in (2, 3))
     step = fp.Step(q3, (fp.Term("cpre", q2, rel="fo"),))     # μZ. {q3} ∪ ({q2} ∩ Cpre_Fo(Z))
     z, n = alg.lfp(step)
@@ -285,3 +288,21 @@ def test_worklist_restricted_reverse_adjacency():
     kleene = make_backend("explicit", a, worklist=False)
     z, n = fp.mu(kleene, step)
     assert (mask_set(kleene.to_mask(z)), n) == ({2, 3}, 3)
+
+
+def test_worklist_mixes_push_and_pull():
+    """Alternating push and pull levels (Cpre counters refreshed after a pull) stays exact."""
+    from conftest import load_example
+    from satsynth import explicit
+    from satsynth.abstraction import abstract
+    a = abstract(load_example("robot", [0.1]))
+    kleene, _ = _all_fixpoints(a, worklist=False)
+    flip = iter(range(10 ** 6))
+    saved = explicit._Term.prefer_pull
+    try:   # a cost model that prefers pull on every other level
+        explicit._Term.prefer_pull = lambda self, frontier: next(flip) % 2 == 1
+        mixed, stats = _all_fixpoints(a)
+    finally:
+        explicit._Term.prefer_pull = saved
+    assert mixed == kleene
+    assert stats["lfp"]["push"] > 0 and stats["lfp"]["pull"] > 0
