@@ -9,6 +9,7 @@ exact rational check wherever the estimate is within rounding distance of a grid
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -20,6 +21,28 @@ from .errors import SpecError
 from .interval import fraction_bounds, iv_add, iv_mul, Interval
 
 _EPS_REL = 1e-9
+_ERR_REL = 16 * 2.0 ** -53
+
+
+@functools.lru_cache(maxsize=64)
+def _line_table(lo: Fraction, span: Fraction, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The doubles just below and just above (equal when exact) the grid lines
+    ``lo + k·span/n`` for k in [-(4n+8), 4n+8] (index k + 4n + 8)."""
+    big = 4 * n + 8
+    # line(k) = (A + k·B) / D exactly; int / int is correctly rounded, the sign of
+    # f·D - (A + k·B) says on which side of the line the double f lies (fraction_bounds)
+    A, B, D = lo.numerator * span.denominator * n, span.numerator * lo.denominator, \
+        lo.denominator * span.denominator * n
+    b = np.empty((2 * big + 1, 2))
+    for i, k in enumerate(range(-big, big + 1)):
+        num = A + k * B
+        f = num / D
+        fn, fd = f.as_integer_ratio()
+        c = fn * D - num * fd
+        b[i] = (f, f) if c == 0 else (f, math.nextafter(f, math.inf)) if c < 0 else \
+            (math.nextafter(f, -math.inf), f)
+    b.setflags(write=False)
+    return b[:, 0], b[:, 1]
 
 
 @dataclass(frozen=True)
@@ -124,26 +147,47 @@ class Grid:
 
     # -- exact floors ----------------------------------------------------------------------
     def _floor_ratio(self, a: np.ndarray, d: int, ceil: bool = False) -> np.ndarray:
-        """floor (or ceil) of (a - lo_d)/η_d, exactly, for float arrays a (inf clamped)."""
+        """floor (or ceil) of (a - lo_d)/η_d, exactly, for float arrays a (inf clamped).
+
+        A float estimate t decides wherever it is farther from an integer k than both 1e-9
+        relative and a bound on its own rounding error; the rest is decided exactly: t ≥ k iff
+        a ≥ line(k), and since a is a double, a ≥ line(k) iff a ≥ the smallest double ≥ line(k)
+        (a table of the exact grid lines, :func:`_line_table`).
+        """
         a = np.asarray(a, dtype=float)
         lo, span, n = self.lo[d], self.hi[d] - self.lo[d], self.n[d]
         big = 4 * n + 8
+        lo_f, q = float(lo), n / float(span)
         with np.errstate(invalid="ignore", over="ignore"):
-            t = (a - float(lo)) * (n / float(span))
+            t = (a - lo_f) * q
         t = np.clip(np.nan_to_num(t, nan=0.0, posinf=big, neginf=-big), -big, big)
         r = np.ceil(t) if ceil else np.floor(t)
-        near = np.abs(t - np.round(t)) <= _EPS_REL * (1.0 + np.abs(t))
-        near &= np.isfinite(a) & (np.abs(t) < big)
-        if near.any():   # decide exactly: t = (a - lo)·n/span with a = an/ad exactly
+        k = np.round(t)
+        at = np.abs(t)
+        # |t - exact| <= (|a - lo|·q + |lo|·q)·4u(1 + O(u)): 16u·(|t| + |lo|·q + 1) covers it
+        win = np.maximum(_EPS_REL * (1.0 + at), _ERR_REL * (at + abs(lo_f) * q + 1.0))
+        near = np.abs(t - k) <= win
+        near &= np.isfinite(a) & (at < big)
+        if near.any():
             flat_r = r.reshape(-1)
-            ln, ld = lo.numerator, lo.denominator
-            sn, sd = span.numerator, span.denominator
             flat_a = a.reshape(-1)
-            for i in np.flatnonzero(near.reshape(-1)):
+            idx = np.flatnonzero(near.reshape(-1))
+            kk = k.reshape(-1)[idx].astype(np.int64)
+            wide = win.reshape(-1)[idx] >= 0.25     # cannot happen on a sane grid: be exact
+            for i in idx[wide]:
                 an, ad = float(flat_a[i]).as_integer_ratio()
+                ln, ld = lo.numerator, lo.denominator
+                sn, sd = span.numerator, span.denominator
                 num = (an * ld - ln * ad) * n * sd
                 den = ad * ld * sn
                 flat_r[i] = -((-num) // den) if ceil else num // den
+            idx, kk = idx[~wide], kk[~wide]
+            l_lo, l_hi = _line_table(lo, span, n)
+            av = flat_a[idx]
+            if ceil:     # t ≤ k iff a ≤ line(k) iff a ≤ the largest double ≤ line(k)
+                flat_r[idx] = np.where(av <= l_lo[kk + big], kk, kk + 1)
+            else:        # t ≥ k iff a ≥ line(k) iff a ≥ the smallest double ≥ line(k)
+                flat_r[idx] = np.where(av >= l_hi[kk + big], kk, kk - 1)
             r = flat_r.reshape(r.shape)
         return r.astype(np.int64)
 

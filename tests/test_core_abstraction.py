@@ -486,3 +486,33 @@ def test_slab_evaluation_3d_dubins_equals_per_cell():
     for r, q in ((a.f_over, ref.f_over), (a.f_under, ref.f_under)):
         assert np.array_equal(r.lo, q.lo) and np.array_equal(r.hi, q.hi)
         assert np.array_equal(r.sink, q.sink)
+
+
+# -- exact location of floats on grid lines (Grid._floor_ratio, used by every overlap) -------
+def _exact_floor(g, a, d, ceil):
+    t = (Fr(float(a)) - g.lo[d]) * g.n[d] / (g.hi[d] - g.lo[d])
+    return -((-t.numerator) // t.denominator) if ceil else t.numerator // t.denominator
+
+
+@pytest.mark.parametrize("lo,hi,n", [
+    (Fr(-5), Fr(5), 500),                                    # VdP: lines k/50, inexact
+    (Fr(-314159265358979, 10 ** 14), Fr(314159265358979, 10 ** 14), 63),   # a heading
+    (Fr(0), Fr(2), 16),                                      # dyadic: exact lines
+    (Fr(10 ** 9) + Fr(1, 3), Fr(10 ** 9) + Fr(4, 3), 10),   # far from 0: float(lo) is off by
+    (Fr(10 ** 15) + Fr(1, 3), Fr(10 ** 15) + Fr(4, 3), 100),  # more than 1e-9 of a cell
+])
+def test_floor_ratio_exact_near_lines(lo, hi, n):
+    """floor/ceil((a - lo)/η) for doubles on, and a few ulps around, every grid line (and
+    random ones) must equal the exact rational floor/ceil. The last grid is where a float
+    estimate within 1e-9 of a cell is not enough: float(lo) itself is 6e-8 = 6e-7 cells off
+    (and on the last the estimate may be off by more than a quarter cell: all exact)."""
+    from satsynth.grid import Grid
+    g = Grid(lo=(lo,), hi=(hi,), n=(n,), periodic=(False,))
+    lines = np.array([float(g.line(0, k)) for k in range(-2, n + 3)])
+    a = np.concatenate([lines + 0.0] + [np.nextafter(lines, s * np.inf) for s in (1, -1)] +
+                       [lines + s * np.spacing(lines) * m for s in (1, -1) for m in (2, 3)] +
+                       [np.random.default_rng(n).uniform(float(lo) - 1, float(hi) + 1, 300)])
+    for ceil in (False, True):
+        got = g._floor_ratio(a, 0, ceil=ceil)
+        exp = [_exact_floor(g, v, 0, ceil) for v in a]
+        assert got.tolist() == exp, ceil
