@@ -30,7 +30,9 @@ from .system import System
 METHODS = ("natural", "centred", "monotone")
 _CHUNK = 1 << 17
 _SLAB = 1 << 15       # elements per array of the Φ evaluation of a slab (stay in cache)
-_SLAB_MAX = 1 << 20   # cells per slab at most (the boxes and flags are full-size)
+_SLAB_MAX = 1 << 18   # cells per slab at most (the boxes and flags are full-size)
+_CHECK_PAIRS = 1 << 14  # pairs per block of the Fu ⊆ Fo check
+_WRITE_BYTES = 1 << 17  # bytes of an (N, U, n) float array written per round (see _write_rows)
 
 
 @dataclass
@@ -328,11 +330,23 @@ def _slab_rows(system: System, grid: Grid) -> int:
     return max(1, min(_SLAB // per_row, _SLAB_MAX // row))
 
 
-def _put(dst: np.ndarray, src, shape):
-    """Write the broadcastable ``src`` into the strided 1-D view ``dst`` seen as ``shape``."""
-    view = dst.view()
-    view.shape = shape    # raises instead of copying if the view cannot be reshaped
-    view[...] = src
+def _write_rows(writes, shape, row_bytes):
+    """Write every broadcastable source into its strided 1-D destination (a column (k, d) of an
+    (N, U, n) array, restricted to the slab) seen as ``shape``, a few rows at a time: all the
+    columns of those rows are written while their cache lines are hot, instead of one pass
+    over the whole slab per column."""
+    views = []
+    for dst, src in writes:
+        view = dst.view()
+        view.shape = shape    # raises instead of copying if the view cannot be reshaped
+        src = np.asarray(src)
+        src = src.reshape((1,) * (len(shape) - src.ndim) + src.shape)
+        views.append((view, src, src.shape[0] != 1))
+    step = max(1, _WRITE_BYTES // row_bytes)
+    for r0 in range(0, shape[0], step):
+        r1 = r0 + step
+        for view, src, per_row in views:
+            view[r0:r1] = src[r0:r1] if per_row else src
 
 
 def _noise_bounds(box):
@@ -408,6 +422,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
             sl = slice(r0 * row, r1 * row)
             shape = (r1 - r0,) + full[1:]
             clo, chi = _slab_vars(grid, r0, r1)
+            writes = []   # (destination seen as the slab's shape, broadcastable source)
             for k in range(U):
                 p_lo, p_hi = _phi_vars(system.dynamics[k], names, clo, chi, methods, jacs[k])
                 s1_lo = [add_down(p_lo[d], d_lo[d, 0]) for d in range(n)]
@@ -421,17 +436,14 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
                     u_out = u_out | _meets_boxes(grid, u_lo, u_hi, boxes)
                 for d in range(n):
                     if keep_phi:
-                        _put(phi_lo[sl, k, d], p_lo[d], shape)
-                        _put(phi_hi[sl, k, d], p_hi[d], shape)
-                    _put(fo_lo[sl, k, d], o_lo[d], shape)
-                    _put(fo_hi[sl, k, d], o_hi[d], shape)
-                    _put(fu_lo[sl, k, d], u_lo[d], shape)
-                    _put(fu_hi[sl, k, d], u_hi[d], shape)
-                _put(fo_sink[sl, k], o_out, shape)
-                _put(fu_sink[sl, k], u_out, shape)
-                done += int(valid[sl].sum())
-                if progress:
-                    progress(done, total)
+                        writes += [(phi_lo[sl, k, d], p_lo[d]), (phi_hi[sl, k, d], p_hi[d])]
+                    writes += [(fo_lo[sl, k, d], o_lo[d]), (fo_hi[sl, k, d], o_hi[d]),
+                               (fu_lo[sl, k, d], u_lo[d]), (fu_hi[sl, k, d], u_hi[d])]
+                writes += [(fo_sink[sl, k], o_out), (fu_sink[sl, k], u_out)]
+            _write_rows(writes, shape, row * U * n * 8)
+            done += int(valid[sl].sum()) * U
+            if progress:
+                progress(done, total)
         if removed.any():   # removed cells are φ: no successor box, Φ undefined
             fo_lo[removed], fo_hi[removed], fo_sink[removed] = 0, -1, True
             fu_lo[removed], fu_hi[removed], fu_sink[removed] = 0, -1, False
@@ -453,27 +465,31 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
 
 
 def _check_fu_in_fo(fo: BoxRelation, fu: BoxRelation, valid: np.ndarray):
-    """Fu ⊆ Fo always (S2 ⊆ S1); a violation would be a soundness bug, so it is checked."""
+    """Fu ⊆ Fo always (S2 ⊆ S1); a violation would be a soundness bug, so it is checked
+    (in int32, over blocks of pairs that stay in cache)."""
     pv = np.repeat(valid, fo.n_inputs)
-    fu_nonempty = ~fu.empty() & pv
-    if not fu_nonempty.any():
-        return
     n = fo.grid.n
-    bad = np.zeros(len(pv), dtype=bool)
-    for d, k in enumerate(n):
-        # box [a, b] within [c, e] modulo k (a, c in [0, k))
-        a, b = fu.lo[:, d].astype(np.int64), fu.hi[:, d].astype(np.int64)
-        c, e = fo.lo[:, d].astype(np.int64), fo.hi[:, d].astype(np.int64)
-        off = (a - c) % k if fo.grid.periodic[d] else a - c
-        # a periodic Fo box spanning the whole circle contains every Fu box, wrapped or not
-        full = (e - c + 1 >= k) if fo.grid.periodic[d] else np.zeros(len(a), dtype=bool)
-        bad |= ~full & ((off < 0) | (off + (b - a) > e - c))
-    bad &= fu_nonempty
-    bad |= fu.sink & ~fo.sink & pv
-    if bad.any():
-        p = int(np.flatnonzero(bad)[0])
-        raise AssertionError(f"Fu ⊄ Fo at pair {p}: Fu box {fu.lo[p]}..{fu.hi[p]} sink "
-                             f"{fu.sink[p]}, Fo box {fo.lo[p]}..{fo.hi[p]} sink {fo.sink[p]}")
+    P = len(pv)
+    for start in range(0, P, _CHECK_PAIRS):
+        sl = slice(start, min(P, start + _CHECK_PAIRS))
+        a_, b_, c_, e_ = fu.lo[sl], fu.hi[sl], fo.lo[sl], fo.hi[sl]
+        fu_nonempty = (b_ >= a_).all(axis=1) & pv[sl]
+        bad = np.zeros(len(fu_nonempty), dtype=bool)
+        for d, k in enumerate(n):
+            # box [a, b] within [c, e] modulo k (a, c in [0, k))
+            a, b, c, e = a_[:, d], b_[:, d], c_[:, d], e_[:, d]
+            off = (a - c) % k if fo.grid.periodic[d] else a - c
+            # a periodic Fo box spanning the whole circle contains every Fu box, wrapped or not
+            inside = (off >= 0) & (off + (b - a) <= e - c)
+            if fo.grid.periodic[d]:
+                inside |= e - c + 1 >= k
+            bad |= ~inside
+        bad &= fu_nonempty
+        bad |= fu.sink[sl] & ~fo.sink[sl] & pv[sl]
+        if bad.any():
+            p = start + int(np.flatnonzero(bad)[0])
+            raise AssertionError(f"Fu ⊄ Fo at pair {p}: Fu box {fu.lo[p]}..{fu.hi[p]} sink "
+                                 f"{fu.sink[p]}, Fo box {fo.lo[p]}..{fo.hi[p]} sink {fo.sink[p]}")
 
 
 # -- finite abstractions given directly (SPEC §6.1) ----------------------------------------

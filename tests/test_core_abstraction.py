@@ -516,3 +516,44 @@ def test_floor_ratio_exact_near_lines(lo, hi, n):
         got = g._floor_ratio(a, 0, ceil=ceil)
         exp = [_exact_floor(g, v, 0, ceil) for v in a]
         assert got.tolist() == exp, ceil
+
+
+def test_check_fu_in_fo_catches_violations():
+    """The Fu ⊆ Fo assertion of abstract() (blocks of pairs, int32): boxes inside (also wrapped
+    on a periodic dimension, and inside a whole-circle Fo) pass; a Fu cell outside Fo, a
+    wrapped Fu box sticking out, or φ in Fu but not in Fo raise — in any block."""
+    import satsynth.abstraction as A
+    from satsynth.grid import Grid
+    from satsynth.relation import BoxRelation
+    g = Grid(lo=(Fr(0), Fr(0)), hi=(Fr(1), Fr(1)), n=(4, 6), periodic=(False, True))
+    P = g.size
+
+    def rel(lo, hi, sink):
+        lo_a = np.tile(np.array(lo, dtype=np.int32), (P, 1))
+        hi_a = np.tile(np.array(hi, dtype=np.int32), (P, 1))
+        return lo_a, hi_a, np.full(P, sink)
+
+    valid = np.ones(P, dtype=bool)
+    ok_cases = [(([0, 4], [2, 7], False), ([1, 5], [2, 6], False)),   # wrapped, inside
+                (([0, 4], [2, 7], False), ([1, 0], [2, 1], False)),   # inside after wrapping
+                (([0, 0], [3, 5], True), ([3, 5], [3, 6], True)),     # whole circle in dim 1
+                (([1, 1], [2, 2], False), ([0, 0], [-1, -1], False))]  # Fu empty
+    bad_cases = [(([1, 1], [2, 2], False), ([0, 1], [1, 2], False)),  # a cell left of Fo
+                 (([0, 4], [2, 7], False), ([1, 3], [2, 5], False)),  # wraps outside
+                 (([1, 1], [2, 2], False), ([1, 1], [2, 2], True))]   # φ ∈ Fu only
+    old = A._CHECK_PAIRS
+    A._CHECK_PAIRS = 7    # several blocks, the violation in a later one
+    try:
+        for o, u in ok_cases:
+            A._check_fu_in_fo(BoxRelation(g, 1, *rel(*o)), BoxRelation(g, 1, *rel(*u)), valid)
+        for o, u in bad_cases:
+            fo, fu = BoxRelation(g, 1, *rel(*o)), BoxRelation(g, 1, *rel(*u))
+            with pytest.raises(AssertionError, match="Fu ⊄ Fo"):
+                A._check_fu_in_fo(fo, fu, valid)
+            only = np.zeros(P, dtype=bool)
+            only[17] = True                    # one valid pair, in the third block
+            with pytest.raises(AssertionError, match="at pair 17"):
+                A._check_fu_in_fo(fo, fu, only)
+            A._check_fu_in_fo(fo, fu, np.zeros(P, dtype=bool))   # removed cells: not checked
+    finally:
+        A._CHECK_PAIRS = old
