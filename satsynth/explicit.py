@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from .algebra import SetAlgebraBase, register
+from .relation import BoxRelation
 
 #: the largest reverse adjacency (successor cells, int32 each) built by default
 REVERSE_BUDGET = int(os.environ.get("SATSYNTH_REVERSE_BUDGET", 700_000_000))
@@ -51,6 +52,19 @@ def _gather(rev, cells: np.ndarray) -> np.ndarray:
     return pairs[offs]
 
 
+#: rough costs (ns) behind the push/pull choices (:class:`_Term`, :meth:`_Counts.get`); only speed depends on them
+_NS_PUSH_EDGE, _NS_BUILD_EDGE, _NS_PULL_CORNER, _NS_TABLE_CELL = 15, 60, 9, 5
+
+
+
+def _count_ns(rel, n_pairs: int) -> int:
+    """Estimated cost of ``rel.count_in(mask, pairs)`` for n_pairs pairs."""
+    if isinstance(rel, BoxRelation):     # a summed-area table, 2^n corners per pair
+        table = rel.n_cells * 2 ** sum(rel.grid.periodic)
+        return n_pairs * _NS_PULL_CORNER * 2 ** rel.grid.dim + table * _NS_TABLE_CELL
+    return int(rel.sizes().sum()) * _NS_TABLE_CELL   # a pass over every successor list
+
+
 class _Counts:
     """count_T(F(p)) for every pair p, and the two predicates derived from it, for recent T.
 
@@ -73,6 +87,9 @@ class _Counts:
         self._rev_ok = None
         self._restricted = None      # (pair mask R, edges of R, reverse adjacency of F|R)
         self._degree = None
+        #: estimated cost of the work done for want of a reverse adjacency (pulls, recounts):
+        #: it is built once that reaches what building costs (ski rental, see _Term)
+        self.unreversed_ns = 0
         self.n_edges = int(sizes.sum())
         self.stats = {"full": 0, "incremental": 0, "touched": 0, "seconds": 0.0}
 
@@ -94,20 +111,20 @@ class _Counts:
         """Whether :meth:`reverse_within` would give an adjacency for ``ok``."""
         return bool(self._rev_ok) or int(self.sizes[ok].sum()) <= self.budget
 
-    def reverse_within(self, ok: np.ndarray):
+    def reverse_within(self, ok: np.ndarray, build: bool = True):
         """A reverse adjacency that holds at least the edges of the pairs in ``ok``.
 
         The whole relation's when ``ok`` has ⅔ of its edges or more; else one restricted to a
         superset of ``ok``, kept while later calls ask for subsets of it (a ν-loop's pairs
-        shrink) that still use half its edges.
+        shrink) that still use half its edges. ``build=False``: only one already built.
         """
         edges = int(self.sizes[ok].sum())
         if edges * 3 >= self.n_edges * 2 and self.n_edges <= self.budget:
-            return self.reverse()
+            return self.reverse() if build or self._rev is not None else None
         r = self._restricted
         if r is not None and edges * 2 >= r[1] and not (ok & ~r[0]).any():
             return r[2]
-        if edges > self.budget:
+        if edges > self.budget or not build:
             return None
         rev = self.rel.reverse(np.flatnonzero(ok))
         self._restricted = (ok.copy(), edges, rev)
@@ -136,7 +153,8 @@ class _Counts:
         rev = None
         if cands:
             cost, best, plus, minus, in_place = min(cands, key=lambda c: c[0])
-            if cost * self.n_edges / max(len(t), 1) < self.rel.n_pairs:
+            if cost * self.n_edges / max(len(t), 1) < self.rel.n_pairs and (
+                    self._rev is not None or self.unreversed_ns >= self.n_edges * _NS_BUILD_EDGE):
                 rev = self.reverse()
         if rev is not None:
             if in_place:
@@ -153,6 +171,7 @@ class _Counts:
             subset = (counts == self.sizes) & self.ok
             meets = counts > 0
             self.stats["full"] += 1
+            self.unreversed_ns += _count_ns(self.rel, self.rel.n_pairs)
         slot = [t, counts, subset, meets]
         if len(self.slots) >= self.n_slots:
             self.slots.pop(0)
@@ -178,8 +197,6 @@ class _Counts:
             np.greater(counts, 0, out=meets)
 
 
-#: rough costs (ns) behind the push/pull choice of :class:`_Term`; only speed depends on them
-_NS_PUSH_EDGE, _NS_BUILD_EDGE, _NS_PULL_CORNER, _NS_TABLE_CELL = 15, 60, 9, 5
 
 
 class _Term:
@@ -204,12 +221,7 @@ class _Term:
         self.rev = None
         self.waiting = np.flatnonzero(ok)
         self.build_ns = int(counts.sizes[ok].sum()) * _NS_BUILD_EDGE
-        rel = counts.rel
-        if hasattr(rel, "_corners"):
-            table = rel.n_cells * 2 ** sum(getattr(rel.grid, "periodic", ()))
-            self.pull_ns = lambda k: k * _NS_PULL_CORNER * 2 ** rel.grid.dim + table * _NS_TABLE_CELL
-        else:
-            self.pull_ns = lambda k: counts.n_edges * _NS_TABLE_CELL
+        self.pull_ns = lambda k: _count_ns(counts.rel, k)
         self.stats = {"touched": 0, "push": 0, "pull": 0}
 
     def _cells(self, pairs):
@@ -227,7 +239,13 @@ class _Term:
         """The cells of the pairs that fire now that ``frontier`` has entered Z (in ``in_z``)."""
         if self.can_push is None:
             self.can_push = self.c.can_reverse(self.ok)
-        if not self.can_push or (self.mode == "auto" and self.prefer_pull(frontier)):
+            if self.can_push:
+                self.rev = self.c.reverse_within(self.ok, build=self.mode == "push")
+        if self.mode == "auto" and self.can_push and self.prefer_pull(frontier):
+            if self.rev is None:
+                self.c.unreversed_ns += self.pull_ns(len(self.waiting))
+            return self._pull(frontier, in_z)
+        if not self.can_push:
             return self._pull(frontier, in_z)
         if self.rev is None:
             self.rev = self.c.reverse_within(self.ok)
@@ -242,12 +260,16 @@ class _Term:
         return self._cells(hit)
 
     def prefer_pull(self, frontier) -> bool:
-        """The cost model: pull the waiting pairs, or push the frontier's reverse edges (and
-        build the adjacency first if there is none yet)?"""
+        """The cost model: pull the waiting pairs, or push the frontier's reverse edges?
+
+        Without an adjacency yet, pull until the pulls of this relation have cost about what
+        building it would (ski rental: never more than twice the better of the two choices
+        made in hindsight), then build it if pushing is the cheaper way for this level."""
+        pull_ns = self.pull_ns(len(self.waiting))
         push_ns = int(self.c.degree()[frontier].sum()) * _NS_PUSH_EDGE
-        if self.rev is None:
-            push_ns += self.build_ns
-        return self.pull_ns(len(self.waiting)) < push_ns
+        if self.rev is None and self.c.unreversed_ns < self.build_ns:
+            return True
+        return pull_ns < push_ns
 
     def _pull(self, frontier, in_z):
         w = self.waiting
