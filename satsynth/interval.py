@@ -177,7 +177,7 @@ def _as_iv(x) -> Interval:
         return x
     if isinstance(x, Fraction):
         lo, hi = fraction_bounds(x)
-        return Interval(lo, hi)
+        return Interval(lo) if lo == hi else Interval(lo, hi)   # a double: a point (lo is hi)
     return Interval(x)
 
 
