@@ -1,5 +1,7 @@
 """Core pipeline benchmark: abstraction + W̄ + warm-started W̲ (+ controller, L̄) per example.
 
+"total" is abstraction + W̄ + W̲ (the issue's figure); times are CPU seconds unless --clock wall.
+
 Each row runs `satsynth run` in its own process (so peak memory is per row) and reads its
 summary.json. Usage:
 
@@ -45,9 +47,12 @@ def main():
     ap.add_argument("--backend", default="explicit")
     ap.add_argument("--timeout", type=float, default=1800)
     ap.add_argument("--json", help="also write the rows as JSON")
+    ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                    help="CPU seconds of the run (default; robust on a shared machine) or wall")
     args = ap.parse_args()
     head = ("example", "eta", "cells", "U", "Fo succ", "abstr s", "W_over s", "W_under s",
             "ctrl s", "total s", "peak MB", "|W_under|", "|W_over|", "ratio", "outer W_u")
+    print(f"times: {args.clock} seconds")
     print(" | ".join(head))
     print(" | ".join("---" for _ in head))
     rows = []
@@ -58,7 +63,7 @@ def main():
         if "error" in s:
             print(f"{ex} | {eta} | error: {s['error']}")
             continue
-        t = s["times"]
+        t = s["cpu_times"] if args.clock == "cpu" else s["times"]
         core = t["abstraction"] + t["w_over"] + t["w_under"]
         ratio = f"{100 * s['ratio']:.1f}%" if s["ratio"] is not None else "n/a"
         print(" | ".join(str(v) for v in (

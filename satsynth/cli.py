@@ -119,8 +119,9 @@ def print_summary(s: dict, out=None):
     if s["worst_case"] == 0:
         print("the worst-case Büchi winning region is empty (noise treated as an adversary)",
               file=out)
-    t = s["times"]
-    print("times: " + ", ".join(f"{k} {v:.2f}s" for k, v in t.items())
+    t, c = s["times"], s.get("cpu_times", {})
+    print("times (wall / CPU): " + ", ".join(
+        f"{k} {v:.2f}s" + (f"/{c[k]:.2f}s" if k in c else "") for k, v in t.items())
           + f"; peak memory {s['peak_memory_mb']:.0f} MB", file=out)
 
 

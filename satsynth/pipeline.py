@@ -39,6 +39,7 @@ class RunResult:
     times: dict[str, float]
     stats: dict = field(default_factory=dict)
     iterations: dict = field(default_factory=dict)
+    cpu_times: dict[str, float] = field(default_factory=dict)
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
@@ -58,6 +59,7 @@ class RunResult:
             "volume": {k: count[k] * vol for k in ("w_under", "w_over", "worst_case")},
             "worst_case_empty": count["worst_case"] == 0,
             "times": {k: round(v, 4) for k, v in self.times.items()},
+            "cpu_times": {k: round(v, 4) for k, v in self.cpu_times.items()},
             "peak_memory_mb": round(peak_memory_mb(), 1),
             "iterations": self.iterations,
             "abstraction": a.stats(),
@@ -84,25 +86,29 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
                extras: bool = True, backend_options: dict | None = None) -> RunResult:
     """Every set of SPEC §4 and the controller of SPEC §5 on one backend."""
     times: dict[str, float] = {}
-    t0 = time.perf_counter()
+    cpu: dict[str, float] = {}
+    t0, c0 = time.perf_counter(), time.process_time()
     alg = make_backend(backend, abstraction, **(backend_options or {}))
     times["backend_setup"] = time.perf_counter() - t0
+    cpu["backend_setup"] = time.process_time() - c0
     bu = alg.from_mask(abstraction.b_under)
     bo = alg.from_mask(abstraction.b_over)
     iters = {}
 
     def timed(key, fn, *args, **kw):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = fn(alg, *args, **kw)
         times[key] = time.perf_counter() - t
+        cpu[key] = time.process_time() - c
         iters[key] = {"outer": r.outer, "inner": r.inner}
         return r
 
     wo = timed("w_over", fp.w_over, bo, progress=progress)
     wu = timed("w_under", fp.w_under, bu, start=wo.set if warm_start else None, progress=progress)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     per_input = fp.controller(alg, bu, wu.set)
     times["controller"] = time.perf_counter() - t
+    cpu["controller"] = time.process_time() - c
     lo = timed("l_over", fp.l_over, wu.set)
     wc = timed("worst_case", fp.worst_case_buchi, bu, progress=progress)
     sets = {"b_under": bu, "b_over": bo, "w_under": wu.set, "w_over": wo.set,
@@ -115,7 +121,7 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     ctrl = Controller.from_sets([alg.to_mask(s) for s in per_input], abstraction.grid,
                                 abstraction.inputs)
     _check_invariants(abstraction, masks, ctrl)
-    return RunResult(name, backend, abstraction, masks, ctrl, times, alg.stats(), iters)
+    return RunResult(name, backend, abstraction, masks, ctrl, times, alg.stats(), iters, cpu)
 
 
 def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
@@ -140,10 +146,13 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
         progress=None, abstraction_progress=None, tighten: bool = False,
         extras: bool = True, backend_options: dict | None = None,
         tighten_options: dict | None = None) -> RunResult:
+    c_abs = time.process_time()
     a, t_abs = build_abstraction(spec, abstraction_progress, tighten=tighten,
                                  **(tighten_options or {}))
+    c_abs = time.process_time() - c_abs
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
     r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,
                    backend_options=backend_options)
     r.times = {"abstraction": t_abs, **r.times}
+    r.cpu_times = {"abstraction": c_abs, **r.cpu_times}
     return r
