@@ -14,6 +14,7 @@ index boxes with sink flags, vectorised over all cells of a chunk.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -30,6 +31,7 @@ from .system import System
 METHODS = ("natural", "centred", "monotone")
 _CHUNK = 1 << 17
 _SLAB = 1 << 15       # elements per array of the Φ evaluation of a slab (stay in cache)
+_SUBSET_FRACTION = 0.25  # the centred form on face boxes: on a subset below this fraction
 _SLAB_MAX = 1 << 18   # cells per slab at most (the boxes and flags are full-size)
 _CHECK_PAIRS = 1 << 14  # pairs per block of the Fu ⊆ Fo check
 _WRITE_BYTES = 1 << 17  # bytes of an (N, U, n) float array written per round (see _write_rows)
@@ -162,6 +164,7 @@ def _phi_vars(fs, names, lo, hi, methods=METHODS, jac_exprs=None):
     if need_jac:
         jac = [[_evaluate(jac_exprs[i][j], X, mX) for j in range(n)] for i in range(n)]
     cX = _Centre(X, lo, hi) if "centred" in methods else None
+    used_vars = [E.variables(f) for f in fs]
     for i in range(n):
         if "natural" in methods:
             iv = _evaluate(fs[i], X, mX)
@@ -188,15 +191,51 @@ def _phi_vars(fs, names, lo, hi, methods=METHODS, jac_exprs=None):
                 env = _env(names, a, b)
                 memo: dict = {}
                 cand = [_evaluate(fs[i], env, memo)]
+                sub = None
                 if "centred" in methods:
-                    jr = [None if _is_zero(jac_exprs[i][j]) else
-                          _evaluate(jac_exprs[i][j], env, memo) for j in range(n)]
-                    cand.append(_Centre(env, a, b).form(i, jr))
+                    # Where every coordinate is fixed, the face box is a point: there the
+                    # centred form is f(point) + Σ J·[0, 0], the natural value just computed
+                    # (or unbounded where J is not finite) — it cannot tighten. Evaluate it
+                    # only on the cells whose face box is not a point.
+                    free = ~functools.reduce(np.logical_and, [p | q for p, q in zip(inc, dec)])
+                    n_free = int(np.count_nonzero(free))
+                    used = [j for j in range(n) if names[j] in used_vars[i]]
+                    shape = np.broadcast_shapes(np.shape(free),
+                                                *[np.shape(v[j]) for v in (a, b) for j in used])
+                    total = int(np.prod(shape))
+                    if n_free == 0:
+                        pass
+                    elif n_free > total * _SUBSET_FRACTION:
+                        jr = [None if _is_zero(jac_exprs[i][j]) else
+                              _evaluate(jac_exprs[i][j], env, memo) for j in range(n)]
+                        cand.append(_Centre(env, a, b).form(i, jr))
+                    else:
+                        # (a variable f_i does not use is never read: any placeholder)
+                        mask = np.broadcast_to(free, shape)
+                        sa = [np.broadcast_to(a[j], shape)[mask] if j in used else
+                              np.zeros(1) for j in range(n)]
+                        sb = [np.broadcast_to(b[j], shape)[mask] if j in used else
+                              np.zeros(1) for j in range(n)]
+                        senv = _env(names, sa, sb)
+                        smemo: dict = {}
+                        jr = [None if _is_zero(jac_exprs[i][j]) else
+                              _evaluate(jac_exprs[i][j], senv, smemo) for j in range(n)]
+                        sub = (mask, _Centre(senv, sa, sb).form(i, jr))
                 for iv in cand:
                     if side == "lo":
                         out_lo[i] = np.fmax(out_lo[i], iv.lo)
                     else:
                         out_hi[i] = np.fmin(out_hi[i], iv.hi)
+                if sub is not None:   # the centred form on the cells with a free coordinate
+                    mask, iv = sub
+                    if side == "lo":
+                        o = np.array(np.broadcast_to(out_lo[i], mask.shape))
+                        o[mask] = np.fmax(o[mask], np.broadcast_to(iv.lo, o[mask].shape))
+                        out_lo[i] = o
+                    else:
+                        o = np.array(np.broadcast_to(out_hi[i], mask.shape))
+                        o[mask] = np.fmin(o[mask], np.broadcast_to(iv.hi, o[mask].shape))
+                        out_hi[i] = o
     # (posinf/neginf given: by default nan_to_num turns ±inf into ±max float, which is unsound
     # for an unbounded f — e.g. 1/x on [5e-324, 0.5] — Φ_hi would be 1.8e308 < 1/5e-324)
     out_lo = [np.nan_to_num(np.asarray(v, dtype=float), nan=-np.inf, posinf=np.inf, neginf=-np.inf)

@@ -162,3 +162,91 @@ def test_phi_hard_cases(text, lo, hi):
     sys = SimpleNamespace(state_names=["x1", "x2"], dynamics=[(e, E.var("x2"))])
     p_lo, p_hi, _ = check_phi(sys, 0, np.array(lo), np.array(hi), np.random.default_rng(0))
     assert not np.isnan(p_lo).any() and not np.isnan(p_hi).any()
+
+
+# -- the fast Φ against the straightforward one ---------------------------------------------
+def _reference_phi(system, k, lo, hi, methods=METHODS):
+    """Φ as first written (commit f164137): every method on every box, per box, nothing
+    shared or skipped. The fast :func:`phi` (shared subexpressions, broadcast axes, the
+    centred form skipped on face boxes that are points) must give the same values."""
+    from satsynth.interval import Interval, IntervalOps, iv_add, iv_mul, iv_sub
+    names = system.state_names
+    fs = system.dynamics[k]
+    n, M = len(names), lo.shape[0]
+
+    def env_of(a, b):
+        return {x: Interval(a[:, j], b[:, j]) for j, x in enumerate(names)}
+
+    def ev(e, env):
+        return E.evaluate(e, env, IntervalOps)
+
+    X = env_of(lo, hi)
+    out_lo, out_hi = np.full((M, n), -np.inf), np.full((M, n), np.inf)
+    jac_exprs = [[E.diff(f, x) for x in names] for f in fs]
+
+    def centred(i, env, box_lo, box_hi, jrow):
+        cc = np.clip(box_lo + (box_hi - box_lo) / 2, box_lo, box_hi)
+        val = ev(fs[i], env_of(cc, cc))
+        for j in range(n):
+            if jac_exprs[i][j].op == "const" and jac_exprs[i][j].value == 0:
+                continue
+            val = iv_add(val, iv_mul(jrow[j], iv_sub(env[names[j]], Interval(cc[:, j]))))
+        return val
+
+    jac = [[ev(jac_exprs[i][j], X) for j in range(n)] for i in range(n)]
+    for i in range(n):
+        cands = []
+        if "natural" in methods:
+            cands.append(("both", ev(fs[i], X)))
+        if "centred" in methods:
+            cands.append(("both", centred(i, X, lo, hi, jac[i])))
+        if "monotone" in methods:
+            inc = np.stack([np.broadcast_to(jac[i][j].lo >= 0, (M,)) for j in range(n)], 1)
+            dec = np.stack([np.broadcast_to(jac[i][j].hi <= 0, (M,)) for j in range(n)], 1)
+            for side in ("lo", "hi"):
+                f0, f1 = (lo, hi) if side == "lo" else (hi, lo)
+                a = np.where(inc, f0, np.where(dec, f1, lo))
+                b = np.where(inc, f0, np.where(dec, f1, hi))
+                env = env_of(a, b)
+                cands.append((side, ev(fs[i], env)))
+                if "centred" in methods:
+                    jr = [ev(jac_exprs[i][j], env) for j in range(n)]
+                    cands.append((side, centred(i, env, a, b, jr)))
+        for side, iv in cands:
+            if side in ("both", "lo"):
+                out_lo[:, i] = np.fmax(out_lo[:, i], np.broadcast_to(iv.lo, (M,)))
+            if side in ("both", "hi"):
+                out_hi[:, i] = np.fmin(out_hi[:, i], np.broadcast_to(iv.hi, (M,)))
+    return (np.nan_to_num(out_lo, nan=-np.inf, posinf=np.inf, neginf=-np.inf),
+            np.nan_to_num(out_hi, nan=np.inf, posinf=np.inf, neginf=-np.inf))
+
+
+def _same_phi(system, k, lo, hi, methods=METHODS):
+    got = phi(system, k, lo, hi, methods)
+    ref = _reference_phi(system, k, lo, hi, methods)
+    assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1]), (
+        np.flatnonzero((got[0] != ref[0]).any(1) | (got[1] != ref[1]).any(1))[:5])
+
+
+@pytest.mark.parametrize("name,eta", [("vanderpol", [0.1]), ("dubins", [0.25]),
+                                      ("dubins-paper", [0.25]), ("robot", [0.1])])
+def test_phi_equals_reference_on_cells(name, eta):
+    """All cells of the examples (the Jacobian's sign fixed on most, changing on some, so the
+    centred form on face boxes runs on a subset), every input, each method subset."""
+    s = load_example(name, eta)
+    lo, hi = s.grid.cell_box(np.flatnonzero(s.valid_mask()))
+    for k in range(len(s.inputs)):
+        for m in (METHODS, ("natural", "monotone"), ("centred", "monotone")):
+            _same_phi(s, k, lo, hi, m)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                  HealthCheck.filter_too_much])
+@given(EXPRS, EXPRS, st.floats(1e-3, 0.5), st.integers(0, 2 ** 32 - 1))
+def test_phi_equals_reference_random(e1, e2, width, seed):
+    sys = SimpleNamespace(state_names=["x1", "x2"], dynamics=[(e1, e2)])
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(-2, 2, (64, 2))
+    hi = lo + width * rng.uniform(0.1, 1, (64, 2))
+    with np.errstate(all="ignore"):
+        _same_phi(sys, 0, lo, hi)
