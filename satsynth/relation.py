@@ -191,51 +191,39 @@ class BoxRelation(Relation):
         for a, b in zip(cut[:-1], cut[1:]):
             yield ids[order[a:b]], tuple(int(e) for e in ext[order[a]])
 
-    def edges(self, pairs=None):
-        """Chunks of (pair ids int32, cell ids int64); within a pair, dimension 0 fastest.
+    def _broadcast(self, pairs, keyed: bool):
+        """Chunks ``(pair ids, successors per pair, values)``: per edge the cell id, or with
+        ``keyed`` the key ``cell·2³² + pair``; within a pair, dimension 0 fastest.
 
         Pairs are taken group by group of equal box extents, so a chunk is one broadcast sum
         of per-dimension index rows (wrapped on periodic dimensions) — no per-edge division.
         """
-        n = self.grid.n
-        strides = self.grid.strides
-        dim = self.grid.dim
+        n, strides, dim = self.grid.n, self.grid.strides, self.grid.dim
+        scale = 1 << 32 if keyed else 1
         for group, ext in self._shape_groups(pairs):
             size = int(np.prod(ext))
             step = max(1, _EDGE_CHUNK // size)
             for a in range(0, len(group), step):
                 g = group[a:a + step]
-                cells = np.zeros((len(g),) + tuple(reversed(ext)), dtype=np.int64)
+                out = np.zeros((len(g),) + tuple(reversed(ext)), dtype=np.int64)
+                if keyed:
+                    out += g.reshape((len(g),) + (1,) * dim)
                 for d in range(dim):
                     idx = self.lo[g, d].astype(np.int64)[:, None] + np.arange(ext[d])
                     if self.grid.periodic[d]:
                         idx %= n[d]
                     shape = [len(g)] + [1] * dim
                     shape[dim - d] = ext[d]
-                    cells += (idx * strides[d]).reshape(shape)
-                yield np.repeat(g, size).astype(np.int32), cells.reshape(-1)
+                    out += (idx * (int(strides[d]) * scale)).reshape(shape)
+                yield g, size, out.reshape(-1)
+
+    def edges(self, pairs=None):
+        for g, size, cells in self._broadcast(pairs, keyed=False):
+            yield np.repeat(g, size).astype(np.int32), cells
 
     def edge_keys(self, pairs=None):
-        """As :meth:`edges`, but each chunk is one broadcast sum that yields the keys
-        ``cell·2³² + pair`` directly (no repeated pair ids, no shifts)."""
-        n = self.grid.n
-        strides = self.grid.strides
-        dim = self.grid.dim
-        for group, ext in self._shape_groups(pairs):
-            size = int(np.prod(ext))
-            step = max(1, _EDGE_CHUNK // size)
-            for a in range(0, len(group), step):
-                g = group[a:a + step]
-                keys = np.zeros((len(g),) + tuple(reversed(ext)), dtype=np.int64)
-                keys += g.reshape((len(g),) + (1,) * dim)
-                for d in range(dim):
-                    idx = self.lo[g, d].astype(np.int64)[:, None] + np.arange(ext[d])
-                    if self.grid.periodic[d]:
-                        idx %= n[d]
-                    shape = [len(g)] + [1] * dim
-                    shape[dim - d] = ext[d]
-                    keys += (idx * (int(strides[d]) << 32)).reshape(shape)
-                yield keys.reshape(-1)
+        for _, _, keys in self._broadcast(pairs, keyed=True):
+            yield keys
 
     def cover_counts(self, pairs=None):
         """Per cell, the number of boxes containing it: ±1 at the 2^n corners of every box in
