@@ -114,14 +114,11 @@ class _Counts:
     def reverse_within(self, ok: np.ndarray, build: bool = True):
         """A reverse adjacency that holds at least the edges of the pairs in ``ok``.
 
-        The whole relation's when ``ok`` has half of its edges or more (or an eighth, once it
-        is built); else one restricted to a superset of ``ok``, kept while later calls ask for
-        subsets of it (a ν-loop's pairs shrink) that still use half its edges.
-        ``build=False``: only one already built.
+        The whole relation's when ``ok`` has half of its edges or more; else one restricted to
+        a superset of ``ok``, kept while later calls ask for subsets of it (a ν-loop's pairs
+        shrink) that still use half its edges. ``build=False``: only one already built.
         """
         edges = int(self.sizes[ok].sum())
-        if self._rev is not None and edges * 8 >= self.n_edges:
-            return self._rev
         if edges * 2 >= self.n_edges and self.n_edges <= self.budget:
             return self.reverse() if build else None
         r = self._restricted
