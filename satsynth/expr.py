@@ -384,12 +384,8 @@ def evaluate(e: Expr, env: Mapping[str, Any], ops) -> Any:
     return memo[id(e)]
 
 
-class FloatOps:
-    """numpy float interpretation (simulation, sampling)."""
-
-    @staticmethod
-    def const(v: Fraction):
-        return float(v)
+class _NumberOps:
+    """The arithmetic of an interpretation whose values are numbers with Python operators."""
 
     add = staticmethod(lambda a, b: a + b)
     sub = staticmethod(lambda a, b: a - b)
@@ -397,10 +393,51 @@ class FloatOps:
     div = staticmethod(lambda a, b: a / b)
     neg = staticmethod(lambda a: -a)
     pow = staticmethod(lambda a, k: a ** k)
+
+
+class FloatOps(_NumberOps):
+    """numpy float interpretation (simulation, sampling)."""
+
+    @staticmethod
+    def const(v: Fraction):
+        return float(v)
+
     sin = staticmethod(lambda a: np.sin(a))
     cos = staticmethod(lambda a: np.cos(a))
     exp = staticmethod(lambda a: np.exp(a))
     sqrt = staticmethod(lambda a: np.sqrt(a))
+
+
+class MpOps(_NumberOps):
+    """mpmath interpretation at the current ``mpmath.mp.dps`` (z3 counterexamples, tests);
+    constants exactly as the rationals they are."""
+
+    @staticmethod
+    def const(v: Fraction):
+        import mpmath
+        return mpmath.mpf(v.numerator) / v.denominator
+
+    @staticmethod
+    def sin(a):
+        import mpmath
+        return mpmath.sin(a)
+
+    @staticmethod
+    def cos(a):
+        import mpmath
+        return mpmath.cos(a)
+
+    @staticmethod
+    def exp(a):
+        import mpmath
+        return mpmath.exp(a)
+
+    @staticmethod
+    def sqrt(a):
+        import mpmath
+        if a < 0:
+            raise ValueError("sqrt of a negative number: f is undefined here")
+        return mpmath.sqrt(a)
 
 
 # -- parsing ---------------------------------------------------------------------------------

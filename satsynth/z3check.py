@@ -337,36 +337,12 @@ class Z3Ops:
         return self._transcendental("exp", a, iv_exp(a.iv))
 
 
-class MpOps:
-    """mpmath interpretation (high-precision evaluation of counterexamples)."""
-
-    def __init__(self):
-        import mpmath
-        self.m = mpmath
-
-    def const(self, v):
-        return self.m.mpf(v.numerator) / v.denominator
-
-    add = staticmethod(lambda a, b: a + b)
-    sub = staticmethod(lambda a, b: a - b)
-    mul = staticmethod(lambda a, b: a * b)
-    div = staticmethod(lambda a, b: a / b)
-    neg = staticmethod(lambda a: -a)
-    pow = staticmethod(lambda a, k: a ** k)
-
-    def sin(self, a): return self.m.sin(a)
-    def cos(self, a): return self.m.cos(a)
-    def exp(self, a): return self.m.exp(a)
-    def sqrt(self, a): return self.m.sqrt(a)
-
-
 def mp_value(e: E.Expr, names: Sequence[str], point: Sequence[Fraction], digits=MP_DIGITS):
     """f(point) at ``digits`` significant digits (mpmath)."""
     import mpmath
     with mpmath.workdps(digits):
-        ops = MpOps()
-        env = {x: ops.const(Fraction(p)) for x, p in zip(names, point)}
-        return +E.evaluate(e, env, ops)
+        env = {x: E.MpOps.const(Fraction(p)) for x, p in zip(names, point)}
+        return +E.evaluate(e, env, E.MpOps)
 
 
 # -- one query -------------------------------------------------------------------------------

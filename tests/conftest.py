@@ -186,25 +186,6 @@ def dubins_fine():
 
 # -- high-precision evaluation of expressions (mpmath) ---------------------------------------
 def mp_ops():
-    import mpmath
-
-    class MpOps:
-        """mpmath interpretation: constants exactly as the rationals they are."""
-        const = staticmethod(lambda v: mpmath.mpf(v.numerator) / v.denominator)
-        add = staticmethod(lambda a, b: a + b)
-        sub = staticmethod(lambda a, b: a - b)
-        mul = staticmethod(lambda a, b: a * b)
-        div = staticmethod(lambda a, b: a / b)
-        neg = staticmethod(lambda a: -a)
-        pow = staticmethod(lambda a, k: a ** k)
-        sin = staticmethod(mpmath.sin)
-        cos = staticmethod(mpmath.cos)
-        exp = staticmethod(mpmath.exp)
-
-        @staticmethod
-        def sqrt(a):
-            if a < 0:
-                raise ValueError("sqrt of a negative number: f is undefined here")
-            return mpmath.sqrt(a)
-
+    """The mpmath interpretation of expressions (constants exactly as rationals)."""
+    from satsynth.expr import MpOps
     return MpOps
