@@ -118,6 +118,28 @@ class Circuits:
         tables = [((full >> k) & 1).astype(bool) for k in range(width)]
         return self.aig.from_truth_tables(tables, self.x_bits + self.u_bits)
 
+    def _bound_fn(self, values: np.ndarray, d: int, idx, size, care) -> list[int]:
+        """A bound (an index of dimension d per pair) as a bit vector over (x, u): either one
+        diagram per bit, or — whichever circuit is smaller — the cell's own index plus a
+        diagram of the offset ``value − x_d`` (two's complement, one extra bit) through a
+        ripple-carry adder. Offsets of a smooth map vary slowly, so their diagrams are small
+        where the direct ones (an adder's worth of carries per bit) are not."""
+        e, aig = self.enc, self.aig
+        nb = e.bits[d]
+        direct = self._table_fn(values, nb, idx, size, care)
+        xd = np.repeat(e.unflat(np.arange(e.n_cells))[..., d], e.n_inputs)
+        W = nb + 1
+        delta = np.mod(values - xd, 1 << W)
+        dbits = self._table_fn(delta, W, idx, size, care)
+        xb = [self.x_bits[e.offsets[d] + k] for k in range(nb)] + [FALSE]
+        total, carry = [], FALSE
+        for a, b in zip(xb, dbits):     # x_d + offset mod 2^W; the true sum is in [0, n_d)
+            t = aig.XOR(a, b)
+            total.append(aig.XOR(t, carry))
+            carry = aig.OR(aig.AND(a, b), aig.AND(t, carry))
+        offset = total[:nb]
+        return offset if aig.size(offset) < aig.size(direct) else direct
+
     def _box_relation(self, r, rel: BoxRelation):
         e, aig = self.enc, self.aig
         idx, size, care = self._pair_index()
@@ -148,8 +170,8 @@ class Circuits:
             else:
                 assert not wrap.any() and (l >= 0).all(), "non-periodic box outside the grid"
                 hw = h
-            lo_bits = self._table_fn(l, e.bits[d], idx, size, pcare)
-            hi_bits = self._table_fn(hw, e.bits[d], idx, size, pcare)
+            lo_bits = self._bound_fn(l, d, idx, size, pcare)
+            hi_bits = self._bound_fn(hw, d, idx, size, pcare)
             xp = [self.xp_bits[e.offsets[d] + k] for k in range(e.bits[d])]
             ge_lo = aig.leq(lo_bits, xp)
             le_hi = aig.leq(xp, hi_bits)
@@ -237,7 +259,8 @@ class SatAlgebra(SetAlgebraBase):
     structural = True
 
     def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 5_000,
-                 minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True):
+                 minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
+                 solver_options: dict | None = None):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -248,6 +271,7 @@ class SatAlgebra(SetAlgebraBase):
         self.refresh_vars = refresh_vars
         self.minimize_cores = minimize_cores
         self.expand = expand
+        self.solver_options = solver_options
         e = self.enc
         self._prime_sub = {e.state_var(*e._bit_owner(j)): self.aig.var(e.state_var(*e._bit_owner(j), True))
                            for j in range(e.n_index_bits)}
@@ -305,8 +329,17 @@ class SatAlgebra(SetAlgebraBase):
     def _roots(self, key):
         c = self.c
         common = [c.valid_x, c.valid_xp, c.cell_xp, c.valid_u]
-        if key in ("sets", "x"):
+        if key == "sets":
             return [c.valid_x, c.cell_x]
+        if key == "x":
+            # the bound circuits (per input) of the box relations: encoded once per solver
+            out = [c.valid_x, c.cell_x]
+            for r, bounds in c.bounds.items():
+                for u in range(self.n_inputs):
+                    out += [c.fix_u(c.nonempty[r], u), c.fix_u(c.sink[r], u)]
+                    for lo_bits, hi_bits, w in bounds:
+                        out += [c.fix_u(b, u) for b in lo_bits + hi_bits + [w]]
+            return out
         rels = ["fo", "fu"] if key == "fo-fu" else [key]
         return common + [c.box[key]] + [f(r) for r in rels
                                         for f in (lambda r: c.sink[r], lambda r: c.nonempty[r])]
@@ -333,6 +366,8 @@ class SatAlgebra(SetAlgebraBase):
             self._solver.delete()
             self._st["solver_rebuilds"] += 1
         self._solver = Solver(name=self.solver_name)
+        if self.solver_options and hasattr(self._solver.solver, "configure"):
+            self._solver.solver.configure(dict(self.solver_options))
         self._next = self._n_enc
         self._const = self._fresh()
         self._solver.add_clause([self._const])

@@ -23,8 +23,7 @@ from satsynth.spec import load
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 
-#: the larger cases (robot at η = 0.05, 378 random cells) take minutes on the SAT backend:
-#: run them with SATSYNTH_SLOW_TESTS=1
+#: the larger cases (robot at η = 0.025, 6,016 cells) take a while: SATSYNTH_SLOW_TESTS=1
 slow = pytest.mark.skipif(not os.environ.get("SATSYNTH_SLOW_TESTS"),
                           reason="slow SAT case: set SATSYNTH_SLOW_TESTS=1")
 
@@ -142,9 +141,15 @@ def test_robot_01(robot_01):
     assert ref.sets["w_under"].sum() > 0 and ref.sets["worst_case"].sum() == 0
 
 
-@slow
 def test_robot_005():
     a = abstract(load(EX / "robot.toml").with_eta([0.05]))
+    ref = assert_same(a, ("sat",))
+    assert ref.sets["w_under"].sum() > 0 and ref.sets["worst_case"].sum() == 0
+
+
+@slow
+def test_robot_0025():
+    a = abstract(load(EX / "robot.toml").with_eta([0.025]))
     assert_same(a, ("sat",))
 
 
@@ -166,7 +171,6 @@ def test_random_box_abstractions(dims, seed, n_inputs, per, sink_on_removed):
     assert_same(a, ("sat",))
 
 
-@slow
 def test_random_few_hundred_cells():
     rng = np.random.default_rng(20261214)
     a = random_box_abstraction(rng, (7, 6, 9), [False, False, True], 3)    # 378 cells

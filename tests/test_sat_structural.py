@@ -1,0 +1,102 @@
+"""The structural pieces of the SAT backend checked against brute force on random abstractions:
+box-meets-box formulas (∃x′ eliminated on the bound circuits), cell-exact covers and their
+complements (removed cells excluded / included), and the semi-naive μ-steps being used."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from satsynth.abstraction import abstract
+from satsynth.sat_backend import SatAlgebra
+from satsynth.spec import load
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_sat_backend import random_box_abstraction  # noqa: E402
+
+EX = Path(__file__).resolve().parents[1] / "examples"
+
+dims_st = st.one_of(st.tuples(st.integers(2, 30)),
+                    st.tuples(st.integers(2, 9), st.integers(2, 9)),
+                    st.tuples(st.integers(2, 4), st.integers(2, 4), st.integers(2, 5)))
+
+
+def box_members(rel, p, n_cells):
+    out = np.zeros(n_cells, dtype=bool)
+    out[rel.members(p)] = True
+    return out
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 4),
+       per=st.lists(st.booleans(), min_size=3, max_size=3))
+def test_meets_is_exists_successor(dims, seed, n_inputs, per):
+    """``meets(r, u, R)(x)`` ⟺ F_r(x,u) has a cell in the index box R (wrapping boxes too)."""
+    rng = np.random.default_rng(seed)
+    a = random_box_abstraction(rng, dims, per[:len(dims)], n_inputs)
+    alg = SatAlgebra(a)
+    e, grid = alg.enc, a.grid
+    cells = np.arange(a.n_cells)
+    idx = grid.unflat(cells)
+    for _ in range(4):
+        ranges, inside = [], np.ones(a.n_cells, dtype=bool)
+        for d, n in enumerate(grid.n):
+            k = int(rng.integers(1, 3))
+            cuts = sorted(set(rng.integers(0, n, size=2 * k).tolist()))
+            rs = tuple((cuts[i], cuts[i + 1]) for i in range(0, len(cuts) - 1, 2)) or ((0, n - 1),)
+            ranges.append(rs)
+            inside &= np.any([(idx[:, d] >= lo) & (idx[:, d] <= hi) for lo, hi in rs], axis=0)
+        for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
+            for u in range(a.n_inputs):
+                lit = alg.c.meets(r, u, tuple(ranges))
+                got = alg.to_mask(lit)
+                want = np.array([a.valid[x] and (box_members(rel, x * a.n_inputs + u, a.n_cells)
+                                                 & inside).any() for x in cells])
+                assert np.array_equal(got, want), (r, u, ranges)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1))
+def test_covers_are_cell_exact(dims, seed):
+    """A cover's cubes hold exactly the set's cells (no removed cell), the complement cover
+    exactly the other grid cells (removed ones included) — also when built incrementally."""
+    rng = np.random.default_rng(seed)
+    a = random_box_abstraction(rng, dims, [False] * len(dims), 2, p_removed=0.25)
+    alg = SatAlgebra(a)
+    e = alg.enc
+
+    def cells_of(cubes):
+        out = np.zeros(a.n_cells, dtype=bool)
+        for c in cubes:
+            for lo, hi in e.cube_boxes(c):
+                out |= a.grid.box_mask(list(zip(lo, hi)))
+        return out
+
+    m1 = (rng.random(a.n_cells) < 0.4) & a.valid
+    m2 = (rng.random(a.n_cells) < 0.3) & a.valid
+    s1, s2 = alg.from_mask(m1), alg.from_mask(m2)
+    s = alg.intersection(alg.full(), alg.union(alg.difference(s1, s2), s2))   # m1 ∪ m2
+    assert np.array_equal(cells_of(alg._cover(s)), m1 | m2)
+    bad1 = alg._bad_cover(s1)
+    assert np.array_equal(cells_of(bad1), ~m1)
+    grown = alg.union(s1, s2)
+    if grown not in (s1, s2):              # a union of two distinct sets is remembered
+        assert alg._grown.get(grown) is not None
+    assert np.array_equal(cells_of(alg._bad_cover(grown)), ~(m1 | m2))
+    # and the set literals themselves
+    assert np.array_equal(alg.to_mask(grown), m1 | m2)
+    assert alg.equal(grown, alg.union(s2, s1))
+
+
+def test_seminaive_steps_are_used_and_exact():
+    """On the robot the semi-naive shortcut fires (the agreement tests check its results)."""
+    from satsynth.pipeline import synthesize
+    a = abstract(load(EX / "robot.toml"))
+    r = synthesize(a, "sat", extras=False)
+    ref = synthesize(a, "explicit", extras=False)
+    assert r.stats["seminaive"] > 0 and r.stats["kept_cubes"] > 0
+    for k in ref.sets:
+        assert np.array_equal(ref.sets[k], r.sets[k]), k
+    assert np.array_equal(ref.controller.table, r.controller.table)
