@@ -54,6 +54,8 @@ def _gather(rev, cells: np.ndarray) -> np.ndarray:
 
 #: rough costs (ns) behind the push/pull choices (:class:`_Term`, :meth:`_Counts.get`); only speed depends on them
 _NS_PUSH_EDGE, _NS_BUILD_EDGE, _NS_PULL_CORNER, _NS_TABLE_CELL = 15, 60, 9, 5
+#: an adjacency cheaper than this (ns) to build is built without waiting for pulls to pay
+_BUILD_AT_ONCE_NS = 250_000_000
 
 
 
@@ -218,6 +220,7 @@ class _Term:
         self.c, self.ok, self.subset, self.n_u, self.mode = counts, ok, subset, n_u, mode
         self.can_push = None if mode != "pull" else False
         self.remaining = counts.sizes.copy() if subset else None
+        self.ok_initial = ok.copy()
         self.rev = None
         self.waiting = np.flatnonzero(ok)
         self.build_ns = int(counts.sizes[ok].sum()) * _NS_BUILD_EDGE
@@ -247,8 +250,8 @@ class _Term:
             return self._pull(frontier, in_z)
         if not self.can_push:
             return self._pull(frontier, in_z)
-        if self.rev is None:
-            self.rev = self.c.reverse_within(self.ok)
+        if self.rev is None:   # for the term's pairs as they were, so the next call reuses it
+            self.rev = self.c.reverse_within(self.ok_initial)
         hit = _gather(self.rev, frontier)
         self.stats["touched"] += len(hit)
         self.stats["push"] += 1
@@ -264,10 +267,11 @@ class _Term:
 
         Without an adjacency yet, pull until the pulls of this relation have cost about what
         building it would (ski rental: never more than twice the better of the two choices
-        made in hindsight), then build it if pushing is the cheaper way for this level."""
+        made in hindsight), then build it if pushing is the cheaper way for this level. An
+        adjacency that costs less than :data:`_BUILD_AT_ONCE_NS` is built at once."""
         pull_ns = self.pull_ns(len(self.waiting))
         push_ns = int(self.c.degree()[frontier].sum()) * _NS_PUSH_EDGE
-        if self.rev is None and self.c.unreversed_ns < self.build_ns:
+        if self.rev is None and self.c.unreversed_ns < self.build_ns > _BUILD_AT_ONCE_NS:
             return True
         return pull_ns < push_ns
 
