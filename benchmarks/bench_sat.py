@@ -5,7 +5,9 @@
     python benchmarks/bench_sat.py --robot 0.025 --no-vdp
 
 Each row: abstraction time, explicit pipeline time, SAT pipeline time (wall and CPU), whether
-every set and the controller agree, SAT calls (solve + lifting), cubes enumerated, relation
+every set and the controller agree, SAT calls (solve + lifting + expansion trials), cubes
+enumerated (of which target cubes: covers of predecessor targets and their complements),
+semi-naive steps taken / checked, relation
 circuit size (AND gates, CNF variables/clauses), largest solver, compactions. The pipeline is
 the full one (W̄, W̲ warm-started, controller, L̄, worst-case Büchi, almost-sure and worst-case
 reach) on both backends.
@@ -49,6 +51,9 @@ def row(name, system, explicit=True):
     out["w_under"], out["w_over"] = int(r.sets["w_under"].sum()), int(r.sets["w_over"].sum())
     out["sat_calls"] = st["sat_calls"] + st["lift_calls"]
     out["cubes"] = st["cubes"]
+    out["target_cubes"] = st.get("cover_cubes", "-")
+    out["seminaive"] = f'{st.get("seminaive", 0)}/{st.get("seminaive_checks", 0)}'
+
     rel = st["relation"]
     out["rel_gates"] = rel["aig_gates"]
     out["rel_cnf"] = f'{rel["cnf_vars"]}/{rel["cnf_clauses"]}'
@@ -61,7 +66,7 @@ def row(name, system, explicit=True):
 
 
 COLS = ["name", "cells", "abstraction_s", "explicit_s", "sat_s", "sat_cpu_s", "agree", "w_under",
-        "w_over", "sat_calls", "cubes", "rel_gates", "rel_cnf", "max_solver_vars", "compactions",
+        "w_over", "sat_calls", "cubes", "target_cubes", "seminaive", "rel_gates", "rel_cnf", "max_solver_vars", "compactions",
         "aig_nodes", "top_ops"]
 
 

@@ -260,7 +260,8 @@ class SatAlgebra(SetAlgebraBase):
 
     def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 5_000,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
-                 solver_options: dict | None = None):
+                 solver_options: dict | None = None, block_gates: int | None = 20_000,
+                 block_bits: int = 2):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -321,6 +322,22 @@ class SatAlgebra(SetAlgebraBase):
             "cnf_vars": self._solver.nof_vars(),
             "cnf_clauses": self._solver.nof_clauses(),
         }
+        # blocks of the code space for the structural queries (large relations only)
+        self._blocks = None
+        self._block_memo: list[dict] = []
+        if self.structural and block_gates is not None \
+                and self._st["relation"]["aig_gates"] > block_gates:
+            top = [(d, k) for d in range(e.dim)
+                   for k in range(max(0, e.bits[d] - block_bits), e.bits[d]) if e.bits[d] > block_bits]
+            if top:
+                vs = [e.state_var(d, k) for d, k in top]
+                self._blocks = []
+                for code in range(1 << len(vs)):
+                    lits = tuple(v if (code >> i) & 1 else -v for i, v in enumerate(vs))
+                    self._blocks.append((lits, {v: TRUE if l > 0 else FALSE
+                                                for v, l in zip(vs, lits)}))
+                self._block_memo = [{} for _ in self._blocks]
+        self._st["blocks"] = len(self._blocks or [])
         self._st["setup_seconds"] = round(time.perf_counter() - t0, 4)
 
     # -- the solver ------------------------------------------------------------------------
@@ -331,6 +348,10 @@ class SatAlgebra(SetAlgebraBase):
         common = [c.valid_x, c.valid_xp, c.cell_xp, c.valid_u]
         if key == "sets":
             return [c.valid_x, c.cell_x]
+        if key.startswith("x/"):             # a block of the x solver: its cofactors
+            b = int(key[2:])
+            return [self.aig.compose(r, self._blocks[b][1], self._block_memo[b])
+                    for r in self._roots("x")]
         if key == "x":
             # the bound circuits (per input) of the box relations: encoded once per solver
             out = [c.valid_x, c.cell_x]
@@ -541,14 +562,15 @@ class SatAlgebra(SetAlgebraBase):
         self._st["compaction_cubes"] += len(cubes)
         return out
 
-    def _enum_cells(self, q: int, ctx: str, blocked=()) -> list[tuple]:
+    def _enum_cells(self, q: int, ctx, blocked=(), fixed=()) -> list[tuple]:
         """Cubes over the state bits covering exactly the grid-cell codes that satisfy ``q``
         (a formula over x): enumerate solutions of ``cell(x) ∧ q`` and lift each solution x* to
         a cube by the unsat core of ``x* ∧ cell(x) ∧ ¬q`` — phantom codes (index ≥ n_d, sink
         bit) are don't-cares, removed cells are not, so every cube is cell-exact and decodes
         into index boxes that may serve as a predecessor target — then block the cube.
         Cubes in ``blocked`` (known to lie inside ``q``) are blocked from the start: the new
-        cubes cover the rest (they may overlap the blocked ones)."""
+        cubes cover the rest (they may overlap the blocked ones). ``fixed`` literals (a block
+        of the code space, see :meth:`_box_query`) are assumed and kept in every cube."""
         if q == FALSE:
             return []
         self._use(ctx)
@@ -562,16 +584,17 @@ class SatAlgebra(SetAlgebraBase):
         self._st["enumerations"] += 1
         for cube in blocked:
             solver.add_clause([-act] + [-l for l in cube])
-        while self._solve([sq, scell, act]):
+        fixed = list(fixed)
+        while self._solve([sq, scell, act] + fixed):
             m = solver.get_model()
             fix = [m[v - 1] for v in xs]
             ok = self._solve(fix + [-sq, scell], lift=True)
             assert not ok, "lifting query satisfiable"
-            fixset = set(fix)
+            fixset = set(fix) - set(fixed)
             cube = [l for l in (solver.get_core() or []) if l in fixset]
             if self.expand and len(cube) > 1:
-                cube = self._expand(cube, [-sq, scell], fixset)
-            cube = tuple(cube)
+                cube = self._expand(cube, [-sq, scell] + fixed, fixset)
+            cube = tuple(fixed) + tuple(cube)
             cubes.append(cube)
             solver.add_clause([-act] + [-l for l in cube])
         solver.add_clause([-act])
@@ -816,11 +839,23 @@ class SatAlgebra(SetAlgebraBase):
                             neg(self._hits(rel, u, self._bad_cover(t))))
 
     def _box_query(self, within, u, per_u) -> int:
-        """``{x ∈ within | ∃u. per_u(u)(x)}`` by SAT enumeration over x (lifted cubes)."""
+        """``{x ∈ within | ∃u. per_u(u)(x)}`` by SAT enumeration over x (lifted cubes).
+
+        With large relation circuits (every SAT call pays for everything its solver holds)
+        the code space is split into blocks by the top index bits: the query is cofactored
+        per block (``q = ∨_b (block_b ∧ q|_b)``, the bound diagrams fall apart into their
+        sub-diagrams) and enumerated in that block's solver, every cube keeping the block."""
         us = range(self.n_inputs) if u is None else [u]
         body = self.aig.or_all(per_u(uu) for uu in us)
         q = self.aig.and_all([self.c.valid_x, TRUE if within is None else within, body])
-        cubes = self._enum_cells(q, "x")
+        if self._blocks is None or q == FALSE:
+            cubes = self._enum_cells(q, "x")
+        else:
+            cubes = []
+            for b, (lits, sub) in enumerate(self._blocks):
+                qb = self.aig.compose(q, sub, self._block_memo[b])
+                if qb != FALSE:
+                    cubes += self._enum_cells(qb, f"x/{b}", fixed=lits)
         out = self.aig.cover(cubes)
         self._covers.setdefault(out, cubes)
         if within is not None:

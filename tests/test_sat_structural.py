@@ -100,3 +100,21 @@ def test_seminaive_steps_are_used_and_exact():
     for k in ref.sets:
         assert np.array_equal(ref.sets[k], r.sets[k]), k
     assert np.array_equal(ref.controller.table, r.controller.table)
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=st.one_of(st.tuples(st.integers(5, 30)), st.tuples(st.integers(5, 9), st.integers(5, 9)),
+                      st.tuples(st.integers(3, 5), st.integers(3, 5), st.integers(5, 7))),
+       seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
+       per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
+def test_blocked_queries_agree(dims, seed, n_inputs, per, bits):
+    """The per-block solvers (forced here; used for large relations such as Van der Pol's)
+    give the explicit backend's sets and controller."""
+    from satsynth.pipeline import synthesize
+    a = random_box_abstraction(np.random.default_rng(seed), dims, per[:len(dims)], n_inputs)
+    ref = synthesize(a, "explicit")
+    r = synthesize(a, "sat", backend_options={"block_gates": 0, "block_bits": bits})
+    assert r.stats["blocks"] > 0
+    for k in ref.sets:
+        assert np.array_equal(ref.sets[k], r.sets[k]), k
+    assert np.array_equal(ref.controller.table, r.controller.table)
