@@ -504,9 +504,16 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
 
 
 def _check_fu_in_fo(fo: BoxRelation, fu: BoxRelation, valid: np.ndarray):
-    """Fu ⊆ Fo always (S2 ⊆ S1); a violation would be a soundness bug, so it is checked
-    (in int32, over blocks of pairs that stay in cache)."""
-    pv = np.repeat(valid, fo.n_inputs)
+    """Fu ⊆ Fo always (S2 ⊆ S1); a violation would be a soundness bug, so it is checked."""
+    p = first_fu_outside_fo(fo, fu, valid)
+    if p is not None:
+        raise AssertionError(f"Fu ⊄ Fo at pair {p}: Fu box {fu.lo[p]}..{fu.hi[p]} sink "
+                             f"{fu.sink[p]}, Fo box {fo.lo[p]}..{fo.hi[p]} sink {fo.sink[p]}")
+
+
+def _first_box_pair_outside(fo: BoxRelation, fu: BoxRelation, pv: np.ndarray) -> int | None:
+    """Box relations: compared per dimension (in int32, over blocks of pairs that stay in
+    cache), without expanding a box."""
     n = fo.grid.n
     P = len(pv)
     for start in range(0, P, _CHECK_PAIRS):
@@ -526,9 +533,25 @@ def _check_fu_in_fo(fo: BoxRelation, fu: BoxRelation, valid: np.ndarray):
         bad &= fu_nonempty
         bad |= fu.sink[sl] & ~fo.sink[sl] & pv[sl]
         if bad.any():
-            p = start + int(np.flatnonzero(bad)[0])
-            raise AssertionError(f"Fu ⊄ Fo at pair {p}: Fu box {fu.lo[p]}..{fu.hi[p]} sink "
-                                 f"{fu.sink[p]}, Fo box {fo.lo[p]}..{fo.hi[p]} sink {fo.sink[p]}")
+            return start + int(np.flatnonzero(bad)[0])
+    return None
+
+
+def first_fu_outside_fo(fo, fu, valid: np.ndarray) -> int | None:
+    """The first valid pair p with Fu(p) ⊄ Fo(p) (a successor cell, or φ, of Fu missing from
+    Fo), or None. SPEC §3 guarantees Fu ⊆ Fo for grid abstractions; an abstraction read from
+    a file must be checked, since the fixed points rely on it (fixpoints.py)."""
+    pv = np.repeat(valid, fo.n_inputs)
+    if isinstance(fo, BoxRelation) and isinstance(fu, BoxRelation):
+        return _first_box_pair_outside(fo, fu, pv)
+    bad = fu.sink & ~fo.sink
+    fo_keys = np.sort(np.concatenate(list(fo.edge_keys()) or [np.zeros(0, np.int64)]))
+    for keys in fu.edge_keys():       # cell·2³² + pair, for every edge of Fu
+        pos = np.minimum(np.searchsorted(fo_keys, keys), max(len(fo_keys) - 1, 0))
+        found = fo_keys[pos] == keys if len(fo_keys) else np.zeros(len(keys), dtype=bool)
+        bad[keys[~found] & 0xFFFFFFFF] = True
+    hit = np.flatnonzero(bad & pv)
+    return int(hit[0]) if len(hit) else None
 
 
 # -- finite abstractions given directly (SPEC §6.1) ----------------------------------------
@@ -580,11 +603,11 @@ def finite(cells: list[str], inputs: list[str], f_over: dict, f_under: dict,
 
     fo = build(f_over, True, "f_over")
     fu = build(f_under, False, "f_under")
-    for p in range(N * U):
-        if not set(fu.members(p)) <= set(fo.members(p)) or (fu.sink[p] and not fo.sink[p]):
-            c, u = cells[p // U], inputs[p % U]
-            raise SpecError("abstraction.f_under", f"Fu({c}, {u}) is not a subset of Fo({c}, {u})",
-                            "Fu ⊆ Fo must hold: add the missing successors to f_over")
+    p = first_fu_outside_fo(fo, fu, np.ones(N, dtype=bool))
+    if p is not None:
+        c, u = cells[p // U], inputs[p % U]
+        raise SpecError("abstraction.f_under", f"Fu({c}, {u}) is not a subset of Fo({c}, {u})",
+                        "Fu ⊆ Fo must hold: add the missing successors to f_over")
 
     def mask(names, what):
         m = np.zeros(N, dtype=bool)

@@ -122,8 +122,20 @@ def from_json(d: dict, path: str = "<json>") -> Abstraction:
     bo = _ids(d, "b_over", N, path) & valid
     fo = _rel_from_json(d, "f_over", grid, N, U, path)
     fu = _rel_from_json(d, "f_under", grid, N, U, path)
+    check_fu_in_fo(fo, fu, valid, f"{path}:f_under")
     return Abstraction(N, U, valid, bu, bo, fo, fu, grid=grid, inputs=d.get("inputs"),
                        cell_names=d.get("cell_names"), info=dict(d.get("info") or {}))
+
+
+def check_fu_in_fo(fo, fu, valid, field: str) -> None:
+    """Refuse an abstraction whose Fu is not inside its Fo (SPEC §3), naming the first pair."""
+    from .abstraction import first_fu_outside_fo
+    p = first_fu_outside_fo(fo, fu, valid)
+    if p is not None:
+        U = fo.n_inputs
+        raise SpecError(field, f"Fu(cell {p // U}, input {p % U}) is not a subset of its Fo "
+                        "(a successor or the sink of Fu is missing from Fo)",
+                        "Fu ⊆ Fo must hold (SPEC §3): add the missing successors to f_over")
 
 
 def save(a: Abstraction, path) -> Path:

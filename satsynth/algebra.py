@@ -10,6 +10,10 @@ successors in Fo but not in Fu), an optional input index ``u`` (``None``: there 
 and an optional ``within`` set: the caller needs only ``result ∩ within``, and a backend may
 use it to skip work (a μ-loop passes the cells not yet in Z). Backends are free to keep state
 between calls (incremental counters, live solvers) as long as every answer is exact.
+
+Optional: ``lfp(step) -> (Z, n) | None`` computes a whole μ-loop given as a
+:class:`~satsynth.fixpoints.Step` — the least fixed point and the number of evaluations of the
+step that Kleene iteration takes — or declines with None (see :func:`satsynth.fixpoints.mu`).
 """
 from __future__ import annotations
 

@@ -6,8 +6,9 @@ All four predecessor operators reduce to two per-pair questions about a set T:
 :class:`_Counts` keeps that vector for a few recently used sets and updates it incrementally:
 when T changes by Δ (a μ-loop adds a frontier, a ν-loop removes cells), only the pairs with a
 successor in Δ are touched, through the reverse adjacency (a worklist in the style of SCOTS's
-per-pair counters). Large changes, or relations too large for a reverse adjacency within the
-memory budget, are recounted from scratch with a summed-area table in O(|pairs|·2^n).
+per-pair counters). Large changes, relations too large for a reverse adjacency within the
+memory budget, and relations whose adjacency has not yet paid for itself (see :class:`_Term`)
+are recounted from scratch with a summed-area table in O(|pairs|·2^n).
 
 Whole μ-loops are solved in one pass by :meth:`ExplicitAlgebra.lfp` (a level-synchronous
 worklist, module :mod:`satsynth.fixpoints` hands it the step as data): its levels are the
@@ -23,6 +24,7 @@ import time
 import numpy as np
 
 from .algebra import SetAlgebraBase, register
+from .errors import SpecError
 from .relation import BoxRelation
 
 #: the largest reverse adjacency (successor cells, int32 each) built by default
@@ -59,12 +61,12 @@ _BUILD_AT_ONCE_NS = 250_000_000
 
 
 
-def _count_ns(rel, n_pairs: int) -> int:
-    """Estimated cost of ``rel.count_in(mask, pairs)`` for n_pairs pairs."""
+def _count_ns(rel, n_pairs: int, n_edges: int) -> int:
+    """Estimated cost of ``rel.count_in(mask, pairs)`` for n_pairs pairs (n_edges in rel)."""
     if isinstance(rel, BoxRelation):     # a summed-area table, 2^n corners per pair
         table = rel.n_cells * 2 ** sum(rel.grid.periodic)
         return n_pairs * _NS_PULL_CORNER * 2 ** rel.grid.dim + table * _NS_TABLE_CELL
-    return int(rel.sizes().sum()) * _NS_TABLE_CELL   # a pass over every successor list
+    return n_edges * _NS_TABLE_CELL   # a pass over every successor list
 
 
 class _Counts:
@@ -77,9 +79,11 @@ class _Counts:
     and removed; only the pairs with a successor among them are touched.
     """
 
-    def __init__(self, relation, sizes, subset_ok, empty_ref, n_slots=4, budget=REVERSE_BUDGET):
+    def __init__(self, relation, sizes, subset_ok, n_slots=4, budget=REVERSE_BUDGET):
         self.rel = relation
-        self.empty_ref = empty_ref
+        if relation.n_pairs >= 2 ** 31 or relation.n_cells >= 2 ** 31:
+            raise SpecError("--eta", f"{relation.n_pairs} cell-input pairs: the explicit backend "
+                            "holds pair and cell ids in 32 bits", "use a coarser grid")
         self.sizes = sizes.astype(np.int32)
         self.ok = subset_ok
         self.slots: list[list] = []
@@ -122,7 +126,7 @@ class _Counts:
         """
         edges = int(self.sizes[ok].sum())
         if edges * 2 >= self.n_edges and self.n_edges <= self.budget:
-            return self.reverse() if build else None
+            return self.reverse() if build or self._rev is not None else None
         r = self._restricted
         if r is not None and edges * 2 >= r[1] and not (ok & ~r[0]).any():
             return r[2]
@@ -173,7 +177,7 @@ class _Counts:
             subset = (counts == self.sizes) & self.ok
             meets = counts > 0
             self.stats["full"] += 1
-            self.unreversed_ns += _count_ns(self.rel, self.rel.n_pairs)
+            self.unreversed_ns += _count_ns(self.rel, self.rel.n_pairs, self.n_edges)
         slot = [t, counts, subset, meets]
         if len(self.slots) >= self.n_slots:
             self.slots.pop(0)
@@ -224,7 +228,7 @@ class _Term:
         self.rev = None
         self.waiting = np.flatnonzero(ok)
         self.build_ns = int(counts.sizes[ok].sum()) * _NS_BUILD_EDGE
-        self.pull_ns = lambda k: _count_ns(counts.rel, k)
+        self.pull_ns = lambda k: _count_ns(counts.rel, k, counts.n_edges)
         self.stats = {"touched": 0, "push": 0, "pull": 0}
 
     def _cells(self, pairs):
@@ -271,7 +275,8 @@ class _Term:
         adjacency that costs less than :data:`_BUILD_AT_ONCE_NS` is built at once."""
         pull_ns = self.pull_ns(len(self.waiting))
         push_ns = int(self.c.degree()[frontier].sum()) * _NS_PUSH_EDGE
-        if self.rev is None and self.c.unreversed_ns < self.build_ns > _BUILD_AT_ONCE_NS:
+        if self.rev is None and self.build_ns > _BUILD_AT_ONCE_NS \
+                and self.c.unreversed_ns < self.build_ns:
             return True
         return pull_ns < push_ns
 
@@ -313,7 +318,7 @@ class ExplicitAlgebra(SetAlgebraBase):
         pair_valid = np.repeat(self.valid, self.n_inputs)
         self._counts = {}
         for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
-            self._counts[r] = _Counts(rel, rel.sizes(), pair_valid & ~rel.sink, self._empty,
+            self._counts[r] = _Counts(rel, rel.sizes(), pair_valid & ~rel.sink,
                                       budget=reverse_budget)
         self._calls: dict[str, list] = {}
         self._lfp_stats = {"levels": 0, "touched": 0, "push": 0, "pull": 0}
@@ -428,8 +433,10 @@ class ExplicitAlgebra(SetAlgebraBase):
                 continue
             wp = np.repeat(term.within, n_u) if n_u > 1 else term.within
             if term.op == "cpre":
-                rel = term.rel
-                ok = wp & self._subset(rel, bound)
+                rel, c = term.rel, self._counts[term.rel]
+                ok = wp & c.ok
+                idx = np.flatnonzero(ok)     # F(p) ⊆ bound, counted for these pairs only
+                ok[idx[c.rel.count_in(bound, idx) != c.sizes[idx]]] = False
             elif term.op == "pre":
                 if term.rel not in self._counts:
                     return None

@@ -38,7 +38,7 @@ log = logging.getLogger("satsynth.fixpoints")
 Progress = Callable[[str, int, int, int], None] | None   # (name, outer, inner, |Y|)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Term:
     """``within ∩ op(Z)``: one Z-dependent term of a μ-step.
 
@@ -57,7 +57,7 @@ class Term:
         assert (self.t is not None) == (self.op in ("apre", "upre")), self.op
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Step:
     """A μ-step ``F(Z) = seed ∪ ⋃ terms(Z)`` — the shape of every μ-loop of SPEC §4."""
 
@@ -123,7 +123,8 @@ def mu(alg, step: Step, keep: list | None = None) -> tuple[Any, int]:
 
 def nu_mu(alg, name: str, y0, step_of: Callable[[Any], Step], progress: Progress = None,
           keep_iterates: bool = False) -> Result:
-    """νY. μZ. F(Y, Z), with ``step_of(Y)`` the μ-step for Y; every term lies inside Y."""
+    """νY. μZ. F(Y, Z), with ``step_of(Y)`` the μ-step for Y, its seed and every term's
+    within inside Y (so every iterate Z ⊆ Y, which the rewrites of the module doc need)."""
     t0 = time.perf_counter()
     if log.isEnabledFor(logging.INFO):
         log.info("%s: start, |Y0| = %d", name, alg.count(y0))

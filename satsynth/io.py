@@ -97,6 +97,8 @@ def load_abstraction(path) -> Abstraction:
         else:
             rels[key] = ListRelation(N, U, arch[f"{key}_indptr"], arch[f"{key}_indices"],
                                      arch[f"{key}_sink"].copy())
+    from .abstraction_json import check_fu_in_fo
+    check_fu_in_fo(rels["fo"], rels["fu"], arch["valid"], f"{path}:fu")
     return Abstraction(N, U, arch["valid"], arch["b_under"], arch["b_over"], rels["fo"],
                        rels["fu"], grid=grid, inputs=meta["inputs"],
                        cell_names=meta["cell_names"],

@@ -50,7 +50,7 @@ class Relation:
 
     def edges(self, pairs: np.ndarray | None = None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """Chunks of (pair ids, cell ids), every (p, successor) once — of the given pairs
-        (increasing ids) or of all."""
+        (an array of distinct ids) or of all; no order is promised."""
         raise NotImplementedError
 
     def n_edges(self) -> int:
@@ -79,14 +79,13 @@ class Relation:
             if len(key) == 0:
                 continue
             key.sort()
-            halves = key.view(np.int32)          # little-endian: [pair, cell] per key
-            assert halves.dtype.byteorder in "=<" and np.little_endian
-            c = halves[1::2]
+            halves = key.view(np.int32)          # [low, high] = [pair, cell] on little-endian
+            c = halves[1::2] if np.little_endian else halves[0::2]
             starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
             runs = np.diff(np.r_[starts, len(c)])
             first = c[starts].astype(np.int64)
             pos = np.repeat(fill[first] - starts, runs) + np.arange(len(c))
-            out[pos] = halves[0::2]
+            out[pos] = halves[0::2] if np.little_endian else halves[1::2]
             fill[first] += runs
         return indptr, out
 
@@ -134,7 +133,9 @@ class BoxRelation(Relation):
 
     def _corners(self) -> tuple[np.ndarray, np.ndarray]:
         """Per corner of every pair's box, its flat index into :meth:`_table` (int32[2^n, P],
-        0 for empty boxes, whose table entry is 0) and the corner's sign — computed once."""
+        int64 for tables of 2³¹ entries or more; 0 for empty boxes, whose table entry is 0) and
+        the corner's sign — computed once (2^n·P integers kept with the relation, whose boxes
+        never change)."""
         if self._corner_cache is None:
             shape = [(2 * k if p else k) + 1 for k, p in zip(self.grid.n, self.grid.periodic)]
             strides = np.ones(len(shape), dtype=np.int64)      # C order, as _table's array
@@ -158,14 +159,16 @@ class BoxRelation(Relation):
     def count_in(self, mask, pairs=None):
         flat = self._table(mask).reshape(-1)
         idx, signs = self._corners()
-        total = np.zeros(self.n_pairs if pairs is None else len(pairs), dtype=np.int64)
+        # int32 inclusion–exclusion: exact modulo 2³², and every box holds < 2³¹ cells, so even
+        # a table whose prefix sums wrapped gives the right counts
+        total = np.zeros(self.n_pairs if pairs is None else len(pairs), dtype=np.int32)
         for k in range(len(signs)):
             v = flat[idx[k] if pairs is None else idx[k, pairs]]
             if signs[k] > 0:
                 total += v
             else:
                 total -= v
-        return total
+        return total.astype(np.int64)
 
     def members(self, p: int) -> np.ndarray:
         lo, hi = self.lo[p], self.hi[p]
@@ -183,10 +186,9 @@ class BoxRelation(Relation):
         ids, ext = ids[keep], ext[keep]
         if len(ids) == 0:
             return
-        base = int(ext.max()) + 1
-        key = ext @ (base ** np.arange(self.grid.dim, dtype=np.int64))
-        order = np.argsort(key, kind="stable")
-        key = key[order]
+        _, key = np.unique(ext, axis=0, return_inverse=True)
+        order = np.argsort(key.reshape(-1), kind="stable")
+        key = key.reshape(-1)[order]
         cut = np.flatnonzero(np.r_[True, key[1:] != key[:-1], True])
         for a, b in zip(cut[:-1], cut[1:]):
             yield ids[order[a:b]], tuple(int(e) for e in ext[order[a]])

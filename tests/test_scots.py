@@ -225,3 +225,30 @@ def test_cli_abstraction_export_run(tmp_path, capfd):
     assert "backend bdd" in out
     sets, _ = io.load_sets(tmp_path / "r" / "sets.npz")
     assert int(sets["w_under"].sum()) == 372
+
+
+@pytest.mark.parametrize("fu_succ,fu_sink", [([[], [2], [2]], [0]),      # φ in Fu, not in Fo
+                                             ([[0], [2], [2]], [])])     # a cell of Fu not in Fo
+def test_abstraction_json_fu_outside_fo_refused(fu_succ, fu_sink):
+    """Fu ⊆ Fo (SPEC §3) is what the fixed points rely on: an imported abstraction that breaks
+    it stops with the field and the pair named, instead of giving a silently wrong W̲."""
+    from satsynth.errors import SpecError
+    d = {"format": abstraction_json.FORMAT, "version": 1, "n_cells": 3, "n_inputs": 1,
+         "grid": None, "b_under": [2], "b_over": [2],
+         "f_over": {"kind": "list", "successors": [[1], [2], [2]], "sink": []},
+         "f_under": {"kind": "list", "successors": fu_succ, "sink": fu_sink}}
+    with pytest.raises(SpecError, match=r"f_under.*cell 0, input 0"):
+        abstraction_json.from_json(d)
+    d["f_under"] = {"kind": "list", "successors": [[1], [2], [2]], "sink": []}
+    assert abstraction_json.from_json(d).n_cells == 3          # a consistent one still loads
+
+
+def test_abstraction_npz_fu_outside_fo_refused(tmp_path):
+    from satsynth.errors import SpecError
+    a, _ = pipeline.build_abstraction(spec.load(EXAMPLES / "robot.toml"))
+    p = next(p for p in range(a.f_under.n_pairs) if not a.f_under.empty()[p])
+    a.f_under.lo[p] = a.f_over.hi[p] + 1          # Fu box moved outside Fo
+    a.f_under.hi[p] = a.f_over.hi[p] + 1
+    io.save_abstraction(a, tmp_path / "bad.npz")
+    with pytest.raises(SpecError, match="not a subset"):
+        io.load_abstraction(tmp_path / "bad.npz")
