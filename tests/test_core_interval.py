@@ -214,19 +214,22 @@ def _check_transcendental(op, f, crit, a, b, ulps=12):
 PI = mpmath.pi
 
 
+#: widths below one period of sin/cos (drawn directly: filtering two independent endpoints by
+#: |b - a| < 6.2 rejected ~88 % of the draws and tripped hypothesis's filter health check)
+width = st.floats(min_value=0, max_value=6.2, exclude_max=True)
+
+
 @SET
-@given(small, small)
-def test_sin_range(a, b):
-    assume(abs(b - a) < 6.2)
+@given(small, width)
+def test_sin_range(a, w):
     # the extrema of sin sit at π/2 + kπ; two families, both checked
-    _check_transcendental(I.iv_sin, mpmath.sin, (PI / 2, PI), a, b)
+    _check_transcendental(I.iv_sin, mpmath.sin, (PI / 2, PI), a, a + w)
 
 
 @SET
-@given(small, small)
-def test_cos_range(a, b):
-    assume(abs(b - a) < 6.2)
-    _check_transcendental(I.iv_cos, mpmath.cos, (mpmath.mpf(0), PI), a, b)
+@given(small, width)
+def test_cos_range(a, w):
+    _check_transcendental(I.iv_cos, mpmath.cos, (mpmath.mpf(0), PI), a, a + w)
 
 
 @SET
