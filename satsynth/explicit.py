@@ -31,6 +31,8 @@ from .relation import BoxRelation
 REVERSE_BUDGET = int(os.environ.get("SATSYNTH_REVERSE_BUDGET", 700_000_000))
 #: np.int32(1), not 1: a Python int sends ``ufunc.at`` down a casting path 35× slower
 _ONE = np.int32(1)
+#: Apre(T,S): Fo ⊆ T ∧ Fu ∩ S ≠ ∅; Upre(T,S): Fu ⊆ T ∧ Fo ∩ S ≠ ∅ (SPEC §4) — (stay, progress)
+_STAY_PROGRESS = {"apre": ("fo", "fu"), "upre": ("fu", "fo")}
 
 
 def _unique(a: np.ndarray) -> np.ndarray:
@@ -399,10 +401,12 @@ class ExplicitAlgebra(SetAlgebraBase):
         return self._reduce(f"pre_{rel}", self._meets(rel, t), u, within)
 
     def apre(self, t, s, u=None, within=None):
-        return self._reduce("apre", self._subset("fo", t) & self._meets("fu", s), u, within)
+        stay, progress = _STAY_PROGRESS["apre"]
+        return self._reduce("apre", self._subset(stay, t) & self._meets(progress, s), u, within)
 
     def upre(self, t, s, u=None, within=None):
-        return self._reduce("upre", self._subset("fu", t) & self._meets("fo", s), u, within)
+        stay, progress = _STAY_PROGRESS["upre"]
+        return self._reduce("upre", self._subset(stay, t) & self._meets(progress, s), u, within)
 
     # -- least fixed points in one pass ---------------------------------------------------
     def lfp(self, step):
@@ -442,8 +446,8 @@ class ExplicitAlgebra(SetAlgebraBase):
                     return None
                 rel, ok = term.rel, wp.copy()
             else:
-                rel = "fu" if term.op == "apre" else "fo"
-                ok = wp & self._subset("fo" if term.op == "apre" else "fu", term.t)
+                stay, rel = _STAY_PROGRESS[term.op]
+                ok = wp & self._subset(stay, term.t)
             if ok.any():
                 parts.append(_Term(self._counts[rel], ok, term.op == "cpre", n_u, self.lfp_mode))
         in_z = np.zeros(self.n_cells, dtype=bool)

@@ -119,6 +119,11 @@ class BoxRelation(Relation):
         ext = np.maximum(self.hi.astype(np.int64) - self.lo + 1, 0)
         return ext.prod(axis=1)
 
+    def _tiled_shape(self) -> list[int]:
+        """Per dimension the extent of the grid with periodic dimensions tiled twice (what an
+        unwrapped index box lives in: lo in [0, n), hi < lo + n)."""
+        return [2 * k if p else k for k, p in zip(self.grid.n, self.grid.periodic)]
+
     def _table(self, mask: np.ndarray) -> np.ndarray:
         """Summed-area table of mask, tiled twice along periodic dimensions, zero-padded."""
         g = self.grid.to_grid(mask).astype(np.int32)
@@ -137,7 +142,7 @@ class BoxRelation(Relation):
         the corner's sign — computed once (2^n·P integers kept with the relation, whose boxes
         never change)."""
         if self._corner_cache is None:
-            shape = [(2 * k if p else k) + 1 for k, p in zip(self.grid.n, self.grid.periodic)]
+            shape = [k + 1 for k in self._tiled_shape()]       # _table's zero-padded array
             strides = np.ones(len(shape), dtype=np.int64)      # C order, as _table's array
             for d in range(len(shape) - 2, -1, -1):
                 strides[d] = strides[d + 1] * shape[d + 1]
@@ -237,7 +242,8 @@ class BoxRelation(Relation):
         lo, hi = lo[keep], hi[keep]
         n = self.grid.n
         per = self.grid.periodic
-        shape = [(2 * k if p else k) + 1 for k, p in zip(n, per)]
+        tiled = self._tiled_shape()
+        shape = [k + 1 for k in tiled]
         strides = np.cumprod([1] + shape[:-1])          # axis 0 fastest, as the grid's ids
         flat_idx, signs = [], []
         for corner in itertools.product((0, 1), repeat=self.grid.dim):
@@ -252,7 +258,7 @@ class BoxRelation(Relation):
         acc = acc.reshape(shape, order="F")
         for d in range(self.grid.dim):
             np.cumsum(acc, axis=d, out=acc)
-        acc = acc[tuple(slice(0, (2 * k if p else k)) for k, p in zip(n, per))]
+        acc = acc[tuple(slice(0, k) for k in tiled)]
         for d, (k, p) in enumerate(zip(n, per)):
             if p:
                 acc = np.take(acc, range(k), axis=d) + np.take(acc, range(k, 2 * k), axis=d)
