@@ -35,6 +35,11 @@ _ONE = np.int32(1)
 _STAY_PROGRESS = {"apre": ("fo", "fu"), "upre": ("fu", "fo")}
 
 
+def _escapes(a: np.ndarray, b: np.ndarray) -> bool:
+    """a ⊄ b."""
+    return a is not b and bool((a & ~b).any())
+
+
 def _unique(a: np.ndarray) -> np.ndarray:
     """Sorted distinct values (by sorting: on these small int arrays 10× faster than the
     hash table ``np.unique`` uses in numpy ≥ 2.3)."""
@@ -282,6 +287,17 @@ class _Term:
             return True
         return pull_ns < push_ns
 
+    def guided(self, cells, in_z) -> np.ndarray:
+        """Of ``cells`` (not in Z), those with a pair of this term that fires against Z."""
+        pairs = (cells[:, None] * self.n_u + np.arange(self.n_u)).reshape(-1) \
+            if self.n_u > 1 else cells
+        pairs = pairs[self.ok[pairs]]
+        if not len(pairs):
+            return pairs
+        inside = self.c.rel.count_in(in_z, pairs)
+        fired = pairs[inside == self.c.sizes[pairs]] if self.subset else pairs[inside > 0]
+        return self._cells(fired)
+
     def _pull(self, frontier, in_z):
         w = self.waiting
         w = w[self.ok[w] & ~in_z[self._cells(w)]]
@@ -311,8 +327,8 @@ class ExplicitAlgebra(SetAlgebraBase):
                  lfp_mode: str = "auto"):
         a = abstraction
         self.worklist = worklist   # False: μ-loops iterate through the generic Kleene loop
-        assert lfp_mode in ("auto", "push", "pull"), lfp_mode
-        self.lfp_mode = lfp_mode   # push/pull: force one way for every level (tests)
+        assert lfp_mode in ("auto", "push", "pull", "guided"), lfp_mode
+        self.lfp_mode = lfp_mode   # push/pull/guided: force one way wherever it applies (tests)
         self.abstraction = a
         self.n_cells, self.n_inputs = a.n_cells, a.n_inputs
         self.valid = a.valid.copy()
@@ -323,7 +339,8 @@ class ExplicitAlgebra(SetAlgebraBase):
             self._counts[r] = _Counts(rel, rel.sizes(), pair_valid & ~rel.sink,
                                       budget=reverse_budget)
         self._calls: dict[str, list] = {}
-        self._lfp_stats = {"levels": 0, "touched": 0, "push": 0, "pull": 0}
+        self._lfp_stats = {"levels": 0, "touched": 0, "push": 0, "pull": 0, "guided": 0}
+        self._last_lfp = None      # (step, entry levels, evaluations) of the last lfp
         self._provenance: dict[int, tuple] = {}   # id(result) -> (result, base, cells, added)
 
     # -- Boolean operations --------------------------------------------------------------
@@ -450,18 +467,12 @@ class ExplicitAlgebra(SetAlgebraBase):
                 ok = wp & self._subset(stay, term.t)
             if ok.any():
                 parts.append(_Term(self._counts[rel], ok, term.op == "cpre", n_u, self.lfp_mode))
-        in_z = np.zeros(self.n_cells, dtype=bool)
-        level = [np.flatnonzero(step.seed)] + [part.first_level() for part in parts]
-        frontier = _unique(np.concatenate(level))
-        n = 1
-        while len(frontier):
-            in_z[frontier] = True
-            n += 1
-            level = [part.fire(frontier, in_z) for part in parts]
-            if not level:
-                break
-            cand = np.concatenate(level) if len(level) > 1 else level[0]
-            frontier = _unique(cand[~in_z[cand]])
+        previous = self._bounding_levels(step)
+        if previous is not None and self._prefer_guided(parts, previous):
+            in_z, levels, n = self._guided(step, parts, previous)
+        else:
+            in_z, levels, n = self._levels(step, parts)
+        self._last_lfp = (step, levels, n)
         rec = self._calls.setdefault("lfp", [0, 0.0])
         rec[0] += 1
         rec[1] += time.perf_counter() - t0
@@ -470,6 +481,86 @@ class ExplicitAlgebra(SetAlgebraBase):
             for k in ("touched", "push", "pull"):
                 self._lfp_stats[k] += part.stats[k]
         return in_z, n
+
+    def _levels(self, step, parts):
+        """The worklist proper: (Z, entry level per cell, number of F-evaluations)."""
+        in_z = np.zeros(self.n_cells, dtype=bool)
+        levels = np.zeros(self.n_cells, dtype=np.int32)
+        level = [np.flatnonzero(step.seed)] + [part.first_level() for part in parts]
+        frontier = _unique(np.concatenate(level))
+        n = 1
+        while len(frontier):
+            in_z[frontier] = True
+            levels[frontier] = n
+            n += 1
+            level = [part.fire(frontier, in_z) for part in parts]
+            if not level:
+                break
+            cand = np.concatenate(level) if len(level) > 1 else level[0]
+            frontier = _unique(cand[~in_z[cand]])
+        return in_z, levels, n
+
+    # -- a ν-loop's next μ-loop, guided by the previous one's levels ---------------------------
+    def _bounding_levels(self, step):
+        """The entry levels of the previous lfp if its step F bounds this one, F'(Z) ⊆ F(Z)
+        for every Z — same terms, each seed, within and fixed argument T a subset of the
+        previous one's (every operator is monotone in them) — else None.
+
+        Then the Kleene iterates satisfy Z'_j ⊆ Z_j (induction: Z'_j = F'(Z'_{j-1}) ⊆
+        F(Z_{j-1})), so a cell can enter Z' at level j only if it had entered Z by level j.
+        That is the situation of every ν-loop: Y shrinks, and so does everything built from it.
+        """
+        if self._last_lfp is None:
+            return None
+        old, levels, n = self._last_lfp
+        if len(old.terms) != len(step.terms) or _escapes(step.seed, old.seed):
+            return None
+        for a, b in zip(step.terms, old.terms):
+            if a.op != b.op or a.rel != b.rel or _escapes(a.within, b.within) or (
+                    a.t is not None and _escapes(a.t, b.t)):
+                return None
+        return levels, n
+
+    def _prefer_guided(self, parts, previous) -> bool:
+        if self.lfp_mode in ("push", "pull"):
+            return False
+        if self.lfp_mode == "guided":
+            return True
+        levels, n = previous
+        cells = int(np.count_nonzero(levels))
+        guided_ns = sum(n * _count_ns(p.c.rel, 0, p.c.n_edges)
+                        + _count_ns(p.c.rel, cells * self.n_inputs, p.c.n_edges)
+                        - _count_ns(p.c.rel, 0, p.c.n_edges) for p in parts)
+        push_ns = sum(int(p.c.sizes[p.ok].sum()) * _NS_PUSH_EDGE for p in parts)
+        return guided_ns < push_ns
+
+    def _guided(self, step, parts, previous):
+        """Kleene's levels again, testing at level j only the cells the previous μ-loop had
+        by level j (and that are not in Z yet), by pull (summed-area counts against Z)."""
+        old_levels, _ = previous
+        order = np.argsort(old_levels, kind="stable")
+        sorted_levels = old_levels[order]
+        in_z = np.zeros(self.n_cells, dtype=bool)
+        levels = np.zeros(self.n_cells, dtype=np.int32)
+        pending = order[:0]
+        n = j = 1
+        while True:
+            bucket = order[np.searchsorted(sorted_levels, j, "left"):
+                           np.searchsorted(sorted_levels, j, "right")]
+            pending = np.concatenate((pending, bucket))
+            pending = pending[~in_z[pending]]
+            if not len(pending):
+                break
+            fired = [pending[step.seed[pending]]] + [p.guided(pending, in_z) for p in parts]
+            new = _unique(np.concatenate(fired))
+            if not len(new):
+                break
+            in_z[new] = True
+            levels[new] = j
+            n += 1
+            j += 1
+        self._lfp_stats["guided"] += j
+        return in_z, levels, n
 
     def stats(self):
         return {"counts": {r: dict(c.stats, reverse_edges=c.n_edges)

@@ -248,11 +248,12 @@ def _all_fixpoints(a, **opts):
 
 def check_worklist_is_kleene(a):
     kleene, _ = _all_fixpoints(a, worklist=False)
-    for mode in ("auto", "push", "pull"):
+    for mode in ("auto", "push", "pull", "guided"):
         one_pass, stats = _all_fixpoints(a, lfp_mode=mode)
         assert one_pass == kleene, mode  # same sets, same outer AND inner iteration counts
-        if mode != "auto":     # a forced mode is the only one used
+        if mode in ("push", "pull"):   # a forced mode is the only one used
             assert stats["lfp"]["pull" if mode == "push" else "push"] == 0, stats["lfp"]
+            assert stats["lfp"]["guided"] == 0, stats["lfp"]
     return stats
 
 
@@ -306,3 +307,18 @@ def test_worklist_mixes_push_and_pull():
         explicit._Term.prefer_pull = saved
     assert mixed == kleene
     assert stats["lfp"]["push"] > 0 and stats["lfp"]["pull"] > 0
+
+
+def test_guided_levels_used_by_nu_loops():
+    """A ν-loop's later μ-loops are bounded by the earlier ones: the guided pass runs (and the
+    sets and counts equal Kleene's, checked above for every mode)."""
+    from conftest import load_example
+    from satsynth.abstraction import abstract
+    a = abstract(load_example("vanderpol", [0.1]))
+    for formula in (fp.w_under, fp.almost_sure_reach, fp.worst_case_buchi):
+        alg = make_backend("explicit", a, lfp_mode="guided")
+        r = formula(alg, alg.from_mask(a.b_under))
+        assert r.outer > 1 and alg.stats()["lfp"]["guided"] > 0, formula.__name__
+        kleene = make_backend("explicit", a, worklist=False)
+        k = formula(kleene, kleene.from_mask(a.b_under))
+        assert (k.outer, k.inner) == (r.outer, r.inner) and (k.set == r.set).all()
