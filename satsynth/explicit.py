@@ -62,7 +62,7 @@ def _gather(rev, cells: np.ndarray) -> np.ndarray:
 
 
 #: rough costs (ns) behind the push/pull choices (:class:`_Term`, :meth:`_Counts.get`); only speed depends on them
-_NS_PUSH_EDGE, _NS_BUILD_EDGE, _NS_PULL_CORNER, _NS_TABLE_CELL = 15, 60, 9, 5
+_NS_PUSH_EDGE, _NS_BUILD_EDGE, _NS_PULL_CORNER, _NS_TABLE_CELL = 15, 100, 9, 5
 #: an adjacency cheaper than this (ns) to build is built without waiting for pulls to pay
 _BUILD_AT_ONCE_NS = 250_000_000
 

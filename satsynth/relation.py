@@ -191,9 +191,13 @@ class BoxRelation(Relation):
         ids, ext = ids[keep], ext[keep]
         if len(ids) == 0:
             return
-        _, key = np.unique(ext, axis=0, return_inverse=True)
-        order = np.argsort(key.reshape(-1), kind="stable")
-        key = key.reshape(-1)[order]
+        base = int(ext.max()) + 1
+        if base ** self.grid.dim < 2 ** 62:      # extents as one mixed-radix integer
+            key = ext @ (base ** np.arange(self.grid.dim, dtype=np.int64))
+        else:                                    # (it would overflow): rank the rows instead
+            key = np.unique(ext, axis=0, return_inverse=True)[1].reshape(-1)
+        order = np.argsort(key, kind="stable")
+        key = key[order]
         cut = np.flatnonzero(np.r_[True, key[1:] != key[:-1], True])
         for a, b in zip(cut[:-1], cut[1:]):
             yield ids[order[a:b]], tuple(int(e) for e in ext[order[a]])
