@@ -80,33 +80,9 @@ def _env(names, lo, hi):
 
 
 def _evaluate(e: E.Expr, env, memo: dict):
-    """:func:`satsynth.expr.evaluate` with :class:`IntervalOps`, sharing ``memo`` between all
-    expressions evaluated over the same ``env`` (keyed by structure, so the Jacobian and f reuse
-    each other's common subexpressions). A pure function of the node and env: sharing changes
-    no result."""
-    r = memo.get(e)
-    if r is not None:
-        return r
-    for node in E._postorder(e):
-        if node in memo:
-            continue
-        op = node.op
-        if op == "const":
-            r = IntervalOps.const(node.value)
-        elif op == "var":
-            try:
-                r = env[node.value]
-            except KeyError:
-                raise SpecError("dynamics", f"unknown variable {node.value!r}",
-                                "use x1..xn, u1..um or a declared parameter") from None
-        elif op == "if":
-            raise SpecError("dynamics", "a condition depends on the state",
-                              "branch only on inputs and parameters")
-        else:
-            a = [memo[c] for c in node.args]
-            r = IntervalOps.pow(a[0], node.value) if op == "pow" else getattr(IntervalOps, op)(*a)
-        memo[node] = r
-    return memo[e]
+    """:func:`satsynth.expr.evaluate` with :class:`IntervalOps` and a ``memo`` shared between
+    all expressions evaluated over the same ``env``."""
+    return E.evaluate(e, env, IntervalOps, memo)
 
 
 def _is_zero(e: E.Expr) -> bool:

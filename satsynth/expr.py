@@ -357,11 +357,22 @@ def diff(e: Expr, name: str) -> Expr:
 
 
 # -- interpretation ---------------------------------------------------------------------------
-def evaluate(e: Expr, env: Mapping[str, Any], ops) -> Any:
+def evaluate(e: Expr, env: Mapping[str, Any], ops, memo: dict | None = None) -> Any:
     """Interpret ``e`` with ``ops`` (an object with ``const add sub mul div neg pow sin cos exp
-    sqrt``); ``env`` maps each variable to a value of that interpretation."""
-    memo: dict[int, Any] = {}
+    sqrt``); ``env`` maps each variable to a value of that interpretation.
+
+    ``memo`` (optional) is shared between calls over the same ``env`` and keyed by structure
+    (nodes hash structurally), so expressions evaluated one after another — f and its
+    Jacobian — reuse each other's common subexpressions. Each node's value is a function of the
+    node and env alone, so sharing changes no result."""
+    if memo is None:
+        memo = {}
+    r = memo.get(e)
+    if r is not None:
+        return r
     for n in _postorder(e):
+        if n in memo:
+            continue
         op = n.op
         if op == "const":
             r = ops.const(n.value)
@@ -375,13 +386,10 @@ def evaluate(e: Expr, env: Mapping[str, Any], ops) -> Any:
             raise SpecError("dynamics", "a condition depends on the state",
                             "branch only on inputs and parameters")
         else:
-            a = [memo[id(c)] for c in n.args]
-            if op == "pow":
-                r = ops.pow(a[0], n.value)
-            else:
-                r = getattr(ops, op)(*a)
-        memo[id(n)] = r
-    return memo[id(e)]
+            a = [memo[c] for c in n.args]
+            r = ops.pow(a[0], n.value) if op == "pow" else getattr(ops, op)(*a)
+        memo[n] = r
+    return memo[e]
 
 
 class _NumberOps:

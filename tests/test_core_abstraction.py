@@ -433,27 +433,10 @@ def test_noise_under_shrinks_s2_only():
 
 
 # -- the grid evaluation (broadcast over slabs) against the per-cell evaluation -------------
-_TERMS = ["x1", "x2", "x1*x2", "x1^2", "sin(x2)", "cos(x1 + u1)", "u1*x2", "exp(x1/4)",
-          "x2/(3 + x1^2)", "sqrt(1 + x2^2)"]
-
-
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.sampled_from(_TERMS), min_size=1, max_size=3),
-       st.lists(st.sampled_from(_TERMS), min_size=1, max_size=3),
-       st.integers(1, 40), st.booleans(), st.booleans())
-def test_slab_evaluation_equals_per_cell(t1, t2, slab, periodic, obstacle):
-    """abstract() evaluates Φ on slabs of the grid with the variables on broadcast axes (a
-    subexpression of x1 alone is computed once per x1 column); the per-cell path
-    (``phi_override`` = :func:`phi` on each cell's box, the code path of z3 tightening) must
-    give the same bits: Φ, Fo/Fu boxes and sink flags, also when a slab is smaller than a row
-    and with removed cells."""
+def _check_slabs_equal_per_cell(s, slab):
+    """abstract() with slabs of ``slab`` elements gives the same bits as the per-cell path:
+    Φ, Fo/Fu boxes and sink flags."""
     import satsynth.abstraction as A
-    f1 = "x1 + 0.1*(" + " + ".join(t1) + ")"
-    f2 = "x2 - 0.1*(" + " - ".join(t2) + ")"
-    s = make_system(region=([-1, -1], [1, 1]), eta=[0.25, 0.2], inputs=[[0], [0.5]],
-                    noise=([-0.15, -0.3], [0.15, 0.3]), target=([0, 0], [0.5, 0.5]),
-                    dynamics=[f1, f2], periodic=[1] if periodic else [],
-                    obstacles=[([-0.5, -0.4], [0, 0.1])] if obstacle else [])
     old = A._SLAB
     A._SLAB = slab
     try:
@@ -468,24 +451,35 @@ def test_slab_evaluation_equals_per_cell(t1, t2, slab, periodic, obstacle):
         assert np.array_equal(r.sink, q.sink)
 
 
+_TERMS = ["x1", "x2", "x1*x2", "x1^2", "sin(x2)", "cos(x1 + u1)", "u1*x2", "exp(x1/4)",
+          "x2/(3 + x1^2)", "sqrt(1 + x2^2)"]
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.sampled_from(_TERMS), min_size=1, max_size=3),
+       st.lists(st.sampled_from(_TERMS), min_size=1, max_size=3),
+       st.integers(1, 40), st.booleans(), st.booleans())
+def test_slab_evaluation_equals_per_cell(t1, t2, slab, periodic, obstacle):
+    """abstract() evaluates Φ on slabs of the grid with the variables on broadcast axes (a
+    subexpression of x1 alone is computed once per x1 column); the per-cell path
+    (``phi_override`` = :func:`phi` on each cell's box, the code path of z3 tightening) must
+    give the same bits: Φ, Fo/Fu boxes and sink flags, also when a slab is smaller than a row
+    and with removed cells."""
+    f1 = "x1 + 0.1*(" + " + ".join(t1) + ")"
+    f2 = "x2 - 0.1*(" + " - ".join(t2) + ")"
+    s = make_system(region=([-1, -1], [1, 1]), eta=[0.25, 0.2], inputs=[[0], [0.5]],
+                    noise=([-0.15, -0.3], [0.15, 0.3]), target=([0, 0], [0.5, 0.5]),
+                    dynamics=[f1, f2], periodic=[1] if periodic else [],
+                    obstacles=[([-0.5, -0.4], [0, 0.1])] if obstacle else [])
+    _check_slabs_equal_per_cell(s, slab)
+
+
 def test_slab_evaluation_3d_dubins_equals_per_cell():
     """The same on the 3-D dubins example (periodic heading, obstacle, five inputs, u = 0
     limit) on a coarse grid split into several slabs."""
-    import satsynth.abstraction as A
     from conftest import load_example
     s = load_example("dubins").with_eta([0.25])
-    old = A._SLAB
-    A._SLAB = 200
-    try:
-        a = abstract(s)
-    finally:
-        A._SLAB = old
-    ref = abstract(s, phi_override=lambda k, ids, lo, hi: phi(s, k, lo, hi))
-    assert np.array_equal(a.phi_lo, ref.phi_lo, equal_nan=True)
-    assert np.array_equal(a.phi_hi, ref.phi_hi, equal_nan=True)
-    for r, q in ((a.f_over, ref.f_over), (a.f_under, ref.f_under)):
-        assert np.array_equal(r.lo, q.lo) and np.array_equal(r.hi, q.hi)
-        assert np.array_equal(r.sink, q.sink)
+    _check_slabs_equal_per_cell(s, 200)
 
 
 # -- exact location of floats on grid lines (Grid._floor_ratio, used by every overlap) -------
