@@ -61,11 +61,11 @@ def _gather(rev, cells: np.ndarray) -> np.ndarray:
     return pairs[offs]
 
 
-#: rough costs (ns) behind the push/pull choices (:class:`_Term`, :meth:`_Counts.get`); only speed depends on them
+#: rough costs (ns) behind the push/pull choices (:class:`_Term`, :meth:`_Counts.get`);
+#: only speed depends on them
 _NS_PUSH_EDGE, _NS_BUILD_EDGE, _NS_PULL_CORNER, _NS_TABLE_CELL = 15, 100, 9, 5
 #: an adjacency cheaper than this (ns) to build is built without waiting for pulls to pay
 _BUILD_AT_ONCE_NS = 250_000_000
-
 
 
 def _count_ns(rel, n_pairs: int, n_edges: int) -> int:
@@ -120,18 +120,20 @@ class _Counts:
             self._degree = self.rel.cover_counts()
         return self._degree
 
-    def can_reverse(self, ok: np.ndarray) -> bool:
-        """Whether :meth:`reverse_within` would give an adjacency for ``ok``."""
-        return bool(self._rev_ok) or int(self.sizes[ok].sum()) <= self.budget
+    def can_reverse(self, edges: int) -> bool:
+        """Whether :meth:`reverse_within` would give an adjacency for pairs with ``edges``."""
+        return bool(self._rev_ok) or edges <= self.budget
 
-    def reverse_within(self, ok: np.ndarray, build: bool = True):
+    def reverse_within(self, ok: np.ndarray, build: bool = True, edges: int | None = None):
         """A reverse adjacency that holds at least the edges of the pairs in ``ok``.
 
         The whole relation's when ``ok`` has half of its edges or more; else one restricted to
         a superset of ``ok``, kept while later calls ask for subsets of it (a ν-loop's pairs
         shrink) that still use half its edges. ``build=False``: only one already built.
+        ``edges``: the number of edges of ``ok``'s pairs, if the caller has it.
         """
-        edges = int(self.sizes[ok].sum())
+        if edges is None:
+            edges = int(self.sizes[ok].sum())
         if edges * 2 >= self.n_edges and self.n_edges <= self.budget:
             return self.reverse() if build or self._rev is not None else None
         r = self._restricted
@@ -210,8 +212,6 @@ class _Counts:
             np.greater(counts, 0, out=meets)
 
 
-
-
 class _Term:
     """One term of a μ-step inside :meth:`ExplicitAlgebra.lfp`: the pairs that may still fire.
 
@@ -234,7 +234,8 @@ class _Term:
         self.ok_initial = ok.copy()
         self.rev = None
         self.waiting = np.flatnonzero(ok)
-        self.build_ns = int(counts.sizes[ok].sum()) * _NS_BUILD_EDGE
+        self.edges = int(counts.sizes[self.waiting].sum())    # of the pairs that may fire
+        self.build_ns = self.edges * _NS_BUILD_EDGE
         self.pull_ns = lambda k: _count_ns(counts.rel, k, counts.n_edges)
         self.stats = {"touched": 0, "push": 0, "pull": 0}
 
@@ -252,9 +253,9 @@ class _Term:
     def fire(self, frontier: np.ndarray, in_z: np.ndarray) -> np.ndarray:
         """The cells of the pairs that fire now that ``frontier`` has entered Z (in ``in_z``)."""
         if self.can_push is None:
-            self.can_push = self.c.can_reverse(self.ok)
+            self.can_push = self.c.can_reverse(self.edges)
             if self.can_push:
-                self.rev = self.c.reverse_within(self.ok, build=self.mode == "push")
+                self.rev = self.c.reverse_within(self.ok, self.mode == "push", self.edges)
         if self.mode == "auto" and self.can_push and self.prefer_pull(frontier):
             if self.rev is None:
                 self.c.unreversed_ns += self.pull_ns(len(self.waiting))
@@ -262,7 +263,7 @@ class _Term:
         if not self.can_push:
             return self._pull(frontier, in_z)
         if self.rev is None:   # for the term's pairs as they were, so the next call reuses it
-            self.rev = self.c.reverse_within(self.ok_initial)
+            self.rev = self.c.reverse_within(self.ok_initial, edges=self.edges)
         hit = _gather(self.rev, frontier)
         self.stats["touched"] += len(hit)
         self.stats["push"] += 1
@@ -294,9 +295,16 @@ class _Term:
         pairs = pairs[self.ok[pairs]]
         if not len(pairs):
             return pairs
-        inside = self.c.rel.count_in(in_z, pairs)
-        fired = pairs[inside == self.c.sizes[pairs]] if self.subset else pairs[inside > 0]
-        return self._cells(fired)
+        return self._cells(self._fire_against(in_z, pairs))
+
+    def _fire_against(self, mask, pairs):
+        """Of ``pairs``, those with F(p) ⊆ mask (Cpre; their counters are made exact again,
+        for a later push) or F(p) ∩ mask ≠ ∅ (Pre-type), by summed-area counts."""
+        inside = self.c.rel.count_in(mask, pairs)
+        if self.subset:
+            self.remaining[pairs] = self.c.sizes[pairs] - inside
+            return pairs[self.remaining[pairs] == 0]
+        return pairs[inside > 0]
 
     def _pull(self, frontier, in_z):
         w = self.waiting
@@ -307,13 +315,11 @@ class _Term:
         if len(w) == 0:
             return w
         if self.subset:
-            inside = self.c.rel.count_in(in_z, w)
-            self.remaining[w] = self.c.sizes[w] - inside
-            fired = w[self.remaining[w] == 0]
-        else:
+            fired = self._fire_against(in_z, w)
+        else:     # a waiting pair met no earlier level, so meeting Z is meeting the newest
             new = np.zeros(len(in_z), dtype=bool)
             new[frontier] = True
-            fired = w[self.c.rel.count_in(new, w) > 0]
+            fired = self._fire_against(new, w)
         self.ok[fired] = False
         return self._cells(fired)
 
@@ -527,11 +533,12 @@ class ExplicitAlgebra(SetAlgebraBase):
         if self.lfp_mode == "guided":
             return True
         levels, n = previous
-        cells = int(np.count_nonzero(levels))
-        guided_ns = sum(n * _count_ns(p.c.rel, 0, p.c.n_edges)
-                        + _count_ns(p.c.rel, cells * self.n_inputs, p.c.n_edges)
-                        - _count_ns(p.c.rel, 0, p.c.n_edges) for p in parts)
-        push_ns = sum(int(p.c.sizes[p.ok].sum()) * _NS_PUSH_EDGE for p in parts)
+        pairs = int(np.count_nonzero(levels)) * self.n_inputs   # each tested about once
+        guided_ns = push_ns = 0
+        for p in parts:
+            table = _count_ns(p.c.rel, 0, p.c.n_edges)     # one summed-area table per level
+            guided_ns += n * table + _count_ns(p.c.rel, pairs, p.c.n_edges) - table
+            push_ns += p.edges * _NS_PUSH_EDGE
         return guided_ns < push_ns
 
     def _guided(self, step, parts, previous):

@@ -173,11 +173,15 @@ def worst_case_reach(alg, b, **kw) -> Result:
 def worst_case_buchi(alg, b, progress: Progress = None, **kw) -> Result:
     """νY. μZ. (B ∩ Cpre_Fo(Y)) ∪ Cpre_Fo(Z)."""
     def step_of(y):
-        by = alg.intersection(b, y)
-        return Step(alg.intersection(alg.cpre("fo", y, within=by), by),
-                    (Term("cpre", y, rel="fo"),))
+        return Step(_b_staying(alg, b, y), (Term("cpre", y, rel="fo"),))
 
     return nu_mu(alg, "worst_case_buchi", alg.full(), step_of, progress, **kw)
+
+
+def _b_staying(alg, b, y):
+    """``B ∩ Cpre_Fo(Y)`` inside Y: the seed of W̲ and of the worst-case Büchi region."""
+    by = alg.intersection(b, y)
+    return alg.intersection(alg.cpre("fo", y, within=by), by)
 
 
 def _almost_sure_terms(alg, y, not_b, no_fu):
@@ -201,9 +205,7 @@ def almost_sure_reach(alg, b, progress: Progress = None, **kw) -> Result:
 
 def _w_under_step(alg, b_under, not_b, no_fu) -> Callable[[Any], Step]:
     def step_of(y):
-        by = alg.intersection(b_under, y)
-        return Step(alg.intersection(alg.cpre("fo", y, within=by), by),
-                    _almost_sure_terms(alg, y, not_b, no_fu))
+        return Step(_b_staying(alg, b_under, y), _almost_sure_terms(alg, y, not_b, no_fu))
     return step_of
 
 

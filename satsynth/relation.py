@@ -136,6 +136,23 @@ class BoxRelation(Relation):
             np.cumsum(pad, axis=d, out=pad)
         return pad
 
+    def _nonempty_boxes(self, pairs):
+        """(ids, lo, hi + 1), int64, of the given (or all) pairs whose box is not empty."""
+        ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else np.asarray(pairs, np.int64)
+        lo = self.lo[ids].astype(np.int64)
+        hi1 = self.hi[ids].astype(np.int64) + 1
+        keep = (hi1 > lo).all(axis=1)
+        return ids[keep], lo[keep], hi1[keep]
+
+    def _box_corners(self, lo, hi1, strides):
+        """Per corner of the boxes ``[lo, hi1)`` (lo or hi + 1 in each dimension): how many of
+        its coordinates are hi + 1, and its flat index Σ_d coordinate_d · strides_d."""
+        for corner in itertools.product((0, 1), repeat=self.grid.dim):
+            idx = np.zeros(len(lo), dtype=np.int64)
+            for d, c in enumerate(corner):
+                idx += (hi1[:, d] if c else lo[:, d]) * int(strides[d])
+            yield sum(corner), idx
+
     def _corners(self) -> tuple[np.ndarray, np.ndarray]:
         """Per corner of every pair's box, its flat index into :meth:`_table` (int32[2^n, P],
         int64 for tables of 2³¹ entries or more; 0 for empty boxes, whose table entry is 0) and
@@ -148,16 +165,13 @@ class BoxRelation(Relation):
                 strides[d] = strides[d + 1] * shape[d + 1]
             dtype = np.int32 if int(np.prod(shape)) < 2 ** 31 else np.int64
             empty = self.empty()
-            corners = list(itertools.product((0, 1), repeat=self.grid.dim))
-            idx = np.empty((len(corners), self.n_pairs), dtype=dtype)
-            signs = np.empty(len(corners), dtype=np.int64)
-            for k, corner in enumerate(corners):
-                acc = np.zeros(self.n_pairs, dtype=np.int64)
-                for d, c in enumerate(corner):
-                    acc += ((self.hi[:, d].astype(np.int64) + 1) if c else self.lo[:, d]) * strides[d]
+            idx = np.empty((2 ** self.grid.dim, self.n_pairs), dtype=dtype)
+            signs = np.empty(2 ** self.grid.dim, dtype=np.int64)
+            lo, hi1 = self.lo.astype(np.int64), self.hi.astype(np.int64) + 1
+            for k, (n_hi, acc) in enumerate(self._box_corners(lo, hi1, strides)):
                 acc[empty] = 0
                 idx[k] = acc
-                signs[k] = (-1) ** (self.grid.dim - sum(corner))
+                signs[k] = (-1) ** (self.grid.dim - n_hi)
             self._corner_cache = (idx, signs)
         return self._corner_cache
 
@@ -185,10 +199,8 @@ class BoxRelation(Relation):
 
     def _shape_groups(self, pairs):
         """The given (or all) non-empty pairs grouped by their box's extent per dimension."""
-        ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else np.asarray(pairs, np.int64)
-        ext = self.hi[ids].astype(np.int64) - self.lo[ids] + 1
-        keep = (ext > 0).all(axis=1)
-        ids, ext = ids[keep], ext[keep]
+        ids, lo, hi1 = self._nonempty_boxes(pairs)
+        ext = hi1 - lo
         if len(ids) == 0:
             return
         base = int(ext.max()) + 1
@@ -239,26 +251,15 @@ class BoxRelation(Relation):
     def cover_counts(self, pairs=None):
         """Per cell, the number of boxes containing it: ±1 at the 2^n corners of every box in
         a difference array (periodic dimensions doubled, then folded), then prefix sums."""
-        ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else np.asarray(pairs, np.int64)
-        lo = self.lo[ids].astype(np.int64)
-        hi = self.hi[ids].astype(np.int64) + 1
-        keep = (hi > lo).all(axis=1)
-        lo, hi = lo[keep], hi[keep]
+        _, lo, hi1 = self._nonempty_boxes(pairs)
         n = self.grid.n
         per = self.grid.periodic
         tiled = self._tiled_shape()
         shape = [k + 1 for k in tiled]
         strides = np.cumprod([1] + shape[:-1])          # axis 0 fastest, as the grid's ids
-        flat_idx, signs = [], []
-        for corner in itertools.product((0, 1), repeat=self.grid.dim):
-            idx = np.zeros(len(lo), dtype=np.int64)
-            for d, c in enumerate(corner):
-                idx += (hi[:, d] if c else lo[:, d]) * strides[d]
-            flat_idx.append(idx)
-            signs.append((-1) ** sum(corner))
         acc = np.zeros(int(np.prod(shape)), dtype=np.int64)
-        for idx, sign in zip(flat_idx, signs):
-            acc += sign * np.bincount(idx, minlength=len(acc))
+        for n_hi, idx in self._box_corners(lo, hi1, strides):
+            acc += (-1) ** n_hi * np.bincount(idx, minlength=len(acc))
         acc = acc.reshape(shape, order="F")
         for d in range(self.grid.dim):
             np.cumsum(acc, axis=d, out=acc)
