@@ -151,7 +151,7 @@ def _file_digest(p: Path) -> str:
     return h.hexdigest()[:16]
 
 
-_TIME = re.compile(r"\d+(\.\d+)?(e[-+]?\d+)?\s*(ms|s)\b")
+_TIME = re.compile(r"\d+(\.\d+)?(e[-+]?\d+)?\s*(ms|s|MB|GB)\b")
 
 
 def _stdout_digest(text: str) -> str:
