@@ -25,8 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from satsynth.abstraction import abstract  # noqa: E402
-from satsynth.pipeline import synthesize  # noqa: E402
-from satsynth.spec import load  # noqa: E402
+from satsynth.synthesis.pipeline import synthesize  # noqa: E402
+from satsynth.abstraction import load  # noqa: E402
 
 
 def row(name, system, explicit=True):

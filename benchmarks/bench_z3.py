@@ -17,8 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from satsynth import spec                      # noqa: E402
-from satsynth import z3check as Z              # noqa: E402
+from satsynth.abstraction import load
+from satsynth.verify import prove as Z
 
 
 def row(label, rep):
@@ -39,12 +39,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     ex = ROOT / "examples"
     runs = [
-        ("vanderpol eta=0.1, all", spec.load(ex / "vanderpol.toml").with_eta([0.1]), None),
-        (f"dubins eta=0.1, sample {args.dubins_sample}", spec.load(ex / "dubins.toml"),
+        ("vanderpol eta=0.1, all", load(ex / "vanderpol.toml").with_eta([0.1]), None),
+        (f"dubins eta=0.1, sample {args.dubins_sample}", load(ex / "dubins.toml"),
          args.dubins_sample),
         (f"dubins-paper eta=0.1, sample {args.dubins_sample}",
-         spec.load(ex / "dubins-paper.toml"), args.dubins_sample),
-        ("robot eta=0.1, all", spec.load(ex / "robot.toml"), None),
+         load(ex / "dubins-paper.toml"), args.dubins_sample),
+        ("robot eta=0.1, all", load(ex / "robot.toml"), None),
     ]
     rows, ok = [], True
     for label, system, sample in runs:

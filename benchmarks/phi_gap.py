@@ -9,7 +9,7 @@ import argparse
 
 import numpy as np
 
-from satsynth import spec
+from satsynth.abstraction import load
 from satsynth.abstraction import phi
 
 METHODS = [("natural",), ("centred",), ("monotone",), ("natural", "centred", "monotone")]
@@ -25,7 +25,7 @@ def main():
     print("--- | --- | --- | --- | --- | ---")
     for row in args.rows:
         ex, eta = row.split(":")
-        s = spec.load(f"examples/{ex}.toml").with_eta([float(eta)])
+        s = load(f"examples/{ex}.toml").with_eta([float(eta)])
         g = s.grid
         rng = np.random.default_rng(args.seed)
         ids = rng.choice(np.flatnonzero(s.valid_mask()), size=args.cells)

@@ -68,8 +68,8 @@ def _digest(mask: np.ndarray) -> str:
 
 # -- the worker: one backend on one saved abstraction ------------------------------------------
 def worker(abs_path: str, backend: str, out_path: str, cold: bool) -> int:
-    from satsynth import fixpoints as fp
-    from satsynth import io
+    from satsynth.synthesis import fixpoints as fp
+    from satsynth.formats import runs
     from satsynth.algebra import make_backend
 
     rec = {"backend": backend, "phases": {}, "sets": {}, "digests": {}, "done": False}
@@ -77,7 +77,7 @@ def worker(abs_path: str, backend: str, out_path: str, cold: bool) -> int:
     def dump():
         Path(out_path).write_text(json.dumps(rec))
 
-    a = io.load_abstraction(abs_path)
+    a = runs.load_abstraction(abs_path)
     rec["cpu"] = {}
     t0, c0 = time.perf_counter(), time.process_time()
     alg = make_backend(backend, a)
@@ -112,10 +112,11 @@ def worker(abs_path: str, backend: str, out_path: str, cold: bool) -> int:
 # -- the driver ----------------------------------------------------------------------------------
 def run_row(row: str, backends, time_limit: float, memory_gb: float, cold: bool, results: dict,
             save) -> None:
-    from satsynth import io, spec
-    from satsynth.pipeline import build_abstraction
+    from satsynth.formats import runs
+    from satsynth.abstraction import load
+    from satsynth.synthesis.pipeline import build_abstraction
     name, eta = row_spec(row)
-    s = spec.load(EXAMPLES / f"{name}.toml").with_eta([eta])
+    s = load(EXAMPLES / f"{name}.toml").with_eta([eta])
     print(f"[{row}] abstraction ...", flush=True)
     c_abs = time.process_time()
     a, t_abs = build_abstraction(s)
@@ -130,7 +131,7 @@ def run_row(row: str, backends, time_limit: float, memory_gb: float, cold: bool,
     print(f"[{row}] {entry['cells']} cells, abstraction {t_abs:.1f}s", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "abstraction.npz"
-        io.save_abstraction(dataclasses.replace(a, phi_lo=None, phi_hi=None), p)
+        runs.save_abstraction(dataclasses.replace(a, phi_lo=None, phi_hi=None), p)
         del a
         for b in backends:
             out = Path(tmp) / f"{b}.json"

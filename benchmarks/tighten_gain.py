@@ -32,10 +32,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from satsynth import spec                      # noqa: E402
-from satsynth import z3check as Z              # noqa: E402
+from satsynth.abstraction import load
+from satsynth.verify import prove as Z
 from satsynth.abstraction import abstract     # noqa: E402
-from satsynth.pipeline import synthesize       # noqa: E402
+from satsynth.synthesis.pipeline import synthesize       # noqa: E402
 
 
 def log(*a):
@@ -167,11 +167,11 @@ def main(argv=None):
     ex = ROOT / "examples"
     todo = []
     if args.only in (None, "vdp"):
-        todo.append(("Van der Pol, η = 0.02", spec.load(ex / "vanderpol.toml").with_eta([0.02]),
+        todo.append(("Van der Pol, η = 0.02", load(ex / "vanderpol.toml").with_eta([0.02]),
                      9, args.limit, args.vdp_sample))
     if args.only in (None, "dubins"):
         todo.append(("dubins (V = 0.2, periodic heading), η = 0.1",
-                     spec.load(ex / "dubins.toml").with_eta([0.1]), 7, args.dubins_limit,
+                     load(ex / "dubins.toml").with_eta([0.1]), 7, args.dubins_limit,
                      args.dubins_sample))
     for name, system, pts, limit, sample in todo:
         rows, st = run(name, system, pts, limit, args.steps, args.jobs, args.timeout, args.seed,

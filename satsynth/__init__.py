@@ -1,14 +1,34 @@
 """satsynth — symbolic synthesis of almost-sure Büchi controllers for stochastic systems.
 
-The public entry points: :func:`make_system` (Python API) and :func:`load` (TOML) describe a
-system; :func:`satsynth.pipeline.run` synthesises; :mod:`satsynth.fixpoints` holds the
-fixed points of SPEC §4 over any backend of :mod:`satsynth.algebra`.
-"""
-from .errors import SolverFailure, SpecError
-from .expr import cos, exp, sin, sqrt
-from .spec import load
-from .system import System, make_system
+After Majumdar, Mallik and Soudjani, *Symbolic Controller Synthesis for Büchi Specifications on
+Stochastic Systems*, HSCC 2020. The public API::
 
-__all__ = ["SpecError", "SolverFailure", "make_system", "System", "load",
-           "sin", "cos", "exp", "sqrt"]
-__version__ = "0.1.0"
+    from satsynth import make_system, load, run, sin, cos
+    system = load("examples/vanderpol.toml")      # or make_system(region=..., dynamics=...)
+    result = run(system)                          # RunResult: .sets, .controller, .times
+    result.controller([-1.0, -2.5])               # the input at a state, None outside W̲
+
+* :func:`make_system`, :func:`load` — describe a system (Python, TOML); :class:`System`;
+* :func:`abstract` — its finite abstraction (SPEC §3); :class:`Abstraction`;
+* :func:`synthesize` — every set of SPEC §4 and the controller on one backend;
+  :func:`run` — both; :class:`RunResult`, :class:`Controller`;
+* :class:`SpecError` (bad input), :class:`SolverError`, :class:`InternalError`.
+
+The package is built in floors, each importing only those below it (docs/architecture.md):
+``model`` → ``abstraction`` → ``algebra`` → ``synthesis`` → ``verify`` | ``formats`` | ``plot``
+→ ``cli``.
+"""
+from . import _compat
+from .abstraction import Abstraction, abstract, load
+from .errors import InternalError, SolverError, SolverFailure, SpecError
+from .model.expr import cos, exp, sin, sqrt
+from .model.system import System, make_system
+from .synthesis.controller import Controller
+from .synthesis.pipeline import RunResult, run, synthesize
+
+__all__ = ["make_system", "load", "System", "abstract", "Abstraction", "synthesize", "run",
+           "RunResult", "Controller", "SpecError", "SolverError", "InternalError",
+           "SolverFailure", "sin", "cos", "exp", "sqrt"]
+__version__ = "0.2.0"
+
+_compat.install()

@@ -156,7 +156,7 @@ COARSE = {"robot": [0.1], "vanderpol": [0.25], "dubins-paper": [0.2], "dubins": 
 
 
 def load_example(name, eta=None):
-    from satsynth.spec import load
+    from satsynth.abstraction import load
     s = load(EXAMPLES / f"{name}.toml")
     if eta is not None:
         s = s.with_eta(eta)
@@ -167,7 +167,7 @@ _RUNS: dict = {}
 
 
 def example_run(name, eta="coarse", warm_start=True):
-    from satsynth import pipeline
+    from satsynth.synthesis import pipeline
     eta = COARSE[name] if eta == "coarse" else eta
     key = (name, tuple(eta) if eta else None, warm_start)
     if key not in _RUNS:
@@ -179,7 +179,7 @@ def example_run(name, eta="coarse", warm_start=True):
 @pytest.fixture(scope="session")
 def dubins_fine():
     """dubins at η = 0.1: the coarsest grid with a non-empty W̲ (S2 is 0.12 − η wide in x3)."""
-    from satsynth import pipeline
+    from satsynth.synthesis import pipeline
     s = load_example("dubins", [0.1])
     return s, pipeline.run(s, extras=False)
 
@@ -187,5 +187,5 @@ def dubins_fine():
 # -- high-precision evaluation of expressions (mpmath) ---------------------------------------
 def mp_ops():
     """The mpmath interpretation of expressions (constants exactly as rationals)."""
-    from satsynth.expr import MpOps
+    from satsynth.model.expr import MpOps
     return MpOps

@@ -9,19 +9,20 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from satsynth import pipeline, spec
+from satsynth.synthesis import pipeline
+from satsynth.abstraction import load
 from satsynth.abstraction import Abstraction
 from satsynth.algebra import backend_names, make_backend
-from satsynth.bdd_backend import BddAlgebra
-from satsynth.grid import Grid
-from satsynth.relation import BoxRelation, ListRelation
+from satsynth.algebra.bdd import BddAlgebra
+from satsynth.model.grid import Grid
+from satsynth.abstraction.relation import BoxRelation, ListRelation
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 HAS_SAT = "sat" in backend_names()
 
 
 def _system(name, eta=None):
-    s = spec.load(EXAMPLES / f"{name}.toml")
+    s = load(EXAMPLES / f"{name}.toml")
     return s.with_eta(eta) if eta else s
 
 
@@ -296,7 +297,7 @@ def test_core_reverse_without_edges():
 def test_autoref_fallback(monkeypatch):
     """Without dd.cudd the backend runs on dd.autoref, warns, and still agrees."""
     import dd.autoref
-    from satsynth import bdd_backend as bb
+    from satsynth.algebra import bdd as bb
     monkeypatch.setattr(bb, "_dd", dd.autoref)
     monkeypatch.setattr(bb, "HAVE_CUDD", False)
     a = _abstraction("robot", [0.2])

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from satsynth.abstraction import abstract, phi
-from satsynth.system import make_system
+from satsynth.errors import SpecError
+from satsynth.model.system import make_system
 
 from conftest import succ, table
 
@@ -436,7 +437,7 @@ def test_noise_under_shrinks_s2_only():
 def _check_slabs_equal_per_cell(s, slab):
     """abstract() with slabs of ``slab`` elements gives the same bits as the per-cell path:
     Φ, Fo/Fu boxes and sink flags."""
-    import satsynth.abstraction as A
+    import satsynth.abstraction.core as A
     old = A._SLAB
     A._SLAB = slab
     try:
@@ -500,7 +501,7 @@ def test_floor_ratio_exact_near_lines(lo, hi, n):
     random ones) must equal the exact rational floor/ceil. The last grid is where a float
     estimate within 1e-9 of a cell is not enough: float(lo) itself is 6e-8 = 6e-7 cells off
     (and on the last the estimate may be off by more than a quarter cell: all exact)."""
-    from satsynth.grid import Grid
+    from satsynth.model.grid import Grid
     g = Grid(lo=(lo,), hi=(hi,), n=(n,), periodic=(False,))
     lines = np.array([float(g.line(0, k)) for k in range(-2, n + 3)])
     a = np.concatenate([lines + 0.0] + [np.nextafter(lines, s * np.inf) for s in (1, -1)] +
@@ -516,9 +517,9 @@ def test_check_fu_in_fo_catches_violations():
     """The Fu ⊆ Fo assertion of abstract() (blocks of pairs, int32): boxes inside (also wrapped
     on a periodic dimension, and inside a whole-circle Fo) pass; a Fu cell outside Fo, a
     wrapped Fu box sticking out, or φ in Fu but not in Fo raise — in any block."""
-    import satsynth.abstraction as A
-    from satsynth.grid import Grid
-    from satsynth.relation import BoxRelation
+    import satsynth.abstraction.core as A
+    from satsynth.model.grid import Grid
+    from satsynth.abstraction.relation import BoxRelation
     g = Grid(lo=(Fr(0), Fr(0)), hi=(Fr(1), Fr(1)), n=(4, 6), periodic=(False, True))
     P = g.size
 
@@ -539,15 +540,15 @@ def test_check_fu_in_fo_catches_violations():
     A._CHECK_PAIRS = 7    # several blocks, the violation in a later one
     try:
         for o, u in ok_cases:
-            A._check_fu_in_fo(BoxRelation(g, 1, *rel(*o)), BoxRelation(g, 1, *rel(*u)), valid)
+            A.check_fu_in_fo(BoxRelation(g, 1, *rel(*o)), BoxRelation(g, 1, *rel(*u)), valid, "t")
         for o, u in bad_cases:
             fo, fu = BoxRelation(g, 1, *rel(*o)), BoxRelation(g, 1, *rel(*u))
-            with pytest.raises(AssertionError, match="Fu ⊄ Fo"):
-                A._check_fu_in_fo(fo, fu, valid)
+            with pytest.raises(SpecError, match="is not a subset of Fo"):
+                A.check_fu_in_fo(fo, fu, valid, "t")
             only = np.zeros(P, dtype=bool)
             only[17] = True                    # one valid pair, in the third block
-            with pytest.raises(AssertionError, match="at pair 17"):
-                A._check_fu_in_fo(fo, fu, only)
-            A._check_fu_in_fo(fo, fu, np.zeros(P, dtype=bool))   # removed cells: not checked
+            with pytest.raises(SpecError, match=r"Fu\(cell 17, input 0\)"):
+                A.check_fu_in_fo(fo, fu, only, "t")
+            A.check_fu_in_fo(fo, fu, np.zeros(P, dtype=bool), "t")   # removed cells: not checked
     finally:
         A._CHECK_PAIRS = old

@@ -12,7 +12,7 @@ import pytest
 
 from satsynth.cli import main
 from satsynth.errors import SpecError
-from satsynth.system import make_system
+from satsynth.model.system import make_system
 
 BASE = {
     "name": "bad",

@@ -6,7 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from satsynth import io, pipeline
+from satsynth.formats import runs
+from satsynth.synthesis import pipeline
 from satsynth.cli import main
 
 from conftest import EXAMPLES, example_run, load_example
@@ -38,12 +39,12 @@ def test_summary_json(robot_run):
 
 def test_sets_and_controller_read_back_identically(robot_run):
     _, r = example_run("robot")
-    sets, grid = io.load_sets(robot_run / "sets.npz")
+    sets, grid = runs.load_sets(robot_run / "sets.npz")
     assert grid == r.abstraction.grid
     for k in ("b_under", "b_over", "w_under", "w_over", "l_over", "worst_case"):
         assert sets[k].dtype == bool
         assert np.array_equal(sets[k], r.sets[k]), k
-    c = io.load_controller(robot_run / "controller.npz")
+    c = runs.load_controller(robot_run / "controller.npz")
     assert np.array_equal(c.table, r.controller.table)
     assert c.grid == r.controller.grid
     assert c.inputs == r.controller.inputs
@@ -54,8 +55,8 @@ def test_save_load_roundtrip_all_formats(tmp_path):
     """save_run / save_abstraction then load: equal arrays, equal grids, same solution."""
     s = load_example("dubins", [0.25])
     r = pipeline.run(s, extras=False)
-    io.save_run(r, tmp_path, save_abstraction_file=True)
-    a = io.load_abstraction(tmp_path / "abstraction.npz")
+    runs.save_run(r, tmp_path, save_abstraction_file=True)
+    a = runs.load_abstraction(tmp_path / "abstraction.npz")
     b = r.abstraction
     assert a.grid == b.grid and a.n_inputs == b.n_inputs
     for x, y in ((a.f_over, b.f_over), (a.f_under, b.f_under)):
@@ -70,10 +71,10 @@ def test_save_load_roundtrip_all_formats(tmp_path):
 
 
 def test_finite_roundtrip(tmp_path):
-    from satsynth.spec import load
+    from satsynth.abstraction import load
     a = load(EXAMPLES / "two-cell.toml")
-    io.save_abstraction(a, tmp_path / "a.npz")
-    b = io.load_abstraction(tmp_path / "a.npz")
+    runs.save_abstraction(a, tmp_path / "a.npz")
+    b = runs.load_abstraction(tmp_path / "a.npz")
     assert b.cell_names == ["q0", "q1"] and b.grid is None
     assert np.array_equal(pipeline.synthesize(b).sets["w_under"], [True, True])
 
@@ -81,12 +82,12 @@ def test_finite_roundtrip(tmp_path):
 def test_load_wrong_file_is_spec_error(tmp_path, robot_run):
     from satsynth.errors import SpecError
     with pytest.raises(SpecError):
-        io.load_controller(robot_run / "sets.npz")
+        runs.load_controller(robot_run / "sets.npz")
     with pytest.raises(SpecError):
-        io.load_sets(tmp_path / "missing.npz")
+        runs.load_sets(tmp_path / "missing.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(SpecError):
-        io.load_sets(tmp_path / "junk.npz")
+        runs.load_sets(tmp_path / "junk.npz")
 
 
 def test_run_prints_summary(tmp_path, capsys):
@@ -111,8 +112,8 @@ def test_cold_equals_warm(tmp_path):
     assert main(["run", str(EXAMPLES / "robot.toml"), "--out", str(tmp_path / "w"), "-q"]) == 0
     assert main(["run", str(EXAMPLES / "robot.toml"), "--cold", "--out", str(tmp_path / "c"),
                  "-q"]) == 0
-    w, _ = io.load_sets(tmp_path / "w" / "sets.npz")
-    c, _ = io.load_sets(tmp_path / "c" / "sets.npz")
+    w, _ = runs.load_sets(tmp_path / "w" / "sets.npz")
+    c, _ = runs.load_sets(tmp_path / "c" / "sets.npz")
     assert all(np.array_equal(w[k], c[k]) for k in w)
 
 
@@ -125,7 +126,7 @@ def test_simulate_from_run(robot_run, tmp_path, capsys):
     d = np.load(traj)
     assert d["states"].shape == (61, 3, 2)
     assert list(d["status"]) == ["ok"] * 3
-    sets, grid = io.load_sets(robot_run / "sets.npz")
+    sets, grid = runs.load_sets(robot_run / "sets.npz")
     cells = grid.cell_of(d["states"].reshape(-1, 2))
     assert sets["w_under"][cells].all()
     # seeded: the same command gives the same trajectories
@@ -178,7 +179,7 @@ def test_simulate_zero_samples(robot_run, capsys):
 
 
 def test_periodic_given_by_name(tmp_path):
-    from satsynth.spec import load
+    from satsynth.abstraction import load
     text = (EXAMPLES / "dubins.toml").read_text().replace("periodic = [2]", 'periodic = ["x3"]')
     p = tmp_path / "d.toml"
     p.write_text(text)

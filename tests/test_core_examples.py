@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from satsynth import pipeline
-
+from satsynth.synthesis import pipeline
 from conftest import COARSE, example_run, load_example
 
 

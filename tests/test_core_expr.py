@@ -7,14 +7,15 @@ import mpmath
 import numpy as np
 import pytest
 
-from satsynth import expr as E
+from satsynth.model import expr as E
+from satsynth.model import parse as P
 from satsynth.errors import SpecError
 
 N = ["x1", "x2", "u1", "tau"]
 
 
 def val(text, **env):
-    e = E.parse(text, N, "f")
+    e = P.parse(text, N, "f")
     return E.evaluate(e, {k: float(v) for k, v in env.items()}, E.FloatOps)
 
 
@@ -49,21 +50,21 @@ def test_vanderpol_example_dynamics_are_the_spec_ones():
 
 
 def test_constants_are_exact_decimals():
-    e = E.parse("0.1 + 0.2", [], "f")
+    e = P.parse("0.1 + 0.2", [], "f")
     assert e.op == "const" and e.value == Fr(3, 10)
 
 
 def test_to_text_roundtrip():
     for text in ["x1 + 0.1*x2", "sin(x1)^3 - cos(x2)/(1 + x1^2)", "exp(-x1) * sqrt(x2 + 4)",
                  "x1 if u1 == 0 else x1/u1"]:
-        e = E.parse(text, N, "f")
-        assert E.parse(E.to_text(e), N, "f") == e
+        e = P.parse(text, N, "f")
+        assert P.parse(E.to_text(e), N, "f") == e
 
 
 @pytest.mark.parametrize("text", ["x1 +", "x1 ** ", "sin(x1", "3 x1", ")"])
 def test_syntax_error(text):
     with pytest.raises(SpecError) as ei:
-        E.parse(text, N, "dynamics.x1")
+        P.parse(text, N, "dynamics.x1")
     assert ei.value.field == "dynamics.x1"
 
 
@@ -76,20 +77,20 @@ def test_syntax_error(text):
 ])
 def test_refused(text, what):
     with pytest.raises(SpecError) as ei:
-        E.parse(text, N, "dynamics.x2")
+        P.parse(text, N, "dynamics.x2")
     assert ei.value.field == "dynamics.x2"
     assert what in str(ei.value)
 
 
 def test_division_by_constant_zero():
     with pytest.raises(SpecError, match="division by the constant 0"):
-        E.parse("x1 / (1 - 1)", N, "f")
+        P.parse("x1 / (1 - 1)", N, "f")
     with pytest.raises(SpecError, match="division by the constant 0"):
-        E.substitute(E.parse("x1 / u1", N, "f"), {"u1": 0})
+        E.substitute(P.parse("x1 / u1", N, "f"), {"u1": 0})
 
 
 def test_condition_resolved_per_input():
-    e = E.parse("x1 + tau*x2 if u1 == 0 else x1 / u1", N, "f")
+    e = P.parse("x1 + tau*x2 if u1 == 0 else x1 / u1", N, "f")
     a = E.substitute(e, {"u1": 0, "tau": Fr(1, 2)})
     b = E.substitute(e, {"u1": 2, "tau": Fr(1, 2)})
     assert E.evaluate(a, {"x1": 1.0, "x2": 4.0}, E.FloatOps) == 3.0
@@ -97,7 +98,7 @@ def test_condition_resolved_per_input():
 
 
 def test_state_condition_refused():
-    e = E.parse("x1 if x1 > 0 else -x1", N, "f")
+    e = P.parse("x1 if x1 > 0 else -x1", N, "f")
     s = E.substitute(e, {})
     with pytest.raises(SpecError, match="condition"):
         E.evaluate(s, {"x1": 1.0}, E.FloatOps)
@@ -105,15 +106,15 @@ def test_state_condition_refused():
 
 def test_trace_python_function():
     f = lambda x, u: [x[0] + u[0] * E.cos(x[1]), x[1] ** 2 - x[0] / 4]
-    es = E.trace(f, 2, [Fr(1, 2)])
+    es = P.trace(f, 2, [Fr(1, 2)])
     v = [E.evaluate(e, {"x1": 1.0, "x2": 0.0}, E.FloatOps) for e in es]
     assert v == [1.5, -0.25]
     with pytest.raises(SpecError, match="condition on the state"):
-        E.trace(lambda x, u: [x[0] if x[0] > 0 else -x[0]], 1, [])
+        P.trace(lambda x, u: [x[0] if x[0] > 0 else -x[0]], 1, [])
     with pytest.raises(SpecError, match="not an integer"):
-        E.trace(lambda x, u: [x[0] ** 0.5], 1, [])
+        P.trace(lambda x, u: [x[0] ** 0.5], 1, [])
     with pytest.raises(SpecError, match="components"):
-        E.trace(lambda x, u: [x[0], x[0]], 1, [])
+        P.trace(lambda x, u: [x[0], x[0]], 1, [])
 
 
 DIFF_CASES = ["x1^3 - 2*x1*x2", "sin(x1*x2) + cos(x1)^2", "exp(x1 - x2) / (2 + x1^2)",
@@ -123,7 +124,7 @@ DIFF_CASES = ["x1^3 - 2*x1*x2", "sin(x1*x2) + cos(x1)^2", "exp(x1 - x2) / (2 + x
 @pytest.mark.parametrize("text", DIFF_CASES)
 def test_derivative_against_mpmath(text):
     """∂f/∂x1 and ∂f/∂x2 symbolically vs mpmath's numerical derivative at a few points."""
-    e = E.parse(text, ["x1", "x2"], "f")
+    e = P.parse(text, ["x1", "x2"], "f")
     mpmath.mp.dps = 30
     for (p, q) in [(0.7, -0.3), (1.3, 0.4), (-0.9, 1.1)]:
         f = lambda a, b: _mp_eval(e, {"x1": a, "x2": b})

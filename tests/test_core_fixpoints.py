@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st, HealthCheck
 
-from satsynth import fixpoints as fp
-from satsynth import pipeline
+from satsynth.synthesis import fixpoints as fp
+from satsynth.synthesis import pipeline
 from satsynth.abstraction import finite
 from satsynth.algebra import make_backend
-from satsynth.controller import NO_INPUT
+from satsynth.synthesis.controller import NO_INPUT
 
 from conftest import RefSolver, mask_set
 
@@ -149,7 +149,7 @@ def test_relation_without_edges():
 
 
 def test_relation_without_edges_reverse_direct():
-    from satsynth.relation import ListRelation
+    from satsynth.abstraction.relation import ListRelation
     r = ListRelation.from_lists(2, 1, [[], [1]], [True, False])
     indptr, pairs = r.reverse()
     assert indptr.tolist() == [0, 0, 1] and pairs.tolist() == [1]
@@ -294,7 +294,7 @@ def test_worklist_restricted_reverse_adjacency():
 def test_worklist_mixes_push_and_pull():
     """Alternating push and pull levels (Cpre counters refreshed after a pull) stays exact."""
     from conftest import load_example
-    from satsynth import explicit
+    from satsynth.algebra import explicit
     from satsynth.abstraction import abstract
     a = abstract(load_example("robot", [0.1]))
     kleene, _ = _all_fixpoints(a, worklist=False)

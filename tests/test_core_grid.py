@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from satsynth.grid import Grid
-from satsynth.system import make_system
+from satsynth.model.grid import Grid
+from satsynth.model.system import make_system
 
 
 def g1(lo, hi, eta, periodic=False):

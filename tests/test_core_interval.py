@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from satsynth import interval as I
-
+from satsynth.model import interval as I
 mpmath.mp.dps = 120
 SET = settings(max_examples=120, deadline=None)
 

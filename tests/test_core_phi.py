@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
-from satsynth import expr as E
+from satsynth.model import expr as E
+from satsynth.model import parse as P
 from satsynth.abstraction import METHODS, phi
 
 from conftest import load_example, mp_ops
@@ -133,7 +134,7 @@ def _tree(children):
 
 def _safe(e):
     """Keep exp from overflowing to meaningless infinities: bound nesting of exp."""
-    return sum(1 for n in E._postorder(e) if n.op == "exp") <= 2
+    return sum(1 for n in E.postorder(e) if n.op == "exp") <= 2
 
 
 EXPRS = st.recursive(LEAVES, _tree, max_leaves=8).filter(_safe)
@@ -158,7 +159,7 @@ def test_phi_random_expressions(e1, e2, box, seed):
     ("cos(x1*x2)^3 - sin(x1 + x2)^2", [-40.0, 3.0], [-39.0, 3.5]),
 ])
 def test_phi_hard_cases(text, lo, hi):
-    e = E.parse(text, ["x1", "x2"], "f")
+    e = P.parse(text, ["x1", "x2"], "f")
     sys = SimpleNamespace(state_names=["x1", "x2"], dynamics=[(e, E.var("x2"))])
     p_lo, p_hi, _ = check_phi(sys, 0, np.array(lo), np.array(hi), np.random.default_rng(0))
     assert not np.isnan(p_lo).any() and not np.isnan(p_hi).any()
@@ -169,7 +170,7 @@ def _reference_phi(system, k, lo, hi, methods=METHODS):
     """Φ as first written (commit f164137): every method on every box, per box, nothing
     shared or skipped. The fast :func:`phi` (shared subexpressions, broadcast axes, the
     centred form skipped on face boxes that are points) must give the same values."""
-    from satsynth.interval import Interval, IntervalOps, iv_add, iv_mul, iv_sub
+    from satsynth.model.interval import Interval, IntervalOps, iv_add, iv_mul, iv_sub
     names = system.state_names
     fs = system.dynamics[k]
     n, M = len(names), lo.shape[0]

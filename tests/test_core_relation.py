@@ -11,8 +11,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from satsynth.grid import Grid
-from satsynth.relation import BoxRelation
+from satsynth.model.grid import Grid
+from satsynth.abstraction.relation import BoxRelation
 
 
 @st.composite

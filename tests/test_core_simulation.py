@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from satsynth.controller import NO_INPUT, simulate
+from satsynth.synthesis.controller import NO_INPUT, simulate
 
 from conftest import example_run
 
@@ -93,9 +93,9 @@ def test_refined_controller_outside_w_under_says_none():
 
 def test_two_cell_controller_no_grid():
     """A finite abstraction's controller has no geometry: the table is all there is."""
-    from satsynth import pipeline
+    from satsynth.synthesis import pipeline
     from conftest import EXAMPLES
-    from satsynth.spec import load
+    from satsynth.abstraction import load
     r = pipeline.run(load(EXAMPLES / "two-cell-no-epsilon.toml"))
     assert r.controller.grid is None
     assert r.controller.table.tolist() == [NO_INPUT, 0]

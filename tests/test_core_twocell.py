@@ -27,11 +27,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from satsynth import fixpoints as fp
-from satsynth import pipeline
+from satsynth.synthesis import fixpoints as fp
+from satsynth.synthesis import pipeline
 from satsynth.abstraction import finite
 from satsynth.algebra import make_backend
-from satsynth.controller import NO_INPUT
+from satsynth.synthesis.controller import NO_INPUT
 
 from conftest import EXAMPLES, mask_set
 
@@ -54,7 +54,7 @@ def _abstraction(fu_q0):
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 @pytest.mark.parametrize("warm", [True, False])
 def test_two_cell_from_toml(name, warm):
-    from satsynth.spec import load
+    from satsynth.abstraction import load
     r = pipeline.run(load(EXAMPLES / f"{name}.toml"), warm_start=warm)
     exp = EXPECTED[name]
     for key, cells in exp.items():
@@ -103,7 +103,7 @@ def test_two_cell_variant_q0_to_sink():
 def test_two_cell_run_cli(tmp_path):
     """The CLI on the finite file writes the same sets and controller."""
     from satsynth.cli import main
-    from satsynth.io import load_controller, load_sets
+    from satsynth.formats.runs import load_controller, load_sets
     out = tmp_path / "run"
     assert main(["run", str(EXAMPLES / "two-cell-no-epsilon.toml"), "--out", str(out), "-q"]) == 0
     sets, grid = load_sets(out / "sets.npz")

@@ -6,8 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from satsynth import algebra, cli, crosscheck, pipeline, spec
-from satsynth.explicit import ExplicitAlgebra
+from satsynth import algebra
+from satsynth import cli
+from satsynth.synthesis import crosscheck
+from satsynth.synthesis import pipeline
+from satsynth.abstraction import load
+from satsynth.algebra.explicit import ExplicitAlgebra
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -37,7 +41,7 @@ def buggy():
     # worklist=False: the μ-loops go through the (wrong) operators, not the one-pass lfp
     algebra.register("buggy-test")(lambda a, **kw: _Buggy(a, worklist=False, **kw))
     yield _Buggy
-    algebra._BACKENDS.pop("buggy-test", None)
+    algebra.unregister("buggy-test")
     _Buggy.victim = None
 
 
@@ -58,7 +62,7 @@ def test_eta_option(capfd):
 
 
 def test_injected_disagreement_exit_1(buggy, capfd):
-    s = spec.load(EXAMPLES / "robot.toml")
+    s = load(EXAMPLES / "robot.toml")
     a, _ = pipeline.build_abstraction(s)
     ref = pipeline.synthesize(a)
     victim = int(np.flatnonzero(ref.sets["w_under"] & ~a.b_under)[0])
@@ -72,7 +76,7 @@ def test_injected_disagreement_exit_1(buggy, capfd):
 
 
 def test_compare_names_controller_cells():
-    a, _ = pipeline.build_abstraction(spec.load(EXAMPLES / "robot.toml"))
+    a, _ = pipeline.build_abstraction(load(EXAMPLES / "robot.toml"))
     r0 = pipeline.synthesize(a)
     r1 = pipeline.synthesize(a, backend="bdd")
     assert crosscheck.compare(a, {"explicit": r0, "bdd": r1}) == []
@@ -110,6 +114,6 @@ def test_failing_backend_exit_1(capfd):
         rc = cli.main(["crosscheck", str(EXAMPLES / "two-cell.toml"),
                        "--backends", "explicit,broken-test"])
     finally:
-        algebra._BACKENDS.pop("broken-test", None)
+        algebra.unregister("broken-test")
     out = capfd.readouterr().out
     assert rc == 1 and "FAILED broken-test: RuntimeError: boom" in out

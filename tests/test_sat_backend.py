@@ -16,10 +16,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from satsynth.abstraction import Abstraction, abstract
-from satsynth.grid import Grid
-from satsynth.pipeline import synthesize
-from satsynth.relation import BoxRelation, ListRelation
-from satsynth.spec import load
+from satsynth.model.grid import Grid
+from satsynth.synthesis.pipeline import synthesize
+from satsynth.abstraction.relation import BoxRelation, ListRelation
+from satsynth.abstraction import load
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 

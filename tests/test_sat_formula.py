@@ -10,12 +10,13 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from pysat.solvers import Solver
 
-from satsynth import aig as A
+from satsynth.algebra import aig as A
+from satsynth.formats import formula_files as FF
 from satsynth.abstraction import abstract
-from satsynth.encoding import Encoding
-from satsynth.formula_api import compute
-from satsynth.pipeline import synthesize
-from satsynth.spec import load
+from satsynth.algebra.encoding import Encoding
+from satsynth.formats.formulas import compute
+from satsynth.synthesis.pipeline import synthesize
+from satsynth.abstraction import load
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_sat_backend import random_box_abstraction  # noqa: E402
@@ -79,7 +80,7 @@ def test_encoding_round_trip_and_no_phantoms(dims, seed, per, u):
 @given(n=st.integers(1, 37), lo=st.integers(-40, 40), ext=st.integers(0, 40), per=st.booleans())
 def test_range_cubes_exact(n, lo, ext, per):
     from fractions import Fraction
-    from satsynth.grid import Grid
+    from satsynth.model.grid import Grid
     from satsynth.abstraction import Abstraction
     g = Grid((Fraction(0),), (Fraction(n),), (n,), (per,))
     a = Abstraction(n, 1, np.ones(n, bool), np.zeros(n, bool), np.zeros(n, bool), None, None, grid=g)
@@ -128,8 +129,8 @@ def test_aig_deep_chain_is_iterative(tmp_path):
     assert s.solve()
     m = s.get_model()
     assert all((m[i - 1] > 0) == bool(i % 3) for i in range(1, 30001))
-    A.write_aiger(tmp_path / "deep.aag", g, [f], 30000)
-    g2, outs, _ = A.read_aiger(tmp_path / "deep.aag")
+    FF.write_aiger(tmp_path / "deep.aag", g, [f], 30000)
+    g2, outs, _ = FF.read_aiger(tmp_path / "deep.aag")
     assert g2.size(outs) == g.size([f])
 
 
@@ -138,7 +139,7 @@ def test_aiger_round_trip(robot, tmp_path):
     for what in ("w_under", "controller", "f_over"):
         f = fs[what]
         f.to_aiger(tmp_path / "f.aag")
-        g2, outs, names = A.read_aiger(tmp_path / "f.aag")
+        g2, outs, names = FF.read_aiger(tmp_path / "f.aag")
         assert names == f.var_names
         # equivalence by a miter over the same variables
         back = A.AIG()
@@ -148,8 +149,8 @@ def test_aiger_round_trip(robot, tmp_path):
         assert (f.alg.aig.evaluate([f.root], vals)[0] == g2.evaluate(outs, vals)[0]).all()
         merged = A.AIG()
         f.to_aiger(tmp_path / "g.aag")
-        _, o1, _ = A.read_aiger(tmp_path / "f.aag", merged)
-        _, o2, _ = A.read_aiger(tmp_path / "g.aag", merged)
+        _, o1, _ = FF.read_aiger(tmp_path / "f.aag", merged)
+        _, o2, _ = FF.read_aiger(tmp_path / "g.aag", merged)
         assert o1 == o2                    # structural hashing makes both reads identical
         miter = g2.XOR(outs[0], g2.compose(outs[0], {}))
         assert miter == A.FALSE
@@ -160,13 +161,13 @@ def test_dimacs_model_count_matches(robot, tmp_path):
     for name in ("w_under", "w_over", "l_over", "b_under"):
         f = fs[name]
         f.to_dimacs(tmp_path / "f.cnf")
-        n, clauses = A.read_dimacs(tmp_path / "f.cnf")
+        n, clauses = FF.read_dimacs(tmp_path / "f.cnf")
         want = int(ref.sets[name].sum())
         assert count_models(n, clauses, f.n_vars) == want, name
         assert f.count_cells() == want
     f = fs["controller"]
     f.to_dimacs(tmp_path / "c.cnf")
-    n, clauses = A.read_dimacs(tmp_path / "c.cnf")
+    n, clauses = FF.read_dimacs(tmp_path / "c.cnf")
     assert count_models(n, clauses, f.n_vars) == int(ref.sets["w_under"].sum())
 
 
@@ -175,7 +176,7 @@ def test_exported_cnf_models_decode_to_the_set(robot, tmp_path):
     a, fs, ref = robot
     f = fs["w_under"]
     f.to_dimacs(tmp_path / "w.cnf")
-    n, clauses = A.read_dimacs(tmp_path / "w.cnf")
+    n, clauses = FF.read_dimacs(tmp_path / "w.cnf")
     s = Solver(name="glucose4", bootstrap_with=clauses)
     got = []
     while s.solve():
@@ -244,7 +245,7 @@ def test_cli_export(tmp_path):
                         "--what", "w_under", "--format", "dimacs", "-o", str(out),
                         "--varmap", str(tmp_path / "v.json")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    n, clauses = A.read_dimacs(out)
+    n, clauses = FF.read_dimacs(out)
     assert count_models(n, clauses, 3) == 2
     bad = subprocess.run([sys.executable, "-m", "satsynth.cli", "export", str(EX / "two-cell.toml"),
                           "--what", "nothing", "-o", str(out)], capture_output=True, text=True)

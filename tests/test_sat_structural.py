@@ -10,8 +10,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from satsynth.abstraction import abstract
-from satsynth.sat_backend import SatAlgebra
-from satsynth.spec import load
+from satsynth.algebra.sat import SatAlgebra
+from satsynth.abstraction import load
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_sat_backend import random_box_abstraction  # noqa: E402
@@ -92,7 +92,7 @@ def test_covers_are_cell_exact(dims, seed):
 
 def test_seminaive_steps_are_used_and_exact():
     """On the robot the semi-naive shortcut fires (the agreement tests check its results)."""
-    from satsynth.pipeline import synthesize
+    from satsynth.synthesis.pipeline import synthesize
     a = abstract(load(EX / "robot.toml"))
     r = synthesize(a, "sat", extras=False)
     ref = synthesize(a, "explicit", extras=False)
@@ -110,7 +110,7 @@ def test_seminaive_steps_are_used_and_exact():
 def test_blocked_queries_agree(dims, seed, n_inputs, per, bits):
     """The per-block solvers (forced here; used for large relations such as Van der Pol's)
     give the explicit backend's sets and controller."""
-    from satsynth.pipeline import synthesize
+    from satsynth.synthesis.pipeline import synthesize
     a = random_box_abstraction(np.random.default_rng(seed), dims, per[:len(dims)], n_inputs)
     ref = synthesize(a, "explicit")
     r = synthesize(a, "sat", backend_options={"block_gates": 0, "block_bits": bits})

@@ -7,7 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from satsynth import abstraction_json, cli, io, pipeline, scots, spec
+from satsynth.formats import abstraction_json
+from satsynth import cli
+from satsynth.formats import runs
+from satsynth.synthesis import pipeline
+from satsynth.formats import scots
+from satsynth.abstraction import load
 from satsynth.errors import SpecError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -16,18 +21,18 @@ DATA = Path(__file__).resolve().parent / "data"
 
 
 @pytest.fixture(scope="module")
-def runs():
+def example_runs():
     out = {}
     for name, eta in (("robot", [0.1]), ("dubins", [0.2]), ("vanderpol", [0.25])):
-        s = spec.load(EXAMPLES / f"{name}.toml").with_eta(eta)
+        s = load(EXAMPLES / f"{name}.toml").with_eta(eta)
         out[name] = (s, pipeline.run(s, extras=False))
     return out
 
 
 # -- writing and reading back ----------------------------------------------------------------
 @pytest.mark.parametrize("name", ["robot", "dubins", "vanderpol"])
-def test_round_trip(runs, name, tmp_path):
-    s, r = runs[name]
+def test_round_trip(example_runs, name, tmp_path):
+    s, r = example_runs[name]
     scots.write_grid(s.grid, tmp_path / "grid.scs", warn=False)
     scots.write_set(s.grid, r.sets["w_under"], tmp_path / "w.scs", warn=False)
     scots.write_controller(r.controller, tmp_path / "c.scs", warn=False)
@@ -46,9 +51,9 @@ def test_round_trip(runs, name, tmp_path):
     assert ctrl.inputs == r.controller.inputs
 
 
-def test_written_layout_is_scots(runs, tmp_path):
+def test_written_layout_is_scots(example_runs, tmp_path):
     """Line by line SCOTS's write_to_file(StaticController): keywords, order, 17 digits."""
-    s, r = runs["robot"]
+    s, r = example_runs["robot"]
     p = scots.write_controller(r.controller, tmp_path / "c.scs", warn=False)
     lines = p.read_text().splitlines()
     assert lines[:8] == ["#SCOTS:v0.2", "#TYPE:STATICCONTROLLER", "#SCOTS:STATE_SPACE",
@@ -83,7 +88,7 @@ def test_input_grid():
 
 
 def test_alignment():
-    from satsynth.grid import Grid
+    from satsynth.model.grid import Grid
     aligned = Grid((Fraction(-1, 20),), (Fraction(21, 20),), (11,), (False,))   # centres k/10
     assert scots.scots_aligned(aligned)
     shifted = Grid((Fraction(0),), (Fraction(1),), (10,), (False,))             # centres .05+k/10
@@ -167,8 +172,8 @@ def test_cli_export_import(tmp_path, capsys):
         assert (tmp_path / "scs" / f).exists()
     assert cli.main(["scots-import", str(tmp_path / "scs" / "controller.scs"), "-o",
                      str(tmp_path / "imp"), "--spec", str(EXAMPLES / "robot.toml")]) == 0
-    c0 = io.load_controller(run / "controller.npz")
-    c1 = io.load_controller(tmp_path / "imp" / "controller.npz")
+    c0 = runs.load_controller(run / "controller.npz")
+    c1 = runs.load_controller(tmp_path / "imp" / "controller.npz")
     assert np.array_equal(c0.table, c1.table) and c1.grid == c0.grid
     # a grid mismatch is bad input
     assert cli.main(["scots-import", str(tmp_path / "scs" / "controller.scs"), "-o",
@@ -182,7 +187,7 @@ def test_cli_export_import(tmp_path, capsys):
                                              ("two-cell", None, ".json"),
                                              ("two-cell-no-epsilon", None, ".json")])
 def test_abstraction_json_round_trip(tmp_path, name, eta, suffix):
-    s = spec.load(EXAMPLES / f"{name}.toml")
+    s = load(EXAMPLES / f"{name}.toml")
     if eta:
         s = s.with_eta(eta)
     a, _ = pipeline.build_abstraction(s)
@@ -200,7 +205,7 @@ def test_abstraction_json_round_trip(tmp_path, name, eta, suffix):
 
 
 def test_abstraction_json_documented_fields(tmp_path):
-    s = spec.load(EXAMPLES / "robot.toml")
+    s = load(EXAMPLES / "robot.toml")
     a, _ = pipeline.build_abstraction(s)
     d = abstraction_json.to_json(a)
     assert d["format"] == "satsynth-abstraction-json" and d["version"] == 1
@@ -223,7 +228,7 @@ def test_cli_abstraction_export_run(tmp_path, capfd):
     assert cli.main(["abstraction-run", str(p), "--backend", "bdd", "--out", str(tmp_path / "r")]) == 0
     out = capfd.readouterr().out
     assert "backend bdd" in out
-    sets, _ = io.load_sets(tmp_path / "r" / "sets.npz")
+    sets, _ = runs.load_sets(tmp_path / "r" / "sets.npz")
     assert int(sets["w_under"].sum()) == 372
 
 
@@ -245,10 +250,10 @@ def test_abstraction_json_fu_outside_fo_refused(fu_succ, fu_sink):
 
 def test_abstraction_npz_fu_outside_fo_refused(tmp_path):
     from satsynth.errors import SpecError
-    a, _ = pipeline.build_abstraction(spec.load(EXAMPLES / "robot.toml"))
+    a, _ = pipeline.build_abstraction(load(EXAMPLES / "robot.toml"))
     p = next(p for p in range(a.f_under.n_pairs) if not a.f_under.empty()[p])
     a.f_under.lo[p] = a.f_over.hi[p] + 1          # Fu box moved outside Fo
     a.f_under.hi[p] = a.f_over.hi[p] + 1
-    io.save_abstraction(a, tmp_path / "bad.npz")
+    runs.save_abstraction(a, tmp_path / "bad.npz")
     with pytest.raises(SpecError, match="not a subset"):
-        io.load_abstraction(tmp_path / "bad.npz")
+        runs.load_abstraction(tmp_path / "bad.npz")

@@ -10,26 +10,26 @@ import pytest
 import z3
 from hypothesis import given, settings, strategies as st
 
-from satsynth import cli, spec
-from satsynth import expr as E
-from satsynth import z3check as Z
-
+from satsynth import cli
+from satsynth.abstraction import load
+from satsynth.model import expr as E
+from satsynth.verify import prove as Z
 EX = Path(__file__).resolve().parent.parent / "examples"
 
 
 @pytest.fixture(scope="module")
 def vdp():
-    return spec.load(EX / "vanderpol.toml").with_eta([0.1])
+    return load(EX / "vanderpol.toml").with_eta([0.1])
 
 
 @pytest.fixture(scope="module")
 def dubins():
-    return spec.load(EX / "dubins.toml")
+    return load(EX / "dubins.toml")
 
 
 @pytest.fixture(scope="module")
 def robot():
-    return spec.load(EX / "robot.toml")
+    return load(EX / "robot.toml")
 
 
 # -- exact numbers -------------------------------------------------------------------------------

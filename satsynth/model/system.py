@@ -1,7 +1,7 @@
 """A stochastic control system s⁺ = f(s, u) + w (SPEC §1) and its validation.
 
 Build one in Python with :func:`make_system` (dynamics as a function ``f(x, u)`` traced into
-expressions, or as expression strings) or from a TOML file with :func:`satsynth.spec.load`.
+expressions, or as expression strings) or from a TOML file with :func:`satsynth.load` (:mod:`satsynth.model.spec`).
 Either way every field is checked here and a bad one raises :class:`SpecError` naming it.
 """
 from __future__ import annotations
@@ -14,7 +14,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from . import expr as E
-from .errors import SpecError
+from . import parse as P
+from ..errors import SpecError
 from .grid import Grid
 
 Box = tuple[tuple[Fraction, ...], tuple[Fraction, ...]]
@@ -54,7 +55,7 @@ class System:
 
     def with_eta(self, eta: Sequence[Any]) -> "System":
         """The same system on another grid (``--eta``); one value applies to every dimension."""
-        eta = [E.to_fraction(e, "--eta") for e in eta]
+        eta = [E.decimal_fraction(e, "--eta") for e in eta]
         if len(eta) == 1:
             eta = eta * self.dim
         if len(eta) != self.dim:
@@ -117,7 +118,7 @@ def _vector(value: Any, n: int | None, field_: str, params: Mapping[str, Fractio
         value = [value]
     if not isinstance(value, (list, tuple)):
         raise SpecError(field_, f"expected a list of numbers, got {value!r}", "write [a, b, ...]")
-    out = tuple(E.eval_constant(v, f"{field_}[{i}]", params) for i, v in enumerate(value))
+    out = tuple(P.eval_constant(v, f"{field_}[{i}]", params) for i, v in enumerate(value))
     if n is not None and len(out) != n:
         raise SpecError(field_, f"has {len(out)} entries, expected {n}",
                         f"give one entry per state dimension ({n})")
@@ -147,7 +148,7 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     (``x`` symbolic, ``u`` a tuple of floats) or a list of n expression strings over
     ``x1..xn``, ``u1..um`` and ``params``.
     """
-    params = {str(k): E.eval_constant(v, f"parameters.{k}") for k, v in (params or {}).items()}
+    params = {str(k): P.eval_constant(v, f"parameters.{k}") for k, v in (params or {}).items()}
     for k in params:
         if k in E.FUNCTIONS or k in E.NAMED_CONSTANTS or k.startswith(("x", "u")) and k[1:].isdigit():
             raise SpecError(f"parameters.{k}", "this name is reserved", "rename the parameter")
@@ -213,7 +214,7 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     names = [f"x{i + 1}" for i in range(n)]
     unames = [f"u{j + 1}" for j in range(m)]
     if callable(dynamics):
-        dyn = [tuple(E.trace(dynamics, n, u)) for u in ins]
+        dyn = [tuple(P.trace(dynamics, n, u)) for u in ins]
         for k, fs in enumerate(dyn):
             for i, e in enumerate(fs):
                 extra = E.variables(e) - set(names)
@@ -236,7 +237,7 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
             if len(texts) != n:
                 raise SpecError("dynamics", f"{len(texts)} expressions for {n} state variables",
                                 "give one expression per state dimension")
-        parsed = [E.parse(t, names + unames + list(params), f"dynamics.x{i + 1}")
+        parsed = [P.parse(t, names + unames + list(params), f"dynamics.x{i + 1}")
                   for i, t in enumerate(texts)]
         dyn = []
         for k, u in enumerate(ins):
@@ -253,7 +254,7 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
                 if extra:
                     raise SpecError(f"dynamics.x{i + 1}", f"unknown variables {sorted(extra)}",
                                     f"use {names + unames} or declare parameters")
-                if any(nd.op == "if" for nd in E._postorder(s)):
+                if any(nd.op == "if" for nd in E.postorder(s)):
                     raise SpecError(f"dynamics.x{i + 1}", "a condition depends on the state",
                                     "branch only on inputs and parameters")
                 fs.append(s)

@@ -21,21 +21,20 @@ A box is inclusive per dimension, unwrapped on periodic dimensions (``lo`` in ``
 may exceed ``n - 1`` and wraps modulo n); ``hi < lo`` in some dimension is the empty box. Pairs of
 removed cells are present (every pair has an entry) but never used. Cell ids: dimension 0 varies
 fastest. ``satsynth abstraction-export`` writes it, ``satsynth abstraction-run`` reads it and
-computes every set and the controller on any backend.
+computes every set and the controller on any backend (:mod:`satsynth.cli.interop`).
 """
 from __future__ import annotations
 
 import gzip
-import sys
 import json
 from pathlib import Path
 
 import numpy as np
 
-from .abstraction import Abstraction
-from .errors import SpecError
-from .io import CELL_ORDER, grid_from_json, grid_to_json
-from .relation import BoxRelation, ListRelation
+from ..abstraction.core import Abstraction, check_fu_in_fo
+from ..errors import SpecError
+from .runs import CELL_ORDER, grid_from_json, grid_to_json
+from ..abstraction.relation import BoxRelation, ListRelation
 
 FORMAT = "satsynth-abstraction-json"
 VERSION = 1
@@ -127,17 +126,6 @@ def from_json(d: dict, path: str = "<json>") -> Abstraction:
                        cell_names=d.get("cell_names"), info=dict(d.get("info") or {}))
 
 
-def check_fu_in_fo(fo, fu, valid, field: str) -> None:
-    """Refuse an abstraction whose Fu is not inside its Fo (SPEC §3), naming the first pair."""
-    from .abstraction import first_fu_outside_fo
-    p = first_fu_outside_fo(fo, fu, valid)
-    if p is not None:
-        U = fo.n_inputs
-        raise SpecError(field, f"Fu(cell {p // U}, input {p % U}) is not a subset of its Fo "
-                        "(a successor or the sink of Fu is missing from Fo)",
-                        "Fu ⊆ Fo must hold (SPEC §3): add the missing successors to f_over")
-
-
 def save(a: Abstraction, path) -> Path:
     p = Path(path)
     text = json.dumps(to_json(a), separators=(",", ":"))
@@ -162,45 +150,3 @@ def load(path) -> Abstraction:
     except (ValueError, OSError) as exc:
         raise SpecError(str(path), f"is not JSON ({exc})", "give an abstraction JSON file") from None
     return from_json(d, str(path))
-
-
-# -- CLI --------------------------------------------------------------------------------------
-def _cmd_export(args) -> int:
-    from .cli import load_spec
-    from .pipeline import build_abstraction
-    a, t = build_abstraction(load_spec(args))
-    p = save(a, args.output)
-    print(f"wrote {p}: {int(a.valid.sum())} cells, {a.n_inputs} inputs ({t:.2f}s abstraction)")
-    return 0
-
-
-def _cmd_run(args) -> int:
-    from . import io, pipeline
-    from .cli import print_summary
-    a = load(args.file)
-    r = pipeline.synthesize(a, backend=args.backend, name=a.info.get("name", Path(args.file).stem))
-    s = r.summary()
-    print_summary(s, out=sys.stdout)
-    if args.out:
-        io.save_run(r, args.out)
-        print(f"wrote {args.out}/summary.json, sets.npz, controller.npz")
-    return 0
-
-
-def register_cli(sub) -> None:
-    from .cli import add_spec_args
-    e = sub.add_parser("abstraction-export", help="write the abstraction as JSON",
-                       description="Compute the abstraction of a spec and write it as one JSON "
-                       "document (boxes + sink flags, or successor lists; docs/scots-interop.md); "
-                       "a .gz name compresses it.")
-    add_spec_args(e, backend=False)
-    e.add_argument("-o", "--output", required=True, metavar="FILE.json[.gz]")
-    e.set_defaults(func=_cmd_export)
-    r = sub.add_parser("abstraction-run", help="synthesise from an abstraction JSON file",
-                       description="Read an abstraction JSON file and compute every set and the "
-                       "controller, as `satsynth run` does from a spec.")
-    r.add_argument("file", metavar="FILE.json[.gz]")
-    from .algebra import backend_names
-    r.add_argument("--backend", default="explicit", choices=backend_names())
-    r.add_argument("--out", metavar="DIR", help="also write the run directory")
-    r.set_defaults(func=_cmd_run)

@@ -45,9 +45,12 @@ from typing import Sequence
 import numpy as np
 import z3
 
-from . import expr as E
-from .errors import SpecError
-from .interval import Interval, IntervalOps, fraction_bounds, iv_add, iv_cos, iv_div, iv_exp, \
+from ..abstraction.phi import METHODS, phi
+from ..abstraction.successors import NoiseBounds, successor_boxes
+from ..model import expr as E
+from ..model import parse as P
+from ..errors import SpecError
+from ..model.interval import Interval, IntervalOps, fraction_bounds, iv_add, iv_cos, iv_div, iv_exp, \
     iv_mul, iv_neg, iv_pow, iv_sin, iv_sqrt, iv_sub
 
 TACTIC = "qfnra-nlsat"
@@ -414,7 +417,7 @@ _NEEDS_ENCLOSURE = ("sin", "cos", "exp", "sqrt")
 
 @lru_cache(maxsize=256)
 def _needs_enclosure(e: E.Expr) -> bool:
-    return any(n.op in _NEEDS_ENCLOSURE for n in E._postorder(e))
+    return any(n.op in _NEEDS_ENCLOSURE for n in E.postorder(e))
 
 
 @lru_cache(maxsize=64)
@@ -483,7 +486,7 @@ def _init_worker(payload):
     grid, texts, names = payload
     _W["grid"] = grid
     _W["names"] = names
-    _W["exprs"] = [[E.parse(t, names, f"dynamics.x{i + 1}") for i, t in enumerate(fs)]
+    _W["exprs"] = [[P.parse(t, names, f"dynamics.x{i + 1}") for i, t in enumerate(fs)]
                    for fs in texts]
 
 
@@ -619,7 +622,6 @@ def sample_range(system, k: int, ids, per_dim: int = 3, random: int = 8, seed: i
 
 def _phi_for(system, pairs, methods=None, phi_fn=None):
     """Φ (float arrays) for the pairs, computed per input in vectorised chunks."""
-    from .abstraction import METHODS, phi
     n = system.dim
     P_lo = np.empty((len(pairs), n))
     P_hi = np.empty((len(pairs), n))
@@ -731,7 +733,7 @@ def verify(system, *, sample: int | None = None, seed: int = 0, cells=None,
            mutation: tuple[int, str] | None = None, methods=None, phi_fn=None,
            split_depth: int = MAX_SPLIT_DEPTH) -> Report:
     """Prove Φ (the abstraction's, or ``phi_fn``'s, or mutated) for the selected boxes."""
-    _check_options(timeout, sample, jobs)
+    check_options(timeout, sample, jobs)
     t0 = time.perf_counter()
     pairs = select_pairs(system, sample, seed, cells)
     total = int(system.valid_mask().sum()) * len(system.inputs)
@@ -764,7 +766,7 @@ def verify(system, *, sample: int | None = None, seed: int = 0, cells=None,
                   None if mutation is None else f"{system.state_names[mutation[0]]}:{mutation[1]}")
 
 
-def _check_options(timeout, sample, jobs):
+def check_options(timeout, sample, jobs):
     if timeout is None or not (isinstance(timeout, (int, float)) and math.isfinite(timeout)
                                and timeout > 0):
         raise SpecError("--timeout", f"{timeout!r} is not a positive number of seconds",
@@ -831,13 +833,10 @@ def tighten_pairs(system, pairs, P_lo, P_hi, S_lo, S_hi, *, steps: int = 8,
 def _successors(system, p_lo, p_hi):
     """The successor index boxes and sink flags of S1 and S2 for boxes Φ (as the abstraction
     computes them), to tell where a tighter Φ can change anything."""
-    from .abstraction import _noise_bounds, successor_boxes
-    from .interval import add_down, add_up
-    d_lo, d_hi = _noise_bounds(system.noise)
-    du_lo, du_hi = _noise_bounds(system.noise_under)
+    noise = NoiseBounds(system.noise, system.noise_under)
     g = system.grid
-    fo = successor_boxes(g, add_down(p_lo, d_lo[:, 0]), add_up(p_hi, d_hi[:, 1]))
-    fu = successor_boxes(g, add_up(p_hi, du_lo[:, 1]), add_down(p_lo, du_hi[:, 0]))
+    fo = successor_boxes(g, *noise.s1(p_lo, p_hi))
+    fu = successor_boxes(g, *noise.s2(p_lo, p_hi))
     return fo + fu
 
 
@@ -870,8 +869,7 @@ def tightened_phi(system, *, sample: int | None = None, cells=None, where: str =
     values). The callable has ``stats`` (cells, pairs, faces, queries, proofs, seconds) and
     ``chosen`` (the cell mask of the explicit selection).
     """
-    from .abstraction import METHODS, phi
-    _check_options(timeout, sample, jobs)
+    check_options(timeout, sample, jobs)
     if where not in ("useful", "all"):
         raise SpecError("tighten.where", f"unknown selection {where!r}", "use useful or all")
     if isinstance(steps, bool) or int(steps) != steps or steps < 1:
@@ -927,73 +925,3 @@ def hull_phi(system, per_dim: int = 9, random: int = 0, seed: int = 0):
     def override(k, ids, lo, hi):
         return sample_range(system, k, ids, per_dim=per_dim, random=random, seed=seed)
     return override
-
-
-# -- command line --------------------------------------------------------------------------------
-def _parse_mutation(text: str, names) -> tuple[int, str]:
-    try:
-        dim, side = text.split(":")
-    except ValueError:
-        raise SpecError("--mutate", f"{text!r} is not DIM:SIDE",
-                        f"e.g. --mutate {names[-1]}:hi (DIM one of {names} or 0..{len(names) - 1}, "
-                        "SIDE lo or hi)") from None
-    if dim in names:
-        d = names.index(dim)
-    elif dim.isdigit() and int(dim) < len(names):
-        d = int(dim)
-    else:
-        raise SpecError("--mutate", f"unknown dimension {dim!r}",
-                        f"use one of {names} or 0..{len(names) - 1}")
-    if side not in ("lo", "hi"):
-        raise SpecError("--mutate", f"unknown side {side!r}", "use lo or hi")
-    return d, side
-
-
-def cmd_verify_reach(args) -> int:
-    from .cli import Progress, load_spec
-    from .system import System
-    _check_options(args.timeout, args.sample, args.jobs)
-    if args.seed < 0:
-        raise SpecError("--seed", f"{args.seed} is negative", "give a seed >= 0")
-    if args.show < 0:
-        raise SpecError("--show", f"{args.show} is negative", "give a count >= 0")
-    spec = load_spec(args)
-    if not isinstance(spec, System):
-        raise SpecError("spec", "a finite abstraction has no dynamics to verify",
-                        "give a system spec")
-    mutation = _parse_mutation(args.mutate, spec.state_names) if args.mutate else None
-    prog = Progress(False if args.quiet else None)
-    rep = verify(spec, sample=None if args.all else args.sample, seed=args.seed,
-                 timeout=args.timeout, jobs=args.jobs, progress=prog.bar("verify-reach"),
-                 mutation=mutation)
-    prog.done()
-    print(rep.format(spec.state_names, show=args.show))
-    if mutation is not None:
-        ok = rep.all_refuted
-        print(f"mutation check: {rep.refuted} of {len(rep.results)} shrunk faces refuted with a "
-              f"counterexample — {'PASS' if ok else 'FAIL'}")
-        return 0 if ok else 1
-    print("all boxes proved" if rep.all_proved else "NOT all boxes proved")
-    return 0 if rep.all_proved else 1
-
-
-def register_cli(subparsers):
-    from .cli import add_spec_args
-    p = subparsers.add_parser(
-        "verify-reach", help="prove every reachable box Φ(cell, u) with z3 (nonlinear reals)",
-        description="For each (cell, input) prove with z3 (QF_NRA, nlsat) that f(s, u) lies in "
-        "the abstraction's box Φ for every s in the closed cell: one query per output dimension "
-        "and bound. unknown or a timeout is a failure. Exit 0 only if every query is proved.")
-    add_spec_args(p, backend=False)
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--all", action="store_true", help="check every box (the default)")
-    g.add_argument("--sample", type=int, metavar="K", help="check a seeded sample of K boxes")
-    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    p.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
-    p.add_argument("--jobs", type=int, default=0, help="processes (default 0: all cores)")
-    p.add_argument("--mutate", metavar="DIM:SIDE", help="mutation check: shrink that face of "
-                   "every checked box just inside f's sampled range and require a refutation "
-                   "with a counterexample for each (exit 0 iff all are refuted)")
-    p.add_argument("--show", type=int, default=10, help="failures to print in full (default 10)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_verify_reach)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import Grid
+from ..model.grid import Grid
 
 NO_INPUT = -1
 

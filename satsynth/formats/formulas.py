@@ -2,7 +2,7 @@
 
 ::
 
-    from satsynth.formula_api import compute
+    from satsynth.formats.formulas import compute
     fs = compute(abstraction)                 # runs W̄, W̲ (warm start), controller, L̄ on "sat"
     w = fs["w_under"]                         # a Formula over the state bits
     w.size(); w.count_cells(); w.contains_point([1.8, 1.8]); w.boxes()
@@ -19,18 +19,20 @@ variables of its kind first (Tseitin gate variables follow and are functionally 
 so the model count over all variables equals the count over the declared ones).
 
 CLI: ``satsynth export SPEC.toml --what w_under|w_over|l_over|controller|f_over|f_under
---format dimacs|aiger|smt2 -o FILE [--eta E ...] [--varmap FILE.json]``.
+--format dimacs|aiger|smt2 -o FILE [--eta E ...] [--varmap FILE.json]`` (:mod:`satsynth.cli.export`).
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import aig as A
-from .aig import FALSE, TRUE, neg
-from .errors import SpecError
+from ..algebra import aig as A
+from ..algebra.aig import FALSE, TRUE, neg
+from ..algebra.sat import SatAlgebra
+from ..errors import SpecError
+from ..synthesis import fixpoints as fp
+from . import formula_files as F
 
 KINDS = ("set", "controller", "relation")
 WHATS = ("w_under", "w_over", "l_over", "controller", "f_over", "f_under", "b_under", "b_over",
@@ -79,16 +81,16 @@ class Formula:
                 "inputs LSB first; successor copy after the inputs"]
 
     def to_dimacs(self, path) -> dict:
-        return A.write_dimacs(path, self.alg.aig, self.root, self.n_vars, self.var_names,
+        return F.write_dimacs(path, self.alg.aig, self.root, self.n_vars, self.var_names,
                               self._comments())
 
     def to_aiger(self, path) -> dict:
-        return A.write_aiger(path, self.alg.aig, [self.root], self.n_vars, self.var_names,
+        return F.write_aiger(path, self.alg.aig, [self.root], self.n_vars, self.var_names,
                              [self.name])
 
     def to_smt2(self, path) -> dict:
         names = {i + 1: n for i, n in enumerate(self.var_names)}
-        text = A.to_smt2(self.alg.aig, self.root, names, self._comments())
+        text = F.to_smt2(self.alg.aig, self.root, names, self._comments())
         # declare every variable of the kind (an unused one is still a free variable)
         decl = "".join(f"(declare-const {n} Bool)\n" for v, n in names.items()
                        if v not in set(self.alg.aig.support([self.root])))
@@ -215,8 +217,6 @@ def relation_formula(alg, rel: str) -> Formula:
 
 def compute(abstraction, keep_iterates: bool = False, what=None, alg=None) -> FormulaSet:
     """Run the fixed points on the SAT backend and return their formulas."""
-    from . import fixpoints as fp
-    from .sat_backend import SatAlgebra
     alg = alg or SatAlgebra(abstraction)
     out = FormulaSet()
     out.alg = alg
@@ -246,44 +246,3 @@ def compute(abstraction, keep_iterates: bool = False, what=None, alg=None) -> Fo
     if "worst_case" in want:
         out["worst_case"] = set_formula(alg, fp.worst_case_buchi(alg, bu).set, "worst_case")
     return out
-
-
-# -- CLI -------------------------------------------------------------------------------------------
-def cmd_export(args) -> int:
-    from .abstraction import Abstraction, abstract
-    from .cli import load_spec
-    if args.what not in WHATS[:6]:
-        raise SpecError("--what", f"unknown set {args.what!r}", f"choose one of {list(WHATS[:6])}")
-    if args.format not in FORMATS:
-        raise SpecError("--format", f"unknown format {args.format!r}",
-                        f"choose one of {list(FORMATS)}")
-    if not args.output:
-        raise SpecError("-o", "no output file given", "add -o FILE")
-    spec = load_spec(args)
-    a = spec if isinstance(spec, Abstraction) else abstract(spec)
-    fs = compute(a, what=[args.what])
-    f = fs[args.what]
-    info = f.write(args.output, args.format)
-    vm = f.var_map()
-    if args.varmap:
-        with open(args.varmap, "w") as fh:
-            json.dump({"formula": f.name, "kind": f.kind, "format": args.format,
-                       "variables": vm, "encoding": f.enc.describe()}, fh, indent=1)
-    msg = f"{f.name}: {f.kind} over {f.n_vars} variables"
-    if f.kind == "set":
-        msg += f", {int(np.count_nonzero(fs.alg.to_mask(f.root)))} cells"
-    print(f"{msg}; wrote {args.format} to {args.output} ({info})")
-    return 0
-
-
-def register_cli(sub):
-    from .cli import add_spec_args
-    p = sub.add_parser("export", help="export a set, the controller or Fo/Fu as a formula "
-                                      "(DIMACS, AIGER or SMT-LIB2) with a variable map")
-    add_spec_args(p, eta=True, backend=False)
-    p.add_argument("--what", required=True, choices=WHATS[:6],
-                   help="which formula: " + ", ".join(WHATS[:6]))
-    p.add_argument("--format", default="dimacs", choices=FORMATS, help="dimacs (default), aiger or smt2")
-    p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file")
-    p.add_argument("--varmap", metavar="FILE.json", help="also write the variable map as JSON")
-    p.set_defaults(func=cmd_export)

@@ -20,7 +20,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .grid import Grid
+from ..model.grid import Grid
 
 _EDGE_CHUNK = 1 << 22
 

@@ -35,9 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .controller import NO_INPUT, Controller
-from .errors import SpecError
-from .grid import Grid
+from ..synthesis.controller import NO_INPUT, Controller
+from ..errors import SpecError
+from ..model.grid import Grid
+from . import runs
 
 VERSION_LINE = "#SCOTS:v0.2"
 PERIODIC_KEY = "#SCOTS:satsynth-periodic:"
@@ -246,10 +247,9 @@ def write_controller(ctrl: Controller, path, warn: bool = True) -> Path:
 def export_run(run_dir, out_dir, sets=("w_under",), warn: bool = True) -> list[Path]:
     """A run directory of ``satsynth run`` → grid.scs, one SET_OF_GRIDPOINTS file per set,
     controller.scs."""
-    from . import io
     run = Path(run_dir)
-    masks, grid = io.load_sets(run / "sets.npz")
-    ctrl = io.load_controller(run / "controller.npz")
+    masks, grid = runs.load_sets(run / "sets.npz")
+    ctrl = runs.load_controller(run / "controller.npz")
     if grid is None:
         raise SpecError(str(run), "is a run of a finite abstraction (no grid)",
                         "SCOTS files need a uniform grid")
@@ -484,78 +484,3 @@ def _parse_domain(f: ScotsFile, lines, i, path) -> int:
     if j >= len(lines):
         raise SpecError(str(path), "WINNINGDOMAIN is not closed by #END", "add #END")
     return j + 1
-
-
-# -- CLI -------------------------------------------------------------------------------------
-def _cmd_export(args) -> int:
-    sets = [s for s in args.sets.split(",") if s]
-    written = export_run(args.run_dir, args.output, sets=sets)
-    for p in written:
-        print(f"wrote {p}")
-    return 0
-
-
-def _cmd_import(args) -> int:
-    from . import io
-    f = read(args.file)
-    grid = f.satsynth_grid() if f.grid is not None else None
-    inputs = None
-    if args.spec:
-        from .cli import load_spec
-        spec = load_spec(args)
-        if not hasattr(spec, "grid"):
-            raise SpecError("--spec", "is a finite abstraction", "give a system spec")
-        if grid is not None and not same_grid(grid, spec.grid):
-            raise SpecError(args.file, f"its grid ({list(grid.n)} cells, lo "
-                            f"{[float(v) for v in grid.lo]}) differs from the spec's "
-                            f"({list(spec.grid.n)} cells, lo {[float(v) for v in spec.grid.lo]})",
-                            "pass the spec and --eta the file was made with")
-        grid = spec.grid
-        inputs = [[float(v) for v in u] for u in spec.inputs]
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    print(f"{args.file}: SCOTS {f.version or '?'} {f.type}"
-          + (f", grid {list(grid.n)} ({grid.size} cells)" if grid is not None else ""))
-    if f.type == "STATICCONTROLLER":
-        c = f.controller(inputs=inputs, grid=grid)
-        io.save_controller(c, out / "controller.npz")
-        io.save_sets({"w_under": c.domain}, grid, out / "sets.npz")
-        many = sum(1 for js in f.domain.values() if len(js) > 1)
-        print(f"winning domain: {int(c.domain.sum())} cells; inputs {c.inputs}"
-              + (f"; {many} states list several inputs: kept the lowest" if many else ""))
-        print(f"wrote {out}/controller.npz, {out}/sets.npz (set w_under = the winning domain)")
-    elif f.points is not None or f.domain_rows is not None:
-        name = args.name or Path(args.file).stem
-        m = f.mask()
-        io.save_sets({name: m}, grid, out / "sets.npz")
-        print(f"set {name!r}: {int(m.sum())} cells; wrote {out}/sets.npz")
-    else:
-        print(f"grid only: lo {[float(v) for v in grid.lo]}, hi {[float(v) for v in grid.hi]}, "
-              f"eta {[float(v) for v in grid.eta]}")
-    return 0
-
-
-def register_cli(sub) -> None:
-    e = sub.add_parser("scots-export", help="write a run as SCOTS v0.2 .scs files",
-                       description="Write the grid (grid.scs), sets of cells (SET_OF_GRIDPOINTS) "
-                       "and the controller (controller.scs, STATICCONTROLLER) of a `satsynth run` "
-                       "directory as SCOTS v0.2 text files (docs/scots-interop.md).")
-    e.add_argument("run_dir", metavar="RUNDIR", help="a directory written by `satsynth run`")
-    e.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
-    e.add_argument("--sets", default="w_under", help="comma-separated sets to write, or 'all' "
-                   "(default w_under)")
-    e.set_defaults(func=_cmd_export)
-
-    i = sub.add_parser("scots-import", help="read a SCOTS v0.2 .scs file into satsynth files",
-                       description="Read a SCOTS STATICCONTROLLER (→ controller.npz + sets.npz), "
-                       "SET_OF_GRIDPOINTS or WINNINGDOMAIN (→ sets.npz) or UNIFORMGRID file.")
-    i.add_argument("file", metavar="FILE.scs")
-    i.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
-    i.add_argument("--spec", metavar="SPEC.toml", help="check the grid against this system and "
-                   "map input grid points to its inputs")
-    i.add_argument("--eta", type=float, nargs="+", metavar="E", help="cell size for --spec")
-    i.add_argument("--name", help="name of the imported set (default: the file name)")
-    i.set_defaults(func=_cmd_import)
-
-    from . import abstraction_json
-    abstraction_json.register_cli(sub)

@@ -23,9 +23,9 @@ import time
 
 import numpy as np
 
-from .algebra import SetAlgebraBase, register
-from .errors import SpecError
-from .relation import BoxRelation
+from .protocol import SetAlgebraBase, register
+from ..errors import SpecError
+from ..abstraction.relation import BoxRelation
 
 #: the largest reverse adjacency (successor cells, int32 each) built by default
 REVERSE_BUDGET = int(os.environ.get("SATSYNTH_REVERSE_BUDGET", 700_000_000))

@@ -32,9 +32,9 @@ import warnings
 
 import numpy as np
 
-from .algebra import SetAlgebraBase, register
+from .protocol import SetAlgebraBase, register
 from .encoding import Encoding
-from .relation import BoxRelation
+from ..abstraction.relation import BoxRelation
 
 try:
     import dd.cudd as _dd
@@ -223,7 +223,7 @@ class BddAlgebra(SetAlgebraBase):
     def __init__(self, abstraction, reorder: str = "auto", memory_gb: float | None = None,
                  cache_slots: int = 4, incremental: bool = True, restrict: bool = True):
         if reorder not in REORDER_MODES:
-            from .errors import SpecError
+            from ..errors import SpecError
             raise SpecError("reorder", f"unknown mode {reorder!r}", f"choose one of {REORDER_MODES}")
         t0 = time.perf_counter()
         a = abstraction

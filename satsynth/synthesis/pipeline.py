@@ -14,10 +14,14 @@ from typing import Callable
 import numpy as np
 
 from . import fixpoints as fp
-from .abstraction import Abstraction, abstract
-from .algebra import make_backend
+from ..abstraction.core import Abstraction, abstract
+from ..algebra.protocol import make_backend
 from .controller import Controller
-from .system import System
+from ..errors import InternalError
+from ..model.system import System
+
+#: ``(input index, cell ids, cell lo, cell hi) -> (Φ_lo, Φ_hi)``, arrays ``(M, n)``
+PhiOverride = Callable[[int, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 log = logging.getLogger("satsynth.pipeline")
 
@@ -26,11 +30,15 @@ SET_NAMES = ("b_under", "b_over", "w_under", "w_over", "l_over", "worst_case",
 
 
 def peak_memory_mb() -> float:
+    """This process's peak resident memory (MB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 @dataclass
 class RunResult:
+    """What one run computed: the abstraction, every set as a cell mask, the controller, the
+    time of each phase (wall and CPU), iteration counts and backend statistics."""
+
     name: str
     backend: str
     abstraction: Abstraction
@@ -68,15 +76,17 @@ class RunResult:
         return out
 
 
-def build_abstraction(spec: System | Abstraction, progress=None, tighten: bool = False,
-                      **options) -> tuple[Abstraction, float]:
+def build_abstraction(spec: System | Abstraction, progress=None,
+                      phi_override: PhiOverride | None = None) -> tuple[Abstraction, float]:
+    """The abstraction of a system (SPEC §3) and its wall time; a given abstraction as is.
+
+    ``phi_override(k, ids, lo, hi) -> (Φ_lo, Φ_hi)`` replaces the interval Φ, e.g. by the
+    z3-tightened boxes of :func:`satsynth.verify.prove.tightened_phi` (the caller builds it:
+    this floor never imports the verification floor above it).
+    """
     t0 = time.perf_counter()
     if isinstance(spec, Abstraction):
         return spec, 0.0
-    phi_override = None
-    if tighten:
-        from .z3check import tightened_phi
-        phi_override = tightened_phi(spec, **options)
     a = abstract(spec, progress=progress, phi_override=phi_override)
     return a, time.perf_counter() - t0
 
@@ -128,10 +138,13 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
     """Cheap checks that print the offending data: W̲ ⊆ W̄, L̄ ∩ W̲ = ∅, C keeps W̲."""
     wu, wo = sets["w_under"], sets["w_over"]
     bad = np.flatnonzero(wu & ~wo)
-    assert len(bad) == 0, f"W̲ ⊄ W̄: cells {bad[:10]}"
+    if len(bad):
+        raise InternalError(f"W̲ ⊄ W̄: cells {bad[:10]}")
     bad = np.flatnonzero(wu & sets["l_over"])
-    assert len(bad) == 0, f"L̄ ∩ W̲ ≠ ∅: cells {bad[:10]}"
-    assert np.array_equal(ctrl.domain, wu), "controller domain ≠ W̲"
+    if len(bad):
+        raise InternalError(f"L̄ ∩ W̲ ≠ ∅: cells {bad[:10]}")
+    if not np.array_equal(ctrl.domain, wu):
+        raise InternalError("the controller's domain is not W̲")
     ids = np.flatnonzero(wu)
     if len(ids):
         pairs = ids * a.n_inputs + ctrl.table[ids]
@@ -139,16 +152,17 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
         inside = fo.count_in(wu, pairs) == fo.sizes()[pairs]
         ok = inside & ~fo.sink[pairs]
         bad = ids[~ok]
-        assert len(bad) == 0, f"Fo(x, C(x)) ⊄ W̲ at cells {bad[:10]}"
+        if len(bad):
+            raise InternalError(f"Fo(x, C(x)) ⊄ W̲ at cells {bad[:10]}")
 
 
 def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool = True,
-        progress=None, abstraction_progress=None, tighten: bool = False,
-        extras: bool = True, backend_options: dict | None = None,
-        tighten_options: dict | None = None) -> RunResult:
+        progress=None, abstraction_progress=None, phi_override: PhiOverride | None = None,
+        extras: bool = True, backend_options: dict | None = None) -> RunResult:
+    """One whole run (what ``satsynth run`` does): the abstraction, then :func:`synthesize`;
+    ``RunResult.times`` and ``cpu_times`` hold every phase."""
     c_abs = time.process_time()
-    a, t_abs = build_abstraction(spec, abstraction_progress, tighten=tighten,
-                                 **(tighten_options or {}))
+    a, t_abs = build_abstraction(spec, abstraction_progress, phi_override)
     c_abs = time.process_time() - c_abs
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
     r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,

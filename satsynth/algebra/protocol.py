@@ -1,8 +1,8 @@
 """The set-algebra interface every backend implements (SPEC §4), and a registry of backends.
 
-A backend represents sets of cells of one :class:`~satsynth.abstraction.Abstraction` (φ is
+A backend represents sets of cells of one :class:`~satsynth.abstraction.core.Abstraction` (φ is
 never in a set) in its own way — numpy masks, Boolean formulas, BDDs — and implements the Boolean
-operations and the four predecessor operators. The fixed points in :mod:`satsynth.fixpoints`
+operations and the four predecessor operators. The fixed points in :mod:`satsynth.synthesis.fixpoints`
 are written once against this interface.
 
 Predecessor operators take ``rel`` in ``{"fo", "fu"}`` (``pre`` also ``"fo-fu"``, the
@@ -12,14 +12,17 @@ use it to skip work (a μ-loop passes the cells not yet in Z). Backends are free
 between calls (incremental counters, live solvers) as long as every answer is exact.
 
 Optional: ``lfp(step) -> (Z, n) | None`` computes a whole μ-loop given as a
-:class:`~satsynth.fixpoints.Step` — the least fixed point and the number of evaluations of the
-step that Kleene iteration takes — or declines with None (see :func:`satsynth.fixpoints.mu`).
+:class:`~satsynth.synthesis.fixpoints.Step` — the least fixed point and the number of evaluations of the
+step that Kleene iteration takes — or declines with None (see :func:`satsynth.synthesis.fixpoints.mu`).
 """
 from __future__ import annotations
 
+import importlib
 from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
+
+from ..errors import SpecError
 
 
 @runtime_checkable
@@ -90,13 +93,19 @@ def register(name: str):
     return deco
 
 
+def unregister(name: str) -> None:
+    """Remove a backend from the registry (for tests that register a deliberately broken one)."""
+    _BACKENDS.pop(name, None)
+
+
 def backend_names() -> list[str]:
+    """The registered backends' names, sorted."""
     _load_all()
     return sorted(_BACKENDS)
 
 
 def make_backend(name: str, abstraction, **options) -> SetAlgebra:
-    from .errors import SpecError
+    """A backend of the registry on ``abstraction`` (``--backend NAME``)."""
     _load_all()
     if name not in _BACKENDS:
         raise SpecError("--backend", f"unknown backend {name!r}",
@@ -104,11 +113,11 @@ def make_backend(name: str, abstraction, **options) -> SetAlgebra:
     return _BACKENDS[name](abstraction, **options)
 
 
+#: the modules that register the built-in backends, loaded on first use of the registry (the
+#: one lazy import of the layering: this module sits below its own backends)
+BUILTIN_BACKENDS = ("satsynth.algebra.explicit", "satsynth.algebra.sat", "satsynth.algebra.bdd")
+
+
 def _load_all():
-    import importlib
-    for mod in ("explicit", "sat_backend", "bdd_backend"):
-        try:
-            importlib.import_module(f"satsynth.{mod}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"satsynth.{mod}":
-                raise
+    for mod in BUILTIN_BACKENDS:
+        importlib.import_module(mod)

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .abstraction import Abstraction
-from .controller import Controller
-from .errors import SpecError
-from .grid import Grid
-from .relation import BoxRelation, ListRelation
+from ..abstraction.core import Abstraction, check_fu_in_fo
+from ..synthesis.controller import Controller
+from ..errors import SpecError
+from ..model.grid import Grid
+from ..abstraction.relation import BoxRelation, ListRelation
 
 VERSION = 1
 CELL_ORDER = "flat id = i0 + n0*(i1 + n1*(i2 + ...)): dimension 0 varies fastest"
@@ -97,7 +97,6 @@ def load_abstraction(path) -> Abstraction:
         else:
             rels[key] = ListRelation(N, U, arch[f"{key}_indptr"], arch[f"{key}_indices"],
                                      arch[f"{key}_sink"].copy())
-    from .abstraction_json import check_fu_in_fo
     check_fu_in_fo(rels["fo"], rels["fu"], arch["valid"], f"{path}:fu")
     return Abstraction(N, U, arch["valid"], arch["b_under"], arch["b_over"], rels["fo"],
                        rels["fu"], grid=grid, inputs=meta["inputs"],

@@ -40,10 +40,10 @@ import time
 import numpy as np
 
 from .aig import AIG, FALSE, TRUE, neg
-from .algebra import SetAlgebraBase, register
+from .protocol import SetAlgebraBase, register
 from .encoding import Encoding
-from .errors import SolverFailure
-from .relation import BoxRelation, ListRelation
+from ..errors import SolverFailure
+from ..abstraction.relation import BoxRelation, ListRelation
 
 #: truth tables larger than this (entries) are refused (the relation would not fit anyway)
 MAX_TABLE = 1 << 27

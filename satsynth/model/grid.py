@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import SpecError
+from ..errors import SpecError
 from .interval import fraction_bounds, iv_add, iv_mul, Interval
 
 _EPS_REL = 1e-9
@@ -127,11 +127,11 @@ class Grid:
         lo = np.empty(idx.shape, dtype=float)
         hi = np.empty(idx.shape, dtype=float)
         for d in range(self.dim):
-            lo[..., d], hi[..., d] = self._line_bounds(d, idx[..., d])
-            hi[..., d] = self._line_bounds(d, idx[..., d] + 1)[1]
+            lo[..., d], hi[..., d] = self.line_bounds(d, idx[..., d])
+            hi[..., d] = self.line_bounds(d, idx[..., d] + 1)[1]
         return lo, hi
 
-    def _line_bounds(self, d: int, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def line_bounds(self, d: int, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Enclosure of the grid lines lo + k·(hi-lo)/n as floats."""
         a = Interval(*fraction_bounds(self.lo[d]))
         step = Interval(*fraction_bounds((self.hi[d] - self.lo[d]) / self.n[d]))

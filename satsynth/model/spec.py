@@ -38,17 +38,21 @@ A *finite* file (``kind = "finite"``) gives the abstraction directly::
     f_over = ["q0", "q1"]    # "sink" names φ
     f_under = ["q0", "q1"]
 
-Every problem raises :class:`SpecError` naming the field.
+Every problem raises :class:`SpecError` naming the field. This module only reads and checks
+the document: a system file becomes a :class:`System`; a finite file becomes a
+:class:`FiniteSpec` (names and successor lists, still unchecked against each other), which
+:func:`satsynth.abstraction.finite.from_spec` turns into an abstraction —
+:func:`satsynth.load` does both.
 """
 from __future__ import annotations
 
 import difflib
 import tomllib
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .abstraction import Abstraction, finite
-from .errors import SpecError
+from ..errors import SpecError
 from .system import System, make_system
 
 SYSTEM_KEYS = {"name", "kind", "description", "parameters", "region", "grid", "obstacles",
@@ -89,6 +93,7 @@ def _box(data: dict, key: str, required=True):
 
 
 def read_toml(path: str | Path) -> dict:
+    """The TOML document at ``path`` (a missing, binary or malformed file is a SpecError)."""
     p = Path(path)
     if not p.exists():
         raise SpecError(str(path), "no such file", "give the path of a .toml spec")
@@ -100,18 +105,34 @@ def read_toml(path: str | Path) -> dict:
         raise SpecError(str(path), "is not a text file", "give a .toml spec") from None
 
 
-def load(path: str | Path) -> System | Abstraction:
-    """Read a spec file: a :class:`System`, or an :class:`Abstraction` for ``kind="finite"``."""
+@dataclass(frozen=True)
+class FiniteSpec:
+    """A ``kind = "finite"`` document (SPEC §6.1): cell and input names, the successor lists of
+    Fo and Fu per ``(cell, input)`` (the name ``"sink"`` or ``"phi"`` stands for φ), the target
+    cells and the removed ones. :func:`satsynth.abstraction.finite.from_spec` checks it against
+    itself and builds the abstraction."""
+
+    name: str
+    cells: list[str]
+    inputs: list[str]
+    f_over: dict[tuple[str, str], list[str]]
+    f_under: dict[tuple[str, str], list[str]]
+    target: list[str]
+    target_over: list[str] | None = None
+    removed: list[str] = field(default_factory=list)
+
+
+def read(path: str | Path) -> System | FiniteSpec:
+    """Read a spec file: a :class:`System`, or a :class:`FiniteSpec` for ``kind = "finite"``."""
     data = read_toml(path)
     return from_dict(data, default_name=Path(path).stem)
 
 
-def from_dict(data: dict, default_name: str = "system") -> System | Abstraction:
+def from_dict(data: dict, default_name: str = "system") -> System | FiniteSpec:
+    """A parsed TOML document (a dict) as a :class:`System` or a :class:`FiniteSpec`."""
     kind = data.get("kind", "system")
     if kind == "finite":
-        a = _finite(data)
-        a.info["name"] = data.get("name", default_name)
-        return a
+        return _finite(data, default_name)
     if kind != "system":
         raise SpecError("kind", f"unknown kind {kind!r}", 'use "system" or "finite"')
     _unknown(data.keys(), SYSTEM_KEYS, "")
@@ -170,8 +191,11 @@ def _names(data, key, required=True) -> list[str]:
     return v
 
 
-def _finite(data: dict) -> Abstraction:
+def _finite(data: dict, default_name: str) -> FiniteSpec:
     _unknown(data.keys(), FINITE_KEYS, "")
+    name = data.get("name", default_name)
+    if not isinstance(name, str):
+        raise SpecError("name", "expected a string", 'write name = "..."')
     cells = _names(data, "cells")
     if not cells:
         raise SpecError("cells", "is empty", "list at least one cell")
@@ -197,5 +221,8 @@ def _finite(data: dict) -> Abstraction:
                 raise SpecError(f"transitions[{i}].{rel}", "expected a list of cell names",
                                 '["q0", "sink"]')
             store[key] = v
-    return finite(cells, inputs, f_over, f_under, _names(data, "target"),
-                  data.get("target_over"), _names(data, "removed", required=False))
+    target_over = data.get("target_over")
+    if target_over is not None:
+        target_over = _names(data, "target_over")
+    return FiniteSpec(name, cells, inputs, f_over, f_under, _names(data, "target"), target_over,
+                      _names(data, "removed", required=False))

@@ -5,35 +5,36 @@ variables ``u1..um`` and named parameters, built from ``+ - * /``, integer power
 ``cos``, ``exp``, ``sqrt``, constants and one conditional ``a if cond else b`` whose condition
 may depend on inputs and parameters only (enough for the Dubins ``u = 0`` limit).
 
-It is built either by :func:`parse` from text (a TOML spec; parsed with :mod:`ast` and a
-whitelist, never ``eval``) or by tracing a Python function (``x[0] + 0.1 * x[1]``), and it is
-interpreted by :func:`evaluate` with one *interpretation* object:
+It is built either from text by :func:`satsynth.model.parse.parse` (a TOML spec; :mod:`ast` and a
+whitelist, never ``eval``) or by tracing a Python function (``x[0] + 0.1 * x[1]``,
+:func:`satsynth.model.parse.trace`), and it is interpreted by :func:`evaluate` with one
+*interpretation* object:
 
 * :class:`FloatOps` — numpy floats (simulation),
-* :class:`satsynth.interval.IntervalOps` — vectorised intervals rounded outward (abstraction),
-* a z3 interpretation (checks, :mod:`satsynth.z3check`).
+* :class:`satsynth.model.interval.IntervalOps` — vectorised intervals rounded outward (abstraction),
+* :class:`satsynth.verify.z3ops.Z3Ops` — z3 terms (proofs).
 
 Numbers are exact rationals (:class:`fractions.Fraction`). A float written in a spec means the
 decimal it prints as (``0.1`` is 1/10): every interpretation encloses that rational soundly.
 """
 from __future__ import annotations
 
-import ast
 import math
 from fractions import Fraction
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import SpecError
+from ..errors import SpecError
 
 FUNCTIONS = ("sin", "cos", "exp", "sqrt")
 NAMED_CONSTANTS = {"pi": Fraction(math.pi), "e": Fraction(math.e)}
-_CMP = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">="}
 
 
-def to_fraction(value: Any, field: str = "value") -> Fraction:
-    """A number as the exact rational it is written as: floats by their shortest decimal."""
+def decimal_fraction(value: Any, field: str = "value") -> Fraction:
+    """A number as the exact rational it is *written* as: a float by its shortest decimal
+    (``0.1`` is 1/10, the number the user typed; SPEC §8). Contrast
+    :func:`satsynth.verify.enclosures.binary_fraction`, the exact binary value of a double."""
     if isinstance(value, bool):
         raise SpecError(field, f"expected a number, got {value!r}", "write a number")
     if isinstance(value, Fraction):
@@ -111,7 +112,7 @@ class Expr:
 
 
 def const(v) -> Expr:
-    return Expr("const", (), to_fraction(v))
+    return Expr("const", (), decimal_fraction(v))
 
 
 def var(name: str) -> Expr:
@@ -223,13 +224,13 @@ def cond(op: str, lhs: Expr, rhs: Expr, then: Expr, other: Expr) -> Expr:
 # -- inspection ------------------------------------------------------------------------------
 def variables(e: Expr) -> set[str]:
     out: set[str] = set()
-    for n in _postorder(e):
+    for n in postorder(e):
         if n.op == "var":
             out.add(n.value)
     return out
 
 
-def _postorder(root: Expr) -> list[Expr]:
+def postorder(root: Expr) -> list[Expr]:
     """Nodes of the DAG below ``root``, children first, each once (iterative)."""
     seen: set[int] = set()
     order: list[Expr] = []
@@ -320,7 +321,7 @@ def _compare(op: str, a: Fraction, b: Fraction) -> bool:
 def diff(e: Expr, name: str) -> Expr:
     """The symbolic derivative ∂e/∂name (for the mean-value form and monotonicity tests)."""
     memo: dict[int, Expr] = {}
-    for n in _postorder(e):
+    for n in postorder(e):
         op = n.op
         d = [memo[id(c)] for c in n.args]
         a = n.args
@@ -370,7 +371,7 @@ def evaluate(e: Expr, env: Mapping[str, Any], ops, memo: dict | None = None) -> 
     r = memo.get(e)
     if r is not None:
         return r
-    for n in _postorder(e):
+    for n in postorder(e):
         if n in memo:
             continue
         op = n.op
@@ -446,121 +447,3 @@ class MpOps(_NumberOps):
         if a < 0:
             raise ValueError("sqrt of a negative number: f is undefined here")
         return mpmath.sqrt(a)
-
-
-# -- parsing ---------------------------------------------------------------------------------
-def _caret_to_pow(text: str) -> str:
-    """``text`` with every ``^`` operator token replaced by ``**`` (strings are not allowed in
-    an expression, so a plain replacement cannot change a literal)."""
-    return text.replace("^", "**")
-
-
-def parse(text: str, names: Iterable[str], field: str) -> Expr:
-    """Parse ``text`` into an :class:`Expr`; only ``names`` (and ``pi``, ``e``) may appear.
-
-    ``^`` is accepted as a power, like ``**``. Everything else than arithmetic, the four
-    functions, numbers, names and ``a if cond else b`` is refused with a message naming
-    ``field``.
-    """
-    allowed = set(names)
-    if not isinstance(text, str):
-        raise SpecError(field, f"expected an expression string, got {text!r}",
-                        'write it as a string, e.g. "x1 + 0.1*x2"')
-    try:
-        # ``^`` means a power, with the precedence of ``**`` (Python's ``^`` is XOR and binds
-        # looser than + - * /: "1 - x1^2" would read as "(1 - x1)**2"). Rewrite it before parsing.
-        tree = ast.parse(_caret_to_pow(text.strip()), mode="eval")
-    except SyntaxError as exc:
-        raise SpecError(field, f"syntax error in {text!r} at column {exc.offset}",
-                        "write an arithmetic expression such as x1 + tau*x2") from None
-
-    def bad(node, what):
-        raise SpecError(field, f"{what} is not allowed in {text!r}",
-                        "use + - * / ** (integer powers), sin cos exp sqrt, numbers, "
-                        f"the names {sorted(allowed)} and 'a if cond else b'")
-
-    def walk(node) -> Expr:
-        if isinstance(node, ast.Constant):
-            if isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
-                return const(node.value)
-            bad(node, f"the literal {node.value!r}")
-        if isinstance(node, ast.Name):
-            if node.id in allowed:
-                return var(node.id)
-            if node.id in NAMED_CONSTANTS:
-                return Expr("const", (), NAMED_CONSTANTS[node.id])
-            raise SpecError(field, f"unknown name {node.id!r} in {text!r}",
-                            f"use one of {sorted(allowed) + sorted(NAMED_CONSTANTS)} or declare "
-                            "it under [parameters]")
-        if isinstance(node, ast.UnaryOp):
-            if isinstance(node.op, ast.USub):
-                return neg(walk(node.operand))
-            if isinstance(node.op, ast.UAdd):
-                return walk(node.operand)
-            bad(node, type(node.op).__name__)
-        if isinstance(node, ast.BinOp):
-            a = walk(node.left)
-            if isinstance(node.op, (ast.Pow, ast.BitXor)):
-                k = walk(node.right)
-                if k.op != "const" or k.value.denominator != 1:
-                    raise SpecError(field, f"non-integer power in {text!r}",
-                                    "use integer powers; write sqrt(...) for square roots")
-                return power(a, int(k.value))
-            b = walk(node.right)
-            ops = {ast.Add: add, ast.Sub: sub, ast.Mult: mul, ast.Div: div}
-            for k_, f_ in ops.items():
-                if isinstance(node.op, k_):
-                    return f_(a, b)
-            bad(node, f"the operator {type(node.op).__name__}")
-        if isinstance(node, ast.Call):
-            if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
-                bad(node, "this function call")
-            if len(node.args) != 1 or node.keywords:
-                raise SpecError(field, f"{node.func.id} takes one argument in {text!r}",
-                                f"write {node.func.id}(expression)")
-            return func(node.func.id, walk(node.args[0]))
-        if isinstance(node, ast.IfExp):
-            t = node.test
-            if not (isinstance(t, ast.Compare) and len(t.ops) == 1 and type(t.ops[0]) in _CMP):
-                bad(t, "this condition (use one comparison such as u1 == 0)")
-            return cond(_CMP[type(t.ops[0])], walk(t.left), walk(t.comparators[0]),
-                        walk(node.body), walk(node.orelse))
-        bad(node, type(node).__name__)
-
-    return walk(tree.body)
-
-
-def eval_constant(value: Any, field: str, names: Mapping[str, Fraction] | None = None) -> Fraction:
-    """A number, or a constant expression string (``"pi"``, ``"-pi/2"``), as a rational.
-
-    Transcendental constants are taken at their double value (``pi`` is ``math.pi``).
-    """
-    if isinstance(value, str):
-        e = substitute(parse(value, (names or {}).keys(), field), names or {})
-        if e.op != "const":
-            raise SpecError(field, f"{value!r} is not a constant",
-                            "write a number or an expression of numbers, pi and parameters")
-        return e.value
-    return to_fraction(value, field)
-
-
-def trace(function: Callable, n_states: int, u_value: Sequence[Fraction], field="dynamics"
-          ) -> list[Expr]:
-    """Build the expressions of a Python dynamics ``function(x, u)`` for one input value.
-
-    ``x`` is a list of state variables ``x1..xn`` (Expr), ``u`` the input as floats, so plain
-    Python branches on ``u`` work. The function must return ``n_states`` expressions.
-    """
-    xs = [var(f"x{i + 1}") for i in range(n_states)]
-    try:
-        out = function(xs, tuple(float(v) for v in u_value))
-    except SpecError:
-        raise
-    except Exception as exc:  # a user's function failing is bad input, not an internal error
-        raise SpecError(field, f"the dynamics function raised {type(exc).__name__}: {exc}",
-                        "build it from +, -, *, /, ** and satsynth.expr.sin/cos/exp/sqrt") from None
-    out = list(out)
-    if len(out) != n_states:
-        raise SpecError(field, f"the dynamics return {len(out)} components, the state has "
-                        f"{n_states}", "return one expression per state dimension")
-    return [lift(o) for o in out]

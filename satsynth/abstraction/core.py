@@ -1,0 +1,272 @@
+"""The finite abstraction (paper Sec. 5, Thm. 3; SPEC §3): one pass over the grid.
+
+:func:`abstract` encloses every cell's image by Φ (:mod:`.phi`), turns it into S1 and S2 and the
+index boxes of Fo and Fu with sink flags (:mod:`.successors`), slab by slab of whole rows of the
+last dimension, and checks ``Fu ⊆ Fo`` (:func:`check_fu_in_fo`, the one check every producer
+and importer of an abstraction runs). :class:`Abstraction` is the result: data that can be
+saved, loaded, exported and compared.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import SpecError
+from ..model import expr as E
+from ..model.grid import Grid
+from ..model.system import System
+from .phi import METHODS, jacobian, phi_vars
+from .relation import BoxRelation, Relation
+from .successors import (NoiseBounds, meets_boxes, reduced_boxes, removed_boxes, slab_vars,
+                         successor_boxes)
+
+_CHUNK = 1 << 17
+_SLAB = 1 << 15       # elements per array of the Φ evaluation of a slab (stay in cache)
+_SLAB_MAX = 1 << 18   # cells per slab at most (the boxes and flags are full-size)
+_CHECK_PAIRS = 1 << 14  # pairs per block of the Fu ⊆ Fo check
+_WRITE_BYTES = 1 << 17  # bytes of an (N, U, n) float array written per round (see _write_rows)
+
+
+@dataclass
+class Abstraction:
+    """A finite abstraction (X̂, U, Fo, Fu) with its target sets and the cell validity mask.
+
+    ``valid`` marks the cells that are states (not removed by an obstacle); φ is implicit.
+    ``grid`` is ``None`` for a finite abstraction given directly (then there is no geometry).
+    """
+
+    n_cells: int
+    n_inputs: int
+    valid: np.ndarray
+    b_under: np.ndarray
+    b_over: np.ndarray
+    f_over: Relation
+    f_under: Relation
+    grid: Grid | None = None
+    inputs: list | None = None
+    cell_names: list[str] | None = None
+    phi_lo: np.ndarray | None = None   # float[N, U, n] when computed from a system
+    phi_hi: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    def relation(self, which: str) -> Relation:
+        """``"fo"`` → Fo, ``"fu"`` → Fu."""
+        return {"fo": self.f_over, "fu": self.f_under}[which]
+
+    def stats(self) -> dict:
+        """Cell, input and successor counts (``summary.json`` under ``abstraction``)."""
+        return {
+            "cells": int(self.valid.sum()),
+            "grid_cells": int(self.n_cells),
+            "inputs": int(self.n_inputs),
+            "fo_successor_cells": int(self.f_over.n_edges()),
+            "fu_successor_cells": int(self.f_under.n_edges()),
+            "b_under": int(self.b_under.sum()),
+            "b_over": int(self.b_over.sum()),
+        }
+
+
+def _slab_rows(system: System, grid: Grid) -> int:
+    """Rows of the last dimension per slab. An array of the Φ evaluation of output i depends
+    only on the variables of f_i (the Jacobian, the centre and the face boxes have no others),
+    so it has ``Π n_d`` elements per row over those d < last: as many rows as keep that near
+    :data:`_SLAB`, and at most :data:`_SLAB_MAX` cells in all."""
+    names = system.state_names
+    row = grid.size // grid.n[-1]
+    per_row = 1
+    for fs in system.dynamics:
+        for f in fs:
+            used = E.variables(f)
+            per_row = max(per_row, int(np.prod([grid.n[d] for d, x in enumerate(names[:-1])
+                                                if x in used])))
+    return max(1, min(_SLAB // per_row, _SLAB_MAX // row))
+
+
+def _write_rows(writes, shape, row_bytes):
+    """Write every broadcastable source into its strided 1-D destination (a column (k, d) of an
+    (N, U, n) array, restricted to the slab) seen as ``shape``, a few rows at a time: all the
+    columns of those rows are written while their cache lines are hot, instead of one pass
+    over the whole slab per column."""
+    views = []
+    for dst, src in writes:
+        view = dst.view()
+        view.shape = shape    # raises instead of copying if the view cannot be reshaped
+        src = np.asarray(src)
+        src = src.reshape((1,) * (len(shape) - src.ndim) + src.shape)
+        views.append((view, src, src.shape[0] != 1))
+    step = max(1, _WRITE_BYTES // row_bytes)
+    for r0 in range(0, shape[0], step):
+        r1 = r0 + step
+        for view, src, per_row in views:
+            view[r0:r1] = src[r0:r1] if per_row else src
+
+
+def abstract(system: System, methods=METHODS, progress: Callable[[int, int], None] | None = None,
+             keep_phi: bool = True, phi_override=None) -> Abstraction:
+    """Compute the abstraction of ``system`` on its grid (SPEC §3), vectorised in chunks.
+
+    ``phi_override(k, ids, lo, hi) -> (Φ_lo, Φ_hi)`` replaces Φ (z3-tightened boxes).
+    """
+    t0 = time.perf_counter()
+    grid = system.grid
+    N, U, n = grid.size, len(system.inputs), grid.dim
+    valid = system.valid_mask()
+    removed = ~valid
+    b_under, b_over = system.target_masks()
+    noise = NoiseBounds(system.noise, system.noise_under)
+    if phi_override is not None:
+        fo_lo = np.zeros((N, U, n), dtype=np.int32)
+        fo_hi = np.full((N, U, n), -1, dtype=np.int32)
+        fu_lo = np.zeros((N, U, n), dtype=np.int32)
+        fu_hi = np.full((N, U, n), -1, dtype=np.int32)
+        fo_sink = np.ones((N, U), dtype=bool)
+        fu_sink = np.zeros((N, U), dtype=bool)
+        phi_lo = np.full((N, U, n), np.nan) if keep_phi else None
+        phi_hi = np.full((N, U, n), np.nan) if keep_phi else None
+    else:   # the slabs write every cell (removed ones are reset below)
+        fo_lo, fo_hi, fu_lo, fu_hi = (np.empty((N, U, n), dtype=np.int32) for _ in range(4))
+        fo_sink, fu_sink = np.empty((N, U), dtype=bool), np.empty((N, U), dtype=bool)
+        phi_lo = np.empty((N, U, n)) if keep_phi else None
+        phi_hi = np.empty((N, U, n)) if keep_phi else None
+    boxes = None
+    ids_all = np.flatnonzero(valid)
+    done, total = 0, len(ids_all) * U
+    if phi_override is not None:   # per-cell boxes from elsewhere (z3-tightened)
+        for start in range(0, len(ids_all), _CHUNK):
+            ids = ids_all[start:start + _CHUNK]
+            clo, chi = grid.cell_box(ids)
+            for k in range(U):
+                p_lo, p_hi = phi_override(k, ids, clo, chi)
+                if keep_phi:
+                    phi_lo[ids, k], phi_hi[ids, k] = p_lo, p_hi
+                lo, hi, out = successor_boxes(grid, *noise.s1(p_lo, p_hi))
+                fo_lo[ids, k], fo_hi[ids, k], fo_sink[ids, k] = lo, hi, out
+                lo, hi, out = successor_boxes(grid, *noise.s2(p_lo, p_hi))
+                fu_lo[ids, k], fu_hi[ids, k], fu_sink[ids, k] = lo, hi, out
+                done += len(ids)
+                if progress:
+                    progress(done, total)
+    else:
+        # Slabs of whole rows of the last dimension (contiguous cell ids), every cell of the
+        # slab at once with the variables on broadcast axes: a subexpression that depends on
+        # few variables is evaluated once per value of those (sin x3 once per heading row).
+        # Removed cells are computed too and reset below.
+        names = system.state_names
+        row = grid.size // grid.n[-1]
+        rows = _slab_rows(system, grid)
+        full = tuple(reversed(grid.n))
+        boxes = removed_boxes(system, grid, removed) if removed.any() else []
+        jacs = [jacobian(system.dynamics[k], names) if ("centred" in methods or
+                "monotone" in methods) else None for k in range(U)]
+        for r0 in range(0, grid.n[-1], rows):
+            r1 = min(grid.n[-1], r0 + rows)
+            sl = slice(r0 * row, r1 * row)
+            shape = (r1 - r0,) + full[1:]
+            clo, chi = slab_vars(grid, r0, r1)
+            writes = []   # (destination seen as the slab's shape, broadcastable source)
+            for k in range(U):
+                p_lo, p_hi = phi_vars(system.dynamics[k], names, clo, chi, methods, jacs[k])
+                s1 = [noise.s1(p_lo[d], p_hi[d], d) for d in range(n)]
+                s2 = [noise.s2(p_lo[d], p_hi[d], d) for d in range(n)]
+                o_lo, o_hi, o_out = reduced_boxes(grid, [a for a, _ in s1], [b for _, b in s1])
+                u_lo, u_hi, u_out = reduced_boxes(grid, [a for a, _ in s2], [b for _, b in s2])
+                if boxes:   # S overlapping a removed cell with positive volume reaches φ
+                    o_out = o_out | meets_boxes(grid, o_lo, o_hi, boxes)
+                    u_out = u_out | meets_boxes(grid, u_lo, u_hi, boxes)
+                for d in range(n):
+                    if keep_phi:
+                        writes += [(phi_lo[sl, k, d], p_lo[d]), (phi_hi[sl, k, d], p_hi[d])]
+                    writes += [(fo_lo[sl, k, d], o_lo[d]), (fo_hi[sl, k, d], o_hi[d]),
+                               (fu_lo[sl, k, d], u_lo[d]), (fu_hi[sl, k, d], u_hi[d])]
+                writes += [(fo_sink[sl, k], o_out), (fu_sink[sl, k], u_out)]
+            _write_rows(writes, shape, row * U * n * 8)
+            done += int(valid[sl].sum()) * U
+            if progress:
+                progress(done, total)
+        if removed.any():   # removed cells are φ: no successor box, Φ undefined
+            fo_lo[removed], fo_hi[removed], fo_sink[removed] = 0, -1, True
+            fu_lo[removed], fu_hi[removed], fu_sink[removed] = 0, -1, False
+            if keep_phi:
+                phi_lo[removed], phi_hi[removed] = np.nan, np.nan
+    f_over = BoxRelation(grid, U, fo_lo.reshape(N * U, n), fo_hi.reshape(N * U, n),
+                         fo_sink.reshape(-1))
+    f_under = BoxRelation(grid, U, fu_lo.reshape(N * U, n), fu_hi.reshape(N * U, n),
+                          fu_sink.reshape(-1))
+    if removed.any() and boxes is None:  # S overlapping a removed cell reaches φ
+        f_over.sink |= f_over.count_in(removed) > 0
+        f_under.sink |= f_under.count_in(removed) > 0
+    check_fu_in_fo(f_over, f_under, valid, "abstraction")
+    info = {"phi_methods": list(methods), "seconds": time.perf_counter() - t0,
+            "eta_effective": [float(e) for e in grid.eta], "grid_n": list(grid.n)}
+    return Abstraction(N, U, valid, b_under, b_over, f_over, f_under, grid=grid,
+                       inputs=[[float(v) for v in u] for u in system.inputs],
+                       phi_lo=phi_lo, phi_hi=phi_hi, info=info)
+
+
+def _first_box_pair_outside(fo: BoxRelation, fu: BoxRelation, pv: np.ndarray) -> int | None:
+    """Box relations: compared per dimension (in int32, over blocks of pairs that stay in
+    cache), without expanding a box."""
+    n = fo.grid.n
+    P = len(pv)
+    for start in range(0, P, _CHECK_PAIRS):
+        sl = slice(start, min(P, start + _CHECK_PAIRS))
+        a_, b_, c_, e_ = fu.lo[sl], fu.hi[sl], fo.lo[sl], fo.hi[sl]
+        fu_nonempty = (b_ >= a_).all(axis=1) & pv[sl]
+        bad = np.zeros(len(fu_nonempty), dtype=bool)
+        for d, k in enumerate(n):
+            # box [a, b] within [c, e] modulo k (a, c in [0, k))
+            a, b, c, e = a_[:, d], b_[:, d], c_[:, d], e_[:, d]
+            off = (a - c) % k if fo.grid.periodic[d] else a - c
+            # a periodic Fo box spanning the whole circle contains every Fu box, wrapped or not
+            inside = (off >= 0) & (off + (b - a) <= e - c)
+            if fo.grid.periodic[d]:
+                inside |= e - c + 1 >= k
+            bad |= ~inside
+        bad &= fu_nonempty
+        bad |= fu.sink[sl] & ~fo.sink[sl] & pv[sl]
+        if bad.any():
+            return start + int(np.flatnonzero(bad)[0])
+    return None
+
+
+def first_fu_outside_fo(fo, fu, valid: np.ndarray) -> int | None:
+    """The first valid pair p with Fu(p) ⊄ Fo(p) (a successor cell, or φ, of Fu missing from
+    Fo), or None. SPEC §3 guarantees Fu ⊆ Fo for grid abstractions; an abstraction read from
+    a file must be checked, since the fixed points rely on it (fixpoints.py)."""
+    pv = np.repeat(valid, fo.n_inputs)
+    if isinstance(fo, BoxRelation) and isinstance(fu, BoxRelation):
+        return _first_box_pair_outside(fo, fu, pv)
+    bad = fu.sink & ~fo.sink
+    fo_keys = np.sort(np.concatenate(list(fo.edge_keys()) or [np.zeros(0, np.int64)]))
+    for keys in fu.edge_keys():       # cell·2³² + pair, for every edge of Fu
+        pos = np.minimum(np.searchsorted(fo_keys, keys), max(len(fo_keys) - 1, 0))
+        found = fo_keys[pos] == keys if len(fo_keys) else np.zeros(len(keys), dtype=bool)
+        bad[keys[~found] & 0xFFFFFFFF] = True
+    hit = np.flatnonzero(bad & pv)
+    return int(hit[0]) if len(hit) else None
+
+
+# -- finite abstractions given directly (SPEC §6.1) ----------------------------------------
+
+
+def check_fu_in_fo(fo: Relation, fu: Relation, valid: np.ndarray, source: str,
+                   cell_names: list[str] | None = None, input_names: list | None = None) -> None:
+    """Refuse an abstraction whose Fu is not inside its Fo (SPEC §3), naming the first pair.
+
+    Every producer and importer runs this one check — :func:`abstract` (a violation there means
+    an inverted Φ, e.g. from a ``phi_override``), :func:`~satsynth.abstraction.finite.finite`,
+    and the npz and JSON readers — since the fixed points rely on it (synthesis.fixpoints).
+    ``source`` names what is checked (a file, a field) in the :class:`SpecError`; the pair is
+    named by ``cell_names`` and ``input_names`` when given, else by ids.
+    """
+    p = first_fu_outside_fo(fo, fu, valid)
+    if p is not None:
+        U = fo.n_inputs
+        c = cell_names[p // U] if cell_names else f"cell {p // U}"
+        u = input_names[p % U] if input_names else f"input {p % U}"
+        raise SpecError(source, f"Fu({c}, {u}) is not a subset of Fo({c}, {u}) "
+                        "(a successor or the sink of Fu is missing from Fo)",
+                        "Fu ⊆ Fo must hold (SPEC §3): add the missing successors to f_over")

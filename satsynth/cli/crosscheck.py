@@ -1,0 +1,97 @@
+"""``satsynth crosscheck``: one abstraction, every named backend, every set and the controllers
+compared cell by cell (:mod:`satsynth.synthesis.crosscheck`)."""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from ..algebra.protocol import backend_names
+from ..errors import SpecError
+from ..synthesis.crosscheck import Report, crosscheck
+from ..synthesis.pipeline import SET_NAMES, build_abstraction
+from .common import add_spec_args, fmt_table, load_spec
+
+
+def format_report(rep: Report) -> str:
+    """The report as the table ``satsynth crosscheck`` prints."""
+    a = rep.abstraction
+    lines = []
+    grid = f" grid {list(a.grid.n)}" if a.grid is not None else ""
+    lines.append(f"abstraction: {int(a.valid.sum())} cells{grid}, {a.n_inputs} inputs, "
+                 f"{rep.abstraction_seconds:.2f}s")
+    for b, why in rep.skipped.items():
+        lines.append(f"skipped {b}: {why}")
+    for b, why in rep.failures.items():
+        lines.append(f"FAILED {b}: {why}")
+    names = list(rep.results)
+    if names:
+        sets = [k for k in SET_NAMES if any(k in rep.results[b].sets for b in names)]
+        rows = [[k] + [int(np.count_nonzero(rep.results[b].sets[k])) if k in rep.results[b].sets
+                       else "-" for b in names] for k in sets]
+        rows.append(["controller cells"] + [int(rep.results[b].controller.domain.sum()) for b in names])
+        lines.append("")
+        lines.append(fmt_table(rows, ["set (cells)"] + names))
+        phases = []
+        for b in names:
+            for k in rep.results[b].times:
+                if k not in phases:
+                    phases.append(k)
+        rows = [[k] + [f"{rep.results[b].times[k]:.3f}" if k in rep.results[b].times else "-"
+                       for b in names] for k in phases]
+        rows.append(["total (wall)"] + [f"{rep.wall[b]:.3f}" for b in names])
+        lines.append("")
+        lines.append(fmt_table(rows, ["phase (s)"] + names))
+    lines.append("")
+    if len(names) < 2:
+        lines.append(f"only {len(names)} backend ran: nothing to compare")
+    else:
+        bad = {d.what for d in rep.disagreements}
+        what = [k for k in SET_NAMES if k in rep.results[names[0]].sets] + ["controller"]
+        for k in what:
+            if k not in bad:
+                lines.append(f"{k:18s} agree ({', '.join(names)})")
+        for d in rep.disagreements:
+            lines.append(f"{d.what:18s} DISAGREE: {d.reference} vs {d.other}, {d.n_cells} cells "
+                         f"differ; first:")
+            lines += [f"    {t}" for t in d.detail]
+    verdict = "AGREE" if rep.ok and len(names) >= 2 else "DISAGREE" if rep.disagreements else \
+        "FAILED" if rep.failures else "INCOMPLETE"
+    lines.append(f"crosscheck: {verdict}")
+    return "\n".join(lines)
+
+
+def cmd_crosscheck(args) -> int:
+    """Run the named backends on one abstraction; exit 1 on any disagreement or failure."""
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    if not backends:
+        raise SpecError("--backends", "no backend named", "e.g. --backends explicit,bdd,sat")
+    spec = load_spec(args)
+    a, t_abs = build_abstraction(spec)
+    name = getattr(spec, "name", None) or a.info.get("name", "system")
+    rep = crosscheck(a, backends, t_abs, warm_start=not args.cold, extras=not args.no_extras,
+                     name=name, log=lambda m: print(m, file=sys.stderr))
+    print(format_report(rep))
+    if rep.failures or rep.disagreements:
+        return 1
+    if len(rep.results) < 2:
+        print("satsynth: error: --backends: fewer than two registered backends ran, nothing was "
+              "compared — name at least two of " + ", ".join(backend_names()), file=sys.stderr)
+        return 2
+    return 0
+
+
+def register(sub) -> None:
+    """The ``crosscheck`` command."""
+    p = sub.add_parser("crosscheck", help="run several backends on one abstraction and compare",
+                       description="Compute one abstraction, run every named backend on it, "
+                       "compare every set and the controllers cell by cell; print sizes, "
+                       "times per phase and agreement; exit 1 on any disagreement.")
+    add_spec_args(p, backend=False)
+    p.add_argument("--backends", default="explicit,bdd,sat",
+                   help="comma-separated backends (default explicit,bdd,sat); unregistered ones "
+                   "are skipped with a message")
+    p.add_argument("--cold", action="store_true", help="W_under from all cells, not from W_over")
+    p.add_argument("--no-extras", action="store_true",
+                   help="skip the almost-sure and worst-case reach sets")
+    p.set_defaults(func=cmd_crosscheck)

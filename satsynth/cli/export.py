@@ -1,0 +1,51 @@
+"""``satsynth export``: a set, the controller or Fo/Fu as a formula file (DIMACS, AIGER or SMT-LIB2)
+with a variable map (docs/sat-backend.md)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..abstraction.core import Abstraction, abstract
+from ..errors import SpecError
+from ..formats.formulas import FORMATS, WHATS, compute
+from .common import add_spec_args, load_spec
+
+
+def cmd_export(args) -> int:
+    """Compute the formula asked for and write it (and the variable map)."""
+    if args.what not in WHATS[:6]:
+        raise SpecError("--what", f"unknown set {args.what!r}", f"choose one of {list(WHATS[:6])}")
+    if args.format not in FORMATS:
+        raise SpecError("--format", f"unknown format {args.format!r}",
+                        f"choose one of {list(FORMATS)}")
+    if not args.output:
+        raise SpecError("-o", "no output file given", "add -o FILE")
+    spec = load_spec(args)
+    a = spec if isinstance(spec, Abstraction) else abstract(spec)
+    fs = compute(a, what=[args.what])
+    f = fs[args.what]
+    info = f.write(args.output, args.format)
+    vm = f.var_map()
+    if args.varmap:
+        with open(args.varmap, "w") as fh:
+            json.dump({"formula": f.name, "kind": f.kind, "format": args.format,
+                       "variables": vm, "encoding": f.enc.describe()}, fh, indent=1)
+    msg = f"{f.name}: {f.kind} over {f.n_vars} variables"
+    if f.kind == "set":
+        msg += f", {int(np.count_nonzero(fs.alg.to_mask(f.root)))} cells"
+    print(f"{msg}; wrote {args.format} to {args.output} ({info})")
+    return 0
+
+
+def register(sub) -> None:
+    """The ``export`` command."""
+    p = sub.add_parser("export", help="export a set, the controller or Fo/Fu as a formula "
+                                      "(DIMACS, AIGER or SMT-LIB2) with a variable map")
+    add_spec_args(p, eta=True, backend=False)
+    p.add_argument("--what", required=True, choices=WHATS[:6],
+                   help="which formula: " + ", ".join(WHATS[:6]))
+    p.add_argument("--format", default="dimacs", choices=FORMATS, help="dimacs (default), aiger or smt2")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file")
+    p.add_argument("--varmap", metavar="FILE.json", help="also write the variable map as JSON")
+    p.set_defaults(func=cmd_export)

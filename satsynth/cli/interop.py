@@ -1,0 +1,120 @@
+"""Interoperability commands: SCOTS v0.2 ``.scs`` files (docs/scots-interop.md) and the
+abstraction as one JSON document that any tool can solve."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..algebra.protocol import backend_names
+from ..errors import SpecError
+from ..formats import abstraction_json, runs, scots
+from ..synthesis.pipeline import build_abstraction, synthesize
+from .common import add_spec_args, load_spec, print_summary
+
+
+def cmd_scots_export(args) -> int:
+    """Write a run directory as SCOTS ``.scs`` files."""
+    sets = [s for s in args.sets.split(",") if s]
+    written = scots.export_run(args.run_dir, args.output, sets=sets)
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_scots_import(args) -> int:
+    """Read a SCOTS file into satsynth's controller/sets files."""
+    f = scots.read(args.file)
+    grid = f.satsynth_grid() if f.grid is not None else None
+    inputs = None
+    if args.spec:
+        spec = load_spec(args)
+        if not hasattr(spec, "grid"):
+            raise SpecError("--spec", "is a finite abstraction", "give a system spec")
+        if grid is not None and not scots.same_grid(grid, spec.grid):
+            raise SpecError(args.file, f"its grid ({list(grid.n)} cells, lo "
+                            f"{[float(v) for v in grid.lo]}) differs from the spec's "
+                            f"({list(spec.grid.n)} cells, lo {[float(v) for v in spec.grid.lo]})",
+                            "pass the spec and --eta the file was made with")
+        grid = spec.grid
+        inputs = [[float(v) for v in u] for u in spec.inputs]
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"{args.file}: SCOTS {f.version or '?'} {f.type}"
+          + (f", grid {list(grid.n)} ({grid.size} cells)" if grid is not None else ""))
+    if f.type == "STATICCONTROLLER":
+        c = f.controller(inputs=inputs, grid=grid)
+        runs.save_controller(c, out / "controller.npz")
+        runs.save_sets({"w_under": c.domain}, grid, out / "sets.npz")
+        many = sum(1 for js in f.domain.values() if len(js) > 1)
+        print(f"winning domain: {int(c.domain.sum())} cells; inputs {c.inputs}"
+              + (f"; {many} states list several inputs: kept the lowest" if many else ""))
+        print(f"wrote {out}/controller.npz, {out}/sets.npz (set w_under = the winning domain)")
+    elif f.points is not None or f.domain_rows is not None:
+        name = args.name or Path(args.file).stem
+        m = f.mask()
+        runs.save_sets({name: m}, grid, out / "sets.npz")
+        print(f"set {name!r}: {int(m.sum())} cells; wrote {out}/sets.npz")
+    else:
+        print(f"grid only: lo {[float(v) for v in grid.lo]}, hi {[float(v) for v in grid.hi]}, "
+              f"eta {[float(v) for v in grid.eta]}")
+    return 0
+
+
+def cmd_abstraction_export(args) -> int:
+    """Compute the abstraction of a spec and write it as JSON."""
+    a, t = build_abstraction(load_spec(args))
+    p = abstraction_json.save(a, args.output)
+    print(f"wrote {p}: {int(a.valid.sum())} cells, {a.n_inputs} inputs ({t:.2f}s abstraction)")
+    return 0
+
+
+def cmd_abstraction_run(args) -> int:
+    """Synthesise from an abstraction JSON file (every set and the controller)."""
+    a = abstraction_json.load(args.file)
+    r = synthesize(a, backend=args.backend, name=a.info.get("name", Path(args.file).stem))
+    s = r.summary()
+    print_summary(s, out=sys.stdout)
+    if args.out:
+        runs.save_run(r, args.out)
+        print(f"wrote {args.out}/summary.json, sets.npz, controller.npz")
+    return 0
+
+
+def register(sub) -> None:
+    """The ``scots-export``, ``scots-import``, ``abstraction-export`` and ``abstraction-run``
+    commands."""
+    e = sub.add_parser("scots-export", help="write a run as SCOTS v0.2 .scs files",
+                       description="Write the grid (grid.scs), sets of cells (SET_OF_GRIDPOINTS) "
+                       "and the controller (controller.scs, STATICCONTROLLER) of a `satsynth run` "
+                       "directory as SCOTS v0.2 text files (docs/scots-interop.md).")
+    e.add_argument("run_dir", metavar="RUNDIR", help="a directory written by `satsynth run`")
+    e.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    e.add_argument("--sets", default="w_under", help="comma-separated sets to write, or 'all' "
+                   "(default w_under)")
+    e.set_defaults(func=cmd_scots_export)
+
+    i = sub.add_parser("scots-import", help="read a SCOTS v0.2 .scs file into satsynth files",
+                       description="Read a SCOTS STATICCONTROLLER (→ controller.npz + sets.npz), "
+                       "SET_OF_GRIDPOINTS or WINNINGDOMAIN (→ sets.npz) or UNIFORMGRID file.")
+    i.add_argument("file", metavar="FILE.scs")
+    i.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    i.add_argument("--spec", metavar="SPEC.toml", help="check the grid against this system and "
+                   "map input grid points to its inputs")
+    i.add_argument("--eta", type=float, nargs="+", metavar="E", help="cell size for --spec")
+    i.add_argument("--name", help="name of the imported set (default: the file name)")
+    i.set_defaults(func=cmd_scots_import)
+
+    e = sub.add_parser("abstraction-export", help="write the abstraction as JSON",
+                       description="Compute the abstraction of a spec and write it as one JSON "
+                       "document (boxes + sink flags, or successor lists; docs/scots-interop.md); "
+                       "a .gz name compresses it.")
+    add_spec_args(e, backend=False)
+    e.add_argument("-o", "--output", required=True, metavar="FILE.json[.gz]")
+    e.set_defaults(func=cmd_abstraction_export)
+    r = sub.add_parser("abstraction-run", help="synthesise from an abstraction JSON file",
+                       description="Read an abstraction JSON file and compute every set and the "
+                       "controller, as `satsynth run` does from a spec.")
+    r.add_argument("file", metavar="FILE.json[.gz]")
+    r.add_argument("--backend", default="explicit", choices=backend_names())
+    r.add_argument("--out", metavar="DIR", help="also write the run directory")
+    r.set_defaults(func=cmd_abstraction_run)

@@ -1,0 +1,72 @@
+"""``satsynth run``: abstraction, W̄, W̲, controller, L̄ and the worst-case sets; summary and files."""
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+
+from ..errors import SpecError
+from ..formats import runs
+from ..model.system import System
+from ..synthesis import pipeline
+from ..verify.prove import tightened_phi, verify_before_run
+from .common import Progress, add_spec_args, load_spec, print_summary
+
+
+def cmd_run(args) -> int:
+    """Run the pipeline on the spec, print the summary, write the run directory."""
+    spec = load_spec(args)
+    prog = Progress(False if args.quiet else None)
+    if args.verify_reach:
+        if not isinstance(spec, System):
+            raise SpecError("--verify-reach", "a finite abstraction has no dynamics to verify",
+                            "drop --verify-reach")
+        if not verify_before_run(spec, timeout=args.timeout, jobs=args.jobs,
+                                 progress=prog.bar("verify-reach"),
+                                 out=io.StringIO() if args.quiet else None):
+            print("satsynth: verify-reach found boxes it could not prove; not synthesising",
+                  file=sys.stderr)
+            return 1
+    phi_override = None
+    if args.tighten and isinstance(spec, System):
+        phi_override = tightened_phi(spec, timeout=args.timeout, jobs=args.jobs,
+                                     where=args.tighten_where)
+    r = pipeline.run(spec, backend=args.backend, warm_start=not args.cold,
+                     progress=prog.fixpoint, abstraction_progress=prog.bar("abstraction"),
+                     phi_override=phi_override, extras=args.all_sets)
+    prog.done()
+    s = r.summary()
+    if not args.quiet:
+        print_summary(s)
+    out = Path(args.out) if args.out else Path("runs") / s["name"]
+    runs.save_run(r, out, save_abstraction_file=args.save_abstraction)
+    if not args.quiet:
+        print(f"wrote {out}/summary.json, sets.npz, controller.npz"
+              + (", abstraction.npz" if args.save_abstraction else ""))
+    return 0
+
+
+def register(sub) -> None:
+    """The ``run`` command."""
+    r = sub.add_parser("run", help="abstraction, W_over, W_under, controller, L_over; summary",
+                       description="Compute the abstraction, the fixed points of SPEC §4 and "
+                       "the controller; print a summary and write DIR/summary.json, sets.npz, "
+                       "controller.npz.")
+    add_spec_args(r)
+    r.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
+    r.add_argument("--cold", action="store_true", help="start W_under from all cells instead "
+                   "of warm-starting from W_over (same result, more work)")
+    r.add_argument("--verify-reach", action="store_true",
+                   help="prove every reachable box with z3 first; refuse to synthesise on failure")
+    r.add_argument("--tighten", action="store_true", help="shrink Φ by z3-certified bisection "
+                   "(see --tighten-where) and build the abstraction from the certified boxes")
+    r.add_argument("--tighten-where", choices=("useful", "all"), default="useful",
+                   help="tighten only the (cell, input) pairs whose successors could change "
+                   "(default), or every pair")
+    r.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
+    r.add_argument("--jobs", type=int, default=0, help="processes for z3 (default: all cores)")
+    r.add_argument("--save-abstraction", action="store_true", help="also write abstraction.npz")
+    r.add_argument("--all-sets", action="store_true", help="also compute the almost-sure and "
+                   "worst-case reach sets (another nested fixed point: about doubles the time)")
+    r.add_argument("-q", "--quiet", action="store_true", help="print nothing")
+    r.set_defaults(func=cmd_run)

@@ -1,0 +1,121 @@
+"""Cross-checking backends: one abstraction, every backend, every set and the controllers compared.
+
+The backends must agree exactly — on every set of SPEC §4 and on the canonical controller of
+SPEC §5 (not merely on validity). :func:`crosscheck` runs them and :func:`compare` names the
+first differing cells; ``satsynth crosscheck`` (:mod:`satsynth.cli.crosscheck`) prints the
+report and exits 1 on any disagreement or failing backend.
+"""
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..algebra.protocol import backend_names
+from ..errors import SpecError
+from .pipeline import SET_NAMES, synthesize
+
+SHOW_CELLS = 5
+
+
+@dataclass
+class Disagreement:
+    what: str                   # a set name or "controller"
+    reference: str              # backend names
+    other: str
+    cells: np.ndarray           # the first differing cell ids
+    n_cells: int                # how many differ in all
+    detail: list = field(default_factory=list)   # per shown cell: text
+
+
+@dataclass
+class Report:
+    abstraction: object
+    abstraction_seconds: float
+    backends: list
+    results: dict = field(default_factory=dict)      # name -> RunResult
+    failures: dict = field(default_factory=dict)     # name -> error text
+    skipped: dict = field(default_factory=dict)      # name -> reason
+    wall: dict = field(default_factory=dict)         # name -> seconds
+    disagreements: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.disagreements and not self.failures and len(self.results) >= 1
+
+
+def describe_cell(a, cell: int) -> str:
+    if a.cell_names:
+        return f"{a.cell_names[cell]} (id {cell})"
+    if a.grid is not None:
+        idx = a.grid.unflat(cell).tolist()
+        c = a.grid.cell_center(np.array([cell]))[0]
+        return f"id {cell} index {idx} centre ({', '.join(f'{v:.4g}' for v in c)})"
+    return f"id {cell}"
+
+
+def _input_name(a, k: int) -> str:
+    if k < 0:
+        return "none"
+    if a.inputs is not None and k < len(a.inputs):
+        return f"{k} {a.inputs[k]}"
+    return str(k)
+
+
+def compare(a, results: dict) -> list[Disagreement]:
+    """Every set and the controller of each result against the first one."""
+    names = list(results)
+    out = []
+    if len(names) < 2:
+        return out
+    ref = names[0]
+    r0 = results[ref]
+    for other in names[1:]:
+        r1 = results[other]
+        for k in sorted(set(r0.sets) | set(r1.sets), key=lambda s: (s not in SET_NAMES, s)):
+            if k not in r0.sets or k not in r1.sets:
+                out.append(Disagreement(k, ref, other, np.zeros(0, np.int64), 0,
+                                        [f"only {ref if k in r0.sets else other} computed it"]))
+                continue
+            diff = np.flatnonzero(r0.sets[k] != r1.sets[k])
+            if len(diff):
+                det = [f"{describe_cell(a, c)}: in {ref if r0.sets[k][c] else other}, "
+                       f"not in {other if r0.sets[k][c] else ref}" for c in diff[:SHOW_CELLS]]
+                out.append(Disagreement(k, ref, other, diff[:SHOW_CELLS], len(diff), det))
+        t0, t1 = r0.controller.table, r1.controller.table
+        diff = np.flatnonzero(t0 != t1)
+        if len(diff):
+            det = [f"{describe_cell(a, c)}: {ref} gives input {_input_name(a, int(t0[c]))}, "
+                   f"{other} gives {_input_name(a, int(t1[c]))}" for c in diff[:SHOW_CELLS]]
+            out.append(Disagreement("controller", ref, other, diff[:SHOW_CELLS], len(diff), det))
+    return out
+
+
+def crosscheck(abstraction, backends, abstraction_seconds: float = 0.0, warm_start: bool = True,
+               extras: bool = True, name: str = "system", log=None) -> Report:
+    """Run every registered backend of ``backends`` on ``abstraction`` and compare."""
+    registered = backend_names()
+    rep = Report(abstraction, abstraction_seconds, list(backends))
+    for b in backends:
+        if b not in registered:
+            rep.skipped[b] = f"not registered (registered backends: {', '.join(registered)})"
+            if log:
+                log(f"crosscheck: skipping backend {b!r}: {rep.skipped[b]}")
+            continue
+        if log:
+            log(f"crosscheck: running backend {b!r} ...")
+        t0 = time.perf_counter()
+        try:
+            rep.results[b] = synthesize(abstraction, backend=b, warm_start=warm_start, name=name,
+                                        extras=extras)
+        except SpecError:
+            raise
+        except Exception as exc:  # a failing backend is a finding, not a crash of the check
+            rep.failures[b] = f"{type(exc).__name__}: {exc}"
+            if log:
+                log(traceback.format_exc())
+        rep.wall[b] = time.perf_counter() - t0
+    rep.disagreements = compare(abstraction, rep.results)
+    return rep
