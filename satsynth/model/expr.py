@@ -25,7 +25,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import SpecError
+from ..errors import InternalError, SpecError
 
 FUNCTIONS = ("sin", "cos", "exp", "sqrt")
 NAMED_CONSTANTS = {"pi": Fraction(math.pi), "e": Fraction(math.e)}
@@ -270,7 +270,7 @@ def to_text(e: Expr) -> str:
     if op == "if":
         l, r, t, o = e.args
         return f"({to_text(t)} if {to_text(l)} {e.value} {to_text(r)} else {to_text(o)})"
-    raise AssertionError(op)
+    raise InternalError(f"unknown expression node {op!r}")
 
 
 # -- substitution, specialisation and differentiation --------------------------------------
@@ -307,7 +307,7 @@ def substitute(e: Expr, env: Mapping[str, Any]) -> Expr:
             elif op in FUNCTIONS:
                 r = func(op, a[0])
             else:
-                raise AssertionError(op)
+                raise InternalError(f"unknown expression node {op!r}")
         memo[id(n)] = r
         return r
 
@@ -352,7 +352,7 @@ def diff(e: Expr, name: str) -> Expr:
         elif op == "if":
             r = Expr("if", (a[0], a[1], d[2], d[3]), n.value)
         else:
-            raise AssertionError(op)
+            raise InternalError(f"unknown expression node {op!r}")
         memo[id(n)] = r
     return memo[id(e)]
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InternalError
 from ..model.grid import Grid
 
 NO_INPUT = -1
@@ -17,21 +18,29 @@ NO_INPUT = -1
 
 @dataclass
 class Controller:
+    """The abstract controller Ĉ as one input index per cell (``NO_INPUT`` outside W̲), refined to
+    the continuous states through the grid's cell locator: ``C(s) = Ĉ(Q(s))`` (Thm. 5)."""
+
     grid: Grid | None
     inputs: list            # the input vectors (floats) or names
     table: np.ndarray       # int[N]: input index per cell, NO_INPUT outside W̲
 
     @staticmethod
     def from_sets(per_input_masks: list[np.ndarray], grid, inputs) -> "Controller":
+        """From one disjoint cell mask per input (what :func:`~satsynth.synthesis.fixpoints.controller`
+        returns, as masks)."""
         n = len(per_input_masks[0])
         table = np.full(n, NO_INPUT, dtype=np.int32)
         for u, m in enumerate(per_input_masks):
-            assert not (table[m] != NO_INPUT).any(), "controller sets overlap"
+            if (table[m] != NO_INPUT).any():
+                raise InternalError(f"controller: the sets of inputs {int(table[m].max())} and {u} "
+                                    "overlap (each cell has one input)")
             table[m] = u
         return Controller(grid, inputs, table)
 
     @property
     def domain(self) -> np.ndarray:
+        """The cells with an input (W̲ for a synthesised controller)."""
         return self.table != NO_INPUT
 
     def input_index(self, states) -> np.ndarray:
@@ -48,6 +57,7 @@ class Controller:
         return None if k == NO_INPUT else self.inputs[k]
 
     def per_input_masks(self) -> list[np.ndarray]:
+        """One cell mask per input."""
         return [self.table == u for u in range(len(self.inputs))]
 
 

@@ -31,30 +31,53 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any, Callable
 
-log = logging.getLogger("satsynth.fixpoints")
+from ..errors import InternalError
+
+log = logging.getLogger(__name__)
 
 Progress = Callable[[str, int, int, int], None] | None   # (name, outer, inner, |Y|)
+
+
+class Op(StrEnum):
+    """The predecessor operators of SPEC §4 a μ-step term applies (values as the algebra's
+    method names, so ``Op.CPRE == "cpre"``)."""
+
+    CPRE = "cpre"     # Cpre_F(Z) = {x | ∃u. F(x,u) ⊆ Z}
+    PRE = "pre"       # Pre_F(Z) = {x | ∃u. F(x,u) ∩ Z ≠ ∅}
+    APRE = "apre"     # Apre(T, Z) = {x | ∃u. Fo(x,u) ⊆ T ∧ Fu(x,u) ∩ Z ≠ ∅}
+    UPRE = "upre"     # Upre(T, Z) = {x | ∃u. Fu(x,u) ⊆ T ∧ Fo(x,u) ∩ Z ≠ ∅}
 
 
 @dataclass(frozen=True, eq=False)
 class Term:
     """``within ∩ op(Z)``: one Z-dependent term of a μ-step.
 
-    ``op`` is ``"cpre"`` or ``"pre"`` (with ``rel`` in ``{"fo", "fu"}``), or ``"apre"`` /
-    ``"upre"`` (with ``t``, the fixed first argument, e.g. Y).
+    ``op`` is :attr:`Op.CPRE` or :attr:`Op.PRE` (with ``rel`` in ``{"fo", "fu"}``, ``pre`` also
+    ``"fo-fu"``), or :attr:`Op.APRE` / :attr:`Op.UPRE` (with ``t``, the fixed first argument,
+    e.g. Y). A string naming the operator is accepted and converted.
     """
 
-    op: str
+    op: Op
     within: Any
     rel: str | None = None
     t: Any = None
 
     def __post_init__(self):
-        assert self.op in ("cpre", "pre", "apre", "upre"), self.op
-        assert (self.rel is not None) == (self.op in ("cpre", "pre")), (self.op, self.rel)
-        assert (self.t is not None) == (self.op in ("apre", "upre")), self.op
+        try:
+            object.__setattr__(self, "op", Op(self.op))
+        except ValueError:
+            raise InternalError(f"Term: unknown operator {self.op!r} (one of "
+                                f"{[o.value for o in Op]})") from None
+        if (self.rel is not None) != (self.op in (Op.CPRE, Op.PRE)):
+            raise InternalError(f"Term: {self.op} takes a relation iff it is cpre or pre "
+                                f"(rel = {self.rel!r})")
+        if self.rel is not None and self.rel not in ("fo", "fu", "fo-fu"):
+            raise InternalError(f"Term: unknown relation {self.rel!r}")
+        if (self.t is not None) != (self.op in (Op.APRE, Op.UPRE)):
+            raise InternalError(f"Term: {self.op} takes a fixed set t iff it is apre or upre")
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,11 +93,11 @@ def apply(alg, step: Step, z, within):
     out = alg.intersection(step.seed, within)
     for term in step.terms:
         w = alg.intersection(term.within, within)
-        if term.op == "cpre":
+        if term.op is Op.CPRE:
             r = alg.cpre(term.rel, z, within=w)
-        elif term.op == "pre":
+        elif term.op is Op.PRE:
             r = alg.pre(term.rel, z, within=w)
-        elif term.op == "apre":
+        elif term.op is Op.APRE:
             r = alg.apre(term.t, z, within=w)
         else:
             r = alg.upre(term.t, z, within=w)
@@ -84,7 +107,8 @@ def apply(alg, step: Step, z, within):
 
 @dataclass
 class Result:
-    """A fixed point: the set, the iteration counts and the time it took."""
+    """A fixed point: the set, the outer (ν) and inner (μ) iteration counts, the time it took,
+    and with ``keep_iterates`` every iterate (Y and its Z list per outer iteration)."""
 
     name: str
     set: Any
@@ -94,6 +118,7 @@ class Result:
     iterates: list = field(default_factory=list)
 
     def summary(self, alg) -> dict:
+        """Cells, iteration counts and seconds, as a dict."""
         return {"cells": alg.count(self.set), "outer_iterations": self.outer,
                 "inner_iterations": self.inner, "seconds": round(self.seconds, 4)}
 
@@ -166,14 +191,14 @@ def _timed_mu(alg, name, step: Step, keep_iterates=False) -> Result:
 # -- the formulas --------------------------------------------------------------------------
 def worst_case_reach(alg, b, **kw) -> Result:
     """μZ. Cpre_Fo(Z) ∪ B."""
-    return _timed_mu(alg, "worst_case_reach", Step(b, (Term("cpre", alg.full(), rel="fo"),)),
+    return _timed_mu(alg, "worst_case_reach", Step(b, (Term(Op.CPRE, alg.full(), rel="fo"),)),
                      **kw)
 
 
 def worst_case_buchi(alg, b, progress: Progress = None, **kw) -> Result:
     """νY. μZ. (B ∩ Cpre_Fo(Y)) ∪ Cpre_Fo(Z)."""
     def step_of(y):
-        return Step(_b_staying(alg, b, y), (Term("cpre", y, rel="fo"),))
+        return Step(_b_staying(alg, b, y), (Term(Op.CPRE, y, rel="fo"),))
 
     return nu_mu(alg, "worst_case_buchi", alg.full(), step_of, progress, **kw)
 
@@ -187,7 +212,7 @@ def _b_staying(alg, b, y):
 def _almost_sure_terms(alg, y, not_b, no_fu):
     """``(¬B ∩ (Apre(Y,Z) ∪ Cpre_Fo(Z)))`` inside Y, the Cpre term within D (module doc)."""
     w = alg.intersection(y, not_b)
-    return (Term("apre", w, t=y), Term("cpre", alg.intersection(w, no_fu), rel="fo"))
+    return (Term(Op.APRE, w, t=y), Term(Op.CPRE, alg.intersection(w, no_fu), rel="fo"))
 
 
 def _no_fu(alg):
@@ -227,7 +252,7 @@ def w_over(alg, b_over, progress: Progress = None, **kw) -> Result:
         by = alg.intersection(b_over, y)
         seed = alg.union(alg.cpre("fu", y, within=by), alg.pre("fo-fu", y, within=by))
         return Step(alg.intersection(seed, by),
-                    (Term("upre", alg.intersection(y, not_b), t=y),))
+                    (Term(Op.UPRE, alg.intersection(y, not_b), t=y),))
 
     return nu_mu(alg, "w_over", alg.full(), step_of, progress, **kw)
 
@@ -235,7 +260,7 @@ def w_over(alg, b_over, progress: Progress = None, **kw) -> Result:
 def l_over(alg, w_under_set, **kw) -> Result:
     """L̄ = ¬ μX. (Pre_Fu(X) ∪ W̲)  (paper Sec. 4.5); φ is in L̄ too but never in a set."""
     res = _timed_mu(alg, "l_over_complement",
-                    Step(w_under_set, (Term("pre", alg.full(), rel="fu"),)), **kw)
+                    Step(w_under_set, (Term(Op.PRE, alg.full(), rel="fu"),)), **kw)
     res.name = "l_over"
     res.set = alg.difference(alg.full(), res.set)
     return res
@@ -270,9 +295,13 @@ def controller(alg, b_under, w) -> list:
             per_input[u] = alg.union(per_input[u], got)
             dom = alg.union(dom, got)
             fresh = alg.difference(fresh, got)
-        assert alg.is_empty(fresh), "a cell entered Z without an input that puts it there"
+        if not alg.is_empty(fresh):
+            raise InternalError("controller: a cell entered Z without an input that puts it "
+                                f"there: cells {alg.members(fresh)[:10]}")
         z = alg.union(z, new)
-    assert alg.equal(z, w), "the replayed iteration did not reproduce W̲ (not a fixed point?)"
+    if not alg.equal(z, w):
+        raise InternalError("controller: the replayed iteration did not reproduce W̲ (is the "
+                            "given set a fixed point?)")
     rest = alg.intersection(b_under, w)
     for u in range(n_u):
         if alg.is_empty(rest):
@@ -281,7 +310,10 @@ def controller(alg, b_under, w) -> list:
         per_input[u] = alg.union(per_input[u], got)
         dom = alg.union(dom, got)
         rest = alg.difference(rest, got)
-    assert alg.is_empty(rest), "a target cell of W̲ has no input keeping it in W̲"
-    assert alg.equal(dom, w)
+    if not alg.is_empty(rest):
+        raise InternalError("controller: a target cell of W̲ has no input keeping it in W̲: "
+                            f"cells {alg.members(rest)[:10]}")
+    if not alg.equal(dom, w):
+        raise InternalError("controller: the controller's domain is not W̲")
     log.info("controller: %.3fs", time.perf_counter() - t0)
     return per_input

@@ -23,7 +23,7 @@ from ..model.system import System
 #: ``(input index, cell ids, cell lo, cell hi) -> (Φ_lo, Φ_hi)``, arrays ``(M, n)``
 PhiOverride = Callable[[int, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
-log = logging.getLogger("satsynth.pipeline")
+log = logging.getLogger(__name__)
 
 SET_NAMES = ("b_under", "b_over", "w_under", "w_over", "l_over", "worst_case",
              "almost_sure_reach", "worst_case_reach")
