@@ -32,7 +32,7 @@ def plot_run(system, sets, states, dims, out: Path):
     img[wo & ~wu] = 1
     img[wu] = 2
     fig, ax = plt.subplots(figsize=(7, 6), dpi=120)
-    extent = [float(g.lo[a]), float(g.hi[a]), float(g.lo[b]), float(g.hi[b])]
+    extent = (float(g.lo[a]), float(g.hi[a]), float(g.lo[b]), float(g.hi[b]))
     ax.imshow(img.T, origin="lower", extent=extent, aspect="auto", interpolation="nearest",
               cmap=ListedColormap(["white", "#7fa7e6", "#9a9a9a"]), vmin=0, vmax=2)
     for lo, hi in system.obstacles:

@@ -124,8 +124,8 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
         fu_hi = np.full((N, U, n), -1, dtype=np.int32)
         fo_sink = np.ones((N, U), dtype=bool)
         fu_sink = np.zeros((N, U), dtype=bool)
-        phi_lo = np.full((N, U, n), np.nan) if keep_phi else None
-        phi_hi = np.full((N, U, n), np.nan) if keep_phi else None
+        phi_lo: np.ndarray | None = np.full((N, U, n), np.nan) if keep_phi else None
+        phi_hi: np.ndarray | None = np.full((N, U, n), np.nan) if keep_phi else None
     else:   # the slabs write every cell (removed ones are reset below)
         fo_lo, fo_hi, fu_lo, fu_hi = (np.empty((N, U, n), dtype=np.int32) for _ in range(4))
         fo_sink, fu_sink = np.empty((N, U), dtype=bool), np.empty((N, U), dtype=bool)
@@ -140,7 +140,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
             clo, chi = grid.cell_box(ids)
             for k in range(U):
                 p_lo, p_hi = phi_override(k, ids, clo, chi)
-                if keep_phi:
+                if phi_lo is not None and phi_hi is not None:
                     phi_lo[ids, k], phi_hi[ids, k] = p_lo, p_hi
                 lo, hi, out = successor_boxes(grid, *noise.s1(p_lo, p_hi))
                 fo_lo[ids, k], fo_hi[ids, k], fo_sink[ids, k] = lo, hi, out
@@ -177,7 +177,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
                     o_out = o_out | meets_boxes(grid, o_lo, o_hi, boxes)
                     u_out = u_out | meets_boxes(grid, u_lo, u_hi, boxes)
                 for d in range(n):
-                    if keep_phi:
+                    if phi_lo is not None and phi_hi is not None:
                         writes += [(phi_lo[sl, k, d], p_lo[d]), (phi_hi[sl, k, d], p_hi[d])]
                     writes += [(fo_lo[sl, k, d], o_lo[d]), (fo_hi[sl, k, d], o_hi[d]),
                                (fu_lo[sl, k, d], u_lo[d]), (fu_hi[sl, k, d], u_hi[d])]
@@ -189,7 +189,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
         if removed.any():   # removed cells are φ: no successor box, Φ undefined
             fo_lo[removed], fo_hi[removed], fo_sink[removed] = 0, -1, True
             fu_lo[removed], fu_hi[removed], fu_sink[removed] = 0, -1, False
-            if keep_phi:
+            if phi_lo is not None and phi_hi is not None:
                 phi_lo[removed], phi_hi[removed] = np.nan, np.nan
     f_over = BoxRelation(grid, U, fo_lo.reshape(N * U, n), fo_hi.reshape(N * U, n),
                          fo_sink.reshape(-1))

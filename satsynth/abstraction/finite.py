@@ -8,6 +8,7 @@ from plain Python lists.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -35,7 +36,7 @@ def from_spec(doc: S.FiniteSpec) -> Abstraction:
 
 def finite(cells: list[str], inputs: list[str], f_over: dict, f_under: dict,
            target_under: list[str], target_over: list[str] | None = None,
-           removed: list[str] = ()) -> Abstraction:
+           removed: Sequence[str] = ()) -> Abstraction:
     """An abstraction from explicit successor lists: ``f_over[(cell, input)] = [names]``,
     where the name ``"sink"`` (or ``"phi"``) stands for φ. Missing pairs mean the empty set
     for Fu and ``{φ}`` for Fo (a pair with no declared successor leaves the working region);
@@ -51,7 +52,7 @@ def finite(cells: list[str], inputs: list[str], f_over: dict, f_under: dict,
     N, U = len(cells), len(inputs)
 
     def build(spec: dict, default_sink: bool, what: str) -> ListRelation:
-        succ = [[] for _ in range(N * U)]
+        succ: list[list[int]] = [[] for _ in range(N * U)]
         sink = [default_sink] * (N * U)
         for (c, u), targets in spec.items():
             if c not in index:

@@ -28,7 +28,7 @@ _EDGE_CHUNK = 1 << 22
 class Relation:
     """Interface shared by both storage forms."""
 
-    n_cells: int
+    n_cells: int          # cells of the abstraction (successor ids are below this)
     n_inputs: int
     sink: np.ndarray  # bool[P]
 
@@ -107,13 +107,14 @@ class BoxRelation(Relation):
     hi: np.ndarray     # int32[P, dim]
     sink: np.ndarray   # bool[P]
     _corner_cache: tuple | None = field(default=None, repr=False, compare=False)
+    n_cells: int = field(init=False, repr=False)
 
-    @property
-    def n_cells(self) -> int:
-        return self.grid.size
+    def __post_init__(self):
+        self.n_cells = self.grid.size
 
     def empty(self) -> np.ndarray:
-        return (self.hi < self.lo).any(axis=1)
+        """Per pair: the box is empty (hi < lo in some dimension)."""
+        return np.asarray((self.hi < self.lo).any(axis=1))
 
     def sizes(self) -> np.ndarray:
         ext = np.maximum(self.hi.astype(np.int64) - self.lo + 1, 0)

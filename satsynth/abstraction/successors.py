@@ -7,6 +7,8 @@ in a removed cell. Everything is vectorised over cells (arrays that broadcast ov
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..model.grid import Grid
@@ -63,7 +65,8 @@ def reduced_boxes(grid: Grid, s_lo: list, s_hi: list):
     of the grid (each decided once per distinct value): first/last index per dimension, and
     the outside flag, still broadcastable."""
     firsts, lasts = [], []
-    outside, empty = False, False
+    outside: Any = False      # bool, or a broadcastable bool array once a dimension says so
+    empty: Any = False
     for d in range(grid.dim):
         f, l, out = grid.overlap(s_lo[d], s_hi[d], d)
         firsts.append(f)

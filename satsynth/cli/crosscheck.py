@@ -16,7 +16,7 @@ from .common import add_spec_args, fmt_table, load_spec
 def format_report(rep: Report) -> str:
     """The report as the table ``satsynth crosscheck`` prints."""
     a = rep.abstraction
-    lines = []
+    lines: list[str] = []
     grid = f" grid {list(a.grid.n)}" if a.grid is not None else ""
     lines.append(f"abstraction: {int(a.valid.sum())} cells{grid}, {a.n_inputs} inputs, "
                  f"{rep.abstraction_seconds:.2f}s")
@@ -27,7 +27,7 @@ def format_report(rep: Report) -> str:
     names = list(rep.results)
     if names:
         sets = [k for k in SET_NAMES if any(k in rep.results[b].sets for b in names)]
-        rows = [[k] + [int(np.count_nonzero(rep.results[b].sets[k])) if k in rep.results[b].sets
+        rows: list[list] = [[k] + [int(np.count_nonzero(rep.results[b].sets[k])) if k in rep.results[b].sets
                        else "-" for b in names] for k in sets]
         rows.append(["controller cells"] + [int(rep.results[b].controller.domain.sum()) for b in names])
         lines.append("")

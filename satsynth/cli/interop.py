@@ -54,7 +54,7 @@ def cmd_scots_import(args) -> int:
         m = f.mask()
         runs.save_sets({name: m}, grid, out / "sets.npz")
         print(f"set {name!r}: {int(m.sum())} cells; wrote {out}/sets.npz")
-    else:
+    elif grid is not None:
         print(f"grid only: lo {[float(v) for v in grid.lo]}, hi {[float(v) for v in grid.hi]}, "
               f"eta {[float(v) for v in grid.eta]}")
     return 0

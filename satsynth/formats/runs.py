@@ -10,14 +10,15 @@ from __future__ import annotations
 import json
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..abstraction.core import Abstraction, check_fu_in_fo
 from ..synthesis.controller import Controller
-from ..errors import SpecError
+from ..errors import InternalError, SpecError
 from ..model.grid import Grid
-from ..abstraction.relation import BoxRelation, ListRelation
+from ..abstraction.relation import BoxRelation, ListRelation, Relation
 
 VERSION = 1
 CELL_ORDER = "flat id = i0 + n0*(i1 + n1*(i2 + ...)): dimension 0 varies fastest"
@@ -63,16 +64,19 @@ def _open(path):
 
 # -- abstraction ----------------------------------------------------------------------------
 def save_abstraction(a: Abstraction, path) -> None:
-    arrays = {"valid": a.valid, "b_under": a.b_under, "b_over": a.b_over}
+    """``abstraction.npz``: validity, targets, both relations (boxes or lists), Φ if kept."""
+    arrays: dict[str, Any] = {"valid": a.valid, "b_under": a.b_under, "b_over": a.b_over}
     kinds = {}
     for key, rel in (("fo", a.f_over), ("fu", a.f_under)):
         arrays[f"{key}_sink"] = rel.sink
         if isinstance(rel, BoxRelation):
             kinds[key] = "box"
             arrays[f"{key}_lo"], arrays[f"{key}_hi"] = rel.lo, rel.hi
-        else:
+        elif isinstance(rel, ListRelation):
             kinds[key] = "list"
             arrays[f"{key}_indptr"], arrays[f"{key}_indices"] = rel.indptr, rel.indices
+        else:
+            raise InternalError(f"save_abstraction: unknown relation type {type(rel).__name__}")
     if a.phi_lo is not None:
         arrays["phi_lo"], arrays["phi_hi"] = a.phi_lo, a.phi_hi
     meta = {"format": "satsynth-abstraction", "version": VERSION, "n_cells": a.n_cells,
@@ -85,13 +89,16 @@ def save_abstraction(a: Abstraction, path) -> None:
 
 
 def load_abstraction(path) -> Abstraction:
+    """Read ``abstraction.npz`` (checked: the format, and Fu ⊆ Fo)."""
     arch = _open(path)
     meta = _meta(arch, "satsynth-abstraction", path)
     grid = grid_from_json(meta["grid"])
     N, U = meta["n_cells"], meta["n_inputs"]
-    rels = {}
+    rels: dict[str, Relation] = {}
     for key in ("fo", "fu"):
         if meta["relations"][key] == "box":
+            if grid is None:
+                raise SpecError(str(path), "box relations without a grid", "give a satsynth file")
             rels[key] = BoxRelation(grid, U, arch[f"{key}_lo"], arch[f"{key}_hi"],
                                     arch[f"{key}_sink"].copy())
         else:
@@ -109,7 +116,8 @@ def load_abstraction(path) -> Abstraction:
 def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None) -> None:
     meta = {"format": "satsynth-sets", "version": VERSION, "grid": grid_to_json(grid),
             "sets": sorted(sets), "cell_names": cell_names}
-    np.savez_compressed(path, meta=json.dumps(meta), **{k: np.asarray(v, bool) for k, v in sets.items()})
+    arrays: dict[str, Any] = {k: np.asarray(v, bool) for k, v in sets.items()}
+    np.savez_compressed(path, meta=json.dumps(meta), **arrays)
 
 
 def load_sets(path) -> tuple[dict[str, np.ndarray], Grid | None]:

@@ -141,6 +141,19 @@ def same_grid(a: Grid, b: Grid, rel: float = 1e-9) -> bool:
     return True
 
 
+def _uniform_step(vals: np.ndarray, d: int) -> float:
+    """The step of a uniform grid through the sorted distinct values ``vals`` of input
+    coordinate d: the smallest difference divided by the least k ≤ 64 that fits."""
+    diffs = np.diff(vals)
+    for k in range(1, 65):
+        cand = float(diffs.min() / k)
+        q = (vals - vals[0]) / cand
+        if np.all(np.abs(q - np.round(q)) < 1e-9 * max(1.0, np.abs(q).max())):
+            return cand
+    raise SpecError("inputs", f"the values of input coordinate {d} ({vals.tolist()}) "
+                    "do not lie on a uniform grid", "SCOTS needs inputs on a grid")
+
+
 def input_grid(inputs) -> tuple[ScotsGrid, np.ndarray]:
     """The smallest uniform grid holding every input vector, and each input's grid-point id.
 
@@ -157,20 +170,7 @@ def input_grid(inputs) -> tuple[ScotsGrid, np.ndarray]:
     for d in range(m):
         vals = np.unique(arr[:, d])
         v0 = vals[0]
-        if len(vals) == 1:
-            step = 1.0
-        else:
-            diffs = np.diff(vals)
-            step = None
-            for k in range(1, 65):
-                cand = diffs.min() / k
-                q = (vals - v0) / cand
-                if np.all(np.abs(q - np.round(q)) < 1e-9 * max(1.0, np.abs(q).max())):
-                    step = cand
-                    break
-            if step is None:
-                raise SpecError("inputs", f"the values of input coordinate {d} ({vals.tolist()}) "
-                                "do not lie on a uniform grid", "SCOTS needs inputs on a grid")
+        step = _uniform_step(vals, d) if len(vals) > 1 else 1.0
         q = np.round((arr[:, d] - v0) / step).astype(np.int64)
         idx[:, d] = q
         # store the step and the end points as the exact decimal of the shortest repr
@@ -282,6 +282,7 @@ class ScotsFile:
     periodic: tuple[bool, ...] | None = None
 
     def satsynth_grid(self) -> Grid:
+        """The satsynth grid whose cell centres are the file's grid points."""
         if self.grid is None:
             raise SpecError(self.path, f"a {self.type} file without a state grid",
                             "give a UNIFORMGRID, SET_OF_GRIDPOINTS or STATICCONTROLLER file")
@@ -290,6 +291,9 @@ class ScotsFile:
     def mask(self) -> np.ndarray:
         """The set (SET_OF_GRIDPOINTS) or the winning domain, as a mask over grid ids."""
         n = self.grid.size if self.grid is not None else self.domain_rows
+        if n is None:
+            raise SpecError(self.path, f"a {self.type} file with neither a grid nor a domain",
+                            "give a SET_OF_GRIDPOINTS, WINNINGDOMAIN or STATICCONTROLLER file")
         m = np.zeros(n, dtype=bool)
         ids = self.points if self.points is not None else np.array(sorted(self.domain), np.int64)
         if len(ids) and (ids.min() < 0 or ids.max() >= n):
@@ -303,6 +307,10 @@ class ScotsFile:
         return [self.domain.get(i, []) for i in range(self.domain_rows or 0)]
 
     def input_points(self) -> np.ndarray:
+        """The input grid points (a STATICCONTROLLER's INPUT_SPACE), in id order."""
+        if self.input_grid is None:
+            raise SpecError(self.path, f"a {self.type} file without an input space",
+                            "give a STATICCONTROLLER file")
         return self.input_grid.points(np.arange(self.input_grid.size))
 
     def controller(self, inputs=None, grid: Grid | None = None) -> Controller:
@@ -328,12 +336,15 @@ class ScotsFile:
                 x = pts[j]
                 hit = [k for k, u in enumerate(inputs) if len(u) == len(x)
                        and np.allclose([float(v) for v in u], x, rtol=0, atol=1e-9)]
-                if not hit and len(inputs[0]) == 0 and self.input_grid.size == 1:
+                if not hit and len(inputs[0]) == 0 and len(pts) == 1:
                     hit = [0]   # an autonomous system: the one-point input grid
                 if not hit:
                     raise SpecError(self.path, f"input grid point {x.tolist()} is not one of "
                                     f"the system's inputs {inputs}", "check the input space")
                 index[j] = hit[0]
+        if self.domain_rows is None:
+            raise SpecError(self.path, "a STATICCONTROLLER without a WINNINGDOMAIN",
+                            "give a complete controller file")
         table = np.full(self.domain_rows, NO_INPUT, dtype=np.int32)
         for i, js in self.domain.items():
             if js:
@@ -360,7 +371,7 @@ def _parse_block(lines, i, path):
 def _parse_grid(lines, i, path) -> tuple[ScotsGrid, int]:
     """A UNIFORMGRID whose ``#TYPE:UNIFORMGRID`` line is line i."""
     dim = None
-    vec = {}
+    vec: dict[str, tuple[Fraction, ...]] = {}
     j = i + 1
     while j < len(lines) and len(vec) < 3:
         ln = lines[j]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import ast
 from fractions import Fraction
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, NoReturn, Sequence
 
 from ..errors import SpecError
 from .expr import (FUNCTIONS, NAMED_CONSTANTS, Expr, add, cond, const, decimal_fraction, div, func,
@@ -43,7 +43,7 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
         raise SpecError(field, f"syntax error in {text!r} at column {exc.offset}",
                         "write an arithmetic expression such as x1 + tau*x2") from None
 
-    def bad(node, what):
+    def bad(node, what) -> NoReturn:
         raise SpecError(field, f"{what} is not allowed in {text!r}",
                         "use + - * / ** (integer powers), sin cos exp sqrt, numbers, "
                         f"the names {sorted(allowed)} and 'a if cond else b'")

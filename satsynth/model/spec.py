@@ -203,7 +203,8 @@ def _finite(data: dict, default_name: str) -> FiniteSpec:
     trans = data.get("transitions", [])
     if not isinstance(trans, list):
         raise SpecError("transitions", "expected a list of tables", "write [[transitions]]")
-    f_over, f_under = {}, {}
+    f_over: dict[tuple[str, str], list[str]] = {}
+    f_under: dict[tuple[str, str], list[str]] = {}
     for i, t in enumerate(trans):
         if not isinstance(t, dict):
             raise SpecError(f"transitions[{i}]", "expected a table", "write [[transitions]]")

@@ -215,9 +215,9 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     unames = [f"u{j + 1}" for j in range(m)]
     if callable(dynamics):
         dyn = [tuple(P.trace(dynamics, n, u)) for u in ins]
-        for k, fs in enumerate(dyn):
-            for i, e in enumerate(fs):
-                extra = E.variables(e) - set(names)
+        for traced in dyn:
+            for i, f_i in enumerate(traced):
+                extra = E.variables(f_i) - set(names)
                 if extra:
                     raise SpecError(f"dynamics.x{i + 1}", f"unknown variables {sorted(extra)}",
                                     f"use x1..x{n}")
@@ -240,15 +240,15 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
         parsed = [P.parse(t, names + unames + list(params), f"dynamics.x{i + 1}")
                   for i, t in enumerate(texts)]
         dyn = []
-        for k, u in enumerate(ins):
-            env = dict(params)
+        for k_in, u in enumerate(ins):
+            env: dict[str, Any] = dict(params)
             env.update({f"u{j + 1}": u[j] for j in range(m)})
-            fs = []
-            for i, e in enumerate(parsed):
+            fs: list[E.Expr] = []
+            for i, parsed_i in enumerate(parsed):
                 try:
-                    s = E.substitute(e, env)
+                    s = E.substitute(parsed_i, env)
                 except SpecError as exc:
-                    raise SpecError(f"dynamics.x{i + 1}", f"{exc.problem} for input {k} "
+                    raise SpecError(f"dynamics.x{i + 1}", f"{exc.problem} for input {k_in} "
                                     f"{[float(v) for v in u]}", exc.fix) from None
                 extra = E.variables(s) - set(names)
                 if extra:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InternalError
+from ..errors import InternalError, SpecError
 from ..model.grid import Grid
 
 NO_INPUT = -1
@@ -45,6 +45,9 @@ class Controller:
 
     def input_index(self, states) -> np.ndarray:
         """Ĉ(Q(s)) as input indices, NO_INPUT where s is outside W̲ or the working region."""
+        if self.grid is None:
+            raise SpecError("controller", "a finite abstraction's controller has no states to "
+                            "locate", "look the cell up in the controller's table")
         ids = self.grid.cell_of(states)
         out = np.full(ids.shape, NO_INPUT, dtype=np.int32)
         ok = ids >= 0

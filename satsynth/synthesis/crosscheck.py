@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..abstraction.core import Abstraction
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from .pipeline import SET_NAMES, synthesize
@@ -22,6 +23,8 @@ SHOW_CELLS = 5
 
 @dataclass
 class Disagreement:
+    """One set (or the controller) on which two backends differ, with the first cells."""
+
     what: str                   # a set name or "controller"
     reference: str              # backend names
     other: str
@@ -32,7 +35,10 @@ class Disagreement:
 
 @dataclass
 class Report:
-    abstraction: object
+    """What :func:`crosscheck` found: per backend its result, failure or reason to skip, its
+    wall time, and every disagreement."""
+
+    abstraction: Abstraction
     abstraction_seconds: float
     backends: list
     results: dict = field(default_factory=dict)      # name -> RunResult
@@ -67,7 +73,7 @@ def _input_name(a, k: int) -> str:
 def compare(a, results: dict) -> list[Disagreement]:
     """Every set and the controller of each result against the first one."""
     names = list(results)
-    out = []
+    out: list[Disagreement] = []
     if len(names) < 2:
         return out
     ref = names[0]

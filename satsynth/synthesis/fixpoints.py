@@ -157,7 +157,7 @@ def nu_mu(alg, name: str, y0, step_of: Callable[[Any], Step], progress: Progress
     y = y0
     while True:
         res.outer += 1
-        keep = [] if keep_iterates else None
+        keep: list | None = [] if keep_iterates else None
         z, n = mu(alg, step_of(y), keep)
         res.inner += n
         y_next = alg.intersection(z, y)
@@ -179,7 +179,7 @@ def nu_mu(alg, name: str, y0, step_of: Callable[[Any], Step], progress: Progress
 def _timed_mu(alg, name, step: Step, keep_iterates=False) -> Result:
     t0 = time.perf_counter()
     log.info("%s: start", name)
-    keep = [] if keep_iterates else None
+    keep: list | None = [] if keep_iterates else None
     z, n = mu(alg, step, keep)
     res = Result(name, z, outer=1, inner=n, seconds=time.perf_counter() - t0,
                  iterates=keep or [])
