@@ -11,6 +11,8 @@ import numpy as np
 
 
 def plot_run(system, sets, states, dims, out: Path):
+    """Draw W̲, W̄∖W̲, the target, obstacles and trajectories on the dimensions ``dims`` and write
+    the PNG ``out`` (the paper's Fig. 3)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

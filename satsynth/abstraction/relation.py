@@ -101,6 +101,8 @@ class Relation:
 
 @dataclass
 class BoxRelation(Relation):
+    """Per pair an index box per dimension (unwrapped on periodic dimensions) and a sink flag: how
+    the grid abstraction stores Fo and Fu (SPEC §3), never expanded unless asked."""
     grid: Grid
     n_inputs: int
     lo: np.ndarray     # int32[P, dim]
@@ -273,6 +275,8 @@ class BoxRelation(Relation):
 
 @dataclass
 class ListRelation(Relation):
+    """Explicit successor lists (CSR) and sink flags: finite abstractions given directly or
+    imported (SPEC §6.1)."""
     n_cells: int
     n_inputs: int
     indptr: np.ndarray   # int64[P+1]

@@ -49,6 +49,7 @@ def _rel_to_json(rel) -> dict:
 
 
 def to_json(a: Abstraction) -> dict:
+    """The abstraction as the JSON document of this module's format (a dict)."""
     return {
         "format": FORMAT, "version": VERSION, "n_cells": int(a.n_cells), "n_inputs": int(a.n_inputs),
         "grid": grid_to_json(a.grid), "inputs": a.inputs, "cell_names": a.cell_names,
@@ -107,6 +108,8 @@ def _rel_from_json(d, key, grid, N, U, path):
 
 
 def from_json(d: dict, path: str = "<json>") -> Abstraction:
+    """An abstraction from a JSON document, every field checked (ids in range, boxes inside the
+    grid, Fu ⊆ Fo)."""
     if d.get("format") != FORMAT:
         raise SpecError(path, f"is a {d.get('format')!r} document, expected {FORMAT!r}",
                         "give a file written by `satsynth abstraction-export`")
@@ -127,6 +130,7 @@ def from_json(d: dict, path: str = "<json>") -> Abstraction:
 
 
 def save(a: Abstraction, path) -> Path:
+    """Write the abstraction as JSON (gzip-compressed for a ``.gz`` path)."""
     p = Path(path)
     text = json.dumps(to_json(a), separators=(",", ":"))
     if p.suffix == ".gz":
@@ -138,6 +142,8 @@ def save(a: Abstraction, path) -> Path:
 
 
 def load(path) -> Abstraction:
+    """Read an abstraction JSON file (``.json`` or ``.json.gz``), checked as :func:`from_json`
+    does."""
     p = Path(path)
     if not p.exists():
         raise SpecError(str(path), "no such file", "check the path")

@@ -25,6 +25,8 @@ CELL_ORDER = "flat id = i0 + n0*(i1 + n1*(i2 + ...)): dimension 0 varies fastest
 
 
 def grid_to_json(g: Grid | None):
+    """A grid as JSON: exact rational bounds as ``"p/q"`` strings, cell counts, periodic flags, the
+    cell-id convention."""
     if g is None:
         return None
     return {"lo": [str(v) for v in g.lo], "hi": [str(v) for v in g.hi], "n": list(g.n),
@@ -32,6 +34,7 @@ def grid_to_json(g: Grid | None):
 
 
 def grid_from_json(d) -> Grid | None:
+    """The grid of :func:`grid_to_json` (None stays None: a finite abstraction)."""
     if d is None:
         return None
     return Grid(tuple(Fraction(v) for v in d["lo"]), tuple(Fraction(v) for v in d["hi"]),
@@ -114,6 +117,7 @@ def load_abstraction(path) -> Abstraction:
 
 # -- sets and controller --------------------------------------------------------------------
 def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None) -> None:
+    """``sets.npz``: one boolean cell mask per set name, with the grid."""
     meta = {"format": "satsynth-sets", "version": VERSION, "grid": grid_to_json(grid),
             "sets": sorted(sets), "cell_names": cell_names}
     arrays: dict[str, Any] = {k: np.asarray(v, bool) for k, v in sets.items()}
@@ -121,24 +125,30 @@ def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None) -> None:
 
 
 def load_sets(path) -> tuple[dict[str, np.ndarray], Grid | None]:
+    """Read ``sets.npz``: (name → cell mask, grid)."""
     arch = _open(path)
     meta = _meta(arch, "satsynth-sets", path)
     return {k: arch[k] for k in meta["sets"]}, grid_from_json(meta["grid"])
 
 
 def save_controller(c: Controller, path) -> None:
+    """``controller.npz``: the input index per cell (−1 outside W̲), the grid and the input
+    vectors."""
     meta = {"format": "satsynth-controller", "version": VERSION, "grid": grid_to_json(c.grid),
             "inputs": c.inputs, "no_input": -1}
     np.savez_compressed(path, meta=json.dumps(meta), table=c.table)
 
 
 def load_controller(path) -> Controller:
+    """Read ``controller.npz`` as a :class:`~satsynth.synthesis.controller.Controller`."""
     arch = _open(path)
     meta = _meta(arch, "satsynth-controller", path)
     return Controller(grid_from_json(meta["grid"]), meta["inputs"], arch["table"])
 
 
 def save_run(result, out_dir, save_abstraction_file: bool = False) -> Path:
+    """A run directory: ``summary.json``, ``sets.npz``, ``controller.npz`` (and ``abstraction.npz``
+    if asked)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = result.summary()

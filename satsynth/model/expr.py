@@ -112,14 +112,17 @@ class Expr:
 
 
 def const(v) -> Expr:
+    """A constant node, the exact rational the value is written as."""
     return Expr("const", (), decimal_fraction(v))
 
 
 def var(name: str) -> Expr:
+    """A variable node (``x1..xn``, ``u1..um`` or a parameter)."""
     return Expr("var", (), name)
 
 
 def lift(v) -> Expr:
+    """An expression as is, a number as a constant."""
     return v if isinstance(v, Expr) else const(v)
 
 
@@ -132,6 +135,7 @@ def _is(e: Expr, c) -> bool:
 
 # -- smart constructors: fold constants and the trivial identities --------------------------
 def add(a: Expr, b: Expr) -> Expr:
+    """``a + b``, constants folded."""
     if a.op == "const" and b.op == "const":
         return const(a.value + b.value)
     if _is(a, 0):
@@ -142,6 +146,7 @@ def add(a: Expr, b: Expr) -> Expr:
 
 
 def sub(a: Expr, b: Expr) -> Expr:
+    """``a - b``, constants folded."""
     if a.op == "const" and b.op == "const":
         return const(a.value - b.value)
     if _is(b, 0):
@@ -154,6 +159,7 @@ def sub(a: Expr, b: Expr) -> Expr:
 
 
 def mul(a: Expr, b: Expr) -> Expr:
+    """``a * b``, constants and ±1, 0 folded."""
     if a.op == "const" and b.op == "const":
         return const(a.value * b.value)
     if _is(a, 0) or _is(b, 0):
@@ -170,6 +176,7 @@ def mul(a: Expr, b: Expr) -> Expr:
 
 
 def div(a: Expr, b: Expr) -> Expr:
+    """``a / b``, constants folded; division by the constant 0 is refused."""
     if b.op == "const" and b.value == 0:
         raise SpecError("dynamics", "division by the constant 0", "fix the expression")
     if a.op == "const" and b.op == "const":
@@ -182,6 +189,7 @@ def div(a: Expr, b: Expr) -> Expr:
 
 
 def neg(a: Expr) -> Expr:
+    """``-a``, constants and double negation folded."""
     if a.op == "const":
         return const(-a.value)
     if a.op == "neg":
@@ -190,6 +198,7 @@ def neg(a: Expr) -> Expr:
 
 
 def power(a: Expr, k: int) -> Expr:
+    """``a ** k`` for an integer k."""
     if k == 0:
         return ONE
     if k == 1:
@@ -202,6 +211,7 @@ def power(a: Expr, k: int) -> Expr:
 
 
 def func(name: str, a: Expr) -> Expr:
+    """``name(a)`` for one of sin, cos, exp, sqrt; constant 0 folded."""
     a = lift(a)
     if a.op == "const" and a.value == 0 and name in ("sin", "cos", "exp", "sqrt"):
         return {"sin": ZERO, "cos": ONE, "exp": ONE, "sqrt": ZERO}[name]
@@ -210,10 +220,24 @@ def func(name: str, a: Expr) -> Expr:
     return Expr(name, (a,))
 
 
-def sin(a): return func("sin", a)
-def cos(a): return func("cos", a)
-def exp(a): return func("exp", a)
-def sqrt(a): return func("sqrt", a)
+def sin(a) -> Expr:
+    """``sin(a)`` (build dynamics in Python: ``lambda x, u: [x[0] + 0.1 * sin(x[1])]``)."""
+    return func("sin", a)
+
+
+def cos(a) -> Expr:
+    """``cos(a)``."""
+    return func("cos", a)
+
+
+def exp(a) -> Expr:
+    """``exp(a)``."""
+    return func("exp", a)
+
+
+def sqrt(a) -> Expr:
+    """``sqrt(a)``; the argument must be ≥ 0 wherever f is used (SPEC §3)."""
+    return func("sqrt", a)
 
 
 def cond(op: str, lhs: Expr, rhs: Expr, then: Expr, other: Expr) -> Expr:
@@ -223,6 +247,7 @@ def cond(op: str, lhs: Expr, rhs: Expr, then: Expr, other: Expr) -> Expr:
 
 # -- inspection ------------------------------------------------------------------------------
 def variables(e: Expr) -> set[str]:
+    """The names of the variables ``e`` depends on."""
     out: set[str] = set()
     for n in postorder(e):
         if n.op == "var":

@@ -182,16 +182,19 @@ def _as_iv(x) -> Interval:
 
 
 def iv_add(a, b):
+    """Interval sum, each bound rounded exactly in its direction."""
     a, b = _as_iv(a), _as_iv(b)
     return Interval(add_down(a.lo, b.lo), add_up(a.hi, b.hi))
 
 
 def iv_neg(a):
+    """Interval negation (exact)."""
     a = _as_iv(a)
     return Interval(-a.hi, -a.lo)
 
 
 def iv_sub(a, b):
+    """Interval difference, rounded exactly."""
     return iv_add(a, iv_neg(b))
 
 
@@ -268,6 +271,7 @@ def _iv_mul_hull(a, b):
 
 
 def iv_div(a, b):
+    """Interval quotient; a divisor interval containing 0 gives (−∞, ∞)."""
     a, b = _as_iv(a), _as_iv(b)
     zero_in = (b.lo <= 0) & (b.hi >= 0)
     los, his = [], []
@@ -294,6 +298,7 @@ def _pow_nonneg(m_lo, m_hi, k):
 
 
 def iv_pow(a, k: int):
+    """Interval integer power (even powers of a sign-changing interval start at 0)."""
     a = _as_iv(a)
     if k == 0:
         return Interval(np.ones_like(a.lo))
@@ -343,14 +348,17 @@ def _trig(a, fn, max_at: float, min_at: float):
 
 
 def iv_sin(a):
+    """sin over intervals (libm values padded, ±1 at enclosed extrema)."""
     return _trig(a, np.sin, math.pi / 2, -math.pi / 2)
 
 
 def iv_cos(a):
+    """cos over intervals (libm values padded, ±1 at enclosed extrema)."""
     return _trig(a, np.cos, 0.0, math.pi)
 
 
 def iv_exp(a):
+    """exp over intervals (increasing; libm values padded)."""
     a = _as_iv(a)
     with np.errstate(over="ignore"):
         lo, hi = np.exp(a.lo), np.exp(a.hi)

@@ -53,6 +53,7 @@ class Report:
 
 
 def describe_cell(a, cell: int) -> str:
+    """A cell for a message: its name, or its id, grid index and centre."""
     if a.cell_names:
         return f"{a.cell_names[cell]} (id {cell})"
     if a.grid is not None:
