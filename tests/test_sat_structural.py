@@ -78,13 +78,13 @@ def test_covers_are_cell_exact(dims, seed):
     m2 = (rng.random(a.n_cells) < 0.3) & a.valid
     s1, s2 = alg.from_mask(m1), alg.from_mask(m2)
     s = alg.intersection(alg.full(), alg.union(alg.difference(s1, s2), s2))   # m1 ∪ m2
-    assert np.array_equal(cells_of(alg._cover(s)), m1 | m2)
-    bad1 = alg._bad_cover(s1)
+    assert np.array_equal(cells_of(alg.covers.cover(s)), m1 | m2)
+    bad1 = alg.covers.bad(s1)
     assert np.array_equal(cells_of(bad1), ~m1)
     grown = alg.union(s1, s2)
     if grown not in (s1, s2):              # a union of two distinct sets is remembered
-        assert alg._grown.get(grown) is not None
-    assert np.array_equal(cells_of(alg._bad_cover(grown)), ~(m1 | m2))
+        assert alg.covers.grown.get(grown) is not None
+    assert np.array_equal(cells_of(alg.covers.bad(grown)), ~(m1 | m2))
     # and the set literals themselves
     assert np.array_equal(alg.to_mask(grown), m1 | m2)
     assert alg.equal(grown, alg.union(s2, s1))

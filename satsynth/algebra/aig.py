@@ -14,6 +14,8 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from ..errors import InternalError
+
 FALSE = 0
 TRUE = 1
 
@@ -30,10 +32,15 @@ class _Union(set):
 
 
 def neg(a: int) -> int:
+    """The negation of an AIG literal."""
     return a ^ 1
 
 
 class AIG:
+    """A hash-consed And-Inverter Graph (module docstring): nodes are lists of children,
+    literals integers ``2·node + negated``; every Boolean formula of the SAT backends lives in
+    one of these."""
+
     def __init__(self):
         self.left: list[int] = [-1]     # node 0 = constant
         self.right: list[int] = [-1]
@@ -159,7 +166,8 @@ class AIG:
     def from_truth_tables(self, tables: Sequence[np.ndarray], var_lits: Sequence[int]) -> list[int]:
         k = len(var_lits)
         cur = np.stack([np.asarray(t, dtype=bool).astype(np.int64) for t in tables])  # 0/1 = lits
-        assert cur.shape[1] == 1 << k, (cur.shape, k)
+        if cur.shape[1] != 1 << k:
+            raise InternalError(f"truth tables of shape {cur.shape} for {k} variables")
         cur = cur.reshape(-1)
         m = len(tables)
         for j in range(k):
@@ -272,21 +280,39 @@ class AIG:
 
     # -- CNF -------------------------------------------------------------------------------
     def tseitin(self, roots: Iterable[int], var_of: dict[int, int], new_var: Callable[[], int],
-                emit: Callable[[list[int]], None], const_var: int) -> None:
-        """Tseitin clauses (full equivalence, 3 per AND) for every gate of the cone not yet in
-        ``var_of`` (node → CNF variable; inputs map to their own variable number). Iterative."""
-        for n in self.cone(roots):
-            if n in var_of:
+                emit: Callable[[list[int]], None], const_var: int) -> list[int]:
+        """Tseitin clauses (full equivalence, 3 per AND) for every gate of the cone of ``roots``
+        not yet in ``var_of`` (node → CNF variable; inputs map to their own variable number):
+        the encoded nodes are the stop set, so an incremental solver pays only for new gates.
+        Gates are numbered children first (right child before left, as a depth-first walk from
+        the last root); ``const_var`` is a variable forced TRUE (node 0 is FALSE). Returns the
+        CNF literals of the roots. Iterative. The one Tseitin encoder: :func:`to_cnf` and the
+        SAT backend's solvers (:class:`~satsynth.algebra.sat_solver.SolverContext`) use it."""
+        roots = list(roots)
+        left, right, is_and = self.left, self.right, self.is_and
+        stack = [r >> 1 for r in roots]
+        while stack:                       # gates not yet encoded, children first
+            n = stack[-1]
+            if n in var_of or not is_and(n):
+                stack.pop()
                 continue
+            a_n, b_n = left[n] >> 1, right[n] >> 1
+            pend = [ch for ch in (a_n, b_n) if is_and(ch) and ch not in var_of]
+            if pend:
+                stack.extend(pend)
+                continue
+            stack.pop()
             v = new_var()
             var_of[n] = v
-            a = self.cnf_lit(self.left[n], var_of, const_var)
-            b = self.cnf_lit(self.right[n], var_of, const_var)
+            a = self.cnf_lit(left[n], var_of, const_var)
+            b = self.cnf_lit(right[n], var_of, const_var)
             emit([-v, a])
             emit([-v, b])
             emit([v, -a, -b])
+        return [self.cnf_lit(r, var_of, const_var) for r in roots]
 
     def cnf_lit(self, lit: int, var_of: dict[int, int], const_var: int) -> int:
+        """The CNF literal of an AIG literal whose gate is already in ``var_of``."""
         n = lit >> 1
         if n == 0:
             v = -const_var       # node 0 is FALSE; const_var is forced TRUE
@@ -312,6 +338,6 @@ def to_cnf(aig: AIG, root: int, n_vars: int) -> tuple[int, list[list[int]]]:
     const = new_var()
     clauses.append([const])
     var_of: dict[int, int] = {}
-    aig.tseitin([root], var_of, new_var, clauses.append, const)
-    clauses.append([aig.cnf_lit(root, var_of, const)])
+    (out,) = aig.tseitin([root], var_of, new_var, clauses.append, const)
+    clauses.append([out])
     return nxt[0], clauses

@@ -41,6 +41,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..errors import InternalError
+
 
 def _bits(n: int) -> int:
     return max(1, math.ceil(math.log2(n))) if n > 1 else 1
@@ -279,10 +281,11 @@ class Encoding:
         """
         nb = self.n_index_bits
         cm = np.asarray(cm, dtype=bool)
-        assert cm.shape == (1 << nb,)
-        lit_of = [self.state_var(*self._bit_owner(j), primed) for j in range(nb)]
-        out = []
-        stack = [(cm, nb, ())]
+        if cm.shape != (1 << nb,):
+            raise InternalError(f"a code mask of shape {cm.shape}, expected ({1 << nb},)")
+        lit_of = [self.state_var(*self.bit_owner(j), primed) for j in range(nb)]
+        out: list[Cube] = []
+        stack: list[tuple[np.ndarray, int, tuple[int, ...]]] = [(cm, nb, ())]
         while stack:
             arr, k, lits = stack.pop()
             if not arr.any():
@@ -322,7 +325,8 @@ class Encoding:
                              for j in range(k, self.n_input_bits)))
         return out
 
-    def _bit_owner(self, j: int) -> tuple[int, int]:
+    def bit_owner(self, j: int) -> tuple[int, int]:
+        """``(d, k)``: index bit j of the code is bit k of dimension d."""
         for d in range(self.dim):
             if j < self.offsets[d] + self.bits[d]:
                 return d, j - self.offsets[d]
@@ -367,7 +371,7 @@ class Encoding:
         rng = self.cube_ranges(cube)
         if rng is None or any(len(r) == 0 for r in rng):
             return []
-        boxes = [((), ())]
+        boxes: list[tuple[tuple[int, ...], tuple[int, ...]]] = [((), ())]
         for r in rng:
             boxes = [(lo + (a,), hi + (b,)) for lo, hi in boxes for a, b in r]
         return boxes

@@ -18,7 +18,8 @@ step that Kleene iteration takes — or declines with None (see :func:`satsynth.
 from __future__ import annotations
 
 import importlib
-from typing import Any, Callable, Protocol, runtime_checkable
+import time
+from typing import TYPE_CHECKING, Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -27,6 +28,9 @@ from ..errors import SpecError
 
 @runtime_checkable
 class SetAlgebra(Protocol):
+    """The interface of a set-algebra backend (SPEC §4; module docstring): sets of cells of one
+    abstraction, the Boolean operations and the four predecessor operators."""
+
     name: str
 
     def empty(self) -> Any: ...
@@ -60,6 +64,14 @@ class SetAlgebraBase:
 
     n_inputs: int
 
+    if TYPE_CHECKING:        # the primitives every backend defines
+        def empty(self) -> Any: ...
+        def full(self) -> Any: ...
+        def to_mask(self, s: Any) -> np.ndarray: ...
+        def union(self, a: Any, b: Any) -> Any: ...
+        def difference(self, a: Any, b: Any) -> Any: ...
+        def count(self, a: Any) -> int: ...
+
     def complement(self, a):
         return self.difference(self.full(), a)
 
@@ -80,6 +92,67 @@ class SetAlgebraBase:
 
     def stats(self) -> dict:
         return {}
+
+
+class OperatorTimes:
+    """Per-operator call counts and seconds of a backend — the one timing helper of every
+    backend (reported in ``backend_stats``, SPEC §5).
+
+    ``with times.timed("cpre_fo"): ...`` counts one call of the operator and adds its wall
+    seconds when the block completes (an exception, or ``cancel()`` on the object the ``with``
+    gives, records nothing). ``counters``, if given,
+    reads backend counters (name → int) whose increments during the block are recorded per
+    operator as well (the SAT backend's SAT calls and cubes)."""
+
+    def __init__(self, counters: Callable[[], dict[str, int]] | None = None):
+        self.records: dict[str, dict[str, Any]] = {}
+        self.counters = counters
+
+    def timed(self, op: str) -> "_Timed":
+        """A context manager timing one call of ``op``."""
+        return _Timed(self, op)
+
+    def calls(self) -> dict[str, int]:
+        """Operator → number of calls."""
+        return {k: v["calls"] for k, v in self.records.items()}
+
+    def rounded(self) -> dict[str, dict[str, Any]]:
+        """The records with their seconds rounded to 0.1 ms (for a summary)."""
+        return {k: dict(v, seconds=round(v["seconds"], 4)) for k, v in self.records.items()}
+
+
+class _Timed:
+    __slots__ = ("times", "op", "t0", "c0", "cancelled")
+
+    def __init__(self, times: OperatorTimes, op: str):
+        self.times, self.op, self.cancelled = times, op, False
+
+    def __enter__(self) -> "_Timed":
+        self.t0 = time.perf_counter()
+        counters = self.times.counters
+        self.c0: dict[str, int] | None = counters() if counters is not None else None
+        return self
+
+    def cancel(self) -> None:
+        """Record nothing for this call (the backend declined it)."""
+        self.cancelled = True
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None or self.cancelled:
+            return
+        times = self.times
+        rec = times.records.get(self.op)
+        if rec is None:
+            rec = {"calls": 0, "seconds": 0.0}
+            if self.c0 is not None:
+                rec.update((k, 0) for k in self.c0)
+            times.records[self.op] = rec
+        rec["calls"] += 1
+        rec["seconds"] += time.perf_counter() - self.t0
+        counters = times.counters
+        if self.c0 is not None and counters is not None:
+            for k, v in counters().items():
+                rec[k] += v - self.c0[k]
 
 
 _BACKENDS: dict[str, Callable] = {}
@@ -115,7 +188,8 @@ def make_backend(name: str, abstraction, **options) -> SetAlgebra:
 
 #: the modules that register the built-in backends, loaded on first use of the registry (the
 #: one lazy import of the layering: this module sits below its own backends)
-BUILTIN_BACKENDS = ("satsynth.algebra.explicit", "satsynth.algebra.sat", "satsynth.algebra.bdd")
+BUILTIN_BACKENDS = ("satsynth.algebra.explicit", "satsynth.algebra.sat", "satsynth.algebra.sat_qe",
+                    "satsynth.algebra.bdd")
 
 
 def _load_all():

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..algebra import aig as A
-from ..algebra.aig import FALSE, TRUE, neg
+from ..algebra.aig import TRUE
 from ..algebra.sat import SatAlgebra
 from ..errors import SpecError
 from ..synthesis import fixpoints as fp
@@ -45,7 +45,7 @@ class Formula:
     """One formula of a run: ``root`` is an AIG literal of the backend's AIG (validity
     included); ``kind`` says which variables it is over."""
 
-    alg: object          # the SatAlgebra that owns the AIG
+    alg: SatAlgebra      # the SatAlgebra that owns the AIG
     root: int
     kind: str
     name: str
@@ -106,10 +106,7 @@ class Formula:
 
     # -- queries (SAT calls on the backend's solver) --------------------------------------------
     def _sat(self, assumptions_lits: list[int], extra: int = TRUE) -> bool:
-        alg = self.alg
-        alg._use("sets")
-        alg._maybe_refresh()
-        return alg._solve(alg._slit([self.root, extra]) + assumptions_lits)
+        return self.alg.satisfiable([self.root, extra], assumptions_lits)
 
     def contains_cell(self, cell: int, u: int | None = None) -> bool:
         """Is the cell (with input u, for the controller) a model? (one SAT call)"""
@@ -139,7 +136,9 @@ class Formula:
 
     def control(self, cell: int) -> int | None:
         """For the controller relation: the input of a cell, or None outside its domain."""
-        assert self.kind == "controller"
+        if self.kind != "controller":
+            raise SpecError("formula", f"{self.name} is a {self.kind}, not a controller",
+                            "call control() on the controller formula")
         for u in range(self.enc.n_inputs):
             if self.contains_cell(cell, u):
                 return u
@@ -149,25 +148,7 @@ class Formula:
         """A cube cover of a set by SAT enumeration (each model lifted by an unsat core)."""
         if self.kind != "set":
             raise ValueError("cubes() is defined for sets")
-        alg, aig = self.alg, self.alg.aig
-        alg._use("sets")
-        alg._maybe_refresh()
-        e = self.enc
-        sroot, sneg = alg._slit([self.root, neg(self.root)])
-        act = alg._fresh()
-        xs = list(range(1, e.n_state_bits + 1))
-        out = []
-        solver = alg._solver
-        while alg._solve([sroot, act]):
-            m = solver.get_model()
-            fix = [m[v - 1] for v in xs]
-            assert not alg._solve(fix + [sneg], lift=True)
-            fixset = set(fix)          # (the negation's literal may itself be a state variable)
-            cube = tuple(l for l in (solver.get_core() or []) if l in fixset)
-            out.append(cube)
-            solver.add_clause([-act] + [-l for l in cube])
-        solver.add_clause([-act])
-        return out
+        return self.alg.model_cubes(self.root)
 
     def cell_mask(self) -> np.ndarray:
         """The set's cells, decoded from its SAT-enumerated cube cover."""
@@ -196,10 +177,12 @@ class FormulaSet(dict):
 
 
 def set_formula(alg, s, name: str) -> Formula:
+    """The set literal ``s`` of ``alg`` with the validity constraint, as a set formula."""
     return Formula(alg, alg.aig.AND(alg.c.valid_x, s), "set", name)
 
 
 def controller_formula(alg, per_input: list, name: str = "controller") -> Formula:
+    """The controller relation x → u from the per-input sets of its domain (valid x and u)."""
     aig, e = alg.aig, alg.enc
     parts = [aig.AND(s, aig.cube(e.input_cube(u))) for u, s in enumerate(per_input)]
     return Formula(alg, aig.and_all([alg.c.valid_x, alg.c.valid_u, aig.or_all(parts)]),

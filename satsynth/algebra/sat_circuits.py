@@ -1,0 +1,253 @@
+"""The relation circuits of the SAT backends (docs/sat-backend.md "Relations").
+
+For each of Fo, Fu the abstraction's per-pair index boxes (the tables of
+:mod:`satsynth.algebra.box_tables`, shared with the BDD backend) become bound functions
+``lo_d(x,u)``, ``hi_d(x,u) mod n_d``, a wrap flag (periodic dimensions), a non-empty flag and
+the sink flag, each bit built as a reduced decision diagram over the (x,u) bits turned into
+multiplexers (identical sub-functions shared through the AIG's hash table); membership of x′ is
+``lo_d ≤ x′_d ≤ hi_d`` (or the wrapped union) by comparator circuits. A
+:class:`~satsynth.abstraction.relation.ListRelation` (finite abstraction) is a decision diagram
+over (x,u,x′) directly.
+
+:meth:`Circuits.meets` and :meth:`Circuits.hits` eliminate ∃x′ structurally (a box meets a
+product of ranges iff each projection does): the predecessors of the structural engine are
+formulas over x only.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..abstraction.relation import BoxRelation, ListRelation
+from ..errors import InternalError, SolverError
+from .aig import AIG, FALSE, TRUE, neg
+from .box_tables import BoxTables, PairCodes
+from .encoding import Encoding
+
+#: truth tables larger than this (entries) are refused (the relation would not fit anyway)
+MAX_TABLE = 1 << 27
+
+
+def code_blocks(enc: Encoding, block_bits: int) -> list[tuple[tuple, dict]] | None:
+    """Blocks of the code space by the top ``block_bits`` index bits of every dimension with
+    more bits than that: per block its literals (a cube) and the substitution fixing them;
+    None when no dimension has that many bits."""
+    e = enc
+    top = [(d, k) for d in range(e.dim)
+           for k in range(max(0, e.bits[d] - block_bits), e.bits[d]) if e.bits[d] > block_bits]
+    if not top:
+        return None
+    vs = [e.state_var(d, k) for d, k in top]
+    blocks = []
+    for code in range(1 << len(vs)):
+        lits = tuple(v if (code >> i) & 1 else -v for i, v in enumerate(vs))
+        blocks.append((lits, {v: TRUE if l > 0 else FALSE for v, l in zip(vs, lits)}))
+    return blocks
+
+
+class Circuits:
+    """Validity and relation circuits of one abstraction in an AIG (module docstring).
+
+    Public literals: ``x_bits``/``u_bits``/``xp_bits`` (the index, input and successor index
+    bits), ``valid_x``/``valid_xp``/``valid_u`` (validity), ``cell_x``/``cell_xp`` (a code
+    naming a grid cell, removed or not), and per relation r ∈ {"fo", "fu"} ``box[r]``
+    (x′ in F_r(x, u), over (x, u, x′); also ``box["fo-fu"]``), ``sink[r]`` and
+    ``nonempty[r]`` (over (x, u)); ``bounds[r]`` per dimension ``(lo_bits, hi_bits, wrap)``
+    for box relations."""
+
+    def __init__(self, enc: Encoding, aig: AIG):
+        self.enc, self.aig = enc, aig
+        e = enc
+        self.x_bits = [aig.var(v) for v in range(1, e.n_index_bits + 1)]
+        self.u_bits = [aig.var(e.input_var(k)) for k in range(e.n_input_bits)]
+        self.xp_bits = [aig.var(e.state_var(*e.bit_owner(j), primed=True))
+                        for j in range(e.n_index_bits)]
+        s, sp = aig.var(e.sink_var()), aig.var(e.sink_var(True))
+        vc = e.valid_code_mask()
+        self.valid_x = aig.AND(neg(s), aig.from_truth_table(vc, self.x_bits))
+        self.valid_xp = aig.AND(neg(sp), aig.from_truth_table(vc, self.xp_bits))
+        # a successor code naming a grid cell, removed or not (a box may contain removed cells:
+        # such a pair never has F ⊆ T, exactly as in the explicit backend)
+        cells = e.code_mask(np.ones(e.n_cells, dtype=bool))
+        self.cell_xp = aig.AND(neg(sp), aig.from_truth_table(cells, self.xp_bits))
+        ucodes = np.arange(1 << e.n_input_bits) < e.n_inputs
+        self.valid_u = aig.from_truth_table(ucodes, self.u_bits) if e.n_input_bits else TRUE
+        self.box: dict[str, int] = {}
+        self.sink: dict[str, int] = {}
+        self.nonempty: dict[str, int] = {}
+        # a code naming a grid cell (removed or not): the don't-care frame of cell-exact covers
+        self.cell_x = aig.AND(neg(s), aig.from_truth_table(cells, self.x_bits))
+        # per box relation and dimension: the bound bit vectors over (x, u) and the wrap flag
+        self.bounds: dict = {}
+        self._meet: dict = {}
+        self._ranges: dict[tuple, tuple | None] = {}
+        a = enc.abstraction
+        codes = None
+        for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
+            if not isinstance(rel, (BoxRelation, ListRelation)):
+                raise InternalError(f"unsupported relation {type(rel).__name__}")
+            codes = codes or self._pair_codes()
+            if isinstance(rel, BoxRelation):
+                self._box_relation(r, rel, codes)
+            else:
+                self._list_relation(r, rel, codes)
+        self.box["fo-fu"] = aig.AND(self.box["fo"], neg(self.box["fu"]))
+        self._cof: dict = {}
+
+    # -- tables over (x code, u code) ------------------------------------------------------
+    def _pair_codes(self) -> PairCodes:
+        e = self.enc
+        codes = PairCodes(e)
+        if codes.size > MAX_TABLE:
+            raise SolverError(f"relation tables of 2^{e.n_index_bits + e.n_input_bits} entries "
+                              "are too large for the SAT backend")
+        return codes
+
+    def _table_fn(self, values: np.ndarray, width: int, codes: PairCodes, care) -> list[int]:
+        """Bit vector (LSB first) of an integer function of pairs as shared diagrams."""
+        full = codes.filled(values, care)
+        tables = [((full >> k) & 1).astype(bool) for k in range(width)]
+        return self.aig.from_truth_tables(tables, self.x_bits + self.u_bits)
+
+    def _bound_fn(self, values: np.ndarray, d: int, codes: PairCodes, care) -> list[int]:
+        """A bound (an index of dimension d per pair) as a bit vector over (x, u): either one
+        diagram per bit, or — whichever circuit is smaller — the cell's own index plus a
+        diagram of the offset ``value − x_d`` (two's complement, one extra bit) through a
+        ripple-carry adder. Offsets of a smooth map vary slowly, so their diagrams are small
+        where the direct ones (an adder's worth of carries per bit) are not."""
+        e, aig = self.enc, self.aig
+        nb = e.bits[d]
+        direct = self._table_fn(values, nb, codes, care)
+        xd = np.repeat(e.unflat(np.arange(e.n_cells))[..., d], e.n_inputs)
+        W = nb + 1
+        delta = np.mod(values - xd, 1 << W)
+        dbits = self._table_fn(delta, W, codes, care)
+        xb = [self.x_bits[e.offsets[d] + k] for k in range(nb)] + [FALSE]
+        total, carry = [], FALSE
+        for a, b in zip(xb, dbits):     # x_d + offset mod 2^W; the true sum is in [0, n_d)
+            t = aig.XOR(a, b)
+            total.append(aig.XOR(t, carry))
+            carry = aig.OR(aig.AND(a, b), aig.AND(t, carry))
+        offset = total[:nb]
+        return offset if aig.size(offset) < aig.size(direct) else direct
+
+    def _box_relation(self, r, rel: BoxRelation, codes: PairCodes):
+        e, aig = self.enc, self.aig
+        tables = BoxTables(codes, rel)
+        # bounds of empty boxes are don't-cares too
+        pcare = codes.sparse(True, tables.live)
+        self.nonempty[r] = self._table_fn((~tables.empty).astype(np.int64), 1, codes, None)[0]
+        self.sink[r] = self._table_fn(rel.sink.astype(np.int64), 1, codes, None)[0]
+        members = [self.nonempty[r]]
+        bounds = []
+        for d in range(e.dim):
+            b = tables.canonical_bounds(d)
+            wrap = b.wrap
+            lo_bits = self._bound_fn(b.lo, d, codes, pcare)
+            hi_bits = self._bound_fn(b.hi, d, codes, pcare)
+            xp = [self.xp_bits[e.offsets[d] + k] for k in range(e.bits[d])]
+            ge_lo = aig.leq(lo_bits, xp)
+            le_hi = aig.leq(xp, hi_bits)
+            inside = aig.AND(ge_lo, le_hi)
+            w = FALSE
+            if e.periodic[d] and wrap.any():
+                w = self._table_fn(wrap.astype(np.int64), 1, codes, pcare)[0]
+                inside = aig.MUX(w, aig.OR(ge_lo, le_hi), inside)
+            members.append(inside)
+            bounds.append((lo_bits, hi_bits, w))
+        self.box[r] = aig.and_all(members)
+        self.bounds[r] = bounds
+
+    def _list_relation(self, r, rel: ListRelation, codes: PairCodes):
+        e, aig = self.enc, self.aig
+        total = codes.size << e.n_index_bits
+        if total > MAX_TABLE:
+            raise SolverError("the finite relation is too large for a truth table")
+        sizes = rel.sizes()
+        self.nonempty[r] = self._table_fn((sizes > 0).astype(np.int64), 1, codes, None)[0]
+        self.sink[r] = self._table_fn(rel.sink.astype(np.int64), 1, codes, None)[0]
+        tab = np.zeros(total, dtype=bool)
+        pairs = np.repeat(np.arange(rel.n_pairs), sizes)
+        pidx = codes.pos[pairs]
+        succ = e.code_of_cells(rel.indices)
+        tab[pidx | (succ << (e.n_index_bits + e.n_input_bits))] = True
+        self.box[r] = aig.from_truth_table(tab, self.x_bits + self.u_bits + self.xp_bits)
+
+    # -- box meets box, structurally -----------------------------------------------------------
+    def meets(self, r: str, u: int, ranges) -> int:
+        """``F_r(x, u) ∩ R ≠ ∅`` as a formula over x, for a fixed input u and a target
+        ``R = Π_d ∪ ranges[d]`` (per dimension a tuple of inclusive index ranges inside
+        [0, n_d)): the successor box is non-empty and, in every dimension, meets one of the
+        ranges — ``lo_d ≤ b ∧ a ≤ hi_d`` for a plain box, ``lo_d ≤ b ∨ a ≤ hi_d`` for a box
+        wrapping around a periodic dimension ([lo_d, n_d) ∪ [0, hi_d]). This is ∃x′ eliminated
+        exactly: a box meets a product of ranges iff each of its projections does."""
+        key = (r, u, ranges)
+        out = self._meet.get(key)
+        if out is not None:
+            return out
+        aig, e = self.aig, self.enc
+        parts = [self.fix_u(self.nonempty[r], u)]
+        for d, rs in enumerate(ranges):
+            if rs == ((0, e.n[d] - 1),):
+                continue            # a non-empty box always meets the whole dimension
+            dk = (r, u, d, rs)
+            m = self._meet.get(dk)
+            if m is None:
+                lo_bits, hi_bits, w = self.bounds[r][d]
+                lo_u = [self.fix_u(b, u) for b in lo_bits]
+                hi_u = [self.fix_u(b, u) for b in hi_bits]
+                w_u = self.fix_u(w, u)
+                alts = []
+                for a, b in rs:
+                    A = aig.leq_const(lo_u, b)
+                    B = aig.geq_const(hi_u, a)
+                    alts.append(aig.MUX(w_u, aig.OR(A, B), aig.AND(A, B)))
+                m = aig.or_all(alts)
+                self._meet[dk] = m
+            parts.append(m)
+        out = aig.and_all(parts)
+        self._meet[key] = out
+        return out
+
+    # -- per-input cofactors -----------------------------------------------------------------
+    def fix_u(self, lit: int, u: int) -> int:
+        """``lit`` with the input bits set to the code of u (a formula over x, x′)."""
+        if not self.u_bits:
+            return lit
+        key = (lit, u)
+        if key not in self._cof:
+            sub = {self.enc.input_var(k): (TRUE if (u >> k) & 1 else FALSE)
+                   for k in range(self.enc.n_input_bits)}
+            memo = self._cof.setdefault(("memo", u), {})
+            self._cof[key] = self.aig.compose(lit, sub, memo)
+        return self._cof[key]
+
+    def bound_roots(self) -> list[int]:
+        """The circuits of the structural solvers: validity and, per box relation and input,
+        the non-empty and sink flags and the bound circuits (encoded once per solver)."""
+        out = [self.valid_x, self.cell_x]
+        for r, bounds in self.bounds.items():
+            for u in range(self.enc.n_inputs):
+                out += [self.fix_u(self.nonempty[r], u), self.fix_u(self.sink[r], u)]
+                for lo_bits, hi_bits, w in bounds:
+                    out += [self.fix_u(b, u) for b in lo_bits + hi_bits + [w]]
+        return out
+
+    # -- the structural ∃x′ over cube covers ---------------------------------------------------
+    def cube_ranges(self, cube: tuple) -> tuple | None:
+        """The index ranges of a cell-exact cube per dimension (cached), or None when the cube
+        names no cell."""
+        if cube in self._ranges:
+            return self._ranges[cube]
+        rr = self.enc.cube_ranges(cube)
+        r = None if rr is None or any(len(x) == 0 for x in rr) else tuple(tuple(x) for x in rr)
+        self._ranges[cube] = r
+        return r
+
+    def hits(self, rel: str, u: int, cubes) -> int:
+        """``F_rel(x, u) ∩ ∪cubes ≠ ∅`` over x (cubes cell-exact, so no removed cell counts)."""
+        parts = []
+        for cube in cubes:
+            rg = self.cube_ranges(cube)
+            if rg is not None:
+                parts.append(self.meets(rel, u, rg))
+        return self.aig.or_all(parts)

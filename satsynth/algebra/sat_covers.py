@@ -1,0 +1,165 @@
+"""Cell-exact cube covers of the SAT backend's sets (docs/sat-backend.md "The structural
+engine").
+
+A set literal's cover is a list of cubes over the state bits that covers exactly its grid-cell
+codes (phantom codes are don't-cares, removed cells are not), so every cube decodes into index
+boxes — what the structural predecessors (:meth:`Circuits.hits
+<satsynth.algebra.sat_circuits.Circuits.hits>`) take as a target. :class:`Covers` enumerates
+covers by SAT (each model lifted by an unsat core and greedily expanded), caches them per
+literal, concatenates the covers of unions, and reuses the complement cover of a set's part
+when the set grows.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+from .aig import AIG, FALSE, neg
+from .encoding import Encoding
+from .sat_circuits import Circuits
+from .sat_solver import SolverContext
+
+
+class Covers:
+    """The cube covers of set literals of one :class:`~satsynth.algebra.sat.SatAlgebra`.
+
+    ``context(key)`` gives the ready solver context of a key ("sets", "x", "x/<block>");
+    ``counters`` is the backend's statistics dict; ``expand`` turns the greedy expansion of
+    lifted cubes on. ``of[a]`` is the cover of a; ``union_of[r] = (a, b)`` records
+    ``r = a ∪ b`` for covers by concatenation, ``grown[r] = (a, b)`` every union (the
+    semi-naive steps and :meth:`bad` use it)."""
+
+    def __init__(self, enc: Encoding, aig: AIG, circuits: Circuits,
+                 context: Callable[[str], SolverContext], counters: dict, expand: bool = True):
+        self.enc, self.aig, self.c = enc, aig, circuits
+        self.context, self.counters, self.expand = context, counters, expand
+        self.of: dict[int, list] = {FALSE: []}          # set literal -> cell-exact cube cover
+        self.bad_of: dict[int, list] = {}               # set literal -> cover of cells ∖ set
+        self.union_of: dict[int, tuple[int, int]] = {}
+        self.grown: dict[int, tuple[int, int]] = {}     # r -> (a, b) with r = a ∪ b
+        self._cube_masks: dict[tuple, tuple[int, int]] = {}
+        e = enc
+        # bit significance of every state variable (expansion drops low bits first)
+        self._bit_rank = {e.sink_var(): 10 ** 6}
+        for d in range(e.dim):
+            for k in range(e.bits[d]):
+                self._bit_rank[e.state_var(d, k)] = k * e.dim + d
+        self._bit_dim = {e.state_var(d, k): d for d in range(e.dim) for k in range(e.bits[d])}
+
+    def enum_cells(self, q: int, key: str, blocked=(), fixed=()) -> list[tuple]:
+        """Cubes over the state bits covering exactly the grid-cell codes that satisfy ``q``
+        (a formula over x): enumerate solutions of ``cell(x) ∧ q`` and lift each solution x* to
+        a cube by the unsat core of ``x* ∧ cell(x) ∧ ¬q`` — phantom codes (index ≥ n_d, sink
+        bit) are don't-cares, removed cells are not, so every cube is cell-exact and decodes
+        into index boxes that may serve as a predecessor target — then block the cube.
+        Cubes in ``blocked`` (known to lie inside ``q``) are blocked from the start: the new
+        cubes cover the rest (they may overlap the blocked ones). ``fixed`` literals (a block
+        of the code space, see :meth:`SatAlgebra._box_query
+        <satsynth.algebra.sat.SatAlgebra._box_query>`) are assumed and kept in every cube."""
+        if q == FALSE:
+            return []
+        ctx = self.context(key)
+        sq, scell = ctx.encode([q, self.c.cell_x])
+        fixed = list(fixed)
+        frame = [-sq, scell]
+        refine = None
+        if self.expand:
+            def refine(cube, core, kept):
+                return self._expand(ctx, cube, frame + fixed)
+        self.counters["enumerations"] += 1
+        cubes = ctx.enumerate_cubes([sq, scell], frame, range(1, self.enc.n_state_bits + 1),
+                                    fixed=fixed, blocked=blocked, refine=refine)
+        self.counters["cubes"] += len(cubes)
+        return cubes
+
+    def _expand(self, ctx: SolverContext, cube, frame):
+        """Greedy expansion of a lifted cube towards a larger implicant: drop one literal at a
+        time, least significant index bits first, keeping the drop when ``cube ∖ {l} ∧ frame``
+        is still unsatisfiable (and narrowing to the new core). Once a bit of a dimension must
+        stay, the higher bits of that dimension are kept too (cubes stay box-like and a failed
+        trial — a satisfiable call, the expensive kind — is paid once per dimension). The sink
+        literal ¬s goes without a call: the frame fixes it."""
+        sink = -self.enc.sink_var()
+        order = sorted((l for l in cube if l != sink), key=lambda l: self._bit_rank[abs(l)])
+        keep = set(order)
+        stuck = set()
+        for l in order:
+            if l not in keep or len(keep) <= 1:
+                continue
+            d = self._bit_dim[abs(l)]
+            if d in stuck:
+                continue
+            trial = [m for m in order if m in keep and m != l]
+            if not ctx.solve(trial + frame, lift=True):
+                core = set(ctx.core())
+                keep = {m for m in trial if m in core}
+                self.counters["expanded"] += 1
+            else:
+                stuck.add(d)
+        return [m for m in order if m in keep]
+
+    def cover(self, a: int) -> list[tuple]:
+        """The cell-exact cube cover of the set ``a`` (cached; unions concatenate)."""
+        got = self.of.get(a)
+        if got is not None:
+            return got
+        stack = [a]
+        while stack:                          # expand remembered unions, children first
+            x = stack[-1]
+            if x in self.of:
+                stack.pop()
+                continue
+            if x in self.union_of:
+                l, r = self.union_of[x]
+                pend = [y for y in (l, r) if y not in self.of]
+                if pend:
+                    stack.extend(pend)
+                    continue
+                self.of[x] = self.of[l] + self.of[r]
+                stack.pop()
+                continue
+            self.counters["target_enumerations"] += 1
+            self.of[x] = self.enum_cells(self.aig.AND(self.c.valid_x, x), "sets")
+            self.counters["cover_cubes"] += len(self.of[x])
+            stack.pop()
+        return self.of[a]
+
+    def bad(self, a: int) -> list[tuple]:
+        """Cover of the grid cells (removed ones included) outside the set ``a``: the
+        successors that make ``F ⊆ a`` fail. When ``a = p ∪ n`` and the cover of ``p`` is
+        known, its cubes disjoint from every cube of ``n`` are kept (they lie outside a) and
+        only the rest is enumerated."""
+        got = self.bad_of.get(a)
+        if got is not None:
+            return got
+        kept = []
+        grown = self.grown.get(a)
+        if grown is not None:
+            p, n = grown
+            if p not in self.bad_of and n in self.bad_of:
+                p, n = n, p
+            if p in self.bad_of:
+                ncov = [self._masks(c) for c in self.cover(n)]
+                for c in self.bad_of[p]:
+                    cp, cn = self._masks(c)
+                    if all((cp & dn) | (cn & dp) for dp, dn in ncov):
+                        kept.append(c)
+        self.counters["target_enumerations"] += 1
+        got = kept + self.enum_cells(neg(self.aig.AND(self.c.valid_x, a)), "sets", kept)
+        self.counters["cover_cubes"] += len(got) - len(kept)
+        self.counters["kept_cubes"] += len(kept)
+        self.bad_of[a] = got
+        return got
+
+    def _masks(self, cube) -> tuple[int, int]:
+        """(positive, negative) literal bit masks of a cube: two cubes are disjoint iff one
+        has a literal whose negation the other has."""
+        got = self._cube_masks.get(cube)
+        if got is None:
+            pos = neg_ = 0
+            for l in cube:
+                if l > 0:
+                    pos |= 1 << l
+                else:
+                    neg_ |= 1 << -l
+            got = self._cube_masks[cube] = (pos, neg_)
+        return got

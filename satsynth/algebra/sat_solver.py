@@ -1,0 +1,142 @@
+"""The SAT backend's solvers (docs/sat-backend.md "Predecessors by incremental SAT").
+
+A :class:`SolverContext` is one incremental solver (CaDiCaL 1.9.5 through pysat by default)
+together with the CNF encoding of the AIG gates it holds: the node → CNF variable map, the next
+free variable, the constant variable (forced TRUE) and the number of variables of its base (the
+circuits encoded when it is built). Gates are Tseitin-encoded once, by :meth:`AIG.tseitin
+<satsynth.algebra.aig.AIG.tseitin>`, when a query first uses them; queries are assumptions.
+The backend keeps one context per purpose (a relation, plain set queries, a block of the code
+space) — a SAT call assigns every variable of its solver, so each one is kept small — and
+rebuilds a context from its base once the gates of past queries outnumber it.
+
+:meth:`SolverContext.enumerate_cubes` is the one enumerate → lift-by-unsat-core → block loop
+of the SAT backend: the predecessor enumerations and cube covers of
+:mod:`satsynth.algebra.sat` and the formula API's cube covers
+(:meth:`SatAlgebra.model_cubes <satsynth.algebra.sat.SatAlgebra.model_cubes>`) use it.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Iterable, Sequence
+
+from ..errors import InternalError, SolverError
+from .aig import AIG
+
+#: a refinement of a lifted cube: ``refine(cube, core, kept) -> cube`` (see enumerate_cubes)
+Refine = Callable[[list[int], list[int], set[int]], list[int]]
+
+
+class SolverContext:
+    """One incremental SAT solver and the CNF encoding of the AIG gates it holds.
+
+    ``roots()`` gives the AIG literals encoded into every (re)built solver; variables
+    1..``n_enc`` are the encoding's own (:class:`~satsynth.algebra.encoding.Encoding`), gate
+    variables follow. ``counters`` is the backend's statistics dict: ``sat_calls``,
+    ``lift_calls`` and ``solver_rebuilds`` are counted in it."""
+
+    def __init__(self, aig: AIG, roots: Callable[[], list[int]], n_enc: int, counters: dict,
+                 solver: str = "cadical195", options: dict | None = None):
+        self.aig, self.roots, self.n_enc, self.counters = aig, roots, n_enc, counters
+        self.solver_name, self.options = solver, options
+        self.solver: Any = None
+        self.var_of: dict[int, int] = {}
+        self.next_var = n_enc
+        self.const = 0
+        self.base_vars = 0
+        self.build()
+
+    def build(self) -> None:
+        """(Re)build the solver: the constant, then the Tseitin encoding of ``roots()``."""
+        from pysat.solvers import Solver
+        if self.solver is not None:
+            self.solver.delete()
+            self.counters["solver_rebuilds"] += 1
+        self.solver = Solver(name=self.solver_name)
+        if self.options and hasattr(self.solver.solver, "configure"):
+            self.solver.solver.configure(dict(self.options))
+        self.next_var = self.n_enc
+        self.const = self.fresh()
+        self.solver.add_clause([self.const])
+        self.var_of = {}
+        # the relation circuits are encoded once per solver
+        self.encode(self.roots())
+        self.base_vars = self.next_var
+
+    def refresh(self, refresh_vars: int) -> None:
+        """Rebuild once the gates added since the last build exceed ``refresh_vars`` and the
+        base (a solver slows down with everything it holds)."""
+        if self.next_var - self.base_vars > max(refresh_vars, self.base_vars):
+            self.build()
+
+    def fresh(self) -> int:
+        """A new CNF variable."""
+        self.next_var += 1
+        return self.next_var
+
+    def encode(self, lits: Sequence[int]) -> list[int]:
+        """The solver literals of AIG literals (Tseitin-encoding the gates not yet held)."""
+        todo: list[list[int]] = []
+        out = self.aig.tseitin(lits, self.var_of, self.fresh, todo.append, self.const)
+        if todo:
+            self.solver.append_formula(todo)
+        return out
+
+    def solve(self, assumptions: list[int], lift: bool = False) -> bool:
+        """One SAT call under assumptions (counted as a lifting call with ``lift``)."""
+        if lift:
+            self.counters["lift_calls"] += 1
+        else:
+            self.counters["sat_calls"] += 1
+        res = self.solver.solve(assumptions=assumptions)
+        if res is None:
+            raise SolverError("the SAT solver returned unknown")
+        return res
+
+    def core(self) -> list[int]:
+        """The failed assumptions of the last unsatisfiable call."""
+        return self.solver.get_core() or []
+
+    def size(self) -> dict[str, int]:
+        """The solver's variables and clauses."""
+        return {"vars": self.solver.nof_vars(), "clauses": self.solver.nof_clauses()}
+
+    def enumerate_cubes(self, query: list[int], frame: list[int], model_vars: Sequence[int],
+                        keep_vars: set[int] | None = None, fixed: Iterable[int] = (),
+                        blocked: Iterable[tuple] = (), refine: Refine | None = None
+                        ) -> list[tuple]:
+        """Cubes covering the models of ``query`` (solver literals, assumed) — enumerate, lift,
+        block, under an activation literal that is retired afterwards.
+
+        Each model is read on ``model_vars`` and lifted by the unsat core of ``model ∧ frame``
+        (``frame``: the literals of the query's complement, or of what the cube must avoid; it
+        must be unsatisfiable with every model): the cube is the core's literals of the
+        variables in ``keep_vars`` (default all of ``model_vars``). ``fixed`` literals are
+        assumed with the query and put in front of every cube; ``blocked`` cubes are blocked
+        from the start; ``refine(cube, core, kept)`` (for cubes of two literals or more) may
+        replace a cube by a larger implicant, ``kept`` being the model's literals the cube may
+        use. Each cube is blocked before the next call."""
+        act = self.fresh()
+        solver = self.solver
+        for cube in blocked:
+            solver.add_clause([-act] + [-l for l in cube])
+        fixed = list(fixed)
+        drop = set(fixed)
+        assumptions = list(query) + [act] + fixed
+        cubes: list[tuple] = []
+        while self.solve(assumptions):
+            m = solver.get_model()
+            fix = [m[v - 1] for v in model_vars]
+            if self.solve(fix + frame, lift=True):
+                raise InternalError("lifting query satisfiable: the model is not in the query")
+            core = self.core()
+            if keep_vars is None:
+                kept = set(fix) - drop
+            else:
+                kept = set(l for l in fix if abs(l) in keep_vars) - drop
+            lits = [l for l in core if l in kept]
+            if refine is not None and len(lits) > 1:
+                lits = refine(lits, core, kept)
+            cube = tuple(fixed) + tuple(lits)
+            cubes.append(cube)
+            solver.add_clause([-act] + [-l for l in cube])
+        solver.add_clause([-act])
+        return cubes
