@@ -102,7 +102,7 @@ def test_relation_is_the_boxes(name, eta):
             cell, u = divmod(p, a.n_inputs)
             if not a.valid[cell]:
                 continue
-            lits = alg._lits(enc.cell_cube(cell)) | alg._lits(enc.input_cube(u))
+            lits = alg.mgr.lits(enc.cell_cube(cell)) | alg.mgr.lits(enc.input_cube(u))
             lits.pop("s")
             f = alg.bdd.let(lits, R)
             sink_code = {"sp": True, **{v: False for v in alg.next_index_vars}}
@@ -297,9 +297,9 @@ def test_core_reverse_without_edges():
 def test_autoref_fallback(monkeypatch):
     """Without dd.cudd the backend runs on dd.autoref, warns, and still agrees."""
     import dd.autoref
-    from satsynth.algebra import bdd as bb
-    monkeypatch.setattr(bb, "_dd", dd.autoref)
-    monkeypatch.setattr(bb, "HAVE_CUDD", False)
+    from satsynth.algebra import bdd_manager as bm
+    monkeypatch.setattr(bm, "_dd", dd.autoref)
+    monkeypatch.setattr(bm, "HAVE_CUDD", False)
     a = _abstraction("robot", [0.2])
     with pytest.warns(RuntimeWarning, match="dd.cudd is not available"):
         r = pipeline.synthesize(a, backend="bdd")
