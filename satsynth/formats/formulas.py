@@ -172,7 +172,7 @@ class Formula:
 class FormulaSet(dict):
     """name → :class:`Formula`, plus ``iterates`` (per fixed point, when requested)."""
 
-    alg = None
+    alg: SatAlgebra = None  # type: ignore[assignment]  # set by compute()
     iterates: dict
 
 
