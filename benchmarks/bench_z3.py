@@ -1,6 +1,6 @@
 """z3 verification benchmark (issue 4): VdP at η = 0.1 fully verified, per-query times.
 
-    python benchmarks/bench_z3.py [--jobs N] [--dubins-sample K] [--robot-eta E]
+    python benchmarks/bench_z3.py [--jobs N] [--dubins-sample K] [--timeout S] [--seed S]
 
 Prints one table row per run: boxes, queries, proved / refuted / unknown, wall time, and z3 time
 per query (mean / median / max). Exit 1 if any query was not proved.
@@ -17,8 +17,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from satsynth.abstraction import load
-from satsynth.verify import prove as Z
+import z3                                                   # noqa: E402
+
+from satsynth.abstraction import load                       # noqa: E402
+from satsynth.verify.pool import resolve_jobs               # noqa: E402
+from satsynth.verify.reach import verify                    # noqa: E402
 
 
 def row(label, rep):
@@ -48,8 +51,8 @@ def main(argv=None):
     ]
     rows, ok = [], True
     for label, system, sample in runs:
-        rep = Z.verify(system, sample=sample, seed=args.seed, timeout=args.timeout,
-                       jobs=args.jobs)
+        rep = verify(system, sample=sample, seed=args.seed, timeout=args.timeout,
+                     jobs=args.jobs)
         rows.append(row(label, rep))
         ok &= rep.all_proved
         if not rep.all_proved:
@@ -58,7 +61,8 @@ def main(argv=None):
     headers = ("run", "boxes", "queries", "proved", "refuted", "unknown", "wall s",
                "z3 mean ms", "median ms", "max ms", "z3 CPU mean ms", "median ms", "max ms")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"jobs {Z._jobs(args.jobs)}, z3 {Z.z3.get_version_string()}, timeout {args.timeout} s, "
+          f"jobs {resolve_jobs(args.jobs)}, z3 {z3.get_version_string()}, "
+          f"timeout {args.timeout} s, "
           f"load average at the end {os.getloadavg()[0]:.1f}")
     print("| " + " | ".join(headers) + " |")
     print("|" + "|".join("---" for _ in headers) + "|")

@@ -11,6 +11,7 @@ Rows, for VdP at η = 0.02 and dubins at η = 0.1:
 * z3-tightened   — the default Φ, each face shrunk by certified bisection on the cells of the
                    *region* R (below); every shrunk bound is an unsat proof
 * hull (UNSOUND) — the hull of f over a dense grid of points per cell: the ceiling
+                   (``benchmarks/_hull.py``; not part of the library)
 
 Tightening every cell is too slow for these grids, so it is done on R = the cells whose successor
 sets (Fo, Fu, sink flags, any input) differ between the default and the hull abstraction. On any
@@ -31,11 +32,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from satsynth.abstraction import load
-from satsynth.verify import prove as Z
-from satsynth.abstraction import abstract     # noqa: E402
-from satsynth.synthesis.pipeline import synthesize       # noqa: E402
+from _hull import hull_phi                                  # noqa: E402
+from satsynth.abstraction import abstract, load             # noqa: E402
+from satsynth.synthesis.pipeline import synthesize          # noqa: E402
+from satsynth.verify.tighten import tightened_phi           # noqa: E402
 
 
 def log(*a):
@@ -74,7 +76,7 @@ def run(name, system, hull_points, limit, steps, jobs, timeout, seed, sample_cel
                       ("default (∩ monotone)", {})):
         abstr[label] = a = abstract(system, **kw)
         rows.append(measure(label, a))
-    hull = abstract(system, phi_override=Z.hull_phi(system, per_dim=hull_points))
+    hull = abstract(system, phi_override=hull_phi(system, per_dim=hull_points))
     hull_row = measure(f"hull of {hull_points}^{system.dim} points (UNSOUND ceiling)", hull)
     default = abstr["default (∩ monotone)"]
     region = successor_diff(default, hull)
@@ -87,13 +89,13 @@ def run(name, system, hull_points, limit, steps, jobs, timeout, seed, sample_cel
         cells = region
         what = f"all {n_region} region cells"
     log(f"  region R: {n_region} cells; tightening {what}, {steps} bisection steps per face")
-    ov = Z.tightened_phi(system, cells=cells, steps=steps, jobs=jobs, timeout=timeout, seed=seed)
+    ov = tightened_phi(system, cells=cells, steps=steps, jobs=jobs, timeout=timeout, seed=seed)
     tight, row = _tightened_row(system, ov, f"z3-tightened ({what})")
     rows.append(row)
     stats = [_tightening_stats(system, ov, default, tight, hull, f"region R ({n_region} cells)")]
     if sample_cells:
-        ov2 = Z.tightened_phi(system, sample=sample_cells, steps=steps, jobs=jobs,
-                              timeout=timeout, seed=seed)
+        ov2 = tightened_phi(system, sample=sample_cells, steps=steps, jobs=jobs,
+                            timeout=timeout, seed=seed)
         label = f"seeded sample of {sample_cells} cells (all inputs)"
         log(f"  tightening a {label}")
         tight2, row2 = _tightened_row(system, ov2, f"z3-tightened ({label})")

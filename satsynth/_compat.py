@@ -39,7 +39,10 @@ ALIASES: dict[str, tuple[str, ...]] = {
     "satsynth.abstraction_json": ("satsynth.formats.abstraction_json",),
     "satsynth.scots": ("satsynth.formats.scots",),
     "satsynth.formula_api": ("satsynth.formats.formulas",),
-    "satsynth.z3check": ("satsynth.verify.prove",),
+    "satsynth.z3check": ("satsynth.verify.enclosures", "satsynth.verify.z3ops",
+                         "satsynth.verify.prove", "satsynth.verify.pool",
+                         "satsynth.verify.sampling", "satsynth.verify.reach",
+                         "satsynth.verify.tighten", "satsynth.verify.legacy"),
 }
 
 

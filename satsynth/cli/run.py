@@ -9,7 +9,8 @@ from ..errors import SpecError
 from ..formats import runs
 from ..model.system import System
 from ..synthesis import pipeline
-from ..verify.prove import tightened_phi, verify_before_run
+from ..verify.reach import verify_before_run
+from ..verify.tighten import tightened_phi
 from .common import Progress, add_spec_args, load_spec, print_summary
 
 

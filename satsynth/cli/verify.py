@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..errors import SpecError
 from ..model.system import System
-from ..verify.prove import check_options, verify
+from ..verify.reach import check_options, verify
 from .common import Progress, add_spec_args, load_spec
 
 
