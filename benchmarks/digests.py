@@ -109,6 +109,9 @@ def cases(full: bool) -> list[tuple[str, list[list[str]]]]:
                                             "0.25", "--sample", "12", "--jobs", "1", "-q"]]))
     out.append(("verify-reach dubins", [["verify-reach", "{ex}/dubins.toml", "--eta", "0.4",
                                          "--sample", "6", "--jobs", "1", "-q"]]))
+    out.append(("verify-reach vanderpol pool", [["verify-reach", "{ex}/vanderpol.toml", "--eta",
+                                                 "0.25", "--sample", "12", "--jobs", "2",
+                                                 "-q"]]))
     out.append(("verify-reach mutate", [["verify-reach", "{ex}/vanderpol.toml", "--eta", "0.25",
                                          "--sample", "6", "--jobs", "1", "--mutate", "x2:hi",
                                          "-q"]]))

@@ -81,7 +81,7 @@ def build_abstraction(spec: System | Abstraction, progress=None,
     """The abstraction of a system (SPEC §3) and its wall time; a given abstraction as is.
 
     ``phi_override(k, ids, lo, hi) -> (Φ_lo, Φ_hi)`` replaces the interval Φ, e.g. by the
-    z3-tightened boxes of :func:`satsynth.verify.prove.tightened_phi` (the caller builds it:
+    z3-tightened boxes of :func:`satsynth.verify.tighten.tightened_phi` (the caller builds it:
     this floor never imports the verification floor above it).
     """
     t0 = time.perf_counter()

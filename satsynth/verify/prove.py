@@ -84,19 +84,6 @@ class Status(StrEnum):
 
 
 @dataclass
-class Query:
-    """One face of one box: ``f_dim(s, u_k) ≤ bound`` (side "hi") or ``≥ bound`` ("lo").
-    (A description of a query; the proof functions take its fields as arguments.)"""
-
-    cell: int
-    input: int
-    dim: int
-    side: str
-    bound: float
-    hint: float = math.inf      # estimated slack (bound vs sampled f), only to pick the degree
-
-
-@dataclass
 class QueryResult:
     """The outcome of one face query of a (cell, input) box, as verify-reach reports it."""
 
