@@ -16,7 +16,7 @@ from satsynth.abstraction import abstract, phi
 from satsynth.errors import SpecError
 from satsynth.model.system import make_system
 
-from conftest import succ, table
+from support import succ, table
 
 S = frozenset
 
@@ -478,7 +478,7 @@ def test_slab_evaluation_equals_per_cell(t1, t2, slab, periodic, obstacle):
 def test_slab_evaluation_3d_dubins_equals_per_cell():
     """The same on the 3-D dubins example (periodic heading, obstacle, five inputs, u = 0
     limit) on a coarse grid split into several slabs."""
-    from conftest import load_example
+    from support import load_example
     s = load_example("dubins").with_eta([0.25])
     _check_slabs_equal_per_cell(s, 200)
 

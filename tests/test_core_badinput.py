@@ -213,7 +213,7 @@ def test_bad_eta_count(tmp_path, capsys):
 
 
 def test_eta_for_finite_abstraction(capsys):
-    from conftest import EXAMPLES
+    from support import EXAMPLES
     rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / "two-cell.toml"), "--eta", "0.1"])
     assert_clean(rc, err, "--eta")
 

@@ -10,7 +10,7 @@ from satsynth.formats import runs
 from satsynth.synthesis import pipeline
 from satsynth.cli import main
 
-from conftest import EXAMPLES, example_run, load_example
+from support import EXAMPLES, example_run, load_example
 
 KEYS = {"cells", "b_under", "b_over", "w_under", "w_over", "ratio", "worst_case", "l_over",
         "backend", "times", "peak_memory_mb"}

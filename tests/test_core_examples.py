@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from satsynth.synthesis import pipeline
-from conftest import COARSE, example_run, load_example
+from support import COARSE, example_run, load_example
 
 
 def check_invariants(a, sets, ctrl, cold_w_under=None):

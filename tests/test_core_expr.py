@@ -39,7 +39,7 @@ def test_precedence(text, expected):
 
 def test_vanderpol_example_dynamics_are_the_spec_ones():
     """SPEC §6.2: x2⁺ = x2 + τ(−x1 + (1 − x1²) x2), checked at a point in exact arithmetic."""
-    from conftest import load_example
+    from support import load_example
     s = load_example("vanderpol", [0.25])
     x1, x2 = Fr(3, 2), Fr(-1, 4)
     tau = Fr(1, 10)
@@ -135,7 +135,7 @@ def test_derivative_against_mpmath(text):
 
 
 def _mp_eval(e, env):
-    from conftest import mp_ops
+    from support import mp_ops
     return E.evaluate(e, env, mp_ops())
 
 
@@ -144,7 +144,7 @@ def test_dubins_example_dynamics_are_the_spec_ones(name, V):
     """SPEC §6.3: x1⁺ = x1 + (V/u)(sin(x3+uτ) − sin x3), x2⁺ = x2 − (V/u)(cos(x3+uτ) − cos x3),
     x3⁺ = x3 + uτ, τ = 1; for u = 0 the limit x1 + Vτ cos x3, x2 + Vτ sin x3."""
     import math
-    from conftest import load_example
+    from support import load_example
     s = load_example(name, [0.5])
     assert [float(u[0]) for u in s.inputs] == [-1, -0.5, 0, 0.5, 1]
     x = np.array([[0.3, 1.7, 0.9], [1.1, 0.2, -2.5]])

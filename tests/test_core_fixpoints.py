@@ -1,5 +1,6 @@
 """SPEC §4-5 on small finite abstractions: hand-computed fixed points and the canonical
-controller, then random abstractions against the independent reference in conftest.py."""
+controller; the explicit backend's options and its one-pass μ-loops against the reference and
+the Kleene loop (every backend against the reference: tests/test_backends.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,7 +13,7 @@ from satsynth.abstraction import finite
 from satsynth.algebra import make_backend
 from satsynth.synthesis.controller import NO_INPUT
 
-from conftest import RefSolver, mask_set
+from support import RefSolver, abstractions, assert_same, load_example, mask_set
 
 CELLS = ["a", "b", "c", "d", "e", "t", "t2"]
 A, B, C, D, E_, T, T2 = range(7)
@@ -79,7 +80,7 @@ def test_hand_case(warm, budget):
 
 
 def test_hand_case_reference_agrees():
-    """The reference solver of conftest.py reproduces the hand computation (it is independent)."""
+    """The reference solver (support.RefSolver) reproduces the hand computation (it is independent)."""
     ref = RefSolver.from_abstraction(hand_case())
     wu = ref.w_under()
     assert wu == HAND["w_under"]
@@ -155,56 +156,15 @@ def test_relation_without_edges_reverse_direct():
     assert indptr.tolist() == [0, 0, 1] and pairs.tolist() == [1]
 
 
-# -- random finite abstractions vs the reference ---------------------------------------------
-@st.composite
-def finite_abstractions(draw):
-    n = draw(st.integers(1, 6))
-    m = draw(st.integers(1, 3))
-    cells = [f"q{i}" for i in range(n)]
-    inputs = [f"u{j}" for j in range(m)]
-    fo, fu = {}, {}
-    for c in cells:
-        for u in inputs:
-            if draw(st.integers(0, 9)) == 0:
-                continue                                   # missing pair: Fo = {φ}, Fu = ∅
-            o = draw(st.lists(st.sampled_from(cells), max_size=3, unique=True))
-            sink = draw(st.integers(0, 4)) == 0 or not o     # Fo is never empty
-            un = [x for x in o if draw(st.booleans())]
-            usink = sink and draw(st.booleans())
-            fo[(c, u)] = o + (["sink"] if sink else [])
-            fu[(c, u)] = un + (["sink"] if usink else [])
-    bu = draw(st.lists(st.sampled_from(cells), max_size=n, unique=True))
-    bo = sorted(set(bu) | set(draw(st.lists(st.sampled_from(cells), max_size=n, unique=True))))
-    removed = draw(st.lists(st.sampled_from(cells), max_size=1, unique=True))
-    return finite(cells, inputs, fo, fu, bu, bo, removed)
-
-
+# -- the explicit backend's options against the reference ------------------------------------
 def check_against_reference(a, **opts):
-    ref = RefSolver.from_abstraction(a)
-    wu = ref.w_under()
-    exp = dict(w_under=wu, w_over=ref.w_over(), l_over=ref.l_over(wu),
-               almost_sure_reach=ref.as_reach(), worst_case_reach=ref.wc_reach(),
-               worst_case=ref.wc_buchi())
-    ctrl = ref.controller(wu)
+    """Every set and the controller, warm and cold, against the reference (support.RefSolver)."""
     for warm in (True, False):
-        r = pipeline.synthesize(a, warm_start=warm, backend_options=opts)
-        for k, v in exp.items():
-            assert mask_set(r.sets[k]) == v, k
-        assert r.controller.table.tolist() == [ctrl.get(x, NO_INPUT) for x in range(a.n_cells)]
-    # the invariants SPEC §4 promises
-    assert wu <= exp["w_over"]
-    assert not (wu & exp["l_over"])
-    return exp
-
-
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(finite_abstractions())
-def test_random_finite_vs_reference(a):
-    check_against_reference(a)
+        assert_same(a, ("explicit",), reference=True, warm_start=warm, backend_options=opts)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(finite_abstractions())
+@given(abstractions("finite"))
 def test_random_finite_vs_reference_no_reverse(a):
     """The explicit backend's full-recount path (no reverse adjacency) gives the same sets."""
     check_against_reference(a, reverse_budget=-1)     # -1: never build a reverse adjacency
@@ -214,7 +174,6 @@ def test_random_finite_vs_reference_no_reverse(a):
                                       ("vanderpol", [0.5])])
 def test_grid_examples_vs_reference(name, eta):
     """Box relations from real abstractions (incremental counters exercised) vs the reference."""
-    from conftest import load_example
     from satsynth.abstraction import abstract
     a = abstract(load_example(name, eta))
     check_against_reference(a)
@@ -258,7 +217,7 @@ def check_worklist_is_kleene(a):
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(finite_abstractions())
+@given(abstractions("finite"))
 def test_worklist_lfp_equals_kleene_random(a):
     stats = check_worklist_is_kleene(a)
     assert stats["lfp"]["calls"] > 0
@@ -267,7 +226,6 @@ def test_worklist_lfp_equals_kleene_random(a):
 @pytest.mark.parametrize("name,eta", [("robot", [0.1]), ("vanderpol", [0.1]), ("dubins", [0.4])])
 def test_worklist_lfp_equals_kleene_grid(name, eta):
     """Box relations of real abstractions, periodic wrap and obstacles included (dubins)."""
-    from conftest import load_example
     from satsynth.abstraction import abstract
     check_worklist_is_kleene(abstract(load_example(name, eta)))
 
@@ -293,7 +251,7 @@ def test_worklist_restricted_reverse_adjacency():
 
 def test_worklist_mixes_push_and_pull():
     """Alternating push and pull levels (Cpre counters refreshed after a pull) stays exact."""
-    from conftest import load_example
+    from support import load_example
     from satsynth.algebra import explicit
     from satsynth.abstraction import abstract
     a = abstract(load_example("robot", [0.1]))
@@ -312,7 +270,7 @@ def test_worklist_mixes_push_and_pull():
 def test_guided_levels_used_by_nu_loops():
     """A ν-loop's later μ-loops are bounded by the earlier ones: the guided pass runs (and the
     sets and counts equal Kleene's, checked above for every mode)."""
-    from conftest import load_example
+    from support import load_example
     from satsynth.abstraction import abstract
     a = abstract(load_example("vanderpol", [0.1]))
     for formula in (fp.w_under, fp.almost_sure_reach, fp.worst_case_buchi):

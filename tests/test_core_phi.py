@@ -15,7 +15,7 @@ from satsynth.model import expr as E
 from satsynth.model import parse as P
 from satsynth.abstraction import METHODS, phi
 
-from conftest import load_example, mp_ops
+from support import load_example, mp_ops
 
 MP = mp_ops()
 

@@ -7,7 +7,7 @@ import pytest
 
 from satsynth.synthesis.controller import NO_INPUT, simulate
 
-from conftest import example_run
+from support import example_run
 
 
 def _start_states(s, wu, n, seed):
@@ -94,7 +94,7 @@ def test_refined_controller_outside_w_under_says_none():
 def test_two_cell_controller_no_grid():
     """A finite abstraction's controller has no geometry: the table is all there is."""
     from satsynth.synthesis import pipeline
-    from conftest import EXAMPLES
+    from support import EXAMPLES
     from satsynth.abstraction import load
     r = pipeline.run(load(EXAMPLES / "two-cell-no-epsilon.toml"))
     assert r.controller.grid is None

@@ -33,7 +33,7 @@ from satsynth.abstraction import finite
 from satsynth.algebra import make_backend
 from satsynth.synthesis.controller import NO_INPUT
 
-from conftest import EXAMPLES, mask_set
+from support import EXAMPLES, mask_set
 
 EXPECTED = {
     "two-cell": dict(almost_sure_reach={0, 1}, worst_case_reach={1}, w_under={0, 1},

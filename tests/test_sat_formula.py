@@ -18,8 +18,7 @@ from satsynth.formats.formulas import compute
 from satsynth.synthesis.pipeline import synthesize
 from satsynth.abstraction import load
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_sat_backend import random_box_abstraction  # noqa: E402
+from support import random_abstraction
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 
@@ -51,7 +50,7 @@ def robot():
        u=st.integers(1, 7))
 def test_encoding_round_trip_and_no_phantoms(dims, seed, per, u):
     rng = np.random.default_rng(seed)
-    a = random_box_abstraction(rng, dims, per[:len(dims)], u)
+    a = random_abstraction(rng, "box", dims, per[:len(dims)], u)
     e = Encoding(a)
     ids = np.arange(a.n_cells)
     back = e.decode_bits(e.encode_cells(ids))

@@ -3,7 +3,6 @@ box-meets-box formulas (∃x′ eliminated on the bound circuits), cell-exact co
 complements (removed cells excluded / included), and the semi-naive μ-steps being used."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +12,7 @@ from satsynth.abstraction import abstract
 from satsynth.algebra.sat import SatAlgebra
 from satsynth.abstraction import load
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_sat_backend import random_box_abstraction  # noqa: E402
+from support import random_abstraction
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 
@@ -35,7 +33,7 @@ def box_members(rel, p, n_cells):
 def test_meets_is_exists_successor(dims, seed, n_inputs, per):
     """``meets(r, u, R)(x)`` ⟺ F_r(x,u) has a cell in the index box R (wrapping boxes too)."""
     rng = np.random.default_rng(seed)
-    a = random_box_abstraction(rng, dims, per[:len(dims)], n_inputs)
+    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs)
     alg = SatAlgebra(a)
     e, grid = alg.enc, a.grid
     cells = np.arange(a.n_cells)
@@ -63,7 +61,7 @@ def test_covers_are_cell_exact(dims, seed):
     """A cover's cubes hold exactly the set's cells (no removed cell), the complement cover
     exactly the other grid cells (removed ones included) — also when built incrementally."""
     rng = np.random.default_rng(seed)
-    a = random_box_abstraction(rng, dims, [False] * len(dims), 2, p_removed=0.25)
+    a = random_abstraction(rng, "box", dims, [False] * len(dims), 2, p_removed=0.25)
     alg = SatAlgebra(a)
     e = alg.enc
 
@@ -111,7 +109,7 @@ def test_blocked_queries_agree(dims, seed, n_inputs, per, bits):
     """The per-block solvers (forced here; used for large relations such as Van der Pol's)
     give the explicit backend's sets and controller."""
     from satsynth.synthesis.pipeline import synthesize
-    a = random_box_abstraction(np.random.default_rng(seed), dims, per[:len(dims)], n_inputs)
+    a = random_abstraction(np.random.default_rng(seed), "box", dims, per[:len(dims)], n_inputs)
     ref = synthesize(a, "explicit")
     r = synthesize(a, "sat", backend_options={"block_gates": 0, "block_bits": bits})
     assert r.stats["blocks"] > 0

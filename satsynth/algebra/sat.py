@@ -304,8 +304,9 @@ class SatAlgebra(SetAlgebraBase):
     def _enumerate(self, guard: int, rel: str, target: int, outside: bool = False) -> list[tuple]:
         """Cubes over (x, u) covering exactly ``{(x,u) ∈ guard | valid(x) ∧ valid(u) ∧
         F_rel(x,u) ∩ target ≠ ∅}`` (``guard`` a formula over x and u, ``target`` over x).
-        With ``outside``: successors that are grid cells not in ``valid ∧ target``."""
-        if guard == FALSE or target == FALSE:
+        With ``outside``: successors that are grid cells not in ``valid ∧ target`` (every
+        successor cell when the target is empty)."""
+        if guard == FALSE or (target == FALSE and not outside):
             return []
         ctx = self._context(rel)
         aig, c, e = self.aig, self.c, self.enc

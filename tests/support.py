@@ -1,0 +1,359 @@
+"""What the tests share (imported as ``support``; no test module imports another).
+
+* the examples: :func:`load_example`, :func:`example_run` (runs cached per session);
+* :func:`succ`, :func:`table`, :func:`mask_set` — an abstraction's successor sets as Python sets;
+* :class:`RefSolver` — an independent, deliberately naive implementation of the fixed points of
+  SPEC §4 and the controller of SPEC §5 over plain Python sets;
+* :func:`random_abstraction` and the hypothesis strategy :func:`abstractions` — the one
+  generator of random abstractions (index boxes on 1-D to 3-D grids, or named finite ones);
+* :func:`assert_same` — every set and the controller of several backends, cell by cell (and
+  against :class:`RefSolver`); :func:`assert_operators_agree` — every operator on random sets.
+"""
+from __future__ import annotations
+
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+from hypothesis import strategies as st
+
+from satsynth.abstraction import Abstraction, finite, load
+from satsynth.abstraction.relation import BoxRelation
+from satsynth.algebra import make_backend
+from satsynth.model.grid import Grid
+from satsynth.synthesis import pipeline
+from satsynth.synthesis.controller import NO_INPUT
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+DATA = Path(__file__).resolve().parent / "data"
+
+
+# -- the examples -------------------------------------------------------------------------------
+COARSE = {"robot": [0.1], "vanderpol": [0.25], "dubins-paper": [0.2], "dubins": [0.2],
+          "two-cell": None, "two-cell-no-epsilon": None}
+
+
+def load_example(name, eta=None):
+    """An example spec (``examples/NAME.toml``), on another grid when ``eta`` is given."""
+    s = load(EXAMPLES / f"{name}.toml")
+    if eta is not None:
+        s = s.with_eta(eta)
+    return s
+
+
+_RUNS: dict = {}
+
+
+def example_run(name, eta="coarse", warm_start=True):
+    """(spec, RunResult) of an example, computed once per session (``"coarse"``: COARSE)."""
+    eta = COARSE[name] if eta == "coarse" else eta
+    key = (name, tuple(eta) if eta else None, warm_start)
+    if key not in _RUNS:
+        s = load_example(name, eta)
+        _RUNS[key] = (s, pipeline.run(s, warm_start=warm_start))
+    return _RUNS[key]
+
+
+def mp_ops():
+    """The mpmath interpretation of expressions (constants exactly as rationals)."""
+    from satsynth.model.expr import MpOps
+    return MpOps
+
+
+# -- successor sets as Python sets --------------------------------------------------------------
+def succ(rel, valid, cell, u, n_inputs):
+    """Successor set of (cell, u): the valid cells in it and whether φ is in it (a removed
+    cell is φ, SPEC §2)."""
+    p = cell * n_inputs + u
+    members = [int(c) for c in rel.members(p)]
+    cells = frozenset(c for c in members if valid[c])
+    return cells, bool(rel.sink[p]) or len(cells) < len(members)
+
+
+def table(a):
+    """{(cell, u): ((Fo cells, Fo sink), (Fu cells, Fu sink))} over the valid cells."""
+    out = {}
+    for x in np.flatnonzero(a.valid):
+        for u in range(a.n_inputs):
+            out[(int(x), u)] = (succ(a.f_over, a.valid, int(x), u, a.n_inputs),
+                                succ(a.f_under, a.valid, int(x), u, a.n_inputs))
+    return out
+
+
+def mask_set(mask):
+    """The cells of a mask as a frozenset of ids."""
+    return frozenset(int(i) for i in np.flatnonzero(mask))
+
+
+# -- an independent reference of SPEC §4-5 over Python sets ----------------------------------
+class RefSolver:
+    """SPEC §4 and §5 literally, over Python sets; ``fo[x][u] = (cells, sink)``, same for fu."""
+
+    def __init__(self, cells, n_inputs, fo, fu, b_under, b_over):
+        self.X = frozenset(cells)
+        self.U = range(n_inputs)
+        self.fo, self.fu = fo, fu
+        self.bu, self.bo = frozenset(b_under), frozenset(b_over)
+
+    @staticmethod
+    def from_abstraction(a):
+        t = table(a)
+        fo = {x: {} for x in np.flatnonzero(a.valid).tolist()}
+        fu = {x: {} for x in fo}
+        for (x, u), (o, un) in t.items():
+            fo[x][u], fu[x][u] = o, un
+        return RefSolver(fo.keys(), a.n_inputs, fo, fu, mask_set(a.b_under), mask_set(a.b_over))
+
+    # F(x,u) ⊆ T: no sink, every cell in T;  F(x,u) ∩ T ≠ ∅: some cell in T (φ never in T)
+    def _sub(self, F, x, u, T):
+        cells, sink = F[x][u]
+        return not sink and cells <= T
+
+    def _meet(self, F, x, u, T):
+        return bool(F[x][u][0] & T)
+
+    def cpre(self, F, T):
+        return frozenset(x for x in self.X if any(self._sub(F, x, u, T) for u in self.U))
+
+    def pre(self, F, T):
+        return frozenset(x for x in self.X if any(self._meet(F, x, u, T) for u in self.U))
+
+    def pre_diff(self, T):
+        return frozenset(x for x in self.X if any((self.fo[x][u][0] - self.fu[x][u][0]) & T
+                                                  for u in self.U))
+
+    def apre(self, T, S):
+        return frozenset(x for x in self.X if any(
+            self._sub(self.fo, x, u, T) and self._meet(self.fu, x, u, S) for u in self.U))
+
+    def upre(self, T, S):
+        return frozenset(x for x in self.X if any(
+            self._sub(self.fu, x, u, T) and self._meet(self.fo, x, u, S) for u in self.U))
+
+    @staticmethod
+    def lfp(f):
+        z = frozenset()
+        while True:
+            n = f(z)
+            if n == z:
+                return z
+            z = n
+
+    @staticmethod
+    def gfp(f, y):
+        while True:
+            n = f(y)
+            if n == y:
+                return y
+            y = n
+
+    def nu_mu(self, g, y0=None):
+        return self.gfp(lambda y: self.lfp(lambda z: g(y, z)), self.X if y0 is None else y0)
+
+    def w_under(self, y0=None):
+        nb = self.X - self.bu
+        return self.nu_mu(lambda y, z: (nb & (self.apre(y, z) | self.cpre(self.fo, z)))
+                          | (self.bu & self.cpre(self.fo, y)), y0)
+
+    def w_over(self):
+        nb = self.X - self.bo
+        return self.nu_mu(lambda y, z: (nb & self.upre(y, z))
+                          | (self.bo & (self.cpre(self.fu, y) | self.pre_diff(y))))
+
+    def as_reach(self):
+        nb = self.X - self.bu
+        return self.nu_mu(lambda y, z: (nb & (self.apre(y, z) | self.cpre(self.fo, z))) | self.bu)
+
+    def wc_reach(self):
+        return self.lfp(lambda z: self.cpre(self.fo, z) | self.bu)
+
+    def wc_buchi(self):
+        return self.nu_mu(lambda y, z: (self.bu & self.cpre(self.fo, y)) | self.cpre(self.fo, z))
+
+    def l_over(self, wu):
+        return self.X - self.lfp(lambda x: self.pre(self.fu, x) | wu)
+
+    def controller(self, w):
+        """SPEC §5: replay the last outer iteration with Y = W̲; lowest index first."""
+        c = {}
+        nb = self.X - self.bu
+        z = frozenset()
+        while True:
+            new = ((nb & (self.apre(w, z) | self.cpre(self.fo, z)))
+                   | (self.bu & self.cpre(self.fo, w))) - z
+            if not new:
+                break
+            for x in new & nb:
+                c[x] = min(u for u in self.U
+                           if (self._sub(self.fo, x, u, w) and self._meet(self.fu, x, u, z))
+                           or self._sub(self.fo, x, u, z))
+            z = z | new
+        assert z == w
+        for x in self.bu & w:
+            c[x] = min(u for u in self.U if self._sub(self.fo, x, u, w))
+        return c
+
+    def expected(self):
+        """Every set of the pipeline and the controller table, as the reference computes them."""
+        wu = self.w_under()
+        sets = dict(w_under=wu, w_over=self.w_over(), l_over=self.l_over(wu),
+                    almost_sure_reach=self.as_reach(), worst_case_reach=self.wc_reach(),
+                    worst_case=self.wc_buchi())
+        return sets, self.controller(wu)
+
+
+# -- the one generator of random abstractions --------------------------------------------------
+def random_abstraction(rng: np.random.Generator, kind: str = "box", dims=(5,), periodic=None,
+                       n_inputs: int = 2, p_removed: float = 0.1,
+                       sink_on_removed: bool = True) -> Abstraction:
+    """A random abstraction with ``Fu ⊆ Fo`` (SPEC §3).
+
+    ``kind="box"``: index boxes on a grid of ``dims`` cells (sizes not powers of two, periodic
+    dimensions wrapped), shifted boxes of extent ≤ 4 around each cell, some empty, sink flags,
+    removed cells (φ); ``sink_on_removed`` flags φ where a box meets a removed cell, as the grid
+    abstraction always does (without it, a removed cell is a successor outside every set).
+    ``kind="finite"``: a named finite abstraction of ``dims[0]`` cells built by
+    :func:`satsynth.abstraction.finite` (explicit lists; a missing pair means Fo = {φ}).
+    """
+    if kind == "finite":
+        return _random_finite(rng, int(dims[0]), n_inputs, p_removed)
+    dims = tuple(int(k) for k in dims)
+    periodic = tuple(bool(p) for p in (periodic or [False] * len(dims)))
+    grid = Grid(tuple(Fraction(0) for _ in dims), tuple(Fraction(k) for k in dims), dims,
+                periodic)
+    N, U, D = grid.size, n_inputs, len(dims)
+    valid = rng.random(N) >= p_removed
+    if not valid.any():
+        valid[0] = True
+    P = N * U
+    idx = grid.unflat(np.repeat(np.arange(N), U))
+    lo_o, hi_o, lo_u, hi_u = (np.empty((P, D), dtype=np.int64) for _ in range(4))
+    for d, n in enumerate(dims):
+        ext = rng.integers(1, min(n, 4) + 1, size=P)
+        a = idx[:, d] + rng.integers(-2, 3, size=P) - ext // 2
+        b = a + ext - 1
+        if periodic[d]:
+            a2 = np.mod(a, n)
+            a, b = a2, a2 + (b - a)
+        else:
+            a, b = np.clip(a, 0, n - 1), np.clip(b, 0, n - 1)
+        lo_o[:, d], hi_o[:, d] = a, b
+        ia, ib = a + rng.integers(0, 2, size=P), b - rng.integers(0, 2, size=P)  # Fu inside
+        lo_u[:, d], hi_u[:, d] = np.minimum(ia, b + 1), ib
+        if periodic[d]:      # the relation's convention: lo in [0, n)
+            sh = np.where(lo_u[:, d] >= n, n, 0)
+            lo_u[:, d] -= sh
+            hi_u[:, d] -= sh
+    empty_o = rng.random(P) < 0.05
+    hi_o[empty_o, 0] = lo_o[empty_o, 0] - 1
+    empty_u = (hi_u < lo_u).any(axis=1) | empty_o | (rng.random(P) < 0.1)
+    lo_u[empty_u, 0], hi_u[empty_u, 0] = 1, 0
+    sink_o = rng.random(P) < 0.15
+    sink_u = sink_o & (rng.random(P) < 0.5)
+    sink_o |= empty_o          # Fo(x,u) is never empty: the noise has a density (SPEC §3)
+    removed_pair = ~np.repeat(valid, U)
+    lo_o[removed_pair], hi_o[removed_pair] = 1, 0
+    lo_u[removed_pair], hi_u[removed_pair] = 1, 0
+    sink_o |= removed_pair
+    sink_u |= removed_pair
+    fo = BoxRelation(grid, U, lo_o.astype(np.int32), hi_o.astype(np.int32), sink_o)
+    fu = BoxRelation(grid, U, lo_u.astype(np.int32), hi_u.astype(np.int32), sink_u)
+    if sink_on_removed:
+        fo.sink |= fo.count_in(~valid) > 0
+        fu.sink |= fu.count_in(~valid) > 0
+        fo.sink |= fu.sink
+    bu = (rng.random(N) < 0.2) & valid
+    bo = (bu | (rng.random(N) < 0.1)) & valid
+    return Abstraction(N, U, valid, bu, bo, fo, fu, grid=grid, inputs=list(range(U)))
+
+
+def _random_finite(rng, N, U, p_removed) -> Abstraction:
+    cells = [f"q{i}" for i in range(N)]
+    inputs = [f"u{j}" for j in range(U)]
+    fo, fu = {}, {}
+    for c in cells:
+        for u in inputs:
+            if rng.random() < 0.1:
+                continue                                   # missing pair: Fo = {φ}, Fu = ∅
+            o = sorted(set(rng.choice(cells, size=int(rng.integers(0, 4))).tolist()))
+            sink = bool(rng.random() < 0.2) or not o      # Fo is never empty
+            un = [x for x in o if rng.random() < 0.6]
+            fo[(c, u)] = o + (["sink"] if sink else [])
+            fu[(c, u)] = un + (["sink"] if sink and rng.random() < 0.5 else [])
+    bu = [c for c in cells if rng.random() < 0.25]
+    bo = sorted(set(bu) | {c for c in cells if rng.random() < 0.15})
+    removed = [c for c in cells if rng.random() < p_removed][:max(0, N - 1)]
+    return finite(cells, inputs, fo, fu, bu, bo, removed)
+
+
+_DIMS = st.one_of(st.tuples(st.integers(1, 30)),
+                  st.tuples(st.integers(1, 8), st.integers(1, 8)),
+                  st.tuples(st.integers(1, 4), st.integers(1, 4), st.integers(1, 5)))
+
+
+@st.composite
+def abstractions(draw, kind: str = "box", max_cells: int = 240, max_inputs: int = 4,
+                 sink_on_removed=st.just(True)):
+    """Hypothesis strategy over :func:`random_abstraction` (at most ``max_cells`` cells)."""
+    seed = draw(st.integers(0, 2 ** 31 - 1))
+    U = draw(st.integers(1, max_inputs))
+    if kind == "finite":
+        dims = (draw(st.integers(1, min(max_cells, 9))),)
+        per = None
+    else:
+        dims = draw(_DIMS.filter(lambda t: int(np.prod(t)) <= max_cells))
+        per = draw(st.lists(st.booleans(), min_size=len(dims), max_size=len(dims)))
+    p_removed = draw(st.sampled_from([0.0, 0.1, 0.3]))
+    return random_abstraction(np.random.default_rng(seed), kind, dims, per, U, p_removed,
+                              draw(sink_on_removed))
+
+
+# -- agreement --------------------------------------------------------------------------------
+def assert_same(a: Abstraction, backends=("explicit", "bdd"), reference: bool = False,
+                **synth):
+    """Every set and the canonical controller of each backend, equal cell by cell to the first
+    backend's (and, with ``reference``, to :class:`RefSolver`'s). Returns the first result."""
+    runs = {b: pipeline.synthesize(a, backend=b, **synth) for b in backends}
+    first = backends[0]
+    ref = runs[first]
+    for b, r in runs.items():
+        assert set(r.sets) == set(ref.sets), (b, set(r.sets) ^ set(ref.sets))
+        for k in ref.sets:
+            diff = np.flatnonzero(ref.sets[k] != r.sets[k])
+            assert len(diff) == 0, f"{k}: {first} and {b} differ at cells {diff[:10]}"
+        diff = np.flatnonzero(ref.controller.table != r.controller.table)
+        assert len(diff) == 0, f"controllers of {first} and {b} differ at cells {diff[:10]}"
+    if reference:
+        exp, ctrl = RefSolver.from_abstraction(a).expected()
+        for k, v in exp.items():
+            assert mask_set(ref.sets[k]) == v, f"{k}: {first} differs from the reference"
+        assert ref.controller.table.tolist() == [ctrl.get(x, NO_INPUT) for x in range(a.n_cells)]
+        assert exp["w_under"] <= exp["w_over"] and not (exp["w_under"] & exp["l_over"])
+    return ref
+
+
+def assert_operators_agree(a: Abstraction, backends, seed: int, rounds: int = 4):
+    """Every predecessor operator, with and without ``u`` and ``within``, on random sets: the
+    same mask from every backend."""
+    algs = {b: make_backend(b, a) for b in backends}
+    rng = np.random.default_rng(seed)
+    for _ in range(rounds):
+        t, s, w = (rng.random(a.n_cells) < p for p in (0.6, 0.4, 0.7))
+        res = {}
+        for b, alg in algs.items():
+            T, S, W = alg.from_mask(t), alg.from_mask(s), alg.from_mask(w)
+            out = []
+            for u in [None] + list(range(a.n_inputs)):
+                for within in (None, W):
+                    for rel in ("fo", "fu"):
+                        out.append(alg.to_mask(alg.cpre(rel, T, u=u, within=within)))
+                    for rel in ("fo", "fu", "fo-fu"):
+                        out.append(alg.to_mask(alg.pre(rel, T, u=u, within=within)))
+                    out.append(alg.to_mask(alg.apre(T, S, u=u, within=within)))
+                    out.append(alg.to_mask(alg.upre(T, S, u=u, within=within)))
+            res[b] = out
+        ref = res[backends[0]]
+        for b in backends[1:]:
+            for i, (x, y) in enumerate(zip(ref, res[b])):
+                assert np.array_equal(x, y), (b, i, np.flatnonzero(x != y))
