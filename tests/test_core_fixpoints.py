@@ -249,20 +249,16 @@ def test_worklist_restricted_reverse_adjacency():
     assert (mask_set(kleene.to_mask(z)), n) == ({2, 3}, 3)
 
 
-def test_worklist_mixes_push_and_pull():
+def test_worklist_mixes_push_and_pull(monkeypatch):
     """Alternating push and pull levels (Cpre counters refreshed after a pull) stays exact."""
-    from support import load_example
-    from satsynth.algebra import explicit
+    from satsynth.algebra.explicit_lfp import LfpTerm
     from satsynth.abstraction import abstract
     a = abstract(load_example("robot", [0.1]))
     kleene, _ = _all_fixpoints(a, worklist=False)
     flip = iter(range(10 ** 6))
-    saved = explicit._Term.prefer_pull
-    try:   # a cost model that prefers pull on every other level
-        explicit._Term.prefer_pull = lambda self, frontier: next(flip) % 2 == 1
-        mixed, stats = _all_fixpoints(a)
-    finally:
-        explicit._Term.prefer_pull = saved
+    # a cost model that prefers pull on every other level
+    monkeypatch.setattr(LfpTerm, "prefer_pull", lambda self, frontier: next(flip) % 2 == 1)
+    mixed, stats = _all_fixpoints(a)
     assert mixed == kleene
     assert stats["lfp"]["push"] > 0 and stats["lfp"]["pull"] > 0
 
@@ -270,7 +266,6 @@ def test_worklist_mixes_push_and_pull():
 def test_guided_levels_used_by_nu_loops():
     """A ν-loop's later μ-loops are bounded by the earlier ones: the guided pass runs (and the
     sets and counts equal Kleene's, checked above for every mode)."""
-    from support import load_example
     from satsynth.abstraction import abstract
     a = abstract(load_example("vanderpol", [0.1]))
     for formula in (fp.w_under, fp.almost_sure_reach, fp.worst_case_buchi):

@@ -21,14 +21,11 @@ import numpy as np
 
 from ..errors import SpecError
 from .explicit_counts import REVERSE_BUDGET, STAY_PROGRESS, PairCounts
-from .explicit_lfp import LfpTerm, Worklist
+from .explicit_lfp import Worklist
 from .protocol import OperatorTimes, SetAlgebraBase, register
 
 #: the one-pass μ-loop modes (``lfp_mode``): "auto" chooses per level by a cost model
 LFP_MODES = ("auto", "push", "pull", "guided")
-
-#: the name under which tests patch the term class (``explicit._Term.prefer_pull``)
-_Term = LfpTerm
 
 
 class ExplicitAlgebra(SetAlgebraBase):
