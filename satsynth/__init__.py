@@ -7,28 +7,38 @@ Stochastic Systems*, HSCC 2020. The public API::
     system = load("examples/vanderpol.toml")      # or make_system(region=..., dynamics=...)
     result = run(system)                          # RunResult: .sets, .controller, .times
     result.controller([-1.0, -2.5])               # the input at a state, None outside W̲
+    result.plot(); result.grid_sets(); result.to_json()   # a figure, arrays, the summary
+    again = load_run("runs/vanderpol")            # a run directory as the same RunResult
 
 * :func:`make_system`, :func:`load` — describe a system (Python, TOML); :class:`System`;
 * :func:`abstract` — its finite abstraction (SPEC §3); :class:`Abstraction`;
 * :func:`synthesize` — every set of SPEC §4 and the controller on one backend;
-  :func:`run` — both; :class:`RunResult`, :class:`Controller`;
+  :func:`run` — both; :class:`RunResult`, :class:`Controller`; :func:`load_run` — a run
+  directory read back as its RunResult;
 * :class:`SpecError` (bad input), :class:`SolverError`, :class:`InternalError`.
 
 The package is built in floors, each importing only those below it (docs/architecture.md):
 ``model`` → ``abstraction`` → ``algebra`` → ``synthesis`` → ``verify`` | ``formats`` | ``plot``
 → ``cli``.
 """
+import logging as _logging
+
 from . import _compat
+from . import plot as _plot  # noqa: F401  (installs RunResult.plot's drawing function)
 from .abstraction import Abstraction, abstract, load
 from .errors import InternalError, SolverError, SolverFailure, SpecError
+from .formats.run_dir import load_run
 from .model.expr import cos, exp, sin, sqrt
 from .model.system import System, make_system
 from .synthesis.controller import Controller
 from .synthesis.pipeline import RunResult, run, synthesize
 
-__all__ = ["make_system", "load", "System", "abstract", "Abstraction", "synthesize", "run",
+__all__ = ["make_system", "load", "load_run", "System", "abstract", "Abstraction", "synthesize", "run",
            "RunResult", "Controller", "SpecError", "SolverError", "InternalError",
            "SolverFailure", "sin", "cos", "exp", "sqrt"]
 __version__ = "0.2.0"
 
 _compat.install()
+# one logger per package (satsynth.synthesis, ...), silent unless the application (the CLI's
+# -v/-vv/--log-level) configures them
+_logging.getLogger(__name__).addHandler(_logging.NullHandler())

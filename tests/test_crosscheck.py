@@ -88,17 +88,29 @@ def test_compare_names_controller_cells():
     assert d[0].cells.tolist() == [cell] and d[0].n_cells == 1
 
 
-def test_unregistered_backend_is_skipped(capfd):
+def test_misspelt_backend_is_exit_2_naming_it(capfd):
+    """Issue 13: `--backends explicit,bddd,sat` was skipped with exit 0; now exit 2 before any
+    work, naming the misspelt backend and the closest registered one."""
     rc = cli.main(["crosscheck", str(EXAMPLES / "two-cell.toml"),
-                   "--backends", "explicit,no-such-backend,bdd"])
+                   "--backends", "explicit,bddd,sat"])
     cap = capfd.readouterr()
-    assert rc == 0
-    assert "skipped no-such-backend: not registered" in cap.out
-    assert "skipping backend 'no-such-backend'" in cap.err
+    assert rc == 2 and cap.out == ""
+    assert "--backends: unknown backend 'bddd'" in cap.err and "did you mean 'bdd'?" in cap.err
+
+
+def test_library_crosscheck_still_skips_unregistered_names(capfd):
+    """The Python API keeps reporting an unregistered name as skipped (the CLI refuses it)."""
+    from satsynth.abstraction import load
+    log = []
+    rep = crosscheck.crosscheck(load(EXAMPLES / "two-cell.toml"),
+                                ["explicit", "no-such-backend", "bdd"], log=log.append)
+    assert rep.ok and list(rep.results) == ["explicit", "bdd"]
+    assert rep.skipped["no-such-backend"].startswith("not registered")
+    assert any("skipping backend 'no-such-backend'" in m for m in log)
 
 
 def test_fewer_than_two_backends_exit_2(capfd):
-    rc = cli.main(["crosscheck", str(EXAMPLES / "two-cell.toml"), "--backends", "explicit,nope"])
+    rc = cli.main(["crosscheck", str(EXAMPLES / "two-cell.toml"), "--backends", "explicit"])
     assert rc == 2
     assert "fewer than two" in capfd.readouterr().err
 

@@ -1,56 +1,129 @@
 """What every command shares: loading a spec with ``--eta``, the spec arguments, progress on
-stderr, plain-text tables and the run summary.
+stderr (tqdm), logging, ``--json`` output, plain-text tables and the run summary.
 """
 from __future__ import annotations
 
+import json
+import logging
 import sys
-import time
+from typing import Any, Callable
+
+from tqdm import tqdm
 
 from ..abstraction.finite import load
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from ..model.system import System
+from ..synthesis.views import json_default
 
 
 # -- progress ---------------------------------------------------------------------------------
 class Progress:
-    """A one-line progress display on stderr, only when it is a terminal."""
+    """Progress of long phases on stderr, drawn by :mod:`tqdm` — only when stderr is a terminal
+    (or ``enabled=True``) and never under ``-q`` (``enabled=False``).
+
+    Call shapes (kept from the hand-written class it replaces, so code written against it
+    keeps working): ``bar(label)`` returns ``update(done, total)`` for a phase with a known
+    amount of work (abstraction, z3 proofs, simulation); ``fixpoint(name, outer, inner, size)``
+    reports a fixed point's outer iteration, inner (μ) level and current set size; ``done()``
+    clears whatever is shown.
+    """
 
     def __init__(self, enabled: bool | None = None):
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self._last = 0.0
+        self.enabled = sys.stderr.isatty() if enabled is None else bool(enabled)
+        self._bar: Any = None
+        self._key: str | None = None
 
-    def bar(self, label: str):
-        def update(done, total):
+    def _open(self, key: str, total: int | None, unit: str):
+        if self._key != key or self._bar is None:
+            self.done()
+            self._bar = tqdm(total=total, desc=key, unit=unit, file=sys.stderr, leave=False,
+                             dynamic_ncols=True, mininterval=0.2)
+            self._key = key
+        return self._bar
+
+    def bar(self, label: str) -> Callable[[int, int], None]:
+        """``update(done, total)`` for one phase called ``label``."""
+        def update(done: int, total: int) -> None:
             if not self.enabled:
                 return
-            now = time.monotonic()
-            if done < total and now - self._last < 0.1:
-                return
-            self._last = now
-            width = 30
-            frac = done / total if total else 1.0
-            fill = int(frac * width)
-            sys.stderr.write(f"\r{label} [{'#' * fill}{'.' * (width - fill)}] {100 * frac:5.1f}%")
+            b = self._open(label, total, "it")
+            if b.total != total:
+                b.total = total
+            b.update(max(0, done - b.n))
             if done >= total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
+                self.done()
         return update
 
-    def fixpoint(self, name, outer, inner, size):
+    def fixpoint(self, name: str, outer: int, inner: int, size: int) -> None:
+        """A fixed point's progress: outer (ν) iteration, inner (μ) level, current size."""
         if not self.enabled:
             return
-        now = time.monotonic()
-        if now - self._last < 0.1:
-            return
-        self._last = now
-        sys.stderr.write(f"\r{name}: outer {outer}, inner {inner}, |Y| = {size}          ")
-        sys.stderr.flush()
+        b = self._open(name, None, "level")
+        b.set_postfix_str(f"outer {outer}, inner {inner}, |Z| = {size}", refresh=False)
+        b.update(max(0, inner - b.n))
 
-    def done(self):
-        if self.enabled:
-            sys.stderr.write("\r" + " " * 70 + "\r")
-            sys.stderr.flush()
+    def done(self) -> None:
+        """Clear the current line."""
+        if self._bar is not None:
+            self._bar.close()
+        self._bar, self._key = None, None
+
+
+class TqdmHandler(logging.Handler):
+    """Log records on stderr through ``tqdm.write`` (a line above any progress bar)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:   # logging must never take the command down
+            self.handleError(record)
+
+
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+
+
+def configure_logging(args) -> None:
+    """The ``satsynth`` logger (one per floor below it, named after the package) at the level
+    of ``--log-level``, ``-v`` (INFO), ``-vv`` or ``--debug`` (DEBUG); WARNING by default."""
+    level = logging.WARNING
+    v = getattr(args, "verbose", 0) or 0
+    if v == 1:
+        level = logging.INFO
+    elif v >= 2 or getattr(args, "debug", False):
+        level = logging.DEBUG
+    if getattr(args, "log_level", None):
+        level = getattr(logging, args.log_level)
+    root = logging.getLogger("satsynth")
+    for h in list(root.handlers):
+        if isinstance(h, TqdmHandler):
+            root.removeHandler(h)
+    h = TqdmHandler()
+    h.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+    root.addHandler(h)
+    root.setLevel(level)
+    root.propagate = False
+
+
+def progress_of(args) -> Progress:
+    """The progress display of a command: off under ``-q`` (and when stderr is no terminal)."""
+    return Progress(False if getattr(args, "quiet", False) else None)
+
+
+def add_json_arg(p) -> None:
+    """``--json``: one JSON document on stdout; the tables move to stderr."""
+    p.add_argument("--json", action="store_true", help="write one JSON document to stdout "
+                   "(the table's content); the tables go to stderr")
+
+
+def print_json(doc) -> None:
+    """One JSON document on stdout (numpy values and fractions converted)."""
+    print(json.dumps(doc, indent=1, default=json_default))
+
+
+def table_stream(args):
+    """Where a command's tables go: stderr under ``--json``, else stdout."""
+    return sys.stderr if getattr(args, "json", False) else sys.stdout
 
 
 # -- shared loading ----------------------------------------------------------------------------
@@ -110,6 +183,8 @@ def print_summary(s: dict, out=None):
     if s["worst_case"] == 0:
         print("the worst-case Büchi winning region is empty (noise treated as an adversary)",
               file=out)
+    print("L_over over-approximates the cells that reach W_under with probability 0 (Sec. 4.5): "
+          "it may overlap W_over, and is every cell when W_under is empty", file=out)
     t, c = s["times"], s.get("cpu_times", {})
     print("times (wall / CPU): " + ", ".join(
         f"{k} {v:.2f}s" + (f"/{c[k]:.2f}s" if k in c else "") for k, v in t.items())

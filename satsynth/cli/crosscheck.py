@@ -2,7 +2,10 @@
 compared cell by cell (:mod:`satsynth.synthesis.crosscheck`)."""
 from __future__ import annotations
 
+import difflib
+import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -10,7 +13,9 @@ from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from ..synthesis.crosscheck import Report, crosscheck
 from ..synthesis.pipeline import SET_NAMES, build_abstraction
-from .common import add_spec_args, fmt_table, load_spec
+from ..synthesis.views import json_default
+from .common import (add_json_arg, add_spec_args, fmt_table, load_spec, print_json, progress_of,
+                     table_stream)
 
 
 def format_report(rep: Report) -> str:
@@ -55,10 +60,55 @@ def format_report(rep: Report) -> str:
             lines.append(f"{d.what:18s} DISAGREE: {d.reference} vs {d.other}, {d.n_cells} cells "
                          f"differ; first:")
             lines += [f"    {t}" for t in d.detail]
-    verdict = "AGREE" if rep.ok and len(names) >= 2 else "DISAGREE" if rep.disagreements else \
-        "FAILED" if rep.failures else "INCOMPLETE"
-    lines.append(f"crosscheck: {verdict}")
+    lines.append(f"crosscheck: {verdict_of(rep)}")
     return "\n".join(lines)
+
+
+def verdict_of(rep: Report) -> str:
+    """AGREE, DISAGREE, FAILED or INCOMPLETE (fewer than two backends ran)."""
+    names = list(rep.results)
+    return "AGREE" if rep.ok and len(names) >= 2 else "DISAGREE" if rep.disagreements else \
+        "FAILED" if rep.failures else "INCOMPLETE"
+
+
+def report_json(rep: Report) -> dict:
+    """``crosscheck --json`` and ``crosscheck.json``: what the table says, as data."""
+    a = rep.abstraction
+    names = list(rep.results)
+    sets = [k for k in SET_NAMES if any(k in rep.results[b].sets for b in names)]
+    bad = {d.what for d in rep.disagreements}
+    compared = ([k for k in SET_NAMES if names and k in rep.results[names[0]].sets]
+                + ["controller"]) if len(names) >= 2 else []
+    return {
+        "command": "crosscheck", "format": "satsynth-crosscheck", "version": 1,
+        "abstraction": {"cells": int(a.valid.sum()),
+                        "grid": list(a.grid.n) if a.grid is not None else None,
+                        "inputs": int(a.n_inputs), "seconds": rep.abstraction_seconds},
+        "backends": list(rep.backends),
+        "sets": {b: {k: int(np.count_nonzero(rep.results[b].sets[k]))
+                     for k in sets if k in rep.results[b].sets} for b in names},
+        "controller_cells": {b: int(rep.results[b].controller.domain.sum()) for b in names},
+        "times": {b: dict(rep.results[b].times) for b in names},
+        "cpu_times": {b: dict(rep.results[b].cpu_times) for b in names},
+        "wall": dict(rep.wall),
+        "agree": {k: k not in bad for k in compared},
+        "disagreements": [{"what": d.what, "reference": d.reference, "other": d.other,
+                           "cells_differing": d.n_cells, "first_cells": d.cells.tolist(),
+                           "detail": list(d.detail)} for d in rep.disagreements],
+        "failures": dict(rep.failures), "skipped": dict(rep.skipped),
+        "verdict": verdict_of(rep),
+    }
+
+
+def check_backend_names(backends: list[str]) -> None:
+    """Every named backend is registered; a misspelt one stops the command (exit 2)."""
+    known = backend_names()
+    for b in backends:
+        if b not in known:
+            close = difflib.get_close_matches(b, known, n=1)
+            raise SpecError("--backends", f"unknown backend {b!r}",
+                            (f"did you mean {close[0]!r}? " if close else "")
+                            + f"registered backends: {', '.join(known)}")
 
 
 def cmd_crosscheck(args) -> int:
@@ -66,12 +116,25 @@ def cmd_crosscheck(args) -> int:
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     if not backends:
         raise SpecError("--backends", "no backend named", "e.g. --backends explicit,bdd,sat")
+    check_backend_names(backends)
     spec = load_spec(args)
-    a, t_abs = build_abstraction(spec)
+    prog = progress_of(args)
+    a, t_abs = build_abstraction(spec, progress=prog.bar("abstraction"))
+    prog.done()
     name = getattr(spec, "name", None) or a.info.get("name", "system")
     rep = crosscheck(a, backends, t_abs, warm_start=not args.cold, extras=not args.no_extras,
-                     name=name, log=lambda m: print(m, file=sys.stderr))
-    print(format_report(rep))
+                     name=name, log=lambda m: print(m, file=sys.stderr),
+                     progress=prog.fixpoint)
+    prog.done()
+    print(format_report(rep), file=table_stream(args))
+    doc = report_json(rep)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "crosscheck.json").write_text(json.dumps(doc, indent=1, default=json_default))
+        print(f"wrote {out / 'crosscheck.json'}", file=sys.stderr)
+    if args.json:
+        print_json(doc)
     if rep.failures or rep.disagreements:
         return 1
     if len(rep.results) < 2:
@@ -89,8 +152,10 @@ def register(sub) -> None:
                        "times per phase and agreement; exit 1 on any disagreement.")
     add_spec_args(p, backend=False)
     p.add_argument("--backends", default="explicit,bdd,sat",
-                   help="comma-separated backends (default explicit,bdd,sat); unregistered ones "
-                   "are skipped with a message")
+                   help="comma-separated backends (default explicit,bdd,sat); an unknown name "
+                   "is an error (exit 2)")
+    p.add_argument("--out", metavar="DIR", help="also write DIR/crosscheck.json")
+    add_json_arg(p)
     p.add_argument("--cold", action="store_true", help="W_under from all cells, not from W_over")
     p.add_argument("--no-extras", action="store_true",
                    help="skip the almost-sure and worst-case reach sets")

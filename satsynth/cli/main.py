@@ -7,11 +7,12 @@ adds its sub-parsers and sets ``func(args) -> int`` (:data:`COMMANDS`).
 from __future__ import annotations
 
 import argparse
-import logging
+import re
 import sys
 
 from ..errors import SolverError, SpecError
 from . import crosscheck, export, interop, run, simulate, verify
+from .common import LOG_LEVELS, configure_logging
 
 #: the command families, in the order ``satsynth --help`` lists them
 COMMANDS = (run, simulate, export, verify, crosscheck, interop)
@@ -22,12 +23,48 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="satsynth", description=(
         "Synthesise controllers that make a stochastic system visit a target infinitely often "
         "with probability 1 (Majumdar, Mallik, Soudjani, HSCC 2020)."))
-    p.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
-    p.add_argument("-v", "--verbose", action="store_true", help="log fixpoint entry and exit")
+    add_global_options(p, top=True)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS:
         module.register(sub)
+    for sp in sub.choices.values():      # the same options after the command name
+        add_global_options(sp, top=False)
     return p
+
+
+def add_global_options(p, top: bool) -> None:
+    """``-v``/``-vv``, ``--log-level``, ``-q`` and ``--debug``, accepted before the command
+    (``top``) and after it (there without defaults, so they never undo what came before)."""
+    def d(value):
+        return value if top else argparse.SUPPRESS
+    p.add_argument("-v", "--verbose", action="count", default=d(0),
+                   help="log more: -v fixed points entering and leaving, -vv everything")
+    p.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default=d(None),
+                   help="the logging level (overrides -v)")
+    p.add_argument("-q", "--quiet", action="store_true", default=d(False),
+                   help="no progress display (and, for run, no summary)")
+    p.add_argument("--debug", action="store_true", default=d(False),
+                   help="show tracebacks and debug logs")
+
+
+#: options whose value may start with "-" (a negative coordinate)
+_NEGATIVE_OK = ("--x0",)
+_NUMBERS = re.compile(r"-[0-9.]")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``--x0 -1,-2.5`` as ``--x0=-1,-2.5``: argparse would read ``-1,-2.5`` as an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in _NEGATIVE_OK and i + 1 < len(argv) and _NUMBERS.match(argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
 
 
 def main(argv=None) -> int:
@@ -35,15 +72,14 @@ def main(argv=None) -> int:
     1 internal or solver failure)."""
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args = parser.parse_args(join_negative_values(list(sys.argv[1:] if argv is None
+                                                            else argv)))
     except SpecError as exc:
         print(f"satsynth: error: {exc}", file=sys.stderr)
         return 2
     except SystemExit as exc:   # argparse: --help (0) or a usage error (2); main returns codes
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
-    logging.basicConfig(level=logging.DEBUG if args.debug else
-                        logging.INFO if args.verbose else logging.WARNING,
-                        format="%(name)s: %(message)s")
+    configure_logging(args)
     for k in ("steps", "samples", "trajectories", "jobs"):
         v = getattr(args, k, None)
         if v is not None and v < 0:

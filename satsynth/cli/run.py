@@ -11,20 +11,23 @@ from ..model.system import System
 from ..synthesis import pipeline
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
-from .common import Progress, add_spec_args, load_spec, print_summary
+from .common import (add_json_arg, add_spec_args, load_spec, print_json, print_summary,
+                     progress_of, table_stream)
 
 
 def cmd_run(args) -> int:
-    """Run the pipeline on the spec, print the summary, write the run directory."""
+    """Run the pipeline on the spec, print the summary (``--json``: one JSON document on
+    stdout, the table on stderr), write the run directory."""
     spec = load_spec(args)
-    prog = Progress(False if args.quiet else None)
+    prog = progress_of(args)
+    out_stream = table_stream(args)
     if args.verify_reach:
         if not isinstance(spec, System):
             raise SpecError("--verify-reach", "a finite abstraction has no dynamics to verify",
                             "drop --verify-reach")
         if not verify_before_run(spec, timeout=args.timeout, jobs=args.jobs,
                                  progress=prog.bar("verify-reach"),
-                                 out=io.StringIO() if args.quiet else None):
+                                 out=io.StringIO() if args.quiet else out_stream):
             print("satsynth: verify-reach found boxes it could not prove; not synthesising",
                   file=sys.stderr)
             return 1
@@ -38,12 +41,14 @@ def cmd_run(args) -> int:
     prog.done()
     s = r.summary()
     if not args.quiet:
-        print_summary(s)
+        print_summary(s, out=out_stream)
     out = Path(args.out) if args.out else Path("runs") / s["name"]
     runs.save_run(r, out, save_abstraction_file=args.save_abstraction)
     if not args.quiet:
-        print(f"wrote {out}/summary.json, sets.npz, controller.npz"
-              + (", abstraction.npz" if args.save_abstraction else ""))
+        print(f"wrote {out}/summary.json, sets.npz, controller.npz, geometry.json"
+              + (", abstraction.npz" if args.save_abstraction else ""), file=out_stream)
+    if args.json:
+        print_json({**s, "run_dir": str(out)})
     return 0
 
 
@@ -69,5 +74,5 @@ def register(sub) -> None:
     r.add_argument("--save-abstraction", action="store_true", help="also write abstraction.npz")
     r.add_argument("--all-sets", action="store_true", help="also compute the almost-sure and "
                    "worst-case reach sets (another nested fixed point: about doubles the time)")
-    r.add_argument("-q", "--quiet", action="store_true", help="print nothing")
+    add_json_arg(r)
     r.set_defaults(func=cmd_run)

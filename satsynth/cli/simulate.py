@@ -1,43 +1,62 @@
 """``satsynth simulate`` and ``satsynth plot``: the closed loop ``s⁺ = f(s, C(s)) + w`` and the
-paper's Fig. 3 (SPEC §5)."""
+figures of a run — the paper's Fig. 3, the controller, the probability bound (SPEC §5, §9)."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SpecError
 from ..formats import runs
+from ..model.geometry import Geometry
 from ..model.system import System
-from ..plot import plot_run
+from ..plot import figure, parse_view, write_figure
 from ..synthesis import pipeline
 from ..synthesis.controller import simulate
-from .common import add_spec_args, fmt_table, load_spec
+from .common import (add_json_arg, add_spec_args, fmt_table, load_spec, print_json, progress_of,
+                     table_stream)
 
 
-def _controller_for(args, spec):
-    """The controller of --run DIR, or a fresh synthesis."""
+def _controller_for(args, spec, prog=None):
+    """(controller, sets, backend) of --run DIR, or of a fresh synthesis."""
     if args.run:
-        c = runs.load_controller(Path(args.run) / "controller.npz")
-        sets, grid = runs.load_sets(Path(args.run) / "sets.npz")
+        run = Path(args.run)
+        c = runs.load_controller(run / "controller.npz")
+        sets, grid = runs.load_sets(run / "sets.npz")
         if grid is not None and grid != spec.grid:
             raise SpecError("--run", f"the run's grid {list(grid.n)} differs from the spec's "
                             f"{list(spec.grid.n)}", "pass the same --eta as for the run")
-        return c, sets
-    r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False)
-    return r.controller, r.sets
+        backend = None
+        if (run / "summary.json").exists():
+            try:
+                backend = json.loads((run / "summary.json").read_text()).get("backend")
+            except (ValueError, UnicodeDecodeError):
+                backend = None
+        return c, sets, backend
+    backend = getattr(args, "backend", "explicit")
+    r = pipeline.run(spec, backend=backend, extras=False,
+                     progress=prog.fixpoint if prog else None,
+                     abstraction_progress=prog.bar("abstraction") if prog else None)
+    if prog:
+        prog.done()
+    return r.controller, r.sets, backend
+
+
+def _parse_x0(args, spec) -> np.ndarray:
+    try:
+        x0 = np.array([[float(v) for v in s.split(",")] for s in args.x0])
+    except ValueError:
+        raise SpecError("--x0", "expected comma-separated numbers", "e.g. --x0 -2,1") from None
+    if x0.shape[1] != spec.dim:
+        raise SpecError("--x0", f"{x0.shape[1]} coordinates for a {spec.dim}-dimensional state",
+                        f"give {spec.dim} numbers")
+    return x0
 
 
 def _initial_states(args, spec, sets, rng):
     if args.x0:
-        try:
-            x0 = np.array([[float(v) for v in s.split(",")] for s in args.x0])
-        except ValueError:
-            raise SpecError("--x0", "expected comma-separated numbers", "e.g. --x0 -2,1") from None
-        if x0.shape[1] != spec.dim:
-            raise SpecError("--x0", f"{x0.shape[1]} coordinates for a {spec.dim}-dimensional state",
-                            f"give {spec.dim} numbers")
-        return x0
+        return _parse_x0(args, spec)
     ids = np.flatnonzero(sets["w_under"])
     if len(ids) == 0:
         raise SpecError("--samples", "W_under is empty: there is no state to start from",
@@ -47,86 +66,201 @@ def _initial_states(args, spec, sets, rng):
     return lo + (hi - lo) * rng.random(lo.shape)
 
 
-def simulate_cmd(args):
-    """Load, synthesise or read the controller, simulate: (spec, states, inputs, status, in B̲,
-    in W̲)."""
+def _where(sets, cells) -> np.ndarray:
+    """Per state, in words: which set its cell is in (``cells`` −1: outside the region)."""
+    ok = cells >= 0
+    c = np.maximum(cells, 0)
+    wu, wo = sets["w_under"][c], sets["w_over"][c]
+    return np.where(~ok, "outside the region", np.where(wu, "in W_under", np.where(
+        wo, "in W_over \\ W_under", "outside W_over")))
+
+
+def simulate_cmd(args, prog=None):
+    """Load, synthesise or read the controller, simulate: (spec, states, inputs, status,
+    cells[T+1, K], sets)."""
     spec = load_spec(args)
     if not isinstance(spec, System):
         raise SpecError("spec", "a finite abstraction cannot be simulated", "give a system spec")
-    ctrl, sets = _controller_for(args, spec)
+    if args.x0:
+        _parse_x0(args, spec)                 # bad --x0 before any synthesis
+    ctrl, sets, _ = _controller_for(args, spec, prog)
     rng = np.random.default_rng(args.seed)
     x0 = _initial_states(args, spec, sets, rng)
-    states, used, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed)
-    cells = spec.grid.cell_of(np.nan_to_num(states, nan=np.inf).reshape(-1, spec.dim)).reshape(states.shape[:2])
-    in_b = np.where(cells >= 0, sets["b_under"][np.maximum(cells, 0)], False)
-    in_w = np.where(cells >= 0, sets["w_under"][np.maximum(cells, 0)], False)
-    return spec, states, used, status, in_b, in_w
+    states, used, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed,
+                                    progress=prog.bar("simulate") if prog else None)
+    if prog:
+        prog.done()
+    cells = spec.grid.cell_of(np.nan_to_num(states, nan=np.inf).reshape(-1, spec.dim))
+    return spec, states, used, status, cells.reshape(states.shape[:2]), sets
+
+
+def trajectory_report(spec, states, status, cells, sets) -> list[dict]:
+    """Per trajectory: start, steps run, how it ended (in words), visits to B̲ and the share
+    of its states in W̲, in W̄∖W̲ and outside W̄ (docs/file-formats.md, ``simulate --json``)."""
+    out = []
+    for k in range(states.shape[1]):
+        alive = ~np.isnan(states[:, k, 0])
+        n = int(alive.sum())
+        c = cells[alive, k]
+        inside = c >= 0
+        cc = np.maximum(c, 0)
+        wu = sets["w_under"][cc] & inside
+        band = sets["w_over"][cc] & ~sets["w_under"][cc] & inside
+        last = states[n - 1, k]
+        where = str(_where(sets, np.array([cells[n - 1, k]]))[0])
+        point = "(" + ", ".join(f"{v:.4g}" for v in last) + ")"
+        st = str(status[k])
+        if st == "no-input":
+            msg = f"stopped after {n - 1} steps: no input at {point}, {where}"
+        elif st == "left-region":
+            msg = ("starts outside the working region" if n == 1 else
+                   f"stopped after {n - 1} steps: left the working region")
+        else:
+            msg = f"ran all {n - 1} steps, ending {where}"
+        out.append({"x0": states[0, k].tolist(), "steps": n - 1, "status": st, "message": msg,
+                    "end": last.tolist(),
+                    "visits_to_b": int((sets["b_under"][cc] & inside).sum()),
+                    "share_in_w_under": float(wu.mean()) if n else 0.0,
+                    "share_in_w_band": float(band.mean()) if n else 0.0,
+                    "share_outside_w_over": float((inside & ~wu & ~band).mean()) if n else 0.0})
+    return out
 
 
 def cmd_simulate(args) -> int:
-    """Closed-loop trajectories and their table (visits to B, time in W̲)."""
-    spec, states, used, status, in_b, in_w = simulate_cmd(args)
-    rows = []
-    for k in range(states.shape[1]):
-        alive = ~np.isnan(states[:, k, 0])
-        visits = int(in_b[:, k].sum())
-        rows.append((k, ",".join(f"{v:.3f}" for v in states[0, k]), int(alive.sum()) - 1, status[k],
-                     visits, f"{100 * in_w[alive, k].mean():.0f}%"))
-    print(fmt_table(rows, ("traj", "x0", "steps", "status", "visits to B", "time in W_under")))
+    """Closed-loop trajectories and their table (how each ended, visits to B, where it was)."""
+    prog = progress_of(args)
+    spec, states, used, status, cells, sets = simulate_cmd(args, prog)
+    rep = trajectory_report(spec, states, status, cells, sets)
+    out = table_stream(args)
+    autonomous = len(spec.inputs) == 1
+    if autonomous:
+        print("autonomous system (one input): simulated everywhere in the region; the table "
+              "says where the state was", file=out)
+    rows = [(k, ",".join(f"{v:.3f}" for v in r["x0"]), r["steps"], r["status"], r["visits_to_b"],
+             f"{100 * r['share_in_w_under']:.0f}%", f"{100 * r['share_in_w_band']:.0f}%",
+             f"{100 * r['share_outside_w_over']:.0f}%") for k, r in enumerate(rep)]
+    print(fmt_table(rows, ("traj", "x0", "steps", "status", "visits to B", "time in W_under",
+                           "in W_over\\W_under", "outside W_over")), file=out)
+    for k, r in enumerate(rep):
+        if r["status"] != "ok" or autonomous:
+            print(f"trajectory {k}: {r['message']}", file=out)
+    if any(r["status"] == "no-input" for r in rep):
+        print("no-input: the controller has no input outside W_under (SPEC §5); a trajectory "
+              "that leaves W_under stops there", file=out)
     if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out, states=states, inputs=used, status=status.astype(str))
-        print(f"wrote {out}")
+        p = Path(args.out)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(p, states=states, inputs=used, status=status.astype(str))
+        print(f"wrote {p}", file=out)
+    if args.json:
+        print_json({"command": "simulate", "name": spec.name, "autonomous": autonomous,
+                    "steps": args.steps, "seed": args.seed, "trajectories": rep,
+                    "out": args.out})
     return 0
 
 
 def cmd_plot(args) -> int:
-    """The paper's Fig. 3 as a PNG (plot.py)."""
-    try:
-        dims = [int(d) for d in args.dims.split(",")]
-    except ValueError:
-        dims = []
+    """A figure of a run (plot/): the sets (default), ``--controller`` or ``--probability``;
+    PNG, SVG or PDF by the suffix of ``-o``."""
+    figure.check_output(args.output)
+    kinds = [k for k, on in (("controller", args.controller), ("probability", args.probability))
+             if on]
+    if len(kinds) > 1:
+        raise SpecError("--controller", "--controller and --probability draw different figures",
+                        "give one of them")
+    kind = kinds[0] if kinds else "sets"
+    if args.arrows and kind != "controller":
+        raise SpecError("--arrows", "arrows are drawn on the controller figure", "add --controller")
     spec = load_spec(args)
     if not isinstance(spec, System):
         raise SpecError("spec", "a finite abstraction has no geometry to plot", "give a system spec")
-    if len(dims) != 2 or not all(0 <= d < spec.dim for d in dims) or dims[0] == dims[1]:
-        raise SpecError("--dims", f"{args.dims!r} is not two distinct dimensions of 0..{spec.dim - 1}",
-                        "e.g. --dims 0,1")
-    ctrl, sets = _controller_for(args, spec)    # synthesise once (or load --run)
-    states = None
+    geo = Geometry.of_system(spec)
+    view = parse_view(geo, args.slice, args.dims)    # bad --slice/--dims before synthesis
+    if args.x0:
+        _parse_x0(args, spec)
+    probability = None
+    if kind == "probability":
+        probability = _probability(args, spec)
+    prog = progress_of(args)
+    ctrl, sets, backend = _controller_for(args, spec, prog)   # synthesise once (or load --run)
+    states = status = None
     if args.x0 or (args.trajectories > 0 and sets["w_under"].any()):
         args.samples = args.trajectories
         x0 = _initial_states(args, spec, sets, np.random.default_rng(args.seed))
-        states = simulate(spec, ctrl, x0, args.steps, seed=args.seed)[0]
+        states, _, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed,
+                                     progress=prog.bar("simulate"))
+        prog.done()
     elif args.trajectories > 0:
         print("W_under is empty: no trajectory to draw (give --x0 to draw one anyway)")
-    out = Path(args.output)
-    plot_run(spec, sets, states, dims, out)
+    out = write_figure(args.output, kind, geo, view, sets=sets, controller=ctrl,
+                       probability=probability, backend=backend, states=states, status=status,
+                       arrows=args.arrows)
+    if status is not None:
+        for k, st in enumerate(status):
+            if st != "ok":
+                print(f"trajectory {k}: {'no input outside W_under' if st == 'no-input' else 'left the working region'} — "
+                      "drawn up to where it stopped")
     print(f"wrote {out}")
     return 0
+
+
+def _probability(args, spec) -> np.ndarray:
+    """V from ``--run DIR``'s probability.npz (``v_lower``, flat over cell ids; SPEC §9)."""
+    if not args.run:
+        raise SpecError("--probability", "needs the run directory holding probability.npz",
+                        "add --run DIR")
+    p = Path(args.run) / "probability.npz"
+    if not p.exists():
+        raise SpecError("--probability", f"{p} does not exist",
+                        "compute the probability bound for this run first (SPEC §9)")
+    try:
+        v = np.load(p, allow_pickle=False)["v_lower"]
+    except Exception as exc:     # a damaged file is bad input
+        raise SpecError(str(p), f"cannot be read ({type(exc).__name__})", "recompute it") from None
+    if v.shape != (spec.grid.size,):
+        raise SpecError(str(p), f"v_lower has {v.shape} values, the grid {spec.grid.size} cells",
+                        "pass the same --eta as for the run")
+    return v
 
 
 def register(sub) -> None:
     """The ``simulate`` and ``plot`` commands."""
     for name, fn, hlp in (("simulate", cmd_simulate, "closed-loop trajectories under C(s) = Ĉ(Q(s))"),
-                          ("plot", cmd_plot, "PNG of W_under, W_over minus W_under, target, "
-                           "obstacles and trajectories")):
+                          ("plot", cmd_plot, "a figure of a run: W_under, W_over minus W_under, "
+                           "target, obstacles and trajectories; or the controller; or the "
+                           "probability bound (PNG, SVG or PDF)")):
         s = sub.add_parser(name, help=hlp, description=hlp)
         add_spec_args(s)
         s.add_argument("--run", metavar="DIR", help="use the controller of a previous "
                        "`satsynth run` (default: synthesise now)")
         s.add_argument("--x0", action="append", metavar="X1,X2,..",
-                       help="an initial state (repeatable); default: sampled from W_under")
+                       help="an initial state (repeatable; negative values are fine: "
+                       "--x0 -1,-2.5); default: sampled from W_under")
         s.add_argument("--steps", type=int, default=200, help="time steps (default 200)")
         s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
         if name == "simulate":
             s.add_argument("--samples", type=int, default=5,
                            help="number of sampled initial states (default 5)")
             s.add_argument("--out", metavar="FILE.npz", help="save the trajectories")
+            add_json_arg(s)
         else:
             s.add_argument("--trajectories", type=int, default=1,
                            help="sampled trajectories to draw (default 1)")
-            s.add_argument("--dims", default="0,1", help="the two dimensions to draw (default 0,1)")
-            s.add_argument("-o", "--output", default="satsynth.png", help="PNG file")
+            s.add_argument("--slice", metavar="SPEC", help="what to do with the dimensions not "
+                           "drawn, by spec name: x3=0.5 draws the layer of cells containing "
+                           "x3 = 0.5 exactly, x3 alone summarises x3 (each column shaded by "
+                           "the fraction of its cells); comma-separated; the two remaining "
+                           "dimensions are drawn (default: the first two, others summarised)")
+            s.add_argument("--dims", default=None, help="the two dimensions to draw, by name "
+                           "or 0-based index (e.g. x1,x3); the others are summarised unless "
+                           "--slice fixes them")
+            s.add_argument("--controller", action="store_true", help="draw the input chosen "
+                           "per cell (a categorical map with a legend of the input vectors)")
+            s.add_argument("--arrows", action="store_true", help="with --controller and 2-D "
+                           "inputs: an arrow per cell along its input vector")
+            s.add_argument("--probability", action="store_true", help="draw the lower bound V "
+                           "on the probability of reaching W_under (RUN/probability.npz) as a "
+                           "heat map")
+            s.add_argument("-o", "--output", default="satsynth.png",
+                           help="output file: .png, .svg or .pdf (default satsynth.png)")
         s.set_defaults(func=fn)

@@ -2,10 +2,15 @@
 (docs/z3-verification.md)."""
 from __future__ import annotations
 
+import statistics
+from fractions import Fraction
+
 from ..errors import SpecError
 from ..model.system import System
-from ..verify.reach import check_options, verify
-from .common import Progress, add_spec_args, load_spec
+from ..verify.prove import Status
+from ..verify.reach import Report, check_options, verify
+from .common import (add_json_arg, add_spec_args, load_spec, print_json, progress_of,
+                     table_stream)
 
 
 def _parse_mutation(text: str, names) -> tuple[int, str]:
@@ -41,19 +46,46 @@ def cmd_verify_reach(args) -> int:
         raise SpecError("spec", "a finite abstraction has no dynamics to verify",
                         "give a system spec")
     mutation = _parse_mutation(args.mutate, spec.state_names) if args.mutate else None
-    prog = Progress(False if args.quiet else None)
+    prog = progress_of(args)
     rep = verify(spec, sample=None if args.all else args.sample, seed=args.seed,
-                 timeout=args.timeout, jobs=args.jobs, progress=prog.bar("verify-reach"),
+                 timeout=args.timeout, jobs=args.jobs, progress=prog.bar("z3 proofs"),
                  mutation=mutation)
     prog.done()
-    print(rep.format(spec.state_names, show=args.show))
+    out = table_stream(args)
+    print(rep.format(spec.state_names, show=args.show), file=out)
     if mutation is not None:
         ok = rep.all_refuted
-        print(f"mutation check: {rep.refuted} of {len(rep.results)} shrunk faces refuted with a "
-              f"counterexample — {'PASS' if ok else 'FAIL'}")
-        return 0 if ok else 1
-    print("all boxes proved" if rep.all_proved else "NOT all boxes proved")
-    return 0 if rep.all_proved else 1
+        verdict = f"mutation check: {rep.refuted} of {len(rep.results)} shrunk faces refuted " \
+            f"with a counterexample — {'PASS' if ok else 'FAIL'}"
+    else:
+        ok = rep.all_proved
+        verdict = "all boxes proved" if ok else "NOT all boxes proved"
+    print(verdict, file=out)
+    if args.json:
+        print_json(report_json(rep, spec.state_names, ok, verdict))
+    return 0 if ok else 1
+
+
+def report_json(rep: Report, names, ok: bool, verdict: str) -> dict:
+    """``verify-reach --json``: the report's counts, z3 times and every failed query."""
+    t, c = rep.query_times(), rep.query_times(cpu=True)
+
+    def stats(v):
+        return None if not v else {"mean_ms": 1000 * statistics.fmean(v),
+                                   "median_ms": 1000 * statistics.median(v),
+                                   "max_ms": 1000 * max(v)}
+    bad = [r for r in rep.results if not r.ok] if rep.mutation is None else \
+        [r for r in rep.results if r.status != Status.REFUTED]
+    return {"command": "verify-reach", "name": rep.name, "boxes": rep.boxes,
+            "total_boxes": rep.total_boxes, "queries": len(rep.results), "proved": rep.proved,
+            "trivial": rep.count(Status.TRIVIAL), "refuted": rep.refuted,
+            "unknown": rep.unknown, "seconds": rep.seconds, "jobs": rep.jobs,
+            "mutation": rep.mutation, "query_time": stats(t), "query_cpu": stats(c),
+            "failures": [{"cell": r.cell, "input": r.input, "dim": names[r.dim],
+                          "side": r.side, "bound": r.bound, "bound_exact": str(Fraction(r.bound)),
+                          "status": str(r.status), "point": r.point, "value": r.value,
+                          "reason": r.reason} for r in bad],
+            "ok": ok, "verdict": verdict}
 
 
 def register(subparsers) -> None:
@@ -74,5 +106,5 @@ def register(subparsers) -> None:
                    "every checked box just inside f's sampled range and require a refutation "
                    "with a counterexample for each (exit 0 iff all are refuted)")
     p.add_argument("--show", type=int, default=10, help="failures to print in full (default 10)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_json_arg(p)
     p.set_defaults(func=cmd_verify_reach)

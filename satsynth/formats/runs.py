@@ -3,7 +3,7 @@
 All are numpy ``.npz`` archives with a JSON ``meta`` entry (format name and version, the grid
 with exact rational bounds as ``"p/q"`` strings, cell-id convention) plus plain arrays, so any
 tool can read them with numpy alone. A run directory holds ``summary.json``, ``sets.npz`` and
-``controller.npz`` (and ``abstraction.npz`` with ``--save-abstraction``).
+``controller.npz``, ``geometry.json`` (and ``abstraction.npz`` with ``--save-abstraction``).
 """
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from ..synthesis.controller import Controller
 from ..errors import InternalError, SpecError
 from ..model.grid import Grid
 from ..abstraction.relation import BoxRelation, ListRelation, Relation
+from .geometry_file import write_geometry
 
 VERSION = 1
 CELL_ORDER = "flat id = i0 + n0*(i1 + n1*(i2 + ...)): dimension 0 varies fastest"
@@ -158,6 +159,7 @@ def save_run(result, out_dir, save_abstraction_file: bool = False) -> Path:
     save_controller(result.controller, out / "controller.npz")
     if save_abstraction_file:
         save_abstraction(result.abstraction, out / "abstraction.npz")
+    write_geometry(result, out)
     return out
 
 

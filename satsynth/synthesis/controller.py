@@ -2,11 +2,13 @@
 
 :class:`Controller` holds the abstract controller as one input index per cell (−1: no input,
 outside W̲) and refines it through the grid's cell locator Q. Outside W̲ it says so (``None``)
-rather than guessing. :func:`simulate` runs the closed loop with noise drawn uniformly from D.
+rather than guessing. :func:`simulate` runs the closed loop with noise drawn uniformly from D
+(an autonomous system everywhere in the region, a controlled one wherever it has an input).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -64,18 +66,23 @@ class Controller:
         return [self.table == u for u in range(len(self.inputs))]
 
 
-def simulate(system, controller: Controller, x0, steps: int, seed: int = 0):
+def simulate(system, controller: Controller, x0, steps: int, seed: int = 0,
+             progress: Callable[[int, int], None] | None = None):
     """Closed-loop trajectories ``s⁺ = f(s, C(s)) + w``, w uniform on D, from each row of x0.
 
     Returns ``(states[T+1, K, n], inputs[T, K], status[K])``; a trajectory stops (NaN after)
-    when it has no input (outside W̲) or leaves the working region; ``status`` is
-    ``"ok"``, ``"no-input"`` or ``"left-region"``.
+    when it leaves the working region (``"left-region"``) or reaches a state where the
+    controller has no input (``"no-input"``); otherwise its status is ``"ok"``. The input is
+    ``controller.input_index`` — the almost-sure input on W̲ and, where the controller has a
+    step-two table, its input elsewhere. An autonomous system (one input) needs no choice: it
+    runs everywhere in the region. ``progress(done, total)`` is told of every step.
     """
     rng = np.random.default_rng(seed)
     x = np.atleast_2d(np.asarray(x0, dtype=float))
     K, n = x.shape
     d_lo = np.array([float(v) for v in system.noise[0]])
     d_hi = np.array([float(v) for v in system.noise[1]])
+    autonomous = len(system.inputs) == 1
     states = np.full((steps + 1, K, n), np.nan)
     used = np.full((steps, K), NO_INPUT, dtype=np.int32)
     status = np.array(["ok"] * K, dtype=object)
@@ -83,13 +90,16 @@ def simulate(system, controller: Controller, x0, steps: int, seed: int = 0):
     x = system.grid.wrap(x)
     states[0] = x
     for t in range(steps):
-        k = controller.input_index(x)
-        cell = system.grid.cell_of(x)
+        cell = system.grid.cell_of(np.nan_to_num(x, nan=np.inf))
+        k = np.where(cell >= 0, 0, NO_INPUT).astype(np.int32) if autonomous else \
+            controller.input_index(np.nan_to_num(x, nan=np.inf))
         stop_no = alive & (k == NO_INPUT) & (cell >= 0)
         stop_out = alive & (cell < 0)
         status[stop_no] = "no-input"
         status[stop_out] = "left-region"
         alive &= ~(stop_no | stop_out)
+        if progress:
+            progress(t, steps)
         if not alive.any():
             break
         nxt = np.full_like(x, np.nan)
@@ -102,4 +112,6 @@ def simulate(system, controller: Controller, x0, steps: int, seed: int = 0):
         states[t + 1] = x
     cell = system.grid.cell_of(np.nan_to_num(x, nan=np.inf))
     status[alive & (cell < 0)] = "left-region"
+    if progress:
+        progress(steps, steps)
     return states, used, status

@@ -101,8 +101,9 @@ def compare(a, results: dict) -> list[Disagreement]:
 
 
 def crosscheck(abstraction, backends, abstraction_seconds: float = 0.0, warm_start: bool = True,
-               extras: bool = True, name: str = "system", log=None) -> Report:
-    """Run every registered backend of ``backends`` on ``abstraction`` and compare."""
+               extras: bool = True, name: str = "system", log=None, progress=None) -> Report:
+    """Run every registered backend of ``backends`` on ``abstraction`` and compare;
+    ``progress(name, outer, inner, size)`` reports each fixed point (as in ``synthesize``)."""
     registered = backend_names()
     rep = Report(abstraction, abstraction_seconds, list(backends))
     for b in backends:
@@ -114,9 +115,13 @@ def crosscheck(abstraction, backends, abstraction_seconds: float = 0.0, warm_sta
         if log:
             log(f"crosscheck: running backend {b!r} ...")
         t0 = time.perf_counter()
+        tagged = None
+        if progress is not None:
+            def tagged(n, o, i, z, b=b):
+                progress(f"{b}: {n}", o, i, z)
         try:
             rep.results[b] = synthesize(abstraction, backend=b, warm_start=warm_start, name=name,
-                                        extras=extras)
+                                        extras=extras, progress=tagged)
         except SpecError:
             raise
         except Exception as exc:  # a failing backend is a finding, not a crash of the check

@@ -36,9 +36,11 @@ from typing import Any, Callable
 
 from ..errors import InternalError
 
-log = logging.getLogger(__name__)
+log = logging.getLogger(__package__)   # one logger per package: satsynth.synthesis
 
-Progress = Callable[[str, int, int, int], None] | None   # (name, outer, inner, |Y|)
+Progress = Callable[[str, int, int, int], None] | None   # (name, outer, inner, |Y| or |Z|)
+#: seconds between two inner-level progress reports of one fixed point
+PROGRESS_INTERVAL = 0.25
 
 
 class Op(StrEnum):
@@ -123,11 +125,13 @@ class Result:
                 "inner_iterations": self.inner, "seconds": round(self.seconds, 4)}
 
 
-def mu(alg, step: Step, keep: list | None = None) -> tuple[Any, int]:
+def mu(alg, step: Step, keep: list | None = None,
+       on_step: Callable[[int, Any], None] | None = None) -> tuple[Any, int]:
     """μZ. F(Z) from Z = ∅ and the number of evaluations of F (the last one adds nothing).
 
     A backend with ``lfp(step)`` computes both in one pass (it may decline with ``None``);
-    when the iterates are to be kept, the Kleene iteration runs here.
+    when the iterates are to be kept, the Kleene iteration runs here. ``on_step(n, Z)`` is
+    told of each Kleene iterate (progress displays).
     """
     if keep is None and hasattr(alg, "lfp"):
         got = alg.lfp(step)
@@ -144,6 +148,8 @@ def mu(alg, step: Step, keep: list | None = None) -> tuple[Any, int]:
         z = alg.union(z, new)
         if keep is not None:
             keep.append(z)
+        if on_step is not None:
+            on_step(n, z)
 
 
 def nu_mu(alg, name: str, y0, step_of: Callable[[Any], Step], progress: Progress = None,
@@ -155,10 +161,19 @@ def nu_mu(alg, name: str, y0, step_of: Callable[[Any], Step], progress: Progress
         log.info("%s: start, |Y0| = %d", name, alg.count(y0))
     res = Result(name, y0)
     y = y0
+    on_step = None
+    if progress:
+        shown = [0.0]
+
+        def on_step(n, z):   # inner levels, at most 4 a second (|Z| may cost a decoding)
+            now = time.monotonic()
+            if now - shown[0] >= PROGRESS_INTERVAL:
+                shown[0] = now
+                progress(name, res.outer, res.inner + n, alg.count(z))
     while True:
         res.outer += 1
         keep: list | None = [] if keep_iterates else None
-        z, n = mu(alg, step_of(y), keep)
+        z, n = mu(alg, step_of(y), keep, on_step)
         res.inner += n
         y_next = alg.intersection(z, y)
         if keep_iterates:

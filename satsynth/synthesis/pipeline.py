@@ -14,16 +14,18 @@ from typing import Callable
 import numpy as np
 
 from . import fixpoints as fp
+from . import views
 from ..abstraction.core import Abstraction, abstract
 from ..algebra.protocol import make_backend
 from .controller import Controller
 from ..errors import InternalError
+from ..model.geometry import Geometry
 from ..model.system import System
 
 #: ``(input index, cell ids, cell lo, cell hi) -> (Φ_lo, Φ_hi)``, arrays ``(M, n)``
 PhiOverride = Callable[[int, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
-log = logging.getLogger(__name__)
+log = logging.getLogger(__package__)   # one logger per package: satsynth.synthesis
 
 SET_NAMES = ("b_under", "b_over", "w_under", "w_over", "l_over", "worst_case",
              "almost_sure_reach", "worst_case_reach")
@@ -37,7 +39,11 @@ def peak_memory_mb() -> float:
 @dataclass
 class RunResult:
     """What one run computed: the abstraction, every set as a cell mask, the controller, the
-    time of each phase (wall and CPU), iteration counts and backend statistics."""
+    time of each phase (wall and CPU), iteration counts and backend statistics; ``geometry``
+    says what the cells are (boxes, names; :class:`~satsynth.model.geometry.Geometry`).
+
+    In a notebook: ``grid_sets()``, ``to_json()``, ``plot(ax, kind, slice)`` and an HTML
+    summary (:mod:`satsynth.synthesis.views`)."""
 
     name: str
     backend: str
@@ -48,6 +54,7 @@ class RunResult:
     stats: dict = field(default_factory=dict)
     iterations: dict = field(default_factory=dict)
     cpu_times: dict[str, float] = field(default_factory=dict)
+    geometry: Geometry | None = None
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
@@ -74,6 +81,24 @@ class RunResult:
             "backend_stats": self.stats,
         }
         return out
+
+    # -- a notebook's view (satsynth.synthesis.views) --------------------------------------
+    def grid_sets(self) -> views.GridSets:
+        """Every set as a boolean array shaped like the grid, with the cells' coordinates."""
+        return views.grid_sets(self)
+
+    def to_json(self, indent: int | None = 1) -> str:
+        """The summary as one JSON document (what ``satsynth run --json`` prints)."""
+        return views.to_json(self, indent)
+
+    def plot(self, ax=None, kind: str = "sets", slice: str | None = None, **kw):
+        """Draw the run on a matplotlib axis: ``kind`` ``"sets"`` (W̲, W̄∖W̲, target),
+        ``"controller"`` (the input per cell) or ``"probability"`` (the lower bound V);
+        ``slice`` as ``satsynth plot --slice`` (e.g. ``"x3=0.5"``). Returns the axis."""
+        return views.plot(self, ax=ax, kind=kind, slice=slice, **kw)
+
+    def _repr_html_(self) -> str:
+        return views.repr_html(self)
 
 
 def build_abstraction(spec: System | Abstraction, progress=None,
@@ -131,7 +156,10 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     ctrl = Controller.from_sets([alg.to_mask(s) for s in per_input], abstraction.grid,
                                 abstraction.inputs)
     _check_invariants(abstraction, masks, ctrl)
-    return RunResult(name, backend, abstraction, masks, ctrl, times, alg.stats(), iters, cpu)
+    geo = Geometry.of_cells(name, abstraction.grid, abstraction.valid, abstraction.inputs,
+                            abstraction.cell_names)
+    return RunResult(name, backend, abstraction, masks, ctrl, times, alg.stats(), iters, cpu,
+                     geometry=geo)
 
 
 def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
@@ -167,6 +195,8 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
     r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,
                    backend_options=backend_options)
+    if isinstance(spec, System):
+        r.geometry = Geometry.of_system(spec, a.valid)
     r.times = {"abstraction": t_abs, **r.times}
     r.cpu_times = {"abstraction": c_abs, **r.cpu_times}
     return r
