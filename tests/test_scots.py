@@ -165,20 +165,22 @@ def test_domain_size_must_match_grid(tmp_path):
 
 # -- CLI ------------------------------------------------------------------------------------------
 def test_cli_export_import(tmp_path, capsys):
+    """robot-scots (a grid SCOTS reads back exactly; tests/test_scots_reader.py): export every
+    set and the controller, import the controller back."""
     run = tmp_path / "run"
-    assert cli.main(["run", str(EXAMPLES / "robot.toml"), "--out", str(run), "-q"]) == 0
+    spec = str(EXAMPLES / "robot-scots.toml")
+    assert cli.main(["run", spec, "--out", str(run), "-q"]) == 0
     assert cli.main(["scots-export", str(run), "-o", str(tmp_path / "scs"), "--sets", "all"]) == 0
     for f in ("grid.scs", "w_under.scs", "w_over.scs", "controller.scs"):
         assert (tmp_path / "scs" / f).exists()
     assert cli.main(["scots-import", str(tmp_path / "scs" / "controller.scs"), "-o",
-                     str(tmp_path / "imp"), "--spec", str(EXAMPLES / "robot.toml")]) == 0
+                     str(tmp_path / "imp"), "--spec", spec]) == 0
     c0 = runs.load_controller(run / "controller.npz")
     c1 = runs.load_controller(tmp_path / "imp" / "controller.npz")
     assert np.array_equal(c0.table, c1.table) and c1.grid == c0.grid
     # a grid mismatch is bad input
     assert cli.main(["scots-import", str(tmp_path / "scs" / "controller.scs"), "-o",
-                     str(tmp_path / "imp2"), "--spec", str(EXAMPLES / "robot.toml"),
-                     "--eta", "0.05"]) == 2
+                     str(tmp_path / "imp2"), "--spec", spec, "--eta", "0.05"]) == 2
     assert "differs" in capsys.readouterr().err
 
 

@@ -21,14 +21,14 @@ SCOTS has no periodic dimensions, no sink and no list of arbitrary inputs: satsy
 smallest uniform grid that contains every input vector (an autonomous system gets a one-point
 input grid ``{0}``), and notes periodic dimensions in a trailing ``#SCOTS:satsynth-periodic:``
 line that SCOTS ignores. SCOTS's own C++ reader re-aligns every grid to the origin (its grid
-points are integer multiples of η); a satsynth grid whose centres are not multiples of η is
-written exactly but SCOTS's reader would shift it — :func:`scots_aligned` says whether it is, and
-the export warns when it is not.
+points are integer multiples of η): a satsynth grid whose cell centres are not multiples of η
+would come back as other cells, so the writers refuse it (exit 2, naming the nearest region
+that works; :mod:`.scots_grid`) unless called with ``strict=False``. Input grids are chosen so
+that SCOTS always reads them back (their step divides every input value).
 """
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -39,6 +39,7 @@ from ..synthesis.controller import NO_INPUT, Controller
 from ..errors import SpecError
 from ..model.grid import Grid
 from . import runs
+from .scots_grid import require_representable, scots_problems
 
 VERSION_LINE = "#SCOTS:v0.2"
 PERIODIC_KEY = "#SCOTS:satsynth-periodic:"
@@ -118,16 +119,9 @@ class ScotsGrid:
 
 
 def scots_aligned(g: Grid) -> bool:
-    """True when every cell centre is an integer multiple of η (SCOTS's grid-point alignment).
-
-    SCOTS's ``read_from_file(UniformGrid&)`` rebuilds a grid from LOWER_LEFT/UPPER_RIGHT with
-    the origin as a grid point; only an aligned grid survives that unchanged.
-    """
-    for a, e in zip(ScotsGrid.from_grid(g).lower_left, g.eta):
-        k = a / e
-        if abs(k - round(k)) > _ALIGN_TOL:
-            return False
-    return True
+    """True when every cell centre is an integer multiple of η (exact), the grids SCOTS's
+    ``read_from_file(UniformGrid&)`` rebuilds unchanged (:mod:`.scots_grid`)."""
+    return not scots_problems(g)
 
 
 def same_grid(a: Grid, b: Grid, rel: float = 1e-9) -> bool:
@@ -141,17 +135,23 @@ def same_grid(a: Grid, b: Grid, rel: float = 1e-9) -> bool:
     return True
 
 
-def _uniform_step(vals: np.ndarray, d: int) -> float:
-    """The step of a uniform grid through the sorted distinct values ``vals`` of input
-    coordinate d: the smallest difference divided by the least k ≤ 64 that fits."""
-    diffs = np.diff(vals)
-    for k in range(1, 65):
-        cand = float(diffs.min() / k)
-        q = (vals - vals[0]) / cand
-        if np.all(np.abs(q - np.round(q)) < 1e-9 * max(1.0, np.abs(q).max())):
-            return cand
-    raise SpecError("inputs", f"the values of input coordinate {d} ({vals.tolist()}) "
-                    "do not lie on a uniform grid", "SCOTS needs inputs on a grid")
+#: input grid points per dimension at most (SCOTS allocates a state × input table)
+MAX_INPUT_POINTS = 1024
+
+
+def _uniform_step(vals: np.ndarray, d: int) -> Fraction:
+    """The step of the input grid of coordinate d: the greatest common divisor of its values
+    (the exact decimals of their shortest repr), so every value — the first included — is an
+    integer multiple of it and SCOTS's reader, which puts grid points at multiples of η, gets
+    the same points back."""
+    fr = [Fraction(repr(float(v))) for v in vals]
+    den = math.lcm(*(v.denominator for v in fr))
+    step = Fraction(math.gcd(*(int(v * den) for v in fr)), den)
+    if step == 0 or (fr[-1] - fr[0]) / step + 1 > MAX_INPUT_POINTS:
+        raise SpecError("inputs", f"the values of input coordinate {d} ({vals.tolist()}) "
+                        f"lie on no uniform grid through 0 of at most {MAX_INPUT_POINTS} points",
+                        "SCOTS needs inputs on a grid")
+    return step
 
 
 def input_grid(inputs) -> tuple[ScotsGrid, np.ndarray]:
@@ -169,13 +169,13 @@ def input_grid(inputs) -> tuple[ScotsGrid, np.ndarray]:
     eta, ll, ur, idx = [], [], [], np.zeros(arr.shape, dtype=np.int64)
     for d in range(m):
         vals = np.unique(arr[:, d])
-        v0 = vals[0]
-        step = _uniform_step(vals, d) if len(vals) > 1 else 1.0
-        q = np.round((arr[:, d] - v0) / step).astype(np.int64)
+        v0 = Fraction(repr(float(vals[0])))
+        step = _uniform_step(vals, d) if vals.any() else Fraction(1)
+        q = [int((Fraction(repr(float(v))) - v0) / step) for v in arr[:, d]]
         idx[:, d] = q
-        # store the step and the end points as the exact decimal of the shortest repr
-        eta.append(Fraction(repr(float(step))))
-        ll.append(Fraction(repr(float(v0))))
+        # the step and the end points as exact decimals (of the values' shortest repr)
+        eta.append(step)
+        ll.append(v0)
         ur.append(Fraction(repr(float(vals[-1]))))
     g = ScotsGrid(tuple(eta), tuple(ll), tuple(ur))
     n = g.n
@@ -190,38 +190,39 @@ def _trailer(grid: Grid) -> list[str]:
     return []
 
 
-def _warn_alignment(grid: Grid, path, warn) -> None:
-    if warn and not scots_aligned(grid):
-        print(f"satsynth: note: {path}: the cell centres are not integer multiples of eta; the "
-              "file is exact, but SCOTS's C++ reader re-aligns grids to the origin and would "
-              "shift this one (docs/scots-interop.md)", file=sys.stderr)
+def _check(grid: Grid, path, warn: bool, strict: bool | None) -> None:
+    """Refuse (SpecError, exit 2) a grid SCOTS would read back as other cells, unless
+    ``strict=False`` (or the older ``warn=False``): satsynth itself reads any grid back exactly."""
+    if (warn if strict is None else strict):
+        require_representable(grid, str(path))
 
 
-def write_grid(grid: Grid, path, warn: bool = True) -> Path:
-    """The state grid as a SCOTS UNIFORMGRID file."""
+def write_grid(grid: Grid, path, warn: bool = True, strict: bool | None = None) -> Path:
+    """The state grid as a SCOTS UNIFORMGRID file (refused if SCOTS would misread it)."""
     p = Path(path)
+    _check(grid, p, warn, strict)
     lines = [VERSION_LINE, *ScotsGrid.from_grid(grid).lines(), *_trailer(grid)]
     p.write_text("\n".join(lines) + "\n")
-    _warn_alignment(grid, p, warn)
     return p
 
 
-def write_set(grid: Grid, mask, path, warn: bool = True) -> Path:
+def write_set(grid: Grid, mask, path, warn: bool = True, strict: bool | None = None) -> Path:
     """A set of cells as UNIFORMGRID + SET_OF_GRIDPOINTS (ids, dimension 0 fastest)."""
     mask = np.asarray(mask, dtype=bool)
     if mask.shape != (grid.size,):
         raise ValueError(f"mask of shape {mask.shape} for a grid of {grid.size} cells")
     ids = np.flatnonzero(mask)
     p = Path(path)
+    _check(grid, p, warn, strict)
     lines = [VERSION_LINE, *ScotsGrid.from_grid(grid).lines(), "#TYPE:SET_OF_GRIDPOINTS",
              "#VECTOR:GRIDPOINTS", f"#BEGIN:{len(ids)}", *map(str, ids.tolist()), "#END",
              *_trailer(grid)]
     p.write_text("\n".join(lines) + "\n")
-    _warn_alignment(grid, p, warn)
     return p
 
 
-def write_controller(ctrl: Controller, path, warn: bool = True) -> Path:
+def write_controller(ctrl: Controller, path, warn: bool = True,
+                     strict: bool | None = None) -> Path:
     """The controller as a SCOTS STATICCONTROLLER (one valid input per winning state).
 
     The WINNINGDOMAIN matrix is written in its ``N M`` form, M the number of input grid points,
@@ -229,6 +230,7 @@ def write_controller(ctrl: Controller, path, warn: bool = True) -> Path:
     """
     if ctrl.grid is None:
         raise SpecError("controller", "a finite abstraction has no grid", "SCOTS files need a grid")
+    _check(ctrl.grid, path, warn, strict)
     ig, ids = input_grid(ctrl.inputs)
     table = np.asarray(ctrl.table)
     rows = np.flatnonzero(table != NO_INPUT)
@@ -240,28 +242,29 @@ def write_controller(ctrl: Controller, path, warn: bool = True) -> Path:
     lines += ["#END", *_trailer(ctrl.grid)]
     p = Path(path)
     p.write_text("\n".join(lines) + "\n")
-    _warn_alignment(ctrl.grid, p, warn)
     return p
 
 
-def export_run(run_dir, out_dir, sets=("w_under",), warn: bool = True) -> list[Path]:
+def export_run(run_dir, out_dir, sets=("w_under",), warn: bool = True,
+               strict: bool | None = None) -> list[Path]:
     """A run directory of ``satsynth run`` → grid.scs, one SET_OF_GRIDPOINTS file per set,
-    controller.scs."""
+    controller.scs — nothing is written when SCOTS could not read the grid back as the same
+    cells (SpecError naming the nearest region that it could)."""
     run = Path(run_dir)
     masks, grid = runs.load_sets(run / "sets.npz")
     ctrl = runs.load_controller(run / "controller.npz")
     if grid is None:
         raise SpecError(str(run), "is a run of a finite abstraction (no grid)",
                         "SCOTS files need a uniform grid")
+    names = sorted(masks) if "all" in sets else list(sets)
+    for k in [k for k in names if k not in masks]:
+        raise SpecError("--sets", f"the run has no set {k!r}", f"choose from {sorted(masks)}")
+    _check(grid, run, warn, strict)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    written = [write_grid(grid, out / "grid.scs", warn=warn)]
-    names = sorted(masks) if "all" in sets else list(sets)
-    for k in names:
-        if k not in masks:
-            raise SpecError("--sets", f"the run has no set {k!r}", f"choose from {sorted(masks)}")
-        written.append(write_set(grid, masks[k], out / f"{k}.scs", warn=False))
-    written.append(write_controller(ctrl, out / "controller.scs", warn=False))
+    written = [write_grid(grid, out / "grid.scs", strict=False)]
+    written += [write_set(grid, masks[k], out / f"{k}.scs", strict=False) for k in names]
+    written.append(write_controller(ctrl, out / "controller.scs", strict=False))
     return written
 
 
