@@ -45,7 +45,7 @@ class BddManager:
         order = [f"u_{k}" for k in reversed(range(enc.n_input_bits))] + ["s", "sp"]
         for d in range(enc.dim):
             for k in reversed(range(enc.bits[d])):
-                order += [f"x{d}_{k}", f"x{d}_{k}p"]
+                order += [enc.bit_name(d, k), enc.bit_name(d, k, True)]
         self.order = order
         for v in order:
             self.bdd.add_var(v)

@@ -60,7 +60,7 @@ def relation_bdd(mgr: BddManager, codes: PairCodes, rel):
     for d in range(enc.dim):
         n_d, b_d = enc.n[d], enc.bits[d]
         b = tables.live_bounds(d)
-        ys = [f"x{d}_{k}p" for k in range(b_d)]
+        ys = [enc.bit_name(d, k, True) for k in range(b_d)]
         lob: list = []
         hib: list = []
         for vals, out in ((b.lo, lob), (b.hi, hib)):

@@ -9,14 +9,15 @@ Bit order
 A state code is the concatenation, dimension 0 first, of the per-dimension cell indices in
 binary, **least significant bit first**, followed by one sink bit::
 
-    state_vars = [x0_0, x0_1, ..., x0_{b0-1}, x1_0, ..., x{D-1}_{b_{D-1}-1}, s]
+    state_vars = [x1_0, x1_1, ..., x1_{b1-1}, x2_0, ..., x{D}_{b_D-1}, s]
 
-``x{d}_{k}`` is bit k (weight 2^k) of the index of dimension d; ``b_d = max(1, ceil(log2 n_d))``.
+``x{i}_{k}`` is bit k (weight 2^k) of the index of the state variable ``x{i}`` of the spec
+(dimension d = i − 1; :meth:`Encoding.bit_name`); ``b = max(1, ceil(log2 n))`` bits each.
 The integer *code* of a state has bit j equal to ``state_vars[j]``; a cell with multi-index
 ``(i_0, ..., i_{D-1})`` has code ``Σ_d i_d << off_d`` (sink bit 0). The sink φ has the code
 with only ``s`` set (all index bits 0). Inputs: ``u_0 .. u_{m-1}`` (LSB first,
 ``m = ceil(log2 |U|)``, 0 bits when |U| = 1). The successor (primed) copy has the same layout
-with names ``x{d}_{k}p`` and ``sp``.
+with names ``x{i}_{k}p`` and ``sp``.
 
 Variable numbering (1-based, for cubes and DIMACS): ``state_vars``, then ``input_vars``,
 then ``next_vars``.
@@ -74,14 +75,22 @@ class Encoding:
         self.n_state_bits = self.n_index_bits + 1          # + sink bit
         self.sink_bit = self.n_index_bits
         self.n_input_bits = math.ceil(math.log2(self.n_inputs)) if self.n_inputs > 1 else 0
-        self.state_vars = [f"x{d}_{k}" for d in range(self.dim) for k in range(self.bits[d])] + ["s"]
+        self.state_vars = [self.bit_name(d, k) for d in range(self.dim)
+                           for k in range(self.bits[d])] + ["s"]
         self.input_vars = [f"u_{k}" for k in range(self.n_input_bits)]
-        self.next_vars = [f"x{d}_{k}p" for d in range(self.dim) for k in range(self.bits[d])] + ["sp"]
+        self.next_vars = [self.bit_name(d, k, True) for d in range(self.dim)
+                          for k in range(self.bits[d])] + ["sp"]
         self.all_vars = self.state_vars + self.input_vars + self.next_vars
         self._index = {v: i + 1 for i, v in enumerate(self.all_vars)}
         self.sink_code = 1 << self.sink_bit
 
     # -- variables -----------------------------------------------------------------------------
+    @staticmethod
+    def bit_name(d: int, k: int, primed: bool = False) -> str:
+        """The name of bit k of dimension d (0-based): ``x{d+1}_{k}``, after the spec's state
+        variable ``x{d+1}``; ``p`` appended for the successor copy."""
+        return f"x{d + 1}_{k}" + ("p" if primed else "")
+
     def var(self, name: str) -> int:
         """1-based number of a variable (DIMACS numbering of this encoding)."""
         return self._index[name]
@@ -104,7 +113,8 @@ class Encoding:
                 for k in range(self.bits[d]):
                     v = self.state_var(d, k, primed)
                     out.append({"var": v, "name": self.all_vars[v - 1], "role": role,
-                                "dim": d, "bit": k, "n": self.n[d], "periodic": self.periodic[d]})
+                                "state": f"x{d + 1}", "dim": d, "bit": k, "n": self.n[d],
+                                "periodic": self.periodic[d]})
             v = self.sink_var(primed)
             out.append({"var": v, "name": self.all_vars[v - 1], "role": role + "_sink"})
         for k in range(self.n_input_bits):

@@ -26,11 +26,9 @@ def cmd_export(args) -> int:
     fs = compute(a, what=[args.what])
     f = fs[args.what]
     info = f.write(args.output, args.format)
-    vm = f.var_map()
     if args.varmap:
         with open(args.varmap, "w") as fh:
-            json.dump({"formula": f.name, "kind": f.kind, "format": args.format,
-                       "variables": vm, "encoding": f.enc.describe()}, fh, indent=1)
+            json.dump(f.varmap(args.format), fh, indent=1)
     msg = f"{f.name}: {f.kind} over {f.n_vars} variables"
     if f.kind == "set":
         msg += f", {int(np.count_nonzero(fs.alg.to_mask(f.root)))} cells"

@@ -23,7 +23,7 @@ CLI: ``satsynth export SPEC.toml --what w_under|w_over|l_over|controller|f_over|
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,6 +49,7 @@ class Formula:
     root: int
     kind: str
     name: str
+    _cover: list | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def enc(self):
@@ -145,10 +146,13 @@ class Formula:
         return None
 
     def cubes(self) -> list[tuple]:
-        """A cube cover of a set by SAT enumeration (each model lifted by an unsat core)."""
+        """A cube cover of a set by SAT enumeration (each model lifted by an unsat core),
+        enumerated once: every call returns the same cover."""
         if self.kind != "set":
             raise ValueError("cubes() is defined for sets")
-        return self.alg.model_cubes(self.root)
+        if self._cover is None:
+            self._cover = list(self.alg.model_cubes(self.root))
+        return list(self._cover)
 
     def cell_mask(self) -> np.ndarray:
         """The set's cells, decoded from its SAT-enumerated cube cover."""
@@ -162,11 +166,42 @@ class Formula:
         return int(self.cell_mask().sum())
 
     def boxes(self, real: bool = False) -> list:
-        """The set as index boxes ``(lo, hi)`` (inclusive) or exact real boxes (a cover)."""
-        out = []
-        for c in self.cubes():
-            out.extend(self.enc.cube_real_boxes(c) if real else self.enc.cube_boxes(c))
-        return out
+        """The set as index boxes ``(lo, hi)`` (inclusive) or exact real boxes
+        ``[line(lo), line(hi + 1)]`` — one cover, the same on every call, so that
+        ``boxes()[i]`` and ``boxes(real=True)[i]`` are the same box (:meth:`box_pairs`)."""
+        if real:
+            return [r for _, r in self.box_pairs()]
+        return [b for c in self.cubes() for b in self.enc.cube_boxes(c)]
+
+    def box_pairs(self) -> list[tuple[tuple, tuple]]:
+        """``(index box, real box)`` per box of the set's cover (requires a grid)."""
+        g = self.enc.grid
+        if g is None:
+            raise ValueError("a finite abstraction has no geometry")
+        return [((lo, hi), (tuple(g.line(d, a) for d, a in enumerate(lo)),
+                            tuple(g.line(d, b + 1) for d, b in enumerate(hi))))
+                for lo, hi in self.boxes()]
+
+    def varmap(self, fmt: str) -> dict:
+        """The variable map ``export --varmap`` writes: every variable (state bits named after
+        the spec's variables, ``x1_*``), and what another tool needs to map real points to
+        bits — the region bounds, η, cell counts, periodic flags and input vectors."""
+        e = self.enc
+        g = e.grid
+        a = self.alg.abstraction
+        grid = None if g is None else {
+            "lo": [str(v) for v in g.lo], "hi": [str(v) for v in g.hi],
+            "lo_float": [float(v) for v in g.lo], "hi_float": [float(v) for v in g.hi],
+            "eta": [str(v) for v in g.eta], "eta_float": [float(v) for v in g.eta],
+            "n": list(g.n), "periodic": list(g.periodic),
+            "state_names": [f"x{d + 1}" for d in range(g.dim)],
+            "cell": "index i of x_d: lo_d + i*eta_d <= x_d < lo_d + (i+1)*eta_d (the last "
+                    "cell closed); the bits x{d+1}_k of a state (x{d+1} the spec variable) are i in binary, LSB first"}
+        return {"formula": self.name, "kind": self.kind, "format": fmt,
+                "variables": self.var_map(), "encoding": e.describe(), "grid": grid,
+                "inputs": a.inputs, "input_code": "input k (0-based, the order of inputs) "
+                "is the code of the bits u_*, LSB first",
+                "cell_names": a.cell_names}
 
 
 class FormulaSet(dict):

@@ -49,8 +49,8 @@ def draw_sets(ax, geo: Geometry, sets: dict, view: View, backend: str | None = N
     n_wu = int(np.count_nonzero(sets["w_under"]))
     n_wo = int(np.count_nonzero(sets["w_over"]))
     ratio = f"{100 * n_wu / n_wo:.1f}%" if n_wo else "n/a"
-    what = (f"|W_under| = {n_wu}, |W_over| = {n_wo} of {int(geo.valid.sum())} cells, "
-            f"λ(W_under)/λ(W_over) = {ratio}")
+    what = (f"W_under {n_wu}, W_over {n_wo} of {int(geo.valid.sum())} cells "
+            f"(λ(W_under)/λ(W_over) = {ratio})")
     if n_wu == 0:
         what += " — W_under is EMPTY"
     F.title(ax, geo, view, backend, what)
