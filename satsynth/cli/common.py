@@ -18,6 +18,15 @@ from ..synthesis.views import json_default
 
 
 # -- progress ---------------------------------------------------------------------------------
+#: seconds between two redraws of a progress line (a phase shorter than this shows nothing)
+REFRESH_SECONDS = 0.2
+
+
+def stderr_is_terminal() -> bool:
+    """Is stderr a terminal? (progress is drawn only there)"""
+    return sys.stderr.isatty()
+
+
 class Progress:
     """Progress of long phases on stderr, drawn by :mod:`tqdm` — only when stderr is a terminal
     (or ``enabled=True``) and never under ``-q`` (``enabled=False``).
@@ -29,8 +38,9 @@ class Progress:
     clears whatever is shown.
     """
 
-    def __init__(self, enabled: bool | None = None):
-        self.enabled = sys.stderr.isatty() if enabled is None else bool(enabled)
+    def __init__(self, enabled: bool | None = None, interval: float | None = None):
+        self.enabled = stderr_is_terminal() if enabled is None else bool(enabled)
+        self.interval = REFRESH_SECONDS if interval is None else interval
         self._bar: Any = None
         self._key: str | None = None
 
@@ -38,7 +48,7 @@ class Progress:
         if self._key != key or self._bar is None:
             self.done()
             self._bar = tqdm(total=total, desc=key, unit=unit, file=sys.stderr, leave=False,
-                             dynamic_ncols=True, mininterval=0.2)
+                             dynamic_ncols=True, mininterval=self.interval)
             self._key = key
         return self._bar
 
@@ -102,7 +112,6 @@ def configure_logging(args) -> None:
     h.setFormatter(logging.Formatter("%(name)s: %(message)s"))
     root.addHandler(h)
     root.setLevel(level)
-    root.propagate = False
 
 
 def progress_of(args) -> Progress:
