@@ -270,3 +270,20 @@ def test_cli_plot_kinds(tmp_path, capsys):
     assert "unknown state variable 'x4'" in capsys.readouterr().err
     assert cli.main(["plot", str(EXAMPLES / "dubins.toml"), "--eta", "0.25", "--dims", "x1,x3",
                      "--slice", "x2=1.5", "-o", str(tmp_path / "d.png")]) == 0
+
+
+def test_readme_figures_are_made_by_the_script(tmp_path):
+    """docs/make_figures.py writes the README's PNGs (committed with it): same files, same
+    pixel size, small."""
+    import importlib.util
+    from support import ROOT
+    spec = importlib.util.spec_from_file_location("make_figures", ROOT / "docs" / "make_figures.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    made = mod.main(["--out", str(tmp_path)])
+    assert sorted(p.name for p in made) == ["controller.png", "sets-projection.png", "sets.png"]
+    for p in made:
+        committed = ROOT / "docs" / "figures" / p.name
+        head, new = committed.read_bytes()[16:24], p.read_bytes()[16:24]
+        assert head == new                                   # width and height
+        assert int.from_bytes(new[:4], "big") == 756 and committed.stat().st_size < 100_000

@@ -54,14 +54,15 @@ def draw(ax, kind: str, geo: Geometry, view: View, sets: dict | None = None, con
     raise SpecError("kind", f"unknown figure kind {kind!r}", f"choose one of {list(KINDS)}")
 
 
-def write_figure(path, kind: str, geo: Geometry, view: View, **kw) -> Path:
+def write_figure(path, kind: str, geo: Geometry, view: View, dpi: float | None = None,
+                 **kw) -> Path:
     """Draw one figure (see :func:`draw`) on a new standard-size figure and write it; the
     format follows the suffix (.png, .svg or .pdf; anything else is refused)."""
     figure.check_output(path)
     fig = figure.new_figure()
     ax = fig.add_subplot()
     draw(ax, kind, geo, view, **kw)
-    return figure.save(fig, path)
+    return figure.save(fig, path, dpi)
 
 
 def probability_values(result) -> np.ndarray | None:

@@ -56,11 +56,12 @@ def check_output(path) -> Path:
     return p
 
 
-def save(fig, path) -> Path:
-    """Write the figure; the format follows the suffix (PNG, SVG or PDF)."""
+def save(fig, path, dpi: float | None = None) -> Path:
+    """Write the figure; the format follows the suffix (PNG, SVG or PDF); ``dpi`` scales a
+    PNG (default: the figure's 120, i.e. 1296 px wide)."""
     p = check_output(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, format=p.suffix.lower()[1:])
+    fig.savefig(p, format=p.suffix.lower()[1:], dpi=dpi or "figure")
     return p
 
 
