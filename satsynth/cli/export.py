@@ -9,7 +9,7 @@ import numpy as np
 from ..abstraction.core import Abstraction, abstract
 from ..errors import SpecError
 from ..formats.formulas import FORMATS, WHATS, compute
-from .common import add_spec_args, load_spec
+from .common import add_spec_args, load_spec, progress_of
 
 
 def cmd_export(args) -> int:
@@ -22,8 +22,10 @@ def cmd_export(args) -> int:
     if not args.output:
         raise SpecError("-o", "no output file given", "add -o FILE")
     spec = load_spec(args)
-    a = spec if isinstance(spec, Abstraction) else abstract(spec)
-    fs = compute(a, what=[args.what])
+    prog = progress_of(args)
+    a = spec if isinstance(spec, Abstraction) else abstract(spec, progress=prog.bar("abstraction"))
+    fs = compute(a, what=[args.what], progress=prog.fixpoint)
+    prog.done()
     f = fs[args.what]
     info = f.write(args.output, args.format)
     if args.varmap:

@@ -9,7 +9,7 @@ from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from ..formats import abstraction_json, runs, scots
 from ..synthesis.pipeline import build_abstraction, synthesize
-from .common import add_spec_args, load_spec, print_summary
+from .common import add_spec_args, load_spec, print_summary, progress_of
 
 
 def cmd_scots_export(args) -> int:
@@ -62,7 +62,9 @@ def cmd_scots_import(args) -> int:
 
 def cmd_abstraction_export(args) -> int:
     """Compute the abstraction of a spec and write it as JSON."""
-    a, t = build_abstraction(load_spec(args))
+    prog = progress_of(args)
+    a, t = build_abstraction(load_spec(args), progress=prog.bar("abstraction"))
+    prog.done()
     p = abstraction_json.save(a, args.output)
     print(f"wrote {p}: {int(a.valid.sum())} cells, {a.n_inputs} inputs ({t:.2f}s abstraction)")
     return 0
@@ -71,7 +73,10 @@ def cmd_abstraction_export(args) -> int:
 def cmd_abstraction_run(args) -> int:
     """Synthesise from an abstraction JSON file (every set and the controller)."""
     a = abstraction_json.load(args.file)
-    r = synthesize(a, backend=args.backend, name=a.info.get("name", Path(args.file).stem))
+    prog = progress_of(args)
+    r = synthesize(a, backend=args.backend, name=a.info.get("name", Path(args.file).stem),
+                   progress=prog.fixpoint)
+    prog.done()
     s = r.summary()
     print_summary(s, out=sys.stdout)
     if args.out:

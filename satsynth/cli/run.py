@@ -26,7 +26,7 @@ def cmd_run(args) -> int:
             raise SpecError("--verify-reach", "a finite abstraction has no dynamics to verify",
                             "drop --verify-reach")
         if not verify_before_run(spec, timeout=args.timeout, jobs=args.jobs,
-                                 progress=prog.bar("verify-reach"),
+                                 progress=prog.bar("z3 proofs (verify-reach)"),
                                  out=io.StringIO() if args.quiet else out_stream):
             print("satsynth: verify-reach found boxes it could not prove; not synthesising",
                   file=sys.stderr)
@@ -34,7 +34,8 @@ def cmd_run(args) -> int:
     phi_override = None
     if args.tighten and isinstance(spec, System):
         phi_override = tightened_phi(spec, timeout=args.timeout, jobs=args.jobs,
-                                     where=args.tighten_where)
+                                     where=args.tighten_where,
+                                     progress=prog.bar("z3 tightening"))
     r = pipeline.run(spec, backend=args.backend, warm_start=not args.cold,
                      progress=prog.fixpoint, abstraction_progress=prog.bar("abstraction"),
                      phi_override=phi_override, extras=args.all_sets)

@@ -233,8 +233,10 @@ def relation_formula(alg, rel: str) -> Formula:
                    {"fo": "f_over", "fu": "f_under"}[rel])
 
 
-def compute(abstraction, keep_iterates: bool = False, what=None, alg=None) -> FormulaSet:
-    """Run the fixed points on the SAT backend and return their formulas."""
+def compute(abstraction, keep_iterates: bool = False, what=None, alg=None,
+            progress=None) -> FormulaSet:
+    """Run the fixed points on the SAT backend and return their formulas;
+    ``progress(name, outer, inner, size)`` reports each fixed point."""
     alg = alg or SatAlgebra(abstraction)
     out = FormulaSet()
     out.alg = alg
@@ -247,9 +249,9 @@ def compute(abstraction, keep_iterates: bool = False, what=None, alg=None) -> Fo
     out["f_over"] = relation_formula(alg, "fo")
     out["f_under"] = relation_formula(alg, "fu")
     if want & {"w_over", "w_under", "controller", "l_over"}:
-        wo = fp.w_over(alg, bo, keep_iterates=keep_iterates)
+        wo = fp.w_over(alg, bo, keep_iterates=keep_iterates, progress=progress)
         out["w_over"] = set_formula(alg, wo.set, "w_over")
-        wu = fp.w_under(alg, bu, start=wo.set, keep_iterates=keep_iterates)
+        wu = fp.w_under(alg, bu, start=wo.set, keep_iterates=keep_iterates, progress=progress)
         out["w_under"] = set_formula(alg, wu.set, "w_under")
         for r in (wo, wu):
             if keep_iterates:
@@ -262,5 +264,6 @@ def compute(abstraction, keep_iterates: bool = False, what=None, alg=None) -> Fo
         if want & {"l_over"}:
             out["l_over"] = set_formula(alg, fp.l_over(alg, wu.set).set, "l_over")
     if "worst_case" in want:
-        out["worst_case"] = set_formula(alg, fp.worst_case_buchi(alg, bu).set, "worst_case")
+        out["worst_case"] = set_formula(alg, fp.worst_case_buchi(alg, bu, progress=progress).set,
+                                        "worst_case")
     return out
