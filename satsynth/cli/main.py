@@ -34,17 +34,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 def add_global_options(p, top: bool) -> None:
     """``-v``/``-vv``, ``--log-level``, ``-q`` and ``--debug``, accepted before the command
-    (``top``) and after it (there without defaults, so they never undo what came before)."""
+    (``top``) and after it (there without defaults, so they never undo what came before). A
+    command that defines one of them itself keeps its own."""
     def d(value):
         return value if top else argparse.SUPPRESS
-    p.add_argument("-v", "--verbose", action="count", default=d(0),
-                   help="log more: -v fixed points entering and leaving, -vv everything")
-    p.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default=d(None),
-                   help="the logging level (overrides -v)")
-    p.add_argument("-q", "--quiet", action="store_true", default=d(False),
-                   help="no progress display (and, for run, no summary)")
-    p.add_argument("--debug", action="store_true", default=d(False),
-                   help="show tracebacks and debug logs")
+    options = (
+        (("-v", "--verbose"), dict(action="count", default=d(0),
+                                   help="log more: -v fixed points entering and leaving, "
+                                   "-vv everything")),
+        (("--log-level",), dict(type=str.upper, choices=LOG_LEVELS, default=d(None),
+                                help="the logging level (overrides -v)")),
+        (("-q", "--quiet"), dict(action="store_true", default=d(False),
+                                 help="no progress display (and, for run, no summary)")),
+        (("--debug",), dict(action="store_true", default=d(False),
+                            help="show tracebacks and debug logs")))
+    for flags, kw in options:
+        try:
+            p.add_argument(*flags, **kw)
+        except argparse.ArgumentError:   # the command has its own option of that name
+            pass
 
 
 #: options whose value may start with "-" (a negative coordinate)
