@@ -198,8 +198,9 @@ def cmd_plot(args) -> int:
     if status is not None:
         for k, st in enumerate(status):
             if st != "ok":
-                print(f"trajectory {k}: {'no input outside W_under' if st == 'no-input' else 'left the working region'} — "
-                      "drawn up to where it stopped")
+                why = "no input outside W_under" if st == "no-input" else \
+                    "left the working region"
+                print(f"trajectory {k} stopped: {why} (drawn up to there, marked in the legend)")
     print(f"wrote {out}")
     return 0
 
