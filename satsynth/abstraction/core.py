@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from .phi import METHODS, jacobian, phi_vars
 from .relation import BoxRelation, Relation
 from .successors import (NoiseBounds, meets_boxes, reduced_boxes, removed_boxes, slab_vars,
                          successor_boxes)
+
+if TYPE_CHECKING:
+    from .probability import ExplicitBounds
 
 _CHUNK = 1 << 17
 _SLAB = 1 << 15       # elements per array of the Φ evaluation of a slab (stay in cache)
@@ -51,6 +54,7 @@ class Abstraction:
     phi_lo: np.ndarray | None = None   # float[N, U, n] when computed from a system
     phi_hi: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    probabilities: "ExplicitBounds | None" = None   # a finite abstraction's p_lo/p_hi (SPEC §9)
 
     def relation(self, which: str) -> Relation:
         """``"fo"`` → Fo, ``"fu"`` → Fu."""

@@ -19,6 +19,8 @@ A *system* file (``kind = "system"``, the default)::
     [noise]                  # the support D of the noise density
     lo = [-0.02, -0.02]
     hi = [0.02, 0.02]
+    density = "uniform"      # optional (SPEC §9): "uniform" or "truncated-normal"
+    # sigma = [0.01, 0.01]   # truncated-normal only: one σ per dimension
     [target]                 # the Büchi target box B
     lo = [-1.2, -2.9]
     hi = [-0.9, -2.0]
@@ -85,7 +87,9 @@ def _box(data: dict, key: str, required=True):
     t = _table(data, key, required)
     if not t:
         return None
-    _unknown(t.keys(), {"lo", "hi", "periodic"} if key == "region" else {"lo", "hi"}, f"{key}.")
+    allowed = {"lo", "hi", "periodic"} if key == "region" else \
+        {"lo", "hi", "density", "sigma"} if key == "noise" else {"lo", "hi"}
+    _unknown(t.keys(), allowed, f"{key}.")
     for side in ("lo", "hi"):
         if side not in t:
             raise SpecError(f"{key}.{side}", "missing", f"give {key}.lo and {key}.hi")
@@ -174,7 +178,9 @@ def from_dict(data: dict, default_name: str = "system") -> System | FiniteSpec:
             raise SpecError(f"obstacles[{i}]", "needs lo and hi", "give both corners")
         obs.append((o["lo"], o["hi"]))
     dyn = _table(data, "dynamics")
+    noise_t = _table(data, "noise")
     return make_system(region=region, eta=grid["eta"], inputs=values, noise=_box(data, "noise"),
+                       density=noise_t.get("density", "uniform"), sigma=noise_t.get("sigma"),
                        target=_box(data, "target"), dynamics=dyn, obstacles=obs,
                        periodic=per, noise_under=_box(data, "noise_under", required=False),
                        params=params, name=name, source=data)

@@ -17,6 +17,7 @@ from . import expr as E
 from . import parse as P
 from ..errors import SpecError
 from .grid import Grid
+from .noise import NoiseModel, make_noise, uniform
 
 Box = tuple[tuple[Fraction, ...], tuple[Fraction, ...]]
 
@@ -40,6 +41,12 @@ class System:
     target: Box
     dynamics: tuple[tuple[E.Expr, ...], ...]
     source: Mapping[str, Any] = field(default_factory=dict, compare=False)
+    density: NoiseModel | None = None     # the noise density on D (SPEC §9); None: uniform
+
+    @property
+    def noise_model(self) -> NoiseModel:
+        """The declared noise density on D (``uniform`` unless ``[noise] density`` says)."""
+        return self.density if self.density is not None else uniform(self.noise)
 
     @property
     def dim(self) -> int:
@@ -138,7 +145,8 @@ def _inside(box: Box, region: Box, field_: str, what: str):
 
 def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), periodic=(),
                 noise_under=None, params: Mapping[str, Any] | None = None, name: str = "system",
-                source: Mapping[str, Any] | None = None) -> System:
+                source: Mapping[str, Any] | None = None, density: str = "uniform",
+                sigma=None) -> System:
     """Validate and build a :class:`System` (the Python API).
 
     ``region``, ``noise``, ``target`` and each obstacle are ``(lo, hi)`` pairs of vectors;
@@ -146,7 +154,9 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     autonomous system has one, e.g. ``[[]]`` or ``[[0]]``); ``periodic`` lists the dimensions
     (0-based) that wrap; ``dynamics`` is either a function ``f(x, u)`` returning n expressions
     (``x`` symbolic, ``u`` a tuple of floats) or a list of n expression strings over
-    ``x1..xn``, ``u1..um`` and ``params``.
+    ``x1..xn``, ``u1..um`` and ``params``. ``density`` (``"uniform"`` or
+    ``"truncated-normal"``) and ``sigma`` (one σ per dimension, truncated-normal only) declare
+    the noise density on ``noise`` for the quantitative step (SPEC §9).
     """
     params = {str(k): P.eval_constant(v, f"parameters.{k}") for k, v in (params or {}).items()}
     for k in params:
@@ -208,6 +218,8 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
             if not (noise_b[0][d] <= nu[0][d] <= nu[1][d] <= noise_b[1][d]):
                 raise SpecError("noise_under", f"dimension {d} is not inside the noise box",
                                 "give a sub-box of noise on which the density is positive")
+    noise_m = make_noise(noise_b, density, sigma,
+                         convert=lambda v, f: P.eval_constant(v, f, params))
     target_b = _box(target, n, "target", params)
     _inside(target_b, region, "target", "target")
 
@@ -262,7 +274,8 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     return System(name=name, region=region, eta=tuple(eta_v), periodic=tuple(per),
                   obstacles=tuple(obstacles_b), inputs=tuple(ins), noise=noise_b,
                   noise_under=nu, target=target_b, dynamics=tuple(dyn),
-                  source=dict(source or {}))
+                  source=dict(source or {}),
+                  density=None if noise_m.density == "uniform" else noise_m)
 
 
 def _len_of(box, field_):

@@ -1,8 +1,11 @@
-"""The refined controller C(s) = Ĉ(Q(s)) (paper Sec. 4.4, Thm. 5; SPEC §5) and simulation.
+"""The refined controller C(s) = Ĉ(Q(s)) (paper Sec. 4.4, Thm. 5; SPEC §5, §9) and simulation.
 
 :class:`Controller` holds the abstract controller as one input index per cell (−1: no input,
-outside W̲) and refines it through the grid's cell locator Q. Outside W̲ it says so (``None``)
-rather than guessing. :func:`simulate` runs the closed loop with noise drawn uniformly from D.
+outside W̲) and refines it through the grid's cell locator Q. With the method's second step
+(SPEC §9) it also holds ``reach_table``, the input maximising the lower bound on ``P(◇W̲)``
+outside W̲ (−1 where that bound is 0), so that ``C`` is defined on all of ``{V > 0}``. Where no
+input is defined it says so (``None``) rather than guessing. :func:`simulate` runs the closed
+loop with noise drawn uniformly from D.
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ class Controller:
     grid: Grid | None
     inputs: list            # the input vectors (floats) or names
     table: np.ndarray       # int[N]: input index per cell, NO_INPUT outside W̲
+    reach_table: np.ndarray | None = None   # int32[N]: step two's input outside W̲ (SPEC §9)
 
     @staticmethod
     def from_sets(per_input_masks: list[np.ndarray], grid, inputs) -> "Controller":
@@ -43,19 +47,36 @@ class Controller:
         """The cells with an input (W̲ for a synthesised controller)."""
         return self.table != NO_INPUT
 
+    @property
+    def reach_domain(self) -> np.ndarray:
+        """The cells with an input: W̲, and {V > 0} once ``reach_table`` is set."""
+        if self.reach_table is None:
+            return self.domain
+        return self.domain | (self.reach_table != NO_INPUT)
+
+    def cell_input(self, ids: np.ndarray) -> np.ndarray:
+        """Ĉ per cell id: the almost-sure input inside W̲, elsewhere step two's (if set)."""
+        out = self.table[ids]
+        if self.reach_table is not None:
+            out = np.where(out == NO_INPUT, self.reach_table[ids], out)
+        return out
+
     def input_index(self, states) -> np.ndarray:
-        """Ĉ(Q(s)) as input indices, NO_INPUT where s is outside W̲ or the working region."""
+        """Ĉ(Q(s)) as input indices (the almost-sure input inside W̲; outside, step two's
+        input when ``reach_table`` is set), NO_INPUT where none is defined or s is outside the
+        working region."""
         if self.grid is None:
             raise SpecError("controller", "a finite abstraction's controller has no states to "
                             "locate", "look the cell up in the controller's table")
         ids = self.grid.cell_of(states)
         out = np.full(ids.shape, NO_INPUT, dtype=np.int32)
         ok = ids >= 0
-        out[ok] = self.table[ids[ok]]
+        out[ok] = self.cell_input(ids[ok])
         return out
 
     def __call__(self, state):
-        """The input vector for one state, or ``None`` outside W̲ (no input is defined there)."""
+        """The input vector for one state, or ``None`` where no input is defined (outside W̲,
+        and outside {V > 0} with step two)."""
         k = int(self.input_index(np.asarray(state, dtype=float)[None, :])[0])
         return None if k == NO_INPUT else self.inputs[k]
 
