@@ -7,11 +7,14 @@ Stochastic Systems*, HSCC 2020. The public API::
     system = load("examples/vanderpol.toml")      # or make_system(region=..., dynamics=...)
     result = run(system)                          # RunResult: .sets, .controller, .times
     result.controller([-1.0, -2.5])               # the input at a state, None outside W̲
+    result = run(system, probability=True)        # + step two: result.probability.v_lower
 
 * :func:`make_system`, :func:`load` — describe a system (Python, TOML); :class:`System`;
 * :func:`abstract` — its finite abstraction (SPEC §3); :class:`Abstraction`;
 * :func:`synthesize` — every set of SPEC §4 and the controller on one backend;
   :func:`run` — both; :class:`RunResult`, :class:`Controller`;
+* :func:`step_two` — the lower bound on ``P(◇W̲)`` outside W̲ (SPEC §9);
+  :class:`ProbabilityResult`;
 * :class:`SpecError` (bad input), :class:`SolverError`, :class:`InternalError`.
 
 The package is built in floors, each importing only those below it (docs/architecture.md):
@@ -24,11 +27,12 @@ from .errors import InternalError, SolverError, SolverFailure, SpecError
 from .model.expr import cos, exp, sin, sqrt
 from .model.system import System, make_system
 from .synthesis.controller import Controller
-from .synthesis.pipeline import RunResult, run, synthesize
+from .synthesis.pipeline import RunResult, run, step_two, synthesize
+from .synthesis.value import ProbabilityResult
 
 __all__ = ["make_system", "load", "System", "abstract", "Abstraction", "synthesize", "run",
-           "RunResult", "Controller", "SpecError", "SolverError", "InternalError",
-           "SolverFailure", "sin", "cos", "exp", "sqrt"]
+           "RunResult", "Controller", "step_two", "ProbabilityResult", "SpecError",
+           "SolverError", "InternalError", "SolverFailure", "sin", "cos", "exp", "sqrt"]
 __version__ = "0.2.0"
 
 _compat.install()

@@ -110,7 +110,40 @@ def print_summary(s: dict, out=None):
     if s["worst_case"] == 0:
         print("the worst-case Büchi winning region is empty (noise treated as an adversary)",
               file=out)
+    if "probability" in s:
+        print_probability(s["probability"], out)
     t, c = s["times"], s.get("cpu_times", {})
     print("times (wall / CPU): " + ", ".join(
         f"{k} {v:.2f}s" + (f"/{c[k]:.2f}s" if k in c else "") for k, v in t.items())
           + f"; peak memory {s['peak_memory_mb']:.0f} MB", file=out)
+
+
+def print_probability(p: dict, out=None) -> None:
+    """The step-two lines of the summary (SPEC §9): how the iteration ended, the bound's
+    distribution outside W̲, and plainly whether it says anything."""
+    out = sys.stdout if out is None else out
+    dens = p.get("density") or {}
+    name = dens.get("density", "given bounds") if isinstance(dens, dict) else "given bounds"
+    per_it = p.get("cpu_per_iteration")
+    print(f"step two (P(reach W_under) lower bound, SPEC §9): density {name}, "
+          f"{p['iterations']} iterations (cap {p['max_iterations']}), residual "
+          f"{p['residual']:.2e} {'<' if p['converged'] else '>='} tolerance {p['tolerance']:g}"
+          + (f", {1000 * per_it:.1f} ms CPU per iteration" if per_it is not None else ""),
+          file=out)
+    if not p["converged"]:
+        print("  the iteration cap stopped it before the tolerance: the bound is still sound, "
+              "only less tight (raise --max-iterations)", file=out)
+    q = p["quantiles_band"]
+    if p["band_cells"]:
+        print(f"  outside W_under and L_over ({p['band_cells']} cells): V quantiles "
+              + ", ".join(f"{k} {v:.4f}" for k, v in q.items())
+              + f"; V > 0 on {p['cells_v_positive']} cells; volume with V >= 0.5: "
+              f"{p['volume_v_ge_0.5']:.4g}, V >= 0.9: {p['volume_v_ge_0.9']:.4g}", file=out)
+    else:
+        print("  no cell outside W_under and L_over: nothing to bound", file=out)
+    if p["band_cells"] and not p["informative"]:
+        width = p.get("noise_width_in_cells")
+        print(f"  the bound is NOT informative: its median outside W_under and L_over is "
+              f"{q['q50']:.2g} < 0.01 — eta is too coarse for the noise"
+              + (f" (the noise box is {width} cells wide; the bound needs eta much smaller "
+                 "than D: try a smaller --eta)" if width else ""), file=out)

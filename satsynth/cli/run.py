@@ -1,4 +1,5 @@
-"""``satsynth run``: abstraction, W̄, W̲, controller, L̄ and the worst-case sets; summary and files."""
+"""``satsynth run``: abstraction, W̄, W̲, controller, L̄ and the worst-case sets; with
+``--probability`` the second step (SPEC §9); summary and files."""
 from __future__ import annotations
 
 import io
@@ -11,7 +12,22 @@ from ..model.system import System
 from ..synthesis import pipeline
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
+from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
 from .common import Progress, add_spec_args, load_spec, print_summary
+
+
+def add_probability_args(p) -> None:
+    """``--probability`` (SPEC §9) and the options of its value iteration."""
+    p.add_argument("--probability", action="store_true", help="then the method's second step: "
+                   "a sound lower bound on P(reach W_under) outside W_under, its controller, "
+                   "DIR/probability.npz")
+    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE, help="stop the value "
+                   f"iteration when no cell rises by this much (default {DEFAULT_TOLERANCE:g})")
+    p.add_argument("--max-iterations", type=int, default=DEFAULT_MAX_ITERATIONS,
+                   help=f"iteration cap of step two (default {DEFAULT_MAX_ITERATIONS})")
+    p.add_argument("--vi-method", choices=METHODS, default="sort", help="how step two orders "
+                   "each pair's successors: kept sorted, re-sorted where values changed the "
+                   "order (default), or bucketed anew each iteration")
 
 
 def cmd_run(args) -> int:
@@ -34,7 +50,9 @@ def cmd_run(args) -> int:
                                      where=args.tighten_where)
     r = pipeline.run(spec, backend=args.backend, warm_start=not args.cold,
                      progress=prog.fixpoint, abstraction_progress=prog.bar("abstraction"),
-                     phi_override=phi_override, extras=args.all_sets)
+                     phi_override=phi_override, extras=args.all_sets,
+                     probability=args.probability, tolerance=args.tolerance,
+                     max_iterations=args.max_iterations, vi_method=args.vi_method)
     prog.done()
     s = r.summary()
     if not args.quiet:
@@ -43,7 +61,8 @@ def cmd_run(args) -> int:
     runs.save_run(r, out, save_abstraction_file=args.save_abstraction)
     if not args.quiet:
         print(f"wrote {out}/summary.json, sets.npz, controller.npz"
-              + (", abstraction.npz" if args.save_abstraction else ""))
+              + (", abstraction.npz" if args.save_abstraction else "")
+              + (", probability.npz" if args.probability else ""))
     return 0
 
 
@@ -69,5 +88,6 @@ def register(sub) -> None:
     r.add_argument("--save-abstraction", action="store_true", help="also write abstraction.npz")
     r.add_argument("--all-sets", action="store_true", help="also compute the almost-sure and "
                    "worst-case reach sets (another nested fixed point: about doubles the time)")
+    add_probability_args(r)
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing")
     r.set_defaults(func=cmd_run)

@@ -148,7 +148,8 @@ def load_controller(path) -> Controller:
 
 def save_run(result, out_dir, save_abstraction_file: bool = False) -> Path:
     """A run directory: ``summary.json``, ``sets.npz``, ``controller.npz`` (and ``abstraction.npz``
-    if asked)."""
+    if asked; ``probability.npz`` when the run did step two)."""
+    from .probability import save_probability   # (it imports this module's grid_to_json)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = result.summary()
@@ -158,6 +159,8 @@ def save_run(result, out_dir, save_abstraction_file: bool = False) -> Path:
     save_controller(result.controller, out / "controller.npz")
     if save_abstraction_file:
         save_abstraction(result.abstraction, out / "abstraction.npz")
+    if getattr(result, "probability", None) is not None:   # step two (SPEC §9)
+        save_probability(result.probability, result.abstraction.grid, out / "probability.npz")
     return out
 
 

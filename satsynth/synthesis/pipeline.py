@@ -9,6 +9,7 @@ import logging
 import resource
 import time
 from dataclasses import dataclass, field
+from fractions import Fraction
 from typing import Callable
 
 import numpy as np
@@ -17,7 +18,10 @@ from . import fixpoints as fp
 from ..abstraction.core import Abstraction, abstract
 from ..algebra.protocol import make_backend
 from .controller import Controller
+from .value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, ProbabilityResult, \
+    check_bounds_available, check_options, reach_probability
 from ..errors import InternalError
+from ..model.noise import NoiseModel
 from ..model.system import System
 
 #: ``(input index, cell ids, cell lo, cell hi) -> (Φ_lo, Φ_hi)``, arrays ``(M, n)``
@@ -48,6 +52,7 @@ class RunResult:
     stats: dict = field(default_factory=dict)
     iterations: dict = field(default_factory=dict)
     cpu_times: dict[str, float] = field(default_factory=dict)
+    probability: ProbabilityResult | None = None     # step two (SPEC §9), when asked
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
@@ -73,6 +78,13 @@ class RunResult:
             "abstraction": a.stats(),
             "backend_stats": self.stats,
         }
+        if self.probability is not None:
+            p = out["probability"] = self.probability.summary(
+                self.sets["w_under"], self.sets["l_over"], a.valid, vol)
+            box = (self.probability.noise or {}).get("box")
+            if box is not None and a.grid is not None:   # how wide D is in cells (SPEC §9)
+                p["noise_width_in_cells"] = [round(float(Fraction(h) - Fraction(l)) / float(e), 3)
+                                             for l, h, e in zip(box[0], box[1], a.grid.eta)]
         return out
 
 
@@ -156,11 +168,35 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
             raise InternalError(f"Fo(x, C(x)) ⊄ W̲ at cells {bad[:10]}")
 
 
+def step_two(result: RunResult, noise: NoiseModel | None, tolerance: float = DEFAULT_TOLERANCE,
+             max_iterations: int = DEFAULT_MAX_ITERATIONS, method: str = "sort",
+             progress: Callable[[int, float], None] | None = None) -> ProbabilityResult:
+    """The method's second step on a finished run (SPEC §9): the lower bound on ``P(◇W̲)``
+    outside W̲ and its controller; sets ``result.probability`` and the controller's
+    ``reach_table``, and times it as the phase ``probability``. ``noise`` is the system's
+    density (``System.noise_model``); ``None`` for a finite abstraction with given bounds."""
+    t, c = time.perf_counter(), time.process_time()
+    pr = reach_probability(result.abstraction, result.sets["w_under"], result.sets["l_over"],
+                           noise, tolerance, max_iterations, method, progress)
+    result.times["probability"] = time.perf_counter() - t
+    result.cpu_times["probability"] = time.process_time() - c
+    result.probability = pr
+    result.controller.reach_table = pr.table
+    return pr
+
+
 def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool = True,
         progress=None, abstraction_progress=None, phi_override: PhiOverride | None = None,
-        extras: bool = True, backend_options: dict | None = None) -> RunResult:
+        extras: bool = True, backend_options: dict | None = None, probability: bool = False,
+        tolerance: float = DEFAULT_TOLERANCE, max_iterations: int = DEFAULT_MAX_ITERATIONS,
+        vi_method: str = "sort") -> RunResult:
     """One whole run (what ``satsynth run`` does): the abstraction, then :func:`synthesize`;
-    ``RunResult.times`` and ``cpu_times`` hold every phase."""
+    with ``probability``, then :func:`step_two` (SPEC §9). ``RunResult.times`` and
+    ``cpu_times`` hold every phase."""
+    if probability:   # bad options stop before the long part
+        check_options(tolerance, max_iterations, vi_method)
+        if isinstance(spec, Abstraction):
+            check_bounds_available(spec)
     c_abs = time.process_time()
     a, t_abs = build_abstraction(spec, abstraction_progress, phi_override)
     c_abs = time.process_time() - c_abs
@@ -169,4 +205,7 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
                    backend_options=backend_options)
     r.times = {"abstraction": t_abs, **r.times}
     r.cpu_times = {"abstraction": c_abs, **r.cpu_times}
+    if probability:
+        step_two(r, spec.noise_model if isinstance(spec, System) else None, tolerance,
+                 max_iterations, vi_method)
     return r

@@ -71,6 +71,14 @@ def check_options(tolerance: float, max_iterations: int, method: str = "sort") -
         raise SpecError("--vi-method", f"unknown method {method!r}", f"use one of {METHODS}")
 
 
+def check_bounds_available(a: Abstraction) -> None:
+    """Refuse step two on a finite abstraction that gives no probability bounds (exit 2)."""
+    if a.grid is None and a.probabilities is None:
+        raise SpecError("--probability", "the finite abstraction gives no transition "
+                        "probabilities", "add p_lo and p_hi to every [[transitions]] entry "
+                        "(docs/spec-format.md), or drop --probability")
+
+
 @dataclass
 class ProbabilityResult:
     """What step two computed (SPEC §9): the lower bound ``v_lower`` per cell (1 on W̲), the
@@ -300,8 +308,7 @@ def reach_probability(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
     check_options(tolerance, max_iterations, method)
     c0 = time.process_time()
     mid = a.valid & ~w_under & ~l_over
-    if a.grid is None and a.probabilities is None and mid.any():
-        explicit_edges(a, np.zeros(0, dtype=np.int64))    # raises the SpecError
+    check_bounds_available(a)
     imdp, mid_ids = build_imdp(a, mid, w_under, noise)
     c1 = time.process_time()
     U = a.n_inputs
