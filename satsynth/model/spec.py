@@ -39,6 +39,8 @@ A *finite* file (``kind = "finite"``) gives the abstraction directly::
     input = "a"              # optional with a single input
     f_over = ["q0", "q1"]    # "sink" names φ
     f_under = ["q0", "q1"]
+    p_lo = [0.2, 0.5]        # optional (SPEC §9): probability bounds, one per f_over entry
+    p_hi = [0.5, 0.8]
 
 Every problem raises :class:`SpecError` naming the field. This module only reads and checks
 the document: a system file becomes a :class:`System`; a finite file becomes a
@@ -51,10 +53,12 @@ from __future__ import annotations
 import difflib
 import tomllib
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 from ..errors import SpecError
+from . import parse as P
 from .system import System, make_system
 
 SYSTEM_KEYS = {"name", "kind", "description", "parameters", "region", "grid", "obstacles",
@@ -124,6 +128,8 @@ class FiniteSpec:
     target: list[str]
     target_over: list[str] | None = None
     removed: list[str] = field(default_factory=list)
+    p_lo: dict[tuple[str, str], list[Fraction]] = field(default_factory=dict)
+    p_hi: dict[tuple[str, str], list[Fraction]] = field(default_factory=dict)
 
 
 def read(path: str | Path) -> System | FiniteSpec:
@@ -211,10 +217,13 @@ def _finite(data: dict, default_name: str) -> FiniteSpec:
         raise SpecError("transitions", "expected a list of tables", "write [[transitions]]")
     f_over: dict[tuple[str, str], list[str]] = {}
     f_under: dict[tuple[str, str], list[str]] = {}
+    p_lo: dict[tuple[str, str], list[Fraction]] = {}
+    p_hi: dict[tuple[str, str], list[Fraction]] = {}
     for i, t in enumerate(trans):
         if not isinstance(t, dict):
             raise SpecError(f"transitions[{i}]", "expected a table", "write [[transitions]]")
-        _unknown(t.keys(), {"cell", "input", "f_over", "f_under"}, f"transitions[{i}].")
+        _unknown(t.keys(), {"cell", "input", "f_over", "f_under", "p_lo", "p_hi"},
+                 f"transitions[{i}].")
         if "cell" not in t:
             raise SpecError(f"transitions[{i}].cell", "missing", "name the source cell")
         if "input" not in t and len(inputs) > 1:
@@ -228,8 +237,20 @@ def _finite(data: dict, default_name: str) -> FiniteSpec:
                 raise SpecError(f"transitions[{i}].{rel}", "expected a list of cell names",
                                 '["q0", "sink"]')
             store[key] = v
+        if ("p_lo" in t) != ("p_hi" in t):
+            raise SpecError(f"transitions[{i}].{'p_hi' if 'p_lo' in t else 'p_lo'}", "missing",
+                            "give both p_lo and p_hi, one entry per f_over successor")
+        for bound, dst in (("p_lo", p_lo), ("p_hi", p_hi)):
+            if bound in t:
+                v = t[bound]
+                if not isinstance(v, list) or len(v) != len(f_over[key]):
+                    raise SpecError(f"transitions[{i}].{bound}", f"expected a list of "
+                                    f"{len(f_over[key])} probabilities (one per f_over entry)",
+                                    "align p_lo and p_hi with f_over")
+                dst[key] = [P.eval_constant(x, f"transitions[{i}].{bound}[{j}]")
+                            for j, x in enumerate(v)]
     target_over = data.get("target_over")
     if target_over is not None:
         target_over = _names(data, "target_over")
     return FiniteSpec(name, cells, inputs, f_over, f_under, _names(data, "target"), target_over,
-                      _names(data, "removed", required=False))
+                      _names(data, "removed", required=False), p_lo, p_hi)
