@@ -30,7 +30,7 @@ DATA = Path(__file__).resolve().parent / "data"
 
 
 # -- the examples -------------------------------------------------------------------------------
-COARSE = {"robot": [0.1], "vanderpol": [0.25], "dubins-paper": [0.2], "dubins": [0.2],
+COARSE = {"robot": [0.1], "spiral": [0.1], "vanderpol": [0.25], "dubins-paper": [0.2], "dubins": [0.2],
           "two-cell": None, "two-cell-no-epsilon": None}
 
 

@@ -171,9 +171,8 @@ class _Imdp:
     def _critical_from_order(self):
         """Per pair the edge (in the current order) where the cumulative Δ reaches ``need``:
         −1 → λ = 0 (φ's share suffices), −2 → λ = 1 (only W̲'s share is left)."""
-        cum = np.cumsum(self.delta)
-        base = np.where(self.start > 0, cum[np.maximum(self.start - 1, 0)], 0.0)
-        j = np.searchsorted(cum, base + self.need, side="left")
+        cum = np.concatenate([[0.0], np.cumsum(self.delta)])
+        j = np.searchsorted(cum[1:], cum[self.start] + self.need, side="left")
         self.crit = np.where(self.need <= 0, -1, np.where(j < self.end, j, -2))
 
     def lam_sort(self, ve: np.ndarray) -> np.ndarray:
@@ -214,11 +213,10 @@ class _Imdp:
             cr = self.row[cand]
             order = cand[np.lexsort((ve[cand], cr))]
             cr = self.row[order]
-            c = np.cumsum(self.delta[order])
+            c = np.concatenate([[0.0], np.cumsum(self.delta[order])])
             counts = np.bincount(cr, minlength=R)
             cstart = np.concatenate([[0], np.cumsum(counts)[:-1]])
-            cbase = np.where(cstart > 0, c[np.maximum(cstart - 1, 0)], 0.0)
-            j = np.searchsorted(c, cbase + self.need - before, side="left")
+            j = np.searchsorted(c[1:], c[cstart] + self.need - before, side="left")
             ok = (self.need > 0) & (b < B) & (j < cstart + counts)
             crit[ok] = order[j[ok]]
         return self._lam(ve, crit)
