@@ -13,6 +13,7 @@ from ..plot import plot_run
 from ..synthesis import pipeline
 from ..synthesis.controller import simulate
 from .common import add_spec_args, fmt_table, load_spec
+from .probability import add_simulate_args, cmd_simulate_probability
 
 
 def _controller_for(args, spec):
@@ -64,7 +65,10 @@ def simulate_cmd(args):
 
 
 def cmd_simulate(args) -> int:
-    """Closed-loop trajectories and their table (visits to B, time in W̲)."""
+    """Closed-loop trajectories and their table (visits to B, time in W̲); with
+    ``--probability`` the step-two check (:mod:`satsynth.cli.probability`)."""
+    if getattr(args, "probability", False):
+        return cmd_simulate_probability(args)
     spec, states, used, status, in_b, in_w = simulate_cmd(args)
     rows = []
     for k in range(states.shape[1]):
@@ -124,6 +128,7 @@ def register(sub) -> None:
             s.add_argument("--samples", type=int, default=5,
                            help="number of sampled initial states (default 5)")
             s.add_argument("--out", metavar="FILE.npz", help="save the trajectories")
+            add_simulate_args(s)
         else:
             s.add_argument("--trajectories", type=int, default=1,
                            help="sampled trajectories to draw (default 1)")
