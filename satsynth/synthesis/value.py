@@ -181,9 +181,9 @@ class _Imdp:
         if len(bad) or self.fresh:
             self.fresh = False
             if len(bad):
-                rows = np.unique(self.row[bad + 1])
                 mask = np.zeros(self.R, dtype=bool)
-                mask[rows] = True
+                mask[self.row[bad + 1]] = True
+                rows = np.flatnonzero(mask)
                 idx = np.flatnonzero(mask[self.row])
                 order = idx[np.lexsort((ve[idx], self.row[idx]))]
                 for arr in (self.succ, self.lo, self.hi, self.delta, ve):
