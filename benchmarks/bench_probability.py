@@ -2,7 +2,8 @@
 
     python benchmarks/bench_probability.py budget            # VdP η=0.02 and dubins η=0.05
     python benchmarks/bench_probability.py budget --method bucket
-    python benchmarks/bench_probability.py vdp-sim           # VdP: frequency against the bound
+    python benchmarks/bench_probability.py sim               # VdP: frequency against the bound
+    python benchmarks/bench_probability.py sim --example dubins --eta 0.05
     python benchmarks/bench_probability.py sweep             # spiral: η sweep of the bound
 
 Times are CPU seconds of this process (``time.process_time``): the machine is shared. Memory
@@ -71,14 +72,15 @@ def budget(args):
         print("| " + " | ".join(str(v) for v in row) + " |")
 
 
-def vdp_sim(args):
-    s, r = step_one("vanderpol", 0.02)
+def sim(args):
+    s, r = step_one(args.example, args.eta)
     pr, cpu, _ = step_two(s, r)
     x0 = start_states(s, pr.v_lower, args.states, np.random.default_rng(0))
     c = time.process_time()
     chk = reach_frequency(s, r.controller, r.sets["w_under"], pr.v_lower, x0,
                           runs=args.runs, horizon=args.horizon)
-    print(f"VdP eta 0.02: step two {cpu:.1f} s CPU; simulation {time.process_time() - c:.1f} s CPU")
+    print(f"{args.example} eta {args.eta}: step two {cpu:.1f} s CPU; simulation "
+          f"{time.process_time() - c:.1f} s CPU")
     print(chk.summary())
     v, f = chk.v, chk.frequency
     for lo, hi in ((0, 0.01), (0.01, 0.5), (0.5, 0.99), (0.99, 1)):
@@ -118,7 +120,9 @@ def main():
     sub = p.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("budget")
     b.add_argument("--method", nargs="+", default=["sort", "bucket"])
-    v = sub.add_parser("vdp-sim")
+    v = sub.add_parser("sim")
+    v.add_argument("--example", default="vanderpol")
+    v.add_argument("--eta", type=float, default=0.02)
     v.add_argument("--states", type=int, default=300)
     v.add_argument("--runs", type=int, default=200)
     v.add_argument("--horizon", type=int, default=2000)
@@ -129,7 +133,7 @@ def main():
     w.add_argument("--runs", type=int, default=200)
     w.add_argument("--horizon", type=int, default=1000)
     args = p.parse_args()
-    {"budget": budget, "vdp-sim": vdp_sim, "sweep": sweep}[args.cmd](args)
+    {"budget": budget, "sim": sim, "sweep": sweep}[args.cmd](args)
 
 
 if __name__ == "__main__":
