@@ -9,6 +9,7 @@ import numpy as np
 
 from ..errors import SpecError
 from ..formats import runs
+from ..formats.probability import load_probability
 from ..model.geometry import Geometry
 from ..model.system import System
 from ..plot import figure, parse_view, write_figure
@@ -16,6 +17,7 @@ from ..synthesis import pipeline
 from ..synthesis.controller import simulate
 from .common import (add_json_arg, add_spec_args, fmt_table, load_spec, print_json, progress_of,
                      table_stream)
+from .probability import add_simulate_args, cmd_simulate_probability
 
 
 def _controller_for(args, spec, prog=None):
@@ -127,7 +129,10 @@ def trajectory_report(spec, states, status, cells, sets) -> list[dict]:
 
 
 def cmd_simulate(args) -> int:
-    """Closed-loop trajectories and their table (how each ended, visits to B, where it was)."""
+    """Closed-loop trajectories and their table (how each ended, visits to B, where it was); with
+    ``--probability`` the step-two check (:mod:`satsynth.cli.probability`)."""
+    if getattr(args, "probability", False):
+        return cmd_simulate_probability(args)
     prog = progress_of(args)
     spec, states, used, status, cells, sets = simulate_cmd(args, prog)
     rep = trajectory_report(spec, states, status, cells, sets)
@@ -210,16 +215,14 @@ def _probability(args, spec) -> np.ndarray:
     if not args.run:
         raise SpecError("--probability", "needs the run directory holding probability.npz",
                         "add --run DIR")
-    p = Path(args.run) / "probability.npz"
-    if not p.exists():
-        raise SpecError("--probability", f"{p} does not exist",
-                        "compute the probability bound for this run first (SPEC §9)")
-    try:
-        v = np.load(p, allow_pickle=False)["v_lower"]
-    except Exception as exc:     # a damaged file is bad input
-        raise SpecError(str(p), f"cannot be read ({type(exc).__name__})", "recompute it") from None
+    path = Path(args.run) / "probability.npz"
+    prob, grid = load_probability(path)
+    if grid is not None and grid != spec.grid:
+        raise SpecError("--run", f"the run's grid {list(grid.n)} differs from the spec's "
+                        f"{list(spec.grid.n)}", "pass the same --eta as for the run")
+    v = prob.v_lower
     if v.shape != (spec.grid.size,):
-        raise SpecError(str(p), f"v_lower has {v.shape} values, the grid {spec.grid.size} cells",
+        raise SpecError(str(path), f"v_lower has {v.shape} values, the grid {spec.grid.size} cells",
                         "pass the same --eta as for the run")
     return v
 
@@ -244,6 +247,7 @@ def register(sub) -> None:
                            help="number of sampled initial states (default 5)")
             s.add_argument("--out", metavar="FILE.npz", help="save the trajectories")
             add_json_arg(s)
+            add_simulate_args(s)
         else:
             s.add_argument("--trajectories", type=int, default=1,
                            help="sampled trajectories to draw (default 1)")

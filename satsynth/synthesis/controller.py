@@ -1,9 +1,12 @@
-"""The refined controller C(s) = Ĉ(Q(s)) (paper Sec. 4.4, Thm. 5; SPEC §5) and simulation.
+"""The refined controller C(s) = Ĉ(Q(s)) (paper Sec. 4.4, Thm. 5; SPEC §5, §9) and simulation.
 
 :class:`Controller` holds the abstract controller as one input index per cell (−1: no input,
-outside W̲) and refines it through the grid's cell locator Q. Outside W̲ it says so (``None``)
-rather than guessing. :func:`simulate` runs the closed loop with noise drawn uniformly from D
-(an autonomous system everywhere in the region, a controlled one wherever it has an input).
+outside W̲) and refines it through the grid's cell locator Q. With the method's second step
+(SPEC §9) it also holds ``reach_table``, the input maximising the lower bound on ``P(◇W̲)``
+outside W̲ (−1 where that bound is 0), so that ``C`` is defined on all of ``{V > 0}``. Where no
+input is defined it says so (``None``) rather than guessing. :func:`simulate` runs the closed
+loop with noise drawn from the system's declared density on D (an autonomous system everywhere
+in the region, a controlled one wherever it has an input).
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ class Controller:
     grid: Grid | None
     inputs: list            # the input vectors (floats) or names
     table: np.ndarray       # int[N]: input index per cell, NO_INPUT outside W̲
+    reach_table: np.ndarray | None = None   # int32[N]: step two's input outside W̲ (SPEC §9)
 
     @staticmethod
     def from_sets(per_input_masks: list[np.ndarray], grid, inputs) -> "Controller":
@@ -45,19 +49,36 @@ class Controller:
         """The cells with an input (W̲ for a synthesised controller)."""
         return self.table != NO_INPUT
 
+    @property
+    def reach_domain(self) -> np.ndarray:
+        """The cells with an input: W̲, and {V > 0} once ``reach_table`` is set."""
+        if self.reach_table is None:
+            return self.domain
+        return self.domain | (self.reach_table != NO_INPUT)
+
+    def cell_input(self, ids: np.ndarray) -> np.ndarray:
+        """Ĉ per cell id: the almost-sure input inside W̲, elsewhere step two's (if set)."""
+        out = self.table[ids]
+        if self.reach_table is not None:
+            out = np.where(out == NO_INPUT, self.reach_table[ids], out)
+        return out
+
     def input_index(self, states) -> np.ndarray:
-        """Ĉ(Q(s)) as input indices, NO_INPUT where s is outside W̲ or the working region."""
+        """Ĉ(Q(s)) as input indices (the almost-sure input inside W̲; outside, step two's
+        input when ``reach_table`` is set), NO_INPUT where none is defined or s is outside the
+        working region."""
         if self.grid is None:
             raise SpecError("controller", "a finite abstraction's controller has no states to "
                             "locate", "look the cell up in the controller's table")
         ids = self.grid.cell_of(states)
         out = np.full(ids.shape, NO_INPUT, dtype=np.int32)
         ok = ids >= 0
-        out[ok] = self.table[ids[ok]]
+        out[ok] = self.cell_input(ids[ok])
         return out
 
     def __call__(self, state):
-        """The input vector for one state, or ``None`` outside W̲ (no input is defined there)."""
+        """The input vector for one state, or ``None`` where no input is defined (outside W̲,
+        and outside {V > 0} with step two)."""
         k = int(self.input_index(np.asarray(state, dtype=float)[None, :])[0])
         return None if k == NO_INPUT else self.inputs[k]
 
@@ -68,7 +89,8 @@ class Controller:
 
 def simulate(system, controller: Controller, x0, steps: int, seed: int = 0,
              progress: Callable[[int, int], None] | None = None):
-    """Closed-loop trajectories ``s⁺ = f(s, C(s)) + w``, w uniform on D, from each row of x0.
+    """Closed-loop trajectories ``s⁺ = f(s, C(s)) + w``, w drawn from the system's declared
+    density on D (``noise_model.sample``; uniform by default), from each row of x0.
 
     Returns ``(states[T+1, K, n], inputs[T, K], status[K])``; a trajectory stops (NaN after)
     when it leaves the working region (``"left-region"``) or reaches a state where the
@@ -80,8 +102,7 @@ def simulate(system, controller: Controller, x0, steps: int, seed: int = 0,
     rng = np.random.default_rng(seed)
     x = np.atleast_2d(np.asarray(x0, dtype=float))
     K, n = x.shape
-    d_lo = np.array([float(v) for v in system.noise[0]])
-    d_hi = np.array([float(v) for v in system.noise[1]])
+    noise = system.noise_model
     autonomous = len(system.inputs) == 1
     states = np.full((steps + 1, K, n), np.nan)
     used = np.full((steps, K), NO_INPUT, dtype=np.int32)
@@ -106,7 +127,7 @@ def simulate(system, controller: Controller, x0, steps: int, seed: int = 0,
         for u in np.unique(k[alive]):
             sel = alive & (k == u)
             nxt[sel] = system.f_float(int(u), x[sel])
-        w = rng.uniform(d_lo, d_hi, size=x.shape)
+        w = noise.sample(rng, K)
         x = system.grid.wrap(np.where(alive[:, None], nxt + w, np.nan))
         used[t] = np.where(alive, k, NO_INPUT)
         states[t + 1] = x
