@@ -260,8 +260,13 @@ def test_cli_plot_kinds(tmp_path, capsys):
     assert cli.main(["plot", spec, "--run", str(run), "--probability",
                      "-o", str(tmp_path / "p.png")]) == 2
     assert "probability.npz" in capsys.readouterr().err
-    np.savez(run / "probability.npz", v_lower=np.linspace(0, 1, 400))
+    np.savez(run / "probability.npz", v_lower=np.linspace(0, 1, 400))   # no satsynth meta
     assert cli.main(["plot", spec, "--run", str(run), "--probability",
+                     "-o", str(tmp_path / "p.png")]) == 2
+    assert "is not a readable probability.npz" in capsys.readouterr().err
+    run2 = tmp_path / "run2"
+    assert cli.main(["run", spec, "--probability", "--out", str(run2), "-q"]) == 0
+    assert cli.main(["plot", spec, "--run", str(run2), "--probability",
                      "-o", str(tmp_path / "p.png")]) == 0
     assert cli.main(["plot", spec, "--run", str(run), "-o", str(tmp_path / "x.gif")]) == 2
     assert "end the name in .png, .svg or .pdf" in capsys.readouterr().err
