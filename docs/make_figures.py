@@ -6,8 +6,8 @@
 * ``sets-projection.png`` — dubins at η = 0.1 summarised over the heading x3: each (x1, x2)
   column shaded by the fraction of its cells in each set;
 * ``controller.png`` — robot's controller as a categorical map, with arrows;
-* ``probability.png`` — the lower bound V of SPEC §9, drawn from ``--probability RUN_DIR``'s
-  probability.npz (issue 12 computes it); skipped when not given.
+* ``probability.png`` — the spiral example's lower bound V on P(◇W̲) (SPEC §9, step two) as a
+  heat map, W̲ outlined, the target on top.
 
 The PNGs are drawn at 70 dpi (756 px wide) to stay small; ``satsynth plot`` draws at 120 dpi
 (1296 px). The script and its outputs are committed together: rerun it after a change to the
@@ -32,8 +32,6 @@ def main(argv=None) -> list[Path]:
     """Write the figures into ``--out`` (default docs/figures); returns their paths."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures"))
-    ap.add_argument("--probability", metavar="RUN_DIR",
-                    help="a run directory holding probability.npz (issue 12)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     written = []
@@ -55,12 +53,12 @@ def main(argv=None) -> list[Path]:
     written.append(write_figure(out / "sets-projection.png", "sets", dg, parse_view(dg),
                                 dpi=DPI, sets=dubins.sets, backend=dubins.backend))
 
-    if args.probability:
-        run = satsynth.load_run(args.probability)
-        v = np.load(Path(args.probability) / "probability.npz")["v_lower"]
-        written.append(write_figure(out / "probability.png", "probability", run.geometry,
-                                    parse_view(run.geometry), dpi=DPI, sets=run.sets,
-                                    probability=v, backend=run.backend))
+    spiral = satsynth.run(satsynth.load(ROOT / "examples" / "spiral.toml"), extras=False,
+                          probability=True)
+    sg = spiral.geometry
+    written.append(write_figure(out / "probability.png", "probability", sg, parse_view(sg),
+                                dpi=DPI, sets=spiral.sets, probability=spiral.probability.v_lower,
+                                backend=spiral.backend))
     for p in written:
         print(f"wrote {p} ({p.stat().st_size // 1024} KB)")
     return written

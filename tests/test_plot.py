@@ -286,7 +286,8 @@ def test_readme_figures_are_made_by_the_script(tmp_path):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     made = mod.main(["--out", str(tmp_path)])
-    assert sorted(p.name for p in made) == ["controller.png", "sets-projection.png", "sets.png"]
+    assert sorted(p.name for p in made) == ["controller.png", "probability.png",
+                                            "sets-projection.png", "sets.png"]
     for p in made:
         committed = ROOT / "docs" / "figures" / p.name
         head, new = committed.read_bytes()[16:24], p.read_bytes()[16:24]
