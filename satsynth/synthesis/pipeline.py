@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from . import fixpoints as fp
+from .certificate import Certificate, from_levels
 from ..abstraction.core import Abstraction, abstract
 from ..algebra.protocol import make_backend
 from .controller import Controller
@@ -48,6 +49,8 @@ class RunResult:
     stats: dict = field(default_factory=dict)
     iterations: dict = field(default_factory=dict)
     cpu_times: dict[str, float] = field(default_factory=dict)
+    #: (W̲, C, r) of SPEC §10, written as certificate.npz by ``formats.runs.save_run``
+    certificate: Certificate | None = None
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
@@ -116,7 +119,8 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     wo = timed("w_over", fp.w_over, bo, progress=progress)
     wu = timed("w_under", fp.w_under, bu, start=wo.set if warm_start else None, progress=progress)
     t, c = time.perf_counter(), time.process_time()
-    per_input = fp.controller(alg, bu, wu.set)
+    levels: list = []
+    per_input = fp.controller(alg, bu, wu.set, levels=levels)
     times["controller"] = time.perf_counter() - t
     cpu["controller"] = time.process_time() - c
     lo = timed("l_over", fp.l_over, wu.set)
@@ -131,7 +135,13 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     ctrl = Controller.from_sets([alg.to_mask(s) for s in per_input], abstraction.grid,
                                 abstraction.inputs)
     _check_invariants(abstraction, masks, ctrl)
-    return RunResult(name, backend, abstraction, masks, ctrl, times, alg.stats(), iters, cpu)
+    cert = from_levels(masks["w_under"], masks["b_under"], ctrl.table,
+                       [alg.to_mask(z) for z in levels],
+                       {"name": name, "backend": backend,
+                        "phi_methods": abstraction.info.get("phi_methods"),
+                        "phi_override": False})
+    return RunResult(name, backend, abstraction, masks, ctrl, times, alg.stats(), iters, cpu,
+                     certificate=cert)
 
 
 def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
@@ -167,6 +177,8 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
     r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,
                    backend_options=backend_options)
+    if phi_override is not None and r.certificate is not None:
+        r.certificate.info["phi_override"] = True   # Φ came from elsewhere (e.g. --tighten)
     r.times = {"abstraction": t_abs, **r.times}
     r.cpu_times = {"abstraction": c_abs, **r.cpu_times}
     return r
