@@ -43,11 +43,13 @@ def cmd_scots_import(args) -> int:
           + (f", grid {list(grid.n)} ({grid.size} cells)" if grid is not None else ""))
     if f.type == "STATICCONTROLLER":
         c = f.controller(inputs=inputs, grid=grid)
-        runs.save_controller(c, out / "controller.npz")
+        allowed, _ = f.allowed(inputs=inputs)
+        many = int((allowed.sum(axis=1) > 1).sum())
+        runs.save_controller(c, out / "controller.npz", allowed=allowed if many else None)
         runs.save_sets({"w_under": c.domain}, grid, out / "sets.npz")
-        many = sum(1 for js in f.domain.values() if len(js) > 1)
         print(f"winning domain: {int(c.domain.sum())} cells; inputs {c.inputs}"
-              + (f"; {many} states list several inputs: kept the lowest" if many else ""))
+              + (f"; {many} states list several inputs: all kept (controller.npz 'allowed'; "
+                 "'table' holds the lowest)" if many else ""))
         print(f"wrote {out}/controller.npz, {out}/sets.npz (set w_under = the winning domain)")
     elif f.points is not None or f.domain_rows is not None:
         name = args.name or Path(args.file).stem

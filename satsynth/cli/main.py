@@ -11,10 +11,10 @@ import logging
 import sys
 
 from ..errors import SolverError, SpecError
-from . import crosscheck, export, interop, run, simulate, verify
+from . import check, crosscheck, export, interop, run, simulate, verify
 
 #: the command families, in the order ``satsynth --help`` lists them
-COMMANDS = (run, simulate, export, verify, crosscheck, interop)
+COMMANDS = (run, simulate, export, verify, check, crosscheck, interop)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -131,12 +131,16 @@ def load_sets(path) -> tuple[dict[str, np.ndarray], Grid | None]:
     return {k: arch[k] for k in meta["sets"]}, grid_from_json(meta["grid"])
 
 
-def save_controller(c: Controller, path) -> None:
+def save_controller(c: Controller, path, allowed: np.ndarray | None = None) -> None:
     """``controller.npz``: the input index per cell (−1 outside W̲), the grid and the input
-    vectors."""
+    vectors; with ``allowed`` (bool ``[N, U]``) also every input the controller may use per
+    cell (a SCOTS controller may allow several; ``table`` then holds the lowest)."""
     meta = {"format": "satsynth-controller", "version": VERSION, "grid": grid_to_json(c.grid),
             "inputs": c.inputs, "no_input": -1}
-    np.savez_compressed(path, meta=json.dumps(meta), table=c.table)
+    arrays: dict[str, Any] = {"table": c.table}
+    if allowed is not None:
+        arrays["allowed"] = np.asarray(allowed, dtype=bool)
+    np.savez_compressed(path, meta=json.dumps(meta), **arrays)
 
 
 def load_controller(path) -> Controller:
@@ -144,6 +148,20 @@ def load_controller(path) -> Controller:
     arch = _open(path)
     meta = _meta(arch, "satsynth-controller", path)
     return Controller(grid_from_json(meta["grid"]), meta["inputs"], arch["table"])
+
+
+def load_allowed(path) -> np.ndarray | None:
+    """The ``allowed`` array of ``controller.npz`` (bool ``[N, U]``), or None when the file
+    has only the table (one input per cell)."""
+    arch = _open(path)
+    _meta(arch, "satsynth-controller", path)
+    if "allowed" not in arch:
+        return None
+    a = arch["allowed"]
+    if a.ndim != 2 or a.dtype.kind != "b" or a.shape[0] != len(arch["table"]):
+        raise SpecError(f"{path}:allowed", f"has dtype {a.dtype} and shape {a.shape}",
+                        "give a bool array of shape (cells, inputs)")
+    return a
 
 
 def save_run(result, out_dir, save_abstraction_file: bool = False) -> Path:
@@ -156,6 +174,10 @@ def save_run(result, out_dir, save_abstraction_file: bool = False) -> Path:
     save_sets(result.sets, result.abstraction.grid, out / "sets.npz",
               result.abstraction.cell_names)
     save_controller(result.controller, out / "controller.npz")
+    if getattr(result, "certificate", None) is not None:   # (W̲, C, r), SPEC §10
+        from . import certificate
+        certificate.save(result.certificate, result.abstraction.grid, result.controller.inputs,
+                         out / certificate.FILE_NAME)
     if save_abstraction_file:
         save_abstraction(result.abstraction, out / "abstraction.npz")
     return out

@@ -313,42 +313,56 @@ class ScotsFile:
                             "give a STATICCONTROLLER file")
         return self.input_grid.points(np.arange(self.input_grid.size))
 
+    def _input_map(self, inputs=None) -> tuple[list, dict[int, int]]:
+        """(input vectors, input grid-point id → input index) for the ids the domain uses:
+        ``inputs`` (the system's input vectors) by matching points, else the used points in id
+        order."""
+        if self.type != "STATICCONTROLLER":
+            raise SpecError(self.path, f"is a {self.type} file, not a STATICCONTROLLER",
+                            "give a controller file")
+        pts = self.input_points()
+        used = sorted({j for js in self.domain.values() for j in js})
+        if inputs is None:
+            return [pts[j].tolist() for j in used], {j: k for k, j in enumerate(used)}
+        index = {}
+        for j in used:
+            x = pts[j]
+            hit = [k for k, u in enumerate(inputs) if len(u) == len(x)
+                   and np.allclose([float(v) for v in u], x, rtol=0, atol=1e-9)]
+            if not hit and len(inputs[0]) == 0 and len(pts) == 1:
+                hit = [0]   # an autonomous system: the one-point input grid
+            if not hit:
+                raise SpecError(self.path, f"input grid point {x.tolist()} is not one of "
+                                f"the system's inputs {inputs}", "check the input space")
+            index[j] = hit[0]
+        return list(inputs), index
+
+    def allowed(self, inputs=None) -> tuple[np.ndarray, list]:
+        """Every input the controller allows, per state: (bool ``[N, U]``, input vectors) —
+        SCOTS may list several valid inputs per state, and a checker must consider each
+        (docs/checking.md). Inputs mapped as in :meth:`controller`."""
+        in_vecs, index = self._input_map(inputs)
+        if self.domain_rows is None:
+            raise SpecError(self.path, "a STATICCONTROLLER without a WINNINGDOMAIN",
+                            "give a complete controller file")
+        out = np.zeros((self.domain_rows, len(in_vecs)), dtype=bool)
+        for i, js in self.domain.items():
+            for j in js:
+                out[i, index[j]] = True
+        return out, in_vecs
+
     def controller(self, inputs=None, grid: Grid | None = None) -> Controller:
-        """A satsynth controller: per state the **lowest** valid input (SCOTS may list several).
+        """A satsynth controller: per state the **lowest** valid input (SCOTS may list several;
+        :meth:`allowed` keeps them all).
 
         ``inputs`` (the system's input vectors) maps input grid points to input indices; without
         it the inputs are the input grid points that occur, in id order.
         """
-        if self.type != "STATICCONTROLLER":
-            raise SpecError(self.path, f"is a {self.type} file, not a STATICCONTROLLER",
-                            "give a controller file")
         g = grid if grid is not None else self.satsynth_grid()
-        pts = self.input_points()
-        used = sorted({j for js in self.domain.values() for j in js})
-        if inputs is None:
-            index = {j: k for k, j in enumerate(used)}
-            in_vecs = [pts[j].tolist() for j in used]
-        else:
-            ig, ids = input_grid(inputs)
-            in_vecs = inputs
-            index = {}
-            for j in used:
-                x = pts[j]
-                hit = [k for k, u in enumerate(inputs) if len(u) == len(x)
-                       and np.allclose([float(v) for v in u], x, rtol=0, atol=1e-9)]
-                if not hit and len(inputs[0]) == 0 and len(pts) == 1:
-                    hit = [0]   # an autonomous system: the one-point input grid
-                if not hit:
-                    raise SpecError(self.path, f"input grid point {x.tolist()} is not one of "
-                                    f"the system's inputs {inputs}", "check the input space")
-                index[j] = hit[0]
-        if self.domain_rows is None:
-            raise SpecError(self.path, "a STATICCONTROLLER without a WINNINGDOMAIN",
-                            "give a complete controller file")
-        table = np.full(self.domain_rows, NO_INPUT, dtype=np.int32)
-        for i, js in self.domain.items():
-            if js:
-                table[i] = min(index[j] for j in js)
+        allowed, in_vecs = self.allowed(inputs)
+        table = np.full(allowed.shape[0], NO_INPUT, dtype=np.int32)
+        some = allowed.any(axis=1)
+        table[some] = np.argmax(allowed[some], axis=1)
         return Controller(g, in_vecs, table)
 
 

@@ -1,0 +1,270 @@
+"""``satsynth check``: an independent certificate checker (SPEC §10; docs/checking.md).
+
+Given a system and a certificate ``(W̲, A, r)`` — W̲ a cell mask, A the allowed inputs per cell
+(one for a synthesised controller, several for one from SCOTS), r the ranks (computed here by
+:func:`~.check_ranks.attractor_ranks` when a controller comes without them) — :func:`check`
+
+1. rebuilds the abstraction from the system (``abstraction.abstract``; never read from a run);
+2. decides every condition of SPEC §10 on it twice: as incremental SAT queries over the SAT
+   backend's encoding (:mod:`.check_sat`) and by plain numpy (:mod:`.check_conditions`); the two
+   must agree — on the verdict, and the SAT counterexample must be a failing cell of numpy's —
+   or it is an internal error;
+3. proves with z3 the Φ of every used pair and the box faces Φ does not imply
+   (:mod:`.check_boxes`), through a task runner (inline, the process pool, or Dask).
+
+The first failing condition names its lowest failing cell (id, index, centre), the input, and
+the successor that breaks it. A z3 ``unknown`` or timeout makes the verdict "not certified",
+never a pass. Nothing here calls the fixed-point code.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..abstraction.core import abstract
+from ..errors import InternalError, SpecError
+from ..model.system import System
+from .check_boxes import Claim, claim_tasks, derive_claims, phi_tasks
+from .check_conditions import CONDITIONS, SINK, evaluate
+from .check_ranks import attractor_ranks
+from .check_sat import SatCheck
+from .prove import DEFAULT_TIMEOUT, QueryResult, Status
+from .reach import VerifyTask, prove_faces
+
+#: ``runner(system, tasks, progress) -> results`` (one list of QueryResult per task, in order)
+Runner = Callable[[System, Sequence[VerifyTask], Any], list]
+#: verdicts of one condition
+HOLDS, FAILS, NOT_CERTIFIED, SKIPPED = "holds", "fails", "not certified", "skipped"
+
+
+def inline_runner(system: System, tasks: Sequence[VerifyTask], progress=None) -> list:
+    """Run the proof tasks in this process (the pool's inline path)."""
+    from .pool import run_tasks
+    return run_tasks(system, prove_faces, tasks, 1, progress)
+
+
+@dataclass
+class Verdict:
+    """One condition's verdict, with its first failure (a dict for the report) if any."""
+
+    condition: str
+    status: str
+    detail: str = ""
+    failure: dict | None = None
+    seconds: float = 0.0
+    count: int = 0            # failing cells (conditions) or failing queries (boxes)
+
+
+@dataclass
+class CheckReport:
+    """Everything :func:`check` found (``to_json`` for ``--json``)."""
+
+    name: str
+    cells: int
+    used_pairs: int
+    verdicts: list[Verdict]
+    ranks: str                        # "given" or "computed"
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def certified(self) -> bool:
+        """Every condition holds (z3 included unless skipped by the caller)."""
+        return all(v.status == HOLDS for v in self.verdicts if v.status != SKIPPED)
+
+    @property
+    def refuted(self) -> bool:
+        """Some condition fails with a counterexample."""
+        return any(v.status == FAILS for v in self.verdicts)
+
+    @property
+    def first_failure(self) -> Verdict | None:
+        """The first condition (in report order) that does not hold."""
+        for v in self.verdicts:
+            if v.status in (FAILS, NOT_CERTIFIED):
+                return v
+        return None
+
+    def to_json(self) -> dict:
+        """The report as a JSON-ready dict."""
+        verdict = "certified" if self.certified else "refuted" if self.refuted else \
+            "not certified"
+        return {"name": self.name, "verdict": verdict, "cells_in_w_under": self.cells,
+                "used_pairs": self.used_pairs, "ranks": self.ranks,
+                "conditions": [{"condition": v.condition, "status": v.status,
+                                "detail": v.detail, "failing": v.count,
+                                "seconds": round(v.seconds, 3), "failure": v.failure}
+                               for v in self.verdicts],
+                "first_failure": None if self.first_failure is None else
+                self.first_failure.failure, "stats": self.stats}
+
+    def format(self) -> str:
+        """The text ``satsynth check`` prints: one line per condition, then the verdict."""
+        lines = [f"check {self.name}: |W_under| = {self.cells}, {self.used_pairs} used "
+                 f"(cell, input) pairs, ranks {self.ranks}"]
+        for v in self.verdicts:
+            lines.append(f"  {v.condition:<9} {v.status.upper():<14} {v.detail}")
+        f = self.first_failure
+        if f is None:
+            lines.append("CERTIFIED" + ("" if all(v.status != SKIPPED for v in self.verdicts)
+                                        else " on the abstraction (z3 part skipped)"))
+        else:
+            head = "REFUTED" if f.status == FAILS else "NOT CERTIFIED"
+            lines.append(f"{head}: {f.condition} — {describe_failure(f.failure or {})}")
+        return "\n".join(lines)
+
+
+def describe_failure(fl: dict) -> str:
+    """One line naming the failing cell, input, successor and reason."""
+    parts = [f"cell {fl.get('cell')} (index {fl.get('index')}, centre {fl.get('centre')})"]
+    if fl.get("input") is not None:
+        parts.append(f"input {fl['input']} {fl.get('input_vector', '')}".rstrip())
+    if fl.get("successor") is not None:
+        parts.append(f"successor {fl['successor']}")
+    parts.append(str(fl.get("reason", "")))
+    return ", ".join(parts)
+
+
+def _cell_info(system: System, cell: int) -> dict:
+    g = system.grid
+    idx = [int(v) for v in g.unflat(np.array([cell]))[0]]
+    centre = [round(float(v), 12) for v in g.cell_center(np.array([cell]))[0]]
+    return {"cell": int(cell), "index": idx, "centre": centre}
+
+
+def _failure(system: System, cell: int, u: int | None, succ: int | None, reason: str) -> dict:
+    out = _cell_info(system, cell)
+    out["input"] = None if u is None else int(u)
+    if u is not None:
+        out["input_vector"] = [float(v) for v in system.inputs[u]]
+    if succ is None:
+        out["successor"] = None
+    elif succ == SINK:
+        out["successor"] = "φ (the sink)"
+    else:
+        si = _cell_info(system, succ)
+        out["successor"] = f"cell {si['cell']} (index {si['index']}, centre {si['centre']})"
+    out["reason"] = reason
+    return out
+
+
+def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
+          rank: np.ndarray | None = None, *, z3: bool = True, timeout: float = DEFAULT_TIMEOUT,
+          runner: Runner | None = None, progress=None, phi_override=None,
+          sat: bool = True) -> CheckReport:
+    """Check a certificate against ``system`` (the module docstring). ``rank=None`` computes the
+    ranks by the attractor; ``phi_override`` is passed to the abstraction (``--tighten``, and
+    the mutation tests); ``runner`` runs the z3 tasks (default: inline)."""
+    if not isinstance(system, System):
+        raise SpecError("spec", "check needs a system with dynamics", "give a system spec")
+    t_abs = time.perf_counter()
+    a = abstract(system, phi_override=phi_override)
+    stats: dict[str, Any] = {"abstraction_seconds": round(time.perf_counter() - t_abs, 3)}
+    N, U = a.n_cells, a.n_inputs
+    w = np.asarray(w_under, dtype=bool)
+    A = np.asarray(allowed, dtype=bool)
+    if w.shape != (N,) or A.shape != (N, U):
+        raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
+                        f"{A.shape[1] if A.ndim == 2 else '?'} inputs, the spec has {N} cells "
+                        f"and {U} inputs", "check it against the spec (and --eta) it was made for")
+    ranks_kind = "given"
+    if rank is None:
+        t0 = time.perf_counter()
+        rank = attractor_ranks(a, w, A)
+        ranks_kind = "computed"
+        stats["attractor_seconds"] = round(time.perf_counter() - t0, 3)
+    rank = np.asarray(rank, dtype=np.int64)
+    t0 = time.perf_counter()
+    ev = evaluate(a, w, A, rank)
+    stats["numpy_seconds"] = round(time.perf_counter() - t0, 3)
+    answers = {}
+    if sat:
+        sc = SatCheck(a, w, A, rank)
+        answers = sc.run()
+        stats["sat"] = sc.stats()
+    verdicts = []
+    for cond in CONDITIONS:
+        failing = ev.failing[cond]
+        v = Verdict(cond, HOLDS, count=len(failing))
+        if cond in answers:
+            ans = answers[cond]
+            v.seconds = ans.seconds
+            sat_cell = None if ans.counterexample is None else ans.counterexample[0]
+            if (sat_cell is None) != (len(failing) == 0) or (
+                    sat_cell is not None and sat_cell not in set(failing.tolist())):
+                raise InternalError(f"check: the SAT and numpy evaluations of {cond} disagree "
+                                    f"(SAT counterexample {ans.counterexample}, numpy "
+                                    f"{len(failing)} failing cells {failing[:5].tolist()})")
+            v.detail = f"{ans.queries} SAT quer{'y' if ans.queries == 1 else 'ies'}"
+        else:
+            v.detail = "numpy only"
+        if len(failing):
+            cell = int(failing[0])
+            u, succ, reason = ev.explain(cond, cell)
+            v.status = FAILS
+            v.failure = _failure(system, cell, u, succ, reason)
+            v.failure["condition"] = cond
+            v.detail += f"; {len(failing)} failing cell(s)"
+        else:
+            v.detail += ", all UNSAT" if cond in answers else ""
+        verdicts.append(v)
+    pairs = np.flatnonzero(ev.allowed.reshape(-1)).astype(np.int64)
+    if z3:
+        verdicts.append(_boxes(system, a, pairs, timeout, runner or inline_runner, progress,
+                               stats))
+    else:
+        verdicts.append(Verdict("boxes", SKIPPED, "z3 part not run (--no-z3)"))
+    return CheckReport(system.name, int(ev.w.sum()), len(pairs), verdicts, ranks_kind, stats)
+
+
+def _boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Runner, progress,
+           stats: dict) -> Verdict:
+    """The z3 part: Φ of every used pair proved, the claims Φ does not imply proved directly."""
+    t0 = time.perf_counter()
+    tasks, trivial = phi_tasks(system, a, pairs, timeout)
+    claims, checked = derive_claims(system, a, pairs)
+    ctasks = claim_tasks(claims, timeout)
+    results = runner(system, list(tasks) + ctasks, progress)
+    if len(results) != len(tasks) + len(ctasks):
+        raise InternalError(f"check: {len(results)} proof results for "
+                            f"{len(tasks) + len(ctasks)} tasks")
+    phi_res: list[QueryResult] = [r for rs in results[:len(tasks)] for r in rs] + trivial
+    claim_res: list[QueryResult] = [r for rs in results[len(tasks):] for r in rs]
+    bad = [(r.cell, r.input, 0, r) for r in phi_res if not r.ok] + \
+        [(r.cell, r.input, 1, r) for r in claim_res if not r.ok]
+    n_q = sum(len(t[2]) for t in tasks) + sum(len(t[2]) for t in ctasks)
+    cpu = sum(r.cpu for r in phi_res + claim_res)
+    stats["z3"] = {"queries": n_q, "phi_queries": sum(len(t[2]) for t in tasks),
+                   "claims_checked": checked, "direct_claims": len(claims),
+                   "z3_cpu_seconds": round(cpu, 3),
+                   "seconds": round(time.perf_counter() - t0, 3)}
+    detail = (f"{n_q} z3 queries: Φ of {len(pairs)} pairs, {len(claims)} face(s) not implied "
+              f"by Φ proved directly (of {checked} claims)")
+    v = Verdict("boxes", HOLDS, detail, seconds=time.perf_counter() - t0, count=len(bad))
+    if not bad:
+        return v
+    bad.sort(key=lambda t: (t[0], t[1], t[2], t[3].dim, t[3].side))
+    cell, u, kind, r = bad[0]
+    refuted = any(b[3].status == Status.REFUTED for b in bad)
+    v.status = FAILS if refuted else NOT_CERTIFIED
+    if refuted:
+        cell, u, kind, r = next(b for b in bad if b[3].status == Status.REFUTED)
+    what = "Φ" if kind == 0 else "box claim"
+    face = f"x{r.dim + 1} {'≤' if r.side == 'hi' else '≥'} {r.bound}"
+    reason = f"z3 {r.status} on the {what} face {face}"
+    if r.point is not None:
+        reason += f"; counterexample {[float(Fraction(p)) for p in r.point]}, f there = {r.value}"
+    elif r.reason:
+        reason += f" ({r.reason})"
+    v.failure = _failure(system, cell, u, None, reason)
+    v.failure["condition"] = "boxes"
+    v.failure["z3_status"] = str(r.status)
+    v.detail += f"; {len(bad)} failed"
+    return v
+
+
+__all__ = ["check", "CheckReport", "Verdict", "Claim", "inline_runner", "describe_failure",
+           "HOLDS", "FAILS", "NOT_CERTIFIED", "SKIPPED"]

@@ -1,0 +1,114 @@
+"""Checkpoints of proof results, so that an interrupted ``verify-reach --all`` or ``check``
+resumes where it stopped (docs/checking.md, "Scaling out").
+
+A checkpoint is a JSON-lines file: a header line naming the system (a sha256 of its grid and
+dynamics texts) and then one line per finished task — the task's key (cell, input, faces with
+exact bounds, timeout, split depth) and its :class:`~.prove.QueryResult` list. Lines are
+appended and flushed as results stream in; a torn last line (the process was killed while
+writing) is ignored. A checkpoint of another system, or an unreadable one, is set aside (renamed
+``*.stale``) and a fresh one started: a result is reused only for exactly the same query.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Sequence
+
+from ..model.system import System
+from .pool import payload
+from .prove import QueryResult, Status
+
+FORMAT = "satsynth-proof-checkpoint"
+
+
+def fingerprint(system: System) -> str:
+    """sha256 of the system's grid and dynamics (what every proof depends on)."""
+    grid, texts, names = payload(system)
+    doc = json.dumps({"lo": [str(v) for v in grid.lo], "hi": [str(v) for v in grid.hi],
+                      "n": list(grid.n), "periodic": list(grid.periodic), "dynamics": texts,
+                      "names": names})
+    return hashlib.sha256(doc.encode()).hexdigest()
+
+
+def task_key(task: Sequence[Any]) -> str:
+    """A task's identity: every face with its exact bound, the timeout and the split depth."""
+    cell, k, faces, timeout, depth = task
+    return json.dumps([int(cell), int(k), [[int(d), s, str(Fraction(b)), None if h is None
+                                            else float(h)] for d, s, b, h in faces],
+                       float(timeout), int(depth)])
+
+
+def _result_to_json(r: QueryResult) -> dict:
+    d = asdict(r)
+    d["status"] = str(r.status)
+    d["bound"] = str(Fraction(r.bound)) if not isinstance(r.bound, float) else r.bound
+    return d
+
+
+def _result_from_json(d: dict) -> QueryResult:
+    d = dict(d)
+    d["status"] = Status(d["status"])
+    b = d["bound"]
+    d["bound"] = Fraction(b) if isinstance(b, str) else float(b)
+    return QueryResult(**d)
+
+
+class Checkpoint:
+    """An append-only store of finished tasks for one system (module docstring)."""
+
+    def __init__(self, path, system: System):
+        self.path = Path(path)
+        self.fp = fingerprint(system)
+        self.done: dict[str, list[QueryResult]] = {}
+        self._file: Any = None
+        self._load()
+
+    def _load(self) -> None:
+        if not self.path.exists():
+            return
+        lines = self.path.read_text().splitlines()
+        try:
+            head = json.loads(lines[0]) if lines else {}
+        except json.JSONDecodeError:
+            head = {}
+        if head.get("format") != FORMAT or head.get("system") != self.fp:
+            os.replace(self.path, self.path.with_name(self.path.name + ".stale"))
+            return
+        for ln in lines[1:]:
+            try:
+                rec = json.loads(ln)
+                self.done[rec["key"]] = [_result_from_json(r) for r in rec["results"]]
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+                continue          # a torn line: the task runs again
+
+    def _open(self):
+        if self._file is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fresh = not self.path.exists()
+            self._file = open(self.path, "a")
+            if fresh:
+                self._file.write(json.dumps({"format": FORMAT, "system": self.fp}) + "\n")
+        return self._file
+
+    def add(self, task: Sequence[Any], results: list[QueryResult]) -> None:
+        """Record one finished task (flushed at once)."""
+        key = task_key(task)
+        self.done[key] = results
+        f = self._open()
+        f.write(json.dumps({"key": key, "results": [_result_to_json(r) for r in results]})
+                + "\n")
+        f.flush()
+
+    def get(self, task: Sequence[Any]) -> list[QueryResult] | None:
+        """The stored results of a task, or None."""
+        return self.done.get(task_key(task))
+
+    def close(self) -> None:
+        """Close the file."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
