@@ -119,6 +119,8 @@ class CheckReport:
 
 def describe_failure(fl: dict) -> str:
     """One line naming the failing cell, input, successor and reason."""
+    if fl.get("cell") is None:
+        return str(fl.get("reason", ""))
     parts = [f"cell {fl.get('cell')} (index {fl.get('index')}, centre {fl.get('centre')})"]
     if fl.get("input") is not None:
         parts.append(f"input {fl['input']} {fl.get('input_vector', '')}".rstrip())
@@ -154,14 +156,20 @@ def _failure(system: System, cell: int, u: int | None, succ: int | None, reason:
 def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
           rank: np.ndarray | None = None, *, z3: bool = True, timeout: float = DEFAULT_TIMEOUT,
           runner: Runner | None = None, progress=None, phi_override=None,
-          sat: bool = True) -> CheckReport:
+          sat: bool = True, abstraction=None, z3_cells: np.ndarray | None = None
+          ) -> CheckReport:
     """Check a certificate against ``system`` (the module docstring). ``rank=None`` computes the
     ranks by the attractor; ``phi_override`` is passed to the abstraction (``--tighten``, and
-    the mutation tests); ``runner`` runs the z3 tasks (default: inline)."""
+    the mutation tests); ``runner`` runs the z3 tasks (default: inline).
+
+    ``abstraction`` replaces the rebuilt one (a hand-made abstraction whose boxes are still
+    proved against ``system``: the tests of the direct-claim path); ``z3_cells`` proves only
+    the boxes of those cells — a refutation there is a refutation, but a pass is "not
+    certified" (only a sample was proved)."""
     if not isinstance(system, System):
         raise SpecError("spec", "check needs a system with dynamics", "give a system spec")
     t_abs = time.perf_counter()
-    a = abstract(system, phi_override=phi_override)
+    a = abstraction if abstraction is not None else abstract(system, phi_override=phi_override)
     stats: dict[str, Any] = {"abstraction_seconds": round(time.perf_counter() - t_abs, 3)}
     N, U = a.n_cells, a.n_inputs
     w = np.asarray(w_under, dtype=bool)
@@ -213,11 +221,19 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
         verdicts.append(v)
     pairs = np.flatnonzero(ev.allowed.reshape(-1)).astype(np.int64)
     if z3:
-        verdicts.append(_boxes(system, a, pairs, timeout, runner or inline_runner, progress,
-                               stats))
+        sample = z3_cells is not None
+        if sample:
+            pairs = pairs[np.isin(pairs // U, np.asarray(z3_cells, dtype=np.int64))]
+        v = _boxes(system, a, pairs, timeout, runner or inline_runner, progress, stats)
+        if sample and v.status == HOLDS:
+            v.status = NOT_CERTIFIED
+            v.detail += " — a sample only"
+            v.failure = {"reason": "only the boxes of a sample of cells were proved"}
+        verdicts.append(v)
     else:
         verdicts.append(Verdict("boxes", SKIPPED, "z3 part not run (--no-z3)"))
-    return CheckReport(system.name, int(ev.w.sum()), len(pairs), verdicts, ranks_kind, stats)
+    return CheckReport(system.name, int(ev.w.sum()), int(ev.allowed.sum()), verdicts, ranks_kind,
+                       stats)
 
 
 def _boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Runner, progress,

@@ -4,8 +4,9 @@ a single-player attractor on the controlled abstraction, written here and nowher
 The controller is fixed — only its allowed inputs A(x) remain, and the checker must assume it
 may pick any of them — so there is no game to solve, only a least fixed point:
 ``Z_0 = B̲ ∩ W``, ``Z_k = Z_{k−1} ∪ {x ∈ W | ∀u ∈ A(x): Fu(x,u) ∩ Z_{k−1} ≠ ∅ ∨ (φ ∉ Fo(x,u) ⊆
-Z_{k−1})}``, and ``r(x)`` is the first k with x ∈ Z_k. Cells that never enter keep no rank
-(−1), which the domain condition then reports. It is computed by a worklist over the reverse
+Z_{k−1})}``, and ``r(x)`` is the first k with x ∈ Z_k. Cells that never enter get the rank
+``R + 1`` (R the last level): exactly they then fail progress, each for an input that makes no
+progress, which is what the checker reports. It is computed by a worklist over the reverse
 edges of the used pairs: a pair's Fu "hit" flag and its count of Fo successors outside Z are
 updated as the cells of each new level arrive.
 """
@@ -42,7 +43,8 @@ def _gather(indptr: np.ndarray, vals: np.ndarray, cells: np.ndarray) -> np.ndarr
 
 
 def attractor_ranks(a: Abstraction, w: np.ndarray, allowed: np.ndarray) -> np.ndarray:
-    """The ranks of the module docstring (int32 per cell, −1 where none)."""
+    """The ranks of the module docstring (int32 per cell; −1 outside W and where no input is
+    allowed — a domain failure)."""
     N, U = a.n_cells, a.n_inputs
     w = np.asarray(w, dtype=bool) & np.asarray(a.valid, dtype=bool)
     A = np.asarray(allowed, dtype=bool) & w[:, None]
@@ -68,4 +70,5 @@ def attractor_ranks(a: Abstraction, w: np.ndarray, allowed: np.ndarray) -> np.nd
         np.subtract.at(waiting, cell_of[now], 1)
         cand = np.unique(cell_of[now])
         new = cand[(waiting[cand] == 0) & (rank[cand] < 0)]
+    rank[w & A.any(axis=1) & (rank < 0)] = max(k, 1)
     return rank

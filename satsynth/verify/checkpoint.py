@@ -89,7 +89,10 @@ class Checkpoint:
         if self._file is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             fresh = not self.path.exists()
+            torn = not fresh and not self.path.read_bytes().endswith(b"\n")
             self._file = open(self.path, "a")
+            if torn:              # a line cut short by an interruption: start a new one
+                self._file.write("\n")
             if fresh:
                 self._file.write(json.dumps({"format": FORMAT, "system": self.fp}) + "\n")
         return self._file
