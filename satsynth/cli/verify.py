@@ -5,6 +5,7 @@ from __future__ import annotations
 from ..errors import SpecError
 from ..model.system import System
 from ..verify.reach import check_options, verify
+from ..verify.runners import make_runner
 from .common import Progress, add_spec_args, load_spec
 
 
@@ -42,9 +43,13 @@ def cmd_verify_reach(args) -> int:
                         "give a system spec")
     mutation = _parse_mutation(args.mutate, spec.state_names) if args.mutate else None
     prog = Progress(False if args.quiet else None)
-    rep = verify(spec, sample=None if args.all else args.sample, seed=args.seed,
-                 timeout=args.timeout, jobs=args.jobs, progress=prog.bar("verify-reach"),
-                 mutation=mutation)
+    runner = make_runner(args.dask, args.scheduler, args.jobs, args.checkpoint, args.batch)
+    try:
+        rep = verify(spec, sample=None if args.all else args.sample, seed=args.seed,
+                     timeout=args.timeout, jobs=args.jobs, progress=prog.bar("verify-reach"),
+                     mutation=mutation, runner=runner)
+    finally:
+        runner.close()
     prog.done()
     print(rep.format(spec.state_names, show=args.show))
     if mutation is not None:
@@ -69,7 +74,16 @@ def register(subparsers) -> None:
     g.add_argument("--sample", type=int, metavar="K", help="check a seeded sample of K boxes")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     p.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
-    p.add_argument("--jobs", type=int, default=0, help="processes (default 0: all cores)")
+    p.add_argument("--jobs", type=int, default=0, help="Dask workers or processes (default 0: "
+                   "all cores; 1 runs inline)")
+    p.add_argument("--no-dask", dest="dask", action="store_false",
+                   help="run the proofs in the process pool instead of a Dask LocalCluster")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler "
+                   "(docs/checking.md, 'Scaling out')")
+    p.add_argument("--batch", type=int, default=0, help="boxes per Dask task (default: chosen "
+                   "so the per-task overhead stays small)")
+    p.add_argument("--checkpoint", metavar="FILE", help="append results here and resume from "
+                   "them: an interrupted run continues where it stopped")
     p.add_argument("--mutate", metavar="DIM:SIDE", help="mutation check: shrink that face of "
                    "every checked box just inside f's sampled range and require a refutation "
                    "with a counterexample for each (exit 0 iff all are refuted)")

@@ -107,6 +107,8 @@ class CheckReport:
                  f"(cell, input) pairs, ranks {self.ranks}"]
         for v in self.verdicts:
             lines.append(f"  {v.condition:<9} {v.status.upper():<14} {v.detail}")
+            if v.failure is not None:
+                lines.append(f"  {'':<9} first: {describe_failure(v.failure)}")
         f = self.first_failure
         if f is None:
             lines.append("CERTIFIED" + ("" if all(v.status != SKIPPED for v in self.verdicts)

@@ -162,10 +162,12 @@ def verify(system: System, *, sample: int | None = None, seed: int = 0,
            cells: Sequence[int] | np.ndarray | None = None, timeout: float = DEFAULT_TIMEOUT,
            jobs: int | None = 0, progress: Progress | None = None,
            mutation: tuple[int, str] | None = None, methods: Sequence[str] | None = None,
-           phi_fn: PhiFn | None = None, split_depth: int = MAX_SPLIT_DEPTH) -> Report:
+           phi_fn: PhiFn | None = None, split_depth: int = MAX_SPLIT_DEPTH,
+           runner: Any = None) -> Report:
     """``satsynth verify-reach``: prove Φ — the abstraction's (``methods``), ``phi_fn``'s, or,
     with ``mutation=(dim, side)``, a mutated one (:func:`mutate`, only that face queried) — for
-    the selected boxes (:func:`~.sampling.select_pairs`), in ``jobs`` processes."""
+    the selected boxes (:func:`~.sampling.select_pairs`), in ``jobs`` processes, or through
+    ``runner(system, tasks, progress)`` (Dask and checkpoints, :mod:`.runners`)."""
     check_options(timeout, sample, jobs)
     t0 = time.perf_counter()
     pairs = select_pairs(system, sample, seed, cells)
@@ -192,7 +194,8 @@ def verify(system: System, *, sample: int | None = None, seed: int = 0,
                 faces.append((d, side, float(b), float(hint)))
         if faces:
             tasks.append((int(cell), int(k), faces, timeout, split_depth))
-    out = run_tasks(system, prove_faces, tasks, jobs, progress)
+    out = (runner(system, tasks, progress) if runner is not None else
+           run_tasks(system, prove_faces, tasks, jobs, progress))
     results = sorted([r for rs in out for r in rs] + trivial,
                      key=lambda r: (r.cell, r.input, r.dim, r.side))
     return Report(system.name, len(pairs), total, results, time.perf_counter() - t0,
