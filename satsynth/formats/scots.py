@@ -27,7 +27,6 @@ the export warns when it is not.
 """
 from __future__ import annotations
 
-import math
 import sys
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -314,9 +313,7 @@ class ScotsFile:
         return self.input_grid.points(np.arange(self.input_grid.size))
 
     def _input_map(self, inputs=None) -> tuple[list, dict[int, int]]:
-        """(input vectors, input grid-point id → input index) for the ids the domain uses:
-        ``inputs`` (the system's input vectors) by matching points, else the used points in id
-        order."""
+        """(input vectors, used input grid-point id → input index): by matching ``inputs``."""
         if self.type != "STATICCONTROLLER":
             raise SpecError(self.path, f"is a {self.type} file, not a STATICCONTROLLER",
                             "give a controller file")
@@ -324,7 +321,7 @@ class ScotsFile:
         used = sorted({j for js in self.domain.values() for j in js})
         if inputs is None:
             return [pts[j].tolist() for j in used], {j: k for k, j in enumerate(used)}
-        index = {}
+        index: dict[int, int] = {}
         for j in used:
             x = pts[j]
             hit = [k for k, u in enumerate(inputs) if len(u) == len(x)
@@ -338,32 +335,24 @@ class ScotsFile:
         return list(inputs), index
 
     def allowed(self, inputs=None) -> tuple[np.ndarray, list]:
-        """Every input the controller allows, per state: (bool ``[N, U]``, input vectors) —
-        SCOTS may list several valid inputs per state, and a checker must consider each
-        (docs/checking.md). Inputs mapped as in :meth:`controller`."""
+        """Every input allowed per state (bool ``[N, U]``, input vectors): SCOTS may list
+        several, and a checker must consider each (docs/checking.md)."""
         in_vecs, index = self._input_map(inputs)
         if self.domain_rows is None:
             raise SpecError(self.path, "a STATICCONTROLLER without a WINNINGDOMAIN",
                             "give a complete controller file")
         out = np.zeros((self.domain_rows, len(in_vecs)), dtype=bool)
         for i, js in self.domain.items():
-            for j in js:
-                out[i, index[j]] = True
+            out[i, [index[j] for j in js]] = True
         return out, in_vecs
 
     def controller(self, inputs=None, grid: Grid | None = None) -> Controller:
-        """A satsynth controller: per state the **lowest** valid input (SCOTS may list several;
-        :meth:`allowed` keeps them all).
-
-        ``inputs`` (the system's input vectors) maps input grid points to input indices; without
-        it the inputs are the input grid points that occur, in id order.
-        """
-        g = grid if grid is not None else self.satsynth_grid()
+        """Per state the **lowest** valid input (:meth:`allowed` keeps all); ``inputs`` (the
+        system's input vectors) maps the points, else the used points in id order are used."""
         allowed, in_vecs = self.allowed(inputs)
-        table = np.full(allowed.shape[0], NO_INPUT, dtype=np.int32)
-        some = allowed.any(axis=1)
-        table[some] = np.argmax(allowed[some], axis=1)
-        return Controller(g, in_vecs, table)
+        table = np.where(allowed.any(axis=1), np.argmax(allowed, axis=1), NO_INPUT)
+        return Controller(grid if grid is not None else self.satsynth_grid(), in_vecs,
+                          table.astype(np.int32))
 
 
 def _parse_block(lines, i, path):

@@ -32,6 +32,7 @@ from fractions import Fraction
 import numpy as np
 
 from ..abstraction.core import Abstraction
+from ..abstraction.relation import BoxRelation
 from ..model.grid import Grid
 from ..model.system import System
 from .prove import DEFAULT_TIMEOUT, MAX_SPLIT_DEPTH, SIDES, QueryResult, Status
@@ -108,6 +109,8 @@ def derive_claims(system: System, a: Abstraction, pairs: np.ndarray) -> tuple[li
     eta = grid.eta
     for rel, (d_lo, d_hi) in (("fo", system.noise), ("fu", system.noise_under)):
         r = a.relation(rel)
+        if not isinstance(r, BoxRelation):
+            raise ValueError("derive_claims needs index-box relations")
         b_lo = r.lo[pairs].astype(np.int64)
         b_hi = r.hi[pairs].astype(np.int64)
         sink = r.sink[pairs]
@@ -142,7 +145,7 @@ def derive_claims(system: System, a: Abstraction, pairs: np.ndarray) -> tuple[li
                 for i in np.flatnonzero(bad):
                     B = line(grid, d, int(k[i])) - off
                     if strict:
-                        B += strict * STRICT_MARGIN * max(1, abs(B))
+                        B += strict * STRICT_MARGIN * (abs(B) if abs(B) > 1 else 1)
                     why = (f"{rel.capitalize()} box {'lower' if side == 'lo' else 'upper'} "
                            f"face of x{d + 1} not implied by Φ")
                     out.append(Claim(int(cells[i]), int(us[i]), rel, d, side, B, why))
@@ -184,5 +187,5 @@ def claim_tasks(claims: list[Claim], timeout: float = DEFAULT_TIMEOUT,
     by_pair: dict[tuple[int, int], list] = {}
     for c in claims:
         by_pair.setdefault((c.cell, c.input), []).append((c.dim, c.side, c.bound, None))
-    return [(cell, u, faces, timeout, split_depth)  # type: ignore[misc]
+    return [(cell, u, faces, timeout, split_depth)
             for (cell, u), faces in sorted(by_pair.items())]
