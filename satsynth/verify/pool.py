@@ -101,9 +101,11 @@ def _run_in_process(fn: Callable[[ProofWorker, T], R], task: T) -> R:
 
 
 def run_tasks(system: System, fn: Callable[[ProofWorker, T], R], tasks: Sequence[T],
-              jobs: int | None, progress: Progress | None = None) -> list[R]:
+              jobs: int | None, progress: Progress | None = None,
+              on_result: Callable[[int, R], None] | None = None) -> list[R]:
     """``[fn(worker, task) for task in tasks]`` in :func:`resolve_jobs` processes (inline for
-    one process or one task), in task order, reporting ``progress(done, total)``."""
+    one process or one task), in task order, reporting ``progress(done, total)`` and handing
+    each result as it arrives to ``on_result(index, result)`` (checkpoints, :mod:`.runners`)."""
     total = len(tasks)
     done = 0
     results: list[R] = []
@@ -115,6 +117,8 @@ def run_tasks(system: System, fn: Callable[[ProofWorker, T], R], tasks: Sequence
         worker = ProofWorker.from_payload(data)
         for t in tasks:
             results.append(fn(worker, t))
+            if on_result:
+                on_result(done, results[-1])
             done += 1
             if progress:
                 progress(done, total)
@@ -124,6 +128,8 @@ def run_tasks(system: System, fn: Callable[[ProofWorker, T], R], tasks: Sequence
     with ctx.Pool(n, initializer=_init_process, initargs=(data,)) as pool:
         for r in pool.imap(partial(_run_in_process, fn), tasks, chunksize=chunk):
             results.append(r)
+            if on_result:
+                on_result(done, r)
             done += 1
             if progress:
                 progress(done, total)

@@ -31,8 +31,6 @@ from .reach import VerifyTask, prove_faces
 BATCHES_PER_WORKER = 16
 #: ... and tasks per batch within these bounds (a task is one (cell, input) box: 2n queries)
 MIN_BATCH, MAX_BATCH = 8, 256
-#: the pool and inline runners checkpoint every this many tasks
-POOL_CHUNK = 512
 
 
 def batch_size(n_tasks: int, workers: int, batch: int = 0) -> int:
@@ -97,19 +95,16 @@ class _Runner:
 
 
 class PoolRunner(_Runner):
-    """The process pool of :mod:`.pool` (``jobs`` processes; 1 runs inline), in chunks of
-    :data:`POOL_CHUNK` tasks so that results are checkpointed as they come."""
+    """The process pool of :mod:`.pool` (``jobs`` processes; 1 runs inline), each result
+    checkpointed as it comes."""
 
     def __init__(self, jobs: int | None = 0, checkpoint: str | None = None):
         super().__init__(checkpoint)
         self.jobs = jobs
 
     def run(self, system, tasks, todo, deliver) -> None:
-        for a in range(0, len(todo), POOL_CHUNK):
-            idx = todo[a:a + POOL_CHUNK]
-            res = run_tasks(system, prove_faces, [tasks[i] for i in idx], self.jobs)
-            for i, r in zip(idx, res):
-                deliver(i, r)
+        run_tasks(system, prove_faces, [tasks[i] for i in todo], self.jobs,
+                  on_result=lambda j, r: deliver(todo[j], r))
 
 
 class DaskRunner(_Runner):
