@@ -367,3 +367,38 @@ def test_dask_local_cluster_of_two_workers(line):
     assert rep.certified and inline.certified
     assert rep.stats["z3"]["queries"] == inline.stats["z3"]["queries"] == 24
     assert seen[-1][0] == seen[-1][1] == 12 and len(seen) > 2   # streamed back
+
+
+def test_sat_blocks_agree_with_numpy_on_every_mutant(line):
+    """Tiny blocks: a block's reach N then misses the block's own rank layers — the case
+    VdP's mutation benchmark caught (a lowered rank never queried). Here moves of 3 cells
+    on the line and 2-cell blocks, and robot with 2 × 2 blocks."""
+    from satsynth.verify.check_conditions import evaluate
+    from satsynth.verify.check_sat import SatCheck
+    d, _ = line
+    (d / "jump.toml").write_text(LINE.replace("[[-0.1], [0], [0.1]]", "[[-0.3], [-0.1], [0], [0.1], [0.3]]")
+                                 .replace('hi = [1.2]', 'hi = [2.4]'))
+    s = load(d / "jump.toml")
+    r = pipeline.run(s, extras=False)
+    c = r.certificate
+    x = int(np.flatnonzero(c.rank >= 3)[0])
+    assert x not in r.abstraction.f_over.members(x * 5 + int(c.table[x]))   # it jumps away
+    rank = c.rank.astype(np.int64).copy()
+    rank[x] = 1
+    A = c.allowed_inputs(5)
+    ev = evaluate(r.abstraction, c.w_under, A, rank)
+    assert ev.failing["progress"].tolist() == [x]
+    got = SatCheck(r.abstraction, c.w_under, A, rank, block_log2=1).run()["progress"]
+    assert got.counterexample is not None and got.counterexample[0] == x
+    s, r = example_run("robot")
+    c = r.certificate
+    base = ("none", c.w_under, c.allowed_inputs(5), c.rank.astype(np.int64), None, None)
+    for what, w, A, rank, cond, cell in [base] + _mutants(s, r):
+        ev = evaluate(r.abstraction, w, A, rank)
+        for log2 in (2, 10):
+            got = SatCheck(r.abstraction, w, A, rank, block_log2=log2).run()
+            for k, ans in got.items():
+                fail = ev.failing[k]
+                assert (ans.counterexample is None) == (len(fail) == 0), (what, log2, k)
+                if len(fail):
+                    assert ans.counterexample[0] in set(fail.tolist()), (what, log2, k)

@@ -377,7 +377,7 @@ class SatCheck:
         mine = self.ranked[blk.ids] & (rb > 0)
         if not mine.any():
             return None
-        # the layers that N holds, ascending
+        # the layers that N holds, ascending: their hits, prefix and suffix disjunctions
         in_n = self.grid_shape_mask(self.ranked, N)
         ks = np.unique(self.r[in_n])
         state = blk.cells(self.valid)
@@ -388,14 +388,14 @@ class SatCheck:
             leave = aig.or_all([blk.sink("fo", u), blk.escapes("fo", u, N),
                                 blk.hits("fo", u, ~self.ranked, N)])
             below, above = [FALSE], [FALSE]
-            for h in fu[:-1]:
-                below.append(aig.OR(below[-1], h))
+            for h in fu:
+                below.append(aig.OR(below[-1], h))    # below[i] = ∨_{j < i} fu[j]
             for h in reversed(fo):
                 above.append(aig.OR(above[-1], h))
-            hits[u] = (below, above[::-1], leave, blk.cells(self.A[:, u]))
-        for i, k in enumerate(ks):
-            if k <= 0 or not (mine & (rb == k)).any():
-                continue
+            hits[u] = (below, above[::-1], leave, blk.cells(self.A[:, u]))  # above[i]: j ≥ i
+        # one query per layer of the block's own cells (its rank need not occur in N)
+        for k in np.unique(rb[mine]):
+            i = int(np.searchsorted(ks, k))           # layers of N below k: ks[:i]
             layer = blk.cells(self.ranked & (self.r == k))
             fail = aig.or_all(aig.and_all([aig.cube(self.enc.input_cube(u)), A_u, neg(b[i]),
                                            aig.OR(lv, a[i])])
