@@ -83,13 +83,16 @@ def throughput(args):
     for label, make in (("Dask LocalCluster, 1 worker", lambda: DaskRunner(1)),
                         ("Dask LocalCluster, 2 workers", lambda: DaskRunner(2)),
                         ("process pool, 2 processes", lambda: PoolRunner(2))):
-        runner = make()
-        if isinstance(runner, DaskRunner):
-            runner.client()          # start-up not counted (reported separately)
-        t0 = time.perf_counter()
-        res = runner(s, tasks)
-        wall = time.perf_counter() - t0
-        runner.close()
+        walls = []
+        for rep in range(args.repeat):     # the minimum of the repeats (a shared machine)
+            runner = make()
+            if isinstance(runner, DaskRunner):   # start-up and imports not counted
+                runner.client().run(lambda: __import__("satsynth.verify.reach"))
+            t0 = time.perf_counter()
+            res = runner(s, tasks)
+            walls.append(time.perf_counter() - t0)
+            runner.close()
+        wall = min(walls)
         z3cpu = sum(q.cpu for rs in res for q in rs)
         ok = all(q.ok for rs in res for q in rs)
         rows.append((label, len(tasks), n_q, f"{wall:.1f}", f"{n_q / wall:.0f}",
@@ -116,6 +119,7 @@ def main(argv=None):
     ap.add_argument("--eta", type=float, default=0.02)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=10.0)
+    ap.add_argument("--repeat", type=int, default=2)
     args = ap.parse_args(argv)
     (budgets if args.what == "budgets" else throughput)(args)
 
