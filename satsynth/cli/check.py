@@ -84,6 +84,10 @@ def _from_controller(path, spec: System):
 
 def _from_certificate(path, spec: System):
     c, grid, inputs = cert_file.load(path)
+    if c.info.get("phi_override"):
+        print(f"satsynth: note: {path} comes from a run with an overridden Φ (e.g. --tighten); "
+              "check rebuilds the spec's own abstraction, on which closure may fail",
+              file=sys.stderr)
     _same_grid(grid, spec, str(path))
     _same_inputs(inputs, spec, str(path))
     U = len(spec.inputs)

@@ -42,7 +42,7 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / s["name"]
     runs.save_run(r, out, save_abstraction_file=args.save_abstraction)
     if not args.quiet:
-        print(f"wrote {out}/summary.json, sets.npz, controller.npz"
+        print(f"wrote {out}/summary.json, sets.npz, controller.npz, certificate.npz"
               + (", abstraction.npz" if args.save_abstraction else ""))
     return 0
 

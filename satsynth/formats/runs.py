@@ -2,8 +2,9 @@
 
 All are numpy ``.npz`` archives with a JSON ``meta`` entry (format name and version, the grid
 with exact rational bounds as ``"p/q"`` strings, cell-id convention) plus plain arrays, so any
-tool can read them with numpy alone. A run directory holds ``summary.json``, ``sets.npz`` and
-``controller.npz`` (and ``abstraction.npz`` with ``--save-abstraction``).
+tool can read them with numpy alone. A run directory holds ``summary.json``, ``sets.npz``,
+``controller.npz``, ``certificate.npz`` (:mod:`.certificate`) and ``abstraction.npz`` with
+``--save-abstraction``.
 """
 from __future__ import annotations
 

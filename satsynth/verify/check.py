@@ -110,6 +110,8 @@ class CheckReport:
             if v.failure is not None:
                 lines.append(f"  {'':<9} first: {describe_failure(v.failure)}")
         f = self.first_failure
+        if f is None and self.cells == 0:
+            lines.append("W_under is EMPTY: the certificate claims nothing (trivially certified)")
         if f is None:
             lines.append("CERTIFIED" + ("" if all(v.status != SKIPPED for v in self.verdicts)
                                         else " on the abstraction (z3 part skipped)"))
