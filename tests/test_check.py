@@ -321,13 +321,23 @@ def test_scots_import_keeps_every_input(line, tmp_path, capsys):
 
 
 def test_end_to_end_our_controller_through_scots(tmp_path, capsys):
+    """Our controller → scots-export → check --scots: certified (ranks recomputed). The robot
+    region is shifted by half a cell so that every cell centre is a multiple of η — the grids
+    SCOTS's own reader rebuilds exactly."""
+    text = (EXAMPLES / "robot.toml").read_text()
+    for a, b in (("lo = [0, 0]", "lo = [-0.05, -0.05]"), ("hi = [2, 2]", "hi = [1.95, 1.95]"),
+                 ("lo = [1.6, 1.6]", "lo = [1.55, 1.55]"), ("hi = [2, 2]", "hi = [1.95, 1.95]")):
+        text = text.replace(a, b)
+    spec = tmp_path / "robot-aligned.toml"
+    spec.write_text(text)
     out = tmp_path / "run"
-    assert main(["run", str(EXAMPLES / "robot.toml"), "--out", str(out), "-q"]) == 0
+    assert main(["run", str(spec), "--out", str(out), "-q"]) == 0
     assert main(["scots-export", str(out), "-o", str(tmp_path / "scs")]) == 0
-    code, o = cli(["check", str(EXAMPLES / "robot.toml"), "--scots",
-                   str(tmp_path / "scs" / "controller.scs"), "--scots-domain",
-                   str(tmp_path / "scs" / "w_under.scs"), "--no-dask", "--jobs", "1"], capsys)
+    code, o = cli(["check", str(spec), "--scots", str(tmp_path / "scs" / "controller.scs"),
+                   "--scots-domain", str(tmp_path / "scs" / "w_under.scs"), "--no-dask",
+                   "--jobs", "1"], capsys)
     assert code == 0 and "CERTIFIED" in o.out and "ranks computed" in o.out, o.out
+    assert "|W_under| = 0" not in o.out
 
 
 # -- scaling out: Dask and checkpoints ------------------------------------------------------------
