@@ -64,7 +64,7 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / s["name"]
     runs.save_run(r, out, save_abstraction_file=args.save_abstraction)
     if not args.quiet:
-        print(f"wrote {out}/summary.json, sets.npz, controller.npz, geometry.json"
+        print(f"wrote {out}/summary.json, sets.npz, controller.npz, certificate.npz, geometry.json"
               + (", abstraction.npz" if args.save_abstraction else "")
               + (", probability.npz" if args.probability else ""), file=out_stream)
     if args.json:

@@ -28,7 +28,6 @@ that SCOTS always reads them back (their step divides every input value).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -39,148 +38,11 @@ from ..synthesis.controller import NO_INPUT, Controller
 from ..errors import SpecError
 from ..model.grid import Grid
 from . import runs
-from .scots_grid import require_representable, scots_problems
+from .scots_grid import ScotsGrid, input_grid, require_representable
+from .scots_grid import same_grid, scots_aligned  # noqa: F401  (this module's API since 0.1)
 
 VERSION_LINE = "#SCOTS:v0.2"
 PERIODIC_KEY = "#SCOTS:satsynth-periodic:"
-_ALIGN_TOL = 1e-6
-
-
-def _num(x) -> str:
-    """A double as SCOTS writes it (``std::setprecision(max_digits10)``: 17 significant digits)."""
-    return f"{float(x):.17g}"
-
-
-# -- grids ----------------------------------------------------------------------------------
-@dataclass
-class ScotsGrid:
-    """A SCOTS UniformGrid: grid points ``first + k·eta`` for ``k < n`` per dimension.
-
-    Values are kept as exact :class:`Fraction` of the decimal text of the file.
-    """
-
-    eta: tuple[Fraction, ...]
-    lower_left: tuple[Fraction, ...]
-    upper_right: tuple[Fraction, ...]
-
-    @property
-    def dim(self) -> int:
-        return len(self.eta)
-
-    @property
-    def n(self) -> tuple[int, ...]:
-        out = []
-        for e, a, b in zip(self.eta, self.lower_left, self.upper_right):
-            k = (b - a) / e
-            r = round(k)
-            if abs(k - r) > _ALIGN_TOL:
-                raise SpecError("UPPER_RIGHT", f"{float(b)} is not a grid point: "
-                                f"(upper_right - lower_left)/eta = {float(k)} is not an integer",
-                                "write UPPER_RIGHT = LOWER_LEFT + (n - 1)·ETA")
-            if r < 0:
-                raise SpecError("UPPER_RIGHT", "lies below LOWER_LEFT", "swap them")
-            out.append(int(r) + 1)
-        return tuple(out)
-
-    @property
-    def size(self) -> int:
-        return int(np.prod(self.n)) if self.dim else 1
-
-    def points(self, ids) -> np.ndarray:
-        """Grid points of the given ids (dimension 0 fastest), as floats ``(len, dim)``."""
-        ids = np.asarray(ids, dtype=np.int64)
-        out = np.empty(ids.shape + (self.dim,))
-        rem = ids.copy()
-        for d, k in enumerate(self.n):
-            out[..., d] = float(self.lower_left[d]) + (rem % k) * float(self.eta[d])
-            rem //= k
-        return out
-
-    def to_grid(self, periodic=None) -> Grid:
-        """The satsynth grid whose cell centres are these grid points."""
-        lo = tuple(a - e / 2 for a, e in zip(self.lower_left, self.eta))
-        hi = tuple(b + e / 2 for b, e in zip(self.upper_right, self.eta))
-        per = tuple(bool(p) for p in periodic) if periodic is not None else (False,) * self.dim
-        return Grid(lo, hi, self.n, per)
-
-    @staticmethod
-    def from_grid(g: Grid) -> "ScotsGrid":
-        eta = g.eta
-        ll = tuple(a + e / 2 for a, e in zip(g.lo, eta))
-        ur = tuple(a + (k - Fraction(1, 2)) * e for a, e, k in zip(g.lo, eta, g.n))
-        return ScotsGrid(tuple(eta), ll, ur)
-
-    def lines(self) -> list[str]:
-        out = ["#TYPE:UNIFORMGRID", "#MEMBER:DIM", str(self.dim)]
-        for key, vec in (("ETA", self.eta), ("LOWER_LEFT", self.lower_left),
-                         ("UPPER_RIGHT", self.upper_right)):
-            out += [f"#VECTOR:{key}", f"#BEGIN:{len(vec)}", *(_num(v) for v in vec), "#END"]
-        return out
-
-
-def scots_aligned(g: Grid) -> bool:
-    """True when every cell centre is an integer multiple of η (exact), the grids SCOTS's
-    ``read_from_file(UniformGrid&)`` rebuilds unchanged (:mod:`.scots_grid`)."""
-    return not scots_problems(g)
-
-
-def same_grid(a: Grid, b: Grid, rel: float = 1e-9) -> bool:
-    """Equal cell counts and bounds equal up to ``rel`` of a cell (file values are doubles)."""
-    if a.n != b.n:
-        return False
-    for d in range(a.dim):
-        tol = rel * float(a.eta[d])
-        if abs(float(a.lo[d] - b.lo[d])) > tol or abs(float(a.hi[d] - b.hi[d])) > tol:
-            return False
-    return True
-
-
-#: input grid points per dimension at most (SCOTS allocates a state × input table)
-MAX_INPUT_POINTS = 1024
-
-
-def _uniform_step(vals: np.ndarray, d: int) -> Fraction:
-    """The step of the input grid of coordinate d: the greatest common divisor of its values
-    (the exact decimals of their shortest repr), so every value — the first included — is an
-    integer multiple of it and SCOTS's reader, which puts grid points at multiples of η, gets
-    the same points back."""
-    fr = [Fraction(repr(float(v))) for v in vals]
-    den = math.lcm(*(v.denominator for v in fr))
-    step = Fraction(math.gcd(*(int(v * den) for v in fr)), den)
-    if step == 0 or (fr[-1] - fr[0]) / step + 1 > MAX_INPUT_POINTS:
-        raise SpecError("inputs", f"the values of input coordinate {d} ({vals.tolist()}) "
-                        f"lie on no uniform grid through 0 of at most {MAX_INPUT_POINTS} points",
-                        "SCOTS needs inputs on a grid")
-    return step
-
-
-def input_grid(inputs) -> tuple[ScotsGrid, np.ndarray]:
-    """The smallest uniform grid holding every input vector, and each input's grid-point id.
-
-    An autonomous system (one input of dimension 0) gets the one-point grid {0}.
-    """
-    vecs = [[float(v) for v in u] for u in (inputs or [[]])]
-    m = len(vecs[0])
-    if any(len(v) != m for v in vecs):
-        raise SpecError("inputs", "input vectors of different lengths", "give every input m numbers")
-    if m == 0:
-        return ScotsGrid((Fraction(1),), (Fraction(0),), (Fraction(0),)), np.zeros(len(vecs), np.int64)
-    arr = np.array(vecs)
-    eta, ll, ur, idx = [], [], [], np.zeros(arr.shape, dtype=np.int64)
-    for d in range(m):
-        vals = np.unique(arr[:, d])
-        v0 = Fraction(repr(float(vals[0])))
-        step = _uniform_step(vals, d) if vals.any() else Fraction(1)
-        q = [int((Fraction(repr(float(v))) - v0) / step) for v in arr[:, d]]
-        idx[:, d] = q
-        # the step and the end points as exact decimals (of the values' shortest repr)
-        eta.append(step)
-        ll.append(v0)
-        ur.append(Fraction(repr(float(vals[-1]))))
-    g = ScotsGrid(tuple(eta), tuple(ll), tuple(ur))
-    n = g.n
-    strides = np.concatenate([[1], np.cumprod(n[:-1])]).astype(np.int64)
-    return g, idx @ strides
 
 
 # -- writing --------------------------------------------------------------------------------
@@ -316,43 +178,47 @@ class ScotsFile:
                             "give a STATICCONTROLLER file")
         return self.input_grid.points(np.arange(self.input_grid.size))
 
-    def controller(self, inputs=None, grid: Grid | None = None) -> Controller:
-        """A satsynth controller: per state the **lowest** valid input (SCOTS may list several).
-
-        ``inputs`` (the system's input vectors) maps input grid points to input indices; without
-        it the inputs are the input grid points that occur, in id order.
-        """
+    def _input_map(self, inputs=None) -> tuple[list, dict[int, int]]:
+        """(input vectors, used input grid-point id → input index): by matching ``inputs``."""
         if self.type != "STATICCONTROLLER":
             raise SpecError(self.path, f"is a {self.type} file, not a STATICCONTROLLER",
                             "give a controller file")
-        g = grid if grid is not None else self.satsynth_grid()
         pts = self.input_points()
         used = sorted({j for js in self.domain.values() for j in js})
         if inputs is None:
-            index = {j: k for k, j in enumerate(used)}
-            in_vecs = [pts[j].tolist() for j in used]
-        else:
-            ig, ids = input_grid(inputs)
-            in_vecs = inputs
-            index = {}
-            for j in used:
-                x = pts[j]
-                hit = [k for k, u in enumerate(inputs) if len(u) == len(x)
-                       and np.allclose([float(v) for v in u], x, rtol=0, atol=1e-9)]
-                if not hit and len(inputs[0]) == 0 and len(pts) == 1:
-                    hit = [0]   # an autonomous system: the one-point input grid
-                if not hit:
-                    raise SpecError(self.path, f"input grid point {x.tolist()} is not one of "
-                                    f"the system's inputs {inputs}", "check the input space")
-                index[j] = hit[0]
+            return [pts[j].tolist() for j in used], {j: k for k, j in enumerate(used)}
+        index: dict[int, int] = {}
+        for j in used:
+            x = pts[j]
+            hit = [k for k, u in enumerate(inputs) if len(u) == len(x)
+                   and np.allclose([float(v) for v in u], x, rtol=0, atol=1e-9)]
+            if not hit and len(inputs[0]) == 0 and len(pts) == 1:
+                hit = [0]   # an autonomous system: the one-point input grid
+            if not hit:
+                raise SpecError(self.path, f"input grid point {x.tolist()} is not one of "
+                                f"the system's inputs {inputs}", "check the input space")
+            index[j] = hit[0]
+        return list(inputs), index
+
+    def allowed(self, inputs=None) -> tuple[np.ndarray, list]:
+        """Every input allowed per state (bool ``[N, U]``, input vectors): SCOTS may list
+        several, and a checker must consider each (docs/checking.md)."""
+        in_vecs, index = self._input_map(inputs)
         if self.domain_rows is None:
             raise SpecError(self.path, "a STATICCONTROLLER without a WINNINGDOMAIN",
                             "give a complete controller file")
-        table = np.full(self.domain_rows, NO_INPUT, dtype=np.int32)
+        out = np.zeros((self.domain_rows, len(in_vecs)), dtype=bool)
         for i, js in self.domain.items():
-            if js:
-                table[i] = min(index[j] for j in js)
-        return Controller(g, in_vecs, table)
+            out[i, [index[j] for j in js]] = True
+        return out, in_vecs
+
+    def controller(self, inputs=None, grid: Grid | None = None) -> Controller:
+        """Per state the **lowest** valid input (:meth:`allowed` keeps all); ``inputs`` (the
+        system's input vectors) maps the points, else the used points in id order are used."""
+        allowed, in_vecs = self.allowed(inputs)
+        table = np.where(allowed.any(axis=1), np.argmax(allowed, axis=1), NO_INPUT)
+        return Controller(grid if grid is not None else self.satsynth_grid(), in_vecs,
+                          table.astype(np.int32))
 
 
 def _parse_block(lines, i, path):

@@ -22,8 +22,12 @@ import math
 from dataclasses import dataclass
 from fractions import Fraction
 
+import numpy as np
+
 from ..errors import SpecError
 from ..model.grid import Grid
+
+_ALIGN_TOL = 1e-6     # (upper_right − lower_left)/eta may miss an integer by this (file decimals)
 
 
 @dataclass(frozen=True)
@@ -105,7 +109,7 @@ def nearest_region(g: Grid) -> tuple[tuple[Fraction, ...], tuple[Fraction, ...],
     return tuple(lo), tuple(hi), tuple(n)
 
 
-def _num(v: Fraction) -> str:
+def _text(v: Fraction) -> str:
     f = float(v)
     return f"{f:.10g}"
 
@@ -121,11 +125,148 @@ def require_representable(g: Grid, where: str, names=None) -> None:
                     f"{float(g.eta[p.dim]):.6g}, SCOTS would read {p.scots_n} points from "
                     f"{p.scots_first:.6g}" for p in bad)
     lo, hi, n = nearest_region(g)
-    fix = (f"use region.lo = [{', '.join(_num(v) for v in lo)}], region.hi = "
-           f"[{', '.join(_num(v) for v in hi)}] with grid.eta = "
-           f"[{', '.join(_num(v) for v in g.eta)}] ({' × '.join(map(str, n))} cells; each bound "
+    fix = (f"use region.lo = [{', '.join(_text(v) for v in lo)}], region.hi = "
+           f"[{', '.join(_text(v) for v in hi)}] with grid.eta = "
+           f"[{', '.join(_text(v) for v in g.eta)}] ({' × '.join(map(str, n))} cells; each bound "
            "moved by at most half a cell), e.g. examples/robot-scots.toml; see "
            "docs/scots-interop.md")
     raise SpecError(where, "SCOTS v0.2 cannot read this grid back: its reader puts grid points "
                     "at integer multiples of eta (src/UniformGrid.hh), and the cell centres are "
                     "not — " + why, fix)
+
+
+# -- the SCOTS UniformGrid record and input grids -------------------------------------------
+def num_text(x) -> str:
+    """A double as SCOTS writes it (``std::setprecision(max_digits10)``: 17 significant digits)."""
+    return f"{float(x):.17g}"
+
+
+@dataclass
+class ScotsGrid:
+    """A SCOTS UniformGrid: grid points ``first + k·eta`` for ``k < n`` per dimension.
+
+    Values are kept as exact :class:`Fraction` of the decimal text of the file.
+    """
+
+    eta: tuple[Fraction, ...]
+    lower_left: tuple[Fraction, ...]
+    upper_right: tuple[Fraction, ...]
+
+    @property
+    def dim(self) -> int:
+        return len(self.eta)
+
+    @property
+    def n(self) -> tuple[int, ...]:
+        out = []
+        for e, a, b in zip(self.eta, self.lower_left, self.upper_right):
+            k = (b - a) / e
+            r = round(k)
+            if abs(k - r) > _ALIGN_TOL:
+                raise SpecError("UPPER_RIGHT", f"{float(b)} is not a grid point: "
+                                f"(upper_right - lower_left)/eta = {float(k)} is not an integer",
+                                "write UPPER_RIGHT = LOWER_LEFT + (n - 1)·ETA")
+            if r < 0:
+                raise SpecError("UPPER_RIGHT", "lies below LOWER_LEFT", "swap them")
+            out.append(int(r) + 1)
+        return tuple(out)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.n)) if self.dim else 1
+
+    def points(self, ids) -> np.ndarray:
+        """Grid points of the given ids (dimension 0 fastest), as floats ``(len, dim)``."""
+        ids = np.asarray(ids, dtype=np.int64)
+        out = np.empty(ids.shape + (self.dim,))
+        rem = ids.copy()
+        for d, k in enumerate(self.n):
+            out[..., d] = float(self.lower_left[d]) + (rem % k) * float(self.eta[d])
+            rem //= k
+        return out
+
+    def to_grid(self, periodic=None) -> Grid:
+        """The satsynth grid whose cell centres are these grid points."""
+        lo = tuple(a - e / 2 for a, e in zip(self.lower_left, self.eta))
+        hi = tuple(b + e / 2 for b, e in zip(self.upper_right, self.eta))
+        per = tuple(bool(p) for p in periodic) if periodic is not None else (False,) * self.dim
+        return Grid(lo, hi, self.n, per)
+
+    @staticmethod
+    def from_grid(g: Grid) -> "ScotsGrid":
+        eta = g.eta
+        ll = tuple(a + e / 2 for a, e in zip(g.lo, eta))
+        ur = tuple(a + (k - Fraction(1, 2)) * e for a, e, k in zip(g.lo, eta, g.n))
+        return ScotsGrid(tuple(eta), ll, ur)
+
+    def lines(self) -> list[str]:
+        out = ["#TYPE:UNIFORMGRID", "#MEMBER:DIM", str(self.dim)]
+        for key, vec in (("ETA", self.eta), ("LOWER_LEFT", self.lower_left),
+                         ("UPPER_RIGHT", self.upper_right)):
+            out += [f"#VECTOR:{key}", f"#BEGIN:{len(vec)}", *(num_text(v) for v in vec), "#END"]
+        return out
+
+
+def scots_aligned(g: Grid) -> bool:
+    """True when every cell centre is an integer multiple of η (exact), the grids SCOTS's
+    ``read_from_file(UniformGrid&)`` rebuilds unchanged (:mod:`.scots_grid`)."""
+    return not scots_problems(g)
+
+
+def same_grid(a: Grid, b: Grid, rel: float = 1e-9) -> bool:
+    """Equal cell counts and bounds equal up to ``rel`` of a cell (file values are doubles)."""
+    if a.n != b.n:
+        return False
+    for d in range(a.dim):
+        tol = rel * float(a.eta[d])
+        if abs(float(a.lo[d] - b.lo[d])) > tol or abs(float(a.hi[d] - b.hi[d])) > tol:
+            return False
+    return True
+
+
+#: input grid points per dimension at most (SCOTS allocates a state × input table)
+MAX_INPUT_POINTS = 1024
+
+
+def _uniform_step(vals: np.ndarray, d: int) -> Fraction:
+    """The step of the input grid of coordinate d: the greatest common divisor of its values
+    (the exact decimals of their shortest repr), so every value — the first included — is an
+    integer multiple of it and SCOTS's reader, which puts grid points at multiples of η, gets
+    the same points back."""
+    fr = [Fraction(repr(float(v))) for v in vals]
+    den = math.lcm(*(v.denominator for v in fr))
+    step = Fraction(math.gcd(*(int(v * den) for v in fr)), den)
+    if step == 0 or (fr[-1] - fr[0]) / step + 1 > MAX_INPUT_POINTS:
+        raise SpecError("inputs", f"the values of input coordinate {d} ({vals.tolist()}) "
+                        f"lie on no uniform grid through 0 of at most {MAX_INPUT_POINTS} points",
+                        "SCOTS needs inputs on a grid")
+    return step
+
+
+def input_grid(inputs) -> tuple[ScotsGrid, np.ndarray]:
+    """The smallest uniform grid holding every input vector, and each input's grid-point id.
+
+    An autonomous system (one input of dimension 0) gets the one-point grid {0}.
+    """
+    vecs = [[float(v) for v in u] for u in (inputs or [[]])]
+    m = len(vecs[0])
+    if any(len(v) != m for v in vecs):
+        raise SpecError("inputs", "input vectors of different lengths", "give every input m numbers")
+    if m == 0:
+        return ScotsGrid((Fraction(1),), (Fraction(0),), (Fraction(0),)), np.zeros(len(vecs), np.int64)
+    arr = np.array(vecs)
+    eta, ll, ur, idx = [], [], [], np.zeros(arr.shape, dtype=np.int64)
+    for d in range(m):
+        vals = np.unique(arr[:, d])
+        v0 = Fraction(repr(float(vals[0])))
+        step = _uniform_step(vals, d) if vals.any() else Fraction(1)
+        q = [int((Fraction(repr(float(v))) - v0) / step) for v in arr[:, d]]
+        idx[:, d] = q
+        # the step and the end points as exact decimals (of the values' shortest repr)
+        eta.append(step)
+        ll.append(v0)
+        ur.append(Fraction(repr(float(vals[-1]))))
+    g = ScotsGrid(tuple(eta), tuple(ll), tuple(ur))
+    n = g.n
+    strides = np.concatenate([[1], np.cumprod(n[:-1])]).astype(np.int64)
+    return g, idx @ strides

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import fixpoints as fp
 from . import views
+from .certificate import Certificate, from_levels
 from ..abstraction.core import Abstraction, abstract
 from ..algebra.protocol import make_backend
 from .controller import Controller
@@ -60,6 +61,8 @@ class RunResult:
     cpu_times: dict[str, float] = field(default_factory=dict)
     geometry: Geometry | None = None
     probability: ProbabilityResult | None = None     # step two (SPEC §9), when asked
+    #: (W̲, C, r) of SPEC §10, written as certificate.npz by ``formats.runs.save_run``
+    certificate: Certificate | None = None
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
@@ -153,7 +156,8 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     wo = timed("w_over", fp.w_over, bo, progress=progress)
     wu = timed("w_under", fp.w_under, bu, start=wo.set if warm_start else None, progress=progress)
     t, c = time.perf_counter(), time.process_time()
-    per_input = fp.controller(alg, bu, wu.set)
+    levels: list = []
+    per_input = fp.controller(alg, bu, wu.set, levels=levels)
     times["controller"] = time.perf_counter() - t
     cpu["controller"] = time.process_time() - c
     lo = timed("l_over", fp.l_over, wu.set)
@@ -170,8 +174,13 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     _check_invariants(abstraction, masks, ctrl)
     geo = Geometry.of_cells(name, abstraction.grid, abstraction.valid, abstraction.inputs,
                             abstraction.cell_names)
+    cert = from_levels(masks["w_under"], masks["b_under"], ctrl.table,
+                       [alg.to_mask(z) for z in levels],
+                       {"name": name, "backend": backend,
+                        "phi_methods": abstraction.info.get("phi_methods"),
+                        "phi_override": False})
     return RunResult(name, backend, abstraction, masks, ctrl, times, alg.stats(), iters, cpu,
-                     geometry=geo)
+                     geometry=geo, certificate=cert)
 
 
 def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
@@ -233,6 +242,8 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
                    backend_options=backend_options)
     if isinstance(spec, System):
         r.geometry = Geometry.of_system(spec, a.valid)
+    if phi_override is not None and r.certificate is not None:
+        r.certificate.info["phi_override"] = True   # Φ came from elsewhere (e.g. --tighten)
     r.times = {"abstraction": t_abs, **r.times}
     r.cpu_times = {"abstraction": c_abs, **r.cpu_times}
     if probability:
