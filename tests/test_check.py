@@ -23,24 +23,7 @@ from satsynth.verify.runners import DaskRunner, PoolRunner
 
 from support import EXAMPLES, example_run
 
-LINE = """
-name = "line"
-[region]
-lo = [0]
-hi = [1.2]
-[grid]
-eta = 0.1
-[inputs]
-values = [[-0.1], [0], [0.1]]
-[noise]
-lo = [-0.06]
-hi = [0.06]
-[target]
-lo = [0.8]
-hi = [1.0]
-[dynamics]
-x1 = "x1 + u1"
-"""
+LINE = (EXAMPLES / "line.toml").read_text()   # the worked example of docs/checking.md
 # cell i = [i/10, (i+1)/10]; input 2 (+0.1) moves right: Fo = {i, i+1, i+2}, Fu = {i+1};
 # input 1 (0) stays: Fo = {i-1, i, i+1}, Fu = {i}; input 0 (-0.1) moves left. B̲ = {8, 9}.
 
