@@ -191,6 +191,41 @@ class Grid:
             r = flat_r.reshape(r.shape)
         return r.astype(np.int64)
 
+    def index_range(self, a: np.ndarray, b: np.ndarray, d: int):
+        """Unclamped, unwrapped index range of dimension d for the bounds ``a``, ``b``, exactly:
+        ``first`` is the smallest i with line(i+1) > a, ``last`` the largest i with
+        line(i) < b (int64 arrays; ``last < first`` when no cell qualifies). For a < b these are
+        the cells overlapping (a, b) with positive length; for a >= b (SPEC §3's per-point Fu
+        rule) at most one cell, the one with line(i) < b <= a < line(i+1)."""
+        return self._floor_ratio(a, d), self._floor_ratio(b, d, ceil=True) - 1
+
+    def clamp_range(self, first: np.ndarray, last: np.ndarray, d: int):
+        """An :meth:`index_range` as successor indices: wrapped on a periodic dimension
+        (``0 <= first < n``, ``last < first + n``; a range of n or more cells is the whole
+        circle), clamped to ``[0, n-1]`` otherwise. Returns ``(first, last, outside)``:
+        ``outside`` says the range reaches beyond the working box (never on a periodic
+        dimension); the caller decides what an empty range means."""
+        n = self.n[d]
+        if self.periodic[d]:
+            full = (last - first + 1) >= n
+            shift = np.floor_divide(first, n) * n
+            first, last = first - shift, last - shift
+            first = np.where(full, 0, first)
+            last = np.where(full, n - 1, last)
+            outside = np.zeros(np.shape(first), dtype=bool)
+        else:
+            outside = (first < 0) | (last > n - 1)
+            first = np.maximum(first, 0)
+            last = np.minimum(last, n - 1)
+        return first, last, outside
+
+    def line_parts(self, d: int) -> tuple[int, int, int]:
+        """Integers ``(A, B, D)`` with ``line(d, k) = (A + k·B) / D`` exactly, D > 0: the grid
+        lines of dimension d for vectorised exact comparisons (SPEC §3, faces)."""
+        lo, span, n = self.lo[d], self.hi[d] - self.lo[d], self.n[d]
+        return (lo.numerator * span.denominator * n, span.numerator * lo.denominator,
+                lo.denominator * span.denominator * n)
+
     def overlap(self, a: np.ndarray, b: np.ndarray, d: int):
         """Cells of dimension d overlapping ``(a, b)`` with positive length, as an index range.
 
@@ -201,21 +236,9 @@ class Grid:
         """
         a = np.asarray(a, dtype=float)
         b = np.asarray(b, dtype=float)
-        n = self.n[d]
         empty = ~(a < b)
-        first = self._floor_ratio(a, d)            # smallest i with line(i+1) > a
-        last = self._floor_ratio(b, d, ceil=True) - 1   # largest i with line(i) < b
-        if self.periodic[d]:
-            full = (last - first + 1) >= n
-            shift = np.floor_divide(first, n) * n
-            first, last = first - shift, last - shift
-            first = np.where(full, 0, first)
-            last = np.where(full, n - 1, last)
-            outside = np.zeros(a.shape, dtype=bool)
-        else:
-            outside = (first < 0) | (last > n - 1)
-            first = np.maximum(first, 0)
-            last = np.minimum(last, n - 1)
+        first, last = self.index_range(a, b, d)
+        first, last, outside = self.clamp_range(first, last, d)
         outside &= ~empty
         first = np.where(empty, 0, first)
         last = np.where(empty, -1, last)

@@ -1,6 +1,6 @@
 """Exact rational enclosures: the binary value of a double, dyadic rounding, sin/cos/exp at a
-rational point, and Taylor models with a rigorous remainder (SPEC §8; docs/z3-verification.md,
-"Taylor models: the remainder argument").
+rational point (from :mod:`satsynth.model.rational`, re-exported), and Taylor models with a
+rigorous remainder (SPEC §8; docs/z3-verification.md, "Taylor models: the remainder argument").
 
 z3 has no usable sin, cos or exp (SPEC §8), so :mod:`.z3ops` encloses ``f(t)`` for
 ``f ∈ {sin, cos, exp}`` by a :class:`TaylorModel`: ``|f(t) − P(t − c)| ≤ R`` for every t in a
@@ -13,26 +13,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from fractions import Fraction
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
-#: dyadic precision (fraction bits) of the rational enclosures of sin c, cos c and e^c. The
-#: Taylor coefficients are their midpoints and their radii (≤ 2^-121 ≈ 4e-37) are added to the
-#: remainder: far below the tolerance of every face but the tightest retries, and sound always
-COEFF_BITS = 120
-#: a series is summed until its Lagrange bound is 2^GUARD_BITS below the rounding step
-#: 2^-bits, so that rounding outward, not truncation, dominates the enclosure's width
-GUARD_BITS = 8
+# the rigorous enclosures at a rational point live on the model floor (the abstraction decides
+# faces with them); re-exported here, where the Taylor models are built on them
+from ..model.rational import COEFF_BITS, E_BOUND, GUARD_BITS, dyadic_outward, exp_at, sin_cos_at
+
+__all__ = ["COEFF_BITS", "E_BOUND", "GUARD_BITS", "CENTRE_BITS", "MAX_DEGREE", "EXP_SUP_BITS",
+           "binary_fraction", "dyadic_outward", "dyadic_nearest", "sin_cos_at", "exp_at",
+           "TaylorModel", "taylor_model"]
+
 #: the Taylor centre is a dyadic rational with this many fraction bits: close enough to the
 #: midpoint, and short, so that the polynomial's z3 numerals stay small
 CENTRE_BITS = 30
 #: the highest Taylor degree tried; the remainder stays rigorous at any degree, a capped
 #: degree only makes a proof less likely
 MAX_DEGREE = 24
-#: an integer above e, so ``E_BOUND**⌈|c|⌉ ≥ e^|c|`` bounds the derivatives of exp on [0, |c|]
-E_BOUND = 3
 #: the sup of exp on [lo, hi] is taken at hi rounded *up* to this many fraction bits: few
 #: distinct points, so :func:`exp_at`'s cache answers most of them
 EXP_SUP_BITS = 8
@@ -57,68 +55,10 @@ def binary_fraction(x: Any) -> Fraction:
     return Fraction(x)
 
 
-def dyadic_outward(lo: Fraction, hi: Fraction, bits: int) -> tuple[Fraction, Fraction]:
-    """``[lo, hi]`` rounded outward to multiples of ``2^-bits``."""
-    s = 1 << bits
-    return Fraction(math.floor(lo * s), s), Fraction(math.ceil(hi * s), s)
-
-
 def dyadic_nearest(q: Fraction, bits: int = CENTRE_BITS) -> Fraction:
     """The multiple of ``2^-bits`` nearest to ``q`` (ties to even)."""
     s = 1 << bits
     return Fraction(round(q * s), s)
-
-
-# -- rigorous rational enclosures of sin, cos, exp at a rational point ---------------------
-@lru_cache(maxsize=4096)
-def sin_cos_at(c: Fraction, bits: int = COEFF_BITS
-               ) -> tuple[tuple[Fraction, Fraction], tuple[Fraction, Fraction]]:
-    """Rational enclosures ``((sin_lo, sin_hi), (cos_lo, cos_hi))`` of sin c and cos c.
-
-    Exact rational partial sums of the series about 0, stopped at degree k−1 once the Lagrange
-    bound ``|c|^k/k!`` (every derivative of sin and cos is at most 1) is below
-    2^-(bits+:data:`GUARD_BITS`); then rounded outward to multiples of 2^-bits.
-    """
-    eps = Fraction(1, 1 << (bits + GUARD_BITS))
-    s = co = Fraction(0)
-    term = Fraction(1)        # c^k / k!
-    k = 0
-    while True:
-        r = k % 4
-        if r == 0:
-            co += term
-        elif r == 1:
-            s += term
-        elif r == 2:
-            co -= term
-        else:
-            s -= term
-        k += 1
-        term = term * c / k
-        if k > abs(c) and abs(term) <= eps:
-            break
-    rem = abs(term)
-    return dyadic_outward(s - rem, s + rem, bits), dyadic_outward(co - rem, co + rem, bits)
-
-
-@lru_cache(maxsize=4096)
-def exp_at(c: Fraction, bits: int = COEFF_BITS) -> tuple[Fraction, Fraction]:
-    """A rational enclosure of exp c: the series of e^|c| about 0, its remainder at most
-    ``e^|c|·|c|^k/k! ≤ 3^⌈|c|⌉·|c|^k/k!`` (:data:`E_BOUND`); ``exp(−c) = 1/exp(c)``; rounded
-    outward to multiples of 2^-bits."""
-    a = abs(c)
-    eps = Fraction(1, 1 << (bits + GUARD_BITS))
-    total, term, k = Fraction(0), Fraction(1), 0
-    while True:
-        total += term
-        k += 1
-        term = term * a / k
-        if k > a and E_BOUND ** math.ceil(a) * term <= eps * max(Fraction(1), total):
-            break
-    lo, hi = total, total + E_BOUND ** math.ceil(a) * term
-    if c < 0:
-        lo, hi = 1 / hi, 1 / lo
-    return dyadic_outward(lo, hi, bits)
 
 
 def _derivatives(fname: str, c: Fraction) -> list[tuple[Fraction, Fraction]]:
