@@ -99,20 +99,23 @@ def test_1d_periodic_whole_circle():
         assert r[i][2:] == (S({(i - 1) % 4, i, (i + 1) % 4}), False)
 
 
-def test_1d_s2_empty():
+def test_1d_s2_empty_fu_per_point():
     """f = x, D = [-0.1, 0.1] narrower than the cell (η = 0.25): Φ = cell i = [i/4, (i+1)/4];
     S1 = [i/4 - 0.1, (i+1)/4 + 0.1] → cells i-1, i, i+1; sink at i = 0 (S1_lo = -0.1 < 0) and
     i = 3 (S1_hi = 1.1 > 1).
-    S2 = [(i+1)/4 - 0.1, i/4 + 0.1] = [i/4 + 0.15, i/4 + 0.1]: lower > upper, EMPTY: Fu = ∅ and
-    no φ either — even at the borders (an empty S2 has no volume outside the box)."""
+    S2 = [(i+1)/4 - 0.1, i/4 + 0.1] is EMPTY (lower > upper), but Fu is not (SPEC §3, the
+    per-point rule): cell j is in Fu iff Φhi - 0.1 < b_j and Φlo + 0.1 > a_j, i.e.
+    (i+1)/4 - 0.1 < b_j and i/4 + 0.1 > a_j — exactly j = i: every point's noise box
+    [x - 0.1, x + 0.1] meets its own cell with length ≥ 0.1. No φ: Φlo + 0.1 > 1 never, and
+    Φhi - 0.1 < 0 never (i = 0: 0.15)."""
     a = abstract(system1d("x1", (-0.1, 0.1)))
     assert rows(a) == {
-        0: (S({0, 1}), True, S(), False),
-        1: (S({0, 1, 2}), False, S(), False),
-        2: (S({1, 2, 3}), False, S(), False),
-        3: (S({2, 3}), True, S(), False),
+        0: (S({0, 1}), True, S({0}), False),
+        1: (S({0, 1, 2}), False, S({1}), False),
+        2: (S({1, 2, 3}), False, S({2}), False),
+        3: (S({2, 3}), True, S({3}), False),
     }
-    assert a.f_under.empty().all() and not a.f_under.sink.any()
+    assert not a.f_under.sink.any()
 
 
 def test_1d_contraction_s2_on_grid_lines():
@@ -136,16 +139,21 @@ def test_1d_contraction_s2_on_grid_lines():
 
 def test_1d_square():
     """f = x², D = [-1/16, 1/16], η = 1/4: Φ(i) = [i²/16, (i+1)²/16] exactly (x ≥ 0, monotone).
+    Fu per point (SPEC §3): cell j with Φhi - 1/16 < b_j and Φlo + 1/16 > a_j.
       i = 0: Φ = [0, 1/16]     S1 = [-1/16, 2/16] → cell 0 + φ   S2 = [1/16 - 1/16, 0 + 1/16]
                                                                  = [0, 1/16] → cell 0
-      i = 1: Φ = [1/16, 4/16]  S1 = [0, 5/16]     → cells 0, 1   S2 = [3/16, 2/16]: empty
-      i = 2: Φ = [4/16, 9/16]  S1 = [3/16, 10/16] → cells 0,1,2  S2 = [8/16, 5/16]: empty
-      i = 3: Φ = [9/16, 1]     S1 = [8/16, 17/16] → cells 2,3 + φ  S2: empty
+      i = 1: Φ = [1/16, 4/16]  S1 = [0, 5/16]     → cells 0, 1   S2 = [3/16, 2/16]: empty, but
+             Fu = {0}: 3/16 < b_0 = 4/16 and 2/16 > a_0 = 0 (cell 1: 2/16 > 4/16 fails)
+      i = 2: Φ = [4/16, 9/16]  S1 = [3/16, 10/16] → cells 0,1,2  S2 = [8/16, 5/16]: empty; Fu:
+             cell 1 needs 8/16 < b_1 = 8/16 (a tie: x = 3/4 only touches it), cell 2 needs
+             5/16 > a_2 = 8/16: Fu = ∅
+      i = 3: Φ = [9/16, 1]     S1 = [8/16, 17/16] → cells 2,3 + φ  S2: empty; Fu: cell 2 needs
+             15/16 < 12/16, cell 3 needs 10/16 > 12/16: ∅; no φ (10/16 > 1 fails)
     """
     a = abstract(system1d("x1^2", (-0.0625, 0.0625)))
     assert rows(a) == {
         0: (S({0}), True, S({0}), False),
-        1: (S({0, 1}), False, S(), False),
+        1: (S({0, 1}), False, S({0}), False),
         2: (S({0, 1, 2}), False, S(), False),
         3: (S({2, 3}), True, S(), False),
     }
@@ -350,6 +358,22 @@ def _ref_overlap(a, b, lo, eta, n, periodic):
     return cells, (not periodic and (a < lo or b > lo + n * eta))
 
 
+def _ref_fu(a, b, lo, eta, n, periodic):
+    """Cells of one dimension with a < b_k and b > a_k (the per-point rule of SPEC §3: every
+    point's noise box meets the cell with positive length), + the sink flag (b > hi or a < lo
+    on a non-periodic dimension), straight from the definition in exact rationals."""
+    import math as _m
+    cells = set()
+    for k in range(_m.floor((min(a, b) - lo) / eta) - 2, _m.ceil((max(a, b) - lo) / eta) + 2):
+        c_lo = lo + k * eta
+        if a < c_lo + eta and b > c_lo:
+            if periodic:
+                cells.add(k % n)
+            elif 0 <= k < n:
+                cells.add(k)
+    return cells, (not periodic and (b > lo + n * eta or a < lo))
+
+
 @st.composite
 def affine_systems(draw):
     n = draw(st.integers(1, 2))
@@ -372,8 +396,9 @@ def affine_systems(draw):
 @given(affine_systems())
 def test_affine_abstraction_vs_exact_reference(sysdef):
     """f(x) = A x + b with dyadic data: Φ is exact in floating point, so Fo/Fu must match the
-    positive-volume definition of SPEC §3 computed in exact rationals — with many faces of S1
-    and S2 on grid lines, obstacles (removed cells → φ) and wrapping dimensions."""
+    definitions of SPEC §3 computed in exact rationals (Fo: positive-volume overlap with S1;
+    Fu: the per-point rule) — with many faces on grid lines, obstacles (removed cells → φ) and
+    wrapping dimensions."""
     A, b, eta, lo, hi, noise, periodic, obstacles = sysdef
     n = len(b)
     names = [f"x{i + 1}" for i in range(n)]
@@ -399,18 +424,23 @@ def test_affine_abstraction_vs_exact_reference(sysdef):
         assert a.phi_lo[x, 0].tolist() == [float(v) for v in p_lo]
         assert a.phi_hi[x, 0].tolist() == [float(v) for v in p_hi]
         exp = []
-        for s_lo, s_hi in (([p_lo[i] - noise[i] for i in range(n)], [p_hi[i] + noise[i] for i in range(n)]),
-                           ([p_hi[i] - noise[i] for i in range(n)], [p_lo[i] + noise[i] for i in range(n)])):
-            per_dim = [_ref_overlap(s_lo[d], s_hi[d], g.lo[d], g.eta[d], g.n[d], g.periodic[d])
-                       for d in range(n)]
-            if any(not s_lo[d] < s_hi[d] for d in range(n)):   # zero volume: nothing, not even φ
-                exp.append((S(), False))
-                continue
-            import itertools
-            ids = {sum(t[d] * int(g.strides[d]) for d in range(n))
-                   for t in itertools.product(*[sorted(c) for c, _ in per_dim])}
-            sink = any(o for _, o in per_dim) or any(not valid[i] for i in ids)
-            exp.append((S(i for i in ids if valid[i]), sink))
+        import itertools
+        # Fo: S1 = [Φlo - D, Φhi + D] overlapping with positive volume
+        s_lo = [p_lo[i] - noise[i] for i in range(n)]
+        s_hi = [p_hi[i] + noise[i] for i in range(n)]
+        per_dim = [_ref_overlap(s_lo[d], s_hi[d], g.lo[d], g.eta[d], g.n[d], g.periodic[d])
+                   for d in range(n)]
+        ids = {sum(t[d] * int(g.strides[d]) for d in range(n))
+               for t in itertools.product(*[sorted(c) for c, _ in per_dim])}
+        sink = any(o for _, o in per_dim) or any(not valid[i] for i in ids)
+        exp.append((S(i for i in ids if valid[i]), sink))
+        # Fu, per point (SPEC §3): Φhi - D < b_j and Φlo + D > a_j in every dimension
+        per_dim = [_ref_fu(p_hi[d] - noise[d], p_lo[d] + noise[d], g.lo[d], g.eta[d], g.n[d],
+                           g.periodic[d]) for d in range(n)]
+        ids = {sum(t[d] * int(g.strides[d]) for d in range(n))
+               for t in itertools.product(*[sorted(c) for c, _ in per_dim])}
+        sink = any(o for _, o in per_dim) or any(not valid[i] for i in ids)
+        exp.append((S(i for i in ids if valid[i]), sink))
         assert got[(x, 0)] == tuple(exp), (x, [str(v) for v in c_lo])
 
 

@@ -82,19 +82,47 @@ def test_vanderpol_geometry():
 def test_dubins_geometry(name):
     """η = 0.2: n = (10, 15, ceil(2π/0.2) = 32) = 4800; the obstacle removes 2 × 2 × 32 = 128;
     B̲ = 2 × 2 × 32 = 128, B̄ = 4 × 4 × 32 = 512 (x1: [1.2,1.4] and [1.8,2] touch B).
-    At η = 0.2 > 0.12 = |D| S2 is empty in x3: W̲ = ∅ and the worst-case set too."""
+    W̲ = ∅ and the worst-case set too. (Every cell of W̲ has an input with Fo ⊆ W̲, so W̲ lies
+    in the worst-case invariant set, which depends on Fo alone: empty here, SPEC §6.3 — whatever
+    Fu is. At η = 0.2 > 0.12 = |D| S2 is empty in x3, but the per-point Fu is not.)
+    Fu(cell 0, u = -1) has no cell: f1 = x1 - (V/u)·(sin(x3 - 1) - sin x3) ≈ x1 - V·[0.841,
+    0.915] on x3 ∈ [-π, -π + 0.196], so Φ1 ≈ [-0.915V, 0.2 - 0.841V]; a cell j in Fu needs
+    a_j < Φ1_lo + 0.06 < 0 (only j = -1, outside). φ ∈ Fu all the same: for V = 0.2 since
+    Φ1_hi - 0.06 < 0 (every point's noise box pokes out below x1 = 0), for V = 0.1 (heading not
+    periodic) since Φ3_hi - 0.06 = -π - 1 + 0.196 - 0.06 < -π."""
     s, r = example_run(name)
     assert s.grid.n == (10, 15, 32)
     summ = r.summary()
     assert (summ["cells"], summ["b_under"], summ["b_over"]) == (4672, 128, 512)
     assert summ["w_under"] == 0 and summ["worst_case"] == 0
     assert not r.abstraction.f_under.members(0).size
+    assert r.abstraction.f_under.sink[0]
 
 
 def test_vanderpol_s2_empty_for_coarse_eta():
-    """SPEC §6.2: for η ≥ 0.04 S2 is empty almost everywhere and W̲ = ∅ (checked at 0.05)."""
+    """SPEC §6.2: for η ≥ 0.04 S2 is empty almost everywhere and W̲ = ∅ (checked at 0.05).
+    S2 = [Φhi - 0.02, Φlo + 0.02] is empty wherever Φ is wider than D (0.04) in a dimension —
+    in x1 always (f1 = x1 + 0.1·x2 spreads a cell 0.05 wide to 0.055). Fu, by the per-point
+    rule of SPEC §3, is still non-empty on some of those pairs (a line within the right 0.035
+    of the cell), and each of its cells satisfies the per-point condition exactly."""
+    from fractions import Fraction
     s = load_example("vanderpol", [0.05])
     r = pipeline.run(s, extras=False)
     a = r.abstraction
-    assert a.f_under.empty().mean() > 0.9
+    v = a.valid
+    lo, hi = a.phi_lo[v, 0], a.phi_hi[v, 0]
+    s2_empty = (hi - 0.02 >= lo + 0.02).any(axis=1)
+    assert s2_empty.all()
     assert r.sets["w_under"].sum() == 0
+    ids = np.flatnonzero(v)
+    fu = ~a.f_under.empty()[ids]
+    assert 0 < fu.sum() < len(ids)
+    g = s.grid
+    d = Fraction(1, 50)
+    for x in ids[fu][:: max(1, int(fu.sum()) // 200)]:
+        i, j = a.f_under.lo[x], a.f_under.hi[x]
+        for dim in range(2):
+            for c in range(int(i[dim]), int(j[dim]) + 1):
+                p_lo = Fraction(float(a.phi_lo[x, 0, dim]))
+                p_hi = Fraction(float(a.phi_hi[x, 0, dim]))
+                assert p_hi - d < g.line(dim, c + 1) and p_lo + d > g.line(dim, c)

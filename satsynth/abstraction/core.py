@@ -1,10 +1,10 @@
 """The finite abstraction (paper Sec. 5, Thm. 3; SPEC §3): one pass over the grid.
 
-:func:`abstract` encloses every cell's image by Φ (:mod:`.phi`), turns it into S1 and S2 and the
-index boxes of Fo and Fu with sink flags (:mod:`.successors`), slab by slab of whole rows of the
-last dimension, and checks ``Fu ⊆ Fo`` (:func:`check_fu_in_fo`, the one check every producer
-and importer of an abstraction runs). :class:`Abstraction` is the result: data that can be
-saved, loaded, exported and compared.
+:func:`abstract` encloses every cell's image by Φ (:mod:`.phi`), turns it into the index boxes
+of Fo and Fu with sink flags, the faces near a grid line decided exactly (:mod:`.successors`,
+:mod:`.faces`), slab by slab of whole rows of the last dimension, and checks ``Fu ⊆ Fo``
+(:func:`check_fu_in_fo`, the one check every producer and importer of an abstraction runs).
+:class:`Abstraction` is the result: data that can be saved, loaded, exported and compared.
 """
 from __future__ import annotations
 
@@ -18,10 +18,10 @@ from ..errors import SpecError
 from ..model import expr as E
 from ..model.grid import Grid
 from ..model.system import System
+from .faces import FaceBatch, FaceDecider, FaceRecord, FaceStats
 from .phi import METHODS, jacobian, phi_vars
 from .relation import BoxRelation, Relation
-from .successors import (NoiseBounds, meets_boxes, reduced_boxes, removed_boxes, slab_vars,
-                         successor_boxes)
+from .successors import NoiseBounds, removed_boxes, slab_vars, successor_boxes, successors
 
 _CHUNK = 1 << 17
 _SLAB = 1 << 15       # elements per array of the Φ evaluation of a slab (stay in cache)
@@ -51,6 +51,7 @@ class Abstraction:
     phi_lo: np.ndarray | None = None   # float[N, U, n] when computed from a system
     phi_hi: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    faces: FaceRecord | None = None    # the proved face claims (SPEC §3), grid abstractions
 
     def relation(self, which: str) -> Relation:
         """``"fo"`` → Fo, ``"fu"`` → Fu."""
@@ -66,6 +67,7 @@ class Abstraction:
             "fu_successor_cells": int(self.f_under.n_edges()),
             "b_under": int(self.b_under.sum()),
             "b_over": int(self.b_over.sum()),
+            **({"faces": self.info["faces"]} if "faces" in self.info else {}),
         }
 
 
@@ -105,10 +107,15 @@ def _write_rows(writes, shape, row_bytes):
 
 
 def abstract(system: System, methods=METHODS, progress: Callable[[int, int], None] | None = None,
-             keep_phi: bool = True, phi_override=None) -> Abstraction:
+             keep_phi: bool = True, phi_override=None,
+             face_decider: FaceDecider | None = None) -> Abstraction:
     """Compute the abstraction of ``system`` on its grid (SPEC §3), vectorised in chunks.
 
     ``phi_override(k, ids, lo, hi) -> (Φ_lo, Φ_hi)`` replaces Φ (z3-tightened boxes).
+    ``face_decider`` decides the face claims that exact evaluation cannot (:mod:`.faces`; the
+    z3 one is :func:`satsynth.verify.faces.z3_face_decider`, built by the caller: this floor
+    never imports the verification floor). Without it those faces stay as the float rule has
+    them. The counts go to ``info["faces"]``, the proved claims to ``Abstraction.faces``.
     """
     t0 = time.perf_counter()
     grid = system.grid
@@ -117,6 +124,16 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
     removed = ~valid
     b_under, b_over = system.target_masks()
     noise = NoiseBounds(system.noise, system.noise_under)
+    stats, record = FaceStats(), FaceRecord()
+    names = system.state_names
+    jacs = [jacobian(system.dynamics[k], names) if ("centred" in methods or
+            "monotone" in methods) else None for k in range(U)]
+    boxes = removed_boxes(system, grid, removed) if removed.any() else []
+
+    def batch(k, shape, cells_of, valid_b, extremes):
+        return FaceBatch(grid, system.dynamics[k], names, k, shape, cells_of, valid_b, extremes,
+                         system.noise, system.noise_under, face_decider, stats, record, boxes)
+
     if phi_override is not None:
         fo_lo = np.zeros((N, U, n), dtype=np.int32)
         fo_hi = np.full((N, U, n), -1, dtype=np.int32)
@@ -131,7 +148,6 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
         fo_sink, fu_sink = np.empty((N, U), dtype=bool), np.empty((N, U), dtype=bool)
         phi_lo = np.empty((N, U, n)) if keep_phi else None
         phi_hi = np.empty((N, U, n)) if keep_phi else None
-    boxes = None
     ids_all = np.flatnonzero(valid)
     done, total = 0, len(ids_all) * U
     if phi_override is not None:   # per-cell boxes from elsewhere (z3-tightened)
@@ -139,13 +155,15 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
             ids = ids_all[start:start + _CHUNK]
             clo, chi = grid.cell_box(ids)
             for k in range(U):
-                p_lo, p_hi = phi_override(k, ids, clo, chi)
+                got = phi_override(k, ids, clo, chi)
+                p_lo, p_hi = got[0], got[1]
                 if phi_lo is not None and phi_hi is not None:
                     phi_lo[ids, k], phi_hi[ids, k] = p_lo, p_hi
-                lo, hi, out = successor_boxes(grid, *noise.s1(p_lo, p_hi))
-                fo_lo[ids, k], fo_hi[ids, k], fo_sink[ids, k] = lo, hi, out
-                lo, hi, out = successor_boxes(grid, *noise.s2(p_lo, p_hi))
-                fu_lo[ids, k], fu_hi[ids, k], fu_sink[ids, k] = lo, hi, out
+                r = pair_successors(system, k, ids, p_lo, p_hi, methods, face_decider,
+                                    extremes=got[2] if len(got) > 2 else None, jac=jacs[k],
+                                    boxes=boxes, stats=stats, record=record, cell_box=(clo, chi))
+                fo_lo[ids, k], fo_hi[ids, k], fo_sink[ids, k] = r[:3]
+                fu_lo[ids, k], fu_hi[ids, k], fu_sink[ids, k] = r[3:]
                 done += len(ids)
                 if progress:
                     progress(done, total)
@@ -153,14 +171,10 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
         # Slabs of whole rows of the last dimension (contiguous cell ids), every cell of the
         # slab at once with the variables on broadcast axes: a subexpression that depends on
         # few variables is evaluated once per value of those (sin x3 once per heading row).
-        # Removed cells are computed too and reset below.
-        names = system.state_names
+        # Removed cells are computed too (their faces are not decided) and reset below.
         row = grid.size // grid.n[-1]
         rows = _slab_rows(system, grid)
         full = tuple(reversed(grid.n))
-        boxes = removed_boxes(system, grid, removed) if removed.any() else []
-        jacs = [jacobian(system.dynamics[k], names) if ("centred" in methods or
-                "monotone" in methods) else None for k in range(U)]
         for r0 in range(0, grid.n[-1], rows):
             r1 = min(grid.n[-1], r0 + rows)
             sl = slice(r0 * row, r1 * row)
@@ -168,14 +182,13 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
             clo, chi = slab_vars(grid, r0, r1)
             writes = []   # (destination seen as the slab's shape, broadcastable source)
             for k in range(U):
-                p_lo, p_hi = phi_vars(system.dynamics[k], names, clo, chi, methods, jacs[k])
-                s1 = [noise.s1(p_lo[d], p_hi[d], d) for d in range(n)]
-                s2 = [noise.s2(p_lo[d], p_hi[d], d) for d in range(n)]
-                o_lo, o_hi, o_out = reduced_boxes(grid, [a for a, _ in s1], [b for _, b in s1])
-                u_lo, u_hi, u_out = reduced_boxes(grid, [a for a, _ in s2], [b for _, b in s2])
-                if boxes:   # S overlapping a removed cell with positive volume reaches φ
-                    o_out = o_out | meets_boxes(grid, o_lo, o_hi, boxes)
-                    u_out = u_out | meets_boxes(grid, u_lo, u_hi, boxes)
+                extremes: dict = {}
+                p_lo, p_hi = phi_vars(system.dynamics[k], names, clo, chi, methods, jacs[k],
+                                      extremes=extremes)
+                fb = batch(k, shape, lambda idx, off=r0 * row: idx + off,
+                           valid[sl].reshape(shape), extremes)
+                o_lo, o_hi, o_out, u_lo, u_hi, u_out = successors(grid, noise, p_lo, p_hi, fb,
+                                                                  boxes)
                 for d in range(n):
                     if phi_lo is not None and phi_hi is not None:
                         writes += [(phi_lo[sl, k, d], p_lo[d]), (phi_hi[sl, k, d], p_hi[d])]
@@ -200,10 +213,43 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
         f_under.sink |= f_under.count_in(removed) > 0
     check_fu_in_fo(f_over, f_under, valid, "abstraction")
     info = {"phi_methods": list(methods), "seconds": time.perf_counter() - t0,
-            "eta_effective": [float(e) for e in grid.eta], "grid_n": list(grid.n)}
+            "eta_effective": [float(e) for e in grid.eta], "grid_n": list(grid.n),
+            "faces": stats.as_dict(), "face_decider": face_decider is not None}
     return Abstraction(N, U, valid, b_under, b_over, f_over, f_under, grid=grid,
                        inputs=[[float(v) for v in u] for u in system.inputs],
-                       phi_lo=phi_lo, phi_hi=phi_hi, info=info)
+                       phi_lo=phi_lo, phi_hi=phi_hi, info=info, faces=record)
+
+
+def pair_successors(system: System, k: int, ids: np.ndarray, p_lo: np.ndarray,
+                    p_hi: np.ndarray, methods=METHODS, face_decider: FaceDecider | None = None,
+                    *, extremes: dict | None = None, jac=None, boxes=None,
+                    stats: FaceStats | None = None, record: FaceRecord | None = None,
+                    cell_box: tuple | None = None) -> tuple:
+    """Fo and Fu (SPEC §3) of the cells ``ids`` (valid ones) under input k for boxes Φ given as
+    arrays ``(M, n)``: ``(fo_lo, fo_hi, fo_sink, fu_lo, fu_hi, fu_sink)`` (``(M, n)`` index
+    boxes, ``(M,)`` flags), faces decided exactly as :func:`abstract` does — the one rule for
+    every caller that turns a Φ into successors (a ``phi_override``, tightening's selection).
+
+    The exact extremes are facts about f, whatever Φ is: they come from the mixed-monotone
+    analysis of the cells (:func:`~.phi.phi_vars`, when ``methods`` has "monotone") unless
+    ``extremes`` gives them.
+    """
+    grid = system.grid
+    ids = np.asarray(ids, dtype=np.int64)
+    if extremes is None:
+        extremes = {}
+        if "monotone" in methods:
+            clo, chi = cell_box if cell_box is not None else grid.cell_box(ids)
+            n = system.dim
+            phi_vars(system.dynamics[k], system.state_names, [clo[:, j] for j in range(n)],
+                     [chi[:, j] for j in range(n)], ("monotone",), jac, extremes=extremes)
+    if boxes is None:
+        removed = ~system.valid_mask()
+        boxes = removed_boxes(system, grid, removed) if removed.any() else []
+    fb = FaceBatch(grid, system.dynamics[k], system.state_names, k, (len(ids),),
+                   lambda idx: ids[idx], True, extremes, system.noise, system.noise_under,
+                   face_decider, stats if stats is not None else FaceStats(), record, boxes)
+    return successor_boxes(system, p_lo, p_hi, fb, boxes)
 
 
 def _first_box_pair_outside(fo: BoxRelation, fu: BoxRelation, pv: np.ndarray) -> int | None:

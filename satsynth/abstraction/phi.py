@@ -44,11 +44,19 @@ def jacobian(fs, names):
     return [[E.diff(f, x) for x in names] for f in fs]
 
 
-def phi_vars(fs, names, lo, hi, methods=METHODS, jac_exprs=None):
+def phi_vars(fs, names, lo, hi, methods=METHODS, jac_exprs=None, extremes=None):
     """Φ of the boxes ``Π_j [lo[j], hi[j]]``: ``lo[j]``, ``hi[j]`` are arrays that broadcast to
     one common shape (a column per box, or one axis per grid dimension, so that a subexpression
     is evaluated once per value of the variables it depends on). Returns two lists of n arrays
     (each broadcastable to that shape): Φ_lo[i], Φ_hi[i], the intersection of the methods.
+
+    ``extremes`` (a dict, filled when given and "monotone" is a method): where every coordinate
+    of f_i has a fixed monotonicity over the box, the extreme of f_i over the box (and over
+    every sub-box, the closed cell included) is taken at one corner — the face box is a point
+    (paper Sec. 5.1). ``extremes[(i, side)] = (point, at_hi)``: ``point`` a broadcastable bool
+    array (the face box of that side is a point), ``at_hi[j]`` whether coordinate j of that
+    corner is the box's upper bound. The exact face decisions of SPEC §3 evaluate f_i there
+    (:mod:`.faces`).
 
     Every array operation is elementwise, so each box gets exactly the floating-point operations
     it would get alone: sharing over broadcast axes, and between expressions through
@@ -118,6 +126,10 @@ def phi_vars(fs, names, lo, hi, methods=METHODS, jac_exprs=None):
                 memo: dict = {}
                 cand = [_evaluate(fs[i], env, memo)]
                 sub = None
+                if extremes is not None:
+                    point = functools.reduce(np.logical_and, [p | q for p, q in zip(inc, dec)])
+                    extremes[(i, side)] = (point, [inc[j] if side == "hi" else ~inc[j]
+                                                   for j in range(n)])
                 if "centred" in methods:
                     # Where every coordinate is fixed, the face box is a point: there the
                     # centred form is f(point) + Σ J·[0, 0], the natural value just computed

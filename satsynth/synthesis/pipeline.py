@@ -15,6 +15,7 @@ import numpy as np
 
 from . import fixpoints as fp
 from ..abstraction.core import Abstraction, abstract
+from ..abstraction.faces import FaceDecider
 from ..algebra.protocol import make_backend
 from .controller import Controller
 from ..errors import InternalError
@@ -77,17 +78,20 @@ class RunResult:
 
 
 def build_abstraction(spec: System | Abstraction, progress=None,
-                      phi_override: PhiOverride | None = None) -> tuple[Abstraction, float]:
+                      phi_override: PhiOverride | None = None,
+                      face_decider: FaceDecider | None = None) -> tuple[Abstraction, float]:
     """The abstraction of a system (SPEC §3) and its wall time; a given abstraction as is.
 
     ``phi_override(k, ids, lo, hi) -> (Φ_lo, Φ_hi)`` replaces the interval Φ, e.g. by the
-    z3-tightened boxes of :func:`satsynth.verify.tighten.tightened_phi` (the caller builds it:
-    this floor never imports the verification floor above it).
+    z3-tightened boxes of :func:`satsynth.verify.tighten.tightened_phi`; ``face_decider``
+    decides the faces exact evaluation cannot (:mod:`satsynth.abstraction.faces`), e.g.
+    :func:`satsynth.verify.faces.z3_face_decider` (the caller builds both: this floor never
+    imports the verification floor above it).
     """
     t0 = time.perf_counter()
     if isinstance(spec, Abstraction):
         return spec, 0.0
-    a = abstract(spec, progress=progress, phi_override=phi_override)
+    a = abstract(spec, progress=progress, phi_override=phi_override, face_decider=face_decider)
     return a, time.perf_counter() - t0
 
 
@@ -158,11 +162,12 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
 
 def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool = True,
         progress=None, abstraction_progress=None, phi_override: PhiOverride | None = None,
-        extras: bool = True, backend_options: dict | None = None) -> RunResult:
+        extras: bool = True, backend_options: dict | None = None,
+        face_decider: FaceDecider | None = None) -> RunResult:
     """One whole run (what ``satsynth run`` does): the abstraction, then :func:`synthesize`;
     ``RunResult.times`` and ``cpu_times`` hold every phase."""
     c_abs = time.process_time()
-    a, t_abs = build_abstraction(spec, abstraction_progress, phi_override)
+    a, t_abs = build_abstraction(spec, abstraction_progress, phi_override, face_decider)
     c_abs = time.process_time() - c_abs
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
     r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,

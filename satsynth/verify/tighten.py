@@ -16,8 +16,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..abstraction.core import pair_successors
 from ..abstraction.phi import METHODS, phi
-from ..abstraction.successors import NoiseBounds, successor_boxes
 from ..errors import SpecError
 from ..model.system import System
 from .pool import ProofWorker, Progress, run_tasks
@@ -111,27 +111,19 @@ def tighten_pairs(system: System, pairs: np.ndarray, P_lo: np.ndarray, P_hi: np.
     return T_lo, T_hi, stats
 
 
-def _successors(system, p_lo, p_hi):
-    """The successor index boxes and sink flags of S1 and S2 for boxes Φ (as the abstraction
-    computes them, SPEC §3), to tell where a tighter Φ can change anything."""
-    noise = NoiseBounds(system.noise, system.noise_under)
-    g = system.grid
-    fo = successor_boxes(g, *noise.s1(p_lo, p_hi))
-    fu = successor_boxes(g, *noise.s2(p_lo, p_hi))
-    return fo + fu
-
-
-def could_change(system: System, p_lo: np.ndarray, p_hi: np.ndarray, s_lo: np.ndarray,
-                 s_hi: np.ndarray) -> np.ndarray:
-    """Rows where the successors (SPEC §3: Fo, Fu boxes and sink flags) of the sampled hull
-    ``[s_lo, s_hi]`` differ from those of Φ.
+def could_change(system: System, k: int, ids: np.ndarray, p_lo: np.ndarray, p_hi: np.ndarray,
+                 s_lo: np.ndarray, s_hi: np.ndarray) -> np.ndarray:
+    """Rows (cells ``ids`` under input k) where the successors (SPEC §3: Fo, Fu boxes and sink
+    flags) of the sampled hull ``[s_lo, s_hi]`` differ from those of Φ — both computed by the
+    abstraction's one rule, faces decided exactly (:func:`~satsynth.abstraction.core.
+    pair_successors`).
 
     A certified tighter box lies between the two (f(cell) ⊇ the samples, up to their float
     error) and successor boxes are monotone in Φ, so on the other rows tightening cannot change
     Fo or Fu. Only a selection heuristic: it never affects soundness.
     """
-    a = _successors(system, p_lo, p_hi)
-    b = _successors(system, np.minimum(s_lo, p_hi), np.maximum(s_hi, p_lo))
+    a = pair_successors(system, k, ids, p_lo, p_hi)
+    b = pair_successors(system, k, ids, np.minimum(s_lo, p_hi), np.maximum(s_hi, p_lo))
     out = np.zeros(len(p_lo), dtype=bool)
     for x, y in zip(a, b):
         x, y = np.asarray(x), np.asarray(y)
@@ -168,7 +160,7 @@ class TightenedPhi:
             return p_lo, p_hi
         s_lo, s_hi = sample_range(system, k, ids[sel], seed=self.seed)
         if not self.explicit and self.where == "useful":
-            keep = could_change(system, p_lo[sel], p_hi[sel], s_lo, s_hi)
+            keep = could_change(system, k, ids[sel], p_lo[sel], p_hi[sel], s_lo, s_hi)
             sel, s_lo, s_hi = sel[keep], s_lo[keep], s_hi[keep]
             if len(sel) == 0:
                 return p_lo, p_hi
