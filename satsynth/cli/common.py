@@ -10,6 +10,7 @@ from ..abstraction.finite import load
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from ..model.system import System
+from ..verify.faces import z3_face_decider
 
 
 # -- progress ---------------------------------------------------------------------------------
@@ -65,6 +66,16 @@ def load_spec(args):
     return s
 
 
+def face_decider(spec, args=None):
+    """The z3 decider of the faces exact evaluation cannot decide (SPEC §3;
+    :mod:`satsynth.verify.faces`) for a system spec — every command that builds an abstraction
+    passes it, so that they all build the same one; ``None`` for a finite abstraction or with
+    ``--no-face-z3``."""
+    if not isinstance(spec, System) or getattr(args, "no_face_z3", False):
+        return None
+    return z3_face_decider(spec)
+
+
 def add_spec_args(p, eta=True, backend=True):
     """The positional spec and, optionally, ``--eta`` and ``--backend``."""
     p.add_argument("spec", help="a system or finite-abstraction TOML file (see examples/)")
@@ -74,6 +85,14 @@ def add_spec_args(p, eta=True, backend=True):
     if backend:
         p.add_argument("--backend", default="explicit", choices=backend_names(),
                        help="set-algebra backend (default: explicit)")
+
+
+
+def add_face_args(p) -> None:
+    """``--no-face-z3`` for a command that builds an abstraction (:func:`face_decider`)."""
+    p.add_argument("--no-face-z3", action="store_true",
+                   help="decide grid-line faces by exact evaluation only: the faces it cannot "
+                   "decide keep the float rule's answer instead of going to z3")
 
 
 def fmt_table(rows, headers) -> str:
@@ -110,6 +129,15 @@ def print_summary(s: dict, out=None):
     if s["worst_case"] == 0:
         print("the worst-case Büchi winning region is empty (noise treated as an adversary)",
               file=out)
+    faces = s.get("abstraction", {}).get("faces")
+    if faces:
+        kinds = [k for k in ("fo_layer", "fu_layer", "sink", "obstacle") if k in faces]
+        tot = {c: sum(faces[k][c] for k in kinds) for c in ("faces", "exact", "z3", "undecided")}
+        changed = ", ".join(f"{k.replace('_', ' ')} {faces[k]['changed']}" for k in kinds
+                            if faces[k]["changed"])
+        print(f"faces on grid lines (SPEC §3): {tot['faces']} asked, {tot['exact']} decided "
+              f"exactly, {tot['z3']} by z3, {tot['undecided']} undecided"
+              + (f"; changed: {changed}" if changed else ""), file=out)
     t, c = s["times"], s.get("cpu_times", {})
     print("times (wall / CPU): " + ", ".join(
         f"{k} {v:.2f}s" + (f"/{c[k]:.2f}s" if k in c else "") for k, v in t.items())

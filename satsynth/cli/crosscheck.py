@@ -10,7 +10,7 @@ from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from ..synthesis.crosscheck import Report, crosscheck
 from ..synthesis.pipeline import SET_NAMES, build_abstraction
-from .common import add_spec_args, fmt_table, load_spec
+from .common import add_face_args, add_spec_args, face_decider, fmt_table, load_spec
 
 
 def format_report(rep: Report) -> str:
@@ -67,7 +67,7 @@ def cmd_crosscheck(args) -> int:
     if not backends:
         raise SpecError("--backends", "no backend named", "e.g. --backends explicit,bdd,sat")
     spec = load_spec(args)
-    a, t_abs = build_abstraction(spec)
+    a, t_abs = build_abstraction(spec, face_decider=face_decider(spec, args))
     name = getattr(spec, "name", None) or a.info.get("name", "system")
     rep = crosscheck(a, backends, t_abs, warm_start=not args.cold, extras=not args.no_extras,
                      name=name, log=lambda m: print(m, file=sys.stderr))
@@ -88,6 +88,7 @@ def register(sub) -> None:
                        "compare every set and the controllers cell by cell; print sizes, "
                        "times per phase and agreement; exit 1 on any disagreement.")
     add_spec_args(p, backend=False)
+    add_face_args(p)
     p.add_argument("--backends", default="explicit,bdd,sat",
                    help="comma-separated backends (default explicit,bdd,sat); unregistered ones "
                    "are skipped with a message")

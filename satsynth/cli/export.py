@@ -9,7 +9,7 @@ import numpy as np
 from ..abstraction.core import Abstraction, abstract
 from ..errors import SpecError
 from ..formats.formulas import FORMATS, WHATS, compute
-from .common import add_spec_args, load_spec
+from .common import add_face_args, add_spec_args, face_decider, load_spec
 
 
 def cmd_export(args) -> int:
@@ -22,7 +22,8 @@ def cmd_export(args) -> int:
     if not args.output:
         raise SpecError("-o", "no output file given", "add -o FILE")
     spec = load_spec(args)
-    a = spec if isinstance(spec, Abstraction) else abstract(spec)
+    a = spec if isinstance(spec, Abstraction) else abstract(spec,
+                                                            face_decider=face_decider(spec, args))
     fs = compute(a, what=[args.what])
     f = fs[args.what]
     info = f.write(args.output, args.format)
@@ -43,6 +44,7 @@ def register(sub) -> None:
     p = sub.add_parser("export", help="export a set, the controller or Fo/Fu as a formula "
                                       "(DIMACS, AIGER or SMT-LIB2) with a variable map")
     add_spec_args(p, eta=True, backend=False)
+    add_face_args(p)
     p.add_argument("--what", required=True, choices=WHATS[:6],
                    help="which formula: " + ", ".join(WHATS[:6]))
     p.add_argument("--format", default="dimacs", choices=FORMATS, help="dimacs (default), aiger or smt2")

@@ -9,7 +9,7 @@ from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from ..formats import abstraction_json, runs, scots
 from ..synthesis.pipeline import build_abstraction, synthesize
-from .common import add_spec_args, load_spec, print_summary
+from .common import add_face_args, add_spec_args, face_decider, load_spec, print_summary
 
 
 def cmd_scots_export(args) -> int:
@@ -62,7 +62,8 @@ def cmd_scots_import(args) -> int:
 
 def cmd_abstraction_export(args) -> int:
     """Compute the abstraction of a spec and write it as JSON."""
-    a, t = build_abstraction(load_spec(args))
+    spec = load_spec(args)
+    a, t = build_abstraction(spec, face_decider=face_decider(spec, args))
     p = abstraction_json.save(a, args.output)
     print(f"wrote {p}: {int(a.valid.sum())} cells, {a.n_inputs} inputs ({t:.2f}s abstraction)")
     return 0
@@ -109,6 +110,7 @@ def register(sub) -> None:
                        "document (boxes + sink flags, or successor lists; docs/scots-interop.md); "
                        "a .gz name compresses it.")
     add_spec_args(e, backend=False)
+    add_face_args(e)
     e.add_argument("-o", "--output", required=True, metavar="FILE.json[.gz]")
     e.set_defaults(func=cmd_abstraction_export)
     r = sub.add_parser("abstraction-run", help="synthesise from an abstraction JSON file",

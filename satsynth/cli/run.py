@@ -11,7 +11,8 @@ from ..model.system import System
 from ..synthesis import pipeline
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
-from .common import Progress, add_spec_args, load_spec, print_summary
+from .common import (Progress, add_face_args, add_spec_args, face_decider, load_spec,
+                     print_summary)
 
 
 def cmd_run(args) -> int:
@@ -34,7 +35,8 @@ def cmd_run(args) -> int:
                                      where=args.tighten_where)
     r = pipeline.run(spec, backend=args.backend, warm_start=not args.cold,
                      progress=prog.fixpoint, abstraction_progress=prog.bar("abstraction"),
-                     phi_override=phi_override, extras=args.all_sets)
+                     phi_override=phi_override, extras=args.all_sets,
+                     face_decider=face_decider(spec, args))
     prog.done()
     s = r.summary()
     if not args.quiet:
@@ -54,6 +56,7 @@ def register(sub) -> None:
                        "the controller; print a summary and write DIR/summary.json, sets.npz, "
                        "controller.npz.")
     add_spec_args(r)
+    add_face_args(r)
     r.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
     r.add_argument("--cold", action="store_true", help="start W_under from all cells instead "
                    "of warm-starting from W_over (same result, more work)")

@@ -12,7 +12,7 @@ from ..model.system import System
 from ..plot import plot_run
 from ..synthesis import pipeline
 from ..synthesis.controller import simulate
-from .common import add_spec_args, fmt_table, load_spec
+from .common import add_face_args, add_spec_args, face_decider, fmt_table, load_spec
 
 
 def _controller_for(args, spec):
@@ -24,7 +24,8 @@ def _controller_for(args, spec):
             raise SpecError("--run", f"the run's grid {list(grid.n)} differs from the spec's "
                             f"{list(spec.grid.n)}", "pass the same --eta as for the run")
         return c, sets
-    r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False)
+    r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False,
+                     face_decider=face_decider(spec, args))
     return r.controller, r.sets
 
 
@@ -114,6 +115,7 @@ def register(sub) -> None:
                            "obstacles and trajectories")):
         s = sub.add_parser(name, help=hlp, description=hlp)
         add_spec_args(s)
+        add_face_args(s)
         s.add_argument("--run", metavar="DIR", help="use the controller of a previous "
                        "`satsynth run` (default: synthesise now)")
         s.add_argument("--x0", action="append", metavar="X1,X2,..",

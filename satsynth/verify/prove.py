@@ -136,9 +136,13 @@ def _tolerance(hint: float | None) -> Fraction:
 
 def check_face(e: E.Expr, names: Sequence[str], lo: Sequence[Fraction], hi: Sequence[Fraction],
                side: str, bound: Any, timeout: float, hint: float | None = math.inf,
-               split_depth: int = MAX_SPLIT_DEPTH, retries: int = 1) -> dict[str, Any]:
+               split_depth: int = MAX_SPLIT_DEPTH, retries: int = 1, strict: bool = False,
+               rlimit: int | None = None) -> dict[str, Any]:
     """Prove ``e(s) ≤ bound`` (side "hi") or ``e(s) ≥ bound`` (side "lo") for all s in the
-    closed rational box [lo, hi] with z3 (the module docstring; SPEC §8).
+    closed rational box [lo, hi] with z3 (the module docstring; SPEC §8) — ``<`` / ``>`` when
+    ``strict`` (a face of Fu, SPEC §3: the violation asserted is then ``e(s) ≥ bound``).
+    ``rlimit`` bounds z3's deterministic resource count per attempt (the same answer on any
+    machine load; the face decisions of the abstraction use it), besides ``timeout``.
 
     ``bound`` enters as its exact binary value; ``hint`` (the estimated slack) only picks the
     Taylor degree; ``timeout`` is z3's budget in seconds per attempt; ``retries`` tighter
@@ -152,7 +156,7 @@ def check_face(e: E.Expr, names: Sequence[str], lo: Sequence[Fraction], hi: Sequ
     B = binary_fraction(bound)
     stats = {"seconds": 0.0, "cpu": 0.0, "attempts": 0}
     res = _check_rec(e, names, list(lo), list(hi), side, B, timeout, _tolerance(hint),
-                     split_depth, retries, stats)
+                     split_depth, retries, stats, strict, rlimit)
     res.update(stats)
     return res
 
@@ -173,14 +177,20 @@ def _encode(e: E.Expr, names: tuple, lo: tuple, hi: tuple, tol):
     return xs, _box_constraints(xs, lo, hi) + ops.side, f.t, ops.relaxed
 
 
-def _check_rec(e, names, lo, hi, side, B, timeout, tol, depth, retries, stats):
+def _check_rec(e, names, lo, hi, side, B, timeout, tol, depth, retries, stats, strict=False,
+               rlimit=None):
     for attempt in range(retries + 1):
         key_tol = tol if _needs_enclosure(e) else None
         xs, constraints, ft, relaxed = _encode(e, tuple(names), tuple(lo), tuple(hi), key_tol)
         s = z3.Tactic(TACTIC).solver()
         s.set("timeout", max(MIN_TIMEOUT_MS, int(math.ceil(timeout * 1000))))
+        if rlimit is not None:
+            s.set("rlimit", int(rlimit))
         s.add(constraints)
-        s.add(ft > rval(B) if side == "hi" else ft < rval(B))
+        if strict:
+            s.add(ft >= rval(B) if side == "hi" else ft <= rval(B))
+        else:
+            s.add(ft > rval(B) if side == "hi" else ft < rval(B))
         t0, c0 = time.perf_counter(), time.process_time()
         r = s.check()
         stats["seconds"] += time.perf_counter() - t0
@@ -200,7 +210,8 @@ def _check_rec(e, names, lo, hi, side, B, timeout, tol, depth, retries, stats):
         with mpmath.workdps(MP_DIGITS):
             Bm = mpmath.mpf(B.numerator) / B.denominator
             margin = (val - Bm) if side == "hi" else (Bm - val)
-            genuine = margin > mpmath.mpf(10) ** (-GENUINE_MARGIN_DIGITS) * max(1, abs(Bm))
+            eps = mpmath.mpf(10) ** (-GENUINE_MARGIN_DIGITS) * max(1, abs(Bm))
+            genuine = margin >= -eps if strict else margin > eps
         if genuine or not relaxed:
             return {"status": Status.REFUTED, "point": [str(p) for p in point],
                     "point_float": [float(p) for p in point],
@@ -216,7 +227,8 @@ def _check_rec(e, names, lo, hi, side, B, timeout, tol, depth, retries, stats):
     for a, b in ((lo[d], mid), (mid, hi[d])):
         l2, h2 = list(lo), list(hi)
         l2[d], h2[d] = a, b
-        r = _check_rec(e, names, l2, h2, side, B, timeout, tol, depth - 1, retries, stats)
+        r = _check_rec(e, names, l2, h2, side, B, timeout, tol, depth - 1, retries, stats,
+                       strict, rlimit)
         if r["status"] != Status.PROVED:
             return r
     return {"status": Status.PROVED}

@@ -1,0 +1,75 @@
+"""The z3 decider of face claims (SPEC §3 "Faces are decided exactly";
+:mod:`satsynth.abstraction.faces`; docs/method.md §3).
+
+The abstraction decides a face near a grid line by exact evaluation wherever the extreme of f
+over the cell is at a known corner; every other claim — ``∀ s ∈ cl(x̂): f_d(s) ≤ b`` (or
+``≥``, ``<``, ``>``) — it hands to a :data:`~satsynth.abstraction.faces.FaceDecider`. This one
+asks z3 (:func:`~.prove.check_face` over the closed rational cell, with the encoding's side
+conditions): unsat of the violation proves the claim, a genuine counterexample refutes it,
+anything else (unknown, a resource limit) leaves it undecided — and the abstraction then keeps
+the float rule's answer. Each query is bounded by a deterministic z3 resource limit
+(:data:`DEFAULT_RLIMIT`), so that the same spec and η give the same abstraction on any machine
+load; the wall-clock ``timeout`` is only a safety net.
+
+The command line builds it (``satsynth run``; ``--no-face-z3`` leaves it out) and hands it to
+:func:`satsynth.synthesis.pipeline.run`: the abstraction floor never imports this one.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Sequence
+
+from ..abstraction.faces import FaceClaim
+from ..model.system import System
+from .prove import DEFAULT_TIMEOUT, Status, cell_rational_box, check_face
+
+#: z3's resource count per attempt of one face query: a polynomial face takes a few thousand,
+#: a face with Taylor models of sin/cos some 10^5–10^6
+DEFAULT_RLIMIT = 5_000_000
+#: bisections of the cell on spurious models (Taylor relaxations) before a face is undecided
+SPLIT_DEPTH = 2
+
+
+class Z3FaceDecider:
+    """``decider(claims) -> [True | False | None]`` (proved, refuted, undecided) by z3, for the
+    abstraction of ``system``; ``stats`` counts queries, proved, refuted, unknown and z3 CPU
+    seconds over every call."""
+
+    def __init__(self, system: System, rlimit: int = DEFAULT_RLIMIT,
+                 timeout: float = DEFAULT_TIMEOUT):
+        self.system, self.rlimit, self.timeout = system, rlimit, timeout
+        self.stats: dict[str, Any] = {"claims": 0, "queries": 0, "proved": 0, "refuted": 0,
+                                      "unknown": 0, "z3_cpu_seconds": 0.0, "seconds": 0.0}
+
+    def __call__(self, claims: Sequence[FaceClaim]) -> list:
+        system, grid = self.system, self.system.grid
+        names = system.state_names
+        out: list = []
+        t0 = time.perf_counter()
+        for c in claims:
+            lo, hi = cell_rational_box(grid, c.cell)
+            r = check_face(system.dynamics[c.input][c.dim], names, lo, hi, c.side, c.bound,
+                           self.timeout, hint=0.0, split_depth=SPLIT_DEPTH, retries=1,
+                           strict=c.strict, rlimit=self.rlimit)
+            self.stats["claims"] += 1
+            self.stats["queries"] += r["attempts"]
+            self.stats["z3_cpu_seconds"] += r["cpu"]
+            if r["status"] == Status.PROVED:
+                self.stats["proved"] += 1
+                out.append(True)
+            elif r["status"] == Status.REFUTED:
+                self.stats["refuted"] += 1
+                out.append(False)
+            else:
+                self.stats["unknown"] += 1
+                out.append(None)
+        self.stats["seconds"] += time.perf_counter() - t0
+        return out
+
+
+def z3_face_decider(system: System, *, rlimit: int = DEFAULT_RLIMIT,
+                    timeout: float = DEFAULT_TIMEOUT) -> Z3FaceDecider:
+    """The z3 :data:`~satsynth.abstraction.faces.FaceDecider` of ``system`` (the module
+    docstring): pass it as ``face_decider`` to :func:`satsynth.abstraction.abstract` or
+    :func:`satsynth.synthesis.pipeline.run`."""
+    return Z3FaceDecider(system, rlimit, timeout)
