@@ -107,12 +107,21 @@ def _decide(grid, faces, raw, s1, s2, fo_empty, fu_flat):
         line = lambda k: grid.line_bounds(d, k)[0]     # noqa: E731 (a float near line k)
         ok_fo = ~np.asarray(fo_empty)
         ok_fu = not fu_flat
-        hi_groups = [(0, fo_l, fo_l, _near(s1_hi - line(fo_l), s1_hi) & ok_fo, clamped[0])]
-        lo_groups = [(0, fo_f + 1, fo_f, _near(line(fo_f + 1) - s1_lo, s1_lo) & ok_fo,
+        m = grid.n[d]
+        if grid.periodic[d]:
+            top = bottom = lambda j: True              # noqa: E731 (every layer counts)
+        else:   # a layer matters only up to the sink's layer (-1 or n) beyond a region face
+            top = lambda j: (j >= 0) & (j <= m)        # noqa: E731 (a layer dropped/added
+            bottom = lambda j: (j >= -1) & (j < m)     # noqa: E731  at the top / bottom)
+        hi_groups = [(0, fo_l, fo_l, _near(s1_hi - line(fo_l), s1_hi) & ok_fo & top(fo_l),
                       clamped[0])]
+        lo_groups = [(0, fo_f + 1, fo_f, _near(line(fo_f + 1) - s1_lo, s1_lo) & ok_fo
+                      & bottom(fo_f), clamped[0])]
         if ok_fu:
-            hi_groups.append((1, fu_f, fu_f - 1, _near(a - line(fu_f), a), clamped[1]))
-            lo_groups.append((1, fu_l + 1, fu_l + 1, _near(line(fu_l + 1) - b, b), clamped[1]))
+            hi_groups.append((1, fu_f, fu_f - 1, _near(a - line(fu_f), a) & bottom(fu_f - 1),
+                              clamped[1]))
+            lo_groups.append((1, fu_l + 1, fu_l + 1, _near(line(fu_l + 1) - b, b)
+                              & top(fu_l + 1), clamped[1]))
         moves = [(raw[1], -1), (raw[2], -1)], [(raw[0], +1), (raw[3], +1)]
         for side, groups, mv in (("hi", hi_groups, moves[0]), ("lo", lo_groups, moves[1])):
             proved = faces.decide(d, side, groups)
