@@ -1,25 +1,30 @@
-"""What z3 tightening buys (issue 4): λ(W̲)/λ(W̄) and |W̲| for several Φ.
+"""What z3 tightening buys (issues 4 and 11): λ(W̲)/λ(W̄) and |W̲| for several Φ, against a
+tie-exact ceiling.
 
     python benchmarks/tighten_gain.py [--only vdp|dubins] [--limit N] [--steps S] [--jobs N]
 
 Rows, for VdP at η = 0.02 and dubins at η = 0.1:
 
-* natural        — interval arithmetic only (``phi(..., methods=("natural",))``)
-* centred        — the mean-value form only
-* natural∩centred
-* default        — natural ∩ centred ∩ mixed-monotone (what ``satsynth run`` uses)
-* z3-tightened   — the default Φ, each face shrunk by certified bisection on the cells of the
-                   *region* R (below); every shrunk bound is an unsat proof
-* hull (UNSOUND) — the hull of f over a dense grid of points per cell: the ceiling
-                   (``benchmarks/_hull.py``; not part of the library)
+* natural, centred, natural∩centred — one or two enclosure methods (faces decided exactly)
+* default, float faces — natural ∩ centred ∩ mixed-monotone with every face near a grid line
+  left to the float rule: the abstraction before issue 11 (its Fu already per point)
+* default — what ``satsynth run`` builds: faces decided exactly (SPEC §3)
+* z3-tightened — the default Φ, each face shrunk by certified bisection on the cells of the
+  region R (below); every shrunk bound is an unsat proof; faces decided exactly
+* tie-exact hull (UNSOUND) — the ceiling: the hull of f over a lattice of points per cell,
+  evaluated in exact rationals, its faces decided on its exact extremes
+  (``benchmarks/_hull.py``, ExactHull)
+* float hull (UNSOUND) — the ceiling as measured before issue 11: the same lattice in floats,
+  faces by the float rule — it carries the rounding the abstraction had, so it was wrong in the
+  same places
 
 Tightening every cell is too slow for these grids, so it is done on R = the cells whose successor
-sets (Fo, Fu, sink flags, any input) differ between the default and the hull abstraction. On any
+sets (Fo, Fu, sink flags, any input) differ between the default and the tie-exact hull. On any
 other cell a tightened Φ lies between the hull and the default box (hull ⊆ f(cell) ⊆ tightened ⊆
-default, up to the float error of the sampled hull), and successor boxes are monotone in Φ, so
-its successors cannot change. If R has more than ``--limit`` cells, a seeded sample of R is
-tightened and the row says so. A further row tightens a seeded sample of cells (``--vdp-sample``,
-``--dubins-sample``) to show the cost and the width gain where the region is small or empty.
+default), and successor boxes are monotone in Φ, so its successors cannot change. If R has more
+than ``--limit`` cells, a seeded sample of R is tightened and the row says so. A further row
+tightens a seeded sample of cells (``--vdp-sample``, ``--dubins-sample``) to show the cost and
+the width gain where the region is small or empty.
 """
 from __future__ import annotations
 
@@ -34,8 +39,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _hull import hull_phi                                  # noqa: E402
-from satsynth.abstraction import abstract, load             # noqa: E402
+from _hull import ExactHull, hull_phi                       # noqa: E402
+from satsynth.abstraction import abstract, load, phi        # noqa: E402
 from satsynth.synthesis.pipeline import synthesize          # noqa: E402
 from satsynth.verify.tighten import tightened_phi           # noqa: E402
 
@@ -51,7 +56,8 @@ def measure(label, a):
     log(f"  {label}: |W_under| {s['w_under']}, |W_over| {s['w_over']}, synthesis "
         f"{time.perf_counter() - t:.1f} s")
     return {"label": label, "w_under": s["w_under"], "w_over": s["w_over"],
-            "ratio": s["ratio"], "abstraction_s": a.info.get("seconds", 0.0)}
+            "ratio": s["ratio"], "abstraction_s": a.info.get("seconds", 0.0),
+            "faces": a.info.get("faces")}
 
 
 def successor_diff(a, b):
@@ -73,12 +79,19 @@ def run(name, system, hull_points, limit, steps, jobs, timeout, seed, sample_cel
     for label, kw in (("natural", dict(methods=("natural",))),
                       ("centred", dict(methods=("centred",))),
                       ("natural∩centred", dict(methods=("natural", "centred"))),
-                      ("default (∩ monotone)", {})):
+                      ("default (∩ monotone), float faces (before issue 11)",
+                       dict(phi_override=lambda k, ids, lo, hi: (*phi(system, k, lo, hi), {}))),
+                      ("default (∩ monotone), faces decided exactly", {})):
         abstr[label] = a = abstract(system, **kw)
         rows.append(measure(label, a))
-    hull = abstract(system, phi_override=hull_phi(system, per_dim=hull_points))
-    hull_row = measure(f"hull of {hull_points}^{system.dim} points (UNSOUND ceiling)", hull)
-    default = abstr["default (∩ monotone)"]
+    hull = abstract(system, phi_override=ExactHull(system, per_dim=hull_points))
+    hull_row = measure(f"tie-exact hull of {hull_points}^{system.dim} points (UNSOUND ceiling)",
+                       hull)
+    fhull = abstract(system, phi_override=lambda k, ids, lo, hi: (
+        *hull_phi(system, per_dim=hull_points)(k, ids, lo, hi), {}))
+    fhull_row = measure(f"float hull of {hull_points}^{system.dim} points, float faces "
+                        "(UNSOUND; the ceiling before issue 11)", fhull)
+    default = abstr["default (∩ monotone), faces decided exactly"]
     region = successor_diff(default, hull)
     n_region = len(region)
     if n_region > limit:
@@ -89,10 +102,17 @@ def run(name, system, hull_points, limit, steps, jobs, timeout, seed, sample_cel
         cells = region
         what = f"all {n_region} region cells"
     log(f"  region R: {n_region} cells; tightening {what}, {steps} bisection steps per face")
-    ov = tightened_phi(system, cells=cells, steps=steps, jobs=jobs, timeout=timeout, seed=seed)
-    tight, row = _tightened_row(system, ov, f"z3-tightened ({what})")
-    rows.append(row)
-    stats = [_tightening_stats(system, ov, default, tight, hull, f"region R ({n_region} cells)")]
+    stats = []
+    if len(cells):
+        ov = tightened_phi(system, cells=cells, steps=steps, jobs=jobs, timeout=timeout,
+                           seed=seed)
+        tight, row = _tightened_row(system, ov, f"z3-tightened ({what})")
+        rows.append(row)
+        stats.append(_tightening_stats(system, ov, default, tight, fhull,
+                                       f"region R ({n_region} cells)"))
+    else:
+        rows.append(dict(measure("z3-tightened (region R is empty: nothing to tighten)",
+                                 default), abstraction_s=0.0))
     if sample_cells:
         ov2 = tightened_phi(system, sample=sample_cells, steps=steps, jobs=jobs,
                             timeout=timeout, seed=seed)
@@ -100,8 +120,8 @@ def run(name, system, hull_points, limit, steps, jobs, timeout, seed, sample_cel
         log(f"  tightening a {label}")
         tight2, row2 = _tightened_row(system, ov2, f"z3-tightened ({label})")
         rows.append(row2)
-        stats.append(_tightening_stats(system, ov2, default, tight2, hull, label))
-    rows.append(hull_row)
+        stats.append(_tightening_stats(system, ov2, default, tight2, fhull, label))
+    rows += [hull_row, fhull_row]
     return rows, stats
 
 

@@ -308,3 +308,40 @@ def test_faces_in_the_summary(tmp_path):
     for kind in ("fo_layer", "fu_layer", "sink", "obstacle"):
         c = f[kind]
         assert c["faces"] == c["exact"] + c["z3"] + (c["undecided"] - (c["z3"] - c["z3_decided"]))
+
+
+def test_override_path_decides_faces_too():
+    """A Φ from elsewhere (``phi_override``: z3 tightening's path) goes through the same rules:
+    with the interval Φ itself as the override, every box, flag and face count equals the slab
+    path's on VdP η = 0.1 (2,188 Fo layers dropped, two faces by z3)."""
+    s = load_example("vanderpol", [0.1])
+    a = abstract(s, face_decider=z3_face_decider(s))
+    b = abstract(s, phi_override=lambda k, ids, lo, hi: phi(s, k, lo, hi),
+                 face_decider=z3_face_decider(s))
+    for r, q in ((a.f_over, b.f_over), (a.f_under, b.f_under)):
+        assert np.array_equal(r.lo, q.lo) and np.array_equal(r.hi, q.hi)
+        assert np.array_equal(r.sink, q.sink)
+    assert a.info["faces"] == {**b.info["faces"],
+                               "decider_cpu_seconds": a.info["faces"]["decider_cpu_seconds"]}
+    assert a.info["faces"]["fo_layer"]["changed"] == 2188
+    assert np.array_equal(a.faces.table(), b.faces.table())
+
+
+def test_per_point_fu_survives_the_file_formats(tmp_path):
+    """An abstraction whose Fu is non-empty where S2 is empty (test_1d_s2_empty_fu_per_point)
+    round-trips through abstraction.npz and the JSON document; both readers still refuse a Fu
+    cell outside Fo (the one check_fu_in_fo)."""
+    import json
+    from satsynth.errors import SpecError
+    from satsynth.formats import abstraction_json, runs
+    a = abstract(system1d("x1", (-0.1, 0.1)))
+    runs.save_abstraction(a, tmp_path / "a.npz")
+    abstraction_json.save(a, tmp_path / "a.json")
+    for b in (runs.load_abstraction(tmp_path / "a.npz"), abstraction_json.load(tmp_path / "a.json")):
+        assert rows(b) == rows(a)
+        assert rows(b)[1][2] == S({1})
+    d = json.loads((tmp_path / "a.json").read_text())
+    d["f_under"]["lo"][0], d["f_under"]["hi"][0] = [3], [3]     # cell 3 ∉ Fo(0) = {0, 1}
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(SpecError, match="is not a subset of Fo"):
+        abstraction_json.load(tmp_path / "bad.json")
