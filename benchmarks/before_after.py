@@ -58,6 +58,24 @@ def cpu(s: dict) -> str:
     return f"{c['abstraction'] + c['w_over'] + c['w_under']:.1f}"
 
 
+def faces_table(out: list) -> list[str]:
+    """The faces of the 'after' runs (summary.json abstraction.faces): asked, decided exactly,
+    sent to z3, undecided, what changed, and the z3 decider's CPU seconds."""
+    kinds = ("fo_layer", "fu_layer", "sink", "obstacle")
+    lines = ["| example | η | faces asked | exact | z3 | undecided | changed: Fo layers | Fu layers "
+             "| sink flags | obstacle | z3 CPU s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in out:
+        f = r["after"].get("abstraction", {}).get("faces")
+        if not f:
+            continue
+        tot = {c: sum(f[k][c] for k in kinds) for c in ("faces", "exact", "z3", "undecided")}
+        ex, eta = r["row"].split(":")
+        lines.append(f"| {ex} | {eta} | {tot['faces']} | {tot['exact']} | {tot['z3']} | "
+                     f"{tot['undecided']} | " + " | ".join(str(f[k]["changed"]) for k in kinds)
+                     + f" | {f['decider_cpu_seconds']:.2f} |")
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rows", nargs="*", default=ROWS, help="EXAMPLE:ETA")
@@ -83,6 +101,8 @@ def main(argv=None) -> int:
             out.append({"row": row, "before": b, "after": a})
             print(f"| {ex} | {eta} | " + " | ".join(cell(b) + cell(a))
                   + f" | {PAPER.get(row, '—')} | {cpu(b)} / {cpu(a)} |", flush=True)
+    print()
+    print("\n".join(faces_table(out)))
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))
     return 0

@@ -307,7 +307,8 @@ def test_faces_in_the_summary(tmp_path):
     assert f["fo_layer"]["changed"] > 0
     for kind in ("fo_layer", "fu_layer", "sink", "obstacle"):
         c = f[kind]
-        assert c["faces"] == c["exact"] + c["z3"] + (c["undecided"] - (c["z3"] - c["z3_decided"]))
+        assert c["faces"] == c["exact"] + c["z3_decided"] + c["undecided"]
+        assert c["z3_decided"] <= c["z3"] and c["changed"] <= c["faces"]
 
 
 def test_override_path_decides_faces_too():
