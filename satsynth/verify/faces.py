@@ -21,11 +21,15 @@ from typing import Any, Sequence
 
 from ..abstraction.faces import FaceClaim
 from ..model.system import System
-from .prove import DEFAULT_TIMEOUT, Status, cell_rational_box, check_face
+from .prove import Status, cell_rational_box, check_face
 
-#: z3's resource count per attempt of one face query: a polynomial face takes a few thousand,
-#: a face with Taylor models of sin/cos some 10^5–10^6
-DEFAULT_RLIMIT = 5_000_000
+#: z3's resource count per attempt of one face query: a polynomial face of VdP takes about
+#: 10^3 (a millisecond), a face of dubins with Taylor models of sin and cos below 10^5; z3
+#: counts roughly 10^6 per CPU second, so this stops an attempt after about 2 s of CPU
+DEFAULT_RLIMIT = 2_000_000
+#: the wall-clock safety net per attempt: far above what DEFAULT_RLIMIT allows even on a loaded
+#: machine, so that the deterministic limit, not the clock, ends a hard query
+SAFETY_TIMEOUT = 120.0
 #: bisections of the cell on spurious models (Taylor relaxations) before a face is undecided
 SPLIT_DEPTH = 2
 
@@ -36,7 +40,7 @@ class Z3FaceDecider:
     seconds over every call."""
 
     def __init__(self, system: System, rlimit: int = DEFAULT_RLIMIT,
-                 timeout: float = DEFAULT_TIMEOUT):
+                 timeout: float = SAFETY_TIMEOUT):
         self.system, self.rlimit, self.timeout = system, rlimit, timeout
         self.stats: dict[str, Any] = {"claims": 0, "queries": 0, "proved": 0, "refuted": 0,
                                       "unknown": 0, "z3_cpu_seconds": 0.0, "seconds": 0.0}
@@ -68,7 +72,7 @@ class Z3FaceDecider:
 
 
 def z3_face_decider(system: System, *, rlimit: int = DEFAULT_RLIMIT,
-                    timeout: float = DEFAULT_TIMEOUT) -> Z3FaceDecider:
+                    timeout: float = SAFETY_TIMEOUT) -> Z3FaceDecider:
     """The z3 :data:`~satsynth.abstraction.faces.FaceDecider` of ``system`` (the module
     docstring): pass it as ``face_decider`` to :func:`satsynth.abstraction.abstract` or
     :func:`satsynth.synthesis.pipeline.run`."""
