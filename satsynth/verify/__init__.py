@@ -9,12 +9,14 @@
 * :mod:`.pool` — running tasks inline or in a process pool against a :class:`ProofWorker`;
 * :mod:`.sampling` — the (cell, input) pairs to check, their Φ, and sampled values of f;
 * :mod:`.reach` — verify-reach: :func:`verify`, the :class:`Report`, the mutation check;
-* :mod:`.tighten` — certified bisection of Φ's faces and :func:`tightened_phi`.
+* :mod:`.tighten` — certified bisection of Φ's faces and :func:`tightened_phi`;
+* :mod:`.faces` — the z3 decider of the abstraction's grid-line face claims (SPEC §3).
 
 Imports the synthesis floor and those below; independent of the file formats, the plots and
 the command line.
 """
 from .enclosures import TaylorModel, binary_fraction, taylor_model
+from .faces import Z3FaceDecider, z3_face_decider
 from .pool import ProofWorker
 from .prove import QueryResult, Status, check_face
 from .reach import Report, check_options, describe, mutate, verify, verify_before_run
@@ -26,4 +28,4 @@ __all__ = ["binary_fraction", "TaylorModel", "taylor_model", "Z3Ops", "rval", "m
            "check_face", "Status", "QueryResult", "ProofWorker", "select_pairs", "sample_range",
            "phi_for", "samples_for", "verify", "verify_before_run", "check_options", "Report",
            "describe", "mutate", "tighten_pairs", "could_change", "tightened_phi",
-           "TightenedPhi"]
+           "TightenedPhi", "Z3FaceDecider", "z3_face_decider"]
