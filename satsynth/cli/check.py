@@ -21,7 +21,7 @@ from ..model.system import System
 from ..verify.check import check
 from ..verify.reach import check_options
 from ..verify.runners import make_runner
-from .common import Progress, load_spec
+from .common import Progress, add_face_args, face_decider, load_spec
 
 
 def _same_inputs(got, spec: System, where: str) -> None:
@@ -126,7 +126,8 @@ def cmd_check(args) -> int:
     runner = make_runner(args.dask, args.scheduler, args.jobs, checkpoint, args.batch)
     try:
         rep = check(spec, w, allowed, rank, z3=not args.no_z3, timeout=args.timeout,
-                    runner=runner, progress=prog.bar("check: z3"))
+                    runner=runner, progress=prog.bar("check: z3"),
+                    face_decider=face_decider(spec, args))
     finally:
         close = getattr(runner, "close", None)
         if close is not None:
@@ -161,6 +162,7 @@ def register(sub) -> None:
                    "(default: the states with an input)")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     p.add_argument("--no-z3", action="store_true", help="check the abstraction only (no proofs)")
+    add_face_args(p)
     p.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
     p.add_argument("--no-dask", dest="dask", action="store_false",
                    help="run the z3 proofs in the process pool (--jobs) instead of Dask")

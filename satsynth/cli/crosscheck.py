@@ -14,8 +14,8 @@ from ..errors import SpecError
 from ..synthesis.crosscheck import Report, crosscheck
 from ..synthesis.pipeline import SET_NAMES, build_abstraction
 from ..synthesis.views import json_default
-from .common import (add_json_arg, add_spec_args, fmt_table, load_spec, print_json, progress_of,
-                     table_stream)
+from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, fmt_table,
+                     load_spec, print_json, progress_of, table_stream)
 
 
 def format_report(rep: Report) -> str:
@@ -119,7 +119,8 @@ def cmd_crosscheck(args) -> int:
     check_backend_names(backends)
     spec = load_spec(args)
     prog = progress_of(args)
-    a, t_abs = build_abstraction(spec, progress=prog.bar("abstraction"))
+    a, t_abs = build_abstraction(spec, progress=prog.bar("abstraction"),
+                                 face_decider=face_decider(spec, args))
     prog.done()
     name = getattr(spec, "name", None) or a.info.get("name", "system")
     rep = crosscheck(a, backends, t_abs, warm_start=not args.cold, extras=not args.no_extras,
@@ -151,6 +152,7 @@ def register(sub) -> None:
                        "compare every set and the controllers cell by cell; print sizes, "
                        "times per phase and agreement; exit 1 on any disagreement.")
     add_spec_args(p, backend=False)
+    add_face_args(p)
     p.add_argument("--backends", default="explicit,bdd,sat",
                    help="comma-separated backends (default explicit,bdd,sat); an unknown name "
                    "is an error (exit 2)")

@@ -14,7 +14,7 @@ from ..synthesis import pipeline
 from ..synthesis.controller import Controller
 from ..synthesis.reach_check import reach_frequency, start_states
 from ..synthesis.value import DEFAULT_TOLERANCE
-from .common import fmt_table, load_spec
+from .common import face_decider, fmt_table, load_spec
 
 
 def add_simulate_args(s) -> None:
@@ -47,7 +47,8 @@ def _step_two(args, spec: System):
         ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.table, pr.table)
         return ctrl, sets["w_under"], pr.v_lower
     r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False,
-                     probability=True, tolerance=args.tolerance)
+                     probability=True, tolerance=args.tolerance,
+                     face_decider=face_decider(spec, args))
     if r.probability is None:
         raise SpecError("--probability", "step two did not run", "report this")
     return r.controller, r.sets["w_under"], r.probability.v_lower

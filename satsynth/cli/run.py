@@ -13,8 +13,8 @@ from ..synthesis import pipeline
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
 from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
-from .common import (add_json_arg, add_spec_args, load_spec, print_json, print_summary,
-                     progress_of, table_stream)
+from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, load_spec,
+                     print_json, print_summary, progress_of, table_stream)
 
 
 def add_probability_args(p) -> None:
@@ -56,7 +56,8 @@ def cmd_run(args) -> int:
                      progress=prog.fixpoint, abstraction_progress=prog.bar("abstraction"),
                      phi_override=phi_override, extras=args.all_sets,
                      probability=args.probability, tolerance=args.tolerance,
-                     max_iterations=args.max_iterations, vi_method=args.vi_method)
+                     max_iterations=args.max_iterations, vi_method=args.vi_method,
+                     face_decider=face_decider(spec, args))
     prog.done()
     s = r.summary()
     if not args.quiet:
@@ -79,6 +80,7 @@ def register(sub) -> None:
                        "the controller; print a summary and write DIR/summary.json, sets.npz, "
                        "controller.npz.")
     add_spec_args(r)
+    add_face_args(r)
     r.add_argument("--out", metavar="DIR", help="output directory (default runs/NAME)")
     r.add_argument("--cold", action="store_true", help="start W_under from all cells instead "
                    "of warm-starting from W_over (same result, more work)")

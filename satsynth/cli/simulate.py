@@ -15,8 +15,8 @@ from ..model.system import System
 from ..plot import figure, parse_view, write_figure
 from ..synthesis import pipeline
 from ..synthesis.controller import simulate
-from .common import (add_json_arg, add_spec_args, fmt_table, load_spec, print_json, progress_of,
-                     table_stream)
+from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, fmt_table,
+                     load_spec, print_json, progress_of, table_stream)
 from .probability import add_simulate_args, cmd_simulate_probability
 
 
@@ -39,7 +39,8 @@ def _controller_for(args, spec, prog=None):
     backend = getattr(args, "backend", "explicit")
     r = pipeline.run(spec, backend=backend, extras=False,
                      progress=prog.fixpoint if prog else None,
-                     abstraction_progress=prog.bar("abstraction") if prog else None)
+                     abstraction_progress=prog.bar("abstraction") if prog else None,
+                     face_decider=face_decider(spec, args))
     if prog:
         prog.done()
     return r.controller, r.sets, backend
@@ -235,6 +236,7 @@ def register(sub) -> None:
                            "probability bound (PNG, SVG or PDF)")):
         s = sub.add_parser(name, help=hlp, description=hlp)
         add_spec_args(s)
+        add_face_args(s)
         s.add_argument("--run", metavar="DIR", help="use the controller of a previous "
                        "`satsynth run` (default: synthesise now)")
         s.add_argument("--x0", action="append", metavar="X1,X2,..",

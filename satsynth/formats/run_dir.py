@@ -77,7 +77,8 @@ def load_run(path) -> RunResult:
                         grid=grid, inputs=ctrl.inputs,
                         cell_names=list(geo.cell_names) if geo is not None and geo.cell_names
                         else None,
-                        info={"eta_effective": s.get("eta"), "grid_n": s.get("grid_n")})
+                        info={"eta_effective": s.get("eta"), "grid_n": s.get("grid_n"),
+                              **({"faces": st["faces"]} if "faces" in st else {})})
     if geo is None:
         geo = Geometry.of_cells(s["name"], a.grid, a.valid, a.inputs, a.cell_names)
     return RunResult(s["name"], s["backend"], a, sets, ctrl, dict(s.get("times", {})),

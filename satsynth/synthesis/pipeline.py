@@ -18,6 +18,7 @@ from . import fixpoints as fp
 from . import views
 from .certificate import Certificate, from_levels
 from ..abstraction.core import Abstraction, abstract
+from ..abstraction.faces import FaceDecider
 from ..algebra.protocol import make_backend
 from .controller import Controller
 from .value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, ProbabilityResult, \
@@ -117,17 +118,20 @@ class RunResult:
 
 
 def build_abstraction(spec: System | Abstraction, progress=None,
-                      phi_override: PhiOverride | None = None) -> tuple[Abstraction, float]:
+                      phi_override: PhiOverride | None = None,
+                      face_decider: FaceDecider | None = None) -> tuple[Abstraction, float]:
     """The abstraction of a system (SPEC §3) and its wall time; a given abstraction as is.
 
     ``phi_override(k, ids, lo, hi) -> (Φ_lo, Φ_hi)`` replaces the interval Φ, e.g. by the
-    z3-tightened boxes of :func:`satsynth.verify.tighten.tightened_phi` (the caller builds it:
-    this floor never imports the verification floor above it).
+    z3-tightened boxes of :func:`satsynth.verify.tighten.tightened_phi`; ``face_decider``
+    decides the faces exact evaluation cannot (:mod:`satsynth.abstraction.faces`), e.g.
+    :func:`satsynth.verify.faces.z3_face_decider` (the caller builds both: this floor never
+    imports the verification floor above it).
     """
     t0 = time.perf_counter()
     if isinstance(spec, Abstraction):
         return spec, 0.0
-    a = abstract(spec, progress=progress, phi_override=phi_override)
+    a = abstract(spec, progress=progress, phi_override=phi_override, face_decider=face_decider)
     return a, time.perf_counter() - t0
 
 
@@ -226,7 +230,7 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
         progress=None, abstraction_progress=None, phi_override: PhiOverride | None = None,
         extras: bool = True, backend_options: dict | None = None, probability: bool = False,
         tolerance: float = DEFAULT_TOLERANCE, max_iterations: int = DEFAULT_MAX_ITERATIONS,
-        vi_method: str = "sort") -> RunResult:
+        vi_method: str = "sort", face_decider: FaceDecider | None = None) -> RunResult:
     """One whole run (what ``satsynth run`` does): the abstraction, then :func:`synthesize`;
     with ``probability``, then :func:`step_two` (SPEC §9). ``RunResult.times`` and
     ``cpu_times`` hold every phase."""
@@ -235,7 +239,7 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
         if isinstance(spec, Abstraction):
             check_bounds_available(spec)
     c_abs = time.process_time()
-    a, t_abs = build_abstraction(spec, abstraction_progress, phi_override)
+    a, t_abs = build_abstraction(spec, abstraction_progress, phi_override, face_decider)
     c_abs = time.process_time() - c_abs
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
     r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,

@@ -160,11 +160,12 @@ def _failure(system: System, cell: int, u: int | None, succ: int | None, reason:
 def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
           rank: np.ndarray | None = None, *, z3: bool = True, timeout: float = DEFAULT_TIMEOUT,
           runner: Runner | None = None, progress=None, phi_override=None,
-          sat: bool = True, abstraction=None, z3_cells: np.ndarray | None = None
-          ) -> CheckReport:
+          sat: bool = True, abstraction=None, z3_cells: np.ndarray | None = None,
+          face_decider=None) -> CheckReport:
     """Check a certificate against ``system`` (the module docstring). ``rank=None`` computes the
     ranks by the attractor; ``phi_override`` is passed to the abstraction (``--tighten``, and
-    the mutation tests); ``runner`` runs the z3 tasks (default: inline).
+    the mutation tests) and ``face_decider`` (SPEC §3: the z3 decider ``satsynth run`` used, so
+    that the rebuilt abstraction is the run's); ``runner`` runs the z3 tasks (default: inline).
 
     ``abstraction`` replaces the rebuilt one (a hand-made abstraction whose boxes are still
     proved against ``system``: the tests of the direct-claim path); ``z3_cells`` proves only
@@ -173,7 +174,8 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
     if not isinstance(system, System):
         raise SpecError("spec", "check needs a system with dynamics", "give a system spec")
     t_abs = time.perf_counter()
-    a = abstraction if abstraction is not None else abstract(system, phi_override=phi_override)
+    a = abstraction if abstraction is not None else abstract(
+        system, phi_override=phi_override, face_decider=face_decider)
     stats: dict[str, Any] = {"abstraction_seconds": round(time.perf_counter() - t_abs, 3)}
     N, U = a.n_cells, a.n_inputs
     w = np.asarray(w_under, dtype=bool)
