@@ -18,6 +18,7 @@ from ..errors import SpecError
 from ..model import expr as E
 from ..model.grid import Grid
 from ..model.system import System
+from .domain import check as check_domain
 from .phi import METHODS, jacobian, phi_vars
 from .relation import BoxRelation, Relation
 from .successors import (NoiseBounds, meets_boxes, reduced_boxes, removed_boxes, slab_vars,
@@ -114,6 +115,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
     grid = system.grid
     N, U, n = grid.size, len(system.inputs), grid.dim
     valid = system.valid_mask()
+    check_domain(system, valid)   # f defined and finite on every state cell (SPEC §3)
     removed = ~valid
     b_under, b_over = system.target_masks()
     noise = NoiseBounds(system.noise, system.noise_under)

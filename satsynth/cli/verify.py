@@ -2,6 +2,7 @@
 (docs/z3-verification.md)."""
 from __future__ import annotations
 
+from ..abstraction.domain import check as check_domain
 from ..errors import SpecError
 from ..model.system import System
 from ..verify.reach import check_options, verify
@@ -41,6 +42,7 @@ def cmd_verify_reach(args) -> int:
         raise SpecError("spec", "a finite abstraction has no dynamics to verify",
                         "give a system spec")
     mutation = _parse_mutation(args.mutate, spec.state_names) if args.mutate else None
+    check_domain(spec)   # f undefined on a cell is bad input (exit 2), as for `run`
     prog = Progress(False if args.quiet else None)
     rep = verify(spec, sample=None if args.all else args.sample, seed=args.seed,
                  timeout=args.timeout, jobs=args.jobs, progress=prog.bar("verify-reach"),

@@ -28,6 +28,9 @@ import numpy as np
 from ..errors import InternalError, SpecError
 
 FUNCTIONS = ("sin", "cos", "exp", "sqrt")
+#: the most bits of the numerator or denominator of a constant (about 10^±19700, far beyond a
+#: double): constant folding stays fast, and such a constant overflows any float anyway
+MAX_CONST_BITS = 1 << 16
 NAMED_CONSTANTS = {"pi": Fraction(math.pi), "e": Fraction(math.e)}
 
 
@@ -97,6 +100,8 @@ class Expr:
         if not isinstance(k, int):
             raise SpecError("dynamics", f"power {k!r} is not an integer",
                             "use integer powers; write sqrt(...) for square roots")
+        from .parse import check_exponent   # (parse imports this module)
+        check_exponent(k, "dynamics")
         return power(self, k)
 
     def __bool__(self):
@@ -113,7 +118,11 @@ class Expr:
 
 def const(v) -> Expr:
     """A constant node, the exact rational the value is written as."""
-    return Expr("const", (), decimal_fraction(v))
+    q = decimal_fraction(v)
+    if max(q.numerator.bit_length(), q.denominator.bit_length()) > MAX_CONST_BITS:
+        raise SpecError("dynamics", f"a constant of more than {MAX_CONST_BITS} bits (beyond "
+                        "10^±19000)", "use numbers within double precision")
+    return Expr("const", (), q)
 
 
 def var(name: str) -> Expr:
@@ -206,6 +215,11 @@ def power(a: Expr, k: int) -> Expr:
     if a.op == "const":
         if a.value == 0 and k < 0:
             raise SpecError("dynamics", "0 to a negative power", "fix the expression")
+        bits = max(a.value.numerator.bit_length(), a.value.denominator.bit_length())
+        if bits > 1 and abs(k) * (bits - 1) > MAX_CONST_BITS:   # refuse before computing it
+            raise SpecError("dynamics", f"a constant to the power {k} has more than "
+                            f"{MAX_CONST_BITS} bits (beyond 10^±19000)",
+                            "use numbers within double precision")
         return const(a.value ** k)
     return Expr("pow", (a,), k)
 
@@ -434,7 +448,10 @@ class FloatOps(_NumberOps):
 
     @staticmethod
     def const(v: Fraction):
-        return float(v)
+        try:
+            return float(v)
+        except OverflowError:   # beyond the largest double (the domain check refuses it)
+            return math.inf if v > 0 else -math.inf
 
     sin = staticmethod(lambda a: np.sin(a))
     cos = staticmethod(lambda a: np.cos(a))

@@ -137,8 +137,15 @@ def _div_bounds(a, b):
 
 
 def fraction_bounds(q: Fraction) -> tuple[float, float]:
-    """The two doubles enclosing the rational q (equal when q is a double)."""
-    f = float(q)
+    """The two doubles enclosing the rational q (equal when q is a double). A rational beyond
+    the largest double is enclosed by ``(max, inf)`` (or ``(-inf, -max)``): still sound, and
+    the infinite bound is what the domain check (:mod:`satsynth.abstraction.domain`) refuses
+    as an overflow — ``float(q)`` itself would raise :class:`OverflowError`."""
+    try:
+        f = float(q)
+    except OverflowError:
+        big = np.finfo(float).max
+        return (big, math.inf) if q > 0 else (-math.inf, -big)
     fq = Fraction(f)
     if fq == q:
         return f, f
@@ -288,13 +295,36 @@ def iv_div(a, b):
     return Interval(np.where(zero_in, -_INF, lo), np.where(zero_in, _INF, hi))
 
 
+#: up to this exponent a power is the product of k factors, one rounding after each (the
+#: results of every earlier version, bit for bit); above it, exponentiation by squaring
+POW_LINEAR_MAX = 16
+
+
 def _pow_nonneg(m_lo, m_hi, k):
-    """[m_lo^k, m_hi^k] rounded outward, for 0 <= m_lo <= m_hi and k >= 1."""
-    lo, hi = m_lo, m_hi
-    for _ in range(k - 1):
-        lo = _mul_bounds(lo, m_lo)[0]
-        hi = _mul_bounds(hi, m_hi)[1]
-    return np.maximum(lo, 0.0), hi
+    """[m_lo^k, m_hi^k] rounded outward, for 0 <= m_lo <= m_hi and k >= 1.
+
+    Every factor is ≥ 0, so a product of lower bounds rounded down is a lower bound of the
+    product (and likewise up): any order of the multiplications is sound. Up to
+    :data:`POW_LINEAR_MAX` the factors are multiplied one by one; above, by squaring, in
+    O(log k) multiplications — ``x**100000000`` must not take 10^8 of them (issue 10).
+    """
+    if k <= POW_LINEAR_MAX:
+        lo, hi = m_lo, m_hi
+        for _ in range(k - 1):
+            lo = _mul_bounds(lo, m_lo)[0]
+            hi = _mul_bounds(hi, m_hi)[1]
+        return np.maximum(lo, 0.0), hi
+    r_lo = r_hi = None
+    b_lo, b_hi, e = m_lo, m_hi, k
+    while e:
+        if e & 1:
+            r_lo = b_lo if r_lo is None else np.maximum(_mul_bounds(r_lo, b_lo)[0], 0.0)
+            r_hi = b_hi if r_hi is None else _mul_bounds(r_hi, b_hi)[1]
+        e >>= 1
+        if e:
+            b_lo = np.maximum(_mul_bounds(b_lo, b_lo)[0], 0.0)
+            b_hi = _mul_bounds(b_hi, b_hi)[1]
+    return np.maximum(r_lo, 0.0), r_hi
 
 
 def iv_pow(a, k: int):

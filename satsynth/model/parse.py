@@ -13,9 +13,35 @@ from typing import Any, Callable, Iterable, Mapping, NoReturn, Sequence
 
 from ..errors import SpecError
 from .expr import (FUNCTIONS, NAMED_CONSTANTS, Expr, add, cond, const, decimal_fraction, div, func,
-                   lift, mul, neg, power, sub, substitute, var)
+                   lift, mul, neg, postorder, power, sub, substitute, var)
 
 _CMP = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">="}
+#: the longest expression text accepted (a bound on the work of parsing, before any)
+MAX_TEXT = 10_000
+#: the largest |k| of a power ``a ** k``: a dynamics of degree 100 is already far beyond what the
+#: abstraction (or z3) can enclose usefully, and a huge k would make constant folding and the
+#: proofs explode (``x2**100000000``; issue 10)
+MAX_EXPONENT = 100
+#: the most nodes (distinct subexpressions) one component of f may have
+MAX_NODES = 5000
+
+
+def check_exponent(k: int, field: str, text: str = "") -> None:
+    """Refuse a power whose exponent exceeds :data:`MAX_EXPONENT` in magnitude (at parse time,
+    before any work: constant folding alone would take minutes)."""
+    if abs(k) > MAX_EXPONENT:
+        where = f" in {text!r}" if text else ""
+        shown = str(k) if abs(k) < 10 ** 12 else f"about 10^{len(str(abs(k))) - 1}"
+        raise SpecError(field, f"the exponent {shown}{where} is larger than {MAX_EXPONENT}",
+                        f"use powers of at most {MAX_EXPONENT} in magnitude")
+
+
+def check_size(e: Expr, field: str) -> None:
+    """Refuse an expression of more than :data:`MAX_NODES` distinct subexpressions."""
+    n = len(postorder(e))
+    if n > MAX_NODES:
+        raise SpecError(field, f"the expression has {n} distinct subexpressions, more than "
+                        f"{MAX_NODES}", "simplify it, or split the dynamics")
 
 
 def _caret_to_pow(text: str) -> str:
@@ -35,16 +61,22 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
     if not isinstance(text, str):
         raise SpecError(field, f"expected an expression string, got {text!r}",
                         'write it as a string, e.g. "x1 + 0.1*x2"')
+    if len(text) > MAX_TEXT:
+        raise SpecError(field, f"the expression is {len(text)} characters long, more than "
+                        f"{MAX_TEXT}", "simplify it, or define parts under [parameters]")
     try:
         # ``^`` means a power, with the precedence of ``**`` (Python's ``^`` is XOR and binds
         # looser than + - * /: "1 - x1^2" would read as "(1 - x1)**2"). Rewrite it before parsing.
         tree = ast.parse(_caret_to_pow(text.strip()), mode="eval")
     except SyntaxError as exc:
-        raise SpecError(field, f"syntax error in {text!r} at column {exc.offset}",
+        raise SpecError(field, f"syntax error in {_short(text)!r} at column {exc.offset}",
                         "write an arithmetic expression such as x1 + tau*x2") from None
+    except (RecursionError, MemoryError, ValueError) as exc:   # nesting, huge literals
+        raise SpecError(field, f"cannot parse {_short(text)!r}: {type(exc).__name__}: {exc}",
+                        "write a shorter, less deeply nested expression") from None
 
     def bad(node, what) -> NoReturn:
-        raise SpecError(field, f"{what} is not allowed in {text!r}",
+        raise SpecError(field, f"{what} is not allowed in {_short(text)!r}",
                         "use + - * / ** (integer powers), sin cos exp sqrt, numbers, "
                         f"the names {sorted(allowed)} and 'a if cond else b'")
 
@@ -58,7 +90,7 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
                 return var(node.id)
             if node.id in NAMED_CONSTANTS:
                 return Expr("const", (), NAMED_CONSTANTS[node.id])
-            raise SpecError(field, f"unknown name {node.id!r} in {text!r}",
+            raise SpecError(field, f"unknown name {node.id!r} in {_short(text)!r}",
                             f"use one of {sorted(allowed) + sorted(NAMED_CONSTANTS)} or declare "
                             "it under [parameters]")
         if isinstance(node, ast.UnaryOp):
@@ -72,8 +104,9 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
             if isinstance(node.op, (ast.Pow, ast.BitXor)):
                 k = walk(node.right)
                 if k.op != "const" or k.value.denominator != 1:
-                    raise SpecError(field, f"non-integer power in {text!r}",
+                    raise SpecError(field, f"non-integer power in {_short(text)!r}",
                                     "use integer powers; write sqrt(...) for square roots")
+                check_exponent(int(k.value), field, _short(text))
                 return power(a, int(k.value))
             b = walk(node.right)
             ops = {ast.Add: add, ast.Sub: sub, ast.Mult: mul, ast.Div: div}
@@ -85,7 +118,7 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
                 bad(node, "this function call")
             if len(node.args) != 1 or node.keywords:
-                raise SpecError(field, f"{node.func.id} takes one argument in {text!r}",
+                raise SpecError(field, f"{node.func.id} takes one argument in {_short(text)!r}",
                                 f"write {node.func.id}(expression)")
             return func(node.func.id, walk(node.args[0]))
         if isinstance(node, ast.IfExp):
@@ -96,7 +129,24 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
                         walk(node.body), walk(node.orelse))
         bad(node, type(node).__name__)
 
-    return walk(tree.body)
+    try:
+        out = walk(tree.body)
+    except SpecError as exc:
+        if exc.field != "dynamics":
+            raise
+        # a smart constructor (division by 0, sqrt of a negative constant) names no field:
+        # the error belongs to the field being parsed (a parameter, a bound, a component of f)
+        raise SpecError(field, f"{exc.problem} in {_short(text)!r}", exc.fix) from None
+    except RecursionError:
+        raise SpecError(field, f"{_short(text)!r} is nested too deeply",
+                        "write a less deeply nested expression") from None
+    check_size(out, field)
+    return out
+
+
+def _short(text: str, limit: int = 80) -> str:
+    """``text`` cut to ``limit`` characters for a message."""
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def eval_constant(value: Any, field: str, names: Mapping[str, Fraction] | None = None) -> Fraction:
@@ -128,8 +178,15 @@ def trace(function: Callable, n_states: int, u_value: Sequence[Fraction], field=
     except Exception as exc:  # a user's function failing is bad input, not an internal error
         raise SpecError(field, f"the dynamics function raised {type(exc).__name__}: {exc}",
                         "build it from +, -, *, /, ** and satsynth.expr.sin/cos/exp/sqrt") from None
-    out = list(out)
+    try:
+        out = list(out)
+    except TypeError:
+        raise SpecError(field, f"the dynamics return {type(out).__name__}, not a list",
+                        "return one expression per state dimension") from None
     if len(out) != n_states:
         raise SpecError(field, f"the dynamics return {len(out)} components, the state has "
                         f"{n_states}", "return one expression per state dimension")
-    return [lift(o) for o in out]
+    exprs = [lift(o) for o in out]
+    for i, e in enumerate(exprs):
+        check_size(e, f"{field}.x{i + 1}" if field == "dynamics" else field)
+    return exprs

@@ -64,6 +64,7 @@ class System:
         for d, e in enumerate(eta):
             if e <= 0:
                 raise SpecError("--eta", f"η = {float(e)} is not positive", "give a positive size")
+        _eta_fits(eta, self.region, "--eta")
         new = replace(self, eta=tuple(eta))
         new.__dict__.pop("grid", None)
         return new
@@ -125,6 +126,23 @@ def _vector(value: Any, n: int | None, field_: str, params: Mapping[str, Fractio
     return out
 
 
+def _eta_fits(eta: Sequence[Fraction], region: Box, field_: str) -> None:
+    """Refuse a cell size larger than the working region (one cell that sticks out of it is
+    no grid: SPEC §2)."""
+    for d, (e, a, b) in enumerate(zip(eta, region[0], region[1])):
+        if e > b - a:
+            where = field_ if field_ == "--eta" else f"{field_}[{d}]"
+            raise SpecError(where, f"η = {float(e):g} is larger than the working region in "
+                            f"dimension {d} (width {float(b - a):g})",
+                            f"give a cell size of at most {float(b - a):g}")
+
+
+def _contains(outer: Box, inner: Box) -> bool:
+    """Whether the closed box ``outer`` contains the closed box ``inner``."""
+    return all(oa <= ia and ib <= ob for oa, ob, ia, ib in
+               zip(outer[0], outer[1], inner[0], inner[1]))
+
+
 def _inside(box: Box, region: Box, field_: str, what: str):
     for d, (a, b, ra, rb) in enumerate(zip(box[0], box[1], region[0], region[1])):
         if a > b:
@@ -148,10 +166,16 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     (``x`` symbolic, ``u`` a tuple of floats) or a list of n expression strings over
     ``x1..xn``, ``u1..um`` and ``params``.
     """
-    params = {str(k): P.eval_constant(v, f"parameters.{k}") for k, v in (params or {}).items()}
-    for k in params:
+    if params is not None and not isinstance(params, Mapping):
+        raise SpecError("parameters", f"expected a table of names and numbers, got {params!r}",
+                        "write [parameters] with lines such as tau = 0.1")
+    evaluated: dict[str, Fraction] = {}
+    for k, v in (params or {}).items():   # in order: a parameter may use those above it
+        k = str(k)
         if k in E.FUNCTIONS or k in E.NAMED_CONSTANTS or k.startswith(("x", "u")) and k[1:].isdigit():
             raise SpecError(f"parameters.{k}", "this name is reserved", "rename the parameter")
+        evaluated[k] = P.eval_constant(v, f"parameters.{k}", evaluated)
+    params = evaluated
     region = _box(region, None or _len_of(region, "region"), "region", params)
     n = len(region[0])
     for d, (a, b) in enumerate(zip(*region)):
@@ -168,6 +192,7 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
         if e <= 0:
             raise SpecError(f"grid.eta[{d}]", f"η = {float(e)} is not positive",
                             "give a positive cell size")
+    _eta_fits(eta_v, region, "grid.eta")
     per = [False] * n
     for p in periodic:
         if isinstance(p, bool) or not isinstance(p, int) or not 0 <= p < n:
@@ -177,6 +202,9 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     obstacles_b = []
     for i, ob in enumerate(obstacles):
         box = _box(ob, n, f"obstacles[{i}]", params)
+        if _contains(box, region):
+            raise SpecError(f"obstacles[{i}]", "the obstacle covers the whole working region: "
+                            "no state is left", "shrink the obstacle or enlarge region")
         _inside(box, region, f"obstacles[{i}]", "obstacle")
         obstacles_b.append(box)
     if isinstance(inputs, np.ndarray):
@@ -210,6 +238,12 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
                                 "give a sub-box of noise on which the density is positive")
     target_b = _box(target, n, "target", params)
     _inside(target_b, region, "target", "target")
+    for i, ob in enumerate(obstacles_b):
+        # a target of positive volume inside an obstacle: only its boundary, a null set that
+        # noise with a density reaches with probability 0, is not the sink
+        if _contains(ob, target_b) and all(a < b for a, b in zip(*target_b)):
+            raise SpecError("target", f"the target lies inside obstacles[{i}]: it is part of "
+                            "the sink and can never be visited", "move the target or the obstacle")
 
     names = [f"x{i + 1}" for i in range(n)]
     unames = [f"u{j + 1}" for j in range(m)]

@@ -5,7 +5,10 @@ The query asserts the box, the side constraints of the :class:`~.z3ops.Z3Ops` en
 violation ``f_i(s) > bound`` (``< bound`` for a lower face), and runs z3's nonlinear real
 arithmetic (the :data:`TACTIC` ``qfnra-nlsat``):
 
-* ``unsat`` — the face is **proved**; the only way to pass;
+* ``unsat`` — the face is **proved**; the only way to pass. The query asks for a point where
+  f is *undefined* (a domain condition of :class:`~.z3ops.Z3Ops` fails: a sqrt of a negative
+  number, a division by 0) *or* violates the bound, so a proof also proves f defined on the
+  whole box (SPEC §3); a box of f where f is undefined is refuted, never vacuously proved;
 * ``unknown`` (a timeout included) — **unknown**: a failure, never a pass (SPEC §8);
 * ``sat`` — z3's model is clamped into the box and f evaluated there at 60 digits. A genuine
   violation is a **refutation** (with the point). A model of a *relaxed* encoding (one with a
@@ -31,7 +34,8 @@ from ..model import expr as E
 from ..model.grid import Grid
 from ..model.interval import Interval, fraction_bounds
 from .enclosures import binary_fraction, dyadic_nearest
-from .z3ops import DEFAULT_TOL, MP_DIGITS, Z3Ops, Z3Value, mp_value, rval, z3_to_fraction
+from .z3ops import (DEFAULT_TOL, MP_DIGITS, Z3Ops, Z3Value, mp_undefined, mp_value, rval,
+                    z3_to_fraction)
 
 #: z3's decision procedure for nonlinear real arithmetic (QF_NRA), complete for polynomials
 TACTIC = "qfnra-nlsat"
@@ -164,23 +168,26 @@ def _needs_enclosure(e: E.Expr) -> bool:
 
 @lru_cache(maxsize=64)
 def _encode(e: E.Expr, names: tuple, lo: tuple, hi: tuple, tol):
-    """(box and side constraints, the term of e, relaxed?) — reused by the faces of a box."""
+    """(box and side constraints, the term of e, relaxed?, "e is undefined here" or None) —
+    reused by the faces of a box."""
     ops = Z3Ops(tol if tol is not None else DEFAULT_TOL, intervals=tol is not None)
     xs = [z3.Real(x) for x in names]
     box = _float_box(lo, hi) if tol is not None else [None] * len(names)
     env = {x: Z3Value(v, iv) for x, v, iv in zip(names, xs, box)}
     f = E.evaluate(e, env, ops)
-    return xs, _box_constraints(xs, lo, hi) + ops.side, f.t, ops.relaxed
+    return xs, _box_constraints(xs, lo, hi) + ops.side, f.t, ops.relaxed, ops.undefined()
 
 
 def _check_rec(e, names, lo, hi, side, B, timeout, tol, depth, retries, stats):
     for attempt in range(retries + 1):
         key_tol = tol if _needs_enclosure(e) else None
-        xs, constraints, ft, relaxed = _encode(e, tuple(names), tuple(lo), tuple(hi), key_tol)
+        xs, constraints, ft, relaxed, undefined = _encode(e, tuple(names), tuple(lo), tuple(hi),
+                                                          key_tol)
         s = z3.Tactic(TACTIC).solver()
         s.set("timeout", max(MIN_TIMEOUT_MS, int(math.ceil(timeout * 1000))))
         s.add(constraints)
-        s.add(ft > rval(B) if side == "hi" else ft < rval(B))
+        violation = ft > rval(B) if side == "hi" else ft < rval(B)
+        s.add(violation if undefined is None else z3.Or(undefined, violation))
         t0, c0 = time.perf_counter(), time.process_time()
         r = s.check()
         stats["seconds"] += time.perf_counter() - t0
@@ -195,6 +202,17 @@ def _check_rec(e, names, lo, hi, side, B, timeout, tol, depth, retries, stats):
         for x, a, b in zip(xs, lo, hi):
             v = z3_to_fraction(m.eval(x, model_completion=True))
             point.append(min(max(v, a), b))
+        if undefined is not None and z3.is_true(m.eval(undefined, model_completion=True)):
+            why = mp_undefined(e, names, point)
+            if why is not None or not relaxed:
+                return {"status": Status.REFUTED, "point": [str(p) for p in point],
+                        "point_float": [float(p) for p in point],
+                        "value": "undefined" + (f" ({why})" if why else ""),
+                        "margin": "undefined",
+                        "reason": "f is undefined at this point of the box" + (
+                            "" if why else " (z3 model, exact encoding)")}
+            tol = tol / SPURIOUS_TOL_SHRINK            # spurious: a tighter Taylor model
+            continue
         val = mp_value(e, names, point)
         import mpmath
         with mpmath.workdps(MP_DIGITS):

@@ -8,6 +8,7 @@ Taylor degree, the face a mutation check moves, and (benchmarks/_hull.py) an uns
 """
 from __future__ import annotations
 
+import warnings
 from typing import Callable, Sequence
 
 import numpy as np
@@ -62,10 +63,13 @@ def sample_range(system: System, k: int, ids: Sequence[int] | np.ndarray, per_di
     for a in range(0, len(ids), step):
         L, H = lo[a:a + step, None, :], hi[a:a + step, None, :]
         pts = L + (H - L) * t[None, :, :]
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            # f undefined at every sample of a cell (NaN): no estimate there (the proofs
+            # refute such a box: it is no business of the samples to warn about it)
+            warnings.simplefilter("ignore", RuntimeWarning)
             v = system.f_float(k, pts)
-        s_lo[a:a + step] = np.nanmin(v, axis=1)
-        s_hi[a:a + step] = np.nanmax(v, axis=1)
+            s_lo[a:a + step] = np.nanmin(v, axis=1)
+            s_hi[a:a + step] = np.nanmax(v, axis=1)
     return s_lo, s_hi
 
 

@@ -7,7 +7,12 @@ the dynamics are never written twice:
 * every number enters z3 as the exact rational it is (:func:`rval`: ``n/d``, never a decimal
   string, since ``z3.RealVal(0.1)`` is 1/10 and not the double 0.1);
 * ``+ - *`` and integer powers are exact polynomials; ``a / b`` is a fresh real ``q`` with
-  ``q·b = a, b ≠ 0``; ``sqrt(a)`` a fresh ``y`` with ``y ≥ 0, y² = a``;
+  ``b ≠ 0 → q·b = a``; ``sqrt(a)`` a fresh ``y ≥ 0`` with ``a ≥ 0 → y² = a``;
+* the **domain conditions** ``b ≠ 0`` and ``a ≥ 0`` (SPEC §3: f must be defined where it is
+  used) are collected in :attr:`Z3Ops.domain`, and every constraint of a fresh real holds only
+  where the conditions met so far do. A query asks for a point where f is undefined *or*
+  violates the bound (:mod:`.prove`): a box of f where f is undefined is a refutation, never a
+  vacuous proof (``y² = a`` has no solution for ``a < 0``, which made such boxes "proved");
 * ``sin cos exp`` of an argument ``t`` are fresh reals ``y`` with ``|y − P(t − c)| ≤ R``, a
   :class:`~.enclosures.TaylorModel` on a rational enclosure of ``t``'s range, and ``y`` is
   kept in the interval enclosure of ``f([a, b])`` (and in ``[−1, 1]``, or ``y > 0`` for exp).
@@ -90,6 +95,7 @@ class Z3Ops:
         self.tol = tol
         self.intervals = intervals
         self.side: list = []
+        self.domain: list = []
         self.relaxed = False
         self.taylor: list[TaylorModel] = []
         self._n = 0
@@ -97,6 +103,21 @@ class Z3Ops:
     def _fresh(self, what):
         self._n += 1
         return z3.Real(f"_{what}{self._n}")
+
+    def _guarded(self, *constraints) -> list:
+        """The constraints, each required only where every domain condition so far holds (where
+        f is undefined its fresh reals are free: such a point must stay a model)."""
+        if not self.domain:
+            return list(constraints)
+        d = z3.And(*self.domain) if len(self.domain) > 1 else self.domain[0]
+        return [z3.Implies(d, c) for c in constraints]
+
+    def undefined(self) -> Any:
+        """The z3 condition "f is undefined here" (some domain condition fails), or None when
+        f has no partial operation."""
+        if not self.domain:
+            return None
+        return z3.Not(z3.And(*self.domain)) if len(self.domain) > 1 else z3.Not(self.domain[0])
 
     def const(self, v: Fraction) -> Z3Value:
         """A constant: its exact numeral."""
@@ -132,7 +153,8 @@ class Z3Ops:
                 raise SpecError("dynamics", "division by zero", "fix the expression")
             return Z3Value(a.t * rval(1 / b.q), iv, None if a.q is None else a.q / b.q)
         q = self._fresh("q")
-        self.side += [q * b.t == a.t, b.t != 0]
+        self.domain.append(b.t != 0)
+        self.side += self._guarded(q * b.t == a.t)
         return Z3Value(q, iv)
 
     def pow(self, a: Z3Value, k: int) -> Z3Value:
@@ -155,7 +177,8 @@ class Z3Ops:
     def sqrt(self, a: Z3Value) -> Z3Value:
         """``sqrt(a)``: a fresh ``y ≥ 0`` with ``y² = a``, inside the interval enclosure."""
         y = self._fresh("sqrt")
-        self.side += [y >= 0, y * y == a.t]
+        self.domain.append(a.t >= 0)
+        self.side += [y >= 0, *self._guarded(y * y == a.t)]
         iv = iv_sqrt(a.iv)
         self._bounds(y, iv)
         return Z3Value(y, iv)
@@ -163,9 +186,9 @@ class Z3Ops:
     def _bounds(self, y, iv):
         lo, hi = _ivq(iv)
         if lo is not None:
-            self.side.append(y >= rval(lo))
+            self.side += self._guarded(y >= rval(lo))
         if hi is not None:
-            self.side.append(y <= rval(hi))
+            self.side += self._guarded(y <= rval(hi))
 
     def _transcendental(self, fname, a, iv):
         y = self._fresh(fname)
@@ -183,7 +206,7 @@ class Z3Ops:
             for cf in reversed(tm.coeffs[:-1]):
                 p = rval(cf) + h * p
             R = rval(tm.remainder)
-            self.side += [y - p <= R, p - y <= R]
+            self.side += self._guarded(y - p <= R, p - y <= R)
         self.relaxed = True
         return Z3Value(y, iv)
 
@@ -198,6 +221,47 @@ class Z3Ops:
     def exp(self, a: Z3Value) -> Z3Value:
         """``exp(a)``: a fresh positive real in a Taylor model and the interval enclosure."""
         return self._transcendental("exp", a, iv_exp(a.iv))
+
+
+class _MpDomainOps(E.MpOps):
+    """:class:`~satsynth.model.expr.MpOps` that records where f is undefined: a sqrt argument
+    below ``-margin`` or a denominator within ``margin`` of 0 (``margin`` relative, 10^-40)."""
+
+    def __init__(self, margin: Any):
+        self.margin = margin
+        self.undefined: str | None = None
+
+    def sqrt(self, a):
+        import mpmath
+        if a < -self.margin * max(1, abs(a)):
+            self.undefined = self.undefined or f"sqrt of {mpmath.nstr(a, 6)} < 0"
+            return mpmath.mpf(0)
+        return mpmath.sqrt(max(a, 0))
+
+    def div(self, a, b):
+        import mpmath
+        if abs(b) <= self.margin:
+            self.undefined = self.undefined or f"division by {mpmath.nstr(b, 6)}"
+            return mpmath.mpf(0)
+        return a / b
+
+    def pow(self, a, k):
+        if k < 0:
+            return self.div(1, a ** -k)
+        return a ** k
+
+
+def mp_undefined(e: E.Expr, names: Sequence[str], point: Sequence[Fraction],
+                 digits: int = MP_DIGITS, margin_digits: int = 40) -> str | None:
+    """Why ``e`` is undefined at ``point`` (a sqrt of a negative number, a division by 0), at
+    ``digits`` digits, or None where it is defined: how a z3 model of "f is undefined here"
+    is checked when the encoding was relaxed (docs/z3-verification.md)."""
+    import mpmath
+    with mpmath.workdps(digits):
+        ops = _MpDomainOps(mpmath.mpf(10) ** (-margin_digits))
+        env = {x: E.MpOps.const(Fraction(p)) for x, p in zip(names, point)}
+        E.evaluate(e, env, ops)
+        return ops.undefined
 
 
 def mp_value(e: E.Expr, names: Sequence[str], point: Sequence[Fraction],
