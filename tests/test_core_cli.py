@@ -143,7 +143,8 @@ def test_simulate_given_x0_and_errors(robot_run, capsys):
     rc = main(["simulate", str(EXAMPLES / "robot.toml"), "--run", str(robot_run), "--x0", "1,2,3"])
     assert rc == 2 and "--x0" in capsys.readouterr().err
     rc = main(["simulate", str(EXAMPLES / "robot.toml"), "--run", str(robot_run), "--eta", "0.2"])
-    assert rc == 2 and "--run" in capsys.readouterr().err
+    err = capsys.readouterr().err     # η comes from the run: another --eta is refused
+    assert rc == 2 and "--eta" in err and "the run's η [0.1, 0.1]" in err
 
 
 def test_plot_writes_png(robot_run, tmp_path):

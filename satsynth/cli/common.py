@@ -1,5 +1,5 @@
-"""What every command shares: loading a spec with ``--eta``, the spec arguments, progress on
-stderr, plain-text tables and the run summary.
+"""What every command shares: loading a spec with ``--eta`` (and the memory guard), the spec
+arguments, progress on stderr, plain-text tables and the run summary.
 """
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from ..abstraction.finite import load
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from ..model.system import System
+from ..synthesis import resources
 
 
 # -- progress ---------------------------------------------------------------------------------
@@ -54,19 +55,53 @@ class Progress:
 
 
 # -- shared loading ----------------------------------------------------------------------------
-def load_spec(args):
-    """The spec of ``args.spec`` with ``--eta`` applied."""
+def load_spec(args, memory: bool = True):
+    """The spec of ``args.spec`` with ``--eta`` applied and, for a system, its memory estimate
+    checked against the budget (``memory``; :func:`check_memory`)."""
     s = load(args.spec)
     eta = getattr(args, "eta", None)
     if eta:
         if not isinstance(s, System):
             raise SpecError("--eta", "a finite abstraction has no grid", "drop --eta")
         s = s.with_eta(eta)
+    if memory and isinstance(s, System):
+        check_memory(args, s)
     return s
 
 
+def _backends(args) -> list[str]:
+    many = getattr(args, "backends", None)
+    if isinstance(many, str):
+        return [b for b in many.split(",") if b] or ["explicit"]
+    return [getattr(args, "backend", None) or "explicit"]
+
+
+def check_memory(args, system: System) -> None:
+    """Refuse, before any allocation, a run of ``system`` whose estimated memory exceeds the
+    budget (``--memory-limit``, default the available memory: :mod:`~satsynth.synthesis.resources`);
+    remember the system on ``args`` so that a :class:`MemoryError` later gets the same advice
+    (``main``)."""
+    text = getattr(args, "memory_limit", None)
+    limit = resources.parse_size(text) if text is not None else None
+    field = "--eta" if getattr(args, "eta", None) else "grid.eta"
+    budget = resources.check_memory(system, _backends(args), limit, field)
+    args.memory_context = (system, _backends(args), budget or None, field)
+
+
+def memory_error_message(args) -> str:
+    """The advice for a :class:`MemoryError` of a command (the estimate was too low)."""
+    ctx = getattr(args, "memory_context", None)
+    if ctx is None:
+        return "out of memory — give a coarser grid, fewer steps or samples, or --memory-limit"
+    system, backends, budget, field = ctx
+    need = resources.estimate_system(system, backends)
+    return (f"{field}: out of memory (estimated {resources.fmt_bytes(need)}"
+            + (f" of {resources.fmt_bytes(budget)}" if budget else "") + ") — "
+            + resources.memory_advice(system, budget, backends))
+
+
 def add_spec_args(p, eta=True, backend=True):
-    """The positional spec and, optionally, ``--eta`` and ``--backend``."""
+    """The positional spec and, optionally, ``--eta`` and ``--backend``; ``--memory-limit``."""
     p.add_argument("spec", help="a system or finite-abstraction TOML file (see examples/)")
     if eta:
         p.add_argument("--eta", type=float, nargs="+", metavar="E",
@@ -74,6 +109,14 @@ def add_spec_args(p, eta=True, backend=True):
     if backend:
         p.add_argument("--backend", default="explicit", choices=backend_names(),
                        help="set-algebra backend (default: explicit)")
+    add_memory_arg(p)
+
+
+def add_memory_arg(p) -> None:
+    """``--memory-limit SIZE``: the memory budget of the command."""
+    p.add_argument("--memory-limit", metavar="SIZE", help="memory budget, e.g. 4G or 512M "
+                   "(default: the memory available); a run estimated to need more is refused "
+                   "before it starts")
 
 
 def fmt_table(rows, headers) -> str:

@@ -8,12 +8,14 @@ import numpy as np
 
 from ..abstraction.core import Abstraction, abstract
 from ..errors import SpecError
+from ..formats.atomic import atomic_files
 from ..formats.formulas import FORMATS, WHATS, compute
 from .common import add_spec_args, load_spec
+from .paths import check_output_file, distinct
 
 
 def cmd_export(args) -> int:
-    """Compute the formula asked for and write it (and the variable map)."""
+    """Compute the formula asked for and write it (and the variable map) — both or neither."""
     if args.what not in WHATS[:6]:
         raise SpecError("--what", f"unknown set {args.what!r}", f"choose one of {list(WHATS[:6])}")
     if args.format not in FORMATS:
@@ -21,16 +23,20 @@ def cmd_export(args) -> int:
                         f"choose one of {list(FORMATS)}")
     if not args.output:
         raise SpecError("-o", "no output file given", "add -o FILE")
+    out = check_output_file(args.output, "-o", [args.spec])
+    vm_path = check_output_file(args.varmap, "--varmap", [args.spec]) if args.varmap else None
+    distinct([("-o", out), ("--varmap", vm_path)])
     spec = load_spec(args)
     a = spec if isinstance(spec, Abstraction) else abstract(spec)
     fs = compute(a, what=[args.what])
     f = fs[args.what]
-    info = f.write(args.output, args.format)
     vm = f.var_map()
-    if args.varmap:
-        with open(args.varmap, "w") as fh:
-            json.dump({"formula": f.name, "kind": f.kind, "format": args.format,
-                       "variables": vm, "encoding": f.enc.describe()}, fh, indent=1)
+    with atomic_files([out] + ([vm_path] if vm_path else [])) as tmps:
+        info = f.write(tmps[0], args.format)
+        if vm_path:
+            with open(tmps[1], "w") as fh:
+                json.dump({"formula": f.name, "kind": f.kind, "format": args.format,
+                           "variables": vm, "encoding": f.enc.describe()}, fh, indent=1)
     msg = f"{f.name}: {f.kind} over {f.n_vars} variables"
     if f.kind == "set":
         msg += f", {int(np.count_nonzero(fs.alg.to_mask(f.root)))} cells"

@@ -7,13 +7,16 @@ from pathlib import Path
 
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
-from ..formats import abstraction_json, runs, scots
+from ..formats import abstraction_json, rundir, runs, scots
+from ..model.system import System
 from ..synthesis.pipeline import build_abstraction, synthesize
-from .common import add_spec_args, load_spec, print_summary
+from .common import add_memory_arg, add_spec_args, load_spec, print_summary
+from .paths import SAFE_NAME, check_output_dir, check_output_file
 
 
 def cmd_scots_export(args) -> int:
-    """Write a run directory as SCOTS ``.scs`` files."""
+    """Write a run directory as SCOTS ``.scs`` files (all checked before any is written)."""
+    check_output_dir(args.output, "-o", [args.run_dir])
     sets = [s for s in args.sets.split(",") if s]
     written = scots.export_run(args.run_dir, args.output, sets=sets)
     for p in written:
@@ -22,13 +25,21 @@ def cmd_scots_export(args) -> int:
 
 
 def cmd_scots_import(args) -> int:
-    """Read a SCOTS file into satsynth's controller/sets files."""
+    """Read a SCOTS file into satsynth's controller/sets files (a run directory)."""
+    out = Path(args.output)
+    rundir.check_target(out, args.force, "-o")
+    if args.name is not None and (not SAFE_NAME.fullmatch(args.name) or args.name == "meta"):
+        raise SpecError("--name", f"{args.name!r} cannot name a set",
+                        "give letters, digits and -_. (not 'meta')")
+    if args.eta and not args.spec:
+        raise SpecError("--eta", "has no effect without --spec", "add --spec, or drop --eta")
     f = scots.read(args.file)
     grid = f.satsynth_grid() if f.grid is not None else None
     inputs = None
+    spec = None
     if args.spec:
-        spec = load_spec(args)
-        if not hasattr(spec, "grid"):
+        spec = load_spec(args, memory=False)
+        if not isinstance(spec, System):
             raise SpecError("--spec", "is a finite abstraction", "give a system spec")
         if grid is not None and not scots.same_grid(grid, spec.grid):
             raise SpecError(args.file, f"its grid ({list(grid.n)} cells, lo "
@@ -37,22 +48,23 @@ def cmd_scots_import(args) -> int:
                             "pass the spec and --eta the file was made with")
         grid = spec.grid
         inputs = [[float(v) for v in u] for u in spec.inputs]
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
+    meta = rundir.manifest_meta(spec, grid)
     print(f"{args.file}: SCOTS {f.version or '?'} {f.type}"
           + (f", grid {list(grid.n)} ({grid.size} cells)" if grid is not None else ""))
     if f.type == "STATICCONTROLLER":
         c = f.controller(inputs=inputs, grid=grid)
-        runs.save_controller(c, out / "controller.npz")
-        runs.save_sets({"w_under": c.domain}, grid, out / "sets.npz")
+        runs.save_files(out, meta, {"w_under": c.domain}, grid, c, force=args.force, field_="-o")
         many = sum(1 for js in f.domain.values() if len(js) > 1)
         print(f"winning domain: {int(c.domain.sum())} cells; inputs {c.inputs}"
               + (f"; {many} states list several inputs: kept the lowest" if many else ""))
         print(f"wrote {out}/controller.npz, {out}/sets.npz (set w_under = the winning domain)")
     elif f.points is not None or f.domain_rows is not None:
         name = args.name or Path(args.file).stem
+        if not SAFE_NAME.fullmatch(name) or name == "meta":
+            raise SpecError("--name", f"the file name {name!r} cannot name a set",
+                            "give --name NAME (letters, digits and -_.)")
         m = f.mask()
-        runs.save_sets({name: m}, grid, out / "sets.npz")
+        runs.save_files(out, meta, {name: m}, grid, force=args.force, field_="-o")
         print(f"set {name!r}: {int(m.sum())} cells; wrote {out}/sets.npz")
     elif grid is not None:
         print(f"grid only: lo {[float(v) for v in grid.lo]}, hi {[float(v) for v in grid.hi]}, "
@@ -62,6 +74,7 @@ def cmd_scots_import(args) -> int:
 
 def cmd_abstraction_export(args) -> int:
     """Compute the abstraction of a spec and write it as JSON."""
+    check_output_file(args.output, "-o", [args.spec])
     a, t = build_abstraction(load_spec(args))
     p = abstraction_json.save(a, args.output)
     print(f"wrote {p}: {int(a.valid.sum())} cells, {a.n_inputs} inputs ({t:.2f}s abstraction)")
@@ -70,12 +83,14 @@ def cmd_abstraction_export(args) -> int:
 
 def cmd_abstraction_run(args) -> int:
     """Synthesise from an abstraction JSON file (every set and the controller)."""
+    if args.out:
+        rundir.check_target(args.out, args.force, "--out")
     a = abstraction_json.load(args.file)
     r = synthesize(a, backend=args.backend, name=a.info.get("name", Path(args.file).stem))
     s = r.summary()
     print_summary(s, out=sys.stdout)
     if args.out:
-        runs.save_run(r, args.out)
+        runs.save_run(r, args.out, force=args.force, field_="--out")
         print(f"wrote {args.out}/summary.json, sets.npz, controller.npz")
     return 0
 
@@ -102,6 +117,8 @@ def register(sub) -> None:
                    "map input grid points to its inputs")
     i.add_argument("--eta", type=float, nargs="+", metavar="E", help="cell size for --spec")
     i.add_argument("--name", help="name of the imported set (default: the file name)")
+    i.add_argument("--force", action="store_true", help="replace an existing run in DIR")
+    add_memory_arg(i)
     i.set_defaults(func=cmd_scots_import)
 
     e = sub.add_parser("abstraction-export", help="write the abstraction as JSON",
@@ -117,4 +134,5 @@ def register(sub) -> None:
     r.add_argument("file", metavar="FILE.json[.gz]")
     r.add_argument("--backend", default="explicit", choices=backend_names())
     r.add_argument("--out", metavar="DIR", help="also write the run directory")
+    r.add_argument("--force", action="store_true", help="replace an existing run in DIR")
     r.set_defaults(func=cmd_abstraction_run)

@@ -1,8 +1,10 @@
 """The ``satsynth`` command line: the parser, the commands, and the exit codes.
 
-Exit codes: 0 success, 2 bad input (one message naming the field and the fix), 1 internal or
-solver failure. Each command family is one module of this package with ``register(sub)``, which
-adds its sub-parsers and sets ``func(args) -> int`` (:data:`COMMANDS`).
+Exit codes: 0 success, 2 bad input (one message naming the field and the fix; running out of
+memory included, with the same advice as the up-front estimate), 1 internal or solver failure,
+130 interrupted (Ctrl-C: ``satsynth: interrupted``, no traceback). Each command family is one
+module of this package with ``register(sub)``, which adds its sub-parsers and sets
+``func(args) -> int`` (:data:`COMMANDS`).
 """
 from __future__ import annotations
 
@@ -12,6 +14,10 @@ import sys
 
 from ..errors import SolverError, SpecError
 from . import crosscheck, export, interop, run, simulate, verify
+from .common import memory_error_message
+
+#: the exit code of an interrupted command (128 + SIGINT, as a shell reports it)
+EXIT_INTERRUPTED = 130
 
 #: the command families, in the order ``satsynth --help`` lists them
 COMMANDS = (run, simulate, export, verify, crosscheck, interop)
@@ -32,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """The command line: run one command and return its exit code (0 success, 2 bad input,
-    1 internal or solver failure)."""
+    1 internal or solver failure, 130 interrupted)."""
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -41,10 +47,13 @@ def main(argv=None) -> int:
         return 2
     except SystemExit as exc:   # argparse: --help (0) or a usage error (2); main returns codes
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except KeyboardInterrupt:
+        print("satsynth: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     logging.basicConfig(level=logging.DEBUG if args.debug else
                         logging.INFO if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s")
-    for k in ("steps", "samples", "trajectories", "jobs"):
+    for k in ("steps", "samples", "trajectories", "jobs", "seed"):
         v = getattr(args, k, None)
         if v is not None and v < 0:
             print(f"satsynth: error: --{k}: must not be negative — give a number >= 0",
@@ -60,7 +69,10 @@ def main(argv=None) -> int:
         return 1
     except KeyboardInterrupt:
         print("satsynth: interrupted", file=sys.stderr)
-        return 1
+        return EXIT_INTERRUPTED
+    except MemoryError:
+        print(f"satsynth: error: {memory_error_message(args)}", file=sys.stderr)
+        return 2
     except Exception as exc:
         if args.debug:
             raise

@@ -27,13 +27,15 @@ from __future__ import annotations
 
 import gzip
 import json
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from ..abstraction.core import Abstraction, check_fu_in_fo
 from ..errors import SpecError
-from .runs import CELL_ORDER, grid_from_json, grid_to_json
+from .atomic import atomic_file
+from .runs import CELL_ORDER, check_box_relation, grid_from_json, grid_to_json
 from ..abstraction.relation import BoxRelation, ListRelation
 
 FORMAT = "satsynth-abstraction-json"
@@ -69,9 +71,26 @@ def _jsonable(v) -> bool:
         return False
 
 
+def _int_array(v, where: str, ndim: int) -> np.ndarray:
+    """A JSON list (of lists) of integers as an int64 array of ``ndim`` dimensions."""
+    ok = isinstance(v, list) and all(isinstance(x, int) and not isinstance(x, bool) for x in
+                                     (v if ndim == 1 else (y for r in v if isinstance(r, list)
+                                                           for y in r)))
+    if ndim == 2:
+        ok = ok and all(isinstance(r, list) for r in v)
+    try:
+        arr = np.asarray(v, dtype=np.int64) if ok else None
+    except (ValueError, OverflowError):
+        arr = None
+    if arr is None or arr.ndim != ndim and not (ndim == 2 and arr.size == 0):
+        raise SpecError(where, f"expected a list{' of lists' if ndim == 2 else ''} of integers",
+                        "see the format (docs/scots-interop.md)")
+    return arr
+
+
 def _ids(d, key, n, path) -> np.ndarray:
-    ids = np.asarray(d.get(key, []), dtype=np.int64)
-    if ids.ndim != 1 or (len(ids) and (ids.min() < 0 or ids.max() >= n)):
+    ids = _int_array(d.get(key, []), f"{path}:{key}", 1)
+    if len(ids) and (ids.min() < 0 or ids.max() >= n):
         raise SpecError(f"{path}:{key}", f"ids outside 0..{n - 1}", "give valid ids")
     m = np.zeros(n, dtype=bool)
     m[ids] = True
@@ -86,18 +105,19 @@ def _rel_from_json(d, key, grid, N, U, path):
     if r["kind"] == "box":
         if grid is None:
             raise SpecError(f"{path}:{key}", "box relations need a grid", "give grid or use kind 'list'")
-        lo = np.asarray(r["lo"], dtype=np.int32).reshape(N * U, grid.dim)
-        hi = np.asarray(r["hi"], dtype=np.int32).reshape(N * U, grid.dim)
-        n = np.array(grid.n)
-        ne = (hi >= lo).all(axis=1)
-        bad = ne & ((lo < 0).any(axis=1) | (lo >= n).any(axis=1) | (hi - lo >= n).any(axis=1)
-                    | ((hi >= n) & ~np.array(grid.periodic)).any(axis=1))
-        if bad.any():
-            p = int(np.flatnonzero(bad)[0])
-            raise SpecError(f"{path}:{key}", f"pair {p}: box {lo[p].tolist()}..{hi[p].tolist()} "
-                            f"is outside the grid {grid.n}", "see the box convention")
-        return BoxRelation(grid, U, lo, hi, sink)
-    succ = r["successors"]
+        lo = _int_array(r.get("lo"), f"{path}:{key}.lo", 2).reshape(-1, grid.dim) \
+            if isinstance(r.get("lo"), list) and len(r["lo"]) == N * U else None
+        hi = _int_array(r.get("hi"), f"{path}:{key}.hi", 2).reshape(-1, grid.dim) \
+            if isinstance(r.get("hi"), list) and len(r["hi"]) == N * U else None
+        if lo is None or hi is None or lo.shape != (N * U, grid.dim) or hi.shape != lo.shape:
+            raise SpecError(f"{path}:{key}", f"lo and hi must hold {N * U} boxes of "
+                            f"{grid.dim} indices", "one box per pair")
+        check_box_relation(grid, N * U, lo, hi, f"{path}:{key}")
+        return BoxRelation(grid, U, lo.astype(np.int32), hi.astype(np.int32), sink)
+    succ = r.get("successors")
+    if not isinstance(succ, list) or not all(isinstance(x, list) for x in succ):
+        raise SpecError(f"{path}:{key}", "successors is not a list of lists",
+                        "one list of cell ids per pair")
     if len(succ) != N * U:
         raise SpecError(f"{path}:{key}", f"{len(succ)} successor lists for {N * U} pairs",
                         "one list per pair, pair id = cell * n_inputs + input")
@@ -110,13 +130,23 @@ def _rel_from_json(d, key, grid, N, U, path):
 def from_json(d: dict, path: str = "<json>") -> Abstraction:
     """An abstraction from a JSON document, every field checked (ids in range, boxes inside the
     grid, Fu ⊆ Fo)."""
+    if not isinstance(d, dict):
+        raise SpecError(path, f"holds a JSON {type(d).__name__}, not an object",
+                        "give a file written by `satsynth abstraction-export`")
     if d.get("format") != FORMAT:
         raise SpecError(path, f"is a {d.get('format')!r} document, expected {FORMAT!r}",
                         "give a file written by `satsynth abstraction-export`")
-    if d.get("version", 0) > VERSION:
-        raise SpecError(path, f"version {d['version']} is newer than {VERSION}", "upgrade satsynth")
+    v = d.get("version", 0)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise SpecError(f"{path}:version", f"{v!r} is not an integer", "see the format")
+    if v > VERSION:
+        raise SpecError(path, f"version {v} is newer than {VERSION}", "upgrade satsynth")
+    for key in ("n_cells", "n_inputs"):
+        x = d.get(key)
+        if isinstance(x, bool) or not isinstance(x, int) or not 1 <= x <= 1 << 31:
+            raise SpecError(f"{path}:{key}", f"{x!r} is not a positive integer", "see the format")
     N, U = int(d["n_cells"]), int(d["n_inputs"])
-    grid = grid_from_json(d.get("grid"))
+    grid = grid_from_json(d.get("grid"), f"{path}:grid")
     if grid is not None and grid.size != N:
         raise SpecError(f"{path}:grid", f"{grid.size} cells but n_cells = {N}", "make them agree")
     valid = ~_ids(d, "removed", N, path)
@@ -125,19 +155,28 @@ def from_json(d: dict, path: str = "<json>") -> Abstraction:
     fo = _rel_from_json(d, "f_over", grid, N, U, path)
     fu = _rel_from_json(d, "f_under", grid, N, U, path)
     check_fu_in_fo(fo, fu, valid, f"{path}:f_under")
-    return Abstraction(N, U, valid, bu, bo, fo, fu, grid=grid, inputs=d.get("inputs"),
-                       cell_names=d.get("cell_names"), info=dict(d.get("info") or {}))
+    inputs = d.get("inputs")
+    if inputs is not None and not (isinstance(inputs, list) and len(inputs) == U):
+        raise SpecError(f"{path}:inputs", f"is not a list of {U} inputs", "see the format")
+    names = d.get("cell_names")
+    if names is not None and not (isinstance(names, list) and len(names) == N
+                                  and all(isinstance(c, str) for c in names)):
+        raise SpecError(f"{path}:cell_names", f"is not a list of {N} names", "see the format")
+    info = d.get("info")
+    return Abstraction(N, U, valid, bu, bo, fo, fu, grid=grid, inputs=inputs,
+                       cell_names=names, info=dict(info) if isinstance(info, dict) else {})
 
 
 def save(a: Abstraction, path) -> Path:
     """Write the abstraction as JSON (gzip-compressed for a ``.gz`` path)."""
     p = Path(path)
     text = json.dumps(to_json(a), separators=(",", ":"))
-    if p.suffix == ".gz":
-        with gzip.open(p, "wt") as fh:
-            fh.write(text)
-    else:
-        p.write_text(text)
+    with atomic_file(p) as tmp:
+        if p.suffix == ".gz":
+            with gzip.open(tmp, "wt") as fh:
+                fh.write(text)
+        else:
+            tmp.write_text(text)
     return p
 
 
@@ -147,12 +186,19 @@ def load(path) -> Abstraction:
     p = Path(path)
     if not p.exists():
         raise SpecError(str(path), "no such file", "check the path")
+    if p.is_dir():
+        raise SpecError(str(path), "is a directory, expected an abstraction JSON file",
+                        "give the file")
     try:
         if p.suffix == ".gz":
-            with gzip.open(p, "rt") as fh:
+            with gzip.open(p, "rt", encoding="utf-8") as fh:
                 d = json.load(fh)
         else:
-            d = json.loads(p.read_text())
-    except (ValueError, OSError) as exc:
-        raise SpecError(str(path), f"is not JSON ({exc})", "give an abstraction JSON file") from None
+            d = json.loads(p.read_bytes().decode("utf-8"))
+    except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
+        raise SpecError(str(path), f"is not a complete gzip file ({type(exc).__name__}: {exc})",
+                        "give an abstraction JSON file (it may be truncated)") from None
+    except (ValueError, OSError, RecursionError) as exc:
+        raise SpecError(str(path), f"is not JSON ({type(exc).__name__}: {exc})",
+                        "give an abstraction JSON file") from None
     return from_json(d, str(path))

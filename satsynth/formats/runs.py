@@ -1,27 +1,42 @@
-"""satsynth's own file formats (docs/file-formats.md): abstraction, sets, controller, summary.
+"""satsynth's own file formats (docs/file-formats.md): abstraction, sets, controller, summary,
+and the run directory that holds them.
 
 All are numpy ``.npz`` archives with a JSON ``meta`` entry (format name and version, the grid
 with exact rational bounds as ``"p/q"`` strings, cell-id convention) plus plain arrays, so any
-tool can read them with numpy alone. A run directory holds ``summary.json``, ``sets.npz`` and
-``controller.npz`` (and ``abstraction.npz`` with ``--save-abstraction``).
+tool can read them with numpy alone. A run directory holds ``summary.json``, ``sets.npz``,
+``controller.npz`` (and ``abstraction.npz`` with ``--save-abstraction``) and ``manifest.json``;
+:func:`save_run` writes it atomically and :func:`satsynth.formats.rundir.open_run` reads it
+(:mod:`.rundir`).
+
+Every reader checks what it reads — the archive, the meta entry's shape, every array's dtype
+and shape, the grid, ids and indices in range — and raises a
+:class:`~satsynth.errors.SpecError` naming the file and what is wrong (exit 2): a truncated,
+corrupt or foreign file is bad input, never an internal error or a silently wrong answer.
 """
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from fractions import Fraction
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 from ..abstraction.core import Abstraction, check_fu_in_fo
-from ..synthesis.controller import Controller
+from ..synthesis.controller import NO_INPUT, Controller
 from ..errors import InternalError, SpecError
 from ..model.grid import Grid
 from ..abstraction.relation import BoxRelation, ListRelation, Relation
 
 VERSION = 1
 CELL_ORDER = "flat id = i0 + n0*(i1 + n1*(i2 + ...)): dimension 0 varies fastest"
+#: a grid read from a file may have at most this many cells (a corrupt size is refused before
+#: anything of that size is allocated)
+MAX_GRID_CELLS = 1 << 40
+
+Source = str | Path | IO[bytes]
 
 
 def grid_to_json(g: Grid | None):
@@ -33,36 +48,164 @@ def grid_to_json(g: Grid | None):
             "periodic": list(g.periodic), "cell_order": CELL_ORDER}
 
 
-def grid_from_json(d) -> Grid | None:
-    """The grid of :func:`grid_to_json` (None stays None: a finite abstraction)."""
+def grid_from_json(d, where: str = "grid") -> Grid | None:
+    """The grid of :func:`grid_to_json` (None stays None: a finite abstraction), every field
+    checked (``where`` names it in a message)."""
     if d is None:
         return None
-    return Grid(tuple(Fraction(v) for v in d["lo"]), tuple(Fraction(v) for v in d["hi"]),
-                tuple(int(v) for v in d["n"]), tuple(bool(v) for v in d["periodic"]))
+    fix = "give a file written by satsynth"
+    if not isinstance(d, dict):
+        raise SpecError(where, f"expected an object, got {type(d).__name__}", fix)
+    try:
+        lo = [Fraction(v) for v in d["lo"]]
+        hi = [Fraction(v) for v in d["hi"]]
+        n = d["n"]
+        per = d["periodic"]
+    except KeyError as exc:
+        raise SpecError(where, f"has no {exc.args[0]!r}", fix) from None
+    except (TypeError, ValueError, ZeroDivisionError):
+        raise SpecError(where, "lo/hi are not lists of rationals", fix) from None
+    if not (isinstance(n, list) and isinstance(per, list)):
+        raise SpecError(where, "n and periodic are not lists", fix)
+    if not (len(lo) == len(hi) == len(n) == len(per) >= 1):
+        raise SpecError(where, "lo, hi, n and periodic have different lengths", fix)
+    if any(isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in n):
+        raise SpecError(where, f"cell counts {n} are not positive integers", fix)
+    if any(not isinstance(p, bool) for p in per):
+        raise SpecError(where, "periodic is not a list of booleans", fix)
+    if any(b <= a for a, b in zip(lo, hi)):
+        raise SpecError(where, "a dimension has hi <= lo", fix)
+    if int(np.prod([float(k) for k in n])) > MAX_GRID_CELLS:
+        raise SpecError(where, f"{n} cells is not a plausible grid", fix)
+    return Grid(tuple(lo), tuple(hi), tuple(n), tuple(per))
 
 
-def _meta(arch, fmt: str, path) -> dict:
-    if "meta" not in arch:
-        raise SpecError(str(path), "is not a satsynth file (no meta entry)",
+def _where(path: Source, where: str | None) -> str:
+    return where or str(getattr(path, "name", path))
+
+
+def _open(path: Source, where: str | None = None):
+    """An npz archive (a path or a file object), or a SpecError saying why not."""
+    name = _where(path, where)
+    if isinstance(path, (str, Path)):
+        p = Path(path)
+        if not p.exists():
+            raise SpecError(name, "no such file", "check the path")
+        if p.is_dir():
+            raise SpecError(name, "is a directory, expected a .npz file", "give the file")
+    try:
+        return np.load(path, allow_pickle=False)
+    except Exception as exc:  # corrupt, truncated, not a zip: bad input
+        raise SpecError(name, f"cannot be read as .npz ({type(exc).__name__}: {exc})",
+                        "give a file written by satsynth (it may be truncated or corrupt)") from None
+
+
+def _array(arch, key: str, where: str) -> np.ndarray:
+    """One array of an archive (decompressed here: a corrupt member is bad input)."""
+    if key not in arch.files:
+        raise SpecError(where, f"has no array {key!r}", "give a complete file written by satsynth")
+    try:
+        return arch[key]
+    except (zipfile.BadZipFile, zlib.error, ValueError, EOFError, OSError, KeyError) as exc:
+        raise SpecError(where, f"array {key!r} is corrupt ({type(exc).__name__}: {exc})",
+                        "give a file written by satsynth (it may be truncated)") from None
+
+
+def _typed(arch, key: str, where: str, kind: str, shape: tuple) -> np.ndarray:
+    """An array of dtype kind (``"b"`` bool, ``"i"`` integer, ``"f"`` float) and ``shape``."""
+    a = _array(arch, key, where)
+    ok = a.dtype.kind in ("iu" if kind == "i" else kind)
+    if not ok:
+        raise SpecError(where, f"array {key!r} has dtype {a.dtype}, expected "
+                        f"{ {'b': 'bool', 'i': 'an integer type', 'f': 'float'}[kind] }",
                         "give a file written by satsynth")
-    meta = json.loads(str(arch["meta"]))
+    if a.shape != shape:
+        raise SpecError(where, f"array {key!r} has shape {a.shape}, expected {shape}",
+                        "give a file written by satsynth (of this run's grid)")
+    return a
+
+
+def _meta(arch, fmt: str, where: str) -> dict:
+    if "meta" not in arch.files:
+        raise SpecError(where, "is not a satsynth file (no meta entry)",
+                        "give a file written by satsynth")
+    raw = _array(arch, "meta", where)
+    try:
+        meta = json.loads(str(raw[()]) if raw.shape == () else "")
+    except ValueError:
+        raise SpecError(where, "its meta entry is not JSON", "give a file written by satsynth") from None
+    if not isinstance(meta, dict):
+        raise SpecError(where, "its meta entry is not a JSON object", "give a file written by satsynth")
     if meta.get("format") != fmt:
-        raise SpecError(str(path), f"is a {meta.get('format')!r} file, expected {fmt!r}",
+        raise SpecError(where, f"is a {meta.get('format')!r} file, expected {fmt!r}",
                         "give the right file")
-    if meta.get("version", 0) > VERSION:
-        raise SpecError(str(path), f"format version {meta['version']} is newer than {VERSION}",
-                        "upgrade satsynth")
+    v = meta.get("version", 0)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise SpecError(where, f"format version {v!r} is not an integer", "give a satsynth file")
+    if v > VERSION:
+        raise SpecError(where, f"format version {v} is newer than {VERSION}", "upgrade satsynth")
     return meta
 
 
-def _open(path):
-    p = Path(path)
-    if not p.exists():
-        raise SpecError(str(path), "no such file", "check the path")
-    try:
-        return np.load(p, allow_pickle=False)
-    except Exception as exc:  # corrupt archive: bad input
-        raise SpecError(str(path), f"cannot be read as .npz ({exc})", "give a satsynth file") from None
+def _int(meta: dict, key: str, where: str, lo: int = 1) -> int:
+    v = meta.get(key)
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise SpecError(where, f"meta {key!r} = {v!r} is not an integer >= {lo}",
+                        "give a file written by satsynth")
+    return v
+
+
+def _savez(path, **arrays) -> None:
+    """``np.savez_compressed`` to exactly ``path`` (numpy would append ``.npz`` to a name
+    without it)."""
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+# -- relations -------------------------------------------------------------------------------
+def check_box_relation(grid: Grid, n_pairs: int, lo: np.ndarray, hi: np.ndarray,
+                       where: str) -> None:
+    """Index boxes ``(P, dim)`` inside the grid by the box convention (docs/file-formats.md):
+    ``lo`` in ``[0, n)``; ``hi - lo < n``; ``hi < n`` on a non-periodic dimension."""
+    if lo.shape != (n_pairs, grid.dim) or hi.shape != (n_pairs, grid.dim):
+        raise SpecError(where, f"boxes of shape {lo.shape}/{hi.shape}, expected "
+                        f"{(n_pairs, grid.dim)}", "one box per pair and dimension")
+    n = np.array(grid.n)
+    ne = (hi >= lo).all(axis=1)
+    bad = ne & ((lo < 0).any(axis=1) | (lo >= n).any(axis=1) | (hi - lo >= n).any(axis=1)
+                | ((hi >= n) & ~np.array(grid.periodic)).any(axis=1))
+    if bad.any():
+        p = int(np.flatnonzero(bad)[0])
+        raise SpecError(where, f"pair {p}: box {lo[p].tolist()}..{hi[p].tolist()} is outside "
+                        f"the grid {grid.n}", "see the box convention")
+
+
+def _relation(arch, key: str, kind: Any, grid: Grid | None, N: int, U: int,
+              where: str) -> Relation:
+    sink = _typed(arch, f"{key}_sink", where, "b", (N * U,)).copy()
+    if kind == "box":
+        if grid is None:
+            raise SpecError(where, "box relations without a grid", "give a satsynth file")
+        lo = _array(arch, f"{key}_lo", where)
+        hi = _array(arch, f"{key}_hi", where)
+        if lo.dtype.kind not in "iu" or hi.dtype.kind not in "iu":
+            raise SpecError(where, f"{key}_lo/{key}_hi are not integer arrays", "give a satsynth file")
+        check_box_relation(grid, N * U, lo, hi, f"{where}:{key}")
+        return BoxRelation(grid, U, lo.astype(np.int32), hi.astype(np.int32), sink)
+    if kind != "list":
+        raise SpecError(where, f"relation {key!r} of unknown kind {kind!r}", "give a satsynth file")
+    indptr = _array(arch, f"{key}_indptr", where)
+    indices = _array(arch, f"{key}_indices", where)
+    if indptr.dtype.kind not in "iu" or indices.dtype.kind not in "iu" or indptr.ndim != 1 \
+            or indices.ndim != 1 or len(indptr) != N * U + 1:
+        raise SpecError(where, f"{key}_indptr/{key}_indices are not CSR arrays of {N * U} pairs",
+                        "give a satsynth file")
+    if indptr[0] != 0 or indptr[-1] != len(indices) or (np.diff(indptr) < 0).any():
+        raise SpecError(where, f"{key}_indptr is not a non-decreasing offset array",
+                        "give a satsynth file")
+    if len(indices) and (indices.min() < 0 or indices.max() >= N):
+        raise SpecError(where, f"{key}_indices has a cell outside 0..{N - 1}", "give a satsynth file")
+    return ListRelation(N, U, indptr.astype(np.int64), indices.astype(np.int64), sink)
 
 
 # -- abstraction ----------------------------------------------------------------------------
@@ -88,31 +231,53 @@ def save_abstraction(a: Abstraction, path) -> None:
             "pair_order": "pair id = cell * n_inputs + input",
             "box_convention": "per pair and dimension an inclusive index range [lo, hi], "
                               "unwrapped on periodic dimensions; hi < lo in a dimension: empty"}
-    np.savez_compressed(path, meta=json.dumps(meta), **arrays)
+    _savez(path, meta=json.dumps(meta), **arrays)
 
 
-def load_abstraction(path) -> Abstraction:
-    """Read ``abstraction.npz`` (checked: the format, and Fu ⊆ Fo)."""
-    arch = _open(path)
-    meta = _meta(arch, "satsynth-abstraction", path)
-    grid = grid_from_json(meta["grid"])
-    N, U = meta["n_cells"], meta["n_inputs"]
-    rels: dict[str, Relation] = {}
-    for key in ("fo", "fu"):
-        if meta["relations"][key] == "box":
-            if grid is None:
-                raise SpecError(str(path), "box relations without a grid", "give a satsynth file")
-            rels[key] = BoxRelation(grid, U, arch[f"{key}_lo"], arch[f"{key}_hi"],
-                                    arch[f"{key}_sink"].copy())
-        else:
-            rels[key] = ListRelation(N, U, arch[f"{key}_indptr"], arch[f"{key}_indices"],
-                                     arch[f"{key}_sink"].copy())
-    check_fu_in_fo(rels["fo"], rels["fu"], arch["valid"], f"{path}:fu")
-    return Abstraction(N, U, arch["valid"], arch["b_under"], arch["b_over"], rels["fo"],
-                       rels["fu"], grid=grid, inputs=meta["inputs"],
-                       cell_names=meta["cell_names"],
-                       phi_lo=arch["phi_lo"] if "phi_lo" in arch else None,
-                       phi_hi=arch["phi_hi"] if "phi_hi" in arch else None, info=meta["info"])
+def load_abstraction(path: Source, where: str | None = None) -> Abstraction:
+    """Read ``abstraction.npz`` (checked: the format, every array, and Fu ⊆ Fo)."""
+    where = _where(path, where)
+    arch = _open(path, where)
+    meta = _meta(arch, "satsynth-abstraction", where)
+    grid = grid_from_json(meta.get("grid"), f"{where}:grid")
+    N, U = _int(meta, "n_cells", where), _int(meta, "n_inputs", where)
+    if grid is not None and grid.size != N:
+        raise SpecError(where, f"n_cells = {N} but the grid has {grid.size} cells",
+                        "give a file written by satsynth")
+    rel_kinds = meta.get("relations")
+    if not isinstance(rel_kinds, dict):
+        raise SpecError(where, "meta 'relations' is not an object", "give a satsynth file")
+    valid = _typed(arch, "valid", where, "b", (N,))
+    b_under = _typed(arch, "b_under", where, "b", (N,))
+    b_over = _typed(arch, "b_over", where, "b", (N,))
+    rels = {key: _relation(arch, key, rel_kinds.get(key), grid, N, U, where)
+            for key in ("fo", "fu")}
+    phi_lo = phi_hi = None
+    if "phi_lo" in arch.files:
+        n = grid.dim if grid is not None else 0
+        phi_lo = _typed(arch, "phi_lo", where, "f", (N, U, n))
+        phi_hi = _typed(arch, "phi_hi", where, "f", (N, U, n))
+    names = meta.get("cell_names")
+    if names is not None and not (isinstance(names, list) and len(names) == N):
+        raise SpecError(where, "meta 'cell_names' is not a list of one name per cell",
+                        "give a satsynth file")
+    info = meta.get("info")
+    check_fu_in_fo(rels["fo"], rels["fu"], valid, f"{where}:fu")
+    return Abstraction(N, U, valid, b_under, b_over, rels["fo"], rels["fu"], grid=grid,
+                       inputs=_inputs(meta, U, where), cell_names=names, phi_lo=phi_lo,
+                       phi_hi=phi_hi, info=info if isinstance(info, dict) else {})
+
+
+def _inputs(meta: dict, U: int | None, where: str) -> list:
+    inputs = meta.get("inputs")
+    if not isinstance(inputs, list) or (U is not None and len(inputs) != U) or not inputs:
+        raise SpecError(where, "meta 'inputs' is not a list of the inputs", "give a satsynth file")
+    for u in inputs:
+        if not (isinstance(u, str) or isinstance(u, list) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in u)):
+            raise SpecError(where, f"meta 'inputs' holds {u!r}: not an input vector or name",
+                            "give a satsynth file")
+    return inputs
 
 
 # -- sets and controller --------------------------------------------------------------------
@@ -121,43 +286,89 @@ def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None) -> None:
     meta = {"format": "satsynth-sets", "version": VERSION, "grid": grid_to_json(grid),
             "sets": sorted(sets), "cell_names": cell_names}
     arrays: dict[str, Any] = {k: np.asarray(v, bool) for k, v in sets.items()}
-    np.savez_compressed(path, meta=json.dumps(meta), **arrays)
+    _savez(path, meta=json.dumps(meta), **arrays)
 
 
-def load_sets(path) -> tuple[dict[str, np.ndarray], Grid | None]:
-    """Read ``sets.npz``: (name → cell mask, grid)."""
-    arch = _open(path)
-    meta = _meta(arch, "satsynth-sets", path)
-    return {k: arch[k] for k in meta["sets"]}, grid_from_json(meta["grid"])
+def load_sets(path: Source, where: str | None = None) -> tuple[dict[str, np.ndarray], Grid | None]:
+    """Read ``sets.npz``: (name → cell mask, grid); every mask boolean, one per cell."""
+    where = _where(path, where)
+    arch = _open(path, where)
+    meta = _meta(arch, "satsynth-sets", where)
+    grid = grid_from_json(meta.get("grid"), f"{where}:grid")
+    names = meta.get("sets")
+    if not isinstance(names, list) or not all(isinstance(k, str) and k != "meta" for k in names):
+        raise SpecError(where, "meta 'sets' is not a list of set names", "give a satsynth file")
+    cells = meta.get("cell_names")
+    N = grid.size if grid is not None else len(cells) if isinstance(cells, list) else None
+    out = {}
+    for k in names:
+        if N is None:
+            N = int(np.size(_array(arch, k, where)))
+        out[k] = _typed(arch, k, where, "b", (N,))
+    return out, grid
 
 
 def save_controller(c: Controller, path) -> None:
     """``controller.npz``: the input index per cell (−1 outside W̲), the grid and the input
     vectors."""
     meta = {"format": "satsynth-controller", "version": VERSION, "grid": grid_to_json(c.grid),
-            "inputs": c.inputs, "no_input": -1}
-    np.savez_compressed(path, meta=json.dumps(meta), table=c.table)
+            "inputs": c.inputs, "no_input": NO_INPUT}
+    _savez(path, meta=json.dumps(meta), table=c.table)
 
 
-def load_controller(path) -> Controller:
-    """Read ``controller.npz`` as a :class:`~satsynth.synthesis.controller.Controller`."""
-    arch = _open(path)
-    meta = _meta(arch, "satsynth-controller", path)
-    return Controller(grid_from_json(meta["grid"]), meta["inputs"], arch["table"])
+def load_controller(path: Source, where: str | None = None) -> Controller:
+    """Read ``controller.npz`` as a :class:`~satsynth.synthesis.controller.Controller`: one
+    input index per cell, each −1 (no input) or an index into the inputs."""
+    where = _where(path, where)
+    arch = _open(path, where)
+    meta = _meta(arch, "satsynth-controller", where)
+    grid = grid_from_json(meta.get("grid"), f"{where}:grid")
+    inputs = _inputs(meta, None, where)
+    table = _array(arch, "table", where)
+    if table.dtype.kind not in "iu" or table.ndim != 1:
+        raise SpecError(where, f"'table' has dtype {table.dtype} and shape {table.shape}, "
+                        "expected one integer per cell", "give a satsynth file")
+    if grid is not None and len(table) != grid.size:
+        raise SpecError(where, f"'table' has {len(table)} entries for a grid of {grid.size} "
+                        "cells (too short or too long)", "give the controller of this grid")
+    if len(table) and (table.min() < NO_INPUT or table.max() >= len(inputs)):
+        raise SpecError(where, f"'table' holds input index {int(table.max())} or "
+                        f"{int(table.min())}, outside -1..{len(inputs) - 1}",
+                        "give a satsynth file")
+    return Controller(grid, inputs, table.astype(np.int32))
 
 
-def save_run(result, out_dir, save_abstraction_file: bool = False) -> Path:
-    """A run directory: ``summary.json``, ``sets.npz``, ``controller.npz`` (and ``abstraction.npz``
-    if asked)."""
+def save_run(result, out_dir, save_abstraction_file: bool = False, force: bool = False,
+             field_: str | None = None) -> Path:
+    """A run directory, written atomically with its manifest (:class:`.rundir.RunWriter`):
+    ``summary.json``, ``sets.npz``, ``controller.npz`` (and ``abstraction.npz`` if asked). An
+    existing run is replaced only with ``force``; anything else there is never touched."""
+    from . import rundir
+    spec = result.system if getattr(result, "system", None) is not None else result.abstraction
+    meta = rundir.manifest_meta(spec, result.abstraction.grid)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    summary = result.summary()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
-    save_sets(result.sets, result.abstraction.grid, out / "sets.npz",
-              result.abstraction.cell_names)
-    save_controller(result.controller, out / "controller.npz")
-    if save_abstraction_file:
-        save_abstraction(result.abstraction, out / "abstraction.npz")
+    with rundir.RunWriter(out, meta, force=force, field_=field_) as tmp:
+        summary = result.summary()
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+        save_sets(result.sets, result.abstraction.grid, tmp / "sets.npz",
+                  result.abstraction.cell_names)
+        save_controller(result.controller, tmp / "controller.npz")
+        if save_abstraction_file:
+            save_abstraction(result.abstraction, tmp / "abstraction.npz")
+    return out
+
+
+def save_files(out_dir, meta: dict[str, Any], sets: dict[str, np.ndarray], grid: Grid | None,
+               controller: Controller | None = None, force: bool = False,
+               field_: str | None = None) -> Path:
+    """A run directory of sets (and a controller) only — what ``scots-import`` writes —
+    atomically with its manifest (``meta``: :func:`.rundir.manifest_meta`)."""
+    from . import rundir
+    out = Path(out_dir)
+    with rundir.RunWriter(out, meta, force=force, field_=field_) as tmp:
+        save_sets(sets, grid, tmp / "sets.npz")
+        if controller is not None:
+            save_controller(controller, tmp / "controller.npz")
     return out
 
 
@@ -171,3 +382,8 @@ def _json_default(o):
     if isinstance(o, Fraction):
         return str(o)
     raise TypeError(type(o).__name__)
+
+
+__all__ = ["CELL_ORDER", "VERSION", "check_box_relation", "grid_from_json", "grid_to_json",
+           "load_abstraction", "load_controller", "load_sets", "save_abstraction",
+           "save_controller", "save_files", "save_run", "save_sets"]

@@ -38,7 +38,9 @@ import numpy as np
 from ..synthesis.controller import NO_INPUT, Controller
 from ..errors import SpecError
 from ..model.grid import Grid
-from . import runs
+from . import rundir
+from .atomic import atomic_files
+from .text_files import MAX_COUNT, count, flags, ints, read_lines
 
 VERSION_LINE = "#SCOTS:v0.2"
 PERIODIC_KEY = "#SCOTS:satsynth-periodic:"
@@ -83,7 +85,7 @@ class ScotsGrid:
 
     @property
     def size(self) -> int:
-        return int(np.prod(self.n)) if self.dim else 1
+        return math.prod(self.n)
 
     def points(self, ids) -> np.ndarray:
         """Grid points of the given ids (dimension 0 fastest), as floats ``(len, dim)``."""
@@ -245,24 +247,24 @@ def write_controller(ctrl: Controller, path, warn: bool = True) -> Path:
 
 
 def export_run(run_dir, out_dir, sets=("w_under",), warn: bool = True) -> list[Path]:
-    """A run directory of ``satsynth run`` → grid.scs, one SET_OF_GRIDPOINTS file per set,
-    controller.scs."""
-    run = Path(run_dir)
-    masks, grid = runs.load_sets(run / "sets.npz")
-    ctrl = runs.load_controller(run / "controller.npz")
+    """A verified run directory (:func:`.rundir.open_run`) → grid.scs, a SET_OF_GRIDPOINTS file
+    per set, controller.scs: all checked first, then written together (no partial output)."""
+    run = rundir.open_run(run_dir, field_="RUNDIR")
+    masks, ctrl, grid = run.sets(), run.controller(), run.grid
     if grid is None:
-        raise SpecError(str(run), "is a run of a finite abstraction (no grid)",
+        raise SpecError(str(run_dir), "is a run of a finite abstraction (no grid)",
                         "SCOTS files need a uniform grid")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = [write_grid(grid, out / "grid.scs", warn=warn)]
-    names = sorted(masks) if "all" in sets else list(sets)
-    for k in names:
-        if k not in masks:
-            raise SpecError("--sets", f"the run has no set {k!r}", f"choose from {sorted(masks)}")
-        written.append(write_set(grid, masks[k], out / f"{k}.scs", warn=False))
-    written.append(write_controller(ctrl, out / "controller.scs", warn=False))
-    return written
+    names = sorted(masks) if "all" in sets else list(dict.fromkeys(sets))
+    for k in (k for k in names if k not in masks or k == "controller"):
+        raise SpecError("--sets", f"the run has no set {k!r}", f"choose from {sorted(masks)}")
+    targets = [Path(out_dir) / f"{k}.scs" for k in ("grid", *names, "controller")]
+    with atomic_files(targets) as tmps:
+        write_grid(grid, tmps[0], warn=False)
+        for k, tmp in zip(names, tmps[1:-1]):
+            write_set(grid, masks[k], tmp, warn=False)
+        write_controller(ctrl, tmps[-1], warn=False)
+    _warn_alignment(grid, targets[0], warn)
+    return targets
 
 
 # -- reading --------------------------------------------------------------------------------
@@ -325,6 +327,8 @@ class ScotsFile:
         g = grid if grid is not None else self.satsynth_grid()
         pts = self.input_points()
         used = sorted({j for js in self.domain.values() for j in js})
+        if used and used[-1] >= len(pts):
+            raise SpecError(self.path, f"input id {used[-1]} is not in the input grid", "fix it")
         if inputs is None:
             index = {j: k for k, j in enumerate(used)}
             in_vecs = [pts[j].tolist() for j in used]
@@ -357,7 +361,7 @@ def _parse_block(lines, i, path):
     if i + 1 >= len(lines) or not lines[i + 1].startswith("#BEGIN:"):
         raise SpecError(f"{path}:{i + 2}", f"{lines[i]} is not followed by #BEGIN:<size>",
                         "write #BEGIN:<number of values>")
-    k = int(lines[i + 1].split(":", 1)[1].split()[0])
+    k = count((lines[i + 1].split(":", 1)[1].split() or [""])[0], f"{path}:{i + 2}", "#BEGIN:")
     vals = lines[i + 2:i + 2 + k]
     if len(vals) < k or any(v.startswith("#") for v in vals):
         raise SpecError(f"{path}:{i + 3}", f"{lines[i]}: expected {k} values", "fix #BEGIN or the values")
@@ -376,7 +380,7 @@ def _parse_grid(lines, i, path) -> tuple[ScotsGrid, int]:
     while j < len(lines) and len(vec) < 3:
         ln = lines[j]
         if ln == "#MEMBER:DIM":
-            dim = int(lines[j + 1])
+            dim = count(lines[j + 1] if j + 1 < len(lines) else "", f"{path}:{j + 2}", "DIM", 1)
             j += 2
         elif ln.startswith("#VECTOR:") and ln[8:] in ("ETA", "LOWER_LEFT", "UPPER_RIGHT"):
             vals, j = _parse_block(lines, j, path)
@@ -399,18 +403,16 @@ def _parse_grid(lines, i, path) -> tuple[ScotsGrid, int]:
     if any(e <= 0 for e in vec["ETA"]):
         raise SpecError(f"{path}:{i + 1}", "ETA has a non-positive entry", "give positive ETA")
     g = ScotsGrid(vec["ETA"], vec["LOWER_LEFT"], vec["UPPER_RIGHT"])
-    g.n  # validates
+    if g.size > MAX_COUNT:        # (g.n validates the vectors)
+        raise SpecError(f"{path}:{i + 1}", f"a grid of {g.size} points is not plausible",
+                        "check ETA, LOWER_LEFT and UPPER_RIGHT")
     return g, j
 
 
 def read(path) -> ScotsFile:
     """Read a SCOTS v0.2 ``.scs`` file: UNIFORMGRID, SET_OF_GRIDPOINTS, STATICCONTROLLER or a
     bare WINNINGDOMAIN."""
-    p = Path(path)
-    if not p.exists():
-        raise SpecError(str(path), "no such file", "check the path")
-    lines = [ln.strip() for ln in p.read_text().splitlines()]
-    lines = [ln for ln in lines if ln != ""]
+    lines = read_lines(path)
     version = None
     for ln in lines:
         if ln.startswith("#SCOTS:v"):
@@ -423,9 +425,8 @@ def read(path) -> ScotsFile:
     if kind == "UNIFORMGRID" and len(types) > 1:
         kind = types[1][1]          # a grid followed by SET_OF_GRIDPOINTS (or a domain)
     f = ScotsFile(str(path), kind, version)
-    for ln in lines:
-        if ln.startswith(PERIODIC_KEY):
-            f.periodic = tuple(bool(int(v)) for v in ln[len(PERIODIC_KEY):].split())
+    for ln in (ln for ln in lines if ln.startswith(PERIODIC_KEY)):
+        f.periodic = flags(ln[len(PERIODIC_KEY):], str(path), PERIODIC_KEY)
     i = 0
     section = None
     while i < len(lines):
@@ -441,8 +442,8 @@ def read(path) -> ScotsFile:
                 f.grid = g
             section = None
         elif ln.startswith("#VECTOR:GRIDPOINTS"):
-            vals, i = _parse_block(lines, i, path)
-            f.points = np.array([int(v) for v in vals], dtype=np.int64)
+            vals, i = _parse_block(lines, at := i, path)
+            f.points = np.array(ints(vals, f"{path}:{at + 1}", "GRIDPOINTS"), dtype=np.int64)
         elif ln == "#MATRIX:DATA":
             i = _parse_domain(f, lines, i, path)
         else:
@@ -471,6 +472,8 @@ def _parse_domain(f: ScotsFile, lines, i, path) -> int:
         n, m = (int(v) for v in lines[i + 1].split(":", 1)[1].split())
     except ValueError:
         raise SpecError(f"{path}:{i + 2}", f"{lines[i + 1]!r} is not #BEGIN:N M", "fix it") from None
+    if not (0 <= n <= MAX_COUNT and 1 <= m <= MAX_COUNT):
+        raise SpecError(f"{path}:{i + 2}", f"{lines[i + 1]!r}: not N >= 0, M >= 1", "fix it")
     f.domain_rows, f.domain_cols = n, m
     j = i + 2
     while j < len(lines) and lines[j] != "#END":

@@ -7,6 +7,7 @@ rather than guessing. :func:`simulate` runs the closed loop with noise drawn uni
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -64,12 +65,14 @@ class Controller:
         return [self.table == u for u in range(len(self.inputs))]
 
 
-def simulate(system, controller: Controller, x0, steps: int, seed: int = 0):
+def simulate(system, controller: Controller, x0, steps: int, seed: int = 0,
+             progress: Callable[[int, int], None] | None = None):
     """Closed-loop trajectories ``s⁺ = f(s, C(s)) + w``, w uniform on D, from each row of x0.
 
     Returns ``(states[T+1, K, n], inputs[T, K], status[K])``; a trajectory stops (NaN after)
     when it has no input (outside W̲) or leaves the working region; ``status`` is
-    ``"ok"``, ``"no-input"`` or ``"left-region"``.
+    ``"ok"``, ``"no-input"`` or ``"left-region"``. ``progress(done, total)`` is called after
+    every step (and once more at the end).
     """
     rng = np.random.default_rng(seed)
     x = np.atleast_2d(np.asarray(x0, dtype=float))
@@ -100,6 +103,10 @@ def simulate(system, controller: Controller, x0, steps: int, seed: int = 0):
         x = system.grid.wrap(np.where(alive[:, None], nxt + w, np.nan))
         used[t] = np.where(alive, k, NO_INPUT)
         states[t + 1] = x
+        if progress:
+            progress(t + 1, steps)
+    if progress:
+        progress(steps, steps)
     cell = system.grid.cell_of(np.nan_to_num(x, nan=np.inf))
     status[alive & (cell < 0)] = "left-region"
     return states, used, status

@@ -37,7 +37,8 @@ def peak_memory_mb() -> float:
 @dataclass
 class RunResult:
     """What one run computed: the abstraction, every set as a cell mask, the controller, the
-    time of each phase (wall and CPU), iteration counts and backend statistics."""
+    time of each phase (wall and CPU), iteration counts and backend statistics, and the
+    system it came from (what a run directory's manifest identifies it by)."""
 
     name: str
     backend: str
@@ -48,6 +49,7 @@ class RunResult:
     stats: dict = field(default_factory=dict)
     iterations: dict = field(default_factory=dict)
     cpu_times: dict[str, float] = field(default_factory=dict)
+    system: System | None = None    # the system the abstraction came from (None: given directly)
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
@@ -167,6 +169,7 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
     r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,
                    backend_options=backend_options)
+    r.system = spec if isinstance(spec, System) else None
     r.times = {"abstraction": t_abs, **r.times}
     r.cpu_times = {"abstraction": c_abs, **r.cpu_times}
     return r

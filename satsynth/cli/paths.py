@@ -1,0 +1,99 @@
+"""Paths come from the user, never from the spec; and they are checked before any work
+(issue 10, README "Resource guards and paths").
+
+* :func:`default_run_dir` — ``runs/NAME`` only for a *safe* spec name (letters, digits and
+  ``-_.``, no separator, no leading dot, at most :data:`MAX_NAME` characters); any other name is
+  a label that names no directory: the run needs ``--out``.
+* :func:`check_output_file` / :func:`check_output_dir` — an output path given on the command
+  line: its nearest existing ancestor is a writable directory (the rest is created), it is not
+  a directory where a file is meant or a file where a directory is meant, it is writable, and
+  it is none of the command's input files. A bad one is a SpecError naming the option (exit 2)
+  — raised before the command computes anything.
+* run directories are checked by :func:`satsynth.formats.rundir.check_target` (``--force``).
+"""
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+from typing import Iterable
+
+from ..errors import SpecError
+
+#: the characters of a spec name that may name the default run directory
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+MAX_NAME = 100
+
+
+def default_run_dir(name: str) -> Path:
+    """``runs/NAME`` for a safe name; otherwise a SpecError on ``name`` asking for ``--out``."""
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name) or len(name) > MAX_NAME:
+        raise SpecError("name", f"{str(name)[:60]!r} cannot name the default directory runs/NAME "
+                        "(a name is a label; only letters, digits and -_. without a leading dot, "
+                        f"at most {MAX_NAME} characters, make a directory name)",
+                        "give --out DIR, or such a name")
+    return Path("runs") / name
+
+
+def _ancestor_ok(p: Path, option: str) -> None:
+    parent = p.absolute().parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise SpecError(option, f"{parent} is a file, so {p} cannot be created",
+                        "give a path under a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise SpecError(option, f"{parent} is not writable", "give a directory you can write to")
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve()
+    except OSError:
+        return False
+
+
+def check_output_file(path: str | None, option: str, inputs: Iterable[str | None] = ()) -> Path:
+    """An output *file* from the command line, checked (the module docstring)."""
+    if path is None or str(path).strip() == "":
+        raise SpecError(option, "no file given", f"add {option} FILE")
+    p = Path(path)
+    if p.is_dir():
+        raise SpecError(option, f"{p} is a directory, expected a file", "give a file name")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise SpecError(option, f"{p} is not writable", "give a file you can write")
+    for other in inputs:
+        if other and _same(p, Path(other)):
+            raise SpecError(option, f"{p} is also an input of this command",
+                            "give another output file")
+    _ancestor_ok(p, option)
+    return p
+
+
+def check_output_dir(path: str | None, option: str, inputs: Iterable[str | None] = ()) -> Path:
+    """An output *directory* (files are written into it) from the command line, checked."""
+    if path is None or str(path).strip() == "":
+        raise SpecError(option, "no directory given", f"add {option} DIR")
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise SpecError(option, f"{p} is a file, expected a directory", "give a directory")
+    if p.is_dir() and not os.access(p, os.W_OK | os.X_OK):
+        raise SpecError(option, f"{p} is not writable", "give a directory you can write to")
+    for other in inputs:
+        if other and _same(p, Path(other)):
+            raise SpecError(option, f"{p} is also an input of this command",
+                            "give another output directory")
+    _ancestor_ok(p, option)
+    return p
+
+
+def distinct(option_paths: Iterable[tuple[str, Path | None]]) -> None:
+    """Refuse two options naming the same output file (``-o X --varmap X``)."""
+    seen: list[tuple[str, Path]] = []
+    for option, p in option_paths:
+        if p is None:
+            continue
+        for o2, q in seen:
+            if _same(p, q):
+                raise SpecError(option, f"{p} is also given as {o2}", "give two different files")
+        seen.append((option, p))

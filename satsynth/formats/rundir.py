@@ -1,0 +1,428 @@
+"""The run directory as one consistent thing: written atomically with a manifest, read only
+after the manifest checks out (docs/file-formats.md, "The run directory"; issue 10).
+
+**Writing** (:class:`RunWriter`, used by :func:`satsynth.formats.runs.save_run`): every file
+goes into a fresh temporary directory *beside* the target (``.NAME.tmp-XXXX`` in the same
+parent, so on the same file system); then ``manifest.json`` is written — format version, the
+spec's canonical digest (:func:`satsynth.model.canonical.digest`, or :func:`abstraction_digest`
+for a run of an abstraction given directly), η, the grid and the sha256 and size of every other
+file —, every file and the directory are fsynced, and the directory is renamed into place. A
+reader therefore sees the old run or the new one, never a mix; a crash leaves at most a hidden
+temporary directory, which no reader looks at.
+
+**An existing target** (:func:`check_target`): a missing or empty directory is simply filled.
+A directory that holds a run (a manifest, or only the files of a run) is replaced only with
+``force`` (``--force``): it is renamed aside, the new run renamed in, the old one deleted. A
+directory holding anything else, a file, or a symbolic link is never replaced.
+
+**Reading** (:func:`open_run`): the manifest must parse and have the documented shape; every
+file it lists must exist, be a regular file and have its recorded size and sha256 (the bytes
+read are the bytes checked: the loaders parse them from memory); files it does not list are
+ignored. Given a spec, a run of another system is refused even on the same grid, and the spec
+is returned on the run's grid (:attr:`Run.system`): a reader takes η from the run. Every
+problem is a :class:`~satsynth.errors.SpecError` naming the file and what is wrong (exit 2).
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import re
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from ..abstraction.core import Abstraction
+from ..abstraction.relation import BoxRelation, ListRelation
+from ..errors import SpecError
+from ..model import canonical
+from ..model.grid import Grid
+from ..model.system import System
+from .atomic import default_mode
+from .runs import grid_from_json, grid_to_json, load_abstraction, load_controller, load_sets
+
+MANIFEST = "manifest.json"
+FORMAT = "satsynth-run"
+VERSION = 1
+#: every file a run directory may hold (others' files: probability.npz #12, certificate.npz #14)
+RUN_FILES = frozenset({MANIFEST, "summary.json", "sets.npz", "controller.npz", "abstraction.npz",
+                       "probability.npz", "certificate.npz"})
+#: the files without which a directory is no run a reader can use
+REQUIRED = ("sets.npz", "controller.npz")
+_HEX = re.compile(r"[0-9a-f]{64}")
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+# -- what identifies a run -------------------------------------------------------------------
+def abstraction_digest(a: Abstraction) -> str:
+    """``"sha256:<hex>"`` of an abstraction's content (cells, targets, both relations, grid,
+    inputs): the identity of a run computed from an abstraction given directly (a finite spec,
+    an abstraction JSON file)."""
+    h = hashlib.sha256(b"satsynth-abstraction-digest-1\0")
+    head = {"n_cells": int(a.n_cells), "n_inputs": int(a.n_inputs), "grid": grid_to_json(a.grid),
+            "inputs": a.inputs, "cell_names": a.cell_names,
+            "relations": [type(r).__name__ for r in (a.f_over, a.f_under)]}
+    h.update(json.dumps(head, sort_keys=True, default=str).encode())
+    arrays = [a.valid, a.b_under, a.b_over]
+    for r in (a.f_over, a.f_under):
+        arrays.append(r.sink)
+        if isinstance(r, BoxRelation):
+            arrays += [r.lo, r.hi]
+        elif isinstance(r, ListRelation):
+            arrays += [r.indptr, r.indices]
+    for arr in arrays:
+        arr = np.ascontiguousarray(arr)
+        h.update(f"{arr.dtype.str}{arr.shape}".encode())
+        h.update(arr.tobytes())
+    return "sha256:" + h.hexdigest()
+
+
+def spec_identity(spec: System | Abstraction) -> dict[str, Any]:
+    """The manifest's ``spec`` entry of a system or an abstraction given directly."""
+    if isinstance(spec, System):
+        return {"kind": "system", "digest": canonical.digest(spec), "name": spec.name}
+    return {"kind": "abstraction", "digest": abstraction_digest(spec),
+            "name": spec.info.get("name")}
+
+
+def _frac(v: Fraction) -> str:
+    return f"{v.numerator}/{v.denominator}"
+
+
+def manifest_meta(spec: System | Abstraction | None, grid: Grid | None) -> dict[str, Any]:
+    """The manifest's description of the run (without the file list): the spec's identity, η
+    (as asked, exact: ``"p/q"``; the grid reproduces from it) and the grid."""
+    ident = spec_identity(spec) if spec is not None else {"kind": "unknown", "digest": None,
+                                                         "name": None}
+    eta = [_frac(e) for e in spec.eta] if isinstance(spec, System) else None
+    return {"spec": ident, "eta": eta, "grid": grid_to_json(grid)}
+
+
+# -- the target directory ------------------------------------------------------------------------
+def _is_run(path: Path) -> bool:
+    names = {p.name for p in path.iterdir()}
+    return MANIFEST in names or (bool(names) and names <= RUN_FILES)
+
+
+def check_target(path: Path | str, force: bool = False, field_: str | None = None) -> None:
+    """Whether a run may be written to ``path`` (the module docstring): raise a SpecError
+    naming ``field_`` (default: the path) if not. Nothing is created."""
+    p = Path(path)
+    name = field_ or str(path)
+    if p.is_symlink():
+        raise SpecError(name, f"{p} is a symbolic link", "give the directory itself")
+    if p.exists():
+        if not p.is_dir():
+            raise SpecError(name, f"{p} is a file, not a directory", "give a directory for the run")
+        try:
+            entries = list(p.iterdir())
+        except OSError as exc:
+            raise SpecError(name, f"{p} cannot be read ({exc.strerror})", "check the permissions") from None
+        if entries and not _is_run(p):
+            raise SpecError(name, f"{p} is a directory holding other files, not a satsynth run",
+                            "give a new or empty directory")
+        if entries and not force:
+            raise SpecError(name, f"{p} already holds a run", "give --force to replace it, or "
+                            "another directory")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise SpecError(name, f"{p} is not writable", "check the permissions")
+    parent = p.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise SpecError(name, f"{parent} is a file, so {p} cannot be created", "give another path")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise SpecError(name, f"{parent} is not writable", "give a directory you can write to")
+
+
+def _fsync(path: Path, directory: bool = False) -> None:
+    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
+    fd = os.open(path, flags)
+    try:
+        os.fsync(fd)
+    except OSError:       # a file system without fsync on directories: nothing more to do
+        pass
+    finally:
+        os.close(fd)
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+class RunWriter:
+    """``with RunWriter(out, meta, force) as tmp:`` write the run's files into the directory
+    ``tmp``; on a clean exit the manifest is added and the directory renamed to ``out``
+    (atomically, the module docstring); on an exception (Ctrl-C included) it is deleted and
+    ``out`` is untouched."""
+
+    def __init__(self, out: Path | str, meta: dict[str, Any], force: bool = False,
+                 field_: str | None = None):
+        self.out = Path(out)
+        self.meta = meta
+        self.force = force
+        self.field = field_
+        self.tmp: Path | None = None
+
+    def __enter__(self) -> Path:
+        check_target(self.out, self.force, self.field)
+        parent = self.out.absolute().parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-", dir=parent))
+            os.chmod(self.tmp, default_mode(directory=True))
+        except OSError as exc:
+            raise SpecError(self.field or str(self.out), f"cannot create {parent} "
+                            f"({exc.strerror})", "give a directory you can write to") from None
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        tmp = self.tmp
+        if tmp is None:
+            return
+        if exc_type is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+            return
+        try:
+            self._commit(tmp)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+    def _commit(self, tmp: Path) -> None:
+        files = {}
+        for p in sorted(tmp.iterdir()):
+            if p.name == MANIFEST:
+                continue
+            data = p.read_bytes()
+            files[p.name] = {"sha256": _sha256(data), "bytes": len(data)}
+            _fsync(p)
+        manifest = {"format": FORMAT, "version": VERSION, **self.meta, "files": files}
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+        _fsync(tmp / MANIFEST)
+        _fsync(tmp, directory=True)
+        check_target(self.out, self.force, self.field)     # (again: it may have changed)
+        old = None
+        if self.out.exists() and any(self.out.iterdir()):
+            old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.old-", dir=tmp.parent))
+            os.rmdir(old)
+            os.rename(self.out, old)
+        os.replace(tmp, self.out)
+        _fsync(self.out.absolute().parent, directory=True)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+# -- reading ---------------------------------------------------------------------------------------
+@dataclass
+class Run:
+    """A verified run directory (:func:`open_run`): its manifest, the bytes of every file it
+    lists (each checked against its sha256), and — when opened with a spec — that spec on the
+    run's grid (:attr:`system`)."""
+
+    path: Path
+    manifest: dict[str, Any]
+    data: dict[str, bytes] = field(repr=False)
+    system: System | None = None
+
+    @property
+    def files(self) -> list[str]:
+        """The names of the files the manifest lists."""
+        return sorted(self.data)
+
+    @property
+    def eta(self) -> tuple[Fraction, ...] | None:
+        """η as the run was asked for (exact), or None (a run of an abstraction)."""
+        e = self.manifest.get("eta")
+        return None if e is None else tuple(Fraction(v) for v in e)
+
+    @property
+    def grid(self) -> Grid | None:
+        """The run's grid (None: a finite abstraction)."""
+        return grid_from_json(self.manifest.get("grid"), f"{self.path / MANIFEST}:grid")
+
+    def has(self, name: str) -> bool:
+        """Whether the run lists the file ``name``."""
+        return name in self.data
+
+    def open(self, name: str) -> io.BytesIO:
+        """The checked bytes of a listed file (a SpecError if the run has no such file)."""
+        if name not in self.data:
+            raise SpecError(str(self.path), f"the run has no {name}",
+                            f"rerun the command that writes {name}")
+        return io.BytesIO(self.data[name])
+
+    def where(self, name: str) -> str:
+        """``DIR/name``: how a message names one of the run's files."""
+        return str(self.path / name)
+
+    def summary(self) -> dict[str, Any]:
+        """``summary.json`` as a dict."""
+        try:
+            d = json.loads(self.open("summary.json").read().decode())
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise SpecError(self.where("summary.json"), f"is not JSON ({exc})",
+                            "rerun `satsynth run`") from None
+        if not isinstance(d, dict):
+            raise SpecError(self.where("summary.json"), f"holds a {type(d).__name__}, not an "
+                            "object", "rerun `satsynth run`")
+        return d
+
+    def sets(self) -> dict[str, np.ndarray]:
+        """``sets.npz``: name → cell mask, on the run's grid."""
+        masks, grid = load_sets(self.open("sets.npz"), self.where("sets.npz"))
+        self._same_grid(grid, "sets.npz")
+        return masks
+
+    def controller(self):
+        """``controller.npz`` as a :class:`~satsynth.synthesis.controller.Controller`."""
+        c = load_controller(self.open("controller.npz"), self.where("controller.npz"))
+        self._same_grid(c.grid, "controller.npz")
+        return c
+
+    def abstraction(self) -> Abstraction:
+        """``abstraction.npz`` (``run --save-abstraction``)."""
+        a = load_abstraction(self.open("abstraction.npz"), self.where("abstraction.npz"))
+        self._same_grid(a.grid, "abstraction.npz")
+        return a
+
+    def _same_grid(self, grid: Grid | None, name: str) -> None:
+        if grid != self.grid:
+            raise SpecError(self.where(name), "its grid differs from the run's manifest (a file "
+                            "from another run)", "rerun `satsynth run`")
+
+
+def _read_manifest(path: Path) -> dict[str, Any]:
+    mp = path / MANIFEST
+    where = str(mp)
+    if not mp.exists():
+        raise SpecError(str(path), "is not a satsynth run directory (no manifest.json)",
+                        "give a directory written by `satsynth run` (runs of satsynth before "
+                        "0.3 have no manifest: rerun them)")
+    if not mp.is_file():
+        raise SpecError(where, "is not a file", "give a directory written by `satsynth run`")
+    try:
+        m = json.loads(mp.read_bytes().decode())
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise SpecError(where, f"is not JSON ({exc})", "rerun `satsynth run`") from None
+    if not isinstance(m, dict):
+        raise SpecError(where, f"holds a {type(m).__name__}, not an object", "rerun `satsynth run`")
+    if m.get("format") != FORMAT:
+        raise SpecError(where, f"is a {m.get('format')!r} file, expected {FORMAT!r}",
+                        "give a directory written by `satsynth run`")
+    v = m.get("version")
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise SpecError(where, f"version {v!r} is not a positive integer", "rerun `satsynth run`")
+    if v > VERSION:
+        raise SpecError(where, f"format version {v} is newer than {VERSION}", "upgrade satsynth")
+    files = m.get("files")
+    if not isinstance(files, dict):
+        raise SpecError(where, "'files' is not an object", "rerun `satsynth run`")
+    for name, entry in files.items():
+        if not (isinstance(name, str) and _NAME.fullmatch(name) and name != MANIFEST):
+            raise SpecError(where, f"lists the file {name!r}: not a plain file name",
+                            "rerun `satsynth run`")
+        if not (isinstance(entry, dict) and isinstance(entry.get("sha256"), str)
+                and _HEX.fullmatch(entry["sha256"]) and isinstance(entry.get("bytes"), int)
+                and not isinstance(entry.get("bytes"), bool) and entry["bytes"] >= 0):
+            raise SpecError(where, f"the entry of {name} is not {{sha256, bytes}}",
+                            "rerun `satsynth run`")
+    for name in REQUIRED:
+        if name not in files:
+            raise SpecError(where, f"lists no {name}", "rerun `satsynth run`")
+    spec = m.get("spec")
+    if not (isinstance(spec, dict) and spec.get("kind") in ("system", "abstraction", "unknown")
+            and (spec.get("digest") is None or isinstance(spec.get("digest"), str))):
+        raise SpecError(where, "'spec' is not {kind, digest, name}", "rerun `satsynth run`")
+    eta = m.get("eta")
+    if eta is not None:
+        try:
+            ok = isinstance(eta, list) and all(isinstance(e, str) and Fraction(e) > 0 for e in eta)
+        except (ValueError, ZeroDivisionError):
+            ok = False
+        if not ok:
+            raise SpecError(where, "'eta' is not a list of positive rationals", "rerun `satsynth run`")
+    g = grid_from_json(m.get("grid"), f"{where}:grid")
+    if eta is not None and (g is None or len(eta) != g.dim):
+        raise SpecError(where, "'eta' does not match the grid", "rerun `satsynth run`")
+    return m
+
+
+def _read_files(path: Path, manifest: dict[str, Any]) -> Iterator[tuple[str, bytes]]:
+    for name, entry in sorted(manifest["files"].items()):
+        p = path / name
+        if not p.exists():
+            raise SpecError(str(p), "is missing (the manifest lists it)", "rerun `satsynth run`")
+        if p.is_symlink() or not p.is_file():
+            raise SpecError(str(p), "is not a regular file", "rerun `satsynth run`")
+        try:
+            data = p.read_bytes()
+        except OSError as exc:
+            raise SpecError(str(p), f"cannot be read ({exc.strerror})", "check the permissions") from None
+        if len(data) != entry["bytes"]:
+            raise SpecError(str(p), f"has {len(data)} bytes, the manifest says {entry['bytes']} "
+                            "(truncated, or changed since the run)", "rerun `satsynth run`")
+        if _sha256(data) != entry["sha256"]:
+            raise SpecError(str(p), "does not match its sha256 in the manifest (changed since "
+                            "the run, or from another run)", "rerun `satsynth run`")
+        yield name, data
+
+
+def open_run(path: Path | str, spec: System | Abstraction | None = None,
+             eta: Any = None, field_: str = "--run") -> Run:
+    """Open and verify the run directory ``path`` (the module docstring).
+
+    With ``spec`` (the spec the reader was given): refuse a run of another system, and return
+    the spec on the run's grid as :attr:`Run.system` (``eta``, the reader's own ``--eta``, must
+    then be absent or equal to the run's). The API the ``check`` command builds on.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise SpecError(field_, f"{p}: no such run directory", "give a directory written by "
+                        "`satsynth run`")
+    if not p.is_dir():
+        raise SpecError(field_, f"{p} is a file, not a run directory",
+                        "give the directory `satsynth run` wrote")
+    manifest = _read_manifest(p)
+    run = Run(p, manifest, dict(_read_files(p, manifest)))
+    if spec is not None:
+        run.system = _match(run, spec, eta, field_)
+    return run
+
+
+def _match(run: Run, spec: System | Abstraction, eta: Any, field_: str) -> System | None:
+    """The spec on the run's grid, after checking the run is of this spec."""
+    ident = run.manifest["spec"]
+    if ident.get("digest") is None:
+        raise SpecError(field_, f"{run.path} records no spec (imported without --spec), so it "
+                        "cannot be checked against this one", "import it again with --spec")
+    if not isinstance(spec, System):
+        if ident.get("digest") != abstraction_digest(spec):
+            raise SpecError(field_, f"{run.path} is a run of another abstraction",
+                            "give the spec the run was made from")
+        return None
+    if ident.get("kind") != "system" or ident.get("digest") != canonical.digest(spec):
+        label = ident.get("name")
+        raise SpecError(field_, f"{run.path} is a run of another system"
+                        + (f" ({label!r})" if label else "") + f", not of {spec.name!r}: the "
+                        "dynamics, inputs, noise, region, obstacles or target differ",
+                        "give the spec the run was made from, or run this one")
+    run_eta = run.eta
+    if run_eta is None:
+        raise SpecError(field_, f"{run.path} records no η", "rerun `satsynth run`")
+    if eta:
+        given = spec.with_eta(eta).eta
+        if given != run_eta:
+            raise SpecError("--eta", f"{[float(e) for e in given]} differs from the run's η "
+                            f"{[float(e) for e in run_eta]}", "drop --eta: it is taken from the run")
+    system = spec.with_eta(list(run_eta))
+    if system.grid != run.grid:
+        raise SpecError(field_, f"{run.path}: the grid of the manifest is not the spec's grid at "
+                        "the run's η", "rerun `satsynth run`")
+    return system

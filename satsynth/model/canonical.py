@@ -1,0 +1,66 @@
+"""The canonical form and digest of a parsed system: what makes two specs "the same system"
+(docs/file-formats.md, "The run directory"; issue 10).
+
+A run directory records the digest of the system it was computed from, and every reader given
+a spec refuses a run of another one — even on the same grid. The digest is of the **parsed**
+system, not of the file's bytes: comments, key order, parameter names, ``x^2`` for ``x**2``,
+``0.10`` for ``0.1`` do not change it; every number enters as the exact rational it denotes and
+every component of f as the canonical text of its expression tree (parameters and inputs
+substituted, constants folded: :func:`satsynth.model.expr.to_text`).
+
+Two fields are left out on purpose: ``name`` (a label) and ``eta`` (a run records its grid
+separately, and a reader takes η from the run). ``source`` (the raw document) is not part of the
+system. Every other field of :class:`~satsynth.model.system.System` is included **by
+enumeration of the dataclass**, so a field added later (a noise density, say) is part of the
+digest without anyone having to remember it; :data:`EXCLUDED` is the whole list of exceptions.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from fractions import Fraction
+from typing import Any
+
+from ..errors import InternalError
+from . import expr as E
+from .system import System
+
+#: the version of the canonical form (part of the digest: a change of form changes it)
+CANONICAL_VERSION = 1
+#: the fields of System that are not part of its identity (see the module docstring)
+EXCLUDED = frozenset({"name", "eta", "source"})
+
+
+def _value(v: Any) -> Any:
+    """One field's value in canonical JSON form: rationals as ``"p/q"``, expressions as text."""
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, Fraction):
+        return f"{v.numerator}/{v.denominator}"
+    if isinstance(v, int):
+        return f"{v}/1"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, E.Expr):
+        return E.to_text(v)
+    if isinstance(v, (tuple, list)):
+        return [_value(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _value(x) for k, x in sorted(v.items())}
+    raise InternalError(f"canonical form: no rule for a {type(v).__name__} field value")
+
+
+def canonical(system: System) -> dict[str, Any]:
+    """The system as a JSON-able dict of exactly the fields that define it."""
+    out: dict[str, Any] = {"canonical_version": CANONICAL_VERSION, "dim": system.dim}
+    for f in dataclasses.fields(system):
+        if f.name not in EXCLUDED:
+            out[f.name] = _value(getattr(system, f.name))
+    return out
+
+
+def digest(system: System) -> str:
+    """``"sha256:<hex>"`` of :func:`canonical` serialised with sorted keys."""
+    text = json.dumps(canonical(system), sort_keys=True, separators=(",", ":"))
+    return "sha256:" + hashlib.sha256(text.encode()).hexdigest()

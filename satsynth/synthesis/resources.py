@@ -1,0 +1,185 @@
+"""Bounded resources, refused up front: the memory a run will need, estimated before anything
+of that size is allocated (README, "Resource guards"; issue 10).
+
+:func:`estimate` models the peak resident memory of one run — the abstraction's per-pair arrays
+(index boxes, sink flags, Φ), the per-cell masks and fixed-point iterates, and what the backend
+builds — from the grid's cell count, the number of inputs and the dimension. The constants are
+measured (``benchmarks/bench_memory.py``; peak RSS of whole runs of robot, Van der Pol and
+Dubins on every backend at several η) and rounded up: the model over-estimates those runs by
+0–60 %, never under. :func:`check_memory` compares it with the budget — ``--memory-limit``, or
+the memory the machine has available (:func:`available_memory`: ``MemAvailable`` plus this
+process's own resident set, capped by a cgroup limit) — and refuses with the estimate and the
+finest η that fits (:func:`fitting_eta`). An estimate that was too low and ends in a
+:class:`MemoryError` anyway gets the same advice (:func:`memory_advice`).
+"""
+from __future__ import annotations
+
+import math
+import re
+import resource
+from fractions import Fraction
+from pathlib import Path
+from typing import Sequence
+
+from ..errors import SpecError
+from ..model.system import System
+
+#: what every run holds regardless of its size: the interpreter, numpy, z3/pysat/CUDD
+#: bindings, the slab buffers of the abstraction
+BASE_BYTES = 100 << 20
+#: per cell: validity and target masks, every set and fixed-point iterate, the controller
+PER_CELL = 300
+#: per (cell, input) pair and squared dimension: index boxes (int32), sink flags, Φ (float64)
+#: and the explicit backend's counters
+PER_PAIR_DIM2 = 60
+#: per pair, on top, for the backends that build formulas (AIG nodes, clauses, solver state)
+PER_PAIR_SAT = 1500
+_SAT_BACKENDS = ("sat", "sat-qe")
+_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+
+
+def estimate(n_cells: int, n_inputs: int, dim: int, backends: Sequence[str] = ("explicit",)
+             ) -> int:
+    """Estimated peak memory (bytes) of one run on a grid of ``n_cells`` cells (the most any
+    of ``backends`` needs: they run one after another)."""
+    pairs = n_cells * n_inputs
+    extra = PER_PAIR_SAT if any(b in _SAT_BACKENDS for b in backends) else 0
+    return BASE_BYTES + n_cells * PER_CELL + pairs * (PER_PAIR_DIM2 * dim * dim + extra)
+
+
+def _cells(system: System, eta: Sequence[Fraction]) -> int:
+    """The grid's cell count at ``eta`` without building anything (SPEC §2's formula)."""
+    out = 1
+    for a, b, e in zip(system.region[0], system.region[1], eta):
+        out *= max(1, math.ceil((b - a) / e - Fraction(1, 10 ** 9)))
+    return out
+
+
+def estimate_system(system: System, backends: Sequence[str] = ("explicit",)) -> int:
+    """:func:`estimate` for a system on its grid."""
+    return estimate(_cells(system, system.eta), len(system.inputs), system.dim, backends)
+
+
+def parse_size(text: str, option: str = "--memory-limit") -> int:
+    """A size such as ``512M``, ``4G``, ``1.5GiB`` or ``100000`` (bytes; K, M, G, T are powers
+    of 1024) as bytes."""
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][0-9]+)?)\s*([kKmMgGtT]?)(?:i?[bB])?\s*",
+                     str(text))
+    if not m:
+        raise SpecError(option, f"{text!r} is not a size", "give e.g. 512M, 4G or 2.5GiB")
+    n = float(m.group(1)) * _UNITS[m.group(2).lower()]
+    if not math.isfinite(n) or n < 1:
+        raise SpecError(option, f"{text!r} is not a positive size", "give e.g. 512M or 4G")
+    return int(n)
+
+
+def _meminfo_available() -> int | None:
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _cgroup_free() -> int | None:
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit == "max":
+            return None
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+        return max(0, int(limit) - used)
+    except (OSError, ValueError):
+        return None
+
+
+def available_memory() -> int | None:
+    """The memory this process can grow to, or None when unknown: the machine's available
+    memory (``MemAvailable``) and, under a cgroup limit, what is left of it — each plus what
+    this process already holds."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    free = [v for v in (_meminfo_available(), _cgroup_free()) if v is not None]
+    return min(free) + own if free else None
+
+
+def fmt_bytes(n: float) -> str:
+    """``3.6 TiB``-style size."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} PiB"
+
+
+def _round_up(x: float) -> Fraction:
+    """x rounded up to two significant digits (a cell size to advise)."""
+    if x <= 0:
+        return Fraction(0)
+    e = math.floor(math.log10(x)) - 1
+    q = Fraction(10) ** e
+    return math.ceil(Fraction(x) / q) * q
+
+
+def fitting_eta(system: System, budget: int, backends: Sequence[str] = ("explicit",)
+                ) -> tuple[Fraction, ...] | None:
+    """The finest η (the asked one scaled by one factor, rounded up to two digits) whose run
+    fits in ``budget`` by :func:`estimate`; None when not even one cell per dimension fits."""
+    U, n = len(system.inputs), system.dim
+    widths = [b - a for a, b in zip(*system.region)]
+
+    def fits(eta) -> bool:
+        return estimate(_cells(system, eta), U, n, backends) <= budget
+
+    top = max(float(w / e) for w, e in zip(widths, system.eta))
+    coarsest = [min(Fraction(w), e * Fraction(top)) for w, e in zip(widths, system.eta)]
+    if not fits(coarsest):
+        return None
+    lo, hi = 1.0, max(1.0, top)        # scale factors: hi fits
+    for _ in range(80):
+        mid = math.sqrt(lo * hi)
+        if fits([e * Fraction(mid) for e in system.eta]):
+            hi = mid
+        else:
+            lo = mid
+    eta = tuple(min(Fraction(w), _round_up(float(e) * hi)) for w, e in zip(widths, system.eta))
+    if not fits(eta):   # rounding to two digits kept it fitting: scale up until it does
+        eta = tuple(min(Fraction(w), e * 2) for w, e in zip(widths, eta))
+    return eta
+
+
+def memory_advice(system: System, budget: int | None, backends: Sequence[str] = ("explicit",)
+                  ) -> str:
+    """What to do: the finest η that fits the budget, or to raise it."""
+    if budget is None:
+        return "give a coarser --eta, or --memory-limit"
+    eta = fitting_eta(system, budget, backends)
+    if eta is None:
+        return f"not even one cell per dimension fits in {fmt_bytes(budget)}: raise --memory-limit"
+    shown = f"{float(eta[0]):g}" if len(set(eta)) == 1 else " ".join(f"{float(e):g}" for e in eta)
+    return (f"give --eta {shown} or coarser ({_cells(system, eta):,} cells), or raise "
+            "--memory-limit")
+
+
+def check_memory(system: System, backends: Sequence[str] = ("explicit",),
+                 limit: int | None = None, field_: str = "grid.eta") -> int:
+    """Refuse a run whose estimated memory exceeds the budget (``limit`` or
+    :func:`available_memory`), before anything of its size is allocated. Returns the budget
+    (bytes; 0 when unknown)."""
+    budget = limit if limit is not None else available_memory()
+    if budget is None:
+        return 0
+    need = estimate_system(system, backends)
+    if need > budget:
+        cells = _cells(system, system.eta)
+        raise SpecError(field_, f"the run needs about {fmt_bytes(need)} of memory ({cells:,} "
+                        f"cells × {len(system.inputs)} input(s)), more than the "
+                        f"{fmt_bytes(budget)} {'allowed' if limit else 'available'}",
+                        memory_advice(system, budget, backends))
+    return budget
+
+
+def trajectory_bytes(steps: int, samples: int, dim: int) -> int:
+    """Memory of ``samples`` simulated trajectories of ``steps`` steps (states, inputs, cells
+    and flags per step)."""
+    return (steps + 1) * max(samples, 1) * (16 * dim + 22)
