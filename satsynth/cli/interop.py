@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
-from ..formats import abstraction_json, rundir, runs, scots
+from ..formats import abstraction_json, manifest, runs, scots
 from ..model.system import System
 from ..synthesis.pipeline import build_abstraction, synthesize
 from .common import add_memory_arg, add_spec_args, load_spec, print_summary
@@ -27,7 +27,7 @@ def cmd_scots_export(args) -> int:
 def cmd_scots_import(args) -> int:
     """Read a SCOTS file into satsynth's controller/sets files (a run directory)."""
     out = Path(args.output)
-    rundir.check_target(out, args.force, "-o")
+    manifest.check_target(out, args.force, "-o")
     if args.name is not None and (not SAFE_NAME.fullmatch(args.name) or args.name == "meta"):
         raise SpecError("--name", f"{args.name!r} cannot name a set",
                         "give letters, digits and -_. (not 'meta')")
@@ -48,7 +48,7 @@ def cmd_scots_import(args) -> int:
                             "pass the spec and --eta the file was made with")
         grid = spec.grid
         inputs = [[float(v) for v in u] for u in spec.inputs]
-    meta = rundir.manifest_meta(spec, grid)
+    meta = manifest.manifest_meta(spec, grid)
     print(f"{args.file}: SCOTS {f.version or '?'} {f.type}"
           + (f", grid {list(grid.n)} ({grid.size} cells)" if grid is not None else ""))
     if f.type == "STATICCONTROLLER":
@@ -84,7 +84,7 @@ def cmd_abstraction_export(args) -> int:
 def cmd_abstraction_run(args) -> int:
     """Synthesise from an abstraction JSON file (every set and the controller)."""
     if args.out:
-        rundir.check_target(args.out, args.force, "--out")
+        manifest.check_target(args.out, args.force, "--out")
     a = abstraction_json.load(args.file)
     r = synthesize(a, backend=args.backend, name=a.info.get("name", Path(args.file).stem))
     s = r.summary()

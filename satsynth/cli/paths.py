@@ -9,7 +9,7 @@
   a directory where a file is meant or a file where a directory is meant, it is writable, and
   it is none of the command's input files. A bad one is a SpecError naming the option (exit 2)
   — raised before the command computes anything.
-* run directories are checked by :func:`satsynth.formats.rundir.check_target` (``--force``).
+* run directories are checked by :func:`satsynth.formats.manifest.check_target` (``--force``).
 """
 from __future__ import annotations
 

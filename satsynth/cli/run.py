@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..abstraction.domain import check as check_domain
 from ..errors import SpecError
-from ..formats import rundir, runs
+from ..formats import manifest, runs
 from ..model.system import System
 from ..synthesis import pipeline
 from ..verify.reach import verify_before_run
@@ -35,7 +35,7 @@ def cmd_run(args) -> int:
     _check_options(args, spec)
     name = spec.name if isinstance(spec, System) else spec.info.get("name", "finite")
     out = Path(args.out) if args.out else default_run_dir(name)
-    rundir.check_target(out, args.force, "--out")      # before any work
+    manifest.check_target(out, args.force, "--out")      # before any work
     prog = Progress(False if args.quiet else None)
     if args.verify_reach:
         check_domain(spec)      # f undefined on a cell: exit 2 before any proof

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpecError
-from ..formats import rundir
+from ..formats import manifest
 from ..formats.atomic import atomic_file
 from ..model.system import System
 from ..plot import plot_run
@@ -37,7 +37,7 @@ def _spec_and_controller(args, spec: System):
     and sets: those of ``--run DIR`` (verified, and refused if of another spec), or a fresh
     synthesis (its memory checked first)."""
     if args.run:
-        run = rundir.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
+        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         return run.system, run.controller(), run.sets()
     check_memory(args, spec)
     r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False)

@@ -5,7 +5,7 @@ directory, hidden, with the same suffix (matplotlib and numpy pick the format by
 only when the whole ``with`` block succeeded fsyncs each and renames it over its target. On any
 exception (Ctrl-C included) every temporary file is removed and no target is touched: a
 command that refuses, or fails half-way, leaves nothing behind. A run directory is written the
-same way, as one directory (:mod:`.rundir`).
+same way, as one directory (:mod:`.manifest`).
 """
 from __future__ import annotations
 

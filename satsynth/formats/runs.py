@@ -5,8 +5,8 @@ All are numpy ``.npz`` archives with a JSON ``meta`` entry (format name and vers
 with exact rational bounds as ``"p/q"`` strings, cell-id convention) plus plain arrays, so any
 tool can read them with numpy alone. A run directory holds ``summary.json``, ``sets.npz``,
 ``controller.npz`` (and ``abstraction.npz`` with ``--save-abstraction``) and ``manifest.json``;
-:func:`save_run` writes it atomically and :func:`satsynth.formats.rundir.open_run` reads it
-(:mod:`.rundir`).
+:func:`save_run` writes it atomically and :func:`satsynth.formats.manifest.open_run` reads it
+(:mod:`.manifest`).
 
 Every reader checks what it reads — the archive, the meta entry's shape, every array's dtype
 and shape, the grid, ids and indices in range — and raises a
@@ -340,14 +340,14 @@ def load_controller(path: Source, where: str | None = None) -> Controller:
 
 def save_run(result, out_dir, save_abstraction_file: bool = False, force: bool = False,
              field_: str | None = None) -> Path:
-    """A run directory, written atomically with its manifest (:class:`.rundir.RunWriter`):
+    """A run directory, written atomically with its manifest (:class:`.manifest.RunWriter`):
     ``summary.json``, ``sets.npz``, ``controller.npz`` (and ``abstraction.npz`` if asked). An
     existing run is replaced only with ``force``; anything else there is never touched."""
-    from . import rundir
+    from . import manifest
     spec = result.system if getattr(result, "system", None) is not None else result.abstraction
-    meta = rundir.manifest_meta(spec, result.abstraction.grid)
+    meta = manifest.manifest_meta(spec, result.abstraction.grid)
     out = Path(out_dir)
-    with rundir.RunWriter(out, meta, force=force, field_=field_) as tmp:
+    with manifest.RunWriter(out, meta, force=force, field_=field_) as tmp:
         summary = result.summary()
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
         save_sets(result.sets, result.abstraction.grid, tmp / "sets.npz",
@@ -362,10 +362,10 @@ def save_files(out_dir, meta: dict[str, Any], sets: dict[str, np.ndarray], grid:
                controller: Controller | None = None, force: bool = False,
                field_: str | None = None) -> Path:
     """A run directory of sets (and a controller) only — what ``scots-import`` writes —
-    atomically with its manifest (``meta``: :func:`.rundir.manifest_meta`)."""
-    from . import rundir
+    atomically with its manifest (``meta``: :func:`.manifest.manifest_meta`)."""
+    from . import manifest
     out = Path(out_dir)
-    with rundir.RunWriter(out, meta, force=force, field_=field_) as tmp:
+    with manifest.RunWriter(out, meta, force=force, field_=field_) as tmp:
         save_sets(sets, grid, tmp / "sets.npz")
         if controller is not None:
             save_controller(controller, tmp / "controller.npz")

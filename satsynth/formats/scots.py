@@ -38,7 +38,7 @@ import numpy as np
 from ..synthesis.controller import NO_INPUT, Controller
 from ..errors import SpecError
 from ..model.grid import Grid
-from . import rundir
+from . import manifest
 from .atomic import atomic_files
 from .text_files import MAX_COUNT, count, flags, ints, read_lines
 
@@ -247,9 +247,9 @@ def write_controller(ctrl: Controller, path, warn: bool = True) -> Path:
 
 
 def export_run(run_dir, out_dir, sets=("w_under",), warn: bool = True) -> list[Path]:
-    """A verified run directory (:func:`.rundir.open_run`) → grid.scs, a SET_OF_GRIDPOINTS file
+    """A verified run directory (:func:`.manifest.open_run`) → grid.scs, a SET_OF_GRIDPOINTS file
     per set, controller.scs: all checked first, then written together (no partial output)."""
-    run = rundir.open_run(run_dir, field_="RUNDIR")
+    run = manifest.open_run(run_dir, field_="RUNDIR")
     masks, ctrl, grid = run.sets(), run.controller(), run.grid
     if grid is None:
         raise SpecError(str(run_dir), "is a run of a finite abstraction (no grid)",

@@ -52,6 +52,7 @@ FORMAT = "satsynth-run"
 VERSION = 1
 #: every file a run directory may hold (others' files: probability.npz #12, certificate.npz #14)
 RUN_FILES = frozenset({MANIFEST, "summary.json", "sets.npz", "controller.npz", "abstraction.npz",
+                       "geometry.json",
                        "probability.npz", "certificate.npz"})
 #: the files without which a directory is no run a reader can use
 REQUIRED = ("sets.npz", "controller.npz")
@@ -366,11 +367,12 @@ def _read_files(path: Path, manifest: dict[str, Any]) -> Iterator[tuple[str, byt
         except OSError as exc:
             raise SpecError(str(p), f"cannot be read ({exc.strerror})", "check the permissions") from None
         if len(data) != entry["bytes"]:
-            raise SpecError(str(p), f"has {len(data)} bytes, the manifest says {entry['bytes']} "
-                            "(truncated, or changed since the run)", "rerun `satsynth run`")
+            raise SpecError(str(p), f"has {len(data)} bytes, the manifest says {entry['bytes']}: "
+                            "not this run's file (truncated, changed, or from another run)",
+                            "rerun `satsynth run`")
         if _sha256(data) != entry["sha256"]:
-            raise SpecError(str(p), "does not match its sha256 in the manifest (changed since "
-                            "the run, or from another run)", "rerun `satsynth run`")
+            raise SpecError(str(p), "its sha256 does not match the manifest: not this run's file "
+                            "(changed, or from another run)", "rerun `satsynth run`")
         yield name, data
 
 
