@@ -304,8 +304,8 @@ def _read_manifest(path: Path) -> dict[str, Any]:
     where = str(mp)
     if not mp.exists():
         raise SpecError(str(path), "is not a satsynth run directory (no manifest.json)",
-                        "give a directory written by `satsynth run` (runs of satsynth before "
-                        "0.3 have no manifest: rerun them)")
+                        "give a directory written by `satsynth run` (runs written before "
+                        "manifests existed have none: rerun them)")
     if not mp.is_file():
         raise SpecError(where, "is not a file", "give a directory written by `satsynth run`")
     try:

@@ -213,6 +213,10 @@ def _finite(data: dict, default_name: str) -> FiniteSpec:
             raise SpecError(f"transitions[{i}].cell", "missing", "name the source cell")
         if "input" not in t and len(inputs) > 1:
             raise SpecError(f"transitions[{i}].input", "missing", f"name one of {inputs}")
+        for k in ("cell", "input"):
+            if k in t and not isinstance(t[k], str):
+                raise SpecError(f"transitions[{i}].{k}", f"expected a name, got {t[k]!r}",
+                                f'write {k} = "q0"')
         key = (t["cell"], t.get("input", inputs[0]))
         if key in f_over:
             raise SpecError(f"transitions[{i}]", f"pair {key} given twice", "merge the entries")

@@ -1,0 +1,64 @@
+"""Peak memory of whole runs against the up-front estimate (satsynth.synthesis.resources).
+
+Each case runs in a fresh process (``ru_maxrss`` is a process's peak) and prints the measured
+peak resident memory, the estimate and their ratio; the estimate must never be below the
+measurement (it is what ``satsynth run`` refuses by). CPU seconds are the child's.
+
+Usage::
+
+    python benchmarks/bench_memory.py            # the default cases (about a minute of CPU)
+    python benchmarks/bench_memory.py --quick    # the three smallest
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+CASES = [("robot", 0.0125, "explicit"), ("robot", 0.00625, "explicit"),
+         ("robot", 0.003125, "explicit"), ("vanderpol", 0.04, "explicit"),
+         ("vanderpol", 0.02, "explicit"), ("vanderpol", 0.0125, "explicit"),
+         ("dubins", 0.1, "explicit"), ("dubins", 0.07, "explicit"), ("dubins", 0.05, "explicit"),
+         ("robot", 0.00625, "bdd"), ("dubins", 0.1, "bdd"), ("vanderpol", 0.05, "bdd"),
+         ("robot", 0.05, "sat"), ("robot", 0.025, "sat")]
+
+_CHILD = """
+import json, resource, sys, time
+from satsynth.abstraction import load
+from satsynth.synthesis import pipeline, resources
+ex, eta, backend = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+s = load(f"examples/{ex}.toml").with_eta([eta])
+c = time.process_time()
+pipeline.run(s, backend=backend, extras=False)
+print(json.dumps({"cells": s.grid.size, "inputs": len(s.inputs),
+                  "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+                  "estimate": resources.estimate_system(s, [backend]),
+                  "cpu": time.process_time() - c}))
+"""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="only the three smallest cases")
+    args = ap.parse_args(argv)
+    cases = CASES[:1] + CASES[3:4] + CASES[6:7] if args.quick else CASES
+    print(f"{'case':28} {'cells':>9} {'peak MB':>8} {'est MB':>8} {'est/peak':>8} {'CPU s':>7}")
+    worst = float("inf")
+    for ex, eta, backend in cases:
+        p = subprocess.run([sys.executable, "-c", _CHILD, ex, str(eta), backend], cwd=ROOT,
+                           capture_output=True, text=True, check=True)
+        r = json.loads(p.stdout.strip().splitlines()[-1])
+        ratio = r["estimate"] / r["peak"]
+        worst = min(worst, ratio)
+        print(f"{f'{ex} {eta} {backend}':28} {r['cells']:>9,} {r['peak'] / 2**20:>8.0f} "
+              f"{r['estimate'] / 2**20:>8.0f} {ratio:>8.2f} {r['cpu']:>7.1f}")
+    print(f"smallest estimate/peak: {worst:.2f} (must be >= 1)")
+    return 0 if worst >= 1 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

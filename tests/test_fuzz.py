@@ -1,0 +1,355 @@
+"""Issue 10 §5: a standing fuzz test of the command line. Valid specs and run directories are
+mutated — keys dropped, duplicated, retyped and misspelt; numbers made NaN, ±inf, 0, negative or
+huge; bounds swapped; expressions broken; files truncated, replaced by garbage or by a
+directory — and given to every command with mutated arguments and output paths that are files,
+directories, missing or nested under a file.
+
+Every outcome must be exit 0 or exit 2 — never exit 1, never a traceback or an "internal error",
+never a warning leaking from numpy — and nothing may be written outside the case's own
+temporary directory. ``SATSYNTH_FUZZ=N`` sets the number of cases (default
+:data:`DEFAULT_CASES`, the same cases every run; the issue's long run is ``SATSYNTH_FUZZ=10000``,
+random cases); ``SATSYNTH_FUZZ_LOG=FILE`` appends one JSON line per case (command, exit code).
+"""
+from __future__ import annotations
+
+import copy
+import io
+import json
+import os
+import shutil
+import tempfile
+import warnings
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from satsynth.cli import main
+
+DEFAULT_CASES = 300
+CASES = int(os.environ.get("SATSYNTH_FUZZ", DEFAULT_CASES))
+ROOT = Path(__file__).resolve().parents[1]
+
+BASE = {
+    "name": "fuzz",
+    "parameters": {"a": 0.2, "tau": "a/2"},
+    "region": {"lo": [0, 0], "hi": [2, 2]},
+    "grid": {"eta": 0.25},
+    "obstacles": [{"lo": [0.5, 0.5], "hi": [1.0, 1.0]}],
+    "inputs": {"values": [[0, 0], [0.25, 0]]},
+    "noise": {"lo": [-0.1, -0.1], "hi": [0.1, 0.1]},
+    "target": {"lo": [1.5, 1.5], "hi": [2, 2]},
+    "dynamics": {"x1": "x1 + u1 + tau*sin(x2)", "x2": "x2 + a*u2 + 0.01*sqrt(x1 + 1)"},
+}
+FINITE = {"kind": "finite", "cells": ["q0", "q1"], "target": ["q1"],
+          "transitions": [{"cell": "q0", "f_over": ["q0", "q1"], "f_under": ["q0", "q1"]},
+                          {"cell": "q1", "f_over": ["q1"], "f_under": ["q1"]}]}
+
+NUMBERS = [float("nan"), float("inf"), float("-inf"), 0, 0.0, -1, -0.25, 1e308, -1e308, 1e-308,
+           10 ** 30, 3, 0.1, "pi", "1/0", "-pi/2", True, "x1", "", [1, 2]]
+TEXTS = ["x1 +", "x1 ** 1000000", "sqrt(-1)", "x1/0", "abs(x1)", "x1 if x1 > 0 else 1",
+         "__import__('os')", "x1^0.5", "1e308*1e308*x1", "x1 + sqrt(x2 - 5)", "x9", "(((x1",
+         "x1 + 1/(x2 - 1)", "exp(1000*x1)", "x1**-1", "u1 * u2 / (u1 - u1)", "x1\x00", "é"]
+NAMES = ["../../escape", "/tmp/fuzz-abs-escape", "a/b", ".hidden", "..", "ok-name", "", "x" * 200,
+         "Van der Pol", "\n"]
+
+
+# -- building TOML by hand (duplicate keys need text) ------------------------------------------
+def _val(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, float):
+        return {"nan": "nan", "inf": "inf", "-inf": "-inf"}.get(repr(v), repr(v))
+    if isinstance(v, list):
+        return "[" + ", ".join(_val(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {_val(x)}" for k, x in v.items()) + "}"
+    return repr(v)
+
+
+def _tables(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def to_toml(d: dict, dup: str | None = None) -> str:
+    """``d`` as TOML (``dup``: a key written twice, which TOML forbids)."""
+    lines = []
+    for k, v in d.items():
+        if not isinstance(v, dict) and not _tables(v):
+            lines.append(f"{json.dumps(k)} = {_val(v)}")
+            if k == dup:
+                lines.append(f"{json.dumps(k)} = {_val(v)}")
+    for k, v in d.items():
+        if isinstance(v, dict):
+            lines.append(f"[{json.dumps(k)}]")
+            for kk, vv in v.items():
+                lines.append(f"{json.dumps(kk)} = {_val(vv)}")
+                if kk == dup:
+                    lines.append(f"{json.dumps(kk)} = {_val(vv)}")
+        elif _tables(v):
+            for item in v:
+                lines.append(f"[[{json.dumps(k)}]]")
+                lines += [f"{json.dumps(kk)} = {_val(vv)}" for kk, vv in item.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _paths(d, prefix=()):
+    """Every (path, value) of the document, tables and lists descended."""
+    out = []
+    items = d.items() if isinstance(d, dict) else enumerate(d)
+    for k, v in items:
+        out.append((prefix + (k,), v))
+        if isinstance(v, (dict, list)):
+            out += _paths(v, prefix + (k,))
+    return out
+
+
+def _set(d, path, value):
+    node = d
+    for k in path[:-1]:
+        node = node[k]
+    if value is _DROP:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+
+
+_DROP = object()
+
+
+@st.composite
+def spec_text(draw) -> str:
+    """A valid spec with 0–3 mutations, as TOML text."""
+    d = copy.deepcopy(draw(st.sampled_from([BASE, BASE, BASE, FINITE])))
+    dup = None
+    for _ in range(draw(st.sampled_from([0, 0, 0, 1, 1, 2, 3]))):
+        paths = _paths(d)
+        if not paths:
+            break
+        path, value = draw(st.sampled_from(paths))
+        op = draw(st.sampled_from(["drop", "retype", "number", "swap", "expr", "misspell", "dup",
+                                   "name", "list"]))
+        try:
+            if op == "drop":
+                _set(d, path, _DROP)
+            elif op == "retype":
+                _set(d, path, draw(st.sampled_from([5, "text", [1], {"k": 1}, True, [], 2.5])))
+            elif op == "number":
+                _set(d, path, draw(st.sampled_from(NUMBERS)))
+            elif op == "swap" and isinstance(value, dict) and {"lo", "hi"} <= set(value):
+                value["lo"], value["hi"] = value["hi"], value["lo"]
+            elif op == "expr":
+                _set(d, path, draw(st.sampled_from(TEXTS)) if draw(st.booleans())
+                     else str(value)[:-1] + draw(st.sampled_from(list("+-*/()^,. x1"))))
+            elif op == "misspell" and len(path) >= 1 and isinstance(path[-1], str):
+                node = d
+                for k in path[:-1]:
+                    node = node[k]
+                node[path[-1] + draw(st.sampled_from(["s", "_", "x"]))] = node.pop(path[-1])
+            elif op == "dup" and isinstance(path[-1], str):
+                dup = path[-1]
+            elif op == "name":
+                d["name"] = draw(st.sampled_from(NAMES))
+            elif op == "list" and isinstance(value, list):
+                _set(d, path, value + value[:1] if draw(st.booleans()) else value[:-1])
+        except (KeyError, IndexError, TypeError):
+            pass
+    return to_toml(d, dup)
+
+
+# -- the command lines ---------------------------------------------------------------------------
+#: half of the draws are valid, so that the mutated cases reach the deep end of each command
+ETAS = [None] * 7 + ["0.5", "0.25", "0.4 0.5"] * 2 + ["0", "-1", "nan", "inf", "1e-9", "3",
+                                                       "0.25 0.25 0.25", "x"]
+OUTS = ["new"] * 6 + ["nested/deeper", "file", "dir", "fulldir", "underfile", "spec", "run"]
+GOOD = 4      # of five draws of a yes/no option, this many take the valid side
+
+
+def _sometimes(draw, good, bad):
+    return draw(st.sampled_from([good] * GOOD + [bad]))
+
+
+def _out_path(case: Path, kind: str, spec: Path) -> str:
+    if kind == "file":
+        (case / "afile").write_text("x")
+        return str(case / "afile")
+    if kind == "dir":
+        (case / "adir").mkdir(exist_ok=True)
+        return str(case / "adir")
+    if kind == "fulldir":
+        (case / "full").mkdir(exist_ok=True)
+        (case / "full" / "keep.txt").write_text("mine")
+        return str(case / "full")
+    if kind == "underfile":
+        (case / "blocker").write_text("x")
+        return str(case / "blocker" / "out")
+    if kind == "spec":
+        return str(spec)
+    if kind == "run":
+        return str(case / "run")
+    return str(case / kind)
+
+
+RUN_FILES = ["sets.npz", "controller.npz", "summary.json", "manifest.json", "a.json",
+             "a.json.gz", "scs/controller.scs", "scs/w_under.scs"]
+
+
+def _damage_run(run: Path, how: str, which: int) -> None:
+    if how == "none":
+        return
+    target = run / RUN_FILES[which % len(RUN_FILES)]
+    if how == "truncate" and target.is_file():
+        target.write_bytes(target.read_bytes()[: len(target.read_bytes()) // 3])
+    elif how == "garbage":
+        target.write_bytes(b"\x00\xffgarbage" * 7)
+    elif how == "dir":
+        target.unlink()
+        target.mkdir()
+    elif how == "missing":
+        target.unlink()
+
+
+@st.composite
+def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
+    cmd = draw(st.sampled_from(["run", "run", "run", "simulate", "plot", "export", "verify-reach",
+                                "crosscheck", "abstraction-export", "abstraction-run",
+                                "scots-export", "scots-import"]))
+    eta = draw(st.sampled_from(ETAS))
+    eta_args = ["--eta", *eta.split()] if eta else []
+    out = _out_path(case, draw(st.sampled_from(OUTS)), spec)
+    extra: list[str] = []
+    if draw(st.booleans()):
+        extra += ["--memory-limit", draw(st.sampled_from(["64M", "8G", "8G", "1K", "abc"]))]
+    if cmd == "run":
+        argv = ["run", str(spec), *eta_args, "-q"]
+        if draw(st.booleans()):
+            argv += ["--out", out]
+        argv += draw(st.sampled_from([[], ["--force"], ["--cold"], ["--tighten"],
+                                      ["--tighten-where", "all"], ["--backend", "bdd"],
+                                      ["--save-abstraction"]]))
+    elif cmd in ("simulate", "plot"):
+        argv = [cmd, str(spec), *eta_args, "--steps", _sometimes(draw, "3", draw(st.sampled_from(
+                ["0", "-1", "x"]))), "--seed", _sometimes(draw, "7", "-1")]
+        if draw(st.booleans()):
+            argv += ["--run", str(run)]
+        if draw(st.booleans()):
+            argv += ["--x0", _sometimes(draw, "0.3,0.3", draw(st.sampled_from(
+                ["nan,0", "1", "a,b", "1e308,1", "inf,0", "5,5"])))]
+        argv += (["--out", out] if cmd == "simulate" else ["-o", out + ".png", "--trajectories",
+                                                             "1"]) if draw(st.booleans()) else []
+    elif cmd == "export":
+        argv = ["export", str(spec), *eta_args, "--what", draw(st.sampled_from(["w_over", "f_under",
+                "controller"])), "-o", out]
+        if draw(st.booleans()):
+            argv += ["--varmap", _out_path(case, draw(st.sampled_from(OUTS)), spec)]
+    elif cmd == "verify-reach":
+        argv = ["verify-reach", str(spec), *eta_args, "--sample", "2", "--jobs", "1",
+                "--timeout", _sometimes(draw, "2", draw(st.sampled_from(["0", "nan"]))), "-q"]
+    elif cmd == "crosscheck":
+        argv = ["crosscheck", str(spec), *eta_args, "--backends",
+                _sometimes(draw, "explicit,bdd", "banana")]
+    elif cmd == "abstraction-export":
+        argv = ["abstraction-export", str(spec), *eta_args, "-o",
+                out + draw(st.sampled_from([".json", ".json.gz", ""]))]
+    elif cmd == "abstraction-run":
+        src = draw(st.sampled_from([str(run / "a.json")] * 4 + [str(run / "a.json.gz")] * 2
+                                   + [str(spec), str(run / "summary.json"), str(run), out]))
+        argv = ["abstraction-run", src] + (["--out", out] if draw(st.booleans()) else [])
+    elif cmd == "scots-export":
+        argv = ["scots-export", str(run), "-o", out, "--sets",
+                draw(st.sampled_from(["w_under", "all", "w_under,w_over", "banana", "",
+                                      "controller"]))]
+    else:
+        src = draw(st.sampled_from([str(run / "scs" / "controller.scs")] * 3
+                                   + [str(run / "scs" / "w_under.scs"), str(run / "scs" / "grid.scs"),
+                                      str(run / "sets.npz"), str(spec), str(run), out]))
+        argv = ["scots-import", src, "-o", out] + (["--spec", str(spec)] if draw(st.booleans())
+                                                   else [])
+    if extra and cmd not in ("scots-export", "abstraction-run"):
+        argv += extra
+    return argv
+
+
+def _snapshot(dirs) -> dict:
+    out = {}
+    for d in dirs:
+        try:
+            out[str(d)] = sorted(p.name for p in Path(d).iterdir())
+        except OSError:
+            out[str(d)] = None
+    return out
+
+
+@pytest.fixture(scope="module")
+def valid_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("fuzzrun")
+    spec = base / "fuzz.toml"
+    spec.write_text(to_toml(BASE))
+    assert main(["run", str(spec), "--out", str(base / "run"), "-q"]) == 0
+    # inputs of the other readers, kept beside the run (not listed in its manifest: ignored)
+    assert main(["scots-export", str(base / "run"), "-o", str(base / "run" / "scs"),
+                 "--sets", "all"]) == 0
+    for name in ("a.json", "a.json.gz"):
+        assert main(["abstraction-export", str(spec), "-o", str(base / "run" / name)]) == 0
+    return base / "run"
+
+
+@pytest.fixture(scope="module")
+def cases_dir(tmp_path_factory):
+    """The parent of every case's directory: watched for anything written beside a case."""
+    return tmp_path_factory.mktemp("fuzzcases")
+
+
+ESCAPE = Path("/tmp/fuzz-abs-escape")
+
+
+@settings(max_examples=CASES, deadline=None, derandomize=CASES == DEFAULT_CASES,
+          suppress_health_check=list(HealthCheck), database=None)
+@given(data=st.data())
+def test_fuzz_cli(valid_run, cases_dir, data):
+    case = Path(tempfile.mkdtemp(prefix="case-", dir=cases_dir))
+    watched = [cases_dir, cases_dir.parent, ROOT, ROOT / "examples", ROOT / "tests"]
+    before = _snapshot(watched)
+    before[str(cases_dir)] = [n for n in before[str(cases_dir)] if n != case.name]
+    cwd = os.getcwd()
+    try:
+        spec = case / "spec.toml"
+        spec.write_text(data.draw(spec_text(), label="spec"))
+        run = case / "run"
+        shutil.copytree(valid_run, run)
+        _damage_run(run, data.draw(st.sampled_from(["none"] * 6 + ["truncate", "garbage", "dir",
+                                                                  "missing"]), label="damage"),
+                    data.draw(st.integers(0, 7), label="which file"))
+        argv = data.draw(command(case, spec, run), label="argv")
+        os.chdir(case)
+        out, err = io.StringIO(), io.StringIO()
+        with warnings.catch_warnings(record=True) as caught, redirect_stdout(out), \
+                redirect_stderr(err):
+            warnings.simplefilter("always")
+            rc = main(argv)
+        err_text = err.getvalue()
+        assert rc in (0, 2), (argv, rc, err_text)
+        assert "Traceback" not in err_text and "internal error" not in err_text, (argv, err_text)
+        if rc == 2:   # one message (argparse's usage errors: "satsynth CMD: error: ...")
+            last = err_text.strip().splitlines()[-1]
+            assert last.startswith("satsynth") and ": error: " in last, err_text
+        log = os.environ.get("SATSYNTH_FUZZ_LOG")
+        if log:
+            with open(log, "a") as fh:
+                fh.write(json.dumps({"argv": argv[:1] + [a.replace(str(case), "CASE") for a in
+                                                         argv[1:]], "rc": rc,
+                                     "error": err_text.strip().splitlines()[-1][:160]
+                                     if rc else ""}) + "\n")
+        leaked = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
+        assert not leaked, (argv, leaked)
+    finally:
+        os.chdir(cwd)
+        after = _snapshot(watched)
+        shutil.rmtree(case, ignore_errors=True)
+    after[str(cases_dir)] = [n for n in after[str(cases_dir)] if n != case.name]
+    assert after == before, "something was written outside the case directory"
+    assert not ESCAPE.exists(), "a spec name wrote outside the case directory"
