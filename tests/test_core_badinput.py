@@ -109,6 +109,16 @@ CASES = [
     ("duplicate input", ("inputs", "values"), [[0, 0], [0, 0]], "inputs"),
     ("periodic index", ("region", "periodic"), [5], "region.periodic"),
     ("infinite number", ("noise", "hi"), [0.1, float("inf")], "noise.hi[1]"),
+    # issue 10: degenerate specs with the real reason, a bad parameter under its own field
+    ("eta larger than region", ("grid", "eta"), 5, "grid.eta[0]"),
+    ("obstacle covers region", ("obstacles", 0), {"lo": [0, 0], "hi": [2, 2]}, "obstacles[0]"),
+    ("target inside obstacle", ("obstacles", 0), {"lo": [1.4, 1.4], "hi": [2, 2]}, "target"),
+    ("parameter divides by 0", ("parameters", "a"), "1/0", "parameters.a"),
+    ("parameter sqrt of negative", ("parameters", "a"), "sqrt(-2)", "parameters.a"),
+    ("bound divides by 0", ("region", "hi"), ["2/0", 2], "region.hi[0]"),
+    ("huge exponent", ("dynamics", "x1"), "x1**100000000", "dynamics.x1"),
+    ("undefined sqrt", ("dynamics", "x1"), "x1 + sqrt(x2 - 5)", "dynamics.x1"),
+    ("overflow", ("dynamics", "x1"), "1e308*1e308*x1", "dynamics.x1"),
 ]
 
 
@@ -160,7 +170,8 @@ def _api_kwargs(d):
 
 
 API_CASES = [c for c in CASES if not c[0].startswith(("missing", "unknown field", "wrong type name",
-                                                         "wrong type noise"))]
+                                                         "wrong type noise", "undefined",
+                                                         "overflow"))]
 
 
 @pytest.mark.parametrize("case,path,value,field", API_CASES, ids=[c[0] for c in API_CASES])
@@ -260,6 +271,8 @@ def test_binary_file(tmp_path, capsys):
      'f_over = []\n', "abstraction.f_over"),
     ('kind = "finite"\ncells = ["q0"]\ntarget = []\ncolour = 1\n', "colour"),
     ('kind = "fancy"\n', "kind"),
+    ('kind = "finite"\ncells = ["q0"]\ntarget = []\n[[transitions]]\ncell = [1]\n'
+     'f_over = ["q0"]\n', "transitions[0].cell"),
 ])
 def test_bad_finite_files(tmp_path, capsys, text, field):
     p = tmp_path / "f.toml"

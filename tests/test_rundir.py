@@ -128,6 +128,22 @@ def test_crash_mid_write_leaves_the_old_run(robot, tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["r20"]
 
 
+def test_failed_rename_puts_the_previous_run_back(robot, tmp_path, monkeypatch):
+    import satsynth.formats.manifest as M
+    d = copy_run(robot, tmp_path)
+    before = {p.name: p.read_bytes() for p in d.iterdir()}
+    r = pipeline.run(load_example("robot", [0.25]), extras=False)
+
+    def boom(*a, **k):
+        raise OSError("rename failed")
+    monkeypatch.setattr(M.os, "replace", boom)
+    with pytest.raises(OSError):
+        runs.save_run(r, d, force=True)
+    monkeypatch.undo()
+    assert {p.name: p.read_bytes() for p in d.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["r20"]
+
+
 def test_existing_run_needs_force(robot, tmp_path, capsys):
     """An existing directory was overwritten without a word, and a stale abstraction.npz from
     an earlier run survived the rerun."""

@@ -214,7 +214,12 @@ class RunWriter:
             old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.old-", dir=tmp.parent))
             os.rmdir(old)
             os.rename(self.out, old)
-        os.replace(tmp, self.out)
+        try:
+            os.replace(tmp, self.out)
+        except BaseException:
+            if old is not None:                  # put the previous run back
+                os.rename(old, self.out)
+            raise
         _fsync(self.out.absolute().parent, directory=True)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
