@@ -163,7 +163,11 @@ def _refine(arg: E.Expr, kind: str, names: list[str],
         bad = np.broadcast_to(_fails(kind, iv), (len(level),))
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise _Failure(level[i][2], None, True)
+            part = None if depth == 0 else (
+                f"it is {'negative' if kind == 'sqrt' else '0'} on the part "
+                + " × ".join(f"[{float(a):.6g}, {float(b):.6g}]"
+                             for a, b in zip(level[i][0], level[i][1])) + " of the cell")
+            raise _Failure(level[i][2], part, True)
         g = {j: E.evaluate(grads[j], env, IntervalOps, memo) for j in used}
         inc = {j: np.broadcast_to(g[j].lo >= 0, (len(level),)) for j in used}
         dec = {j: np.broadcast_to(g[j].hi <= 0, (len(level),)) for j in used}
