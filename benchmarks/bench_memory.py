@@ -8,6 +8,7 @@ Usage::
 
     python benchmarks/bench_memory.py            # the default cases (about a minute of CPU)
     python benchmarks/bench_memory.py --quick    # the three smallest
+    python benchmarks/bench_memory.py --large    # also VdP at η = 0.01 (10^6 cells, ~100 s CPU)
 """
 from __future__ import annotations
 
@@ -44,8 +45,11 @@ print(json.dumps({"cells": s.grid.size, "inputs": len(s.inputs),
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="only the three smallest cases")
+    ap.add_argument("--large", action="store_true", help="also VdP at η = 0.01")
     args = ap.parse_args(argv)
-    cases = CASES[:1] + CASES[3:4] + CASES[6:7] if args.quick else CASES
+    cases = CASES[:1] + CASES[3:4] + CASES[6:7] if args.quick else list(CASES)
+    if args.large:
+        cases.append(("vanderpol", 0.01, "explicit"))
     print(f"{'case':28} {'cells':>9} {'peak MB':>8} {'est MB':>8} {'est/peak':>8} {'CPU s':>7}")
     worst = float("inf")
     for ex, eta, backend in cases:

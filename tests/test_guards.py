@@ -141,7 +141,7 @@ def test_memory_refused_up_front(capsys):
     """--eta 1e-6 on VdP died with MemoryError: 3.64 TiB as an internal error."""
     t = time.process_time()
     rc, out, err = run_cli(capsys, ["run", VDP, "--eta", "1e-6", "--out", "/nonexistent/x"])
-    one_error(rc, err, "--eta", "needs about", "PiB", "give --eta")
+    one_error(rc, err, "--eta", "needs about", "EiB", "give --eta")
     assert time.process_time() - t < 5
 
 
@@ -179,8 +179,8 @@ def test_estimate_is_an_upper_bound_of_measured_runs():
     """The measured peaks the constants come from (benchmarks/bench_memory.py, CPU-side RSS):
     the model never under-estimates them."""
     from satsynth.synthesis import resources
-    measured = [("vanderpol", 0.0125, 429), ("robot", 0.003125, 512), ("dubins", 0.05, 815),
-                ("dubins", 0.1, 193)]
+    measured = [("vanderpol", 0.0125, 429), ("vanderpol", 0.01, 755), ("robot", 0.003125, 512),
+                ("dubins", 0.05, 824), ("dubins", 0.1, 193)]
     for name, eta, mb in measured:
         s = load_example(name, [eta])
         assert resources.estimate_system(s) >= mb << 20, name

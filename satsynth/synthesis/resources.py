@@ -2,11 +2,12 @@
 of that size is allocated (README, "Resource guards"; issue 10).
 
 :func:`estimate` models the peak resident memory of one run — the abstraction's per-pair arrays
-(index boxes, sink flags, Φ), the per-cell masks and fixed-point iterates, and what the backend
-builds — from the grid's cell count, the number of inputs and the dimension. The constants are
-measured (``benchmarks/bench_memory.py``; peak RSS of whole runs of robot, Van der Pol and
-Dubins on every backend at several η) and rounded up: the model over-estimates those runs by
-0–60 %, never under. :func:`check_memory` compares it with the budget — ``--memory-limit``, or
+(index boxes, sink flags, Φ), the per-cell masks, the fixed points' iterates (whose number
+grows with the grid's diameter) and what the backend builds — from the grid's cell count and
+longest side, the number of inputs and the dimension. The constants are measured
+(``benchmarks/bench_memory.py``; peak RSS of whole runs of robot, Van der Pol and Dubins on
+every backend at several η, up to a million cells) and rounded up: the model over-estimates
+those runs by about 5–70 %, never under. :func:`check_memory` compares it with the budget — ``--memory-limit``, or
 the memory the machine has available (:func:`available_memory`: ``MemAvailable`` plus this
 process's own resident set, capped by a cgroup limit) — and refuses with the estimate and the
 finest η that fits (:func:`fitting_eta`). An estimate that was too low and ends in a
@@ -27,8 +28,11 @@ from ..model.system import System
 #: what every run holds regardless of its size: the interpreter, numpy, z3/pysat/CUDD
 #: bindings, the slab buffers of the abstraction
 BASE_BYTES = 100 << 20
-#: per cell: validity and target masks, every set and fixed-point iterate, the controller
-PER_CELL = 300
+#: per cell: validity and target masks, every set, the controller
+PER_CELL = 100
+#: per cell and per cell of the grid's longest side: the fixed points' iterates (the number of
+#: inner iterations grows with the grid's diameter in cells; measured ≈ 0.5–0.7 bytes)
+PER_CELL_DIAMETER = 0.75
 #: per (cell, input) pair and squared dimension: index boxes (int32), sink flags, Φ (float64)
 #: and the explicit backend's counters
 PER_PAIR_DIM2 = 60
@@ -38,26 +42,35 @@ _SAT_BACKENDS = ("sat", "sat-qe")
 _UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
 
 
-def estimate(n_cells: int, n_inputs: int, dim: int, backends: Sequence[str] = ("explicit",)
-             ) -> int:
-    """Estimated peak memory (bytes) of one run on a grid of ``n_cells`` cells (the most any
-    of ``backends`` needs: they run one after another)."""
+def estimate(n_cells: int, n_inputs: int, dim: int, backends: Sequence[str] = ("explicit",),
+             longest: int = 1) -> int:
+    """Estimated peak memory (bytes) of one run on a grid of ``n_cells`` cells whose longest
+    side has ``longest`` cells (the most any of ``backends`` needs: they run one after
+    another)."""
     pairs = n_cells * n_inputs
     extra = PER_PAIR_SAT if any(b in _SAT_BACKENDS for b in backends) else 0
-    return BASE_BYTES + n_cells * PER_CELL + pairs * (PER_PAIR_DIM2 * dim * dim + extra)
+    return int(BASE_BYTES + n_cells * (PER_CELL + PER_CELL_DIAMETER * longest)
+               + pairs * (PER_PAIR_DIM2 * dim * dim + extra))
+
+
+def _sides(system: System, eta: Sequence[Fraction]) -> list[int]:
+    """The grid's cells per dimension at ``eta`` without building anything (SPEC §2)."""
+    return [max(1, math.ceil((b - a) / e - Fraction(1, 10 ** 9)))
+            for a, b, e in zip(system.region[0], system.region[1], eta)]
 
 
 def _cells(system: System, eta: Sequence[Fraction]) -> int:
-    """The grid's cell count at ``eta`` without building anything (SPEC §2's formula)."""
-    out = 1
-    for a, b, e in zip(system.region[0], system.region[1], eta):
-        out *= max(1, math.ceil((b - a) / e - Fraction(1, 10 ** 9)))
-    return out
+    return math.prod(_sides(system, eta))
+
+
+def _estimate_at(system: System, eta: Sequence[Fraction], backends: Sequence[str]) -> int:
+    sides = _sides(system, eta)
+    return estimate(math.prod(sides), len(system.inputs), system.dim, backends, max(sides))
 
 
 def estimate_system(system: System, backends: Sequence[str] = ("explicit",)) -> int:
     """:func:`estimate` for a system on its grid."""
-    return estimate(_cells(system, system.eta), len(system.inputs), system.dim, backends)
+    return _estimate_at(system, system.eta, backends)
 
 
 def parse_size(text: str, option: str = "--memory-limit") -> int:
@@ -105,11 +118,12 @@ def available_memory() -> int | None:
 
 def fmt_bytes(n: float) -> str:
     """``3.6 TiB``-style size."""
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if n < 1024 or unit == "PiB":
+    units = ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB")
+    for unit in units:
+        if n < 1024 or unit == units[-1]:
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
         n /= 1024
-    return f"{n:.1f} PiB"
+    return f"{n:.1f} {units[-1]}"
 
 
 def _round_up(x: float) -> Fraction:
@@ -125,11 +139,10 @@ def fitting_eta(system: System, budget: int, backends: Sequence[str] = ("explici
                 ) -> tuple[Fraction, ...] | None:
     """The finest η (the asked one scaled by one factor, rounded up to two digits) whose run
     fits in ``budget`` by :func:`estimate`; None when not even one cell per dimension fits."""
-    U, n = len(system.inputs), system.dim
     widths = [b - a for a, b in zip(*system.region)]
 
     def fits(eta) -> bool:
-        return estimate(_cells(system, eta), U, n, backends) <= budget
+        return _estimate_at(system, eta, backends) <= budget
 
     top = max(float(w / e) for w, e in zip(widths, system.eta))
     coarsest = [min(Fraction(w), e * Fraction(top)) for w, e in zip(widths, system.eta)]
