@@ -159,10 +159,13 @@ def test_load_run_with_abstraction_and_finite(tmp_path):
                      "-q"]) == 0
     fin = satsynth.load_run(tmp_path / "f")
     assert fin.sets["w_under"].tolist() == [True, True] and fin.geometry.grid is None
-    with pytest.raises(SpecError, match="summary.json"):
+    with pytest.raises(SpecError, match="no manifest.json"):      # read through open_run
         satsynth.load_run(tmp_path)
-    with pytest.raises(SpecError, match="not a directory"):
+    with pytest.raises(SpecError, match="no such run directory"):
         satsynth.load_run(tmp_path / "missing")
+    with pytest.raises(SpecError, match="a run of another system"):
+        satsynth.load_run(tmp_path / "a", spec=EXAMPLES / "vanderpol.toml")
+    assert satsynth.load_run(tmp_path / "a", spec=ROBOT).system.name == "robot"
 
 
 # -- simulation outside W̲ (SPEC §5) ----------------------------------------------------------

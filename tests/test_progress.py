@@ -84,7 +84,7 @@ def test_verbosity_before_or_after_the_command(argv, tmp_path, capsys):
 def test_default_is_quiet_logging_and_vv_is_debug(tmp_path, capsys):
     assert cli.main(["run", ROBOT, "--out", str(tmp_path)]) == 0
     assert "satsynth.synthesis" not in capsys.readouterr().err
-    assert cli.main(["run", ROBOT, "-vv", "--out", str(tmp_path)]) == 0
+    assert cli.main(["run", ROBOT, "-vv", "--out", str(tmp_path), "--force"]) == 0
     import logging
     assert logging.getLogger("satsynth").level == logging.DEBUG
     assert cli.main(["run", ROBOT, "--log-level", "nope"]) == 2

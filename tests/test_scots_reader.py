@@ -220,3 +220,19 @@ def test_input_grids_are_read_back_by_scots():
                 for d, (e, f, n) in enumerate(rd)] for i in ids]
         want = [[float(v) for v in u] or [0.0] for u in inputs]
         assert np.allclose(pts, want, rtol=0, atol=1e-12)
+
+
+def test_an_empty_controller_imports_as_no_input_anywhere(tmp_path, capsys):
+    """A STATICCONTROLLER with an empty winning domain (a run whose W̲ is empty) imports without
+    --spec: every cell without an input, the inputs those of the input grid (found by the fuzz
+    test: argmax over zero inputs was an internal error)."""
+    from satsynth.synthesis.controller import NO_INPUT, Controller
+    g = Grid((Fraction(-1, 8),), (Fraction(9, 8),), (5,), (False,))
+    ctrl = Controller(g, [[0.0], [0.25]], np.full(5, NO_INPUT, dtype=np.int32))
+    path = scots.write_controller(ctrl, tmp_path / "empty.scs")
+    f = scots.read(path)
+    c = f.controller()
+    assert (c.table == NO_INPUT).all() and not c.domain.any() and len(c.inputs) == 2
+    assert cli.main(["scots-import", str(path), "-o", str(tmp_path / "imp")]) == 0
+    back = runs.load_controller(tmp_path / "imp" / "controller.npz")
+    assert (back.table == NO_INPUT).all()

@@ -19,6 +19,7 @@ from ..model import expr as E
 from ..model.grid import Grid
 from ..model.system import System
 from .faces import FaceBatch, FaceDecider, FaceRecord, FaceStats
+from .domain import check as check_domain
 from .phi import METHODS, jacobian, phi_vars
 from .relation import BoxRelation, Relation
 from .successors import NoiseBounds, removed_boxes, slab_vars, successor_boxes, successors
@@ -125,6 +126,7 @@ def abstract(system: System, methods=METHODS, progress: Callable[[int, int], Non
     grid = system.grid
     N, U, n = grid.size, len(system.inputs), grid.dim
     valid = system.valid_mask()
+    check_domain(system, valid)   # f defined and finite on every state cell (SPEC §3)
     removed = ~valid
     b_under, b_over = system.target_masks()
     noise = NoiseBounds(system.noise, system.noise_under)

@@ -15,13 +15,14 @@ import numpy as np
 
 from ..errors import SpecError
 from ..formats import certificate as cert_file
-from ..formats import runs, scots
+from ..formats import manifest, runs, scots
 from ..model.grid import Grid
 from ..model.system import System
 from ..verify.check import check
 from ..verify.reach import check_options
 from ..verify.runners import make_runner
-from .common import Progress, add_face_args, face_decider, load_spec
+from .common import (Progress, add_face_args, add_memory_arg, check_memory, face_decider,
+                     load_spec)
 
 
 def _same_inputs(got, spec: System, where: str) -> None:
@@ -82,8 +83,9 @@ def _from_controller(path, spec: System):
     return allowed.any(axis=1), allowed, None
 
 
-def _from_certificate(path, spec: System):
-    c, grid, inputs = cert_file.load(path)
+def _from_certificate(path, spec: System, loaded=None):
+    """(W̲, allowed, rank) of a certificate file (``loaded``: what ``cert_file.load`` gave)."""
+    c, grid, inputs = loaded if loaded is not None else cert_file.load(path)
     if c.info.get("phi_override"):
         print(f"satsynth: note: {path} comes from a run with an overridden Φ (e.g. --tighten); "
               "check rebuilds the spec's own abstraction, on which closure may fail",
@@ -104,13 +106,15 @@ def _from_certificate(path, spec: System):
 def cmd_check(args) -> int:
     """Load the spec and the certificate (or controller), check it, print the verdicts."""
     check_options(args.timeout, None, args.jobs)
-    spec = load_spec(args)
+    spec = load_spec(args, memory=False)
     if not isinstance(spec, System):
         raise SpecError("spec", "a finite abstraction has no dynamics to check against",
                         "give a system spec")
-    if args.run:
-        path = Path(args.run) / cert_file.FILE_NAME
-        w, allowed, rank = _from_certificate(path, spec)
+    if args.run:   # verified through its manifest, of this spec; η taken from the run
+        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
+        spec = run.system or spec
+        w, allowed, rank = _from_certificate(run.where(cert_file.FILE_NAME), spec,
+                                             run.certificate())
     elif args.certificate:
         w, allowed, rank = _from_certificate(args.certificate, spec)
     elif args.scots:
@@ -119,6 +123,7 @@ def cmd_check(args) -> int:
         w, allowed, rank = _from_controller(args.controller, spec)
     if args.scots_domain and not args.scots:
         raise SpecError("--scots-domain", "given without --scots", "add --scots FILE")
+    check_memory(args, spec)
     prog = Progress(False if (args.quiet or args.json) else None)
     checkpoint = args.checkpoint
     if checkpoint is None and args.run:
@@ -163,6 +168,7 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     p.add_argument("--no-z3", action="store_true", help="check the abstraction only (no proofs)")
     add_face_args(p)
+    add_memory_arg(p)
     p.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
     p.add_argument("--no-dask", dest="dask", action="store_false",
                    help="run the z3 proofs in the process pool (--jobs) instead of Dask")

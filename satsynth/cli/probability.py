@@ -2,19 +2,19 @@
 (SPEC §9; :mod:`satsynth.synthesis.reach_check`). Kept apart from ``simulate``'s own code."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
-from ..errors import SpecError
-from ..formats import runs
-from ..formats.probability import load_probability
+from ..errors import InternalError, SpecError
+from ..formats import manifest
+from ..formats.atomic import atomic_file
 from ..model.system import System
 from ..synthesis import pipeline
 from ..synthesis.controller import Controller
 from ..synthesis.reach_check import reach_frequency, start_states
 from ..synthesis.value import DEFAULT_TOLERANCE
-from .common import face_decider, fmt_table, load_spec
+from .common import face_decider, fmt_table, load_spec, parse_x0
+from .paths import check_output_file
 
 
 def add_simulate_args(s) -> None:
@@ -31,48 +31,35 @@ def add_simulate_args(s) -> None:
 
 
 def _step_two(args, spec: System):
-    """(controller with its step-two table, W̲ mask, v_lower) of --run DIR or a fresh run."""
+    """(spec, controller with its step-two table, W̲ mask, v_lower) of --run DIR (verified
+    through its manifest, of this spec; η taken from the run) or of a fresh run."""
     if args.run:
-        d = Path(args.run)
-        if not (d / "probability.npz").exists():
-            raise SpecError("--run", f"{d} has no probability.npz",
-                            "run `satsynth run SPEC --probability` first")
-        ctrl = runs.load_controller(d / "controller.npz")
-        sets, grid = runs.load_sets(d / "sets.npz")
-        pr, pgrid = load_probability(d / "probability.npz")
-        for g in (grid, pgrid):
-            if g is not None and g != spec.grid:
-                raise SpecError("--run", f"the run's grid {list(g.n)} differs from the spec's "
-                                f"{list(spec.grid.n)}", "pass the same --eta as for the run")
+        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
+        pr = run.probability()
+        ctrl = run.controller()
         ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.table, pr.table)
-        return ctrl, sets["w_under"], pr.v_lower
+        return run.system or spec, ctrl, run.sets()["w_under"], pr.v_lower
     r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False,
                      probability=True, tolerance=args.tolerance,
                      face_decider=face_decider(spec, args))
     if r.probability is None:
-        raise SpecError("--probability", "step two did not run", "report this")
-    return r.controller, r.sets["w_under"], r.probability.v_lower
+        raise InternalError("step two did not run although it was asked for")
+    return spec, r.controller, r.sets["w_under"], r.probability.v_lower
 
 
 def cmd_simulate_probability(args) -> int:
     """Per start state and in aggregate: the empirical frequency of reaching W̲ against V."""
-    spec = load_spec(args)
+    spec = load_spec(args, memory=not args.run)
     if not isinstance(spec, System):
         raise SpecError("spec", "a finite abstraction cannot be simulated", "give a system spec")
     for k in ("states", "runs", "horizon"):
         if getattr(args, k) < 1:
             raise SpecError(f"--{k}", "must be at least 1", "give a positive number")
-    ctrl, w_under, v = _step_two(args, spec)
+    x0 = parse_x0(args, spec)
+    npz = check_output_file(args.out, "--out", [args.spec]) if args.out is not None else None
+    spec, ctrl, w_under, v = _step_two(args, spec)
     rng = np.random.default_rng(args.seed)
-    if args.x0:
-        try:
-            x0 = np.array([[float(c) for c in s.split(",")] for s in args.x0])
-        except ValueError:
-            raise SpecError("--x0", "expected comma-separated numbers", "e.g. --x0 -2,1") from None
-        if x0.shape[1] != spec.dim:
-            raise SpecError("--x0", f"{x0.shape[1]} coordinates for a {spec.dim}-dimensional "
-                            "state", f"give {spec.dim} numbers")
-    else:
+    if x0 is None:
         x0 = start_states(spec, v, args.states, rng)
         if len(x0) == 0:
             print("no cell has 0 < V < 1: nothing to compare (V is 1 on W_under, 0 elsewhere)")
@@ -90,12 +77,11 @@ def cmd_simulate_probability(args) -> int:
           f"mean V {s['mean_v']:.4f}, mean frequency {s['mean_frequency']:.4f}, median gap "
           f"{s['median_gap']:.4f}; below V - 3 sigma: {100 * s['fraction_below_v_minus_3sigma']:.2f}% "
           "of the states (expected about 0.13% by chance)")
-    if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out, x0=chk.x0, v=chk.v, hits=chk.hits, runs=chk.runs,
-                            horizon=chk.horizon)
-        print(f"wrote {out}")
+    if npz is not None:
+        with atomic_file(npz) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, x0=chk.x0, v=chk.v, hits=chk.hits, runs=chk.runs,
+                                horizon=chk.horizon)
+        print(f"wrote {npz}")
     bad = int(chk.below.sum())
     if bad > max(2, 0.01 * len(chk.v)):
         print(f"satsynth: {bad} start states fall clearly below their bound: that would be a "

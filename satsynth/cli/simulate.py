@@ -2,64 +2,72 @@
 figures of a run — the paper's Fig. 3, the controller, the probability bound (SPEC §5, §9)."""
 from __future__ import annotations
 
-import json
+import math
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SpecError
-from ..formats import runs
-from ..formats.probability import load_probability
+from ..formats import manifest
+from ..formats.atomic import atomic_file
 from ..model.geometry import Geometry
 from ..model.system import System
 from ..plot import figure, parse_view, write_figure
-from ..synthesis import pipeline
+from ..synthesis import pipeline, resources
 from ..synthesis.controller import simulate
-from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, fmt_table,
-                     load_spec, print_json, progress_of, table_stream)
+from .common import (add_face_args, add_json_arg, add_spec_args, check_memory, face_decider,
+                     fmt_table, load_spec, parse_x0, print_json, progress_of, table_stream)
+from .paths import SAFE_NAME, check_output_file
 from .probability import add_simulate_args, cmd_simulate_probability
 
 
-def _controller_for(args, spec, prog=None):
-    """(controller, sets, backend) of --run DIR, or of a fresh synthesis."""
+def _system(args) -> System:
+    """The spec of ``args`` (no memory check yet: the η may come from ``--run``)."""
+    spec = load_spec(args, memory=False)
+    if not isinstance(spec, System):
+        raise SpecError("spec", "a finite abstraction has no states to "
+                        + ("simulate" if args.command == "simulate" else "plot"),
+                        "give a system spec")
+    return spec
+
+
+def _controller_for(args, spec: System, prog=None):
+    """(spec, controller, sets, backend): those of ``--run DIR`` — verified through its
+    manifest, refused if of another spec, and the spec put on the run's grid (η is taken from
+    the run) — or of a fresh synthesis (its memory checked first)."""
     if args.run:
-        run = Path(args.run)
-        c = runs.load_controller(run / "controller.npz")
-        sets, grid = runs.load_sets(run / "sets.npz")
-        if grid is not None and grid != spec.grid:
-            raise SpecError("--run", f"the run's grid {list(grid.n)} differs from the spec's "
-                            f"{list(spec.grid.n)}", "pass the same --eta as for the run")
-        backend = None
-        if (run / "summary.json").exists():
-            try:
-                backend = json.loads((run / "summary.json").read_text()).get("backend")
-            except (ValueError, UnicodeDecodeError):
-                backend = None
-        return c, sets, backend
-    backend = getattr(args, "backend", "explicit")
+        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
+        recorded = run.summary().get("backend") if run.has("summary.json") else None
+        system = run.system if run.system is not None else spec
+        return system, run.controller(), run.sets(), recorded
+    check_memory(args, spec)
+    backend = str(getattr(args, "backend", None) or "explicit")
     r = pipeline.run(spec, backend=backend, extras=False,
                      progress=prog.fixpoint if prog else None,
                      abstraction_progress=prog.bar("abstraction") if prog else None,
                      face_decider=face_decider(spec, args))
     if prog:
         prog.done()
-    return r.controller, r.sets, backend
+    return spec, r.controller, r.sets, backend
 
 
-def _parse_x0(args, spec) -> np.ndarray:
-    try:
-        x0 = np.array([[float(v) for v in s.split(",")] for s in args.x0])
-    except ValueError:
-        raise SpecError("--x0", "expected comma-separated numbers", "e.g. --x0 -2,1") from None
-    if x0.shape[1] != spec.dim:
-        raise SpecError("--x0", f"{x0.shape[1]} coordinates for a {spec.dim}-dimensional state",
-                        f"give {spec.dim} numbers")
-    return x0
+def _check_trajectories(args, spec, count: int) -> None:
+    """Refuse trajectories that will not fit in memory (``--steps`` × trajectories)."""
+    text = getattr(args, "memory_limit", None)
+    budget = resources.parse_size(text) if text is not None else resources.available_memory()
+    need = resources.trajectory_bytes(args.steps, count, spec.dim)
+    if budget is not None and need > budget:
+        most = max(1, budget // max(1, resources.trajectory_bytes(1, count, spec.dim)))
+        raise SpecError("--steps", f"{args.steps:,} steps of {count} trajectories need about "
+                        f"{resources.fmt_bytes(need)}, more than the {resources.fmt_bytes(budget)} "
+                        f"{'allowed' if text is not None else 'available'}",
+                        f"give at most about --steps {most:,}, fewer trajectories, or "
+                        "--memory-limit")
 
 
-def _initial_states(args, spec, sets, rng):
-    if args.x0:
-        return _parse_x0(args, spec)
+def _initial_states(args, spec, sets, rng, x0=None):
+    if x0 is not None:
+        return x0
     ids = np.flatnonzero(sets["w_under"])
     if len(ids) == 0:
         raise SpecError("--samples", "W_under is empty: there is no state to start from",
@@ -81,14 +89,12 @@ def _where(sets, cells) -> np.ndarray:
 def simulate_cmd(args, prog=None):
     """Load, synthesise or read the controller, simulate: (spec, states, inputs, status,
     cells[T+1, K], sets)."""
-    spec = load_spec(args)
-    if not isinstance(spec, System):
-        raise SpecError("spec", "a finite abstraction cannot be simulated", "give a system spec")
-    if args.x0:
-        _parse_x0(args, spec)                 # bad --x0 before any synthesis
-    ctrl, sets, _ = _controller_for(args, spec, prog)
+    spec = _system(args)
+    x0 = parse_x0(args, spec)                # bad --x0 before any synthesis
+    _check_trajectories(args, spec, len(x0) if x0 is not None else args.samples)
+    spec, ctrl, sets, _ = _controller_for(args, spec, prog)
     rng = np.random.default_rng(args.seed)
-    x0 = _initial_states(args, spec, sets, rng)
+    x0 = _initial_states(args, spec, sets, rng, x0)
     states, used, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed,
                                     progress=prog.bar("simulate") if prog else None)
     if prog:
@@ -134,6 +140,7 @@ def cmd_simulate(args) -> int:
     ``--probability`` the step-two check (:mod:`satsynth.cli.probability`)."""
     if getattr(args, "probability", False):
         return cmd_simulate_probability(args)
+    npz = check_output_file(args.out, "--out", [args.spec]) if args.out is not None else None
     prog = progress_of(args)
     spec, states, used, status, cells, sets = simulate_cmd(args, prog)
     rep = trajectory_report(spec, states, status, cells, sets)
@@ -153,11 +160,10 @@ def cmd_simulate(args) -> int:
     if any(r["status"] == "no-input" for r in rep):
         print("no-input: the controller has no input outside W_under (SPEC §5); a trajectory "
               "that leaves W_under stops there", file=out)
-    if args.out:
-        p = Path(args.out)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(p, states=states, inputs=used, status=status.astype(str))
-        print(f"wrote {p}", file=out)
+    if npz is not None:
+        with atomic_file(npz) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, states=states, inputs=used, status=status.astype(str))
+        print(f"wrote {npz}", file=out)
     if args.json:
         print_json({"command": "simulate", "name": spec.name, "autonomous": autonomous,
                     "steps": args.steps, "seed": args.seed, "trajectories": rep,
@@ -167,8 +173,8 @@ def cmd_simulate(args) -> int:
 
 def cmd_plot(args) -> int:
     """A figure of a run (plot/): the sets (default), ``--controller`` or ``--probability``;
-    PNG, SVG or PDF by the suffix of ``-o``."""
-    figure.check_output(args.output)
+    PNG, SVG or PDF by the suffix of ``-o`` (a directory: ``DIR/NAME.png``)."""
+    target = _plot_path(args)
     kinds = [k for k, on in (("controller", args.controller), ("probability", args.probability))
              if on]
     if len(kinds) > 1:
@@ -177,54 +183,61 @@ def cmd_plot(args) -> int:
     kind = kinds[0] if kinds else "sets"
     if args.arrows and kind != "controller":
         raise SpecError("--arrows", "arrows are drawn on the controller figure", "add --controller")
-    spec = load_spec(args)
-    if not isinstance(spec, System):
-        raise SpecError("spec", "a finite abstraction has no geometry to plot", "give a system spec")
-    geo = Geometry.of_system(spec)
-    view = parse_view(geo, args.slice, args.dims)    # bad --slice/--dims before synthesis
-    if args.x0:
-        _parse_x0(args, spec)
-    probability = None
-    if kind == "probability":
-        probability = _probability(args, spec)
+    spec = _system(args)
+    view = parse_view(Geometry.of_system(spec), args.slice, args.dims)   # before synthesis
+    x0 = parse_x0(args, spec)
+    _check_trajectories(args, spec, len(x0) if x0 is not None else args.trajectories)
+    if kind == "probability" and not args.run:
+        raise SpecError("--probability", "needs the run directory holding probability.npz",
+                        "add --run DIR")
     prog = progress_of(args)
-    ctrl, sets, backend = _controller_for(args, spec, prog)   # synthesise once (or load --run)
+    spec, ctrl, sets, backend = _controller_for(args, spec, prog)   # once (or load --run)
+    geo = Geometry.of_system(spec)
+    probability = _probability(args, spec) if kind == "probability" else None
     states = status = None
-    if args.x0 or (args.trajectories > 0 and sets["w_under"].any()):
+    if x0 is not None or (args.trajectories > 0 and sets["w_under"].any()):
         args.samples = args.trajectories
-        x0 = _initial_states(args, spec, sets, np.random.default_rng(args.seed))
+        x0 = _initial_states(args, spec, sets, np.random.default_rng(args.seed), x0)
         states, _, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed,
                                      progress=prog.bar("simulate"))
         prog.done()
     elif args.trajectories > 0:
         print("W_under is empty: no trajectory to draw (give --x0 to draw one anyway)")
-    out = write_figure(args.output, kind, geo, view, sets=sets, controller=ctrl,
-                       probability=probability, backend=backend, states=states, status=status,
-                       arrows=args.arrows)
+    with atomic_file(target) as tmp:
+        write_figure(tmp, kind, geo, view, sets=sets, controller=ctrl, probability=probability,
+                     backend=backend, states=states, status=status, arrows=args.arrows)
     if status is not None:
         for k, st in enumerate(status):
             if st != "ok":
                 why = "no input outside W_under" if st == "no-input" else \
                     "left the working region"
                 print(f"trajectory {k} stopped: {why} (drawn up to there, marked in the legend)")
-    print(f"wrote {out}")
+    print(f"wrote {target}")
     return 0
 
 
+def _plot_path(args) -> Path:
+    """The file ``plot -o`` really writes: ``DIR/NAME.png`` for a directory, ``.png`` added to a
+    name without a suffix; another suffix than .png, .svg, .pdf is refused; the path checked
+    before any work."""
+    p = Path(args.output)
+    if p.is_dir():
+        name = Path(args.spec).stem
+        p = p / f"{name if SAFE_NAME.fullmatch(name) else 'satsynth'}.png"
+    elif p.suffix == "":
+        p = p.with_name(p.name + ".png")
+    figure.check_output(p)
+    return check_output_file(str(p), "-o", [args.spec])
+
+
 def _probability(args, spec) -> np.ndarray:
-    """V from ``--run DIR``'s probability.npz (``v_lower``, flat over cell ids; SPEC §9)."""
-    if not args.run:
-        raise SpecError("--probability", "needs the run directory holding probability.npz",
-                        "add --run DIR")
-    path = Path(args.run) / "probability.npz"
-    prob, grid = load_probability(path)
-    if grid is not None and grid != spec.grid:
-        raise SpecError("--run", f"the run's grid {list(grid.n)} differs from the spec's "
-                        f"{list(spec.grid.n)}", "pass the same --eta as for the run")
-    v = prob.v_lower
+    """V from ``--run DIR``'s probability.npz (``v_lower``, flat over cell ids; SPEC §9),
+    read through the run's manifest."""
+    run = manifest.open_run(args.run, spec=spec, field_="--run")
+    v = run.probability().v_lower
     if v.shape != (spec.grid.size,):
-        raise SpecError(str(path), f"v_lower has {v.shape} values, the grid {spec.grid.size} cells",
-                        "pass the same --eta as for the run")
+        raise SpecError(run.where("probability.npz"), f"v_lower has {v.shape} values, the grid "
+                        f"{spec.grid.size} cells", "rerun `satsynth run SPEC --probability`")
     return v
 
 
@@ -238,7 +251,8 @@ def register(sub) -> None:
         add_spec_args(s)
         add_face_args(s)
         s.add_argument("--run", metavar="DIR", help="use the controller of a previous "
-                       "`satsynth run` (default: synthesise now)")
+                       "`satsynth run` of this spec (its η: no --eta needed; default: "
+                       "synthesise now)")
         s.add_argument("--x0", action="append", metavar="X1,X2,..",
                        help="an initial state (repeatable; negative values are fine: "
                        "--x0 -1,-2.5); default: sampled from W_under")
@@ -269,5 +283,6 @@ def register(sub) -> None:
                            "on the probability of reaching W_under (RUN/probability.npz) as a "
                            "heat map")
             s.add_argument("-o", "--output", default="satsynth.png",
-                           help="output file: .png, .svg or .pdf (default satsynth.png)")
+                           help="output file: .png, .svg or .pdf (default satsynth.png; a "
+                           "directory: DIR/NAME.png)")
         s.set_defaults(func=fn)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import statistics
 from fractions import Fraction
 
+from ..abstraction.domain import check as check_domain
 from ..errors import SpecError
 from ..model.system import System
 from ..verify.prove import Status
@@ -47,6 +48,7 @@ def cmd_verify_reach(args) -> int:
         raise SpecError("spec", "a finite abstraction has no dynamics to verify",
                         "give a system spec")
     mutation = _parse_mutation(args.mutate, spec.state_names) if args.mutate else None
+    check_domain(spec)   # f undefined on a cell is bad input (exit 2), as for `run`
     prog = progress_of(args)
     runner = make_runner(args.dask, args.scheduler, args.jobs, args.checkpoint, args.batch)
     try:

@@ -20,7 +20,8 @@ from ..errors import SpecError
 from ..model.grid import Grid
 from ..synthesis.certificate import NO_RANK, Certificate
 from ..synthesis.controller import NO_INPUT
-from .runs import grid_from_json, grid_to_json
+from .runs import (Source, grid_from_json, grid_to_json, npz_array, npz_meta, open_npz,
+                   source_name, typed_array)
 
 FORMAT = "satsynth-certificate"
 VERSION = 1
@@ -44,54 +45,37 @@ def save(cert: Certificate, grid: Grid | None, inputs: list | None, path) -> Pat
     return p
 
 
-def load(path) -> tuple[Certificate, Grid | None, list | None]:
-    """Read ``certificate.npz``: (certificate, grid, input vectors), every field checked."""
-    p = Path(path)
-    if not p.exists():
-        raise SpecError(str(path), "no such file", "check the path")
-    try:
-        arch = np.load(p, allow_pickle=False)
-        meta = json.loads(str(arch["meta"]))
-    except Exception as exc:   # corrupt archive or meta: bad input
-        raise SpecError(str(path), f"cannot be read as a satsynth certificate ({exc})",
-                        "give a certificate.npz written by `satsynth run` or by the format "
-                        "of docs/file-formats.md") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        got = meta.get("format") if isinstance(meta, dict) else None
-        raise SpecError(str(path), f"is a {got!r} file, expected {FORMAT!r}",
-                        "give a certificate.npz")
-    if int(meta.get("version", 0)) > VERSION:
-        raise SpecError(str(path), f"format version {meta['version']} is newer than {VERSION}",
-                        "upgrade satsynth")
-    arrays = {}
-    for key, kind in (("w_under", "b"), ("table", "i"), ("rank", "i")):
-        if key not in arch:
-            raise SpecError(f"{path}:{key}", "missing", "a certificate has w_under, table, rank")
-        v = arch[key]
-        if v.ndim != 1 or v.dtype.kind not in (kind, "b" if kind == "b" else "u"):
-            raise SpecError(f"{path}:{key}", f"has dtype {v.dtype} and shape {v.shape}",
-                            "give a 1-D " + ("bool" if kind == "b" else "integer") + " array")
-        arrays[key] = v
-    n = len(arrays["w_under"])
-    for key in ("table", "rank"):
-        if len(arrays[key]) != n:
-            raise SpecError(f"{path}:{key}", f"has {len(arrays[key])} entries for {n} cells",
-                            "give one entry per grid cell")
+def load(path: Source, where: str | None = None) -> tuple[Certificate, Grid | None, list | None]:
+    """Read ``certificate.npz`` (a path, or the checked bytes of a run directory's file with
+    ``where`` naming it): (certificate, grid, input vectors), every field checked."""
+    where = source_name(path, where)
+    arch = open_npz(path, where)
+    meta = npz_meta(arch, FORMAT, where)
+    w = npz_array(arch, "w_under", where)
+    if w.ndim != 1 or w.dtype.kind != "b":
+        raise SpecError(f"{where}:w_under", f"has dtype {w.dtype} and shape {w.shape}",
+                        "give a 1-D bool array, one entry per grid cell")
+    n = len(w)
+    table = typed_array(arch, "table", where, "i", (n,))
+    rank = typed_array(arch, "rank", where, "i", (n,))
+    inputs = meta.get("inputs")
+    if inputs is not None and not isinstance(inputs, list):
+        raise SpecError(f"{where}:meta.inputs", "is not a list of input vectors",
+                        "write the inputs as in controller.npz")
     allowed = None
-    if "allowed" in arch:
-        allowed = arch["allowed"]
-        if allowed.ndim != 2 or allowed.shape[0] != n or allowed.dtype.kind != "b":
-            raise SpecError(f"{path}:allowed", f"has dtype {allowed.dtype} and shape "
+    if "allowed" in arch.files:
+        allowed = npz_array(arch, "allowed", where)
+        if allowed.ndim != 2 or allowed.shape[0] != n or allowed.dtype.kind != "b" or (
+                inputs is not None and allowed.shape[1] != len(inputs)):
+            raise SpecError(f"{where}:allowed", f"has dtype {allowed.dtype} and shape "
                             f"{allowed.shape}", f"give a bool array of shape ({n}, inputs)")
-    try:
-        grid = grid_from_json(meta.get("grid"))
-    except (KeyError, TypeError, ValueError, ZeroDivisionError) as exc:
-        raise SpecError(f"{path}:meta.grid", f"is not a grid ({exc})",
-                        "write it as in sets.npz") from None
+    grid = grid_from_json(meta.get("grid"), f"{where}:meta.grid")
     if grid is not None and grid.size != n:
-        raise SpecError(f"{path}:w_under", f"has {n} cells but the grid has {grid.size}",
+        raise SpecError(f"{where}:w_under", f"has {n} cells but the grid has {grid.size}",
                         "give one entry per grid cell")
-    cert = Certificate(arrays["w_under"].astype(bool), arrays["table"].astype(np.int32),
-                       arrays["rank"].astype(np.int32), allowed,
-                       dict(meta.get("info") or {}))
-    return cert, grid, meta.get("inputs")
+    info = meta.get("info") or {}
+    if not isinstance(info, dict):
+        raise SpecError(f"{where}:meta.info", "is not an object", "write info as a JSON object")
+    cert = Certificate(w.astype(bool), table.astype(np.int32), rank.astype(np.int32), allowed,
+                       dict(info))
+    return cert, grid, inputs

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import IO
 
 from ..errors import SpecError
 from ..model.geometry import Geometry
@@ -19,14 +20,19 @@ def write_geometry(result, out_dir) -> None:
         (Path(out_dir) / NAME).write_text(json.dumps(geo.to_json()))
 
 
-def read_geometry(path) -> Geometry:
-    """Read ``geometry.json`` (a missing or damaged one is a SpecError naming the file)."""
-    p = Path(path)
-    if not p.exists():
-        raise SpecError(str(p), "no such file", "rerun `satsynth run` to write it")
+def read_geometry(path: str | Path | IO[bytes], where: str | None = None) -> Geometry:
+    """Read ``geometry.json`` (a path, or a run directory's checked bytes with ``where`` naming
+    it); a missing or damaged one is a SpecError naming the file."""
+    name = where or str(getattr(path, "name", path))
     try:
-        d = json.loads(p.read_text())
+        if isinstance(path, (str, Path)):
+            if not Path(path).exists():
+                raise SpecError(name, "no such file", "rerun `satsynth run` to write it")
+            raw = Path(path).read_bytes()
+        else:
+            raw = path.read()
+        d = json.loads(raw.decode())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SpecError(str(p), f"cannot be read ({type(exc).__name__})",
+        raise SpecError(name, f"cannot be read ({type(exc).__name__})",
                         "rerun `satsynth run`") from None
-    return Geometry.from_json(d, str(p))
+    return Geometry.from_json(d, name)

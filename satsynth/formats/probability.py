@@ -17,7 +17,8 @@ import numpy as np
 from ..errors import SpecError
 from ..model.grid import Grid
 from ..synthesis.value import ProbabilityResult
-from .runs import grid_from_json, grid_to_json
+from .runs import (Source, grid_from_json, grid_to_json, npz_meta, open_npz, source_name,
+                   typed_array)
 
 FORMAT = "satsynth-probability"
 VERSION = 1
@@ -34,45 +35,44 @@ def save_probability(p: ProbabilityResult, grid: Grid | None, path, cell_names=N
             "method": p.method, "no_input": -1,
             "meaning": "v_lower[i] <= P(reach W_under) from every point of cell i under the "
                        "controller (controller.npz inside W_under, this table outside)"}
-    np.savez_compressed(path, meta=json.dumps(meta), v_lower=np.asarray(p.v_lower, np.float64),
-                        controller=np.asarray(p.table, np.int32))
+    with open(path, "wb") as fh:   # (exactly this name: numpy would append .npz to another)
+        np.savez_compressed(fh, meta=json.dumps(meta), v_lower=np.asarray(p.v_lower, np.float64),
+                            controller=np.asarray(p.table, np.int32))
 
 
-def load_probability(path) -> tuple[ProbabilityResult, Grid | None]:
-    """Read ``probability.npz`` (checked: format, version, shapes, dtypes, ranges)."""
-    p = Path(path)
-    if not p.exists():
-        raise SpecError(str(path), "no such file", "run `satsynth run SPEC --probability` first")
-    try:
-        arch = np.load(p, allow_pickle=False)
-        meta = json.loads(str(arch["meta"]))
-        v, c = arch["v_lower"], arch["controller"]
-    except Exception as exc:   # corrupt, or not a satsynth probability file
-        raise SpecError(str(path), f"is not a readable probability.npz ({type(exc).__name__})",
-                        "give a file written by `satsynth run --probability`") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise SpecError(str(path), f"is not a {FORMAT!r} file", "give probability.npz of a run")
-    if not isinstance(meta.get("version"), int) or meta["version"] > VERSION:
-        raise SpecError(str(path), f"format version {meta.get('version')!r} is not supported",
-                        f"this satsynth reads version {VERSION}")
+def load_probability(path: Source, where: str | None = None
+                     ) -> tuple[ProbabilityResult, Grid | None]:
+    """Read ``probability.npz`` (a path, or a run directory's checked bytes with ``where``
+    naming it; checked: format, version, shapes, dtypes, ranges)."""
+    where = source_name(path, where)
+    if isinstance(path, (str, Path)) and not Path(path).exists():
+        raise SpecError(where, "no such file", "run `satsynth run SPEC --probability` first")
+    arch = open_npz(path, where)
+    meta = npz_meta(arch, FORMAT, where)
     n = meta.get("n_cells")
-    if v.dtype != np.float64 or c.dtype != np.int32 or v.shape != (n,) or c.shape != (n,):
-        raise SpecError(str(path), "v_lower / controller have the wrong type or length",
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise SpecError(where, f"meta n_cells {n!r} is not a cell count",
+                        "give a file written by satsynth")
+    v = typed_array(arch, "v_lower", where, "f", (n,))
+    c = typed_array(arch, "controller", where, "i", (n,))
+    if v.dtype != np.float64 or c.dtype != np.int32:
+        raise SpecError(where, "v_lower / controller are not float64 / int32",
                         "give a file written by satsynth")
     if not (np.isfinite(v).all() and (v >= 0).all() and (v <= 1).all()):
-        raise SpecError(str(path), "v_lower is not a probability in every cell",
+        raise SpecError(where, "v_lower is not a probability in every cell",
                         "give a file written by satsynth")
     if (c < -1).any() or ((c >= 0) & (v <= 0)).any():
-        raise SpecError(str(path), "the controller has an input where V = 0 or a negative index",
+        raise SpecError(where, "the controller has an input where V = 0 or a negative index",
+                        "give a file written by satsynth")
+    grid = grid_from_json(meta.get("grid"), f"{where}:grid")
+    if grid is not None and grid.size != n:
+        raise SpecError(where, f"{n} cells on a grid of {grid.size}",
                         "give a file written by satsynth")
     try:
-        grid = grid_from_json(meta.get("grid"))
-        if grid is not None and grid.size != n:
-            raise ValueError("grid size")
         res = ProbabilityResult(v, c, float(meta["tolerance"]), int(meta["max_iterations"]),
                                 int(meta["iterations"]), float(meta["residual"]),
                                 meta.get("noise"), str(meta.get("method", "sort")))
     except (KeyError, TypeError, ValueError) as exc:
-        raise SpecError(str(path), f"has an incomplete or inconsistent meta entry ({exc})",
+        raise SpecError(where, f"has an incomplete or inconsistent meta entry ({exc})",
                         "give a file written by satsynth") from None
     return res, grid

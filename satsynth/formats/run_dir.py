@@ -1,14 +1,14 @@
 """A run directory read back as the :class:`~satsynth.synthesis.pipeline.RunResult` that wrote
 it: ``satsynth.load_run(DIR)`` (docs/file-formats.md).
 
-Built on the readers of :mod:`.runs` (``summary.json``, ``sets.npz``, ``controller.npz``,
-``abstraction.npz`` when saved) and ``geometry.json``. Without ``abstraction.npz`` the result
+Read through the manifest (:func:`.manifest.open_run`): ``summary.json``, ``sets.npz``,
+``controller.npz``, ``geometry.json``, ``probability.npz`` and ``abstraction.npz`` when
+present, every file checked against its sha256 first. Without ``abstraction.npz`` the result
 carries the cells (grid, valid cells, targets) but not the successor relations: asking for them
 says so and how to get them (``satsynth run --save-abstraction``).
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +18,7 @@ from ..abstraction.relation import Relation
 from ..errors import SpecError
 from ..model.geometry import Geometry
 from ..synthesis.pipeline import RunResult
-from . import runs
-from .geometry_file import NAME as GEOMETRY, read_geometry
+from .manifest import open_run
 
 
 class NotSaved(Relation):
@@ -41,46 +40,55 @@ class NotSaved(Relation):
     sizes = count_in = members = edges = reverse = _missing
 
 
-def load_run(path) -> RunResult:
+def load_run(path, spec=None) -> RunResult:
     """The :class:`RunResult` of a ``satsynth run`` directory: the same sets, controller,
     times, iteration counts and geometry (``summary()`` equal to ``summary.json`` but for
-    ``peak_memory_mb``, which is this process's)."""
-    d = Path(path)
-    if not d.is_dir():
-        raise SpecError(str(d), "is not a directory", "give a directory written by `satsynth run`")
-    sp = d / "summary.json"
-    if not sp.exists():
-        raise SpecError(str(d), "has no summary.json", "give a directory written by `satsynth run`")
-    try:
-        s = json.loads(sp.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SpecError(str(sp), f"is not JSON ({exc})", "rerun `satsynth run`") from None
-    sets, grid = runs.load_sets(d / "sets.npz")
-    ctrl = runs.load_controller(d / "controller.npz")
-    geo = read_geometry(d / GEOMETRY) if (d / GEOMETRY).exists() else None
+    ``peak_memory_mb``, which is this process's). The directory is opened through its manifest
+    (:func:`.manifest.open_run`: every file's sha256 checked); with ``spec`` (a system or the
+    path of its TOML) a run of another system is refused."""
+    from ..abstraction.finite import load as load_spec
+    if isinstance(spec, (str, Path)):
+        spec = load_spec(spec)
+    run = open_run(path, spec, field_=str(path))
+    d = run.path
+    s = run.summary()
+    sets = run.sets()
+    ctrl = run.controller()
+    geo = run.geometry()
     n_cells = len(ctrl.table)
-    if (d / "abstraction.npz").exists():
-        a = runs.load_abstraction(d / "abstraction.npz")
-    else:
-        if geo is not None:
-            valid = geo.valid
-        elif int(s.get("cells", -1)) == n_cells:
-            valid = np.ones(n_cells, dtype=bool)
+    try:
+        if run.has("abstraction.npz"):
+            a = run.abstraction()
         else:
-            raise SpecError(str(d), "has neither geometry.json nor abstraction.npz, and not "
-                            "every cell is a state", "rerun `satsynth run` with this version")
-        st = s.get("abstraction", {})
-        U = int(s["inputs"])
-        a = Abstraction(n_cells, U, valid, sets["b_under"], sets["b_over"],
-                        NotSaved(n_cells, U, int(st.get("fo_successor_cells", 0)), "Fo", str(d)),
-                        NotSaved(n_cells, U, int(st.get("fu_successor_cells", 0)), "Fu", str(d)),
-                        grid=grid, inputs=ctrl.inputs,
-                        cell_names=list(geo.cell_names) if geo is not None and geo.cell_names
-                        else None,
-                        info={"eta_effective": s.get("eta"), "grid_n": s.get("grid_n"),
-                              **({"faces": st["faces"]} if "faces" in st else {})})
-    if geo is None:
-        geo = Geometry.of_cells(s["name"], a.grid, a.valid, a.inputs, a.cell_names)
-    return RunResult(s["name"], s["backend"], a, sets, ctrl, dict(s.get("times", {})),
-                     dict(s.get("backend_stats", {})), dict(s.get("iterations", {})),
-                     dict(s.get("cpu_times", {})), geometry=geo)
+            if geo is not None:
+                valid = geo.valid
+            elif int(s.get("cells", -1)) == n_cells:
+                valid = np.ones(n_cells, dtype=bool)
+            else:
+                raise SpecError(str(d), "has neither geometry.json nor abstraction.npz, and not "
+                                "every cell is a state", "rerun `satsynth run` with this version")
+            st = s.get("abstraction", {})
+            U = int(s["inputs"])
+            a = Abstraction(n_cells, U, valid, sets["b_under"], sets["b_over"],
+                            NotSaved(n_cells, U, int(st.get("fo_successor_cells", 0)), "Fo",
+                                     str(d)),
+                            NotSaved(n_cells, U, int(st.get("fu_successor_cells", 0)), "Fu",
+                                     str(d)),
+                            grid=ctrl.grid, inputs=ctrl.inputs,
+                            cell_names=list(geo.cell_names) if geo is not None and
+                            geo.cell_names else None,
+                            info={"eta_effective": s.get("eta"), "grid_n": s.get("grid_n"),
+                                  **({"faces": st["faces"]} if "faces" in st else {})})
+        if geo is None:
+            geo = Geometry.of_cells(s["name"], a.grid, a.valid, a.inputs, a.cell_names)
+        result = RunResult(s["name"], s["backend"], a, sets, ctrl, dict(s.get("times", {})),
+                           dict(s.get("backend_stats", {})), dict(s.get("iterations", {})),
+                           dict(s.get("cpu_times", {})), geometry=geo)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise SpecError(run.where("summary.json"), f"lacks or mistypes a field ({exc!r})",
+                        "rerun `satsynth run`") from None
+    if run.has("probability.npz"):
+        result.probability = run.probability()
+        ctrl.reach_table = result.probability.table
+    result.system = run.system
+    return result

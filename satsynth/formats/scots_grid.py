@@ -173,7 +173,7 @@ class ScotsGrid:
 
     @property
     def size(self) -> int:
-        return int(np.prod(self.n)) if self.dim else 1
+        return math.prod(self.n)   # (exact: np.prod would wrap around on a huge corrupt grid)
 
     def points(self, ids) -> np.ndarray:
         """Grid points of the given ids (dimension 0 fastest), as floats ``(len, dim)``."""

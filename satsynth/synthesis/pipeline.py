@@ -46,7 +46,8 @@ def peak_memory_mb() -> float:
 class RunResult:
     """What one run computed: the abstraction, every set as a cell mask, the controller, the
     time of each phase (wall and CPU), iteration counts and backend statistics; ``geometry``
-    says what the cells are (boxes, names; :class:`~satsynth.model.geometry.Geometry`).
+    says what the cells are (boxes, names; :class:`~satsynth.model.geometry.Geometry`);
+    ``system`` is the system it came from (what a run directory's manifest identifies it by).
 
     In a notebook: ``grid_sets()``, ``to_json()``, ``plot(ax, kind, slice)`` and an HTML
     summary (:mod:`satsynth.synthesis.views`)."""
@@ -64,6 +65,7 @@ class RunResult:
     probability: ProbabilityResult | None = None     # step two (SPEC §9), when asked
     #: (W̲, C, r) of SPEC §10, written as certificate.npz by ``formats.runs.save_run``
     certificate: Certificate | None = None
+    system: System | None = None    # the system the abstraction came from (None: given directly)
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
@@ -248,6 +250,7 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
         r.geometry = Geometry.of_system(spec, a.valid)
     if phi_override is not None and r.certificate is not None:
         r.certificate.info["phi_override"] = True   # Φ came from elsewhere (e.g. --tighten)
+    r.system = spec if isinstance(spec, System) else None
     r.times = {"abstraction": t_abs, **r.times}
     r.cpu_times = {"abstraction": c_abs, **r.cpu_times}
     if probability:

@@ -30,8 +30,16 @@ DEFAULT_RLIMIT = 2_000_000
 #: the wall-clock safety net per attempt: far above what DEFAULT_RLIMIT allows even on a loaded
 #: machine, so that the deterministic limit, not the clock, ends a hard query
 SAFETY_TIMEOUT = 120.0
-#: bisections of the cell on spurious models (Taylor relaxations) before a face is undecided
-SPLIT_DEPTH = 2
+#: bisections of the cell on spurious models (Taylor relaxations) before a face is undecided.
+#: One: a face that a Taylor model cannot settle on the whole cell is, in practice, one that f
+#: touches at an irrational point (e.g. ``0.1·sin(x2)`` reaching its maximum at π/2 exactly on
+#: the line) — no bisection settles it, and each level doubles the queries (issue 10's fuzz
+#: spec: 17 such faces took 32 s CPU at depth 2, fewer at depth 1; the budget below bounds it)
+SPLIT_DEPTH = 1
+#: z3 attempts one abstraction may spend on faces at most (deterministic, like the rlimit):
+#: the claims beyond it stay undecided (the float rule's conservative answer, sound) and are
+#: counted as ``skipped``; VdP asks at most 4 faces of z3 at any η measured, dubins none
+DEFAULT_QUERY_BUDGET = 200
 
 
 class Z3FaceDecider:
@@ -40,10 +48,12 @@ class Z3FaceDecider:
     seconds over every call."""
 
     def __init__(self, system: System, rlimit: int = DEFAULT_RLIMIT,
-                 timeout: float = SAFETY_TIMEOUT):
+                 timeout: float = SAFETY_TIMEOUT, query_budget: int = DEFAULT_QUERY_BUDGET):
         self.system, self.rlimit, self.timeout = system, rlimit, timeout
+        self.query_budget = query_budget
         self.stats: dict[str, Any] = {"claims": 0, "queries": 0, "proved": 0, "refuted": 0,
-                                      "unknown": 0, "z3_cpu_seconds": 0.0, "seconds": 0.0}
+                                      "unknown": 0, "skipped": 0, "z3_cpu_seconds": 0.0,
+                                      "seconds": 0.0}
 
     def __call__(self, claims: Sequence[FaceClaim]) -> list:
         system, grid = self.system, self.system.grid
@@ -51,11 +61,15 @@ class Z3FaceDecider:
         out: list = []
         t0 = time.perf_counter()
         for c in claims:
+            self.stats["claims"] += 1
+            if self.stats["queries"] >= self.query_budget:
+                self.stats["skipped"] += 1
+                out.append(None)
+                continue
             lo, hi = cell_rational_box(grid, c.cell)
             r = check_face(system.dynamics[c.input][c.dim], names, lo, hi, c.side, c.bound,
                            self.timeout, hint=0.0, split_depth=SPLIT_DEPTH, retries=1,
                            strict=c.strict, rlimit=self.rlimit)
-            self.stats["claims"] += 1
             self.stats["queries"] += r["attempts"]
             self.stats["z3_cpu_seconds"] += r["cpu"]
             if r["status"] == Status.PROVED:
@@ -72,8 +86,9 @@ class Z3FaceDecider:
 
 
 def z3_face_decider(system: System, *, rlimit: int = DEFAULT_RLIMIT,
-                    timeout: float = SAFETY_TIMEOUT) -> Z3FaceDecider:
+                    timeout: float = SAFETY_TIMEOUT,
+                    query_budget: int = DEFAULT_QUERY_BUDGET) -> Z3FaceDecider:
     """The z3 :data:`~satsynth.abstraction.faces.FaceDecider` of ``system`` (the module
     docstring): pass it as ``face_decider`` to :func:`satsynth.abstraction.abstract` or
     :func:`satsynth.synthesis.pipeline.run`."""
-    return Z3FaceDecider(system, rlimit, timeout)
+    return Z3FaceDecider(system, rlimit, timeout, query_budget)
