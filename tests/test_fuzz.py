@@ -4,7 +4,8 @@ huge; bounds swapped; expressions broken; files truncated, replaced by garbage o
 directory — and given to every command with mutated arguments and output paths that are files,
 directories, missing or nested under a file.
 
-Every outcome must be exit 0 or exit 2 — never exit 1, never a traceback or an "internal error",
+Every outcome must be exit 0 or exit 2 — never exit 1 (but for ``check``, whose exit 1 is its
+verdict "refuted" or "not certified"), never a traceback or an "internal error",
 never a warning leaking from numpy — and nothing may be written outside the case's own
 temporary directory. ``SATSYNTH_FUZZ=N`` sets the number of cases (default
 :data:`DEFAULT_CASES`, the same cases every run; the issue's long run is ``SATSYNTH_FUZZ=10000``,
@@ -195,7 +196,8 @@ def _out_path(case: Path, kind: str, spec: Path) -> str:
 
 
 RUN_FILES = ["sets.npz", "controller.npz", "summary.json", "manifest.json", "a.json",
-             "a.json.gz", "scs/controller.scs", "scs/w_under.scs"]
+             "a.json.gz", "scs/controller.scs", "scs/w_under.scs", "certificate.npz",
+             "geometry.json"]
 
 
 def _damage_run(run: Path, how: str, which: int) -> None:
@@ -217,7 +219,7 @@ def _damage_run(run: Path, how: str, which: int) -> None:
 def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
     cmd = draw(st.sampled_from(["run", "run", "run", "simulate", "plot", "export", "verify-reach",
                                 "crosscheck", "abstraction-export", "abstraction-run",
-                                "scots-export", "scots-import"]))
+                                "scots-export", "scots-import", "check", "check"]))
     eta = draw(st.sampled_from(ETAS))
     eta_args = ["--eta", *eta.split()] if eta else []
     out = _out_path(case, draw(st.sampled_from(OUTS)), spec)
@@ -230,7 +232,9 @@ def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
             argv += ["--out", out]
         argv += draw(st.sampled_from([[], ["--force"], ["--cold"], ["--tighten"],
                                       ["--tighten-where", "all"], ["--backend", "bdd"],
-                                      ["--save-abstraction"]]))
+                                      ["--save-abstraction"], ["--probability"],
+                                      ["--probability", "--tolerance", "0"],
+                                      ["--probability", "--max-iterations", "-1"]]))
     elif cmd in ("simulate", "plot"):
         argv = [cmd, str(spec), *eta_args, "--steps", _sometimes(draw, "3", draw(st.sampled_from(
                 ["0", "-1", "x"]))), "--seed", _sometimes(draw, "7", "-1")]
@@ -241,6 +245,17 @@ def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
                 ["nan,0", "1", "a,b", "1e308,1", "inf,0", "5,5"])))]
         argv += (["--out", out] if cmd == "simulate" else ["-o", out + ".png", "--trajectories",
                                                              "1"]) if draw(st.booleans()) else []
+        if draw(st.integers(0, 3)) == 0:   # step two: `simulate --probability`, `plot --probability`
+            argv += ["--probability"] + (["--states", "2", "--runs", "2", "--horizon", "5"]
+                                         if cmd == "simulate" else [])
+    elif cmd == "check":   # #14's checker on the valid run's files (or damaged ones)
+        argv = ["check", str(spec), *eta_args, "--no-dask", "--jobs", "1", "--timeout", "2"]
+        argv += draw(st.sampled_from([["--run", str(run)], ["--run", str(run)],
+                                      ["--certificate", str(run / "certificate.npz")],
+                                      ["--scots", str(run / "scs" / "controller.scs")],
+                                      ["--controller", str(run / "controller.npz")],
+                                      ["--certificate", str(spec)], ["--run", out], []]))
+        argv += draw(st.sampled_from([["--no-z3"], ["--no-z3"], ["--json"], []]))
     elif cmd == "export":
         argv = ["export", str(spec), *eta_args, "--what", draw(st.sampled_from(["w_over", "f_under",
                 "controller"])), "-o", out]
@@ -323,7 +338,7 @@ def test_fuzz_cli(valid_run, cases_dir, data):
         shutil.copytree(valid_run, run)
         _damage_run(run, data.draw(st.sampled_from(["none"] * 6 + ["truncate", "garbage", "dir",
                                                                   "missing"]), label="damage"),
-                    data.draw(st.integers(0, 7), label="which file"))
+                    data.draw(st.integers(0, len(RUN_FILES) - 1), label="which file"))
         argv = data.draw(command(case, spec, run), label="argv")
         os.chdir(case)
         out, err = io.StringIO(), io.StringIO()
@@ -332,7 +347,9 @@ def test_fuzz_cli(valid_run, cases_dir, data):
             warnings.simplefilter("always")
             rc = main(argv)
         err_text = err.getvalue()
-        assert rc in (0, 2), (argv, rc, err_text)
+        verdict = argv[0] == "check" and rc == 1 and any(
+            v in out.getvalue() for v in ("REFUTED", "NOT CERTIFIED", '"certified": false'))
+        assert rc in (0, 2) or verdict, (argv, rc, err_text)   # check: exit 1 is its verdict
         assert "Traceback" not in err_text and "internal error" not in err_text, (argv, err_text)
         if rc == 2:   # one message (argparse's usage errors: "satsynth CMD: error: ...")
             last = err_text.strip().splitlines()[-1]
