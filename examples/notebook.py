@@ -71,7 +71,7 @@ fig.savefig(OUT / "dubins.png")
 # the same object.
 
 # %%
-runs.save_run(robot, OUT / "robot-run")
+runs.save_run(robot, OUT / "robot-run", force=True)   # (rerunnable: replaces its own run)
 again = satsynth.load_run(OUT / "robot-run")
 print("same W_under:", bool((again.sets["w_under"] == robot.sets["w_under"]).all()))
 print(again.to_json()[:60], "...")

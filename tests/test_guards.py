@@ -203,6 +203,30 @@ def test_ctrl_c_is_exit_130(tmp_path, capsys, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_ctrl_c_inside_a_sat_solver_is_exit_130(tmp_path, capsys, monkeypatch):
+    """pysat's solvers turn SIGINT into ``pysolvers.error("Caught keyboard interrupt")``: it was
+    reported as an internal error (found by a newcomer interrupting `check`)."""
+    import pysolvers
+
+    def interrupted(*a, **k):
+        raise pysolvers.error("Caught keyboard interrupt")
+    monkeypatch.setattr(pipeline, "run", interrupted)
+    rc, out, err = run_cli(capsys, ["run", ROBOT, "--out", str(tmp_path / "r")])
+    assert rc == 130 and err == "satsynth: interrupted\n"
+    assert list(tmp_path.iterdir()) == []
+    def other(*a, **k):   # any other solver error stays an internal error
+        raise pysolvers.error("something else")
+    monkeypatch.setattr(pipeline, "run", other)
+    rc, out, err = run_cli(capsys, ["run", ROBOT, "--out", str(tmp_path / "r")])
+    assert rc == 1 and "internal error" in err
+
+
+def test_samples_with_x0_is_refused(capsys):
+    rc, out, err = run_cli(capsys, ["simulate", ROBOT, "--eta", "0.25", "--x0", "0.3,0.3",
+                                    "--samples", "3"])
+    one_error(rc, err, "--samples", "has no effect with --x0", "drop --samples")
+
+
 def test_ctrl_c_while_writing_a_run_leaves_nothing(tmp_path, monkeypatch):
     from satsynth.formats import runs
     r = pipeline.run(load_example("robot", [0.25]), extras=False)

@@ -80,6 +80,12 @@ def join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def is_interrupt(exc: BaseException) -> bool:
+    """Ctrl-C seen inside a solver's C code: pysat's solvers turn SIGINT into their own
+    ``pysolvers.error("Caught keyboard interrupt")`` instead of a :class:`KeyboardInterrupt`."""
+    return type(exc).__module__ == "pysolvers" and "keyboard interrupt" in str(exc).lower()
+
+
 def main(argv=None) -> int:
     """The command line: run one command and return its exit code (0 success, 2 bad input,
     1 internal or solver failure, 130 interrupted)."""
@@ -117,6 +123,9 @@ def main(argv=None) -> int:
         print(f"satsynth: error: {memory_error_message(args)}", file=sys.stderr)
         return 2
     except Exception as exc:
+        if is_interrupt(exc):
+            print("satsynth: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if args.debug:
             raise
         print(f"satsynth: internal error: {type(exc).__name__}: {exc} (rerun with --debug for "

@@ -72,7 +72,7 @@ def _initial_states(args, spec, sets, rng, x0=None):
     if len(ids) == 0:
         raise SpecError("--samples", "W_under is empty: there is no state to start from",
                         "give --x0 or a finer grid")
-    pick = rng.choice(ids, size=args.samples, replace=True)
+    pick = rng.choice(ids, size=args.samples if args.samples is not None else 5, replace=True)
     lo, hi = spec.grid.cell_box(pick)
     return lo + (hi - lo) * rng.random(lo.shape)
 
@@ -91,7 +91,10 @@ def simulate_cmd(args, prog=None):
     cells[T+1, K], sets)."""
     spec = _system(args)
     x0 = parse_x0(args, spec)                # bad --x0 before any synthesis
-    _check_trajectories(args, spec, len(x0) if x0 is not None else args.samples)
+    if x0 is not None and getattr(args, "samples", None) is not None:
+        raise SpecError("--samples", "has no effect with --x0 (the trajectories start at the "
+                        "given states)", "drop --samples, or drop --x0 to sample from W_under")
+    _check_trajectories(args, spec, len(x0) if x0 is not None else (args.samples or 5))
     spec, ctrl, sets, _ = _controller_for(args, spec, prog)
     rng = np.random.default_rng(args.seed)
     x0 = _initial_states(args, spec, sets, rng, x0)
@@ -259,7 +262,7 @@ def register(sub) -> None:
         s.add_argument("--steps", type=int, default=200, help="time steps (default 200)")
         s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
         if name == "simulate":
-            s.add_argument("--samples", type=int, default=5,
+            s.add_argument("--samples", type=int, default=None,
                            help="number of sampled initial states (default 5)")
             s.add_argument("--out", metavar="FILE.npz", help="save the trajectories")
             add_json_arg(s)

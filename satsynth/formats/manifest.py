@@ -133,7 +133,7 @@ def check_target(path: Path | str, force: bool = False, field_: str | None = Non
             raise SpecError(name, f"{p} is a directory holding other files, not a satsynth run",
                             "give a new or empty directory")
         if entries and not force:
-            raise SpecError(name, f"{p} already holds a run", "give --force to replace it, or "
+            raise SpecError(name, f"{p} already holds a run", "give --force (force=True from Python) to replace it, or "
                             "another directory")
         if not os.access(p, os.W_OK | os.X_OK):
             raise SpecError(name, f"{p} is not writable", "check the permissions")
