@@ -21,6 +21,8 @@ from ..model.system import System
 from ..verify.check import check
 from ..verify.reach import check_options
 from ..verify.runners import make_runner
+from ..verify.checkpoint import check_path as check_checkpoint
+from .paths import check_output_file
 from .common import (Progress, add_face_args, add_memory_arg, check_memory, face_decider,
                      load_spec)
 
@@ -103,6 +105,20 @@ def _from_certificate(path, spec: System, loaded=None):
     return c.w_under, c.allowed_inputs(U), c.rank
 
 
+def _same_as_run(run, cert) -> None:
+    """The certificate of ``check --run`` must be the run's own claim: W̲ of sets.npz and the
+    input of controller.npz on it (what simulate, scots-export and load_run use) equal to the
+    certificate's — else certifying it would say nothing about the controller users run."""
+    w = run.sets()["w_under"]
+    table = np.asarray(run.controller().table)
+    if w.shape != cert.w_under.shape or not np.array_equal(w, cert.w_under):
+        raise SpecError(run.where("sets.npz"), "its W_under differs from certificate.npz's",
+                        "rerun `satsynth run` (the files are not one run's)")
+    if not np.array_equal(table[w], np.asarray(cert.table)[w]):
+        raise SpecError(run.where("controller.npz"), "its inputs on W_under differ from "
+                        "certificate.npz's", "rerun `satsynth run` (the files are not one run's)")
+
+
 def cmd_check(args) -> int:
     """Load the spec and the certificate (or controller), check it, print the verdicts."""
     check_options(args.timeout, None, args.jobs)
@@ -113,8 +129,9 @@ def cmd_check(args) -> int:
     if args.run:   # verified through its manifest, of this spec; η taken from the run
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         spec = run.system or spec
-        w, allowed, rank = _from_certificate(run.where(cert_file.FILE_NAME), spec,
-                                             run.certificate())
+        loaded = run.certificate()
+        _same_as_run(run, loaded[0])
+        w, allowed, rank = _from_certificate(run.where(cert_file.FILE_NAME), spec, loaded)
     elif args.certificate:
         w, allowed, rank = _from_certificate(args.certificate, spec)
     elif args.scots:
@@ -126,7 +143,13 @@ def cmd_check(args) -> int:
     check_memory(args, spec)
     prog = Progress(False if (args.quiet or args.json) else None)
     checkpoint = args.checkpoint
-    if checkpoint is None and args.run:
+    if checkpoint is not None:   # an output: never one of the inputs, never a run's own file
+        inputs = [args.spec, args.certificate, args.scots, args.scots_domain, args.controller]
+        if args.run:
+            inputs += [str(Path(args.run) / n) for n in manifest.RUN_FILES]
+        checkpoint = str(check_output_file(checkpoint, "--checkpoint", inputs))
+        check_checkpoint(checkpoint)
+    elif args.run:
         checkpoint = str(Path(args.run) / "check-checkpoint.jsonl")
     runner = make_runner(args.dask, args.scheduler, args.jobs, checkpoint, args.batch)
     try:

@@ -173,6 +173,29 @@ def parse_x0(args, spec) -> np.ndarray | None:
     return np.array(x0)
 
 
+def check_trajectories(args, dim: int, count: int, steps: int, count_option: str,
+                       steps_option: str = "--steps") -> None:
+    """Refuse, before any work, ``count`` simulated trajectories of ``steps`` steps that will
+    not fit in memory (``--memory-limit``, default the available memory); the message names
+    whichever of the two options is the large one."""
+    text = getattr(args, "memory_limit", None)
+    budget = resources.parse_size(text) if text is not None else resources.available_memory()
+    need = resources.trajectory_bytes(steps, count, dim)
+    if budget is None or need <= budget:
+        return
+    per_step = resources.trajectory_bytes(1, count, dim)
+    per_run = resources.trajectory_bytes(steps, 1, dim)
+    where = "allowed" if text is not None else "available"
+    what = (f"{steps:,} steps of {count:,} trajectories need about {resources.fmt_bytes(need)}, "
+            f"more than the {resources.fmt_bytes(budget)} {where}")
+    if per_step > budget:     # even one step is too much: the count is the problem
+        raise SpecError(count_option, what, f"give at most about {count_option} "
+                        f"{max(1, budget // max(1, per_run)):,}, or --memory-limit")
+    raise SpecError(steps_option, what, f"give at most about {steps_option} "
+                    f"{max(1, budget // max(1, per_step)):,}, fewer trajectories, or "
+                    "--memory-limit")
+
+
 def face_decider(spec, args=None):
     """The z3 decider of the faces exact evaluation cannot decide (SPEC §3;
     :mod:`satsynth.verify.faces`) for a system spec — every command that builds an abstraction

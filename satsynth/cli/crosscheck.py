@@ -11,9 +11,11 @@ import numpy as np
 
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
+from ..formats.atomic import atomic_file
 from ..synthesis.crosscheck import Report, crosscheck
 from ..synthesis.pipeline import SET_NAMES, build_abstraction
 from ..synthesis.views import json_default
+from .paths import check_output_dir
 from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, fmt_table,
                      load_spec, print_json, progress_of, table_stream)
 
@@ -117,6 +119,7 @@ def cmd_crosscheck(args) -> int:
     if not backends:
         raise SpecError("--backends", "no backend named", "e.g. --backends explicit,bdd,sat")
     check_backend_names(backends)
+    out_dir = check_output_dir(args.out, "--out", [args.spec]) if args.out else None
     spec = load_spec(args)
     prog = progress_of(args)
     a, t_abs = build_abstraction(spec, progress=prog.bar("abstraction"),
@@ -129,11 +132,11 @@ def cmd_crosscheck(args) -> int:
     prog.done()
     print(format_report(rep), file=table_stream(args))
     doc = report_json(rep)
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "crosscheck.json").write_text(json.dumps(doc, indent=1, default=json_default))
-        print(f"wrote {out / 'crosscheck.json'}", file=sys.stderr)
+    if out_dir is not None:
+        target = out_dir / "crosscheck.json"
+        with atomic_file(target) as tmp:
+            tmp.write_text(json.dumps(doc, indent=1, default=json_default))
+        print(f"wrote {target}", file=sys.stderr)
     if args.json:
         print_json(doc)
     if rep.failures or rep.disagreements:

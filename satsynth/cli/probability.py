@@ -13,7 +13,7 @@ from ..synthesis import pipeline
 from ..synthesis.controller import Controller
 from ..synthesis.reach_check import reach_frequency, start_states
 from ..synthesis.value import DEFAULT_TOLERANCE
-from .common import face_decider, fmt_table, load_spec, parse_x0
+from .common import check_trajectories, face_decider, fmt_table, load_spec, parse_x0
 from .paths import check_output_file
 
 
@@ -55,7 +55,13 @@ def cmd_simulate_probability(args) -> int:
     for k in ("states", "runs", "horizon"):
         if getattr(args, k) < 1:
             raise SpecError(f"--{k}", "must be at least 1", "give a positive number")
+    if getattr(args, "json", False):
+        raise SpecError("--json", "simulate --probability prints a table only",
+                        "drop --json (the per-state figures can be saved with --out FILE.npz)")
     x0 = parse_x0(args, spec)
+    # all runs of all start states are simulated side by side (a few arrays per step)
+    check_trajectories(args, spec.dim, (len(x0) if x0 is not None else args.states) * args.runs,
+                       8, "--runs")
     npz = check_output_file(args.out, "--out", [args.spec]) if args.out is not None else None
     spec, ctrl, w_under, v = _step_two(args, spec)
     rng = np.random.default_rng(args.seed)

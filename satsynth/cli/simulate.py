@@ -3,6 +3,7 @@ figures of a run — the paper's Fig. 3, the controller, the probability bound (
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,10 +14,11 @@ from ..formats.atomic import atomic_file
 from ..model.geometry import Geometry
 from ..model.system import System
 from ..plot import figure, parse_view, write_figure
-from ..synthesis import pipeline, resources
+from ..synthesis import pipeline
 from ..synthesis.controller import simulate
 from .common import (add_face_args, add_json_arg, add_spec_args, check_memory, face_decider,
-                     fmt_table, load_spec, parse_x0, print_json, progress_of, table_stream)
+                     fmt_table, load_spec, parse_x0, print_json, progress_of, table_stream,
+                     check_trajectories)
 from .paths import SAFE_NAME, check_output_file
 from .probability import add_simulate_args, cmd_simulate_probability
 
@@ -39,7 +41,7 @@ def _controller_for(args, spec: System, prog=None):
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         recorded = run.summary().get("backend") if run.has("summary.json") else None
         system = run.system if run.system is not None else spec
-        return system, run.controller(), run.sets(), recorded
+        return system, run.controller(), _complete_sets(run.sets(), system), recorded
     check_memory(args, spec)
     backend = str(getattr(args, "backend", None) or "explicit")
     r = pipeline.run(spec, backend=backend, extras=False,
@@ -51,18 +53,29 @@ def _controller_for(args, spec: System, prog=None):
     return spec, r.controller, r.sets, backend
 
 
+def _complete_sets(sets: dict, system: System) -> dict:
+    """The sets a figure and the trajectory table need, for a run that holds W̲ only (one
+    written by ``scots-import``): the targets from the spec, W̄ unknown — drawn and counted as
+    W̲, and said so on stderr."""
+    if "w_under" not in sets:
+        raise SpecError("--run", "the run holds no set w_under", "give a run of `satsynth run` "
+                        "or `satsynth scots-import` of a controller")
+    out = dict(sets)
+    if "b_under" not in out or "b_over" not in out:
+        out["b_under"], out["b_over"] = system.target_masks()
+    if "w_over" not in out:
+        out["w_over"] = out["w_under"]
+        print("satsynth: note: the run holds W_under only (imported): W_over is unknown and "
+              "shown as W_under", file=sys.stderr)
+    return out
+
+
 def _check_trajectories(args, spec, count: int) -> None:
     """Refuse trajectories that will not fit in memory (``--steps`` × trajectories)."""
-    text = getattr(args, "memory_limit", None)
-    budget = resources.parse_size(text) if text is not None else resources.available_memory()
-    need = resources.trajectory_bytes(args.steps, count, spec.dim)
-    if budget is not None and need > budget:
-        most = max(1, budget // max(1, resources.trajectory_bytes(1, count, spec.dim)))
-        raise SpecError("--steps", f"{args.steps:,} steps of {count} trajectories need about "
-                        f"{resources.fmt_bytes(need)}, more than the {resources.fmt_bytes(budget)} "
-                        f"{'allowed' if text is not None else 'available'}",
-                        f"give at most about --steps {most:,}, fewer trajectories, or "
-                        "--memory-limit")
+    many = "--x0" if getattr(args, "x0", None) else (
+        "--samples" if getattr(args, "samples", None) else "--trajectories"
+        if getattr(args, "trajectories", None) else "--samples")
+    check_trajectories(args, spec.dim, count, args.steps, many)
 
 
 def _initial_states(args, spec, sets, rng, x0=None):

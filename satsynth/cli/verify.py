@@ -11,6 +11,8 @@ from ..model.system import System
 from ..verify.prove import Status
 from ..verify.reach import Report, check_options, verify
 from ..verify.runners import make_runner
+from ..verify.checkpoint import check_path as check_checkpoint
+from .paths import check_output_file
 from .common import (add_json_arg, add_spec_args, load_spec, print_json, progress_of,
                      table_stream)
 
@@ -50,7 +52,11 @@ def cmd_verify_reach(args) -> int:
     mutation = _parse_mutation(args.mutate, spec.state_names) if args.mutate else None
     check_domain(spec)   # f undefined on a cell is bad input (exit 2), as for `run`
     prog = progress_of(args)
-    runner = make_runner(args.dask, args.scheduler, args.jobs, args.checkpoint, args.batch)
+    checkpoint = None if args.checkpoint is None else str(
+        check_output_file(args.checkpoint, "--checkpoint", [args.spec]))
+    if checkpoint is not None:
+        check_checkpoint(checkpoint)
+    runner = make_runner(args.dask, args.scheduler, args.jobs, checkpoint, args.batch)
     try:
         rep = verify(spec, sample=None if args.all else args.sample, seed=args.seed,
                      timeout=args.timeout, jobs=args.jobs, progress=prog.bar("z3 proofs"),

@@ -58,6 +58,11 @@ def load(path: Source, where: str | None = None) -> tuple[Certificate, Grid | No
     n = len(w)
     table = typed_array(arch, "table", where, "i", (n,))
     rank = typed_array(arch, "rank", where, "i", (n,))
+    for key, v, hint in (("table", table, "an input index, -1 for none"),
+                         ("rank", rank, "a rank >= 0 on W_under, -1 outside")):
+        if n and (int(v.min()) < -1 or int(v.max()) > np.iinfo(np.int32).max):
+            bad = int(v.min()) if int(v.min()) < -1 else int(v.max())
+            raise SpecError(f"{where}:{key}", f"holds {bad}", f"give {hint}")   # before int32
     inputs = meta.get("inputs")
     if inputs is not None and not isinstance(inputs, list):
         raise SpecError(f"{where}:meta.inputs", "is not a list of input vectors",

@@ -57,7 +57,8 @@ VERSION = 1
 #: every file a run directory may hold (others' files: probability.npz #12, certificate.npz #14)
 RUN_FILES = frozenset({MANIFEST, "summary.json", "sets.npz", "controller.npz", "abstraction.npz",
                        "geometry.json",
-                       "probability.npz", "certificate.npz"})
+                       "probability.npz", "certificate.npz",
+                       "check-checkpoint.jsonl"})   # (check --run's proof checkpoint)
 #: the files without which a directory is no run a reader can use
 REQUIRED = ("sets.npz", "controller.npz")
 _HEX = re.compile(r"[0-9a-f]{64}")
@@ -132,8 +133,14 @@ def check_target(path: Path | str, force: bool = False, field_: str | None = Non
         if entries and not _is_run(p):
             raise SpecError(name, f"{p} is a directory holding other files, not a satsynth run",
                             "give a new or empty directory")
+        extra = sorted(e.name for e in entries if e.name not in RUN_FILES)
+        if entries and force and extra:   # --force replaces a run, never anything else
+            raise SpecError(name, f"{p} holds files that are not part of the run ("
+                            + ", ".join(extra[:5]) + (", …" if len(extra) > 5 else "") + ")",
+                            "move them out first, or give another directory")
         if entries and not force:
-            raise SpecError(name, f"{p} already holds a run", "give --force (force=True from Python) to replace it, or "
+            raise SpecError(name, f"{p} already holds a run",
+                            "give --force (force=True from Python) to replace it, or "
                             "another directory")
         if not os.access(p, os.W_OK | os.X_OK):
             raise SpecError(name, f"{p} is not writable", "check the permissions")
@@ -317,8 +324,22 @@ class Run:
         if not self.has("probability.npz"):
             raise SpecError(str(self.path), "the run has no probability.npz",
                             "rerun `satsynth run SPEC --probability`")
-        res, grid = load_probability(self.open("probability.npz"), self.where("probability.npz"))
+        where = self.where("probability.npz")
+        res, grid = load_probability(self.open("probability.npz"), where)
         self._same_grid(grid, "probability.npz")
+        fix = "rerun `satsynth run SPEC --probability`"
+        n_inputs = len(self.controller().inputs)
+        if len(res.table) and int(res.table.max()) >= n_inputs:
+            raise SpecError(where, f"its controller holds input {int(res.table.max())}, the run "
+                            f"has {n_inputs} inputs", fix)
+        w = self.sets()["w_under"]
+        if w.shape == res.v_lower.shape and ((res.v_lower[w] != 1).any()
+                                             or (res.table[w] != -1).any()):
+            raise SpecError(where, "on W_under V must be 1 and the step-two input -1", fix)
+        density = (res.noise or {}).get("density")
+        if self.system is not None and density not in (None, self.system.noise_model.density):
+            raise SpecError(where, f"its density {density!r} is not the spec's "
+                            f"{self.system.noise_model.density!r}", fix)
         return res
 
     def geometry(self):

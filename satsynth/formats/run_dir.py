@@ -51,6 +51,10 @@ def load_run(path, spec=None) -> RunResult:
         spec = load_spec(spec)
     run = open_run(path, spec, field_=str(path))
     d = run.path
+    if not run.has("summary.json"):
+        raise SpecError(str(d), "holds no summary.json (a run written by scots-import holds "
+                        "only sets and a controller)", "read it with satsynth.formats.manifest."
+                        "open_run, or give a directory written by `satsynth run`")
     s = run.summary()
     sets = run.sets()
     ctrl = run.controller()

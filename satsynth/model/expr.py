@@ -142,6 +142,14 @@ def _is(e: Expr, c) -> bool:
     return e.op == "const" and e.value == c
 
 
+def _total(e: Expr) -> bool:
+    """Defined and finite wherever its variables are (no division, sqrt, exp or negative
+    power inside): only then may ``0·e``, ``e − e`` and ``e⁰`` fold away — else the domain
+    check (issue 10) must still see e (``0/e`` never folds: it needs e ≠ 0)."""
+    return not any(n.op in ("div", "sqrt", "exp") or (n.op == "pow" and n.value < 0)
+                   for n in postorder(e))
+
+
 # -- smart constructors: fold constants and the trivial identities --------------------------
 def add(a: Expr, b: Expr) -> Expr:
     """``a + b``, constants folded."""
@@ -162,7 +170,7 @@ def sub(a: Expr, b: Expr) -> Expr:
         return a
     if _is(a, 0):
         return neg(b)
-    if a == b:
+    if a == b and _total(a):
         return ZERO
     return Expr("sub", (a, b))
 
@@ -171,7 +179,7 @@ def mul(a: Expr, b: Expr) -> Expr:
     """``a * b``, constants and ±1, 0 folded."""
     if a.op == "const" and b.op == "const":
         return const(a.value * b.value)
-    if _is(a, 0) or _is(b, 0):
+    if (_is(a, 0) and _total(b)) or (_is(b, 0) and _total(a)):
         return ZERO
     if _is(a, 1):
         return b
@@ -190,8 +198,6 @@ def div(a: Expr, b: Expr) -> Expr:
         raise SpecError("dynamics", "division by the constant 0", "fix the expression")
     if a.op == "const" and b.op == "const":
         return const(a.value / b.value)
-    if _is(a, 0):
-        return ZERO
     if _is(b, 1):
         return a
     return Expr("div", (a, b))
@@ -208,7 +214,7 @@ def neg(a: Expr) -> Expr:
 
 def power(a: Expr, k: int) -> Expr:
     """``a ** k`` for an integer k."""
-    if k == 0:
+    if k == 0 and _total(a):
         return ONE
     if k == 1:
         return a

@@ -6,7 +6,8 @@ dynamics texts) and then one line per finished task — the task's key (cell, in
 exact bounds, timeout, split depth) and its :class:`~.prove.QueryResult` list. Lines are
 appended and flushed as results stream in; a torn last line (the process was killed while
 writing) is ignored. A checkpoint of another system, or an unreadable one, is set aside (renamed
-``*.stale``) and a fresh one started: a result is reused only for exactly the same query.
+``*.stale``) and a fresh one started (a file that is not a checkpoint at all is refused, never
+renamed): a result is reused only for exactly the same query.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any, Sequence
 
+from ..errors import SpecError
 from ..model.system import System
 from .pool import payload
 from .prove import QueryResult, Status
@@ -57,6 +59,26 @@ def _result_from_json(d: dict) -> QueryResult:
     return QueryResult(**d)
 
 
+def check_path(path) -> None:
+    """Refuse (SpecError on ``--checkpoint``) a path that exists and is not a checkpoint: a
+    directory, or a file whose first line is not a checkpoint header — it would otherwise be
+    set aside or appended to. The CLI calls it before any work."""
+    p = Path(path)
+    if not p.exists():
+        return
+    if not p.is_file():
+        raise SpecError("--checkpoint", f"{p} is not a file", "give a checkpoint file")
+    try:
+        with open(p, "rb") as fh:
+            first = fh.readline().decode()
+        head = json.loads(first) if first.strip() else None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        head = {}
+    if head is not None and not (isinstance(head, dict) and head.get("format") == FORMAT):
+        raise SpecError("--checkpoint", f"{p} exists and is not a satsynth checkpoint",
+                        "give a new file name, or a checkpoint file")
+
+
 class Checkpoint:
     """An append-only store of finished tasks for one system (module docstring)."""
 
@@ -70,12 +92,12 @@ class Checkpoint:
     def _load(self) -> None:
         if not self.path.exists():
             return
+        check_path(self.path)   # never set aside (or append to) a file that is not a checkpoint
         lines = self.path.read_text().splitlines()
-        try:
-            head = json.loads(lines[0]) if lines else {}
-        except json.JSONDecodeError:
-            head = {}
-        if head.get("format") != FORMAT or head.get("system") != self.fp:
+        head = json.loads(lines[0]) if lines else {}
+        if head.get("format") != FORMAT:   # an empty file: start afresh
+            return
+        if head.get("system") != self.fp:   # a checkpoint of another system: set aside
             os.replace(self.path, self.path.with_name(self.path.name + ".stale"))
             return
         for ln in lines[1:]:
