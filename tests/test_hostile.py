@@ -177,3 +177,23 @@ def test_folding_does_not_hide_an_undefined_subexpression(tmp_path, capsys):
         one_error(rc, err, "dynamics.x1", "not defined")
     spec.write_text(text.replace('x1 = "x1 + u1"', 'x1 = "x1 + u1 + 0*sin(x1)"'))   # total
     assert cli(capsys, ["run", str(spec), "--out", str(tmp_path / "ok"), "-q"])[0] == 0
+
+
+def test_messages_say_what_differs_and_where(tmp_path, capsys):
+    """A run of a spec that differs only in σ said "not of 'spiral-gauss'" of 'spiral-gauss'; a
+    bad SCOTS grid vector named no file; a negative --memory-limit was an argparse error."""
+    gauss = EXAMPLES / "spiral-gauss.toml"
+    run = tmp_path / "g"
+    assert main(["run", str(gauss), "--out", str(run), "-q"]) == 0
+    other = tmp_path / "g2.toml"
+    other.write_text(gauss.read_text().replace("sigma = [0.05, 0.05]", "sigma = [0.04, 0.05]"))
+    assert "sigma = [0.04, 0.05]" in other.read_text()
+    rc, _, err = cli(capsys, ["simulate", str(other), "--run", str(run)])
+    one_error(rc, err, "--run", "another system", "its density differs")
+    bad = tmp_path / "bad.scs"
+    text = (EXAMPLES / "line-broken.scs").read_text()
+    bad.write_text(text.replace("1.15\n", "1.17\n", 1))
+    rc, _, err = cli(capsys, ["check", LINE, "--scots", str(bad), "--no-z3"])
+    one_error(rc, err, str(bad), "UPPER_RIGHT")
+    rc, _, err = cli(capsys, ["run", LINE, "--memory-limit", "-5G", "--out", str(tmp_path / "m")])
+    one_error(rc, err, "--memory-limit", "not a size")

@@ -43,9 +43,11 @@ def _same_grid(grid: Grid | None, spec: System, where: str) -> None:
         raise SpecError(where, "has no grid (a finite abstraction)", "give a grid certificate")
     g = spec.grid
     if (grid.n, grid.lo, grid.hi, grid.periodic) != (g.n, g.lo, g.hi, g.periodic):
-        raise SpecError(where, f"its grid ({list(grid.n)} cells, lo {[float(v) for v in grid.lo]}"
-                        f") differs from the spec's ({list(g.n)} cells, lo "
-                        f"{[float(v) for v in g.lo]})", "pass the spec and --eta it was made with")
+        def show(x: Grid) -> str:
+            return (f"{list(x.n)} cells, lo {[float(v) for v in x.lo]}, hi "
+                    f"{[float(v) for v in x.hi]}, periodic {list(x.periodic)}")
+        raise SpecError(where, f"its grid ({show(grid)}) differs from the spec's ({show(g)})",
+                        "pass the spec and --eta it was made with")
 
 
 def _from_scots(args, spec: System):

@@ -61,7 +61,7 @@ def add_global_options(p, top: bool) -> None:
 
 
 #: options whose value may start with "-" (a negative coordinate)
-_NEGATIVE_OK = ("--x0",)
+_NEGATIVE_OK = ("--x0", "--memory-limit")   # (a negative limit then gets its own message)
 _NUMBERS = re.compile(r"-[0-9.]")
 
 

@@ -92,7 +92,8 @@ def abstraction_digest(a: Abstraction) -> str:
 def spec_identity(spec: System | Abstraction) -> dict[str, Any]:
     """The manifest's ``spec`` entry of a system or an abstraction given directly."""
     if isinstance(spec, System):
-        return {"kind": "system", "digest": canonical.digest(spec), "name": spec.name}
+        return {"kind": "system", "digest": canonical.digest(spec), "name": spec.name,
+                "fields": canonical.field_digests(spec)}
     return {"kind": "abstraction", "digest": abstraction_digest(spec),
             "name": spec.info.get("name")}
 
@@ -468,10 +469,16 @@ def _match(run: Run, spec: System | Abstraction, eta: Any, field_: str) -> Syste
         return None
     if ident.get("kind") != "system" or ident.get("digest") != canonical.digest(spec):
         label = ident.get("name")
+        theirs = ident.get("fields")
+        ours = canonical.field_digests(spec)
+        differ = sorted(k for k in set(ours) | set(theirs) if ours.get(k) != theirs.get(k)) \
+            if isinstance(theirs, dict) else []
+        what = ("its " + ", ".join(differ) + (" differ" if len(differ) > 1 else " differs")
+                if differ else "the dynamics, inputs, noise (density), region, obstacles or "
+                "target differ")
         raise SpecError(field_, f"{run.path} is a run of another system"
-                        + (f" ({label!r})" if label else "") + f", not of {spec.name!r}: the "
-                        "dynamics, inputs, noise, region, obstacles or target differ",
-                        "give the spec the run was made from, or run this one")
+                        + (f" ({label!r})" if label else "") + f" than the spec {spec.name!r}: "
+                        + what, "give the spec the run was made from, or run this one")
     run_eta = run.eta
     if run_eta is None:
         raise SpecError(field_, f"{run.path} records no η", "rerun `satsynth run`")

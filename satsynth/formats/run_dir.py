@@ -47,8 +47,13 @@ def load_run(path, spec=None) -> RunResult:
     (:func:`.manifest.open_run`: every file's sha256 checked); with ``spec`` (a system or the
     path of its TOML) a run of another system is refused."""
     from ..abstraction.finite import load as load_spec
+    from ..abstraction.core import Abstraction as _A
+    from ..model.system import System
     if isinstance(spec, (str, Path)):
         spec = load_spec(spec)
+    if spec is not None and not isinstance(spec, (System, _A)):
+        raise SpecError("spec", f"a {type(spec).__name__} is not a spec",
+                        "give a System, an Abstraction, or the path of a TOML spec")
     run = open_run(path, spec, field_=str(path))
     d = run.path
     if not run.has("summary.json"):
@@ -88,6 +93,8 @@ def load_run(path, spec=None) -> RunResult:
         result = RunResult(s["name"], s["backend"], a, sets, ctrl, dict(s.get("times", {})),
                            dict(s.get("backend_stats", {})), dict(s.get("iterations", {})),
                            dict(s.get("cpu_times", {})), geometry=geo)
+    except SpecError:
+        raise
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise SpecError(run.where("summary.json"), f"lacks or mistypes a field ({exc!r})",
                         "rerun `satsynth run`") from None

@@ -275,7 +275,11 @@ def _parse_grid(lines, i, path) -> tuple[ScotsGrid, int]:
     if any(e <= 0 for e in vec["ETA"]):
         raise SpecError(f"{path}:{i + 1}", "ETA has a non-positive entry", "give positive ETA")
     g = ScotsGrid(vec["ETA"], vec["LOWER_LEFT"], vec["UPPER_RIGHT"])
-    if g.size > MAX_COUNT:        # (g.n validates the vectors)
+    try:
+        g.n                       # validates the vectors
+    except SpecError as exc:      # (named by the vector alone: say in which file and where)
+        raise SpecError(f"{path}:{i + 1}", f"{exc.field}: {exc.problem}", exc.fix) from None
+    if g.size > MAX_COUNT:
         raise SpecError(f"{path}:{i + 1}", f"a grid of {g.size} points is not plausible",
                         "check ETA, LOWER_LEFT and UPPER_RIGHT")
     return g, j

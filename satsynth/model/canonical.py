@@ -65,6 +65,13 @@ def canonical(system: System) -> dict[str, Any]:
     return out
 
 
+def field_digests(system: System) -> dict[str, str]:
+    """Per field of :func:`canonical`, a short sha256 of its value: what a reader compares to
+    say *which* fields of two systems differ (the run directory's manifest keeps them)."""
+    return {k: hashlib.sha256(json.dumps(v, sort_keys=True, separators=(",", ":")).encode())
+            .hexdigest()[:16] for k, v in canonical(system).items()}
+
+
 def digest(system: System) -> str:
     """``"sha256:<hex>"`` of :func:`canonical` serialised with sorted keys."""
     text = json.dumps(canonical(system), sort_keys=True, separators=(",", ":"))

@@ -73,7 +73,8 @@ def parse_view(geo: Geometry, slice_text: str | None = None, dims_text: str | No
     """The view of ``--slice`` (and the older ``--dims``, two names or 0-based indices)."""
     g = geo.require_grid()
     if g.dim < 2:
-        raise SpecError("plot", "a 1-dimensional state has no plane to draw", "—")
+        raise SpecError("plot", "a 1-dimensional state has no plane to draw",
+                        "use `satsynth simulate` (or summary.json and sets.npz) for a 1-D system")
     fixed: dict[int, int] = {}
     projected: list[int] = []
     for tok in [t.strip() for t in (slice_text or "").split(",") if t.strip()]:
