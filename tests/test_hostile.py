@@ -197,3 +197,12 @@ def test_messages_say_what_differs_and_where(tmp_path, capsys):
     one_error(rc, err, str(bad), "UPPER_RIGHT")
     rc, _, err = cli(capsys, ["run", LINE, "--memory-limit", "-5G", "--out", str(tmp_path / "m")])
     one_error(rc, err, "--memory-limit", "not a size")
+
+
+def test_controller_of_a_state_of_the_wrong_arity(line_run):
+    import satsynth
+    from satsynth.errors import SpecError
+    c = satsynth.load_run(line_run).controller
+    assert c([0.85]) is not None                     # the target cell [0.8, 0.9] is in W̲
+    with pytest.raises(SpecError, match="2 coordinates for a 1-dimensional state"):
+        c([0.3, 0.3])

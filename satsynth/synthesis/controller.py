@@ -70,7 +70,11 @@ class Controller:
         if self.grid is None:
             raise SpecError("controller", "a finite abstraction's controller has no states to "
                             "locate", "look the cell up in the controller's table")
-        ids = self.grid.cell_of(states)
+        arr = np.asarray(states, dtype=float)
+        if arr.ndim == 0 or arr.shape[-1] != self.grid.dim:
+            raise SpecError("state", f"{arr.shape[-1] if arr.ndim else 0} coordinates for a "
+                            f"{self.grid.dim}-dimensional state", f"give {self.grid.dim} numbers")
+        ids = self.grid.cell_of(arr)
         out = np.full(ids.shape, NO_INPUT, dtype=np.int32)
         ok = ids >= 0
         out[ok] = self.cell_input(ids[ok])
