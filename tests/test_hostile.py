@@ -206,3 +206,19 @@ def test_controller_of_a_state_of_the_wrong_arity(line_run):
     assert c([0.85]) is not None                     # the target cell [0.8, 0.9] is in W̲
     with pytest.raises(SpecError, match="2 coordinates for a 1-dimensional state"):
         c([0.3, 0.3])
+
+
+def test_simulate_run_uses_the_step_two_controller_outside_w_under(spiral_run, capsys):
+    """Issue 13 §5: with several inputs, outside W̲ the step-two controller when present. A run
+    directory's probability.npz was not read by `simulate --run` (every such state: no-input)."""
+    import satsynth
+    r = satsynth.load_run(spiral_run)
+    v, w = r.probability.v_lower, r.sets["w_under"]
+    cell = int(np.flatnonzero((v > 0) & ~w)[0])
+    lo, hi = r.abstraction.grid.cell_box(np.array([cell]))
+    x0 = ",".join(f"{c:.6f}" for c in ((lo + hi) / 2)[0])
+    rc, out, err = cli(capsys, ["simulate", SPIRAL, "--run", str(spiral_run), "--x0", x0,
+                                "--steps", "5", "--json"])
+    assert rc == 0, err
+    traj = json.loads(out)["trajectories"][0]
+    assert traj["steps"] > 0 and traj["status"] != "no-input", traj

@@ -41,7 +41,10 @@ def _controller_for(args, spec: System, prog=None):
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         recorded = run.summary().get("backend") if run.has("summary.json") else None
         system = run.system if run.system is not None else spec
-        return system, run.controller(), _complete_sets(run.sets(), system), recorded
+        ctrl = run.controller()
+        if run.has("probability.npz"):   # outside W̲ the step-two input (SPEC §9)
+            ctrl.reach_table = run.probability().table
+        return system, ctrl, _complete_sets(run.sets(), system), recorded
     check_memory(args, spec)
     backend = str(getattr(args, "backend", None) or "explicit")
     r = pipeline.run(spec, backend=backend, extras=False,
