@@ -222,3 +222,22 @@ def test_simulate_run_uses_the_step_two_controller_outside_w_under(spiral_run, c
     assert rc == 0, err
     traj = json.loads(out)["trajectories"][0]
     assert traj["steps"] > 0 and traj["status"] != "no-input", traj
+
+
+def test_plot_estimates_memory_first_and_needs_a_file_name(tmp_path, capsys):
+    robot = str(EXAMPLES / "robot.toml")
+    rc, _, err = cli(capsys, ["plot", robot, "-o", str(tmp_path / "s.png"), "--eta", "1e-7"])
+    one_error(rc, err, "--eta", "of memory", "or coarser")        # was a generic out-of-memory
+    rc, _, err = cli(capsys, ["plot", robot, "-o", str(tmp_path / ".png"), "--eta", "0.25"])
+    one_error(rc, err, "-o", "no name before the suffix")        # wrote .png.png
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs Linux's /proc")
+def test_an_output_where_nothing_can_be_created_is_refused_before_the_work(capsys):
+    """As root `os.access` says /proc is writable: the run was computed, then the write failed."""
+    rc, out, err = cli(capsys, ["run", LINE, "--out", "/proc/satsynth-out"])
+    one_error(rc, err, "--out", "nothing can be created in /proc")
+    assert "W_under" not in out                                   # refused before the work
+    rc, _, err = cli(capsys, ["export", LINE, "--what", "w_over", "-o", "/proc/x.cnf"])
+    assert rc == 2 and "-o" in err

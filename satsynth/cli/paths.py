@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Iterable
 
 from ..errors import SpecError
+from ..formats.atomic import probe_writable
 
 #: the characters of a spec name that may name the default run directory
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
@@ -44,6 +45,7 @@ def _ancestor_ok(p: Path, option: str) -> None:
                         "give a path under a directory")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise SpecError(option, f"{parent} is not writable", "give a directory you can write to")
+    probe_writable(parent, option)
 
 
 def _same(a: Path, b: Path) -> bool:

@@ -203,6 +203,8 @@ def cmd_plot(args) -> int:
     if args.arrows and kind != "controller":
         raise SpecError("--arrows", "arrows are drawn on the controller figure", "add --controller")
     spec = _system(args)
+    if not args.run:   # the grid's own arrays (the view's geometry) come first: estimate now
+        check_memory(args, spec)
     view = parse_view(Geometry.of_system(spec), args.slice, args.dims)   # before synthesis
     x0 = parse_x0(args, spec)
     _check_trajectories(args, spec, len(x0) if x0 is not None else args.trajectories)
@@ -243,6 +245,9 @@ def _plot_path(args) -> Path:
     if p.is_dir():
         name = Path(args.spec).stem
         p = p / f"{name if SAFE_NAME.fullmatch(name) else 'satsynth'}.png"
+    elif p.suffix == "" and p.name.startswith(".") and len(p.name) > 1:   # "-o .png"
+        raise SpecError("-o", f"{p.name!r} has no name before the suffix",
+                        "give a file name such as fig.png")
     elif p.suffix == "":
         p = p.with_name(p.name + ".png")
     figure.check_output(p)

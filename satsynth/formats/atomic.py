@@ -26,6 +26,16 @@ def default_mode(directory: bool = False) -> int:
     return (0o777 if directory else 0o666) & ~mask
 
 
+def probe_writable(directory: Path, field_: str) -> None:
+    """Create and remove a hidden directory in ``directory``: what the write will do, tried
+    before the work (``os.access`` says yes for root on a file system that refuses)."""
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".satsynth-probe-", dir=directory))
+    except OSError as exc:
+        raise SpecError(field_, f"nothing can be created in {directory} ({exc.strerror})",
+                        "give a directory you can write to") from None
+
+
 def _fsync(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:

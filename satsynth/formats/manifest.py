@@ -44,7 +44,7 @@ from ..errors import SpecError
 from ..model import canonical
 from ..model.grid import Grid
 from ..model.system import System
-from .atomic import default_mode
+from .atomic import default_mode, probe_writable
 from .certificate import FILE_NAME as CERTIFICATE, load as load_certificate
 from .geometry_file import NAME as GEOMETRY, read_geometry
 from .probability import load_probability
@@ -152,6 +152,7 @@ def check_target(path: Path | str, force: bool = False, field_: str | None = Non
         raise SpecError(name, f"{parent} is a file, so {p} cannot be created", "give another path")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise SpecError(name, f"{parent} is not writable", "give a directory you can write to")
+    probe_writable(parent, name)
 
 
 def _fsync(path: Path, directory: bool = False) -> None:
