@@ -6,7 +6,7 @@ from fractions import Fraction as Fr
 
 import mpmath
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from satsynth.model import expr as E
 from satsynth.model.exact import ExactOps, QArray, QInterval
@@ -44,24 +44,25 @@ def test_rational_expressions_are_exact(xs):
 
 @settings(max_examples=30, deadline=None)
 @given(st.lists(st.tuples(_Q, _Q), min_size=1, max_size=4))
+@example(xs=[(Fr(3, 241), Fr(0)), (Fr(-6, 241), Fr(0))])   # an exact rational value (x2 = 0)
 def test_transcendental_enclosures_contain_the_value(xs):
     """sin, cos, exp, sqrt: rational enclosures at most 2^-100 wide that contain the value
-    (mpmath at 60 digits); sqrt of a negative number is bad."""
+    (mpmath's interval arithmetic at 60 digits, itself a rigorous enclosure V of the value: the
+    value lies in both, so they meet — a point estimate fails when the value is a rational such
+    as x1 − 1 at x2 = 0, rounded once by mpmath); sqrt of a negative number is bad."""
     lo, hi, bad, exact = _eval("x1 + sin(x2) * cos(x1 + 1/2) - exp(x2/3) + sqrt(x2)", xs)
     assert not exact
-    with mpmath.workdps(60):
-        for (a, b), l_, h, z in zip(xs, lo, hi, bad):
-            if b < 0:
-                assert z
-                continue
-            v = (mpmath.mpf(a.numerator) / a.denominator
-                 + mpmath.sin(mpmath.mpf(b.numerator) / b.denominator)
-                 * mpmath.cos(mpmath.mpf(a.numerator) / a.denominator + mpmath.mpf(1) / 2)
-                 - mpmath.exp(mpmath.mpf(b.numerator) / b.denominator / 3)
-                 + mpmath.sqrt(mpmath.mpf(b.numerator) / b.denominator))
-            assert not z and l_ <= h and h - l_ < Fr(1, 2 ** 100)
-            assert mpmath.mpf(l_.numerator) / l_.denominator <= v
-            assert v <= mpmath.mpf(h.numerator) / h.denominator
+    iv = mpmath.iv
+    iv.dps = 60
+    q = (lambda f: iv.mpf(f.numerator) / f.denominator)
+    for (a, b), l_, h, z in zip(xs, lo, hi, bad):
+        if b < 0:
+            assert z
+            continue
+        v = q(a) + iv.sin(q(b)) * iv.cos(q(a) + iv.mpf(1) / 2) - iv.exp(q(b) / 3) + iv.sqrt(q(b))
+        assert v.delta < mpmath.mpf(2) ** -150          # V is far narrower than [l, h] may be
+        assert not z and l_ <= h and h - l_ < Fr(1, 2 ** 100)
+        assert q(l_).a <= v.b and v.a <= q(h).b
 
 
 def test_sqrt_of_a_square_is_exact():
