@@ -14,10 +14,14 @@ from __future__ import annotations
 from fractions import Fraction
 from pathlib import Path
 
+import hashlib
+import json
+
 import numpy as np
 from hypothesis import strategies as st
 
 from satsynth.abstraction import Abstraction, finite, load
+from satsynth.cli import main as cli_main
 from satsynth.abstraction.relation import BoxRelation
 from satsynth.algebra import make_backend
 from satsynth.model.grid import Grid
@@ -357,3 +361,31 @@ def assert_operators_agree(a: Abstraction, backends, seed: int, rounds: int = 4)
         for b in backends[1:]:
             for i, (x, y) in enumerate(zip(ref, res[b])):
                 assert np.array_equal(x, y), (b, i, np.flatnonzero(x != y))
+
+
+# -- the command line: one run and its one-line error ----------------------------------------
+def run_cli(capsys, argv):
+    """``satsynth ARGV`` in this process: (exit code, stdout, stderr)."""
+    rc = cli_main(argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def one_error(rc, err, *words):
+    """Exit 2 with one ``satsynth: error:`` line holding every word (the bad-input promise)."""
+    assert rc == 2, err
+    assert err.startswith("satsynth: error: ") and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err and "internal error" not in err
+    for w in words:
+        assert w in err, (w, err)
+
+
+def reseal(d, names=None):
+    """Recompute the manifest's hashes of a hand-edited run directory (of ``names``, default
+    every listed file): a forger's run, whose content the loaders must still check."""
+    d = Path(d)
+    m = json.loads((d / "manifest.json").read_text())
+    for name in (names if names is not None else list(m["files"])):
+        data = (d / name).read_bytes()
+        m["files"][name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+    (d / "manifest.json").write_text(json.dumps(m))

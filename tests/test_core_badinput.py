@@ -14,6 +14,8 @@ from satsynth.cli import main
 from satsynth.errors import SpecError
 from satsynth.model.system import make_system
 
+from support import run_cli
+
 BASE = {
     "name": "bad",
     "parameters": {"a": 0.2},
@@ -120,12 +122,6 @@ CASES = [
     ("undefined sqrt", ("dynamics", "x1"), "x1 + sqrt(x2 - 5)", "dynamics.x1"),
     ("overflow", ("dynamics", "x1"), "1e308*1e308*x1", "dynamics.x1"),
 ]
-
-
-def run_cli(capsys, argv):
-    rc = main(argv)
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def assert_clean(rc, err, field):

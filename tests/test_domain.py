@@ -18,6 +18,8 @@ from satsynth.model.system import make_system
 from satsynth.verify.prove import Status, check_face
 from satsynth.verify.reach import verify
 
+from support import run_cli
+
 
 def system(x1, region=((0, 0), (2, 2)), eta=0.2, x2="x2", target=((1.5, 1.5), (2, 2)), **kw):
     dyn = x1 if callable(x1) else [x1, x2]
@@ -31,12 +33,6 @@ def toml(tmp_path, x1, lo="[0, 0]", hi="[2, 2]", target_lo="[1.5, 1.5]", x2="x2"
                  '[inputs]\nvalues = [[]]\n[noise]\nlo = [-0.1, -0.1]\nhi = [0.1, 0.1]\n'
                  f'[target]\nlo = {target_lo}\nhi = {hi}\n[dynamics]\nx1 = "{x1}"\nx2 = "{x2}"\n')
     return p
-
-
-def run_cli(capsys, argv):
-    rc = main(argv)
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 # -- the failing case of the issue ---------------------------------------------------------------

@@ -13,24 +13,10 @@ import pytest
 from satsynth.cli import main
 from satsynth.synthesis import pipeline
 
-from support import EXAMPLES, load_example
+from support import EXAMPLES, load_example, one_error, run_cli
 
 ROBOT = str(EXAMPLES / "robot.toml")
 VDP = str(EXAMPLES / "vanderpol.toml")
-
-
-def run_cli(capsys, argv):
-    rc = main(argv)
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def one_error(rc, err, *words):
-    assert rc == 2, err
-    assert err.startswith("satsynth: error: ") and len(err.strip().splitlines()) == 1, err
-    assert "Traceback" not in err and "internal error" not in err
-    for w in words:
-        assert w in err, (w, err)
 
 
 @pytest.fixture

@@ -18,13 +18,7 @@ from satsynth.synthesis import pipeline
 from satsynth.synthesis.controller import Controller
 from satsynth.synthesis.reach_check import reach_frequency, start_states
 
-from support import EXAMPLES, example_run
-
-
-def run_cli(capsys, argv):
-    rc = main(argv)
-    out, err = capsys.readouterr()
-    return rc, out, err
+from support import EXAMPLES, example_run, run_cli
 
 
 @pytest.fixture(scope="module")

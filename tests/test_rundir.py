@@ -17,7 +17,7 @@ from satsynth.errors import SpecError
 from satsynth.formats import runs
 from satsynth.synthesis import pipeline
 
-from support import EXAMPLES, load_example
+from support import EXAMPLES, load_example, one_error, reseal, run_cli
 
 ROBOT = str(EXAMPLES / "robot.toml")
 
@@ -35,29 +35,6 @@ def copy_run(robot, tmp_path, which="r20"):
     d = tmp_path / which
     shutil.copytree(robot / which, d)
     return d
-
-
-def reseal(d):
-    """Recompute the manifest's hashes (a forger's run: the loaders must still check content)."""
-    m = json.loads((d / "manifest.json").read_text())
-    for name in m["files"]:
-        data = (d / name).read_bytes()
-        m["files"][name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
-    (d / "manifest.json").write_text(json.dumps(m))
-
-
-def run_cli(capsys, argv):
-    rc = main(argv)
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def one_error(rc, err, *words):
-    assert rc == 2, err
-    assert err.startswith("satsynth: error: ") and len(err.strip().splitlines()) == 1, err
-    assert "Traceback" not in err and "internal error" not in err
-    for w in words:
-        assert w in err, (w, err)
 
 
 # -- the manifest ---------------------------------------------------------------------------------
