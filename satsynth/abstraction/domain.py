@@ -46,6 +46,7 @@ from ..model import expr as E
 from ..model.grid import Grid
 from ..model.interval import Interval, IntervalOps, fraction_bounds
 from ..model.system import System
+from .successors import slab_vars
 
 #: bisection levels of a cell the first two tests leave open
 REFINE_DEPTH = 8
@@ -92,16 +93,10 @@ def _need(kind: str) -> str:
     return "≥ 0" if kind == "sqrt" else "≠ 0"
 
 
-class _Exact:
+class _Exact(E.NumberOps):
     """Exact rational interpretation of a transcendental-free expression (a corner value)."""
 
     const = staticmethod(lambda v: Fraction(v))
-    add = staticmethod(lambda a, b: a + b)
-    sub = staticmethod(lambda a, b: a - b)
-    mul = staticmethod(lambda a, b: a * b)
-    div = staticmethod(lambda a, b: a / b)
-    neg = staticmethod(lambda a: -a)
-    pow = staticmethod(lambda a, k: a ** k)
 
 
 def _rational(e: E.Expr) -> bool:
@@ -263,20 +258,6 @@ def _rational_box(grid: Grid, cell: int) -> tuple[list[Fraction], list[Fraction]
             [grid.line(d, int(i) + 1) for d, i in enumerate(idx)])
 
 
-def _slab_vars(grid: Grid, r0: int, r1: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Float bounds (outward) of the cells of rows ``r0:r1`` of the last dimension, dimension d
-    on axis ``dim-1-d`` (C order of the slab = cell-id order)."""
-    n = grid.dim
-    lo, hi = [], []
-    for d in range(n):
-        k = np.arange(r0, r1) if d == n - 1 else np.arange(grid.n[d])
-        shape = [1] * n
-        shape[n - 1 - d] = len(k)
-        lo.append(grid.line_bounds(d, k)[0].reshape(shape))
-        hi.append(grid.line_bounds(d, k + 1)[1].reshape(shape))
-    return lo, hi
-
-
 def check_nondegenerate(system: System, valid: np.ndarray | None = None,
                         b_over: np.ndarray | None = None) -> None:
     """Refuse a spec that leaves nothing to synthesise, with the real reason: the obstacles
@@ -311,7 +292,7 @@ def check(system: System, valid: np.ndarray | None = None) -> None:
             v_slab = valid[r0 * row:r1 * row].reshape(shape)
             if not v_slab.any():
                 continue
-            lo, hi = _slab_vars(grid, r0, r1)
+            lo, hi = slab_vars(grid, r0, r1)
             env = {x: Interval(lo[j], hi[j]) for j, x in enumerate(names)}
             memo: dict = {}
             with np.errstate(all="ignore"):

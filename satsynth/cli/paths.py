@@ -55,6 +55,15 @@ def _same(a: Path, b: Path) -> bool:
         return False
 
 
+def _not_an_input(p: Path, option: str, inputs: Iterable[str | None], what: str) -> None:
+    """The output ``p`` is none of the command's inputs, and its parent can be written."""
+    for other in inputs:
+        if other and _same(p, Path(other)):
+            raise SpecError(option, f"{p} is also an input of this command",
+                            f"give another output {what}")
+    _ancestor_ok(p, option)
+
+
 def check_output_file(path: str | None, option: str, inputs: Iterable[str | None] = ()) -> Path:
     """An output *file* from the command line, checked (the module docstring)."""
     if path is None or str(path).strip() == "":
@@ -64,11 +73,7 @@ def check_output_file(path: str | None, option: str, inputs: Iterable[str | None
         raise SpecError(option, f"{p} is a directory, expected a file", "give a file name")
     if p.exists() and not os.access(p, os.W_OK):
         raise SpecError(option, f"{p} is not writable", "give a file you can write")
-    for other in inputs:
-        if other and _same(p, Path(other)):
-            raise SpecError(option, f"{p} is also an input of this command",
-                            "give another output file")
-    _ancestor_ok(p, option)
+    _not_an_input(p, option, inputs, "file")
     return p
 
 
@@ -81,11 +86,7 @@ def check_output_dir(path: str | None, option: str, inputs: Iterable[str | None]
         raise SpecError(option, f"{p} is a file, expected a directory", "give a directory")
     if p.is_dir() and not os.access(p, os.W_OK | os.X_OK):
         raise SpecError(option, f"{p} is not writable", "give a directory you can write to")
-    for other in inputs:
-        if other and _same(p, Path(other)):
-            raise SpecError(option, f"{p} is also an input of this command",
-                            "give another output directory")
-    _ancestor_ok(p, option)
+    _not_an_input(p, option, inputs, "directory")
     return p
 
 

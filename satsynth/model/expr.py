@@ -438,7 +438,7 @@ def evaluate(e: Expr, env: Mapping[str, Any], ops, memo: dict | None = None) -> 
     return memo[e]
 
 
-class _NumberOps:
+class NumberOps:
     """The arithmetic of an interpretation whose values are numbers with Python operators."""
 
     add = staticmethod(lambda a, b: a + b)
@@ -449,7 +449,7 @@ class _NumberOps:
     pow = staticmethod(lambda a, k: a ** k)
 
 
-class FloatOps(_NumberOps):
+class FloatOps(NumberOps):
     """numpy float interpretation (simulation, sampling)."""
 
     @staticmethod
@@ -465,7 +465,7 @@ class FloatOps(_NumberOps):
     sqrt = staticmethod(lambda a: np.sqrt(a))
 
 
-class MpOps(_NumberOps):
+class MpOps(NumberOps):
     """mpmath interpretation at the current ``mpmath.mp.dps`` (z3 counterexamples, tests);
     constants exactly as the rationals they are."""
 
