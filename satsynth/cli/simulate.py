@@ -36,7 +36,7 @@ def _system(args) -> System:
 def _controller_for(args, spec: System, prog=None):
     """(spec, controller, sets, backend): those of ``--run DIR`` — verified through its
     manifest, refused if of another spec, and the spec put on the run's grid (η is taken from
-    the run) — or of a fresh synthesis (its memory checked first)."""
+    the run) — or of a fresh synthesis (its memory estimate is the caller's, before any work)."""
     if args.run:
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         recorded = run.summary().get("backend") if run.has("summary.json") else None
@@ -45,7 +45,6 @@ def _controller_for(args, spec: System, prog=None):
         if run.has("probability.npz"):   # outside W̲ the step-two input (SPEC §9)
             ctrl.reach_table = run.probability().table
         return system, ctrl, _complete_sets(run.sets(), system), recorded
-    check_memory(args, spec)
     backend = str(getattr(args, "backend", None) or "explicit")
     r = pipeline.run(spec, backend=backend, extras=False,
                      progress=prog.fixpoint if prog else None,
@@ -111,6 +110,8 @@ def simulate_cmd(args, prog=None):
         raise SpecError("--samples", "has no effect with --x0 (the trajectories start at the "
                         "given states)", "drop --samples, or drop --x0 to sample from W_under")
     _check_trajectories(args, spec, len(x0) if x0 is not None else (args.samples or 5))
+    if not args.run:   # a fresh synthesis: its memory estimated before any of it
+        check_memory(args, spec)
     spec, ctrl, sets, _ = _controller_for(args, spec, prog)
     rng = np.random.default_rng(args.seed)
     x0 = _initial_states(args, spec, sets, rng, x0)

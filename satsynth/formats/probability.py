@@ -17,8 +17,8 @@ import numpy as np
 from ..errors import SpecError
 from ..model.grid import Grid
 from ..synthesis.value import ProbabilityResult
-from .runs import (Source, grid_from_json, grid_to_json, npz_meta, open_npz, source_name,
-                   typed_array)
+from .runs import (Source, grid_from_json, grid_to_json, npz_meta, open_npz, savez,
+                   source_name, typed_array)
 
 FORMAT = "satsynth-probability"
 VERSION = 1
@@ -35,9 +35,8 @@ def save_probability(p: ProbabilityResult, grid: Grid | None, path, cell_names=N
             "method": p.method, "no_input": -1,
             "meaning": "v_lower[i] <= P(reach W_under) from every point of cell i under the "
                        "controller (controller.npz inside W_under, this table outside)"}
-    with open(path, "wb") as fh:   # (exactly this name: numpy would append .npz to another)
-        np.savez_compressed(fh, meta=json.dumps(meta), v_lower=np.asarray(p.v_lower, np.float64),
-                            controller=np.asarray(p.table, np.int32))
+    savez(path, meta=json.dumps(meta), v_lower=np.asarray(p.v_lower, np.float64),
+          controller=np.asarray(p.table, np.int32))
 
 
 def load_probability(path: Source, where: str | None = None

@@ -14,9 +14,11 @@ from pathlib import Path
 import numpy as np
 
 from ..abstraction.core import Abstraction
+from ..abstraction.finite import load as load_spec
 from ..abstraction.relation import Relation
 from ..errors import SpecError
 from ..model.geometry import Geometry
+from ..model.system import System
 from ..synthesis.pipeline import RunResult
 from .manifest import open_run
 
@@ -46,12 +48,9 @@ def load_run(path, spec=None) -> RunResult:
     ``peak_memory_mb``, which is this process's). The directory is opened through its manifest
     (:func:`.manifest.open_run`: every file's sha256 checked); with ``spec`` (a system or the
     path of its TOML) a run of another system is refused."""
-    from ..abstraction.finite import load as load_spec
-    from ..abstraction.core import Abstraction as _A
-    from ..model.system import System
     if isinstance(spec, (str, Path)):
         spec = load_spec(spec)
-    if spec is not None and not isinstance(spec, (System, _A)):
+    if spec is not None and not isinstance(spec, (System, Abstraction)):
         raise SpecError("spec", f"a {type(spec).__name__} is not a spec",
                         "give a System, an Abstraction, or the path of a TOML spec")
     run = open_run(path, spec, field_=str(path))

@@ -161,7 +161,7 @@ def _int(meta: dict, key: str, where: str, lo: int = 1) -> int:
     return v
 
 
-def _savez(path, **arrays) -> None:
+def savez(path, **arrays) -> None:
     """``np.savez_compressed`` to exactly ``path`` (numpy would append ``.npz`` to a name
     without it)."""
     with open(path, "wb") as fh:
@@ -237,7 +237,7 @@ def save_abstraction(a: Abstraction, path) -> None:
             "pair_order": "pair id = cell * n_inputs + input",
             "box_convention": "per pair and dimension an inclusive index range [lo, hi], "
                               "unwrapped on periodic dimensions; hi < lo in a dimension: empty"}
-    _savez(path, meta=json.dumps(meta), **arrays)
+    savez(path, meta=json.dumps(meta), **arrays)
 
 
 def load_abstraction(path: Source, where: str | None = None) -> Abstraction:
@@ -292,7 +292,7 @@ def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None) -> None:
     meta = {"format": "satsynth-sets", "version": VERSION, "grid": grid_to_json(grid),
             "sets": sorted(sets), "cell_names": cell_names}
     arrays: dict[str, Any] = {k: np.asarray(v, bool) for k, v in sets.items()}
-    _savez(path, meta=json.dumps(meta), **arrays)
+    savez(path, meta=json.dumps(meta), **arrays)
 
 
 def load_sets(path: Source, where: str | None = None) -> tuple[dict[str, np.ndarray], Grid | None]:
@@ -323,7 +323,7 @@ def save_controller(c: Controller, path, allowed: np.ndarray | None = None) -> N
     arrays: dict[str, Any] = {"table": c.table}
     if allowed is not None:
         arrays["allowed"] = np.asarray(allowed, dtype=bool)
-    _savez(path, meta=json.dumps(meta), **arrays)
+    savez(path, meta=json.dumps(meta), **arrays)
 
 
 def load_controller(path: Source, where: str | None = None) -> Controller:
@@ -419,5 +419,5 @@ def _json_default(o):
 
 __all__ = ["CELL_ORDER", "VERSION", "check_box_relation", "grid_from_json", "grid_to_json",
            "load_abstraction", "load_allowed", "load_controller", "load_sets", "npz_array",
-           "npz_meta", "open_npz", "typed_array", "save_abstraction",
+           "npz_meta", "open_npz", "savez", "typed_array", "save_abstraction",
            "save_controller", "save_files", "save_run", "save_sets"]
