@@ -26,7 +26,8 @@ ROOT = Path(__file__).resolve().parent.parent
 from _hull import ExactHull                                      # noqa: E402
 from satsynth.abstraction import load, phi                       # noqa: E402
 from satsynth.abstraction.core import pair_successors            # noqa: E402
-from satsynth.abstraction.successors import removed_boxes, successor_boxes  # noqa: E402
+from satsynth.abstraction.index_boxes import removed_boxes  # noqa: E402
+from satsynth.abstraction.successors import successor_boxes  # noqa: E402
 
 METHODS = [("natural",), ("centred",), ("monotone",), ("natural", "centred", "monotone")]
 

@@ -26,10 +26,9 @@ The package is built in floors, each importing only those below it (docs/archite
 """
 import logging as _logging
 
-from . import _compat
 from . import plot as _plot  # noqa: F401  (installs RunResult.plot's drawing function)
 from .abstraction import Abstraction, abstract, load
-from .errors import InternalError, SolverError, SolverFailure, SpecError
+from .errors import InternalError, SolverError, SpecError
 from .formats.run_dir import load_run
 from .model.expr import cos, exp, sin, sqrt
 from .model.system import System, make_system
@@ -39,10 +38,9 @@ from .synthesis.value import ProbabilityResult
 
 __all__ = ["make_system", "load", "load_run", "System", "abstract", "Abstraction", "synthesize",
            "run", "RunResult", "Controller", "step_two", "ProbabilityResult", "SpecError",
-           "SolverError", "InternalError", "SolverFailure", "sin", "cos", "exp", "sqrt"]
+           "SolverError", "InternalError", "sin", "cos", "exp", "sqrt"]
 __version__ = "0.2.0"
 
-_compat.install()
 # one logger per package (satsynth.synthesis, ...), silent unless the application (the CLI's
 # -v/-vv/--log-level) configures them
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())

@@ -35,6 +35,3 @@ class SolverError(RuntimeError):
 class InternalError(RuntimeError):
     """An invariant of satsynth does not hold: a bug in satsynth, not in the input."""
 
-
-#: The name of :class:`SolverError` before 0.2 (deprecated alias, kept for one release).
-SolverFailure = SolverError

@@ -9,11 +9,13 @@ module's imports with :mod:`ast` — those inside functions too — and fails on
 * an import between independent siblings of one floor (``verify | formats | plot``);
 * ``argparse`` or ``satsynth.cli`` imported outside ``satsynth/cli/``;
 * a module reaching into another module's ``_private`` names (``from m import _x`` or
-  ``m._x``), or importing the package facade (``satsynth/__init__.py``) from inside.
+  ``m._x``), or importing the package facade (``satsynth/__init__.py``) from inside;
+* an import cycle between modules, inside a floor too (issue 17): every import counts, those
+  inside functions and under ``if TYPE_CHECKING:`` included — a cycle hidden by a deferred
+  import is a concept in the wrong room.
 
-Run as a script (``python tests/test_layers.py [TREE]``) it prints every import between floors
-and the violations; given the tree of a 0.1 commit (flat modules), it maps each old module to
-its floor through the deprecated-alias table, which shows the old layering's back-arrows.
+Run as a script (``python tests/test_layers.py [TREE]``) it prints every import between floors,
+the violations and the cycles.
 """
 from __future__ import annotations
 
@@ -118,8 +120,6 @@ def violations(pkg_dir: Path, rename=lambda m: m) -> tuple[list[str], list[tuple
             if not imp.names:
                 aliases[imp.target.rpartition(".")[2]] = imp.target
             theirs = floor_of(rename(imp.target), floors)
-            if mod == f"{root}._compat":
-                bad.append(f"{where}: the alias table imports {imp.target}")
             if mine is None or theirs is None or mine[1] == theirs[1]:
                 continue
             arrows.append((mine[1], theirs[1]))
@@ -159,6 +159,74 @@ def _defined_names(tree: ast.AST) -> set[str]:
     return out
 
 
+def module_graph(pkg_dir: Path) -> dict[str, dict[str, int]]:
+    """importer → {imported module of the package: first line}, for every import statement
+    (deferred and ``TYPE_CHECKING`` ones included). A name taken ``from`` a package that is not
+    one of its modules is an import of the package's ``__init__``."""
+    mods = module_files(pkg_dir)
+    graph: dict[str, dict[str, int]] = {m: {} for m in mods}
+    for mod, path in mods.items():
+        for imp in imports(mod, path, mods):
+            target = imp.target
+            while target and target not in mods:      # ``from m import name`` → m
+                target = target.rpartition(".")[0]
+            if target and target != mod:
+                graph[mod].setdefault(target, imp.line)
+    return graph
+
+
+def import_cycles(pkg_dir: Path) -> list[list[str]]:
+    """The import cycles of the package: its strongly connected components of more than one
+    module (Tarjan's algorithm, iterative), each sorted, in sorted order."""
+    graph = module_graph(pkg_dir)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out = []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            v, children = work[-1]
+            w = next(children, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(sorted(graph[w]))))
+                elif w in on_stack:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(sorted(comp))
+    return sorted(out)
+
+
+def describe_cycle(pkg_dir: Path, comp: list[str]) -> str:
+    """One cycle with the import lines that close it (``a:12 -> b``)."""
+    graph = module_graph(pkg_dir)
+    arrows = [f"{a}:{line} -> {b}" for a in comp for b, line in sorted(graph[a].items())
+              if b in comp]
+    return "import cycle " + " <-> ".join(comp) + " (" + "; ".join(arrows) + ")"
+
+
 # -- the tests ------------------------------------------------------------------------------
 def test_no_import_runs_against_the_floors():
     bad, arrows = violations(ROOT / "satsynth")
@@ -191,36 +259,49 @@ def test_the_checker_catches_each_kind_of_violation(tmp_path):
     assert "reaches into alg._solver, a private name defined elsewhere" in text
 
 
+def test_no_import_cycle_between_modules():
+    cycles = import_cycles(ROOT / "satsynth")
+    assert len(module_graph(ROOT / "satsynth")) > 50, "no module found: the checker is broken"
+    assert not cycles, "\n".join(describe_cycle(ROOT / "satsynth", c) for c in cycles)
+
+
+def test_the_cycle_checker_sees_deferred_and_type_checking_imports(tmp_path):
+    pkg = tmp_path / "satsynth"
+    (pkg / "model").mkdir(parents=True)
+    for f in ("__init__.py", "model/__init__.py"):
+        (pkg / f).write_text("")
+    (pkg / "model" / "expr.py").write_text("def f():\n    from .parse import g\n")
+    (pkg / "model" / "parse.py").write_text("from .expr import f\n")
+    (pkg / "model" / "core.py").write_text("from typing import TYPE_CHECKING\n"
+                                            "if TYPE_CHECKING:\n    from .prob import B\n")
+    (pkg / "model" / "prob.py").write_text("from . import core\n")
+    (pkg / "model" / "a.py").write_text("from . import b\n")
+    (pkg / "model" / "b.py").write_text("from .c import x\n")
+    (pkg / "model" / "c.py").write_text("import satsynth.model.a\n")
+    (pkg / "model" / "lone.py").write_text("from . import expr\n")
+    assert import_cycles(pkg) == [["satsynth.model.a", "satsynth.model.b", "satsynth.model.c"],
+                                  ["satsynth.model.core", "satsynth.model.prob"],
+                                  ["satsynth.model.expr", "satsynth.model.parse"]]
+    text = describe_cycle(pkg, ["satsynth.model.expr", "satsynth.model.parse"])
+    assert "satsynth.model.expr:2 -> satsynth.model.parse" in text
+
+
 def test_modules_are_small():
     big = {m: n for m, f in module_files(ROOT / "satsynth").items()
            if (n := len(f.read_text().splitlines())) > MAX_LINES}
     assert not big, f"modules over {MAX_LINES} lines: {big}"
 
 
-def _old_floor(mod: str) -> str:
-    """A 0.1 module's floor, through the deprecated-alias table (satsynth/_compat.py)."""
-    tree = ast.parse((ROOT / "satsynth" / "_compat.py").read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.AnnAssign) and getattr(node.target, "id", "") == "ALIASES":
-            table = ast.literal_eval(node.value)
-            break
-    extra = {"satsynth.abstraction": "satsynth.abstraction", "satsynth.algebra":
-             "satsynth.algebra", "satsynth.cli": "satsynth.cli", "satsynth.plot": "satsynth.plot"}
-    if mod in table:
-        return table[mod][0]
-    return extra.get(mod, mod)
-
-
 if __name__ == "__main__":
     tree = Path(sys.argv[1]) / "satsynth" if len(sys.argv) > 1 else ROOT / "satsynth"
-    flat = not (tree / "model").is_dir()
-    bad, arrows = violations(tree, _old_floor if flat else (lambda m: m))
+    bad, arrows = violations(tree)
     counts: dict = {}
     for a in arrows:
         counts[a] = counts.get(a, 0) + 1
     print(f"imports between floors in {tree}:")
     for (a, b), k in sorted(counts.items()):
         print(f"  {a:22s} -> {b:22s} {k}")
-    print(f"{len(bad)} violation(s)")
-    for b in bad:
+    cycles = import_cycles(tree)
+    print(f"{len(bad)} violation(s), {len(cycles)} import cycle(s)")
+    for b in bad + [describe_cycle(tree, c) for c in cycles]:
         print("  " + b)

@@ -1,9 +1,7 @@
 """z3-certified reachable boxes (issue 4): proofs, refutations, exact numbers, Taylor models."""
 from __future__ import annotations
 
-import importlib
 import json
-import sys
 from fractions import Fraction
 from pathlib import Path
 
@@ -157,18 +155,6 @@ def test_inline_run_leaves_no_worker_state(robot):
     # the inline path builds its own worker; only pool processes hold one (set by the initializer)
     verify(robot, sample=2, seed=0, jobs=1)
     assert pool._PROCESS_WORKER is None
-
-
-def test_deprecated_z3check_alias_offers_the_old_names():
-    sys.modules.pop("satsynth.z3check", None)
-    with pytest.warns(DeprecationWarning, match="satsynth.z3check is deprecated"):
-        old = importlib.import_module("satsynth.z3check")
-    assert old.to_fraction is binary_fraction and old.PROVED is Status.PROVED
-    for name in ("verify", "verify_before_run", "tightened_phi", "tighten_pairs", "check_face",
-                 "Z3Ops", "TaylorModel", "taylor_model", "sin_cos_at", "exp_at", "rval",
-                 "z3_to_fraction", "mp_value", "select_pairs", "sample_range", "mutate",
-                 "Report", "describe", "QueryResult", "could_change", "check_options"):
-        assert hasattr(old, name), name
 
 
 @pytest.mark.parametrize("name,face", [("vdp", (1, "hi")), ("vdp", (0, "lo")),

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable
+from typing import Callable
 
 import numpy as np
 
@@ -21,11 +21,9 @@ from ..model.system import System
 from .faces import FaceBatch, FaceDecider, FaceRecord, FaceStats
 from .domain import check as check_domain
 from .phi import METHODS, jacobian, phi_vars
-from .relation import BoxRelation, Relation
-from .successors import NoiseBounds, removed_boxes, slab_vars, successor_boxes, successors
-
-if TYPE_CHECKING:
-    from .probability import ExplicitBounds
+from .index_boxes import removed_boxes, slab_vars
+from .relation import BoxRelation, ExplicitBounds, Relation
+from .successors import NoiseBounds, successor_boxes, successors
 
 _CHUNK = 1 << 17
 _SLAB = 1 << 15       # elements per array of the Φ evaluation of a slab (stay in cache)
@@ -55,7 +53,7 @@ class Abstraction:
     phi_lo: np.ndarray | None = None   # float[N, U, n] when computed from a system
     phi_hi: np.ndarray | None = None
     info: dict = field(default_factory=dict)
-    probabilities: "ExplicitBounds | None" = None   # a finite abstraction's p_lo/p_hi (SPEC §9)
+    probabilities: ExplicitBounds | None = None   # a finite abstraction's p_lo/p_hi (SPEC §9)
     faces: FaceRecord | None = None    # the proved face claims (SPEC §3), grid abstractions
 
     def relation(self, which: str) -> Relation:

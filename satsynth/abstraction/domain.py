@@ -46,7 +46,7 @@ from ..model import expr as E
 from ..model.grid import Grid
 from ..model.interval import Interval, IntervalOps, fraction_bounds
 from ..model.system import System
-from .successors import slab_vars
+from .index_boxes import slab_vars
 
 #: bisection levels of a cell the first two tests leave open
 REFINE_DEPTH = 8

@@ -44,6 +44,7 @@ import numpy as np
 from ..model import expr as E
 from ..model.exact import ExactOps, QArray, QInterval, q_le, q_lt
 from ..model.grid import Grid
+from .index_boxes import meets_boxes
 
 #: a bound within this fraction of ``1 + |bound|`` of its deciding line is a candidate: far
 #: above the rounding error of any float evaluation of f (a few ulps of its terms), far below
@@ -260,7 +261,6 @@ class FaceBatch:
             lo = [np.asarray(self._flat(f, idx), np.int64) for f, _ in ranges]
             hi = [np.asarray(self._flat(l_, idx), np.int64) for _, l_ in ranges]
             lo[d] = hi[d] = np.mod(layer, n) if grid.periodic[d] else np.clip(layer, 0, n - 1)
-            from .successors import meets_boxes
             hit = np.asarray(meets_boxes(grid, lo, hi, self.boxes), dtype=bool)
             hit = np.broadcast_to(hit, (len(idx),))
             kinds[hit & ~region] = "obstacle"

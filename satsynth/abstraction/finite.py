@@ -18,8 +18,7 @@ from ..model import spec as S
 from ..model.interval import fraction_bounds
 from ..model.system import System
 from .core import Abstraction, check_fu_in_fo
-from .probability import ExplicitBounds
-from .relation import ListRelation
+from .relation import ExplicitBounds, ListRelation
 
 
 def load(path: str | Path) -> System | Abstraction:

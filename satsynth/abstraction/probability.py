@@ -23,7 +23,7 @@ Removed cells are cells of the box like any other (their value is 0).
 :class:`TransitionBounds` keeps, per pair and dimension, the 1-D mass bounds of each index of
 Fo's box — ``Σ_d ext_d`` numbers per pair instead of ``Π_d ext_d`` — and expands them into
 edge arrays only for the pairs asked (:meth:`TransitionBounds.edges`), chunk by chunk.
-:class:`ExplicitBounds` holds the bounds a finite abstraction gives directly.
+:class:`~.relation.ExplicitBounds` holds the bounds a finite abstraction gives directly.
 """
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ from ..model.grid import Grid
 from ..model.interval import fraction_bounds
 from ..model.noise import NoiseModel
 from .core import Abstraction
-from .relation import BoxRelation, ListRelation
+from .relation import BoxRelation, ExplicitBounds, ListRelation
 
 _EDGE_CHUNK = 1 << 22
 
@@ -120,18 +120,6 @@ class TransitionBounds:
             los.append(self.lo[d].reshape(-1)[row_e * width + k])
             his.append(self.hi[d].reshape(-1)[row_e * width + k])
         return row_e, cell, prod_down(los), prod_up(his)
-
-
-@dataclass
-class ExplicitBounds:
-    """Probability bounds a finite abstraction gives directly (docs/spec-format.md): per edge
-    of its Fo (a :class:`ListRelation`, same order as ``indices``) ``p_lo``, ``p_hi``, and per
-    pair the sink's ``out_lo``, ``out_hi``."""
-
-    p_lo: np.ndarray
-    p_hi: np.ndarray
-    out_lo: np.ndarray
-    out_hi: np.ndarray
 
 
 def _window_bounds(noise: NoiseModel, d: int, a, b, c_lo, c_hi, best):

@@ -10,6 +10,9 @@ flag for the sink φ. Two storage forms, one interface:
 * :class:`ListRelation` — explicit successor lists (CSR), for finite abstractions given
   directly (the two-cell example) or imported from elsewhere.
 
+:class:`ExplicitBounds` are the probability bounds a finite abstraction may give per edge of
+its Fo list (SPEC §9), held by the :class:`~.core.Abstraction` beside its relations.
+
 Counting a set's members inside every box costs O(2^n) per pair with a summed-area table.
 """
 from __future__ import annotations
@@ -312,3 +315,15 @@ class ListRelation(Relation):
         starts = self.indptr[pairs]
         offs = np.repeat(starts - (np.cumsum(sz) - sz), sz) + np.arange(int(sz.sum()))
         yield np.repeat(pairs, sz).astype(np.int32), self.indices[offs].astype(np.int64)
+
+
+@dataclass
+class ExplicitBounds:
+    """Probability bounds a finite abstraction gives directly (docs/spec-format.md): per edge
+    of its Fo (a :class:`ListRelation`, same order as ``indices``) ``p_lo``, ``p_hi``, and per
+    pair the sink's ``out_lo``, ``out_hi``."""
+
+    p_lo: np.ndarray
+    p_hi: np.ndarray
+    out_lo: np.ndarray
+    out_hi: np.ndarray

@@ -25,6 +25,7 @@ from ..model.grid import Grid
 from ..model.interval import add_down, add_up, fraction_bounds
 from ..model.system import Box, System
 from .faces import FACE_WINDOW, FaceBatch
+from .index_boxes import meets_boxes
 
 
 class NoiseBounds:
@@ -73,7 +74,7 @@ def successors(grid: Grid, noise: NoiseBounds, p_lo: list, p_hi: list,
     first/last index of each box (int32, unwrapped on periodic dimensions, empty as 0/−1 in
     every dimension) and the sink flags, all still broadcastable. ``faces`` decides the faces
     near a line (without it the float rule stands); ``boxes`` are the removed cells as index
-    boxes (:func:`removed_boxes`), whose meeting sends a box to φ."""
+    boxes (:func:`~.index_boxes.removed_boxes`), whose meeting sends a box to φ."""
     n = grid.dim
     raw: list[list[Any]] = [[], [], [], []]      # fo first, fo last, fu first, fu last
     s1, s2 = [], []
@@ -179,50 +180,3 @@ def successor_boxes(system: System, p_lo: np.ndarray, p_hi: np.ndarray,
                 np.stack([np.broadcast_to(v, (M,)) for v in hi], axis=1).astype(np.int32),
                 np.array(np.broadcast_to(sink, (M,)), dtype=bool)]
     return tuple(out)
-
-
-def removed_boxes(system: System, grid: Grid, removed: np.ndarray):
-    """The removed cells as index boxes ``[(first, last) per dimension]`` (one per obstacle
-    that removes cells), or ``None`` unless their union is exactly ``removed``."""
-    boxes = []
-    for lo, hi in system.obstacles:
-        r = [grid.overlap_exact(a, b, d)[:2] for d, (a, b) in enumerate(zip(lo, hi))]
-        r = [(max(f, 0), min(l, k - 1)) for (f, l), k in zip(r, grid.n)]
-        if all(f <= l for f, l in r):
-            boxes.append(r)
-    union = np.zeros(grid.size, dtype=bool)
-    for r in boxes:
-        union |= grid.box_mask(r)
-    return boxes if np.array_equal(union, removed) else None
-
-
-def meets_boxes(grid: Grid, lo: list, hi: list, boxes) -> np.ndarray | bool:
-    """Whether the successor index boxes ``[lo_d, hi_d]`` (broadcastable, unwrapped on periodic
-    dimensions: ``0 <= lo_d < n_d``, ``hi_d < lo_d + n_d``; empty: ``hi_d = -1``) share a cell
-    with one of ``boxes`` — what ``count_in(removed) > 0`` says, without the summed-area
-    table. On a periodic dimension cell k of the box is k mod n_d, k < 2 n_d."""
-    hit = False
-    for box in boxes:
-        h = True
-        for d, (f, l) in enumerate(box):
-            m = (lo[d] <= l) & (hi[d] >= f)
-            if grid.periodic[d]:
-                m = m | (hi[d] >= f + grid.n[d])
-            h = h & m
-        hit = hit | h
-    return hit
-
-
-def slab_vars(grid: Grid, r0: int, r1: int):
-    """Float bounds of the cells of rows ``r0:r1`` of the last dimension, one array per
-    dimension shaped to broadcast over the slab (axis ``dim-1-d`` for dimension d, so that the
-    slab in C order is in cell-id order). The same bounds as :meth:`Grid.cell_box`."""
-    n = grid.dim
-    lo, hi = [], []
-    for d in range(n):
-        k = np.arange(r0, r1) if d == n - 1 else np.arange(grid.n[d])
-        shape = [1] * n
-        shape[n - 1 - d] = len(k)
-        lo.append(grid.line_bounds(d, k)[0].reshape(shape))
-        hi.append(grid.line_bounds(d, k + 1)[1].reshape(shape))
-    return lo, hi

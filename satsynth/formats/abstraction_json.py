@@ -35,7 +35,7 @@ import numpy as np
 from ..abstraction.core import Abstraction, check_fu_in_fo
 from ..errors import SpecError
 from .atomic import atomic_file
-from .runs import CELL_ORDER, check_box_relation, grid_from_json, grid_to_json
+from .npz import CELL_ORDER, check_box_relation, grid_from_json, grid_to_json
 from ..abstraction.relation import BoxRelation, ListRelation
 
 FORMAT = "satsynth-abstraction-json"

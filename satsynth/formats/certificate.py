@@ -20,8 +20,8 @@ from ..errors import SpecError
 from ..model.grid import Grid
 from ..synthesis.certificate import NO_RANK, Certificate
 from ..synthesis.controller import NO_INPUT
-from .runs import (Source, grid_from_json, grid_to_json, npz_array, npz_meta, open_npz,
-                   source_name, typed_array)
+from .npz import (Source, grid_from_json, grid_to_json, npz_array, npz_meta, open_npz,
+                  source_name, typed_array)
 
 FORMAT = "satsynth-certificate"
 VERSION = 1

@@ -48,8 +48,8 @@ from .atomic import default_mode, probe_writable
 from .certificate import FILE_NAME as CERTIFICATE, load as load_certificate
 from .geometry_file import NAME as GEOMETRY, read_geometry
 from .probability import load_probability
-from .runs import (grid_from_json, grid_to_json, load_abstraction, load_allowed, load_controller,
-                   load_sets)
+from .npz import grid_from_json, grid_to_json
+from .run_arrays import load_abstraction, load_allowed, load_controller, load_sets
 
 MANIFEST = "manifest.json"
 FORMAT = "satsynth-run"

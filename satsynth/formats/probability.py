@@ -17,8 +17,8 @@ import numpy as np
 from ..errors import SpecError
 from ..model.grid import Grid
 from ..synthesis.value import ProbabilityResult
-from .runs import (Source, grid_from_json, grid_to_json, npz_meta, open_npz, savez,
-                   source_name, typed_array)
+from .npz import (Source, grid_from_json, grid_to_json, npz_meta, open_npz, savez,
+                  source_name, typed_array)
 
 FORMAT = "satsynth-probability"
 VERSION = 1

@@ -32,23 +32,33 @@ FUNCTIONS = ("sin", "cos", "exp", "sqrt")
 #: double): constant folding stays fast, and such a constant overflows any float anyway
 MAX_CONST_BITS = 1 << 16
 NAMED_CONSTANTS = {"pi": Fraction(math.pi), "e": Fraction(math.e)}
+#: the largest |k| of a power ``a ** k`` (issue 10): degree 100 is far beyond what the abstraction
+#: or z3 encloses usefully, and a huge k makes constant folding and proofs explode
+MAX_EXPONENT = 100
+
+
+def check_exponent(k: int, field: str, text: str = "") -> None:
+    """Refuse a power whose exponent exceeds :data:`MAX_EXPONENT` in magnitude (when an
+    expression is built, before any work: constant folding alone would take minutes)."""
+    if abs(k) > MAX_EXPONENT:
+        where = f" in {text!r}" if text else ""
+        shown = str(k) if abs(k) < 10 ** 12 else f"about 10^{len(str(abs(k))) - 1}"
+        raise SpecError(field, f"the exponent {shown}{where} is larger than {MAX_EXPONENT}",
+                        f"use powers of at most {MAX_EXPONENT} in magnitude")
 
 
 def decimal_fraction(value: Any, field: str = "value") -> Fraction:
     """A number as the exact rational it is *written* as: a float by its shortest decimal
     (``0.1`` is 1/10, the number the user typed; SPEC §8). Contrast
     :func:`satsynth.verify.enclosures.binary_fraction`, the exact binary value of a double."""
-    if isinstance(value, bool):
+    if isinstance(value, (bool, np.bool_)):
         raise SpecError(field, f"expected a number, got {value!r}", "write a number")
     if isinstance(value, Fraction):
         return value
-    if isinstance(value, np.bool_):
-        raise SpecError(field, f"expected a number, got {value!r}", "write a number")
     if isinstance(value, (int, np.integer)):
         return Fraction(int(value))
-    if isinstance(value, np.floating):
+    if isinstance(value, (float, np.floating)):
         value = float(value)
-    if isinstance(value, float):
         if not math.isfinite(value):
             raise SpecError(field, f"{value!r} is not a finite number", "write a finite number")
         return Fraction(repr(value))
@@ -93,14 +103,12 @@ class Expr:
     def __pow__(self, k):
         if isinstance(k, Expr) and k.op == "const":
             k = k.value
-        if isinstance(k, float) and k.is_integer():
-            k = int(k)
-        if isinstance(k, Fraction) and k.denominator == 1:
+        if (isinstance(k, float) and k.is_integer()
+                or isinstance(k, Fraction) and k.denominator == 1):
             k = int(k)
         if not isinstance(k, int):
             raise SpecError("dynamics", f"power {k!r} is not an integer",
                             "use integer powers; write sqrt(...) for square roots")
-        from .parse import check_exponent   # (parse imports this module)
         check_exponent(k, "dynamics")
         return power(self, k)
 
@@ -465,6 +473,14 @@ class FloatOps(NumberOps):
     sqrt = staticmethod(lambda a: np.sqrt(a))
 
 
+def _mpmath_function(name: str):
+    """mpmath's ``name`` (imported on first use: mpmath loads slowly and few runs need it)."""
+    def f(a):
+        import mpmath
+        return getattr(mpmath, name)(a)
+    return f
+
+
 class MpOps(NumberOps):
     """mpmath interpretation at the current ``mpmath.mp.dps`` (z3 counterexamples, tests);
     constants exactly as the rationals they are."""
@@ -474,20 +490,7 @@ class MpOps(NumberOps):
         import mpmath
         return mpmath.mpf(v.numerator) / v.denominator
 
-    @staticmethod
-    def sin(a):
-        import mpmath
-        return mpmath.sin(a)
-
-    @staticmethod
-    def cos(a):
-        import mpmath
-        return mpmath.cos(a)
-
-    @staticmethod
-    def exp(a):
-        import mpmath
-        return mpmath.exp(a)
+    sin, cos, exp = (staticmethod(_mpmath_function(f)) for f in ("sin", "cos", "exp"))
 
     @staticmethod
     def sqrt(a):

@@ -12,28 +12,15 @@ from fractions import Fraction
 from typing import Any, Callable, Iterable, Mapping, NoReturn, Sequence
 
 from ..errors import SpecError
-from .expr import (FUNCTIONS, NAMED_CONSTANTS, Expr, add, cond, const, decimal_fraction, div, func,
-                   lift, mul, neg, postorder, power, sub, substitute, var)
+from .expr import (FUNCTIONS, NAMED_CONSTANTS, Expr, add, check_exponent, cond, const,
+                   decimal_fraction, div, func, lift, mul, neg, postorder, power, sub,
+                   substitute, var)
 
 _CMP = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">="}
 #: the longest expression text accepted (a bound on the work of parsing, before any)
 MAX_TEXT = 10_000
-#: the largest |k| of a power ``a ** k``: a dynamics of degree 100 is already far beyond what the
-#: abstraction (or z3) can enclose usefully, and a huge k would make constant folding and the
-#: proofs explode (``x2**100000000``; issue 10)
-MAX_EXPONENT = 100
 #: the most nodes (distinct subexpressions) one component of f may have
 MAX_NODES = 5000
-
-
-def check_exponent(k: int, field: str, text: str = "") -> None:
-    """Refuse a power whose exponent exceeds :data:`MAX_EXPONENT` in magnitude (at parse time,
-    before any work: constant folding alone would take minutes)."""
-    if abs(k) > MAX_EXPONENT:
-        where = f" in {text!r}" if text else ""
-        shown = str(k) if abs(k) < 10 ** 12 else f"about 10^{len(str(abs(k))) - 1}"
-        raise SpecError(field, f"the exponent {shown}{where} is larger than {MAX_EXPONENT}",
-                        f"use powers of at most {MAX_EXPONENT} in magnitude")
 
 
 def check_size(e: Expr, field: str) -> None:
