@@ -51,10 +51,7 @@ def _same_grid(grid: Grid | None, spec: System, where: str) -> None:
 
 
 def _from_scots(args, spec: System):
-    f = scots.read(args.scots)
-    if f.type != "STATICCONTROLLER":
-        raise SpecError(args.scots, f"is a {f.type} file, not a STATICCONTROLLER",
-                        "give a SCOTS controller file")
+    f = scots.read(args.scots, "controller", "--scots")
     if not scots.same_grid(f.satsynth_grid(), spec.grid):
         raise SpecError(args.scots, f"its grid ({list(f.satsynth_grid().n)} cells) differs "
                         f"from the spec's ({list(spec.grid.n)} cells)",
@@ -62,7 +59,13 @@ def _from_scots(args, spec: System):
     allowed, _ = f.allowed(inputs=[[float(v) for v in u] for u in spec.inputs])
     w = allowed.any(axis=1)
     if args.scots_domain:
-        d = scots.read(args.scots_domain)
+        d = scots.read(args.scots_domain, "domain", "--scots-domain")
+        if d.grid is not None and not scots.same_grid(d.satsynth_grid(), spec.grid):
+            raise SpecError(args.scots_domain, f"its grid ({list(d.satsynth_grid().n)} cells, "
+                            f"lo {[float(v) for v in d.satsynth_grid().lo]}) differs from the "
+                            f"spec's ({list(spec.grid.n)} cells, lo "
+                            f"{[float(v) for v in spec.grid.lo]})",
+                            "give the winning domain on the controller's grid")
         w = d.mask()
         if len(w) != spec.grid.size:
             raise SpecError(args.scots_domain, f"has {len(w)} grid points, the spec "
@@ -157,7 +160,7 @@ def cmd_check(args) -> int:
     try:
         rep = check(spec, w, allowed, rank, z3=not args.no_z3, timeout=args.timeout,
                     runner=runner, progress=prog.bar("check: z3"),
-                    face_decider=face_decider(spec, args))
+                    face_decider=face_decider(spec, args), allow_empty=args.allow_empty)
     finally:
         close = getattr(runner, "close", None)
         if close is not None:
@@ -191,6 +194,8 @@ def register(sub) -> None:
     p.add_argument("--scots-domain", metavar="W.scs", help="with --scots: the winning domain "
                    "(default: the states with an input)")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
+    p.add_argument("--allow-empty", action="store_true", help="accept an empty W_under (it "
+                   "claims nothing) as certified, exit 0; without it an empty claim exits 1")
     p.add_argument("--no-z3", action="store_true", help="check the abstraction only (no proofs)")
     add_face_args(p)
     add_memory_arg(p)

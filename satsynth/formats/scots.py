@@ -45,6 +45,13 @@ from .scots_grid import same_grid, scots_aligned  # noqa: F401  (this module's A
 
 VERSION_LINE = "#SCOTS:v0.2"
 PERIODIC_KEY = "#SCOTS:satsynth-periodic:"
+#: the ``#TYPE:`` values this reader knows (any other is refused, never read as something else)
+TYPES = ("UNIFORMGRID", "SET_OF_GRIDPOINTS", "STATICCONTROLLER", "WINNINGDOMAIN")
+#: the file types that can play each role (:func:`read`'s ``role``)
+ROLES = {"controller": ("STATICCONTROLLER",),
+         "domain": ("SET_OF_GRIDPOINTS", "WINNINGDOMAIN"),
+         "grid": ("UNIFORMGRID",),
+         "any": TYPES}
 
 
 # -- writing --------------------------------------------------------------------------------
@@ -157,7 +164,11 @@ class ScotsFile:
         return self.grid.to_grid(self.periodic)
 
     def mask(self) -> np.ndarray:
-        """The set (SET_OF_GRIDPOINTS) or the winning domain, as a mask over grid ids."""
+        """The set (SET_OF_GRIDPOINTS) or the winning domain, as a mask over grid ids (a bare
+        grid holds no set: refused, never read as the empty set)."""
+        if self.type not in ("SET_OF_GRIDPOINTS", "WINNINGDOMAIN", "STATICCONTROLLER"):
+            raise SpecError(self.path, f"is a {self.type} file, which holds no set of cells",
+                            "give a SET_OF_GRIDPOINTS or WINNINGDOMAIN file")
         n = self.grid.size if self.grid is not None else self.domain_rows
         if n is None:
             raise SpecError(self.path, f"a {self.type} file with neither a grid nor a domain",
@@ -285,9 +296,11 @@ def _parse_grid(lines, i, path) -> tuple[ScotsGrid, int]:
     return g, j
 
 
-def read(path) -> ScotsFile:
+def read(path, role: str = "any", field_: str | None = None) -> ScotsFile:
     """Read a SCOTS v0.2 ``.scs`` file: UNIFORMGRID, SET_OF_GRIDPOINTS, STATICCONTROLLER or a
-    bare WINNINGDOMAIN."""
+    bare WINNINGDOMAIN. A ``#TYPE:`` outside :data:`TYPES` is refused, and so is a file whose
+    type cannot play ``role`` (a key of :data:`ROLES`; ``field_`` names the option that gave
+    it): a grid given as a winning domain would otherwise be read as the empty set."""
     lines = read_lines(path)
     version = None
     for ln in lines:
@@ -297,9 +310,17 @@ def read(path) -> ScotsFile:
     types = [(i, ln.split(":", 1)[1].strip()) for i, ln in enumerate(lines) if ln.startswith("#TYPE:")]
     if not types:
         raise SpecError(str(path), "has no #TYPE: line", "is it a SCOTS v0.2 .scs file?")
+    for i, t in types:
+        if t not in TYPES:
+            raise SpecError(f"{path}:{i + 1}", f"#TYPE:{t} is not a SCOTS v0.2 file type this "
+                            "reader knows", f"give a {', '.join(TYPES)} file")
     kind = types[0][1]
     if kind == "UNIFORMGRID" and len(types) > 1:
         kind = types[1][1]          # a grid followed by SET_OF_GRIDPOINTS (or a domain)
+    want = ROLES[role]
+    if kind not in want:
+        raise SpecError(str(path), f"is a {kind} file, but {field_ or 'this role'} needs a "
+                        f"{' or '.join(want)} file", f"give {field_ or 'it'} a {want[0]} file")
     f = ScotsFile(str(path), kind, version)
     for ln in (ln for ln in lines if ln.startswith(PERIODIC_KEY)):
         f.periodic = flags(ln[len(PERIODIC_KEY):], str(path), PERIODIC_KEY)

@@ -110,8 +110,9 @@ class CheckReport:
             if v.failure is not None:
                 lines.append(f"  {'':<9} first: {describe_failure(v.failure)}")
         f = self.first_failure
-        if f is None and self.cells == 0:
-            lines.append("W_under is EMPTY: the certificate claims nothing (trivially certified)")
+        if f is None and self.cells == 0:   # only with allow_empty (else the "claim" verdict)
+            lines.append("W_under is EMPTY: the certificate claims nothing (trivially certified, "
+                         "accepted by --allow-empty)")
         if f is None:
             lines.append("CERTIFIED" + ("" if all(v.status != SKIPPED for v in self.verdicts)
                                         else " on the abstraction (z3 part skipped)"))
@@ -161,7 +162,7 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
           rank: np.ndarray | None = None, *, z3: bool = True, timeout: float = DEFAULT_TIMEOUT,
           runner: Runner | None = None, progress=None, phi_override=None,
           sat: bool = True, abstraction=None, z3_cells: np.ndarray | None = None,
-          face_decider=None) -> CheckReport:
+          face_decider=None, allow_empty: bool = False) -> CheckReport:
     """Check a certificate against ``system`` (the module docstring). ``rank=None`` computes the
     ranks by the attractor; ``phi_override`` is passed to the abstraction (``--tighten``, and
     the mutation tests) and ``face_decider`` (SPEC §3: the z3 decider ``satsynth run`` used, so
@@ -170,7 +171,12 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
     ``abstraction`` replaces the rebuilt one (a hand-made abstraction whose boxes are still
     proved against ``system``: the tests of the direct-claim path); ``z3_cells`` proves only
     the boxes of those cells — a refutation there is a refutation, but a pass is "not
-    certified" (only a sample was proved)."""
+    certified" (only a sample was proved).
+
+    An empty W̲ claims nothing, so every condition holds of it: unless ``allow_empty``, it gets
+    a verdict "claim" that is "not certified" (``check`` exits 1 saying why), so that a
+    controller read from the wrong file, or with the wrong domain, is never certified
+    silently."""
     if not isinstance(system, System):
         raise SpecError("spec", "check needs a system with dynamics", "give a system spec")
     t_abs = time.perf_counter()
@@ -238,6 +244,11 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
         verdicts.append(v)
     else:
         verdicts.append(Verdict("boxes", SKIPPED, "z3 part not run (--no-z3)"))
+    if not ev.w.any() and not allow_empty:
+        reason = ("W_under is empty: the certificate claims no cell, so it certifies nothing "
+                  "(pass --allow-empty to accept an empty claim)")
+        verdicts.append(Verdict("claim", NOT_CERTIFIED, "W_under is empty",
+                                failure={"condition": "claim", "cell": None, "reason": reason}))
     return CheckReport(system.name, int(ev.w.sum()), int(ev.allowed.sum()), verdicts, ranks_kind,
                        stats)
 
