@@ -130,3 +130,76 @@ def test_b2_empty_certificate_in_the_api(line):
     assert not check(s, w, A, z3=False).certified
     assert check(s, w, A, z3=False, allow_empty=True).certified
 
+
+# -- B1: Fu boxes spanning a periodic dimension whole -------------------------------------------
+CIRCLE = """name = "circle"
+[region]
+lo = [0]
+hi = [2]
+periodic = [0]
+[grid]
+eta = {eta}
+[inputs]
+values = [[0]]
+[noise]
+lo = [-{h}]
+hi = [{h}]
+[target]
+lo = [0.5]
+hi = [1.0]
+[dynamics]
+x1 = "{f}"
+"""
+
+
+def _circle(d, h, eta=0.25, f="x1 + u1"):
+    p = d / f"circle-{h}-{eta}.toml"
+    p.write_text(CIRCLE.format(h=h, eta=eta, f=f))
+    return p
+
+
+def test_b1_wide_periodic_noise_is_certified(tmp_path, capsys):
+    spec = _circle(tmp_path, 1.5)
+    out = tmp_path / "run"
+    rc, o, e = run_cli(capsys, ["run", str(spec), "--out", str(out), "-q"])
+    assert rc == 0, e
+    rc, o, e = run_cli(capsys, ["check", str(spec), "--run", str(out), "--no-dask", "--jobs", "1",
+                                "-q"])
+    assert rc == 0 and "CERTIFIED" in o, o
+
+
+@pytest.mark.parametrize("eta", [0.25, 0.4, 0.5])
+def test_b1_sweep_noise_against_the_period(tmp_path, eta):
+    """Noise widths around half the period and the period (2): every run is certified."""
+    from satsynth.synthesis import pipeline
+    for h in (0.45, 0.5, 0.55, 0.8, 0.9, 0.95, 1.0, 1.05, 1.5):
+        for f in ("x1 + u1", "x1 + 0.3"):
+            s = load(_circle(tmp_path, h, eta, f))
+            r = pipeline.run(s, extras=False)
+            c = r.certificate
+            rep = check(s, c.w_under, c.allowed_inputs(1), c.rank, allow_empty=True)
+            assert rep.certified, (h, eta, f, rep.format())
+
+
+@pytest.mark.parametrize("h", ["0.875", "0.8", "0.5"])
+def test_b1_full_fu_box_on_narrower_noise_is_refuted(tmp_path, h):
+    """A mutant: the Fu box of a pair made the whole circle while the noise arc (2h) is at most
+    the period less one cell (2 − 0.25): z3 must still refute it, the exact boundary too."""
+    from dataclasses import replace
+
+    from satsynth.abstraction.core import abstract
+    from satsynth.abstraction.relation import BoxRelation
+    from satsynth.synthesis import pipeline
+    s = load(_circle(tmp_path, h))
+    a = abstract(s)
+    W = np.ones(a.n_cells, bool)
+    A = np.ones((a.n_cells, 1), bool)
+    r = a.relation("fu")
+    lo, hi = r.lo.copy(), r.hi.copy()
+    lo[:, 0], hi[:, 0] = 0, a.n_cells - 1
+    bad = replace(a, f_under=BoxRelation(r.grid, r.n_inputs, lo, hi, r.sink.copy()))
+    rank = pipeline.run(s, extras=False).certificate.rank
+    rep = check(s, W, A, np.where(rank >= 0, rank, 0), abstraction=bad)
+    f = rep.first_failure
+    assert f is not None and f.condition == "boxes" and rep.refuted, rep.format()
+    assert "box claim" in f.failure["reason"]

@@ -10,7 +10,10 @@ closure of cell index j, D = [d_lo, d_hi] for Fo and D̲ for Fu):
   border of the working box when the sink flag is set (φ takes the rest), and a periodic
   dimension the box spans whole;
 * Fu box ``[lo, hi]`` (every point's noise box meets every cell of it with positive volume,
-  SPEC §3 per point): ``f_d(s) + d̲_lo < b_lo`` and ``f_d(s) + d̲_hi > a_hi``.
+  SPEC §3 per point): ``f_d(s) + d̲_lo < b_lo`` and ``f_d(s) + d̲_hi > a_hi`` — except a
+  periodic dimension the box spans whole when ``d̲_hi − d̲_lo > period − η_d``: the noise arc
+  then leaves a gap shorter than a cell, so it meets every cell with positive length whatever
+  f is (exact rationals, no query).
 
 Each claim is first **derived** from Φ: once z3 has proved ``Φ_lo,d ≤ f_d ≤ Φ_hi,d`` on the
 closed cell (:func:`~.prove.check_face`, the queries of verify-reach), the claim follows from an
@@ -134,13 +137,20 @@ def derive_claims(system: System, a: Abstraction, pairs: np.ndarray) -> tuple[li
                          ("hi", need_hi & ~ok_hi, k_hi, d_hi[d], 0))
                 checked += int(need_lo.sum() + need_hi.sum())
             else:
+                # A Fu box spanning a periodic dimension whole claims that every point's noise
+                # arc meets every cell of the circle with positive length: true for every f
+                # when the arc is longer than the period less one cell (the gap it leaves is
+                # shorter than a cell), exactly; otherwise the unwrapped claims below.
+                period = grid.hi[d] - grid.lo[d]
+                wraps = bool(grid.periodic[d]) and d_hi[d] - d_lo[d] > period - eta[d]
+                need = nonempty & ~(np.bool_(wraps) & (b_hi[:, d] - b_lo[:, d] + 1 >= nd))
                 # f + d̲_lo < b_lo (line lo + 1)  ⟸  Φ_hi + d̲_lo < …;  f + d̲_hi > a_hi  ⟸  …
                 k_a, k_b = b_lo[:, d] + 1 + m, b_hi[:, d] + m
                 ok_a = compare(P_hi[:, d], d_lo[d], grid, d, k_a) < 0
                 ok_b = compare(P_lo[:, d], d_hi[d], grid, d, k_b) > 0
-                faces = (("hi", nonempty & ~ok_a, k_a, d_lo[d], -1),
-                         ("lo", nonempty & ~ok_b, k_b, d_hi[d], 1))
-                checked += 2 * int(nonempty.sum())
+                faces = (("hi", need & ~ok_a, k_a, d_lo[d], -1),
+                         ("lo", need & ~ok_b, k_b, d_hi[d], 1))
+                checked += 2 * int(need.sum())
             for side, bad, k, off, strict in faces:
                 for i in np.flatnonzero(bad):
                     B = line(grid, d, int(k[i])) - off
