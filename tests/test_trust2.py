@@ -203,3 +203,62 @@ def test_b1_full_fu_box_on_narrower_noise_is_refuted(tmp_path, h):
     f = rep.first_failure
     assert f is not None and f.condition == "boxes" and rep.refuted, rep.format()
     assert "box claim" in f.failure["reason"]
+
+
+# -- C2: numbers are exact ------------------------------------------------------------------
+def _line(d, **repl):
+    text = LINE
+    for a, b in repl.items():
+        text = text.replace(a.replace("_", " "), b)
+    p = d / "exact.toml"
+    p.write_text(text)
+    return p
+
+
+def test_c2_toml_floats_are_exact(tmp_path):
+    from fractions import Fraction
+    s = load(_line(tmp_path, **{"lo = [0.8]": "lo = [0.8000000000000000000000001]"}))
+    assert s.target[0][0] == Fraction(8000000000000000000000001, 10 ** 25)
+    lo_mask, _ = s.target_masks()
+    assert not lo_mask[8] and lo_mask[9]          # cell 8 = [0.8, 0.9] is no longer inside B
+    s = load(_line(tmp_path, **{"lo = [-0.06]": "lo = [-1e-400]", "hi = [0.06]": "hi = [1e-400]"}))
+    assert s.noise == ((Fraction(-1, 10 ** 400),), (Fraction(1, 10 ** 400),))
+    s = load(_line(tmp_path))                    # ordinary literals: unchanged
+    assert s.noise == ((Fraction(-6, 100),), (Fraction(6, 100),)) and s.eta == (Fraction(1, 10),)
+
+
+def test_c2_expression_literals_are_exact(tmp_path):
+    from fractions import Fraction
+
+    from satsynth.model import expr as E
+    s = load(_line(tmp_path, **{'"x1 + u1"': '"x1 + u1 + 1e-400"'}))
+    consts = {n.value for n in E.postorder(s.dynamics[1][0]) if n.op == "const"}
+    assert Fraction(1, 10 ** 400) in consts, consts
+    s = load(_line(tmp_path, **{"lo = [0.8]": 'lo = ["0.8000000000000000000000001"]'}))
+    assert s.target[0][0] == Fraction(8000000000000000000000001, 10 ** 25)
+    s = load(_line(tmp_path, **{'"x1 + u1"': '"x1 + 0.1*u1"'}))
+    consts = {n.value for n in E.postorder(s.dynamics[2][0]) if n.op == "const"}
+    assert Fraction(1, 100) in consts, consts    # 0.1 * 0.1: still 1/100 exactly
+
+
+def test_c2_eta_option_is_exact(tmp_path, capsys):
+    from fractions import Fraction
+    s = load(_line(tmp_path))
+    assert s.with_eta(["0.1"]).eta == (Fraction(1, 10),)
+    assert s.with_eta(["0.0600000000000000000001"]).eta[0] != s.with_eta([0.06]).eta[0]
+    rc, out, err = run_cli(capsys, ["run", str(_line(tmp_path)), "--eta", "1e-400", "-q"])
+    one_error(rc, err, "--eta", "1e-400")
+    assert "is not positive" not in err
+
+
+@pytest.mark.parametrize("field,old,new,words", [
+    ("target.hi[0]", "hi = [1.0]", "hi = [1e400]", ["target.hi[0]", "1e400", "largest double"]),
+    ("dynamics.x1", '"x1 + u1"', '"x1 + u1 + 1e400"', ["dynamics.x1", "1e400", "largest double"]),
+    ("noise.lo[0]", "lo = [-0.06]", "lo = [-1e-5000]", ["noise.lo[0]", "1e-5000", "digits"]),
+    ("grid.eta", "eta = 0.1", "eta = inf", ["grid.eta", "inf", "finite"]),
+])
+def test_c2_literals_that_cannot_be_held_are_refused(tmp_path, capsys, field, old, new, words):
+    rc, out, err = run_cli(capsys, ["run", str(_line(tmp_path, **{old.replace(" ", "_"): new})),
+                                    "-q"])
+    one_error(rc, err, *words)
+

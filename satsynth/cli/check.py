@@ -23,8 +23,8 @@ from ..verify.reach import check_options
 from ..verify.runners import make_runner
 from ..verify.checkpoint import check_path as check_checkpoint
 from .paths import check_output_file
-from .common import (Progress, add_face_args, add_memory_arg, check_memory, face_decider,
-                     load_spec)
+from .common import (Progress, add_eta_arg, add_face_args, add_memory_arg, check_memory,
+                     face_decider, load_spec)
 
 
 def _same_inputs(got, spec: System, where: str) -> None:
@@ -183,7 +183,7 @@ def register(sub) -> None:
         "progress conditions by SAT (cross-checked by numpy) and prove every used box with z3. "
         "Exit 0 certified, 1 refuted or not certified, 2 bad input (docs/checking.md).")
     p.add_argument("spec", help="the system TOML file the certificate is for")
-    p.add_argument("--eta", type=float, nargs="+", metavar="E", help="cell size (as for run)")
+    add_eta_arg(p, "cell size (as for run)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", metavar="DIR", help="a run directory (its certificate.npz)")
     src.add_argument("--certificate", metavar="FILE", help="a certificate.npz")

@@ -8,6 +8,7 @@ import json
 import logging
 import math
 import sys
+from fractions import Fraction
 from typing import Any, Callable
 
 import numpy as np
@@ -16,6 +17,7 @@ from tqdm import tqdm
 from ..abstraction.finite import load
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
+from ..model.expr import exact_decimal
 from ..model.system import System
 from ..synthesis.views import json_default
 from ..verify.faces import z3_face_decider
@@ -241,12 +243,38 @@ def add_spec_args(p, eta=True, backend=True):
     """The positional spec and, optionally, ``--eta`` and ``--backend``; ``--memory-limit``."""
     p.add_argument("spec", help="a system or finite-abstraction TOML file (see examples/)")
     if eta:
-        p.add_argument("--eta", type=float, nargs="+", metavar="E",
-                       help="cell size: one value for every dimension, or one per dimension")
+        add_eta_arg(p, "cell size: one value for every dimension, or one per dimension")
     if backend:
         p.add_argument("--backend", default="explicit", choices=backend_names(),
                        help="set-algebra backend (default: explicit)")
     add_memory_arg(p)
+
+
+class OptionError(Exception):
+    """A numeric option's value refused while parsing the command line: carries the
+    :class:`SpecError` past argparse (which would turn a ``ValueError`` into a usage message),
+    and ``main`` prints it as the usual one line (exit 2)."""
+
+    def __init__(self, error: SpecError):
+        super().__init__(str(error))
+        self.error = error
+
+
+def exact_number(option: str) -> Callable[[str], Fraction]:
+    """An argparse ``type`` for ``option``: the exact rational of the value's text (``1e-400``
+    is not 0, never through a double; :func:`satsynth.model.expr.exact_decimal`)."""
+    def convert(text: str) -> Fraction:
+        try:
+            return exact_decimal(text, option)
+        except SpecError as exc:
+            raise OptionError(exc) from None
+    convert.__name__ = "number"
+    return convert
+
+
+def add_eta_arg(p, help_text: str) -> None:
+    """``--eta E ...``, the one definition of the option: exact rationals (:func:`exact_number`)."""
+    p.add_argument("--eta", type=exact_number("--eta"), nargs="+", metavar="E", help=help_text)
 
 
 def add_memory_arg(p) -> None:

@@ -10,8 +10,8 @@ from ..errors import SpecError
 from ..formats import abstraction_json, manifest, runs, scots
 from ..model.system import System
 from ..synthesis.pipeline import build_abstraction, synthesize
-from .common import (add_face_args, add_memory_arg, add_spec_args, face_decider, load_spec,
-                     print_summary, progress_of)
+from .common import (add_eta_arg, add_face_args, add_memory_arg, add_spec_args, face_decider,
+                     load_spec, print_summary, progress_of)
 from .paths import SAFE_NAME, check_output_dir, check_output_file
 
 
@@ -126,7 +126,7 @@ def register(sub) -> None:
     i.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
     i.add_argument("--spec", metavar="SPEC.toml", help="check the grid against this system and "
                    "map input grid points to its inputs")
-    i.add_argument("--eta", type=float, nargs="+", metavar="E", help="cell size for --spec")
+    add_eta_arg(i, "cell size for --spec")
     i.add_argument("--name", help="name of the imported set (default: the file name)")
     i.add_argument("--force", action="store_true", help="replace an existing run in DIR")
     add_memory_arg(i)

@@ -14,7 +14,7 @@ import sys
 
 from ..errors import SolverError, SpecError
 from . import check, crosscheck, export, interop, run, simulate, verify
-from .common import LOG_LEVELS, configure_logging, memory_error_message
+from .common import LOG_LEVELS, OptionError, configure_logging, memory_error_message
 
 #: the exit code of an interrupted command (128 + SIGINT, as a shell reports it)
 EXIT_INTERRUPTED = 130
@@ -95,6 +95,9 @@ def main(argv=None) -> int:
                                                             else argv)))
     except SpecError as exc:
         print(f"satsynth: error: {exc}", file=sys.stderr)
+        return 2
+    except OptionError as exc:   # a numeric option that is no exact number (common.exact_number)
+        print(f"satsynth: error: {exc.error}", file=sys.stderr)
         return 2
     except SystemExit as exc:   # argparse: --help (0) or a usage error (2); main returns codes
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)

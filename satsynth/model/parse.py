@@ -13,7 +13,7 @@ from typing import Any, Callable, Iterable, Mapping, NoReturn, Sequence
 
 from ..errors import SpecError
 from .expr import (FUNCTIONS, NAMED_CONSTANTS, Expr, add, check_exponent, cond, const,
-                   decimal_fraction, div, func, lift, mul, neg, postorder, power, sub,
+                   decimal_fraction, div, exact_decimal, func, lift, mul, neg, postorder, power, sub,
                    substitute, var)
 
 _CMP = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">="}
@@ -54,7 +54,8 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
     try:
         # ``^`` means a power, with the precedence of ``**`` (Python's ``^`` is XOR and binds
         # looser than + - * /: "1 - x1^2" would read as "(1 - x1)**2"). Rewrite it before parsing.
-        tree = ast.parse(_caret_to_pow(text.strip()), mode="eval")
+        source = _caret_to_pow(text.strip())
+        tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
         raise SpecError(field, f"syntax error in {_short(text)!r} at column {exc.offset}",
                         "write an arithmetic expression such as x1 + tau*x2") from None
@@ -69,7 +70,10 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
 
     def walk(node) -> Expr:
         if isinstance(node, ast.Constant):
-            if isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+            if isinstance(node.value, float):   # its written text, exactly (not the double)
+                seg = ast.get_source_segment(source, node)
+                return const(exact_decimal(seg, field) if seg is not None else node.value)
+            if isinstance(node.value, int) and not isinstance(node.value, bool):
                 return const(node.value)
             bad(node, f"the literal {node.value!r}")
         if isinstance(node, ast.Name):

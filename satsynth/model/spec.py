@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import SpecError
+from . import expr as E
 from . import parse as P
 from .system import System, make_system
 
@@ -100,13 +101,31 @@ def _box(data: dict, key: str, required=True):
     return t["lo"], t["hi"]
 
 
+class _FloatText(str):
+    """The text of a TOML float, as ``tomllib`` hands it to ``parse_float``; :func:`_exact`
+    turns it into the exact rational it denotes (never through a double)."""
+
+
+def _exact(v: Any, where: str) -> Any:
+    """The document with every TOML float replaced by its exact :class:`Fraction`
+    (:func:`~.expr.exact_decimal`; a literal it cannot hold is a SpecError naming the field)."""
+    if isinstance(v, _FloatText):
+        return E.exact_decimal(str(v), where or "value")
+    if isinstance(v, dict):
+        return {k: _exact(x, f"{where}.{k}" if where else str(k)) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_exact(x, f"{where}[{i}]") for i, x in enumerate(v)]
+    return v
+
+
 def read_toml(path: str | Path) -> dict:
-    """The TOML document at ``path`` (a missing, binary or malformed file is a SpecError)."""
+    """The TOML document at ``path`` (a missing, binary or malformed file is a SpecError).
+    Every float is the exact rational of its text (``1e-400`` is not 0; docs/spec-format.md)."""
     p = Path(path)
     if not p.exists():
         raise SpecError(str(path), "no such file", "give the path of a .toml spec")
     try:
-        return tomllib.loads(p.read_text())
+        return _exact(tomllib.loads(p.read_text(), parse_float=_FloatText), "")
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(str(path), f"is not valid TOML: {exc}", "fix the TOML syntax") from None
     except UnicodeDecodeError:

@@ -62,7 +62,8 @@ class System:
 
     def with_eta(self, eta: Sequence[Any]) -> "System":
         """The same system on another grid (``--eta``); one value applies to every dimension."""
-        eta = [E.decimal_fraction(e, "--eta") for e in eta]
+        eta = [E.exact_decimal(e, "--eta") if isinstance(e, str) else
+               E.decimal_fraction(e, "--eta") for e in eta]   # the option's text: exact
         if len(eta) == 1:
             eta = eta * self.dim
         if len(eta) != self.dim:
@@ -133,6 +134,10 @@ def _vector(value: Any, n: int | None, field_: str, params: Mapping[str, Fractio
     return out
 
 
+#: more cells than this (2^62) is not a grid any memory holds: refused before any estimate
+MAX_PLAUSIBLE_CELLS = 1 << 62
+
+
 def _eta_fits(eta: Sequence[Fraction], region: Box, field_: str) -> None:
     """Refuse a cell size larger than the working region (one cell that sticks out of it is
     no grid: SPEC §2)."""
@@ -142,6 +147,14 @@ def _eta_fits(eta: Sequence[Fraction], region: Box, field_: str) -> None:
             raise SpecError(where, f"η = {float(e):g} is larger than the working region in "
                             f"dimension {d} (width {float(b - a):g})",
                             f"give a cell size of at most {float(b - a):g}")
+    cells = 1
+    for e, a, b in zip(eta, region[0], region[1]):
+        cells *= max(1, int((b - a) / e))
+    if cells > MAX_PLAUSIBLE_CELLS:   # (exact η: 1e-400 is no longer 0) — before any estimate
+        where = field_
+        raise SpecError(where, f"η = [{', '.join(E.show_number(e) for e in eta)}] gives about 10^"
+                        f"{len(str(cells)) - 1} cells, more than any computer holds",
+                        "give a coarser cell size")
 
 
 def _contains(outer: Box, inner: Box) -> bool:
@@ -315,7 +328,7 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
 def _len_of(box, field_):
     try:
         lo, hi = box
-        lo = [lo] if isinstance(lo, (int, float, str)) else lo
+        lo = [lo] if isinstance(lo, (int, float, str, Fraction)) else lo
         return len(lo)
     except (TypeError, ValueError):
         raise SpecError(field_, f"expected [lo, hi], got {box!r}",

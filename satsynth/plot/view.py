@@ -10,12 +10,14 @@
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
 
 from ..errors import SpecError
+from ..model.expr import exact_decimal, show_number
 from ..model.geometry import Geometry
 
 
@@ -116,18 +118,26 @@ def parse_view(geo: Geometry, slice_text: str | None = None, dims_text: str | No
 
 
 def _layer(geo: Geometry, d: int, text: str, field_name: str) -> int:
-    """The index, along dimension d, of the cell layer containing the value ``text``."""
+    """The index, along dimension d, of the cell layer containing the value ``text`` — decided
+    in exact rationals (the value's text, :func:`~satsynth.model.expr.exact_decimal`, or a
+    fraction ``p/q``): a value on a grid line is in the layer above it (the last layer holds
+    ``hi``); on a periodic dimension the value wraps."""
     g = geo.require_grid()
+    name = geo.state_names[d]
+    t = text.strip()
     try:
-        v = float(Fraction(text))
+        v = exact_decimal(t, field_name) if "/" not in t else Fraction(t) if len(t) <= 200 \
+            else exact_decimal("", field_name)
+    except SpecError as exc:
+        raise SpecError(field_name, f"{name}={text!r}: {exc.problem}", f"e.g. {name}=0.5") \
+            from None
     except (ValueError, ZeroDivisionError):
-        raise SpecError(field_name, f"{geo.state_names[d]}={text!r}: not a number",
-                        f"e.g. {geo.state_names[d]}=0.5") from None
-    point = g.cell_center(np.array([0]))[0].copy()
-    point[d] = v
-    cell = int(g.cell_of(point[None, :])[0])
-    if cell < 0:
-        raise SpecError(field_name, f"{geo.state_names[d]} = {v} lies outside the working "
-                        f"region [{float(g.lo[d]):.6g}, {float(g.hi[d]):.6g}]",
-                        "give a value inside it")
-    return int(g.unflat(cell)[d])
+        raise SpecError(field_name, f"{name}={text!r}: not a number", f"e.g. {name}=0.5") \
+            from None
+    lo, hi, n = g.lo[d], g.hi[d], g.n[d]
+    if g.periodic[d]:
+        v = lo + (v - lo) % (hi - lo)
+    if not lo <= v <= hi:
+        raise SpecError(field_name, f"{name} = {show_number(v)} lies outside the working "
+                        f"region [{float(lo):.6g}, {float(hi):.6g}]", "give a value inside it")
+    return min(int(math.floor((v - lo) * n / (hi - lo))), n - 1)
