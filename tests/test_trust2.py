@@ -262,3 +262,54 @@ def test_c2_literals_that_cannot_be_held_are_refused(tmp_path, capsys, field, ol
                                     "-q"])
     one_error(rc, err, *words)
 
+
+# -- C1: plot --run --slice on the run's grid -----------------------------------------------
+CUBE = """name = "cube"
+[region]
+lo = [0, 0, 0]
+hi = [1, 1, 1]
+[grid]
+eta = 0.25
+[inputs]
+values = [[0]]
+[noise]
+lo = [-0.01, -0.01, -0.01]
+hi = [0.01, 0.01, 0.01]
+[target]
+lo = [0, 0, 0]
+hi = [1, 1, 1]
+[dynamics]
+x1 = "x1 + u1"
+x2 = "x2"
+x3 = "x3"
+"""
+
+
+@pytest.fixture()
+def cube_run(tmp_path, capsys):
+    spec = tmp_path / "cube.toml"
+    spec.write_text(CUBE)
+    out = tmp_path / "run"
+    rc, o, e = run_cli(capsys, ["run", str(spec), "--eta", "0.5", "--out", str(out), "-q"])
+    assert rc == 0, e
+    return spec, out
+
+
+@pytest.mark.parametrize("value,layer", [("0.3", 0), ("0.8", 1), ("0.5", 1), ("1", 1),
+                                         ("0.49999999999999999999", 0)])
+def test_c1_plot_slice_uses_the_runs_grid(cube_run, tmp_path, capsys, monkeypatch, value, layer):
+    import satsynth.cli.simulate as sim
+    spec, out = cube_run
+    seen = {}
+    real = sim.write_figure
+
+    def spy(path, kind, geo, view, **kw):
+        seen["fixed"], seen["title"] = dict(view.fixed), view.describe(geo)
+        return real(path, kind, geo, view, **kw)
+    monkeypatch.setattr(sim, "write_figure", spy)
+    rc, o, e = run_cli(capsys, ["plot", str(spec), "--run", str(out), "--slice", f"x3={value}",
+                                "-o", str(tmp_path / "f.png"), "--trajectories", "0"])
+    assert rc == 0, e
+    assert seen["fixed"] == {2: layer}, (seen, value)
+    lo = 0.5 * layer
+    assert f"[{lo:.4g}, {lo + 0.5:.4g}]" in seen["title"], seen["title"]

@@ -206,7 +206,7 @@ def cmd_plot(args) -> int:
     spec = _system(args)
     if not args.run:   # the grid's own arrays (the view's geometry) come first: estimate now
         check_memory(args, spec)
-    view = parse_view(Geometry.of_system(spec), args.slice, args.dims)   # before synthesis
+    parse_view(Geometry.of_system(spec), args.slice, args.dims)   # bad input before any work
     x0 = parse_x0(args, spec)
     _check_trajectories(args, spec, len(x0) if x0 is not None else args.trajectories)
     if kind == "probability" and not args.run:
@@ -215,6 +215,7 @@ def cmd_plot(args) -> int:
     prog = progress_of(args)
     spec, ctrl, sets, backend = _controller_for(args, spec, prog)   # once (or load --run)
     geo = Geometry.of_system(spec)
+    view = parse_view(geo, args.slice, args.dims)   # the layers of the grid drawn: the run's
     probability = _probability(args, spec) if kind == "probability" else None
     states = status = None
     if x0 is not None or (args.trajectories > 0 and sets["w_under"].any()):
