@@ -313,3 +313,21 @@ def test_c1_plot_slice_uses_the_runs_grid(cube_run, tmp_path, capsys, monkeypatc
     assert seen["fixed"] == {2: layer}, (seen, value)
     lo = 0.5 * layer
     assert f"[{lo:.4g}, {lo + 0.5:.4g}]" in seen["title"], seen["title"]
+
+
+# -- C3: a zero-volume target ----------------------------------------------------------------
+@pytest.mark.parametrize("lo,hi,d", [("[0.8]", "[0.8]", 0)])
+def test_c3_zero_volume_target_is_refused(tmp_path, capsys, lo, hi, d):
+    p = _line(tmp_path, **{"lo = [0.8]": f"lo = {lo}", "hi = [1.0]": f"hi = {hi}"})
+    rc, out, err = run_cli(capsys, ["run", str(p), "-q"])
+    one_error(rc, err, f"target.lo[{d}]", f"target.hi[{d}]", "positive width")
+    assert "finer" not in err
+
+
+def test_c3_zero_volume_target_2d(tmp_path):
+    from satsynth.errors import SpecError
+    from satsynth.model.system import make_system
+    with pytest.raises(SpecError) as exc:
+        make_system(region=([0, 0], [1, 1]), eta=0.25, inputs=[[]], noise=([-0.1, -0.1],
+                    [0.1, 0.1]), target=([0.2, 0.5], [0.6, 0.5]), dynamics=["x1", "x2"])
+    assert exc.value.field == "target.lo[1]/target.hi[1]"

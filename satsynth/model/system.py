@@ -263,6 +263,13 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
                          convert=lambda v, f: P.eval_constant(v, f, params))
     target_b = _box(target, n, "target", params)
     _inside(target_b, region, "target", "target")
+    for d, (a, b) in enumerate(zip(*target_b)):
+        if a == b:   # a null set: noise with a density visits it with probability 0, and no
+            # cell lies inside it at any η (B̲ is empty however fine the grid)
+            raise SpecError(f"target.lo[{d}]/target.hi[{d}]", f"the target has zero width in "
+                            f"dimension {d} (lo = hi = {E.show_number(a)}): a box of zero "
+                            "volume is never visited almost surely, at any --eta",
+                            "give the box positive width in every dimension")
     for i, ob in enumerate(obstacles_b):
         # a target of positive volume inside an obstacle: only its boundary, a null set that
         # noise with a density reaches with probability 0, is not the sink
