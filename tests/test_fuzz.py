@@ -10,6 +10,11 @@ never a warning leaking from numpy — and nothing may be written outside the ca
 temporary directory. ``SATSYNTH_FUZZ=N`` sets the number of cases (default
 :data:`DEFAULT_CASES`, the same cases every run; the issue's long run is ``SATSYNTH_FUZZ=10000``,
 random cases); ``SATSYNTH_FUZZ_LOG=FILE`` appends one JSON line per case (command, exit code).
+
+Issue 19 adds three properties (``CASES // 20`` cases each): exact-number literals (held
+exactly, or refused naming the field and the literal), wide periodic noise (``run`` then
+``check --run`` certify), and SCOTS files of every type in every role (exit 2 exactly when the
+type cannot play it).
 """
 from __future__ import annotations
 
@@ -17,6 +22,7 @@ import copy
 import io
 import json
 import os
+import re
 import shutil
 import tempfile
 import warnings
@@ -370,3 +376,111 @@ def test_fuzz_cli(valid_run, cases_dir, data):
     after[str(cases_dir)] = [n for n in after[str(cases_dir)] if n != case.name]
     assert after == before, "something was written outside the case directory"
     assert not ESCAPE.exists(), "a spec name wrote outside the case directory"
+
+
+# -- issue 19, classes B and C: exact literals, wide periodic noise, SCOTS roles ----------------
+#: number literals as written (TOML text): exact, or refused naming the field — never rounded
+LITERALS = ["1.6000000000000000000000001", "1e-400", "-1e-400", "0.1", "1e400", "-1e400",
+            "1e-5000", "0.30000000000000000000001", "2.5e-3", "1_000.5", "inf", "nan"]
+UNHOLDABLE = {"1e400", "-1e400", "1e-5000", "inf", "nan"}
+TRUST_CASES = max(4, CASES // 20)
+
+
+def _raw_toml(d: dict) -> str:
+    """``d`` as TOML, each string ``"@@text@@"`` written as the bare literal ``text``."""
+    text = to_toml(d)
+    for tok in set(re.findall(r'"@@[^"]*@@"', text)):
+        text = text.replace(tok, tok[3:-3])
+    return text
+
+
+@settings(max_examples=TRUST_CASES, deadline=None, derandomize=CASES == DEFAULT_CASES,
+          suppress_health_check=list(HealthCheck), database=None)
+@given(data=st.data())
+def test_fuzz_exact_literals(tmp_path_factory, data):
+    from decimal import Decimal
+    from fractions import Fraction
+
+    from satsynth.abstraction import load
+    from satsynth.errors import SpecError
+    d = copy.deepcopy(BASE)
+    lit = data.draw(st.sampled_from(LITERALS), label="literal")
+    where = data.draw(st.sampled_from([("noise", "lo", 0), ("noise", "hi", 1), ("target", "lo", 0),
+                                       ("grid", "eta", None),
+                                       ("parameters", "a", None), ("dynamics", "x1", None)]),
+                      label="field")
+    table, key, i = where
+    if table == "dynamics":
+        d[table][key] = f"x1 + u1 + {lit}"
+    elif i is None:
+        d[table][key] = f"@@{lit}@@"
+    else:
+        d[table][key][i] = f"@@{lit}@@"
+    p = tmp_path_factory.mktemp("lit") / "spec.toml"
+    p.write_text(_raw_toml(d))
+    try:
+        s = load(p)
+    except SpecError as exc:   # one that cannot be held: refused naming the field and literal
+        if lit in UNHOLDABLE:
+            assert exc.field.startswith(table) and lit.lstrip("-") in str(exc), (lit, where, exc)
+        return                 # (else a consequence: e.g. a noise box made flat)
+    assert lit not in UNHOLDABLE, (lit, where)
+    want = Fraction(Decimal(lit))
+    if table == "noise":
+        assert s.noise[0 if key == "lo" else 1][i] == want
+    elif table == "target":
+        assert s.target[0][i] == want
+
+
+@settings(max_examples=TRUST_CASES, deadline=None, derandomize=CASES == DEFAULT_CASES,
+          suppress_health_check=list(HealthCheck), database=None)
+@given(h=st.sampled_from(["0.45", "0.5", "0.55", "0.875", "0.9", "1", "1.1", "1.5", "2.5"]),
+       eta=st.sampled_from(["0.25", "0.4", "0.5", "1"]), shift=st.sampled_from(["0", "0.3"]))
+def test_fuzz_wide_periodic_noise(tmp_path_factory, h, eta, shift):
+    """On a periodic dimension of period 2 any noise width: run, then check --run, agree."""
+    d = tmp_path_factory.mktemp("circle")
+    p = d / "c.toml"
+    p.write_text(f'name = "c"\n[region]\nlo = [0]\nhi = [2]\nperiodic = [0]\n[grid]\neta = {eta}\n'
+                 f'[inputs]\nvalues = [[0]]\n[noise]\nlo = [-{h}]\nhi = [{h}]\n[target]\n'
+                 f'lo = [0.5]\nhi = [1.0]\n[dynamics]\nx1 = "x1 + u1 + {shift}"\n')
+    with redirect_stdout(io.StringIO()), redirect_stderr(io.StringIO()):
+        assert main(["run", str(p), "--out", str(d / "r"), "-q"]) == 0
+        out = io.StringIO()
+        with redirect_stdout(out):
+            rc = main(["check", str(p), "--run", str(d / "r"), "--no-dask", "--jobs", "1", "-q",
+                       "--allow-empty"])
+    assert rc == 0, (h, eta, shift, out.getvalue())
+
+
+@settings(max_examples=TRUST_CASES, deadline=None, derandomize=CASES == DEFAULT_CASES,
+          suppress_health_check=list(HealthCheck), database=None)
+@given(data=st.data())
+def test_fuzz_scots_roles(valid_run, tmp_path_factory, data):
+    """Every SCOTS file given in every role: exit 2 exactly when its #TYPE cannot play it."""
+    scs = valid_run / "scs"
+    d = tmp_path_factory.mktemp("roles")
+    banana = d / "banana.scs"
+    banana.write_text((scs / "w_under.scs").read_text().replace("SET_OF_GRIDPOINTS", "BANANA"))
+    files = {"grid": scs / "grid.scs", "set": scs / "w_under.scs",
+             "controller": scs / "controller.scs", "banana": banana}
+    kind = data.draw(st.sampled_from(sorted(files)), label="file")
+    role = data.draw(st.sampled_from(["--scots", "--scots-domain", "scots-import"]), label="role")
+    spec = d / "fuzz.toml"
+    spec.write_text(to_toml(BASE))
+    if role == "scots-import":
+        argv = ["scots-import", str(files[kind]), "-o", str(d / "out")]
+        fits = kind != "banana"
+    elif role == "--scots":
+        argv = ["check", str(spec), "--scots", str(files[kind]), "--no-z3"]
+        fits = kind == "controller"
+    else:
+        argv = ["check", str(spec), "--scots", str(files["controller"]), "--scots-domain",
+                str(files[kind]), "--no-z3"]
+        fits = kind == "set"
+    err = io.StringIO()
+    with redirect_stdout(io.StringIO()), redirect_stderr(err):
+        rc = main(argv)
+    if fits:
+        assert rc in (0, 1), (argv, rc, err.getvalue())
+    else:
+        assert rc == 2 and len(err.getvalue().strip().splitlines()) == 1, (argv, err.getvalue())
