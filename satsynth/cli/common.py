@@ -17,7 +17,7 @@ from tqdm import tqdm
 from ..abstraction.finite import load
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
-from ..model.expr import exact_decimal
+from ..model.literals import exact_decimal
 from ..model.system import System
 from ..synthesis.views import json_default
 from ..verify.faces import z3_face_decider

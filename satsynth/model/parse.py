@@ -13,8 +13,9 @@ from typing import Any, Callable, Iterable, Mapping, NoReturn, Sequence
 
 from ..errors import SpecError
 from .expr import (FUNCTIONS, NAMED_CONSTANTS, Expr, add, check_exponent, cond, const,
-                   decimal_fraction, div, exact_decimal, func, lift, mul, neg, postorder, power, sub,
+                   decimal_fraction, div, func, lift, mul, neg, postorder, power, sub,
                    substitute, var)
+from .literals import exact_decimal
 
 _CMP = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">="}
 #: the longest expression text accepted (a bound on the work of parsing, before any)

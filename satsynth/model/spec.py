@@ -58,8 +58,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import SpecError
-from . import expr as E
 from . import parse as P
+from .literals import exact_decimal
 from .system import System, make_system
 
 SYSTEM_KEYS = {"name", "kind", "description", "parameters", "region", "grid", "obstacles",
@@ -110,7 +110,7 @@ def _exact(v: Any, where: str) -> Any:
     """The document with every TOML float replaced by its exact :class:`Fraction`
     (:func:`~.expr.exact_decimal`; a literal it cannot hold is a SpecError naming the field)."""
     if isinstance(v, _FloatText):
-        return E.exact_decimal(str(v), where or "value")
+        return exact_decimal(str(v), where or "value")
     if isinstance(v, dict):
         return {k: _exact(x, f"{where}.{k}" if where else str(k)) for k, x in v.items()}
     if isinstance(v, list):

@@ -17,6 +17,7 @@ from . import expr as E
 from . import parse as P
 from ..errors import SpecError
 from .grid import Grid
+from .literals import exact_decimal, show_number
 from .noise import NoiseModel, make_noise, uniform
 
 Box = tuple[tuple[Fraction, ...], tuple[Fraction, ...]]
@@ -62,7 +63,7 @@ class System:
 
     def with_eta(self, eta: Sequence[Any]) -> "System":
         """The same system on another grid (``--eta``); one value applies to every dimension."""
-        eta = [E.exact_decimal(e, "--eta") if isinstance(e, str) else
+        eta = [exact_decimal(e, "--eta") if isinstance(e, str) else
                E.decimal_fraction(e, "--eta") for e in eta]   # the option's text: exact
         if len(eta) == 1:
             eta = eta * self.dim
@@ -152,7 +153,7 @@ def _eta_fits(eta: Sequence[Fraction], region: Box, field_: str) -> None:
         cells *= max(1, int((b - a) / e))
     if cells > MAX_PLAUSIBLE_CELLS:   # (exact η: 1e-400 is no longer 0) — before any estimate
         where = field_
-        raise SpecError(where, f"η = [{', '.join(E.show_number(e) for e in eta)}] gives about 10^"
+        raise SpecError(where, f"η = [{', '.join(show_number(e) for e in eta)}] gives about 10^"
                         f"{len(str(cells)) - 1} cells, more than any computer holds",
                         "give a coarser cell size")
 
@@ -267,7 +268,7 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
         if a == b:   # a null set: noise with a density visits it with probability 0, and no
             # cell lies inside it at any η (B̲ is empty however fine the grid)
             raise SpecError(f"target.lo[{d}]/target.hi[{d}]", f"the target has zero width in "
-                            f"dimension {d} (lo = hi = {E.show_number(a)}): a box of zero "
+                            f"dimension {d} (lo = hi = {show_number(a)}): a box of zero "
                             "volume is never visited almost surely, at any --eta",
                             "give the box positive width in every dimension")
     for i, ob in enumerate(obstacles_b):

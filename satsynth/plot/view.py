@@ -17,7 +17,7 @@ from fractions import Fraction
 import numpy as np
 
 from ..errors import SpecError
-from ..model.expr import exact_decimal, show_number
+from ..model.literals import exact_decimal, show_number
 from ..model.geometry import Geometry
 
 
