@@ -1,0 +1,351 @@
+"""The finite models a probabilistic model checker reads (issue 22; SPEC §4, §9, §10;
+docs/checking.md, "Checking with Storm"), as plain sparse arrays: written to DRN and PRISM by
+:mod:`satsynth.formats.storm_files`, built in memory by :mod:`satsynth.verify.storm`.
+
+* :func:`closed_loop` — the closed-loop MDP of a certificate ``(W̲, C)`` in which **nature is
+  the scheduler**: per state of W̲ and allowed input u, per successor ``j ∈ Fo(x, u)`` one action
+  uniform over ``Fu(x, u) ∪ {j}`` (identical actions merged). Every real kernel of the noise puts
+  probability ≥ ε on each cell of Fu and only on cells of Fo, so the almost-sure facts of SPEC §10
+  (never φ, never out of W̲, B̲ infinitely often) hold under every such kernel iff they hold in
+  this MDP for every scheduler: ``Pmin>=1``. φ and the removed cells are one absorbing state
+  ``sink``, the cells outside W̲ one absorbing state ``leaveW``; the states of ``B̲ ∩ W̲`` carry
+  ``target`` (B̲ is the target set the certificate's ranks and W̲'s fixed point use, SPEC §4).
+  Probabilities are exact fractions ``c/k`` (numerator, denominator arrays).
+* :func:`interval_mdp` — the interval MDP of step two (SPEC §9) over the cells outside
+  ``W̲ ∪ L̄``, inputs as actions; W̲ is one absorbing state ``goal`` (value 1), φ, the removed
+  cells and L̄ one absorbing ``sink`` (value 0) — aggregating successors of equal value into one
+  with the summed interval is exact for the robust value. ``mode`` picks the plain model or a
+  reference Storm accepts (it refuses lower bounds of 0): ``"merged"`` (every successor with
+  ``p_lo = 0`` merged into the sink: a lower reference) or ``"delta"`` (those lower bounds raised
+  to δ: an upper reference).
+
+:class:`StateSpace` is the hook for product runs (SPEC §11): a product state space maps a
+(state, successor cell) pair to a product state, names its states with the automaton state and
+adds ``p<k>`` priority labels; the builders only call :meth:`StateSpace.successor_states`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..abstraction.core import Abstraction
+from ..abstraction.probability import explicit_edges, transition_bounds
+from ..errors import InternalError, SpecError
+from ..model.noise import NoiseModel
+
+#: the successor-state codes before the special states get their indices
+SINK_CODE, LEAVE_CODE, GOAL_CODE = -1, -2, -3
+#: δ of the upper reference (lower bounds 0 raised to it)
+DEFAULT_DELTA = 1e-9
+_EPS = 2.0 ** -52
+
+
+@dataclass
+class StateSpace:
+    """The cell states of a model (one per cell of ``cells``, in that order) and how a
+    successor cell maps to a state (SPEC §10). Subclass for a product (SPEC §11): override
+    :meth:`successor_states`, :meth:`state_names` and :meth:`extra_labels`."""
+
+    abstraction: Abstraction
+    cells: np.ndarray            # int64[S]: the cell of each state
+    member: np.ndarray           # bool[N]: the cells that are states
+
+    def __post_init__(self) -> None:
+        self.pos = np.full(self.abstraction.n_cells, -1, dtype=np.int64)
+        self.pos[self.cells] = np.arange(len(self.cells))
+
+    @property
+    def n(self) -> int:
+        """The number of cell states."""
+        return len(self.cells)
+
+    def successor_states(self, src: np.ndarray, cells: np.ndarray, outside: int) -> np.ndarray:
+        """Per edge from state ``src`` to cell ``cells``: the successor's state, or
+        :data:`SINK_CODE` for a removed cell, ``outside`` for a valid cell that is no state."""
+        a = self.abstraction
+        out = self.pos[cells]
+        out = np.where(out >= 0, out, np.where(a.valid[cells], outside, SINK_CODE))
+        return out
+
+    def cell_name(self, cell: int) -> str:
+        """A cell as the files name it: its finite name, or ``c<id>[i,j]`` on a grid."""
+        a = self.abstraction
+        if a.cell_names is not None:
+            return str(a.cell_names[cell])
+        if a.grid is not None:
+            idx = a.grid.unflat(np.array([cell]))[0]
+            return f"c{cell}[" + ",".join(str(int(v)) for v in idx) + "]"
+        return f"c{cell}"
+
+    def state_names(self) -> list[str]:
+        """The names of the cell states (a product adds the automaton state)."""
+        return [self.cell_name(int(c)) for c in self.cells]
+
+    def extra_labels(self) -> dict[str, np.ndarray]:
+        """Labels beyond sink/leaveW/target/goal (a product: ``p<k>``), bool per cell state."""
+        return {}
+
+    def describe(self, cell: int) -> dict:
+        """A cell for a report: id, name, and on a grid its index and centre."""
+        a = self.abstraction
+        out: dict = {"cell": int(cell), "name": self.cell_name(cell)}
+        if a.grid is not None:
+            out["index"] = [int(v) for v in a.grid.unflat(np.array([cell]))[0]]
+            out["centre"] = [round(float(v), 12) for v in a.grid.cell_center(np.array([cell]))[0]]
+        return out
+
+
+@dataclass
+class ExplicitModel:
+    """An MDP (or interval MDP) as CSR arrays: ``groups[s]..groups[s+1]`` are the rows
+    (actions) of state s, ``row_ptr[r]..row_ptr[r+1]`` the entries of row r. Exact entries
+    (``num/den``) for a closed loop, intervals (``lo``, ``hi``) for an interval MDP."""
+
+    kind: str                          # "closed-loop" or "imdp"
+    names: list[str]
+    cells: np.ndarray                  # int64[S]: the cell of each state, -1 for a special one
+    labels: dict[str, np.ndarray]      # label → bool[S]
+    groups: np.ndarray                 # int64[S + 1]
+    row_ptr: np.ndarray                # int64[R + 1]
+    cols: np.ndarray                   # int64[E]
+    num: np.ndarray | None = None      # int64[E]
+    den: np.ndarray | None = None
+    lo: np.ndarray | None = None       # float64[E]
+    hi: np.ndarray | None = None
+    actions: list[str] = field(default_factory=list)   # a name per row
+    space: StateSpace | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_states(self) -> int:
+        """States."""
+        return len(self.names)
+
+    @property
+    def n_choices(self) -> int:
+        """Rows (choices) over all states."""
+        return len(self.row_ptr) - 1
+
+    @property
+    def n_transitions(self) -> int:
+        """Non-zero entries."""
+        return len(self.cols)
+
+    def values(self) -> np.ndarray:
+        """The float value of each entry (closed loop: ``num/den``; interval: the midpoint)."""
+        if self.num is not None and self.den is not None:
+            return self.num / self.den
+        if self.lo is None or self.hi is None:
+            raise InternalError("explicit model without values")
+        return (self.lo + self.hi) / 2
+
+    def describe(self, state: int) -> dict:
+        """A state for a report (its cell, when it is one)."""
+        c = int(self.cells[state])
+        if c < 0 or self.space is None:
+            return {"state": int(state), "name": self.names[state]}
+        return {"state": int(state), **self.space.describe(c)}
+
+
+def _grouped(pairs_e: np.ndarray, cells_e: np.ndarray, pairs: np.ndarray) -> list[np.ndarray]:
+    order = np.argsort(pairs_e, kind="stable")
+    pe, ce = pairs_e[order], cells_e[order]
+    cuts = np.searchsorted(pe, pairs)
+    ends = np.searchsorted(pe, pairs, side="right")
+    return [ce[s:e] for s, e in zip(cuts, ends)]
+
+
+def _edges(rel, pairs: np.ndarray) -> list[np.ndarray]:
+    ps, cs = [], []
+    for p, c in rel.edges(pairs):
+        ps.append(np.asarray(p, dtype=np.int64))
+        cs.append(np.asarray(c, dtype=np.int64))
+    pe = np.concatenate(ps) if ps else np.zeros(0, np.int64)
+    ce = np.concatenate(cs) if cs else np.zeros(0, np.int64)
+    return _grouped(pe, ce, pairs)
+
+
+def _finish(kind, space: StateSpace, extra: list[str], special_labels: dict[str, int],
+            rows_of: list[list], labels: dict[str, np.ndarray], exact: bool,
+            actions: list[str], info: dict) -> ExplicitModel:
+    S = space.n + len(extra)
+    groups = np.zeros(S + 1, dtype=np.int64)
+    row_ptr = [0]
+    cols, a_val, b_val, names_r = [], [], [], []
+    for s, rows in enumerate(rows_of):
+        groups[s + 1] = groups[s] + len(rows)
+        for c, x, y in rows:
+            cols.append(c)
+            a_val.append(x)
+            b_val.append(y)
+            row_ptr.append(row_ptr[-1] + len(c))
+    names_r = actions
+    cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
+    full = {k: np.concatenate([v, np.zeros(len(extra), bool)]) for k, v in labels.items()}
+    for name, s in special_labels.items():
+        full.setdefault(name, np.zeros(S, bool))[s] = True
+    m = ExplicitModel(kind, space.state_names() + extra,
+                      np.concatenate([space.cells, -np.ones(len(extra), np.int64)]), full,
+                      groups, np.asarray(row_ptr, np.int64), cat(cols, np.int64),
+                      space=space, actions=names_r, info=info)
+    if exact:
+        m.num, m.den = cat(a_val, np.int64), cat(b_val, np.int64)
+    else:
+        m.lo, m.hi = cat(a_val, np.float64), cat(b_val, np.float64)
+    return m
+
+
+def closed_loop(a: Abstraction, w_under: np.ndarray, allowed: np.ndarray,
+                space: StateSpace | None = None) -> ExplicitModel:
+    """The closed-loop MDP of ``(W̲, allowed)`` with nature as the scheduler (module docstring;
+    SPEC §10). States: the cells of W̲ (cell order), then ``sink``, then ``leaveW``."""
+    N, U = a.n_cells, a.n_inputs
+    w = np.asarray(w_under, dtype=bool)
+    A = np.asarray(allowed, dtype=bool)
+    if w.shape != (N,) or A.shape != (N, U):
+        raise SpecError("certificate", f"arrays of shapes {w.shape}, {A.shape} for {N} cells "
+                        f"and {U} inputs", "check it against the spec it was made for")
+    space = space or StateSpace(a, np.flatnonzero(w).astype(np.int64), w)
+    n = space.n
+    sink, leave = n, n + 1
+    src_states = np.repeat(np.arange(n), U)
+    pairs_all = (space.cells[:, None] * U + np.arange(U)[None, :]).reshape(-1)
+    keep = A[space.cells].reshape(-1)
+    pairs, src = pairs_all[keep], src_states[keep]
+    fo_cells, fu_cells = _edges(a.f_over, pairs), _edges(a.f_under, pairs)
+    fo_sink, fu_sink = a.f_over.sink[pairs], a.f_under.sink[pairs]
+    rows_of: list[list] = [[] for _ in range(n + 2)]
+    actions: list[str] = []
+    seen: list[set] = [set() for _ in range(n)]
+    for k, p in enumerate(pairs):
+        s = int(src[k])
+        ss = np.full(1, s)
+        fu = space.successor_states(np.repeat(ss, len(fu_cells[k])), fu_cells[k], LEAVE_CODE)
+        fo_set = set(fo_cells[k].tolist()) - set(fu_cells[k].tolist())
+        fo_extra = np.array(sorted(fo_set), dtype=np.int64)
+        jo = space.successor_states(np.repeat(ss, len(fo_extra)), fo_extra, LEAVE_CODE)
+        code = {SINK_CODE: sink, LEAVE_CODE: leave}
+        base = [code.get(int(t), int(t)) for t in fu] + ([sink] if fu_sink[k] else [])
+        extra = sorted({code.get(int(t), int(t)) for t in jo}
+                       | ({sink} if fo_sink[k] and not fu_sink[k] else set()))
+        options = ([None] if base else []) + extra
+        for j in options:
+            states = base + ([] if j is None else [j])
+            uniq, cnt = np.unique(np.asarray(states, dtype=np.int64), return_counts=True)
+            key = (tuple(uniq.tolist()), tuple(cnt.tolist()), len(states))
+            if key in seen[s]:
+                continue
+            seen[s].add(key)
+            rows_of[s].append((uniq, cnt, np.full(len(uniq), len(states), np.int64)))
+            u = int(p % U)
+            actions.append(f"u{u}" if j is None else f"u{u}_{j}")
+    for s in (sink, leave):
+        rows_of[s].append((np.array([s]), np.array([1]), np.array([1])))
+        actions.append("stay")
+    if sum(len(r) for r in rows_of) != len(actions) or not all(rows_of):
+        raise InternalError("closed loop: a state without an action, or unnamed actions")
+    labels = {"target": np.asarray(a.b_under, bool)[space.cells], "init": np.ones(n, bool)}
+    labels.update(space.extra_labels())
+    return _finish("closed-loop", space, ["sink", "leaveW"], {"sink": sink, "leaveW": leave},
+                   rows_of, labels, True, actions, {"target_set": "B_under"})
+
+
+def _sum_rows(row: np.ndarray, x: np.ndarray, R: int, up: bool) -> np.ndarray:
+    out = np.zeros(R)
+    np.add.at(out, row, x)
+    cnt = np.bincount(row, minlength=R)
+    slack = out * (cnt + 1) * _EPS
+    return np.minimum(out + slack, 1.0) if up else np.maximum(out - slack, 0.0)
+
+
+def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
+                 noise: NoiseModel | None, mode: str = "plain",
+                 delta: float = DEFAULT_DELTA) -> ExplicitModel:
+    """The interval MDP of step two (SPEC §9; module docstring) in ``mode`` ``"plain"``,
+    ``"merged"`` or ``"delta"``. States: the band cells (valid, outside W̲ ∪ L̄), then
+    ``goal``, then ``sink``; one action per input ``u<k>``."""
+    if mode not in ("plain", "merged", "delta"):
+        raise InternalError(f"interval_mdp: unknown mode {mode!r}")
+    U = a.n_inputs
+    w = np.asarray(w_under, bool)
+    band = np.asarray(a.valid, bool) & ~w & ~np.asarray(l_over, bool)
+    space = StateSpace(a, np.flatnonzero(band).astype(np.int64), band)
+    n = space.n
+    goal, sink = n, n + 1
+    pairs = (space.cells[:, None] * U + np.arange(U)[None, :]).reshape(-1)
+    R = len(pairs)
+    if a.grid is not None:
+        if noise is None:
+            raise SpecError("noise", "no noise density for a grid abstraction",
+                            "give the system's noise model")
+        tb = transition_bounds(a, noise, pairs)
+        chunks = list(tb.edges())
+        out_lo, out_hi = tb.out_lo, tb.out_hi
+    else:
+        row, cell, lo, hi, out_lo, out_hi = explicit_edges(a, pairs)
+        chunks = [(row, cell, lo, hi)]
+    cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
+    row = cat([c[0] for c in chunks], np.int64)
+    cell = cat([c[1] for c in chunks], np.int64)
+    lo, hi = cat([c[2] for c in chunks], float), cat([c[3] for c in chunks], float)
+    tgt = space.successor_states(row // U, cell, LEAVE_CODE)
+    tgt = np.where(tgt == LEAVE_CODE, np.where(w[cell], goal, sink), tgt)
+    tgt = np.where(tgt == SINK_CODE, sink, tgt)
+    # the sink's own interval enters as one more edge per row
+    row = np.concatenate([row, np.arange(R)])
+    tgt = np.concatenate([tgt, np.full(R, sink)])
+    lo, hi = np.concatenate([lo, out_lo]), np.concatenate([hi, out_hi])
+    present = hi > 0
+    row, tgt, lo, hi = row[present], tgt[present], lo[present], hi[present]
+    if mode == "merged":   # a successor with lower bound 0 becomes the sink (value 0)
+        tgt = np.where(lo > 0, tgt, sink)
+    agg = tgt >= n     # goal and sink: aggregated per row
+    keep_rows, keep_t = row[~agg], tgt[~agg]
+    keep_lo, keep_hi = lo[~agg], hi[~agg]
+    rows_of: list[list] = [[] for _ in range(n + 2)]
+    per_row: list[list] = [[] for _ in range(R)]
+    for r, t, x, y in zip(keep_rows.tolist(), keep_t.tolist(), keep_lo.tolist(),
+                          keep_hi.tolist()):
+        per_row[r].append((t, x, y))
+    kept_lo = _sum_rows(keep_rows, keep_lo, R, up=True)
+    for special in (goal, sink):
+        m = agg & (tgt == special)
+        s_lo = _sum_rows(row[m], lo[m], R, up=False)
+        s_hi = _sum_rows(row[m], hi[m], R, up=True)
+        has = np.bincount(row[m], minlength=R) > 0
+        if mode == "merged" and special == sink:
+            # the sink has the lowest value: the adversary's optimum gives it
+            # m* = min(hi, 1 − Σ lo of the others) > 0, so raising its lower bound up to m* is
+            # exact (the optimum stays feasible)
+            others = kept_lo + _sum_rows(row[agg & (tgt == goal)], lo[agg & (tgt == goal)],
+                                         R, up=True)
+            m_star = np.minimum(s_hi, np.nextafter(1.0 - others, 0.0) * (1 - 4 * _EPS))
+            s_lo = np.maximum(s_lo, np.clip(np.minimum(m_star, delta), 5e-324, None))
+        for r in np.flatnonzero(has):
+            per_row[r].append((special, float(s_lo[r]), float(s_hi[r])))
+    actions: list[str] = []
+    for r in range(R):
+        entries = sorted(per_row[r])
+        if not entries:
+            continue
+        t = np.array([e[0] for e in entries], np.int64)
+        x = np.array([e[1] for e in entries])
+        y = np.array([e[2] for e in entries])
+        if mode == "delta":
+            y = np.maximum(y, delta)
+            x = np.maximum(x, delta)
+        if mode != "plain" and x.sum() > 1:
+            raise InternalError(f"interval MDP: lower bounds over 1 in row {r} (δ = {delta})")
+        rows_of[r // U].append((t, x, y))
+        actions.append(f"u{r % U}")
+    for s in (goal, sink):
+        rows_of[s].append((np.array([s]), np.ones(1), np.ones(1)))
+        actions.append("stay")
+    labels = {"init": np.ones(n, bool)}
+    return _finish("imdp", space, ["goal", "sink"], {"goal": goal, "sink": sink}, rows_of,
+                   labels, False, actions, {"mode": mode, "delta": delta if mode == "delta"
+                                            else None})
+
+
+__all__ = ["StateSpace", "ExplicitModel", "closed_loop", "interval_mdp", "DEFAULT_DELTA"]

@@ -1,0 +1,217 @@
+"""``satsynth check --storm``: Storm checks every answer (issue 22; SPEC §9, §10;
+docs/checking.md, "Checking with Storm"). ``stormpy`` is optional (``pip install
+satsynth[storm]``) and imported inside the functions here.
+
+The models (:mod:`satsynth.synthesis.explicit_models`) are built **in memory**: one
+``SparseMatrixBuilder.add_next_values`` call per model with custom row groups, a
+``StateLabeling`` and ``SparseModelComponents`` — no DRN text is written or parsed (on robot at
+η = 0.05 parsing the 3.7 MB DRN alone takes about as long as building and checking in memory).
+
+* **Almost-sure facts** (the closed loop, nature as the scheduler): ``Pmin>=1 [G !"sink"]``,
+  ``Pmin>=1 [G !"leaveW"]``, ``Pmin>=1 [G F "target"]``, on every state of W̲. Qualitative forms
+  only: Storm decides them by graph analysis, never by comparing a number with 1 under a
+  tolerance (a refuted mutant can have exact values of 1 − 7·10⁻¹⁰). ``exact=True`` builds the
+  ``Rational`` model instead of the float one.
+* **Step two's bound V** (the interval MDP, ``uncertainty_resolution_mode=ROBUST``,
+  ``Pmax=? [F "goal"]``): on every state outside W̲ with V > 0,
+  ``merged − ε ≤ V ≤ δ-upper + ε`` with ε the precision the value iteration is run to
+  (:data:`PRECISION`, absolute). Storm refuses a lower bound of 0, so the lower reference merges
+  every successor with ``p_lo = 0`` into the sink (a lower bound on the robust value: a
+  quality check of V) and the upper reference raises those bounds to δ (an upper bound on the
+  robust value: V above it is unsound).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import SpecError
+from ..synthesis.explicit_models import ExplicitModel
+
+#: the properties of the closed loop, in report order
+BUCHI_PROPERTIES = ('Pmin>=1 [G !"sink"]', 'Pmin>=1 [G !"leaveW"]', 'Pmin>=1 [G F "target"]')
+#: the absolute precision of Storm's robust value iteration
+PRECISION = 1e-10
+#: how many failing states a verdict lists
+FIRST = 5
+HOLDS, FAILS = "holds", "fails"
+
+
+def stormpy_module():
+    """``stormpy``, or exit 2 naming the extra that installs it."""
+    try:
+        import stormpy
+    except ImportError:
+        raise SpecError("--storm", "stormpy is not installed",
+                        "pip install 'satsynth[storm]' (stormpy >= 2.0)") from None
+    return stormpy
+
+
+def build(m: ExplicitModel, value: str = "float"):
+    """The stormpy sparse MDP of ``m`` built in memory; ``value``: ``float``, ``rational``
+    (exact, a closed loop) or ``interval`` (an interval MDP)."""
+    sp = stormpy_module()
+    from stormpy import datastructures as ds
+    from stormpy import models as md
+    vt: Any = {"float": float, "rational": sp.Rational, "interval": sp.Interval}[value]
+    rows = np.repeat(np.arange(m.n_choices), np.diff(m.row_ptr)).tolist()
+    if value == "interval":
+        if m.lo is None or m.hi is None:
+            raise SpecError("model", "an interval model needs bounds", "build an interval MDP")
+        vals: list = [sp.Interval(x, y) for x, y in zip(m.lo.tolist(), m.hi.tolist())]
+    elif value == "rational":
+        if m.num is None or m.den is None:
+            raise SpecError("model", "an exact model needs fractions", "build a closed loop")
+        vals = [sp.Rational(int(n)) / sp.Rational(int(d))
+                for n, d in zip(m.num.tolist(), m.den.tolist())]
+    else:
+        vals = m.values().tolist()
+    b = ds.SparseMatrixBuilder[vt](rows=m.n_choices, columns=m.n_states,
+                                   entries=m.n_transitions, force_dimensions=True,
+                                   has_custom_row_grouping=True, row_groups=m.n_states)
+    b.add_next_values(rows, m.cols.tolist(), vals, m.groups[:-1].tolist())
+    lab = md.StateLabeling(m.n_states)
+    for name, mask in m.labels.items():
+        lab.add_label(name)
+        for s in np.flatnonzero(mask).tolist():
+            lab.add_label_to_state(name, s)
+    comp = md.SparseModelComponents[vt](transition_matrix=b.build(), state_labeling=lab)
+    return md.SparseMdp[vt](comp)
+
+
+@dataclass
+class StormVerdict:
+    """One property's verdict: the failing states (count) and the first few described."""
+
+    property: str
+    status: str
+    states: int                       # states the property is checked on
+    failing: int = 0
+    first: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+    detail: str = ""
+
+
+@dataclass
+class StormReport:
+    """Every Storm verdict of one ``check --storm`` (``to_json`` for ``--json``)."""
+
+    name: str
+    verdicts: list[StormVerdict]
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def certified(self) -> bool:
+        """Every property holds."""
+        return all(v.status == HOLDS for v in self.verdicts)
+
+    def to_json(self) -> dict:
+        """The report as a JSON-ready dict."""
+        return {"name": self.name, "checker": "storm",
+                "verdict": "certified" if self.certified else "refuted",
+                "properties": [{"property": v.property, "status": v.status, "states": v.states,
+                                "failing": v.failing, "first": v.first, "detail": v.detail,
+                                "seconds": round(v.seconds, 3)} for v in self.verdicts],
+                "stats": self.stats}
+
+    def format(self) -> str:
+        """The text ``check --storm`` prints: one line per property, the first failures."""
+        lines = [f"storm {self.name}: " + ", ".join(f"{k} {v}" for k, v in self.stats.items()
+                                                    if not isinstance(v, dict))]
+        for v in self.verdicts:
+            lines.append(f"  {v.property:<44} {v.status.upper():<6} {v.failing}/{v.states} "
+                         f"failing {v.detail}".rstrip())
+            for f in v.first:
+                lines.append(f"      {_show(f)}")
+        lines.append("CERTIFIED by Storm" if self.certified else "REFUTED by Storm")
+        return "\n".join(lines)
+
+
+def _show(f: dict) -> str:
+    where = f.get("name", "")
+    if "centre" in f:
+        where += f" (index {f['index']}, centre {f['centre']})"
+    rest = ", ".join(f"{k} {v}" for k, v in f.items()
+                     if k not in ("name", "index", "centre", "state", "cell"))
+    return f"state {f.get('state')} = {where}" + (f": {rest}" if rest else "")
+
+
+def check_closed_loop(m: ExplicitModel, exact: bool = False) -> list[StormVerdict]:
+    """The three almost-sure properties on every cell state of the closed loop."""
+    sp = stormpy_module()
+    t0 = time.perf_counter()
+    model = build(m, "rational" if exact else "float")
+    t_build = time.perf_counter() - t0
+    cell_states = np.flatnonzero(m.cells >= 0)
+    out = []
+    for text in BUCHI_PROPERTIES:
+        t = time.perf_counter()
+        prop = sp.parse_properties(text)[0]
+        res = sp.model_checking(model, prop, only_initial_states=False)
+        true = np.zeros(m.n_states, bool)
+        true[list(res.get_truth_values_vector())] = True
+        bad = cell_states[~true[cell_states]]
+        v = StormVerdict(text + (" (Rational)" if exact else ""), FAILS if len(bad) else HOLDS,
+                         len(cell_states), len(bad), [m.describe(int(s)) for s in bad[:FIRST]],
+                         time.perf_counter() - t)
+        out.append(v)
+    if out:
+        out[0].detail = f"(model built in memory in {t_build:.3f} s)"
+    return out
+
+
+def _environment(sp):
+    from stormpy import environments as envs
+    env = sp.Environment()
+    mm = env.solver().min_max()
+    mm.method = envs.MinMaxMethod.VALUE_ITERATION
+    mm.precision = sp.Rational(PRECISION)
+    mm.relative_termination_criterion = False
+    return env
+
+
+def robust_values(m: ExplicitModel) -> np.ndarray:
+    """``Pmax=? [F "goal"]`` on the interval MDP ``m`` (nature robust), per state."""
+    sp = stormpy_module()
+    model = build(m, "interval")
+    prop = sp.parse_properties('Pmax=? [F "goal"]')[0]
+    res = sp.model_checking(model, prop, only_initial_states=False, environment=_environment(sp),
+                            uncertainty_resolution_mode=sp.UncertaintyResolutionMode.ROBUST)
+    return np.array([res.get_value(s) for s in range(m.n_states)], dtype=float)
+
+
+def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray) -> list[StormVerdict]:
+    """``merged ≤ V ≤ δ-upper`` beyond :data:`PRECISION` on every band state with V > 0
+    (``lower``/``upper``: the ``merged``/``delta`` interval MDPs of the same band)."""
+    out = []
+    cells = lower.cells[lower.cells >= 0]
+    if not np.array_equal(cells, upper.cells[upper.cells >= 0]):
+        raise SpecError("model", "the two references have different states", "rebuild them")
+    vv = np.asarray(v, float)[cells]
+    on = np.flatnonzero(vv > 0)
+    refs = {}
+    for name, m, sign in (("lower", lower, 1), ("upper", upper, -1)):
+        t = time.perf_counter()
+        ref = robust_values(m)[: len(cells)]
+        refs[name] = ref
+        diff = sign * (ref[on] - vv[on])     # > PRECISION: a failure
+        bad = on[diff > PRECISION]
+        bad = bad[np.argsort(-diff[diff > PRECISION], kind="stable")]
+        what = ("merged ≤ V (p_lo = 0 successors merged into the sink)" if name == "lower"
+                else f"V ≤ δ-upper (p_lo = 0 raised to δ = {upper.info.get('delta')})")
+        first = []
+        for s in bad[:FIRST]:
+            d = m.describe(int(s))
+            d.update({"V": float(vv[s]), name: float(ref[s])})
+            first.append(d)
+        out.append(StormVerdict(what, FAILS if len(bad) else HOLDS, len(on), len(bad), first,
+                                time.perf_counter() - t, f"(precision {PRECISION:g}, absolute, "
+                                "robust value iteration)"))
+    return out
+
+
+__all__ = ["stormpy_module", "build", "check_closed_loop", "check_values", "robust_values",
+           "StormReport", "StormVerdict", "BUCHI_PROPERTIES", "PRECISION"]
