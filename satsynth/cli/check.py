@@ -23,6 +23,7 @@ from ..verify.reach import check_options
 from ..verify.runners import make_runner
 from ..verify.checkpoint import check_path as check_checkpoint
 from .paths import check_output_file
+from .storm import cmd_check_storm
 from .common import (Progress, add_face_args, add_memory_arg, check_memory, face_decider,
                      load_spec)
 
@@ -123,6 +124,10 @@ def _same_as_run(run, cert) -> None:
 
 def cmd_check(args) -> int:
     """Load the spec and the certificate (or controller), check it, print the verdicts."""
+    if args.storm or args.storm_exact:
+        if not args.run:
+            raise SpecError("--storm", "Storm checks a run", "give --run DIR")
+        return cmd_check_storm(args)
     check_options(args.timeout, None, args.jobs)
     spec = load_spec(args, memory=False)
     if not isinstance(spec, System):
@@ -191,6 +196,11 @@ def register(sub) -> None:
     p.add_argument("--scots-domain", metavar="W.scs", help="with --scots: the winning domain "
                    "(default: the states with an input)")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
+    p.add_argument("--storm", action="store_true", help="with --run: let Storm check the "
+                   "closed loop (and V of a --probability run) instead (pip install "
+                   "'satsynth[storm]'; docs/checking.md)")
+    p.add_argument("--storm-exact", action="store_true", help="with --storm: repeat the "
+                   "almost-sure checks on the Rational model")
     p.add_argument("--no-z3", action="store_true", help="check the abstraction only (no proofs)")
     add_face_args(p)
     add_memory_arg(p)

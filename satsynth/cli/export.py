@@ -1,5 +1,6 @@
 """``satsynth export``: a set, the controller or Fo/Fu as a formula file (DIMACS, AIGER or SMT-LIB2)
-with a variable map (docs/sat-backend.md)."""
+with a variable map (docs/sat-backend.md); or, with ``--run``, a run's closed-loop MDP or interval
+MDP as DRN or PRISM explicit files (issue 22, :mod:`.storm`; docs/file-formats.md)."""
 from __future__ import annotations
 
 import json
@@ -12,12 +13,19 @@ from ..formats.atomic import atomic_files
 from ..formats.formulas import FORMATS, WHATS, compute
 from .common import add_face_args, add_spec_args, face_decider, load_spec, progress_of
 from .paths import check_output_file, distinct
+from .storm import STORM_WHATS, cmd_export_model
 
 
 def cmd_export(args) -> int:
     """Compute the formula asked for and write it (and the variable map) — both or neither."""
+    if args.what in STORM_WHATS:
+        return cmd_export_model(args)
     if args.what not in WHATS[:6]:
         raise SpecError("--what", f"unknown set {args.what!r}", f"choose one of {list(WHATS[:6])}")
+    if args.run:
+        raise SpecError("--run", f"--what {args.what} is computed from the spec",
+                        "drop --run, or export --what closed-loop|imdp")
+    args.format = args.format or "dimacs"
     if args.format not in FORMATS:
         raise SpecError("--format", f"unknown format {args.format!r}",
                         f"choose one of {list(FORMATS)}")
@@ -51,9 +59,15 @@ def register(sub) -> None:
                                       "(DIMACS, AIGER or SMT-LIB2) with a variable map")
     add_spec_args(p, eta=True, backend=False)
     add_face_args(p)
-    p.add_argument("--what", required=True, choices=WHATS[:6],
-                   help="which formula: " + ", ".join(WHATS[:6]))
-    p.add_argument("--format", default="dimacs", choices=FORMATS, help="dimacs (default), aiger or smt2")
-    p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file")
+    p.add_argument("--what", required=True, choices=WHATS[:6] + STORM_WHATS,
+                   help="which formula: " + ", ".join(WHATS[:6]) + "; or, with --run, a model "
+                   "for Storm/PRISM: closed-loop (nature as the scheduler) or imdp (step two)")
+    p.add_argument("--format", default=None, choices=FORMATS + ("drn", "prism"),
+                   help="dimacs (default), aiger or smt2 for a formula; drn (default) or prism "
+                   "for a model")
+    p.add_argument("--run", metavar="DIR", help="the run whose model is exported (read through "
+                   "its manifest)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file (prism: "
+                   "the stem or the .tra path; a JSON state map STEM.json beside it)")
     p.add_argument("--varmap", metavar="FILE.json", help="also write the variable map as JSON")
     p.set_defaults(func=cmd_export)

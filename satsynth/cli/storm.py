@@ -1,0 +1,140 @@
+"""The Storm side of ``export`` and ``check`` (issue 22; SPEC §9, §10; docs/checking.md,
+"Checking with Storm"): ``export --run DIR --what closed-loop|imdp --format drn|prism`` and
+``check --run DIR --storm [--storm-exact]``.
+
+A run is read through its manifest (:func:`~satsynth.formats.manifest.open_run`: every file
+verified, of this spec); the abstraction is rebuilt from the spec on the run's grid with the
+same face decider as ``run`` (or is the finite spec itself), W̲ and the controller come from the
+run's certificate, L̄ from ``sets.npz`` and V from ``probability.npz``.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..abstraction.core import Abstraction, abstract
+from ..errors import SpecError
+from ..formats import manifest, storm_files
+from ..model.system import System
+from ..synthesis.explicit_models import DEFAULT_DELTA, closed_loop, interval_mdp
+from .common import face_decider, load_spec
+from .paths import check_output_file, distinct
+
+STORM_WHATS = ("closed-loop", "imdp")
+
+
+@dataclass
+class RunModels:
+    """What the Storm commands need of one run."""
+
+    name: str
+    abstraction: Abstraction
+    system: System | None
+    w_under: np.ndarray
+    allowed: np.ndarray
+    l_over: np.ndarray
+    v_lower: np.ndarray | None
+    seconds: float = 0.0        # rebuilding the abstraction
+
+
+def load_run_models(args, need_v: bool = False) -> RunModels:
+    """Open ``--run`` of the spec, rebuild its abstraction, read W̲, C, L̄ (and V)."""
+    if not getattr(args, "run", None):
+        raise SpecError("--run", "Storm works on a run", "add --run DIR (written by "
+                        "`satsynth run`)")
+    spec = load_spec(args, memory=False)
+    run = manifest.open_run(args.run, spec=spec, eta=getattr(args, "eta", None), field_="--run")
+    system = run.system
+    t0 = time.perf_counter()
+    a = spec if isinstance(spec, Abstraction) else abstract(
+        system or spec, face_decider=face_decider(system or spec, args))
+    cert, _, _ = run.certificate()
+    sets = run.sets()
+    w = np.asarray(cert.w_under, bool)
+    if w.shape != (a.n_cells,) or sets["w_under"].shape != w.shape:
+        raise SpecError("--run", "its arrays do not fit the spec's abstraction",
+                        "give the spec the run was made from")
+    if not np.array_equal(sets["w_under"], w):
+        raise SpecError(run.where("sets.npz"), "its W_under differs from certificate.npz's",
+                        "rerun `satsynth run` (the files are not one run's)")
+    v = None
+    if need_v and run.has("probability.npz"):
+        v = run.probability().v_lower
+    models = RunModels(getattr(spec, "name", "model"), a, system, w,
+                       cert.allowed_inputs(a.n_inputs), np.asarray(sets["l_over"], bool), v,
+                       time.perf_counter() - t0)
+    return models
+
+
+def cmd_export_model(args) -> int:
+    """``export --what closed-loop|imdp``: write the model as DRN or PRISM explicit files."""
+    fmt = args.format or "drn"
+    if fmt not in storm_files.FORMATS:
+        raise SpecError("--format", f"{fmt!r} is not a model format",
+                        f"choose one of {list(storm_files.FORMATS)} for --what {args.what}")
+    if args.varmap:
+        raise SpecError("--varmap", "is for formula exports", "drop --varmap (the state map "
+                        "is the JSON sidecar)")
+    outs = storm_files.output_paths(args.output, fmt)
+    inputs = [args.spec] + ([str(Path(args.run) / n) for n in manifest.RUN_FILES]
+                            if args.run else [])
+    for p in outs:
+        check_output_file(str(p), "-o", inputs)
+    distinct([("-o", p) for p in outs])
+    rm = load_run_models(args)
+    t0 = time.perf_counter()
+    if args.what == "closed-loop":
+        m = closed_loop(rm.abstraction, rm.w_under, rm.allowed)
+    else:
+        noise = rm.system.noise_model if rm.system is not None else None
+        m = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "plain")
+    t_build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    paths = storm_files.write(m, args.output, fmt, rm.name)
+    t_write = time.perf_counter() - t0
+    size = sum(p.stat().st_size for p in paths)
+    print(f"{args.what}: {m.n_states} states, {m.n_choices} choices, {m.n_transitions} "
+          f"transitions; wrote {fmt} to {', '.join(str(p) for p in paths)} ({size:,} bytes; "
+          f"model {t_build:.2f} s, files {t_write:.2f} s)")
+    return 0
+
+
+def cmd_check_storm(args) -> int:
+    """``check --storm``: the Storm verdicts of a run (exit 0 only if every property holds)."""
+    from ..verify import storm
+    storm.stormpy_module()      # before any work: exit 2 naming the extra
+    rm = load_run_models(args, need_v=True)
+    verdicts = []
+    stats: dict = {"abstraction_seconds": round(rm.seconds, 3)}
+    t0 = time.perf_counter()
+    cl = closed_loop(rm.abstraction, rm.w_under, rm.allowed)
+    stats.update({"states": cl.n_states, "choices": cl.n_choices,
+                  "transitions": cl.n_transitions,
+                  "model_seconds": round(time.perf_counter() - t0, 3)})
+    t0 = time.perf_counter()
+    verdicts += storm.check_closed_loop(cl)
+    if args.storm_exact:
+        verdicts += storm.check_closed_loop(cl, exact=True)
+    if rm.v_lower is not None:
+        noise = rm.system.noise_model if rm.system is not None else None
+        lo = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "merged")
+        hi = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "delta",
+                          DEFAULT_DELTA)
+        verdicts += storm.check_values(lo, hi, rm.v_lower)
+        stats["imdp_states"] = lo.n_states
+    stats["storm_seconds"] = round(time.perf_counter() - t0, 3)
+    rep = storm.StormReport(rm.name, verdicts, stats)
+    if args.json:
+        json.dump(rep.to_json(), sys.stdout, indent=2, default=str)
+        print()
+    else:
+        print(rep.format())
+    return 0 if rep.certified else 1
+
+
+__all__ = ["cmd_export_model", "cmd_check_storm", "load_run_models", "STORM_WHATS"]
