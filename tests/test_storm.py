@@ -1,0 +1,162 @@
+"""Storm checks every answer (issue 22; SPEC §9, §10; docs/checking.md, "Checking with Storm"):
+runs certified by Storm, mutants refused by Storm and by ``satsynth check`` alike, the DRN and
+PRISM exports, and the exit 2 without stormpy."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from satsynth.synthesis.explicit_models import closed_loop, interval_mdp
+from satsynth.verify.check import check
+
+from support import EXAMPLES, example_run, one_error, run_cli
+
+stormpy = pytest.importorskip("stormpy")
+from satsynth.verify import storm  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("storm")
+    out = {}
+    for key, argv in {"robot-0.1": ["robot.toml", "--eta", "0.1"],
+                      "robot-0.05": ["robot.toml", "--eta", "0.05"],
+                      "two-cell": ["two-cell.toml"],
+                      "spiral": ["spiral.toml", "--eta", "0.1", "--probability"]}.items():
+        from satsynth.cli import main
+        assert main(["run", str(EXAMPLES / argv[0]), *argv[1:], "--out", str(d / key),
+                     "-q"]) == 0
+        out[key] = (EXAMPLES / argv[0], d / key)
+    return d, out
+
+
+@pytest.mark.parametrize("key", ["robot-0.1", "robot-0.05", "two-cell", "spiral"])
+def test_runs_are_certified_by_storm(key, runs, capsys):
+    spec, d = runs[1][key]
+    extra = ["--storm-exact"] if key in ("robot-0.1", "two-cell") else []
+    rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(d), "--storm", "--json",
+                                    *extra])
+    rep = json.loads(out)
+    assert rc == 0 and rep["verdict"] == "certified", out
+    props = [p["property"] for p in rep["properties"]]
+    assert props[:3] == list(storm.BUCHI_PROPERTIES)
+    assert len(props) == 3 + 3 * bool(extra) + 2 * (key == "spiral")
+    assert all(p["failing"] == 0 for p in rep["properties"])
+
+
+def _storm_verdict(a, w, A):
+    vs = storm.check_closed_loop(closed_loop(a, w, A))
+    return [v.property for v in vs if v.status == storm.FAILS]
+
+
+def _mutants(a, c):
+    """(name, w, allowed, rank, condition today's checker names) of the issue's mutants."""
+    U, w = a.n_inputs, c.w_under
+    A, rank = c.allowed_inputs(U), c.rank.astype(np.int64)
+    out = []
+    for x in np.flatnonzero(w):      # an input that leaves W̲
+        bad = [u for u in range(U) if a.f_over.sink[x * U + u]
+               or not w[a.f_over.members(x * U + u)].all()]
+        if bad:
+            A1 = A.copy()
+            A1[x] = False
+            A1[x, bad[0]] = True
+            out.append(("leaves W", w, A1, rank, "closure"))
+            break
+    for x in np.flatnonzero(w & ~a.b_under):   # stay put (Fu = {x}): a no-progress cycle
+        p = x * U
+        if not a.f_over.sink[p] and w[a.f_over.members(p)].all() and \
+                list(a.f_under.members(p)) == [x]:
+            A2 = A.copy()
+            A2[x] = False
+            A2[x, 0] = True
+            out.append(("no progress", w, A2, rank, "progress"))
+            break
+    for y in np.flatnonzero(a.valid & ~w):     # W̲ grown by one cell
+        w3, A3, r3 = w.copy(), A.copy(), rank.copy()
+        w3[y], A3[y, 0], r3[y] = True, True, rank.max() + 1
+        out.append(("grown", w3, A3, r3, "closure"))
+        break
+    return out
+
+
+def test_mutants_are_refused_by_storm_and_by_check():
+    s, r = example_run("robot")
+    a, c = r.abstraction, r.certificate
+    assert _storm_verdict(a, c.w_under, c.allowed_inputs(a.n_inputs)) == []
+    muts = _mutants(a, c)
+    assert [m[0] for m in muts] == ["leaves W", "no progress", "grown"]
+    for what, w, A, rank, cond in muts:
+        failed = _storm_verdict(a, w, A)
+        rep = check(s, w, A, rank, z3=False)
+        assert rep.refuted and rep.first_failure.condition == cond, (what, rep.format())
+        assert failed, what
+        if what == "no progress":
+            assert failed == ['Pmin>=1 [G F "target"]'], failed
+        else:
+            assert set(failed) & {'Pmin>=1 [G !"sink"]', 'Pmin>=1 [G !"leaveW"]'}, failed
+
+
+def test_a_raised_v_is_refused_by_storm():
+    s, r = example_run("spiral")
+    a = r.abstraction
+    w, lo_ = r.sets["w_under"], r.sets["l_over"]
+    from satsynth.synthesis.value import reach_probability
+    p = reach_probability(a, w, lo_, s.noise_model)
+    lo = interval_mdp(a, w, lo_, s.noise_model, "merged")
+    hi = interval_mdp(a, w, lo_, s.noise_model, "delta")
+    assert [v.status for v in storm.check_values(lo, hi, p.v_lower)] == ["holds"] * 2
+    upper = storm.robust_values(hi)[: hi.space.n]
+    cells = hi.space.cells
+    gap = upper - p.v_lower[cells]
+    k = int(np.argmin(np.where(p.v_lower[cells] > 0, gap, np.inf)))
+    assert gap[k] < 1e-4
+    v = p.v_lower.copy()
+    v[cells[k]] += 1e-3
+    vs = storm.check_values(lo, hi, v)
+    assert [x.status for x in vs] == ["holds", "fails"]
+    assert vs[1].failing == 1 and vs[1].first[0]["cell"] == int(cells[k])
+
+
+def test_drn_round_trip_and_prism_files(runs, tmp_path, capsys):
+    spec, d = runs[1]["robot-0.1"]
+    rc, out, err = run_cli(capsys, ["export", str(spec), "--run", str(d), "--what",
+                                    "closed-loop", "-o", str(tmp_path / "cl.drn")])
+    assert rc == 0, err
+    m = stormpy.build_model_from_drn(str(tmp_path / "cl.drn"))
+    s, r = example_run("robot")
+    mine = closed_loop(r.abstraction, r.certificate.w_under,
+                       r.certificate.allowed_inputs(r.abstraction.n_inputs))
+    assert (m.nr_states, m.nr_choices, m.nr_transitions) == \
+        (mine.n_states, mine.n_choices, mine.n_transitions)
+    assert " 1/" in (tmp_path / "cl.drn").read_text()   # exact fractions
+    side = json.loads((tmp_path / "cl.json").read_text())
+    assert side["states"][0]["cell"] == int(np.flatnonzero(r.certificate.w_under)[0])
+    rc, out, err = run_cli(capsys, ["export", str(spec), "--run", str(d), "--what",
+                                    "closed-loop", "--format", "prism", "-o",
+                                    str(tmp_path / "cl.tra")])
+    assert rc == 0, err
+    head = (tmp_path / "cl.tra").read_text().splitlines()[0]
+    assert head == f"{mine.n_states} {mine.n_choices} {mine.n_transitions}"
+    assert (tmp_path / "cl.lab").exists() and (tmp_path / "cl.sta").exists()
+    rc, out, err = run_cli(capsys, ["export", str(runs[1]["spiral"][0]), "--run",
+                                    str(runs[1]["spiral"][1]), "--what", "imdp", "-o",
+                                    str(tmp_path / "im.drn")])
+    assert rc == 0, err
+    assert "[0.0, " in (tmp_path / "im.drn").read_text()   # the plain model keeps p_lo = 0
+
+
+def test_bad_input(runs, tmp_path, capsys, monkeypatch):
+    spec, d = runs[1]["robot-0.1"]
+    rc, out, err = run_cli(capsys, ["export", str(spec), "--run", str(d), "--what",
+                                    "closed-loop", "--format", "dimacs", "-o",
+                                    str(tmp_path / "x")])
+    one_error(rc, err, "--format")
+    rc, out, err = run_cli(capsys, ["check", str(spec), "--certificate", "x.npz", "--storm"])
+    one_error(rc, err, "--run")
+    monkeypatch.setitem(sys.modules, "stormpy", None)
+    rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(d), "--storm"])
+    one_error(rc, err, "satsynth[storm]")
