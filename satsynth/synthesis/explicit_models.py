@@ -287,10 +287,10 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
         chunks = [(row, cell, lo, hi)]
     cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
     row = cat([c[0] for c in chunks], np.int64)
-    cell = cat([c[1] for c in chunks], np.int64)
+    cell_e: np.ndarray = cat([c[1] for c in chunks], np.int64)
     lo, hi = cat([c[2] for c in chunks], float), cat([c[3] for c in chunks], float)
-    tgt = space.successor_states(row // U, cell, LEAVE_CODE)
-    tgt = np.where(tgt == LEAVE_CODE, np.where(w[cell], goal, sink), tgt)
+    tgt = space.successor_states(row // U, cell_e, LEAVE_CODE)
+    tgt = np.where(tgt == LEAVE_CODE, np.where(w[cell_e], goal, sink), tgt)
     tgt = np.where(tgt == SINK_CODE, sink, tgt)
     # the sink's own interval enters as one more edge per row
     row = np.concatenate([row, np.arange(R)])
