@@ -25,6 +25,7 @@ adds ``p<k>`` priority labels; the builders only call :meth:`StateSpace.successo
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -172,16 +173,20 @@ def _finish(kind, space: StateSpace, extra: list[str], special_labels: dict[str,
     S = space.n + len(extra)
     groups = np.zeros(S + 1, dtype=np.int64)
     row_ptr = [0]
-    cols, a_val, b_val, names_r = [], [], [], []
+    cols: list = []
+    a_val: list = []
+    b_val: list = []
     for s, rows in enumerate(rows_of):
         groups[s + 1] = groups[s] + len(rows)
         for c, x, y in rows:
-            cols.append(c)
-            a_val.append(x)
-            b_val.append(y)
+            cols.extend(list(c))
+            a_val.extend(list(x))
+            b_val.extend(list(y))
             row_ptr.append(row_ptr[-1] + len(c))
     names_r = actions
-    cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
+
+    def cat(xs: list, dt) -> np.ndarray:
+        return np.asarray(xs, dtype=dt) if xs else np.zeros(0, dt)
     full = {k: np.concatenate([v, np.zeros(len(extra), bool)]) for k, v in labels.items()}
     for name, s in special_labels.items():
         full.setdefault(name, np.zeros(S, bool))[s] = True
@@ -215,33 +220,52 @@ def closed_loop(a: Abstraction, w_under: np.ndarray, allowed: np.ndarray,
     pairs, src = pairs_all[keep], src_states[keep]
     fo_cells, fu_cells = _edges(a.f_over, pairs), _edges(a.f_under, pairs)
     fo_sink, fu_sink = a.f_over.sink[pairs], a.f_under.sink[pairs]
+    code = {SINK_CODE: sink, LEAVE_CODE: leave}
+
+    def mapped(groups_: list[np.ndarray]) -> list[list[int]]:
+        """Every pair's successor cells as states, mapped in one vectorised call."""
+        sizes = [len(g) for g in groups_]
+        if not sizes or sum(sizes) == 0:
+            return [[] for _ in groups_]
+        st = space.successor_states(np.repeat(src, sizes), np.concatenate(groups_),
+                                    LEAVE_CODE).tolist()
+        st = [code.get(t, t) for t in st]
+        ends = np.cumsum(sizes).tolist()
+        return [st[e - z:e] for e, z in zip(ends, sizes)]
+
+    fu_states = mapped(fu_cells)
+    extra_cells = [np.setdiff1d(fo, fu, assume_unique=True) for fo, fu in zip(fo_cells, fu_cells)]
+    ex_states = mapped(extra_cells)
     rows_of: list[list] = [[] for _ in range(n + 2)]
     actions: list[str] = []
     seen: list[set] = [set() for _ in range(n)]
-    for k, p in enumerate(pairs):
+    for k, p in enumerate(pairs.tolist()):
         s = int(src[k])
-        ss = np.full(1, s)
-        fu = space.successor_states(np.repeat(ss, len(fu_cells[k])), fu_cells[k], LEAVE_CODE)
-        fo_set = set(fo_cells[k].tolist()) - set(fu_cells[k].tolist())
-        fo_extra = np.array(sorted(fo_set), dtype=np.int64)
-        jo = space.successor_states(np.repeat(ss, len(fo_extra)), fo_extra, LEAVE_CODE)
-        code = {SINK_CODE: sink, LEAVE_CODE: leave}
-        base = [code.get(int(t), int(t)) for t in fu] + ([sink] if fu_sink[k] else [])
-        extra = sorted({code.get(int(t), int(t)) for t in jo}
-                       | ({sink} if fo_sink[k] and not fu_sink[k] else set()))
-        options = ([None] if base else []) + extra
-        for j in options:
-            states = base + ([] if j is None else [j])
-            uniq, cnt = np.unique(np.asarray(states, dtype=np.int64), return_counts=True)
-            key = (tuple(uniq.tolist()), tuple(cnt.tolist()), len(states))
+        base = fu_states[k] + ([sink] if fu_sink[k] else [])
+        extra = sorted(set(ex_states[k]) | ({sink} if fo_sink[k] and not fu_sink[k] else set()))
+        counts: dict[int, int] = {}
+        for t in base:
+            counts[t] = counts.get(t, 0) + 1
+        u = p % U
+        b_states = sorted(counts)
+        b_counts = [counts[t] for t in b_states]
+        for j in ([None] if base else []) + extra:
+            st, ct = b_states, b_counts
+            if j is not None:
+                i = bisect.bisect_left(st, j)
+                if i < len(st) and st[i] == j:
+                    ct = ct[:i] + [ct[i] + 1] + ct[i + 1:]
+                else:
+                    st, ct = st[:i] + [j] + st[i:], ct[:i] + [1] + ct[i:]
+            key = (tuple(st), tuple(ct))
             if key in seen[s]:
                 continue
             seen[s].add(key)
-            rows_of[s].append((uniq, cnt, np.full(len(uniq), len(states), np.int64)))
-            u = int(p % U)
+            total = len(base) + (j is not None)
+            rows_of[s].append((st, ct, [total] * len(st)))
             actions.append(f"u{u}" if j is None else f"u{u}_{j}")
     for s in (sink, leave):
-        rows_of[s].append((np.array([s]), np.array([1]), np.array([1])))
+        rows_of[s].append(([s], [1], [1]))
         actions.append("stay")
     if sum(len(r) for r in rows_of) != len(actions) or not all(rows_of):
         raise InternalError("closed loop: a state without an action, or unnamed actions")

@@ -65,8 +65,13 @@ def build(m: ExplicitModel, value: str = "float"):
     elif value == "rational":
         if m.num is None or m.den is None:
             raise SpecError("model", "an exact model needs fractions", "build a closed loop")
-        vals = [sp.Rational(int(n)) / sp.Rational(int(d))
-                for n, d in zip(m.num.tolist(), m.den.tolist())]
+        cache: dict = {}      # a few distinct fractions c/k: one Rational each
+        vals = []
+        for key in zip(m.num.tolist(), m.den.tolist()):
+            q = cache.get(key)
+            if q is None:
+                q = cache[key] = sp.Rational(key[0]) / sp.Rational(key[1])
+            vals.append(q)
     else:
         vals = m.values().tolist()
     b = ds.SparseMatrixBuilder[vt](rows=m.n_choices, columns=m.n_states,
