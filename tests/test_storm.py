@@ -160,3 +160,40 @@ def test_bad_input(runs, tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "stormpy", None)
     rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(d), "--storm"])
     one_error(rc, err, "satsynth[storm]")
+
+
+def test_a_mutated_run_is_refused_by_both_commands(runs, tmp_path, capsys):
+    """The no-progress mutant written into a run (certificate and controller, resealed):
+    ``check --storm`` and ``check --no-z3`` both exit 1, naming the same cell."""
+    import shutil
+    from dataclasses import replace
+    from satsynth.formats import certificate as cert_file
+    from satsynth.formats import manifest
+    from satsynth.formats.run_arrays import save_controller
+    from support import reseal
+    spec, d = runs[1]["robot-0.1"]
+    mut = tmp_path / "mut"
+    shutil.copytree(d, mut)
+    s, r = example_run("robot")
+    name, w, A, rank, cond = _mutants(r.abstraction, r.certificate)[1]
+    x = int(np.flatnonzero((A != r.certificate.allowed_inputs(A.shape[1])).any(axis=1))[0])
+    run = manifest.open_run(mut)
+    cert, grid, inputs = run.certificate()
+    ctl = run.controller()
+    table = np.asarray(cert.table).copy()
+    table[x] = 0
+    cert_file.save(replace(cert, table=table.astype(np.int32)), grid, inputs,
+                   mut / "certificate.npz")
+    save_controller(replace(ctl, table=table.astype(ctl.table.dtype)), mut / "controller.npz")
+    reseal(mut)
+    rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(mut), "--storm", "--json"])
+    rep = json.loads(out)
+    assert rc == 1 and rep["verdict"] == "refuted", out
+    gf = [p for p in rep["properties"] if p["failing"]]
+    assert [p["property"] for p in gf] == ['Pmin>=1 [G F "target"]']
+    assert x in gf[0]["failing_cells"] and len(gf[0]["first"]) == min(5, gf[0]["failing"])
+    rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(mut), "--no-z3",
+                                    "--json", "-q", "--checkpoint", str(tmp_path / "c.jsonl")])
+    rep = json.loads(out)
+    assert rc == 1 and rep["verdict"] == "refuted", out
+    assert rep["first_failure"]["condition"] == "progress" and rep["first_failure"]["cell"] == x

@@ -98,6 +98,7 @@ class StormVerdict:
     first: list[dict] = field(default_factory=list)
     seconds: float = 0.0
     detail: str = ""
+    failing_cells: list[int] = field(default_factory=list)   # every failing state's cell
 
 
 @dataclass
@@ -119,6 +120,7 @@ class StormReport:
                 "verdict": "certified" if self.certified else "refuted",
                 "properties": [{"property": v.property, "status": v.status, "states": v.states,
                                 "failing": v.failing, "first": v.first, "detail": v.detail,
+                                "failing_cells": v.failing_cells,
                                 "seconds": round(v.seconds, 3)} for v in self.verdicts],
                 "stats": self.stats}
 
@@ -161,7 +163,8 @@ def check_closed_loop(m: ExplicitModel, exact: bool = False) -> list[StormVerdic
         bad = cell_states[~true[cell_states]]
         v = StormVerdict(text + (" (Rational)" if exact else ""), FAILS if len(bad) else HOLDS,
                          len(cell_states), len(bad), [m.describe(int(s)) for s in bad[:FIRST]],
-                         time.perf_counter() - t)
+                         time.perf_counter() - t,
+                         failing_cells=[int(c) for c in m.cells[bad]])
         out.append(v)
     if out:
         out[0].detail = f"(model built in memory in {t_build:.3f} s)"
@@ -214,7 +217,8 @@ def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray) -> l
             first.append(d)
         out.append(StormVerdict(what, FAILS if len(bad) else HOLDS, len(on), len(bad), first,
                                 time.perf_counter() - t, f"(precision {PRECISION:g}, absolute, "
-                                "robust value iteration)"))
+                                "robust value iteration)",
+                                [int(c) for c in m.cells[bad]]))
     return out
 
 
