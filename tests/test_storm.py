@@ -197,3 +197,44 @@ def test_a_mutated_run_is_refused_by_both_commands(runs, tmp_path, capsys):
     rep = json.loads(out)
     assert rc == 1 and rep["verdict"] == "refuted", out
     assert rep["first_failure"]["condition"] == "progress" and rep["first_failure"]["cell"] == x
+
+
+THREE = """name = "three"
+kind = "finite"
+cells = ["q0", "q1", "q2"]
+inputs = ["a"]
+target = ["q2"]
+[[transitions]]
+cell = "q0"
+f_over = ["q0", "q1", "q2"]
+f_under = ["q0", "q2"]
+p_lo = [0.2, 0, 0.3]
+p_hi = [0.5, 0.3, 0.6]
+[[transitions]]
+cell = "q1"
+f_over = ["q1"]
+f_under = ["q1"]
+p_lo = [1]
+p_hi = [1]
+[[transitions]]
+cell = "q2"
+f_over = ["q2"]
+f_under = ["q2"]
+p_lo = [1]
+p_hi = [1]
+"""
+
+
+def test_finite_probability_run(tmp_path, capsys):
+    """V(q0) = 0.3/0.6 = 1/2 (nature: q1 at 0.3, q2 at 0.3): both references are 1/2 up to
+    δ, and satsynth's V, stopped at its tolerance, lies just below — within it."""
+    spec = tmp_path / "three.toml"
+    spec.write_text(THREE)
+    rc, out, err = run_cli(capsys, ["run", str(spec), "--probability", "-q", "--out",
+                                    str(tmp_path / "r")])
+    assert rc == 0, err
+    rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(tmp_path / "r"),
+                                    "--storm", "--storm-exact", "--json"])
+    rep = json.loads(out)
+    assert rc == 0 and rep["name"] == "three" and len(rep["properties"]) == 8, out
+    assert rep["properties"][6]["states"] == 1

@@ -39,6 +39,7 @@ class RunModels:
     allowed: np.ndarray
     l_over: np.ndarray
     v_lower: np.ndarray | None
+    tolerance: float = 0.0      # step two's stopping tolerance (probability.npz)
     seconds: float = 0.0        # rebuilding the abstraction
 
 
@@ -62,12 +63,13 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
     if not np.array_equal(sets["w_under"], w):
         raise SpecError(run.where("sets.npz"), "its W_under differs from certificate.npz's",
                         "rerun `satsynth run` (the files are not one run's)")
-    v = None
+    v, tol = None, 0.0
     if need_v and run.has("probability.npz"):
-        v = run.probability().v_lower
-    models = RunModels(getattr(spec, "name", "model"), a, system, w,
-                       cert.allowed_inputs(a.n_inputs), np.asarray(sets["l_over"], bool), v,
-                       time.perf_counter() - t0)
+        p = run.probability()
+        v, tol = p.v_lower, float(p.tolerance)
+    name = getattr(spec, "name", None) or run.manifest.get("spec", {}).get("name") or "model"
+    models = RunModels(str(name), a, system, w, cert.allowed_inputs(a.n_inputs),
+                       np.asarray(sets["l_over"], bool), v, tol, time.perf_counter() - t0)
     return models
 
 
@@ -125,7 +127,7 @@ def cmd_check_storm(args) -> int:
         lo = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "merged")
         hi = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "delta",
                           DEFAULT_DELTA)
-        verdicts += storm.check_values(lo, hi, rm.v_lower)
+        verdicts += storm.check_values(lo, hi, rm.v_lower, rm.tolerance)
         stats["imdp_states"] = lo.n_states
     stats["storm_seconds"] = round(time.perf_counter() - t0, 3)
     rep = storm.StormReport(rm.name, verdicts, stats)

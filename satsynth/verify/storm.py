@@ -191,9 +191,13 @@ def robust_values(m: ExplicitModel) -> np.ndarray:
     return np.array([res.get_value(s) for s in range(m.n_states)], dtype=float)
 
 
-def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray) -> list[StormVerdict]:
-    """``merged ≤ V ≤ δ-upper`` beyond :data:`PRECISION` on every band state with V > 0
-    (``lower``/``upper``: the ``merged``/``delta`` interval MDPs of the same band)."""
+def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray,
+                 tolerance: float = 0.0) -> list[StormVerdict]:
+    """``merged ≤ V ≤ δ-upper`` on every band state with V > 0 (``lower``/``upper``: the
+    ``merged``/``delta`` interval MDPs of the same band). ``V ≤ δ-upper`` (soundness) fails
+    beyond :data:`PRECISION`; ``merged ≤ V`` (quality) beyond :data:`PRECISION` plus the run's
+    ``tolerance``: V is satsynth's iterate stopped at a residual below it, so it may lie that far
+    below the fixed point."""
     out = []
     cells = lower.cells[lower.cells >= 0]
     if not np.array_equal(cells, upper.cells[upper.cells >= 0]):
@@ -205,9 +209,10 @@ def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray) -> l
         t = time.perf_counter()
         ref = robust_values(m)[: len(cells)]
         refs[name] = ref
-        diff = sign * (ref[on] - vv[on])     # > PRECISION: a failure
-        bad = on[diff > PRECISION]
-        bad = bad[np.argsort(-diff[diff > PRECISION], kind="stable")]
+        slack = PRECISION + (tolerance if name == "lower" else 0.0)
+        diff = sign * (ref[on] - vv[on])     # > slack: a failure
+        bad = on[diff > slack]
+        bad = bad[np.argsort(-diff[diff > slack], kind="stable")]
         what = ("merged ≤ V (p_lo = 0 successors merged into the sink)" if name == "lower"
                 else f"V ≤ δ-upper (p_lo = 0 raised to δ = {upper.info.get('delta')})")
         first = []
@@ -216,8 +221,10 @@ def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray) -> l
             d.update({"V": float(vv[s]), name: float(ref[s])})
             first.append(d)
         out.append(StormVerdict(what, FAILS if len(bad) else HOLDS, len(on), len(bad), first,
-                                time.perf_counter() - t, f"(precision {PRECISION:g}, absolute, "
-                                "robust value iteration)",
+                                time.perf_counter() - t, f"(beyond {slack:g}: Storm's precision "
+                                f"{PRECISION:g}, absolute, robust value iteration"
+                                + (f", plus V's tolerance {tolerance:g})" if name == "lower"
+                                   else ")"),
                                 [int(c) for c in m.cells[bad]]))
     return out
 
