@@ -238,3 +238,28 @@ def test_finite_probability_run(tmp_path, capsys):
     rep = json.loads(out)
     assert rc == 0 and rep["name"] == "three" and len(rep["properties"]) == 8, out
     assert rep["properties"][6]["states"] == 1
+
+
+def test_exported_references_are_checked_by_storm(runs, tmp_path, capsys):
+    """The plain interval MDP loads but Storm refuses to check it; the δ-upper reference,
+    written by export, is checked and bounds the run's V from above."""
+    spec, d = runs[1]["spiral"]
+    for ref in ("plain", "delta"):
+        rc, out, err = run_cli(capsys, ["export", str(spec), "--run", str(d), "--what", "imdp",
+                                        "--reference", ref, "-o", str(tmp_path / f"{ref}.drn")])
+        assert rc == 0, err
+    prop = stormpy.parse_properties('Pmax=? [F "goal"]')[0]
+    mode = stormpy.UncertaintyResolutionMode.ROBUST
+    plain = stormpy.build_model_from_drn[stormpy.Interval](str(tmp_path / "plain.drn"))
+    with pytest.raises(Exception, match="graph-preservation"):
+        stormpy.model_checking(plain, prop, only_initial_states=False,
+                               uncertainty_resolution_mode=mode)
+    m = stormpy.build_model_from_drn[stormpy.Interval](str(tmp_path / "delta.drn"))
+    res = stormpy.model_checking(m, prop, only_initial_states=False,
+                                 uncertainty_resolution_mode=mode)
+    side = json.loads((tmp_path / "delta.json").read_text())
+    from satsynth.formats.manifest import open_run
+    v = open_run(d).probability().v_lower
+    cells = [st["cell"] for st in side["states"] if st["name"] not in ("goal", "sink")]
+    upper = np.array([res.get_value(s) for s in range(len(cells))])
+    assert (v[cells] <= upper + 1e-6).all()

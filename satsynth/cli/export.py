@@ -67,6 +67,10 @@ def register(sub) -> None:
                    "for a model")
     p.add_argument("--run", metavar="DIR", help="the run whose model is exported (read through "
                    "its manifest)")
+    p.add_argument("--reference", default="plain", choices=("plain", "merged", "delta"),
+                   help="--what imdp: the plain interval MDP (lower bounds 0 kept: Storm loads "
+                   "it but refuses to check it), or the lower (merged) / upper (delta) reference "
+                   "that check --storm uses")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file (prism: "
                    "the stem or the .tra path; a JSON state map STEM.json beside it)")
     p.add_argument("--varmap", metavar="FILE.json", help="also write the variable map as JSON")

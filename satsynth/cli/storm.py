@@ -79,6 +79,9 @@ def cmd_export_model(args) -> int:
     if fmt not in storm_files.FORMATS:
         raise SpecError("--format", f"{fmt!r} is not a model format",
                         f"choose one of {list(storm_files.FORMATS)} for --what {args.what}")
+    if args.reference != "plain" and args.what != "imdp":
+        raise SpecError("--reference", f"is for --what imdp, not {args.what}",
+                        "drop --reference")
     if args.varmap:
         raise SpecError("--varmap", "is for formula exports", "drop --varmap (the state map "
                         "is the JSON sidecar)")
@@ -94,7 +97,7 @@ def cmd_export_model(args) -> int:
         m = closed_loop(rm.abstraction, rm.w_under, rm.allowed)
     else:
         noise = rm.system.noise_model if rm.system is not None else None
-        m = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "plain")
+        m = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, args.reference)
     t_build = time.perf_counter() - t0
     t0 = time.perf_counter()
     paths = storm_files.write(m, args.output, fmt, rm.name)
