@@ -103,6 +103,10 @@ class ParityAutomaton:
             v |= 1 << self.aps.index(p)
         return v
 
+    def to_hoa(self, name: str = "") -> str:
+        """This automaton in HOA v1 (state-based ``parity max even``): see :func:`parity_to_hoa`."""
+        return parity_to_hoa(self, name)
+
     def same_as(self, other: "ParityAutomaton") -> bool:
         """Equal as data: propositions, initial state, δ and priorities (names aside)."""
         return (self.aps == other.aps and self.init == other.init
@@ -115,4 +119,71 @@ def valuation_names(aps: tuple[str, ...], v: int) -> list[str]:
     return [p for k, p in enumerate(aps) if v >> k & 1]
 
 
-__all__ = ["MAX_APS", "ParityAutomaton", "valuation_names"]
+def _cubes(vals: list[int], n_aps: int) -> list[tuple[int, int]]:
+    """A cover of the valuations ``vals`` by cubes (care mask, value), merging pairs that
+    differ in one bit until none do (not minimal, but short for small labels)."""
+    cubes = {((1 << n_aps) - 1, v) for v in vals}
+    changed = True
+    while changed:
+        changed = False
+        for care, val in sorted(cubes):
+            for k in range(n_aps):
+                bit = 1 << k
+                other = (care, val ^ bit)
+                if care & bit and other in cubes and (care, val) in cubes:
+                    cubes -= {(care, val), other}
+                    cubes.add((care & ~bit, val & ~bit))
+                    changed = True
+    return sorted(cubes)
+
+
+def _label(cubes: list[tuple[int, int]], n_aps: int) -> str:
+    """``0&!1 | 2``-style text of a cube cover (``t`` for everything)."""
+    parts = []
+    for care, val in cubes:
+        lits = [("" if val >> k & 1 else "!") + str(k) for k in range(n_aps) if care >> k & 1]
+        parts.append("&".join(lits) or "t")
+    if "t" in parts:
+        return "t"
+    return " | ".join(parts)
+
+
+def _quote(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def parity_acceptance(k: int) -> str:
+    """The HOA formula of ``parity max even k`` (k ≥ 1): ``Inf(k−1) | (Fin(k−2) & (…))``."""
+    text = "Inf(0)"
+    for i in range(1, k):
+        text = f"{'Inf' if i % 2 == 0 else 'Fin'}({i}) {'|' if i % 2 == 0 else '&'} " + \
+            (f"({text})" if i > 1 else text)
+    return text
+
+
+def parity_to_hoa(aut: ParityAutomaton, name: str = "") -> str:
+    """HOA v1 text of ``aut``: ``acc-name: parity max even k``, each state's priority as its
+    acceptance set ``{p}``, one explicitly labelled edge per successor. Reading it back
+    (:func:`satsynth.model.automata.hoa.read_hoa`) gives the same automaton."""
+    k = int(aut.priority.max()) + 1
+    n_aps = len(aut.aps)
+    lines = ["HOA: v1"]
+    if name:
+        lines.append(f"name: {_quote(name)}")
+    lines += [f"States: {aut.n_states}", f"Start: {aut.init}",
+              f"AP: {n_aps}" + "".join(" " + _quote(p) for p in aut.aps),
+              f"acc-name: parity max even {k}", f"Acceptance: {k} {parity_acceptance(k)}",
+              "properties: trans-labels explicit-labels state-acc deterministic complete",
+              "--BODY--"]
+    for q in range(aut.n_states):
+        lines.append(f"State: {q} {_quote(aut.names[q])} {{{int(aut.priority[q])}}}")
+        row = aut.delta[q]
+        for d in sorted(set(int(x) for x in row)):
+            vals = [v for v in range(len(row)) if row[v] == d]
+            lines.append(f"[{_label(_cubes(vals, n_aps), n_aps)}] {d}")
+    lines.append("--END--")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["MAX_APS", "ParityAutomaton", "parity_acceptance", "parity_to_hoa",
+           "valuation_names"]

@@ -1,0 +1,359 @@
+"""HOA v1 in and out: any deterministic automaton with a parity-like acceptance condition, read
+into the one :class:`~.parity.ParityAutomaton` form (SPEC §11 "Automaton").
+
+* :func:`read_hoa` (text), :func:`read_hoa_file` (a path) — the reader;
+* :func:`write_hoa` — the writer (state-based ``parity max even``), which :func:`read_hoa`
+  reads back to the same automaton;
+* :func:`check_aps` — every proposition of an automaton is a known label.
+
+The acceptance condition is identified by the ``Acceptance:`` formula itself, by its truth
+table over the sets seen infinitely often (``acc-name:`` is informative only): ``t``, ``f``,
+parity min/max × even/odd over the declared sets, Büchi ``Inf(i)``, co-Büchi ``Fin(i)`` and
+generalized Büchi ``Inf(i)&Inf(j)&…``. Anything else (Rabin, Streett, generic Emerson-Lei) is
+refused. The conversion (SPEC §11): an edge's marks are the state's and its own; a priority is
+taken from them in the file's convention; min→max by ``pri' = M − pri`` (M even), odd→even by
+``pri' = pri + 1``; transition-based marks move onto the target state, giving states
+``(q, colour)`` (and a round-robin counter for generalized Büchi); a missing edge goes to a
+rejecting sink (priority 1). A file that is already state-based, complete and max-even keeps
+its state numbers and priorities. The syntax lives in :mod:`.hoa_syntax` (why hand-written:
+there).
+"""
+from __future__ import annotations
+
+import os
+import numpy as np
+
+from ...errors import SpecError
+from .hoa_syntax import FIX, Cursor, RawState, acceptance_expr, label_expr, parse_body, \
+    split_header, tokenize
+from .parity import MAX_APS, ParityAutomaton, parity_to_hoa
+
+#: the largest HOA file read (bytes)
+MAX_FILE_BYTES = 16 * 1024 * 1024
+#: the most acceptance sets a condition may declare (its truth table has 2^k rows)
+MAX_ACC_SETS = 16
+#: the largest transition table built (states × valuations)
+MAX_TABLE = 1 << 24
+
+_KNOWN = {"HOA", "States", "Start", "AP", "Alias", "Acceptance", "acc-name", "tool", "name",
+          "properties"}
+
+
+def _truth_table(tree: tuple, k: int) -> np.ndarray:
+    """The formula's value for every set S ⊆ {0..k−1} of marks seen infinitely often."""
+    s = np.arange(1 << k)
+    if tree[0] in ("t", "f"):
+        return np.full(1 << k, tree[0] == "t")
+    if tree[0] == "Inf":
+        return (s >> tree[1] & 1).astype(bool)
+    if tree[0] == "Fin":
+        return ~(s >> tree[1] & 1).astype(bool)
+    a, b = _truth_table(tree[1], k), _truth_table(tree[2], k)
+    return a & b if tree[0] == "&" else a | b
+
+
+def _parity_table(k: int, kind_max: bool, even: bool) -> np.ndarray:
+    """``parity {max|min} {even|odd} k`` as a truth table (S = ∅: the odd kinds accept)."""
+    out = np.zeros(1 << k, dtype=bool)
+    for s in range(1 << k):
+        if s == 0:
+            out[s] = not even
+            continue
+        p = s.bit_length() - 1 if kind_max else (s & -s).bit_length() - 1
+        out[s] = (p % 2 == 0) == even
+    return out
+
+
+class Acceptance:
+    """An identified acceptance condition: ``kind`` (a name), the sets it reads, and how a
+    step's marks give a priority (:meth:`step`, with a memory for generalized Büchi)."""
+
+    def __init__(self, kind: str, n_sets: int, sets: tuple[int, ...] = ()):
+        self.kind = kind
+        self.n_sets = n_sets
+        self.sets = sets
+
+    def init_memory(self) -> int:
+        """The counter's start (generalized Büchi), 0 otherwise."""
+        return 0
+
+    def step(self, memory: int, marks: frozenset[int]) -> tuple[int, int]:
+        """(memory', raw priority) of a step with these marks, before :meth:`finish`."""
+        k, kind = self.n_sets, self.kind
+        if kind == "t":
+            return 0, 0
+        if kind == "f":
+            return 0, 1
+        if kind == "Buchi":
+            return 0, 2 if self.sets[0] in marks else 1
+        if kind == "co-Buchi":
+            return 0, 1 if self.sets[0] in marks else 0
+        if kind == "generalized-Buchi":
+            c = memory
+            while c < len(self.sets) and self.sets[c] in marks:
+                c += 1
+            return (0, 2) if c == len(self.sets) else (c, 1)
+        if kind.startswith("parity max"):
+            return 0, max(marks) if marks else -1
+        return 0, min(marks) if marks else (k if k % 2 else k + 1)
+
+    def finish(self, raw: np.ndarray) -> np.ndarray:
+        """Raw priorities of the file's convention → max-even (SPEC §11)."""
+        kind = self.kind
+        if not kind.startswith("parity"):
+            return raw
+        if kind == "parity max even":
+            return raw + 2 if raw.min() < 0 else raw
+        if kind.startswith("parity min"):
+            top = int(raw.max())
+            raw = (top + top % 2) - raw
+        if kind.endswith("odd"):
+            raw = raw + 1
+        return raw - (int(raw.min()) // 2) * 2
+
+
+def identify_acceptance(tree: tuple, n_sets: int, acc_name: str, cur: Cursor) -> Acceptance:
+    """The condition the formula is, by its truth table; a SpecError if none of ours."""
+    if n_sets > MAX_ACC_SETS:
+        raise cur.error(None, f"{n_sets} acceptance sets, more than {MAX_ACC_SETS}")
+    table = _truth_table(tree, n_sets)
+    if table.all():
+        return Acceptance("t", n_sets)
+    if not table.any():
+        return Acceptance("f", n_sets)
+    for kind_max in (True, False):
+        for even in (True, False):
+            if np.array_equal(table, _parity_table(n_sets, kind_max, even)):
+                name = f"parity {'max' if kind_max else 'min'} {'even' if even else 'odd'}"
+                return Acceptance(name, n_sets)
+    s = np.arange(1 << n_sets)
+    used = tuple(i for i in range(n_sets)
+                 if not np.array_equal(table[s & ~(1 << i)], table[s | (1 << i)]))
+    need = sum(1 << i for i in used)
+    if np.array_equal(table, (s & need) == need):
+        return Acceptance("Buchi" if len(used) == 1 else "generalized-Buchi", n_sets, used)
+    if len(used) == 1 and np.array_equal(table, (s & need) == 0):
+        return Acceptance("co-Buchi", n_sets, used)
+    what = acc_name.split()[0] if acc_name else "generic Emerson-Lei"
+    raise cur.error(None, f"the acceptance condition ({what}) is not parity, Büchi, "
+                    "co-Büchi or generalized Büchi")
+
+
+def _header(items, where: str) -> dict:
+    """The header items we read, checked; unknown upper-case headers refused (HOA: they
+    change the meaning), unknown lower-case ones ignored."""
+    out: dict = {"start": [], "aliases": {}, "acc_name": ""}
+    seen: set[str] = set()
+    for tok, cur in items:
+        name = tok.text
+        if name not in _KNOWN:
+            if name[0].isupper():
+                raise cur.error(tok, f"unknown header {name}:", FIX)
+            continue
+        if name in seen and name not in ("Start", "Alias", "properties"):
+            raise cur.error(tok, f"header {name}: is given twice", "give it once")
+        seen.add(name)
+        if name == "HOA":
+            ver = cur.expect("ident", what="a version")
+            if ver.text != "v1":
+                raise cur.error(ver, f"HOA version {ver.text}", "write HOA v1")
+        elif name == "States":
+            out["states"] = cur.integer("a number of states")
+        elif name == "Start":
+            out["start"].append(cur.integer("a start state"))
+            if cur.at("punct", "&"):
+                raise cur.error(tok, "Start: with '&' (alternation): not a deterministic "
+                                "automaton")
+        elif name == "AP":
+            n = cur.integer("the number of propositions")
+            if n > MAX_APS:
+                raise cur.error(tok, f"{n} atomic propositions, more than {MAX_APS}",
+                                "use fewer propositions")
+            aps = [cur.expect("string", what="a quoted proposition name").text for _ in range(n)]
+            out["aps"] = tuple(aps)
+        elif name == "Alias":
+            if "aps" not in out:
+                raise cur.error(tok, "Alias: before AP:", "put AP: first")
+            a = cur.expect("alias", what="an alias name @...").text
+            out["aliases"][a] = label_expr(cur, len(out["aps"]), out["aliases"])
+        elif name == "Acceptance":
+            out["n_sets"] = cur.integer("the number of acceptance sets")
+            out["acc"] = acceptance_expr(cur)
+            out["acc_cur"] = cur
+        elif name == "acc-name":
+            out["acc_name"] = " ".join(t.text for t in cur.tokens[cur.pos:cur.stop])
+            cur.pos = cur.stop
+        elif name in ("tool", "name", "properties"):
+            cur.pos = cur.stop
+        if cur.peek() is not None:
+            raise cur.error(cur.peek(), f"unexpected {cur.peek().text!r} in {name}:",  # type: ignore[union-attr]
+                            FIX)
+    for need in ("aps", "acc"):
+        if need not in out:
+            hdr = {"aps": "AP:", "acc": "Acceptance:"}[need]
+            raise SpecError(where, f"the header has no {hdr}", f"add {hdr} (HOA v1)")
+    if len(out["start"]) != 1:
+        raise SpecError(where, f"{len(out['start'])} Start: states; a deterministic automaton "
+                        "has exactly one", FIX)
+    return out
+
+
+def _tables(states: list[RawState], n: int, n_aps: int, cur: Cursor):
+    """dest[q, v] (−1: no edge), edge index per (q, v), and the marks of each edge (the
+    state's and its own); checks determinism and implicit labels."""
+    size = 1 << n_aps
+    if n * size > MAX_TABLE:
+        raise cur.error(None, f"{n} states × {size} valuations is too large a table",
+                        "reduce the automaton")
+    dest = np.full((n, size), -1, dtype=np.int64)
+    edge_of = np.full((n, size), -1, dtype=np.int64)
+    marks: list[frozenset[int]] = []
+    ends: list[int] = []
+    seen: set[int] = set()
+    for st in states:
+        if st.index >= n:
+            raise cur.error(None, f"state {st.index} (line {st.line}), but States: is {n}",
+                            f"number states 0..{n - 1}")
+        if st.index in seen:
+            raise cur.error(None, f"state {st.index} is defined twice (line {st.line})",
+                            "define each state once")
+        seen.add(st.index)
+        implicit = [e.label is None for e in st.edges]
+        if any(implicit) and not all(implicit):
+            raise cur.error(None, f"state {st.index} mixes labelled and unlabelled edges",
+                            "label every edge")
+        if all(implicit) and st.edges and len(st.edges) != size:
+            raise cur.error(None, f"state {st.index} has {len(st.edges)} implicitly "
+                            f"labelled edges, not 2^{n_aps} = {size}", "label every edge")
+        for i, e in enumerate(st.edges):
+            if e.dest >= n:
+                raise cur.error(None, f"edge to state {e.dest} (line {e.line}), but States: "
+                                f"is {n}", f"use states 0..{n - 1}")
+            lab = np.arange(size) == i if e.label is None else e.label
+            if (lab & (dest[st.index] >= 0)).any():
+                raise cur.error(None, f"state {st.index} has two edges whose labels overlap "
+                                f"(line {e.line}): a nondeterministic automaton")
+            dest[st.index, lab] = e.dest
+            edge_of[st.index, lab] = len(marks)
+            marks.append((st.marks or frozenset()) | e.marks)
+            ends.append(e.dest)
+    return dest, edge_of, marks, ends
+
+
+def read_hoa(text: str, where: str = "spec.automaton") -> ParityAutomaton:
+    """The automaton of an HOA v1 text, converted to state-based max-even (SPEC §11)."""
+    tokens = tokenize(text, where)
+    items, body_start = split_header(tokens, where)
+    hdr = _header(items, where)
+    aps, n_sets = hdr["aps"], hdr["n_sets"]
+    acc = identify_acceptance(hdr["acc"], n_sets, hdr["acc_name"], hdr["acc_cur"])
+    cur = Cursor(tokens, where, body_start)
+    states = parse_body(cur, len(aps), n_sets, hdr["aliases"])
+    n = hdr.get("states", max([s.index + 1 for s in states]
+                              + [e.dest + 1 for s in states for e in s.edges]
+                              + [hdr["start"][0] + 1]))
+    if hdr["start"][0] >= n:
+        raise cur.error(None, f"Start: {hdr['start'][0]}, but States: is {n}",
+                        f"start in 0..{n - 1}")
+    dest, edge_of, marks, ends = _tables(states, n, len(aps), cur)
+    names = {s.index: s.name for s in states if s.name}
+    state_based = not any(e.marks for s in states for e in s.edges)
+    if state_based and acc.kind != "generalized-Buchi":
+        return _state_based(aps, hdr["start"][0], dest, states, acc, names)
+    return _product(aps, hdr["start"][0], dest, edge_of, marks, acc, names)
+
+
+def _state_based(aps, init, dest, states, acc, names) -> ParityAutomaton:
+    """State-based marks and memoryless acceptance: the states keep their numbers."""
+    n = dest.shape[0]
+    smarks = {s.index: s.marks or frozenset() for s in states}
+    raw = [acc.step(0, smarks.get(q, frozenset()))[1] for q in range(n)]
+    pri = acc.finish(np.array(raw, dtype=np.int64))
+    label = [names.get(q, f"q{q}") for q in range(n)]
+    if (dest < 0).any():
+        dest = np.where(dest < 0, n, dest)
+        dest = np.vstack([dest, np.full((1, dest.shape[1]), n)])
+        pri = np.append(pri, 1)
+        label.append("sink")
+    return ParityAutomaton(aps, init, dest, pri, tuple(label))
+
+
+def _product(aps, init, dest, edge_of, marks, acc, names) -> ParityAutomaton:
+    """Transition-based marks (or a generalized Büchi counter): states (q, memory, colour),
+    reachable from the start, numbered in breadth-first order."""
+    SINK = (-1, 0, 0)
+    step_cache: dict[tuple[int, int], tuple[int, int]] = {}
+    m0 = acc.init_memory()
+    start = (init, m0, min([acc.step(m0, mk)[1] for mk in marks] or [acc.step(m0, frozenset())[1]]))
+    index: dict[tuple[int, int, int], int] = {start: 0}
+    order = [start]
+    rows: list[np.ndarray] = []
+    i = 0
+    while i < len(order):
+        q, mem, _ = order[i]
+        i += 1
+        row = np.zeros(dest.shape[1], dtype=np.int64)
+        if q < 0:
+            keys = [(SINK, np.ones(dest.shape[1], dtype=bool))]
+        else:
+            keys = []
+            for e in np.unique(edge_of[q]):
+                sel = edge_of[q] == e
+                if e < 0:
+                    keys.append((SINK, sel))
+                    continue
+                got = step_cache.get((mem, int(e)))
+                if got is None:
+                    got = step_cache[(mem, int(e))] = acc.step(mem, marks[e])
+                keys.append(((int(dest[q][sel][0]), got[0], got[1]), sel))
+        for key, sel in keys:
+            if key not in index:
+                index[key] = len(order)
+                order.append(key)
+            row[sel] = index[key]
+        rows.append(row)
+    raw = np.array([k[2] for k in order], dtype=np.int64)
+    is_sink = np.array([k[0] < 0 for k in order])
+    pri = acc.finish(np.where(is_sink, raw[~is_sink].min() if (~is_sink).any() else 0, raw))
+    pri = np.where(is_sink, 1, pri)
+    label = tuple("sink" if q < 0 else
+                  f"{names.get(q, f'q{q}')}/" + (f"{m}/" if acc.kind == "generalized-Buchi"
+                                                 else "") + f"{c}"
+                  for q, m, c in order)
+    return ParityAutomaton(aps, 0, np.array(rows), pri, label)
+
+
+def read_hoa_file(path: str | os.PathLike) -> ParityAutomaton:
+    """:func:`read_hoa` of a file: a regular file of at most 16 MB of UTF-8."""
+    where = os.fspath(path)
+    if not os.path.isfile(where):
+        raise SpecError(where, "not a regular file (or missing)", "give the path of an HOA file")
+    if os.path.getsize(where) > MAX_FILE_BYTES:
+        raise SpecError(where, f"larger than {MAX_FILE_BYTES // 2**20} MB",
+                        "give a smaller automaton")
+    try:
+        with open(where, "rb") as fh:
+            text = fh.read().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError(where, f"not UTF-8 text ({exc.reason} at byte {exc.start})",
+                        "save the file as UTF-8") from None
+    except OSError as exc:
+        raise SpecError(where, f"cannot be read ({exc.strerror})", "check the path") from None
+    return read_hoa(text, where)
+
+
+def write_hoa(aut: ParityAutomaton, name: str = "") -> str:
+    """The automaton in HOA v1: state-based ``parity max even``, explicit labels."""
+    return parity_to_hoa(aut, name)
+
+
+def check_aps(aut: ParityAutomaton, known, field: str) -> None:
+    """A SpecError unless every proposition of ``aut`` is in ``known`` (the [labels])."""
+    for p in aut.aps:
+        if p not in known:
+            raise SpecError(field, f"proposition {p!r} of the automaton is missing from "
+                            "[labels]", "add it to [labels] or rename it")
+
+
+__all__: list[str] = ["MAX_FILE_BYTES", "check_aps", "read_hoa", "read_hoa_file", "write_hoa",
+                      "identify_acceptance", "Acceptance"]
