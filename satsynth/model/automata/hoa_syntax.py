@@ -97,7 +97,8 @@ class Cursor:
         tok = self.peek()
         if tok is None:
             last = self.tokens[self.stop - 1].line if self.stop else 1
-            raise SpecError(f"{self.where}, line {last}", "the input ends too early",
+            what = "the input" if self.stop == len(self.tokens) else "the header item"
+            raise SpecError(f"{self.where}, line {last}", f"{what} ends too early",
                             "complete it (HOA v1)")
         self.pos += 1
         return tok
@@ -281,7 +282,8 @@ def parse_body(cur: Cursor, n_aps: int, n_sets: int, aliases: dict[str, np.ndarr
         marks = acc_marks(cur, n_sets) if cur.at("punct", "{") else None
         st = RawState(index, name, marks, tok.line)
         while not cur.at("marker") and not cur.at("header"):
-            line = cur.peek().line  # type: ignore[union-attr]
+            line = cur.take().line
+            cur.pos -= 1
             label = None
             if cur.at("punct", "["):
                 cur.take()

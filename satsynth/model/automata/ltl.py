@@ -87,8 +87,16 @@ class _Product:
         self.top = 2 * self.k + 1
 
     def start(self) -> tuple:
-        """(reach counters, GF counter, record, priority)."""
-        return (tuple(0 for _ in self.seqs), 0, tuple(range(self.k)), 0)
+        """(reach counters, GF counter, record, priority). The start's priority is never seen
+        again; it is chosen to be that of a step that completes nothing, so that the start
+        often is a state that recurs (GF a: two states, not three)."""
+        pri = 0
+        names = [p[0] for p in self.pairs]
+        if self.seqs:
+            pri = self.top
+        elif "GF" in names:
+            pri = 2 * (self.k - names.index("GF")) - 1
+        return (tuple(0 for _ in self.seqs), 0, tuple(range(self.k)), pri)
 
     def step(self, state: tuple, v: int) -> tuple | None:
         """The successor under valuation v; None: the safety sink."""

@@ -110,8 +110,9 @@ class _Parser:
             raise SpecError(FIELD, "the operator X (next) is outside the built-in fragment", FIX)
         if tok == "(":
             val = self.impl()
-            if self.take() != ")":
+            if self.peek() != ")":
                 raise SpecError(FIELD, "a parenthesis is not closed", "close it")
+            self.take()
             return val
         if tok.startswith("ap:"):
             name = tok[3:]
@@ -203,6 +204,10 @@ def classify(tree: tuple) -> Conjuncts:
     """The conjuncts of a formula of the fragment; a SpecError naming what is outside it."""
     out = Conjuncts()
     for c in _flatten_and(tree):
+        if c[0] == "const":
+            if not c[1]:
+                out.safety.append(c)
+            continue
         if is_prop(c):
             raise SpecError(FIELD, f"the proposition {show(c)} outside G or F (it would "
                             "constrain only the first step) is outside the built-in fragment",
