@@ -1,0 +1,244 @@
+"""The ω-regular fixed points of SPEC §11, written once over any set algebra.
+
+They run on :class:`~satsynth.algebra.product.ProductAlgebra` over every backend (explicit, sat,
+sat-qe, bdd) unchanged, and on a plain cell-level backend too (the sets are then sets of cells).
+``C = [C_0, …, C_d]`` are the priority classes (sets of the algebra), d even
+(:func:`priority_classes` builds them for a product algebra).
+
+* :func:`w_under_parity` — ``W̲ = νY_d. μY_{d−1}. … νY_0. ⋃_i C_i ∩ (Cpre(Y_i) ∪
+  ⋃_{j odd, i ≤ j < d} Apre(Y_{j+1}, Y_j))``: the inner union over **every** odd level j ≥ i;
+* :func:`w_over_parity` — ``W̄ = νY. [νY_d. μY_{d−1}. … ⋃_i C_i ∩ Upre(Y, Y_i)]``;
+* :func:`worst_case_parity` — the classic parity game with Cpre only (for contrast);
+* :func:`l_over_parity` — L̄, SPEC §4's ``¬ μX. Pre_Fu(X) ∪ W̲`` carried to the product;
+* :func:`cells_under`, :func:`cells_over` — the cell-level projections (SPEC §11 "Cells").
+
+The nested fixed point (:func:`nested`) is the plain Emerson–Lei recursion: level l is a ν-loop
+(from the full set) or a μ-loop (from ∅) around the levels below it, and the body is evaluated
+with every variable fixed. Two exact rewrites keep it small: a level whose variable occurs in no
+term of a non-empty class is evaluated once (its loop would repeat the same set); the lowest
+level that matters asks the body only for the states that can change (``within = ¬Y`` in a
+μ-loop, ``within = Y`` in a ν-loop: the Kleene iterates are monotone). A ν-loop keeps
+``inner(Y) ∩ Y``, which makes a warm start from any ``Y₀ ⊇`` the greatest fixed point exact
+(as in :mod:`.fixpoints`): the paper's warm start of W̲ from W̄.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+from ..errors import InternalError
+from .fixpoints import Result
+
+log = logging.getLogger(__package__)
+
+#: a body: (variables by level, within or None) -> set
+Body = Callable[[list, Any], Any]
+
+NU, MU = "nu", "mu"
+
+
+@dataclass
+class Nested:
+    """A nested fixed point as data: ``kinds[l]`` ("nu" or "mu") of level l (0 innermost),
+    ``matters[l]`` whether level l's variable occurs in the body, and the body."""
+
+    kinds: Sequence[str]
+    matters: Sequence[bool]
+    body: Body
+
+
+def priority_classes(alg) -> list:
+    """``[C_0, …, C_d]`` of a :class:`~satsynth.algebra.product.ProductAlgebra`: C_i = the
+    product states ``(x, q)`` with ``pri(q) = i``; d = the automaton's even max priority."""
+    a = alg.automaton
+    full, empty = alg.base.full(), alg.base.empty()
+    return [tuple(full if int(a.priority[q]) == i else empty for q in range(a.n_states))
+            for i in range(a.max_priority + 1)]
+
+
+def _nonempty(alg, C) -> list[bool]:
+    if len(C) % 2 == 0:
+        raise InternalError(f"parity: {len(C)} priority classes, d = {len(C) - 1} is not even")
+    return [not alg.is_empty(c) for c in C]
+
+
+# -- the engine -----------------------------------------------------------------------------
+class _Counter:
+    def __init__(self):
+        self.evaluations = 0
+        self.outer = 0
+
+
+def _initial(alg, kind):
+    return alg.full() if kind == NU else alg.empty()
+
+
+def solve_level(alg, spec: Nested, level: int, env: list, count: _Counter | None = None,
+                start=None):
+    """The value of level ``level`` of ``spec`` with the variables above it fixed in ``env``
+    (``env[level]`` and below are overwritten); ``start`` warm-starts a ν level."""
+    count = count or _Counter()
+    if level < 0:
+        count.evaluations += 1
+        return spec.body(env, None)
+    kind = spec.kinds[level]
+    if not spec.matters[level]:
+        env[level] = _initial(alg, kind)
+        return solve_level(alg, spec, level - 1, env, count)
+    lowest = not any(spec.matters[:level])
+    y = start if start is not None else _initial(alg, kind)
+    top = level == len(spec.kinds) - 1
+    while True:
+        env[level] = y
+        if top:
+            count.outer += 1
+        if lowest:
+            for lv in range(level):
+                env[lv] = _initial(alg, spec.kinds[lv])
+            count.evaluations += 1
+            if kind == MU:
+                new = alg.difference(spec.body(env, alg.complement(y)), y)
+                if alg.is_empty(new):
+                    return y
+                y = alg.union(y, new)
+                continue
+            y2 = alg.intersection(spec.body(env, y), y)
+        else:
+            inner = solve_level(alg, spec, level - 1, env, count)
+            y2 = alg.intersection(inner, y) if kind == NU else alg.union(inner, y)
+        if alg.equal(y2, y):
+            return y
+        y = y2
+
+
+def nested(alg, name: str, spec: Nested, start=None) -> Result:
+    """The nested fixed point ``spec`` (outermost level ``len(kinds) − 1``) as a
+    :class:`~satsynth.synthesis.fixpoints.Result`: ``outer`` counts the outermost iterations,
+    ``inner`` the evaluations of the body."""
+    t0 = time.perf_counter()
+    count = _Counter()
+    env: list = [None] * len(spec.kinds)
+    s = solve_level(alg, spec, len(spec.kinds) - 1, env, count, start)
+    res = Result(name, s, outer=count.outer, inner=count.evaluations,
+                 seconds=time.perf_counter() - t0)
+    if log.isEnabledFor(logging.INFO):
+        log.info("%s: %d states, %d outer iterations, %d body evaluations, %.3fs", name,
+                 alg.count(s), res.outer, res.inner, res.seconds)
+    return res
+
+
+def _kinds(d: int) -> list[str]:
+    return [NU if i % 2 == 0 else MU for i in range(d + 1)]
+
+
+# -- the formulas of SPEC §11 ---------------------------------------------------------------
+def w_under_spec(alg, C) -> Nested:
+    """W̲'s nested fixed point (SPEC §11): class i has the terms ``Cpre(Y_i)`` and
+    ``Apre(Y_{j+1}, Y_j)`` for every odd j with ``i ≤ j < d``."""
+    d = len(C) - 1
+    ne = _nonempty(alg, C)
+
+    def body(env, within):
+        out = alg.empty()
+        for i in range(d + 1):
+            if not ne[i]:
+                continue
+            w = C[i] if within is None else alg.intersection(C[i], within)
+            got = alg.cpre("fo", env[i], within=w)
+            for j in range(i + (i % 2 == 0), d, 2):
+                got = alg.union(got, alg.apre(env[j + 1], env[j], within=w))
+            out = alg.union(out, alg.intersection(got, w))
+        return out
+
+    matters = [ne[lv] or (lv % 2 == 1 and any(ne[:lv + 1]))
+               or (lv % 2 == 0 and lv >= 1 and any(ne[:lv])) for lv in range(d + 1)]
+    return Nested(_kinds(d), matters, body)
+
+
+def w_under_terms(alg, C, env, i: int, u: int | None, within):
+    """Class i's terms of W̲ at the variables ``env`` for input ``u`` (None: some input), inside
+    ``within`` — what the controller replay asks per input."""
+    d = len(C) - 1
+    got = alg.cpre("fo", env[i], u=u, within=within)
+    for j in range(i + (i % 2 == 0), d, 2):
+        got = alg.union(got, alg.apre(env[j + 1], env[j], u=u, within=within))
+    return alg.intersection(got, within)
+
+
+def w_under_parity(alg, C, start=None) -> Result:
+    """W̲ of SPEC §11 (almost-sure winning under strong transition fairness; ``start``
+    warm-starts the outermost ν-loop from a superset, e.g. :func:`w_over_parity`'s set)."""
+    return nested(alg, "w_under_parity", w_under_spec(alg, C), start)
+
+
+def w_over_parity(alg, C) -> Result:
+    """W̄ of SPEC §11: ``νY. [νY_d. μY_{d−1}. … ⋃_i C_i ∩ Upre(Y, Y_i)]`` (the outer Y is level
+    d + 1)."""
+    d = len(C) - 1
+    ne = _nonempty(alg, C)
+
+    def body(env, within):
+        out = alg.empty()
+        for i in range(d + 1):
+            if ne[i]:
+                w = C[i] if within is None else alg.intersection(C[i], within)
+                out = alg.union(out, alg.intersection(alg.upre(env[d + 1], env[i], within=w), w))
+        return out
+
+    return nested(alg, "w_over_parity", Nested(_kinds(d) + [NU], ne + [any(ne)], body))
+
+
+def worst_case_parity(alg, C) -> Result:
+    """The worst-case parity region, Cpre only: ``νY_d. μY_{d−1}. … ⋃_i C_i ∩ Cpre(Y_i)``."""
+    d = len(C) - 1
+    ne = _nonempty(alg, C)
+
+    def body(env, within):
+        out = alg.empty()
+        for i in range(d + 1):
+            if ne[i]:
+                w = C[i] if within is None else alg.intersection(C[i], within)
+                out = alg.union(out, alg.intersection(alg.cpre("fo", env[i], within=w), w))
+        return out
+
+    return nested(alg, "worst_case_parity", Nested(_kinds(d), ne, body))
+
+
+def l_over_parity(alg, w_under_set) -> Result:
+    """L̄ = ¬ μX. (Pre_Fu(X) ∪ W̲) (SPEC §4) on the product, with the *guaranteed* Pre: some
+    input has an Fu successor (positive probability) whose every resolution lies in X
+    (``pre_all``, i.e. ``Pre_Fu(A_q(X))``). The resolution has no probability and is the
+    adversary's (as for W̲), so this is what makes ``P(◇W̲) > 0`` certain outside L̄; the
+    states of L̄ get the lower bound 0 (SPEC §9). A cell-level algebra has no resolution and
+    uses its ``pre``."""
+    t0 = time.perf_counter()
+    pre = getattr(alg, "pre_all", alg.pre)
+    x = w_under_set
+    n = 0
+    while True:
+        n += 1
+        new = alg.difference(pre("fu", x, within=alg.complement(x)), x)
+        if alg.is_empty(new):
+            break
+        x = alg.union(x, new)
+    return Result("l_over_parity", alg.complement(x), outer=1, inner=n,
+                  seconds=time.perf_counter() - t0)
+
+
+# -- cells (SPEC §11 "Cells") -------------------------------------------------------------------
+def cells_under(alg, w):
+    """The cells in W̲: ``(x, δ(q_init, v)) ∈ W̲`` for every ``v ∈ Labels(x)`` (a base set).
+    Every state cell has at least one valuation (each proposition may be true or false)."""
+    return alg.all_set(w, alg.automaton.init)
+
+
+def cells_over(alg, w):
+    """The cells in W̄: ``(x, δ(q_init, v)) ∈ W̄`` for some ``v ∈ Labels(x)`` (a base set)."""
+    return alg.some_set(w, alg.automaton.init)
+
+
+__all__ = ["Body", "Nested", "priority_classes", "solve_level", "nested", "w_under_spec",
+           "w_under_terms", "w_under_parity", "w_over_parity", "worst_case_parity",
+           "l_over_parity", "cells_under", "cells_over"]

@@ -1,0 +1,120 @@
+"""The controller with memory of SPEC §11 "Controller": ``C(x, q)`` on the product, by a replay of
+the last pass of W̲'s nested fixed point (:mod:`.parity`).
+
+The *rank* of a product state is the vector of the μ-iteration counts at the odd levels,
+outermost first (levels d−1, d−3, …, 1), in the last pass: with Y_d = W̲, every ν-loop at its
+fixed point (given the levels above it) and every μ-loop replayed iterate by iterate, the body
+is evaluated in lexicographic order of the counts. A state gets, at the first evaluation of
+the body that contains it — its lexicographically least rank — the lowest-index input u that
+realises one of the terms of its class there (``Cpre(Y_i)`` or ``Apre(Y_{j+1}, Y_j)``, j odd,
+``i ≤ j < d``, for that u).
+
+Why it keeps W̲: in the last pass every variable is inside W̲ (a μ iterate lies in the μ-loop's
+result, a ν-loop's value is the set it returns, and level d returns W̲), so Fo with every
+resolution stays in W̲. :func:`parity_controller` checks it, per input, and raises
+:class:`InternalError` otherwise.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InternalError
+from .parity import MU, NU, solve_level, w_under_spec, w_under_terms
+
+#: no input (outside W̲)
+NO_INPUT = -1
+
+
+@dataclass
+class ParityController:
+    """``input_product[q, x]`` = the input of product state (x, q), −1 outside W̲;
+    ``ranks[q, x]`` its rank (μ counts at the odd levels d−1, d−3, …, 1; 0 outside W̲)."""
+
+    input_product: np.ndarray
+    ranks: np.ndarray
+    seconds: float = 0.0
+
+    def input(self, q: int, x: int) -> int:
+        """C(x, q), or −1."""
+        return int(self.input_product[q, x])
+
+
+def parity_controller(alg, C, w) -> ParityController:
+    """The canonical controller of SPEC §11 on W̲ = ``w`` (the fixed point of
+    :func:`~.parity.w_under_parity` on the same ``alg`` and classes ``C``)."""
+    t0 = time.perf_counter()
+    spec = w_under_spec(alg, C)
+    d = len(C) - 1
+    odd = list(range(d - 1, 0, -2))
+    shape = alg.to_mask(alg.empty()).shape
+    table = np.full(shape, NO_INPUT, dtype=np.int64)
+    ranks = np.zeros(shape + (len(odd),), dtype=np.int64)
+    assigned = [alg.empty()]
+    ne = [not alg.is_empty(c) for c in C]
+
+    def at_body(env, rank):
+        out = spec.body(env, None)
+        fresh_all = alg.difference(out, assigned[0])
+        if alg.is_empty(fresh_all):
+            return out
+        vec = [rank.get(lv, 0) for lv in odd]
+        for i in range(d + 1):
+            if not ne[i]:
+                continue
+            fresh = alg.intersection(fresh_all, C[i])
+            for u in range(alg.n_inputs):
+                if alg.is_empty(fresh):
+                    break
+                got = w_under_terms(alg, C, env, i, u, fresh)
+                m = alg.to_mask(got)
+                table[m] = u
+                ranks[m] = vec
+                fresh = alg.difference(fresh, got)
+            if not alg.is_empty(fresh):
+                raise InternalError("parity controller: a state entered without an input "
+                                    "realising its term")
+        assigned[0] = alg.union(assigned[0], fresh_all)
+        return out
+
+    def replay(level, env, rank):
+        if level < 0:
+            return at_body(env, rank)
+        kind = spec.kinds[level]
+        if not spec.matters[level]:
+            env[level] = alg.full() if kind == NU else alg.empty()
+            return replay(level - 1, env, {**rank, level: 1} if kind == MU else rank)
+        if kind == NU:
+            y = w if level == d else solve_level(alg, spec, level, env)
+            env[level] = y
+            got = replay(level - 1, env, rank)
+            if not alg.equal(alg.intersection(got, y), y):
+                raise InternalError("parity controller: a ν level is not at its fixed point")
+            env[level] = y
+            return y
+        y = alg.empty()
+        k = 0
+        while True:
+            k += 1
+            env[level] = y
+            y2 = alg.union(replay(level - 1, env, {**rank, level: k}), y)
+            if alg.equal(y2, y):
+                env[level] = y
+                return y
+            y = y2
+
+    env: list = [None] * (d + 1)
+    got = replay(d, env, {})
+    if not alg.equal(got, w) or not alg.equal(assigned[0], w):
+        raise InternalError("parity controller: the replay did not reproduce W̲ (is the given "
+                            "set the fixed point?)")
+    for u in range(alg.n_inputs):
+        mine = alg.from_mask(table == u)
+        if not alg.subset(mine, alg.cpre("fo", w, u=u, within=mine)):
+            raise InternalError(f"parity controller: input {u} leaves W̲ from a state of W̲")
+    return ParityController(table, ranks, time.perf_counter() - t0)
+
+
+__all__ = ["NO_INPUT", "ParityController", "parity_controller"]
