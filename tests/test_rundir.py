@@ -68,7 +68,7 @@ def test_digest_is_of_the_parsed_system(tmp_path):
     assert EXCLUDED == {"name", "eta", "source"}
     assert {f.name for f in dataclasses.fields(System)} - EXCLUDED == {
         "region", "periodic", "obstacles", "inputs", "noise", "noise_under", "target", "dynamics",
-        "density"}
+        "density", "omega"}
     # the density is part of the system (SPEC §9); no [noise] density is the uniform one
     assert "density" not in text
     uni = tmp_path / "uniform.toml"

@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import SpecError
 from ..model import expr as E
 from ..model.grid import Grid
-from ..model.system import System
+from ..model.system import OmegaSpec, System
 from .faces import FaceBatch, FaceDecider, FaceRecord, FaceStats
 from .domain import check as check_domain
 from .phi import METHODS, jacobian, phi_vars
@@ -55,6 +55,8 @@ class Abstraction:
     info: dict = field(default_factory=dict)
     probabilities: ExplicitBounds | None = None   # a finite abstraction's p_lo/p_hi (SPEC §9)
     faces: FaceRecord | None = None    # the proved face claims (SPEC §3), grid abstractions
+    #: a finite file's ``[labels]`` and ``[spec]`` (SPEC §11): proposition → cell names
+    omega: OmegaSpec | None = None
 
     def relation(self, which: str) -> Relation:
         """``"fo"`` → Fo, ``"fu"`` → Fu."""

@@ -33,6 +33,7 @@ def from_spec(doc: S.FiniteSpec) -> Abstraction:
     a = finite(doc.cells, doc.inputs, doc.f_over, doc.f_under, doc.target, doc.target_over,
                doc.removed, doc.p_lo or None, doc.p_hi or None)
     a.info["name"] = doc.name
+    a.omega = doc.omega
     return a
 
 

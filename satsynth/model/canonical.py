@@ -10,7 +10,8 @@ substituted, constants folded: :func:`satsynth.model.expr.to_text`).
 
 Two fields are left out on purpose: ``name`` (a label) and ``eta`` (a run records its grid
 separately, and a reader takes η from the run). ``source`` (the raw document) is not part of the
-system. Every other field of :class:`~satsynth.model.system.System` is included **by
+system; ``omega`` (the ω-regular spec of SPEC §11) enters only when given, so a ``[target]``
+spec keeps its digest. Every other field of :class:`~satsynth.model.system.System` is included **by
 enumeration of the dataclass**, so a field added later (a noise density, say) is part of the
 digest without anyone having to remember it; :data:`EXCLUDED` is the whole list of exceptions.
 """
@@ -24,7 +25,8 @@ from typing import Any
 
 from ..errors import InternalError
 from . import expr as E
-from .system import System
+from .automata.parity import ParityAutomaton
+from .system import OmegaSpec, System
 
 #: the version of the canonical form (part of the digest: a change of form changes it)
 CANONICAL_VERSION = 1
@@ -44,6 +46,11 @@ def _value(v: Any) -> Any:
         return repr(v)
     if isinstance(v, E.Expr):
         return E.to_text(v)
+    if isinstance(v, ParityAutomaton):   # as data (SPEC §11): names are display only
+        return {"aps": list(v.aps), "init": v.init, "delta": v.delta.tolist(),
+                "priority": v.priority.tolist()}
+    if isinstance(v, OmegaSpec):         # how the automaton was given is no part of it
+        return {"automaton": _value(v.automaton), "labels": _value(list(v.labels))}
     if isinstance(v, (tuple, list)):
         return [_value(x) for x in v]
     if isinstance(v, dict):
@@ -59,6 +66,8 @@ def canonical(system: System) -> dict[str, Any]:
     out: dict[str, Any] = {"canonical_version": CANONICAL_VERSION, "dim": system.dim}
     for f in dataclasses.fields(system):
         if f.name not in EXCLUDED:
+            if f.name == "omega" and system.omega is None:
+                continue    # a Büchi spec (SPEC §4): its digest is what it always was
             out[f.name] = _value(getattr(system, f.name))
     if "density" in out:   # no [noise] density is the uniform one on D: the same system
         out["density"] = _value(system.noise_model)

@@ -59,12 +59,15 @@ from typing import Any
 
 from ..errors import SpecError
 from . import parse as P
-from .system import System, make_system
+from .automata.hoa import check_aps, read_hoa_file
+from .automata.ltl import translate
+from .automata.parity import ParityAutomaton
+from .system import OmegaSpec, System, make_system
 
 SYSTEM_KEYS = {"name", "kind", "description", "parameters", "region", "grid", "obstacles",
-               "inputs", "noise", "noise_under", "target", "dynamics"}
+               "inputs", "noise", "noise_under", "target", "dynamics", "labels", "spec"}
 FINITE_KEYS = {"name", "kind", "description", "cells", "inputs", "target", "target_over",
-               "removed", "transitions"}
+               "removed", "transitions", "labels", "spec"}
 
 
 def _unknown(keys, allowed, where):
@@ -113,6 +116,62 @@ def read_toml(path: str | Path) -> dict:
         raise SpecError(str(path), "is not a text file", "give a .toml spec") from None
 
 
+def read_spec_table(data: dict, base_dir: str | Path | None) -> tuple[ParityAutomaton, str] | None:
+    """The automaton of a document's ``[spec]`` table (SPEC §11), or None without one: exactly
+    one of ``automaton = "FILE.hoa"`` (relative to the spec file's directory, read with
+    :func:`~satsynth.model.automata.hoa.read_hoa_file`) and ``ltl = "..."`` (the built-in
+    fragment, :func:`~satsynth.model.automata.ltl.translate`). Returns (automaton, origin)."""
+    if "spec" not in data:
+        return None
+    t = _table(data, "spec")
+    _unknown(t.keys(), {"automaton", "ltl"}, "spec.")
+    given = [k for k in ("automaton", "ltl") if k in t]
+    if len(given) != 1:
+        raise SpecError("spec", "needs exactly one of automaton and ltl" + (
+            f" (both are given)" if len(given) == 2 else ""),
+            'write automaton = "FILE.hoa" or ltl = "GF a & GF b"')
+    key = given[0]
+    v = t[key]
+    if not isinstance(v, str) or not v.strip():
+        raise SpecError(f"spec.{key}", f"expected a non-empty string, got {v!r}",
+                        'write automaton = "FILE.hoa"' if key == "automaton"
+                        else 'write ltl = "GF a & GF b"')
+    if key == "ltl":
+        return translate(v), f"ltl = {v!r}"
+    path = Path(v)
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    if not path.is_file():
+        raise SpecError("spec.automaton", f"no such file: {path}",
+                        "give the path of an HOA file, relative to the spec file")
+    return read_hoa_file(path), f"automaton = {v!r}"
+
+
+def _finite_omega(data: dict, cells: list[str], base_dir) -> OmegaSpec | None:
+    """A finite file's ``[labels]`` (cell → the propositions holding there) and ``[spec]``."""
+    got = read_spec_table(data, base_dir)
+    labels = _table(data, "labels", required=False)
+    if got is None:
+        if labels:
+            raise SpecError("labels", "[labels] without [spec]: nothing reads them",
+                            "add a [spec] table, or drop [labels]")
+        return None
+    aut, origin = got
+    holds: dict[str, list[str]] = {}
+    for cell, props in labels.items():
+        if cell not in cells:
+            close = difflib.get_close_matches(cell, cells, n=1)
+            raise SpecError(f"labels.{cell}", "is not a cell",
+                            f"did you mean {close[0]!r}?" if close else f"use one of {cells}")
+        if not isinstance(props, list) or not all(isinstance(p, str) for p in props):
+            raise SpecError(f"labels.{cell}", f"expected a list of proposition names, got "
+                            f"{props!r}", f'write {cell} = ["p"]')
+        for p in props:
+            holds.setdefault(p, []).append(cell)
+    check_aps(aut, holds, "labels")
+    return OmegaSpec(aut, tuple(sorted((p, tuple(cs)) for p, cs in holds.items())), origin)
+
+
 @dataclass(frozen=True)
 class FiniteSpec:
     """A ``kind = "finite"`` document (SPEC §6.1): cell and input names, the successor lists of
@@ -130,19 +189,24 @@ class FiniteSpec:
     removed: list[str] = field(default_factory=list)
     p_lo: dict[tuple[str, str], list[Fraction]] = field(default_factory=dict)
     p_hi: dict[tuple[str, str], list[Fraction]] = field(default_factory=dict)
+    #: ``[labels]`` and ``[spec]`` (SPEC §11); None: Büchi on the target
+    omega: OmegaSpec | None = None
 
 
 def read(path: str | Path) -> System | FiniteSpec:
     """Read a spec file: a :class:`System`, or a :class:`FiniteSpec` for ``kind = "finite"``."""
     data = read_toml(path)
-    return from_dict(data, default_name=Path(path).stem)
+    return from_dict(data, default_name=Path(path).stem, base_dir=Path(path).parent)
 
 
-def from_dict(data: dict, default_name: str = "system") -> System | FiniteSpec:
-    """A parsed TOML document (a dict) as a :class:`System` or a :class:`FiniteSpec`."""
+def from_dict(data: dict, default_name: str = "system",
+              base_dir: str | Path | None = None) -> System | FiniteSpec:
+    """A parsed TOML document (a dict) as a :class:`System` or a :class:`FiniteSpec`;
+    ``base_dir`` is where ``[spec] automaton`` paths are relative to (default: the current
+    directory)."""
     kind = data.get("kind", "system")
     if kind == "finite":
-        return _finite(data, default_name)
+        return _finite(data, default_name, base_dir)
     if kind != "system":
         raise SpecError("kind", f"unknown kind {kind!r}", 'use "system" or "finite"')
     _unknown(data.keys(), SYSTEM_KEYS, "")
@@ -185,11 +249,18 @@ def from_dict(data: dict, default_name: str = "system") -> System | FiniteSpec:
         obs.append((o["lo"], o["hi"]))
     dyn = _table(data, "dynamics")
     noise_t = _table(data, "noise")
+    got = read_spec_table(data, base_dir)
+    if got is not None and "target" in data:
+        raise SpecError("spec", "both [spec] and [target] are given",
+                        "drop [target] (write the target as a label, e.g. GF b) or drop [spec]")
+    labels = _table(data, "labels", required=False)
     return make_system(region=region, eta=grid["eta"], inputs=values, noise=_box(data, "noise"),
                        density=noise_t.get("density", "uniform"), sigma=noise_t.get("sigma"),
-                       target=_box(data, "target"), dynamics=dyn, obstacles=obs,
-                       periodic=per, noise_under=_box(data, "noise_under", required=False),
-                       params=params, name=name, source=data)
+                       target=_box(data, "target", required=got is None), dynamics=dyn,
+                       obstacles=obs, periodic=per,
+                       noise_under=_box(data, "noise_under", required=False),
+                       params=params, name=name, source=data, labels=labels,
+                       automaton=got[0] if got else None, spec_origin=got[1] if got else "")
 
 
 def _names(data, key, required=True) -> list[str]:
@@ -203,7 +274,7 @@ def _names(data, key, required=True) -> list[str]:
     return v
 
 
-def _finite(data: dict, default_name: str) -> FiniteSpec:
+def _finite(data: dict, default_name: str, base_dir=None) -> FiniteSpec:
     _unknown(data.keys(), FINITE_KEYS, "")
     name = data.get("name", default_name)
     if not isinstance(name, str):
@@ -256,5 +327,10 @@ def _finite(data: dict, default_name: str) -> FiniteSpec:
     target_over = data.get("target_over")
     if target_over is not None:
         target_over = _names(data, "target_over")
-    return FiniteSpec(name, cells, inputs, f_over, f_under, _names(data, "target"), target_over,
-                      _names(data, "removed", required=False), p_lo, p_hi)
+    omega = _finite_omega(data, cells, base_dir)
+    if omega is not None and ("target" in data or target_over is not None):
+        raise SpecError("spec", "both [spec] and a target are given",
+                        "drop target (write it as a label) or drop [spec]")
+    return FiniteSpec(name, cells, inputs, f_over, f_under,
+                      _names(data, "target", required=omega is None), target_over,
+                      _names(data, "removed", required=False), p_lo, p_hi, omega)

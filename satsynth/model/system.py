@@ -16,10 +16,29 @@ import numpy as np
 from . import expr as E
 from . import parse as P
 from ..errors import SpecError
+from .automata.hoa import check_aps
+from .automata.parity import ParityAutomaton
 from .grid import Grid
 from .noise import NoiseModel, make_noise, uniform
 
 Box = tuple[tuple[Fraction, ...], tuple[Fraction, ...]]
+
+
+@dataclass(frozen=True)
+class OmegaSpec:
+    """An ω-regular specification (SPEC §11): the deterministic parity automaton and the labels
+    of its atomic propositions, sorted by name. On a system a label is a tuple of closed boxes
+    of positive volume inside the region; on a finite abstraction a tuple of the names of the
+    cells where the proposition holds. ``origin`` says how the automaton was given
+    (``automaton = "FILE"`` or ``ltl = "..."``): a description, not part of the identity."""
+
+    automaton: ParityAutomaton
+    labels: tuple[tuple[str, tuple], ...]
+    origin: str = field(default="", compare=False)
+
+    def label_map(self) -> dict[str, tuple]:
+        """proposition → its boxes (a system) or cell names (a finite abstraction)."""
+        return dict(self.labels)
 
 
 @dataclass(frozen=True)
@@ -38,10 +57,12 @@ class System:
     inputs: tuple[tuple[Fraction, ...], ...]
     noise: Box
     noise_under: Box
-    target: Box
+    target: Box | None
     dynamics: tuple[tuple[E.Expr, ...], ...]
     source: Mapping[str, Any] = field(default_factory=dict, compare=False)
     density: NoiseModel | None = None     # the noise density on D (SPEC §9); None: uniform
+    #: the ω-regular specification of ``[labels]``/``[spec]`` (SPEC §11); None: Büchi on target
+    omega: OmegaSpec | None = None
 
     @property
     def noise_model(self) -> NoiseModel:
@@ -90,8 +111,12 @@ class System:
         return ~self.removed_mask()
 
     def target_masks(self) -> tuple[np.ndarray, np.ndarray]:
-        """(B̲, B̄): cells whose closure lies inside B, cells whose closure meets B."""
+        """(B̲, B̄): cells whose closure lies inside B, cells whose closure meets B (both
+        empty without a target: an ω-regular spec, SPEC §11)."""
         g = self.grid
+        if self.target is None:
+            empty = np.zeros(g.size, dtype=bool)
+            return empty, empty.copy()
         lo, hi = self.target
         under = g.box_mask([g.inside_exact(a, b, d) for d, (a, b) in enumerate(zip(lo, hi))])
         over = g.box_mask([g.meet_closed_exact(a, b, d) for d, (a, b) in enumerate(zip(lo, hi))])
@@ -164,7 +189,8 @@ def _inside(box: Box, region: Box, field_: str, what: str):
 def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), periodic=(),
                 noise_under=None, params: Mapping[str, Any] | None = None, name: str = "system",
                 source: Mapping[str, Any] | None = None, density: str = "uniform",
-                sigma=None) -> System:
+                sigma=None, labels: Mapping[str, Any] | None = None,
+                automaton: ParityAutomaton | None = None, spec_origin: str = "") -> System:
     """Validate and build a :class:`System` (the Python API).
 
     ``region``, ``noise``, ``target`` and each obstacle are ``(lo, hi)`` pairs of vectors;
@@ -174,7 +200,10 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     (``x`` symbolic, ``u`` a tuple of floats) or a list of n expression strings over
     ``x1..xn``, ``u1..um`` and ``params``. ``density`` (``"uniform"`` or
     ``"truncated-normal"``) and ``sigma`` (one σ per dimension, truncated-normal only) declare
-    the noise density on ``noise`` for the quantitative step (SPEC §9).
+    the noise density on ``noise`` for the quantitative step (SPEC §9). ``labels`` (name →
+    one box ``(lo, hi)`` / ``{"lo", "hi"}`` or a list of them) and ``automaton`` give an
+    ω-regular specification instead of the target (SPEC §11; exactly one of ``target`` and
+    ``automaton``).
     """
     if params is not None and not isinstance(params, Mapping):
         raise SpecError("parameters", f"expected a table of names and numbers, got {params!r}",
@@ -248,12 +277,15 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
                                 "give a sub-box of noise on which the density is positive")
     noise_m = make_noise(noise_b, density, sigma,
                          convert=lambda v, f: P.eval_constant(v, f, params))
-    target_b = _box(target, n, "target", params)
-    _inside(target_b, region, "target", "target")
-    for i, ob in enumerate(obstacles_b):
+    omega = _omega(labels, automaton, spec_origin, target, n, region, params)
+    target_b = None if target is None else _box(target, n, "target", params)
+    if target_b is not None:
+        _inside(target_b, region, "target", "target")
+    for i, ob in enumerate(obstacles_b if target_b is not None else ()):
         # a target of positive volume inside an obstacle: only its boundary, a null set that
         # noise with a density reaches with probability 0, is not the sink
-        if _contains(ob, target_b) and all(a < b for a, b in zip(*target_b)):
+        if target_b is not None and _contains(ob, target_b) and \
+                all(a < b for a, b in zip(*target_b)):
             raise SpecError("target", f"the target lies inside obstacles[{i}]: it is part of "
                             "the sink and can never be visited", "move the target or the obstacle")
 
@@ -309,7 +341,61 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
                   obstacles=tuple(obstacles_b), inputs=tuple(ins), noise=noise_b,
                   noise_under=nu, target=target_b, dynamics=tuple(dyn),
                   source=dict(source or {}),
-                  density=None if noise_m.density == "uniform" else noise_m)
+                  density=None if noise_m.density == "uniform" else noise_m, omega=omega)
+
+
+def _label_boxes(name: str, value: Any, n: int, region: Box,
+                 params: Mapping[str, Fraction]) -> tuple[Box, ...]:
+    """One ``[labels]`` entry: a box or a list of boxes, each exact, of positive volume and
+    inside the region (SPEC §11 "Labels")."""
+    where = f"labels.{name}"
+    items = value if isinstance(value, (list, tuple)) and value and \
+        all(isinstance(v, Mapping) for v in value) else [value]
+    if isinstance(value, (list, tuple)) and not value:
+        raise SpecError(where, "an empty list of boxes",
+                        f"give {where} = {{ lo = [...], hi = [...] }} or a list of such boxes")
+    boxes = []
+    for k, item in enumerate(items):
+        w = where if len(items) == 1 else f"{where}[{k}]"
+        if isinstance(item, Mapping):
+            extra = [key for key in item if key not in ("lo", "hi")]
+            if extra or "lo" not in item or "hi" not in item:
+                raise SpecError(w, f"a box needs exactly lo and hi (got {sorted(item)})",
+                                f"write {where} = {{ lo = [...], hi = [...] }}")
+            item = (item["lo"], item["hi"])
+        box = _box(item, n, w, params)
+        _inside(box, region, w, "label box")
+        flat = [d for d, (a, b) in enumerate(zip(*box)) if not a < b]
+        if flat:
+            raise SpecError(w, f"the box has zero volume (lo = hi in dimension {flat[0]}): no "
+                            "state of positive probability carries it",
+                            "give lo < hi in every dimension")
+        boxes.append(box)
+    return tuple(boxes)
+
+
+def _omega(labels, automaton, origin: str, target, n: int, region: Box,
+           params: Mapping[str, Fraction]) -> OmegaSpec | None:
+    """The ω-regular part of a system (SPEC §11), checked: [spec] xor [target], every
+    proposition of the automaton labelled."""
+    if automaton is None:
+        if target is None:
+            raise SpecError("target", "missing", "add a [target] table (the Büchi target) or "
+                            "a [spec] table with automaton = \"FILE.hoa\" or ltl = \"...\"")
+        if labels:
+            raise SpecError("labels", "[labels] without [spec]: nothing reads them",
+                            "add a [spec] table, or drop [labels]")
+        return None
+    if target is not None:
+        raise SpecError("spec", "both [spec] and [target] are given",
+                        "drop [target] (write the target as a label, e.g. GF b) or drop [spec]")
+    if labels is not None and not isinstance(labels, Mapping):
+        raise SpecError("labels", f"expected a table, got {type(labels).__name__}",
+                        "write [labels] with lines such as a = { lo = [...], hi = [...] }")
+    got = {str(k): _label_boxes(str(k), v, n, region, params)
+           for k, v in (labels or {}).items()}
+    check_aps(automaton, got, "labels")
+    return OmegaSpec(automaton, tuple(sorted(got.items())), origin)
 
 
 def _len_of(box, field_):
