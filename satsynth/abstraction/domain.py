@@ -267,6 +267,8 @@ def check_nondegenerate(system: System, valid: np.ndarray | None = None,
         raise SpecError("obstacles", f"the obstacles remove every cell of the working region "
                         f"(grid {list(system.grid.n)}): no state is left",
                         "shrink or remove an obstacle")
+    if system.target is None:     # an ω-regular spec (SPEC §11): labels, no target
+        return
     if b_over is None:
         b_over = system.target_masks()[1]
     if not (b_over & valid).any():

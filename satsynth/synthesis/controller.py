@@ -30,6 +30,10 @@ class Controller:
     inputs: list            # the input vectors (floats) or names
     table: np.ndarray       # int[N]: input index per cell, NO_INPUT outside W̲
     reach_table: np.ndarray | None = None   # int32[N]: step two's input outside W̲ (SPEC §9)
+    #: int32[|Q|, N]: the controller with memory C(x, q) of a product run (SPEC §11), −1
+    #: outside W̲; ``table`` then holds the input of the first state (x, δ(q_init, v)), v the
+    #: lowest valuation of Labels(x)
+    input_product: np.ndarray | None = None
 
     @staticmethod
     def from_sets(per_input_masks: list[np.ndarray], grid, inputs) -> "Controller":

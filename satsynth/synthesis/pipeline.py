@@ -1,7 +1,9 @@
 """One synthesis run: abstraction → W̄ → W̲ (warm-started) → controller → L̄, timed per phase.
 
 This is what ``satsynth run`` does and what ``crosscheck`` repeats per backend; the result is
-data (:class:`RunResult`): masks over cell ids, the controller table, times, statistics.
+data (:class:`RunResult`): masks over cell ids, the controller table, times, statistics. A spec
+with an automaton (SPEC §11) runs the product instead (:mod:`.product_run`); a ``[target]``
+spec also gets §11's W̄ as ``w_over_tight`` beside eq. 5's ``w_over``.
 """
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import resource
 import time
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -21,9 +23,10 @@ from ..abstraction.core import Abstraction, abstract
 from ..abstraction.faces import FaceDecider
 from ..algebra.protocol import make_backend
 from .controller import Controller
+from .product_run import synthesize_product, w_over_tight
 from .value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, ProbabilityResult, \
     check_bounds_available, check_options, reach_probability
-from ..errors import InternalError
+from ..errors import InternalError, SpecError
 from ..model.geometry import Geometry
 from ..model.noise import NoiseModel
 from ..model.system import System
@@ -33,7 +36,7 @@ PhiOverride = Callable[[int, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarr
 
 log = logging.getLogger(__package__)   # one logger per package: satsynth.synthesis
 
-SET_NAMES = ("b_under", "b_over", "w_under", "w_over", "l_over", "worst_case",
+SET_NAMES = ("b_under", "b_over", "w_under", "w_over", "w_over_tight", "l_over", "worst_case",
              "almost_sure_reach", "worst_case_reach")
 
 
@@ -66,6 +69,11 @@ class RunResult:
     #: (W̲, C, r) of SPEC §10, written as certificate.npz by ``formats.runs.save_run``
     certificate: Certificate | None = None
     system: System | None = None    # the system the abstraction came from (None: given directly)
+    #: a product run (SPEC §11): the parity automaton, the product masks (|Q|, cells) by name
+    #: (:data:`~.product_run.PRODUCT_SETS`) and how the automaton was given
+    automaton: Any = None
+    product_sets: dict[str, np.ndarray] = field(default_factory=dict)
+    spec_origin: str = ""
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
@@ -82,6 +90,8 @@ class RunResult:
             "grid_n": a.info.get("grid_n"),
             **{k: count[k] for k in SET_NAMES if k in count},
             "ratio": (count["w_under"] / count["w_over"]) if count["w_over"] else None,
+            **({"ratio_tight": (count["w_under"] / count["w_over_tight"])
+                if count["w_over_tight"] else None} if "w_over_tight" in count else {}),
             "volume": {k: count[k] * vol for k in ("w_under", "w_over", "worst_case")},
             "worst_case_empty": count["worst_case"] == 0,
             "times": {k: round(v, 4) for k, v in self.times.items()},
@@ -91,6 +101,8 @@ class RunResult:
             "abstraction": a.stats(),
             "backend_stats": self.stats,
         }
+        if self.automaton is not None:
+            out["spec"] = self.spec_summary()
         if self.probability is not None:
             p = out["probability"] = self.probability.summary(
                 self.sets["w_under"], self.sets["l_over"], a.valid, vol)
@@ -99,6 +111,21 @@ class RunResult:
                 p["noise_width_in_cells"] = [round(float(Fraction(h) - Fraction(l)) / float(e), 3)
                                              for l, h, e in zip(box[0], box[1], a.grid.eta)]
         return out
+
+    def spec_summary(self) -> dict:
+        """A product run's ``spec`` entry (SPEC §11): |Q|, the priorities, how the automaton
+        was given, the product state counts and the cell-level ones."""
+        aut = self.automaton
+        valid = int(self.abstraction.valid.sum())
+        return {"automaton_states": int(aut.n_states), "init": int(aut.init),
+                "priorities": [int(p) for p in aut.priority], "aps": list(aut.aps),
+                "origin": self.spec_origin,
+                "product_states": int(aut.n_states) * valid,
+                "product": {k.removesuffix("_product"): int(np.count_nonzero(v))
+                            for k, v in self.product_sets.items()},
+                "cells": {k: int(np.count_nonzero(self.sets[k]))
+                          for k in ("w_under", "w_over", "l_over", "worst_case")
+                          if k in self.sets}}
 
     # -- a notebook's view (satsynth.synthesis.views) --------------------------------------
     def grid_sets(self) -> views.GridSets:
@@ -137,10 +164,25 @@ def build_abstraction(spec: System | Abstraction, progress=None,
     return a, time.perf_counter() - t0
 
 
+def synthesize_omega(abstraction: Abstraction, omega, backend: str = "explicit",
+                     warm_start: bool = True, name: str = "system",
+                     backend_options: dict | None = None) -> RunResult:
+    """Every set of SPEC §11 and the controller with memory on one backend, as a
+    :class:`RunResult` (``omega``: the spec's :class:`~satsynth.model.system.OmegaSpec`)."""
+    p = synthesize_product(abstraction, omega, backend, warm_start, backend_options)
+    geo = Geometry.of_cells(name, abstraction.grid, abstraction.valid, abstraction.inputs,
+                            abstraction.cell_names)
+    return RunResult(name, backend, abstraction, p.sets, p.controller, p.times, p.stats,
+                     p.iterations, p.cpu_times, geometry=geo, certificate=None,
+                     automaton=omega.automaton, product_sets=p.product,
+                     spec_origin=omega.origin)
+
+
 def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: bool = True,
                name: str = "system", progress: Callable | None = None,
                extras: bool = True, backend_options: dict | None = None) -> RunResult:
-    """Every set of SPEC §4 and the controller of SPEC §5 on one backend."""
+    """Every set of SPEC §4 and the controller of SPEC §5 on one backend; also SPEC §11's W̄
+    of the GF-target automaton as ``w_over_tight``."""
     times: dict[str, float] = {}
     cpu: dict[str, float] = {}
     t0, c0 = time.perf_counter(), time.process_time()
@@ -170,11 +212,16 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     wc = timed("worst_case", fp.worst_case_buchi, bu, progress=progress)
     sets = {"b_under": bu, "b_over": bo, "w_under": wu.set, "w_over": wo.set,
             "l_over": lo.set, "worst_case": wc.set}
+    t, c = time.perf_counter(), time.process_time()
+    tight, _ = w_over_tight(abstraction, alg)
+    times["w_over_tight"] = time.perf_counter() - t
+    cpu["w_over_tight"] = time.process_time() - c
     if extras:
         sets["almost_sure_reach"] = timed("almost_sure_reach", fp.almost_sure_reach, bu,
                                           progress=progress).set
         sets["worst_case_reach"] = timed("worst_case_reach", fp.worst_case_reach, bu).set
     masks = {k: alg.to_mask(v).copy() for k, v in sets.items()}
+    masks["w_over_tight"] = tight
     ctrl = Controller.from_sets([alg.to_mask(s) for s in per_input], abstraction.grid,
                                 abstraction.inputs)
     _check_invariants(abstraction, masks, ctrl)
@@ -195,6 +242,9 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
     bad = np.flatnonzero(wu & ~wo)
     if len(bad):
         raise InternalError(f"W̲ ⊄ W̄: cells {bad[:10]}")
+    bad = np.flatnonzero(wu & ~sets.get("w_over_tight", wu))
+    if len(bad):
+        raise InternalError(f"W̲ ⊄ W̄ (SPEC §11's): cells {bad[:10]}")
     bad = np.flatnonzero(wu & sets["l_over"])
     if len(bad):
         raise InternalError(f"L̄ ∩ W̲ ≠ ∅: cells {bad[:10]}")
@@ -236,6 +286,9 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
     """One whole run (what ``satsynth run`` does): the abstraction, then :func:`synthesize`;
     with ``probability``, then :func:`step_two` (SPEC §9). ``RunResult.times`` and
     ``cpu_times`` hold every phase."""
+    if probability and spec.omega is not None:
+        raise SpecError("--probability", "step two on the product (SPEC §11) is not built yet",
+                        "drop --probability for a spec with [spec]")
     if probability:   # bad options stop before the long part
         check_options(tolerance, max_iterations, vi_method)
         if isinstance(spec, Abstraction):
@@ -244,8 +297,13 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
     a, t_abs = build_abstraction(spec, abstraction_progress, phi_override, face_decider)
     c_abs = time.process_time() - c_abs
     name = spec.name if isinstance(spec, System) else a.info.get("name", "finite")
-    r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,
-                   backend_options=backend_options)
+    omega = spec.omega
+    if omega is not None:
+        r = synthesize_omega(a, omega, backend, warm_start, name=name,
+                             backend_options=backend_options)
+    else:
+        r = synthesize(a, backend, warm_start, name=name, progress=progress, extras=extras,
+                       backend_options=backend_options)
     if isinstance(spec, System):
         r.geometry = Geometry.of_system(spec, a.valid)
     if phi_override is not None and r.certificate is not None:
