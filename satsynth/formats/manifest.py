@@ -39,24 +39,26 @@ from typing import Any, Iterator
 import numpy as np
 
 from ..abstraction.core import Abstraction
-from ..abstraction.relation import BoxRelation, ListRelation
 from ..errors import SpecError
 from ..model import canonical
 from ..model.grid import Grid
 from ..model.system import System
 from .atomic import default_mode, probe_writable
+from .identity import abstraction_digest
+from .automaton_file import NAME as AUTOMATON, checked_product_sets, read_automaton
 from .certificate import FILE_NAME as CERTIFICATE, load as load_certificate
 from .geometry_file import NAME as GEOMETRY, read_geometry
 from .probability import load_probability
 from .npz import grid_from_json, grid_to_json
-from .run_arrays import load_abstraction, load_allowed, load_controller, load_sets
+from .run_arrays import (load_abstraction, load_allowed, load_controller, load_product_sets,
+                         load_sets)
 
 MANIFEST = "manifest.json"
 FORMAT = "satsynth-run"
 VERSION = 1
 #: every file a run directory may hold (others' files: probability.npz #12, certificate.npz #14)
 RUN_FILES = frozenset({MANIFEST, "summary.json", "sets.npz", "controller.npz", "abstraction.npz",
-                       "geometry.json",
+                       "geometry.json", AUTOMATON,
                        "probability.npz", "certificate.npz",
                        "check-checkpoint.jsonl"})   # (check --run's proof checkpoint)
 #: the files without which a directory is no run a reader can use
@@ -66,29 +68,6 @@ _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
 # -- what identifies a run -------------------------------------------------------------------
-def abstraction_digest(a: Abstraction) -> str:
-    """``"sha256:<hex>"`` of an abstraction's content (cells, targets, both relations, grid,
-    inputs): the identity of a run computed from an abstraction given directly (a finite spec,
-    an abstraction JSON file)."""
-    h = hashlib.sha256(b"satsynth-abstraction-digest-1\0")
-    head = {"n_cells": int(a.n_cells), "n_inputs": int(a.n_inputs), "grid": grid_to_json(a.grid),
-            "inputs": a.inputs, "cell_names": a.cell_names,
-            "relations": [type(r).__name__ for r in (a.f_over, a.f_under)]}
-    h.update(json.dumps(head, sort_keys=True, default=str).encode())
-    arrays = [a.valid, a.b_under, a.b_over]
-    for r in (a.f_over, a.f_under):
-        arrays.append(r.sink)
-        if isinstance(r, BoxRelation):
-            arrays += [r.lo, r.hi]
-        elif isinstance(r, ListRelation):
-            arrays += [r.indptr, r.indices]
-    for arr in arrays:
-        arr = np.ascontiguousarray(arr)
-        h.update(f"{arr.dtype.str}{arr.shape}".encode())
-        h.update(arr.tobytes())
-    return "sha256:" + h.hexdigest()
-
-
 def spec_identity(spec: System | Abstraction) -> dict[str, Any]:
     """The manifest's ``spec`` entry of a system or an abstraction given directly."""
     if isinstance(spec, System):
@@ -304,6 +283,17 @@ class Run:
         c = load_controller(self.open("controller.npz"), self.where("controller.npz"))
         self._same_grid(c.grid, "controller.npz")
         return c
+
+    def product_sets(self) -> dict[str, np.ndarray]:
+        """``sets.npz``'s product sets ``(|Q|, cells)`` (SPEC §11; ``{}``: a Büchi run)."""
+        return checked_product_sets(load_product_sets(self.open("sets.npz"),
+                                                      self.where("sets.npz")),
+                                    self.automaton(), self.where("sets.npz"))
+
+    def automaton(self):
+        """``automaton.hoa`` (SPEC §11), checked against ``controller.npz``, or None."""
+        return None if not self.has(AUTOMATON) else read_automaton(
+            self.open(AUTOMATON).read(), self.where(AUTOMATON), self.controller().input_product)
 
     def abstraction(self) -> Abstraction:
         """``abstraction.npz`` (``run --save-abstraction``)."""

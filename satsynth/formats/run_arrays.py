@@ -129,11 +129,22 @@ def _inputs(meta: dict, U: int | None, where: str) -> list:
 
 
 # -- sets and controller --------------------------------------------------------------------
-def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None) -> None:
-    """``sets.npz``: one boolean cell mask per set name, with the grid."""
-    meta = {"format": "satsynth-sets", "version": VERSION, "grid": grid_to_json(grid),
-            "sets": sorted(sets), "cell_names": cell_names}
+def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None,
+              product: dict[str, np.ndarray] | None = None) -> None:
+    """``sets.npz``: one boolean cell mask per set name, with the grid; a product run (SPEC
+    §11) adds its product sets, bool ``(|Q|, cells)`` (meta ``product_sets``,
+    ``automaton_states``)."""
+    meta: dict[str, Any] = {"format": "satsynth-sets", "version": VERSION,
+                            "grid": grid_to_json(grid), "sets": sorted(sets),
+                            "cell_names": cell_names}
     arrays: dict[str, Any] = {k: np.asarray(v, bool) for k, v in sets.items()}
+    if product:
+        clash = sorted(set(product) & set(sets))
+        if clash:
+            raise InternalError(f"save_sets: {clash} named as a cell set and a product set")
+        meta["product_sets"] = sorted(product)
+        meta["automaton_states"] = int(next(iter(product.values())).shape[0])
+        arrays.update({k: np.asarray(v, bool) for k, v in product.items()})
     savez(path, meta=json.dumps(meta), **arrays)
 
 
@@ -156,13 +167,40 @@ def load_sets(path: Source, where: str | None = None) -> tuple[dict[str, np.ndar
     return out, grid
 
 
+def load_product_sets(path: Source, where: str | None = None) -> dict[str, np.ndarray]:
+    """The product sets of ``sets.npz`` (SPEC §11): name → bool ``(|Q|, cells)``; ``{}`` for a
+    Büchi run. Checked: the names, |Q| ≥ 1, every array's dtype and shape."""
+    where = source_name(path, where)
+    arch = open_npz(path, where)
+    meta = npz_meta(arch, "satsynth-sets", where)
+    names = meta.get("product_sets")
+    if names is None:
+        return {}
+    if not isinstance(names, list) or not all(isinstance(k, str) and k != "meta"
+                                              for k in names):
+        raise SpecError(where, "meta 'product_sets' is not a list of set names",
+                        "give a satsynth file")
+    Q = _int(meta, "automaton_states", where)
+    cells, _ = load_sets(path, where)
+    N = len(next(iter(cells.values()))) if cells else None
+    out = {}
+    for k in names:
+        if N is None:
+            N = int(np.shape(npz_array(arch, k, where))[-1])
+        out[k] = typed_array(arch, k, where, "b", (Q, N))
+    return out
+
 def save_controller(c: Controller, path, allowed: np.ndarray | None = None) -> None:
     """``controller.npz``: the input index per cell (−1 outside W̲), the grid and the input
     vectors; with ``allowed`` (bool ``[N, U]``) also every input the controller may use per
     cell (a SCOTS controller may allow several; ``table`` then holds the lowest)."""
-    meta = {"format": "satsynth-controller", "version": VERSION, "grid": grid_to_json(c.grid),
-            "inputs": c.inputs, "no_input": NO_INPUT}
+    meta: dict[str, Any] = {"format": "satsynth-controller", "version": VERSION,
+                            "grid": grid_to_json(c.grid), "inputs": c.inputs,
+                            "no_input": NO_INPUT}
     arrays: dict[str, Any] = {"table": c.table}
+    if c.input_product is not None:       # the controller with memory (SPEC §11)
+        arrays["input_product"] = np.asarray(c.input_product, dtype=np.int32)
+        meta["automaton_states"] = int(c.input_product.shape[0])
     if allowed is not None:
         arrays["allowed"] = np.asarray(allowed, dtype=bool)
     savez(path, meta=json.dumps(meta), **arrays)
@@ -187,7 +225,15 @@ def load_controller(path: Source, where: str | None = None) -> Controller:
         raise SpecError(where, f"'table' holds input index {int(table.max())} or "
                         f"{int(table.min())}, outside -1..{len(inputs) - 1}",
                         "give a satsynth file")
-    return Controller(grid, inputs, table.astype(np.int32))
+    ctrl = Controller(grid, inputs, table.astype(np.int32))
+    if "input_product" in arch.files:      # a product run's controller (SPEC §11)
+        Q = _int(meta, "automaton_states", where)
+        ip = typed_array(arch, "input_product", where, "i", (Q, len(table)))
+        if ip.size and (ip.min() < NO_INPUT or ip.max() >= len(inputs)):
+            raise SpecError(where, f"'input_product' holds an input index outside "
+                            f"-1..{len(inputs) - 1}", "give a satsynth file")
+        ctrl.input_product = ip.astype(np.int32)
+    return ctrl
 
 
 def load_allowed(path: Source, where: str | None = None) -> np.ndarray | None:
@@ -203,5 +249,6 @@ def load_allowed(path: Source, where: str | None = None) -> np.ndarray | None:
     return a
 
 
-__all__ = ["load_abstraction", "load_allowed", "load_controller", "load_sets",
+__all__ = ["load_abstraction", "load_allowed", "load_controller", "load_product_sets",
+           "load_sets",
            "save_abstraction", "save_controller", "save_sets"]

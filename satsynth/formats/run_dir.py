@@ -2,8 +2,9 @@
 it: ``satsynth.load_run(DIR)`` (docs/file-formats.md).
 
 Read through the manifest (:func:`.manifest.open_run`): ``summary.json``, ``sets.npz``,
-``controller.npz``, ``geometry.json``, ``probability.npz`` and ``abstraction.npz`` when
-present, every file checked against its sha256 first. Without ``abstraction.npz`` the result
+``controller.npz``, ``geometry.json``, ``automaton.hoa`` (a product run, SPEC §11: the
+automaton, the product sets and ``input_product`` come back), ``probability.npz`` and
+``abstraction.npz`` when present, every file checked against its sha256 first. Without ``abstraction.npz`` the result
 carries the cells (grid, valid cells, targets) but not the successor relations: asking for them
 says so and how to get them (``satsynth run --save-abstraction``).
 """
@@ -97,6 +98,11 @@ def load_run(path, spec=None) -> RunResult:
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise SpecError(run.where("summary.json"), f"lacks or mistypes a field ({exc!r})",
                         "rerun `satsynth run`") from None
+    aut = run.automaton()
+    if aut is not None:     # a product run (SPEC §11)
+        result.automaton = aut
+        result.product_sets = run.product_sets()
+        result.spec_origin = str(s.get("spec", {}).get("origin", ""))
     if run.has("probability.npz"):
         result.probability = run.probability()
         ctrl.reach_table = result.probability.table

@@ -3,6 +3,7 @@ composing the per-file formats beneath it.
 
 A run directory holds ``summary.json``, ``sets.npz``, ``controller.npz`` (:mod:`.run_arrays`),
 ``certificate.npz`` (:mod:`.certificate`), ``geometry.json`` (:mod:`.geometry_file`),
+``automaton.hoa`` for a spec with an automaton (SPEC §11; the HOA of the converted automaton),
 ``probability.npz`` with ``--probability`` (:mod:`.probability`), ``abstraction.npz`` with
 ``--save-abstraction``, and ``manifest.json``; :func:`save_run` writes it atomically through
 :class:`.manifest.RunWriter` and :func:`satsynth.formats.manifest.open_run` reads it.
@@ -24,6 +25,7 @@ import numpy as np
 from ..model.grid import Grid
 from ..synthesis.controller import Controller
 from . import certificate, manifest
+from .automaton_file import NAME as AUTOMATON, write_automaton
 from .geometry_file import write_geometry
 from .npz import (CELL_ORDER, VERSION, check_box_relation, grid_from_json, grid_to_json,
                   npz_array, npz_meta, open_npz, savez, typed_array)
@@ -45,8 +47,11 @@ def save_run(result, out_dir, save_abstraction_file: bool = False, force: bool =
     with manifest.RunWriter(out, meta, force=force, field_=field_) as tmp:
         summary = result.summary()
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
-        save_sets(result.sets, a.grid, tmp / "sets.npz", a.cell_names)
+        save_sets(result.sets, a.grid, tmp / "sets.npz", a.cell_names,
+                  getattr(result, "product_sets", None) or None)
         save_controller(result.controller, tmp / "controller.npz")
+        if getattr(result, "automaton", None) is not None:   # the automaton used (SPEC §11)
+            write_automaton(result.automaton, tmp / AUTOMATON, result.name)
         if getattr(result, "certificate", None) is not None:   # (W̲, C, r), SPEC §10
             certificate.save(result.certificate, a.grid, result.controller.inputs,
                              tmp / certificate.FILE_NAME)
