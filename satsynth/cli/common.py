@@ -278,24 +278,34 @@ def print_summary(s: dict, out=None):
     out = sys.stdout if out is None else out   # (a default of sys.stdout binds at import time)
     cells = s["cells"]
     rows = []
-    for key, label in (("b_under", "B_under (target, inside)"), ("b_over", "B_over (target, meets)"),
-                       ("w_over", "W_over  (eq. 5)"), ("w_under", "W_under (eq. 4)"),
+    spec = s.get("spec")
+    names = ((("w_over", "W_over  (SPEC §11, cells)"), ("w_under", "W_under (SPEC §11, cells)"),
+              ("l_over", "L_over  (SPEC §11, cells)"), ("worst_case", "worst-case parity"))
+             if spec else
+             (("b_under", "B_under (target, inside)"), ("b_over", "B_over (target, meets)"),
+              ("w_over", "W_over  (eq. 5)"), ("w_over_tight", "W_over  (SPEC §11)"),
+              ("w_under", "W_under (eq. 4)"),
                        ("l_over", "L_over  (Sec. 4.5)"), ("worst_case", "worst-case Büchi"),
-                       ("almost_sure_reach", "almost-sure reach"),
-                       ("worst_case_reach", "worst-case reach")):
+              ("almost_sure_reach", "almost-sure reach"), ("worst_case_reach", "worst-case reach")))
+    for key, label in names:
         if key in s:
             rows.append((label, s[key], f"{100 * s[key] / cells:.1f}%" if cells else "-"))
     print(f"{s['name']}: {cells} cells" + (f" (grid {s['grid_n']}, eta {s['eta']})"
                                            if s.get("grid_n") else "")
           + f", {s['inputs']} inputs, backend {s['backend']}", file=out)
     print(fmt_table(rows, ("set", "cells", "of all")), file=out)
+    if spec:
+        print_spec(spec, out)
     ratio = s["ratio"]
     print(f"lambda(W_under)/lambda(W_over) = {100 * ratio:.1f}%" if ratio is not None
           else "lambda(W_under)/lambda(W_over) = n/a (W_over is empty)", file=out)
+    if s.get("ratio_tight") is not None:
+        print(f"lambda(W_under)/lambda(W_over, SPEC §11) = {100 * s['ratio_tight']:.1f}%",
+              file=out)
     if s["w_under"] == 0:
         print("W_under is EMPTY: no almost-sure winning controller was found at this grid "
               "(try a finer --eta)", file=out)
-    if s["worst_case"] == 0:
+    if s["worst_case"] == 0 and not spec:
         print("the worst-case Büchi winning region is empty (noise treated as an adversary)",
               file=out)
     faces = s.get("abstraction", {}).get("faces")
@@ -315,6 +325,15 @@ def print_summary(s: dict, out=None):
     print("times (wall / CPU): " + ", ".join(
         f"{k} {v:.2f}s" + (f"/{c[k]:.2f}s" if k in c else "") for k, v in t.items())
           + f"; peak memory {s['peak_memory_mb']:.0f} MB", file=out)
+
+
+def print_spec(spec: dict, out) -> None:
+    """The automaton and product lines of a product run's summary (SPEC §11)."""
+    p = spec["product"]
+    print(f"automaton ({spec['origin']}): {spec['automaton_states']} states, priorities "
+          f"{spec['priorities']}, propositions {spec['aps']}; product {spec['product_states']} "
+          f"states: W_under {p.get('w_under')}, W_over {p.get('w_over')}, L_over "
+          f"{p.get('l_over')}, worst-case {p.get('worst_case')}", file=out)
 
 
 def print_probability(p: dict, out=None) -> None:

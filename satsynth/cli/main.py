@@ -13,14 +13,14 @@ import re
 import sys
 
 from ..errors import SolverError, SpecError
-from . import check, crosscheck, export, interop, run, simulate, verify
+from . import automaton, check, crosscheck, export, interop, run, simulate, verify
 from .common import LOG_LEVELS, configure_logging, memory_error_message
 
 #: the exit code of an interrupted command (128 + SIGINT, as a shell reports it)
 EXIT_INTERRUPTED = 130
 
 #: the command families, in the order ``satsynth --help`` lists them
-COMMANDS = (run, simulate, export, verify, check, crosscheck, interop)
+COMMANDS = (run, simulate, export, verify, check, crosscheck, interop, automaton)
 
 
 def build_parser() -> argparse.ArgumentParser:

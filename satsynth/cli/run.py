@@ -82,8 +82,9 @@ def cmd_run(args) -> int:
     runs.save_run(r, out, save_abstraction_file=args.save_abstraction, force=args.force,
                   field_="--out")
     if not args.quiet:
-        print(f"wrote {out}/manifest.json, summary.json, sets.npz, controller.npz, certificate.npz, "
-              "geometry.json"
+        print(f"wrote {out}/manifest.json, summary.json, sets.npz, controller.npz, "
+              + ("automaton.hoa, " if r.automaton is not None else "certificate.npz, ")
+              + "geometry.json"
               + (", abstraction.npz" if args.save_abstraction else "")
               + (", probability.npz" if args.probability else ""), file=out_stream)
     if args.json:
