@@ -46,23 +46,42 @@ def parity_controller(alg, C, w) -> ParityController:
     """The canonical controller of SPEC §11 on W̲ = ``w`` (the fixed point of
     :func:`~.parity.w_under_parity` on the same ``alg`` and classes ``C``)."""
     t0 = time.perf_counter()
-    spec = w_under_spec(alg, C)
-    d = len(C) - 1
-    odd = list(range(d - 1, 0, -2))
-    shape = alg.to_mask(alg.empty()).shape
-    table = np.full(shape, NO_INPUT, dtype=np.int64)
-    ranks = np.zeros(shape + (len(odd),), dtype=np.int64)
-    assigned = [alg.empty()]
-    ne = [not alg.is_empty(c) for c in C]
+    r = _Replay(alg, C, w)
+    got = r.replay(len(C) - 1, [None] * len(C), {})
+    if not alg.equal(got, w) or not alg.equal(r.assigned, w):
+        raise InternalError("parity controller: the replay did not reproduce W̲ (is the given "
+                            "set the fixed point?)")
+    for u in range(alg.n_inputs):
+        mine = alg.from_mask(r.table == u)
+        if not alg.subset(mine, alg.cpre("fo", w, u=u, within=mine)):
+            raise InternalError(f"parity controller: input {u} leaves W̲ from a state of W̲")
+    return ParityController(r.table, r.ranks, time.perf_counter() - t0)
 
-    def at_body(env, rank):
-        out = spec.body(env, None)
-        fresh_all = alg.difference(out, assigned[0])
+
+class _Replay:
+    """The last pass of W̲'s nested fixed point, level by level (module doc)."""
+
+    def __init__(self, alg, C, w):
+        self.alg, self.C, self.w = alg, C, w
+        self.spec = w_under_spec(alg, C)
+        self.d = d = len(C) - 1
+        self.odd = list(range(d - 1, 0, -2))
+        shape = alg.to_mask(alg.empty()).shape
+        self.table = np.full(shape, NO_INPUT, dtype=np.int64)
+        self.ranks = np.zeros(shape + (len(self.odd),), dtype=np.int64)
+        self.assigned = alg.empty()
+        self.nonempty = [not alg.is_empty(c) for c in C]
+
+    def at_body(self, env, rank):
+        """Evaluate the body; give each state seen for the first time its rank and input."""
+        alg, C = self.alg, self.C
+        out = self.spec.body(env, None)
+        fresh_all = alg.difference(out, self.assigned)
         if alg.is_empty(fresh_all):
             return out
-        vec = [rank.get(lv, 0) for lv in odd]
-        for i in range(d + 1):
-            if not ne[i]:
+        vec = [rank.get(lv, 0) for lv in self.odd]
+        for i in range(self.d + 1):
+            if not self.nonempty[i]:
                 continue
             fresh = alg.intersection(fresh_all, C[i])
             for u in range(alg.n_inputs):
@@ -70,26 +89,28 @@ def parity_controller(alg, C, w) -> ParityController:
                     break
                 got = w_under_terms(alg, C, env, i, u, fresh)
                 m = alg.to_mask(got)
-                table[m] = u
-                ranks[m] = vec
+                self.table[m] = u
+                self.ranks[m] = vec
                 fresh = alg.difference(fresh, got)
             if not alg.is_empty(fresh):
                 raise InternalError("parity controller: a state entered without an input "
                                     "realising its term")
-        assigned[0] = alg.union(assigned[0], fresh_all)
+        self.assigned = alg.union(self.assigned, fresh_all)
         return out
 
-    def replay(level, env, rank):
+    def replay(self, level, env, rank):
+        """The value of ``level`` in the last pass, every body evaluation seen in order."""
+        alg, spec = self.alg, self.spec
         if level < 0:
-            return at_body(env, rank)
+            return self.at_body(env, rank)
         kind = spec.kinds[level]
         if not spec.matters[level]:
             env[level] = alg.full() if kind == NU else alg.empty()
-            return replay(level - 1, env, {**rank, level: 1} if kind == MU else rank)
+            return self.replay(level - 1, env, {**rank, level: 1} if kind == MU else rank)
         if kind == NU:
-            y = w if level == d else solve_level(alg, spec, level, env)
+            y = self.w if level == self.d else solve_level(alg, spec, level, env)
             env[level] = y
-            got = replay(level - 1, env, rank)
+            got = self.replay(level - 1, env, rank)
             if not alg.equal(alg.intersection(got, y), y):
                 raise InternalError("parity controller: a ν level is not at its fixed point")
             env[level] = y
@@ -99,22 +120,11 @@ def parity_controller(alg, C, w) -> ParityController:
         while True:
             k += 1
             env[level] = y
-            y2 = alg.union(replay(level - 1, env, {**rank, level: k}), y)
+            y2 = alg.union(self.replay(level - 1, env, {**rank, level: k}), y)
             if alg.equal(y2, y):
                 env[level] = y
                 return y
             y = y2
-
-    env: list = [None] * (d + 1)
-    got = replay(d, env, {})
-    if not alg.equal(got, w) or not alg.equal(assigned[0], w):
-        raise InternalError("parity controller: the replay did not reproduce W̲ (is the given "
-                            "set the fixed point?)")
-    for u in range(alg.n_inputs):
-        mine = alg.from_mask(table == u)
-        if not alg.subset(mine, alg.cpre("fo", w, u=u, within=mine)):
-            raise InternalError(f"parity controller: input {u} leaves W̲ from a state of W̲")
-    return ParityController(table, ranks, time.perf_counter() - t0)
 
 
 __all__ = ["NO_INPUT", "ParityController", "parity_controller"]

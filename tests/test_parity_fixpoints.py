@@ -1,0 +1,281 @@
+"""The ω-regular fixed points of SPEC §11 on the product algebra, on every backend.
+
+* W̲ against a brute-force solution (``parity_brute``: every memoryless controller on the
+  product, each checked by end components; see its docstring for why that is the ground truth)
+  on a few hundred random small games — straddling cells (several valuations), sinks, removed
+  cells, 1–4 automaton states, 3–5 priorities — on explicit, bdd, sat and (fewer) sat-qe;
+* the two look-alike readings of the inner union ("only j = i", "every odd j") each disagree
+  with brute force on some game of the same set, so this test would catch either;
+* the controller with memory wins a.s. from every state of W̲ (the brute-force check) and is
+  the same on every backend; W̲ ⊆ W̄, the warm start gives the same W̲, L̄ ∩ W̲ = ∅;
+* the product operators against their definition over Python sets;
+* Büchi (``GF b``, b = the target) is exactly eq. 4 on robot and on random abstractions;
+* labels of unions of boxes, decided exactly.
+"""
+from __future__ import annotations
+
+from fractions import Fraction as Fr
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from satsynth.abstraction import abstract
+from satsynth.abstraction.labels import Labels
+from satsynth.algebra import make_backend
+from satsynth.algebra.product import ProductAlgebra
+from satsynth.errors import SpecError
+from satsynth.model.automata.parity import ParityAutomaton
+from satsynth.model.grid import Grid
+from satsynth.synthesis import fixpoints as F
+from satsynth.synthesis import parity as P
+from satsynth.synthesis.parity_controller import parity_controller
+
+import parity_brute as B
+from support import load_example, random_abstraction, table
+
+N_GAMES = 300
+BUCHI = ParityAutomaton(("b",), 0, np.array([[0, 1], [0, 1]]), np.array([1, 2]))
+
+
+def labels_of(a, props) -> Labels:
+    names = [f"p{k}" for k in range(len(props))]
+    return Labels(a.n_cells, a.valid.copy(), {n: t & a.valid for n, (t, _) in zip(names, props)},
+                  {n: f & a.valid for n, (_, f) in zip(names, props)})
+
+
+def product(a, labels: Labels, aut, backend="explicit"):
+    alg = ProductAlgebra(make_backend(backend, a), aut, labels.valuation_masks(aut.aps))
+    return alg, P.priority_classes(alg)
+
+
+def states(alg, s) -> set:
+    qs, xs = np.nonzero(alg.to_mask(s))
+    return {(int(x), int(q)) for q, x in zip(qs, xs)}
+
+
+@lru_cache(maxsize=None)
+def games() -> list:
+    """(abstraction, props, automaton, game, brute W̲) for N_GAMES feasible random games, every
+    other one "dense" (priorities 0, 1, 2 in the automaton, few sinks, many Fu successors)."""
+    rng = np.random.default_rng(20261223)
+    out = []
+    while len(out) < N_GAMES:
+        a, props, aut = B.random_game(rng, dense=len(out) % 2 == 1)
+        g = B.game_of(a, B.valuation_sets(props, a.n_cells), aut)
+        w = B.brute_w_under(g, budget=256)
+        if w is not None:
+            out.append((a, props, aut, g, w))
+    return out
+
+
+# -- W̲ against brute force ------------------------------------------------------------------
+@pytest.mark.parametrize("backend,n", [("explicit", N_GAMES), ("bdd", 150), ("sat", 60),
+                                       ("sat-qe", 15)])
+def test_w_under_matches_brute_force(backend, n):
+    bad = []
+    for k, (a, props, aut, g, w) in enumerate(games()[:n]):
+        alg, C = product(a, labels_of(a, props), aut, backend)
+        got = states(alg, P.w_under_parity(alg, C).set)
+        if got != w:
+            bad.append((k, sorted(got ^ w)))
+    assert not bad, f"{len(bad)} of {n} games differ: {bad[:5]}"
+
+
+def _reading(alg, C, which: str) -> set:
+    """W̲ with a wrong inner union: "only j = i" or "every odd j"."""
+    d = len(C) - 1
+
+    def body(env, within):
+        out = alg.empty()
+        for i in range(d + 1):
+            w = C[i] if within is None else alg.intersection(C[i], within)
+            got = alg.cpre("fo", env[i], within=w)
+            js = ([i] if i % 2 == 1 and i < d else []) if which == "only" else range(1, d, 2)
+            for j in js:
+                got = alg.union(got, alg.apre(env[j + 1], env[j], within=w))
+            out = alg.union(out, alg.intersection(got, w))
+        return out
+
+    spec = P.Nested([P.NU if i % 2 == 0 else P.MU for i in range(d + 1)], [True] * (d + 1), body)
+    return states(alg, P.nested(alg, which, spec).set)
+
+
+def test_wrong_readings_are_caught():
+    """SPEC §11: both look-alike readings give wrong answers on small random games; the
+    comparison above must be able to see that."""
+    wrong = {"only": 0, "every": 0}
+    for a, props, aut, g, w in games():
+        alg, C = product(a, labels_of(a, props), aut)
+        for which in wrong:
+            wrong[which] += _reading(alg, C, which) != w
+    print(f"\nof {len(games())} games: 'only j = i' wrong on {wrong['only']}, "
+          f"'every odd j' wrong on {wrong['every']}")
+    assert wrong["only"] > 0 and wrong["every"] > 0, wrong
+
+
+def test_low_even_state_needs_a_higher_odd_level():
+    """The game behind "every odd level j ≥ i": cells a, b, c with one input, Fo(a) = Fu(a) =
+    {b}, Fo(b) = {a, c}, Fu(b) = {c}, c absorbing; the labels drive the automaton to a state of
+    priority 1 in a, 0 in b, 2 in c. From b nature could alternate a, b forever (largest
+    priority 1), but fairness takes it to c: b wins only through Apre(Y_2, Y_1) at j = 1 > 0."""
+    from satsynth.abstraction import finite
+    a = finite(["a", "b", "c"], ["u"], {("a", "u"): ["b"], ("b", "u"): ["a", "c"],
+                                        ("c", "u"): ["c"]},
+               {("a", "u"): ["b"], ("b", "u"): ["c"], ("c", "u"): ["c"]}, [])
+    props = [(np.array([False, True, False]), np.array([True, False, True])),
+             (np.array([False, False, True]), np.array([True, True, False]))]
+    aut = ParityAutomaton(("p0", "p1"), 0, np.array([[0, 1, 2, 2]] * 3), np.array([1, 0, 2]))
+    g = B.game_of(a, B.valuation_sets(props, 3), aut)
+    w = B.brute_w_under(g)
+    alg, C = product(a, labels_of(a, props), aut)
+    assert states(alg, P.w_under_parity(alg, C).set) == w
+    assert (1, 1) in w and (1, 1) not in _reading(alg, C, "only")
+
+
+# -- the controller, W̄, warm start, L̄ ---------------------------------------------------------
+def test_controller_wins_and_is_canonical():
+    for a, props, aut, g, w in games()[:100]:
+        alg, C = product(a, labels_of(a, props), aut)
+        wu = P.w_under_parity(alg, C).set
+        c = parity_controller(alg, C, wu)
+        ctrl = {(x, q): max(int(c.input_product[q, x]), 0) for x, q in g.states}
+        assert w <= B.won(g, ctrl)
+        assert ((c.input_product >= 0) == alg.to_mask(wu)).all()
+        algb, Cb = product(a, labels_of(a, props), aut, "bdd")
+        cb = parity_controller(algb, Cb, P.w_under_parity(algb, Cb).set)
+        assert np.array_equal(c.input_product, cb.input_product)
+        assert np.array_equal(c.ranks, cb.ranks)
+
+
+def test_over_warm_start_and_l_over():
+    for a, props, aut, g, w in games()[:100]:
+        alg, C = product(a, labels_of(a, props), aut)
+        wu = P.w_under_parity(alg, C).set
+        wo = P.w_over_parity(alg, C).set
+        assert alg.subset(wu, wo)
+        assert alg.equal(P.w_under_parity(alg, C, start=wo).set, wu)
+        assert alg.subset(P.worst_case_parity(alg, C).set, wu)
+        lo = P.l_over_parity(alg, wu).set
+        assert alg.is_empty(alg.intersection(lo, wu))
+        cu, co = P.cells_under(alg, wu), P.cells_over(alg, wo)
+        assert alg.base.subset(cu, co)
+        vs = B.valuation_sets(props, a.n_cells)
+        for x in g.cells:   # SPEC §11 "Cells", literally
+            under = all((x, g.delta[aut.init, v]) in w for v in vs[x])
+            assert bool(alg.base.to_mask(cu)[x]) == under
+
+
+# -- the operators against their definition -----------------------------------------------------
+def _direct(g: B.Game, T: set, S: set, W: set, u):
+    def all_(T, q, y):
+        return all((y, q2) in T for q2 in g.resolutions(q, y))
+
+    def some(T, q, y):
+        return any((y, q2) in T for q2 in g.resolutions(q, y))
+
+    ops = {k: set() for k in ("cpre_fo", "cpre_fu", "pre_fu", "pre_all_fu", "apre", "upre")}
+    for (x, q) in g.states:
+        if (x, q) not in W:
+            continue
+        for uu in (range(g.n_inputs) if u is None else [u]):
+            (oc, os_), (uc, us) = g.fo[(x, uu)], g.fu[(x, uu)]
+            if not os_ and all(all_(T, q, y) for y in oc):
+                ops["cpre_fo"].add((x, q))
+            if not us and all(all_(T, q, y) for y in uc):
+                ops["cpre_fu"].add((x, q))
+            if any(some(T, q, y) for y in uc):
+                ops["pre_fu"].add((x, q))
+            if any(all_(T, q, y) for y in uc):
+                ops["pre_all_fu"].add((x, q))
+            if not os_ and all(all_(T, q, y) for y in oc) and any(all_(S, q, y) for y in uc):
+                ops["apre"].add((x, q))
+            if not us and all(some(T, q, y) for y in uc) and any(some(S, q, y) for y in oc):
+                ops["upre"].add((x, q))
+    return ops
+
+
+@pytest.mark.parametrize("backend", ["explicit", "bdd", "sat"])
+def test_product_operators(backend):
+    rng = np.random.default_rng(7)
+    for _ in range(25 if backend != "sat" else 8):
+        a, props, aut = B.random_game(rng)
+        g = B.game_of(a, B.valuation_sets(props, a.n_cells), aut)
+        alg, _ = product(a, labels_of(a, props), aut, backend)
+        shape = (aut.n_states, a.n_cells)
+        t, s, w = (rng.random(shape) < p for p in (0.6, 0.4, 0.7))
+        T, S, W = alg.from_mask(t), alg.from_mask(s), alg.from_mask(w)
+        for u in [None] + list(range(a.n_inputs)):
+            want = _direct(g, states(alg, T), states(alg, S), states(alg, W), u)
+            got = {"cpre_fo": alg.cpre("fo", T, u=u, within=W),
+                   "cpre_fu": alg.cpre("fu", T, u=u, within=W),
+                   "pre_fu": alg.pre("fu", T, u=u, within=W),
+                   "pre_all_fu": alg.pre_all("fu", T, u=u, within=W),
+                   "apre": alg.apre(T, S, u=u, within=W), "upre": alg.upre(T, S, u=u, within=W)}
+            for k, v in got.items():
+                assert states(alg, alg.intersection(v, W)) == want[k], (k, u)
+
+
+# -- Büchi is eq. 4 ---------------------------------------------------------------------------
+@pytest.mark.parametrize("eta,backend", [(0.1, "explicit"), (0.1, "bdd"), (0.05, "explicit")])
+def test_buchi_is_eq4_on_robot(eta, backend):
+    s = load_example("robot", [eta])
+    a = abstract(s)
+    lab = Labels.from_boxes(s.grid, a.valid, {"b": [s.target]})
+    assert np.array_equal(lab.may_true["b"], a.b_over)
+    assert np.array_equal(lab.may_false["b"], a.valid & ~a.b_under)
+    alg, C = product(a, lab, BUCHI, backend)
+    base = alg.base
+    wu = P.w_under_parity(alg, C).set
+    cells = base.to_mask(P.cells_under(alg, wu))
+    eq4 = base.to_mask(F.w_under(base, base.from_mask(a.b_under)).set)
+    assert np.array_equal(cells, eq4)
+    if eta == 0.05:
+        assert cells.sum() == 1488
+        assert base.to_mask(P.cells_over(alg, P.w_over_parity(alg, C).set)).sum() == 1500
+    parity_controller(alg, C, wu)
+
+
+def test_buchi_is_eq4_on_random_abstractions():
+    rng = np.random.default_rng(3)
+    for k in range(60):
+        kind = "finite" if k % 2 else "box"
+        a = random_abstraction(rng, kind, (int(rng.integers(2, 9)),) if kind == "finite"
+                               else (int(rng.integers(2, 6)), int(rng.integers(1, 5))),
+                               n_inputs=int(rng.integers(1, 4)))
+        alg, C = product(a, Labels.from_target(a, "b"), BUCHI)
+        base = alg.base
+        cells = base.to_mask(P.cells_under(alg, P.w_under_parity(alg, C).set))
+        eq4 = base.to_mask(F.w_under(base, base.from_mask(a.b_under)).set)
+        assert np.array_equal(cells, eq4), k
+
+
+# -- labels ---------------------------------------------------------------------------------------
+def test_labels_of_a_union_of_boxes():
+    """Four cells of width 1 on [0,4]: P = [0,1.5] ∪ [1.5,2] covers cells 0 and 1 (cell 1 only
+    by both boxes together), touches cell 2 at the line 2 (may be true there), not cell 3."""
+    g = Grid((Fr(0),), (Fr(4),), (4,), (False,))
+    lab = Labels.from_boxes(g, np.ones(4, bool),
+                            {"p": [((Fr(0),), (Fr(3, 2),)), ((Fr(3, 2),), (Fr(2),))]})
+    assert lab.may_true["p"].tolist() == [True, True, True, False]
+    assert lab.may_false["p"].tolist() == [False, False, True, True]
+    assert lab.valuation_masks(("p",)).tolist() == [[False, False, True, True],
+                                                     [True, True, True, False]]
+    with pytest.raises(SpecError):
+        lab.valuation_masks(("p", "q"))
+
+
+def test_two_dimensional_cover():
+    """A cell covered by two boxes that each cover half of it (in 2-D)."""
+    g = Grid((Fr(0), Fr(0)), (Fr(2), Fr(2)), (2, 2), (False, False))
+    half = [((Fr(0), Fr(0)), (Fr(1), Fr(1, 2))), ((Fr(0), Fr(1, 2)), (Fr(1), Fr(1)))]
+    lab = Labels.from_boxes(g, np.ones(4, bool), {"p": half})
+    assert lab.may_false["p"].tolist() == [False, True, True, True]
+    lab = Labels.from_boxes(g, np.ones(4, bool), {"p": half[:1]})
+    assert lab.may_false["p"].tolist() == [True, True, True, True]
+
+
+def test_table_is_the_one_of_support():
+    """The brute force reads the successor sets through support.table (no satsynth operator)."""
+    a, props, aut, g, w = games()[0]
+    assert g.fo == {k: v[0] for k, v in table(a).items()}
