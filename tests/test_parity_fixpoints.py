@@ -250,6 +250,53 @@ def test_buchi_is_eq4_on_random_abstractions():
         assert np.array_equal(cells, eq4), k
 
 
+def _patrol():
+    """GF a ∧ GF b as a parity automaton (v: bit 0 = a, bit 1 = b): q0 waits for a, q1 for b
+    (priority 1), q2 has just seen both (priority 2) and waits for a again."""
+    def d(q, v):
+        a_, b_ = v & 1, v >> 1 & 1
+        if q in (0, 2):
+            return 2 if a_ and b_ else 1 if a_ else 0
+        return 2 if b_ else 1
+    return ParityAutomaton(("a", "b"), 0, np.array([[d(q, v) for v in range(4)] for q in range(3)]),
+                           np.array([1, 1, 2]))
+
+
+@pytest.mark.parametrize("eta", [0.25, 0.1])
+def test_robot_patrol(eta):
+    """Robot patrolling the target and the corner [0,0.4]²: W̲ as large as for the target
+    alone (the corner is reachable a.s. from everywhere the target is), the worst case empty,
+    explicit and bdd equal, and at η = 0.25 the controller checked by end components."""
+    s = load_example("robot", [eta])
+    a = abstract(s)
+    corner = ((Fr(0), Fr(0)), (Fr(2, 5), Fr(2, 5)))
+    lab = Labels.from_boxes(s.grid, a.valid, {"a": [s.target], "b": [corner]})
+    out = {}
+    for backend in ("explicit", "bdd"):
+        alg, C = product(a, lab, _patrol(), backend)
+        wo = P.w_over_parity(alg, C).set
+        wu = P.w_under_parity(alg, C, start=wo).set
+        c = parity_controller(alg, C, wu)
+        out[backend] = (alg.to_mask(wu), c.input_product, alg.base.to_mask(P.cells_under(alg, wu)))
+        assert alg.is_empty(P.worst_case_parity(alg, C).set)
+    assert all(np.array_equal(x, y) for x, y in zip(out["explicit"], out["bdd"]))
+    base = make_backend("explicit", a)
+    eq4 = base.to_mask(F.w_under(base, base.from_mask(a.b_under)).set)
+    assert np.array_equal(out["explicit"][2], eq4)
+    if eta == 0.25:
+        aut = _patrol()
+        vs = {x: {v for v in range(4) if lab.valuation_masks(aut.aps)[v, x]} for x in range(a.n_cells)}
+        g = B.game_of(a, vs, aut)
+        table_ = out["explicit"][1]
+        ctrl = {(x, q): max(int(table_[q, x]), 0) for x, q in g.states}
+        assert states_of_mask(out["explicit"][0]) <= B.won(g, ctrl)
+
+
+def states_of_mask(m) -> set:
+    qs, xs = np.nonzero(m)
+    return {(int(x), int(q)) for q, x in zip(qs, xs)}
+
+
 # -- labels ---------------------------------------------------------------------------------------
 def test_labels_of_a_union_of_boxes():
     """Four cells of width 1 on [0,4]: P = [0,1.5] ∪ [1.5,2] covers cells 0 and 1 (cell 1 only
