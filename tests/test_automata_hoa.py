@@ -136,6 +136,7 @@ BODY = "State: 0\n[0] 1\n[!0] 0\nState: 1 {0}\n[t] 1\n--END--\n"
     (HEAD.replace("HOA: v1", "HOA: v2") + BODY, "version"),
     (HEAD.replace('AP: 1 "a"', "AP: 17" + ' "p"' * 17) + BODY, "more than 16"),
     (HEAD.replace("Inf(0)", "Inf(!0)") + BODY, "Emerson-Lei"),
+    (HEAD.replace("Inf(0)", "Inf(3)") + BODY, "uses set 3"),
     (HEAD.replace("Inf(0)", "Inf(0) &") + BODY, "header item ends too early"),
     (HEAD.replace("Inf(0)", "Inf(0) & Bad(1)") + BODY, "malformed acceptance"),
     (HEAD + BODY.replace("--END--\n", ""), "ends too early"),
@@ -188,3 +189,131 @@ def test_unknown_lower_case_headers_are_ignored():
     text = HEAD.replace("States: 2", "States: 2\ncontrollable-AP: 0\ntool: \"spot\" \"2.11\"") + BODY
     a = read_hoa(text)
     assert a.priority.tolist() == [1, 2] and np.array_equal(a.delta, [[0, 1], [1, 1]])
+
+
+# ---- random HOA automata in every convention: the reader against HOA's own semantics ----
+
+def parity_formula(k, kind_max, even):
+    """HOA's canonical parity formula (https://adl.github.io/hoaf/), k ≥ 1, as a tree: the
+    most significant set outermost (``Inf(2) | (Fin(1) & Inf(0))`` for max even 3)."""
+    order = range(k) if kind_max else range(k - 1, -1, -1)   # least significant first
+    tree = None
+    for i in order:
+        atom = ("Inf", i) if (i % 2 == 0) == even else ("Fin", i)
+        tree = atom if tree is None else ("|" if atom[0] == "Inf" else "&", atom, tree)
+    return tree
+
+
+def test_parity_formulas_are_hoa_s():
+    assert acc_text(parity_formula(3, True, True)) == "(Inf(2)) | ((Fin(1)) & (Inf(0)))"
+    assert acc_text(parity_formula(3, False, False)) == "(Fin(0)) & ((Inf(1)) | (Fin(2)))"
+
+
+def acc_text(t):
+    if t[0] in ("t", "f"):
+        return t[0]
+    if t[0] in ("Inf", "Fin"):
+        return f"{t[0]}({t[1]})"
+    return f"({acc_text(t[1])}) {t[0]} ({acc_text(t[2])})"
+
+
+def acc_holds(t, s):
+    if t[0] in ("t", "f"):
+        return t[0] == "t"
+    if t[0] == "Inf":
+        return t[1] in s
+    if t[0] == "Fin":
+        return t[1] not in s
+    a, b = acc_holds(t[1], s), acc_holds(t[2], s)
+    return a and b if t[0] == "&" else a or b
+
+
+def random_hoa(rng):
+    n, n_aps = rng.randint(1, 4), rng.randint(0, 2)
+    kind = rng.choice(["pmaxe", "pmaxo", "pmine", "pmino", "buchi", "cobuchi", "gen", "t", "f"])
+    k = rng.randint(1, 4)
+    if kind.startswith("p"):
+        tree = parity_formula(k, kind[1:4] == "max", kind[4] == "e")
+    elif kind == "buchi":
+        tree = ("Inf", k - 1)
+    elif kind == "cobuchi":
+        tree = ("Fin", k - 1)
+    elif kind == "gen":
+        k = max(k, 2)
+        tree = ("Inf", 0)
+        for i in range(1, k):
+            tree = ("&", tree, ("Inf", i))
+    else:
+        k = rng.randint(0, 1)
+        tree = (kind,)
+    on_states = rng.random() < 0.5
+    size = 1 << n_aps
+    edges = {}
+    smarks = {q: frozenset(x for x in range(k) if rng.random() < 0.35) for q in range(n)}
+    lines = ["HOA: v1", f"States: {n}", "Start: 0",
+             f"AP: {n_aps}" + "".join(f' "p{i}"' for i in range(n_aps)),
+             f"Acceptance: {k} {acc_text(tree)}", "--BODY--"]
+    for q in range(n):
+        lines.append(f"State: {q}" + (" {" + " ".join(map(str, sorted(smarks[q]))) + "}"
+                                      if on_states and smarks[q] else ""))
+        for v in range(size):
+            if rng.random() < 0.1:
+                continue                      # a missing edge
+            d = rng.randrange(n)
+            m = frozenset() if on_states else frozenset(x for x in range(k) if rng.random() < .35)
+            edges[q, v] = (d, (smarks[q] if on_states else m))
+            lab = "&".join(("" if v >> i & 1 else "!") + str(i) for i in range(n_aps)) or "t"
+            lines.append(f"[{lab}] {d}" + (" {" + " ".join(map(str, sorted(m))) + "}" if m else ""))
+    lines.append("--END--")
+    return "\n".join(lines) + "\n", edges, tree, n_aps
+
+
+def raw_accepts(edges, tree, u, v):
+    """HOA semantics: the marks on the cycle of the run decide; a missing edge rejects."""
+    q = 0
+    for x in u:
+        if (q, x) not in edges:
+            return False
+        q = edges[q, x][0]
+    seen, rounds = {}, []
+    while q not in seen:
+        seen[q] = len(rounds)
+        marks = set()
+        for x in v:
+            if (q, x) not in edges:
+                return False
+            q, m = edges[q, x]
+            marks |= m
+        rounds.append(marks)
+    return acc_holds(tree, set().union(*rounds[seen[q]:]))
+
+
+def test_random_hoa_against_hoa_semantics():
+    import random
+    rng = random.Random(11)
+    for _ in range(400):
+        text, edges, tree, n_aps = random_hoa(rng)
+        aut = read_hoa(text)
+        for _ in range(25):
+            u = [rng.randrange(1 << n_aps) for _ in range(rng.randint(0, 3))]
+            v = [rng.randrange(1 << n_aps) for _ in range(rng.randint(1, 4))]
+            lu = [{f"p{i}" for i in range(n_aps) if x >> i & 1} for x in u]
+            lv = [{f"p{i}" for i in range(n_aps) if x >> i & 1} for x in v]
+            assert accepts(aut, lu, lv) == raw_accepts(edges, tree, u, v), text
+        assert read_hoa(aut.to_hoa()).same_as(aut)
+
+
+def test_min_odd_with_unmarked_edges():
+    # Owl's style for F(a & G b): min odd 2, min(∅) = 2 is even, so unmarked edges reject
+    text = ('HOA: v1\nStart: 0\nacc-name: parity min odd 2\nAcceptance: 2 Fin(0) & Inf(1)\n'
+            'AP: 2 "a" "b"\n--BODY--\nState: 0\n[0 & !1 | !0] 0\n[0 & 1] 1 {1}\n'
+            'State: 1\n[!1] 0 {0}\n[1] 1 {1}\n--END--\n')
+    a = read_hoa(text)
+    assert not accepts(a, [], [set()]) and accepts(a, [{"a", "b"}], [{"b"}])
+    assert not accepts(a, [], [{"a", "b"}, set()])
+
+
+def test_acceptance_errors_name_the_acceptance_line():
+    text = HEAD.replace("1 Inf(0)", "2 Fin(0) | Fin(1)") + BODY
+    with pytest.raises(SpecError, match=r"x.hoa, line 5: the acceptance"):
+        read_hoa(text, "x.hoa")

@@ -53,13 +53,13 @@ def _truth_table(tree: tuple, k: int) -> np.ndarray:
 
 
 def _parity_table(k: int, kind_max: bool, even: bool) -> np.ndarray:
-    """``parity {max|min} {even|odd} k`` as a truth table (S = ∅: the odd kinds accept)."""
+    """``parity {max|min} {even|odd} k`` as a truth table (HOA: max ∅ = −1, min ∅ = k)."""
     out = np.zeros(1 << k, dtype=bool)
     for s in range(1 << k):
         if s == 0:
-            out[s] = not even
-            continue
-        p = s.bit_length() - 1 if kind_max else (s & -s).bit_length() - 1
+            p = -1 if kind_max else k      # HOA: max(∅) = −1, min(∅) = k
+        else:
+            p = s.bit_length() - 1 if kind_max else (s & -s).bit_length() - 1
         out[s] = (p % 2 == 0) == even
     return out
 
@@ -95,7 +95,7 @@ class Acceptance:
             return (0, 2) if c == len(self.sets) else (c, 1)
         if kind.startswith("parity max"):
             return 0, max(marks) if marks else -1
-        return 0, min(marks) if marks else (k if k % 2 else k + 1)
+        return 0, min(marks) if marks else k
 
     def finish(self, raw: np.ndarray) -> np.ndarray:
         """Raw priorities of the file's convention → max-even (SPEC §11)."""
@@ -112,10 +112,25 @@ class Acceptance:
         return raw - (int(raw.min()) // 2) * 2
 
 
-def identify_acceptance(tree: tuple, n_sets: int, acc_name: str, cur: Cursor) -> Acceptance:
-    """The condition the formula is, by its truth table; a SpecError if none of ours."""
+def _sets_of(tree: tuple, out: list[int]) -> None:
+    if tree[0] in ("Inf", "Fin"):
+        out.append(tree[1])
+    for c in tree[1:]:
+        if isinstance(c, tuple):
+            _sets_of(c, out)
+
+
+def identify_acceptance(tree: tuple, n_sets: int, acc_name: str, cur: Cursor,
+                        line: int | None = None) -> Acceptance:
+    """The condition the formula is, by its truth table; a SpecError (at ``line``) if none
+    of ours."""
     if n_sets > MAX_ACC_SETS:
-        raise cur.error(None, f"{n_sets} acceptance sets, more than {MAX_ACC_SETS}")
+        raise cur.error(line, f"{n_sets} acceptance sets, more than {MAX_ACC_SETS}")
+    sets: list[int] = []
+    _sets_of(tree, sets)
+    if any(i >= n_sets for i in sets):
+        raise cur.error(line, f"the acceptance condition uses set {max(sets)}, but declares "
+                        f"{n_sets} sets", f"use sets 0..{n_sets - 1}")
     table = _truth_table(tree, n_sets)
     if table.all():
         return Acceptance("t", n_sets)
@@ -134,8 +149,8 @@ def identify_acceptance(tree: tuple, n_sets: int, acc_name: str, cur: Cursor) ->
         return Acceptance("Buchi" if len(used) == 1 else "generalized-Buchi", n_sets, used)
     if len(used) == 1 and np.array_equal(table, (s & need) == 0):
         return Acceptance("co-Buchi", n_sets, used)
-    what = acc_name.split()[0] if acc_name else "generic Emerson-Lei"
-    raise cur.error(None, f"the acceptance condition ({what}) is not parity, Büchi, "
+    what = f"acc-name: {acc_name}" if acc_name else "generic Emerson-Lei"
+    raise cur.error(line, f"the acceptance condition ({what}) is not parity, Büchi, "
                     "co-Büchi or generalized Büchi")
 
 
@@ -180,14 +195,15 @@ def _header(items, where: str) -> dict:
             out["n_sets"] = cur.integer("the number of acceptance sets")
             out["acc"] = acceptance_expr(cur)
             out["acc_cur"] = cur
+            out["acc_line"] = tok.line
         elif name == "acc-name":
             out["acc_name"] = " ".join(t.text for t in cur.tokens[cur.pos:cur.stop])
             cur.pos = cur.stop
         elif name in ("tool", "name", "properties"):
             cur.pos = cur.stop
-        if cur.peek() is not None:
-            raise cur.error(cur.peek(), f"unexpected {cur.peek().text!r} in {name}:",  # type: ignore[union-attr]
-                            FIX)
+        extra = cur.peek()
+        if extra is not None:
+            raise cur.error(extra, f"unexpected {extra.text!r} in {name}:", FIX)
     for need in ("aps", "acc"):
         if need not in out:
             hdr = {"aps": "AP:", "acc": "Acceptance:"}[need]
@@ -212,27 +228,27 @@ def _tables(states: list[RawState], n: int, n_aps: int, cur: Cursor):
     seen: set[int] = set()
     for st in states:
         if st.index >= n:
-            raise cur.error(None, f"state {st.index} (line {st.line}), but States: is {n}",
+            raise cur.error(st.line, f"state {st.index}, but States: is {n}",
                             f"number states 0..{n - 1}")
         if st.index in seen:
-            raise cur.error(None, f"state {st.index} is defined twice (line {st.line})",
+            raise cur.error(st.line, f"state {st.index} is defined twice",
                             "define each state once")
         seen.add(st.index)
         implicit = [e.label is None for e in st.edges]
         if any(implicit) and not all(implicit):
-            raise cur.error(None, f"state {st.index} mixes labelled and unlabelled edges",
+            raise cur.error(st.line, f"state {st.index} mixes labelled and unlabelled edges",
                             "label every edge")
         if all(implicit) and st.edges and len(st.edges) != size:
-            raise cur.error(None, f"state {st.index} has {len(st.edges)} implicitly "
+            raise cur.error(st.line, f"state {st.index} has {len(st.edges)} implicitly "
                             f"labelled edges, not 2^{n_aps} = {size}", "label every edge")
         for i, e in enumerate(st.edges):
             if e.dest >= n:
-                raise cur.error(None, f"edge to state {e.dest} (line {e.line}), but States: "
+                raise cur.error(e.line, f"an edge to state {e.dest}, but States: "
                                 f"is {n}", f"use states 0..{n - 1}")
             lab = np.arange(size) == i if e.label is None else e.label
             if (lab & (dest[st.index] >= 0)).any():
-                raise cur.error(None, f"state {st.index} has two edges whose labels overlap "
-                                f"(line {e.line}): a nondeterministic automaton")
+                raise cur.error(e.line, f"state {st.index} has two edges whose labels "
+                                "overlap: a nondeterministic automaton")
             dest[st.index, lab] = e.dest
             edge_of[st.index, lab] = len(marks)
             marks.append((st.marks or frozenset()) | e.marks)
@@ -242,11 +258,15 @@ def _tables(states: list[RawState], n: int, n_aps: int, cur: Cursor):
 
 def read_hoa(text: str, where: str = "spec.automaton") -> ParityAutomaton:
     """The automaton of an HOA v1 text, converted to state-based max-even (SPEC §11)."""
+    if not isinstance(text, str):
+        raise SpecError(where, f"the automaton is a {type(text).__name__}, not text",
+                        "give the HOA text as a string")
     tokens = tokenize(text, where)
     items, body_start = split_header(tokens, where)
     hdr = _header(items, where)
     aps, n_sets = hdr["aps"], hdr["n_sets"]
-    acc = identify_acceptance(hdr["acc"], n_sets, hdr["acc_name"], hdr["acc_cur"])
+    acc = identify_acceptance(hdr["acc"], n_sets, hdr["acc_name"], hdr["acc_cur"],
+                              hdr["acc_line"])
     cur = Cursor(tokens, where, body_start)
     states = parse_body(cur, len(aps), n_sets, hdr["aliases"])
     n = hdr.get("states", max([s.index + 1 for s in states]

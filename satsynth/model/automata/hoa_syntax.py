@@ -115,9 +115,14 @@ class Cursor:
             raise self.error(tok, f"expected {what or text or kind}, found {tok.text!r}")
         return tok
 
-    def error(self, tok: Token | None, problem: str, fix: str = FIX) -> SpecError:
-        """A SpecError at a token's line."""
-        line = tok.line if tok is not None else (self.tokens[-1].line if self.tokens else 1)
+    def error(self, at: Token | int | None, problem: str, fix: str = FIX) -> SpecError:
+        """A SpecError at a token's line (or a line number; None: the last line)."""
+        if isinstance(at, Token):
+            line = at.line
+        elif isinstance(at, int):
+            line = at
+        else:
+            line = self.tokens[-1].line if self.tokens else 1
         return SpecError(f"{self.where}, line {line}", problem, fix)
 
     def integer(self, what: str) -> int:
