@@ -47,7 +47,7 @@ def test_min_odd_on_transitions():
     a = load("parity-min-odd-trans")
     # colours 0, 1, 2 (min odd) → 2 − c (max odd) → + 1 (max even)
     by_name = dict(zip(a.names, a.priority.tolist()))
-    assert by_name == {"q0/0": 3, "q0/1": 2, "q0/2": 1}
+    assert by_name == {"q0/3": 3, "q0/2": 2, "q0/1": 1}
     assert not accepts(a, [], [{"a"}, {"b"}])
     assert accepts(a, [{"a"}], [{"b"}, set()])
     assert not accepts(a, [], [set()])

@@ -336,10 +336,10 @@ def _product(aps, init, dest, edge_of, marks, acc, names) -> ParityAutomaton:
     is_sink = np.array([k[0] < 0 for k in order])
     pri = acc.finish(np.where(is_sink, raw[~is_sink].min() if (~is_sink).any() else 0, raw))
     pri = np.where(is_sink, 1, pri)
+    gen = acc.kind == "generalized-Buchi"
     label = tuple("sink" if q < 0 else
-                  f"{names.get(q, f'q{q}')}/" + (f"{m}/" if acc.kind == "generalized-Buchi"
-                                                 else "") + f"{c}"
-                  for q, m, c in order)
+                  f"{names.get(q, f'q{q}')}/" + (f"c{m}/" if gen else "") + f"{p}"
+                  for (q, m, _), p in zip(order, pri.tolist()))
     return ParityAutomaton(aps, 0, np.array(rows), pri, label)
 
 
