@@ -317,3 +317,25 @@ def test_acceptance_errors_name_the_acceptance_line():
     text = HEAD.replace("1 Inf(0)", "2 Fin(0) | Fin(1)") + BODY
     with pytest.raises(SpecError, match=r"x.hoa, line 5: the acceptance"):
         read_hoa(text, "x.hoa")
+
+
+def test_mangled_files_give_spec_errors_only():
+    import random
+    rng = random.Random(5)
+    texts = [p.read_text() for p in sorted(DATA.glob("*.hoa"))]
+    alpha = list('0123456789&|!()[]{}@"tf: \n/*-Zaz\\') + ["Inf(", "Fin(", "State:", "--END--"]
+    for _ in range(1500):
+        t = rng.choice(texts)
+        for _ in range(rng.randint(1, 3)):
+            k, op = rng.randrange(len(t) + 1), rng.random()
+            if op < 0.33:
+                t = t[:k] + t[k + rng.randint(1, 5):]
+            else:
+                t = t[:k] + rng.choice(alpha) + t[k + (op > 0.66):]
+        try:
+            read_hoa(t)
+        except SpecError:
+            pass
+    deep = HEAD + BODY.replace("[0] 1", "[" + "(" * 5000 + "0" + ")" * 5000 + "] 1")
+    with pytest.raises(SpecError, match="nested too deeply"):
+        read_hoa(deep)

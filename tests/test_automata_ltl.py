@@ -171,3 +171,16 @@ def test_temporal_refusals_point_to_hoa():
     with pytest.raises(SpecError) as exc:
         translate("a U b")
     assert "give an HOA file instead" in exc.value.fix and "ltl2tgba -D -P" in exc.value.fix
+
+
+def test_random_text_gives_spec_errors_only():
+    rng = random.Random(9)
+    toks = ["G", "F", "X", "U", "GF", "FG", "a", "b", "(", ")", "!", "&", "|", "->", "<->",
+            "true", "[]", "<>", '"q"', "1", "~", "^"]
+    for _ in range(3000):
+        try:
+            translate(" ".join(rng.choice(toks) for _ in range(rng.randint(1, 10))))
+        except SpecError:
+            pass
+    with pytest.raises(SpecError, match="nested too deeply"):
+        translate("(" * 5000 + "G a" + ")" * 5000)

@@ -261,6 +261,14 @@ def read_hoa(text: str, where: str = "spec.automaton") -> ParityAutomaton:
     if not isinstance(text, str):
         raise SpecError(where, f"the automaton is a {type(text).__name__}, not text",
                         "give the HOA text as a string")
+    try:
+        return _read(text, where)
+    except RecursionError:
+        raise SpecError(where, "an expression is nested too deeply",
+                        "use fewer parentheses") from None
+
+
+def _read(text: str, where: str) -> ParityAutomaton:
     tokens = tokenize(text, where)
     items, body_start = split_header(tokens, where)
     hdr = _header(items, where)

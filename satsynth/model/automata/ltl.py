@@ -146,6 +146,14 @@ class _Product:
 def translate(formula: str) -> ParityAutomaton:
     """The deterministic parity automaton of a formula of the built-in fragment (module
     docstring); a SpecError naming the construct for anything outside it."""
+    try:
+        return _translate(formula)
+    except RecursionError:
+        raise SpecError(FIELD, "the formula is nested too deeply", "use fewer parentheses") \
+            from None
+
+
+def _translate(formula: str) -> ParityAutomaton:
     tree = parse(formula)
     parts = classify(tree)
     aps = aps_of(tree, [])

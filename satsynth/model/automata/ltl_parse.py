@@ -125,7 +125,12 @@ def parse(text: str) -> tuple:
     if not isinstance(text, str) or not text.strip():
         raise SpecError(FIELD, "the formula is empty", "write e.g. GF a & G !b")
     p = _Parser(_tokens(text))
-    tree = p.impl()
+    try:
+        tree = p.impl()
+        show(tree), is_prop(tree)      # the later passes recurse as deeply
+    except RecursionError:
+        raise SpecError(FIELD, "the formula is nested too deeply", "use fewer parentheses") \
+            from None
     if p.peek() is not None:
         raise SpecError(FIELD, f"unexpected {p.peek()!r} after the formula", "check the syntax")
     return tree
