@@ -186,7 +186,8 @@ def test_check_aps():
 
 
 def test_unknown_lower_case_headers_are_ignored():
-    text = HEAD.replace("States: 2", "States: 2\ncontrollable-AP: 0\ntool: \"spot\" \"2.11\"") + BODY
+    extra = 'States: 2\ncontrollable-AP: 0\ntool: "spot" "2.11"'
+    text = HEAD.replace("States: 2", extra) + BODY
     a = read_hoa(text)
     assert a.priority.tolist() == [1, 2] and np.array_equal(a.delta, [[0, 1], [1, 1]])
 
@@ -263,7 +264,8 @@ def random_hoa(rng):
             m = frozenset() if on_states else frozenset(x for x in range(k) if rng.random() < .35)
             edges[q, v] = (d, (smarks[q] if on_states else m))
             lab = "&".join(("" if v >> i & 1 else "!") + str(i) for i in range(n_aps)) or "t"
-            lines.append(f"[{lab}] {d}" + (" {" + " ".join(map(str, sorted(m))) + "}" if m else ""))
+            acc = " {" + " ".join(map(str, sorted(m))) + "}" if m else ""
+            lines.append(f"[{lab}] {d}{acc}")
     lines.append("--END--")
     return "\n".join(lines) + "\n", edges, tree, n_aps
 

@@ -224,7 +224,6 @@ def _tables(states: list[RawState], n: int, n_aps: int, cur: Cursor):
     dest = np.full((n, size), -1, dtype=np.int64)
     edge_of = np.full((n, size), -1, dtype=np.int64)
     marks: list[frozenset[int]] = []
-    ends: list[int] = []
     seen: set[int] = set()
     for st in states:
         if st.index >= n:
@@ -252,8 +251,7 @@ def _tables(states: list[RawState], n: int, n_aps: int, cur: Cursor):
             dest[st.index, lab] = e.dest
             edge_of[st.index, lab] = len(marks)
             marks.append((st.marks or frozenset()) | e.marks)
-            ends.append(e.dest)
-    return dest, edge_of, marks, ends
+    return dest, edge_of, marks
 
 
 def read_hoa(text: str, where: str = "spec.automaton") -> ParityAutomaton:
@@ -283,7 +281,7 @@ def _read(text: str, where: str) -> ParityAutomaton:
     if hdr["start"][0] >= n:
         raise cur.error(None, f"Start: {hdr['start'][0]}, but States: is {n}",
                         f"start in 0..{n - 1}")
-    dest, edge_of, marks, ends = _tables(states, n, len(aps), cur)
+    dest, edge_of, marks = _tables(states, n, len(aps), cur)
     names = {s.index: s.name for s in states if s.name}
     state_based = not any(e.marks for s in states for e in s.edges)
     if state_based and acc.kind != "generalized-Buchi":
@@ -312,7 +310,9 @@ def _product(aps, init, dest, edge_of, marks, acc, names) -> ParityAutomaton:
     SINK = (-1, 0, 0)
     step_cache: dict[tuple[int, int], tuple[int, int]] = {}
     m0 = acc.init_memory()
-    start = (init, m0, min([acc.step(m0, mk)[1] for mk in marks] or [acc.step(m0, frozenset())[1]]))
+    # the start is seen once: any colour will do; the least used one adds no new level
+    colours = [acc.step(m0, mk)[1] for mk in marks] or [acc.step(m0, frozenset())[1]]
+    start = (init, m0, min(colours))
     index: dict[tuple[int, int, int], int] = {start: 0}
     order = [start]
     rows: list[np.ndarray] = []
