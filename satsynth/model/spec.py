@@ -254,6 +254,10 @@ def from_dict(data: dict, default_name: str = "system",
         raise SpecError("spec", "both [spec] and [target] are given",
                         "drop [target] (write the target as a label, e.g. GF b) or drop [spec]")
     labels = _table(data, "labels", required=False)
+    if got is None and "target" not in data:
+        raise SpecError("target", "missing", "add a [target] table (the Büchi target) or a "
+                        '[spec] table with automaton = "FILE.hoa" or ltl = "..." '
+                        "(see docs/spec-format.md)")
     return make_system(region=region, eta=grid["eta"], inputs=values, noise=_box(data, "noise"),
                        density=noise_t.get("density", "uniform"), sigma=noise_t.get("sigma"),
                        target=_box(data, "target", required=got is None), dynamics=dyn,
