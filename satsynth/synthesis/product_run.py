@@ -55,7 +55,8 @@ def labels_of(abstraction: Abstraction, omega: OmegaSpec) -> Labels:
 
 def gf_target_automaton() -> ParityAutomaton:
     """``GF target`` as a state-based max-even automaton (SPEC §11: Büchi is ``{1, 2}``)."""
-    return ParityAutomaton(("target",), 0, [[0, 1], [0, 1]], [1, 2], ("other", "target"))
+    return ParityAutomaton(("target",), 0, np.array([[0, 1], [0, 1]]), np.array([1, 2]),
+                           ("other", "target"))
 
 
 def first_states(automaton: ParityAutomaton, masks: np.ndarray) -> np.ndarray:
@@ -125,7 +126,7 @@ def synthesize_product(abstraction: Abstraction, omega: OmegaSpec, backend: str 
     q0 = first_states(aut, masks)
     ids = np.flatnonzero(cells["w_under"])
     table[ids] = ctrl.input_product[q0[ids], ids]
-    controller = Controller(a.grid, a.inputs, table)
+    controller = Controller(a.grid, list(a.inputs or []), table)
     controller.input_product = ctrl.input_product.astype(np.int32)
     check_product(a, aut, masks, pmasks, cells, controller)
     return ProductParts(sets, pmasks, controller, times, cpu, iters, alg.stats())
