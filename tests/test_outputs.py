@@ -136,7 +136,8 @@ def test_load_run_returns_the_same_object(robot_dir):
     b = back.summary()
     assert b == {**json.loads((robot_dir / "summary.json").read_text()),
                  "peak_memory_mb": b["peak_memory_mb"]}
-    assert set(back.sets) == {"b_under", "b_over", "w_under", "w_over", "l_over", "worst_case"}
+    assert set(back.sets) == {"b_under", "b_over", "w_under", "w_over", "l_over", "worst_case",
+                               "w_over_tight"}
     for k in back.sets:
         assert np.array_equal(back.sets[k], r.sets[k]), k
     assert np.array_equal(back.controller.table, r.controller.table)

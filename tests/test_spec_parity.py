@@ -247,3 +247,18 @@ def test_backends_agree_on_patrol(backend):
     for k, v in ref.sets.items():
         assert np.array_equal(v, r.sets[k]), k
     assert np.array_equal(ref.controller.input_product, r.controller.input_product)
+
+
+def test_crosscheck_names_the_first_differing_product_state():
+    from satsynth.synthesis.crosscheck import compare, crosscheck
+    a = pipeline.run(load_example("parity-three")).abstraction
+    omega = a.omega
+    rep = crosscheck(a, ["explicit", "bdd"], omega=omega)
+    assert rep.ok, rep.disagreements
+    r0, r1 = rep.results["explicit"], rep.results["bdd"]
+    r1.product_sets["w_under_product"][1, 2] = False
+    r1.controller.input_product[0, 1] = -1
+    got = {d.what: d for d in compare(a, rep.results)}
+    text = " ".join(" ".join(d.detail) for d in got.values())
+    assert "w_under_product" in got and "input_product" in got, got
+    assert "c (id 2), automaton state saw b" in text and "b (id 1), automaton state saw a" in text

@@ -128,7 +128,7 @@ def cmd_crosscheck(args) -> int:
     name = getattr(spec, "name", None) or a.info.get("name", "system")
     rep = crosscheck(a, backends, t_abs, warm_start=not args.cold, extras=not args.no_extras,
                      name=name, log=lambda m: print(m, file=sys.stderr),
-                     progress=prog.fixpoint)
+                     progress=prog.fixpoint, omega=spec.omega)
     prog.done()
     print(format_report(rep), file=table_stream(args))
     doc = report_json(rep)

@@ -16,7 +16,7 @@ import numpy as np
 from ..abstraction.core import Abstraction
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
-from .pipeline import SET_NAMES, synthesize
+from .pipeline import SET_NAMES, synthesize, synthesize_omega
 
 SHOW_CELLS = 5
 
@@ -97,13 +97,44 @@ def compare(a, results: dict) -> list[Disagreement]:
             det = [f"{describe_cell(a, c)}: {ref} gives input {_input_name(a, int(t0[c]))}, "
                    f"{other} gives {_input_name(a, int(t1[c]))}" for c in diff[:SHOW_CELLS]]
             out.append(Disagreement("controller", ref, other, diff[:SHOW_CELLS], len(diff), det))
+        out += _compare_product(a, ref, r0, other, r1)
+    return out
+
+
+def _compare_product(a, ref: str, r0, other: str, r1) -> list[Disagreement]:
+    """A product run's product sets and controller with memory (SPEC §11), naming the first
+    differing product states (cell and automaton state)."""
+    out: list[Disagreement] = []
+    if r0.automaton is None:
+        return out
+    names = r0.automaton.names
+    pairs = [(k, r0.product_sets[k], r1.product_sets.get(k)) for k in sorted(r0.product_sets)]
+    i0, i1 = r0.controller.input_product, r1.controller.input_product
+    if i0 is not None:
+        pairs.append(("input_product", i0, i1))
+    for k, m0, m1 in pairs:
+        if m1 is None or m1.shape != m0.shape:
+            out.append(Disagreement(k, ref, other, np.zeros(0, np.int64), 0,
+                                    [f"{other} has no {k} of shape {m0.shape}"]))
+            continue
+        qs, xs = np.nonzero(m0 != m1)
+        if len(xs):
+            det = [f"{describe_cell(a, int(x))}, automaton state {names[q]}: {ref} "
+                   f"{_input_name(a, int(m0[q, x])) if k == 'input_product' else bool(m0[q, x])}"
+                   f", {other} "
+                   f"{_input_name(a, int(m1[q, x])) if k == 'input_product' else bool(m1[q, x])}"
+                   for q, x in list(zip(qs, xs))[:SHOW_CELLS]]
+            out.append(Disagreement(k, ref, other, xs[:SHOW_CELLS], len(xs), det))
     return out
 
 
 def crosscheck(abstraction, backends, abstraction_seconds: float = 0.0, warm_start: bool = True,
-               extras: bool = True, name: str = "system", log=None, progress=None) -> Report:
+               extras: bool = True, name: str = "system", log=None, progress=None,
+               omega=None) -> Report:
     """Run every registered backend of ``backends`` on ``abstraction`` and compare;
-    ``progress(name, outer, inner, size)`` reports each fixed point (as in ``synthesize``)."""
+    ``progress(name, outer, inner, size)`` reports each fixed point (as in ``synthesize``).
+    With ``omega`` (a spec's OmegaSpec) every backend runs the product of SPEC §11 and the
+    product sets and ``input_product`` are compared too."""
     registered = backend_names()
     rep = Report(abstraction, abstraction_seconds, list(backends))
     for b in backends:
@@ -120,8 +151,11 @@ def crosscheck(abstraction, backends, abstraction_seconds: float = 0.0, warm_sta
             def tagged(n, o, i, z, b=b):
                 progress(f"{b}: {n}", o, i, z)
         try:
-            rep.results[b] = synthesize(abstraction, backend=b, warm_start=warm_start, name=name,
-                                        extras=extras, progress=tagged)
+            rep.results[b] = (
+                synthesize(abstraction, backend=b, warm_start=warm_start, name=name,
+                           extras=extras, progress=tagged) if omega is None else
+                synthesize_omega(abstraction, omega, backend=b, warm_start=warm_start,
+                                 name=name))
         except SpecError:
             raise
         except Exception as exc:  # a failing backend is a finding, not a crash of the check
