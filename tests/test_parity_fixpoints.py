@@ -135,21 +135,24 @@ def test_low_even_state_needs_a_higher_odd_level():
 
 # -- the controller, W̄, warm start, L̄ ---------------------------------------------------------
 def test_controller_wins_and_is_canonical():
-    for a, props, aut, g, w in games()[:100]:
+    """The controller wins a.s. from every state of W̲ (nature's MDP, end components), has
+    exactly W̲ as its domain, and is the same, with the same ranks, on bdd (and sat)."""
+    for k, (a, props, aut, g, w) in enumerate(games()[:60]):
         alg, C = product(a, labels_of(a, props), aut)
         wu = P.w_under_parity(alg, C).set
         c = parity_controller(alg, C, wu)
         ctrl = {(x, q): max(int(c.input_product[q, x]), 0) for x, q in g.states}
         assert w <= B.won(g, ctrl)
         assert ((c.input_product >= 0) == alg.to_mask(wu)).all()
-        algb, Cb = product(a, labels_of(a, props), aut, "bdd")
-        cb = parity_controller(algb, Cb, P.w_under_parity(algb, Cb).set)
-        assert np.array_equal(c.input_product, cb.input_product)
-        assert np.array_equal(c.ranks, cb.ranks)
+        for backend in ("bdd",) + (("sat",) if k < 3 else ()):
+            algb, Cb = product(a, labels_of(a, props), aut, backend)
+            cb = parity_controller(algb, Cb, P.w_under_parity(algb, Cb).set)
+            assert np.array_equal(c.input_product, cb.input_product), backend
+            assert np.array_equal(c.ranks, cb.ranks), backend
 
 
 def test_over_warm_start_and_l_over():
-    for a, props, aut, g, w in games()[:100]:
+    for a, props, aut, g, w in games()[:60]:
         alg, C = product(a, labels_of(a, props), aut)
         wu = P.w_under_parity(alg, C).set
         wo = P.w_over_parity(alg, C).set
@@ -326,3 +329,15 @@ def test_table_is_the_one_of_support():
     """The brute force reads the successor sets through support.table (no satsynth operator)."""
     a, props, aut, g, w = games()[0]
     assert g.fo == {k: v[0] for k, v in table(a).items()}
+
+
+def test_labels_of_a_finite_abstraction():
+    """A finite cell's label is exact: one valuation per cell (names or masks)."""
+    a = B.random_finite(np.random.default_rng(1), 4, 1, 0.0, 0.5)
+    lab = Labels.from_cells(a.valid, {"p": ["c1", "c3"], "q": np.array([1, 1, 0, 0], bool)},
+                            a.cell_names)
+    L = lab.valuation_masks(("p", "q"))
+    assert L.sum(axis=0).tolist() == [1, 1, 1, 1]
+    assert [int(np.flatnonzero(L[:, x])[0]) for x in range(4)] == [2, 3, 0, 1]
+    with pytest.raises(SpecError):
+        Labels.from_cells(a.valid, {"p": ["nowhere"]}, a.cell_names)

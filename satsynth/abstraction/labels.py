@@ -17,7 +17,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -71,11 +71,26 @@ class Labels:
         return Labels(grid.size, valid, may_true, may_false)
 
     @staticmethod
-    def from_cells(valid: np.ndarray, holds: Mapping[str, np.ndarray]) -> "Labels":
-        """Exact labels (a finite abstraction's cells): ``holds[p]`` is the mask where p holds."""
+    def from_cells(valid: np.ndarray, holds: Mapping[str, Any],
+                   cell_names: Sequence[str] | None = None) -> "Labels":
+        """Exact labels of a finite abstraction's cells: ``holds[p]`` is the mask of the cells
+        where p holds, or the list of their names (``cell_names``: the abstraction's)."""
         valid = np.asarray(valid, dtype=bool)
-        return Labels(len(valid), valid, {p: np.asarray(m, bool) & valid for p, m in holds.items()},
-                      {p: ~np.asarray(m, bool) & valid for p, m in holds.items()})
+        masks = {}
+        for p, h in holds.items():
+            if len(h) and isinstance(h[0], str) or (cell_names is not None and len(h) == 0):
+                index = {c: i for i, c in enumerate(cell_names or [])}
+                m = np.zeros(len(valid), dtype=bool)
+                for c in h:
+                    if c not in index:
+                        raise SpecError(f"labels.{p}", f"unknown cell {c!r}",
+                                        f"use one of {list(index)}")
+                    m[index[c]] = True
+            else:
+                m = np.asarray(h, dtype=bool)
+            masks[p] = m
+        return Labels(len(valid), valid, {p: m & valid for p, m in masks.items()},
+                      {p: ~m & valid for p, m in masks.items()})
 
     @staticmethod
     def from_target(abstraction, name: str = "target") -> "Labels":
