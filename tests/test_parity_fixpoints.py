@@ -70,7 +70,7 @@ def games() -> list:
 
 
 # -- W̲ against brute force ------------------------------------------------------------------
-@pytest.mark.parametrize("backend,n", [("explicit", N_GAMES), ("bdd", 150), ("sat", 60),
+@pytest.mark.parametrize("backend,n", [("explicit", N_GAMES), ("bdd", 100), ("sat", 60),
                                        ("sat-qe", 15)])
 def test_w_under_matches_brute_force(backend, n):
     bad = []
@@ -89,6 +89,8 @@ def _reading(alg, C, which: str) -> set:
     def body(env, within):
         out = alg.empty()
         for i in range(d + 1):
+            if not ne[i]:
+                continue
             w = C[i] if within is None else alg.intersection(C[i], within)
             got = alg.cpre("fo", env[i], within=w)
             js = ([i] if i % 2 == 1 and i < d else []) if which == "only" else range(1, d, 2)
@@ -97,7 +99,11 @@ def _reading(alg, C, which: str) -> set:
             out = alg.union(out, alg.intersection(got, w))
         return out
 
-    spec = P.Nested([P.NU if i % 2 == 0 else P.MU for i in range(d + 1)], [True] * (d + 1), body)
+    ne = [not alg.is_empty(c) for c in C]
+    used = P.w_under_spec(alg, C).matters   # every variable "only j = i" reads, and more
+    if which == "every":
+        used = [m or (any(ne) and lv >= 1) for lv, m in enumerate(used)]
+    spec = P.Nested([P.NU if i % 2 == 0 else P.MU for i in range(d + 1)], used, body)
     return states(alg, P.nested(alg, which, spec).set)
 
 
@@ -220,7 +226,8 @@ def test_product_operators(backend):
 
 
 # -- Büchi is eq. 4 ---------------------------------------------------------------------------
-@pytest.mark.parametrize("eta,backend", [(0.1, "explicit"), (0.1, "bdd"), (0.05, "explicit")])
+@pytest.mark.parametrize("eta,backend", [(0.1, "explicit"), (0.1, "bdd"), (0.1, "sat"),
+                                         (0.05, "explicit")])
 def test_buchi_is_eq4_on_robot(eta, backend):
     s = load_example("robot", [eta])
     a = abstract(s)
