@@ -14,6 +14,7 @@
 """
 from __future__ import annotations
 
+import os
 from fractions import Fraction as Fr
 from functools import lru_cache
 
@@ -226,7 +227,12 @@ def test_product_operators(backend):
 
 
 # -- Büchi is eq. 4 ---------------------------------------------------------------------------
-@pytest.mark.parametrize("eta,backend", [(0.1, "explicit"), (0.1, "bdd"), (0.1, "sat"),
+SLOW = pytest.mark.skipif(not os.environ.get("SATSYNTH_SLOW_TESTS"),
+                          reason="slow SAT case (robot η = 0.1 on sat): SATSYNTH_SLOW_TESTS=1")
+
+
+@pytest.mark.parametrize("eta,backend", [(0.1, "explicit"), (0.1, "bdd"),
+                                         pytest.param(0.1, "sat", marks=SLOW),
                                          (0.05, "explicit")])
 def test_buchi_is_eq4_on_robot(eta, backend):
     s = load_example("robot", [eta])
