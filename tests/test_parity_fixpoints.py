@@ -264,6 +264,10 @@ def test_buchi_is_eq4_on_random_abstractions():
         cells = base.to_mask(P.cells_under(alg, P.w_under_parity(alg, C).set))
         eq4 = base.to_mask(F.w_under(base, base.from_mask(a.b_under)).set)
         assert np.array_equal(cells, eq4), k
+        over = base.to_mask(P.cells_over(alg, P.w_over_parity(alg, C).set))
+        eq5 = base.to_mask(F.w_over(base, base.from_mask(a.b_over)).set)
+        assert not (over & ~eq5).any(), k   # SPEC §11: inside eq. 5's W̄, maybe smaller
+        assert not (eq4 & ~over).any(), k
 
 
 def _patrol():
