@@ -83,6 +83,28 @@ def test_w_under_matches_brute_force(backend, n):
     assert not bad, f"{len(bad)} of {n} games differ: {bad[:5]}"
 
 
+def test_w_under_on_box_abstractions():
+    """The same on index-box abstractions (grid successors, periodic dimension, removed cells,
+    sink flags), explicit and bdd."""
+    rng = np.random.default_rng(11)
+    n = 0
+    while n < 40:
+        a = random_abstraction(rng, "box", (int(rng.integers(2, 4)), int(rng.integers(1, 3))),
+                               periodic=[bool(rng.integers(2)), False],
+                               n_inputs=int(rng.integers(1, 3)))
+        n_aps = int(rng.integers(1, 3))
+        aut = B.random_automaton(rng, n_aps, dense=bool(n % 2))
+        props = B.random_labels(rng, a.n_cells, n_aps)
+        g = B.game_of(a, B.valuation_sets(props, a.n_cells), aut)
+        w = B.brute_w_under(g, budget=256)
+        if w is None:
+            continue
+        n += 1
+        for backend in ("explicit", "bdd"):
+            alg, C = product(a, labels_of(a, props), aut, backend)
+            assert states(alg, P.w_under_parity(alg, C).set) == w, (n, backend)
+
+
 def _reading(alg, C, which: str) -> set:
     """W̲ with a wrong inner union: "only j = i" or "every odd j"."""
     d = len(C) - 1
@@ -208,8 +230,12 @@ def _direct(g: B.Game, T: set, S: set, W: set, u):
 @pytest.mark.parametrize("backend", ["explicit", "bdd", "sat"])
 def test_product_operators(backend):
     rng = np.random.default_rng(7)
-    for _ in range(25 if backend != "sat" else 8):
+    for k in range(30 if backend != "sat" else 8):
         a, props, aut = B.random_game(rng)
+        if k % 3 == 2:      # index boxes on a grid (periodic, removed cells) instead of lists
+            a = random_abstraction(rng, "box", (int(rng.integers(2, 5)), int(rng.integers(1, 4))),
+                                   periodic=[bool(rng.integers(2)), False], n_inputs=2)
+            props = B.random_labels(rng, a.n_cells, len(aut.aps))
         g = B.game_of(a, B.valuation_sets(props, a.n_cells), aut)
         alg, _ = product(a, labels_of(a, props), aut, backend)
         shape = (aut.n_states, a.n_cells)
