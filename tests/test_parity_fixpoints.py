@@ -384,3 +384,10 @@ def test_labels_of_a_finite_abstraction():
     assert [int(np.flatnonzero(L[:, x])[0]) for x in range(4)] == [2, 3, 0, 1]
     with pytest.raises(SpecError):
         Labels.from_cells(a.valid, {"p": ["nowhere"]}, a.cell_names)
+
+
+def test_a_state_cell_needs_a_valuation():
+    a = B.random_finite(np.random.default_rng(2), 3, 1, 0.0, 0.5)
+    masks = np.array([[True, True, False], [False, False, False]])
+    with pytest.raises(SpecError):
+        ProductAlgebra(make_backend("explicit", a), BUCHI, masks)

@@ -55,6 +55,11 @@ class ProductAlgebra(SetAlgebraBase):
             raise SpecError("labels", f"valuation masks of shape {masks.shape}",
                             f"give {automaton.n_valuations} rows (one per valuation)")
         self.n_cells = masks.shape[1]
+        bare = base.to_mask(base.full()) & ~masks.any(axis=0)
+        if bare.any():   # R(q, x') = ∅ would make all_T vacuously true there
+            raise SpecError("labels", f"state cells without a valuation: "
+                            f"{np.flatnonzero(bare)[:10].tolist()}",
+                            "every state cell carries at least one valuation (SPEC §11)")
         self.name = f"product({base.name})"
         self._occurring = [v for v in range(automaton.n_valuations) if masks[v].any()]
         self._lv = {v: base.from_mask(masks[v]) for v in self._occurring}
