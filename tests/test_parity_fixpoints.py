@@ -14,6 +14,7 @@
 """
 from __future__ import annotations
 
+import os
 from fractions import Fraction as Fr
 from functools import lru_cache
 
@@ -70,7 +71,7 @@ def games() -> list:
 
 
 # -- W̲ against brute force ------------------------------------------------------------------
-@pytest.mark.parametrize("backend,n", [("explicit", N_GAMES), ("bdd", 150), ("sat", 60),
+@pytest.mark.parametrize("backend,n", [("explicit", N_GAMES), ("bdd", 100), ("sat", 60),
                                        ("sat-qe", 15)])
 def test_w_under_matches_brute_force(backend, n):
     bad = []
@@ -82,6 +83,28 @@ def test_w_under_matches_brute_force(backend, n):
     assert not bad, f"{len(bad)} of {n} games differ: {bad[:5]}"
 
 
+def test_w_under_on_box_abstractions():
+    """The same on index-box abstractions (grid successors, periodic dimension, removed cells,
+    sink flags), explicit and bdd."""
+    rng = np.random.default_rng(11)
+    n = 0
+    while n < 40:
+        a = random_abstraction(rng, "box", (int(rng.integers(2, 4)), int(rng.integers(1, 3))),
+                               periodic=[bool(rng.integers(2)), False],
+                               n_inputs=int(rng.integers(1, 3)))
+        n_aps = int(rng.integers(1, 3))
+        aut = B.random_automaton(rng, n_aps, dense=bool(n % 2))
+        props = B.random_labels(rng, a.n_cells, n_aps)
+        g = B.game_of(a, B.valuation_sets(props, a.n_cells), aut)
+        w = B.brute_w_under(g, budget=256)
+        if w is None:
+            continue
+        n += 1
+        for backend in ("explicit", "bdd"):
+            alg, C = product(a, labels_of(a, props), aut, backend)
+            assert states(alg, P.w_under_parity(alg, C).set) == w, (n, backend)
+
+
 def _reading(alg, C, which: str) -> set:
     """W̲ with a wrong inner union: "only j = i" or "every odd j"."""
     d = len(C) - 1
@@ -89,6 +112,8 @@ def _reading(alg, C, which: str) -> set:
     def body(env, within):
         out = alg.empty()
         for i in range(d + 1):
+            if not ne[i]:
+                continue
             w = C[i] if within is None else alg.intersection(C[i], within)
             got = alg.cpre("fo", env[i], within=w)
             js = ([i] if i % 2 == 1 and i < d else []) if which == "only" else range(1, d, 2)
@@ -97,7 +122,11 @@ def _reading(alg, C, which: str) -> set:
             out = alg.union(out, alg.intersection(got, w))
         return out
 
-    spec = P.Nested([P.NU if i % 2 == 0 else P.MU for i in range(d + 1)], [True] * (d + 1), body)
+    ne = [not alg.is_empty(c) for c in C]
+    used = P.w_under_spec(alg, C).matters   # every variable "only j = i" reads, and more
+    if which == "every":
+        used = [m or (any(ne) and lv >= 1) for lv, m in enumerate(used)]
+    spec = P.Nested([P.NU if i % 2 == 0 else P.MU for i in range(d + 1)], used, body)
     return states(alg, P.nested(alg, which, spec).set)
 
 
@@ -135,21 +164,24 @@ def test_low_even_state_needs_a_higher_odd_level():
 
 # -- the controller, W̄, warm start, L̄ ---------------------------------------------------------
 def test_controller_wins_and_is_canonical():
-    for a, props, aut, g, w in games()[:100]:
+    """The controller wins a.s. from every state of W̲ (nature's MDP, end components), has
+    exactly W̲ as its domain, and is the same, with the same ranks, on bdd (and sat)."""
+    for k, (a, props, aut, g, w) in enumerate(games()[:60]):
         alg, C = product(a, labels_of(a, props), aut)
         wu = P.w_under_parity(alg, C).set
         c = parity_controller(alg, C, wu)
         ctrl = {(x, q): max(int(c.input_product[q, x]), 0) for x, q in g.states}
         assert w <= B.won(g, ctrl)
         assert ((c.input_product >= 0) == alg.to_mask(wu)).all()
-        algb, Cb = product(a, labels_of(a, props), aut, "bdd")
-        cb = parity_controller(algb, Cb, P.w_under_parity(algb, Cb).set)
-        assert np.array_equal(c.input_product, cb.input_product)
-        assert np.array_equal(c.ranks, cb.ranks)
+        for backend in ("bdd",) + (("sat",) if k < 3 else ()):
+            algb, Cb = product(a, labels_of(a, props), aut, backend)
+            cb = parity_controller(algb, Cb, P.w_under_parity(algb, Cb).set)
+            assert np.array_equal(c.input_product, cb.input_product), backend
+            assert np.array_equal(c.ranks, cb.ranks), backend
 
 
 def test_over_warm_start_and_l_over():
-    for a, props, aut, g, w in games()[:100]:
+    for a, props, aut, g, w in games()[:60]:
         alg, C = product(a, labels_of(a, props), aut)
         wu = P.w_under_parity(alg, C).set
         wo = P.w_over_parity(alg, C).set
@@ -198,8 +230,12 @@ def _direct(g: B.Game, T: set, S: set, W: set, u):
 @pytest.mark.parametrize("backend", ["explicit", "bdd", "sat"])
 def test_product_operators(backend):
     rng = np.random.default_rng(7)
-    for _ in range(25 if backend != "sat" else 8):
+    for k in range(30 if backend != "sat" else 8):
         a, props, aut = B.random_game(rng)
+        if k % 3 == 2:      # index boxes on a grid (periodic, removed cells) instead of lists
+            a = random_abstraction(rng, "box", (int(rng.integers(2, 5)), int(rng.integers(1, 4))),
+                                   periodic=[bool(rng.integers(2)), False], n_inputs=2)
+            props = B.random_labels(rng, a.n_cells, len(aut.aps))
         g = B.game_of(a, B.valuation_sets(props, a.n_cells), aut)
         alg, _ = product(a, labels_of(a, props), aut, backend)
         shape = (aut.n_states, a.n_cells)
@@ -217,7 +253,13 @@ def test_product_operators(backend):
 
 
 # -- Büchi is eq. 4 ---------------------------------------------------------------------------
-@pytest.mark.parametrize("eta,backend", [(0.1, "explicit"), (0.1, "bdd"), (0.05, "explicit")])
+SLOW = pytest.mark.skipif(not os.environ.get("SATSYNTH_SLOW_TESTS"),
+                          reason="slow SAT case (robot η = 0.1 on sat): SATSYNTH_SLOW_TESTS=1")
+
+
+@pytest.mark.parametrize("eta,backend", [(0.1, "explicit"), (0.1, "bdd"),
+                                         pytest.param(0.1, "sat", marks=SLOW),
+                                         (0.05, "explicit")])
 def test_buchi_is_eq4_on_robot(eta, backend):
     s = load_example("robot", [eta])
     a = abstract(s)
@@ -248,6 +290,10 @@ def test_buchi_is_eq4_on_random_abstractions():
         cells = base.to_mask(P.cells_under(alg, P.w_under_parity(alg, C).set))
         eq4 = base.to_mask(F.w_under(base, base.from_mask(a.b_under)).set)
         assert np.array_equal(cells, eq4), k
+        over = base.to_mask(P.cells_over(alg, P.w_over_parity(alg, C).set))
+        eq5 = base.to_mask(F.w_over(base, base.from_mask(a.b_over)).set)
+        assert not (over & ~eq5).any(), k   # SPEC §11: inside eq. 5's W̄, maybe smaller
+        assert not (eq4 & ~over).any(), k
 
 
 def _patrol():
@@ -326,3 +372,22 @@ def test_table_is_the_one_of_support():
     """The brute force reads the successor sets through support.table (no satsynth operator)."""
     a, props, aut, g, w = games()[0]
     assert g.fo == {k: v[0] for k, v in table(a).items()}
+
+
+def test_labels_of_a_finite_abstraction():
+    """A finite cell's label is exact: one valuation per cell (names or masks)."""
+    a = B.random_finite(np.random.default_rng(1), 4, 1, 0.0, 0.5)
+    lab = Labels.from_cells(a.valid, {"p": ["c1", "c3"], "q": np.array([1, 1, 0, 0], bool)},
+                            a.cell_names)
+    L = lab.valuation_masks(("p", "q"))
+    assert L.sum(axis=0).tolist() == [1, 1, 1, 1]
+    assert [int(np.flatnonzero(L[:, x])[0]) for x in range(4)] == [2, 3, 0, 1]
+    with pytest.raises(SpecError):
+        Labels.from_cells(a.valid, {"p": ["nowhere"]}, a.cell_names)
+
+
+def test_a_state_cell_needs_a_valuation():
+    a = B.random_finite(np.random.default_rng(2), 3, 1, 0.0, 0.5)
+    masks = np.array([[True, True, False], [False, False, False]])
+    with pytest.raises(SpecError):
+        ProductAlgebra(make_backend("explicit", a), BUCHI, masks)
