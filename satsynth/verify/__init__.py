@@ -10,11 +10,15 @@
 * :mod:`.sampling` — the (cell, input) pairs to check, their Φ, and sampled values of f;
 * :mod:`.reach` — verify-reach: :func:`verify`, the :class:`Report`, the mutation check;
 * :mod:`.tighten` — certified bisection of Φ's faces and :func:`tightened_phi`;
-* :mod:`.faces` — the z3 decider of the abstraction's grid-line face claims (SPEC §3).
+* :mod:`.faces` — the z3 decider of the abstraction's grid-line face claims (SPEC §3);
+* :mod:`.end_components` — the independent end-component check of a controller on the product
+  (SPEC §11): :func:`check_product_controller`, :func:`check_buchi_by_end_components`.
 
 Imports the synthesis floor and those below; independent of the file formats, the plots and
 the command line.
 """
+from .end_components import (ProductVerdict, check_buchi_by_end_components,
+                             check_product_controller)
 from .enclosures import TaylorModel, binary_fraction, taylor_model
 from .faces import Z3FaceDecider, z3_face_decider
 from .pool import ProofWorker
@@ -28,4 +32,5 @@ __all__ = ["binary_fraction", "TaylorModel", "taylor_model", "Z3Ops", "rval", "m
            "check_face", "Status", "QueryResult", "ProofWorker", "select_pairs", "sample_range",
            "phi_for", "samples_for", "verify", "verify_before_run", "check_options", "Report",
            "describe", "mutate", "tighten_pairs", "could_change", "tightened_phi",
-           "TightenedPhi", "Z3FaceDecider", "z3_face_decider"]
+           "TightenedPhi", "Z3FaceDecider", "z3_face_decider", "ProductVerdict",
+           "check_product_controller", "check_buchi_by_end_components"]

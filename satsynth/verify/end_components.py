@@ -429,7 +429,8 @@ def buchi_automaton() -> ParityAutomaton:
     """The Büchi automaton ``{1, 2}`` over the proposition ``target`` (SPEC §11): state 1
     ("the last cell read carried the target", priority 2) and 0 (priority 1);
     ``δ(q, v) = 1`` iff v has the target bit."""
-    return ParityAutomaton(("target",), 0, [[0, 1], [0, 1]], [1, 2], ("other", "target"))
+    return ParityAutomaton(("target",), 0, np.array([[0, 1], [0, 1]]), np.array([1, 2]),
+                           ("other", "target"))
 
 
 def check_buchi_by_end_components(abstraction: Abstraction, target_mask: np.ndarray | None,
