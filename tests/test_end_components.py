@@ -18,9 +18,10 @@ from satsynth.abstraction.relation import ListRelation
 from satsynth.model.automata.parity import ParityAutomaton
 from satsynth.verify.check_conditions import evaluate
 from satsynth.verify.check_ranks import attractor_ranks
-from satsynth.verify.end_components import (SINK, buchi_automaton,
+from satsynth.verify.end_components import (SINK, MDPGraph, buchi_automaton,
                                             check_buchi_by_end_components,
-                                            check_product_controller, resolutions)
+                                            check_product_controller,
+                                            maximal_end_components, resolutions)
 
 
 def buchi(a, table, cells, target=None, target_over=None):
@@ -95,8 +96,7 @@ def test_an_input_on_a_losing_state_is_refused():
     # can only loop outside the target makes that state claimed, and it loses
     a = finite(["l", "t"], ["u"], {("l", "u"): ["l"], ("t", "u"): ["t"]},
                {("l", "u"): ["l"], ("t", "u"): ["t"]}, ["t"])
-    table = np.array([0, 0])
-    v = buchi(a, table, table >= 0)
+    v = check_buchi_by_end_components(a, None, np.array([0, 0]))   # claimed: has an input
     assert not v.ok and v.condition == "end component" and v.state == (0, 0)
     assert v.end_component == [(0, 0)] and v.losing == 1
     assert buchi(a, [-1, 0], [False, True]).ok
@@ -411,3 +411,45 @@ def test_a_list_relation_built_directly():
                     fo, fu)
     assert buchi(a, [0, 0], [True, True]).ok
     assert not buchi(a, [0, 0], [True, True], target=np.array([True, False])).ok
+
+
+def naive_mecs(n, edges, random, alive):
+    """MECs by the definition: mutual reachability in the alive nodes, drop the nodes that break
+    their class (random: an edge out of it or none at all; nature: no edge in it), repeat."""
+    succ = {v: [w for u, w in edges if u == v] for v in range(n)}
+    alive = set(alive)
+    while True:
+        reach = {}
+        for v in alive:
+            seen, todo = {v}, [v]
+            while todo:
+                for w in succ[todo.pop()]:
+                    if w in alive and w not in seen:
+                        seen.add(w)
+                        todo.append(w)
+            reach[v] = seen
+        cls = {v: frozenset(w for w in reach[v] if v in reach[w]) for v in alive}
+        bad = {v for v in alive
+               if not any(w in cls[v] for w in succ[v])
+               or (random[v] and any(w not in cls[v] for w in succ[v]))}
+        if not bad:
+            return set(cls.values())
+        alive -= bad
+
+
+def test_maximal_end_components_agree_with_the_definition():
+    rng = np.random.default_rng(3)
+    found = 0
+    for _ in range(400):
+        n = int(rng.integers(1, 13 if rng.random() < 0.7 else 30))
+        dens = rng.random() * 0.4
+        edges = [(u, w) for u in range(n) for w in range(n) if rng.random() < dens]
+        random = rng.random(n) < 0.4
+        alive = rng.random(n) < 0.85
+        g = MDPGraph.from_edges([e[0] for e in edges], [e[1] for e in edges], random,
+                                np.zeros(n, dtype=np.int64))
+        mec = maximal_end_components(g, alive)
+        got = {frozenset(np.flatnonzero(mec == c).tolist()) for c in np.unique(mec[mec >= 0])}
+        assert got == naive_mecs(n, edges, random.tolist(), np.flatnonzero(alive).tolist())
+        found += len(got)
+    assert found > 100

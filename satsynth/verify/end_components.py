@@ -108,38 +108,32 @@ def resolutions(automaton: ParityAutomaton, valuation_masks: np.ndarray) -> np.n
     return R
 
 
-def _csr_of(rel: Relation, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Successor cells of the sorted distinct ``pairs``: (indptr over positions, cells)."""
-    ps, cs = [], []
-    for p, c in rel.edges(pairs):
-        ps.append(np.asarray(p, dtype=np.int64))
-        cs.append(np.asarray(c, dtype=np.int64))
-    p_all = np.concatenate(ps) if ps else np.zeros(0, np.int64)
-    c_all = np.concatenate(cs) if cs else np.zeros(0, np.int64)
-    pos = np.searchsorted(pairs, p_all)
-    order = np.lexsort((c_all, pos))
-    indptr = np.zeros(len(pairs) + 1, dtype=np.int64)
-    np.cumsum(np.bincount(pos, minlength=len(pairs)), out=indptr[1:])
-    return indptr, c_all[order]
-
-
-def _per_state(indptr: np.ndarray, cells: np.ndarray, k: np.ndarray):
-    """(state positions, cells): the successor cells of each state, state ``i`` using row k[i]."""
+def _successors(rel: Relation, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(state positions, cells), sorted: every successor cell of every state's pair
+    ``pairs[i]`` (each pair's edges read once)."""
+    upairs, k = np.unique(pairs, return_inverse=True)
+    got = [(np.asarray(p, np.int64), np.asarray(c, np.int64)) for p, c in rel.edges(upairs)]
+    p_all = np.concatenate([p for p, _ in got] + [np.zeros(0, np.int64)])
+    c_all = np.concatenate([c for _, c in got] + [np.zeros(0, np.int64)])
+    pos = np.searchsorted(upairs, p_all)
+    cells = c_all[np.lexsort((c_all, pos))]
+    indptr = np.zeros(len(upairs) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(pos, minlength=len(upairs)), out=indptr[1:])
     starts, lens = indptr[k], indptr[k + 1] - indptr[k]
-    total = int(lens.sum())
-    offs = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(total)
+    offs = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(int(lens.sum()))
     return np.repeat(np.arange(len(k)), lens), cells[offs]
 
 
-def _scc(ptr: list, idx: list, alive: list) -> np.ndarray:
-    """Strongly connected components of the graph on the ``alive`` nodes (Tarjan, iterative):
-    a component id per node, −1 for dead ones."""
+def _scc(ptr: list, idx: list, alive: list, roots: list) -> np.ndarray:
+    """Strongly connected components of the graph on the ``alive`` nodes (Tarjan, iterative),
+    started from ``roots`` (all the alive nodes, or those of one part: then ``alive`` is that
+    part): a component id per node, −1 for nodes not visited."""
     n = len(alive)
     index, low, comp = [-1] * n, [0] * n, [-1] * n
     onstack = [False] * n
     stack: list[int] = []
     counter = ncomp = 0
-    for root in range(n):
+    for root in roots:
         if not alive[root] or index[root] >= 0:
             continue
         index[root] = low[root] = counter
@@ -186,8 +180,10 @@ def _scc(ptr: list, idx: list, alive: list) -> np.ndarray:
 
 
 @dataclass
-class _Graph:
-    """The MDP of the module docstring in CSR form (nodes ``0..S-1`` are the product states)."""
+class MDPGraph:
+    """A graph of nature and random nodes in CSR form (for the product, the MDP of the module
+    docstring, its nodes ``0..S-1`` the product states): ``indices[indptr[v]:indptr[v+1]]``
+    are v's successors and ``src`` the source of every edge."""
 
     indptr: np.ndarray
     indices: np.ndarray
@@ -198,29 +194,72 @@ class _Graph:
     def __post_init__(self):
         self.ptr_list = self.indptr.tolist()
         self.idx_list = self.indices.tolist()
+        order = np.argsort(self.indices, kind="stable")
+        rptr = np.zeros(self.n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(self.indices, minlength=self.n), out=rptr[1:])
+        self.rptr_list = rptr.tolist()          # predecessors: CSR of the reversed edges
+        self.rsrc_list = self.src[order].tolist()
+        self.random_list = self.random.tolist()
+
+    @staticmethod
+    def from_edges(src, dst, random, priority) -> "MDPGraph":
+        """The graph of the edges ``src[i] → dst[i]`` on ``len(random)`` nodes."""
+        src, dst = np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64)
+        n = len(random)
+        order = np.argsort(src, kind="stable")
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+        return MDPGraph(indptr, dst[order], src[order], np.asarray(random, dtype=bool),
+                        np.asarray(priority, dtype=np.int64))
 
     @property
     def n(self) -> int:
+        """The number of nodes."""
         return len(self.random)
 
 
-def maximal_end_components(g: _Graph, alive0: np.ndarray) -> np.ndarray:
-    """The MECs of the sub-MDP on the nodes ``alive0``: a MEC id per node, −1 outside every MEC
-    (the refinement of the module docstring)."""
+def maximal_end_components(g: MDPGraph, alive0: np.ndarray) -> np.ndarray:
+    """The MECs of the sub-MDP on the nodes ``alive0``: a MEC id per node, −1 outside every MEC.
+
+    The refinement of the module docstring: SCCs; then the nodes that break their SCC (a random
+    node with an edge out of it, a nature node with no edge inside it) are removed, with what
+    that drags along inside the SCC (a worklist over the predecessors: random ones go, nature
+    ones go when their last inside edge does); only the SCCs that lost a node are split again.
+    """
     alive = np.asarray(alive0, dtype=bool).copy()
+    comp = _scc(g.ptr_list, g.idx_list, alive.tolist(), np.flatnonzero(alive).tolist())
+    rp, rs, rnd = g.rptr_list, g.rsrc_list, g.random_list
     while True:
-        comp = _scc(g.ptr_list, g.idx_list, alive.tolist())
         internal = alive[g.src] & alive[g.indices] & (comp[g.src] == comp[g.indices])
         n_in = np.bincount(g.src[internal], minlength=g.n)
         n_out = np.bincount(g.src[~internal], minlength=g.n)
-        bad = alive & np.where(g.random, n_out > 0, n_in == 0)
+        bad = alive & ((n_in == 0) | (g.random & (n_out > 0)))
         if not bad.any():
             return np.where(alive, comp, -1)
-        alive &= ~bad
+        al, cm, nin = alive.tolist(), comp.tolist(), n_in.tolist()
+        todo = np.flatnonzero(bad).tolist()
+        for v in todo:
+            al[v] = False
+        hit = set()
+        while todo:
+            v = todo.pop()
+            hit.add(cm[v])
+            for i in range(rp[v], rp[v + 1]):
+                w = rs[i]
+                if not al[w] or cm[w] != cm[v]:
+                    continue
+                nin[w] -= 1
+                if rnd[w] or nin[w] == 0:
+                    al[w] = False
+                    todo.append(w)
+        alive = np.asarray(al, dtype=bool)
+        part = alive & np.isin(comp, np.fromiter(hit, dtype=np.int64))
+        new = _scc(g.ptr_list, g.idx_list, part.tolist(), np.flatnonzero(part).tolist())
+        comp = np.where(part, new + int(comp.max()) + 1, comp)
 
 
 def _build(a: Abstraction, R: np.ndarray, xs: np.ndarray, qs: np.ndarray, pairs: np.ndarray,
-           fo: tuple, fu: tuple, pri: np.ndarray, sid) -> _Graph:
+           fo: tuple, fu: tuple, pri: np.ndarray, sid) -> MDPGraph:
     """The graph of the module docstring for the claimed states (closed under Fo and R)."""
     S, Q, N = len(xs), R.shape[0], a.n_cells
     fo_s, fo_c = fo
@@ -251,38 +290,29 @@ def _build(a: Abstraction, R: np.ndarray, xs: np.ndarray, qs: np.ndarray, pairs:
     lx, lq = lkeys // Q, lkeys % Q
     li, lq2 = np.nonzero(R[lq, :, lx])                     # L(x', q) → (x', q')
     es.append(S + li); ed.append(sid(lx[li], lq2))
-    src = np.concatenate(es).astype(np.int64)
-    dst = np.concatenate(ed).astype(np.int64)
-    order = np.argsort(src, kind="stable")
-    indptr = np.zeros(n_nodes + 1, dtype=np.int64)
-    np.cumsum(np.bincount(src, minlength=n_nodes), out=indptr[1:])
     random = np.zeros(n_nodes, dtype=bool)
     random[S + n_l:] = True
     priority = np.full(n_nodes, -1, dtype=np.int64)
     priority[:S] = pri
-    return _Graph(indptr, dst[order], src[order], random, priority)
+    return MDPGraph.from_edges(np.concatenate(es), np.concatenate(ed), random, priority)
 
 
-def _reverse_reach(g: _Graph, targets: np.ndarray) -> np.ndarray:
+def _reverse_reach(g: MDPGraph, targets: np.ndarray) -> np.ndarray:
     """Nodes with a path to some node of ``targets`` (bool mask)."""
-    order = np.argsort(g.indices, kind="stable")
-    rptr = np.zeros(g.n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(g.indices, minlength=g.n), out=rptr[1:])
-    rsrc = g.src[order].tolist()
-    rp = rptr.tolist()
+    rp, rs = g.rptr_list, g.rsrc_list
     seen = targets.tolist()
     todo = np.flatnonzero(targets).tolist()
     while todo:
         v = todo.pop()
         for i in range(rp[v], rp[v + 1]):
-            w = rsrc[i]
+            w = rs[i]
             if not seen[w]:
                 seen[w] = True
                 todo.append(w)
     return np.asarray(seen, dtype=bool)
 
 
-def _path(g: _Graph, start: int, targets: np.ndarray) -> list[int]:
+def _path(g: MDPGraph, start: int, targets: np.ndarray) -> list[int]:
     """A shortest path (node ids) from ``start`` to a node of ``targets`` (breadth first)."""
     parent = {start: -1}
     frontier = [start]
@@ -306,7 +336,7 @@ def _path(g: _Graph, start: int, targets: np.ndarray) -> list[int]:
 
 def check_product_controller(abstraction: Abstraction, automaton: ParityAutomaton,
                              valuation_masks: np.ndarray, input_product: np.ndarray,
-                             claimed: np.ndarray) -> ProductVerdict:
+                             claimed: np.ndarray | None = None) -> ProductVerdict:
     """Does the controller ``input_product[q, x]`` (−1: no input) win almost surely, under strong
     transition fairness, from every claimed product state (``claimed[q, x]``)? (module docstring)
 
@@ -314,13 +344,14 @@ def check_product_controller(abstraction: Abstraction, automaton: ParityAutomato
     *domain* (every claimed state is a state of the abstraction with an input), *closure* (φ ∉
     Fo and every ``(x', q')``, ``x' ∈ Fo``, ``q' ∈ R(q, x')``, claimed), *end component* (no
     bad end component reachable). The first failing state is named; see :class:`ProductVerdict`.
+    ``claimed=None`` claims the states with an input (``check --controller``).
     """
     t0 = time.perf_counter()
     a, A = abstraction, automaton
     N, U, Q = a.n_cells, a.n_inputs, A.n_states
     masks = np.asarray(valuation_masks, dtype=bool)
     inp = np.asarray(input_product, dtype=np.int64)
-    cl = np.asarray(claimed, dtype=bool)
+    cl = inp >= 0 if claimed is None else np.asarray(claimed, dtype=bool)
     for what, arr, shape in (("valuation_masks", masks, (A.n_valuations, N)),
                              ("input_product", inp, (Q, N)), ("claimed", cl, (Q, N))):
         if arr.shape != shape:
@@ -353,10 +384,7 @@ def check_product_controller(abstraction: Abstraction, automaton: ParityAutomato
                f"input {int(us[i])} does not exist ({U} inputs)")
         return verdict("domain", xs[i], qs[i], why)
     pairs = xs * U + us
-    upairs = np.unique(pairs)
-    k = np.searchsorted(upairs, pairs)
-    fo = _per_state(*_csr_of(a.f_over, upairs), k)
-    fu = _per_state(*_csr_of(a.f_under, upairs), k)
+    fo, fu = _successors(a.f_over, pairs), _successors(a.f_under, pairs)
     R = resolutions(A, masks)
     sink = a.f_over.sink[pairs]
     e_s = np.concatenate([fo[0], fu[0]])                   # Fo and Fu (Fu ⊆ Fo, SPEC §3)
@@ -434,7 +462,8 @@ def buchi_automaton() -> ParityAutomaton:
 
 
 def check_buchi_by_end_components(abstraction: Abstraction, target_mask: np.ndarray | None,
-                                  controller_table: np.ndarray, claimed_cells: np.ndarray,
+                                  controller_table: np.ndarray,
+                                  claimed_cells: np.ndarray | None = None,
                                   target_over: np.ndarray | None = None) -> ProductVerdict:
     """The end-component check of a Büchi run (``GF target``; SPEC §4 eq. 4) by
     :func:`check_product_controller` on :func:`buchi_automaton`.
@@ -446,7 +475,8 @@ def check_buchi_by_end_components(abstraction: Abstraction, target_mask: np.ndar
     means the automaton has read x's label, so q ∈ R(·, x) (the same for every q here): the
     claimed states are ``{(x, q) : x claimed, q a possible reading of x}``, and the controller is
     ``input_product[q, x] = controller_table[x]`` for every q. That set is closed under the
-    product's successors iff the claimed cells are closed under Fo.
+    product's successors iff the claimed cells are closed under Fo. ``claimed_cells=None``
+    claims the cells with an input.
     """
     a = abstraction
     bu = np.asarray(a.b_under if target_mask is None else target_mask, dtype=bool)
@@ -454,13 +484,13 @@ def check_buchi_by_end_components(abstraction: Abstraction, target_mask: np.ndar
           else np.asarray(target_over, dtype=bool)) | bu
     valid = np.asarray(a.valid, dtype=bool)
     masks = np.stack([~bu & valid, bo & valid])           # v = 0: not target, v = 1: target
-    cells = np.asarray(claimed_cells, dtype=bool)
     table = np.asarray(controller_table, dtype=np.int64)
+    cells = table >= 0 if claimed_cells is None else np.asarray(claimed_cells, dtype=bool)
     claimed = np.stack([cells & (masks[0] | ~valid), cells & masks[1]])
     return check_product_controller(a, buchi_automaton(), masks, np.stack([table, table]),
                                     claimed)
 
 
-__all__ = ["CONDITIONS", "SHOW", "SINK", "ProductVerdict", "buchi_automaton",
+__all__ = ["CONDITIONS", "SHOW", "SINK", "MDPGraph", "ProductVerdict", "buchi_automaton",
            "check_buchi_by_end_components", "check_product_controller",
            "maximal_end_components", "resolutions"]
