@@ -216,7 +216,7 @@ def test_robot_buchi_controller_and_a_flipped_input():
     assert not v.ok and v.condition == "closure" and v.state[0] == flipped[0]
     # flips that stay inside W̲: the verdict agrees with the rank checker's
     rng = np.random.default_rng(7)
-    seen = 0
+    seen, passed = 0, 0
     for x in rng.permutation(np.flatnonzero(w)):
         for u in range(a.n_inputs):
             p = int(x) * a.n_inputs + u
@@ -224,11 +224,12 @@ def test_robot_buchi_controller_and_a_flipped_input():
                 continue
             t2 = table.copy()
             t2[x] = u
-            assert buchi(a, t2, w).ok == rank_verdict(a, t2, w)[0]
-            seen += 1
-        if seen >= 12:
+            ok = buchi(a, t2, w).ok
+            assert ok == rank_verdict(a, t2, w)[0]
+            seen, passed = seen + 1, passed + ok
+        if seen >= 60:
             break
-    assert seen
+    assert 0 < passed < seen          # on all 904 such flips: 388 pass, 516 refused
 
 
 # -- cross-tests on random games ---------------------------------------------------------------

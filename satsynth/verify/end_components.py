@@ -102,9 +102,9 @@ def resolutions(automaton: ParityAutomaton, valuation_masks: np.ndarray) -> np.n
     masks = np.asarray(valuation_masks, dtype=bool)
     Q = automaton.n_states
     R = np.zeros((Q, Q, masks.shape[1]), dtype=bool)
-    for q in range(Q):
-        for v in range(automaton.n_valuations):
-            R[q, automaton.step(q, v)] |= masks[v]
+    for v in np.flatnonzero(masks.any(axis=1)):            # the valuations some cell carries
+        for q in range(Q):
+            R[q, automaton.step(q, int(v))] |= masks[v]
     return R
 
 
