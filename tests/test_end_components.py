@@ -351,7 +351,9 @@ def brute_force(a, aut, masks, inp, cl):
 def test_parity_agrees_with_a_brute_force():
     rng = np.random.default_rng(5)
     outcomes = {None: 0, "domain": 0, "closure": 0, "end component": 0, "empty": 0}
-    for _ in range(300):
+    for _ in range(2000):               # until every outcome has been seen often enough
+        if min(outcomes[k] for k in (None, "closure", "end component")) >= 25:
+            break
         a = random_abstraction(rng, "finite", dims=(int(rng.integers(2, 5)),),
                                n_inputs=int(rng.integers(1, 3)), p_removed=0.05)
         Q = int(rng.integers(1, 4))
@@ -362,6 +364,10 @@ def test_parity_agrees_with_a_brute_force():
         masks = rng.random((1 << n_aps, a.n_cells)) < 0.4
         masks[rng.integers(0, 1 << n_aps, size=a.n_cells), np.arange(a.n_cells)] = True
         inp = rng.integers(-1, a.n_inputs, size=(Q, a.n_cells))
+        safe = ~a.f_over.sink.reshape(a.n_cells, a.n_inputs)
+        for q, x in zip(*np.nonzero(inp >= 0)):   # mostly an input that avoids φ, if any
+            if safe[x].any() and rng.random() < 0.9:
+                inp[q, x] = rng.choice(np.flatnonzero(safe[x]))
         cl = (inp >= 0) & (rng.random((Q, a.n_cells)) < 0.9)
         prune = rng.random() < 0.8      # mostly closed claims, so that end components matter
         while prune:
@@ -388,7 +394,7 @@ def test_parity_agrees_with_a_brute_force():
             assert v.losing == len(what) and v.state == what[0]
             assert set(v.end_component) <= set(what)
         outcomes[cond] += 1
-    assert min(outcomes[k] for k in (None, "closure", "end component")) >= 12, outcomes
+    assert min(outcomes[k] for k in (None, "closure", "end component")) >= 20, outcomes
 
 
 def test_bad_shapes_are_refused():
