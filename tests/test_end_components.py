@@ -420,25 +420,25 @@ def test_a_list_relation_built_directly():
     assert not buchi(a, [0, 0], [True, True], target=np.array([True, False])).ok
 
 
-def naive_mecs(n, edges, random, alive):
+def naive_mecs(n, edges, alive):
     """MECs by the definition: mutual reachability in the alive nodes, drop the nodes that break
-    their class (random: an edge out of it or none at all; nature: no edge in it), repeat."""
-    succ = {v: [w for u, w in edges if u == v] for v in range(n)}
+    their class (a required edge out of it, or no edge in it), repeat. ``edges``: (u, w, req)."""
+    succ = {v: [(w, r) for u, w, r in edges if u == v] for v in range(n)}
     alive = set(alive)
     while True:
         reach = {}
         for v in alive:
             seen, todo = {v}, [v]
             while todo:
-                for w in succ[todo.pop()]:
+                for w, _ in succ[todo.pop()]:
                     if w in alive and w not in seen:
                         seen.add(w)
                         todo.append(w)
             reach[v] = seen
         cls = {v: frozenset(w for w in reach[v] if v in reach[w]) for v in alive}
         bad = {v for v in alive
-               if not any(w in cls[v] for w in succ[v])
-               or (random[v] and any(w not in cls[v] for w in succ[v]))}
+               if not any(w in cls[v] for w, _ in succ[v])
+               or any(r and w not in cls[v] for w, r in succ[v])}
         if not bad:
             return set(cls.values())
         alive -= bad
@@ -450,13 +450,15 @@ def test_maximal_end_components_agree_with_the_definition():
     for _ in range(400):
         n = int(rng.integers(1, 13 if rng.random() < 0.7 else 30))
         dens = rng.random() * 0.4
-        edges = [(u, w) for u in range(n) for w in range(n) if rng.random() < dens]
-        random = rng.random(n) < 0.4
+        random = rng.random(n) < 0.3            # every edge required
+        mixed = rng.random(n) < 0.3             # some edges required
+        edges = [(u, w, bool(random[u] or (mixed[u] and rng.random() < 0.5)))
+                 for u in range(n) for w in range(n) if rng.random() < dens]
         alive = rng.random(n) < 0.85
-        g = MDPGraph.from_edges([e[0] for e in edges], [e[1] for e in edges], random,
-                                np.zeros(n, dtype=np.int64))
+        g = MDPGraph.from_edges([e[0] for e in edges], [e[1] for e in edges],
+                                [e[2] for e in edges], np.zeros(n, dtype=np.int64))
         mec = maximal_end_components(g, alive)
         got = {frozenset(np.flatnonzero(mec == c).tolist()) for c in np.unique(mec[mec >= 0])}
-        assert got == naive_mecs(n, edges, random.tolist(), np.flatnonzero(alive).tolist())
+        assert got == naive_mecs(n, edges, np.flatnonzero(alive).tolist())
         found += len(got)
     assert found > 100

@@ -20,6 +20,15 @@ for ``j ∈ Fo ∖ Fu``; with ``Fu = ∅`` nature picks the next cell outright: 
 with the same reachable support, so the end components (ECs) are the same up to that node.
 Intermediate nodes carry no priority; every cycle passes through a product state.
 
+**Compact form** (what is built). An EC holds s iff it holds ``L(x', q)`` for every
+``x' ∈ Fu`` (H(s) or some N(s, j) is in it, and either needs H(s)), and then s may move inside
+it to any ``L(j, q)``, ``j ∈ Fo``, held by it. So H and N are dropped: s gets a *required* edge
+to ``L(x', q)`` for each ``x' ∈ Fu`` and an optional one for each ``j ∈ Fo ∖ Fu`` (all optional
+when ``Fu = ∅``); a random node is a node whose edges are all required, a nature node one with
+none required. An ``L(x', q)`` with one resolution is its successor ``(x', q')`` itself. The
+ECs of the two graphs are the same sets of product states (add H(s) and the N(s, j) of the held
+``L(j, q)`` back: closed, strongly connected), which is all the decision below reads.
+
 **The decision.** Closure first (every successor ``(x', q')`` of every claimed state over all of
 Fo and all of R is claimed, and ``φ ∉ Fo``), so the graph lives on claimed states. For every
 strategy of nature, almost surely the set of nodes seen infinitely often is an EC (a strongly
@@ -33,8 +42,8 @@ contains a state of priority exactly p: it is bad itself. Conversely a MEC of th
 ≤ p with a state of priority p is a bad EC. So for every odd p the MECs of the sub-MDP on the
 product states of priority ≤ p are computed (plus all intermediate nodes), and the bad ones are
 those with a state of priority p. MECs by the classical refinement: SCCs (an iterative Tarjan,
-no recursion), remove random nodes with an edge leaving their SCC and nature nodes with no edge
-inside it, repeat until nothing changes.
+no recursion), remove the nodes with a required edge leaving their SCC or no edge inside it,
+repeat until nothing changes.
 
 **Why this is strong transition fairness** (SPEC §11, W̲). A play is fair if every Fu successor
 of a product state that is left infinitely often is taken infinitely often. A fair play that
@@ -181,15 +190,16 @@ def _scc(ptr: list, idx: list, alive: list, roots: list) -> np.ndarray:
 
 @dataclass
 class MDPGraph:
-    """A graph of nature and random nodes in CSR form (for the product, the MDP of the module
-    docstring, its nodes ``0..S-1`` the product states): ``indices[indptr[v]:indptr[v+1]]``
-    are v's successors and ``src`` the source of every edge."""
+    """A graph in CSR form whose edges are *required* (a random move: all are taken) or optional
+    (nature's choice): ``indices[indptr[v]:indptr[v+1]]`` are v's successors, ``src`` and
+    ``required`` the source and kind of every edge. For the product: the compact MDP of the
+    module docstring, its nodes ``0..S-1`` the product states (priority −1: no priority)."""
 
     indptr: np.ndarray
     indices: np.ndarray
-    src: np.ndarray          # the source of every edge (aligned with indices)
-    random: np.ndarray       # bool per node
-    priority: np.ndarray     # per node; −1 for intermediate nodes
+    src: np.ndarray
+    required: np.ndarray
+    priority: np.ndarray
 
     def __post_init__(self):
         self.ptr_list = self.indptr.tolist()
@@ -199,41 +209,42 @@ class MDPGraph:
         np.cumsum(np.bincount(self.indices, minlength=self.n), out=rptr[1:])
         self.rptr_list = rptr.tolist()          # predecessors: CSR of the reversed edges
         self.rsrc_list = self.src[order].tolist()
-        self.random_list = self.random.tolist()
+        self.rreq_list = self.required[order].tolist()
 
     @staticmethod
-    def from_edges(src, dst, random, priority) -> "MDPGraph":
-        """The graph of the edges ``src[i] → dst[i]`` on ``len(random)`` nodes."""
+    def from_edges(src, dst, required, priority) -> "MDPGraph":
+        """The graph of the edges ``src[i] → dst[i]`` on ``len(priority)`` nodes."""
         src, dst = np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64)
-        n = len(random)
+        n = len(priority)
         order = np.argsort(src, kind="stable")
         indptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
-        return MDPGraph(indptr, dst[order], src[order], np.asarray(random, dtype=bool),
+        return MDPGraph(indptr, dst[order], src[order], np.asarray(required, dtype=bool)[order],
                         np.asarray(priority, dtype=np.int64))
 
     @property
     def n(self) -> int:
         """The number of nodes."""
-        return len(self.random)
+        return len(self.priority)
 
 
 def maximal_end_components(g: MDPGraph, alive0: np.ndarray) -> np.ndarray:
     """The MECs of the sub-MDP on the nodes ``alive0``: a MEC id per node, −1 outside every MEC.
 
-    The refinement of the module docstring: SCCs; then the nodes that break their SCC (a random
-    node with an edge out of it, a nature node with no edge inside it) are removed, with what
-    that drags along inside the SCC (a worklist over the predecessors: random ones go, nature
-    ones go when their last inside edge does); only the SCCs that lost a node are split again.
+    The refinement of the module docstring: SCCs; then the nodes that break their SCC (a
+    required edge out of it, or no edge inside it) are removed, with what that drags along
+    inside the SCC (a worklist over the predecessors: one whose edge to a removed node was
+    required goes, another when its last inside edge does); only the SCCs that lost a node are
+    split again.
     """
     alive = np.asarray(alive0, dtype=bool).copy()
     comp = _scc(g.ptr_list, g.idx_list, alive.tolist(), np.flatnonzero(alive).tolist())
-    rp, rs, rnd = g.rptr_list, g.rsrc_list, g.random_list
+    rp, rs, rq = g.rptr_list, g.rsrc_list, g.rreq_list
     while True:
         internal = alive[g.src] & alive[g.indices] & (comp[g.src] == comp[g.indices])
         n_in = np.bincount(g.src[internal], minlength=g.n)
-        n_out = np.bincount(g.src[~internal], minlength=g.n)
-        bad = alive & ((n_in == 0) | (g.random & (n_out > 0)))
+        n_out = np.bincount(g.src[g.required & ~internal], minlength=g.n)
+        bad = alive & ((n_in == 0) | (n_out > 0))
         if not bad.any():
             return np.where(alive, comp, -1)
         al, cm, nin = alive.tolist(), comp.tolist(), n_in.tolist()
@@ -249,7 +260,7 @@ def maximal_end_components(g: MDPGraph, alive0: np.ndarray) -> np.ndarray:
                 if not al[w] or cm[w] != cm[v]:
                     continue
                 nin[w] -= 1
-                if rnd[w] or nin[w] == 0:
+                if rq[i] or nin[w] == 0:
                     al[w] = False
                     todo.append(w)
         alive = np.asarray(al, dtype=bool)
@@ -258,43 +269,28 @@ def maximal_end_components(g: MDPGraph, alive0: np.ndarray) -> np.ndarray:
         comp = np.where(part, new + int(comp.max()) + 1, comp)
 
 
-def _build(a: Abstraction, R: np.ndarray, xs: np.ndarray, qs: np.ndarray, pairs: np.ndarray,
-           fo: tuple, fu: tuple, pri: np.ndarray, sid) -> MDPGraph:
-    """The graph of the module docstring for the claimed states (closed under Fo and R)."""
-    S, Q, N = len(xs), R.shape[0], a.n_cells
-    fo_s, fo_c = fo
-    fu_s, fu_c = fu
-    lkeys = np.unique(np.r_[fo_c * Q + qs[fo_s], fu_c * Q + qs[fu_s]])   # L(x', q)
-    n_l = len(lkeys)
-
-    def l_of(c: np.ndarray, s: np.ndarray) -> np.ndarray:
-        return S + np.searchsorted(lkeys, c * Q + qs[s])
-
-    has_fu = np.bincount(fu_s, minlength=S) > 0
-    h_node = np.full(S, -1, dtype=np.int64)
-    h_node[has_fu] = S + n_l + np.arange(int(has_fu.sum()))
-    in_fu = np.isin(fo_s * N + fo_c, fu_s * N + fu_c)
-    plain = ~has_fu[fo_s]                                  # Fu = ∅: nature picks the cell
-    extra = ~in_fu & has_fu[fo_s]                          # j ∈ Fo ∖ Fu beside a non-empty Fu
-    n_first = S + n_l + int(has_fu.sum())
-    n_nodes = n_first + int(extra.sum())
-    n_ids = n_first + np.arange(int(extra.sum()))
-    es, ed = [], []
-    es.append(fo_s[plain]); ed.append(l_of(fo_c[plain], fo_s[plain]))
-    hs = np.flatnonzero(has_fu)
-    es.append(hs); ed.append(h_node[hs])
-    es.append(h_node[fu_s]); ed.append(l_of(fu_c, fu_s))
-    xs_e, xc_e = fo_s[extra], fo_c[extra]
-    es += [xs_e, n_ids, n_ids]
-    ed += [n_ids, h_node[xs_e], l_of(xc_e, xs_e)]
+def _build(R: np.ndarray, qs: np.ndarray, fo: tuple, fu: tuple, pri: np.ndarray,
+           sid) -> MDPGraph:
+    """The compact graph of the module docstring for the claimed states (closed under Fo, Fu
+    and R)."""
+    S, Q = len(qs), R.shape[0]
+    n = max(int(fo[1].max(initial=0)), int(fu[1].max(initial=0))) + 1
+    fu_keys = fu[0] * n + fu[1]
+    keys = np.unique(np.r_[fo[0] * n + fo[1], fu_keys])  # (state, successor cell), Fo ∪ Fu
+    e_s, e_c = keys // n, keys % n
+    required = np.isin(keys, fu_keys)
+    q = qs[e_s]
+    many = R[q, :, e_c].sum(axis=1) > 1                    # more than one resolution: L(x', q)
+    lkeys = np.unique(e_c[many] * Q + q[many])
+    dst = np.empty(len(keys), dtype=np.int64)
+    dst[many] = S + np.searchsorted(lkeys, e_c[many] * Q + q[many])
+    dst[~many] = sid(e_c[~many], R[q[~many], :, e_c[~many]].argmax(axis=1))
     lx, lq = lkeys // Q, lkeys % Q
     li, lq2 = np.nonzero(R[lq, :, lx])                     # L(x', q) → (x', q')
-    es.append(S + li); ed.append(sid(lx[li], lq2))
-    random = np.zeros(n_nodes, dtype=bool)
-    random[S + n_l:] = True
-    priority = np.full(n_nodes, -1, dtype=np.int64)
-    priority[:S] = pri
-    return MDPGraph.from_edges(np.concatenate(es), np.concatenate(ed), random, priority)
+    src = np.r_[e_s, S + li]
+    req = np.r_[required, np.zeros(len(li), dtype=bool)]
+    priority = np.r_[pri, np.full(len(lkeys), -1, dtype=np.int64)]
+    return MDPGraph.from_edges(src, np.r_[dst, sid(lx[li], lq2)], req, priority)
 
 
 def _reverse_reach(g: MDPGraph, targets: np.ndarray) -> np.ndarray:
@@ -412,7 +408,7 @@ def check_product_controller(abstraction: Abstraction, automaton: ParityAutomato
         return np.searchsorted(sidx, x * Q + q)
 
     pri = np.asarray(A.priority, dtype=np.int64)[qs]
-    g = _build(a, R, xs, qs, pairs, fo, fu, pri, sid)
+    g = _build(R, qs, fo, fu, pri, sid)
     counts: dict = {"states": len(sidx), "nodes": g.n, "edges": len(g.indices), "ecs": {}}
     bad_nodes = np.zeros(g.n, dtype=bool)
     ec_of = np.full(g.n, -1, dtype=np.int64)
