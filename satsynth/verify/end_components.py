@@ -56,8 +56,7 @@ W̲ is accepted", and on the system every Fu successor has probability at least 
 every run is fair. (Fairness is per product state, the pair the controller with memory uses.)
 The resolution of q' is nature's choice, as SPEC §11 asks of W̲.
 
-:func:`check_buchi_by_end_components` runs the same function for a Büchi run: the automaton
-``{1, 2}`` over one proposition ``target`` (module docstring of that function).
+:func:`check_buchi_by_end_components` runs the same check for a Büchi run (automaton ``{1, 2}``).
 """
 from __future__ import annotations
 
@@ -117,10 +116,17 @@ def resolutions(automaton: ParityAutomaton, valuation_masks: np.ndarray) -> np.n
     return R
 
 
+def _unique(a: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of ``a`` (a sort: numpy's hashing unique is slower here)."""
+    a = np.sort(np.asarray(a, dtype=np.int64))
+    return a[np.r_[True, a[1:] != a[:-1]]] if len(a) else a
+
+
 def _successors(rel: Relation, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(state positions, cells), sorted: every successor cell of every state's pair
     ``pairs[i]`` (each pair's edges read once)."""
-    upairs, k = np.unique(pairs, return_inverse=True)
+    upairs = _unique(pairs)
+    k = np.searchsorted(upairs, pairs)
     got = [(np.asarray(p, np.int64), np.asarray(c, np.int64)) for p, c in rel.edges(upairs)]
     p_all = np.concatenate([p for p, _ in got] + [np.zeros(0, np.int64)])
     c_all = np.concatenate([c for _, c in got] + [np.zeros(0, np.int64)])
@@ -264,7 +270,9 @@ def maximal_end_components(g: MDPGraph, alive0: np.ndarray) -> np.ndarray:
                     al[w] = False
                     todo.append(w)
         alive = np.asarray(al, dtype=bool)
-        part = alive & np.isin(comp, np.fromiter(hit, dtype=np.int64))
+        lost = np.zeros(int(comp.max()) + 2, dtype=bool)   # the last entry: comp −1
+        lost[list(hit)] = True
+        part = alive & lost[comp]
         new = _scc(g.ptr_list, g.idx_list, part.tolist(), np.flatnonzero(part).tolist())
         comp = np.where(part, new + int(comp.max()) + 1, comp)
 
@@ -276,12 +284,13 @@ def _build(R: np.ndarray, qs: np.ndarray, fo: tuple, fu: tuple, pri: np.ndarray,
     S, Q = len(qs), R.shape[0]
     n = max(int(fo[1].max(initial=0)), int(fu[1].max(initial=0))) + 1
     fu_keys = fu[0] * n + fu[1]
-    keys = np.unique(np.r_[fo[0] * n + fo[1], fu_keys])  # (state, successor cell), Fo ∪ Fu
+    keys = _unique(np.r_[fo[0] * n + fo[1], fu_keys])     # (state, successor cell), Fo ∪ Fu
     e_s, e_c = keys // n, keys % n
-    required = np.isin(keys, fu_keys)
+    required = np.zeros(len(keys), dtype=bool)
+    required[np.searchsorted(keys, fu_keys)] = True
     q = qs[e_s]
     many = R[q, :, e_c].sum(axis=1) > 1                    # more than one resolution: L(x', q)
-    lkeys = np.unique(e_c[many] * Q + q[many])
+    lkeys = _unique(e_c[many] * Q + q[many])
     dst = np.empty(len(keys), dtype=np.int64)
     dst[many] = S + np.searchsorted(lkeys, e_c[many] * Q + q[many])
     dst[~many] = sid(e_c[~many], R[q[~many], :, e_c[~many]].argmax(axis=1))
@@ -310,9 +319,7 @@ def _reverse_reach(g: MDPGraph, targets: np.ndarray) -> np.ndarray:
 
 def _path(g: MDPGraph, start: int, targets: np.ndarray) -> list[int]:
     """A shortest path (node ids) from ``start`` to a node of ``targets`` (breadth first)."""
-    parent = {start: -1}
-    frontier = [start]
-    tl = targets.tolist()
+    parent, frontier, tl = {start: -1}, [start], targets.tolist()
     while frontier:
         nxt = []
         for v in frontier:
@@ -417,7 +424,7 @@ def check_product_controller(abstraction: Abstraction, automaton: ParityAutomato
         if not (pri == p).any():
             continue
         mec = maximal_end_components(g, g.priority <= p)
-        ids = np.unique(mec[mec >= 0])
+        ids = _unique(mec[mec >= 0])
         top = np.full(len(ids), -1, dtype=np.int64)
         np.maximum.at(top, np.searchsorted(ids, mec[mec >= 0]), g.priority[mec >= 0])
         bad_ids = ids[top == p]
