@@ -18,9 +18,10 @@ from satsynth.abstraction.relation import ListRelation
 from satsynth.model.automata.parity import ParityAutomaton
 from satsynth.verify.check_conditions import evaluate
 from satsynth.verify.check_ranks import attractor_ranks
-from satsynth.verify.end_components import (SINK, buchi_automaton,
+from satsynth.verify.end_components import (SINK, MDPGraph, buchi_automaton,
                                             check_buchi_by_end_components,
-                                            check_product_controller, resolutions)
+                                            check_product_controller,
+                                            maximal_end_components, resolutions)
 
 
 def buchi(a, table, cells, target=None, target_over=None):
@@ -95,8 +96,7 @@ def test_an_input_on_a_losing_state_is_refused():
     # can only loop outside the target makes that state claimed, and it loses
     a = finite(["l", "t"], ["u"], {("l", "u"): ["l"], ("t", "u"): ["t"]},
                {("l", "u"): ["l"], ("t", "u"): ["t"]}, ["t"])
-    table = np.array([0, 0])
-    v = buchi(a, table, table >= 0)
+    v = check_buchi_by_end_components(a, None, np.array([0, 0]))   # claimed: has an input
     assert not v.ok and v.condition == "end component" and v.state == (0, 0)
     assert v.end_component == [(0, 0)] and v.losing == 1
     assert buchi(a, [-1, 0], [False, True]).ok
@@ -216,7 +216,7 @@ def test_robot_buchi_controller_and_a_flipped_input():
     assert not v.ok and v.condition == "closure" and v.state[0] == flipped[0]
     # flips that stay inside W̲: the verdict agrees with the rank checker's
     rng = np.random.default_rng(7)
-    seen = 0
+    seen, passed = 0, 0
     for x in rng.permutation(np.flatnonzero(w)):
         for u in range(a.n_inputs):
             p = int(x) * a.n_inputs + u
@@ -224,11 +224,12 @@ def test_robot_buchi_controller_and_a_flipped_input():
                 continue
             t2 = table.copy()
             t2[x] = u
-            assert buchi(a, t2, w).ok == rank_verdict(a, t2, w)[0]
-            seen += 1
-        if seen >= 12:
+            ok = buchi(a, t2, w).ok
+            assert ok == rank_verdict(a, t2, w)[0]
+            seen, passed = seen + 1, passed + ok
+        if seen >= 60:
             break
-    assert seen
+    assert 0 < passed < seen          # on all 904 such flips: 388 pass, 516 refused
 
 
 # -- cross-tests on random games ---------------------------------------------------------------
@@ -350,7 +351,9 @@ def brute_force(a, aut, masks, inp, cl):
 def test_parity_agrees_with_a_brute_force():
     rng = np.random.default_rng(5)
     outcomes = {None: 0, "domain": 0, "closure": 0, "end component": 0, "empty": 0}
-    for _ in range(300):
+    for _ in range(2000):               # until every outcome has been seen often enough
+        if min(outcomes[k] for k in (None, "closure", "end component")) >= 25:
+            break
         a = random_abstraction(rng, "finite", dims=(int(rng.integers(2, 5)),),
                                n_inputs=int(rng.integers(1, 3)), p_removed=0.05)
         Q = int(rng.integers(1, 4))
@@ -361,6 +364,10 @@ def test_parity_agrees_with_a_brute_force():
         masks = rng.random((1 << n_aps, a.n_cells)) < 0.4
         masks[rng.integers(0, 1 << n_aps, size=a.n_cells), np.arange(a.n_cells)] = True
         inp = rng.integers(-1, a.n_inputs, size=(Q, a.n_cells))
+        safe = ~a.f_over.sink.reshape(a.n_cells, a.n_inputs)
+        for q, x in zip(*np.nonzero(inp >= 0)):   # mostly an input that avoids φ, if any
+            if safe[x].any() and rng.random() < 0.9:
+                inp[q, x] = rng.choice(np.flatnonzero(safe[x]))
         cl = (inp >= 0) & (rng.random((Q, a.n_cells)) < 0.9)
         prune = rng.random() < 0.8      # mostly closed claims, so that end components matter
         while prune:
@@ -387,7 +394,7 @@ def test_parity_agrees_with_a_brute_force():
             assert v.losing == len(what) and v.state == what[0]
             assert set(v.end_component) <= set(what)
         outcomes[cond] += 1
-    assert min(outcomes[k] for k in (None, "closure", "end component")) >= 12, outcomes
+    assert min(outcomes[k] for k in (None, "closure", "end component")) >= 20, outcomes
 
 
 def test_bad_shapes_are_refused():
@@ -411,3 +418,47 @@ def test_a_list_relation_built_directly():
                     fo, fu)
     assert buchi(a, [0, 0], [True, True]).ok
     assert not buchi(a, [0, 0], [True, True], target=np.array([True, False])).ok
+
+
+def naive_mecs(n, edges, alive):
+    """MECs by the definition: mutual reachability in the alive nodes, drop the nodes that break
+    their class (a required edge out of it, or no edge in it), repeat. ``edges``: (u, w, req)."""
+    succ = {v: [(w, r) for u, w, r in edges if u == v] for v in range(n)}
+    alive = set(alive)
+    while True:
+        reach = {}
+        for v in alive:
+            seen, todo = {v}, [v]
+            while todo:
+                for w, _ in succ[todo.pop()]:
+                    if w in alive and w not in seen:
+                        seen.add(w)
+                        todo.append(w)
+            reach[v] = seen
+        cls = {v: frozenset(w for w in reach[v] if v in reach[w]) for v in alive}
+        bad = {v for v in alive
+               if not any(w in cls[v] for w, _ in succ[v])
+               or any(r and w not in cls[v] for w, r in succ[v])}
+        if not bad:
+            return set(cls.values())
+        alive -= bad
+
+
+def test_maximal_end_components_agree_with_the_definition():
+    rng = np.random.default_rng(3)
+    found = 0
+    for _ in range(400):
+        n = int(rng.integers(1, 13 if rng.random() < 0.7 else 30))
+        dens = rng.random() * 0.4
+        random = rng.random(n) < 0.3            # every edge required
+        mixed = rng.random(n) < 0.3             # some edges required
+        edges = [(u, w, bool(random[u] or (mixed[u] and rng.random() < 0.5)))
+                 for u in range(n) for w in range(n) if rng.random() < dens]
+        alive = rng.random(n) < 0.85
+        g = MDPGraph.from_edges([e[0] for e in edges], [e[1] for e in edges],
+                                [e[2] for e in edges], np.zeros(n, dtype=np.int64))
+        mec = maximal_end_components(g, alive)
+        got = {frozenset(np.flatnonzero(mec == c).tolist()) for c in np.unique(mec[mec >= 0])}
+        assert got == naive_mecs(n, edges, np.flatnonzero(alive).tolist())
+        found += len(got)
+    assert found > 100

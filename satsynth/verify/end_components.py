@@ -20,6 +20,15 @@ for ``j ∈ Fo ∖ Fu``; with ``Fu = ∅`` nature picks the next cell outright: 
 with the same reachable support, so the end components (ECs) are the same up to that node.
 Intermediate nodes carry no priority; every cycle passes through a product state.
 
+**Compact form** (what is built). An EC holds s iff it holds ``L(x', q)`` for every
+``x' ∈ Fu`` (H(s) or some N(s, j) is in it, and either needs H(s)), and then s may move inside
+it to any ``L(j, q)``, ``j ∈ Fo``, held by it. So H and N are dropped: s gets a *required* edge
+to ``L(x', q)`` for each ``x' ∈ Fu`` and an optional one for each ``j ∈ Fo ∖ Fu`` (all optional
+when ``Fu = ∅``); a random node is a node whose edges are all required, a nature node one with
+none required. An ``L(x', q)`` with one resolution is its successor ``(x', q')`` itself. The
+ECs of the two graphs are the same sets of product states (add H(s) and the N(s, j) of the held
+``L(j, q)`` back: closed, strongly connected), which is all the decision below reads.
+
 **The decision.** Closure first (every successor ``(x', q')`` of every claimed state over all of
 Fo and all of R is claimed, and ``φ ∉ Fo``), so the graph lives on claimed states. For every
 strategy of nature, almost surely the set of nodes seen infinitely often is an EC (a strongly
@@ -33,8 +42,8 @@ contains a state of priority exactly p: it is bad itself. Conversely a MEC of th
 ≤ p with a state of priority p is a bad EC. So for every odd p the MECs of the sub-MDP on the
 product states of priority ≤ p are computed (plus all intermediate nodes), and the bad ones are
 those with a state of priority p. MECs by the classical refinement: SCCs (an iterative Tarjan,
-no recursion), remove random nodes with an edge leaving their SCC and nature nodes with no edge
-inside it, repeat until nothing changes.
+no recursion), remove the nodes with a required edge leaving their SCC or no edge inside it,
+repeat until nothing changes.
 
 **Why this is strong transition fairness** (SPEC §11, W̲). A play is fair if every Fu successor
 of a product state that is left infinitely often is taken infinitely often. A fair play that
@@ -47,8 +56,7 @@ W̲ is accepted", and on the system every Fu successor has probability at least 
 every run is fair. (Fairness is per product state, the pair the controller with memory uses.)
 The resolution of q' is nature's choice, as SPEC §11 asks of W̲.
 
-:func:`check_buchi_by_end_components` runs the same function for a Büchi run: the automaton
-``{1, 2}`` over one proposition ``target`` (module docstring of that function).
+:func:`check_buchi_by_end_components` runs the same check for a Büchi run (automaton ``{1, 2}``).
 """
 from __future__ import annotations
 
@@ -102,44 +110,45 @@ def resolutions(automaton: ParityAutomaton, valuation_masks: np.ndarray) -> np.n
     masks = np.asarray(valuation_masks, dtype=bool)
     Q = automaton.n_states
     R = np.zeros((Q, Q, masks.shape[1]), dtype=bool)
-    for q in range(Q):
-        for v in range(automaton.n_valuations):
-            R[q, automaton.step(q, v)] |= masks[v]
+    for v in np.flatnonzero(masks.any(axis=1)):            # the valuations some cell carries
+        for q in range(Q):
+            R[q, automaton.step(q, int(v))] |= masks[v]
     return R
 
 
-def _csr_of(rel: Relation, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Successor cells of the sorted distinct ``pairs``: (indptr over positions, cells)."""
-    ps, cs = [], []
-    for p, c in rel.edges(pairs):
-        ps.append(np.asarray(p, dtype=np.int64))
-        cs.append(np.asarray(c, dtype=np.int64))
-    p_all = np.concatenate(ps) if ps else np.zeros(0, np.int64)
-    c_all = np.concatenate(cs) if cs else np.zeros(0, np.int64)
-    pos = np.searchsorted(pairs, p_all)
-    order = np.lexsort((c_all, pos))
-    indptr = np.zeros(len(pairs) + 1, dtype=np.int64)
-    np.cumsum(np.bincount(pos, minlength=len(pairs)), out=indptr[1:])
-    return indptr, c_all[order]
+def _unique(a: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of ``a`` (a sort: numpy's hashing unique is slower here)."""
+    a = np.sort(np.asarray(a, dtype=np.int64))
+    return a[np.r_[True, a[1:] != a[:-1]]] if len(a) else a
 
 
-def _per_state(indptr: np.ndarray, cells: np.ndarray, k: np.ndarray):
-    """(state positions, cells): the successor cells of each state, state ``i`` using row k[i]."""
+def _successors(rel: Relation, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(state positions, cells), sorted: every successor cell of every state's pair
+    ``pairs[i]`` (each pair's edges read once)."""
+    upairs = _unique(pairs)
+    k = np.searchsorted(upairs, pairs)
+    got = [(np.asarray(p, np.int64), np.asarray(c, np.int64)) for p, c in rel.edges(upairs)]
+    p_all = np.concatenate([p for p, _ in got] + [np.zeros(0, np.int64)])
+    c_all = np.concatenate([c for _, c in got] + [np.zeros(0, np.int64)])
+    pos = np.searchsorted(upairs, p_all)
+    cells = c_all[np.lexsort((c_all, pos))]
+    indptr = np.zeros(len(upairs) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(pos, minlength=len(upairs)), out=indptr[1:])
     starts, lens = indptr[k], indptr[k + 1] - indptr[k]
-    total = int(lens.sum())
-    offs = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(total)
+    offs = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(int(lens.sum()))
     return np.repeat(np.arange(len(k)), lens), cells[offs]
 
 
-def _scc(ptr: list, idx: list, alive: list) -> np.ndarray:
-    """Strongly connected components of the graph on the ``alive`` nodes (Tarjan, iterative):
-    a component id per node, −1 for dead ones."""
+def _scc(ptr: list, idx: list, alive: list, roots: list) -> np.ndarray:
+    """Strongly connected components of the graph on the ``alive`` nodes (Tarjan, iterative),
+    started from ``roots`` (all the alive nodes, or those of one part: then ``alive`` is that
+    part): a component id per node, −1 for nodes not visited."""
     n = len(alive)
     index, low, comp = [-1] * n, [0] * n, [-1] * n
     onstack = [False] * n
     stack: list[int] = []
     counter = ncomp = 0
-    for root in range(n):
+    for root in roots:
         if not alive[root] or index[root] >= 0:
             continue
         index[root] = low[root] = counter
@@ -186,107 +195,131 @@ def _scc(ptr: list, idx: list, alive: list) -> np.ndarray:
 
 
 @dataclass
-class _Graph:
-    """The MDP of the module docstring in CSR form (nodes ``0..S-1`` are the product states)."""
+class MDPGraph:
+    """A graph in CSR form whose edges are *required* (a random move: all are taken) or optional
+    (nature's choice): ``indices[indptr[v]:indptr[v+1]]`` are v's successors, ``src`` and
+    ``required`` the source and kind of every edge. For the product: the compact MDP of the
+    module docstring, its nodes ``0..S-1`` the product states (priority −1: no priority)."""
 
     indptr: np.ndarray
     indices: np.ndarray
-    src: np.ndarray          # the source of every edge (aligned with indices)
-    random: np.ndarray       # bool per node
-    priority: np.ndarray     # per node; −1 for intermediate nodes
+    src: np.ndarray
+    required: np.ndarray
+    priority: np.ndarray
 
     def __post_init__(self):
         self.ptr_list = self.indptr.tolist()
         self.idx_list = self.indices.tolist()
+        order = np.argsort(self.indices, kind="stable")
+        rptr = np.zeros(self.n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(self.indices, minlength=self.n), out=rptr[1:])
+        self.rptr_list = rptr.tolist()          # predecessors: CSR of the reversed edges
+        self.rsrc_list = self.src[order].tolist()
+        self.rreq_list = self.required[order].tolist()
+
+    @staticmethod
+    def from_edges(src, dst, required, priority) -> "MDPGraph":
+        """The graph of the edges ``src[i] → dst[i]`` on ``len(priority)`` nodes."""
+        src, dst = np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64)
+        n = len(priority)
+        order = np.argsort(src, kind="stable")
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+        return MDPGraph(indptr, dst[order], src[order], np.asarray(required, dtype=bool)[order],
+                        np.asarray(priority, dtype=np.int64))
 
     @property
     def n(self) -> int:
-        return len(self.random)
+        """The number of nodes."""
+        return len(self.priority)
 
 
-def maximal_end_components(g: _Graph, alive0: np.ndarray) -> np.ndarray:
-    """The MECs of the sub-MDP on the nodes ``alive0``: a MEC id per node, −1 outside every MEC
-    (the refinement of the module docstring)."""
+def maximal_end_components(g: MDPGraph, alive0: np.ndarray) -> np.ndarray:
+    """The MECs of the sub-MDP on the nodes ``alive0``: a MEC id per node, −1 outside every MEC.
+
+    The refinement of the module docstring: SCCs; then the nodes that break their SCC (a
+    required edge out of it, or no edge inside it) are removed, with what that drags along
+    inside the SCC (a worklist over the predecessors: one whose edge to a removed node was
+    required goes, another when its last inside edge does); only the SCCs that lost a node are
+    split again.
+    """
     alive = np.asarray(alive0, dtype=bool).copy()
+    comp = _scc(g.ptr_list, g.idx_list, alive.tolist(), np.flatnonzero(alive).tolist())
+    rp, rs, rq = g.rptr_list, g.rsrc_list, g.rreq_list
     while True:
-        comp = _scc(g.ptr_list, g.idx_list, alive.tolist())
         internal = alive[g.src] & alive[g.indices] & (comp[g.src] == comp[g.indices])
         n_in = np.bincount(g.src[internal], minlength=g.n)
-        n_out = np.bincount(g.src[~internal], minlength=g.n)
-        bad = alive & np.where(g.random, n_out > 0, n_in == 0)
+        n_out = np.bincount(g.src[g.required & ~internal], minlength=g.n)
+        bad = alive & ((n_in == 0) | (n_out > 0))
         if not bad.any():
             return np.where(alive, comp, -1)
-        alive &= ~bad
+        al, cm, nin = alive.tolist(), comp.tolist(), n_in.tolist()
+        todo = np.flatnonzero(bad).tolist()
+        for v in todo:
+            al[v] = False
+        hit = set()
+        while todo:
+            v = todo.pop()
+            hit.add(cm[v])
+            for i in range(rp[v], rp[v + 1]):
+                w = rs[i]
+                if not al[w] or cm[w] != cm[v]:
+                    continue
+                nin[w] -= 1
+                if rq[i] or nin[w] == 0:
+                    al[w] = False
+                    todo.append(w)
+        alive = np.asarray(al, dtype=bool)
+        lost = np.zeros(int(comp.max()) + 2, dtype=bool)   # the last entry: comp −1
+        lost[list(hit)] = True
+        part = alive & lost[comp]
+        new = _scc(g.ptr_list, g.idx_list, part.tolist(), np.flatnonzero(part).tolist())
+        comp = np.where(part, new + int(comp.max()) + 1, comp)
 
 
-def _build(a: Abstraction, R: np.ndarray, xs: np.ndarray, qs: np.ndarray, pairs: np.ndarray,
-           fo: tuple, fu: tuple, pri: np.ndarray, sid) -> _Graph:
-    """The graph of the module docstring for the claimed states (closed under Fo and R)."""
-    S, Q, N = len(xs), R.shape[0], a.n_cells
-    fo_s, fo_c = fo
-    fu_s, fu_c = fu
-    lkeys = np.unique(np.r_[fo_c * Q + qs[fo_s], fu_c * Q + qs[fu_s]])   # L(x', q)
-    n_l = len(lkeys)
-
-    def l_of(c: np.ndarray, s: np.ndarray) -> np.ndarray:
-        return S + np.searchsorted(lkeys, c * Q + qs[s])
-
-    has_fu = np.bincount(fu_s, minlength=S) > 0
-    h_node = np.full(S, -1, dtype=np.int64)
-    h_node[has_fu] = S + n_l + np.arange(int(has_fu.sum()))
-    in_fu = np.isin(fo_s * N + fo_c, fu_s * N + fu_c)
-    plain = ~has_fu[fo_s]                                  # Fu = ∅: nature picks the cell
-    extra = ~in_fu & has_fu[fo_s]                          # j ∈ Fo ∖ Fu beside a non-empty Fu
-    n_first = S + n_l + int(has_fu.sum())
-    n_nodes = n_first + int(extra.sum())
-    n_ids = n_first + np.arange(int(extra.sum()))
-    es, ed = [], []
-    es.append(fo_s[plain]); ed.append(l_of(fo_c[plain], fo_s[plain]))
-    hs = np.flatnonzero(has_fu)
-    es.append(hs); ed.append(h_node[hs])
-    es.append(h_node[fu_s]); ed.append(l_of(fu_c, fu_s))
-    xs_e, xc_e = fo_s[extra], fo_c[extra]
-    es += [xs_e, n_ids, n_ids]
-    ed += [n_ids, h_node[xs_e], l_of(xc_e, xs_e)]
+def _build(R: np.ndarray, qs: np.ndarray, fo: tuple, fu: tuple, pri: np.ndarray,
+           sid) -> MDPGraph:
+    """The compact graph of the module docstring for the claimed states (closed under Fo, Fu
+    and R)."""
+    S, Q = len(qs), R.shape[0]
+    n = max(int(fo[1].max(initial=0)), int(fu[1].max(initial=0))) + 1
+    fu_keys = fu[0] * n + fu[1]
+    keys = _unique(np.r_[fo[0] * n + fo[1], fu_keys])     # (state, successor cell), Fo ∪ Fu
+    e_s, e_c = keys // n, keys % n
+    required = np.zeros(len(keys), dtype=bool)
+    required[np.searchsorted(keys, fu_keys)] = True
+    q = qs[e_s]
+    many = R[q, :, e_c].sum(axis=1) > 1                    # more than one resolution: L(x', q)
+    lkeys = _unique(e_c[many] * Q + q[many])
+    dst = np.empty(len(keys), dtype=np.int64)
+    dst[many] = S + np.searchsorted(lkeys, e_c[many] * Q + q[many])
+    dst[~many] = sid(e_c[~many], R[q[~many], :, e_c[~many]].argmax(axis=1))
     lx, lq = lkeys // Q, lkeys % Q
     li, lq2 = np.nonzero(R[lq, :, lx])                     # L(x', q) → (x', q')
-    es.append(S + li); ed.append(sid(lx[li], lq2))
-    src = np.concatenate(es).astype(np.int64)
-    dst = np.concatenate(ed).astype(np.int64)
-    order = np.argsort(src, kind="stable")
-    indptr = np.zeros(n_nodes + 1, dtype=np.int64)
-    np.cumsum(np.bincount(src, minlength=n_nodes), out=indptr[1:])
-    random = np.zeros(n_nodes, dtype=bool)
-    random[S + n_l:] = True
-    priority = np.full(n_nodes, -1, dtype=np.int64)
-    priority[:S] = pri
-    return _Graph(indptr, dst[order], src[order], random, priority)
+    src = np.r_[e_s, S + li]
+    req = np.r_[required, np.zeros(len(li), dtype=bool)]
+    priority = np.r_[pri, np.full(len(lkeys), -1, dtype=np.int64)]
+    return MDPGraph.from_edges(src, np.r_[dst, sid(lx[li], lq2)], req, priority)
 
 
-def _reverse_reach(g: _Graph, targets: np.ndarray) -> np.ndarray:
+def _reverse_reach(g: MDPGraph, targets: np.ndarray) -> np.ndarray:
     """Nodes with a path to some node of ``targets`` (bool mask)."""
-    order = np.argsort(g.indices, kind="stable")
-    rptr = np.zeros(g.n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(g.indices, minlength=g.n), out=rptr[1:])
-    rsrc = g.src[order].tolist()
-    rp = rptr.tolist()
+    rp, rs = g.rptr_list, g.rsrc_list
     seen = targets.tolist()
     todo = np.flatnonzero(targets).tolist()
     while todo:
         v = todo.pop()
         for i in range(rp[v], rp[v + 1]):
-            w = rsrc[i]
+            w = rs[i]
             if not seen[w]:
                 seen[w] = True
                 todo.append(w)
     return np.asarray(seen, dtype=bool)
 
 
-def _path(g: _Graph, start: int, targets: np.ndarray) -> list[int]:
+def _path(g: MDPGraph, start: int, targets: np.ndarray) -> list[int]:
     """A shortest path (node ids) from ``start`` to a node of ``targets`` (breadth first)."""
-    parent = {start: -1}
-    frontier = [start]
-    tl = targets.tolist()
+    parent, frontier, tl = {start: -1}, [start], targets.tolist()
     while frontier:
         nxt = []
         for v in frontier:
@@ -306,7 +339,7 @@ def _path(g: _Graph, start: int, targets: np.ndarray) -> list[int]:
 
 def check_product_controller(abstraction: Abstraction, automaton: ParityAutomaton,
                              valuation_masks: np.ndarray, input_product: np.ndarray,
-                             claimed: np.ndarray) -> ProductVerdict:
+                             claimed: np.ndarray | None = None) -> ProductVerdict:
     """Does the controller ``input_product[q, x]`` (−1: no input) win almost surely, under strong
     transition fairness, from every claimed product state (``claimed[q, x]``)? (module docstring)
 
@@ -314,13 +347,14 @@ def check_product_controller(abstraction: Abstraction, automaton: ParityAutomato
     *domain* (every claimed state is a state of the abstraction with an input), *closure* (φ ∉
     Fo and every ``(x', q')``, ``x' ∈ Fo``, ``q' ∈ R(q, x')``, claimed), *end component* (no
     bad end component reachable). The first failing state is named; see :class:`ProductVerdict`.
+    ``claimed=None`` claims the states with an input (``check --controller``).
     """
     t0 = time.perf_counter()
     a, A = abstraction, automaton
     N, U, Q = a.n_cells, a.n_inputs, A.n_states
     masks = np.asarray(valuation_masks, dtype=bool)
     inp = np.asarray(input_product, dtype=np.int64)
-    cl = np.asarray(claimed, dtype=bool)
+    cl = inp >= 0 if claimed is None else np.asarray(claimed, dtype=bool)
     for what, arr, shape in (("valuation_masks", masks, (A.n_valuations, N)),
                              ("input_product", inp, (Q, N)), ("claimed", cl, (Q, N))):
         if arr.shape != shape:
@@ -353,10 +387,7 @@ def check_product_controller(abstraction: Abstraction, automaton: ParityAutomato
                f"input {int(us[i])} does not exist ({U} inputs)")
         return verdict("domain", xs[i], qs[i], why)
     pairs = xs * U + us
-    upairs = np.unique(pairs)
-    k = np.searchsorted(upairs, pairs)
-    fo = _per_state(*_csr_of(a.f_over, upairs), k)
-    fu = _per_state(*_csr_of(a.f_under, upairs), k)
+    fo, fu = _successors(a.f_over, pairs), _successors(a.f_under, pairs)
     R = resolutions(A, masks)
     sink = a.f_over.sink[pairs]
     e_s = np.concatenate([fo[0], fu[0]])                   # Fo and Fu (Fu ⊆ Fo, SPEC §3)
@@ -384,7 +415,7 @@ def check_product_controller(abstraction: Abstraction, automaton: ParityAutomato
         return np.searchsorted(sidx, x * Q + q)
 
     pri = np.asarray(A.priority, dtype=np.int64)[qs]
-    g = _build(a, R, xs, qs, pairs, fo, fu, pri, sid)
+    g = _build(R, qs, fo, fu, pri, sid)
     counts: dict = {"states": len(sidx), "nodes": g.n, "edges": len(g.indices), "ecs": {}}
     bad_nodes = np.zeros(g.n, dtype=bool)
     ec_of = np.full(g.n, -1, dtype=np.int64)
@@ -393,7 +424,7 @@ def check_product_controller(abstraction: Abstraction, automaton: ParityAutomato
         if not (pri == p).any():
             continue
         mec = maximal_end_components(g, g.priority <= p)
-        ids = np.unique(mec[mec >= 0])
+        ids = _unique(mec[mec >= 0])
         top = np.full(len(ids), -1, dtype=np.int64)
         np.maximum.at(top, np.searchsorted(ids, mec[mec >= 0]), g.priority[mec >= 0])
         bad_ids = ids[top == p]
@@ -434,7 +465,8 @@ def buchi_automaton() -> ParityAutomaton:
 
 
 def check_buchi_by_end_components(abstraction: Abstraction, target_mask: np.ndarray | None,
-                                  controller_table: np.ndarray, claimed_cells: np.ndarray,
+                                  controller_table: np.ndarray,
+                                  claimed_cells: np.ndarray | None = None,
                                   target_over: np.ndarray | None = None) -> ProductVerdict:
     """The end-component check of a Büchi run (``GF target``; SPEC §4 eq. 4) by
     :func:`check_product_controller` on :func:`buchi_automaton`.
@@ -446,7 +478,8 @@ def check_buchi_by_end_components(abstraction: Abstraction, target_mask: np.ndar
     means the automaton has read x's label, so q ∈ R(·, x) (the same for every q here): the
     claimed states are ``{(x, q) : x claimed, q a possible reading of x}``, and the controller is
     ``input_product[q, x] = controller_table[x]`` for every q. That set is closed under the
-    product's successors iff the claimed cells are closed under Fo.
+    product's successors iff the claimed cells are closed under Fo. ``claimed_cells=None``
+    claims the cells with an input.
     """
     a = abstraction
     bu = np.asarray(a.b_under if target_mask is None else target_mask, dtype=bool)
@@ -454,13 +487,13 @@ def check_buchi_by_end_components(abstraction: Abstraction, target_mask: np.ndar
           else np.asarray(target_over, dtype=bool)) | bu
     valid = np.asarray(a.valid, dtype=bool)
     masks = np.stack([~bu & valid, bo & valid])           # v = 0: not target, v = 1: target
-    cells = np.asarray(claimed_cells, dtype=bool)
     table = np.asarray(controller_table, dtype=np.int64)
+    cells = table >= 0 if claimed_cells is None else np.asarray(claimed_cells, dtype=bool)
     claimed = np.stack([cells & (masks[0] | ~valid), cells & masks[1]])
     return check_product_controller(a, buchi_automaton(), masks, np.stack([table, table]),
                                     claimed)
 
 
-__all__ = ["CONDITIONS", "SHOW", "SINK", "ProductVerdict", "buchi_automaton",
+__all__ = ["CONDITIONS", "SHOW", "SINK", "MDPGraph", "ProductVerdict", "buchi_automaton",
            "check_buchi_by_end_components", "check_product_controller",
            "maximal_end_components", "resolutions"]
