@@ -215,14 +215,15 @@ def _header(items, where: str) -> dict:
 
 
 def _tables(states: list[RawState], n: int, n_aps: int, cur: Cursor):
-    """dest[q, v] (−1: no edge), edge index per (q, v), and the marks of each edge (the
-    state's and its own); checks determinism and implicit labels."""
+    """dest[q, v] (−1: no edge); per state its edges as (edge, destination, valuations),
+    the missing ones as edge −1; the marks of each edge (the state's and its own). Checks
+    determinism and implicit labels."""
     size = 1 << n_aps
     if n * size > MAX_TABLE:
         raise cur.error(None, f"{n} states × {size} valuations is too large a table",
                         "reduce the automaton")
     dest = np.full((n, size), -1, dtype=np.int64)
-    edge_of = np.full((n, size), -1, dtype=np.int64)
+    groups: list[list[tuple[int, int, np.ndarray]]] = [[] for _ in range(n)]
     marks: list[frozenset[int]] = []
     seen: set[int] = set()
     for st in states:
@@ -249,9 +250,13 @@ def _tables(states: list[RawState], n: int, n_aps: int, cur: Cursor):
                 raise cur.error(e.line, f"state {st.index} has two edges whose labels "
                                 "overlap: a nondeterministic automaton")
             dest[st.index, lab] = e.dest
-            edge_of[st.index, lab] = len(marks)
+            groups[st.index].append((len(marks), e.dest, np.flatnonzero(lab)))
             marks.append((st.marks or frozenset()) | e.marks)
-    return dest, edge_of, marks
+    for q in range(n):
+        missing = np.flatnonzero(dest[q] < 0)
+        if missing.size:
+            groups[q].append((-1, -1, missing))
+    return dest, groups, marks
 
 
 def read_hoa(text: str, where: str = "spec.automaton") -> ParityAutomaton:
@@ -281,12 +286,12 @@ def _read(text: str, where: str) -> ParityAutomaton:
     if hdr["start"][0] >= n:
         raise cur.error(None, f"Start: {hdr['start'][0]}, but States: is {n}",
                         f"start in 0..{n - 1}")
-    dest, edge_of, marks = _tables(states, n, len(aps), cur)
+    dest, groups, marks = _tables(states, n, len(aps), cur)
     names = {s.index: s.name for s in states if s.name}
     state_based = not any(e.marks for s in states for e in s.edges)
     if state_based and acc.kind != "generalized-Buchi":
         return _state_based(aps, hdr["start"][0], dest, states, acc, names)
-    return _product(aps, hdr["start"][0], dest, edge_of, marks, acc, names)
+    return _product(aps, hdr["start"][0], dest.shape[1], groups, marks, acc, names)
 
 
 def _state_based(aps, init, dest, states, acc, names) -> ParityAutomaton:
@@ -304,10 +309,11 @@ def _state_based(aps, init, dest, states, acc, names) -> ParityAutomaton:
     return ParityAutomaton(aps, init, dest, pri, tuple(label))
 
 
-def _product(aps, init, dest, edge_of, marks, acc, names) -> ParityAutomaton:
+def _product(aps, init, size, groups, marks, acc, names) -> ParityAutomaton:
     """Transition-based marks (or a generalized Büchi counter): states (q, memory, colour),
     reachable from the start, numbered in breadth-first order."""
     SINK = (-1, 0, 0)
+    every = np.arange(size)
     step_cache: dict[tuple[int, int], tuple[int, int]] = {}
     m0 = acc.init_memory()
     # the start is seen once: any colour will do; the least used one adds no new level
@@ -320,25 +326,20 @@ def _product(aps, init, dest, edge_of, marks, acc, names) -> ParityAutomaton:
     while i < len(order):
         q, mem, _ = order[i]
         i += 1
-        row = np.zeros(dest.shape[1], dtype=np.int64)
-        if q < 0:
-            keys = [(SINK, np.ones(dest.shape[1], dtype=bool))]
-        else:
-            keys = []
-            for e in np.unique(edge_of[q]):
-                sel = edge_of[q] == e
-                if e < 0:
-                    keys.append((SINK, sel))
-                    continue
-                got = step_cache.get((mem, int(e)))
+        row = np.zeros(size, dtype=np.int64)
+        for e, d, sel in groups[q] if q >= 0 else [(-1, -1, every)]:
+            if e < 0:
+                key = SINK
+            else:
+                got = step_cache.get((mem, e))
                 if got is None:
-                    got = step_cache[(mem, int(e))] = acc.step(mem, marks[e])
-                keys.append(((int(dest[q][sel][0]), got[0], got[1]), sel))
-        for key, sel in keys:
-            if key not in index:
-                index[key] = len(order)
+                    got = step_cache[(mem, e)] = acc.step(mem, marks[e])
+                key = (d, got[0], got[1])
+            k = index.get(key)
+            if k is None:
+                k = index[key] = len(order)
                 order.append(key)
-            row[sel] = index[key]
+            row[sel] = k
         rows.append(row)
     raw = np.array([k[2] for k in order], dtype=np.int64)
     is_sink = np.array([k[0] < 0 for k in order])

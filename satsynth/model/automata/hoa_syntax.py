@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,11 +32,11 @@ _TOKEN = re.compile(r"""
   | (?P<int>[0-9]+)
   | (?P<alias>@[0-9A-Za-z_-]+)
   | (?P<punct>[!&|()\[\]{}])
-""", re.VERBOSE)
+  | (?P<bad>.)
+""", re.VERBOSE | re.DOTALL)
 
 
-@dataclass(frozen=True)
-class Token:
+class Token(NamedTuple):
     """One token: its kind (``header``, ``ident``, ``int``, ``string``, ``alias``, ``punct``,
     ``marker``), its text (a header without its colon, a string without quotes) and line."""
 
@@ -47,36 +48,45 @@ class Token:
 def tokenize(text: str, where: str) -> list[Token]:
     """The tokens of ``text``, comments (nested, as HOA allows) and white space dropped."""
     out: list[Token] = []
-    pos, line, n = 0, 1, len(text)
-    while pos < n:
-        m = _TOKEN.match(text, pos)
-        if m is None:
-            raise SpecError(f"{where}, line {line}", f"unexpected character {text[pos]!r}",
-                            "write HOA v1 (https://adl.github.io/hoaf/)")
-        kind = m.lastgroup or ""
-        if kind == "comment":
-            depth, end = 1, m.end()
-            while depth:
-                nxt = min((i for i in (text.find("/*", end), text.find("*/", end)) if i >= 0),
-                          default=-1)
-                if nxt < 0:
-                    raise SpecError(f"{where}, line {line}", "a comment /* is never closed",
-                                    "close it with */")
-                depth += 1 if text.startswith("/*", nxt) else -1
-                end = nxt + 2
-            line += text.count("\n", pos, end)
-            pos = end
-            continue
-        tok = m.group()
-        if kind == "string":
-            out.append(Token(kind, re.sub(r"\\(.)", r"\1", tok[1:-1]), line))
-        elif kind == "header":
-            out.append(Token(kind, tok[:-1], line))
-        elif kind != "ws":
-            out.append(Token(kind, tok, line))
-        line += tok.count("\n")
-        pos = m.end()
-    return out
+    append = out.append
+    pos, line = 0, 1
+    while True:
+        for m in _TOKEN.finditer(text, pos):
+            kind = m.lastgroup
+            tok = m.group()
+            if kind == "ws":
+                line += tok.count("\n")
+            elif kind == "comment":
+                pos = _comment_end(text, m.start(), where, line)
+                line += text.count("\n", m.start(), pos)
+                break
+            elif kind == "string":
+                append(Token(kind, re.sub(r"\\(.)", r"\1", tok[1:-1], flags=re.DOTALL), line))
+                line += tok.count("\n")
+            elif kind == "header":
+                append(Token(kind, tok[:-1], line))
+            elif kind == "bad":
+                raise SpecError(f"{where}, line {line}", f"unexpected character {tok!r}",
+                                "write HOA v1 (https://adl.github.io/hoaf/)")
+            else:
+                append(Token(kind or "", tok, line))
+        else:
+            return out
+
+
+def _comment_end(text: str, start: int, where: str, line: int) -> int:
+    """The position after the comment (nested) that begins at ``start``."""
+    depth, end = 1, start + 2
+    while depth:
+        opens, closes = text.find("/*", end), text.find("*/", end)
+        if closes < 0:
+            raise SpecError(f"{where}, line {line}", "a comment /* is never closed",
+                            "close it with */")
+        if 0 <= opens < closes:
+            depth, end = depth + 1, opens + 2
+        else:
+            depth, end = depth - 1, closes + 2
+    return end
 
 
 class Cursor:
@@ -274,10 +284,30 @@ def acc_marks(cur: Cursor, n_sets: int) -> frozenset[int]:
     return frozenset(marks)
 
 
+def _cached_label(cur: Cursor, n_aps: int, aliases: dict[str, np.ndarray],
+                  cache: dict[tuple[str, ...], np.ndarray]) -> np.ndarray:
+    """``[label]`` at the cursor; a label seen before (same tokens) is not parsed again."""
+    toks, start = cur.tokens, cur.pos + 1
+    end = start
+    while end < cur.stop and toks[end].text != "]" and toks[end].kind != "marker":
+        end += 1
+    key = tuple(t.text for t in toks[start:end])
+    val = cache.get(key)
+    if val is None or end >= cur.stop:
+        cur.take()
+        val = label_expr(cur, n_aps, aliases)
+        cur.expect("punct", "]")
+        cache[key] = val
+    else:
+        cur.pos = end + 1
+    return val
+
+
 def parse_body(cur: Cursor, n_aps: int, n_sets: int, aliases: dict[str, np.ndarray]
                ) -> list[RawState]:
     """The states of the body up to ``--END--``, which must end the input."""
     states: list[RawState] = []
+    cache: dict[tuple[str, ...], np.ndarray] = {}
     while not cur.at("marker"):
         tok = cur.expect("header", "State", "State: or --END--")
         if cur.at("punct", "["):
@@ -291,9 +321,7 @@ def parse_body(cur: Cursor, n_aps: int, n_sets: int, aliases: dict[str, np.ndarr
             cur.pos -= 1
             label = None
             if cur.at("punct", "["):
-                cur.take()
-                label = label_expr(cur, n_aps, aliases)
-                cur.expect("punct", "]")
+                label = _cached_label(cur, n_aps, aliases, cache)
             dest = cur.integer("a destination state")
             if cur.at("punct", "&"):
                 raise cur.error(cur.peek(), "a universal branch (destination 'a&b'): an "
