@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from automata_lasso import accepts, words
 from satsynth.errors import SpecError
@@ -341,3 +342,15 @@ def test_mangled_files_give_spec_errors_only():
     deep = HEAD + BODY.replace("[0] 1", "[" + "(" * 5000 + "0" + ")" * 5000 + "] 1")
     with pytest.raises(SpecError, match="nested too deeply"):
         read_hoa(deep)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 6), st.integers(0, 3), st.integers(0, 2**32 - 1))
+def test_write_read_round_trip_of_random_automata(n, n_aps, seed):
+    rng = np.random.default_rng(seed)
+    aps = tuple(["a", 'b "q"', "c\\d", "e"][:n_aps])
+    names = tuple(f'state "{k}" \\ {rng.integers(9)}' for k in range(n))
+    a = ParityAutomaton(aps, int(rng.integers(n)), rng.integers(0, n, (n, 1 << n_aps)),
+                        rng.integers(0, 6, n), names)
+    b = read_hoa(write_hoa(a))
+    assert b.same_as(a) and b.names == a.names and b.aps == a.aps
