@@ -271,12 +271,18 @@ def test_2d_targets():
 
 
 def test_point_target():
-    """B = the point (1/2, 1/2): no closure inside it (B̲ = ∅); the closures that meet it are
-    the four cells around it, (1,1) (removed here: id 5 dropped), (2,1), (1,2), (2,2)."""
-    s = make_system(region=([0, 0], [1, 1]), eta=0.25, obstacles=[([0.25, 0.25], [0.5, 0.5])],
-                    inputs=[[0]], noise=([-0.25, -0.25], [0.25, 0.25]),
-                    target=([0.5, 0.5], [0.5, 0.5]), dynamics=["x1", "x2"])
-    bu, bo = s.target_masks()
+    """B = the point (1/2, 1/2) is refused (issue 19, C3: a null set is never visited almost
+    surely, at any η). The exact geometry it used to exercise stays: no closure lies inside
+    the point (B̲ = ∅); the closures that meet it are the four cells around it, (1,1)
+    (removed here: id 5 dropped), (2,1), (1,2), (2,2)."""
+    kw = dict(region=([0, 0], [1, 1]), eta=0.25, obstacles=[([0.25, 0.25], [0.5, 0.5])],
+              inputs=[[0]], noise=([-0.25, -0.25], [0.25, 0.25]), dynamics=["x1", "x2"])
+    with pytest.raises(SpecError, match=r"target.lo\[0\]/target.hi\[0\].*zero width"):
+        make_system(target=([0.5, 0.5], [0.5, 0.5]), **kw)
+    s = make_system(target=([0.5, 0.5], [0.75, 0.75]), **kw)
+    g, half = s.grid, Fr(1, 2)
+    bu = g.box_mask([g.inside_exact(half, half, d) for d in range(2)]) & s.valid_mask()
+    bo = g.box_mask([g.meet_closed_exact(half, half, d) for d in range(2)]) & s.valid_mask()
     assert not bu.any()
     assert set(np.flatnonzero(bo)) == {6, 9, 10}
 
