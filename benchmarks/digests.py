@@ -8,7 +8,8 @@ compares a digest of everything each case wrote:
 
 * ``.npz`` archives: every array's dtype, shape and bytes, and the JSON ``meta`` entry;
 * ``.json`` files: the document with wall/CPU times and memory removed (they are measurements,
-  not results); a run's ``manifest.json`` without the hash of ``summary.json`` (which holds them);
+  not results); a run's ``manifest.json`` with the names of its files, not their hashes (each file is
+  digested on its own; the hashes of ``summary.json`` and ``abstraction.npz`` cover times);
 * other files (DIMACS, AIGER, SMT-LIB2, ``.scs``, PNG): their bytes;
 * stdout: with timings (``0.12s``, ``3.4 ms``) and the crosscheck phase-time table blanked.
 
@@ -147,9 +148,12 @@ def _file_digest(p: Path) -> str:
                 else:
                     h.update(f"{k}:{a.dtype.str}:{a.shape}".encode())
                     h.update(np.ascontiguousarray(a).tobytes())
-    elif p.name == "manifest.json":   # a run's manifest: summary.json's hash covers its times
+    elif p.name == "manifest.json":   # a run's manifest: the files it lists, not their hashes
+        # (each listed file is digested on its own, measurements removed; the hashes of
+        # summary.json and of abstraction.npz, whose meta holds the abstraction's seconds,
+        # change from one run to the next of the same tree)
         d = json.loads(p.read_text())
-        d.get("files", {}).pop("summary.json", None)
+        d["files"] = sorted(d.get("files", {}))
         h.update(json.dumps(_strip(d), sort_keys=True).encode())
     elif p.suffix == ".json":
         h.update(json.dumps(_strip(json.loads(p.read_text())), sort_keys=True).encode())

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from satsynth.model.grid import Grid
+from satsynth.errors import SpecError
 from satsynth.model.system import make_system
 
 
@@ -148,6 +149,11 @@ def test_target_masks_exact(a, b):
     non-dyadic lines: exact rational comparisons needed)."""
     if a > b:
         a, b = b, a
+    if a == b:   # a point target is refused (issue 19, C3): a null set is never visited a.s.
+        with pytest.raises(SpecError, match="zero width"):
+            make_system(region=([-1], [1]), eta=0.1, inputs=[[0]], noise=([-0.1], [0.1]),
+                        target=([a], [b]), dynamics=["x1"])
+        return
     s = make_system(region=([-1], [1]), eta=0.1, inputs=[[0]], noise=([-0.1], [0.1]),
                     target=([a], [b]), dynamics=["x1"])
     g = s.grid
