@@ -87,6 +87,11 @@ class StateSpace:
         """Labels beyond sink/leaveW/target/goal (a product: ``p<k>``), bool per cell state."""
         return {}
 
+    def describe_state(self, state: int, cell: int) -> dict:
+        """State ``state`` (of cell ``cell``) for a report (a product adds its automaton
+        state)."""
+        return self.describe(cell)
+
     def describe(self, cell: int) -> dict:
         """A cell for a report: id, name, and on a grid its index and centre."""
         a = self.abstraction
@@ -146,7 +151,7 @@ class ExplicitModel:
         c = int(self.cells[state])
         if c < 0 or self.space is None:
             return {"state": int(state), "name": self.names[state]}
-        return {"state": int(state), **self.space.describe(c)}
+        return {"state": int(state), **self.space.describe_state(int(state), c)}
 
 
 def _grouped(pairs_e: np.ndarray, cells_e: np.ndarray, pairs: np.ndarray) -> list[np.ndarray]:
@@ -157,7 +162,8 @@ def _grouped(pairs_e: np.ndarray, cells_e: np.ndarray, pairs: np.ndarray) -> lis
     return [ce[s:e] for s, e in zip(cuts, ends)]
 
 
-def _edges(rel, pairs: np.ndarray) -> list[np.ndarray]:
+def edges_by_pair(rel, pairs: np.ndarray) -> list[np.ndarray]:
+    """Per pair of ``pairs`` the array of its successor cells under ``rel``."""
     ps, cs = [], []
     for p, c in rel.edges(pairs):
         ps.append(np.asarray(p, dtype=np.int64))
@@ -201,6 +207,36 @@ def _finish(kind, space: StateSpace, extra: list[str], special_labels: dict[str,
     return m
 
 
+def nature_actions(base: list[int], extra: list[int]) -> list[tuple[list[int], list[int], int,
+                                                                     int | None]]:
+    """Nature's actions of one pair (SPEC §10): ``base`` the states of ``Fu`` (with
+    multiplicity: cells mapped to one state count once each), ``extra`` the distinct states of
+    ``Fo ∖ Fu``. Per action ``(states, counts, total, j)``: uniform over ``Fu ∪ {j}``, the
+    entry of ``states[i]`` being ``counts[i] / total``; ``j = None`` for "j ∈ Fu" (only when Fu
+    has a cell). Actions with the same distribution are returned once."""
+    counts: dict[int, int] = {}
+    for t in base:
+        counts[t] = counts.get(t, 0) + 1
+    b_states = sorted(counts)
+    b_counts = [counts[t] for t in b_states]
+    out: list[tuple[list[int], list[int], int, int | None]] = []
+    seen: set = set()
+    for j in ([None] if base else []) + list(extra):
+        st, ct = b_states, b_counts
+        if j is not None:
+            i = bisect.bisect_left(st, j)
+            if i < len(st) and st[i] == j:
+                ct = ct[:i] + [ct[i] + 1] + ct[i + 1:]
+            else:
+                st, ct = st[:i] + [j] + st[i:], ct[:i] + [1] + ct[i:]
+        key = (tuple(st), tuple(ct))
+        if key in seen:
+            continue
+        seen.add(key)
+        out.append((st, ct, len(base) + (j is not None), j))
+    return out
+
+
 def closed_loop(a: Abstraction, w_under: np.ndarray, allowed: np.ndarray,
                 space: StateSpace | None = None) -> ExplicitModel:
     """The closed-loop MDP of ``(W̲, allowed)`` with nature as the scheduler (module docstring;
@@ -218,7 +254,7 @@ def closed_loop(a: Abstraction, w_under: np.ndarray, allowed: np.ndarray,
     pairs_all = (space.cells[:, None] * U + np.arange(U)[None, :]).reshape(-1)
     keep = A[space.cells].reshape(-1)
     pairs, src = pairs_all[keep], src_states[keep]
-    fo_cells, fu_cells = _edges(a.f_over, pairs), _edges(a.f_under, pairs)
+    fo_cells, fu_cells = edges_by_pair(a.f_over, pairs), edges_by_pair(a.f_under, pairs)
     fo_sink, fu_sink = a.f_over.sink[pairs], a.f_under.sink[pairs]
     code = {SINK_CODE: sink, LEAVE_CODE: leave}
 
@@ -243,27 +279,12 @@ def closed_loop(a: Abstraction, w_under: np.ndarray, allowed: np.ndarray,
         s = int(src[k])
         base = fu_states[k] + ([sink] if fu_sink[k] else [])
         extra = sorted(set(ex_states[k]) | ({sink} if fo_sink[k] and not fu_sink[k] else set()))
-        counts: dict[int, int] = {}
-        for t in base:
-            counts[t] = counts.get(t, 0) + 1
-        u = p % U
-        b_states = sorted(counts)
-        b_counts = [counts[t] for t in b_states]
-        for j in ([None] if base else []) + extra:
-            st, ct = b_states, b_counts
-            if j is not None:
-                i = bisect.bisect_left(st, j)
-                if i < len(st) and st[i] == j:
-                    ct = ct[:i] + [ct[i] + 1] + ct[i + 1:]
-                else:
-                    st, ct = st[:i] + [j] + st[i:], ct[:i] + [1] + ct[i:]
-            key = (tuple(st), tuple(ct))
-            if key in seen[s]:
+        for st, ct, total, j in nature_actions(base, extra):
+            if (tuple(st), tuple(ct)) in seen[s]:
                 continue
-            seen[s].add(key)
-            total = len(base) + (j is not None)
+            seen[s].add((tuple(st), tuple(ct)))
             rows_of[s].append((st, ct, [total] * len(st)))
-            actions.append(f"u{u}" if j is None else f"u{u}_{j}")
+            actions.append(f"u{p % U}" if j is None else f"u{p % U}_{j}")
     for s in (sink, leave):
         rows_of[s].append(([s], [1], [1]))
         actions.append("stay")
@@ -372,4 +393,4 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
                                             else None})
 
 
-__all__ = ["StateSpace", "ExplicitModel", "closed_loop", "interval_mdp", "DEFAULT_DELTA"]
+__all__ = ["StateSpace", "ExplicitModel", "closed_loop", "edges_by_pair", "nature_actions", "interval_mdp", "DEFAULT_DELTA"]
