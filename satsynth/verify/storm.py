@@ -148,21 +148,40 @@ def _show(f: dict) -> str:
 
 def check_closed_loop(m: ExplicitModel, exact: bool = False) -> list[StormVerdict]:
     """The three almost-sure properties on every cell state of the closed loop."""
+    return check_properties(m, BUCHI_PROPERTIES, np.flatnonzero(m.cells >= 0), exact)
+
+
+def product_properties(m: ExplicitModel) -> tuple[str, ...]:
+    """The properties of a product closed loop (:mod:`~satsynth.synthesis.explicit_product`):
+    never φ, never out of W̲_product, and the parity condition as LTL over the priority
+    labels."""
+    return (BUCHI_PROPERTIES[0], BUCHI_PROPERTIES[1], f"Pmin>=1 [{m.info['parity_ltl']}]")
+
+
+def check_product_closed_loop(m: ExplicitModel, exact: bool = False) -> list[StormVerdict]:
+    """:func:`product_properties` on every product state of W̲_product (label ``init``; the
+    reading states are not claimed states)."""
+    return check_properties(m, product_properties(m), np.flatnonzero(m.labels["init"]), exact)
+
+
+def check_properties(m: ExplicitModel, properties, states: np.ndarray,
+                     exact: bool = False) -> list[StormVerdict]:
+    """Each qualitative property (``Pmin>=1 [...]``) of ``properties`` on the ``states`` of the
+    closed loop ``m``, built in memory once."""
     sp = stormpy_module()
     t0 = time.perf_counter()
     model = build(m, "rational" if exact else "float")
     t_build = time.perf_counter() - t0
-    cell_states = np.flatnonzero(m.cells >= 0)
     out = []
-    for text in BUCHI_PROPERTIES:
+    for text in properties:
         t = time.perf_counter()
         prop = sp.parse_properties(text)[0]
         res = sp.model_checking(model, prop, only_initial_states=False)
         true = np.zeros(m.n_states, bool)
         true[list(res.get_truth_values_vector())] = True
-        bad = cell_states[~true[cell_states]]
+        bad = states[~true[states]]
         v = StormVerdict(text + (" (Rational)" if exact else ""), FAILS if len(bad) else HOLDS,
-                         len(cell_states), len(bad), [m.describe(int(s)) for s in bad[:FIRST]],
+                         len(states), len(bad), [m.describe(int(s)) for s in bad[:FIRST]],
                          time.perf_counter() - t,
                          failing_cells=[int(c) for c in m.cells[bad]])
         out.append(v)
@@ -229,5 +248,6 @@ def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray,
     return out
 
 
-__all__ = ["stormpy_module", "build", "check_closed_loop", "check_values", "robust_values",
+__all__ = ["stormpy_module", "build", "check_closed_loop", "check_product_closed_loop",
+           "check_properties", "product_properties", "check_values", "robust_values",
            "StormReport", "StormVerdict", "BUCHI_PROPERTIES", "PRECISION"]
