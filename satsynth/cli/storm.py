@@ -21,7 +21,10 @@ from ..abstraction.core import Abstraction, abstract
 from ..errors import SpecError
 from ..formats import manifest, storm_files
 from ..model.system import System
-from ..synthesis.explicit_models import DEFAULT_DELTA, closed_loop, interval_mdp
+from ..model.automata.parity import ParityAutomaton
+from ..synthesis.explicit_models import DEFAULT_DELTA, ExplicitModel, closed_loop, interval_mdp
+from ..synthesis.explicit_product import closed_loop_product
+from ..synthesis.product_run import labels_of
 from .common import face_decider, load_spec
 from .paths import check_output_file, distinct
 
@@ -41,6 +44,20 @@ class RunModels:
     v_lower: np.ndarray | None
     tolerance: float = 0.0      # step two's stopping tolerance (probability.npz)
     seconds: float = 0.0        # rebuilding the abstraction
+    automaton: ParityAutomaton | None = None     # a product run (SPEC §11): the rest too
+    masks: np.ndarray | None = None              # valuation masks [2^|AP|, cells]
+    w_product: np.ndarray | None = None          # W̲_product [|Q|, cells]
+    input_product: np.ndarray | None = None      # the controller with memory [|Q|, cells]
+
+    def closed_loop(self) -> ExplicitModel:
+        """The closed-loop MDP: on the product states for a product run, else on W̲'s cells."""
+        if self.automaton is None:
+            return closed_loop(self.abstraction, self.w_under, self.allowed)
+        if self.masks is None or self.w_product is None or self.input_product is None:
+            raise SpecError("--run", "a product run without its product arrays",
+                            "rerun `satsynth run`")
+        return closed_loop_product(self.abstraction, self.automaton, self.masks,
+                                   self.w_product, self.input_product)
 
 
 def load_run_models(args, need_v: bool = False) -> RunModels:
@@ -54,6 +71,9 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
     t0 = time.perf_counter()
     a = spec if isinstance(spec, Abstraction) else abstract(
         system or spec, face_decider=face_decider(system or spec, args))
+    name = getattr(spec, "name", None) or run.manifest.get("spec", {}).get("name") or "model"
+    if run.has("automaton.hoa"):
+        return _product_models(str(name), run, spec, a, time.perf_counter() - t0)
     cert, _, _ = run.certificate()
     sets = run.sets()
     w = np.asarray(cert.w_under, bool)
@@ -67,10 +87,34 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
     if need_v and run.has("probability.npz"):
         p = run.probability()
         v, tol = p.v_lower, float(p.tolerance)
-    name = getattr(spec, "name", None) or run.manifest.get("spec", {}).get("name") or "model"
     models = RunModels(str(name), a, system, w, cert.allowed_inputs(a.n_inputs),
                        np.asarray(sets["l_over"], bool), v, tol, time.perf_counter() - t0)
     return models
+
+
+def _product_models(name: str, run, spec, a: Abstraction, seconds: float) -> RunModels:
+    """A product run (SPEC §11): the automaton of ``automaton.hoa``, the spec's labels as
+    valuation masks, W̲_product and ``input_product``."""
+    omega = getattr(spec, "omega", None)
+    if omega is None:
+        raise SpecError("--run", "is a product run (automaton.hoa) but the spec has no [spec] "
+                        "automaton", "give the spec the run was made from")
+    aut = run.automaton()
+    if tuple(aut.aps) != tuple(omega.automaton.aps):
+        raise SpecError(run.where("automaton.hoa"), f"reads the propositions {list(aut.aps)}, "
+                        f"the spec's automaton {list(omega.automaton.aps)}",
+                        "give the spec the run was made from")
+    sets, psets = run.sets(), run.product_sets()
+    wp = np.asarray(psets["w_under_product"], bool)
+    inp = run.controller().input_product
+    if wp.shape != (aut.n_states, a.n_cells) or inp is None or inp.shape != wp.shape:
+        raise SpecError("--run", "its product arrays do not fit the spec's abstraction",
+                        "give the spec the run was made from")
+    masks = labels_of(a, omega).valuation_masks(aut.aps)
+    w = np.asarray(sets["w_under"], bool)
+    return RunModels(name, a, getattr(run, "system", None), w,
+                     np.zeros((a.n_cells, a.n_inputs), bool), np.asarray(sets["l_over"], bool),
+                     None, 0.0, seconds, aut, masks, wp, np.asarray(inp, np.int64))
 
 
 def cmd_export_model(args) -> int:
@@ -92,9 +136,12 @@ def cmd_export_model(args) -> int:
         check_output_file(str(p), "-o", inputs)
     distinct([("-o", p) for p in outs])
     rm = load_run_models(args)
+    if rm.automaton is not None and args.what != "closed-loop":
+        raise SpecError("--what", f"{args.what} is not exported for a product run (SPEC §11 "
+                        "has no step two)", "use --what closed-loop")
     t0 = time.perf_counter()
     if args.what == "closed-loop":
-        m = closed_loop(rm.abstraction, rm.w_under, rm.allowed)
+        m = rm.closed_loop()
     else:
         noise = rm.system.noise_model if rm.system is not None else None
         m = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, args.reference)
@@ -117,14 +164,18 @@ def cmd_check_storm(args) -> int:
     verdicts = []
     stats: dict = {"abstraction_seconds": round(rm.seconds, 3)}
     t0 = time.perf_counter()
-    cl = closed_loop(rm.abstraction, rm.w_under, rm.allowed)
+    cl = rm.closed_loop()
     stats.update({"states": cl.n_states, "choices": cl.n_choices,
                   "transitions": cl.n_transitions,
                   "model_seconds": round(time.perf_counter() - t0, 3)})
     t0 = time.perf_counter()
-    verdicts += storm.check_closed_loop(cl)
+    check_cl = storm.check_closed_loop if rm.automaton is None else \
+        storm.check_product_closed_loop
+    verdicts += check_cl(cl)
     if args.storm_exact:
-        verdicts += storm.check_closed_loop(cl, exact=True)
+        verdicts += check_cl(cl, exact=True)
+    if rm.automaton is not None:
+        stats.update({k: cl.info[k] for k in ("product_states", "reading_states")})
     if rm.v_lower is not None:
         noise = rm.system.noise_model if rm.system is not None else None
         lo = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "merged")

@@ -58,11 +58,18 @@ def _entry_texts(m: ExplicitModel, decimals: bool) -> list[str]:
 
 
 def _header(m: ExplicitModel, spec_name: str, comment: str) -> list[str]:
-    what = ("closed-loop MDP, nature as the scheduler (SPEC §10)" if m.kind == "closed-loop"
+    product = "product_states" in m.info
+    what = ("closed-loop MDP of a product run, nature as the scheduler and the resolver "
+            "(SPEC §10, §11)" if product else
+            "closed-loop MDP, nature as the scheduler (SPEC §10)" if m.kind == "closed-loop"
             else f"interval MDP of step two (SPEC §9), {m.info.get('mode', 'plain')} model")
     lines = [f"{comment} satsynth {what}: {spec_name}",
              f"{comment} {m.n_states} states, {m.n_choices} choices, {m.n_transitions} "
              "transitions; state names → cells:"]
+    if product:
+        lines.insert(2, f"{comment} {m.info['product_states']} product states (cell, automaton "
+                     f"state), {m.info['reading_states']} reading states; the parity "
+                     f"condition: {m.info['parity_ltl']}")
     lines += [f"{comment}   {s} = {name}" for s, name in enumerate(m.names)]
     return lines
 
@@ -125,12 +132,14 @@ def prism_texts(m: ExplicitModel, spec_name: str = "") -> tuple[str, str, str]:
     space = m.space
     dim = space.abstraction.grid.dim if space is not None and \
         space.abstraction.grid is not None else 0
-    sta = ["(" + ",".join(["cell"] + [f"i{d + 1}" for d in range(dim)]) + ")"]
+    has_q = space is not None and hasattr(space, "qs")      # a product: the automaton state
+    sta = ["(" + ",".join(["cell"] + [f"i{d + 1}" for d in range(dim)]
+                          + (["q"] if has_q else [])) + ")"]
     for s in range(m.n_states):
         c = int(m.cells[s])
         d = m.describe(s)
-        idx = d.get("index", [-1] * dim)
-        sta.append(f"{s}:(" + ",".join(str(v) for v in [c] + list(idx)) + ")")
+        idx = list(d.get("index", [-1] * dim)) + ([d.get("q", -1)] if has_q else [])
+        sta.append(f"{s}:(" + ",".join(str(v) for v in [c] + idx) + ")")
     return ("\n".join(tra) + "\n", "\n".join(lab) + "\n", "\n".join(sta) + "\n")
 
 

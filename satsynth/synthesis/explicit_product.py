@@ -55,7 +55,8 @@ class ProductSpace(StateSpace):
     n_product: int
 
     def __post_init__(self) -> None:
-        """No cell → state map: a cell is many states here."""
+        """No cell → state map (a cell is many states here); a cache of described cells."""
+        self.described: dict[int, dict] = {}
 
     def state_name(self, state: int) -> str:
         """``(cell, automaton state)``; a reading state ``(cell, automaton state, reading)``."""
@@ -70,7 +71,9 @@ class ProductSpace(StateSpace):
     def describe_state(self, state: int, cell: int) -> dict:
         """A state for a report: its cell, automaton state and kind (product or reading)."""
         q = int(self.qs[state])
-        return {**self.describe(cell), "name": self.state_name(state), "q": q,
+        if cell not in self.described:
+            self.described[cell] = self.describe(cell)
+        return {**self.described[cell], "name": self.state_name(state), "q": q,
                 "automaton_state": self.automaton.names[q],
                 "kind": "product" if state < self.n_product else "reading"}
 
