@@ -173,7 +173,7 @@ def closed_loop_product(a: Abstraction, automaton: ParityAutomaton, masks: np.nd
     r_qs = np.zeros(n_read, dtype=np.int64)
     for (x2, q), i in reading.items():
         r_cells[i], r_qs[i] = x2, q
-        targets = {}
+        targets: dict[int, int] = {}
         for q2 in np.flatnonzero(R[q, :, x2]).tolist():
             targets.setdefault(sid(state_of.get(x2 * Q + q2, LEAVE)), q2)
         for t, q2 in sorted(targets.items()):
