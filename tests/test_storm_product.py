@@ -40,10 +40,15 @@ def parts(name):
             np.asarray(r.controller.input_product, np.int64))
 
 
-def storm_fails(a, aut, masks, w, inp):
-    """The properties Storm refutes on the product closed loop of (W̲_product, input_product)."""
+def storm_fails(a, aut, masks, w, inp, losing=None):
+    """The properties Storm refutes on the product closed loop of (W̲_product, input_product);
+    with ``losing`` (the end-component check's count), the parity property fails on exactly
+    that many product states."""
     m = closed_loop_product(a, aut, masks, w, inp)
-    return [v.property for v in storm.check_product_closed_loop(m) if v.status == storm.FAILS]
+    vs = storm.check_product_closed_loop(m)
+    if losing is not None:
+        assert vs[-1].failing == losing, (vs[-1].failing, losing)
+    return [v.property for v in vs if v.status == storm.FAILS]
 
 
 @pytest.mark.parametrize("name", PRODUCT)
@@ -112,8 +117,11 @@ def test_mutants_are_refused_by_storm_and_by_end_components(name):
     leave, stall = _flipped(a, aut, masks, w, inp)
     assert leave is not None and stall is not None
     assert 'Pmin>=1 [G !"leaveW"]' in storm_fails(a, aut, masks, w, leave)
-    # an input that keeps the run inside W̲_product but loses the parity condition
-    assert storm_fails(a, aut, masks, w, stall) == [f"Pmin>=1 [{parity_ltl(aut)}]"]
+    # an input that keeps the run inside W̲_product but loses the parity condition: Storm
+    # refutes it on exactly the states the end-component check finds losing
+    v = check_product_controller(a, aut, masks, stall, w)
+    assert v.condition == "end component" and v.losing > 0
+    assert storm_fails(a, aut, masks, w, stall, v.losing) == [f"Pmin>=1 [{parity_ltl(aut)}]"]
     # W̲_product grown by one state (any input): refused by both
     q, x = next((q, x) for x in np.flatnonzero(a.valid) for q in range(aut.n_states)
                 if not w[q, x])
@@ -129,7 +137,7 @@ def test_mutants_are_refused_by_storm_and_by_end_components(name):
     bad = ParityAutomaton(aut.aps, aut.init, aut.delta, pri, aut.names)
     v = check_product_controller(a, bad, masks, inp, w)
     assert not v.ok and v.condition == "end component"
-    assert storm_fails(a, bad, masks, w, inp) == [f"Pmin>=1 [{parity_ltl(bad)}]"]
+    assert storm_fails(a, bad, masks, w, inp, v.losing) == [f"Pmin>=1 [{parity_ltl(bad)}]"]
 
 
 def test_parity_three_mutants():
