@@ -133,7 +133,16 @@ def closed_loop_product(a: Abstraction, automaton: ParityAutomaton, masks: np.nd
     reading: dict[tuple[int, int], int] = {}            # (x', q) → reading index
     SINK, LEAVE = -1, -2
 
+    landed: dict[tuple[int, int], int] = {}
+
     def land(x2: int, q: int) -> int:
+        """Where landing in x' from q leads (a code: state, SINK, LEAVE or a reading state)."""
+        t = landed.get((x2, q))
+        if t is None:
+            t = landed[(x2, q)] = _land(x2, q)
+        return t
+
+    def _land(x2: int, q: int) -> int:
         if not valid[x2]:
             return SINK
         r = np.flatnonzero(R[q, :, x2])
@@ -151,8 +160,9 @@ def closed_loop_product(a: Abstraction, automaton: ParityAutomaton, masks: np.nd
     raw: list[list] = []
     for k in range(n):
         q = int(qs[k])
-        base = [land(int(c), q) for c in fu[k].tolist()] + ([SINK] if fu_sink[k] else [])
-        ex = {land(int(c), q) for c in np.setdiff1d(fo[k], fu[k]).tolist()}
+        fu_k = fu[k].tolist()
+        base = [land(c, q) for c in fu_k] + ([SINK] if fu_sink[k] else [])
+        ex = {land(c, q) for c in set(fo[k].tolist()).difference(fu_k)}
         if fo_sink[k] and not fu_sink[k]:
             ex.add(SINK)
         raw.append([base, sorted(ex)])
