@@ -5,7 +5,10 @@
 A run is read through its manifest (:func:`~satsynth.formats.manifest.open_run`: every file
 verified, of this spec); the abstraction is rebuilt from the spec on the run's grid with the
 same face decider as ``run`` (or is the finite spec itself), W̲ and the controller come from the
-run's certificate, L̄ from ``sets.npz`` and V from ``probability.npz``.
+run's certificate, L̄ from ``sets.npz`` and V from ``probability.npz``. A product run (SPEC §11,
+``automaton.hoa``) has no certificate: its automaton, W̲_product and ``input_product`` come from
+the run, the labels from the spec, and the closed loop is the product one
+(:func:`~satsynth.synthesis.explicit_product.closed_loop_product`).
 """
 from __future__ import annotations
 

@@ -19,9 +19,9 @@ docs/checking.md, "Checking with Storm"), as plain sparse arrays: written to DRN
   ``p_lo = 0`` merged into the sink: a lower reference) or ``"delta"`` (those lower bounds raised
   to δ: an upper reference).
 
-:class:`StateSpace` is the hook for product runs (SPEC §11): a product state space maps a
-(state, successor cell) pair to a product state, names its states with the automaton state and
-adds ``p<k>`` priority labels; the builders only call :meth:`StateSpace.successor_states`.
+:class:`StateSpace` names and describes a model's states; product runs (SPEC §11) have their own
+closed loop in :mod:`.explicit_product` (a :class:`StateSpace` of product and reading states),
+which shares :func:`nature_actions` and :func:`edges_by_pair` with :func:`closed_loop`.
 """
 from __future__ import annotations
 

@@ -12,6 +12,10 @@ The models (:mod:`satsynth.synthesis.explicit_models`) are built **in memory**: 
   only: Storm decides them by graph analysis, never by comparing a number with 1 under a
   tolerance (a refuted mutant can have exact values of 1 − 7·10⁻¹⁰). ``exact=True`` builds the
   ``Rational`` model instead of the float one.
+* **Product runs** (SPEC §11; :mod:`satsynth.synthesis.explicit_product`): on every product
+  state of W̲_product ``Pmin>=1 [G !"sink"]``, ``Pmin>=1 [G !"leaveW"]`` and the max-even parity
+  condition as LTL over the priority labels (:func:`product_properties`), which Storm's LTL
+  model checking of MDPs decides qualitatively (automaton product, accepting end components).
 * **Step two's bound V** (the interval MDP, ``uncertainty_resolution_mode=ROBUST``,
   ``Pmax=? [F "goal"]``): on every state outside W̲ with V > 0,
   ``merged − ε ≤ V ≤ δ-upper + ε`` with ε the precision the value iteration is run to
