@@ -15,7 +15,8 @@ from ..model.geometry import Geometry
 from ..model.system import System
 from ..plot import figure, parse_view, write_figure
 from ..synthesis import pipeline
-from ..synthesis.controller import simulate
+from ..synthesis.controller import Controller, simulate
+from ..synthesis.memory_controller import MemoryController, last_half_priority, simulate_memory
 from .common import (add_face_args, add_json_arg, add_spec_args, check_memory, face_decider,
                      fmt_table, load_spec, parse_x0, print_json, progress_of, table_stream,
                      check_trajectories)
@@ -34,17 +35,23 @@ def _system(args) -> System:
 
 
 def _controller_for(args, spec: System, prog=None):
-    """(spec, controller, sets, backend): those of ``--run DIR`` — verified through its
-    manifest, refused if of another spec, and the spec put on the run's grid (η is taken from
-    the run) — or of a fresh synthesis (its memory estimate is the caller's, before any work)."""
+    """(spec, controller, sets, backend, product): those of ``--run DIR`` — verified through
+    its manifest, refused if of another spec, and the spec put on the run's grid (η is taken
+    from the run) — or of a fresh synthesis (its memory estimate is the caller's, before any
+    work). ``product`` is None for a Büchi run; for a product run (SPEC §11) a dict with the
+    ``automaton``, the product ``sets`` (|Q|, cells), and the step-two product arrays
+    ``v_product`` / ``reach_product`` (SPEC §9) when the run has them."""
     if args.run:
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         recorded = run.summary().get("backend") if run.has("summary.json") else None
         system = run.system if run.system is not None else spec
         ctrl = run.controller()
-        if run.has("probability.npz"):   # outside W̲ the step-two input (SPEC §9)
-            ctrl.reach_table = run.probability().table
-        return system, ctrl, _complete_sets(run.sets(), system), recorded
+        pr = run.probability() if run.has("probability.npz") else None
+        if pr is not None:   # outside W̲ the step-two input (SPEC §9)
+            ctrl.reach_table = pr.table
+        aut = run.automaton()
+        product = None if aut is None else _product(aut, run.product_sets(), pr)
+        return system, ctrl, _complete_sets(run.sets(), system), recorded, product
     backend = str(getattr(args, "backend", None) or "explicit")
     r = pipeline.run(spec, backend=backend, extras=False,
                      progress=prog.fixpoint if prog else None,
@@ -52,7 +59,24 @@ def _controller_for(args, spec: System, prog=None):
                      face_decider=face_decider(spec, args))
     if prog:
         prog.done()
-    return spec, r.controller, r.sets, backend
+    product = None if r.automaton is None else _product(r.automaton, r.product_sets, None)
+    return spec, r.controller, r.sets, backend, product
+
+
+def _product(aut, sets: dict, pr) -> dict:
+    """The product side of a run (SPEC §11; step two's product arrays, SPEC §9, if any)."""
+    return {"automaton": aut, "sets": sets,
+            "v_product": getattr(pr, "v_product", None),
+            "reach_product": getattr(pr, "table_product", None)}
+
+
+def _memory(spec: System, ctrl, product: dict) -> MemoryController:
+    """The controller with memory of a product run on ``spec``'s label boxes (SPEC §11)."""
+    if spec.omega is None:
+        raise SpecError("spec", "the run is a product run but the spec has no [spec]",
+                        "give the spec the run was made from")
+    return MemoryController.of(ctrl, product["automaton"], spec.omega.label_map(),
+                               product.get("reach_product"))
 
 
 def _complete_sets(sets: dict, system: System) -> dict:
@@ -103,7 +127,9 @@ def _where(sets, cells) -> np.ndarray:
 
 def simulate_cmd(args, prog=None):
     """Load, synthesise or read the controller, simulate: (spec, states, inputs, status,
-    cells[T+1, K], sets)."""
+    cells[T+1, K], sets, memory) — ``memory`` None for a Büchi run, else the product side
+    (:func:`_controller_for`) with ``q`` (T+1, K), the automaton state along each trajectory
+    (SPEC §11)."""
     spec = _system(args)
     x0 = parse_x0(args, spec)                # bad --x0 before any synthesis
     if x0 is not None and getattr(args, "samples", None) is not None:
@@ -112,29 +138,48 @@ def simulate_cmd(args, prog=None):
     _check_trajectories(args, spec, len(x0) if x0 is not None else (args.samples or 5))
     if not args.run:   # a fresh synthesis: its memory estimated before any of it
         check_memory(args, spec)
-    spec, ctrl, sets, _ = _controller_for(args, spec, prog)
+    spec, ctrl, sets, _, product = _controller_for(args, spec, prog)
     rng = np.random.default_rng(args.seed)
     x0 = _initial_states(args, spec, sets, rng, x0)
-    states, used, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed,
-                                    progress=prog.bar("simulate") if prog else None)
+    bar = prog.bar("simulate") if prog else None
+    qs = None
+    if product is None:
+        states, used, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed,
+                                        progress=bar)
+    else:   # the controller with memory (SPEC §11): q tracked along every trajectory
+        states, used, status, qs = simulate_memory(spec, _memory(spec, ctrl, product), x0,
+                                                   args.steps, seed=args.seed, progress=bar)
     if prog:
         prog.done()
     cells = spec.grid.cell_of(np.nan_to_num(states, nan=np.inf).reshape(-1, spec.dim))
-    return spec, states, used, status, cells.reshape(states.shape[:2]), sets
+    memory = None if qs is None else {**product, "q": qs}
+    return spec, states, used, status, cells.reshape(states.shape[:2]), sets, memory
 
 
-def trajectory_report(spec, states, status, cells, sets) -> list[dict]:
+def trajectory_report(spec, states, status, cells, sets, memory=None) -> list[dict]:
     """Per trajectory: start, steps run, how it ended (in words), visits to B̲ and the share
-    of its states in W̲, in W̄∖W̲ and outside W̄ (docs/file-formats.md, ``simulate --json``)."""
+    of its states in W̲, in W̄∖W̲ and outside W̄ (docs/file-formats.md, ``simulate --json``).
+    On a product run (``memory``, SPEC §11) the shares are of the product states (x_k, q_k),
+    and each trajectory also gets its automaton states at the start and end, the largest
+    priority seen in its last half and whether it is even."""
     out = []
+    if memory is not None:
+        aut, qs = memory["automaton"], memory["q"]
+        top, even = last_half_priority(aut, qs)
+        pwu, pwo = memory["sets"]["w_under_product"], memory["sets"]["w_over_product"]
     for k in range(states.shape[1]):
         alive = ~np.isnan(states[:, k, 0])
         n = int(alive.sum())
         c = cells[alive, k]
         inside = c >= 0
         cc = np.maximum(c, 0)
-        wu = sets["w_under"][cc] & inside
-        band = sets["w_over"][cc] & ~sets["w_under"][cc] & inside
+        if memory is None:
+            in_u, in_o = sets["w_under"][cc], sets["w_over"][cc]
+        else:
+            qk = np.maximum(qs[alive, k], 0)
+            in_u, in_o = pwu[qk, cc], pwo[qk, cc]
+        wu = in_u & inside
+        band = in_o & ~in_u & inside
         last = states[n - 1, k]
         where = str(_where(sets, np.array([cells[n - 1, k]]))[0])
         point = "(" + ", ".join(f"{v:.4g}" for v in last) + ")"
@@ -152,6 +197,11 @@ def trajectory_report(spec, states, status, cells, sets) -> list[dict]:
                     "share_in_w_under": float(wu.mean()) if n else 0.0,
                     "share_in_w_band": float(band.mean()) if n else 0.0,
                     "share_outside_w_over": float((inside & ~wu & ~band).mean()) if n else 0.0})
+        if memory is not None:
+            seq = qs[alive, k]
+            out[-1].update({"q0": int(seq[0]) if n else -1, "q_end": int(seq[-1]) if n else -1,
+                            "max_priority_last_half": int(top[k]),
+                            "max_priority_even": bool(even[k])})
     return out
 
 
@@ -162,8 +212,8 @@ def cmd_simulate(args) -> int:
         return cmd_simulate_probability(args)
     npz = check_output_file(args.out, "--out", [args.spec]) if args.out is not None else None
     prog = progress_of(args)
-    spec, states, used, status, cells, sets = simulate_cmd(args, prog)
-    rep = trajectory_report(spec, states, status, cells, sets)
+    spec, states, used, status, cells, sets, memory = simulate_cmd(args, prog)
+    rep = trajectory_report(spec, states, status, cells, sets, memory)
     out = table_stream(args)
     autonomous = len(spec.inputs) == 1
     if autonomous:
@@ -172,8 +222,20 @@ def cmd_simulate(args) -> int:
     rows = [(k, ",".join(f"{v:.3f}" for v in r["x0"]), r["steps"], r["status"], r["visits_to_b"],
              f"{100 * r['share_in_w_under']:.0f}%", f"{100 * r['share_in_w_band']:.0f}%",
              f"{100 * r['share_outside_w_over']:.0f}%") for k, r in enumerate(rep)]
-    print(fmt_table(rows, ("traj", "x0", "steps", "status", "visits to B", "time in W_under",
-                           "in W_over\\W_under", "outside W_over")), file=out)
+    head = ("traj", "x0", "steps", "status", "visits to B", "time in W_under",
+            "in W_over\\W_under", "outside W_over")
+    if memory is not None:   # the automaton along the trajectory (SPEC §11)
+        names = memory["automaton"].names
+        rows = [row + (f"{names[r['q0']]}→{names[r['q_end']]}" if r["q0"] >= 0 else "-",
+                       r["max_priority_last_half"],
+                       "yes" if r["max_priority_even"] else "no")
+                for row, r in zip(rows, rep)]
+        head = head + ("q start→end", "max priority (last half)", "even")
+    print(fmt_table(rows, head), file=out)
+    if memory is not None:
+        print("product run: q follows the label of every state (q0 = δ(q_init, L(s0))); the "
+              "shares count the product states (x, q); an even largest priority in the last "
+              "half is what an accepted run looks like on a finite horizon", file=out)
     for k, r in enumerate(rep):
         if r["status"] != "ok" or autonomous:
             print(f"trajectory {k}: {r['message']}", file=out)
@@ -181,13 +243,18 @@ def cmd_simulate(args) -> int:
         print("no-input: the controller has no input outside W_under (SPEC §5); a trajectory "
               "that leaves W_under stops there", file=out)
     if npz is not None:
+        extra = {} if memory is None else {"q": memory["q"]}
         with atomic_file(npz) as tmp, open(tmp, "wb") as fh:
-            np.savez_compressed(fh, states=states, inputs=used, status=status.astype(str))
+            np.savez_compressed(fh, states=states, inputs=used, status=status.astype(str),
+                                **extra)
         print(f"wrote {npz}", file=out)
     if args.json:
         print_json({"command": "simulate", "name": spec.name, "autonomous": autonomous,
                     "steps": args.steps, "seed": args.seed, "trajectories": rep,
-                    "out": args.out})
+                    "out": args.out, "product": memory is not None,
+                    **({} if memory is None else {
+                        "automaton_states": list(memory["automaton"].names),
+                        "priorities": [int(p) for p in memory["automaton"].priority]})})
     return 0
 
 
@@ -212,23 +279,39 @@ def cmd_plot(args) -> int:
     if kind == "probability" and not args.run:
         raise SpecError("--probability", "needs the run directory holding probability.npz",
                         "add --run DIR")
+    if args.q is not None and args.q < 0:
+        raise SpecError("--q", f"{args.q} is not an automaton state", "give a state 0, 1, ...")
     prog = progress_of(args)
-    spec, ctrl, sets, backend = _controller_for(args, spec, prog)   # once (or load --run)
+    spec, ctrl, sets, backend, product = _controller_for(args, spec, prog)   # once (or --run)
     geo = Geometry.of_system(spec)
     view = parse_view(geo, args.slice, args.dims)   # the layers of the grid drawn: the run's
     probability = _probability(args, spec) if kind == "probability" else None
+    draw_sets, draw_ctrl = sets, ctrl
+    if args.q is not None:   # one automaton state's layer of the product (SPEC §11)
+        draw_sets, draw_ctrl, probability = _q_layer(args.q, product, sets, ctrl, probability)
+        aut = product["automaton"]   # type: ignore[index]
+        backend = f"{backend or 'run'}; automaton state {args.q} ({aut.names[args.q]}, " \
+                  f"priority {int(aut.priority[args.q])})"
+    elif product is not None:
+        backend = f"{backend or 'run'}; cells winning from the automaton's start"
     states = status = None
     if x0 is not None or (args.trajectories > 0 and sets["w_under"].any()):
         args.samples = args.trajectories
         x0 = _initial_states(args, spec, sets, np.random.default_rng(args.seed), x0)
-        states, _, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed,
-                                     progress=prog.bar("simulate"))
+        if product is None:
+            states, _, status = simulate(spec, ctrl, x0, args.steps, seed=args.seed,
+                                         progress=prog.bar("simulate"))
+        else:   # the controller with memory (SPEC §11)
+            states, _, status, _ = simulate_memory(spec, _memory(spec, ctrl, product), x0,
+                                                   args.steps, seed=args.seed,
+                                                   progress=prog.bar("simulate"))
         prog.done()
     elif args.trajectories > 0:
         print("W_under is empty: no trajectory to draw (give --x0 to draw one anyway)")
     with atomic_file(target) as tmp:
-        write_figure(tmp, kind, geo, view, sets=sets, controller=ctrl, probability=probability,
-                     backend=backend, states=states, status=status, arrows=args.arrows)
+        write_figure(tmp, kind, geo, view, sets=draw_sets, controller=draw_ctrl,
+                     probability=probability, backend=backend, states=states, status=status,
+                     arrows=args.arrows)
     if status is not None:
         for k, st in enumerate(status):
             if st != "ok":
@@ -237,6 +320,35 @@ def cmd_plot(args) -> int:
                 print(f"trajectory {k} stopped: {why} (drawn up to there, marked in the legend)")
     print(f"wrote {target}")
     return 0
+
+
+def _q_layer(q: int, product: dict | None, sets: dict, ctrl: Controller, probability):
+    """The sets, controller and V of automaton state ``q`` (``plot --q``, SPEC §11): the rows
+    ``w_under_product[q]``, ``w_over_product[q]``, ``l_over_product[q]``, ``input_product[q]``
+    (and step two's ``v_product[q]`` / ``reach_product[q]``, SPEC §9), as cell-level arrays;
+    the targets stay the run's. A Büchi run or a state out of range: SpecError (exit 2)."""
+    if product is None:
+        raise SpecError("--q", "the run is not a product run (a [target] spec has no "
+                        "automaton states)", "drop --q, or give a spec with [spec]")
+    aut = product["automaton"]
+    if not 0 <= q < aut.n_states:
+        raise SpecError("--q", f"automaton state {q} does not exist (the automaton has "
+                        f"{aut.n_states})", f"give a state 0..{aut.n_states - 1}")
+    ps = product["sets"]
+    layer = dict(sets)
+    for name in ("w_under", "w_over", "l_over", "worst_case"):
+        if f"{name}_product" in ps:
+            layer[name] = np.asarray(ps[f"{name}_product"][q], dtype=bool)
+    reach = product.get("reach_product")
+    layer_ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.input_product[q].copy(),   # type: ignore[index]
+                            None if reach is None else reach[q].copy())
+    if probability is not None:
+        vp = product.get("v_product")
+        if vp is None:
+            raise SpecError("--q", "the run's probability.npz holds no product values",
+                            "rerun `satsynth run SPEC --probability`")
+        probability = vp[q]
+    return layer, layer_ctrl, probability
 
 
 def _plot_path(args) -> Path:
@@ -305,6 +417,9 @@ def register(sub) -> None:
                            "per cell (a categorical map with a legend of the input vectors)")
             s.add_argument("--arrows", action="store_true", help="with --controller and 2-D "
                            "inputs: an arrow per cell along its input vector")
+            s.add_argument("--q", type=int, default=None, metavar="K", help="a product run "
+                           "(SPEC §11): draw the sets, the controller or V of automaton state K "
+                           "(default: the cells winning from the automaton's start)")
             s.add_argument("--probability", action="store_true", help="draw the lower bound V "
                            "on the probability of reaching W_under (RUN/probability.npz) as a "
                            "heat map")
