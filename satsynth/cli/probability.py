@@ -52,6 +52,10 @@ def cmd_simulate_probability(args) -> int:
     spec = load_spec(args, memory=not args.run)
     if not isinstance(spec, System):
         raise SpecError("spec", "a finite abstraction cannot be simulated", "give a system spec")
+    if spec.omega is not None:   # SPEC §11: the reach check would need the memory controller
+        raise SpecError("--probability", "simulate --probability does not check product runs "
+                        "yet (the bound is per product state)", "use `simulate` (it tracks q) "
+                        "or `plot --probability --q K`")
     for k in ("states", "runs", "horizon"):
         if getattr(args, k) < 1:
             raise SpecError(f"--{k}", "must be at least 1", "give a positive number")

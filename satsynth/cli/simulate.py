@@ -219,10 +219,11 @@ def cmd_simulate(args) -> int:
     if autonomous:
         print("autonomous system (one input): simulated everywhere in the region; the table "
               "says where the state was", file=out)
-    rows = [(k, ",".join(f"{v:.3f}" for v in r["x0"]), r["steps"], r["status"], r["visits_to_b"],
-             f"{100 * r['share_in_w_under']:.0f}%", f"{100 * r['share_in_w_band']:.0f}%",
-             f"{100 * r['share_outside_w_over']:.0f}%") for k, r in enumerate(rep)]
-    head = ("traj", "x0", "steps", "status", "visits to B", "time in W_under",
+    rows: list[tuple] = [
+        (k, ",".join(f"{v:.3f}" for v in r["x0"]), r["steps"], r["status"], r["visits_to_b"],
+         f"{100 * r['share_in_w_under']:.0f}%", f"{100 * r['share_in_w_band']:.0f}%",
+         f"{100 * r['share_outside_w_over']:.0f}%") for k, r in enumerate(rep)]
+    head: tuple[str, ...] = ("traj", "x0", "steps", "status", "visits to B", "time in W_under",
             "in W_over\\W_under", "outside W_over")
     if memory is not None:   # the automaton along the trajectory (SPEC §11)
         names = memory["automaton"].names
@@ -279,8 +280,10 @@ def cmd_plot(args) -> int:
     if kind == "probability" and not args.run:
         raise SpecError("--probability", "needs the run directory holding probability.npz",
                         "add --run DIR")
-    if args.q is not None and args.q < 0:
-        raise SpecError("--q", f"{args.q} is not an automaton state", "give a state 0, 1, ...")
+    if args.q is not None and spec.omega is None:   # bad input before any work
+        _q_layer(args.q, None, {}, None, None)
+    if args.q is not None and not 0 <= args.q < spec.omega.automaton.n_states:  # type: ignore[union-attr]
+        _q_layer(args.q, {"automaton": spec.omega.automaton}, {}, None, None)  # type: ignore[union-attr]
     prog = progress_of(args)
     spec, ctrl, sets, backend, product = _controller_for(args, spec, prog)   # once (or --run)
     geo = Geometry.of_system(spec)
@@ -289,7 +292,7 @@ def cmd_plot(args) -> int:
     draw_sets, draw_ctrl = sets, ctrl
     if args.q is not None:   # one automaton state's layer of the product (SPEC §11)
         draw_sets, draw_ctrl, probability = _q_layer(args.q, product, sets, ctrl, probability)
-        aut = product["automaton"]   # type: ignore[index]
+        aut = product["automaton"]
         backend = f"{backend or 'run'}; automaton state {args.q} ({aut.names[args.q]}, " \
                   f"priority {int(aut.priority[args.q])})"
     elif product is not None:
@@ -322,7 +325,7 @@ def cmd_plot(args) -> int:
     return 0
 
 
-def _q_layer(q: int, product: dict | None, sets: dict, ctrl: Controller, probability):
+def _q_layer(q: int, product: dict | None, sets: dict, ctrl: Controller | None, probability):
     """The sets, controller and V of automaton state ``q`` (``plot --q``, SPEC §11): the rows
     ``w_under_product[q]``, ``w_over_product[q]``, ``l_over_product[q]``, ``input_product[q]``
     (and step two's ``v_product[q]`` / ``reach_product[q]``, SPEC §9), as cell-level arrays;
@@ -340,7 +343,10 @@ def _q_layer(q: int, product: dict | None, sets: dict, ctrl: Controller, probabi
         if f"{name}_product" in ps:
             layer[name] = np.asarray(ps[f"{name}_product"][q], dtype=bool)
     reach = product.get("reach_product")
-    layer_ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.input_product[q].copy(),   # type: ignore[index]
+    if ctrl is None or ctrl.input_product is None:
+        raise SpecError("--q", "the run's controller has no input_product",
+                        "rerun `satsynth run SPEC`")
+    layer_ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.input_product[q].copy(),
                             None if reach is None else reach[q].copy())
     if probability is not None:
         vp = product.get("v_product")

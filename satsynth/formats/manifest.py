@@ -48,7 +48,7 @@ from .identity import abstraction_digest
 from .automaton_file import NAME as AUTOMATON, checked_product_sets, read_automaton
 from .certificate import FILE_NAME as CERTIFICATE, load as load_certificate
 from .geometry_file import NAME as GEOMETRY, read_geometry
-from .probability import load_probability
+from .probability import check_product_probability, load_probability
 from .npz import grid_from_json, grid_to_json
 from .run_arrays import (load_abstraction, load_allowed, load_controller, load_product_sets,
                          load_sets)
@@ -328,6 +328,7 @@ class Run:
         if w.shape == res.v_lower.shape and ((res.v_lower[w] != 1).any()
                                              or (res.table[w] != -1).any()):
             raise SpecError(where, "on W_under V must be 1 and the step-two input -1", fix)
+        check_product_probability(res, self.product_sets(), n_inputs, where)
         density = (res.noise or {}).get("density")
         if self.system is not None and density not in (None, self.system.noise_model.density):
             raise SpecError(where, f"its density {density!r} is not the spec's "

@@ -23,7 +23,8 @@ from ..abstraction.core import Abstraction, abstract
 from ..abstraction.faces import FaceDecider
 from ..algebra.protocol import make_backend
 from .controller import Controller
-from .product_run import synthesize_product, w_over_tight
+from .product_run import labels_of, synthesize_product, w_over_tight
+from .product_value import product_reach_probability
 from .value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, ProbabilityResult, \
     check_bounds_available, check_options, reach_probability
 from ..errors import InternalError, SpecError
@@ -263,14 +264,30 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
 
 def step_two(result: RunResult, noise: NoiseModel | None, tolerance: float = DEFAULT_TOLERANCE,
              max_iterations: int = DEFAULT_MAX_ITERATIONS, method: str = "sort",
-             progress: Callable[[int, float], None] | None = None) -> ProbabilityResult:
+             progress: Callable[[int, float], None] | None = None,
+             omega=None) -> ProbabilityResult:
     """The method's second step on a finished run (SPEC §9): the lower bound on ``P(◇W̲)``
     outside W̲ and its controller; sets ``result.probability`` and the controller's
     ``reach_table``, and times it as the phase ``probability``. ``noise`` is the system's
-    density (``System.noise_model``); ``None`` for a finite abstraction with given bounds."""
+    density (``System.noise_model``); ``None`` for a finite abstraction with given bounds.
+    On a product run (SPEC §11; ``omega`` its spec's, else the run's system's) the bound is
+    computed on the product interval MDP (:mod:`.product_value`): per product state, and from
+    the start per cell."""
     t, c = time.perf_counter(), time.process_time()
-    pr = reach_probability(result.abstraction, result.sets["w_under"], result.sets["l_over"],
-                           noise, tolerance, max_iterations, method, progress)
+    if result.automaton is not None:   # on the product (SPEC §9 with §11)
+        if omega is None:
+            omega = getattr(result.system, "omega", None)
+        if omega is None:
+            raise SpecError("--probability", "a product run without its spec's [spec]",
+                            "give the spec the run was made from")
+        masks = labels_of(result.abstraction, omega).valuation_masks(result.automaton.aps)
+        pr = product_reach_probability(result.abstraction, result.automaton, masks,
+                                       result.product_sets["w_under_product"],
+                                       result.product_sets["l_over_product"], noise,
+                                       tolerance, max_iterations, method, progress)
+    else:
+        pr = reach_probability(result.abstraction, result.sets["w_under"], result.sets["l_over"],
+                               noise, tolerance, max_iterations, method, progress)
     result.times["probability"] = time.perf_counter() - t
     result.cpu_times["probability"] = time.process_time() - c
     result.probability = pr
@@ -286,9 +303,6 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
     """One whole run (what ``satsynth run`` does): the abstraction, then :func:`synthesize`;
     with ``probability``, then :func:`step_two` (SPEC §9). ``RunResult.times`` and
     ``cpu_times`` hold every phase."""
-    if probability and spec.omega is not None:
-        raise SpecError("--probability", "step two on the product (SPEC §11) is not built yet",
-                        "drop --probability for a spec with [spec]")
     if probability:   # bad options stop before the long part
         check_options(tolerance, max_iterations, vi_method)
         if isinstance(spec, Abstraction):
@@ -313,5 +327,5 @@ def run(spec: System | Abstraction, backend: str = "explicit", warm_start: bool 
     r.cpu_times = {"abstraction": c_abs, **r.cpu_times}
     if probability:
         step_two(r, spec.noise_model if isinstance(spec, System) else None, tolerance,
-                 max_iterations, vi_method)
+                 max_iterations, vi_method, omega=spec.omega)
     return r

@@ -94,6 +94,11 @@ class ProbabilityResult:
     method: str = "sort"
     cpu_times: dict[str, float] = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+    #: step two on the product (SPEC §9 with §11, :mod:`.product_value`): V per product
+    #: state ``(|Q|, cells)`` (``v_lower`` is then the bound from the start) and the step-two
+    #: input per product state (``NO_INPUT`` on W̲ and where V = 0); None on a Büchi run
+    v_product: np.ndarray | None = None
+    table_product: np.ndarray | None = None
 
     @property
     def converged(self) -> bool:
@@ -245,25 +250,25 @@ def _sum_bounds(row, x, R):
     return np.maximum(_down(s - e), 0.0), _up(s + e)
 
 
-def build_imdp(a: Abstraction, mid: np.ndarray, w_under: np.ndarray,
-               noise: NoiseModel | None) -> tuple[_Imdp, np.ndarray]:
-    """The reduced interval MDP of the cells ``mid`` (outside W̲ ∪ L̄), and those cells' ids."""
-    U = a.n_inputs
-    mid_ids = np.flatnonzero(mid)
-    pos = np.full(a.n_cells, -1, dtype=np.int64)
-    pos[mid_ids] = np.arange(len(mid_ids))
-    pairs = (mid_ids[:, None] * U + np.arange(U)[None, :]).reshape(-1)
-    R = len(pairs)
+def pair_edges(a: Abstraction, pairs: np.ndarray, noise: NoiseModel | None):
+    """The Fo edges of ``pairs`` with their probability bounds (SPEC §9): chunks
+    ``(row, cell, p_lo, p_hi)`` (row: index into ``pairs``) and the per-row bounds of the
+    mass that leaves the working box (``out_lo``, ``out_hi``)."""
     if a.grid is not None:
         if noise is None:
             raise SpecError("noise", "no noise density for a grid abstraction",
                             "give the system's noise model")
         tb = transition_bounds(a, noise, pairs)
-        chunks = list(tb.edges())
-        out_lo, out_hi = tb.out_lo, tb.out_hi
-    else:
-        row, cell, lo, hi, out_lo, out_hi = explicit_edges(a, pairs)
-        chunks = [(row, cell, lo, hi)]
+        return tb.edges(), tb.out_lo, tb.out_hi
+    row, cell, lo, hi, out_lo, out_hi = explicit_edges(a, pairs)
+    return [(row, cell, lo, hi)], out_lo, out_hi
+
+
+def assemble_imdp(R: int, chunks, out_lo: np.ndarray, out_hi: np.ndarray, pos: np.ndarray,
+                  one: np.ndarray) -> _Imdp:
+    """The reduced interval MDP of ``R`` pairs from their edges: a successor ``j`` with
+    ``pos[j] ≥ 0`` is variable (its value is ``values[pos[j]]`` in the iteration), one with
+    ``one[j]`` has value 1, any other value 0 (φ's mass, ``out_lo``/``out_hi``, too)."""
     rows, succs, los, his = [], [], [], []
     one_parts: list = [[], [], []]
     zero_parts: list = [[], [], []]
@@ -272,13 +277,13 @@ def build_imdp(a: Abstraction, mid: np.ndarray, w_under: np.ndarray,
         n_edges += len(row)
         p = pos[cell]
         var = p >= 0
-        one = ~var & w_under[cell]
-        zero = ~var & ~one
+        is_one = ~var & one[cell]
+        zero = ~var & ~is_one
         rows.append(row[var])
         succs.append(p[var])
         los.append(lo[var])
         his.append(hi[var])
-        for parts, m in ((one_parts, one), (zero_parts, zero)):
+        for parts, m in ((one_parts, is_one), (zero_parts, zero)):
             parts[0].append(row[m])
             parts[1].append(lo[m])
             parts[2].append(hi[m])
@@ -288,9 +293,20 @@ def build_imdp(a: Abstraction, mid: np.ndarray, w_under: np.ndarray,
     zero_lo, _ = _sum_bounds(z_row, np.concatenate([cat(zero_parts[1], float), out_lo]), R)
     _, zero_hi = _sum_bounds(z_row, np.concatenate([cat(zero_parts[2], float), out_hi]), R)
     zero_hi = np.minimum(zero_hi, 1.0)
-    imdp = _Imdp(R, cat(rows, np.int64), cat(succs, np.int64), cat(los, float),
+    return _Imdp(R, cat(rows, np.int64), cat(succs, np.int64), cat(los, float),
                  cat(his, float), one_lo, zero_lo, zero_hi, n_edges)
-    return imdp, mid_ids
+
+
+def build_imdp(a: Abstraction, mid: np.ndarray, w_under: np.ndarray,
+               noise: NoiseModel | None) -> tuple[_Imdp, np.ndarray]:
+    """The reduced interval MDP of the cells ``mid`` (outside W̲ ∪ L̄), and those cells' ids."""
+    U = a.n_inputs
+    mid_ids = np.flatnonzero(mid)
+    pos = np.full(a.n_cells, -1, dtype=np.int64)
+    pos[mid_ids] = np.arange(len(mid_ids))
+    pairs = (mid_ids[:, None] * U + np.arange(U)[None, :]).reshape(-1)
+    chunks, out_lo, out_hi = pair_edges(a, pairs, noise)
+    return assemble_imdp(len(pairs), chunks, out_lo, out_hi, pos, w_under), mid_ids
 
 
 def reach_probability(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
