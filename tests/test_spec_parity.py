@@ -90,10 +90,19 @@ def test_bad_hoa_file_exit_2(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_probability_on_a_product_is_refused(tmp_path, capsys):
+def test_probability_on_a_product(tmp_path, capsys):
+    """Step two on the product is built (issue 18 item 8; tests/test_spec_memory.py): the run
+    writes probability.npz with the product arrays. A finite product without probability
+    bounds is still refused, before any work."""
     rc, _, err = run_cli(capsys, ["run", str(robot_spec(tmp_path)), "--probability",
                                   "--out", str(tmp_path / "o"), "-q"])
-    one_error(rc, err, "--probability")
+    assert rc == 0, err
+    pr = load_run(tmp_path / "o").probability
+    assert pr.v_product is not None and pr.v_product.shape[0] == 3
+    rc, _, err = run_cli(capsys, ["run", str(EXAMPLES / "parity-three.toml"), "--probability",
+                                  "--out", str(tmp_path / "f"), "-q"])
+    one_error(rc, err, "--probability", "p_lo")
+    assert not (tmp_path / "f").exists()
 
 
 FINITE = (EXAMPLES / "parity-three.toml").read_text()
