@@ -15,6 +15,7 @@ import pytest
 
 from satsynth import cli
 from satsynth.abstraction.finite import load
+from satsynth.errors import SpecError
 from satsynth.formats import manifest
 from satsynth.formats.run_dir import load_run
 from satsynth.model.geometry import Geometry
@@ -57,11 +58,14 @@ def test_memory_controller_follows_the_automaton(reach_avoid):
     L recomputed from Fraction(float) of every point, and the input at step k is
     input_product[q_k, Q(s_k)] (step two's outside W̲)."""
     spec, run = reach_avoid
-    r = load_run(run)
-    s = load(spec).with_eta(("0.1", "0.1"))
+    r = load_run(run, spec=spec)
+    s = r.system
     aut = r.automaton
     boxes = s.omega.label_map()
-    mc = MemoryController.of(r.controller, aut, boxes, r.probability.table_product)
+    mc = r.memory_controller()       # loadable from the run: input_product, the automaton
+    assert isinstance(mc, MemoryController) and mc.reach_product is not None
+    with pytest.raises(SpecError, match="labels"):
+        load_run(run).memory_controller()          # no spec: no label boxes
     rng = np.random.default_rng(1)
     x0 = rng.uniform(0, 2, size=(30, 2))
     states, used, status, qs = simulate_memory(s, mc, x0, 60, seed=3)
@@ -115,6 +119,9 @@ def test_simulate_reports_priorities(reach_avoid, capsys):
     rc, out, _ = run_cli(capsys, ["simulate", str(EXAMPLES / "robot.toml"), *ETA,
                                   "--samples", "2", "--steps", "10"])
     assert rc == 0 and "max priority" not in out
+    with pytest.raises(SpecError, match="not a product run"):
+        pipeline.run(load(EXAMPLES / "robot.toml").with_eta(("0.1", "0.1")),
+                     extras=False).memory_controller()
 
 
 # -- plot --q K ------------------------------------------------------------------------------

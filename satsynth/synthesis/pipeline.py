@@ -23,6 +23,7 @@ from ..abstraction.core import Abstraction, abstract
 from ..abstraction.faces import FaceDecider
 from ..algebra.protocol import make_backend
 from .controller import Controller
+from .memory_controller import MemoryController
 from .product_run import labels_of, synthesize_product, w_over_tight
 from .product_value import product_reach_probability
 from .value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, ProbabilityResult, \
@@ -75,6 +76,22 @@ class RunResult:
     automaton: Any = None
     product_sets: dict[str, np.ndarray] = field(default_factory=dict)
     spec_origin: str = ""
+
+    def memory_controller(self, spec: System | None = None) -> MemoryController:
+        """The controller with memory on the system of a product run (SPEC §11 "Controller"):
+        ``input_product`` and the automaton, q updated with the label boxes of ``spec`` (default
+        the run's system) at every point; outside W̲ step two's ``table_product`` (SPEC §9)
+        when the run has it. A Büchi run, or no system: SpecError."""
+        if self.automaton is None:
+            raise SpecError("run", "is not a product run (a [target] spec has no automaton)",
+                            "use RunResult.controller")
+        system = spec if spec is not None else self.system
+        if system is None or system.omega is None:
+            raise SpecError("spec", "no system with [labels] to label the points",
+                            "pass the System the run was made from")
+        reach = None if self.probability is None else self.probability.table_product
+        return MemoryController.of(self.controller, self.automaton, system.omega.label_map(),
+                                   reach)
 
     def summary(self) -> dict:
         """The ``summary.json`` contents (keys documented in docs/file-formats.md)."""
