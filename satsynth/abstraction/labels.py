@@ -119,6 +119,29 @@ class Labels:
         return out
 
 
+def labels_of_spec(abstraction, label_map: Mapping[str, Sequence]) -> Labels:
+    """``Labels(x)`` of every cell of ``abstraction`` for an ω-regular spec's ``label_map``
+    (:meth:`~satsynth.model.system.OmegaSpec.label_map`; SPEC §11 "Labels"): exact from the
+    boxes on a grid, the named cells of a finite abstraction. The one place both the product
+    run and ``satsynth check`` (which must not import the fixpoint code) compute it."""
+    a = abstraction
+    props = dict(label_map)
+    if a.grid is not None:
+        return Labels.from_boxes(a.grid, a.valid, props)
+    names = list(a.cell_names or [])
+    index = {c: i for i, c in enumerate(names)}
+    holds = {}
+    for p, cells in props.items():
+        m = np.zeros(a.n_cells, dtype=bool)
+        for c in cells:
+            if c not in index:
+                raise SpecError(f"labels.{c}", "is not a cell of the abstraction",
+                                f"use one of {names}")
+            m[index[c]] = True
+        holds[p] = m
+    return Labels.from_cells(a.valid, holds)
+
+
 def _union_masks(grid: Grid, boxes: list[LabelBox], p: str) -> tuple[np.ndarray, np.ndarray]:
     """(cells whose closure meets ⋃ boxes, cells whose closure lies inside ⋃ boxes), exactly.
 
@@ -162,4 +185,4 @@ def _covered(grid: Grid, x: int, boxes: list[LabelBox]) -> bool:
     return True
 
 
-__all__ = ["LabelBox", "Labels"]
+__all__ = ["LabelBox", "Labels", "labels_of_spec"]

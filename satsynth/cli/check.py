@@ -7,48 +7,20 @@ timeout), 2 bad input.
 """
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import SpecError
 from ..formats import certificate as cert_file
 from ..formats import manifest, runs, scots
-from ..model.grid import Grid
 from ..model.system import System
 from ..verify.check import check
+from ..verify.check_product import check_buchi_end_components
 from ..verify.reach import check_options
-from ..verify.runners import make_runner
-from ..verify.checkpoint import check_path as check_checkpoint
-from .paths import check_output_file
+from .check_product import METHODS, cmd_check_product, report, same_grid, same_inputs
 from .storm import cmd_check_storm
-from .common import (Progress, add_eta_arg, add_face_args, add_memory_arg, check_memory,
-                     face_decider, load_spec)
-
-
-def _same_inputs(got, spec: System, where: str) -> None:
-    want = [[float(v) for v in u] for u in spec.inputs]
-    if got is None:
-        return
-    g = [[float(v) for v in u] for u in got]
-    if len(g) != len(want) or any(len(a) != len(b) or any(abs(x - y) > 1e-12 for x, y in
-                                                         zip(a, b)) for a, b in zip(g, want)):
-        raise SpecError(where, f"its inputs {g} differ from the spec's {want}",
-                        "check it against the spec it was made for")
-
-
-def _same_grid(grid: Grid | None, spec: System, where: str) -> None:
-    if grid is None:
-        raise SpecError(where, "has no grid (a finite abstraction)", "give a grid certificate")
-    g = spec.grid
-    if (grid.n, grid.lo, grid.hi, grid.periodic) != (g.n, g.lo, g.hi, g.periodic):
-        def show(x: Grid) -> str:
-            return (f"{list(x.n)} cells, lo {[float(v) for v in x.lo]}, hi "
-                    f"{[float(v) for v in x.hi]}, periodic {list(x.periodic)}")
-        raise SpecError(where, f"its grid ({show(grid)}) differs from the spec's ({show(g)})",
-                        "pass the spec and --eta it was made with")
+from .common import add_eta_arg, add_face_args, add_memory_arg, check_memory, face_decider, load_spec
 
 
 def _from_scots(args, spec: System):
@@ -76,8 +48,11 @@ def _from_scots(args, spec: System):
 
 def _from_controller(path, spec: System):
     c = runs.load_controller(path)
-    _same_grid(c.grid, spec, str(path))
-    _same_inputs(c.inputs, spec, str(path))
+    if c.input_product is not None:
+        raise SpecError(str(path), "holds input_product (a product controller, SPEC §11) but the "
+                        "spec has no [spec]", "give the product spec it was made for")
+    same_grid(c.grid, spec, str(path))
+    same_inputs(c.inputs, spec, str(path))
     allowed = runs.load_allowed(path)
     table = np.asarray(c.table)
     if allowed is None:
@@ -98,8 +73,8 @@ def _from_certificate(path, spec: System, loaded=None):
         print(f"satsynth: note: {path} comes from a run with an overridden Φ (e.g. --tighten); "
               "check rebuilds the spec's own abstraction, on which closure may fail",
               file=sys.stderr)
-    _same_grid(grid, spec, str(path))
-    _same_inputs(inputs, spec, str(path))
+    same_grid(grid, spec, str(path))
+    same_inputs(inputs, spec, str(path))
     U = len(spec.inputs)
     if c.allowed is not None and c.allowed.shape[1] != U:
         raise SpecError(f"{path}:allowed", f"has {c.allowed.shape[1]} inputs, the spec {U}",
@@ -132,10 +107,11 @@ def cmd_check(args) -> int:
             raise SpecError("--storm", "Storm checks a run", "give --run DIR")
         return cmd_check_storm(args)
     check_options(args.timeout, None, args.jobs)
+    if args.scots_domain and not args.scots:
+        raise SpecError("--scots-domain", "given without --scots", "add --scots FILE")
     spec = load_spec(args, memory=False)
-    if not isinstance(spec, System):
-        raise SpecError("spec", "a finite abstraction has no dynamics to check against",
-                        "give a system spec")
+    if not isinstance(spec, System) or spec.omega is not None:
+        return cmd_check_product(args, spec)     # SPEC §11: by end components
     if args.run:   # verified through its manifest, of this spec; η taken from the run
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         spec = run.system or spec
@@ -148,35 +124,15 @@ def cmd_check(args) -> int:
         w, allowed, rank = _from_scots(args, spec)
     else:
         w, allowed, rank = _from_controller(args.controller, spec)
-    if args.scots_domain and not args.scots:
-        raise SpecError("--scots-domain", "given without --scots", "add --scots FILE")
     check_memory(args, spec)
-    prog = Progress(False if (args.quiet or args.json) else None)
-    checkpoint = args.checkpoint
-    if checkpoint is not None:   # an output: never one of the inputs, never a run's own file
-        inputs = [args.spec, args.certificate, args.scots, args.scots_domain, args.controller]
-        if args.run:
-            inputs += [str(Path(args.run) / n) for n in manifest.RUN_FILES]
-        checkpoint = str(check_output_file(checkpoint, "--checkpoint", inputs))
-        check_checkpoint(checkpoint)
-    elif args.run:
-        checkpoint = str(Path(args.run) / "check-checkpoint.jsonl")
-    runner = make_runner(args.dask, args.scheduler, args.jobs, checkpoint, args.batch)
-    try:
-        rep = check(spec, w, allowed, rank, z3=not args.no_z3, timeout=args.timeout,
-                    runner=runner, progress=prog.bar("check: z3"),
-                    face_decider=face_decider(spec, args), allow_empty=args.allow_empty)
-    finally:
-        close = getattr(runner, "close", None)
-        if close is not None:
-            close()
-    prog.done()
-    if args.json:
-        json.dump(rep.to_json(), sys.stdout, indent=2, default=str)
-        print()
-    else:
-        print(rep.format())
-    return 0 if rep.certified else 1
+    decider = face_decider(spec, args)
+    opts = dict(z3=not args.no_z3, timeout=args.timeout, face_decider=decider,
+                allow_empty=args.allow_empty)
+    if args.method == "end-components":    # SPEC §11's check of GF target, beside the ranks
+        return report(args, lambda runner, bar: check_buchi_end_components(
+            spec, w, allowed, runner=runner, progress=bar, **opts))
+    return report(args, lambda runner, bar: check(spec, w, allowed, rank, runner=runner,
+                                                  progress=bar, **opts))
 
 
 def register(sub) -> None:
@@ -185,19 +141,26 @@ def register(sub) -> None:
         "check", help="verify a certificate or a controller (SAT + z3, independent of the "
         "fixed-point code)",
         description="Rebuild the abstraction from SPEC, check SPEC §10's closure, rank and "
-        "progress conditions by SAT (cross-checked by numpy) and prove every used box with z3. "
-        "Exit 0 certified, 1 refuted or not certified, 2 bad input (docs/checking.md).")
-    p.add_argument("spec", help="the system TOML file the certificate is for")
+        "progress conditions by SAT (cross-checked by numpy) and prove every used box with z3; "
+        "a product run (SPEC §11) or --method end-components: the end-component check of the "
+        "fixed controller, and the same z3 proofs. Exit 0 certified, 1 refuted or not certified, 2 bad input (docs/checking.md).")
+    p.add_argument("spec", help="the spec TOML file the certificate is for (a finite one: "
+                   "product runs and --method end-components only)")
     add_eta_arg(p, "cell size (as for run)")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--run", metavar="DIR", help="a run directory (its certificate.npz)")
+    src.add_argument("--run", metavar="DIR", help="a run directory (its certificate.npz; "
+                     "a product run: W_under_product and input_product)")
     src.add_argument("--certificate", metavar="FILE", help="a certificate.npz")
     src.add_argument("--scots", metavar="FILE.scs", help="a SCOTS v0.2 StaticController "
                      "(every allowed input is checked; ranks computed)")
     src.add_argument("--controller", metavar="FILE.npz", help="a bare controller.npz (ranks "
-                     "computed by an attractor)")
+                     "computed by an attractor; a product controller: its input_product, "
+                     "claimed where it gives an input)")
     p.add_argument("--scots-domain", metavar="W.scs", help="with --scots: the winning domain "
                    "(default: the states with an input)")
+    p.add_argument("--method", choices=METHODS, default=None, help="a Büchi claim: SPEC §10's "
+                   "ranks (the default) or SPEC §11's end-component check of the fixed "
+                   "controller; a product run is always checked by end components")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     p.add_argument("--allow-empty", action="store_true", help="accept an empty W_under (it "
                    "claims nothing) as certified, exit 0; without it an empty claim exits 1")

@@ -17,10 +17,10 @@ from typing import Callable
 import numpy as np
 
 from ..abstraction.core import Abstraction
-from ..abstraction.labels import Labels
+from ..abstraction.labels import Labels, labels_of_spec
 from ..algebra.product import ProductAlgebra
 from ..algebra.protocol import make_backend
-from ..errors import InternalError, SpecError
+from ..errors import InternalError
 from ..model.automata.parity import ParityAutomaton
 from ..model.system import OmegaSpec
 from .controller import NO_INPUT, Controller
@@ -34,23 +34,8 @@ PRODUCT_SETS = ("w_under_product", "w_over_product", "l_over_product", "worst_ca
 
 def labels_of(abstraction: Abstraction, omega: OmegaSpec) -> Labels:
     """``Labels(x)`` of every cell (SPEC §11 "Labels"): exact from the boxes on a grid, the
-    named cells of a finite abstraction."""
-    a = abstraction
-    props = omega.label_map()
-    if a.grid is not None:
-        return Labels.from_boxes(a.grid, a.valid, props)
-    names = a.cell_names or []
-    index = {c: i for i, c in enumerate(names)}
-    holds = {}
-    for p, cells in props.items():
-        m = np.zeros(a.n_cells, dtype=bool)
-        for c in cells:
-            if c not in index:
-                raise SpecError(f"labels.{c}", "is not a cell of the abstraction",
-                                f"use one of {names}")
-            m[index[c]] = True
-        holds[p] = m
-    return Labels.from_cells(a.valid, holds)
+    named cells of a finite abstraction (:func:`~satsynth.abstraction.labels.labels_of_spec`)."""
+    return labels_of_spec(abstraction, omega.label_map())
 
 
 def gf_target_automaton() -> ParityAutomaton:

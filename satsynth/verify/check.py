@@ -67,8 +67,10 @@ class CheckReport:
     cells: int
     used_pairs: int
     verdicts: list[Verdict]
-    ranks: str                        # "given" or "computed"
+    ranks: str                        # "given" or "computed" ("none": the end-component check)
     stats: dict = field(default_factory=dict)
+    method: str = "ranks"             # or "end-components" (SPEC §11, :mod:`.check_product`)
+    product: bool = False             # a product run: ``cells`` counts product states
 
     @property
     def certified(self) -> bool:
@@ -92,8 +94,9 @@ class CheckReport:
         """The report as a JSON-ready dict."""
         verdict = "certified" if self.certified else "refuted" if self.refuted else \
             "not certified"
-        return {"name": self.name, "verdict": verdict, "cells_in_w_under": self.cells,
-                "used_pairs": self.used_pairs, "ranks": self.ranks,
+        return {"name": self.name, "verdict": verdict,
+                "product_states_in_w_under" if self.product else "cells_in_w_under": self.cells,
+                "used_pairs": self.used_pairs, "ranks": self.ranks, "method": self.method,
                 "conditions": [{"condition": v.condition, "status": v.status,
                                 "detail": v.detail, "failing": v.count,
                                 "seconds": round(v.seconds, 3), "failure": v.failure}
@@ -103,18 +106,24 @@ class CheckReport:
 
     def format(self) -> str:
         """The text ``satsynth check`` prints: one line per condition, then the verdict."""
-        lines = [f"check {self.name}: |W_under| = {self.cells}, {self.used_pairs} used "
-                 f"(cell, input) pairs, ranks {self.ranks}"]
+        how = f"ranks {self.ranks}" if self.method == "ranks" else "by end components"
+        what = "|W_under_product| = " if self.product else "|W_under| = "
+        lines = [f"check {self.name}: {what}{self.cells}, {self.used_pairs} used "
+                 f"(cell, input) pairs, {how}"]
+        w = max([9] + [len(v.condition) for v in self.verdicts])
         for v in self.verdicts:
-            lines.append(f"  {v.condition:<9} {v.status.upper():<14} {v.detail}")
+            lines.append(f"  {v.condition:<{w}} {v.status.upper():<14} {v.detail}")
             if v.failure is not None:
-                lines.append(f"  {'':<9} first: {describe_failure(v.failure)}")
+                lines.append(f"  {'':<{w}} first: {describe_failure(v.failure)}")
         f = self.first_failure
         if f is None and self.cells == 0:   # only with allow_empty (else the "claim" verdict)
             lines.append("W_under is EMPTY: the certificate claims nothing (trivially certified, "
                          "accepted by --allow-empty)")
         if f is None:
-            lines.append("CERTIFIED" + ("" if all(v.status != SKIPPED for v in self.verdicts)
+            skipped = [v for v in self.verdicts if v.status == SKIPPED]
+            lines.append("CERTIFIED" + ("" if not skipped else " (a finite abstraction: "
+                                        "nothing for z3 to prove)" if all(
+                                            v.detail.startswith("a finite") for v in skipped)
                                         else " on the abstraction (z3 part skipped)"))
         else:
             head = "REFUTED" if f.status == FAILS else "NOT CERTIFIED"
@@ -126,7 +135,14 @@ def describe_failure(fl: dict) -> str:
     """One line naming the failing cell, input, successor and reason."""
     if fl.get("cell") is None:
         return str(fl.get("reason", ""))
-    parts = [f"cell {fl.get('cell')} (index {fl.get('index')}, centre {fl.get('centre')})"]
+    if fl.get("index") is None:       # a finite abstraction's cell: its name
+        parts = [f"cell {fl.get('cell')}" + (f" ({fl['name']})" if fl.get("name") else "")]
+    else:
+        parts = [f"cell {fl.get('cell')} (index {fl.get('index')}, centre {fl.get('centre')})"]
+    if fl.get("automaton_state") is not None:
+        parts[0] += f", automaton state {fl['automaton_state']}"
+        if fl.get("automaton_state_name") not in (None, str(fl["automaton_state"])):
+            parts[0] += f" ({fl['automaton_state_name']})"
     if fl.get("input") is not None:
         parts.append(f"input {fl['input']} {fl.get('input_vector', '')}".rstrip())
     if fl.get("successor") is not None:
@@ -236,7 +252,7 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
         sample = z3_cells is not None
         if sample:
             pairs = pairs[np.isin(pairs // U, np.asarray(z3_cells, dtype=np.int64))]
-        v = _boxes(system, a, pairs, timeout, runner or inline_runner, progress, stats)
+        v = prove_boxes(system, a, pairs, timeout, runner or inline_runner, progress, stats)
         if sample and v.status == HOLDS:
             v.status = NOT_CERTIFIED
             v.detail += " — a sample only"
@@ -253,9 +269,11 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
                        stats)
 
 
-def _boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Runner, progress,
-           stats: dict) -> Verdict:
-    """The z3 part: Φ of every used pair proved, the claims Φ does not imply proved directly."""
+def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Runner, progress,
+                stats: dict) -> Verdict:
+    """The z3 part (verdict "boxes"): Φ of every used pair (``pairs``: flat ``x·U + u``) proved,
+    the claims Φ does not imply proved directly; its statistics into ``stats["z3"]``. Shared by
+    the certificate check and the product check of SPEC §11 (:mod:`.check_product`)."""
     t0 = time.perf_counter()
     tasks, trivial = phi_tasks(system, a, pairs, timeout)
     claims, checked = derive_claims(system, a, pairs)
@@ -300,4 +318,5 @@ def _boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Runner,
 
 
 __all__ = ["check", "CheckReport", "Verdict", "Claim", "inline_runner", "describe_failure",
+           "prove_boxes",
            "HOLDS", "FAILS", "NOT_CERTIFIED", "SKIPPED"]
