@@ -12,7 +12,9 @@
 * :mod:`.tighten` — certified bisection of Φ's faces and :func:`tightened_phi`;
 * :mod:`.faces` — the z3 decider of the abstraction's grid-line face claims (SPEC §3);
 * :mod:`.end_components` — the independent end-component check of a controller on the product
-  (SPEC §11): :func:`check_product_controller`, :func:`check_buchi_by_end_components`.
+  (SPEC §11): :func:`check_product_controller`, :func:`check_buchi_by_end_components`;
+* :mod:`.check_product` — ``satsynth check`` on a product run and ``--method end-components``:
+  :func:`check_product` (a :class:`ProductClaim`), :func:`check_buchi_end_components`.
 
 Imports the synthesis floor and those below; independent of the file formats, the plots and
 the command line.

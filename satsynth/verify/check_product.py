@@ -83,8 +83,10 @@ def _state_text(a: Abstraction, automaton: ParityAutomaton, s: tuple[int, int]) 
     return f"(cell {x}{' ' + where if where else ''}, q {i.get('automaton_state_name', q)})"
 
 
-def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict) -> list[Verdict]:
-    """The verdicts ``domain``, ``closure``, ``end component`` of one ProductVerdict."""
+def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
+             inp: np.ndarray) -> list[Verdict]:
+    """The verdicts ``domain``, ``closure``, ``end component`` of one ProductVerdict
+    (``inp[q, x]``: the controller checked, for the failing state's input)."""
     counts = pv.counts
     rows = []
     reached = True
@@ -108,6 +110,11 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict) -> 
             x, q = pv.state or (0, 0)
             fl = state_info(a, automaton, x, q)
             fl["condition"] = cond
+            u = int(inp[q, x])
+            fl["input"] = u if u >= 0 else None
+            if u >= 0 and a.inputs is not None and u < len(a.inputs):
+                vec = a.inputs[u]            # a vector (a system) or a name (a finite file)
+                fl["input_vector"] = vec if isinstance(vec, str) else [float(c) for c in vec]
             fl["reason"] = pv.reason.partition(": ")[2] or pv.reason
             fl["successor"] = None if pv.successor is None else _state_text(a, automaton,
                                                                            pv.successor)
@@ -121,6 +128,7 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict) -> 
                 v.detail += f"; {pv.losing} claimed state(s) lose"
             else:
                 v.count = 1
+                v.detail = "fails (the first failing state below)"
             v.status = FAILS
             v.failure = fl
         rows.append(v)
@@ -268,7 +276,7 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
         rows.append(_cells_row(a, automaton, masks, claim, claimed))
     pv = check_product_controller(a, automaton, masks, inp, claimed)
     stats["end_components"] = {**pv.counts, "seconds": round(pv.seconds, 3)}
-    rows += _ec_rows(a, automaton, pv)
+    rows += _ec_rows(a, automaton, pv, inp)
     qs, xs = np.nonzero(claimed & (inp >= 0) & (inp < U) & np.asarray(a.valid, bool)[None, :])
     pairs = np.unique(xs.astype(np.int64) * U + inp[qs, xs])
     rows += _tail(system, a, pairs, int(claimed.sum()), z3=z3, timeout=timeout, runner=runner,
@@ -307,7 +315,7 @@ def check_buchi_end_components(system: System | None, w_under: np.ndarray, allow
     table = np.where(A.any(axis=1), np.argmax(A, axis=1), -1)
     pv = check_buchi_by_end_components(a, None, table, claimed_cells=w | (table >= 0))
     stats["end_components"] = {**pv.counts, "seconds": round(pv.seconds, 3)}
-    rows = _ec_rows(a, buchi_automaton(), pv)
+    rows = _ec_rows(a, buchi_automaton(), pv, np.stack([table, table]))
     cells = w | (table >= 0)
     ids = np.flatnonzero(cells & (table >= 0))
     pairs = ids.astype(np.int64) * U + table[ids]
