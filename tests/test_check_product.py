@@ -304,3 +304,15 @@ def test_both_methods_agree_on_two_cell(tmp_path_factory, capsys):
     assert ev2.failing["closure"].tolist() == [0]
     v = check_buchi_by_end_components(a, None, np.where(w2, 0, -1), w2)
     assert not v.ok and v.condition == "closure" and v.state[0] == 0
+
+
+def test_end_components_refuse_several_inputs_per_cell(tmp_path, capsys):
+    from test_check import GOOD, LINE, SCOTS_HEAD
+    (tmp_path / "line.toml").write_text(LINE)
+    scs = tmp_path / "good.scs"
+    scs.write_text(SCOTS_HEAD + "\n".join(GOOD) + "\n#END\n")
+    argv = ["check", str(tmp_path / "line.toml"), "--scots", str(scs), "--no-z3", "-q"]
+    rc, out, err = run_cli(capsys, argv)
+    assert rc == 0, out + err                               # the ranks: every input checked
+    rc, out, err = run_cli(capsys, argv + ["--method", "end-components"])
+    one_error(rc, err, "--method", "allowed inputs", "--method ranks")

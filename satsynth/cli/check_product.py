@@ -30,7 +30,7 @@ from ..verify.check import CheckReport
 from ..verify.check_product import ProductClaim, check_buchi_end_components, check_product
 from ..verify.checkpoint import check_path as check_checkpoint
 from ..verify.runners import make_runner
-from .common import Progress, face_decider
+from .common import Progress, check_memory, face_decider
 from .paths import check_output_file
 
 #: the methods of ``check --method``
@@ -171,6 +171,7 @@ def cmd_check_product(args, spec) -> int:
         return report(args, lambda runner, bar: check_product(
             None, omega.automaton, omega.label_map(), claim, abstraction=spec, runner=runner,
             progress=bar, name=stem, **common), proofs=False)
+    check_memory(args, system)
     decider = face_decider(system, args)
     return report(args, lambda runner, bar: check_product(
         system, omega.automaton, omega.label_map(), claim, runner=runner, progress=bar,
