@@ -20,7 +20,8 @@ from ..verify.check_product import check_buchi_end_components
 from ..verify.reach import check_options
 from .check_product import METHODS, cmd_check_product, report, same_grid, same_inputs
 from .storm import cmd_check_storm
-from .common import add_eta_arg, add_face_args, add_memory_arg, check_memory, face_decider, load_spec
+from .common import (add_eta_arg, add_face_args, add_memory_arg, check_memory, face_decider,
+                     load_spec)
 
 
 def _from_scots(args, spec: System):
@@ -143,7 +144,8 @@ def register(sub) -> None:
         description="Rebuild the abstraction from SPEC, check SPEC §10's closure, rank and "
         "progress conditions by SAT (cross-checked by numpy) and prove every used box with z3; "
         "a product run (SPEC §11) or --method end-components: the end-component check of the "
-        "fixed controller, and the same z3 proofs. Exit 0 certified, 1 refuted or not certified, 2 bad input (docs/checking.md).")
+        "fixed controller, and the same z3 proofs. Exit 0 certified, 1 refuted or not "
+        "certified, 2 bad input (docs/checking.md).")
     p.add_argument("spec", help="the spec TOML file the certificate is for (a finite one: "
                    "product runs and --method end-components only)")
     add_eta_arg(p, "cell size (as for run)")

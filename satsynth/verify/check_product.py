@@ -3,8 +3,9 @@
 rank check (``--method end-components``).
 
 Given the abstraction rebuilt from the spec (never read from the run), the spec's parity
-automaton, the valuation masks of ``Labels(x)`` (:func:`~satsynth.abstraction.labels.labels_of_spec`)
-and the claim — ``input_product[q, x]`` and W̲_product — :func:`check_product` decides, in order:
+automaton, the valuation masks of ``Labels(x)``
+(:func:`~satsynth.abstraction.labels.labels_of_spec`) and the claim — ``input_product[q, x]``
+and W̲_product — :func:`check_product` decides, in order:
 
 * ``automaton``: the run's ``automaton.hoa`` is the spec's automaton (same propositions, start,
   transitions and priorities), so that the claim is about the spec, not an edited automaton;
@@ -102,9 +103,9 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
             if counts:
                 ecs = ", ".join(f"p = {p}: {c['bad']} bad of {c['mecs']} MECs"
                                 for p, c in sorted(counts.get("ecs", {}).items()))
+                ecs = ecs or "no claimed state of odd priority"
                 v.detail = (f"{counts.get('states', 0)} product states, {counts.get('nodes', 0)} "
-                            f"nodes, {counts.get('edges', 0)} edges; {ecs or 'no odd priority'}; "
-                            f"{pv.seconds:.2f} s")
+                            f"nodes, {counts.get('edges', 0)} edges; {ecs}; {pv.seconds:.2f} s")
         if pv.condition == cond:
             reached = False
             x, q = pv.state or (0, 0)
@@ -215,7 +216,7 @@ def _tail(system: System | None, a: Abstraction, pairs: np.ndarray, n_claimed: i
     if n_claimed == 0 and not allow_empty:
         reason = ("W_under_product is empty: the run claims no product state, so it certifies "
                   "nothing (pass --allow-empty to accept an empty claim)")
-        rows.append(Verdict("claim", NOT_CERTIFIED, "W_under is empty",
+        rows.append(Verdict("claim", NOT_CERTIFIED, "W_under_product is empty",
                             failure={"condition": "claim", "cell": None, "reason": reason}))
     return rows
 
@@ -242,7 +243,8 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     ``abstraction``); the abstraction is rebuilt from it with ``face_decider`` (SPEC §3, the
     decider the run used). ``label_map`` is the spec's ``[labels]``
     (:meth:`~satsynth.model.system.OmegaSpec.label_map`), from which the valuation masks of
-    ``automaton.aps`` are computed exactly on the rebuilt abstraction. Exit code of the caller: 0 iff ``certified``."""
+    ``automaton.aps`` are computed exactly on the rebuilt abstraction. The caller exits 0 iff
+    the report is ``certified``."""
     stats: dict[str, Any] = {}
     t_all = time.perf_counter()
     a = _abstraction(system, abstraction, face_decider, stats)
