@@ -251,3 +251,46 @@ def test_phi_equals_reference_random(e1, e2, width, seed):
     hi = lo + width * rng.uniform(0.1, 1, (64, 2))
     with np.errstate(all="ignore"):
         _same_phi(sys, 0, lo, hi)
+
+
+# -- issue 19 D1: a constant or one-variable component meeting a vectorised one ---------------
+@pytest.mark.parametrize("dyn", [
+    ("sin(exp(x1))", "x2"),                       # the report: one-variable f1 beside x2
+    ("1.5", "x1 * x2"),                           # a constant component
+    ("x2 * 0 + sin(x1)", "x2"),                   # a Jacobian entry that is not a literal 0
+    ("exp(x1) - x1 ** 3", "x1 + 0.1 * x2"),
+    ("sin(exp(x1))", "x2", "x3 * cos(x1)"),       # 3-D
+    ("0.25", "x2 + x3 ** 2", "sin(exp(x2))"),
+])
+def test_phi_slab_with_few_variable_components(dyn):
+    """Φ of a grid slab (variables on broadcast axes, as the abstraction evaluates it) equals
+    Φ box by box; a component of fewer variables than its neighbours' broadcast shape crashed
+    with a broadcast ValueError (issue 19 D1)."""
+    from satsynth.abstraction.index_boxes import slab_vars
+    from satsynth.abstraction.phi import phi_vars
+    from satsynth.model.system import make_system
+    n = len(dyn)
+    s = make_system(region=([0] * n, [2] * n), eta=0.1 if n == 2 else 0.25, inputs=[[]],
+                    noise=([-0.01] * n, [0.01] * n), target=([0] * n, [1] * n),
+                    dynamics=list(dyn))
+    g = s.grid
+    lo, hi = slab_vars(g, 0, g.n[-1])
+    with np.errstate(all="ignore"):
+        p_lo, p_hi = phi_vars(s.dynamics[0], s.state_names, lo, hi)
+        shape = tuple(reversed(g.n))
+        got_lo = np.stack([np.broadcast_to(v, shape).reshape(-1) for v in p_lo], 1)
+        got_hi = np.stack([np.broadcast_to(v, shape).reshape(-1) for v in p_hi], 1)
+        blo, bhi = g.cell_box(np.arange(g.size))
+        ref = _reference_phi(s, 0, blo, bhi)
+    assert np.array_equal(got_lo, ref[0]) and np.array_equal(got_hi, ref[1])
+
+
+def test_run_one_variable_component_2d(tmp_path):
+    """``x1 = sin(exp(x1))``, ``x2 = x2`` on [0, 2]² runs (it was an internal error)."""
+    from satsynth.cli.main import main
+    spec = tmp_path / "d1.toml"
+    spec.write_text('name = "d1"\n[region]\nlo = [0, 0]\nhi = [2, 2]\n[grid]\neta = 0.1\n'
+                    '[inputs]\nvalues = [[]]\n[noise]\nlo = [-0.01, -0.01]\nhi = [0.01, 0.01]\n'
+                    '[target]\nlo = [0, 0]\nhi = [1, 1]\n'
+                    '[dynamics]\nx1 = "sin(exp(x1))"\nx2 = "x2"\n')
+    assert main(["run", str(spec), "--out", str(tmp_path / "r"), "-q"]) == 0

@@ -138,7 +138,11 @@ def phi_vars(fs, names, lo, hi, methods=METHODS, jac_exprs=None, extremes=None):
                     free = ~functools.reduce(np.logical_and, [p | q for p, q in zip(inc, dec)])
                     n_free = int(np.count_nonzero(free))
                     used = [j for j in range(n) if names[j] in used_vars[i]]
-                    shape = np.broadcast_shapes(np.shape(free),
+                    # The common shape includes the bounds found so far: a Jacobian entry that
+                    # is zero but not the literal 0 (∂ sin(exp(x1))/∂x2) broadcasts them over
+                    # axes of variables f_i does not use (issue 19 D1).
+                    shape = np.broadcast_shapes(np.shape(free), np.shape(out_lo[i]),
+                                                np.shape(out_hi[i]),
                                                 *[np.shape(v[j]) for v in (a, b) for j in used])
                     total = int(np.prod(shape))
                     if n_free == 0:
