@@ -12,7 +12,7 @@ from ..model.system import System
 from ..synthesis.pipeline import build_abstraction, synthesize
 from .common import (add_face_args, add_memory_arg, add_spec_args, face_decider, load_spec,
                      print_summary, progress_of)
-from .paths import SAFE_NAME, check_output_dir, check_output_file
+from .paths import SAFE_NAME, check_output_dir, check_output_file, check_run_target
 
 
 def cmd_scots_export(args) -> int:
@@ -28,7 +28,7 @@ def cmd_scots_export(args) -> int:
 def cmd_scots_import(args) -> int:
     """Read a SCOTS file into satsynth's controller/sets files (a run directory)."""
     out = Path(args.output)
-    manifest.check_target(out, args.force, "-o")
+    check_run_target(out, args.force, "-o")
     if args.name is not None and (not SAFE_NAME.fullmatch(args.name) or args.name == "meta"):
         raise SpecError("--name", f"{args.name!r} cannot name a set",
                         "give letters, digits and -_. (not 'meta')")
@@ -92,7 +92,7 @@ def cmd_abstraction_export(args) -> int:
 def cmd_abstraction_run(args) -> int:
     """Synthesise from an abstraction JSON file (every set and the controller)."""
     if args.out:
-        manifest.check_target(args.out, args.force, "--out")
+        check_run_target(args.out, args.force, "--out")
     a = abstraction_json.load(args.file)
     prog = progress_of(args)
     r = synthesize(a, backend=args.backend, name=a.info.get("name", Path(args.file).stem),

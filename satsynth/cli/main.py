@@ -9,6 +9,7 @@ module of this package with ``register(sub)``, which adds its sub-parsers and se
 from __future__ import annotations
 
 import argparse
+import errno
 import re
 import sys
 
@@ -122,15 +123,34 @@ def main(argv=None) -> int:
     except MemoryError:
         print(f"satsynth: error: {memory_error_message(args)}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if exc.errno not in _PLACE_ERRNOS:
+            return _internal(args, exc)
+        # (the atomic writer reports its own targets; this is any other write, a run's too)
+        print(f"satsynth: error: cannot write {exc.filename or 'the output'}: {exc.strerror} — "
+              "free some space, or write elsewhere", file=sys.stderr)
+        return 2
     except Exception as exc:
-        if is_interrupt(exc):
-            print("satsynth: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
-        if args.debug:
-            raise
-        print(f"satsynth: internal error: {type(exc).__name__}: {exc} (rerun with --debug for "
-              "the traceback, and please report it)", file=sys.stderr)
-        return 1
+        return _internal(args, exc)
+
+
+def _internal(args, exc: Exception) -> int:
+    """An exception satsynth did not expect: interrupted (130), or an internal error (1; with
+    ``--debug`` the traceback)."""
+    if is_interrupt(exc):
+        print("satsynth: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if args.debug:
+        raise exc
+    print(f"satsynth: internal error: {type(exc).__name__}: {exc} (rerun with --debug for "
+          "the traceback, and please report it)", file=sys.stderr)
+    return 1
+
+
+#: write errors that are the file system's, not satsynth's (disk full, quota, file too large,
+#: read-only): exit 2 wherever they happen (issue 19 D5)
+_PLACE_ERRNOS = frozenset(getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS")
+                          if hasattr(errno, n))
 
 
 if __name__ == "__main__":

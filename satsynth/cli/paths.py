@@ -7,19 +7,27 @@
 * :func:`check_output_file` / :func:`check_output_dir` — an output path given on the command
   line: its nearest existing ancestor is a writable directory (the rest is created), it is not
   a directory where a file is meant or a file where a directory is meant, it is writable, and
-  it is none of the command's input files. A bad one is a SpecError naming the option (exit 2)
-  — raised before the command computes anything.
-* run directories are checked by :func:`satsynth.formats.manifest.check_target` (``--force``).
+  it is none of the command's input files, and it is not inside a run directory
+  (:func:`run_directory_of`: the run being read, or any directory holding the ``manifest.json``
+  of a satsynth run — a file written there would change a run every reader verifies). A FIFO
+  or a character device (``/dev/null``) is written directly, so its directory need not be
+  writable; a socket or a block device is refused (:func:`~satsynth.formats.atomic.output_kind`).
+  A bad one is a SpecError naming the option (exit 2) — raised before the command computes
+  anything.
+* run directories are checked by :func:`check_run_target`: :func:`satsynth.formats.manifest.
+  check_target` (``--force``), and never inside another run.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 from pathlib import Path
 from typing import Iterable
 
 from ..errors import SpecError
-from ..formats.atomic import probe_writable
+from ..formats import manifest
+from ..formats.atomic import output_kind, probe_writable
 
 #: the characters of a spec name that may name the default run directory
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
@@ -55,13 +63,57 @@ def _same(a: Path, b: Path) -> bool:
         return False
 
 
-def _not_an_input(p: Path, option: str, inputs: Iterable[str | None], what: str) -> None:
-    """The output ``p`` is none of the command's inputs, and its parent can be written."""
+def _holds_run(d: Path) -> bool:
+    """Whether the directory ``d`` is a satsynth run: it holds a ``manifest.json`` of format
+    ``satsynth-run`` (or one that cannot be read beside nothing but a run's files)."""
+    mp = d / manifest.MANIFEST
+    try:
+        if not mp.is_file():
+            return False
+        if mp.stat().st_size > 1 << 24:
+            raise ValueError
+        doc = json.loads(mp.read_bytes())
+        return isinstance(doc, dict) and doc.get("format") == manifest.FORMAT
+    except (OSError, ValueError):
+        try:
+            return all(e.name in manifest.RUN_FILES for e in d.iterdir())
+        except OSError:
+            return True     # (unreadable: do not write into it)
+
+
+def run_directory_of(p: Path, itself: bool = False) -> Path | None:
+    """The run directory ``p`` lies in (any existing ancestor of its resolved path that holds a
+    run; ``itself``: ``p`` counts too), or None."""
+    try:
+        q = p.resolve()
+    except (OSError, RuntimeError):
+        q = p.absolute()
+    for d in ([q] if itself else []) + list(q.parents):
+        if d.is_dir() and _holds_run(d):
+            return d
+    return None
+
+
+def _not_in_run(p: Path, option: str, what: str, itself: bool = False) -> None:
+    run = run_directory_of(p, itself)
+    if run is not None:
+        where = "is the run directory" if run == p.resolve() else "is inside the run directory"
+        raise SpecError(option, f"{p} {where} {run}: writing there would change a run that "
+                        "every reader verifies against its manifest",
+                        f"give an output {what} outside the run")
+
+
+def _not_an_input(p: Path, option: str, inputs: Iterable[str | None], what: str,
+                  stream: bool = False) -> None:
+    """The output ``p`` is none of the command's inputs, lies in no run directory, and its
+    parent can be written (a ``stream``, written directly, needs no parent)."""
     for other in inputs:
         if other and _same(p, Path(other)):
             raise SpecError(option, f"{p} is also an input of this command",
                             f"give another output {what}")
-    _ancestor_ok(p, option)
+    _not_in_run(p, option, what, itself=what == "directory")
+    if not stream:
+        _ancestor_ok(p, option)
 
 
 def check_output_file(path: str | None, option: str, inputs: Iterable[str | None] = ()) -> Path:
@@ -71,9 +123,10 @@ def check_output_file(path: str | None, option: str, inputs: Iterable[str | None
     p = Path(path)
     if p.is_dir():
         raise SpecError(option, f"{p} is a directory, expected a file", "give a file name")
+    kind = output_kind(p, option)    # a socket, a block device: refused
     if p.exists() and not os.access(p, os.W_OK):
         raise SpecError(option, f"{p} is not writable", "give a file you can write")
-    _not_an_input(p, option, inputs, "file")
+    _not_an_input(p, option, inputs, "file", stream=kind == "stream")
     return p
 
 
@@ -88,6 +141,13 @@ def check_output_dir(path: str | None, option: str, inputs: Iterable[str | None]
         raise SpecError(option, f"{p} is not writable", "give a directory you can write to")
     _not_an_input(p, option, inputs, "directory")
     return p
+
+
+def check_run_target(path: Path | str, force: bool, option: str) -> None:
+    """A run directory to write (``run --out``, ``scots-import -o``, ``abstraction-run
+    --out``): :func:`satsynth.formats.manifest.check_target`, and not inside another run."""
+    manifest.check_target(path, force, option)
+    _not_in_run(Path(path), option, "directory")
 
 
 def distinct(option_paths: Iterable[tuple[str, Path | None]]) -> None:

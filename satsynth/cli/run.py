@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..abstraction.domain import check as check_domain
 from ..errors import SpecError
-from ..formats import manifest, runs
+from ..formats import runs
 from ..model.system import System
 from ..synthesis import pipeline
 from ..verify.reach import verify_before_run
@@ -16,7 +16,7 @@ from ..verify.tighten import tightened_phi
 from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
 from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, load_spec,
                      print_json, print_summary, progress_of, table_stream)
-from .paths import default_run_dir
+from .paths import check_run_target, default_run_dir
 
 
 def add_probability_args(p) -> None:
@@ -53,7 +53,7 @@ def cmd_run(args) -> int:
     _check_options(args, spec)
     name = spec.name if isinstance(spec, System) else spec.info.get("name", "finite")
     out = Path(args.out) if args.out else default_run_dir(name)
-    manifest.check_target(out, args.force, "--out")      # before any work
+    check_run_target(out, args.force, "--out")      # before any work
     prog = progress_of(args)
     out_stream = table_stream(args)
     if args.verify_reach:

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import SpecError
 from ..formats import manifest
-from ..formats.atomic import atomic_file
+from ..formats.atomic import atomic_file, output_kind
 from ..model.geometry import Geometry
 from ..model.system import System
 from ..plot import figure, parse_view, write_figure
@@ -225,8 +225,9 @@ def cmd_plot(args) -> int:
         prog.done()
     elif args.trajectories > 0:
         print("W_under is empty: no trajectory to draw (give --x0 to draw one anyway)")
+    fmt = target.suffix.lower()[1:] if target.suffix.lower() in figure.SUFFIXES else "png"
     with atomic_file(target) as tmp:
-        write_figure(tmp, kind, geo, view, sets=sets, controller=ctrl, probability=probability,
+        write_figure(tmp, kind, geo, view, fmt=fmt, sets=sets, controller=ctrl, probability=probability,
                      backend=backend, states=states, status=status, arrows=args.arrows)
     if status is not None:
         for k, st in enumerate(status):
@@ -243,6 +244,8 @@ def _plot_path(args) -> Path:
     name without a suffix; another suffix than .png, .svg, .pdf is refused; the path checked
     before any work."""
     p = Path(args.output)
+    if not p.is_dir() and output_kind(p, "-o") == "stream":   # /dev/null, a FIFO: as PNG
+        return check_output_file(str(p), "-o", [args.spec])   # unless it ends in .svg/.pdf
     if p.is_dir():
         name = Path(args.spec).stem
         p = p / f"{name if SAFE_NAME.fullmatch(name) else 'satsynth'}.png"

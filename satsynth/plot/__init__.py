@@ -55,14 +55,18 @@ def draw(ax, kind: str, geo: Geometry, view: View, sets: dict | None = None, con
 
 
 def write_figure(path, kind: str, geo: Geometry, view: View, dpi: float | None = None,
-                 **kw) -> Path:
+                 fmt: str | None = None, **kw) -> Path:
     """Draw one figure (see :func:`draw`) on a new standard-size figure and write it; the
-    format follows the suffix (.png, .svg or .pdf; anything else is refused)."""
-    figure.check_output(path)
+    format follows the suffix (.png, .svg or .pdf; anything else is refused) unless ``fmt``
+    names it (a stream: ``/dev/null``, a FIFO)."""
+    if fmt is None:
+        figure.check_output(path)
+    elif fmt not in ("png", "svg", "pdf"):
+        raise SpecError("-o", f"unknown figure format {fmt!r}", "give png, svg or pdf")
     fig = figure.new_figure()
     ax = fig.add_subplot()
     draw(ax, kind, geo, view, **kw)
-    return figure.save(fig, path, dpi)
+    return figure.save(fig, path, dpi, fmt)
 
 
 def probability_values(result) -> np.ndarray | None:

@@ -7,6 +7,7 @@ backend alone; in a notebook, :func:`axes` falls back to pyplot for a new axis.
 """
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
@@ -56,12 +57,21 @@ def check_output(path) -> Path:
     return p
 
 
-def save(fig, path, dpi: float | None = None) -> Path:
-    """Write the figure; the format follows the suffix (PNG, SVG or PDF); ``dpi`` scales a
-    PNG (default: the figure's 120, i.e. 1296 px wide)."""
-    p = check_output(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, format=p.suffix.lower()[1:], dpi=dpi or "figure")
+def save(fig, path, dpi: float | None = None, fmt: str | None = None) -> Path:
+    """Write the figure; the format follows the suffix (PNG, SVG or PDF), or is ``fmt`` (a
+    stream such as ``/dev/null`` has no suffix); ``dpi`` scales a PNG (default: the figure's
+    120, i.e. 1296 px wide)."""
+    if fmt is None:
+        p = check_output(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fmt = p.suffix.lower()[1:]
+        fig.savefig(p, format=fmt, dpi=dpi or "figure")
+        return p
+    p = Path(path)       # (a stream cannot seek: drawn in memory, then written in one go)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=dpi or "figure")
+    with open(p, "wb") as fh:
+        fh.write(buf.getbuffer())
     return p
 
 

@@ -1,0 +1,249 @@
+"""Issue 19, class A (and D5): where outputs may be written.
+
+* A1 — a target that is not a regular file is never renamed over: a FIFO or a character device
+  is written directly, a socket is refused; a write that fails (ENOSPC) is exit 2 "cannot write
+  PATH: reason". The device nodes are made here with ``os.mknod`` (the same major/minor as
+  /dev/null and /dev/full), so that a regression replaces a node of the test's own, never the
+  system's /dev/null.
+* A2 — no output of any command lands in a run directory (the one read, or any other).
+"""
+from __future__ import annotations
+
+import errno
+import hashlib
+import os
+import socket
+import stat
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from satsynth.cli import main
+
+from support import EXAMPLES
+
+LINE = str(EXAMPLES / "line.toml")
+TWO_D = """name = "plane"
+[region]
+lo = [0, 0]
+hi = [2, 2]
+[grid]
+eta = 0.5
+[inputs]
+values = [[]]
+[noise]
+lo = [-0.01, -0.01]
+hi = [0.01, 0.01]
+[target]
+lo = [0, 0]
+hi = [1, 1]
+[dynamics]
+x1 = "x1"
+x2 = "x2"
+"""
+
+
+def _device(path: Path, minor: int) -> Path:
+    """A character device node of the memory driver (minor 3: null, 7: full)."""
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, minor))
+    except (PermissionError, OSError) as exc:
+        pytest.skip(f"cannot make a device node here ({exc})")
+    return path
+
+
+def _is_char(path: Path) -> bool:
+    return stat.S_ISCHR(os.lstat(path).st_mode)
+
+
+class _Reader:
+    """Read a FIFO in a thread without ever blocking for good: opened non-blocking, read until
+    the writer that came closes it (or a deadline)."""
+
+    def __init__(self, fifo: Path, seconds: float = 60):
+        self.fd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+        self.data = bytearray()
+        self.deadline = time.monotonic() + seconds
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        got = False
+        while time.monotonic() < self.deadline:
+            try:
+                chunk = os.read(self.fd, 1 << 16)
+            except BlockingIOError:      # a writer is there, nothing written yet
+                time.sleep(0.01)
+                continue
+            if chunk:
+                self.data += chunk
+                got = True
+            elif got:                    # the writer closed it
+                break
+            else:                        # no writer yet
+                time.sleep(0.01)
+        os.close(self.fd)
+
+    def join(self) -> bytes:
+        self.thread.join(timeout=max(0.0, self.deadline - time.monotonic()) + 1)
+        return bytes(self.data)
+
+
+def test_fifo_output_is_written_directly(tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    reader = _Reader(fifo)
+    assert main(["export", LINE, "--what", "w_under", "-o", str(fifo)]) == 0
+    data = reader.join()
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode), "the FIFO was replaced"
+    assert data.startswith(b"c ") or b"p cnf" in data
+
+
+def test_fifo_figure_and_npz(tmp_path):
+    spec = tmp_path / "plane.toml"
+    spec.write_text(TWO_D)
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    reader = _Reader(fifo)
+    assert main(["plot", str(spec), "-o", str(fifo), "-q"]) == 0
+    assert reader.join().startswith(b"\x89PNG")
+    assert not (tmp_path / "pipe.png").exists()
+    reader = _Reader(fifo)
+    assert main(["simulate", LINE, "--steps", "3", "--out", str(fifo), "-q"]) == 0
+    (tmp_path / "got.npz").write_bytes(reader.join())
+    assert set(np.load(tmp_path / "got.npz").files) == {"states", "inputs", "status"}
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+
+
+def test_null_device_is_written_not_replaced(tmp_path):
+    null = _device(tmp_path / "null", 3)
+    assert main(["export", LINE, "--what", "w_under", "-o", str(null),
+                 "--varmap", str(tmp_path / "v.json")]) == 0
+    assert _is_char(null)
+    assert (tmp_path / "v.json").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temporary left
+
+
+def test_full_device_is_exit_2_cannot_write(tmp_path, capsys):
+    full = _device(tmp_path / "full", 7)
+    assert main(["export", LINE, "--what", "w_under", "-o", str(tmp_path / "f.cnf"),
+                 "--varmap", str(full)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write" in err and str(full) in err and "No space left" in err
+    assert "internal" not in err
+    assert _is_char(full)
+    assert not (tmp_path / "f.cnf").exists()     # both or neither
+    assert main(["simulate", LINE, "--steps", "3", "--out", str(full), "-q"]) == 2
+    assert "cannot write" in capsys.readouterr().err and _is_char(full)
+
+
+def test_plot_to_full_device_adds_no_suffix(tmp_path, capsys):
+    spec = tmp_path / "plane.toml"
+    spec.write_text(TWO_D)
+    full = _device(tmp_path / "full", 7)
+    assert main(["plot", str(spec), "-o", str(full), "-q"]) == 2
+    assert "cannot write" in capsys.readouterr().err
+    assert not (tmp_path / "full.png").exists() and _is_char(full)
+
+
+def test_socket_output_refused(tmp_path, capsys):
+    path = tmp_path / "sock"
+    s = socket.socket(socket.AF_UNIX)
+    try:
+        s.bind(str(path))
+        assert main(["export", LINE, "--what", "w_under", "-o", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert "-o:" in err and "socket" in err
+        assert stat.S_ISSOCK(os.lstat(path).st_mode)
+    finally:
+        s.close()
+
+
+def test_run_write_failure_is_exit_2(tmp_path, monkeypatch, capsys):
+    """D5: a run directory that cannot be written (disk full) is exit 2, not an internal
+    error (the run writer's own writes, outside the atomic file writer)."""
+    from satsynth.formats import manifest
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "r"))
+    monkeypatch.setattr(manifest, "_fsync", full)
+    assert main(["run", LINE, "--out", str(tmp_path / "r"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write" in err and "No space left" in err and "internal" not in err
+    assert not (tmp_path / "r").exists()
+
+
+#: a root without the capabilities that let it ignore permissions (a read-only directory is then
+#: read-only to it): ``os.access`` and a plain root say yes to every write
+NO_DAC = ["setpriv", "--inh-caps=-dac_override,-dac_read_search,-fowner",
+          "--bounding-set=-dac_override,-dac_read_search,-fowner"]
+
+
+def _as_plain_user(argv: list[str]) -> subprocess.CompletedProcess:
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    prefix = NO_DAC if os.geteuid() == 0 else []
+    if prefix and subprocess.run(prefix + ["true"], capture_output=True).returncode != 0:
+        pytest.skip("setpriv cannot drop capabilities here")
+    return subprocess.run(prefix + [sys.executable, "-m", "satsynth", *argv], env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_read_only_directory(tmp_path):
+    """A directory that cannot be written (mode 0555, for a root without CAP_DAC_OVERRIDE):
+    exit 2 naming the option, before any work; nothing created."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o555)
+    for argv in (["export", LINE, "--what", "w_under", "-o", str(ro / "x.cnf")],
+                 ["run", LINE, "--out", str(ro / "run"), "-q"],
+                 ["simulate", LINE, "--steps", "2", "--out", str(ro / "deep" / "t.npz"), "-q"]):
+        r = _as_plain_user(argv)
+        assert r.returncode == 2, r.stderr
+        assert ("-o:" in r.stderr or "--out:" in r.stderr) and "Traceback" not in r.stderr
+    assert list(ro.iterdir()) == []
+
+
+# -- A2: outputs aimed into run directories ------------------------------------------------------
+def _digest(d: Path) -> dict:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def line_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("a2")
+    assert main(["run", LINE, "--out", str(base / "R"), "-q"]) == 0
+    return base / "R"
+
+
+A2_CASES = [
+    ["simulate", LINE, "--run", "{R}", "--steps", "2", "--out", "{R}/controller.npz", "-q"],
+    ["simulate", LINE, "--steps", "2", "--out", "{R}/new.npz", "-q"],
+    ["export", LINE, "--what", "w_under", "-o", "{R}/sets.npz"],
+    ["export", LINE, "--what", "w_under", "-o", "{T}/x.cnf", "--varmap", "{R}/manifest.json"],
+    ["abstraction-export", LINE, "-o", "{R}/a.json"],
+    ["crosscheck", LINE, "--out", "{R}"],
+    ["crosscheck", LINE, "--out", "{R}/sub"],
+    ["run", LINE, "--out", "{R}/sub", "-q"],
+    ["scots-export", "{R}", "-o", "{R}/scs"],
+    ["verify-reach", LINE, "--sample", "1", "--jobs", "1", "--checkpoint", "{R}/c.jsonl", "-q"],
+    ["check", LINE, "--run", "{R}", "--no-z3", "--checkpoint", "{R}/own.jsonl"],
+    ["simulate", LINE, "--steps", "2", "--out", "{T}/link.npz", "-q"],   # a link into R
+]
+
+
+@pytest.mark.parametrize("argv", A2_CASES, ids=[" ".join(a[:1] + a[-3:]) for a in A2_CASES])
+def test_no_output_into_a_run_directory(line_run, tmp_path, argv, capsys):
+    os.symlink(line_run / "sets.npz", tmp_path / "link.npz")
+    before = _digest(line_run)
+    args = [a.replace("{R}", str(line_run)).replace("{T}", str(tmp_path)) for a in argv]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "run directory" in err and "Traceback" not in err, err
+    assert _digest(line_run) == before
+    assert main(["simulate", LINE, "--run", str(line_run), "--steps", "1", "-q"]) == 0
