@@ -57,8 +57,14 @@ def test_checkpoint_never_destroys_an_input(line_run, tmp_path, capsys):
     manifest = (run / "manifest.json").read_text()
     rc, _, err = run_cli(capsys, ["verify-reach", LINE, "--sample", "2", "--no-dask", "--jobs", "1",
                               "--checkpoint", str(run / "manifest.json")])
-    one_error(rc, err, "--checkpoint", "not a satsynth checkpoint")
+    one_error(rc, err, "--checkpoint", "inside the run directory")   # (issue 19 A2)
     assert (run / "manifest.json").read_text() == manifest
+    other = tmp_path / "notes.json"
+    other.write_text("{}")
+    rc, _, err = run_cli(capsys, ["verify-reach", LINE, "--sample", "2", "--no-dask", "--jobs", "1",
+                              "--checkpoint", str(other)])
+    one_error(rc, err, "--checkpoint", "not a satsynth checkpoint")
+    assert other.read_text() == "{}"
     rc, _, err = run_cli(capsys, ["verify-reach", LINE, "--sample", "2", "--no-dask", "--checkpoint",
                               str(tmp_path)])
     one_error(rc, err, "--checkpoint", "is a directory")

@@ -16,11 +16,12 @@ import numpy as np
 from ..errors import SpecError
 from ..formats import certificate as cert_file
 from ..formats import manifest, runs, scots
+from ..formats.atomic import probe_writable
 from ..model.grid import Grid
 from ..model.system import System
 from ..verify.check import check
 from ..verify.reach import check_options
-from ..verify.runners import make_runner
+from ..verify.runners import check_scheduler, make_runner
 from ..verify.checkpoint import check_path as check_checkpoint
 from .paths import check_output_file
 from .common import (Progress, add_face_args, add_memory_arg, check_memory, face_decider,
@@ -121,9 +122,27 @@ def _same_as_run(run, cert) -> None:
                         "certificate.npz's", "rerun `satsynth run` (the files are not one run's)")
 
 
+def _run_checkpoint(run: Path) -> str | None:
+    """``check --run``'s default checkpoint, ``RUN/check-checkpoint.jsonl``; None (no
+    checkpoint, said on stderr) when the run directory cannot be written (issue 19 D4)."""
+    path = run / "check-checkpoint.jsonl"
+    try:
+        probe_writable(run, "--run")
+        if path.exists():
+            with open(path, "ab"):
+                pass
+    except (SpecError, OSError):
+        print(f"satsynth: note: {run} cannot be written: the proofs are not checkpointed "
+              "(give --checkpoint FILE to keep them and resume)", file=sys.stderr)
+        return None
+    return str(path)
+
+
 def cmd_check(args) -> int:
     """Load the spec and the certificate (or controller), check it, print the verdicts."""
     check_options(args.timeout, None, args.jobs)
+    if args.scheduler is not None:   # before any file is read
+        check_scheduler(args.scheduler)
     spec = load_spec(args, memory=False)
     if not isinstance(spec, System):
         raise SpecError("spec", "a finite abstraction has no dynamics to check against",
@@ -152,7 +171,7 @@ def cmd_check(args) -> int:
         checkpoint = str(check_output_file(checkpoint, "--checkpoint", inputs))
         check_checkpoint(checkpoint)
     elif args.run:
-        checkpoint = str(Path(args.run) / "check-checkpoint.jsonl")
+        checkpoint = _run_checkpoint(Path(args.run))
     runner = make_runner(args.dask, args.scheduler, args.jobs, checkpoint, args.batch)
     try:
         rep = check(spec, w, allowed, rank, z3=not args.no_z3, timeout=args.timeout,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import math
 import re
 import sys
 
@@ -81,6 +82,19 @@ def join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def non_finite_option(args) -> str | None:
+    """The message for the first numeric option given as ±inf or NaN (``--eta inf``,
+    ``--timeout nan``; argparse's ``float`` takes them): every option is a finite number, or
+    refused naming it (issue 19 D6). None when all are finite."""
+    for dest, value in sorted(vars(args).items()):
+        values = value if isinstance(value, list) else [value]
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                return (f"--{dest.replace('_', '-')}: {v} is not a finite number — give a "
+                        "finite one")
+    return None
+
+
 def is_interrupt(exc: BaseException) -> bool:
     """Ctrl-C seen inside a solver's C code: pysat's solvers turn SIGINT into their own
     ``pysolvers.error("Caught keyboard interrupt")`` instead of a :class:`KeyboardInterrupt`."""
@@ -103,7 +117,11 @@ def main(argv=None) -> int:
         print("satsynth: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     configure_logging(args)
-    for k in ("steps", "samples", "trajectories", "jobs", "seed"):
+    bad = non_finite_option(args)
+    if bad:
+        print(f"satsynth: error: {bad}", file=sys.stderr)
+        return 2
+    for k in ("steps", "samples", "trajectories", "jobs", "seed", "batch"):
         v = getattr(args, k, None)
         if v is not None and v < 0:
             print(f"satsynth: error: --{k}: must not be negative — give a number >= 0",

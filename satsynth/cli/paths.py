@@ -146,8 +146,8 @@ def check_output_dir(path: str | None, option: str, inputs: Iterable[str | None]
 def check_run_target(path: Path | str, force: bool, option: str) -> None:
     """A run directory to write (``run --out``, ``scots-import -o``, ``abstraction-run
     --out``): :func:`satsynth.formats.manifest.check_target`, and not inside another run."""
-    manifest.check_target(path, force, option)
     _not_in_run(Path(path), option, "directory")
+    manifest.check_target(path, force, option)
 
 
 def distinct(option_paths: Iterable[tuple[str, Path | None]]) -> None:

@@ -10,7 +10,7 @@ from ..errors import SpecError
 from ..model.system import System
 from ..verify.prove import Status
 from ..verify.reach import Report, check_options, verify
-from ..verify.runners import make_runner
+from ..verify.runners import check_scheduler, make_runner
 from ..verify.checkpoint import check_path as check_checkpoint
 from .paths import check_output_file
 from .common import (add_json_arg, add_spec_args, load_spec, print_json, progress_of,
@@ -41,6 +41,8 @@ def cmd_verify_reach(args) -> int:
     """Prove the boxes (or a sample), print the report; exit 0 iff every query is proved (or,
     with ``--mutate``, refuted)."""
     check_options(args.timeout, args.sample, args.jobs)
+    if args.scheduler is not None:   # before any file is read
+        check_scheduler(args.scheduler)
     if args.seed < 0:
         raise SpecError("--seed", f"{args.seed} is negative", "give a seed >= 0")
     if args.show < 0:

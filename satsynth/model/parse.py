@@ -8,6 +8,8 @@ state variables. All three produce :class:`satsynth.model.expr.Expr` trees.
 from __future__ import annotations
 
 import ast
+import math
+import sys
 from fractions import Fraction
 from typing import Any, Callable, Iterable, Mapping, NoReturn, Sequence
 
@@ -54,8 +56,14 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
     try:
         # ``^`` means a power, with the precedence of ``**`` (Python's ``^`` is XOR and binds
         # looser than + - * /: "1 - x1^2" would read as "(1 - x1)**2"). Rewrite it before parsing.
-        tree = ast.parse(_caret_to_pow(text.strip()), mode="eval")
+        src = _caret_to_pow(text.strip())
+        tree = ast.parse(src, mode="eval")
     except SyntaxError as exc:
+        if "integer string conversion" in str(exc.msg):   # (issue 19 E3) not a syntax error
+            raise SpecError(field, f"an integer literal in {_short(text)!r} has more digits "
+                            f"than Python converts ({sys.get_int_max_str_digits()}, "
+                            "sys.get_int_max_str_digits)", "write it shorter, e.g. as "
+                            "a product of powers or under [parameters]") from None
         raise SpecError(field, f"syntax error in {_short(text)!r} at column {exc.offset}",
                         "write an arithmetic expression such as x1 + tau*x2") from None
     except (RecursionError, MemoryError, ValueError) as exc:   # nesting, huge literals
@@ -69,6 +77,11 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
 
     def walk(node) -> Expr:
         if isinstance(node, ast.Constant):
+            if isinstance(node.value, float) and not math.isfinite(node.value):   # (E1)
+                lit = ast.get_source_segment(src, node) or repr(node.value)
+                raise SpecError(field, f"the literal {_short(lit, 40)} in {_short(text)!r} is "
+                                "beyond the floating-point range (at most about 1.8e308)",
+                                "write a smaller number")
             if isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
                 return const(node.value)
             bad(node, f"the literal {node.value!r}")

@@ -111,6 +111,12 @@ def read_toml(path: str | Path) -> dict:
         raise SpecError(str(path), f"is not valid TOML: {exc}", "fix the TOML syntax") from None
     except UnicodeDecodeError:
         raise SpecError(str(path), "is not a text file", "give a .toml spec") from None
+    except IsADirectoryError:   # (issue 19 D3)
+        raise SpecError(str(path), "is a directory, not a spec file",
+                        "give the path of a .toml spec") from None
+    except OSError as exc:
+        raise SpecError(str(path), f"cannot be read ({exc.strerror})",
+                        "give the path of a readable .toml spec") from None
 
 
 @dataclass(frozen=True)

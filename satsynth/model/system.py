@@ -6,6 +6,7 @@ Either way every field is checked here and a bad one raises :class:`SpecError` n
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from functools import cached_property
@@ -115,7 +116,15 @@ def _box(value: Any, n: int, field_: str, params: Mapping[str, Fraction]) -> Box
                         f"write {field_} = {{ lo = [...], hi = [...] }}") from None
     lo = _vector(lo, n, f"{field_}.lo", params)
     hi = _vector(hi, n, f"{field_}.hi", params)
+    for d, (a, b) in enumerate(zip(lo, hi)):   # (issue 19 E2: ±1e308 is finite, 2e308 is not)
+        if abs(b - a) > _FLOAT_MAX:
+            raise SpecError(f"{field_}", f"its width in dimension {d}, {float(b):g} − "
+                            f"({float(a):g}), overflows a double (at most {float(_FLOAT_MAX):.4g})",
+                            "give a narrower box")
     return lo, hi
+
+
+_FLOAT_MAX = Fraction(sys.float_info.max)
 
 
 def _vector(value: Any, n: int | None, field_: str, params: Mapping[str, Fraction]
@@ -161,6 +170,11 @@ def _inside(box: Box, region: Box, field_: str, what: str):
                             f"move the {what} inside region or enlarge region")
 
 
+#: the most state dimensions: the abstraction puts each on its own array axis, and numpy's
+#: broadcasting (``np.broadcast_shapes``, its legacy iterators) handles at most 32
+MAX_DIM = 32
+
+
 def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), periodic=(),
                 noise_under=None, params: Mapping[str, Any] | None = None, name: str = "system",
                 source: Mapping[str, Any] | None = None, density: str = "uniform",
@@ -188,6 +202,10 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
     params = evaluated
     region = _box(region, None or _len_of(region, "region"), "region", params)
     n = len(region[0])
+    if n > MAX_DIM:   # (issue 19 D2)
+        raise SpecError("region", f"{n} state dimensions: satsynth handles at most {MAX_DIM} "
+                        "(each dimension is an array axis, and numpy broadcasts at most "
+                        f"{MAX_DIM})", f"give at most {MAX_DIM} dimensions")
     for d, (a, b) in enumerate(zip(*region)):
         if b <= a:
             raise SpecError(f"region.hi[{d}]", f"hi = {float(b)} is not above lo = {float(a)}",

@@ -123,6 +123,9 @@ def _layer(geo: Geometry, d: int, text: str, field_name: str) -> int:
     except (ValueError, ZeroDivisionError):
         raise SpecError(field_name, f"{geo.state_names[d]}={text!r}: not a number",
                         f"e.g. {geo.state_names[d]}=0.5") from None
+    except OverflowError:   # 1e400: no float holds it (issue 19 D6)
+        raise SpecError(field_name, f"{geo.state_names[d]}={text[:40]!r}: beyond the "
+                        "floating-point range", "give a value inside the working region") from None
     point = g.cell_center(np.array([0]))[0].copy()
     point[d] = v
     cell = int(g.cell_of(point[None, :])[0])

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from typing import Any, Callable, Sequence
 
 from ..errors import SpecError
@@ -171,12 +172,28 @@ class DaskRunner(_Runner):
             self._cluster = None
 
 
+#: the address forms of a Dask scheduler accepted by ``--scheduler``
+SCHEDULER_FORMS = "tcp://HOST:PORT, tls://HOST:PORT, ws://HOST:PORT, wss://HOST:PORT or HOST:PORT"
+_SCHEDULER = re.compile(r"(?:(?:tcp|tls|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})")
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse (SpecError on ``--scheduler``) an address that is no Dask scheduler's: another
+    scheme (``udp://``), no port, a port outside 1..65535 (issue 19 D7)."""
+    m = _SCHEDULER.fullmatch(address)
+    if m is None or not 1 <= int(m.group(2)) <= 65535:
+        raise SpecError("--scheduler", f"{address[:80]!r} is not a scheduler address",
+                        f"give {SCHEDULER_FORMS}")
+
+
 def make_runner(dask: bool = True, scheduler: str | None = None, jobs: int | None = 0,
                 checkpoint: str | None = None, batch: int = 0) -> _Runner:
     """The runner of the command-line options: Dask unless ``dask`` is False (then the process
     pool with ``jobs``); ``jobs == 1`` without a scheduler runs inline."""
     if scheduler and not dask:
         raise SpecError("--scheduler", "given with --no-dask", "drop one of them")
+    if scheduler is not None:
+        check_scheduler(scheduler)
     if dask and (scheduler or resolve_jobs(jobs) > 1):
         return DaskRunner(jobs, scheduler, checkpoint, batch)
     return PoolRunner(jobs if dask is False else 1, checkpoint)
