@@ -247,3 +247,52 @@ def test_no_output_into_a_run_directory(line_run, tmp_path, argv, capsys):
     assert "run directory" in err and "Traceback" not in err, err
     assert _digest(line_run) == before
     assert main(["simulate", LINE, "--run", str(line_run), "--steps", "1", "-q"]) == 0
+
+
+# -- E6: an npz array's shape is checked on its header, before it is decompressed ----------------
+def _huge_member_archive(src: Path, dst: Path, key: str, cells: int) -> None:
+    """``src`` with its array ``key`` replaced by ``cells`` zero bools (written in chunks: a
+    few hundred kB of deflated zeros that decompress to ``cells`` bytes)."""
+    import zipfile
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name in zin.namelist():
+            if name != f"{key}.npy":
+                zout.writestr(name, zin.read(name))
+        with zout.open(f"{key}.npy", "w", force_zip64=True) as fh:
+            np.lib.format.write_array_header_1_0(
+                fh, {"descr": "|b1", "fortran_order": False, "shape": (cells,)})
+            chunk = bytes(1 << 22)
+            for _ in range(cells // len(chunk)):
+                fh.write(chunk)
+
+
+def test_npz_shape_checked_before_reading(line_run, tmp_path, capsys):
+    import tracemalloc
+    bad = tmp_path / "certificate.npz"
+    _huge_member_archive(line_run / "certificate.npz", bad, "w_under", 300 << 20)
+    tracemalloc.start()
+    try:
+        rc = main(["check", LINE, "--certificate", str(bad), "--no-z3"])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    err = capsys.readouterr().err
+    assert rc == 2 and "w_under" in err and "shape" in err, err
+    assert peak < 50 << 20, f"{peak >> 20} MiB read before the refusal"
+
+
+def test_npz_too_large_for_memory(line_run, tmp_path, capsys, monkeypatch):
+    """An array whose header asks for more than the memory available is refused unread (a
+    grid-less file: only the memory bounds it)."""
+    from satsynth.formats import npz
+    from satsynth.formats.npz import array_header, npz_array, open_npz
+    monkeypatch.setattr(npz.resources, "available_memory", lambda: 1 << 20)
+    arch = open_npz(line_run / "sets.npz")
+    key = [k for k in arch.files if k != "meta"][0]
+    shape, _ = array_header(arch, key, "sets.npz")
+    assert npz_array(arch, key, "sets.npz").shape == shape
+    bad = tmp_path / "sets.npz"
+    _huge_member_archive(line_run / "sets.npz", bad, key, 8 << 20)
+    with pytest.raises(Exception) as e:
+        npz_array(open_npz(bad), key, "sets.npz")
+    assert "available" in str(e.value)

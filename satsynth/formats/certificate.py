@@ -51,7 +51,9 @@ def load(path: Source, where: str | None = None) -> tuple[Certificate, Grid | No
     where = source_name(path, where)
     arch = open_npz(path, where)
     meta = npz_meta(arch, FORMAT, where)
-    w = npz_array(arch, "w_under", where)
+    grid = grid_from_json(meta.get("grid"), f"{where}:meta.grid")
+    # (the grid's size checked on the header, before the array is decompressed: issue 19 E6)
+    w = npz_array(arch, "w_under", where, None if grid is None else (grid.size,))
     if w.ndim != 1 or w.dtype.kind != "b":
         raise SpecError(f"{where}:w_under", f"has dtype {w.dtype} and shape {w.shape}",
                         "give a 1-D bool array, one entry per grid cell")
@@ -74,7 +76,6 @@ def load(path: Source, where: str | None = None) -> tuple[Certificate, Grid | No
                 inputs is not None and allowed.shape[1] != len(inputs)):
             raise SpecError(f"{where}:allowed", f"has dtype {allowed.dtype} and shape "
                             f"{allowed.shape}", f"give a bool array of shape ({n}, inputs)")
-    grid = grid_from_json(meta.get("grid"), f"{where}:meta.grid")
     if grid is not None and grid.size != n:
         raise SpecError(f"{where}:w_under", f"has {n} cells but the grid has {grid.size}",
                         "give one entry per grid cell")

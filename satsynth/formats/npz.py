@@ -18,6 +18,7 @@ internal error or a silently wrong answer.
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 import zlib
 from fractions import Fraction
@@ -28,6 +29,7 @@ import numpy as np
 
 from ..errors import SpecError
 from ..model.grid import Grid
+from ..synthesis import resources
 
 VERSION = 1
 CELL_ORDER = "flat id = i0 + n0*(i1 + n1*(i2 + ...)): dimension 0 varies fastest"
@@ -100,10 +102,53 @@ def open_npz(path: Source, where: str | None = None):
                         "give a file written by satsynth (it may be truncated or corrupt)") from None
 
 
-def npz_array(arch, key: str, where: str) -> np.ndarray:
-    """One array of an archive (decompressed here: a corrupt member is bad input)."""
+def array_header(arch, key: str, where: str) -> tuple[tuple[int, ...], np.dtype]:
+    """(shape, dtype) of the array ``key`` from its ``.npy`` header alone — the few bytes at
+    the front of the zip member, decompressed without the data (issue 19 E6)."""
+    zf = getattr(arch, "zip", None)
+    names = zf.namelist() if zf is not None else []
+    member = f"{key}.npy" if f"{key}.npy" in names else key
+    if zf is None or member not in names:
+        raise SpecError(where, f"has no array {key!r}", "give a complete file written by satsynth")
+    try:
+        with zf.open(member) as fh:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+            elif version == (2, 0):
+                shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+            else:
+                raise ValueError(f"npy format version {version}")
+    except (zipfile.BadZipFile, zlib.error, ValueError, EOFError, OSError, KeyError) as exc:
+        raise SpecError(where, f"array {key!r} is corrupt ({type(exc).__name__}: {exc})",
+                        "give a file written by satsynth (it may be truncated)") from None
+    return tuple(int(k) for k in shape), dtype
+
+
+def _fits_memory(key: str, shape: tuple[int, ...], dtype: np.dtype, where: str) -> None:
+    """Refuse, before reading it, an array larger than the memory available."""
+    need = math.prod(shape) * max(1, dtype.itemsize)
+    budget = resources.available_memory()
+    if budget is not None and need > budget:
+        raise SpecError(where, f"array {key!r} of shape {shape} would need "
+                        f"{resources.fmt_bytes(need)}, more than the "
+                        f"{resources.fmt_bytes(budget)} available",
+                        "give a file written by satsynth (of a grid that fits in memory)")
+
+
+def npz_array(arch, key: str, where: str, shape: tuple | None = None) -> np.ndarray:
+    """One array of an archive (decompressed here: a corrupt member is bad input). Its header
+    is read first: an array of another ``shape`` than the one expected, or too large for the
+    memory available, is refused before any of it is decompressed."""
     if key not in arch.files:
         raise SpecError(where, f"has no array {key!r}", "give a complete file written by satsynth")
+    got, dtype = array_header(arch, key, where)
+    if shape is not None and got != tuple(shape):
+        what = (f" (too {'short' if got[0] < shape[0] else 'long'})"
+                if len(got) == len(shape) == 1 else "")
+        raise SpecError(where, f"array {key!r} has shape {got}, expected {tuple(shape)}{what}",
+                        "give a file written by satsynth (of this run's grid)")
+    _fits_memory(key, got, dtype, where)
     try:
         return arch[key]
     except (zipfile.BadZipFile, zlib.error, ValueError, EOFError, OSError, KeyError) as exc:
@@ -112,8 +157,15 @@ def npz_array(arch, key: str, where: str) -> np.ndarray:
 
 
 def typed_array(arch, key: str, where: str, kind: str, shape: tuple) -> np.ndarray:
-    """An array of dtype kind (``"b"`` bool, ``"i"`` integer, ``"f"`` float) and ``shape``."""
-    a = npz_array(arch, key, where)
+    """An array of dtype kind (``"b"`` bool, ``"i"`` integer, ``"f"`` float) and ``shape``,
+    both checked on its header before it is read."""
+    if key in arch.files:
+        _, dtype = array_header(arch, key, where)
+        if dtype.kind not in ("iu" if kind == "i" else kind):
+            raise SpecError(where, f"array {key!r} has dtype {dtype}, expected "
+                            f"{ {'b': 'bool', 'i': 'an integer type', 'f': 'float'}[kind] }",
+                            "give a file written by satsynth")
+    a = npz_array(arch, key, where, shape)
     ok = a.dtype.kind in ("iu" if kind == "i" else kind)
     if not ok:
         raise SpecError(where, f"array {key!r} has dtype {a.dtype}, expected "
@@ -174,5 +226,5 @@ def check_box_relation(grid: Grid, n_pairs: int, lo: np.ndarray, hi: np.ndarray,
 
 
 __all__ = ["CELL_ORDER", "MAX_GRID_CELLS", "VERSION", "Source", "check_box_relation",
-           "grid_from_json", "grid_to_json", "npz_array", "npz_meta", "open_npz", "savez",
+           "array_header", "grid_from_json", "grid_to_json", "npz_array", "npz_meta", "open_npz", "savez",
            "source_name", "typed_array"]

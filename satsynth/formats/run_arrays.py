@@ -176,7 +176,7 @@ def load_controller(path: Source, where: str | None = None) -> Controller:
     meta = npz_meta(arch, "satsynth-controller", where)
     grid = grid_from_json(meta.get("grid"), f"{where}:grid")
     inputs = _inputs(meta, None, where)
-    table = npz_array(arch, "table", where)
+    table = npz_array(arch, "table", where, None if grid is None else (grid.size,))
     if table.dtype.kind not in "iu" or table.ndim != 1:
         raise SpecError(where, f"'table' has dtype {table.dtype} and shape {table.shape}, "
                         "expected one integer per cell", "give a satsynth file")
