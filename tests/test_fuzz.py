@@ -2,7 +2,15 @@
 mutated — keys dropped, duplicated, retyped and misspelt; numbers made NaN, ±inf, 0, negative or
 huge; bounds swapped; expressions broken; files truncated, replaced by garbage or by a
 directory — and given to every command with mutated arguments and output paths that are files,
-directories, missing or nested under a file.
+directories, missing or nested under a file; and (issue 19) special and read-only output paths
+(a FIFO with a reader, a null and a full character device of the case's own, a socket, a
+directory of mode 0555), outputs aimed into the run directory (its files, the directory, a
+link into it), periodic specs with noise wider than half the period (period 2, widths up to
+3), and SCOTS files of the wrong type for their role (a grid or a set as the controller or the
+winning domain).
+
+Nothing is overwritten: the run directory's files keep their bytes (but for a run written
+there with ``--force``) and a special output keeps its kind.
 
 Every outcome must be exit 0 or exit 2 — never exit 1 (but for ``check``, whose exit 1 is its
 verdict "refuted" or "not certified"), never a traceback or an "internal error",
@@ -14,11 +22,16 @@ random cases); ``SATSYNTH_FUZZ_LOG=FILE`` appends one JSON line per case (comman
 from __future__ import annotations
 
 import copy
+import hashlib
 import io
 import json
 import os
 import shutil
+import socket
+import stat
 import tempfile
+import threading
+import time
 import warnings
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
@@ -47,6 +60,19 @@ BASE = {
 FINITE = {"kind": "finite", "cells": ["q0", "q1"], "target": ["q1"],
           "transitions": [{"cell": "q0", "f_over": ["q0", "q1"], "f_under": ["q0", "q1"]},
                           {"cell": "q1", "f_over": ["q1"], "f_under": ["q1"]}]}
+
+#: a periodic dimension of period 2 whose noise is up to 3 wide (issue 19 B1: wider than half
+#: the period, than the period itself)
+PERIODIC = {
+    "name": "fuzz-periodic",
+    "region": {"lo": [0, 0], "hi": [2, 2], "periodic": [0]},
+    "grid": {"eta": 0.25},
+    "inputs": {"values": [[0], [0.25]]},
+    "noise": {"lo": [-0.75, -0.05], "hi": [0.75, 0.05]},
+    "target": {"lo": [0, 1.5], "hi": [2, 2]},
+    "dynamics": {"x1": "x1 + u1", "x2": "x2 + 0.1*sin(x1)"},
+}
+PERIODIC_WIDTHS = [0.5, 1, 1.5, 1.75, 2, 2.5, 3]
 
 NUMBERS = [float("nan"), float("inf"), float("-inf"), 0, 0.0, -1, -0.25, 1e308, -1e308, 1e-308,
            10 ** 30, 3, 0.1, "pi", "1/0", "-pi/2", True, "x1", "", [1, 2]]
@@ -125,7 +151,16 @@ _DROP = object()
 @st.composite
 def spec_text(draw) -> str:
     """A valid spec with 0–3 mutations, as TOML text."""
-    d = copy.deepcopy(draw(st.sampled_from([BASE, BASE, BASE, FINITE])))
+    d = copy.deepcopy(draw(st.sampled_from([BASE, BASE, BASE, FINITE, PERIODIC])))
+    if d.get("name") == PERIODIC["name"]:
+        w = draw(st.sampled_from(PERIODIC_WIDTHS))
+        d["noise"]["lo"][0], d["noise"]["hi"][0] = -w / 2, w / 2
+        if draw(st.booleans()):
+            d["region"] = {"lo": [0], "hi": [2], "periodic": [0]}
+            d["noise"] = {"lo": [-w / 2], "hi": [w / 2]}
+            d["target"] = {"lo": [0.5], "hi": [1]}
+            d["inputs"] = {"values": [[]]}
+            d["dynamics"] = {"x1": "x1"}
     dup = None
     for _ in range(draw(st.sampled_from([0, 0, 0, 1, 1, 2, 3]))):
         paths = _paths(d)
@@ -166,7 +201,10 @@ def spec_text(draw) -> str:
 #: half of the draws are valid, so that the mutated cases reach the deep end of each command
 ETAS = [None] * 7 + ["0.5", "0.25", "0.4 0.5"] * 2 + ["0", "-1", "nan", "inf", "1e-9", "3",
                                                        "0.25 0.25 0.25", "x"]
-OUTS = ["new"] * 6 + ["nested/deeper", "file", "dir", "fulldir", "underfile", "spec", "run"]
+OUTS = ["new"] * 6 + ["nested/deeper", "file", "dir", "fulldir", "underfile", "spec", "run",
+                      # issue 19: special and read-only paths, outputs aimed into the run
+                      "fifo", "nullnode", "fullnode", "socket", "rodir", "inrun", "runfile",
+                      "runmanifest", "runlink"]
 GOOD = 4      # of five draws of a yes/no option, this many take the valid side
 
 
@@ -192,7 +230,75 @@ def _out_path(case: Path, kind: str, spec: Path) -> str:
         return str(spec)
     if kind == "run":
         return str(case / "run")
+    if kind == "fifo":
+        if not (case / "fifo").exists():
+            os.mkfifo(case / "fifo")
+            _READERS.append(_FifoReader(case / "fifo"))
+        return str(case / "fifo")
+    if kind in ("nullnode", "fullnode"):   # the case's own devices, never the system's
+        node = case / kind
+        if not node.exists():
+            try:
+                os.mknod(node, stat.S_IFCHR | 0o666, os.makedev(1, 3 if kind == "nullnode" else 7))
+            except OSError:
+                return str(case / "new")
+        return str(node)
+    if kind == "socket":
+        sock = case / "sock"
+        if not sock.exists():
+            s = socket.socket(socket.AF_UNIX)
+            s.bind(str(sock))
+            s.close()
+        return str(sock)
+    if kind == "rodir":
+        (case / "ro").mkdir(exist_ok=True)
+        os.chmod(case / "ro", 0o555)
+        return str(case / "ro" / "out")
+    if kind == "inrun":
+        return str(case / "run" / "out")
+    if kind == "runfile":
+        return str(case / "run" / "sets.npz")
+    if kind == "runmanifest":
+        return str(case / "run" / "manifest.json")
+    if kind == "runlink":
+        if not (case / "link").is_symlink():
+            os.symlink(case / "run" / "controller.npz", case / "link")
+        return str(case / "link")
     return str(case / kind)
+
+
+class _FifoReader:
+    """Drains a FIFO in a thread, never blocking for good: opened non-blocking (so the command
+    writing it never waits for a reader), read until its writer closes it or the case ends."""
+
+    def __init__(self, fifo: Path):
+        self.fd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        got = False
+        while not self.stop.is_set():
+            try:
+                chunk = os.read(self.fd, 1 << 16)
+            except BlockingIOError:
+                time.sleep(0.005)
+                continue
+            if chunk:
+                got = True
+            elif got:
+                got = False          # one writer done; another may come
+            else:
+                time.sleep(0.005)
+        os.close(self.fd)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=5)
+
+
+_READERS: list[_FifoReader] = []
 
 
 RUN_FILES = ["sets.npz", "controller.npz", "summary.json", "manifest.json", "a.json",
@@ -254,7 +360,18 @@ def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
                                       ["--certificate", str(run / "certificate.npz")],
                                       ["--scots", str(run / "scs" / "controller.scs")],
                                       ["--controller", str(run / "controller.npz")],
-                                      ["--certificate", str(spec)], ["--run", out], []]))
+                                      ["--certificate", str(spec)], ["--run", out], [],
+                                      # issue 19: SCOTS files of the wrong type for their role
+                                      ["--scots", str(run / "scs" / "grid.scs")],
+                                      ["--scots", str(run / "scs" / "w_under.scs")],
+                                      ["--scots", str(run / "scs" / "controller.scs"),
+                                       "--scots-domain", str(run / "scs" / "grid.scs")],
+                                      ["--scots", str(run / "scs" / "controller.scs"),
+                                       "--scots-domain", str(run / "scs" / "controller.scs")],
+                                      ["--scots", str(run / "scs" / "controller.scs"),
+                                       "--scots-domain", str(run / "scs" / "w_under.scs")]]))
+        if draw(st.integers(0, 3)) == 0:   # an output of check: the checkpoint
+            argv += ["--checkpoint", _out_path(case, draw(st.sampled_from(OUTS)), spec)]
         argv += draw(st.sampled_from([["--no-z3"], ["--no-z3"], ["--json"], []]))
     elif cmd == "export":
         argv = ["export", str(spec), *eta_args, "--what", draw(st.sampled_from(["w_over", "f_under",
@@ -289,6 +406,23 @@ def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
     return argv
 
 
+def _digests(d: Path) -> dict:
+    """Every file under ``d`` (links not followed) → its sha256; a special file → its kind."""
+    out = {}
+    for p in sorted(d.rglob("*")):
+        try:
+            st_ = os.lstat(p)
+        except OSError:
+            continue
+        if p.name == "check-checkpoint.jsonl":   # (check --run's own file: written there)
+            continue
+        if stat.S_ISREG(st_.st_mode):
+            out[str(p.relative_to(d))] = hashlib.sha256(p.read_bytes()).hexdigest()
+        elif not stat.S_ISDIR(st_.st_mode):
+            out[str(p.relative_to(d))] = stat.S_IFMT(st_.st_mode)
+    return out
+
+
 def _snapshot(dirs) -> dict:
     out = {}
     for d in dirs:
@@ -305,11 +439,14 @@ def valid_run(tmp_path_factory):
     spec = base / "fuzz.toml"
     spec.write_text(to_toml(BASE))
     assert main(["run", str(spec), "--out", str(base / "run"), "-q"]) == 0
-    # inputs of the other readers, kept beside the run (not listed in its manifest: ignored)
-    assert main(["scots-export", str(base / "run"), "-o", str(base / "run" / "scs"),
+    # inputs of the other readers, kept beside the run (not listed in its manifest: ignored);
+    # written outside it and moved in (no command writes into a run directory: issue 19 A2)
+    assert main(["scots-export", str(base / "run"), "-o", str(base / "scs"),
                  "--sets", "all"]) == 0
+    shutil.move(base / "scs", base / "run" / "scs")
     for name in ("a.json", "a.json.gz"):
-        assert main(["abstraction-export", str(spec), "-o", str(base / "run" / name)]) == 0
+        assert main(["abstraction-export", str(spec), "-o", str(base / name)]) == 0
+        shutil.move(base / name, base / "run" / name)
     return base / "run"
 
 
@@ -340,6 +477,9 @@ def test_fuzz_cli(valid_run, cases_dir, data):
                                                                   "missing"]), label="damage"),
                     data.draw(st.integers(0, len(RUN_FILES) - 1), label="which file"))
         argv = data.draw(command(case, spec, run), label="argv")
+        run_before = _digests(run)
+        specials = {p.name: stat.S_IFMT(os.lstat(p).st_mode) for p in case.iterdir()
+                    if not stat.S_ISREG(os.lstat(p).st_mode) and not p.is_dir()}
         os.chdir(case)
         out, err = io.StringIO(), io.StringIO()
         with warnings.catch_warnings(record=True) as caught, redirect_stdout(out), \
@@ -363,7 +503,18 @@ def test_fuzz_cli(valid_run, cases_dir, data):
                                      if rc else ""}) + "\n")
         leaked = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
         assert not leaked, (argv, leaked)
+        # nothing overwritten: the run (unless a run was written there with --force), and every
+        # special file keeps its kind (issue 19 A1, A2)
+        if not ("--force" in argv and str(run) in argv):
+            assert _digests(run) == run_before, (argv, rc, "the run directory changed")
+        for name, kind in specials.items():
+            assert stat.S_IFMT(os.lstat(case / name).st_mode) == kind, (argv, name, "replaced")
     finally:
+        for r in _READERS:
+            r.close()
+        _READERS.clear()
+        if (case / "ro").exists():
+            os.chmod(case / "ro", 0o755)
         os.chdir(cwd)
         after = _snapshot(watched)
         shutil.rmtree(case, ignore_errors=True)
