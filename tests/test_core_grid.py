@@ -196,3 +196,18 @@ def test_overlap_non_dyadic_lines(a, b, periodic):
                 want.add(k)
     assert {i % n for i in range(first, last + 1)} == want
     assert out == (not periodic and (A < -1 or B > 1))
+
+
+def test_wrap_keeps_non_finite_points_without_a_warning():
+    """A stopped trajectory's state (NaN, or ±inf where it is located) wraps to itself, and
+    no numpy warning leaks (issue 19 fuzz: simulate on a periodic spec warned)."""
+    import warnings
+    from fractions import Fraction
+    from satsynth.model.grid import Grid
+    g = Grid((Fraction(0), Fraction(0)), (Fraction(2), Fraction(2)), (8, 8), (True, False))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        w = g.wrap(np.array([[np.inf, 0.5], [np.nan, 1.0], [-np.inf, 1.0], [2.5, 1.0]]))
+    assert np.isposinf(w[0, 0]) and np.isnan(w[1, 0]) and np.isneginf(w[2, 0])
+    assert w[3, 0] == 0.5
+    assert (g.cell_of(w[:3]) == -1).all()

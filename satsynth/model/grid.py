@@ -291,7 +291,9 @@ class Grid:
         for d in range(self.dim):
             if self.periodic[d]:
                 lo, span = float(self.lo[d]), float(self.hi[d] - self.lo[d])
-                p[..., d] = lo + np.mod(p[..., d] - lo, span)
+                x = p[..., d]
+                with np.errstate(invalid="ignore"):   # ±inf, NaN (a stopped state) stay so
+                    p[..., d] = np.where(np.isfinite(x), lo + np.mod(x - lo, span), x)
         return p
 
     def cell_of(self, points) -> np.ndarray:
