@@ -329,6 +329,8 @@ def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
     eta = draw(st.sampled_from(ETAS))
     eta_args = ["--eta", *eta.split()] if eta else []
     out = _out_path(case, draw(st.sampled_from(OUTS)), spec)
+    # as an input, a FIFO nobody writes is read forever (as `cat FIFO` is): inputs never are one
+    inp = str(case / "new") if out == str(case / "fifo") else out
     extra: list[str] = []
     if draw(st.booleans()):
         extra += ["--memory-limit", draw(st.sampled_from(["64M", "8G", "8G", "1K", "abc"]))]
@@ -360,7 +362,7 @@ def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
                                       ["--certificate", str(run / "certificate.npz")],
                                       ["--scots", str(run / "scs" / "controller.scs")],
                                       ["--controller", str(run / "controller.npz")],
-                                      ["--certificate", str(spec)], ["--run", out], [],
+                                      ["--certificate", str(spec)], ["--run", inp], [],
                                       # issue 19: SCOTS files of the wrong type for their role
                                       ["--scots", str(run / "scs" / "grid.scs")],
                                       ["--scots", str(run / "scs" / "w_under.scs")],
@@ -389,7 +391,7 @@ def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
                 out + draw(st.sampled_from([".json", ".json.gz", ""]))]
     elif cmd == "abstraction-run":
         src = draw(st.sampled_from([str(run / "a.json")] * 4 + [str(run / "a.json.gz")] * 2
-                                   + [str(spec), str(run / "summary.json"), str(run), out]))
+                                   + [str(spec), str(run / "summary.json"), str(run), inp]))
         argv = ["abstraction-run", src] + (["--out", out] if draw(st.booleans()) else [])
     elif cmd == "scots-export":
         argv = ["scots-export", str(run), "-o", out, "--sets",
@@ -398,7 +400,7 @@ def command(draw, case: Path, spec: Path, run: Path) -> list[str]:
     else:
         src = draw(st.sampled_from([str(run / "scs" / "controller.scs")] * 3
                                    + [str(run / "scs" / "w_under.scs"), str(run / "scs" / "grid.scs"),
-                                      str(run / "sets.npz"), str(spec), str(run), out]))
+                                      str(run / "sets.npz"), str(spec), str(run), inp]))
         argv = ["scots-import", src, "-o", out] + (["--spec", str(spec)] if draw(st.booleans())
                                                    else [])
     if extra and cmd not in ("scots-export", "abstraction-run"):
@@ -489,6 +491,9 @@ def test_fuzz_cli(valid_run, cases_dir, data):
         err_text = err.getvalue()
         verdict = argv[0] == "check" and rc == 1 and any(
             v in out.getvalue() for v in ("REFUTED", "NOT CERTIFIED", '"certified": false'))
+        # verify-reach's exit 1 is its verdict too: a box z3 could not prove (unknown, SPEC §8)
+        verdict = verdict or (argv[0] == "verify-reach" and rc == 1
+                              and "NOT all boxes proved" in out.getvalue())
         assert rc in (0, 2) or verdict, (argv, rc, err_text)   # check: exit 1 is its verdict
         assert "Traceback" not in err_text and "internal error" not in err_text, (argv, err_text)
         if rc == 2:   # one message (argparse's usage errors: "satsynth CMD: error: ...")
@@ -500,7 +505,7 @@ def test_fuzz_cli(valid_run, cases_dir, data):
                 fh.write(json.dumps({"argv": argv[:1] + [a.replace(str(case), "CASE") for a in
                                                          argv[1:]], "rc": rc,
                                      "error": err_text.strip().splitlines()[-1][:160]
-                                     if rc else ""}) + "\n")
+                                     if rc and err_text.strip() else ""}) + "\n")
         leaked = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
         assert not leaked, (argv, leaked)
         # nothing overwritten: the run (unless a run was written there with --force), and every
