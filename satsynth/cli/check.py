@@ -20,6 +20,7 @@ from ..verify.check_product import check_buchi_end_components
 from ..verify.reach import check_options
 from .check_product import METHODS, cmd_check_product, report, same_grid, same_inputs
 from .storm import cmd_check_storm
+from ..verify.runners import check_scheduler
 from .common import (add_eta_arg, add_face_args, add_memory_arg, check_memory, face_decider,
                      load_spec)
 
@@ -110,6 +111,8 @@ def cmd_check(args) -> int:
     check_options(args.timeout, None, args.jobs)
     if args.scots_domain and not args.scots:
         raise SpecError("--scots-domain", "given without --scots", "add --scots FILE")
+    if args.scheduler is not None:   # before any file is read
+        check_scheduler(args.scheduler)
     spec = load_spec(args, memory=False)
     if not isinstance(spec, System) or spec.omega is not None:
         return cmd_check_product(args, spec)     # SPEC §11: by end components

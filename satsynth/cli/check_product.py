@@ -24,6 +24,7 @@ import numpy as np
 from ..errors import SpecError
 from ..formats import certificate as cert_file
 from ..formats import manifest, runs
+from ..formats.atomic import probe_writable
 from ..model.grid import Grid
 from ..model.system import System
 from ..verify.check import CheckReport
@@ -62,6 +63,22 @@ def same_grid(grid: Grid | None, spec: System, where: str) -> None:
                         "pass the spec and --eta it was made with")
 
 
+def _run_checkpoint(run: Path) -> str | None:
+    """``check --run``'s default checkpoint, ``RUN/check-checkpoint.jsonl``; None (no
+    checkpoint, said on stderr) when the run directory cannot be written (issue 19 D4)."""
+    path = run / "check-checkpoint.jsonl"
+    try:
+        probe_writable(run, "--run")
+        if path.exists():
+            with open(path, "ab"):
+                pass
+    except (SpecError, OSError):
+        print(f"satsynth: note: {run} cannot be written: the proofs are not checkpointed "
+              "(give --checkpoint FILE to keep them and resume)", file=sys.stderr)
+        return None
+    return str(path)
+
+
 def report(args, job: Callable, proofs: bool = True) -> int:
     """Run ``job(runner, progress_bar) -> CheckReport`` with the runner of the options (its
     checkpoint: ``--checkpoint``, default ``DIR/check-checkpoint.jsonl`` with ``--run``;
@@ -78,7 +95,7 @@ def report(args, job: Callable, proofs: bool = True) -> int:
             checkpoint = str(check_output_file(checkpoint, "--checkpoint", inputs))
             check_checkpoint(checkpoint)
         elif args.run:
-            checkpoint = str(Path(args.run) / "check-checkpoint.jsonl")
+            checkpoint = _run_checkpoint(Path(args.run))
         runner = make_runner(args.dask, args.scheduler, args.jobs, checkpoint, args.batch)
     try:
         rep: CheckReport = job(runner, prog.bar("check: z3"))

@@ -9,6 +9,8 @@ module of this package with ``register(sub)``, which adds its sub-parsers and se
 from __future__ import annotations
 
 import argparse
+import errno
+import math
 import re
 import sys
 
@@ -80,6 +82,19 @@ def join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def non_finite_option(args) -> str | None:
+    """The message for the first numeric option given as ±inf or NaN (``--eta inf``,
+    ``--timeout nan``; argparse's ``float`` takes them): every option is a finite number, or
+    refused naming it (issue 19 D6). None when all are finite."""
+    for dest, value in sorted(vars(args).items()):
+        values = value if isinstance(value, list) else [value]
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                return (f"--{dest.replace('_', '-')}: {v} is not a finite number — give a "
+                        "finite one")
+    return None
+
+
 def is_interrupt(exc: BaseException) -> bool:
     """Ctrl-C seen inside a solver's C code: pysat's solvers turn SIGINT into their own
     ``pysolvers.error("Caught keyboard interrupt")`` instead of a :class:`KeyboardInterrupt`."""
@@ -105,7 +120,11 @@ def main(argv=None) -> int:
         print("satsynth: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     configure_logging(args)
-    for k in ("steps", "samples", "trajectories", "jobs", "seed"):
+    bad = non_finite_option(args)
+    if bad:
+        print(f"satsynth: error: {bad}", file=sys.stderr)
+        return 2
+    for k in ("steps", "samples", "trajectories", "jobs", "seed", "batch"):
         v = getattr(args, k, None)
         if v is not None and v < 0:
             print(f"satsynth: error: --{k}: must not be negative — give a number >= 0",
@@ -125,15 +144,34 @@ def main(argv=None) -> int:
     except MemoryError:
         print(f"satsynth: error: {memory_error_message(args)}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if exc.errno not in _PLACE_ERRNOS:
+            return _internal(args, exc)
+        # (the atomic writer reports its own targets; this is any other write, a run's too)
+        print(f"satsynth: error: cannot write {exc.filename or 'the output'}: {exc.strerror} — "
+              "free some space, or write elsewhere", file=sys.stderr)
+        return 2
     except Exception as exc:
-        if is_interrupt(exc):
-            print("satsynth: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
-        if args.debug:
-            raise
-        print(f"satsynth: internal error: {type(exc).__name__}: {exc} (rerun with --debug for "
-              "the traceback, and please report it)", file=sys.stderr)
-        return 1
+        return _internal(args, exc)
+
+
+def _internal(args, exc: Exception) -> int:
+    """An exception satsynth did not expect: interrupted (130), or an internal error (1; with
+    ``--debug`` the traceback)."""
+    if is_interrupt(exc):
+        print("satsynth: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if args.debug:
+        raise exc
+    print(f"satsynth: internal error: {type(exc).__name__}: {exc} (rerun with --debug for "
+          "the traceback, and please report it)", file=sys.stderr)
+    return 1
+
+
+#: write errors that are the file system's, not satsynth's (disk full, quota, file too large,
+#: read-only): exit 2 wherever they happen (issue 19 D5)
+_PLACE_ERRNOS = frozenset(getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS")
+                          if hasattr(errno, n))
 
 
 if __name__ == "__main__":

@@ -8,6 +8,8 @@ state variables. All three produce :class:`satsynth.model.expr.Expr` trees.
 from __future__ import annotations
 
 import ast
+import math
+import sys
 from fractions import Fraction
 from typing import Any, Callable, Iterable, Mapping, NoReturn, Sequence
 
@@ -58,6 +60,11 @@ def parse(text: str, names: Iterable[str], field: str) -> Expr:
         source = _caret_to_pow(text.strip())
         tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
+        if "integer string conversion" in str(exc.msg):   # (issue 19 E3) not a syntax error
+            raise SpecError(field, f"an integer literal in {_short(text)!r} has more digits "
+                            f"than Python converts ({sys.get_int_max_str_digits()}, "
+                            "sys.get_int_max_str_digits)", "write it shorter, e.g. as "
+                            "a product of powers or under [parameters]") from None
         raise SpecError(field, f"syntax error in {_short(text)!r} at column {exc.offset}",
                         "write an arithmetic expression such as x1 + tau*x2") from None
     except (RecursionError, MemoryError, ValueError) as exc:   # nesting, huge literals
