@@ -16,6 +16,7 @@ of the SAT backend: the predecessor enumerations and cube covers of
 """
 from __future__ import annotations
 
+import time
 from typing import Any, Callable, Iterable, Sequence
 
 from ..errors import InternalError, SolverError
@@ -31,11 +32,13 @@ class SolverContext:
     ``roots()`` gives the AIG literals encoded into every (re)built solver; variables
     1..``n_enc`` are the encoding's own (:class:`~satsynth.algebra.encoding.Encoding`), gate
     variables follow. ``counters`` is the backend's statistics dict: ``sat_calls``,
-    ``lift_calls`` and ``solver_rebuilds`` are counted in it."""
+    ``lift_calls``, ``solver_rebuilds`` and ``solve_cpu_seconds`` (CPU seconds inside the
+    solver's ``solve``) are counted in it."""
 
     def __init__(self, aig: AIG, roots: Callable[[], list[int]], n_enc: int, counters: dict,
                  solver: str = "cadical195", options: dict | None = None):
         self.aig, self.roots, self.n_enc, self.counters = aig, roots, n_enc, counters
+        counters.setdefault("solve_cpu_seconds", 0.0)
         self.solver_name, self.options = solver, options
         self.solver: Any = None
         self.var_of: dict[int, int] = {}
@@ -86,7 +89,9 @@ class SolverContext:
             self.counters["lift_calls"] += 1
         else:
             self.counters["sat_calls"] += 1
+        c0 = time.process_time()
         res = self.solver.solve(assumptions=assumptions)
+        self.counters["solve_cpu_seconds"] += time.process_time() - c0
         if res is None:
             raise SolverError("the SAT solver returned unknown")
         return res
