@@ -156,3 +156,25 @@ def test_random_operators_agree(a, seed):
 @given(abstractions("finite"), st.integers(0, 1000))
 def test_random_operators_agree_sat(a, seed):
     assert_operators_agree(a, ("explicit", "bdd", "sat"), seed, rounds=2)
+
+
+# -- where the time goes (issue 20) ---------------------------------------------------------
+@pytest.mark.parametrize("backend", ALL)
+def test_run_profile_prints_phases_and_operators(backend, tmp_path, capsys):
+    """``satsynth run --profile`` prints the CPU/wall seconds of every phase and the backend's
+    operator records (OperatorTimes), whose calls are those in summary.json."""
+    import json
+
+    from support import EXAMPLES, run_cli
+    rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / "two-cell.toml"), "--backend", backend,
+                                    "--profile", "--out", str(tmp_path / "r")])
+    assert rc == 0, err
+    assert "profile: phases" in out and "w_under" in out and "controller" in out
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    ops = s["backend_stats"]["operators"]
+    assert ops and all({"calls", "seconds", "cpu_seconds"} <= set(r) for r in ops.values())
+    assert f"profile: operators of backend {backend}" in out
+    for name, r in ops.items():
+        assert any(line.split()[:2] == [name, str(r["calls"])] for line in out.splitlines())
+    if backend.startswith("sat"):
+        assert "sat calls" in out

@@ -284,6 +284,7 @@ class BddAlgebra(SetAlgebraBase):
             "n_reorderings": int(st.get("n_reorderings", 0)),
             "reordering_seconds": float(st.get("reordering_time", 0.0)),
             "operator_calls": self._times.calls(),
+            "operators": self._times.rounded(),
             "parts": {"cached": self._inc[0], "incremental": self._inc[1], "full": self._inc[2]},
         }
 

@@ -162,7 +162,8 @@ class ExplicitAlgebra(SetAlgebraBase):
                            for r, c in self._counts.items()},
                 "lfp": dict(self._worklist.stats, calls=lfp["calls"],
                             seconds=round(lfp["seconds"], 4)),
-                "operator_calls": {k: v for k, v in self._times.calls().items() if k != "lfp"}}
+                "operator_calls": {k: v for k, v in self._times.calls().items() if k != "lfp"},
+                "operators": self._times.rounded()}
 
 
 @register("explicit")

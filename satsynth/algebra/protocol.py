@@ -99,7 +99,7 @@ class OperatorTimes:
     backend (reported in ``backend_stats``, SPEC §5).
 
     ``with times.timed("cpre_fo"): ...`` counts one call of the operator and adds its wall
-    seconds when the block completes (an exception, or ``cancel()`` on the object the ``with``
+    ``seconds`` and its ``cpu_seconds`` (``time.process_time``) when the block completes (an exception, or ``cancel()`` on the object the ``with``
     gives, records nothing). ``counters``, if given,
     reads backend counters (name → int) whose increments during the block are recorded per
     operator as well (the SAT backend's SAT calls and cubes)."""
@@ -118,17 +118,19 @@ class OperatorTimes:
 
     def rounded(self) -> dict[str, dict[str, Any]]:
         """The records with their seconds rounded to 0.1 ms (for a summary)."""
-        return {k: dict(v, seconds=round(v["seconds"], 4)) for k, v in self.records.items()}
+        return {k: dict(v, seconds=round(v["seconds"], 4), cpu_seconds=round(v["cpu_seconds"], 4))
+                for k, v in self.records.items()}
 
 
 class _Timed:
-    __slots__ = ("times", "op", "t0", "c0", "cancelled")
+    __slots__ = ("times", "op", "t0", "p0", "c0", "cancelled")
 
     def __init__(self, times: OperatorTimes, op: str):
         self.times, self.op, self.cancelled = times, op, False
 
     def __enter__(self) -> "_Timed":
         self.t0 = time.perf_counter()
+        self.p0 = time.process_time()
         counters = self.times.counters
         self.c0: dict[str, int] | None = counters() if counters is not None else None
         return self
@@ -143,12 +145,13 @@ class _Timed:
         times = self.times
         rec = times.records.get(self.op)
         if rec is None:
-            rec = {"calls": 0, "seconds": 0.0}
+            rec = {"calls": 0, "seconds": 0.0, "cpu_seconds": 0.0}
             if self.c0 is not None:
                 rec.update((k, 0) for k in self.c0)
             times.records[self.op] = rec
         rec["calls"] += 1
         rec["seconds"] += time.perf_counter() - self.t0
+        rec["cpu_seconds"] += time.process_time() - self.p0
         counters = times.counters
         if self.c0 is not None and counters is not None:
             for k, v in counters().items():

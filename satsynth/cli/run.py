@@ -14,8 +14,8 @@ from ..synthesis import pipeline
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
 from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
-from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, load_spec,
-                     print_json, print_summary, progress_of, table_stream)
+from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, fmt_table,
+                     load_spec, print_json, print_summary, progress_of, table_stream)
 from .paths import default_run_dir
 
 
@@ -79,6 +79,8 @@ def cmd_run(args) -> int:
     s = r.summary()
     if not args.quiet:
         print_summary(s, out=out_stream)
+    if args.profile:
+        print(profile_table(s), file=out_stream)
     runs.save_run(r, out, save_abstraction_file=args.save_abstraction, force=args.force,
                   field_="--out")
     if not args.quiet:
@@ -89,6 +91,39 @@ def cmd_run(args) -> int:
     if args.json:
         print_json({**s, "run_dir": str(out)})
     return 0
+
+
+#: the operator counters --profile shows when the backend has them (the SAT backends)
+PROFILE_COUNTERS = ("sat_calls", "cubes")
+
+
+def profile_table(s: dict) -> str:
+    """Where a run spent its time (``--profile``), from its summary: CPU and wall seconds per
+    phase, then the backend's operator records (:class:`~satsynth.algebra.protocol.OperatorTimes`:
+    calls, CPU and wall seconds, and SAT calls and cubes where the backend counts them), the
+    most expensive first."""
+    cpu, wall = s.get("cpu_times", {}), s.get("times", {})
+    total = sum(cpu.values()) or 1e-12
+    rows = [(k, f"{cpu[k]:.3f}", f"{wall.get(k, 0.0):.3f}", f"{100 * cpu[k] / total:.1f}%")
+            for k in cpu]
+    out = ["profile: phases (CPU = time.process_time of this process)",
+           fmt_table(rows, ("phase", "CPU s", "wall s", "of CPU"))]
+    ops = (s.get("backend_stats") or {}).get("operators") or {}
+    if ops:
+        extra = [k for k in PROFILE_COUNTERS if any(k in r for r in ops.values())]
+        orows = []
+        for name, r in sorted(ops.items(), key=lambda kv: -kv[1].get("cpu_seconds", 0.0)):
+            calls = r.get("calls", 0)
+            cs = r.get("cpu_seconds", 0.0)
+            orows.append((name, str(calls), f"{cs:.3f}", f"{r.get('seconds', 0.0):.3f}",
+                          f"{1000 * cs / calls:.3f}" if calls else "-",
+                          *(str(r.get(k, "-")) for k in extra)))
+        out += [f"profile: operators of backend {s.get('backend')} (OperatorTimes)",
+                fmt_table(orows, ("operator", "calls", "CPU s", "wall s", "CPU ms/call",
+                                  *(k.replace("_", " ") for k in extra)))]
+    else:
+        out.append(f"profile: backend {s.get('backend')} records no operator times")
+    return "\n".join(out)
 
 
 def register(sub) -> None:
@@ -117,6 +152,9 @@ def register(sub) -> None:
     r.add_argument("--save-abstraction", action="store_true", help="also write abstraction.npz")
     r.add_argument("--all-sets", action="store_true", help="also compute the almost-sure and "
                    "worst-case reach sets (another nested fixed point: about doubles the time)")
+    r.add_argument("--profile", action="store_true", help="print where the run spent its "
+                   "time: CPU and wall seconds per phase and the backend's operator table "
+                   "(calls, seconds, SAT calls)")
     add_probability_args(r)
     add_json_arg(r)
     r.set_defaults(func=cmd_run)
