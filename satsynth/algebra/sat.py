@@ -41,6 +41,7 @@ from .encoding import Encoding
 from .protocol import OperatorTimes, SetAlgebraBase, register
 from .sat_circuits import Circuits, code_blocks
 from .sat_covers import Covers
+from .sat_pairs import enumerate_pairs
 from .sat_solver import SolverContext
 
 
@@ -100,8 +101,11 @@ class SatAlgebra(SetAlgebraBase):
         self.covers = Covers(e, self.aig, self.c, self._context, st, expand)
         self._sup: dict[int, frozenset] = {}            # set literal -> literals containing it
         self._last: dict = {}                           # semi-naive memory, see _increment
+        self._results: dict[tuple, int] = {}            # operator results by their arguments
+        self._compacted: dict[int, int] = {}            # iterate -> its compacted cover
+        self._emptiness: dict[int, bool] = {}           # set literal -> is it empty
         for k in ("cover_cubes", "target_enumerations", "shortcuts", "kept_cubes", "expanded",
-                  "seminaive", "seminaive_checks"):
+                  "seminaive", "seminaive_checks", "memo_hits"):
             st[k] = 0
         fo = self._context("fo")
         rel_gates = self.aig.size([self.c.box["fo"], self.c.box["fu"], self.c.sink["fo"],
@@ -255,7 +259,7 @@ class SatAlgebra(SetAlgebraBase):
         """Iterates are re-canonicalised into a SAT-enumerated cube cover when their AIG grows
         (every SAT call pays for the cone of its formulas)."""
         if out >> 1 in self._sizes:
-            return out
+            return self._compacted.get(out, out)
         est = self._size_of(a) + self._size_of(b) + 1
         if est <= self.compact_gates:
             self._sizes[out >> 1] = est
@@ -264,7 +268,7 @@ class SatAlgebra(SetAlgebraBase):
         if real <= self.compact_gates:
             self._sizes[out >> 1] = real
             return out
-        small = self.compact(out)
+        small = self._compacted[out] = self.compact(out)
         self._sizes[small >> 1] = self.aig.size([small])
         self._sizes[out >> 1] = self._sizes[small >> 1]
         self.counters["compactions"] += 1
@@ -286,7 +290,10 @@ class SatAlgebra(SetAlgebraBase):
     def is_empty(self, a) -> bool:
         if a == FALSE:
             return True
-        return not self.satisfiable([self.c.valid_x, a])
+        got = self._emptiness.get(a)
+        if got is None:
+            got = self._emptiness[a] = not self.satisfiable([self.c.valid_x, a])
+        return got
 
     def equal(self, a, b) -> bool:
         if a == b:
@@ -302,43 +309,10 @@ class SatAlgebra(SetAlgebraBase):
 
     # -- predecessors by enumeration over (x, u) -----------------------------------------------
     def _enumerate(self, guard: int, rel: str, target: int, outside: bool = False) -> list[tuple]:
-        """Cubes over (x, u) covering exactly ``{(x,u) ∈ guard | valid(x) ∧ valid(u) ∧
-        F_rel(x,u) ∩ target ≠ ∅}`` (``guard`` a formula over x and u, ``target`` over x).
-        With ``outside``: successors that are grid cells not in ``valid ∧ target`` (every
-        successor cell when the target is empty)."""
+        """The cubes over (x, u) of :func:`~satsynth.algebra.sat_pairs.enumerate_pairs`."""
         if guard == FALSE or (target == FALSE and not outside):
             return []
-        ctx = self._context(rel)
-        aig, c, e = self.aig, self.c, self.enc
-        g = aig.and_all([guard, c.valid_x, c.valid_u])
-        core_f = aig.AND(g, c.box[rel])
-        if outside:
-            q = aig.and_all([core_f, neg(aig.AND(self.prime(target), c.valid_xp)), c.cell_xp])
-        else:
-            q = aig.and_all([core_f, self.prime(target), c.valid_xp])
-        if q == FALSE:
-            return []
-        # the guard-including negation; invalid (x,u) codes are don't-cares, so the lifted
-        # cube may span phantom codes (every query conjoins the validity anyway)
-        lift_f = aig.and_all([c.valid_x, c.valid_u, neg(aig.AND(guard, c.box[rel]))])
-        sq, sneg = ctx.encode([q, lift_f])
-        xs = list(range(1, e.n_state_bits + 1))
-        us = [e.input_var(k) for k in range(e.n_input_bits)]
-        xps = [e.state_var(*e.bit_owner(j), True) for j in range(e.n_index_bits)] + [e.sink_var(True)]
-        refine = None
-        if self.minimize_cores:
-            def refine(cube, core, kept):
-                rest = [l for l in core if l not in kept]
-                if not ctx.solve(cube + rest, lift=True):
-                    cube2 = [l for l in ctx.core() if l in kept]
-                    if len(cube2) < len(cube):
-                        return cube2
-                return cube
-        self.counters["enumerations"] += 1
-        cubes = ctx.enumerate_cubes([sq], [sneg], xs + us + xps, keep_vars=set(xs) | set(us),
-                                    refine=refine)
-        self.counters["cubes"] += len(cubes)
-        return cubes
+        return enumerate_pairs(self, self._context(rel), guard, rel, target, outside)
 
     def pairs_hit(self, guard: int, rel: str, target: int) -> int:
         """{(x,u) ∈ guard | F_rel(x,u) ∩ target ≠ ∅} as a formula over (x, u) (the engine of
@@ -450,40 +424,60 @@ class SatAlgebra(SetAlgebraBase):
         return out
 
     # -- the operators -------------------------------------------------------------------------
+    def _remembered(self, key: tuple, timer: str, compute: Callable[[], int],
+                    last: tuple | None = None) -> int:
+        """An operator's result remembered by its arguments (AIG literals, hash-consed: the
+        same literal is the same formula), so a repeated query — the controller's replay of
+        W̲'s last μ-loop, the seeds Cpre_Fo(Y) — costs no SAT call. On a repeat, ``last =
+        (semi-naive key, target)`` records the call for :meth:`_increment` as if computed."""
+        got = self._results.get(key)
+        if got is None:
+            with self._times.timed(timer):
+                got = self._results[key] = compute()
+        else:
+            self.counters["memo_hits"] += 1
+            if last is not None:
+                self._last[last[0]] = (last[1], key[-1], got)
+        return got
+
     def cpre(self, rel, t, u=None, within=None) -> int:
-        with self._times.timed(f"cpre_{rel}"):
-            if self._structural(rel):
-                return self._box_query(within, u, lambda uu: self._stays(rel, uu, t))
-            return self._project(self.pairs_subset(self._guard(within, u, rel), rel, t), u)
+        return self._remembered(("cpre", rel, t, u, within), f"cpre_{rel}", lambda: (
+            self._box_query(within, u, lambda uu: self._stays(rel, uu, t))
+            if self._structural(rel) else
+            self._project(self.pairs_subset(self._guard(within, u, rel), rel, t), u)))
 
     def pre(self, rel, t, u=None, within=None) -> int:
-        with self._times.timed(f"pre_{rel}"):
+        key = ("pre", rel, u)
+
+        def compute():
             if not self._structural(rel):
                 return self._project(self.pairs_hit(self._guard(within, u), rel, t), u)
-            key = ("pre", rel, u)
             cov = self.covers.cover(self._increment(key, t, within))
             out = self._box_query(within, u, lambda uu: self.c.hits(rel, uu, cov)) \
                 if cov else FALSE
             self._last[key] = (t, within, out)
             return out
+        return self._remembered(("pre", rel, t, u, within), f"pre_{rel}", compute,
+                                (key, t) if self._structural(rel) else None)
 
     def apre(self, t, s, u=None, within=None) -> int:
         """Fo(x,u) ⊆ T (no sink) and Fu(x,u) ∩ S ≠ ∅."""
-        with self._times.timed("apre"):
-            if self.structural:
-                return self._mixed("fo", "fu", t, s, u, within)
-            return self._two_stage("fu", "fo", t, s, u, within)
+        return self._mixed_op("apre", "fo", "fu", t, s, u, within)
 
     def upre(self, t, s, u=None, within=None) -> int:
         """Fu(x,u) ⊆ T (no sink) and Fo(x,u) ∩ S ≠ ∅."""
-        with self._times.timed("upre"):
-            if self.structural:
-                return self._mixed("fu", "fo", t, s, u, within)
-            return self._two_stage("fo", "fu", t, s, u, within)
+        return self._mixed_op("upre", "fu", "fo", t, s, u, within)
+
+    def _mixed_op(self, op, stay, hit, t, s, u, within) -> int:
+        return self._remembered((op, t, s, u, within), op, lambda: (
+            self._mixed(stay, hit, t, s, u, within) if self.structural
+            else self._two_stage(hit, stay, t, s, u, within)),
+            ((stay, t, u), s) if self.structural else None)
 
     def stats(self) -> dict:
         st = dict(self.counters)
         st["operators"] = self._times.rounded()
+        st["solve_cpu_seconds"] = round(st.get("solve_cpu_seconds", 0.0), 4)
         st["aig_nodes"] = self.aig.n_nodes
         st["solvers"] = {k: ctx.size() for k, ctx in self._contexts.items()}
         st["engine"] = self.name
