@@ -299,6 +299,9 @@ def controller(alg, b_under, w, levels: list | None = None) -> list:
     dom = alg.empty()
     not_b = alg.difference(alg.full(), b_under)
     step = _w_under_step(alg, b_under, not_b, _no_fu(alg))(w)
+    # per input, the Cpre_Fo term adds only cells whose Fu(x,u) is empty (the rewrite of the
+    # module doc, input by input: Fu(x,u) ≠ ∅ and Fo(x,u) ⊆ Z ⊆ W̲ make Apre hold for u)
+    no_fu_u: list = [None] * n_u
     z = alg.empty()
     while True:
         outside = alg.difference(alg.full(), z)
@@ -311,7 +314,12 @@ def controller(alg, b_under, w, levels: list | None = None) -> list:
         for u in range(n_u):
             if alg.is_empty(fresh):
                 break
-            got = alg.union(alg.apre(w, z, u=u, within=fresh), alg.cpre("fo", z, u=u, within=fresh))
+            if no_fu_u[u] is None:
+                no_fu_u[u] = alg.cpre("fu", alg.empty(), u=u)
+            got = alg.apre(w, z, u=u, within=fresh)
+            cw = alg.intersection(fresh, no_fu_u[u])
+            if not alg.is_empty(cw):
+                got = alg.union(got, alg.cpre("fo", z, u=u, within=cw))
             got = alg.intersection(got, fresh)
             per_input[u] = alg.union(per_input[u], got)
             dom = alg.union(dom, got)
