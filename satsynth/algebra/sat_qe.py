@@ -2,11 +2,18 @@
 
 The same sets and circuits as :class:`~satsynth.algebra.sat.SatAlgebra`, but the per-pair
 predecessor parts ``∃x′. F(x,u,x′) ∧ T(x′)`` and ``∀x′. F(x,u,x′) → T(x′)`` are computed by z3
-quantifier elimination (tactic ``qe``) per input, and every result is re-canonicalised into a
-cube cover (:meth:`Encoding.code_mask_cubes <satsynth.algebra.encoding.Encoding.code_mask_cubes>`
-of its truth table) so iterates do not grow. For small abstractions: a check of the SAT engine.
+quantifier elimination (tactic ``qe``; ``∀x′. φ`` as ``¬∃x′. ¬φ``) per input, and every result
+is re-canonicalised into a cube cover (:meth:`Encoding.code_mask_cubes
+<satsynth.algebra.encoding.Encoding.code_mask_cubes>` of its truth table) so iterates do not
+grow. An elimination depends only on the relation, the input and the target, so it is
+remembered by its body's literal: W̲'s inner loop eliminates ``∀x′`` once per Y, and the
+controller's per-input queries and its replay of W̲'s last μ-loop reuse what W̲ eliminated
+(the ∃u-projections are cofactors of the same per-input parts). For small abstractions: a
+check of the SAT engine.
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -35,6 +42,9 @@ class SatQEAlgebra(SatAlgebra):
         self._zvars = {v: z3.Bool(name) for v, name in enumerate(self.enc.all_vars, start=1)}
         self._zmemo: dict = {}
         self.counters["qe_calls"] = 0
+        self.counters["qe_hits"] = 0
+        self.counters["qe_cpu_seconds"] = 0.0
+        self._qe_memo: dict[tuple[int, bool], int] = {}
         xs = list(range(1, self.enc.n_index_bits + 1))
         self._all_codes = {v: ((np.arange(self.enc.code_space) >> (v - 1)) & 1).astype(bool)
                            for v in xs}
@@ -101,6 +111,25 @@ class SatQEAlgebra(SatAlgebra):
             memo[key] = r
         return memo[expr.get_id()]
 
+    def _qe_of(self, lit: int, forall: bool) -> int:
+        """``∃x′``/``∀x′`` of the formula ``lit`` over (x, x′), canonical, remembered by the
+        literal: the body of a per-input part depends only on the relation, the input and the
+        target — not on the guard — so W̲'s inner loop (``∀x′. Fo → Y′`` for one Y), the
+        controller's per-input queries and its replay reuse the eliminations."""
+        key = (lit, forall)
+        got = self._qe_memo.get(key)
+        if got is None:
+            c0 = time.process_time()
+            if forall:      # ∀x′. φ = ¬∃x′. ¬φ: z3's qe of ∃ is the faster (and steadier) one
+                got = self._canonical(neg(self._qe(self._z3(neg(lit)), False)))
+            else:
+                got = self._qe(self._z3(lit), False)
+            self._qe_memo[key] = got
+            self.counters["qe_cpu_seconds"] += time.process_time() - c0
+        else:
+            self.counters["qe_hits"] += 1
+        return got
+
     def _qe(self, body, forall: bool) -> int:
         z3 = self.z3
         e = self.enc
@@ -140,8 +169,8 @@ class SatQEAlgebra(SatAlgebra):
             return FALSE
         c, aig = self.c, self.aig
         tp = self.prime(target)
-        return self._per_input(guard, lambda uu: self._qe(self._z3(
-            aig.and_all([c.fix_u(c.box[rel], uu), tp, c.valid_xp])), forall=False))
+        return self._per_input(guard, lambda uu: self._qe_of(
+            aig.and_all([c.fix_u(c.box[rel], uu), tp, c.valid_xp]), forall=False))
 
     def pairs_subset(self, guard, rel, target, restrict=True):
         """∀x′. (F(x,u,x′) ∧ valid(x′)) → target(x′), eliminated by z3 per input (an empty
@@ -150,9 +179,9 @@ class SatQEAlgebra(SatAlgebra):
             return FALSE
         c, aig = self.c, self.aig
         tp = self.prime(target)
-        return self._per_input(guard, lambda uu: self._qe(self._z3(
+        return self._per_input(guard, lambda uu: self._qe_of(
             aig.OR(neg(aig.AND(c.fix_u(c.box[rel], uu), c.cell_xp)),
-                   aig.AND(tp, c.valid_xp))), forall=True))
+                   aig.AND(tp, c.valid_xp)), forall=True))
 
 
 @register("sat-qe")
