@@ -41,6 +41,10 @@ class SatQEAlgebra(SatAlgebra):
         self.z3 = z3
         self._zvars = {v: z3.Bool(name) for v, name in enumerate(self.enc.all_vars, start=1)}
         self._zmemo: dict = {}
+        self._znots: dict = {}
+        self._zctx = z3.main_ctx()
+        self._zfalse = z3.BoolVal(False)
+        self._znames = {name: v for v, name in enumerate(self.enc.all_vars, start=1)}
         self.counters["qe_calls"] = 0
         self.counters["qe_hits"] = 0
         self.counters["qe_cpu_seconds"] = 0.0
@@ -50,66 +54,89 @@ class SatQEAlgebra(SatAlgebra):
                            for v in xs}
 
     def _z3(self, lit):
+        """An AIG literal as a z3 Boolean term (its gates memoized; built on z3's C API)."""
         z3, aig = self.z3, self.aig
+        C, ctx = z3.z3core, self._zctx
+        cref = ctx.ref()
         memo = self._zmemo
+        nots = self._znots
 
         def term(l):
             n = l >> 1
             if n == 0:
-                t = z3.BoolVal(False)
+                t = self._zfalse
             elif n in aig.input_var:
                 t = self._zvars[aig.input_var[n]]
             else:
                 t = memo[n]
-            return z3.Not(t) if l & 1 else t
+            if l & 1:
+                got = nots.get(n)
+                if got is None:
+                    got = nots[n] = z3.BoolRef(C.Z3_mk_not(cref, t.as_ast()), ctx)
+                return got
+            return t
 
+        pair = z3.Ast * 2
         for n in aig.cone([lit]):
             if n not in memo:
-                memo[n] = z3.And(term(aig.left[n]), term(aig.right[n]))
+                memo[n] = z3.BoolRef(C.Z3_mk_and(cref, 2, pair(term(aig.left[n]).as_ast(),
+                                                               term(aig.right[n]).as_ast())), ctx)
         return term(lit)
 
     def _from_z3(self, expr) -> int:
-        """A quantifier-free z3 Boolean term → AIG literal (iterative)."""
+        """A quantifier-free z3 Boolean term → AIG literal (iterative, on z3's C API: the
+        Python wrappers' checks per node cost 15× the elimination itself)."""
         z3, aig = self.z3, self.aig
-        names = {name: v for v, name in enumerate(self.enc.all_vars, start=1)}
+        C = z3.z3core
+        ctx = expr.ctx_ref()
+        names = self._znames
         memo: dict[int, int] = {}
-        stack = [expr]
+        args_of: dict[int, list] = {}
+        stack = [expr.as_ast()]
         while stack:
-            t = stack[-1]
-            key = t.get_id()
+            a = stack[-1]
+            key = C.Z3_get_ast_id(ctx, a)
             if key in memo:
                 stack.pop()
                 continue
-            kids = [ch for ch in t.children() if ch.get_id() not in memo]
-            if kids:
-                stack.extend(kids)
+            got = args_of.get(key)
+            if got is None:
+                if C.Z3_get_ast_kind(ctx, a) != z3.Z3_APP_AST:
+                    raise SolverError("unexpected term from z3 qe: not an application")
+                args = [C.Z3_get_app_arg(ctx, a, i) for i in range(C.Z3_get_app_num_args(ctx, a))]
+                got = args_of[key] = [args, [C.Z3_get_ast_id(ctx, b) for b in args]]
+            todo = [b for b, k in zip(*got) if k not in memo]
+            if todo:
+                stack.extend(todo)
                 continue
             stack.pop()
-            ch = [memo[c.get_id()] for c in t.children()]
-            if z3.is_true(t):
+            ch = [memo[k] for k in got[1]]
+            decl = C.Z3_get_app_decl(ctx, a)
+            kind = C.Z3_get_decl_kind(ctx, decl)
+            if kind == z3.Z3_OP_TRUE:
                 r = TRUE
-            elif z3.is_false(t):
+            elif kind == z3.Z3_OP_FALSE:
                 r = FALSE
-            elif z3.is_const(t):
-                r = aig.var(names[str(t)])
-            elif z3.is_not(t):
+            elif kind == z3.Z3_OP_UNINTERPRETED and not ch:
+                r = aig.var(names[C.Z3_get_symbol_string(ctx, C.Z3_get_decl_name(ctx, decl))])
+            elif kind == z3.Z3_OP_NOT:
                 r = neg(ch[0])
-            elif z3.is_and(t):
+            elif kind == z3.Z3_OP_AND:
                 r = aig.and_all(ch)
-            elif z3.is_or(t):
+            elif kind == z3.Z3_OP_OR:
                 r = aig.or_all(ch)
-            elif z3.is_app_of(t, z3.Z3_OP_IFF) or z3.is_eq(t):
+            elif kind in (z3.Z3_OP_IFF, z3.Z3_OP_EQ) and len(ch) == 2:
                 r = neg(aig.XOR(ch[0], ch[1]))
-            elif z3.is_app_of(t, z3.Z3_OP_XOR):
+            elif kind in (z3.Z3_OP_XOR, z3.Z3_OP_DISTINCT) and len(ch) == 2:
                 r = aig.XOR(ch[0], ch[1])
-            elif z3.is_app_of(t, z3.Z3_OP_ITE):
+            elif kind == z3.Z3_OP_ITE:
                 r = aig.MUX(ch[0], ch[1], ch[2])
-            elif z3.is_implies(t):
+            elif kind == z3.Z3_OP_IMPLIES:
                 r = aig.OR(neg(ch[0]), ch[1])
             else:
-                raise SolverError(f"unexpected term from z3 qe: {t.decl()}")
+                raise SolverError(f"unexpected term from z3 qe: operator kind {kind}")
             memo[key] = r
-        return memo[expr.get_id()]
+        return memo[C.Z3_get_ast_id(ctx, expr.as_ast())]
 
     def _qe_of(self, lit: int, forall: bool) -> int:
         """``∃x′``/``∀x′`` of the formula ``lit`` over (x, x′), canonical, remembered by the
