@@ -49,6 +49,8 @@ class SatQEAlgebra(SatAlgebra):
         self.counters["qe_hits"] = 0
         self.counters["qe_cpu_seconds"] = 0.0
         self._qe_memo: dict[tuple[int, bool], int] = {}
+        self._hits: dict[tuple[str, int, int], int] = {}     # (rel, u, target) -> ∃x′ part
+        self.counters["qe_frontier"] = 0
         xs = list(range(1, self.enc.n_index_bits + 1))
         self._all_codes = {v: ((np.arange(self.enc.code_space) >> (v - 1)) & 1).astype(bool)
                            for v in xs}
@@ -194,10 +196,26 @@ class SatQEAlgebra(SatAlgebra):
         """∃x′. F(x,u,x′) ∧ target(x′) ∧ valid(x′), eliminated by z3 per input."""
         if guard == FALSE or target == FALSE:
             return FALSE
-        c, aig = self.c, self.aig
-        tp = self.prime(target)
-        return self._per_input(guard, lambda uu: self._qe_of(
-            aig.and_all([c.fix_u(c.box[rel], uu), tp, c.valid_xp]), forall=False))
+        return self._per_input(guard, lambda uu: self._hit_part(rel, uu, target))
+
+    def _hit_part(self, rel: str, u: int, target: int) -> int:
+        """``∃x′. F_u(x,x′) ∧ target(x′) ∧ valid(x′)``, canonical. ∃ distributes over ∨, so
+        for a recorded union ``target = a ∪ b`` whose part ``a`` was eliminated before (a
+        μ-loop's ``Z ∪ new``) only ``b`` is eliminated: the frontier, not the whole iterate."""
+        key = (rel, u, target)
+        got = self._hits.get(key)
+        if got is not None:
+            return got
+        grown = self.covers.grown.get(target)
+        if grown is not None and any((rel, u, p) in self._hits for p in grown):
+            got = self._canonical(self.aig.OR(*(self._hit_part(rel, u, p) for p in grown)))
+            self.counters["qe_frontier"] += 1
+        else:
+            c, aig = self.c, self.aig
+            got = self._qe_of(aig.and_all([c.fix_u(c.box[rel], u), self.prime(target),
+                                          c.valid_xp]), forall=False)
+        self._hits[key] = got
+        return got
 
     def pairs_subset(self, guard, rel, target, restrict=True):
         """∀x′. (F(x,u,x′) ∧ valid(x′)) → target(x′), eliminated by z3 per input (an empty
