@@ -149,16 +149,18 @@ def main(argv=None) -> int:
     ok = True
     for spec in args.cases:
         a = abstract(system_of(spec))
-        ycpu, _, ymasks, yctrl, _ = run_phases(a, args.yardstick)
+        ycpu, _, ymasks, yctrl, ystats = run_phases(a, args.yardstick)
         cpu, counts, masks, ctrl, stats = run_phases(a, args.backend)
         agree = all(np.array_equal(ymasks[k], masks[k]) for k in ymasks) \
             and np.array_equal(yctrl, ctrl)
         ok &= agree
         print("\n".join(table(spec, a, args.backend, ycpu, cpu, counts)))
         print(f"agree (W̄, W̲, worst case, L̄, controller): {'yes' if agree else 'NO'}")
-        for key in ("peak_nodes", "reorder_seconds", "reorderings"):
-            if key in stats:
-                print(f"{key}: {stats[key]}")
+        for who, st in ((args.yardstick, ystats), (args.backend, stats)):
+            for key in ("peak_nodes", "n_reorderings", "reordering_seconds", "sift_seconds",
+                        "relation_nodes"):
+                if key in st:
+                    print(f"{who} {key}: {st[key]}")
         if args.cprofile:
             lib, py = library_split(a, args.backend)
             print(f"cProfile (CPU, a second run): library {lib:.2f} s, Python {py:.2f} s "
