@@ -2,11 +2,18 @@
 
 The same sets and circuits as :class:`~satsynth.algebra.sat.SatAlgebra`, but the per-pair
 predecessor parts ``∃x′. F(x,u,x′) ∧ T(x′)`` and ``∀x′. F(x,u,x′) → T(x′)`` are computed by z3
-quantifier elimination (tactic ``qe``) per input, and every result is re-canonicalised into a
-cube cover (:meth:`Encoding.code_mask_cubes <satsynth.algebra.encoding.Encoding.code_mask_cubes>`
-of its truth table) so iterates do not grow. For small abstractions: a check of the SAT engine.
+quantifier elimination (tactic ``qe``; ``∀x′. φ`` as ``¬∃x′. ¬φ``) per input, and every result
+is re-canonicalised into a cube cover (:meth:`Encoding.code_mask_cubes
+<satsynth.algebra.encoding.Encoding.code_mask_cubes>` of its truth table) so iterates do not
+grow. An elimination depends only on the relation, the input and the target, so it is
+remembered by its body's literal: W̲'s inner loop eliminates ``∀x′`` once per Y, and the
+controller's per-input queries and its replay of W̲'s last μ-loop reuse what W̲ eliminated
+(the ∃u-projections are cofactors of the same per-input parts). For small abstractions: a
+check of the SAT engine.
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -34,72 +41,123 @@ class SatQEAlgebra(SatAlgebra):
         self.z3 = z3
         self._zvars = {v: z3.Bool(name) for v, name in enumerate(self.enc.all_vars, start=1)}
         self._zmemo: dict = {}
+        self._znots: dict = {}
+        self._zctx = z3.main_ctx()
+        self._zfalse = z3.BoolVal(False)
+        self._znames = {name: v for v, name in enumerate(self.enc.all_vars, start=1)}
         self.counters["qe_calls"] = 0
+        self.counters["qe_hits"] = 0
+        self.counters["qe_cpu_seconds"] = 0.0
+        self._qe_memo: dict[tuple[int, bool], int] = {}
+        self._hits: dict[tuple[str, int, int], int] = {}     # (rel, u, target) -> ∃x′ part
+        self.counters["qe_frontier"] = 0
         xs = list(range(1, self.enc.n_index_bits + 1))
         self._all_codes = {v: ((np.arange(self.enc.code_space) >> (v - 1)) & 1).astype(bool)
                            for v in xs}
 
     def _z3(self, lit):
+        """An AIG literal as a z3 Boolean term (its gates memoized; built on z3's C API)."""
         z3, aig = self.z3, self.aig
+        C, ctx = z3.z3core, self._zctx
+        cref = ctx.ref()
         memo = self._zmemo
+        nots = self._znots
 
         def term(l):
             n = l >> 1
             if n == 0:
-                t = z3.BoolVal(False)
+                t = self._zfalse
             elif n in aig.input_var:
                 t = self._zvars[aig.input_var[n]]
             else:
                 t = memo[n]
-            return z3.Not(t) if l & 1 else t
+            if l & 1:
+                got = nots.get(n)
+                if got is None:
+                    got = nots[n] = z3.BoolRef(C.Z3_mk_not(cref, t.as_ast()), ctx)
+                return got
+            return t
 
+        pair = z3.Ast * 2
         for n in aig.cone([lit]):
             if n not in memo:
-                memo[n] = z3.And(term(aig.left[n]), term(aig.right[n]))
+                memo[n] = z3.BoolRef(C.Z3_mk_and(cref, 2, pair(term(aig.left[n]).as_ast(),
+                                                               term(aig.right[n]).as_ast())), ctx)
         return term(lit)
 
     def _from_z3(self, expr) -> int:
-        """A quantifier-free z3 Boolean term → AIG literal (iterative)."""
+        """A quantifier-free z3 Boolean term → AIG literal (iterative, on z3's C API: the
+        Python wrappers' checks per node cost 15× the elimination itself)."""
         z3, aig = self.z3, self.aig
-        names = {name: v for v, name in enumerate(self.enc.all_vars, start=1)}
+        C = z3.z3core
+        ctx = expr.ctx_ref()
+        names = self._znames
         memo: dict[int, int] = {}
-        stack = [expr]
+        args_of: dict[int, list] = {}
+        stack = [expr.as_ast()]
         while stack:
-            t = stack[-1]
-            key = t.get_id()
+            a = stack[-1]
+            key = C.Z3_get_ast_id(ctx, a)
             if key in memo:
                 stack.pop()
                 continue
-            kids = [ch for ch in t.children() if ch.get_id() not in memo]
-            if kids:
-                stack.extend(kids)
+            got = args_of.get(key)
+            if got is None:
+                if C.Z3_get_ast_kind(ctx, a) != z3.Z3_APP_AST:
+                    raise SolverError("unexpected term from z3 qe: not an application")
+                args = [C.Z3_get_app_arg(ctx, a, i) for i in range(C.Z3_get_app_num_args(ctx, a))]
+                got = args_of[key] = [args, [C.Z3_get_ast_id(ctx, b) for b in args]]
+            todo = [b for b, k in zip(*got) if k not in memo]
+            if todo:
+                stack.extend(todo)
                 continue
             stack.pop()
-            ch = [memo[c.get_id()] for c in t.children()]
-            if z3.is_true(t):
+            ch = [memo[k] for k in got[1]]
+            decl = C.Z3_get_app_decl(ctx, a)
+            kind = C.Z3_get_decl_kind(ctx, decl)
+            if kind == z3.Z3_OP_TRUE:
                 r = TRUE
-            elif z3.is_false(t):
+            elif kind == z3.Z3_OP_FALSE:
                 r = FALSE
-            elif z3.is_const(t):
-                r = aig.var(names[str(t)])
-            elif z3.is_not(t):
+            elif kind == z3.Z3_OP_UNINTERPRETED and not ch:
+                r = aig.var(names[C.Z3_get_symbol_string(ctx, C.Z3_get_decl_name(ctx, decl))])
+            elif kind == z3.Z3_OP_NOT:
                 r = neg(ch[0])
-            elif z3.is_and(t):
+            elif kind == z3.Z3_OP_AND:
                 r = aig.and_all(ch)
-            elif z3.is_or(t):
+            elif kind == z3.Z3_OP_OR:
                 r = aig.or_all(ch)
-            elif z3.is_app_of(t, z3.Z3_OP_IFF) or z3.is_eq(t):
+            elif kind in (z3.Z3_OP_IFF, z3.Z3_OP_EQ) and len(ch) == 2:
                 r = neg(aig.XOR(ch[0], ch[1]))
-            elif z3.is_app_of(t, z3.Z3_OP_XOR):
+            elif kind in (z3.Z3_OP_XOR, z3.Z3_OP_DISTINCT) and len(ch) == 2:
                 r = aig.XOR(ch[0], ch[1])
-            elif z3.is_app_of(t, z3.Z3_OP_ITE):
+            elif kind == z3.Z3_OP_ITE:
                 r = aig.MUX(ch[0], ch[1], ch[2])
-            elif z3.is_implies(t):
+            elif kind == z3.Z3_OP_IMPLIES:
                 r = aig.OR(neg(ch[0]), ch[1])
             else:
-                raise SolverError(f"unexpected term from z3 qe: {t.decl()}")
+                raise SolverError(f"unexpected term from z3 qe: operator kind {kind}")
             memo[key] = r
-        return memo[expr.get_id()]
+        return memo[C.Z3_get_ast_id(ctx, expr.as_ast())]
+
+    def _qe_of(self, lit: int, forall: bool) -> int:
+        """``∃x′``/``∀x′`` of the formula ``lit`` over (x, x′), canonical, remembered by the
+        literal: the body of a per-input part depends only on the relation, the input and the
+        target — not on the guard — so W̲'s inner loop (``∀x′. Fo → Y′`` for one Y), the
+        controller's per-input queries and its replay reuse the eliminations."""
+        key = (lit, forall)
+        got = self._qe_memo.get(key)
+        if got is None:
+            c0 = time.process_time()
+            if forall:      # ∀x′. φ = ¬∃x′. ¬φ: z3's qe of ∃ is the faster (and steadier) one
+                got = self._canonical(neg(self._qe(self._z3(neg(lit)), False)))
+            else:
+                got = self._qe(self._z3(lit), False)
+            self._qe_memo[key] = got
+            self.counters["qe_cpu_seconds"] += time.process_time() - c0
+        else:
+            self.counters["qe_hits"] += 1
+        return got
 
     def _qe(self, body, forall: bool) -> int:
         z3 = self.z3
@@ -138,10 +196,26 @@ class SatQEAlgebra(SatAlgebra):
         """∃x′. F(x,u,x′) ∧ target(x′) ∧ valid(x′), eliminated by z3 per input."""
         if guard == FALSE or target == FALSE:
             return FALSE
-        c, aig = self.c, self.aig
-        tp = self.prime(target)
-        return self._per_input(guard, lambda uu: self._qe(self._z3(
-            aig.and_all([c.fix_u(c.box[rel], uu), tp, c.valid_xp])), forall=False))
+        return self._per_input(guard, lambda uu: self._hit_part(rel, uu, target))
+
+    def _hit_part(self, rel: str, u: int, target: int) -> int:
+        """``∃x′. F_u(x,x′) ∧ target(x′) ∧ valid(x′)``, canonical. ∃ distributes over ∨, so
+        for a recorded union ``target = a ∪ b`` whose part ``a`` was eliminated before (a
+        μ-loop's ``Z ∪ new``) only ``b`` is eliminated: the frontier, not the whole iterate."""
+        key = (rel, u, target)
+        got = self._hits.get(key)
+        if got is not None:
+            return got
+        grown = self.covers.grown.get(target)
+        if grown is not None and any((rel, u, p) in self._hits for p in grown):
+            got = self._canonical(self.aig.OR(*(self._hit_part(rel, u, p) for p in grown)))
+            self.counters["qe_frontier"] += 1
+        else:
+            c, aig = self.c, self.aig
+            got = self._qe_of(aig.and_all([c.fix_u(c.box[rel], u), self.prime(target),
+                                          c.valid_xp]), forall=False)
+        self._hits[key] = got
+        return got
 
     def pairs_subset(self, guard, rel, target, restrict=True):
         """∀x′. (F(x,u,x′) ∧ valid(x′)) → target(x′), eliminated by z3 per input (an empty
@@ -150,9 +224,9 @@ class SatQEAlgebra(SatAlgebra):
             return FALSE
         c, aig = self.c, self.aig
         tp = self.prime(target)
-        return self._per_input(guard, lambda uu: self._qe(self._z3(
+        return self._per_input(guard, lambda uu: self._qe_of(
             aig.OR(neg(aig.AND(c.fix_u(c.box[rel], uu), c.cell_xp)),
-                   aig.AND(tp, c.valid_xp))), forall=True))
+                   aig.AND(tp, c.valid_xp)), forall=True))
 
 
 @register("sat-qe")
