@@ -33,6 +33,12 @@ describe them.
 
 A finite abstraction without a grid is encoded as a one-dimensional, non-periodic grid of
 ``n_cells`` cells.
+
+The automaton state of a product (SPEC §11)
+-------------------------------------------
+:class:`ProductEncoding` adds ``k = max(1, ceil(log2 |Q|))`` bits ``q_0 .. q_{k-1}`` (LSB first)
+for the automaton state: state q has code q, codes ≥ |Q| are phantom. A product formula is
+numbered state bits ``1..S``, then the q bits ``S+1..S+k``, then the input bits.
 """
 from __future__ import annotations
 
@@ -411,3 +417,70 @@ class Encoding:
                 "state_vars": list(self.state_vars), "input_vars": list(self.input_vars),
                 "next_vars": list(self.next_vars), "bit_order": "per dimension, LSB first; "
                 "dimension 0 first; then the sink bit s"}
+
+
+class ProductEncoding:
+    """The automaton-state bits of a product ``(x, q)`` beside an :class:`Encoding`'s cell bits
+    (module docstring): the one place that says how q is encoded, for every export."""
+
+    def __init__(self, enc: Encoding, n_states: int):
+        self.enc = enc
+        self.n_states = int(n_states)
+        self.n_q_bits = _bits(self.n_states)
+        self.q_vars = [f"q_{k}" for k in range(self.n_q_bits)]
+        self.n_set_vars = enc.n_state_bits + self.n_q_bits
+        self.n_controller_vars = self.n_set_vars + enc.n_input_bits
+
+    def q_var(self, k: int) -> int:
+        """1-based number of q bit k in a product formula."""
+        return self.enc.n_state_bits + 1 + k
+
+    def renumber(self, v: int) -> int:
+        """A variable of the cell encoding (state or input bit) in the product numbering."""
+        return v if v <= self.enc.n_state_bits else v + self.n_q_bits
+
+    def q_cube(self, q: int) -> Cube:
+        """The full cube of automaton state q over the q bits."""
+        if not 0 <= q < self.n_states:
+            raise InternalError(f"automaton state {q} outside 0..{self.n_states - 1}")
+        return tuple(self.q_var(k) if (q >> k) & 1 else -self.q_var(k)
+                     for k in range(self.n_q_bits))
+
+    def input_cube(self, u: int) -> Cube:
+        """The full cube of input u, renumbered past the q bits."""
+        return tuple(self.renumber(v) if v > 0 else -self.renumber(-v)
+                     for v in self.enc.input_cube(u))
+
+    def names(self, kind: str) -> list[str]:
+        """Variable names of a product ``set`` or ``controller`` formula, in numbering order."""
+        e = self.enc
+        out = list(e.state_vars) + self.q_vars
+        return out + list(e.input_vars) if kind == "controller" else out
+
+    def var_map(self, kind: str) -> list[dict]:
+        """One entry per variable of a product formula (:meth:`Encoding.var_map`'s entries
+        renumbered, and the q bits with role ``automaton``)."""
+        e = self.enc
+        out = [dict(m, var=self.renumber(m["var"])) for m in e.var_map()
+               if m["role"] in ("state", "state_sink") or (kind == "controller"
+                                                          and m["role"] == "input")]
+        out += [{"var": self.q_var(k), "name": n, "role": "automaton", "bit": k,
+                 "n": self.n_states} for k, n in enumerate(self.q_vars)]
+        return sorted(out, key=lambda m: m["var"])
+
+    def q_codes(self, names: Sequence[str] = (), priorities: Sequence[int] = ()) -> list[dict]:
+        """The table of automaton state codes: per state its code and the values of its bits."""
+        return [{"q": q, "code": q, **({"name": names[q]} if names else {}),
+                 **({"priority": int(priorities[q])} if len(priorities) else {}),
+                 "bits": {n: (q >> k) & 1 for k, n in enumerate(self.q_vars)}}
+                for q in range(self.n_states)]
+
+    def decode(self, bits) -> tuple[np.ndarray, np.ndarray]:
+        """Rows of values of the first :attr:`n_set_vars` variables → (q, cell); −1 where the
+        code names no automaton state or no cell."""
+        bits = np.atleast_2d(np.asarray(bits, dtype=np.int64))
+        S = self.enc.n_state_bits
+        cells = self.enc.decode_bits(bits[:, :S])
+        q = (bits[:, S:self.n_set_vars] << np.arange(self.n_q_bits)).sum(axis=1)
+        return np.where(q < self.n_states, q, -1), cells
+

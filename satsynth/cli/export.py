@@ -11,6 +11,8 @@ from ..abstraction.core import Abstraction, abstract
 from ..errors import SpecError
 from ..formats.atomic import atomic_files
 from ..formats.formulas import FORMATS, WHATS, compute
+from ..formats.product_formulas import PRODUCT_WHATS, compute_product
+from ..algebra.protocol import backend_names
 from .common import add_face_args, add_spec_args, face_decider, load_spec, progress_of
 from .paths import check_output_file, distinct
 from .storm import STORM_WHATS, cmd_export_model
@@ -20,8 +22,9 @@ def cmd_export(args) -> int:
     """Compute the formula asked for and write it (and the variable map) — both or neither."""
     if args.what in STORM_WHATS:
         return cmd_export_model(args)
-    if args.what not in WHATS[:6]:
-        raise SpecError("--what", f"unknown set {args.what!r}", f"choose one of {list(WHATS[:6])}")
+    if args.what not in WHATS[:6] + PRODUCT_WHATS:
+        raise SpecError("--what", f"unknown set {args.what!r}",
+                        f"choose one of {list(WHATS[:6] + PRODUCT_WHATS[:2])}")
     if args.run:
         raise SpecError("--run", f"--what {args.what} is computed from the spec",
                         "drop --run, or export --what closed-loop|imdp")
@@ -35,10 +38,24 @@ def cmd_export(args) -> int:
     vm_path = check_output_file(args.varmap, "--varmap", [args.spec]) if args.varmap else None
     distinct([("-o", out), ("--varmap", vm_path)])
     spec = load_spec(args)
+    omega = spec.omega
+    product = omega is not None
+    if product and args.what not in PRODUCT_WHATS:
+        raise SpecError("--what", f"{args.what} of a spec with [spec] is not a product formula",
+                        f"export --what one of {list(PRODUCT_WHATS)} (over the q and cell bits)")
+    if not product and args.what in PRODUCT_WHATS[:2]:
+        raise SpecError("--what", f"{args.what} needs a spec with [spec] (an automaton)",
+                        "export --what w_under|w_over for a [target] spec")
+    if not product and args.backend != "sat":
+        raise SpecError("--backend", f"a [target] spec is exported from the sat backend, "
+                        f"not {args.backend}", "drop --backend")
     prog = progress_of(args)
     a = spec if isinstance(spec, Abstraction) else abstract(
         spec, progress=prog.bar("abstraction"), face_decider=face_decider(spec, args))
-    fs = compute(a, what=[args.what], progress=prog.fixpoint)
+    if product:
+        fs, masks = compute_product(a, omega, args.backend, what=[args.what])
+    else:
+        fs = compute(a, what=[args.what], progress=prog.fixpoint)
     prog.done()
     f = fs[args.what]
     with atomic_files([out] + ([vm_path] if vm_path else [])) as tmps:
@@ -47,7 +64,9 @@ def cmd_export(args) -> int:
             with open(tmps[1], "w") as fh:
                 json.dump(f.varmap(args.format), fh, indent=1)
     msg = f"{f.name}: {f.kind} over {f.n_vars} variables"
-    if f.kind == "set":
+    if product and f.kind == "set":
+        msg += f", {int(masks[args.what].sum())} product states"
+    elif f.kind == "set":
         msg += f", {int(np.count_nonzero(fs.alg.to_mask(f.root)))} cells"
     print(f"{msg}; wrote {args.format} to {args.output} ({info})")
     return 0
@@ -59,9 +78,14 @@ def register(sub) -> None:
                                       "(DIMACS, AIGER or SMT-LIB2) with a variable map")
     add_spec_args(p, eta=True, backend=False)
     add_face_args(p)
-    p.add_argument("--what", required=True, choices=WHATS[:6] + STORM_WHATS,
-                   help="which formula: " + ", ".join(WHATS[:6]) + "; or, with --run, a model "
-                   "for Storm/PRISM: closed-loop (nature as the scheduler) or imdp (step two)")
+    p.add_argument("--what", required=True, choices=WHATS[:6] + PRODUCT_WHATS[:2] + STORM_WHATS,
+                   help="which formula: " + ", ".join(WHATS[:6]) + "; for a spec with [spec]: "
+                   + ", ".join(PRODUCT_WHATS) + " (one formula over the automaton-state bits "
+                   "q_* and the cell bits); or, with --run, a model for Storm/PRISM: "
+                   "closed-loop (nature as the scheduler) or imdp (step two)")
+    p.add_argument("--backend", default="sat", choices=backend_names(),
+                   help="the backend that computes a product formula (default sat): sat and "
+                   "sat-qe give their AIGs, bdd its BDD with the q variables, explicit masks")
     p.add_argument("--format", default=None, choices=FORMATS + ("drn", "prism"),
                    help="dimacs (default), aiger or smt2 for a formula; drn (default) or prism "
                    "for a model")

@@ -187,21 +187,28 @@ class Formula:
         the spec's variables, ``x1_*``), and what another tool needs to map real points to
         bits — the region bounds, η, cell counts, periodic flags and input vectors."""
         e = self.enc
-        g = e.grid
         a = self.alg.abstraction
-        grid = None if g is None else {
-            "lo": [str(v) for v in g.lo], "hi": [str(v) for v in g.hi],
-            "lo_float": [float(v) for v in g.lo], "hi_float": [float(v) for v in g.hi],
-            "eta": [str(v) for v in g.eta], "eta_float": [float(v) for v in g.eta],
-            "n": list(g.n), "periodic": list(g.periodic),
-            "state_names": [f"x{d + 1}" for d in range(g.dim)],
-            "cell": "index i of x_d: lo_d + i*eta_d <= x_d < lo_d + (i+1)*eta_d (the last "
-                    "cell closed); the bits x{d+1}_k of a state (x{d+1} the spec variable) are i in binary, LSB first"}
+        grid = grid_info(e)
         return {"formula": self.name, "kind": self.kind, "format": fmt,
                 "variables": self.var_map(), "encoding": e.describe(), "grid": grid,
                 "inputs": a.inputs, "input_code": "input k (0-based, the order of inputs) "
                 "is the code of the bits u_*, LSB first",
                 "cell_names": a.cell_names}
+
+
+def grid_info(e) -> dict | None:
+    """What another tool needs to map real points to the cell bits of the encoding ``e``: the
+    region bounds, η, cell counts and periodic flags (None for a finite abstraction)."""
+    g = e.grid
+    return None if g is None else {
+        "lo": [str(v) for v in g.lo], "hi": [str(v) for v in g.hi],
+        "lo_float": [float(v) for v in g.lo], "hi_float": [float(v) for v in g.hi],
+        "eta": [str(v) for v in g.eta], "eta_float": [float(v) for v in g.eta],
+        "n": list(g.n), "periodic": list(g.periodic),
+        "state_names": [f"x{d + 1}" for d in range(g.dim)],
+        "cell": "index i of x_d: lo_d + i*eta_d <= x_d < lo_d + (i+1)*eta_d (the last "
+                "cell closed); the bits x{d+1}_k of a state (x{d+1} the spec variable) are i "
+                "in binary, LSB first"}
 
 
 class FormulaSet(dict):
