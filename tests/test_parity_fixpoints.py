@@ -391,3 +391,21 @@ def test_a_state_cell_needs_a_valuation():
     masks = np.array([[True, True, False], [False, False, False]])
     with pytest.raises(SpecError):
         ProductAlgebra(make_backend("explicit", a), BUCHI, masks)
+
+
+def test_parity_three_needs_every_odd_level_above():
+    """examples/parity-three.toml (its comment): §11's W̲ is all 9 product states, cells
+    {a, b, c}; "only j = i" keeps only c's three states."""
+    from pathlib import Path
+    from satsynth.abstraction import load
+    from satsynth.synthesis.product_run import labels_of as labels_of_spec
+    a = load(Path(__file__).resolve().parents[1] / "examples" / "parity-three.toml")
+    aut = a.omega.automaton
+    alg = ProductAlgebra(make_backend("explicit", a), aut,
+                         labels_of_spec(a, a.omega).valuation_masks(aut.aps))
+    C = P.priority_classes(alg)
+    right = alg.to_mask(P.w_under_parity(alg, C).set)
+    assert right.all()
+    only = _reading(alg, C, "only")
+    c = a.cell_names.index("c")
+    assert only == {(c, q) for q in range(aut.n_states)}, only

@@ -8,11 +8,11 @@ import json
 import numpy as np
 
 from ..abstraction.core import Abstraction, abstract
+from ..algebra.protocol import backend_names
 from ..errors import SpecError
 from ..formats.atomic import atomic_files
-from ..formats.formulas import FORMATS, WHATS, compute
-from ..formats.product_formulas import PRODUCT_WHATS, compute_product
-from ..algebra.protocol import backend_names
+from ..formats.formulas import FORMATS, WHATS, Formula, compute
+from ..formats.product_formulas import PRODUCT_WHATS, ProductFormula, compute_product
 from .common import add_face_args, add_spec_args, face_decider, load_spec, progress_of
 from .paths import check_output_file, distinct
 from .storm import STORM_WHATS, cmd_export_model
@@ -52,22 +52,23 @@ def cmd_export(args) -> int:
     prog = progress_of(args)
     a = spec if isinstance(spec, Abstraction) else abstract(
         spec, progress=prog.bar("abstraction"), face_decider=face_decider(spec, args))
+    f: Formula | ProductFormula
     if product:
-        fs, masks = compute_product(a, omega, args.backend, what=[args.what])
+        pfs, masks = compute_product(a, omega, args.backend, what=[args.what])
+        f = pfs[args.what]
+        count = f", {int(masks[args.what].sum())} product states" if f.kind == "set" else ""
     else:
         fs = compute(a, what=[args.what], progress=prog.fixpoint)
+        f = fs[args.what]
+        count = (f", {int(np.count_nonzero(fs.alg.to_mask(f.root)))} cells"
+                 if f.kind == "set" else "")
     prog.done()
-    f = fs[args.what]
     with atomic_files([out] + ([vm_path] if vm_path else [])) as tmps:
         info = f.write(tmps[0], args.format)
         if vm_path:
             with open(tmps[1], "w") as fh:
                 json.dump(f.varmap(args.format), fh, indent=1)
-    msg = f"{f.name}: {f.kind} over {f.n_vars} variables"
-    if product and f.kind == "set":
-        msg += f", {int(masks[args.what].sum())} product states"
-    elif f.kind == "set":
-        msg += f", {int(np.count_nonzero(fs.alg.to_mask(f.root)))} cells"
+    msg = f"{f.name}: {f.kind} over {f.n_vars} variables{count}"
     print(f"{msg}; wrote {args.format} to {args.output} ({info})")
     return 0
 
