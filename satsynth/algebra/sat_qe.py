@@ -59,10 +59,16 @@ class SatQEAlgebra(SatAlgebra):
         return term(lit)
 
     def _from_z3(self, expr) -> int:
-        """A quantifier-free z3 Boolean term → AIG literal (iterative)."""
+        """A quantifier-free z3 Boolean term → AIG literal (iterative). Each node is visited
+        once and asked for its declaration kind and its children once: the z3 Python API costs
+        microseconds per call, and this conversion dominated sat-qe's time (docs/performance.md)."""
         z3, aig = self.z3, self.aig
         names = {name: v for v, name in enumerate(self.enc.all_vars, start=1)}
+        K = {k: getattr(z3, k) for k in ("Z3_OP_TRUE", "Z3_OP_FALSE", "Z3_OP_UNINTERPRETED",
+                                         "Z3_OP_NOT", "Z3_OP_AND", "Z3_OP_OR", "Z3_OP_IFF",
+                                         "Z3_OP_EQ", "Z3_OP_XOR", "Z3_OP_ITE", "Z3_OP_IMPLIES")}
         memo: dict[int, int] = {}
+        kids_of: dict[int, list] = {}
         stack = [expr]
         while stack:
             t = stack[-1]
@@ -70,35 +76,40 @@ class SatQEAlgebra(SatAlgebra):
             if key in memo:
                 stack.pop()
                 continue
-            kids = [ch for ch in t.children() if ch.get_id() not in memo]
-            if kids:
-                stack.extend(kids)
-                continue
+            kids = kids_of.get(key)
+            if kids is None:
+                kids = kids_of[key] = t.children()
+                todo = [c for c in kids if c.get_id() not in memo]
+                if todo:
+                    stack.extend(todo)
+                    continue
             stack.pop()
-            ch = [memo[c.get_id()] for c in t.children()]
-            if z3.is_true(t):
+            ch = [memo[c.get_id()] for c in kids]
+            k = t.decl().kind()
+            if k == K["Z3_OP_TRUE"]:
                 r = TRUE
-            elif z3.is_false(t):
+            elif k == K["Z3_OP_FALSE"]:
                 r = FALSE
-            elif z3.is_const(t):
+            elif k == K["Z3_OP_UNINTERPRETED"] and not kids:
                 r = aig.var(names[str(t)])
-            elif z3.is_not(t):
+            elif k == K["Z3_OP_NOT"]:
                 r = neg(ch[0])
-            elif z3.is_and(t):
+            elif k == K["Z3_OP_AND"]:
                 r = aig.and_all(ch)
-            elif z3.is_or(t):
+            elif k == K["Z3_OP_OR"]:
                 r = aig.or_all(ch)
-            elif z3.is_app_of(t, z3.Z3_OP_IFF) or z3.is_eq(t):
+            elif k in (K["Z3_OP_IFF"], K["Z3_OP_EQ"]):
                 r = neg(aig.XOR(ch[0], ch[1]))
-            elif z3.is_app_of(t, z3.Z3_OP_XOR):
+            elif k == K["Z3_OP_XOR"]:
                 r = aig.XOR(ch[0], ch[1])
-            elif z3.is_app_of(t, z3.Z3_OP_ITE):
+            elif k == K["Z3_OP_ITE"]:
                 r = aig.MUX(ch[0], ch[1], ch[2])
-            elif z3.is_implies(t):
+            elif k == K["Z3_OP_IMPLIES"]:
                 r = aig.OR(neg(ch[0]), ch[1])
             else:
                 raise SolverError(f"unexpected term from z3 qe: {t.decl()}")
             memo[key] = r
+            del kids_of[key]
         return memo[expr.get_id()]
 
     def _qe(self, body, forall: bool) -> int:
