@@ -57,6 +57,13 @@ def patrol():
 
 
 @pytest.fixture(scope="module")
+def patrol_small():
+    """robot-patrol at η = 0.5 (16 cells): sat-qe is for small cases."""
+    spec = load(EX / "robot-patrol.toml").with_eta(["0.5"])
+    return spec, abstract(spec)
+
+
+@pytest.fixture(scope="module")
 def three():
     a = load(EX / "parity-three.toml")
     return a, a
@@ -65,7 +72,8 @@ def three():
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("case", ["patrol", "three"])
 def test_product_sets_decode_to_the_product_masks(case, backend, request, tmp_path):
-    spec, a = request.getfixturevalue(case)
+    spec, a = request.getfixturevalue("patrol_small" if (case, backend) == ("patrol", "sat-qe")
+                                      else case)
     ref = synthesize_product(a, spec.omega, "explicit")
     fs, masks = compute_product(a, spec.omega, backend)
     penc = ProductEncoding(Encoding(a), spec.omega.automaton.n_states)

@@ -56,11 +56,13 @@ class ProductFormula:
 
     @property
     def n_vars(self) -> int:
+        """The declared variables: state and q bits (a set), and the input bits (controller)."""
         p = self.penc
         return p.n_set_vars if self.kind == "set" else p.n_controller_vars
 
     @property
     def var_names(self) -> list[str]:
+        """Names of the declared variables, in numbering order."""
         return self.penc.names(self.kind)
 
     def _comments(self) -> list[str]:
