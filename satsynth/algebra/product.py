@@ -5,8 +5,9 @@ A *product set* is a tuple of ``|Q|`` base sets, ``T = (T_0, …, T_{|Q|−1})``
 ``(x, q)`` is in T iff ``x ∈ T_q``. The Boolean operations work componentwise; ``from_mask`` and
 ``to_mask`` take and give ``(|Q|, cells)`` bool arrays. On the symbolic backends (sat, sat-qe,
 bdd) a product set is the formula ``⋁_q (qbits = q ∧ T_q)`` with ``T_q`` the base formula;
-:meth:`ProductAlgebra.components` gives the ``T_q`` (the q bits are not yet added to a backend's
-variable map: an export writes one formula per automaton state).
+:meth:`ProductAlgebra.components` gives the ``T_q``; the q bits are
+:class:`~.encoding.ProductEncoding`'s, and :mod:`satsynth.formats.product_formulas` writes the
+one formula over q and cell bits that ``export`` gives.
 
 The operators of SPEC §11 translate into the base operators. With ``L_v`` the cells whose
 ``Labels`` contain the valuation v (:meth:`~satsynth.abstraction.labels.Labels.valuation_masks`)
