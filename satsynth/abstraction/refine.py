@@ -22,6 +22,7 @@ A partition whose cells all have one level gives exactly the uniform abstraction
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -29,7 +30,7 @@ import numpy as np
 from ..errors import InternalError
 from ..model.partition import Partition
 from ..model.system import System
-from .core import Abstraction, check_fu_in_fo, pair_successors
+from .core import Abstraction, abstract, check_fu_in_fo, pair_successors
 from .domain import check as check_domain
 from .faces import FaceDecider, FaceRecord, FaceStats
 from .phi import METHODS, jacobian, phi_vars
@@ -64,6 +65,29 @@ class LevelCache:
     levels: dict = field(default_factory=dict)
     computed: int = 0     # source cells whose Φ was computed (over every round)
     domain_checked: bool = False
+    base_abstraction: Abstraction | None = None
+
+    def base(self) -> Abstraction:
+        """The uniform abstraction of the base grid (:func:`~.core.abstract`, the slab loop),
+        kept; its Φ and boxes seed level 0. Its sinks include the removed cells' — exact for
+        every partition, since removed cells are never split (:func:`partition_abstraction`)."""
+        if self.base_abstraction is None:
+            a = abstract(self.system, self.methods, keep_phi=True,
+                         face_decider=self.face_decider)
+            self.domain_checked = True
+            N, U, n = a.n_cells, a.n_inputs, a.grid.dim if a.grid is not None else 0
+            fo, fu = a.f_over, a.f_under
+            if not isinstance(fo, BoxRelation) or not isinstance(fu, BoxRelation) \
+                    or a.phi_lo is None or a.phi_hi is None:
+                raise InternalError("abstract() did not give boxes and Φ")
+            self.levels[0] = {"ids": np.arange(N, dtype=np.int64), "phi_lo": a.phi_lo,
+                              "phi_hi": a.phi_hi,
+                              "fo_lo": fo.lo.reshape(N, U, n), "fo_hi": fo.hi.reshape(N, U, n),
+                              "fu_lo": fu.lo.reshape(N, U, n), "fu_hi": fu.hi.reshape(N, U, n),
+                              "fo_sink": fo.sink.reshape(N, U), "fu_sink": fu.sink.reshape(N, U)}
+            self.computed += int(a.valid.sum())
+            self.base_abstraction = a
+        return self.base_abstraction
 
     def get(self, partition: Partition, level: int, ids: np.ndarray) -> dict:
         """The results of the level-``level`` cells ``ids`` (level flat ids), computing those
@@ -162,12 +186,58 @@ def _intersect(a_lo, a_hi, b_lo, b_hi, n, periodic) -> tuple[np.ndarray, np.ndar
     return lo, hi
 
 
+def _count_in(g, mask: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per box (unwrapped index boxes ``(P, n)`` on ``g``) how many cells of ``mask`` it
+    holds: a summed-area table, tiled twice along periodic dimensions (O(2^n) per box)."""
+    t = g.to_grid(mask).astype(np.int64)
+    for d, per in enumerate(g.periodic):
+        if per:
+            t = np.concatenate([t, t], axis=d)
+    pad = np.zeros(tuple(k + 1 for k in t.shape), dtype=np.int64)
+    pad[tuple(slice(1, None) for _ in t.shape)] = t
+    for d in range(t.ndim):
+        np.cumsum(pad, axis=d, out=pad)
+    empty = (hi < lo).any(axis=1)
+    lo_c, hi_c = np.where(empty[:, None], 0, lo), np.where(empty[:, None], -1, hi) + 1
+    lo_c, hi_c = np.maximum(lo_c, 0), np.maximum(hi_c, 0)
+    total = np.zeros(len(lo), dtype=np.int64)
+    for corner in itertools.product((0, 1), repeat=g.dim):
+        idx = tuple(hi_c[:, d] if c else lo_c[:, d] for d, c in enumerate(corner))
+        total += (-1) ** (g.dim - sum(corner)) * pad[idx]
+    total[empty] = 0
+    return total
+
+
+def _box_cells(g, lo: np.ndarray, hi: np.ndarray, sel: np.ndarray, chunk: int = 1 << 22):
+    """Chunks of (pair, cell id of ``g``) for every cell of the boxes of the pairs ``sel``
+    (wrapped on periodic dimensions)."""
+    ext = np.maximum(hi[sel] - lo[sel] + 1, 0)
+    size = ext.prod(axis=1)
+    start = 0
+    while start < len(sel):
+        stop = start + max(1, int(np.searchsorted(np.cumsum(size[start:]), chunk)))
+        part = slice(start, min(stop, len(sel)))
+        sz = size[part]
+        rows = np.repeat(np.arange(part.start, part.stop), sz)
+        off = np.arange(int(sz.sum())) - np.repeat(np.cumsum(sz) - sz, sz)
+        ids = np.zeros(len(rows), dtype=np.int64)
+        for d in range(g.dim):
+            e = ext[rows, d]
+            coord = lo[sel[rows], d] + off % e
+            off = off // e
+            if g.periodic[d]:
+                coord = coord % g.n[d]
+            ids += coord * int(g.strides[d])
+        yield sel[rows], ids
+        start = part.stop
+
+
 def _map_boxes(partition: Partition, tables: dict, U: int, lo: np.ndarray, hi: np.ndarray,
-               pair_ok_level=None) -> tuple[np.ndarray, np.ndarray]:
-    """Edges (pair, partition cell) from fine index boxes ``(P, n)``: per level m, the
+               pair_ok_level=None) -> list:
+    """Edges (pair, partition cell), chunks sorted by pair, from fine index boxes ``(P, n)``: per level m, the
     partition cells of level m meeting the box (its level-m index box, by the level's table).
     ``pair_ok_level(m)`` restricts the pairs (a mask) for level m."""
-    pairs_out, cells_out = [], []
+    out: list = []
     for m, table in tables.items():
         s = partition.shift(np.int64(m))
         g = partition.grid(m)
@@ -175,41 +245,65 @@ def _map_boxes(partition: Partition, tables: dict, U: int, lo: np.ndarray, hi: n
         for d, per in enumerate(g.periodic):
             if per:
                 hi_m[:, d] = np.minimum(hi_m[:, d], lo_m[:, d] + g.n[d] - 1)
-        rel = BoxRelation(g, U, lo_m.astype(np.int32), hi_m.astype(np.int32),
-                          np.zeros(len(lo), dtype=bool))
-        cand = rel.count_in(table >= 0) > 0
+        cand = _count_in(g, table >= 0, lo_m, hi_m) > 0
         if pair_ok_level is not None:
             cand &= pair_ok_level(m)
         sel = np.flatnonzero(cand)
         if not len(sel):
             continue
-        for p, c in rel.edges(sel):
+        for p, c in _box_cells(g, lo_m, hi_m, sel):
             pid = table[c]
             keep = pid >= 0
-            pairs_out.append(p[keep].astype(np.int64))
-            cells_out.append(pid[keep])
-    if not pairs_out:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    return np.concatenate(pairs_out), np.concatenate(cells_out)
+            out.append((p[keep].astype(np.int64), pid[keep]))
+    return out
 
 
-def _csr(P: int, N: int, pairs: list, cells: list) -> tuple[np.ndarray, np.ndarray]:
-    """CSR (indptr, sorted unique indices per pair) from edge arrays."""
-    p = np.concatenate(pairs) if pairs else np.zeros(0, np.int64)
-    c = np.concatenate(cells) if cells else np.zeros(0, np.int64)
-    key = np.unique(p * N + c)
-    p, c = key // N, key % N
+def _csr(P: int, N: int, chunks: list, unique: bool) -> tuple[np.ndarray, np.ndarray]:
+    """CSR (indptr, indices) from chunks of edges (pair, cell), each chunk sorted by pair.
+    Without ``unique`` the edges must be distinct (Fo: a cell has one level, a box lists a
+    cell once) and are scattered in O(E); with it duplicates are dropped (a sort)."""
+    if unique:
+        p = np.concatenate([c[0] for c in chunks]) if chunks else np.zeros(0, np.int64)
+        c = np.concatenate([c[1] for c in chunks]) if chunks else np.zeros(0, np.int64)
+        key = np.unique(p * N + c)
+        chunks = [(key // N, key % N)]
+    counts = np.zeros(P, dtype=np.int64)
+    for p, _ in chunks:
+        counts += np.bincount(p, minlength=P)
     indptr = np.zeros(P + 1, dtype=np.int64)
-    np.cumsum(np.bincount(p, minlength=P), out=indptr[1:])
-    return indptr, c.astype(np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    out = np.empty(int(indptr[-1]), dtype=np.int64)
+    fill = indptr[:-1].copy()
+    for p, c in chunks:
+        if not len(p):
+            continue
+        starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
+        runs = np.diff(np.r_[starts, len(p)])
+        first = p[starts]
+        pos = np.repeat(fill[first] - starts, runs) + np.arange(len(p))
+        out[pos] = c
+        fill[first] += runs
+    return indptr, out
 
 
 def partition_abstraction(system: System, partition: Partition,
-                          cache: LevelCache | None = None) -> Abstraction:
+                          cache: LevelCache | None = None, lists: bool = False) -> Abstraction:
     """The abstraction of ``system`` on ``partition`` (SPEC §3 per partition cell; the module
     docstring), as :class:`ListRelation` Fo and Fu over the partition's cell ids; ``grid`` is
-    None (the cells are the partition's, ``info["partition"]`` says so)."""
+    None (the cells are the partition's, ``info["partition"]`` says so). The base partition
+    itself is the uniform abstraction (boxes, the grid), unless ``lists``.
+
+    Removed cells (SPEC §2) are never split: a partition's removed cells are the base grid's.
+    """
     cache = cache if cache is not None else LevelCache(system)
+    if partition.depth == 0 and not lists:
+        return cache.base()
+    removed_base = ~system.valid_mask()
+    if removed_base.any():
+        first = partition.fine_range()[0] >> (partition.depth
+                                              * np.asarray(partition.dims, dtype=np.int64))
+        if (removed_base[partition.base.flat(first)] & (partition.level > 0)).any():
+            raise InternalError("a removed cell was split")
     if not cache.domain_checked:   # f defined on the region (SPEC §3): every sub-cell too
         check_domain(system, system.valid_mask())
         cache.domain_checked = True
@@ -226,14 +320,6 @@ def partition_abstraction(system: System, partition: Partition,
         sys_l = level_system(system, partition, lv)
         ids_l = sys_l.grid.flat(partition.index[sel])
         removed[sel] = sys_l.removed_mask()[ids_l] if sys_l.obstacles else False
-        if lv and system.obstacles:   # states inside a removed base cell: not checked yet
-            up = lv * np.asarray(partition.dims, dtype=np.int64)
-            base = partition.base.flat(partition.index[sel] >> up)
-            fresh = ~removed[sel] & ~system.valid_mask()[base]
-            if fresh.any():
-                mask = np.zeros(sys_l.grid.size, dtype=bool)
-                mask[ids_l[fresh]] = True
-                check_domain(sys_l, mask)
         parts[lv] = (sel, cache.get(partition, lv, ids_l))
     for key in res:
         shape = parts[levels[0]][1][key].shape[1:]
@@ -263,9 +349,8 @@ def partition_abstraction(system: System, partition: Partition,
     fu_e1 = _map_boxes(partition, tables, U, fl_fu_lo, fl_fu_hi)
     fu_e2 = _map_boxes(partition, tables, U, lv_fu[0], lv_fu[1],
                        pair_ok_level=lambda m: pair_level >= m)
-    f_over = ListRelation(N, U, *_csr(P, N, [fo_e[0]], [fo_e[1]]),
-                          res["fo_sink"].reshape(P).copy())
-    f_under = ListRelation(N, U, *_csr(P, N, [fu_e1[0], fu_e2[0]], [fu_e1[1], fu_e2[1]]),
+    f_over = ListRelation(N, U, *_csr(P, N, fo_e, False), res["fo_sink"].reshape(P).copy())
+    f_under = ListRelation(N, U, *_csr(P, N, fu_e1 + fu_e2, True),
                            res["fu_sink"].reshape(P).copy())
     for rel in (f_over, f_under):
         if removed.any():    # meeting a removed partition cell reaches φ

@@ -180,9 +180,10 @@ def synthesize_omega(abstraction: Abstraction, omega, backend: str = "explicit",
 
 def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: bool = True,
                name: str = "system", progress: Callable | None = None,
-               extras: bool = True, backend_options: dict | None = None) -> RunResult:
-    """Every set of SPEC §4 and the controller of SPEC §5 on one backend; also SPEC §11's W̄
-    of the GF-target automaton as ``w_over_tight``."""
+               extras: bool = True, backend_options: dict | None = None,
+               tight: bool = True) -> RunResult:
+    """Every set of SPEC §4 and the controller of SPEC §5 on one backend; also (``tight``)
+    SPEC §11's W̄ of the GF-target automaton as ``w_over_tight``."""
     times: dict[str, float] = {}
     cpu: dict[str, float] = {}
     t0, c0 = time.perf_counter(), time.process_time()
@@ -213,7 +214,7 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     sets = {"b_under": bu, "b_over": bo, "w_under": wu.set, "w_over": wo.set,
             "l_over": lo.set, "worst_case": wc.set}
     t, c = time.perf_counter(), time.process_time()
-    tight, _ = w_over_tight(abstraction, alg)
+    tight_mask = w_over_tight(abstraction, alg)[0] if tight else None
     times["w_over_tight"] = time.perf_counter() - t
     cpu["w_over_tight"] = time.process_time() - c
     if extras:
@@ -221,7 +222,8 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
                                           progress=progress).set
         sets["worst_case_reach"] = timed("worst_case_reach", fp.worst_case_reach, bu).set
     masks = {k: alg.to_mask(v).copy() for k, v in sets.items()}
-    masks["w_over_tight"] = tight
+    if tight_mask is not None:
+        masks["w_over_tight"] = tight_mask
     ctrl = Controller.from_sets([alg.to_mask(s) for s in per_input], abstraction.grid,
                                 abstraction.inputs)
     _check_invariants(abstraction, masks, ctrl)

@@ -1,0 +1,185 @@
+"""The refinement loop (issue 21): solve, split the undecided cells, solve again.
+
+Round 0 is the base grid. Each round builds the abstraction on the current partition
+(:func:`~satsynth.abstraction.refine.partition_abstraction`; Φ and the face decisions of a cell
+are computed once, the first round that cell exists, and kept — the mapping of successors to
+partition cells is redone every round, since a successor may have been split), solves SPEC §4
+on it with :func:`~.pipeline.synthesize` (any backend: the relations are lists), and measures
+``λ(W̲)/λ(W̄)`` by **volume**. It then splits every cell of ``W̄ ∖ W̲`` and the valid cells
+within ``band`` layers of them, until ``rounds`` splits were made or a round gains less than
+``until`` percentage points.
+
+No warm start across rounds: Φ is natural ∩ centred ∩ mixed-monotone, and the centred form of
+a sub-box is not in general inside the parent's, so the finer abstraction is not provably
+monotone (its W̄ need not lie inside the old W̄ refined). Each round's W̲ is still warm-started
+from that round's W̄ (SPEC §4, same result).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..abstraction.faces import FaceDecider
+from ..abstraction.refine import LevelCache, partition_abstraction
+from ..errors import SpecError
+from ..model.partition import Partition, parse_dims
+from ..model.system import System
+from .pipeline import RunResult, peak_memory_mb, synthesize
+from .resources import estimate
+
+
+@dataclass
+class Round:
+    """One round: cells per level, the volumes of W̲ and W̄ (in the region's units), their
+    ratio, the cells whose Φ was computed this round, CPU and wall seconds, peak memory (MB)."""
+
+    index: int
+    cells: dict
+    w_under: float
+    w_over: float
+    computed: int
+    cpu: float
+    wall: float
+    memory_mb: float
+
+    @property
+    def ratio(self) -> float | None:
+        """λ(W̲)/λ(W̄), None when W̄ is empty."""
+        return self.w_under / self.w_over if self.w_over > 0 else None
+
+    def line(self) -> str:
+        """The one line printed per round."""
+        cells = " ".join(f"L{k}:{v:,}" for k, v in sorted(self.cells.items()))
+        r = f"{100 * self.ratio:.2f} %" if self.ratio is not None else "—"
+        return (f"round {self.index}: cells {cells}  ratio {r}  Φ computed {self.computed:,}  "
+                f"cpu {self.cpu:.2f} s  wall {self.wall:.2f} s  peak {self.memory_mb:.0f} MB")
+
+    def as_dict(self) -> dict:
+        """The ``refine.rounds`` entry of ``summary.json``."""
+        return {"round": self.index, "cells": {str(k): v for k, v in self.cells.items()},
+                "w_under_volume": self.w_under, "w_over_volume": self.w_over,
+                "ratio": self.ratio, "computed": self.computed, "cpu": round(self.cpu, 4),
+                "wall": round(self.wall, 4), "peak_memory_mb": round(self.memory_mb, 1)}
+
+
+@dataclass
+class RefinedRun:
+    """The last round's :class:`RunResult` (masks over the partition's cells), the partition,
+    and every round."""
+
+    result: RunResult
+    partition: Partition
+    rounds: list[Round] = field(default_factory=list)
+
+    def fine_sets(self) -> dict[str, np.ndarray]:
+        """Every set of the last round seen on the finest grid reached (masks over its ids)."""
+        return {k: self.partition.to_fine(v) for k, v in self.result.sets.items()}
+
+    def controller_at(self, points) -> np.ndarray:
+        """C(s) = Ĉ(Q(s)) (SPEC §5) with Q the partition's locator: input indices, -1 where
+        there is none (outside W̲, or outside the region)."""
+        cells = self.partition.locate(points)
+        out = np.full(len(cells), -1, dtype=np.int64)
+        ok = cells >= 0
+        tab = self.result.controller.table[cells[ok]].astype(np.int64)
+        out[ok] = np.where(tab >= 0, tab, -1)
+        return out
+
+    def summary(self) -> dict:
+        """``summary.json`` of the refined run: the last round's summary, with volumes from the
+        partition, and ``refine`` (rounds, cells by level)."""
+        s = self.result.summary()
+        vol = self.partition.volumes() * self.partition.base.cell_volume
+        s["volume"] = {k: float(vol[self.result.sets[k]].sum())
+                       for k in ("w_under", "w_over", "worst_case")}
+        s["ratio"] = (s["volume"]["w_under"] / s["volume"]["w_over"]
+                      if s["volume"]["w_over"] else None)
+        s["refine"] = {"rounds": [r.as_dict() for r in self.rounds],
+                       "cells_by_level": {str(k): v for k, v in self.partition.counts().items()},
+                       "dims": list(self.partition.dims), "depth": self.partition.depth}
+        return s
+
+
+def check_refine_options(system: System, rounds: int, band: int, until: float | None,
+                         dims: Sequence[str] | None, memory_limit: int | None = None,
+                         backends: Sequence[str] = ("explicit",)) -> tuple[bool, ...]:
+    """Refuse bad refinement options before any work (exit 2): negative counts, a ``dims``
+    name that is not a dimension, a spec the loop cannot take (an automaton), and a finest grid
+    whose memory estimate exceeds ``memory_limit`` (the worst case: every cell split every
+    round). Returns the dimension mask."""
+    if rounds < 0:
+        raise SpecError("--refine", f"{rounds} is negative", "give a number of rounds ≥ 0")
+    if band < 0:
+        raise SpecError("--refine-band", f"{band} is negative", "give a number of layers ≥ 0")
+    if until is not None and not until >= 0:
+        raise SpecError("--refine-until", f"{until} is not a percentage ≥ 0",
+                        "give e.g. 0.5 (percentage points of the ratio)")
+    if system.omega is not None:
+        raise SpecError("--refine", "refinement of a spec with [spec] (an automaton) is not "
+                        "built yet", "drop --refine")
+    mask = parse_dims(dims, system.state_names)
+    if memory_limit is not None:
+        r = int(sum(mask))
+        need = estimate(system.grid.size << (r * rounds), len(system.inputs), system.dim,
+                        backends, max(k << rounds if m else k
+                                      for k, m in zip(system.grid.n, mask)))
+        if need > memory_limit:
+            raise SpecError("--refine", f"{rounds} rounds may need about {need / 2**20:,.0f} MB "
+                            f"(every cell split every round), more than the "
+                            f"{memory_limit / 2**20:,.0f} MB allowed",
+                            "give fewer rounds, --refine-dims, or raise --memory-limit")
+    return mask
+
+
+def refine_run(system: System, rounds: int, backend: str = "explicit", band: int = 0,
+               until: float | None = None, dims: Sequence[str] | None = None,
+               face_decider: FaceDecider | None = None, backend_options: dict | None = None,
+               on_round: Callable[[Round], None] | None = None,
+               progress: Callable[[int, int], None] | None = None,
+               memory_limit: int | None = None) -> RefinedRun:
+    """Solve, split ``W̄ ∖ W̲`` (and ``band`` layers of neighbours), re-solve — ``rounds``
+    times, or until the volume ratio gains less than ``until`` percentage points (the module
+    docstring). ``on_round`` gets each :class:`Round`, ``progress(done, rounds + 1)`` the
+    loop's progress."""
+    mask = check_refine_options(system, rounds, band, until, dims, memory_limit, (backend,))
+    part = Partition.uniform(system.grid, mask)
+    cache = LevelCache(system, face_decider=face_decider)
+    out: list[Round] = []
+    result: RunResult | None = None
+    base_vol = system.grid.cell_volume
+    for r in range(rounds + 1):
+        t, c = time.perf_counter(), time.process_time()
+        before = cache.computed
+        a = partition_abstraction(system, part, cache)
+        a.info["name"] = system.name
+        result = synthesize(a, backend, True, name=system.name, extras=False,
+                            backend_options=backend_options, tight=False)
+        vol = part.volumes() * base_vol
+        rd = Round(r, part.counts(), float(vol[result.sets["w_under"]].sum()),
+                   float(vol[result.sets["w_over"]].sum()), cache.computed - before,
+                   time.process_time() - c, time.perf_counter() - t, peak_memory_mb())
+        out.append(rd)
+        if on_round is not None:
+            on_round(rd)
+        if progress is not None:
+            progress(r + 1, rounds + 1)
+        if r == rounds:
+            break
+        if until is not None and r > 0:
+            prev, now = out[-2].ratio or 0.0, rd.ratio or 0.0
+            if 100 * (now - prev) < until:
+                break
+        undecided = result.sets["w_over"] & ~result.sets["w_under"]
+        split = part.neighbours(undecided, band) & a.valid
+        if not split.any():
+            break
+        part, _ = part.split(split)
+    if result is None:
+        raise SpecError("--refine", "no round ran", "give --refine ≥ 0")
+    result.system = system
+    result.times = {"refine_rounds": float(sum(x.wall for x in out)), **result.times}
+    result.cpu_times = {"refine_rounds": float(sum(x.cpu for x in out)), **result.cpu_times}
+    return RefinedRun(result, part, out)
