@@ -92,7 +92,7 @@ class LevelCache:
     def get(self, partition: Partition, level: int, ids: np.ndarray) -> dict:
         """The results of the level-``level`` cells ``ids`` (level flat ids), computing those
         not seen before."""
-        have = self.levels.get(level)
+        have: dict | None = self.levels.get(level)
         if have is not None:
             pos = np.searchsorted(have["ids"], ids)
             known = (pos < len(have["ids"])) & (have["ids"][np.minimum(pos, len(have["ids"]) - 1)]
@@ -111,6 +111,8 @@ class LevelCache:
             else:
                 have = got
             self.levels[level] = have
+        if have is None:
+            raise InternalError(f"level {level}: nothing computed")
         pos = np.searchsorted(have["ids"], ids)
         return {k: v[pos] for k, v in have.items()}
 
@@ -197,7 +199,7 @@ def _count_in(g, mask: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray
     pad[tuple(slice(1, None) for _ in t.shape)] = t
     for d in range(t.ndim):
         np.cumsum(pad, axis=d, out=pad)
-    empty = (hi < lo).any(axis=1)
+    empty = np.asarray((hi < lo).any(axis=1))
     lo_c, hi_c = np.where(empty[:, None], 0, lo), np.where(empty[:, None], -1, hi) + 1
     lo_c, hi_c = np.maximum(lo_c, 0), np.maximum(hi_c, 0)
     total = np.zeros(len(lo), dtype=np.int64)
@@ -311,8 +313,8 @@ def partition_abstraction(system: System, partition: Partition,
     fine = partition.grid()
     levels = sorted(int(v) for v in np.unique(partition.level))
     removed = np.zeros(N, dtype=bool)
-    res = {key: None for key in ("phi_lo", "phi_hi", "fo_lo", "fo_hi", "fu_lo", "fu_hi",
-                                 "fo_sink", "fu_sink")}
+    res: dict[str, np.ndarray] = {}
+    for_keys = ["phi_lo", "phi_hi", "fo_lo", "fo_hi", "fu_lo", "fu_hi", "fo_sink", "fu_sink"]
     src_level = partition.level.astype(np.int64)
     parts: dict = {}
     for lv in levels:
@@ -321,7 +323,7 @@ def partition_abstraction(system: System, partition: Partition,
         ids_l = sys_l.grid.flat(partition.index[sel])
         removed[sel] = sys_l.removed_mask()[ids_l] if sys_l.obstacles else False
         parts[lv] = (sel, cache.get(partition, lv, ids_l))
-    for key in res:
+    for key in for_keys:
         shape = parts[levels[0]][1][key].shape[1:]
         arr = np.empty((N,) + shape, dtype=parts[levels[0]][1][key].dtype)
         for sel, got in parts.values():

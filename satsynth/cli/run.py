@@ -10,7 +10,9 @@ from ..abstraction.domain import check as check_domain
 from ..errors import SpecError
 from ..formats import manifest, runs
 from ..model.system import System
-from ..synthesis import pipeline
+from ..formats.refined import save_refined
+from ..synthesis import pipeline, resources
+from ..synthesis.refine import check_refine_options, refine_run
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
 from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
@@ -46,11 +48,58 @@ def _check_options(args, spec) -> None:
                         "add --tighten, or drop --tighten-where")
 
 
+def _refine_run(args, spec, out) -> int:
+    """``run --refine K`` (issue 21): the loop of :mod:`~satsynth.synthesis.refine`, one line
+    per round, then the summary and DIR/refined.npz, summary.json."""
+    if not isinstance(spec, System):
+        raise SpecError("--refine", "a finite abstraction has no grid to refine", "drop --refine")
+    for given, opt in ((args.verify_reach, "--verify-reach"), (args.tighten, "--tighten"),
+                       (args.probability, "--probability"), (args.save_abstraction,
+                                                             "--save-abstraction"),
+                       (args.all_sets, "--all-sets"), (args.cold, "--cold")):
+        if given:
+            raise SpecError(opt, "is not built for refined runs yet", f"drop {opt} or --refine")
+    text = getattr(args, "memory_limit", None)
+    limit = resources.parse_size(text) if text is not None else None   # the worst case: asked only
+    dims = args.refine_dims.split(",") if args.refine_dims else None
+    check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims, limit,
+                         (args.backend,))
+    prog = progress_of(args)
+    out_stream = table_stream(args)
+    bar = prog.bar("refinement rounds")
+
+    def line(r):
+        if not args.quiet:
+            print(r.line(), file=out_stream, flush=True)
+
+    rr = refine_run(spec, args.refine, args.backend, args.refine_band, args.refine_until,
+                    dims, face_decider=face_decider(spec, args), on_round=line, progress=bar)
+    prog.done()
+    s = rr.summary()
+    if not args.quiet:
+        print_summary(s, out=out_stream)
+    names = save_refined(rr, out)
+    if not args.quiet:
+        print(f"wrote {out}/" + ", ".join(names), file=out_stream)
+    if args.json:
+        print_json({**s, "run_dir": str(out)})
+    return 0
+
+
 def cmd_run(args) -> int:
     """Run the pipeline on the spec, print the summary (``--json``: one JSON document on
     stdout, the table on stderr), write the run directory."""
     spec = load_spec(args)
     _check_options(args, spec)
+    if args.refine is not None:
+        name = spec.name if isinstance(spec, System) else "finite"
+        out = Path(args.out) if args.out else default_run_dir(name)
+        manifest.check_target(out, args.force, "--out")      # before any work
+        return _refine_run(args, spec, out)
+    for opt in ("refine_band", "refine_until", "refine_dims"):
+        if getattr(args, opt) not in (None, 0):
+            raise SpecError("--" + opt.replace("_", "-"), "has no effect without --refine",
+                            "add --refine K")
     name = spec.name if isinstance(spec, System) else spec.info.get("name", "finite")
     out = Path(args.out) if args.out else default_run_dir(name)
     manifest.check_target(out, args.force, "--out")      # before any work
@@ -118,6 +167,14 @@ def register(sub) -> None:
     r.add_argument("--save-abstraction", action="store_true", help="also write abstraction.npz")
     r.add_argument("--all-sets", action="store_true", help="also compute the almost-sure and "
                    "worst-case reach sets (another nested fixed point: about doubles the time)")
+    r.add_argument("--refine", type=int, metavar="K", help="multi-resolution abstraction: K "
+                   "rounds of splitting the cells of W_over minus W_under (docs/method.md)")
+    r.add_argument("--refine-band", type=int, default=0, metavar="B", help="also split the "
+                   "valid cells within B layers of the undecided ones (default 0)")
+    r.add_argument("--refine-until", type=float, metavar="PCT", help="stop when a round gains "
+                   "less than PCT percentage points of the volume ratio")
+    r.add_argument("--refine-dims", metavar="NAMES", help="halve only these dimensions "
+                   "(comma-separated state names; default all)")
     add_probability_args(r)
     add_json_arg(r)
     r.set_defaults(func=cmd_run)

@@ -210,9 +210,9 @@ class Partition:
                 for sgn in (1, -1):
                     sh = np.roll(fine, sgn, axis=d)
                     if not g.periodic[d]:
-                        idx = [slice(None)] * g.dim
-                        idx[d] = 0 if sgn == 1 else -1
-                        sh[tuple(idx)] = False
+                        edge: list = [slice(None)] * g.dim
+                        edge[d] = 0 if sgn == 1 else -1
+                        sh[tuple(edge)] = False
                     grown |= sh
                 fine = grown.copy()
             out = np.zeros(self.size, dtype=bool)
