@@ -297,8 +297,19 @@ class ListRelation(Relation):
         return np.diff(self.indptr)
 
     def count_in(self, mask, pairs=None):
-        hit = np.asarray(mask, dtype=np.int64)[self.indices]
-        c = np.concatenate([[0], np.cumsum(hit)])
+        mask = np.asarray(mask)
+        if pairs is not None and mask.dtype == bool and 8 * len(pairs) < self.n_pairs:
+            pairs = np.asarray(pairs, dtype=np.int64)      # only the given pairs' edges
+            sz = self.sizes()[pairs]
+            ends = np.cumsum(sz)
+            offs = np.repeat(self.indptr[pairs] - (ends - sz), sz) + np.arange(int(ends[-1])
+                                                                             if len(ends) else 0)
+            c = np.zeros(len(offs) + 1, dtype=np.int64)
+            np.cumsum(mask[self.indices[offs]], out=c[1:])
+            return c[ends] - c[ends - sz]
+        hit = mask.astype(np.int64)[self.indices] if mask.dtype != bool else mask[self.indices]
+        c = np.zeros(len(hit) + 1, dtype=np.int64)
+        np.cumsum(hit, out=c[1:])
         tot = c[self.indptr[1:]] - c[self.indptr[:-1]]
         return tot if pairs is None else tot[pairs]
 
