@@ -230,3 +230,15 @@ def test_level_cache_computes_each_cell_once():
     n = cache.computed
     partition_abstraction(s, q, cache)
     assert cache.computed == n
+
+
+def test_readers_of_run_directories_refuse_a_refined_run(capsys, tmp_path):
+    out = tmp_path / "r"
+    rc, _, err = run_cli(capsys, ["run", str(EXAMPLES / "robot.toml"), "--eta", "0.2",
+                                  "--refine", "1", "--out", str(out), "-q"])
+    assert rc == 0, err
+    from satsynth.formats.refined import load_refined
+    p, sets, table = load_refined(out / "refined.npz")
+    assert p.size == len(table) and sets["w_under"].sum() == (table >= 0).sum()
+    rc, _, err = run_cli(capsys, ["scots-export", str(out), "-o", str(tmp_path / "s")])
+    one_error(rc, err, "refined run", "SCOTS")

@@ -440,6 +440,10 @@ def open_run(path: Path | str, spec: System | Abstraction | None = None,
     if not p.is_dir():
         raise SpecError(field_, f"{p} is a file, not a run directory",
                         "give the directory `satsynth run` wrote")
+    if (p / "refined.npz").exists() and not (p / MANIFEST).exists():
+        raise SpecError(field_, f"{p} is a refined run (run --refine, issue 21): this command "
+                        "does not read refined runs yet (nor does SCOTS export: SCOTS has no "
+                        "cells of mixed sizes)", "run without --refine for this command")
     manifest = _read_manifest(p)
     run = Run(p, manifest, dict(_read_files(p, manifest)))
     if spec is not None:
