@@ -24,9 +24,11 @@ import numpy as np
 
 from ..abstraction.faces import FaceDecider
 from ..abstraction.refine import LevelCache, partition_abstraction
-from ..errors import SpecError
+from ..algebra.protocol import make_backend
+from ..errors import InternalError, SpecError
 from ..model.partition import Partition, parse_dims
 from ..model.system import System
+from . import fixpoints as fp
 from .pipeline import RunResult, peak_memory_mb, synthesize
 from .resources import estimate
 
@@ -103,6 +105,14 @@ class RefinedRun:
         return s
 
 
+def _bounds(a, backend: str, backend_options: dict | None) -> tuple[np.ndarray, np.ndarray]:
+    """W̲ and W̄ alone (SPEC §4; W̲ warm-started from W̄), as masks."""
+    alg = make_backend(backend, a, **(backend_options or {}))
+    wo = fp.w_over(alg, alg.from_mask(a.b_over))
+    wu = fp.w_under(alg, alg.from_mask(a.b_under), start=wo.set)
+    return alg.to_mask(wu.set).copy(), alg.to_mask(wo.set).copy()
+
+
 def check_refine_options(system: System, rounds: int, band: int, until: float | None,
                          dims: Sequence[str] | None, memory_limit: int | None = None,
                          backends: Sequence[str] = ("explicit",)) -> tuple[bool, ...]:
@@ -155,12 +165,16 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
         before = cache.computed
         a = partition_abstraction(system, part, cache)
         a.info["name"] = system.name
-        result = synthesize(a, backend, True, name=system.name, extras=False,
-                            backend_options=backend_options, tight=False)
+        if r == rounds:      # the last round: every set, the controller, the certificate
+            result = synthesize(a, backend, True, name=system.name, extras=False,
+                                backend_options=backend_options, tight=False)
+            wu, wo = result.sets["w_under"], result.sets["w_over"]
+        else:                # a round between: W̄ and W̲ decide what is split
+            wu, wo = _bounds(a, backend, backend_options)
         vol = part.volumes() * base_vol
-        rd = Round(r, part.counts(), float(vol[result.sets["w_under"]].sum()),
-                   float(vol[result.sets["w_over"]].sum()), cache.computed - before,
-                   time.process_time() - c, time.perf_counter() - t, peak_memory_mb())
+        rd = Round(r, part.counts(), float(vol[wu].sum()), float(vol[wo].sum()),
+                   cache.computed - before, time.process_time() - c,
+                   time.perf_counter() - t, peak_memory_mb())
         out.append(rd)
         if on_round is not None:
             on_round(rd)
@@ -168,17 +182,19 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
             progress(r + 1, rounds + 1)
         if r == rounds:
             break
+        undecided = wo & ~wu
+        split = part.neighbours(undecided, band) & a.valid
+        stop = not split.any()
         if until is not None and r > 0:
             prev, now = out[-2].ratio or 0.0, rd.ratio or 0.0
-            if 100 * (now - prev) < until:
-                break
-        undecided = result.sets["w_over"] & ~result.sets["w_under"]
-        split = part.neighbours(undecided, band) & a.valid
-        if not split.any():
+            stop |= 100 * (now - prev) < until
+        if stop:     # this round is the last: solve it whole
+            result = synthesize(a, backend, True, name=system.name, extras=False,
+                                backend_options=backend_options, tight=False)
             break
         part, _ = part.split(split)
     if result is None:
-        raise SpecError("--refine", "no round ran", "give --refine ≥ 0")
+        raise InternalError("the refinement loop ended without a result")
     result.system = system
     result.times = {"refine_rounds": float(sum(x.wall for x in out)), **result.times}
     result.cpu_times = {"refine_rounds": float(sum(x.cpu for x in out)), **result.cpu_times}
