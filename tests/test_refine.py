@@ -242,3 +242,15 @@ def test_readers_of_run_directories_refuse_a_refined_run(capsys, tmp_path):
     assert p.size == len(table) and sets["w_under"].sum() == (table >= 0).sum()
     rc, _, err = run_cli(capsys, ["scots-export", str(out), "-o", str(tmp_path / "s")])
     one_error(rc, err, "refined run", "SCOTS")
+
+
+def test_grid_refine_in_the_spec(capsys, tmp_path):
+    text = (EXAMPLES / "robot.toml").read_text().replace("eta = 0.1", "eta = 0.2\nrefine = 1")
+    spec = tmp_path / "robot.toml"
+    spec.write_text(text)
+    rc, out, err = run_cli(capsys, ["run", str(spec), "--out", str(tmp_path / "r")])
+    assert rc == 0, err
+    assert "round 1:" in out + err
+    spec.write_text(text.replace("refine = 1", "refine = -3"))
+    rc, out, err = run_cli(capsys, ["run", str(spec), "--out", str(tmp_path / "q")])
+    one_error(rc, err, "grid.refine")

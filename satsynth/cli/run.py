@@ -91,6 +91,9 @@ def cmd_run(args) -> int:
     stdout, the table on stderr), write the run directory."""
     spec = load_spec(args)
     _check_options(args, spec)
+    if args.refine is None and isinstance(spec, System):   # [grid] refine = K
+        given = (spec.source.get("grid") or {}).get("refine") if spec.source else None
+        args.refine = given if isinstance(given, int) and given > 0 else None
     if args.refine is not None:
         name = spec.name if isinstance(spec, System) else "finite"
         out = Path(args.out) if args.out else default_run_dir(name)

@@ -11,6 +11,7 @@ A *system* file (``kind = "system"``, the default)::
     periodic = []            # 0-based indices (or names x1..xn) of the dimensions that wrap
     [grid]
     eta = 0.02               # one number or one per dimension
+    refine = 2               # optional: rounds of multi-resolution refinement (run --refine)
     [[obstacles]]            # optional, any number
     lo = [0.6, 0.6]
     hi = [1.2, 1.0]
@@ -244,7 +245,11 @@ def from_dict(data: dict, default_name: str = "system",
         else:
             per.append(p)
     grid = _table(data, "grid")
-    _unknown(grid.keys(), {"eta"}, "grid.")
+    _unknown(grid.keys(), {"eta", "refine"}, "grid.")
+    if "refine" in grid and (isinstance(grid["refine"], bool) or not isinstance(grid["refine"], int)
+                             or grid["refine"] < 0):
+        raise SpecError("grid.refine", f"{grid['refine']!r} is not a number of rounds ≥ 0",
+                        "give e.g. refine = 2 (issue 21: run refines that many rounds)")
     if "eta" not in grid:
         raise SpecError("grid.eta", "missing", "give the cell size, e.g. eta = 0.1")
     inputs_t = _table(data, "inputs")
