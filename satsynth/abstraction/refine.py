@@ -210,7 +210,7 @@ def _count_in(g, mask: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray
     return total
 
 
-def _box_cells(g, lo: np.ndarray, hi: np.ndarray, sel: np.ndarray, chunk: int = 1 << 22):
+def _box_cells(g, lo: np.ndarray, hi: np.ndarray, sel: np.ndarray, chunk: int = 1 << 20):
     """Chunks of (pair, cell id of ``g``) for every cell of the boxes of the pairs ``sel``
     (wrapped on periodic dimensions)."""
     ext = np.maximum(hi[sel] - lo[sel] + 1, 0)
