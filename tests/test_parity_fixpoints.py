@@ -409,3 +409,22 @@ def test_parity_three_needs_every_odd_level_above():
     only = _reading(alg, C, "only")
     c = a.cell_names.index("c")
     assert only == {(c, q) for q in range(aut.n_states)}, only
+
+
+@pytest.mark.parametrize("name,eta", [("dubins", 0.1)])
+def test_buchi_is_eq4_on_dubins(name, eta):
+    """Issue 18 item 10: ``GF b`` with b = the target gives eq. 4's W̲ exactly on dubins (3-D,
+    a periodic heading; 28,372 of 36,792 cells), and the product W̄ lies between it and eq. 5's
+    W̄. (VdP's W̲ is empty below η = 0.02; there benchmarks/bench_parity.py compares the two:
+    169,970 cells each.)"""
+    s = load_example(name, [eta])
+    a = abstract(s)
+    lab = Labels.from_boxes(s.grid, a.valid, {"b": [s.target]})
+    alg, C = product(a, lab, BUCHI, "explicit")
+    base = alg.base
+    cells = base.to_mask(P.cells_under(alg, P.w_under_parity(alg, C).set))
+    eq4 = base.to_mask(F.w_under(base, base.from_mask(a.b_under)).set)
+    assert eq4.any() and np.array_equal(cells, eq4)
+    over = base.to_mask(P.cells_over(alg, P.w_over_parity(alg, C).set))
+    eq5 = base.to_mask(F.w_over(base, base.from_mask(a.b_over)).set)
+    assert not (eq4 & ~over).any() and not (over & ~eq5).any()
