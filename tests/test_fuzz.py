@@ -496,7 +496,8 @@ def test_fuzz_cli(valid_run, cases_dir, data):
             rc = main(argv)
         err_text = err.getvalue()
         verdict = argv[0] == "check" and rc == 1 and any(
-            v in out.getvalue() for v in ("REFUTED", "NOT CERTIFIED", '"certified": false'))
+            v in out.getvalue() for v in ("REFUTED", "NOT CERTIFIED", '"verdict": "refuted"',
+                                          '"verdict": "not certified"'))
         # verify-reach's exit 1 is its verdict too: a box z3 could not prove (unknown, SPEC §8)
         verdict = verdict or (argv[0] == "verify-reach" and rc == 1
                               and "NOT all boxes proved" in out.getvalue())
