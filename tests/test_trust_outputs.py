@@ -249,6 +249,20 @@ def test_no_output_into_a_run_directory(line_run, tmp_path, argv, capsys):
     assert main(["simulate", LINE, "--run", str(line_run), "--steps", "1", "-q"]) == 0
 
 
+def test_no_output_into_a_damaged_run(line_run, tmp_path, capsys):
+    """A run whose manifest is truncated is still a run (found by SATSYNTH_FUZZ=10000: beside
+    a file that is not a run's, a damaged manifest made the directory a plain one)."""
+    import shutil
+    r = tmp_path / "R"
+    shutil.copytree(line_run, r)
+    (r / "notes.txt").write_text("mine")
+    (r / "manifest.json").write_bytes((r / "manifest.json").read_bytes()[:20])
+    before = _digest(r)
+    assert main(["abstraction-export", LINE, "-o", str(r / "out.json")]) == 2
+    assert "run directory" in capsys.readouterr().err
+    assert _digest(r) == before
+
+
 # -- E6: an npz array's shape is checked on its header, before it is decompressed ----------------
 def _huge_member_archive(src: Path, dst: Path, key: str, cells: int) -> None:
     """``src`` with its array ``key`` replaced by ``cells`` zero bools (written in chunks: a

@@ -65,7 +65,8 @@ def _same(a: Path, b: Path) -> bool:
 
 def _holds_run(d: Path) -> bool:
     """Whether the directory ``d`` is a satsynth run: it holds a ``manifest.json`` of format
-    ``satsynth-run`` (or one that cannot be read beside nothing but a run's files)."""
+    ``satsynth-run``, or one that cannot be read (a damaged run is still a run: nothing is
+    written into it; only a readable manifest of another format makes it a plain directory)."""
     mp = d / manifest.MANIFEST
     try:
         if not mp.is_file():
@@ -75,10 +76,7 @@ def _holds_run(d: Path) -> bool:
         doc = json.loads(mp.read_bytes())
         return isinstance(doc, dict) and doc.get("format") == manifest.FORMAT
     except (OSError, ValueError):
-        try:
-            return all(e.name in manifest.RUN_FILES for e in d.iterdir())
-        except OSError:
-            return True     # (unreadable: do not write into it)
+        return True     # (truncated, garbage or unreadable: do not write into it)
 
 
 def run_directory_of(p: Path, itself: bool = False) -> Path | None:
