@@ -107,6 +107,11 @@ def _product_models(name: str, run, spec, a: Abstraction, seconds: float) -> Run
         raise SpecError(run.where("automaton.hoa"), f"reads the propositions {list(aut.aps)}, "
                         f"the spec's automaton {list(omega.automaton.aps)}",
                         "give the spec the run was made from")
+    from ..verify.check_product import same_automaton
+    differs = same_automaton(aut, omega.automaton)     # a resealed automaton.hoa: Storm
+    if differs is not None:                              # would check the run's, not the spec's
+        raise SpecError(run.where("automaton.hoa"), f"is not the spec's automaton: {differs}",
+                        "give the spec the run was made from, or rerun `satsynth run`")
     sets, psets = run.sets(), run.product_sets()
     wp = np.asarray(psets["w_under_product"], bool)
     inp = run.controller().input_product
@@ -187,6 +192,15 @@ def cmd_check_storm(args) -> int:
         verdicts += storm.check_values(lo, hi, rm.v_lower, rm.tolerance)
         stats["imdp_states"] = lo.n_states
     stats["storm_seconds"] = round(time.perf_counter() - t0, 3)
+    claim = rm.w_under if rm.automaton is None else rm.w_product
+    if not args.allow_empty and (claim is None or not np.asarray(claim).any()):
+        # every property holds vacuously on no state: an empty claim is not a pass
+        # (docs/checking.md, as for `check` without --storm)
+        what = "W_under" if rm.automaton is None else "W_under_product"
+        verdicts.append(storm.StormVerdict(
+            "claim", storm.FAILS, 0, 0,
+            detail=f"({what} is empty: the run claims nothing, so it certifies nothing; "
+                   "pass --allow-empty to accept an empty claim)"))
     rep = storm.StormReport(rm.name, verdicts, stats)
     if args.json:
         json.dump(rep.to_json(), sys.stdout, indent=2, default=str)

@@ -52,6 +52,7 @@ the document: a system file becomes a :class:`System`; a finite file becomes a
 from __future__ import annotations
 
 import difflib
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -134,6 +135,14 @@ def read_toml(path: str | Path) -> dict:
         raise SpecError(str(path), f"is not valid TOML: {exc}", "fix the TOML syntax") from None
     except UnicodeDecodeError:
         raise SpecError(str(path), "is not a text file", "give a .toml spec") from None
+    except SpecError:
+        raise
+    except ValueError as exc:   # tomllib's int() of an integer literal over the digit limit
+        if "digits" not in str(exc):
+            raise
+        raise SpecError(str(path), "holds an integer literal with more digits than Python converts "
+                        f"({sys.get_int_max_str_digits()}, sys.get_int_max_str_digits)",
+                        "write it with fewer digits") from None
     except IsADirectoryError:   # (issue 19 D3)
         raise SpecError(str(path), "is a directory, not a spec file",
                         "give the path of a .toml spec") from None

@@ -136,7 +136,7 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
     return rows
 
 
-def _same_automaton(run: ParityAutomaton, spec: ParityAutomaton) -> str | None:
+def same_automaton(run: ParityAutomaton, spec: ParityAutomaton) -> str | None:
     """None if the run's automaton is the spec's, else what differs first."""
     if tuple(run.aps) != tuple(spec.aps):
         return f"its propositions {list(run.aps)} are not the spec's {list(spec.aps)}"
@@ -265,7 +265,7 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
                         "inputs_outside_w_under": int((claimed & ~w).sum())}
     rows: list[Verdict] = []
     if claim.automaton is not None:
-        diff = _same_automaton(claim.automaton, automaton)
+        diff = same_automaton(claim.automaton, automaton)
         v = Verdict("automaton", HOLDS, f"automaton.hoa is the spec's ({Q} states, priorities "
                     f"{[int(p) for p in automaton.priority]})")
         if diff is not None:
@@ -329,4 +329,5 @@ def check_buchi_end_components(system: System | None, w_under: np.ndarray, allow
                        method="end-components")
 
 
-__all__ = ["ProductClaim", "check_buchi_end_components", "check_product", "state_info"]
+__all__ = ["ProductClaim", "check_buchi_end_components", "check_product", "same_automaton",
+           "state_info"]
