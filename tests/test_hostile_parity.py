@@ -76,3 +76,20 @@ def test_a_resealed_automaton_is_not_the_specs(patrol, tmp_path, capsys, cmd):
     rc, _, err = run_cli(capsys, argv)
     one_error(rc, err, "automaton.hoa", "is not the spec's automaton", "priority")
     assert not (tmp_path / "cl.drn").exists()
+
+
+@pytest.mark.parametrize("how", ["closed-loop", "formula"])
+def test_an_export_does_not_overwrite_the_specs_automaton(patrol, tmp_path, capsys, how):
+    spec = patrol_copy(tmp_path)
+    hoa = tmp_path / "robot-patrol.hoa"
+    before = hoa.read_bytes()
+    if how == "closed-loop":
+        pytest.importorskip("stormpy")
+        argv = ["export", str(spec), "--run", str(patrol), "--what", "closed-loop", "--format",
+                "drn", "-o", str(hoa)]
+    else:
+        argv = ["export", str(spec), "--eta", "0.5", "--what", "controller", "--format",
+                "dimacs", "-o", str(hoa)]
+    rc, _, err = run_cli(capsys, argv)
+    one_error(rc, err, "-o", "is also an input of this command")
+    assert hoa.read_bytes() == before

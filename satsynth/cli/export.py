@@ -14,7 +14,7 @@ from ..formats.atomic import atomic_files
 from ..formats.formulas import FORMATS, WHATS, Formula, compute
 from ..formats.product_formulas import PRODUCT_WHATS, ProductFormula, compute_product
 from .common import add_face_args, add_spec_args, face_decider, load_spec, progress_of
-from .paths import check_output_file, distinct
+from .paths import check_output_file, distinct, spec_inputs
 from .storm import STORM_WHATS, cmd_export_model
 
 
@@ -34,8 +34,8 @@ def cmd_export(args) -> int:
                         f"choose one of {list(FORMATS)}")
     if not args.output:
         raise SpecError("-o", "no output file given", "add -o FILE")
-    out = check_output_file(args.output, "-o", [args.spec])
-    vm_path = check_output_file(args.varmap, "--varmap", [args.spec]) if args.varmap else None
+    out = check_output_file(args.output, "-o", spec_inputs(args.spec))
+    vm_path = check_output_file(args.varmap, "--varmap", spec_inputs(args.spec)) if args.varmap else None
     distinct([("-o", out), ("--varmap", vm_path)])
     spec = load_spec(args)
     omega = spec.omega

@@ -116,6 +116,21 @@ def _not_an_input(p: Path, option: str, inputs: Iterable[str | None], what: str,
         _ancestor_ok(p, option)
 
 
+def spec_inputs(spec: str | None) -> list[str | None]:
+    """The files a spec makes a command read: the spec and the HOA file its ``[spec]`` table
+    names (``automaton = "FILE.hoa"``, relative to the spec), so that no output replaces it.
+    An unreadable spec is the spec loader's to report: then just the spec."""
+    if not spec:
+        return [spec]
+    import tomllib
+    try:
+        table = tomllib.loads(Path(spec).read_text()).get("spec")
+    except (OSError, ValueError):
+        return [spec]
+    hoa = table.get("automaton") if isinstance(table, dict) else None
+    return [spec] + ([str(Path(spec).parent / hoa)] if isinstance(hoa, str) and hoa else [])
+
+
 def check_output_file(path: str | None, option: str, inputs: Iterable[str | None] = ()) -> Path:
     """An output *file* from the command line, checked (the module docstring)."""
     if path is None or str(path).strip() == "":

@@ -29,7 +29,7 @@ from ..synthesis.explicit_models import DEFAULT_DELTA, ExplicitModel, closed_loo
 from ..synthesis.explicit_product import closed_loop_product
 from ..synthesis.product_run import labels_of
 from .common import face_decider, load_spec
-from .paths import check_output_file, distinct
+from .paths import check_output_file, distinct, spec_inputs
 
 STORM_WHATS = ("closed-loop", "imdp")
 
@@ -138,7 +138,7 @@ def cmd_export_model(args) -> int:
         raise SpecError("--varmap", "is for formula exports", "drop --varmap (the state map "
                         "is the JSON sidecar)")
     outs = storm_files.output_paths(args.output, fmt)
-    inputs = [args.spec] + ([str(Path(args.run) / n) for n in manifest.RUN_FILES]
+    inputs = spec_inputs(args.spec) + ([str(Path(args.run) / n) for n in manifest.RUN_FILES]
                             if args.run else [])
     for p in outs:
         check_output_file(str(p), "-o", inputs)
