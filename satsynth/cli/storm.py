@@ -29,7 +29,7 @@ from ..synthesis.explicit_models import DEFAULT_DELTA, ExplicitModel, closed_loo
 from ..synthesis.explicit_product import closed_loop_product
 from ..synthesis.product_run import labels_of
 from .common import face_decider, load_spec
-from .paths import check_output_file, distinct
+from .paths import check_output_file, distinct, spec_inputs
 
 STORM_WHATS = ("closed-loop", "imdp")
 
@@ -107,6 +107,11 @@ def _product_models(name: str, run, spec, a: Abstraction, seconds: float) -> Run
         raise SpecError(run.where("automaton.hoa"), f"reads the propositions {list(aut.aps)}, "
                         f"the spec's automaton {list(omega.automaton.aps)}",
                         "give the spec the run was made from")
+    from ..verify.check_product import same_automaton
+    differs = same_automaton(aut, omega.automaton)     # a resealed automaton.hoa: Storm
+    if differs is not None:                              # would check the run's, not the spec's
+        raise SpecError(run.where("automaton.hoa"), f"is not the spec's automaton: {differs}",
+                        "give the spec the run was made from, or rerun `satsynth run`")
     sets, psets = run.sets(), run.product_sets()
     wp = np.asarray(psets["w_under_product"], bool)
     inp = run.controller().input_product
@@ -133,7 +138,7 @@ def cmd_export_model(args) -> int:
         raise SpecError("--varmap", "is for formula exports", "drop --varmap (the state map "
                         "is the JSON sidecar)")
     outs = storm_files.output_paths(args.output, fmt)
-    inputs = [args.spec] + ([str(Path(args.run) / n) for n in manifest.RUN_FILES]
+    inputs = spec_inputs(args.spec) + ([str(Path(args.run) / n) for n in manifest.RUN_FILES]
                             if args.run else [])
     for p in outs:
         check_output_file(str(p), "-o", inputs)
@@ -187,6 +192,15 @@ def cmd_check_storm(args) -> int:
         verdicts += storm.check_values(lo, hi, rm.v_lower, rm.tolerance)
         stats["imdp_states"] = lo.n_states
     stats["storm_seconds"] = round(time.perf_counter() - t0, 3)
+    claim = rm.w_under if rm.automaton is None else rm.w_product
+    if not args.allow_empty and (claim is None or not np.asarray(claim).any()):
+        # every property holds vacuously on no state: an empty claim is not a pass
+        # (docs/checking.md, as for `check` without --storm)
+        what = "W_under" if rm.automaton is None else "W_under_product"
+        verdicts.append(storm.StormVerdict(
+            "claim", storm.FAILS, 0, 0,
+            detail=f"({what} is empty: the run claims nothing, so it certifies nothing; "
+                   "pass --allow-empty to accept an empty claim)"))
     rep = storm.StormReport(rm.name, verdicts, stats)
     if args.json:
         json.dump(rep.to_json(), sys.stdout, indent=2, default=str)
