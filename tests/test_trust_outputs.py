@@ -261,6 +261,16 @@ def test_no_output_into_a_damaged_run(line_run, tmp_path, capsys):
     assert main(["abstraction-export", LINE, "-o", str(r / "out.json")]) == 2
     assert "run directory" in capsys.readouterr().err
     assert _digest(r) == before
+    (r / "manifest.json").unlink()        # a manifest that is a directory, or none at all
+    (r / "manifest.json").mkdir()
+    assert main(["abstraction-export", LINE, "-o", str(r / "out.json")]) == 2
+    (r / "manifest.json").rmdir()
+    assert main(["abstraction-export", LINE, "-o", str(r / "out.json")]) == 2
+    assert "run directory" in capsys.readouterr().err and not (r / "out.json").exists()
+    plain = tmp_path / "plain"            # one file of a run's name is not a run
+    plain.mkdir()
+    (plain / "sets.npz").write_bytes(b"mine")
+    assert main(["abstraction-export", LINE, "-o", str(plain / "out.json")]) == 0
 
 
 # -- E6: an npz array's shape is checked on its header, before it is decompressed ----------------

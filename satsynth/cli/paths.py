@@ -64,19 +64,21 @@ def _same(a: Path, b: Path) -> bool:
 
 
 def _holds_run(d: Path) -> bool:
-    """Whether the directory ``d`` is a satsynth run: it holds a ``manifest.json`` of format
-    ``satsynth-run``, or one that cannot be read (a damaged run is still a run: nothing is
-    written into it; only a readable manifest of another format makes it a plain directory)."""
+    """Whether the directory ``d`` is (or was) a satsynth run, into which nothing is written: it
+    has a ``manifest.json`` entry that is not a readable manifest of another format (a damaged
+    run — truncated, garbage, a directory — is still a run), or, with no manifest at all, two
+    or more of a run's own files (a run whose manifest was lost)."""
     mp = d / manifest.MANIFEST
     try:
-        if not mp.is_file():
-            return False
-        if mp.stat().st_size > 1 << 24:
-            raise ValueError
-        doc = json.loads(mp.read_bytes())
-        return isinstance(doc, dict) and doc.get("format") == manifest.FORMAT
+        if os.path.lexists(mp):
+            if not mp.is_file() or mp.stat().st_size > 1 << 24:
+                return True
+            doc = json.loads(mp.read_bytes())
+            return not isinstance(doc, dict) or doc.get("format") in (manifest.FORMAT, None)
+        own = manifest.RUN_FILES - {manifest.MANIFEST}
+        return sum(1 for e in d.iterdir() if e.name in own) >= 2
     except (OSError, ValueError):
-        return True     # (truncated, garbage or unreadable: do not write into it)
+        return True     # (unreadable: do not write into it)
 
 
 def run_directory_of(p: Path, itself: bool = False) -> Path | None:
