@@ -128,7 +128,10 @@ def spec_inputs(spec: str | None) -> list[str | None]:
     except (OSError, ValueError):
         return [spec]
     hoa = table.get("automaton") if isinstance(table, dict) else None
-    return [spec] + ([str(Path(spec).parent / hoa)] if isinstance(hoa, str) and hoa else [])
+    out: list[str | None] = [spec]
+    if isinstance(hoa, str) and hoa:
+        out.append(str(Path(spec).parent / hoa))
+    return out
 
 
 def check_output_file(path: str | None, option: str, inputs: Iterable[str | None] = ()) -> Path:
