@@ -24,17 +24,45 @@ The package is built in floors, each importing only those below it (docs/archite
 ``model`` → ``abstraction`` → ``algebra`` → ``synthesis`` → ``verify`` | ``formats`` | ``plot``
 → ``cli``.
 """
+import importlib as _importlib
 import logging as _logging
+from typing import TYPE_CHECKING
 
-from . import plot as _plot  # noqa: F401  (installs RunResult.plot's drawing function)
-from .abstraction import Abstraction, abstract, load
-from .errors import InternalError, SolverError, SpecError
-from .formats.run_dir import load_run
-from .model.expr import cos, exp, sin, sqrt
-from .model.system import System, make_system
-from .synthesis.controller import Controller
-from .synthesis.pipeline import RunResult, run, step_two, synthesize
-from .synthesis.value import ProbabilityResult
+if TYPE_CHECKING:   # the names below, for the type checker; at run time they load on first use
+    from .abstraction import Abstraction, abstract, load
+    from .errors import InternalError, SolverError, SpecError
+    from .formats.run_dir import load_run
+    from .model.expr import cos, exp, sin, sqrt
+    from .model.system import System, make_system
+    from .synthesis.controller import Controller
+    from .synthesis.pipeline import RunResult, run, step_two, synthesize
+    from .synthesis.value import ProbabilityResult
+
+#: where each public name lives. ``import satsynth`` itself imports none of them (nor numpy,
+#: z3 or matplotlib): the command line must be able to catch a Ctrl-C from its first line on
+#: (``satsynth.cli.main``, exit 130), which it cannot while this facade is still importing.
+_HOMES = {
+    "Abstraction": ".abstraction", "abstract": ".abstraction", "load": ".abstraction",
+    "InternalError": ".errors", "SolverError": ".errors", "SpecError": ".errors",
+    "load_run": ".formats.run_dir", "cos": ".model.expr", "exp": ".model.expr",
+    "sin": ".model.expr", "sqrt": ".model.expr", "System": ".model.system",
+    "make_system": ".model.system", "Controller": ".synthesis.controller",
+    "RunResult": ".synthesis.pipeline", "run": ".synthesis.pipeline",
+    "step_two": ".synthesis.pipeline", "synthesize": ".synthesis.pipeline",
+    "ProbabilityResult": ".synthesis.value"}
+
+
+def __getattr__(name: str):
+    """A public name, imported on first use (PEP 562); the plot floor with it, which installs
+    ``RunResult.plot``'s drawing function."""
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    _importlib.import_module(".plot", __name__)
+    value = getattr(_importlib.import_module(home, __name__), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = ["make_system", "load", "load_run", "System", "abstract", "Abstraction", "synthesize",
            "run", "RunResult", "Controller", "step_two", "ProbabilityResult", "SpecError",

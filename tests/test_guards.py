@@ -189,6 +189,34 @@ def test_ctrl_c_is_exit_130(tmp_path, capsys, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+#: a child whose import of z3 is interrupted, as a Ctrl-C in the first second of a command is
+#: (the console script's `from satsynth.cli import main`, then `python -m satsynth`)
+_INTERRUPTED_IMPORT = """
+import runpy, sys
+class Interrupt:
+    def find_spec(self, name, path=None, target=None):
+        if name == "z3":
+            raise KeyboardInterrupt
+sys.meta_path.insert(0, Interrupt())
+if sys.argv[1] == "script":
+    from satsynth.cli import main
+    sys.exit(main(["check", sys.argv[2]]))
+sys.argv[1:] = ["check", sys.argv[2]]
+runpy.run_module("satsynth", run_name="__main__")
+"""
+
+
+@pytest.mark.parametrize("entry", ["script", "module"])
+def test_ctrl_c_while_importing_is_exit_130(entry, tmp_path):
+    """Ctrl-C while z3 imported (the first ~1 s of any command) printed a traceback: `import
+    satsynth` imported everything before the command line's handler existed."""
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-c", _INTERRUPTED_IMPORT, entry, str(tmp_path)],
+                       capture_output=True, text=True, timeout=120)
+    assert (r.returncode, r.stderr) == (130, "satsynth: interrupted\n")
+
+
 def test_ctrl_c_inside_a_sat_solver_is_exit_130(tmp_path, capsys, monkeypatch):
     """pysat's solvers turn SIGINT into ``pysolvers.error("Caught keyboard interrupt")``: it was
     reported as an internal error (found by a newcomer interrupting `check`)."""

@@ -14,15 +14,20 @@ import math
 import re
 import sys
 
+from types import ModuleType
+
 from ..errors import SolverError, SpecError
-from . import automaton, check, crosscheck, export, interop, run, simulate, verify
-from .common import LOG_LEVELS, OptionError, configure_logging, memory_error_message
 
 #: the exit code of an interrupted command (128 + SIGINT, as a shell reports it)
 EXIT_INTERRUPTED = 130
 
-#: the command families, in the order ``satsynth --help`` lists them
-COMMANDS = (run, simulate, export, verify, check, crosscheck, interop, automaton)
+
+def commands() -> tuple[ModuleType, ...]:
+    """The command families, in the order ``satsynth --help`` lists them. Imported here, not
+    at the top: they bring numpy, z3 and matplotlib (about a second), and a Ctrl-C meanwhile
+    must still be exit 130 (:func:`main`), so this module imports nothing heavy itself."""
+    from . import automaton, check, crosscheck, export, interop, run, simulate, verify
+    return (run, simulate, export, verify, check, crosscheck, interop, automaton)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
         "with probability 1 (Majumdar, Mallik, Soudjani, HSCC 2020)."))
     add_global_options(p, top=True)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in COMMANDS:
+    for module in commands():
         module.register(sub)
     for sp in sub.choices.values():      # the same options after the command name
         add_global_options(sp, top=False)
@@ -43,6 +48,8 @@ def add_global_options(p, top: bool) -> None:
     """``-v``/``-vv``, ``--log-level``, ``-q`` and ``--debug``, accepted before the command
     (``top``) and after it (there without defaults, so they never undo what came before). A
     command that defines one of them itself keeps its own."""
+    from .common import LOG_LEVELS
+
     def d(value):
         return value if top else argparse.SUPPRESS
     options = (
@@ -103,7 +110,19 @@ def is_interrupt(exc: BaseException) -> bool:
 
 def main(argv=None) -> int:
     """The command line: run one command and return its exit code (0 success, 2 bad input,
-    1 internal or solver failure, 130 interrupted)."""
+    1 internal or solver failure, 130 interrupted — from the first import on, so that a
+    Ctrl-C while z3 and numpy load is one line too, not a traceback)."""
+    try:
+        return _command_line(argv)
+    except KeyboardInterrupt:
+        print("satsynth: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _command_line(argv) -> int:
+    """:func:`main` once it may import: parse, then run the command, mapping its errors to
+    exit codes."""
+    from .common import OptionError, configure_logging, memory_error_message
     try:
         parser = build_parser()
         args = parser.parse_args(join_negative_values(list(sys.argv[1:] if argv is None
@@ -116,9 +135,6 @@ def main(argv=None) -> int:
         return 2
     except SystemExit as exc:   # argparse: --help (0) or a usage error (2); main returns codes
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
-    except KeyboardInterrupt:
-        print("satsynth: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     configure_logging(args)
     bad = non_finite_option(args)
     if bad:
@@ -138,9 +154,6 @@ def main(argv=None) -> int:
     except SolverError as exc:
         print(f"satsynth: solver failure: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("satsynth: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     except MemoryError:
         print(f"satsynth: error: {memory_error_message(args)}", file=sys.stderr)
         return 2
