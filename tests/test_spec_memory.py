@@ -53,6 +53,34 @@ def test_point_labels_are_exact_on_closed_boxes():
         assert lab.valuation(s[None])[0] == int(inside)
 
 
+def test_one_closed_loop_with_and_without_memory():
+    """The loop with memory is the memoryless one plus the q hook (issue 18 duplicate D1): a
+    memory that never moves and asks the memoryless controller gives the same trajectories,
+    inputs and statuses for the same seed, and q is its constant while a trajectory lives."""
+    from support import load_example
+    from satsynth.synthesis.controller import closed_loop, simulate
+    s = load_example("robot", [0.25])
+    c = pipeline.run(s, extras=False).controller
+
+    class Still:
+        def start(self, states):
+            return np.full(len(states), 2, dtype=np.int64)
+
+        def advance(self, q, states):
+            return q
+
+        def input_index(self, states, q):
+            return c.input_index(np.nan_to_num(states, nan=np.inf))
+    x0 = np.random.default_rng(4).uniform(0, 2, size=(25, 2))
+    states, used, status = simulate(s, c, x0, 40, seed=5)
+    m_states, m_used, m_status, qs = closed_loop(s, None, x0, 40, seed=5, memory=Still())
+    np.testing.assert_array_equal(states, m_states)
+    np.testing.assert_array_equal(used, m_used)
+    assert list(status) == list(m_status) and {"ok", "no-input"} & set(status)
+    alive = ~np.isnan(m_states).any(axis=2)
+    assert (qs[alive] == 2).all() and (qs[~alive] == -1).all()
+
+
 def test_memory_controller_follows_the_automaton(reach_avoid):
     """Along simulated trajectories: q_0 = δ(q_init, L(s_0)), q_{k+1} = δ(q_k, L(s_{k+1})) with
     L recomputed from Fraction(float) of every point, and the input at step k is

@@ -11,7 +11,7 @@ in the region, a controlled one wherever it has an input).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -95,6 +95,18 @@ class Controller:
         return [self.table == u for u in range(len(self.inputs))]
 
 
+class Memory(Protocol):
+    """A controller's memory for :func:`closed_loop`: the automaton state q of SPEC §11 (one
+    per trajectory, −1 once it stopped), started from and updated with the states reached, and
+    the input it selects with the state (``MemoryController``)."""
+
+    def start(self, states) -> np.ndarray: ...
+
+    def advance(self, q: np.ndarray, states) -> np.ndarray: ...
+
+    def input_index(self, states, q: np.ndarray) -> np.ndarray: ...
+
+
 def simulate(system, controller: Controller, x0, steps: int, seed: int = 0,
              progress: Callable[[int, int], None] | None = None):
     """Closed-loop trajectories ``s⁺ = f(s, C(s)) + w``, w drawn from the system's declared
@@ -107,21 +119,38 @@ def simulate(system, controller: Controller, x0, steps: int, seed: int = 0,
     step-two table, its input elsewhere. An autonomous system (one input) needs no choice: it
     runs everywhere in the region. ``progress(done, total)`` is told of every step.
     """
+    states, used, status, _ = closed_loop(system, controller, x0, steps, seed, progress)
+    return states, used, status
+
+
+def closed_loop(system, controller: Controller | None, x0, steps: int, seed: int = 0,
+                progress: Callable[[int, int], None] | None = None,
+                memory: Memory | None = None):
+    """The one closed loop of :func:`simulate` and of the controller with memory (SPEC §11):
+    with ``memory`` the input is ``memory.input_index(s, q)`` and q follows every new state
+    (``controller`` is then unused); returns ``(states, inputs, status, q[T+1, K])`` (q all −1
+    without memory)."""
     rng = np.random.default_rng(seed)
     x = np.atleast_2d(np.asarray(x0, dtype=float))
     K, n = x.shape
     noise = system.noise_model
     autonomous = len(system.inputs) == 1
     states = np.full((steps + 1, K, n), np.nan)
+    qs = np.full((steps + 1, K), -1, dtype=np.int64)
     used = np.full((steps, K), NO_INPUT, dtype=np.int32)
     status = np.array(["ok"] * K, dtype=object)
     alive = np.ones(K, dtype=bool)
     x = system.grid.wrap(x)
-    states[0] = x
+    q = memory.start(x) if memory is not None else qs[0]
+    states[0], qs[0] = x, q
     for t in range(steps):
         cell = system.grid.cell_of(np.nan_to_num(x, nan=np.inf))
-        k = np.where(cell >= 0, 0, NO_INPUT).astype(np.int32) if autonomous else \
-            controller.input_index(np.nan_to_num(x, nan=np.inf))
+        if autonomous:
+            k = np.where(cell >= 0, 0, NO_INPUT).astype(np.int32)
+        elif memory is not None:
+            k = memory.input_index(x, q)
+        else:
+            k = controller.input_index(np.nan_to_num(x, nan=np.inf))  # type: ignore[union-attr]
         stop_no = alive & (k == NO_INPUT) & (cell >= 0)
         stop_out = alive & (cell < 0)
         status[stop_no] = "no-input"
@@ -137,10 +166,12 @@ def simulate(system, controller: Controller, x0, steps: int, seed: int = 0,
             nxt[sel] = system.f_float(int(u), x[sel])
         w = noise.sample(rng, K)
         x = system.grid.wrap(np.where(alive[:, None], nxt + w, np.nan))
+        if memory is not None:
+            q = np.where(alive, memory.advance(q, x), -1)
         used[t] = np.where(alive, k, NO_INPUT)
-        states[t + 1] = x
+        states[t + 1], qs[t + 1] = x, q
     cell = system.grid.cell_of(np.nan_to_num(x, nan=np.inf))
     status[alive & (cell < 0)] = "left-region"
     if progress:
         progress(steps, steps)
-    return states, used, status
+    return states, used, status, qs

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import SpecError
 from ..model.automata.parity import ParityAutomaton
-from .controller import NO_INPUT, Controller
+from .controller import NO_INPUT, Controller, closed_loop
 
 
 def _ceil_double(b: Fraction) -> float:
@@ -138,50 +138,11 @@ class MemoryController:
 def simulate_memory(system, mc: MemoryController, x0, steps: int, seed: int = 0,
                     progress: Callable[[int, int], None] | None = None):
     """The closed loop with memory ``s⁺ = f(s, C(s, q)) + w`` (SPEC §11), q updated with the
-    label of every new state; as :func:`.controller.simulate` (same noise, statuses and
-    stopping rules; an autonomous system runs everywhere in the region), and also the
-    automaton states: returns ``(states[T+1, K, n], inputs[T, K], status[K], q[T+1, K])``
-    (q −1 after a trajectory stops)."""
-    rng = np.random.default_rng(seed)
-    x = np.atleast_2d(np.asarray(x0, dtype=float))
-    K, n = x.shape
-    noise = system.noise_model
-    autonomous = len(system.inputs) == 1
-    states = np.full((steps + 1, K, n), np.nan)
-    qs = np.full((steps + 1, K), -1, dtype=np.int64)
-    used = np.full((steps, K), NO_INPUT, dtype=np.int32)
-    status = np.array(["ok"] * K, dtype=object)
-    alive = np.ones(K, dtype=bool)
-    x = system.grid.wrap(x)
-    q = mc.start(x)
-    states[0], qs[0] = x, q
-    for t in range(steps):
-        cell = system.grid.cell_of(np.nan_to_num(x, nan=np.inf))
-        k = np.where(cell >= 0, 0, NO_INPUT).astype(np.int32) if autonomous else \
-            mc.input_index(x, q)
-        stop_no = alive & (k == NO_INPUT) & (cell >= 0)
-        stop_out = alive & (cell < 0)
-        status[stop_no] = "no-input"
-        status[stop_out] = "left-region"
-        alive &= ~(stop_no | stop_out)
-        if progress:
-            progress(t, steps)
-        if not alive.any():
-            break
-        nxt = np.full_like(x, np.nan)
-        for u in np.unique(k[alive]):
-            sel = alive & (k == u)
-            nxt[sel] = system.f_float(int(u), x[sel])
-        w = noise.sample(rng, K)
-        x = system.grid.wrap(np.where(alive[:, None], nxt + w, np.nan))
-        q = np.where(alive, mc.advance(q, x), -1)
-        used[t] = np.where(alive, k, NO_INPUT)
-        states[t + 1], qs[t + 1] = x, q
-    cell = system.grid.cell_of(np.nan_to_num(x, nan=np.inf))
-    status[alive & (cell < 0)] = "left-region"
-    if progress:
-        progress(steps, steps)
-    return states, used, status, qs
+    label of every new state: :func:`.controller.closed_loop` with ``mc`` as its memory (same
+    noise, statuses and stopping rules; an autonomous system runs everywhere in the region),
+    and returns the automaton states too: ``(states[T+1, K, n], inputs[T, K], status[K],
+    q[T+1, K])`` (q −1 after a trajectory stops)."""
+    return closed_loop(system, None, x0, steps, seed, progress, memory=mc)
 
 
 def last_half_priority(automaton: ParityAutomaton, qs: np.ndarray) -> tuple[np.ndarray,
