@@ -119,7 +119,7 @@ def _product_claim(args, spec) -> tuple[System | None, ProductClaim]:
     if args.run:
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         system = run.system if system is not None else None
-        aut = run.automaton()
+        aut = run.automaton(against_spec=False)   # a resealed one: refuted below, by name
         if aut is None:
             raise SpecError("--run", f"{run.path} has no automaton.hoa (a Büchi run)",
                             "give a run of this product spec")

@@ -102,16 +102,7 @@ def _product_models(name: str, run, spec, a: Abstraction, seconds: float) -> Run
     if omega is None:
         raise SpecError("--run", "is a product run (automaton.hoa) but the spec has no [spec] "
                         "automaton", "give the spec the run was made from")
-    aut = run.automaton()
-    if tuple(aut.aps) != tuple(omega.automaton.aps):
-        raise SpecError(run.where("automaton.hoa"), f"reads the propositions {list(aut.aps)}, "
-                        f"the spec's automaton {list(omega.automaton.aps)}",
-                        "give the spec the run was made from")
-    from ..verify.check_product import same_automaton
-    differs = same_automaton(aut, omega.automaton)     # a resealed automaton.hoa: Storm
-    if differs is not None:                              # would check the run's, not the spec's
-        raise SpecError(run.where("automaton.hoa"), f"is not the spec's automaton: {differs}",
-                        "give the spec the run was made from, or rerun `satsynth run`")
+    aut = run.automaton()      # the spec's (a resealed automaton.hoa is refused)
     sets, psets = run.sets(), run.product_sets()
     wp = np.asarray(psets["w_under_product"], bool)
     inp = run.controller().input_product

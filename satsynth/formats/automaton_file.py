@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import SpecError
 from ..model.automata.hoa import read_hoa, write_hoa
-from ..model.automata.parity import ParityAutomaton
+from ..model.automata.parity import ParityAutomaton, same_automaton
 
 #: the file's name in a run directory
 NAME = "automaton.hoa"
@@ -22,16 +22,21 @@ def write_automaton(aut: ParityAutomaton, path: Path, name: str = "") -> None:
     Path(path).write_text(write_hoa(aut, name))
 
 
-def read_automaton(data: bytes, where: str,
-                   input_product: np.ndarray | None = None) -> ParityAutomaton:
+def read_automaton(data: bytes, where: str, input_product: np.ndarray | None = None,
+                   spec: ParityAutomaton | None = None) -> ParityAutomaton:
     """The automaton of ``automaton.hoa``'s bytes (a SpecError naming ``where`` otherwise),
-    checked against the controller's ``input_product`` (|Q| rows) when given."""
+    checked against the controller's ``input_product`` (|Q| rows) when given, and, given the
+    spec's automaton, refused unless it is that one (SPEC §11: a resealed file is not)."""
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise SpecError(where, "is not UTF-8 text", "rerun `satsynth run`") from None
     aut = read_hoa(text, where)
     check_states(aut, {"controller.npz's input_product": input_product}, where)
+    differs = None if spec is None else same_automaton(aut, spec)
+    if differs is not None:
+        raise SpecError(where, f"is not the spec's automaton: {differs}",
+                        "give the spec the run was made from, or rerun `satsynth run`")
     return aut
 
 

@@ -41,6 +41,7 @@ import numpy as np
 from ..abstraction.core import Abstraction
 from ..errors import SpecError
 from ..model import canonical
+from ..model.automata.parity import ParityAutomaton
 from ..model.grid import Grid
 from ..model.system import System
 from .atomic import default_mode, probe_writable
@@ -228,6 +229,8 @@ class Run:
     manifest: dict[str, Any]
     data: dict[str, bytes] = field(repr=False)
     system: System | None = None
+    #: the automaton of the spec it was opened with (SPEC §11), which ``automaton.hoa`` must be
+    spec_automaton: ParityAutomaton | None = None
 
     @property
     def files(self) -> list[str]:
@@ -288,12 +291,16 @@ class Run:
         """``sets.npz``'s product sets ``(|Q|, cells)`` (SPEC §11; ``{}``: a Büchi run)."""
         return checked_product_sets(load_product_sets(self.open("sets.npz"),
                                                       self.where("sets.npz")),
-                                    self.automaton(), self.where("sets.npz"))
+                                    self.automaton(against_spec=False), self.where("sets.npz"))
 
-    def automaton(self):
-        """``automaton.hoa`` (SPEC §11), checked against ``controller.npz``, or None."""
+    def automaton(self, against_spec: bool = True) -> ParityAutomaton | None:
+        """``automaton.hoa`` (SPEC §11), checked against ``controller.npz``, or None; opened
+        with a spec, refused unless it is the spec's automaton (so every reader refuses a
+        resealed one, naming the file) — but for ``check`` (``against_spec=False``), which
+        reports the difference as its refutation."""
         return None if not self.has(AUTOMATON) else read_automaton(
-            self.open(AUTOMATON).read(), self.where(AUTOMATON), self.controller().input_product)
+            self.open(AUTOMATON).read(), self.where(AUTOMATON), self.controller().input_product,
+            self.spec_automaton if against_spec else None)
 
     def abstraction(self) -> Abstraction:
         """``abstraction.npz`` (``run --save-abstraction``)."""
@@ -449,6 +456,7 @@ def open_run(path: Path | str, spec: System | Abstraction | None = None,
     run = Run(p, manifest, dict(_read_files(p, manifest)))
     if spec is not None:
         run.system = _match(run, spec, eta, field_)
+        run.spec_automaton = getattr(getattr(spec, "omega", None), "automaton", None)
     return run
 
 

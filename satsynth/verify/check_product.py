@@ -33,7 +33,7 @@ import numpy as np
 from ..abstraction.core import Abstraction, abstract
 from ..abstraction.labels import labels_of_spec
 from ..errors import SpecError
-from ..model.automata.parity import ParityAutomaton
+from ..model.automata.parity import ParityAutomaton, same_automaton
 from ..model.system import System
 from .check import (FAILS, HOLDS, NOT_CERTIFIED, SKIPPED, CheckReport, Runner, Verdict,
                     inline_runner, prove_boxes)
@@ -134,25 +134,6 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
             v.failure = fl
         rows.append(v)
     return rows
-
-
-def same_automaton(run: ParityAutomaton, spec: ParityAutomaton) -> str | None:
-    """None if the run's automaton is the spec's, else what differs first."""
-    if tuple(run.aps) != tuple(spec.aps):
-        return f"its propositions {list(run.aps)} are not the spec's {list(spec.aps)}"
-    if run.n_states != spec.n_states:
-        return f"it has {run.n_states} states, the spec's automaton {spec.n_states}"
-    if run.init != spec.init:
-        return f"its start state {run.init} is not the spec's {spec.init}"
-    pr, ps = np.asarray(run.priority), np.asarray(spec.priority)
-    if not np.array_equal(pr, ps):
-        q = int(np.flatnonzero(pr != ps)[0])
-        return f"state {q} has priority {int(pr[q])}, in the spec's automaton {int(ps[q])}"
-    dr, ds = np.asarray(run.delta), np.asarray(spec.delta)
-    if not np.array_equal(dr, ds):
-        q, v = (int(t) for t in np.argwhere(dr != ds)[0])
-        return f"δ(state {q}, valuation {v}) is {int(dr[q, v])}, in the spec's {int(ds[q, v])}"
-    return None
 
 
 def _cells_row(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
@@ -329,5 +310,5 @@ def check_buchi_end_components(system: System | None, w_under: np.ndarray, allow
                        method="end-components")
 
 
-__all__ = ["ProductClaim", "check_buchi_end_components", "check_product", "same_automaton",
+__all__ = ["ProductClaim", "check_buchi_end_components", "check_product",
            "state_info"]

@@ -185,5 +185,25 @@ def parity_to_hoa(aut: ParityAutomaton, name: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["MAX_APS", "ParityAutomaton", "parity_acceptance", "parity_to_hoa",
+def same_automaton(run: ParityAutomaton, spec: ParityAutomaton) -> str | None:
+    """None if the run's automaton (``automaton.hoa``) is the spec's, else what differs first
+    (SPEC §11 "Automaton": a run is read against its spec's automaton, never its own alone)."""
+    if tuple(run.aps) != tuple(spec.aps):
+        return f"its propositions {list(run.aps)} are not the spec's {list(spec.aps)}"
+    if run.n_states != spec.n_states:
+        return f"it has {run.n_states} states, the spec's automaton {spec.n_states}"
+    if run.init != spec.init:
+        return f"its start state {run.init} is not the spec's {spec.init}"
+    pr, ps = np.asarray(run.priority), np.asarray(spec.priority)
+    if not np.array_equal(pr, ps):
+        q = int(np.flatnonzero(pr != ps)[0])
+        return f"state {q} has priority {int(pr[q])}, in the spec's automaton {int(ps[q])}"
+    dr, ds = np.asarray(run.delta), np.asarray(spec.delta)
+    if not np.array_equal(dr, ds):
+        q, v = (int(t) for t in np.argwhere(dr != ds)[0])
+        return f"δ(state {q}, valuation {v}) is {int(dr[q, v])}, in the spec's {int(ds[q, v])}"
+    return None
+
+
+__all__ = ["MAX_APS", "ParityAutomaton", "parity_acceptance", "parity_to_hoa", "same_automaton",
            "valuation_names"]
