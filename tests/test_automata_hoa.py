@@ -3,6 +3,8 @@ conversion, round trips, language equivalence with the LTL translator, and every
 one-line SpecError."""
 from __future__ import annotations
 
+import os
+
 from pathlib import Path
 
 import numpy as np
@@ -169,10 +171,13 @@ def test_bad_files(name, words_in):
 
 
 def test_file_checks(tmp_path):
-    with pytest.raises(SpecError, match="not a regular file"):
+    with pytest.raises(SpecError, match="is a directory"):
         read_hoa_file(tmp_path)
-    with pytest.raises(SpecError, match="not a regular file"):
+    with pytest.raises(SpecError, match="no such file"):
         read_hoa_file(tmp_path / "missing.hoa")
+    os.mkfifo(tmp_path / "fifo.hoa")        # said, never opened (it would block)
+    with pytest.raises(SpecError, match="is not a regular file"):
+        read_hoa_file(tmp_path / "fifo.hoa")
     bad = tmp_path / "latin1.hoa"
     bad.write_bytes(b'HOA: v1\nname: "caf\xe9"\n')
     with pytest.raises(SpecError, match="not UTF-8"):

@@ -52,6 +52,7 @@ the document: a system file becomes a :class:`System`; a finite file becomes a
 from __future__ import annotations
 
 import difflib
+import os
 import sys
 import tomllib
 from dataclasses import dataclass, field
@@ -61,7 +62,7 @@ from typing import Any
 
 from ..errors import SpecError
 from . import parse as P
-from .automata.hoa import check_aps, read_hoa_file
+from .automata.hoa import check_aps, not_a_file, read_hoa_file
 from .automata.ltl import translate
 from .automata.parity import ParityAutomaton
 from .literals import exact_decimal
@@ -173,13 +174,29 @@ def read_spec_table(data: dict, base_dir: str | Path | None) -> tuple[ParityAuto
                         else 'write ltl = "GF a & GF b"')
     if key == "ltl":
         return translate(v), f"ltl = {v!r}"
-    path = Path(v)
-    if not path.is_absolute() and base_dir is not None:
-        path = Path(base_dir) / path
-    if not path.is_file():
-        raise SpecError("spec.automaton", f"no such file: {path}",
-                        "give the path of an HOA file, relative to the spec file")
+    path = automaton_path(v, base_dir)
     return read_hoa_file(path), f"automaton = {v!r}"
+
+
+def automaton_path(v: str, base_dir: str | Path | None) -> Path:
+    """The HOA file ``[spec] automaton = v`` names (SPEC §11; docs/spec-format.md): in a spec
+    file, a path relative to the file's directory that stays inside it (a spec names its own
+    automaton, next to it or below — never ``/etc/...`` or ``../../...``, which a shared spec
+    could use to make satsynth read any file); from Python (no ``base_dir``) the caller's own
+    path. It must be a regular file: a directory or a FIFO is said to be one, not missing."""
+    path = Path(v)
+    if base_dir is not None:
+        parts = Path(os.path.normpath(v)).parts
+        if path.is_absolute() or (parts and parts[0] == ".."):
+            raise SpecError("spec.automaton", f"{v!r} is outside the spec file's directory "
+                            f"{Path(base_dir)}", "put the HOA file next to the spec (or in a "
+                            "folder below it) and give its path relative to the spec")
+        path = Path(base_dir) / path
+    problem = not_a_file(path)
+    if problem is not None:
+        raise SpecError("spec.automaton", f"{path}: {problem}",
+                        "give the path of an HOA file, relative to the spec file")
+    return path
 
 
 def _finite_omega(data: dict, cells: list[str], base_dir) -> OmegaSpec | None:

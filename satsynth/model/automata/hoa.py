@@ -21,6 +21,8 @@ there).
 from __future__ import annotations
 
 import os
+import stat
+
 import numpy as np
 
 from ...errors import SpecError
@@ -352,11 +354,25 @@ def _product(aps, init, size, groups, marks, acc, names) -> ParityAutomaton:
     return ParityAutomaton(aps, 0, np.array(rows), pri, label)
 
 
+def not_a_file(path: str | os.PathLike) -> str | None:
+    """Why ``path`` cannot be read as an HOA file, in words ("no such file", "is a directory",
+    "is not a regular file (a FIFO, a socket or a device)"), or None for a regular file (a
+    symbolic link to one included). Never opens it: a FIFO would block the reader."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):      # missing, a dangling link, a NUL in the name
+        return "no such file"
+    if stat.S_ISDIR(mode):
+        return "is a directory"
+    return None if stat.S_ISREG(mode) else "is not a regular file (a FIFO, a socket or a device)"
+
+
 def read_hoa_file(path: str | os.PathLike) -> ParityAutomaton:
     """:func:`read_hoa` of a file: a regular file of at most 16 MB of UTF-8."""
     where = os.fspath(path)
-    if not os.path.isfile(where):
-        raise SpecError(where, "not a regular file (or missing)", "give the path of an HOA file")
+    problem = not_a_file(where)
+    if problem is not None:
+        raise SpecError(where, problem, "give the path of an HOA file")
     if os.path.getsize(where) > MAX_FILE_BYTES:
         raise SpecError(where, f"larger than {MAX_FILE_BYTES // 2**20} MB",
                         "give a smaller automaton")
@@ -384,5 +400,6 @@ def check_aps(aut: ParityAutomaton, known, field: str) -> None:
                             "[labels]", "add it to [labels] or rename it")
 
 
-__all__: list[str] = ["MAX_FILE_BYTES", "check_aps", "read_hoa", "read_hoa_file", "write_hoa",
+__all__: list[str] = ["MAX_FILE_BYTES", "check_aps", "not_a_file", "read_hoa", "read_hoa_file",
+                      "write_hoa",
                       "identify_acceptance", "Acceptance"]
