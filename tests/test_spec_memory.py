@@ -333,3 +333,40 @@ def test_probability_npz_product_arrays_are_checked(reach_avoid, tmp_path):
         with pytest.raises(Exception, match="probability.npz") as exc:
             manifest.open_run(d).probability()
         assert type(exc.value).__name__ == "SpecError"
+
+
+def test_simulate_probability_on_a_product_run(reach_avoid, tmp_path, capsys):
+    """``simulate --probability`` on a product run (issue 18 item 8; it was refused): each start
+    state's bound is V(Q(s_0), q_0) of its own first automaton state (q_0 = δ(q_init, L(s_0)),
+    L recomputed here exactly from the label boxes), the closed loop with memory meets it, and a
+    bound raised by a forger (v_product 0.999 where 0 < V < 1) is caught as a soundness alarm."""
+    import shutil
+    spec, run = reach_avoid
+    r = load_run(run, spec=spec)
+    aut, boxes, grid = r.automaton, r.system.omega.label_map(), r.system.grid
+    out = tmp_path / "chk.npz"
+    argv = ["simulate", spec, "--run", str(run), "--probability", "--states", "25",
+            "--runs", "60", "--horizon", "200", "--seed", "2"]
+    rc, text, err = run_cli(capsys, argv + ["--out", str(out)])
+    assert rc == 0, err
+    z = np.load(out)
+    assert len(z["x0"]) == 25 and 0 < z["v"].min() and z["v"].max() <= 1
+    for x, v in zip(z["x0"], z["v"]):
+        val = sum(1 << k for k, p in enumerate(aut.aps)
+                  if any(all(Fraction(lo[d]) <= Fraction(float(x[d])) <= Fraction(hi[d])
+                             for d in range(2)) for lo, hi in boxes[p]))
+        q0 = int(aut.delta[aut.init][val])
+        cell = int(grid.cell_of(x[None, :])[0])
+        assert v == r.probability.v_product[q0, cell]
+    assert (z["hits"] / z["runs"] >= z["v"] - 3 * np.sqrt(z["v"] * (1 - z["v"]) / z["runs"])).all()
+    d = tmp_path / "raised"
+    shutil.copytree(run, d)
+    p = dict(np.load(d / "probability.npz"))
+    vp = p["v_product"].copy()
+    vp[(vp > 0) & (vp < 1)] = 0.999
+    p["v_product"] = vp
+    np.savez(d / "probability.npz", **p)
+    reseal(d)
+    argv[3] = str(d)
+    rc, text, err = run_cli(capsys, argv)
+    assert rc == 1 and "soundness bug" in text, text

@@ -11,6 +11,7 @@ from ..formats.atomic import atomic_file
 from ..model.system import System
 from ..synthesis import pipeline
 from ..synthesis.controller import Controller
+from ..synthesis.memory_controller import MemoryController
 from ..synthesis.reach_check import reach_frequency, start_states
 from ..synthesis.value import DEFAULT_TOLERANCE
 from .common import check_trajectories, face_decider, fmt_table, load_spec, parse_x0
@@ -31,20 +32,37 @@ def add_simulate_args(s) -> None:
 
 
 def _step_two(args, spec: System):
-    """(spec, controller with its step-two table, W̲ mask, v_lower) of --run DIR (verified
-    through its manifest, of this spec; η taken from the run) or of a fresh run."""
+    """(spec, controller with its step-two table, W̲, V, V from the start, memory) of --run
+    DIR (verified through its manifest, of this spec; η taken from the run) or of a fresh run.
+    A Büchi run: W̲ and V per cell, V from the start is V, no memory. A product run (SPEC §11
+    with §9): W̲ and V are the product arrays ``(|Q|, cells)``, V from the start the
+    cell-level bound ``min_{v ∈ Labels(x)} V(x, δ(q_init, v))`` (it picks the start cells),
+    and ``memory`` the controller with memory, step two's ``table_product`` outside W̲."""
     if args.run:
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         pr = run.probability()
         ctrl = run.controller()
-        ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.table, pr.table)
-        return run.system or spec, ctrl, run.sets()["w_under"], pr.v_lower
-    r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False,
-                     probability=True, tolerance=args.tolerance,
-                     face_decider=face_decider(spec, args))
-    if r.probability is None:
-        raise InternalError("step two did not run although it was asked for")
-    return spec, r.controller, r.sets["w_under"], r.probability.v_lower
+        ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.table, pr.table, ctrl.input_product)
+        system = run.system or spec
+        aut = run.automaton()
+        product_sets = run.product_sets() if aut is not None else {}
+        w_under = run.sets()["w_under"]
+    else:
+        r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False,
+                         probability=True, tolerance=args.tolerance,
+                         face_decider=face_decider(spec, args))
+        if r.probability is None:
+            raise InternalError("step two did not run although it was asked for")
+        system, ctrl, pr, aut = spec, r.controller, r.probability, r.automaton
+        product_sets, w_under = r.product_sets, r.sets["w_under"]
+    if aut is None:
+        return system, ctrl, w_under, pr.v_lower, pr.v_lower, None
+    if pr.v_product is None or pr.table_product is None:
+        raise SpecError("--run", "its probability.npz has no product arrays (v_product)",
+                        "rerun `satsynth run --probability`")
+    memory = MemoryController.of(ctrl, aut, system.omega.label_map(), pr.table_product)
+    return (system, ctrl, np.asarray(product_sets["w_under_product"], dtype=bool),
+            pr.v_product, pr.v_lower, memory)
 
 
 def cmd_simulate_probability(args) -> int:
@@ -52,10 +70,6 @@ def cmd_simulate_probability(args) -> int:
     spec = load_spec(args, memory=not args.run)
     if not isinstance(spec, System):
         raise SpecError("spec", "a finite abstraction cannot be simulated", "give a system spec")
-    if spec.omega is not None:   # SPEC §11: the reach check would need the memory controller
-        raise SpecError("--probability", "simulate --probability does not check product runs "
-                        "yet (the bound is per product state)", "use `simulate` (it tracks q) "
-                        "or `plot --probability --q K`")
     for k in ("states", "runs", "horizon"):
         if getattr(args, k) < 1:
             raise SpecError(f"--{k}", "must be at least 1", "give a positive number")
@@ -67,15 +81,15 @@ def cmd_simulate_probability(args) -> int:
     check_trajectories(args, spec.dim, (len(x0) if x0 is not None else args.states) * args.runs,
                        8, "--runs")
     npz = check_output_file(args.out, "--out", [args.spec]) if args.out is not None else None
-    spec, ctrl, w_under, v = _step_two(args, spec)
+    spec, ctrl, w_under, v, v_start, memory = _step_two(args, spec)
     rng = np.random.default_rng(args.seed)
-    if x0 is None:
-        x0 = start_states(spec, v, args.states, rng)
+    if x0 is None:   # (a product run: the cells whose bound from the start is in (0, 1))
+        x0 = start_states(spec, v_start, args.states, rng)
         if len(x0) == 0:
             print("no cell has 0 < V < 1: nothing to compare (V is 1 on W_under, 0 elsewhere)")
             return 0
     chk = reach_frequency(spec, ctrl, w_under, v, x0, runs=args.runs, horizon=args.horizon,
-                          seed=args.seed)
+                          seed=args.seed, memory=memory)
     sd = np.sqrt(chk.v * (1 - chk.v) / chk.runs)
     rows = [(k, ",".join(f"{c:.3f}" for c in chk.x0[k]), f"{chk.v[k]:.4f}",
              f"{chk.frequency[k]:.3f}", f"{chk.v[k] - 3 * sd[k]:.4f}",
