@@ -6,6 +6,8 @@ Either way every field is checked here and a bad one raises :class:`SpecError` n
 """
 from __future__ import annotations
 
+import itertools
+import math
 import sys
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
@@ -309,7 +311,7 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
                                 "give a sub-box of noise on which the density is positive")
     noise_m = make_noise(noise_b, density, sigma,
                          convert=lambda v, f: P.eval_constant(v, f, params))
-    omega = _omega(labels, automaton, spec_origin, target, n, region, params)
+    omega = _omega(labels, automaton, spec_origin, target, n, region, params, per)
     target_b = None if target is None else _box(target, n, "target", params)
     if target_b is not None:
         _inside(target_b, region, "target", "target")
@@ -384,9 +386,10 @@ def make_system(*, region, eta, inputs, noise, target, dynamics, obstacles=(), p
 
 
 def _label_boxes(name: str, value: Any, n: int, region: Box,
-                 params: Mapping[str, Fraction]) -> tuple[Box, ...]:
+                 params: Mapping[str, Fraction], periodic: Sequence[bool]) -> tuple[Box, ...]:
     """One ``[labels]`` entry: a box or a list of boxes, each exact, of positive volume and
-    inside the region (SPEC §11 "Labels")."""
+    inside the region (SPEC §11 "Labels") — on a periodic dimension in any period and across
+    the seam, each box then taken as its pieces inside the region (:func:`wrap_label_box`)."""
     where = f"labels.{name}"
     items = value if isinstance(value, (list, tuple)) and value and \
         all(isinstance(v, Mapping) for v in value) else [value]
@@ -403,18 +406,53 @@ def _label_boxes(name: str, value: Any, n: int, region: Box,
                                 f"write {where} = {{ lo = [...], hi = [...] }}")
             item = (item["lo"], item["hi"])
         box = _box(item, n, w, params)
-        _inside(box, region, w, "label box")
+        # inside the region; a periodic dimension wraps, so any interval is (lo <= hi still)
+        bounds = tuple(tuple(box[k][d] if periodic[d] else region[k][d] for d in range(n))
+                       for k in (0, 1))
+        _inside(box, (bounds[0], bounds[1]), w, "label box")
         flat = [d for d, (a, b) in enumerate(zip(*box)) if not a < b]
         if flat:
             raise SpecError(w, f"the box has zero volume (lo = hi in dimension {flat[0]}): no "
                             "state of positive probability carries it",
                             "give lo < hi in every dimension")
-        boxes.append(box)
+        boxes.extend(wrap_label_box(box, region, periodic))
     return tuple(boxes)
 
 
+def wrap_label_box(box: Box, region: Box, periodic: Sequence[bool]) -> list[Box]:
+    """A closed label box as closed boxes inside the region whose union is the same set of
+    states (SPEC §11 "Labels"; docs/spec-format.md), exactly: on a periodic dimension with
+    period ``[lo, hi)`` an interval ``[a, b]`` means every angle ``≡ t (mod hi − lo)`` for some
+    ``t ∈ [a, b]`` — shifted into the period, split in two where it crosses the seam, the whole
+    period if ``b − a ≥ hi − lo``; and since ``lo`` and ``hi`` are one point of the circle, a
+    piece holding one of them gets the other as a point piece ``[hi, hi]`` / ``[lo, lo]``, so
+    that the cells on both sides of the seam, whose closures share it, may carry the label
+    (a cell's closure decides). Non-periodic dimensions are kept as they are."""
+    per_dim: list[list[tuple[Fraction, Fraction]]] = []
+    for d, (a, b) in enumerate(zip(*box)):
+        lo, hi = region[0][d], region[1][d]
+        if not periodic[d]:
+            per_dim.append([(a, b)])
+            continue
+        span = hi - lo
+        if b - a >= span:
+            per_dim.append([(lo, hi)])
+            continue
+        k = math.floor((a - lo) / span)
+        a2, b2 = a - k * span, b - k * span                    # lo <= a2 < hi
+        pieces = [(a2, b2)] if b2 <= hi else [(a2, hi), (lo, b2 - span)]
+        ends = {e for piece in pieces for e in piece}
+        if lo in ends and hi not in ends:
+            pieces.append((hi, hi))
+        if hi in ends and lo not in ends:
+            pieces.append((lo, lo))
+        per_dim.append(pieces)
+    return [(tuple(p[0] for p in combo), tuple(p[1] for p in combo))
+            for combo in itertools.product(*per_dim)]
+
+
 def _omega(labels, automaton, origin: str, target, n: int, region: Box,
-           params: Mapping[str, Fraction]) -> OmegaSpec | None:
+           params: Mapping[str, Fraction], periodic: Sequence[bool]) -> OmegaSpec | None:
     """The ω-regular part of a system (SPEC §11), checked: [spec] xor [target], every
     proposition of the automaton labelled."""
     if automaton is None:
@@ -431,7 +469,7 @@ def _omega(labels, automaton, origin: str, target, n: int, region: Box,
     if labels is not None and not isinstance(labels, Mapping):
         raise SpecError("labels", f"expected a table, got {type(labels).__name__}",
                         "write [labels] with lines such as a = { lo = [...], hi = [...] }")
-    got = {str(k): _label_boxes(str(k), v, n, region, params)
+    got = {str(k): _label_boxes(str(k), v, n, region, params, periodic)
            for k, v in (labels or {}).items()}
     check_aps(automaton, got, "labels")
     return OmegaSpec(automaton, tuple(sorted(got.items())), origin)
