@@ -15,7 +15,7 @@ from satsynth.abstraction import abstract, load
 from satsynth.algebra.encoding import Encoding, ProductEncoding
 from satsynth.formats import formula_files as FF
 from satsynth.formats.product_formulas import compute_product
-from satsynth.synthesis.product_run import synthesize_product
+from satsynth.synthesis.product_run import labels_of, synthesize_product
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 BACKENDS = ("explicit", "bdd", "sat", "sat-qe")
@@ -149,3 +149,79 @@ def test_cli_export_product_with_varmap(tmp_path):
                           "--what", "w_under_product", "-o", str(out)], capture_output=True,
                          text=True)
     assert bad.returncode == 2 and "[spec]" in bad.stderr
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_product_iterates_decode_on_every_backend(patrol_small, backend, tmp_path):
+    """The fixed points' iterates of a product run as formulas with the q bits (issue 18 item
+    4; they were not exported): per fixed point a ν sequence from its start (all product
+    states for W̄, W̄ for W̲) down to the set, the same on every backend, each DIMACS file
+    decoding to the explicit backend's iterate and its varmap naming the q bits."""
+    from satsynth.algebra.product import ProductAlgebra
+    from satsynth.algebra.protocol import make_backend
+    from satsynth.synthesis.parity import priority_classes
+    from satsynth.synthesis.parity_iterates import w_over_iterates, w_under_iterates
+    spec, a = patrol_small
+    aut = spec.omega.automaton
+    ref = synthesize_product(a, spec.omega, "explicit")
+    alg = ProductAlgebra(make_backend("explicit", a), aut,
+                         labels_of(a, spec.omega).valuation_masks(aut.aps))
+    C = priority_classes(alg)
+    wo = w_over_iterates(alg, C)
+    wu = w_under_iterates(alg, C, start=wo.set)
+    want = {"w_over_product": [alg.to_mask(y) for y in wo.iterates],
+            "w_under_product": [alg.to_mask(y) for y in wu.iterates]}
+    assert len(want["w_under_product"]) >= 3        # a real descent, not one step
+    fs, masks = compute_product(a, spec.omega, backend, what=["w_under_product"],
+                                keep_iterates=True)
+    penc = ProductEncoding(Encoding(a), aut.n_states)
+    valid = np.broadcast_to(a.valid, (aut.n_states, a.n_cells))
+    for name, seq in want.items():
+        assert np.array_equal(seq[0], valid if name == "w_over_product"
+                              else ref.product["w_over_product"])
+        assert np.array_equal(seq[-1], ref.product[name]) and np.array_equal(seq[-1], masks[name])
+        assert all((b <= a_).all() and (b != a_).any() for a_, b in zip(seq, seq[1:]))
+        its = fs.iterates[name]
+        assert [f.name for f in its] == [f"{name}_Y{k}" for k in range(len(seq))]
+        for f, m in zip(its, seq):
+            f.write(tmp_path / "y.cnf", "dimacs")
+            assert np.array_equal(decode_set(penc, cnf_models(tmp_path / "y.cnf", f.n_vars)), m)
+        vm = its[-1].varmap("dimacs")
+        assert [e["name"] for e in vm["variables"] if e["role"] == "automaton"] == penc.q_vars
+    assert not compute_product(a, spec.omega, backend, what=["w_under_product"])[0].iterates
+
+
+def test_cli_export_iterates(patrol_small, tmp_path, capsys):
+    """``export --iterates DIR`` writes the fixed point's iterates beside the set: a product
+    set's outer Y_k over the q bits (decoding to the API's iterates), a Büchi set's Y_k and
+    Z_j; a formula without iterates is refused before any work, nothing written."""
+    from satsynth.cli import main
+    spec, a = patrol_small
+    fs, _ = compute_product(a, spec.omega, "explicit", what=["w_under_product"],
+                            keep_iterates=True)
+    its = fs.iterates["w_under_product"]
+    d = tmp_path / "its"
+    assert main(["export", str(EX / "robot-patrol.toml"), "--eta", "0.5", "--what",
+                 "w_under_product", "--backend", "sat", "-o", str(tmp_path / "w.cnf"),
+                 "--iterates", str(d)]) == 0
+    assert sorted(p.name for p in d.iterdir()) == sorted(f"{f.name}.cnf" for f in its)
+    penc = ProductEncoding(Encoding(a), spec.omega.automaton.n_states)
+    for f in its:
+        want = decode_set(penc, cnf_models(_write(f, tmp_path / "ref.cnf"), f.n_vars))
+        assert np.array_equal(decode_set(penc, cnf_models(d / f"{f.name}.cnf", f.n_vars)), want)
+    b = tmp_path / "buchi"
+    assert main(["export", str(EX / "robot.toml"), "--eta", "0.25", "--what", "w_over",
+                 "--format", "smt2", "-o", str(tmp_path / "w.smt2"), "--iterates", str(b)]) == 0
+    names = sorted(p.name for p in b.iterdir())
+    assert names and all(n.startswith("w_over_Y") and n.endswith(".smt2") for n in names)
+    capsys.readouterr()
+    rc = main(["export", str(EX / "robot.toml"), "--eta", "0.25", "--what", "controller",
+               "-o", str(tmp_path / "c.cnf"), "--iterates", str(tmp_path / "none")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--iterates" in err and "Traceback" not in err
+    assert not (tmp_path / "none").exists() and not (tmp_path / "c.cnf").exists()
+
+
+def _write(f, path):
+    f.write(path, "dimacs")
+    return path

@@ -14,7 +14,7 @@ from ..formats.atomic import atomic_files
 from ..formats.formulas import FORMATS, WHATS, Formula, compute
 from ..formats.product_formulas import PRODUCT_WHATS, ProductFormula, compute_product
 from .common import add_face_args, add_spec_args, face_decider, load_spec, progress_of
-from .paths import check_output_file, distinct, spec_inputs
+from .paths import check_output_dir, check_output_file, distinct, spec_inputs
 from .storm import STORM_WHATS, cmd_export_model
 
 
@@ -37,6 +37,12 @@ def cmd_export(args) -> int:
     out = check_output_file(args.output, "-o", spec_inputs(args.spec))
     vm_path = check_output_file(args.varmap, "--varmap", spec_inputs(args.spec)) if args.varmap else None
     distinct([("-o", out), ("--varmap", vm_path)])
+    it_dir = None
+    if args.iterates:
+        if args.what not in ITERATED:
+            raise SpecError("--iterates", f"--what {args.what} is no fixed point with iterates",
+                            f"give --what one of {list(ITERATED)}, or drop --iterates")
+        it_dir = check_output_dir(args.iterates, "--iterates", spec_inputs(args.spec))
     spec = load_spec(args)
     omega = spec.omega
     product = omega is not None
@@ -53,24 +59,44 @@ def cmd_export(args) -> int:
     a = spec if isinstance(spec, Abstraction) else abstract(
         spec, progress=prog.bar("abstraction"), face_decider=face_decider(spec, args))
     f: Formula | ProductFormula
+    keep = it_dir is not None
+    iterates: list[Formula | ProductFormula]
     if product:
-        pfs, masks = compute_product(a, omega, args.backend, what=[args.what])
+        pfs, masks = compute_product(a, omega, args.backend, what=[args.what],
+                                     keep_iterates=keep)
         f = pfs[args.what]
         count = f", {int(masks[args.what].sum())} product states" if f.kind == "set" else ""
+        iterates = list(pfs.iterates.get(args.what, []))
     else:
-        fs = compute(a, what=[args.what], progress=prog.fixpoint)
+        fs = compute(a, what=[args.what], progress=prog.fixpoint, keep_iterates=keep)
         f = fs[args.what]
         count = (f", {int(np.count_nonzero(fs.alg.to_mask(f.root)))} cells"
                  if f.kind == "set" else "")
+        iterates = [g for it in fs.iterates.get(args.what, []) for g in [it["Y"], *it["Z"]]]
     prog.done()
-    with atomic_files([out] + ([vm_path] if vm_path else [])) as tmps:
+    it_paths = [] if it_dir is None else [it_dir / (g.name + SUFFIX[args.format])
+                                          for g in iterates]
+    with atomic_files([out] + ([vm_path] if vm_path else []) + it_paths) as tmps:
         info = f.write(tmps[0], args.format)
         if vm_path:
             with open(tmps[1], "w") as fh:
                 json.dump(f.varmap(args.format), fh, indent=1)
+        for g, tmp in zip(iterates, tmps[len(tmps) - len(it_paths):]):
+            g.write(tmp, args.format)
     msg = f"{f.name}: {f.kind} over {f.n_vars} variables{count}"
     print(f"{msg}; wrote {args.format} to {args.output} ({info})")
+    if it_dir is not None:
+        print(f"wrote {len(it_paths)} iterates to {it_dir} ({args.what}_Y0{SUFFIX[args.format]} "
+              f"… the outer iterates{'' if product else ' and their inner _Zj'}; the same "
+              "variables as the set, so its --varmap serves them)")
     return 0
+
+
+#: the fixed points whose iterates ``--iterates`` writes (the Büchi ones, SPEC §4: Y and its Z
+#: list per outer iteration; the product ones, SPEC §11: the outer Y's)
+ITERATED = ("w_under", "w_over", "w_under_product", "w_over_product")
+#: the file suffix of each formula format
+SUFFIX = {"dimacs": ".cnf", "aiger": ".aag", "smt2": ".smt2"}
 
 
 def register(sub) -> None:
@@ -99,4 +125,7 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file (prism: "
                    "the stem or the .tra path; a JSON state map STEM.json beside it)")
     p.add_argument("--varmap", metavar="FILE.json", help="also write the variable map as JSON")
+    p.add_argument("--iterates", metavar="DIR", help="also write the fixed point's iterates, "
+                   "one formula file each, into DIR (--what w_under|w_over: Y_k and its Z_j; "
+                   "a product set: the outer Y_k, over the q bits too)")
     p.set_defaults(func=cmd_export)

@@ -60,6 +60,8 @@ def _step_two(args, spec: System):
     if pr.v_product is None or pr.table_product is None:
         raise SpecError("--run", "its probability.npz has no product arrays (v_product)",
                         "rerun `satsynth run --probability`")
+    if system.omega is None:      # (a product run is of a spec with [spec]: checked above)
+        raise InternalError("a product run without the spec's [spec]")
     memory = MemoryController.of(ctrl, aut, system.omega.label_map(), pr.table_product)
     return (system, ctrl, np.asarray(product_sets["w_under_product"], dtype=bool),
             pr.v_product, pr.v_lower, memory)

@@ -33,6 +33,7 @@ from ..algebra.sat import SatAlgebra
 from ..errors import SpecError
 from ..synthesis.parity import priority_classes, w_over_parity, w_under_parity
 from ..synthesis.parity_controller import parity_controller
+from ..synthesis.parity_iterates import w_over_iterates, w_under_iterates
 from ..synthesis.product_run import labels_of
 from . import formula_files as F
 from .formulas import FORMATS, grid_info
@@ -204,13 +205,23 @@ def product_controller_formula(input_product: np.ndarray, automaton, abstraction
                           automaton)
 
 
+class ProductFormulas(dict):
+    """name → :class:`ProductFormula`, plus ``iterates`` (when requested): per fixed point
+    (``w_over_product``, ``w_under_product``) the outer iterates ``Y⁽⁰⁾ ⊇ … ⊇ Y⁽ᵏ⁾`` = the set,
+    each a set formula over the q and cell bits named ``NAME_Yk``
+    (:mod:`~satsynth.synthesis.parity_iterates`), as :class:`.formulas.FormulaSet`'s."""
+
+    iterates: dict[str, list[ProductFormula]]
+
+
 def compute_product(abstraction, omega, backend: str = "sat", what=PRODUCT_WHATS,
-                    backend_options: dict | None = None
-                    ) -> tuple[dict[str, ProductFormula], dict[str, np.ndarray]]:
+                    backend_options: dict | None = None, keep_iterates: bool = False
+                    ) -> tuple[ProductFormulas, dict[str, np.ndarray]]:
     """Run SPEC §11's W̄ and W̲ (warm start) and, if asked, the controller with memory on the
     product of ``abstraction`` with ``omega`` (the spec's
-    :class:`~satsynth.model.system.OmegaSpec`) over ``backend``: their formulas by name, and the product masks (|Q|, cells) of the
-    two sets (``controller``: ``input_product``)."""
+    :class:`~satsynth.model.system.OmegaSpec`) over ``backend``: their formulas by name (and,
+    with ``keep_iterates``, the fixed points' iterates as formulas: ``.iterates``), and the
+    product masks (|Q|, cells) of the two sets (``controller``: ``input_product``)."""
     a = abstraction
     if omega is None:
         raise SpecError("--what", "product sets need a spec with [spec]",
@@ -220,10 +231,18 @@ def compute_product(abstraction, omega, backend: str = "sat", what=PRODUCT_WHATS
     masks = labels_of(a, omega).valuation_masks(aut.aps)
     alg = ProductAlgebra(base, aut, masks)
     C = priority_classes(alg)
-    wo = w_over_parity(alg, C)
-    wu = w_under_parity(alg, C, start=wo.set)
-    out = {"w_over_product": product_set_formula(alg, wo.set, "w_over_product", a),
-           "w_under_product": product_set_formula(alg, wu.set, "w_under_product", a)}
+    if keep_iterates:
+        wo = w_over_iterates(alg, C)
+        wu = w_under_iterates(alg, C, start=wo.set)
+    else:
+        wo = w_over_parity(alg, C)
+        wu = w_under_parity(alg, C, start=wo.set)
+    out = ProductFormulas(w_over_product=product_set_formula(alg, wo.set, "w_over_product", a),
+                          w_under_product=product_set_formula(alg, wu.set, "w_under_product", a))
+    out.iterates = {name: [product_set_formula(alg, y, f"{name}_Y{k}", a)
+                           for k, y in enumerate(r.iterates)]
+                    for name, r in (("w_over_product", wo), ("w_under_product", wu))
+                    if keep_iterates}
     if "controller" in what:
         ctrl = parity_controller(alg, C, wu.set)
         out["controller"] = product_controller_formula(ctrl.input_product, aut, a)
@@ -234,5 +253,5 @@ def compute_product(abstraction, omega, backend: str = "sat", what=PRODUCT_WHATS
     return out, masks_out
 
 
-__all__ = ["PRODUCT_WHATS", "ProductFormula", "bdd_to_aig", "compute_product", "copy_cone",
+__all__ = ["PRODUCT_WHATS", "ProductFormula", "ProductFormulas", "bdd_to_aig", "compute_product", "copy_cone",
            "product_controller_formula", "product_set_formula"]
