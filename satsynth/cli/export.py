@@ -76,6 +76,7 @@ def cmd_export(args) -> int:
     prog.done()
     it_paths = [] if it_dir is None else [it_dir / (g.name + SUFFIX[args.format])
                                           for g in iterates]
+    distinct([("-o", out), ("--varmap", vm_path)] + [("--iterates", q) for q in it_paths])
     with atomic_files([out] + ([vm_path] if vm_path else []) + it_paths) as tmps:
         info = f.write(tmps[0], args.format)
         if vm_path:
