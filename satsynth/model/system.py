@@ -32,8 +32,9 @@ Box = tuple[tuple[Fraction, ...], tuple[Fraction, ...]]
 class OmegaSpec:
     """An ω-regular specification (SPEC §11): the deterministic parity automaton and the labels
     of its atomic propositions, sorted by name. On a system a label is a tuple of closed boxes
-    of positive volume inside the region; on a finite abstraction a tuple of the names of the
-    cells where the proposition holds. ``origin`` says how the automaton was given
+    inside the region (as given, of positive volume; on a periodic dimension the pieces of
+    :func:`wrap_label_box`, seam points included); on a finite abstraction a tuple of the
+    names of the cells where the proposition holds. ``origin`` says how the automaton was given
     (``automaton = "FILE"`` or ``ltl = "..."``): a description, not part of the identity."""
 
     automaton: ParityAutomaton
