@@ -64,6 +64,11 @@ def __getattr__(name: str):
     return value
 
 
+def __dir__() -> list[str]:
+    """The module's names, the public ones not yet imported included (tab completion)."""
+    return sorted(set(globals()) | set(_HOMES))
+
+
 __all__ = ["make_system", "load", "load_run", "System", "abstract", "Abstraction", "synthesize",
            "run", "RunResult", "Controller", "step_two", "ProbabilityResult", "SpecError",
            "SolverError", "InternalError", "sin", "cos", "exp", "sqrt"]
