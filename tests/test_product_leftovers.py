@@ -143,3 +143,23 @@ def test_a_box_in_another_period_is_the_same_spec():
     pts = one.grid.wrap(np.array([[0.5, 4.5], [0.5, 5.0], [0.5, -2.5], [0.5, -2.0],
                                   [0.5, 3.9], [0.5, 13.0]]))
     assert pl.valuation(pts).tolist() == [1, 1, 1, 1, 0, 1]
+
+
+@pytest.mark.parametrize("a,b", [("4.25", "5"),       # up to the seam: cell 0 touches it
+                                 ("-3", "-2.25"),     # from the seam: cell 15 touches it
+                                 ("1", "2.5"),        # away from the seam
+                                 ("-3", "5")])        # the whole period
+def test_the_target_meets_cells_across_a_periodic_seam(a, b):
+    """B̄ = cells whose closure meets B (SPEC §2) on the circle: a target reaching the seam
+    lo ≡ hi meets the cell on its other side too (it did not: an over-approximation W̄ built on a
+    B̄ one cell short), while B̲ (closure inside B) stays as it is; brute force as for labels."""
+    from fractions import Fraction as Fr
+    from satsynth.model.system import make_system
+    s = make_system(region=([0, -3], [1, 5]), eta=[1, 0.5], periodic=[1], inputs=[[0]],
+                    noise=([-0.1, -0.1], [0.1, 0.1]), target=([0, a], [1, b]),
+                    dynamics=["x1", "x2 + u1"])
+    b_under, b_over = s.target_masks()
+    meet, not_inside = circle_masks(s.grid, Fr(a), Fr(b))
+    x2 = s.grid.unflat(np.arange(s.grid.size))[:, 1]
+    assert (b_over == meet[x2]).all()
+    assert (b_under == ~not_inside[x2]).all()

@@ -125,7 +125,11 @@ class System:
             return empty, empty.copy()
         lo, hi = self.target
         under = g.box_mask([g.inside_exact(a, b, d) for d, (a, b) in enumerate(zip(lo, hi))])
-        over = g.box_mask([g.meet_closed_exact(a, b, d) for d, (a, b) in enumerate(zip(lo, hi))])
+        # a closure meets B across a periodic seam too (lo ≡ hi): the same pieces as a label's
+        over = np.zeros(g.size, dtype=bool)
+        for plo, phi in wrap_label_box(self.target, self.region, self.periodic):
+            over |= g.box_mask([g.meet_closed_exact(a, b, d)
+                                for d, (a, b) in enumerate(zip(plo, phi))])
         valid = self.valid_mask()
         return under & valid, over & valid
 
