@@ -224,3 +224,17 @@ def explicit_edges(a: Abstraction, pairs: np.ndarray):
     rows = np.repeat(np.arange(len(pairs)), sz)
     return (rows, fo.indices[offs].astype(np.int64), b.p_lo[offs], b.p_hi[offs],
             b.out_lo[pairs], b.out_hi[pairs])
+
+
+def pair_edges(a: Abstraction, pairs: np.ndarray, noise: NoiseModel | None):
+    """The Fo edges of ``pairs`` with their probability bounds (SPEC §9): chunks
+    ``(row, cell, p_lo, p_hi)`` (row: index into ``pairs``) and the per-row bounds of the
+    mass that leaves the working box (``out_lo``, ``out_hi``)."""
+    if a.grid is not None:
+        if noise is None:
+            raise SpecError("noise", "no noise density for a grid abstraction",
+                            "give the system's noise model")
+        tb = transition_bounds(a, noise, pairs)
+        return tb.edges(), tb.out_lo, tb.out_hi
+    row, cell, lo, hi, out_lo, out_hi = explicit_edges(a, pairs)
+    return [(row, cell, lo, hi)], out_lo, out_hi

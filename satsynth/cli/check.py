@@ -15,7 +15,7 @@ from ..errors import SpecError
 from ..formats import certificate as cert_file
 from ..formats import manifest, runs, scots
 from ..model.system import System
-from ..verify.check import check
+from ..verify.check import ValueClaim, check
 from ..verify.check_product import check_buchi_end_components
 from ..verify.reach import check_options
 from .check_product import METHODS, cmd_check_product, report, same_grid, same_inputs
@@ -116,12 +116,17 @@ def cmd_check(args) -> int:
     spec = load_spec(args, memory=False)
     if not isinstance(spec, System) or spec.omega is not None:
         return cmd_check_product(args, spec)     # SPEC §11: by end components
+    value = None
     if args.run:   # verified through its manifest, of this spec; η taken from the run
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
         spec = run.system or spec
         loaded = run.certificate()
         _same_as_run(run, loaded[0])
         w, allowed, rank = _from_certificate(run.where(cert_file.FILE_NAME), spec, loaded)
+        if run.has("probability.npz"):     # step two's V (SPEC §9), checked beside W̲
+            p = run.probability()
+            value = ValueClaim(p.v_lower[None, :], p.table[None, :],
+                               np.asarray(w, bool)[None, :])
     elif args.certificate:
         w, allowed, rank = _from_certificate(args.certificate, spec)
     elif args.scots:
@@ -136,7 +141,7 @@ def cmd_check(args) -> int:
         return report(args, lambda runner, bar: check_buchi_end_components(
             spec, w, allowed, runner=runner, progress=bar, **opts))
     return report(args, lambda runner, bar: check(spec, w, allowed, rank, runner=runner,
-                                                  progress=bar, **opts))
+                                                  progress=bar, value=value, **opts))
 
 
 def register(sub) -> None:

@@ -14,7 +14,6 @@ shares (the proof runner, its checkpoint, the printed or JSON report).
 """
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Callable
@@ -27,11 +26,11 @@ from ..formats import manifest, runs
 from ..formats.atomic import probe_writable
 from ..model.grid import Grid
 from ..model.system import System
-from ..verify.check import CheckReport
+from ..verify.check import CheckReport, ValueClaim
 from ..verify.check_product import ProductClaim, check_buchi_end_components, check_product
 from ..verify.checkpoint import check_path as check_checkpoint
 from ..verify.runners import make_runner
-from .common import Progress, check_memory, face_decider
+from .common import Progress, check_memory, face_decider, print_verdict
 from .paths import check_output_file
 
 #: the methods of ``check --method``
@@ -104,17 +103,12 @@ def report(args, job: Callable, proofs: bool = True) -> int:
         if close is not None:
             close()
     prog.done()
-    if args.json:
-        json.dump(rep.to_json(), sys.stdout, indent=2, default=str)
-        print()
-    else:
-        print(rep.format())
-    return 0 if rep.certified else 1
+    return print_verdict(rep, args.json)
 
 
-def _product_claim(args, spec) -> tuple[System | None, ProductClaim]:
-    """(the spec on the run's grid or None for a finite one, the claim) of ``--run`` or
-    ``--controller`` for a product spec."""
+def _product_claim(args, spec) -> tuple[System | None, ProductClaim, ValueClaim | None]:
+    """(the spec on the run's grid or None for a finite one, the claim, step two's claim of a
+    ``--probability`` run) of ``--run`` or ``--controller`` for a product spec."""
     system = spec if isinstance(spec, System) else None
     if args.run:
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
@@ -131,8 +125,14 @@ def _product_claim(args, spec) -> tuple[System | None, ProductClaim]:
         if c.input_product is None:
             raise SpecError(run.where("controller.npz"), "has no input_product",
                             "rerun `satsynth run` (a product run writes it)")
+        value = None
+        if run.has("probability.npz"):     # step two on the product (SPEC §9 with §11)
+            p = run.probability()
+            if p.v_product is not None and p.table_product is not None:
+                value = ValueClaim(p.v_product, p.table_product,
+                                   np.asarray(ps["w_under_product"], bool), v_start=p.v_lower)
         return system, ProductClaim(np.asarray(c.input_product), ps["w_under_product"],
-                                    run.sets()["w_under"], np.asarray(c.table), aut)
+                                    run.sets()["w_under"], np.asarray(c.table), aut), value
     if not args.controller:
         raise SpecError("--certificate" if args.certificate else "--scots", "a product spec "
                         "(SPEC §11) is checked from its run or its controller",
@@ -147,7 +147,7 @@ def _product_claim(args, spec) -> tuple[System | None, ProductClaim]:
     if c.input_product is None:
         raise SpecError(str(args.controller), "has no input_product: not a product controller",
                         "give the controller.npz of a product run of this spec (SPEC §11)")
-    return system, ProductClaim(np.asarray(c.input_product))
+    return system, ProductClaim(np.asarray(c.input_product)), None
 
 
 def _finite_buchi(args, spec) -> tuple[np.ndarray, np.ndarray]:
@@ -183,16 +183,16 @@ def cmd_check_product(args, spec) -> int:
     if args.method == "ranks":
         raise SpecError("--method", "a product run (SPEC §11) has no ranks: it is checked by "
                         "end components", "drop --method, or give --method end-components")
-    system, claim = _product_claim(args, spec)
+    system, claim, value = _product_claim(args, spec)
     if system is None:
         return report(args, lambda runner, bar: check_product(
             None, omega.automaton, omega.label_map(), claim, abstraction=spec, runner=runner,
-            progress=bar, name=stem, **common), proofs=False)
+            progress=bar, name=stem, value=value, **common), proofs=False)
     check_memory(args, system)
     decider = face_decider(system, args)
     return report(args, lambda runner, bar: check_product(
         system, omega.automaton, omega.label_map(), claim, runner=runner, progress=bar,
-        face_decider=decider, **common))
+        face_decider=decider, value=value, **common))
 
 
 __all__ = ["METHODS", "cmd_check_product", "report", "same_grid", "same_inputs"]

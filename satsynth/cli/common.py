@@ -137,6 +137,17 @@ def print_json(doc) -> None:
     print(json.dumps(doc, indent=1, default=json_default))
 
 
+def print_verdict(rep, as_json: bool) -> int:
+    """Print a check report (``check``, ``check --storm``: anything with ``to_json``,
+    ``format`` and ``certified``) as JSON or text; the exit code, 0 only if certified."""
+    if as_json:
+        json.dump(rep.to_json(), sys.stdout, indent=2, default=str)
+        print()
+    else:
+        print(rep.format())
+    return 0 if rep.certified else 1
+
+
 def table_stream(args):
     """Where a command's tables go: stderr under ``--json``, else stdout."""
     return sys.stderr if getattr(args, "json", False) else sys.stdout

@@ -12,8 +12,6 @@ the run, the labels from the spec, and the closed loop is the product one
 """
 from __future__ import annotations
 
-import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +26,7 @@ from ..model.automata.parity import ParityAutomaton
 from ..synthesis.explicit_models import DEFAULT_DELTA, ExplicitModel, closed_loop, interval_mdp
 from ..synthesis.explicit_product import closed_loop_product
 from ..synthesis.product_run import labels_of
-from .common import face_decider, load_spec
+from .common import face_decider, load_spec, print_verdict
 from .paths import check_output_file, distinct, spec_inputs
 
 STORM_WHATS = ("closed-loop", "imdp")
@@ -51,6 +49,7 @@ class RunModels:
     masks: np.ndarray | None = None              # valuation masks [2^|AP|, cells]
     w_product: np.ndarray | None = None          # W̲_product [|Q|, cells]
     input_product: np.ndarray | None = None      # the controller with memory [|Q|, cells]
+    v_table: np.ndarray | None = None            # step two's input per cell (−1: none)
 
     def closed_loop(self) -> ExplicitModel:
         """The closed-loop MDP: on the product states for a product run, else on W̲'s cells."""
@@ -86,13 +85,13 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
     if not np.array_equal(sets["w_under"], w):
         raise SpecError(run.where("sets.npz"), "its W_under differs from certificate.npz's",
                         "rerun `satsynth run` (the files are not one run's)")
-    v, tol = None, 0.0
+    v, tol, table = None, 0.0, None
     if need_v and run.has("probability.npz"):
         p = run.probability()
-        v, tol = p.v_lower, float(p.tolerance)
-    models = RunModels(str(name), a, system, w, cert.allowed_inputs(a.n_inputs),
-                       np.asarray(sets["l_over"], bool), v, tol, time.perf_counter() - t0)
-    return models
+        v, tol, table = p.v_lower, float(p.tolerance), p.table
+    return RunModels(str(name), a, system, w, cert.allowed_inputs(a.n_inputs),
+                     np.asarray(sets["l_over"], bool), v, tol, time.perf_counter() - t0,
+                     v_table=table)
 
 
 def _product_models(name: str, run, spec, a: Abstraction, seconds: float) -> RunModels:
@@ -186,10 +185,12 @@ def cmd_check_storm(args) -> int:
         stats.update({k: cl.info[k] for k in ("product_states", "reading_states")})
     if rm.v_lower is not None:
         noise = rm.system.noise_model if rm.system is not None else None
-        lo = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "merged")
-        hi = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, "delta",
-                          DEFAULT_DELTA)
-        verdicts += storm.check_values(lo, hi, rm.v_lower, rm.tolerance)
+        # a cell of L̄ where V claims something is a state of both references too
+        l_over = rm.l_over & ~(rm.v_lower > 0)
+        lo = interval_mdp(rm.abstraction, rm.w_under, l_over, noise, "merged")
+        hi = interval_mdp(rm.abstraction, rm.w_under, l_over, noise, "delta", DEFAULT_DELTA,
+                          controller=rm.v_table)
+        verdicts += storm.check_values(lo, hi, rm.v_lower, rm.tolerance, rm.w_under)
         stats["imdp_states"] = lo.n_states
     stats["storm_seconds"] = round(time.perf_counter() - t0, 3)
     claim = rm.w_under if rm.automaton is None else rm.w_product
@@ -201,13 +202,7 @@ def cmd_check_storm(args) -> int:
             "claim", storm.FAILS, 0, 0,
             detail=f"({what} is empty: the run claims nothing, so it certifies nothing; "
                    "pass --allow-empty to accept an empty claim)"))
-    rep = storm.StormReport(rm.name, verdicts, stats)
-    if args.json:
-        json.dump(rep.to_json(), sys.stdout, indent=2, default=str)
-        print()
-    else:
-        print(rep.format())
-    return 0 if rep.certified else 1
+    return print_verdict(storm.StormReport(rm.name, verdicts, stats), args.json)
 
 
 __all__ = ["cmd_export_model", "cmd_check_storm", "load_run_models", "STORM_WHATS"]

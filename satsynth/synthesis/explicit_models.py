@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..abstraction.core import Abstraction
-from ..abstraction.probability import explicit_edges, transition_bounds
+from ..abstraction.probability import pair_edges
 from ..errors import InternalError, SpecError
 from ..model.noise import NoiseModel
 
@@ -306,10 +306,14 @@ def _sum_rows(row: np.ndarray, x: np.ndarray, R: int, up: bool) -> np.ndarray:
 
 def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
                  noise: NoiseModel | None, mode: str = "plain",
-                 delta: float = DEFAULT_DELTA) -> ExplicitModel:
+                 delta: float = DEFAULT_DELTA,
+                 controller: np.ndarray | None = None) -> ExplicitModel:
     """The interval MDP of step two (SPEC §9; module docstring) in ``mode`` ``"plain"``,
     ``"merged"`` or ``"delta"``. States: the band cells (valid, outside W̲ ∪ L̄), then
-    ``goal``, then ``sink``; one action per input ``u<k>``."""
+    ``goal``, then ``sink``; one action per input ``u<k>``. ``controller`` (an input per cell,
+    −1 for none: step two's table) keeps only the controller's action per state, and makes a
+    state without an input absorbing (value 0: the controller stops there) — the model of the
+    run's own controller, whose value V must not exceed."""
     if mode not in ("plain", "merged", "delta"):
         raise InternalError(f"interval_mdp: unknown mode {mode!r}")
     U = a.n_inputs
@@ -318,23 +322,21 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
     space = StateSpace(a, np.flatnonzero(band).astype(np.int64), band)
     n = space.n
     goal, sink = n, n + 1
-    pairs = (space.cells[:, None] * U + np.arange(U)[None, :]).reshape(-1)
-    R = len(pairs)
-    if a.grid is not None:
-        if noise is None:
-            raise SpecError("noise", "no noise density for a grid abstraction",
-                            "give the system's noise model")
-        tb = transition_bounds(a, noise, pairs)
-        chunks = list(tb.edges())
-        out_lo, out_hi = tb.out_lo, tb.out_hi
+    if controller is None:
+        src, uin = np.repeat(np.arange(n), U), np.tile(np.arange(U), n)
     else:
-        row, cell, lo, hi, out_lo, out_hi = explicit_edges(a, pairs)
-        chunks = [(row, cell, lo, hi)]
+        ctl = np.asarray(controller, np.int64)[space.cells]
+        src = np.flatnonzero(ctl >= 0)
+        uin = ctl[src]
+    pairs = space.cells[src] * U + uin
+    R = len(pairs)
+    chunk_iter, out_lo, out_hi = pair_edges(a, pairs, noise)
+    chunks = list(chunk_iter)
     cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
-    row = cat([c[0] for c in chunks], np.int64)
+    row: np.ndarray = cat([c[0] for c in chunks], np.int64)
     cell_e: np.ndarray = cat([c[1] for c in chunks], np.int64)
     lo, hi = cat([c[2] for c in chunks], float), cat([c[3] for c in chunks], float)
-    tgt = space.successor_states(row // U, cell_e, LEAVE_CODE)
+    tgt = space.successor_states(src[row], cell_e, LEAVE_CODE)
     tgt = np.where(tgt == LEAVE_CODE, np.where(w[cell_e], goal, sink), tgt)
     tgt = np.where(tgt == SINK_CODE, sink, tgt)
     # the sink's own interval enters as one more edge per row
@@ -369,7 +371,7 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
             s_lo = np.maximum(s_lo, np.clip(np.minimum(m_star, delta), 5e-324, None))
         for r in np.flatnonzero(has):
             per_row[r].append((special, float(s_lo[r]), float(s_hi[r])))
-    actions: list[str] = []
+    acts: list[list[str]] = [[] for _ in range(n + 2)]
     for r in range(R):
         entries = sorted(per_row[r])
         if not entries:
@@ -382,15 +384,17 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
             x = np.maximum(x, delta)
         if mode != "plain" and x.sum() > 1:
             raise InternalError(f"interval MDP: lower bounds over 1 in row {r} (δ = {delta})")
-        rows_of[r // U].append((t, x, y))
-        actions.append(f"u{r % U}")
-    for s in (goal, sink):
-        rows_of[s].append((np.array([s]), np.ones(1), np.ones(1)))
-        actions.append("stay")
+        rows_of[int(src[r])].append((t, x, y))
+        acts[int(src[r])].append(f"u{int(uin[r])}")
+    for s in range(n + 2):     # goal, sink, and a state the controller gives no input
+        if not rows_of[s]:
+            rows_of[s].append((np.array([s]), np.ones(1), np.ones(1)))
+            acts[s].append("stay" if s >= n else "none")
+    actions = [x for xs in acts for x in xs]
     labels = {"init": np.ones(n, bool)}
     return _finish("imdp", space, ["goal", "sink"], {"goal": goal, "sink": sink}, rows_of,
                    labels, False, actions, {"mode": mode, "delta": delta if mode == "delta"
-                                            else None})
+                                            else None, "controlled": controller is not None})
 
 
 __all__ = ["StateSpace", "ExplicitModel", "closed_loop", "edges_by_pair", "nature_actions", "interval_mdp", "DEFAULT_DELTA"]

@@ -34,12 +34,13 @@ from typing import Callable
 import numpy as np
 
 from ..abstraction.core import Abstraction
+from ..abstraction.probability import pair_edges
 from ..errors import InternalError
 from ..model.automata.parity import ParityAutomaton
 from ..model.noise import NoiseModel
 from .controller import NO_INPUT
 from .value import (DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, ProbabilityResult, assemble_imdp,
-                    check_bounds_available, check_options, pair_edges)
+                    check_bounds_available, check_options)
 
 
 def resolution_min(aut: ParityAutomaton, masks: np.ndarray, v_full: np.ndarray) -> np.ndarray:

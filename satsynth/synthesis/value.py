@@ -39,7 +39,7 @@ from typing import Callable
 import numpy as np
 
 from ..abstraction.core import Abstraction
-from ..abstraction.probability import explicit_edges, transition_bounds
+from ..abstraction.probability import pair_edges
 from ..errors import InternalError, SpecError
 from ..model.noise import NoiseModel
 from .controller import NO_INPUT
@@ -248,20 +248,6 @@ def _sum_bounds(row, x, R):
     c = np.bincount(row, minlength=R)
     e = s * (c + 1) * (2 * _U)
     return np.maximum(_down(s - e), 0.0), _up(s + e)
-
-
-def pair_edges(a: Abstraction, pairs: np.ndarray, noise: NoiseModel | None):
-    """The Fo edges of ``pairs`` with their probability bounds (SPEC §9): chunks
-    ``(row, cell, p_lo, p_hi)`` (row: index into ``pairs``) and the per-row bounds of the
-    mass that leaves the working box (``out_lo``, ``out_hi``)."""
-    if a.grid is not None:
-        if noise is None:
-            raise SpecError("noise", "no noise density for a grid abstraction",
-                            "give the system's noise model")
-        tb = transition_bounds(a, noise, pairs)
-        return tb.edges(), tb.out_lo, tb.out_hi
-    row, cell, lo, hi, out_lo, out_hi = explicit_edges(a, pairs)
-    return [(row, cell, lo, hi)], out_lo, out_hi
 
 
 def assemble_imdp(R: int, chunks, out_lo: np.ndarray, out_hi: np.ndarray, pos: np.ndarray,

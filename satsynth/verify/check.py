@@ -32,6 +32,7 @@ from .check_boxes import Claim, claim_tasks, derive_claims, phi_tasks
 from .check_conditions import CONDITIONS, SINK, evaluate
 from .check_ranks import attractor_ranks
 from .check_sat import SatCheck
+from .check_value import ValueClaim, check_value
 from .prove import DEFAULT_TIMEOUT, QueryResult, Status
 from .reach import VerifyTask, prove_faces
 
@@ -178,7 +179,8 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
           rank: np.ndarray | None = None, *, z3: bool = True, timeout: float = DEFAULT_TIMEOUT,
           runner: Runner | None = None, progress=None, phi_override=None,
           sat: bool = True, abstraction=None, z3_cells: np.ndarray | None = None,
-          face_decider=None, allow_empty: bool = False) -> CheckReport:
+          face_decider=None, allow_empty: bool = False,
+          value: ValueClaim | None = None) -> CheckReport:
     """Check a certificate against ``system`` (the module docstring). ``rank=None`` computes the
     ranks by the attractor; ``phi_override`` is passed to the abstraction (``--tighten``, and
     the mutation tests) and ``face_decider`` (SPEC §3: the z3 decider ``satsynth run`` used, so
@@ -192,20 +194,19 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
     An empty W̲ claims nothing, so every condition holds of it: unless ``allow_empty``, it gets
     a verdict "claim" that is "not certified" (``check`` exits 1 saying why), so that a
     controller read from the wrong file, or with the wrong domain, is never certified
-    silently."""
+    silently.
+
+    ``value`` (step two's V of a ``--probability`` run, SPEC §9) adds the rows of
+    :func:`value_rows`, and its pairs ``(x, σ(x))`` join the z3 proofs: the transition bounds
+    V is checked against are derived from their Φ."""
     if not isinstance(system, System):
         raise SpecError("spec", "check needs a system with dynamics", "give a system spec")
     t_abs = time.perf_counter()
     a = abstraction if abstraction is not None else abstract(
         system, phi_override=phi_override, face_decider=face_decider)
     stats: dict[str, Any] = {"abstraction_seconds": round(time.perf_counter() - t_abs, 3)}
-    N, U = a.n_cells, a.n_inputs
-    w = np.asarray(w_under, dtype=bool)
-    A = np.asarray(allowed, dtype=bool)
-    if w.shape != (N,) or A.shape != (N, U):
-        raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
-                        f"{A.shape[1] if A.ndim == 2 else '?'} inputs, the spec has {N} cells "
-                        f"and {U} inputs", "check it against the spec (and --eta) it was made for")
+    U = a.n_inputs
+    w, A = claim_arrays(a, w_under, allowed)
     ranks_kind = "given"
     if rank is None:
         t0 = time.perf_counter()
@@ -248,6 +249,10 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
             v.detail += ", all UNSAT" if cond in answers else ""
         verdicts.append(v)
     pairs = np.flatnonzero(ev.allowed.reshape(-1)).astype(np.int64)
+    if value is not None:
+        verdicts += value_rows(a, system.noise_model, value,
+                               lambda x, q, u, why: _failure(system, x, u, None, why))
+        pairs = np.union1d(pairs, value_pairs(a, value))
     if z3:
         sample = z3_cells is not None
         if sample:
@@ -267,6 +272,39 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
                                 failure={"condition": "claim", "cell": None, "reason": reason}))
     return CheckReport(system.name, int(ev.w.sum()), int(ev.allowed.sum()), verdicts, ranks_kind,
                        stats)
+
+
+def claim_arrays(a, w_under: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(W̲, allowed) as bool arrays of the abstraction's shape, or exit 2 saying they are not
+    (SPEC §10: a certificate of another spec or η)."""
+    N, U = a.n_cells, a.n_inputs
+    w = np.asarray(w_under, dtype=bool)
+    A = np.asarray(allowed, dtype=bool)
+    if w.shape != (N,) or A.shape != (N, U):
+        raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
+                        f"{A.shape[1] if A.ndim == 2 else '?'} inputs, the spec has {N} cells "
+                        f"and {U} inputs", "check it against the spec (and --eta) it was made for")
+    return w, A
+
+
+def value_rows(a, noise, value: ValueClaim, describe) -> list[Verdict]:
+    """The verdicts of :func:`~.check_value.check_value` on step two's claim (SPEC §9):
+    ``V domain``, ``V step``, ``V reach`` (``V start`` on a product run)."""
+    out = []
+    for vv in check_value(a, noise, value, describe):
+        fl = None if vv.failure is None else {**vv.failure, "condition": vv.condition}
+        detail = vv.detail + ("" if vv.holds else f"; {vv.failing} failing state(s)")
+        out.append(Verdict(vv.condition, HOLDS if vv.holds else FAILS, detail, fl, vv.seconds,
+                           vv.failing))
+    return out
+
+
+def value_pairs(a, value: ValueClaim) -> np.ndarray:
+    """The pairs ``x·U + σ(x, q)`` step two's controller uses outside W̲ (flat, unique)."""
+    t = np.asarray(value.table, dtype=np.int64)
+    qs, xs = np.nonzero((t >= 0) & (t < a.n_inputs) & ~np.asarray(value.goal, bool)
+                        & np.asarray(a.valid, bool)[None, :])
+    return np.unique(xs.astype(np.int64) * a.n_inputs + t[qs, xs])
 
 
 def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Runner, progress,
@@ -318,5 +356,5 @@ def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Ru
 
 
 __all__ = ["check", "CheckReport", "Verdict", "Claim", "inline_runner", "describe_failure",
-           "prove_boxes",
+           "prove_boxes", "claim_arrays", "value_rows", "value_pairs", "ValueClaim",
            "HOLDS", "FAILS", "NOT_CERTIFIED", "SKIPPED"]

@@ -35,8 +35,10 @@ from ..abstraction.labels import labels_of_spec
 from ..errors import SpecError
 from ..model.automata.parity import ParityAutomaton
 from ..model.system import System
+from ..synthesis.explicit_product import resolution_table
 from .check import (FAILS, HOLDS, NOT_CERTIFIED, SKIPPED, CheckReport, Runner, Verdict,
-                    inline_runner, prove_boxes)
+                    claim_arrays, inline_runner, prove_boxes, value_pairs, value_rows)
+from .check_value import ValueClaim
 from .end_components import (CONDITIONS as EC_CONDITIONS, SINK, ProductVerdict, buchi_automaton,
                              check_buchi_by_end_components, check_product_controller)
 from .prove import DEFAULT_TIMEOUT
@@ -165,10 +167,7 @@ def _cells_row(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
                         "check it against the spec (and --eta) it was made for")
     delta = np.asarray(automaton.delta, dtype=np.int64)
     start = delta[automaton.init]                       # v → δ(q_init, v)
-    ok = np.ones(N, dtype=bool)
-    for val in np.flatnonzero(masks.any(axis=1)):
-        ok &= ~masks[val] | claimed[start[val]]
-    ok &= masks.any(axis=0)
+    ok = ~(_first_states(automaton, masks) & ~claimed).any(axis=0) & masks.any(axis=0)
     bad = np.flatnonzero(w & ~ok)
     v = Verdict("cells", HOLDS, f"{int(w.sum())} cells: every start state (x, δ(q_init, v)), "
                 "v ∈ Labels(x), in W_under_product")
@@ -236,7 +235,8 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
                   claim: ProductClaim,
                   *, abstraction: Abstraction | None = None, z3: bool = True,
                   timeout: float = DEFAULT_TIMEOUT, runner: Runner | None = None, progress=None,
-                  face_decider=None, allow_empty: bool = False, name: str = "") -> CheckReport:
+                  face_decider=None, allow_empty: bool = False, name: str = "",
+                  value: ValueClaim | None = None) -> CheckReport:
     """Check a product controller against the spec (the module docstring; SPEC §11).
 
     ``system`` is the spec on the run's grid (None: a finite abstraction, then given as
@@ -244,7 +244,9 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     decider the run used). ``label_map`` is the spec's ``[labels]``
     (:meth:`~satsynth.model.system.OmegaSpec.label_map`), from which the valuation masks of
     ``automaton.aps`` are computed exactly on the rebuilt abstraction. The caller exits 0 iff
-    the report is ``certified``."""
+    the report is ``certified``. ``value`` (step two on the product, SPEC §9 with §11: V, its
+    controller and W̲_product; its resolution table is filled in here from the labels) adds the
+    V rows (:func:`~.check.value_rows`) and its pairs to the z3 proofs."""
     stats: dict[str, Any] = {}
     t_all = time.perf_counter()
     a = _abstraction(system, abstraction, face_decider, stats)
@@ -281,12 +283,28 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     rows += _ec_rows(a, automaton, pv, inp)
     qs, xs = np.nonzero(claimed & (inp >= 0) & (inp < U) & np.asarray(a.valid, bool)[None, :])
     pairs = np.unique(xs.astype(np.int64) * U + inp[qs, xs])
+    if value is not None:
+        value.resolution = resolution_table(automaton, masks)
+        value.first = _first_states(automaton, masks)
+        rows += value_rows(a, system.noise_model if system is not None else None, value,
+                           lambda x, q, u, why: {**state_info(a, automaton, x, q),
+                                                 "input": u, "reason": why})
+        pairs = np.union1d(pairs, value_pairs(a, value))
     rows += _tail(system, a, pairs, int(claimed.sum()), z3=z3, timeout=timeout, runner=runner,
                   progress=progress, allow_empty=allow_empty, stats=stats)
     stats["seconds"] = round(time.perf_counter() - t_all, 3)
     return CheckReport(name or (system.name if system is not None else "abstraction"),
                        int(claimed.sum()), len(pairs), rows, "none", stats,
                        method="end-components", product=True)
+
+
+def _first_states(automaton: ParityAutomaton, masks: np.ndarray) -> np.ndarray:
+    """``first[q, x]``: ``q = δ(q_init, v)`` for some ``v ∈ Labels(x)`` (SPEC §11)."""
+    start = np.asarray(automaton.delta, dtype=np.int64)[automaton.init]
+    first = np.zeros((automaton.n_states, masks.shape[1]), dtype=bool)
+    for val in np.flatnonzero(masks.any(axis=1)).tolist():
+        first[start[val]] |= masks[val]
+    return first
 
 
 def check_buchi_end_components(system: System | None, w_under: np.ndarray, allowed: np.ndarray,
@@ -302,13 +320,8 @@ def check_buchi_end_components(system: System | None, w_under: np.ndarray, allow
     stats: dict[str, Any] = {}
     t_all = time.perf_counter()
     a = _abstraction(system, abstraction, face_decider, stats)
-    N, U = a.n_cells, a.n_inputs
-    w = np.asarray(w_under, dtype=bool)
-    A = np.asarray(allowed, dtype=bool)
-    if w.shape != (N,) or A.shape != (N, U):
-        raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
-                        f"{A.shape[1] if A.ndim == 2 else '?'} inputs, the spec has {N} cells "
-                        f"and {U} inputs", "check it against the spec (and --eta) it was made for")
+    U = a.n_inputs
+    w, A = claim_arrays(a, w_under, allowed)
     several = np.flatnonzero(A.sum(axis=1) > 1)
     if len(several):
         raise SpecError("--method", f"cell {int(several[0])} has {int(A[several[0]].sum())} "

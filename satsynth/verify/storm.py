@@ -215,16 +215,29 @@ def robust_values(m: ExplicitModel) -> np.ndarray:
 
 
 def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray,
-                 tolerance: float = 0.0) -> list[StormVerdict]:
+                 tolerance: float = 0.0, w_under: np.ndarray | None = None
+                 ) -> list[StormVerdict]:
     """``merged ≤ V ≤ δ-upper`` on every band state with V > 0 (``lower``/``upper``: the
-    ``merged``/``delta`` interval MDPs of the same band). ``V ≤ δ-upper`` (soundness) fails
-    beyond :data:`PRECISION`; ``merged ≤ V`` (quality) beyond :data:`PRECISION` plus the run's
-    ``tolerance``: V is satsynth's iterate stopped at a residual below it, so it may lie that far
-    below the fixed point."""
+    ``merged``/``delta`` interval MDPs of the same band; ``upper`` should be the run's
+    controller's, ``interval_mdp(..., controller=table)``, whose value V claims). ``V ≤
+    δ-upper`` (soundness) fails beyond :data:`PRECISION`; ``merged ≤ V`` (quality) beyond
+    :data:`PRECISION` plus the run's ``tolerance``: V is satsynth's iterate stopped at a
+    residual below it, so it may lie that far below the fixed point. With ``w_under``, a first
+    row says whether V > 0 only on the models' states and W̲ (a removed cell is no state)."""
     out = []
     cells = lower.cells[lower.cells >= 0]
     if not np.array_equal(cells, upper.cells[upper.cells >= 0]):
         raise SpecError("model", "the two references have different states", "rebuild them")
+    if w_under is not None:
+        off = np.asarray(v, float) > 0
+        off[cells] = False
+        off &= ~np.asarray(w_under, bool)
+        bad = np.flatnonzero(off)
+        out.append(StormVerdict("V > 0 only on the models' states and W_under",
+                                FAILS if len(bad) else HOLDS, int((np.asarray(v) > 0).sum()),
+                                len(bad), [{"cell": int(c), "V": float(v[c])}
+                                           for c in bad[:FIRST]],
+                                failing_cells=[int(c) for c in bad]))
     vv = np.asarray(v, float)[cells]
     on = np.flatnonzero(vv > 0)
     refs = {}
@@ -237,7 +250,8 @@ def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray,
         bad = on[diff > slack]
         bad = bad[np.argsort(-diff[diff > slack], kind="stable")]
         what = ("merged ≤ V (p_lo = 0 successors merged into the sink)" if name == "lower"
-                else f"V ≤ δ-upper (p_lo = 0 raised to δ = {upper.info.get('delta')})")
+                else f"V ≤ δ-upper (p_lo = 0 raised to δ = {upper.info.get('delta')}"
+                + (", the run's controller)" if upper.info.get("controlled") else ")"))
         first = []
         for s in bad[:FIRST]:
             d = m.describe(int(s))
