@@ -43,7 +43,7 @@ def test_runs_are_certified_by_storm(key, runs, capsys):
     assert rc == 0 and rep["verdict"] == "certified", out
     props = [p["property"] for p in rep["properties"]]
     assert props[:3] == list(storm.BUCHI_PROPERTIES)
-    assert len(props) == 3 + 3 * bool(extra) + 2 * (key == "spiral")
+    assert len(props) == 3 + 3 * bool(extra) + 3 * (key == "spiral")
     assert all(p["failing"] == 0 for p in rep["properties"])
 
 
@@ -236,8 +236,8 @@ def test_finite_probability_run(tmp_path, capsys):
     rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(tmp_path / "r"),
                                     "--storm", "--storm-exact", "--json"])
     rep = json.loads(out)
-    assert rc == 0 and rep["name"] == "three" and len(rep["properties"]) == 8, out
-    assert rep["properties"][6]["states"] == 1
+    assert rc == 0 and rep["name"] == "three" and len(rep["properties"]) == 9, out
+    assert rep["properties"][7]["states"] == 1
 
 
 def test_exported_references_are_checked_by_storm(runs, tmp_path, capsys):
@@ -263,3 +263,50 @@ def test_exported_references_are_checked_by_storm(runs, tmp_path, capsys):
     cells = [st["cell"] for st in side["states"] if st["name"] not in ("goal", "sink")]
     upper = np.array([res.get_value(s) for s in range(len(cells))])
     assert (v[cells] <= upper + 1e-6).all()
+
+
+def _storm_explicit(tra, lab, tmp_path):
+    """PRISM's explicit files in Storm's explicit dialect (``stormpy.build_model_from_explicit``
+    reads the same ``s a t p`` rows, but wants the model type ``mdp`` where PRISM has the
+    count line, no action names, and ``#DECLARATION … #END`` labels instead of PRISM's
+    ``0="init" …``): a mechanical rewrite, so that Storm checks the rows PRISM would read."""
+    import re
+    rows = tra.read_text().splitlines()
+    (tmp_path / "s.tra").write_text("\n".join(["mdp"] + [" ".join(r.split()[:4])
+                                                        for r in rows[1:]]) + "\n")
+    lines = lab.read_text().splitlines()
+    names = {int(k): v for k, v in re.findall(r'(\d+)="([^"]*)"', lines[0])}
+    out = ["#DECLARATION", " ".join(names[k] for k in sorted(names)), "#END"]
+    for ln in lines[1:]:
+        s, rest = ln.split(":")
+        out.append(s + " " + " ".join(names[int(i)] for i in rest.split()))
+    (tmp_path / "s.lab").write_text("\n".join(out) + "\n")
+    return stormpy.build_model_from_explicit(str(tmp_path / "s.tra"), str(tmp_path / "s.lab"))
+
+
+def test_prism_files_read_by_storm_agree_with_the_drn(tmp_path):
+    """PRISM itself is not installable here (no package in any index this project uses), so
+    Storm reads the exported .tra/.lab: on the correct closed loop and on the no-progress
+    mutant, the three properties hold on exactly the same states as on the DRN."""
+    from satsynth.formats import storm_files
+    s, r = example_run("robot")
+    a, c = r.abstraction, r.certificate
+    mut = _mutants(a, c)[1]
+    for good, w, A in ((True, c.w_under, c.allowed_inputs(a.n_inputs)),
+                       (False, mut[1], mut[2])):
+        m = closed_loop(a, w, A)
+        storm_files.write(m, tmp_path / "cl.drn", "drn")
+        storm_files.write(m, tmp_path / "cl", "prism")
+        drn = stormpy.build_model_from_drn(str(tmp_path / "cl.drn"))
+        exp = _storm_explicit(tmp_path / "cl.tra", tmp_path / "cl.lab", tmp_path)
+        assert (exp.nr_states, exp.nr_choices, exp.nr_transitions) == \
+            (m.n_states, m.n_choices, m.n_transitions)
+        truth = []
+        for text in storm.BUCHI_PROPERTIES:
+            prop = stormpy.parse_properties(text)[0]
+            got = [set(stormpy.model_checking(x, prop, only_initial_states=False)
+                       .get_truth_values_vector()) for x in (drn, exp)]
+            assert got[0] == got[1], text
+            truth.append(len({t for t in got[0] if m.cells[t] >= 0}))
+        n = int((m.cells >= 0).sum())
+        assert (min(truth) == n) == good, truth
