@@ -187,10 +187,10 @@ def test_drn_round_trip_of_a_product_run(runs, tmp_path, capsys):
 
 
 def test_bad_input_on_a_product_run(runs, capsys, tmp_path):
-    rc, _, err = run_cli(capsys, ["export", str(EXAMPLES / "robot-patrol.toml"), "--run",
-                                  str(runs / "robot-patrol"), "--what", "imdp",
+    rc, _, err = run_cli(capsys, ["export", str(EXAMPLES / "parity-three.toml"), "--run",
+                                  str(runs / "parity-three"), "--what", "imdp",
                                   "-o", str(tmp_path / "x.drn")])
-    one_error(rc, err, "--what", "product run")
+    one_error(rc, err, "--probability", "p_lo")     # a finite spec without bounds
     rc, _, err = run_cli(capsys, ["check", str(EXAMPLES / "robot-reach-avoid.toml"), "--run",
                                   str(runs / "robot-patrol"), "--storm"])
     one_error(rc, err, "--run")

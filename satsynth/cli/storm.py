@@ -24,7 +24,7 @@ from ..formats import manifest, storm_files
 from ..model.system import System
 from ..model.automata.parity import ParityAutomaton
 from ..synthesis.explicit_models import DEFAULT_DELTA, ExplicitModel, closed_loop, interval_mdp
-from ..synthesis.explicit_product import closed_loop_product
+from ..synthesis.explicit_product import closed_loop_product, first_states, interval_mdp_product
 from ..synthesis.product_run import labels_of
 from .common import face_decider, load_spec, print_verdict
 from .paths import check_output_file, distinct, spec_inputs
@@ -50,6 +50,9 @@ class RunModels:
     w_product: np.ndarray | None = None          # W̲_product [|Q|, cells]
     input_product: np.ndarray | None = None      # the controller with memory [|Q|, cells]
     v_table: np.ndarray | None = None            # step two's input per cell (−1: none)
+    l_product: np.ndarray | None = None          # L̄_product [|Q|, cells]
+    v_product: np.ndarray | None = None          # step two on the product: V [|Q|, cells]
+    v_product_table: np.ndarray | None = None    # and its controller (−1: none)
 
     def closed_loop(self) -> ExplicitModel:
         """The closed-loop MDP: on the product states for a product run, else on W̲'s cells."""
@@ -60,6 +63,26 @@ class RunModels:
                             "rerun `satsynth run`")
         return closed_loop_product(self.abstraction, self.automaton, self.masks,
                                    self.w_product, self.input_product)
+
+    def interval_mdp(self, mode: str, controlled: bool = False,
+                     claims: bool = False) -> ExplicitModel:
+        """Step two's interval MDP in ``mode`` (SPEC §9; on the product states for a product
+        run, SPEC §11); ``controlled``: only the run's step-two inputs; ``claims``: the cells
+        (product states) of L̄ where V > 0 are states too, so that their claim is checked."""
+        noise = self.system.noise_model if self.system is not None else None
+        if self.automaton is None:
+            l_over = self.l_over & ~(self.v_lower > 0) if claims and self.v_lower is not None \
+                else self.l_over
+            return interval_mdp(self.abstraction, self.w_under, l_over, noise, mode,
+                                DEFAULT_DELTA, controller=self.v_table if controlled else None)
+        if self.masks is None or self.w_product is None or self.l_product is None:
+            raise SpecError("--run", "a product run without its product arrays",
+                            "rerun `satsynth run`")
+        lp = self.l_product & ~(self.v_product > 0) if claims and self.v_product is not None \
+            else self.l_product
+        return interval_mdp_product(self.abstraction, self.automaton, self.masks,
+                                    self.w_product, lp, noise, mode, DEFAULT_DELTA,
+                                    controller=self.v_product_table if controlled else None)
 
 
 def load_run_models(args, need_v: bool = False) -> RunModels:
@@ -75,7 +98,7 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
         system or spec, face_decider=face_decider(system or spec, args))
     name = getattr(spec, "name", None) or run.manifest.get("spec", {}).get("name") or "model"
     if run.has("automaton.hoa"):
-        return _product_models(str(name), run, spec, a, time.perf_counter() - t0)
+        return _product_models(str(name), run, spec, a, time.perf_counter() - t0, need_v)
     cert, _, _ = run.certificate()
     sets = run.sets()
     w = np.asarray(cert.w_under, bool)
@@ -94,7 +117,8 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
                      v_table=table)
 
 
-def _product_models(name: str, run, spec, a: Abstraction, seconds: float) -> RunModels:
+def _product_models(name: str, run, spec, a: Abstraction, seconds: float,
+                    need_v: bool = False) -> RunModels:
     """A product run (SPEC §11): the automaton of ``automaton.hoa``, the spec's labels as
     valuation masks, W̲_product and ``input_product``."""
     omega = getattr(spec, "omega", None)
@@ -119,9 +143,15 @@ def _product_models(name: str, run, spec, a: Abstraction, seconds: float) -> Run
                         "give the spec the run was made from")
     masks = labels_of(a, omega).valuation_masks(aut.aps)
     w = np.asarray(sets["w_under"], bool)
-    return RunModels(name, a, getattr(run, "system", None), w,
-                     np.zeros((a.n_cells, a.n_inputs), bool), np.asarray(sets["l_over"], bool),
-                     None, 0.0, seconds, aut, masks, wp, np.asarray(inp, np.int64))
+    rm = RunModels(name, a, getattr(run, "system", None), w,
+                   np.zeros((a.n_cells, a.n_inputs), bool), np.asarray(sets["l_over"], bool),
+                   None, 0.0, seconds, aut, masks, wp, np.asarray(inp, np.int64),
+                   l_product=np.asarray(psets["l_over_product"], bool))
+    if need_v and run.has("probability.npz"):     # step two on the product (SPEC §9, §11)
+        p = run.probability()
+        rm.v_lower, rm.tolerance, rm.v_table = p.v_lower, float(p.tolerance), p.table
+        rm.v_product, rm.v_product_table = p.v_product, p.table_product
+    return rm
 
 
 def cmd_export_model(args) -> int:
@@ -143,15 +173,8 @@ def cmd_export_model(args) -> int:
         check_output_file(str(p), "-o", inputs)
     distinct([("-o", p) for p in outs])
     rm = load_run_models(args)
-    if rm.automaton is not None and args.what != "closed-loop":
-        raise SpecError("--what", f"{args.what} is not exported for a product run (SPEC §11 "
-                        "has no step two)", "use --what closed-loop")
     t0 = time.perf_counter()
-    if args.what == "closed-loop":
-        m = rm.closed_loop()
-    else:
-        noise = rm.system.noise_model if rm.system is not None else None
-        m = interval_mdp(rm.abstraction, rm.w_under, rm.l_over, noise, args.reference)
+    m = rm.closed_loop() if args.what == "closed-loop" else rm.interval_mdp(args.reference)
     t_build = time.perf_counter() - t0
     t0 = time.perf_counter()
     paths = storm_files.write(m, args.output, fmt, rm.name)
@@ -184,13 +207,14 @@ def cmd_check_storm(args) -> int:
     if rm.automaton is not None:
         stats.update({k: cl.info[k] for k in ("product_states", "reading_states")})
     if rm.v_lower is not None:
-        noise = rm.system.noise_model if rm.system is not None else None
-        # a cell of L̄ where V claims something is a state of both references too
-        l_over = rm.l_over & ~(rm.v_lower > 0)
-        lo = interval_mdp(rm.abstraction, rm.w_under, l_over, noise, "merged")
-        hi = interval_mdp(rm.abstraction, rm.w_under, l_over, noise, "delta", DEFAULT_DELTA,
-                          controller=rm.v_table)
-        verdicts += storm.check_values(lo, hi, rm.v_lower, rm.tolerance, rm.w_under)
+        # a cell (product state) of L̄ where V claims something is a state of both references
+        lo = rm.interval_mdp("merged", claims=True)
+        hi = rm.interval_mdp("delta", controlled=True, claims=True)
+        if rm.automaton is None:
+            verdicts += storm.check_values(lo, hi, rm.v_lower, rm.tolerance, rm.w_under)
+        else:
+            verdicts += storm.check_values(lo, hi, rm.v_product, rm.tolerance, rm.w_product,
+                                           rm.v_lower, first_states(rm.automaton, rm.masks))
         stats["imdp_states"] = lo.n_states
     stats["storm_seconds"] = round(time.perf_counter() - t0, 3)
     claim = rm.w_under if rm.automaton is None else rm.w_product

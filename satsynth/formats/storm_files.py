@@ -60,16 +60,20 @@ def _entry_texts(m: ExplicitModel, decimals: bool) -> list[str]:
 def _header(m: ExplicitModel, spec_name: str, comment: str) -> list[str]:
     product = "product_states" in m.info
     what = ("closed-loop MDP of a product run, nature as the scheduler and the resolver "
-            "(SPEC §10, §11)" if product else
+            "(SPEC §10, §11)" if product and m.kind == "closed-loop" else
             "closed-loop MDP, nature as the scheduler (SPEC §10)" if m.kind == "closed-loop"
-            else f"interval MDP of step two (SPEC §9), {m.info.get('mode', 'plain')} model")
+            else f"interval MDP of step two{' on the product' if product else ''} (SPEC §9"
+            f"{', §11' if product else ''}), {m.info.get('mode', 'plain')} model"
+            + (", the run's controller" if m.info.get("controlled") else ""))
     lines = [f"{comment} satsynth {what}: {spec_name}",
              f"{comment} {m.n_states} states, {m.n_choices} choices, {m.n_transitions} "
              "transitions; state names → cells:"]
     if product:
         lines.insert(2, f"{comment} {m.info['product_states']} product states (cell, automaton "
-                     f"state), {m.info['reading_states']} reading states; the parity "
-                     f"condition: {m.info['parity_ltl']}")
+                     f"state), {m.info['reading_states']} reading states"
+                     + (f"; the parity condition: {m.info['parity_ltl']}"
+                        if "parity_ltl" in m.info else
+                        "; a reading state's action: nature picks the resolution"))
     lines += [f"{comment}   {s} = {name}" for s, name in enumerate(m.names)]
     return lines
 

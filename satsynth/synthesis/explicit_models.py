@@ -173,9 +173,12 @@ def edges_by_pair(rel, pairs: np.ndarray) -> list[np.ndarray]:
     return _grouped(pe, ce, pairs)
 
 
-def _finish(kind, space: StateSpace, extra: list[str], special_labels: dict[str, int],
+def finish_model(kind, space: StateSpace, extra: list[str], special_labels: dict[str, int],
             rows_of: list[list], labels: dict[str, np.ndarray], exact: bool,
             actions: list[str], info: dict) -> ExplicitModel:
+    """The :class:`ExplicitModel` of per-state rows ``rows_of`` (``(targets, a, b)``: exact
+    ``num/den`` if ``exact``, else interval bounds) on ``space``'s states, then the special
+    states ``extra`` (labelled by ``special_labels``)."""
     S = space.n + len(extra)
     groups = np.zeros(S + 1, dtype=np.int64)
     row_ptr = [0]
@@ -292,8 +295,9 @@ def closed_loop(a: Abstraction, w_under: np.ndarray, allowed: np.ndarray,
         raise InternalError("closed loop: a state without an action, or unnamed actions")
     labels = {"target": np.asarray(a.b_under, bool)[space.cells], "init": np.ones(n, bool)}
     labels.update(space.extra_labels())
-    return _finish("closed-loop", space, ["sink", "leaveW"], {"sink": sink, "leaveW": leave},
-                   rows_of, labels, True, actions, {"target_set": "B_under"})
+    return finish_model("closed-loop", space, ["sink", "leaveW"],
+                        {"sink": sink, "leaveW": leave}, rows_of, labels, True, actions,
+                        {"target_set": "B_under"})
 
 
 def _sum_rows(row: np.ndarray, x: np.ndarray, R: int, up: bool) -> np.ndarray:
@@ -302,6 +306,31 @@ def _sum_rows(row: np.ndarray, x: np.ndarray, R: int, up: bool) -> np.ndarray:
     cnt = np.bincount(row, minlength=R)
     slack = out * (cnt + 1) * _EPS
     return np.minimum(out + slack, 1.0) if up else np.maximum(out - slack, 0.0)
+
+
+def controller_rows(n: int, U: int, controller: np.ndarray | None) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """(state, input) of every row of an interval MDP on ``n`` states: every input of every
+    state, or only ``controller[s]`` (−1: the state gets no row)."""
+    if controller is None:
+        return np.repeat(np.arange(n), U), np.tile(np.arange(U), n)
+    ctl = np.asarray(controller, np.int64)
+    src = np.flatnonzero(ctl >= 0)
+    return src, ctl[src]
+
+
+def band_edges(a: Abstraction, cells: np.ndarray, src: np.ndarray, uin: np.ndarray,
+               noise: NoiseModel | None) -> tuple[np.ndarray, ...]:
+    """The edges ``(row, cell, p_lo, p_hi)`` of the rows ``(cells[src], uin)`` (SPEC §9's
+    bounds, :func:`~satsynth.abstraction.probability.pair_edges`), and per row the bounds of
+    the mass that leaves the working box."""
+    chunk_iter, out_lo, out_hi = pair_edges(a, cells[src] * a.n_inputs + uin, noise)
+    chunks = list(chunk_iter)
+    cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
+    row: np.ndarray = cat([c[0] for c in chunks], np.int64)
+    cell_e: np.ndarray = cat([c[1] for c in chunks], np.int64)
+    lo, hi = cat([c[2] for c in chunks], float), cat([c[3] for c in chunks], float)
+    return row, cell_e, lo, hi, np.asarray(out_lo, float), np.asarray(out_hi, float)
 
 
 def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
@@ -316,29 +345,36 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
     run's own controller, whose value V must not exceed."""
     if mode not in ("plain", "merged", "delta"):
         raise InternalError(f"interval_mdp: unknown mode {mode!r}")
-    U = a.n_inputs
     w = np.asarray(w_under, bool)
     band = np.asarray(a.valid, bool) & ~w & ~np.asarray(l_over, bool)
     space = StateSpace(a, np.flatnonzero(band).astype(np.int64), band)
     n = space.n
     goal, sink = n, n + 1
-    if controller is None:
-        src, uin = np.repeat(np.arange(n), U), np.tile(np.arange(U), n)
-    else:
-        ctl = np.asarray(controller, np.int64)[space.cells]
-        src = np.flatnonzero(ctl >= 0)
-        uin = ctl[src]
-    pairs = space.cells[src] * U + uin
-    R = len(pairs)
-    chunk_iter, out_lo, out_hi = pair_edges(a, pairs, noise)
-    chunks = list(chunk_iter)
-    cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
-    row: np.ndarray = cat([c[0] for c in chunks], np.int64)
-    cell_e: np.ndarray = cat([c[1] for c in chunks], np.int64)
-    lo, hi = cat([c[2] for c in chunks], float), cat([c[3] for c in chunks], float)
+    src, uin = controller_rows(n, a.n_inputs, None if controller is None else
+                               np.asarray(controller)[space.cells])
+    row, cell_e, lo, hi, out_lo, out_hi = band_edges(a, space.cells, src, uin, noise)
     tgt = space.successor_states(src[row], cell_e, LEAVE_CODE)
     tgt = np.where(tgt == LEAVE_CODE, np.where(w[cell_e], goal, sink), tgt)
     tgt = np.where(tgt == SINK_CODE, sink, tgt)
+    rows_of, actions = interval_rows(n + 2, goal, sink, src, uin, row, tgt, lo, hi, out_lo,
+                                     out_hi, mode, delta)
+    labels = {"init": np.ones(n, bool)}
+    return finish_model("imdp", space, ["goal", "sink"], {"goal": goal, "sink": sink},
+                        rows_of, labels, False, actions,
+                        {"mode": mode, "delta": delta if mode == "delta" else None,
+                         "controlled": controller is not None})
+
+
+def interval_rows(S: int, goal: int, sink: int, src: np.ndarray, uin: np.ndarray,
+                  row: np.ndarray, tgt: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  out_lo: np.ndarray, out_hi: np.ndarray, mode: str, delta: float,
+                  extra: dict[int, list] | None = None) -> tuple[list[list], list[str]]:
+    """Per state of ``S`` its rows ``(targets, lo, hi)`` and the action names, from the edges
+    ``(row, tgt, lo, hi)`` of the rows ``(src, uin)`` and their φ mass ``out_lo/out_hi``
+    (module docstring: goal and sink aggregated per row, ``mode``'s reference applied).
+    ``extra[s]``: rows ``(targets, lo, hi, name)`` given whole (a product's reading states); a
+    state left without a row becomes absorbing."""
+    R = len(src)
     # the sink's own interval enters as one more edge per row
     row = np.concatenate([row, np.arange(R)])
     tgt = np.concatenate([tgt, np.full(R, sink)])
@@ -347,10 +383,10 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
     row, tgt, lo, hi = row[present], tgt[present], lo[present], hi[present]
     if mode == "merged":   # a successor with lower bound 0 becomes the sink (value 0)
         tgt = np.where(lo > 0, tgt, sink)
-    agg = tgt >= n     # goal and sink: aggregated per row
+    agg = (tgt == goal) | (tgt == sink)     # aggregated per row
     keep_rows, keep_t = row[~agg], tgt[~agg]
     keep_lo, keep_hi = lo[~agg], hi[~agg]
-    rows_of: list[list] = [[] for _ in range(n + 2)]
+    rows_of: list[list] = [[] for _ in range(S)]
     per_row: list[list] = [[] for _ in range(R)]
     for r, t, x, y in zip(keep_rows.tolist(), keep_t.tolist(), keep_lo.tolist(),
                           keep_hi.tolist()):
@@ -371,7 +407,7 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
             s_lo = np.maximum(s_lo, np.clip(np.minimum(m_star, delta), 5e-324, None))
         for r in np.flatnonzero(has):
             per_row[r].append((special, float(s_lo[r]), float(s_hi[r])))
-    acts: list[list[str]] = [[] for _ in range(n + 2)]
+    acts: list[list[str]] = [[] for _ in range(S)]
     for r in range(R):
         entries = sorted(per_row[r])
         if not entries:
@@ -386,15 +422,18 @@ def interval_mdp(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
             raise InternalError(f"interval MDP: lower bounds over 1 in row {r} (δ = {delta})")
         rows_of[int(src[r])].append((t, x, y))
         acts[int(src[r])].append(f"u{int(uin[r])}")
-    for s in range(n + 2):     # goal, sink, and a state the controller gives no input
+    for s, rows in (extra or {}).items():
+        for t, x, y, name in rows:
+            rows_of[s].append((np.asarray(t, np.int64), np.asarray(x, float),
+                               np.asarray(y, float)))
+            acts[s].append(name)
+    for s in range(S):     # goal, sink, and a state the controller gives no input
         if not rows_of[s]:
             rows_of[s].append((np.array([s]), np.ones(1), np.ones(1)))
-            acts[s].append("stay" if s >= n else "none")
-    actions = [x for xs in acts for x in xs]
-    labels = {"init": np.ones(n, bool)}
-    return _finish("imdp", space, ["goal", "sink"], {"goal": goal, "sink": sink}, rows_of,
-                   labels, False, actions, {"mode": mode, "delta": delta if mode == "delta"
-                                            else None, "controlled": controller is not None})
+            acts[s].append("stay" if s in (goal, sink) else "none")
+    return rows_of, [x for xs in acts for x in xs]
 
 
-__all__ = ["StateSpace", "ExplicitModel", "closed_loop", "edges_by_pair", "nature_actions", "interval_mdp", "DEFAULT_DELTA"]
+__all__ = ["StateSpace", "ExplicitModel", "closed_loop", "edges_by_pair", "nature_actions",
+           "interval_mdp", "interval_rows", "band_edges", "controller_rows", "finish_model",
+           "DEFAULT_DELTA"]

@@ -41,7 +41,10 @@ import numpy as np
 from ..abstraction.core import Abstraction
 from ..errors import SpecError
 from ..model.automata.parity import ParityAutomaton
-from .explicit_models import ExplicitModel, StateSpace, edges_by_pair, nature_actions
+from ..model.noise import NoiseModel
+from .explicit_models import (DEFAULT_DELTA, ExplicitModel, StateSpace, band_edges,
+                              controller_rows, edges_by_pair, finish_model, interval_rows,
+                              nature_actions)
 
 
 @dataclass
@@ -100,6 +103,17 @@ def resolution_table(automaton: ParityAutomaton, masks: np.ndarray) -> np.ndarra
         for q in range(Q):
             R[q, automaton.step(q, v)] |= m[v]
     return R
+
+
+def first_states(automaton: ParityAutomaton, masks: np.ndarray) -> np.ndarray:
+    """``first[q, x]``: ``q = δ(q_init, v)`` for some ``v ∈ Labels(x)`` — the states a
+    trajectory from cell x may start in (SPEC §11, "Cells")."""
+    m = np.asarray(masks, dtype=bool)
+    start = np.asarray(automaton.delta, dtype=np.int64)[automaton.init]
+    first = np.zeros((automaton.n_states, m.shape[1]), dtype=bool)
+    for val in np.flatnonzero(m.any(axis=1)).tolist():
+        first[start[val]] |= m[val]
+    return first
 
 
 def closed_loop_product(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
@@ -229,5 +243,90 @@ def _assemble(space: ProductSpace, extra: list[str], rows_of: list[list],
                          actions=actions, space=space, info={"target_set": None, **info})
 
 
-__all__ = ["ProductSpace", "closed_loop_product", "even_priorities", "parity_ltl",
-           "resolution_table"]
+def interval_mdp_product(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
+                         w_product: np.ndarray, l_product: np.ndarray,
+                         noise: NoiseModel | None, mode: str = "plain",
+                         delta: float = DEFAULT_DELTA,
+                         controller: np.ndarray | None = None) -> ExplicitModel:
+    """The interval MDP of step two on the product (SPEC §9 with §11; docs/method.md §8): the
+    model :func:`~.explicit_models.interval_mdp` builds, on the product states ``(x, q)`` of
+    the band (valid, outside W̲_product ∪ L̄_product; cell-major), inputs as actions (or only
+    ``controller[q, x]``, −1: absorbing).
+
+    From ``(x, q)`` under u the next cell is j with probability in ``[p_lo, p_hi]``; then the
+    label is read: ``(j, q')`` for the one ``q' ∈ R(q, j)``, or, when the resolutions lead to
+    different states, the *reading* state ``L(j, q)``, whose one action goes to every
+    resolution's state with the interval ``[0, 1]`` — nature, which picks the kernel, picks
+    the resolution too, so the robust value there is the minimum over the resolutions, as SPEC
+    §11 wants. ``(j, q')`` in W̲_product is ``goal``; φ, removed cells and every other state
+    are ``sink``. The references: ``"merged"`` sends a reading state to the sink (value 0, a
+    lower bound on the minimum); ``"delta"`` gives its resolutions ``[δ, 1]`` (nature has fewer
+    choices: an upper bound)."""
+    if mode not in ("plain", "merged", "delta"):
+        raise SpecError("--reference", f"unknown reference {mode!r}", "plain, merged or delta")
+    N, U, Q = a.n_cells, a.n_inputs, automaton.n_states
+    valid = np.asarray(a.valid, dtype=bool)
+    wp = np.asarray(w_product, dtype=bool)
+    band = valid[None, :] & ~wp & ~np.asarray(l_product, dtype=bool)
+    sidx = np.flatnonzero(band.T.reshape(-1))             # x·Q + q
+    xs, qs = sidx // Q, sidx % Q
+    n = len(sidx)
+    state_of = np.full(N * Q, -1, dtype=np.int64)
+    state_of[sidx] = np.arange(n)
+    R = resolution_table(automaton, np.asarray(masks, dtype=bool))
+    src, uin = controller_rows(n, U, None if controller is None else
+                               np.asarray(controller, np.int64)[qs, xs])
+    row, cell_e, lo, hi, out_lo, out_hi = band_edges(a, xs, src, uin, noise)
+    GOAL, SINK = -1, -2
+    keys, back = np.unique(qs[src[row]] * N + cell_e, return_inverse=True)
+    reading: dict[tuple[int, int], list[int]] = {}         # (j, q) → target codes
+    code = np.zeros(len(keys), dtype=np.int64)
+    for k, key in enumerate(keys.tolist()):
+        q, j = divmod(key, N)
+        if not valid[j]:
+            code[k] = SINK
+            continue
+        ts = sorted({GOAL if wp[q2, j] else (int(state_of[j * Q + q2]) if
+                                              state_of[j * Q + q2] >= 0 else SINK)
+                     for q2 in np.flatnonzero(R[q, :, j]).tolist()})
+        if not ts:
+            raise SpecError("labels", f"cell {j} carries no valuation",
+                            "every state cell has a label (SPEC §11)")
+        if len(ts) == 1:
+            code[k] = ts[0]
+        else:
+            code[k] = -3 - len(reading)
+            reading[(j, q)] = ts
+    n_read = len(reading)
+    goal, sink = n + n_read, n + n_read + 1
+
+    def sid(c: int) -> int:
+        return goal if c == GOAL else sink if c == SINK else n + (-3 - c) if c <= -3 else c
+    tgt = np.array([sid(int(c)) for c in code.tolist()], dtype=np.int64)[back] \
+        if len(row) else np.zeros(0, np.int64)
+    extra: dict[int, list] = {}
+    for i, ts in enumerate(reading.values()):
+        t = [sid(c) for c in ts]
+        if mode == "merged":
+            extra[n + i] = [([sink], [1.0], [1.0], "resolve")]
+        else:
+            low = delta if mode == "delta" else 0.0
+            extra[n + i] = [(t, [low] * len(t), [1.0] * len(t), "resolve")]
+    rows_of, actions = interval_rows(n + n_read + 2, goal, sink, src, uin, row, tgt, lo, hi,
+                                     out_lo, out_hi, mode, delta, extra)
+    r_cells = np.array([j for j, _ in reading], dtype=np.int64)
+    r_qs = np.array([q for _, q in reading], dtype=np.int64)
+    space = ProductSpace(a, np.r_[xs, r_cells].astype(np.int64), valid,
+                         np.r_[qs, r_qs].astype(np.int64), automaton, n)
+    labels = {"init": np.r_[np.ones(n, bool), np.zeros(n_read, bool)],
+              "reading": np.r_[np.zeros(n, bool), np.ones(n_read, bool)]}
+    return finish_model("imdp", space, ["goal", "sink"], {"goal": goal, "sink": sink},
+                        rows_of, labels, False, actions,
+                        {"mode": mode, "delta": delta if mode == "delta" else None,
+                         "controlled": controller is not None, "product_states": n,
+                         "reading_states": n_read})
+
+
+__all__ = ["ProductSpace", "closed_loop_product", "even_priorities", "first_states",
+           "interval_mdp_product",
+           "parity_ltl", "resolution_table"]

@@ -35,7 +35,7 @@ from ..abstraction.labels import labels_of_spec
 from ..errors import SpecError
 from ..model.automata.parity import ParityAutomaton
 from ..model.system import System
-from ..synthesis.explicit_product import resolution_table
+from ..synthesis.explicit_product import first_states, resolution_table
 from .check import (FAILS, HOLDS, NOT_CERTIFIED, SKIPPED, CheckReport, Runner, Verdict,
                     claim_arrays, inline_runner, prove_boxes, value_pairs, value_rows)
 from .check_value import ValueClaim
@@ -167,7 +167,7 @@ def _cells_row(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
                         "check it against the spec (and --eta) it was made for")
     delta = np.asarray(automaton.delta, dtype=np.int64)
     start = delta[automaton.init]                       # v → δ(q_init, v)
-    ok = ~(_first_states(automaton, masks) & ~claimed).any(axis=0) & masks.any(axis=0)
+    ok = ~(first_states(automaton, masks) & ~claimed).any(axis=0) & masks.any(axis=0)
     bad = np.flatnonzero(w & ~ok)
     v = Verdict("cells", HOLDS, f"{int(w.sum())} cells: every start state (x, δ(q_init, v)), "
                 "v ∈ Labels(x), in W_under_product")
@@ -285,7 +285,7 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     pairs = np.unique(xs.astype(np.int64) * U + inp[qs, xs])
     if value is not None:
         value.resolution = resolution_table(automaton, masks)
-        value.first = _first_states(automaton, masks)
+        value.first = first_states(automaton, masks)
         rows += value_rows(a, system.noise_model if system is not None else None, value,
                            lambda x, q, u, why: {**state_info(a, automaton, x, q),
                                                  "input": u, "reason": why})
@@ -296,15 +296,6 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     return CheckReport(name or (system.name if system is not None else "abstraction"),
                        int(claimed.sum()), len(pairs), rows, "none", stats,
                        method="end-components", product=True)
-
-
-def _first_states(automaton: ParityAutomaton, masks: np.ndarray) -> np.ndarray:
-    """``first[q, x]``: ``q = δ(q_init, v)`` for some ``v ∈ Labels(x)`` (SPEC §11)."""
-    start = np.asarray(automaton.delta, dtype=np.int64)[automaton.init]
-    first = np.zeros((automaton.n_states, masks.shape[1]), dtype=bool)
-    for val in np.flatnonzero(masks.any(axis=1)).tolist():
-        first[start[val]] |= masks[val]
-    return first
 
 
 def check_buchi_end_components(system: System | None, w_under: np.ndarray, allowed: np.ndarray,

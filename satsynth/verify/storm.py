@@ -214,37 +214,52 @@ def robust_values(m: ExplicitModel) -> np.ndarray:
     return np.array([res.get_value(s) for s in range(m.n_states)], dtype=float)
 
 
+def _claimed(m: ExplicitModel) -> tuple[int, np.ndarray, np.ndarray]:
+    """(n, cells, qs) of the first n states of an interval MDP, the band's (label ``init``;
+    ``qs`` all 0 off a product)."""
+    n = int(np.asarray(m.labels["init"]).sum())
+    cells = np.asarray(m.cells[:n], np.int64)
+    qs = np.asarray(getattr(m.space, "qs", np.zeros(len(m.cells), np.int64))[:n], np.int64)
+    return n, cells, qs
+
+
 def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray,
-                 tolerance: float = 0.0, w_under: np.ndarray | None = None
+                 tolerance: float = 0.0, goal: np.ndarray | None = None,
+                 v_start: np.ndarray | None = None, first: np.ndarray | None = None
                  ) -> list[StormVerdict]:
     """``merged ≤ V ≤ δ-upper`` on every band state with V > 0 (``lower``/``upper``: the
     ``merged``/``delta`` interval MDPs of the same band; ``upper`` should be the run's
-    controller's, ``interval_mdp(..., controller=table)``, whose value V claims). ``V ≤
-    δ-upper`` (soundness) fails beyond :data:`PRECISION`; ``merged ≤ V`` (quality) beyond
-    :data:`PRECISION` plus the run's ``tolerance``: V is satsynth's iterate stopped at a
-    residual below it, so it may lie that far below the fixed point. With ``w_under``, a first
-    row says whether V > 0 only on the models' states and W̲ (a removed cell is no state)."""
+    controller's, ``interval_mdp(..., controller=table)``, whose value V claims). ``v`` is V per
+    cell (``[cells]``) or, on a product (:func:`~satsynth.synthesis.explicit_product.
+    interval_mdp_product`), per product state (``[|Q|, cells]``). ``V ≤ δ-upper`` (soundness)
+    fails beyond :data:`PRECISION`; ``merged ≤ V`` (quality) beyond :data:`PRECISION` plus the
+    run's ``tolerance``: V is satsynth's iterate stopped at a residual below it, so it may lie
+    that far below the fixed point. With ``goal`` (W̲, W̲_product), a first row says whether
+    V > 0 only on the models' states and W̲ (a removed cell is no state); with ``v_start`` and
+    ``first`` (a product run: the bound per cell from the start, and ``first[q, x]``: q =
+    δ(q_init, v), v ∈ Labels(x)), a last row checks it against the upper reference of every
+    first state (1 on W̲_product, 0 off the model)."""
     out = []
-    cells = lower.cells[lower.cells >= 0]
-    if not np.array_equal(cells, upper.cells[upper.cells >= 0]):
+    n, cells, qs = _claimed(lower)
+    if _claimed(upper)[0] != n or lower.names[:n] != upper.names[:n]:
         raise SpecError("model", "the two references have different states", "rebuild them")
-    if w_under is not None:
-        off = np.asarray(v, float) > 0
-        off[cells] = False
-        off &= ~np.asarray(w_under, bool)
-        bad = np.flatnonzero(off)
+    v2 = np.asarray(v, float).reshape(-1, np.asarray(v).shape[-1])
+    if goal is not None:
+        off = v2 > 0
+        off[qs, cells] = False
+        off &= ~np.asarray(goal, bool).reshape(v2.shape)
+        bq, bx = np.nonzero(off)
         out.append(StormVerdict("V > 0 only on the models' states and W_under",
-                                FAILS if len(bad) else HOLDS, int((np.asarray(v) > 0).sum()),
-                                len(bad), [{"cell": int(c), "V": float(v[c])}
-                                           for c in bad[:FIRST]],
-                                failing_cells=[int(c) for c in bad]))
-    vv = np.asarray(v, float)[cells]
+                                FAILS if len(bx) else HOLDS, int((v2 > 0).sum()), len(bx),
+                                [{"cell": int(x), **({"q": int(q)} if v2.shape[0] > 1 else {}),
+                                  "V": float(v2[q, x])} for q, x in zip(bq[:FIRST], bx[:FIRST])],
+                                failing_cells=[int(c) for c in bx]))
+    vv = v2[qs, cells]
     on = np.flatnonzero(vv > 0)
-    refs = {}
+    ref = np.zeros(0)
     for name, m, sign in (("lower", lower, 1), ("upper", upper, -1)):
         t = time.perf_counter()
-        ref = robust_values(m)[: len(cells)]
-        refs[name] = ref
+        ref = robust_values(m)[:n]
         slack = PRECISION + (tolerance if name == "lower" else 0.0)
         diff = sign * (ref[on] - vv[on])     # > slack: a failure
         bad = on[diff > slack]
@@ -252,18 +267,37 @@ def check_values(lower: ExplicitModel, upper: ExplicitModel, v: np.ndarray,
         what = ("merged ≤ V (p_lo = 0 successors merged into the sink)" if name == "lower"
                 else f"V ≤ δ-upper (p_lo = 0 raised to δ = {upper.info.get('delta')}"
                 + (", the run's controller)" if upper.info.get("controlled") else ")"))
-        first = []
+        first_ = []
         for s in bad[:FIRST]:
             d = m.describe(int(s))
             d.update({"V": float(vv[s]), name: float(ref[s])})
-            first.append(d)
-        out.append(StormVerdict(what, FAILS if len(bad) else HOLDS, len(on), len(bad), first,
+            first_.append(d)
+        out.append(StormVerdict(what, FAILS if len(bad) else HOLDS, len(on), len(bad), first_,
                                 time.perf_counter() - t, f"(beyond {slack:g}: Storm's precision "
                                 f"{PRECISION:g}, absolute, robust value iteration"
                                 + (f", plus V's tolerance {tolerance:g})" if name == "lower"
                                    else ")"),
                                 [int(c) for c in m.cells[bad]]))
+    if v_start is not None and first is not None and goal is not None:
+        out.append(_start_row(v_start, first, np.asarray(goal, bool), ref, qs, cells))
     return out
+
+
+def _start_row(v_start: np.ndarray, first: np.ndarray, goal: np.ndarray, upper: np.ndarray,
+               qs: np.ndarray, cells: np.ndarray) -> StormVerdict:
+    """The bound per cell from the start ≤ the δ-upper value of every first state."""
+    val = goal.astype(float)
+    val[qs, cells] = upper
+    worst = np.where(first, val, np.inf).min(axis=0)
+    worst = np.where(first.any(axis=0), worst, 0.0)
+    vs = np.asarray(v_start, float)
+    on = np.flatnonzero(vs > 0)
+    bad = on[vs[on] > worst[on] + PRECISION]
+    return StormVerdict("V from the start ≤ δ-upper of every first state (x, δ(q_init, v))",
+                        FAILS if len(bad) else HOLDS, len(on), len(bad),
+                        [{"cell": int(x), "V": float(vs[x]), "upper": float(worst[x])}
+                         for x in bad[:FIRST]], failing_cells=[int(x) for x in bad],
+                        detail=f"(beyond {PRECISION:g})")
 
 
 __all__ = ["stormpy_module", "build", "check_closed_loop", "check_product_closed_loop",
