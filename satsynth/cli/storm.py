@@ -212,6 +212,9 @@ def cmd_check_storm(args) -> int:
         hi = rm.interval_mdp("delta", controlled=True, claims=True)
         if rm.automaton is None:
             verdicts += storm.check_values(lo, hi, rm.v_lower, rm.tolerance, rm.w_under)
+        elif rm.v_product is None or rm.masks is None:
+            raise SpecError("--run", "a product run's probability.npz without product values",
+                            "rerun `satsynth run SPEC --probability`")
         else:
             verdicts += storm.check_values(lo, hi, rm.v_product, rm.tolerance, rm.w_product,
                                            rm.v_lower, first_states(rm.automaton, rm.masks))
