@@ -6,6 +6,7 @@ no path reaches W̲), an input whose every successor is worth 0 — is refused b
 mutated cell."""
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 from dataclasses import replace
@@ -21,6 +22,8 @@ from satsynth.verify.check_value import ValueClaim, check_value, exact_ints
 from support import EXAMPLES, load_example, reseal, run_cli
 
 SPIRAL = EXAMPLES / "spiral.toml"
+#: the Storm half of each test runs where stormpy is installed (CI installs it: .ci/run)
+STORM = importlib.util.find_spec("stormpy") is not None
 
 
 @pytest.fixture(scope="module")
@@ -46,19 +49,25 @@ def _mutant(d, tmp_path, name, p):
 
 
 def _both(capsys, m):
-    """(check's JSON, check --storm's JSON), each command's exit code asserted to be 1."""
+    """(check's JSON, check --storm's JSON or None without stormpy), each command's exit code
+    asserted to be 1."""
     rc, out, err = run_cli(capsys, ["check", str(SPIRAL), "--run", str(m), "--no-z3", "--json",
                                     "-q", "--checkpoint", str(m.parent / f"{m.name}.jsonl")])
     assert out.startswith("{"), err
     own = json.loads(out)
     assert rc == 1 and own["verdict"] == "refuted", out
+    if not STORM:
+        return own, None
     rc, out, err = run_cli(capsys, ["check", str(SPIRAL), "--run", str(m), "--storm", "--json"])
     st = json.loads(out)
     assert rc == 1 and st["verdict"] == "refuted", out
     return own, st
 
 
-def _storm_failing(st) -> dict:
+def _storm_failing(st) -> dict | None:
+    """Storm's failing properties and their cells (None: no stormpy, nothing to compare)."""
+    if st is None:
+        return None
     return {p["property"]: p["failing_cells"] for p in st["properties"] if p["failing"]}
 
 
@@ -74,8 +83,10 @@ def test_the_true_v_is_accepted_by_both(spiral, capsys):
     for cond in ("V domain", "V step", "V reach"):
         assert rows[cond]["status"] == "holds" and rows[cond]["failing"] == 0, rows[cond]
         assert rows[cond]["detail"].startswith(f"{band} state(s)")
-    rc, out, err = run_cli(capsys, ["check", str(SPIRAL), "--run", str(d), "--storm", "--json"])
-    assert rc == 0 and json.loads(out)["verdict"] == "certified", out
+    if STORM:
+        rc, out, err = run_cli(capsys, ["check", str(SPIRAL), "--run", str(d), "--storm",
+                                        "--json"])
+        assert rc == 0 and json.loads(out)["verdict"] == "certified", out
 
 
 def test_a_raised_v_is_refused_by_both(spiral, tmp_path, capsys):
@@ -112,7 +123,8 @@ def test_v_on_a_cell_without_a_path_is_refused_by_both(spiral, tmp_path, capsys)
            if c["status"] == "fails"}
     assert bad == {"V step": y, "V reach": y}, bad
     fails = _storm_failing(st)
-    assert list(fails.values()) == [[y]] and "V ≤ δ-upper" in next(iter(fails)), fails
+    assert fails is None or (list(fails.values()) == [[y]]
+                             and "V ≤ δ-upper" in next(iter(fails))), fails
 
 
 def test_a_wrong_input_is_refused_by_both(spiral, tmp_path, capsys):
@@ -138,7 +150,7 @@ def test_a_wrong_input_is_refused_by_both(spiral, tmp_path, capsys):
     assert bad["V step"]["cell"] == x and bad["V step"]["input"] == u, bad
     assert bad["V reach"]["cell"] == x, bad
     fails = _storm_failing(st)
-    assert len(fails) == 1 and x in next(iter(fails.values())), fails
+    assert fails is None or (len(fails) == 1 and x in next(iter(fails.values()))), fails
 
 
 def test_exact_integers_and_a_hand_made_imdp():
