@@ -187,3 +187,14 @@ def test_exact_integers_and_a_hand_made_imdp():
     assert verdicts(below) == {"V domain": True, "V step": True, "V reach": True}
     assert verdicts(float(np.nextafter(below, 1.0)))["V step"] is False
     assert verdicts(0.0) == {"V domain": True, "V step": True, "V reach": True}
+
+
+def test_a_step_two_input_outside_the_inputs_is_refused(spiral):
+    """The controlled reference refuses an input index it would read as another cell's pair."""
+    from satsynth.errors import SpecError
+    from satsynth.synthesis.explicit_models import interval_mdp
+    d, s, a, p, sets = spiral
+    t = p.table.copy()
+    t[int(np.flatnonzero(t >= 0)[0])] = a.n_inputs
+    with pytest.raises(SpecError, match="step-two input outside"):
+        interval_mdp(a, sets["w_under"], sets["l_over"], s.noise_model, "delta", controller=t)

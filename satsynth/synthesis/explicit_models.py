@@ -315,6 +315,9 @@ def controller_rows(n: int, U: int, controller: np.ndarray | None) -> tuple[np.n
     if controller is None:
         return np.repeat(np.arange(n), U), np.tile(np.arange(U), n)
     ctl = np.asarray(controller, np.int64)
+    if len(ctl) and (int(ctl.max()) >= U or int(ctl.min()) < -1):
+        raise SpecError("probability.npz", f"a step-two input outside -1..{U - 1}",
+                        "give the run's own probability.npz")
     src = np.flatnonzero(ctl >= 0)
     return src, ctl[src]
 
