@@ -86,6 +86,15 @@ def _state_text(a: Abstraction, automaton: ParityAutomaton, s: tuple[int, int]) 
     return f"(cell {x}{' ' + where if where else ''}, q {i.get('automaton_state_name', q)})"
 
 
+def _input_fields(a: Abstraction, u: int | None) -> dict:
+    """``input`` (None for −1) and, when known, ``input_vector`` of a failure."""
+    out: dict[str, Any] = {"input": u if u is not None and u >= 0 else None}
+    if u is not None and u >= 0 and a.inputs is not None and u < len(a.inputs):
+        vec = a.inputs[u]            # a vector (a system) or a name (a finite file)
+        out["input_vector"] = vec if isinstance(vec, str) else [float(c) for c in vec]
+    return out
+
+
 def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
              inp: np.ndarray) -> list[Verdict]:
     """The verdicts ``domain``, ``closure``, ``end component`` of one ProductVerdict
@@ -113,11 +122,7 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
             x, q = pv.state or (0, 0)
             fl = state_info(a, automaton, x, q)
             fl["condition"] = cond
-            u = int(inp[q, x])
-            fl["input"] = u if u >= 0 else None
-            if u >= 0 and a.inputs is not None and u < len(a.inputs):
-                vec = a.inputs[u]            # a vector (a system) or a name (a finite file)
-                fl["input_vector"] = vec if isinstance(vec, str) else [float(c) for c in vec]
+            fl.update(_input_fields(a, int(inp[q, x])))
             fl["reason"] = pv.reason.partition(": ")[2] or pv.reason
             fl["successor"] = None if pv.successor is None else _state_text(a, automaton,
                                                                            pv.successor)
@@ -288,7 +293,7 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
         value.first = first_states(automaton, masks)
         rows += value_rows(a, system.noise_model if system is not None else None, value,
                            lambda x, q, u, why: {**state_info(a, automaton, x, q),
-                                                 "input": u, "reason": why})
+                                                 **_input_fields(a, u), "reason": why})
         pairs = np.union1d(pairs, value_pairs(a, value))
     rows += _tail(system, a, pairs, int(claimed.sum()), z3=z3, timeout=timeout, runner=runner,
                   progress=progress, allow_empty=allow_empty, stats=stats)
