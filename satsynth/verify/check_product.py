@@ -35,8 +35,10 @@ from ..abstraction.labels import labels_of_spec
 from ..errors import SpecError
 from ..model.automata.parity import ParityAutomaton, same_automaton
 from ..model.system import System
+from ..synthesis.explicit_product import first_states, resolution_table
 from .check import (FAILS, HOLDS, NOT_CERTIFIED, SKIPPED, CheckReport, Runner, Verdict,
-                    inline_runner, prove_boxes)
+                    claim_arrays, inline_runner, prove_boxes, value_pairs, value_rows)
+from .check_value import ValueClaim
 from .end_components import (CONDITIONS as EC_CONDITIONS, SINK, ProductVerdict, buchi_automaton,
                              check_buchi_by_end_components, check_product_controller)
 from .prove import DEFAULT_TIMEOUT
@@ -84,6 +86,15 @@ def _state_text(a: Abstraction, automaton: ParityAutomaton, s: tuple[int, int]) 
     return f"(cell {x}{' ' + where if where else ''}, q {i.get('automaton_state_name', q)})"
 
 
+def _input_fields(a: Abstraction, u: int | None) -> dict:
+    """``input`` (None for −1) and, when known, ``input_vector`` of a failure."""
+    out: dict[str, Any] = {"input": u if u is not None and u >= 0 else None}
+    if u is not None and u >= 0 and a.inputs is not None and u < len(a.inputs):
+        vec = a.inputs[u]            # a vector (a system) or a name (a finite file)
+        out["input_vector"] = vec if isinstance(vec, str) else [float(c) for c in vec]
+    return out
+
+
 def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
              inp: np.ndarray) -> list[Verdict]:
     """The verdicts ``domain``, ``closure``, ``end component`` of one ProductVerdict
@@ -111,11 +122,7 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
             x, q = pv.state or (0, 0)
             fl = state_info(a, automaton, x, q)
             fl["condition"] = cond
-            u = int(inp[q, x])
-            fl["input"] = u if u >= 0 else None
-            if u >= 0 and a.inputs is not None and u < len(a.inputs):
-                vec = a.inputs[u]            # a vector (a system) or a name (a finite file)
-                fl["input_vector"] = vec if isinstance(vec, str) else [float(c) for c in vec]
+            fl.update(_input_fields(a, int(inp[q, x])))
             fl["reason"] = pv.reason.partition(": ")[2] or pv.reason
             fl["successor"] = None if pv.successor is None else _state_text(a, automaton,
                                                                            pv.successor)
@@ -146,10 +153,7 @@ def _cells_row(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
                         "check it against the spec (and --eta) it was made for")
     delta = np.asarray(automaton.delta, dtype=np.int64)
     start = delta[automaton.init]                       # v → δ(q_init, v)
-    ok = np.ones(N, dtype=bool)
-    for val in np.flatnonzero(masks.any(axis=1)):
-        ok &= ~masks[val] | claimed[start[val]]
-    ok &= masks.any(axis=0)
+    ok = ~(first_states(automaton, masks) & ~claimed).any(axis=0) & masks.any(axis=0)
     bad = np.flatnonzero(w & ~ok)
     v = Verdict("cells", HOLDS, f"{int(w.sum())} cells: every start state (x, δ(q_init, v)), "
                 "v ∈ Labels(x), in W_under_product")
@@ -217,7 +221,8 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
                   claim: ProductClaim,
                   *, abstraction: Abstraction | None = None, z3: bool = True,
                   timeout: float = DEFAULT_TIMEOUT, runner: Runner | None = None, progress=None,
-                  face_decider=None, allow_empty: bool = False, name: str = "") -> CheckReport:
+                  face_decider=None, allow_empty: bool = False, name: str = "",
+                  value: ValueClaim | None = None) -> CheckReport:
     """Check a product controller against the spec (the module docstring; SPEC §11).
 
     ``system`` is the spec on the run's grid (None: a finite abstraction, then given as
@@ -225,7 +230,9 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     decider the run used). ``label_map`` is the spec's ``[labels]``
     (:meth:`~satsynth.model.system.OmegaSpec.label_map`), from which the valuation masks of
     ``automaton.aps`` are computed exactly on the rebuilt abstraction. The caller exits 0 iff
-    the report is ``certified``."""
+    the report is ``certified``. ``value`` (step two on the product, SPEC §9 with §11: V, its
+    controller and W̲_product; its resolution table is filled in here from the labels) adds the
+    V rows (:func:`~.check.value_rows`) and its pairs to the z3 proofs."""
     stats: dict[str, Any] = {}
     t_all = time.perf_counter()
     a = _abstraction(system, abstraction, face_decider, stats)
@@ -262,6 +269,13 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     rows += _ec_rows(a, automaton, pv, inp)
     qs, xs = np.nonzero(claimed & (inp >= 0) & (inp < U) & np.asarray(a.valid, bool)[None, :])
     pairs = np.unique(xs.astype(np.int64) * U + inp[qs, xs])
+    if value is not None:
+        value.resolution = resolution_table(automaton, masks)
+        value.first = first_states(automaton, masks)
+        rows += value_rows(a, system.noise_model if system is not None else None, value,
+                           lambda x, q, u, why: {**state_info(a, automaton, x, q),
+                                                 **_input_fields(a, u), "reason": why})
+        pairs = np.union1d(pairs, value_pairs(a, value))
     rows += _tail(system, a, pairs, int(claimed.sum()), z3=z3, timeout=timeout, runner=runner,
                   progress=progress, allow_empty=allow_empty, stats=stats)
     stats["seconds"] = round(time.perf_counter() - t_all, 3)
@@ -283,13 +297,8 @@ def check_buchi_end_components(system: System | None, w_under: np.ndarray, allow
     stats: dict[str, Any] = {}
     t_all = time.perf_counter()
     a = _abstraction(system, abstraction, face_decider, stats)
-    N, U = a.n_cells, a.n_inputs
-    w = np.asarray(w_under, dtype=bool)
-    A = np.asarray(allowed, dtype=bool)
-    if w.shape != (N,) or A.shape != (N, U):
-        raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
-                        f"{A.shape[1] if A.ndim == 2 else '?'} inputs, the spec has {N} cells "
-                        f"and {U} inputs", "check it against the spec (and --eta) it was made for")
+    U = a.n_inputs
+    w, A = claim_arrays(a, w_under, allowed)
     several = np.flatnonzero(A.sum(axis=1) > 1)
     if len(several):
         raise SpecError("--method", f"cell {int(several[0])} has {int(A[several[0]].sum())} "
