@@ -21,7 +21,7 @@ from ..model.system import OmegaSpec, System
 from .faces import FaceBatch, FaceDecider, FaceRecord, FaceStats
 from .domain import check as check_domain
 from .phi import METHODS, jacobian, phi_vars
-from .index_boxes import removed_boxes, slab_vars
+from .index_boxes import box_inside, removed_boxes, slab_vars
 from .relation import BoxRelation, ExplicitBounds, Relation
 from .successors import NoiseBounds, successor_boxes, successors
 
@@ -261,22 +261,12 @@ def pair_successors(system: System, k: int, ids: np.ndarray, p_lo: np.ndarray,
 def _first_box_pair_outside(fo: BoxRelation, fu: BoxRelation, pv: np.ndarray) -> int | None:
     """Box relations: compared per dimension (in int32, over blocks of pairs that stay in
     cache), without expanding a box."""
-    n = fo.grid.n
     P = len(pv)
     for start in range(0, P, _CHECK_PAIRS):
         sl = slice(start, min(P, start + _CHECK_PAIRS))
-        a_, b_, c_, e_ = fu.lo[sl], fu.hi[sl], fo.lo[sl], fo.hi[sl]
+        a_, b_ = fu.lo[sl], fu.hi[sl]
         fu_nonempty = (b_ >= a_).all(axis=1) & pv[sl]
-        bad = np.zeros(len(fu_nonempty), dtype=bool)
-        for d, k in enumerate(n):
-            # box [a, b] within [c, e] modulo k (a, c in [0, k))
-            a, b, c, e = a_[:, d], b_[:, d], c_[:, d], e_[:, d]
-            off = (a - c) % k if fo.grid.periodic[d] else a - c
-            # a periodic Fo box spanning the whole circle contains every Fu box, wrapped or not
-            inside = (off >= 0) & (off + (b - a) <= e - c)
-            if fo.grid.periodic[d]:
-                inside |= e - c + 1 >= k
-            bad |= ~inside
+        bad = ~box_inside(a_, b_, fo.lo[sl], fo.hi[sl], fo.grid.n, fo.grid.periodic)
         bad &= fu_nonempty
         bad |= fu.sink[sl] & ~fo.sink[sl] & pv[sl]
         if bad.any():

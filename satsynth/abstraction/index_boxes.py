@@ -3,6 +3,8 @@
 * :func:`removed_boxes` — the removed cells (obstacles) as index boxes of the grid;
 * :func:`meets_boxes` — whether successor index boxes share a cell with such boxes (a box
   that meets a removed cell goes to φ), periodic dimensions unwrapped;
+* :func:`box_inside` — whether one index box lies inside another, per pair (periodic
+  dimensions modulo n);
 * :func:`slab_vars` — the float bounds of the cells of a slab of rows, shaped to broadcast.
 
 Used by :mod:`.successors` (the rules), :mod:`.faces` (which layer of a face holds removed
@@ -46,6 +48,22 @@ def meets_boxes(grid: Grid, lo: list, hi: list, boxes) -> np.ndarray | bool:
             h = h & m
         hit = hit | h
     return hit
+
+
+def box_inside(a_lo: np.ndarray, a_hi: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray,
+               n, periodic) -> np.ndarray:
+    """Per row: the index box ``[a_lo, a_hi]`` lies inside ``[c_lo, c_hi]`` (``(P, dim)`` each,
+    unwrapped on periodic dimensions: a box of n or more cells there is the whole circle,
+    which holds every box). An empty ``a`` is not inside unless the caller says so."""
+    inside = np.ones(len(a_lo), dtype=bool)
+    for d, (k, per) in enumerate(zip(n, periodic)):
+        a, b, c, e = a_lo[:, d], a_hi[:, d], c_lo[:, d], c_hi[:, d]
+        off = (a - c) % k if per else a - c
+        ok = (off >= 0) & (off + (b - a) <= e - c)
+        if per:
+            ok |= e - c + 1 >= k
+        inside &= ok
+    return inside
 
 
 def slab_vars(grid: Grid, r0: int, r1: int):

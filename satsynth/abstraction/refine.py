@@ -7,22 +7,26 @@ results never change once computed (a cell's box is fixed), so they are kept acr
 (:class:`LevelCache`): a round computes Φ only for the cells it has not seen.
 
 The successors are then expressed on the **finest grid** reached (:func:`partition_abstraction`)
-and mapped to partition cells (docs/method.md, "Mixed cell sizes", has the argument):
+and kept, per level m of the partition, as one index box of the level-m grid per pair — the
+level-m partition cells inside it are the successors of that level
+(:class:`~.level_relation.LevelRelation`; docs/method.md, "Mixed cell sizes", has the argument):
 
 * ``Fo_fine`` = the fine cells of the float rule on Φ (rounded outward) ∩ the face-decided
   level box refined to fine cells — both contain every fine cell that S1's exact image meets
-  with positive volume; ``Fo(x, u)`` = the partition cells meeting ``Fo_fine``;
-* ``Fu(x, u)`` = the partition cells J that contain a fine cell of the per-point rule on Φ
-  (rounded inward) on the finest grid, or, when J is no finer than the source, a cell of the
-  source level's face-decided Fu box: either way J contains a cell that every point's noise box
-  meets with positive volume, so J is met too (a superset);
+  with positive volume; ``Fo(x, u)`` = the partition cells meeting ``Fo_fine`` (per level m,
+  ``Fo_fine`` coarsened to level m);
+* ``Fu(x, u)`` = the partition cells J that contain (a) a fine cell of the per-point rule on Φ
+  (rounded inward) on the finest grid, or (b), when J is no finer than the source, a cell of
+  the source level's face-decided Fu box: either way J contains a cell that every point's noise
+  box meets with positive volume, so J is met too. Per level both are boxes; where neither holds
+  the other (never seen: (b) holds (a) when both come from one Φ), (b) alone is kept, a subset
+  (``info["fu_union_not_nested"]`` counts them); each box is cut to Fo's, so Fu ⊆ Fo box by box;
 * φ: the region-face sinks of the source level; Fo or Fu meeting a removed partition cell.
 
 A partition whose cells all have one level gives exactly the uniform abstraction of that level.
 """
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -34,7 +38,9 @@ from .core import Abstraction, abstract, check_fu_in_fo, pair_successors
 from .domain import check as check_domain
 from .faces import FaceDecider, FaceRecord, FaceStats
 from .phi import METHODS, jacobian, phi_vars
-from .relation import BoxRelation, ListRelation
+from .index_boxes import box_inside
+from .level_relation import LevelRelation, level_boxes
+from .relation import BoxRelation
 from .successors import NoiseBounds, successors
 
 
@@ -63,6 +69,7 @@ class LevelCache:
     stats: FaceStats = field(default_factory=FaceStats)
     record: FaceRecord = field(default_factory=FaceRecord)
     levels: dict = field(default_factory=dict)
+    records: dict = field(default_factory=dict)   # level ≥ 1 → its FaceRecord
     computed: int = 0     # source cells whose Φ was computed (over every round)
     domain_checked: bool = False
     base_abstraction: Abstraction | None = None
@@ -89,6 +96,24 @@ class LevelCache:
             self.base_abstraction = a
         return self.base_abstraction
 
+    def decider(self, level: int, system: System) -> FaceDecider | None:
+        """The face decider for claims about cells of ``level`` (ids of its grid): the given one
+        at level 0; at a finer level the one it gives for that level's system
+        (``for_system``, e.g. :meth:`satsynth.verify.faces.Z3FaceDecider.for_system`), else
+        none — a claim left undecided keeps the float rule's answer, which is sound, while a
+        decider asked about a level-l id would prove a claim about another cell."""
+        if self.face_decider is None or level == 0:
+            return self.face_decider
+        at = getattr(self.face_decider, "for_system", None)
+        return at(system) if callable(at) else None
+
+    def level_record(self, level: int) -> FaceRecord:
+        """The proved face claims about cells of ``level`` (ids of its grid; level 0 is
+        :attr:`record`, the base abstraction's)."""
+        if level == 0:
+            return self.record
+        return self.records.setdefault(level, FaceRecord())
+
     def get(self, partition: Partition, level: int, ids: np.ndarray) -> dict:
         """The results of the level-``level`` cells ``ids`` (level flat ids), computing those
         not seen before."""
@@ -101,8 +126,9 @@ class LevelCache:
             known = np.zeros(len(ids), dtype=bool)
         new_ids = ids[~known]
         if len(new_ids):
-            got = level_results(level_system(self.system, partition, level), new_ids,
-                                self.methods, self.face_decider, self.stats, self.record)
+            sys_l = level_system(self.system, partition, level)
+            got = level_results(sys_l, new_ids, self.methods, self.decider(level, sys_l),
+                                self.stats, self.level_record(level))
             self.computed += len(new_ids)
             if have is not None:
                 merged = {k: np.concatenate([have[k], got[k]]) for k in have}
@@ -188,104 +214,28 @@ def _intersect(a_lo, a_hi, b_lo, b_hi, n, periodic) -> tuple[np.ndarray, np.ndar
     return lo, hi
 
 
-def _count_in(g, mask: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Per box (unwrapped index boxes ``(P, n)`` on ``g``) how many cells of ``mask`` it
-    holds: a summed-area table, tiled twice along periodic dimensions (O(2^n) per box)."""
-    t = g.to_grid(mask).astype(np.int64)
+def _coarsen(lo: np.ndarray, hi: np.ndarray, s: np.ndarray, g) -> tuple[np.ndarray, np.ndarray]:
+    """Fine index boxes ``(P, n)`` as boxes of a coarser level's grid ``g`` (``s`` halvings per
+    dimension): the level's cells that hold a fine cell of the box; a box of n or more cells on
+    a periodic dimension is the whole circle there. Empty stays empty (0/−1 shifts to 0/−1)."""
+    lo_m, hi_m = lo >> s, hi >> s
     for d, per in enumerate(g.periodic):
         if per:
-            t = np.concatenate([t, t], axis=d)
-    pad = np.zeros(tuple(k + 1 for k in t.shape), dtype=np.int64)
-    pad[tuple(slice(1, None) for _ in t.shape)] = t
-    for d in range(t.ndim):
-        np.cumsum(pad, axis=d, out=pad)
-    empty = np.asarray((hi < lo).any(axis=1))
-    lo_c, hi_c = np.where(empty[:, None], 0, lo), np.where(empty[:, None], -1, hi) + 1
-    lo_c, hi_c = np.maximum(lo_c, 0), np.maximum(hi_c, 0)
-    total = np.zeros(len(lo), dtype=np.int64)
-    for corner in itertools.product((0, 1), repeat=g.dim):
-        idx = tuple(hi_c[:, d] if c else lo_c[:, d] for d, c in enumerate(corner))
-        total += (-1) ** (g.dim - sum(corner)) * pad[idx]
-    total[empty] = 0
-    return total
+            hi_m[:, d] = np.minimum(hi_m[:, d], lo_m[:, d] + g.n[d] - 1)
+    return lo_m, hi_m
 
 
-def _box_cells(g, lo: np.ndarray, hi: np.ndarray, sel: np.ndarray, chunk: int = 1 << 20):
-    """Chunks of (pair, cell id of ``g``) for every cell of the boxes of the pairs ``sel``
-    (wrapped on periodic dimensions)."""
-    ext = np.maximum(hi[sel] - lo[sel] + 1, 0)
-    size = ext.prod(axis=1)
-    start = 0
-    while start < len(sel):
-        stop = start + max(1, int(np.searchsorted(np.cumsum(size[start:]), chunk)))
-        part = slice(start, min(stop, len(sel)))
-        sz = size[part]
-        rows = np.repeat(np.arange(part.start, part.stop), sz)
-        off = np.arange(int(sz.sum())) - np.repeat(np.cumsum(sz) - sz, sz)
-        ids = np.zeros(len(rows), dtype=np.int64)
-        for d in range(g.dim):
-            e = ext[rows, d]
-            coord = lo[sel[rows], d] + off % e
-            off = off // e
-            if g.periodic[d]:
-                coord = coord % g.n[d]
-            ids += coord * int(g.strides[d])
-        yield sel[rows], ids
-        start = part.stop
-
-
-def _map_boxes(partition: Partition, tables: dict, U: int, lo: np.ndarray, hi: np.ndarray,
-               pair_ok_level=None) -> list:
-    """Edges (pair, partition cell), chunks sorted by pair, from fine index boxes ``(P, n)``: per level m, the
-    partition cells of level m meeting the box (its level-m index box, by the level's table).
-    ``pair_ok_level(m)`` restricts the pairs (a mask) for level m."""
-    out: list = []
-    for m, table in tables.items():
-        s = partition.shift(np.int64(m))
-        g = partition.grid(m)
-        lo_m, hi_m = lo >> s, hi >> s
-        for d, per in enumerate(g.periodic):
-            if per:
-                hi_m[:, d] = np.minimum(hi_m[:, d], lo_m[:, d] + g.n[d] - 1)
-        cand = _count_in(g, table >= 0, lo_m, hi_m) > 0
-        if pair_ok_level is not None:
-            cand &= pair_ok_level(m)
-        sel = np.flatnonzero(cand)
-        if not len(sel):
-            continue
-        for p, c in _box_cells(g, lo_m, hi_m, sel):
-            pid = table[c]
-            keep = pid >= 0
-            out.append((p[keep].astype(np.int64), pid[keep]))
-    return out
-
-
-def _csr(P: int, N: int, chunks: list, unique: bool) -> tuple[np.ndarray, np.ndarray]:
-    """CSR (indptr, indices) from chunks of edges (pair, cell), each chunk sorted by pair.
-    Without ``unique`` the edges must be distinct (Fo: a cell has one level, a box lists a
-    cell once) and are scattered in O(E); with it duplicates are dropped (a sort)."""
-    if unique:
-        p = np.concatenate([c[0] for c in chunks]) if chunks else np.zeros(0, np.int64)
-        c = np.concatenate([c[1] for c in chunks]) if chunks else np.zeros(0, np.int64)
-        key = np.unique(p * N + c)
-        chunks = [(key // N, key % N)]
-    counts = np.zeros(P, dtype=np.int64)
-    for p, _ in chunks:
-        counts += np.bincount(p, minlength=P)
-    indptr = np.zeros(P + 1, dtype=np.int64)
-    np.cumsum(counts, out=indptr[1:])
-    out = np.empty(int(indptr[-1]), dtype=np.int64)
-    fill = indptr[:-1].copy()
-    for p, c in chunks:
-        if not len(p):
-            continue
-        starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
-        runs = np.diff(np.r_[starts, len(p)])
-        first = p[starts]
-        pos = np.repeat(fill[first] - starts, runs) + np.arange(len(p))
-        out[pos] = c
-        fill[first] += runs
-    return indptr, out
+def _fu_union(a: tuple, b: tuple, g) -> tuple[tuple[np.ndarray, np.ndarray], int]:
+    """One box per pair for Fu's two rules on one level (the module docstring): ``a`` (the fine
+    per-point rule coarsened) and ``b`` (the source level's face-decided box coarsened). Where
+    one holds the other their union is the larger; where neither does, ``b`` alone — a subset
+    of the union, sound (Fu smaller) — and the count of such pairs is returned."""
+    a_empty, b_empty = (a[1] < a[0]).any(axis=1), (b[1] < b[0]).any(axis=1)
+    take_a = b_empty | (~a_empty & box_inside(b[0], b[1], a[0], a[1], g.n, g.periodic))
+    both = ~a_empty & ~b_empty
+    lost = both & ~take_a & ~box_inside(a[0], a[1], b[0], b[1], g.n, g.periodic)
+    w = take_a[:, None]
+    return (np.where(w, a[0], b[0]), np.where(w, a[1], b[1])), int(lost.sum())
 
 
 def partition_abstraction(system: System, partition: Partition,
@@ -345,21 +295,31 @@ def partition_abstraction(system: System, partition: Partition,
     fo_lo[src_removed], fo_hi[src_removed] = 0, -1
     fl_fu_lo[src_removed], fl_fu_hi[src_removed] = 0, -1
     lv_fu[0][src_removed], lv_fu[1][src_removed] = 0, -1
-    tables = {m: partition.level_table(m) for m in levels}
     pair_level = np.repeat(src_level, U)
-    fo_e = _map_boxes(partition, tables, U, fo_lo, fo_hi)
-    fu_e1 = _map_boxes(partition, tables, U, fl_fu_lo, fl_fu_hi)
-    fu_e2 = _map_boxes(partition, tables, U, lv_fu[0], lv_fu[1],
-                       pair_ok_level=lambda m: pair_level >= m)
-    f_over = ListRelation(N, U, *_csr(P, N, fo_e, False), res["fo_sink"].reshape(P).copy())
-    f_under = ListRelation(N, U, *_csr(P, N, fu_e1 + fu_e2, True),
-                           res["fu_sink"].reshape(P).copy())
+    fo_sink, fu_sink = res["fo_sink"].reshape(P).copy(), res["fu_sink"].reshape(P).copy()
+    tables, fo_boxes, fu_boxes = [], [], []
+    lost = 0
+    for m in levels:
+        g, s_m = partition.grid(m), partition.shift(np.int64(m))
+        tables.append(partition.level_table(m))
+        fo_m = _coarsen(fo_lo, fo_hi, s_m, g)
+        a = _coarsen(fl_fu_lo, fl_fu_hi, s_m, g)
+        b_lo, b_hi = _coarsen(lv_fu[0], lv_fu[1], s_m, g)
+        b_lo[pair_level < m], b_hi[pair_level < m] = 0, -1     # rule (b): J no finer than x̂
+        fu_m, k = _fu_union(a, (b_lo, b_hi), g)
+        lost += k
+        fu_m = _intersect(fo_m[0], fo_m[1], fu_m[0], fu_m[1], g.n, g.periodic)
+        fo_boxes.append(level_boxes(g, U, fo_m[0], fo_m[1], fo_sink))
+        fu_boxes.append(level_boxes(g, U, fu_m[0], fu_m[1], fu_sink))
+    f_over = LevelRelation(N, U, levels, tables, fo_boxes, fo_sink)
+    f_under = LevelRelation(N, U, levels, tables, fu_boxes, fu_sink)
     for rel in (f_over, f_under):
-        if removed.any():    # meeting a removed partition cell reaches φ
+        if removed.any():    # meeting a removed partition cell reaches φ (in place: shared)
             rel.sink |= rel.count_in(removed) > 0
     f_over.sink[src_removed], f_under.sink[src_removed] = True, False
     valid = ~removed
-    check_fu_in_fo(f_over, f_under, valid, "refined abstraction")
+    for m, fo_m, fu_m in zip(levels, fo_boxes, fu_boxes):   # Fu ⊆ Fo box by box, per level
+        check_fu_in_fo(fo_m, fu_m, valid, f"refined abstraction (level {m})")
     sys_f = level_system(system, partition, L)
     bu_f, bo_f = sys_f.target_masks()
     own = partition.owner()
@@ -369,7 +329,9 @@ def partition_abstraction(system: System, partition: Partition,
     info = {"phi_methods": list(cache.methods), "partition": partition.counts(),
             "eta_effective": [float(e) for e in partition.base.eta],
             "grid_n": list(partition.base.n), "faces": cache.stats.as_dict(),
-            "face_decider": cache.face_decider is not None}
+            "face_decider": cache.face_decider is not None, "fu_union_not_nested": lost}
+    if lists:
+        f_over, f_under = f_over.as_list(), f_under.as_list()
     return Abstraction(N, U, valid, b_under, b_over, f_over, f_under, grid=None,
                        inputs=[[float(v) for v in u] for u in system.inputs], info=info,
-                       faces=cache.record)
+                       faces=None)

@@ -101,6 +101,16 @@ class Relation:
         """Pair ids of input u for every cell."""
         return np.arange(self.n_cells, dtype=np.int64) * self.n_inputs + u
 
+    def as_list(self) -> "ListRelation":
+        """The same relation as explicit successor lists (sorted per pair), for a consumer that
+        needs lists (SPEC §3: boxes are expanded only where a backend must)."""
+        keys = [(p.astype(np.int64) * self.n_cells) + c for p, c in self.edges()]
+        key = np.sort(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
+        indptr = np.zeros(self.n_pairs + 1, dtype=np.int64)
+        np.cumsum(np.bincount(key // self.n_cells, minlength=self.n_pairs), out=indptr[1:])
+        return ListRelation(self.n_cells, self.n_inputs, indptr, key % self.n_cells,
+                            self.sink.copy())
+
 
 @dataclass
 class BoxRelation(Relation):
@@ -315,6 +325,9 @@ class ListRelation(Relation):
 
     def members(self, p):
         return self.indices[self.indptr[p]:self.indptr[p + 1]]
+
+    def as_list(self) -> "ListRelation":
+        return self
 
     def edges(self, pairs=None):
         if pairs is None:

@@ -6,8 +6,8 @@ For each of Fo, Fu the abstraction's per-pair index boxes (the tables of
 the sink flag, each bit built as a reduced decision diagram over the (x,u) bits turned into
 multiplexers (identical sub-functions shared through the AIG's hash table); membership of x′ is
 ``lo_d ≤ x′_d ≤ hi_d`` (or the wrapped union) by comparator circuits. A
-:class:`~satsynth.abstraction.relation.ListRelation` (finite abstraction) is a decision diagram
-over (x,u,x′) directly.
+:class:`~satsynth.abstraction.relation.ListRelation` (finite abstraction), or any other relation
+(a refined run's level boxes), is a decision diagram over (x,u,x′) from its edges directly.
 
 :meth:`Circuits.meets` and :meth:`Circuits.hits` eliminate ∃x′ structurally (a box meets a
 product of ranges iff each projection does): the predecessors of the structural engine are
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..abstraction.relation import BoxRelation, ListRelation
+from ..abstraction.relation import BoxRelation, Relation
 from ..errors import InternalError, SolverError
 from .aig import AIG, FALSE, TRUE, neg
 from .box_tables import BoxTables, PairCodes
@@ -83,7 +83,7 @@ class Circuits:
         a = enc.abstraction
         codes = None
         for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
-            if not isinstance(rel, (BoxRelation, ListRelation)):
+            if not isinstance(rel, Relation):
                 raise InternalError(f"unsupported relation {type(rel).__name__}")
             codes = codes or self._pair_codes()
             if isinstance(rel, BoxRelation):
@@ -157,7 +157,7 @@ class Circuits:
         self.box[r] = aig.and_all(members)
         self.bounds[r] = bounds
 
-    def _list_relation(self, r, rel: ListRelation, codes: PairCodes):
+    def _list_relation(self, r, rel: Relation, codes: PairCodes):
         e, aig = self.enc, self.aig
         total = codes.size << e.n_index_bits
         if total > MAX_TABLE:
@@ -166,10 +166,9 @@ class Circuits:
         self.nonempty[r] = self._table_fn((sizes > 0).astype(np.int64), 1, codes, None)[0]
         self.sink[r] = self._table_fn(rel.sink.astype(np.int64), 1, codes, None)[0]
         tab = np.zeros(total, dtype=bool)
-        pairs = np.repeat(np.arange(rel.n_pairs), sizes)
-        pidx = codes.pos[pairs]
-        succ = e.code_of_cells(rel.indices)
-        tab[pidx | (succ << (e.n_index_bits + e.n_input_bits))] = True
+        for pairs, cells in rel.edges():      # lists, or a partition's level boxes
+            succ = e.code_of_cells(cells)
+            tab[codes.pos[pairs] | (succ << (e.n_index_bits + e.n_input_bits))] = True
         self.box[r] = aig.from_truth_table(tab, self.x_bits + self.u_bits + self.xp_bits)
 
     # -- box meets box, structurally -----------------------------------------------------------

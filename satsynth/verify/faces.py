@@ -55,6 +55,14 @@ class Z3FaceDecider:
                                       "unknown": 0, "skipped": 0, "z3_cpu_seconds": 0.0,
                                       "seconds": 0.0}
 
+    def for_system(self, system: System) -> "Z3FaceDecider":
+        """The decider of the same claims about another grid of the same dynamics (a level of
+        a refined run, issue 21: a claim's cell is an id of *that* grid), sharing this one's
+        counts and query budget."""
+        other = Z3FaceDecider(system, self.rlimit, self.timeout, self.query_budget)
+        other.stats = self.stats
+        return other
+
     def __call__(self, claims: Sequence[FaceClaim]) -> list:
         system, grid = self.system, self.system.grid
         names = system.state_names

@@ -1,0 +1,102 @@
+"""Successor sets on a dyadic partition kept as index boxes, one per level (issue 21; SPEC §3:
+"keep them as boxes: never expand them into edge lists unless a backend must").
+
+A partition's cells of level m are cells of the uniform level-m grid, and a set of fine cells
+that is an index box meets exactly the level-m cells inside the box coarsened to level m (its
+indices shifted right by the level's halvings). So a successor set of the abstraction on a
+partition is, per level m, one index box of the level-m grid, and its members are the partition
+cells of level m inside it (:attr:`LevelRelation.tables` says which level-m grid cells are
+partition cells). Counting a set's members in every box is then one summed-area table per level
+(:class:`~.relation.BoxRelation`'s, on the level's grid), O(levels · 2^n) per pair: nothing per
+edge is stored, and the explicit backend's reverse adjacency (built only if it pays) is the
+one per-edge array, as on a uniform grid.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.grid import Grid
+from .relation import BoxRelation, Relation
+
+
+class LevelBoxes(BoxRelation):
+    """One level's boxes: a :class:`~.relation.BoxRelation` on the level's grid whose rows are
+    the pairs of the partition's abstraction (``n_pairs`` = rows, not grid cells × inputs)."""
+
+    @property
+    def n_pairs(self) -> int:
+        """Rows: one per cell–input pair of the partition."""
+        return int(len(self.lo))
+
+
+def level_boxes(grid: Grid, n_inputs: int, lo: np.ndarray, hi: np.ndarray,
+                sink: np.ndarray) -> LevelBoxes:
+    """The boxes ``(P, n)`` of one level as int32, empty as 0/−1 in every dimension."""
+    lo, hi = lo.astype(np.int32), hi.astype(np.int32)
+    empty = (hi < lo).any(axis=1)
+    lo[empty], hi[empty] = 0, -1
+    return LevelBoxes(grid, n_inputs, lo, hi, sink)
+
+
+@dataclass
+class LevelRelation(Relation):
+    """Fo or Fu on a partition: per level m (``levels[k]``) the map ``tables[k]`` from level-m
+    grid cell to partition cell (−1 where it is none) and ``boxes[k]``, per pair an index box of
+    the level-m grid; the successors of pair p are the partition cells ``tables[k][c]`` for c in
+    ``boxes[k]``'s box of p, over every level (each partition cell has one level, so each is
+    listed once). ``sink`` per pair."""
+
+    n_cells: int
+    n_inputs: int
+    levels: list[int]
+    tables: list[np.ndarray]
+    boxes: list[LevelBoxes]
+    sink: np.ndarray
+    _where: list = field(default_factory=list, repr=False, compare=False)
+    _sizes: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        self._where = [np.flatnonzero(t >= 0) for t in self.tables]
+
+    def _lift(self, k: int, mask: np.ndarray) -> np.ndarray:
+        """A mask (or per-cell weights) over partition cells seen on level ``levels[k]``'s grid:
+        zero where the grid cell is no partition cell."""
+        mask = np.asarray(mask)
+        out = np.zeros(len(self.tables[k]), dtype=mask.dtype)
+        w = self._where[k]
+        out[w] = mask[self.tables[k][w]]
+        return out
+
+    def sizes(self) -> np.ndarray:
+        if self._sizes is None:
+            self._sizes = self.count_in(np.ones(self.n_cells, dtype=bool))
+        return self._sizes
+
+    def count_in(self, mask, pairs=None):
+        total = np.zeros(self.n_pairs if pairs is None else len(pairs), dtype=np.int64)
+        for k, b in enumerate(self.boxes):
+            total += b.count_in(self._lift(k, mask), pairs)
+        return total
+
+    def members(self, p: int) -> np.ndarray:
+        out = [t[b.members(p)] for t, b in zip(self.tables, self.boxes)]
+        cells = np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+        return np.sort(cells[cells >= 0]).astype(np.int64)
+
+    def edges(self, pairs=None):
+        for t, b in zip(self.tables, self.boxes):
+            for p, cells in b.edges(pairs):
+                pid = t[cells]
+                keep = pid >= 0
+                yield p[keep], pid[keep].astype(np.int64)
+
+    def cover_counts(self, pairs=None):
+        """Per partition cell the number of (given) pairs with it as a successor: each level's
+        box cover counts (a difference array on the level's grid) read at its partition cells."""
+        counts = np.zeros(self.n_cells, dtype=np.int64)
+        for k, (t, b) in enumerate(zip(self.tables, self.boxes)):
+            w = self._where[k]
+            counts[t[w]] += b.cover_counts(pairs)[w]
+        return counts
