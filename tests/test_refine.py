@@ -9,7 +9,8 @@ from satsynth.abstraction.finite import load
 from satsynth.abstraction.refine import LevelCache, level_system, partition_abstraction
 from satsynth.model.partition import Partition
 from satsynth.synthesis import pipeline
-from satsynth.synthesis.refine import refine_run
+from satsynth.synthesis.refine import PER_FINE_CELL, refine_run, split_stop
+from satsynth.synthesis.resources import estimate
 
 from support import EXAMPLES, one_error, run_cli
 
@@ -201,6 +202,13 @@ def test_until_stops_the_loop():
     (["--refine", "1", "--refine-dims", "x9"], ["--refine-dims", "x9"]),
     (["--refine", "1", "--refine-band", "-2"], ["--refine-band"]),
     (["--refine", "30", "--memory-limit", "1G"], ["--refine", "memory"]),
+    (["--refine", "1", "--refine-dims", ""], ["--refine-dims", "no dimension"]),
+    (["--refine", "1", "--refine-dims", "x1,"], ["--refine-dims", "empty name"]),
+    (["--refine", "1", "--refine-dims", "x1,x1"], ["--refine-dims", "twice"]),
+    (["--refine", "1", "--refine-dims", "x2,2"], ["--refine-dims", "twice"]),
+    (["--refine", "61"], ["--refine", "60"]),
+    (["--refine", "1", "--refine-max-cells", "10"], ["--refine-max-cells", "base grid"]),
+    (["--refine-max-cells", "1000"], ["--refine-max-cells", "without --refine"]),
 ])
 def test_bad_refine_options(capsys, tmp_path, extra, words):
     rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / "robot.toml"), "--out",
@@ -254,3 +262,20 @@ def test_grid_refine_in_the_spec(capsys, tmp_path):
     spec.write_text(text.replace("refine = 1", "refine = -3"))
     rc, out, err = run_cli(capsys, ["run", str(spec), "--out", str(tmp_path / "q")])
     one_error(rc, err, "grid.refine")
+
+
+def test_the_loop_stops_before_a_cap():
+    """A cell cap or a memory budget the next split would exceed ends the loop there: the last
+    round is solved whole, and why it stopped is said (naming the option)."""
+    s = system("robot", "0.2")
+    rr = refine_run(s, 6, max_cells=s.grid.size + 200)
+    assert rr.stopped is not None and "--refine-max-cells" in rr.stopped
+    assert rr.partition.size <= s.grid.size + 200 and len(rr.rounds) < 7
+    assert rr.result.controller is not None and rr.summary()["refine"]["stopped"] == rr.stopped
+    p = Partition.uniform(s.grid)
+    every = np.ones(p.size, dtype=bool)
+    need = estimate(4 * p.size, len(s.inputs), 2, ("explicit",), 2 * max(s.grid.n)) \
+        + PER_FINE_CELL * 4 * p.size
+    assert split_stop(p, every, len(s.inputs), ("explicit",), None, need) is None
+    why = split_stop(p, every, len(s.inputs), ("explicit",), None, need - 1)
+    assert why is not None and "--memory-limit" in why and f"{4 * p.size:,} cells" in why

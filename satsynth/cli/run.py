@@ -61,9 +61,9 @@ def _refine_run(args, spec, out) -> int:
             raise SpecError(opt, "is not built for refined runs yet", f"drop {opt} or --refine")
     text = getattr(args, "memory_limit", None)
     limit = resources.parse_size(text) if text is not None else None   # the worst case: asked only
-    dims = args.refine_dims.split(",") if args.refine_dims else None
+    dims = args.refine_dims.split(",") if args.refine_dims is not None else None
     check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims, limit,
-                         (args.backend,))
+                         (args.backend,), args.refine_max_cells)
     prog = progress_of(args)
     out_stream = table_stream(args)
     bar = prog.bar("refinement rounds")
@@ -73,8 +73,12 @@ def _refine_run(args, spec, out) -> int:
             print(r.line(), file=out_stream, flush=True)
 
     rr = refine_run(spec, args.refine, args.backend, args.refine_band, args.refine_until,
-                    dims, face_decider=face_decider(spec, args), on_round=line, progress=bar)
+                    dims, face_decider=face_decider(spec, args), on_round=line, progress=bar,
+                    memory_limit=limit, max_cells=args.refine_max_cells)
     prog.done()
+    if rr.stopped is not None and not args.quiet:
+        print(f"refinement stopped after round {rr.rounds[-1].index}: {rr.stopped}",
+              file=out_stream, flush=True)
     s = rr.summary()
     if not args.quiet:
         print_summary(s, out=out_stream)
@@ -99,7 +103,7 @@ def cmd_run(args) -> int:
         out = Path(args.out) if args.out else default_run_dir(name)
         check_run_target(out, args.force, "--out")      # before any work
         return _refine_run(args, spec, out)
-    for opt in ("refine_band", "refine_until", "refine_dims"):
+    for opt in ("refine_band", "refine_until", "refine_dims", "refine_max_cells"):
         if getattr(args, opt) not in (None, 0):
             raise SpecError("--" + opt.replace("_", "-"), "has no effect without --refine",
                             "add --refine K")
@@ -216,6 +220,9 @@ def register(sub) -> None:
                    "less than PCT percentage points of the volume ratio")
     r.add_argument("--refine-dims", metavar="NAMES", help="halve only these dimensions "
                    "(comma-separated state names; default all)")
+    r.add_argument("--refine-max-cells", type=int, metavar="N", help="stop refining before a "
+                   "round would have more than N cells (the loop also stops before the memory "
+                   "budget, --memory-limit or the memory available, would be exceeded)")
     add_probability_args(r)
     add_json_arg(r)
     r.set_defaults(func=cmd_run)

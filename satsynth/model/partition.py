@@ -35,18 +35,25 @@ def level_grid(base: Grid, level: int, dims: Sequence[bool]) -> Grid:
 
 def parse_dims(names: Sequence[str] | None, state_names: Sequence[str]) -> tuple[bool, ...]:
     """``--refine-dims`` (state names, or 1-based numbers) as a mask over the dimensions; every
-    dimension when ``names`` is empty. A name that is not a dimension is bad input."""
-    if not names:
+    dimension when ``names`` is None (the option not given). Bad input: no name at all (an
+    empty option is not "all"), a name that is not a dimension, a dimension named twice."""
+    if names is None:
         return tuple(True for _ in state_names)
+    fix = f"give a comma-separated subset of {list(state_names)}, or drop --refine-dims for all"
+    if not names or any(not n.strip() for n in names):
+        raise SpecError("--refine-dims", "names no dimension" if not any(n.strip() for n in names)
+                        else "has an empty name", fix)
     out = [False] * len(state_names)
-    for name in names:
+    for name in (n.strip() for n in names):
         if name in state_names:
-            out[list(state_names).index(name)] = True
+            d = list(state_names).index(name)
         elif name.isdigit() and 1 <= int(name) <= len(state_names):
-            out[int(name) - 1] = True
+            d = int(name) - 1
         else:
-            raise SpecError("--refine-dims", f"{name!r} is not a dimension of the state",
-                            f"use names from {list(state_names)}")
+            raise SpecError("--refine-dims", f"{name!r} is not a dimension of the state", fix)
+        if out[d]:
+            raise SpecError("--refine-dims", f"names {state_names[d]!r} twice", fix)
+        out[d] = True
     return tuple(out)
 
 

@@ -30,7 +30,14 @@ from ..model.partition import Partition, parse_dims
 from ..model.system import System
 from . import fixpoints as fp
 from .pipeline import RunResult, peak_memory_mb, synthesize
-from .resources import estimate
+from .resources import available_memory, estimate, fmt_bytes
+
+#: rounds a partition can take (levels are int8 and fine indices shift by the level)
+MAX_ROUNDS = 60
+#: bytes per cell of the finest grid reached: the fine cell → cell map and the finest level's
+#: table (int64 each), the summed-area tables of a count on that level (int32, doubled along
+#: a periodic dimension), the fine target masks — what grows with the depth, not the cells
+PER_FINE_CELL = 48
 
 
 @dataclass
@@ -75,6 +82,7 @@ class RefinedRun:
     result: RunResult
     partition: Partition
     rounds: list[Round] = field(default_factory=list)
+    stopped: str | None = None     # why the loop stopped before its rounds (a cap), or None
 
     def fine_sets(self) -> dict[str, np.ndarray]:
         """Every set of the last round seen on the finest grid reached (masks over its ids)."""
@@ -101,7 +109,8 @@ class RefinedRun:
                       if s["volume"]["w_over"] else None)
         s["refine"] = {"rounds": [r.as_dict() for r in self.rounds],
                        "cells_by_level": {str(k): v for k, v in self.partition.counts().items()},
-                       "dims": list(self.partition.dims), "depth": self.partition.depth}
+                       "dims": list(self.partition.dims), "depth": self.partition.depth,
+                       "stopped": self.stopped}
         return s
 
 
@@ -115,13 +124,22 @@ def _bounds(a, backend: str, backend_options: dict | None) -> tuple[np.ndarray, 
 
 def check_refine_options(system: System, rounds: int, band: int, until: float | None,
                          dims: Sequence[str] | None, memory_limit: int | None = None,
-                         backends: Sequence[str] = ("explicit",)) -> tuple[bool, ...]:
-    """Refuse bad refinement options before any work (exit 2): negative counts, a ``dims``
-    name that is not a dimension, a spec the loop cannot take (an automaton), and a finest grid
-    whose memory estimate exceeds ``memory_limit`` (the worst case: every cell split every
-    round). Returns the dimension mask."""
+                         backends: Sequence[str] = ("explicit",),
+                         max_cells: int | None = None) -> tuple[bool, ...]:
+    """Refuse bad refinement options before any work (exit 2): negative counts, more rounds
+    than levels a partition holds, a ``dims`` list that names no dimension, a missing one or
+    one twice, a cell cap below the base grid, a spec the loop cannot take (an automaton), and
+    a finest grid whose memory estimate exceeds ``memory_limit`` (the worst case: every cell
+    split every round). Returns the dimension mask."""
     if rounds < 0:
         raise SpecError("--refine", f"{rounds} is negative", "give a number of rounds ≥ 0")
+    if rounds > MAX_ROUNDS:
+        raise SpecError("--refine", f"{rounds} rounds: a partition holds {MAX_ROUNDS} levels",
+                        f"give at most {MAX_ROUNDS} (each round halves the cells again)")
+    if max_cells is not None and max_cells < system.grid.size:
+        raise SpecError("--refine-max-cells", f"{max_cells:,} is below the "
+                        f"{system.grid.size:,} cells of the base grid",
+                        f"give at least {system.grid.size:,}, or a coarser --eta")
     if band < 0:
         raise SpecError("--refine-band", f"{band} is negative", "give a number of layers ≥ 0")
     if until is not None and not until >= 0:
@@ -144,17 +162,45 @@ def check_refine_options(system: System, rounds: int, band: int, until: float | 
     return mask
 
 
+def split_stop(part: Partition, split: np.ndarray, n_inputs: int, backends: Sequence[str],
+               max_cells: int | None, budget: int | None) -> str | None:
+    """Why splitting ``split`` must not happen (a sentence naming the option), or None: the
+    new partition would have more than ``max_cells`` cells (``--refine-max-cells``), or its
+    estimated memory — the run on its cells (:func:`~.resources.estimate`) plus
+    :data:`PER_FINE_CELL` per cell of its finest grid — would exceed ``budget``."""
+    r = int(sum(part.dims))
+    cells = part.size + ((1 << r) - 1) * int(np.count_nonzero(split))
+    deeper = bool((split & (part.level == part.depth)).any())
+    fine = part.grid()
+    fine_cells, longest = fine.size << (r if deeper else 0), max(fine.n) << int(deeper)
+    what = f"splitting {int(np.count_nonzero(split)):,} cells would give {cells:,} cells"
+    if max_cells is not None and cells > max_cells:
+        return f"{what}, more than --refine-max-cells {max_cells:,}"
+    need = (estimate(cells, n_inputs, part.base.dim, backends, longest)
+            + PER_FINE_CELL * fine_cells)
+    if budget is not None and need > budget:
+        return (f"{what} on a finest grid of {fine_cells:,}, about {fmt_bytes(need)}: more "
+                f"than the {fmt_bytes(budget)} budget (--memory-limit)")
+    return None
+
+
 def refine_run(system: System, rounds: int, backend: str = "explicit", band: int = 0,
                until: float | None = None, dims: Sequence[str] | None = None,
                face_decider: FaceDecider | None = None, backend_options: dict | None = None,
                on_round: Callable[[Round], None] | None = None,
                progress: Callable[[int, int], None] | None = None,
-               memory_limit: int | None = None) -> RefinedRun:
+               memory_limit: int | None = None, max_cells: int | None = None) -> RefinedRun:
     """Solve, split ``W̄ ∖ W̲`` (and ``band`` layers of neighbours), re-solve — ``rounds``
-    times, or until the volume ratio gains less than ``until`` percentage points (the module
-    docstring). ``on_round`` gets each :class:`Round`, ``progress(done, rounds + 1)`` the
-    loop's progress."""
-    mask = check_refine_options(system, rounds, band, until, dims, memory_limit, (backend,))
+    times, or until the volume ratio gains less than ``until`` percentage points, or until the
+    next split would exceed ``max_cells`` or the memory budget (``memory_limit``, else the
+    memory available; :func:`split_stop`) — then the last round is solved whole and
+    :attr:`RefinedRun.stopped` says why it stopped early (the module docstring).
+    ``on_round`` gets each :class:`Round`, ``progress(done, rounds + 1)`` the loop's
+    progress."""
+    mask = check_refine_options(system, rounds, band, until, dims, memory_limit, (backend,),
+                                max_cells)
+    budget = memory_limit if memory_limit is not None else available_memory()
+    stopped: str | None = None
     part = Partition.uniform(system.grid, mask)
     cache = LevelCache(system, face_decider=face_decider)
     out: list[Round] = []
@@ -188,6 +234,9 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
         if until is not None and r > 0:
             prev, now = out[-2].ratio or 0.0, rd.ratio or 0.0
             stop |= 100 * (now - prev) < until
+        if not stop:
+            stopped = split_stop(part, split, len(system.inputs), (backend,), max_cells, budget)
+            stop = stopped is not None
         if stop:     # this round is the last: solve it whole
             result = synthesize(a, backend, True, name=system.name, extras=False,
                                 backend_options=backend_options, tight=False)
@@ -198,4 +247,4 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
     result.system = system
     result.times = {"refine_rounds": float(sum(x.wall for x in out)), **result.times}
     result.cpu_times = {"refine_rounds": float(sum(x.cpu for x in out)), **result.cpu_times}
-    return RefinedRun(result, part, out)
+    return RefinedRun(result, part, out, stopped)
