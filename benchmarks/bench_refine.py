@@ -1,12 +1,22 @@
 """Issue 21's goals: refinement against uniform grids, in CPU seconds and peak memory.
 
-    python benchmarks/bench_refine.py [--quick] [--rounds K] [--band B]
+    python benchmarks/bench_refine.py [--only vanderpol,dubins,robot-reach-avoid]
+                                      [--rounds K] [--band B] [--no-half] [--quick]
 
 Each configuration runs in a fresh child process (fork), so that its peak resident memory is
 its own; times are the child's CPU seconds (process_time), whole run (abstraction, every
-round's fixed points). Rows: uniform η = 0.02, refined from 0.02 (K rounds), uniform η = 0.01,
-for Van der Pol (explicit backend). Ratios are λ(W̲)/λ(W̄) by volume. ``--quick`` uses η = 0.05
-on the robot instead (seconds, for a smoke test).
+round's fixed points, the last round's controller), explicit backend, no z3 face decider (the
+same on both sides). Per spec three rows: uniform at the base η, refined from the base η (K
+rounds), uniform at η/2 (``--no-half`` leaves that one out). λ(W̲) and λ(W̄) are **volumes** in
+the region's units and the ratio is theirs, never a cell count's.
+
+* Van der Pol, base η = 0.02 (goals: ratio ≥ 85 % within 2.5× the uniform time and 2× its
+  memory; uniform η = 0.01's ratio within 4×);
+* Dubins, base η = 0.1 (goal: uniform η = 0.05's ratio at ≤ 1/3 of its time);
+* robot with the reach-avoid automaton of the parity issue (``robot-reach-avoid.toml``):
+  printed as refused while ``run --refine`` does not take a ``[spec]`` automaton.
+
+``--quick`` runs the robot (η = 0.2) instead, for a smoke test.
 """
 from __future__ import annotations
 
@@ -20,26 +30,36 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+#: spec → (base η, η/2, default rounds)
+SPECS = {"vanderpol": ("0.02", "0.01", 1), "dubins": ("0.1", "0.05", 1),
+         "robot-reach-avoid": ("0.1", "0.05", 1), "robot": ("0.2", "0.1", 2)}
+
 
 def _child(conn, spec, eta, rounds, band):
     from satsynth.abstraction.finite import load
+    from satsynth.errors import SpecError
     from satsynth.synthesis import pipeline
     from satsynth.synthesis.refine import refine_run
-    s = load(ROOT / "examples" / spec).with_eta([eta])
+    s = load(ROOT / "examples" / f"{spec}.toml").with_eta([eta])
     c = time.process_time()
-    if rounds is None:
-        r = pipeline.run(s, extras=False)
-        v = r.summary()["volume"]
-        ratio, cells = v["w_under"] / v["w_over"] if v["w_over"] else 0.0, {0: s.grid.size}
-    else:
-        rr = refine_run(s, rounds, band=band)
-        ratio, cells = rr.rounds[-1].ratio or 0.0, rr.partition.counts()
+    try:
+        if rounds is None:
+            r = pipeline.run(s, extras=False)
+            v, cells = r.summary()["volume"], {0: s.grid.size}
+        else:
+            rr = refine_run(s, rounds, band=band)
+            v, cells = rr.summary()["volume"], rr.partition.counts()
+    except SpecError as e:
+        conn.send(("refused", str(e)))
+        return
     cpu = time.process_time() - c
-    conn.send((cpu, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, ratio, cells))
+    conn.send((cpu, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+               v["w_under"], v["w_over"], cells))
 
 
 def measure(spec, eta, rounds=None, band=0):
-    """(cpu seconds, peak MB, ratio, cells by level) of one configuration in a child."""
+    """(cpu seconds, peak MB, λ(W̲), λ(W̄), cells by level) of one configuration in a child,
+    or ("refused", message)."""
     ctx = mp.get_context("fork")
     a, b = ctx.Pipe()
     p = ctx.Process(target=_child, args=(b, spec, eta, rounds, band))
@@ -49,26 +69,46 @@ def measure(spec, eta, rounds=None, band=0):
     return out
 
 
+def table(spec: str, rounds: int, band: int, half: bool) -> None:
+    """Measure and print the rows of one spec."""
+    base, eta2, _ = SPECS[spec]
+    rows = [(f"uniform η = {base}", measure(spec, base)),
+            (f"refined from {base}, K = {rounds}, band {band}",
+             measure(spec, base, rounds, band))]
+    if half:
+        rows.append((f"uniform η = {eta2}", measure(spec, eta2)))
+    print(f"\n{spec}: CPU s, peak MB, volumes λ(W̲), λ(W̄) and their ratio; × the uniform "
+          f"{base} run")
+    print("| run | cells by level | CPU s | × | peak MB | × | λ(W̲) | λ(W̄) | ratio |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    ref = rows[0][1]
+    for name, got in rows:
+        if got[0] == "refused":
+            print(f"| {name} | refused: {got[1]} | | | | | | | |")
+            continue
+        cpu, mb, wu, wo, cells = got
+        lv = " ".join(f"L{k}: {v:,}" for k, v in sorted(cells.items()))
+        x_cpu = f"{cpu / ref[0]:.2f}" if ref[0] != "refused" else "—"
+        x_mb = f"{mb / ref[1]:.2f}" if ref[0] != "refused" else "—"
+        ratio = f"{100 * wu / wo:.2f} %" if wo else "—"
+        print(f"| {name} | {lv} | {cpu:.1f} | {x_cpu} | {mb:.0f} | {x_mb} | {wu:.4f} | "
+              f"{wo:.4f} | {ratio} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--only", default="vanderpol,dubins,robot-reach-avoid")
+    ap.add_argument("--rounds", type=int)
     ap.add_argument("--band", type=int, default=0)
+    ap.add_argument("--no-half", action="store_true")
+    ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
-    spec, base, half = ("robot.toml", "0.1", "0.05") if args.quick else \
-        ("vanderpol.toml", "0.02", "0.01")
-    rows = [("uniform η = " + base, measure(spec, base)),
-            (f"refined from {base}, K = {args.rounds}, band {args.band}",
-             measure(spec, base, args.rounds, args.band)),
-            ("uniform η = " + half, measure(spec, half))]
-    ref_cpu, ref_mb = rows[0][1][0], rows[0][1][1]
-    print(f"{spec}: CPU s, peak MB, ratio λ(W̲)/λ(W̄), × the uniform {base} run")
-    print("| run | cells by level | CPU s | × | peak MB | × | ratio |")
-    print("|---|---|---|---|---|---|---|")
-    for name, (cpu, mb, ratio, cells) in rows:
-        lv = " ".join(f"L{k}: {v:,}" for k, v in sorted(cells.items()))
-        print(f"| {name} | {lv} | {cpu:.1f} | {cpu / ref_cpu:.2f} | {mb:.0f} | "
-              f"{mb / ref_mb:.2f} | {100 * ratio:.2f} % |")
+    specs = ["robot"] if args.quick else args.only.split(",")
+    for spec in specs:
+        if spec not in SPECS:
+            ap.error(f"--only: {spec!r} is not one of {sorted(SPECS)}")
+        rounds = args.rounds if args.rounds is not None else SPECS[spec][2]
+        table(spec, rounds, args.band, not args.no_half)
 
 
 if __name__ == "__main__":

@@ -109,3 +109,19 @@ def test_the_decider_is_asked_about_its_own_grid():
     assert len(fine) == 2 and all(0 <= c < p1.grid.size for c in fine)
     assert all(n in (s.grid.n, p1.grid.n) for n, _ in log)
     assert aware.level_record(1) is not aware.level_record(0)
+
+
+@pytest.mark.parametrize("block", [1, 3, 7, 64])
+def test_edges_in_small_blocks_list_every_edge_once(monkeypatch, block):
+    """The edges come in blocks of pairs cut by their boxes' sizes: every edge exactly once,
+    whatever the block (a pair on a block boundary included)."""
+    import satsynth.abstraction.level_relation as lr
+    s = system("vanderpol", "0.25")
+    a = partition_abstraction(s, mixed(s))
+    lists = [rel.as_list() for rel in (a.f_over, a.f_under)]    # in the default blocks
+    monkeypatch.setattr(lr, "EDGE_BLOCK", block)
+    for rel, lst in zip((a.f_over, a.f_under), lists):
+        got = np.sort(np.concatenate([p.astype(np.int64) * rel.n_cells + c
+                                      for p, c in rel.edges()]))
+        want = np.repeat(np.arange(rel.n_pairs), lst.sizes()) * rel.n_cells + lst.indices
+        assert np.array_equal(got, np.sort(want))

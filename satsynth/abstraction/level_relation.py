@@ -21,6 +21,10 @@ from ..model.grid import Grid
 from .relation import BoxRelation, Relation
 
 
+#: grid cells of the boxes read per chunk of :meth:`LevelRelation.edges`
+EDGE_BLOCK = 1 << 20
+
+
 class LevelBoxes(BoxRelation):
     """One level's boxes: a :class:`~.relation.BoxRelation` on the level's grid whose rows are
     the pairs of the partition's abstraction (``n_pairs`` = rows, not grid cells × inputs)."""
@@ -34,7 +38,7 @@ class LevelBoxes(BoxRelation):
 def level_boxes(grid: Grid, n_inputs: int, lo: np.ndarray, hi: np.ndarray,
                 sink: np.ndarray) -> LevelBoxes:
     """The boxes ``(P, n)`` of one level as int32, empty as 0/−1 in every dimension."""
-    lo, hi = lo.astype(np.int32), hi.astype(np.int32)
+    lo, hi = lo.astype(np.int32, copy=False), hi.astype(np.int32, copy=False)
     empty = (hi < lo).any(axis=1)
     lo[empty], hi[empty] = 0, -1
     return LevelBoxes(grid, n_inputs, lo, hi, sink)
@@ -86,11 +90,23 @@ class LevelRelation(Relation):
         return np.sort(cells[cells >= 0]).astype(np.int64)
 
     def edges(self, pairs=None):
+        """Chunks of (pairs, partition cells), level by level, each from pairs whose boxes
+        hold at most :data:`EDGE_BLOCK` grid cells together (the temporaries of a reverse
+        adjacency's keys stay small: a box also spans grid cells that are no partition cell)."""
+        ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else \
+            np.asarray(pairs, dtype=np.int64)
         for t, b in zip(self.tables, self.boxes):
-            for p, cells in b.edges(pairs):
-                pid = t[cells]
-                keep = pid >= 0
-                yield p[keep], pid[keep].astype(np.int64)
+            vol = np.maximum(b.hi[ids].astype(np.int64) - b.lo[ids] + 1, 0).prod(axis=1)
+            live = np.flatnonzero(vol)
+            steps = np.arange(EDGE_BLOCK, int(vol.sum()), EDGE_BLOCK)
+            cut = np.r_[0, np.searchsorted(np.cumsum(vol[live]), steps, side="right"), len(live)]
+            for a, z in zip(cut[:-1], cut[1:]):
+                if z <= a:
+                    continue
+                for p, cells in b.edges(ids[live[a:z]]):
+                    pid = t[cells]
+                    keep = pid >= 0
+                    yield p[keep], pid[keep].astype(np.int64)
 
     def cover_counts(self, pairs=None):
         """Per partition cell the number of (given) pairs with it as a successor: each level's

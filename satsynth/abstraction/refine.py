@@ -43,6 +43,11 @@ from .level_relation import LevelRelation, level_boxes
 from .relation import BoxRelation
 from .successors import NoiseBounds, successors
 
+#: source cells per batch of :func:`level_results` (Φ's interval temporaries stay small)
+_CELLS = 1 << 15
+#: pairs per batch of the fine successor boxes (:func:`_level_box_arrays`)
+_PAIRS = 1 << 16
+
 
 def level_system(system: System, partition: Partition, level: int) -> System:
     """The system on the uniform grid of ``level`` (its grid lines exact: η / 2^level)."""
@@ -127,8 +132,11 @@ class LevelCache:
         new_ids = ids[~known]
         if len(new_ids):
             sys_l = level_system(self.system, partition, level)
-            got = level_results(sys_l, new_ids, self.methods, self.decider(level, sys_l),
-                                self.stats, self.level_record(level))
+            decider, record = self.decider(level, sys_l), self.level_record(level)
+            chunks = [level_results(sys_l, new_ids[a:a + _CELLS], self.methods, decider,
+                                    self.stats, record)      # bounded temporaries
+                      for a in range(0, len(new_ids), _CELLS)]
+            got = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
             self.computed += len(new_ids)
             if have is not None:
                 merged = {k: np.concatenate([have[k], got[k]]) for k in have}
@@ -238,6 +246,49 @@ def _fu_union(a: tuple, b: tuple, g) -> tuple[tuple[np.ndarray, np.ndarray], int
     return (np.where(w, a[0], b[0]), np.where(w, a[1], b[1])), int(lost.sum())
 
 
+def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system: System,
+                      src_removed: np.ndarray, U: int) -> tuple[dict, dict, int]:
+    """Per level m the boxes ``(lo, hi)`` (int32 ``(P, n)``) of Fo and Fu on level m's grid
+    (the module docstring's rules), computed in batches of pairs so that the fine-grid
+    temporaries stay small; and the count of pairs whose Fu rules were not nested."""
+    P, n, fine = len(src_removed), partition.base.dim, partition.grid()
+    out_fo = {m: (np.empty((P, n), np.int32), np.empty((P, n), np.int32)) for m in levels}
+    out_fu = {m: (np.empty((P, n), np.int32), np.empty((P, n), np.int32)) for m in levels}
+    noise = NoiseBounds(system.noise, system.noise_under)
+    plo_all, phi_all = res["phi_lo"].reshape(P, n), res["phi_hi"].reshape(P, n)
+    pair_level = np.repeat(partition.level.astype(np.int64), U)
+    lost = 0
+    for a0 in range(0, P, _PAIRS):
+        sl = slice(a0, min(P, a0 + _PAIRS))
+        M = sl.stop - sl.start
+        plo, phi = plo_all[sl], phi_all[sl]
+        r = successors(fine, noise, [plo[:, d] for d in range(n)], [phi[:, d] for d in range(n)])
+        fl = [np.stack([np.broadcast_to(v, (M,)) for v in r[i]], axis=1).astype(np.int64)
+              for i in (0, 1, 3, 4)]
+        s_pair = partition.shift(pair_level[sl])
+        lv_fo = _expand(res["fo_lo"].reshape(P, n)[sl], res["fo_hi"].reshape(P, n)[sl], s_pair)
+        lv_fu = _expand(res["fu_lo"].reshape(P, n)[sl], res["fu_hi"].reshape(P, n)[sl], s_pair)
+        fo_lo, fo_hi = _intersect(fl[0], fl[1], lv_fo[0], lv_fo[1], fine.n, fine.periodic)
+        gone = src_removed[sl]
+        for arr in (fo_lo, fl[2], lv_fu[0]):
+            arr[gone] = 0
+        for arr in (fo_hi, fl[3], lv_fu[1]):
+            arr[gone] = -1
+        for m in levels:
+            g, s_m = partition.grid(m), partition.shift(np.int64(m))
+            fo_m = _coarsen(fo_lo, fo_hi, s_m, g)
+            a = _coarsen(fl[2], fl[3], s_m, g)
+            b_lo, b_hi = _coarsen(lv_fu[0], lv_fu[1], s_m, g)
+            finer = pair_level[sl] < m                       # rule (b): J no finer than x̂
+            b_lo[finer], b_hi[finer] = 0, -1
+            fu_m, k = _fu_union(a, (b_lo, b_hi), g)
+            lost += k
+            fu_m = _intersect(fo_m[0], fo_m[1], fu_m[0], fu_m[1], g.n, g.periodic)
+            for out, (lo, hi) in ((out_fo, fo_m), (out_fu, fu_m)):
+                out[m][0][sl], out[m][1][sl] = lo, hi
+    return out_fo, out_fu, lost
+
+
 def partition_abstraction(system: System, partition: Partition,
                           cache: LevelCache | None = None, lists: bool = False) -> Abstraction:
     """The abstraction of ``system`` on ``partition`` (SPEC §3 per partition cell; the module
@@ -259,58 +310,29 @@ def partition_abstraction(system: System, partition: Partition,
     if not cache.domain_checked:   # f defined on the region (SPEC §3): every sub-cell too
         check_domain(system, system.valid_mask())
         cache.domain_checked = True
-    N, U, n, L = partition.size, len(system.inputs), partition.base.dim, partition.depth
-    fine = partition.grid()
+    N, U, L = partition.size, len(system.inputs), partition.depth
     levels = sorted(int(v) for v in np.unique(partition.level))
     removed = np.zeros(N, dtype=bool)
     res: dict[str, np.ndarray] = {}
-    for_keys = ["phi_lo", "phi_hi", "fo_lo", "fo_hi", "fu_lo", "fu_hi", "fo_sink", "fu_sink"]
-    src_level = partition.level.astype(np.int64)
-    parts: dict = {}
     for lv in levels:
         sel = np.flatnonzero(partition.level == lv)
         sys_l = level_system(system, partition, lv)
         ids_l = sys_l.grid.flat(partition.index[sel])
         removed[sel] = sys_l.removed_mask()[ids_l] if sys_l.obstacles else False
-        parts[lv] = (sel, cache.get(partition, lv, ids_l))
-    for key in for_keys:
-        shape = parts[levels[0]][1][key].shape[1:]
-        arr = np.empty((N,) + shape, dtype=parts[levels[0]][1][key].dtype)
-        for sel, got in parts.values():
-            arr[sel] = got[key]
-        res[key] = arr
+        got = cache.get(partition, lv, ids_l)
+        for key, v in got.items():
+            if key != "ids":
+                res.setdefault(key, np.empty((N,) + v.shape[1:], dtype=v.dtype))[sel] = v
+        del got
     P = N * U
-    noise = NoiseBounds(system.noise, system.noise_under)
-    plo, phi = res["phi_lo"].reshape(P, n), res["phi_hi"].reshape(P, n)
-    r = successors(fine, noise, [plo[:, d] for d in range(n)], [phi[:, d] for d in range(n)])
-    fl_fo_lo = np.stack([np.broadcast_to(v, (P,)) for v in r[0]], axis=1).astype(np.int64)
-    fl_fo_hi = np.stack([np.broadcast_to(v, (P,)) for v in r[1]], axis=1).astype(np.int64)
-    fl_fu_lo = np.stack([np.broadcast_to(v, (P,)) for v in r[3]], axis=1).astype(np.int64)
-    fl_fu_hi = np.stack([np.broadcast_to(v, (P,)) for v in r[4]], axis=1).astype(np.int64)
-    s_pair = np.repeat(partition.shift(src_level), U, axis=0)
-    lv_fo = _expand(res["fo_lo"].reshape(P, n), res["fo_hi"].reshape(P, n), s_pair)
-    lv_fu = _expand(res["fu_lo"].reshape(P, n), res["fu_hi"].reshape(P, n), s_pair)
-    fo_lo, fo_hi = _intersect(fl_fo_lo, fl_fo_hi, lv_fo[0], lv_fo[1], fine.n, fine.periodic)
     src_removed = np.repeat(removed, U)
-    fo_lo[src_removed], fo_hi[src_removed] = 0, -1
-    fl_fu_lo[src_removed], fl_fu_hi[src_removed] = 0, -1
-    lv_fu[0][src_removed], lv_fu[1][src_removed] = 0, -1
-    pair_level = np.repeat(src_level, U)
     fo_sink, fu_sink = res["fo_sink"].reshape(P).copy(), res["fu_sink"].reshape(P).copy()
-    tables, fo_boxes, fu_boxes = [], [], []
-    lost = 0
-    for m in levels:
-        g, s_m = partition.grid(m), partition.shift(np.int64(m))
-        tables.append(partition.level_table(m))
-        fo_m = _coarsen(fo_lo, fo_hi, s_m, g)
-        a = _coarsen(fl_fu_lo, fl_fu_hi, s_m, g)
-        b_lo, b_hi = _coarsen(lv_fu[0], lv_fu[1], s_m, g)
-        b_lo[pair_level < m], b_hi[pair_level < m] = 0, -1     # rule (b): J no finer than x̂
-        fu_m, k = _fu_union(a, (b_lo, b_hi), g)
-        lost += k
-        fu_m = _intersect(fo_m[0], fo_m[1], fu_m[0], fu_m[1], g.n, g.periodic)
-        fo_boxes.append(level_boxes(g, U, fo_m[0], fo_m[1], fo_sink))
-        fu_boxes.append(level_boxes(g, U, fu_m[0], fu_m[1], fu_sink))
+    fo_box, fu_box, lost = _level_box_arrays(partition, levels, res, system, src_removed, U)
+    del res
+    tables = [partition.level_table(m) for m in levels]
+    fo_boxes = [level_boxes(partition.grid(m), U, *fo_box[m], fo_sink) for m in levels]
+    fu_boxes = [level_boxes(partition.grid(m), U, *fu_box[m], fu_sink) for m in levels]
+    del fo_box, fu_box
     f_over = LevelRelation(N, U, levels, tables, fo_boxes, fo_sink)
     f_under = LevelRelation(N, U, levels, tables, fu_boxes, fu_sink)
     for rel in (f_over, f_under):

@@ -16,6 +16,7 @@ from that round's W̄ (SPEC §4, same result).
 """
 from __future__ import annotations
 
+import gc
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -242,6 +243,8 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
                                 backend_options=backend_options, tight=False)
             break
         part, _ = part.split(split)
+        del a, split, undecided      # this round's abstraction and backend (held in reference
+        gc.collect()                 # cycles) go before the next round's are built
     if result is None:
         raise InternalError("the refinement loop ended without a result")
     result.system = system
