@@ -40,7 +40,7 @@ from .faces import FaceDecider, FaceRecord, FaceStats
 from .phi import METHODS, jacobian, phi_vars
 from .index_boxes import box_inside
 from .level_relation import LevelRelation, level_boxes
-from .relation import BoxRelation
+from .relation import BoxRelation, Relation
 from .successors import NoiseBounds, successors
 
 #: source cells per batch of :func:`level_results` (Φ's interval temporaries stay small)
@@ -330,11 +330,13 @@ def partition_abstraction(system: System, partition: Partition,
     fo_box, fu_box, lost = _level_box_arrays(partition, levels, res, system, src_removed, U)
     del res
     tables = [partition.level_table(m) for m in levels]
-    fo_boxes = [level_boxes(partition.grid(m), U, *fo_box[m], fo_sink) for m in levels]
-    fu_boxes = [level_boxes(partition.grid(m), U, *fu_box[m], fu_sink) for m in levels]
+    fo_boxes = [level_boxes(partition.grid(m), U, fo_box[m][0], fo_box[m][1], fo_sink)
+                for m in levels]
+    fu_boxes = [level_boxes(partition.grid(m), U, fu_box[m][0], fu_box[m][1], fu_sink)
+                for m in levels]
     del fo_box, fu_box
-    f_over = LevelRelation(N, U, levels, tables, fo_boxes, fo_sink)
-    f_under = LevelRelation(N, U, levels, tables, fu_boxes, fu_sink)
+    f_over: Relation = LevelRelation(N, U, levels, tables, fo_boxes, fo_sink)
+    f_under: Relation = LevelRelation(N, U, levels, tables, fu_boxes, fu_sink)
     for rel in (f_over, f_under):
         if removed.any():    # meeting a removed partition cell reaches φ (in place: shared)
             rel.sink |= rel.count_in(removed) > 0
