@@ -279,3 +279,16 @@ def test_the_loop_stops_before_a_cap():
     assert split_stop(p, every, len(s.inputs), ("explicit",), None, need) is None
     why = split_stop(p, every, len(s.inputs), ("explicit",), None, need - 1)
     assert why is not None and "--memory-limit" in why and f"{4 * p.size:,} cells" in why
+
+
+def test_cli_says_why_the_loop_stopped(capsys, tmp_path):
+    s = system("robot", "0.2")
+    rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / "robot.toml"), "--eta", "0.2",
+                                    "--refine", "6", "--refine-max-cells",
+                                    str(s.grid.size + 200), "--out", str(tmp_path / "r")])
+    assert rc == 0, err
+    line = [x for x in (out + err).splitlines() if x.startswith("refinement stopped")]
+    assert len(line) == 1 and "--refine-max-cells" in line[0]
+    import json
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert "--refine-max-cells" in summary["refine"]["stopped"]
