@@ -125,3 +125,29 @@ def test_edges_in_small_blocks_list_every_edge_once(monkeypatch, block):
                                       for p, c in rel.edges()]))
         want = np.repeat(np.arange(rel.n_pairs), lst.sizes()) * rel.n_cells + lst.indices
         assert np.array_equal(got, np.sort(want))
+
+
+@pytest.mark.parametrize("name,eta,dims", [("vanderpol", "0.25", (True, False)),
+                                           ("dubins", "0.2", (True, True, False)),
+                                           ("dubins", "0.2", (False, True, True))])
+def test_splitting_some_dimensions_is_the_uniform_grid_halved_there(name, eta, dims):
+    """--refine-dims: every valid cell split once along the named dimensions gives the uniform
+    abstraction with η halved in those only (the heading periodic in Dubins), edge for edge
+    on the sampled states."""
+    from satsynth.abstraction.core import abstract
+    s = system(name, eta)
+    q, _ = Partition.uniform(s.grid, dims).split(s.valid_mask())
+    a = partition_abstraction(s, q)
+    u = abstract(level_system(s, q, 1))
+    assert u.grid.n == tuple(k * (2 if r else 1) for k, r in zip(s.grid.n, dims))
+    own, U = q.owner(), u.n_inputs
+    assert np.array_equal(q.to_fine(a.valid), u.valid)
+    fine = np.flatnonzero(u.valid)
+    states = set(fine.tolist())
+    for rel_a, rel_u in ((a.f_over, u.f_over), (a.f_under, u.f_under)):
+        for c in fine[:: max(1, len(fine) // 150)]:
+            for k in range(U):
+                pa, pu = own[c] * U + k, c * U + k
+                got = set(np.flatnonzero(np.isin(own, rel_a.members(pa))).tolist())
+                assert got & states == set(rel_u.members(pu).tolist()) & states, (c, k)
+                assert rel_a.sink[pa] == rel_u.sink[pu], (c, k)
