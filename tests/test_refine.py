@@ -217,7 +217,7 @@ def test_cli_refined_run(capsys, tmp_path):
     text = out + err
     assert "round 0:" in text and "round 2:" in text
     assert (tmp_path / "r" / "summary.json").exists()
-    assert (tmp_path / "r" / "refined.npz").exists()
+    assert (tmp_path / "r" / "sets.npz").exists() and (tmp_path / "r" / "manifest.json").exists()
 
 
 def test_level_cache_computes_each_cell_once():
@@ -237,8 +237,9 @@ def test_readers_of_run_directories_refuse_a_refined_run(capsys, tmp_path):
     rc, _, err = run_cli(capsys, ["run", str(EXAMPLES / "robot.toml"), "--eta", "0.2",
                                   "--refine", "1", "--out", str(out), "-q"])
     assert rc == 0, err
-    from satsynth.formats.refined import load_refined
-    p, sets, table = load_refined(out / "refined.npz")
+    from satsynth.formats.manifest import open_run
+    run = open_run(out, refined=True)
+    p, sets, table = run.partition(), run.sets(), run.controller().table
     assert p.size == len(table) and sets["w_under"].sum() == (table >= 0).sum()
     rc, _, err = run_cli(capsys, ["scots-export", str(out), "-o", str(tmp_path / "s")])
     one_error(rc, err, "refined run", "SCOTS")

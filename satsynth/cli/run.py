@@ -50,7 +50,8 @@ def _check_options(args, spec) -> None:
 
 def _refine_run(args, spec, out) -> int:
     """``run --refine K`` (issue 21): the loop of :mod:`~satsynth.synthesis.refine`, one line
-    per round, then the summary and DIR/refined.npz, summary.json."""
+    per round, then the summary and the run directory (version-2 sets, controller and
+    certificate over the partition's cells: formats/refined.py)."""
     if not isinstance(spec, System):
         raise SpecError("--refine", "a finite abstraction has no grid to refine", "drop --refine")
     for given, opt in ((args.verify_reach, "--verify-reach"), (args.tighten, "--tighten"),
@@ -78,7 +79,7 @@ def _refine_run(args, spec, out) -> int:
     s = rr.summary()
     if not args.quiet:
         print_summary(s, out=out_stream)
-    names = save_refined(rr, out)
+    names = save_refined(rr, out, force=args.force, field_="--out")
     if not args.quiet:
         print(f"wrote {out}/" + ", ".join(names), file=out_stream)
     if args.json:

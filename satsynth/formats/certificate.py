@@ -18,24 +18,29 @@ import numpy as np
 
 from ..errors import SpecError
 from ..model.grid import Grid
+from ..model.partition import Partition
 from ..synthesis.certificate import NO_RANK, Certificate
 from ..synthesis.controller import NO_INPUT
-from .npz import (Source, grid_from_json, grid_to_json, npz_array, npz_meta, open_npz,
-                  source_name, typed_array)
+from .npz import (Source, grid_from_json, grid_to_json, npz_array, open_npz, source_name,
+                  typed_array)
+from .partition_npz import cells_of, partition_entries, read_meta, read_partition
 
 FORMAT = "satsynth-certificate"
 VERSION = 1
 FILE_NAME = "certificate.npz"
 
 
-def save(cert: Certificate, grid: Grid | None, inputs: list | None, path) -> Path:
-    """Write a certificate (``inputs``: the input vectors, as in controller.npz)."""
+def save(cert: Certificate, grid: Grid | None, inputs: list | None, path,
+         partition: Partition | None = None) -> Path:
+    """Write a certificate (``inputs``: the input vectors, as in controller.npz); over the cells
+    of ``partition`` (a refined run, issue 21: version 2, ``grid`` its base grid) if given."""
+    head, part = partition_entries(partition)
     meta = {"format": FORMAT, "version": VERSION, "grid": grid_to_json(grid),
             "inputs": inputs, "no_input": NO_INPUT, "no_rank": NO_RANK,
             "rank": "per cell of W̲ the μ-level at which it enters Z in the last outer "
                     "iteration of W̲'s ν-loop; 0 exactly on B̲ ∩ W̲",
-            "info": cert.info}
-    arrays: dict[str, Any] = {"w_under": np.asarray(cert.w_under, dtype=bool),
+            "info": cert.info, **head}
+    arrays: dict[str, Any] = {**part, "w_under": np.asarray(cert.w_under, dtype=bool),
                               "table": np.asarray(cert.table, dtype=np.int32),
                               "rank": np.asarray(cert.rank, dtype=np.int32)}
     if cert.allowed is not None:
@@ -47,13 +52,23 @@ def save(cert: Certificate, grid: Grid | None, inputs: list | None, path) -> Pat
 
 def load(path: Source, where: str | None = None) -> tuple[Certificate, Grid | None, list | None]:
     """Read ``certificate.npz`` (a path, or the checked bytes of a run directory's file with
-    ``where`` naming it): (certificate, grid, input vectors), every field checked."""
+    ``where`` naming it): (certificate, grid, input vectors), every field checked. A refined
+    run's certificate (version 2) is over its partition's cells: :func:`load_partition`."""
+    cert, grid, inputs, _ = load_with_partition(path, where)
+    return cert, grid, inputs
+
+
+def load_with_partition(path: Source, where: str | None = None
+                        ) -> tuple[Certificate, Grid | None, list | None, Partition | None]:
+    """:func:`load` and the partition of a version-2 file (None for version 1)."""
     where = source_name(path, where)
     arch = open_npz(path, where)
-    meta = npz_meta(arch, FORMAT, where)
+    meta = read_meta(arch, FORMAT, where)
     grid = grid_from_json(meta.get("grid"), f"{where}:meta.grid")
+    part = read_partition(arch, meta, grid, where)
+    N = cells_of(grid, part)
     # (the grid's size checked on the header, before the array is decompressed: issue 19 E6)
-    w = npz_array(arch, "w_under", where, None if grid is None else (grid.size,))
+    w = npz_array(arch, "w_under", where, None if N is None else (N,))
     if w.ndim != 1 or w.dtype.kind != "b":
         raise SpecError(f"{where}:w_under", f"has dtype {w.dtype} and shape {w.shape}",
                         "give a 1-D bool array, one entry per grid cell")
@@ -76,12 +91,12 @@ def load(path: Source, where: str | None = None) -> tuple[Certificate, Grid | No
                 inputs is not None and allowed.shape[1] != len(inputs)):
             raise SpecError(f"{where}:allowed", f"has dtype {allowed.dtype} and shape "
                             f"{allowed.shape}", f"give a bool array of shape ({n}, inputs)")
-    if grid is not None and grid.size != n:
-        raise SpecError(f"{where}:w_under", f"has {n} cells but the grid has {grid.size}",
+    if N is not None and N != n:
+        raise SpecError(f"{where}:w_under", f"has {n} cells but the grid has {N}",
                         "give one entry per grid cell")
     info = meta.get("info") or {}
     if not isinstance(info, dict):
         raise SpecError(f"{where}:meta.info", "is not an object", "write info as a JSON object")
     cert = Certificate(w.astype(bool), table.astype(np.int32), rank.astype(np.int32), allowed,
                        dict(info))
-    return cert, grid, inputs
+    return cert, grid, inputs, part

@@ -46,11 +46,13 @@ from ..model.system import System
 from .atomic import default_mode, probe_writable
 from .identity import abstraction_digest
 from .automaton_file import NAME as AUTOMATON, checked_product_sets, read_automaton
-from .certificate import FILE_NAME as CERTIFICATE, load as load_certificate
+from .certificate import FILE_NAME as CERTIFICATE, load_with_partition as load_certificate
 from .geometry_file import NAME as GEOMETRY, read_geometry
 from .probability import check_product_probability, load_probability
 from .npz import grid_from_json, grid_to_json
-from .run_arrays import (load_abstraction, load_allowed, load_controller, load_product_sets,
+from .partition_npz import refuse_refined, same_partition
+from .run_arrays import (load_abstraction, load_allowed, load_controller, load_partition,
+                         load_product_sets,
                          load_sets)
 
 MANIFEST = "manifest.json"
@@ -272,8 +274,12 @@ class Run:
                             "object", "rerun `satsynth run`")
         return d
 
+    def partition(self):
+        """The partition of a refined run (issue 21: sets.npz of version 2), or None."""
+        return load_partition(self.open("sets.npz"), where=self.where("sets.npz"))
+
     def sets(self) -> dict[str, np.ndarray]:
-        """``sets.npz``: name → cell mask, on the run's grid."""
+        """``sets.npz``: name → cell mask, on the run's grid (its partition's cells)."""
         masks, grid = load_sets(self.open("sets.npz"), self.where("sets.npz"))
         self._same_grid(grid, "sets.npz")
         return masks
@@ -282,6 +288,7 @@ class Run:
         """``controller.npz`` as a :class:`~satsynth.synthesis.controller.Controller`."""
         c = load_controller(self.open("controller.npz"), self.where("controller.npz"))
         self._same_grid(c.grid, "controller.npz")
+        same_partition(c.partition, self.partition(), self.where("controller.npz"))
         return c
 
     def product_sets(self) -> dict[str, np.ndarray]:
@@ -307,8 +314,10 @@ class Run:
 
     def certificate(self):
         """``certificate.npz`` (SPEC §10): (certificate, grid, input vectors)."""
-        cert, grid, inputs = load_certificate(self.open(CERTIFICATE), self.where(CERTIFICATE))
+        cert, grid, inputs, part = load_certificate(self.open(CERTIFICATE),
+                                                    self.where(CERTIFICATE))
         self._same_grid(grid, CERTIFICATE)
+        same_partition(part, self.partition(), self.where(CERTIFICATE))
         return cert, grid, inputs
 
     def probability(self):
@@ -427,12 +436,13 @@ def _read_files(path: Path, manifest: dict[str, Any]) -> Iterator[tuple[str, byt
 
 
 def open_run(path: Path | str, spec: System | Abstraction | None = None,
-             eta: Any = None, field_: str = "--run") -> Run:
+             eta: Any = None, field_: str = "--run", refined: bool = False) -> Run:
     """Open and verify the run directory ``path`` (the module docstring).
 
     With ``spec`` (the spec the reader was given): refuse a run of another system, and return
     the spec on the run's grid as :attr:`Run.system` (``eta``, the reader's own ``--eta``, must
-    then be absent or equal to the run's). The API the ``check`` command builds on.
+    then be absent or equal to the run's). The API the ``check`` command builds on. A refined
+    run (issue 21) is refused unless the reader says it reads one (``refined``).
     """
     p = Path(path)
     if not p.exists():
@@ -441,12 +451,10 @@ def open_run(path: Path | str, spec: System | Abstraction | None = None,
     if not p.is_dir():
         raise SpecError(field_, f"{p} is a file, not a run directory",
                         "give the directory `satsynth run` wrote")
-    if (p / "refined.npz").exists() and not (p / MANIFEST).exists():
-        raise SpecError(field_, f"{p} is a refined run (run --refine, issue 21): this command "
-                        "does not read refined runs yet (nor does SCOTS export: SCOTS has no "
-                        "cells of mixed sizes)", "run without --refine for this command")
     manifest = _read_manifest(p)
     run = Run(p, manifest, dict(_read_files(p, manifest)))
+    if not refined and run.has("sets.npz"):
+        refuse_refined(run.partition(), p, field_)
     if spec is not None:
         run.system = _match(run, spec, eta, field_)
     return run

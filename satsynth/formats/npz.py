@@ -177,8 +177,9 @@ def typed_array(arch, key: str, where: str, kind: str, shape: tuple) -> np.ndarr
     return a
 
 
-def npz_meta(arch, fmt: str, where: str) -> dict:
-    """The checked JSON ``meta`` entry of an archive of format ``fmt`` (version ≤ ours)."""
+def npz_meta(arch, fmt: str, where: str, newest: int = VERSION) -> dict:
+    """The checked JSON ``meta`` entry of an archive of format ``fmt`` (version ≤ ``newest``,
+    ours; a reader of the refined runs' version 2 says so, :mod:`.partition_npz`)."""
     if "meta" not in arch.files:
         raise SpecError(where, "is not a satsynth file (no meta entry)",
                         "give a file written by satsynth")
@@ -195,8 +196,8 @@ def npz_meta(arch, fmt: str, where: str) -> dict:
     v = meta.get("version", 0)
     if isinstance(v, bool) or not isinstance(v, int):
         raise SpecError(where, f"format version {v!r} is not an integer", "give a satsynth file")
-    if v > VERSION:
-        raise SpecError(where, f"format version {v} is newer than {VERSION}", "upgrade satsynth")
+    if v > newest:
+        raise SpecError(where, f"format version {v} is newer than {newest}", "upgrade satsynth")
     return meta
 
 

@@ -16,8 +16,10 @@ from ..abstraction.relation import BoxRelation, ListRelation, Relation
 from ..errors import InternalError, SpecError
 from ..model.grid import Grid
 from ..synthesis.controller import NO_INPUT, Controller
+from ..model.partition import Partition
 from .npz import (VERSION, Source, check_box_relation, grid_from_json, grid_to_json, npz_array,
                   npz_meta, open_npz, savez, source_name, typed_array)
+from .partition_npz import cells_of, partition_entries, read_meta, read_partition
 
 
 def _int(meta: dict, key: str, where: str, lo: int = 1) -> int:
@@ -130,14 +132,18 @@ def _inputs(meta: dict, U: int | None, where: str) -> list:
 
 # -- sets and controller --------------------------------------------------------------------
 def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None,
-              product: dict[str, np.ndarray] | None = None) -> None:
+              product: dict[str, np.ndarray] | None = None,
+              partition: Partition | None = None) -> None:
     """``sets.npz``: one boolean cell mask per set name, with the grid; a product run (SPEC
     §11) adds its product sets, bool ``(|Q|, cells)`` (meta ``product_sets``,
-    ``automaton_states``)."""
+    ``automaton_states``); a refined run (issue 21) is version 2, its masks over the cells of
+    ``partition`` (:mod:`.partition_npz`; ``grid`` its base grid)."""
+    head, part = partition_entries(partition)
     meta: dict[str, Any] = {"format": "satsynth-sets", "version": VERSION,
                             "grid": grid_to_json(grid), "sets": sorted(sets),
-                            "cell_names": cell_names}
+                            "cell_names": cell_names, **head}
     arrays: dict[str, Any] = {k: np.asarray(v, bool) for k, v in sets.items()}
+    arrays.update(part)
     if product:
         clash = sorted(set(product) & set(sets))
         if clash:
@@ -149,22 +155,41 @@ def save_sets(sets: dict[str, np.ndarray], grid, path, cell_names=None,
 
 
 def load_sets(path: Source, where: str | None = None) -> tuple[dict[str, np.ndarray], Grid | None]:
-    """Read ``sets.npz``: (name → cell mask, grid); every mask boolean, one per cell."""
+    """Read ``sets.npz``: (name → cell mask, grid); every mask boolean, one per cell (per
+    partition cell of a refined run's version-2 file: :func:`load_partition`)."""
+    sets, grid, _ = _load_sets(path, where)
+    return sets, grid
+
+
+def load_partition(path: Source, fmt: str = "satsynth-sets",
+                   where: str | None = None) -> Partition | None:
+    """The partition of a refined run's version-2 ``sets.npz`` (or of ``fmt``: the controller
+    and the certificate), checked; None for a uniform run's file."""
     where = source_name(path, where)
     arch = open_npz(path, where)
-    meta = npz_meta(arch, "satsynth-sets", where)
+    meta = read_meta(arch, fmt, where)
+    return read_partition(arch, meta, grid_from_json(meta.get("grid"), f"{where}:grid"), where)
+
+
+def _load_sets(path: Source, where: str | None):
+    where = source_name(path, where)
+    arch = open_npz(path, where)
+    meta = read_meta(arch, "satsynth-sets", where)
     grid = grid_from_json(meta.get("grid"), f"{where}:grid")
+    part = read_partition(arch, meta, grid, where)
     names = meta.get("sets")
     if not isinstance(names, list) or not all(isinstance(k, str) and k != "meta" for k in names):
         raise SpecError(where, "meta 'sets' is not a list of set names", "give a satsynth file")
     cells = meta.get("cell_names")
-    N = grid.size if grid is not None else len(cells) if isinstance(cells, list) else None
+    N = cells_of(grid, part)
+    if N is None and isinstance(cells, list):
+        N = len(cells)
     out = {}
     for k in names:
         if N is None:
             N = int(np.size(npz_array(arch, k, where)))
         out[k] = typed_array(arch, k, where, "b", (N,))
-    return out, grid
+    return out, grid, part
 
 
 def load_product_sets(path: Source, where: str | None = None) -> dict[str, np.ndarray]:
@@ -172,7 +197,7 @@ def load_product_sets(path: Source, where: str | None = None) -> dict[str, np.nd
     Büchi run. Checked: the names, |Q| ≥ 1, every array's dtype and shape."""
     where = source_name(path, where)
     arch = open_npz(path, where)
-    meta = npz_meta(arch, "satsynth-sets", where)
+    meta = read_meta(arch, "satsynth-sets", where)
     names = meta.get("product_sets")
     if names is None:
         return {}
@@ -193,11 +218,13 @@ def load_product_sets(path: Source, where: str | None = None) -> dict[str, np.nd
 def save_controller(c: Controller, path, allowed: np.ndarray | None = None) -> None:
     """``controller.npz``: the input index per cell (−1 outside W̲), the grid and the input
     vectors; with ``allowed`` (bool ``[N, U]``) also every input the controller may use per
-    cell (a SCOTS controller may allow several; ``table`` then holds the lowest)."""
+    cell (a SCOTS controller may allow several; ``table`` then holds the lowest). A refined
+    run's controller (``c.partition`` set, issue 21) is version 2 (:mod:`.partition_npz`)."""
+    head, part = partition_entries(c.partition)
     meta: dict[str, Any] = {"format": "satsynth-controller", "version": VERSION,
                             "grid": grid_to_json(c.grid), "inputs": c.inputs,
-                            "no_input": NO_INPUT}
-    arrays: dict[str, Any] = {"table": c.table}
+                            "no_input": NO_INPUT, **head}
+    arrays: dict[str, Any] = {"table": c.table, **part}
     if c.input_product is not None:       # the controller with memory (SPEC §11)
         arrays["input_product"] = np.asarray(c.input_product, dtype=np.int32)
         meta["automaton_states"] = int(c.input_product.shape[0])
@@ -211,21 +238,24 @@ def load_controller(path: Source, where: str | None = None) -> Controller:
     input index per cell, each −1 (no input) or an index into the inputs."""
     where = source_name(path, where)
     arch = open_npz(path, where)
-    meta = npz_meta(arch, "satsynth-controller", where)
+    meta = read_meta(arch, "satsynth-controller", where)
     grid = grid_from_json(meta.get("grid"), f"{where}:grid")
+    part = read_partition(arch, meta, grid, where)
+    N = cells_of(grid, part)
     inputs = _inputs(meta, None, where)
-    table = npz_array(arch, "table", where, None if grid is None else (grid.size,))
+    table = npz_array(arch, "table", where, None if N is None else (N,))
     if table.dtype.kind not in "iu" or table.ndim != 1:
         raise SpecError(where, f"'table' has dtype {table.dtype} and shape {table.shape}, "
                         "expected one integer per cell", "give a satsynth file")
-    if grid is not None and len(table) != grid.size:
-        raise SpecError(where, f"'table' has {len(table)} entries for a grid of {grid.size} "
+    if N is not None and len(table) != N:
+        raise SpecError(where, f"'table' has {len(table)} entries for a "
+                        f"{'partition' if part is not None else 'grid'} of {N} "
                         "cells (too short or too long)", "give the controller of this grid")
     if len(table) and (table.min() < NO_INPUT or table.max() >= len(inputs)):
         raise SpecError(where, f"'table' holds input index {int(table.max())} or "
                         f"{int(table.min())}, outside -1..{len(inputs) - 1}",
                         "give a satsynth file")
-    ctrl = Controller(grid, inputs, table.astype(np.int32))
+    ctrl = Controller(grid, inputs, table.astype(np.int32), partition=part)
     if "input_product" in arch.files:      # a product run's controller (SPEC §11)
         Q = _int(meta, "automaton_states", where)
         ip = typed_array(arch, "input_product", where, "i", (Q, len(table)))
@@ -241,7 +271,7 @@ def load_allowed(path: Source, where: str | None = None) -> np.ndarray | None:
     has only the table (one input per cell); checked against the table and the inputs."""
     where = source_name(path, where)
     arch = open_npz(path, where)
-    meta = npz_meta(arch, "satsynth-controller", where)
+    meta = read_meta(arch, "satsynth-controller", where)
     if "allowed" not in arch.files:
         return None
     n = len(npz_array(arch, "table", where))
@@ -249,6 +279,6 @@ def load_allowed(path: Source, where: str | None = None) -> np.ndarray | None:
     return a
 
 
-__all__ = ["load_abstraction", "load_allowed", "load_controller", "load_product_sets",
-           "load_sets",
+__all__ = ["load_abstraction", "load_allowed", "load_controller", "load_partition",
+           "load_product_sets", "load_sets",
            "save_abstraction", "save_controller", "save_sets"]

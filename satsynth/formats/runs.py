@@ -35,29 +35,34 @@ from .run_arrays import (load_abstraction, load_allowed, load_controller, load_s
 
 
 def save_run(result, out_dir, save_abstraction_file: bool = False, force: bool = False,
-             field_: str | None = None) -> Path:
+             field_: str | None = None, partition=None, summary: dict | None = None) -> Path:
     """A run directory, written atomically with its manifest (:class:`.manifest.RunWriter`):
     ``summary.json``, ``sets.npz``, ``controller.npz``, ``certificate.npz``, ``geometry.json``,
     ``probability.npz`` when the run did step two, and ``abstraction.npz`` if asked. An
-    existing run is replaced only with ``force``; anything else there is never touched."""
+    existing run is replaced only with ``force``; anything else there is never touched.
+
+    A refined run (issue 21) gives its ``partition`` (and its own ``summary``): the grid of the
+    manifest and the files is the partition's base grid, and ``sets.npz``, ``controller.npz``
+    and ``certificate.npz`` are version 2, over the partition's cells (:mod:`.partition_npz`)."""
     spec = result.system if getattr(result, "system", None) is not None else result.abstraction
-    meta = manifest.manifest_meta(spec, result.abstraction.grid)
-    out = Path(out_dir)
     a = result.abstraction
+    grid = a.grid if partition is None else partition.base
+    meta = manifest.manifest_meta(spec, grid)
+    out = Path(out_dir)
     with manifest.RunWriter(out, meta, force=force, field_=field_) as tmp:
-        summary = result.summary()
+        summary = result.summary() if summary is None else summary
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
-        save_sets(result.sets, a.grid, tmp / "sets.npz", a.cell_names,
-                  getattr(result, "product_sets", None) or None)
+        save_sets(result.sets, grid, tmp / "sets.npz", a.cell_names,
+                  getattr(result, "product_sets", None) or None, partition)
         save_controller(result.controller, tmp / "controller.npz")
         if getattr(result, "automaton", None) is not None:   # the automaton used (SPEC §11)
             write_automaton(result.automaton, tmp / AUTOMATON, result.name)
         if getattr(result, "certificate", None) is not None:   # (W̲, C, r), SPEC §10
-            certificate.save(result.certificate, a.grid, result.controller.inputs,
-                             tmp / certificate.FILE_NAME)
+            certificate.save(result.certificate, grid, result.controller.inputs,
+                             tmp / certificate.FILE_NAME, partition)
         write_geometry(result, tmp)
         if getattr(result, "probability", None) is not None:   # step two (SPEC §9)
-            save_probability(result.probability, a.grid, tmp / "probability.npz")
+            save_probability(result.probability, grid, tmp / "probability.npz")
         if save_abstraction_file:
             save_abstraction(a, tmp / "abstraction.npz")
     return out

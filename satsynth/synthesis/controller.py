@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import InternalError, SpecError
 from ..model.grid import Grid
+from ..model.partition import Partition
 
 NO_INPUT = -1
 
@@ -34,6 +35,9 @@ class Controller:
     #: outside W̲; ``table`` then holds the input of the first state (x, δ(q_init, v)), v the
     #: lowest valuation of Labels(x)
     input_product: np.ndarray | None = None
+    #: the cells of a refined run (issue 21): ``table`` is then over the partition's cells,
+    #: ``grid`` is its base grid, and Q is the partition's locator
+    partition: Partition | None = None
 
     @staticmethod
     def from_sets(per_input_masks: list[np.ndarray], grid, inputs) -> "Controller":
@@ -78,7 +82,8 @@ class Controller:
         if arr.ndim == 0 or arr.shape[-1] != self.grid.dim:
             raise SpecError("state", f"{arr.shape[-1] if arr.ndim else 0} coordinates for a "
                             f"{self.grid.dim}-dimensional state", f"give {self.grid.dim} numbers")
-        ids = self.grid.cell_of(arr)
+        ids = self.grid.cell_of(arr) if self.partition is None else \
+            self.partition.locate(arr.reshape(-1, self.grid.dim)).reshape(arr.shape[:-1])
         out = np.full(ids.shape, NO_INPUT, dtype=np.int32)
         ok = ids >= 0
         out[ok] = self.cell_input(ids[ok])
@@ -89,6 +94,21 @@ class Controller:
         and outside {V > 0} with step two)."""
         k = int(self.input_index(np.asarray(state, dtype=float)[None, :])[0])
         return None if k == NO_INPUT else self.inputs[k]
+
+    def on_fine_grid(self) -> "Controller":
+        """A refined run's controller as the same function on the finest grid reached (each fine
+        cell takes its partition cell's input: ``Ĉ(Q(s))`` unchanged, since Q of the partition
+        is the owner of the fine locator's cell); itself for a uniform run."""
+        p = self.partition
+        if p is None:
+            return self
+        own = p.owner()
+        out = Controller(p.grid(), self.inputs, self.table[own])
+        if self.reach_table is not None:
+            out.reach_table = self.reach_table[own]
+        if self.input_product is not None:
+            out.input_product = self.input_product[:, own]
+        return out
 
     def per_input_masks(self) -> list[np.ndarray]:
         """One cell mask per input."""
