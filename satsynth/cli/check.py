@@ -16,6 +16,7 @@ from ..formats import certificate as cert_file
 from ..formats import manifest, runs, scots
 from ..model.system import System
 from ..verify.check import check
+from ..verify.check_partition import check_refined
 from ..verify.check_product import check_buchi_end_components
 from ..verify.reach import check_options
 from .check_product import METHODS, cmd_check_product, report, same_grid, same_inputs
@@ -45,7 +46,7 @@ def _from_scots(args, spec: System):
         if len(w) != spec.grid.size:
             raise SpecError(args.scots_domain, f"has {len(w)} grid points, the spec "
                             f"{spec.grid.size} cells", "give the winning domain of this grid")
-    return w, allowed, None
+    return w, allowed, None, None
 
 
 def _from_controller(path, spec: System):
@@ -65,12 +66,13 @@ def _from_controller(path, spec: System):
         allowed = np.zeros((len(table), U), dtype=bool)
         ids = np.flatnonzero(table >= 0)
         allowed[ids, table[ids]] = True
-    return allowed.any(axis=1), allowed, None
+    return allowed.any(axis=1), allowed, None, c.partition
 
 
 def _from_certificate(path, spec: System, loaded=None):
-    """(W̲, allowed, rank) of a certificate file (``loaded``: what ``cert_file.load`` gave)."""
-    c, grid, inputs = loaded if loaded is not None else cert_file.load(path)
+    """(W̲, allowed, rank, partition) of a certificate file (``loaded``: what
+    ``cert_file.load_with_partition`` gave; the partition of a refined run's, else None)."""
+    c, grid, inputs, part = loaded if loaded is not None else cert_file.load_with_partition(path)
     if c.info.get("phi_override"):
         print(f"satsynth: note: {path} comes from a run with an overridden Φ (e.g. --tighten); "
               "check rebuilds the spec's own abstraction, on which closure may fail",
@@ -85,7 +87,7 @@ def _from_certificate(path, spec: System, loaded=None):
     if c.allowed is None and ((t < -1) | (t >= U)).any():
         raise SpecError(f"{path}:table", "an input index outside -1..U-1",
                         "give the index into the spec's inputs, -1 for none")
-    return c.w_under, c.allowed_inputs(U), c.rank
+    return c.w_under, c.allowed_inputs(U), c.rank, part
 
 
 def _same_as_run(run, cert) -> None:
@@ -117,21 +119,29 @@ def cmd_check(args) -> int:
     if not isinstance(spec, System) or spec.omega is not None:
         return cmd_check_product(args, spec)     # SPEC §11: by end components
     if args.run:   # verified through its manifest, of this spec; η taken from the run
-        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
+        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run",
+                                refined=True)
         spec = run.system or spec
         loaded = run.certificate()
         _same_as_run(run, loaded[0])
-        w, allowed, rank = _from_certificate(run.where(cert_file.FILE_NAME), spec, loaded)
+        w, allowed, rank, part = _from_certificate(run.where(cert_file.FILE_NAME), spec,
+                                                   (*loaded, run.partition()))
     elif args.certificate:
-        w, allowed, rank = _from_certificate(args.certificate, spec)
+        w, allowed, rank, part = _from_certificate(args.certificate, spec)
     elif args.scots:
-        w, allowed, rank = _from_scots(args, spec)
+        w, allowed, rank, part = _from_scots(args, spec)
     else:
-        w, allowed, rank = _from_controller(args.controller, spec)
+        w, allowed, rank, part = _from_controller(args.controller, spec)
     check_memory(args, spec)
     decider = face_decider(spec, args)
     opts = dict(z3=not args.no_z3, timeout=args.timeout, face_decider=decider,
                 allow_empty=args.allow_empty)
+    if part is not None:     # a refined run's certificate (issue 21): per partition cell
+        if args.method == "end-components":
+            raise SpecError("--method", "end-components does not take a refined run's cells",
+                            "use --method ranks (the default)")
+        return report(args, lambda runner, bar: check_refined(
+            spec, part, w, allowed, rank, runner=runner, progress=bar, **opts))
     if args.method == "end-components":    # SPEC §11's check of GF target, beside the ranks
         return report(args, lambda runner, bar: check_buchi_end_components(
             spec, w, allowed, runner=runner, progress=bar, **opts))

@@ -206,6 +206,33 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
         raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
                         f"{A.shape[1] if A.ndim == 2 else '?'} inputs, the spec has {N} cells "
                         f"and {U} inputs", "check it against the spec (and --eta) it was made for")
+    verdicts, ev, ranks_kind = condition_verdicts(
+        a, w, A, rank, sat, stats, lambda c, u, sx, why: _failure(system, c, u, sx, why))
+    pairs = np.flatnonzero(ev.allowed.reshape(-1)).astype(np.int64)
+    if z3:
+        sample = z3_cells is not None
+        if sample:
+            pairs = pairs[np.isin(pairs // U, np.asarray(z3_cells, dtype=np.int64))]
+        v = prove_boxes(system, a, pairs, timeout, runner or inline_runner, progress, stats)
+        if sample and v.status == HOLDS:
+            v.status = NOT_CERTIFIED
+            v.detail += " — a sample only"
+            v.failure = {"reason": "only the boxes of a sample of cells were proved"}
+        verdicts.append(v)
+    else:
+        verdicts.append(Verdict("boxes", SKIPPED, "z3 part not run (--no-z3)"))
+    verdicts += empty_claim(ev.w, allow_empty)
+    return CheckReport(system.name, int(ev.w.sum()), int(ev.allowed.sum()), verdicts, ranks_kind,
+                       stats)
+
+
+def condition_verdicts(a, w: np.ndarray, A: np.ndarray, rank: np.ndarray | None, sat: bool,
+                       stats: dict, failure: Callable[[int, int | None, int | None, str], dict]
+                       ) -> tuple[list[Verdict], Any, str]:
+    """The verdicts of SPEC §10's conditions on the abstraction ``a`` (ranks computed by the
+    attractor when ``rank`` is None): numpy, and the SAT queries when ``sat`` (index-box
+    relations), which must agree. ``failure(cell, input, successor, reason)`` describes a
+    failing cell. Returns (verdicts, the numpy evaluation, "given" or "computed")."""
     ranks_kind = "given"
     if rank is None:
         t0 = time.perf_counter()
@@ -241,32 +268,23 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
             cell = int(failing[0])
             u, succ, reason = ev.explain(cond, cell)
             v.status = FAILS
-            v.failure = _failure(system, cell, u, succ, reason)
+            v.failure = failure(cell, u, succ, reason)
             v.failure["condition"] = cond
             v.detail += f"; {len(failing)} failing cell(s)"
         else:
             v.detail += ", all UNSAT" if cond in answers else ""
         verdicts.append(v)
-    pairs = np.flatnonzero(ev.allowed.reshape(-1)).astype(np.int64)
-    if z3:
-        sample = z3_cells is not None
-        if sample:
-            pairs = pairs[np.isin(pairs // U, np.asarray(z3_cells, dtype=np.int64))]
-        v = prove_boxes(system, a, pairs, timeout, runner or inline_runner, progress, stats)
-        if sample and v.status == HOLDS:
-            v.status = NOT_CERTIFIED
-            v.detail += " — a sample only"
-            v.failure = {"reason": "only the boxes of a sample of cells were proved"}
-        verdicts.append(v)
-    else:
-        verdicts.append(Verdict("boxes", SKIPPED, "z3 part not run (--no-z3)"))
-    if not ev.w.any() and not allow_empty:
-        reason = ("W_under is empty: the certificate claims no cell, so it certifies nothing "
-                  "(pass --allow-empty to accept an empty claim)")
-        verdicts.append(Verdict("claim", NOT_CERTIFIED, "W_under is empty",
-                                failure={"condition": "claim", "cell": None, "reason": reason}))
-    return CheckReport(system.name, int(ev.w.sum()), int(ev.allowed.sum()), verdicts, ranks_kind,
-                       stats)
+    return verdicts, ev, ranks_kind
+
+
+def empty_claim(w: np.ndarray, allow_empty: bool) -> list[Verdict]:
+    """The verdict "claim" of an empty W̲ (not certified unless ``allow_empty``), or none."""
+    if w.any() or allow_empty:
+        return []
+    reason = ("W_under is empty: the certificate claims no cell, so it certifies nothing "
+              "(pass --allow-empty to accept an empty claim)")
+    return [Verdict("claim", NOT_CERTIFIED, "W_under is empty",
+                    failure={"condition": "claim", "cell": None, "reason": reason})]
 
 
 def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Runner, progress,
@@ -284,16 +302,26 @@ def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Ru
                             f"{len(tasks) + len(ctasks)} tasks")
     phi_res: list[QueryResult] = [r for rs in results[:len(tasks)] for r in rs] + trivial
     claim_res: list[QueryResult] = [r for rs in results[len(tasks):] for r in rs]
+    n_q = sum(len(t[2]) for t in tasks) + sum(len(t[2]) for t in ctasks)
+    stats["z3"] = {"queries": n_q, "phi_queries": sum(len(t[2]) for t in tasks),
+                   "claims_checked": checked, "direct_claims": len(claims)}
+    return boxes_verdict(phi_res, claim_res, stats, t0, len(pairs),
+                         lambda c, u, why: _failure(system, c, u, None, why))
+
+
+def boxes_verdict(phi_res: list[QueryResult], claim_res: list[QueryResult], stats: dict,
+                  t0: float, n_pairs: int, failure: Callable[[int, int, str], dict]) -> Verdict:
+    """The verdict "boxes" from the z3 results of the Φ faces and of the direct claims
+    (``stats["z3"]`` holds the query counts; CPU and seconds are added): holds when every query
+    is proved, fails on a refutation, else not certified. ``failure(cell, input, reason)``
+    describes the first failing pair."""
     bad = [(r.cell, r.input, 0, r) for r in phi_res if not r.ok] + \
         [(r.cell, r.input, 1, r) for r in claim_res if not r.ok]
-    n_q = sum(len(t[2]) for t in tasks) + sum(len(t[2]) for t in ctasks)
-    cpu = sum(r.cpu for r in phi_res + claim_res)
-    stats["z3"] = {"queries": n_q, "phi_queries": sum(len(t[2]) for t in tasks),
-                   "claims_checked": checked, "direct_claims": len(claims),
-                   "z3_cpu_seconds": round(cpu, 3),
-                   "seconds": round(time.perf_counter() - t0, 3)}
-    detail = (f"{n_q} z3 queries: Φ of {len(pairs)} pairs, {len(claims)} face(s) not implied "
-              f"by Φ proved directly (of {checked} claims)")
+    z = stats["z3"]
+    z["z3_cpu_seconds"] = round(sum(r.cpu for r in phi_res + claim_res), 3)
+    z["seconds"] = round(time.perf_counter() - t0, 3)
+    detail = (f"{z['queries']} z3 queries: Φ of {n_pairs} pairs, {z['direct_claims']} face(s) "
+              f"not implied by Φ proved directly (of {z['claims_checked']} claims)")
     v = Verdict("boxes", HOLDS, detail, seconds=time.perf_counter() - t0, count=len(bad))
     if not bad:
         return v
@@ -310,7 +338,7 @@ def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Ru
         reason += f"; counterexample {[float(Fraction(p)) for p in r.point]}, f there = {r.value}"
     elif r.reason:
         reason += f" ({r.reason})"
-    v.failure = _failure(system, cell, u, None, reason)
+    v.failure = failure(cell, u, reason)
     v.failure["condition"] = "boxes"
     v.failure["z3_status"] = str(r.status)
     v.detail += f"; {len(bad)} failed"
@@ -318,5 +346,5 @@ def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Ru
 
 
 __all__ = ["check", "CheckReport", "Verdict", "Claim", "inline_runner", "describe_failure",
-           "prove_boxes",
+           "prove_boxes", "boxes_verdict", "condition_verdicts", "empty_claim",
            "HOLDS", "FAILS", "NOT_CERTIFIED", "SKIPPED"]

@@ -167,15 +167,25 @@ def phi_tasks(system: System, a: Abstraction, pairs: np.ndarray, timeout: float 
               ) -> tuple[list[VerifyTask], list[QueryResult]]:
     """verify-reach's face queries of the used pairs' Φ (tasks for
     :func:`~.reach.prove_faces`), and the trivially true faces (infinite bounds)."""
-    U, n = a.n_inputs, system.dim
+    U = a.n_inputs
     if a.phi_lo is None or a.phi_hi is None:
         raise ValueError("phi_tasks needs an abstraction with Φ")
     cells, us = pairs // U, pairs % U
-    P_lo, P_hi = a.phi_lo[cells, us], a.phi_hi[cells, us]
+    return phi_face_tasks(system, cells, us, a.phi_lo[cells, us], a.phi_hi[cells, us], timeout,
+                          split_depth, seed)
+
+
+def phi_face_tasks(system: System, cells: np.ndarray, us: np.ndarray, P_lo: np.ndarray,
+                   P_hi: np.ndarray, timeout: float = DEFAULT_TIMEOUT,
+                   split_depth: int = MAX_SPLIT_DEPTH, seed: int = 0
+                   ) -> tuple[list[VerifyTask], list[QueryResult]]:
+    """The face queries of Φ ``[P_lo, P_hi]`` (``(P, n)``) of the pairs ``(cells, us)`` of
+    ``system.grid`` (a refined run's check gives each level's grid, :mod:`.check_partition`)."""
+    n = system.dim
     S_lo, S_hi = samples_for(system, np.stack([cells, us], axis=1), seed=seed)
     tasks: list[VerifyTask] = []
     trivial: list[QueryResult] = []
-    for j in range(len(pairs)):
+    for j in range(len(cells)):
         faces = []
         for d in range(n):
             for side in SIDES:
