@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpecError
+from ..abstraction.refine import level_system
 from ..formats import manifest
 from ..formats.atomic import atomic_file, output_kind
 from ..model.geometry import Geometry
@@ -35,23 +36,35 @@ def _system(args) -> System:
 
 
 def _controller_for(args, spec: System, prog=None):
-    """(spec, controller, sets, backend, product): those of ``--run DIR`` — verified through
-    its manifest, refused if of another spec, and the spec put on the run's grid (η is taken
-    from the run) — or of a fresh synthesis (its memory estimate is the caller's, before any
-    work). ``product`` is None for a Büchi run; for a product run (SPEC §11) a dict with the
+    """(spec, controller, sets, backend, product, partition): those of ``--run DIR`` — verified
+    through its manifest, refused if of another spec, and the spec put on the run's grid (η is
+    taken from the run) — or of a fresh synthesis (its memory estimate is the caller's, before
+    any work). ``product`` is None for a Büchi run; for a product run (SPEC §11) a dict with the
     ``automaton``, the product ``sets`` (|Q|, cells), and the step-two product arrays
-    ``v_product`` / ``reach_product`` (SPEC §9) when the run has them."""
+    ``v_product`` / ``reach_product`` (SPEC §9) when the run has them. A refined run (issue 21)
+    is seen on its finest grid: the spec on that grid, each fine cell with its partition
+    cell's input and sets (the same ``C(s) = Ĉ(Q(s))``), and ``refined`` = the partition (for
+    the cell edges) and the fine cells that are states; None for a uniform run."""
     if args.run:
-        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
+        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run",
+                                refined=True)
         recorded = run.summary().get("backend") if run.has("summary.json") else None
         system = run.system if run.system is not None else spec
+        part = run.partition()
+        if part is not None:
+            fine = level_system(system, part, part.depth)
+            sets = {k: part.to_fine(v) for k, v in run.sets().items()}
+            g = part.grid()     # a fine cell is a state iff its base cell is (never split)
+            base = g.unflat(np.arange(g.size)) >> part.shift(0)
+            refined = {"partition": part, "valid": system.valid_mask()[system.grid.flat(base)]}
+            return fine, run.controller().on_fine_grid(), sets, recorded, None, refined
         ctrl = run.controller()
         pr = run.probability() if run.has("probability.npz") else None
         if pr is not None:   # outside W̲ the step-two input (SPEC §9)
             ctrl.reach_table = pr.table
         aut = run.automaton()
         product = None if aut is None else _product(aut, run.product_sets(), pr)
-        return system, ctrl, _complete_sets(run.sets(), system), recorded, product
+        return system, ctrl, _complete_sets(run.sets(), system), recorded, product, None
     backend = str(getattr(args, "backend", None) or "explicit")
     r = pipeline.run(spec, backend=backend, extras=False,
                      progress=prog.fixpoint if prog else None,
@@ -60,7 +73,7 @@ def _controller_for(args, spec: System, prog=None):
     if prog:
         prog.done()
     product = None if r.automaton is None else _product(r.automaton, r.product_sets, None)
-    return spec, r.controller, r.sets, backend, product
+    return spec, r.controller, r.sets, backend, product, None
 
 
 def _product(aut, sets: dict, pr) -> dict:
@@ -138,7 +151,7 @@ def simulate_cmd(args, prog=None):
     _check_trajectories(args, spec, len(x0) if x0 is not None else (args.samples or 5))
     if not args.run:   # a fresh synthesis: its memory estimated before any of it
         check_memory(args, spec)
-    spec, ctrl, sets, _, product = _controller_for(args, spec, prog)
+    spec, ctrl, sets, _, product, _ = _controller_for(args, spec, prog)
     rng = np.random.default_rng(args.seed)
     x0 = _initial_states(args, spec, sets, rng, x0)
     bar = prog.bar("simulate") if prog else None
@@ -285,8 +298,14 @@ def cmd_plot(args) -> int:
     if args.q is not None and not 0 <= args.q < spec.omega.automaton.n_states:  # type: ignore[union-attr]
         _q_layer(args.q, {"automaton": spec.omega.automaton}, {}, None, None)  # type: ignore[union-attr]
     prog = progress_of(args)
-    spec, ctrl, sets, backend, product = _controller_for(args, spec, prog)   # once (or --run)
-    geo = Geometry.of_system(spec)
+    spec, ctrl, sets, backend, product, refined = _controller_for(args, spec, prog)  # once
+    if refined is not None and kind == "probability":
+        raise SpecError("--probability", "a refined run has no probability.npz",
+                        "plot the sets or --controller")
+    geo = Geometry.of_system(spec, None if refined is None else refined["valid"])
+    if refined is not None:      # the title says what the cells were
+        cells = " ".join(f"L{k}:{v}" for k, v in sorted(refined["partition"].counts().items()))
+        backend = f"{backend or 'run'}; refined run ({cells}) on its finest grid"
     view = parse_view(geo, args.slice, args.dims)   # the layers of the grid drawn: the run's
     probability = _probability(args, spec) if kind == "probability" else None
     draw_sets, draw_ctrl = sets, ctrl
@@ -315,7 +334,9 @@ def cmd_plot(args) -> int:
     with atomic_file(target) as tmp:
         write_figure(tmp, kind, geo, view, fmt=fmt, sets=draw_sets, controller=draw_ctrl,
                      probability=probability, backend=backend, states=states, status=status,
-                     arrows=args.arrows)
+                     arrows=args.arrows, edges=None if not args.edges else
+                     np.arange(spec.grid.size) if refined is None else
+                     refined["partition"].owner())
     if status is not None:
         for k, st in enumerate(status):
             if st != "ok":
@@ -424,6 +445,9 @@ def register(sub) -> None:
                            "--slice fixes them")
             s.add_argument("--controller", action="store_true", help="draw the input chosen "
                            "per cell (a categorical map with a legend of the input vectors)")
+            s.add_argument("--edges", action="store_true", help="draw the cells' edges: a "
+                           "refined run's cells of mixed sizes (run --refine), else every grid "
+                           "line")
             s.add_argument("--arrows", action="store_true", help="with --controller and 2-D "
                            "inputs: an arrow per cell along its input vector")
             s.add_argument("--q", type=int, default=None, metavar="K", help="a product run "

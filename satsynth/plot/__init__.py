@@ -37,8 +37,17 @@ __all__ = ["KINDS", "View", "parse_view", "draw", "write_figure", "plot_result",
 
 def draw(ax, kind: str, geo: Geometry, view: View, sets: dict | None = None, controller=None,
          probability=None, backend: str | None = None, states=None, status=None,
-         arrows: bool = False):
-    """Draw one kind of figure on ``ax``; returns the main image artist."""
+         arrows: bool = False, edges=None):
+    """Draw one kind of figure on ``ax``; returns the main image artist. ``edges`` (the cell of
+    every grid cell) adds the cells' edges (:func:`.figure.cell_edges`)."""
+    art = _draw(ax, kind, geo, view, sets, controller, probability, backend, states, status,
+                arrows)
+    if edges is not None:
+        figure.cell_edges(ax, geo, view, edges)
+    return art
+
+
+def _draw(ax, kind, geo, view, sets, controller, probability, backend, states, status, arrows):
     if kind == "sets":
         return draw_sets(ax, geo, sets or {}, view, backend, states, status)
     if kind == "controller":

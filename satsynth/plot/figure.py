@@ -211,3 +211,24 @@ def outline(ax, mask, geo: Geometry, view: View, **style) -> None:
         segs.append([(xe[i], ye[j]), (xe[i + 1], ye[j])])
     if segs:
         ax.add_collection(LineCollection(segs, zorder=3, **style))
+
+
+def cell_edges(ax, geo: Geometry, view: View, owner, **style) -> None:
+    """The edges of the cells (``plot --edges``): ``owner`` names the cell of every grid cell
+    (flat ids; a refined run's partition seen on its finest grid, issue 21, or the grid's own
+    ids), and an edge is drawn between two neighbouring drawn columns whose cells differ in any
+    layer — a partition's mixed sizes as they are, a uniform grid's every line."""
+    from matplotlib.collections import LineCollection
+    g = geo.require_grid()
+    a, b = view.dims
+    cols = view.columns(geo, np.asarray(owner))
+    xe = float(g.lo[a]) + np.arange(g.n[a] + 1) * float(g.eta[a])
+    ye = float(g.lo[b]) + np.arange(g.n[b] + 1) * float(g.eta[b])
+    segs = []
+    for i, j in np.argwhere((cols[1:] != cols[:-1]).any(axis=2)):      # x = xe[i + 1]
+        segs.append([(xe[i + 1], ye[j]), (xe[i + 1], ye[j + 1])])
+    for i, j in np.argwhere((cols[:, 1:] != cols[:, :-1]).any(axis=2)):  # y = ye[j + 1]
+        segs.append([(xe[i], ye[j + 1]), (xe[i + 1], ye[j + 1])])
+    if segs:
+        ax.add_collection(LineCollection(segs, zorder=2.5, colors="black",
+                                         linewidths=style.pop("linewidths", 0.3), **style))
