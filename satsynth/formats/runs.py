@@ -30,8 +30,8 @@ from .geometry_file import write_geometry
 from .npz import (CELL_ORDER, VERSION, check_box_relation, grid_from_json, grid_to_json,
                   npz_array, npz_meta, open_npz, savez, typed_array)
 from .probability import save_probability
-from .run_arrays import (load_abstraction, load_allowed, load_controller, load_sets,
-                         save_abstraction, save_controller, save_sets)
+from .run_arrays import (load_abstraction, load_allowed, load_controller, load_partition,
+                         load_sets, save_abstraction, save_controller, save_sets)
 
 
 def save_run(result, out_dir, save_abstraction_file: bool = False, force: bool = False,
@@ -95,6 +95,7 @@ def _json_default(o):
 
 
 __all__ = ["CELL_ORDER", "VERSION", "check_box_relation", "grid_from_json", "grid_to_json",
-           "load_abstraction", "load_allowed", "load_controller", "load_sets", "npz_array",
+           "load_abstraction", "load_allowed", "load_controller", "load_partition",
+           "load_sets", "npz_array",
            "npz_meta", "open_npz", "savez", "typed_array", "save_abstraction",
            "save_controller", "save_files", "save_run", "save_sets"]

@@ -1,0 +1,252 @@
+"""Everything downstream of a refined run (issue 21 item 4): its run directory (version-2 npz
+files), check (ranks and z3 per cell, whatever its size), simulate, plot --edges; the readers
+that do not take one refuse it."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from satsynth.abstraction.finite import load
+from satsynth.abstraction.refine import LevelCache, partition_abstraction
+from satsynth.formats import manifest, runs
+from satsynth.formats.npz import open_npz, npz_meta
+from satsynth.model.partition import Partition
+from satsynth.verify.check import inline_runner
+from satsynth.verify.check_partition import (_fo_claims, _fu_claims, check_refined,
+                                             prove_partition_boxes)
+
+from support import EXAMPLES, one_error, reseal, run_cli
+
+ROBOT = str(EXAMPLES / "robot.toml")
+
+
+@pytest.fixture(scope="module")
+def dirs(tmp_path_factory):
+    """Refined robot runs (η 0.2): 2 rounds with a band (levels 0..2), every valid cell split
+    once (a band wider than the region), no split at all; and the uniform η 0.1 and 0.2 runs."""
+    from satsynth.cli.main import main
+    base = tmp_path_factory.mktemp("refined")
+    out = {}
+    for key, extra in (("mixed", ["--eta", "0.2", "--refine", "2", "--refine-band", "1"]),
+                       ("all", ["--eta", "0.2", "--refine", "1", "--refine-band", "1000"]),
+                       ("none", ["--eta", "0.2", "--refine", "0"]),
+                       ("u01", ["--eta", "0.1"]), ("u02", ["--eta", "0.2"])):
+        out[key] = base / key
+        assert main(["run", ROBOT, *extra, "--out", str(out[key]), "-q"]) == 0
+    return out
+
+
+def test_refined_run_directory_is_version_two(dirs):
+    run = manifest.open_run(dirs["mixed"], refined=True)
+    p = run.partition()
+    assert p.depth == 2 and set(p.counts()) == {0, 1, 2}
+    for name, fmt in (("sets.npz", "satsynth-sets"), ("controller.npz", "satsynth-controller"),
+                      ("certificate.npz", "satsynth-certificate")):
+        meta = npz_meta(open_npz(run.open(name), name), fmt, name, newest=2)
+        assert meta["version"] == 2 and meta["partition"]["cells"] == p.size
+    cert = run.certificate()[0]
+    assert np.array_equal(cert.w_under, run.sets()["w_under"])
+    assert len(run.controller().table) == p.size
+    # a reader of version 1 refuses it rather than reading partition cells as grid cells
+    with pytest.raises(Exception, match="newer than 1"):
+        npz_meta(open_npz(run.open("sets.npz"), "sets.npz"), "satsynth-sets", "sets.npz")
+
+
+def test_old_version_files_still_load(dirs, tmp_path):
+    run = manifest.open_run(dirs["u02"])
+    meta = npz_meta(open_npz(run.open("sets.npz"), "s"), "satsynth-sets", "s")
+    assert meta["version"] == 1 and "partition" not in meta
+    assert run.partition() is None and run.controller().partition is None
+    # a version-1 file written with numpy alone (the documented format) loads unchanged
+    g = run.grid
+    w = np.zeros(g.size, dtype=bool)
+    w[[3, 7]] = True
+    f = tmp_path / "sets.npz"
+    np.savez(f, meta=json.dumps({"format": "satsynth-sets", "version": 1,
+                                 "grid": runs.grid_to_json(g), "sets": ["w_under"]}),
+             w_under=w)
+    sets, grid = runs.load_sets(f)
+    assert grid == g and np.flatnonzero(sets["w_under"]).tolist() == [3, 7]
+    assert runs.load_partition(f) is None
+
+
+def test_no_split_is_the_uniform_run_downstream(dirs, capsys):
+    ref, uni = manifest.open_run(dirs["none"], refined=True), manifest.open_run(dirs["u02"])
+    assert ref.partition().depth == 0
+    for k in ("w_under", "w_over", "b_under"):
+        assert np.array_equal(ref.sets()[k], uni.sets()[k]), k
+    assert np.array_equal(ref.controller().table, uni.controller().table)
+    assert _simulate(capsys, dirs["none"]) == _simulate(capsys, dirs["u02"])
+
+
+def _simulate(capsys, run_dir):
+    rc, out, err = run_cli(capsys, ["simulate", ROBOT, "--run", str(run_dir), "--x0",
+                                    "0.31,0.27", "--x0", "1.45,0.33", "--x0", "0.05,1.93",
+                                    "--steps", "40", "--seed", "3", "--json", "-q"])
+    assert rc == 0, err
+    return json.loads(out)["trajectories"]
+
+
+def test_refining_every_cell_once_is_the_uniform_half_run_downstream(dirs, capsys):
+    ref, uni = manifest.open_run(dirs["all"], refined=True), manifest.open_run(dirs["u01"])
+    p = ref.partition()
+    valid = ~load(ROBOT).with_eta(["0.2"]).removed_mask()
+    base = p.base.flat(p.fine_range()[0] >> p.depth)
+    assert np.array_equal(p.level == 1, valid[base])
+    assert p.counts() == {0: int((~valid).sum()), 1: 4 * int(valid.sum())}
+    for k in ("w_under", "w_over", "b_under", "b_over"):
+        assert np.array_equal(p.to_fine(ref.sets()[k]), uni.sets()[k]), k
+    assert np.array_equal(ref.controller().on_fine_grid().table, uni.controller().table)
+    assert _simulate(capsys, dirs["all"]) == _simulate(capsys, dirs["u01"])
+    # check counts the same claim: one partition cell per fine cell of W̲
+    reports = []
+    for d in (dirs["all"], dirs["u01"]):
+        rc, out, err = run_cli(capsys, ["check", ROBOT, "--run", str(d), "--no-z3", "--json"])
+        assert rc == 0, err
+        reports.append(json.loads(out))
+    assert reports[0]["cells_in_w_under"] == reports[1]["cells_in_w_under"] > 0
+    assert reports[0]["used_pairs"] == reports[1]["used_pairs"]
+
+
+def test_check_certifies_a_refined_run(dirs, capsys):
+    rc, out, err = run_cli(capsys, ["check", ROBOT, "--run", str(dirs["mixed"]), "--jobs", "1",
+                                    "--json"])
+    assert rc == 0, err
+    rep = json.loads(out)
+    assert rep["verdict"] == "certified"
+    w = manifest.open_run(dirs["mixed"], refined=True).sets()["w_under"]
+    assert rep["cells_in_w_under"] == int(w.sum())
+    boxes = [c for c in rep["conditions"] if c["condition"] == "boxes"][0]
+    assert boxes["status"] == "holds" and rep["stats"]["z3"]["phi_queries"] == 4 * int(w.sum())
+
+
+def test_mutants_of_a_refined_certificate_are_refused(dirs):
+    run = manifest.open_run(dirs["mixed"], refined=True)
+    s = load(ROBOT).with_eta(["0.2"])
+    p, cert = run.partition(), run.certificate()[0]
+    U = len(s.inputs)
+    A = cert.allowed_inputs(U)
+    assert check_refined(s, p, cert.w_under, A, cert.rank, z3=False).certified
+    a = partition_abstraction(s, p, LevelCache(s), lists=True)
+    # a state outside W̄ claimed: it cannot stay in W̲ (closure) — whatever its rank
+    x = int(np.flatnonzero(~run.sets()["w_over"] & a.valid)[0])
+    w2, A2, r2 = cert.w_under.copy(), A.copy(), cert.rank.copy()
+    w2[x], A2[x, 0], r2[x] = True, True, r2.max() + 1
+    rep = check_refined(s, p, w2, A2, r2, z3=False)
+    assert rep.refuted and rep.first_failure.condition in ("closure", "progress")
+    assert rep.first_failure.failure["cell"] == x
+    assert rep.first_failure.failure["level"] == int(p.level[x])
+    # a finest cell of W̲ given an input whose Fo leaves W̲: closure fails at that cell
+    found = None
+    for c in np.flatnonzero(cert.w_under & (p.level == 2)):
+        for u in range(U):
+            m = a.f_over.members(int(c) * U + u)
+            if a.f_over.sink[int(c) * U + u] or not cert.w_under[m].all():
+                found = (int(c), u)
+                break
+        if found:
+            break
+    c, u = found
+    A3 = A.copy()
+    A3[c] = False
+    A3[c, u] = True
+    rep = check_refined(s, p, cert.w_under, A3, cert.rank, z3=False)
+    assert rep.refuted and rep.first_failure.condition == "closure"
+    assert rep.first_failure.failure["cell"] == c and rep.first_failure.failure["input"] == u
+    # a rank of 0 off the target
+    r4 = cert.rank.copy()
+    y = int(np.flatnonzero(cert.w_under & (cert.rank > 0))[0])
+    r4[y] = 0
+    rep = check_refined(s, p, cert.w_under, A, r4, z3=False)
+    assert rep.first_failure.condition == "rank" and rep.first_failure.failure["cell"] == y
+
+
+def test_a_certificate_of_other_cells_is_refused(dirs, tmp_path, capsys):
+    import shutil
+    d = tmp_path / "r"
+    shutil.copytree(dirs["mixed"], d)
+    arch = dict(np.load(d / "certificate.npz"))
+    idx = arch["partition_index"].copy()
+    idx[[0, 1]] = idx[[1, 0]]
+    arch["partition_index"] = idx
+    np.savez(d / "certificate.npz", **arch)
+    reseal(d)
+    rc, _, err = run_cli(capsys, ["check", ROBOT, "--run", str(d), "--no-z3"])
+    one_error(rc, err, "certificate.npz")
+    rc, _, err = run_cli(capsys, ["check", ROBOT, "--run", str(dirs["mixed"]), "--method",
+                                  "end-components"])
+    one_error(rc, err, "--method", "refined")
+
+
+def test_direct_claims_of_mixed_cells_are_proved():
+    """Van der Pol, η 0.2, a quarter of the cells split twice: faces decided exactly leave Fo
+    and Fu claims that Φ does not imply; z3 proves them on each cell's own box."""
+    s = load(EXAMPLES / "vanderpol.toml").with_eta(["0.2"])
+    p = Partition.uniform(s.grid)
+    p, _ = p.split(np.arange(p.size) % 4 == 1)
+    p, _ = p.split((np.arange(p.size) % 3 == 0) & (p.level == 1))
+    cache = LevelCache(s)
+    a = partition_abstraction(s, p, cache, lists=True)
+    U = a.n_inputs
+    owner = p.owner()
+    with_claims = []
+    for pair in np.flatnonzero(np.repeat(a.valid, U))[::7]:
+        c = int(pair) // U
+        got = cache.get(p, int(p.level[c]), p.grid(int(p.level[c])).flat(p.index[[c]]))
+        lo, hi = got["phi_lo"][0, 0], got["phi_hi"][0, 0]
+        fo, _ = _fo_claims(s, p, owner, int(pair), U, a.f_over.members(int(pair)),
+                           bool(a.f_over.sink[pair]), lo, hi)
+        fu, _ = _fu_claims(s, p, np.asarray(a.f_under.members(int(pair))), lo, hi)
+        if fo is None or fo or fu:
+            with_claims.append(int(pair))
+    assert len(with_claims) >= 5
+    pairs = np.array(sorted(with_claims)[:8] + [int(np.flatnonzero(a.valid)[0])])
+    stats: dict = {}
+    v = prove_partition_boxes(s, p, a, cache, pairs, 10.0, inline_runner, None, stats)
+    assert v.status == "holds", v.failure
+    assert stats["z3"]["direct_claims"] > 0
+
+
+def test_plot_edges_of_a_partition_exactly(tmp_path):
+    """Base grid 2×2 on [0, 2]², the lower-left cell split: 12 unit edges between cells."""
+    from matplotlib.figure import Figure
+    from satsynth.model.grid import Grid
+    from satsynth.model.geometry import Geometry
+    from satsynth.plot import figure, parse_view
+    from fractions import Fraction as F
+    g = Grid((F(0), F(0)), (F(2), F(2)), (2, 2), (False, False))
+    p, _ = Partition.uniform(g).split(np.array([True, False, False, False]))
+    fine = p.grid()
+    geo = Geometry.of_cells("t", fine, np.ones(fine.size, dtype=bool), [[0.0]])
+    ax = Figure().add_subplot()
+    figure.cell_edges(ax, geo, parse_view(geo), p.owner())
+    segs = ax.collections[-1].get_segments()
+    assert len(segs) == 12
+    lengths = sorted(round(float(np.hypot(*(s[1] - s[0]))), 9) for s in segs)
+    assert lengths == [0.5] * 12
+    ax2 = Figure().add_subplot()     # a uniform grid: every line
+    figure.cell_edges(ax2, geo, parse_view(geo), np.arange(fine.size))
+    assert len(ax2.collections[-1].get_segments()) == 2 * 3 * 4
+
+
+def test_plot_and_simulate_a_refined_run(dirs, tmp_path, capsys):
+    out = tmp_path / "f.png"
+    rc, _, err = run_cli(capsys, ["plot", ROBOT, "--run", str(dirs["mixed"]), "--edges",
+                                  "-o", str(out)])
+    assert rc == 0 and out.stat().st_size > 0, err
+    traj = _simulate(capsys, dirs["mixed"])
+    # the third start lies in an undecided corner cell: no input there (SPEC §5)
+    ctrl = manifest.open_run(dirs["mixed"], refined=True).controller()
+    assert ctrl.input_index(np.array([[0.31, 0.27], [1.45, 0.33], [0.05, 1.93]])).tolist()[2] == -1
+    assert [t["status"] for t in traj] == ["ok", "ok", "no-input"]
+
+
+def test_readers_that_take_no_refined_run_refuse_it(dirs, tmp_path, capsys):
+    rc, _, err = run_cli(capsys, ["scots-export", str(dirs["mixed"]), "-o",
+                                  str(tmp_path / "s")])
+    one_error(rc, err, "refined run", "SCOTS")
+    rc, _, err = run_cli(capsys, ["simulate", ROBOT, "--run", str(dirs["mixed"]),
+                                  "--probability"])
+    one_error(rc, err, "refined run")
