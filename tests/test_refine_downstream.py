@@ -250,3 +250,29 @@ def test_readers_that_take_no_refined_run_refuse_it(dirs, tmp_path, capsys):
     rc, _, err = run_cli(capsys, ["simulate", ROBOT, "--run", str(dirs["mixed"]),
                                   "--probability"])
     one_error(rc, err, "refined run")
+
+
+def test_step_two_on_a_refined_run(tmp_path, capsys):
+    """--probability with --refine: every cell split once gives the uniform η/2 run's V and
+    step-two controller exactly; a mixed partition's V is 1 on W̲ and its table a valid input
+    exactly where 0 < V < 1."""
+    out = {}
+    for key, extra in (("all", ["--eta", "0.2", "--refine", "1", "--refine-band", "1000"]),
+                       ("u01", ["--eta", "0.1"]),
+                       ("mixed", ["--eta", "0.2", "--refine", "2", "--refine-band", "1"])):
+        out[key] = tmp_path / key
+        rc, _, err = run_cli(capsys, ["run", ROBOT, *extra, "--probability", "--out",
+                                      str(out[key]), "-q"])
+        assert rc == 0, err
+    ref, uni = manifest.open_run(out["all"], refined=True), manifest.open_run(out["u01"])
+    p = ref.partition()
+    pr, pu = ref.probability(), uni.probability()
+    assert np.array_equal(p.to_fine(pr.v_lower), pu.v_lower)
+    assert np.array_equal(p.to_fine(pr.table), pu.table)
+    assert pr.noise["density"] == pu.noise["density"]
+    run = manifest.open_run(out["mixed"], refined=True)
+    pm, w = run.probability(), run.sets()["w_under"]
+    assert len(pm.v_lower) == run.partition().size
+    assert (pm.v_lower[w] == 1).all() and ((pm.v_lower > 0) & ~w).any()
+    band = (pm.v_lower > 0) & ~w
+    assert ((pm.table >= 0) == band).all()

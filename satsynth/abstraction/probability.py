@@ -122,7 +122,7 @@ class TransitionBounds:
         return row_e, cell, prod_down(los), prod_up(his)
 
 
-def _window_bounds(noise: NoiseModel, d: int, a, b, c_lo, c_hi, best):
+def window_bounds(noise: NoiseModel, d: int, a, b, c_lo, c_hi, best):
     """Per window with exact ends in the enclosures ``a = (a_lo, a_hi)``, ``b`` and shifts
     ``c ∈ [c_lo, c_hi]`` (arrays that broadcast): bounds of ``min_c`` and ``max_c`` of
     ``P(w_d ∈ [a − c, b − c])``. ``best = (s_lo, s_hi, top)`` from :meth:`best_window`."""
@@ -164,7 +164,6 @@ def transition_bounds(a: Abstraction, noise: NoiseModel, pairs: np.ndarray) -> T
     empty = (ext == 0).any(axis=1)
     ext[empty] = 0
     los, his = [], []
-    in_lo, in_hi = [], []
     d_lo = [float(v) for v in noise.box[0]]
     for d in range(n):
         c_lo = a.phi_lo[cells, inputs, d].astype(float)
@@ -183,29 +182,43 @@ def transition_bounds(a: Abstraction, noise: NoiseModel, pairs: np.ndarray) -> T
         eta = g.eta[d]
         w_lo, w_hi = fraction_bounds(eta)
         best = noise.best_window(d, (w_lo, w_hi))
-        lo, hi = _window_bounds(noise, d, a_b, b_b, c_lo[:, None], c_hi[:, None], best)
+        lo, hi = window_bounds(noise, d, a_b, b_b, c_lo[:, None], c_hi[:, None], best)
         valid = k[None, :] < ext[:, d][:, None]
         if g.periodic[d]:   # a box around the whole circle: the trivial bounds
             full = ext[:, d] >= g.n[d]
             lo[full], hi[full] = 0.0, 1.0
         los.append(np.where(valid, lo, 0.0))
         his.append(np.where(valid, hi, 0.0))
+    out_lo, out_hi = region_bounds(g, noise, a.phi_lo[cells, inputs], a.phi_hi[cells, inputs],
+                                   fo.sink[pairs])
+    return TransitionBounds(g, pairs, first % np.array(g.n)[None, :], ext, los, his,
+                            out_lo, out_hi)
+
+
+def region_bounds(g: Grid, noise: NoiseModel, phi_lo: np.ndarray, phi_hi: np.ndarray,
+                  sink: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per pair (Φ ``(M, n)``) bounds of the mass leaving the working box (the module
+    docstring), 0 where φ ∉ Fo (``sink``); through the window of the whole region per
+    non-periodic dimension. A partition's cells share it (:mod:`.partition_probability`)."""
+    in_lo, in_hi = [], []
+    M = len(sink)
+    for d in range(g.dim):
         if g.periodic[d]:
             in_lo.append(np.ones(M))
             in_hi.append(np.ones(M))
-        else:   # the window of the whole working box
-            r = (np.array(g.line_bounds(d, np.array([0]))), np.array(g.line_bounds(d, np.array([g.n[d]]))))
-            best_r = noise.best_window(d, (float(_down(r[1][0][0] - r[0][1][0])),
-                                           float(_up(r[1][1][0] - r[0][0][0]))))
-            lo_r, hi_r = _window_bounds(noise, d, (r[0][0], r[0][1]), (r[1][0], r[1][1]),
-                                        c_lo, c_hi, best_r)
-            in_lo.append(lo_r)
-            in_hi.append(hi_r)
-    sink = fo.sink[pairs]
+            continue
+        c_lo, c_hi = phi_lo[:, d].astype(float), phi_hi[:, d].astype(float)
+        r = (np.array(g.line_bounds(d, np.array([0]))),
+             np.array(g.line_bounds(d, np.array([g.n[d]]))))
+        best_r = noise.best_window(d, (float(_down(r[1][0][0] - r[0][1][0])),
+                                       float(_up(r[1][1][0] - r[0][0][0]))))
+        lo_r, hi_r = window_bounds(noise, d, (r[0][0], r[0][1]), (r[1][0], r[1][1]),
+                                    c_lo, c_hi, best_r)
+        in_lo.append(lo_r)
+        in_hi.append(hi_r)
     out_lo = np.where(sink, np.maximum(_down(1.0 - prod_up(in_hi)), 0.0), 0.0)
     out_hi = np.where(sink, np.minimum(_up(1.0 - prod_down(in_lo)), 1.0), 0.0)
-    return TransitionBounds(g, pairs, first % np.array(g.n)[None, :], ext, los, his,
-                            out_lo, out_hi)
+    return out_lo, out_hi
 
 
 def explicit_edges(a: Abstraction, pairs: np.ndarray):

@@ -13,9 +13,11 @@ from ..model.system import System
 from ..formats.refined import save_refined
 from ..synthesis import pipeline, resources
 from ..synthesis.refine import check_refine_options, refine_run
+from ..synthesis.refine_probability import refined_step_two
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
 from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
+from ..synthesis.value import check_options as check_vi_options
 from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, fmt_table,
                      load_spec, print_json, print_summary, progress_of, table_stream)
 from .paths import check_run_target, default_run_dir
@@ -55,7 +57,7 @@ def _refine_run(args, spec, out) -> int:
     if not isinstance(spec, System):
         raise SpecError("--refine", "a finite abstraction has no grid to refine", "drop --refine")
     for given, opt in ((args.verify_reach, "--verify-reach"), (args.tighten, "--tighten"),
-                       (args.probability, "--probability"), (args.save_abstraction,
+                       (args.save_abstraction,
                                                              "--save-abstraction"),
                        (args.all_sets, "--all-sets"), (args.cold, "--cold")):
         if given:
@@ -65,6 +67,8 @@ def _refine_run(args, spec, out) -> int:
     dims = args.refine_dims.split(",") if args.refine_dims else None
     check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims, limit,
                          (args.backend,))
+    if args.probability:       # bad step-two options before any work
+        check_vi_options(args.tolerance, args.max_iterations, args.vi_method)
     prog = progress_of(args)
     out_stream = table_stream(args)
     bar = prog.bar("refinement rounds")
@@ -75,6 +79,9 @@ def _refine_run(args, spec, out) -> int:
 
     rr = refine_run(spec, args.refine, args.backend, args.refine_band, args.refine_until,
                     dims, face_decider=face_decider(spec, args), on_round=line, progress=bar)
+    if args.probability:      # step two on the partition (SPEC §9 per cell)
+        refined_step_two(rr, args.tolerance, args.max_iterations, args.vi_method,
+                         face_decider(spec, args))
     prog.done()
     s = rr.summary()
     if not args.quiet:

@@ -20,15 +20,18 @@ import numpy as np
 from ..errors import SpecError
 from ..model.grid import Grid
 from ..synthesis.value import ProbabilityResult
-from .npz import (Source, grid_from_json, grid_to_json, npz_meta, open_npz, savez,
-                  source_name, typed_array)
+from .npz import Source, grid_from_json, grid_to_json, open_npz, savez, source_name, typed_array
+from .partition_npz import cells_of, partition_entries, read_meta, read_partition
 
 FORMAT = "satsynth-probability"
 VERSION = 1
 
 
-def save_probability(p: ProbabilityResult, grid: Grid | None, path, cell_names=None) -> None:
-    """Write ``probability.npz`` for the step-two result ``p`` on ``grid``."""
+def save_probability(p: ProbabilityResult, grid: Grid | None, path, cell_names=None,
+                     partition=None) -> None:
+    """Write ``probability.npz`` for the step-two result ``p`` on ``grid`` (over the cells of
+    ``partition``, version 2, for a refined run: :mod:`.partition_npz`)."""
+    head, part = partition_entries(partition)
     meta = {"format": FORMAT, "version": VERSION, "grid": grid_to_json(grid),
             "n_cells": int(len(p.v_lower)), "cell_names": cell_names,
             "density": None if p.noise is None else p.noise["density"],
@@ -37,16 +40,16 @@ def save_probability(p: ProbabilityResult, grid: Grid | None, path, cell_names=N
             "iterations": p.iterations, "residual": p.residual, "converged": p.converged,
             "method": p.method, "no_input": -1,
             "meaning": "v_lower[i] <= P(reach W_under) from every point of cell i under the "
-                       "controller (controller.npz inside W_under, this table outside)"}
-    arrays = {}
+                       "controller (controller.npz inside W_under, this table outside)", **head}
+    arrays: dict = dict(part)
     if p.v_product is not None:     # step two on the product (SPEC §9 with §11)
         meta["automaton_states"] = int(p.v_product.shape[0])
         meta["meaning_product"] = ("v_product[q, i] <= P(reach W_under_product) from (i, q) "
                                    "under the controller with memory; v_lower[i] = the "
                                    "minimum over the first states (i, delta(q_init, v)), "
                                    "v in Labels(i): a lower bound on P(spec) from cell i")
-        arrays = {"v_product": np.asarray(p.v_product, np.float64),
-                  "controller_product": np.asarray(p.table_product, np.int32)}
+        arrays.update({"v_product": np.asarray(p.v_product, np.float64),
+                       "controller_product": np.asarray(p.table_product, np.int32)})
     savez(path, meta=json.dumps(meta), v_lower=np.asarray(p.v_lower, np.float64),
           controller=np.asarray(p.table, np.int32), **arrays)
 
@@ -59,7 +62,7 @@ def load_probability(path: Source, where: str | None = None
     if isinstance(path, (str, Path)) and not Path(path).exists():
         raise SpecError(where, "no such file", "run `satsynth run SPEC --probability` first")
     arch = open_npz(path, where)
-    meta = npz_meta(arch, FORMAT, where)
+    meta = read_meta(arch, FORMAT, where)
     n = meta.get("n_cells")
     if isinstance(n, bool) or not isinstance(n, int) or n < 0:
         raise SpecError(where, f"meta n_cells {n!r} is not a cell count",
@@ -97,7 +100,7 @@ def load_probability(path: Source, where: str | None = None
                             "(it is a minimum over the cell's first states)",
                             "give a file written by satsynth")
     grid = grid_from_json(meta.get("grid"), f"{where}:grid")
-    if grid is not None and grid.size != n:
+    if cells_of(grid, read_partition(arch, meta, grid, where)) not in (None, n):
         raise SpecError(where, f"{n} cells on a grid of {grid.size}",
                         "give a file written by satsynth")
     try:

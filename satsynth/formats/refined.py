@@ -27,4 +27,4 @@ def save_refined(run, out: Path, force: bool = False, field_: str | None = None)
     result.controller.grid = p.base
     result.geometry = Geometry.of_system(result.system)
     save_run(result, out, force=force, field_=field_, partition=p, summary=run.summary())
-    return ["manifest.json", *FILES]
+    return ["manifest.json", *FILES] + (["probability.npz"] if result.probability else [])

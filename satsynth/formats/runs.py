@@ -62,7 +62,8 @@ def save_run(result, out_dir, save_abstraction_file: bool = False, force: bool =
                              tmp / certificate.FILE_NAME, partition)
         write_geometry(result, tmp)
         if getattr(result, "probability", None) is not None:   # step two (SPEC §9)
-            save_probability(result.probability, grid, tmp / "probability.npz")
+            save_probability(result.probability, grid, tmp / "probability.npz",
+                             partition=partition)
         if save_abstraction_file:
             save_abstraction(a, tmp / "abstraction.npz")
     return out

@@ -40,6 +40,7 @@ from .check import (SKIPPED, CheckReport, Runner, Verdict, boxes_verdict, condit
 from .check_boxes import STRICT_MARGIN, compare, line, phi_face_tasks
 from .check_conditions import SINK
 from .prove import DEFAULT_TIMEOUT, MAX_SPLIT_DEPTH, QueryResult, Status
+from .reach import VerifyTask
 
 
 def _cell_info(p: Partition, cell: int) -> dict:
@@ -202,7 +203,7 @@ def prove_partition_boxes(system: System, p: Partition, a, cache: LevelCache,
         P_lo, P_hi = got["phi_lo"][pos, us[sel]], got["phi_hi"][pos, us[sel]]
         tasks, trivial = phi_face_tasks(sys_l, ids_l, us[sel], P_lo, P_hi, timeout,
                                         split_depth)
-        ctasks = []
+        ctasks: list[VerifyTask] = []
         for j, pair in enumerate(pairs[sel]):
             fo, c1 = _fo_claims(system, p, owner, int(pair), U, a.f_over.members(int(pair)),
                                 bool(a.f_over.sink[pair]), P_lo[j], P_hi[j])
@@ -215,7 +216,7 @@ def prove_partition_boxes(system: System, p: Partition, a, cache: LevelCache,
                     reason="no box around Φ ⊕ D lies inside Fo's cells: its claim is not "
                            "derived"))
                 fo = []
-            faces = [(d, side, b, None) for d, side, b in fo + fu]
+            faces: list = [(d, side, b, None) for d, side, b in fo + fu]   # exact bounds
             if faces:
                 n_claims += len(faces)
                 ctasks.append((int(ids_l[j]), int(us[sel][j]), faces, timeout, split_depth))

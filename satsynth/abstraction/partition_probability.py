@@ -1,0 +1,92 @@
+"""Transition-probability bounds on a dyadic partition (issue 21; SPEC §9 per partition cell):
+the interval MDP of a refined run, as :class:`~.relation.ExplicitBounds` on its Fo lists.
+
+The argument is :mod:`.probability`'s, cell by cell: a successor J of ``Fo(x̂, u)`` is a box
+(an aligned cube of the finest grid), so every point of x̂ moves into J with probability
+``Π_d m_{J,d}(f_d(x))``, ``m_{J,d}(c) = P(w_d ∈ [a_{J,d} − c, b_{J,d} − c])`` with J's own
+lines ``a, b`` (exact, enclosed as floats) — whatever J's size — and ``f_d(x) ∈ Φ(x̂, u)``, the
+Φ of x̂ on its own level's grid. Per dimension the smallest and largest masses over Φ's range
+are :func:`~.probability.window_bounds`'s (the heaviest window of J's width); products are
+rounded outward. On a periodic dimension J's copies one period apart are disjoint, so their
+masses add: the copies nearest Φ and one period either side are summed (the noise box is
+shorter than the period, so no other copy is met). The mass leaving the working box is bounded
+through the region's window (:func:`~.probability.region_bounds`), as on a uniform grid.
+Removed cells are successors like any other (value 0).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SpecError
+from ..model.interval import fraction_bounds
+from ..model.noise import NoiseModel
+from ..model.partition import Partition
+from .core import Abstraction
+from .probability import window_bounds, prod_down, prod_up, region_bounds
+from .refine import LevelCache, level_system
+from .relation import ExplicitBounds, ListRelation
+
+
+def partition_bounds(a: Abstraction, partition: Partition, noise: NoiseModel,
+                     phi_lo: np.ndarray, phi_hi: np.ndarray) -> ExplicitBounds:
+    """The bounds of every Fo edge of ``a`` (the abstraction on ``partition``; ``phi_lo``,
+    ``phi_hi``: Φ per pair, ``(N·U, n)``), and per pair those of the sink."""
+    fo = a.f_over
+    if not isinstance(fo, ListRelation):
+        raise SpecError("--probability", "the refined abstraction's Fo is not a list",
+                        "rerun with --refine")
+    g = partition.grid()
+    n, P = g.dim, a.n_cells * a.n_inputs
+    sz = fo.sizes()
+    rows = np.repeat(np.arange(P, dtype=np.int64), sz)
+    succ = fo.indices.astype(np.int64)
+    first, last = partition.fine_range(succ)
+    lo_f, hi_f = [], []
+    d_lo = [float(v) for v in noise.box[0]]
+    d_hi = [float(v) for v in noise.box[1]]
+    for d in range(n):
+        c_lo, c_hi = phi_lo[rows, d].astype(float), phi_hi[rows, d].astype(float)
+        width = last[:, d] - first[:, d] + 1
+        lo_d = np.zeros(len(succ))
+        hi_d = np.zeros(len(succ))
+        span = float(g.hi[d] - g.lo[d])
+        shifts = [0]
+        t0 = np.zeros(len(succ), dtype=np.int64)
+        if g.periodic[d]:
+            if not d_hi[d] - d_lo[d] < span:
+                raise SpecError("noise", "the noise box is not shorter than the period",
+                                "give a noise box inside one period")
+            t0 = np.round((c_lo + d_lo[d] - g.line_bounds(d, first[:, d])[0]) / span
+                          ).astype(np.int64)
+            shifts = [-1, 0, 1]
+        for w in np.unique(width):
+            sel = np.flatnonzero(width == w)
+            best = noise.best_window(d, fraction_bounds(g.eta[d] * int(w)))
+            for s in shifts:
+                off = (t0[sel] + s) * g.n[d]
+                a_b = g.line_bounds(d, first[sel, d] + off)
+                b_b = g.line_bounds(d, last[sel, d] + 1 + off)
+                lo, hi = window_bounds(noise, d, a_b, b_b, c_lo[sel], c_hi[sel], best)
+                if len(shifts) == 1:
+                    lo_d[sel], hi_d[sel] = lo, hi
+                else:        # the copies' masses add, rounded outward
+                    lo_d[sel] = np.maximum(np.nextafter(lo_d[sel] + lo, -np.inf), 0.0)
+                    hi_d[sel] = np.nextafter(hi_d[sel] + hi, np.inf)
+        lo_f.append(lo_d)
+        hi_f.append(np.minimum(hi_d, 1.0))
+    p_lo, p_hi = prod_down(lo_f), prod_up(hi_f)
+    out_lo, out_hi = region_bounds(g, noise, phi_lo, phi_hi, fo.sink)
+    return ExplicitBounds(p_lo, p_hi, out_lo, out_hi)
+
+
+def partition_phi(system, partition: Partition, cache: LevelCache) -> tuple[np.ndarray, np.ndarray]:
+    """Φ of every pair of the partition's cells, ``(N·U, n)`` each, from ``cache`` (a
+    :class:`~.refine.LevelCache`: each cell's Φ on its own level's grid, computed once)."""
+    N, U, n = partition.size, len(system.inputs), partition.base.dim
+    lo, hi = np.empty((N, U, n)), np.empty((N, U, n))
+    for lv in np.unique(partition.level):
+        sel = np.flatnonzero(partition.level == lv)
+        ids = level_system(system, partition, int(lv)).grid.flat(partition.index[sel])
+        got = cache.get(partition, int(lv), ids)
+        lo[sel], hi[sel] = got["phi_lo"], got["phi_hi"]
+    return lo.reshape(N * U, n), hi.reshape(N * U, n)

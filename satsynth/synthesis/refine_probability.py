@@ -1,0 +1,30 @@
+"""Step two on a refined run (issue 21; SPEC §9 per partition cell): the interval MDP of the
+partition's abstraction (:mod:`satsynth.abstraction.partition_probability`) and the value
+iteration of :mod:`.value`, unchanged — a finite abstraction with its own bounds to it."""
+from __future__ import annotations
+
+from ..abstraction.faces import FaceDecider
+from ..abstraction.partition_probability import partition_bounds, partition_phi
+from ..abstraction.refine import LevelCache
+from ..abstraction.relation import ListRelation
+from .pipeline import step_two
+from .value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, ProbabilityResult
+
+
+def refined_step_two(rr, tolerance: float = DEFAULT_TOLERANCE,
+                     max_iterations: int = DEFAULT_MAX_ITERATIONS, method: str = "sort",
+                     face_decider: FaceDecider | None = None, progress=None
+                     ) -> ProbabilityResult:
+    """Step two on the last round of a :class:`~.refine.RefinedRun` (sets ``probability`` and
+    the controller's ``reach_table``, as :func:`.pipeline.step_two`). Φ is taken per cell from
+    a fresh :class:`LevelCache` (the loop keeps its own); a partition that split nothing is the
+    uniform run's abstraction, with its own Φ and bounds."""
+    system, a = rr.result.system, rr.result.abstraction
+    if not isinstance(a.f_over, ListRelation):     # no split: the uniform abstraction
+        return step_two(rr.result, system.noise_model, tolerance, max_iterations, method,
+                        progress)
+    lo, hi = partition_phi(system, rr.partition, LevelCache(system, face_decider=face_decider))
+    a.probabilities = partition_bounds(a, rr.partition, system.noise_model, lo, hi)
+    pr = step_two(rr.result, None, tolerance, max_iterations, method, progress)
+    pr.noise = system.noise_model.describe()     # the bounds are the density's, not given
+    return pr
