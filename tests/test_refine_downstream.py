@@ -276,3 +276,28 @@ def test_step_two_on_a_refined_run(tmp_path, capsys):
     assert (pm.v_lower[w] == 1).all() and ((pm.v_lower > 0) & ~w).any()
     band = (pm.v_lower > 0) & ~w
     assert ((pm.table >= 0) == band).all()
+
+
+def test_crosscheck_on_a_refined_run(dirs, tmp_path, capsys):
+    """explicit and bdd on the mixed run's partition agree and give the run's own sets; sat
+    joins them on a coarser refined run (its SAT calls are slow on lists)."""
+    rc, out, err = run_cli(capsys, ["crosscheck", ROBOT, "--run", str(dirs["mixed"]),
+                                    "--backends", "explicit,bdd", "--no-extras", "--json"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    run = manifest.open_run(dirs["mixed"], refined=True)
+    removed = int(load(ROBOT).with_eta(["0.2"]).removed_mask().sum())
+    assert doc["verdict"] == "AGREE"
+    assert doc["abstraction"]["cells"] == run.partition().size - removed
+    for k in ("w_under", "w_over", "l_over"):
+        assert doc["sets"]["explicit"][k] == int(run.sets()[k].sum()), k
+    small = tmp_path / "r4"
+    assert run_cli(capsys, ["run", ROBOT, "--eta", "0.4", "--refine", "1", "--out",
+                            str(small), "-q"])[0] == 0
+    rc, out, err = run_cli(capsys, ["crosscheck", ROBOT, "--run", str(small), "--no-extras",
+                                    "--json"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["verdict"] == "AGREE" and doc["backends"] == ["explicit", "bdd", "sat"]
+    assert doc["sets"]["sat"]["w_over"] == int(manifest.open_run(
+        small, refined=True).sets()["w_over"].sum()) > 0

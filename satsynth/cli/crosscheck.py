@@ -5,13 +5,17 @@ from __future__ import annotations
 import difflib
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
+from ..abstraction.refine import LevelCache, partition_abstraction
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
+from ..formats import manifest
 from ..formats.atomic import atomic_file
+from ..model.system import System
 from ..synthesis.crosscheck import Report, crosscheck
 from ..synthesis.pipeline import SET_NAMES, build_abstraction
 from ..synthesis.views import json_default
@@ -113,6 +117,25 @@ def check_backend_names(backends: list[str]) -> None:
                             + f"registered backends: {', '.join(known)}")
 
 
+def _run_abstraction(args, spec):
+    """The abstraction on the cells of ``--run DIR`` (verified through its manifest, of this
+    spec, η taken from the run): a refined run's partition (issue 21; the lists every backend
+    takes), else the run's uniform grid; and its wall seconds."""
+    if not isinstance(spec, System) or spec.omega is not None:
+        raise SpecError("--run", "crosscheck --run takes a run of a system with a [target]",
+                        "drop --run")
+    run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run", refined=True)
+    system = run.system or spec
+    part = run.partition()
+    t0 = time.perf_counter()
+    if part is None:
+        return build_abstraction(system, face_decider=face_decider(system, args))
+    a = partition_abstraction(system, part, LevelCache(system,
+                                                       face_decider=face_decider(system, args)),
+                              lists=True)
+    return a, time.perf_counter() - t0
+
+
 def cmd_crosscheck(args) -> int:
     """Run the named backends on one abstraction; exit 1 on any disagreement or failure."""
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
@@ -120,10 +143,13 @@ def cmd_crosscheck(args) -> int:
         raise SpecError("--backends", "no backend named", "e.g. --backends explicit,bdd,sat")
     check_backend_names(backends)
     out_dir = check_output_dir(args.out, "--out", [args.spec]) if args.out else None
-    spec = load_spec(args)
+    spec = load_spec(args, memory=not args.run)
     prog = progress_of(args)
-    a, t_abs = build_abstraction(spec, progress=prog.bar("abstraction"),
-                                 face_decider=face_decider(spec, args))
+    if args.run:      # the cells of a run: a refined run's partition (issue 21)
+        a, t_abs = _run_abstraction(args, spec)
+    else:
+        a, t_abs = build_abstraction(spec, progress=prog.bar("abstraction"),
+                                     face_decider=face_decider(spec, args))
     prog.done()
     name = getattr(spec, "name", None) or a.info.get("name", "system")
     rep = crosscheck(a, backends, t_abs, warm_start=not args.cold, extras=not args.no_extras,
@@ -160,6 +186,8 @@ def register(sub) -> None:
                    help="comma-separated backends (default explicit,bdd,sat); an unknown name "
                    "is an error (exit 2)")
     p.add_argument("--out", metavar="DIR", help="also write DIR/crosscheck.json")
+    p.add_argument("--run", metavar="DIR", help="on the cells of this run of the spec: a "
+                   "refined run's partition (run --refine), its η")
     add_json_arg(p)
     p.add_argument("--cold", action="store_true", help="W_under from all cells, not from W_over")
     p.add_argument("--no-extras", action="store_true",
