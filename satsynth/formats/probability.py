@@ -100,8 +100,9 @@ def load_probability(path: Source, where: str | None = None
                             "(it is a minimum over the cell's first states)",
                             "give a file written by satsynth")
     grid = grid_from_json(meta.get("grid"), f"{where}:grid")
-    if cells_of(grid, read_partition(arch, meta, grid, where)) not in (None, n):
-        raise SpecError(where, f"{n} cells on a grid of {grid.size}",
+    expected = cells_of(grid, read_partition(arch, meta, grid, where))
+    if expected not in (None, n):
+        raise SpecError(where, f"{n} cells on a grid (or partition) of {expected}",
                         "give a file written by satsynth")
     try:
         res = ProbabilityResult(v, c, float(meta["tolerance"]), int(meta["max_iterations"]),

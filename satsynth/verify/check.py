@@ -159,19 +159,40 @@ def _cell_info(system: System, cell: int) -> dict:
 
 
 def _failure(system: System, cell: int, u: int | None, succ: int | None, reason: str) -> dict:
-    out = _cell_info(system, cell)
+    return failure_dict(lambda c: _cell_info(system, c), system.inputs, cell, u, succ, reason)
+
+
+def failure_dict(info: Callable[[int], dict], inputs, cell: int, u: int | None,
+                 succ: int | None, reason: str) -> dict:
+    """A failing cell for the report: ``info(cell)`` (id, index, centre; a refined run's cells
+    add their level), the input and its vector, the breaking successor in words, the reason."""
+    out = info(cell)
     out["input"] = None if u is None else int(u)
     if u is not None:
-        out["input_vector"] = [float(v) for v in system.inputs[u]]
+        out["input_vector"] = [float(v) for v in inputs[u]]
     if succ is None:
         out["successor"] = None
     elif succ == SINK:
         out["successor"] = "φ (the sink)"
     else:
-        si = _cell_info(system, succ)
-        out["successor"] = f"cell {si['cell']} (index {si['index']}, centre {si['centre']})"
+        si = info(succ)
+        where = ", ".join(f"{k} {si[k]}" for k in ("level", "index", "centre") if k in si)
+        out["successor"] = f"cell {si['cell']} ({where})"
     out["reason"] = reason
     return out
+
+
+def certificate_shapes(w_under, allowed, N: int, U: int, what: str, fix: str
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """W̲ and the allowed inputs as arrays of ``N`` cells and ``U`` inputs, else exit 2
+    (``what``: the spec's cells or a partition's)."""
+    w = np.asarray(w_under, dtype=bool)
+    A = np.asarray(allowed, dtype=bool)
+    if w.shape != (N,) or A.shape != (N, U):
+        raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
+                        f"{A.shape[1] if A.ndim == 2 else '?'} inputs, {what} has {N} cells "
+                        f"and {U} inputs", fix)
+    return w, A
 
 
 def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
@@ -200,12 +221,8 @@ def check(system: System, w_under: np.ndarray, allowed: np.ndarray,
         system, phi_override=phi_override, face_decider=face_decider)
     stats: dict[str, Any] = {"abstraction_seconds": round(time.perf_counter() - t_abs, 3)}
     N, U = a.n_cells, a.n_inputs
-    w = np.asarray(w_under, dtype=bool)
-    A = np.asarray(allowed, dtype=bool)
-    if w.shape != (N,) or A.shape != (N, U):
-        raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
-                        f"{A.shape[1] if A.ndim == 2 else '?'} inputs, the spec has {N} cells "
-                        f"and {U} inputs", "check it against the spec (and --eta) it was made for")
+    w, A = certificate_shapes(w_under, allowed, N, U, "the spec",
+                              "check it against the spec (and --eta) it was made for")
     verdicts, ev, ranks_kind = condition_verdicts(
         a, w, A, rank, sat, stats, lambda c, u, sx, why: _failure(system, c, u, sx, why))
     pairs = np.flatnonzero(ev.allowed.reshape(-1)).astype(np.int64)
@@ -347,4 +364,5 @@ def boxes_verdict(phi_res: list[QueryResult], claim_res: list[QueryResult], stat
 
 __all__ = ["check", "CheckReport", "Verdict", "Claim", "inline_runner", "describe_failure",
            "prove_boxes", "boxes_verdict", "condition_verdicts", "empty_claim",
+           "certificate_shapes", "failure_dict",
            "HOLDS", "FAILS", "NOT_CERTIFIED", "SKIPPED"]

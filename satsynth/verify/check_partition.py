@@ -35,10 +35,9 @@ from ..abstraction.refine import LevelCache, level_system, partition_abstraction
 from ..errors import InternalError, SpecError
 from ..model.partition import Partition
 from ..model.system import System
-from .check import (SKIPPED, CheckReport, Runner, Verdict, boxes_verdict, condition_verdicts,
-                    empty_claim, inline_runner)
+from .check import (SKIPPED, CheckReport, Runner, Verdict, boxes_verdict, certificate_shapes,
+                    condition_verdicts, empty_claim, failure_dict, inline_runner)
 from .check_boxes import STRICT_MARGIN, compare, line, phi_face_tasks
-from .check_conditions import SINK
 from .prove import DEFAULT_TIMEOUT, MAX_SPLIT_DEPTH, QueryResult, Status
 from .reach import VerifyTask
 
@@ -52,20 +51,7 @@ def _cell_info(p: Partition, cell: int) -> dict:
 
 def _failure(system: System, p: Partition, cell: int, u: int | None, succ: int | None,
              reason: str) -> dict:
-    out = _cell_info(p, cell)
-    out["input"] = None if u is None else int(u)
-    if u is not None:
-        out["input_vector"] = [float(v) for v in system.inputs[u]]
-    if succ is None:
-        out["successor"] = None
-    elif succ == SINK:
-        out["successor"] = "φ (the sink)"
-    else:
-        si = _cell_info(p, succ)
-        out["successor"] = (f"cell {si['cell']} (level {si['level']}, index {si['index']}, "
-                            f"centre {si['centre']})")
-    out["reason"] = reason
-    return out
+    return failure_dict(lambda c: _cell_info(p, c), system.inputs, cell, u, succ, reason)
 
 
 def _fine_ids(fine, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -254,12 +240,8 @@ def check_refined(system: System, partition: Partition, w_under: np.ndarray,
     stats: dict[str, Any] = {"abstraction_seconds": round(time.perf_counter() - t_abs, 3),
                              "partition": {str(k): v for k, v in partition.counts().items()}}
     N, U = a.n_cells, a.n_inputs
-    w = np.asarray(w_under, dtype=bool)
-    A = np.asarray(allowed, dtype=bool)
-    if w.shape != (N,) or A.shape != (N, U):
-        raise SpecError("certificate", f"arrays for {w.shape[0]} cells and "
-                        f"{A.shape[1] if A.ndim == 2 else '?'} inputs, the partition has {N} "
-                        f"cells and the spec {U} inputs", "check it against its own run")
+    w, A = certificate_shapes(w_under, allowed, N, U, "the partition",
+                              "check it against its own run")
     verdicts, ev, ranks_kind = condition_verdicts(
         a, w, A, rank, False, stats,
         lambda c, u, sx, why: _failure(system, partition, c, u, sx, why))
