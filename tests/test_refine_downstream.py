@@ -276,6 +276,14 @@ def test_step_two_on_a_refined_run(tmp_path, capsys):
     assert (pm.v_lower[w] == 1).all() and ((pm.v_lower > 0) & ~w).any()
     band = (pm.v_lower > 0) & ~w
     assert ((pm.table >= 0) == band).all()
+    # simulate uses step two's input outside W̲: the undecided corner start now has one
+    corner = run.partition().locate(np.array([[0.05, 1.93]]))[0]
+    assert band[corner]
+    traj = _simulate(capsys, out["mixed"])     # (V < 1 there: it may still leave the region)
+    assert traj[2]["status"] != "no-input" and traj[2]["steps"] > 0
+    rc, _, err = run_cli(capsys, ["plot", ROBOT, "--run", str(out["mixed"]), "--probability",
+                                  "--edges", "-o", str(tmp_path / "v.png")])
+    assert rc == 0 and (tmp_path / "v.png").stat().st_size > 0, err
 
 
 def test_crosscheck_on_a_refined_run(dirs, tmp_path, capsys):

@@ -54,10 +54,15 @@ def _controller_for(args, spec: System, prog=None):
         if part is not None:
             fine = level_system(system, part, part.depth)
             sets = {k: part.to_fine(v) for k, v in run.sets().items()}
+            ctrl = run.controller()
+            pr = run.probability() if run.has("probability.npz") else None
+            if pr is not None:   # outside W̲ step two's input (SPEC §9), per partition cell
+                ctrl.reach_table = pr.table
             g = part.grid()     # a fine cell is a state iff its base cell is (never split)
             base = g.unflat(np.arange(g.size)) >> part.shift(0)
-            refined = {"partition": part, "valid": system.valid_mask()[system.grid.flat(base)]}
-            return fine, run.controller().on_fine_grid(), sets, recorded, None, refined
+            refined = {"partition": part, "valid": system.valid_mask()[system.grid.flat(base)],
+                       "v_lower": None if pr is None else part.to_fine(pr.v_lower)}
+            return fine, ctrl.on_fine_grid(), sets, recorded, None, refined
         ctrl = run.controller()
         pr = run.probability() if run.has("probability.npz") else None
         if pr is not None:   # outside W̲ the step-two input (SPEC §9)
@@ -299,15 +304,16 @@ def cmd_plot(args) -> int:
         _q_layer(args.q, {"automaton": spec.omega.automaton}, {}, None, None)  # type: ignore[union-attr]
     prog = progress_of(args)
     spec, ctrl, sets, backend, product, refined = _controller_for(args, spec, prog)  # once
-    if refined is not None and kind == "probability":
-        raise SpecError("--probability", "a refined run has no probability.npz",
-                        "plot the sets or --controller")
+    if refined is not None and kind == "probability" and refined["v_lower"] is None:
+        raise SpecError("--probability", "the refined run has no probability.npz",
+                        "rerun `satsynth run SPEC --refine K --probability`")
     geo = Geometry.of_system(spec, None if refined is None else refined["valid"])
     if refined is not None:      # the title says what the cells were
         cells = " ".join(f"L{k}:{v}" for k, v in sorted(refined["partition"].counts().items()))
         backend = f"{backend or 'run'}; refined run ({cells}) on its finest grid"
     view = parse_view(geo, args.slice, args.dims)   # the layers of the grid drawn: the run's
-    probability = _probability(args, spec) if kind == "probability" else None
+    probability = None if kind != "probability" else _probability(args, spec) \
+        if refined is None else refined["v_lower"]
     draw_sets, draw_ctrl = sets, ctrl
     if args.q is not None:   # one automaton state's layer of the product (SPEC §11)
         draw_sets, draw_ctrl, probability = _q_layer(args.q, product, sets, ctrl, probability)
