@@ -309,3 +309,27 @@ def test_crosscheck_on_a_refined_run(dirs, tmp_path, capsys):
     assert doc["verdict"] == "AGREE" and doc["backends"] == ["explicit", "bdd", "sat"]
     assert doc["sets"]["sat"]["w_over"] == int(manifest.open_run(
         small, refined=True).sets()["w_over"].sum()) > 0
+
+
+def test_check_a_refined_certificate_or_controller_file(dirs, tmp_path, capsys):
+    d = dirs["mixed"]
+    for opt, name in (("--certificate", "certificate.npz"), ("--controller", "controller.npz")):
+        rc, out, err = run_cli(capsys, ["check", ROBOT, "--eta", "0.2", opt, str(d / name),
+                                        "--no-z3", "--json"])
+        assert rc == 0, err
+        assert json.loads(out)["cells_in_w_under"] == int(
+            manifest.open_run(d, refined=True).sets()["w_under"].sum())
+    # a damaged version-2 file: one line naming the field, exit 2
+    arch = dict(np.load(d / "certificate.npz"))
+    arch["partition_level"] = arch["partition_level"].copy()
+    assert arch["partition_level"][0] > 0          # (the corner cell was split)
+    arch["partition_level"][0] = 61
+    np.savez(tmp_path / "c.npz", **arch)
+    rc, _, err = run_cli(capsys, ["check", ROBOT, "--eta", "0.2", "--certificate",
+                                  str(tmp_path / "c.npz"), "--no-z3"])
+    one_error(rc, err, "partition_level")
+    arch["partition_level"][0] = 0       # level 0 where a level-1 cell was: not a tiling
+    np.savez(tmp_path / "c.npz", **arch)
+    rc, _, err = run_cli(capsys, ["check", ROBOT, "--eta", "0.2", "--certificate",
+                                  str(tmp_path / "c.npz"), "--no-z3"])
+    one_error(rc, err, "partition")
