@@ -333,3 +333,46 @@ def test_check_a_refined_certificate_or_controller_file(dirs, tmp_path, capsys):
     rc, _, err = run_cli(capsys, ["check", ROBOT, "--eta", "0.2", "--certificate",
                                   str(tmp_path / "c.npz"), "--no-z3"])
     one_error(rc, err, "partition")
+
+
+def test_partition_bounds_hold_at_sampled_points():
+    """Step two's bounds on mixed cells (Dubins: a periodic heading, uniform noise) contain the
+    exact probability of entering each successor from sampled points of the source: the
+    product of the 1-D overlaps of ``f(s) ⊕ D`` with the successor's box, its copies one
+    period apart added."""
+    from satsynth.abstraction.partition_probability import partition_bounds, partition_phi
+    from satsynth.model.expr import FloatOps, evaluate
+    s = load(EXAMPLES / "dubins.toml").with_eta(["0.4"])
+    assert s.noise_model.density == "uniform"
+    p = Partition.uniform(s.grid)
+    p, _ = p.split((np.arange(p.size) % 3 == 0) & s.valid_mask())
+    cache = LevelCache(s)
+    a = partition_abstraction(s, p, cache, lists=True)
+    lo, hi = partition_phi(s, p, cache)
+    b = partition_bounds(a, p, s.noise_model, lo, hi)
+    U, fine = a.n_inputs, p.grid()
+    (dl, dh) = [np.array([float(v) for v in side]) for side in s.noise]
+    rng = np.random.default_rng(1)
+    checked = 0
+    for pair in np.flatnonzero(np.repeat(a.valid, U))[::37]:
+        c, u = divmod(int(pair), U)
+        clo, chi = p.cell_box([c])
+        pts = clo + (chi - clo) * rng.random((16, fine.dim))
+        env = {n: pts[:, i] for i, n in enumerate(s.state_names)}
+        f = np.stack([np.broadcast_to(evaluate(e, env, FloatOps()), (16,))
+                      for e in s.dynamics[u]], axis=1)
+        start, stop = a.f_over.indptr[pair], a.f_over.indptr[pair + 1]
+        for e in range(start, stop):
+            J = int(a.f_over.indices[e])
+            jlo, jhi = p.cell_box([J])
+            prob = np.ones(16)
+            for d in range(fine.dim):
+                P = float(fine.hi[d] - fine.lo[d])
+                ks = range(-2, 3) if fine.periodic[d] else [0]
+                ov = sum(np.clip(np.minimum(f[:, d] + dh[d], jhi[0, d] + k * P)
+                                 - np.maximum(f[:, d] + dl[d], jlo[0, d] + k * P), 0, None)
+                         for k in ks)
+                prob *= ov / (dh[d] - dl[d])
+            assert (b.p_lo[e] <= prob + 1e-9).all() and (prob <= b.p_hi[e] + 1e-9).all(), e
+            checked += 1
+    assert checked > 200

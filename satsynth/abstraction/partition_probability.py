@@ -8,8 +8,8 @@ lines ``a, b`` (exact, enclosed as floats) — whatever J's size — and ``f_d(x
 Φ of x̂ on its own level's grid. Per dimension the smallest and largest masses over Φ's range
 are :func:`~.probability.window_bounds`'s (the heaviest window of J's width); products are
 rounded outward. On a periodic dimension J's copies one period apart are disjoint, so their
-masses add: the copies nearest Φ and one period either side are summed (the noise box is
-shorter than the period, so no other copy is met). The mass leaving the working box is bounded
+masses add: the copies nearest Φ and one period either side are summed — no other copy is met
+while ``Φ ⊕ D`` is shorter than the period; where it is not, the trivial bounds ``[0, 1]``. The mass leaving the working box is bounded
 through the region's window (:func:`~.probability.region_bounds`), as on a uniform grid.
 Removed cells are successors like any other (value 0).
 """
@@ -72,6 +72,9 @@ def partition_bounds(a: Abstraction, partition: Partition, noise: NoiseModel,
                 else:        # the copies' masses add, rounded outward
                     lo_d[sel] = np.maximum(np.nextafter(lo_d[sel] + lo, -np.inf), 0.0)
                     hi_d[sel] = np.nextafter(hi_d[sel] + hi, np.inf)
+        if g.periodic[d]:    # Φ ⊕ D as long as the period: copies beyond ±1 — trivial bounds
+            wide = ~(c_hi - c_lo + (d_hi[d] - d_lo[d]) < span)
+            lo_d[wide], hi_d[wide] = 0.0, 1.0
         lo_f.append(lo_d)
         hi_f.append(np.minimum(hi_d, 1.0))
     p_lo, p_hi = prod_down(lo_f), prod_up(hi_f)
