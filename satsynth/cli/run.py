@@ -13,9 +13,11 @@ from ..model.system import System
 from ..formats.refined import save_refined
 from ..synthesis import pipeline, resources
 from ..synthesis.refine import check_refine_options, refine_run
+from ..synthesis.refine_probability import refined_step_two
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
 from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
+from ..synthesis.value import check_options as check_vi_options
 from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, fmt_table,
                      load_spec, print_json, print_summary, progress_of, table_stream)
 from .paths import check_run_target, default_run_dir
@@ -50,12 +52,12 @@ def _check_options(args, spec) -> None:
 
 def _refine_run(args, spec, out) -> int:
     """``run --refine K`` (issue 21): the loop of :mod:`~satsynth.synthesis.refine`, one line
-    per round, then the summary and DIR/refined.npz, summary.json."""
+    per round, then the summary and the run directory (version-2 sets, controller and
+    certificate over the partition's cells: formats/refined.py)."""
     if not isinstance(spec, System):
         raise SpecError("--refine", "a finite abstraction has no grid to refine", "drop --refine")
     for given, opt in ((args.verify_reach, "--verify-reach"), (args.tighten, "--tighten"),
-                       (args.probability, "--probability"), (args.save_abstraction,
-                                                             "--save-abstraction"),
+                       (args.save_abstraction, "--save-abstraction"),
                        (args.all_sets, "--all-sets"), (args.cold, "--cold")):
         if given:
             raise SpecError(opt, "is not built for refined runs yet", f"drop {opt} or --refine")
@@ -64,6 +66,8 @@ def _refine_run(args, spec, out) -> int:
     dims = args.refine_dims.split(",") if args.refine_dims is not None else None
     check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims, limit,
                          (args.backend,), args.refine_max_cells)
+    if args.probability:       # bad step-two options before any work
+        check_vi_options(args.tolerance, args.max_iterations, args.vi_method)
     prog = progress_of(args)
     out_stream = table_stream(args)
     bar = prog.bar("refinement rounds")
@@ -75,6 +79,9 @@ def _refine_run(args, spec, out) -> int:
     rr = refine_run(spec, args.refine, args.backend, args.refine_band, args.refine_until,
                     dims, face_decider=face_decider(spec, args), on_round=line, progress=bar,
                     memory_limit=limit, max_cells=args.refine_max_cells)
+    if args.probability:      # step two on the partition (SPEC §9 per cell)
+        refined_step_two(rr, args.tolerance, args.max_iterations, args.vi_method,
+                         face_decider(spec, args))
     prog.done()
     if rr.stopped is not None and not args.quiet:
         print(f"refinement stopped after round {rr.rounds[-1].index}: {rr.stopped}",
@@ -82,7 +89,7 @@ def _refine_run(args, spec, out) -> int:
     s = rr.summary()
     if not args.quiet:
         print_summary(s, out=out_stream)
-    names = save_refined(rr, out)
+    names = save_refined(rr, out, force=args.force, field_="--out")
     if not args.quiet:
         print(f"wrote {out}/" + ", ".join(names), file=out_stream)
     if args.json:
