@@ -167,11 +167,11 @@ def test_socket_output_refused(tmp_path, capsys):
 def test_run_write_failure_is_exit_2(tmp_path, monkeypatch, capsys):
     """D5: a run directory that cannot be written (disk full) is exit 2, not an internal
     error (the run writer's own writes, outside the atomic file writer)."""
-    from satsynth.formats import manifest
+    from satsynth.formats import run_writer
 
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "r"))
-    monkeypatch.setattr(manifest, "_fsync", full)
+    monkeypatch.setattr(run_writer, "_fsync", full)
     assert main(["run", LINE, "--out", str(tmp_path / "r"), "-q"]) == 2
     err = capsys.readouterr().err
     assert "cannot write" in err and "No space left" in err and "internal" not in err
