@@ -4,8 +4,8 @@ huge; bounds swapped; expressions broken; files truncated, replaced by garbage o
 directory — and given to every command with mutated arguments and output paths that are files,
 directories, missing or nested under a file; and (issue 19) special and read-only output paths
 (a FIFO with a reader, a null and a full character device of the case's own, a socket, a
-directory of mode 0555), outputs aimed into the run directory (its files, the directory, a
-link into it), periodic specs with noise wider than half the period (period 2, widths up to
+directory of mode 0555; as an input, a zero device that never ends), outputs aimed into the
+run directory (its files, the directory, a link into it), periodic specs with noise wider than half the period (period 2, widths up to
 3), and SCOTS files of the wrong type for their role (a grid or a set as the controller or the
 winning domain).
 
@@ -17,7 +17,13 @@ verdict "refuted" or "not certified"), never a traceback or an "internal error",
 never a warning leaking from numpy — and nothing may be written outside the case's own
 temporary directory. ``SATSYNTH_FUZZ=N`` sets the number of cases (default
 :data:`DEFAULT_CASES`, the same cases every run; the issue's long run is ``SATSYNTH_FUZZ=10000``,
-random cases); ``SATSYNTH_FUZZ_LOG=FILE`` appends one JSON line per case (command, exit code).
+random cases); ``SATSYNTH_FUZZ_LOG=FILE`` appends one JSON line per case (command, exit code)
+after it ran; ``SATSYNTH_FUZZ_PRE=FILE`` appends one *before* it runs, flushed to disk (the spec's
+text, the damage done to the run, the command): the case a kill (OOM, a hang) interrupts is the
+file's last line, and :func:`replay` rebuilds it alone. Run under a memory cap
+(``ulimit -v 8000000``), a case that meets it fails: no case may end "out of memory" (a
+:class:`MemoryError` the up-front estimate missed; the 24 GB finding of issue 19 was an input
+that never ends, read whole: :mod:`satsynth.model.input_files`).
 
 Issue 19 adds three properties (``CASES // 20`` cases each): exact-number literals (held
 exactly, or refused naming the field and the literal), wide periodic noise (``run`` then
@@ -32,6 +38,7 @@ import io
 import json
 import os
 import re
+import resource
 import shutil
 import socket
 import stat
@@ -210,7 +217,12 @@ ETAS = [None] * 7 + ["0.5", "0.25", "0.4 0.5"] * 2 + ["0", "-1", "nan", "inf", "
 OUTS = ["new"] * 6 + ["nested/deeper", "file", "dir", "fulldir", "underfile", "spec", "run",
                       # issue 19: special and read-only paths, outputs aimed into the run
                       "fifo", "nullnode", "fullnode", "socket", "rodir", "inrun", "runfile",
-                      "runmanifest", "runlink"]
+                      "runmanifest", "runlink",
+                      # the 24 GB finding: as an input, a device that never ends (/dev/zero's)
+                      "zeronode"]
+#: character devices made in a case (their minor numbers): /dev/null's, /dev/full's (reads
+#: zeros for ever, as an input; writes fail), /dev/zero's (reads zeros for ever)
+DEVICES = {"nullnode": 3, "fullnode": 7, "zeronode": 5}
 GOOD = 4      # of five draws of a yes/no option, this many take the valid side
 
 
@@ -241,11 +253,11 @@ def _out_path(case: Path, kind: str, spec: Path) -> str:
             os.mkfifo(case / "fifo")
             _READERS.append(_FifoReader(case / "fifo"))
         return str(case / "fifo")
-    if kind in ("nullnode", "fullnode"):   # the case's own devices, never the system's
+    if kind in DEVICES:   # the case's own devices, never the system's
         node = case / kind
         if not node.exists():
             try:
-                os.mknod(node, stat.S_IFCHR | 0o666, os.makedev(1, 3 if kind == "nullnode" else 7))
+                os.mknod(node, stat.S_IFCHR | 0o666, os.makedev(1, DEVICES[kind]))
             except OSError:
                 return str(case / "new")
         return str(node)
@@ -443,7 +455,10 @@ def _snapshot(dirs) -> dict:
 
 @pytest.fixture(scope="module")
 def valid_run(tmp_path_factory):
-    base = tmp_path_factory.mktemp("fuzzrun")
+    return _make_valid_run(tmp_path_factory.mktemp("fuzzrun"))
+
+
+def _make_valid_run(base: Path) -> Path:
     spec = base / "fuzz.toml"
     spec.write_text(to_toml(BASE))
     assert main(["run", str(spec), "--out", str(base / "run"), "-q"]) == 0
@@ -467,6 +482,41 @@ def cases_dir(tmp_path_factory):
 ESCAPE = Path("/tmp/fuzz-abs-escape")
 
 
+def _pre_log(case: Path, spec: Path, damage: tuple[str, int], argv: list[str]) -> None:
+    """``SATSYNTH_FUZZ_PRE``: the case about to run, one JSON line flushed and synced first (a
+    case that kills the process leaves its line last)."""
+    pre = os.environ.get("SATSYNTH_FUZZ_PRE")
+    if not pre:
+        return
+    line = json.dumps({"spec": spec.read_text(), "damage": list(damage),
+                       "argv": [a.replace(str(case), "CASE") for a in argv]})
+    with open(pre, "a") as fh:
+        fh.write(line + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def replay(line: str, case: Path, run: Path) -> list[str]:
+    """Rebuild the case of a ``SATSYNTH_FUZZ_PRE`` line in the empty directory ``case`` from the
+    valid ``run`` (the module fixture's): its spec, its damaged run copy and its output paths (a
+    FIFO, a device node, a socket: made as :func:`_out_path` makes them). Returns the argv."""
+    rec = json.loads(line)
+    (case / "spec.toml").write_text(rec["spec"])
+    shutil.copytree(run, case / "run")
+    _damage_run(case / "run", rec["damage"][0], rec["damage"][1])
+    argv = [a.replace("CASE", str(case)) for a in rec["argv"]]
+    kinds = {"afile": "file", "adir": "dir", "full": "fulldir", "blocker": "underfile",
+             "fifo": "fifo", **{k: k for k in DEVICES}, "sock": "socket",
+             "ro": "rodir", "link": "runlink"}
+    for a in argv:
+        if a.startswith(str(case) + "/"):
+            first = Path(a).relative_to(case).parts[0]
+            first = first[:-4] if first.endswith(".png") else first
+            if first in kinds:
+                _out_path(case, kinds[first], case / "spec.toml")
+    return argv
+
+
 @settings(max_examples=CASES, deadline=None, derandomize=CASES == DEFAULT_CASES,
           suppress_health_check=list(HealthCheck), database=None)
 @given(data=st.data())
@@ -481,10 +531,13 @@ def test_fuzz_cli(valid_run, cases_dir, data):
         spec.write_text(data.draw(spec_text(), label="spec"))
         run = case / "run"
         shutil.copytree(valid_run, run)
-        _damage_run(run, data.draw(st.sampled_from(["none"] * 6 + ["truncate", "garbage", "dir",
-                                                                  "missing"]), label="damage"),
-                    data.draw(st.integers(0, len(RUN_FILES) - 1), label="which file"))
+        damage = (data.draw(st.sampled_from(["none"] * 6 + ["truncate", "garbage", "dir",
+                                                           "missing"]), label="damage"),
+                  data.draw(st.integers(0, len(RUN_FILES) - 1), label="which file"))
+        _damage_run(run, *damage)
         argv = data.draw(command(case, spec, run), label="argv")
+        _pre_log(case, spec, damage, argv)
+        cpu0 = time.process_time()
         run_before = _digests(run)
         specials = {p.name: stat.S_IFMT(os.lstat(p).st_mode) for p in case.iterdir()
                     if not stat.S_ISREG(os.lstat(p).st_mode) and not p.is_dir()}
@@ -503,6 +556,7 @@ def test_fuzz_cli(valid_run, cases_dir, data):
                               and "NOT all boxes proved" in out.getvalue())
         assert rc in (0, 2) or verdict, (argv, rc, err_text)   # check: exit 1 is its verdict
         assert "Traceback" not in err_text and "internal error" not in err_text, (argv, err_text)
+        assert "out of memory" not in err_text, (argv, err_text)   # (the estimate missed it)
         if rc == 2:   # one message (argparse's usage errors: "satsynth CMD: error: ...")
             last = err_text.strip().splitlines()[-1]
             assert last.startswith("satsynth") and ": error: " in last, err_text
@@ -512,7 +566,10 @@ def test_fuzz_cli(valid_run, cases_dir, data):
                 fh.write(json.dumps({"argv": argv[:1] + [a.replace(str(case), "CASE") for a in
                                                          argv[1:]], "rc": rc,
                                      "error": err_text.strip().splitlines()[-1][:160]
-                                     if rc and err_text.strip() else ""}) + "\n")
+                                     if rc and err_text.strip() else "",
+                                     "cpu_s": round(time.process_time() - cpu0, 3),
+                                     "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF)
+                                     .ru_maxrss}) + "\n")
         leaked = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
         assert not leaked, (argv, leaked)
         # nothing overwritten: the run (unless a run was written there with --force), and every
@@ -641,3 +698,23 @@ def test_fuzz_scots_roles(valid_run, tmp_path_factory, data):
         assert rc in (0, 1), (argv, rc, err.getvalue())
     else:
         assert rc == 2 and len(err.getvalue().strip().splitlines()) == 1, (argv, err.getvalue())
+
+
+if __name__ == "__main__":   # PYTHONPATH=. python tests/test_fuzz.py PRE.jsonl [LINE]: one case
+    import sys
+    lines = Path(sys.argv[1]).read_text().splitlines()
+    pick = lines[int(sys.argv[2]) if len(sys.argv) > 2 else -1]
+    with tempfile.TemporaryDirectory() as top:
+        one = Path(top) / "case"
+        one.mkdir()
+        with redirect_stdout(io.StringIO()):
+            good = _make_valid_run(Path(top))
+        args = replay(pick, one, good)
+        print("satsynth", *args, file=sys.stderr)
+        os.chdir(one)
+        code = main(args)
+        for r in _READERS:
+            r.close()
+        if (one / "ro").exists():
+            os.chmod(one / "ro", 0o755)
+        print("exit", code, file=sys.stderr)
