@@ -124,6 +124,8 @@ def spec_inputs(spec: str | None) -> list[str | None]:
         return [spec]
     import tomllib
     try:
+        if not Path(spec).is_file():   # a stream (a pipe as /dev/stdin) is read once: by
+            return [spec]              # the loader (which refuses one that never ends)
         table = tomllib.loads(Path(spec).read_text()).get("spec")
     except (OSError, ValueError):
         return [spec]

@@ -26,6 +26,7 @@ computes every set and the controller on any backend (:mod:`satsynth.cli.interop
 from __future__ import annotations
 
 import gzip
+import io
 import json
 import zlib
 from pathlib import Path
@@ -34,6 +35,8 @@ import numpy as np
 
 from ..abstraction.core import Abstraction, check_fu_in_fo
 from ..errors import SpecError
+from ..model.input_files import read_input
+from ..synthesis.resources import available_memory, fmt_bytes
 from .atomic import atomic_file
 from .npz import CELL_ORDER, check_box_relation, grid_from_json, grid_to_json
 from ..abstraction.relation import BoxRelation, ListRelation
@@ -180,6 +183,39 @@ def save(a: Abstraction, path) -> Path:
     return p
 
 
+#: bytes of parsed Python objects per byte of JSON text (lists of small integers: measured
+#: ≈ 10 with ``tracemalloc``; rounded up for the arrays built from them)
+JSON_OBJECT_FACTOR = 16
+_CHUNK = 1 << 20
+
+
+def _json_text(p: Path, where: str) -> bytes:
+    """The JSON text of ``p`` — read through :func:`~satsynth.model.input_files.read_input`
+    (a stream that never ends is refused), decompressed chunk by chunk for a ``.gz`` — refused
+    (SpecError naming the file and the limit) once it exceeds what its parsed objects could
+    take of the memory available (:data:`JSON_OBJECT_FACTOR`): a few MB of gzip can hold GBs
+    of text."""
+    raw = read_input(p, where)
+    budget = available_memory()
+    limit = None if budget is None else budget // JSON_OBJECT_FACTOR
+
+    def check(size: int) -> None:
+        if limit is not None and size > limit:
+            raise SpecError(where, f"holds more than {fmt_bytes(limit)} of JSON text, which "
+                            f"would take more than the {fmt_bytes(budget or 0)} of memory "
+                            "available once parsed", "give a smaller abstraction file (or "
+                            "free some memory)")
+    if p.suffix != ".gz":
+        check(len(raw))
+        return raw
+    out = bytearray()
+    with gzip.GzipFile(fileobj=io.BytesIO(raw)) as fh:
+        while chunk := fh.read(_CHUNK):
+            out += chunk
+            check(len(out))
+    return bytes(out)
+
+
 def load(path) -> Abstraction:
     """Read an abstraction JSON file (``.json`` or ``.json.gz``), checked as :func:`from_json`
     does."""
@@ -190,11 +226,7 @@ def load(path) -> Abstraction:
         raise SpecError(str(path), "is a directory, expected an abstraction JSON file",
                         "give the file")
     try:
-        if p.suffix == ".gz":
-            with gzip.open(p, "rt", encoding="utf-8") as fh:
-                d = json.load(fh)
-        else:
-            d = json.loads(p.read_bytes().decode("utf-8"))
+        d = json.loads(_json_text(p, str(path)).decode("utf-8"))
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
         raise SpecError(str(path), f"is not a complete gzip file ({type(exc).__name__}: {exc})",
                         "give an abstraction JSON file (it may be truncated)") from None

@@ -9,6 +9,7 @@ from typing import IO
 
 from ..errors import SpecError
 from ..model.geometry import Geometry
+from ..model.input_files import read_input
 
 NAME = "geometry.json"
 
@@ -28,7 +29,7 @@ def read_geometry(path: str | Path | IO[bytes], where: str | None = None) -> Geo
         if isinstance(path, (str, Path)):
             if not Path(path).exists():
                 raise SpecError(name, "no such file", "rerun `satsynth run` to write it")
-            raw = Path(path).read_bytes()
+            raw = read_input(path, name)
         else:
             raw = path.read()
         d = json.loads(raw.decode())

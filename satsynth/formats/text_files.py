@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SpecError
+from ..model.input_files import read_input
 
 
 #: a size read from a file may be at most this (refused before anything that size is allocated)
@@ -40,15 +41,15 @@ def flags(text: str, where: str, what: str) -> tuple[bool, ...]:
 
 
 def read_lines(path) -> list[str]:
-    """The stripped non-empty lines of a SCOTS text file (a missing file, a directory or a
-    binary file is a SpecError)."""
+    """The stripped non-empty lines of a SCOTS text file (a missing file, a directory, a
+    binary file or a stream that does not end is a SpecError: :func:`read_input`)."""
     p = Path(path)
     if not p.exists():
         raise SpecError(str(path), "no such file", "check the path")
     if p.is_dir():
         raise SpecError(str(path), "is a directory, expected a .scs file", "give the file")
     try:
-        data = p.read_bytes()
+        data = read_input(p, str(path))
     except OSError as exc:
         raise SpecError(str(path), f"cannot be read ({exc.strerror})", "check the permissions") from None
     if b"\0" in data:

@@ -64,6 +64,7 @@ from . import parse as P
 from .automata.hoa import check_aps, read_hoa_file
 from .automata.ltl import translate
 from .automata.parity import ParityAutomaton
+from .input_files import read_input_text
 from .literals import exact_decimal
 from .system import OmegaSpec, System, make_system
 
@@ -130,7 +131,7 @@ def read_toml(path: str | Path) -> dict:
     if not p.exists():
         raise SpecError(str(path), "no such file", "give the path of a .toml spec")
     try:
-        return _exact(tomllib.loads(p.read_text(), parse_float=_FloatText), "")
+        return _exact(tomllib.loads(read_input_text(p, str(path)), parse_float=_FloatText), "")
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(str(path), f"is not valid TOML: {exc}", "fix the TOML syntax") from None
     except UnicodeDecodeError:
