@@ -86,15 +86,22 @@ def test_endless_fifo_is_refused(tmp_path):
         t.join(timeout=10)
 
 
-def test_a_stream_that_ends_is_read(tmp_path, capsys):
-    """A spec through a FIFO (as ``/dev/stdin`` from a pipe): read once, and run."""
+@pytest.mark.parametrize("command", ["run", "export"])
+def test_a_stream_that_ends_is_read(tmp_path, capsys, command):
+    """A spec through a FIFO (as ``/dev/stdin`` from a pipe): read once, and used — export's
+    output guard (``paths.spec_inputs``) read it first and left the loader an empty pipe
+    ("region: missing")."""
     fifo = tmp_path / "spec.fifo"
     os.mkfifo(fifo)
     t = _fifo_writer(fifo, (EXAMPLES / "line.toml").read_bytes(), threading.Event())
-    rc = main(["run", str(fifo), "--out", str(tmp_path / "r"), "-q"])
+    out = tmp_path / "r"
+    argv = ["run", str(fifo), "--out", str(out), "-q"] if command == "run" else \
+        ["export", str(fifo), "--what", "w_over", "-o", str(out)]
+    rc = main(argv)
     t.join(timeout=10)
     assert rc == 0, capsys.readouterr().err
-    assert (tmp_path / "r" / "manifest.json").is_file()
+    assert (out / "manifest.json").is_file() if command == "run" else \
+        out.read_text().startswith("c ")
 
 
 def test_read_input_limit_exact(tmp_path):
