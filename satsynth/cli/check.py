@@ -21,8 +21,8 @@ from ..verify.reach import check_options
 from .check_product import METHODS, cmd_check_product, report, same_grid, same_inputs
 from .storm import cmd_check_storm
 from ..verify.runners import check_scheduler
-from .common import (add_eta_arg, add_face_args, add_memory_arg, check_memory, face_decider,
-                     load_spec)
+from .common import (add_eta_arg, add_face_args, add_memory_arg, check_memory, double_option,
+                     face_decider, load_spec)
 
 
 def _from_scots(args, spec: System):
@@ -177,7 +177,7 @@ def register(sub) -> None:
     p.add_argument("--no-z3", action="store_true", help="check the abstraction only (no proofs)")
     add_face_args(p)
     add_memory_arg(p)
-    p.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
+    p.add_argument("--timeout", type=double_option("--timeout"), default=10.0, help="z3 seconds per query (default 10)")
     p.add_argument("--no-dask", dest="dask", action="store_false",
                    help="run the z3 proofs in the process pool (--jobs) instead of Dask")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler "

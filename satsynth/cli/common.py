@@ -158,21 +158,71 @@ def load_spec(args, memory: bool = True):
 
 
 def parse_x0(args, spec) -> np.ndarray | None:
-    """The ``--x0`` states (None when none is given), each checked: ``dim`` finite numbers."""
+    """The ``--x0`` states (None when none is given), each ``dim`` numbers read exactly
+    (:func:`~satsynth.model.literals.exact_decimal`: NaN, ±inf, a literal beyond the double
+    range are exit 2) and simulated from the nearest double *in the cell of the point given*
+    (:func:`_double_in_cell`): Q(x0) (SPEC §2) is the cell of x0 as written, even when x0 is a
+    grid line that is no double (``--x0 0.3`` on η = 0.1 starts in [0.3, 0.4))."""
     if not args.x0:
         return None
-    try:
-        x0 = [[float(v) for v in s.split(",")] for s in args.x0]
-    except ValueError:
-        raise SpecError("--x0", "expected comma-separated numbers", "e.g. --x0 -2,1") from None
-    for row in x0:
+    rows = [s.split(",") for s in args.x0]
+    for row in rows:
         if len(row) != spec.dim:
             raise SpecError("--x0", f"{len(row)} coordinates for a {spec.dim}-dimensional state",
-                            f"give {spec.dim} numbers")
-        if not all(math.isfinite(v) for v in row):
-            raise SpecError("--x0", f"{row} is not a point (NaN or infinite coordinate)",
-                            "give finite numbers")
-    return np.array(x0)
+                            f"give {spec.dim} numbers, e.g. --x0 " + ",".join(["0"] * spec.dim))
+    grid = getattr(spec, "grid", None)
+    return np.array([[_double_in_cell(grid, d, exact_decimal(v, "--x0"))
+                      for d, v in enumerate(row)] for row in rows])
+
+
+def _double_in_cell(grid, d: int, q: Fraction) -> float:
+    """The double nearest to ``q`` that lies in the same cell of dimension d as ``q`` (or on
+    the same side of the working box): ``float(q)``, moved by an ulp at a time towards q while
+    their cells differ (:func:`_cell_index`)."""
+    f = float(q)
+    if grid is None:
+        return f
+    want = _cell_index(grid, d, q)
+    while _cell_index(grid, d, Fraction(f)) != want:
+        f = math.nextafter(f, math.inf if q > f else -math.inf)
+    return f
+
+
+def _cell_index(grid, d: int, x: Fraction) -> int:
+    """The cell of dimension d holding the rational ``x``, exactly: ``[line(i), line(i+1))``
+    with ``line(k) = (A + k·B)/D`` (:meth:`Grid.line_parts`), unwrapped on a periodic
+    dimension; otherwise the last cell closed at hi (SPEC §2), −1 below and n above."""
+    A, B, D = grid.line_parts(d)
+    i = math.floor((x * D - A) / B)
+    if grid.periodic[d]:
+        return i
+    n = grid.n[d]
+    return n - 1 if x == grid.hi[d] else min(max(i, -1), n)
+
+
+def as_double(q: Fraction, text: str, option: str) -> float:
+    """The nearest double of an exactly read option value ``q`` (its ``text``): refused (exit 2
+    naming ``option``) when the rounding makes a non-zero value 0 (``1e-400``), which would
+    change what it means — a tolerance or a timeout of 0."""
+    f = float(q)
+    if q != 0 and f == 0:
+        raise SpecError(option, f"{text.strip()} is below the smallest double "
+                        f"({math.ulp(0.0):.3g}): it would become 0", "give a larger value")
+    return f
+
+
+def double_option(option: str) -> Callable[[str], float]:
+    """An argparse ``type`` for a numeric option the work uses as a double (``--timeout``,
+    ``--tolerance``): read exactly (:func:`~satsynth.model.literals.exact_decimal`: inf, NaN,
+    a literal beyond the double range are exit 2 naming the option), then its double
+    (:func:`as_double`: ``1e-400`` is not silently 0); the command checks its range."""
+    def convert(text: str) -> float:
+        try:
+            return as_double(exact_decimal(text, option), text, option)
+        except SpecError as exc:
+            raise OptionError(exc) from None
+    convert.__name__ = "number"
+    return convert
 
 
 def check_trajectories(args, dim: int, count: int, steps: int, count_option: str,

@@ -13,7 +13,8 @@ from ..synthesis import pipeline
 from ..synthesis.controller import Controller
 from ..synthesis.reach_check import reach_frequency, start_states
 from ..synthesis.value import DEFAULT_TOLERANCE
-from .common import check_trajectories, face_decider, fmt_table, load_spec, parse_x0
+from .common import (check_trajectories, double_option, face_decider, fmt_table, load_spec,
+                     parse_x0)
 from .paths import check_output_file
 
 
@@ -26,7 +27,7 @@ def add_simulate_args(s) -> None:
     s.add_argument("--runs", type=int, default=200, help="runs per start state (default 200)")
     s.add_argument("--horizon", type=int, default=1000,
                    help="steps per run before it counts as not reached (default 1000)")
-    s.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
+    s.add_argument("--tolerance", type=double_option("--tolerance"), default=DEFAULT_TOLERANCE,
                    help="step two's tolerance when it is computed now (default 1e-06)")
 
 

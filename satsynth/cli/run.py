@@ -16,8 +16,8 @@ from ..synthesis.refine import check_refine_options, refine_run
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
 from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
-from .common import (add_face_args, add_json_arg, add_spec_args, face_decider, fmt_table,
-                     load_spec, print_json, print_summary, progress_of, table_stream)
+from .common import (add_face_args, add_json_arg, add_spec_args, double_option, face_decider,
+                     fmt_table, load_spec, print_json, print_summary, progress_of, table_stream)
 from .paths import check_run_target, default_run_dir
 
 
@@ -26,7 +26,7 @@ def add_probability_args(p) -> None:
     p.add_argument("--probability", action="store_true", help="then the method's second step: "
                    "a sound lower bound on P(reach W_under) outside W_under, its controller, "
                    "DIR/probability.npz")
-    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE, help="stop the value "
+    p.add_argument("--tolerance", type=double_option("--tolerance"), default=DEFAULT_TOLERANCE, help="stop the value "
                    f"iteration when no cell rises by this much (default {DEFAULT_TOLERANCE:g})")
     p.add_argument("--max-iterations", type=int, default=DEFAULT_MAX_ITERATIONS,
                    help=f"iteration cap of step two (default {DEFAULT_MAX_ITERATIONS})")
@@ -200,7 +200,7 @@ def register(sub) -> None:
     r.add_argument("--tighten-where", choices=("useful", "all"), default=None,
                    help="tighten only the (cell, input) pairs whose successors could change "
                    "(default), or every pair")
-    r.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
+    r.add_argument("--timeout", type=double_option("--timeout"), default=10.0, help="z3 seconds per query (default 10)")
     r.add_argument("--jobs", type=int, default=0, help="processes for z3 (default: all cores)")
     r.add_argument("--save-abstraction", action="store_true", help="also write abstraction.npz")
     r.add_argument("--all-sets", action="store_true", help="also compute the almost-sure and "

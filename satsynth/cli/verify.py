@@ -13,8 +13,8 @@ from ..verify.reach import Report, check_options, verify
 from ..verify.runners import check_scheduler, make_runner
 from ..verify.checkpoint import check_path as check_checkpoint
 from .paths import check_output_file
-from .common import (add_json_arg, add_spec_args, load_spec, print_json, progress_of,
-                     table_stream)
+from .common import (add_json_arg, add_spec_args, double_option, load_spec, print_json,
+                     progress_of, table_stream)
 
 
 def _parse_mutation(text: str, names) -> tuple[int, str]:
@@ -115,7 +115,7 @@ def register(subparsers) -> None:
     g.add_argument("--all", action="store_true", help="check every box (the default)")
     g.add_argument("--sample", type=int, metavar="K", help="check a seeded sample of K boxes")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    p.add_argument("--timeout", type=float, default=10.0, help="z3 seconds per query (default 10)")
+    p.add_argument("--timeout", type=double_option("--timeout"), default=10.0, help="z3 seconds per query (default 10)")
     p.add_argument("--jobs", type=int, default=0, help="Dask workers or processes (default 0: "
                    "all cores; 1 runs inline)")
     p.add_argument("--no-dask", dest="dask", action="store_false",
