@@ -142,6 +142,35 @@ def test_full_device_is_exit_2_cannot_write(tmp_path, capsys):
     assert "cannot write" in capsys.readouterr().err and _is_char(full)
 
 
+@pytest.mark.parametrize("full_is", ["-o", "--varmap"])
+def test_failed_write_names_the_one_that_failed(tmp_path, capsys, full_is):
+    """Of several outputs written together, the message names the one that could not be
+    written, not "one of A, B" (the error of a write to an open file carries no name)."""
+    full = _device(tmp_path / "full", 7)
+    other = tmp_path / ("f.cnf" if full_is == "--varmap" else "v.json")
+    out, vm = (full, other) if full_is == "-o" else (other, full)
+    assert main(["export", LINE, "--what", "w_under", "-o", str(out), "--varmap", str(vm)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"satsynth: error: cannot write {full}: No space left on device — free some " \
+        "space, or write elsewhere", err
+    assert not other.exists()
+
+
+def test_failed_write_names_one_of_many(tmp_path, capsys):
+    """scots-export writes one file per set: the full device among them is the one named."""
+    spec = tmp_path / "aligned.toml"     # line.toml on a grid SCOTS can read back
+    spec.write_text((EXAMPLES / "line.toml").read_text().replace("lo = [0]\nhi = [1.2]",
+                                                                 "lo = [-0.05]\nhi = [1.25]"))
+    assert main(["run", str(spec), "--out", str(tmp_path / "R"), "-q"]) == 0
+    out = tmp_path / "scs"
+    out.mkdir()
+    full = _device(out / "w_under.scs", 7)
+    assert main(["scots-export", str(tmp_path / "R"), "-o", str(out), "--sets", "all"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"satsynth: error: cannot write {full}: ") and "one of" not in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["w_under.scs"]
+
+
 def test_plot_to_full_device_adds_no_suffix(tmp_path, capsys):
     spec = tmp_path / "plane.toml"
     spec.write_text(TWO_D)

@@ -162,11 +162,42 @@ def atomic_files(targets: Sequence[Path | str]) -> Iterator[list[Path]]:
 
 
 def _which(exc: OSError, tmps: list[Path], outs: list[Path]) -> str:
-    """The target a failed write was for: the one its error names, else all of them."""
-    for t, out in zip(tmps, outs):
-        if exc.filename is not None and os.path.abspath(str(exc.filename)) == str(t.absolute()):
-            return str(out)
+    """The target a failed write was for: the one its error names; else the one the innermost
+    frame of the failure that refers to exactly one of the temporary paths refers to (a write
+    to an open file raises with no file name: its frame holds the file, or the path it was
+    opened from); else all of them."""
+    where = {str(t.absolute()): str(out) for t, out in zip(tmps, outs)}
+    if exc.filename is not None and os.path.abspath(str(exc.filename)) in where:
+        return where[os.path.abspath(str(exc.filename))]
+    tb, frames = exc.__traceback__, []
+    while tb is not None:
+        frames.append(tb.tb_frame)
+        tb = tb.tb_next
+    for frame in reversed(frames):    # innermost first (not atomic_files' own frame)
+        if frame.f_code is _OWN_CODE:
+            continue
+        named = {hit for v in frame.f_locals.values() for hit in _paths_of(v, where)}
+        if len(named) == 1:
+            return where[named.pop()]
     return str(outs[0]) if len(outs) == 1 else "one of " + ", ".join(str(o) for o in outs)
+
+
+def _paths_of(value, where: dict[str, str]) -> list[str]:
+    """The temporary paths (keys of ``where``) a frame's local ``value`` is or holds open: a
+    path, or a file-like object whose ``name`` / ``filename`` is one."""
+    out = []
+    for v in (value, getattr(value, "name", None), getattr(value, "filename", None)):
+        if isinstance(v, (str, os.PathLike)):
+            try:
+                p = os.path.abspath(os.fspath(v))
+            except (TypeError, ValueError):
+                continue
+            if p in where:
+                out.append(p)
+    return out
+
+
+_OWN_CODE = atomic_files.__wrapped__.__code__   # type: ignore[attr-defined]
 
 
 def atomic_file(target: Path | str):
