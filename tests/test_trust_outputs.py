@@ -180,6 +180,45 @@ def test_plot_to_full_device_adds_no_suffix(tmp_path, capsys):
     assert not (tmp_path / "full.png").exists() and _is_char(full)
 
 
+@pytest.mark.parametrize("name", ["/dev/fd/1", "/proc/self/fd/1"])
+def test_plot_to_stdout_redirected_to_a_file(tmp_path, name):
+    """``plot -o /dev/stdout > fig.png`` (here its other names, which a failure cannot turn
+    into a file under /dev: /dev/fd is /proc's): the PNG lands in fig.png, whole — no ``.png``
+    added, the file not renamed over, and the command's messages on stderr, not in the
+    figure; ``simulate --out`` the same way gives a readable npz."""
+    spec = tmp_path / "plane.toml"
+    spec.write_text(TWO_D)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    fig = tmp_path / "fig.png"
+    with open(fig, "wb") as fh:
+        r = subprocess.run([sys.executable, "-m", "satsynth", "plot", str(spec), "-o", name],
+                           stdout=fh, stderr=subprocess.PIPE, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    data = fig.read_bytes()
+    assert data.startswith(b"\x89PNG\r\n\x1a\n") and data.endswith(b"IEND\xaeB`\x82"), data[:80]
+    assert f"wrote {name}" in r.stderr
+    sim = tmp_path / "sim.npz"
+    with open(sim, "wb") as fh:
+        r = subprocess.run([sys.executable, "-m", "satsynth", "simulate", str(spec), "--x0",
+                            "0.3,0.3", "--steps", "2", "--out", name], stdout=fh,
+                           stderr=subprocess.PIPE, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with np.load(sim) as z:
+        assert z["states"].shape == (3, 1, 2)
+
+
+def test_plot_to_stdout_pipe(tmp_path):
+    """``plot -o /dev/stdout | viewer``: the pipe gets the PNG and nothing else."""
+    spec = tmp_path / "plane.toml"
+    spec.write_text(TWO_D)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    r = subprocess.run([sys.executable, "-m", "satsynth", "plot", str(spec), "-o", "/dev/stdout"],
+                       capture_output=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith(b"\x89PNG") and r.stdout.endswith(b"IEND\xaeB`\x82")
+    assert b"wrote /dev/stdout" in r.stderr
+
+
 def test_socket_output_refused(tmp_path, capsys):
     path = tmp_path / "sock"
     s = socket.socket(socket.AF_UNIX)

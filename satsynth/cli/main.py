@@ -13,10 +13,12 @@ import errno
 import math
 import re
 import sys
+from contextlib import redirect_stdout
 
 from ..errors import SolverError, SpecError
 from . import automaton, check, crosscheck, export, interop, run, simulate, verify
 from .common import LOG_LEVELS, OptionError, configure_logging, memory_error_message
+from .paths import output_is_stdout
 
 #: the exit code of an interrupted command (128 + SIGINT, as a shell reports it)
 EXIT_INTERRUPTED = 130
@@ -131,6 +133,9 @@ def main(argv=None) -> int:
                   file=sys.stderr)
             return 2
     try:
+        if output_is_stdout(args):   # (plot -o /dev/stdout > fig.png: messages to stderr)
+            with redirect_stdout(sys.stderr):
+                return int(args.func(args) or 0)
         return int(args.func(args) or 0)
     except SpecError as exc:
         print(f"satsynth: error: {exc}", file=sys.stderr)

@@ -19,9 +19,12 @@
 """
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
+import stat
+import sys
 from pathlib import Path
 from typing import Iterable
 
@@ -180,3 +183,29 @@ def distinct(option_paths: Iterable[tuple[str, Path | None]]) -> None:
             if _same(p, q):
                 raise SpecError(option, f"{p} is also given as {o2}", "give two different files")
         seen.append((option, p))
+
+
+#: the options that name a command's output files
+OUTPUT_OPTIONS = ("output", "out", "varmap", "checkpoint")
+
+
+def output_is_stdout(args) -> bool:
+    """Whether one of the command's outputs is the file or pipe the standard output goes to
+    (``plot -o /dev/stdout > fig.png``, ``plot -o /dev/stdout | display``, ``-o fig.png >
+    fig.png``): then the command's messages go to stderr, so that they do not corrupt what it
+    writes (``main``). A character device (a terminal, /dev/null) keeps nothing: not counted."""
+    try:
+        out = os.fstat(sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+        return False   # (no descriptor: a captured stdout in a test or a notebook)
+    if stat.S_ISCHR(out.st_mode):
+        return False
+    for key in OUTPUT_OPTIONS:
+        v = getattr(args, key, None)
+        try:
+            st = os.stat(v) if isinstance(v, str) else None
+        except OSError:
+            continue
+        if st is not None and (st.st_dev, st.st_ino) == (out.st_dev, out.st_ino):
+            return True
+    return False

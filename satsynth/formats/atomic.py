@@ -10,7 +10,8 @@ same way, as one directory (:mod:`.manifest`).
 A target that exists and is not a regular file (issue 19 A1) is never renamed over:
 
 * a FIFO or a character device (``/dev/null``, ``/dev/stdout`` on a terminal or a pipe, a named
-  pipe) is a stream: it is written directly, opened for writing with no temporary file — the
+  pipe), and a descriptor's name whatever it leads to (``-o /dev/stdout > fig.png``:
+  :func:`names_descriptor`), is a stream: it is written directly, opened for writing with no temporary file — the
   Unix idiom ``-o /dev/null`` or ``-o FIFO``; a FIFO with no reader waits for one, as ``echo >
   FIFO`` does; nothing written to a stream can be taken back, so it is not atomic;
 * a directory, a socket, a block device (a disk: writing it would destroy a file system) or
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import stat
 import tempfile
 from contextlib import contextmanager
@@ -80,10 +82,22 @@ def write_error(path: Path | str, exc: OSError) -> WriteError:
     return WriteError(path, reason, fix)
 
 
+#: a path that names an open file descriptor, whatever it leads to
+_DESCRIPTOR = re.compile(r"/dev/(stdin|stdout|stderr|fd/[0-9]+)|/proc/(self|[0-9]+)/fd/[0-9]+")
+
+
+def names_descriptor(path: Path | str) -> bool:
+    """Whether ``path`` names an open file descriptor (``/dev/stdout``, ``/dev/fd/N``,
+    ``/proc/self/fd/N``): the shell's redirection behind it is written through it, as a stream
+    — never renamed over (that would unlink the file the shell opened and replace the link),
+    and given no suffix."""
+    return bool(_DESCRIPTOR.fullmatch(os.path.abspath(os.fspath(path))))
+
+
 def output_kind(path: Path | str, field_: str | None = None) -> str:
     """How an output path is written: ``"new"`` (nothing there yet), ``"file"`` (a regular
-    file, or a link to one: replaced atomically) or ``"stream"`` (a FIFO or a character device:
-    written directly). A directory, socket, block device or other node is a SpecError naming
+    file, or a link to one: replaced atomically) or ``"stream"`` (a FIFO or a character device,
+    or a descriptor's name such as ``/dev/stdout`` whatever is behind it: written directly). A directory, socket, block device or other node is a SpecError naming
     ``field_`` (default: the path)."""
     try:
         st = os.stat(path)
@@ -93,6 +107,8 @@ def output_kind(path: Path | str, field_: str | None = None) -> str:
         raise SpecError(field_ or str(path), f"{path} cannot be examined ({exc.strerror})",
                         "give another path") from None
     mode = st.st_mode
+    if stat.S_ISREG(mode) and names_descriptor(path):   # `-o /dev/stdout > fig.png`
+        return "stream"
     if stat.S_ISREG(mode):
         return "file"
     if stat.S_ISFIFO(mode) or stat.S_ISCHR(mode):
