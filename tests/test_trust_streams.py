@@ -4,6 +4,8 @@ read "to the end" by every reader, until the machine killed the process. Now eac
 to ``MAX_STREAM_BYTES`` and refused, exit 2, naming the file and the limit
 (:mod:`satsynth.model.input_files`); a stream that ends is read as a file is; and a gzip file
 that decompresses past what memory can parse is refused too (a few MB of gzip hold GBs).
+A second finding of the capped hunt: ``plot --run R --eta E`` built the spec's grid at E
+(never estimated: the run's grid is what is drawn) before it compared E with the run's η.
 
 The endless cases run in a child process under a small address-space cap (1.5 GB): before the
 fix each stopped on the cap with "out of memory" (or, without the cap, grew until killed).
@@ -136,3 +138,37 @@ def test_gzip_bomb_is_refused(tmp_path, monkeypatch):
     small = tmp_path / "small.json.gz"
     assert main(["abstraction-export", str(EXAMPLES / "line.toml"), "-o", str(small)]) == 0
     assert abstraction_json.load(small).n_cells > 0
+
+
+PLANE = """name = "plane"
+[region]
+lo = [0, 0]
+hi = [2, 2]
+[grid]
+eta = 0.5
+[inputs]
+values = [[]]
+[noise]
+lo = [-0.01, -0.01]
+hi = [0.01, 0.01]
+[target]
+lo = [0, 0]
+hi = [1, 1]
+[dynamics]
+x1 = "x1"
+x2 = "x2"
+"""
+
+
+def test_plot_run_with_a_fine_eta_allocates_nothing(tmp_path):
+    """``plot --run R --eta 2e-5``: refused as an η other than the run's, before the spec's
+    grid at that η (10^10 cells) is built — under the cap, which it met before."""
+    spec = tmp_path / "plane.toml"
+    spec.write_text(PLANE)
+    assert main(["run", str(spec), "--out", str(tmp_path / "R"), "-q"]) == 0
+    r = _capped(["plot", str(spec), "--eta", "2e-5", "--run", str(tmp_path / "R"),
+                 "-o", str(tmp_path / "f.png")])
+    err = r.stderr.strip()
+    assert r.returncode == 2 and len(err.splitlines()) == 1, err[-400:]
+    assert err.startswith("satsynth: error: --eta: ") and "the run's" in err, err
+    assert not (tmp_path / "f.png").exists()

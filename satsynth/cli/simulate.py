@@ -273,8 +273,9 @@ def cmd_plot(args) -> int:
         raise SpecError("--arrows", "arrows are drawn on the controller figure", "add --controller")
     spec = _system(args)
     if not args.run:   # the grid's own arrays (the view's geometry) come first: estimate now
-        check_memory(args, spec)
-    parse_view(Geometry.of_system(spec), args.slice, args.dims)   # bad input before any work
+        check_memory(args, spec)   # (with --run, the view is checked on the run's own grid
+        parse_view(Geometry.of_system(spec), args.slice, args.dims)   # below: the spec's at
+        #  its η, never estimated, could be any size: `--eta 5e-5 --run R` allocated GBs)
     x0 = parse_x0(args, spec)
     _check_trajectories(args, spec, len(x0) if x0 is not None else args.trajectories)
     if kind == "probability" and not args.run:
