@@ -46,7 +46,8 @@ def _refused(r: subprocess.CompletedProcess, path: str) -> None:
     err = r.stderr.strip()
     assert r.returncode == 2, (r.returncode, err[-400:])
     assert len(err.splitlines()) == 1 and err.startswith("satsynth: error: "), err[-400:]
-    assert path in err and LIMIT in err and "regular file" in err, err
+    assert err.startswith(f"satsynth: error: {path}: is not a regular file and gave more than "
+                          f"{LIMIT}"), err
 
 
 @pytest.mark.parametrize("argv", [["run", "{}"], ["scots-import", "{}", "-o", "{out}"],

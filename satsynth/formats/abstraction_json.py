@@ -230,6 +230,8 @@ def load(path) -> Abstraction:
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
         raise SpecError(str(path), f"is not a complete gzip file ({type(exc).__name__}: {exc})",
                         "give an abstraction JSON file (it may be truncated)") from None
+    except SpecError:    # (a stream that does not end, text too large: said as it is)
+        raise
     except (ValueError, OSError, RecursionError) as exc:
         raise SpecError(str(path), f"is not JSON ({type(exc).__name__}: {exc})",
                         "give an abstraction JSON file") from None
