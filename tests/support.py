@@ -30,6 +30,26 @@ from satsynth.synthesis.controller import NO_INPUT
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
+#: a 2-D spec of the identity on [0, 2]² at η = 0.5 (16 cells): the small plane the output
+#: and stream tests draw and run
+TWO_D = """name = "plane"
+[region]
+lo = [0, 0]
+hi = [2, 2]
+[grid]
+eta = 0.5
+[inputs]
+values = [[]]
+[noise]
+lo = [-0.01, -0.01]
+hi = [0.01, 0.01]
+[target]
+lo = [0, 0]
+hi = [1, 1]
+[dynamics]
+x1 = "x1"
+x2 = "x2"
+"""
 DATA = Path(__file__).resolve().parent / "data"
 
 

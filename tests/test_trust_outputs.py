@@ -25,27 +25,9 @@ import pytest
 
 from satsynth.cli import main
 
-from support import EXAMPLES
+from support import EXAMPLES, TWO_D
 
 LINE = str(EXAMPLES / "line.toml")
-TWO_D = """name = "plane"
-[region]
-lo = [0, 0]
-hi = [2, 2]
-[grid]
-eta = 0.5
-[inputs]
-values = [[]]
-[noise]
-lo = [-0.01, -0.01]
-hi = [0.01, 0.01]
-[target]
-lo = [0, 0]
-hi = [1, 1]
-[dynamics]
-x1 = "x1"
-x2 = "x2"
-"""
 
 
 def _device(path: Path, minor: int) -> Path:

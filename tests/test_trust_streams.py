@@ -27,7 +27,7 @@ from satsynth.errors import SpecError
 from satsynth.formats import abstraction_json
 from satsynth.model.input_files import MAX_STREAM_BYTES, read_input
 
-from support import EXAMPLES
+from support import EXAMPLES, TWO_D
 
 ROOT = Path(__file__).resolve().parents[1]
 CAP = 1536 << 20        # the child's address space: far below what an endless read reaches
@@ -141,31 +141,11 @@ def test_gzip_bomb_is_refused(tmp_path, monkeypatch):
     assert abstraction_json.load(small).n_cells > 0
 
 
-PLANE = """name = "plane"
-[region]
-lo = [0, 0]
-hi = [2, 2]
-[grid]
-eta = 0.5
-[inputs]
-values = [[]]
-[noise]
-lo = [-0.01, -0.01]
-hi = [0.01, 0.01]
-[target]
-lo = [0, 0]
-hi = [1, 1]
-[dynamics]
-x1 = "x1"
-x2 = "x2"
-"""
-
-
 def test_plot_run_with_a_fine_eta_allocates_nothing(tmp_path):
     """``plot --run R --eta 2e-5``: refused as an η other than the run's, before the spec's
     grid at that η (10^10 cells) is built — under the cap, which it met before."""
     spec = tmp_path / "plane.toml"
-    spec.write_text(PLANE)
+    spec.write_text(TWO_D)
     assert main(["run", str(spec), "--out", str(tmp_path / "R"), "-q"]) == 0
     r = _capped(["plot", str(spec), "--eta", "2e-5", "--run", str(tmp_path / "R"),
                  "-o", str(tmp_path / "f.png")])
