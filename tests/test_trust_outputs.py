@@ -25,27 +25,9 @@ import pytest
 
 from satsynth.cli import main
 
-from support import EXAMPLES
+from support import EXAMPLES, TWO_D
 
 LINE = str(EXAMPLES / "line.toml")
-TWO_D = """name = "plane"
-[region]
-lo = [0, 0]
-hi = [2, 2]
-[grid]
-eta = 0.5
-[inputs]
-values = [[]]
-[noise]
-lo = [-0.01, -0.01]
-hi = [0.01, 0.01]
-[target]
-lo = [0, 0]
-hi = [1, 1]
-[dynamics]
-x1 = "x1"
-x2 = "x2"
-"""
 
 
 def _device(path: Path, minor: int) -> Path:
@@ -142,6 +124,35 @@ def test_full_device_is_exit_2_cannot_write(tmp_path, capsys):
     assert "cannot write" in capsys.readouterr().err and _is_char(full)
 
 
+@pytest.mark.parametrize("full_is", ["-o", "--varmap"])
+def test_failed_write_names_the_one_that_failed(tmp_path, capsys, full_is):
+    """Of several outputs written together, the message names the one that could not be
+    written, not "one of A, B" (the error of a write to an open file carries no name)."""
+    full = _device(tmp_path / "full", 7)
+    other = tmp_path / ("f.cnf" if full_is == "--varmap" else "v.json")
+    out, vm = (full, other) if full_is == "-o" else (other, full)
+    assert main(["export", LINE, "--what", "w_under", "-o", str(out), "--varmap", str(vm)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"satsynth: error: cannot write {full}: No space left on device — free some " \
+        "space, or write elsewhere", err
+    assert not other.exists()
+
+
+def test_failed_write_names_one_of_many(tmp_path, capsys):
+    """scots-export writes one file per set: the full device among them is the one named."""
+    spec = tmp_path / "aligned.toml"     # line.toml on a grid SCOTS can read back
+    spec.write_text((EXAMPLES / "line.toml").read_text().replace("lo = [0]\nhi = [1.2]",
+                                                                 "lo = [-0.05]\nhi = [1.25]"))
+    assert main(["run", str(spec), "--out", str(tmp_path / "R"), "-q"]) == 0
+    out = tmp_path / "scs"
+    out.mkdir()
+    full = _device(out / "w_under.scs", 7)
+    assert main(["scots-export", str(tmp_path / "R"), "-o", str(out), "--sets", "all"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"satsynth: error: cannot write {full}: ") and "one of" not in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["w_under.scs"]
+
+
 def test_plot_to_full_device_adds_no_suffix(tmp_path, capsys):
     spec = tmp_path / "plane.toml"
     spec.write_text(TWO_D)
@@ -149,6 +160,45 @@ def test_plot_to_full_device_adds_no_suffix(tmp_path, capsys):
     assert main(["plot", str(spec), "-o", str(full), "-q"]) == 2
     assert "cannot write" in capsys.readouterr().err
     assert not (tmp_path / "full.png").exists() and _is_char(full)
+
+
+@pytest.mark.parametrize("name", ["/dev/fd/1", "/proc/self/fd/1"])
+def test_plot_to_stdout_redirected_to_a_file(tmp_path, name):
+    """``plot -o /dev/stdout > fig.png`` (here its other names, which a failure cannot turn
+    into a file under /dev: /dev/fd is /proc's): the PNG lands in fig.png, whole — no ``.png``
+    added, the file not renamed over, and the command's messages on stderr, not in the
+    figure; ``simulate --out`` the same way gives a readable npz."""
+    spec = tmp_path / "plane.toml"
+    spec.write_text(TWO_D)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    fig = tmp_path / "fig.png"
+    with open(fig, "wb") as fh:
+        r = subprocess.run([sys.executable, "-m", "satsynth", "plot", str(spec), "-o", name],
+                           stdout=fh, stderr=subprocess.PIPE, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    data = fig.read_bytes()
+    assert data.startswith(b"\x89PNG\r\n\x1a\n") and data.endswith(b"IEND\xaeB`\x82"), data[:80]
+    assert f"wrote {name}" in r.stderr
+    sim = tmp_path / "sim.npz"
+    with open(sim, "wb") as fh:
+        r = subprocess.run([sys.executable, "-m", "satsynth", "simulate", str(spec), "--x0",
+                            "0.3,0.3", "--steps", "2", "--out", name], stdout=fh,
+                           stderr=subprocess.PIPE, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with np.load(sim) as z:
+        assert z["states"].shape == (3, 1, 2)
+
+
+def test_plot_to_stdout_pipe(tmp_path):
+    """``plot -o /dev/stdout | viewer``: the pipe gets the PNG and nothing else."""
+    spec = tmp_path / "plane.toml"
+    spec.write_text(TWO_D)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    r = subprocess.run([sys.executable, "-m", "satsynth", "plot", str(spec), "-o", "/dev/stdout"],
+                       capture_output=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith(b"\x89PNG") and r.stdout.endswith(b"IEND\xaeB`\x82")
+    assert b"wrote /dev/stdout" in r.stderr
 
 
 def test_socket_output_refused(tmp_path, capsys):

@@ -13,7 +13,7 @@ import errno
 import math
 import re
 import sys
-
+from contextlib import redirect_stdout
 from types import ModuleType
 
 from ..errors import SolverError, SpecError
@@ -123,6 +123,7 @@ def _command_line(argv) -> int:
     """:func:`main` once it may import: parse, then run the command, mapping its errors to
     exit codes."""
     from .common import OptionError, configure_logging, memory_error_message
+    from .paths import output_is_stdout
     try:
         parser = build_parser()
         args = parser.parse_args(join_negative_values(list(sys.argv[1:] if argv is None
@@ -147,6 +148,9 @@ def _command_line(argv) -> int:
                   file=sys.stderr)
             return 2
     try:
+        if output_is_stdout(args):   # (plot -o /dev/stdout > fig.png: messages to stderr)
+            with redirect_stdout(sys.stderr):
+                return int(args.func(args) or 0)
         return int(args.func(args) or 0)
     except SpecError as exc:
         print(f"satsynth: error: {exc}", file=sys.stderr)
