@@ -188,7 +188,7 @@ class BddAlgebra(SetAlgebraBase):
                 else:
                     cand = self._meets_raw(R, d) & ~r_ & self._valid_u
                     if cand != F:
-                        bad = self.mgr.and_exists(self._simplify(R, cand), ~self._primed(t),
+                        bad = self.mgr.and_exists(R & cand, ~self._primed(t),
                                                   self.next_vars)
                         r = r_ | (cand & ~bad)
                     else:
@@ -202,7 +202,7 @@ class BddAlgebra(SetAlgebraBase):
                 else:
                     cand = r_ & self._meets_raw(R, s_ & ~t)
                     if cand != F:
-                        again = self.mgr.and_exists(self._simplify(R, cand), self._primed(t),
+                        again = self.mgr.and_exists(R & cand, self._primed(t),
                                                     self.next_vars)
                         r = (r_ & ~cand) | (cand & again)
                     else:
