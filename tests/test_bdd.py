@@ -1,16 +1,19 @@
-"""The BDD backend's own behaviour: reordering and incremental parts change nothing, relations
-are exactly the index boxes, masks round-trip, the pure-Python fallback agrees (agreement with
-every other backend: tests/test_backends.py)."""
+"""The BDD backend's own behaviour: reordering, incremental parts and the frontier μ-loops
+change nothing, relations are exactly the index boxes, masks round-trip, the pure-Python
+fallback agrees (agreement with every other backend: tests/test_backends.py)."""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
-from satsynth.synthesis import pipeline
+from satsynth.synthesis import fixpoints as fp, pipeline
 from satsynth.abstraction import load
 from satsynth.algebra.bdd import BddAlgebra
+
+from support import abstractions
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -41,6 +44,41 @@ def test_not_incremental_same():
     for k in ref.sets:
         assert np.array_equal(ref.sets[k], r.sets[k]), k
 
+
+@pytest.mark.parametrize("name,eta", [("robot", [0.1]), ("dubins", [0.2]), ("vanderpol", [0.1])])
+def test_frontier_lfp_is_the_kleene_iteration(name, eta):
+    """Whole μ-loops by frontiers: every set, every fixed point's outer and inner iteration
+    count and the controller equal the generic Kleene loop's (``lfp=False``)."""
+    a = _abstraction(name, eta)
+    kleene = pipeline.synthesize(a, backend="bdd", backend_options={"lfp": False})
+    r = pipeline.synthesize(a, backend="bdd")
+    assert r.stats["operator_calls"].get("lfp", 0) > 0
+    assert "lfp" not in kleene.stats["operator_calls"]
+    for k in kleene.sets:
+        assert np.array_equal(kleene.sets[k], r.sets[k]), k
+    assert r.iterations == kleene.iterations
+    assert np.array_equal(kleene.controller.table, r.controller.table)
+
+
+_TERMS = [("cpre", "fo"), ("cpre", "fu"), ("pre", "fo"), ("pre", "fu"), ("pre", "fo-fu"),
+          ("apre", None), ("upre", None)]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(abstractions("box", max_cells=60), st.integers(0, 2 ** 31 - 1),
+       st.lists(st.sampled_from(_TERMS), min_size=1, max_size=3))
+def test_frontier_lfp_random_steps(a, seed, terms):
+    """Random μ-steps (seed, terms with random within and fixed sets): the frontier loop's
+    set and number of F-evaluations are the Kleene loop's."""
+    rng = np.random.default_rng(seed)
+    alg = BddAlgebra(a)
+    mask = lambda p: alg.from_mask(rng.random(a.n_cells) < p)   # noqa: E731
+    step = fp.Step(mask(0.05), tuple(
+        fp.Term(op, mask(0.8), rel=rel, t=None if rel else mask(0.7)) for op, rel in terms))
+    got = alg.lfp(step)
+    want = fp.mu(alg, step, keep=[])          # keep: the generic Kleene loop
+    assert got is not None and got[1] == want[1]
+    assert alg.equal(got[0], want[0])
 
 # -- the encoding: masks and relations -------------------------------------------------------
 @pytest.mark.parametrize("name,eta", [("robot", [0.1]), ("dubins", [0.2])])

@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from ..errors import SpecError
+from .bdd_lfp import frontier_lfp
 from .bdd_manager import BddManager
 from .bdd_relations import relation_bdd
 from .box_tables import PairCodes
@@ -38,12 +39,14 @@ class BddAlgebra(SetAlgebraBase):
     ``reorder``: one of :data:`REORDER_MODES` ("auto" sifts once for small relations);
     ``memory_gb``: CUDD's memory estimate; ``cache_slots``: per-pair parts kept per operator
     half; ``incremental``: derive a part from a recent one; ``restrict``: simplify the
-    differences by Coudert's restrict."""
+    differences by Coudert's restrict; ``lfp``: solve whole μ-loops by frontiers
+    (:func:`~satsynth.algebra.bdd_lfp.frontier_lfp`) instead of the generic Kleene loop."""
 
     name = "bdd"
 
     def __init__(self, abstraction, reorder: str = "auto", memory_gb: float | None = None,
-                 cache_slots: int = 4, incremental: bool = True, restrict: bool = True):
+                 cache_slots: int = 4, incremental: bool = True, restrict: bool = True,
+                 lfp: bool = True):
         if reorder not in REORDER_MODES:
             raise SpecError("reorder", f"unknown mode {reorder!r}", f"choose one of {REORDER_MODES}")
         t0 = time.perf_counter()
@@ -76,6 +79,7 @@ class BddAlgebra(SetAlgebraBase):
         self._cache_slots = cache_slots
         self._incremental = incremental
         self._restrict = restrict
+        self._lfp = lfp
         self._times = OperatorTimes()
         if reorder == "auto":
             total = sum(r.dag_size for r in self._rel.values())
@@ -230,10 +234,14 @@ class BddAlgebra(SetAlgebraBase):
         """(x, u) with F(x,u) ∩ T ≠ ∅: ∃x'. F ∧ T'."""
         return self._part("meet", rel, t)
 
+    def _exists_u(self, xu):
+        """∃u of a formula over (x, u)."""
+        return self.bdd.exist(self.input_vars, xu) if self.input_vars else xu
+
     def _reduce(self, xu, u, within):
         """∃u (or the cofactor at the input u) of a formula over (x, u), inside ``within``."""
         if u is None:
-            out = self.bdd.exist(self.input_vars, xu) if self.input_vars else xu
+            out = self._exists_u(xu)
         else:
             lits = self.mgr.lits(self.enc.input_cube(u))
             out = self.bdd.let(lits, xu) if lits else xu
@@ -267,6 +275,16 @@ class BddAlgebra(SetAlgebraBase):
         with self._times.timed("upre"):
             return self._reduce2(self._subset_part("fu", t), self._meet_part("fo", s), u, within)
 
+    # -- least fixed points by frontiers ---------------------------------------------------------
+    def lfp(self, step):
+        """μZ.F(Z) for a :class:`~satsynth.synthesis.fixpoints.Step` and the number of
+        F-evaluations (the Kleene iteration's levels, by
+        :func:`~satsynth.algebra.bdd_lfp.frontier_lfp`); None (the caller iterates) when the
+        option ``lfp`` is off."""
+        if not self._lfp:
+            return None
+        with self._times.timed("lfp"):
+            return frontier_lfp(self, step)
 
     # -- statistics ------------------------------------------------------------------------------
     def stats(self) -> dict:
