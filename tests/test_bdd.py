@@ -37,6 +37,24 @@ def test_reordering_changes_nothing(mode):
     assert np.array_equal(ref.controller.table, r.controller.table)
 
 
+@pytest.mark.parametrize("order", ["interleaved", "blocks"])
+def test_variable_order_changes_nothing(order):
+    """Both initial orders (dubins: three dimensions of different bit widths) give the explicit
+    backend's sets and controller; the order is the one asked for."""
+    a = _abstraction("dubins", [0.2])
+    ref = pipeline.synthesize(a, backend="explicit")
+    r = pipeline.synthesize(a, backend="bdd", backend_options={"order": order, "reorder": "off"})
+    for k in ref.sets:
+        assert np.array_equal(ref.sets[k], r.sets[k]), k
+    assert np.array_equal(ref.controller.table, r.controller.table)
+    alg = BddAlgebra(a, order=order, reorder="off")
+    levels = [alg.mgr.level(v) for v in alg.mgr.order]
+    assert levels == list(range(len(levels)))
+    top = [v for v in alg.mgr.order if v.startswith("x")][:4]
+    assert top == (["x3_4", "x3_4p", "x1_3", "x1_3p"] if order == "interleaved"
+                   else ["x1_3", "x1_3p", "x1_2", "x1_2p"])
+
+
 def test_not_incremental_same():
     a = _abstraction("dubins", [0.2])
     ref = pipeline.synthesize(a, backend="bdd")

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import SpecError
 from .bdd_lfp import frontier_lfp
-from .bdd_manager import BddManager
+from .bdd_manager import ORDERS, BddManager
 from .bdd_relations import relation_bdd
 from .box_tables import PairCodes
 from .encoding import Encoding
@@ -40,21 +40,25 @@ class BddAlgebra(SetAlgebraBase):
     ``memory_gb``: CUDD's memory estimate; ``cache_slots``: per-pair parts kept per operator
     half; ``incremental``: derive a part from a recent one; ``restrict``: simplify the
     differences by Coudert's restrict; ``lfp``: solve whole μ-loops by frontiers
-    (:func:`~satsynth.algebra.bdd_lfp.frontier_lfp`) instead of the generic Kleene loop."""
+    (:func:`~satsynth.algebra.bdd_lfp.frontier_lfp`) instead of the generic Kleene loop;
+    ``order``: the initial variable order, one of
+    :data:`~satsynth.algebra.bdd_manager.ORDERS`."""
 
     name = "bdd"
 
     def __init__(self, abstraction, reorder: str = "auto", memory_gb: float | None = None,
                  cache_slots: int = 4, incremental: bool = True, restrict: bool = True,
-                 lfp: bool = True):
+                 lfp: bool = True, order: str = "interleaved"):
         if reorder not in REORDER_MODES:
             raise SpecError("reorder", f"unknown mode {reorder!r}", f"choose one of {REORDER_MODES}")
+        if order not in ORDERS:
+            raise SpecError("order", f"unknown variable order {order!r}", f"choose one of {ORDERS}")
         t0 = time.perf_counter()
         a = abstraction
         self.abstraction = a
         self.enc = enc = Encoding(a)
         self.n_cells, self.n_inputs = a.n_cells, a.n_inputs
-        self.mgr = mgr = BddManager(enc, memory_gb)
+        self.mgr = mgr = BddManager(enc, memory_gb, order)
         self.bdd = mgr.bdd
         nx = enc.n_index_bits
         self.index_vars = enc.state_vars[:nx]
@@ -80,6 +84,7 @@ class BddAlgebra(SetAlgebraBase):
         self._incremental = incremental
         self._restrict = restrict
         self._lfp = lfp
+        self._order = order
         self._times = OperatorTimes()
         if reorder == "auto":
             total = sum(r.dag_size for r in self._rel.values())
@@ -297,8 +302,10 @@ class BddAlgebra(SetAlgebraBase):
             "setup_seconds": round(self._t_setup, 4),
             "relation_seconds": round(self._t_relations, 4),
             "reorder": self._reorder,
+            "order": self._order,
             "sift_seconds": round(self._t_reorder, 4),
             "peak_nodes": int(st.get("peak_nodes", 0)),
+            "peak_live_nodes": int(st.get("peak_live_nodes", 0)),
             "n_reorderings": int(st.get("n_reorderings", 0)),
             "reordering_seconds": float(st.get("reordering_time", 0.0)),
             "operator_calls": self._times.calls(),

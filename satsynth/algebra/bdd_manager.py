@@ -3,10 +3,11 @@ satsynth's variable layout and the conversions between truth tables and BDDs.
 
 Bits come from :class:`~satsynth.algebra.encoding.Encoding` (the layout the SAT backend uses
 too): per dimension the cell index in binary, a sink bit ``s``, input bits ``u_k`` and a primed
-copy ``x{d}_{k}p``/``sp`` for the successor. Levels, top to bottom: the input bits (most
-significant first), ``s``, ``sp``, then dimension by dimension the index bits from the most
+copy ``x{d}_{k}p``/``sp`` for the successor. Levels, top to bottom (:func:`variable_order`):
+the input bits (most significant first), ``s``, ``sp``, then the index bits from the most
 significant down with each current bit directly above its primed copy (current/next
-interleaved).
+interleaved) — by default bit k of every dimension before bit k − 1 of any (dimensions
+interleaved), or dimension by dimension (``"blocks"``).
 
 Without ``dd.cudd`` the manager falls back to the pure-Python ``dd.autoref`` (same results,
 much slower) and warns.
@@ -28,12 +29,35 @@ except ImportError:  # pragma: no cover - the dd wheel ships dd.cudd
     HAVE_CUDD = False
 
 
+#: the initial variable orders (docs/bdd-backend.md "Encoding")
+ORDERS = ("interleaved", "blocks")
+
+
+def variable_order(enc: Encoding, kind: str = "interleaved") -> list[str]:
+    """The initial levels, top first: the input bits (most significant first), ``s``, ``sp``,
+    then the index bits from the most significant down, each current bit directly above its
+    primed copy; ``"interleaved"`` takes bit k of every dimension before bit k − 1 of any,
+    ``"blocks"`` dimension by dimension."""
+    if kind not in ORDERS:
+        raise InternalError(f"unknown variable order {kind!r} (one of {ORDERS})")
+    order = [f"u_{k}" for k in reversed(range(enc.n_input_bits))] + ["s", "sp"]
+    if kind == "blocks":
+        keys = [(d, k) for d in range(enc.dim) for k in reversed(range(enc.bits[d]))]
+    else:
+        keys = [(d, k) for k in reversed(range(max(enc.bits))) for d in range(enc.dim)
+                if k < enc.bits[d]]
+    for d, k in keys:
+        order += [enc.bit_name(d, k), enc.bit_name(d, k, True)]
+    return order
+
+
 class BddManager:
     """A CUDD manager (through ``dd``) with satsynth's variable layout for an
     :class:`~satsynth.algebra.encoding.Encoding` (module docstring), and the conversions between
     truth tables and BDDs."""
 
-    def __init__(self, enc: Encoding, memory_gb: float | None = None):
+    def __init__(self, enc: Encoding, memory_gb: float | None = None,
+                 order_kind: str = "interleaved"):
         if not HAVE_CUDD:
             warnings.warn("dd.cudd is not available: the BDD backend falls back to the pure-"
                           "Python dd.autoref (same results, much slower)", RuntimeWarning)
@@ -42,11 +66,7 @@ class BddManager:
             mem = int((memory_gb or 2.0) * 2 ** 30)
             self.bdd = _dd.BDD(memory_estimate=mem)
         self.enc = enc
-        order = [f"u_{k}" for k in reversed(range(enc.n_input_bits))] + ["s", "sp"]
-        for d in range(enc.dim):
-            for k in reversed(range(enc.bits[d])):
-                order += [enc.bit_name(d, k), enc.bit_name(d, k, True)]
-        self.order = order
+        self.order = order = variable_order(enc, order_kind)
         for v in order:
             self.bdd.add_var(v)
         self.bdd.configure(reordering=False)
