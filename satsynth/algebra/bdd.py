@@ -28,15 +28,15 @@ from .encoding import Encoding
 from .protocol import OperatorTimes, SetAlgebraBase, register
 
 REORDER_MODES = ("auto", "off", "once", "dynamic")
-#: "auto" sifts once only when the relations are at most this many nodes together (sifting
-#: half a million nodes — Van der Pol at η = 0.02 — takes longer than the whole synthesis)
-AUTO_SIFT_NODES = 100_000
+#: "auto" is "off": sifting (once or dynamically) shrinks the relations but slows the
+#: relational products with the iterates — VdP η = 0.05 and dubins η = 0.1 took 1.7× and 1.6×
+#: the CPU with one sifting, 4.1× and 2.2× with dynamic reordering (docs/performance.md)
 
 
 class BddAlgebra(SetAlgebraBase):
     """Sets of cells and relations as CUDD BDDs; exact, equal to the explicit backend.
 
-    ``reorder``: one of :data:`REORDER_MODES` ("auto" sifts once for small relations);
+    ``reorder``: one of :data:`REORDER_MODES` ("auto" keeps the initial order);
     ``memory_gb``: CUDD's memory estimate; ``cache_slots``: per-pair parts kept per operator
     half; ``incremental``: derive a part from a recent one; ``restrict``: simplify the
     differences by Coudert's restrict; ``lfp``: solve whole μ-loops by frontiers
@@ -87,8 +87,7 @@ class BddAlgebra(SetAlgebraBase):
         self._order = order
         self._times = OperatorTimes()
         if reorder == "auto":
-            total = sum(r.dag_size for r in self._rel.values())
-            reorder = "once" if total <= AUTO_SIFT_NODES else "off"
+            reorder = "off"
         self._reorder = reorder
         self._t_reorder = 0.0
         if reorder == "once":
