@@ -70,7 +70,7 @@ class BddAlgebra(SetAlgebraBase):
         not_s = ~mgr.var("s")
         self._valid = mgr.from_table(enc.valid_code_mask(), self.index_vars) & not_s
         self._empty = mgr.false
-        self._valid_u = self._input_validity()
+        self.valid_u = self._input_validity()
         self._rel = {}
         tr = time.perf_counter()
         codes = PairCodes(enc)
@@ -145,10 +145,12 @@ class BddAlgebra(SetAlgebraBase):
         return a == self._empty
 
     # -- predecessor parts, cached per set -----------------------------------------------------
-    def _primed(self, t):
+    def primed(self, t):
+        """T′: a set renamed to the primed (successor) bits."""
         return self.bdd.let(self.rename, t)
 
-    def _rel_of(self, rel):
+    def relation(self, rel):
+        """F(x, u, x′) of ``rel`` ∈ {"fo", "fu", "fo-fu"} (Fo ∧ ¬Fu, built once)."""
         if rel == "fo-fu":
             r = self._derived.get("fo-fu")
             if r is None:
@@ -156,7 +158,7 @@ class BddAlgebra(SetAlgebraBase):
             return r
         return self._rel[rel]
 
-    def _simplify(self, f, care):
+    def simplify(self, f, care):
         """A BDD equal to f wherever ``care`` holds (Coudert's restrict), when enabled."""
         if not self._restrict:
             return f & care
@@ -164,7 +166,7 @@ class BddAlgebra(SetAlgebraBase):
 
     def _meets_raw(self, R, t):
         """(x, u) with R(x, u, ·) ∩ T ≠ ∅."""
-        return self.mgr.and_exists(R, self._primed(t), self.next_vars)
+        return self.mgr.and_exists(R, self.primed(t), self.next_vars)
 
     def _part(self, kind: str, rel: str, t):
         """The per-pair part of an operator for the set T, over (x, u):
@@ -183,20 +185,20 @@ class BddAlgebra(SetAlgebraBase):
             if s_ == t:
                 self._inc[0] += 1
                 return r_
-        R = self._rel_of(rel)
+        R = self.relation(rel)
         F = self.mgr.false
         r = None
         for s_, r_ in reversed(hist):
             if (s_ & ~t) == F:                       # T ⊇ S: D = T ∖ S
                 # any D* with D ⊆ D* ⊆ T will do (meet(S) is already in): the smallest BDD
                 # agreeing with D outside S
-                d = self._simplify(t & ~s_, ~s_)
+                d = self.simplify(t & ~s_, ~s_)
                 if kind == "meet":
                     r = r_ | self._meets_raw(R, d)
                 else:
-                    cand = self._meets_raw(R, d) & ~r_ & self._valid_u
+                    cand = self._meets_raw(R, d) & ~r_ & self.valid_u
                     if cand != F:
-                        bad = self.mgr.and_exists(R & cand, ~self._primed(t),
+                        bad = self.mgr.and_exists(R & cand, ~self.primed(t),
                                                   self.next_vars)
                         r = r_ | (cand & ~bad)
                     else:
@@ -205,12 +207,12 @@ class BddAlgebra(SetAlgebraBase):
             if (t & ~s_) == F:                       # T ⊆ S: D = S ∖ T
                 if kind == "sub":
                     # pairs of sub(S) have F ⊆ S: any D* agreeing with D inside S will do
-                    d = self._simplify(s_ & ~t, s_)
+                    d = self.simplify(s_ & ~t, s_)
                     r = r_ & ~self._meets_raw(R, d)
                 else:
                     cand = r_ & self._meets_raw(R, s_ & ~t)
                     if cand != F:
-                        again = self.mgr.and_exists(R & cand, self._primed(t),
+                        again = self.mgr.and_exists(R & cand, self.primed(t),
                                                     self.next_vars)
                         r = (r_ & ~cand) | (cand & again)
                     else:
@@ -221,8 +223,8 @@ class BddAlgebra(SetAlgebraBase):
             if kind == "meet":
                 r = self._meets_raw(R, t)
             else:
-                bad = self.mgr.and_exists(R, ~self._primed(t), self.next_vars)
-                r = self._valid_u & ~bad
+                bad = self.mgr.and_exists(R, ~self.primed(t), self.next_vars)
+                r = self.valid_u & ~bad
         else:
             self._inc[1] += 1
         hist.append((t, r))      # holding the set keeps its node (and id) alive
@@ -230,7 +232,7 @@ class BddAlgebra(SetAlgebraBase):
             hist.pop(0)
         return r
 
-    def _subset_part(self, rel, t):
+    def subset_part(self, rel, t):
         """(x, u) with F(x,u) ⊆ T, for valid inputs: valid(u) ∧ ¬∃x'. F ∧ ¬T'."""
         return self._part("sub", rel, t)
 
@@ -238,14 +240,14 @@ class BddAlgebra(SetAlgebraBase):
         """(x, u) with F(x,u) ∩ T ≠ ∅: ∃x'. F ∧ T'."""
         return self._part("meet", rel, t)
 
-    def _exists_u(self, xu):
+    def exists_u(self, xu):
         """∃u of a formula over (x, u)."""
         return self.bdd.exist(self.input_vars, xu) if self.input_vars else xu
 
     def _reduce(self, xu, u, within):
         """∃u (or the cofactor at the input u) of a formula over (x, u), inside ``within``."""
         if u is None:
-            out = self._exists_u(xu)
+            out = self.exists_u(xu)
         else:
             lits = self.mgr.lits(self.enc.input_cube(u))
             out = self.bdd.let(lits, xu) if lits else xu
@@ -259,7 +261,7 @@ class BddAlgebra(SetAlgebraBase):
 
     def cpre(self, rel, t, u=None, within=None):
         with self._times.timed(f"cpre_{rel}"):
-            return self._reduce(self._subset_part(rel, t), u, within)
+            return self._reduce(self.subset_part(rel, t), u, within)
 
     def pre(self, rel, t, u=None, within=None):
         with self._times.timed(f"pre_{rel}"):
@@ -273,11 +275,11 @@ class BddAlgebra(SetAlgebraBase):
 
     def apre(self, t, s, u=None, within=None):
         with self._times.timed("apre"):
-            return self._reduce2(self._subset_part("fo", t), self._meet_part("fu", s), u, within)
+            return self._reduce2(self.subset_part("fo", t), self._meet_part("fu", s), u, within)
 
     def upre(self, t, s, u=None, within=None):
         with self._times.timed("upre"):
-            return self._reduce2(self._subset_part("fu", t), self._meet_part("fo", s), u, within)
+            return self._reduce2(self.subset_part("fu", t), self._meet_part("fo", s), u, within)
 
     # -- least fixed points by frontiers ---------------------------------------------------------
     def lfp(self, step):

@@ -37,13 +37,13 @@ def _parts(alg, step) -> list[_Part]:
             continue
         op = str(term.op)
         if op == "cpre":
-            parts.append(_Part(True, alg._rel_of(term.rel) & w & alg._valid_u, w))
+            parts.append(_Part(True, alg.relation(term.rel) & w & alg.valid_u, w))
             continue
         if op == "pre":
-            rel = alg._rel_of(term.rel) & w
+            rel = alg.relation(term.rel) & w
         else:     # Apre: Fo ⊆ T, Fu meets Z;  Upre: Fu ⊆ T, Fo meets Z
             stay, progress = ("fo", "fu") if op == "apre" else ("fu", "fo")
-            rel = alg._rel_of(progress) & alg._subset_part(stay, term.t) & w
+            rel = alg.relation(progress) & alg.subset_part(stay, term.t) & w
         if rel != false:
             parts.append(_Part(False, rel, w))
     return parts
@@ -55,18 +55,18 @@ def frontier_lfp(alg, step) -> tuple[Any, int]:
     mgr = alg.mgr
     false = mgr.false
     parts = _parts(alg, step)
-    new = step.seed & alg._valid
+    new = step.seed & alg.full()
     for p in parts:
         if p.subset:       # F(x,u) = ∅ (no box, no sink): a subset of Z = ∅
-            none = p.within & alg._valid_u & ~alg.bdd.exist(alg.next_vars, p.rel)
-            new = new | alg._exists_u(none)
+            none = p.within & alg.valid_u & ~alg.bdd.exist(alg.next_vars, p.rel)
+            new = new | alg.exists_u(none)
     z, n = false, 1
     while new != false:
         n += 1
         prev, z = z, z | new
         # any D* with D ⊆ D* ⊆ Z will do (every term is monotone): the smallest BDD agreeing
         # with D outside the previous iterate
-        d = alg._primed(alg._simplify(new, ~prev))
+        d = alg.primed(alg.simplify(new, ~prev))
         grow = false
         for p in parts:
             if not p.subset:
@@ -74,7 +74,7 @@ def frontier_lfp(alg, step) -> tuple[Any, int]:
                 continue
             cand = mgr.and_exists(p.rel, d, alg.next_vars) & ~z
             if cand != false:
-                bad = mgr.and_exists(p.rel & cand, ~alg._primed(z), alg.next_vars)
-                grow = grow | alg._exists_u(cand & ~bad)
+                bad = mgr.and_exists(p.rel & cand, ~alg.primed(z), alg.next_vars)
+                grow = grow | alg.exists_u(cand & ~bad)
         new = grow & ~z
     return z, n
