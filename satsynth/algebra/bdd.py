@@ -78,6 +78,7 @@ class BddAlgebra(SetAlgebraBase):
             self._rel[key] = relation_bdd(mgr, codes, rel)
         self._t_relations = time.perf_counter() - tr
         self._derived: dict = {}
+        self._restricted: list = []
         self._hist: dict = {}
         self._inc = [0, 0, 0]          # cache hits, incremental updates, full computations
         self._cache_slots = cache_slots
@@ -168,10 +169,12 @@ class BddAlgebra(SetAlgebraBase):
         """(x, u) with R(x, u, ·) ∩ T ≠ ∅."""
         return self.mgr.and_exists(R, self.primed(t), self.next_vars)
 
-    def _part(self, kind: str, rel: str, t):
+    def _part(self, kind: str, rel: str, t, care=None):
         """The per-pair part of an operator for the set T, over (x, u):
 
-        ``kind = "sub"``: F(x,u) ⊆ T (valid inputs only); ``kind = "meet"``: F(x,u) ∩ T ≠ ∅.
+        ``kind = "sub"``: F(x,u) ⊆ T (valid inputs only); ``kind = "meet"``: F(x,u) ∩ T ≠ ∅ —
+        with ``care`` (a formula over (x, u), meet only) ``care ∧ (F(x,u) ∩ T ≠ ∅)``, on the
+        relation conjoined with ``care`` (:meth:`_relation_in`).
 
         Computed incrementally from a recent set S with S ⊆ T or T ⊆ S (μ-loops grow Z, ν-loops
         shrink Y), from the difference D only — ∃x' distributes over ∨:
@@ -179,13 +182,13 @@ class BddAlgebra(SetAlgebraBase):
         directions only pairs that meet D can change, and only those are recomputed, on the
         relation restricted to them.
         """
-        key = (kind, rel)
+        key = (kind, rel, None if care is None else int(care))
         hist = self._hist.setdefault(key, [])
         for s_, r_ in hist:
             if s_ == t:
                 self._inc[0] += 1
                 return r_
-        R = self.relation(rel)
+        R = self.relation(rel) if care is None else self._relation_in(rel, care)
         F = self.mgr.false
         r = None
         for s_, r_ in reversed(hist):
@@ -232,13 +235,27 @@ class BddAlgebra(SetAlgebraBase):
             hist.pop(0)
         return r
 
+    def _relation_in(self, rel, care):
+        """``F ∧ care``, kept for the last two ``care`` formulas. Holding ``care`` keeps its
+        node alive, so its id (in the parts' cache keys) cannot name another formula; the
+        parts computed inside a ``care`` are dropped with it."""
+        for c_, r_ in self._restricted:
+            if c_ == care and r_[0] == rel:
+                return r_[1]
+        r = self.relation(rel) & care
+        self._restricted.append((care, (rel, r)))
+        if len(self._restricted) > 2:
+            old, (old_rel, _) = self._restricted.pop(0)
+            self._hist.pop(("meet", old_rel, int(old)), None)
+        return r
+
     def subset_part(self, rel, t):
         """(x, u) with F(x,u) ⊆ T, for valid inputs: valid(u) ∧ ¬∃x'. F ∧ ¬T'."""
         return self._part("sub", rel, t)
 
-    def _meet_part(self, rel, t):
-        """(x, u) with F(x,u) ∩ T ≠ ∅: ∃x'. F ∧ T'."""
-        return self._part("meet", rel, t)
+    def _meet_part(self, rel, t, care=None):
+        """(x, u) with F(x,u) ∩ T ≠ ∅: ∃x'. F ∧ T' (inside ``care``, when given)."""
+        return self._part("meet", rel, t, care)
 
     def exists_u(self, xu):
         """∃u of a formula over (x, u)."""
@@ -273,13 +290,20 @@ class BddAlgebra(SetAlgebraBase):
             return self._reduce(a & b, u, within)
         return self._within(self.mgr.and_exists(a, b, self.input_vars), within)
 
+    def _stay_progress(self, stay, progress, t, s, u, within):
+        """∃u. (F_stay(x,u) ⊆ T) ∧ (F_progress(x,u) ∩ S ≠ ∅): the progress half is needed only
+        where the stay half holds, so it is computed on the relation restricted to it (a μ-loop
+        keeps T and grows S)."""
+        sub = self.subset_part(stay, t)
+        return self._reduce2(sub, self._meet_part(progress, s, sub), u, within)
+
     def apre(self, t, s, u=None, within=None):
         with self._times.timed("apre"):
-            return self._reduce2(self.subset_part("fo", t), self._meet_part("fu", s), u, within)
+            return self._stay_progress("fo", "fu", t, s, u, within)
 
     def upre(self, t, s, u=None, within=None):
         with self._times.timed("upre"):
-            return self._reduce2(self.subset_part("fu", t), self._meet_part("fo", s), u, within)
+            return self._stay_progress("fu", "fo", t, s, u, within)
 
     # -- least fixed points by frontiers ---------------------------------------------------------
     def lfp(self, step):
