@@ -116,3 +116,36 @@ def test_blocked_queries_agree(dims, seed, n_inputs, per, bits):
     for k in ref.sets:
         assert np.array_equal(ref.sets[k], r.sets[k]), k
     assert np.array_equal(ref.controller.table, r.controller.table)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 4),
+       per=st.lists(st.booleans(), min_size=3, max_size=3))
+def test_meets_fo_minus_fu_is_exists_successor(dims, seed, n_inputs, per):
+    """``meets("fo-fu", u, R)(x)`` ⟺ Fo(x,u) ∖ Fu(x,u) has a cell in the index box R (brute
+    force over the members); it applies exactly when no box wraps (non-periodic grids always)."""
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs)
+    alg = SatAlgebra(a)
+    wraps = any(bool(((rel.hi[:, d] >= n) & ~(rel.hi < rel.lo).any(axis=1)
+                      & (rel.hi[:, d] - rel.lo[:, d] + 1 < n)).any())
+                for rel in (a.f_over, a.f_under) for d, n in enumerate(a.grid.n))
+    assert alg.c.diff_structural == (not wraps)
+    if wraps:
+        return
+    grid, cells = a.grid, np.arange(a.n_cells)
+    idx = grid.unflat(cells)
+    for _ in range(4):
+        ranges, inside = [], np.ones(a.n_cells, dtype=bool)
+        for d, n in enumerate(grid.n):
+            cuts = sorted(set(rng.integers(0, n, size=2 * int(rng.integers(1, 3))).tolist()))
+            rs = tuple((cuts[i], cuts[i + 1]) for i in range(0, len(cuts) - 1, 2)) or ((0, n - 1),)
+            ranges.append(rs)
+            inside &= np.any([(idx[:, d] >= lo) & (idx[:, d] <= hi) for lo, hi in rs], axis=0)
+        for u in range(a.n_inputs):
+            got = alg.to_mask(alg.c.meets("fo-fu", u, tuple(ranges)))
+            want = np.array([a.valid[x] and (box_members(a.f_over, x * a.n_inputs + u, a.n_cells)
+                                             & ~box_members(a.f_under, x * a.n_inputs + u,
+                                                            a.n_cells) & inside).any()
+                             for x in cells])
+            assert np.array_equal(got, want), (u, ranges)

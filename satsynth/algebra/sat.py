@@ -412,7 +412,8 @@ class SatAlgebra(SetAlgebraBase):
         return d
 
     def _structural(self, rel) -> bool:
-        return self.structural and rel in ("fo", "fu")
+        return self.structural and (rel in ("fo", "fu")
+                                    or (rel == "fo-fu" and self.c.diff_structural))
 
     def _mixed(self, stay, hit, t, s, u, within):
         """``∃u. F_stay(x,u) ⊆ t ∧ F_hit(x,u) ∩ s ≠ ∅`` inside ``within``."""

@@ -184,6 +184,9 @@ class Circuits:
         out = self._meet.get(key)
         if out is not None:
             return out
+        if r == "fo-fu":
+            out = self._meet[key] = self._meets_diff(u, ranges)
+            return out
         aig, e = self.aig, self.enc
         parts = [self.fix_u(self.nonempty[r], u)]
         for d, rs in enumerate(ranges):
@@ -207,6 +210,43 @@ class Circuits:
         out = aig.and_all(parts)
         self._meet[key] = out
         return out
+
+    @property
+    def diff_structural(self) -> bool:
+        """Whether ``meets("fo-fu", …)`` applies: both relations are box relations and no box
+        of either wraps around a periodic dimension (a box then is one interval per dimension;
+        wrapped boxes keep the generic engine)."""
+        return (set(self.bounds) == {"fo", "fu"}
+                and all(w == FALSE for r in ("fo", "fu") for _lo, _hi, w in self.bounds[r]))
+
+    def _meets_diff(self, u: int, ranges) -> int:
+        """``(Fo ∖ Fu)(x, u) ∩ R ≠ ∅`` over x (SPEC §3 ``Fu ⊆ Fo``; paper eq. 5's
+        Pre_{Fo∖Fu}), for boxes without wrap (:attr:`diff_structural`) and a product of ranges
+        R = Π_d ∪ranges[d]. If Fu is empty this is ``meets("fo")``. Else Fo ∩ R is a non-empty
+        product Π_d S_d (``meets("fo")``) and lies inside the box Fu iff every S_d ⊆ Fu_d; so it
+        does not iff in some dimension a range [a, b] meets ``Fo_d ∖ Fu_d = [olo, ulo − 1] ∪
+        [uhi + 1, ohi]`` (Fu_d ⊆ Fo_d): ``olo < ulo ∧ olo ≤ b ∧ a < ulo`` or ``uhi < ohi ∧
+        uhi < b ∧ a ≤ ohi`` — comparators between two bound circuits and against constants."""
+        aig = self.aig
+        alts = [neg(self.fix_u(self.nonempty["fu"], u))]
+        for d, rs in enumerate(ranges):
+            dk = ("fo-fu", u, d, rs)
+            m = self._meet.get(dk)
+            if m is None:
+                olo, ohi, ulo, uhi = ([self.fix_u(b, u) for b in bits]
+                                      for bits in (self.bounds["fo"][d][0], self.bounds["fo"][d][1],
+                                                   self.bounds["fu"][d][0], self.bounds["fu"][d][1]))
+                left_gap = neg(aig.leq(ulo, olo))        # olo < ulo
+                right_gap = neg(aig.leq(ohi, uhi))       # uhi < ohi
+                parts = []
+                for a, b in rs:
+                    parts.append(aig.and_all([left_gap, aig.leq_const(olo, b),
+                                              aig.geq_const(ulo, a + 1)]))
+                    parts.append(aig.and_all([right_gap, aig.leq_const(uhi, b - 1),
+                                              aig.geq_const(ohi, a)]))
+                m = self._meet[dk] = aig.or_all(parts)
+            alts.append(m)
+        return aig.AND(self.meets("fo", u, ranges), aig.or_all(alts))
 
     # -- per-input cofactors -----------------------------------------------------------------
     def fix_u(self, lit: int, u: int) -> int:
