@@ -61,7 +61,7 @@ class SatAlgebra(SetAlgebraBase):
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
     structural = True
 
-    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 5_000,
+    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
                  block_bits: int = 2):

@@ -45,6 +45,8 @@ class SolverContext:
         self.next_var = n_enc
         self.const = 0
         self.base_vars = 0
+        #: (roots, clauses, gate map, next variable, constant) of the base, for rebuilds
+        self._base: tuple | None = None
         self.build()
 
     def build(self) -> None:
@@ -56,18 +58,31 @@ class SolverContext:
         self.solver = Solver(name=self.solver_name)
         if self.options and hasattr(self.solver.solver, "configure"):
             self.solver.solver.configure(dict(self.options))
+        roots = tuple(self.roots())
+        if self._base is not None and self._base[0] == roots:
+            # the same base: its clauses and gate map again, no second Tseitin walk
+            _, clauses, var_of, self.next_var, self.const = self._base
+            self.solver.append_formula(clauses)
+            self.var_of = dict(var_of)
+            self.base_vars = self.next_var
+            return
         self.next_var = self.n_enc
         self.const = self.fresh()
-        self.solver.add_clause([self.const])
         self.var_of = {}
         # the relation circuits are encoded once per solver
-        self.encode(self.roots())
+        clauses: list[list[int]] = [[self.const]]
+        self.aig.tseitin(list(roots), self.var_of, self.fresh, clauses.append, self.const)
+        self.solver.append_formula(clauses)
         self.base_vars = self.next_var
+        self._base = (roots, clauses, dict(self.var_of), self.next_var, self.const)
 
     def refresh(self, refresh_vars: int) -> None:
-        """Rebuild once the gates added since the last build exceed ``refresh_vars`` and the
-        base (a solver slows down with everything it holds)."""
-        if self.next_var - self.base_vars > max(refresh_vars, self.base_vars):
+        """Rebuild once the gates added since the last build exceed ``refresh_vars`` and an
+        eighth of the base. Every Tseitin gate is a function of the encoding's variables, so a
+        call propagates all gates its solver holds, dead queries' too: a call costs in
+        proportion to the solver's size, and a rebuild (the base's clauses again, no Tseitin
+        walk) is cheap — docs/performance.md "Backends at solver speed"."""
+        if self.next_var - self.base_vars > max(refresh_vars, self.base_vars // 8):
             self.build()
 
     def fresh(self) -> int:
