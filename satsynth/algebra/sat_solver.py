@@ -61,8 +61,8 @@ class SolverContext:
         roots = tuple(self.roots())
         if self._base is not None and self._base[0] == roots:
             # the same base: its clauses and gate map again, no second Tseitin walk
-            _, clauses, var_of, self.next_var, self.const = self._base
-            self.solver.append_formula(clauses)
+            _, cached, var_of, self.next_var, self.const = self._base
+            self.solver.append_formula(cached)
             self.var_of = dict(var_of)
             self.base_vars = self.next_var
             return
