@@ -1,6 +1,6 @@
 """The SAT backend's generic predecessor engine (docs/sat-backend.md "Operators"): pairs (x, u)
 whose successors meet a target, by enumeration over (x, u, x′) with x′ fixed in the lift — for
-``ListRelation`` abstractions and ``Pre_{Fo∖Fu}``, where the structural ∃x′ of
+``ListRelation`` abstractions and ``Pre_{Fo∖Fu}`` with wrapped boxes, where the structural ∃x′ of
 :mod:`satsynth.algebra.sat_circuits` does not apply."""
 from __future__ import annotations
 
