@@ -61,7 +61,7 @@ class SatAlgebra(SetAlgebraBase):
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
     structural = True
 
-    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 5_000,
+    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
                  block_bits: int = 2):
@@ -412,7 +412,8 @@ class SatAlgebra(SetAlgebraBase):
         return d
 
     def _structural(self, rel) -> bool:
-        return self.structural and rel in ("fo", "fu")
+        return self.structural and (rel in ("fo", "fu")
+                                    or (rel == "fo-fu" and self.c.diff_structural))
 
     def _mixed(self, stay, hit, t, s, u, within):
         """``∃u. F_stay(x,u) ⊆ t ∧ F_hit(x,u) ∩ s ≠ ∅`` inside ``within``."""
