@@ -22,6 +22,7 @@ import numpy as np
 from ..errors import SpecError
 from .explicit_counts import REVERSE_BUDGET, STAY_PROGRESS, PairCounts
 from .explicit_lfp import Worklist
+from .product_lfp import ProductWorklist
 from .protocol import OperatorTimes, SetAlgebraBase, register
 
 #: the one-pass μ-loop modes (``lfp_mode``): "auto" chooses per level by a cost model
@@ -56,6 +57,7 @@ class ExplicitAlgebra(SetAlgebraBase):
         self._times = OperatorTimes()
         self._worklist = Worklist(self.n_cells, self.n_inputs, self._counts, self._subset,
                                   lfp_mode)
+        self._product_worklist: ProductWorklist | None = None
         self._provenance: dict[int, tuple] = {}   # id(result) -> (result, base, cells, added)
 
     # -- Boolean operations --------------------------------------------------------------
@@ -152,6 +154,28 @@ class ExplicitAlgebra(SetAlgebraBase):
             return None
         with self._times.timed("lfp") as call:
             out = self._worklist.run(step)
+            if out is None:
+                call.cancel()
+        return out
+
+    def pair_counts(self, rel: str) -> PairCounts:
+        """The per-pair successor counters of relation ``rel`` ("fo" or "fu")."""
+        return self._counts[rel]
+
+    def subset_pairs(self, rel: str, t) -> np.ndarray:
+        """The per-pair mask ``F_rel(p) ⊆ T`` (no sink, every successor cell in T)."""
+        return self._subset(rel, t)
+
+    def product_lfp(self, product, step) -> tuple | None:
+        """μZ.F(Z) for a μ-step over the product states of ``product`` (a
+        :class:`~satsynth.algebra.product.ProductAlgebra` on this backend), by
+        :class:`~satsynth.algebra.product_lfp.ProductWorklist`; None without the worklist."""
+        if not self.worklist:
+            return None
+        if self._product_worklist is None or self._product_worklist.product is not product:
+            self._product_worklist = ProductWorklist(product, self)
+        with self._times.timed("lfp") as call:
+            out = self._product_worklist.run(step)
             if out is None:
                 call.cancel()
         return out

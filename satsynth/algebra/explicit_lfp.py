@@ -61,8 +61,11 @@ class LfpTerm:
         self.ok[fired] = False
         return self._cells(fired)
 
-    def fire(self, frontier: np.ndarray, in_z: np.ndarray) -> np.ndarray:
-        """The cells of the pairs that fire now that ``frontier`` has entered Z (in ``in_z``)."""
+    def fire(self, frontier: np.ndarray, in_z: np.ndarray, done: np.ndarray | None = None
+             ) -> np.ndarray:
+        """The cells of the pairs that fire now that ``frontier`` has entered Z (in ``in_z``).
+        ``done``: the cells whose pairs need not fire any more (default ``in_z``; the product
+        worklist's Z is a translation, not the set the fired cells enter)."""
         if self.can_push is None:
             self.can_push = self.c.can_reverse(self.edges)
             if self.can_push:
@@ -70,9 +73,9 @@ class LfpTerm:
         if self.mode == "auto" and self.can_push and self.prefer_pull(frontier):
             if self.rev is None:
                 self.c.unreversed_ns += self.pull_ns(len(self.waiting))
-            return self._pull(frontier, in_z)
+            return self._pull(frontier, in_z, done)
         if not self.can_push:
-            return self._pull(frontier, in_z)
+            return self._pull(frontier, in_z, done)
         if self.rev is None:   # for the term's pairs as they were, so the next call reuses it
             self.rev = self.c.reverse_within(self.ok_initial, edges=self.edges)
         hit = gather(self.rev, frontier)
@@ -117,9 +120,9 @@ class LfpTerm:
             return pairs[self.remaining[pairs] == 0]
         return pairs[inside > 0]
 
-    def _pull(self, frontier, in_z):
+    def _pull(self, frontier, in_z, done=None):
         w = self.waiting
-        w = w[self.ok[w] & ~in_z[self._cells(w)]]
+        w = w[self.ok[w] & ~(in_z if done is None else done)[self._cells(w)]]
         self.waiting = w
         self.stats["pull"] += 1
         self.stats["touched"] += len(w)

@@ -88,12 +88,14 @@ class ProductAlgebra(SetAlgebraBase):
         if m.shape != (self.n_states, self.n_cells):
             raise SpecError("mask", f"of shape {m.shape}",
                             f"give one of shape ({self.n_states}, {self.n_cells})")
-        return tuple(self.base.from_mask(m[q]) for q in range(self.n_states))
+        e = self.base.empty()   # an empty row costs no encoding (symbolic backends)
+        return tuple(self.base.from_mask(m[q]) if m[q].any() else e for q in range(self.n_states))
 
     def to_mask(self, s) -> np.ndarray:
         out = np.zeros((self.n_states, self.n_cells), dtype=bool)
         for q in range(self.n_states):
-            out[q] = self.base.to_mask(s[q])
+            if not self.base.is_empty(s[q]):   # nothing to decode in an empty component
+                out[q] = self.base.to_mask(s[q])
         return out
 
     def components(self, s) -> tuple:
@@ -208,6 +210,13 @@ class ProductAlgebra(SetAlgebraBase):
         """``Upre(Y,Z)_q = Upre(E_q(Y), E_q(Z))`` (one input for both parts)."""
         return self._per_group(lambda a, c, within: self.base.upre(a, c, u=u, within=within),
                                [self._translate(t, "some"), self._translate(s, "some")], within)
+
+    def lfp(self, step) -> tuple | None:
+        """μZ.F(Z) for a μ-step over product states (:class:`~satsynth.synthesis.fixpoints.Step`)
+        in one pass, where the base can (the explicit backend's ``product_lfp``,
+        :mod:`.product_lfp`); None otherwise (the caller iterates)."""
+        solve = getattr(self.base, "product_lfp", None)
+        return None if solve is None else solve(self, step)
 
     def stats(self) -> dict:
         return {"product": dict(self._calls, states=self.n_states, groups=len(self.groups)),

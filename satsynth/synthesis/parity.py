@@ -20,6 +20,16 @@ level that matters asks the body only for the states that can change (``within =
 μ-loop, ``within = Y`` in a ν-loop: the Kleene iterates are monotone). A ν-loop keeps
 ``inner(Y) ∩ Y``, which makes a warm start from any ``Y₀ ⊇`` the greatest fixed point exact
 (as in :mod:`.fixpoints`): the paper's warm start of W̲ from W̄.
+
+The lowest level, when it is a μ-loop, is handed over as a μ-step
+(:class:`~.fixpoints.Step`, :attr:`Nested.step`) to :func:`.fixpoints.mu`, which gives it to the
+algebra's one-pass ``lfp`` where there is one (the explicit backend's product worklist,
+:mod:`satsynth.algebra.product_lfp`) and iterates it otherwise; same set, same count. W̲'s step
+at odd level l runs inside ``Y = Y_{l+1}`` — ``μZ. Y ∩ F(Y, Z)`` instead of ``μZ. F(Y, Z)``,
+which leaves the greatest fixed point of level l + 1 unchanged (the argument of
+:mod:`.fixpoints`: F is monotone in both) — and then, as in eq. 4, its term ``Cpre(Z)`` only
+on ``D = Cpre_Fu(∅)``: with ``Z ⊆ Y``, an input with ``Fo ⊆ A_q(Z)`` and ``Fu ≠ ∅`` also has
+``Fu ∩ A_q(Z) ≠ ∅`` and ``Fo ⊆ A_q(Y)``, i.e. realises class l's ``Apre(Y_{l+1}, Y_l)``.
 """
 from __future__ import annotations
 
@@ -29,7 +39,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from ..errors import InternalError
-from .fixpoints import Result
+from .fixpoints import Op, Result, Step, Term, mu
 
 log = logging.getLogger(__package__)
 
@@ -42,11 +52,15 @@ NU, MU = "nu", "mu"
 @dataclass
 class Nested:
     """A nested fixed point as data: ``kinds[l]`` ("nu" or "mu") of level l (0 innermost),
-    ``matters[l]`` whether level l's variable occurs in the body, and the body."""
+    ``matters[l]`` whether level l's variable occurs in the body, the body, and optionally
+    the same body as a μ-step (:class:`~.fixpoints.Step`)."""
 
     kinds: Sequence[str]
     matters: Sequence[bool]
     body: Body
+    #: the body as a μ-step in the variable of a level, all levels below it at their start
+    #: values (None: only the body), which :func:`.fixpoints.mu` hands to the algebra's ``lfp``
+    step: Callable[[list, int], Step | None] | None = None
 
 
 def priority_classes(alg) -> list:
@@ -97,6 +111,12 @@ def solve_level(alg, spec: Nested, level: int, env: list, count: _Counter | None
         if lowest:
             for lv in range(level):
                 env[lv] = _initial(alg, spec.kinds[lv])
+            if kind == MU and spec.step is not None:
+                step = spec.step(env, level)
+                if step is not None:   # one μ-loop, by the algebra's lfp where it has one
+                    z, n = mu(alg, step)
+                    count.evaluations += n
+                    return z
             count.evaluations += 1
             if kind == MU:
                 new = alg.difference(spec.body(env, alg.complement(y)), y)
@@ -134,36 +154,94 @@ def _kinds(d: int) -> list[str]:
 
 
 # -- the formulas of SPEC §11 ---------------------------------------------------------------
+#: a class's terms: (operator, levels of its arguments); "cpre" takes one, "apre"/"upre" two
+Terms = Callable[[int], Sequence[tuple[str, tuple[int, ...]]]]
+
+
+def _w_under_terms_of(d: int) -> Terms:
+    """W̲'s terms of class i (SPEC §11): ``Cpre(Y_i)`` and ``Apre(Y_{j+1}, Y_j)`` for every odd
+    j with ``i ≤ j < d``."""
+    def terms(i):
+        return [("cpre", (i,))] + [("apre", (j + 1, j)) for j in range(i + (i % 2 == 0), d, 2)]
+    return terms
+
+
+def _term(alg, op: str, args: Sequence, u: int | None, within):
+    """One term at the sets ``args`` (``op`` as in :data:`Terms`), inside ``within``."""
+    if op == "cpre":
+        return alg.cpre("fo", args[0], u=u, within=within)
+    return getattr(alg, op)(args[0], args[1], u=u, within=within)
+
+
+def _spec(alg, C, terms_of: Terms, kinds: Sequence[str], matters: Sequence[bool]) -> Nested:
+    """The nested fixed point ``⋃_i C_i ∩ ⋃ terms_of(i)`` (the body), with its μ-steps."""
+    ne = _nonempty(alg, C)
+    classes = [i for i in range(len(C)) if ne[i]]
+
+    def body(env, within):
+        out = alg.empty()
+        for i in classes:
+            w = C[i] if within is None else alg.intersection(C[i], within)
+            got = alg.empty()
+            for op, lv in terms_of(i):
+                got = alg.union(got, _term(alg, op, [env[k] for k in lv], None, w))
+            out = alg.union(out, alg.intersection(got, w))
+        return out
+
+    def step(env, level: int) -> Step | None:
+        """The body as a μ-step in ``Z = Y_level`` (fixpoints.Step: the terms that read Z
+        as their last argument, the rest in the seed), or None if Z is a fixed argument."""
+        seed = alg.empty()
+        moving: dict[tuple, Any] = {}
+        for i in classes:
+            for op, lv in terms_of(i):
+                if level not in lv:
+                    got = _term(alg, op, [env[k] for k in lv], None, C[i])
+                    seed = alg.union(seed, alg.intersection(got, C[i]))
+                elif lv[-1] != level or level in lv[:-1]:
+                    return None
+                else:   # one term per operator and fixed argument, over the union of classes
+                    key = (op, lv[:-1])
+                    moving[key] = alg.union(moving.get(key, alg.empty()), C[i])
+        return Step(seed, tuple(Term(op, w, rel="fo") if op == "cpre" else
+                                Term(op, w, t=env[lv[0]]) for (op, lv), w in moving.items()))
+
+    return Nested(kinds, matters, body, step)
+
+
 def w_under_spec(alg, C) -> Nested:
     """W̲'s nested fixed point (SPEC §11): class i has the terms ``Cpre(Y_i)`` and
     ``Apre(Y_{j+1}, Y_j)`` for every odd j with ``i ≤ j < d``."""
     d = len(C) - 1
     ne = _nonempty(alg, C)
-
-    def body(env, within):
-        out = alg.empty()
-        for i in range(d + 1):
-            if not ne[i]:
-                continue
-            w = C[i] if within is None else alg.intersection(C[i], within)
-            got = alg.cpre("fo", env[i], within=w)
-            for j in range(i + (i % 2 == 0), d, 2):
-                got = alg.union(got, alg.apre(env[j + 1], env[j], within=w))
-            out = alg.union(out, alg.intersection(got, w))
-        return out
-
     matters = [ne[lv] or (lv % 2 == 1 and any(ne[:lv + 1]))
                or (lv % 2 == 0 and lv >= 1 and any(ne[:lv])) for lv in range(d + 1)]
-    return Nested(_kinds(d), matters, body)
+    spec = _spec(alg, C, _w_under_terms_of(d), _kinds(d), matters)
+    plain, no_fu = spec.step, []
+
+    def step(env, level: int) -> Step | None:
+        """The μ-step at odd ``level`` inside ``Y = Y_{level+1}`` (module doc: the same ν
+        values), its Cpre term only on ``D = Cpre_Fu(∅)`` (Apre(Y, Z) holds elsewhere)."""
+        got = plain(env, level) if plain is not None else None
+        if got is None:
+            return None
+        y = env[level + 1]
+        if not no_fu:
+            no_fu.append(alg.cpre("fu", alg.empty()))
+        return Step(alg.intersection(got.seed, y), tuple(
+            Term(t.op, alg.intersection(alg.intersection(t.within, y), no_fu[0]), rel=t.rel)
+            if t.op is Op.CPRE else Term(t.op, alg.intersection(t.within, y), t=t.t)
+            for t in got.terms))
+
+    return Nested(spec.kinds, spec.matters, spec.body, step)
 
 
 def w_under_terms(alg, C, env, i: int, u: int | None, within):
     """Class i's terms of W̲ at the variables ``env`` for input ``u`` (None: some input), inside
     ``within`` — what the controller replay asks per input."""
-    d = len(C) - 1
-    got = alg.cpre("fo", env[i], u=u, within=within)
-    for j in range(i + (i % 2 == 0), d, 2):
-        got = alg.union(got, alg.apre(env[j + 1], env[j], u=u, within=within))
+    got = alg.empty()
+    for op, lv in _w_under_terms_of(len(C) - 1)(i):
+        got = alg.union(got, _term(alg, op, [env[k] for k in lv], u, within))
     return alg.intersection(got, within)
 
 
@@ -173,37 +251,26 @@ def w_under_parity(alg, C, start=None) -> Result:
     return nested(alg, "w_under_parity", w_under_spec(alg, C), start)
 
 
+def _one_term_parity(alg, C, name: str, op: str, outer: bool) -> Result:
+    """``[νY.] νY_d. μY_{d−1}. … ⋃_i C_i ∩ op(…, Y_i)``: class i has the one term ``op``, read
+    at ``(Y, Y_i)`` with the outer ν variable Y as level d + 1 (``outer``), else at ``Y_i``."""
+    d = len(C) - 1
+    ne = _nonempty(alg, C)
+    if outer:
+        return nested(alg, name, _spec(alg, C, lambda i: [(op, (d + 1, i))], _kinds(d) + [NU],
+                                       ne + [any(ne)]))
+    return nested(alg, name, _spec(alg, C, lambda i: [(op, (i,))], _kinds(d), ne))
+
+
 def w_over_parity(alg, C) -> Result:
     """W̄ of SPEC §11: ``νY. [νY_d. μY_{d−1}. … ⋃_i C_i ∩ Upre(Y, Y_i)]`` (the outer Y is level
     d + 1)."""
-    d = len(C) - 1
-    ne = _nonempty(alg, C)
-
-    def body(env, within):
-        out = alg.empty()
-        for i in range(d + 1):
-            if ne[i]:
-                w = C[i] if within is None else alg.intersection(C[i], within)
-                out = alg.union(out, alg.intersection(alg.upre(env[d + 1], env[i], within=w), w))
-        return out
-
-    return nested(alg, "w_over_parity", Nested(_kinds(d) + [NU], ne + [any(ne)], body))
+    return _one_term_parity(alg, C, "w_over_parity", "upre", outer=True)
 
 
 def worst_case_parity(alg, C) -> Result:
     """The worst-case parity region, Cpre only: ``νY_d. μY_{d−1}. … ⋃_i C_i ∩ Cpre(Y_i)``."""
-    d = len(C) - 1
-    ne = _nonempty(alg, C)
-
-    def body(env, within):
-        out = alg.empty()
-        for i in range(d + 1):
-            if ne[i]:
-                w = C[i] if within is None else alg.intersection(C[i], within)
-                out = alg.union(out, alg.intersection(alg.cpre("fo", env[i], within=w), w))
-        return out
-
-    return nested(alg, "worst_case_parity", Nested(_kinds(d), ne, body))
+    return _one_term_parity(alg, C, "worst_case_parity", "cpre", outer=False)
 
 
 def l_over_parity(alg, w_under_set) -> Result:

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cached_property
+from typing import Callable
 
 import numpy as np
 
@@ -31,11 +33,17 @@ NO_INPUT = -1
 @dataclass
 class ParityController:
     """``input_product[q, x]`` = the input of product state (x, q), −1 outside W̲;
-    ``ranks[q, x]`` its rank (μ counts at the odd levels d−1, d−3, …, 1; 0 outside W̲)."""
+    :attr:`ranks` ``[q, x]`` its rank (μ counts at the odd levels d−1, d−3, …, 1; 0 outside
+    W̲), decoded from the replay's rank sets when first asked for (a run does not need them)."""
 
     input_product: np.ndarray
-    ranks: np.ndarray
+    rank_source: Callable[[], np.ndarray]
     seconds: float = 0.0
+
+    @cached_property
+    def ranks(self) -> np.ndarray:
+        """The rank vectors per product state (class doc)."""
+        return self.rank_source()
 
     def input(self, q: int, x: int) -> int:
         """C(x, q), or −1."""
@@ -51,11 +59,14 @@ def parity_controller(alg, C, w) -> ParityController:
     if not alg.equal(got, w) or not alg.equal(r.assigned, w):
         raise InternalError("parity controller: the replay did not reproduce W̲ (is the given "
                             "set the fixed point?)")
-    for u in range(alg.n_inputs):
-        mine = alg.from_mask(r.table == u)
+    table = np.full(r.shape, NO_INPUT, dtype=np.int64)
+    for u, mine in enumerate(r.per_input):   # symbolic until here: one decoding per input
+        if alg.is_empty(mine):
+            continue
         if not alg.subset(mine, alg.cpre("fo", w, u=u, within=mine)):
             raise InternalError(f"parity controller: input {u} leaves W̲ from a state of W̲")
-    return ParityController(r.table, r.ranks, time.perf_counter() - t0)
+        table[alg.to_mask(mine)] = u
+    return ParityController(table, r.ranks, time.perf_counter() - t0)
 
 
 class _Replay:
@@ -67,10 +78,20 @@ class _Replay:
         self.d = d = len(C) - 1
         self.odd = list(range(d - 1, 0, -2))
         shape = alg.to_mask(alg.empty()).shape
-        self.table = np.full(shape, NO_INPUT, dtype=np.int64)
-        self.ranks = np.zeros(shape + (len(self.odd),), dtype=np.int64)
+        self.per_input = [alg.empty() for _ in range(alg.n_inputs)]   # disjoint, union W̲
+        self.rank_bits: list[list] = [[] for _ in self.odd]   # [k][b]: bit b of rank k set
+        self.shape = shape
         self.assigned = alg.empty()
         self.nonempty = [not alg.is_empty(c) for c in C]
+
+    def ranks(self) -> np.ndarray:
+        """``ranks[q, x]``: the rank vectors, decoded from their bit sets."""
+        out = np.zeros(self.shape + (len(self.odd),), dtype=np.int64)
+        for k, bits in enumerate(self.rank_bits):
+            for b, s in enumerate(bits):
+                if not self.alg.is_empty(s):
+                    out[..., k] |= self.alg.to_mask(s).astype(np.int64) << b
+        return out
 
     def at_body(self, env, rank):
         """Evaluate the body; give each state seen for the first time its rank and input."""
@@ -79,7 +100,12 @@ class _Replay:
         fresh_all = alg.difference(out, self.assigned)
         if alg.is_empty(fresh_all):
             return out
-        vec = [rank.get(lv, 0) for lv in self.odd]
+        for k, lv in enumerate(self.odd):   # the rank in binary: one set per bit
+            c, bits = rank.get(lv, 0), self.rank_bits[k]
+            bits.extend(alg.empty() for _ in range(c.bit_length() - len(bits)))
+            for b in range(c.bit_length()):
+                if (c >> b) & 1:
+                    bits[b] = alg.union(bits[b], fresh_all)
         for i in range(self.d + 1):
             if not self.nonempty[i]:
                 continue
@@ -88,9 +114,7 @@ class _Replay:
                 if alg.is_empty(fresh):
                     break
                 got = w_under_terms(alg, C, env, i, u, fresh)
-                m = alg.to_mask(got)
-                self.table[m] = u
-                self.ranks[m] = vec
+                self.per_input[u] = alg.union(self.per_input[u], got)
                 fresh = alg.difference(fresh, got)
             if not alg.is_empty(fresh):
                 raise InternalError("parity controller: a state entered without an input "
