@@ -18,6 +18,9 @@ side (the product figure includes the Büchi run before it). Each row runs in it
 
     python benchmarks/bench_parity.py                      # every row, one at a time
     python benchmarks/bench_parity.py robot-sat --timeout 900
+    python benchmarks/bench_parity.py robot-bdd --repeat 5  # least CPU per phase over 5 runs
+
+Below the table, one line per item of issue 18 item 11 says met, missed or reported.
 """
 from __future__ import annotations
 
@@ -57,8 +60,10 @@ def vdp_gf(tmp: Path) -> Path:
     return out
 
 
-def one_row(name: str) -> dict:
-    """Run one row in this process (called in a child process by :func:`main`)."""
+def one_row(name: str, repeat: int = 1) -> dict:
+    """Run one row in this process (called in a child process by :func:`main`); with
+    ``repeat`` > 1 both sides run that many times, alternating, and each phase keeps its least
+    CPU time."""
     from satsynth.abstraction.finite import load
     from satsynth.synthesis.pipeline import (build_abstraction, peak_memory_mb, synthesize,
                                              synthesize_omega)
@@ -74,22 +79,28 @@ def one_row(name: str) -> dict:
     # the product spec has the same grid, dynamics and noise: one abstraction serves both
     if not (sp.region == sb.region and sp.eta == sb.eta and sp.obstacles == sb.obstacles):
         raise SystemExit(f"{name}: the two specs differ in their grid")
-    rb = synthesize(a, backend=backend, extras=False)
+    runs_b, runs_p = [synthesize(a, backend=backend, extras=False)], []
     mem_b = peak_memory_mb()
-    rp = synthesize_omega(a, sp.omega, backend=backend)
+    runs_p.append(synthesize_omega(a, sp.omega, backend=backend))
     mem_p = peak_memory_mb()
+    for _ in range(repeat - 1):   # alternating, so that the load hits both sides alike
+        runs_b.append(synthesize(a, backend=backend, extras=False))
+        runs_p.append(synthesize_omega(a, sp.omega, backend=backend))
+    rb, rp = runs_b[0], runs_p[0]
 
-    def side(r, setup):
-        ph = {k: r.cpu_times.get(k, 0.0) for k in PHASES + setup}
+    def side(runs, setup):
+        """Per phase the least CPU time over the repeats (the least disturbed by the load)."""
+        ph = {k: min(r.cpu_times.get(k, 0.0) for r in runs) for k in PHASES + setup}
         return ph, sum(ph[k] for k in PHASES)
 
-    pb, tb = side(rb, ("backend_setup",))
-    pp, tp = side(rp, ("backend_setup", "labels", "product_setup"))
+    pb, tb = side(runs_b, ("backend_setup",))
+    pp, tp = side(runs_p, ("backend_setup", "labels", "product_setup"))
     aut = sp.omega.automaton
     return {"row": name, "backend": backend, "eta": eta, "cells": int(a.valid.sum()),
             "q": int(aut.n_states), "product_states": int(aut.n_states * a.valid.sum()),
             "abstraction_cpu": t_abs, "buchi": pb, "buchi_total": tb, "product": pp,
             "product_total": tp, "ratio": tp / tb if tb else float("nan"), "goal": goal,
+            "repeat": repeat,
             "mem_buchi_mb": mem_b, "mem_product_mb": mem_p,
             "w_under_cells": [int(rb.sets["w_under"].sum()), int(rp.sets["w_under"].sum())],
             "w_under_product": int(rp.product_sets["w_under_product"].sum()),
@@ -123,27 +134,56 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+#: issue 18 item 11, one line per item: (the item's words, its row)
+ITEMS = (("explicit, robot η = 0.025, patrol: ≤ 3× Büchi", "robot-explicit"),
+         ("bdd, robot η = 0.025, patrol: ≤ 3× its Büchi", "robot-bdd"),
+         ("VdP η = 0.02, GF b (2 states): ≤ 2× Büchi", "vdp-explicit"),
+         ("sat and sat-qe, robot η = 0.05, patrol: reported", "robot-sat, robot-satqe"))
+
+
+def items(rows: list[dict]) -> str:
+    """The four items of issue 18 item 11 against the rows measured (met / missed / reported)."""
+    by = {r["row"]: r for r in rows}
+    out = ["| item 11 | row | ratio | verdict |", "|---|---|---|---|"]
+    for words, names in ITEMS:
+        for name in names.split(", "):
+            r = by.get(name)
+            if r is None:
+                out.append(f"| {words} | {name} | | not run |")
+            elif "error" in r:
+                out.append(f"| {words} | {name} | | {r['error']} |")
+            else:
+                goal = r["goal"]
+                verdict = "reported" if not goal else ("met" if r["ratio"] <= goal else "missed")
+                out.append(f"| {words} | {name} | {r['ratio']:.2f}× | {verdict} |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("rows", nargs="*", default=list(ROWS), metavar="ROW",
                     help="rows to run: " + ", ".join(ROWS))
     ap.add_argument("--timeout", type=float, default=1800)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run both sides N times per row, each phase's least CPU time")
     ap.add_argument("--json", metavar="FILE")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--table", metavar="FILE.json", help="print the table of a --json file")
     args = ap.parse_args(argv)
     if args.table:
-        print(table(json.loads(Path(args.table).read_text())))
+        rows = json.loads(Path(args.table).read_text())
+        print(table(rows) + "\n\n" + items(rows))
         return 0
     if args.child:
-        print(json.dumps(one_row(args.child)))
+        print(json.dumps(one_row(args.child, args.repeat)))
         return 0
     rows = []
     # the children import this checkout's satsynth, whatever the venv has installed
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     for name in args.rows:   # one at a time, each in its own process
-        cmd = [sys.executable, str(Path(__file__).resolve()), "--child", name]
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--child", name,
+               "--repeat", str(args.repeat)]
         try:
             p = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout,
                                cwd=ROOT, env=env)
@@ -153,7 +193,7 @@ def main(argv=None) -> int:
             r = {"row": name, "error": f"timeout {args.timeout:.0f} s"}
         rows.append(r)
         print(json.dumps(r), file=sys.stderr, flush=True)
-    print(table(rows))
+    print(table(rows) + "\n\n" + items(rows))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     return 0

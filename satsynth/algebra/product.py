@@ -36,6 +36,8 @@ from .protocol import SetAlgebraBase
 
 #: translated sets kept per product set (the fixed first argument of Apre in a μ-loop)
 _CACHE = 16
+#: product unions remembered (:meth:`ProductAlgebra._grown`)
+_UNIONS = 64
 
 
 class ProductAlgebra(SetAlgebraBase):
@@ -72,6 +74,7 @@ class ProductAlgebra(SetAlgebraBase):
                               []).append(q)
         self.groups = [(key, qs) for key, qs in groups.items()]
         self._cache: dict[tuple, tuple[Any, list]] = {}
+        self._unions: dict[int, tuple] = {}
         self._calls = {"base_calls": 0, "translations": 0}
 
     # -- Boolean operations, componentwise -------------------------------------------------
@@ -107,7 +110,11 @@ class ProductAlgebra(SetAlgebraBase):
         return tuple(f(x, y) for x, y in zip(a, b))
 
     def union(self, a, b):
-        return self._map2(self.base.union, a, b)
+        out = self._map2(self.base.union, a, b)
+        if len(self._unions) >= _UNIONS:
+            self._unions.pop(next(iter(self._unions)))
+        self._unions[id(out)] = (out, a, b)   # for _translate: out = a ∪ b
+        return out
 
     def intersection(self, a, b):
         return self._map2(self.base.intersection, a, b)
@@ -134,6 +141,41 @@ class ProductAlgebra(SetAlgebraBase):
         hit = self._cache.get(key)
         if hit is not None and hit[0] is t:
             return hit[1]
+        out = self._grown(t, kind)
+        if out is None:
+            out = self._translate_plain(t, kind)
+        if len(self._cache) >= _CACHE:
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[key] = (t, out)   # the reference to t keeps its id from being reused
+        return out
+
+    def _cached(self, t, kind: str) -> list | None:
+        hit = self._cache.get((id(t), kind))
+        return hit[1] if hit is not None and hit[0] is t else None
+
+    def _grown(self, t, kind: str) -> list | None:
+        """The translation of ``t = a ∪ b`` (a product union, e.g. a μ-iterate ``Z ∪ new``)
+        from a's cached one, as ``old ∪ frontier`` base unions — the same sets, in the form
+        the symbolic backends' incremental operators recognise (``E`` distributes over ∪:
+        ``E_q(a ∪ b) = E_q(a) ∪ E_q(b)``; ``A`` does not, so its frontier is
+        ``A_q(t) ∖ A_q(a)``)."""
+        rec = self._unions.get(id(t))
+        if rec is None or rec[0] is not t:
+            return None
+        _, a, c = rec
+        old = self._cached(a, kind)
+        if old is None:
+            a, c = c, a
+            old = self._cached(a, kind)
+            if old is None:
+                return None
+        b = self.base
+        if kind == "some":
+            return [b.union(o, n) for o, n in zip(old, self._translate(c, kind))]
+        return [b.union(o, b.difference(n, o))
+                for o, n in zip(old, self._translate_plain(t, kind))]
+
+    def _translate_plain(self, t, kind: str) -> list:
         b = self.base
         out = []
         for succ, _ in self.groups:
@@ -147,9 +189,6 @@ class ProductAlgebra(SetAlgebraBase):
                 for v, q2 in zip(self._occurring, succ):
                     acc = b.union(acc, b.intersection(self._lv[v], t[q2]))
             out.append(acc)
-        if len(self._cache) >= _CACHE:
-            self._cache.clear()
-        self._cache[key] = (t, out)   # the reference to t keeps its id from being reused
         return out
 
     def all_set(self, t, q: int):

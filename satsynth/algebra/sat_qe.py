@@ -212,8 +212,9 @@ class SatQEAlgebra(SatAlgebra):
             self.counters["qe_frontier"] += 1
         else:
             c, aig = self.c, self.aig
-            got = self._qe_of(aig.and_all([c.fix_u(c.box[rel], u), self.prime(target),
-                                          c.valid_xp]), forall=False)
+            got = self._qe_of(aig.and_all([c.fix_u(c.box[rel], u),
+                                          self.prime(self._canonical(target)), c.valid_xp]),
+                              forall=False)
         self._hits[key] = got
         return got
 
@@ -223,7 +224,7 @@ class SatQEAlgebra(SatAlgebra):
         if guard == FALSE:
             return FALSE
         c, aig = self.c, self.aig
-        tp = self.prime(target)
+        tp = self.prime(self._canonical(target))
         return self._per_input(guard, lambda uu: self._qe_of(
             aig.OR(neg(aig.AND(c.fix_u(c.box[rel], uu), c.cell_xp)),
                    aig.AND(tp, c.valid_xp)), forall=True))
