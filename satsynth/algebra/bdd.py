@@ -41,6 +41,7 @@ class BddAlgebra(SetAlgebraBase):
     differences by Coudert's restrict."""
 
     name = "bdd"
+    cheap_masks = False   # to_mask walks the diagram (bdd_manager.to_table)
 
     def __init__(self, abstraction, reorder: str = "auto", memory_gb: float | None = None,
                  cache_slots: int = 4, incremental: bool = True, restrict: bool = True):

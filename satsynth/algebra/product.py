@@ -53,6 +53,7 @@ class ProductAlgebra(SetAlgebraBase):
         self.automaton = automaton
         self.n_inputs = base.n_inputs
         self.n_states = automaton.n_states
+        self.cheap_masks = base.cheap_masks
         masks = np.asarray(valuation_masks, dtype=bool)
         if masks.ndim != 2 or masks.shape[0] != automaton.n_valuations:
             raise SpecError("labels", f"valuation masks of shape {masks.shape}",
@@ -64,13 +65,14 @@ class ProductAlgebra(SetAlgebraBase):
                             f"{np.flatnonzero(bare)[:10].tolist()}",
                             "every state cell carries at least one valuation (SPEC §11)")
         self.name = f"product({base.name})"
-        self._occurring = [v for v in range(automaton.n_valuations) if masks[v].any()]
-        self._lv = {v: base.from_mask(masks[v]) for v in self._occurring}
-        self._not_lv = {v: base.difference(base.full(), self._lv[v]) for v in self._occurring}
+        #: the valuations some cell carries, and their cells ``L_v`` as base sets
+        self.occurring = [v for v in range(automaton.n_valuations) if masks[v].any()]
+        self.label_sets = {v: base.from_mask(masks[v]) for v in self.occurring}
+        self._not_lv = {v: base.difference(base.full(), self.label_sets[v]) for v in self.occurring}
         # automaton states that translate alike: same successor on every occurring valuation
         groups: dict[tuple, list[int]] = {}
         for q in range(self.n_states):
-            groups.setdefault(tuple(int(automaton.delta[q, v]) for v in self._occurring),
+            groups.setdefault(tuple(int(automaton.delta[q, v]) for v in self.occurring),
                               []).append(q)
         self.groups = [(key, qs) for key, qs in groups.items()]
         self._cache: dict[tuple, tuple[Any, list]] = {}
@@ -113,7 +115,7 @@ class ProductAlgebra(SetAlgebraBase):
         out = self._map2(self.base.union, a, b)
         if len(self._unions) >= _UNIONS:
             self._unions.pop(next(iter(self._unions)))
-        self._unions[id(out)] = (out, a, b)   # for _translate: out = a ∪ b
+        self._unions[id(out)] = (out, a, b)   # for translate: out = a ∪ b
         return out
 
     def intersection(self, a, b):
@@ -132,7 +134,7 @@ class ProductAlgebra(SetAlgebraBase):
         return all(self.base.is_empty(x) for x in a)
 
     # -- translation to the base -----------------------------------------------------------
-    def _translate(self, t, kind: str) -> list:
+    def translate(self, t, kind: str) -> list:
         """``A_q(T)`` (kind "all") or ``E_q(T)`` (kind "some") per group of automaton states."""
         if len(t) != self.n_states:
             raise InternalError(f"product: a set of {len(t)} components for "
@@ -171,7 +173,7 @@ class ProductAlgebra(SetAlgebraBase):
                 return None
         b = self.base
         if kind == "some":
-            return [b.union(o, n) for o, n in zip(old, self._translate(c, kind))]
+            return [b.union(o, n) for o, n in zip(old, self.translate(c, kind))]
         return [b.union(o, b.difference(n, o))
                 for o, n in zip(old, self._translate_plain(t, kind))]
 
@@ -182,22 +184,22 @@ class ProductAlgebra(SetAlgebraBase):
             self._calls["translations"] += 1
             if kind == "all":
                 acc = b.full()
-                for v, q2 in zip(self._occurring, succ):
+                for v, q2 in zip(self.occurring, succ):
                     acc = b.intersection(acc, b.union(self._not_lv[v], t[q2]))
             else:
                 acc = b.empty()
-                for v, q2 in zip(self._occurring, succ):
-                    acc = b.union(acc, b.intersection(self._lv[v], t[q2]))
+                for v, q2 in zip(self.occurring, succ):
+                    acc = b.union(acc, b.intersection(self.label_sets[v], t[q2]))
             out.append(acc)
         return out
 
     def all_set(self, t, q: int):
         """``A_q(T) = {x' | all_T(q,x')}``: the cells whose every resolution from q is in T."""
-        return self._translate(t, "all")[self._group_of(q)]
+        return self.translate(t, "all")[self._group_of(q)]
 
     def some_set(self, t, q: int):
         """``E_q(T) = {x' | some_T(q,x')}``: the cells with some resolution from q in T."""
-        return self._translate(t, "some")[self._group_of(q)]
+        return self.translate(t, "some")[self._group_of(q)]
 
     def _group_of(self, q: int) -> int:
         for g, (_, qs) in enumerate(self.groups):
@@ -228,27 +230,27 @@ class ProductAlgebra(SetAlgebraBase):
         """``Cpre_F(T)_q = Cpre_F(A_q(T))``: an input with every F successor and every
         resolution in T (φ never in T)."""
         return self._per_group(lambda a, within: self.base.cpre(rel, a, u=u, within=within),
-                               [self._translate(t, "all")], within)
+                               [self.translate(t, "all")], within)
 
     def pre(self, rel: str, t, u: int | None = None, within=None):
         """``Pre_F(T)_q = Pre_F(E_q(T))``: some F successor with some resolution in T."""
         return self._per_group(lambda a, within: self.base.pre(rel, a, u=u, within=within),
-                               [self._translate(t, "some")], within)
+                               [self.translate(t, "some")], within)
 
     def pre_all(self, rel: str, t, u: int | None = None, within=None):
         """``Pre_F(A_q(T))``: some F successor whose every resolution is in T (guaranteed)."""
         return self._per_group(lambda a, within: self.base.pre(rel, a, u=u, within=within),
-                               [self._translate(t, "all")], within)
+                               [self.translate(t, "all")], within)
 
     def apre(self, t, s, u: int | None = None, within=None):
         """``Apre(T,S)_q = Apre(A_q(T), A_q(S))`` (one input for both parts)."""
         return self._per_group(lambda a, c, within: self.base.apre(a, c, u=u, within=within),
-                               [self._translate(t, "all"), self._translate(s, "all")], within)
+                               [self.translate(t, "all"), self.translate(s, "all")], within)
 
     def upre(self, t, s, u: int | None = None, within=None):
         """``Upre(Y,Z)_q = Upre(E_q(Y), E_q(Z))`` (one input for both parts)."""
         return self._per_group(lambda a, c, within: self.base.upre(a, c, u=u, within=within),
-                               [self._translate(t, "some"), self._translate(s, "some")], within)
+                               [self.translate(t, "some"), self.translate(s, "some")], within)
 
     def lfp(self, step) -> tuple | None:
         """μZ.F(Z) for a μ-step over product states (:class:`~satsynth.synthesis.fixpoints.Step`)

@@ -45,8 +45,8 @@ class ProductWorklist:
         self.distinct: list[np.ndarray] = []
         for succ, _ in product.groups:
             by_state: dict[int, np.ndarray] = {}
-            for v, q2 in zip(product._occurring, succ):
-                m = np.asarray(product._lv[v], dtype=bool) & valid
+            for v, q2 in zip(product.occurring, succ):
+                m = np.asarray(product.label_sets[v], dtype=bool) & valid
                 by_state[int(q2)] = by_state[int(q2)] | m if int(q2) in by_state else m
             self.resolves.append(by_state)
             self.distinct.append(sum((m.astype(np.int16) for m in by_state.values()),
@@ -75,11 +75,11 @@ class ProductWorklist:
                     rel, c = "fo", base.pair_counts("fo")
                     ok = wp & c.ok
                     idx = np.flatnonzero(ok)   # F(p) ⊆ A_g(bound) ⊇ every A_g(Z_k)
-                    inside = c.rel.count_in(prod._translate(bound, "all")[g], idx)
+                    inside = c.rel.count_in(prod.translate(bound, "all")[g], idx)
                     ok[idx[inside != c.sizes[idx]]] = False
                 else:
                     stay, rel = STAY_PROGRESS[op]
-                    ok = wp & base.subset_pairs(stay, prod._translate(term.t, kind)[g])
+                    ok = wp & base.subset_pairs(stay, prod.translate(term.t, kind)[g])
                 if ok.any():
                     part = LfpTerm(base.pair_counts(rel), ok, op == "cpre", n_u, base.lfp_mode)
                     parts.append((part, g, kind, list(zip(qs, wq))))

@@ -63,6 +63,9 @@ class SetAlgebraBase:
     """Conveniences derived from the primitive operations."""
 
     n_inputs: int
+    #: whether ``to_mask`` costs about a Boolean operation (explicit: a copy; sat: a
+    #: simulation) — False where it walks a diagram (bdd), so callers keep sets instead
+    cheap_masks = True
 
     if TYPE_CHECKING:        # the primitives every backend defines
         def empty(self) -> Any: ...

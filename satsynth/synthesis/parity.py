@@ -217,7 +217,8 @@ def w_under_spec(alg, C) -> Nested:
     matters = [ne[lv] or (lv % 2 == 1 and any(ne[:lv + 1]))
                or (lv % 2 == 0 and lv >= 1 and any(ne[:lv])) for lv in range(d + 1)]
     spec = _spec(alg, C, _w_under_terms_of(d), _kinds(d), matters)
-    plain, no_fu = spec.step, []
+    plain = spec.step
+    no_fu: list = []   # D = Cpre_Fu(∅), computed at the first step
 
     def step(env, level: int) -> Step | None:
         """The μ-step at odd ``level`` inside ``Y = Y_{level+1}`` (module doc: the same ν

@@ -59,14 +59,73 @@ def parity_controller(alg, C, w) -> ParityController:
     if not alg.equal(got, w) or not alg.equal(r.assigned, w):
         raise InternalError("parity controller: the replay did not reproduce W̲ (is the given "
                             "set the fixed point?)")
-    table = np.full(r.shape, NO_INPUT, dtype=np.int64)
-    for u, mine in enumerate(r.per_input):   # symbolic until here: one decoding per input
-        if alg.is_empty(mine):
-            continue
+    for u in range(alg.n_inputs):
+        mine = r.table.input_set(u)
         if not alg.subset(mine, alg.cpre("fo", w, u=u, within=mine)):
             raise InternalError(f"parity controller: input {u} leaves W̲ from a state of W̲")
-        table[alg.to_mask(mine)] = u
-    return ParityController(table, r.ranks, time.perf_counter() - t0)
+    return ParityController(r.table.inputs(), r.table.ranks, time.perf_counter() - t0)
+
+
+class _Decoded:
+    """The controller's table as arrays, written as the replay goes (``to_mask`` is cheap:
+    explicit, sat)."""
+
+    def __init__(self, alg, shape, n_odd: int):
+        self.alg = alg
+        self.table = np.full(shape, NO_INPUT, dtype=np.int64)
+        self._ranks = np.zeros(shape + (n_odd,), dtype=np.int64)
+
+    def rank(self, states, vec: list[int]) -> None:
+        self._ranks[self.alg.to_mask(states)] = vec
+
+    def input(self, states, u: int) -> None:
+        self.table[self.alg.to_mask(states)] = u
+
+    def input_set(self, u: int):
+        return self.alg.from_mask(self.table == u)
+
+    def inputs(self) -> np.ndarray:
+        return self.table
+
+    def ranks(self) -> np.ndarray:
+        return self._ranks
+
+
+class _Symbolic(_Decoded):
+    """The controller's table as sets until the end: one set per input, the ranks in binary
+    (one set per bit), each decoded once (``to_mask`` walks a diagram: bdd)."""
+
+    def __init__(self, alg, shape, n_odd: int):
+        super().__init__(alg, shape, n_odd)
+        self.per_input = [alg.empty() for _ in range(alg.n_inputs)]
+        self.bits: list[list] = [[] for _ in range(n_odd)]   # [k][b]: bit b of rank k set
+
+    def rank(self, states, vec: list[int]) -> None:
+        alg = self.alg
+        for c, bits in zip(vec, self.bits):
+            bits.extend(alg.empty() for _ in range(c.bit_length() - len(bits)))
+            for b in range(c.bit_length()):
+                if (c >> b) & 1:
+                    bits[b] = alg.union(bits[b], states)
+
+    def input(self, states, u: int) -> None:
+        self.per_input[u] = self.alg.union(self.per_input[u], states)
+
+    def input_set(self, u: int):
+        return self.per_input[u]
+
+    def inputs(self) -> np.ndarray:
+        for u, s in enumerate(self.per_input):
+            if not self.alg.is_empty(s):
+                self.table[self.alg.to_mask(s)] = u
+        return self.table
+
+    def ranks(self) -> np.ndarray:
+        for k, bits in enumerate(self.bits):
+            for b, s in enumerate(bits):
+                if not self.alg.is_empty(s):
+                    self._ranks[..., k] |= self.alg.to_mask(s).astype(np.int64) << b
+        return self._ranks
 
 
 class _Replay:
@@ -78,20 +137,10 @@ class _Replay:
         self.d = d = len(C) - 1
         self.odd = list(range(d - 1, 0, -2))
         shape = alg.to_mask(alg.empty()).shape
-        self.per_input = [alg.empty() for _ in range(alg.n_inputs)]   # disjoint, union W̲
-        self.rank_bits: list[list] = [[] for _ in self.odd]   # [k][b]: bit b of rank k set
-        self.shape = shape
+        kind = _Decoded if getattr(alg, "cheap_masks", True) else _Symbolic
+        self.table = kind(alg, shape, len(self.odd))
         self.assigned = alg.empty()
         self.nonempty = [not alg.is_empty(c) for c in C]
-
-    def ranks(self) -> np.ndarray:
-        """``ranks[q, x]``: the rank vectors, decoded from their bit sets."""
-        out = np.zeros(self.shape + (len(self.odd),), dtype=np.int64)
-        for k, bits in enumerate(self.rank_bits):
-            for b, s in enumerate(bits):
-                if not self.alg.is_empty(s):
-                    out[..., k] |= self.alg.to_mask(s).astype(np.int64) << b
-        return out
 
     def at_body(self, env, rank):
         """Evaluate the body; give each state seen for the first time its rank and input."""
@@ -100,12 +149,7 @@ class _Replay:
         fresh_all = alg.difference(out, self.assigned)
         if alg.is_empty(fresh_all):
             return out
-        for k, lv in enumerate(self.odd):   # the rank in binary: one set per bit
-            c, bits = rank.get(lv, 0), self.rank_bits[k]
-            bits.extend(alg.empty() for _ in range(c.bit_length() - len(bits)))
-            for b in range(c.bit_length()):
-                if (c >> b) & 1:
-                    bits[b] = alg.union(bits[b], fresh_all)
+        self.table.rank(fresh_all, [rank.get(lv, 0) for lv in self.odd])
         for i in range(self.d + 1):
             if not self.nonempty[i]:
                 continue
@@ -114,7 +158,7 @@ class _Replay:
                 if alg.is_empty(fresh):
                     break
                 got = w_under_terms(alg, C, env, i, u, fresh)
-                self.per_input[u] = alg.union(self.per_input[u], got)
+                self.table.input(got, u)
                 fresh = alg.difference(fresh, got)
             if not alg.is_empty(fresh):
                 raise InternalError("parity controller: a state entered without an input "
