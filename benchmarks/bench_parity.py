@@ -7,7 +7,8 @@ Rows (``NAME`` below):
   (examples/robot-patrol.toml) against the Büchi run of examples/robot.toml (goal ≤ 3×);
 * ``vdp-explicit``: Van der Pol η = 0.02, ``ltl = "GF b"`` with b = the target box of
   examples/vanderpol.toml (2 states) against the Büchi run (goal ≤ 2×);
-* ``robot-sat`` / ``robot-satqe``: robot η = 0.05 with the patrol automaton (reported).
+* ``robot-sat`` / ``robot-satqe``: robot η = 0.05 with the patrol automaton (reported);
+  ``robot-satqe-0.1`` the same at η = 0.1 (sat-qe is the small-case check of the SAT engine).
 
 The ratio compares the same phases on both sides: W̄ + W̲ + controller + L̄ + worst case. The
 setup (backend; product: labels and the product algebra) is shown apart: the second backend
@@ -43,6 +44,7 @@ ROWS = {
     "vdp-explicit": ("vanderpol.toml", "vdp-gf", "0.02", "explicit", 2.0),
     "robot-sat": ("robot.toml", "robot-patrol.toml", "0.05", "sat", None),
     "robot-satqe": ("robot.toml", "robot-patrol.toml", "0.05", "sat-qe", None),
+    "robot-satqe-0.1": ("robot.toml", "robot-patrol.toml", "0.1", "sat-qe", None),
 }
 PHASES = ("w_over", "w_under", "controller", "l_over", "worst_case")
 
@@ -138,7 +140,8 @@ def table(rows: list[dict]) -> str:
 ITEMS = (("explicit, robot η = 0.025, patrol: ≤ 3× Büchi", "robot-explicit"),
          ("bdd, robot η = 0.025, patrol: ≤ 3× its Büchi", "robot-bdd"),
          ("VdP η = 0.02, GF b (2 states): ≤ 2× Büchi", "vdp-explicit"),
-         ("sat and sat-qe, robot η = 0.05, patrol: reported", "robot-sat, robot-satqe"))
+         ("sat and sat-qe, robot η = 0.05, patrol: reported",
+          "robot-sat, robot-satqe, robot-satqe-0.1"))
 
 
 def items(rows: list[dict]) -> str:

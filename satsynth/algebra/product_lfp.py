@@ -148,7 +148,8 @@ class ProductWorklist:
                 got.append(xs[~tin[key][xs]])
         if not got:
             return np.zeros(0, dtype=np.int64)
-        out = unique_sorted(np.concatenate(got))
+        # one piece is a part of a frontier, sorted and without repeats already
+        out = got[0] if len(got) == 1 else unique_sorted(np.concatenate(got))
         tin[key][out] = True
         return out
 

@@ -19,7 +19,9 @@ term of a non-empty class is evaluated once (its loop would repeat the same set)
 level that matters asks the body only for the states that can change (``within = ¬Y`` in a
 μ-loop, ``within = Y`` in a ν-loop: the Kleene iterates are monotone). A ν-loop keeps
 ``inner(Y) ∩ Y``, which makes a warm start from any ``Y₀ ⊇`` the greatest fixed point exact
-(as in :mod:`.fixpoints`): the paper's warm start of W̲ from W̄.
+(as in :mod:`.fixpoints`): the paper's warm start of W̲ from W̄, and a ν level directly inside
+a ν level (W̄'s ``νY. νY_d``) starting from its value in the outer loop's previous iteration —
+the outer iterates shrink and the inner value is monotone in them, so that value is a superset.
 
 The lowest level, when it is a μ-loop, is handed over as a μ-step
 (:class:`~.fixpoints.Step`, :attr:`Nested.step`) to :func:`.fixpoints.mu`, which gives it to the
@@ -83,6 +85,7 @@ class _Counter:
     def __init__(self):
         self.evaluations = 0
         self.outer = 0
+        self.warm: dict[int, Any] = {}   # level -> its last value (a ν level under a ν level)
 
 
 def _initial(alg, kind):
@@ -104,6 +107,10 @@ def solve_level(alg, spec: Nested, level: int, env: list, count: _Counter | None
     lowest = not any(spec.matters[:level])
     y = start if start is not None else _initial(alg, kind)
     top = level == len(spec.kinds) - 1
+    # a ν level inside a ν level starts where it ended in the previous iteration: the outer
+    # iterates shrink, so its greatest fixed point does too (a superset start is exact)
+    warm = level >= 1 and kind == NU and spec.kinds[level - 1] == NU and spec.matters[level - 1]
+    count.warm.pop(level - 1, None)
     while True:
         env[level] = y
         if top:
@@ -126,7 +133,10 @@ def solve_level(alg, spec: Nested, level: int, env: list, count: _Counter | None
                 continue
             y2 = alg.intersection(spec.body(env, y), y)
         else:
-            inner = solve_level(alg, spec, level - 1, env, count)
+            inner = solve_level(alg, spec, level - 1, env, count,
+                                count.warm.get(level - 1) if warm else None)
+            if warm:
+                count.warm[level - 1] = inner
             y2 = alg.intersection(inner, y) if kind == NU else alg.union(inner, y)
         if alg.equal(y2, y):
             return y
