@@ -201,21 +201,27 @@ class SatQEAlgebra(SatAlgebra):
     def _hit_part(self, rel: str, u: int, target: int) -> int:
         """``∃x′. F_u(x,x′) ∧ target(x′) ∧ valid(x′)``, canonical. ∃ distributes over ∨, so
         for a recorded union ``target = a ∪ b`` whose part ``a`` was eliminated before (a
-        μ-loop's ``Z ∪ new``) only ``b`` is eliminated: the frontier, not the whole iterate."""
+        μ-loop's ``Z ∪ new``) only ``b`` is eliminated: the frontier, not the whole iterate.
+        Remembered by the target's literal and by its canonical cover's (one literal per set),
+        so that the same set built anew — a product translation in the controller's replay —
+        is not eliminated again."""
         key = (rel, u, target)
         got = self._hits.get(key)
         if got is not None:
             return got
+        canon = self._canonical(target)   # hash-consed: one literal per set
+        got = self._hits.get((rel, u, canon))
         grown = self.covers.grown.get(target)
-        if grown is not None and any((rel, u, p) in self._hits for p in grown):
+        if got is not None:
+            self.counters["qe_hits"] += 1
+        elif grown is not None and any((rel, u, p) in self._hits for p in grown):
             got = self._canonical(self.aig.OR(*(self._hit_part(rel, u, p) for p in grown)))
             self.counters["qe_frontier"] += 1
         else:
             c, aig = self.c, self.aig
-            got = self._qe_of(aig.and_all([c.fix_u(c.box[rel], u),
-                                          self.prime(self._canonical(target)), c.valid_xp]),
-                              forall=False)
-        self._hits[key] = got
+            got = self._qe_of(aig.and_all([c.fix_u(c.box[rel], u), self.prime(canon),
+                                          c.valid_xp]), forall=False)
+        self._hits[key] = self._hits[(rel, u, canon)] = got
         return got
 
     def pairs_subset(self, guard, rel, target, restrict=True):
