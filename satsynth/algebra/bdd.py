@@ -45,6 +45,7 @@ class BddAlgebra(SetAlgebraBase):
     :data:`~satsynth.algebra.bdd_manager.ORDERS`."""
 
     name = "bdd"
+    cheap_masks = False   # to_mask walks the diagram (bdd_manager.to_table)
 
     def __init__(self, abstraction, reorder: str = "auto", memory_gb: float | None = None,
                  cache_slots: int = 4, incremental: bool = True, restrict: bool = True,

@@ -36,6 +36,8 @@ from .protocol import SetAlgebraBase
 
 #: translated sets kept per product set (the fixed first argument of Apre in a μ-loop)
 _CACHE = 16
+#: product unions remembered (:meth:`ProductAlgebra._grown`)
+_UNIONS = 64
 
 
 class ProductAlgebra(SetAlgebraBase):
@@ -51,6 +53,7 @@ class ProductAlgebra(SetAlgebraBase):
         self.automaton = automaton
         self.n_inputs = base.n_inputs
         self.n_states = automaton.n_states
+        self.cheap_masks = base.cheap_masks
         masks = np.asarray(valuation_masks, dtype=bool)
         if masks.ndim != 2 or masks.shape[0] != automaton.n_valuations:
             raise SpecError("labels", f"valuation masks of shape {masks.shape}",
@@ -62,16 +65,18 @@ class ProductAlgebra(SetAlgebraBase):
                             f"{np.flatnonzero(bare)[:10].tolist()}",
                             "every state cell carries at least one valuation (SPEC §11)")
         self.name = f"product({base.name})"
-        self._occurring = [v for v in range(automaton.n_valuations) if masks[v].any()]
-        self._lv = {v: base.from_mask(masks[v]) for v in self._occurring}
-        self._not_lv = {v: base.difference(base.full(), self._lv[v]) for v in self._occurring}
+        #: the valuations some cell carries, and their cells ``L_v`` as base sets
+        self.occurring = [v for v in range(automaton.n_valuations) if masks[v].any()]
+        self.label_sets = {v: base.from_mask(masks[v]) for v in self.occurring}
+        self._not_lv = {v: base.difference(base.full(), self.label_sets[v]) for v in self.occurring}
         # automaton states that translate alike: same successor on every occurring valuation
         groups: dict[tuple, list[int]] = {}
         for q in range(self.n_states):
-            groups.setdefault(tuple(int(automaton.delta[q, v]) for v in self._occurring),
+            groups.setdefault(tuple(int(automaton.delta[q, v]) for v in self.occurring),
                               []).append(q)
         self.groups = [(key, qs) for key, qs in groups.items()]
         self._cache: dict[tuple, tuple[Any, list]] = {}
+        self._unions: dict[int, tuple] = {}
         self._calls = {"base_calls": 0, "translations": 0}
 
     # -- Boolean operations, componentwise -------------------------------------------------
@@ -88,12 +93,14 @@ class ProductAlgebra(SetAlgebraBase):
         if m.shape != (self.n_states, self.n_cells):
             raise SpecError("mask", f"of shape {m.shape}",
                             f"give one of shape ({self.n_states}, {self.n_cells})")
-        return tuple(self.base.from_mask(m[q]) for q in range(self.n_states))
+        e = self.base.empty()   # an empty row costs no encoding (symbolic backends)
+        return tuple(self.base.from_mask(m[q]) if m[q].any() else e for q in range(self.n_states))
 
     def to_mask(self, s) -> np.ndarray:
         out = np.zeros((self.n_states, self.n_cells), dtype=bool)
         for q in range(self.n_states):
-            out[q] = self.base.to_mask(s[q])
+            if not self.base.is_empty(s[q]):   # nothing to decode in an empty component
+                out[q] = self.base.to_mask(s[q])
         return out
 
     def components(self, s) -> tuple:
@@ -105,7 +112,11 @@ class ProductAlgebra(SetAlgebraBase):
         return tuple(f(x, y) for x, y in zip(a, b))
 
     def union(self, a, b):
-        return self._map2(self.base.union, a, b)
+        out = self._map2(self.base.union, a, b)
+        if len(self._unions) >= _UNIONS:
+            self._unions.pop(next(iter(self._unions)))
+        self._unions[id(out)] = (out, a, b)   # for translate: out = a ∪ b
+        return out
 
     def intersection(self, a, b):
         return self._map2(self.base.intersection, a, b)
@@ -123,7 +134,7 @@ class ProductAlgebra(SetAlgebraBase):
         return all(self.base.is_empty(x) for x in a)
 
     # -- translation to the base -----------------------------------------------------------
-    def _translate(self, t, kind: str) -> list:
+    def translate(self, t, kind: str) -> list:
         """``A_q(T)`` (kind "all") or ``E_q(T)`` (kind "some") per group of automaton states."""
         if len(t) != self.n_states:
             raise InternalError(f"product: a set of {len(t)} components for "
@@ -132,31 +143,63 @@ class ProductAlgebra(SetAlgebraBase):
         hit = self._cache.get(key)
         if hit is not None and hit[0] is t:
             return hit[1]
+        out = self._grown(t, kind)
+        if out is None:
+            out = self._translate_plain(t, kind)
+        if len(self._cache) >= _CACHE:
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[key] = (t, out)   # the reference to t keeps its id from being reused
+        return out
+
+    def _cached(self, t, kind: str) -> list | None:
+        hit = self._cache.get((id(t), kind))
+        return hit[1] if hit is not None and hit[0] is t else None
+
+    def _grown(self, t, kind: str) -> list | None:
+        """The translation of ``t = a ∪ b`` (a product union, e.g. a μ-iterate ``Z ∪ new``)
+        from a's cached one, as ``old ∪ frontier`` base unions — the same sets, in the form
+        the symbolic backends' incremental operators recognise (``E`` distributes over ∪:
+        ``E_q(a ∪ b) = E_q(a) ∪ E_q(b)``; ``A`` does not, so its frontier is
+        ``A_q(t) ∖ A_q(a)``)."""
+        rec = self._unions.get(id(t))
+        if rec is None or rec[0] is not t:
+            return None
+        _, a, c = rec
+        old = self._cached(a, kind)
+        if old is None:
+            a, c = c, a
+            old = self._cached(a, kind)
+            if old is None:
+                return None
+        b = self.base
+        if kind == "some":
+            return [b.union(o, n) for o, n in zip(old, self.translate(c, kind))]
+        return [b.union(o, b.difference(n, o))
+                for o, n in zip(old, self._translate_plain(t, kind))]
+
+    def _translate_plain(self, t, kind: str) -> list:
         b = self.base
         out = []
         for succ, _ in self.groups:
             self._calls["translations"] += 1
             if kind == "all":
                 acc = b.full()
-                for v, q2 in zip(self._occurring, succ):
+                for v, q2 in zip(self.occurring, succ):
                     acc = b.intersection(acc, b.union(self._not_lv[v], t[q2]))
             else:
                 acc = b.empty()
-                for v, q2 in zip(self._occurring, succ):
-                    acc = b.union(acc, b.intersection(self._lv[v], t[q2]))
+                for v, q2 in zip(self.occurring, succ):
+                    acc = b.union(acc, b.intersection(self.label_sets[v], t[q2]))
             out.append(acc)
-        if len(self._cache) >= _CACHE:
-            self._cache.clear()
-        self._cache[key] = (t, out)   # the reference to t keeps its id from being reused
         return out
 
     def all_set(self, t, q: int):
         """``A_q(T) = {x' | all_T(q,x')}``: the cells whose every resolution from q is in T."""
-        return self._translate(t, "all")[self._group_of(q)]
+        return self.translate(t, "all")[self._group_of(q)]
 
     def some_set(self, t, q: int):
         """``E_q(T) = {x' | some_T(q,x')}``: the cells with some resolution from q in T."""
-        return self._translate(t, "some")[self._group_of(q)]
+        return self.translate(t, "some")[self._group_of(q)]
 
     def _group_of(self, q: int) -> int:
         for g, (_, qs) in enumerate(self.groups):
@@ -187,27 +230,34 @@ class ProductAlgebra(SetAlgebraBase):
         """``Cpre_F(T)_q = Cpre_F(A_q(T))``: an input with every F successor and every
         resolution in T (φ never in T)."""
         return self._per_group(lambda a, within: self.base.cpre(rel, a, u=u, within=within),
-                               [self._translate(t, "all")], within)
+                               [self.translate(t, "all")], within)
 
     def pre(self, rel: str, t, u: int | None = None, within=None):
         """``Pre_F(T)_q = Pre_F(E_q(T))``: some F successor with some resolution in T."""
         return self._per_group(lambda a, within: self.base.pre(rel, a, u=u, within=within),
-                               [self._translate(t, "some")], within)
+                               [self.translate(t, "some")], within)
 
     def pre_all(self, rel: str, t, u: int | None = None, within=None):
         """``Pre_F(A_q(T))``: some F successor whose every resolution is in T (guaranteed)."""
         return self._per_group(lambda a, within: self.base.pre(rel, a, u=u, within=within),
-                               [self._translate(t, "all")], within)
+                               [self.translate(t, "all")], within)
 
     def apre(self, t, s, u: int | None = None, within=None):
         """``Apre(T,S)_q = Apre(A_q(T), A_q(S))`` (one input for both parts)."""
         return self._per_group(lambda a, c, within: self.base.apre(a, c, u=u, within=within),
-                               [self._translate(t, "all"), self._translate(s, "all")], within)
+                               [self.translate(t, "all"), self.translate(s, "all")], within)
 
     def upre(self, t, s, u: int | None = None, within=None):
         """``Upre(Y,Z)_q = Upre(E_q(Y), E_q(Z))`` (one input for both parts)."""
         return self._per_group(lambda a, c, within: self.base.upre(a, c, u=u, within=within),
-                               [self._translate(t, "some"), self._translate(s, "some")], within)
+                               [self.translate(t, "some"), self.translate(s, "some")], within)
+
+    def lfp(self, step) -> tuple | None:
+        """μZ.F(Z) for a μ-step over product states (:class:`~satsynth.synthesis.fixpoints.Step`)
+        in one pass, where the base can (the explicit backend's ``product_lfp``,
+        :mod:`.product_lfp`); None otherwise (the caller iterates)."""
+        solve = getattr(self.base, "product_lfp", None)
+        return None if solve is None else solve(self, step)
 
     def stats(self) -> dict:
         return {"product": dict(self._calls, states=self.n_states, groups=len(self.groups)),
