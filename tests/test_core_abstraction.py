@@ -259,15 +259,16 @@ def test_2d_targets():
     """B = [0.3, 0.75] × [0.5, 1] on the 4×4 grid of system2d.
     dim 0: closure inside [0.3, 0.75]: cell 2 = [0.5, 0.75] only (cell 1 starts at 0.25 < 0.3);
            closure meets it: cells 1 ([.25,.5] ∋ 0.3), 2, 3 ([.75, 1] touches 0.75).
-    dim 1: inside [0.5, 1]: cells 2, 3;  meets: cells 1 (touches 0.5), 2, 3.
-    B̲ = {(2,2), (2,3)} = {10, 14};  B̄ = {1,2,3} × {1,2,3} minus removed (1,1) = id 5."""
+    dim 1: inside [0.5, 1]: cells 2, 3;  meets: cells 1 (touches 0.5), 2, 3, and 0: x2 is
+           periodic, so 1 ≡ 0 and cell 0 = [0, .25] holds the target's point 1.
+    B̲ = {(2,2), (2,3)} = {10, 14};  B̄ = {1,2,3} × {0,1,2,3} minus removed (1,1) = id 5."""
     s = system2d()
     bu, bo = s.target_masks()
     assert set(np.flatnonzero(bu)) == {10, 14}
-    assert set(np.flatnonzero(bo)) == {6, 7, 9, 10, 11, 13, 14, 15}
+    assert set(np.flatnonzero(bo)) == {1, 2, 3, 6, 7, 9, 10, 11, 13, 14, 15}
     a = abstract(s)
     assert set(np.flatnonzero(a.b_under)) == {10, 14}
-    assert set(np.flatnonzero(a.b_over)) == {6, 7, 9, 10, 11, 13, 14, 15}
+    assert set(np.flatnonzero(a.b_over)) == {1, 2, 3, 6, 7, 9, 10, 11, 13, 14, 15}
 
 
 def test_point_target():
