@@ -117,7 +117,7 @@ def test_crash_mid_write_leaves_the_old_run(robot, tmp_path, monkeypatch):
 
 
 def test_failed_rename_puts_the_previous_run_back(robot, tmp_path, monkeypatch):
-    import satsynth.formats.manifest as M
+    import satsynth.formats.run_writer as M
     d = copy_run(robot, tmp_path)
     before = {p.name: p.read_bytes() for p in d.iterdir()}
     r = pipeline.run(load_example("robot", [0.25]), extras=False)
