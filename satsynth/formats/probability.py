@@ -54,6 +54,21 @@ def save_probability(p: ProbabilityResult, grid: Grid | None, path, cell_names=N
           controller=np.asarray(p.table, np.int32), **arrays)
 
 
+def _values_and_inputs(arch, v_name: str, c_name: str, shape: tuple[int, ...], where: str,
+                       state: str) -> tuple[np.ndarray, np.ndarray]:
+    """The value array ``v_name`` (float64, a probability in every ``state``) and the input
+    table ``c_name`` (int32) of ``shape``, else exit 2 naming ``where``."""
+    v = typed_array(arch, v_name, where, "f", shape)
+    c = typed_array(arch, c_name, where, "i", shape)
+    if v.dtype != np.float64 or c.dtype != np.int32:
+        raise SpecError(where, f"{v_name} / {c_name} are not float64 / int32",
+                        "give a file written by satsynth")
+    if not (np.isfinite(v).all() and (v >= 0).all() and (v <= 1).all()):
+        raise SpecError(where, f"{v_name} is not a probability in every {state}",
+                        "give a file written by satsynth")
+    return v, c
+
+
 def load_probability(path: Source, where: str | None = None
                      ) -> tuple[ProbabilityResult, Grid | None]:
     """Read ``probability.npz`` (a path, or a run directory's checked bytes with ``where``
@@ -67,14 +82,7 @@ def load_probability(path: Source, where: str | None = None
     if isinstance(n, bool) or not isinstance(n, int) or n < 0:
         raise SpecError(where, f"meta n_cells {n!r} is not a cell count",
                         "give a file written by satsynth")
-    v = typed_array(arch, "v_lower", where, "f", (n,))
-    c = typed_array(arch, "controller", where, "i", (n,))
-    if v.dtype != np.float64 or c.dtype != np.int32:
-        raise SpecError(where, "v_lower / controller are not float64 / int32",
-                        "give a file written by satsynth")
-    if not (np.isfinite(v).all() and (v >= 0).all() and (v <= 1).all()):
-        raise SpecError(where, "v_lower is not a probability in every cell",
-                        "give a file written by satsynth")
+    v, c = _values_and_inputs(arch, "v_lower", "controller", (n,), where, "cell")
     if (c < -1).any() or ((c >= 0) & (v <= 0)).any():
         raise SpecError(where, "the controller has an input where V = 0 or a negative index",
                         "give a file written by satsynth")
@@ -84,14 +92,8 @@ def load_probability(path: Source, where: str | None = None
         if isinstance(Q, bool) or not isinstance(Q, int) or Q < 1:
             raise SpecError(where, f"meta automaton_states {Q!r} is not a state count",
                             "give a file written by satsynth")
-        vp = typed_array(arch, "v_product", where, "f", (Q, n))
-        cp = typed_array(arch, "controller_product", where, "i", (Q, n))
-        if vp.dtype != np.float64 or cp.dtype != np.int32:
-            raise SpecError(where, "v_product / controller_product are not float64 / int32",
-                            "give a file written by satsynth")
-        if not (np.isfinite(vp).all() and (vp >= 0).all() and (vp <= 1).all()):
-            raise SpecError(where, "v_product is not a probability in every product state",
-                            "give a file written by satsynth")
+        vp, cp = _values_and_inputs(arch, "v_product", "controller_product", (Q, n), where,
+                                    "product state")
         if (cp < -1).any() or ((cp >= 0) & (vp <= 0)).any() or ((cp >= 0) & (vp >= 1)).any():
             raise SpecError(where, "controller_product has an input where V is 0 or 1, or a "
                             "negative index", "give a file written by satsynth")
