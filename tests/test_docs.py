@@ -88,7 +88,10 @@ def test_terminal_sessions_print_what_the_docs_say(path, k, tmp_path_factory, mo
     monkeypatch.chdir(ROOT)
     tmp_path = _TMP.setdefault(path, tmp_path_factory.mktemp(path.stem))
     checker = doctest.OutputChecker()
-    for cmd, body, expect in sessions(path.read_text())[k]:
+    steps = sessions(path.read_text())[k]
+    if any("--storm" in cmd for cmd, _, _ in steps):   # the optional extra (README: storm)
+        pytest.importorskip("stormpy", reason="a session of check --storm needs satsynth[storm]")
+    for cmd, body, expect in steps:
         sub = (lambda s: s.replace("/tmp/", f"{tmp_path}/"))
         got = run_step(sub(cmd), sub(body))
         want = sub(expect)
