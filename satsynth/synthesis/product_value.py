@@ -121,11 +121,7 @@ def product_reach_probability(a: Abstraction, aut: ParityAutomaton, masks: np.nd
             imdp, mq = imdps[q], ids[q]
             if not len(mq):
                 continue
-            ve = w[q][imdp.succ]
-            lam = imdp.lam_sort(ve) if method == "sort" else imdp.lam_bucket(ve, w[q])
-            vals = imdp.values(ve, lam).reshape(len(mq), U)
-            best = vals.max(axis=1)
-            arg = vals.argmax(axis=1).astype(np.int32)
+            best, arg = imdp.best(w[q], method, U)
             cur = v_full[q, mq]
             up = best > cur
             if up.any():

@@ -226,6 +226,14 @@ class _Imdp:
             crit[ok] = order[j[ok]]
         return self._lam(ve, crit)
 
+    def best(self, v: np.ndarray, method: str, n_inputs: int) -> tuple[np.ndarray, np.ndarray]:
+        """One robust Bellman step (SPEC §9) from the values ``v`` of the compact cells: per
+        source the best input's sound lower bound and its lowest-index maximiser."""
+        ve = v[self.succ]
+        lam = self.lam_sort(ve) if method == "sort" else self.lam_bucket(ve, v)
+        w = self.values(ve, lam).reshape(-1, n_inputs)
+        return w.max(axis=1), w.argmax(axis=1).astype(np.int32)
+
     @staticmethod
     def _lam(ve, crit):
         lam = np.where(crit == -1, 0.0, 1.0)
@@ -317,11 +325,7 @@ def reach_probability(a: Abstraction, w_under: np.ndarray, l_over: np.ndarray,
     sigma = np.full(n_mid, NO_INPUT, dtype=np.int32)
     residual, it = 0.0, 0
     for it in range(1, max_iterations + 1):
-        ve = v[imdp.succ]
-        lam = imdp.lam_sort(ve) if method == "sort" else imdp.lam_bucket(ve, v)
-        w = imdp.values(ve, lam).reshape(n_mid, U)
-        best = w.max(axis=1)
-        arg = w.argmax(axis=1).astype(np.int32)       # the lowest-index maximiser
+        best, arg = imdp.best(v, method, U)
         up = best > v
         residual = float((best[up] - v[up]).max()) if up.any() else 0.0
         v[up] = best[up]
