@@ -22,7 +22,7 @@ from ..verify.reach import check_options
 from .check_product import METHODS, cmd_check_product, report, same_grid, same_inputs
 from .storm import cmd_check_storm
 from ..verify.runners import check_scheduler
-from .common import (add_eta_arg, add_face_args, add_memory_arg, check_memory, double_option,
+from .common import (add_eta_arg, add_face_args, add_memory_arg, add_proof_args, check_memory,
                      face_decider, load_spec)
 
 
@@ -200,16 +200,7 @@ def register(sub) -> None:
     p.add_argument("--no-z3", action="store_true", help="check the abstraction only (no proofs)")
     add_face_args(p)
     add_memory_arg(p)
-    p.add_argument("--timeout", type=double_option("--timeout"), default=10.0, help="z3 seconds per query (default 10)")
-    p.add_argument("--no-dask", dest="dask", action="store_false",
-                   help="run the z3 proofs in the process pool (--jobs) instead of Dask")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler "
-                   "(default: a LocalCluster, one worker per core)")
-    p.add_argument("--jobs", type=int, default=0, help="workers / processes (default 0: all "
-                   "cores; 1 runs inline)")
-    p.add_argument("--batch", type=int, default=0, help="z3 tasks per Dask task (default: "
-                   "chosen so the per-task overhead stays small)")
-    p.add_argument("--checkpoint", metavar="FILE", help="append proof results here and resume "
-                   "from them (default with --run: DIR/check-checkpoint.jsonl)")
+    add_proof_args(p, "z3 tasks", "append proof results here and resume from them "
+                   "(default with --run: DIR/check-checkpoint.jsonl)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_check)

@@ -344,6 +344,23 @@ def add_memory_arg(p) -> None:
                    "(default: the memory available); a run estimated to need more is refused "
                    "before it starts")
 
+def add_proof_args(p, unit: str, checkpoint_help: str) -> None:
+    """The z3 proof options of ``check`` and ``verify-reach`` (docs/checking.md, "Scaling
+    out"): ``--timeout``, ``--jobs``, ``--no-dask``, ``--scheduler``, ``--batch`` (``unit``:
+    what one Dask task holds) and ``--checkpoint``."""
+    p.add_argument("--timeout", type=double_option("--timeout"), default=10.0,
+                   help="z3 seconds per query (default 10)")
+    p.add_argument("--jobs", type=int, default=0, help="Dask workers or processes (default 0: "
+                   "all cores; 1 runs inline)")
+    p.add_argument("--no-dask", dest="dask", action="store_false",
+                   help="run the z3 proofs in the process pool (--jobs) instead of a Dask "
+                   "LocalCluster")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler "
+                   "(default: a LocalCluster, one worker per core; docs/checking.md, "
+                   "'Scaling out')")
+    p.add_argument("--batch", type=int, default=0, help=f"{unit} per Dask task (default: "
+                   "chosen so the per-task overhead stays small)")
+    p.add_argument("--checkpoint", metavar="FILE", help=checkpoint_help)
 
 
 def add_face_args(p) -> None:

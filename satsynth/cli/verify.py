@@ -13,8 +13,8 @@ from ..verify.reach import Report, check_options, verify
 from ..verify.runners import check_scheduler, make_runner
 from ..verify.checkpoint import check_path as check_checkpoint
 from .paths import check_output_file
-from .common import (add_json_arg, add_spec_args, double_option, load_spec, print_json,
-                     progress_of, table_stream)
+from .common import (add_json_arg, add_proof_args, add_spec_args, load_spec,
+                     print_json, progress_of, table_stream)
 
 
 def _parse_mutation(text: str, names) -> tuple[int, str]:
@@ -115,17 +115,8 @@ def register(subparsers) -> None:
     g.add_argument("--all", action="store_true", help="check every box (the default)")
     g.add_argument("--sample", type=int, metavar="K", help="check a seeded sample of K boxes")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    p.add_argument("--timeout", type=double_option("--timeout"), default=10.0, help="z3 seconds per query (default 10)")
-    p.add_argument("--jobs", type=int, default=0, help="Dask workers or processes (default 0: "
-                   "all cores; 1 runs inline)")
-    p.add_argument("--no-dask", dest="dask", action="store_false",
-                   help="run the proofs in the process pool instead of a Dask LocalCluster")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler "
-                   "(docs/checking.md, 'Scaling out')")
-    p.add_argument("--batch", type=int, default=0, help="boxes per Dask task (default: chosen "
-                   "so the per-task overhead stays small)")
-    p.add_argument("--checkpoint", metavar="FILE", help="append results here and resume from "
-                   "them: an interrupted run continues where it stopped")
+    add_proof_args(p, "boxes", "append results here and resume from them: an "
+                   "interrupted run continues where it stopped")
     p.add_argument("--mutate", metavar="DIM:SIDE", help="mutation check: shrink that face of "
                    "every checked box just inside f's sampled range and require a refutation "
                    "with a counterexample for each (exit 0 iff all are refuted)")
