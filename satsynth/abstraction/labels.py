@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import SpecError
 from ..model.grid import Grid
+from ..model.partition import Partition
 
 #: a closed box ``(lo, hi)`` with exact bounds
 LabelBox = tuple[tuple[Fraction, ...], tuple[Fraction, ...]]
@@ -119,13 +120,18 @@ class Labels:
         return out
 
 
-def labels_of_spec(abstraction, label_map: Mapping[str, Sequence]) -> Labels:
+def labels_of_spec(abstraction, label_map: Mapping[str, Sequence],
+                   partition: Partition | None = None) -> Labels:
     """``Labels(x)`` of every cell of ``abstraction`` for an ω-regular spec's ``label_map``
     (:meth:`~satsynth.model.system.OmegaSpec.label_map`; SPEC §11 "Labels"): exact from the
-    boxes on a grid, the named cells of a finite abstraction. The one place both the product
-    run and ``satsynth check`` (which must not import the fixpoint code) compute it."""
+    boxes on a grid or on a dyadic ``partition``'s cells (:func:`partition_labels`; the
+    abstraction of a refined run has no grid), the named cells of a finite abstraction. The one
+    place both the product run and ``satsynth check`` (which must not import the fixpoint code)
+    compute it."""
     a = abstraction
     props = dict(label_map)
+    if partition is not None:
+        return partition_labels(partition, a.valid, props)
     if a.grid is not None:
         return Labels.from_boxes(a.grid, a.valid, props)
     names = list(a.cell_names or [])
@@ -140,6 +146,27 @@ def labels_of_spec(abstraction, label_map: Mapping[str, Sequence]) -> Labels:
             m[index[c]] = True
         holds[p] = m
     return Labels.from_cells(a.valid, holds)
+
+
+def partition_labels(partition: Partition, valid: np.ndarray,
+                     props: Mapping[str, Sequence[LabelBox]]) -> Labels:
+    """``Labels(J)`` of every cell J of a dyadic partition (issue 21; SPEC §11 "Labels" applied
+    to each partition cell's own closed box, exactly as to a uniform cell). J is the union of
+    its fine cells (the finest grid's, :meth:`~satsynth.model.partition.Partition.owner`), so
+    ``cl(J)`` is the union of their closures: ``cl(J)`` meets P iff some fine closure does, and
+    ``cl(J) ⊄ P`` iff some fine closure is not inside P. Both masks are therefore the fine
+    grid's (:meth:`Labels.from_boxes`, periodic seams included) reduced per cell by "any", as
+    B̄ is (:func:`~satsynth.abstraction.refine.partition_abstraction`). ``valid``: the
+    partition's state cells (removed cells carry no label)."""
+    valid = np.asarray(valid, dtype=bool)
+    fine = partition.grid()
+    lab = Labels.from_boxes(fine, np.ones(fine.size, dtype=bool), props)
+    own, N = partition.owner(), partition.size
+
+    def anywhere(m: np.ndarray) -> np.ndarray:
+        return (np.bincount(own, weights=m, minlength=N) > 0) & valid
+    return Labels(N, valid, {p: anywhere(m) for p, m in lab.may_true.items()},
+                  {p: anywhere(m) for p, m in lab.may_false.items()})
 
 
 def _union_masks(grid: Grid, boxes: list[LabelBox], p: str) -> tuple[np.ndarray, np.ndarray]:
@@ -185,4 +212,4 @@ def _covered(grid: Grid, x: int, boxes: list[LabelBox]) -> bool:
     return True
 
 
-__all__ = ["LabelBox", "Labels", "labels_of_spec"]
+__all__ = ["LabelBox", "Labels", "labels_of_spec", "partition_labels"]

@@ -14,6 +14,7 @@ from ..formats.refined import save_refined
 from ..synthesis import pipeline, resources
 from ..synthesis.refine import check_refine_options, refine_run
 from ..synthesis.refine_probability import refined_step_two
+from ..synthesis.refine_product import refine_product_run
 from ..verify.reach import verify_before_run
 from ..verify.tighten import tightened_phi
 from ..synthesis.value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS
@@ -67,6 +68,9 @@ def _refine_run(args, spec, out) -> int:
     check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims, limit,
                          (args.backend,), args.refine_max_cells)
     if args.probability:       # bad step-two options before any work
+        if spec.omega is not None:
+            raise SpecError("--probability", "step two on a refined product run ([spec] with "
+                            "--refine) is not built yet", "drop --probability or --refine")
         check_vi_options(args.tolerance, args.max_iterations, args.vi_method)
     prog = progress_of(args)
     out_stream = table_stream(args)
@@ -76,9 +80,10 @@ def _refine_run(args, spec, out) -> int:
         if not args.quiet:
             print(r.line(), file=out_stream, flush=True)
 
-    rr = refine_run(spec, args.refine, args.backend, args.refine_band, args.refine_until,
-                    dims, face_decider=face_decider(spec, args), on_round=line, progress=bar,
-                    memory_limit=limit, max_cells=args.refine_max_cells)
+    loop = refine_run if spec.omega is None else refine_product_run    # SPEC §4 or §11
+    rr = loop(spec, args.refine, args.backend, args.refine_band, args.refine_until,
+              dims, face_decider=face_decider(spec, args), on_round=line, progress=bar,
+              memory_limit=limit, max_cells=args.refine_max_cells)
     if args.probability:      # step two on the partition (SPEC §9 per cell)
         refined_step_two(rr, args.tolerance, args.max_iterations, args.vi_method,
                          face_decider(spec, args))

@@ -13,9 +13,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..model.geometry import Geometry
+from .automaton_file import NAME as AUTOMATON
+from .certificate import FILE_NAME as CERTIFICATE
 from .runs import save_run
 
-#: the files a refined run's directory holds (besides manifest.json)
+#: the files a refined run's directory holds (besides manifest.json; a product run, SPEC §11,
+#: has automaton.hoa instead of certificate.npz)
 FILES = ("summary.json", "sets.npz", "controller.npz", "certificate.npz", "geometry.json")
 
 
@@ -27,4 +30,6 @@ def save_refined(run, out: Path, force: bool = False, field_: str | None = None)
     result.controller.grid = p.base
     result.geometry = Geometry.of_system(result.system)
     save_run(result, out, force=force, field_=field_, partition=p, summary=run.summary())
-    return ["manifest.json", *FILES] + (["probability.npz"] if result.probability else [])
+    files = [f for f in FILES if f != CERTIFICATE or result.certificate is not None]
+    return (["manifest.json", *files] + ([AUTOMATON] if result.automaton is not None else [])
+            + (["probability.npz"] if result.probability else []))

@@ -184,10 +184,11 @@ def build_abstraction(spec: System | Abstraction, progress=None,
 
 def synthesize_omega(abstraction: Abstraction, omega, backend: str = "explicit",
                      warm_start: bool = True, name: str = "system",
-                     backend_options: dict | None = None) -> RunResult:
+                     backend_options: dict | None = None, labels=None) -> RunResult:
     """Every set of SPEC §11 and the controller with memory on one backend, as a
-    :class:`RunResult` (``omega``: the spec's :class:`~satsynth.model.system.OmegaSpec`)."""
-    p = synthesize_product(abstraction, omega, backend, warm_start, backend_options)
+    :class:`RunResult` (``omega``: the spec's :class:`~satsynth.model.system.OmegaSpec`;
+    ``labels`` as :func:`~.product_run.synthesize_product`'s)."""
+    p = synthesize_product(abstraction, omega, backend, warm_start, backend_options, labels)
     geo = Geometry.of_cells(name, abstraction.grid, abstraction.valid, abstraction.inputs,
                             abstraction.cell_names)
     return RunResult(name, backend, abstraction, p.sets, p.controller, p.times, p.stats,

@@ -69,9 +69,11 @@ class ProductParts:
 
 
 def synthesize_product(abstraction: Abstraction, omega: OmegaSpec, backend: str = "explicit",
-                       warm_start: bool = True,
-                       backend_options: dict | None = None) -> ProductParts:
-    """Every set of SPEC §11 and the controller with memory on one backend (module doc)."""
+                       warm_start: bool = True, backend_options: dict | None = None,
+                       labels: Labels | None = None) -> ProductParts:
+    """Every set of SPEC §11 and the controller with memory on one backend (module doc);
+    ``labels``: the cells' ``Labels(x)`` when the abstraction cannot give them itself (a
+    refined run's partition cells, :func:`~satsynth.abstraction.labels.partition_labels`)."""
     a = abstraction
     aut = omega.automaton
     times: dict[str, float] = {}
@@ -88,7 +90,8 @@ def synthesize_product(abstraction: Abstraction, omega: OmegaSpec, backend: str 
         return r
 
     base = clock("backend_setup", make_backend, backend, a, **(backend_options or {}))
-    labels = clock("labels", labels_of, a, omega)
+    if labels is None:
+        labels = clock("labels", labels_of, a, omega)
     masks = labels.valuation_masks(aut.aps)
     alg = clock("product_setup", ProductAlgebra, base, aut, masks)
     C = priority_classes(alg)

@@ -115,12 +115,28 @@ class RefinedRun:
         return s
 
 
-def _bounds(a, backend: str, backend_options: dict | None) -> tuple[np.ndarray, np.ndarray]:
-    """W̲ and W̄ alone (SPEC §4; W̲ warm-started from W̄), as masks."""
-    alg = make_backend(backend, a, **(backend_options or {}))
-    wo = fp.w_over(alg, alg.from_mask(a.b_over))
-    wu = fp.w_under(alg, alg.from_mask(a.b_under), start=wo.set)
-    return alg.to_mask(wu.set).copy(), alg.to_mask(wo.set).copy()
+@dataclass
+class Solver:
+    """What the loop solves on each round's abstraction: the Büchi run of SPEC §4 here; a spec
+    with an automaton (SPEC §11) has its own (:class:`~.refine_product.ProductSolver`)."""
+
+    system: System
+    backend: str = "explicit"
+    backend_options: dict | None = None
+
+    def bounds(self, a, partition: Partition) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A round between: the cell masks W̲ and W̄ alone (W̲ warm-started from W̄) and the
+        undecided cells the loop splits, here ``W̄ ∖ W̲``."""
+        alg = make_backend(self.backend, a, **(self.backend_options or {}))
+        wo = fp.w_over(alg, alg.from_mask(a.b_over))
+        wu = fp.w_under(alg, alg.from_mask(a.b_under), start=wo.set)
+        wu_m, wo_m = alg.to_mask(wu.set).copy(), alg.to_mask(wo.set).copy()
+        return wu_m, wo_m, wo_m & ~wu_m
+
+    def whole(self, a, partition: Partition) -> RunResult:
+        """The last round: every set, the controller, the certificate."""
+        return synthesize(a, self.backend, True, name=self.system.name, extras=False,
+                          backend_options=self.backend_options, tight=False)
 
 
 def check_refine_options(system: System, rounds: int, band: int, until: float | None,
@@ -129,8 +145,7 @@ def check_refine_options(system: System, rounds: int, band: int, until: float | 
                          max_cells: int | None = None) -> tuple[bool, ...]:
     """Refuse bad refinement options before any work (exit 2): negative counts, more rounds
     than levels a partition holds, a ``dims`` list that names no dimension, a missing one or
-    one twice, a cell cap below the base grid, a spec the loop cannot take (an automaton), and
-    a finest grid whose memory estimate exceeds ``memory_limit`` (the worst case: every cell
+    one twice, a cell cap below the base grid, and a finest grid whose memory estimate exceeds ``memory_limit`` (the worst case: every cell
     split every round). Returns the dimension mask."""
     if rounds < 0:
         raise SpecError("--refine", f"{rounds} is negative", "give a number of rounds ≥ 0")
@@ -146,9 +161,6 @@ def check_refine_options(system: System, rounds: int, band: int, until: float | 
     if until is not None and not until >= 0:
         raise SpecError("--refine-until", f"{until} is not a percentage ≥ 0",
                         "give e.g. 0.5 (percentage points of the ratio)")
-    if system.omega is not None:
-        raise SpecError("--refine", "refinement of a spec with [spec] (an automaton) is not "
-                        "built yet", "drop --refine")
     mask = parse_dims(dims, system.state_names)
     if memory_limit is not None:
         r = int(sum(mask))
@@ -190,14 +202,21 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
                face_decider: FaceDecider | None = None, backend_options: dict | None = None,
                on_round: Callable[[Round], None] | None = None,
                progress: Callable[[int, int], None] | None = None,
-               memory_limit: int | None = None, max_cells: int | None = None) -> RefinedRun:
+               memory_limit: int | None = None, max_cells: int | None = None,
+               solver: Solver | None = None) -> RefinedRun:
     """Solve, split ``W̄ ∖ W̲`` (and ``band`` layers of neighbours), re-solve — ``rounds``
     times, or until the volume ratio gains less than ``until`` percentage points, or until the
     next split would exceed ``max_cells`` or the memory budget (``memory_limit``, else the
     memory available; :func:`split_stop`) — then the last round is solved whole and
     :attr:`RefinedRun.stopped` says why it stopped early (the module docstring).
     ``on_round`` gets each :class:`Round`, ``progress(done, rounds + 1)`` the loop's
-    progress."""
+    progress; ``solver`` what is solved per round (:class:`Solver`, the Büchi run, by
+    default; a spec with ``[spec]`` needs :func:`~.refine_product.refine_product_run`)."""
+    if solver is None:
+        if system.omega is not None:
+            raise SpecError("spec", "has [spec] (an automaton): the Büchi loop would ignore it",
+                            "use satsynth.synthesis.refine_product.refine_product_run")
+        solver = Solver(system, backend, backend_options)
     mask = check_refine_options(system, rounds, band, until, dims, memory_limit, (backend,),
                                 max_cells)
     budget = memory_limit if memory_limit is not None else available_memory()
@@ -213,11 +232,10 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
         a = partition_abstraction(system, part, cache)
         a.info["name"] = system.name
         if r == rounds:      # the last round: every set, the controller, the certificate
-            result = synthesize(a, backend, True, name=system.name, extras=False,
-                                backend_options=backend_options, tight=False)
+            result = solver.whole(a, part)
             wu, wo = result.sets["w_under"], result.sets["w_over"]
         else:                # a round between: W̄ and W̲ decide what is split
-            wu, wo = _bounds(a, backend, backend_options)
+            wu, wo, undecided = solver.bounds(a, part)
         vol = part.volumes() * base_vol
         rd = Round(r, part.counts(), float(vol[wu].sum()), float(vol[wo].sum()),
                    cache.computed - before, time.process_time() - c,
@@ -229,7 +247,6 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
             progress(r + 1, rounds + 1)
         if r == rounds:
             break
-        undecided = wo & ~wu
         split = part.neighbours(undecided, band) & a.valid
         stop = not split.any()
         if until is not None and r > 0:
@@ -239,8 +256,7 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
             stopped = split_stop(part, split, len(system.inputs), (backend,), max_cells, budget)
             stop = stopped is not None
         if stop:     # this round is the last: solve it whole
-            result = synthesize(a, backend, True, name=system.name, extras=False,
-                                backend_options=backend_options, tight=False)
+            result = solver.whole(a, part)
             break
         part, _ = part.split(split)
         del a, split, undecided      # this round's abstraction and backend (held in reference
