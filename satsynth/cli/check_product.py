@@ -111,7 +111,8 @@ def _product_claim(args, spec) -> tuple[System | None, ProductClaim, ValueClaim 
     ``--probability`` run) of ``--run`` or ``--controller`` for a product spec."""
     system = spec if isinstance(spec, System) else None
     if args.run:
-        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
+        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run",
+                                refined=True)      # a refined run: per partition cell
         system = run.system if system is not None else None
         aut = run.automaton(against_spec=False)   # a resealed one: refuted below, by name
         if aut is None:
@@ -132,7 +133,8 @@ def _product_claim(args, spec) -> tuple[System | None, ProductClaim, ValueClaim 
                 value = ValueClaim(p.v_product, p.table_product,
                                    np.asarray(ps["w_under_product"], bool), v_start=p.v_lower)
         return system, ProductClaim(np.asarray(c.input_product), ps["w_under_product"],
-                                    run.sets()["w_under"], np.asarray(c.table), aut), value
+                                    run.sets()["w_under"], np.asarray(c.table), aut,
+                                    run.partition()), value
     if not args.controller:
         raise SpecError("--certificate" if args.certificate else "--scots", "a product spec "
                         "(SPEC §11) is checked from its run or its controller",
@@ -147,7 +149,7 @@ def _product_claim(args, spec) -> tuple[System | None, ProductClaim, ValueClaim 
     if c.input_product is None:
         raise SpecError(str(args.controller), "has no input_product: not a product controller",
                         "give the controller.npz of a product run of this spec (SPEC §11)")
-    return system, ProductClaim(np.asarray(c.input_product)), None
+    return system, ProductClaim(np.asarray(c.input_product), partition=c.partition), None
 
 
 def _finite_buchi(args, spec) -> tuple[np.ndarray, np.ndarray]:

@@ -42,7 +42,8 @@ from .prove import DEFAULT_TIMEOUT, MAX_SPLIT_DEPTH, QueryResult, Status
 from .reach import VerifyTask
 
 
-def _cell_info(p: Partition, cell: int) -> dict:
+def partition_cell_info(p: Partition, cell: int) -> dict:
+    """A partition cell for a report: its id, level, index on its level's grid and centre."""
     lo, hi = p.box(cell)
     return {"cell": int(cell), "level": int(p.level[cell]),
             "index": [int(v) for v in p.index[cell]],
@@ -51,7 +52,7 @@ def _cell_info(p: Partition, cell: int) -> dict:
 
 def _failure(system: System, p: Partition, cell: int, u: int | None, succ: int | None,
              reason: str) -> dict:
-    return failure_dict(lambda c: _cell_info(p, c), system.inputs, cell, u, succ, reason)
+    return failure_dict(lambda c: partition_cell_info(p, c), system.inputs, cell, u, succ, reason)
 
 
 def _fine_ids(fine, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -256,4 +257,4 @@ def check_refined(system: System, partition: Partition, w_under: np.ndarray,
                        ranks_kind, stats)
 
 
-__all__ = ["check_refined", "prove_partition_boxes"]
+__all__ = ["check_refined", "partition_cell_info", "prove_partition_boxes"]

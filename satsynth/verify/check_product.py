@@ -31,13 +31,16 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..abstraction.core import Abstraction, abstract
+from ..abstraction.refine import LevelCache, partition_abstraction
 from ..abstraction.labels import labels_of_spec
 from ..errors import SpecError
 from ..model.automata.parity import ParityAutomaton, same_automaton
+from ..model.partition import Partition
 from ..model.system import System
 from ..synthesis.explicit_product import first_states, resolution_table
 from .check import (FAILS, HOLDS, NOT_CERTIFIED, SKIPPED, CheckReport, Runner, Verdict,
                     claim_arrays, inline_runner, prove_boxes, value_pairs, value_rows)
+from .check_partition import partition_cell_info, prove_partition_boxes
 from .check_value import ValueClaim
 from .end_components import (CONDITIONS as EC_CONDITIONS, SINK, ProductVerdict, buchi_automaton,
                              check_buchi_by_end_components, check_product_controller)
@@ -56,14 +59,19 @@ class ProductClaim:
     w_under: np.ndarray | None = None
     table: np.ndarray | None = None
     automaton: ParityAutomaton | None = None
+    partition: Partition | None = None     # the cells of a refined run (issue 21), else None
 
 
-def state_info(a: Abstraction, automaton: ParityAutomaton, x: int, q: int | None) -> dict:
-    """A product state for a report: the cell (id; grid index, centre and box, or the finite
-    cell's name) and the automaton state (index and name)."""
+def state_info(a: Abstraction, automaton: ParityAutomaton, x: int, q: int | None,
+               partition: Partition | None = None) -> dict:
+    """A product state for a report: the cell (id; grid index, centre and box, a partition
+    cell's level, index and centre, or the finite cell's name) and the automaton state (index
+    and name)."""
     out: dict[str, Any] = {"cell": int(x)}
     g = a.grid
-    if g is not None:
+    if partition is not None:
+        out.update(partition_cell_info(partition, x))
+    elif g is not None:
         ids = np.array([x])
         out["index"] = [int(v) for v in g.unflat(ids)[0]]
         out["centre"] = [round(float(v), 12) for v in g.cell_center(ids)[0]]
@@ -77,11 +85,12 @@ def state_info(a: Abstraction, automaton: ParityAutomaton, x: int, q: int | None
     return out
 
 
-def _state_text(a: Abstraction, automaton: ParityAutomaton, s: tuple[int, int]) -> str:
+def _state_text(a: Abstraction, automaton: ParityAutomaton, s: tuple[int, int],
+                part: Partition | None = None) -> str:
     x, q = s
     if x == SINK:
         return "φ (the sink)"
-    i = state_info(a, automaton, x, q)
+    i = state_info(a, automaton, x, q, part)
     where = f"centre {i['centre']}" if "centre" in i else i.get("name", "")
     return f"(cell {x}{' ' + where if where else ''}, q {i.get('automaton_state_name', q)})"
 
@@ -96,7 +105,7 @@ def _input_fields(a: Abstraction, u: int | None) -> dict:
 
 
 def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
-             inp: np.ndarray) -> list[Verdict]:
+             inp: np.ndarray, part: Partition | None = None) -> list[Verdict]:
     """The verdicts ``domain``, ``closure``, ``end component`` of one ProductVerdict
     (``inp[q, x]``: the controller checked, for the failing state's input)."""
     counts = pv.counts
@@ -120,17 +129,17 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
         if pv.condition == cond:
             reached = False
             x, q = pv.state or (0, 0)
-            fl = state_info(a, automaton, x, q)
+            fl = state_info(a, automaton, x, q, part)
             fl["condition"] = cond
             fl.update(_input_fields(a, int(inp[q, x])))
             fl["reason"] = pv.reason.partition(": ")[2] or pv.reason
             fl["successor"] = None if pv.successor is None else _state_text(a, automaton,
-                                                                           pv.successor)
+                                                                           pv.successor, part)
             if cond == "end component":
                 fl["ec_priority"] = pv.ec_priority
-                fl["end_component"] = [state_info(a, automaton, x2, q2)
+                fl["end_component"] = [state_info(a, automaton, x2, q2, part)
                                        for x2, q2 in pv.end_component]
-                fl["path"] = [state_info(a, automaton, x2, q2) for x2, q2 in pv.path]
+                fl["path"] = [state_info(a, automaton, x2, q2, part) for x2, q2 in pv.path]
                 fl["losing"] = pv.losing
                 v.count = pv.losing
                 v.detail += f"; {pv.losing} claimed state(s) lose"
@@ -145,6 +154,7 @@ def _ec_rows(a: Abstraction, automaton: ParityAutomaton, pv: ProductVerdict,
 
 def _cells_row(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
                claim: ProductClaim, claimed: np.ndarray) -> Verdict:
+    part = claim.partition
     """The cell-level claim against the product claim (SPEC §11 "Cells")."""
     w = np.asarray(claim.w_under, dtype=bool)
     N = a.n_cells
@@ -162,7 +172,7 @@ def _cells_row(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
         vs = [int(t) for t in np.flatnonzero(masks[:, x])]
         q = next((int(start[t]) for t in vs if not claimed[start[t], x]), None)
         v.status, v.count = FAILS, len(bad)
-        v.failure = {**state_info(a, automaton, x, q), "condition": "cells",
+        v.failure = {**state_info(a, automaton, x, q, part), "condition": "cells",
                      "reason": "the cell is in sets.npz's W_under but its start state is not "
                      "in W_under_product"}
         v.detail += f"; {len(bad)} failing cell(s)"
@@ -177,7 +187,7 @@ def _cells_row(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
         if len(diff):
             x = int(diff[0])
             v.status, v.count = FAILS, len(diff)
-            v.failure = {**state_info(a, automaton, x, int(q0[x])), "condition": "cells",
+            v.failure = {**state_info(a, automaton, x, int(q0[x]), part), "condition": "cells",
                          "input": int(t[x]), "reason": f"controller.npz's table gives input "
                          f"{int(t[x])}, input_product {int(want[ids == x][0])} at the start "
                          "state"}
@@ -187,12 +197,17 @@ def _cells_row(a: Abstraction, automaton: ParityAutomaton, masks: np.ndarray,
 
 def _tail(system: System | None, a: Abstraction, pairs: np.ndarray, n_claimed: int, *, z3: bool,
           timeout: float, runner: Runner | None, progress, allow_empty: bool,
-          stats: dict) -> list[Verdict]:
-    """The ``boxes`` and ``claim`` verdicts."""
+          stats: dict, partition: Partition | None = None,
+          cache: LevelCache | None = None) -> list[Verdict]:
+    """The ``boxes`` and ``claim`` verdicts (a refined run's boxes per partition cell, on its
+    own box: :func:`~.check_partition.prove_partition_boxes`)."""
     rows = []
     if system is None:
         rows.append(Verdict("boxes", SKIPPED, "a finite abstraction: its relations are the spec, "
                             "nothing to prove by z3"))
+    elif z3 and partition is not None and cache is not None:
+        rows.append(prove_partition_boxes(system, partition, a, cache, pairs, timeout,
+                                          runner or inline_runner, progress, stats))
     elif z3:
         rows.append(prove_boxes(system, a, pairs, timeout, runner or inline_runner, progress,
                                 stats))
@@ -207,12 +222,23 @@ def _tail(system: System | None, a: Abstraction, pairs: np.ndarray, n_claimed: i
 
 
 def _abstraction(system: System | None, abstraction: Abstraction | None, face_decider,
-                 stats: dict) -> Abstraction:
+                 stats: dict, partition: Partition | None = None,
+                 cache: LevelCache | None = None) -> Abstraction:
+    """The abstraction rebuilt from the spec (SPEC §3): of the grid, or of a refined run's
+    ``partition`` (per partition cell, :func:`~satsynth.abstraction.refine.partition_abstraction`
+    with ``cache``, whose Φ the proofs reuse); never read from the run."""
     t0 = time.perf_counter()
     if abstraction is None:
         if system is None:
             raise SpecError("spec", "nothing to check against", "give a spec")
-        abstraction = abstract(system, face_decider=face_decider)
+        if partition is not None:
+            if system.grid != partition.base:
+                raise SpecError("spec", "the partition's base grid is not the spec's grid",
+                                "check the run with the spec (and --eta) it was made for")
+            abstraction = partition_abstraction(system, partition, cache)
+            stats["partition"] = {str(k): v for k, v in partition.counts().items()}
+        else:
+            abstraction = abstract(system, face_decider=face_decider)
     stats["abstraction_seconds"] = round(time.perf_counter() - t0, 3)
     return abstraction
 
@@ -235,9 +261,11 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     V rows (:func:`~.check.value_rows`) and its pairs to the z3 proofs."""
     stats: dict[str, Any] = {}
     t_all = time.perf_counter()
-    a = _abstraction(system, abstraction, face_decider, stats)
+    part = claim.partition
+    cache = None if system is None else LevelCache(system, face_decider=face_decider)
+    a = _abstraction(system, abstraction, face_decider, stats, part, cache)
     N, U, Q = a.n_cells, a.n_inputs, automaton.n_states
-    masks = labels_of_spec(a, label_map).valuation_masks(automaton.aps)
+    masks = labels_of_spec(a, label_map, part).valuation_masks(automaton.aps)
     inp = np.asarray(claim.input_product, dtype=np.int64)
     if inp.shape != (Q, N):
         raise SpecError("controller.npz:input_product", f"has shape {inp.shape}, the spec's "
@@ -266,18 +294,22 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
         rows.append(_cells_row(a, automaton, masks, claim, claimed))
     pv = check_product_controller(a, automaton, masks, inp, claimed)
     stats["end_components"] = {**pv.counts, "seconds": round(pv.seconds, 3)}
-    rows += _ec_rows(a, automaton, pv, inp)
+    rows += _ec_rows(a, automaton, pv, inp, part)
     qs, xs = np.nonzero(claimed & (inp >= 0) & (inp < U) & np.asarray(a.valid, bool)[None, :])
     pairs = np.unique(xs.astype(np.int64) * U + inp[qs, xs])
+    if value is not None and part is not None:
+        raise SpecError("probability.npz", "step two's V of a refined product run is not "
+                        "checked yet", "check the run without its probability.npz")
     if value is not None:
         value.resolution = resolution_table(automaton, masks)
         value.first = first_states(automaton, masks)
         rows += value_rows(a, system.noise_model if system is not None else None, value,
-                           lambda x, q, u, why: {**state_info(a, automaton, x, q),
+                           lambda x, q, u, why: {**state_info(a, automaton, x, q, part),
                                                  **_input_fields(a, u), "reason": why})
         pairs = np.union1d(pairs, value_pairs(a, value))
     rows += _tail(system, a, pairs, int(claimed.sum()), z3=z3, timeout=timeout, runner=runner,
-                  progress=progress, allow_empty=allow_empty, stats=stats)
+                  progress=progress, allow_empty=allow_empty, stats=stats, partition=part,
+                  cache=cache)
     stats["seconds"] = round(time.perf_counter() - t_all, 3)
     return CheckReport(name or (system.name if system is not None else "abstraction"),
                        int(claimed.sum()), len(pairs), rows, "none", stats,
