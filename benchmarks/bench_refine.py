@@ -13,8 +13,10 @@ the region's units and the ratio is theirs, never a cell count's.
 * Van der Pol, base η = 0.02 (goals: ratio ≥ 85 % within 2.5× the uniform time and 2× its
   memory; uniform η = 0.01's ratio within 4×);
 * Dubins, base η = 0.1 (goal: uniform η = 0.05's ratio at ≤ 1/3 of its time);
-* robot with the reach-avoid automaton of the parity issue (``robot-reach-avoid.toml``):
-  printed as refused while ``run --refine`` does not take a ``[spec]`` automaton.
+* robot with the reach-avoid automaton of the parity issue (``robot-reach-avoid.toml``), the
+  product refined per partition cell (:func:`~satsynth.synthesis.refine_product.refine_product_run`);
+  its rows also count the split cells on a label boundary (a cell whose closure meets a
+  proposition's set without lying inside it, on the grid of the cell's level) and elsewhere.
 
 ``--quick`` runs the robot (η = 0.2) instead, for a smoke test.
 """
@@ -35,26 +37,65 @@ SPECS = {"vanderpol": ("0.02", "0.01", 1), "dubins": ("0.1", "0.05", 1),
          "robot-reach-avoid": ("0.1", "0.05", 1), "robot": ("0.2", "0.1", 2)}
 
 
+def label_splits(system, partition) -> dict[int, tuple[int, int, int]]:
+    """Per level l below the finest: (split cells on a label boundary, split cells elsewhere,
+    cells of level l on a label boundary), over the valid level-l cells the run reached (the
+    level-l ancestors of its cells). On a boundary: some proposition may be true and may be
+    false there (SPEC §11 "Labels", on the level-l grid)."""
+    import numpy as np
+    from satsynth.abstraction.labels import Labels
+    p, out = partition, {}
+    props = system.omega.label_map()
+    for lv in range(p.depth):
+        g = p.grid(lv)
+        deep = p.level >= lv
+        shift = (p.level[deep].astype(np.int64) - lv)[:, None] * np.asarray(p.dims, np.int64)
+        anc = g.flat(p.index[deep] >> shift)
+        reached = np.zeros(g.size, dtype=bool)
+        reached[anc] = True
+        split = np.zeros(g.size, dtype=bool)
+        split[anc[p.level[deep] > lv]] = True
+        lab = Labels.from_boxes(g, np.ones(g.size, dtype=bool), props)
+        edge = np.zeros(g.size, dtype=bool)
+        for k in props:
+            edge |= lab.may_true[k] & lab.may_false[k]
+        valid = reached & level_valid(system, p, lv)
+        out[lv] = (int((split & edge).sum()), int((split & ~edge).sum()),
+                   int((valid & edge).sum()))
+    return out
+
+
+def level_valid(system, partition, level):
+    """The state cells of the level-``level`` grid (SPEC §2)."""
+    from satsynth.abstraction.refine import level_system
+    return level_system(system, partition, level).valid_mask()
+
+
 def _child(conn, spec, eta, rounds, band):
     from satsynth.abstraction.finite import load
     from satsynth.errors import SpecError
     from satsynth.synthesis import pipeline
     from satsynth.synthesis.refine import refine_run
+    from satsynth.synthesis.refine_product import refine_product_run
     s = load(ROOT / "examples" / f"{spec}.toml").with_eta([eta])
     c = time.process_time()
+    extra = None
     try:
         if rounds is None:
             r = pipeline.run(s, extras=False)
             v, cells = r.summary()["volume"], {0: s.grid.size}
         else:
-            rr = refine_run(s, rounds, band=band)
+            loop = refine_run if s.omega is None else refine_product_run
+            rr = loop(s, rounds, band=band)
             v, cells = rr.summary()["volume"], rr.partition.counts()
     except SpecError as e:
         conn.send(("refused", str(e)))
         return
     cpu = time.process_time() - c
+    if rounds is not None and s.omega is not None:     # (not timed)
+        extra = label_splits(s, rr.partition)
     conn.send((cpu, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-               v["w_under"], v["w_over"], cells))
+               v["w_under"], v["w_over"], cells, extra))
 
 
 def measure(spec, eta, rounds=None, band=0):
@@ -82,17 +123,24 @@ def table(spec: str, rounds: int, band: int, half: bool) -> None:
     print("| run | cells by level | CPU s | × | peak MB | × | λ(W̲) | λ(W̄) | ratio |")
     print("|---|---|---|---|---|---|---|---|---|")
     ref = rows[0][1]
+    notes = []
     for name, got in rows:
         if got[0] == "refused":
             print(f"| {name} | refused: {got[1]} | | | | | | | |")
             continue
-        cpu, mb, wu, wo, cells = got
+        cpu, mb, wu, wo, cells, extra = got
+        for lv, (on, off, edge) in sorted((extra or {}).items()):
+            notes.append(f"{name}: level {lv}: {on + off:,} cells split, {on:,} on a label "
+                         f"boundary and {off:,} elsewhere; {edge:,} level-{lv} cells lie on a "
+                         f"label boundary")
         lv = " ".join(f"L{k}: {v:,}" for k, v in sorted(cells.items()))
         x_cpu = f"{cpu / ref[0]:.2f}" if ref[0] != "refused" else "—"
         x_mb = f"{mb / ref[1]:.2f}" if ref[0] != "refused" else "—"
         ratio = f"{100 * wu / wo:.2f} %" if wo else "—"
         print(f"| {name} | {lv} | {cpu:.1f} | {x_cpu} | {mb:.0f} | {x_mb} | {wu:.4f} | "
               f"{wo:.4f} | {ratio} |", flush=True)
+    for line in notes:
+        print(line)
 
 
 def main() -> None:

@@ -270,3 +270,17 @@ def test_refined_product_run_options(tmp_path, capsys):
                                   "--probability", "--out", str(tmp_path / "r")])
     one_error(rc, err, "--probability", "refined product run")
     assert not (tmp_path / "r").exists()
+
+
+def test_simulate_a_refined_product_run(refined_dir, capsys):
+    """The controller with memory C(J, q) on the finest grid (each fine cell its partition
+    cell's row): every trajectory from W̲ reaches b and stays clear of c (priority 2)."""
+    rc, out, err = run_cli(capsys, ["simulate", SPEC, "--run", str(refined_dir), "--samples",
+                                    "12", "--steps", "80", "--seed", "3", "--json"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["product"] and doc["priorities"] == [1, 2, 1]
+    assert len(doc["trajectories"]) == 12
+    for t in doc["trajectories"]:
+        assert t["status"] == "ok" and t["max_priority_last_half"] == 2
+        assert t["max_priority_even"] and t["share_in_w_under"] == 1.0

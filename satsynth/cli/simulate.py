@@ -62,7 +62,10 @@ def _controller_for(args, spec: System, prog=None):
             base = g.unflat(np.arange(g.size)) >> part.shift(0)
             refined = {"partition": part, "valid": system.valid_mask()[system.grid.flat(base)],
                        "v_lower": None if pr is None else part.to_fine(pr.v_lower)}
-            return fine, ctrl.on_fine_grid(), sets, recorded, None, refined
+            aut = run.automaton()      # a refined product run (SPEC §11): C(J, q) per fine cell
+            product = None if aut is None else _product(
+                aut, {k: v[:, part.owner()] for k, v in run.product_sets().items()}, pr)
+            return fine, ctrl.on_fine_grid(), sets, recorded, product, refined
         ctrl = run.controller()
         pr = run.probability() if run.has("probability.npz") else None
         if pr is not None:   # outside W̲ the step-two input (SPEC §9)
