@@ -37,11 +37,12 @@ SPECS = {"vanderpol": ("0.02", "0.01", 1), "dubins": ("0.1", "0.05", 1),
          "robot-reach-avoid": ("0.1", "0.05", 1), "robot": ("0.2", "0.1", 2)}
 
 
-def label_splits(system, partition) -> dict[int, tuple[int, int, int]]:
-    """Per level l below the finest: (split cells on a label boundary, split cells elsewhere,
-    cells of level l on a label boundary), over the valid level-l cells the run reached (the
-    level-l ancestors of its cells). On a boundary: some proposition may be true and may be
-    false there (SPEC §11 "Labels", on the level-l grid)."""
+def label_splits(system, partition) -> dict[int, dict]:
+    """Per level l below the finest, over the valid level-l cells the run reached (the level-l
+    ancestors of its cells): how many were split; per proposition p, how many of the cells on
+    p's boundary (p may be true and may be false there: SPEC §11 "Labels" on the level-l grid)
+    there are and how many were split; and how many split cells lie on no boundary, and of
+    those how many share a face or a corner with a boundary cell."""
     import numpy as np
     from satsynth.abstraction.labels import Labels
     p, out = partition, {}
@@ -53,15 +54,23 @@ def label_splits(system, partition) -> dict[int, tuple[int, int, int]]:
         anc = g.flat(p.index[deep] >> shift)
         reached = np.zeros(g.size, dtype=bool)
         reached[anc] = True
+        reached &= level_valid(system, p, lv)
         split = np.zeros(g.size, dtype=bool)
         split[anc[p.level[deep] > lv]] = True
         lab = Labels.from_boxes(g, np.ones(g.size, dtype=bool), props)
-        edge = np.zeros(g.size, dtype=bool)
-        for k in props:
-            edge |= lab.may_true[k] & lab.may_false[k]
-        valid = reached & level_valid(system, p, lv)
-        out[lv] = (int((split & edge).sum()), int((split & ~edge).sum()),
-                   int((valid & edge).sum()))
+        edge = {k: lab.may_true[k] & lab.may_false[k] & reached for k in sorted(props)}
+        anywhere = np.logical_or.reduce(list(edge.values()))
+        near = g.to_grid(anywhere).copy()
+        for d in range(g.dim):           # one layer of neighbours (faces and corners)
+            for sh in (1, -1):
+                moved = np.roll(g.to_grid(near), sh, axis=d)
+                if not g.periodic[d]:
+                    moved[(slice(None),) * d + ((0 if sh == 1 else -1),)] = False
+                near = near | moved
+        off = split & ~anywhere
+        out[lv] = {"split": int(split.sum()),
+                   "edges": {k: (int(e.sum()), int((e & split).sum())) for k, e in edge.items()},
+                   "elsewhere": int(off.sum()), "next_to_edge": int((off & g.from_grid(near)).sum())}
     return out
 
 
@@ -129,10 +138,12 @@ def table(spec: str, rounds: int, band: int, half: bool) -> None:
             print(f"| {name} | refused: {got[1]} | | | | | | | |")
             continue
         cpu, mb, wu, wo, cells, extra = got
-        for lv, (on, off, edge) in sorted((extra or {}).items()):
-            notes.append(f"{name}: level {lv}: {on + off:,} cells split, {on:,} on a label "
-                         f"boundary and {off:,} elsewhere; {edge:,} level-{lv} cells lie on a "
-                         f"label boundary")
+        for lv, d in sorted((extra or {}).items()):
+            edges = "; ".join(f"{e[1]:,} of the {e[0]:,} cells on {k}'s boundary"
+                              for k, e in d["edges"].items())
+            notes.append(f"{name}: level {lv}: {d['split']:,} cells split: {edges}; "
+                         f"{d['elsewhere']:,} on no label boundary, {d['next_to_edge']:,} of "
+                         f"them next to one")
         lv = " ".join(f"L{k}: {v:,}" for k, v in sorted(cells.items()))
         x_cpu = f"{cpu / ref[0]:.2f}" if ref[0] != "refused" else "—"
         x_mb = f"{mb / ref[1]:.2f}" if ref[0] != "refused" else "—"
