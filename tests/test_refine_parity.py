@@ -284,3 +284,20 @@ def test_simulate_a_refined_product_run(refined_dir, capsys):
     for t in doc["trajectories"]:
         assert t["status"] == "ok" and t["max_priority_last_half"] == 2
         assert t["max_priority_even"] and t["share_in_w_under"] == 1.0
+
+
+def test_plot_and_check_controller_of_a_refined_product_run(refined_dir, tmp_path, capsys):
+    for extra in (["--edges"], ["--q", "1"]):
+        png = tmp_path / f"p{len(extra)}.png"
+        rc, _, err = run_cli(capsys, ["plot", SPEC, "--run", str(refined_dir), "--out",
+                                      str(png), *extra])
+        assert rc == 0 and png.stat().st_size > 0, err
+    # the bare controller file: its input_product claimed per partition cell
+    rc, out, err = run_cli(capsys, ["check", SPEC, "--eta", "0.2", "--controller",
+                                    str(refined_dir / "controller.npz"), "--no-z3", "--json"])
+    assert rc == 0, err
+    rep = json.loads(out)
+    run = manifest.open_run(refined_dir, refined=True)
+    w = run.product_sets()["w_under_product"]
+    assert rep["verdict"] == "certified" and rep["product_states_in_w_under"] == int(w.sum())
+    assert rep["stats"]["partition"] == {str(k): v for k, v in run.partition().counts().items()}
