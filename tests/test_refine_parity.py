@@ -301,3 +301,31 @@ def test_plot_and_check_controller_of_a_refined_product_run(refined_dir, tmp_pat
     w = run.product_sets()["w_under_product"]
     assert rep["verdict"] == "certified" and rep["product_states_in_w_under"] == int(w.sum())
     assert rep["stats"]["partition"] == {str(k): v for k, v in run.partition().counts().items()}
+
+
+def test_crosscheck_on_a_refined_product_run(refined_dir, capsys):
+    """explicit and bdd on the run's partition, labels per partition cell: every cell and
+    product set and the controller with memory agree."""
+    rc, out, err = run_cli(capsys, ["crosscheck", SPEC, "--backends", "explicit,bdd", "--run",
+                                    str(refined_dir), "--json"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["verdict"] == "AGREE" and not doc["disagreements"]
+    w = manifest.open_run(refined_dir, refined=True).sets()["w_under"]
+    assert doc["sets"]["explicit"]["w_under"] == doc["sets"]["bdd"]["w_under"] == int(w.sum())
+
+
+def test_sat_agrees_on_a_small_refined_product_run(tmp_path, capsys):
+    """sat joins explicit and bdd on a coarse refined product run (η 0.4, one round: W̲ is
+    empty there, W̄ and L̄ and the product sets are not); on larger partitions its cube covers
+    of the product sets take minutes."""
+    d = tmp_path / "r4"
+    assert run_cli(capsys, ["run", SPEC, "--eta", "0.4", "--refine", "1", "--out", str(d),
+                            "-q"])[0] == 0
+    rc, out, err = run_cli(capsys, ["crosscheck", SPEC, "--run", str(d), "--json"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["verdict"] == "AGREE" and doc["backends"] == ["explicit", "bdd", "sat"]
+    sets = manifest.open_run(d, refined=True).sets()
+    assert doc["sets"]["sat"]["w_over"] == int(sets["w_over"].sum()) > 0
+    assert doc["sets"]["sat"]["l_over"] == int(sets["l_over"].sum()) > 0
