@@ -14,7 +14,8 @@ the region's units and the ratio is theirs, never a cell count's.
   memory; uniform η = 0.01's ratio within 4×);
 * Dubins, base η = 0.1 (goal: uniform η = 0.05's ratio at ≤ 1/3 of its time);
 * robot with the reach-avoid automaton of the parity issue (``robot-reach-avoid.toml``), the
-  product refined per partition cell (:func:`~satsynth.synthesis.refine_product.refine_product_run`);
+  product refined per partition cell
+  (:func:`~satsynth.synthesis.refine_product.refine_product_run`);
   its rows also count the split cells on a label boundary (a cell whose closure meets a
   proposition's set without lying inside it, on the grid of the cell's level) and elsewhere.
 
@@ -70,7 +71,8 @@ def label_splits(system, partition) -> dict[int, dict]:
         off = split & ~anywhere
         out[lv] = {"split": int(split.sum()),
                    "edges": {k: (int(e.sum()), int((e & split).sum())) for k, e in edge.items()},
-                   "elsewhere": int(off.sum()), "next_to_edge": int((off & g.from_grid(near)).sum())}
+                   "elsewhere": int(off.sum()),
+                   "next_to_edge": int((off & g.from_grid(near)).sum())}
     return out
 
 

@@ -7,7 +7,9 @@ partition cells is redone every round, since a successor may have been split), s
 on it with :func:`~.pipeline.synthesize` (any backend: the relations are lists), and measures
 ``λ(W̲)/λ(W̄)`` by **volume**. It then splits every cell of ``W̄ ∖ W̲`` and the valid cells
 within ``band`` layers of them, until ``rounds`` splits were made or a round gains less than
-``until`` percentage points.
+``until`` percentage points. What a round solves is a :class:`Solver`: the Büchi run here; a
+spec with a parity automaton (SPEC §11) solves the product and splits its undecided cells
+(:mod:`.refine_product`).
 
 No warm start across rounds: Φ is natural ∩ centred ∩ mixed-monotone, and the centred form of
 a sub-box is not in general inside the parent's, so the finer abstraction is not provably
@@ -145,8 +147,9 @@ def check_refine_options(system: System, rounds: int, band: int, until: float | 
                          max_cells: int | None = None) -> tuple[bool, ...]:
     """Refuse bad refinement options before any work (exit 2): negative counts, more rounds
     than levels a partition holds, a ``dims`` list that names no dimension, a missing one or
-    one twice, a cell cap below the base grid, and a finest grid whose memory estimate exceeds ``memory_limit`` (the worst case: every cell
-    split every round). Returns the dimension mask."""
+    one twice, a cell cap below the base grid, and a finest grid whose memory estimate exceeds
+    ``memory_limit`` (the worst case: every cell split every round). Returns the dimension
+    mask."""
     if rounds < 0:
         raise SpecError("--refine", f"{rounds} is negative", "give a number of rounds ≥ 0")
     if rounds > MAX_ROUNDS:
