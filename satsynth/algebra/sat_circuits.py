@@ -145,17 +145,20 @@ class Circuits:
             lo_bits = self._bound_fn(b.lo, d, codes, pcare)
             hi_bits = self._bound_fn(b.hi, d, codes, pcare)
             xp = [self.xp_bits[e.offsets[d] + k] for k in range(e.bits[d])]
-            ge_lo = aig.leq(lo_bits, xp)
-            le_hi = aig.leq(xp, hi_bits)
-            inside = aig.AND(ge_lo, le_hi)
             w = FALSE
             if e.periodic[d] and wrap.any():
                 w = self._table_fn(wrap.astype(np.int64), 1, codes, pcare)[0]
-                inside = aig.MUX(w, aig.OR(ge_lo, le_hi), inside)
-            members.append(inside)
+            members.append(self.inside(lo_bits, hi_bits, w, xp))
             bounds.append((lo_bits, hi_bits, w))
         self.box[r] = aig.and_all(members)
         self.bounds[r] = bounds
+
+    def inside(self, lo_bits, hi_bits, w, xp) -> int:
+        """``x′_d ∈ [lo, hi]`` (``lo ≤ x′_d ∨ x′_d ≤ hi`` where the wrap flag w holds) by
+        comparator circuits: one dimension of a box relation (also used by sat-qe's
+        per-dimension eliminations, :mod:`satsynth.algebra.sat_qe_dims`)."""
+        ge_lo, le_hi = self.aig.leq(lo_bits, xp), self.aig.leq(xp, hi_bits)
+        return self.aig.MUX(w, self.aig.OR(ge_lo, le_hi), self.aig.AND(ge_lo, le_hi))
 
     def _list_relation(self, r, rel: Relation, codes: PairCodes):
         e, aig = self.enc, self.aig

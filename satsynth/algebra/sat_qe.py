@@ -22,6 +22,7 @@ from .aig import FALSE, TRUE, neg
 from .encoding import Encoding
 from .protocol import register
 from .sat import SatAlgebra
+from .sat_qe_dims import DimensionQE
 
 
 class SatQEAlgebra(SatAlgebra):
@@ -51,9 +52,18 @@ class SatQEAlgebra(SatAlgebra):
         self._qe_memo: dict[tuple[int, bool], int] = {}
         self._hits: dict[tuple[str, int, int], int] = {}     # (rel, u, target) -> ∃x′ part
         self.counters["qe_frontier"] = 0
-        xs = list(range(1, self.enc.n_index_bits + 1))
-        self._all_codes = {v: ((np.arange(self.enc.code_space) >> (v - 1)) & 1).astype(bool)
+        e = self.enc
+        xs = list(range(1, e.n_index_bits + 1))
+        self._all_codes = {v: ((np.arange(e.code_space) >> (v - 1)) & 1).astype(bool)
                            for v in xs}
+        self._valid_codes = e.valid_code_mask()
+        self._cell_codes_mask = e.code_mask(np.ones(e.n_cells, dtype=bool))
+        self._tabs: dict[int, np.ndarray] = {}       # literal -> truth table over codes
+        self._by_table: dict[bytes, int] = {}         # packed valid codes -> canonical cover
+        self._succ: dict[tuple, list] = {}            # (target, outside) -> successor cubes
+        self._dim_parts: dict[tuple, np.ndarray] = {}
+        self.dims = DimensionQE(e, self.aig, self.c, self._eliminate_lit, self._declare,
+                                self._all_codes, self.n_inputs)
 
     def _z3(self, lit):
         """An AIG literal as a z3 Boolean term (its gates memoized; built on z3's C API)."""
@@ -160,46 +170,101 @@ class SatQEAlgebra(SatAlgebra):
         return got
 
     def _qe(self, body, forall: bool) -> int:
-        z3 = self.z3
         e = self.enc
-        xps = [self._zvars[e.state_var(*e.bit_owner(j), True)] for j in range(e.n_index_bits)]
-        xps.append(self._zvars[e.sink_var(True)])
-        q = z3.ForAll(xps, body) if forall else z3.Exists(xps, body)
+        xps = [e.state_var(*e.bit_owner(j), True) for j in range(e.n_index_bits)]
+        return self._canonical(self._eliminate(body, xps + [e.sink_var(True)], forall))
+
+    def _eliminate(self, body, qvars, forall: bool = False) -> int:
+        """``∃qvars. body`` (``∀`` if ``forall``) of a z3 term by z3's ``qe`` tactic, as an
+        AIG literal (not canonicalised)."""
+        z3 = self.z3
+        xs = [self._zvars[v] for v in qvars]
+        q = z3.ForAll(xs, body) if forall else z3.Exists(xs, body)
         self.counters["qe_calls"] += 1
         goal = z3.Goal()
         goal.add(q)
         res = z3.Then(z3.Tactic("simplify"), z3.Tactic("qe"), z3.Tactic("simplify"))(goal)
         parts = [f for sub in res for f in sub]
-        out = self.aig.and_all(self._from_z3(f) for f in parts) if parts else TRUE
-        return self._canonical(out)
+        return self.aig.and_all(self._from_z3(f) for f in parts) if parts else TRUE
+
+    def _eliminate_lit(self, lit: int, qvars) -> int:
+        """``∃qvars`` of an AIG literal by z3 (the per-dimension eliminations of
+        :class:`~satsynth.algebra.sat_qe_dims.DimensionQE`), its CPU counted."""
+        c0 = time.process_time()
+        out = self._eliminate(self._z3(lit), qvars)
+        self.counters["qe_cpu_seconds"] += time.process_time() - c0
+        return out
+
+    def _declare(self, v: int, name: str) -> None:
+        """A placeholder variable known to the translations between the AIG and z3."""
+        self._zvars[v] = self.z3.Bool(name)
+        self._znames[name] = v
+
+    def _table(self, lit) -> np.ndarray:
+        """The truth table of a formula over x on every index code (remembered by literal)."""
+        got = self._tabs.get(lit)
+        if got is None:
+            got = self._tabs[lit] = self.aig.evaluate([lit], self._all_codes)[0]
+        return got
+
+    def _cover_of(self, table: np.ndarray) -> int:
+        """The exact cube cover of a truth table's valid codes (one literal per set)."""
+        cm = table & self._valid_codes
+        key = np.packbits(cm).tobytes()
+        got = self._by_table.get(key)
+        if got is None:
+            got = self._by_table[key] = self.aig.cover(self.enc.code_mask_cubes(cm))
+        return got
 
     def _canonical(self, lit) -> int:
         """Re-canonicalise: the exact cube cover of the set's truth table over index codes."""
-        e = self.enc
-        vals = self.aig.evaluate([lit], self._all_codes)[0]
-        cm = vals & e.valid_code_mask()
-        return self.aig.cover(e.code_mask_cubes(cm))
+        return self._cover_of(self._table(lit))
 
     def _per_input(self, guard, fn) -> int:
-        """OR over inputs of (u-code ∧ canonical(guard[u] ∧ valid ∧ fn(u))), over (x, u)."""
+        """OR over inputs of (u-code ∧ canonical(guard[u] ∧ valid ∧ fn(u))), over (x, u);
+        ``fn(u)`` is a truth table over the index codes."""
         c, aig = self.c, self.aig
         out = FALSE
         for uu in range(self.n_inputs):
             gu = c.fix_u(guard, uu)
             if gu == FALSE:
                 continue
-            part = self._canonical(aig.and_all([gu, c.valid_x, fn(uu)]))
+            part = self._cover_of(self._table(aig.AND(gu, c.valid_x)) & fn(uu))
             out = aig.OR(out, aig.AND(self.input_lit(uu), part))
         return out
+
+    def _successors(self, target: int, outside: bool) -> list:
+        """The exact cube cover over (x′, s′) of the valid codes of ``target`` or, with
+        ``outside``, of the grid cells (removed ones included) not in it."""
+        key = (target, outside)
+        got = self._succ.get(key)
+        if got is None:
+            cm = self._table(target) & self._valid_codes
+            if outside:
+                cm = self._cell_codes_mask & ~cm
+            got = self._succ[key] = self.enc.code_mask_cubes(cm, primed=True)
+        return got
+
+    def _exists(self, rel: str, u: int, target: int, outside: bool) -> np.ndarray:
+        """``∃x′. F_rel,u(x,x′) ∧ S(x′)`` per dimension (:mod:`.sat_qe_dims`), S the target's
+        valid codes or the cells outside it; remembered by (rel, u, target)."""
+        key = (rel, u, target, outside)
+        got = self._dim_parts.get(key)
+        if got is None:
+            got = self._dim_parts[key] = self.dims.exists(rel, u, self._successors(target, outside))
+        return got
 
     def pairs_hit(self, guard, rel, target):
         """∃x′. F(x,u,x′) ∧ target(x′) ∧ valid(x′), eliminated by z3 per input."""
         if guard == FALSE or target == FALSE:
             return FALSE
-        return self._per_input(guard, lambda uu: self._hit_part(rel, uu, target))
+        if rel in self.dims.product:
+            return self._per_input(guard, lambda uu: self._exists(rel, uu, target, False))
+        return self._per_input(guard, lambda uu: self._table(self._hit_part(rel, uu, target)))
 
     def _hit_part(self, rel: str, u: int, target: int) -> int:
-        """``∃x′. F_u(x,x′) ∧ target(x′) ∧ valid(x′)``, canonical. ∃ distributes over ∨, so
+        """``∃x′. F_u(x,x′) ∧ target(x′) ∧ valid(x′)``, canonical, as one elimination (the
+        relations without the product form). ∃ distributes over ∨, so
         for a recorded union ``target = a ∪ b`` whose part ``a`` was eliminated before (a
         μ-loop's ``Z ∪ new``) only ``b`` is eliminated: the frontier, not the whole iterate.
         Remembered by the target's literal and by its canonical cover's (one literal per set),
@@ -226,14 +291,22 @@ class SatQEAlgebra(SatAlgebra):
 
     def pairs_subset(self, guard, rel, target, restrict=True):
         """∀x′. (F(x,u,x′) ∧ valid(x′)) → target(x′), eliminated by z3 per input (an empty
-        successor set satisfies it vacuously)."""
+        successor set satisfies it vacuously): ``¬∃x′. F ∧ (cells ∖ target)(x′)``."""
         if guard == FALSE:
             return FALSE
+        if rel in self.dims.product:
+            return self._per_input(guard, lambda uu: ~self._exists(rel, uu, target, True))
         c, aig = self.c, self.aig
         tp = self.prime(self._canonical(target))
-        return self._per_input(guard, lambda uu: self._qe_of(
+        return self._per_input(guard, lambda uu: self._table(self._qe_of(
             aig.OR(neg(aig.AND(c.fix_u(c.box[rel], uu), c.cell_xp)),
-                   aig.AND(tp, c.valid_xp)), forall=True))
+                   aig.AND(tp, c.valid_xp)), forall=True)))
+
+    def stats(self) -> dict:
+        st = super().stats()
+        st.update(self.dims.stats())
+        st["qe_cpu_seconds"] = round(st["qe_cpu_seconds"], 4)
+        return st
 
 
 @register("sat-qe")
