@@ -62,3 +62,24 @@ def test_finite_relations_keep_the_whole_elimination(a):
     check fails and every elimination is the whole formula's."""
     alg = make_backend("sat-qe", a)
     assert alg.dims.product == set()
+
+
+@examples(10)
+@given(abstractions("box", max_cells=30, max_inputs=2), st.integers(0, 1000),
+       st.sampled_from([1024, 10 ** 6]))
+def test_incremental_tables_equal_simulation(a, seed, limit):
+    """The incremental truth tables (sat_qe_tables.py: node values kept between formulas, the
+    memory started afresh past its bound) equal the AIG's plain simulation on random
+    formulas built from random sets by ∧, ∨, ¬; emptiness from them equals a SAT call's."""
+    alg = make_backend("sat-qe", a)
+    alg.tables._limit = limit
+    rng = np.random.default_rng(seed)
+    aig = alg.aig
+    lits = [alg.from_mask(rng.random(a.n_cells) < 0.5) for _ in range(4)]
+    for _ in range(30):
+        x, y = (lits[i] for i in rng.integers(0, len(lits), size=2))
+        lits.append([aig.AND(x, y), aig.OR(x, neg(y)), aig.XOR(x, y)][rng.integers(0, 3)])
+        got = alg.tables.table(lits[-1])
+        assert np.array_equal(got, aig.evaluate([lits[-1]], alg._all_codes)[0])
+        # emptiness from the table, against a SAT call on the same formula
+        assert alg.is_empty(lits[-1]) == (not alg.satisfiable([alg.c.valid_x, lits[-1]]))

@@ -23,6 +23,7 @@ from .encoding import Encoding
 from .protocol import register
 from .sat import SatAlgebra
 from .sat_qe_dims import DimensionQE
+from .sat_qe_tables import CodeTables
 
 
 class SatQEAlgebra(SatAlgebra):
@@ -58,12 +59,12 @@ class SatQEAlgebra(SatAlgebra):
                            for v in xs}
         self._valid_codes = e.valid_code_mask()
         self._cell_codes_mask = e.code_mask(np.ones(e.n_cells, dtype=bool))
-        self._tabs: dict[int, np.ndarray] = {}       # literal -> truth table over codes
-        self._by_table: dict[bytes, int] = {}         # packed valid codes -> canonical cover
+        self.tables = CodeTables(e, self.aig)
         self._succ: dict[tuple, list] = {}            # (target, outside) -> successor cubes
         self._dim_parts: dict[tuple, np.ndarray] = {}
         self.dims = DimensionQE(e, self.aig, self.c, self._eliminate_lit, self._declare,
-                                self._all_codes, self.n_inputs)
+                                self._all_codes, self.n_inputs,
+                                lambda a, b: not self.satisfiable([self.aig.XOR(a, b)]))
 
     def _z3(self, lit):
         """An AIG literal as a z3 Boolean term (its gates memoized; built on z3's C API)."""
@@ -201,20 +202,12 @@ class SatQEAlgebra(SatAlgebra):
         self._znames[name] = v
 
     def _table(self, lit) -> np.ndarray:
-        """The truth table of a formula over x on every index code (remembered by literal)."""
-        got = self._tabs.get(lit)
-        if got is None:
-            got = self._tabs[lit] = self.aig.evaluate([lit], self._all_codes)[0]
-        return got
+        """The truth table of a formula over x on every index code (:mod:`.sat_qe_tables`)."""
+        return self.tables.table(lit)
 
     def _cover_of(self, table: np.ndarray) -> int:
         """The exact cube cover of a truth table's valid codes (one literal per set)."""
-        cm = table & self._valid_codes
-        key = np.packbits(cm).tobytes()
-        got = self._by_table.get(key)
-        if got is None:
-            got = self._by_table[key] = self.aig.cover(self.enc.code_mask_cubes(cm))
-        return got
+        return self.tables.cover_of(self.tables.to_int(table))
 
     def _canonical(self, lit) -> int:
         """Re-canonicalise: the exact cube cover of the set's truth table over index codes."""
@@ -301,6 +294,18 @@ class SatQEAlgebra(SatAlgebra):
         return self._per_input(guard, lambda uu: self._table(self._qe_of(
             aig.OR(neg(aig.AND(c.fix_u(c.box[rel], uu), c.cell_xp)),
                    aig.AND(tp, c.valid_xp)), forall=True)))
+
+    # sat-qe is for small abstractions: emptiness and compaction from the truth tables
+    def is_empty(self, a) -> bool:
+        """Does the set have no valid code? (its truth table; exact)"""
+        return not (self.tables.bits(a) & self.tables.valid)
+
+    def compact(self, a: int) -> int:
+        """The canonical cover of a set (its truth table's exact cubes), not a SAT
+        enumeration: the iterate stays a formula, and equal sets get one literal."""
+        if a in (TRUE, FALSE):
+            return a
+        return self._canonical(a)
 
     def stats(self) -> dict:
         st = super().stats()

@@ -15,7 +15,8 @@ evaluated on every (relation, input)'s bound tables. ``Fo ∖ Fu`` is the union 
 ``in^Fo_k ∧ ¬in^Fu_k`` (a second placeholder set). ``∀x′. (F ∧ cell(x′)) → T(x′)`` is
 ``¬∃x′. F ∧ (cells ∖ T)(x′)``. Before it is used, the product form is checked on the circuits
 themselves: the placeholders substituted by a relation's bound circuits must give back its
-``box`` literal (hash-consed, so equal literals are equal formulas); a relation that fails
+``box`` literal (hash-consed, so equal literals are equal formulas) or a formula shown
+equivalent to it by a SAT miter; a relation that fails
 (a finite abstraction's decision diagram) keeps the whole-formula elimination.
 """
 from __future__ import annotations
@@ -47,16 +48,18 @@ class DimensionQE:
 
     ``eliminate(lit, qvars)``: ∃qvars of the AIG literal by z3, as an AIG literal;
     ``declare(var, name)``: a placeholder variable made known to the z3 translation;
-    ``codes``: per index variable its value on every code (the code space)."""
+    ``codes``: per index variable its value on every code (the code space);
+    ``equivalent(a, b)``: are two AIG literals the same function (a SAT miter)."""
 
     def __init__(self, enc: Encoding, aig: AIG, c: Circuits,
                  eliminate: Callable[[int, Sequence[int]], int],
                  declare: Callable[[int, str], None], codes: dict[int, np.ndarray],
-                 n_inputs: int):
+                 n_inputs: int, equivalent: Callable[[int, int], bool]):
         self.enc, self.aig, self.c = enc, aig, c
         self._eliminate = eliminate
         self._codes = codes
         self.n_inputs = n_inputs
+        self._equivalent = equivalent
         nb = max(enc.bits)
         if nb > _SPAN:
             raise InternalError(f"{nb} bits in one dimension")
@@ -69,7 +72,8 @@ class DimensionQE:
         self._inside2 = [self._inside_ph(d, "2") for d in range(enc.dim)]
         #: the relations whose box literal is the product form (checked, not assumed)
         self.product = {r for r in ("fo", "fu") if self._is_product(r)}
-        if {"fo", "fu"} <= self.product and c.box["fo-fu"] == aig.AND(c.box["fo"], neg(c.box["fu"])):
+        if {"fo", "fu"} <= self.product and self._same(c.box["fo-fu"],
+                                                       aig.AND(c.box["fo"], neg(c.box["fu"]))):
             self.product.add("fo-fu")
         self._elim: dict[tuple, int] = {}          # (kind, d, factor) -> E over placeholders
         self._tables: dict[tuple, np.ndarray] = {}  # (rel, u, kind, d, factor) -> table
@@ -100,7 +104,12 @@ class DimensionQE:
             return False
         members = [c.nonempty[r]] + [aig.compose(self._inside[d], self._sub(r, d))
                                      for d in range(self.enc.dim)]
-        return c.box[r] == aig.and_all(members)
+        return self._same(c.box[r], aig.and_all(members))
+
+    def _same(self, a: int, b: int) -> bool:
+        """Equal literals, or a miter shown unsatisfiable (constant bounds fold differently
+        when built directly than when substituted)."""
+        return a == b or self._equivalent(a, b)
 
     # -- eliminations and their tables -----------------------------------------------------
     def _factors(self, cube) -> list[tuple[int, ...]]:
