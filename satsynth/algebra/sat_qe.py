@@ -46,6 +46,7 @@ class SatQEAlgebra(SatAlgebra):
         self._znots: dict = {}
         self._zctx = z3.main_ctx()
         self._zfalse = z3.BoolVal(False)
+        self._tactic = None
         self._znames = {name: v for v, name in enumerate(self.enc.all_vars, start=1)}
         self.counters["qe_calls"] = 0
         self.counters["qe_hits"] = 0
@@ -184,7 +185,9 @@ class SatQEAlgebra(SatAlgebra):
         self.counters["qe_calls"] += 1
         goal = z3.Goal()
         goal.add(q)
-        res = z3.Then(z3.Tactic("simplify"), z3.Tactic("qe"), z3.Tactic("simplify"))(goal)
+        if self._tactic is None:
+            self._tactic = z3.Then(z3.Tactic("simplify"), z3.Tactic("qe"), z3.Tactic("simplify"))
+        res = self._tactic(goal)
         parts = [f for sub in res for f in sub]
         return self.aig.and_all(self._from_z3(f) for f in parts) if parts else TRUE
 
