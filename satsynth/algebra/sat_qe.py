@@ -303,6 +303,12 @@ class SatQEAlgebra(SatAlgebra):
         """Does the set have no valid code? (its truth table; exact)"""
         return not (self.tables.bits(a) & self.tables.valid)
 
+    def _keep_small(self, out, a, b):
+        """Every union, intersection and difference is re-canonicalised (its truth table is
+        incremental, its cover remembered by table): no AIG size walk decides it, and equal
+        sets are equal literals, so the remembered operator results hit more often."""
+        return self._canonical(out) if out not in (TRUE, FALSE) else out
+
     def compact(self, a: int) -> int:
         """The canonical cover of a set (its truth table's exact cubes), not a SAT
         enumeration: the iterate stays a formula, and equal sets get one literal."""
