@@ -1,15 +1,19 @@
 """The SAT backend's quantifier-elimination twin (``--backend sat-qe``, docs/sat-backend.md).
 
 The same sets and circuits as :class:`~satsynth.algebra.sat.SatAlgebra`, but the per-pair
-predecessor parts ``∃x′. F(x,u,x′) ∧ T(x′)`` and ``∀x′. F(x,u,x′) → T(x′)`` are computed by z3
-quantifier elimination (tactic ``qe``; ``∀x′. φ`` as ``¬∃x′. ¬φ``) per input, and every result
-is re-canonicalised into a cube cover (:meth:`Encoding.code_mask_cubes
-<satsynth.algebra.encoding.Encoding.code_mask_cubes>` of its truth table) so iterates do not
-grow. An elimination depends only on the relation, the input and the target, so it is
-remembered by its body's literal: W̲'s inner loop eliminates ``∀x′`` once per Y, and the
-controller's per-input queries and its replay of W̲'s last μ-loop reuse what W̲ eliminated
-(the ∃u-projections are cofactors of the same per-input parts). For small abstractions: a
-check of the SAT engine.
+predecessor parts of SPEC §4 — ``∃x′. F(x,u,x′) ∧ T(x′)`` (Pre) and ``∀x′. F(x,u,x′) → T(x′)``
+(Cpre, as ``¬∃x′. F ∧ (cells ∖ T)(x′)``) — are computed by z3 quantifier elimination (tactic
+``qe``) per input. For box relations, whose circuits are checked to be products over the
+dimensions, ∃x′ is taken one dimension and one cube of the target's exact cover at a time
+(:mod:`satsynth.algebra.sat_qe_dims`: one elimination per (dimension, cube factor) for the
+whole run); other relations (finite abstractions) are eliminated as one formula, remembered by
+the body's literal and by frontier for a recorded union. Every result, and every union,
+intersection and difference, is re-canonicalised into the exact cube cover of its truth table
+over the index codes (:mod:`satsynth.algebra.sat_qe_tables`: incremental tables; the cover
+remembered by table, so equal sets are equal literals and the remembered operator results of
+:class:`SatAlgebra` — the controller's replay of W̲'s last μ-loop — cost nothing); emptiness
+and compaction come from the same tables. For small abstractions (≤ 14 index bits): a check of
+the SAT engine.
 """
 from __future__ import annotations
 
