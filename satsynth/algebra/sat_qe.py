@@ -8,9 +8,9 @@ dimensions, ∃x′ is taken one dimension and one cube of the target's exact co
 (:mod:`satsynth.algebra.sat_qe_dims`: one elimination per (dimension, cube factor) for the
 whole run); other relations (finite abstractions) are eliminated as one formula, remembered by
 the body's literal and by frontier for a recorded union. Every result, and every union,
-intersection and difference, is re-canonicalised into the exact cube cover of its truth table
-over the index codes (:mod:`satsynth.algebra.sat_qe_tables`: incremental tables; the cover
-remembered by table, so equal sets are equal literals and the remembered operator results of
+intersection and difference, is re-canonicalised into the reduced decision diagram of its truth
+table over the index codes (:mod:`satsynth.algebra.sat_qe_tables`: incremental tables; the
+diagram remembered by table, so equal sets are equal literals and the remembered operator results of
 :class:`SatAlgebra` — the controller's replay of W̲'s last μ-loop — cost nothing); emptiness
 and compaction come from the same tables. For small abstractions (≤ 14 index bits): a check of
 the SAT engine.
@@ -213,11 +213,11 @@ class SatQEAlgebra(SatAlgebra):
         return self.tables.table(lit)
 
     def _cover_of(self, table: np.ndarray) -> int:
-        """The exact cube cover of a truth table's valid codes (one literal per set)."""
+        """The canonical formula of a truth table's valid codes (one literal per set)."""
         return self.tables.cover_of(self.tables.to_int(table))
 
     def _canonical(self, lit) -> int:
-        """Re-canonicalise: the exact cube cover of the set's truth table over index codes."""
+        """Re-canonicalise: the decision diagram of the set's truth table over index codes."""
         return self._cover_of(self._table(lit))
 
     def _per_input(self, guard, fn) -> int:

@@ -1,8 +1,9 @@
 """Truth tables of sat-qe's set formulas over the index codes (docs/sat-backend.md "sat-qe").
 
 sat-qe is for small abstractions (at most 14 index bits), and it canonicalises every result
-into the exact cube cover of its truth table (:meth:`Encoding.code_mask_cubes
-<satsynth.algebra.encoding.Encoding.code_mask_cubes>`). The tables are evaluated here
+into the reduced decision diagram of its truth table, as multiplexers in the AIG
+(:meth:`CodeTables.cover_of`; a cube cover from the table was twice as slow to build and
+larger). The tables are evaluated here
 *incrementally*: each AIG node's value on the whole code space is one Python integer (bit c =
 the node's value on code c), remembered, so a new formula — an iterate's union, a guard — costs
 only its new gates, not a walk of its whole cone (the walk was most of sat-qe's time once the
@@ -22,7 +23,7 @@ MAX_BYTES = 1 << 26
 
 class CodeTables:
     """Incremental truth tables over the index codes (module docstring); ``table`` gives a
-    bool array, ``bits`` the integer; ``cover_of`` the canonical cover literal of a table."""
+    bool array, ``bits`` the integer; ``cover_of`` the canonical literal of a table."""
 
     def __init__(self, enc: Encoding, aig: AIG):
         self.enc, self.aig = enc, aig
@@ -34,7 +35,9 @@ class CodeTables:
         self._val: dict[int, int] = {0: 0}
         self._limit = max(1024, MAX_BYTES // max(1, self.n // 8))
         self.valid = self.to_int(enc.valid_code_mask())
-        self._covers: dict[int, int] = {}          # table ∧ valid -> canonical cover literal
+        self._covers: dict[int, int] = {}          # table ∧ valid -> canonical literal
+        self._x_lits = [aig.var(v) for v in range(1, enc.n_index_bits + 1)]
+        self._no_sink = aig.var(enc.sink_var()) ^ 1
 
     def to_int(self, table: np.ndarray) -> int:
         return int.from_bytes(np.packbits(table, bitorder="little").tobytes(), "little")
@@ -69,10 +72,13 @@ class CodeTables:
         return self.to_table(self.bits(lit))
 
     def cover_of(self, x: int) -> int:
-        """The exact cube cover of the valid codes of the integer table ``x`` (one literal
-        per set: the same set always gives the same literal)."""
+        """The canonical formula of the valid codes of the integer table ``x``: its reduced
+        decision diagram over the index bits as multiplexers (:meth:`AIG.from_truth_table
+        <satsynth.algebra.aig.AIG.from_truth_table>`), ∧ ¬s; one literal per set — the same
+        set always gives the same literal."""
         x &= self.valid
         got = self._covers.get(x)
         if got is None:
-            got = self._covers[x] = self.aig.cover(self.enc.code_mask_cubes(self.to_table(x)))
+            dd = self.aig.from_truth_table(self.to_table(x), self._x_lits)
+            got = self._covers[x] = self.aig.AND(dd, self._no_sink)
         return got
