@@ -10,8 +10,9 @@ whole run); other relations (finite abstractions) are eliminated as one formula,
 the body's literal and by frontier for a recorded union. Every result, and every union,
 intersection and difference, is re-canonicalised into the reduced decision diagram of its truth
 table over the index codes (:mod:`satsynth.algebra.sat_qe_tables`: incremental tables; the
-diagram remembered by table, so equal sets are equal literals and the remembered operator results of
-:class:`SatAlgebra` — the controller's replay of W̲'s last μ-loop — cost nothing); emptiness
+diagram remembered by table, so equal sets are equal literals and the remembered operator
+results of :class:`SatAlgebra` — the controller's replay of W̲'s last μ-loop — cost nothing);
+emptiness
 and compaction come from the same tables. For small abstractions (≤ 14 index bits): a check of
 the SAT engine.
 """
@@ -50,7 +51,7 @@ class SatQEAlgebra(SatAlgebra):
         self._znots: dict = {}
         self._zctx = z3.main_ctx()
         self._zfalse = z3.BoolVal(False)
-        self._tactic = None
+        self._tactic = z3.Then(z3.Tactic("simplify"), z3.Tactic("qe"), z3.Tactic("simplify"))
         self._znames = {name: v for v, name in enumerate(self.enc.all_vars, start=1)}
         self.counters["qe_calls"] = 0
         self.counters["qe_hits"] = 0
@@ -189,8 +190,6 @@ class SatQEAlgebra(SatAlgebra):
         self.counters["qe_calls"] += 1
         goal = z3.Goal()
         goal.add(q)
-        if self._tactic is None:
-            self._tactic = z3.Then(z3.Tactic("simplify"), z3.Tactic("qe"), z3.Tactic("simplify"))
         res = self._tactic(goal)
         parts = [f for sub in res for f in sub]
         return self.aig.and_all(self._from_z3(f) for f in parts) if parts else TRUE
@@ -309,12 +308,12 @@ class SatQEAlgebra(SatAlgebra):
 
     def _keep_small(self, out, a, b):
         """Every union, intersection and difference is re-canonicalised (its truth table is
-        incremental, its cover remembered by table): no AIG size walk decides it, and equal
+        incremental, its diagram remembered by table): no AIG size walk decides it, and equal
         sets are equal literals, so the remembered operator results hit more often."""
         return self._canonical(out) if out not in (TRUE, FALSE) else out
 
     def compact(self, a: int) -> int:
-        """The canonical cover of a set (its truth table's exact cubes), not a SAT
+        """The canonical formula of a set (its truth table's decision diagram), not a SAT
         enumeration: the iterate stays a formula, and equal sets get one literal."""
         if a in (TRUE, FALSE):
             return a

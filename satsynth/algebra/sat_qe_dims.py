@@ -7,7 +7,8 @@ wrap flag ``w_d(x)`` (:meth:`Circuits.inside <satsynth.algebra.sat_circuits.Circ
 A target given by its exact cube cover is a union of products ``⋁_c ⋀_d c_d(x′_d)``. ∃x′
 distributes over ∨ and, the x′_d being disjoint, over that ∧:
 
-    ∃x′. F_u ∧ T = ne ∧ ⋁_c ⋀_d E_d[c_d](lo_d, hi_d, w_d),   E_d[f] = ∃x′_d. in(lo,hi,w; x′_d) ∧ f(x′_d)
+    ∃x′. F_u ∧ T = ne ∧ ⋁_c ⋀_d E_d[c_d](lo_d, hi_d, w_d),
+    E_d[f] = ∃x′_d. in(lo, hi, w; x′_d) ∧ f(x′_d),
 
 and ``E_d[f]`` is eliminated by z3 **once**, over placeholder variables for the bounds, then
 evaluated on every (relation, input)'s bound tables. ``Fo ∖ Fu`` is the union of products
