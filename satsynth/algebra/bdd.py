@@ -76,7 +76,7 @@ class BddAlgebra(SetAlgebraBase):
         tr = time.perf_counter()
         codes = PairCodes(enc)
         for key, rel in (("fo", a.f_over), ("fu", a.f_under)):
-            self._rel[key] = relation_bdd(mgr, codes, rel)
+            self._rel[key] = self.relation_of(key, rel, codes)
         self._t_relations = time.perf_counter() - tr
         self._derived: dict = {}
         self._restricted: list = []
@@ -99,6 +99,11 @@ class BddAlgebra(SetAlgebraBase):
         elif reorder == "dynamic":
             mgr.bdd.configure(reordering=True)
         self._t_setup = time.perf_counter() - t0
+
+    def relation_of(self, key: str, rel, codes: PairCodes):
+        """F(x, u, x′) of Fo (``key = "fo"``) or Fu as a BDD (a partition's backend,
+        :mod:`~satsynth.algebra.bdd_partition`, builds its own)."""
+        return relation_bdd(self.mgr, codes, rel)
 
     def _input_validity(self):
         enc, mgr = self.enc, self.mgr

@@ -20,7 +20,7 @@ from .bdd_manager import BddManager
 from .box_tables import BoxTables, PairCodes
 
 
-def _ge(mgr, ys, bits):
+def geq_bits(mgr, ys, bits):
     """x' ≥ A over LSB-first primed variables ys and LSB-first bit functions (BDDs or bools)."""
     g = mgr.true
     for y, a in zip(ys, bits):
@@ -30,7 +30,7 @@ def _ge(mgr, ys, bits):
     return g
 
 
-def _le(mgr, ys, bits):
+def leq_bits(mgr, ys, bits):
     """x' ≤ B."""
     g = mgr.true
     for y, b in zip(ys, bits):
@@ -66,14 +66,14 @@ def relation_bdd(mgr: BddManager, codes: PairCodes, rel):
         for vals, out in ((b.lo, lob), (b.hi, hib)):
             for k in range(b_d):
                 out.append(mgr.from_table(codes.sparse((vals >> k) & 1, live), xu))
-        ge = _ge(mgr, ys, lob)
-        le = _le(mgr, ys, hib)
+        ge = geq_bits(mgr, ys, lob)
+        le = leq_bits(mgr, ys, hib)
         if b.wrap.any():
             w = mgr.from_table(codes.sparse(b.wrap, live), xu)
             interval = mgr.bdd.ite(w, ge | le, ge & le)
         else:
             interval = ge & le
-        in_range = _le(mgr, ys, [bool(((n_d - 1) >> k) & 1) for k in range(b_d)])
+        in_range = leq_bits(mgr, ys, [bool(((n_d - 1) >> k) & 1) for k in range(b_d)])
         body = body & interval & in_range
     return body | (sink & sink_code_next(mgr))
 

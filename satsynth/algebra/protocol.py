@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol, runtime_checkable
 import numpy as np
 
 from ..errors import SpecError
+from .partition_encoding import on_partition
 
 
 @runtime_checkable
@@ -162,12 +163,16 @@ class _Timed:
 
 
 _BACKENDS: dict[str, Callable] = {}
+#: the factories of backends for a partition's abstraction (level boxes, issue 21)
+_PARTITION_BACKENDS: dict[str, Callable] = {}
 
 
-def register(name: str):
-    """Decorator: ``@register("explicit")`` on a factory ``f(abstraction, **options)``."""
+def register(name: str, partition: bool = False):
+    """Decorator: ``@register("explicit")`` on a factory ``f(abstraction, **options)``; with
+    ``partition``, the backend's factory for a partition's abstraction
+    (:func:`~.partition_encoding.on_partition`), which :func:`make_backend` prefers there."""
     def deco(factory):
-        _BACKENDS[name] = factory
+        (_PARTITION_BACKENDS if partition else _BACKENDS)[name] = factory
         return factory
     return deco
 
@@ -175,6 +180,7 @@ def register(name: str):
 def unregister(name: str) -> None:
     """Remove a backend from the registry (for tests that register a deliberately broken one)."""
     _BACKENDS.pop(name, None)
+    _PARTITION_BACKENDS.pop(name, None)
 
 
 def backend_names() -> list[str]:
@@ -189,13 +195,16 @@ def make_backend(name: str, abstraction, **options) -> SetAlgebra:
     if name not in _BACKENDS:
         raise SpecError("--backend", f"unknown backend {name!r}",
                         f"choose one of {sorted(_BACKENDS)}")
+    if name in _PARTITION_BACKENDS and on_partition(abstraction):
+        return _PARTITION_BACKENDS[name](abstraction, **options)
     return _BACKENDS[name](abstraction, **options)
 
 
 #: the modules that register the built-in backends, loaded on first use of the registry (the
 #: one lazy import of the layering: this module sits below its own backends)
 BUILTIN_BACKENDS = ("satsynth.algebra.explicit", "satsynth.algebra.sat", "satsynth.algebra.sat_qe",
-                    "satsynth.algebra.bdd")
+                    "satsynth.algebra.bdd", "satsynth.algebra.bdd_partition",
+                    "satsynth.algebra.sat_partition")
 
 
 def _load_all():

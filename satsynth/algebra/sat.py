@@ -60,6 +60,8 @@ class SatAlgebra(SetAlgebraBase):
     name = "sat"
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
     structural = True
+    #: the relation circuits' builder (a partition's backend has its own, sat_partition.py)
+    circuits_class: type[Circuits] = Circuits
 
     def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
@@ -69,7 +71,7 @@ class SatAlgebra(SetAlgebraBase):
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
         self.aig = AIG()
-        self.c = Circuits(self.enc, self.aig)
+        self.c = self.circuits_class(self.enc, self.aig)
         self.n_cells, self.n_inputs = abstraction.n_cells, abstraction.n_inputs
         self.solver_name = solver
         self.refresh_vars = refresh_vars

@@ -119,8 +119,10 @@ def check_backend_names(backends: list[str]) -> None:
 
 def _run_abstraction(args, spec):
     """The abstraction on the cells of ``--run DIR`` (verified through its manifest, of this
-    spec, η taken from the run): a refined run's partition (issue 21; the lists every backend
-    takes), else the run's uniform grid; and its wall seconds."""
+    spec, η taken from the run): a refined run's partition (issue 21; its level boxes, which
+    explicit reads as they are and bdd and sat encode over the finest grid,
+    :mod:`satsynth.algebra.partition_encoding`), else the run's uniform grid; and its wall
+    seconds."""
     if not isinstance(spec, System) or spec.omega is not None:
         raise SpecError("--run", "crosscheck --run takes a run of a system with a [target]",
                         "drop --run")
@@ -131,8 +133,7 @@ def _run_abstraction(args, spec):
     if part is None:
         return build_abstraction(system, face_decider=face_decider(system, args))
     a = partition_abstraction(system, part, LevelCache(system,
-                                                       face_decider=face_decider(system, args)),
-                              lists=True)
+                                                       face_decider=face_decider(system, args)))
     return a, time.perf_counter() - t0
 
 

@@ -1,0 +1,209 @@
+"""A partition abstraction encoded over its finest grid (issue 21 item 3; SPEC §3–4;
+docs/method.md "Partitions on the finest grid").
+
+A dyadic partition's cell of level l is an aligned cube of the finest grid L that the run
+reached (:mod:`satsynth.model.partition`): per dimension ``2^s`` fine cells, ``s = (L − l)·r_d``,
+its fine indices sharing their bits above the lowest ``s``. So the symbolic backends keep their
+uniform encoding (:class:`~.encoding.Encoding`) **of the fine grid**:
+
+* a fine cell's *level* is a formula over its bits (a union of aligned cubes per level), and
+  a set of partition cells is the set of their fine cells (:meth:`PartitionEncoding.lift`) —
+  a union of aligned cubes, *cell-closed*: it holds every fine cell of a partition cell or
+  none;
+* the relation (a :class:`~satsynth.abstraction.level_relation.LevelRelation`: per pair and
+  level m one index box of the level-m grid) is
+
+      F(p, u, p′) ⟺ ¬sp′ ∧ ∨_m [level(p′) = m ∧ live_m(p, u) ∧ coarsen_m(p′) ∈ box_m(cell(p), u)]
+                   ∨ sink(cell(p), u) ∧ p′ = φ,
+
+  where ``coarsen_m(p′)_d`` is the top bits of ``p′_d`` (the lowest ``s_{m,d}`` dropped) and
+  the bounds of ``box_m`` (:class:`~.box_tables.Bounds`, the uniform backends' tables) are
+  functions of the source's (x, u) code **constant on each source cell**: a partition pair's
+  value copied to every fine pair of its cell (:meth:`PartitionEncoding.lift_pairs`). Fo and
+  Fu are read the same way: both are level boxes (SPEC §3's Fu per-point rule is already in
+  them, :mod:`satsynth.abstraction.refine`).
+
+:class:`FineAbstraction` is the :class:`~satsynth.abstraction.core.Abstraction` of the fine
+grid the backends are built on: its cells are fine cells (valid iff their partition cell is),
+its relations the partition's level relations, which the backends read through this module
+only. :class:`CellClosedSets` turns a backend on it into one over partition cells (masks in
+and out through the lift, counts by one representative fine cell per partition cell). The
+fixpoints then compute the lifts of the partition's sets: docs/method.md has the argument.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, cast
+
+import numpy as np
+
+from ..abstraction.core import Abstraction
+from ..abstraction.level_relation import LevelRelation
+from ..errors import InternalError, SpecError
+from ..model.grid import Grid
+from .box_tables import Bounds, BoxTables, PairCodes
+from .encoding import Encoding
+
+
+def on_partition(abstraction) -> bool:
+    """Whether an abstraction is a partition's (both relations level boxes)."""
+    return (isinstance(abstraction.f_over, LevelRelation)
+            and isinstance(abstraction.f_under, LevelRelation))
+
+
+@dataclass(frozen=True)
+class LevelBounds:
+    """One level's boxes of one relation, per partition pair: ``live`` (source valid, box not
+    empty) and per dimension the :class:`~.box_tables.Bounds` on the level's grid (``lo``,
+    ``hi mod n``, wrap); ``shift[d]`` = the fine bits below the level's index bits."""
+
+    index: int                 # position in LevelRelation.levels
+    level: int
+    shift: tuple[int, ...]
+    live: np.ndarray
+    bounds: tuple[Bounds, ...]
+
+
+class _LevelRows:
+    """The rows of one level's boxes as :class:`~.box_tables.BoxTables` reads them: the
+    level grid's sizes (``enc.n``, ``enc.periodic``) and per partition pair its validity."""
+
+    def __init__(self, grid: Grid, valid: np.ndarray):
+        self.enc = self
+        self.n = tuple(int(k) for k in grid.n)
+        self.periodic = tuple(bool(p) for p in grid.periodic)
+        self.valid = valid
+
+
+@dataclass
+class FineAbstraction(Abstraction):
+    """The abstraction of a partition seen on its finest grid (module docstring): cells are
+    fine cells; ``partition`` says how its relations (the partition's) are read."""
+
+    partition: Any = None      # the PartitionEncoding
+
+
+class PartitionEncoding:
+    """A partition abstraction over its finest grid (module docstring): the fine cell →
+    partition cell map, one representative fine cell per partition cell, each fine cell's
+    level, and the per-level bound tables of Fo and Fu."""
+
+    def __init__(self, abstraction: Abstraction):
+        a = abstraction
+        if not on_partition(a):
+            raise InternalError("a partition encoding of an abstraction without level boxes")
+        self.source = a
+        fo = cast(LevelRelation, a.f_over)
+        fu = cast(LevelRelation, a.f_under)
+        if fo.levels != fu.levels:
+            raise InternalError(f"Fo has levels {fo.levels}, Fu {fu.levels}")
+        self.levels: list[int] = list(fo.levels)
+        self.grids: list[Grid] = [b.grid for b in fo.boxes]
+        self.fine: Grid = self.grids[-1]          # levels are sorted: the last is L
+        self.n_cells, self.n_inputs = int(a.n_cells), int(a.n_inputs)
+        self.shifts = [self._shift(g) for g in self.grids]
+        fine_idx = self.fine.unflat(np.arange(self.fine.size, dtype=np.int64))
+        owner = np.full(self.fine.size, -1, dtype=np.int64)
+        level = np.full(self.fine.size, -1, dtype=np.int64)
+        rep = np.full(self.n_cells, -1, dtype=np.int64)
+        for k, (g, s, t) in enumerate(zip(self.grids, self.shifts, fo.tables)):
+            coarse = t[g.flat(fine_idx >> np.asarray(s, dtype=np.int64))]
+            here = coarse >= 0
+            if (owner[here] >= 0).any():
+                raise InternalError(f"level {self.levels[k]}: fine cells of two partition cells")
+            owner[here], level[here] = coarse[here], self.levels[k]
+            where = np.flatnonzero(t >= 0)
+            rep[t[where]] = self.fine.flat(g.unflat(where) << np.asarray(s, dtype=np.int64))
+        if (owner < 0).any() or (rep < 0).any():
+            raise InternalError("the level tables do not partition the finest grid")
+        self.owner, self.level, self.rep = owner, level, rep
+        self._bounds: dict[str, list[LevelBounds]] = {}
+        lift = self.lift
+        self.abstraction = FineAbstraction(
+            self.fine.size, self.n_inputs, lift(a.valid), lift(a.b_under), lift(a.b_over),
+            fo, fu, grid=self.fine, inputs=a.inputs, info=dict(a.info, fine_grid=True),
+            partition=self)
+
+    def _shift(self, g: Grid) -> tuple[int, ...]:
+        """Per dimension the halvings between the grid ``g`` and the finest (a power of 2)."""
+        out = []
+        for k, f in zip(g.n, self.fine.n):
+            s = (f // k).bit_length() - 1
+            if k << s != f:
+                raise InternalError(f"grid {g.n} is no dyadic coarsening of {self.fine.n}")
+            out.append(s)
+        return tuple(out)
+
+    # -- sets ------------------------------------------------------------------------------
+    def lift(self, mask: np.ndarray) -> np.ndarray:
+        """A per-partition-cell array seen on the fine cells (a cell-closed set for a mask)."""
+        m = np.asarray(mask)
+        if m.shape != (self.n_cells,):
+            raise SpecError("mask", f"of shape {m.shape}", f"give one of shape ({self.n_cells},)")
+        return m[self.owner]
+
+    def lift_pairs(self, values: np.ndarray) -> np.ndarray:
+        """A per-partition-pair array (pair ``cell·|U| + u``) seen on the fine pairs: constant
+        on each source cell."""
+        U = self.n_inputs
+        return np.asarray(values).reshape(self.n_cells, U)[self.owner].reshape(-1)
+
+    def level_codes(self, k: int, enc: Encoding) -> np.ndarray:
+        """Over the fine encoding's index codes: the fine cells of level ``levels[k]`` (removed
+        ones too: a box may hold a removed cell, as on a uniform grid)."""
+        return enc.code_mask(self.level == self.levels[k])
+
+    def representatives(self) -> np.ndarray:
+        """A fine-cell mask with one fine cell (the lowest corner) of every partition cell."""
+        out = np.zeros(self.fine.size, dtype=bool)
+        out[self.rep] = True
+        return out
+
+    # -- relations -------------------------------------------------------------------------
+    def relation(self, key: str) -> LevelRelation:
+        """The partition's Fo (``"fo"``) or Fu (``"fu"``)."""
+        return cast(LevelRelation, self.source.relation(key))
+
+    def level_bounds(self, key: str) -> list[LevelBounds]:
+        """Per level the bound tables of Fo or Fu over the partition pairs (a level with no
+        live box is left out)."""
+        got = self._bounds.get(key)
+        if got is None:
+            rel = self.relation(key)
+            valid = np.repeat(np.asarray(self.source.valid, dtype=bool), self.n_inputs)
+            got = []
+            for k, boxes in enumerate(rel.boxes):
+                rows = _LevelRows(boxes.grid, valid)
+                tables = BoxTables(cast(PairCodes, rows), boxes)
+                if not tables.live.any():
+                    continue
+                got.append(LevelBounds(k, self.levels[k], self.shifts[k], tables.live,
+                                       tuple(tables.canonical_bounds(d)
+                                             for d in range(self.fine.dim))))
+            self._bounds[key] = got
+        return got
+
+
+class CellClosedSets:
+    """A mixin for a backend built on :attr:`PartitionEncoding.abstraction` (its class after
+    this one in the bases): sets of partition cells in and out — ``from_mask`` lifts a mask,
+    ``to_mask`` reads each partition cell's representative fine cell (every set is cell-closed,
+    docs/method.md). Everything else is the fine backend's own."""
+
+    part: PartitionEncoding
+
+    def from_mask(self, mask):
+        """The lift of a mask over partition cells."""
+        return super().from_mask(self.part.lift(np.asarray(mask, dtype=bool)))
+
+    def to_mask(self, s) -> np.ndarray:
+        """The partition cells of a (cell-closed) set."""
+        fine = super().to_mask(s)  # type: ignore[misc]
+        return np.asarray(fine)[self.part.rep] & np.asarray(self.part.source.valid, dtype=bool)
+
+    def stats(self) -> dict:
+        """The fine backend's statistics and the partition's sizes."""
+        st = dict(super().stats())  # type: ignore[misc]
+        p = self.part
+        st["partition"] = {"cells": p.n_cells, "fine_grid": list(p.fine.n), "levels": p.levels}
+        return st
