@@ -1,0 +1,153 @@
+"""bdd and sat on a partition, encoded over its finest grid (issue 21 item 3;
+algebra/partition_encoding.py, docs/method.md "Partitions on the finest grid"): the same sets
+and canonical controller as the explicit backend on refined runs and random partitions, every
+operator on random cell-closed sets, and a partition that splits nothing gives the uniform
+encoding — the same relation BDD node, the same sets."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from satsynth.abstraction.core import Abstraction, abstract
+from satsynth.abstraction.finite import load
+from satsynth.abstraction.level_relation import LevelRelation, level_boxes
+from satsynth.abstraction.refine import partition_abstraction
+from satsynth.algebra import make_backend
+from satsynth.algebra.bdd_partition import PartitionBdd
+from satsynth.algebra.bdd_relations import relation_bdd
+from satsynth.algebra.box_tables import PairCodes
+from satsynth.algebra.partition_encoding import PartitionEncoding, on_partition
+from satsynth.algebra.sat_partition import PartitionSat
+from satsynth.model.partition import Partition
+from satsynth.synthesis.pipeline import synthesize
+from satsynth.synthesis.refine import refine_run
+
+from support import EXAMPLES, assert_same
+
+THREE = ("explicit", "bdd", "sat")
+
+
+def system(name, eta):
+    return load(EXAMPLES / f"{name}.toml").with_eta([eta])
+
+
+def random_partition(s, seed: int, rounds: int, share: float) -> Partition:
+    """Split a random share of the cells, ``rounds`` times (removed cells never: SPEC §2's
+    removed cells stay the base grid's)."""
+    rng = np.random.default_rng(seed)
+    removed = ~s.valid_mask()
+    p = Partition.uniform(s.grid)
+    for _ in range(rounds):
+        base = p.base.flat(p.fine_range()[0] >> (p.depth * np.asarray(p.dims, dtype=np.int64)))
+        p, _ = p.split((rng.random(p.size) < share) & ~removed[base])
+    return p
+
+
+@pytest.mark.parametrize("name,eta,rounds", [("robot", "0.2", 1), ("robot", "0.2", 2),
+                                             ("vanderpol", "1", 1)])
+def test_refined_runs_agree_with_explicit(name, eta, rounds):
+    """The partitions of ``run --refine`` (band 1): the three backends agree on every set and
+    the controller, and explicit gives the loop's own last round."""
+    s = system(name, eta)
+    rr = refine_run(s, rounds, band=1)
+    a = partition_abstraction(s, rr.partition)
+    assert on_partition(a) and rr.partition.depth == rounds
+    ref = assert_same(a, THREE)
+    for k in ("w_under", "w_over", "l_over", "b_under", "b_over"):
+        assert np.array_equal(ref.sets[k], rr.result.sets[k]), k
+    assert np.array_equal(ref.controller.table, rr.result.controller.table)
+    if name == "robot":       # a real answer, not an empty one
+        assert 0 < ref.sets["w_under"].sum() < ref.sets["w_over"].sum()
+
+
+def test_mixed_levels_with_a_wrapped_heading_agree():
+    """Dubins: three levels and boxes that wrap around the periodic heading, on every level."""
+    s = system("dubins", "0.8")
+    p = random_partition(s, 4, 2, 0.2)
+    a = partition_abstraction(s, p)
+    part = PartitionEncoding(a)
+    assert set(part.levels) == {0, 1, 2}
+    wrapped = {lb.level for lb in part.level_bounds("fo")
+               if any(b.wrap[lb.live].any() for b in lb.bounds)}
+    assert wrapped == {0, 1, 2}
+    assert_same(a, THREE)
+
+
+def operator_masks(a, backend: str, t, s, w) -> list[np.ndarray]:
+    """Every operator on the masks t, s (and ``within`` w when given), per input and ∃u, on a
+    fresh backend (sat's semi-naive memory is not asked to mix calls with and without
+    ``within``: see the report of issue 21 item 3)."""
+    alg = make_backend(backend, a)
+    T, S = alg.from_mask(t), alg.from_mask(s)
+    W = None if w is None else alg.from_mask(w)
+    out = []
+    for u in [None] + list(range(a.n_inputs)):
+        for rel in ("fo", "fu"):
+            out.append(alg.to_mask(alg.cpre(rel, T, u=u, within=W)))
+        for rel in ("fo", "fu", "fo-fu"):
+            out.append(alg.to_mask(alg.pre(rel, T, u=u, within=W)))
+        out.append(alg.to_mask(alg.apre(T, S, u=u, within=W)))
+        out.append(alg.to_mask(alg.upre(T, S, u=u, within=W)))
+    return out
+
+
+def test_operators_on_random_cell_closed_sets():
+    """Every operator, per input and ∃u, with and without ``within``, on random sets of the
+    partition's cells (their lifts are cell-closed) — not only the fixed points' iterates."""
+    s = system("robot", "0.4")
+    a = partition_abstraction(s, refine_run(s, 2, band=1).partition)
+    assert isinstance(make_backend("bdd", a), PartitionBdd)
+    assert isinstance(make_backend("sat", a), PartitionSat)
+    rng = np.random.default_rng(11)
+    t, s_, w = (rng.random(a.n_cells) < q for q in (0.6, 0.4, 0.7))
+    for within in (None, w):
+        ref = operator_masks(a, "explicit", t, s_, within)
+        assert any(m.any() for m in ref) and not all(m.all() for m in ref)
+        for backend in ("bdd", "sat"):
+            got = operator_masks(a, backend, t, s_, within)
+            for i, (x, y) in enumerate(zip(ref, got)):
+                assert np.array_equal(x, y), (backend, i, np.flatnonzero(x != y))
+
+
+def _unsplit(u: Abstraction) -> Abstraction:
+    """The uniform abstraction as a partition that splits nothing: one level, the identity
+    table, the same boxes."""
+    U, ids = u.n_inputs, np.arange(u.n_cells)
+
+    def level(rel) -> LevelRelation:
+        return LevelRelation(u.n_cells, U, [0], [ids],
+                             [level_boxes(u.grid, U, rel.lo.copy(), rel.hi.copy(), rel.sink)],
+                             rel.sink)
+    return Abstraction(u.n_cells, U, u.valid, u.b_under, u.b_over, level(u.f_over),
+                       level(u.f_under), grid=None, inputs=u.inputs)
+
+
+@pytest.mark.parametrize("name,eta", [("robot", "0.2"), ("dubins", "0.8")])
+def test_a_partition_that_splits_nothing_is_the_uniform_encoding(name, eta):
+    u = abstract(system(name, eta))
+    a = _unsplit(u)
+    b = make_backend("bdd", a)
+    assert isinstance(b, PartitionBdd) and b.part.fine.n == u.grid.n
+    codes = PairCodes(b.enc)
+    for key, rel in (("fo", u.f_over), ("fu", u.f_under)):   # canonical: the same node
+        assert b.relation(key) == relation_bdd(b.mgr, codes, rel), key
+    want = synthesize(u, backend="explicit")
+    for backend in THREE:
+        got = synthesize(a, backend=backend)
+        for k in want.sets:
+            assert np.array_equal(got.sets[k], want.sets[k]), (backend, k)
+        assert np.array_equal(got.controller.table, want.controller.table), backend
+
+
+@settings(max_examples=4, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2 ** 16), rounds=st.integers(1, 2),
+       share=st.floats(0.15, 0.85))
+def test_random_partitions_agree(seed, rounds, share):
+    s = system("robot", "0.4")
+    p = random_partition(s, seed, rounds, share)
+    a = partition_abstraction(s, p)
+    if not on_partition(a):          # nothing was split: the uniform abstraction
+        assert p.depth == 0
+    assert_same(a, THREE)
