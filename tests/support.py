@@ -357,6 +357,20 @@ def assert_same(a: Abstraction, backends=("explicit", "bdd"), reference: bool = 
     return ref
 
 
+def operator_masks(alg, T, S, within=None) -> list[np.ndarray]:
+    """Every predecessor operator of ``alg`` on the sets T, S inside ``within``, per input and
+    for ∃u, as masks."""
+    out = []
+    for u in [None] + list(range(alg.n_inputs)):
+        for rel in ("fo", "fu"):
+            out.append(alg.to_mask(alg.cpre(rel, T, u=u, within=within)))
+        for rel in ("fo", "fu", "fo-fu"):
+            out.append(alg.to_mask(alg.pre(rel, T, u=u, within=within)))
+        out.append(alg.to_mask(alg.apre(T, S, u=u, within=within)))
+        out.append(alg.to_mask(alg.upre(T, S, u=u, within=within)))
+    return out
+
+
 def assert_operators_agree(a: Abstraction, backends, seed: int, rounds: int = 4):
     """Every predecessor operator, with and without ``u`` and ``within``, on random sets: the
     same mask from every backend."""
@@ -367,16 +381,7 @@ def assert_operators_agree(a: Abstraction, backends, seed: int, rounds: int = 4)
         res = {}
         for b, alg in algs.items():
             T, S, W = alg.from_mask(t), alg.from_mask(s), alg.from_mask(w)
-            out = []
-            for u in [None] + list(range(a.n_inputs)):
-                for within in (None, W):
-                    for rel in ("fo", "fu"):
-                        out.append(alg.to_mask(alg.cpre(rel, T, u=u, within=within)))
-                    for rel in ("fo", "fu", "fo-fu"):
-                        out.append(alg.to_mask(alg.pre(rel, T, u=u, within=within)))
-                    out.append(alg.to_mask(alg.apre(T, S, u=u, within=within)))
-                    out.append(alg.to_mask(alg.upre(T, S, u=u, within=within)))
-            res[b] = out
+            res[b] = [m for within in (None, W) for m in operator_masks(alg, T, S, within)]
         ref = res[backends[0]]
         for b in backends[1:]:
             for i, (x, y) in enumerate(zip(ref, res[b])):

@@ -24,7 +24,7 @@ from satsynth.model.partition import Partition
 from satsynth.synthesis.pipeline import synthesize
 from satsynth.synthesis.refine import refine_run
 
-from support import EXAMPLES, assert_same
+from support import EXAMPLES, assert_same, operator_masks
 
 THREE = ("explicit", "bdd", "sat")
 
@@ -75,22 +75,12 @@ def test_mixed_levels_with_a_wrapped_heading_agree():
     assert_same(a, THREE)
 
 
-def operator_masks(a, backend: str, t, s, w) -> list[np.ndarray]:
-    """Every operator on the masks t, s (and ``within`` w when given), per input and ∃u, on a
-    fresh backend (sat's semi-naive memory is not asked to mix calls with and without
-    ``within``: see the report of issue 21 item 3)."""
+def fresh_operators(a, backend: str, t, s, w) -> list[np.ndarray]:
+    """:func:`support.operator_masks` on a fresh backend (sat's semi-naive memory is not
+    asked to mix calls with and without ``within``: see the report of issue 21 item 3)."""
     alg = make_backend(backend, a)
-    T, S = alg.from_mask(t), alg.from_mask(s)
-    W = None if w is None else alg.from_mask(w)
-    out = []
-    for u in [None] + list(range(a.n_inputs)):
-        for rel in ("fo", "fu"):
-            out.append(alg.to_mask(alg.cpre(rel, T, u=u, within=W)))
-        for rel in ("fo", "fu", "fo-fu"):
-            out.append(alg.to_mask(alg.pre(rel, T, u=u, within=W)))
-        out.append(alg.to_mask(alg.apre(T, S, u=u, within=W)))
-        out.append(alg.to_mask(alg.upre(T, S, u=u, within=W)))
-    return out
+    return operator_masks(alg, alg.from_mask(t), alg.from_mask(s),
+                          None if w is None else alg.from_mask(w))
 
 
 def test_operators_on_random_cell_closed_sets():
@@ -103,10 +93,10 @@ def test_operators_on_random_cell_closed_sets():
     rng = np.random.default_rng(11)
     t, s_, w = (rng.random(a.n_cells) < q for q in (0.6, 0.4, 0.7))
     for within in (None, w):
-        ref = operator_masks(a, "explicit", t, s_, within)
+        ref = fresh_operators(a, "explicit", t, s_, within)
         assert any(m.any() for m in ref) and not all(m.all() for m in ref)
         for backend in ("bdd", "sat"):
-            got = operator_masks(a, backend, t, s_, within)
+            got = fresh_operators(a, backend, t, s_, within)
             for i, (x, y) in enumerate(zip(ref, got)):
                 assert np.array_equal(x, y), (backend, i, np.flatnonzero(x != y))
 
