@@ -5,6 +5,8 @@ operator on random cell-closed sets, and a partition that splits nothing gives t
 encoding — the same relation BDD node, the same sets."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -20,11 +22,12 @@ from satsynth.algebra.bdd_relations import relation_bdd
 from satsynth.algebra.box_tables import PairCodes
 from satsynth.algebra.partition_encoding import PartitionEncoding, on_partition
 from satsynth.algebra.sat_partition import PartitionSat
+from satsynth.formats import manifest
 from satsynth.model.partition import Partition
 from satsynth.synthesis.pipeline import synthesize
 from satsynth.synthesis.refine import refine_run
 
-from support import EXAMPLES, assert_same, operator_masks
+from support import EXAMPLES, assert_same, operator_masks, run_cli
 
 THREE = ("explicit", "bdd", "sat")
 
@@ -45,8 +48,7 @@ def random_partition(s, seed: int, rounds: int, share: float) -> Partition:
     return p
 
 
-@pytest.mark.parametrize("name,eta,rounds", [("robot", "0.2", 1), ("robot", "0.2", 2),
-                                             ("vanderpol", "1", 1)])
+@pytest.mark.parametrize("name,eta,rounds", [("robot", "0.2", 1), ("vanderpol", "1", 1)])
 def test_refined_runs_agree_with_explicit(name, eta, rounds):
     """The partitions of ``run --refine`` (band 1): the three backends agree on every set and
     the controller, and explicit gives the loop's own last round."""
@@ -141,3 +143,24 @@ def test_random_partitions_agree(seed, rounds, share):
     if not on_partition(a):          # nothing was split: the uniform abstraction
         assert p.depth == 0
     assert_same(a, THREE)
+
+
+def test_crosscheck_run_compares_the_three_on_mixed_levels(tmp_path, capsys):
+    """``crosscheck --run DIR`` on a refined run of three levels (robot η = 0.2, two rounds,
+    band 1): explicit, bdd and sat agree on every set and the controller, and give the run's
+    own sets."""
+    robot = str(EXAMPLES / "robot.toml")
+    d = tmp_path / "r"
+    assert run_cli(capsys, ["run", robot, "--eta", "0.2", "--refine", "2", "--refine-band", "1",
+                            "--out", str(d), "-q"])[0] == 0
+    run = manifest.open_run(d, refined=True)
+    assert set(run.partition().counts()) == {0, 1, 2}
+    rc, out, err = run_cli(capsys, ["crosscheck", robot, "--run", str(d), "--json"])
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["verdict"] == "AGREE" and doc["backends"] == list(THREE)
+    assert doc["agree"]["controller"] and all(doc["agree"].values())
+    for b in THREE:
+        for k in ("w_under", "w_over", "l_over"):
+            assert doc["sets"][b][k] == int(run.sets()[k].sum()), (b, k)
+    assert 0 < doc["sets"]["sat"]["w_under"] < doc["sets"]["sat"]["w_over"]
