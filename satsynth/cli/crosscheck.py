@@ -120,9 +120,11 @@ def check_backend_names(backends: list[str]) -> None:
 
 def _run_abstraction(args, spec):
     """The abstraction on the cells of ``--run DIR`` (verified through its manifest, of this
-    spec, η taken from the run): a refined run's partition (issue 21; the lists every backend
-    takes), else the run's uniform grid; its wall seconds; and, for a refined run of a spec
-    with ``[spec]``, the labels of its partition cells (SPEC §11 per cell), else None."""
+    spec, η taken from the run): a refined run's partition (issue 21; its level boxes, which
+    explicit reads as they are and bdd and sat encode over the finest grid,
+    :mod:`satsynth.algebra.partition_encoding`), else the run's uniform grid; its wall
+    seconds; and, for a refined run of a spec with ``[spec]``, the labels of its partition
+    cells (SPEC §11 per cell), else None."""
     if not isinstance(spec, System):
         raise SpecError("--run", "crosscheck --run takes a run of a system (a grid), not of a "
                         "finite abstraction", "drop --run")
@@ -133,8 +135,7 @@ def _run_abstraction(args, spec):
     if part is None:
         return (*build_abstraction(system, face_decider=face_decider(system, args)), None)
     a = partition_abstraction(system, part, LevelCache(system,
-                                                       face_decider=face_decider(system, args)),
-                              lists=True)
+                                                       face_decider=face_decider(system, args)))
     labels = None if system.omega is None else partition_labels(part, a.valid,
                                                                 system.omega.label_map())
     return a, time.perf_counter() - t0, labels
