@@ -17,6 +17,8 @@ the step as data).
 """
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from ..errors import SpecError
@@ -58,7 +60,7 @@ class ExplicitAlgebra(SetAlgebraBase):
         self._worklist = Worklist(self.n_cells, self.n_inputs, self._counts, self._subset,
                                   lfp_mode)
         self._product_worklist: ProductWorklist | None = None
-        self._provenance: dict[int, tuple] = {}   # id(result) -> (result, base, cells, added)
+        self._provenance: dict[int, tuple] = {}   # id(result) -> (ref result, ref base, cells, added)
 
     # -- Boolean operations --------------------------------------------------------------
     def empty(self) -> np.ndarray:
@@ -77,17 +79,31 @@ class ExplicitAlgebra(SetAlgebraBase):
         return np.asarray(s, dtype=bool)
 
     def _record(self, out, base, cells, added):
-        """Remember that out = base ∪ cells (added) or base ∖ cells, to update counts cheaply."""
-        if len(self._provenance) > 64:
-            self._provenance.clear()
-        self._provenance[id(out)] = (out, base, cells, added)
+        """Remember that out = base ∪ cells (added) or base ∖ cells, to update counts cheaply.
+
+        ``out`` and ``base`` are held weakly: a record lives only while its result does (a
+        dead result is never asked about), and a dead base has no counter slot to start from
+        (the slots hold their masks) — so a ν-loop's records do not keep a mask per outer
+        iteration alive (issue 21: 63 records held 75 MB on VdP refined)."""
+        prov = self._provenance
+        if len(prov) > 64:
+            prov.clear()
+        key = id(out)
+
+        def gone(ref, key=key, prov=prov):    # the result died: drop its record, not a newer one
+            rec = prov.get(key)
+            if rec is not None and rec[0] is ref:
+                del prov[key]
+
+        prov[key] = (weakref.ref(out, gone), weakref.ref(base), cells, added)
         return out
 
     def _hint(self, t):
         rec = self._provenance.get(id(t))
-        if rec is not None and rec[0] is t:
-            return rec[1:]
-        return None
+        if rec is None or rec[0]() is not t:
+            return None
+        base = rec[1]()
+        return None if base is None else (base, rec[2], rec[3])
 
     def union(self, a, b) -> np.ndarray:
         return self._record(a | b, a, b, True)
