@@ -13,7 +13,7 @@ checker (:mod:`satsynth.verify.check`) can verify it without the fixed-point cod
   closure and progress. Without it the allowed inputs are ``{table[x]}``.
 
 :func:`from_levels` builds one from the controller replay's levels
-(:func:`satsynth.synthesis.fixpoints.controller` with ``levels``).
+(:func:`satsynth.synthesis.fixpoints.controller` with ``levels``, a :class:`LevelRanks`).
 """
 from __future__ import annotations
 
@@ -56,21 +56,48 @@ class Certificate:
         return out
 
 
+class LevelRanks:
+    """The controller replay's μ-levels as they come (``append``, as on a list: what
+    :func:`satsynth.synthesis.fixpoints.controller` takes as ``levels``), written at once into
+    one rank array — level j's cells get rank j — instead of kept as one mask per level (on
+    VdP refined, 104 masks of 420 k cells: 42 MB at the run's peak; issue 21). ``to_mask``
+    turns a set of the backend into a cell mask."""
+
+    def __init__(self, n_cells: int, to_mask=None):
+        self.rank = np.full(n_cells, NO_RANK, dtype=np.int32)
+        self.count = 0
+        self._to_mask = to_mask if to_mask is not None else (lambda m: m)
+
+    def append(self, level) -> None:
+        """Rank ``count + 1`` on the cells of ``level`` (a cell entering Z twice is a bug)."""
+        self.count += 1
+        m = np.asarray(self._to_mask(level), dtype=bool)
+        if (self.rank[m] != NO_RANK).any():
+            raise InternalError(f"certificate: a cell entered Z twice (level {self.count})")
+        self.rank[m] = self.count
+
+
 def from_levels(w_under: np.ndarray, b_under: np.ndarray, table: np.ndarray,
-                level_masks: list[np.ndarray], info: dict | None = None) -> Certificate:
+                levels: LevelRanks | list[np.ndarray], info: dict | None = None) -> Certificate:
     """The certificate of a run: rank 0 on ``B̲ ∩ W̲``, rank j on the cells outside B̲ that
-    entered Z at Kleene iteration j of the last outer iteration (``level_masks[j - 1]``)."""
+    entered Z at Kleene iteration j of the last outer iteration (``levels``: the replay's
+    :class:`LevelRanks`, or its masks, ``levels[j - 1]``)."""
+    if not isinstance(levels, LevelRanks):
+        got = LevelRanks(len(w_under))
+        for m in levels:
+            got.append(m)
+        levels = got
     w = np.asarray(w_under, dtype=bool)
-    rank = np.full(len(w), NO_RANK, dtype=np.int32)
-    rank[w & np.asarray(b_under, dtype=bool)] = 0
-    for j, m in enumerate(level_masks, start=1):
-        m = np.asarray(m, dtype=bool)
-        if (rank[m] != NO_RANK).any():
-            raise InternalError(f"certificate: a cell entered Z twice (level {j})")
-        rank[m] = j
+    rank = levels.rank.copy()
+    start = w & np.asarray(b_under, dtype=bool)
+    if (rank[start] != NO_RANK).any():
+        raise InternalError("certificate: a cell of B̲ ∩ W̲ entered Z at a level")
+    rank[start] = 0
     missing = np.flatnonzero(w & (rank == NO_RANK))
     if len(missing):
         raise InternalError(f"certificate: cells of W̲ without a level: {missing[:10]}")
+    if (rank[~w] != NO_RANK).any():
+        raise InternalError("certificate: a cell outside W̲ entered Z")
     t = np.asarray(table, dtype=np.int32)
     if ((t != NO_INPUT) != w).any():
         raise InternalError("certificate: the controller's domain is not W̲")

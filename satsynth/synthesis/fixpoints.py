@@ -282,16 +282,18 @@ def l_over(alg, w_under_set, **kw) -> Result:
 
 
 # -- the controller (SPEC §5) ----------------------------------------------------------------
-def controller(alg, b_under, w, levels: list | None = None) -> list:
+def controller(alg, b_under, w, levels: Any = None) -> list:
     """The canonical abstract controller of Alg. 1 as one set per input (disjoint, union W̲).
 
     Replays the last outer iteration (Y = W̲): a cell outside B̲ gets, when it first enters Z,
     the lowest-index input with ``Fo ⊆ Y ∧ Fu ∩ Z ≠ ∅`` or ``Fo ⊆ Z`` (Z the previous inner
     iterate); a cell of B̲ ∩ W̲ gets the lowest-index input with ``Fo ⊆ W̲``.
 
-    With ``levels`` (a list), the cells outside B̲ that enter Z at Kleene iteration j are
-    appended as its j-th entry (a set of the algebra; j = 1, 2, …): the μ-levels of the last
-    outer iteration, which are the ranks of the certificate of SPEC §10 (B̲ ∩ W̲ has rank 0).
+    With ``levels`` (anything with ``append``: a list, or
+    :class:`~satsynth.synthesis.certificate.LevelRanks`, which writes ranks at once), the cells
+    outside B̲ that enter Z at Kleene iteration j are appended as its j-th entry (a set of the
+    algebra; j = 1, 2, …): the μ-levels of the last outer iteration, which are the ranks of the
+    certificate of SPEC §10 (B̲ ∩ W̲ has rank 0).
     """
     t0 = time.perf_counter()
     n_u = alg.n_inputs

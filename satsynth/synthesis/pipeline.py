@@ -18,7 +18,7 @@ import numpy as np
 
 from . import fixpoints as fp
 from . import views
-from .certificate import Certificate, from_levels
+from .certificate import Certificate, LevelRanks, from_levels
 from ..abstraction.core import Abstraction, abstract
 from ..abstraction.faces import FaceDecider
 from ..algebra.protocol import make_backend
@@ -223,7 +223,7 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     wo = timed("w_over", fp.w_over, bo, progress=progress)
     wu = timed("w_under", fp.w_under, bu, start=wo.set if warm_start else None, progress=progress)
     t, c = time.perf_counter(), time.process_time()
-    levels: list = []
+    levels = LevelRanks(abstraction.n_cells, alg.to_mask)   # the ranks, not a mask per level
     per_input = fp.controller(alg, bu, wu.set, levels=levels)
     times["controller"] = time.perf_counter() - t
     cpu["controller"] = time.process_time() - c
@@ -247,8 +247,7 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     _check_invariants(abstraction, masks, ctrl)
     geo = Geometry.of_cells(name, abstraction.grid, abstraction.valid, abstraction.inputs,
                             abstraction.cell_names)
-    cert = from_levels(masks["w_under"], masks["b_under"], ctrl.table,
-                       [alg.to_mask(z) for z in levels],
+    cert = from_levels(masks["w_under"], masks["b_under"], ctrl.table, levels,
                        {"name": name, "backend": backend,
                         "phi_methods": abstraction.info.get("phi_methods"),
                         "phi_override": False})
