@@ -104,6 +104,64 @@ def test_hand_case_iterates():
     assert zs == [{T}, {T, A, B, D}, {T, A, B, D, E_}]
 
 
+@pytest.mark.parametrize("backend", ["explicit", "bdd", "sat"])
+def test_hand_case_certificate_ranks(backend):
+    """The certificate's ranks (SPEC §10) from the controller replay's μ-levels, now written
+    into one rank array as they come (certificate.LevelRanks): in the last outer iteration
+    (Y = W̲ = {a,b,e,t}) t ∈ B̲ has rank 0, a and b enter Z at Kleene iteration 2, e at 3;
+    c, d, t2 are outside W̲ (−1). The hand values of hand_case's docstring."""
+    r = pipeline.synthesize(hand_case(), backend=backend)
+    assert r.certificate.rank.tolist() == [2, 2, -1, -1, 3, 0, -1]
+
+
+def test_level_ranks_refuse_a_cell_ranked_twice():
+    """from_levels by masks and by LevelRanks give one certificate; a cell entering Z at two
+    levels, a level cell of B̲ ∩ W̲ or one outside W̲ is an internal error, never a rank."""
+    from satsynth.errors import InternalError
+    from satsynth.synthesis.certificate import LevelRanks, from_levels
+    w = np.array([1, 1, 1, 0], dtype=bool)
+    b = np.array([1, 0, 0, 0], dtype=bool)
+    table = np.array([0, 0, 0, -1])
+    levels = [np.array([0, 1, 0, 0], dtype=bool), np.array([0, 0, 1, 0], dtype=bool)]
+    got = LevelRanks(4)
+    for m in levels:
+        got.append(m)
+    assert from_levels(w, b, table, got).rank.tolist() == [0, 1, 2, -1]
+    assert from_levels(w, b, table, levels).rank.tolist() == [0, 1, 2, -1]
+    with pytest.raises(InternalError, match="twice"):
+        from_levels(w, b, table, levels + [levels[0]])
+    with pytest.raises(InternalError, match="B̲ ∩ W̲"):
+        from_levels(w, b, table, [np.array([1, 1, 1, 0], dtype=bool)])
+    with pytest.raises(InternalError, match="outside W̲"):
+        from_levels(w, b, table, levels + [np.array([0, 0, 0, 1], dtype=bool)])
+
+
+def test_explicit_records_live_only_with_their_result():
+    """The explicit backend's union/difference records (what lets the counters update by a
+    delta) hold the result and its base weakly: a record goes with its result, so a ν-loop
+    keeps no mask per outer iteration alive (issue 21); while both live the hint is exact."""
+    import gc
+    a = hand_case()
+    alg = make_backend("explicit", a)
+    base = alg.from_mask(np.array([1, 0, 0, 0, 0, 1, 0], dtype=bool))
+    cells = alg.from_mask(np.array([0, 1, 0, 0, 0, 0, 0], dtype=bool))
+    before = len(alg._provenance)
+    out = alg.union(base, cells)
+    got = alg._hint(out)
+    assert got[0] is base and got[1] is cells and got[2] is True
+    del out, got
+    gc.collect()
+    assert len(alg._provenance) == before
+    out = alg.difference(base, cells)
+    del base
+    gc.collect()
+    assert alg._hint(out) is None      # its base is gone: no counter slot can start from it
+    results = [alg.union(cells, alg.from_mask(np.eye(7, dtype=bool)[k])) for k in range(7)]
+    del results
+    gc.collect()
+    assert len(alg._provenance) <= before + 1
+
+
 def test_apre_needs_progress_cell_in_z():
     """A chain q0 → q1 → q2 = target with self-loops (Fo = Fu = {qi, qi+1}): Cpre_Fo never
     holds outside B (each cell may stay), Apre makes progress one cell per inner step.
