@@ -376,3 +376,26 @@ def test_partition_bounds_hold_at_sampled_points():
             assert (b.p_lo[e] <= prob + 1e-9).all() and (prob <= b.p_hi[e] + 1e-9).all(), e
             checked += 1
     assert checked > 200
+
+
+def test_partition_bounds_in_batches_are_the_same(monkeypatch):
+    """Step two's bounds on a partition computed in batches of a few edges (so that a refined
+    Dubins run's 17 M edges never sit in a dozen per-edge temporaries at once) are the
+    one-batch bounds, bit for bit; and the loop's own Φ (``keep_phi``) is the one a fresh
+    cache computes."""
+    import satsynth.abstraction.partition_probability as pp
+    s = load(EXAMPLES / "dubins.toml").with_eta(["0.4"])
+    p = Partition.uniform(s.grid)
+    p, _ = p.split((np.arange(p.size) % 3 == 0) & s.valid_mask())
+    cache = LevelCache(s)
+    a = partition_abstraction(s, p, cache, lists=True, keep_phi=True)
+    lo, hi = pp.partition_phi(s, p, LevelCache(s))
+    n = s.grid.dim
+    assert np.array_equal(a.phi_lo.reshape(-1, n), lo) and np.array_equal(
+        a.phi_hi.reshape(-1, n), hi)
+    whole = pp.partition_bounds(a, p, s.noise_model, lo, hi)
+    monkeypatch.setattr(pp, "_EDGES", 7)
+    parts = pp.partition_bounds(a, p, s.noise_model, lo, hi)
+    assert len(whole.p_lo) == int(a.f_over.sizes().sum()) > 7 * 50
+    for k in ("p_lo", "p_hi", "out_lo", "out_hi"):
+        assert np.array_equal(getattr(whole, k), getattr(parts, k)), k

@@ -27,25 +27,51 @@ from .refine import LevelCache, level_system
 from .relation import ExplicitBounds, ListRelation
 
 
+#: Fo edges per batch of :func:`partition_bounds` (its per-edge temporaries, a dozen arrays
+#: of 8 bytes an edge and dimension, stay small: Dubins refined holds 17 M edges)
+_EDGES = 1 << 20
+
+
 def partition_bounds(a: Abstraction, partition: Partition, noise: NoiseModel,
                      phi_lo: np.ndarray, phi_hi: np.ndarray) -> ExplicitBounds:
     """The bounds of every Fo edge of ``a`` (the abstraction on ``partition``; ``phi_lo``,
-    ``phi_hi``: Φ per pair, ``(N·U, n)``), and per pair those of the sink."""
+    ``phi_hi``: Φ per pair, ``(N·U, n)``), and per pair those of the sink — computed in
+    batches of whole pairs of at most :data:`_EDGES` edges, written into the two per-edge
+    arrays (the batching changes no value: each edge's bounds are its own)."""
     fo = a.f_over
     if not isinstance(fo, ListRelation):
         raise SpecError("--probability", "the refined abstraction's Fo is not a list",
                         "rerun with --refine")
     g = partition.grid()
-    n, P = g.dim, a.n_cells * a.n_inputs
+    P = a.n_cells * a.n_inputs
     sz = fo.sizes()
-    rows = np.repeat(np.arange(P, dtype=np.int64), sz)
-    succ = fo.indices.astype(np.int64)
+    indptr = np.r_[0, np.cumsum(sz)]
+    p_lo, p_hi = np.empty(int(indptr[-1])), np.empty(int(indptr[-1]))
+    best: dict = {}          # (dimension, width in fine cells) → the heaviest window
+    cuts = np.searchsorted(indptr, np.arange(0, int(indptr[-1]), _EDGES), side="right") - 1
+    cuts = np.unique(np.r_[0, cuts, P])
+    for a0, a1 in zip(cuts[:-1].tolist(), cuts[1:].tolist()):
+        e0, e1 = int(indptr[a0]), int(indptr[a1])
+        rows = np.repeat(np.arange(a0, a1, dtype=np.int64), sz[a0:a1])
+        p_lo[e0:e1], p_hi[e0:e1] = _edge_bounds(g, partition, noise, best,
+                                                 fo.indices[e0:e1].astype(np.int64),
+                                                 phi_lo[rows], phi_hi[rows])
+    out_lo, out_hi = region_bounds(g, noise, phi_lo, phi_hi, fo.sink)
+    return ExplicitBounds(p_lo, p_hi, out_lo, out_hi)
+
+
+def _edge_bounds(g, partition: Partition, noise: NoiseModel, best: dict, succ: np.ndarray,
+                 phi_lo: np.ndarray, phi_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(p_lo, p_hi)`` of edges into the partition cells ``succ`` from sources whose Φ is
+    ``phi_lo``, ``phi_hi`` (one row per edge): the module docstring's product of per-dimension
+    window bounds, rounded outward."""
+    n = g.dim
     first, last = partition.fine_range(succ)
     lo_f, hi_f = [], []
     d_lo = [float(v) for v in noise.box[0]]
     d_hi = [float(v) for v in noise.box[1]]
     for d in range(n):
-        c_lo, c_hi = phi_lo[rows, d].astype(float), phi_hi[rows, d].astype(float)
+        c_lo, c_hi = phi_lo[:, d].astype(float), phi_hi[:, d].astype(float)
         width = last[:, d] - first[:, d] + 1
         lo_d = np.zeros(len(succ))
         hi_d = np.zeros(len(succ))
@@ -59,14 +85,15 @@ def partition_bounds(a: Abstraction, partition: Partition, noise: NoiseModel,
             t0 = np.round((c_lo + d_lo[d] - g.line_bounds(d, first[:, d])[0]) / span
                           ).astype(np.int64)
             shifts = [-1, 0, 1]
-        for w in np.unique(width):
+        for w in np.unique(width).tolist():
             sel = np.flatnonzero(width == w)
-            best = noise.best_window(d, fraction_bounds(g.eta[d] * int(w)))
+            if (d, w) not in best:
+                best[d, w] = noise.best_window(d, fraction_bounds(g.eta[d] * int(w)))
             for s in shifts:
                 off = (t0[sel] + s) * g.n[d]
                 a_b = g.line_bounds(d, first[sel, d] + off)
                 b_b = g.line_bounds(d, last[sel, d] + 1 + off)
-                lo, hi = window_bounds(noise, d, a_b, b_b, c_lo[sel], c_hi[sel], best)
+                lo, hi = window_bounds(noise, d, a_b, b_b, c_lo[sel], c_hi[sel], best[d, w])
                 if len(shifts) == 1:
                     lo_d[sel], hi_d[sel] = lo, hi
                 else:        # the copies' masses add, rounded outward
@@ -77,9 +104,7 @@ def partition_bounds(a: Abstraction, partition: Partition, noise: NoiseModel,
             lo_d[wide], hi_d[wide] = 0.0, 1.0
         lo_f.append(lo_d)
         hi_f.append(np.minimum(hi_d, 1.0))
-    p_lo, p_hi = prod_down(lo_f), prod_up(hi_f)
-    out_lo, out_hi = region_bounds(g, noise, phi_lo, phi_hi, fo.sink)
-    return ExplicitBounds(p_lo, p_hi, out_lo, out_hi)
+    return prod_down(lo_f), prod_up(hi_f)
 
 
 def partition_phi(system, partition: Partition, cache: LevelCache) -> tuple[np.ndarray, np.ndarray]:

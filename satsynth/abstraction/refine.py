@@ -290,11 +290,14 @@ def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system
 
 
 def partition_abstraction(system: System, partition: Partition,
-                          cache: LevelCache | None = None, lists: bool = False) -> Abstraction:
+                          cache: LevelCache | None = None, lists: bool = False,
+                          keep_phi: bool = False) -> Abstraction:
     """The abstraction of ``system`` on ``partition`` (SPEC §3 per partition cell; the module
     docstring), as :class:`ListRelation` Fo and Fu over the partition's cell ids; ``grid`` is
     None (the cells are the partition's, ``info["partition"]`` says so). The base partition
-    itself is the uniform abstraction (boxes, the grid), unless ``lists``.
+    itself is the uniform abstraction (boxes, the grid), unless ``lists``. ``keep_phi``: Φ of
+    every pair, ``(N, U, n)``, stays on the abstraction (``phi_lo``, ``phi_hi``; step two's
+    bounds read it), taken from the cache as the boxes are.
 
     Removed cells (SPEC §2) are never split: a partition's removed cells are the base grid's.
     """
@@ -328,6 +331,7 @@ def partition_abstraction(system: System, partition: Partition,
     src_removed = np.repeat(removed, U)
     fo_sink, fu_sink = res["fo_sink"].reshape(P).copy(), res["fu_sink"].reshape(P).copy()
     fo_box, fu_box, lost = _level_box_arrays(partition, levels, res, system, src_removed, U)
+    phi = (res["phi_lo"], res["phi_hi"]) if keep_phi else (None, None)
     del res
     tables = [partition.level_table(m) for m in levels]
     fo_boxes = [level_boxes(partition.grid(m), U, fo_box[m][0], fo_box[m][1], fo_sink)
@@ -358,4 +362,4 @@ def partition_abstraction(system: System, partition: Partition,
         f_over, f_under = f_over.as_list(), f_under.as_list()
     return Abstraction(N, U, valid, b_under, b_over, f_over, f_under, grid=None,
                        inputs=[[float(v) for v in u] for u in system.inputs], info=info,
-                       faces=None)
+                       faces=None, phi_lo=phi[0], phi_hi=phi[1])

@@ -78,7 +78,8 @@ def _refine_run(args, spec, out) -> int:
 
     rr = refine_run(spec, args.refine, args.backend, args.refine_band, args.refine_until,
                     dims, face_decider=face_decider(spec, args), on_round=line, progress=bar,
-                    memory_limit=limit, max_cells=args.refine_max_cells)
+                    memory_limit=limit, max_cells=args.refine_max_cells,
+                    keep_phi=bool(args.probability))
     if args.probability:      # step two on the partition (SPEC §9 per cell)
         refined_step_two(rr, args.tolerance, args.max_iterations, args.vi_method,
                          face_decider(spec, args))

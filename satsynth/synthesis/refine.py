@@ -190,14 +190,17 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
                face_decider: FaceDecider | None = None, backend_options: dict | None = None,
                on_round: Callable[[Round], None] | None = None,
                progress: Callable[[int, int], None] | None = None,
-               memory_limit: int | None = None, max_cells: int | None = None) -> RefinedRun:
+               memory_limit: int | None = None, max_cells: int | None = None,
+               keep_phi: bool = False) -> RefinedRun:
     """Solve, split ``W̄ ∖ W̲`` (and ``band`` layers of neighbours), re-solve — ``rounds``
     times, or until the volume ratio gains less than ``until`` percentage points, or until the
     next split would exceed ``max_cells`` or the memory budget (``memory_limit``, else the
     memory available; :func:`split_stop`) — then the last round is solved whole and
     :attr:`RefinedRun.stopped` says why it stopped early (the module docstring).
     ``on_round`` gets each :class:`Round`, ``progress(done, rounds + 1)`` the loop's
-    progress."""
+    progress; ``keep_phi`` keeps the last round's Φ on its abstraction (what step two reads,
+    :func:`~.refine_probability.refined_step_two`). The cache of Φ and faces is freed before
+    the last round is solved whole: nothing after the last abstraction reads it."""
     mask = check_refine_options(system, rounds, band, until, dims, memory_limit, (backend,),
                                 max_cells)
     budget = memory_limit if memory_limit is not None else available_memory()
@@ -210,9 +213,11 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
     for r in range(rounds + 1):
         t, c = time.perf_counter(), time.process_time()
         before = cache.computed
-        a = partition_abstraction(system, part, cache)
+        a = partition_abstraction(system, part, cache, keep_phi=keep_phi)
         a.info["name"] = system.name
+        computed = cache.computed - before
         if r == rounds:      # the last round: every set, the controller, the certificate
+            del cache        # (freed first: the solve is the run's memory peak)
             result = synthesize(a, backend, True, name=system.name, extras=False,
                                 backend_options=backend_options, tight=False)
             wu, wo = result.sets["w_under"], result.sets["w_over"]
@@ -220,7 +225,7 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
             wu, wo = _bounds(a, backend, backend_options)
         vol = part.volumes() * base_vol
         rd = Round(r, part.counts(), float(vol[wu].sum()), float(vol[wo].sum()),
-                   cache.computed - before, time.process_time() - c,
+                   computed, time.process_time() - c,
                    time.perf_counter() - t, peak_memory_mb())
         out.append(rd)
         if on_round is not None:
@@ -238,7 +243,8 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
         if not stop:
             stopped = split_stop(part, split, len(system.inputs), (backend,), max_cells, budget)
             stop = stopped is not None
-        if stop:     # this round is the last: solve it whole
+        if stop:     # this round is the last: solve it whole (the cache freed first)
+            del cache
             result = synthesize(a, backend, True, name=system.name, extras=False,
                                 backend_options=backend_options, tight=False)
             break

@@ -16,16 +16,23 @@ def refined_step_two(rr, tolerance: float = DEFAULT_TOLERANCE,
                      face_decider: FaceDecider | None = None, progress=None
                      ) -> ProbabilityResult:
     """Step two on the last round of a :class:`~.refine.RefinedRun` (sets ``probability`` and
-    the controller's ``reach_table``, as :func:`.pipeline.step_two`). Φ is taken per cell from
-    a fresh :class:`LevelCache` (the loop keeps its own); a partition that split nothing is the
-    uniform run's abstraction, with its own Φ and bounds."""
+    the controller's ``reach_table``, as :func:`.pipeline.step_two`). Φ is the one the loop
+    computed, kept on the last abstraction (``refine_run(..., keep_phi=True)``, what ``run
+    --refine --probability`` does); without it, Φ per cell from a fresh :class:`LevelCache`
+    (every cell's Φ and faces again: Dubins 486 MB → 1.8 GB). A partition that split nothing
+    is the uniform run's abstraction, with its own Φ and bounds."""
     system, a = rr.result.system, rr.result.abstraction
     if rr.partition.depth == 0:     # no split: the uniform abstraction
         return step_two(rr.result, system.noise_model, tolerance, max_iterations, method,
                         progress)
     if not isinstance(a.f_over, ListRelation):   # per-level boxes: the edges, in one order,
         a.f_over = a.f_over.as_list()             # for the bounds and the value iteration
-    lo, hi = partition_phi(system, rr.partition, LevelCache(system, face_decider=face_decider))
+    if a.phi_lo is not None and a.phi_hi is not None:     # the loop's own Φ, (N, U, n)
+        n = rr.partition.base.dim
+        lo, hi = a.phi_lo.reshape(-1, n), a.phi_hi.reshape(-1, n)
+    else:
+        lo, hi = partition_phi(system, rr.partition, LevelCache(system,
+                                                                 face_decider=face_decider))
     a.probabilities = partition_bounds(a, rr.partition, system.noise_model, lo, hi)
     pr = step_two(rr.result, None, tolerance, max_iterations, method, progress)
     pr.noise = system.noise_model.describe()     # the bounds are the density's, not given
