@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import SpecError
+from ..errors import InternalError, SpecError
 from ..model.interval import fraction_bounds
 from ..model.noise import NoiseModel
 from ..model.partition import Partition
 from .core import Abstraction
 from .probability import window_bounds, prod_down, prod_up, region_bounds
-from .refine import LevelCache, level_system
+from .refine import LevelCache, level_system, partition_abstraction
 from .relation import ExplicitBounds, ListRelation
 
 
@@ -118,3 +118,23 @@ def partition_phi(system, partition: Partition, cache: LevelCache) -> tuple[np.n
         got = cache.get(partition, int(lv), ids)
         lo[sel], hi[sel] = got["phi_lo"], got["phi_hi"]
     return lo.reshape(N * U, n), hi.reshape(N * U, n)
+
+
+def attach_bounds(a: Abstraction, partition: Partition, noise: NoiseModel) -> Abstraction:
+    """``a.probabilities`` (:func:`partition_bounds`) from the Φ ``a`` kept (built with
+    ``keep_phi``; its Fo a list): step two's interval MDP on the partition, SPEC §9 per cell.
+    Returns ``a``."""
+    if a.phi_lo is None or a.phi_hi is None:
+        raise InternalError("attach_bounds: the partition abstraction kept no Φ (keep_phi)")
+    n = partition.base.dim
+    a.probabilities = partition_bounds(a, partition, noise, a.phi_lo.reshape(-1, n),
+                                       a.phi_hi.reshape(-1, n))
+    return a
+
+
+def partition_imdp(system, partition: Partition, cache: LevelCache) -> Abstraction:
+    """The abstraction of ``system`` on ``partition`` rebuilt as lists, with step two's bounds
+    (:func:`attach_bounds`): what ``check --storm`` and ``export --what imdp`` read of a
+    refined run."""
+    a = partition_abstraction(system, partition, cache, lists=True, keep_phi=True)
+    return attach_bounds(a, partition, system.noise_model)

@@ -15,7 +15,7 @@ from ..errors import SpecError
 from ..formats import certificate as cert_file
 from ..formats import manifest, runs, scots
 from ..model.system import System
-from ..verify.check import SKIPPED, ValueClaim, Verdict, check
+from ..verify.check import ValueClaim, check
 from ..verify.check_partition import check_refined
 from ..verify.check_product import check_buchi_end_components
 from ..verify.reach import check_options
@@ -118,7 +118,7 @@ def cmd_check(args) -> int:
     spec = load_spec(args, memory=False)
     if not isinstance(spec, System) or spec.omega is not None:
         return cmd_check_product(args, spec)     # SPEC §11: by end components
-    value, unchecked_value = None, False
+    value = None
     if args.run:   # verified through its manifest, of this spec; η taken from the run
         run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run",
                                 refined=True)
@@ -127,11 +127,10 @@ def cmd_check(args) -> int:
         _same_as_run(run, loaded[0])
         w, allowed, rank, part = _from_certificate(run.where(cert_file.FILE_NAME), spec,
                                                    (*loaded, run.partition()))
-        if run.has("probability.npz") and part is None:   # step two's V (SPEC §9), beside W̲
+        if run.has("probability.npz"):   # step two's V (SPEC §9), beside W̲ (per cell)
             p = run.probability()
             value = ValueClaim(p.v_lower[None, :], p.table[None, :],
                                np.asarray(w, bool)[None, :])
-        unchecked_value = run.has("probability.npz") and part is not None
     elif args.certificate:
         w, allowed, rank, part = _from_certificate(args.certificate, spec)
     elif args.scots:
@@ -146,15 +145,8 @@ def cmd_check(args) -> int:
         if args.method == "end-components":
             raise SpecError("--method", "end-components does not take a refined run's cells",
                             "use --method ranks (the default)")
-        def refined(runner, bar):
-            rep = check_refined(spec, part, w, allowed, rank, runner=runner, progress=bar,
-                                **opts)
-            if unchecked_value:     # said, not passed over: only W̲ and C are certified
-                rep.verdicts.append(Verdict("V", SKIPPED, "step two's V of a refined run is "
-                                            "not checked (check --storm neither): W_under and "
-                                            "its controller only"))
-            return rep
-        return report(args, refined)
+        return report(args, lambda runner, bar: check_refined(
+            spec, part, w, allowed, rank, runner=runner, progress=bar, value=value, **opts))
     if args.method == "end-components":    # SPEC §11's check of GF target, beside the ranks
         return report(args, lambda runner, bar: check_buchi_end_components(
             spec, w, allowed, runner=runner, progress=bar, **opts))

@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ..abstraction.core import Abstraction, abstract
+from ..abstraction.partition_probability import partition_imdp
+from ..abstraction.refine import LevelCache
 from ..errors import SpecError
 from ..formats import manifest, storm_files
 from ..model.system import System
@@ -91,11 +93,20 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
         raise SpecError("--run", "Storm works on a run", "add --run DIR (written by "
                         "`satsynth run`)")
     spec = load_spec(args, memory=False)
-    run = manifest.open_run(args.run, spec=spec, eta=getattr(args, "eta", None), field_="--run")
+    run = manifest.open_run(args.run, spec=spec, eta=getattr(args, "eta", None), field_="--run",
+                            refined=True)
     system = run.system
+    part = run.partition()
     t0 = time.perf_counter()
-    a = spec if isinstance(spec, Abstraction) else abstract(
-        system or spec, face_decider=face_decider(system or spec, args))
+    if part is not None:     # a refined run (issue 21): its partition's IMDP, SPEC §9 per cell
+        if run.has("automaton.hoa") or not isinstance(system or spec, System):
+            raise SpecError("--run", "a refined product run has no Storm model yet",
+                            "check it without --storm")
+        sys_ = system or spec
+        a = partition_imdp(sys_, part, LevelCache(sys_, face_decider=face_decider(sys_, args)))
+    else:
+        a = spec if isinstance(spec, Abstraction) else abstract(
+            system or spec, face_decider=face_decider(system or spec, args))
     name = getattr(spec, "name", None) or run.manifest.get("spec", {}).get("name") or "model"
     if run.has("automaton.hoa"):
         return _product_models(str(name), run, spec, a, time.perf_counter() - t0, need_v)

@@ -4,7 +4,8 @@ iteration of :mod:`.value`, unchanged — a finite abstraction with its own boun
 from __future__ import annotations
 
 from ..abstraction.faces import FaceDecider
-from ..abstraction.partition_probability import partition_bounds, partition_phi
+from ..abstraction.partition_probability import attach_bounds, partition_bounds, \
+    partition_phi
 from ..abstraction.refine import LevelCache
 from ..abstraction.relation import ListRelation
 from .pipeline import step_two
@@ -19,7 +20,7 @@ def refined_step_two(rr, tolerance: float = DEFAULT_TOLERANCE,
     the controller's ``reach_table``, as :func:`.pipeline.step_two`). Φ is the one the loop
     computed, kept on the last abstraction (``refine_run(..., keep_phi=True)``, what ``run
     --refine --probability`` does); without it, Φ per cell from a fresh :class:`LevelCache`
-    (every cell's Φ and faces again: Dubins 486 MB → 1.8 GB). A partition that split nothing
+    (every cell's Φ and faces computed again). A partition that split nothing
     is the uniform run's abstraction, with its own Φ and bounds."""
     system, a = rr.result.system, rr.result.abstraction
     if rr.partition.depth == 0:     # no split: the uniform abstraction
@@ -27,13 +28,12 @@ def refined_step_two(rr, tolerance: float = DEFAULT_TOLERANCE,
                         progress)
     if not isinstance(a.f_over, ListRelation):   # per-level boxes: the edges, in one order,
         a.f_over = a.f_over.as_list()             # for the bounds and the value iteration
-    if a.phi_lo is not None and a.phi_hi is not None:     # the loop's own Φ, (N, U, n)
-        n = rr.partition.base.dim
-        lo, hi = a.phi_lo.reshape(-1, n), a.phi_hi.reshape(-1, n)
+    if a.phi_lo is not None and a.phi_hi is not None:     # the loop's own Φ
+        attach_bounds(a, rr.partition, system.noise_model)
     else:
         lo, hi = partition_phi(system, rr.partition, LevelCache(system,
                                                                  face_decider=face_decider))
-    a.probabilities = partition_bounds(a, rr.partition, system.noise_model, lo, hi)
+        a.probabilities = partition_bounds(a, rr.partition, system.noise_model, lo, hi)
     pr = step_two(rr.result, None, tolerance, max_iterations, method, progress)
     pr.noise = system.noise_model.describe()     # the bounds are the density's, not given
     return pr

@@ -20,6 +20,13 @@ certificate ``(W̲, A, r)`` over the cells of a dyadic partition, whatever their
      is longer than the period less J's width: the gap it leaves is shorter than J), strict
      claims proved with :data:`~.check_boxes.STRICT_MARGIN`, as for a uniform grid.
 
+4. Step two's V of a ``--probability`` run (SPEC §9 per partition cell): the rows ``V
+   domain``, ``V step``, ``V reach`` of :mod:`.check_value`, unchanged, on the interval MDP of
+   the rebuilt partition abstraction — its Fo lists with the bounds of
+   :func:`~satsynth.abstraction.partition_probability.partition_bounds` on the Φ the rebuild
+   computed (each successor J a box on its own lines, whatever its size); the pairs
+   ``(x, σ(x))`` join the z3 proofs, so that the Φ those bounds come from is proved too.
+
 A z3 ``unknown`` is "not certified", never a pass. Failures name the partition cell: its id,
 level, index on its level's grid and centre.
 """
@@ -31,12 +38,15 @@ from typing import Any
 
 import numpy as np
 
+from ..abstraction.partition_probability import attach_bounds
 from ..abstraction.refine import LevelCache, level_system, partition_abstraction
 from ..errors import InternalError, SpecError
 from ..model.partition import Partition
 from ..model.system import System
 from .check import (SKIPPED, CheckReport, Runner, Verdict, boxes_verdict, certificate_shapes,
-                    condition_verdicts, empty_claim, failure_dict, inline_runner)
+                    condition_verdicts, empty_claim, failure_dict, inline_runner, value_pairs,
+                    value_rows)
+from .check_value import ValueClaim
 from .check_boxes import STRICT_MARGIN, compare, line, phi_face_tasks
 from .prove import DEFAULT_TIMEOUT, MAX_SPLIT_DEPTH, QueryResult, Status
 from .reach import VerifyTask
@@ -228,15 +238,17 @@ def prove_partition_boxes(system: System, p: Partition, a, cache: LevelCache,
 def check_refined(system: System, partition: Partition, w_under: np.ndarray,
                   allowed: np.ndarray, rank: np.ndarray | None = None, *, z3: bool = True,
                   timeout: float = DEFAULT_TIMEOUT, runner: Runner | None = None,
-                  progress=None, face_decider=None, allow_empty: bool = False) -> CheckReport:
+                  progress=None, face_decider=None, allow_empty: bool = False,
+                  value: ValueClaim | None = None) -> CheckReport:
     """Check a certificate over the cells of ``partition`` against ``system`` (the module
-    docstring; the arguments as :func:`.check.check`'s)."""
+    docstring; the arguments as :func:`.check.check`'s, ``value`` step two's V over the
+    partition's cells)."""
     if not isinstance(system, System) or system.grid != partition.base:
         raise SpecError("spec", "the partition's base grid is not the spec's grid",
                         "check the run with the spec (and --eta) it was made for")
     t_abs = time.perf_counter()
     cache = LevelCache(system, face_decider=face_decider)
-    a = partition_abstraction(system, partition, cache, lists=True)
+    a = partition_abstraction(system, partition, cache, lists=True, keep_phi=value is not None)
     stats: dict[str, Any] = {"abstraction_seconds": round(time.perf_counter() - t_abs, 3),
                              "partition": {str(k): v for k, v in partition.counts().items()}}
     N, U = a.n_cells, a.n_inputs
@@ -246,6 +258,11 @@ def check_refined(system: System, partition: Partition, w_under: np.ndarray,
         a, w, A, rank, False, stats,
         lambda c, u, sx, why: _failure(system, partition, c, u, sx, why))
     pairs = np.flatnonzero(ev.allowed.reshape(-1)).astype(np.int64)
+    if value is not None:
+        attach_bounds(a, partition, system.noise_model)
+        verdicts += value_rows(a, None, value, lambda x, q, u, why: _failure(
+            system, partition, x, u, None, why))
+        pairs = np.union1d(pairs, value_pairs(a, value))
     if z3:
         verdicts.append(prove_partition_boxes(system, partition, a, cache, pairs, timeout,
                                               runner or inline_runner, progress, stats))
