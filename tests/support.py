@@ -409,3 +409,16 @@ def reseal(d, names=None):
         data = (d / name).read_bytes()
         m["files"][name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
     (d / "manifest.json").write_text(json.dumps(m))
+
+
+def tightest_v_cell(a, noise, sets, p) -> tuple[int, float]:
+    """The cell with V > 0 where step two's V is closest to Storm's δ-upper reference of the
+    run's own controller (an upper bound on the true value), and that gap: V + 10⁻³ there
+    exceeds the true value whenever the gap is below 10⁻³ (needs stormpy)."""
+    from satsynth.synthesis.explicit_models import interval_mdp
+    from satsynth.verify import storm
+    hi = interval_mdp(a, sets["w_under"], sets["l_over"], noise, "delta", controller=p.table)
+    cells = hi.space.cells
+    gap = storm.robust_values(hi)[: len(cells)] - p.v_lower[cells]
+    k = int(np.argmin(np.where(p.v_lower[cells] > 0, gap, np.inf)))
+    return int(cells[k]), float(gap[k])

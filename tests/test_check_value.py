@@ -19,7 +19,7 @@ from satsynth.formats import manifest
 from satsynth.formats.probability import load_probability, save_probability
 from satsynth.verify.check_value import ValueClaim, check_value, exact_ints
 
-from support import EXAMPLES, load_example, reseal, run_cli
+from support import EXAMPLES, load_example, reseal, run_cli, tightest_v_cell
 
 SPIRAL = EXAMPLES / "spiral.toml"
 #: the Storm half of each test runs where stormpy is installed (CI installs it: .ci/run)
@@ -92,17 +92,10 @@ def test_the_true_v_is_accepted_by_both(spiral, capsys):
 def test_a_raised_v_is_refused_by_both(spiral, tmp_path, capsys):
     """V + 10⁻³ where V is within 10⁻⁴ of Storm's upper reference of the run's controller
     (which bounds the true value from above): the raised V exceeds the true value."""
-    from satsynth.synthesis.explicit_models import interval_mdp
-    from satsynth.verify import storm
     pytest.importorskip("stormpy")
     d, s, a, p, sets = spiral
-    hi = interval_mdp(a, sets["w_under"], sets["l_over"], s.noise_model, "delta",
-                      controller=p.table)
-    cells = hi.space.cells
-    gap = storm.robust_values(hi)[: len(cells)] - p.v_lower[cells]
-    k = int(np.argmin(np.where(p.v_lower[cells] > 0, gap, np.inf)))
-    x = int(cells[k])
-    assert gap[k] < 1e-4
+    x, gap = tightest_v_cell(a, s.noise_model, sets, p)
+    assert gap < 1e-4
     v = p.v_lower.copy()
     v[x] += 1e-3
     own, st = _both(capsys, _mutant(d, tmp_path, "raised", replace(p, v_lower=v)))

@@ -15,7 +15,7 @@ import pytest
 from satsynth.formats import manifest
 from satsynth.formats.probability import load_probability, save_probability
 
-from support import EXAMPLES, reseal, run_cli
+from support import EXAMPLES, reseal, run_cli, tightest_v_cell
 
 SPIRAL = str(EXAMPLES / "spiral.toml")
 
@@ -107,18 +107,12 @@ def test_check_storm_takes_a_refined_run(refined, tmp_path, capsys):
     from satsynth.abstraction.finite import load
     from satsynth.abstraction.partition_probability import partition_imdp
     from satsynth.abstraction.refine import LevelCache
-    from satsynth.synthesis.explicit_models import interval_mdp
-    from satsynth.verify import storm
     d, p, sets = refined
     assert _storm(capsys, d, 0) == {}
     s = load(SPIRAL).with_eta(["0.2"])
     a = partition_imdp(s, manifest.open_run(d, refined=True).partition(), LevelCache(s))
-    hi = interval_mdp(a, sets["w_under"], sets["l_over"], None, "delta", controller=p.table)
-    cells = hi.space.cells
-    gap = storm.robust_values(hi)[: len(cells)] - p.v_lower[cells]
-    k = int(np.argmin(np.where(p.v_lower[cells] > 0, gap, np.inf)))
-    x = int(cells[k])
-    assert gap[k] < 1e-4
+    x, gap = tightest_v_cell(a, None, sets, p)
+    assert gap < 1e-4
     v = p.v_lower.copy()
     v[x] += 1e-3
     m = _mutant(d, tmp_path, "raised_storm", replace(p, v_lower=v))
