@@ -206,7 +206,7 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
                on_round: Callable[[Round], None] | None = None,
                progress: Callable[[int, int], None] | None = None,
                memory_limit: int | None = None, max_cells: int | None = None,
-               solver: Solver | None = None) -> RefinedRun:
+               solver: Solver | None = None, keep_phi: bool = False) -> RefinedRun:
     """Solve, split ``W̄ ∖ W̲`` (and ``band`` layers of neighbours), re-solve — ``rounds``
     times, or until the volume ratio gains less than ``until`` percentage points, or until the
     next split would exceed ``max_cells`` or the memory budget (``memory_limit``, else the
@@ -214,7 +214,10 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
     :attr:`RefinedRun.stopped` says why it stopped early (the module docstring).
     ``on_round`` gets each :class:`Round`, ``progress(done, rounds + 1)`` the loop's
     progress; ``solver`` what is solved per round (:class:`Solver`, the Büchi run, by
-    default; a spec with ``[spec]`` needs :func:`~.refine_product.refine_product_run`)."""
+    default; a spec with ``[spec]`` needs :func:`~.refine_product.refine_product_run`);
+    ``keep_phi`` keeps the last round's Φ on its abstraction (what step two reads,
+    :func:`~.refine_probability.refined_step_two`). The cache of Φ and faces is freed before
+    the last round is solved whole: nothing after the last abstraction reads it."""
     if solver is None:
         if system.omega is not None:
             raise SpecError("spec", "has [spec] (an automaton): the Büchi loop would ignore it",
@@ -232,16 +235,18 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
     for r in range(rounds + 1):
         t, c = time.perf_counter(), time.process_time()
         before = cache.computed
-        a = partition_abstraction(system, part, cache)
+        a = partition_abstraction(system, part, cache, keep_phi=keep_phi)
         a.info["name"] = system.name
+        computed = cache.computed - before
         if r == rounds:      # the last round: every set, the controller, the certificate
+            del cache        # (freed first: the solve is the run's memory peak)
             result = solver.whole(a, part)
             wu, wo = result.sets["w_under"], result.sets["w_over"]
         else:                # a round between: W̄ and W̲ decide what is split
             wu, wo, undecided = solver.bounds(a, part)
         vol = part.volumes() * base_vol
         rd = Round(r, part.counts(), float(vol[wu].sum()), float(vol[wo].sum()),
-                   cache.computed - before, time.process_time() - c,
+                   computed, time.process_time() - c,
                    time.perf_counter() - t, peak_memory_mb())
         out.append(rd)
         if on_round is not None:
@@ -258,7 +263,8 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
         if not stop:
             stopped = split_stop(part, split, len(system.inputs), (backend,), max_cells, budget)
             stop = stopped is not None
-        if stop:     # this round is the last: solve it whole
+        if stop:     # this round is the last: solve it whole (the cache freed first)
+            del cache
             result = solver.whole(a, part)
             break
         part, _ = part.split(split)
