@@ -41,6 +41,7 @@ from .encoding import Encoding
 from .protocol import OperatorTimes, SetAlgebraBase, register
 from .sat_circuits import Circuits, code_blocks
 from .sat_covers import Covers
+from .sat_guide import CellSim
 from .sat_pairs import enumerate_pairs
 from .sat_solver import SolverContext
 
@@ -55,7 +56,9 @@ class SatAlgebra(SetAlgebraBase):
     ``expand``: expand lifted cell cubes greedily; ``solver_options``: passed to the solver's
     ``configure``; ``block_gates``/``block_bits``: split the structural queries into blocks of
     the code space by the top ``block_bits`` index bits of every dimension once the relation
-    circuits exceed ``block_gates`` AND gates (None: never)."""
+    circuits exceed ``block_gates`` AND gates (None: never); ``guide``: covers proposed by
+    bit-parallel simulation and checked by the solver (:mod:`satsynth.algebra.sat_guide`)
+    instead of enumerated cube by cube."""
 
     name = "sat"
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
@@ -64,7 +67,7 @@ class SatAlgebra(SetAlgebraBase):
     def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
-                 block_bits: int = 2):
+                 block_bits: int = 2, guide: bool = True):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -98,7 +101,13 @@ class SatAlgebra(SetAlgebraBase):
         # the structural engine (box relations): predecessors over x only, see _box_query
         self.structural = (self.structural and isinstance(abstraction.f_over, BoxRelation)
                            and isinstance(abstraction.f_under, BoxRelation))
-        self.covers = Covers(e, self.aig, self.c, self._context, st, expand)
+        sim = None
+        if guide:
+            sim = CellSim(e, self.aig)
+            sim.pin([self.c.valid_x, self.c.cell_x])
+            for group in self.c.bound_groups():
+                sim.pin(group)
+        self.covers = Covers(e, self.aig, self.c, self._context, st, expand, sim)
         self._sup: dict[int, frozenset] = {}            # set literal -> literals containing it
         self._last: dict = {}                           # semi-naive memory, see _increment
         self._results: dict[tuple, int] = {}            # operator results by their arguments
@@ -380,7 +389,7 @@ class SatAlgebra(SetAlgebraBase):
             for b, (lits, sub) in enumerate(self._blocks):
                 qb = self.aig.compose(q, sub, self._block_memo[b])
                 if qb != FALSE:
-                    cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits)
+                    cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits, guide=q)
         out = self.aig.cover(cubes)
         self.covers.of.setdefault(out, cubes)
         if within is not None:

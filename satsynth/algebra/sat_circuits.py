@@ -264,11 +264,19 @@ class Circuits:
         """The circuits of the structural solvers: validity and, per box relation and input,
         the non-empty and sink flags and the bound circuits (encoded once per solver)."""
         out = [self.valid_x, self.cell_x]
+        for group in self.bound_groups():
+            out += group
+        return out
+
+    def bound_groups(self) -> list[list[int]]:
+        """Per box relation and input: its non-empty and sink flags and bound bits over x."""
+        out = []
         for r, bounds in self.bounds.items():
             for u in range(self.enc.n_inputs):
-                out += [self.fix_u(self.nonempty[r], u), self.fix_u(self.sink[r], u)]
+                group = [self.fix_u(self.nonempty[r], u), self.fix_u(self.sink[r], u)]
                 for lo_bits, hi_bits, w in bounds:
-                    out += [self.fix_u(b, u) for b in lo_bits + hi_bits + [w]]
+                    group += [self.fix_u(b, u) for b in lo_bits + hi_bits + [w]]
+                out.append(group)
         return out
 
     # -- the structural ∃x′ over cube covers ---------------------------------------------------

@@ -16,6 +16,7 @@ from typing import Callable
 from .aig import AIG, FALSE, neg
 from .encoding import Encoding
 from .sat_circuits import Circuits
+from .sat_guide import CellSim
 from .sat_solver import SolverContext
 
 
@@ -29,9 +30,14 @@ class Covers:
     semi-naive steps and :meth:`bad` use it)."""
 
     def __init__(self, enc: Encoding, aig: AIG, circuits: Circuits,
-                 context: Callable[[str], SolverContext], counters: dict, expand: bool = True):
+                 context: Callable[[str], SolverContext], counters: dict, expand: bool = True,
+                 sim: CellSim | None = None):
         self.enc, self.aig, self.c = enc, aig, circuits
         self.context, self.counters, self.expand = context, counters, expand
+        #: the bit-parallel simulator that proposes covers for the solver to check (or None)
+        self.sim = sim
+        for name in ("guided", "guide_fallbacks"):
+            counters.setdefault(name, 0)
         self.of: dict[int, list] = {FALSE: []}          # set literal -> cell-exact cube cover
         self.bad_of: dict[int, list] = {}               # set literal -> cover of cells ∖ set
         self.union_of: dict[int, tuple[int, int]] = {}
@@ -45,7 +51,8 @@ class Covers:
                 self._bit_rank[e.state_var(d, k)] = k * e.dim + d
         self._bit_dim = {e.state_var(d, k): d for d in range(e.dim) for k in range(e.bits[d])}
 
-    def enum_cells(self, q: int, key: str, blocked=(), fixed=()) -> list[tuple]:
+    def enum_cells(self, q: int, key: str, blocked=(), fixed=(), guide: int | None = None
+                   ) -> list[tuple]:
         """Cubes over the state bits covering exactly the grid-cell codes that satisfy ``q``
         (a formula over x): enumerate solutions of ``cell(x) ∧ q`` and lift each solution x* to
         a cube by the unsat core of ``x* ∧ cell(x) ∧ ¬q`` — phantom codes (index ≥ n_d, sink
@@ -54,13 +61,22 @@ class Covers:
         Cubes in ``blocked`` (known to lie inside ``q``) are blocked from the start: the new
         cubes cover the rest (they may overlap the blocked ones). ``fixed`` literals (a block
         of the code space, see :meth:`SatAlgebra._box_query
-        <satsynth.algebra.sat.SatAlgebra._box_query>`) are assumed and kept in every cube."""
+        <satsynth.algebra.sat.SatAlgebra._box_query>`) are assumed and kept in every cube.
+
+        With a simulator the cover is proposed by :meth:`CellSim.cover
+        <satsynth.algebra.sat_guide.CellSim.cover>` on the values of ``guide`` (default q; a
+        formula equal to q on the cells of ``fixed``) and used once the solver confirms it
+        (:meth:`SolverContext.check_cover`); otherwise, and if refuted, by SAT enumeration."""
         if q == FALSE:
             return []
         ctx = self.context(key)
         sq, scell = ctx.encode([q, self.c.cell_x])
         fixed = list(fixed)
         frame = [-sq, scell]
+        if self.sim is not None:
+            got = self._guided(ctx, q if guide is None else guide, sq, frame, blocked, fixed)
+            if got is not None:
+                return got
         refine = None
         if self.expand:
             def refine(cube, core, kept):
@@ -68,6 +84,28 @@ class Covers:
         self.counters["enumerations"] += 1
         cubes = ctx.enumerate_cubes([sq, scell], frame, range(1, self.enc.n_state_bits + 1),
                                     fixed=fixed, blocked=blocked, refine=refine)
+        self.counters["cubes"] += len(cubes)
+        return cubes
+
+    def _guided(self, ctx: SolverContext, q: int, sq: int, frame: list[int], blocked,
+                fixed: list[int]) -> list[tuple] | None:
+        """The simulator's cover of ``q`` once the solver has checked it, or None."""
+        sim = self.sim
+        if sim is None:
+            return None
+        good = sim.value(q)
+        if good is None:
+            return None
+        blocked = list(blocked)
+        covered = 0
+        for cube in blocked:
+            covered |= sim.cube_mask(cube)
+        cubes = sim.cover(good, sim.cube_mask(fixed), covered, fixed)
+        if not ctx.check_cover([sq, frame[1]], frame, cubes, blocked, fixed):
+            self.counters["guide_fallbacks"] += 1
+            return None
+        self.counters["guided"] += 1
+        self.counters["enumerations"] += 1
         self.counters["cubes"] += len(cubes)
         return cubes
 

@@ -119,6 +119,34 @@ class SolverContext:
         """The solver's variables and clauses."""
         return {"vars": self.solver.nof_vars(), "clauses": self.solver.nof_clauses()}
 
+    def check_cover(self, query: list[int], frame: list[int], cubes: Sequence[tuple],
+                    blocked: Sequence[tuple] = (), fixed: Sequence[int] = ()) -> bool:
+        """Does ``blocked + cubes`` cover exactly the models of ``query`` (solver literals,
+        assumed with ``fixed``)? Two SAT calls: *sound* — ``(∨ cubes) ∧ frame ∧ fixed`` is
+        unsatisfiable (``frame`` as in :meth:`enumerate_cubes`: the query's complement), so
+        every cube lies in the query; *complete* — ``query ∧ fixed`` with every cube blocked
+        is unsatisfiable. Both under activation literals retired afterwards (the cube
+        selectors of the first call are fresh variables, free once it is retired)."""
+        solver = self.solver
+        sound = self.fresh()
+        sel = []
+        for cube in cubes:
+            y = self.fresh()
+            sel.append(y)
+            for l in cube:
+                solver.add_clause([-y, l])
+        solver.add_clause([-sound] + sel)
+        ok = not self.solve([sound] + list(frame) + list(fixed))
+        solver.add_clause([-sound])
+        if not ok:
+            return False
+        complete = self.fresh()
+        for cube in list(blocked) + list(cubes):
+            solver.add_clause([-complete] + [-l for l in cube])
+        ok = not self.solve(list(query) + [complete] + list(fixed))
+        solver.add_clause([-complete])
+        return ok
+
     def enumerate_cubes(self, query: list[int], frame: list[int], model_vars: Sequence[int],
                         keep_vars: set[int] | None = None, fixed: Iterable[int] = (),
                         blocked: Iterable[tuple] = (), refine: Refine | None = None

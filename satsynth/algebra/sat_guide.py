@@ -1,0 +1,168 @@
+"""Guided cube covers of the SAT backend (docs/sat-backend.md "Guided enumeration"; issue 20).
+
+A cover of ``q`` (a formula over the state bits) that :meth:`Covers.enum_cells
+<satsynth.algebra.sat_covers.Covers.enum_cells>` needs is found here without a SAT call per
+cube: :class:`CellSim` simulates the AIG of ``q`` bit-parallel on the code of every grid cell
+(one Python integer per node, bit i = cell i, removed cells included), and
+:meth:`CellSim.cover` grows each cube greedily from an uncovered cell of ``q`` against the cells
+where ``q`` is false — the same cell-exact test as the SAT lift (``cube ∧ cell(x) ∧ ¬q``
+unsatisfiable: no grid-cell code of the cube, removed or not, falsifies ``q``; phantom codes are
+don't-cares). The SAT solver then *checks* the whole cover with two calls
+(:meth:`SolverContext.check_cover <satsynth.algebra.sat_solver.SolverContext.check_cover>`):
+every cube lies in ``q`` and ``q`` has no cell outside the cubes. Only a cover the solver
+confirms is used; a refuted one falls back to the SAT enumeration, so every answer stays
+SAT-justified and the simulation can only cost time, never soundness.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from .aig import AIG
+from .encoding import Encoding
+
+
+class _Unsupported(Exception):
+    """The formula depends on a variable that is not a state bit (simulation impossible)."""
+
+
+def _as_int(bits: np.ndarray) -> int:
+    """A bool array as a Python integer, bit i = entry i."""
+    return int.from_bytes(np.packbits(bits.astype(bool), bitorder="little").tobytes(), "little")
+
+
+class CellSim:
+    """Bit-parallel values of AIG literals over x on every grid cell (module docstring).
+
+    ``pinned`` nodes (the base circuits, :meth:`pin`) keep their values; other nodes' values
+    are memoised until the memo exceeds ``budget_bytes`` and is dropped."""
+
+    def __init__(self, enc: Encoding, aig: AIG, budget_bytes: int = 48 << 20):
+        self.enc, self.aig = enc, aig
+        n = enc.n_cells
+        self.all = (1 << n) - 1
+        codes = enc.code_of_cells(np.arange(n))
+        self.codes: list[int] = [int(c) for c in codes]
+        #: variable number -> cells whose code has that bit (the sink bit: none)
+        self.var_mask: dict[int, int] = {enc.sink_var(): 0}
+        for d in range(enc.dim):
+            for k in range(enc.bits[d]):
+                v = enc.state_var(d, k)
+                self.var_mask[v] = _as_int((codes >> (enc.offsets[d] + k)) & 1)
+        self._lit_mask: dict[int, int] = {}
+        for v, m in self.var_mask.items():
+            self._lit_mask[v], self._lit_mask[-v] = m, self.all ^ m
+        self.pinned: dict[int, int] = {}
+        self.memo: dict[int, int] = {}
+        self.max_memo = max(1024, budget_bytes // max(1, n // 8))
+        # cube literals per dimension, least significant bit first (expansion order)
+        self.dim_vars = [[enc.state_var(d, k) for k in range(enc.bits[d])] for d in range(enc.dim)]
+        self._rank = {v: (k * enc.dim + d) for d, vs in enumerate(self.dim_vars)
+                      for k, v in enumerate(vs)}
+
+    def lit_mask(self, lit: int) -> int:
+        """The cells whose code satisfies the DIMACS literal ``lit`` of a state bit."""
+        return self._lit_mask[lit]
+
+    def cube_mask(self, cube: Iterable[int]) -> int:
+        """The cells (removed included) whose code lies in the cube."""
+        m = self.all
+        for l in cube:
+            m &= self._lit_mask[l]
+        return m
+
+    def pin(self, roots: Sequence[int]) -> None:
+        """Simulate ``roots`` and keep their values for good (the base circuits every query
+        is built on); the nodes below them are not kept."""
+        tmp = dict(self.pinned)
+        self._simulate(roots, tmp)
+        for r in roots:
+            if r >> 1 in tmp:
+                self.pinned[r >> 1] = tmp[r >> 1]
+
+    def value(self, lit: int) -> int | None:
+        """The cells whose code satisfies ``lit`` (None when ``lit`` depends on a variable
+        other than the state bits)."""
+        if len(self.memo) > self.max_memo:
+            self.memo = {}
+        try:
+            return self._simulate([lit], self.memo)[0]
+        except _Unsupported:
+            return None
+
+    def _simulate(self, roots: Sequence[int], memo: dict[int, int]) -> list[int]:
+        aig, pinned, full = self.aig, self.pinned, self.all
+        left, right, input_var, var_mask = aig.left, aig.right, aig.input_var, self.var_mask
+
+        def node_val(n: int) -> int:
+            if n == 0:
+                return 0
+            got = pinned.get(n)
+            if got is None:
+                got = memo.get(n)
+            if got is None:
+                v = input_var.get(n)
+                m = var_mask.get(v) if v is not None else None
+                if m is None:
+                    raise _Unsupported(v)
+                got = m
+            return got
+
+        stop = _Stop(pinned, memo)
+        for n in aig.cone(roots, stop=stop):
+            a, b = left[n], right[n]
+            va = node_val(a >> 1)
+            if a & 1:
+                va ^= full
+            vb = node_val(b >> 1)
+            if b & 1:
+                vb ^= full
+            memo[n] = va & vb
+        out = []
+        for r in roots:
+            v = node_val(r >> 1)
+            out.append(v ^ full if r & 1 else v)
+        return out
+
+    def cover(self, good: int, universe: int, covered: int, fixed: Sequence[int]
+              ) -> list[tuple]:
+        """Cubes over the index bits (``fixed`` literals in front of each) covering every cell
+        of ``good ∩ universe`` not in ``covered``, each holding no cell outside ``good``
+        (``universe`` must lie inside the cube of ``fixed``). Each cube starts as an uncovered
+        cell's minterm and drops literals, least significant bits first, while it holds no
+        cell where ``good`` is false."""
+        bad = self.all ^ good
+        todo = good & universe & ~covered
+        fixed_vars = {abs(l) for l in fixed}
+        codes, lit_mask = self.codes, self._lit_mask
+        order = sorted((v for vs in self.dim_vars for v in vs if v not in fixed_vars),
+                       key=self._rank.__getitem__)
+        fmask = self.cube_mask(fixed)
+        cubes: list[tuple] = []
+        while todo:
+            i = (todo & -todo).bit_length() - 1
+            code = codes[i]
+            lits = {v: (v if (code >> (v - 1)) & 1 else -v) for v in order}
+            for v in order:
+                trial = fmask
+                for w, l in lits.items():
+                    if w != v:
+                        trial &= lit_mask[l]
+                if not trial & bad:
+                    del lits[v]
+            cube = tuple(fixed) + tuple(lits[v] for v in order if v in lits)
+            todo &= ~self.cube_mask(cube)
+            cubes.append(cube)
+        return cubes
+
+
+class _Stop(dict):
+    """The stop set of a simulation: nodes with a known value (pinned or memoised)."""
+
+    def __init__(self, pinned: dict, memo: dict):
+        super().__init__()
+        self.pinned, self.memo = pinned, memo
+
+    def __contains__(self, n) -> bool:
+        return n in self.memo or n in self.pinned
