@@ -50,7 +50,8 @@ class SatAlgebra(SetAlgebraBase):
     """The set algebra of SPEC §4 with sets as AIG literals over the state bits and
     predecessors by incremental SAT enumeration (module docstring).
 
-    ``solver``: the pysat solver name; ``refresh_vars``: gate variables a solver may gain
+    ``solver``: the pysat solver name (default MiniSat 2.2 with ``guide``, whose SAT calls
+    are the covers' unsatisfiable checks, CaDiCaL 1.9.5 without); ``refresh_vars``: gate variables a solver may gain
     before it is rebuilt; ``minimize_cores``: shrink lifted (x, u) cubes by a second core;
     ``compact_gates``: iterates larger than this are re-canonicalised into a cube cover;
     ``expand``: expand lifted cell cubes greedily; ``solver_options``: passed to the solver's
@@ -64,7 +65,7 @@ class SatAlgebra(SetAlgebraBase):
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
     structural = True
 
-    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 300,
+    def __init__(self, abstraction, solver: str | None = None, refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
                  block_bits: int = 2, guide: bool = True):
@@ -74,7 +75,7 @@ class SatAlgebra(SetAlgebraBase):
         self.aig = AIG()
         self.c = Circuits(self.enc, self.aig)
         self.n_cells, self.n_inputs = abstraction.n_cells, abstraction.n_inputs
-        self.solver_name = solver
+        self.solver_name = solver or ("minisat22" if guide else "cadical195")
         self.refresh_vars = refresh_vars
         self.minimize_cores = minimize_cores
         self.expand = expand

@@ -16,11 +16,17 @@ of the SAT backend: the predecessor enumerations and cube covers of
 """
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any, Callable, Iterable, Sequence
 
 from ..errors import InternalError, SolverError
 from .aig import AIG
+
+#: the C entry points of pysat's solvers that take one clause (name -> (function, handle))
+_ADD_CL = {"minisat22": ("minisat22_add_cl", "minisat"), "m22": ("minisat22_add_cl", "minisat"),
+           "cadical195": ("cadical195_add_cl", "cadical"), "cd195": ("cadical195_add_cl", "cadical"),
+           "glucose4": ("glucose41_add_cl", "glucose"), "g4": ("glucose41_add_cl", "glucose")}
 
 #: a refinement of a lifted cube: ``refine(cube, core, kept) -> cube`` (see enumerate_cubes)
 Refine = Callable[[list[int], list[int], set[int]], list[int]]
@@ -41,6 +47,7 @@ class SolverContext:
         counters.setdefault("solve_cpu_seconds", 0.0)
         self.solver_name, self.options = solver, options
         self.solver: Any = None
+        self.add: Callable[[list[int]], Any] = lambda clause: None     # set by build()
         self.var_of: dict[int, int] = {}
         self.next_var = n_enc
         self.const = 0
@@ -58,11 +65,12 @@ class SolverContext:
         self.solver = Solver(name=self.solver_name)
         if self.options and hasattr(self.solver.solver, "configure"):
             self.solver.solver.configure(dict(self.options))
+        self.add = self._adder()
         roots = tuple(self.roots())
         if self._base is not None and self._base[0] == roots:
             # the same base: its clauses and gate map again, no second Tseitin walk
             _, cached, var_of, self.next_var, self.const = self._base
-            self.solver.append_formula(cached)
+            self.add_all(cached)
             self.var_of = dict(var_of)
             self.base_vars = self.next_var
             return
@@ -72,9 +80,27 @@ class SolverContext:
         # the relation circuits are encoded once per solver
         clauses: list[list[int]] = [[self.const]]
         self.aig.tseitin(list(roots), self.var_of, self.fresh, clauses.append, self.const)
-        self.solver.append_formula(clauses)
+        self.add_all(clauses)
         self.base_vars = self.next_var
         self._base = (roots, clauses, dict(self.var_of), self.next_var, self.const)
+
+    def _adder(self) -> Callable[[list[int]], Any]:
+        """The solver's one-clause C entry point, bound to its handle (pysat's ``add_clause``
+        wraps it in Python that costs as much as the call; docs/performance.md "Session 3"),
+        or ``add_clause`` for a solver not in :data:`_ADD_CL`."""
+        import pysat.solvers as ps
+        name, handle = _ADD_CL.get(self.solver_name, (None, None))
+        h = getattr(self.solver.solver, handle, None) if handle else None
+        fn = getattr(ps.pysolvers, name, None) if name else None
+        if fn is None or h is None:
+            return self.solver.add_clause
+        return functools.partial(fn, h)
+
+    def add_all(self, clauses: Iterable[list[int]]) -> None:
+        """Add clauses one C call each."""
+        add = self.add
+        for cl in clauses:
+            add(cl)
 
     def refresh(self, refresh_vars: int) -> None:
         """Rebuild once the gates added since the last build exceed ``refresh_vars`` and an
@@ -94,8 +120,7 @@ class SolverContext:
         """The solver literals of AIG literals (Tseitin-encoding the gates not yet held)."""
         todo: list[list[int]] = []
         out = self.aig.tseitin(lits, self.var_of, self.fresh, todo.append, self.const)
-        if todo:
-            self.solver.append_formula(todo)
+        self.add_all(todo)
         return out
 
     def solve(self, assumptions: list[int], lift: bool = False) -> bool:
@@ -127,24 +152,24 @@ class SolverContext:
         every cube lies in the query; *complete* — ``query ∧ fixed`` with every cube blocked
         is unsatisfiable. Both under activation literals retired afterwards (the cube
         selectors of the first call are fresh variables, free once it is retired)."""
-        solver = self.solver
+        add = self.add
         sound = self.fresh()
         sel = []
         for cube in cubes:
             y = self.fresh()
             sel.append(y)
             for l in cube:
-                solver.add_clause([-y, l])
-        solver.add_clause([-sound] + sel)
+                add([-y, l])
+        add([-sound] + sel)
         ok = not self.solve([sound] + list(frame) + list(fixed))
-        solver.add_clause([-sound])
+        add([-sound])
         if not ok:
             return False
         complete = self.fresh()
         for cube in list(blocked) + list(cubes):
-            solver.add_clause([-complete] + [-l for l in cube])
+            add([-complete] + [-l for l in cube])
         ok = not self.solve(list(query) + [complete] + list(fixed))
-        solver.add_clause([-complete])
+        add([-complete])
         return ok
 
     def enumerate_cubes(self, query: list[int], frame: list[int], model_vars: Sequence[int],
@@ -163,9 +188,9 @@ class SolverContext:
         replace a cube by a larger implicant, ``kept`` being the model's literals the cube may
         use. Each cube is blocked before the next call."""
         act = self.fresh()
-        solver = self.solver
+        solver, add = self.solver, self.add
         for cube in blocked:
-            solver.add_clause([-act] + [-l for l in cube])
+            add([-act] + [-l for l in cube])
         fixed = list(fixed)
         drop = set(fixed)
         assumptions = list(query) + [act] + fixed
@@ -185,6 +210,6 @@ class SolverContext:
                 lits = refine(lits, core, kept)
             cube = tuple(fixed) + tuple(lits)
             cubes.append(cube)
-            solver.add_clause([-act] + [-l for l in cube])
-        solver.add_clause([-act])
+            add([-act] + [-l for l in cube])
+        add([-act])
         return cubes
