@@ -289,26 +289,36 @@ class AIG:
         CNF literals of the roots. Iterative. The one Tseitin encoder: :func:`to_cnf` and the
         SAT backend's solvers (:class:`~satsynth.algebra.sat_solver.SolverContext`) use it."""
         roots = list(roots)
-        left, right, is_and = self.left, self.right, self.is_and
+        left, right, input_var = self.left, self.right, self.input_var
         stack = [r >> 1 for r in roots]
         while stack:                       # gates not yet encoded, children first
             n = stack[-1]
-            if n in var_of or not is_and(n):
+            if n in var_of or left[n] < 0:   # encoded, an input or the constant
                 stack.pop()
                 continue
-            a_n, b_n = left[n] >> 1, right[n] >> 1
-            pend = [ch for ch in (a_n, b_n) if is_and(ch) and ch not in var_of]
-            if pend:
-                stack.extend(pend)
+            a, b = left[n], right[n]
+            a_n, b_n = a >> 1, b >> 1
+            pend_b = left[b_n] >= 0 and b_n not in var_of
+            if left[a_n] >= 0 and a_n not in var_of:
+                stack.append(a_n)
+                if pend_b:
+                    stack.append(b_n)
+                continue
+            if pend_b:
+                stack.append(b_n)
                 continue
             stack.pop()
             v = new_var()
             var_of[n] = v
-            a = self.cnf_lit(left[n], var_of, const_var)
-            b = self.cnf_lit(right[n], var_of, const_var)
-            emit([-v, a])
-            emit([-v, b])
-            emit([v, -a, -b])
+            va = var_of[a_n] if a_n in var_of else (input_var[a_n] if a_n else -const_var)
+            vb = var_of[b_n] if b_n in var_of else (input_var[b_n] if b_n else -const_var)
+            if a & 1:
+                va = -va
+            if b & 1:
+                vb = -vb
+            emit([-v, va])
+            emit([-v, vb])
+            emit([v, -va, -vb])
         return [self.cnf_lit(r, var_of, const_var) for r in roots]
 
     def cnf_lit(self, lit: int, var_of: dict[int, int], const_var: int) -> int:
