@@ -20,17 +20,6 @@ FALSE = 0
 TRUE = 1
 
 
-class _Union(set):
-    """A visited set that also contains every key of ``base`` (without copying it)."""
-
-    def __init__(self, base):
-        super().__init__()
-        self.base = base
-
-    def __contains__(self, n):
-        return n in self.base or set.__contains__(self, n)
-
-
 def neg(a: int) -> int:
     """The negation of an AIG literal."""
     return a ^ 1
@@ -186,7 +175,9 @@ class AIG:
     def cone(self, roots: Iterable[int], stop=None) -> list[int]:
         """The AND nodes in the cone of the root literals, children before parents; nodes in
         ``stop`` (a set or dict) are treated as leaves and left out."""
-        seen = set() if stop is None else _Union(stop)
+        seen: set[int] = set()
+        skip = () if stop is None else stop
+        left, right = self.left, self.right
         order = []
         stack = [(r >> 1, False) for r in roots]
         while stack:
@@ -194,12 +185,12 @@ class AIG:
             if expanded:
                 order.append(n)
                 continue
-            if n in seen or not self.is_and(n):
+            if n in seen or left[n] < 0 or n in skip:
                 continue
             seen.add(n)
             stack.append((n, True))
-            for c in (self.left[n] >> 1, self.right[n] >> 1):
-                if c not in seen and self.is_and(c):
+            for c in (left[n] >> 1, right[n] >> 1):
+                if c not in seen and left[c] >= 0 and c not in skip:
                     stack.append((c, False))
         return order
 

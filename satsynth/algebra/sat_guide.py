@@ -54,6 +54,7 @@ class CellSim:
         for v, m in self.var_mask.items():
             self._lit_mask[v], self._lit_mask[-v] = m, self.all ^ m
         self.pinned: dict[int, int] = {}
+        #: node -> value, the pinned ones included (dropped back to them when too large)
         self.memo: dict[int, int] = {}
         self.max_memo = max(1024, budget_bytes // max(1, n // 8))
         # cube literals per dimension, least significant bit first (expansion order)
@@ -80,27 +81,26 @@ class CellSim:
         for r in roots:
             if r >> 1 in tmp:
                 self.pinned[r >> 1] = tmp[r >> 1]
+        self.memo = dict(self.pinned)
 
     def value(self, lit: int) -> int | None:
         """The cells whose code satisfies ``lit`` (None when ``lit`` depends on a variable
         other than the state bits)."""
-        if len(self.memo) > self.max_memo:
-            self.memo = {}
+        if len(self.memo) > self.max_memo + len(self.pinned):
+            self.memo = dict(self.pinned)
         try:
             return self._simulate([lit], self.memo)[0]
         except _Unsupported:
             return None
 
     def _simulate(self, roots: Sequence[int], memo: dict[int, int]) -> list[int]:
-        aig, pinned, full = self.aig, self.pinned, self.all
+        aig, full = self.aig, self.all
         left, right, input_var, var_mask = aig.left, aig.right, aig.input_var, self.var_mask
 
         def node_val(n: int) -> int:
             if n == 0:
                 return 0
-            got = pinned.get(n)
-            if got is None:
-                got = memo.get(n)
+            got = memo.get(n)
             if got is None:
                 v = input_var.get(n)
                 m = var_mask.get(v) if v is not None else None
@@ -109,8 +109,7 @@ class CellSim:
                 got = m
             return got
 
-        stop = _Stop(pinned, memo)
-        for n in aig.cone(roots, stop=stop):
+        for n in aig.cone(roots, stop=memo):
             a, b = left[n], right[n]
             va = node_val(a >> 1)
             if a & 1:
@@ -155,14 +154,3 @@ class CellSim:
             todo &= ~self.cube_mask(cube)
             cubes.append(cube)
         return cubes
-
-
-class _Stop(dict):
-    """The stop set of a simulation: nodes with a known value (pinned or memoised)."""
-
-    def __init__(self, pinned: dict, memo: dict):
-        super().__init__()
-        self.pinned, self.memo = pinned, memo
-
-    def __contains__(self, n) -> bool:
-        return n in self.memo or n in self.pinned
