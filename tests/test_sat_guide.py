@@ -35,12 +35,15 @@ def test_values_are_the_aig_simulation(dims, seed):
     assert sim is not None
     m1, m2 = rng.random(a.n_cells) < 0.5, rng.random(a.n_cells) < 0.5
     s1, s2 = alg.from_mask(m1), alg.from_mask(m2)
-    for lit in (s1, alg.aig.XOR(s1, s2), alg.c.meets("fo", 1, tuple(((0, 1),) for _ in dims)),
-                alg.c.fix_u(alg.c.sink["fu"], 0), alg.c.valid_x):
-        got = sim.value(lit)
-        want = alg.aig.evaluate([lit], alg._cell_codes())[0]
-        assert got is not None
-        assert [bool((got >> i) & 1) for i in range(a.n_cells)] == want.tolist()
+    lits = (s1, alg.aig.XOR(s1, s2), alg.c.meets("fo", 1, tuple(((0, 1),) for _ in dims)),
+            alg.c.fix_u(alg.c.sink["fu"], 0), alg.c.valid_x)
+    for max_memo in (sim.max_memo, 0):        # memoised, and cones simulated on their own
+        sim.max_memo = max_memo
+        for lit in lits:
+            got = sim.value(lit)
+            want = alg.aig.evaluate([lit], alg._cell_codes())[0]
+            assert got is not None
+            assert [bool((got >> i) & 1) for i in range(a.n_cells)] == want.tolist()
     assert sim.value(alg.aig.var(alg.enc.input_var(0))) is None     # not a state bit
 
 

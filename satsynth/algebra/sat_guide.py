@@ -76,31 +76,46 @@ class CellSim:
     def pin(self, roots: Sequence[int]) -> None:
         """Simulate ``roots`` and keep their values for good (the base circuits every query
         is built on); the nodes below them are not kept."""
-        tmp = dict(self.pinned)
-        self._simulate(roots, tmp)
-        for r in roots:
-            if r >> 1 in tmp:
-                self.pinned[r >> 1] = tmp[r >> 1]
+        for r, v in zip(roots, self._simulate(roots, dict(self.pinned))):
+            if r >> 1:
+                self.pinned[r >> 1] = v ^ self.all if r & 1 else v
         self.memo = dict(self.pinned)
 
     def value(self, lit: int) -> int | None:
         """The cells whose code satisfies ``lit`` (None when ``lit`` depends on a variable
         other than the state bits)."""
-        if len(self.memo) > self.max_memo + len(self.pinned):
+        if len(self.memo) > self.limit():
             self.memo = dict(self.pinned)
         try:
             return self._simulate([lit], self.memo)[0]
         except _Unsupported:
             return None
 
+    def limit(self) -> int:
+        """The most values the memo holds (the pinned ones and ``max_memo`` more)."""
+        return self.max_memo + len(self.pinned)
+
     def _simulate(self, roots: Sequence[int], memo: dict[int, int]) -> list[int]:
         aig, full = self.aig, self.all
         left, right, input_var, var_mask = aig.left, aig.right, aig.input_var, self.var_mask
 
+        order = aig.cone(roots, stop=memo)
+        # a cone too large for the memo is simulated on its own, each value freed after its
+        # last use (bounded memory), and nothing of it is kept
+        own: dict[int, int] = memo if len(memo) + len(order) <= self.limit() else {}
+        last: dict[int, int] = {}
+        if own is not memo:
+            for i, n in enumerate(order):
+                last[left[n] >> 1] = last[right[n] >> 1] = i
+            for r in roots:
+                last[r >> 1] = len(order)
+
         def node_val(n: int) -> int:
             if n == 0:
                 return 0
-            got = memo.get(n)
+            got = own.get(n)
+            if got is None:
+                got = memo.get(n)
             if got is None:
                 v = input_var.get(n)
                 m = var_mask.get(v) if v is not None else None
@@ -109,7 +124,7 @@ class CellSim:
                 got = m
             return got
 
-        for n in aig.cone(roots, stop=memo):
+        for i, n in enumerate(order):
             a, b = left[n], right[n]
             va = node_val(a >> 1)
             if a & 1:
@@ -117,7 +132,11 @@ class CellSim:
             vb = node_val(b >> 1)
             if b & 1:
                 vb ^= full
-            memo[n] = va & vb
+            own[n] = va & vb
+            if last:
+                for c in (a >> 1, b >> 1):
+                    if last.get(c) == i:
+                        own.pop(c, None)
         out = []
         for r in roots:
             v = node_val(r >> 1)
