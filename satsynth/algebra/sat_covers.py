@@ -36,6 +36,7 @@ class Covers:
         self.context, self.counters, self.expand = context, counters, expand
         #: the bit-parallel simulator that proposes covers for the solver to check (or None)
         self.sim = sim
+        self._last_value: tuple[int, int | None] = (-1, None)
         for name in ("guided", "guide_fallbacks"):
             counters.setdefault(name, 0)
         self.of: dict[int, list] = {FALSE: []}          # set literal -> cell-exact cube cover
@@ -93,7 +94,9 @@ class Covers:
         sim = self.sim
         if sim is None:
             return None
-        good = sim.value(q)
+        if self._last_value[0] != q:          # the blocks of one query share its values
+            self._last_value = (q, sim.value(q))
+        good = self._last_value[1]
         if good is None:
             return None
         blocked = list(blocked)
