@@ -41,6 +41,7 @@ from .encoding import Encoding
 from .protocol import OperatorTimes, SetAlgebraBase, register
 from .sat_circuits import Circuits, code_blocks
 from .sat_covers import Covers
+from .sat_guide import CellSim
 from .sat_pairs import enumerate_pairs
 from .sat_solver import SolverContext
 
@@ -49,13 +50,16 @@ class SatAlgebra(SetAlgebraBase):
     """The set algebra of SPEC §4 with sets as AIG literals over the state bits and
     predecessors by incremental SAT enumeration (module docstring).
 
-    ``solver``: the pysat solver name; ``refresh_vars``: gate variables a solver may gain
+    ``solver``: the pysat solver name (default MiniSat 2.2 with ``guide``, whose SAT calls
+    are the covers' unsatisfiable checks, CaDiCaL 1.9.5 without); ``refresh_vars``: gate variables a solver may gain
     before it is rebuilt; ``minimize_cores``: shrink lifted (x, u) cubes by a second core;
     ``compact_gates``: iterates larger than this are re-canonicalised into a cube cover;
     ``expand``: expand lifted cell cubes greedily; ``solver_options``: passed to the solver's
     ``configure``; ``block_gates``/``block_bits``: split the structural queries into blocks of
     the code space by the top ``block_bits`` index bits of every dimension once the relation
-    circuits exceed ``block_gates`` AND gates (None: never)."""
+    circuits exceed ``block_gates`` AND gates (None: never); ``guide``: covers proposed by
+    bit-parallel simulation and checked by the solver (:mod:`satsynth.algebra.sat_guide`)
+    instead of enumerated cube by cube."""
 
     name = "sat"
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
@@ -63,17 +67,17 @@ class SatAlgebra(SetAlgebraBase):
     #: the relation circuits' builder (a partition's backend has its own, sat_partition.py)
     circuits_class: type[Circuits] = Circuits
 
-    def __init__(self, abstraction, solver: str = "cadical195", refresh_vars: int = 300,
+    def __init__(self, abstraction, solver: str | None = None, refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
-                 block_bits: int = 2):
+                 block_bits: int = 2, guide: bool = True):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
         self.aig = AIG()
         self.c = self.circuits_class(self.enc, self.aig)
         self.n_cells, self.n_inputs = abstraction.n_cells, abstraction.n_inputs
-        self.solver_name = solver
+        self.solver_name = solver or ("minisat22" if guide else "cadical195")
         self.refresh_vars = refresh_vars
         self.minimize_cores = minimize_cores
         self.expand = expand
@@ -100,7 +104,13 @@ class SatAlgebra(SetAlgebraBase):
         # the structural engine (box relations): predecessors over x only, see _box_query
         self.structural = (self.structural and isinstance(abstraction.f_over, BoxRelation)
                            and isinstance(abstraction.f_under, BoxRelation))
-        self.covers = Covers(e, self.aig, self.c, self._context, st, expand)
+        sim = None
+        if guide:
+            sim = CellSim(e, self.aig)
+            sim.pin([self.c.valid_x, self.c.cell_x])
+            for group in self.c.bound_groups():
+                sim.pin(group)
+        self.covers = Covers(e, self.aig, self.c, self._context, st, expand, sim)
         self._sup: dict[int, frozenset] = {}            # set literal -> literals containing it
         self._last: dict = {}                           # semi-naive memory, see _increment
         self._results: dict[tuple, int] = {}            # operator results by their arguments
@@ -382,7 +392,7 @@ class SatAlgebra(SetAlgebraBase):
             for b, (lits, sub) in enumerate(self._blocks):
                 qb = self.aig.compose(q, sub, self._block_memo[b])
                 if qb != FALSE:
-                    cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits)
+                    cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits, guide=q)
         out = self.aig.cover(cubes)
         self.covers.of.setdefault(out, cubes)
         if within is not None:
