@@ -178,3 +178,12 @@ def test_run_profile_prints_phases_and_operators(backend, tmp_path, capsys):
         assert any(line.split()[:2] == [name, str(r["calls"])] for line in out.splitlines())
     if backend.startswith("sat"):
         assert "sat calls" in out
+
+
+def test_sat_operators_on_a_grid_with_and_without_within():
+    """sat's semi-naive memory (``SatAlgebra._increment``) once recorded a call without
+    ``within`` and then met one with it: ``neg(None)``, a TypeError. The random-operator tests
+    above ran sat only on finite abstractions, where the structural engine (and its memory) is
+    not used; robot at η = 0.4 is a box abstraction."""
+    a = abstract(load_example("robot", [0.4]))
+    assert_operators_agree(a, ("explicit", "sat"), seed=3, rounds=2)

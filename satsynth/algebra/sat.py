@@ -22,11 +22,11 @@ an activation literal that is retired afterwards):
 * ``Apre``/``Upre`` per input: ``Cpre_{Fo,u}(T) ∩ Pre_{Fu,u}(S)`` and symmetrically.
 
 For box relations the structural engine eliminates ∃x′ in the circuit (a box meets the
-cell-exact cube cover of the target, :mod:`satsynth.algebra.sat_covers`) and enumerates over x
-only, semi-naively where a μ-loop allows. ``equal`` is a SAT miter, ``is_empty`` a SAT call.
-``to_mask``/``count`` decode by bit-parallel simulation of the AIG on every cell code (exact;
-used for output, never for fixed points).
-"""
+cell-exact cube cover of the target, :mod:`satsynth.algebra.sat_covers`) and covers the result
+over x only, semi-naively where a μ-loop allows: by default a cover proposed by bit-parallel
+simulation of the query and accepted only once two SAT calls prove it equal to the query
+(:mod:`satsynth.algebra.sat_guide`), else enumerated. ``equal`` is a SAT miter, ``is_empty`` a
+SAT call; ``to_mask``/``count`` decode by simulation on every cell code (output only)."""
 from __future__ import annotations
 
 import time
@@ -99,8 +99,6 @@ class SatAlgebra(SetAlgebraBase):
         self._codes = None
         self._sizes: dict[int, int] = {}
         self.compact_gates = compact_gates
-        st["compactions"] = 0
-        st["compaction_cubes"] = 0
         # the structural engine (box relations): predecessors over x only, see _box_query
         self.structural = (self.structural and isinstance(abstraction.f_over, BoxRelation)
                            and isinstance(abstraction.f_under, BoxRelation))
@@ -117,7 +115,7 @@ class SatAlgebra(SetAlgebraBase):
         self._compacted: dict[int, int] = {}            # iterate -> its compacted cover
         self._emptiness: dict[int, bool] = {}           # set literal -> is it empty
         for k in ("cover_cubes", "target_enumerations", "shortcuts", "kept_cubes", "expanded",
-                  "seminaive", "seminaive_checks", "memo_hits"):
+                  "seminaive", "seminaive_checks", "memo_hits", "compactions", "compaction_cubes"):
             st[k] = 0
         fo = self._context("fo")
         rel_gates = self.aig.size([self.c.box["fo"], self.c.box["fu"], self.c.sink["fo"],
@@ -406,7 +404,7 @@ class SatAlgebra(SetAlgebraBase):
         ``w ⊆ w₀`` and ``w ∩ R₀ = ∅``, then no x of w is in Op(s₀), so a witness u of
         ``x ∈ Op(s)`` meets d: ``Op(s) ∩ w = Op(d) ∩ w`` (d ⊆ s). Returns the target to use."""
         prev = self._last.get(key)
-        if prev is None or within is None:
+        if prev is None or within is None or prev[1] is None:   # no w₀ to compare w with
             return s
         s0, w0, r0 = prev
         if s0 == s:
