@@ -204,7 +204,8 @@ class Partition:
 
     def neighbours(self, mask: np.ndarray, band: int) -> np.ndarray:
         """``mask`` grown by ``band`` layers of cells sharing a face or a corner (on the fine
-        grid, wrapped on periodic dimensions)."""
+        grid, wrapped on periodic dimensions). The layers stop once one adds no cell, so a
+        ``band`` beyond the grid's diameter costs no more than the diameter."""
         out = np.asarray(mask, dtype=bool).copy()
         if band <= 0 or not out.any():
             return out
@@ -222,6 +223,9 @@ class Partition:
                         sh[tuple(edge)] = False
                     grown |= sh
                 fine = grown.copy()
-            out = np.zeros(self.size, dtype=bool)
-            out[np.unique(own[grown])] = True
+            nxt = np.zeros(self.size, dtype=bool)
+            nxt[np.unique(own[grown])] = True
+            if np.array_equal(nxt, out):
+                break
+            out = nxt
         return out
