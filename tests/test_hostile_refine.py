@@ -2,12 +2,15 @@
 (each case failed before its fix)."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
+import pytest
 
 from satsynth.abstraction.finite import load
 from satsynth.model.partition import Partition
 
-from support import EXAMPLES
+from support import EXAMPLES, run_cli
 
 
 def test_a_huge_refine_band_stops_when_the_band_stops_growing(monkeypatch):
@@ -30,3 +33,21 @@ def test_a_huge_refine_band_stops_when_the_band_stops_growing(monkeypatch):
     grown = p.neighbours(m, 1_000_000)
     assert grown.all() and grown.sum() == 100     # 10 × 10 cells, all within 5 layers
     assert p.neighbours(m, 2).sum() == 25        # a band that still grows is unchanged
+
+
+@pytest.mark.parametrize("name,backend", [("robot", "explicit"), ("robot", "bdd"),
+                                          ("robot-reach-avoid", "explicit")])
+def test_run_refine_profile_prints_the_profile(tmp_path, capsys, name, backend):
+    """``run --refine K --profile`` printed no profile (the option was silently ignored): it
+    prints the final solve's phases, the rounds' CPU, and the backend's operator records,
+    whose calls are those in summary.json."""
+    rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / f"{name}.toml"), "--eta", "0.2",
+                                    "--refine", "1", "--backend", backend, "--profile",
+                                    "--out", str(tmp_path / "r")])
+    assert rc == 0, err
+    assert "profile: phases" in out and "refine_rounds" in out
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    ops = s["backend_stats"]["operators"]
+    assert f"profile: operators of backend {backend}" in out
+    for op, r in ops.items():
+        assert any(line.split()[:2] == [op, str(r["calls"])] for line in out.splitlines())

@@ -94,6 +94,8 @@ def _refine_run(args, spec, out) -> int:
     s = rr.summary()
     if not args.quiet:
         print_summary(s, out=out_stream)
+    if args.profile:
+        print(profile_table(s), file=out_stream)
     names = save_refined(rr, out, force=args.force, field_="--out")
     if not args.quiet:
         print(f"wrote {out}/" + ", ".join(names), file=out_stream)
@@ -170,13 +172,21 @@ def profile_table(s: dict) -> str:
     """Where a run spent its time (``--profile``), from its summary: CPU and wall seconds per
     phase, then the backend's operator records (:class:`~satsynth.algebra.protocol.OperatorTimes`:
     calls, CPU and wall seconds, and SAT calls and cubes where the backend counts them), the
-    most expensive first."""
-    cpu, wall = s.get("cpu_times", {}), s.get("times", {})
+    most expensive first. A refined run's ``refine_rounds`` (every round's abstraction and
+    solve, issue 21) overlaps the other phases, which are its final solve's: it is shown
+    apart, outside the shares."""
+    cpu, wall = dict(s.get("cpu_times", {})), s.get("times", {})
+    rounds = cpu.pop("refine_rounds", None)
     total = sum(cpu.values()) or 1e-12
     rows = [(k, f"{cpu[k]:.3f}", f"{wall.get(k, 0.0):.3f}", f"{100 * cpu[k] / total:.1f}%")
             for k in cpu]
-    out = ["profile: phases (CPU = time.process_time of this process)",
+    out = ["profile: phases (CPU = time.process_time of this process)"
+           + (" of the final solve" if rounds is not None else ""),
            fmt_table(rows, ("phase", "CPU s", "wall s", "of CPU"))]
+    if rounds is not None:
+        out.append(f"profile: refine_rounds {rounds:.3f} s CPU, "
+                   f"{wall.get('refine_rounds', 0.0):.3f} s wall: the rounds' abstractions "
+                   "and solves")
     ops = (s.get("backend_stats") or {}).get("operators") or {}
     if ops:
         extra = [k for k in PROFILE_COUNTERS if any(k in r for r in ops.values())]
