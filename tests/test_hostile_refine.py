@@ -10,7 +10,7 @@ import pytest
 from satsynth.abstraction.finite import load
 from satsynth.model.partition import Partition
 
-from support import EXAMPLES, run_cli
+from support import EXAMPLES, one_error, run_cli
 
 
 def test_a_huge_refine_band_stops_when_the_band_stops_growing(monkeypatch):
@@ -51,3 +51,17 @@ def test_run_refine_profile_prints_the_profile(tmp_path, capsys, name, backend):
     assert f"profile: operators of backend {backend}" in out
     for op, r in ops.items():
         assert any(line.split()[:2] == [op, str(r["calls"])] for line in out.splitlines())
+
+
+@pytest.mark.parametrize("rounds,words", [(100, ("at most 60",)), (30, ("MB", "memory"))])
+def test_grid_refine_out_of_range_names_the_spec_field(tmp_path, capsys, rounds, words):
+    """``[grid] refine = 100`` was refused as ``--refine: …``, an option the user never gave:
+    the error names ``grid.refine``."""
+    text = (EXAMPLES / "robot.toml").read_text().replace("eta = 0.1", f"eta = 0.2\nrefine = "
+                                                         f"{rounds}", 1)
+    spec = tmp_path / "robot.toml"
+    spec.write_text(text)
+    rc, _, err = run_cli(capsys, ["run", str(spec), "--memory-limit", "1G",
+                                  "--out", str(tmp_path / "r")])
+    one_error(rc, err, "grid.refine", *words)
+    assert "--refine:" not in err and not (tmp_path / "r").exists()

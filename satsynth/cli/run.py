@@ -65,8 +65,13 @@ def _refine_run(args, spec, out) -> int:
     text = getattr(args, "memory_limit", None)
     limit = resources.parse_size(text) if text is not None else None   # the worst case: asked only
     dims = args.refine_dims.split(",") if args.refine_dims is not None else None
-    check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims, limit,
-                         (args.backend,), args.refine_max_cells)
+    try:
+        check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims,
+                             limit, (args.backend,), args.refine_max_cells)
+    except SpecError as e:     # the rounds came from the spec: name its field, not --refine
+        if e.field != "--refine" or not getattr(args, "refine_from_spec", False):
+            raise
+        raise SpecError("grid.refine", e.problem, e.fix) from None
     if args.probability:       # bad step-two options before any work
         if spec.omega is not None:
             raise SpecError("--probability", "step two on a refined product run ([spec] with "
@@ -112,6 +117,7 @@ def cmd_run(args) -> int:
     if args.refine is None and isinstance(spec, System):   # [grid] refine = K
         given = (spec.source.get("grid") or {}).get("refine") if spec.source else None
         args.refine = given if isinstance(given, int) and given > 0 else None
+        args.refine_from_spec = args.refine is not None
     if args.refine is not None:
         name = spec.name if isinstance(spec, System) else "finite"
         out = Path(args.out) if args.out else default_run_dir(name)
