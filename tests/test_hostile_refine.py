@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
 
 from satsynth.abstraction.finite import load
+from satsynth.cli import main
 from satsynth.model.partition import Partition
 
 from support import EXAMPLES, one_error, run_cli
@@ -65,3 +67,27 @@ def test_grid_refine_out_of_range_names_the_spec_field(tmp_path, capsys, rounds,
                                   "--out", str(tmp_path / "r")])
     one_error(rc, err, "grid.refine", *words)
     assert "--refine:" not in err and not (tmp_path / "r").exists()
+
+
+@pytest.fixture(scope="module")
+def refined_robot(tmp_path_factory):
+    """robot at η = 0.2, one round of refinement: cells of levels 0 and 1."""
+    d = tmp_path_factory.mktemp("hostile-refine") / "r"
+    assert main(["run", str(EXAMPLES / "robot.toml"), "--eta", "0.2", "--refine", "1",
+                 "--out", str(d), "-q"]) == 0
+    return d
+
+
+def test_crosscheck_run_with_a_manifest_of_another_grid_is_bad_input(refined_robot, tmp_path,
+                                                                       capsys):
+    """A refined run whose manifest names another grid (10 × 10 → 5 × 5, η 1/5 → 2/5) was an
+    internal error (IndexError) in ``crosscheck --run``: the partition's base grid is checked
+    against the manifest's, as check and simulate check every file's grid."""
+    d = tmp_path / "r"
+    shutil.copytree(refined_robot, d)
+    m = json.loads((d / "manifest.json").read_text())
+    m["grid"]["n"], m["eta"] = [5, 5], ["2/5", "2/5"]
+    (d / "manifest.json").write_text(json.dumps(m))
+    rc, _, err = run_cli(capsys, ["crosscheck", str(EXAMPLES / "robot.toml"), "--run", str(d),
+                                  "--backends", "explicit"])
+    one_error(rc, err, "sets.npz", "grid differs from the run's manifest")

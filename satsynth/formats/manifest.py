@@ -140,8 +140,12 @@ class Run:
         return d
 
     def partition(self):
-        """The partition of a refined run (issue 21: sets.npz of version 2), or None."""
-        return load_partition(self.open("sets.npz"), where=self.where("sets.npz"))
+        """The partition of a refined run (issue 21: sets.npz of version 2), or None; its base
+        grid is the manifest's, as every other file's grid is."""
+        p = load_partition(self.open("sets.npz"), where=self.where("sets.npz"))
+        if p is not None:
+            self._same_grid(p.base, "sets.npz")
+        return p
 
     def sets(self) -> dict[str, np.ndarray]:
         """``sets.npz``: name → cell mask, on the run's grid (its partition's cells)."""
