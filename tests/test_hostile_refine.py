@@ -91,3 +91,14 @@ def test_crosscheck_run_with_a_manifest_of_another_grid_is_bad_input(refined_rob
     rc, _, err = run_cli(capsys, ["crosscheck", str(EXAMPLES / "robot.toml"), "--run", str(d),
                                   "--backends", "explicit"])
     one_error(rc, err, "sets.npz", "grid differs from the run's manifest")
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--probability"], ["check", "--storm"]])
+def test_a_refusal_of_a_refined_run_names_the_readers_rightly(refined_robot, capsys, argv):
+    """``simulate --probability --run REFINED`` was refused with "check, simulate and plot do"
+    — simulate, the command refusing; ``check --storm`` likewise: the line says which forms
+    read a refined run (crosscheck --run too)."""
+    rc, _, err = run_cli(capsys, [argv[0], str(EXAMPLES / "robot.toml"), "--run",
+                                  str(refined_robot), *argv[1:]])
+    one_error(rc, err, "is a refined run", "check without --storm",
+              "simulate without --probability", "crosscheck --run")
