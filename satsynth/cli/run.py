@@ -65,8 +65,13 @@ def _refine_run(args, spec, out) -> int:
     text = getattr(args, "memory_limit", None)
     limit = resources.parse_size(text) if text is not None else None   # the worst case: asked only
     dims = args.refine_dims.split(",") if args.refine_dims is not None else None
-    check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims, limit,
-                         (args.backend,), args.refine_max_cells)
+    try:
+        check_refine_options(spec, args.refine, args.refine_band, args.refine_until, dims,
+                             limit, (args.backend,), args.refine_max_cells)
+    except SpecError as e:     # the rounds came from the spec: name its field, not --refine
+        if e.field != "--refine" or not getattr(args, "refine_from_spec", False):
+            raise
+        raise SpecError("grid.refine", e.problem, e.fix) from None
     if args.probability:       # bad step-two options before any work
         if spec.omega is not None:
             raise SpecError("--probability", "step two on a refined product run ([spec] with "
@@ -95,6 +100,8 @@ def _refine_run(args, spec, out) -> int:
     s = rr.summary()
     if not args.quiet:
         print_summary(s, out=out_stream)
+    if args.profile:
+        print(profile_table(s), file=out_stream)
     names = save_refined(rr, out, force=args.force, field_="--out")
     if not args.quiet:
         print(f"wrote {out}/" + ", ".join(names), file=out_stream)
@@ -111,6 +118,7 @@ def cmd_run(args) -> int:
     if args.refine is None and isinstance(spec, System):   # [grid] refine = K
         given = (spec.source.get("grid") or {}).get("refine") if spec.source else None
         args.refine = given if isinstance(given, int) and given > 0 else None
+        args.refine_from_spec = args.refine is not None
     if args.refine is not None:
         name = spec.name if isinstance(spec, System) else "finite"
         out = Path(args.out) if args.out else default_run_dir(name)
@@ -171,13 +179,21 @@ def profile_table(s: dict) -> str:
     """Where a run spent its time (``--profile``), from its summary: CPU and wall seconds per
     phase, then the backend's operator records (:class:`~satsynth.algebra.protocol.OperatorTimes`:
     calls, CPU and wall seconds, and SAT calls and cubes where the backend counts them), the
-    most expensive first."""
-    cpu, wall = s.get("cpu_times", {}), s.get("times", {})
+    most expensive first. A refined run's ``refine_rounds`` (every round's abstraction and
+    solve, issue 21) overlaps the other phases, which are its final solve's: it is shown
+    apart, outside the shares."""
+    cpu, wall = dict(s.get("cpu_times", {})), s.get("times", {})
+    rounds = cpu.pop("refine_rounds", None)
     total = sum(cpu.values()) or 1e-12
     rows = [(k, f"{cpu[k]:.3f}", f"{wall.get(k, 0.0):.3f}", f"{100 * cpu[k] / total:.1f}%")
             for k in cpu]
-    out = ["profile: phases (CPU = time.process_time of this process)",
+    out = ["profile: phases (CPU = time.process_time of this process)"
+           + (" of the final solve" if rounds is not None else ""),
            fmt_table(rows, ("phase", "CPU s", "wall s", "of CPU"))]
+    if rounds is not None:
+        out.append(f"profile: refine_rounds {rounds:.3f} s CPU, "
+                   f"{wall.get('refine_rounds', 0.0):.3f} s wall: the rounds' abstractions "
+                   "and solves")
     ops = (s.get("backend_stats") or {}).get("operators") or {}
     if ops:
         extra = [k for k in PROFILE_COUNTERS if any(k in r for r in ops.values())]

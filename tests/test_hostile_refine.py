@@ -1,0 +1,104 @@
+"""What a hostile review of ``run --refine K`` and the readers of a refined (product) run found
+(each case failed before its fix)."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from satsynth.abstraction.finite import load
+from satsynth.cli import main
+from satsynth.model.partition import Partition
+
+from support import EXAMPLES, one_error, run_cli
+
+
+def test_a_huge_refine_band_stops_when_the_band_stops_growing(monkeypatch):
+    """``--refine-band 1000000`` on robot looped a million dilations of an already full mask
+    (minutes of CPU for 100 cells): the band is grown only while it grows."""
+    s = load(EXAMPLES / "robot.toml").with_eta(["0.2"])
+    p = Partition.uniform(s.grid)
+    m = np.zeros(p.size, dtype=bool)
+    m[s.grid.flat(np.array([4, 4]))] = True
+    calls = [0]
+    roll = np.roll
+
+    def counted(*args, **kw):
+        calls[0] += 1
+        if calls[0] > 10_000:
+            raise RuntimeError("the band kept growing a full mask")
+        return roll(*args, **kw)
+
+    monkeypatch.setattr(np, "roll", counted)
+    grown = p.neighbours(m, 1_000_000)
+    assert grown.all() and grown.sum() == 100     # 10 × 10 cells, all within 5 layers
+    assert p.neighbours(m, 2).sum() == 25        # a band that still grows is unchanged
+
+
+@pytest.mark.parametrize("name,backend", [("robot", "explicit"), ("robot", "bdd"),
+                                          ("robot-reach-avoid", "explicit")])
+def test_run_refine_profile_prints_the_profile(tmp_path, capsys, name, backend):
+    """``run --refine K --profile`` printed no profile (the option was silently ignored): it
+    prints the final solve's phases, the rounds' CPU, and the backend's operator records,
+    whose calls are those in summary.json."""
+    rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / f"{name}.toml"), "--eta", "0.2",
+                                    "--refine", "1", "--backend", backend, "--profile",
+                                    "--out", str(tmp_path / "r")])
+    assert rc == 0, err
+    assert "profile: phases" in out and "refine_rounds" in out
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    ops = s["backend_stats"]["operators"]
+    assert f"profile: operators of backend {backend}" in out
+    for op, r in ops.items():
+        assert any(line.split()[:2] == [op, str(r["calls"])] for line in out.splitlines())
+
+
+@pytest.mark.parametrize("rounds,words", [(100, ("at most 60",)), (30, ("MB", "memory"))])
+def test_grid_refine_out_of_range_names_the_spec_field(tmp_path, capsys, rounds, words):
+    """``[grid] refine = 100`` was refused as ``--refine: …``, an option the user never gave:
+    the error names ``grid.refine``."""
+    text = (EXAMPLES / "robot.toml").read_text().replace("eta = 0.1", f"eta = 0.2\nrefine = "
+                                                         f"{rounds}", 1)
+    spec = tmp_path / "robot.toml"
+    spec.write_text(text)
+    rc, _, err = run_cli(capsys, ["run", str(spec), "--memory-limit", "1G",
+                                  "--out", str(tmp_path / "r")])
+    one_error(rc, err, "grid.refine", *words)
+    assert "--refine:" not in err and not (tmp_path / "r").exists()
+
+
+@pytest.fixture(scope="module")
+def refined_robot(tmp_path_factory):
+    """robot at η = 0.2, one round of refinement: cells of levels 0 and 1."""
+    d = tmp_path_factory.mktemp("hostile-refine") / "r"
+    assert main(["run", str(EXAMPLES / "robot.toml"), "--eta", "0.2", "--refine", "1",
+                 "--out", str(d), "-q"]) == 0
+    return d
+
+
+def test_crosscheck_run_with_a_manifest_of_another_grid_is_bad_input(refined_robot, tmp_path,
+                                                                       capsys):
+    """A refined run whose manifest names another grid (10 × 10 → 5 × 5, η 1/5 → 2/5) was an
+    internal error (IndexError) in ``crosscheck --run``: the partition's base grid is checked
+    against the manifest's, as check and simulate check every file's grid."""
+    d = tmp_path / "r"
+    shutil.copytree(refined_robot, d)
+    m = json.loads((d / "manifest.json").read_text())
+    m["grid"]["n"], m["eta"] = [5, 5], ["2/5", "2/5"]
+    (d / "manifest.json").write_text(json.dumps(m))
+    rc, _, err = run_cli(capsys, ["crosscheck", str(EXAMPLES / "robot.toml"), "--run", str(d),
+                                  "--backends", "explicit"])
+    one_error(rc, err, "sets.npz", "grid differs from the run's manifest")
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--probability"], ["check", "--storm"]])
+def test_a_refusal_of_a_refined_run_names_the_readers_rightly(refined_robot, capsys, argv):
+    """``simulate --probability --run REFINED`` was refused with "check, simulate and plot do"
+    — simulate, the command refusing; ``check --storm`` likewise: the line says which forms
+    read a refined run (crosscheck --run too)."""
+    rc, _, err = run_cli(capsys, [argv[0], str(EXAMPLES / "robot.toml"), "--run",
+                                  str(refined_robot), *argv[1:]])
+    one_error(rc, err, "is a refined run", "check without --storm",
+              "simulate without --probability", "crosscheck --run")
