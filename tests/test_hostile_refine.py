@@ -55,7 +55,9 @@ def test_run_refine_profile_prints_the_profile(tmp_path, capsys, name, backend):
         assert any(line.split()[:2] == [op, str(r["calls"])] for line in out.splitlines())
 
 
-@pytest.mark.parametrize("rounds,words", [(100, ("at most 60",)), (30, ("MB", "memory"))])
+@pytest.mark.parametrize("rounds,words", [(100, ("at most 60",)),
+                                          (30, ("iB (every cell split every round)",
+                                                "--memory-limit"))])
 def test_grid_refine_out_of_range_names_the_spec_field(tmp_path, capsys, rounds, words):
     """``[grid] refine = 100`` was refused as ``--refine: …``, an option the user never gave:
     the error names ``grid.refine``."""
@@ -93,12 +95,12 @@ def test_crosscheck_run_with_a_manifest_of_another_grid_is_bad_input(refined_rob
     one_error(rc, err, "sets.npz", "grid differs from the run's manifest")
 
 
-@pytest.mark.parametrize("argv", [["simulate", "--probability"], ["check", "--storm"]])
+@pytest.mark.parametrize("argv", [["simulate", "--probability"]])
 def test_a_refusal_of_a_refined_run_names_the_readers_rightly(refined_robot, capsys, argv):
     """``simulate --probability --run REFINED`` was refused with "check, simulate and plot do"
-    — simulate, the command refusing; ``check --storm`` likewise: the line says which forms
-    read a refined run (crosscheck --run too)."""
+    — simulate, the command refusing: the line says which forms read a refined run (check
+    --storm and crosscheck --run too)."""
     rc, _, err = run_cli(capsys, [argv[0], str(EXAMPLES / "robot.toml"), "--run",
                                   str(refined_robot), *argv[1:]])
-    one_error(rc, err, "is a refined run", "check without --storm",
+    one_error(rc, err, "is a refined run", "check --storm",
               "simulate without --probability", "crosscheck --run")

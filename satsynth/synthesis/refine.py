@@ -171,9 +171,9 @@ def check_refine_options(system: System, rounds: int, band: int, until: float | 
                         backends, max(k << rounds if m else k
                                       for k, m in zip(system.grid.n, mask)))
         if need > memory_limit:
-            raise SpecError("--refine", f"{rounds} rounds may need about {need / 2**20:,.0f} MB "
+            raise SpecError("--refine", f"{rounds} rounds may need about {fmt_bytes(need)} "
                             f"(every cell split every round), more than the "
-                            f"{memory_limit / 2**20:,.0f} MB allowed",
+                            f"{fmt_bytes(memory_limit)} allowed",
                             "give fewer rounds, --refine-dims, or raise --memory-limit")
     return mask
 
@@ -232,6 +232,7 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
     out: list[Round] = []
     result: RunResult | None = None
     base_vol = system.grid.cell_volume
+    t_loop, c_loop = time.perf_counter(), time.process_time()
     for r in range(rounds + 1):
         t, c = time.perf_counter(), time.process_time()
         before = cache.computed
@@ -273,6 +274,8 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
     if result is None:
         raise InternalError("the refinement loop ended without a result")
     result.system = system
-    result.times = {"refine_rounds": float(sum(x.wall for x in out)), **result.times}
-    result.cpu_times = {"refine_rounds": float(sum(x.cpu for x in out)), **result.cpu_times}
+    # the whole loop, the last solve included however the loop ended (the rounds' own times
+    # leave out a solve that follows an early stop)
+    result.times = {"refine_rounds": time.perf_counter() - t_loop, **result.times}
+    result.cpu_times = {"refine_rounds": time.process_time() - c_loop, **result.cpu_times}
     return RefinedRun(result, part, out, stopped)

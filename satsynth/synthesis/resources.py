@@ -120,8 +120,9 @@ def fmt_bytes(n: float) -> str:
     """``3.6 TiB``-style size."""
     units = ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB")
     for unit in units:
-        if n < 1024 or unit == units[-1]:
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        if n < 1024 or unit == units[-1]:    # past YiB: 3 digits and an exponent
+            return (f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}" if n < 1024
+                    else f"{n:.3g} {unit}")
         n /= 1024
     return f"{n:.1f} {units[-1]}"
 
