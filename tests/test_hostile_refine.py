@@ -104,3 +104,20 @@ def test_a_refusal_of_a_refined_run_names_the_readers_rightly(refined_robot, cap
                                   str(refined_robot), *argv[1:]])
     one_error(rc, err, "is a refined run", "check --storm",
               "simulate without --probability", "crosscheck --run")
+
+
+def test_a_finest_grid_beyond_the_memory_available_is_refused_before_it_is_built(
+        refined_robot, capsys, monkeypatch):
+    """A refined run's readers build arrays over its finest grid (``Partition.owner``): a
+    forged partition split down a chain to level 9 made ``simulate`` allocate 3.2 GB before it
+    ran out. The fine grid's size is now weighed against the memory available first (here
+    made 5 kB, below the 20 × 20 fine grid's 6.4 kB)."""
+    from satsynth.formats import partition_npz
+    monkeypatch.setattr(partition_npz, "available_memory", lambda: 5_000)
+    rc, _, err = run_cli(capsys, ["simulate", str(EXAMPLES / "robot.toml"), "--run",
+                                  str(refined_robot), "--samples", "1", "--steps", "2"])
+    one_error(rc, err, "partition_level", "finest grid of 400 cells", "more than the")
+    monkeypatch.setattr(partition_npz, "available_memory", lambda: 8_000)
+    rc, _, err = run_cli(capsys, ["simulate", str(EXAMPLES / "robot.toml"), "--run",
+                                  str(refined_robot), "--samples", "1", "--steps", "2"])
+    assert rc == 0, err

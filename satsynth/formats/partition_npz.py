@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import SpecError
 from ..model.grid import Grid
 from ..model.partition import Partition
+from ..synthesis.resources import available_memory, fmt_bytes
 from .npz import VERSION as UNIFORM_VERSION
 from .npz import npz_meta, typed_array
 
@@ -71,6 +72,13 @@ def read_partition(arch, meta: dict, grid: Grid | None, where: str) -> Partition
     fine = float(grid.size) * 2.0 ** (r * int(level.max()))
     if fine > 2.0 ** 40:
         raise SpecError(f"{where}:partition_level", f"a finest grid of {fine:.3g} cells", fix)
+    budget = available_memory()      # the readers hold arrays over the finest grid
+    if budget is not None and fine * FINE_CELL_BYTES > budget:
+        raise SpecError(f"{where}:partition_level", f"a finest grid of {fine:,.0f} cells (levels "
+                        f"0..{int(level.max())}) needs about {fmt_bytes(fine * FINE_CELL_BYTES)} "
+                        f"to read, more than the {fmt_bytes(budget)} available",
+                        "read it where more memory is free (a run within its budget on this "
+                        "machine fits)")
     # the cells tile the region exactly: volumes add up and no fine cell has two owners
     depth = int(level.max())
     if int((np.int64(1) << ((depth - level) * r)).sum()) != grid.size << (depth * r):
@@ -84,6 +92,13 @@ def read_partition(arch, meta: dict, grid: Grid | None, where: str) -> Partition
         raise SpecError(where, "its cells are not a partition of the region (a gap)",
                         fix) from None
     return p
+
+
+#: bytes a reader of a refined run holds per fine cell: the fine cell → partition cell map
+#: (int64) and one per-fine-cell array beside it (``simulate``'s and ``plot``'s views); the
+#: refinement loop budgets 48 per fine cell (``synthesis.refine.PER_FINE_CELL``), so a run
+#: made within its budget on a machine is read on it
+FINE_CELL_BYTES = 16
 
 
 def cells_of(grid: Grid | None, partition: Partition | None) -> int | None:
