@@ -288,7 +288,7 @@ def test_step_two_on_a_refined_run(tmp_path, capsys):
 
 def test_crosscheck_on_a_refined_run(dirs, tmp_path, capsys):
     """explicit and bdd on the mixed run's partition agree and give the run's own sets; sat
-    joins them on a coarser refined run (its SAT calls are slow on lists)."""
+    joins them on a coarser refined run (kept small: sat is the slowest of the three)."""
     rc, out, err = run_cli(capsys, ["crosscheck", ROBOT, "--run", str(dirs["mixed"]),
                                     "--backends", "explicit,bdd", "--no-extras", "--json"])
     assert rc == 0, err
