@@ -161,11 +161,10 @@ def partition_labels(partition: Partition, valid: np.ndarray,
     valid = np.asarray(valid, dtype=bool)
     fine = partition.grid()
     lab = Labels.from_boxes(fine, np.ones(fine.size, dtype=bool), props)
-    own, N = partition.owner(), partition.size
 
     def anywhere(m: np.ndarray) -> np.ndarray:
-        return (np.bincount(own, weights=m, minlength=N) > 0) & valid
-    return Labels(N, valid, {p: anywhere(m) for p, m in lab.may_true.items()},
+        return partition.some_fine(m) & valid
+    return Labels(partition.size, valid, {p: anywhere(m) for p, m in lab.may_true.items()},
                   {p: anywhere(m) for p, m in lab.may_false.items()})
 
 

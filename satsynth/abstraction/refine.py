@@ -350,10 +350,8 @@ def partition_abstraction(system: System, partition: Partition,
         check_fu_in_fo(fo_m, fu_m, valid, f"refined abstraction (level {m})")
     sys_f = level_system(system, partition, L)
     bu_f, bo_f = sys_f.target_masks()
-    own = partition.owner()
-    size = np.bincount(own, minlength=N)
-    b_under = (np.bincount(own, weights=bu_f, minlength=N) == size) & valid
-    b_over = (np.bincount(own, weights=bo_f, minlength=N) > 0) & valid
+    b_under = partition.every_fine(bu_f) & valid
+    b_over = partition.some_fine(bo_f) & valid
     info = {"phi_methods": list(cache.methods), "partition": partition.counts(),
             "eta_effective": [float(e) for e in partition.base.eta],
             "grid_n": list(partition.base.n), "faces": cache.stats.as_dict(),

@@ -166,6 +166,19 @@ class Partition:
         """A cell mask (or per-cell array) seen on the finest grid."""
         return np.asarray(mask)[self.owner()]
 
+    def some_fine(self, fine_mask: np.ndarray) -> np.ndarray:
+        """The cells holding some fine cell of ``fine_mask`` (the closure of a cell, the union of
+        its fine cells' closures, meets a set iff some fine closure does: B̄, labels' may-true
+        and may-false)."""
+        return np.bincount(self.owner(), weights=fine_mask, minlength=self.size) > 0
+
+    def every_fine(self, fine_mask: np.ndarray) -> np.ndarray:
+        """The cells whose fine cells all lie in ``fine_mask`` (B̲: the closure of the cell lies
+        in B iff every fine closure does)."""
+        own = self.owner()
+        return (np.bincount(own, weights=fine_mask, minlength=self.size)
+                == np.bincount(own, minlength=self.size))
+
     def level_table(self, level: int) -> np.ndarray:
         """Over the cells of the level-``level`` grid: the partition id of that cell, -1 where
         it is not a partition cell (split, or inside a coarser one)."""
