@@ -25,6 +25,13 @@ def neg(a: int) -> int:
     return a ^ 1
 
 
+def bits_as_int(bits: np.ndarray) -> int:
+    """A bool array as one Python integer, bit i = entry i: the word of a bit-parallel
+    simulation (sat's cell simulation, sat-qe's truth tables)."""
+    return int.from_bytes(np.packbits(np.asarray(bits, dtype=bool), bitorder="little").tobytes(),
+                          "little")
+
+
 class AIG:
     """A hash-consed And-Inverter Graph (module docstring): nodes are lists of children,
     literals integers ``2·node + negated``; every Boolean formula of the SAT backends lives in

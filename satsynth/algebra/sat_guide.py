@@ -19,17 +19,12 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .aig import AIG
+from .aig import AIG, bits_as_int
 from .encoding import Encoding
 
 
 class _Unsupported(Exception):
     """The formula depends on a variable that is not a state bit (simulation impossible)."""
-
-
-def _as_int(bits: np.ndarray) -> int:
-    """A bool array as a Python integer, bit i = entry i."""
-    return int.from_bytes(np.packbits(bits.astype(bool), bitorder="little").tobytes(), "little")
 
 
 class CellSim:
@@ -49,7 +44,7 @@ class CellSim:
         for d in range(enc.dim):
             for k in range(enc.bits[d]):
                 v = enc.state_var(d, k)
-                self.var_mask[v] = _as_int((codes >> (enc.offsets[d] + k)) & 1)
+                self.var_mask[v] = bits_as_int((codes >> (enc.offsets[d] + k)) & 1)
         self._lit_mask: dict[int, int] = {}
         for v, m in self.var_mask.items():
             self._lit_mask[v], self._lit_mask[-v] = m, self.all ^ m

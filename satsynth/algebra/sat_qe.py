@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from ..errors import SolverError
-from .aig import FALSE, TRUE, neg
+from .aig import FALSE, TRUE, bits_as_int, neg
 from .encoding import Encoding
 from .protocol import register
 from .sat import SatAlgebra
@@ -213,7 +213,7 @@ class SatQEAlgebra(SatAlgebra):
 
     def _cover_of(self, table: np.ndarray) -> int:
         """The canonical formula of a truth table's valid codes (one literal per set)."""
-        return self.tables.cover_of(self.tables.to_int(table))
+        return self.tables.cover_of(bits_as_int(table))
 
     def _canonical(self, lit) -> int:
         """Re-canonicalise: the decision diagram of the set's truth table over index codes."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .aig import AIG
+from .aig import AIG, bits_as_int
 from .encoding import Encoding
 
 #: bytes of node values kept before the memory is started afresh
@@ -30,17 +30,14 @@ class CodeTables:
         self.n = enc.code_space
         self.full = (1 << self.n) - 1
         codes = np.arange(self.n)
-        self._inputs = {v: self.to_int(((codes >> (v - 1)) & 1).astype(bool))
+        self._inputs = {v: bits_as_int(((codes >> (v - 1)) & 1).astype(bool))
                         for v in range(1, enc.n_index_bits + 1)}
         self._val: dict[int, int] = {0: 0}
         self._limit = max(1024, MAX_BYTES // max(1, self.n // 8))
-        self.valid = self.to_int(enc.valid_code_mask())
+        self.valid = bits_as_int(enc.valid_code_mask())
         self._covers: dict[int, int] = {}          # table ∧ valid -> canonical literal
         self._x_lits = [aig.var(v) for v in range(1, enc.n_index_bits + 1)]
         self._no_sink = aig.var(enc.sink_var()) ^ 1
-
-    def to_int(self, table: np.ndarray) -> int:
-        return int.from_bytes(np.packbits(table, bitorder="little").tobytes(), "little")
 
     def to_table(self, x: int) -> np.ndarray:
         raw = np.frombuffer(x.to_bytes((self.n + 7) // 8, "little"), dtype=np.uint8)
