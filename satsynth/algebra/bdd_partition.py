@@ -8,15 +8,16 @@ Per level m with a live box, the term
 
 (on a periodic dimension a wrapped box is ``≥ lo ∨ ≤ hi``), where ``x′_d ≫ s`` is simply the
 primed bits of dimension d from bit s up — the comparator chains of
-:mod:`.bdd_relations` on fewer bits — and every bound bit is a BDD over (x, u) from its truth
-table, constant on each source cell. ``F = (∨_m term_m) ∧ ¬sp ∨ sink ∧ x′ = φ``. The fixed
-points are the uniform backend's, unchanged (docs/method.md "Partitions on the finest grid").
+:mod:`.bdd_relations` on fewer bits (:func:`~.bdd_relations.box_interval`) — and every
+bound bit is a BDD over (x, u) from its truth table, constant on each source cell.
+``F = (∨_m term_m) ∧ ¬sp ∨ sink ∧ x′ = φ``. The fixed points are the uniform backend's,
+unchanged (docs/method.md "Partitions on the finest grid").
 """
 from __future__ import annotations
 
 from .bdd import BddAlgebra
 from .bdd_manager import BddManager
-from .bdd_relations import geq_bits, leq_bits, sink_code_next
+from .bdd_relations import box_interval, sink_code_next
 from .box_tables import PairCodes
 from .partition_encoding import CellClosedSets, PartitionEncoding
 from .protocol import register
@@ -42,16 +43,9 @@ def partition_relation_bdd(mgr: BddManager, codes: PairCodes, part: PartitionEnc
         for d in range(enc.dim):
             b, s = lb.bounds[d], lb.shift[d]
             ys = [enc.bit_name(d, j, True) for j in range(s, enc.bits[d])]
-            lo, hi = part.lift_pairs(b.lo)[live], part.lift_pairs(b.hi)[live]
-            lob = [mgr.from_table(codes.sparse((lo >> j) & 1, live), xu) for j in range(len(ys))]
-            hib = [mgr.from_table(codes.sparse((hi >> j) & 1, live), xu) for j in range(len(ys))]
-            ge, le = geq_bits(mgr, ys, lob), leq_bits(mgr, ys, hib)
-            wrap = part.lift_pairs(b.wrap)[live]
-            if wrap.any():
-                w = mgr.from_table(codes.sparse(wrap, live), xu)
-                term = term & mgr.bdd.ite(w, ge | le, ge & le)
-            else:
-                term = term & ge & le
+            term = term & box_interval(mgr, codes, xu, ys, part.lift_pairs(b.lo)[live],
+                                       part.lift_pairs(b.hi)[live],
+                                       part.lift_pairs(b.wrap)[live], live)
         body = body | term
     return (body & ~mgr.var("sp")) | (sink & sink_code_next(mgr))
 

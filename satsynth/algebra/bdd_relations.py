@@ -61,21 +61,24 @@ def relation_bdd(mgr: BddManager, codes: PairCodes, rel):
         n_d, b_d = enc.n[d], enc.bits[d]
         b = tables.live_bounds(d)
         ys = [enc.bit_name(d, k, True) for k in range(b_d)]
-        lob: list = []
-        hib: list = []
-        for vals, out in ((b.lo, lob), (b.hi, hib)):
-            for k in range(b_d):
-                out.append(mgr.from_table(codes.sparse((vals >> k) & 1, live), xu))
-        ge = geq_bits(mgr, ys, lob)
-        le = leq_bits(mgr, ys, hib)
-        if b.wrap.any():
-            w = mgr.from_table(codes.sparse(b.wrap, live), xu)
-            interval = mgr.bdd.ite(w, ge | le, ge & le)
-        else:
-            interval = ge & le
+        interval = box_interval(mgr, codes, xu, ys, b.lo, b.hi, b.wrap, live)
         in_range = leq_bits(mgr, ys, [bool(((n_d - 1) >> k) & 1) for k in range(b_d)])
         body = body & interval & in_range
     return body | (sink & sink_code_next(mgr))
+
+
+def box_interval(mgr: BddManager, codes: PairCodes, xu, ys, lo, hi, wrap, live):
+    """``lo(x, u) ≤ ys ≤ hi(x, u)`` over the primed bits ``ys`` (least significant first), or
+    ``≥ lo ∨ ≤ hi`` where ``wrap`` (a periodic box across the seam): the bounds' bits as BDDs
+    over (x, u) from their values on the ``live`` pairs (``lo``, ``hi``, ``wrap`` given on
+    those pairs), compared by :func:`geq_bits`/:func:`leq_bits`."""
+    lob = [mgr.from_table(codes.sparse((lo >> k) & 1, live), xu) for k in range(len(ys))]
+    hib = [mgr.from_table(codes.sparse((hi >> k) & 1, live), xu) for k in range(len(ys))]
+    ge, le = geq_bits(mgr, ys, lob), leq_bits(mgr, ys, hib)
+    if wrap.any():
+        w = mgr.from_table(codes.sparse(wrap, live), xu)
+        return mgr.bdd.ite(w, ge | le, ge & le)
+    return ge & le
 
 
 def sink_code_next(mgr: BddManager):
