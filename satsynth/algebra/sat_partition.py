@@ -83,14 +83,11 @@ class PartitionCircuits(Circuits):
                 xp = [self.xp_bits[e.offsets[d] + k] for k in range(s, e.bits[d])]
                 lo_bits = self._table_fn(part.lift_pairs(b.lo), width, codes, pcare)
                 hi_bits = self._table_fn(part.lift_pairs(b.hi), width, codes, pcare)
-                ge_lo, le_hi = aig.leq(lo_bits, xp), aig.leq(xp, hi_bits)
-                inside = aig.AND(ge_lo, le_hi)
                 wrap = part.lift_pairs(b.wrap)
                 w = FALSE
                 if e.periodic[d] and wrap[live].any():
                     w = self._table_fn(wrap.astype(np.int64), 1, codes, pcare)[0]
-                    inside = aig.MUX(w, aig.OR(ge_lo, le_hi), inside)
-                members.append(inside)
+                members.append(self.inside(lo_bits, hi_bits, w, xp))
                 dims.append((lo_bits, hi_bits, w))
             terms.append(aig.and_all(members))
             levels.append((lb.index, live_lit, dims))
