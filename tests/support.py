@@ -427,3 +427,30 @@ def tightest_v_cell(a, noise, sets, p) -> tuple[int, float]:
     gap = storm.robust_values(hi)[: len(cells)] - p.v_lower[cells]
     k = int(np.argmin(np.where(p.v_lower[cells] > 0, gap, np.inf)))
     return int(cells[k]), float(gap[k])
+
+
+def storm_models(d, spec):
+    """The Storm models of run ``d`` of ``spec``, as ``check --storm`` builds them
+    (:func:`satsynth.cli.storm.load_run_models`, with step two's V)."""
+    from satsynth.cli.storm import load_run_models
+
+    class Args:
+        run, eta = str(d), None
+        face_decider, faces = None, None
+    Args.spec = str(spec)
+    return load_run_models(Args(), need_v=True)
+
+
+def tightest_product_v_state(d, spec, p) -> tuple[int, int, float]:
+    """``(q, x, gap)``: the product state with V > 0 of run ``d`` (its probability ``p``) where
+    Storm's δ-upper reference of the run's own controller (an upper bound on the true value)
+    is closest to V, and that gap (needs stormpy)."""
+    from satsynth.verify import storm
+    hi = storm_models(d, spec).interval_mdp("delta", controlled=True)
+    n = hi.info["product_states"]
+    up = storm.robust_values(hi)[:n]
+    xs, qs = hi.space.cells[:n], hi.space.qs[:n]
+    v = p.v_product[qs, xs]
+    gap = np.where(v > 0, up - v, np.inf)
+    k = int(np.argmin(gap))
+    return int(qs[k]), int(xs[k]), float(gap[k])

@@ -265,13 +265,6 @@ def test_mutants_of_a_refined_product_run_are_refuted(refined_dir, tmp_path, cap
     assert rep["verdict"] == "refuted"
 
 
-def test_refined_product_run_options(tmp_path, capsys):
-    rc, _, err = run_cli(capsys, ["run", SPEC, "--eta", "0.2", "--refine", "1",
-                                  "--probability", "--out", str(tmp_path / "r")])
-    one_error(rc, err, "--probability", "refined product run")
-    assert not (tmp_path / "r").exists()
-
-
 def test_simulate_a_refined_product_run(refined_dir, capsys):
     """The controller with memory C(J, q) on the finest grid (each fine cell its partition
     cell's row): every trajectory from W̲ reaches b and stays clear of c (priority 2)."""

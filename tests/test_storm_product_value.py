@@ -17,7 +17,8 @@ import pytest
 from satsynth.formats import manifest
 from satsynth.formats.probability import load_probability, save_probability
 
-from support import EXAMPLES, load_example, reseal, run_cli
+from support import (EXAMPLES, load_example, reseal, run_cli, storm_models,
+                     tightest_product_v_state)
 
 stormpy = pytest.importorskip("stormpy")
 from satsynth.verify import storm  # noqa: E402
@@ -39,12 +40,7 @@ def run(tmp_path_factory):
 
 def _models(d):
     """The run's Storm models, as ``check --storm`` builds them."""
-    from satsynth.cli.storm import load_run_models
-
-    class Args:
-        run, spec, eta = str(d), str(SPEC), None
-        face_decider, faces = None, None
-    return load_run_models(Args(), need_v=True)
+    return storm_models(d, SPEC)
 
 
 def _mutant(d, tmp_path, name, p):
@@ -90,16 +86,9 @@ def test_the_run_is_certified_by_both(run, capsys):
 
 def _tightest(d, p):
     """The product state (q, x) with V > 0 where Storm's controlled δ-upper is closest to V."""
-    rm = _models(d)
-    hi = rm.interval_mdp("delta", controlled=True)
-    n = hi.info["product_states"]
-    up = storm.robust_values(hi)[:n]
-    xs, qs = hi.space.cells[:n], hi.space.qs[:n]
-    v = p.v_product[qs, xs]
-    gap = np.where(v > 0, up - v, np.inf)
-    k = int(np.argmin(gap))
-    assert gap[k] < 1e-4
-    return int(qs[k]), int(xs[k])
+    q, x, gap = tightest_product_v_state(d, SPEC, p)
+    assert gap < 1e-4
+    return q, x
 
 
 def test_a_raised_product_v_is_refused_by_both(run, tmp_path, capsys):

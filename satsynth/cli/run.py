@@ -73,9 +73,6 @@ def _refine_run(args, spec, out) -> int:
             raise
         raise SpecError("grid.refine", e.problem, e.fix) from None
     if args.probability:       # bad step-two options before any work
-        if spec.omega is not None:
-            raise SpecError("--probability", "step two on a refined product run ([spec] with "
-                            "--refine) is not built yet", "drop --probability or --refine")
         check_vi_options(args.tolerance, args.max_iterations, args.vi_method)
     prog = progress_of(args)
     out_stream = table_stream(args)
@@ -90,7 +87,7 @@ def _refine_run(args, spec, out) -> int:
               dims, face_decider=face_decider(spec, args), on_round=line, progress=bar,
               memory_limit=limit, max_cells=args.refine_max_cells,
               keep_phi=bool(args.probability))
-    if args.probability:      # step two on the partition (SPEC §9 per cell)
+    if args.probability:      # step two on the partition (SPEC §9 per cell; with §11)
         refined_step_two(rr, args.tolerance, args.max_iterations, args.vi_method,
                          face_decider(spec, args))
     prog.done()

@@ -63,8 +63,9 @@ def _controller_for(args, spec: System, prog=None):
             refined = {"partition": part, "valid": system.valid_mask()[system.grid.flat(base)],
                        "v_lower": None if pr is None else part.to_fine(pr.v_lower)}
             aut = run.automaton()      # a refined product run (SPEC §11): C(J, q) per fine cell
+            own = part.owner()
             product = None if aut is None else _product(
-                aut, {k: v[:, part.owner()] for k, v in run.product_sets().items()}, pr)
+                aut, {k: v[:, own] for k, v in run.product_sets().items()}, pr, own)
             return fine, ctrl.on_fine_grid(), sets, recorded, product, refined
         ctrl = run.controller()
         pr = run.probability() if run.has("probability.npz") else None
@@ -84,11 +85,14 @@ def _controller_for(args, spec: System, prog=None):
     return spec, r.controller, r.sets, backend, product, None
 
 
-def _product(aut, sets: dict, pr) -> dict:
-    """The product side of a run (SPEC §11; step two's product arrays, SPEC §9, if any)."""
-    return {"automaton": aut, "sets": sets,
-            "v_product": getattr(pr, "v_product", None),
-            "reach_product": getattr(pr, "table_product", None)}
+def _product(aut, sets: dict, pr, own: np.ndarray | None = None) -> dict:
+    """The product side of a run (SPEC §11; step two's product arrays, SPEC §9, if any; a
+    refined run's on its finest grid, each fine cell its partition cell ``own[i]``'s row, as
+    the ``sets`` are)."""
+    vp, tp = getattr(pr, "v_product", None), getattr(pr, "table_product", None)
+    if own is not None:
+        vp, tp = (None if x is None else x[:, own] for x in (vp, tp))
+    return {"automaton": aut, "sets": sets, "v_product": vp, "reach_product": tp}
 
 
 def _memory(spec: System, ctrl, product: dict) -> MemoryController:

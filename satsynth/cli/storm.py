@@ -8,7 +8,10 @@ same face decider as ``run`` (or is the finite spec itself), W̲ and the control
 run's certificate, L̄ from ``sets.npz`` and V from ``probability.npz``. A product run (SPEC §11,
 ``automaton.hoa``) has no certificate: its automaton, W̲_product and ``input_product`` come from
 the run, the labels from the spec, and the closed loop is the product one
-(:func:`~satsynth.synthesis.explicit_product.closed_loop_product`).
+(:func:`~satsynth.synthesis.explicit_product.closed_loop_product`). A refined run (issue 21)
+is rebuilt on its partition with step two's bounds per cell
+(:func:`~satsynth.abstraction.partition_probability.partition_imdp`), a product one with its
+partition cells' own labels: the same models, over partition cells.
 """
 from __future__ import annotations
 
@@ -19,15 +22,16 @@ from pathlib import Path
 import numpy as np
 
 from ..abstraction.core import Abstraction, abstract
+from ..abstraction.labels import labels_of_spec
 from ..abstraction.partition_probability import partition_imdp
 from ..abstraction.refine import LevelCache
 from ..errors import SpecError
 from ..formats import manifest, storm_files
+from ..model.partition import Partition
 from ..model.system import System
 from ..model.automata.parity import ParityAutomaton
 from ..synthesis.explicit_models import DEFAULT_DELTA, ExplicitModel, closed_loop, interval_mdp
 from ..synthesis.explicit_product import closed_loop_product, first_states, interval_mdp_product
-from ..synthesis.product_run import labels_of
 from .common import face_decider, load_spec, print_verdict
 from .paths import check_output_file, distinct, spec_inputs
 
@@ -99,17 +103,18 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
     part = run.partition()
     t0 = time.perf_counter()
     if part is not None:     # a refined run (issue 21): its partition's IMDP, SPEC §9 per cell
-        if run.has("automaton.hoa") or not isinstance(system or spec, System):
-            raise SpecError("--run", "a refined product run has no Storm model yet",
-                            "check it without --storm")
         sys_ = system or spec
+        if not isinstance(sys_, System):
+            raise SpecError("--run", "a refined run needs the system spec it was made from",
+                            "give the spec with its [dynamics]")
         a = partition_imdp(sys_, part, LevelCache(sys_, face_decider=face_decider(sys_, args)))
     else:
         a = spec if isinstance(spec, Abstraction) else abstract(
             system or spec, face_decider=face_decider(system or spec, args))
     name = getattr(spec, "name", None) or run.manifest.get("spec", {}).get("name") or "model"
     if run.has("automaton.hoa"):
-        return _product_models(str(name), run, spec, a, time.perf_counter() - t0, need_v)
+        return _product_models(str(name), run, spec, a, time.perf_counter() - t0, need_v,
+                               part)
     cert, _, _ = run.certificate()
     sets = run.sets()
     w = np.asarray(cert.w_under, bool)
@@ -129,9 +134,10 @@ def load_run_models(args, need_v: bool = False) -> RunModels:
 
 
 def _product_models(name: str, run, spec, a: Abstraction, seconds: float,
-                    need_v: bool = False) -> RunModels:
+                    need_v: bool = False, partition: Partition | None = None) -> RunModels:
     """A product run (SPEC §11): the automaton of ``automaton.hoa``, the spec's labels as
-    valuation masks, W̲_product and ``input_product``."""
+    valuation masks (of the ``partition``'s cells for a refined run), W̲_product and
+    ``input_product``."""
     omega = getattr(spec, "omega", None)
     if omega is None:
         raise SpecError("--run", "is a product run (automaton.hoa) but the spec has no [spec] "
@@ -143,7 +149,7 @@ def _product_models(name: str, run, spec, a: Abstraction, seconds: float,
     if wp.shape != (aut.n_states, a.n_cells) or inp is None or inp.shape != wp.shape:
         raise SpecError("--run", "its product arrays do not fit the spec's abstraction",
                         "give the spec the run was made from")
-    masks = labels_of(a, omega).valuation_masks(aut.aps)
+    masks = labels_of_spec(a, omega.label_map(), partition).valuation_masks(aut.aps)
     w = np.asarray(sets["w_under"], bool)
     rm = RunModels(name, a, getattr(run, "system", None), w,
                    np.zeros((a.n_cells, a.n_inputs), bool), np.asarray(sets["l_over"], bool),

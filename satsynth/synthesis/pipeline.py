@@ -284,14 +284,16 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
 def step_two(result: RunResult, noise: NoiseModel | None, tolerance: float = DEFAULT_TOLERANCE,
              max_iterations: int = DEFAULT_MAX_ITERATIONS, method: str = "sort",
              progress: Callable[[int, float], None] | None = None,
-             omega=None) -> ProbabilityResult:
+             omega=None, labels=None) -> ProbabilityResult:
     """The method's second step on a finished run (SPEC §9): the lower bound on ``P(◇W̲)``
     outside W̲ and its controller; sets ``result.probability`` and the controller's
     ``reach_table``, and times it as the phase ``probability``. ``noise`` is the system's
     density (``System.noise_model``); ``None`` for a finite abstraction with given bounds.
     On a product run (SPEC §11; ``omega`` its spec's, else the run's system's) the bound is
     computed on the product interval MDP (:mod:`.product_value`): per product state, and from
-    the start per cell."""
+    the start per cell; ``labels`` are the cells' ``Labels(x)`` when the abstraction cannot
+    give them (a refined run's partition cells: :func:`.refine_product.labels_on`), else
+    computed from it."""
     t, c = time.perf_counter(), time.process_time()
     if result.automaton is not None:   # on the product (SPEC §9 with §11)
         if omega is None:
@@ -299,7 +301,9 @@ def step_two(result: RunResult, noise: NoiseModel | None, tolerance: float = DEF
         if omega is None:
             raise SpecError("--probability", "a product run without its spec's [spec]",
                             "give the spec the run was made from")
-        masks = labels_of(result.abstraction, omega).valuation_masks(result.automaton.aps)
+        if labels is None:
+            labels = labels_of(result.abstraction, omega)
+        masks = labels.valuation_masks(result.automaton.aps)
         pr = product_reach_probability(result.abstraction, result.automaton, masks,
                                        result.product_sets["w_under_product"],
                                        result.product_sets["l_over_product"], noise,

@@ -31,6 +31,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..abstraction.core import Abstraction, abstract
+from ..abstraction.partition_probability import attach_bounds
 from ..abstraction.refine import LevelCache, partition_abstraction
 from ..abstraction.labels import labels_of_spec
 from ..errors import SpecError
@@ -223,10 +224,13 @@ def _tail(system: System | None, a: Abstraction, pairs: np.ndarray, n_claimed: i
 
 def _abstraction(system: System | None, abstraction: Abstraction | None, face_decider,
                  stats: dict, partition: Partition | None = None,
-                 cache: LevelCache | None = None) -> Abstraction:
+                 cache: LevelCache | None = None, bounds: bool = False) -> Abstraction:
     """The abstraction rebuilt from the spec (SPEC §3): of the grid, or of a refined run's
     ``partition`` (per partition cell, :func:`~satsynth.abstraction.refine.partition_abstraction`
-    with ``cache``, whose Φ the proofs reuse); never read from the run."""
+    with ``cache``, whose Φ the proofs reuse); never read from the run. ``bounds`` (a refined
+    run's step two, SPEC §9 per cell): the partition's relations as lists with step two's
+    transition bounds on them (:func:`~satsynth.abstraction.partition_probability.attach_bounds`,
+    from the rebuild's own Φ)."""
     t0 = time.perf_counter()
     if abstraction is None:
         if system is None:
@@ -235,7 +239,10 @@ def _abstraction(system: System | None, abstraction: Abstraction | None, face_de
             if system.grid != partition.base:
                 raise SpecError("spec", "the partition's base grid is not the spec's grid",
                                 "check the run with the spec (and --eta) it was made for")
-            abstraction = partition_abstraction(system, partition, cache)
+            abstraction = partition_abstraction(system, partition, cache, lists=bounds,
+                                                keep_phi=bounds)
+            if bounds:
+                attach_bounds(abstraction, partition, system.noise_model)
             stats["partition"] = {str(k): v for k, v in partition.counts().items()}
         else:
             abstraction = abstract(system, face_decider=face_decider)
@@ -263,7 +270,8 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     t_all = time.perf_counter()
     part = claim.partition
     cache = None if system is None else LevelCache(system, face_decider=face_decider)
-    a = _abstraction(system, abstraction, face_decider, stats, part, cache)
+    a = _abstraction(system, abstraction, face_decider, stats, part, cache,
+                     bounds=value is not None)
     N, U, Q = a.n_cells, a.n_inputs, automaton.n_states
     masks = labels_of_spec(a, label_map, part).valuation_masks(automaton.aps)
     inp = np.asarray(claim.input_product, dtype=np.int64)
@@ -297,13 +305,11 @@ def check_product(system: System | None, automaton: ParityAutomaton, label_map: 
     rows += _ec_rows(a, automaton, pv, inp, part)
     qs, xs = np.nonzero(claimed & (inp >= 0) & (inp < U) & np.asarray(a.valid, bool)[None, :])
     pairs = np.unique(xs.astype(np.int64) * U + inp[qs, xs])
-    if value is not None and part is not None:
-        raise SpecError("probability.npz", "step two's V of a refined product run is not "
-                        "checked yet", "check the run without its probability.npz")
-    if value is not None:
+    if value is not None:      # a refined run's bounds are on ``a`` (per partition cell)
         value.resolution = resolution_table(automaton, masks)
         value.first = first_states(automaton, masks)
-        rows += value_rows(a, system.noise_model if system is not None else None, value,
+        noise = system.noise_model if system is not None and part is None else None
+        rows += value_rows(a, noise, value,
                            lambda x, q, u, why: {**state_info(a, automaton, x, q, part),
                                                  **_input_fields(a, u), "reason": why})
         pairs = np.union1d(pairs, value_pairs(a, value))
