@@ -95,15 +95,16 @@ def test_crosscheck_run_with_a_manifest_of_another_grid_is_bad_input(refined_rob
     one_error(rc, err, "sets.npz", "grid differs from the run's manifest")
 
 
-@pytest.mark.parametrize("argv", [["simulate", "--probability"]])
-def test_a_refusal_of_a_refined_run_names_the_readers_rightly(refined_robot, capsys, argv):
+def test_a_refusal_of_a_refined_run_names_the_readers_rightly(refined_robot, tmp_path,
+                                                               capsys):
     """``simulate --probability --run REFINED`` was refused with "check, simulate and plot do"
     — simulate, the command refusing: the line says which forms read a refined run (check
-    --storm and crosscheck --run too)."""
-    rc, _, err = run_cli(capsys, [argv[0], str(EXAMPLES / "robot.toml"), "--run",
-                                  str(refined_robot), *argv[1:]])
-    one_error(rc, err, "is a refined run", "check --storm",
-              "simulate without --probability", "crosscheck --run")
+    --storm and crosscheck --run too). simulate --probability now reads one too
+    (cli/finest.py), so the refusing reader here is ``scots-export``."""
+    rc, _, err = run_cli(capsys, ["scots-export", str(refined_robot), "-o",
+                                  str(tmp_path / "s")])
+    one_error(rc, err, "is a refined run", "check --storm", "simulate (--probability too)",
+              "crosscheck --run")
 
 
 def test_a_finest_grid_beyond_the_memory_available_is_refused_before_it_is_built(

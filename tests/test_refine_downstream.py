@@ -247,9 +247,6 @@ def test_readers_that_take_no_refined_run_refuse_it(dirs, tmp_path, capsys):
     rc, _, err = run_cli(capsys, ["scots-export", str(dirs["mixed"]), "-o",
                                   str(tmp_path / "s")])
     one_error(rc, err, "refined run", "SCOTS")
-    rc, _, err = run_cli(capsys, ["simulate", ROBOT, "--run", str(dirs["mixed"]),
-                                  "--probability"])
-    one_error(rc, err, "refined run")
 
 
 def test_step_two_on_a_refined_run(tmp_path, capsys):

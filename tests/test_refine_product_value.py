@@ -241,3 +241,35 @@ def test_step_two_options_of_a_refined_product_run_are_checked_first(tmp_path, c
                                   str(tmp_path / "r")])
     one_error(rc, err, "--tolerance", "(0, 1)")
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("key", ["mixed", "robot"])
+def test_simulate_probability_reads_a_refined_run(runs, tmp_path, capsys, key):
+    """``simulate --probability`` (refused on refined runs before) sees the run on its finest
+    grid: every start's bound is V of its partition cell — on the product, V of the start's own
+    first state, one of the cell's ``V(J, q)`` and at least the bound from the start — and the
+    frequencies stay above V − 3σ."""
+    if key == "robot":     # a Büchi run (SPEC §9 per partition cell)
+        spec, d = EXAMPLES / "robot.toml", tmp_path / "robot"
+        rc, _, err = run_cli(capsys, ["run", str(spec), "--eta", "0.2", "--refine", "1",
+                                      "--probability", "--out", str(d), "-q"])
+        assert rc == 0, err
+    else:
+        spec, d = SPEC, runs[key]
+    out = tmp_path / "freq.npz"
+    rc, text, err = run_cli(capsys, ["simulate", str(spec), "--run", str(d), "--probability",
+                                     "--states", "25", "--runs", "60", "--horizon", "200",
+                                     "--seed", "2", "--out", str(out)])
+    assert rc == 0, err
+    assert "25 start states x 60 runs" in text
+    run, p = _probability(d)
+    got = np.load(out)
+    cells = run.partition().locate(got["x0"])
+    v = got["v"]
+    assert (v >= p.v_lower[cells]).all() and (v > 0).all()
+    if p.v_product is None:
+        assert np.array_equal(v, p.v_lower[cells])
+    else:
+        assert all(float(v[k]) in p.v_product[:, c].tolist() for k, c in enumerate(cells))
+    freq = got["hits"] / got["runs"]
+    assert (freq >= v - 3 * np.sqrt(v * (1 - v) / got["runs"]) - 1e-12).mean() > 0.9

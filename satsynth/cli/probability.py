@@ -16,6 +16,7 @@ from ..synthesis.reach_check import reach_frequency, start_states
 from ..synthesis.value import DEFAULT_TOLERANCE
 from .common import (check_trajectories, double_option, face_decider, fmt_table, load_spec,
                      parse_x0)
+from .finest import on_finest_grid
 from .paths import check_output_file
 
 
@@ -34,20 +35,30 @@ def add_simulate_args(s) -> None:
 
 def _step_two(args, spec: System):
     """(spec, controller with its step-two table, W̲, V, V from the start, memory) of --run
-    DIR (verified through its manifest, of this spec; η taken from the run) or of a fresh run.
+    DIR (verified through its manifest, of this spec; η taken from the run; a refined run on
+    its finest grid, :mod:`.finest`) or of a fresh run.
     A Büchi run: W̲ and V per cell, V from the start is V, no memory. A product run (SPEC §11
     with §9): W̲ and V are the product arrays ``(|Q|, cells)``, V from the start the
     cell-level bound ``min_{v ∈ Labels(x)} V(x, δ(q_init, v))`` (it picks the start cells),
     and ``memory`` the controller with memory, step two's ``table_product`` outside W̲."""
     if args.run:
-        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run")
+        run = manifest.open_run(args.run, spec=spec, eta=args.eta, field_="--run",
+                                refined=True)
         pr = run.probability()
-        ctrl = run.controller()
-        ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.table, pr.table, ctrl.input_product)
         system = run.system or spec
         aut = run.automaton()
-        product_sets = run.product_sets() if aut is not None else {}
-        w_under = run.sets()["w_under"]
+        if run.partition() is not None:   # a refined run, on its finest grid (cli/finest.py)
+            fr = on_finest_grid(run, system)
+            system, ctrl, product_sets, w_under = (fr.system, fr.controller, fr.product_sets,
+                                                   fr.sets["w_under"])
+            if fr.probability is None:
+                raise InternalError("a run with probability.npz read without it")
+            pr = fr.probability
+        else:
+            ctrl = run.controller()
+            ctrl = Controller(ctrl.grid, ctrl.inputs, ctrl.table, pr.table, ctrl.input_product)
+            product_sets = run.product_sets() if aut is not None else {}
+            w_under = run.sets()["w_under"]
     else:
         r = pipeline.run(spec, backend=getattr(args, "backend", "explicit"), extras=False,
                          probability=True, tolerance=args.tolerance,

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpecError
-from ..abstraction.refine import level_system
 from ..formats import manifest
 from ..formats.atomic import atomic_file, output_kind
 from ..model.geometry import Geometry
@@ -21,6 +20,7 @@ from ..synthesis.memory_controller import MemoryController, last_half_priority, 
 from .common import (add_face_args, add_json_arg, add_spec_args, check_memory, face_decider,
                      fmt_table, load_spec, parse_x0, print_json, progress_of, table_stream,
                      check_trajectories)
+from .finest import on_finest_grid
 from .paths import SAFE_NAME, check_output_file
 from .probability import add_simulate_args, cmd_simulate_probability
 
@@ -51,22 +51,13 @@ def _controller_for(args, spec: System, prog=None):
         recorded = run.summary().get("backend") if run.has("summary.json") else None
         system = run.system if run.system is not None else spec
         part = run.partition()
-        if part is not None:
-            fine = level_system(system, part, part.depth)
-            sets = {k: part.to_fine(v) for k, v in run.sets().items()}
-            ctrl = run.controller()
-            pr = run.probability() if run.has("probability.npz") else None
-            if pr is not None:   # outside W̲ step two's input (SPEC §9), per partition cell
-                ctrl.reach_table = pr.table
-            g = part.grid()     # a fine cell is a state iff its base cell is (never split)
-            base = g.unflat(np.arange(g.size)) >> part.shift(0)
-            refined = {"partition": part, "valid": system.valid_mask()[system.grid.flat(base)],
-                       "v_lower": None if pr is None else part.to_fine(pr.v_lower)}
+        if part is not None:     # on its finest grid (cli/finest.py)
+            fr = on_finest_grid(run, system)
+            refined = {"partition": part, "valid": fr.valid, "v_lower":
+                       None if fr.probability is None else fr.probability.v_lower}
             aut = run.automaton()      # a refined product run (SPEC §11): C(J, q) per fine cell
-            own = part.owner()
-            product = None if aut is None else _product(
-                aut, {k: v[:, own] for k, v in run.product_sets().items()}, pr, own)
-            return fine, ctrl.on_fine_grid(), sets, recorded, product, refined
+            product = None if aut is None else _product(aut, fr.product_sets, fr.probability)
+            return fr.system, fr.controller, fr.sets, recorded, product, refined
         ctrl = run.controller()
         pr = run.probability() if run.has("probability.npz") else None
         if pr is not None:   # outside W̲ the step-two input (SPEC §9)
@@ -85,14 +76,11 @@ def _controller_for(args, spec: System, prog=None):
     return spec, r.controller, r.sets, backend, product, None
 
 
-def _product(aut, sets: dict, pr, own: np.ndarray | None = None) -> dict:
-    """The product side of a run (SPEC §11; step two's product arrays, SPEC §9, if any; a
-    refined run's on its finest grid, each fine cell its partition cell ``own[i]``'s row, as
-    the ``sets`` are)."""
-    vp, tp = getattr(pr, "v_product", None), getattr(pr, "table_product", None)
-    if own is not None:
-        vp, tp = (None if x is None else x[:, own] for x in (vp, tp))
-    return {"automaton": aut, "sets": sets, "v_product": vp, "reach_product": tp}
+def _product(aut, sets: dict, pr) -> dict:
+    """The product side of a run (SPEC §11; step two's product arrays, SPEC §9, if any)."""
+    return {"automaton": aut, "sets": sets,
+            "v_product": getattr(pr, "v_product", None),
+            "reach_product": getattr(pr, "table_product", None)}
 
 
 def _memory(spec: System, ctrl, product: dict) -> MemoryController:

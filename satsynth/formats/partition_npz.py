@@ -124,7 +124,7 @@ def refuse_refined(partition: Partition | None, path, field_: str) -> None:
     if partition is not None:
         raise SpecError(field_, f"{path} is a refined run (run --refine, issue 21, "
                         f"{partition.size} cells of levels 0..{partition.depth}): this command "
-                        "does not read refined runs (check, check --storm and export --run, "
-                        "simulate without --probability, plot and "
-                        "crosscheck --run do; SCOTS has no cells of mixed sizes)",
+                        "does not read refined runs (check, check --storm, export --run, "
+                        "simulate (--probability too), plot and crosscheck --run do; SCOTS "
+                        "has no cells of mixed sizes)",
                         "rerun without --refine for this command")
