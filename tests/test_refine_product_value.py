@@ -273,3 +273,32 @@ def test_simulate_probability_reads_a_refined_run(runs, tmp_path, capsys, key):
         assert all(float(v[k]) in p.v_product[:, c].tolist() for k, c in enumerate(cells))
     freq = got["hits"] / got["runs"]
     assert (freq >= v - 3 * np.sqrt(v * (1 - v) / got["runs"]) - 1e-12).mean() > 0.9
+
+
+def test_the_probability_file_is_version_two_with_product_arrays(runs):
+    """probability.npz of a refined product run: version 2 (its cells the partition's), the
+    product arrays ``(|Q|, partition cells)``; a reader of version 1 refuses it, and the
+    uniform run's file is still version 1 and read."""
+    from satsynth.formats.npz import npz_meta, open_npz
+    run, p = _probability(runs["mixed"])
+    arch = open_npz(run.open("probability.npz"), "probability.npz")
+    meta = npz_meta(arch, "satsynth-probability", "probability.npz", newest=2)
+    assert meta["version"] == 2 and meta["automaton_states"] == 3
+    assert meta["partition"]["cells"] == run.partition().size
+    assert p.v_product.shape == p.table_product.shape == (3, run.partition().size)
+    with pytest.raises(Exception, match="newer than 1"):
+        npz_meta(arch, "satsynth-probability", "probability.npz")
+    uni = manifest.open_run(runs["u02"])
+    old = npz_meta(open_npz(uni.open("probability.npz"), "p"), "satsynth-probability", "p")
+    assert old["version"] == 1 and uni.probability().v_product.shape == (3, 100)
+
+
+def test_the_summary_gives_step_two_volumes_of_the_partition_cells(runs):
+    """summary.json's step-two volumes of a refined run are volumes (they were cell counts:
+    the partition abstraction has no grid, so its cell volume was 1): every cell split once
+    gives the uniform η/2 run's."""
+    ref = manifest.open_run(runs["open_all"], refined=True).summary()["probability"]
+    uni = manifest.open_run(runs["open_u01"]).summary()["probability"]
+    assert 0.1 < uni["volume_v_positive"] < 1     # 0.01 per cell: not a count
+    for k in ("volume_v_ge_0.5", "volume_v_ge_0.9", "volume_v_positive"):
+        assert ref[k] == pytest.approx(uni[k], rel=1e-12, abs=1e-15), k

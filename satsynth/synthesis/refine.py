@@ -103,13 +103,18 @@ class RefinedRun:
 
     def summary(self) -> dict:
         """``summary.json`` of the refined run: the last round's summary, with volumes from the
-        partition, and ``refine`` (rounds, cells by level)."""
+        partition (the sets' and step two's), and ``refine`` (rounds, cells by level)."""
         s = self.result.summary()
         vol = self.partition.volumes() * self.partition.base.cell_volume
         s["volume"] = {k: float(vol[self.result.sets[k]].sum())
                        for k in ("w_under", "w_over", "worst_case")}
         s["ratio"] = (s["volume"]["w_under"] / s["volume"]["w_over"]
                       if s["volume"]["w_over"] else None)
+        pr = self.result.probability
+        if pr is not None:     # step two's volumes too: of the partition cells (SPEC §9)
+            s["probability"].update({k: v for k, v in pr.summary(
+                self.result.sets["w_under"], self.result.sets["l_over"],
+                self.result.abstraction.valid, vol).items() if k.startswith("volume_")})
         s["refine"] = {"rounds": [r.as_dict() for r in self.rounds],
                        "cells_by_level": {str(k): v for k, v in self.partition.counts().items()},
                        "dims": list(self.partition.dims), "depth": self.partition.depth,

@@ -107,9 +107,16 @@ class ProbabilityResult:
         return self.residual < self.tolerance
 
     def summary(self, w_under: np.ndarray, l_over: np.ndarray, valid: np.ndarray,
-                cell_volume: float) -> dict:
+                cell_volume: float | np.ndarray) -> dict:
         """The ``probability`` entry of ``summary.json``: iteration figures and the bound's
-        distribution outside W̲ (the band outside W̲ ∪ L̄, where it is computed)."""
+        distribution outside W̲ (the band outside W̲ ∪ L̄, where it is computed).
+        ``cell_volume``: one cell's volume on a grid, or every cell's (a refined run's
+        partition cells, whose sizes differ)."""
+        def volume(mask: np.ndarray) -> float:
+            if np.ndim(cell_volume) == 0:
+                return float(np.count_nonzero(mask) * cell_volume)
+            return float(np.asarray(cell_volume, dtype=float)[mask].sum())
+
         out = ~w_under & valid
         band = out & ~l_over
         v = self.v_lower[band]
@@ -125,9 +132,9 @@ class ProbabilityResult:
             "mean_band": float(v.mean()) if len(v) else None,
             "median_outside_w_under": float(np.median(self.v_lower[out])) if out.any() else None,
             "cells_v_positive": positive,
-            "volume_v_ge_0.5": float(np.count_nonzero(self.v_lower[out] >= 0.5) * cell_volume),
-            "volume_v_ge_0.9": float(np.count_nonzero(self.v_lower[out] >= 0.9) * cell_volume),
-            "volume_v_positive": positive * cell_volume,
+            "volume_v_ge_0.5": volume(out & (self.v_lower >= 0.5)),
+            "volume_v_ge_0.9": volume(out & (self.v_lower >= 0.9)),
+            "volume_v_positive": volume(out & (self.v_lower > 0)),
             "cpu_times": {k: round(t, 4) for k, t in self.cpu_times.items()},
             **self.stats,
         }
