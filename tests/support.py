@@ -454,3 +454,18 @@ def tightest_product_v_state(d, spec, p) -> tuple[int, int, float]:
     gap = np.where(v > 0, up - v, np.inf)
     k = int(np.argmin(gap))
     return int(qs[k]), int(xs[k]), float(gap[k])
+
+
+def probability_mutant(d, tmp_path, name, p):
+    """A copy of run ``d`` (uniform or refined) named ``name`` with the step-two result ``p``
+    as its probability.npz (over the run's own cells), the manifest resealed."""
+    import shutil
+    from satsynth.formats import manifest
+    from satsynth.formats.probability import load_probability, save_probability
+    m = Path(tmp_path) / name
+    shutil.copytree(d, m)
+    run = manifest.open_run(d, refined=True)
+    _, grid = load_probability(run.open("probability.npz"), "probability.npz")
+    save_probability(p, grid, m / "probability.npz", partition=run.partition())
+    reseal(m)
+    return m

@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from satsynth.formats import manifest
-from satsynth.formats.probability import load_probability, save_probability
 
-from support import (EXAMPLES, one_error, reseal, run_cli, storm_models,
+from support import probability_mutant as _mutant
+from support import (EXAMPLES, one_error, run_cli, storm_models,
                      tightest_product_v_state)
 
 SPEC = EXAMPLES / "robot-reach-avoid.toml"
@@ -124,14 +124,6 @@ def _storm(capsys, d, rc_expected):
     return {p["property"]: p for p in json.loads(out)["properties"] if p["failing"]}
 
 
-def _mutant(d, tmp_path, name, p):
-    m = tmp_path / name
-    shutil.copytree(d, m)
-    run = manifest.open_run(d, refined=True)
-    _, grid = load_probability(run.open("probability.npz"), "probability.npz")
-    save_probability(p, grid, m / "probability.npz", partition=run.partition())
-    reseal(m)
-    return m
 
 
 def test_check_certifies_the_refined_product_v(runs, capsys):

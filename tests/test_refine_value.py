@@ -6,16 +6,15 @@ is refused by ``V step`` at that cell; V > 0 on a cell of L̄ (no path reaches W
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from satsynth.formats import manifest
-from satsynth.formats.probability import load_probability, save_probability
 
-from support import EXAMPLES, reseal, run_cli, tightest_v_cell
+from support import probability_mutant as _mutant
+from support import EXAMPLES, run_cli, tightest_v_cell
 
 SPIRAL = str(EXAMPLES / "spiral.toml")
 
@@ -40,16 +39,6 @@ def _check(capsys, d, rc_expected):
     return {c["condition"]: c for c in rep["conditions"]}
 
 
-def _mutant(d, tmp_path, name, p):
-    """A copy of the run with ``p`` as its probability.npz (over the partition's cells), the
-    manifest resealed."""
-    m = tmp_path / name
-    shutil.copytree(d, m)
-    run = manifest.open_run(d, refined=True)
-    _, grid = load_probability(run.open("probability.npz"), "probability.npz")
-    save_probability(p, grid, m / "probability.npz", partition=run.partition())
-    reseal(m)
-    return m
 
 
 def test_the_true_v_of_a_refined_run_is_accepted(refined, capsys):

@@ -8,17 +8,15 @@ raised bound from the start refused by both, naming the state."""
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from satsynth.formats import manifest
-from satsynth.formats.probability import load_probability, save_probability
 
-from support import (EXAMPLES, load_example, reseal, run_cli, storm_models,
-                     tightest_product_v_state)
+from support import probability_mutant as _mutant
+from support import EXAMPLES, run_cli, storm_models, tightest_product_v_state
 
 stormpy = pytest.importorskip("stormpy")
 from satsynth.verify import storm  # noqa: E402
@@ -43,13 +41,6 @@ def _models(d):
     return storm_models(d, SPEC)
 
 
-def _mutant(d, tmp_path, name, p):
-    m = tmp_path / name
-    shutil.copytree(d, m)
-    _, grid = load_probability(manifest.open_run(d).open("probability.npz"), "p")
-    save_probability(p, grid, m / "probability.npz")
-    reseal(m)
-    return m
 
 
 def _both(capsys, m, refused=True):
