@@ -43,8 +43,8 @@ def _open_field(tmp):
 def runs(tmp_path_factory):
     """Runs with --probability: the open field at η 0.2 with every cell split once (a band
     wider than the region) and uniform at η 0.1; robot-reach-avoid refined once (the default
-    band: levels 0 and 1), refined by 0 rounds, uniform at η 0.2 and 0.1, and every cell split
-    once."""
+    band: levels 0 and 1), every cell split once at η 0.2, and at η 0.1 refined by 0 rounds
+    and uniform."""
     from satsynth.cli.main import main
     base = tmp_path_factory.mktemp("refined-product-value")
     open_spec = _open_field(base)
@@ -53,8 +53,7 @@ def runs(tmp_path_factory):
             ("open_all", open_spec, ["--eta", "0.2", "--refine", "1", "--refine-band", "1000"]),
             ("open_u01", open_spec, ["--eta", "0.1"]),
             ("mixed", SPEC, ["--eta", "0.2", "--refine", "1"]),
-            ("none", SPEC, ["--eta", "0.2", "--refine", "0"]),
-            ("u02", SPEC, ["--eta", "0.2"]),
+            ("none", SPEC, ["--eta", "0.1", "--refine", "0"]),
             ("all", SPEC, ["--eta", "0.2", "--refine", "1", "--refine-band", "1000"]),
             ("u01", SPEC, ["--eta", "0.1"])):
         out[key] = base / key
@@ -101,12 +100,19 @@ def test_with_removed_cells_the_refined_bound_is_at_least_the_uniform_one(runs):
     assert round(float(vr[0, x]), 6) == 0.3125 and round(float(pu.v_product[0, x]), 6) == 0.305556
 
 
-def test_no_split_is_the_uniform_product_run(runs):
+def test_no_split_is_the_uniform_product_run(runs, capsys):
+    """Array for array; and ``check`` certifies it on the partition's own bounds (the
+    unsplit partition rebuilt as lists, ``partition_bounds``), which the value iteration did
+    not use (it ran on the uniform abstraction's)."""
     run, pn = _probability(runs["none"])
-    _, pu = _probability(runs["u02"], refined=False)
+    _, pu = _probability(runs["u01"], refined=False)
     assert run.partition().depth == 0
     for k in ("v_product", "table_product", "v_lower", "table"):
         assert np.array_equal(getattr(pn, k), getattr(pu, k)), k
+    assert int(((pn.v_product > 0) & (pn.v_product < 1)).sum()) == 124
+    rows = _check(capsys, runs["none"], 0)
+    assert all(rows[c]["status"] == "holds" for c in ("V domain", "V step", "V reach",
+                                                       "V start"))
 
 
 def _check(capsys, d, rc_expected):
@@ -280,9 +286,9 @@ def test_the_probability_file_is_version_two_with_product_arrays(runs):
     assert p.v_product.shape == p.table_product.shape == (3, run.partition().size)
     with pytest.raises(Exception, match="newer than 1"):
         npz_meta(arch, "satsynth-probability", "probability.npz")
-    uni = manifest.open_run(runs["u02"])
+    uni = manifest.open_run(runs["u01"])
     old = npz_meta(open_npz(uni.open("probability.npz"), "p"), "satsynth-probability", "p")
-    assert old["version"] == 1 and uni.probability().v_product.shape == (3, 100)
+    assert old["version"] == 1 and uni.probability().v_product.shape == (3, 400)
 
 
 def test_the_summary_gives_step_two_volumes_of_the_partition_cells(runs):
