@@ -21,6 +21,7 @@ from . import views
 from .certificate import Certificate, LevelRanks, from_levels
 from ..abstraction.core import Abstraction, abstract
 from ..abstraction.faces import FaceDecider
+from ..abstraction.labels import Labels
 from ..algebra.protocol import make_backend
 from .controller import Controller
 from .memory_controller import MemoryController
@@ -284,7 +285,7 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
 def step_two(result: RunResult, noise: NoiseModel | None, tolerance: float = DEFAULT_TOLERANCE,
              max_iterations: int = DEFAULT_MAX_ITERATIONS, method: str = "sort",
              progress: Callable[[int, float], None] | None = None,
-             omega=None, labels=None) -> ProbabilityResult:
+             omega=None, labels: Labels | None = None) -> ProbabilityResult:
     """The method's second step on a finished run (SPEC §9): the lower bound on ``P(◇W̲)``
     outside W̲ and its controller; sets ``result.probability`` and the controller's
     ``reach_table``, and times it as the phase ``probability``. ``noise`` is the system's
