@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpecError
-from ..abstraction.refine import level_system
 from ..formats import manifest
 from ..formats.atomic import atomic_file, output_kind
 from ..model.geometry import Geometry
@@ -21,6 +20,7 @@ from ..synthesis.memory_controller import MemoryController, last_half_priority, 
 from .common import (add_face_args, add_json_arg, add_spec_args, check_memory, face_decider,
                      fmt_table, load_spec, parse_x0, print_json, progress_of, table_stream,
                      check_trajectories)
+from .finest import on_finest_grid
 from .paths import SAFE_NAME, check_output_file
 from .probability import add_simulate_args, cmd_simulate_probability
 
@@ -51,21 +51,13 @@ def _controller_for(args, spec: System, prog=None):
         recorded = run.summary().get("backend") if run.has("summary.json") else None
         system = run.system if run.system is not None else spec
         part = run.partition()
-        if part is not None:
-            fine = level_system(system, part, part.depth)
-            sets = {k: part.to_fine(v) for k, v in run.sets().items()}
-            ctrl = run.controller()
-            pr = run.probability() if run.has("probability.npz") else None
-            if pr is not None:   # outside W̲ step two's input (SPEC §9), per partition cell
-                ctrl.reach_table = pr.table
-            g = part.grid()     # a fine cell is a state iff its base cell is (never split)
-            base = g.unflat(np.arange(g.size)) >> part.shift(0)
-            refined = {"partition": part, "valid": system.valid_mask()[system.grid.flat(base)],
-                       "v_lower": None if pr is None else part.to_fine(pr.v_lower)}
+        if part is not None:     # on its finest grid (cli/finest.py)
+            fr = on_finest_grid(run, system)
+            refined = {"partition": part, "valid": fr.valid, "v_lower":
+                       None if fr.probability is None else fr.probability.v_lower}
             aut = run.automaton()      # a refined product run (SPEC §11): C(J, q) per fine cell
-            product = None if aut is None else _product(
-                aut, {k: v[:, part.owner()] for k, v in run.product_sets().items()}, pr)
-            return fine, ctrl.on_fine_grid(), sets, recorded, product, refined
+            product = None if aut is None else _product(aut, fr.product_sets, fr.probability)
+            return fr.system, fr.controller, fr.sets, recorded, product, refined
         ctrl = run.controller()
         pr = run.probability() if run.has("probability.npz") else None
         if pr is not None:   # outside W̲ the step-two input (SPEC §9)
