@@ -145,13 +145,24 @@ class FaceBatch:
     element indices, ``valid`` (broadcastable) the elements that are states, ``extremes`` from
     :func:`~.phi.phi_vars` (or ``None``: nothing is a point). An entry of ``extremes`` may
     also be a callable ``cells -> (known, QInterval)`` giving the extreme of f_d over those
-    cells directly (a reference that is not f's analysis, benchmarks/_hull.py)."""
+    cells directly (a reference that is not f's analysis, benchmarks/_hull.py); or
+    ``extremes`` as a whole is a callable ``cells -> dict`` (the same dict for those cells
+    only, arrays of their length): the analysis is then run on the candidates alone.
+
+    ``grid`` is the grid of the source cells (their ids, their exact corners); ``lines`` the
+    grid whose lines decide the faces (default ``grid``). They differ on a partition (issue
+    21): a source of level l has successors on the finest grid's lines, and a claim is about
+    f over the level-l cell against the exact rational value of a fine line — the same claim,
+    decided the same way, whatever grid the line belongs to (:class:`FaceClaim` carries the
+    bound, not a line index)."""
 
     def __init__(self, grid: Grid, fs: Sequence[E.Expr], names: Sequence[str], k: int,
                  shape: tuple, cells_of: Callable[[np.ndarray], np.ndarray], valid,
-                 extremes: dict | None, noise, noise_under, decider: FaceDecider | None,
-                 stats: FaceStats, record: FaceRecord | None, removed_boxes=None):
+                 extremes: dict | Callable[[np.ndarray], dict] | None, noise, noise_under,
+                 decider: FaceDecider | None, stats: FaceStats, record: FaceRecord | None,
+                 removed_boxes=None, lines: Grid | None = None):
         self.grid, self.fs, self.names, self.k, self.shape = grid, fs, names, k, shape
+        self.lines = grid if lines is None else lines
         self.cells_of, self.valid, self.extremes = cells_of, valid, extremes or {}
         self.noise, self.noise_under, self.decider = noise, noise_under, decider
         self.stats, self.record, self.boxes = stats, record, removed_boxes
@@ -163,19 +174,25 @@ class FaceBatch:
                 ) -> tuple[np.ndarray, QInterval | None]:
         """Which of the elements ``idx`` have a point face box on ``side`` of f_d, and the exact
         value (enclosure) of f_d at that corner for those."""
-        info = self.extremes.get((d, side))
+        pick = self._flat
+        if callable(self.extremes):     # the analysis of these cells alone
+            ext, idx = self.extremes(cells), np.arange(len(cells))
+            pick = lambda a, i: np.broadcast_to(a, (len(cells),))[i]    # noqa: E731
+        else:
+            ext = self.extremes
+        info = ext.get((d, side))
         if info is None:
             return np.zeros(len(idx), dtype=bool), None
         if callable(info):          # given directly: (known, enclosure) for these cells
             return info(cells)
         point, at_hi = info
-        known = np.asarray(self._flat(point, idx), dtype=bool)
+        known = np.asarray(pick(point, idx), dtype=bool)
         if not known.any():
             return known, None
         mi = self.grid.unflat(cells[known])
         env = {}
         for j, x in enumerate(self.names):
-            h = np.asarray(self._flat(at_hi[j], idx[known]), dtype=np.int64)
+            h = np.asarray(pick(at_hi[j], idx[known]), dtype=np.int64)
             A, B, D = self.grid.line_parts(j)
             env[x] = QInterval(QArray(A + (mi[:, j] + h).astype(object) * B, D))
         return known, E.evaluate(self.fs[d], env, ExactOps)
@@ -186,7 +203,7 @@ class FaceBatch:
         and the layer's cell index, the candidate mask, and that relation's clamped index
         ranges per dimension (for the kind). Returns per group the flat element indices whose
         claim was proved (the caller moves their range by one)."""
-        grid = self.grid
+        grid = self.lines
         masks = [np.broadcast_to(g[3], self.shape) & np.broadcast_to(self.valid, self.shape)
                  for g in groups]
         union = np.flatnonzero(np.logical_or.reduce([m.reshape(-1) for m in masks]))
@@ -253,7 +270,7 @@ class FaceBatch:
     def _kinds(self, d: int, rel: int, layer: np.ndarray, idx: np.ndarray, ranges) -> np.ndarray:
         """The kind of each face: the sink's layer beyond a region face, a layer holding
         removed cells, or a plain Fo / Fu layer."""
-        grid = self.grid
+        grid = self.lines
         n = grid.n[d]
         kinds = np.full(len(idx), "fu_layer" if rel else "fo_layer", dtype=object)
         region = (~np.bool_(grid.periodic[d])) & ((layer < 0) | (layer > n - 1))

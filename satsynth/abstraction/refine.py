@@ -37,11 +37,12 @@ from ..model.system import System
 from .core import Abstraction, abstract, check_fu_in_fo, pair_successors
 from .domain import check as check_domain
 from .faces import FaceDecider, FaceRecord, FaceStats
+from .fine_faces import fine_boxes
 from .phi import METHODS, jacobian, phi_vars
 from .index_boxes import box_inside
 from .level_relation import LevelRelation, level_boxes
 from .relation import BoxRelation, Relation
-from .successors import NoiseBounds, successors
+from .successors import NoiseBounds
 
 #: source cells per batch of :func:`level_results` (Φ's interval temporaries stay small)
 _CELLS = 1 << 15
@@ -75,6 +76,10 @@ class LevelCache:
     record: FaceRecord = field(default_factory=FaceRecord)
     levels: dict = field(default_factory=dict)
     records: dict = field(default_factory=dict)   # level ≥ 1 → its FaceRecord
+    #: the last partition's faces on its finest grid's lines (:mod:`.fine_faces`): counts, and
+    #: per source level the proved claims (cell ids of that level, line indices of the finest)
+    fine_stats: FaceStats = field(default_factory=FaceStats)
+    fine_records: dict = field(default_factory=dict)
     computed: int = 0     # source cells whose Φ was computed (over every round)
     domain_checked: bool = False
     base_abstraction: Abstraction | None = None
@@ -118,6 +123,11 @@ class LevelCache:
         if level == 0:
             return self.record
         return self.records.setdefault(level, FaceRecord())
+
+    def fine_record(self, level: int) -> FaceRecord:
+        """The proved claims of the last partition's sources of ``level`` on its finest grid's
+        lines (:mod:`.fine_faces`; :meth:`FaceRecord.claims` with that grid gives the bounds)."""
+        return self.fine_records.setdefault(level, FaceRecord())
 
     def get(self, partition: Partition, level: int, ids: np.ndarray) -> dict:
         """The results of the level-``level`` cells ``ids`` (level flat ids), computing those
@@ -247,9 +257,11 @@ def _fu_union(a: tuple, b: tuple, g) -> tuple[tuple[np.ndarray, np.ndarray], int
 
 
 def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system: System,
-                      src_removed: np.ndarray, U: int) -> tuple[dict, dict, int]:
+                      src_removed: np.ndarray, U: int, cache: LevelCache
+                      ) -> tuple[dict, dict, int]:
     """Per level m the boxes ``(lo, hi)`` (int32 ``(P, n)``) of Fo and Fu on level m's grid
-    (the module docstring's rules), computed in batches of pairs so that the fine-grid
+    (the module docstring's rules; the fine boxes with their faces decided on the fine lines,
+    :func:`~.fine_faces.fine_boxes`), computed in batches of pairs so that the fine-grid
     temporaries stay small; and the count of pairs whose Fu rules were not nested."""
     P, n, fine = len(src_removed), partition.base.dim, partition.grid()
     out_fo = {m: (np.empty((P, n), np.int32), np.empty((P, n), np.int32)) for m in levels}
@@ -257,14 +269,19 @@ def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system
     noise = NoiseBounds(system.noise, system.noise_under)
     plo_all, phi_all = res["phi_lo"].reshape(P, n), res["phi_hi"].reshape(P, n)
     pair_level = np.repeat(partition.level.astype(np.int64), U)
+    pair_cell = np.repeat(res["cell_ids"], U)
+    pair_input = np.tile(np.arange(U, dtype=np.int64), len(res["cell_ids"]))
+    systems = {m: level_system(system, partition, m) for m in levels}
+
+    def source_of(m: int):
+        return systems[m], cache.decider(m, systems[m]), cache.fine_record(m)
     lost = 0
     for a0 in range(0, P, _PAIRS):
         sl = slice(a0, min(P, a0 + _PAIRS))
-        M = sl.stop - sl.start
         plo, phi = plo_all[sl], phi_all[sl]
-        r = successors(fine, noise, [plo[:, d] for d in range(n)], [phi[:, d] for d in range(n)])
-        fl = [np.stack([np.broadcast_to(v, (M,)) for v in r[i]], axis=1).astype(np.int64)
-              for i in (0, 1, 3, 4)]
+        fl = fine_boxes(fine, noise, source_of, pair_level[sl], pair_cell[sl], pair_input[sl],
+                        ~src_removed[sl], plo, phi, cache.fine_stats,
+                        "monotone" in cache.methods)
         s_pair = partition.shift(pair_level[sl])
         lv_fo = _expand(res["fo_lo"].reshape(P, n)[sl], res["fo_hi"].reshape(P, n)[sl], s_pair)
         lv_fu = _expand(res["fu_lo"].reshape(P, n)[sl], res["fu_hi"].reshape(P, n)[sl], s_pair)
@@ -316,11 +333,14 @@ def partition_abstraction(system: System, partition: Partition,
     N, U, L = partition.size, len(system.inputs), partition.depth
     levels = sorted(int(v) for v in np.unique(partition.level))
     removed = np.zeros(N, dtype=bool)
-    res: dict[str, np.ndarray] = {}
+    cell_ids = np.empty(N, dtype=np.int64)       # each cell's id on its level's grid
+    cache.fine_stats, cache.fine_records = FaceStats(), {}   # this partition's fine faces
+    res: dict[str, np.ndarray] = {"cell_ids": cell_ids}
     for lv in levels:
         sel = np.flatnonzero(partition.level == lv)
         sys_l = level_system(system, partition, lv)
         ids_l = sys_l.grid.flat(partition.index[sel])
+        cell_ids[sel] = ids_l
         removed[sel] = sys_l.removed_mask()[ids_l] if sys_l.obstacles else False
         got = cache.get(partition, lv, ids_l)
         for key, v in got.items():
@@ -330,7 +350,8 @@ def partition_abstraction(system: System, partition: Partition,
     P = N * U
     src_removed = np.repeat(removed, U)
     fo_sink, fu_sink = res["fo_sink"].reshape(P).copy(), res["fu_sink"].reshape(P).copy()
-    fo_box, fu_box, lost = _level_box_arrays(partition, levels, res, system, src_removed, U)
+    fo_box, fu_box, lost = _level_box_arrays(partition, levels, res, system, src_removed, U,
+                                             cache)
     phi = (res["phi_lo"], res["phi_hi"]) if keep_phi else (None, None)
     del res
     tables = [partition.level_table(m) for m in levels]
@@ -355,6 +376,7 @@ def partition_abstraction(system: System, partition: Partition,
     info = {"phi_methods": list(cache.methods), "partition": partition.counts(),
             "eta_effective": [float(e) for e in partition.base.eta],
             "grid_n": list(partition.base.n), "faces": cache.stats.as_dict(),
+            "faces_fine": cache.fine_stats.as_dict(),
             "face_decider": cache.face_decider is not None, "fu_union_not_nested": lost}
     if lists:
         f_over, f_under = f_over.as_list(), f_under.as_list()
