@@ -239,3 +239,37 @@ def test_check_refutes_a_lying_decider_on_a_finer_line():
     v, _ = prove(s, p, a, cache, [1])
     assert v.status == "fails" and (v.failure["cell"], v.failure["level"]) == (1, 0)
     assert "3/5" in v.failure["reason"]
+
+
+def test_fine_decisions_on_van_der_pol_are_proved_by_check():
+    """Van der Pol, η 0.2, cells split at random twice (levels 0..2): deciding the fine faces
+    only ever drops Fo layers and adds Fu cells against the float rule (never the reverse), it
+    changes some pairs, and check's z3 part proves the changed pairs' boxes on their own cells."""
+    import satsynth.abstraction.fine_faces as ff
+    from satsynth.abstraction.finite import load
+    from support import EXAMPLES
+    s = load(EXAMPLES / "vanderpol.toml").with_eta(["0.2"])
+    rng = np.random.default_rng(1)
+    p = Partition.uniform(s.grid)
+    for _ in range(2):
+        p, _ = p.split(rng.random(p.size) < 0.3)
+    cache = LevelCache(s)
+    a = partition_abstraction(s, p, cache, lists=True)
+    real = ff.FaceBatch
+    try:
+        ff.FaceBatch = lambda *args, **kw: None       # the float rule on the fine lines
+        b = partition_abstraction(s, p, cache, lists=True)
+    finally:
+        ff.FaceBatch = real
+    changed = []
+    for q in np.flatnonzero(np.repeat(a.valid, a.n_inputs)):
+        fo_a, fo_b = set(a.f_over.members(q).tolist()), set(b.f_over.members(q).tolist())
+        fu_a, fu_b = set(a.f_under.members(q).tolist()), set(b.f_under.members(q).tolist())
+        assert fo_a <= fo_b and fu_b <= fu_a, q
+        if fo_a != fo_b or fu_a != fu_b:
+            changed.append(int(q))
+    assert len(changed) > 100 and p.level[np.array(changed) // a.n_inputs].min() < 2
+    pick = np.array(changed[:: len(changed) // 8][:8])
+    v, stats = prove(s, p, a, cache, pick)
+    assert v.status == "holds", v.failure
+    assert stats["z3"]["direct_claims"] >= len(pick)

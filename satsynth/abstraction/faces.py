@@ -96,7 +96,9 @@ class FaceStats:
 class FaceRecord:
     """Every proved face claim: cell, input, dim, relation (0 Fo, 1 Fu), side (0 lo, 1 hi), the
     line index k of its bound, and how it was decided (0 exact, 1 decider). The claim is
-    :meth:`claims` (bound = line(k) − the noise bound of the table in the module docstring)."""
+    :meth:`claims` (bound = line(k) − the noise bound of the table in the module docstring),
+    line k of the grid whose lines decided (:class:`FaceBatch`'s ``lines``: the cells' own
+    grid, or a partition's finest grid, :meth:`~.refine.LevelCache.fine_record`)."""
 
     parts: list = field(default_factory=list)
 
@@ -117,7 +119,8 @@ class FaceRecord:
         return t[np.lexsort(t.T[::-1])]
 
     def claims(self, grid: Grid, noise, noise_under) -> list[tuple[FaceClaim, str]]:
-        """Every proved claim with how it was decided ("exact" or "decider")."""
+        """Every proved claim with how it was decided ("exact" or "decider"); ``grid`` is the
+        grid of the recorded line indices."""
         out = []
         for cell, k, d, rel, side, line, method in self.table().tolist():
             out.append((claim_of(grid, noise, noise_under, cell, k, d, rel, side, line),

@@ -11,12 +11,14 @@ and kept, per level m of the partition, as one index box of the level-m grid per
 level-m partition cells inside it are the successors of that level
 (:class:`~.level_relation.LevelRelation`; docs/method.md, "Mixed cell sizes", has the argument):
 
-* ``Fo_fine`` = the fine cells of the float rule on Φ (rounded outward) ∩ the face-decided
-  level box refined to fine cells — both contain every fine cell that S1's exact image meets
-  with positive volume; ``Fo(x, u)`` = the partition cells meeting ``Fo_fine`` (per level m,
-  ``Fo_fine`` coarsened to level m);
+* ``Fo_fine`` = the fine cells of the rule on Φ (rounded outward, the faces near a fine line
+  decided exactly: :mod:`.fine_faces`) ∩ the face-decided level box refined to fine cells —
+  both contain every fine cell that S1's exact image meets with positive volume;
+  ``Fo(x, u)`` = the partition cells meeting ``Fo_fine`` (per level m, ``Fo_fine`` coarsened
+  to level m);
 * ``Fu(x, u)`` = the partition cells J that contain (a) a fine cell of the per-point rule on Φ
-  (rounded inward) on the finest grid, or (b), when J is no finer than the source, a cell of
+  (rounded inward, the faces near a fine line decided exactly) on the finest grid, or (b),
+  when J is no finer than the source, a cell of
   the source level's face-decided Fu box: either way J contains a cell that every point's noise
   box meets with positive volume, so J is met too. Per level both are boxes; where neither holds
   the other (never seen: (b) holds (a) when both come from one Φ), (b) alone is kept, a subset
