@@ -273,3 +273,32 @@ def test_fine_decisions_on_van_der_pol_are_proved_by_check():
     v, stats = prove(s, p, a, cache, pick)
     assert v.status == "holds", v.failure
     assert stats["z3"]["direct_claims"] >= len(pick)
+
+
+class Counting:
+    """A face decider that answers like ``inner`` and counts the claims it is asked."""
+
+    def __init__(self, inner):
+        self.inner, self.asked = inner, 0
+
+    def __call__(self, claims):
+        self.asked += len(claims)
+        return self.inner(claims)
+
+
+def test_a_fine_claim_is_asked_of_the_decider_once():
+    """The fine boxes are rebuilt for every partition (every round); a claim the decider has
+    answered is not asked again, and gets the same answer."""
+    s, image = parabola(Fr(0))
+    p = split(s)
+    dec = Counting(z3_face_decider(s))
+    cache = LevelCache(s, face_decider=dec)
+    first = rows(partition_abstraction(s, p, cache, lists=True))
+    asked = dec.asked
+    assert asked >= 1
+    again = rows(partition_abstraction(s, p, cache, lists=True))
+    assert dec.asked == asked and again == first and again[1] == oracle(p, image, Fr(1, 40))[1]
+    # the record is this partition's: the remembered proof is listed again, once
+    claims = [(k.cell, k.side, k.bound, how)
+              for k, how in cache.fine_record(0).claims(p.grid(), s.noise, s.noise_under)]
+    assert claims.count((1, "hi", Fr(3, 5), "decider")) == 1

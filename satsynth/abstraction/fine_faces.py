@@ -31,6 +31,21 @@ from .successors import NoiseBounds, successors
 SourceOf = Callable[[int], "tuple[System, FaceDecider | None, FaceRecord | None]"]
 
 
+class Remembered:
+    """``decider`` with its answers kept in ``memo`` (claim → answer): the fine boxes are built
+    again every round (the finest grid changes), and a claim asked before gets its first answer
+    without a second query — the same in every round, and no z3 budget spent twice."""
+
+    def __init__(self, decider: FaceDecider, memo: dict):
+        self.decider, self.memo = decider, memo
+
+    def __call__(self, claims) -> list:
+        todo = list(dict.fromkeys(c for c in claims if c not in self.memo))
+        if todo:
+            self.memo.update(zip(todo, self.decider(todo)))
+        return [self.memo[c] for c in claims]
+
+
 class _Extremes:
     """``cells -> extremes`` (:func:`~.phi.phi_vars`' dict) of cells of ``system``'s grid under
     input k, the last answer kept (:meth:`FaceBatch.decide` asks once per output and side)."""

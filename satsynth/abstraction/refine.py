@@ -39,7 +39,7 @@ from ..model.system import System
 from .core import Abstraction, abstract, check_fu_in_fo, pair_successors
 from .domain import check as check_domain
 from .faces import FaceDecider, FaceRecord, FaceStats
-from .fine_faces import fine_boxes
+from .fine_faces import Remembered, fine_boxes
 from .phi import METHODS, jacobian, phi_vars
 from .index_boxes import box_inside
 from .level_relation import LevelRelation, level_boxes
@@ -82,6 +82,7 @@ class LevelCache:
     #: per source level the proved claims (cell ids of that level, line indices of the finest)
     fine_stats: FaceStats = field(default_factory=FaceStats)
     fine_records: dict = field(default_factory=dict)
+    fine_answers: dict = field(default_factory=dict)   # level → {claim: the decider's answer}
     computed: int = 0     # source cells whose Φ was computed (over every round)
     domain_checked: bool = False
     base_abstraction: Abstraction | None = None
@@ -276,7 +277,10 @@ def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system
     systems = {m: level_system(system, partition, m) for m in levels}
 
     def source_of(m: int):
-        return systems[m], cache.decider(m, systems[m]), cache.fine_record(m)
+        decider = cache.decider(m, systems[m])
+        if decider is not None:
+            decider = Remembered(decider, cache.fine_answers.setdefault(m, {}))
+        return systems[m], decider, cache.fine_record(m)
     lost = 0
     for a0 in range(0, P, _PAIRS):
         sl = slice(a0, min(P, a0 + _PAIRS))
