@@ -72,7 +72,7 @@ class Abstraction:
             "fu_successor_cells": int(self.f_under.n_edges()),
             "b_under": int(self.b_under.sum()),
             "b_over": int(self.b_over.sum()),
-            **({"faces": self.info["faces"]} if "faces" in self.info else {}),
+            **({k: self.info[k] for k in ("faces", "faces_fine") if k in self.info}),
         }
 
 

@@ -414,13 +414,18 @@ def print_summary(s: dict, out=None):
     if s["worst_case"] == 0 and not spec:
         print("the worst-case Büchi winning region is empty (noise treated as an adversary)",
               file=out)
-    faces = s.get("abstraction", {}).get("faces")
-    if faces:
+    for key, what in (("faces", "faces on grid lines (SPEC §3)"),
+                      ("faces_fine", "faces on the finest grid's lines (refined)")):
+        faces = s.get("abstraction", {}).get(key)
+        if not faces:
+            continue
         kinds = [k for k in ("fo_layer", "fu_layer", "sink", "obstacle") if k in faces]
         tot = {c: sum(faces[k][c] for k in kinds) for c in ("faces", "exact", "z3", "undecided")}
+        if key == "faces_fine" and not tot["faces"]:
+            continue
         changed = ", ".join(f"{k.replace('_', ' ')} {faces[k]['changed']}" for k in kinds
                             if faces[k]["changed"])
-        print(f"faces on grid lines (SPEC §3): {tot['faces']} asked, {tot['exact']} decided "
+        print(f"{what}: {tot['faces']} asked, {tot['exact']} decided "
               f"exactly, {tot['z3']} by z3, {tot['undecided']} undecided"
               + (f"; changed: {changed}" if changed else ""), file=out)
     print("L_over over-approximates the cells that reach W_under with probability 0 (Sec. 4.5): "
