@@ -82,7 +82,7 @@ class LevelCache:
     #: per source level the proved claims (cell ids of that level, line indices of the finest)
     fine_stats: FaceStats = field(default_factory=FaceStats)
     fine_records: dict = field(default_factory=dict)
-    fine_answers: dict = field(default_factory=dict)   # level → {claim: the decider's answer}
+    answers: dict = field(default_factory=dict)   # level → {claim: the decider's answer}
     computed: int = 0     # source cells whose Φ was computed (over every round)
     domain_checked: bool = False
     base_abstraction: Abstraction | None = None
@@ -93,7 +93,7 @@ class LevelCache:
         every partition, since removed cells are never split (:func:`partition_abstraction`)."""
         if self.base_abstraction is None:
             a = abstract(self.system, self.methods, keep_phi=True,
-                         face_decider=self.face_decider)
+                         face_decider=self.remembered(0, self.system))
             self.domain_checked = True
             N, U, n = a.n_cells, a.n_inputs, a.grid.dim if a.grid is not None else 0
             fo, fu = a.f_over, a.f_under
@@ -120,6 +120,15 @@ class LevelCache:
         at = getattr(self.face_decider, "for_system", None)
         return at(system) if callable(at) else None
 
+    def remembered(self, level: int, system: System) -> FaceDecider | None:
+        """:meth:`decider` with its answers kept per level (:class:`~.fine_faces.Remembered`):
+        a claim asked of it once — on the level's own lines, or against the finest grid's in
+        any round — gets that first answer every time it is asked again, without a query."""
+        decider = self.decider(level, system)
+        if decider is None:
+            return None
+        return Remembered(decider, self.answers.setdefault(level, {}))
+
     def level_record(self, level: int) -> FaceRecord:
         """The proved face claims about cells of ``level`` (ids of its grid; level 0 is
         :attr:`record`, the base abstraction's)."""
@@ -145,7 +154,7 @@ class LevelCache:
         new_ids = ids[~known]
         if len(new_ids):
             sys_l = level_system(self.system, partition, level)
-            decider, record = self.decider(level, sys_l), self.level_record(level)
+            decider, record = self.remembered(level, sys_l), self.level_record(level)
             chunks = [level_results(sys_l, new_ids[a:a + _CELLS], self.methods, decider,
                                     self.stats, record)      # bounded temporaries
                       for a in range(0, len(new_ids), _CELLS)]
@@ -277,10 +286,7 @@ def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system
     systems = {m: level_system(system, partition, m) for m in levels}
 
     def source_of(m: int):
-        decider = cache.decider(m, systems[m])
-        if decider is not None:
-            decider = Remembered(decider, cache.fine_answers.setdefault(m, {}))
-        return systems[m], decider, cache.fine_record(m)
+        return systems[m], cache.remembered(m, systems[m]), cache.fine_record(m)
     lost = 0
     for a0 in range(0, P, _PAIRS):
         sl = slice(a0, min(P, a0 + _PAIRS))
