@@ -57,8 +57,9 @@ def rows(a) -> dict:
 
 
 def float_rule(s, p, cache, cell: int) -> tuple[range, range]:
-    """The fine Fo and Fu index ranges of partition cell ``cell`` (of level 0) by the float
-    rule alone — what the abstraction had before the fine faces were decided."""
+    """The fine Fo and Fu index ranges (unwrapped) of the level-0 cell ``cell`` (its id on the
+    base grid) by the float rule alone — what the abstraction had before the fine faces were
+    decided."""
     lv = cache.get(p, 0, np.array([cell]))
     r = successors(p.grid(), NoiseBounds(s.noise, s.noise_under), [lv["phi_lo"][0, 0, 0]],
                    [lv["phi_hi"][0, 0, 0]])
@@ -302,3 +303,24 @@ def test_a_fine_claim_is_asked_of_the_decider_once():
     claims = [(k.cell, k.side, k.bound, how)
               for k, how in cache.fine_record(0).claims(p.grid(), s.noise, s.noise_under)]
     assert claims.count((1, "hi", Fr(3, 5), "decider")) == 1
+
+
+def test_a_fine_face_across_the_wrap_of_a_periodic_dimension():
+    """x1 periodic on [0, 1), f = x + 1/10, D = ±1/40, cells 0 and 1 split (partition cells
+    0..3 the level-1 cells [0, 1/8] … [3/8, 1/2], then the level-0 cells 2, 3 as 4, 5). Cell 3 =
+    [3/4, 1]: S1 = [33/40, 9/8] wraps onto [0, 1/8], its top ON the level-1 line 1/8 (1 + 1/8
+    unwrapped): Fo(5) = {5, 0} and no φ on a circle; the float rule keeps level-1 cell [1/8, 1/4]."""
+    s = make_system(region=([0], [1]), eta=Fr(1, 4), inputs=[[]], noise=([-Fr(1, 40)],
+                    [Fr(1, 40)]), target=([0], [1]), dynamics=["x1 + 1/10"], periodic=[0])
+    p = Partition.uniform(s.grid).split(np.array([True, True, False, False]))[0]
+    cache = LevelCache(s)
+    a = partition_abstraction(s, p, cache, lists=True)
+    boxes = [tuple(v[0] for v in p.box(c)) for c in range(p.size)]
+    for x, (lo, hi) in enumerate(boxes):       # the exact image, overlaps taken modulo 1
+        s1 = (lo + Fr(1, 10) - Fr(1, 40), hi + Fr(1, 10) + Fr(1, 40))
+        fo = {j for j, (c, e) in enumerate(boxes) for t in (-1, 0, 1)
+              if min(e + t, s1[1]) > max(c + t, s1[0])}
+        assert set(a.f_over.members(x).tolist()) == fo and not a.f_over.sink[x], x
+    assert set(a.f_over.members(5).tolist()) == {0, 5}
+    fo_float, _ = float_rule(s, p, cache, 3)     # level-0 id 3 is partition cell 5
+    assert len(fo_float) == 4 and fo_float[-1] == 9  # fine 6, 7 and (wrapped) 8 ≡ 0, 9 ≡ 1
