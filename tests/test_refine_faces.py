@@ -14,6 +14,8 @@ from fractions import Fraction as Fr
 import numpy as np
 import pytest
 
+import satsynth.abstraction.fine_faces as ff
+from satsynth.abstraction.finite import load
 from satsynth.abstraction.refine import LevelCache, partition_abstraction
 from satsynth.abstraction.relation import ListRelation
 from satsynth.abstraction.successors import NoiseBounds, successors
@@ -23,6 +25,8 @@ from satsynth.verify.check import inline_runner
 from satsynth.verify.check_boxes import STRICT_MARGIN
 from satsynth.verify.check_partition import _fo_claims, _fu_claims, prove_partition_boxes
 from satsynth.verify.faces import z3_face_decider
+
+from support import EXAMPLES
 
 EPS = Fr(1, 2 ** 54)
 
@@ -242,13 +246,10 @@ def test_check_refutes_a_lying_decider_on_a_finer_line():
     assert "3/5" in v.failure["reason"]
 
 
-def test_fine_decisions_on_van_der_pol_are_proved_by_check():
+def test_fine_decisions_on_van_der_pol_are_proved_by_check(monkeypatch):
     """Van der Pol, η 0.2, cells split at random twice (levels 0..2): deciding the fine faces
     only ever drops Fo layers and adds Fu cells against the float rule (never the reverse), it
     changes some pairs, and check's z3 part proves the changed pairs' boxes on their own cells."""
-    import satsynth.abstraction.fine_faces as ff
-    from satsynth.abstraction.finite import load
-    from support import EXAMPLES
     s = load(EXAMPLES / "vanderpol.toml").with_eta(["0.2"])
     rng = np.random.default_rng(1)
     p = Partition.uniform(s.grid)
@@ -256,12 +257,9 @@ def test_fine_decisions_on_van_der_pol_are_proved_by_check():
         p, _ = p.split(rng.random(p.size) < 0.3)
     cache = LevelCache(s)
     a = partition_abstraction(s, p, cache, lists=True)
-    real = ff.FaceBatch
-    try:
-        ff.FaceBatch = lambda *args, **kw: None       # the float rule on the fine lines
+    with monkeypatch.context() as m:                  # the float rule on the fine lines
+        m.setattr(ff, "FaceBatch", lambda *args, **kw: None)
         b = partition_abstraction(s, p, cache, lists=True)
-    finally:
-        ff.FaceBatch = real
     changed = []
     for q in np.flatnonzero(np.repeat(a.valid, a.n_inputs)):
         fo_a, fo_b = set(a.f_over.members(q).tolist()), set(b.f_over.members(q).tolist())
