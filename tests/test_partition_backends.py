@@ -5,6 +5,7 @@ operator on random cell-closed sets, and a partition that splits nothing gives t
 encoding — the same relation BDD node, the same sets."""
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -22,6 +23,7 @@ from satsynth.algebra.bdd_relations import relation_bdd
 from satsynth.algebra.box_tables import PairCodes
 from satsynth.algebra.partition_encoding import PartitionEncoding, on_partition
 from satsynth.algebra.sat_partition import PartitionSat
+from satsynth.errors import InternalError
 from satsynth.formats import manifest
 from satsynth.model.partition import Partition
 from satsynth.synthesis.pipeline import synthesize
@@ -77,6 +79,22 @@ def test_mixed_levels_with_a_wrapped_heading_agree():
     assert_same(a, THREE)
 
 
+def test_the_encoding_reads_the_partitions_own_map():
+    """One fine cell → cell map per run: the encoding's is ``Partition.owner()`` itself (the
+    abstraction carries its partition), its representatives the cells' lowest corners; an
+    abstraction whose partition is not the one of its level boxes is refused."""
+    s = system("robot", "0.4")
+    p = random_partition(s, 5, 2, 0.3)
+    a = partition_abstraction(s, p)
+    part = PartitionEncoding(a)
+    assert a.partition is p and part.owner is p.owner()
+    assert np.array_equal(part.owner[part.rep], np.arange(p.size))
+    q = random_partition(s, 6, 2, 0.3)
+    assert q.size != p.size or not np.array_equal(q.level, p.level)
+    with pytest.raises(InternalError):
+        PartitionEncoding(dataclasses.replace(a, partition=q, n_cells=q.size))
+
+
 def fresh_operators(a, backend: str, t, s, w) -> list[np.ndarray]:
     """:func:`support.operator_masks` on a fresh backend (sat's semi-naive memory is not
     asked to mix calls with and without ``within``: see the report of issue 21 item 3)."""
@@ -113,7 +131,8 @@ def _unsplit(u: Abstraction) -> Abstraction:
                              [level_boxes(u.grid, U, rel.lo.copy(), rel.hi.copy(), rel.sink)],
                              rel.sink)
     return Abstraction(u.n_cells, U, u.valid, u.b_under, u.b_over, level(u.f_over),
-                       level(u.f_under), grid=None, inputs=u.inputs)
+                       level(u.f_under), grid=None, inputs=u.inputs,
+                       partition=Partition.uniform(u.grid))
 
 
 @pytest.mark.parametrize("name,eta", [("robot", "0.2"), ("dubins", "0.8")])

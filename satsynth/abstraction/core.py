@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import SpecError
 from ..model import expr as E
 from ..model.grid import Grid
+from ..model.partition import Partition
 from ..model.system import OmegaSpec, System
 from .faces import FaceBatch, FaceDecider, FaceRecord, FaceStats
 from .domain import check as check_domain
@@ -57,6 +58,11 @@ class Abstraction:
     faces: FaceRecord | None = None    # the proved face claims (SPEC §3), grid abstractions
     #: a finite file's ``[labels]`` and ``[spec]`` (SPEC §11): proposition → cell names
     omega: OmegaSpec | None = None
+    #: the dyadic partition whose cells these are (issue 21;
+    #: :func:`~satsynth.abstraction.refine.partition_abstraction`): its fine cell → cell map
+    #: (:meth:`~satsynth.model.partition.Partition.owner`) is the one the symbolic backends
+    #: encode (:mod:`satsynth.algebra.partition_encoding`)
+    partition: Partition | None = None
 
     def relation(self, which: str) -> Relation:
         """``"fo"`` → Fo, ``"fu"`` → Fu."""

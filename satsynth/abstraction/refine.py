@@ -360,4 +360,4 @@ def partition_abstraction(system: System, partition: Partition,
         f_over, f_under = f_over.as_list(), f_under.as_list()
     return Abstraction(N, U, valid, b_under, b_over, f_over, f_under, grid=None,
                        inputs=[[float(v) for v in u] for u in system.inputs], info=info,
-                       faces=None, phi_lo=phi[0], phi_hi=phi[1])
+                       faces=None, phi_lo=phi[0], phi_hi=phi[1], partition=partition)

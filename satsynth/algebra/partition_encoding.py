@@ -41,6 +41,7 @@ from ..abstraction.core import Abstraction
 from ..abstraction.level_relation import LevelRelation
 from ..errors import InternalError, SpecError
 from ..model.grid import Grid
+from ..model.partition import Partition
 from .box_tables import Bounds, BoxTables, PairCodes
 from .encoding import Encoding
 
@@ -78,9 +79,9 @@ class _LevelRows:
 @dataclass
 class FineAbstraction(Abstraction):
     """The abstraction of a partition seen on its finest grid (module docstring): cells are
-    fine cells; ``partition`` says how its relations (the partition's) are read."""
+    fine cells; ``part`` (the :class:`PartitionEncoding`) says how its relations (the partition's) are read."""
 
-    partition: Any = None      # the PartitionEncoding
+    part: Any = None      # the PartitionEncoding
 
 
 class PartitionEncoding:
@@ -92,37 +93,42 @@ class PartitionEncoding:
         a = abstraction
         if not on_partition(a):
             raise InternalError("a partition encoding of an abstraction without level boxes")
-        self.source = a
+        p = a.partition
+        if not isinstance(p, Partition) or p.size != a.n_cells:
+            raise InternalError("a partition abstraction without its partition "
+                                "(Abstraction.partition, set by partition_abstraction)")
+        self.source, self.partition = a, p
         fo = cast(LevelRelation, a.f_over)
         fu = cast(LevelRelation, a.f_under)
-        if fo.levels != fu.levels:
-            raise InternalError(f"Fo has levels {fo.levels}, Fu {fu.levels}")
+        if fo.levels != fu.levels or fo.levels != sorted(p.counts()):
+            raise InternalError(f"Fo has levels {fo.levels}, Fu {fu.levels}, the partition "
+                                f"{sorted(p.counts())}")
         self.levels: list[int] = list(fo.levels)
         self.grids: list[Grid] = [b.grid for b in fo.boxes]
-        self.fine: Grid = self.grids[-1]          # levels are sorted: the last is L
+        self.fine: Grid = p.grid()
         self.n_cells, self.n_inputs = int(a.n_cells), int(a.n_inputs)
         self.shifts = [self._shift(g) for g in self.grids]
-        fine_idx = self.fine.unflat(np.arange(self.fine.size, dtype=np.int64))
-        owner = np.full(self.fine.size, -1, dtype=np.int64)
-        level = np.full(self.fine.size, -1, dtype=np.int64)
-        rep = np.full(self.n_cells, -1, dtype=np.int64)
-        for k, (g, s, t) in enumerate(zip(self.grids, self.shifts, fo.tables)):
-            coarse = t[g.flat(fine_idx >> np.asarray(s, dtype=np.int64))]
-            here = coarse >= 0
-            if (owner[here] >= 0).any():
-                raise InternalError(f"level {self.levels[k]}: fine cells of two partition cells")
-            owner[here], level[here] = coarse[here], self.levels[k]
-            where = np.flatnonzero(t >= 0)
-            rep[t[where]] = self.fine.flat(g.unflat(where) << np.asarray(s, dtype=np.int64))
-        if (owner < 0).any() or (rep < 0).any():
-            raise InternalError("the level tables do not partition the finest grid")
-        self.owner, self.level, self.rep = owner, level, rep
+        for m, g, t in zip(self.levels, self.grids, fo.tables):    # O(cells): the same cells
+            ids = np.flatnonzero(p.level == m)
+            if g.n != p.grid(m).n or not np.array_equal(t[g.flat(p.index[ids])], ids):
+                raise InternalError(f"level {m}: the level boxes are not the partition's")
+        # the partition's own map (Partition.owner): one fine cell -> cell map per run
+        self.owner = p.owner()
+        self.rep = p.corner_keys()
+        self._level: np.ndarray | None = None
         self._bounds: dict[str, list[LevelBounds]] = {}
         lift = self.lift
         self.abstraction = FineAbstraction(
             self.fine.size, self.n_inputs, lift(a.valid), lift(a.b_under), lift(a.b_over),
             fo, fu, grid=self.fine, inputs=a.inputs, info=dict(a.info, fine_grid=True),
-            partition=self)
+            part=self)
+
+    @property
+    def level(self) -> np.ndarray:
+        """Per fine cell the level of its partition cell."""
+        if self._level is None:
+            self._level = self.partition.level.astype(np.int64)[self.owner]
+        return self._level
 
     def _shift(self, g: Grid) -> tuple[int, ...]:
         """Per dimension the halvings between the grid ``g`` and the finest (a power of 2)."""

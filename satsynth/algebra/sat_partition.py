@@ -47,7 +47,7 @@ class PartitionCircuits(Circuits):
     :meth:`hits` is the structural ∃x′ level by level."""
 
     def __init__(self, enc: Encoding, aig: AIG):
-        part = self.part = cast(FineAbstraction, enc.abstraction).partition
+        part = self.part = cast(FineAbstraction, enc.abstraction).part
         self.level_terms: dict[str, list] = {}       # relation -> per live level its circuits
         self._level_covers: dict[tuple, list] = {}
         self._rep_codes = enc.code_of_cells(part.rep)
