@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from satsynth.synthesis import fixpoints as fp, pipeline
 from satsynth.abstraction import load
 from satsynth.algebra.bdd import BddAlgebra
+from satsynth.errors import InternalError
 
 from support import abstractions
 
@@ -151,3 +152,30 @@ def test_autoref_fallback(monkeypatch):
     for k in e.sets:
         assert np.array_equal(r.sets[k], e.sets[k]), k
     assert np.array_equal(r.controller.table, e.controller.table)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2 ** 16), m=st.integers(0, 9), n_sets=st.integers(1, 4),
+       order=st.sampled_from(["interleaved", "blocks"]))
+def test_from_code_sets_is_from_table(seed, m, n_sets, order):
+    """The sparse build (the codes present only) gives, node for node, the BDD of the truth
+    table true exactly at those codes — on any subset of the variables, in any order, several
+    sets at once (empty sets and duplicated codes included)."""
+    from satsynth.algebra.bdd_manager import BddManager
+    from satsynth.algebra.encoding import Encoding
+    enc = Encoding(_abstraction("robot", [0.25]))
+    mgr = BddManager(enc, order_kind=order)
+    rng = np.random.default_rng(seed)
+    names = [str(v) for v in rng.permutation(enc.all_vars)[:m]]
+    sets, tables = [], []
+    for k in range(n_sets):
+        codes = rng.integers(0, 1 << m, size=int(rng.integers(0, 1 << m)) if k else 0)
+        t = np.zeros(1 << m, dtype=bool)
+        t[codes] = True
+        sets.append(np.concatenate([codes, codes[:3]]))
+        tables.append(t)
+    got = mgr.from_code_sets(sets, names)
+    assert got == [mgr.from_table(t, names) for t in tables]
+    assert mgr.from_codes(sets[-1], names) == got[-1]
+    with pytest.raises(InternalError):
+        mgr.from_codes(np.array([1 << m]), names)

@@ -68,13 +68,12 @@ class BddAlgebra(SetAlgebraBase):
         self.next_vars = list(enc.next_vars)
         self.rename = dict(zip(enc.state_vars, enc.next_vars))
         self.input_next_vars = self.input_vars + self.next_vars
-        not_s = ~mgr.var("s")
-        self._valid = mgr.from_table(enc.valid_code_mask(), self.index_vars) & not_s
+        self._valid = self.valid_set()
         self._empty = mgr.false
         self.valid_u = self._input_validity()
         self._rel = {}
         tr = time.perf_counter()
-        codes = PairCodes(enc)
+        codes = self.relation_codes()
         for key, rel in (("fo", a.f_over), ("fu", a.f_under)):
             self._rel[key] = self.relation_of(key, rel, codes)
         self._t_relations = time.perf_counter() - tr
@@ -100,7 +99,16 @@ class BddAlgebra(SetAlgebraBase):
             mgr.bdd.configure(reordering=True)
         self._t_setup = time.perf_counter() - t0
 
-    def relation_of(self, key: str, rel, codes: PairCodes):
+    def valid_set(self):
+        """valid(x): a valid code (index below n_d, cell not removed) and ``s = 0``."""
+        return self.mgr.from_table(self.enc.valid_code_mask(), self.index_vars) \
+            & ~self.mgr.var("s")
+
+    def relation_codes(self) -> PairCodes | None:
+        """The (x, u) code space the relations are built over (:meth:`relation_of`)."""
+        return PairCodes(self.enc)
+
+    def relation_of(self, key: str, rel, codes):
         """F(x, u, x′) of Fo (``key = "fo"``) or Fu as a BDD (a partition's backend,
         :mod:`~satsynth.algebra.bdd_partition`, builds its own)."""
         return relation_bdd(self.mgr, codes, rel)

@@ -119,27 +119,80 @@ class BddManager:
         ids = t.astype(np.int64)
         nodes = [self.false, self.true]
         for step in range(m):
-            var = bit_vars[top_first[m - 1 - step]]
-            lo, hi = ids[0::2], ids[1::2]
-            diff = lo != hi
-            new = lo.copy()
-            if diff.any():
-                K = len(nodes)
-                key = lo[diff] * K + hi[diff]
-                uniq, inv = np.unique(key, return_inverse=True)
-                base = len(nodes)
-                fa = self.bdd.find_or_add
-                for k in uniq.tolist():
-                    a, b = divmod(k, K)
-                    lo_f, hi_f = nodes[a], nodes[b]
-                    # CUDD keeps the then-edge regular: complement both children and the result
-                    if hi_f.negated:
-                        nodes.append(~fa(var, ~lo_f, ~hi_f))
-                    else:
-                        nodes.append(fa(var, lo_f, hi_f))
-                new[diff] = base + inv.reshape(-1)
-            ids = new
+            ids = self._level_nodes(bit_vars[top_first[m - 1 - step]], ids[0::2], ids[1::2],
+                                    nodes)
         return nodes[int(ids[0])]
+
+    def _level_nodes(self, var: str, lo: np.ndarray, hi: np.ndarray, nodes: list) -> np.ndarray:
+        """One level of a bottom-up build: per entry the node ``var ? hi : lo`` of the
+        sub-functions ``nodes[lo]``, ``nodes[hi]`` (``lo`` where they are equal), the pairs
+        deduplicated with numpy, one new node per distinct pair (appended to ``nodes``)."""
+        diff = lo != hi
+        new = lo.copy()
+        if diff.any():
+            K = len(nodes)
+            key = lo[diff] * K + hi[diff]
+            uniq, inv = np.unique(key, return_inverse=True)
+            base = len(nodes)
+            fa = self.bdd.find_or_add
+            for k in uniq.tolist():
+                a, b = divmod(k, K)
+                lo_f, hi_f = nodes[a], nodes[b]
+                # CUDD keeps the then-edge regular: complement both children and the result
+                if hi_f.negated:
+                    nodes.append(~fa(var, ~lo_f, ~hi_f))
+                else:
+                    nodes.append(fa(var, lo_f, hi_f))
+            new[diff] = base + inv.reshape(-1)
+        return new
+
+    def from_codes(self, codes: np.ndarray, bit_vars: list[str]):
+        """The BDD of a set of assignments given by their codes (bit j of a code is variable
+        ``bit_vars[j]``) — :meth:`from_table` of the table true exactly at ``codes`` — built
+        bottom-up over the codes present only (:meth:`from_code_sets`)."""
+        return self.from_code_sets([codes], bit_vars)[0]
+
+    def from_code_sets(self, sets, bit_vars: list[str]) -> list:
+        """:meth:`from_codes` of several sets of codes over the same variables at once, in
+        O(Σ|codes| · |bit_vars|) numpy work and |bit_vars| steps in all, not 2^|bit_vars|:
+        each set's number rides above the codes' bits, so one bottom-up pass builds every
+        set's BDD (sharing their equal sub-functions). A partition's functions, constant on
+        its cells, have one code per cell and input (docs/bdd-backend.md "Partitions")."""
+        m = len(bit_vars)
+        sets = [np.asarray(c, dtype=np.int64).reshape(-1) for c in sets]
+        every = np.concatenate(sets) if sets else np.zeros(0, dtype=np.int64)
+        if len(every) and (every.min() < 0 or every.max() >> m):
+            raise InternalError(f"codes outside the {m} variables {bit_vars}")
+        if m == 0 or not len(every):
+            return [self.true if len(c) else self.false for c in sets]
+        lv = [self.level(v) for v in bit_vars]
+        top_first = sorted(range(m), key=lambda j: lv[j])
+        key = np.zeros(len(every), dtype=np.int64)      # the top variable most significant
+        for i, j in enumerate(top_first):
+            key |= ((every >> j) & 1) << (m - 1 - i)
+        key |= np.repeat(np.arange(len(sets), dtype=np.int64), [len(c) for c in sets]) << m
+        key = np.sort(key)                              # sorted: so are its prefixes
+        key = key[np.r_[True, key[1:] != key[:-1]]]
+        ids = np.ones(len(key), dtype=np.int64)
+        nodes = [self.false, self.true]
+        dyn = self.bdd.configure(reordering=False)["reordering"]
+        try:
+            for step in range(m):
+                up = key >> 1
+                first = np.r_[True, up[1:] != up[:-1]]
+                inv = np.cumsum(first) - 1
+                lo, hi = np.zeros(int(inv[-1]) + 1, np.int64), np.zeros(int(inv[-1]) + 1, np.int64)
+                odd = (key & 1).astype(bool)
+                lo[inv[~odd]], hi[inv[odd]] = ids[~odd], ids[odd]
+                ids = self._level_nodes(bit_vars[top_first[m - 1 - step]], lo, hi, nodes)
+                key = up[first]
+        finally:
+            if dyn:
+                self.bdd.configure(reordering=True)
+        out = [self.false] * len(sets)
+        for k, i in zip(key.tolist(), ids.tolist()):
+            out[k] = nodes[i]
+        return out
 
     def to_table(self, u, bit_vars: list[str]) -> np.ndarray:
         """The truth table of u over bit_vars (u must not depend on other variables)."""

@@ -57,27 +57,31 @@ def relation_bdd(mgr: BddManager, codes: PairCodes, rel):
     tables = BoxTables(codes, rel)
     live = tables.live
     body = mgr.from_table(codes.sparse(True, live), xu) & ~mgr.var("sp")
+
+    def bit_bdds(values):       # bound bits over (x, u): their values on the live pairs
+        return [mgr.from_table(codes.sparse(v, live), xu) for v in values]
     for d in range(enc.dim):
         n_d, b_d = enc.n[d], enc.bits[d]
         b = tables.live_bounds(d)
         ys = [enc.bit_name(d, k, True) for k in range(b_d)]
-        interval = box_interval(mgr, codes, xu, ys, b.lo, b.hi, b.wrap, live)
+        interval = box_interval(mgr, ys, b.lo, b.hi, b.wrap, bit_bdds)
         in_range = leq_bits(mgr, ys, [bool(((n_d - 1) >> k) & 1) for k in range(b_d)])
         body = body & interval & in_range
     return body | (sink & sink_code_next(mgr))
 
 
-def box_interval(mgr: BddManager, codes: PairCodes, xu, ys, lo, hi, wrap, live):
+def box_interval(mgr: BddManager, ys, lo, hi, wrap, tables):
     """``lo(x, u) ≤ ys ≤ hi(x, u)`` over the primed bits ``ys`` (least significant first), or
-    ``≥ lo ∨ ≤ hi`` where ``wrap`` (a periodic box across the seam): the bounds' bits as BDDs
-    over (x, u) from their values on the ``live`` pairs (``lo``, ``hi``, ``wrap`` given on
-    those pairs), compared by :func:`geq_bits`/:func:`leq_bits`."""
-    lob = [mgr.from_table(codes.sparse((lo >> k) & 1, live), xu) for k in range(len(ys))]
-    hib = [mgr.from_table(codes.sparse((hi >> k) & 1, live), xu) for k in range(len(ys))]
-    ge, le = geq_bits(mgr, ys, lob), leq_bits(mgr, ys, hib)
+    ``≥ lo ∨ ≤ hi`` where ``wrap`` (a periodic box across the seam): ``lo``, ``hi``, ``wrap``
+    given on the live pairs, their bits the BDDs over (x, u) that ``tables`` makes of a list
+    of value arrays there (false on the other pairs), compared by
+    :func:`geq_bits`/:func:`leq_bits`."""
+    w = len(ys)
+    bits = tables([(lo >> k) & 1 for k in range(w)] + [(hi >> k) & 1 for k in range(w)]
+                  + ([wrap] if wrap.any() else []))
+    ge, le = geq_bits(mgr, ys, bits[:w]), leq_bits(mgr, ys, bits[w:2 * w])
     if wrap.any():
-        w = mgr.from_table(codes.sparse(wrap, live), xu)
-        return mgr.bdd.ite(w, ge | le, ge & le)
+        return mgr.bdd.ite(bits[-1], ge | le, ge & le)
     return ge & le
 
 

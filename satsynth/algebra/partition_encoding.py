@@ -116,6 +116,7 @@ class PartitionEncoding:
         self.owner = p.owner()
         self.rep = p.corner_keys()
         self._level: np.ndarray | None = None
+        self._cells: dict[int, tuple[np.ndarray, np.ndarray, list[int]]] = {}
         self._bounds: dict[str, list[LevelBounds]] = {}
         lift = self.lift
         self.abstraction = FineAbstraction(
@@ -158,6 +159,55 @@ class PartitionEncoding:
         """Over the fine encoding's index codes: the fine cells of level ``levels[k]`` (removed
         ones too: a box may hold a removed cell, as on a uniform grid)."""
         return enc.code_mask(self.level == self.levels[k])
+
+    # -- sets as codes of the cells present (docs/method.md "Partitions on the finest grid") --
+    def level_cells(self, k: int, enc: Encoding) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        """The partition cells of level ``levels[k]`` as codes over that level's index bits:
+        (their ids, their codes, the bits' positions among the fine encoding's index bits).
+        A level-m cell is the aligned cube of the fine codes whose top bits per dimension
+        are its own index (the lowest ``shifts[k][d]`` free), so these codes describe it
+        exactly, one code per cell: no table over the finest grid."""
+        got = self._cells.get(k)
+        if got is None:
+            p, s = self.partition, self.shifts[k]
+            ids = np.flatnonzero(p.level == self.levels[k])
+            codes = np.zeros(len(ids), dtype=np.int64)
+            pos: list[int] = []
+            for d in range(enc.dim):
+                codes |= p.index[ids, d].astype(np.int64) << len(pos)
+                pos += [enc.offsets[d] + j for j in range(s[d], enc.bits[d])]
+            got = self._cells[k] = (ids, codes, pos)
+        return got
+
+    def cell_sets(self, mask: np.ndarray, enc: Encoding) -> list[tuple[list[np.ndarray],
+                                                                         list[int]]]:
+        """A set of partition cells (mask over them) per level as ([codes], positions) of
+        :meth:`level_cells`: the union over the levels of the sets of those codes is the
+        set's lift (its fine cells), exactly."""
+        m = np.asarray(mask, dtype=bool)
+        out = []
+        for k in range(len(self.levels)):
+            ids, codes, pos = self.level_cells(k, enc)
+            out.append(([codes[m[ids]]], pos))
+        return out
+
+    def pair_sets(self, masks, enc: Encoding) -> list[tuple[list[np.ndarray], list[int]]]:
+        """Sets of partition pairs (masks over ``cell·|U| + u``) per source level as (codes per
+        mask, positions) over the (x, u) bits — the index bits of :meth:`level_cells`, then
+        the input bits at ``n_index_bits + j`` (:class:`~.box_tables.PairCodes`' layout): per
+        mask the union over the levels is the set's lift to the fine pairs, a function
+        constant on each source cell."""
+        ms = [np.asarray(m, dtype=bool).reshape(self.n_cells, self.n_inputs) for m in masks]
+        nx = enc.n_index_bits
+        out = []
+        for k in range(len(self.levels)):
+            ids, codes, pos = self.level_cells(k, enc)
+            per = []
+            for m in ms:
+                c, u = np.nonzero(m[ids])
+                per.append(codes[c] | (u.astype(np.int64) << len(pos)))
+            out.append((per, pos + [nx + j for j in range(enc.n_input_bits)]))
+        return out
 
     def representatives(self) -> np.ndarray:
         """A fine-cell mask with one fine cell (the lowest corner) of every partition cell."""
