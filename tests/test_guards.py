@@ -161,6 +161,36 @@ def test_memory_error_is_exit_2_with_advice(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "r").exists()
 
 
+def test_a_product_run_counts_its_automaton_states(capsys):
+    """A product set is one base set per automaton state (SPEC §11): the estimate of a run
+    with ``[spec]`` is its Büchi counterpart's on the same grid (robot, the same system) plus
+    (|Q| − 1) times the per-cell terms, to the byte; a ``--memory-limit`` between the two
+    refuses the product run up front (exit 2, one line naming |Q|) and lets the Büchi one
+    through — uniform runs, round 0 of a refinement, and the loop's next round alike."""
+    from satsynth.errors import SpecError
+    from satsynth.model.partition import Partition
+    from satsynth.synthesis import resources as r
+    from satsynth.synthesis.refine import PER_FINE_CELL, check_refine_options, split_stop
+    prod, buchi = load_example("robot-reach-avoid", [0.01]), load_example("robot", [0.01])
+    q = prod.omega.automaton.n_states
+    assert q == 3 and prod.grid.n == buchi.grid.n == (200, 200)
+    per_cell = 40_000 * (r.PER_CELL + r.PER_CELL_DIAMETER * 200)
+    assert r.estimate_system(prod) - r.estimate_system(buchi) == (q - 1) * per_cell
+    limit = r.estimate_system(buchi) + per_cell
+    r.check_memory(buchi, limit=limit)
+    rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / "robot-reach-avoid.toml"), "--eta",
+                                    "0.01", "--memory-limit", str(limit)])
+    one_error(rc, err, "--eta", "× 3 automaton states", "allowed", "give --eta")
+    fine = PER_FINE_CELL * 40_000
+    check_refine_options(buchi, 3, 0, None, None, limit + fine)
+    with pytest.raises(SpecError, match="round 0"):
+        check_refine_options(prod, 3, 0, None, None, limit + fine)
+    p = Partition.uniform(buchi.grid)
+    none = np.zeros(p.size, dtype=bool)
+    assert split_stop(p, none, 5, ("explicit",), None, limit + fine) is None
+    assert "--memory-limit" in split_stop(p, none, 5, ("explicit",), None, limit + fine, q)
+
+
 def test_estimate_is_an_upper_bound_of_measured_runs():
     """The measured peaks the constants come from (benchmarks/bench_memory.py, CPU-side RSS):
     the model never under-estimates them."""

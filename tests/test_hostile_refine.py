@@ -11,6 +11,8 @@ import pytest
 from satsynth.abstraction.finite import load
 from satsynth.cli import main
 from satsynth.model.partition import Partition
+from satsynth.synthesis.refine import PER_FINE_CELL
+from satsynth.synthesis.resources import estimate_system
 
 from support import EXAMPLES, one_error, run_cli
 
@@ -56,16 +58,18 @@ def test_run_refine_profile_prints_the_profile(tmp_path, capsys, name, backend):
 
 
 @pytest.mark.parametrize("rounds,words", [(100, ("at most 60",)),
-                                          (30, ("iB (every cell split every round)",
-                                                "--memory-limit"))])
+                                          (30, ("round 0 (the base grid", "--memory-limit"))])
 def test_grid_refine_out_of_range_names_the_spec_field(tmp_path, capsys, rounds, words):
     """``[grid] refine = 100`` was refused as ``--refine: …``, an option the user never gave:
-    the error names ``grid.refine``."""
+    the error names ``grid.refine`` (a limit round 0 does not fit by its finest-grid arrays,
+    though the base grid's run alone would)."""
     text = (EXAMPLES / "robot.toml").read_text().replace("eta = 0.1", f"eta = 0.2\nrefine = "
                                                          f"{rounds}", 1)
     spec = tmp_path / "robot.toml"
     spec.write_text(text)
-    rc, _, err = run_cli(capsys, ["run", str(spec), "--memory-limit", "1G",
+    s = load(spec)
+    limit = estimate_system(s) + PER_FINE_CELL * s.grid.size - 1
+    rc, _, err = run_cli(capsys, ["run", str(spec), "--memory-limit", str(limit),
                                   "--out", str(tmp_path / "r")])
     one_error(rc, err, "grid.refine", *words)
     assert "--refine:" not in err and not (tmp_path / "r").exists()

@@ -9,7 +9,7 @@ from satsynth.abstraction.finite import load
 from satsynth.abstraction.refine import LevelCache, level_system, partition_abstraction
 from satsynth.model.partition import Partition
 from satsynth.synthesis import pipeline
-from satsynth.synthesis.refine import PER_FINE_CELL, refine_run, split_stop
+from satsynth.synthesis.refine import PER_FINE_CELL, refine_run, round_estimate, split_stop
 from satsynth.synthesis.resources import estimate
 
 from support import EXAMPLES, one_error, run_cli
@@ -201,7 +201,7 @@ def test_until_stops_the_loop():
     (["--refine", "-1"], ["--refine", "negative"]),
     (["--refine", "1", "--refine-dims", "x9"], ["--refine-dims", "x9"]),
     (["--refine", "1", "--refine-band", "-2"], ["--refine-band"]),
-    (["--refine", "30", "--memory-limit", "1G"], ["--refine", "memory"]),
+    (["--refine", "30", "--memory-limit", "100M"], ["grid.eta", "memory", "100.0 MiB allowed"]),
     (["--refine", "1", "--refine-dims", ""], ["--refine-dims", "no dimension"]),
     (["--refine", "1", "--refine-dims", "x1,"], ["--refine-dims", "empty name"]),
     (["--refine", "1", "--refine-dims", "x1,x1"], ["--refine-dims", "twice"]),
@@ -215,6 +215,33 @@ def test_bad_refine_options(capsys, tmp_path, extra, words):
                                     str(tmp_path / "r")] + extra)
     one_error(rc, err, *words)
     assert not (tmp_path / "r").exists()
+
+
+def test_memory_limit_refuses_round_0_only_and_stops_the_loop(capsys, tmp_path):
+    """``--memory-limit`` refuses up front (exit 2, one line, nothing written) a refinement
+    whose round 0 — the base grid's run and its finest-grid arrays, which every refinement
+    builds — does not fit, to the byte; a limit round 0 fits runs the loop, which stops
+    before the first round that would not fit, and ``refine.stopped`` says so."""
+    s = system("robot", "0.2")
+    g = s.grid
+    need = estimate(g.size, len(s.inputs), 2, ("explicit",), max(g.n)) + PER_FINE_CELL * g.size
+    robot = str(EXAMPLES / "robot.toml")
+    args = ["run", robot, "--eta", "0.2", "--refine", "30"]
+    rc, out, err = run_cli(capsys, args + ["--memory-limit", str(need - 1), "--out",
+                                           str(tmp_path / "no")])
+    one_error(rc, err, "--refine", "round 0", "100 cells", "--memory-limit")
+    assert not (tmp_path / "no").exists()
+    limit = need + 2_000_000
+    rc, out, err = run_cli(capsys, args + ["--memory-limit", str(limit), "--out",
+                                           str(tmp_path / "r"), "--json"])
+    assert rc == 0, err
+    import json
+    ref = json.loads((tmp_path / "r" / "summary.json").read_text())["refine"]
+    assert "--memory-limit" in ref["stopped"] and len(ref["rounds"]) < 31
+    depth, cells = ref["depth"], sum(ref["cells_by_level"].values())
+    assert depth >= 2             # the loop ran, and its last round fits the limit
+    assert round_estimate(cells, len(s.inputs), 2, ("explicit",), max(g.n) << depth,
+                          g.size << (2 * depth)) <= limit
 
 
 def test_cli_refined_run(capsys, tmp_path):

@@ -33,7 +33,7 @@ from ..model.partition import Partition, parse_dims
 from ..model.system import System
 from . import fixpoints as fp
 from .pipeline import RunResult, peak_memory_mb, synthesize
-from .resources import available_memory, estimate, fmt_bytes
+from .resources import automaton_states, available_memory, estimate, fmt_bytes
 
 #: rounds a partition can take (levels are int8 and fine indices shift by the level)
 MAX_ROUNDS = 60
@@ -141,15 +141,26 @@ class Solver:
                           backend_options=self.backend_options, tight=False)
 
 
+def round_estimate(cells: int, n_inputs: int, dim: int, backends: Sequence[str], longest: int,
+                   fine_cells: int, states: int = 1) -> int:
+    """The memory estimate of one round on ``cells`` partition cells whose finest grid has
+    ``fine_cells`` cells (longest side ``longest``): the run on its cells
+    (:func:`~.resources.estimate`, with the automaton's ``states``) plus
+    :data:`PER_FINE_CELL` per fine cell."""
+    return estimate(cells, n_inputs, dim, backends, longest, states) + PER_FINE_CELL * fine_cells
+
+
 def check_refine_options(system: System, rounds: int, band: int, until: float | None,
                          dims: Sequence[str] | None, memory_limit: int | None = None,
                          backends: Sequence[str] = ("explicit",),
                          max_cells: int | None = None) -> tuple[bool, ...]:
     """Refuse bad refinement options before any work (exit 2): negative counts, more rounds
     than levels a partition holds, a ``dims`` list that names no dimension, a missing one or
-    one twice, a cell cap below the base grid, and a finest grid whose memory estimate exceeds
-    ``memory_limit`` (the worst case: every cell split every round). Returns the dimension
-    mask."""
+    one twice, a cell cap below the base grid, and a refinement whose memory estimate exceeds
+    ``memory_limit`` — that of its round 0 (:func:`round_estimate` on the base grid), the one
+    round every refinement runs: the rounds after it depend on the answers, so the loop
+    refuses each before it is built (:func:`split_stop`, ``refine.stopped``) and never
+    exceeds the limit (docs/method.md "The loop"). Returns the dimension mask."""
     if rounds < 0:
         raise SpecError("--refine", f"{rounds} is negative", "give a number of rounds ≥ 0")
     if rounds > MAX_ROUNDS:
@@ -166,24 +177,23 @@ def check_refine_options(system: System, rounds: int, band: int, until: float | 
                         "give e.g. 0.5 (percentage points of the ratio)")
     mask = parse_dims(dims, system.state_names)
     if memory_limit is not None:
-        r = int(sum(mask))
-        need = estimate(system.grid.size << (r * rounds), len(system.inputs), system.dim,
-                        backends, max(k << rounds if m else k
-                                      for k, m in zip(system.grid.n, mask)))
+        g = system.grid
+        need = round_estimate(g.size, len(system.inputs), system.dim, backends, max(g.n),
+                              g.size, automaton_states(system))
         if need > memory_limit:
-            raise SpecError("--refine", f"{rounds} rounds may need about {fmt_bytes(need)} "
-                            f"(every cell split every round), more than the "
+            raise SpecError("--refine", f"round 0 (the base grid, {g.size:,} cells) needs "
+                            f"about {fmt_bytes(need)}, more than the "
                             f"{fmt_bytes(memory_limit)} allowed",
-                            "give fewer rounds, --refine-dims, or raise --memory-limit")
+                            "give a coarser --eta, or raise --memory-limit")
     return mask
 
 
 def split_stop(part: Partition, split: np.ndarray, n_inputs: int, backends: Sequence[str],
-               max_cells: int | None, budget: int | None) -> str | None:
+               max_cells: int | None, budget: int | None, states: int = 1) -> str | None:
     """Why splitting ``split`` must not happen (a sentence naming the option), or None: the
     new partition would have more than ``max_cells`` cells (``--refine-max-cells``), or its
-    estimated memory — the run on its cells (:func:`~.resources.estimate`) plus
-    :data:`PER_FINE_CELL` per cell of its finest grid — would exceed ``budget``."""
+    round's estimated memory (:func:`round_estimate`, with the automaton's ``states``) would
+    exceed ``budget``."""
     r = int(sum(part.dims))
     cells = part.size + ((1 << r) - 1) * int(np.count_nonzero(split))
     deeper = bool((split & (part.level == part.depth)).any())
@@ -192,8 +202,7 @@ def split_stop(part: Partition, split: np.ndarray, n_inputs: int, backends: Sequ
     what = f"splitting {int(np.count_nonzero(split)):,} cells would give {cells:,} cells"
     if max_cells is not None and cells > max_cells:
         return f"{what}, more than --refine-max-cells {max_cells:,}"
-    need = (estimate(cells, n_inputs, part.base.dim, backends, longest)
-            + PER_FINE_CELL * fine_cells)
+    need = round_estimate(cells, n_inputs, part.base.dim, backends, longest, fine_cells, states)
     if budget is not None and need > budget:
         return (f"{what} on a finest grid of {fine_cells:,}, about {fmt_bytes(need)}: more "
                 f"than the {fmt_bytes(budget)} budget (--memory-limit)")
@@ -262,7 +271,8 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
             prev, now = out[-2].ratio or 0.0, rd.ratio or 0.0
             stop |= 100 * (now - prev) < until
         if not stop:
-            stopped = split_stop(part, split, len(system.inputs), (backend,), max_cells, budget)
+            stopped = split_stop(part, split, len(system.inputs), (backend,), max_cells, budget,
+                                 automaton_states(system))
             stop = stopped is not None
         if stop:     # this round is the last: solve it whole (the cache freed first)
             del cache

@@ -4,7 +4,9 @@ of that size is allocated (README, "Resource guards"; issue 10).
 :func:`estimate` models the peak resident memory of one run — the abstraction's per-pair arrays
 (index boxes, sink flags, Φ), the per-cell masks, the fixed points' iterates (whose number
 grows with the grid's diameter) and what the backend builds — from the grid's cell count and
-longest side, the number of inputs and the dimension. The constants are measured
+longest side, the number of inputs and the dimension, and with a ``[spec]`` (SPEC §11) the
+automaton's |Q|: a product set is one base set per automaton state, so the per-cell terms
+count |Q| times. The constants are measured
 (``benchmarks/bench_memory.py``; peak RSS of whole runs of robot, Van der Pol and Dubins on
 every backend at several η, up to a million cells) and rounded up: the model over-estimates
 those runs by about 5–70 %, never under. :func:`check_memory` compares it with the budget — ``--memory-limit``, or
@@ -43,14 +45,22 @@ _UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
 
 
 def estimate(n_cells: int, n_inputs: int, dim: int, backends: Sequence[str] = ("explicit",),
-             longest: int = 1) -> int:
+             longest: int = 1, states: int = 1) -> int:
     """Estimated peak memory (bytes) of one run on a grid of ``n_cells`` cells whose longest
     side has ``longest`` cells (the most any of ``backends`` needs: they run one after
-    another)."""
+    another). ``states``: the automaton's |Q| of a spec with ``[spec]`` (SPEC §11) — a
+    product set is one base set per automaton state, so every per-cell term (the sets, the
+    fixed points' iterates, the controller with memory) counts |Q| times; the abstraction's
+    per-pair arrays and relations are the base's, built once."""
     pairs = n_cells * n_inputs
     extra = PER_PAIR_SAT if any(b in _SAT_BACKENDS for b in backends) else 0
-    return int(BASE_BYTES + n_cells * (PER_CELL + PER_CELL_DIAMETER * longest)
+    return int(BASE_BYTES + max(1, states) * n_cells * (PER_CELL + PER_CELL_DIAMETER * longest)
                + pairs * (PER_PAIR_DIM2 * dim * dim + extra))
+
+
+def automaton_states(system: System) -> int:
+    """|Q| of the system's automaton (SPEC §11), 1 for a Büchi target."""
+    return system.omega.automaton.n_states if system.omega is not None else 1
 
 
 def _sides(system: System, eta: Sequence[Fraction]) -> list[int]:
@@ -65,11 +75,12 @@ def _cells(system: System, eta: Sequence[Fraction]) -> int:
 
 def _estimate_at(system: System, eta: Sequence[Fraction], backends: Sequence[str]) -> int:
     sides = _sides(system, eta)
-    return estimate(math.prod(sides), len(system.inputs), system.dim, backends, max(sides))
+    return estimate(math.prod(sides), len(system.inputs), system.dim, backends, max(sides),
+                    automaton_states(system))
 
 
 def estimate_system(system: System, backends: Sequence[str] = ("explicit",)) -> int:
-    """:func:`estimate` for a system on its grid."""
+    """:func:`estimate` for a system on its grid (with its automaton's states)."""
     return _estimate_at(system, system.eta, backends)
 
 
@@ -185,9 +196,10 @@ def check_memory(system: System, backends: Sequence[str] = ("explicit",),
         return 0
     need = estimate_system(system, backends)
     if need > budget:
-        cells = _cells(system, system.eta)
+        cells, q = _cells(system, system.eta), automaton_states(system)
+        states = f" × {q} automaton states" if system.omega is not None else ""
         raise SpecError(field_, f"the run needs about {fmt_bytes(need)} of memory ({cells:,} "
-                        f"cells × {len(system.inputs)} input(s)), more than the "
+                        f"cells × {len(system.inputs)} input(s){states}), more than the "
                         f"{fmt_bytes(budget)} {'allowed' if limit else 'available'}",
                         memory_advice(system, budget, backends))
     return budget
