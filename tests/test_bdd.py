@@ -179,3 +179,4 @@ def test_from_code_sets_is_from_table(seed, m, n_sets, order):
     assert mgr.from_codes(sets[-1], names) == got[-1]
     with pytest.raises(InternalError):
         mgr.from_codes(np.array([1 << m]), names)
+

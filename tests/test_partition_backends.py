@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from satsynth.abstraction.core import Abstraction, abstract
+from satsynth.algebra.aig import AIG
 from satsynth.abstraction.finite import load
 from satsynth.abstraction.level_relation import LevelRelation, level_boxes
 from satsynth.abstraction.refine import partition_abstraction
@@ -183,3 +184,30 @@ def test_crosscheck_run_compares_the_three_on_mixed_levels(tmp_path, capsys):
         for k in ("w_under", "w_over", "l_over"):
             assert doc["sets"][b][k] == int(run.sets()[k].sum()), (b, k)
     assert 0 < doc["sets"]["sat"]["w_under"] < doc["sets"]["sat"]["w_over"]
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2 ** 16), m=st.integers(0, 8), n_fns=st.integers(1, 3))
+def test_aig_from_codes_takes_the_given_values(seed, m, n_fns):
+    """The SAT backend's sparse decision diagrams (sat on partitions): at every code given each
+    function has its value; elsewhere it is FALSE exactly, or — with don't-cares — anything;
+    equal to from_truth_tables when every code is given."""
+    rng = np.random.default_rng(seed)
+    aig = AIG()
+    lits = [aig.var(v + 1) for v in range(m)]
+    k = int(rng.integers(0, (1 << m) + 1))
+    codes = rng.permutation(1 << m)[:k]
+    vals = rng.integers(0, 2, size=(n_fns, k))
+    every = np.arange(1 << m)
+    sim = {v + 1: ((every >> v) & 1).astype(bool) for v in range(m)}
+    exact = aig.from_codes(codes, vals, lits)
+    loose = aig.from_codes(codes, vals, lits, dont_care=True)
+    for f in range(n_fns):
+        want = np.zeros(1 << m, dtype=bool)
+        want[codes] = vals[f].astype(bool)
+        got_e, got_l = aig.evaluate([exact[f], loose[f]], sim) if m else (
+            np.array([exact[f] == 1]), np.array([loose[f] == 1]))
+        assert np.array_equal(np.broadcast_to(got_e, want.shape), want)
+        assert np.array_equal(np.broadcast_to(got_l, want.shape)[codes], want[codes])
+        if k == 1 << m:
+            assert exact[f] == loose[f] == aig.from_truth_tables([want], lits)[0]

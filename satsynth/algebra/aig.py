@@ -178,6 +178,51 @@ class AIG:
             cur = out[inv.reshape(-1)]
         return [int(x) for x in cur.reshape(m)]
 
+    def from_codes(self, codes: np.ndarray, values: np.ndarray, var_lits: Sequence[int],
+                   dont_care: bool = False) -> list[int]:
+        """Functions given at some codes only, as reduced decision diagrams turned into
+        multiplexers (the lowest code bit, ``var_lits[0]``, the bottom variable; bit j of a
+        code is ``var_lits[j]``): row f of the 0/1 matrix ``values`` ``(F, len(codes))`` is
+        function f's value at each code. Elsewhere a function is FALSE, or with
+        ``dont_care`` anything: a node with one child given is that child. Built bottom-up
+        over the codes given only, O(F · |codes| · |var_lits|), not 2^|var_lits|."""
+        m = len(var_lits)
+        codes = np.asarray(codes, dtype=np.int64).reshape(-1)
+        vals = np.asarray(values, dtype=np.int64)
+        if vals.ndim != 2 or vals.shape[1] != len(codes):
+            raise InternalError(f"values of shape {vals.shape} for {len(codes)} codes")
+        F = len(vals)
+        if len(codes) and (codes.min() < 0 or codes.max() >> m):
+            raise InternalError(f"codes outside the {m} variables")
+        if len(np.unique(codes)) != len(codes):
+            raise InternalError("a code given twice")
+        key = ((np.arange(F, dtype=np.int64)[:, None] << m) | codes[None, :]).reshape(-1)
+        order = np.argsort(key, kind="stable")
+        key, lit = key[order], vals.reshape(-1)[order]      # literals: 0 FALSE, 1 TRUE
+        for j in range(m):
+            up = key >> 1
+            first = np.r_[True, up[1:] != up[:-1]] if len(up) else np.zeros(0, dtype=bool)
+            gid = np.cumsum(first) - 1
+            n = int(first.sum())
+            odd = (key & 1).astype(bool)
+            absent = -1 if dont_care else FALSE
+            lo, hi = np.full(n, absent, np.int64), np.full(n, absent, np.int64)
+            lo[gid[~odd]], hi[gid[odd]] = lit[~odd], lit[odd]
+            out = np.where(lo < 0, hi, lo)
+            both = (lo >= 0) & (hi >= 0) & (lo != hi)
+            if both.any():
+                K = int(max(lo.max(), hi.max())) + 1
+                uniq, inv = np.unique(lo[both] * K + hi[both], return_inverse=True)
+                v = var_lits[j]
+                made = np.array([self.MUX(v, h, l) for l, h in
+                                 (divmod(k, K) for k in uniq.tolist())], dtype=np.int64)
+                out[both] = made[inv.reshape(-1)]
+            key, lit = up[first], out
+        roots = [FALSE] * F
+        for f, x in zip(key.tolist(), lit.tolist()):
+            roots[f] = int(x)
+        return roots
+
     # -- traversal -------------------------------------------------------------------------
     def cone(self, roots: Iterable[int], stop=None) -> list[int]:
         """The AND nodes in the cone of the root literals, children before parents; nodes in

@@ -23,8 +23,7 @@ from typing import cast
 import numpy as np
 
 from ..model.grid import Grid
-from .aig import AIG, FALSE
-from .box_tables import PairCodes
+from .aig import AIG, FALSE, TRUE
 from .encoding import Encoding
 from .partition_encoding import CellClosedSets, FineAbstraction, PartitionEncoding
 from .protocol import register
@@ -55,24 +54,66 @@ class PartitionCircuits(Circuits):
         self._level_enc = [Encoding(_GridCells(g, enc.n_inputs)) for g in part.grids]
         self._level_where = [np.flatnonzero(t >= 0) for t in fo.tables]
         self._tables = fo.tables
+        self._members: dict[tuple, int] = {}
         super().__init__(enc, aig)
 
-    def _list_relation(self, r, rel, codes: PairCodes):
+    def _pair_codes(self):
+        """None: no (x, u) code space of the finest grid — the partition's functions are built
+        from its cells' codes (:meth:`pair_fn`), so they are not bounded by its size."""
+        return None
+
+    def _in_level(self, k: int, primed: bool = False) -> int:
+        """x (or x′) lies in a partition cell of level ``levels[k]``: exactly, from those
+        cells' codes over the level's index bits (FALSE at every other code)."""
+        key = (k, primed)
+        got = self._members.get(key)
+        if got is None:
+            ids, codes, pos = self.part.level_cells(k, self.enc)
+            bits = self.xp_bits if primed else self.x_bits
+            got = self._members[key] = self.aig.from_codes(
+                codes, np.ones((1, len(codes)), dtype=np.int64), [bits[j] for j in pos])[0]
+        return got
+
+    def pair_fn(self, values: np.ndarray, width: int, care: np.ndarray | None = None
+                ) -> list[int]:
+        """Bit vector (LSB first) over (x, u) of an integer function of partition pairs,
+        exact on the pairs of ``care`` (default: the valid ones) and free elsewhere: per source
+        level l, ``in_l(x) ∧ g_l`` with ``g_l`` a decision diagram over the level's index bits
+        and u from the codes of its cared-for pairs, don't-care elsewhere
+        (:meth:`~.aig.AIG.from_codes`) — the levels' cells are disjoint, so exactly one term
+        speaks at a fine pair, and it speaks for the pair's cell."""
+        part, aig, e = self.part, self.aig, self.enc
+        if care is None:
+            care = np.repeat(np.asarray(part.source.valid, dtype=bool), part.n_inputs)
+        v = np.asarray(values, dtype=np.int64)
+        rows = (v[None, :] >> np.arange(width, dtype=np.int64)[:, None]) & 1
+        out = [FALSE] * width
+        sets = part.pair_sets([care], e)
+        one = len(sets) == 1
+        for k, ((codes,), pos) in enumerate(sets):
+            if not len(codes):
+                continue
+            ids = part.level_cells(k, e)[0]
+            pairs = (ids[:, None] * part.n_inputs + np.arange(part.n_inputs)).reshape(-1)
+            pairs = pairs[care[pairs]]
+            lits = [self.x_bits[j] for j in pos[:len(pos) - e.n_input_bits]] + self.u_bits
+            g = aig.from_codes(codes, rows[:, pairs], lits, dont_care=True)
+            inside = TRUE if one else self._in_level(k)
+            out = [aig.OR(o, aig.AND(inside, b)) for o, b in zip(out, g)]
+        return out
+
+    def _list_relation(self, r, rel, codes):
         e, aig, part = self.enc, self.aig, self.part
         rel = part.relation(r)
-        nonempty = part.lift_pairs(rel.sizes() > 0).astype(np.int64)
-        self.nonempty[r] = self._table_fn(nonempty, 1, codes, None)[0]
-        self.sink[r] = self._table_fn(part.lift_pairs(rel.sink).astype(np.int64), 1, codes,
-                                      None)[0]
+        self.nonempty[r] = self.pair_fn((rel.sizes() > 0).astype(np.int64), 1)[0]
+        self.sink[r] = self.pair_fn(rel.sink.astype(np.int64), 1)[0]
         terms, levels = [], []
         for lb in part.level_bounds(r):
-            live = part.lift_pairs(lb.live) & codes.valid
+            live = lb.live
             if not live.any():
                 continue
-            pcare = codes.sparse(True, live)
-            live_lit = self._table_fn(live.astype(np.int64), 1, codes, None)[0]
-            members = [live_lit, aig.from_truth_table(part.level_codes(lb.index, e),
-                                                      self.xp_bits)]
+            live_lit = self.pair_fn(live.astype(np.int64), 1)[0]
+            members = [live_lit, self._in_level(lb.index, primed=True)]
             dims: list = []
             for d in range(e.dim):
                 b, s = lb.bounds[d], lb.shift[d]
@@ -81,12 +122,11 @@ class PartitionCircuits(Circuits):
                     dims.append(None)
                     continue
                 xp = [self.xp_bits[e.offsets[d] + k] for k in range(s, e.bits[d])]
-                lo_bits = self._table_fn(part.lift_pairs(b.lo), width, codes, pcare)
-                hi_bits = self._table_fn(part.lift_pairs(b.hi), width, codes, pcare)
-                wrap = part.lift_pairs(b.wrap)
+                lo_bits = self.pair_fn(b.lo, width, live)
+                hi_bits = self.pair_fn(b.hi, width, live)
                 w = FALSE
-                if e.periodic[d] and wrap[live].any():
-                    w = self._table_fn(wrap.astype(np.int64), 1, codes, pcare)[0]
+                if e.periodic[d] and b.wrap[live].any():
+                    w = self.pair_fn(b.wrap.astype(np.int64), 1, live)[0]
                 members.append(self.inside(lo_bits, hi_bits, w, xp))
                 dims.append((lo_bits, hi_bits, w))
             terms.append(aig.and_all(members))
