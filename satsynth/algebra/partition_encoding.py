@@ -18,10 +18,15 @@ uniform encoding (:class:`~.encoding.Encoding`) **of the fine grid**:
 
   where ``coarsen_m(p′)_d`` is the top bits of ``p′_d`` (the lowest ``s_{m,d}`` dropped) and
   the bounds of ``box_m`` (:class:`~.box_tables.Bounds`, the uniform backends' tables) are
-  functions of the source's (x, u) code **constant on each source cell**: a partition pair's
-  value copied to every fine pair of its cell (:meth:`PartitionEncoding.lift_pairs`). Fo and
-  Fu are read the same way: both are level boxes (SPEC §3's Fu per-point rule is already in
-  them, :mod:`satsynth.abstraction.refine`).
+  functions of the source's (x, u) code **constant on each source cell**. Fo and Fu are read
+  the same way: both are level boxes (SPEC §3's Fu per-point rule is already in them,
+  :mod:`satsynth.abstraction.refine`).
+
+Every such function — a set, a flag or bound bit of the pairs, a level — is given to the
+backends as the codes of the partition's cells on their own level's index bits (the top bits
+of the fine code), one per cell and input (:meth:`PartitionEncoding.level_cells`,
+:meth:`~PartitionEncoding.cell_sets`, :meth:`~PartitionEncoding.pair_sets`): the union over
+the levels is the function on the fine codes exactly, and no table of the finest grid is built.
 
 :class:`FineAbstraction` is the :class:`~satsynth.abstraction.core.Abstraction` of the fine
 grid the backends are built on: its cells are fine cells (valid iff their partition cell is),
@@ -86,8 +91,9 @@ class FineAbstraction(Abstraction):
 
 class PartitionEncoding:
     """A partition abstraction over its finest grid (module docstring): the fine cell →
-    partition cell map, one representative fine cell per partition cell, each fine cell's
-    level, and the per-level bound tables of Fo and Fu."""
+    partition cell map (the partition's own, :meth:`~satsynth.model.partition.Partition.owner`),
+    one representative fine cell per partition cell (its lowest corner), per level its cells'
+    codes, and the per-level bound tables of Fo and Fu."""
 
     def __init__(self, abstraction: Abstraction):
         a = abstraction
@@ -115,7 +121,6 @@ class PartitionEncoding:
         # the partition's own map (Partition.owner): one fine cell -> cell map per run
         self.owner = p.owner()
         self.rep = p.corner_keys()
-        self._level: np.ndarray | None = None
         self._cells: dict[int, tuple[np.ndarray, np.ndarray, list[int]]] = {}
         self._bounds: dict[str, list[LevelBounds]] = {}
         lift = self.lift
@@ -123,13 +128,6 @@ class PartitionEncoding:
             self.fine.size, self.n_inputs, lift(a.valid), lift(a.b_under), lift(a.b_over),
             fo, fu, grid=self.fine, inputs=a.inputs, info=dict(a.info, fine_grid=True),
             part=self)
-
-    @property
-    def level(self) -> np.ndarray:
-        """Per fine cell the level of its partition cell."""
-        if self._level is None:
-            self._level = self.partition.level.astype(np.int64)[self.owner]
-        return self._level
 
     def _shift(self, g: Grid) -> tuple[int, ...]:
         """Per dimension the halvings between the grid ``g`` and the finest (a power of 2)."""
@@ -148,17 +146,6 @@ class PartitionEncoding:
         if m.shape != (self.n_cells,):
             raise SpecError("mask", f"of shape {m.shape}", f"give one of shape ({self.n_cells},)")
         return m[self.owner]
-
-    def lift_pairs(self, values: np.ndarray) -> np.ndarray:
-        """A per-partition-pair array (pair ``cell·|U| + u``) seen on the fine pairs: constant
-        on each source cell."""
-        U = self.n_inputs
-        return np.asarray(values).reshape(self.n_cells, U)[self.owner].reshape(-1)
-
-    def level_codes(self, k: int, enc: Encoding) -> np.ndarray:
-        """Over the fine encoding's index codes: the fine cells of level ``levels[k]`` (removed
-        ones too: a box may hold a removed cell, as on a uniform grid)."""
-        return enc.code_mask(self.level == self.levels[k])
 
     # -- sets as codes of the cells present (docs/method.md "Partitions on the finest grid") --
     def level_cells(self, k: int, enc: Encoding) -> tuple[np.ndarray, np.ndarray, list[int]]:
@@ -207,12 +194,6 @@ class PartitionEncoding:
                 c, u = np.nonzero(m[ids])
                 per.append(codes[c] | (u.astype(np.int64) << len(pos)))
             out.append((per, pos + [nx + j for j in range(enc.n_input_bits)]))
-        return out
-
-    def representatives(self) -> np.ndarray:
-        """A fine-cell mask with one fine cell (the lowest corner) of every partition cell."""
-        out = np.zeros(self.fine.size, dtype=bool)
-        out[self.rep] = True
         return out
 
     # -- relations -------------------------------------------------------------------------
