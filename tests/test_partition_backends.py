@@ -211,3 +211,37 @@ def test_aig_from_codes_takes_the_given_values(seed, m, n_fns):
         assert np.array_equal(np.broadcast_to(got_l, want.shape)[codes], want[codes])
         if k == 1 << m:
             assert exact[f] == loose[f] == aig.from_truth_tables([want], lits)[0]
+
+
+def test_the_setup_reads_the_cells_not_the_finest_grid(monkeypatch):
+    """A deep partition with few cells (robot η = 0.4, one corner split four times: 37 cells on
+    an 80 × 80 finest grid): bdd builds no truth table beyond the input bits' and sat none
+    over the fine (x, u) codes while they set up — every function comes from the cells'
+    codes — and both still agree with explicit, cell for cell."""
+    from satsynth.algebra.bdd_manager import BddManager
+    s = system("robot", "0.4")
+    p = Partition.uniform(s.grid)
+    for _ in range(4):
+        corner = np.zeros(p.size, dtype=bool)
+        corner[0] = True                 # the cell at the lowest corner, of the finest level
+        p, _ = p.split(corner)
+    assert p.size == 25 + 4 * 3 and p.grid().n == (80, 80)
+    a = partition_abstraction(s, p)
+    sizes: dict[str, list[int]] = {"bdd": [], "sat": []}
+    bdd_table, sat_tables = BddManager.from_table, AIG.from_truth_tables
+
+    def bdd_spy(self, table, bit_vars):
+        sizes["bdd"].append(len(table))
+        return bdd_table(self, table, bit_vars)
+
+    def sat_spy(self, tables, var_lits):
+        sizes["sat"] += [len(t) for t in tables]
+        return sat_tables(self, tables, var_lits)
+    monkeypatch.setattr(BddManager, "from_table", bdd_spy)
+    monkeypatch.setattr(AIG, "from_truth_tables", sat_spy)
+    b, t = make_backend("bdd", a), make_backend("sat", a)
+    assert isinstance(b, PartitionBdd) and isinstance(t, PartitionSat)
+    assert max(sizes["bdd"]) <= 1 << b.enc.n_input_bits
+    assert max(sizes["sat"]) <= 1 << t.enc.n_index_bits      # validity over x alone
+    monkeypatch.undo()
+    assert_same(a, THREE)
