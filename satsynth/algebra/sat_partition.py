@@ -55,6 +55,7 @@ class PartitionCircuits(Circuits):
         self._level_where = [np.flatnonzero(t >= 0) for t in fo.tables]
         self._tables = fo.tables
         self._members: dict[tuple, int] = {}
+        self._cmp: dict[tuple, int] = {}             # (bits, "≤"/"≥", constant) -> literal
         super().__init__(enc, aig)
 
     def _pair_codes(self):
@@ -181,7 +182,11 @@ class PartitionCircuits(Circuits):
                     conj = [self.fix_u(live, u)]
                     for d, rs in enumerate(rg):
                         if dims[d] is not None and rs != ((0, self._level_enc[k].n[d] - 1),):
-                            conj.append(self.ranges_meet(dims[d], u, rs))
+                            dk = (rel, u, k, d, rs)     # one dimension's meet, shared
+                            md = self._meet.get(dk)
+                            if md is None:
+                                md = self._meet[dk] = self.ranges_meet(dims[d], u, rs)
+                            conj.append(md)
                     m = self._meet[mk] = aig.and_all(conj)
                 parts.append(m)
         return aig.or_all(parts)
@@ -189,14 +194,19 @@ class PartitionCircuits(Circuits):
     def ranges_meet(self, bounds: tuple, u: int, rs: tuple) -> int:
         """One dimension's box ``[lo, hi]`` (or wrapped) under input u meets one of the
         ranges ``rs``: ``lo ≤ b ∧ a ≤ hi`` (wrapped: ∨) for some ``[a, b]``."""
-        aig = self.aig
+        aig, cmp = self.aig, self._cmp
         lo_bits, hi_bits, w = bounds
-        lo_u = [self.fix_u(b, u) for b in lo_bits]
-        hi_u = [self.fix_u(b, u) for b in hi_bits]
+        lo_u = tuple(self.fix_u(b, u) for b in lo_bits)
+        hi_u = tuple(self.fix_u(b, u) for b in hi_bits)
         w_u = self.fix_u(w, u)
         alts = []
-        for a, b in rs:
-            A, B = aig.leq_const(lo_u, b), aig.geq_const(hi_u, a)
+        for a, b in rs:      # comparators with a constant, shared across ranges and targets
+            A = cmp.get((lo_u, "≤", b))
+            if A is None:
+                A = cmp[(lo_u, "≤", b)] = aig.leq_const(lo_u, b)
+            B = cmp.get((hi_u, "≥", a))
+            if B is None:
+                B = cmp[(hi_u, "≥", a)] = aig.geq_const(hi_u, a)
             alts.append(aig.MUX(w_u, aig.OR(A, B), aig.AND(A, B)))
         return aig.or_all(alts)
 
