@@ -5,6 +5,7 @@ operator on random cell-closed sets, and a partition that splits nothing gives t
 encoding — the same relation BDD node, the same sets."""
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -13,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from satsynth.abstraction.core import Abstraction, abstract
+from satsynth.algebra.aig import AIG
 from satsynth.abstraction.finite import load
 from satsynth.abstraction.level_relation import LevelRelation, level_boxes
 from satsynth.abstraction.refine import partition_abstraction
@@ -22,6 +24,7 @@ from satsynth.algebra.bdd_relations import relation_bdd
 from satsynth.algebra.box_tables import PairCodes
 from satsynth.algebra.partition_encoding import PartitionEncoding, on_partition
 from satsynth.algebra.sat_partition import PartitionSat
+from satsynth.errors import InternalError
 from satsynth.formats import manifest
 from satsynth.model.partition import Partition
 from satsynth.synthesis.pipeline import synthesize
@@ -77,6 +80,22 @@ def test_mixed_levels_with_a_wrapped_heading_agree():
     assert_same(a, THREE)
 
 
+def test_the_encoding_reads_the_partitions_own_map():
+    """One fine cell → cell map per run: the encoding's is ``Partition.owner()`` itself (the
+    abstraction carries its partition), its representatives the cells' lowest corners; an
+    abstraction whose partition is not the one of its level boxes is refused."""
+    s = system("robot", "0.4")
+    p = random_partition(s, 5, 2, 0.3)
+    a = partition_abstraction(s, p)
+    part = PartitionEncoding(a)
+    assert a.partition is p and part.owner is p.owner()
+    assert np.array_equal(part.owner[part.rep], np.arange(p.size))
+    q = random_partition(s, 6, 2, 0.3)
+    assert q.size != p.size or not np.array_equal(q.level, p.level)
+    with pytest.raises(InternalError):
+        PartitionEncoding(dataclasses.replace(a, partition=q, n_cells=q.size))
+
+
 def fresh_operators(a, backend: str, t, s, w) -> list[np.ndarray]:
     """:func:`support.operator_masks` on a fresh backend (sat's semi-naive memory is not
     asked to mix calls with and without ``within``: see the report of issue 21 item 3)."""
@@ -113,7 +132,8 @@ def _unsplit(u: Abstraction) -> Abstraction:
                              [level_boxes(u.grid, U, rel.lo.copy(), rel.hi.copy(), rel.sink)],
                              rel.sink)
     return Abstraction(u.n_cells, U, u.valid, u.b_under, u.b_over, level(u.f_over),
-                       level(u.f_under), grid=None, inputs=u.inputs)
+                       level(u.f_under), grid=None, inputs=u.inputs,
+                       partition=Partition.uniform(u.grid))
 
 
 @pytest.mark.parametrize("name,eta", [("robot", "0.2"), ("dubins", "0.8")])
@@ -164,3 +184,64 @@ def test_crosscheck_run_compares_the_three_on_mixed_levels(tmp_path, capsys):
         for k in ("w_under", "w_over", "l_over"):
             assert doc["sets"][b][k] == int(run.sets()[k].sum()), (b, k)
     assert 0 < doc["sets"]["sat"]["w_under"] < doc["sets"]["sat"]["w_over"]
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2 ** 16), m=st.integers(0, 8), n_fns=st.integers(1, 3))
+def test_aig_from_codes_takes_the_given_values(seed, m, n_fns):
+    """The SAT backend's sparse decision diagrams (sat on partitions): at every code given each
+    function has its value; elsewhere it is FALSE exactly, or — with don't-cares — anything;
+    equal to from_truth_tables when every code is given."""
+    rng = np.random.default_rng(seed)
+    aig = AIG()
+    lits = [aig.var(v + 1) for v in range(m)]
+    k = int(rng.integers(0, (1 << m) + 1))
+    codes = rng.permutation(1 << m)[:k]
+    vals = rng.integers(0, 2, size=(n_fns, k))
+    every = np.arange(1 << m)
+    sim = {v + 1: ((every >> v) & 1).astype(bool) for v in range(m)}
+    exact = aig.from_codes(codes, vals, lits)
+    loose = aig.from_codes(codes, vals, lits, dont_care=True)
+    for f in range(n_fns):
+        want = np.zeros(1 << m, dtype=bool)
+        want[codes] = vals[f].astype(bool)
+        got_e, got_l = aig.evaluate([exact[f], loose[f]], sim) if m else (
+            np.array([exact[f] == 1]), np.array([loose[f] == 1]))
+        assert np.array_equal(np.broadcast_to(got_e, want.shape), want)
+        assert np.array_equal(np.broadcast_to(got_l, want.shape)[codes], want[codes])
+        if k == 1 << m:
+            assert exact[f] == loose[f] == aig.from_truth_tables([want], lits)[0]
+
+
+def test_the_setup_reads_the_cells_not_the_finest_grid(monkeypatch):
+    """A deep partition with few cells (robot η = 0.4, one corner split four times: 37 cells on
+    an 80 × 80 finest grid): bdd builds no truth table beyond the input bits' and sat none
+    over the fine (x, u) codes while they set up — every function comes from the cells'
+    codes — and both still agree with explicit, cell for cell."""
+    from satsynth.algebra.bdd_manager import BddManager
+    s = system("robot", "0.4")
+    p = Partition.uniform(s.grid)
+    for _ in range(4):
+        corner = np.zeros(p.size, dtype=bool)
+        corner[0] = True                 # the cell at the lowest corner, of the finest level
+        p, _ = p.split(corner)
+    assert p.size == 25 + 4 * 3 and p.grid().n == (80, 80)
+    a = partition_abstraction(s, p)
+    sizes: dict[str, list[int]] = {"bdd": [], "sat": []}
+    bdd_table, sat_tables = BddManager.from_table, AIG.from_truth_tables
+
+    def bdd_spy(self, table, bit_vars):
+        sizes["bdd"].append(len(table))
+        return bdd_table(self, table, bit_vars)
+
+    def sat_spy(self, tables, var_lits):
+        sizes["sat"] += [len(t) for t in tables]
+        return sat_tables(self, tables, var_lits)
+    monkeypatch.setattr(BddManager, "from_table", bdd_spy)
+    monkeypatch.setattr(AIG, "from_truth_tables", sat_spy)
+    b, t = make_backend("bdd", a), make_backend("sat", a)
+    assert isinstance(b, PartitionBdd) and isinstance(t, PartitionSat)
+    assert max(sizes["bdd"]) <= 1 << b.enc.n_input_bits
+    assert max(sizes["sat"]) <= 1 << t.enc.n_index_bits      # validity over x alone
+    monkeypatch.undo()
+    assert_same(a, THREE)

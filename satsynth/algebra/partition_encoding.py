@@ -18,10 +18,15 @@ uniform encoding (:class:`~.encoding.Encoding`) **of the fine grid**:
 
   where ``coarsen_m(p′)_d`` is the top bits of ``p′_d`` (the lowest ``s_{m,d}`` dropped) and
   the bounds of ``box_m`` (:class:`~.box_tables.Bounds`, the uniform backends' tables) are
-  functions of the source's (x, u) code **constant on each source cell**: a partition pair's
-  value copied to every fine pair of its cell (:meth:`PartitionEncoding.lift_pairs`). Fo and
-  Fu are read the same way: both are level boxes (SPEC §3's Fu per-point rule is already in
-  them, :mod:`satsynth.abstraction.refine`).
+  functions of the source's (x, u) code **constant on each source cell**. Fo and Fu are read
+  the same way: both are level boxes (SPEC §3's Fu per-point rule is already in them,
+  :mod:`satsynth.abstraction.refine`).
+
+Every such function — a set, a flag or bound bit of the pairs, a level — is given to the
+backends as the codes of the partition's cells on their own level's index bits (the top bits
+of the fine code), one per cell and input (:meth:`PartitionEncoding.level_cells`,
+:meth:`~PartitionEncoding.cell_sets`, :meth:`~PartitionEncoding.pair_sets`): the union over
+the levels is the function on the fine codes exactly, and no table of the finest grid is built.
 
 :class:`FineAbstraction` is the :class:`~satsynth.abstraction.core.Abstraction` of the fine
 grid the backends are built on: its cells are fine cells (valid iff their partition cell is),
@@ -41,6 +46,7 @@ from ..abstraction.core import Abstraction
 from ..abstraction.level_relation import LevelRelation
 from ..errors import InternalError, SpecError
 from ..model.grid import Grid
+from ..model.partition import Partition
 from .box_tables import Bounds, BoxTables, PairCodes
 from .encoding import Encoding
 
@@ -78,51 +84,50 @@ class _LevelRows:
 @dataclass
 class FineAbstraction(Abstraction):
     """The abstraction of a partition seen on its finest grid (module docstring): cells are
-    fine cells; ``partition`` says how its relations (the partition's) are read."""
+    fine cells; ``part`` (the :class:`PartitionEncoding`) says how its relations (the partition's) are read."""
 
-    partition: Any = None      # the PartitionEncoding
+    part: Any = None      # the PartitionEncoding
 
 
 class PartitionEncoding:
     """A partition abstraction over its finest grid (module docstring): the fine cell →
-    partition cell map, one representative fine cell per partition cell, each fine cell's
-    level, and the per-level bound tables of Fo and Fu."""
+    partition cell map (the partition's own, :meth:`~satsynth.model.partition.Partition.owner`),
+    one representative fine cell per partition cell (its lowest corner), per level its cells'
+    codes, and the per-level bound tables of Fo and Fu."""
 
     def __init__(self, abstraction: Abstraction):
         a = abstraction
         if not on_partition(a):
             raise InternalError("a partition encoding of an abstraction without level boxes")
-        self.source = a
+        p = a.partition
+        if not isinstance(p, Partition) or p.size != a.n_cells:
+            raise InternalError("a partition abstraction without its partition "
+                                "(Abstraction.partition, set by partition_abstraction)")
+        self.source, self.partition = a, p
         fo = cast(LevelRelation, a.f_over)
         fu = cast(LevelRelation, a.f_under)
-        if fo.levels != fu.levels:
-            raise InternalError(f"Fo has levels {fo.levels}, Fu {fu.levels}")
+        if fo.levels != fu.levels or fo.levels != sorted(p.counts()):
+            raise InternalError(f"Fo has levels {fo.levels}, Fu {fu.levels}, the partition "
+                                f"{sorted(p.counts())}")
         self.levels: list[int] = list(fo.levels)
         self.grids: list[Grid] = [b.grid for b in fo.boxes]
-        self.fine: Grid = self.grids[-1]          # levels are sorted: the last is L
+        self.fine: Grid = p.grid()
         self.n_cells, self.n_inputs = int(a.n_cells), int(a.n_inputs)
         self.shifts = [self._shift(g) for g in self.grids]
-        fine_idx = self.fine.unflat(np.arange(self.fine.size, dtype=np.int64))
-        owner = np.full(self.fine.size, -1, dtype=np.int64)
-        level = np.full(self.fine.size, -1, dtype=np.int64)
-        rep = np.full(self.n_cells, -1, dtype=np.int64)
-        for k, (g, s, t) in enumerate(zip(self.grids, self.shifts, fo.tables)):
-            coarse = t[g.flat(fine_idx >> np.asarray(s, dtype=np.int64))]
-            here = coarse >= 0
-            if (owner[here] >= 0).any():
-                raise InternalError(f"level {self.levels[k]}: fine cells of two partition cells")
-            owner[here], level[here] = coarse[here], self.levels[k]
-            where = np.flatnonzero(t >= 0)
-            rep[t[where]] = self.fine.flat(g.unflat(where) << np.asarray(s, dtype=np.int64))
-        if (owner < 0).any() or (rep < 0).any():
-            raise InternalError("the level tables do not partition the finest grid")
-        self.owner, self.level, self.rep = owner, level, rep
+        for m, g, t in zip(self.levels, self.grids, fo.tables):    # O(cells): the same cells
+            ids = np.flatnonzero(p.level == m)
+            if g.n != p.grid(m).n or not np.array_equal(t[g.flat(p.index[ids])], ids):
+                raise InternalError(f"level {m}: the level boxes are not the partition's")
+        # the partition's own map (Partition.owner): one fine cell -> cell map per run
+        self.owner = p.owner()
+        self.rep = p.corner_keys()
+        self._cells: dict[int, tuple[np.ndarray, np.ndarray, list[int]]] = {}
         self._bounds: dict[str, list[LevelBounds]] = {}
         lift = self.lift
         self.abstraction = FineAbstraction(
             self.fine.size, self.n_inputs, lift(a.valid), lift(a.b_under), lift(a.b_over),
             fo, fu, grid=self.fine, inputs=a.inputs, info=dict(a.info, fine_grid=True),
-            partition=self)
+            part=self)
 
     def _shift(self, g: Grid) -> tuple[int, ...]:
         """Per dimension the halvings between the grid ``g`` and the finest (a power of 2)."""
@@ -142,21 +147,53 @@ class PartitionEncoding:
             raise SpecError("mask", f"of shape {m.shape}", f"give one of shape ({self.n_cells},)")
         return m[self.owner]
 
-    def lift_pairs(self, values: np.ndarray) -> np.ndarray:
-        """A per-partition-pair array (pair ``cell·|U| + u``) seen on the fine pairs: constant
-        on each source cell."""
-        U = self.n_inputs
-        return np.asarray(values).reshape(self.n_cells, U)[self.owner].reshape(-1)
+    # -- sets as codes of the cells present (docs/method.md "Partitions on the finest grid") --
+    def level_cells(self, k: int, enc: Encoding) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        """The partition cells of level ``levels[k]`` as codes over that level's index bits:
+        (their ids, their codes, the bits' positions among the fine encoding's index bits).
+        A level-m cell is the aligned cube of the fine codes whose top bits per dimension
+        are its own index (the lowest ``shifts[k][d]`` free), so these codes describe it
+        exactly, one code per cell: no table over the finest grid."""
+        got = self._cells.get(k)
+        if got is None:
+            p, s = self.partition, self.shifts[k]
+            ids = np.flatnonzero(p.level == self.levels[k])
+            codes = np.zeros(len(ids), dtype=np.int64)
+            pos: list[int] = []
+            for d in range(enc.dim):
+                codes |= p.index[ids, d].astype(np.int64) << len(pos)
+                pos += [enc.offsets[d] + j for j in range(s[d], enc.bits[d])]
+            got = self._cells[k] = (ids, codes, pos)
+        return got
 
-    def level_codes(self, k: int, enc: Encoding) -> np.ndarray:
-        """Over the fine encoding's index codes: the fine cells of level ``levels[k]`` (removed
-        ones too: a box may hold a removed cell, as on a uniform grid)."""
-        return enc.code_mask(self.level == self.levels[k])
+    def cell_sets(self, mask: np.ndarray, enc: Encoding) -> list[tuple[list[np.ndarray],
+                                                                         list[int]]]:
+        """A set of partition cells (mask over them) per level as ([codes], positions) of
+        :meth:`level_cells`: the union over the levels of the sets of those codes is the
+        set's lift (its fine cells), exactly."""
+        m = np.asarray(mask, dtype=bool)
+        out = []
+        for k in range(len(self.levels)):
+            ids, codes, pos = self.level_cells(k, enc)
+            out.append(([codes[m[ids]]], pos))
+        return out
 
-    def representatives(self) -> np.ndarray:
-        """A fine-cell mask with one fine cell (the lowest corner) of every partition cell."""
-        out = np.zeros(self.fine.size, dtype=bool)
-        out[self.rep] = True
+    def pair_sets(self, masks, enc: Encoding) -> list[tuple[list[np.ndarray], list[int]]]:
+        """Sets of partition pairs (masks over ``cell·|U| + u``) per source level as (codes per
+        mask, positions) over the (x, u) bits — the index bits of :meth:`level_cells`, then
+        the input bits at ``n_index_bits + j`` (:class:`~.box_tables.PairCodes`' layout): per
+        mask the union over the levels is the set's lift to the fine pairs, a function
+        constant on each source cell."""
+        ms = [np.asarray(m, dtype=bool).reshape(self.n_cells, self.n_inputs) for m in masks]
+        nx = enc.n_index_bits
+        out = []
+        for k in range(len(self.levels)):
+            ids, codes, pos = self.level_cells(k, enc)
+            per = []
+            for m in ms:
+                c, u = np.nonzero(m[ids])
+                per.append(codes[c] | (u.astype(np.int64) << len(pos)))
+            out.append((per, pos + [nx + j for j in range(enc.n_input_bits)]))
         return out
 
     # -- relations -------------------------------------------------------------------------
