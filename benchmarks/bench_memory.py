@@ -1,6 +1,8 @@
 """Peak memory of whole runs against the up-front estimate (satsynth.synthesis.resources).
 
-Each case runs in a fresh process (``ru_maxrss`` is a process's peak) and prints the measured
+Each case is a whole ``satsynth run SPEC --eta E --backend B --out DIR`` (what the guard
+refuses by: abstraction, fixed points, controller, worst-case sets, certificate and the files)
+in a fresh process (``ru_maxrss`` is a process's peak), and prints the measured
 peak resident memory, the estimate and their ratio; the estimate must never be below the
 measurement (it is what ``satsynth run`` refuses by). CPU seconds are the child's.
 
@@ -28,13 +30,18 @@ CASES = [("robot", 0.0125, "explicit"), ("robot", 0.00625, "explicit"),
          ("robot", 0.05, "sat"), ("robot", 0.025, "sat")]
 
 _CHILD = """
-import json, resource, sys, time
+import json, resource, sys, tempfile, time
 from satsynth.abstraction import load
-from satsynth.synthesis import pipeline, resources
+from satsynth.cli.main import main
+from satsynth.synthesis import resources
 ex, eta, backend = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 s = load(f"examples/{ex}.toml").with_eta([eta])
 c = time.process_time()
-pipeline.run(s, backend=backend, extras=False)
+with tempfile.TemporaryDirectory() as d:
+    rc = main(["run", f"examples/{ex}.toml", "--eta", str(eta), "--backend", backend,
+               "--out", d + "/run", "-q"])
+if rc != 0:
+    sys.exit(f"satsynth run exited {rc}")
 print(json.dumps({"cells": s.grid.size, "inputs": len(s.inputs),
                   "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
                   "estimate": resources.estimate_system(s, [backend]),
