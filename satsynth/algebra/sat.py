@@ -30,7 +30,7 @@ SAT call; ``to_mask``/``count`` decode by simulation on every cell code (output 
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -39,7 +39,8 @@ from ..errors import SpecError
 from .aig import AIG, FALSE, TRUE, neg
 from .encoding import Encoding
 from .protocol import OperatorTimes, SetAlgebraBase, register
-from .sat_circuits import Circuits, code_blocks
+from .sat_circuits import Circuits
+from .sat_contexts import Contexts
 from .sat_covers import Covers
 from .sat_guide import CellSim
 from .sat_pairs import enumerate_pairs
@@ -59,7 +60,9 @@ class SatAlgebra(SetAlgebraBase):
     the code space by the top ``block_bits`` index bits of every dimension once the relation
     circuits exceed ``block_gates`` AND gates (None: never); ``guide``: covers proposed by
     bit-parallel simulation and checked by the solver (:mod:`satsynth.algebra.sat_guide`)
-    instead of enumerated cube by cube."""
+    instead of enumerated cube by cube; ``dead_vars``: incremental solvers that keep past
+    queries' gates under activation literals and rebuild beyond this many (None: plain
+    solvers rebuilt by ``refresh_vars``, :mod:`satsynth.algebra.sat_contexts`)."""
 
     name = "sat"
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
@@ -70,7 +73,7 @@ class SatAlgebra(SetAlgebraBase):
     def __init__(self, abstraction, solver: str | None = None, refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
-                 block_bits: int = 2, guide: bool = True):
+                 block_bits: int = 2, guide: bool = True, dead_vars: int | None = None):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -88,12 +91,13 @@ class SatAlgebra(SetAlgebraBase):
         self._prime_sub[e.sink_var()] = self.aig.var(e.sink_var(True))
         self._prime_memo: dict = {}
         self._n_enc = len(e.all_vars)
-        #: the solver contexts by key: "fo", "fu", "fo-fu", "sets", "x", "x/<block>"
-        self._contexts: dict[str, SolverContext] = {}
         #: the statistics counters (``backend_stats``); "operators" is filled in by stats()
         self.counters: dict = {"sat_calls": 0, "lift_calls": 0, "cubes": 0, "enumerations": 0,
                                "solver_rebuilds": 0, "operators": {}}
         st = self.counters
+        #: the solver contexts by key: "fo", "fu", "fo-fu", "sets", "x", "x/<block>"
+        self.contexts = Contexts(e, self.aig, self.c, st, self.solver_name, solver_options,
+                                 refresh_vars, dead_vars)
         self._times = OperatorTimes(lambda: {"sat_calls": st["sat_calls"] + st["lift_calls"],
                                              "cubes": st["cubes"]})
         self._codes = None
@@ -130,41 +134,15 @@ class SatAlgebra(SetAlgebraBase):
             "cnf_clauses": fo.solver.nof_clauses(),
         }
         # blocks of the code space for the structural queries (large relations only)
-        self._blocks: Any = None
         if self.structural and block_gates is not None and rel_gates > block_gates:
-            self._blocks = code_blocks(e, block_bits)
-        self._block_memo: list[dict] = [{} for _ in self._blocks or []]
-        st["blocks"] = len(self._blocks or [])
+            self.contexts.split(block_bits)
+        st["blocks"] = len(self.contexts.blocks or [])
         st["setup_seconds"] = round(time.perf_counter() - t0, 4)
 
-    # -- the solvers ---------------------------------------------------------------------------
-    def _roots(self, key: str) -> list[int]:
-        """The circuits encoded into every (re)built solver of a key."""
-        c = self.c
-        common = [c.valid_x, c.valid_xp, c.cell_xp, c.valid_u]
-        if key == "sets":
-            return [c.valid_x, c.cell_x]
-        if key.startswith("x/"):             # a block of the x solver: its cofactors
-            b = int(key[2:])
-            return [self.aig.compose(r, self._blocks[b][1], self._block_memo[b])
-                    for r in self._roots("x")]
-        if key == "x":
-            return c.bound_roots()
-        rels = ["fo", "fu"] if key == "fo-fu" else [key]
-        return common + [c.box[key]] + [f(r) for r in rels
-                                        for f in (lambda r: c.sink[r], lambda r: c.nonempty[r])]
-
+    # -- the solvers (sat_contexts.py) --------------------------------------------------------
     def _context(self, key: str) -> SolverContext:
-        """The solver of one relation ("fo", "fu", "fo-fu"), of plain set queries ("sets") or
-        of the structural queries ("x", "x/<block>"), built on first use and rebuilt when it
-        has grown (:meth:`SolverContext.refresh`)."""
-        ctx = self._contexts.get(key)
-        if ctx is None:
-            ctx = self._contexts[key] = SolverContext(
-                self.aig, lambda: self._roots(key), self._n_enc, self.counters,
-                self.solver_name, self.solver_options)
-        ctx.refresh(self.refresh_vars)
-        return ctx
+        """The ready solver of a key (:class:`~satsynth.algebra.sat_contexts.Contexts`)."""
+        return self.contexts(key)
 
     def satisfiable(self, roots: Sequence[int], assumptions: Sequence[int] = ()) -> bool:
         """Is the conjunction of the AIG literals ``roots`` satisfiable together with the
@@ -383,12 +361,13 @@ class SatAlgebra(SetAlgebraBase):
         us = range(self.n_inputs) if u is None else [u]
         body = self.aig.or_all(per_u(uu) for uu in us)
         q = self.aig.and_all([self.c.valid_x, TRUE if within is None else within, body])
-        if self._blocks is None or q == FALSE:
+        blocks = self.contexts.blocks
+        if blocks is None or q == FALSE:
             cubes = self.covers.enum_cells(q, "x")
         else:
             cubes = []
-            for b, (lits, sub) in enumerate(self._blocks):
-                qb = self.aig.compose(q, sub, self._block_memo[b])
+            for b, (lits, sub) in enumerate(blocks):
+                qb = self.aig.compose(q, sub, self.contexts.block_memo[b])
                 if qb != FALSE:
                     cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits, guide=q)
         out = self.aig.cover(cubes)
@@ -490,7 +469,7 @@ class SatAlgebra(SetAlgebraBase):
         st["operators"] = self._times.rounded()
         st["solve_cpu_seconds"] = round(st.get("solve_cpu_seconds", 0.0), 4)
         st["aig_nodes"] = self.aig.n_nodes
-        st["solvers"] = {k: ctx.size() for k, ctx in self._contexts.items()}
+        st["solvers"] = self.contexts.sizes()
         st["engine"] = self.name
         return st
 

@@ -1,0 +1,79 @@
+"""The solver contexts of one SAT backend, by purpose (docs/sat-backend.md "Operators" and
+"Incremental solvers").
+
+A SAT call assigns every variable of its solver, so the backend keeps one small solver per
+purpose: ``"fo"``, ``"fu"``, ``"fo-fu"`` (a relation's circuits over (x, u, x′), for the
+generic engine of :mod:`satsynth.algebra.sat_pairs`), ``"sets"`` (plain set queries and target
+covers: validity only), ``"x"`` (the structural queries over x: validity and the per-input bound
+circuits) and, when the relation circuits are large, ``"x/<block>"`` (the cofactors of
+``"x"``'s base on one block of the code space, :func:`~satsynth.algebra.sat_circuits.code_blocks`).
+Each is built on first use from its base circuits (:meth:`Contexts.roots`), as an
+:class:`~satsynth.algebra.sat_incremental.IncrementalContext` (the default) or a plain
+:class:`~satsynth.algebra.sat_solver.SolverContext`, and rebuilt by its own refresh rule.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from .aig import AIG
+from .encoding import Encoding
+from .sat_circuits import Circuits, code_blocks
+from .sat_incremental import IncrementalContext
+from .sat_solver import SolverContext
+
+
+class Contexts:
+    """The solver contexts of one backend by key (module docstring). ``solver``/``options``:
+    the pysat solver and its ``configure`` options; ``refresh_vars``: a plain context's rebuild
+    bound (:meth:`SolverContext.refresh`); ``dead_vars``: an incremental context's (None: plain
+    contexts)."""
+
+    def __init__(self, enc: Encoding, aig: AIG, circuits: Circuits, counters: dict, solver: str,
+                 options: dict | None, refresh_vars: int, dead_vars: int | None):
+        self.enc, self.aig, self.c, self.counters = enc, aig, circuits, counters
+        self.solver, self.options = solver, options
+        self.refresh_vars, self.dead_vars = refresh_vars, dead_vars
+        self.n_enc = len(enc.all_vars)
+        self.by_key: dict[str, SolverContext] = {}
+        #: blocks of the code space of the structural queries (None: the whole space)
+        self.blocks: Any = None
+        self.block_memo: list[dict] = []
+
+    def split(self, block_bits: int) -> None:
+        """Split the structural queries into blocks by the top ``block_bits`` index bits."""
+        self.blocks = code_blocks(self.enc, block_bits)
+        self.block_memo = [{} for _ in self.blocks or []]
+
+    def roots(self, key: str) -> list[int]:
+        """The circuits encoded into every (re)built solver of a key."""
+        c = self.c
+        if key == "sets":
+            return [c.valid_x, c.cell_x]
+        if key.startswith("x/"):             # a block of the x solver: its cofactors
+            b = int(key[2:])
+            return [self.aig.compose(r, self.blocks[b][1], self.block_memo[b])
+                    for r in self.roots("x")]
+        if key == "x":
+            return c.bound_roots()
+        rels = ["fo", "fu"] if key == "fo-fu" else [key]
+        return ([c.valid_x, c.valid_xp, c.cell_xp, c.valid_u, c.box[key]]
+                + [f(r) for r in rels for f in (lambda r: c.sink[r], lambda r: c.nonempty[r])])
+
+    def __call__(self, key: str) -> SolverContext:
+        """The ready context of a key: built on first use, refreshed by its rule."""
+        ctx = self.by_key.get(key)
+        if ctx is None:
+            if self.dead_vars is None:
+                ctx = SolverContext(self.aig, lambda: self.roots(key), self.n_enc,
+                                    self.counters, self.solver, self.options)
+            else:
+                ctx = IncrementalContext(self.aig, lambda: self.roots(key), self.n_enc,
+                                         self.counters, self.solver, self.options,
+                                         dead_vars=self.dead_vars)
+            self.by_key[key] = ctx
+        ctx.refresh(self.refresh_vars)
+        return ctx
+
+    def sizes(self) -> dict[str, dict[str, int]]:
+        """Variables and clauses of every solver (``backend_stats.solvers``)."""
+        return {k: ctx.size() for k, ctx in self.by_key.items()}
