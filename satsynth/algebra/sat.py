@@ -62,7 +62,10 @@ class SatAlgebra(SetAlgebraBase):
     bit-parallel simulation and checked by the solver (:mod:`satsynth.algebra.sat_guide`)
     instead of enumerated cube by cube; ``dead_vars``: incremental solvers that keep past
     queries' gates under activation literals and rebuild beyond this many (None: plain
-    solvers rebuilt by ``refresh_vars``, :mod:`satsynth.algebra.sat_contexts`)."""
+    solvers rebuilt by ``refresh_vars``, :mod:`satsynth.algebra.sat_contexts`); ``prove``:
+    "sat" (the guided covers and emptiness tests proved by SAT calls) or "simulation" (by the
+    exhaustive simulation on every cell code: no SAT call decides them, docs/sat-backend.md
+    "Simulation as the proof")."""
 
     name = "sat"
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
@@ -73,7 +76,8 @@ class SatAlgebra(SetAlgebraBase):
     def __init__(self, abstraction, solver: str | None = None, refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
-                 block_bits: int = 2, guide: bool = True, dead_vars: int | None = None):
+                 block_bits: int = 2, guide: bool = True, dead_vars: int | None = None,
+                 prove: str = "sat"):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -112,7 +116,10 @@ class SatAlgebra(SetAlgebraBase):
             sim.pin([self.c.valid_x, self.c.cell_x])
             for group in self.c.bound_groups():
                 sim.pin(group)
-        self.covers = Covers(e, self.aig, self.c, self._context, st, expand, sim)
+        if prove not in ("sat", "simulation"):
+            raise SpecError("prove", f"{prove!r}", "give 'sat' or 'simulation'")
+        self.covers = Covers(e, self.aig, self.c, self._context, st, expand, sim,
+                             by_simulation=prove == "simulation")
         self._sup: dict[int, frozenset] = {}            # set literal -> literals containing it
         self._last: dict = {}                           # semi-naive memory, see _increment
         self._results: dict[tuple, int] = {}            # operator results by their arguments
@@ -280,7 +287,10 @@ class SatAlgebra(SetAlgebraBase):
             return True
         got = self._emptiness.get(a)
         if got is None:
-            got = self._emptiness[a] = not self.satisfiable([self.c.valid_x, a])
+            got = self.covers.simulated_empty(a)
+            if got is None:
+                got = not self.satisfiable([self.c.valid_x, a])
+            self._emptiness[a] = got
         return got
 
     def equal(self, a, b) -> bool:

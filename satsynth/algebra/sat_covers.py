@@ -31,11 +31,13 @@ class Covers:
 
     def __init__(self, enc: Encoding, aig: AIG, circuits: Circuits,
                  context: Callable[[str], SolverContext], counters: dict, expand: bool = True,
-                 sim: CellSim | None = None):
+                 sim: CellSim | None = None, by_simulation: bool = False):
         self.enc, self.aig, self.c = enc, aig, circuits
         self.context, self.counters, self.expand = context, counters, expand
         #: the bit-parallel simulator that proposes covers for the solver to check (or None)
         self.sim = sim
+        #: the simulator's covers need no SAT check (docs/sat-backend.md "Simulation as the proof")
+        self.by_simulation = by_simulation and sim is not None
         self._last_value: tuple[int, int | None] = (-1, None)
         for name in ("guided", "guide_fallbacks"):
             counters.setdefault(name, 0)
@@ -70,14 +72,14 @@ class Covers:
         (:meth:`SolverContext.check_cover`); otherwise, and if refuted, by SAT enumeration."""
         if q == FALSE:
             return []
-        ctx = self.context(key)
-        sq, scell = ctx.encode([q, self.c.cell_x])
         fixed = list(fixed)
-        frame = [-sq, scell]
         if self.sim is not None:
-            got = self._guided(ctx, q if guide is None else guide, sq, frame, blocked, fixed)
+            got = self._guided(key, q, q if guide is None else guide, blocked, fixed)
             if got is not None:
                 return got
+        ctx = self.context(key)
+        sq, scell = ctx.encode([q, self.c.cell_x])
+        frame = [-sq, scell]
         refine = None
         if self.expand:
             def refine(cube, core, kept):
@@ -88,14 +90,16 @@ class Covers:
         self.counters["cubes"] += len(cubes)
         return cubes
 
-    def _guided(self, ctx: SolverContext, q: int, sq: int, frame: list[int], blocked,
-                fixed: list[int]) -> list[tuple] | None:
-        """The simulator's cover of ``q`` once the solver has checked it, or None."""
+    def _guided(self, key: str, q: int, guide: int, blocked, fixed: list[int]
+                ) -> list[tuple] | None:
+        """The simulator's cover of ``q`` (values of ``guide``) once it is proved — by the
+        solver's two checks in ``key``'s context, or with ``by_simulation`` by the simulation
+        itself (module docstring) — or None."""
         sim = self.sim
         if sim is None:
             return None
-        if self._last_value[0] != q:          # the blocks of one query share its values
-            self._last_value = (q, sim.value(q))
+        if self._last_value[0] != guide:      # the blocks of one query share its values
+            self._last_value = (guide, sim.value(guide))
         good = self._last_value[1]
         if good is None:
             return None
@@ -104,13 +108,25 @@ class Covers:
         for cube in blocked:
             covered |= sim.cube_mask(cube)
         cubes = sim.cover(good, sim.cube_mask(fixed), covered, fixed)
-        if not ctx.check_cover([sq, frame[1]], frame, cubes, blocked, fixed):
-            self.counters["guide_fallbacks"] += 1
-            return None
+        if not self.by_simulation:
+            ctx = self.context(key)
+            sq, scell = ctx.encode([q, self.c.cell_x])
+            if not ctx.check_cover([sq, scell], [-sq, scell], cubes, blocked, fixed):
+                self.counters["guide_fallbacks"] += 1
+                return None
         self.counters["guided"] += 1
         self.counters["enumerations"] += 1
         self.counters["cubes"] += len(cubes)
         return cubes
+
+    def simulated_empty(self, a: int) -> bool | None:
+        """With ``by_simulation``: is the set ``a`` empty (``valid(x) ∧ a`` false on every
+        cell code, exhaustively), or None when ``a`` is not a formula over the state bits or
+        the simulation is not the proof."""
+        if not self.by_simulation or self.sim is None:
+            return None
+        val = self.sim.value(self.aig.AND(self.c.valid_x, a))
+        return None if val is None else val == 0
 
     def _expand(self, ctx: SolverContext, cube, frame):
         """Greedy expansion of a lifted cube towards a larger implicant: drop one literal at a
