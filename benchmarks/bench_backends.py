@@ -3,6 +3,7 @@
     python benchmarks/bench_backends.py robot:0.025 --backend sat --yardstick explicit
     python benchmarks/bench_backends.py vanderpol:0.05 --backend sat --yardstick bdd
     python benchmarks/bench_backends.py robot:0.1 --backend sat-qe --yardstick sat --cprofile
+    python benchmarks/bench_backends.py robot:0.025 --backend sat --option prove=simulation
 
 In one process: the abstraction is built once (not counted), then the yardstick and the backend
 each run the phases of ``synthesis.pipeline.synthesize`` — setup (``make_backend`` and the
@@ -18,6 +19,7 @@ Python rest. Every set and the controller are compared with the yardstick's (``a
 from __future__ import annotations
 
 import argparse
+import ast
 import cProfile
 import pstats
 import sys
@@ -135,6 +137,17 @@ def _row(ph, y, t, calls, k) -> str:
             f"{k.get('solver_rebuilds', 0)} | {k.get('compactions', 0)} | {k.get('qe_calls', 0)} |")
 
 
+def _option(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` → (key, value): a Python literal, else the string."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise SystemExit(f"--option {text!r}: give KEY=VALUE, e.g. prove=simulation")
+    try:
+        return key, ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        return key, value
+
+
 def main(argv=None) -> int:
     """Parse the arguments, run each case and print its table."""
     p = argparse.ArgumentParser(description=__doc__,
@@ -144,13 +157,17 @@ def main(argv=None) -> int:
     p.add_argument("--yardstick", default="explicit")
     p.add_argument("--cprofile", action="store_true", help="split the backend's time into "
                    "library calls and Python (a second run under cProfile)")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="a backend option (a Python literal, else a string), e.g. "
+                   "prove=simulation or dead_vars=20000; repeatable")
     args = p.parse_args(argv)
+    options = dict(_option(o) for o in args.option)
     backend_names()      # the backends' modules imported before any timing
     ok = True
     for spec in args.cases:
         a = abstract(system_of(spec))
         ycpu, _, ymasks, yctrl, ystats = run_phases(a, args.yardstick)
-        cpu, counts, masks, ctrl, stats = run_phases(a, args.backend)
+        cpu, counts, masks, ctrl, stats = run_phases(a, args.backend, options)
         agree = all(np.array_equal(ymasks[k], masks[k]) for k in ymasks) \
             and np.array_equal(yctrl, ctrl)
         ok &= agree
@@ -162,7 +179,7 @@ def main(argv=None) -> int:
                 if key in st:
                     print(f"{who} {key}: {st[key]}")
         if args.cprofile:
-            lib, py = library_split(a, args.backend)
+            lib, py = library_split(a, args.backend, options)
             print(f"cProfile (CPU, a second run): library {lib:.2f} s, Python {py:.2f} s "
                   f"({100 * lib / max(lib + py, 1e-9):.0f} % in the library)")
         print(flush=True)
