@@ -357,6 +357,17 @@ def assert_same(a: Abstraction, backends=("explicit", "bdd"), reference: bool = 
     return ref
 
 
+def sat_as_explicit(a: Abstraction, options: dict):
+    """The SAT backend with ``options`` on ``a``: every set and the canonical controller equal
+    to the explicit backend's. Returns the SAT run (its ``stats`` are the backend's)."""
+    ref = pipeline.synthesize(a, "explicit")
+    r = pipeline.synthesize(a, "sat", backend_options=options)
+    for k in ref.sets:
+        assert np.array_equal(ref.sets[k], r.sets[k]), k
+    assert np.array_equal(ref.controller.table, r.controller.table)
+    return r
+
+
 def operator_masks(alg, T, S, within=None) -> list[np.ndarray]:
     """Every predecessor operator of ``alg`` on the sets T, S inside ``within``, per input and
     for ∃u, as masks."""

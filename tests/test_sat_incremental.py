@@ -11,9 +11,8 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from satsynth.algebra.aig import AIG, neg
 from satsynth.algebra.sat_incremental import IncrementalContext
 from satsynth.errors import InternalError
-from satsynth.synthesis.pipeline import synthesize
 
-from support import random_abstraction
+from support import random_abstraction, sat_as_explicit
 
 N_VARS = 6
 
@@ -78,12 +77,7 @@ def test_backend_with_incremental_solvers_agrees_with_explicit(seed, kind, guide
     rng = np.random.default_rng(seed)
     dims = (12,) if kind == "finite" else (7, 6)
     a = random_abstraction(rng, kind, dims, [True, False][:len(dims)], 3)
-    ref = synthesize(a, "explicit")
     opts: dict = {"dead_vars": dead, "guide": guide}
     if blocks:
         opts.update(block_gates=0, block_bits=1)
-    r = synthesize(a, "sat", backend_options=opts)
-    for k in ref.sets:
-        assert np.array_equal(ref.sets[k], r.sets[k]), k
-    assert np.array_equal(ref.controller.table, r.controller.table)
-    assert r.stats["groups"] > 0
+    assert sat_as_explicit(a, opts).stats["groups"] > 0

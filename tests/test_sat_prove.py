@@ -10,9 +10,8 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from satsynth.algebra.sat import SatAlgebra
 from satsynth.errors import SpecError
-from satsynth.synthesis.pipeline import synthesize
 
-from support import random_abstraction
+from support import random_abstraction, sat_as_explicit
 
 
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -22,14 +21,10 @@ def test_simulation_proofs_agree_with_explicit(seed, kind, periodic, blocks, n_i
     rng = np.random.default_rng(seed)
     dims = (14,) if kind == "finite" else (8, 7)
     a = random_abstraction(rng, kind, dims, [periodic, False][:len(dims)], n_inputs)
-    ref = synthesize(a, "explicit")
     opts: dict = {"prove": "simulation"}
     if blocks:
         opts.update(block_gates=0, block_bits=1)
-    r = synthesize(a, "sat", backend_options=opts)
-    for k in ref.sets:
-        assert np.array_equal(ref.sets[k], r.sets[k]), k
-    assert np.array_equal(ref.controller.table, r.controller.table)
+    r = sat_as_explicit(a, opts)
     if kind == "box":
         assert r.stats["guided"] > 0
         if not periodic:           # no wrapped box: every query is structural
