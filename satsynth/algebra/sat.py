@@ -85,10 +85,8 @@ class SatAlgebra(SetAlgebraBase):
         self.c = self.circuits_class(self.enc, self.aig)
         self.n_cells, self.n_inputs = abstraction.n_cells, abstraction.n_inputs
         self.solver_name = solver or ("minisat22" if guide else "cadical195")
-        self.refresh_vars = refresh_vars
         self.minimize_cores = minimize_cores
         self.expand = expand
-        self.solver_options = solver_options
         e = self.enc
         self._prime_sub = {e.state_var(*e.bit_owner(j)): self.aig.var(e.state_var(*e.bit_owner(j), True))
                            for j in range(e.n_index_bits)}

@@ -6,7 +6,7 @@ free variable, the constant variable (forced TRUE) and the number of variables o
 circuits encoded when it is built). Gates are Tseitin-encoded once, by :meth:`AIG.tseitin
 <satsynth.algebra.aig.AIG.tseitin>`, when a query first uses them; queries are assumptions.
 The backend keeps one context per purpose (a relation, plain set queries, a block of the code
-space) — a SAT call assigns every variable of its solver, so each one is kept small — and
+space; :mod:`satsynth.algebra.sat_contexts`) — a SAT call assigns every variable of its solver, so each one is kept small — and
 rebuilds a context from its base once the gates of past queries outnumber it.
 
 :meth:`SolverContext.enumerate_cubes` is the one enumerate → lift-by-unsat-core → block loop
