@@ -142,12 +142,15 @@ class StormReport:
 
 
 def _show(f: dict) -> str:
+    """One failure as text: a model state by its id and name, or a cell (the bound from the
+    start fails on cells, SPEC §9 with §11, not on the model's states)."""
     where = f.get("name", "")
     if "centre" in f:
         where += f" (index {f['index']}, centre {f['centre']})"
     rest = ", ".join(f"{k} {v}" for k, v in f.items()
                      if k not in ("name", "index", "centre", "state", "cell"))
-    return f"state {f.get('state')} = {where}" + (f": {rest}" if rest else "")
+    head = f"state {f['state']} = {where}" if "state" in f else f"cell {f.get('cell')}{where}"
+    return head + (f": {rest}" if rest else "")
 
 
 def check_closed_loop(m: ExplicitModel, exact: bool = False) -> list[StormVerdict]:

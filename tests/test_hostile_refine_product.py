@@ -1,0 +1,53 @@
+"""What a hostile review of step two and its readers on a refined *product* run found (issue 21
+item 4 with SPEC §9 and §11: ``run SPEC --refine K --probability`` for a spec with ``[spec]``,
+then ``check``, ``check --storm``, ``simulate``, ``plot``). Each case failed before its fix."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from satsynth.formats import manifest
+
+from support import probability_mutant as _mutant
+from support import EXAMPLES, run_cli
+
+SPEC = EXAMPLES / "robot-reach-avoid.toml"
+START = "V from the start ≤ δ-upper of every first state (x, δ(q_init, v))"
+
+
+@pytest.fixture(scope="module")
+def refined(tmp_path_factory):
+    """robot-reach-avoid at η 0.2 refined once, with step two (361 partition cells)."""
+    from satsynth.cli.main import main
+    d = tmp_path_factory.mktemp("hostile-refined-product") / "rp"
+    assert main(["run", str(SPEC), "--eta", "0.2", "--refine", "1", "--probability",
+                 "--out", str(d), "-q"]) == 0
+    return d
+
+
+def _raised_at_one_cell(d, tmp_path):
+    """A copy of run ``d`` whose V and bound from the start are 0.9 at the first cell with
+    0.4 < V < 1 in every automaton state that has an input there (the cell, the mutant)."""
+    p = manifest.open_run(d, refined=True).probability()
+    x = int(np.flatnonzero((p.v_lower > 0.4) & (p.v_lower < 1))[0])
+    vp, vl = p.v_product.copy(), p.v_lower.copy()
+    vp[p.table_product[:, x] >= 0, x] = 0.9
+    vl[x] = 0.9
+    return x, _mutant(d, tmp_path, "raised", replace(p, v_product=vp, v_lower=vl))
+
+
+def test_storm_names_the_cell_of_a_refuted_bound_from_the_start(refined, tmp_path, capsys):
+    """``check --storm``'s text printed ``state None = : V 0.9, upper 0.5`` under the refuted
+    "V from the start" row (its failures are cells, not model states): it names the cell."""
+    pytest.importorskip("stormpy")
+    x, m = _raised_at_one_cell(refined, tmp_path)
+    rc, out, err = run_cli(capsys, ["check", str(SPEC), "--run", str(m),
+                                    "--storm", "--no-z3"])
+    assert rc == 1, err
+    lines = out.splitlines()
+    row = next(i for i, line in enumerate(lines) if line.strip().startswith(START))
+    assert "FAILS  1/" in lines[row], lines[row]
+    assert lines[row + 1].strip().startswith(f"cell {x}: V 0.9, upper "), lines[row + 1]
+    assert "None" not in out
