@@ -11,7 +11,7 @@ import pytest
 from satsynth.formats import manifest
 
 from support import probability_mutant as _mutant
-from support import EXAMPLES, run_cli
+from support import EXAMPLES, one_error, run_cli
 
 SPEC = EXAMPLES / "robot-reach-avoid.toml"
 START = "V from the start ≤ δ-upper of every first state (x, δ(q_init, v))"
@@ -51,3 +51,32 @@ def test_storm_names_the_cell_of_a_refuted_bound_from_the_start(refined, tmp_pat
     assert "FAILS  1/" in lines[row], lines[row]
     assert lines[row + 1].strip().startswith(f"cell {x}: V 0.9, upper "), lines[row + 1]
     assert "None" not in out
+
+
+def _advice(err, option):
+    """The number N of "give at most about OPTION N" in a one-line refusal."""
+    return int(err.split(f"give at most about {option} ")[1].split(",")[0]
+               .split(" ")[0].replace("\u202f", ""))
+
+
+def test_simulate_probability_memory_advice_can_be_followed(refined, capsys):
+    """``simulate --probability --states 50 --runs 200 --memory-limit 1M`` advised ``--runs
+    2,157`` (the number of trajectories that fit, not of runs per start state: following it
+    was refused again), and ``--states 3000 --runs 1`` named ``--steps``, an option step two's
+    simulation does not have. The advice is per start state, and it can be followed."""
+    base = ["simulate", str(SPEC), "--run", str(refined), "--probability",
+            "--memory-limit", "1M", "--states", "50"]
+    rc, _, err = run_cli(capsys, base + ["--runs", "200"])
+    one_error(rc, err, "--runs:", "give at most about --runs ")
+    n = _advice(err, "--runs")
+    assert 1 <= n < 200
+    rc, out, err = run_cli(capsys, base + ["--runs", str(n)])
+    assert rc == 0 and f"50 start states x {n} runs" in out, err
+    rc, _, err = run_cli(capsys, base + ["--runs", str(n + 1)])
+    one_error(rc, err, "--runs:")
+    rc, _, err = run_cli(capsys, base[:-1] + ["3000", "--runs", "1"])
+    one_error(rc, err, "--states:", "give at most about --states ")
+    assert "--steps" not in err
+    k = _advice(err, "--states")
+    rc, out, err = run_cli(capsys, base[:-1] + [str(k), "--runs", "1"])
+    assert rc == 0 and f"{k} start states x 1 runs" in out, err

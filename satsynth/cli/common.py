@@ -237,10 +237,12 @@ def double_option(option: str) -> Callable[[str], float]:
 
 
 def check_trajectories(args, dim: int, count: int, steps: int, count_option: str,
-                       steps_option: str = "--steps") -> None:
+                       steps_option: str | None = "--steps", per: int = 1) -> None:
     """Refuse, before any work, ``count`` simulated trajectories of ``steps`` steps that will
     not fit in memory (``--memory-limit``, default the available memory); the message names
-    whichever of the two options is the large one."""
+    whichever of the two options is the large one. ``count`` is ``per`` × the value of
+    ``count_option`` (the advice is for that option); ``steps_option`` None: the steps are
+    fixed, the count is the only option to name."""
     text = getattr(args, "memory_limit", None)
     budget = resources.parse_size(text) if text is not None else resources.available_memory()
     need = resources.trajectory_bytes(steps, count, dim)
@@ -251,9 +253,10 @@ def check_trajectories(args, dim: int, count: int, steps: int, count_option: str
     where = "allowed" if text is not None else "available"
     what = (f"{steps:,} steps of {count:,} trajectories need about {resources.fmt_bytes(need)}, "
             f"more than the {resources.fmt_bytes(budget)} {where}")
-    if per_step > budget:     # even one step is too much: the count is the problem
+    if per_step > budget or steps_option is None:     # the count is the problem
         raise SpecError(count_option, what, f"give at most about {count_option} "
-                        f"{max(1, budget // max(1, per_run)):,}, or --memory-limit")
+                        f"{max(1, budget // max(1, per_run) // max(1, per)):,}, or "
+                        "--memory-limit")
     raise SpecError(steps_option, what, f"give at most about {steps_option} "
                     f"{max(1, budget // max(1, per_step)):,}, fewer trajectories, or "
                     "--memory-limit")

@@ -91,9 +91,13 @@ def cmd_simulate_probability(args) -> int:
         raise SpecError("--json", "simulate --probability prints a table only",
                         "drop --json (the per-state figures can be saved with --out FILE.npz)")
     x0 = parse_x0(args, spec)
-    # all runs of all start states are simulated side by side (a few arrays per step)
-    check_trajectories(args, spec.dim, (len(x0) if x0 is not None else args.states) * args.runs,
-                       8, "--runs")
+    # all runs of all start states are simulated side by side (a few arrays per step, so the
+    # horizon costs nothing): one run per start state must fit, then --runs of them
+    starts = len(x0) if x0 is not None else args.states
+    check_trajectories(args, spec.dim, starts, 8, "--x0" if x0 is not None else "--states",
+                       steps_option=None)
+    check_trajectories(args, spec.dim, starts * args.runs, 8, "--runs", steps_option=None,
+                       per=starts)
     npz = check_output_file(args.out, "--out", [args.spec]) if args.out is not None else None
     spec, ctrl, w_under, v, v_start, memory = _step_two(args, spec)
     rng = np.random.default_rng(args.seed)
