@@ -80,3 +80,34 @@ def test_simulate_probability_memory_advice_can_be_followed(refined, capsys):
     k = _advice(err, "--states")
     rc, out, err = run_cli(capsys, base[:-1] + [str(k), "--runs", "1"])
     assert rc == 0 and f"{k} start states x 1 runs" in out, err
+
+
+def test_check_of_a_refined_run_resumes_from_its_checkpoint(tmp_path, capsys, monkeypatch):
+    """``check --run`` proves a refined run's boxes per level, each on its level's grid, into
+    one ``DIR/check-checkpoint.jsonl``: every level set the previous level's file aside as
+    another system's, so a second check (an interrupted one resumed) proved everything again
+    and left ``check-checkpoint.jsonl.stale`` in the run directory, which then made ``run
+    --force`` refuse it (a file that is not the run's). Each level now keeps its own section."""
+    from satsynth.verify import runners
+    d = tmp_path / "rp2"
+    rc, _, err = run_cli(capsys, ["run", str(SPEC), "--eta", "0.2", "--refine", "2",
+                                  "--probability", "--out", str(d), "-q"])
+    assert rc == 0, err
+    proved: list[int] = []
+    run = runners.PoolRunner.run
+
+    def counted(self, system, tasks, todo, deliver):
+        proved.append(len(todo))
+        return run(self, system, tasks, todo, deliver)
+
+    monkeypatch.setattr(runners.PoolRunner, "run", counted)
+    argv = ["check", str(SPEC), "--run", str(d), "--jobs", "1", "--no-dask"]
+    rc, out, err = run_cli(capsys, argv)
+    assert rc == 0 and "CERTIFIED" in out, err
+    assert len(proved) >= 2 and min(proved) > 0        # boxes on two levels at least
+    proved.clear()
+    rc, out, err = run_cli(capsys, argv)
+    assert rc == 0 and "CERTIFIED" in out, err
+    assert proved == []                                  # every box resumed
+    assert sorted(p.name for p in d.iterdir() if p.name.startswith("check-")) == [
+        "check-checkpoint.jsonl"]

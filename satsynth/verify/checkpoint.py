@@ -8,6 +8,12 @@ appended and flushed as results stream in; a torn last line (the process was kil
 writing) is ignored. A checkpoint of another system, or an unreadable one, is set aside (renamed
 ``*.stale``) and a fresh one started (a file that is not a checkpoint at all is refused, never
 renamed): a result is reused only for exactly the same query.
+
+One file may hold several *sections*, each a header and its records: the systems of one region
+and dynamics on different grids (:func:`family` — the levels of a refined run, issue 21, whose
+``check`` proves each level's boxes on that level's grid). A system reads only its own sections'
+records and appends a header of its own before its first record when the file's last section is
+another's; a file with no section of the same family is another system's, set aside as before.
 """
 from __future__ import annotations
 
@@ -33,6 +39,15 @@ def fingerprint(system: System) -> str:
     doc = json.dumps({"lo": [str(v) for v in grid.lo], "hi": [str(v) for v in grid.hi],
                       "n": list(grid.n), "periodic": list(grid.periodic), "dynamics": texts,
                       "names": names})
+    return hashlib.sha256(doc.encode()).hexdigest()
+
+
+def family(system: System) -> str:
+    """sha256 of the system's region and dynamics without its cell counts: the same for every
+    level of a refined run (module docstring), different for another system."""
+    grid, texts, names = payload(system)
+    doc = json.dumps({"lo": [str(v) for v in grid.lo], "hi": [str(v) for v in grid.hi],
+                      "periodic": list(grid.periodic), "dynamics": texts, "names": names})
     return hashlib.sha256(doc.encode()).hexdigest()
 
 
@@ -85,8 +100,10 @@ class Checkpoint:
     def __init__(self, path, system: System):
         self.path = Path(path)
         self.fp = fingerprint(system)
+        self.family = family(system)
         self.done: dict[str, list[QueryResult]] = {}
         self._file: Any = None
+        self._last: str | None = None     # the system of the file's last section
         self._load()
 
     def _load(self) -> None:
@@ -97,15 +114,21 @@ class Checkpoint:
         head = json.loads(lines[0]) if lines else {}
         if head.get("format") != FORMAT:   # an empty file: start afresh
             return
-        if head.get("system") != self.fp:   # a checkpoint of another system: set aside
-            os.replace(self.path, self.path.with_name(self.path.name + ".stale"))
-            return
-        for ln in lines[1:]:
+        mine = kin = False
+        for ln in lines:
             try:
                 rec = json.loads(ln)
-                self.done[rec["key"]] = [_result_from_json(r) for r in rec["results"]]
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+                if isinstance(rec, dict) and rec.get("format") == FORMAT:   # a section
+                    self._last = rec.get("system")
+                    mine = self._last == self.fp
+                    kin = kin or rec.get("family") == self.family
+                elif mine:
+                    self.done[rec["key"]] = [_result_from_json(r) for r in rec["results"]]
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
                 continue          # a torn line: the task runs again
+        if not kin and head.get("system") != self.fp:   # another system's: set aside
+            os.replace(self.path, self.path.with_name(self.path.name + ".stale"))
+            self.done, self._last = {}, None
 
     def _open(self):
         if self._file is None:
@@ -115,8 +138,10 @@ class Checkpoint:
             self._file = open(self.path, "a")
             if torn:              # a line cut short by an interruption: start a new one
                 self._file.write("\n")
-            if fresh:
-                self._file.write(json.dumps({"format": FORMAT, "system": self.fp}) + "\n")
+            if fresh or self._last != self.fp:    # a new file, or a section of our own
+                self._file.write(json.dumps({"format": FORMAT, "system": self.fp,
+                                             "family": self.family}) + "\n")
+                self._last = self.fp
         return self._file
 
     def add(self, task: Sequence[Any], results: list[QueryResult]) -> None:
