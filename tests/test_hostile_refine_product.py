@@ -111,3 +111,26 @@ def test_check_of_a_refined_run_resumes_from_its_checkpoint(tmp_path, capsys, mo
     assert proved == []                                  # every box resumed
     assert sorted(p.name for p in d.iterdir() if p.name.startswith("check-")) == [
         "check-checkpoint.jsonl"]
+
+
+def test_storm_does_not_call_an_empty_claim_refuted(tmp_path, capsys):
+    """robot-reach-avoid at η 0.2 refined once along x1 only wins nothing (W_under_product
+    empty, V 0 everywhere): ``check`` says ``NOT CERTIFIED: claim``, but ``check --storm``
+    said ``REFUTED by Storm`` (JSON verdict "refuted") with every property holding and 0
+    failing states. An empty claim certifies nothing; nothing in it is refuted."""
+    import json
+    pytest.importorskip("stormpy")
+    d = tmp_path / "x1"
+    rc, _, err = run_cli(capsys, ["run", str(SPEC), "--eta", "0.2", "--refine", "1",
+                                  "--refine-dims", "x1", "--probability", "--out", str(d),
+                                  "-q"])
+    assert rc == 0, err
+    assert not manifest.open_run(d, refined=True).product_sets()["w_under_product"].any()
+    argv = ["check", str(SPEC), "--run", str(d), "--storm", "--no-z3"]
+    rc, out, err = run_cli(capsys, argv)
+    assert rc == 1, err
+    assert out.splitlines()[-1].startswith("NOT CERTIFIED by Storm") and "REFUTED" not in out
+    rc, out, err = run_cli(capsys, argv + ["--json"])
+    assert rc == 1 and json.loads(out)["verdict"] == "not certified", err
+    rc, out, err = run_cli(capsys, argv + ["--allow-empty"])
+    assert rc == 0 and out.splitlines()[-1] == "CERTIFIED by Storm", err

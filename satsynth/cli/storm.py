@@ -234,7 +234,7 @@ def cmd_check_storm(args) -> int:
         # (docs/checking.md, as for `check` without --storm)
         what = "W_under" if rm.automaton is None else "W_under_product"
         verdicts.append(storm.StormVerdict(
-            "claim", storm.FAILS, 0, 0,
+            "claim", storm.NOT_CERTIFIED, 0, 0,
             detail=f"({what} is empty: the run claims nothing, so it certifies nothing; "
                    "pass --allow-empty to accept an empty claim)"))
     return print_verdict(storm.StormReport(rm.name, verdicts, stats), args.json)

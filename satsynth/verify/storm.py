@@ -42,6 +42,8 @@ PRECISION = 1e-10
 #: how many failing states a verdict lists
 FIRST = 5
 HOLDS, FAILS = "holds", "fails"
+#: a row that proves nothing wrong but certifies nothing (an empty claim), as ``check``'s
+NOT_CERTIFIED = "not certified"
 
 
 def stormpy_module():
@@ -118,10 +120,18 @@ class StormReport:
         """Every property holds."""
         return all(v.status == HOLDS for v in self.verdicts)
 
+    @property
+    def verdict(self) -> str:
+        """``certified``, ``refuted`` (a property fails) or ``not certified`` (nothing fails,
+        but a row certifies nothing: an empty claim, docs/checking.md)."""
+        if self.certified:
+            return "certified"
+        return "refuted" if any(v.status == FAILS for v in self.verdicts) else NOT_CERTIFIED
+
     def to_json(self) -> dict:
         """The report as a JSON-ready dict."""
         return {"name": self.name, "checker": "storm",
-                "verdict": "certified" if self.certified else "refuted",
+                "verdict": self.verdict,
                 "properties": [{"property": v.property, "status": v.status, "states": v.states,
                                 "failing": v.failing, "first": v.first, "detail": v.detail,
                                 "failing_cells": v.failing_cells,
@@ -137,7 +147,7 @@ class StormReport:
                          f"failing {v.detail}".rstrip())
             for f in v.first:
                 lines.append(f"      {_show(f)}")
-        lines.append("CERTIFIED by Storm" if self.certified else "REFUTED by Storm")
+        lines.append(f"{self.verdict.upper()} by Storm")
         return "\n".join(lines)
 
 
@@ -305,4 +315,4 @@ def _start_row(v_start: np.ndarray, first: np.ndarray, goal: np.ndarray, upper: 
 
 __all__ = ["stormpy_module", "build", "check_closed_loop", "check_product_closed_loop",
            "check_properties", "product_properties", "check_values", "robust_values",
-           "StormReport", "StormVerdict", "BUCHI_PROPERTIES", "PRECISION"]
+           "StormReport", "StormVerdict", "BUCHI_PROPERTIES", "NOT_CERTIFIED", "PRECISION"]
