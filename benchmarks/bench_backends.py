@@ -11,7 +11,8 @@ L̄ — and the table gives per phase the **CPU seconds** (``time.process_time``
 shared, wall time means nothing here), the ratio to the yardstick, and the backend's counters
 in that phase: SAT calls (solutions + lifting/expansion trials) and CPU per call, literals
 dropped by expansion, cubes, solver rebuilds, compactions, z3 QE calls, the CPU inside the
-SAT solver's ``solve``. ``--cprofile`` runs the backend a second time under cProfile (CPU
+SAT solver's ``solve``. Each phase also prints one line on stderr as it ends (CPU seconds and
+SAT calls), so a long case can be read under ``timeout``. ``--cprofile`` runs the backend a second time under cProfile (CPU
 timer) and splits its time into library calls (pysat's solvers, z3's C API, CUDD) and the
 Python rest. Every set and the controller are compared with the yardstick's (``agree``).
 """
@@ -45,9 +46,19 @@ def _numbers(alg) -> dict:
     return {k: v for k, v in st.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
 
-def run_phases(a, backend: str, options: dict | None = None):
+def progress_line(label: str, phase: str, seconds: float, counts: dict) -> None:
+    """One line on stderr as a phase ends (a long case can be read under ``timeout``)."""
+    calls = counts.get("sat_calls", 0) + counts.get("lift_calls", 0)
+    extra = f", {calls:,} SAT calls" if calls else ""
+    if counts.get("qe_calls"):
+        extra += f", {counts['qe_calls']:,} QE calls"
+    print(f"  {label} {phase}: {seconds:.3f} s CPU{extra}", file=sys.stderr, flush=True)
+
+
+def run_phases(a, backend: str, options: dict | None = None, label: str | None = None):
     """The phases of one synthesis on ``a``: (CPU seconds per phase, counter increments per
-    phase, the sets as masks, the controller table, the backend's final stats)."""
+    phase, the sets as masks, the controller table, the backend's final stats). With
+    ``label``, each phase prints a :func:`progress_line` as it ends."""
     cpu: dict[str, float] = {}
     counts: dict[str, dict] = {}
     c = time.process_time()
@@ -55,6 +66,8 @@ def run_phases(a, backend: str, options: dict | None = None):
     bu, bo = alg.from_mask(a.b_under), alg.from_mask(a.b_over)
     cpu["setup"] = time.process_time() - c
     counts["setup"] = _numbers(alg)
+    if label:
+        progress_line(label, "setup", cpu["setup"], counts["setup"])
     state: dict = {}
 
     def phase(key, fn):
@@ -64,6 +77,8 @@ def run_phases(a, backend: str, options: dict | None = None):
         cpu[key] = time.process_time() - c
         after = _numbers(alg)
         counts[key] = {k: after[k] - before.get(k, 0) for k in after}
+        if label:
+            progress_line(label, key, cpu[key], counts[key])
 
     phase("w_over", lambda: fp.w_over(alg, bo).set)
     phase("w_under", lambda: fp.w_under(alg, bu, start=state["w_over"]).set)
@@ -149,8 +164,10 @@ def main(argv=None) -> int:
     ok = True
     for spec in args.cases:
         a = abstract(system_of(spec))
-        ycpu, _, ymasks, yctrl, ystats = run_phases(a, args.yardstick)
-        cpu, counts, masks, ctrl, stats = run_phases(a, args.backend)
+        ycpu, _, ymasks, yctrl, ystats = run_phases(a, args.yardstick,
+                                                    label=f"{spec} {args.yardstick}")
+        cpu, counts, masks, ctrl, stats = run_phases(a, args.backend,
+                                                     label=f"{spec} {args.backend}")
         agree = all(np.array_equal(ymasks[k], masks[k]) for k in ymasks) \
             and np.array_equal(yctrl, ctrl)
         ok &= agree
