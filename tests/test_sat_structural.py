@@ -149,3 +149,42 @@ def test_meets_fo_minus_fu_is_exists_successor(dims, seed, n_inputs, per):
                                                             a.n_cells) & inside).any()
                              for x in cells])
             assert np.array_equal(got, want), (u, ranges)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
+       per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
+def test_focused_hits_equal_the_full_formula_on_the_block(dims, seed, n_inputs, per, bits):
+    """``hits`` under ``focus(block)`` (target cubes outside the block's hull left out) is the
+    full ``hits`` on every valid cell of the block (periodic, wrapping boxes included), and
+    the hull holds every non-empty successor box of the block's valid cells (brute force)."""
+    from satsynth.algebra.sat_circuits import code_blocks
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs, p_removed=0.2)
+    alg = SatAlgebra(a)
+    blocks = code_blocks(alg.enc, bits)
+    if blocks is None:
+        return
+    idx = a.grid.unflat(np.arange(a.n_cells))
+    target = alg.from_mask((rng.random(a.n_cells) < 0.3) & a.valid)
+    cubes = alg.covers.cover(target)
+    rels = ["fo", "fu"] + (["fo-fu"] if alg.c.diff_structural else [])
+    for lits, _sub in blocks:
+        rr = alg.enc.cube_ranges(lits)
+        inb = a.valid.copy()
+        for d, rs in enumerate(rr):
+            inb &= np.isin(idx[:, d], [i for lo, hi in rs for i in range(lo, hi + 1)])
+        for r in rels:
+            for u in range(a.n_inputs):
+                full = alg.to_mask(alg.c.hits(r, u, cubes))
+                with alg.c.focus(lits):
+                    part = alg.to_mask(alg.c.hits(r, u, cubes))
+                assert np.array_equal(full & inb, part & inb), (lits, r, u)
+                hull = alg.c.block_hull(r, u, lits)
+                rel = a.f_under if r == "fu" else a.f_over
+                for x in np.flatnonzero(inb):
+                    members = rel.members(x * a.n_inputs + u)
+                    if len(members):
+                        assert hull is not None
+                        for d, (lo, hi) in enumerate(hull):
+                            assert lo <= idx[members, d].min() and idx[members, d].max() <= hi

@@ -379,16 +379,22 @@ class SatAlgebra(SetAlgebraBase):
         With large relation circuits (every SAT call pays for everything its solver holds)
         the code space is split into blocks by the top index bits: the query is cofactored
         per block (``q = ∨_b (block_b ∧ q|_b)``, the bound diagrams fall apart into their
-        sub-diagrams) and enumerated in that block's solver, every cube keeping the block."""
+        sub-diagrams; ``q|_b`` is built under :meth:`Circuits.focus
+        <satsynth.algebra.sat_circuits.Circuits.focus>` from the target cubes that the block's
+        boxes can meet) and enumerated in that block's solver, every cube keeping the block."""
         us = range(self.n_inputs) if u is None else [u]
-        body = self.aig.or_all(per_u(uu) for uu in us)
-        q = self.aig.and_all([self.c.valid_x, TRUE if within is None else within, body])
+        w = TRUE if within is None else within
+        q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
         if self._blocks is None or q == FALSE:
             cubes = self.covers.enum_cells(q, "x")
         else:
             cubes = []
             for b, (lits, sub) in enumerate(self._blocks):
-                qb = self.aig.compose(q, sub, self._block_memo[b])
+                with self.c.focus(lits):      # q built from the target cubes near block b
+                    qb = self.aig.or_all(per_u(uu) for uu in us)
+                if qb != FALSE:
+                    qb = self.aig.compose(self.aig.and_all([self.c.valid_x, w, qb]), sub,
+                                          self._block_memo[b])
                 if qb != FALSE:
                     cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits, guide=q)
         out = self.aig.cover(cubes)

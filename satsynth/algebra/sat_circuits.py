@@ -15,6 +15,9 @@ formulas over x only.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
+from typing import Iterator
+
 import numpy as np
 
 from ..abstraction.relation import BoxRelation, Relation
@@ -78,6 +81,11 @@ class Circuits:
         self.cell_x = aig.AND(neg(s), aig.from_truth_table(cells, self.x_bits))
         # per box relation and dimension: the bound bit vectors over (x, u) and the wrap flag
         self.bounds: dict = {}
+        #: per box relation, its tables and each dimension's canonical bounds (block hulls)
+        self._canon: dict[str, tuple[BoxTables, list]] = {}
+        self._hulls: dict[tuple, tuple | None] = {}
+        #: the block of the code space that :meth:`hits` restricts to (see :meth:`focus`)
+        self._focus: tuple | None = None
         self._meet: dict = {}
         self._ranges: dict[tuple, tuple | None] = {}
         a = enc.abstraction
@@ -139,8 +147,9 @@ class Circuits:
         self.sink[r] = self._table_fn(rel.sink.astype(np.int64), 1, codes, None)[0]
         members = [self.nonempty[r]]
         bounds = []
+        self._canon[r] = (tables, [tables.canonical_bounds(d) for d in range(e.dim)])
         for d in range(e.dim):
-            b = tables.canonical_bounds(d)
+            b = self._canon[r][1][d]
             wrap = b.wrap
             lo_bits = self._bound_fn(b.lo, d, codes, pcare)
             hi_bits = self._bound_fn(b.hi, d, codes, pcare)
@@ -294,10 +303,67 @@ class Circuits:
         return r
 
     def hits(self, rel: str, u: int, cubes) -> int:
-        """``F_rel(x, u) ∩ ∪cubes ≠ ∅`` over x (cubes cell-exact, so no removed cell counts)."""
+        """``F_rel(x, u) ∩ ∪cubes ≠ ∅`` over x (cubes cell-exact, so no removed cell counts).
+
+        Inside :meth:`focus` only the cubes that some box of the block's cells can meet are
+        kept (:meth:`block_hull`): the formula then equals the full one on every valid cell of
+        the block, and is smaller (a μ-level's frontier cubes lie near a few blocks only)."""
+        hull = None
+        if self._focus is not None:
+            hull = self.block_hull(rel, u, self._focus)
+            if hull is None:
+                return FALSE
         parts = []
         for cube in cubes:
             rg = self.cube_ranges(cube)
-            if rg is not None:
+            if rg is not None and (hull is None or all(
+                    any(a <= hi and b >= lo for a, b in rs) for (lo, hi), rs in zip(hull, rg))):
                 parts.append(self.meets(rel, u, rg))
         return self.aig.or_all(parts)
+
+    @contextmanager
+    def focus(self, block: tuple) -> Iterator[None]:
+        """While active, :meth:`hits` builds its formula for the cells of ``block`` only (a
+        cube of index-bit literals, one block of :func:`code_blocks`): equal to the full
+        formula on the block's valid cells — every query conjoins ``valid_x`` and is
+        cofactored to the block, so the query is the same function (docs/sat-backend.md
+        "Blocks"). Relations without per-pair bounds (a partition's levels) ignore it."""
+        prev, self._focus = self._focus, tuple(block)
+        try:
+            yield
+        finally:
+            self._focus = prev
+
+    def block_hull(self, rel: str, u: int, block: tuple) -> tuple | None:
+        """Per dimension ``(lo, hi)``: an index range holding every non-empty successor box
+        ``F_rel(x, u)`` of the valid cells x whose code lies in the cube ``block`` — the least
+        lower and the greatest upper bound; ``(0, n_d − 1)`` where one of those boxes wraps
+        around a periodic dimension — or None when no such box exists. A target cube outside
+        the hull in some dimension meets no box of the block (a box meets a product of ranges
+        iff each projection does), so :meth:`hits` may leave it out. ``fo-fu`` uses Fo's
+        boxes (Fo ∖ Fu ⊆ Fo); a relation without bounds gives the whole grid."""
+        r = "fo" if rel == "fo-fu" else rel
+        key = (r, u, block)
+        if key in self._hulls:
+            return self._hulls[key]
+        e = self.enc
+        whole = tuple((0, n - 1) for n in e.n)
+        if r not in self._canon:
+            self._hulls[key] = whole
+            return whole
+        tables, canon = self._canon[r]
+        rr = e.cube_ranges(block)
+        idx = e.unflat(np.arange(e.n_cells))
+        inside = np.ones(e.n_cells, dtype=bool)
+        for d, rs in enumerate(rr or []):
+            col = idx[..., d]
+            inside &= np.logical_or.reduce([(col >= a) & (col <= b) for a, b in rs] or [col < 0])
+        pairs = np.flatnonzero(inside) * e.n_inputs + u
+        pairs = pairs[tables.live[pairs]]
+        hull: tuple | None = None
+        if rr is not None and len(pairs):
+            hull = tuple((0, e.n[d] - 1) if b.wrap[pairs].any()
+                         else (int(b.lo[pairs].min()), int(b.hi[pairs].max()))
+                         for d, b in enumerate(canon))
+        self._hulls[key] = hull
+        return hull
