@@ -56,7 +56,8 @@ class SatAlgebra(SetAlgebraBase):
     ``compact_gates``: iterates larger than this are re-canonicalised into a cube cover;
     ``expand``: expand lifted cell cubes greedily; ``solver_options``: passed to the solver's
     ``configure``; ``block_gates``/``block_bits``: split the structural queries into blocks of
-    the code space by the top ``block_bits`` index bits of every dimension once the relation
+    the code space by the top ``block_bits`` index bits of every dimension (None: blocks of
+    2^:data:`~satsynth.algebra.sat_circuits.BLOCK_FREE_BITS` cells a side) once the relation
     circuits exceed ``block_gates`` AND gates (None: never); ``guide``: covers proposed by
     bit-parallel simulation and checked by the solver (:mod:`satsynth.algebra.sat_guide`)
     instead of enumerated cube by cube."""
@@ -70,7 +71,7 @@ class SatAlgebra(SetAlgebraBase):
     def __init__(self, abstraction, solver: str | None = None, refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
-                 block_bits: int = 2, guide: bool = True):
+                 block_bits: int | None = None, guide: bool = True):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)

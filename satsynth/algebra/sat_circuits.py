@@ -30,11 +30,19 @@ from .encoding import Encoding
 MAX_TABLE = 1 << 27
 
 
-def code_blocks(enc: Encoding, block_bits: int) -> list[tuple[tuple, dict]] | None:
+#: index bits of each dimension left free inside a block when the block bits are chosen
+#: automatically: blocks of 16 cells a side (docs/performance.md "Session 4")
+BLOCK_FREE_BITS = 4
+
+
+def code_blocks(enc: Encoding, block_bits: int | None) -> list[tuple[tuple, dict]] | None:
     """Blocks of the code space by the top ``block_bits`` index bits of every dimension with
-    more bits than that: per block its literals (a cube) and the substitution fixing them;
-    None when no dimension has that many bits."""
+    more bits than that (None: the widest dimension's bits less :data:`BLOCK_FREE_BITS`, at
+    least one): per block its literals (a cube) and the substitution fixing them; None when
+    no dimension has that many bits."""
     e = enc
+    if block_bits is None:
+        block_bits = max(1, max(e.bits, default=0) - BLOCK_FREE_BITS)
     top = [(d, k) for d in range(e.dim)
            for k in range(max(0, e.bits[d] - block_bits), e.bits[d]) if e.bits[d] > block_bits]
     if not top:
@@ -86,6 +94,7 @@ class Circuits:
         self._hulls: dict[tuple, tuple | None] = {}
         #: the block of the code space that :meth:`hits` restricts to (see :meth:`focus`)
         self._focus: tuple | None = None
+        self._span_cache: dict[tuple, tuple[np.ndarray, list]] = {}
         self._meet: dict = {}
         self._ranges: dict[tuple, tuple | None] = {}
         a = enc.abstraction
@@ -308,18 +317,39 @@ class Circuits:
         Inside :meth:`focus` only the cubes that some box of the block's cells can meet are
         kept (:meth:`block_hull`): the formula then equals the full one on every valid cell of
         the block, and is smaller (a μ-level's frontier cubes lie near a few blocks only)."""
-        hull = None
         if self._focus is not None:
             hull = self.block_hull(rel, u, self._focus)
             if hull is None:
                 return FALSE
+            span, cubes = self._spans(cubes)
+            h = np.asarray(hull)
+            keep = ((span[:, :, 0] <= h[:, 1]) & (span[:, :, 1] >= h[:, 0])).all(axis=1)
+            cubes = [cubes[i] for i in np.flatnonzero(keep)]
         parts = []
         for cube in cubes:
             rg = self.cube_ranges(cube)
-            if rg is not None and (hull is None or all(
-                    any(a <= hi and b >= lo for a, b in rs) for (lo, hi), rs in zip(hull, rg))):
+            if rg is not None:
                 parts.append(self.meets(rel, u, rg))
         return self.aig.or_all(parts)
+
+    def _spans(self, cubes) -> tuple[np.ndarray, list]:
+        """The cubes that name a cell and, per cube and dimension, the span ``(first, last)``
+        of its index ranges (an array of shape (cubes, dim, 2)), cached for the last few
+        cube lists (every block of a query filters the same lists)."""
+        key = tuple(cubes)
+        got = self._span_cache.get(key)
+        if got is None:
+            named, rows = [], []
+            for c in key:
+                rg = self.cube_ranges(c)
+                if rg is not None:
+                    named.append(c)
+                    rows.append([(rs[0][0], rs[-1][1]) for rs in rg])
+            span = np.array(rows, dtype=np.int64).reshape(len(named), self.enc.dim, 2)
+            if len(self._span_cache) >= 8:
+                self._span_cache.pop(next(iter(self._span_cache)))
+            got = self._span_cache[key] = (span, named)
+        return got
 
     @contextmanager
     def focus(self, block: tuple) -> Iterator[None]:
