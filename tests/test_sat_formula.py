@@ -253,3 +253,29 @@ def test_cli_export(tmp_path):
                           "--what", "w_under", "--format", "blif", "-o", str(out)],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--format" in bad.stderr
+
+
+@settings(max_examples=30, deadline=None)
+@given(k=st.integers(0, 12), m=st.integers(1, 4), density=st.floats(0.0, 1.0),
+       seed=st.integers(0, 2**31 - 1), runs=st.booleans())
+def test_truth_tables_become_their_functions(k, m, density, seed, runs):
+    """``from_truth_tables`` gives, for every table, a literal whose simulation on every
+    assignment is the table — tables with few distinct sub-functions (long runs: the id-pair
+    lookup) and random ones (many: the sorting path); equal tables give the same literal and
+    a table of one value the constant."""
+    rng = np.random.default_rng(seed)
+    n = 1 << k
+    if runs:
+        tabs = [np.repeat(rng.random(max(1, n >> 4)) < density, 16)[:n] for _ in range(m)]
+    else:
+        tabs = [rng.random(n) < density for _ in range(m)]
+    tabs.append(tabs[0].copy())
+    tabs.append(np.ones(n, dtype=bool))
+    g = A.AIG()
+    vs = [g.var(i + 1) for i in range(k)]
+    outs = g.from_truth_tables(tabs, vs)
+    vals = {i + 1: ((np.arange(n) >> i) & 1).astype(bool) for i in range(k)}
+    got = g.evaluate(outs, vals) if k else [np.array([bool(o & 1)]) for o in outs]
+    for t, x in zip(tabs, got):
+        assert np.array_equal(np.broadcast_to(x, t.shape), t)
+    assert outs[-2] == outs[0] and outs[-1] == A.TRUE

@@ -164,19 +164,29 @@ class AIG:
         cur = np.stack([np.asarray(t, dtype=bool).astype(np.int64) for t in tables])  # 0/1 = lits
         if cur.shape[1] != 1 << k:
             raise InternalError(f"truth tables of shape {cur.shape} for {k} variables")
+        # entries are ids into ``lits`` (id -> AIG literal), so a level's distinct pairs are
+        # found by a table of id pairs when there are few ids (the wide bottom levels), by
+        # sorting otherwise; the MUXes are made in the order of their literal pairs either way
         cur = cur.reshape(-1)
+        lits = np.array([FALSE, TRUE], dtype=np.int64)
         m = len(tables)
         for j in range(k):
-            lo_, hi_ = cur[0::2], cur[1::2]
-            keys = lo_ * (1 << 31) + hi_
-            uniq, inv = np.unique(keys, return_inverse=True)
+            nl = len(lits)
+            keys = cur[0::2] * nl + cur[1::2]
+            if nl * nl <= 4 * len(keys) + 1024:
+                seen = np.zeros(nl * nl, dtype=bool)
+                seen[keys] = True
+                uniq = np.flatnonzero(seen)
+                inv = (np.cumsum(seen) - 1)[keys]
+            else:
+                uniq, inv = np.unique(keys, return_inverse=True)
+            lo_lit, hi_lit = lits[uniq // nl], lits[uniq % nl]
             v = var_lits[j]
             out = np.empty(len(uniq), dtype=np.int64)
-            for i, key in enumerate(uniq.tolist()):
-                l, h = divmod(key, 1 << 31)
-                out[i] = self.MUX(v, h, l)
-            cur = out[inv.reshape(-1)]
-        return [int(x) for x in cur.reshape(m)]
+            for i in np.argsort(lo_lit * (1 << 31) + hi_lit, kind="stable").tolist():
+                out[i] = self.MUX(v, int(hi_lit[i]), int(lo_lit[i]))
+            lits, cur = out, inv.reshape(-1)
+        return [int(x) for x in lits[cur.reshape(m)]]
 
     # -- traversal -------------------------------------------------------------------------
     def cone(self, roots: Iterable[int], stop=None) -> list[int]:
