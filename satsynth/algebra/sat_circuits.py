@@ -94,7 +94,7 @@ class Circuits:
         self._hulls: dict[tuple, tuple | None] = {}
         #: the block of the code space that :meth:`hits` restricts to (see :meth:`focus`)
         self._focus: tuple | None = None
-        self._span_cache: dict[tuple, tuple[np.ndarray, list]] = {}
+        self._span_cache: dict[int, tuple] = {}
         self._meet: dict = {}
         self._ranges: dict[tuple, tuple | None] = {}
         a = enc.abstraction
@@ -335,21 +335,23 @@ class Circuits:
     def _spans(self, cubes) -> tuple[np.ndarray, list]:
         """The cubes that name a cell and, per cube and dimension, the span ``(first, last)``
         of its index ranges (an array of shape (cubes, dim, 2)), cached for the last few
-        cube lists (every block of a query filters the same lists)."""
+        cube lists (every block of a query filters the same lists) by the list's identity and
+        checked against a snapshot of its cubes (compared by identity first, not hashed)."""
         key = tuple(cubes)
-        got = self._span_cache.get(key)
-        if got is None:
-            named, rows = [], []
-            for c in key:
-                rg = self.cube_ranges(c)
-                if rg is not None:
-                    named.append(c)
-                    rows.append([(rs[0][0], rs[-1][1]) for rs in rg])
-            span = np.array(rows, dtype=np.int64).reshape(len(named), self.enc.dim, 2)
-            if len(self._span_cache) >= 8:
-                self._span_cache.pop(next(iter(self._span_cache)))
-            got = self._span_cache[key] = (span, named)
-        return got
+        got = self._span_cache.get(id(cubes))
+        if got is not None and got[0] == key:
+            return got[1], got[2]
+        named, rows = [], []
+        for c in key:
+            rg = self.cube_ranges(c)
+            if rg is not None:
+                named.append(c)
+                rows.append([(rs[0][0], rs[-1][1]) for rs in rg])
+        span = np.array(rows, dtype=np.int64).reshape(len(named), self.enc.dim, 2)
+        if len(self._span_cache) >= 8:
+            self._span_cache.pop(next(iter(self._span_cache)))
+        self._span_cache[id(cubes)] = (key, span, named, cubes)
+        return span, named
 
     @contextmanager
     def focus(self, block: tuple) -> Iterator[None]:
