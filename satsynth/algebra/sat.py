@@ -56,11 +56,9 @@ class SatAlgebra(SetAlgebraBase):
     ``compact_gates``: iterates larger than this are re-canonicalised into a cube cover;
     ``expand``: expand lifted cell cubes greedily; ``solver_options``: passed to the solver's
     ``configure``; ``block_gates``/``block_bits``: split the structural queries into blocks of
-    the code space by the top ``block_bits`` index bits of every dimension (None: blocks of
-    2^:data:`~satsynth.algebra.sat_circuits.BLOCK_FREE_BITS` cells a side) once the relation
-    circuits exceed ``block_gates`` AND gates (None: never); ``guide``: covers proposed by
-    bit-parallel simulation and checked by the solver (:mod:`satsynth.algebra.sat_guide`)
-    instead of enumerated cube by cube."""
+    the code space by the top ``block_bits`` index bits of every dimension (None: 16 cells a
+    side) once the relation circuits exceed ``block_gates`` AND gates (None: never); ``guide``:
+    covers proposed by bit-parallel simulation and checked by the solver (``sat_guide``)."""
 
     name = "sat"
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
@@ -379,10 +377,9 @@ class SatAlgebra(SetAlgebraBase):
 
         With large relation circuits (every SAT call pays for everything its solver holds)
         the code space is split into blocks by the top index bits: the query is cofactored
-        per block (``q = ∨_b (block_b ∧ q|_b)``, the bound diagrams fall apart into their
-        sub-diagrams; ``q|_b`` is built under :meth:`Circuits.focus
-        <satsynth.algebra.sat_circuits.Circuits.focus>` from the target cubes that the block's
-        boxes can meet) and enumerated in that block's solver, every cube keeping the block."""
+        per block (``q = ∨_b (block_b ∧ q|_b)``, :meth:`Circuits.block_part
+        <satsynth.algebra.sat_circuits.Circuits.block_part>`) and enumerated in that block's
+        solver, every cube keeping the block."""
         us = range(self.n_inputs) if u is None else [u]
         w = TRUE if within is None else within
         q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
@@ -390,12 +387,8 @@ class SatAlgebra(SetAlgebraBase):
             cubes = self.covers.enum_cells(q, "x")
         else:
             cubes = []
-            for b, (lits, sub) in enumerate(self._blocks):
-                with self.c.focus(lits):      # q built from the target cubes near block b
-                    qb = self.aig.or_all(per_u(uu) for uu in us)
-                if qb != FALSE:
-                    qb = self.aig.compose(self.aig.and_all([self.c.valid_x, w, qb]), sub,
-                                          self._block_memo[b])
+            for b, ((lits, sub), memo) in enumerate(zip(self._blocks, self._block_memo)):
+                qb = self.c.block_part(lits, sub, memo, [self.c.valid_x, w], per_u, us)
                 if qb != FALSE:
                     cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits, guide=q)
         out = self.aig.cover(cubes)

@@ -16,7 +16,7 @@ formulas over x only.
 from __future__ import annotations
 
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -352,6 +352,18 @@ class Circuits:
             self._span_cache.pop(next(iter(self._span_cache)))
         self._span_cache[id(cubes)] = (key, span, named, cubes)
         return span, named
+
+    def block_part(self, block: tuple, sub: dict, memo: dict, frame: list[int],
+                   per_u: Callable[[int], int], us: Iterable[int]) -> int:
+        """A structural query's part in one block of the code space (:func:`code_blocks`):
+        ``frame ∧ ∨_u per_u(u)`` with ``per_u`` built under :meth:`focus` (from the target
+        cubes the block's boxes can meet), cofactored to the block by ``sub`` (``memo``: the
+        block's composition memo); FALSE without a composition when no target cube is near."""
+        with self.focus(block):
+            body = self.aig.or_all(per_u(u) for u in us)
+        if body == FALSE:
+            return FALSE
+        return self.aig.compose(self.aig.and_all(list(frame) + [body]), sub, memo)
 
     @contextmanager
     def focus(self, block: tuple) -> Iterator[None]:
