@@ -188,3 +188,33 @@ def test_focused_hits_equal_the_full_formula_on_the_block(dims, seed, n_inputs, 
                         assert hull is not None
                         for d, (lo, hi) in enumerate(hull):
                             assert lo <= idx[members, d].min() and idx[members, d].max() <= hi
+
+
+@settings(max_examples=40, deadline=None)
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), primed=st.booleans())
+def test_cube_ranges_are_the_cube_cells(dims, seed, primed):
+    """``Encoding.cube_ranges`` of a random cube (top bits only — the aligned fast path — or
+    any bits, current or next, clashing ones included) gives per dimension exactly the
+    indices below n_d whose bits the cube fixes (brute force)."""
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, [False] * len(dims), 1)
+    e = SatAlgebra(a).enc
+    for _ in range(6):
+        top = bool(rng.integers(0, 2))
+        cube, want = [], []
+        for d, n in enumerate(a.grid.n):
+            ks = [k for k in range(e.bits[d]) if rng.random() < 0.5]
+            if top and ks:
+                ks = list(range(min(ks), e.bits[d]))
+            vals = np.arange(n)
+            keep = np.ones(n, dtype=bool)
+            for k in ks:
+                for p in ((False, True) if rng.random() < 0.2 else (bool(primed),)):
+                    bit = bool(rng.integers(0, 2))
+                    cube.append(e.state_var(d, k, p) * (1 if bit else -1))
+                    keep &= ((vals >> k) & 1).astype(bool) == bit
+            want.append(set(np.flatnonzero(keep).tolist()))
+        got = e.cube_ranges(cube)
+        assert got is not None
+        assert [set(i for lo, hi in rs for i in range(lo, hi + 1)) for rs in got] == want
+        assert all(hi < lo2 - 1 for rs in got for (_, hi), (lo2, _) in zip(rs, rs[1:]))

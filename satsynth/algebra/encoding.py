@@ -42,6 +42,8 @@ numbered state bits ``1..S``, then the q bits ``S+1..S+k``, then the input bits.
 """
 from __future__ import annotations
 
+import functools
+
 import math
 from fractions import Fraction
 from typing import Iterable, Sequence
@@ -349,11 +351,18 @@ class Encoding:
         raise IndexError(j)
 
     # -- decoding cubes ------------------------------------------------------------------------
+    @functools.cached_property
+    def _bit_of_var(self) -> dict[int, tuple[int, int]]:
+        """State (or next) variable → (dimension, bit), for :meth:`cube_ranges`."""
+        return {self.state_var(d, k, p): (d, k) for d in range(self.dim)
+                for k in range(self.bits[d]) for p in (False, True)}
+
     def cube_ranges(self, cube: Iterable[int]) -> list[list[tuple[int, int]]] | None:
         """The index box(es) of a cube over state (or next) bits: per dimension a list of
         inclusive index ranges (a cube fixing non-top bits is a union of strided ranges),
         clipped to [0, n_d). ``None`` if the cube requires the sink bit."""
-        fixed = {}
+        owner = self._bit_of_var
+        fixed: list[dict[int, bool]] = [{} for _ in range(self.dim)]
         for lit in cube:
             v = abs(lit)
             name = self.all_vars[v - 1]
@@ -363,16 +372,21 @@ class Encoding:
                 continue
             if name.startswith("u_"):
                 continue
-            fixed[v] = lit > 0
-        out = []
+            d, k = owner[v]
+            if fixed[d].setdefault(k, lit > 0) != (lit > 0):
+                fixed[d][-1] = True          # x_k and x′_k fixed apart: no index
+        out: list[list[tuple[int, int]]] = []
         for d in range(self.dim):
-            vals = np.arange(self.n[d])
-            keep = np.ones(self.n[d], dtype=bool)
-            for k in range(self.bits[d]):
-                for primed in (False, True):
-                    v = self.state_var(d, k, primed)
-                    if v in fixed:
-                        keep &= ((vals >> k) & 1).astype(bool) == fixed[v]
+            fd, n, free = fixed[d], self.n[d], self.bits[d] - len(fixed[d])
+            if -1 in fd:
+                out.append([])
+                continue
+            if all(k >= free for k in fd):       # only top bits fixed: one aligned range
+                lo = sum(1 << k for k, val in fd.items() if val)
+                out.append([(lo, min(lo + (1 << free) - 1, n - 1))] if lo < n else [])
+                continue
+            vals = np.arange(n)      # fixed low bits: a union of strided ranges
+            keep = np.all([((vals >> k) & 1) == val for k, val in fd.items()], axis=0)
             idx = np.flatnonzero(keep)
             ranges = []
             if len(idx):
