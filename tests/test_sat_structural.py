@@ -149,3 +149,72 @@ def test_meets_fo_minus_fu_is_exists_successor(dims, seed, n_inputs, per):
                                                             a.n_cells) & inside).any()
                              for x in cells])
             assert np.array_equal(got, want), (u, ranges)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
+       per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
+def test_focused_hits_equal_the_full_formula_on_the_block(dims, seed, n_inputs, per, bits):
+    """``hits`` under ``focus(block)`` (target cubes outside the block's hull left out) is the
+    full ``hits`` on every valid cell of the block (periodic, wrapping boxes included), and
+    the hull holds every non-empty successor box of the block's valid cells (brute force)."""
+    from satsynth.algebra.sat_circuits import code_blocks
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs, p_removed=0.2)
+    alg = SatAlgebra(a)
+    blocks = code_blocks(alg.enc, bits)
+    if blocks is None:
+        return
+    idx = a.grid.unflat(np.arange(a.n_cells))
+    target = alg.from_mask((rng.random(a.n_cells) < 0.3) & a.valid)
+    cubes = alg.covers.cover(target)
+    rels = ["fo", "fu"] + (["fo-fu"] if alg.c.diff_structural else [])
+    for lits, _sub in blocks:
+        rr = alg.enc.cube_ranges(lits)
+        inb = a.valid.copy()
+        for d, rs in enumerate(rr):
+            inb &= np.isin(idx[:, d], [i for lo, hi in rs for i in range(lo, hi + 1)])
+        for r in rels:
+            for u in range(a.n_inputs):
+                full = alg.to_mask(alg.c.hits(r, u, cubes))
+                with alg.c.focus(lits):
+                    part = alg.to_mask(alg.c.hits(r, u, cubes))
+                assert np.array_equal(full & inb, part & inb), (lits, r, u)
+                hull = alg.c.block_hull(r, u, lits)
+                rel = a.f_under if r == "fu" else a.f_over
+                for x in np.flatnonzero(inb):
+                    members = rel.members(x * a.n_inputs + u)
+                    if len(members):
+                        assert hull is not None
+                        for d, (lo, hi) in enumerate(hull):
+                            assert lo <= idx[members, d].min() and idx[members, d].max() <= hi
+
+
+@settings(max_examples=40, deadline=None)
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), primed=st.booleans())
+def test_cube_ranges_are_the_cube_cells(dims, seed, primed):
+    """``Encoding.cube_ranges`` of a random cube (top bits only — the aligned fast path — or
+    any bits, current or next, clashing ones included) gives per dimension exactly the
+    indices below n_d whose bits the cube fixes (brute force)."""
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, [False] * len(dims), 1)
+    e = SatAlgebra(a).enc
+    for _ in range(6):
+        top = bool(rng.integers(0, 2))
+        cube, want = [], []
+        for d, n in enumerate(a.grid.n):
+            ks = [k for k in range(e.bits[d]) if rng.random() < 0.5]
+            if top and ks:
+                ks = list(range(min(ks), e.bits[d]))
+            vals = np.arange(n)
+            keep = np.ones(n, dtype=bool)
+            for k in ks:
+                for p in ((False, True) if rng.random() < 0.2 else (bool(primed),)):
+                    bit = bool(rng.integers(0, 2))
+                    cube.append(e.state_var(d, k, p) * (1 if bit else -1))
+                    keep &= ((vals >> k) & 1).astype(bool) == bit
+            want.append(set(np.flatnonzero(keep).tolist()))
+        got = e.cube_ranges(cube)
+        assert got is not None
+        assert [set(i for lo, hi in rs for i in range(lo, hi + 1)) for rs in got] == want
+        assert all(hi < lo2 - 1 for rs in got for (_, hi), (lo2, _) in zip(rs, rs[1:]))

@@ -57,15 +57,14 @@ class SatAlgebra(SetAlgebraBase):
     ``compact_gates``: iterates larger than this are re-canonicalised into a cube cover;
     ``expand``: expand lifted cell cubes greedily; ``solver_options``: passed to the solver's
     ``configure``; ``block_gates``/``block_bits``: split the structural queries into blocks of
-    the code space by the top ``block_bits`` index bits of every dimension once the relation
-    circuits exceed ``block_gates`` AND gates (None: never); ``guide``: covers proposed by
-    bit-parallel simulation and checked by the solver (:mod:`satsynth.algebra.sat_guide`)
-    instead of enumerated cube by cube; ``dead_vars``: incremental solvers that keep past
-    queries' gates under activation literals and rebuild beyond this many (None: plain
-    solvers rebuilt by ``refresh_vars``, :mod:`satsynth.algebra.sat_contexts`); ``prove``:
-    "sat" (the guided covers and emptiness tests proved by SAT calls) or "simulation" (by the
-    exhaustive simulation on every cell code: no SAT call decides them, docs/sat-backend.md
-    "Simulation as the proof")."""
+    the code space by the top ``block_bits`` index bits of every dimension (None: 16 cells a
+    side) once the relation circuits exceed ``block_gates`` AND gates (None: never); ``guide``:
+    covers proposed by bit-parallel simulation and checked by the solver (``sat_guide``);
+    ``dead_vars``: incremental solvers that keep past queries' gates under activation literals
+    and rebuild beyond this many (None: plain solvers rebuilt by ``refresh_vars``,
+    :mod:`satsynth.algebra.sat_contexts`); ``prove``: "sat" (the guided covers and emptiness
+    tests proved by SAT calls) or "simulation" (by the exhaustive simulation on every cell
+    code: no SAT call decides them, docs/sat-backend.md "Simulation as the proof")."""
 
     name = "sat"
     #: predecessors of box relations by the structural ∃x′ (box meets box) and enumeration over x
@@ -76,8 +75,8 @@ class SatAlgebra(SetAlgebraBase):
     def __init__(self, abstraction, solver: str | None = None, refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
                  solver_options: dict | None = None, block_gates: int | None = 20_000,
-                 block_bits: int = 2, guide: bool = True, dead_vars: int | None = None,
-                 prove: str = "sat"):
+                 block_bits: int | None = None, guide: bool = True,
+                 dead_vars: int | None = None, prove: str = "sat"):
         t0 = time.perf_counter()
         self.abstraction = abstraction
         self.enc = Encoding(abstraction)
@@ -364,18 +363,19 @@ class SatAlgebra(SetAlgebraBase):
 
         With large relation circuits (every SAT call pays for everything its solver holds)
         the code space is split into blocks by the top index bits: the query is cofactored
-        per block (``q = ∨_b (block_b ∧ q|_b)``, the bound diagrams fall apart into their
-        sub-diagrams) and enumerated in that block's solver, every cube keeping the block."""
+        per block (``q = ∨_b (block_b ∧ q|_b)``, :meth:`Circuits.block_part
+        <satsynth.algebra.sat_circuits.Circuits.block_part>`) and enumerated in that block's
+        solver, every cube keeping the block."""
         us = range(self.n_inputs) if u is None else [u]
-        body = self.aig.or_all(per_u(uu) for uu in us)
-        q = self.aig.and_all([self.c.valid_x, TRUE if within is None else within, body])
+        w = TRUE if within is None else within
+        q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
         blocks = self.contexts.blocks
         if blocks is None or q == FALSE:
             cubes = self.covers.enum_cells(q, "x")
         else:
             cubes = []
-            for b, (lits, sub) in enumerate(blocks):
-                qb = self.aig.compose(q, sub, self.contexts.block_memo[b])
+            for b, ((lits, sub), memo) in enumerate(zip(blocks, self.contexts.block_memo)):
+                qb = self.c.block_part(lits, sub, memo, [self.c.valid_x, w], per_u, us)
                 if qb != FALSE:
                     cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits, guide=q)
         out = self.aig.cover(cubes)

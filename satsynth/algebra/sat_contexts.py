@@ -39,8 +39,9 @@ class Contexts:
         self.blocks: Any = None
         self.block_memo: list[dict] = []
 
-    def split(self, block_bits: int) -> None:
-        """Split the structural queries into blocks by the top ``block_bits`` index bits."""
+    def split(self, block_bits: int | None) -> None:
+        """Split the structural queries into blocks by the top ``block_bits`` index bits (None:
+        :func:`~satsynth.algebra.sat_circuits.code_blocks`' default, 16 cells a side)."""
         self.blocks = code_blocks(self.enc, block_bits)
         self.block_memo = [{} for _ in self.blocks or []]
 
