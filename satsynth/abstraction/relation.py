@@ -26,6 +26,9 @@ import numpy as np
 from ..model.grid import Grid
 
 _EDGE_CHUNK = 1 << 22
+#: :meth:`Relation.reverse` sorts and places a chunk's keys this many at a time (its
+#: temporaries, ~48 bytes an edge, are what the memory guard counts: resources.estimate)
+SORT_SLICE = 1 << 18
 
 
 class Relation:
@@ -78,18 +81,18 @@ class Relation:
         np.cumsum(self.cover_counts(pairs), out=indptr[1:])
         out = np.empty(int(indptr[-1]), dtype=np.int32)
         fill = indptr[:-1].copy()
-        for key in self.edge_keys(pairs):
-            if len(key) == 0:
-                continue
-            key.sort()
-            halves = key.view(np.int32)          # [low, high] = [pair, cell] on little-endian
-            c = halves[1::2] if np.little_endian else halves[0::2]
-            starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
-            runs = np.diff(np.r_[starts, len(c)])
-            first = c[starts].astype(np.int64)
-            pos = np.repeat(fill[first] - starts, runs) + np.arange(len(c))
-            out[pos] = halves[0::2] if np.little_endian else halves[1::2]
-            fill[first] += runs
+        for whole in self.edge_keys(pairs):
+            for at in range(0, len(whole), SORT_SLICE):   # slices bound the temporaries
+                key = whole[at:at + SORT_SLICE]
+                key.sort()
+                halves = key.view(np.int32)          # [low, high] = [pair, cell] on little-endian
+                c = halves[1::2] if np.little_endian else halves[0::2]
+                starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
+                runs = np.diff(np.r_[starts, len(c)])
+                first = c[starts].astype(np.int64)
+                pos = np.repeat(fill[first] - starts, runs) + np.arange(len(c))
+                out[pos] = halves[0::2] if np.little_endian else halves[1::2]
+                fill[first] += runs
         return indptr, out
 
     def edge_keys(self, pairs: np.ndarray | None = None) -> Iterator[np.ndarray]:

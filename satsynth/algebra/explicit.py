@@ -22,7 +22,7 @@ import weakref
 import numpy as np
 
 from ..errors import SpecError
-from .explicit_counts import REVERSE_BUDGET, STAY_PROGRESS, PairCounts
+from .explicit_counts import REVERSE_BUDGET, STAY_PROGRESS, PairCounts, ledger_for
 from .explicit_lfp import Worklist
 from .product_lfp import ProductWorklist
 from .protocol import OperatorTimes, SetAlgebraBase, register
@@ -53,9 +53,10 @@ class ExplicitAlgebra(SetAlgebraBase):
         self._empty = np.zeros(a.n_cells, dtype=bool)
         pair_valid = np.repeat(self.valid, self.n_inputs)
         self._counts = {}
+        ledger = ledger_for(self.n_cells * self.n_inputs)   # both relations' reverses together
         for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
             self._counts[r] = PairCounts(rel, rel.sizes(), pair_valid & ~rel.sink,
-                                         budget=reverse_budget)
+                                         budget=reverse_budget, ledger=ledger)
         self._times = OperatorTimes()
         self._worklist = Worklist(self.n_cells, self.n_inputs, self._counts, self._subset,
                                   lfp_mode)

@@ -20,6 +20,35 @@ from ..errors import SpecError
 
 #: the largest reverse adjacency (successor cells, int32 each) built by default
 REVERSE_BUDGET = int(os.environ.get("SATSYNTH_REVERSE_BUDGET", 700_000_000))
+#: what all the reverse adjacencies one algebra holds at once may sum to (successor cells, of
+#: both relations, full and restricted): this many per (cell, input) pair, at least
+#: :data:`REVERSE_FLOOR` — the bound the memory guard counts (``resources.estimate``), so that a
+#: relation with more successors per pair (the noise spreads over (w/η)^n cells) is counted
+#: without its reverse rather than over the estimate (README, "Resource guards")
+REVERSE_PER_PAIR = 64
+REVERSE_FLOOR = 1 << 20
+
+
+class ReverseLedger:
+    """The successor cells of every reverse adjacency one algebra has built, against ``total``
+    (:data:`REVERSE_PER_PAIR` per pair): a build that would pass it is not made. Nothing is
+    given back (a dropped restricted adjacency may still be held by a worklist), so what is
+    alive at once is at most ``total``."""
+
+    def __init__(self, total: int):
+        self.total, self.held = total, 0
+
+    def take(self, edges: int) -> bool:
+        """Book ``edges`` for a build; False (nothing booked) when they do not fit."""
+        if self.held + edges > self.total:
+            return False
+        self.held += edges
+        return True
+
+
+def ledger_for(n_pairs: int) -> ReverseLedger:
+    """The ledger of an algebra over ``n_pairs`` pairs (what the memory guard counts)."""
+    return ReverseLedger(max(REVERSE_FLOOR, REVERSE_PER_PAIR * n_pairs))
 #: np.int32(1), not 1: a Python int sends ``ufunc.at`` down a casting path 35× slower
 ONE = np.int32(1)
 #: Apre(T,S): Fo ⊆ T ∧ Fu ∩ S ≠ ∅; Upre(T,S): Fu ⊆ T ∧ Fo ∩ S ≠ ∅ (SPEC §4) — (stay, progress)
@@ -72,7 +101,8 @@ class PairCounts:
     and removed; only the pairs with a successor among them are touched.
     """
 
-    def __init__(self, relation, sizes, subset_ok, n_slots=4, budget=REVERSE_BUDGET):
+    def __init__(self, relation, sizes, subset_ok, n_slots=4, budget=REVERSE_BUDGET,
+                 ledger: ReverseLedger | None = None):
         self.rel = relation
         if relation.n_pairs >= 2 ** 31 or relation.n_cells >= 2 ** 31:
             raise SpecError("--eta", f"{relation.n_pairs} cell-input pairs: the explicit backend "
@@ -82,6 +112,8 @@ class PairCounts:
         self.slots: list[list] = []
         self.n_slots = n_slots
         self.budget = budget
+        #: shared with the other relation's counts: what both may hold together
+        self.ledger = ledger if ledger is not None else ledger_for(relation.n_pairs)
         self._rev = None
         self._rev_ok = None
         self._restricted = None      # (pair mask R, edges of R, reverse adjacency of F|R)
@@ -95,7 +127,7 @@ class PairCounts:
     def reverse(self):
         """The reverse adjacency of the whole relation, or None if over the memory budget."""
         if self._rev_ok is None:
-            self._rev_ok = self.n_edges <= self.budget
+            self._rev_ok = self.n_edges <= self.budget and self.ledger.take(self.n_edges)
             if self._rev_ok:
                 self._rev = self.rel.reverse()
         return self._rev if self._rev_ok else None
@@ -126,6 +158,9 @@ class PairCounts:
         if r is not None and edges * 2 >= r[1] and not (ok & ~r[0]).any():
             return r[2]
         if edges > self.budget or not build:
+            return None
+        self._restricted = None   # dropped before the new one is built (still booked: a
+        if not self.ledger.take(edges):   # caller may hold it — the ledger never gives back)
             return None
         rev = self.rel.reverse(np.flatnonzero(ok))
         self._restricted = (ok.copy(), edges, rev)

@@ -24,6 +24,8 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Sequence
 
+from ..abstraction.relation import SORT_SLICE
+from ..algebra.explicit_counts import REVERSE_FLOOR, REVERSE_PER_PAIR
 from ..errors import SpecError
 from ..model.system import System
 
@@ -40,6 +42,14 @@ PER_CELL_DIAMETER = 0.75
 PER_PAIR_DIM2 = 60
 #: per pair, on top, for the backends that build formulas (AIG nodes, clauses, solver state)
 PER_PAIR_SAT = 1500
+#: per cell, for the reverse adjacencies: the index pointers of the (at most) four an algebra
+#: holds, int64, and the counts of the one being built
+PER_CELL_REVERSE = 48
+#: per booked successor cell of a reverse adjacency: its int32 entry; and per sorted key while
+#: one is built (:data:`~satsynth.abstraction.relation.SORT_SLICE` at a time): the int64 key
+#: and its position, run starts and repeats
+PER_REVERSE_EDGE = 4
+PER_SORTED_KEY = 48
 _SAT_BACKENDS = ("sat", "sat-qe")
 _UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
 
@@ -55,7 +65,18 @@ def estimate(n_cells: int, n_inputs: int, dim: int, backends: Sequence[str] = ("
     pairs = n_cells * n_inputs
     extra = PER_PAIR_SAT if any(b in _SAT_BACKENDS for b in backends) else 0
     return int(BASE_BYTES + max(1, states) * n_cells * (PER_CELL + PER_CELL_DIAMETER * longest)
-               + pairs * (PER_PAIR_DIM2 * dim * dim + extra))
+               + pairs * (PER_PAIR_DIM2 * dim * dim + extra) + reverse_bytes(n_cells, pairs))
+
+
+def reverse_bytes(n_cells: int, pairs: int) -> int:
+    """The most the explicit algebra's reverse adjacencies take (counted for every backend):
+    the successor cells its ledger lets it build
+    (:func:`~satsynth.algebra.explicit_counts.ledger_for` — :data:`REVERSE_PER_PAIR` per pair,
+    the number that does not grow with (noise/η)^dim: a relation with more is counted without
+    a reverse instead), their index pointers and one build's temporaries."""
+    booked = max(REVERSE_FLOOR, REVERSE_PER_PAIR * pairs)
+    return (PER_REVERSE_EDGE * booked + PER_CELL_REVERSE * n_cells
+            + PER_SORTED_KEY * min(SORT_SLICE, booked))
 
 
 def automaton_states(system: System) -> int:
