@@ -195,11 +195,48 @@ def test_estimate_is_an_upper_bound_of_measured_runs():
     """The measured peaks the constants come from (benchmarks/bench_memory.py, CPU-side RSS):
     the model never under-estimates them."""
     from satsynth.synthesis import resources
-    measured = [("vanderpol", 0.0125, 429), ("vanderpol", 0.01, 755), ("robot", 0.003125, 512),
-                ("dubins", 0.05, 824), ("dubins", 0.1, 193)]
-    for name, eta, mb in measured:
+    measured = [("vanderpol", 0.0125, 429, "explicit"), ("vanderpol", 0.01, 755, "explicit"),
+                ("robot", 0.003125, 512, "explicit"), ("dubins", 0.05, 824, "explicit"),
+                ("dubins", 0.1, 202, "explicit"),
+                # the whole CLI run (bench_memory since a911722): below the old model
+                ("dubins", 0.07, 519, "explicit"), ("dubins", 0.1, 224, "bdd"),
+                ("vanderpol", 0.05, 130, "bdd"), ("robot", 0.005, 414, "explicit"),
+                ("robot-patrol", 0.025, 126, "explicit"), ("robot-patrol", 0.01, 174, "bdd")]
+    for name, eta, mb, backend in measured:
         s = load_example(name, [eta])
-        assert resources.estimate_system(s) >= mb << 20, name
+        assert resources.estimate_system(s, [backend]) >= mb << 20, (name, eta, backend)
+
+
+def test_reverse_adjacencies_stay_within_the_ledger_the_estimate_counts(monkeypatch):
+    """The explicit algebra's reverse adjacencies are what the model had no term for (dubins
+    η = 0.07 built one of 28M successor cells): their sum is booked against a ledger of
+    REVERSE_PER_PAIR per pair, a build that would pass it is not made (and the fixed points
+    answer the same without it), and the estimate counts the ledger's bytes."""
+    from satsynth.algebra import explicit_counts as ec
+    import satsynth.algebra.explicit as ex
+    from satsynth.synthesis import pipeline, resources
+    led = ec.ReverseLedger(10)
+    assert led.take(6) and not led.take(5) and led.held == 6 and led.take(4) and led.held == 10
+    assert ec.ledger_for(3).total == ec.REVERSE_FLOOR
+    assert ec.ledger_for(10 ** 6).total == 64 * 10 ** 6 == ec.REVERSE_PER_PAIR * 10 ** 6
+    assert resources.reverse_bytes(10 ** 3, 10 ** 6) == (4 * 64 * 10 ** 6 + 48 * 10 ** 3
+                                                         + 48 * (1 << 20))
+    s = load_example("robot", [0.05])        # 1,600 cells × 5 inputs: Fo 165,316 edges
+    a, _ = pipeline.build_abstraction(s)
+    want = pipeline.synthesize(a, "explicit").sets
+    for total in (10 ** 9, 1000):
+        ledgers: list = []
+
+        def booked(n, t=total):
+            ledgers.append(ec.ReverseLedger(t))
+            return ledgers[-1]
+        monkeypatch.setattr(ex, "ledger_for", booked)
+        got = pipeline.synthesize(a, "explicit", backend_options={"lfp_mode": "push"})
+        assert ledgers and all(led.held <= led.total for led in ledgers)
+        assert max(led.held for led in ledgers) >= (1 if total > 1000 else 0)
+        assert set(got.sets) == set(want) and len(want) >= 3
+        for k in want:
+            assert np.array_equal(got.sets[k], want[k]), (total, k)
 
 
 def test_simulate_steps_memory(capsys):

@@ -28,7 +28,7 @@ from ..model.grid import Grid
 _EDGE_CHUNK = 1 << 22
 #: :meth:`Relation.reverse` sorts and places a chunk's keys this many at a time (its
 #: temporaries, ~48 bytes an edge, are what the memory guard counts: resources.estimate)
-SORT_SLICE = 1 << 18
+SORT_SLICE = 1 << 20
 
 
 class Relation:

@@ -38,9 +38,13 @@ class ReverseLedger:
     def __init__(self, total: int):
         self.total, self.held = total, 0
 
+    def fits(self, edges: int) -> bool:
+        """Whether a build of ``edges`` more would be made."""
+        return self.held + edges <= self.total
+
     def take(self, edges: int) -> bool:
         """Book ``edges`` for a build; False (nothing booked) when they do not fit."""
-        if self.held + edges > self.total:
+        if not self.fits(edges):
             return False
         self.held += edges
         return True
@@ -140,7 +144,10 @@ class PairCounts:
 
     def can_reverse(self, edges: int) -> bool:
         """Whether :meth:`reverse_within` would give an adjacency for pairs with ``edges``."""
-        return bool(self._rev_ok) or edges <= self.budget
+        if self._rev_ok:
+            return True
+        need = self.n_edges if edges * 2 >= self.n_edges else edges   # what would be built
+        return need <= self.budget and self.ledger.fits(need)
 
     def reverse_within(self, ok: np.ndarray, build: bool = True, edges: int | None = None):
         """A reverse adjacency that holds at least the edges of the pairs in ``ok``.

@@ -78,6 +78,9 @@ class LfpTerm:
             return self._pull(frontier, in_z, done)
         if self.rev is None:   # for the term's pairs as they were, so the next call reuses it
             self.rev = self.c.reverse_within(self.ok_initial, edges=self.edges)
+            if self.rev is None:   # the ledger is spent (explicit_counts.ReverseLedger)
+                self.can_push = False
+                return self._pull(frontier, in_z, done)
         hit = gather(self.rev, frontier)
         self.stats["touched"] += len(hit)
         self.stats["push"] += 1
