@@ -120,8 +120,8 @@ class PairCounts:
         self.ledger = ledger if ledger is not None else ledger_for(relation.n_pairs)
         self._rev = None
         self._rev_ok = None
-        self._restricted = None      # (pair mask R, edges of R, reverse adjacency of F|R)
-        self._degree = None
+        self._restricted: tuple | None = None   # (pair mask R, edges of R, reverse of F|R)
+        self._degree: np.ndarray | None = None
         #: estimated cost of the work done for want of a reverse adjacency (pulls, recounts):
         #: it is built once that reaches what building costs (ski rental, see LfpTerm)
         self.unreversed_ns = 0
