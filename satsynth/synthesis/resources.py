@@ -6,11 +6,17 @@ of that size is allocated (README, "Resource guards"; issue 10).
 grows with the grid's diameter) and what the backend builds — from the grid's cell count and
 longest side, the number of inputs and the dimension, and with a ``[spec]`` (SPEC §11) the
 automaton's |Q|: a product set is one base set per automaton state, so the per-cell terms
-count |Q| times. The constants are measured
-(``benchmarks/bench_memory.py``; peak RSS of whole runs of robot, Van der Pol and Dubins on
-every backend at several η, up to a million cells) and rounded up: the model over-estimates
-those runs by about 5–70 %, never under. :func:`check_memory` compares it with the budget — ``--memory-limit``, or
-the memory the machine has available (:func:`available_memory`: ``MemAvailable`` plus this
+count |Q| times — and the explicit algebra's reverse adjacencies (:func:`reverse_bytes`),
+which grow with the successor cells per pair, i.e. with (noise/η)^dim and the image size, not
+with cells × inputs × dim²: they are bounded instead of modelled — the algebra books every one
+it builds against a ledger of :data:`~satsynth.algebra.explicit_counts.REVERSE_PER_PAIR`
+successor cells per pair and builds none past it (it pulls instead), and the estimate counts
+that ledger (dubins η = 0.07 had built a 28M-cell one the model had no term for: 0.78 of the
+peak). The constants are measured (``benchmarks/bench_memory.py``: peak RSS of whole
+``satsynth run … --out`` CLI runs, each in a fresh child, of robot, Van der Pol and Dubins on
+every backend at several η, up to 640,000 cells, and product runs) and rounded up: the model
+over-estimates those runs by 1.1–2.7×, never under. :func:`check_memory` compares it with the
+budget — ``--memory-limit``, or the memory the machine has available (:func:`available_memory`: ``MemAvailable`` plus this
 process's own resident set, capped by a cgroup limit) — and refuses with the estimate and the
 finest η that fits (:func:`fitting_eta`). An estimate that was too low and ends in a
 :class:`MemoryError` anyway gets the same advice (:func:`memory_advice`).
