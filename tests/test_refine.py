@@ -231,7 +231,8 @@ def test_memory_limit_refuses_round_0_only_and_stops_the_loop(capsys, tmp_path):
                                            str(tmp_path / "no")])
     one_error(rc, err, "--refine", "round 0", "100 cells", "--memory-limit")
     assert not (tmp_path / "no").exists()
-    limit = need + 2_000_000
+    limit = need + 8_000_000     # room for two rounds (each cell-input pair also books
+    # the reverse-adjacency ledger and its sort temporaries: resources.reverse_bytes)
     rc, out, err = run_cli(capsys, args + ["--memory-limit", str(limit), "--out",
                                            str(tmp_path / "r"), "--json"])
     assert rc == 0, err

@@ -26,7 +26,7 @@ REVERSE_BUDGET = int(os.environ.get("SATSYNTH_REVERSE_BUDGET", 700_000_000))
 #: relation with more successors per pair (the noise spreads over (w/η)^n cells) is counted
 #: without its reverse rather than over the estimate (README, "Resource guards")
 REVERSE_PER_PAIR = 64
-REVERSE_FLOOR = 1 << 20
+REVERSE_FLOOR = 1 << 16
 
 
 class ReverseLedger:
