@@ -60,6 +60,7 @@ class LevelRelation(Relation):
     sink: np.ndarray
     _where: list = field(default_factory=list, repr=False, compare=False)
     _sizes: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _level_sizes: list | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         self._where = [np.flatnonzero(t >= 0) for t in self.tables]
@@ -73,9 +74,18 @@ class LevelRelation(Relation):
         out[w] = mask[self.tables[k][w]]
         return out
 
+    def level_sizes(self) -> list[np.ndarray]:
+        """Per level, per pair the number of its successors of that level (cached): a box
+        also spans grid cells of other levels, and a pair with none of this level's cells in
+        its box lists no edge there."""
+        if self._level_sizes is None:
+            self._level_sizes = [b.count_in(t >= 0) for t, b in zip(self.tables, self.boxes)]
+        return self._level_sizes
+
     def sizes(self) -> np.ndarray:
         if self._sizes is None:
-            self._sizes = self.count_in(np.ones(self.n_cells, dtype=bool))
+            self._sizes = np.sum(self.level_sizes(), axis=0, dtype=np.int64) if self.boxes \
+                else np.zeros(self.n_pairs, dtype=np.int64)
         return self._sizes
 
     def count_in(self, mask, pairs=None):
@@ -92,11 +102,15 @@ class LevelRelation(Relation):
     def edges(self, pairs=None):
         """Chunks of (pairs, partition cells), level by level, each from pairs whose boxes
         hold at most :data:`EDGE_BLOCK` grid cells together (the temporaries of a reverse
-        adjacency's keys stay small: a box also spans grid cells that are no partition cell)."""
+        adjacency's keys stay small: a box also spans grid cells that are no partition cell).
+        A pair's box on a level is read only if it holds a cell of that level
+        (:meth:`level_sizes`): on a partition refined in a small part of the region most
+        fine-level boxes hold none, and expanding them was most of a reverse adjacency's cost."""
         ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else \
             np.asarray(pairs, dtype=np.int64)
-        for t, b in zip(self.tables, self.boxes):
+        for t, b, n in zip(self.tables, self.boxes, self.level_sizes()):
             vol = np.maximum(b.hi[ids].astype(np.int64) - b.lo[ids] + 1, 0).prod(axis=1)
+            vol[n[ids] == 0] = 0
             live = np.flatnonzero(vol)
             steps = np.arange(EDGE_BLOCK, int(vol.sum()), EDGE_BLOCK)
             cut = np.r_[0, np.searchsorted(np.cumsum(vol[live]), steps, side="right"), len(live)]
