@@ -99,8 +99,8 @@ class LevelRelation(Relation):
         cells = np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
         return np.sort(cells[cells >= 0]).astype(np.int64)
 
-    def edges(self, pairs=None):
-        """Chunks of (pairs, partition cells), level by level, each from pairs whose boxes
+    def _blocks(self, pairs=None):
+        """Per level (table, boxes) and blocks of the given (or all) pairs whose boxes on it
         hold at most :data:`EDGE_BLOCK` grid cells together (the temporaries of a reverse
         adjacency's keys stay small: a box also spans grid cells that are no partition cell).
         A pair's box on a level is read only if it holds a cell of that level
@@ -115,18 +115,40 @@ class LevelRelation(Relation):
             steps = np.arange(EDGE_BLOCK, int(vol.sum()), EDGE_BLOCK)
             cut = np.r_[0, np.searchsorted(np.cumsum(vol[live]), steps, side="right"), len(live)]
             for a, z in zip(cut[:-1], cut[1:]):
-                if z <= a:
-                    continue
-                for p, cells in b.edges(ids[live[a:z]]):
-                    pid = t[cells]
-                    keep = pid >= 0
-                    yield p[keep], pid[keep].astype(np.int64)
+                if z > a:
+                    yield t, b, ids[live[a:z]]
+
+    def edges(self, pairs=None):
+        """Chunks of (pairs, partition cells), level by level (:meth:`_blocks`)."""
+        for t, b, block in self._blocks(pairs):
+            for p, cells in b.edges(block):
+                pid = t[cells]
+                keep = pid >= 0
+                yield p[keep], pid[keep].astype(np.int64)
+
+    def edge_keys(self, pairs=None):
+        """The edges as keys ``cell·2³² + pair`` (:meth:`Relation.edge_keys`), made straight
+        from each level's grid cells: the table maps them to partition cells, and the keys
+        are shifted and or-ed in place (no int32 pair ids and casts in between, as
+        :meth:`edges` then :meth:`Relation.edge_keys` would make)."""
+        for t, b, block in self._blocks(pairs):
+            for g, size, cells in b._broadcast(block, keyed=False):
+                pid = t[cells]
+                keep = pid >= 0
+                key = pid[keep].astype(np.int64, copy=False)
+                key <<= 32
+                key |= np.repeat(g, size)[keep]
+                yield key
 
     def cover_counts(self, pairs=None):
         """Per partition cell the number of (given) pairs with it as a successor: each level's
-        box cover counts (a difference array on the level's grid) read at its partition cells."""
+        box cover counts (a difference array on the level's grid) read at its partition cells,
+        of the pairs with a cell of the level in their box (:meth:`level_sizes`; the others
+        count only grid cells that are no partition cell of the level)."""
         counts = np.zeros(self.n_cells, dtype=np.int64)
-        for k, (t, b) in enumerate(zip(self.tables, self.boxes)):
+        ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else \
+            np.asarray(pairs, dtype=np.int64)
+        for k, (t, b, n) in enumerate(zip(self.tables, self.boxes, self.level_sizes())):
             w = self._where[k]
-            counts[t[w]] += b.cover_counts(pairs)[w]
+            counts[t[w]] += b.cover_counts(ids[n[ids] > 0])[w]
         return counts
