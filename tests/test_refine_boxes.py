@@ -52,6 +52,14 @@ def test_level_boxes_are_their_lists(name, eta):
         assert np.array_equal(ip, jp)
         for c in rng.choice(a.n_cells, 30, replace=False):
             assert sorted(got[ip[c]:ip[c + 1]]) == sorted(want[jp[c]:jp[c + 1]])
+        some = np.sort(rng.choice(rel.n_pairs, rel.n_pairs // 3, replace=False))
+        ip, got = rel.reverse(some)          # restricted: the explicit backend's ν-loop terms
+        jp, want = lst.reverse(some)
+        assert np.array_equal(ip, jp)
+        for c in range(a.n_cells):
+            assert sorted(got[ip[c]:ip[c + 1]]) == sorted(want[jp[c]:jp[c + 1]])
+        # the boxes skipped on a level (no cell of the level in them) are really there
+        assert any(((n == 0) & ~b.empty()).any() for n, b in zip(rel.level_sizes(), rel.boxes))
 
 
 @pytest.mark.parametrize("name,eta", [("robot", "0.2"), ("vanderpol", "0.25"),

@@ -157,11 +157,17 @@ class BoxRelation(Relation):
 
     def _nonempty_boxes(self, pairs):
         """(ids, lo, hi + 1), int64, of the given (or all) pairs whose box is not empty."""
-        ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else np.asarray(pairs, np.int64)
-        lo = self.lo[ids].astype(np.int64)
-        hi1 = self.hi[ids].astype(np.int64) + 1
-        keep = (hi1 > lo).all(axis=1)
-        return ids[keep], lo[keep], hi1[keep]
+        if pairs is None:     # (all pairs: the arrays themselves, no gather of every row)
+            lo, hi = self.lo, self.hi
+            keep = np.flatnonzero((hi >= lo).all(axis=1))
+            ids = keep
+        else:
+            ids = np.asarray(pairs, np.int64)
+            lo, hi = np.take(self.lo, ids, axis=0), np.take(self.hi, ids, axis=0)
+            keep = np.flatnonzero((hi >= lo).all(axis=1))
+            ids = ids[keep]
+        lo, hi1 = np.take(lo, keep, axis=0).astype(np.int64), np.take(hi, keep, axis=0) + 1
+        return ids.astype(np.int64, copy=False), lo, hi1.astype(np.int64)
 
     def _box_corners(self, lo, hi1, strides):
         """Per corner of the boxes ``[lo, hi1)`` (lo or hi + 1 in each dimension): how many of
