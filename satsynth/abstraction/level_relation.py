@@ -84,8 +84,11 @@ class LevelRelation(Relation):
 
     def sizes(self) -> np.ndarray:
         if self._sizes is None:
-            self._sizes = np.sum(self.level_sizes(), axis=0, dtype=np.int64) if self.boxes \
-                else np.zeros(self.n_pairs, dtype=np.int64)
+            total = np.zeros(self.n_pairs, dtype=np.int64)
+            for n in self.level_sizes():
+                total += n
+            self._sizes = total
+            return total
         return self._sizes
 
     def count_in(self, mask, pairs=None):
@@ -132,7 +135,7 @@ class LevelRelation(Relation):
         are shifted and or-ed in place (no int32 pair ids and casts in between, as
         :meth:`edges` then :meth:`Relation.edge_keys` would make)."""
         for t, b, block in self._blocks(pairs):
-            for g, size, cells in b._broadcast(block, keyed=False):
+            for g, size, cells in b.edge_groups(block):
                 pid = t[cells]
                 keep = pid >= 0
                 key = pid[keep].astype(np.int64, copy=False)

@@ -265,6 +265,12 @@ class BoxRelation(Relation):
                     out += (idx * (int(strides[d]) * scale)).reshape(shape)
                 yield g, size, out.reshape(-1)
 
+    def edge_groups(self, pairs=None):
+        """Chunks ``(pair ids, successors per pair, cell ids)``: every pair of the chunk has
+        the same number of successors, listed pair by pair (what :meth:`edges` repeats the
+        pair ids of; a caller that maps the cells first need not make them)."""
+        return self._broadcast(pairs, keyed=False)
+
     def edges(self, pairs=None):
         for g, size, cells in self._broadcast(pairs, keyed=False):
             yield np.repeat(g, size).astype(np.int32), cells
