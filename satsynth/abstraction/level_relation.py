@@ -79,7 +79,8 @@ class LevelRelation(Relation):
         also spans grid cells of other levels, and a pair with none of this level's cells in
         its box lists no edge there."""
         if self._level_sizes is None:
-            self._level_sizes = [b.count_in(t >= 0) for t, b in zip(self.tables, self.boxes)]
+            self._level_sizes = [b.count_in(t >= 0).astype(np.int32)   # (< 2³¹ cells a box)
+                                 for t, b in zip(self.tables, self.boxes)]
         return self._level_sizes
 
     def sizes(self) -> np.ndarray:
