@@ -89,7 +89,6 @@ class LevelRelation(Relation):
             for n in self.level_sizes():
                 total += n
             self._sizes = total
-            return total
         return self._sizes
 
     def count_in(self, mask, pairs=None):

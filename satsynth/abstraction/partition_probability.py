@@ -44,8 +44,8 @@ def partition_bounds(a: Abstraction, partition: Partition, noise: NoiseModel,
                         "rerun with --refine")
     g = partition.grid()
     P = a.n_cells * a.n_inputs
-    sz = fo.sizes()
-    indptr = np.r_[0, np.cumsum(sz)]
+    indptr = fo.indptr       # a ListRelation's own CSR
+    sz = np.diff(indptr)
     p_lo, p_hi = np.empty(int(indptr[-1])), np.empty(int(indptr[-1]))
     best: dict = {}          # (dimension, width in fine cells) → the heaviest window
     cuts = np.searchsorted(indptr, np.arange(0, int(indptr[-1]), _EDGES), side="right") - 1
@@ -132,9 +132,11 @@ def attach_bounds(a: Abstraction, partition: Partition, noise: NoiseModel) -> Ab
     return a
 
 
-def partition_imdp(system, partition: Partition, cache: LevelCache) -> Abstraction:
+def partition_imdp(system, partition: Partition,
+                   cache: LevelCache | None = None) -> Abstraction:
     """The abstraction of ``system`` on ``partition`` rebuilt as lists, with step two's bounds
-    (:func:`attach_bounds`): what ``check --storm`` and ``export --what imdp`` read of a
-    refined run."""
+    (:func:`attach_bounds`): what ``check --storm``, ``export --what imdp`` and ``check``'s V
+    rows read of a refined run (``cache`` as
+    :func:`~satsynth.abstraction.refine.partition_abstraction`'s)."""
     a = partition_abstraction(system, partition, cache, lists=True, keep_phi=True)
     return attach_bounds(a, partition, system.noise_model)

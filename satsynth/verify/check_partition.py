@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ..abstraction.partition_probability import attach_bounds
+from ..abstraction.partition_probability import partition_imdp
 from ..abstraction.refine import LevelCache, level_system, partition_abstraction
 from ..errors import InternalError, SpecError
 from ..model.partition import Partition
@@ -249,7 +249,8 @@ def check_refined(system: System, partition: Partition, w_under: np.ndarray,
                         "check the run with the spec (and --eta) it was made for")
     t_abs = time.perf_counter()
     cache = LevelCache(system, face_decider=face_decider)
-    a = partition_abstraction(system, partition, cache, lists=True, keep_phi=value is not None)
+    a = (partition_abstraction(system, partition, cache, lists=True) if value is None
+         else partition_imdp(system, partition, cache))     # with step two's bounds
     stats: dict[str, Any] = {"abstraction_seconds": round(time.perf_counter() - t_abs, 3),
                              "partition": {str(k): v for k, v in partition.counts().items()}}
     N, U = a.n_cells, a.n_inputs
@@ -260,7 +261,6 @@ def check_refined(system: System, partition: Partition, w_under: np.ndarray,
         lambda c, u, sx, why: _failure(system, partition, c, u, sx, why))
     pairs = np.flatnonzero(ev.allowed.reshape(-1)).astype(np.int64)
     if value is not None:
-        attach_bounds(a, partition, system.noise_model)
         verdicts += value_rows(a, None, value, lambda x, q, u, why: _failure(
             system, partition, x, u, None, why))
         pairs = np.union1d(pairs, value_pairs(a, value))

@@ -31,7 +31,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..abstraction.core import Abstraction, abstract
-from ..abstraction.partition_probability import attach_bounds
+from ..abstraction.partition_probability import partition_imdp
 from ..abstraction.refine import LevelCache, partition_abstraction
 from ..abstraction.labels import labels_of_spec
 from ..errors import SpecError
@@ -229,7 +229,7 @@ def _abstraction(system: System | None, abstraction: Abstraction | None, face_de
     ``partition`` (per partition cell, :func:`~satsynth.abstraction.refine.partition_abstraction`
     with ``cache``, whose Φ the proofs reuse); never read from the run. ``bounds`` (a refined
     run's step two, SPEC §9 per cell): the partition's relations as lists with step two's
-    transition bounds on them (:func:`~satsynth.abstraction.partition_probability.attach_bounds`,
+    transition bounds on them (:func:`~satsynth.abstraction.partition_probability.partition_imdp`,
     from the rebuild's own Φ)."""
     t0 = time.perf_counter()
     if abstraction is None:
@@ -239,10 +239,8 @@ def _abstraction(system: System | None, abstraction: Abstraction | None, face_de
             if system.grid != partition.base:
                 raise SpecError("spec", "the partition's base grid is not the spec's grid",
                                 "check the run with the spec (and --eta) it was made for")
-            abstraction = partition_abstraction(system, partition, cache, lists=bounds,
-                                                keep_phi=bounds)
-            if bounds:
-                attach_bounds(abstraction, partition, system.noise_model)
+            abstraction = (partition_imdp(system, partition, cache) if bounds
+                           else partition_abstraction(system, partition, cache))
             stats["partition"] = {str(k): v for k, v in partition.counts().items()}
         else:
             abstraction = abstract(system, face_decider=face_decider)
