@@ -78,6 +78,26 @@ def test_partition_labels_are_each_cells_own(name, eta, extra):
     assert any((got.may_true[k] & got.may_false[k]).any() for k in props)
 
 
+def test_a_refined_abstractions_labels_are_its_partition_cells():
+    """``labels_of`` reads the partition a refined abstraction carries: every product run
+    and step two get each partition cell's own labels without being handed them (a level-l
+    cell's are the uniform level-l grid's, computed there; removed cells carry none)."""
+    from satsynth.synthesis.product_run import labels_of
+    s = robot("0.2")
+    p = mixed_partition(s, 1)
+    a = partition_abstraction(s, p)
+    got = labels_of(a, s.omega)
+    assert (~a.valid).any()     # removed cells: no label there
+    for lv in (0, 1, 2):
+        g = p.grid(lv)
+        own = Labels.from_boxes(g, np.ones(g.size, dtype=bool), s.omega.label_map())
+        sel = np.flatnonzero(p.level == lv)
+        ids = g.flat(p.index[sel])
+        for k in s.omega.label_map():
+            assert np.array_equal(got.may_true[k][sel], own.may_true[k][ids] & a.valid[sel])
+            assert np.array_equal(got.may_false[k][sel], own.may_false[k][ids] & a.valid[sel])
+
+
 # -- the loop --------------------------------------------------------------------------------
 def test_no_split_is_the_uniform_product_run():
     s = robot("0.1")
@@ -128,12 +148,11 @@ def test_undecided_cells_cover_both_readings():
     from satsynth.algebra.product import ProductAlgebra
     from satsynth.algebra.protocol import make_backend
     from satsynth.synthesis.parity import priority_classes, w_over_parity, w_under_parity
-    from satsynth.synthesis.refine_product import labels_on
     s = robot("0.2")
     p = mixed_partition(s, 1)
     a = partition_abstraction(s, p)
     aut = s.omega.automaton
-    masks = labels_on(s, p, a.valid).valuation_masks(aut.aps)
+    masks = partition_labels(p, a.valid, s.omega.label_map()).valuation_masks(aut.aps)
     alg = ProductAlgebra(make_backend("explicit", a), aut, masks)
     C = priority_classes(alg)
     wo = w_over_parity(alg, C)

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..abstraction.labels import partition_labels
 from ..abstraction.refine import LevelCache, partition_abstraction
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
@@ -122,9 +121,9 @@ def _run_abstraction(args, spec):
     """The abstraction on the cells of ``--run DIR`` (verified through its manifest, of this
     spec, η taken from the run): a refined run's partition (issue 21; its level boxes, which
     explicit reads as they are and bdd and sat encode over the finest grid,
-    :mod:`satsynth.algebra.partition_encoding`), else the run's uniform grid; its wall
-    seconds; and, for a refined run of a spec with ``[spec]``, the labels of its partition
-    cells (SPEC §11 per cell), else None."""
+    :mod:`satsynth.algebra.partition_encoding`), else the run's uniform grid; and its wall
+    seconds. A refined abstraction carries its partition, whose cells' labels (SPEC §11 per
+    cell) a product run reads from it."""
     if not isinstance(spec, System):
         raise SpecError("--run", "crosscheck --run takes a run of a system (a grid), not of a "
                         "finite abstraction", "drop --run")
@@ -133,12 +132,10 @@ def _run_abstraction(args, spec):
     part = run.partition()
     t0 = time.perf_counter()
     if part is None:
-        return (*build_abstraction(system, face_decider=face_decider(system, args)), None)
+        return build_abstraction(system, face_decider=face_decider(system, args))
     a = partition_abstraction(system, part, LevelCache(system,
                                                        face_decider=face_decider(system, args)))
-    labels = None if system.omega is None else partition_labels(part, a.valid,
-                                                                system.omega.label_map())
-    return a, time.perf_counter() - t0, labels
+    return a, time.perf_counter() - t0
 
 
 def cmd_crosscheck(args) -> int:
@@ -150,9 +147,8 @@ def cmd_crosscheck(args) -> int:
     out_dir = check_output_dir(args.out, "--out", [args.spec]) if args.out else None
     spec = load_spec(args, memory=not args.run)
     prog = progress_of(args)
-    labels = None
     if args.run:      # the cells of a run: a refined run's partition (issue 21)
-        a, t_abs, labels = _run_abstraction(args, spec)
+        a, t_abs = _run_abstraction(args, spec)
     else:
         a, t_abs = build_abstraction(spec, progress=prog.bar("abstraction"),
                                      face_decider=face_decider(spec, args))
@@ -160,7 +156,7 @@ def cmd_crosscheck(args) -> int:
     name = getattr(spec, "name", None) or a.info.get("name", "system")
     rep = crosscheck(a, backends, t_abs, warm_start=not args.cold, extras=not args.no_extras,
                      name=name, log=lambda m: print(m, file=sys.stderr),
-                     progress=prog.fixpoint, omega=spec.omega, labels=labels)
+                     progress=prog.fixpoint, omega=spec.omega)
     prog.done()
     print(format_report(rep), file=table_stream(args))
     doc = report_json(rep)

@@ -130,12 +130,12 @@ def _compare_product(a, ref: str, r0, other: str, r1) -> list[Disagreement]:
 
 def crosscheck(abstraction, backends, abstraction_seconds: float = 0.0, warm_start: bool = True,
                extras: bool = True, name: str = "system", log=None, progress=None,
-               omega=None, labels=None) -> Report:
+               omega=None) -> Report:
     """Run every registered backend of ``backends`` on ``abstraction`` and compare;
     ``progress(name, outer, inner, size)`` reports each fixed point (as in ``synthesize``).
     With ``omega`` (a spec's OmegaSpec) every backend runs the product of SPEC §11 and the
-    product sets and ``input_product`` are compared too (``labels``: the cells' labels when the
-    abstraction has no grid to give them, a refined run's partition cells)."""
+    product sets and ``input_product`` are compared too (on the labels of
+    :func:`~.product_run.labels_of`: a refined run's partition cells too)."""
     registered = backend_names()
     rep = Report(abstraction, abstraction_seconds, list(backends))
     for b in backends:
@@ -156,7 +156,7 @@ def crosscheck(abstraction, backends, abstraction_seconds: float = 0.0, warm_sta
                 synthesize(abstraction, backend=b, warm_start=warm_start, name=name,
                            extras=extras, progress=tagged) if omega is None else
                 synthesize_omega(abstraction, omega, backend=b, warm_start=warm_start,
-                                 name=name, labels=labels))
+                                 name=name))
         except SpecError:
             raise
         except Exception as exc:  # a failing backend is a finding, not a crash of the check

@@ -21,7 +21,6 @@ from . import views
 from .certificate import Certificate, LevelRanks, from_levels
 from ..abstraction.core import Abstraction, abstract
 from ..abstraction.faces import FaceDecider
-from ..abstraction.labels import Labels
 from ..algebra.protocol import make_backend
 from .controller import Controller
 from .memory_controller import MemoryController
@@ -185,11 +184,10 @@ def build_abstraction(spec: System | Abstraction, progress=None,
 
 def synthesize_omega(abstraction: Abstraction, omega, backend: str = "explicit",
                      warm_start: bool = True, name: str = "system",
-                     backend_options: dict | None = None, labels=None) -> RunResult:
+                     backend_options: dict | None = None) -> RunResult:
     """Every set of SPEC §11 and the controller with memory on one backend, as a
-    :class:`RunResult` (``omega``: the spec's :class:`~satsynth.model.system.OmegaSpec`;
-    ``labels`` as :func:`~.product_run.synthesize_product`'s)."""
-    p = synthesize_product(abstraction, omega, backend, warm_start, backend_options, labels)
+    :class:`RunResult` (``omega``: the spec's :class:`~satsynth.model.system.OmegaSpec`)."""
+    p = synthesize_product(abstraction, omega, backend, warm_start, backend_options)
     geo = Geometry.of_cells(name, abstraction.grid, abstraction.valid, abstraction.inputs,
                             abstraction.cell_names)
     return RunResult(name, backend, abstraction, p.sets, p.controller, p.times, p.stats,
@@ -285,16 +283,15 @@ def _check_invariants(a: Abstraction, sets: dict, ctrl: Controller):
 def step_two(result: RunResult, noise: NoiseModel | None, tolerance: float = DEFAULT_TOLERANCE,
              max_iterations: int = DEFAULT_MAX_ITERATIONS, method: str = "sort",
              progress: Callable[[int, float], None] | None = None,
-             omega=None, labels: Labels | None = None) -> ProbabilityResult:
+             omega=None) -> ProbabilityResult:
     """The method's second step on a finished run (SPEC §9): the lower bound on ``P(◇W̲)``
     outside W̲ and its controller; sets ``result.probability`` and the controller's
     ``reach_table``, and times it as the phase ``probability``. ``noise`` is the system's
     density (``System.noise_model``); ``None`` for a finite abstraction with given bounds.
     On a product run (SPEC §11; ``omega`` its spec's, else the run's system's) the bound is
     computed on the product interval MDP (:mod:`.product_value`): per product state, and from
-    the start per cell; ``labels`` are the cells' ``Labels(x)`` when the abstraction cannot
-    give them (a refined run's partition cells: :func:`.refine_product.labels_on`), else
-    computed from it."""
+    the start per cell, on the cells' ``Labels(x)`` (:func:`~.product_run.labels_of`: a
+    refined run's partition cells too)."""
     t, c = time.perf_counter(), time.process_time()
     if result.automaton is not None:   # on the product (SPEC §9 with §11)
         if omega is None:
@@ -302,9 +299,7 @@ def step_two(result: RunResult, noise: NoiseModel | None, tolerance: float = DEF
         if omega is None:
             raise SpecError("--probability", "a product run without its spec's [spec]",
                             "give the spec the run was made from")
-        if labels is None:
-            labels = labels_of(result.abstraction, omega)
-        masks = labels.valuation_masks(result.automaton.aps)
+        masks = labels_of(result.abstraction, omega).valuation_masks(result.automaton.aps)
         pr = product_reach_probability(result.abstraction, result.automaton, masks,
                                        result.product_sets["w_under_product"],
                                        result.product_sets["l_over_product"], noise,

@@ -33,9 +33,11 @@ PRODUCT_SETS = ("w_under_product", "w_over_product", "l_over_product", "worst_ca
 
 
 def labels_of(abstraction: Abstraction, omega: OmegaSpec) -> Labels:
-    """``Labels(x)`` of every cell (SPEC §11 "Labels"): exact from the boxes on a grid, the
-    named cells of a finite abstraction (:func:`~satsynth.abstraction.labels.labels_of_spec`)."""
-    return labels_of_spec(abstraction, omega.label_map())
+    """``Labels(x)`` of every cell (SPEC §11 "Labels"): exact from the boxes on a grid or on
+    the cells of the dyadic partition the abstraction carries (a refined run's,
+    :attr:`~satsynth.abstraction.core.Abstraction.partition`), the named cells of a finite
+    abstraction (:func:`~satsynth.abstraction.labels.labels_of_spec`)."""
+    return labels_of_spec(abstraction, omega.label_map(), abstraction.partition)
 
 
 def gf_target_automaton() -> ParityAutomaton:
@@ -69,11 +71,10 @@ class ProductParts:
 
 
 def synthesize_product(abstraction: Abstraction, omega: OmegaSpec, backend: str = "explicit",
-                       warm_start: bool = True, backend_options: dict | None = None,
-                       labels: Labels | None = None) -> ProductParts:
-    """Every set of SPEC §11 and the controller with memory on one backend (module doc);
-    ``labels``: the cells' ``Labels(x)`` when the abstraction cannot give them itself (a
-    refined run's partition cells, :func:`~satsynth.abstraction.labels.partition_labels`)."""
+                       warm_start: bool = True, backend_options: dict | None = None
+                       ) -> ProductParts:
+    """Every set of SPEC §11 and the controller with memory on one backend (module doc), on
+    the cells' ``Labels(x)`` of :func:`labels_of`."""
     a = abstraction
     aut = omega.automaton
     times: dict[str, float] = {}
@@ -90,9 +91,7 @@ def synthesize_product(abstraction: Abstraction, omega: OmegaSpec, backend: str 
         return r
 
     base = clock("backend_setup", make_backend, backend, a, **(backend_options or {}))
-    if labels is None:
-        labels = clock("labels", labels_of, a, omega)
-    masks = labels.valuation_masks(aut.aps)
+    masks = clock("labels", labels_of, a, omega).valuation_masks(aut.aps)
     alg = clock("product_setup", ProductAlgebra, base, aut, masks)
     C = priority_classes(alg)
     wo = clock("w_over", w_over_parity, alg, C)

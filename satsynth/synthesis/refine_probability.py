@@ -5,10 +5,10 @@ iteration of :mod:`.value`, unchanged — a finite abstraction with its own boun
 A refined product run (a spec with ``[spec]``, SPEC §9 with §11) takes the same bounds into
 the product value iteration of :mod:`.product_value`, unchanged: per product state
 ``(J, q)`` of the partition's product, with the resolutions ``R(q, J)`` of the partition cells'
-own labels (:func:`.refine_product.labels_on`, the labels the loop solved with). The bounds do
-not depend on q, and nothing in the product argument uses the cells' sizes: a finite
-abstraction with bounds and labels is all it reads (docs/method.md, "Step two on a refined
-product run")."""
+own labels (:func:`.product_run.labels_of` on the partition's abstraction, the labels the
+loop solved with). The bounds do not depend on q, and nothing in the product argument uses the
+cells' sizes: a finite abstraction with bounds and labels is all it reads (docs/method.md,
+"Step two on a refined product run")."""
 from __future__ import annotations
 
 from ..abstraction.faces import FaceDecider
@@ -17,7 +17,6 @@ from ..abstraction.partition_probability import attach_bounds, partition_bounds,
 from ..abstraction.refine import LevelCache
 from ..abstraction.relation import ListRelation
 from .pipeline import step_two
-from .refine_product import labels_on
 from .value import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, ProbabilityResult
 
 
@@ -44,7 +43,6 @@ def refined_step_two(rr, tolerance: float = DEFAULT_TOLERANCE,
         lo, hi = partition_phi(system, rr.partition, LevelCache(system,
                                                                  face_decider=face_decider))
         a.probabilities = partition_bounds(a, rr.partition, system.noise_model, lo, hi)
-    labels = None if rr.result.automaton is None else labels_on(system, rr.partition, a.valid)
-    pr = step_two(rr.result, None, tolerance, max_iterations, method, progress, labels=labels)
+    pr = step_two(rr.result, None, tolerance, max_iterations, method, progress)
     pr.noise = system.noise_model.describe()     # the bounds are the density's, not given
     return pr

@@ -1,8 +1,9 @@
 """The refinement loop for a spec with a parity automaton (issue 21 item 4; SPEC §11 per
 partition cell): the loop of :mod:`.refine`, solving the product on each round's partition.
 
-Per round: the labels of the partition cells (:func:`~satsynth.abstraction.labels.partition_labels`:
-SPEC §11's closure rules on each cell's own box), the product of the round's abstraction with
+Per round: the labels of the partition cells (:func:`~.product_run.labels_of` on the round's
+abstraction, which carries its partition: SPEC §11's closure rules on each cell's own box,
+:func:`~satsynth.abstraction.labels.partition_labels`), the product of the round's abstraction with
 the automaton over the chosen backend (:class:`~satsynth.algebra.product.ProductAlgebra`, which is
 generic over the base algebra and so over the partition's relations), W̄ and W̲ of SPEC §11
 (W̲ warm-started from W̄), and the cells to split:
@@ -27,7 +28,6 @@ from typing import Sequence
 
 import numpy as np
 
-from ..abstraction.labels import Labels, partition_labels
 from ..algebra.product import ProductAlgebra
 from ..algebra.protocol import make_backend
 from ..errors import SpecError
@@ -35,13 +35,8 @@ from ..model.partition import Partition
 from ..model.system import OmegaSpec, System
 from .parity import cells_over, cells_under, priority_classes, w_over_parity, w_under_parity
 from .pipeline import RunResult, synthesize_omega
+from .product_run import labels_of
 from .refine import RefinedRun, Solver, refine_run
-
-
-def labels_on(system: System, partition: Partition, valid: np.ndarray) -> Labels:
-    """``Labels(J)`` of the partition's cells for the system's ``[labels]`` (SPEC §11)."""
-    omega = _omega(system)
-    return partition_labels(partition, valid, omega.label_map())
 
 
 def _omega(system: System) -> OmegaSpec:
@@ -67,9 +62,10 @@ class ProductSolver(Solver):
 
     def bounds(self, a, partition: Partition) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The cell masks W̲ and W̄ of SPEC §11 "Cells" and the undecided cells U."""
-        aut = _omega(self.system).automaton
+        omega = _omega(self.system)
+        aut = omega.automaton
         base = make_backend(self.backend, a, **(self.backend_options or {}))
-        masks = labels_on(self.system, partition, a.valid).valuation_masks(aut.aps)
+        masks = labels_of(a, omega).valuation_masks(aut.aps)
         alg = ProductAlgebra(base, aut, masks)
         C = priority_classes(alg)
         wo = w_over_parity(alg, C)
@@ -83,8 +79,7 @@ class ProductSolver(Solver):
         """Every set of SPEC §11 and the controller with memory, per partition cell."""
         omega = _omega(self.system)
         return synthesize_omega(a, omega, self.backend, True, name=self.system.name,
-                                backend_options=self.backend_options,
-                                labels=labels_on(self.system, partition, a.valid))
+                                backend_options=self.backend_options)
 
 
 def refine_product_run(system: System, rounds: int, backend: str = "explicit", band: int = 0,
@@ -99,4 +94,4 @@ def refine_product_run(system: System, rounds: int, backend: str = "explicit", b
     return refine_run(system, rounds, backend, band, until, dims, solver=solver, **kw)
 
 
-__all__ = ["ProductSolver", "labels_on", "refine_product_run", "undecided_cells"]
+__all__ = ["ProductSolver", "refine_product_run", "undecided_cells"]
