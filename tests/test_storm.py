@@ -199,6 +199,37 @@ def test_a_mutated_run_is_refused_by_both_commands(runs, tmp_path, capsys):
     assert rep["first_failure"]["condition"] == "progress" and rep["first_failure"]["cell"] == x
 
 
+def test_a_claimed_cell_without_an_input_is_refuted_by_every_command(runs, tmp_path, capsys):
+    """A cell of W̲ whose certificate (and controller) gives no input, resealed: ``check``,
+    ``check --storm`` and ``export --what closed-loop`` all exit 1 naming that cell — a refuted
+    claim, not an internal error (there is no closed loop to build)."""
+    import shutil
+    from support import reseal
+    spec, d = runs[1]["robot-0.1"]
+    mut = tmp_path / "mut"
+    shutil.copytree(d, mut)
+    for name in ("certificate.npz", "controller.npz"):
+        arrays = dict(np.load(mut / name))
+        x = int(np.flatnonzero(arrays["table"] >= 0)[0])
+        arrays["table"][x] = -1
+        np.savez(mut / name, **arrays)
+    reseal(mut)
+    rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(mut), "--no-z3", "--json",
+                                    "-q"])
+    f = json.loads(out)["first_failure"]
+    assert rc == 1 and (f["condition"], f["cell"]) == ("domain", x), out
+    rc, out, err = run_cli(capsys, ["check", str(spec), "--run", str(mut), "--storm", "--json"])
+    rep = json.loads(out)
+    assert rc == 1 and rep["verdict"] == "refuted", (out, err)
+    assert [(p["property"], p["failing"]) for p in rep["properties"]] == [("domain", 1)]
+    assert rep["properties"][0]["first"][0]["cell"] == x
+    rc, out, err = run_cli(capsys, ["export", str(spec), "--run", str(mut), "--what",
+                                    "closed-loop", "-o", str(tmp_path / "x.drn")])
+    assert rc == 1 and err.startswith("satsynth: refuted: --run: 1 claimed state") and \
+        len(err.strip().splitlines()) == 1, err
+    assert f"cell {x} " in err and not (tmp_path / "x.drn").exists()
+
+
 THREE = """name = "three"
 kind = "finite"
 cells = ["q0", "q1", "q2"]

@@ -194,3 +194,37 @@ def test_bad_input_on_a_product_run(runs, capsys, tmp_path):
     rc, _, err = run_cli(capsys, ["check", str(EXAMPLES / "robot-reach-avoid.toml"), "--run",
                                   str(runs / "robot-patrol"), "--storm"])
     one_error(rc, err, "--run")
+
+
+def test_a_claimed_state_without_an_input_is_refuted_by_every_command(runs, tmp_path, capsys):
+    """W̲_product holding a state the controller gives no input (the resealed mutant of
+    tests/test_check_product.py): ``check``, ``check --storm`` and ``export --what closed-loop``
+    all exit 1 (a refuted claim, not bad input), each naming that state."""
+    import shutil
+    from satsynth.formats import manifest
+    from support import reseal
+    spec = str(EXAMPLES / "robot-reach-avoid.toml")
+    d = tmp_path / "mut"
+    shutil.copytree(runs / "robot-reach-avoid", d)
+    ctl = dict(np.load(d / "controller.npz"))
+    w = manifest.open_run(runs / "robot-reach-avoid").product_sets()["w_under_product"]
+    q, x = (int(v) for v in np.argwhere(w)[0])
+    ctl["input_product"][q, x] = -1
+    np.savez(d / "controller.npz", **ctl)
+    reseal(d)
+    rc, out, err = run_cli(capsys, ["check", spec, "--run", str(d), "--no-z3", "--json", "-q"])
+    [f] = [c["failure"] for c in json.loads(out)["conditions"] if c["condition"] == "domain"]
+    assert rc == 1 and (f["cell"], f["automaton_state"]) == (x, q), out
+    rc, out, err = run_cli(capsys, ["check", spec, "--run", str(d), "--storm", "--json", "-q"])
+    rep = json.loads(out)
+    assert rc == 1 and rep["verdict"] == "refuted", (out, err)
+    [row] = rep["properties"]
+    assert (row["property"], row["status"], row["failing"], row["states"]) == \
+        ("domain", "fails", 1, int(w.sum()))
+    assert (row["first"][0]["cell"], row["first"][0]["automaton_state"]) == (x, q)
+    rc, out, err = run_cli(capsys, ["export", spec, "--run", str(d), "--what", "closed-loop",
+                                    "-o", str(tmp_path / "x.drn"), "-q"])
+    assert rc == 1 and err.startswith("satsynth: refuted: --run: 1 claimed state") and \
+        len(err.strip().splitlines()) == 1, err
+    assert f"cell {x} " in err and "internal error" not in err
+    assert not (tmp_path / "x.drn").exists()

@@ -1,8 +1,8 @@
 """The ``satsynth`` command line: the parser, the commands, and the exit codes.
 
 Exit codes: 0 success, 2 bad input (one message naming the field and the fix; running out of
-memory included, with the same advice as the up-front estimate), 1 internal or solver failure,
-130 interrupted (Ctrl-C: ``satsynth: interrupted``, no traceback). Each command family is one
+memory included, with the same advice as the up-front estimate), 1 a refuted claim (the
+command's own verdict), an internal or a solver failure, 130 interrupted (Ctrl-C: ``satsynth: interrupted``, no traceback). Each command family is one
 module of this package with ``register(sub)``, which adds its sub-parsers and sets
 ``func(args) -> int`` (:data:`COMMANDS`).
 """

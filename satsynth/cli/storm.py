@@ -15,6 +15,7 @@ partition cells' own labels: the same models, over partition cells.
 """
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,8 +31,10 @@ from ..formats import manifest, storm_files
 from ..model.partition import Partition
 from ..model.system import System
 from ..model.automata.parity import ParityAutomaton
-from ..synthesis.explicit_models import DEFAULT_DELTA, ExplicitModel, closed_loop, interval_mdp
+from ..synthesis.explicit_models import DEFAULT_DELTA, ExplicitModel, StateSpace, closed_loop, \
+    interval_mdp
 from ..synthesis.explicit_product import closed_loop_product, first_states, interval_mdp_product
+from ..verify.storm import FAILS, FIRST, StormVerdict, describe_failure
 from .common import face_decider, load_spec, print_verdict
 from .paths import check_output_file, distinct, spec_inputs
 
@@ -59,6 +62,36 @@ class RunModels:
     l_product: np.ndarray | None = None          # L̄_product [|Q|, cells]
     v_product: np.ndarray | None = None          # step two on the product: V [|Q|, cells]
     v_product_table: np.ndarray | None = None    # and its controller (−1: none)
+
+    def uncontrolled(self) -> tuple[int, int, list[dict]]:
+        """SPEC §10's domain condition on the claim: (claimed states, how many of them are no
+        state cell or get no input, the first few described). W̲ with the certificate's
+        inputs; a product run's W̲_product with ``input_product`` (SPEC §11). A claimed state
+        without an input refutes the claim — ``check``'s ``domain`` row — and leaves the
+        closed loop undefined."""
+        a = self.abstraction
+        valid = np.asarray(a.valid, dtype=bool)
+        space = StateSpace(a, np.zeros(0, dtype=np.int64), np.zeros(a.n_cells, dtype=bool))
+        if self.automaton is None:
+            w = np.asarray(self.w_under, dtype=bool)
+            xs = np.flatnonzero(w & ~(valid & np.asarray(self.allowed, bool).any(axis=1)))
+            qs = np.full(len(xs), -1)
+        else:
+            if self.w_product is None or self.input_product is None:
+                raise SpecError("--run", "a product run without its product arrays",
+                                "rerun `satsynth run`")
+            w = np.asarray(self.w_product, dtype=bool)
+            inp = np.asarray(self.input_product)
+            qs, xs = np.nonzero(w & ~(valid[None, :] & (inp >= 0) & (inp < a.n_inputs)))
+        first = []
+        for q, x in zip(qs[:FIRST].tolist(), xs[:FIRST].tolist()):
+            f = space.describe(x)
+            f.pop("name", None)
+            if self.automaton is not None:     # the keys of `check`'s failures
+                f["automaton_state"], f["automaton_state_name"] = q, self.automaton.names[q]
+            f["reason"] = "the controller gives no input" if valid[x] else "not a state cell"
+            first.append(f)
+        return int(w.sum()), len(xs), first
 
     def closed_loop(self) -> ExplicitModel:
         """The closed-loop MDP: on the product states for a product run, else on W̲'s cells."""
@@ -162,6 +195,19 @@ def _product_models(name: str, run, spec, a: Abstraction, seconds: float,
     return rm
 
 
+def domain_row(rm: RunModels) -> StormVerdict | None:
+    """The verdict ``domain`` FAILS when claimed states get no input
+    (:meth:`RunModels.uncontrolled`; SPEC §10, §11), else None: the refutation ``check``
+    reports too, which ``check --storm`` and ``export --what closed-loop`` give before any
+    model is built (exit 1, docs/checking.md "Checking with Storm")."""
+    claimed, failing, first = rm.uncontrolled()
+    if not failing:
+        return None
+    return StormVerdict("domain", FAILS, claimed, failing, first,
+                        detail="(decided before Storm: a claimed state without an input has no "
+                        "closed loop)")
+
+
 def cmd_export_model(args) -> int:
     """``export --what closed-loop|imdp``: write the model as DRN or PRISM explicit files."""
     fmt = args.format or "drn"
@@ -181,6 +227,14 @@ def cmd_export_model(args) -> int:
         check_output_file(str(p), "-o", inputs)
     distinct([("-o", p) for p in outs])
     rm = load_run_models(args)
+    if args.what == "closed-loop":
+        row = domain_row(rm)
+        if row is not None:     # a refuted claim has no closed loop (exit 1, as `check`)
+            print(f"satsynth: refuted: --run: {row.failing} claimed state(s) without an input, "
+                  f"the first {describe_failure(row.first[0])} — the run's claim fails the "
+                  "domain condition, so it has no closed loop (`satsynth check` reports it)",
+                  file=sys.stderr)
+            return 1
     t0 = time.perf_counter()
     m = rm.closed_loop() if args.what == "closed-loop" else rm.interval_mdp(args.reference)
     t_build = time.perf_counter() - t0
@@ -201,6 +255,9 @@ def cmd_check_storm(args) -> int:
     rm = load_run_models(args, need_v=True)
     verdicts = []
     stats: dict = {"abstraction_seconds": round(rm.seconds, 3)}
+    row = domain_row(rm)
+    if row is not None:     # refuted before Storm: there is no closed loop to give it
+        return print_verdict(storm.StormReport(rm.name, [row], stats), args.json)
     t0 = time.perf_counter()
     cl = rm.closed_loop()
     stats.update({"states": cl.n_states, "choices": cl.n_choices,
@@ -240,4 +297,4 @@ def cmd_check_storm(args) -> int:
     return print_verdict(storm.StormReport(rm.name, verdicts, stats), args.json)
 
 
-__all__ = ["cmd_export_model", "cmd_check_storm", "load_run_models", "STORM_WHATS"]
+__all__ = ["cmd_export_model", "cmd_check_storm", "domain_row", "load_run_models", "STORM_WHATS"]

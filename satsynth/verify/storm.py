@@ -146,12 +146,12 @@ class StormReport:
             lines.append(f"  {v.property:<44} {v.status.upper():<6} {v.failing}/{v.states} "
                          f"failing {v.detail}".rstrip())
             for f in v.first:
-                lines.append(f"      {_show(f)}")
+                lines.append(f"      {describe_failure(f)}")
         lines.append(f"{self.verdict.upper()} by Storm")
         return "\n".join(lines)
 
 
-def _show(f: dict) -> str:
+def describe_failure(f: dict) -> str:
     """One failure as text: a model state by its id and name, or a cell (the bound from the
     start fails on cells, SPEC §9 with §11, not on the model's states)."""
     where = f.get("name", "")
