@@ -234,6 +234,38 @@ def test_argparse_errors_return_2(capsys):
     assert rc == 0 and "--eta" in out
 
 
+def usage_error(rc, err, prog, *words):
+    """argparse's usage error as one line: ``PROG: error: … (see PROG --help)``, exit 2."""
+    assert rc == 2, err
+    assert len(err.strip().splitlines()) == 1 and "usage:" not in err, err
+    assert err.startswith(f"{prog}: error: ") and err.rstrip().endswith(f"(see {prog} --help)")
+    for w in words:
+        assert w in err, (w, err)
+
+
+@pytest.mark.parametrize("argv,prog,words", [
+    (["run"], "satsynth run", ["required", "spec"]),
+    (["run", "x.toml", "--backend", "nope"], "satsynth run", ["--backend", "'nope'"]),
+    (["run", "x.toml", "--bogus"], "satsynth run", ["unrecognized arguments: --bogus"]),
+    (["simulate", "x.toml", "--steps", "abc"], "satsynth simulate", ["--steps", "'abc'"]),
+    (["export", "x.toml"], "satsynth export", ["--what", "-o/--output"]),
+    (["frobnicate"], "satsynth", ["COMMAND", "'frobnicate'"]),
+    ([], "satsynth", ["COMMAND"]),
+])
+def test_usage_errors_are_one_line(argv, prog, words, capsys):
+    rc, out, err = run_cli(capsys, argv)
+    usage_error(rc, err, prog, *words)
+
+
+def test_every_commands_usage_errors_are_one_line(capsys):
+    from satsynth.cli.main import build_parser
+    commands = build_parser().commands
+    assert {"run", "check", "export", "plot", "automaton", "scots-import"} <= set(commands)
+    for name in commands:
+        rc, out, err = run_cli(capsys, [name, "--no-such-option"])
+        usage_error(rc, err, f"satsynth {name}")
+
+
 def test_nonexistent_file(tmp_path, capsys):
     p = str(tmp_path / "nope.toml")
     rc, out, err = run_cli(capsys, ["run", p])

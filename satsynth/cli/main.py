@@ -15,6 +15,7 @@ import re
 import sys
 from contextlib import redirect_stdout
 from types import ModuleType
+from typing import Mapping
 
 from ..errors import SolverError, SpecError
 
@@ -30,15 +31,39 @@ def commands() -> tuple[ModuleType, ...]:
     return (run, simulate, export, verify, check, crosscheck, interop, automaton)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """A parser whose usage errors are one line, as every bad input is (README, "Exit codes":
+    the field and the fix): ``PROG: error: MESSAGE (see PROG --help)`` and exit 2, instead of
+    argparse's usage block before the message. Sub-parsers are of the same class (argparse's
+    default ``parser_class``), so every command's errors are; an unrecognized argument, which
+    argparse reports from the top parser, is reported by the command's (``commands``)."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.commands: Mapping[str, argparse.ArgumentParser] = {}
+
+    def error(self, message: str):
+        one = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {one} (see {self.prog} --help)\n")
+
+    def parse_args(self, args=None, namespace=None):
+        ns, extra = self.parse_known_args(args, namespace)
+        if extra:
+            self.commands.get(getattr(ns, "command", None), self).error(
+                f"unrecognized arguments: {' '.join(extra)}")
+        return ns
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``satsynth`` argument parser: global options, then one sub-parser per command."""
-    p = argparse.ArgumentParser(prog="satsynth", description=(
+    p = OneLineParser(prog="satsynth", description=(
         "Synthesise controllers that make a stochastic system visit a target infinitely often "
         "with probability 1 (Majumdar, Mallik, Soudjani, HSCC 2020)."))
     add_global_options(p, top=True)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in commands():
         module.register(sub)
+    p.commands = sub.choices
     for sp in sub.choices.values():      # the same options after the command name
         add_global_options(sp, top=False)
     return p
