@@ -6,7 +6,6 @@ import difflib
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
