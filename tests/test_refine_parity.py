@@ -18,7 +18,7 @@ from satsynth.synthesis.refine import refine_run
 from satsynth.synthesis.refine_product import ProductSolver, refine_product_run, undecided_cells
 from satsynth.verify.check_product import ProductClaim, check_product
 
-from support import EXAMPLES, one_error, reseal, run_cli
+from support import EXAMPLES, reseal, run_cli
 
 SPEC = str(EXAMPLES / "robot-reach-avoid.toml")
 
