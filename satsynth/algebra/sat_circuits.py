@@ -96,6 +96,7 @@ class Circuits:
         self._focus: tuple | None = None
         self._span_cache: dict[int, tuple] = {}
         self._meet: dict = {}
+        self._cmp: dict[tuple, int] = {}       # (bits, "≤"/"≥", constant) -> literal
         self._ranges: dict[tuple, tuple | None] = {}
         a = enc.abstraction
         codes = None
@@ -215,21 +216,38 @@ class Circuits:
             dk = (r, u, d, rs)
             m = self._meet.get(dk)
             if m is None:
-                lo_bits, hi_bits, w = self.bounds[r][d]
-                lo_u = [self.fix_u(b, u) for b in lo_bits]
-                hi_u = [self.fix_u(b, u) for b in hi_bits]
-                w_u = self.fix_u(w, u)
-                alts = []
-                for a, b in rs:
-                    A = aig.leq_const(lo_u, b)
-                    B = aig.geq_const(hi_u, a)
-                    alts.append(aig.MUX(w_u, aig.OR(A, B), aig.AND(A, B)))
-                m = aig.or_all(alts)
-                self._meet[dk] = m
+                m = self._meet[dk] = self.ranges_meet(self.bounds[r][d], u, rs)
             parts.append(m)
         out = aig.and_all(parts)
         self._meet[key] = out
         return out
+
+    def ranges_meet(self, bounds: tuple, u: int, rs: tuple) -> int:
+        """One dimension's box ``[lo, hi]`` (or wrapped: ``[lo, n) ∪ [0, hi]``) under input u
+        meets one of the ranges ``rs``: ``lo ≤ b ∧ a ≤ hi`` (wrapped: ∨) for some ``[a, b]``
+        (the per-dimension step of :meth:`meets`; a box meets a product of ranges iff each
+        projection does)."""
+        aig = self.aig
+        lo_bits, hi_bits, w = bounds
+        lo_u = tuple(self.fix_u(b, u) for b in lo_bits)
+        hi_u = tuple(self.fix_u(b, u) for b in hi_bits)
+        w_u = self.fix_u(w, u)
+        alts = []
+        for a, b in rs:      # comparators with a constant, shared across ranges and targets
+            A, B = self.compare(lo_u, "≤", b), self.compare(hi_u, "≥", a)
+            alts.append(aig.MUX(w_u, aig.OR(A, B), aig.AND(A, B)))
+        return aig.or_all(alts)
+
+    def compare(self, bits: tuple, op: str, c: int) -> int:
+        """``bits ≤ c`` (op "≤") or ``bits ≥ c`` (op "≥") for a bit vector (LSB first) and an
+        integer constant, remembered: the comparators of every target cube's ranges are
+        shared (the same AIG literals :meth:`AIG.leq_const` would hash-cons to)."""
+        key = (bits, op, c)
+        got = self._cmp.get(key)
+        if got is None:
+            got = self._cmp[key] = (self.aig.leq_const(bits, c) if op == "≤"
+                                    else self.aig.geq_const(bits, c))
+        return got
 
     @property
     def diff_structural(self) -> bool:
@@ -253,17 +271,17 @@ class Circuits:
             dk = ("fo-fu", u, d, rs)
             m = self._meet.get(dk)
             if m is None:
-                olo, ohi, ulo, uhi = ([self.fix_u(b, u) for b in bits]
+                olo, ohi, ulo, uhi = (tuple(self.fix_u(b, u) for b in bits)
                                       for bits in (self.bounds["fo"][d][0], self.bounds["fo"][d][1],
                                                    self.bounds["fu"][d][0], self.bounds["fu"][d][1]))
                 left_gap = neg(aig.leq(ulo, olo))        # olo < ulo
                 right_gap = neg(aig.leq(ohi, uhi))       # uhi < ohi
                 parts = []
                 for a, b in rs:
-                    parts.append(aig.and_all([left_gap, aig.leq_const(olo, b),
-                                              aig.geq_const(ulo, a + 1)]))
-                    parts.append(aig.and_all([right_gap, aig.leq_const(uhi, b - 1),
-                                              aig.geq_const(ohi, a)]))
+                    parts.append(aig.and_all([left_gap, self.compare(olo, "≤", b),
+                                              self.compare(ulo, "≥", a + 1)]))
+                    parts.append(aig.and_all([right_gap, self.compare(uhi, "≤", b - 1),
+                                              self.compare(ohi, "≥", a)]))
                 m = self._meet[dk] = aig.or_all(parts)
             alts.append(m)
         return aig.AND(self.meets("fo", u, ranges), aig.or_all(alts))

@@ -55,7 +55,6 @@ class PartitionCircuits(Circuits):
         self._level_where = [np.flatnonzero(t >= 0) for t in fo.tables]
         self._tables = fo.tables
         self._members: dict[tuple, int] = {}
-        self._cmp: dict[tuple, int] = {}             # (bits, "≤"/"≥", constant) -> literal
         super().__init__(enc, aig)
 
     def _pair_codes(self):
@@ -190,25 +189,6 @@ class PartitionCircuits(Circuits):
                     m = self._meet[mk] = aig.and_all(conj)
                 parts.append(m)
         return aig.or_all(parts)
-
-    def ranges_meet(self, bounds: tuple, u: int, rs: tuple) -> int:
-        """One dimension's box ``[lo, hi]`` (or wrapped) under input u meets one of the
-        ranges ``rs``: ``lo ≤ b ∧ a ≤ hi`` (wrapped: ∨) for some ``[a, b]``."""
-        aig, cmp = self.aig, self._cmp
-        lo_bits, hi_bits, w = bounds
-        lo_u = tuple(self.fix_u(b, u) for b in lo_bits)
-        hi_u = tuple(self.fix_u(b, u) for b in hi_bits)
-        w_u = self.fix_u(w, u)
-        alts = []
-        for a, b in rs:      # comparators with a constant, shared across ranges and targets
-            A = cmp.get((lo_u, "≤", b))
-            if A is None:
-                A = cmp[(lo_u, "≤", b)] = aig.leq_const(lo_u, b)
-            B = cmp.get((hi_u, "≥", a))
-            if B is None:
-                B = cmp[(hi_u, "≥", a)] = aig.geq_const(hi_u, a)
-            alts.append(aig.MUX(w_u, aig.OR(A, B), aig.AND(A, B)))
-        return aig.or_all(alts)
 
     def bound_roots(self) -> list[int]:
         """The circuits of the structural solvers: validity and, per relation, input and
