@@ -42,6 +42,7 @@ from .protocol import OperatorTimes, SetAlgebraBase, register
 from .sat_circuits import Circuits
 from .sat_contexts import Contexts
 from .sat_covers import Covers
+from .sat_facts import SetFacts
 from .sat_guide import CellSim
 from .sat_pairs import enumerate_pairs
 from .sat_solver import SolverContext
@@ -118,6 +119,7 @@ class SatAlgebra(SetAlgebraBase):
         self.covers = Covers(e, self.aig, self.c, self._context, st, expand, sim,
                              by_simulation=prove == "simulation")
         self._sup: dict[int, frozenset] = {}            # set literal -> literals containing it
+        self.facts = SetFacts(self._sup, self.covers.grown)   # subsets shown without SAT
         self._last: dict = {}                           # semi-naive memory, see _increment
         self._results: dict[tuple, int] = {}            # operator results by their arguments
         self._compacted: dict[int, int] = {}            # iterate -> its compacted cover
@@ -233,11 +235,13 @@ class SatAlgebra(SetAlgebraBase):
             return b
         out = self._keep_small(self.aig.AND(a, b), a, b)
         self._note_sup(out, a, b)
+        self.facts.note_meet(out, a, b)
         return out
 
     def difference(self, a, b) -> int:
         out = self._keep_small(self.aig.AND(a, neg(b)), a, b)
         self._note_sup(out, a)
+        self.facts.note_meet(out, a, neg(b))
         return out
 
     def _size_of(self, lit) -> int:
@@ -283,6 +287,8 @@ class SatAlgebra(SetAlgebraBase):
         if a == FALSE:
             return True
         got = self._emptiness.get(a)
+        if got is None:
+            got = self.covers.known_empty(a)
         if got is None:
             got = self.covers.simulated_empty(a)
             if got is None:
@@ -387,9 +393,11 @@ class SatAlgebra(SetAlgebraBase):
     def _increment(self, key, s, within) -> int:
         """Semi-naive evaluation of an operator ``Op(s) = {x | ∃u. A_u(x) ∧ F_u(x) ∩ s ≠ ∅}``
         (pre, and apre/upre with the same T). If the previous call of the same key had
-        ``(s₀, w₀, R₀ = Op(s₀) ∩ w₀)``, the new target is ``s = s₀ ∪ d`` and SAT shows
-        ``w ⊆ w₀`` and ``w ∩ R₀ = ∅``, then no x of w is in Op(s₀), so a witness u of
-        ``x ∈ Op(s)`` meets d: ``Op(s) ∩ w = Op(d) ∩ w`` (d ⊆ s). Returns the target to use."""
+        ``(s₀, w₀, R₀ = Op(s₀) ∩ w₀)``, the new target is ``s = s₀ ∪ d`` and
+        ``w ⊆ w₀`` and ``w ∩ R₀ = ∅`` (shown from the records of the μ-loop's construction,
+        :class:`~.sat_facts.SetFacts`, without a SAT call; not shown: the whole target), then no
+        x of w is in Op(s₀), so a witness u of ``x ∈ Op(s)`` meets d: ``Op(s) ∩ w = Op(d) ∩ w``
+        (d ⊆ s). Returns the target to use."""
         prev = self._last.get(key)
         if prev is None or within is None or prev[1] is None:   # no w₀ to compare w with
             return s
@@ -402,8 +410,7 @@ class SatAlgebra(SetAlgebraBase):
                 return s
             d = g[1] if g[0] == s0 else g[0]
         self.counters["seminaive_checks"] += 1
-        aig = self.aig
-        if not (self.is_empty(aig.AND(within, neg(w0))) and self.is_empty(aig.AND(within, r0))):
+        if not (self.facts.subset(within, w0) and self.facts.disjoint(within, r0)):
             return s
         self.counters["seminaive"] += 1
         return d

@@ -119,6 +119,22 @@ class Covers:
         self.counters["cubes"] += len(cubes)
         return cubes
 
+    def known_empty(self, a: int, depth: int = 32) -> bool | None:
+        """Is the set ``a`` empty, read off a cover already proved (None: no cover known)?
+        Every cube of a cover holds a cell of its set (a cube is grown or lifted from one),
+        so the set is empty iff its cover has no cube; a remembered union's cover is its
+        operands' (none is enumerated here)."""
+        got = self.of.get(a)
+        if got is not None:
+            return not got
+        parts = self.union_of.get(a)
+        if parts is None or depth == 0:
+            return None
+        left, right = (self.known_empty(x, depth - 1) for x in parts)
+        if left is False or right is False:
+            return False
+        return True if left and right else None
+
     def simulated_empty(self, a: int) -> bool | None:
         """With ``by_simulation``: is the set ``a`` empty (``valid(x) ∧ a`` false on every
         cell code, exhaustively), or None when ``a`` is not a formula over the state bits or
