@@ -1,7 +1,7 @@
 """Set facts of the SAT backend (satsynth/algebra/sat_facts.py): subset and disjointness shown
 from the records of a set's construction are true of the cells (checked against the masks),
 the μ-loop's semi-naive preconditions are shown without a SAT call, and emptiness is read off
-a proved cover (Covers.known_empty)."""
+a proved cover (Covers.known_empty); a repeated query is answered once (Covers.enum_cells)."""
 from __future__ import annotations
 
 import numpy as np
@@ -72,3 +72,16 @@ def test_emptiness_from_a_proved_cover():
     assert alg.covers.known_empty(full) is (not alg.to_mask(full).any())
     assert none == alg.empty() and alg.covers.known_empty(none) is True
     assert alg.covers.known_empty(alg.from_mask(np.ones(a.n_cells, bool))) is None   # no cover
+
+
+def test_a_repeated_query_is_answered_once():
+    """The same query literal in the same solver gets its proved cover again, no SAT call."""
+    a, alg, rng = _alg(7)
+    m = rng.random(a.n_cells) < 0.5
+    q = alg.aig.AND(alg.c.valid_x, alg.from_mask(m))
+    first = alg.covers.enum_cells(q, "sets")
+    calls = alg.counters["sat_calls"]
+    assert calls > 0 and alg.counters["cover_hits"] == 0
+    assert alg.covers.enum_cells(q, "sets") == first
+    assert alg.counters["sat_calls"] == calls and alg.counters["cover_hits"] == 1
+    assert np.array_equal(alg.to_mask(alg.aig.cover(first)), m & a.valid)

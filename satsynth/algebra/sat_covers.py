@@ -39,13 +39,14 @@ class Covers:
         #: the simulator's covers need no SAT check (docs/sat-backend.md "Simulation as the proof")
         self.by_simulation = by_simulation and sim is not None
         self._last_value: tuple[int, int | None] = (-1, None)
-        for name in ("guided", "guide_fallbacks"):
+        for name in ("guided", "guide_fallbacks", "cover_hits"):
             counters.setdefault(name, 0)
         self.of: dict[int, list] = {FALSE: []}          # set literal -> cell-exact cube cover
         self.bad_of: dict[int, list] = {}               # set literal -> cover of cells ∖ set
         self.union_of: dict[int, tuple[int, int]] = {}
         self.grown: dict[int, tuple[int, int]] = {}     # r -> (a, b) with r = a ∪ b
         self._cube_masks: dict[tuple, tuple[int, int]] = {}
+        self._enumerated: dict[tuple, list[tuple]] = {}  # (q, key, blocked, fixed) -> cover
         e = enc
         # bit significance of every state variable (expansion drops low bits first)
         self._bit_rank = {e.sink_var(): 10 ** 6}
@@ -66,13 +67,27 @@ class Covers:
         of the code space, see :meth:`SatAlgebra._box_query
         <satsynth.algebra.sat.SatAlgebra._box_query>`) are assumed and kept in every cube.
 
+        The same query (formula literal, solver, blocked cubes and fixed literals: the same
+        question, hash-consed) is answered once and remembered.
+
         With a simulator the cover is proposed by :meth:`CellSim.cover
         <satsynth.algebra.sat_guide.CellSim.cover>` on the values of ``guide`` (default q; a
         formula equal to q on the cells of ``fixed``) and used once the solver confirms it
         (:meth:`SolverContext.check_cover`); otherwise, and if refuted, by SAT enumeration."""
         if q == FALSE:
             return []
-        fixed = list(fixed)
+        memo_key = (q, key, tuple(blocked), tuple(fixed))
+        got = self._enumerated.get(memo_key)
+        if got is None:
+            got = self._enumerated[memo_key] = self._enum_cells(q, key, blocked, list(fixed),
+                                                                guide)
+        else:
+            self.counters["cover_hits"] += 1
+        return got
+
+    def _enum_cells(self, q: int, key: str, blocked, fixed: list[int], guide: int | None
+                    ) -> list[tuple]:
+        """The cover of :meth:`enum_cells`, not remembered."""
         if self.sim is not None:
             got = self._guided(key, q, q if guide is None else guide, blocked, fixed)
             if got is not None:
