@@ -208,19 +208,21 @@ class Circuits:
         if r == "fo-fu":
             out = self._meet[key] = self._meets_diff(u, ranges)
             return out
-        aig, e = self.aig, self.enc
-        parts = [self.fix_u(self.nonempty[r], u)]
-        for d, rs in enumerate(ranges):
-            if rs == ((0, e.n[d] - 1),):
-                continue            # a non-empty box always meets the whole dimension
-            dk = (r, u, d, rs)
-            m = self._meet.get(dk)
-            if m is None:
-                m = self._meet[dk] = self.ranges_meet(self.bounds[r][d], u, rs)
-            parts.append(m)
-        out = aig.and_all(parts)
-        self._meet[key] = out
+        out = self._meet[key] = self.aig.and_all(
+            [self.fix_u(self.nonempty[r], u)] + [self.dim_meet(r, u, d, rs)
+                                                 for d, rs in enumerate(ranges)])
         return out
+
+    def dim_meet(self, r: str, u: int, d: int, rs: tuple) -> int:
+        """A non-empty box ``F_r(x, u)`` meets one of the ranges ``rs`` in dimension d
+        (:meth:`ranges_meet`, remembered; TRUE for the whole dimension)."""
+        if rs == ((0, self.enc.n[d] - 1),):
+            return TRUE             # a non-empty box always meets the whole dimension
+        dk = (r, u, d, rs)
+        m = self._meet.get(dk)
+        if m is None:
+            m = self._meet[dk] = self.ranges_meet(self.bounds[r][d], u, rs)
+        return m
 
     def ranges_meet(self, bounds: tuple, u: int, rs: tuple) -> int:
         """One dimension's box ``[lo, hi]`` (or wrapped: ``[lo, n) ∪ [0, hi]``) under input u
@@ -343,12 +345,21 @@ class Circuits:
             h = np.asarray(hull)
             keep = ((span[:, :, 0] <= h[:, 1]) & (span[:, :, 1] >= h[:, 0])).all(axis=1)
             cubes = [cubes[i] for i in np.flatnonzero(keep)]
-        parts = []
-        for cube in cubes:
-            rg = self.cube_ranges(cube)
-            if rg is not None:
-                parts.append(self.meets(rel, u, rg))
-        return self.aig.or_all(parts)
+        ranges = [rg for rg in map(self.cube_ranges, cubes) if rg is not None]
+        if rel not in self.bounds or self.enc.dim == 1:
+            return self.aig.or_all(self.meets(rel, u, rg) for rg in ranges)
+        # ∨_k (ne ∧ ⋀_d m_d(k)) = ne ∧ ∨_g (m_f(g) ∧ ∨_{k ∈ g} ⋀_{d ≠ f} m_d(k)), g the cubes
+        # with the same ranges in the dimension f where they have the fewest distinct ones
+        # (fewer gates than one conjunction per cube)
+        aig = self.aig
+        f = min(range(self.enc.dim), key=lambda d: len({rg[d] for rg in ranges}))
+        by_f: dict[tuple, list] = {}
+        for rg in ranges:
+            by_f.setdefault(rg[f], []).append(rg)
+        parts = [aig.AND(self.dim_meet(rel, u, f, first), aig.or_all(
+            aig.and_all(self.dim_meet(rel, u, d, rs) for d, rs in enumerate(rg) if d != f)
+            for rg in group)) for first, group in by_f.items()]
+        return aig.AND(self.fix_u(self.nonempty[rel], u), aig.or_all(parts)) if parts else FALSE
 
     def _spans(self, cubes) -> tuple[np.ndarray, list]:
         """The cubes that name a cell and, per cube and dimension, the span ``(first, last)``
