@@ -81,3 +81,22 @@ def test_wrong_covers_are_refuted(monkeypatch):
         r = synthesize(a, "sat")
         _same(ref, r)
         assert r.stats["guide_fallbacks"] > 0, sabotage
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1))
+def test_proposed_cubes_are_boxes(dims, seed):
+    """``CellSim.cover`` keeps every higher bit of a dimension once a lower one must stay, so
+    each cube is one index interval per dimension (one comparator pair in ``meets``), and the
+    cubes cover exactly the set's cells."""
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, [False] * len(dims), 2, p_removed=0.25)
+    alg = SatAlgebra(a)
+    sim = alg.covers.sim
+    m = rng.random(a.n_cells) < 0.6
+    good = sim.value(alg.aig.AND(alg.c.valid_x, alg.from_mask(m)))
+    cubes = sim.cover(good, sim.all, 0, ())
+    for cube in cubes:
+        rr = alg.enc.cube_ranges(cube)
+        assert rr is not None and all(len(r) == 1 for r in rr), (cube, rr)
+    assert np.array_equal(alg.to_mask(alg.aig.cover(cubes)), m & a.valid)

@@ -144,11 +144,16 @@ class CellSim:
         of ``good ∩ universe`` not in ``covered``, each holding no cell outside ``good``
         (``universe`` must lie inside the cube of ``fixed``). Each cube starts as an uncovered
         cell's minterm and drops literals, least significant bits first, while it holds no
-        cell where ``good`` is false."""
+        cell where ``good`` is false; once a bit of a dimension must stay, the higher bits of
+        that dimension stay too (as in the SAT expansion), so every cube is one index interval
+        per dimension — one comparator pair per dimension in :meth:`Circuits.meets
+        <satsynth.algebra.sat_circuits.Circuits.meets>` when it is a target (a cube with a low
+        bit kept and a higher one dropped is a strided union of up to 2^k intervals)."""
         bad = self.all ^ good
         todo = good & universe & ~covered
         fixed_vars = {abs(l) for l in fixed}
         codes, lit_mask = self.codes, self._lit_mask
+        dim_of = {v: d for d, vs in enumerate(self.dim_vars) for v in vs}
         order = sorted((v for vs in self.dim_vars for v in vs if v not in fixed_vars),
                        key=self._rank.__getitem__)
         fmask = self.cube_mask(fixed)
@@ -157,13 +162,18 @@ class CellSim:
             i = (todo & -todo).bit_length() - 1
             code = codes[i]
             lits = {v: (v if (code >> (v - 1)) & 1 else -v) for v in order}
+            stuck = set()
             for v in order:
+                if dim_of[v] in stuck:
+                    continue
                 trial = fmask
                 for w, l in lits.items():
                     if w != v:
                         trial &= lit_mask[l]
                 if not trial & bad:
                     del lits[v]
+                else:
+                    stuck.add(dim_of[v])
             cube = tuple(fixed) + tuple(lits[v] for v in order if v in lits)
             todo &= ~self.cube_mask(cube)
             cubes.append(cube)
