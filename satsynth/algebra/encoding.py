@@ -187,14 +187,9 @@ class Encoding:
 
     def cell_cube(self, cell: int, primed: bool = False) -> Cube:
         """The full cube (every state bit, sink bit 0) of one cell."""
-        code = int(self.code_of_cells([cell])[0])
-        lits = []
-        for d in range(self.dim):
-            for k in range(self.bits[d]):
-                v = self.state_var(d, k, primed)
-                lits.append(v if (code >> (self.offsets[d] + k)) & 1 else -v)
-        lits.append(-self.sink_var(primed))
-        return tuple(lits)
+        code, v0 = int(self.code_of_cells([cell])[0]), self.state_var(0, 0, primed)
+        return tuple(v0 + j if (code >> j) & 1 else -(v0 + j)    # index bit j is v0 + j
+                     for j in range(self.n_index_bits)) + (-self.sink_var(primed),)
 
     def sink_cube(self, primed: bool = True) -> Cube:
         lits = [-self.state_var(d, k, primed) for d in range(self.dim) for k in range(self.bits[d])]
@@ -345,10 +340,9 @@ class Encoding:
 
     def bit_owner(self, j: int) -> tuple[int, int]:
         """``(d, k)``: index bit j of the code is bit k of dimension d."""
-        for d in range(self.dim):
-            if j < self.offsets[d] + self.bits[d]:
-                return d, j - self.offsets[d]
-        raise IndexError(j)
+        if not 0 <= j < self.n_index_bits:
+            raise IndexError(j)
+        return self._bit_of_var[j + 1]
 
     # -- decoding cubes ------------------------------------------------------------------------
     @functools.cached_property
@@ -356,6 +350,12 @@ class Encoding:
         """State (or next) variable → (dimension, bit), for :meth:`cube_ranges`."""
         return {self.state_var(d, k, p): (d, k) for d in range(self.dim)
                 for k in range(self.bits[d]) for p in (False, True)}
+
+    @functools.cached_property
+    def bit_rank(self) -> dict[int, int]:
+        """State index variable → k·D + d (bit k of dimension d): covers drop low bits first."""
+        return {v: k * self.dim + d for v, (d, k) in self._bit_of_var.items()
+                if v <= self.n_index_bits}
 
     def cube_ranges(self, cube: Iterable[int]) -> list[list[tuple[int, int]]] | None:
         """The index box(es) of a cube over state (or next) bits: per dimension a list of

@@ -47,13 +47,6 @@ class Covers:
         self.grown: dict[int, tuple[int, int]] = {}     # r -> (a, b) with r = a ∪ b
         self._cube_masks: dict[tuple, tuple[int, int]] = {}
         self._enumerated: dict[tuple, list[tuple]] = {}  # (q, key, blocked, fixed) -> cover
-        e = enc
-        # bit significance of every state variable (expansion drops low bits first)
-        self._bit_rank = {e.sink_var(): 10 ** 6}
-        for d in range(e.dim):
-            for k in range(e.bits[d]):
-                self._bit_rank[e.state_var(d, k)] = k * e.dim + d
-        self._bit_dim = {e.state_var(d, k): d for d in range(e.dim) for k in range(e.bits[d])}
 
     def enum_cells(self, q: int, key: str, blocked=(), fixed=(), guide: int | None = None
                    ) -> list[tuple]:
@@ -167,13 +160,14 @@ class Covers:
         trial — a satisfiable call, the expensive kind — is paid once per dimension). The sink
         literal ¬s goes without a call: the frame fixes it."""
         sink = -self.enc.sink_var()
-        order = sorted((l for l in cube if l != sink), key=lambda l: self._bit_rank[abs(l)])
+        rank, owner = self.enc.bit_rank, self.enc.bit_owner
+        order = sorted((l for l in cube if l != sink), key=lambda l: rank[abs(l)])
         keep = set(order)
         stuck = set()
         for l in order:
             if l not in keep or len(keep) <= 1:
                 continue
-            d = self._bit_dim[abs(l)]
+            d = owner(abs(l) - 1)[0]
             if d in stuck:
                 continue
             trial = [m for m in order if m in keep and m != l]

@@ -54,8 +54,6 @@ class CellSim:
         self.max_memo = max(1024, budget_bytes // max(1, n // 8))
         # cube literals per dimension, least significant bit first (expansion order)
         self.dim_vars = [[enc.state_var(d, k) for k in range(enc.bits[d])] for d in range(enc.dim)]
-        self._rank = {v: (k * enc.dim + d) for d, vs in enumerate(self.dim_vars)
-                      for k, v in enumerate(vs)}
 
     def lit_mask(self, lit: int) -> int:
         """The cells whose code satisfies the DIMACS literal ``lit`` of a state bit."""
@@ -155,7 +153,7 @@ class CellSim:
         codes, lit_mask = self.codes, self._lit_mask
         dim_of = {v: d for d, vs in enumerate(self.dim_vars) for v in vs}
         order = sorted((v for vs in self.dim_vars for v in vs if v not in fixed_vars),
-                       key=self._rank.__getitem__)
+                       key=self.enc.bit_rank.__getitem__)
         fmask = self.cube_mask(fixed)
         cubes: list[tuple] = []
         while todo:
