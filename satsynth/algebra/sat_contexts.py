@@ -22,6 +22,14 @@ from .sat_incremental import IncrementalContext
 from .sat_solver import SolverContext
 
 
+#: the structural solver "x" retires past queries' gates under an activation literal instead
+#: of rebuilding (its base is large, its calls unsatisfiable checks), and is rebuilt once this
+#: many variables beyond the base are allocated (:meth:`SolverContext.refresh
+#: <satsynth.algebra.sat_solver.SolverContext.refresh>`); the blocks' solvers ("x/<block>",
+#: up to 256 of them, each with a small base) are rebuilt as before, to bound their memory
+RETIRE_VARS = 60_000
+
+
 class Contexts:
     """The solver contexts of one backend by key (module docstring). ``solver``/``options``:
     the pysat solver and its ``configure`` options; ``refresh_vars``: a plain context's rebuild
@@ -65,8 +73,9 @@ class Contexts:
         ctx = self.by_key.get(key)
         if ctx is None:
             if self.dead_vars is None:
+                retire = RETIRE_VARS if key == "x" else None
                 ctx = SolverContext(self.aig, lambda: self.roots(key), self.n_enc,
-                                    self.counters, self.solver, self.options)
+                                    self.counters, self.solver, self.options, retire)
             else:
                 ctx = IncrementalContext(self.aig, lambda: self.roots(key), self.n_enc,
                                          self.counters, self.solver, self.options,

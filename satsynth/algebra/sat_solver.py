@@ -42,8 +42,15 @@ class SolverContext:
     solver's ``solve``) are counted in it."""
 
     def __init__(self, aig: AIG, roots: Callable[[], list[int]], n_enc: int, counters: dict,
-                 solver: str = "cadical195", options: dict | None = None):
+                 solver: str = "cadical195", options: dict | None = None,
+                 retire_limit: int | None = None):
         self.aig, self.roots, self.n_enc, self.counters = aig, roots, n_enc, counters
+        #: retire past queries' gates instead of rebuilding, until this many variables
+        #: beyond the base have been allocated (None: rebuild; see :meth:`refresh`)
+        self.retire_limit = retire_limit
+        #: the activation variable of the live queries' gate clauses (0: none yet)
+        self.group = 0
+        self.group_start = 0
         counters.setdefault("solve_cpu_seconds", 0.0)
         self.solver_name, self.options = solver, options
         self.solver: Any = None
@@ -66,13 +73,14 @@ class SolverContext:
         if self.options and hasattr(self.solver.solver, "configure"):
             self.solver.solver.configure(dict(self.options))
         self.add = self._adder()
+        self.group = 0
         roots = tuple(self.roots())
         if self._base is not None and self._base[0] == roots:
             # the same base: its clauses and gate map again, no second Tseitin walk
             _, cached, var_of, self.next_var, self.const = self._base
             self.add_all(cached)
             self.var_of = dict(var_of)
-            self.base_vars = self.next_var
+            self.base_vars = self.group_start = self.next_var
             return
         self.next_var = self.n_enc
         self.const = self.fresh()
@@ -81,7 +89,7 @@ class SolverContext:
         clauses: list[list[int]] = [[self.const]]
         self.aig.tseitin(list(roots), self.var_of, self.fresh, clauses.append, self.const)
         self.add_all(clauses)
-        self.base_vars = self.next_var
+        self.base_vars = self.group_start = self.next_var
         self._base = (roots, clauses, dict(self.var_of), self.next_var, self.const)
 
     def _adder(self) -> Callable[[list[int]], Any]:
@@ -107,9 +115,27 @@ class SolverContext:
         eighth of the base. Every Tseitin gate is a function of the encoding's variables, so a
         call propagates all gates its solver holds, dead queries' too: a call costs in
         proportion to the solver's size, and a rebuild (the base's clauses again, no Tseitin
-        walk) is cheap — docs/performance.md "Backends at solver speed"."""
-        if self.next_var - self.base_vars > max(refresh_vars, self.base_vars // 8):
+        walk) is cheap — docs/performance.md "Backends at solver speed".
+
+        With ``retire_limit`` the queries' gate clauses carry ``¬g`` for one activation
+        variable g that every call assumes; instead of a rebuild, the unit clause ``¬g``
+        retires them all (satisfied at level 0, so the solver drops them: no propagation
+        through dead gates, and the base is not added again) and the next query starts a new
+        group with its gates encoded afresh; a rebuild happens only once ``retire_limit``
+        variables beyond the base have been allocated (retired variables stay in the solver,
+        with no clause)."""
+        if self.next_var - self.group_start <= max(refresh_vars, self.base_vars // 8):
+            return
+        if self.retire_limit is None or self.next_var - self.base_vars > self.retire_limit \
+                or self._base is None:
             self.build()
+            return
+        if self.group:
+            self.add([-self.group])
+            self.counters["retired_groups"] = self.counters.get("retired_groups", 0) + 1
+        self.group = 0
+        self.var_of = dict(self._base[2])
+        self.group_start = self.next_var
 
     def fresh(self) -> int:
         """A new CNF variable."""
@@ -120,6 +146,12 @@ class SolverContext:
         """The solver literals of AIG literals (Tseitin-encoding the gates not yet held)."""
         todo: list[list[int]] = []
         out = self.aig.tseitin(lits, self.var_of, self.fresh, todo.append, self.const)
+        if todo and self.retire_limit is not None:
+            if not self.group:
+                self.group = self.fresh()
+            g = -self.group
+            for cl in todo:
+                cl.append(g)
         self.add_all(todo)
         return out
 
@@ -129,6 +161,8 @@ class SolverContext:
             self.counters["lift_calls"] += 1
         else:
             self.counters["sat_calls"] += 1
+        if self.group:
+            assumptions = list(assumptions) + [self.group]
         c0 = time.process_time()
         res = self.solver.solve(assumptions=assumptions)
         self.counters["solve_cpu_seconds"] += time.process_time() - c0
