@@ -333,14 +333,16 @@ class AIG:
 
     # -- CNF -------------------------------------------------------------------------------
     def tseitin(self, roots: Iterable[int], var_of: dict[int, int], new_var: Callable[[], int],
-                emit: Callable[[list[int]], None], const_var: int) -> list[int]:
+                emit: Callable[[list[int]], None], const_var: int, guard: int = 0) -> list[int]:
         """Tseitin clauses (full equivalence, 3 per AND) for every gate of the cone of ``roots``
         not yet in ``var_of`` (node → CNF variable; inputs map to their own variable number):
         the encoded nodes are the stop set, so an incremental solver pays only for new gates.
         Gates are numbered children first (right child before left, as a depth-first walk from
         the last root); ``const_var`` is a variable forced TRUE (node 0 is FALSE). Returns the
         CNF literals of the roots. Iterative. The one Tseitin encoder: :func:`to_cnf` and the
-        SAT backend's solvers (:class:`~satsynth.algebra.sat_solver.SolverContext`) use it."""
+        SAT backend's solvers (:class:`~satsynth.algebra.sat_solver.SolverContext`) use it.
+        A non-zero ``guard`` literal is added to every clause (the clauses hold while it is
+        false: a solver's retirable group of query gates)."""
         roots = list(roots)
         left, right, input_var = self.left, self.right, self.input_var
         stack = [r >> 1 for r in roots]
@@ -369,9 +371,14 @@ class AIG:
                 va = -va
             if b & 1:
                 vb = -vb
-            emit([-v, va])
-            emit([-v, vb])
-            emit([v, -va, -vb])
+            if guard:
+                emit([-v, va, guard])
+                emit([-v, vb, guard])
+                emit([v, -va, -vb, guard])
+            else:
+                emit([-v, va])
+                emit([-v, vb])
+                emit([v, -va, -vb])
         return [self.cnf_lit(r, var_of, const_var) for r in roots]
 
     def cnf_lit(self, lit: int, var_of: dict[int, int], const_var: int) -> int:

@@ -145,13 +145,10 @@ class SolverContext:
     def encode(self, lits: Sequence[int]) -> list[int]:
         """The solver literals of AIG literals (Tseitin-encoding the gates not yet held)."""
         todo: list[list[int]] = []
-        out = self.aig.tseitin(lits, self.var_of, self.fresh, todo.append, self.const)
-        if todo and self.retire_limit is not None:
-            if not self.group:
-                self.group = self.fresh()
-            g = -self.group
-            for cl in todo:
-                cl.append(g)
+        if self.retire_limit is not None and not self.group:
+            self.group = self.fresh()
+        out = self.aig.tseitin(lits, self.var_of, self.fresh, todo.append, self.const,
+                               -self.group if self.retire_limit is not None else 0)
         self.add_all(todo)
         return out
 
