@@ -1,4 +1,5 @@
-"""Incremental solver contexts (satsynth/algebra/sat_incremental.py): queries' gates under
+"""Incremental solver contexts (satsynth/algebra/sat_incremental.py) and plain contexts that
+retire their queries' gates (sat_solver.py, ``retire_limit``): queries' gates under
 activation literals answer every query as a fresh solver would (the AIG's own simulation on
 every code), the SAT backend with them gives the explicit backend's sets and controller, and a
 clause holding a gate variable is refused."""
@@ -10,6 +11,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from satsynth.algebra.aig import AIG, neg
 from satsynth.algebra.sat_incremental import IncrementalContext
+from satsynth.algebra.sat_solver import SolverContext
 from satsynth.errors import InternalError
 
 from support import random_abstraction, sat_as_explicit
@@ -40,6 +42,13 @@ def test_queries_answer_as_the_simulation(seed, share, dead):
     counters = {"sat_calls": 0, "lift_calls": 0, "solver_rebuilds": 0}
     ctx = IncrementalContext(aig, lambda: base, N_VARS, counters, "minisat22",
                              dead_vars=dead, share=share)
+    _queries_answer_as_the_simulation(ctx, aig, fs, rng)
+    assert counters["groups"] > 0
+
+
+def _queries_answer_as_the_simulation(ctx, aig: AIG, fs: list[int], rng) -> None:
+    """30 queries ``f ∧ ¬g`` under a cube of two assumptions, each refreshed first: the
+    solver's answer is whether some of the 2^N_VARS codes satisfies it."""
     codes = np.arange(1 << N_VARS)
     values = {v: ((codes >> (v - 1)) & 1).astype(bool) for v in range(1, N_VARS + 1)}
     for _ in range(30):
@@ -53,7 +62,24 @@ def test_queries_answer_as_the_simulation(seed, share, dead):
         for l in cube:
             val = val & (values[abs(l)] if l > 0 else ~values[abs(l)])
         assert got == bool(val.any())
-    assert counters["groups"] > 0
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), limit=st.sampled_from([40, 100_000]))
+def test_retired_groups_answer_as_the_simulation(seed, limit):
+    """A plain context with ``retire_limit`` (satsynth/algebra/sat_solver.py): past queries'
+    gate clauses switched off by one unit clause instead of a rebuild; later queries sharing
+    their sub-formulas (encoded again in the new group) answer as a fresh solver, and with a
+    large limit nothing is rebuilt."""
+    rng = np.random.default_rng(seed)
+    aig = AIG()
+    fs = _random_formulas(rng, aig, 40)
+    counters = {"sat_calls": 0, "lift_calls": 0, "solver_rebuilds": 0}
+    ctx = SolverContext(aig, lambda: fs[:3], N_VARS, counters, "minisat22", retire_limit=limit)
+    _queries_answer_as_the_simulation(ctx, aig, fs, rng)
+    assert counters.get("retired_groups", 0) > 0
+    if limit == 100_000:
+        assert counters["solver_rebuilds"] == 0
 
 
 def test_a_clause_with_a_gate_variable_is_refused():
