@@ -39,20 +39,14 @@ class Covers:
         #: the simulator's covers need no SAT check (docs/sat-backend.md "Simulation as the proof")
         self.by_simulation = by_simulation and sim is not None
         self._last_value: tuple[int, int | None] = (-1, None)
-        for name in ("guided", "guide_fallbacks"):
+        for name in ("guided", "guide_fallbacks", "cover_hits"):
             counters.setdefault(name, 0)
         self.of: dict[int, list] = {FALSE: []}          # set literal -> cell-exact cube cover
         self.bad_of: dict[int, list] = {}               # set literal -> cover of cells ∖ set
         self.union_of: dict[int, tuple[int, int]] = {}
         self.grown: dict[int, tuple[int, int]] = {}     # r -> (a, b) with r = a ∪ b
         self._cube_masks: dict[tuple, tuple[int, int]] = {}
-        e = enc
-        # bit significance of every state variable (expansion drops low bits first)
-        self._bit_rank = {e.sink_var(): 10 ** 6}
-        for d in range(e.dim):
-            for k in range(e.bits[d]):
-                self._bit_rank[e.state_var(d, k)] = k * e.dim + d
-        self._bit_dim = {e.state_var(d, k): d for d in range(e.dim) for k in range(e.bits[d])}
+        self._enumerated: dict[tuple, list[tuple]] = {}  # (q, key, blocked, fixed) -> cover
 
     def enum_cells(self, q: int, key: str, blocked=(), fixed=(), guide: int | None = None
                    ) -> list[tuple]:
@@ -66,13 +60,27 @@ class Covers:
         of the code space, see :meth:`SatAlgebra._box_query
         <satsynth.algebra.sat.SatAlgebra._box_query>`) are assumed and kept in every cube.
 
+        The same query (formula literal, solver, blocked cubes and fixed literals: the same
+        question, hash-consed) is answered once and remembered.
+
         With a simulator the cover is proposed by :meth:`CellSim.cover
         <satsynth.algebra.sat_guide.CellSim.cover>` on the values of ``guide`` (default q; a
         formula equal to q on the cells of ``fixed``) and used once the solver confirms it
         (:meth:`SolverContext.check_cover`); otherwise, and if refuted, by SAT enumeration."""
         if q == FALSE:
             return []
-        fixed = list(fixed)
+        memo_key = (q, key, tuple(blocked), tuple(fixed))
+        got = self._enumerated.get(memo_key)
+        if got is None:
+            got = self._enumerated[memo_key] = self._enum_cells(q, key, blocked, list(fixed),
+                                                                guide)
+        else:
+            self.counters["cover_hits"] += 1
+        return got
+
+    def _enum_cells(self, q: int, key: str, blocked, fixed: list[int], guide: int | None
+                    ) -> list[tuple]:
+        """The cover of :meth:`enum_cells`, not remembered."""
         if self.sim is not None:
             got = self._guided(key, q, q if guide is None else guide, blocked, fixed)
             if got is not None:
@@ -119,6 +127,22 @@ class Covers:
         self.counters["cubes"] += len(cubes)
         return cubes
 
+    def known_empty(self, a: int, depth: int = 32) -> bool | None:
+        """Is the set ``a`` empty, read off a cover already proved (None: no cover known)?
+        Every cube of a cover holds a cell of its set (a cube is grown or lifted from one),
+        so the set is empty iff its cover has no cube; a remembered union's cover is its
+        operands' (none is enumerated here)."""
+        got = self.of.get(a)
+        if got is not None:
+            return not got
+        parts = self.union_of.get(a)
+        if parts is None or depth == 0:
+            return None
+        left, right = (self.known_empty(x, depth - 1) for x in parts)
+        if left is False or right is False:
+            return False
+        return True if left and right else None
+
     def simulated_empty(self, a: int) -> bool | None:
         """With ``by_simulation``: is the set ``a`` empty (``valid(x) ∧ a`` false on every
         cell code, exhaustively), or None when ``a`` is not a formula over the state bits or
@@ -136,13 +160,14 @@ class Covers:
         trial — a satisfiable call, the expensive kind — is paid once per dimension). The sink
         literal ¬s goes without a call: the frame fixes it."""
         sink = -self.enc.sink_var()
-        order = sorted((l for l in cube if l != sink), key=lambda l: self._bit_rank[abs(l)])
+        rank, owner = self.enc.bit_rank, self.enc.bit_owner
+        order = sorted((l for l in cube if l != sink), key=lambda l: rank[abs(l)])
         keep = set(order)
         stuck = set()
         for l in order:
             if l not in keep or len(keep) <= 1:
                 continue
-            d = self._bit_dim[abs(l)]
+            d = owner(abs(l) - 1)[0]
             if d in stuck:
                 continue
             trial = [m for m in order if m in keep and m != l]
