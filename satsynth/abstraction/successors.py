@@ -17,6 +17,7 @@ Everything is vectorised over cells (arrays that broadcast over a slab, or colum
 """
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -59,6 +60,28 @@ def noise_bounds(box: Box):
 def noise_bounds_flat(box: Box) -> list[bool]:
     """Per dimension whether the box is flat (lo = hi exactly)."""
     return [a == b for a, b in zip(box[0], box[1])]
+
+
+@functools.lru_cache(maxsize=64)
+def _line_lows(grid: Grid, d: int) -> tuple[int, np.ndarray]:
+    """``(k0, t)`` with ``t[k - k0] = grid.line_bounds(d, k)[0]`` for every k that
+    :meth:`~.grid.Grid.index_range` can give, and one more on each side (its indices are
+    clipped to ``±(4n + 8)``, :meth:`~.grid.Grid._floor_ratio`): the same doubles, computed once
+    per grid instead of once per face group (SPEC §3, faces: they only select candidates)."""
+    big = 4 * grid.n[d] + 8 + 2
+    t = grid.line_bounds(d, np.arange(-big, big + 1))[0]
+    t.setflags(write=False)
+    return -big, t
+
+
+def _line_low(grid: Grid, d: int, k) -> np.ndarray:
+    """``grid.line_bounds(d, k)[0]`` (a float near line k), read from :func:`_line_lows`."""
+    k0, t = _line_lows(grid, d)
+    k = np.asarray(k)
+    i = k - k0
+    if i.size and (i.min() < 0 or i.max() >= len(t)):     # (never, by _floor_ratio's clip)
+        return grid.line_bounds(d, k)[0]
+    return t[i]
 
 
 def _near(gap, x):
@@ -105,7 +128,7 @@ def _decide(grid, faces, raw, s1, s2, fo_empty, fu_flat):
     for d in range(n):
         fo_f, fo_l, fu_f, fu_l = raw[0][d], raw[1][d], raw[2][d], raw[3][d]
         (s1_lo, s1_hi), (a, b) = s1[d], s2[d]
-        line = lambda k: grid.line_bounds(d, k)[0]     # noqa: E731 (a float near line k)
+        line = lambda k: _line_low(grid, d, k)          # noqa: E731 (a float near line k)
         ok_fo = ~np.asarray(fo_empty)
         ok_fu = not fu_flat
         m = grid.n[d]
