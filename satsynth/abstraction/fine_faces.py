@@ -77,7 +77,8 @@ def fine_boxes(fine: Grid, noise: NoiseBounds, source_of: SourceOf, level: np.nd
     fu_lo, fu_hi]``, each int64 ``(M, n)`` (:func:`~.successors.successors`' boxes, empty as
     0/−1), faces decided on the fine lines (the module docstring) for the ``valid`` pairs. A
     pair of the finest level itself (its own grid is ``fine``) keeps the float rule here: its
-    level boxes, which the caller intersects with these, decide the very same faces.
+    level boxes decide the very same faces (the partition's abstraction takes those and does
+    not ask for these, :func:`~.refine._level_box_arrays`).
     ``monotone``: the exact corner rule is used (Φ's methods include "monotone")."""
     M, n = p_lo.shape
     out = [np.empty((M, n), dtype=np.int64) for _ in range(4)]

@@ -18,6 +18,7 @@ import functools
 import numpy as np
 
 from ..model import expr as E
+from ..model.grid import Grid
 from ..model.interval import Interval, IntervalOps, iv_add, iv_mul, iv_sub
 from ..model.system import System
 
@@ -204,3 +205,88 @@ def phi(system: System, k: int, lo: np.ndarray, hi: np.ndarray,
         out_lo[:, i] = p_lo[i]
         out_hi[:, i] = p_hi[i]
     return out_lo, out_hi
+
+
+def sibling_blocks(grid: Grid, ids: np.ndarray, dims) -> tuple[np.ndarray, list, list] | None:
+    """The cells of ``ids`` (ids of ``grid``) that form whole sibling blocks — the 2^r children
+    of one parent cell, r the dimensions ``dims`` halves, as a partition's split makes them
+    (issue 21) — as broadcastable variables: ``(pos, lo, hi)`` with ``pos`` their positions in
+    ``ids``, block after block and each block in child-rank order (bit j of the rank: the
+    child's offset along the j-th halved dimension), and per dimension the bounds of
+    :meth:`~satsynth.model.grid.Grid.cell_box` shaped to broadcast over ``(B, 2, …, 2)`` (the
+    j-th halved dimension on axis r − j, any other on none). None when no block is whole."""
+    split = [d for d in range(grid.dim) if dims[d]]
+    r, M = len(split), len(ids)
+    if not r or M < (1 << r):
+        return None
+    idx = grid.unflat(ids)
+    rank = np.zeros(M, dtype=np.int64)
+    par = idx.copy()
+    for j, d in enumerate(split):
+        rank |= (idx[:, d] & 1) << j
+        par[:, d] >>= 1
+    key = grid.flat(par)                     # one key per parent (its indices lie in the grid)
+    order = np.lexsort((rank, key))
+    key, rank = key[order], rank[order]
+    cut = np.flatnonzero(np.r_[True, key[1:] != key[:-1], True])
+    size = np.diff(cut)
+    in_rank = (rank == np.arange(M) - np.repeat(cut[:-1], size)).astype(np.int64)
+    whole = np.repeat((size == 1 << r) & (np.add.reduceat(in_rank, cut[:-1]) == size), size)
+    if not whole.any():
+        return None
+    pos = order[whole]
+    first = idx[pos[::1 << r]]                                  # (B, n): each block's child 0
+    B = len(first)
+    lo, hi = [], []
+    for d in range(grid.dim):
+        shape = [B] + [1] * r
+        k = first[:, d][:, None]
+        if d in split:
+            shape[r - split.index(d)] = 2
+            k = k + np.arange(2)
+        lo.append(grid.line_bounds(d, k)[0].reshape(shape))
+        hi.append(grid.line_bounds(d, k + 1)[1].reshape(shape))
+    return pos, lo, hi
+
+
+def cells_phi(system: System, k: int, ids: np.ndarray, methods=METHODS, jac_exprs=None,
+              dims=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Φ of the cells ``ids`` of ``system.grid`` under input k: ``(Φ_lo, Φ_hi)`` as ``(M, n)``
+    arrays and :func:`phi_vars`' ``extremes`` with ``(M,)`` arrays, in the order of ``ids``.
+    With ``dims`` (a partition's halved dimensions) the cells that form whole sibling blocks
+    (:func:`sibling_blocks`) are enclosed block by block, every variable on its own axis, so
+    that a subexpression of few variables is evaluated once per value of those; the rest as a
+    list. Bit for bit what the list alone gives (:func:`phi_vars`: every operation is
+    elementwise)."""
+    g, names = system.grid, system.state_names
+    M, n = len(ids), g.dim
+    blocks = sibling_blocks(g, ids, dims) if dims is not None else None
+    parts = []
+    rest = np.arange(M)
+    if blocks is not None:
+        pos, lo, hi = blocks
+        parts.append((pos, lo, hi, (len(lo[0]),) + (2,) * int(np.sum(dims))))
+        keep = np.ones(M, dtype=bool)
+        keep[pos] = False
+        rest = np.flatnonzero(keep)
+    if len(rest):
+        clo, chi = g.cell_box(ids[rest])
+        parts.append((rest, [clo[:, j] for j in range(n)], [chi[:, j] for j in range(n)],
+                      (len(rest),)))
+    p_lo, p_hi = np.empty((M, n)), np.empty((M, n))
+    extremes: dict = {}
+    for pos, lo, hi, shape in parts:
+        ext: dict = {}
+        a, b = phi_vars(system.dynamics[k], names, lo, hi, methods, jac_exprs, extremes=ext)
+        for i in range(n):
+            p_lo[pos, i] = np.broadcast_to(a[i], shape).reshape(-1)
+            p_hi[pos, i] = np.broadcast_to(b[i], shape).reshape(-1)
+        for key, (point, at_hi) in ext.items():   # a key a part lacks: no point face box there
+            if key not in extremes:
+                extremes[key] = (np.zeros(M, dtype=bool), [np.zeros(M, dtype=bool)
+                                                           for _ in range(n)])
+            all_point, all_at = extremes[key]
+            all_point[pos] = np.broadcast_to(point, shape).reshape(-1)
+            for j in range(n):
+                all_at[j][pos] = np.broadcast_to(at_hi[j], shape).reshape(-1)
+    return p_lo, p_hi, extremes

@@ -40,7 +40,7 @@ from .core import Abstraction, abstract, check_fu_in_fo, pair_successors
 from .domain import check as check_domain
 from .faces import FaceDecider, FaceRecord, FaceStats
 from .fine_faces import Remembered, fine_boxes
-from .phi import METHODS, jacobian, phi_vars
+from .phi import METHODS, cells_phi, jacobian
 from .index_boxes import box_inside
 from .level_relation import LevelRelation, level_boxes
 from .relation import BoxRelation, Relation
@@ -155,8 +155,9 @@ class LevelCache:
         if len(new_ids):
             sys_l = level_system(self.system, partition, level)
             decider, record = self.remembered(level, sys_l), self.level_record(level)
+            dims = partition.dims if level > 0 else None    # (a split's sibling blocks)
             chunks = [level_results(sys_l, new_ids[a:a + _CELLS], self.methods, decider,
-                                    self.stats, record)      # bounded temporaries
+                                    self.stats, record, dims)     # bounded temporaries
                       for a in range(0, len(new_ids), _CELLS)]
             got = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
             self.computed += len(new_ids)
@@ -175,10 +176,11 @@ class LevelCache:
 
 def level_results(system: System, ids: np.ndarray, methods=METHODS,
                   face_decider: FaceDecider | None = None, stats: FaceStats | None = None,
-                  record: FaceRecord | None = None) -> dict:
+                  record: FaceRecord | None = None, dims=None) -> dict:
     """Φ and the successor boxes of the cells ``ids`` of ``system.grid`` (SPEC §3), faces
     decided exactly on that grid's lines; sinks only for the region's faces (removed cells are
-    the partition's business: ``boxes=[]``)."""
+    the partition's business: ``boxes=[]``). ``dims``: the partition's halved dimensions, for
+    Φ by whole sibling blocks (:func:`~.phi.cells_phi`, the same bits)."""
     g = system.grid
     U, n, M = len(system.inputs), g.dim, len(ids)
     out = {"ids": np.asarray(ids, dtype=np.int64),
@@ -188,19 +190,13 @@ def level_results(system: System, ids: np.ndarray, methods=METHODS,
     out["fo_sink"], out["fu_sink"] = np.empty((M, U), dtype=bool), np.empty((M, U), dtype=bool)
     if M == 0:
         return out
-    clo, chi = g.cell_box(ids)
     names = system.state_names
     for k in range(U):
         jac = jacobian(system.dynamics[k], names) if ("centred" in methods or
                                                        "monotone" in methods) else None
-        extremes: dict = {}
-        p_lo, p_hi = phi_vars(system.dynamics[k], names, [clo[:, j] for j in range(n)],
-                              [chi[:, j] for j in range(n)], methods, jac, extremes=extremes)
-        P_lo = np.stack([np.broadcast_to(v, (M,)) for v in p_lo], axis=1).astype(float)
-        P_hi = np.stack([np.broadcast_to(v, (M,)) for v in p_hi], axis=1).astype(float)
+        P_lo, P_hi, extremes = cells_phi(system, k, out["ids"], methods, jac, dims)
         r = pair_successors(system, k, ids, P_lo, P_hi, methods, face_decider,
-                            extremes=extremes, jac=jac, boxes=[], stats=stats, record=record,
-                            cell_box=(clo, chi))
+                            extremes=extremes, jac=jac, boxes=[], stats=stats, record=record)
         out["phi_lo"][:, k], out["phi_hi"][:, k] = P_lo, P_hi
         out["fo_lo"][:, k], out["fo_hi"][:, k], out["fo_sink"][:, k] = r[:3]
         out["fu_lo"][:, k], out["fu_hi"][:, k], out["fu_sink"][:, k] = r[3:]
@@ -273,9 +269,11 @@ def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system
                       ) -> tuple[dict, dict, int]:
     """Per level m the boxes ``(lo, hi)`` (int32 ``(P, n)``) of Fo and Fu on level m's grid
     (the module docstring's rules; the fine boxes with their faces decided on the fine lines,
-    :func:`~.fine_faces.fine_boxes`), computed in batches of pairs so that the fine-grid
-    temporaries stay small; and the count of pairs whose Fu rules were not nested."""
-    P, n, fine = len(src_removed), partition.base.dim, partition.grid()
+    :func:`~.fine_faces.fine_boxes`, for the sources coarser than the finest level — a source
+    of the finest level has its level boxes as fine boxes), computed in batches of pairs so
+    that the fine-grid temporaries stay small; and the count of pairs whose Fu rules were not
+    nested."""
+    P, n, fine, L = len(src_removed), partition.base.dim, partition.grid(), partition.depth
     out_fo = {m: (np.empty((P, n), np.int32), np.empty((P, n), np.int32)) for m in levels}
     out_fu = {m: (np.empty((P, n), np.int32), np.empty((P, n), np.int32)) for m in levels}
     noise = NoiseBounds(system.noise, system.noise_under)
@@ -290,13 +288,21 @@ def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system
     lost = 0
     for a0 in range(0, P, _PAIRS):
         sl = slice(a0, min(P, a0 + _PAIRS))
-        plo, phi = plo_all[sl], phi_all[sl]
-        fl = fine_boxes(fine, noise, source_of, pair_level[sl], pair_cell[sl], pair_input[sl],
-                        ~src_removed[sl], plo, phi, cache.fine_stats,
-                        "monotone" in cache.methods)
         s_pair = partition.shift(pair_level[sl])
         lv_fo = _expand(res["fo_lo"].reshape(P, n)[sl], res["fo_hi"].reshape(P, n)[sl], s_pair)
         lv_fu = _expand(res["fu_lo"].reshape(P, n)[sl], res["fu_hi"].reshape(P, n)[sl], s_pair)
+        # a source of the finest level has its own level's boxes as fine boxes: the float rule
+        # on the same grid, with its faces decided (Fo ⊆ the rule, Fu ⊇ it), so the rule's
+        # boxes would change nothing below (the intersection keeps Fo's, the union Fu's)
+        fl = [lv_fo[0].copy(), lv_fo[1].copy(), lv_fu[0].copy(), lv_fu[1].copy()]
+        coarse = np.flatnonzero(pair_level[sl] < L)
+        if len(coarse):
+            got = fine_boxes(fine, noise, source_of, pair_level[sl][coarse],
+                             pair_cell[sl][coarse], pair_input[sl][coarse],
+                             ~src_removed[sl][coarse], plo_all[sl][coarse], phi_all[sl][coarse],
+                             cache.fine_stats, "monotone" in cache.methods)
+            for whole, part in zip(fl, got):
+                whole[coarse] = part
         fo_lo, fo_hi = _intersect(fl[0], fl[1], lv_fo[0], lv_fo[1], fine.n, fine.periodic)
         gone = src_removed[sl]
         for arr in (fo_lo, fl[2], lv_fu[0]):
