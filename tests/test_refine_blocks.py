@@ -116,3 +116,24 @@ def test_finest_sources_have_the_uniform_fine_boxes():
             same = ~empty
             assert np.array_equal(b.lo[pairs][same], want_lo[same]), name
             assert np.array_equal(b.hi[pairs][same], want_hi[same]), name
+
+
+def test_boxes_meeting_a_removed_cell_reach_the_sink():
+    """Dubins' obstacle on a mixed partition (levels 0–2): every pair whose Fo or Fu lists a
+    removed cell has φ (the level-0 boxes against the obstacle's index box, checked here by
+    every level's count), and a pair of Fo whose box holds only states and lies inside the
+    region does not."""
+    s = system("dubins", "0.2")
+    p = Partition.uniform(s.grid)
+    rng = np.random.default_rng(5)
+    for _ in range(2):
+        removed = np.zeros(p.size, dtype=bool)
+        removed[p.level == 0] = ~s.valid_mask()[p.base.flat(p.index[p.level == 0])]
+        p, _ = p.split((rng.random(p.size) < 0.5) & ~removed)
+    a = partition_abstraction(s, p, lists=True)
+    pv = np.repeat(a.valid, a.n_inputs)
+    for rel in (a.f_over, a.f_under):
+        meets = rel.count_in(~a.valid) > 0
+        assert meets[pv].sum() > 50
+        assert rel.sink[pv & meets].all()
+    assert not a.f_over.sink[pv & ~(a.f_over.count_in(~a.valid) > 0)].all()

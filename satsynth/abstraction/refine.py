@@ -41,7 +41,7 @@ from .domain import check as check_domain
 from .faces import FaceDecider, FaceRecord, FaceStats
 from .fine_faces import Remembered, fine_boxes
 from .phi import METHODS, cells_phi, jacobian
-from .index_boxes import box_inside
+from .index_boxes import box_inside, meets_boxes, removed_boxes
 from .level_relation import LevelRelation, level_boxes
 from .relation import BoxRelation, Relation
 from .successors import NoiseBounds
@@ -324,6 +324,26 @@ def _level_box_arrays(partition: Partition, levels: list[int], res: dict, system
     return out_fo, out_fu, lost
 
 
+def _sink_at_removed(system: System, partition: Partition, rels, removed_base: np.ndarray,
+                     removed: np.ndarray) -> None:
+    """φ for the pairs of ``rels`` whose box meets a removed cell (SPEC §3). The removed
+    partition cells are the base grid's (never split; a child's interior lies in its
+    parent's, so no finer cell is removed): then only the level-0 boxes can meet one, and
+    they are tested against the obstacles' index boxes (:func:`~.index_boxes.meets_boxes`,
+    what the uniform abstraction does), with no summed-area table per level; else (never
+    seen) every level's count."""
+    obstacles = removed_boxes(system, system.grid, removed_base)
+    coarse = not (removed & (partition.level > 0)).any()
+    for rel in rels:
+        if obstacles is None or not coarse:
+            rel.sink |= rel.count_in(removed) > 0
+        else:
+            b = rel.boxes[rel.levels.index(0)]
+            n = b.lo.shape[1]
+            rel.sink |= meets_boxes(system.grid, [b.lo[:, d] for d in range(n)],
+                                    [b.hi[:, d] for d in range(n)], obstacles)
+
+
 def partition_abstraction(system: System, partition: Partition,
                           cache: LevelCache | None = None, lists: bool = False,
                           keep_phi: bool = False) -> Abstraction:
@@ -380,9 +400,8 @@ def partition_abstraction(system: System, partition: Partition,
     del fo_box, fu_box
     f_over: Relation = LevelRelation(N, U, levels, tables, fo_boxes, fo_sink)
     f_under: Relation = LevelRelation(N, U, levels, tables, fu_boxes, fu_sink)
-    for rel in (f_over, f_under):
-        if removed.any():    # meeting a removed partition cell reaches φ (in place: shared)
-            rel.sink |= rel.count_in(removed) > 0
+    if removed.any():        # meeting a removed partition cell reaches φ (in place: shared)
+        _sink_at_removed(system, partition, (f_over, f_under), removed_base, removed)
     f_over.sink[src_removed], f_under.sink[src_removed] = True, False
     valid = ~removed
     for m, fo_m, fu_m in zip(levels, fo_boxes, fu_boxes):   # Fu ⊆ Fo box by box, per level
