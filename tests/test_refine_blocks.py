@@ -11,7 +11,8 @@ import numpy as np
 
 from satsynth.abstraction.core import abstract
 from satsynth.abstraction.finite import load
-from satsynth.abstraction.phi import METHODS, cells_phi, jacobian, phi_vars, sibling_blocks
+from satsynth.abstraction.phi import (METHODS, cell_parts, cells_phi, jacobian, phi_vars,
+                                      sibling_blocks)
 from satsynth.abstraction.refine import level_system, partition_abstraction
 from satsynth.abstraction.successors import _line_low, _line_lows
 from satsynth.model.grid import Grid
@@ -64,12 +65,13 @@ def test_cells_phi_by_blocks_is_the_list_bit_for_bit():
         assert blocks is not None and 0 < len(blocks[0]) < len(ids)
         lo, hi = s1.grid.cell_box(ids)
         n = s1.dim
+        cells = cell_parts(s1.grid, ids, p.dims)
         for k in range(len(s.inputs)):
             jac = jacobian(s.dynamics[k], s.state_names)
             ext: dict = {}
             a, b = phi_vars(s.dynamics[k], s.state_names, [lo[:, j] for j in range(n)],
                             [hi[:, j] for j in range(n)], METHODS, jac, extremes=ext)
-            got_lo, got_hi, got_ext = cells_phi(s1, k, ids, METHODS, jac, p.dims)
+            got_lo, got_hi, got_ext = cells_phi(s1, k, cells, METHODS, jac)
             for i in range(n):
                 assert np.broadcast_to(a[i], len(ids)).tobytes() == got_lo[:, i].tobytes()
                 assert np.broadcast_to(b[i], len(ids)).tobytes() == got_hi[:, i].tobytes()

@@ -249,18 +249,15 @@ def sibling_blocks(grid: Grid, ids: np.ndarray, dims) -> tuple[np.ndarray, list,
     return pos, lo, hi
 
 
-def cells_phi(system: System, k: int, ids: np.ndarray, methods=METHODS, jac_exprs=None,
-              dims=None) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Φ of the cells ``ids`` of ``system.grid`` under input k: ``(Φ_lo, Φ_hi)`` as ``(M, n)``
-    arrays and :func:`phi_vars`' ``extremes`` with ``(M,)`` arrays, in the order of ``ids``.
-    With ``dims`` (a partition's halved dimensions) the cells that form whole sibling blocks
-    (:func:`sibling_blocks`) are enclosed block by block, every variable on its own axis, so
-    that a subexpression of few variables is evaluated once per value of those; the rest as a
-    list. Bit for bit what the list alone gives (:func:`phi_vars`: every operation is
-    elementwise)."""
-    g, names = system.grid, system.state_names
-    M, n = len(ids), g.dim
-    blocks = sibling_blocks(g, ids, dims) if dims is not None else None
+def cell_parts(grid: Grid, ids: np.ndarray, dims=None) -> tuple[int, list]:
+    """The cells ``ids`` of ``grid`` as the parts :func:`cells_phi` encloses: ``(M, parts)``,
+    each part ``(pos, lo, hi, shape)`` — positions in ``ids``, per dimension the bounds of
+    :meth:`~satsynth.model.grid.Grid.cell_box` broadcasting to ``shape``. With ``dims`` (a
+    partition's halved dimensions) the cells that form whole sibling blocks
+    (:func:`sibling_blocks`) are one part of shape ``(B, 2, …, 2)``; the rest (all of them
+    without ``dims``) a list. Made once for every input's Φ."""
+    M, n = len(ids), grid.dim
+    blocks = sibling_blocks(grid, ids, dims) if dims is not None else None
     parts = []
     rest = np.arange(M)
     if blocks is not None:
@@ -270,9 +267,21 @@ def cells_phi(system: System, k: int, ids: np.ndarray, methods=METHODS, jac_expr
         keep[pos] = False
         rest = np.flatnonzero(keep)
     if len(rest):
-        clo, chi = g.cell_box(ids[rest])
+        clo, chi = grid.cell_box(ids[rest])
         parts.append((rest, [clo[:, j] for j in range(n)], [chi[:, j] for j in range(n)],
                       (len(rest),)))
+    return M, parts
+
+
+def cells_phi(system: System, k: int, cells: tuple[int, list], methods=METHODS,
+              jac_exprs=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Φ under input k of the cells given as :func:`cell_parts` (``cells``): ``(Φ_lo, Φ_hi)``
+    as ``(M, n)`` arrays and :func:`phi_vars`' ``extremes`` with ``(M,)`` arrays, in the order
+    of the ids. A part of sibling blocks has every variable on its own axis, so that a
+    subexpression of few variables is evaluated once per value of those — bit for bit what
+    the list alone gives (:func:`phi_vars`: every operation is elementwise)."""
+    names, n = system.state_names, system.dim
+    M, parts = cells
     p_lo, p_hi = np.empty((M, n)), np.empty((M, n))
     extremes: dict = {}
     for pos, lo, hi, shape in parts:

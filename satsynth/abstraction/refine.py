@@ -40,7 +40,7 @@ from .core import Abstraction, abstract, check_fu_in_fo, pair_successors
 from .domain import check as check_domain
 from .faces import FaceDecider, FaceRecord, FaceStats
 from .fine_faces import Remembered, fine_boxes
-from .phi import METHODS, cells_phi, jacobian
+from .phi import METHODS, cell_parts, cells_phi, jacobian
 from .index_boxes import box_inside, meets_boxes, removed_boxes
 from .level_relation import LevelRelation, level_boxes
 from .relation import BoxRelation, Relation
@@ -191,10 +191,11 @@ def level_results(system: System, ids: np.ndarray, methods=METHODS,
     if M == 0:
         return out
     names = system.state_names
+    cells = cell_parts(g, out["ids"], dims)
     for k in range(U):
         jac = jacobian(system.dynamics[k], names) if ("centred" in methods or
                                                        "monotone" in methods) else None
-        P_lo, P_hi, extremes = cells_phi(system, k, out["ids"], methods, jac, dims)
+        P_lo, P_hi, extremes = cells_phi(system, k, cells, methods, jac)
         r = pair_successors(system, k, ids, P_lo, P_hi, methods, face_decider,
                             extremes=extremes, jac=jac, boxes=[], stats=stats, record=record)
         out["phi_lo"][:, k], out["phi_hi"][:, k] = P_lo, P_hi
