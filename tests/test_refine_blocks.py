@@ -139,3 +139,12 @@ def test_boxes_meeting_a_removed_cell_reach_the_sink():
         assert meets[pv].sum() > 50
         assert rel.sink[pv & meets].all()
     assert not a.f_over.sink[pv & ~(a.f_over.count_in(~a.valid) > 0)].all()
+
+
+def test_blocks_where_a_function_has_fewer_variables():
+    """Dubins (sin x3, cos x3 of the heading alone) gets Φ by blocks; Van der Pol and the robot
+    (polynomials) keep the list."""
+    from satsynth.abstraction.phi import blocks_pay
+    assert blocks_pay(system("dubins", "0.2"))
+    assert not blocks_pay(system("vanderpol", "0.1"))
+    assert not blocks_pay(system("robot", "0.2"))

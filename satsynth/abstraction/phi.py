@@ -249,6 +249,19 @@ def sibling_blocks(grid: Grid, ids: np.ndarray, dims) -> tuple[np.ndarray, list,
     return pos, lo, hi
 
 
+def blocks_pay(system: System) -> bool:
+    """Whether Φ by sibling blocks (:func:`cell_parts` with ``dims``) pays on ``system``: some
+    function (sin, cos, exp, sqrt) of its dynamics has an argument of fewer variables than
+    the state has, which the blocks evaluate once per value of those instead of once per
+    cell (refined Dubins' round 1, sin x3 and cos x3: 0.85 → 0.53 s CPU for Φ of its 47,440
+    new cells). On polynomials (Van der Pol) the blocks were slower than the list (the
+    centred form's face-box subsets on broadcast shapes), so they are left out there: the
+    bits are the same either way."""
+    n = system.dim
+    return any(node.op in E.FUNCTIONS and len(E.variables(node)) < n
+               for fs in system.dynamics for f in fs for node in E.postorder(f))
+
+
 def cell_parts(grid: Grid, ids: np.ndarray, dims=None) -> tuple[int, list]:
     """The cells ``ids`` of ``grid`` as the parts :func:`cells_phi` encloses: ``(M, parts)``,
     each part ``(pos, lo, hi, shape)`` — positions in ``ids``, per dimension the bounds of
@@ -258,7 +271,7 @@ def cell_parts(grid: Grid, ids: np.ndarray, dims=None) -> tuple[int, list]:
     without ``dims``) a list. Made once for every input's Φ."""
     M, n = len(ids), grid.dim
     blocks = sibling_blocks(grid, ids, dims) if dims is not None else None
-    parts = []
+    parts: list = []
     rest = np.arange(M)
     if blocks is not None:
         pos, lo, hi = blocks
@@ -268,7 +281,8 @@ def cell_parts(grid: Grid, ids: np.ndarray, dims=None) -> tuple[int, list]:
         rest = np.flatnonzero(keep)
     if len(rest):
         clo, chi = grid.cell_box(ids[rest])
-        parts.append((rest, [clo[:, j] for j in range(n)], [chi[:, j] for j in range(n)],
+        parts.append((rest if blocks is not None else slice(None),     # (all: no scatter)
+                      [clo[:, j] for j in range(n)], [chi[:, j] for j in range(n)],
                       (len(rest),)))
     return M, parts
 

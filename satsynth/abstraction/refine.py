@@ -40,7 +40,7 @@ from .core import Abstraction, abstract, check_fu_in_fo, pair_successors
 from .domain import check as check_domain
 from .faces import FaceDecider, FaceRecord, FaceStats
 from .fine_faces import Remembered, fine_boxes
-from .phi import METHODS, cell_parts, cells_phi, jacobian
+from .phi import METHODS, blocks_pay, cell_parts, cells_phi, jacobian
 from .index_boxes import box_inside, meets_boxes, removed_boxes
 from .level_relation import LevelRelation, level_boxes
 from .relation import BoxRelation, Relation
@@ -180,7 +180,7 @@ def level_results(system: System, ids: np.ndarray, methods=METHODS,
     """Φ and the successor boxes of the cells ``ids`` of ``system.grid`` (SPEC §3), faces
     decided exactly on that grid's lines; sinks only for the region's faces (removed cells are
     the partition's business: ``boxes=[]``). ``dims``: the partition's halved dimensions, for
-    Φ by whole sibling blocks (:func:`~.phi.cells_phi`, the same bits)."""
+    Φ by whole sibling blocks where they pay (:func:`~.phi.blocks_pay`; the same bits)."""
     g = system.grid
     U, n, M = len(system.inputs), g.dim, len(ids)
     out = {"ids": np.asarray(ids, dtype=np.int64),
@@ -191,7 +191,7 @@ def level_results(system: System, ids: np.ndarray, methods=METHODS,
     if M == 0:
         return out
     names = system.state_names
-    cells = cell_parts(g, out["ids"], dims)
+    cells = cell_parts(g, out["ids"], dims if dims is not None and blocks_pay(system) else None)
     for k in range(U):
         jac = jacobian(system.dynamics[k], names) if ("centred" in methods or
                                                        "monotone" in methods) else None
