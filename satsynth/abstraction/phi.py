@@ -18,6 +18,7 @@ import functools
 import numpy as np
 
 from ..model import expr as E
+from ..model.grid import Grid
 from ..model.interval import Interval, IntervalOps, iv_add, iv_mul, iv_sub
 from ..model.system import System
 
@@ -204,3 +205,111 @@ def phi(system: System, k: int, lo: np.ndarray, hi: np.ndarray,
         out_lo[:, i] = p_lo[i]
         out_hi[:, i] = p_hi[i]
     return out_lo, out_hi
+
+
+def sibling_blocks(grid: Grid, ids: np.ndarray, dims) -> tuple[np.ndarray, list, list] | None:
+    """The cells of ``ids`` (ids of ``grid``) that form whole sibling blocks — the 2^r children
+    of one parent cell, r the dimensions ``dims`` halves, as a partition's split makes them
+    (issue 21) — as broadcastable variables: ``(pos, lo, hi)`` with ``pos`` their positions in
+    ``ids``, block after block and each block in child-rank order (bit j of the rank: the
+    child's offset along the j-th halved dimension), and per dimension the bounds of
+    :meth:`~satsynth.model.grid.Grid.cell_box` shaped to broadcast over ``(B, 2, …, 2)`` (the
+    j-th halved dimension on axis r − j, any other on none). None when no block is whole."""
+    split = [d for d in range(grid.dim) if dims[d]]
+    r, M = len(split), len(ids)
+    if not r or M < (1 << r):
+        return None
+    idx = grid.unflat(ids)
+    rank = np.zeros(M, dtype=np.int64)
+    par = idx.copy()
+    for j, d in enumerate(split):
+        rank |= (idx[:, d] & 1) << j
+        par[:, d] >>= 1
+    key = grid.flat(par)                     # one key per parent (its indices lie in the grid)
+    order = np.lexsort((rank, key))
+    key, rank = key[order], rank[order]
+    cut = np.flatnonzero(np.r_[True, key[1:] != key[:-1], True])
+    size = np.diff(cut)
+    in_rank = (rank == np.arange(M) - np.repeat(cut[:-1], size)).astype(np.int64)
+    whole = np.repeat((size == 1 << r) & (np.add.reduceat(in_rank, cut[:-1]) == size), size)
+    if not whole.any():
+        return None
+    pos = order[whole]
+    first = idx[pos[::1 << r]]                                  # (B, n): each block's child 0
+    B = len(first)
+    lo, hi = [], []
+    for d in range(grid.dim):
+        shape = [B] + [1] * r
+        k = first[:, d][:, None]
+        if d in split:
+            shape[r - split.index(d)] = 2
+            k = k + np.arange(2)
+        lo.append(grid.line_bounds(d, k)[0].reshape(shape))
+        hi.append(grid.line_bounds(d, k + 1)[1].reshape(shape))
+    return pos, lo, hi
+
+
+def blocks_pay(system: System) -> bool:
+    """Whether Φ by sibling blocks (:func:`cell_parts` with ``dims``) pays on ``system``: some
+    function (sin, cos, exp, sqrt) of its dynamics has an argument of fewer variables than
+    the state has, which the blocks evaluate once per value of those instead of once per
+    cell (refined Dubins' round 1, sin x3 and cos x3: 0.85 → 0.53 s CPU for Φ of its 47,440
+    new cells). On polynomials (Van der Pol) the blocks were slower than the list (the
+    centred form's face-box subsets on broadcast shapes), so they are left out there: the
+    bits are the same either way."""
+    n = system.dim
+    return any(node.op in E.FUNCTIONS and len(E.variables(node)) < n
+               for fs in system.dynamics for f in fs for node in E.postorder(f))
+
+
+def cell_parts(grid: Grid, ids: np.ndarray, dims=None) -> tuple[int, list]:
+    """The cells ``ids`` of ``grid`` as the parts :func:`cells_phi` encloses: ``(M, parts)``,
+    each part ``(pos, lo, hi, shape)`` — positions in ``ids``, per dimension the bounds of
+    :meth:`~satsynth.model.grid.Grid.cell_box` broadcasting to ``shape``. With ``dims`` (a
+    partition's halved dimensions) the cells that form whole sibling blocks
+    (:func:`sibling_blocks`) are one part of shape ``(B, 2, …, 2)``; the rest (all of them
+    without ``dims``) a list. Made once for every input's Φ."""
+    M, n = len(ids), grid.dim
+    blocks = sibling_blocks(grid, ids, dims) if dims is not None else None
+    parts: list = []
+    rest = np.arange(M)
+    if blocks is not None:
+        pos, lo, hi = blocks
+        parts.append((pos, lo, hi, (len(lo[0]),) + (2,) * int(np.sum(dims))))
+        keep = np.ones(M, dtype=bool)
+        keep[pos] = False
+        rest = np.flatnonzero(keep)
+    if len(rest):
+        clo, chi = grid.cell_box(ids[rest])
+        parts.append((rest if blocks is not None else slice(None),     # (all: no scatter)
+                      [clo[:, j] for j in range(n)], [chi[:, j] for j in range(n)],
+                      (len(rest),)))
+    return M, parts
+
+
+def cells_phi(system: System, k: int, cells: tuple[int, list], methods=METHODS,
+              jac_exprs=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Φ under input k of the cells given as :func:`cell_parts` (``cells``): ``(Φ_lo, Φ_hi)``
+    as ``(M, n)`` arrays and :func:`phi_vars`' ``extremes`` with ``(M,)`` arrays, in the order
+    of the ids. A part of sibling blocks has every variable on its own axis, so that a
+    subexpression of few variables is evaluated once per value of those — bit for bit what
+    the list alone gives (:func:`phi_vars`: every operation is elementwise)."""
+    names, n = system.state_names, system.dim
+    M, parts = cells
+    p_lo, p_hi = np.empty((M, n)), np.empty((M, n))
+    extremes: dict = {}
+    for pos, lo, hi, shape in parts:
+        ext: dict = {}
+        a, b = phi_vars(system.dynamics[k], names, lo, hi, methods, jac_exprs, extremes=ext)
+        for i in range(n):
+            p_lo[pos, i] = np.broadcast_to(a[i], shape).reshape(-1)
+            p_hi[pos, i] = np.broadcast_to(b[i], shape).reshape(-1)
+        for key, (point, at_hi) in ext.items():   # a key a part lacks: no point face box there
+            if key not in extremes:
+                extremes[key] = (np.zeros(M, dtype=bool), [np.zeros(M, dtype=bool)
+                                                           for _ in range(n)])
+            all_point, all_at = extremes[key]
+            all_point[pos] = np.broadcast_to(point, shape).reshape(-1)
+            for j in range(n):
+                all_at[j][pos] = np.broadcast_to(at_hi[j], shape).reshape(-1)
+    return p_lo, p_hi, extremes
