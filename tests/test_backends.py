@@ -187,3 +187,24 @@ def test_sat_operators_on_a_grid_with_and_without_within():
     not used; robot at η = 0.4 is a box abstraction."""
     a = abstract(load_example("robot", [0.4]))
     assert_operators_agree(a, ("explicit", "sat"), seed=3, rounds=2)
+
+
+def test_each_builtin_backend_loads_only_its_own_modules():
+    """make_backend("explicit") imports neither bdd, sat nor z3 (≈ 0.2 s of every run), and the
+    per-name module map covers every built-in module and registers what it names."""
+    import subprocess
+    import sys
+    from satsynth.algebra import protocol
+    assert set(protocol.BUILTIN_BACKENDS) == {m for ms in protocol.BUILTIN_MODULES.values()
+                                              for m in ms}
+    code = ("import sys\n"
+            "from satsynth.algebra import protocol\n"
+            "from satsynth.abstraction import finite\n"
+            "a = finite(['q0', 'q1'], ['a'], {('q0', 'a'): ['q1'], ('q1', 'a'): ['q1']},\n"
+            "           {('q0', 'a'): ['q1'], ('q1', 'a'): ['q1']}, ['q1'])\n"
+            "protocol.make_backend('explicit', a)\n"
+            "print(sorted(m for m in ('satsynth.algebra.sat', 'satsynth.algebra.bdd', "
+            "'satsynth.algebra.sat_qe', 'z3', 'pysat') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+    assert set(protocol.backend_names()) == set(protocol.BUILTIN_MODULES)

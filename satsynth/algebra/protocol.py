@@ -190,8 +190,10 @@ def backend_names() -> list[str]:
 
 
 def make_backend(name: str, abstraction, **options) -> SetAlgebra:
-    """A backend of the registry on ``abstraction`` (``--backend NAME``)."""
-    _load_all()
+    """A backend of the registry on ``abstraction`` (``--backend NAME``). A built-in one loads
+    only its own modules (:data:`BUILTIN_MODULES`: importing bdd, sat and z3 to run the explicit
+    backend cost ≈ 0.2 s CPU of every timed run); any other name loads them all first."""
+    _load(BUILTIN_MODULES.get(name, BUILTIN_BACKENDS))
     if name not in _BACKENDS:
         raise SpecError("--backend", f"unknown backend {name!r}",
                         f"choose one of {sorted(_BACKENDS)}")
@@ -207,6 +209,17 @@ BUILTIN_BACKENDS = ("satsynth.algebra.explicit", "satsynth.algebra.sat", "satsyn
                     "satsynth.algebra.sat_partition")
 
 
-def _load_all():
-    for mod in BUILTIN_BACKENDS:
+#: per built-in backend name, the modules that register it (its uniform and partition factories)
+BUILTIN_MODULES = {"explicit": ("satsynth.algebra.explicit",),
+                   "sat": ("satsynth.algebra.sat", "satsynth.algebra.sat_partition"),
+                   "sat-qe": ("satsynth.algebra.sat_qe",),
+                   "bdd": ("satsynth.algebra.bdd", "satsynth.algebra.bdd_partition")}
+
+
+def _load(modules) -> None:
+    for mod in modules:
         importlib.import_module(mod)
+
+
+def _load_all():
+    _load(BUILTIN_BACKENDS)
