@@ -17,6 +17,7 @@ from contextlib import redirect_stdout
 from types import ModuleType
 
 from ..errors import SolverError, SpecError
+from .closed_stdout import ClosedPipeStdout
 
 #: the exit code of an interrupted command (128 + SIGINT, as a shell reports it)
 EXIT_INTERRUPTED = 130
@@ -111,12 +112,17 @@ def is_interrupt(exc: BaseException) -> bool:
 def main(argv=None) -> int:
     """The command line: run one command and return its exit code (0 success, 2 bad input,
     1 internal or solver failure, 130 interrupted — from the first import on, so that a
-    Ctrl-C while z3 and numpy load is one line too, not a traceback)."""
+    Ctrl-C while z3 and numpy load is one line too, not a traceback). A reader of stdout that
+    leaves early (``| head``) costs only the output it misses (:mod:`.closed_stdout`)."""
+    real_stdout, sys.stdout = sys.stdout, ClosedPipeStdout(sys.stdout)
     try:
         return _command_line(argv)
     except KeyboardInterrupt:
         print("satsynth: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        sys.stdout.flush()      # (what is buffered, while a broken pipe is still dropped)
+        sys.stdout = real_stdout
 
 
 def _command_line(argv) -> int:
