@@ -3,12 +3,18 @@
 * ``satsynth run ... | head -1``: the reader of stdout leaving early lost the run (an internal
   error on the first write after, exit 1, no run directory). Now the work goes on, the rest of
   the output is dropped and the exit status is the run's own (:mod:`satsynth.cli.closed_stdout`).
+* Ctrl-C during ``check`` with the default Dask LocalCluster: after ``satsynth: interrupted``
+  every worker printed its own KeyboardInterrupt traceback, the scheduler and the atexit
+  cluster close theirs. The workers now ignore SIGINT (forked from a fork server started with
+  it ignored) and the cluster closes with distributed's loggers silenced.
 """
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
 
 from support import EXAMPLES, ROOT
 
@@ -30,3 +36,20 @@ def test_closed_stdout_keeps_the_run(tmp_path):
         os.close(write_end)
     assert (r.returncode, r.stderr) == (0, "")
     assert (tmp_path / "r" / "manifest.json").is_file()
+
+
+def test_ctrl_c_during_a_dask_check_is_one_line(tmp_path):
+    """SIGINT to the whole process group (as a terminal's Ctrl-C) once proofs are arriving."""
+    run, ck = tmp_path / "sp", tmp_path / "sp" / "check-checkpoint.jsonl"
+    assert _satsynth(["-q", "run", EXAMPLES / "spiral.toml", "--out", run]).returncode == 0
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-m", "satsynth", "check", str(EXAMPLES / "spiral.toml"),
+                          "--run", str(run), "--jobs", "2"], env=env, cwd=ROOT,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    deadline = time.monotonic() + 60
+    while not (ck.is_file() and ck.stat().st_size) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert (p.returncode, err) == (130, "satsynth: interrupted\n")

@@ -20,12 +20,15 @@ from __future__ import annotations
 import logging
 import math
 import re
-from typing import Any, Callable, Sequence
+import signal
+import threading
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator, Sequence
 
 from ..errors import SpecError
 from ..model.system import System
 from .checkpoint import Checkpoint
-from .pool import Payload, ProofWorker, payload, resolve_jobs, run_tasks
+from .pool import START_METHOD, Payload, ProofWorker, payload, resolve_jobs, run_tasks
 from .reach import VerifyTask, prove_faces
 
 #: Dask batches per worker at least (load balance and a moving progress bar) ...
@@ -135,10 +138,14 @@ class DaskRunner(_Runner):
                                     "start `dask scheduler` and `dask worker` first "
                                     "(docs/checking.md)") from None
             else:
-                self._cluster = LocalCluster(n_workers=resolve_jobs(self.jobs),
-                                             threads_per_worker=1, processes=True,
-                                             dashboard_address=None,
-                                             silence_logs=logging.ERROR)
+                import dask
+                with dask.config.set({"distributed.worker.multiprocessing-method":
+                                      START_METHOD}):
+                    sigint_ignoring_forkserver()
+                    self._cluster = LocalCluster(n_workers=resolve_jobs(self.jobs),
+                                                 threads_per_worker=1, processes=True,
+                                                 dashboard_address=None,
+                                                 silence_logs=logging.ERROR)
                 self._client = Client(self._cluster)
         return self._client
 
@@ -163,13 +170,50 @@ class DaskRunner(_Runner):
                 deliver(i, r)
 
     def close(self) -> None:
-        """Close the client and the LocalCluster it started."""
-        if self._client is not None:
-            self._client.close()
-            self._client = None
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
+        """Close the client and the LocalCluster it started, without distributed's logs (on
+        Ctrl-C they are tracebacks of the tasks and comms being cut, none of them news)."""
+        with loggers_silenced(DASK_LOGGERS):
+            if self._client is not None:
+                self._client.close()
+                self._client = None
+            if self._cluster is not None:
+                self._cluster.close()
+                self._cluster = None
+
+
+#: the loggers that report on a LocalCluster's shutdown
+DASK_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+@contextmanager
+def loggers_silenced(names: Sequence[str]) -> Iterator[None]:
+    """Only critical records from the loggers ``names`` inside the block."""
+    loggers = [logging.getLogger(n) for n in names]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
+
+
+def sigint_ignoring_forkserver() -> None:
+    """Start multiprocessing's fork server with SIGINT ignored, so that the processes it forks
+    (the Dask workers) ignore Ctrl-C: it reaches the whole foreground process group, and each
+    worker printed its own KeyboardInterrupt traceback (or "Fatal Python error" while it
+    started). The parent keeps its handler but for the instant of the server's spawn; the
+    workers end when it closes the cluster. A no-op where there is no fork server, outside the
+    main thread (which alone may set handlers), or when the server already runs."""
+    if START_METHOD != "forkserver" or threading.current_thread() is not threading.main_thread():
+        return
+    from multiprocessing import forkserver
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 #: the address forms of a Dask scheduler accepted by ``--scheduler``
