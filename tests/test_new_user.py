@@ -7,6 +7,8 @@
   every worker printed its own KeyboardInterrupt traceback, the scheduler and the atexit
   cluster close theirs. The workers now ignore SIGINT (forked from a fork server started with
   it ignored) and the cluster closes with distributed's loggers silenced.
+* A refinement that stopped early by ``--refine-until`` or with nothing left to split said
+  nothing (``refine.stopped`` null): both now say why, as the caps did.
 """
 from __future__ import annotations
 
@@ -16,7 +18,10 @@ import subprocess
 import sys
 import time
 
-from support import EXAMPLES, ROOT
+from satsynth.abstraction.finite import load
+from satsynth.synthesis.refine import refine_run
+
+from support import EXAMPLES, ROOT, TWO_D, load_example
 
 
 def _satsynth(argv, **kw) -> subprocess.CompletedProcess:
@@ -53,3 +58,21 @@ def test_ctrl_c_during_a_dask_check_is_one_line(tmp_path):
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert (p.returncode, err) == (130, "satsynth: interrupted\n")
+
+
+def test_refine_until_says_why_it_stopped():
+    rr = refine_run(load_example("robot", [0.2]), 6, until=0.5)
+    gain = 100 * (rr.rounds[2].ratio - rr.rounds[1].ratio)
+    assert len(rr.rounds) == 3 and gain < 0.5
+    assert rr.stopped == f"the ratio rose {gain:.2f} points this round, less than --refine-until 0.5"
+    assert rr.summary()["refine"]["stopped"] == rr.stopped
+
+
+def test_refine_with_nothing_to_split_says_why(tmp_path):
+    """Everything is the target and the dynamics keep every cell inside: W_under = W_over."""
+    spec = tmp_path / "all.toml"
+    spec.write_text(TWO_D.replace("hi = [1, 1]", "hi = [2, 2]")
+                    .replace('x1 = "x1"', 'x1 = "0.5*x1 + 0.5"')
+                    .replace('x2 = "x2"', 'x2 = "0.5*x2 + 0.5"'))
+    rr = refine_run(load(spec), 3)
+    assert (len(rr.rounds), rr.stopped) == (1, "no undecided cell is left to split")

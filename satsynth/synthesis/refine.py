@@ -85,7 +85,7 @@ class RefinedRun:
     result: RunResult
     partition: Partition
     rounds: list[Round] = field(default_factory=list)
-    stopped: str | None = None     # why the loop stopped before its rounds (a cap), or None
+    stopped: str | None = None     # why the loop stopped before its rounds, or None
 
     def fine_sets(self) -> dict[str, np.ndarray]:
         """Every set of the last round seen on the finest grid reached (masks over its ids)."""
@@ -271,15 +271,16 @@ def refine_run(system: System, rounds: int, backend: str = "explicit", band: int
         if r == rounds:
             break
         split = part.neighbours(undecided, band) & a.valid
-        stop = not split.any()
-        if until is not None and r > 0:
-            prev, now = out[-2].ratio or 0.0, rd.ratio or 0.0
-            stop |= 100 * (now - prev) < until
-        if not stop:
+        gain = 100 * ((rd.ratio or 0.0) - (out[-2].ratio or 0.0)) if r > 0 else None
+        if not split.any():
+            stopped = "no undecided cell is left to split"
+        elif until is not None and gain is not None and gain < until:
+            stopped = (f"the ratio rose {gain:.2f} points this round, less than --refine-until "
+                       f"{until:g}")
+        else:
             stopped = split_stop(part, split, len(system.inputs), (backend,), max_cells, budget,
                                  automaton_states(system))
-            stop = stopped is not None
-        if stop:     # this round is the last: solve it whole (the cache freed first)
+        if stopped is not None:     # this round is the last: solve it whole (the cache freed first)
             del cache
             result = solver.whole(a, part)
             break
