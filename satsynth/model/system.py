@@ -211,9 +211,11 @@ def _inside(box: Box, region: Box, field_: str, what: str):
             raise SpecError(f"{field_}.lo[{d}]", f"lo = {float(a)} is above hi = {float(b)}",
                             "give lo <= hi")
         if a < ra or b > rb:
-            raise SpecError(field_, f"the {what} [{float(a)}, {float(b)}] in dimension {d} is "
-                            f"outside the working region [{float(ra)}, {float(rb)}]",
-                            f"move the {what} inside region or enlarge region")
+            where = "reaches outside" if a < rb and b > ra else "is outside"
+            raise SpecError(field_, f"the {what} [{float(a)}, {float(b)}] in dimension {d} "
+                            f"{where} the working region [{float(ra)}, {float(rb)}]",
+                            f"keep the {what} within [{float(ra)}, {float(rb)}] in dimension "
+                            f"{d}, or enlarge region")
 
 
 #: the most state dimensions: the abstraction puts each on its own array axis, and numpy's
