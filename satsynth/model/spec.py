@@ -188,10 +188,14 @@ def automaton_path(v: str, base_dir: str | Path | None) -> Path:
     path = Path(v)
     if base_dir is not None:
         parts = Path(os.path.normpath(v)).parts
-        if path.is_absolute() or (parts and parts[0] == ".."):
+        fix = ("put the HOA file next to the spec (or in a folder below it) and give its path "
+               "relative to the spec")
+        if path.is_absolute():
+            raise SpecError("spec.automaton", f"{v!r} is an absolute path, and a spec file "
+                            "names its automaton by a path relative to its own directory", fix)
+        if parts and parts[0] == "..":
             raise SpecError("spec.automaton", f"{v!r} is outside the spec file's directory "
-                            f"{Path(base_dir)}", "put the HOA file next to the spec (or in a "
-                            "folder below it) and give its path relative to the spec")
+                            f"{Path(base_dir)}", fix)
         path = Path(base_dir) / path
     problem = not_a_file(path)
     if problem is not None:
