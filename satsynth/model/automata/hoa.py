@@ -186,7 +186,13 @@ def _header(items, where: str) -> dict:
             if n > MAX_APS:
                 raise cur.error(tok, f"{n} atomic propositions, more than {MAX_APS}",
                                 "use fewer propositions")
-            aps = [cur.expect("string", what="a quoted proposition name").text for _ in range(n)]
+            aps: list[str] = []
+            for _ in range(n):
+                if cur.peek() is None:
+                    raise cur.error(tok, f"AP: declares {n} propositions but lists {len(aps)} "
+                                    "names", "give one quoted name for each, or the number of "
+                                    "names given")
+                aps.append(cur.expect("string", what="a quoted proposition name").text)
             out["aps"] = tuple(aps)
         elif name == "Alias":
             if "aps" not in out:
