@@ -9,6 +9,10 @@
   it ignored) and the cluster closes with distributed's loggers silenced.
 * A refinement that stopped early by ``--refine-until`` or with nothing left to split said
   nothing (``refine.stopped`` null): both now say why, as the caps did.
+* Messages on bad input that named the wrong reason: an obstacle overlapping the region's edge
+  ("is outside"), an absolute automaton path ("outside the spec file's directory"), an HOA
+  ``AP:`` with fewer names than it declares ("the header item ends too early"), ``check --run``
+  on a ``scots-import`` directory ("rerun the command that writes certificate.npz").
 """
 from __future__ import annotations
 
@@ -21,7 +25,7 @@ import time
 from satsynth.abstraction.finite import load
 from satsynth.synthesis.refine import refine_run
 
-from support import EXAMPLES, ROOT, TWO_D, load_example
+from support import EXAMPLES, ROOT, TWO_D, load_example, run_cli
 
 
 def _satsynth(argv, **kw) -> subprocess.CompletedProcess:
@@ -76,3 +80,60 @@ def test_refine_with_nothing_to_split_says_why(tmp_path):
                     .replace('x2 = "x2"', 'x2 = "0.5*x2 + 0.5"'))
     rr = refine_run(load(spec), 3)
     assert (len(rr.rounds), rr.stopped) == (1, "no undecided cell is left to split")
+
+
+def _error(capsys, argv) -> str:
+    rc, out, err = run_cli(capsys, [str(a) for a in argv])
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    return err.strip()
+
+
+def test_an_obstacle_on_the_edge_reaches_outside(capsys, tmp_path):
+    robot = (EXAMPLES / "robot.toml").read_text()
+    for lo, hi, where in (("1.8", "2.5", "reaches outside"), ("2.2", "2.5", "is outside")):
+        spec = tmp_path / "o.toml"
+        spec.write_text(robot.replace("lo = [0.6, 0.6]\nhi = [1.2, 1.0]",
+                                      f"lo = [{lo}, 0.6]\nhi = [{hi}, 1.0]"))
+        assert _error(capsys, ["run", spec, "--out", tmp_path / "r"]) == (
+            f"satsynth: error: obstacles[0]: the obstacle [{lo}, {hi}] in dimension 0 {where} "
+            "the working region [0.0, 2.0] — keep the obstacle within [0.0, 2.0] in dimension "
+            "0, or enlarge region")
+
+
+def _persist(tmp_path, automaton: str, hoa: str | None = None):
+    """robot-persist.toml in ``tmp_path``, its automaton named ``automaton``."""
+    text = (EXAMPLES / "robot-persist.toml").read_text()
+    spec = tmp_path / "p.toml"
+    spec.write_text(text.replace('automaton = "robot-persist.hoa"', f'automaton = "{automaton}"'))
+    (tmp_path / "robot-persist.hoa").write_text(
+        hoa if hoa is not None else (EXAMPLES / "robot-persist.hoa").read_text())
+    return spec
+
+
+def test_an_absolute_automaton_path_is_said_to_be_absolute(capsys, tmp_path):
+    path = tmp_path / "robot-persist.hoa"
+    assert _error(capsys, ["automaton", _persist(tmp_path, str(path))]) == (
+        f"satsynth: error: spec.automaton: {str(path)!r} is an absolute path, and a spec file "
+        "names its automaton by a path relative to its own directory — put the HOA file next "
+        "to the spec (or in a folder below it) and give its path relative to the spec")
+
+
+def test_an_ap_line_with_too_few_names_says_so(capsys, tmp_path):
+    hoa = (EXAMPLES / "robot-persist.hoa").read_text().replace('AP: 1 "h"', 'AP: 3 "h" "b"')
+    spec = _persist(tmp_path, "robot-persist.hoa", hoa)
+    assert _error(capsys, ["automaton", spec]) == (
+        f"satsynth: error: {tmp_path / 'robot-persist.hoa'}, line 5: AP: declares 3 "
+        "propositions but lists 2 names — give one quoted name for each, or the number of "
+        "names given")
+
+
+def test_check_run_on_an_imported_controller_names_controller(capsys, tmp_path):
+    spec = EXAMPLES / "robot-scots.toml"
+    assert run_cli(capsys, ["-q", "run", str(spec), "--out", str(tmp_path / "r")])[0] == 0
+    assert run_cli(capsys, ["scots-export", str(tmp_path / "r"), "-o", str(tmp_path / "s")])[0] == 0
+    assert run_cli(capsys, ["scots-import", str(tmp_path / "s" / "controller.scs"), "-o",
+                            str(tmp_path / "i"), "--spec", str(spec)])[0] == 0
+    imported = tmp_path / "i"
+    assert _error(capsys, ["check", spec, "--run", imported]) == (
+        f"satsynth: error: {imported}: the run has no certificate.npz, only a controller (as "
+        f"scots-import writes) — give --controller {imported / 'controller.npz'} instead of --run")

@@ -186,7 +186,12 @@ class Run:
         return load_allowed(self.open("controller.npz"), self.where("controller.npz"))
 
     def certificate(self):
-        """``certificate.npz`` (SPEC §10): (certificate, grid, input vectors)."""
+        """``certificate.npz`` (SPEC §10): (certificate, grid, input vectors). A directory with
+        a controller and no certificate (``scots-import``'s) is checked by its controller."""
+        if not self.has(CERTIFICATE) and self.has("controller.npz"):
+            raise SpecError(str(self.path), f"the run has no {CERTIFICATE}, only a controller "
+                            "(as scots-import writes)", "give --controller "
+                            f"{self.where('controller.npz')} instead of --run")
         cert, grid, inputs, part = load_certificate(self.open(CERTIFICATE),
                                                     self.where(CERTIFICATE))
         self._same_grid(grid, CERTIFICATE)
