@@ -137,9 +137,13 @@ def test_simulate_from_run(robot_run, tmp_path, capsys):
 
 def test_simulate_given_x0_and_errors(robot_run, capsys):
     rc = main(["simulate", str(EXAMPLES / "robot.toml"), "--run", str(robot_run),
-               "--x0", "0.3,0.3", "--x0", "0.9,0.8", "--steps", "10"])
+               "--x0", "0.3,0.3", "--x0", "1.95,0.05", "--steps", "10"])
     out = capsys.readouterr().out
-    assert rc == 0 and "no-input" in out        # (0.9, 0.8) is in the obstacle: not in W̲
+    assert rc == 0 and "no-input" in out        # (1.95, 0.05) is not in W̲
+    rc = main(["simulate", str(EXAMPLES / "robot.toml"), "--run", str(robot_run),
+               "--x0", "0.9,0.8"])                # in the obstacle: no trajectory starts there
+    assert (rc, capsys.readouterr().err) == (2, "satsynth: error: --x0: 0.9,0.8 is in "
+                                             "obstacles[0] — give a start outside every obstacle\n")
     rc = main(["simulate", str(EXAMPLES / "robot.toml"), "--run", str(robot_run), "--x0", "1,2,3"])
     assert rc == 2 and "--x0" in capsys.readouterr().err
     rc = main(["simulate", str(EXAMPLES / "robot.toml"), "--run", str(robot_run), "--eta", "0.2"])

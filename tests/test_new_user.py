@@ -13,6 +13,8 @@
   ("is outside"), an absolute automaton path ("outside the spec file's directory"), an HOA
   ``AP:`` with fewer names than it declares ("the header item ends too early"), ``check --run``
   on a ``scots-import`` directory ("rerun the command that writes certificate.npz").
+* ``simulate --x0 5,5`` (outside the region) ran 0 steps and exited 0: a start outside the
+  region or in an obstacle is refused, exit 2, naming ``--x0`` and the region's bounds.
 """
 from __future__ import annotations
 
@@ -137,3 +139,9 @@ def test_check_run_on_an_imported_controller_names_controller(capsys, tmp_path):
     assert _error(capsys, ["check", spec, "--run", imported]) == (
         f"satsynth: error: {imported}: the run has no certificate.npz, only a controller (as "
         f"scots-import writes) — give --controller {imported / 'controller.npz'} instead of --run")
+
+
+def test_a_start_outside_the_region_is_refused(capsys):
+    assert _error(capsys, ["simulate", EXAMPLES / "robot.toml", "--x0", "5,5"]) == (
+        "satsynth: error: --x0: 5,5 is outside the working region [0, 2] × [0, 2] — give a "
+        "start inside it")

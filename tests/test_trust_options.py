@@ -29,12 +29,18 @@ def _start(capsys, x0: str) -> tuple[float, str]:
     ("0.30000000000000000001", math.nextafter(0.3, 1), "ok"),  # above the line, below its double
     ("0.29999999999999999999", 0.3, "ok"),                     # below the line: 0.3 is below too
     ("1.2", 1.2, "ok"),                                        # hi: the last cell is closed
-    ("1.20000000000000000001", math.nextafter(1.2, 2), "left-region"),   # just outside
-    ("-1e-400", -math.ulp(0.0), "left-region"),                # below 0 (its double is -0.0)
     ("1e-400", 0.0, "ok"),                                     # 0 is in the same cell
 ])
 def test_x0_starts_in_the_cell_written(capsys, x0, start, status):
     assert _start(capsys, x0) == (start, status)
+
+
+@pytest.mark.parametrize("x0", ["1.20000000000000000001", "-1e-400"])   # just outside [0, 1.2]
+def test_x0_just_outside_is_refused(capsys, x0):
+    """(These started and stopped at once as left-region; a start outside is bad input.)"""
+    assert main(["simulate", LINE, f"--x0={x0}", "--steps", "1"]) == 2
+    assert capsys.readouterr().err == (f"satsynth: error: --x0: {x0} is outside the working "
+                                       "region [0, 1.2] — give a start inside it\n")
 
 
 @pytest.mark.parametrize("option, value, argv", [

@@ -17,7 +17,7 @@ from tqdm import tqdm
 from ..abstraction.finite import load
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
-from ..model.literals import exact_decimal
+from ..model.literals import exact_decimal, show_number
 from ..model.system import System
 from ..synthesis.views import json_default
 from ..verify.faces import z3_face_decider
@@ -182,8 +182,27 @@ def parse_x0(args, spec) -> np.ndarray | None:
             raise SpecError("--x0", f"{len(row)} coordinates for a {spec.dim}-dimensional state",
                             f"give {spec.dim} numbers, e.g. --x0 " + ",".join(["0"] * spec.dim))
     grid = getattr(spec, "grid", None)
-    return np.array([[_double_in_cell(grid, d, exact_decimal(v, "--x0"))
-                      for d, v in enumerate(row)] for row in rows])
+    points = [[exact_decimal(v, "--x0") for v in row] for row in rows]
+    if grid is not None:
+        for text, point in zip(args.x0, points):
+            _check_start(spec, grid, text, point)
+    return np.array([[_double_in_cell(grid, d, q) for d, q in enumerate(point)]
+                     for point in points])
+
+
+def _check_start(spec, grid, text: str, point: list[Fraction]) -> None:
+    """Refuse (exit 2 on ``--x0``) a start outside the working region (on a dimension that does
+    not wrap) or in an obstacle: no trajectory starts there."""
+    for d, q in enumerate(point):
+        if not grid.periodic[d] and not 0 <= _cell_index(grid, d, q) < grid.n[d]:
+            bounds = " × ".join(f"[{show_number(lo)}, {show_number(hi)}]"
+                                for lo, hi in zip(grid.lo, grid.hi))
+            raise SpecError("--x0", f"{text} is outside the working region {bounds}",
+                            "give a start inside it")
+    for i, (lo, hi) in enumerate(getattr(spec, "obstacles", ())):
+        if all(a <= q <= b for a, b, q in zip(lo, hi, point)):
+            raise SpecError("--x0", f"{text} is in obstacles[{i}]", "give a start outside "
+                            "every obstacle")
 
 
 def _double_in_cell(grid, d: int, q: Fraction) -> float:
