@@ -15,6 +15,9 @@
   on a ``scots-import`` directory ("rerun the command that writes certificate.npz").
 * ``simulate --x0 5,5`` (outside the region) ran 0 steps and exited 0: a start outside the
   region or in an obstacle is refused, exit 2, naming ``--x0`` and the region's bounds.
+* ``plot -o /tmp/d/plots/`` (a directory not there yet) wrote ``/tmp/d/plots.png``: a path
+  ending in ``/`` is a directory, as an existing one is (``DIR/NAME.png``); an output *file*
+  option given one is refused, as an existing directory is.
 """
 from __future__ import annotations
 
@@ -145,3 +148,16 @@ def test_a_start_outside_the_region_is_refused(capsys):
     assert _error(capsys, ["simulate", EXAMPLES / "robot.toml", "--x0", "5,5"]) == (
         "satsynth: error: --x0: 5,5 is outside the working region [0, 2] × [0, 2] — give a "
         "start inside it")
+
+
+def test_plot_into_a_new_directory(capsys, tmp_path):
+    rc, out, err = run_cli(capsys, ["plot", str(EXAMPLES / "robot.toml"), "-o",
+                                    f"{tmp_path}/plots/"])
+    assert (rc, err) == (0, "") and (tmp_path / "plots" / "robot.png").is_file()
+    assert not (tmp_path / "plots.png").exists()
+
+
+def test_a_file_option_ending_in_a_slash_is_refused(capsys, tmp_path):
+    assert _error(capsys, ["simulate", EXAMPLES / "robot.toml", "--out", f"{tmp_path}/t/"]) == (
+        f"satsynth: error: --out: {tmp_path}/t/ ends in /, so it names a directory, expected "
+        "a file — give a file name")

@@ -3,6 +3,7 @@ figures of a run — the paper's Fig. 3, the controller, the probability bound (
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -382,13 +383,14 @@ def _q_layer(q: int, product: dict | None, sets: dict, ctrl: Controller | None, 
 
 
 def _plot_path(args) -> Path:
-    """The file ``plot -o`` really writes: ``DIR/NAME.png`` for a directory, ``.png`` added to a
-    name without a suffix; another suffix than .png, .svg, .pdf is refused; the path checked
-    before any work."""
+    """The file ``plot -o`` really writes: ``DIR/NAME.png`` for a directory (an existing one,
+    or a path ending in ``/``, created), ``.png`` added to a name without a suffix; another
+    suffix than .png, .svg, .pdf is refused; the path checked before any work."""
     p = Path(args.output)
-    if not p.is_dir() and output_kind(p, "-o") == "stream":   # /dev/null, a FIFO: as PNG
+    a_dir = p.is_dir() or args.output.endswith(("/", os.sep))
+    if not a_dir and output_kind(p, "-o") == "stream":   # /dev/null, a FIFO: as PNG
         return check_output_file(str(p), "-o", [args.spec])   # unless it ends in .svg/.pdf
-    if p.is_dir():
+    if a_dir:
         name = Path(args.spec).stem
         p = p / f"{name if SAFE_NAME.fullmatch(name) else 'satsynth'}.png"
     elif p.suffix == "" and p.name.startswith(".") and len(p.name) > 1:   # "-o .png"
