@@ -146,6 +146,9 @@ def check_output_file(path: str | None, option: str, inputs: Iterable[str | None
     p = Path(path)
     if p.is_dir():
         raise SpecError(option, f"{p} is a directory, expected a file", "give a file name")
+    if str(path).endswith(("/", os.sep)):   # (Path drops the slash: it would name a file)
+        raise SpecError(option, f"{path} ends in {os.sep}, so it names a directory, expected "
+                        "a file", "give a file name")
     kind = output_kind(p, option)    # a socket, a block device: refused
     if p.exists() and not os.access(p, os.W_OK):
         raise SpecError(option, f"{p} is not writable", "give a file you can write")
