@@ -17,7 +17,8 @@ from ..errors import SpecError
 from ..formats import manifest
 from ..formats.atomic import atomic_file
 from ..model.system import System
-from ..synthesis.crosscheck import Report, crosscheck
+from ..synthesis.crosscheck import (Report, compared, crosscheck, product_arrays,
+                                    product_state_count)
 from ..synthesis.pipeline import SET_NAMES, build_abstraction
 from ..synthesis.views import json_default
 from .paths import check_output_dir
@@ -42,6 +43,9 @@ def format_report(rep: Report) -> str:
         rows: list[list] = [[k] + [int(np.count_nonzero(rep.results[b].sets[k])) if k in rep.results[b].sets
                        else "-" for b in names] for k in sets]
         rows.append(["controller cells"] + [int(rep.results[b].controller.domain.sum()) for b in names])
+        product = product_counts(rep)
+        rows += [[f"{k} (x, q)"] + [product[b].get(k, "-") for b in names]
+                 for k in dict.fromkeys(k for b in names for k in product[b])]
         lines.append("")
         lines.append(fmt_table(rows, ["set (cells)"] + names))
         phases = []
@@ -59,8 +63,7 @@ def format_report(rep: Report) -> str:
         lines.append(f"only {len(names)} backend ran: nothing to compare")
     else:
         bad = {d.what for d in rep.disagreements}
-        what = [k for k in SET_NAMES if k in rep.results[names[0]].sets] + ["controller"]
-        for k in what:
+        for k in compared(rep):
             if k not in bad:
                 lines.append(f"{k:18s} agree ({', '.join(names)})")
         for d in rep.disagreements:
@@ -69,6 +72,13 @@ def format_report(rep: Report) -> str:
             lines += [f"    {t}" for t in d.detail]
     lines.append(f"crosscheck: {verdict_of(rep)}")
     return "\n".join(lines)
+
+
+def product_counts(rep: Report) -> dict[str, dict[str, int]]:
+    """Per backend, the product states (x, q) of each product array it computed (SPEC §11;
+    empty without an automaton)."""
+    return {b: {k: product_state_count(k, m) for k, m in product_arrays(r)}
+            for b, r in rep.results.items()}
 
 
 def verdict_of(rep: Report) -> str:
@@ -84,8 +94,6 @@ def report_json(rep: Report) -> dict:
     names = list(rep.results)
     sets = [k for k in SET_NAMES if any(k in rep.results[b].sets for b in names)]
     bad = {d.what for d in rep.disagreements}
-    compared = ([k for k in SET_NAMES if names and k in rep.results[names[0]].sets]
-                + ["controller"]) if len(names) >= 2 else []
     return {
         "command": "crosscheck", "format": "satsynth-crosscheck", "version": 1,
         "abstraction": {"cells": int(a.valid.sum()),
@@ -95,10 +103,11 @@ def report_json(rep: Report) -> dict:
         "sets": {b: {k: int(np.count_nonzero(rep.results[b].sets[k]))
                      for k in sets if k in rep.results[b].sets} for b in names},
         "controller_cells": {b: int(rep.results[b].controller.domain.sum()) for b in names},
+        "product_states": product_counts(rep),
         "times": {b: dict(rep.results[b].times) for b in names},
         "cpu_times": {b: dict(rep.results[b].cpu_times) for b in names},
         "wall": dict(rep.wall),
-        "agree": {k: k not in bad for k in compared},
+        "agree": {k: k not in bad for k in compared(rep)},
         "disagreements": [{"what": d.what, "reference": d.reference, "other": d.other,
                            "cells_differing": d.n_cells, "first_cells": d.cells.tolist(),
                            "detail": list(d.detail)} for d in rep.disagreements],

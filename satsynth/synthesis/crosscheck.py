@@ -16,6 +16,7 @@ import numpy as np
 from ..abstraction.core import Abstraction
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
+from .controller import NO_INPUT
 from .pipeline import SET_NAMES, synthesize, synthesize_omega
 
 SHOW_CELLS = 5
@@ -101,6 +102,34 @@ def compare(a, results: dict) -> list[Disagreement]:
     return out
 
 
+def product_arrays(r) -> list[tuple[str, np.ndarray]]:
+    """A product run's product sets and its controller's ``input_product``, each ``(|Q|,
+    cells)``, by name (SPEC §11): what :func:`compare` compares beyond the cell sets. Empty
+    for a run without an automaton."""
+    if r.automaton is None:
+        return []
+    out = [(k, r.product_sets[k]) for k in sorted(r.product_sets)]
+    if r.controller.input_product is not None:
+        out.append(("input_product", r.controller.input_product))
+    return out
+
+
+def product_state_count(name: str, m: np.ndarray) -> int:
+    """The product states (x, q) in a product set, or given an input by ``input_product``."""
+    return int(np.count_nonzero(m != NO_INPUT if name == "input_product" else m))
+
+
+def compared(rep: Report) -> list[str]:
+    """What :func:`compare` compared, by name (none with fewer than two results): the cell
+    sets of the first result, the controller, the product arrays."""
+    names = list(rep.results)
+    if len(names) < 2:
+        return []
+    r0 = rep.results[names[0]]
+    return ([k for k in SET_NAMES if k in r0.sets] + ["controller"]
+            + [k for k, _ in product_arrays(r0)])
+
+
 def _compare_product(a, ref: str, r0, other: str, r1) -> list[Disagreement]:
     """A product run's product sets and controller with memory (SPEC §11), naming the first
     differing product states (cell and automaton state)."""
@@ -108,11 +137,9 @@ def _compare_product(a, ref: str, r0, other: str, r1) -> list[Disagreement]:
     if r0.automaton is None:
         return out
     names = r0.automaton.names
-    pairs = [(k, r0.product_sets[k], r1.product_sets.get(k)) for k in sorted(r0.product_sets)]
-    i0, i1 = r0.controller.input_product, r1.controller.input_product
-    if i0 is not None:
-        pairs.append(("input_product", i0, i1))
-    for k, m0, m1 in pairs:
+    theirs = dict(product_arrays(r1))
+    for k, m0 in product_arrays(r0):
+        m1 = theirs.get(k)
         if m1 is None or m1.shape != m0.shape:
             out.append(Disagreement(k, ref, other, np.zeros(0, np.int64), 0,
                                     [f"{other} has no {k} of shape {m0.shape}"]))
