@@ -18,6 +18,8 @@
 * ``plot -o /tmp/d/plots/`` (a directory not there yet) wrote ``/tmp/d/plots.png``: a path
   ending in ``/`` is a directory, as an existing one is (``DIR/NAME.png``); an output *file*
   option given one is refused, as an existing directory is.
+* ``satsynth -q crosscheck`` still printed ``crosscheck: running backend ...``; and its table
+  did not list the product sets it compares (a product run's): now it does, in the JSON too.
 """
 from __future__ import annotations
 
@@ -161,3 +163,16 @@ def test_a_file_option_ending_in_a_slash_is_refused(capsys, tmp_path):
     assert _error(capsys, ["simulate", EXAMPLES / "robot.toml", "--out", f"{tmp_path}/t/"]) == (
         f"satsynth: error: --out: {tmp_path}/t/ ends in /, so it names a directory, expected "
         "a file — give a file name")
+
+
+def test_quiet_crosscheck_lists_the_product_sets(capsys):
+    rc, out, err = run_cli(capsys, ["-q", "crosscheck", str(EXAMPLES / "robot-persist.toml"),
+                                    "--eta", "0.2", "--backends", "explicit,bdd"])
+    assert (rc, err) == (0, "")
+    rows = {line.split()[0]: line.split()[3:] for line in out.splitlines() if "(x, q)" in line}
+    assert list(rows) == ["l_over_product", "w_over_product", "w_under_product",
+                          "worst_case_product", "input_product"]
+    for k, n in (("l_over_product", "188"), ("w_over_product", "188"), ("w_under_product", "0"),
+                 ("worst_case_product", "0"), ("input_product", "0")):
+        assert rows[k] == [n, n]
+        assert f"{k:18s} agree (explicit, bdd)" in out.splitlines()

@@ -168,7 +168,7 @@ def cmd_crosscheck(args) -> int:
     prog.done()
     name = getattr(spec, "name", None) or a.info.get("name", "system")
     rep = crosscheck(a, backends, t_abs, warm_start=not args.cold, extras=not args.no_extras,
-                     name=name, log=lambda m: print(m, file=sys.stderr),
+                     name=name, log=None if args.quiet else lambda m: print(m, file=sys.stderr),
                      progress=prog.fixpoint, omega=spec.omega, labels=labels)
     prog.done()
     print(format_report(rep), file=table_stream(args))
