@@ -20,6 +20,8 @@
   option given one is refused, as an existing directory is.
 * ``satsynth -q crosscheck`` still printed ``crosscheck: running backend ...``; and its table
   did not list the product sets it compares (a product run's): now it does, in the JSON too.
+* Quantiles of the lower bound V printed rounded to nearest: ``q90 0.5000`` next to ``volume
+  with V >= 0.5: 0`` (V = 0.49999999999999156). A printed bound is rounded down now.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ import sys
 import time
 
 from satsynth.abstraction.finite import load
+from satsynth.model.literals import floor_text
 from satsynth.synthesis.refine import refine_run
 
 from support import EXAMPLES, ROOT, TWO_D, load_example, run_cli
@@ -176,3 +179,15 @@ def test_quiet_crosscheck_lists_the_product_sets(capsys):
                  ("worst_case_product", "0"), ("input_product", "0")):
         assert rows[k] == [n, n]
         assert f"{k:18s} agree (explicit, bdd)" in out.splitlines()
+
+
+def test_a_lower_bound_prints_rounded_down():
+    assert [floor_text(v) for v in (0.49999999999999156, 0.5, 1.0, 0.0, 0.25, -0.01234)] == \
+        ["0.4999", "0.5000", "1.0000", "0.0000", "0.2500", "-0.0124"]
+
+
+def test_quantiles_of_v_never_read_above_it(capsys, tmp_path):
+    rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / "robot-reach-avoid.toml"), "--eta",
+                                    "0.1", "--probability", "--out", str(tmp_path / "r")])
+    line = next(x for x in out.splitlines() if "V quantiles" in x)
+    assert rc == 0 and "q90 0.4999;" in line and "volume with V >= 0.5: 0," in line, line

@@ -17,7 +17,7 @@ from tqdm import tqdm
 from ..abstraction.finite import load
 from ..algebra.protocol import backend_names
 from ..errors import SpecError
-from ..model.literals import exact_decimal, show_number
+from ..model.literals import exact_decimal, floor_text, show_number
 from ..model.system import System
 from ..synthesis.views import json_default
 from ..verify.faces import z3_face_decider
@@ -487,7 +487,7 @@ def print_probability(p: dict, out=None) -> None:
     q = p["quantiles_band"]
     if p["band_cells"]:
         print(f"  outside W_under and L_over ({p['band_cells']} cells): V quantiles "
-              + ", ".join(f"{k} {v:.4f}" for k, v in q.items())
+              + ", ".join(f"{k} {floor_text(v)}" for k, v in q.items())   # (bounds: down)
               + f"; V > 0 on {p['cells_v_positive']} cells; volume with V >= 0.5: "
               f"{p['volume_v_ge_0.5']:.4g}, V >= 0.9: {p['volume_v_ge_0.9']:.4g}", file=out)
     else:

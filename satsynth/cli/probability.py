@@ -8,6 +8,7 @@ import numpy as np
 from ..errors import InternalError, SpecError
 from ..formats import manifest
 from ..formats.atomic import atomic_file
+from ..model.literals import floor_text
 from ..model.system import System
 from ..synthesis import pipeline
 from ..synthesis.controller import Controller
@@ -109,14 +110,14 @@ def cmd_simulate_probability(args) -> int:
     chk = reach_frequency(spec, ctrl, w_under, v, x0, runs=args.runs, horizon=args.horizon,
                           seed=args.seed, memory=memory)
     sd = np.sqrt(chk.v * (1 - chk.v) / chk.runs)
-    rows = [(k, ",".join(f"{c:.3f}" for c in chk.x0[k]), f"{chk.v[k]:.4f}",
-             f"{chk.frequency[k]:.3f}", f"{chk.v[k] - 3 * sd[k]:.4f}",
+    rows = [(k, ",".join(f"{c:.3f}" for c in chk.x0[k]), floor_text(chk.v[k]),   # (bounds:
+             f"{chk.frequency[k]:.3f}", floor_text(chk.v[k] - 3 * sd[k]),      # down)
              "BELOW" if chk.below[k] else "") for k in range(len(chk.v))]
     print(fmt_table(rows, ("state", "x0", "V (bound)", "frequency", "V - 3 sigma", "")))
     s = chk.summary()
     print(f"{s['states']} start states x {s['runs']} runs, horizon {s['horizon']} "
           f"({s['unfinished_runs']} runs undecided at the horizon, counted as not reached): "
-          f"mean V {s['mean_v']:.4f}, mean frequency {s['mean_frequency']:.4f}, median gap "
+          f"mean V {floor_text(s['mean_v'])}, mean frequency {s['mean_frequency']:.4f}, median gap "
           f"{s['median_gap']:.4f}; below V - 3 sigma: {100 * s['fraction_below_v_minus_3sigma']:.2f}% "
           "of the states (expected about 0.13% by chance)")
     if npz is not None:

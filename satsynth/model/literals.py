@@ -8,6 +8,7 @@ double (docs/spec-format.md, "Numbers are exact"; issue 19), and a rational show
 """
 from __future__ import annotations
 
+import math
 import sys
 from decimal import Decimal, InvalidOperation, localcontext
 from fractions import Fraction
@@ -55,3 +56,11 @@ def show_number(q: Fraction, digits: int = 6) -> str:
         ctx.prec = digits
         d = Decimal(q.numerator) / Decimal(q.denominator)
     return f"{d:g}" if d != 0 else "0"
+
+
+def floor_text(v: float, digits: int = 4) -> str:
+    """A lower bound in text, rounded *down* at ``digits`` decimals (exactly, from the double),
+    so that what is printed never reads higher than the bound: 0.49999999999999156 is 0.4999,
+    not 0.5000."""
+    scale = 10 ** digits
+    return f"{math.floor(Fraction(v) * scale) / scale:.{digits}f}"
