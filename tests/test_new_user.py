@@ -22,6 +22,8 @@
   did not list the product sets it compares (a product run's): now it does, in the JSON too.
 * Quantiles of the lower bound V printed rounded to nearest: ``q90 0.5000`` next to ``volume
   with V >= 0.5: 0`` (V = 0.49999999999999156). A printed bound is rounded down now.
+* A re-``check`` that reused its checkpoint printed the same ``boxes HOLDS N z3 queries`` as
+  the first: it now says how many of them were read from the checkpoint (also in --json).
 """
 from __future__ import annotations
 
@@ -191,3 +193,17 @@ def test_quantiles_of_v_never_read_above_it(capsys, tmp_path):
                                     "0.1", "--probability", "--out", str(tmp_path / "r")])
     line = next(x for x in out.splitlines() if "V quantiles" in x)
     assert rc == 0 and "q90 0.4999;" in line and "volume with V >= 0.5: 0," in line, line
+
+
+def test_a_recheck_says_what_came_from_the_checkpoint(capsys, tmp_path):
+    spec, run = str(EXAMPLES / "robot.toml"), str(tmp_path / "r")
+    assert run_cli(capsys, ["-q", "run", spec, "--out", run])[0] == 0
+    argv = ["-q", "check", spec, "--run", run, "--no-dask", "--jobs", "1"]
+    boxes = []
+    for _ in range(2):
+        rc, out, err = run_cli(capsys, argv)
+        assert rc == 0, err
+        boxes.append(next(x.split("HOLDS")[1].split(":")[0].strip() for x in out.splitlines()
+                          if x.strip().startswith("boxes")))
+    n = boxes[0].split()[0]
+    assert boxes == [f"{n} z3 queries", f"{n} z3 queries ({n} of them read from the checkpoint)"]

@@ -340,6 +340,12 @@ def value_pairs(a, value: ValueClaim) -> np.ndarray:
     return np.unique(xs.astype(np.int64) * a.n_inputs + t[qs, xs])
 
 
+def from_checkpoint(runner) -> int:
+    """The query results ``runner`` has read from its checkpoint so far, over all its calls (0
+    for a runner without one: :mod:`.runners`' count ``stats["resumed_queries"]``)."""
+    return int(getattr(runner, "stats", {}).get("resumed_queries", 0))
+
+
 def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Runner, progress,
                 stats: dict) -> Verdict:
     """The z3 part (verdict "boxes"): Φ of every used pair (``pairs``: flat ``x·U + u``) proved,
@@ -349,6 +355,7 @@ def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Ru
     tasks, trivial = phi_tasks(system, a, pairs, timeout)
     claims, checked = derive_claims(system, a, pairs)
     ctasks = claim_tasks(claims, timeout)
+    resumed = from_checkpoint(runner)
     results = runner(system, list(tasks) + ctasks, progress)
     if len(results) != len(tasks) + len(ctasks):
         raise InternalError(f"check: {len(results)} proof results for "
@@ -357,7 +364,8 @@ def prove_boxes(system: System, a, pairs: np.ndarray, timeout: float, runner: Ru
     claim_res: list[QueryResult] = [r for rs in results[len(tasks):] for r in rs]
     n_q = sum(len(t[2]) for t in tasks) + sum(len(t[2]) for t in ctasks)
     stats["z3"] = {"queries": n_q, "phi_queries": sum(len(t[2]) for t in tasks),
-                   "claims_checked": checked, "direct_claims": len(claims)}
+                   "claims_checked": checked, "direct_claims": len(claims),
+                   "from_checkpoint": from_checkpoint(runner) - resumed}
     return boxes_verdict(phi_res, claim_res, stats, t0, len(pairs),
                          lambda c, u, why: _failure(system, c, u, None, why))
 
@@ -373,8 +381,10 @@ def boxes_verdict(phi_res: list[QueryResult], claim_res: list[QueryResult], stat
     z = stats["z3"]
     z["z3_cpu_seconds"] = round(sum(r.cpu for r in phi_res + claim_res), 3)
     z["seconds"] = round(time.perf_counter() - t0, 3)
-    detail = (f"{z['queries']} z3 queries: Φ of {n_pairs} pairs, {z['direct_claims']} face(s) "
-              f"not implied by Φ proved directly (of {z['claims_checked']} claims)")
+    reused = (f" ({z['from_checkpoint']} of them read from the checkpoint)"
+              if z.get("from_checkpoint") else "")
+    detail = (f"{z['queries']} z3 queries{reused}: Φ of {n_pairs} pairs, {z['direct_claims']} "
+              f"face(s) not implied by Φ proved directly (of {z['claims_checked']} claims)")
     v = Verdict("boxes", HOLDS, detail, seconds=time.perf_counter() - t0, count=len(bad))
     if not bad:
         return v

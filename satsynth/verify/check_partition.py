@@ -44,8 +44,8 @@ from ..errors import InternalError, SpecError
 from ..model.partition import Partition
 from ..model.system import System
 from .check import (SKIPPED, CheckReport, Runner, Verdict, boxes_verdict, certificate_shapes,
-                    condition_verdicts, empty_claim, failure_dict, inline_runner, value_pairs,
-                    value_rows)
+                    condition_verdicts, empty_claim, failure_dict, from_checkpoint,
+                    inline_runner, value_pairs, value_rows)
 from .check_value import ValueClaim
 from .check_boxes import STRICT_MARGIN, compare, line, phi_face_tasks
 from .prove import DEFAULT_TIMEOUT, MAX_SPLIT_DEPTH, QueryResult, Status
@@ -188,7 +188,7 @@ def prove_partition_boxes(system: System, p: Partition, a, cache: LevelCache,
     owner = p.owner()
     phi_res: list[QueryResult] = []
     claim_res: list[QueryResult] = []
-    n_phi = n_claims = checked = 0
+    n_phi = n_claims = checked = resumed = 0
     cells, us = pairs // U, pairs % U
     for lv in sorted(int(v) for v in np.unique(p.level[cells])):
         sel = np.flatnonzero(p.level[cells] == lv)
@@ -217,7 +217,9 @@ def prove_partition_boxes(system: System, p: Partition, a, cache: LevelCache,
             if faces:
                 n_claims += len(faces)
                 ctasks.append((int(ids_l[j]), int(us[sel][j]), faces, timeout, split_depth))
+        before = from_checkpoint(runner)
         results = runner(sys_l, list(tasks) + ctasks, progress)
+        resumed += from_checkpoint(runner) - before
         if len(results) != len(tasks) + len(ctasks):
             raise InternalError(f"check: {len(results)} proof results for "
                                 f"{len(tasks) + len(ctasks)} tasks")
@@ -231,7 +233,8 @@ def prove_partition_boxes(system: System, p: Partition, a, cache: LevelCache,
         phi_res += back([r for rs in results[:len(tasks)] for r in rs] + trivial)
         claim_res += back([r for rs in results[len(tasks):] for r in rs])
     stats["z3"] = {"queries": n_phi + n_claims, "phi_queries": n_phi,
-                   "claims_checked": checked, "direct_claims": n_claims}
+                   "claims_checked": checked, "direct_claims": n_claims,
+                   "from_checkpoint": resumed}
     return boxes_verdict(phi_res, claim_res, stats, t0, len(pairs),
                          lambda c, u, why: _failure(system, p, c, u, None, why))
 

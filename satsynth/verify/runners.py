@@ -70,6 +70,8 @@ class _Runner:
             else:
                 todo.append(i)
         self.stats["resumed_tasks"] = len(tasks) - len(todo)
+        self.stats["resumed_queries"] = self.stats.get("resumed_queries", 0) + sum(
+            len(r) for r in out if r is not None)     # (every call's: see check.from_checkpoint)
         done = [len(tasks) - len(todo)]
         total = len(tasks)
         if progress:
