@@ -60,7 +60,8 @@ def test_the_automaton_path_stays_in_the_spec_directory(tmp_path, capsys, where)
              "dot-dot inside": "sub/../../outside.hoa"}[where]
     spec = patrol_spec(tmp_path / "specs", given)
     rc, _, err = run_cli(capsys, ["automaton", str(spec)])
-    one_error(rc, err, "spec.automaton", "outside the spec file's directory", "relative to the spec")
+    why = "is an absolute path" if where == "absolute" else "outside the spec file's directory"
+    one_error(rc, err, "spec.automaton", why, "relative to the spec")
 
 
 def test_the_automaton_path_may_go_down_and_back(tmp_path, capsys):
