@@ -24,9 +24,12 @@
   with V >= 0.5: 0`` (V = 0.49999999999999156). A printed bound is rounded down now.
 * A re-``check`` that reused its checkpoint printed the same ``boxes HOLDS N z3 queries`` as
   the first: it now says how many of them were read from the checkpoint (also in --json).
+* ``simulate`` on a product run showed "visits to B 0" for every trajectory: a product run has
+  no B (its acceptance is the automaton's priorities, already in the table): no such column.
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -207,3 +210,15 @@ def test_a_recheck_says_what_came_from_the_checkpoint(capsys, tmp_path):
                           if x.strip().startswith("boxes")))
     n = boxes[0].split()[0]
     assert boxes == [f"{n} z3 queries", f"{n} z3 queries ({n} of them read from the checkpoint)"]
+
+
+def test_simulate_on_a_product_run_has_no_visits_to_b(capsys, tmp_path):
+    spec, run = str(EXAMPLES / "robot-reach-avoid.toml"), str(tmp_path / "r")
+    assert run_cli(capsys, ["-q", "run", spec, "--eta", "0.1", "--out", run])[0] == 0
+    rc, out, _ = run_cli(capsys, ["simulate", spec, "--run", run, "--samples", "2", "--steps", "5"])
+    assert rc == 0 and out.splitlines()[0].split()[:6] == ["traj", "x0", "steps", "status",
+                                                           "time", "in"]
+    assert "visits to B" not in out and "max priority (last half)" in out
+    rc, out, _ = run_cli(capsys, ["simulate", spec, "--run", run, "--samples", "2", "--steps", "5",
+                                  "--json"])
+    assert rc == 0 and all("visits_to_b" not in t for t in json.loads(out)["trajectories"])

@@ -211,7 +211,8 @@ def trajectory_report(spec, states, status, cells, sets, memory=None) -> list[di
                     "share_in_w_under": float(wu.mean()) if n else 0.0,
                     "share_in_w_band": float(band.mean()) if n else 0.0,
                     "share_outside_w_over": float((inside & ~wu & ~band).mean()) if n else 0.0})
-        if memory is not None:
+        if memory is not None:   # (a product run has no B: its acceptance is the priorities)
+            del out[-1]["visits_to_b"]
             seq = qs[alive, k]
             out[-1].update({"q0": int(seq[0]) if n else -1, "q_end": int(seq[-1]) if n else -1,
                             "max_priority_last_half": int(top[k]),
@@ -234,18 +235,19 @@ def cmd_simulate(args) -> int:
         print("autonomous system (one input): simulated everywhere in the region; the table "
               "says where the state was", file=out)
     rows: list[tuple] = [
-        (k, ",".join(f"{v:.3f}" for v in r["x0"]), r["steps"], r["status"], r["visits_to_b"],
+        (k, ",".join(f"{v:.3f}" for v in r["x0"]), r["steps"], r["status"], r.get("visits_to_b"),
          f"{100 * r['share_in_w_under']:.0f}%", f"{100 * r['share_in_w_band']:.0f}%",
          f"{100 * r['share_outside_w_over']:.0f}%") for k, r in enumerate(rep)]
     head: tuple[str, ...] = ("traj", "x0", "steps", "status", "visits to B", "time in W_under",
             "in W_over\\W_under", "outside W_over")
-    if memory is not None:   # the automaton along the trajectory (SPEC §11)
+    if memory is not None:   # the automaton along the trajectory (SPEC §11), not B's visits
         names = memory["automaton"].names
-        rows = [row + (f"{names[r['q0']]}→{names[r['q_end']]}" if r["q0"] >= 0 else "-",
-                       r["max_priority_last_half"],
-                       "yes" if r["max_priority_even"] else "no")
+        b = head.index("visits to B")
+        rows = [row[:b] + row[b + 1:] + (
+                    f"{names[r['q0']]}→{names[r['q_end']]}" if r["q0"] >= 0 else "-",
+                    r["max_priority_last_half"], "yes" if r["max_priority_even"] else "no")
                 for row, r in zip(rows, rep)]
-        head = head + ("q start→end", "max priority (last half)", "even")
+        head = head[:b] + head[b + 1:] + ("q start→end", "max priority (last half)", "even")
     print(fmt_table(rows, head), file=out)
     if memory is not None:
         print("product run: q follows the label of every state (q0 = δ(q_init, L(s0))); the "
