@@ -83,7 +83,8 @@ def test_refine_until_says_why_it_stopped():
     rr = refine_run(load_example("robot", [0.2]), 6, until=0.5)
     gain = 100 * (rr.rounds[2].ratio - rr.rounds[1].ratio)
     assert len(rr.rounds) == 3 and gain < 0.5
-    assert rr.stopped == f"the ratio rose {gain:.2f} points this round, less than --refine-until 0.5"
+    assert rr.stopped == (f"the ratio rose {gain:.2f} points this round, less than "
+                          "--refine-until 0.5")
     assert rr.summary()["refine"]["stopped"] == rr.stopped
 
 
@@ -151,7 +152,8 @@ def test_check_run_on_an_imported_controller_names_controller(capsys, tmp_path):
     imported = tmp_path / "i"
     assert _error(capsys, ["check", spec, "--run", imported]) == (
         f"satsynth: error: {imported}: the run has no certificate.npz, only a controller (as "
-        f"scots-import writes) — give --controller {imported / 'controller.npz'} instead of --run")
+        f"scots-import writes) — give --controller {imported / 'controller.npz'} instead of "
+        "--run")
 
 
 def test_a_start_outside_the_region_is_refused(capsys):
