@@ -3,6 +3,7 @@ figures of a run — the paper's Fig. 3, the controller, the probability bound (
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -210,7 +211,8 @@ def trajectory_report(spec, states, status, cells, sets, memory=None) -> list[di
                     "share_in_w_under": float(wu.mean()) if n else 0.0,
                     "share_in_w_band": float(band.mean()) if n else 0.0,
                     "share_outside_w_over": float((inside & ~wu & ~band).mean()) if n else 0.0})
-        if memory is not None:
+        if memory is not None:   # (a product run has no B: its acceptance is the priorities)
+            del out[-1]["visits_to_b"]
             seq = qs[alive, k]
             out[-1].update({"q0": int(seq[0]) if n else -1, "q_end": int(seq[-1]) if n else -1,
                             "max_priority_last_half": int(top[k]),
@@ -233,18 +235,19 @@ def cmd_simulate(args) -> int:
         print("autonomous system (one input): simulated everywhere in the region; the table "
               "says where the state was", file=out)
     rows: list[tuple] = [
-        (k, ",".join(f"{v:.3f}" for v in r["x0"]), r["steps"], r["status"], r["visits_to_b"],
+        (k, ",".join(f"{v:.3f}" for v in r["x0"]), r["steps"], r["status"], r.get("visits_to_b"),
          f"{100 * r['share_in_w_under']:.0f}%", f"{100 * r['share_in_w_band']:.0f}%",
          f"{100 * r['share_outside_w_over']:.0f}%") for k, r in enumerate(rep)]
     head: tuple[str, ...] = ("traj", "x0", "steps", "status", "visits to B", "time in W_under",
             "in W_over\\W_under", "outside W_over")
-    if memory is not None:   # the automaton along the trajectory (SPEC §11)
+    if memory is not None:   # the automaton along the trajectory (SPEC §11), not B's visits
         names = memory["automaton"].names
-        rows = [row + (f"{names[r['q0']]}→{names[r['q_end']]}" if r["q0"] >= 0 else "-",
-                       r["max_priority_last_half"],
-                       "yes" if r["max_priority_even"] else "no")
+        b = head.index("visits to B")
+        rows = [row[:b] + row[b + 1:] + (
+                    f"{names[r['q0']]}→{names[r['q_end']]}" if r["q0"] >= 0 else "-",
+                    r["max_priority_last_half"], "yes" if r["max_priority_even"] else "no")
                 for row, r in zip(rows, rep)]
-        head = head + ("q start→end", "max priority (last half)", "even")
+        head = head[:b] + head[b + 1:] + ("q start→end", "max priority (last half)", "even")
     print(fmt_table(rows, head), file=out)
     if memory is not None:
         print("product run: q follows the label of every state (q0 = δ(q_init, L(s0))); the "
@@ -382,13 +385,14 @@ def _q_layer(q: int, product: dict | None, sets: dict, ctrl: Controller | None, 
 
 
 def _plot_path(args) -> Path:
-    """The file ``plot -o`` really writes: ``DIR/NAME.png`` for a directory, ``.png`` added to a
-    name without a suffix; another suffix than .png, .svg, .pdf is refused; the path checked
-    before any work."""
+    """The file ``plot -o`` really writes: ``DIR/NAME.png`` for a directory (an existing one,
+    or a path ending in ``/``, created), ``.png`` added to a name without a suffix; another
+    suffix than .png, .svg, .pdf is refused; the path checked before any work."""
     p = Path(args.output)
-    if not p.is_dir() and output_kind(p, "-o") == "stream":   # /dev/null, a FIFO: as PNG
+    a_dir = p.is_dir() or args.output.endswith(("/", os.sep))
+    if not a_dir and output_kind(p, "-o") == "stream":   # /dev/null, a FIFO: as PNG
         return check_output_file(str(p), "-o", [args.spec])   # unless it ends in .svg/.pdf
-    if p.is_dir():
+    if a_dir:
         name = Path(args.spec).stem
         p = p / f"{name if SAFE_NAME.fullmatch(name) else 'satsynth'}.png"
     elif p.suffix == "" and p.name.startswith(".") and len(p.name) > 1:   # "-o .png"
