@@ -61,6 +61,7 @@ class LevelRelation(Relation):
     _where: list = field(default_factory=list, repr=False, compare=False)
     _sizes: np.ndarray | None = field(default=None, repr=False, compare=False)
     _level_sizes: list | None = field(default=None, repr=False, compare=False)
+    _cover: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         self._where = [np.flatnonzero(t >= 0) for t in self.tables]
@@ -102,56 +103,58 @@ class LevelRelation(Relation):
         cells = np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
         return np.sort(cells[cells >= 0]).astype(np.int64)
 
-    def _blocks(self, pairs=None):
-        """Per level (table, boxes) and blocks of the given (or all) pairs whose boxes on it
-        hold at most :data:`EDGE_BLOCK` grid cells together (the temporaries of a reverse
-        adjacency's keys stay small: a box also spans grid cells that are no partition cell).
-        A pair's box on a level is read only if it holds a cell of that level
-        (:meth:`level_sizes`): on a partition refined in a small part of the region most
-        fine-level boxes hold none, and expanding them was most of a reverse adjacency's cost."""
+    def _level_groups(self, pairs=None):
+        """Per level, chunks ``(table, pair ids, successors per pair, grid cells)`` of the given
+        (or all) pairs' boxes on the level's grid (:meth:`BoxRelation.edge_groups`, at most
+        :data:`EDGE_BLOCK` grid cells a chunk: the temporaries of a reverse adjacency's keys
+        stay small, a box also spanning grid cells that are no partition cell). A pair's box
+        on a level is read only if it holds a cell of that level (:meth:`level_sizes`): on a
+        partition refined in a small part of the region most fine-level boxes hold none.
+        The pairs of a level are grouped by box shape once, not per chunk."""
         ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else \
             np.asarray(pairs, dtype=np.int64)
         for t, b, n in zip(self.tables, self.boxes, self.level_sizes()):
-            vol = np.maximum(b.hi[ids].astype(np.int64) - b.lo[ids] + 1, 0).prod(axis=1)
-            vol[n[ids] == 0] = 0
-            live = np.flatnonzero(vol)
-            steps = np.arange(EDGE_BLOCK, int(vol.sum()), EDGE_BLOCK)
-            cut = np.r_[0, np.searchsorted(np.cumsum(vol[live]), steps, side="right"), len(live)]
-            for a, z in zip(cut[:-1], cut[1:]):
-                if z > a:
-                    yield t, b, ids[live[a:z]]
+            for g, size, cells in b.edge_groups(ids[n[ids] > 0], chunk=EDGE_BLOCK):
+                yield t, g, size, cells
 
     def edges(self, pairs=None):
-        """Chunks of (pairs, partition cells), level by level (:meth:`_blocks`)."""
-        for t, b, block in self._blocks(pairs):
-            for p, cells in b.edges(block):
-                pid = t[cells]
-                keep = pid >= 0
-                yield p[keep], pid[keep].astype(np.int64)
+        """Chunks of (pairs, partition cells), level by level (:meth:`_level_groups`)."""
+        for t, g, size, cells in self._level_groups(pairs):
+            pid = t[cells]
+            keep = pid >= 0
+            yield np.repeat(g, size).astype(np.int32)[keep], pid[keep].astype(np.int64)
 
     def edge_keys(self, pairs=None):
         """The edges as keys ``cell·2³² + pair`` (:meth:`Relation.edge_keys`), made straight
-        from each level's grid cells: the table maps them to partition cells, and the keys
-        are shifted and or-ed in place (no int32 pair ids and casts in between, as
-        :meth:`edges` then :meth:`Relation.edge_keys` would make)."""
-        for t, b, block in self._blocks(pairs):
-            for g, size, cells in b.edge_groups(block):
-                pid = t[cells]
-                keep = pid >= 0
-                key = pid[keep].astype(np.int64, copy=False)
-                key <<= 32
-                key |= np.repeat(g, size)[keep]
-                yield key
+        from each level's grid cells: a copy of the level's table shifted left by 32 bits (−1,
+        no partition cell, stays negative) is read at the cells, the chunk's pair ids are or-ed
+        in by broadcasting, and the negative keys dropped — one gather and one pass per grid
+        cell, no pair ids repeated per cell nor partition cell ids cast."""
+        shifted = None
+        for t, g, size, cells in self._level_groups(pairs):
+            if shifted is None or shifted[0] is not t:
+                shifted = (t, t.astype(np.int64) << 32)
+            key = shifted[1][cells].reshape(len(g), size)
+            key |= g[:, None]
+            key = key.reshape(-1)
+            yield key[key >= 0]
 
     def cover_counts(self, pairs=None):
         """Per partition cell the number of (given) pairs with it as a successor: each level's
         box cover counts (a difference array on the level's grid) read at its partition cells,
         of the pairs with a cell of the level in their box (:meth:`level_sizes`; the others
-        count only grid cells that are no partition cell of the level)."""
+        count only grid cells that are no partition cell of the level). All pairs' counts are
+        kept (read-only): the explicit backend asks for them twice, as the reverse adjacency's
+        row lengths and as the cells' degrees of its cost model."""
+        if pairs is None and self._cover is not None:
+            return self._cover
         counts = np.zeros(self.n_cells, dtype=np.int64)
         ids = np.arange(self.n_pairs, dtype=np.int64) if pairs is None else \
             np.asarray(pairs, dtype=np.int64)
         for k, (t, b, n) in enumerate(zip(self.tables, self.boxes, self.level_sizes())):
             w = self._where[k]
             counts[t[w]] += b.cover_counts(ids[n[ids] > 0])[w]
+        if pairs is None:
+            counts.flags.writeable = False
+            self._cover = counts
         return counts

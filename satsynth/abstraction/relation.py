@@ -239,9 +239,10 @@ class BoxRelation(Relation):
         for a, b in zip(cut[:-1], cut[1:]):
             yield ids[order[a:b]], tuple(int(e) for e in ext[order[a]])
 
-    def _broadcast(self, pairs, keyed: bool):
+    def _broadcast(self, pairs, keyed: bool, chunk: int = _EDGE_CHUNK, dtype=np.int64):
         """Chunks ``(pair ids, successors per pair, values)``: per edge the cell id, or with
-        ``keyed`` the key ``cell·2³² + pair``; within a pair, dimension 0 fastest.
+        ``keyed`` the key ``cell·2³² + pair``; within a pair, dimension 0 fastest; at most
+        ``chunk`` values a chunk (or one pair's), of ``dtype``.
 
         Pairs are taken group by group of equal box extents, so a chunk is one broadcast sum
         of per-dimension index rows (wrapped on periodic dimensions) — no per-edge division.
@@ -250,26 +251,30 @@ class BoxRelation(Relation):
         scale = 1 << 32 if keyed else 1
         for group, ext in self._shape_groups(pairs):
             size = int(np.prod(ext))
-            step = max(1, _EDGE_CHUNK // size)
+            step = max(1, chunk // size)
             for a in range(0, len(group), step):
                 g = group[a:a + step]
-                out = np.zeros((len(g),) + tuple(reversed(ext)), dtype=np.int64)
+                out = np.zeros((len(g),) + tuple(reversed(ext)), dtype=dtype)
                 if keyed:
                     out += g.reshape((len(g),) + (1,) * dim)
                 for d in range(dim):
-                    idx = self.lo[g, d].astype(np.int64)[:, None] + np.arange(ext[d])
+                    idx = self.lo[g, d].astype(dtype)[:, None] + np.arange(ext[d], dtype=dtype)
                     if self.grid.periodic[d]:
                         idx %= n[d]
                     shape = [len(g)] + [1] * dim
                     shape[dim - d] = ext[d]
-                    out += (idx * (int(strides[d]) * scale)).reshape(shape)
+                    idx *= int(strides[d]) * scale
+                    out += idx.reshape(shape)
                 yield g, size, out.reshape(-1)
 
-    def edge_groups(self, pairs=None):
-        """Chunks ``(pair ids, successors per pair, cell ids)``: every pair of the chunk has
-        the same number of successors, listed pair by pair (what :meth:`edges` repeats the
-        pair ids of; a caller that maps the cells first need not make them)."""
-        return self._broadcast(pairs, keyed=False)
+    def edge_groups(self, pairs=None, chunk: int = _EDGE_CHUNK):
+        """Chunks ``(pair ids, successors per pair, cell ids)`` of at most ``chunk`` cells
+        (or one pair's): every pair of the chunk has the same number of successors, listed
+        pair by pair (what :meth:`edges` repeats the pair ids of; a caller that maps the cells
+        first need not make them). The cell ids are int32 on a grid of fewer than 2³¹ cells
+        (half the bytes to write and read), else int64."""
+        dtype = np.int32 if self.grid.size < 2 ** 31 else np.int64
+        return self._broadcast(pairs, keyed=False, chunk=chunk, dtype=dtype)
 
     def edges(self, pairs=None):
         for g, size, cells in self._broadcast(pairs, keyed=False):
