@@ -29,6 +29,9 @@ _EDGE_CHUNK = 1 << 22
 #: :meth:`Relation.reverse` sorts and places a chunk's keys this many at a time (its
 #: temporaries, ~48 bytes an edge, are what the memory guard counts: resources.estimate)
 SORT_SLICE = 1 << 20
+#: a summed-area table sums along an outer axis by adding planes when a plane holds at least
+#: this many cells (fewer: numpy's cumsum, without a Python step per plane)
+_PLANE_ADDS = 256
 
 
 class Relation:
@@ -144,15 +147,24 @@ class BoxRelation(Relation):
         return [2 * k if p else k for k, p in zip(self.grid.n, self.grid.periodic)]
 
     def _table(self, mask: np.ndarray) -> np.ndarray:
-        """Summed-area table of mask, tiled twice along periodic dimensions, zero-padded."""
-        g = self.grid.to_grid(mask).astype(np.int32)
-        for d, per in enumerate(self.grid.periodic):
-            if per:
-                g = np.concatenate([g, g], axis=d)
-        pad = np.zeros(tuple(s + 1 for s in g.shape), dtype=np.int32)
-        pad[tuple(slice(1, None) for _ in g.shape)] = g
+        """Summed-area table of mask, tiled twice along periodic dimensions, zero-padded: the
+        mask is written into the padded array once per tile, and the prefix sums along every
+        axis but the last (contiguous) one add whole planes, one after the other (numpy's
+        cumsum along an outer axis is several times slower than those adds)."""
+        g = self.grid.to_grid(mask)
+        tiled = self._tiled_shape()
+        pad = np.zeros(tuple(s + 1 for s in tiled), dtype=np.int32)
+        tiles = [[slice(1, k + 1)] + ([slice(k + 1, 2 * k + 1)] if per else [])
+                 for k, per in zip(g.shape, self.grid.periodic)]
+        for where in itertools.product(*tiles):
+            pad[where] = g
         for d in range(g.ndim):
-            np.cumsum(pad, axis=d, out=pad)
+            if d == g.ndim - 1 or pad.size < _PLANE_ADDS * pad.shape[d]:
+                np.cumsum(pad, axis=d, out=pad)
+                continue
+            lead = (slice(None),) * d
+            for i in range(2, pad.shape[d]):     # row 0 is the padding, row 1 its own sum
+                pad[lead + (i,)] += pad[lead + (i - 1,)]
         return pad
 
     def _nonempty_boxes(self, pairs):
