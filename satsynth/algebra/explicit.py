@@ -132,6 +132,13 @@ class ExplicitAlgebra(SetAlgebraBase):
             return self._counts["fo"].get(t, h)[1] > self._counts["fu"].get(t, h)[1]
         return self._counts[rel].get(t, self._hint(t))[3]
 
+    def _meets_at(self, rel, t, pairs):
+        """:meth:`_meets` at the given pairs alone (:meth:`PairCounts.at`)."""
+        h = self._hint(t)
+        if rel == "fo-fu":
+            return self._counts["fo"].at(t, pairs, h)[0] > self._counts["fu"].at(t, pairs, h)[0]
+        return self._counts[rel].at(t, pairs, h)[2]
+
     def _reduce(self, pairs, u, within):
         """∃u (or the input u) of a per-pair mask, inside ``within``."""
         if self.n_inputs == 1:
@@ -143,17 +150,52 @@ class ExplicitAlgebra(SetAlgebraBase):
             out &= within
         return out
 
+    def _few_pairs(self, u, within):
+        """``(cells, pairs)`` of ``within``'s valid cells (input u, or every input) when they
+        are at most a quarter of all pairs — an operator then asks the counters about those
+        pairs alone (:meth:`PairCounts.at`) — else None."""
+        if within is None:
+            return None
+        cells = np.flatnonzero(within & self.valid)
+        n_u = self.n_inputs
+        if 4 * len(cells) * (1 if u is not None else n_u) > self.n_cells * n_u:
+            return None
+        if u is not None or n_u == 1:
+            return cells, cells * n_u + (u or 0)
+        return cells, (cells[:, None] * n_u + np.arange(n_u)).reshape(-1)
+
+    def _cells_with(self, few, hit, u):
+        """The cells of ``few`` (:meth:`_few_pairs`) with a pair in ``hit`` (what
+        :meth:`_reduce` gives from all pairs' mask)."""
+        cells = few[0]
+        if u is None and self.n_inputs > 1:
+            hit = hit.reshape(len(cells), self.n_inputs).any(axis=1)
+        out = np.zeros(self.n_cells, dtype=bool)
+        out[cells[hit]] = True
+        return out
+
     def cpre(self, rel, t, u=None, within=None) -> np.ndarray:
         with self._times.timed(f"cpre_{rel}"):
+            few = self._few_pairs(u, within)
+            if few is not None:
+                return self._cells_with(few, self._counts[rel].at(t, few[1], self._hint(t))[1], u)
             return self._reduce(self._subset(rel, t), u, within)
 
     def pre(self, rel, t, u=None, within=None) -> np.ndarray:
         with self._times.timed(f"pre_{rel}"):
+            few = self._few_pairs(u, within)
+            if few is not None:
+                return self._cells_with(few, self._meets_at(rel, t, few[1]), u)
             return self._reduce(self._meets(rel, t), u, within)
 
     def _stay_progress(self, op, t, s, u, within):
         stay, progress = STAY_PROGRESS[op]
         with self._times.timed(op):
+            few = self._few_pairs(u, within)
+            if few is not None:
+                ok = self._counts[stay].at(t, few[1], self._hint(t))[1]
+                ok &= self._meets_at(progress, s, few[1])
+                return self._cells_with(few, ok, u)
             return self._reduce(self._subset(stay, t) & self._meets(progress, s), u, within)
 
     def apre(self, t, s, u=None, within=None) -> np.ndarray:

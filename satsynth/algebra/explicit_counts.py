@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from ..abstraction.level_relation import LevelRelation
 from ..abstraction.relation import BoxRelation
 from ..errors import SpecError
 
@@ -92,6 +93,8 @@ def count_ns(rel, n_pairs: int, n_edges: int) -> int:
     if isinstance(rel, BoxRelation):     # a summed-area table, 2^n corners per pair
         table = rel.n_cells * 2 ** sum(rel.grid.periodic)
         return n_pairs * NS_PULL_CORNER * 2 ** rel.grid.dim + table * NS_TABLE_CELL
+    if isinstance(rel, LevelRelation):   # one such table per level (level_relation.py)
+        return sum(count_ns(b, n_pairs, n_edges) for b in rel.boxes)
     return n_edges * NS_TABLE_CELL   # a pass over every successor list
 
 
@@ -227,6 +230,25 @@ class PairCounts:
         self.slots.append(slot)
         self.stats["seconds"] += time.perf_counter() - t0
         return slot
+
+    def at(self, t: np.ndarray, pairs: np.ndarray, hint=None) -> tuple:
+        """``(counts, subset, meets)`` of T at the given pairs alone, the cheapest exact way:
+        from T's slot, or one derived through the reverse adjacency (:meth:`get`); else, when
+        counting only these pairs' successors costs under a quarter of recounting every pair,
+        by that count (no slot kept: an operator asked about a few cells — the controller's
+        replay asks ``Cpre_Fo(Z)`` within the few cells whose Fu is empty, SPEC §5 — needs no
+        slot of all; the count is booked as work done for want of a reverse adjacency)."""
+        slot = next((sl for sl in self.slots if sl[0] is t), None)
+        if slot is None and not (self._rev is not None and hint is not None
+                                 and any(sl[0] is hint[0] for sl in self.slots)):
+            cost = count_ns(self.rel, len(pairs), self.n_edges)
+            if 4 * cost < count_ns(self.rel, self.rel.n_pairs, self.n_edges):
+                self.unreversed_ns += cost
+                counts = self.rel.count_in(t, pairs)
+                return counts, (counts == self.sizes[pairs]) & self.ok[pairs], counts > 0
+        if slot is None:
+            slot = self.get(t, hint)
+        return slot[1][pairs], slot[2][pairs], slot[3][pairs]
 
     def _apply(self, counts, subset, meets, cells, rev, sign):
         hit = gather(rev, cells)
