@@ -23,9 +23,6 @@ from .relation import BoxRelation, Relation
 
 #: grid cells of the boxes read per chunk of :meth:`LevelRelation.edges`
 EDGE_BLOCK = 1 << 20
-#: :meth:`LevelRelation.count_in` of given pairs reads the mask at their boxes' grid cells,
-#: without a summed-area table, when those are fewer than this many times the table's cells
-EXPAND_BELOW = 1.0
 
 
 class LevelBoxes(BoxRelation):
@@ -96,28 +93,16 @@ class LevelRelation(Relation):
         return self._sizes
 
     def count_in(self, mask, pairs=None):
-        """Per level a summed-area table of the mask on the level's grid (O(grid cells + 2^n
-        per pair)); for few pairs — their boxes on the level, where they hold a cell of it,
-        span fewer grid cells than :data:`EXPAND_BELOW` × the level's table — the mask read
-        at those grid cells instead (no table)."""
-        total = np.zeros(self.n_pairs if pairs is None else len(pairs), dtype=np.int64)
-        if pairs is not None:
-            pairs = np.asarray(pairs, dtype=np.int64)
+        """Per level a summed-area table of the mask on the level's grid, read at the corners
+        of the boxes that hold a cell of the level (:meth:`level_sizes`; the others count
+        nothing there: on a partition refined in a small part of the region, most fine-level
+        boxes)."""
+        ids = None if pairs is None else np.asarray(pairs, dtype=np.int64)
+        total = np.zeros(self.n_pairs if ids is None else len(ids), dtype=np.int64)
         for k, (b, n) in enumerate(zip(self.boxes, self.level_sizes())):
-            lifted = self._lift(k, mask)
-            if pairs is None:
-                total += b.count_in(lifted)
-                continue
-            live = pairs[n[pairs] > 0]
-            ext = np.maximum(b.hi[live].astype(np.int64) - b.lo[live] + 1, 0)
-            vol = int(ext.prod(axis=1).sum())
-            if vol >= EXPAND_BELOW * len(lifted) * 2 ** sum(b.grid.periodic):
-                total += b.count_in(lifted, pairs)
-                continue
-            level = np.zeros(self.n_pairs, dtype=np.int64)
-            for g, size, cells in b.edge_groups(live, chunk=EDGE_BLOCK):
-                level[g] = lifted[cells].reshape(len(g), size).sum(axis=1)
-            total += level[pairs]
+            at = np.flatnonzero(n > 0) if ids is None else np.flatnonzero(n[ids] > 0)
+            if len(at):
+                total[at] += b.count_in(self._lift(k, mask), at if ids is None else ids[at])
         return total
 
     def members(self, p: int) -> np.ndarray:

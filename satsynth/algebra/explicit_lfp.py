@@ -98,12 +98,11 @@ class LfpTerm:
         building it would (ski rental: never more than twice the better of the two choices
         made in hindsight), then build it if pushing is the cheaper way for this level. An
         adjacency that costs less than :data:`BUILD_AT_ONCE_NS` is built at once."""
-        pull_ns = self.pull_ns(len(self.waiting))
-        push_ns = int(self.c.degree()[frontier].sum()) * NS_PUSH_EDGE
         if self.rev is None and self.build_ns > BUILD_AT_ONCE_NS \
                 and self.c.unreversed_ns < self.build_ns:
-            return True
-        return pull_ns < push_ns
+            return True      # (decided before the degrees are asked for: they cost a cover count)
+        push_ns = int(self.c.degree()[frontier].sum()) * NS_PUSH_EDGE
+        return self.pull_ns(len(self.waiting)) < push_ns
 
     def guided(self, cells, in_z) -> np.ndarray:
         """Of ``cells`` (not in Z), those with a pair of this term that fires against Z."""
