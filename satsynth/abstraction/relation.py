@@ -34,6 +34,22 @@ SORT_SLICE = 1 << 20
 _PLANE_ADDS = 256
 
 
+def prefix_sums(a: np.ndarray) -> np.ndarray:
+    """``a`` made, in place, its prefix sums along every axis (a summed-area table; returned):
+    along its contiguous axis by numpy's cumsum, along each other axis by adding whole planes
+    one after the other — numpy's cumsum along a strided axis is 4–10× slower than those adds
+    — unless its planes hold fewer than :data:`_PLANE_ADDS` entries."""
+    inner = int(np.argmin(a.strides))
+    for d in range(a.ndim):
+        if d == inner or a.size < _PLANE_ADDS * a.shape[d]:
+            np.cumsum(a, axis=d, out=a)
+            continue
+        lead = (slice(None),) * d
+        for i in range(1, a.shape[d]):
+            a[lead + (i,)] += a[lead + (i - 1,)]
+    return a
+
+
 class Relation:
     """Interface shared by both storage forms."""
 
@@ -148,9 +164,7 @@ class BoxRelation(Relation):
 
     def _table(self, mask: np.ndarray) -> np.ndarray:
         """Summed-area table of mask, tiled twice along periodic dimensions, zero-padded: the
-        mask is written into the padded array once per tile, and the prefix sums along every
-        axis but the last (contiguous) one add whole planes, one after the other (numpy's
-        cumsum along an outer axis is several times slower than those adds)."""
+        mask written into the padded array once per tile, then :func:`prefix_sums`."""
         g = self.grid.to_grid(mask)
         tiled = self._tiled_shape()
         pad = np.zeros(tuple(s + 1 for s in tiled), dtype=np.int32)
@@ -158,14 +172,7 @@ class BoxRelation(Relation):
                  for k, per in zip(g.shape, self.grid.periodic)]
         for where in itertools.product(*tiles):
             pad[where] = g
-        for d in range(g.ndim):
-            if d == g.ndim - 1 or pad.size < _PLANE_ADDS * pad.shape[d]:
-                np.cumsum(pad, axis=d, out=pad)
-                continue
-            lead = (slice(None),) * d
-            for i in range(2, pad.shape[d]):     # row 0 is the padding, row 1 its own sum
-                pad[lead + (i,)] += pad[lead + (i - 1,)]
-        return pad
+        return prefix_sums(pad)
 
     def _nonempty_boxes(self, pairs):
         """(ids, lo, hi + 1), int64, of the given (or all) pairs whose box is not empty."""
@@ -305,12 +312,13 @@ class BoxRelation(Relation):
         tiled = self._tiled_shape()
         shape = [k + 1 for k in tiled]
         strides = np.cumprod([1] + shape[:-1])          # axis 0 fastest, as the grid's ids
-        acc = np.zeros(int(np.prod(shape)), dtype=np.int64)
+        corners: tuple[list, list] = ([], [])     # (+1 corners, −1 corners)
         for n_hi, idx in self._box_corners(lo, hi1, strides):
-            acc += (-1) ** n_hi * np.bincount(idx, minlength=len(acc))
-        acc = acc.reshape(shape, order="F")
-        for d in range(self.grid.dim):
-            np.cumsum(acc, axis=d, out=acc)
+            corners[n_hi % 2].append(idx)
+        size = int(np.prod(shape))
+        acc = np.bincount(np.concatenate(corners[0]), minlength=size)
+        acc -= np.bincount(np.concatenate(corners[1]), minlength=size)
+        acc = prefix_sums(acc.reshape(shape, order="F"))
         acc = acc[tuple(slice(0, k) for k in tiled)]
         for d, (k, p) in enumerate(zip(n, per)):
             if p:
