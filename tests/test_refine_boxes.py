@@ -43,6 +43,8 @@ def test_level_boxes_are_their_lists(name, eta):
         assert np.array_equal(rel.count_in(mask), lst.count_in(mask))
         pairs = rng.choice(rel.n_pairs, 50, replace=False)
         assert np.array_equal(rel.count_in(mask, pairs), lst.count_in(mask, pairs))
+        again = np.concatenate([pairs, pairs[:7]])        # repeated pairs, any order
+        assert np.array_equal(rel.count_in(mask, again), lst.count_in(mask, again))
         assert np.array_equal(rel.cover_counts(), lst.cover_counts())
         assert np.array_equal(rel.cover_counts(pairs), lst.cover_counts(pairs))
         for p in pairs[:20]:
