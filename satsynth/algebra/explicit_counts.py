@@ -233,14 +233,15 @@ class PairCounts:
 
     def at(self, t: np.ndarray, pairs: np.ndarray, hint=None) -> tuple:
         """``(counts, subset, meets)`` of T at the given pairs alone, the cheapest exact way:
-        from T's slot, or one derived through the reverse adjacency (:meth:`get`); else, when
-        counting only these pairs' successors costs under a quarter of recounting every pair,
-        by that count (no slot kept: an operator asked about a few cells — the controller's
-        replay asks ``Cpre_Fo(Z)`` within the few cells whose Fu is empty, SPEC §5 — needs no
-        slot of all; the count is booked as work done for want of a reverse adjacency)."""
+        from T's slot, or — with the relation's reverse adjacency — a slot derived through it
+        from a near one (:meth:`get`: a Kleene replay's Z grows by a level at a time); else,
+        when counting only these pairs' successors costs under a quarter of recounting every
+        pair, by that count (no slot kept: an operator asked about a few cells — the
+        controller's replay asks ``Cpre_Fo(Z)`` within the few cells whose Fu is empty,
+        SPEC §5 — needs no slot of all; the count is booked as work done for want of a
+        reverse adjacency)."""
         slot = next((sl for sl in self.slots if sl[0] is t), None)
-        if slot is None and not (self._rev is not None and hint is not None
-                                 and any(sl[0] is hint[0] for sl in self.slots)):
+        if slot is None and self._rev is None:    # (with one, slots follow T incrementally)
             cost = count_ns(self.rel, len(pairs), self.n_edges)
             if 4 * cost < count_ns(self.rel, self.rel.n_pairs, self.n_edges):
                 self.unreversed_ns += cost
