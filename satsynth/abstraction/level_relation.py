@@ -133,15 +133,12 @@ class LevelRelation(Relation):
 
     def edge_keys(self, pairs=None):
         """The edges as keys ``cell·2³² + pair`` (:meth:`Relation.edge_keys`), made straight
-        from each level's grid cells: a copy of the level's table shifted left by 32 bits (−1,
-        no partition cell, stays negative) is read at the cells, the chunk's pair ids are or-ed
-        in by broadcasting, and the negative keys dropped — one gather and one pass per grid
-        cell, no pair ids repeated per cell nor partition cell ids cast."""
-        shifted = None
+        from each level's grid cells: the table read at them, widened and shifted in place
+        (−1, no partition cell, stays negative), the chunk's pair ids or-ed in by
+        broadcasting, and the negative keys dropped — no pair ids repeated per grid cell."""
         for t, g, size, cells in self._level_groups(pairs):
-            if shifted is None or shifted[0] is not t:
-                shifted = (t, t.astype(np.int64) << 32)
-            key = shifted[1][cells].reshape(len(g), size)
+            key = t[cells].astype(np.int64).reshape(len(g), size)
+            key <<= 32
             key |= g[:, None]
             key = key.reshape(-1)
             yield key[key >= 0]
