@@ -312,12 +312,9 @@ class BoxRelation(Relation):
         tiled = self._tiled_shape()
         shape = [k + 1 for k in tiled]
         strides = np.cumprod([1] + shape[:-1])          # axis 0 fastest, as the grid's ids
-        corners: tuple[list, list] = ([], [])     # (+1 corners, −1 corners)
-        for n_hi, idx in self._box_corners(lo, hi1, strides):
-            corners[n_hi % 2].append(idx)
-        size = int(np.prod(shape))
-        acc = np.bincount(np.concatenate(corners[0]), minlength=size)
-        acc -= np.bincount(np.concatenate(corners[1]), minlength=size)
+        acc = np.zeros(int(np.prod(shape)), dtype=np.int64)
+        for n_hi, idx in self._box_corners(lo, hi1, strides):   # one corner at a time
+            acc += (-1) ** n_hi * np.bincount(idx, minlength=len(acc))
         acc = prefix_sums(acc.reshape(shape, order="F"))
         acc = acc[tuple(slice(0, k) for k in tiled)]
         for d, (k, p) in enumerate(zip(n, per)):
