@@ -9,7 +9,9 @@ and updates incrementally: when T changes by Δ (a μ-loop adds a frontier, a ν
 cells), only the pairs with a successor in Δ are touched, through the reverse adjacency. Large
 changes, relations too large for a reverse adjacency within the memory budget, and relations
 whose adjacency has not yet paid for itself are recounted from scratch with a summed-area table
-in O(|pairs|·2^n).
+in O(|pairs|·2^n) — or, for an operator asked about a few cells (its ``within``) while no slot
+holds T and no reverse adjacency exists, for just those cells' pairs
+(:meth:`~satsynth.algebra.explicit_counts.PairCounts.at`, no slot kept).
 
 Whole μ-loops are solved in one pass by :meth:`ExplicitAlgebra.lfp`
 (:class:`~satsynth.algebra.explicit_lfp.Worklist`; :mod:`satsynth.synthesis.fixpoints` hands it
