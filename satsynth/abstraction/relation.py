@@ -29,6 +29,25 @@ _EDGE_CHUNK = 1 << 22
 #: :meth:`Relation.reverse` sorts and places a chunk's keys this many at a time (its
 #: temporaries, ~48 bytes an edge, are what the memory guard counts: resources.estimate)
 SORT_SLICE = 1 << 20
+#: a summed-area table sums along an outer axis by adding planes when a plane holds at least
+#: this many cells (fewer: numpy's cumsum, without a Python step per plane)
+_PLANE_ADDS = 256
+
+
+def prefix_sums(a: np.ndarray) -> np.ndarray:
+    """``a`` made, in place, its prefix sums along every axis (a summed-area table; returned):
+    along its contiguous axis by numpy's cumsum, along each other axis by adding whole planes
+    one after the other — numpy's cumsum along a strided axis is 4–10× slower than those adds
+    — unless its planes hold fewer than :data:`_PLANE_ADDS` entries."""
+    inner = int(np.argmin(a.strides))
+    for d in range(a.ndim):
+        if d == inner or a.size < _PLANE_ADDS * a.shape[d]:
+            np.cumsum(a, axis=d, out=a)
+            continue
+        lead = (slice(None),) * d
+        for i in range(1, a.shape[d]):
+            a[lead + (i,)] += a[lead + (i - 1,)]
+    return a
 
 
 class Relation:
@@ -144,16 +163,16 @@ class BoxRelation(Relation):
         return [2 * k if p else k for k, p in zip(self.grid.n, self.grid.periodic)]
 
     def _table(self, mask: np.ndarray) -> np.ndarray:
-        """Summed-area table of mask, tiled twice along periodic dimensions, zero-padded."""
-        g = self.grid.to_grid(mask).astype(np.int32)
-        for d, per in enumerate(self.grid.periodic):
-            if per:
-                g = np.concatenate([g, g], axis=d)
-        pad = np.zeros(tuple(s + 1 for s in g.shape), dtype=np.int32)
-        pad[tuple(slice(1, None) for _ in g.shape)] = g
-        for d in range(g.ndim):
-            np.cumsum(pad, axis=d, out=pad)
-        return pad
+        """Summed-area table of mask, tiled twice along periodic dimensions, zero-padded: the
+        mask written into the padded array once per tile, then :func:`prefix_sums`."""
+        g = self.grid.to_grid(mask)
+        tiled = self._tiled_shape()
+        pad = np.zeros(tuple(s + 1 for s in tiled), dtype=np.int32)
+        tiles = [[slice(1, k + 1)] + ([slice(k + 1, 2 * k + 1)] if per else [])
+                 for k, per in zip(g.shape, self.grid.periodic)]
+        for where in itertools.product(*tiles):
+            pad[where] = g
+        return prefix_sums(pad)
 
     def _nonempty_boxes(self, pairs):
         """(ids, lo, hi + 1), int64, of the given (or all) pairs whose box is not empty."""
@@ -239,9 +258,10 @@ class BoxRelation(Relation):
         for a, b in zip(cut[:-1], cut[1:]):
             yield ids[order[a:b]], tuple(int(e) for e in ext[order[a]])
 
-    def _broadcast(self, pairs, keyed: bool):
+    def _broadcast(self, pairs, keyed: bool, chunk: int = _EDGE_CHUNK, dtype=np.int64):
         """Chunks ``(pair ids, successors per pair, values)``: per edge the cell id, or with
-        ``keyed`` the key ``cell·2³² + pair``; within a pair, dimension 0 fastest.
+        ``keyed`` the key ``cell·2³² + pair``; within a pair, dimension 0 fastest; at most
+        ``chunk`` values a chunk (or one pair's), of ``dtype``.
 
         Pairs are taken group by group of equal box extents, so a chunk is one broadcast sum
         of per-dimension index rows (wrapped on periodic dimensions) — no per-edge division.
@@ -250,26 +270,30 @@ class BoxRelation(Relation):
         scale = 1 << 32 if keyed else 1
         for group, ext in self._shape_groups(pairs):
             size = int(np.prod(ext))
-            step = max(1, _EDGE_CHUNK // size)
+            step = max(1, chunk // size)
             for a in range(0, len(group), step):
                 g = group[a:a + step]
-                out = np.zeros((len(g),) + tuple(reversed(ext)), dtype=np.int64)
+                out = np.zeros((len(g),) + tuple(reversed(ext)), dtype=dtype)
                 if keyed:
                     out += g.reshape((len(g),) + (1,) * dim)
                 for d in range(dim):
-                    idx = self.lo[g, d].astype(np.int64)[:, None] + np.arange(ext[d])
+                    idx = self.lo[g, d].astype(dtype)[:, None] + np.arange(ext[d], dtype=dtype)
                     if self.grid.periodic[d]:
                         idx %= n[d]
                     shape = [len(g)] + [1] * dim
                     shape[dim - d] = ext[d]
-                    out += (idx * (int(strides[d]) * scale)).reshape(shape)
+                    idx *= int(strides[d]) * scale
+                    out += idx.reshape(shape)
                 yield g, size, out.reshape(-1)
 
-    def edge_groups(self, pairs=None):
-        """Chunks ``(pair ids, successors per pair, cell ids)``: every pair of the chunk has
-        the same number of successors, listed pair by pair (what :meth:`edges` repeats the
-        pair ids of; a caller that maps the cells first need not make them)."""
-        return self._broadcast(pairs, keyed=False)
+    def edge_groups(self, pairs=None, chunk: int = _EDGE_CHUNK):
+        """Chunks ``(pair ids, successors per pair, cell ids)`` of at most ``chunk`` cells
+        (or one pair's): every pair of the chunk has the same number of successors, listed
+        pair by pair (what :meth:`edges` repeats the pair ids of; a caller that maps the cells
+        first need not make them). The cell ids are int32 on a grid of fewer than 2³¹ cells
+        (half the bytes to write and read), else int64."""
+        dtype = np.int32 if self.grid.size < 2 ** 31 else np.int64
+        return self._broadcast(pairs, keyed=False, chunk=chunk, dtype=dtype)
 
     def edges(self, pairs=None):
         for g, size, cells in self._broadcast(pairs, keyed=False):
@@ -289,11 +313,9 @@ class BoxRelation(Relation):
         shape = [k + 1 for k in tiled]
         strides = np.cumprod([1] + shape[:-1])          # axis 0 fastest, as the grid's ids
         acc = np.zeros(int(np.prod(shape)), dtype=np.int64)
-        for n_hi, idx in self._box_corners(lo, hi1, strides):
+        for n_hi, idx in self._box_corners(lo, hi1, strides):   # one corner at a time
             acc += (-1) ** n_hi * np.bincount(idx, minlength=len(acc))
-        acc = acc.reshape(shape, order="F")
-        for d in range(self.grid.dim):
-            np.cumsum(acc, axis=d, out=acc)
+        acc = prefix_sums(acc.reshape(shape, order="F"))
         acc = acc[tuple(slice(0, k) for k in tiled)]
         for d, (k, p) in enumerate(zip(n, per)):
             if p:
