@@ -62,6 +62,19 @@ def test_closed_stdout_keeps_the_run(tmp_path):
     assert (tmp_path / "r" / "manifest.json").is_file()
 
 
+def test_a_closed_fd_1_is_not_wrapped():
+    """Started with fd 1 closed (``>&-``), Python's stdout is None: the wrapper must leave it
+    so (argparse then writes --help to stderr, a bad input is still its one line, exit 2)."""
+    bad = _satsynth(["run", "/nonexistent.toml"], stdout=subprocess.DEVNULL,
+                    stderr=subprocess.PIPE, text=True, close_fds=True,
+                    preexec_fn=lambda: os.close(1))
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
+    helped = _satsynth(["--help"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                       preexec_fn=lambda: os.close(1))
+    assert helped.returncode == 0 and "Traceback" not in helped.stderr
+
+
 def test_ctrl_c_during_a_dask_check_is_one_line(tmp_path):
     """SIGINT to the whole process group (as a terminal's Ctrl-C) once proofs are arriving."""
     run, ck = tmp_path / "sp", tmp_path / "sp" / "check-checkpoint.jsonl"

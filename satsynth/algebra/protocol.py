@@ -202,18 +202,15 @@ def make_backend(name: str, abstraction, **options) -> SetAlgebra:
     return _BACKENDS[name](abstraction, **options)
 
 
-#: the modules that register the built-in backends, loaded on first use of the registry (the
-#: one lazy import of the layering: this module sits below its own backends)
-BUILTIN_BACKENDS = ("satsynth.algebra.explicit", "satsynth.algebra.sat", "satsynth.algebra.sat_qe",
-                    "satsynth.algebra.bdd", "satsynth.algebra.bdd_partition",
-                    "satsynth.algebra.sat_partition")
-
-
-#: per built-in backend name, the modules that register it (its uniform and partition factories)
+#: per built-in backend name, the modules that register it (its uniform and partition
+#: factories), loaded on first use of the registry (the one lazy import of the layering: this
+#: module sits below its own backends)
 BUILTIN_MODULES = {"explicit": ("satsynth.algebra.explicit",),
                    "sat": ("satsynth.algebra.sat", "satsynth.algebra.sat_partition"),
                    "sat-qe": ("satsynth.algebra.sat_qe",),
                    "bdd": ("satsynth.algebra.bdd", "satsynth.algebra.bdd_partition")}
+#: every module of :data:`BUILTIN_MODULES`, once each
+BUILTIN_BACKENDS = tuple(dict.fromkeys(m for ms in BUILTIN_MODULES.values() for m in ms))
 
 
 def _load(modules) -> None:

@@ -2,7 +2,8 @@
 
 Exit codes: 0 success, 2 bad input (one message naming the field and the fix; running out of
 memory included, with the same advice as the up-front estimate), 1 a refuted claim (the
-command's own verdict), an internal or a solver failure, 130 interrupted (Ctrl-C: ``satsynth: interrupted``, no traceback). Each command family is one
+command's own verdict), an internal or a solver failure, 130 interrupted (Ctrl-C:
+``satsynth: interrupted``, no traceback). Each command family is one
 module of this package with ``register(sub)``, which adds its sub-parsers and sets
 ``func(args) -> int`` (:data:`COMMANDS`).
 """
@@ -136,18 +137,21 @@ def is_interrupt(exc: BaseException) -> bool:
 
 def main(argv=None) -> int:
     """The command line: run one command and return its exit code (0 success, 2 bad input,
-    1 internal or solver failure, 130 interrupted — from the first import on, so that a
+    1 a refuted claim or an internal or solver failure, 130 interrupted — from the first import on, so that a
     Ctrl-C while z3 and numpy load is one line too, not a traceback). A reader of stdout that
     leaves early (``| head``) costs only the output it misses (:mod:`.closed_stdout`)."""
-    real_stdout, sys.stdout = sys.stdout, ClosedPipeStdout(sys.stdout)
+    real_stdout = sys.stdout
+    if real_stdout is not None:     # (None: started with fd 1 closed; argparse and print
+        sys.stdout = ClosedPipeStdout(real_stdout)   # fall back or drop on their own)
     try:
         return _command_line(argv)
     except KeyboardInterrupt:
         print("satsynth: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     finally:
-        sys.stdout.flush()      # (what is buffered, while a broken pipe is still dropped)
-        sys.stdout = real_stdout
+        if real_stdout is not None:
+            sys.stdout.flush()  # (what is buffered, while a broken pipe is still dropped)
+            sys.stdout = real_stdout
 
 
 def _command_line(argv) -> int:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import sys
 from dataclasses import dataclass
 from functools import partial
 from fractions import Fraction
@@ -46,8 +45,8 @@ MAX_CHUNK = 64
 #: moves, while a chunk still amortises the pickling of its tasks
 CHUNKS_PER_PROCESS = 8
 #: new processes start from a clean server process, never by forking a parent that may hold
-#: z3 contexts and their native threads ("spawn" where there is no fork, i.e. Windows)
-START_METHOD = "forkserver" if sys.platform != "win32" else "spawn"
+#: z3 contexts and their native threads ("spawn" where there is no fork server, e.g. Windows)
+START_METHOD = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
 
 
 @dataclass
