@@ -210,7 +210,7 @@ def test_quantiles_of_v_never_read_above_it(capsys, tmp_path):
     rc, out, err = run_cli(capsys, ["run", str(EXAMPLES / "robot-reach-avoid.toml"), "--eta",
                                     "0.1", "--probability", "--out", str(tmp_path / "r")])
     line = next(x for x in out.splitlines() if "V quantiles" in x)
-    assert rc == 0 and "q90 0.4999;" in line and "volume with V >= 0.5: 0," in line, line
+    assert rc == 0 and "q90 0.4999;" in line and "volume with V >= 0.5: 0.0000," in line, line
 
 
 def test_a_recheck_says_what_came_from_the_checkpoint(capsys, tmp_path):
@@ -237,3 +237,13 @@ def test_simulate_on_a_product_run_has_no_visits_to_b(capsys, tmp_path):
     rc, out, _ = run_cli(capsys, ["simulate", spec, "--run", run, "--samples", "2", "--steps", "5",
                                   "--json"])
     assert rc == 0 and all("visits_to_b" not in t for t in json.loads(out)["trajectories"])
+
+
+def test_a_start_one_period_away_from_an_obstacle_is_in_it(capsys):
+    """Dubins' heading wraps: θ = 2π + 0 is the obstacle's θ = 0 (obstacles[0] spans every
+    heading over x ∈ [0.8, 1.2], y ∈ [1.0, 1.4]), so that start is refused like θ = 0 itself."""
+    from satsynth.cli.main import main
+    for theta in ("0", "6.283185307179586", "-6.283185307179586"):
+        rc = main(["simulate", str(EXAMPLES / "dubins.toml"), "--eta", "0.4",
+                   "--x0", f"1.0,1.2,{theta}"])
+        assert (rc, "obstacles[0]" in capsys.readouterr().err) == (2, True), theta

@@ -15,9 +15,9 @@ from ..synthesis.controller import Controller
 from ..synthesis.memory_controller import MemoryController
 from ..synthesis.reach_check import reach_frequency, start_states
 from ..synthesis.value import DEFAULT_TOLERANCE
-from .common import (check_trajectories, double_option, face_decider, fmt_table, load_spec,
-                     parse_x0)
+from .common import check_trajectories, double_option, face_decider, fmt_table, load_spec
 from .finest import on_finest_grid
+from .starts import parse_x0
 from .paths import check_output_file
 
 

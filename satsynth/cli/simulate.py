@@ -19,9 +19,10 @@ from ..synthesis import pipeline
 from ..synthesis.controller import Controller, simulate
 from ..synthesis.memory_controller import MemoryController, last_half_priority, simulate_memory
 from .common import (add_face_args, add_json_arg, add_spec_args, check_memory, face_decider,
-                     fmt_table, load_spec, parse_x0, print_json, progress_of, table_stream,
+                     fmt_table, load_spec, print_json, progress_of, table_stream,
                      check_trajectories)
 from .finest import on_finest_grid
+from .starts import parse_x0
 from .paths import SAFE_NAME, check_output_file
 from .probability import add_simulate_args, cmd_simulate_probability
 
