@@ -62,6 +62,7 @@ class LevelRelation(Relation):
     _sizes: np.ndarray | None = field(default=None, repr=False, compare=False)
     _level_sizes: list | None = field(default=None, repr=False, compare=False)
     _cover: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _rows: list | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         self._where = [np.flatnonzero(t >= 0) for t in self.tables]
@@ -84,6 +85,25 @@ class LevelRelation(Relation):
                                  for t, b in zip(self.tables, self.boxes)]
         return self._level_sizes
 
+    def _level_rows(self) -> list[tuple]:
+        """Per level ``(at, pos, corners, signs)``: the pairs with a cell of the level in their
+        box (:meth:`level_sizes`), each pair's position among them (−1 if none), and their
+        rows of the level's box corners (:meth:`BoxRelation._corners`) gathered once, so that
+        a count reads the summed-area table straight at them; the level's full corner array
+        is dropped (on a partition refined in a small part of the region most fine-level
+        boxes hold no cell of the level, and level 0's hold one of their own)."""
+        if self._rows is None:
+            rows = []
+            for b, n in zip(self.boxes, self.level_sizes()):
+                at = np.flatnonzero(n > 0)
+                pos = np.full(self.n_pairs, -1, dtype=np.int64)
+                pos[at] = np.arange(len(at))
+                idx, signs = b._corners()
+                rows.append((at, pos, np.ascontiguousarray(idx[:, at]), signs))
+                b._corner_cache = None
+            self._rows = rows
+        return self._rows
+
     def sizes(self) -> np.ndarray:
         if self._sizes is None:
             total = np.zeros(self.n_pairs, dtype=np.int64)
@@ -94,15 +114,29 @@ class LevelRelation(Relation):
 
     def count_in(self, mask, pairs=None):
         """Per level a summed-area table of the mask on the level's grid, read at the corners
-        of the boxes that hold a cell of the level (:meth:`level_sizes`; the others count
+        of the boxes that hold a cell of the level (:meth:`_level_rows`; the others count
         nothing there: on a partition refined in a small part of the region, most fine-level
-        boxes)."""
+        boxes) — :meth:`BoxRelation.count_in`'s int32 inclusion–exclusion, exact as there."""
         ids = None if pairs is None else np.asarray(pairs, dtype=np.int64)
         total = np.zeros(self.n_pairs if ids is None else len(ids), dtype=np.int64)
-        for k, (b, n) in enumerate(zip(self.boxes, self.level_sizes())):
-            at = np.flatnonzero(n > 0) if ids is None else np.flatnonzero(n[ids] > 0)
-            if len(at):
-                total[at] += b.count_in(self._lift(k, mask), at if ids is None else ids[at])
+        for k, (b, (at, pos, idx, signs)) in enumerate(zip(self.boxes, self._level_rows())):
+            if ids is None:
+                where, rows = at, None
+            else:
+                p = pos[ids]
+                where = np.flatnonzero(p >= 0)
+                rows = p[where]
+            if not len(where):
+                continue
+            flat = b._table(self._lift(k, mask)).reshape(-1)
+            acc = np.zeros(len(where), dtype=np.int32)
+            for c in range(len(signs)):
+                v = flat[idx[c] if rows is None else idx[c, rows]]
+                if signs[c] > 0:
+                    acc += v
+                else:
+                    acc -= v
+            total[where] += acc
         return total
 
     def members(self, p: int) -> np.ndarray:
