@@ -209,13 +209,25 @@ class BoxRelation(Relation):
                 strides[d] = strides[d + 1] * shape[d + 1]
             dtype = np.int32 if int(np.prod(shape)) < 2 ** 31 else np.int64
             empty = self.empty()
+            # per dimension the two terms lo·stride and (hi + 1)·stride as contiguous rows of
+            # the index dtype (every corner's index is < the table's size), 0 for empty boxes
+            terms = []
+            for d in range(self.grid.dim):
+                step = int(strides[d])
+                lo_d: np.ndarray = self.lo[:, d].astype(dtype)
+                hi_d: np.ndarray = self.hi[:, d].astype(dtype)
+                np.add(hi_d, 1, out=hi_d)
+                np.multiply(lo_d, step, out=lo_d)
+                np.multiply(hi_d, step, out=hi_d)
+                lo_d[empty], hi_d[empty] = 0, 0
+                terms.append((lo_d, hi_d))
             idx = np.empty((2 ** self.grid.dim, self.n_pairs), dtype=dtype)
             signs = np.empty(2 ** self.grid.dim, dtype=np.int64)
-            lo, hi1 = self.lo.astype(np.int64), self.hi.astype(np.int64) + 1
-            for k, (n_hi, acc) in enumerate(self._box_corners(lo, hi1, strides)):
-                acc[empty] = 0
-                idx[k] = acc
-                signs[k] = (-1) ** (self.grid.dim - n_hi)
+            for k, corner in enumerate(itertools.product((0, 1), repeat=self.grid.dim)):
+                np.copyto(idx[k], terms[0][corner[0]])
+                for d in range(1, self.grid.dim):
+                    idx[k] += terms[d][corner[d]]
+                signs[k] = (-1) ** (self.grid.dim - sum(corner))
             self._corner_cache = (idx, signs)
         return self._corner_cache
 
