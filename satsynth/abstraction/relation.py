@@ -191,10 +191,12 @@ class BoxRelation(Relation):
     def _box_corners(self, lo, hi1, strides):
         """Per corner of the boxes ``[lo, hi1)`` (lo or hi + 1 in each dimension): how many of
         its coordinates are hi + 1, and its flat index Σ_d coordinate_d · strides_d."""
+        terms = [(lo[:, d] * int(strides[d]), hi1[:, d] * int(strides[d]))   # (contiguous)
+                 for d in range(self.grid.dim)]
         for corner in itertools.product((0, 1), repeat=self.grid.dim):
-            idx = np.zeros(len(lo), dtype=np.int64)
-            for d, c in enumerate(corner):
-                idx += (hi1[:, d] if c else lo[:, d]) * int(strides[d])
+            idx = terms[0][corner[0]].copy()
+            for d in range(1, self.grid.dim):
+                idx += terms[d][corner[d]]
             yield sum(corner), idx
 
     def _corners(self) -> tuple[np.ndarray, np.ndarray]:
