@@ -96,7 +96,7 @@ class LevelRelation(Relation):
             rows = []
             for b, n in zip(self.boxes, self.level_sizes()):
                 at = np.flatnonzero(n > 0)
-                pos = np.full(self.n_pairs, -1, dtype=np.int64)
+                pos = np.full(self.n_pairs, -1, dtype=np.int32)    # (P < 2³¹: PairCounts)
                 pos[at] = np.arange(len(at))
                 idx, signs = b._corners()
                 rows.append((at, pos, np.ascontiguousarray(idx[:, at]), signs))
