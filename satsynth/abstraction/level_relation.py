@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.grid import Grid
-from .relation import BoxRelation, Relation
+from .relation import BoxRelation, Relation, read_corners
 
 
 #: grid cells of the boxes read per chunk of :meth:`LevelRelation.edges`
@@ -89,9 +89,9 @@ class LevelRelation(Relation):
         """Per level ``(at, pos, corners, signs)``: the pairs with a cell of the level in their
         box (:meth:`level_sizes`), each pair's position among them (−1 if none), and their
         rows of the level's box corners (:meth:`BoxRelation._corners`) gathered once, so that
-        a count reads the summed-area table straight at them; the level's full corner array
-        is dropped (on a partition refined in a small part of the region most fine-level
-        boxes hold no cell of the level, and level 0's hold one of their own)."""
+        a count reads the summed-area table straight at them (SPEC §3); the level's full
+        corner array is dropped (on a partition refined in a small part of the region most
+        fine-level boxes hold no cell of the level)."""
         if self._rows is None:
             rows = []
             for b, n in zip(self.boxes, self.level_sizes()):
@@ -116,7 +116,7 @@ class LevelRelation(Relation):
         """Per level a summed-area table of the mask on the level's grid, read at the corners
         of the boxes that hold a cell of the level (:meth:`_level_rows`; the others count
         nothing there: on a partition refined in a small part of the region, most fine-level
-        boxes) — :meth:`BoxRelation.count_in`'s int32 inclusion–exclusion, exact as there."""
+        boxes; :func:`~.relation.read_corners`, SPEC §3's successor boxes counted exactly)."""
         ids = None if pairs is None else np.asarray(pairs, dtype=np.int64)
         total = np.zeros(self.n_pairs if ids is None else len(ids), dtype=np.int64)
         for k, (b, (at, pos, idx, signs)) in enumerate(zip(self.boxes, self._level_rows())):
@@ -128,15 +128,8 @@ class LevelRelation(Relation):
                 rows = p[where]
             if not len(where):
                 continue
-            flat = b._table(self._lift(k, mask)).reshape(-1)
-            acc = np.zeros(len(where), dtype=np.int32)
-            for c in range(len(signs)):
-                v = flat[idx[c] if rows is None else idx[c, rows]]
-                if signs[c] > 0:
-                    acc += v
-                else:
-                    acc -= v
-            total[where] += acc
+            total[where] += read_corners(b._table(self._lift(k, mask)).reshape(-1), idx, signs,
+                                         rows)
         return total
 
     def members(self, p: int) -> np.ndarray:

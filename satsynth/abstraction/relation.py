@@ -134,6 +134,20 @@ class Relation:
                             self.sink.copy())
 
 
+def read_corners(flat: np.ndarray, idx: np.ndarray, signs: np.ndarray, rows=None) -> np.ndarray:
+    """Per box (or per box of ``rows``) the sum of a flat summed-area table ``flat`` at its
+    corners ``idx`` (``(2^n, boxes)``) with their ``signs``: the cells of the box counted by
+    inclusion–exclusion, in int32 — exact modulo 2³², and every box holds < 2³¹ cells, so even
+    a table whose prefix sums wrapped gives the right counts (SPEC §3's successor boxes)."""
+    total = np.zeros(idx.shape[1] if rows is None else len(rows), dtype=np.int32)
+    for k in range(len(signs)):
+        v = flat[idx[k] if rows is None else idx[k, rows]]
+        if signs[k] > 0:
+            total += v
+        else:
+            total -= v
+    return total
+
 @dataclass
 class BoxRelation(Relation):
     """Per pair an index box per dimension (unwrapped on periodic dimensions) and a sink flag: how
@@ -234,18 +248,8 @@ class BoxRelation(Relation):
         return self._corner_cache
 
     def count_in(self, mask, pairs=None):
-        flat = self._table(mask).reshape(-1)
         idx, signs = self._corners()
-        # int32 inclusion–exclusion: exact modulo 2³², and every box holds < 2³¹ cells, so even
-        # a table whose prefix sums wrapped gives the right counts
-        total = np.zeros(self.n_pairs if pairs is None else len(pairs), dtype=np.int32)
-        for k in range(len(signs)):
-            v = flat[idx[k] if pairs is None else idx[k, pairs]]
-            if signs[k] > 0:
-                total += v
-            else:
-                total -= v
-        return total.astype(np.int64)
+        return read_corners(self._table(mask).reshape(-1), idx, signs, pairs).astype(np.int64)
 
     def members(self, p: int) -> np.ndarray:
         lo, hi = self.lo[p], self.hi[p]
