@@ -134,6 +134,20 @@ class Relation:
                             self.sink.copy())
 
 
+def read_corners(flat: np.ndarray, idx: np.ndarray, signs: np.ndarray, rows=None) -> np.ndarray:
+    """Per box (or per box of ``rows``) the sum of a flat summed-area table ``flat`` at its
+    corners ``idx`` (``(2^n, boxes)``) with their ``signs``: the cells of the box counted by
+    inclusion–exclusion, in int32 — exact modulo 2³², and every box holds < 2³¹ cells, so even
+    a table whose prefix sums wrapped gives the right counts (SPEC §3's successor boxes)."""
+    total = np.zeros(idx.shape[1] if rows is None else len(rows), dtype=np.int32)
+    for k in range(len(signs)):
+        v = flat[idx[k] if rows is None else idx[k, rows]]
+        if signs[k] > 0:
+            total += v
+        else:
+            total -= v
+    return total
+
 @dataclass
 class BoxRelation(Relation):
     """Per pair an index box per dimension (unwrapped on periodic dimensions) and a sink flag: how
@@ -191,10 +205,12 @@ class BoxRelation(Relation):
     def _box_corners(self, lo, hi1, strides):
         """Per corner of the boxes ``[lo, hi1)`` (lo or hi + 1 in each dimension): how many of
         its coordinates are hi + 1, and its flat index Σ_d coordinate_d · strides_d."""
+        terms = [(lo[:, d] * int(strides[d]), hi1[:, d] * int(strides[d]))   # (contiguous)
+                 for d in range(self.grid.dim)]
         for corner in itertools.product((0, 1), repeat=self.grid.dim):
-            idx = np.zeros(len(lo), dtype=np.int64)
-            for d, c in enumerate(corner):
-                idx += (hi1[:, d] if c else lo[:, d]) * int(strides[d])
+            idx = terms[0][corner[0]].copy()
+            for d in range(1, self.grid.dim):
+                idx += terms[d][corner[d]]
             yield sum(corner), idx
 
     def _corners(self) -> tuple[np.ndarray, np.ndarray]:
@@ -209,29 +225,31 @@ class BoxRelation(Relation):
                 strides[d] = strides[d + 1] * shape[d + 1]
             dtype = np.int32 if int(np.prod(shape)) < 2 ** 31 else np.int64
             empty = self.empty()
+            # per dimension the two terms lo·stride and (hi + 1)·stride as contiguous rows of
+            # the index dtype (every corner's index is < the table's size), 0 for empty boxes
+            terms = []
+            for d in range(self.grid.dim):
+                step = int(strides[d])
+                lo_d: np.ndarray = self.lo[:, d].astype(dtype)
+                hi_d: np.ndarray = self.hi[:, d].astype(dtype)
+                np.add(hi_d, 1, out=hi_d)
+                np.multiply(lo_d, step, out=lo_d)
+                np.multiply(hi_d, step, out=hi_d)
+                lo_d[empty], hi_d[empty] = 0, 0
+                terms.append((lo_d, hi_d))
             idx = np.empty((2 ** self.grid.dim, self.n_pairs), dtype=dtype)
             signs = np.empty(2 ** self.grid.dim, dtype=np.int64)
-            lo, hi1 = self.lo.astype(np.int64), self.hi.astype(np.int64) + 1
-            for k, (n_hi, acc) in enumerate(self._box_corners(lo, hi1, strides)):
-                acc[empty] = 0
-                idx[k] = acc
-                signs[k] = (-1) ** (self.grid.dim - n_hi)
+            for k, corner in enumerate(itertools.product((0, 1), repeat=self.grid.dim)):
+                np.copyto(idx[k], terms[0][corner[0]])
+                for d in range(1, self.grid.dim):
+                    idx[k] += terms[d][corner[d]]
+                signs[k] = (-1) ** (self.grid.dim - sum(corner))
             self._corner_cache = (idx, signs)
         return self._corner_cache
 
     def count_in(self, mask, pairs=None):
-        flat = self._table(mask).reshape(-1)
         idx, signs = self._corners()
-        # int32 inclusion–exclusion: exact modulo 2³², and every box holds < 2³¹ cells, so even
-        # a table whose prefix sums wrapped gives the right counts
-        total = np.zeros(self.n_pairs if pairs is None else len(pairs), dtype=np.int32)
-        for k in range(len(signs)):
-            v = flat[idx[k] if pairs is None else idx[k, pairs]]
-            if signs[k] > 0:
-                total += v
-            else:
-                total -= v
-        return total.astype(np.int64)
+        return read_corners(self._table(mask).reshape(-1), idx, signs, pairs).astype(np.int64)
 
     def members(self, p: int) -> np.ndarray:
         lo, hi = self.lo[p], self.hi[p]
