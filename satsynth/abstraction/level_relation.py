@@ -88,7 +88,7 @@ class LevelRelation(Relation):
     def _level_rows(self) -> list[tuple]:
         """Per level ``(at, pos, corners, signs)``: the pairs with a cell of the level in their
         box (:meth:`level_sizes`), each pair's position among them (−1 if none), and their
-        rows of the level's box corners (:meth:`BoxRelation._corners`) gathered once, so that
+        rows of the level's box corners (:meth:`BoxRelation.corner_index`) gathered once, so that
         a count reads the summed-area table straight at them (SPEC §3); the level's full
         corner array is dropped (on a partition refined in a small part of the region most
         fine-level boxes hold no cell of the level)."""
@@ -98,7 +98,7 @@ class LevelRelation(Relation):
                 at = np.flatnonzero(n > 0)
                 pos = np.full(self.n_pairs, -1, dtype=np.int32)    # (P < 2³¹: PairCounts)
                 pos[at] = np.arange(len(at))
-                idx, signs = b._corners()
+                idx, signs = b.corner_index()
                 rows.append((at, pos, np.ascontiguousarray(idx[:, at]), signs))
                 b._corner_cache = None
             self._rows = rows
@@ -128,7 +128,7 @@ class LevelRelation(Relation):
                 rows = p[where]
             if not len(where):
                 continue
-            total[where] += read_corners(b._table(self._lift(k, mask)).reshape(-1), idx, signs,
+            total[where] += read_corners(b.count_table(self._lift(k, mask)).reshape(-1), idx, signs,
                                          rows)
         return total
 

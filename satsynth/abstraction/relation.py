@@ -176,7 +176,7 @@ class BoxRelation(Relation):
         unwrapped index box lives in: lo in [0, n), hi < lo + n)."""
         return [2 * k if p else k for k, p in zip(self.grid.n, self.grid.periodic)]
 
-    def _table(self, mask: np.ndarray) -> np.ndarray:
+    def count_table(self, mask: np.ndarray) -> np.ndarray:
         """Summed-area table of mask, tiled twice along periodic dimensions, zero-padded: the
         mask written into the padded array once per tile, then :func:`prefix_sums`."""
         g = self.grid.to_grid(mask)
@@ -213,14 +213,14 @@ class BoxRelation(Relation):
                 idx += terms[d][corner[d]]
             yield sum(corner), idx
 
-    def _corners(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per corner of every pair's box, its flat index into :meth:`_table` (int32[2^n, P],
+    def corner_index(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per corner of every pair's box, its flat index into :meth:`count_table` (int32[2^n, P],
         int64 for tables of 2³¹ entries or more; 0 for empty boxes, whose table entry is 0) and
         the corner's sign — computed once (2^n·P integers kept with the relation, whose boxes
         never change)."""
         if self._corner_cache is None:
-            shape = [k + 1 for k in self._tiled_shape()]       # _table's zero-padded array
-            strides = np.ones(len(shape), dtype=np.int64)      # C order, as _table's array
+            shape = [k + 1 for k in self._tiled_shape()]       # count_table's zero-padded array
+            strides = np.ones(len(shape), dtype=np.int64)      # C order, as count_table's array
             for d in range(len(shape) - 2, -1, -1):
                 strides[d] = strides[d + 1] * shape[d + 1]
             dtype = np.int32 if int(np.prod(shape)) < 2 ** 31 else np.int64
@@ -248,8 +248,8 @@ class BoxRelation(Relation):
         return self._corner_cache
 
     def count_in(self, mask, pairs=None):
-        idx, signs = self._corners()
-        return read_corners(self._table(mask).reshape(-1), idx, signs, pairs).astype(np.int64)
+        idx, signs = self.corner_index()
+        return read_corners(self.count_table(mask).reshape(-1), idx, signs, pairs).astype(np.int64)
 
     def members(self, p: int) -> np.ndarray:
         lo, hi = self.lo[p], self.hi[p]
