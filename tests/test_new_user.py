@@ -247,3 +247,19 @@ def test_a_start_one_period_away_from_an_obstacle_is_in_it(capsys):
         rc = main(["simulate", str(EXAMPLES / "dubins.toml"), "--eta", "0.4",
                    "--x0", f"1.0,1.2,{theta}"])
         assert (rc, "obstacles[0]" in capsys.readouterr().err) == (2, True), theta
+
+
+def test_a_refined_runs_table_gives_shares_of_the_volume(capsys, tmp_path):
+    """robot --refine 2: W̲ is 372 of 427 partition cells (87.1 % by count) but 3.72 of the
+    valid 3.76 by volume, 98.9 %; the table says the volume's share, summary.json the volumes."""
+    from satsynth.cli.main import main
+    assert main(["run", str(EXAMPLES / "robot.toml"), "--refine", "2",
+                 "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "of the volume" in out
+    row = next(line for line in out.splitlines() if line.startswith("W_under (eq. 4)"))
+    assert row.split()[3:5] == ["372", "98.9%"], row
+    vol = json.loads((tmp_path / "r" / "summary.json").read_text())["volume"]
+    assert abs(vol["valid"] - 3.76) < 1e-9 and abs(vol["w_under"] - 3.72) < 1e-9
+    assert main(["run", str(EXAMPLES / "robot.toml"), "--out", str(tmp_path / "u")]) == 0
+    assert "of all" in capsys.readouterr().out       # a uniform grid: cells are the volume

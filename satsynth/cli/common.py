@@ -352,13 +352,16 @@ def print_summary(s: dict, out=None):
               ("w_under", "W_under (eq. 4)"),
                        ("l_over", "L_over  (Sec. 4.5)"), ("worst_case", "worst-case Büchi"),
               ("almost_sure_reach", "almost-sure reach"), ("worst_case_reach", "worst-case reach")))
+    vols = s.get("volume", {}) if "refine" in s else {}   # (a refined run's cells differ in size)
     for key, label in names:
         if key in s:
-            rows.append((label, s[key], f"{100 * s[key] / cells:.1f}%" if cells else "-"))
+            share = (vols[key] / vols["valid"] if vols.get("valid") and key in vols
+                     else s[key] / cells if cells else None)
+            rows.append((label, s[key], "-" if share is None else f"{100 * share:.1f}%"))
     print(f"{s['name']}: {cells} cells" + (f" (grid {s['grid_n']}, eta {s['eta']})"
                                            if s.get("grid_n") else "")
           + f", {s['inputs']} inputs, backend {s['backend']}", file=out)
-    print(fmt_table(rows, ("set", "cells", "of all")), file=out)
+    print(fmt_table(rows, ("set", "cells", "of the volume" if vols else "of all")), file=out)
     if spec:
         print_spec(spec, out)
     ratio = s["ratio"]

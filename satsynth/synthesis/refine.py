@@ -32,7 +32,7 @@ from ..errors import InternalError, SpecError
 from ..model.partition import Partition, parse_dims
 from ..model.system import System
 from . import fixpoints as fp
-from .pipeline import RunResult, peak_memory_mb, synthesize
+from .pipeline import SET_NAMES, RunResult, peak_memory_mb, synthesize
 from .resources import automaton_states, available_memory, estimate, fmt_bytes
 
 #: rounds a partition can take (levels are int8 and fine indices shift by the level)
@@ -103,11 +103,13 @@ class RefinedRun:
 
     def summary(self) -> dict:
         """``summary.json`` of the refined run: the last round's summary, with volumes from the
-        partition (the sets' and step two's), and ``refine`` (rounds, cells by level)."""
+        partition (every set's, the valid cells' as ``valid``, step two's), and ``refine``
+        (rounds, cells by level)."""
         s = self.result.summary()
         vol = self.partition.volumes() * self.partition.base.cell_volume
-        s["volume"] = {k: float(vol[self.result.sets[k]].sum())
-                       for k in ("w_under", "w_over", "worst_case")}
+        s["volume"] = {k: float(vol[m].sum()) for k, m in self.result.sets.items()
+                       if k in SET_NAMES}      # (every set of the table: its cells differ in size)
+        s["volume"]["valid"] = float(vol[self.result.abstraction.valid].sum())
         s["ratio"] = (s["volume"]["w_under"] / s["volume"]["w_over"]
                       if s["volume"]["w_over"] else None)
         pr = self.result.probability
