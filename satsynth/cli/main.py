@@ -137,8 +137,8 @@ def is_interrupt(exc: BaseException) -> bool:
 
 def main(argv=None) -> int:
     """The command line: run one command and return its exit code (0 success, 2 bad input,
-    1 a refuted claim or an internal or solver failure, 130 interrupted — from the first import on, so that a
-    Ctrl-C while z3 and numpy load is one line too, not a traceback). A reader of stdout that
+    1 a refuted claim or an internal or solver failure, 130 interrupted — from the first
+    import on, so that a Ctrl-C while z3 and numpy load is one line too, not a traceback). A reader of stdout that
     leaves early (``| head``) costs only the output it misses (:mod:`.closed_stdout`)."""
     real_stdout = sys.stdout
     if real_stdout is not None:     # (None: started with fd 1 closed; argparse and print

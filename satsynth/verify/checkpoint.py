@@ -35,20 +35,24 @@ FORMAT = "satsynth-proof-checkpoint"
 
 def fingerprint(system: System) -> str:
     """sha256 of the system's grid and dynamics (what every proof depends on)."""
-    grid, texts, names = payload(system)
-    doc = json.dumps({"lo": [str(v) for v in grid.lo], "hi": [str(v) for v in grid.hi],
-                      "n": list(grid.n), "periodic": list(grid.periodic), "dynamics": texts,
-                      "names": names})
-    return hashlib.sha256(doc.encode()).hexdigest()
+    return _digest(system, cells=True)
 
 
 def family(system: System) -> str:
     """sha256 of the system's region and dynamics without its cell counts: the same for every
     level of a refined run (module docstring), different for another system."""
+    return _digest(system, cells=False)
+
+
+def _digest(system: System, cells: bool) -> str:
+    """sha256 of the region (with the cell counts ``n`` if ``cells``), the periodic
+    dimensions and the dynamics, in the one key order every checkpoint header was written in."""
     grid, texts, names = payload(system)
-    doc = json.dumps({"lo": [str(v) for v in grid.lo], "hi": [str(v) for v in grid.hi],
-                      "periodic": list(grid.periodic), "dynamics": texts, "names": names})
-    return hashlib.sha256(doc.encode()).hexdigest()
+    doc: dict = {"lo": [str(v) for v in grid.lo], "hi": [str(v) for v in grid.hi]}
+    if cells:
+        doc["n"] = list(grid.n)
+    doc.update(periodic=list(grid.periodic), dynamics=texts, names=names)
+    return hashlib.sha256(json.dumps(doc).encode()).hexdigest()
 
 
 def task_key(task: Sequence[Any]) -> str:
