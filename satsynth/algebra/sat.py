@@ -127,20 +127,13 @@ class SatAlgebra(SetAlgebraBase):
         for k in ("cover_cubes", "target_enumerations", "shortcuts", "kept_cubes", "expanded",
                   "seminaive", "seminaive_checks", "memo_hits", "compactions", "compaction_cubes"):
             st[k] = 0
-        fo = self._context("fo")
-        rel_gates = self.aig.size([self.c.box["fo"], self.c.box["fu"], self.c.sink["fo"],
-                                   self.c.sink["fu"], self.c.valid_x, self.c.valid_xp,
-                                   self.c.valid_u])
-        st["relation"] = {
-            "aig_gates": rel_gates,
-            "fo_gates": self.aig.size([self.c.box["fo"], self.c.sink["fo"]]),
-            "fu_gates": self.aig.size([self.c.box["fu"], self.c.sink["fu"]]),
-            "encoding_vars": self._n_enc,
-            "cnf_vars": fo.solver.nof_vars(),
-            "cnf_clauses": fo.solver.nof_clauses(),
-        }
-        # blocks of the code space for the structural queries (large relations only)
-        if self.structural and block_gates is not None and rel_gates > block_gates:
+        st["relation"] = {"encoding_vars": self._n_enc, "built": False}
+        # blocks of the code space for the structural queries: where a bound couples
+        # dimensions (its predicates are diagrams over every x bit) and the relation circuits
+        # are large; block_gates = 0 always splits
+        if self.structural and block_gates is not None and (
+                block_gates == 0 or (self.c.coupled()
+                                     and self._relation_stats()["aig_gates"] > block_gates)):
             self.contexts.split(block_bits)
         st["blocks"] = len(self.contexts.blocks or [])
         st["setup_seconds"] = round(time.perf_counter() - t0, 4)
@@ -479,7 +472,13 @@ class SatAlgebra(SetAlgebraBase):
             else self._two_stage(hit, stay, t, s, u, within)),
             ((stay, t, u), s) if self.structural else None)
 
+    def _relation_stats(self) -> dict:
+        st = self.counters["relation"] = self.contexts.relation_stats()
+        return st
+
     def stats(self) -> dict:
+        if self.c.relations_built and not self.counters["relation"].get("built"):
+            self._relation_stats()
         st = dict(self.counters)
         st["operators"] = self._times.rounded()
         st["solve_cpu_seconds"] = round(st.get("solve_cpu_seconds", 0.0), 4)

@@ -25,6 +25,7 @@ from ..errors import InternalError, SolverError
 from .aig import AIG, FALSE, TRUE, neg
 from .box_tables import BoxTables, PairCodes
 from .encoding import Encoding
+from .sat_predicates import BoundPredicates
 
 #: truth tables larger than this (entries) are refused (the relation would not fit anyway)
 MAX_TABLE = 1 << 27
@@ -82,13 +83,17 @@ class Circuits:
         self.cell_xp = aig.AND(neg(sp), aig.from_truth_table(cells, self.xp_bits))
         ucodes = np.arange(1 << e.n_input_bits) < e.n_inputs
         self.valid_u = aig.from_truth_table(ucodes, self.u_bits) if e.n_input_bits else TRUE
-        self.box: dict[str, int] = {}
+        self._box: dict[str, int] = {}
         self.sink: dict[str, int] = {}
         self.nonempty: dict[str, int] = {}
         # a code naming a grid cell (removed or not): the don't-care frame of cell-exact covers
         self.cell_x = aig.AND(neg(s), aig.from_truth_table(cells, self.x_bits))
-        # per box relation and dimension: the bound bit vectors over (x, u) and the wrap flag
-        self.bounds: dict = {}
+        # per box relation and dimension: the bound bit vectors over (x, u) and the wrap flag,
+        # built on first use (:attr:`bounds`); the structural engine reads predicates instead
+        self._bounds: dict = {}
+        self._pending: dict[str, tuple] = {}
+        #: the bound predicates over x of the box relations (the structural engine's atoms)
+        self.preds = BoundPredicates(enc, aig, self.x_bits)
         #: per box relation, its tables and each dimension's canonical bounds (block hulls)
         self._canon: dict[str, tuple[BoxTables, list]] = {}
         self._hulls: dict[tuple, tuple | None] = {}
@@ -108,7 +113,6 @@ class Circuits:
                 self._box_relation(r, rel, codes)
             else:
                 self._list_relation(r, rel, codes)
-        self.box["fo-fu"] = aig.AND(self.box["fo"], neg(self.box["fu"]))
         self._cof: dict = {}
 
     # -- tables over (x code, u code) ------------------------------------------------------
@@ -149,28 +153,64 @@ class Circuits:
         return offset if aig.size(offset) < aig.size(direct) else direct
 
     def _box_relation(self, r, rel: BoxRelation, codes: PairCodes):
-        e, aig = self.enc, self.aig
+        """A box relation's flags now, its bound circuits and membership on first use
+        (:attr:`box`, :attr:`bounds`: the generic engine, sat-qe and the exports read them;
+        the structural engine reads :attr:`preds`)."""
+        e = self.enc
         tables = BoxTables(codes, rel)
-        # bounds of empty boxes are don't-cares too
-        pcare = codes.sparse(True, tables.live)
         self.nonempty[r] = self._table_fn((~tables.empty).astype(np.int64), 1, codes, None)[0]
         self.sink[r] = self._table_fn(rel.sink.astype(np.int64), 1, codes, None)[0]
-        members = [self.nonempty[r]]
-        bounds = []
         self._canon[r] = (tables, [tables.canonical_bounds(d) for d in range(e.dim)])
-        for d in range(e.dim):
-            b = self._canon[r][1][d]
-            wrap = b.wrap
-            lo_bits = self._bound_fn(b.lo, d, codes, pcare)
-            hi_bits = self._bound_fn(b.hi, d, codes, pcare)
-            xp = [self.xp_bits[e.offsets[d] + k] for k in range(e.bits[d])]
-            w = FALSE
-            if e.periodic[d] and wrap.any():
-                w = self._table_fn(wrap.astype(np.int64), 1, codes, pcare)[0]
-            members.append(self.inside(lo_bits, hi_bits, w, xp))
-            bounds.append((lo_bits, hi_bits, w))
-        self.box[r] = aig.and_all(members)
-        self.bounds[r] = bounds
+        self.preds.add(r, tables, self._canon[r][1])
+        self._pending[r] = (codes, tables)
+
+    @property
+    def box(self) -> dict[str, int]:
+        """Per relation r ∈ {"fo", "fu", "fo-fu"}: x′ ∈ F_r(x, u), over (x, u, x′)."""
+        self._build_pending()
+        return self._box
+
+    @property
+    def bounds(self) -> dict:
+        """Per box relation, per dimension ``(lo_bits, hi_bits, wrap)`` over (x, u)."""
+        self._build_pending()
+        return self._bounds
+
+    @property
+    def relations_built(self) -> bool:
+        """Whether the relation circuits over (x, u, x′) exist (built on first use)."""
+        return not self._pending
+
+    def coupled(self) -> bool:
+        """Whether the structural queries' atoms depend on more than one dimension (then
+        blocks of the code space pay, :func:`code_blocks`): a box relation's bound that
+        couples dimensions (:meth:`BoundPredicates.coupled
+        <satsynth.algebra.sat_predicates.BoundPredicates.coupled>`)."""
+        return self.preds.coupled()
+
+    def _build_pending(self) -> None:
+        if not self._pending and "fo-fu" in self._box:
+            return
+        e, aig = self.enc, self.aig
+        for r, (codes, tables) in list(self._pending.items()):
+            # bounds of empty boxes are don't-cares too
+            pcare = codes.sparse(True, tables.live)
+            members = [self.nonempty[r]]
+            bounds = []
+            for d in range(e.dim):
+                b = self._canon[r][1][d]
+                lo_bits = self._bound_fn(b.lo, d, codes, pcare)
+                hi_bits = self._bound_fn(b.hi, d, codes, pcare)
+                xp = [self.xp_bits[e.offsets[d] + k] for k in range(e.bits[d])]
+                w = FALSE
+                if e.periodic[d] and b.wrap.any():
+                    w = self._table_fn(b.wrap.astype(np.int64), 1, codes, pcare)[0]
+                members.append(self.inside(lo_bits, hi_bits, w, xp))
+                bounds.append((lo_bits, hi_bits, w))
+            self._box[r] = aig.and_all(members)
+            self._bounds[r] = bounds
+            del self._pending[r]
+        self._box["fo-fu"] = aig.AND(self._box["fo"], neg(self._box["fu"]))
 
     def inside(self, lo_bits, hi_bits, w, xp) -> int:
         """``x′_d ∈ [lo, hi]`` (``lo ≤ x′_d ∨ x′_d ≤ hi`` where the wrap flag w holds) by
@@ -191,7 +231,7 @@ class Circuits:
         for pairs, cells in rel.edges():      # lists, or a partition's level boxes
             succ = e.code_of_cells(cells)
             tab[codes.pos[pairs] | (succ << (e.n_index_bits + e.n_input_bits))] = True
-        self.box[r] = aig.from_truth_table(tab, self.x_bits + self.u_bits + self.xp_bits)
+        self._box[r] = aig.from_truth_table(tab, self.x_bits + self.u_bits + self.xp_bits)
 
     # -- box meets box, structurally -----------------------------------------------------------
     def meets(self, r: str, u: int, ranges) -> int:
@@ -221,8 +261,20 @@ class Circuits:
         dk = (r, u, d, rs)
         m = self._meet.get(dk)
         if m is None:
-            m = self._meet[dk] = self.ranges_meet(self.bounds[r][d], u, rs)
+            m = self._meet[dk] = self.box_ranges_meet(r, u, d, rs)
         return m
+
+    def box_ranges_meet(self, r: str, u: int, d: int, rs: tuple) -> int:
+        """:meth:`ranges_meet` of a box relation from its bound predicates over x
+        (:mod:`.sat_predicates`): the same function of x on every live pair, without the
+        bound circuits in its cone."""
+        aig, p = self.aig, self.preds
+        w = p.wrap(r, u, d)
+        alts = []
+        for a, b in rs:
+            A, B = p.compare(r, u, d, "lo", "≤", b), p.compare(r, u, d, "hi", "≥", a)
+            alts.append(aig.MUX(w, aig.OR(A, B), aig.AND(A, B)))
+        return aig.or_all(alts)
 
     def ranges_meet(self, bounds: tuple, u: int, rs: tuple) -> int:
         """One dimension's box ``[lo, hi]`` (or wrapped: ``[lo, n) ∪ [0, hi]``) under input u
@@ -256,8 +308,9 @@ class Circuits:
         """Whether ``meets("fo-fu", …)`` applies: both relations are box relations and no box
         of either wraps around a periodic dimension (a box then is one interval per dimension;
         wrapped boxes keep the generic engine)."""
-        return (set(self.bounds) == {"fo", "fu"}
-                and all(w == FALSE for r in ("fo", "fu") for _lo, _hi, w in self.bounds[r]))
+        return (set(self._canon) == {"fo", "fu"}
+                and not any(self.enc.periodic[d] and b.wrap.any()
+                            for r in ("fo", "fu") for d, b in enumerate(self._canon[r][1])))
 
     def _meets_diff(self, u: int, ranges) -> int:
         """``(Fo ∖ Fu)(x, u) ∩ R ≠ ∅`` over x (SPEC §3 ``Fu ⊆ Fo``; paper eq. 5's
@@ -273,17 +326,14 @@ class Circuits:
             dk = ("fo-fu", u, d, rs)
             m = self._meet.get(dk)
             if m is None:
-                olo, ohi, ulo, uhi = (tuple(self.fix_u(b, u) for b in bits)
-                                      for bits in (self.bounds["fo"][d][0], self.bounds["fo"][d][1],
-                                                   self.bounds["fu"][d][0], self.bounds["fu"][d][1]))
-                left_gap = neg(aig.leq(ulo, olo))        # olo < ulo
-                right_gap = neg(aig.leq(ohi, uhi))       # uhi < ohi
+                p = self.preds
+                left_gap, right_gap = p.gap(u, d, "lo"), p.gap(u, d, "hi")
                 parts = []
                 for a, b in rs:
-                    parts.append(aig.and_all([left_gap, self.compare(olo, "≤", b),
-                                              self.compare(ulo, "≥", a + 1)]))
-                    parts.append(aig.and_all([right_gap, self.compare(uhi, "≤", b - 1),
-                                              self.compare(ohi, "≥", a)]))
+                    parts.append(aig.and_all([left_gap, p.compare("fo", u, d, "lo", "≤", b),
+                                              p.compare("fu", u, d, "lo", "≥", a + 1)]))
+                    parts.append(aig.and_all([right_gap, p.compare("fu", u, d, "hi", "≤", b - 1),
+                                              p.compare("fo", u, d, "hi", "≥", a)]))
                 m = self._meet[dk] = aig.or_all(parts)
             alts.append(m)
         return aig.AND(self.meets("fo", u, ranges), aig.or_all(alts))
@@ -303,22 +353,17 @@ class Circuits:
 
     def bound_roots(self) -> list[int]:
         """The circuits of the structural solvers: validity and, per box relation and input,
-        the non-empty and sink flags and the bound circuits (encoded once per solver)."""
+        the non-empty and sink flags over x (encoded once per solver; the queries' bound
+        predicates are encoded with them, :mod:`.sat_predicates`)."""
         out = [self.valid_x, self.cell_x]
         for group in self.bound_groups():
             out += group
         return out
 
     def bound_groups(self) -> list[list[int]]:
-        """Per box relation and input: its non-empty and sink flags and bound bits over x."""
-        out = []
-        for r, bounds in self.bounds.items():
-            for u in range(self.enc.n_inputs):
-                group = [self.fix_u(self.nonempty[r], u), self.fix_u(self.sink[r], u)]
-                for lo_bits, hi_bits, w in bounds:
-                    group += [self.fix_u(b, u) for b in lo_bits + hi_bits + [w]]
-                out.append(group)
-        return out
+        """Per box relation and input: its non-empty and sink flags over x."""
+        return [[self.fix_u(self.nonempty[r], u), self.fix_u(self.sink[r], u)]
+                for r in self._canon for u in range(self.enc.n_inputs)]
 
     # -- the structural ∃x′ over cube covers ---------------------------------------------------
     def cube_ranges(self, cube: tuple) -> tuple | None:
@@ -346,7 +391,7 @@ class Circuits:
             keep = ((span[:, :, 0] <= h[:, 1]) & (span[:, :, 1] >= h[:, 0])).all(axis=1)
             cubes = [cubes[i] for i in np.flatnonzero(keep)]
         ranges = [rg for rg in map(self.cube_ranges, cubes) if rg is not None]
-        if rel not in self.bounds or self.enc.dim == 1:
+        if rel not in self._canon or self.enc.dim == 1:
             return self.aig.or_all(self.meets(rel, u, rg) for rg in ranges)
         # ∨_k (ne ∧ ⋀_d m_d(k)) = ne ∧ ∨_g (m_f(g) ∧ ∨_{k ∈ g} ⋀_{d ≠ f} m_d(k)), g the cubes
         # with the same ranges in the dimension f where they have the fewest distinct ones

@@ -84,6 +84,19 @@ class Contexts:
         ctx.refresh(self.refresh_vars)
         return ctx
 
+    def relation_stats(self) -> dict:
+        """The relation circuits' sizes (``backend_stats.relation``), building them if they
+        are not built yet: AND gates of Fo and Fu with their sink flags and validity, and
+        the CNF (variables, clauses) of Fo's solver of the generic engine."""
+        c, size = self.c, self.aig.size
+        fo = self("fo")
+        return {"aig_gates": size([c.box["fo"], c.box["fu"], c.sink["fo"], c.sink["fu"],
+                                   c.valid_x, c.valid_xp, c.valid_u]),
+                "fo_gates": size([c.box["fo"], c.sink["fo"]]),
+                "fu_gates": size([c.box["fu"], c.sink["fu"]]),
+                "encoding_vars": self.n_enc, "cnf_vars": fo.solver.nof_vars(),
+                "cnf_clauses": fo.solver.nof_clauses(), "built": True}
+
     def sizes(self) -> dict[str, dict[str, int]]:
         """Variables and clauses of every solver (``backend_stats.solvers``)."""
         return {k: ctx.size() for k, ctx in self.by_key.items()}

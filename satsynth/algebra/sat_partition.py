@@ -131,7 +131,7 @@ class PartitionCircuits(Circuits):
                 dims.append((lo_bits, hi_bits, w))
             terms.append(aig.and_all(members))
             levels.append((lb.index, live_lit, dims))
-        self.box[r] = aig.or_all(terms) if terms else FALSE
+        self._box[r] = aig.or_all(terms) if terms else FALSE
         self.level_terms[r] = levels
 
     # -- the structural ∃x′, level by level ------------------------------------------------
@@ -189,6 +189,10 @@ class PartitionCircuits(Circuits):
                     m = self._meet[mk] = aig.and_all(conj)
                 parts.append(m)
         return aig.or_all(parts)
+
+    def coupled(self) -> bool:
+        """A partition's queries compare its level bounds' circuits (blocks may pay)."""
+        return True
 
     def bound_roots(self) -> list[int]:
         """The circuits of the structural solvers: validity and, per relation, input and
