@@ -94,3 +94,41 @@ def test_coupled_bounds_are_seen():
     a = abstract(load_example("vanderpol", [0.25]))
     _, c = _circuits(a)
     assert c.coupled()
+
+
+@settings(max_examples=40, deadline=None)
+@given(cubes=st.lists(st.lists(st.sampled_from([1, -1, 2, -2, 3, -3, 4, -4, 5, -5]),
+                               min_size=1, max_size=4, unique_by=abs),
+                      min_size=2, max_size=6),
+       guard=st.booleans(), inside=st.booleans())
+def test_native_cover_encoding_is_the_cover(cubes, guard, inside):
+    """A union of cubes encoded natively by the solver (AIG.tseitin's ``native``: one clause
+    per cube and selectors) is, under every assignment of its variables, the union: the root
+    literal is forced to the cover's value (either polarity), alone or inside a gate."""
+    from itertools import product
+
+    from pysat.solvers import Solver
+    aig = AIG()
+    cover = aig.cover(cubes)
+    root = aig.AND(cover, aig.var(6)) if inside else cover
+    nxt = [10]
+
+    def fresh():
+        nxt[0] += 1
+        return nxt[0]
+    clauses: list = []
+    const = fresh()
+    g = fresh() if guard else 0
+    var_of: dict = {}
+    lit, = aig.tseitin([root], var_of, fresh, clauses.append, const, -g if guard else 0,
+                       native=True)
+    assert (cover >> 1) in aig.covers or cover in (0, 1)
+    with Solver(name="minisat22", bootstrap_with=[[const]] + clauses) as s:
+        for bits in product([False, True], repeat=6):
+            assign = [v if b else -v for v, b in zip(range(1, 7), bits)]
+            want = any(all((l > 0) == bits[abs(l) - 1] for l in c) for c in cubes)
+            if inside:
+                want = want and bits[5]
+            extra = [g] if guard else []
+            assert s.solve(assumptions=assign + extra + [lit]) == want
+            assert s.solve(assumptions=assign + extra + [-lit]) == (not want)

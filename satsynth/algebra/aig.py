@@ -43,6 +43,9 @@ class AIG:
         self.input_var: dict[int, int] = {}   # node -> variable number
         self.var_node: dict[int, int] = {}    # variable number -> node
         self._hash: dict[tuple[int, int], int] = {}
+        #: node -> (cubes, parity): the node is the union of the cubes (parity 0) or its
+        #: complement (parity 1), as built by :meth:`cover`
+        self.covers: dict[int, tuple[tuple, int]] = {}
 
     # -- construction ----------------------------------------------------------------------
     @property
@@ -130,7 +133,14 @@ class AIG:
         return self.and_all(self.lit(l) for l in dimacs_lits)
 
     def cover(self, cubes: Iterable[Iterable[int]]) -> int:
-        return self.or_all(self.cube(c) for c in cubes)
+        """The union of cubes (DIMACS literals each); the node of a union of two or more is
+        remembered in :attr:`covers` with its cubes, so that a solver can encode it natively
+        (:meth:`tseitin`'s ``native``)."""
+        cubes = [tuple(c) for c in cubes]
+        out = self.or_all(self.cube(c) for c in cubes)
+        if len(cubes) > 1 and out >> 1 and out >> 1 not in self.covers:
+            self.covers[out >> 1] = (tuple(cubes), out & 1)
+        return out
 
     def leq(self, a: Sequence[int], b: Sequence[int]) -> int:
         """a ≤ b for unsigned bit vectors given LSB first (equal lengths)."""
@@ -333,7 +343,8 @@ class AIG:
 
     # -- CNF -------------------------------------------------------------------------------
     def tseitin(self, roots: Iterable[int], var_of: dict[int, int], new_var: Callable[[], int],
-                emit: Callable[[list[int]], None], const_var: int, guard: int = 0) -> list[int]:
+                emit: Callable[[list[int]], None], const_var: int, guard: int = 0,
+                native: bool = False) -> list[int]:
         """Tseitin clauses (full equivalence, 3 per AND) for every gate of the cone of ``roots``
         not yet in ``var_of`` (node → CNF variable; inputs map to their own variable number):
         the encoded nodes are the stop set, so an incremental solver pays only for new gates.
@@ -342,14 +353,22 @@ class AIG:
         CNF literals of the roots. Iterative. The one Tseitin encoder: :func:`to_cnf` and the
         SAT backend's solvers (:class:`~satsynth.algebra.sat_solver.SolverContext`) use it.
         A non-zero ``guard`` literal is added to every clause (the clauses hold while it is
-        false: a solver's retirable group of query gates)."""
+        false: a solver's retirable group of query gates). With ``native``, a node of
+        :attr:`covers` is encoded as its union of cubes (:meth:`_native_cover`), not gate by
+        gate — equisatisfiable and the node's variable still determined by the inputs, but
+        the cube selectors are not, so not for model counting (:func:`to_cnf` does not)."""
         roots = list(roots)
         left, right, input_var = self.left, self.right, self.input_var
         stack = [r >> 1 for r in roots]
+        covers = self.covers if native else {}
         while stack:                       # gates not yet encoded, children first
             n = stack[-1]
             if n in var_of or left[n] < 0:   # encoded, an input or the constant
                 stack.pop()
+                continue
+            if n in covers:
+                stack.pop()
+                var_of[n] = self._native_cover(n, new_var, emit, guard)
                 continue
             a, b = left[n], right[n]
             a_n, b_n = a >> 1, b >> 1
@@ -380,6 +399,27 @@ class AIG:
                 emit([-v, vb])
                 emit([v, -va, -vb])
         return [self.cnf_lit(r, var_of, const_var) for r in roots]
+
+    def _native_cover(self, n: int, new_var: Callable[[], int],
+                      emit: Callable[[list[int]], None], guard: int) -> int:
+        """A variable v equivalent to node n of :attr:`covers` by clauses over its cubes:
+        with ``U = ∨_k cube_k`` and node n ≡ U (parity 0) or ¬U (parity 1), ``p = v`` or
+        ``¬v`` accordingly: ``cube_k → p`` (one clause per cube) and ``p → ∨_k s_k`` with
+        selectors ``s_k → cube_k`` (one binary clause per literal). ``guard`` as in
+        :meth:`tseitin`."""
+        cubes, parity = self.covers[n]
+        v = new_var()
+        p = -v if parity else v
+        g = [guard] if guard else []
+        sels = []
+        for cube in cubes:
+            emit([p] + [-l for l in cube] + g)
+            s = new_var()
+            sels.append(s)
+            for l in cube:
+                emit([-s, l] + g)
+        emit([-p] + sels + g)
+        return v
 
     def cnf_lit(self, lit: int, var_of: dict[int, int], const_var: int) -> int:
         """The CNF literal of an AIG literal whose gate is already in ``var_of``."""

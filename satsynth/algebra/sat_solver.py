@@ -148,7 +148,8 @@ class SolverContext:
         if self.retire_limit is not None and not self.group:
             self.group = self.fresh()
         out = self.aig.tseitin(lits, self.var_of, self.fresh, todo.append, self.const,
-                               -self.group if self.retire_limit is not None else 0)
+                               -self.group if self.retire_limit is not None else 0,
+                               native=True)
         self.add_all(todo)
         return out
 
