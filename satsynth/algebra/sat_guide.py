@@ -156,23 +156,25 @@ class CellSim:
                        key=self.enc.bit_rank.__getitem__)
         fmask = self.cube_mask(fixed)
         cubes: list[tuple] = []
+        n = len(order)
         while todo:
             i = (todo & -todo).bit_length() - 1
             code = codes[i]
-            lits = {v: (v if (code >> (v - 1)) & 1 else -v) for v in order}
-            stuck = set()
-            for v in order:
-                if dim_of[v] in stuck:
-                    continue
-                trial = fmask
-                for w, l in lits.items():
-                    if w != v:
-                        trial &= lit_mask[l]
-                if not trial & bad:
-                    del lits[v]
-                else:
+            lits = [v if (code >> (v - 1)) & 1 else -v for v in order]
+            # suffix[j]: the cells of the literals after position j (all still undecided)
+            suffix = [self.all] * (n + 1)
+            for j in range(n - 1, -1, -1):
+                suffix[j] = suffix[j + 1] & lit_mask[lits[j]]
+            kept_mask, kept, stuck = fmask, [], set()
+            for j, v in enumerate(order):
+                # the cube without literal j: the kept literals before it, all after it
+                if dim_of[v] not in stuck and not kept_mask & suffix[j + 1] & bad:
+                    continue                      # dropped
+                if dim_of[v] not in stuck:
                     stuck.add(dim_of[v])
-            cube = tuple(fixed) + tuple(lits[v] for v in order if v in lits)
+                kept_mask &= lit_mask[lits[j]]
+                kept.append(lits[j])
+            cube = tuple(fixed) + tuple(kept)
             todo &= ~self.cube_mask(cube)
             cubes.append(cube)
         return cubes
