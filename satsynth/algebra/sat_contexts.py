@@ -29,6 +29,13 @@ from .sat_solver import SolverContext
 #: up to 256 of them, each with a small base) are rebuilt as before, to bound their memory
 RETIRE_VARS = 60_000
 
+#: the structural solver "x" retires its live queries' gates only once they hold this many
+#: variables (at least; ``refresh_vars`` when larger): its base is validity and the flags
+#: only (the bound predicates are built per query, :mod:`~satsynth.algebra.sat_predicates`),
+#: so a retirement mostly re-encodes predicates the next queries share (robot η = 0.0125:
+#: 2.25 → 1.88 s CPU over four A/B pairs, docs/performance.md "Session 6")
+X_GROUP_VARS = 3000
+
 
 class Contexts:
     """The solver contexts of one backend by key (module docstring). ``solver``/``options``:
@@ -81,7 +88,7 @@ class Contexts:
                                          self.counters, self.solver, self.options,
                                          dead_vars=self.dead_vars)
             self.by_key[key] = ctx
-        ctx.refresh(self.refresh_vars)
+        ctx.refresh(max(self.refresh_vars, X_GROUP_VARS) if key == "x" else self.refresh_vars)
         return ctx
 
     def relation_stats(self) -> dict:
