@@ -132,3 +132,22 @@ def test_native_cover_encoding_is_the_cover(cubes, guard, inside):
             extra = [g] if guard else []
             assert s.solve(assumptions=assign + extra + [lit]) == want
             assert s.solve(assumptions=assign + extra + [-lit]) == (not want)
+
+
+def test_constant_comparators_are_the_comparator_chain():
+    """``AIG.leq_const`` folds the comparison with a constant by hand: the very nodes of the
+    general XOR/MUX chain ``leq`` against constant bits, and ``a ≤ c`` on every value."""
+    from satsynth.algebra.aig import FALSE, TRUE
+    for nb in range(1, 7):
+        g = AIG()
+        bits = [g.var(i + 1) for i in range(nb)]
+        for c in range(-1, (1 << nb) + 1):
+            got = g.leq_const(bits, c)
+            if 0 <= c < (1 << nb) - 1:
+                assert got == g.leq(bits, [TRUE if (c >> k) & 1 else FALSE for k in range(nb)])
+            values = {i + 1: np.array([(x >> i) & 1 for x in range(1 << nb)], dtype=bool)
+                      for i in range(nb)}
+            want = np.arange(1 << nb) <= c
+            assert np.array_equal(g.evaluate([got], values)[0], want), (nb, c)
+            assert np.array_equal(g.evaluate([g.geq_const(bits, c)], values)[0],
+                                  np.arange(1 << nb) >= c), (nb, c)

@@ -130,7 +130,12 @@ class AIG:
         return neg(self.and_all(neg(a) for a in lits))
 
     def cube(self, dimacs_lits: Iterable[int]) -> int:
-        return self.and_all(self.lit(l) for l in dimacs_lits)
+        var_node = self.var_node
+        lits = []
+        for l in dimacs_lits:
+            n = var_node.get(abs(l))
+            lits.append(self.lit(l) if n is None else 2 * n + (l < 0))
+        return self.and_all(lits)
 
     def cover(self, cubes: Iterable[Iterable[int]]) -> int:
         """The union of cubes (DIMACS literals each); the node of a union of two or more is
@@ -156,7 +161,14 @@ class AIG:
             return TRUE
         if c < 0:
             return FALSE
-        return self.leq(a, [TRUE if (c >> k) & 1 else FALSE for k in range(len(a))])
+        # leq against constant bits, folded by hand: at a bit where c has 1, ``a ≤ c`` holds
+        # if a has 0 there or the lower bits compare ≤ (OR(¬a_k, le)); where c has 0, only if
+        # a has 0 there and the lower bits compare ≤ (AND(¬a_k, le)) — the very nodes
+        # :meth:`leq`'s XOR/MUX chain folds to, with a fraction of the calls
+        le = TRUE
+        for k, ak in enumerate(a):
+            le = neg(self.AND(ak, neg(le))) if (c >> k) & 1 else self.AND(neg(ak), le)
+        return le
 
     def geq_const(self, a: Sequence[int], c: int) -> int:
         if c <= 0:
