@@ -54,9 +54,9 @@ def row(name, system, explicit=True):
     out["target_cubes"] = st.get("cover_cubes", "-")
     out["seminaive"] = f'{st.get("seminaive", 0)}/{st.get("seminaive_checks", 0)}'
 
-    rel = st["relation"]
-    out["rel_gates"] = rel["aig_gates"]
-    out["rel_cnf"] = f'{rel["cnf_vars"]}/{rel["cnf_clauses"]}'
+    rel = st["relation"]       # the relation circuits exist only where a run needed them
+    out["rel_gates"] = rel.get("aig_gates", "-")
+    out["rel_cnf"] = f'{rel["cnf_vars"]}/{rel["cnf_clauses"]}' if rel.get("built") else "-"
     out["max_solver_vars"] = max(v["vars"] for v in st["solvers"].values())
     out["compactions"] = st["compactions"]
     out["aig_nodes"] = st["aig_nodes"]

@@ -59,7 +59,8 @@ class SatAlgebra(SetAlgebraBase):
     ``expand``: expand lifted cell cubes greedily; ``solver_options``: passed to the solver's
     ``configure``; ``block_gates``/``block_bits``: split the structural queries into blocks of
     the code space by the top ``block_bits`` index bits of every dimension (None: 16 cells a
-    side) once the relation circuits exceed ``block_gates`` AND gates (None: never); ``guide``:
+    side) where a bound couples dimensions and the relation circuits exceed ``block_gates``
+    AND gates (0: always; None: never); ``guide``:
     covers proposed by bit-parallel simulation and checked by the solver (``sat_guide``);
     ``dead_vars``: incremental solvers that keep past queries' gates under activation literals
     and rebuild beyond this many (None: plain solvers rebuilt by ``refresh_vars``,
