@@ -151,3 +151,40 @@ def test_constant_comparators_are_the_comparator_chain():
             assert np.array_equal(g.evaluate([got], values)[0], want), (nb, c)
             assert np.array_equal(g.evaluate([g.geq_const(bits, c)], values)[0],
                                   np.arange(1 << nb) >= c), (nb, c)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=st.tuples(st.integers(3, 9), st.integers(3, 9)), seed=st.integers(0, 2**31 - 1),
+       n_inputs=st.integers(1, 2), per=st.lists(st.booleans(), min_size=2, max_size=2),
+       n_cubes=st.integers(1, 12))
+def test_hits_is_the_union_of_meets(dims, seed, n_inputs, per, n_cubes):
+    """``Circuits.hits`` (two dimensions: target ranges merged per group, groups merged by
+    their other dimension's union) is, on every live pair, whether the successor box meets
+    the union of the target cubes — against the boxes and the cubes' cells directly."""
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, per, n_inputs)
+    enc, c = _circuits(a)
+    idx = enc.unflat(np.arange(enc.n_cells))
+    codes = enc.code_of_cells(np.arange(enc.n_cells))
+    nb = enc.n_index_bits
+    cubes = []
+    for _ in range(n_cubes):
+        cell = int(rng.integers(enc.n_cells))
+        keep = rng.random(nb) < 0.6
+        cubes.append(tuple((v if (codes[cell] >> (v - 1)) & 1 else -v)
+                           for v in range(1, nb + 1) if keep[v - 1]))
+    member = np.zeros(enc.n_cells, dtype=bool)
+    for cube in cubes:
+        member |= np.all([((codes >> (abs(l) - 1)) & 1) == (l > 0) for l in cube], axis=0)
+    tables, canon = c._canon["fo"]
+    for u in range(a.n_inputs):
+        got = _on_cells(enc, c, c.hits("fo", u, cubes))
+        live = tables.live[u::a.n_inputs]
+        for x in np.flatnonzero(live):
+            inside = np.ones(enc.n_cells, dtype=bool)
+            for d in range(enc.dim):
+                b = canon[d]
+                lo, hi, w = b.lo[x * a.n_inputs + u], b.hi[x * a.n_inputs + u], b.wrap[x * a.n_inputs + u]
+                col = idx[:, d]
+                inside &= ((col >= lo) | (col <= hi)) if w else ((col >= lo) & (col <= hi))
+            assert got[x] == bool((inside & member).any()), (u, x)

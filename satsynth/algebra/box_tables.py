@@ -15,6 +15,7 @@ into per-pair flags and per-dimension :class:`Bounds` (``lo``, ``hi mod n_d``, w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 
@@ -31,6 +32,20 @@ def forward_fill(vals: np.ndarray, care: np.ndarray) -> np.ndarray:
     idx = np.where(care, np.arange(len(vals)), 0)
     np.maximum.accumulate(idx, out=idx)
     return vals[idx]
+
+
+def merge_ranges(ranges: Iterable[tuple[int, int]]) -> tuple[tuple[int, int], ...]:
+    """Inclusive index ranges as the fewest disjoint ones with the same union (overlapping
+    and adjacent ranges joined), sorted: a box meets a union of ranges iff it meets one of
+    them (the structural ∃x′, :meth:`Circuits.hits
+    <satsynth.algebra.sat_circuits.Circuits.hits>`)."""
+    out: list[list[int]] = []
+    for a, b in sorted(ranges):
+        if out and a <= out[-1][1] + 1:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return tuple((a, b) for a, b in out)
 
 
 class PairCodes:

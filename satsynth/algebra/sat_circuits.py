@@ -23,7 +23,7 @@ import numpy as np
 from ..abstraction.relation import BoxRelation, Relation
 from ..errors import InternalError, SolverError
 from .aig import AIG, FALSE, TRUE, neg
-from .box_tables import BoxTables, PairCodes
+from .box_tables import BoxTables, PairCodes, merge_ranges
 from .encoding import Encoding
 from .sat_predicates import BoundPredicates
 
@@ -401,9 +401,20 @@ class Circuits:
         by_f: dict[tuple, list] = {}
         for rg in ranges:
             by_f.setdefault(rg[f], []).append(rg)
-        parts = [aig.AND(self.dim_meet(rel, u, f, first), aig.or_all(
-            aig.and_all(self.dim_meet(rel, u, d, rs) for d, rs in enumerate(rg) if d != f)
-            for rg in group)) for first, group in by_f.items()]
+        if self.enc.dim == 2:
+            # two dimensions: a group's union is F × (∪_k G_k), and groups with the same
+            # union of G's are (∪ F) × G — a box meets a union of ranges iff it meets one of
+            # them, so each part is one pair of range unions (merged ranges, fewer atoms)
+            g = 1 - f
+            by_g: dict[tuple, list] = {}
+            for first, group in by_f.items():
+                by_g.setdefault(merge_ranges(r for rg in group for r in rg[g]), []).extend(first)
+            parts = [aig.AND(self.dim_meet(rel, u, f, merge_ranges(fs)),
+                             self.dim_meet(rel, u, g, gs)) for gs, fs in by_g.items()]
+        else:
+            parts = [aig.AND(self.dim_meet(rel, u, f, first), aig.or_all(
+                aig.and_all(self.dim_meet(rel, u, d, rs) for d, rs in enumerate(rg) if d != f)
+                for rg in group)) for first, group in by_f.items()]
         return aig.AND(self.fix_u(self.nonempty[rel], u), aig.or_all(parts)) if parts else FALSE
 
     def _spans(self, cubes) -> tuple[np.ndarray, list]:
