@@ -144,14 +144,12 @@ class SolverContext:
 
     def encode(self, lits: Sequence[int]) -> list[int]:
         """The solver literals of AIG literals (Tseitin-encoding the gates not yet held)."""
-        todo: list[list[int]] = []
         if self.retire_limit is not None and not self.group:
             self.group = self.fresh()
-        out = self.aig.tseitin(lits, self.var_of, self.fresh, todo.append, self.const,
-                               -self.group if self.retire_limit is not None else 0,
-                               native=True)
-        self.add_all(todo)
-        return out
+        # each clause straight into the solver's C entry point (no list in between)
+        return self.aig.tseitin(lits, self.var_of, self.fresh, self.add, self.const,
+                                -self.group if self.retire_limit is not None else 0,
+                                native=True)
 
     def solve(self, assumptions: list[int], lift: bool = False) -> bool:
         """One SAT call under assumptions (counted as a lifting call with ``lift``)."""
