@@ -292,6 +292,71 @@ def random_abstraction(rng: np.random.Generator, kind: str = "box", dims=(5,), p
     return Abstraction(N, U, valid, bu, bo, fo, fu, grid=grid, inputs=list(range(U)))
 
 
+def separable_abstraction(rng: np.random.Generator, dims=(5, 5), periodic=None,
+                          n_inputs: int = 2, p_removed: float = 0.1, monotone: bool = True,
+                          wrap: bool = True) -> Abstraction:
+    """A random box abstraction (``Fu ⊆ Fo``, SPEC §3) whose bounds in each dimension d read
+    the index of one dimension ``src[d]`` only — a monotone shift of it with ``monotone`` —
+    as the robot's ``x + u`` does: the bound predicates' one-dimension shortcuts
+    (satsynth/algebra/sat_predicates.py), which :func:`random_abstraction`'s per-pair shifts
+    never reach. ``wrap=False`` keeps periodic boxes from wrapping (so ``Pre_{Fo∖Fu}`` is
+    structural on periodic grids)."""
+    dims = tuple(int(k) for k in dims)
+    D = len(dims)
+    periodic = tuple(bool(p) for p in (periodic or [False] * D))
+    grid = Grid(tuple(Fraction(0) for _ in dims), tuple(Fraction(k) for k in dims), dims,
+                periodic)
+    U = n_inputs
+    N, P = grid.size, grid.size * U
+    valid = rng.random(N) >= p_removed
+    valid[0] = True
+    idx = grid.unflat(np.repeat(np.arange(N), U))
+    uu = np.tile(np.arange(U), N)
+    src = [int(rng.integers(0, D)) for _ in range(D)]
+    lo_o, hi_o, lo_u, hi_u = (np.empty((P, D), dtype=np.int64) for _ in range(4))
+    for d, n in enumerate(dims):
+        m = dims[src[d]]
+        if monotone:        # per input and source index a centre, non-decreasing
+            cen = np.sort(rng.integers(-1, n + 1, size=(U, m)), axis=1)
+            ext = np.full((U, m), int(rng.integers(1, min(n, 3) + 1)), dtype=np.int64)
+        else:
+            cen = rng.integers(-1, n + 1, size=(U, m))
+            ext = rng.integers(1, min(n, 4) + 1, size=(U, m))
+        j = idx[:, src[d]]
+        a = cen[uu, j] - ext[uu, j] // 2
+        b = a + ext[uu, j] - 1
+        if periodic[d] and wrap:
+            a2 = np.mod(a, n)
+            a, b = a2, a2 + (b - a)
+        else:
+            a, b = np.clip(a, 0, n - 1), np.clip(b, 0, n - 1)
+        lo_o[:, d], hi_o[:, d] = a, b
+        sh = rng.integers(0, 2, size=(U, m, 2))     # Fu inside Fo, per source index too
+        ia, ib = a + sh[uu, j, 0], b - sh[uu, j, 1]
+        lo_u[:, d], hi_u[:, d] = np.minimum(ia, b + 1), ib
+        if periodic[d]:
+            s2 = np.where(lo_u[:, d] >= n, n, 0)
+            lo_u[:, d] -= s2
+            hi_u[:, d] -= s2
+    empty_u = (hi_u < lo_u).any(axis=1) | (rng.random(P) < 0.1)
+    lo_u[empty_u, 0], hi_u[empty_u, 0] = 1, 0
+    sink_o = rng.random(P) < 0.1
+    sink_u = sink_o & (rng.random(P) < 0.5)
+    removed_pair = ~np.repeat(valid, U)
+    for lo, hi in ((lo_o, hi_o), (lo_u, hi_u)):
+        lo[removed_pair], hi[removed_pair] = 1, 0
+    sink_o |= removed_pair
+    sink_u |= removed_pair
+    fo = BoxRelation(grid, U, lo_o.astype(np.int32), hi_o.astype(np.int32), sink_o)
+    fu = BoxRelation(grid, U, lo_u.astype(np.int32), hi_u.astype(np.int32), sink_u)
+    fo.sink |= fo.count_in(~valid) > 0
+    fu.sink |= fu.count_in(~valid) > 0
+    fo.sink |= fu.sink
+    bu = (rng.random(N) < 0.2) & valid
+    bo = (bu | (rng.random(N) < 0.1)) & valid
+    return Abstraction(N, U, valid, bu, bo, fo, fu, grid=grid, inputs=list(range(U)))
+
+
 def _random_finite(rng, N, U, p_removed) -> Abstraction:
     cells = [f"q{i}" for i in range(N)]
     inputs = [f"u{j}" for j in range(U)]

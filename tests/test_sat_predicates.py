@@ -188,3 +188,68 @@ def test_hits_is_the_union_of_meets(dims, seed, n_inputs, per, n_cubes):
                 col = idx[:, d]
                 inside &= ((col >= lo) | (col <= hi)) if w else ((col >= lo) & (col <= hi))
             assert got[x] == bool((inside & member).any()), (u, x)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=st.one_of(st.tuples(st.integers(3, 17)), st.tuples(st.integers(3, 9), st.integers(3, 9)),
+                      st.tuples(st.integers(3, 5), st.integers(3, 5), st.integers(3, 5))),
+       seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
+       per=st.lists(st.booleans(), min_size=3, max_size=3), monotone=st.booleans(),
+       wrap=st.booleans())
+def test_separable_bounds_predicates_and_sets(dims, seed, n_inputs, per, monotone, wrap):
+    """Bounds that each read one dimension (monotone or not, periodic, wrapping or not):
+    every predicate against the tables, and the SAT backend's sets and controller are the
+    explicit backend's (the one-dimension shortcuts, and Pre_{Fo∖Fu} structural on periodic
+    grids when no box wraps)."""
+    from satsynth.synthesis.pipeline import synthesize
+    from support import separable_abstraction
+    a = separable_abstraction(np.random.default_rng(seed), dims, per[:len(dims)], n_inputs,
+                              monotone=monotone, wrap=wrap)
+    _check_all(a, constants=range(-1, max(dims) + 1, 2))
+    ref, got = synthesize(a, "explicit"), synthesize(a, "sat")
+    for k in ref.sets:
+        assert np.array_equal(ref.sets[k], got.sets[k]), k
+    assert np.array_equal(ref.controller.table, got.controller.table)
+
+
+def test_native_covers_through_retiring_solvers():
+    """Native unions of cubes inside gates, and the cover's own inner nodes, through a
+    solver that retires and rebuilds often: every encoded literal is its formula under
+    random assignments (both polarities)."""
+    import random
+
+    from satsynth.algebra.sat_solver import SolverContext
+    nv = 6
+    rnd = random.Random(1)
+    values = {v: np.array([(x >> (v - 1)) & 1 for x in range(1 << nv)], dtype=bool)
+              for v in range(1, nv + 1)}
+
+    def cube():
+        return tuple(v if rnd.random() < .5 else -v for v in rnd.sample(range(1, nv + 1),
+                                                                         rnd.randint(1, 3)))
+    for _ in range(30):
+        aig = AIG()
+        pool = [aig.var(v) for v in range(1, nv + 1)]
+        for _ in range(25):
+            k = rnd.random()
+            if k < 0.4:
+                pool.append(aig.cover([cube() for _ in range(rnd.randint(2, 5))]))
+            elif k < 0.7:
+                x, y = rnd.sample(pool, 2)
+                pool.append(aig.AND(x ^ rnd.randint(0, 1), y ^ rnd.randint(0, 1)))
+            elif aig.covers:
+                n = rnd.choice(list(aig.covers))
+                pool.append(2 * (aig.left[n] >> 1) ^ rnd.randint(0, 1))
+        counters = {"sat_calls": 0, "lift_calls": 0, "solver_rebuilds": 0}
+        ctx = SolverContext(aig, lambda: [pool[-1]], nv, counters, "minisat22", None,
+                            retire_limit=60)
+        for _ in range(30):
+            lit = rnd.choice(pool) ^ rnd.randint(0, 1)
+            want = aig.evaluate([lit], values)[0]
+            (cl,) = ctx.encode([lit])
+            for x in rnd.sample(range(1 << nv), 6):
+                assign = [v if (x >> (v - 1)) & 1 else -v for v in range(1, nv + 1)]
+                assert ctx.solve(assign + [cl]) == bool(want[x])
+                assert ctx.solve(assign + [-cl]) == (not want[x])
+            ctx.refresh(5)
+        assert counters["solver_rebuilds"] > 0 or counters.get("retired_groups", 0) > 0

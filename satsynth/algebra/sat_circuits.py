@@ -278,9 +278,11 @@ class Circuits:
 
     def ranges_meet(self, bounds: tuple, u: int, rs: tuple) -> int:
         """One dimension's box ``[lo, hi]`` (or wrapped: ``[lo, n) ∪ [0, hi]``) under input u
-        meets one of the ranges ``rs``: ``lo ≤ b ∧ a ≤ hi`` (wrapped: ∨) for some ``[a, b]``
-        (the per-dimension step of :meth:`meets`; a box meets a product of ranges iff each
-        projection does)."""
+        meets one of the ranges ``rs``: ``lo ≤ b ∧ a ≤ hi`` (wrapped: ∨) for some ``[a, b]``,
+        by comparators on the bound bit vectors ``bounds`` — a partition's level bounds
+        (:class:`~.sat_partition.PartitionCircuits`); a box relation's dimensions use the
+        bound predicates instead (:meth:`box_ranges_meet`). A box meets a product of ranges
+        iff each projection does."""
         aig = self.aig
         lo_bits, hi_bits, w = bounds
         lo_u = tuple(self.fix_u(b, u) for b in lo_bits)
@@ -319,7 +321,8 @@ class Circuits:
         product Π_d S_d (``meets("fo")``) and lies inside the box Fu iff every S_d ⊆ Fu_d; so it
         does not iff in some dimension a range [a, b] meets ``Fo_d ∖ Fu_d = [olo, ulo − 1] ∪
         [uhi + 1, ohi]`` (Fu_d ⊆ Fo_d): ``olo < ulo ∧ olo ≤ b ∧ a < ulo`` or ``uhi < ohi ∧
-        uhi < b ∧ a ≤ ohi`` — comparators between two bound circuits and against constants."""
+        uhi < b ∧ a ≤ ohi`` — the gap predicates and comparisons with constants over x
+        (:mod:`.sat_predicates`)."""
         aig = self.aig
         alts = [neg(self.fix_u(self.nonempty["fu"], u))]
         for d, rs in enumerate(ranges):

@@ -94,15 +94,17 @@ class Contexts:
     def relation_stats(self) -> dict:
         """The relation circuits' sizes (``backend_stats.relation``), building them if they
         are not built yet: AND gates of Fo and Fu with their sink flags and validity, and
-        the CNF (variables, clauses) of Fo's solver of the generic engine."""
+        the Tseitin CNF of Fo's generic-engine base (one variable per gate after the
+        encoding's own and the constant; three clauses per gate, the constant's unit being an
+        assignment) — counted, no solver is made for it."""
         c, size = self.c, self.aig.size
-        fo = self("fo")
+        fo_base = size(self.roots("fo"))
         return {"aig_gates": size([c.box["fo"], c.box["fu"], c.sink["fo"], c.sink["fu"],
                                    c.valid_x, c.valid_xp, c.valid_u]),
                 "fo_gates": size([c.box["fo"], c.sink["fo"]]),
                 "fu_gates": size([c.box["fu"], c.sink["fu"]]),
-                "encoding_vars": self.n_enc, "cnf_vars": fo.solver.nof_vars(),
-                "cnf_clauses": fo.solver.nof_clauses(), "built": True}
+                "encoding_vars": self.n_enc, "cnf_vars": self.n_enc + 1 + fo_base,
+                "cnf_clauses": 3 * fo_base, "built": True}
 
     def sizes(self) -> dict[str, dict[str, int]]:
         """Variables and clauses of every solver (``backend_stats.solvers``)."""
