@@ -279,10 +279,8 @@ class Circuits:
     def ranges_meet(self, bounds: tuple, u: int, rs: tuple) -> int:
         """One dimension's box ``[lo, hi]`` (or wrapped: ``[lo, n) ∪ [0, hi]``) under input u
         meets one of the ranges ``rs``: ``lo ≤ b ∧ a ≤ hi`` (wrapped: ∨) for some ``[a, b]``,
-        by comparators on the bound bit vectors ``bounds`` — a partition's level bounds
-        (:class:`~.sat_partition.PartitionCircuits`); a box relation's dimensions use the
-        bound predicates instead (:meth:`box_ranges_meet`). A box meets a product of ranges
-        iff each projection does."""
+        by comparators on the bit vectors ``bounds`` (a partition's level bounds; a box
+        relation uses its bound predicates, :meth:`box_ranges_meet`)."""
         aig = self.aig
         lo_bits, hi_bits, w = bounds
         lo_u = tuple(self.fix_u(b, u) for b in lo_bits)
