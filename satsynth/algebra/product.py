@@ -247,6 +247,17 @@ class ProductAlgebra(SetAlgebraBase):
         return self._per_group(lambda a, c, within: self.base.apre(a, c, u=u, within=within),
                                [self.translate(t, "all"), self.translate(s, "all")], within)
 
+    def apre_since(self, t, s, s0, u: int | None = None, within=None):
+        """``Apre(A_q(T), A_q(S) ∖ A_q(S0))``: Apre(T,S) with the witnesses that were not in
+        the translation of ``S0 ⊆ S`` already — the frontier of a μ-iterate ``S = S0 ∪ new``
+        in the form :meth:`_grown` gives it, ``A_q(S) = A_q(S0) ∪ frontier`` (the replay of the
+        controller, :mod:`satsynth.synthesis.parity_controller`)."""
+        b = self.base
+        frontier = [b.difference(n, o) for n, o in zip(self._translate_plain(s, "all"),
+                                                        self.translate(s0, "all"))]
+        return self._per_group(lambda a, c, within: b.apre(a, c, u=u, within=within),
+                               [self.translate(t, "all"), frontier], within)
+
     def upre(self, t, s, u: int | None = None, within=None):
         """``Upre(Y,Z)_q = Upre(E_q(Y), E_q(Z))`` (one input for both parts)."""
         return self._per_group(lambda a, c, within: self.base.upre(a, c, u=u, within=within),

@@ -168,7 +168,7 @@ def _kinds(d: int) -> list[str]:
 Terms = Callable[[int], Sequence[tuple[str, tuple[int, ...]]]]
 
 
-def _w_under_terms_of(d: int) -> Terms:
+def w_under_terms_of(d: int) -> Terms:
     """W̲'s terms of class i (SPEC §11): ``Cpre(Y_i)`` and ``Apre(Y_{j+1}, Y_j)`` for every odd
     j with ``i ≤ j < d``."""
     def terms(i):
@@ -176,7 +176,7 @@ def _w_under_terms_of(d: int) -> Terms:
     return terms
 
 
-def _term(alg, op: str, args: Sequence, u: int | None, within):
+def term_at(alg, op: str, args: Sequence, u: int | None, within):
     """One term at the sets ``args`` (``op`` as in :data:`Terms`), inside ``within``."""
     if op == "cpre":
         return alg.cpre("fo", args[0], u=u, within=within)
@@ -194,7 +194,7 @@ def _spec(alg, C, terms_of: Terms, kinds: Sequence[str], matters: Sequence[bool]
             w = C[i] if within is None else alg.intersection(C[i], within)
             got = alg.empty()
             for op, lv in terms_of(i):
-                got = alg.union(got, _term(alg, op, [env[k] for k in lv], None, w))
+                got = alg.union(got, term_at(alg, op, [env[k] for k in lv], None, w))
             out = alg.union(out, alg.intersection(got, w))
         return out
 
@@ -206,7 +206,7 @@ def _spec(alg, C, terms_of: Terms, kinds: Sequence[str], matters: Sequence[bool]
         for i in classes:
             for op, lv in terms_of(i):
                 if level not in lv:
-                    got = _term(alg, op, [env[k] for k in lv], None, C[i])
+                    got = term_at(alg, op, [env[k] for k in lv], None, C[i])
                     seed = alg.union(seed, alg.intersection(got, C[i]))
                 elif lv[-1] != level or level in lv[:-1]:
                     return None
@@ -226,7 +226,7 @@ def w_under_spec(alg, C) -> Nested:
     ne = _nonempty(alg, C)
     matters = [ne[lv] or (lv % 2 == 1 and any(ne[:lv + 1]))
                or (lv % 2 == 0 and lv >= 1 and any(ne[:lv])) for lv in range(d + 1)]
-    spec = _spec(alg, C, _w_under_terms_of(d), _kinds(d), matters)
+    spec = _spec(alg, C, w_under_terms_of(d), _kinds(d), matters)
     plain = spec.step
     no_fu: list = []   # D = Cpre_Fu(∅), computed at the first step
 
@@ -251,8 +251,8 @@ def w_under_terms(alg, C, env, i: int, u: int | None, within):
     """Class i's terms of W̲ at the variables ``env`` for input ``u`` (None: some input), inside
     ``within`` — what the controller replay asks per input."""
     got = alg.empty()
-    for op, lv in _w_under_terms_of(len(C) - 1)(i):
-        got = alg.union(got, _term(alg, op, [env[k] for k in lv], u, within))
+    for op, lv in w_under_terms_of(len(C) - 1)(i):
+        got = alg.union(got, term_at(alg, op, [env[k] for k in lv], u, within))
     return alg.intersection(got, within)
 
 

@@ -13,6 +13,24 @@ Why it keeps W̲: in the last pass every variable is inside W̲ (a μ iterate li
 result, a ν-loop's value is the set it returns, and level d returns W̲), so Fo with every
 resolution stays in W̲. :func:`parity_controller` checks it, per input, and raises
 :class:`InternalError` otherwise.
+
+**The lowest μ level** (docs/method.md "The controller with memory"). The lowest level that
+matters, when it is a μ level L, is replayed as W̲'s own iteration runs it: the μ-step of
+:attr:`~.parity.Nested.step` (inside ``Y = Y_{L+1}``, its Cpre term only on
+``D = Cpre_Fu(∅)``) iterated as :func:`.fixpoints.mu` does, so the sets are W̲'s last-pass
+iterates ``Z_0 = ∅ ⊂ Z_1 ⊂ …`` and the operator calls the very ones of that pass (a backend
+that remembers its results, sat, answers them without work). The states new at iterate k
+(``Z_k ∖ Z_{k−1}``, not seen before) are those the literal rule gives rank k there, and per
+input only the terms that can add them are asked — the same answer as every term of the class:
+
+* a term that does not read Z (a fixed variable) only at k = 1: a state it holds for, with any
+  input, is in the step's seed, hence in ``Z_1``;
+* ``Apre(Y, Z)`` (Z last) on the translated frontier ``A_q(Z_{k−1}) ∖ A_q(Z_{k−2})``
+  (:meth:`ProductAlgebra.apre_since <satsynth.algebra.product.ProductAlgebra.apre_since>`): a
+  witness in ``A_q(Z_{k−2})`` would have put the state (in ``C_i ∩ Y``) into ``Z_{k−1}``;
+* ``Cpre(Z)`` only on D: an input u with ``Fo(x,u) ⊆ A_q(Z)`` and ``Fu(x,u) ≠ ∅`` realises
+  ``Apre(Y_{L+1}, Y_L)`` of class L — the only class with this term — for the same u
+  (``Fu ⊆ Fo``, ``Z ⊆ Y``).
 """
 from __future__ import annotations
 
@@ -24,7 +42,9 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InternalError
-from .parity import MU, NU, solve_level, w_under_spec, w_under_terms
+from .fixpoints import apply
+from .parity import (MU, NU, solve_level, term_at, w_under_spec, w_under_terms,
+                     w_under_terms_of)
 
 #: no input (outside W̲)
 NO_INPUT = -1
@@ -141,14 +161,23 @@ class _Replay:
         self.table = kind(alg, shape, len(self.odd))
         self.assigned = alg.empty()
         self.nonempty = [not alg.is_empty(c) for c in C]
+        self.terms_of = w_under_terms_of(d)
+        self._no_fu: list = []
 
     def at_body(self, env, rank):
         """Evaluate the body; give each state seen for the first time its rank and input."""
-        alg, C = self.alg, self.C
         out = self.spec.body(env, None)
+        self.assign(out, rank, lambda i, u, fresh: w_under_terms(self.alg, self.C, env, i, u,
+                                                                  fresh))
+        return out
+
+    def assign(self, out, rank, realised) -> None:
+        """Give the states of ``out`` not seen before the rank ``rank`` and, per class i, the
+        lowest input u with ``realised(i, u, fresh)`` containing them."""
+        alg, C = self.alg, self.C
         fresh_all = alg.difference(out, self.assigned)
         if alg.is_empty(fresh_all):
-            return out
+            return
         self.table.rank(fresh_all, [rank.get(lv, 0) for lv in self.odd])
         for i in range(self.d + 1):
             if not self.nonempty[i]:
@@ -157,14 +186,64 @@ class _Replay:
             for u in range(alg.n_inputs):
                 if alg.is_empty(fresh):
                     break
-                got = w_under_terms(alg, C, env, i, u, fresh)
+                got = realised(i, u, fresh)
                 self.table.input(got, u)
                 fresh = alg.difference(fresh, got)
             if not alg.is_empty(fresh):
                 raise InternalError("parity controller: a state entered without an input "
                                     "realising its term")
         self.assigned = alg.union(self.assigned, fresh_all)
-        return out
+
+    def replay_step(self, level, env, rank, step):
+        """The lowest μ level, whose body is the μ-step ``step`` in ``Z = Y_level``
+        (:attr:`~.parity.Nested.step`), by the Kleene iteration of :func:`.fixpoints.mu` —
+        the very operator calls of W̲'s last pass, which a backend that remembers its results
+        answers without work (module doc "The lowest μ level")."""
+        alg = self.alg
+        for lv in range(level):
+            if self.spec.kinds[lv] == MU:
+                rank = {**rank, lv: 1}
+        z = before = alg.empty()
+        k = 0
+        while True:
+            k += 1
+            outside = alg.difference(alg.full(), z)
+            new = apply(alg, step, z, outside)
+            if alg.is_empty(new):
+                env[level] = z
+                return z
+            env[level] = z
+            self.assign(new, {**rank, level: k},
+                        lambda i, u, fresh: self.realised_at(env, level, i, u, fresh, before, k))
+            before = z
+            z = alg.union(z, new)
+
+    def no_fu(self):
+        """``D = Cpre_Fu(∅)``: the states with an input whose Fu is empty."""
+        if not self._no_fu:
+            self._no_fu.append(self.alg.cpre("fu", self.alg.empty()))
+        return self._no_fu[0]
+
+    def realised_at(self, env, level, i, u, fresh, before, k):
+        """Class i's terms for input u at the fresh states of iteration k of the lowest μ
+        level (``env[level] = Z_{k−1}``, ``before = Z_{k−2}``), exactly those of
+        :func:`~.parity.w_under_terms` there (module doc "The lowest μ level"): a term that
+        does not read Z only at k = 1, ``Apre(Y, Z)`` on the translated frontier
+        ``A(Z_{k−1}) ∖ A(Z_{k−2})``, ``Cpre(Z)`` only on D."""
+        alg = self.alg
+        got = alg.empty()
+        for op, lv in self.terms_of(i):
+            args = [env[j] for j in lv]
+            if level not in lv:
+                if k == 1:
+                    got = alg.union(got, term_at(alg, op, args, u, fresh))
+            elif op == "cpre":
+                w = alg.intersection(fresh, self.no_fu())
+                if not alg.is_empty(w):
+                    got = alg.union(got, alg.cpre("fo", args[0], u=u, within=w))
+            elif k > 1:
+                got = alg.union(got, apre_since(alg, args[0], args[1], before, u, fresh))
+        return alg.intersection(got, fresh)
 
     def replay(self, level, env, rank):
         """The value of ``level`` in the last pass, every body evaluation seen in order."""
@@ -175,6 +254,12 @@ class _Replay:
         if not spec.matters[level]:
             env[level] = alg.full() if kind == NU else alg.empty()
             return self.replay(level - 1, env, {**rank, level: 1} if kind == MU else rank)
+        if kind == MU and spec.step is not None and not any(spec.matters[:level]):
+            for lv in range(level):
+                env[lv] = alg.full() if spec.kinds[lv] == NU else alg.empty()
+            step = spec.step(env, level)
+            if step is not None:
+                return self.replay_step(level, env, rank, step)
         if kind == NU:
             y = self.w if level == self.d else solve_level(alg, spec, level, env)
             env[level] = y
@@ -193,6 +278,15 @@ class _Replay:
                 env[level] = y
                 return y
             y = y2
+
+
+def apre_since(alg, t, s, s0, u, within):
+    """``Apre(T, S)`` for input u inside ``within`` with the witnesses in S's translation
+    minus S0's — ``ProductAlgebra.apre_since``, or on a cell algebra ``Apre(T, S ∖ S0)``."""
+    since = getattr(alg, "apre_since", None)
+    if since is not None:
+        return since(t, s, s0, u=u, within=within)
+    return alg.apre(t, alg.difference(s, s0), u=u, within=within)
 
 
 __all__ = ["NO_INPUT", "ParityController", "parity_controller"]
