@@ -32,6 +32,13 @@ def bits_as_int(bits: np.ndarray) -> int:
                           "little")
 
 
+def int_as_bits(word: int, n: int) -> np.ndarray:
+    """The first n bits of a Python integer as a bool array, entry i = bit i (the inverse of
+    :func:`bits_as_int`)."""
+    raw = np.frombuffer(word.to_bytes((n + 7) // 8, "little"), dtype=np.uint8)
+    return np.unpackbits(raw, bitorder="little")[:n].astype(bool)
+
+
 class AIG:
     """A hash-consed And-Inverter Graph (module docstring): nodes are lists of children,
     literals integers ``2·node + negated``; every Boolean formula of the SAT backends lives in

@@ -252,16 +252,42 @@ class ProductAlgebra(SetAlgebraBase):
         the translation of ``S0 ⊆ S`` already — the frontier of a μ-iterate ``S = S0 ∪ new``
         in the form :meth:`_grown` gives it, ``A_q(S) = A_q(S0) ∪ frontier`` (the replay of the
         controller, :mod:`satsynth.synthesis.parity_controller`)."""
+        return self._per_group(lambda a, c, within: self.base.apre(a, c, u=u, within=within),
+                               [self.translate(t, "all"), self._frontier(s, s0)], within)
+
+    def _frontier(self, s, s0) -> list:
         b = self.base
-        frontier = [b.difference(n, o) for n, o in zip(self._translate_plain(s, "all"),
-                                                        self.translate(s0, "all"))]
-        return self._per_group(lambda a, c, within: b.apre(a, c, u=u, within=within),
-                               [self.translate(t, "all"), frontier], within)
+        return [b.difference(n, o) for n, o in zip(self._translate_plain(s, "all"),
+                                                    self.translate(s0, "all"))]
 
     def upre(self, t, s, u: int | None = None, within=None):
         """``Upre(Y,Z)_q = Upre(E_q(Y), E_q(Z))`` (one input for both parts)."""
         return self._per_group(lambda a, c, within: self.base.upre(a, c, u=u, within=within),
                                [self.translate(t, "some"), self.translate(s, "some")], within)
+
+    # -- operators as (|Q|, cells) masks: the controller's per-input questions ---------------
+    def cpre_cells(self, rel: str, t, u: int, within: np.ndarray) -> np.ndarray:
+        """``Cpre_{rel,u}(T)`` on the states of the mask ``within``, as a mask (per group by
+        the base, :func:`cells_of`)."""
+        return self._cells_per_group("cpre", lambda g: (rel, self.translate(t, "all")[g]), u,
+                                     within)
+
+    def apre_cells(self, t, s, u: int, within: np.ndarray, since=None) -> np.ndarray:
+        """``Apre_u(T, S)`` on the states of the mask ``within``, as a mask; with ``since``
+        the witnesses in ``A_q(S) ∖ A_q(since)`` only, as :meth:`apre_since`."""
+        second = self.translate(s, "all") if since is None else self._frontier(s, since)
+        return self._cells_per_group("apre", lambda g: (self.translate(t, "all")[g],
+                                                        second[g]), u, within)
+
+    def _cells_per_group(self, op: str, args_of: Callable[[int], tuple], u: int,
+                         within: np.ndarray) -> np.ndarray:
+        out = np.zeros((self.n_states, self.n_cells), dtype=bool)
+        for g, (_, qs) in enumerate(self.groups):
+            w = np.asarray(within[qs].any(axis=0))
+            if w.any():
+                self._calls["base_calls"] += 1
+                out[qs] = cells_of(self.base, op, args_of(g), u, w) & within[qs]
+        return out
 
     def lfp(self, step) -> tuple | None:
         """μZ.F(Z) for a μ-step over product states (:class:`~satsynth.synthesis.fixpoints.Step`)
@@ -275,4 +301,15 @@ class ProductAlgebra(SetAlgebraBase):
                 **self.base.stats()}
 
 
-__all__ = ["ProductAlgebra"]
+def cells_of(alg, op: str, args: tuple, u: int, within: np.ndarray) -> np.ndarray:
+    """``op_u(*args)`` — op "cpre" with args ``(rel, T)`` or "apre" with ``(T, S)`` — on the
+    cells (product states) of the mask ``within``, as a mask: by the algebra's
+    ``cpre_cells``/``apre_cells`` where it has them (sat: the structural query evaluated on
+    every cell code, :mod:`.sat_cells`; a product: per group), else the operator decoded."""
+    fn = getattr(alg, f"{op}_cells", None)
+    if fn is not None:
+        return fn(*args, u=u, within=within)
+    return alg.to_mask(getattr(alg, op)(*args, u=u, within=alg.from_mask(within))) & within
+
+
+__all__ = ["ProductAlgebra", "cells_of"]

@@ -36,9 +36,10 @@ import numpy as np
 
 from ..abstraction.relation import BoxRelation
 from ..errors import SpecError
-from .aig import AIG, FALSE, TRUE, neg
+from .aig import AIG, FALSE, TRUE, int_as_bits, neg
 from .encoding import Encoding
 from .protocol import OperatorTimes, SetAlgebraBase, register
+from .sat_cells import apre_cells, cpre_cells
 from .sat_circuits import Circuits
 from .sat_contexts import Contexts
 from .sat_covers import Covers
@@ -72,6 +73,8 @@ class SatAlgebra(SetAlgebraBase):
     structural = True
     #: the relation circuits' builder (a partition's backend has its own, sat_partition.py)
     circuits_class: type[Circuits] = Circuits
+    #: operators as cell masks, for answers only ever decoded (sat_cells.py)
+    cpre_cells, apre_cells = cpre_cells, apre_cells
 
     def __init__(self, abstraction, solver: str | None = None, refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
@@ -180,9 +183,12 @@ class SatAlgebra(SetAlgebraBase):
         return self._codes
 
     def to_mask(self, s) -> np.ndarray:
-        """Decode by simulating the formula on every cell's code (∧ validity)."""
-        val = self.aig.evaluate([s], self._cell_codes())[0]
-        return val & self.enc.valid
+        """Decode by simulating the formula on every cell's code (∧ validity): bit-parallel
+        with the guide's memo of the base circuits (:class:`~.sat_guide.CellSim`) if any."""
+        word = self.covers.sim.value(s) if self.covers.sim is not None else None
+        if word is not None:
+            return int_as_bits(word, self.n_cells) & self.enc.valid
+        return self.aig.evaluate([s], self._cell_codes())[0] & self.enc.valid
 
     # Bookkeeping that saves SAT calls without changing any set: ``_sup[r]`` holds literals
     # known to contain r (r ⊆ a for r = a ∩ b or a ∖ b, r ⊆ within for an operator result), so

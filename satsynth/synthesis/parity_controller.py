@@ -31,6 +31,11 @@ input only the terms that can add them are asked — the same answer as every te
 * ``Cpre(Z)`` only on D: an input u with ``Fo(x,u) ⊆ A_q(Z)`` and ``Fu(x,u) ≠ ∅`` realises
   ``Apre(Y_{L+1}, Y_L)`` of class L — the only class with this term — for the same u
   (``Fu ⊆ Fo``, ``Z ⊆ Y``).
+
+Where masks are cheap (explicit, sat) the replay's states are ``(|Q|, cells)`` masks and the
+per-input questions are asked as masks (:func:`~satsynth.algebra.product.cells_of`: sat
+evaluates its structural query on every cell instead of covering it by SAT,
+:mod:`satsynth.algebra.sat_cells`); on bdd they stay sets until the end.
 """
 from __future__ import annotations
 
@@ -41,10 +46,10 @@ from typing import Callable
 
 import numpy as np
 
+from ..algebra.product import cells_of
 from ..errors import InternalError
 from .fixpoints import apply
-from .parity import (MU, NU, solve_level, term_at, w_under_spec, w_under_terms,
-                     w_under_terms_of)
+from .parity import MU, NU, solve_level, term_at, w_under_spec, w_under_terms_of
 
 #: no input (outside W̲)
 NO_INPUT = -1
@@ -76,33 +81,58 @@ def parity_controller(alg, C, w) -> ParityController:
     t0 = time.perf_counter()
     r = _Replay(alg, C, w)
     got = r.replay(len(C) - 1, [None] * len(C), {})
-    if not alg.equal(got, w) or not alg.equal(r.assigned, w):
+    if not alg.equal(got, w) or not r.table.assigned_is(w):
         raise InternalError("parity controller: the replay did not reproduce W̲ (is the given "
                             "set the fixed point?)")
     for u in range(alg.n_inputs):
-        mine = r.table.input_set(u)
-        if not alg.subset(mine, alg.cpre("fo", w, u=u, within=mine)):
+        if not r.table.stays(w, u):
             raise InternalError(f"parity controller: input {u} leaves W̲ from a state of W̲")
     return ParityController(r.table.inputs(), r.table.ranks, time.perf_counter() - t0)
 
 
 class _Decoded:
-    """The controller's table as arrays, written as the replay goes (``to_mask`` is cheap:
-    explicit, sat)."""
+    """The controller's table as arrays, written as the replay goes, and the replay's states
+    as ``(|Q|, cells)`` masks (``to_mask`` is cheap: explicit, sat); the per-input questions
+    are asked as masks too (:func:`~satsynth.algebra.product.cells_of`)."""
 
-    def __init__(self, alg, shape, n_odd: int):
+    masks = True
+
+    def __init__(self, alg, C, shape, n_odd: int):
         self.alg = alg
         self.table = np.full(shape, NO_INPUT, dtype=np.int64)
         self._ranks = np.zeros(shape + (n_odd,), dtype=np.int64)
+        self.classes = [alg.to_mask(c) for c in C]
 
-    def rank(self, states, vec: list[int]) -> None:
-        self._ranks[self.alg.to_mask(states)] = vec
+    def fresh(self, out) -> np.ndarray:
+        """The states of ``out`` without an input yet."""
+        return self.alg.to_mask(out) & (self.table == NO_INPUT)
 
-    def input(self, states, u: int) -> None:
-        self.table[self.alg.to_mask(states)] = u
+    def part(self, fresh: np.ndarray, i: int) -> np.ndarray:
+        return fresh & self.classes[i]
 
-    def input_set(self, u: int):
-        return self.alg.from_mask(self.table == u)
+    @staticmethod
+    def is_empty(states: np.ndarray) -> bool:
+        return not states.any()
+
+    def rank(self, states: np.ndarray, vec: list[int]) -> None:
+        self._ranks[states] = vec
+
+    def give(self, got: np.ndarray, u: int, left: np.ndarray) -> np.ndarray:
+        """Input u for the states of ``got`` among ``left``; the states still without one."""
+        self.table[got & left] = u
+        return left & ~got
+
+    def close(self, fresh) -> None:
+        """The states of ``fresh`` have their input (the table says so already)."""
+
+    def assigned_is(self, w) -> bool:
+        return bool(np.array_equal(self.table != NO_INPUT, self.alg.to_mask(w)))
+
+    def stays(self, w, u: int) -> bool:
+        """Does input u keep every state it is given inside W̲ (Fo, every resolution)?"""
+        mine = self.table == u
+        return not mine.any() or not (mine & ~cells_of(self.alg, "cpre", ("fo", w), u,
+                                                       mine)).any()
 
     def inputs(self) -> np.ndarray:
         return self.table
@@ -113,12 +143,27 @@ class _Decoded:
 
 class _Symbolic(_Decoded):
     """The controller's table as sets until the end: one set per input, the ranks in binary
-    (one set per bit), each decoded once (``to_mask`` walks a diagram: bdd)."""
+    (one set per bit), each decoded once (``to_mask`` walks a diagram: bdd); the replay's
+    states are sets."""
 
-    def __init__(self, alg, shape, n_odd: int):
-        super().__init__(alg, shape, n_odd)
+    masks = False
+
+    def __init__(self, alg, C, shape, n_odd: int):
+        self.alg, self.C = alg, C
+        self.table = np.full(shape, NO_INPUT, dtype=np.int64)
+        self._ranks = np.zeros(shape + (n_odd,), dtype=np.int64)
         self.per_input = [alg.empty() for _ in range(alg.n_inputs)]
         self.bits: list[list] = [[] for _ in range(n_odd)]   # [k][b]: bit b of rank k set
+        self.assigned = alg.empty()
+
+    def fresh(self, out):
+        return self.alg.difference(out, self.assigned)
+
+    def part(self, fresh, i: int):
+        return self.alg.intersection(fresh, self.C[i])
+
+    def is_empty(self, states) -> bool:   # type: ignore[override]
+        return self.alg.is_empty(states)
 
     def rank(self, states, vec: list[int]) -> None:
         alg = self.alg
@@ -128,11 +173,19 @@ class _Symbolic(_Decoded):
                 if (c >> b) & 1:
                     bits[b] = alg.union(bits[b], states)
 
-    def input(self, states, u: int) -> None:
-        self.per_input[u] = self.alg.union(self.per_input[u], states)
+    def give(self, got, u: int, left):
+        self.per_input[u] = self.alg.union(self.per_input[u], got)
+        return self.alg.difference(left, got)
 
-    def input_set(self, u: int):
-        return self.per_input[u]
+    def close(self, fresh) -> None:
+        self.assigned = self.alg.union(self.assigned, fresh)
+
+    def assigned_is(self, w) -> bool:
+        return self.alg.equal(self.assigned, w)
+
+    def stays(self, w, u: int) -> bool:
+        mine = self.per_input[u]
+        return self.alg.subset(mine, self.alg.cpre("fo", w, u=u, within=mine))
 
     def inputs(self) -> np.ndarray:
         for u, s in enumerate(self.per_input):
@@ -158,8 +211,7 @@ class _Replay:
         self.odd = list(range(d - 1, 0, -2))
         shape = alg.to_mask(alg.empty()).shape
         kind = _Decoded if getattr(alg, "cheap_masks", True) else _Symbolic
-        self.table = kind(alg, shape, len(self.odd))
-        self.assigned = alg.empty()
+        self.table = kind(alg, C, shape, len(self.odd))
         self.nonempty = [not alg.is_empty(c) for c in C]
         self.terms_of = w_under_terms_of(d)
         self._no_fu: list = []
@@ -167,32 +219,59 @@ class _Replay:
     def at_body(self, env, rank):
         """Evaluate the body; give each state seen for the first time its rank and input."""
         out = self.spec.body(env, None)
-        self.assign(out, rank, lambda i, u, fresh: w_under_terms(self.alg, self.C, env, i, u,
-                                                                  fresh))
+
+        def realised(i, u, fresh):
+            got = None
+            for op, lv in self.terms_of(i):
+                got = self.union(got, self.term(op, [env[k] for k in lv], u, fresh))
+            return got
+        self.assign(out, rank, realised)
         return out
 
     def assign(self, out, rank, realised) -> None:
         """Give the states of ``out`` not seen before the rank ``rank`` and, per class i, the
-        lowest input u with ``realised(i, u, fresh)`` containing them."""
-        alg, C = self.alg, self.C
-        fresh_all = alg.difference(out, self.assigned)
-        if alg.is_empty(fresh_all):
+        lowest input u whose ``realised(i, u, fresh)`` contains them."""
+        t = self.table
+        fresh_all = t.fresh(out)
+        if t.is_empty(fresh_all):
             return
-        self.table.rank(fresh_all, [rank.get(lv, 0) for lv in self.odd])
+        t.rank(fresh_all, [rank.get(lv, 0) for lv in self.odd])
         for i in range(self.d + 1):
             if not self.nonempty[i]:
                 continue
-            fresh = alg.intersection(fresh_all, C[i])
-            for u in range(alg.n_inputs):
-                if alg.is_empty(fresh):
+            fresh = t.part(fresh_all, i)
+            for u in range(self.alg.n_inputs):
+                if t.is_empty(fresh):
                     break
                 got = realised(i, u, fresh)
-                self.table.input(got, u)
-                fresh = alg.difference(fresh, got)
-            if not alg.is_empty(fresh):
+                if got is not None:
+                    fresh = t.give(got, u, fresh)
+            if not t.is_empty(fresh):
                 raise InternalError("parity controller: a state entered without an input "
                                     "realising its term")
-        self.assigned = alg.union(self.assigned, fresh_all)
+        t.close(fresh_all)
+
+    def term(self, op: str, args: list, u: int, within, since=None):
+        """One term for input u inside ``within`` (a mask or a set, as the table keeps them);
+        with ``since``, Apre's witnesses only in the translated frontier (module doc)."""
+        alg = self.alg
+        if since is not None and not hasattr(alg, "apre_since"):   # cells: S ∖ S0
+            args, since = [args[0], alg.difference(args[1], since)], None
+        if self.table.masks:
+            if since is not None:
+                return alg.apre_cells(*args, u=u, within=within, since=since)
+            return cells_of(alg, op, ("fo", *args) if op == "cpre" else tuple(args), u, within)
+        if since is not None:
+            got = alg.apre_since(*args, since, u=u, within=within)
+        else:
+            got = term_at(alg, op, args, u, within)
+        return alg.intersection(got, within)
+
+    def union(self, a, b):
+        """``a ∪ b`` of two term answers (None: nothing yet)."""
+        if a is None or b is None:
+            return b if a is None else a
+        return a | b if self.table.masks else self.alg.union(a, b)
 
     def replay_step(self, level, env, rank, step):
         """The lowest μ level, whose body is the μ-step ``step`` in ``Z = Y_level``
@@ -218,32 +297,34 @@ class _Replay:
             before = z
             z = alg.union(z, new)
 
-    def no_fu(self):
-        """``D = Cpre_Fu(∅)``: the states with an input whose Fu is empty."""
+    def on_no_fu(self, fresh):
+        """``fresh ∩ D`` with ``D = Cpre_Fu(∅)``: the states with an input whose Fu is empty
+        (a mask or a set, as the table keeps them)."""
         if not self._no_fu:
-            self._no_fu.append(self.alg.cpre("fu", self.alg.empty()))
-        return self._no_fu[0]
+            d = self.alg.cpre("fu", self.alg.empty())
+            self._no_fu.append(self.alg.to_mask(d) if self.table.masks else d)
+        return fresh & self._no_fu[0] if self.table.masks else \
+            self.alg.intersection(fresh, self._no_fu[0])
 
     def realised_at(self, env, level, i, u, fresh, before, k):
         """Class i's terms for input u at the fresh states of iteration k of the lowest μ
-        level (``env[level] = Z_{k−1}``, ``before = Z_{k−2}``), exactly those of
-        :func:`~.parity.w_under_terms` there (module doc "The lowest μ level"): a term that
-        does not read Z only at k = 1, ``Apre(Y, Z)`` on the translated frontier
-        ``A(Z_{k−1}) ∖ A(Z_{k−2})``, ``Cpre(Z)`` only on D."""
-        alg = self.alg
-        got = alg.empty()
+        level (``env[level] = Z_{k−1}``, ``before = Z_{k−2}``) — those that can add a state
+        there, which gives the same lowest input as all of them (module doc "The lowest μ
+        level"): a term that does not read Z only at k = 1, ``Apre(Y, Z)`` on the translated
+        frontier ``A(Z_{k−1}) ∖ A(Z_{k−2})``, ``Cpre(Z)`` only on D."""
+        got = None
         for op, lv in self.terms_of(i):
             args = [env[j] for j in lv]
             if level not in lv:
                 if k == 1:
-                    got = alg.union(got, term_at(alg, op, args, u, fresh))
+                    got = self.union(got, self.term(op, args, u, fresh))
             elif op == "cpre":
-                w = alg.intersection(fresh, self.no_fu())
-                if not alg.is_empty(w):
-                    got = alg.union(got, alg.cpre("fo", args[0], u=u, within=w))
+                w = self.on_no_fu(fresh)
+                if not self.table.is_empty(w):
+                    got = self.union(got, self.term(op, args, u, w))
             elif k > 1:
-                got = alg.union(got, apre_since(alg, args[0], args[1], before, u, fresh))
-        return alg.intersection(got, fresh)
+                got = self.union(got, self.term(op, args, u, fresh, since=before))
+        return got
 
     def replay(self, level, env, rank):
         """The value of ``level`` in the last pass, every body evaluation seen in order."""
@@ -278,15 +359,6 @@ class _Replay:
                 env[level] = y
                 return y
             y = y2
-
-
-def apre_since(alg, t, s, s0, u, within):
-    """``Apre(T, S)`` for input u inside ``within`` with the witnesses in S's translation
-    minus S0's — ``ProductAlgebra.apre_since``, or on a cell algebra ``Apre(T, S ∖ S0)``."""
-    since = getattr(alg, "apre_since", None)
-    if since is not None:
-        return since(t, s, s0, u=u, within=within)
-    return alg.apre(t, alg.difference(s, s0), u=u, within=within)
 
 
 __all__ = ["NO_INPUT", "ParityController", "parity_controller"]
