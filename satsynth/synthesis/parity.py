@@ -247,36 +247,49 @@ def w_under_spec(alg, C) -> Nested:
     return Nested(spec.kinds, spec.matters, spec.body, step)
 
 
-def w_under_terms(alg, C, env, i: int, u: int | None, within):
-    """Class i's terms of W̲ at the variables ``env`` for input ``u`` (None: some input), inside
-    ``within`` — what the controller replay asks per input."""
-    got = alg.empty()
-    for op, lv in w_under_terms_of(len(C) - 1)(i):
-        got = alg.union(got, term_at(alg, op, [env[k] for k in lv], u, within))
-    return alg.intersection(got, within)
-
-
 def w_under_parity(alg, C, start=None) -> Result:
     """W̲ of SPEC §11 (almost-sure winning under strong transition fairness; ``start``
     warm-starts the outermost ν-loop from a superset, e.g. :func:`w_over_parity`'s set)."""
     return nested(alg, "w_under_parity", w_under_spec(alg, C), start)
 
 
-def _one_term_parity(alg, C, name: str, op: str, outer: bool) -> Result:
+def w_under_start(alg, w_over):
+    """A superset of W̲ to warm-start :func:`w_under_parity` from: ``W̄ ∩ Cpre_Fo(W̄)``. Exact
+    (any start ⊇ the greatest fixed point is, module doc): ``W̲ ⊆ W̄``, and every state of W̲ has
+    an input whose Fo, with every resolution, lies in W̲ (the term that added it, Cpre or
+    Apre, at variables inside W̲), so ``W̲ ⊆ Cpre_Fo(W̲) ⊆ Cpre_Fo(W̄)``. It drops the states of
+    W̄ whose every input may reach φ or leave W̄ — where W̄ ∖ W̲ usually lies: then the first
+    pass of W̲ is its last (robot η = 0.025 patrol: 2 passes → 1)."""
+    return alg.intersection(alg.cpre("fo", w_over, within=w_over), w_over)
+
+
+def _one_term_parity(alg, C, name: str, op: str, outer: bool, start=None) -> Result:
     """``[νY.] νY_d. μY_{d−1}. … ⋃_i C_i ∩ op(…, Y_i)``: class i has the one term ``op``, read
-    at ``(Y, Y_i)`` with the outer ν variable Y as level d + 1 (``outer``), else at ``Y_i``."""
+    at ``(Y, Y_i)`` with the outer ν variable Y as level d + 1 (``outer``), else at ``Y_i``;
+    ``start`` warm-starts the outermost level."""
     d = len(C) - 1
     ne = _nonempty(alg, C)
     if outer:
         return nested(alg, name, _spec(alg, C, lambda i: [(op, (d + 1, i))], _kinds(d) + [NU],
-                                       ne + [any(ne)]))
-    return nested(alg, name, _spec(alg, C, lambda i: [(op, (i,))], _kinds(d), ne))
+                                       ne + [any(ne)]), start)
+    return nested(alg, name, _spec(alg, C, lambda i: [(op, (i,))], _kinds(d), ne), start)
 
 
-def w_over_parity(alg, C) -> Result:
+def w_over_parity(alg, C, start=None) -> Result:
     """W̄ of SPEC §11: ``νY. [νY_d. μY_{d−1}. … ⋃_i C_i ∩ Upre(Y, Y_i)]`` (the outer Y is level
-    d + 1)."""
-    return _one_term_parity(alg, C, "w_over_parity", "upre", outer=True)
+    d + 1; ``start`` warm-starts it from a superset, e.g. :func:`w_over_start`'s)."""
+    return _one_term_parity(alg, C, "w_over_parity", "upre", outer=True, start=start)
+
+
+def w_over_start(alg):
+    """A superset of W̄ to warm-start :func:`w_over_parity` from: ``Upre(full, full)``, the
+    states with an input whose Fu has no φ (and whose Fo a cell). Exact (the outer ν-loop keeps
+    ``inner(Y) ∩ Y``, module doc): ``W̄ = ⋃_i C_i ∩ Upre(W̄, Y_i) ⊆ Upre(full, full)``, Upre
+    being monotone in both arguments. It drops the states whose every input may reach φ
+    with positive probability — usually all of the complement of W̄: then the first outer
+    pass is the last (robot η = 0.025 patrol: 2 passes → 1)."""
+    full = alg.full()
+    return alg.upre(full, full)
 
 
 def worst_case_parity(alg, C) -> Result:
@@ -318,5 +331,5 @@ def cells_over(alg, w):
 
 
 __all__ = ["Body", "Nested", "priority_classes", "solve_level", "nested", "w_under_spec",
-           "w_under_terms", "w_under_parity", "w_over_parity", "worst_case_parity",
-           "l_over_parity", "cells_under", "cells_over"]
+           "w_under_start", "w_under_parity", "w_over_start", "w_over_parity",
+           "worst_case_parity", "l_over_parity", "cells_under", "cells_over"]

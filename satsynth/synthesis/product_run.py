@@ -1,6 +1,8 @@
 """The run of an ω-regular specification (SPEC §11): labels → the product with the parity
-automaton over the chosen backend → W̄, W̲ (warm-started from W̄), the controller with memory, L̄
-and the worst-case parity region, each timed like the Büchi run of :mod:`.pipeline`.
+automaton over the chosen backend → W̄ (warm-started from ``Upre(full, full)``,
+:func:`~.parity.w_over_start`), W̲ (from ``W̄ ∩ Cpre_Fo(W̄)``, :func:`~.parity.w_under_start`),
+the controller with memory, L̄ and the worst-case parity region, each timed like the Büchi run
+of :mod:`.pipeline`.
 
 :func:`synthesize_product` returns the same :class:`~.pipeline.RunResult` as a Büchi run, with
 the cell-level sets of SPEC §11 "Cells" under the usual names (``w_under``, ``w_over``,
@@ -25,7 +27,7 @@ from ..model.automata.parity import ParityAutomaton
 from ..model.system import OmegaSpec
 from .controller import NO_INPUT, Controller
 from .parity import (cells_over, cells_under, l_over_parity, priority_classes, w_over_parity,
-                     w_under_parity, worst_case_parity)
+                     w_over_start, w_under_parity, w_under_start, worst_case_parity)
 from .parity_controller import parity_controller
 
 #: the product sets a product run keeps, shaped (|Q|, cells)
@@ -94,8 +96,9 @@ def synthesize_product(abstraction: Abstraction, omega: OmegaSpec, backend: str 
     masks = clock("labels", labels_of, a, omega).valuation_masks(aut.aps)
     alg = clock("product_setup", ProductAlgebra, base, aut, masks)
     C = priority_classes(alg)
-    wo = clock("w_over", w_over_parity, alg, C)
-    wu = clock("w_under", w_under_parity, alg, C, start=wo.set if warm_start else None)
+    wo = clock("w_over", lambda: w_over_parity(alg, C, start=w_over_start(alg)))
+    wu = clock("w_under", lambda: w_under_parity(
+        alg, C, start=w_under_start(alg, wo.set) if warm_start else None))
     ctrl = clock("controller", parity_controller, alg, C, wu.set)
     lo = clock("l_over", l_over_parity, alg, wu.set)
     wc = clock("worst_case", worst_case_parity, alg, C)
@@ -158,7 +161,7 @@ def w_over_tight(abstraction: Abstraction, base) -> tuple[np.ndarray, float]:
     aut = gf_target_automaton()
     masks = Labels.from_target(abstraction).valuation_masks(aut.aps)
     alg = ProductAlgebra(base, aut, masks)
-    wo = w_over_parity(alg, priority_classes(alg))
+    wo = w_over_parity(alg, priority_classes(alg), start=w_over_start(alg))
     out = base.to_mask(cells_over(alg, wo.set)) & np.asarray(abstraction.valid, bool)
     return out.copy(), time.perf_counter() - t
 
