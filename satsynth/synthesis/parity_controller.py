@@ -48,7 +48,7 @@ import numpy as np
 
 from ..algebra.product import cells_of
 from ..errors import InternalError
-from .fixpoints import apply
+from .fixpoints import mu
 from .parity import MU, NU, solve_level, term_at, w_under_spec, w_under_terms_of
 
 #: no input (outside W̲)
@@ -278,24 +278,20 @@ class _Replay:
         (:attr:`~.parity.Nested.step`), by the Kleene iteration of :func:`.fixpoints.mu` —
         the very operator calls of W̲'s last pass, which a backend that remembers its results
         answers without work (module doc "The lowest μ level")."""
-        alg = self.alg
         for lv in range(level):
             if self.spec.kinds[lv] == MU:
                 rank = {**rank, lv: 1}
-        z = before = alg.empty()
-        k = 0
-        while True:
-            k += 1
-            outside = alg.difference(alg.full(), z)
-            new = apply(alg, step, z, outside)
-            if alg.is_empty(new):
-                env[level] = z
-                return z
-            env[level] = z
-            self.assign(new, {**rank, level: k},
+        zs = [self.alg.empty()]   # Z_0, Z_1, …
+
+        def at_iterate(k: int, z) -> None:   # Z_k = z is new: its states not seen get rank k
+            env[level], before = zs[-1], zs[-2] if k > 1 else None
+            self.assign(z, {**rank, level: k},
                         lambda i, u, fresh: self.realised_at(env, level, i, u, fresh, before, k))
-            before = z
-            z = alg.union(z, new)
+            zs.append(z)
+        # the Kleene loop of mu (keep: never the algebra's one-pass lfp)
+        z, _ = mu(self.alg, step, keep=[], on_step=at_iterate)
+        env[level] = z
+        return z
 
     def on_no_fu(self, fresh):
         """``fresh ∩ D`` with ``D = Cpre_Fu(∅)``: the states with an input whose Fu is empty
