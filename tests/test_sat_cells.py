@@ -100,3 +100,33 @@ def test_product_cells_and_the_frontier():
                 assert np.array_equal(alg.apre_cells(T, S, u, w_), want), (backend, u)
                 want = alg.to_mask(alg.apre_since(T, S, S0, u=u, within=W)) & w_
                 assert np.array_equal(alg.apre_cells(T, S, u, w_, since=S0), want), (backend, u)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_buchi_controller_by_masks_is_the_controller_by_sets(seed):
+    """``fixpoints.controller`` on the SAT backend answers its per-input questions as cell
+    masks (``apre_cells``/``cpre_cells``): the same per-input sets and the same ranks as the
+    replay by the backend's own sets (the view without the mask operators), and as the
+    explicit backend's (SPEC §5's canonical controller; separable and coupled bounds)."""
+    from satsynth.algebra.sat import SatAlgebra
+    from satsynth.synthesis import fixpoints as fp
+    from satsynth.synthesis.certificate import LevelRanks
+    from support import separable_abstraction
+    rng = np.random.default_rng(seed)
+    a = (separable_abstraction(rng, (7, 6), [False, seed % 2 == 1], 3) if seed % 3
+         else random_abstraction(rng, "box", (7, 6), [False, True], 3))
+
+    class BySets(SatAlgebra):
+        apre_cells = cpre_cells = None      # no mask operators: the replay by sets
+
+    def run(alg):
+        bu = alg.from_mask(a.b_under)
+        wu = fp.w_under(alg, bu).set
+        ranks = LevelRanks(a.n_cells, alg.to_mask)
+        per_input = fp.controller(alg, bu, wu, levels=ranks)
+        return [alg.to_mask(s) for s in per_input], ranks.rank
+
+    masks, ranks = run(make_backend("sat", a))
+    for want in (run(BySets(a)), run(make_backend("explicit", a))):
+        assert all(np.array_equal(x, y) for x, y in zip(masks, want[0]))
+        assert np.array_equal(ranks, want[1])

@@ -69,9 +69,11 @@ class LevelRanks:
         self._to_mask = to_mask if to_mask is not None else (lambda m: m)
 
     def append(self, level) -> None:
-        """Rank ``count + 1`` on the cells of ``level`` (a cell entering Z twice is a bug)."""
+        """Rank ``count + 1`` on the cells of ``level`` (a set of the backend, or a cell
+        mask; a cell entering Z twice is a bug)."""
         self.count += 1
-        m = np.asarray(self._to_mask(level), dtype=bool)
+        m = np.asarray(level if isinstance(level, np.ndarray) else self._to_mask(level),
+                       dtype=bool)
         if (self.rank[m] != NO_RANK).any():
             raise InternalError(f"certificate: a cell entered Z twice (level {self.count})")
         self.rank[m] = self.count

@@ -282,6 +282,69 @@ def l_over(alg, w_under_set, **kw) -> Result:
 
 
 # -- the controller (SPEC §5) ----------------------------------------------------------------
+class _SetView:
+    """The controller replay's sets as the algebra's own (the view of :func:`controller`)."""
+
+    def __init__(self, alg):
+        self.alg = alg
+        self.union, self.intersection = alg.union, alg.intersection
+        self.difference, self.is_empty, self.members = alg.difference, alg.is_empty, alg.members
+
+    def of(self, s):
+        return s
+
+    def result(self, s):
+        return s
+
+    def equal(self, a, b) -> bool:
+        return self.alg.equal(a, b)
+
+    def apre(self, t, s, u, within):
+        return self.alg.apre(t, s, u=u, within=within)
+
+    def cpre(self, rel, t, u, within):
+        return self.alg.cpre(rel, t, u=u, within=within)
+
+
+class _MaskView(_SetView):
+    """The replay's sets as cell masks, its per-input questions answered by the algebra's
+    ``apre_cells``/``cpre_cells`` (the SAT backend evaluates its structural query on every
+    cell, docs/sat-backend.md "Operators as cell masks"): the per-input sets are only ever
+    decoded (the table, the ranks), and W̲'s step — the sets the fixed point is made of —
+    stays the algebra's."""
+
+    def __init__(self, alg):
+        self.alg = alg
+        self.of = alg.to_mask
+
+    def union(self, a, b):
+        return a | b
+
+    def intersection(self, a, b):
+        return a & b
+
+    def difference(self, a, b):
+        return a & ~b
+
+    def is_empty(self, a) -> bool:
+        return not a.any()
+
+    def equal(self, a, b) -> bool:
+        return bool((a == b).all())
+
+    def members(self, a):
+        return [int(i) for i in a.nonzero()[0]]
+
+    def result(self, m):
+        return self.alg.from_mask(m)
+
+    def apre(self, t, s, u, within):
+        return self.alg.apre_cells(t, s, u=u, within=within)
+
+    def cpre(self, rel, t, u, within):
+        return self.alg.cpre_cells(rel, t, u=u, within=within)
+
+
 def controller(alg, b_under, w, levels: Any = None) -> list:
     """The canonical abstract controller of Alg. 1 as one set per input (disjoint, union W̲).
 
@@ -292,15 +355,19 @@ def controller(alg, b_under, w, levels: Any = None) -> list:
     With ``levels`` (anything with ``append``: a list, or
     :class:`~satsynth.synthesis.certificate.LevelRanks`, which writes ranks at once), the cells
     outside B̲ that enter Z at Kleene iteration j are appended as its j-th entry (a set of the
-    algebra; j = 1, 2, …): the μ-levels of the last outer iteration, which are the ranks of the
-    certificate of SPEC §10 (B̲ ∩ W̲ has rank 0).
+    algebra, or a cell mask where the algebra answers per-input questions as masks,
+    ``apre_cells``; j = 1, 2, …): the μ-levels of the last outer iteration, which are the
+    ranks of the certificate of SPEC §10 (B̲ ∩ W̲ has rank 0).
     """
     t0 = time.perf_counter()
     n_u = alg.n_inputs
-    per_input = [alg.empty() for _ in range(n_u)]
-    dom = alg.empty()
-    not_b = alg.difference(alg.full(), b_under)
-    step = _w_under_step(alg, b_under, not_b, _no_fu(alg))(w)
+    view = _MaskView(alg) if callable(getattr(alg, "apre_cells", None)) \
+        and callable(getattr(alg, "cpre_cells", None)) else _SetView(alg)
+    not_b_set = alg.difference(alg.full(), b_under)
+    step = _w_under_step(alg, b_under, not_b_set, _no_fu(alg))(w)
+    per_input = [view.of(alg.empty()) for _ in range(n_u)]
+    dom = view.of(alg.empty())
+    not_b = view.of(not_b_set)
     # per input, the Cpre_Fo term adds only cells whose Fu(x,u) is empty (the rewrite of the
     # module doc, input by input: Fu(x,u) ≠ ∅ and Fo(x,u) ⊆ Z ⊆ W̲ make Apre hold for u)
     no_fu_u: list = [None] * n_u
@@ -310,41 +377,42 @@ def controller(alg, b_under, w, levels: Any = None) -> list:
         new = apply(alg, step, z, outside)
         if alg.is_empty(new):
             break
-        fresh = alg.intersection(new, not_b)
+        fresh = view.intersection(view.of(new), not_b)
         if levels is not None:
             levels.append(fresh)
         for u in range(n_u):
-            if alg.is_empty(fresh):
+            if view.is_empty(fresh):
                 break
             if no_fu_u[u] is None:
-                no_fu_u[u] = alg.cpre("fu", alg.empty(), u=u)
-            got = alg.apre(w, z, u=u, within=fresh)
-            cw = alg.intersection(fresh, no_fu_u[u])
-            if not alg.is_empty(cw):
-                got = alg.union(got, alg.cpre("fo", z, u=u, within=cw))
-            got = alg.intersection(got, fresh)
-            per_input[u] = alg.union(per_input[u], got)
-            dom = alg.union(dom, got)
-            fresh = alg.difference(fresh, got)
-        if not alg.is_empty(fresh):
+                no_fu_u[u] = view.of(alg.cpre("fu", alg.empty(), u=u))
+            got = view.apre(w, z, u, fresh)
+            cw = view.intersection(fresh, no_fu_u[u])
+            if not view.is_empty(cw):
+                got = view.union(got, view.cpre("fo", z, u, cw))
+            got = view.intersection(got, fresh)
+            per_input[u] = view.union(per_input[u], got)
+            dom = view.union(dom, got)
+            fresh = view.difference(fresh, got)
+        if not view.is_empty(fresh):
             raise InternalError("controller: a cell entered Z without an input that puts it "
-                                f"there: cells {alg.members(fresh)[:10]}")
+                                f"there: cells {view.members(fresh)[:10]}")
         z = alg.union(z, new)
     if not alg.equal(z, w):
         raise InternalError("controller: the replayed iteration did not reproduce W̲ (is the "
                             "given set a fixed point?)")
-    rest = alg.intersection(b_under, w)
+    w_view = view.of(w)
+    rest = view.intersection(view.of(b_under), w_view)
     for u in range(n_u):
-        if alg.is_empty(rest):
+        if view.is_empty(rest):
             break
-        got = alg.intersection(alg.cpre("fo", w, u=u, within=rest), rest)
-        per_input[u] = alg.union(per_input[u], got)
-        dom = alg.union(dom, got)
-        rest = alg.difference(rest, got)
-    if not alg.is_empty(rest):
+        got = view.intersection(view.cpre("fo", w, u, rest), rest)
+        per_input[u] = view.union(per_input[u], got)
+        dom = view.union(dom, got)
+        rest = view.difference(rest, got)
+    if not view.is_empty(rest):
         raise InternalError("controller: a target cell of W̲ has no input keeping it in W̲: "
-                            f"cells {alg.members(rest)[:10]}")
-    if not alg.equal(dom, w):
+                            f"cells {view.members(rest)[:10]}")
+    if not view.equal(dom, w_view):
         raise InternalError("controller: the controller's domain is not W̲")
     log.info("controller: %.3fs", time.perf_counter() - t0)
-    return per_input
+    return [view.result(s) for s in per_input]
