@@ -48,6 +48,28 @@ def merge_ranges(ranges: Iterable[tuple[int, int]]) -> tuple[tuple[int, int], ..
     return tuple((a, b) for a, b in out)
 
 
+def union_tree(ranges: list, dims: tuple) -> tuple:
+    """A union of products of ranges (one per cube: per dimension a tuple of ranges; ``dims``
+    read) as a tree, the same for every input (:meth:`Circuits.hits
+    <satsynth.algebra.sat_circuits.Circuits.hits>`): ``("dim", d, R)``, one merged range
+    union, or ``("or", [(f, F, sub), …])``: the products grouped on the dimension f with the
+    fewest distinct ranges, ``∪_k F × R_k = F × ∪_k R_k`` (sub: the rest one dimension down),
+    groups with the same rest joined, ``(F₁ × R) ∪ (F₂ × R) = (F₁ ∪ F₂) × R``. A box meets a
+    union of ranges iff it meets one of them, a product iff each projection does."""
+    if len(dims) == 1:
+        d = dims[0]
+        return ("dim", d, merge_ranges(r for rg in ranges for r in rg[d]))
+    f = min(dims, key=lambda d: len({rg[d] for rg in ranges}))
+    rest = tuple(d for d in dims if d != f)
+    by_f: dict[tuple, list] = {}
+    for rg in ranges:
+        by_f.setdefault(rg[f], []).append(rg)
+    by_rest: dict[tuple, list] = {}
+    for first, group in by_f.items():
+        by_rest.setdefault(union_tree(group, rest), []).extend(first)
+    return ("or", tuple((f, merge_ranges(fs), sub) for sub, fs in by_rest.items()))
+
+
 class PairCodes:
     """The pairs of an encoding's abstraction as codes of the (x, u) space.
 

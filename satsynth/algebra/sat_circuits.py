@@ -23,7 +23,7 @@ import numpy as np
 from ..abstraction.relation import BoxRelation, Relation
 from ..errors import InternalError, SolverError
 from .aig import AIG, FALSE, TRUE, neg
-from .box_tables import BoxTables, PairCodes, merge_ranges
+from .box_tables import BoxTables, PairCodes, union_tree
 from .encoding import Encoding
 from .sat_predicates import BoundPredicates
 
@@ -101,6 +101,7 @@ class Circuits:
         self._focus: tuple | None = None
         self._span_cache: dict[int, tuple] = {}
         self._meet: dict = {}
+        self._trees: dict[tuple, tuple] = {}   # a target's ranges -> their union_tree
         self._cmp: dict[tuple, int] = {}       # (bits, "≤"/"≥", constant) -> literal
         self._ranges: dict[tuple, tuple | None] = {}
         a = enc.abstraction
@@ -392,31 +393,24 @@ class Circuits:
             keep = ((span[:, :, 0] <= h[:, 1]) & (span[:, :, 1] >= h[:, 0])).all(axis=1)
             cubes = [cubes[i] for i in np.flatnonzero(keep)]
         ranges = [rg for rg in map(self.cube_ranges, cubes) if rg is not None]
-        if rel not in self._canon or self.enc.dim == 1:
+        if rel not in self._canon:
             return self.aig.or_all(self.meets(rel, u, rg) for rg in ranges)
-        # ∨_k (ne ∧ ⋀_d m_d(k)) = ne ∧ ∨_g (m_f(g) ∧ ∨_{k ∈ g} ⋀_{d ≠ f} m_d(k)), g the cubes
-        # with the same ranges in the dimension f where they have the fewest distinct ones
-        # (fewer gates than one conjunction per cube)
+        key = tuple(ranges)
+        tree = self._trees.get(key)
+        if tree is None:
+            if len(self._trees) > 4096:
+                self._trees.clear()
+            tree = self._trees[key] = union_tree(ranges, tuple(range(self.enc.dim)))
+        body = self._tree_meets(rel, u, tree)
+        return FALSE if body == FALSE else self.aig.AND(self.fix_u(self.nonempty[rel], u), body)
+
+    def _tree_meets(self, rel: str, u: int, tree: tuple) -> int:
+        """A box meets the union of :func:`union_tree`'s products (a formula over x)."""
+        if tree[0] == "dim":
+            return self.dim_meet(rel, u, tree[1], tree[2])
         aig = self.aig
-        f = min(range(self.enc.dim), key=lambda d: len({rg[d] for rg in ranges}))
-        by_f: dict[tuple, list] = {}
-        for rg in ranges:
-            by_f.setdefault(rg[f], []).append(rg)
-        if self.enc.dim == 2:
-            # two dimensions: a group's union is F × (∪_k G_k), and groups with the same
-            # union of G's are (∪ F) × G — a box meets a union of ranges iff it meets one of
-            # them, so each part is one pair of range unions (merged ranges, fewer atoms)
-            g = 1 - f
-            by_g: dict[tuple, list] = {}
-            for first, group in by_f.items():
-                by_g.setdefault(merge_ranges(r for rg in group for r in rg[g]), []).extend(first)
-            parts = [aig.AND(self.dim_meet(rel, u, f, merge_ranges(fs)),
-                             self.dim_meet(rel, u, g, gs)) for gs, fs in by_g.items()]
-        else:
-            parts = [aig.AND(self.dim_meet(rel, u, f, first), aig.or_all(
-                aig.and_all(self.dim_meet(rel, u, d, rs) for d, rs in enumerate(rg) if d != f)
-                for rg in group)) for first, group in by_f.items()]
-        return aig.AND(self.fix_u(self.nonempty[rel], u), aig.or_all(parts)) if parts else FALSE
+        return aig.or_all(aig.AND(self.dim_meet(rel, u, f, fs), self._tree_meets(rel, u, sub))
+                          for f, fs, sub in tree[1])
 
     def _spans(self, cubes) -> tuple[np.ndarray, list]:
         """The cubes that name a cell and, per cube and dimension, the span ``(first, last)``
