@@ -94,3 +94,46 @@ def test_coupled_bounds_are_seen():
     a = abstract(load_example("vanderpol", [0.25]))
     _, c = _circuits(a)
     assert c.coupled()
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=st.one_of(st.tuples(st.integers(3, 20)), st.tuples(st.integers(3, 9), st.integers(3, 9))),
+       seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
+       per=st.lists(st.booleans(), min_size=2, max_size=2), bits=st.integers(1, 2))
+def test_block_predicates_are_the_comparisons_on_the_blocks_live_pairs(dims, seed, n_inputs,
+                                                                       per, bits):
+    """A predicate built in a block of the code space (from the block's own cells, over its
+    free bits only) is the comparison it names on every live pair of the block — the wrap
+    flag and the gaps too — against the relation's own boxes."""
+    from satsynth.algebra.sat_circuits import code_blocks
+    a = random_abstraction(np.random.default_rng(seed), "box", dims, per[:len(dims)], n_inputs)
+    enc, c = _circuits(a)
+    blocks = code_blocks(enc, bits)
+    if blocks is None:
+        return
+    p, codes = c.preds, enc.code_of_cells(np.arange(a.n_cells))
+    for lits, _sub in blocks:
+        fixed = {abs(l) for l in lits}
+        inb = np.all([((codes >> (abs(l) - 1)) & 1) == (l > 0) for l in lits], axis=0)
+
+        def check(lit, want, live, what):
+            assert not fixed & set(c.aig.support([lit])), (what, "depends on a block bit")
+            got = _on_cells(enc, c, lit)
+            assert np.array_equal(got[live & inb], want[live & inb]), (lits, what)
+        for r in ("fo", "fu"):
+            for u in range(a.n_inputs):
+                for d in range(enc.dim):
+                    lo, hi, wrap, live = _boxes(a, r, u, d)
+                    for k in range(-1, enc.n[d] + 1):
+                        for side, vals in (("lo", lo), ("hi", hi)):
+                            for op in ("≤", "≥"):
+                                want = vals <= k if op == "≤" else vals >= k
+                                check(p.compare(r, u, d, side, op, k, lits), want, live,
+                                      (r, u, d, side, op, k))
+                    check(p.wrap(r, u, d, lits), wrap, live, (r, u, d, "wrap"))
+        for u in range(a.n_inputs):
+            for d in range(enc.dim):
+                olo, ohi, _, _ = _boxes(a, "fo", u, d)
+                ulo, uhi, _, ulive = _boxes(a, "fu", u, d)
+                for side, want in (("lo", olo < ulo), ("hi", uhi < ohi)):
+                    check(p.gap(u, d, side, lits), want, ulive, ("gap", u, d, side))

@@ -367,16 +367,16 @@ class SatAlgebra(SetAlgebraBase):
         solver, every cube keeping the block."""
         us = range(self.n_inputs) if u is None else [u]
         w = TRUE if within is None else within
-        q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
         blocks = self.contexts.blocks
-        if blocks is None or q == FALSE:
+        cubes = []
+        if blocks is None:
+            q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
             cubes = self.covers.enum_cells(q, "x")
-        else:
-            cubes = []
+        elif w != FALSE:        # each block's query is its own guide (no whole-space query)
             for b, ((lits, sub), memo) in enumerate(zip(blocks, self.contexts.block_memo)):
                 qb = self.c.block_part(lits, sub, memo, [self.c.valid_x, w], per_u, us)
                 if qb != FALSE:
-                    cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits, guide=q)
+                    cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits)
         out = self.aig.cover(cubes)
         self.covers.of.setdefault(out, cubes)
         if within is not None:

@@ -96,9 +96,9 @@ class Circuits:
         self.preds = BoundPredicates(enc, aig, self.x_bits)
         #: per box relation, its tables and each dimension's canonical bounds (block hulls)
         self._canon: dict[str, tuple[BoxTables, list]] = {}
-        self._hulls: dict[tuple, tuple | None] = {}
         #: the block of the code space that :meth:`hits` restricts to (see :meth:`focus`)
         self._focus: tuple | None = None
+        self._local: list[int] = []     # formulas over the focused block's free bits
         self._span_cache: dict[int, tuple] = {}
         self._meet: dict = {}
         self._cmp: dict[tuple, int] = {}       # (bits, "≤"/"≥", constant) -> literal
@@ -241,7 +241,7 @@ class Circuits:
         ranges — ``lo_d ≤ b ∧ a ≤ hi_d`` for a plain box, ``lo_d ≤ b ∨ a ≤ hi_d`` for a box
         wrapping around a periodic dimension ([lo_d, n_d) ∪ [0, hi_d]). This is ∃x′ eliminated
         exactly: a box meets a product of ranges iff each of its projections does."""
-        key = (r, u, ranges)
+        key = (r, u, ranges, self._focus)
         out = self._meet.get(key)
         if out is not None:
             return out
@@ -258,7 +258,7 @@ class Circuits:
         (:meth:`ranges_meet`, remembered; TRUE for the whole dimension)."""
         if rs == ((0, self.enc.n[d] - 1),):
             return TRUE             # a non-empty box always meets the whole dimension
-        dk = (r, u, d, rs)
+        dk = (r, u, d, rs, self._focus)
         m = self._meet.get(dk)
         if m is None:
             m = self._meet[dk] = self.box_ranges_meet(r, u, d, rs)
@@ -267,12 +267,13 @@ class Circuits:
     def box_ranges_meet(self, r: str, u: int, d: int, rs: tuple) -> int:
         """:meth:`ranges_meet` of a box relation from its bound predicates over x
         (:mod:`.sat_predicates`): the same function of x on every live pair, without the
-        bound circuits in its cone."""
-        aig, p = self.aig, self.preds
-        w = p.wrap(r, u, d)
+        bound circuits in its cone (inside :meth:`focus`: on the live pairs of the block, over
+        its free bits)."""
+        aig, p, blk = self.aig, self.preds, self._focus
+        w = p.wrap(r, u, d, blk)
         alts = []
         for a, b in rs:
-            A, B = p.compare(r, u, d, "lo", "≤", b), p.compare(r, u, d, "hi", "≥", a)
+            A, B = p.compare(r, u, d, "lo", "≤", b, blk), p.compare(r, u, d, "hi", "≥", a, blk)
             alts.append(aig.MUX(w, aig.OR(A, B), aig.AND(A, B)))
         return aig.or_all(alts)
 
@@ -323,18 +324,20 @@ class Circuits:
         aig = self.aig
         alts = [neg(self.fix_u(self.nonempty["fu"], u))]
         for d, rs in enumerate(ranges):
-            dk = ("fo-fu", u, d, rs)
+            dk = ("fo-fu", u, d, rs, self._focus)
             m = self._meet.get(dk)
             if m is None:
-                p = self.preds
-                left_gap, right_gap = p.gap(u, d, "lo"), p.gap(u, d, "hi")
+                p, blk = self.preds, self._focus
+                left_gap, right_gap = p.gap(u, d, "lo", blk), p.gap(u, d, "hi", blk)
                 parts = []
                 for a, b in rs:
-                    parts.append(aig.and_all([left_gap, p.compare("fo", u, d, "lo", "≤", b),
-                                              p.compare("fu", u, d, "lo", "≥", a + 1)]))
-                    parts.append(aig.and_all([right_gap, p.compare("fu", u, d, "hi", "≤", b - 1),
-                                              p.compare("fo", u, d, "hi", "≥", a)]))
+                    parts.append(aig.and_all([left_gap, p.compare("fo", u, d, "lo", "≤", b, blk),
+                                              p.compare("fu", u, d, "lo", "≥", a + 1, blk)]))
+                    parts.append(aig.and_all([right_gap,
+                                              p.compare("fu", u, d, "hi", "≤", b - 1, blk),
+                                              p.compare("fo", u, d, "hi", "≥", a, blk)]))
                 m = self._meet[dk] = aig.or_all(parts)
+                self._note_local(m)
             alts.append(m)
         return aig.AND(self.meets("fo", u, ranges), aig.or_all(alts))
 
@@ -404,7 +407,17 @@ class Circuits:
         parts = [aig.AND(self.dim_meet(rel, u, f, first), aig.or_all(
             aig.and_all(self.dim_meet(rel, u, d, rs) for d, rs in enumerate(rg) if d != f)
             for rg in group)) for first, group in by_f.items()]
-        return aig.AND(self.fix_u(self.nonempty[rel], u), aig.or_all(parts)) if parts else FALSE
+        if not parts:
+            return FALSE
+        body = aig.or_all(parts)
+        self._note_local(body)
+        return aig.AND(self.fix_u(self.nonempty[rel], u), body)
+
+    def _note_local(self, lit: int) -> None:
+        """Inside :meth:`focus`: ``lit`` is built from the block's own predicates (a formula
+        over its free bits only), so :meth:`block_part`'s cofactor maps it to itself."""
+        if self._focus is not None:
+            self._local.append(lit)
 
     def _spans(self, cubes) -> tuple[np.ndarray, list]:
         """The cubes that name a cell and, per cube and dimension, the span ``(first, last)``
@@ -435,8 +448,11 @@ class Circuits:
         block's composition memo); FALSE without a composition when no target cube is near."""
         with self.focus(block):
             body = self.aig.or_all(per_u(u) for u in us)
+        local, self._local = self._local, []
         if body == FALSE:
             return FALSE
+        for lit in local:             # over the free bits: the cofactor is the formula itself
+            memo.setdefault(lit >> 1, lit & ~1)
         return self.aig.compose(self.aig.and_all(list(frame) + [body]), sub, memo)
 
     @contextmanager
@@ -454,34 +470,14 @@ class Circuits:
 
     def block_hull(self, rel: str, u: int, block: tuple) -> tuple | None:
         """Per dimension ``(lo, hi)``: an index range holding every non-empty successor box
-        ``F_rel(x, u)`` of the valid cells x whose code lies in the cube ``block`` — the least
-        lower and the greatest upper bound; ``(0, n_d − 1)`` where one of those boxes wraps
-        around a periodic dimension — or None when no such box exists. A target cube outside
-        the hull in some dimension meets no box of the block (a box meets a product of ranges
-        iff each projection does), so :meth:`hits` may leave it out. ``fo-fu`` uses Fo's
-        boxes (Fo ∖ Fu ⊆ Fo); a relation without bounds gives the whole grid."""
+        ``F_rel(x, u)`` of the valid cells x whose code lies in the cube ``block``
+        (:meth:`BoundPredicates.block_hull
+        <satsynth.algebra.sat_predicates.BoundPredicates.block_hull>`), or None when no such
+        box exists. A target cube outside the hull in some dimension meets no box of the
+        block (a box meets a product of ranges iff each projection does), so :meth:`hits` may
+        leave it out. ``fo-fu`` uses Fo's boxes (Fo ∖ Fu ⊆ Fo); a relation without bounds
+        gives the whole grid."""
         r = "fo" if rel == "fo-fu" else rel
-        key = (r, u, block)
-        if key in self._hulls:
-            return self._hulls[key]
-        e = self.enc
-        whole = tuple((0, n - 1) for n in e.n)
         if r not in self._canon:
-            self._hulls[key] = whole
-            return whole
-        tables, canon = self._canon[r]
-        rr = e.cube_ranges(block)
-        idx = e.unflat(np.arange(e.n_cells))
-        inside = np.ones(e.n_cells, dtype=bool)
-        for d, rs in enumerate(rr or []):
-            col = idx[..., d]
-            inside &= np.logical_or.reduce([(col >= a) & (col <= b) for a, b in rs] or [col < 0])
-        pairs = np.flatnonzero(inside) * e.n_inputs + u
-        pairs = pairs[tables.live[pairs]]
-        hull: tuple | None = None
-        if rr is not None and len(pairs):
-            hull = tuple((0, e.n[d] - 1) if b.wrap[pairs].any()
-                         else (int(b.lo[pairs].min()), int(b.hi[pairs].max()))
-                         for d, b in enumerate(canon))
-        self._hulls[key] = hull
-        return hull
+            return tuple((0, n - 1) for n in self.enc.n)
+        return self.preds.block_hull(r, u, block)

@@ -12,6 +12,16 @@ bits turned into multiplexers, instead of a comparator circuit over the bound's 
 cell where it matters (a live pair: valid cell, non-empty box); elsewhere it is a don't-care,
 as the bound circuits' values are (every query conjoins validity and the non-empty flag).
 
+*In a block* of the code space (:func:`~satsynth.algebra.sat_circuits.code_blocks`, a cube
+fixing the top index bits) a predicate is built from the block's own cells only
+(:meth:`BoundPredicates.compare`'s ``block``): a diagram over the block's free bits, in the
+interleaved bit order (least significant bits of every dimension at the bottom: a bound
+that couples dimensions, like ``x1 + τ·x2``, compares with a constant in a few nodes a
+level), with the block's own don't-cares — and a constant where every live pair of the
+block answers alike (a cube far from the block's boxes). It equals the whole-space predicate
+on every live pair of the block, which is all a block's query reads (every query conjoins
+validity and the non-empty flag and is assumed with the block's literals).
+
 A bound that depends on one dimension's index only (a map whose d-th image coordinate is a
 function of ``x_d``, like the robot's ``x + u``) gives predicates over that dimension's bits
 only; where it is also monotone in ``x_d`` the predicate ``lo_d ≤ b`` is ``x_d ≤ t`` for one
@@ -50,6 +60,28 @@ class _Values:
                 break
 
 
+class BlockCells:
+    """The cells of one block of the code space (``block``: a cube of index-bit literals):
+    ``cells`` (cell ids), ``local`` (each cell's code over the free bits, bit j the value of
+    ``lits[j]``) and ``lits`` (the free bits' AIG literals, least significant bits of every
+    dimension first: :attr:`Encoding.bit_rank <satsynth.algebra.encoding.Encoding.bit_rank>`
+    order)."""
+
+    def __init__(self, enc: Encoding, x_bits: list[int], codes: np.ndarray, block: tuple):
+        fixed = {abs(l): l > 0 for l in block}
+        want = sum(1 << (v - 1) for v, pos in fixed.items() if pos)
+        mask = sum(1 << (v - 1) for v in fixed)
+        free = sorted((v for v in range(1, enc.n_index_bits + 1) if v not in fixed),
+                      key=enc.bit_rank.__getitem__)
+        self.cells = np.flatnonzero((codes & mask) == want)
+        own = codes[self.cells]
+        self.local = np.zeros(len(own), dtype=np.int64)
+        for j, v in enumerate(free):
+            self.local |= ((own >> (v - 1)) & 1) << j
+        self.lits = [x_bits[v - 1] for v in free]
+        self.size = 1 << len(free)
+
+
 class BoundPredicates:
     """The bound predicates of the box relations of one encoding (module docstring), each
     remembered by its key; ``tables[r]`` and ``canon[r]`` are relation r's
@@ -63,6 +95,9 @@ class BoundPredicates:
         self._codes = enc.code_of_cells(np.arange(enc.n_cells))
         self._values: dict[tuple, _Values] = {}
         self._preds: dict[tuple, int] = {}
+        self._blocks: dict[tuple, BlockCells] = {}
+        self._patterns: dict[tuple, int] = {}      # (block, values, care) -> diagram
+        self._hulls: dict[tuple, tuple | None] = {}
 
     def add(self, r: str, tables: BoxTables, canon: list[Bounds]) -> None:
         self.tables[r], self.canon[r] = tables, canon
@@ -88,32 +123,90 @@ class BoundPredicates:
                                               self.tables[r].live[u::nu])
         return got
 
-    def compare(self, r: str, u: int, d: int, side: str, op: str, c: int) -> int:
-        """``side_d(x, u) ≤ c`` (op "≤") or ``≥ c`` (op "≥") over x, remembered."""
-        key = (r, u, d, side, op, c)
+    def compare(self, r: str, u: int, d: int, side: str, op: str, c: int,
+                block: tuple | None = None) -> int:
+        """``side_d(x, u) ≤ c`` (op "≤") or ``≥ c`` (op "≥") over x, remembered; in ``block``
+        over the block's free bits (module docstring)."""
+        key = (r, u, d, side, op, c, block)
         got = self._preds.get(key)
         if got is None:
             v = self.values(r, u, d, side)
-            got = self._preds[key] = self._threshold(v, op, c) if v.dim is not None else \
-                self._diagram([v], (lambda a: a <= c) if op == "≤" else (lambda a: a >= c))
+            fn: Callable = (lambda a: a <= c) if op == "≤" else (lambda a: a >= c)
+            if block is not None:
+                got = self._in_block(block, [v], fn, v.care)
+            elif v.dim is not None:
+                got = self._threshold(v, op, c)
+            else:
+                got = self._diagram([v], fn)
+            self._preds[key] = got
         return got
 
-    def wrap(self, r: str, u: int, d: int) -> int:
-        """The wrap flag of dimension d's boxes under input u, over x."""
+    def wrap(self, r: str, u: int, d: int, block: tuple | None = None) -> int:
+        """The wrap flag of dimension d's boxes under input u, over x (in ``block``: over its
+        free bits)."""
         if not self.canon[r][d].wrap.any():
             return FALSE
-        return self.compare(r, u, d, "wrap", "≥", 1)
+        return self.compare(r, u, d, "wrap", "≥", 1, block)
 
-    def gap(self, u: int, d: int, side: str) -> int:
+    def gap(self, u: int, d: int, side: str, block: tuple | None = None) -> int:
         """``lo^Fo_d < lo^Fu_d`` (side "lo") or ``hi^Fu_d < hi^Fo_d`` (side "hi") over x: Fo's
-        box reaches past Fu's on that side (care: Fu's live pairs, which are Fo's too)."""
-        key = ("gap", u, d, side)
+        box reaches past Fu's on that side (care: Fu's live pairs, which are Fo's too; in
+        ``block``: over its free bits)."""
+        key = ("gap", u, d, side, block)
         got = self._preds.get(key)
         if got is None:
             o, f = self.values("fo", u, d, side), self.values("fu", u, d, side)
-            care = f.care
             fn: Callable = (lambda a, b: a < b) if side == "lo" else (lambda a, b: b < a)
-            got = self._preds[key] = self._diagram([o, f], fn, care)
+            got = self._preds[key] = (self._diagram([o, f], fn, f.care) if block is None
+                                      else self._in_block(block, [o, f], fn, f.care))
+        return got
+
+    def block_cells(self, block: tuple) -> BlockCells:
+        """The cells and free bits of a block of the code space (remembered)."""
+        got = self._blocks.get(block)
+        if got is None:
+            got = self._blocks[block] = BlockCells(self.enc, self.x_bits, self._codes, block)
+        return got
+
+    def block_hull(self, r: str, u: int, block: tuple) -> tuple | None:
+        """Per dimension ``(lo, hi)``, the least lower and the greatest upper bound of relation
+        r's non-empty successor boxes under input u of the valid cells of ``block`` —
+        ``(0, n_d − 1)`` where one of those boxes wraps around a periodic dimension — or None
+        when the block has no such box (remembered)."""
+        key = (r, u, block)
+        if key not in self._hulls:
+            cells = self.block_cells(block).cells
+            pairs = cells * self.enc.n_inputs + u
+            pairs = pairs[self.tables[r].live[pairs]]
+            self._hulls[key] = None if not len(pairs) else tuple(
+                (0, n - 1) if b.wrap[pairs].any() else (int(b.lo[pairs].min()),
+                                                         int(b.hi[pairs].max()))
+                for n, b in zip(self.enc.n, self.canon[r]))
+        return self._hulls[key]
+
+    def _in_block(self, block: tuple, parts: list[_Values], fn: Callable, care: np.ndarray
+                  ) -> int:
+        """``fn(*values)`` on the cells of ``block`` as a diagram over its free bits (don't-
+        cares outside ``care`` and at codes naming no cell, forward-filled in the interleaved
+        order): a constant where every cared-for cell of the block answers alike; predicates
+        with the same answers on the block share one diagram."""
+        blk = self.block_cells(block)
+        c = care[blk.cells]
+        val = np.asarray(fn(*(p.vals[blk.cells] for p in parts)), dtype=bool) & c
+        n_true = int(np.count_nonzero(val))
+        if n_true == 0:
+            return FALSE
+        if n_true == int(np.count_nonzero(c)):
+            return TRUE
+        key = (block, np.packbits(val).tobytes(), np.packbits(c).tobytes())
+        got = self._patterns.get(key)
+        if got is None:
+            table = np.zeros(blk.size, dtype=bool)
+            mask = np.zeros(blk.size, dtype=bool)
+            table[blk.local] = val
+            mask[blk.local] = c
+            got = self._patterns[key] = self.aig.from_truth_table(forward_fill(table, mask),
+                                                                  blk.lits)
         return got
 
     def _threshold(self, v: _Values, op: str, c: int) -> int:
