@@ -218,3 +218,25 @@ def test_cube_ranges_are_the_cube_cells(dims, seed, primed):
         assert got is not None
         assert [set(i for lo, hi in rs for i in range(lo, hi + 1)) for rs in got] == want
         assert all(hi < lo2 - 1 for rs in got for (_, hi), (lo2, _) in zip(rs, rs[1:]))
+
+
+def test_block_solvers_keep_past_queries_up_to_their_bound():
+    """A block's solver keeps its past queries' gates until ``BLOCK_REFRESH_VARS`` (VdP
+    η = 0.2, blocks forced): far fewer rebuilds than block queries (one a query or two with the
+    backend's ``refresh_vars``), no block solver left beyond its bound by more than a query,
+    and W̄ is the BDD backend's."""
+    from satsynth.algebra.bdd import BddAlgebra
+    from satsynth.algebra.sat_contexts import BLOCK_REFRESH_VARS
+    from satsynth.synthesis import fixpoints as fp
+    from support import load_example
+    a = abstract(load_example("vanderpol", [0.2]))
+    alg = SatAlgebra(a, block_gates=0)
+    w = fp.w_over(alg, alg.from_mask(a.b_over)).set
+    st = alg.stats()
+    assert st["blocks"] == 16 and st["guided"] > 400
+    assert st["solver_rebuilds"] < st["guided"] / 4
+    for key, ctx in alg.contexts.by_key.items():
+        if key.startswith("x/"):
+            assert ctx.next_var - ctx.base_vars < 2 * BLOCK_REFRESH_VARS, key
+    bdd = BddAlgebra(a)
+    assert np.array_equal(alg.to_mask(w), bdd.to_mask(fp.w_over(bdd, bdd.from_mask(a.b_over)).set))

@@ -29,6 +29,13 @@ from .sat_solver import SolverContext
 #: up to 256 of them, each with a small base) are rebuilt as before, to bound their memory
 RETIRE_VARS = 60_000
 
+#: a block's solver ("x/<block>") is rebuilt once this many gate variables beyond its base are
+#: held (the other solvers: the backend's ``refresh_vars``). Its base is tiny and its calls
+#: cheap, so the past queries' gates cost a call little, while keeping them lets the next
+#: queries reuse what they share — the block's predicates and the iterate's old parts — instead
+#: of encoding them again (docs/performance.md "Session 6": VdP η = 0.07 W̄ 30.8 → 25.6 s)
+BLOCK_REFRESH_VARS = 2_000
+
 
 class Contexts:
     """The solver contexts of one backend by key (module docstring). ``solver``/``options``:
@@ -81,7 +88,7 @@ class Contexts:
                                          self.counters, self.solver, self.options,
                                          dead_vars=self.dead_vars)
             self.by_key[key] = ctx
-        ctx.refresh(self.refresh_vars)
+        ctx.refresh(BLOCK_REFRESH_VARS if key.startswith("x/") else self.refresh_vars)
         return ctx
 
     def relation_stats(self) -> dict:
