@@ -240,3 +240,42 @@ def test_block_solvers_keep_past_queries_up_to_their_bound():
             assert ctx.next_var - ctx.base_vars < 2 * BLOCK_REFRESH_VARS, key
     bdd = BddAlgebra(a)
     assert np.array_equal(alg.to_mask(w), bdd.to_mask(fp.w_over(bdd, bdd.from_mask(a.b_over)).set))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), bits=st.integers(1, 2))
+def test_block_covers_are_the_cofactors_of_their_covers(dims, seed, bits):
+    """A noted cube cover seeded into a block's composition memo (``BlockCovers``) is the
+    block's cofactor of the cover — the same function of the free bits on every code as
+    composing every cube — for random cubes, those fixing every block bit (a structural
+    result's) and those fixing a few or none (a compaction's); negated, and nested under
+    another formula, too."""
+    from satsynth.algebra.aig import neg
+    from satsynth.algebra.sat_blocks import BlockCovers
+    from satsynth.algebra.sat_circuits import code_blocks
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, [False] * len(dims), 1)
+    alg = SatAlgebra(a)
+    enc, aig = alg.enc, alg.aig
+    blocks = code_blocks(enc, bits)
+    if blocks is None:
+        return
+    nv = enc.n_index_bits
+    cubes = []
+    for _ in range(int(rng.integers(0, 12))):
+        vs = rng.permutation(np.arange(1, nv + 1))[:int(rng.integers(0, nv + 1))]
+        cubes.append(tuple(int(v) if rng.random() < 0.5 else -int(v) for v in vs))
+    cover = aig.cover(cubes)
+    other = aig.var(int(rng.integers(1, nv + 1)))
+    codes = np.arange(1 << nv)
+    values = {v: ((codes >> (v - 1)) & 1).astype(bool) for v in range(1, nv + 1)}
+    bc = BlockCovers(aig)
+    bc.note(cover, cubes)
+    for lits, sub in blocks:
+        seeded: dict = {}
+        bc.seed(tuple(lits), seeded)
+        for f in (cover, neg(cover), aig.AND(other, neg(cover))):
+            got = aig.compose(f, sub, dict(seeded))
+            want = aig.compose(f, sub, {})
+            g, w = aig.evaluate([got, want], values)
+            assert np.array_equal(g, w), (lits, cubes)

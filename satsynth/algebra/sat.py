@@ -273,6 +273,8 @@ class SatAlgebra(SetAlgebraBase):
         cubes = self.covers.cover(a)
         out = self.aig.cover(cubes)
         self.covers.of.setdefault(out, cubes)
+        if self.contexts.blocks is not None:
+            self.c.block_covers.note(out, cubes)
         self.counters["compaction_cubes"] += len(cubes)
         return out
 
@@ -379,6 +381,8 @@ class SatAlgebra(SetAlgebraBase):
                     cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits)
         out = self.aig.cover(cubes)
         self.covers.of.setdefault(out, cubes)
+        if blocks is not None:
+            self.c.block_covers.note(out, cubes)
         if within is not None:
             self._note_sup(out, within)
         return out
@@ -416,8 +420,11 @@ class SatAlgebra(SetAlgebraBase):
         """``∃u. F_stay(x,u) ⊆ t ∧ F_hit(x,u) ∩ s ≠ ∅`` inside ``within``."""
         key = (stay, t, u)
         cov = self.covers.cover(self._increment(key, s, within))
-        out = self._box_query(within, u, lambda uu: self.aig.AND(
-            self.c.hits(hit, uu, cov), self._stays(stay, uu, t))) if cov else FALSE
+
+        def per_u(uu):      # the stay part only where a target cube is near (blocks: few)
+            h = self.c.hits(hit, uu, cov)
+            return h if h == FALSE else self.aig.AND(h, self._stays(stay, uu, t))
+        out = self._box_query(within, u, per_u) if cov else FALSE
         self._last[key] = (s, within, out)
         return out
 

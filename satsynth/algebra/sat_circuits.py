@@ -25,6 +25,7 @@ from ..errors import InternalError, SolverError
 from .aig import AIG, FALSE, TRUE, neg
 from .box_tables import BoxTables, PairCodes
 from .encoding import Encoding
+from .sat_blocks import BlockCovers
 from .sat_predicates import BoundPredicates
 
 #: truth tables larger than this (entries) are refused (the relation would not fit anyway)
@@ -99,6 +100,8 @@ class Circuits:
         #: the block of the code space that :meth:`hits` restricts to (see :meth:`focus`)
         self._focus: tuple | None = None
         self._local: list[int] = []     # formulas over the focused block's free bits
+        #: iterates' covers, cofactored per block from their cubes (:meth:`block_part`)
+        self.block_covers = BlockCovers(aig)
         self._span_cache: dict[int, tuple] = {}
         self._meet: dict = {}
         self._cmp: dict[tuple, int] = {}       # (bits, "≤"/"≥", constant) -> literal
@@ -453,6 +456,7 @@ class Circuits:
             return FALSE
         for lit in local:             # over the free bits: the cofactor is the formula itself
             memo.setdefault(lit >> 1, lit & ~1)
+        self.block_covers.seed(tuple(block), memo)
         return self.aig.compose(self.aig.and_all(list(frame) + [body]), sub, memo)
 
     @contextmanager

@@ -1,0 +1,63 @@
+"""The cofactors of iterates' cube covers on the blocks of the code space (docs/sat-backend.md
+"Blocks"; issue 20).
+
+A block's query is cofactored to the block (:meth:`Circuits.block_part
+<satsynth.algebra.sat_circuits.Circuits.block_part>`): the top index bits fixed. Most of what
+it composes are the iterates' cube covers — every structural result is a cover whose cubes
+each lie in one block — and composing a cover walks every cube of every block. The cofactor
+of ``∨ cubes`` on a block is the cover of the cubes that meet the block, the block's literals
+left out (a cube with a literal contradicting the block drops): :class:`BlockCovers` sorts a
+noted cover's cubes by block once and seeds each block's composition memo with that cover,
+so the composition stops there. The seeded formula is the same function of the free bits as
+the composed one (the block's query, its simulation and its checks are unchanged; the
+formula is smaller, and a block whose iterate has no cell folds to FALSE).
+"""
+from __future__ import annotations
+
+from .aig import AIG
+
+
+class BlockCovers:
+    """Noted cube covers (``lit`` is ``aig.cover(cubes)``) and their cofactors per block."""
+
+    def __init__(self, aig: AIG):
+        self.aig = aig
+        self.noted: list[tuple[int, list]] = []
+        self._seeded: dict[tuple, int] = {}         # block -> noted covers in its memo
+        self._split: dict[int, dict] = {}           # cover literal -> block -> cubes
+
+    def note(self, lit: int, cubes: list) -> None:
+        """``lit`` is ``aig.cover(cubes)``: cofactor it per block from its cubes."""
+        if lit >> 1:
+            self.noted.append((lit, cubes))
+
+    def seed(self, block: tuple, memo: dict) -> None:
+        """Put every noted cover not yet in the block's composition memo (node → image
+        literal) there as the cover of its cubes that meet the block."""
+        seen = self._seeded.get(block, 0)
+        for lit, cubes in self.noted[seen:]:
+            if lit >> 1 not in memo:
+                part = self.by_block(lit, cubes, block).get(block, ())
+                memo[lit >> 1] = self.aig.cover(part) ^ (lit & 1)
+        self._seeded[block] = len(self.noted)
+
+    def by_block(self, lit: int, cubes: list, block: tuple) -> dict[tuple, list[tuple]]:
+        """Per block (its literals, in the order of ``block``'s variables) the cubes that
+        meet it, without the literals of the block's variables (remembered per cover)."""
+        got = self._split.get(lit)
+        if got is not None:
+            return got
+        vs = [abs(l) for l in block]
+        bvars = set(vs)
+        got = {}
+        for cube in cubes:
+            own = {abs(l): l for l in cube if abs(l) in bvars}
+            rest = tuple(l for l in cube if abs(l) not in bvars)
+            keys: list[tuple] = [()]
+            for v in vs:
+                keys = ([k + (own[v],) for k in keys] if v in own
+                        else [k + (s,) for k in keys for s in (-v, v)])
+            for k in keys:
+                got.setdefault(k, []).append(rest)
+        self._split[lit] = got
+        return got
