@@ -205,9 +205,30 @@ class BoundPredicates:
             mask = np.zeros(blk.size, dtype=bool)
             table[blk.local] = val
             mask[blk.local] = c
-            got = self._patterns[key] = self.aig.from_truth_table(forward_fill(table, mask),
-                                                                  blk.lits)
+            got = self._patterns[key] = self._small_diagram(forward_fill(table, mask), blk.lits)
         return got
+
+    def _small_diagram(self, table: np.ndarray, lits: list[int]) -> int:
+        """The reduced decision diagram of a block's truth table (bit j of the index is
+        ``lits[j]``, the lowest the bottom variable) as multiplexers: the function of
+        :meth:`AIG.from_truth_table <satsynth.algebra.aig.AIG.from_truth_table>`, built by
+        a plain loop over the entries (a block's table has a few hundred, too few for numpy's
+        per-level calls to pay)."""
+        aig = self.aig
+        cur = [TRUE if b else FALSE for b in table.tolist()]
+        for v in lits:
+            made: dict[tuple[int, int], int] = {}
+            nxt = []
+            for lo, hi in zip(cur[0::2], cur[1::2]):
+                if lo == hi:
+                    nxt.append(lo)
+                    continue
+                m = made.get((lo, hi))
+                if m is None:
+                    m = made[(lo, hi)] = aig.MUX(v, hi, lo)
+                nxt.append(m)
+            cur = nxt
+        return cur[0]
 
     def _threshold(self, v: _Values, op: str, c: int) -> int:
         """A predicate of a bound that depends on dimension ``v.dim`` only: a comparator of
