@@ -39,7 +39,7 @@ from ..errors import SpecError
 from .aig import AIG, FALSE, TRUE, int_as_bits, neg
 from .encoding import Encoding
 from .protocol import OperatorTimes, SetAlgebraBase, register
-from .sat_cells import apre_cells, cpre_cells
+from .sat_cells import apre_cells, cpre_cells, stays
 from .sat_circuits import Circuits
 from .sat_contexts import Contexts
 from .sat_covers import Covers
@@ -136,8 +136,8 @@ class SatAlgebra(SetAlgebraBase):
         # dimensions (its predicates are diagrams over every x bit) and the relation circuits
         # are large; block_gates = 0 always splits
         if self.structural and block_gates is not None and (
-                block_gates == 0 or (self.c.coupled()
-                                     and self._relation_stats()["aig_gates"] > block_gates)):
+                block_gates == 0 or (self.c.coupled() and
+                                     self.contexts.relation_stats()["aig_gates"] > block_gates)):
             self.contexts.split(block_bits)
         st["blocks"] = len(self.contexts.blocks or [])
         st["setup_seconds"] = round(time.perf_counter() - t0, 4)
@@ -278,9 +278,15 @@ class SatAlgebra(SetAlgebraBase):
         if a in (TRUE, FALSE):
             return a
         cubes = self.covers.cover(a)
+        self.counters["compaction_cubes"] += len(cubes)
+        return self._cover_formula(cubes)
+
+    def _cover_formula(self, cubes: list) -> int:
+        """The formula of a proved cover, remembered with it (and cut per block)."""
         out = self.aig.cover(cubes)
         self.covers.of.setdefault(out, cubes)
-        self.counters["compaction_cubes"] += len(cubes)
+        if self.contexts.blocks is not None:
+            self.c.block_covers.note(out, cubes)
         return out
 
     def is_empty(self, a) -> bool:
@@ -358,12 +364,6 @@ class SatAlgebra(SetAlgebraBase):
         return self._project(self.pairs_subset(band, second, t, restrict=False), u)
 
     # -- the structural engine (box relations) -------------------------------------------------
-    def _stays(self, rel: str, u: int, t) -> int:
-        """``F_rel(x, u) ⊆ t`` over x: no sink and no successor cell outside t."""
-        c = self.c
-        return self.aig.AND(neg(c.fix_u(c.sink[rel], u)),
-                            neg(c.hits(rel, u, self.covers.bad(t))))
-
     def _box_query(self, within, u, per_u: Callable[[int], int]) -> int:
         """``{x ∈ within | ∃u. per_u(u)(x)}`` by SAT enumeration over x (lifted cubes).
 
@@ -374,18 +374,17 @@ class SatAlgebra(SetAlgebraBase):
         solver, every cube keeping the block."""
         us = range(self.n_inputs) if u is None else [u]
         w = TRUE if within is None else within
-        q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
         blocks = self.contexts.blocks
-        if blocks is None or q == FALSE:
+        cubes = []
+        if blocks is None:
+            q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
             cubes = self.covers.enum_cells(q, "x")
-        else:
-            cubes = []
+        elif w != FALSE:        # each block's query is its own guide (no whole-space query)
             for b, ((lits, sub), memo) in enumerate(zip(blocks, self.contexts.block_memo)):
                 qb = self.c.block_part(lits, sub, memo, [self.c.valid_x, w], per_u, us)
                 if qb != FALSE:
-                    cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits, guide=q)
-        out = self.aig.cover(cubes)
-        self.covers.of.setdefault(out, cubes)
+                    cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits)
+        out = self._cover_formula(cubes)
         if within is not None:
             self._note_sup(out, within)
         return out
@@ -423,8 +422,11 @@ class SatAlgebra(SetAlgebraBase):
         """``∃u. F_stay(x,u) ⊆ t ∧ F_hit(x,u) ∩ s ≠ ∅`` inside ``within``."""
         key = (stay, t, u)
         cov = self.covers.cover(self._increment(key, s, within))
-        out = self._box_query(within, u, lambda uu: self.aig.AND(
-            self.c.hits(hit, uu, cov), self._stays(stay, uu, t))) if cov else FALSE
+
+        def per_u(uu):      # the stay part only where a target cube is near (blocks: few)
+            h = self.c.hits(hit, uu, cov)
+            return h if h == FALSE else self.aig.AND(h, stays(self, stay, uu, t))
+        out = self._box_query(within, u, per_u) if cov else FALSE
         self._last[key] = (s, within, out)
         return out
 
@@ -447,7 +449,7 @@ class SatAlgebra(SetAlgebraBase):
 
     def cpre(self, rel, t, u=None, within=None) -> int:
         return self._remembered(("cpre", rel, t, u, within), f"cpre_{rel}", lambda: (
-            self._box_query(within, u, lambda uu: self._stays(rel, uu, t))
+            self._box_query(within, u, lambda uu: stays(self, rel, uu, t))
             if self._structural(rel) else
             self._project(self.pairs_subset(self._guard(within, u, rel), rel, t), u)))
 
@@ -479,13 +481,9 @@ class SatAlgebra(SetAlgebraBase):
             else self._two_stage(hit, stay, t, s, u, within)),
             ((stay, t, u), s) if self.structural else None)
 
-    def _relation_stats(self) -> dict:
-        st = self.counters["relation"] = self.contexts.relation_stats()
-        return st
-
     def stats(self) -> dict:
         if self.c.relations_built and not self.counters["relation"].get("built"):
-            self._relation_stats()
+            self.counters["relation"] = self.contexts.relation_stats()
         st = dict(self.counters)
         st["operators"] = self._times.rounded()
         st["solve_cpu_seconds"] = round(st.get("solve_cpu_seconds", 0.0), 4)

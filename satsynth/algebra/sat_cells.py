@@ -19,8 +19,11 @@ import numpy as np
 from .aig import FALSE, neg
 
 
-def _stays(alg, rel: str, u: int, t) -> int:
-    """``F_rel(x, u) ⊆ t`` over x: no sink and no successor cell outside t."""
+def stays(alg, rel: str, u: int, t) -> int:
+    """``F_rel(x, u) ⊆ t`` over x for the structural engine (the SAT backend's Cpre, Apre,
+    Upre and the mask operators here): no sink and no successor cell outside t — the box
+    meets no cube of t's complement cover (:meth:`Covers.bad
+    <satsynth.algebra.sat_covers.Covers.bad>`)."""
     c = alg.c
     return alg.aig.AND(neg(c.fix_u(c.sink[rel], u)), neg(c.hits(rel, u, alg.covers.bad(t))))
 
@@ -34,7 +37,7 @@ def cpre_cells(alg, rel: str, t, u: int, within: np.ndarray) -> np.ndarray:
     """The cells of the mask ``within`` in ``Cpre_{rel,u}(t)`` (module doc)."""
     if not (alg.structural and rel in ("fo", "fu")):
         return alg.to_mask(alg.cpre(rel, t, u=u, within=alg.from_mask(within))) & within
-    return _cells(alg, _stays(alg, rel, u, t), within)
+    return _cells(alg, stays(alg, rel, u, t), within)
 
 
 def apre_cells(alg, t, s, u: int, within: np.ndarray) -> np.ndarray:
@@ -44,7 +47,7 @@ def apre_cells(alg, t, s, u: int, within: np.ndarray) -> np.ndarray:
         return alg.to_mask(alg.apre(t, s, u=u, within=alg.from_mask(within))) & within
     cov = alg.covers.cover(s)
     hit = alg.c.hits("fu", u, cov) if cov else FALSE
-    return _cells(alg, alg.aig.AND(hit, _stays(alg, "fo", u, t)), within)
+    return _cells(alg, alg.aig.AND(hit, stays(alg, "fo", u, t)), within)
 
 
-__all__ = ["apre_cells", "cpre_cells"]
+__all__ = ["apre_cells", "cpre_cells", "stays"]

@@ -36,6 +36,13 @@ RETIRE_VARS = 60_000
 #: 2.25 → 1.88 s CPU over four A/B pairs, docs/performance.md "Session 6")
 X_GROUP_VARS = 3000
 
+#: a block's solver ("x/<block>") is rebuilt once this many gate variables beyond its base are
+#: held (the other solvers: the backend's ``refresh_vars``). Its base is tiny and its calls
+#: cheap, so the past queries' gates cost a call little, while keeping them lets the next
+#: queries reuse what they share — the block's predicates and the iterate's old parts — instead
+#: of encoding them again (docs/performance.md "Session 6": VdP η = 0.07 W̄ 30.8 → 25.6 s)
+BLOCK_REFRESH_VARS = 2_000
+
 
 class Contexts:
     """The solver contexts of one backend by key (module docstring). ``solver``/``options``:
@@ -88,7 +95,8 @@ class Contexts:
                                          self.counters, self.solver, self.options,
                                          dead_vars=self.dead_vars)
             self.by_key[key] = ctx
-        ctx.refresh(max(self.refresh_vars, X_GROUP_VARS) if key == "x" else self.refresh_vars)
+        ctx.refresh(max(self.refresh_vars, X_GROUP_VARS) if key == "x"
+                    else BLOCK_REFRESH_VARS if key.startswith("x/") else self.refresh_vars)
         return ctx
 
     def relation_stats(self) -> dict:
