@@ -281,12 +281,20 @@ def random_abstraction(rng: np.random.Generator, kind: str = "box", dims=(5,), p
     lo_u[removed_pair], hi_u[removed_pair] = 1, 0
     sink_o |= removed_pair
     sink_u |= removed_pair
-    fo = BoxRelation(grid, U, lo_o.astype(np.int32), hi_o.astype(np.int32), sink_o)
-    fu = BoxRelation(grid, U, lo_u.astype(np.int32), hi_u.astype(np.int32), sink_u)
+    return _box_abstraction(rng, grid, U, valid, (lo_o, hi_o, sink_o), (lo_u, hi_u, sink_u),
+                            sink_on_removed)
+
+
+def _box_abstraction(rng, grid, U, valid, over, under, sink_on_removed=True) -> Abstraction:
+    """The abstraction of per-pair index boxes ``over``/``under`` = (lo, hi, sink) on
+    ``grid``, with random target sets B̲ ⊆ B̄ (φ flagged where a box meets a removed cell)."""
+    fo = BoxRelation(grid, U, over[0].astype(np.int32), over[1].astype(np.int32), over[2])
+    fu = BoxRelation(grid, U, under[0].astype(np.int32), under[1].astype(np.int32), under[2])
     if sink_on_removed:
         fo.sink |= fo.count_in(~valid) > 0
         fu.sink |= fu.count_in(~valid) > 0
         fo.sink |= fu.sink
+    N = grid.size
     bu = (rng.random(N) < 0.2) & valid
     bo = (bu | (rng.random(N) < 0.1)) & valid
     return Abstraction(N, U, valid, bu, bo, fo, fu, grid=grid, inputs=list(range(U)))
@@ -347,14 +355,7 @@ def separable_abstraction(rng: np.random.Generator, dims=(5, 5), periodic=None,
         lo[removed_pair], hi[removed_pair] = 1, 0
     sink_o |= removed_pair
     sink_u |= removed_pair
-    fo = BoxRelation(grid, U, lo_o.astype(np.int32), hi_o.astype(np.int32), sink_o)
-    fu = BoxRelation(grid, U, lo_u.astype(np.int32), hi_u.astype(np.int32), sink_u)
-    fo.sink |= fo.count_in(~valid) > 0
-    fu.sink |= fu.count_in(~valid) > 0
-    fo.sink |= fu.sink
-    bu = (rng.random(N) < 0.2) & valid
-    bo = (bu | (rng.random(N) < 0.1)) & valid
-    return Abstraction(N, U, valid, bu, bo, fo, fu, grid=grid, inputs=list(range(U)))
+    return _box_abstraction(rng, grid, U, valid, (lo_o, hi_o, sink_o), (lo_u, hi_u, sink_u))
 
 
 def _random_finite(rng, N, U, p_removed) -> Abstraction:
