@@ -38,7 +38,6 @@ class Covers:
         self.sim = sim
         #: the simulator's covers need no SAT check (docs/sat-backend.md "Simulation as the proof")
         self.by_simulation = by_simulation and sim is not None
-        self._last_value: tuple[int, int | None] = (-1, None)
         for name in ("guided", "guide_fallbacks", "cover_hits"):
             counters.setdefault(name, 0)
         self.of: dict[int, list] = {FALSE: []}          # set literal -> cell-exact cube cover
@@ -48,8 +47,7 @@ class Covers:
         self._cube_masks: dict[tuple, tuple[int, int]] = {}
         self._enumerated: dict[tuple, list[tuple]] = {}  # (q, key, blocked, fixed) -> cover
 
-    def enum_cells(self, q: int, key: str, blocked=(), fixed=(), guide: int | None = None
-                   ) -> list[tuple]:
+    def enum_cells(self, q: int, key: str, blocked=(), fixed=()) -> list[tuple]:
         """Cubes over the state bits covering exactly the grid-cell codes that satisfy ``q``
         (a formula over x): enumerate solutions of ``cell(x) ∧ q`` and lift each solution x* to
         a cube by the unsat core of ``x* ∧ cell(x) ∧ ¬q`` — phantom codes (index ≥ n_d, sink
@@ -64,25 +62,23 @@ class Covers:
         question, hash-consed) is answered once and remembered.
 
         With a simulator the cover is proposed by :meth:`CellSim.cover
-        <satsynth.algebra.sat_guide.CellSim.cover>` on the values of ``guide`` (default q; a
-        formula equal to q on the cells of ``fixed``) and used once the solver confirms it
+        <satsynth.algebra.sat_guide.CellSim.cover>` on the values of q and used once the solver
+        confirms it
         (:meth:`SolverContext.check_cover`); otherwise, and if refuted, by SAT enumeration."""
         if q == FALSE:
             return []
         memo_key = (q, key, tuple(blocked), tuple(fixed))
         got = self._enumerated.get(memo_key)
         if got is None:
-            got = self._enumerated[memo_key] = self._enum_cells(q, key, blocked, list(fixed),
-                                                                guide)
+            got = self._enumerated[memo_key] = self._enum_cells(q, key, blocked, list(fixed))
         else:
             self.counters["cover_hits"] += 1
         return got
 
-    def _enum_cells(self, q: int, key: str, blocked, fixed: list[int], guide: int | None
-                    ) -> list[tuple]:
+    def _enum_cells(self, q: int, key: str, blocked, fixed: list[int]) -> list[tuple]:
         """The cover of :meth:`enum_cells`, not remembered."""
         if self.sim is not None:
-            got = self._guided(key, q, q if guide is None else guide, blocked, fixed)
+            got = self._guided(key, q, blocked, fixed)
             if got is not None:
                 return got
         ctx = self.context(key)
@@ -98,17 +94,14 @@ class Covers:
         self.counters["cubes"] += len(cubes)
         return cubes
 
-    def _guided(self, key: str, q: int, guide: int, blocked, fixed: list[int]
-                ) -> list[tuple] | None:
-        """The simulator's cover of ``q`` (values of ``guide``) once it is proved — by the
+    def _guided(self, key: str, q: int, blocked, fixed: list[int]) -> list[tuple] | None:
+        """The simulator's cover of ``q`` once it is proved — by the
         solver's two checks in ``key``'s context, or with ``by_simulation`` by the simulation
         itself (module docstring) — or None."""
         sim = self.sim
         if sim is None:
             return None
-        if self._last_value[0] != guide:      # the blocks of one query share its values
-            self._last_value = (guide, sim.value(guide))
-        good = self._last_value[1]
+        good = sim.value(q)
         if good is None:
             return None
         blocked = list(blocked)
