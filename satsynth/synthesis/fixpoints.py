@@ -259,6 +259,18 @@ def w_under(alg, b_under, start=None, progress: Progress = None, **kw) -> Result
                  progress, **kw)
 
 
+def w_under_start(alg, w_over):
+    """A superset of W̲ to warm-start :func:`w_under` from: ``W̄ ∩ Cpre_Fo(W̄)``. Any start
+    containing the greatest fixed point gives it (the iterates stay between it and those from
+    the full set); ``W̲ ⊆ W̄``, and every cell of W̲ has an input whose Fo lies in W̲ (the term
+    that added it — Apre(Y, Z), Cpre_Fo(Z) or B̲'s Cpre_Fo(Y) — at Y = W̲, Z ⊆ W̲), so
+    ``W̲ ⊆ Cpre_Fo(W̲) ⊆ Cpre_Fo(W̄)``. It drops the cells of W̄ whose every input may reach φ
+    or leave W̄ — where W̄ ∖ W̲ usually lies: then the first pass of W̲ is its last (robot:
+    2 passes → 1). The parity W̲ of SPEC §11 starts the same way
+    (:func:`satsynth.synthesis.parity.w_under_start`)."""
+    return alg.intersection(alg.cpre("fo", w_over, within=w_over), w_over)
+
+
 def w_over(alg, b_over, progress: Progress = None, **kw) -> Result:
     """W̄ = νY. μZ. (¬B̄ ∩ Upre(Y,Z)) ∪ (B̄ ∩ (Cpre_Fu(Y) ∪ Pre_{Fo∖Fu}(Y)))  (paper eq. 5)."""
     not_b = alg.difference(alg.full(), b_over)

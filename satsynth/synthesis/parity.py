@@ -42,6 +42,7 @@ from typing import Any, Callable, Sequence
 
 from ..errors import InternalError
 from .fixpoints import Op, Result, Step, Term, mu
+from .fixpoints import w_under_start as _buchi_w_under_start
 
 log = logging.getLogger(__package__)
 
@@ -254,13 +255,12 @@ def w_under_parity(alg, C, start=None) -> Result:
 
 
 def w_under_start(alg, w_over):
-    """A superset of W̲ to warm-start :func:`w_under_parity` from: ``W̄ ∩ Cpre_Fo(W̄)``. Exact
-    (any start ⊇ the greatest fixed point is, module doc): ``W̲ ⊆ W̄``, and every state of W̲ has
-    an input whose Fo, with every resolution, lies in W̲ (the term that added it, Cpre or
-    Apre, at variables inside W̲), so ``W̲ ⊆ Cpre_Fo(W̲) ⊆ Cpre_Fo(W̄)``. It drops the states of
-    W̄ whose every input may reach φ or leave W̄ — where W̄ ∖ W̲ usually lies: then the first
-    pass of W̲ is its last (robot η = 0.025 patrol: 2 passes → 1)."""
-    return alg.intersection(alg.cpre("fo", w_over, within=w_over), w_over)
+    """A superset of W̲ to warm-start :func:`w_under_parity` from: ``W̄ ∩ Cpre_Fo(W̄)``
+    (:func:`satsynth.synthesis.fixpoints.w_under_start`, the same argument: every state of W̲
+    has an input whose Fo, with every resolution, lies in W̲ — the term that added it, Cpre or
+    Apre, at variables inside W̲ — so ``W̲ ⊆ Cpre_Fo(W̲) ⊆ Cpre_Fo(W̄)``; robot η = 0.025
+    patrol: 2 passes → 1)."""
+    return _buchi_w_under_start(alg, w_over)
 
 
 def _one_term_parity(alg, C, name: str, op: str, outer: bool, start=None) -> Result:

@@ -221,7 +221,9 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
         return r
 
     wo = timed("w_over", fp.w_over, bo, progress=progress)
-    wu = timed("w_under", fp.w_under, bu, start=wo.set if warm_start else None, progress=progress)
+    wu = timed("w_under", lambda alg_, b, **kw: fp.w_under(   # warm: from W̄ ∩ Cpre_Fo(W̄)
+        alg_, b, start=fp.w_under_start(alg_, wo.set) if warm_start else None, **kw), bu,
+        progress=progress)
     t, c = time.perf_counter(), time.process_time()
     levels = LevelRanks(abstraction.n_cells, alg.to_mask)   # the ranks, not a mask per level
     per_input = fp.controller(alg, bu, wu.set, levels=levels)

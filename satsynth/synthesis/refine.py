@@ -138,7 +138,7 @@ class Solver:
         undecided cells the loop splits, here ``W̄ ∖ W̲``."""
         alg = make_backend(self.backend, a, **(self.backend_options or {}))
         wo = fp.w_over(alg, alg.from_mask(a.b_over))
-        wu = fp.w_under(alg, alg.from_mask(a.b_under), start=wo.set)
+        wu = fp.w_under(alg, alg.from_mask(a.b_under), start=fp.w_under_start(alg, wo.set))
         wu_m, wo_m = alg.to_mask(wu.set).copy(), alg.to_mask(wo.set).copy()
         return wu_m, wo_m, wo_m & ~wu_m
 
