@@ -76,9 +76,12 @@ def test_a_closed_fd_1_is_not_wrapped():
 
 
 def test_ctrl_c_during_a_dask_check_is_one_line(tmp_path):
-    """SIGINT to the whole process group (as a terminal's Ctrl-C) once proofs are arriving."""
+    """SIGINT to the whole process group (as a terminal's Ctrl-C) once proofs are arriving
+    (η = 0.025: the check takes ≈ 13 s, so the signal lands while it works even on a loaded
+    machine; at the spec's η = 0.05 it could end first)."""
     run, ck = tmp_path / "sp", tmp_path / "sp" / "check-checkpoint.jsonl"
-    assert _satsynth(["-q", "run", EXAMPLES / "spiral.toml", "--out", run]).returncode == 0
+    assert _satsynth(["-q", "run", EXAMPLES / "spiral.toml", "--eta", "0.025", "--out",
+                      run]).returncode == 0
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.Popen([sys.executable, "-m", "satsynth", "check", str(EXAMPLES / "spiral.toml"),
                           "--run", str(run), "--jobs", "2"], env=env, cwd=ROOT,
