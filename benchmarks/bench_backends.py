@@ -82,7 +82,7 @@ def run_phases(a, backend: str, options: dict | None = None, label: str | None =
         if label:
             progress_line(label, key, cpu[key], counts[key])
 
-    phase("w_over", lambda: fp.w_over(alg, bo).set)
+    phase("w_over", lambda: fp.w_over(alg, bo, start=fp.w_over_start(alg, bo)).set)
     phase("w_under", lambda: fp.w_under(alg, bu, start=fp.w_under_start(alg, state["w_over"])).set)
     phase("controller", lambda: fp.controller(alg, bu, state["w_under"]))
     phase("worst_case", lambda: fp.worst_case_buchi(alg, bu).set)

@@ -199,7 +199,8 @@ def register(sub) -> None:
     p.add_argument("--run", metavar="DIR", help="on the cells of this run of the spec: a "
                    "refined run's partition (run --refine), its η")
     add_json_arg(p)
-    p.add_argument("--cold", action="store_true", help="W_under from all cells, not from W_over")
+    p.add_argument("--cold", action="store_true", help="W_over and W_under from all cells, "
+                   "not from supersets")
     p.add_argument("--no-extras", action="store_true",
                    help="skip the almost-sure and worst-case reach sets")
     p.set_defaults(func=cmd_crosscheck)

@@ -221,8 +221,9 @@ def register(sub) -> None:
                    "spec name of letters, digits and -_.)")
     r.add_argument("--force", action="store_true", help="replace an existing run in the output "
                    "directory (without it an existing run is never overwritten)")
-    r.add_argument("--cold", action="store_true", help="start W_under from all cells instead "
-                   "of warm-starting from W_over (same result, more work)")
+    r.add_argument("--cold", action="store_true", help="start W_over and W_under from all "
+                   "cells instead of warm-starting them from supersets (same result, more "
+                   "work)")
     r.add_argument("--verify-reach", action="store_true",
                    help="prove every reachable box with z3 first; refuse to synthesise on failure")
     r.add_argument("--tighten", action="store_true", help="shrink Φ by z3-certified bisection "

@@ -271,8 +271,20 @@ def w_under_start(alg, w_over):
     return alg.intersection(alg.cpre("fo", w_over, within=w_over), w_over)
 
 
-def w_over(alg, b_over, progress: Progress = None, **kw) -> Result:
-    """W̄ = νY. μZ. (¬B̄ ∩ Upre(Y,Z)) ∪ (B̄ ∩ (Cpre_Fu(Y) ∪ Pre_{Fo∖Fu}(Y)))  (paper eq. 5)."""
+def w_over_start(alg, b_over):
+    """A superset of W̄ to warm-start :func:`w_over` from: the body at ``Y = Z = full``,
+    ``Upre(full, full) ∪ (B̄ ∩ (Cpre_Fu(full) ∪ Pre_{Fo∖Fu}(full)))`` — Upre, Cpre and Pre are
+    monotone, and W̄ is the body at ``Y = W̄``, ``Z ⊆ W̄``. It drops the cells whose every
+    input may reach φ under Fu (outside B̄), usually all of W̄'s complement: then the first
+    pass is the last (robot: 2 passes → 1). As any start ⊇ the greatest fixed point, exact."""
+    full = alg.full()
+    at_b = alg.intersection(b_over, alg.union(alg.cpre("fu", full), alg.pre("fo-fu", full)))
+    return alg.union(alg.upre(full, full), at_b)
+
+
+def w_over(alg, b_over, progress: Progress = None, start=None, **kw) -> Result:
+    """W̄ = νY. μZ. (¬B̄ ∩ Upre(Y,Z)) ∪ (B̄ ∩ (Cpre_Fu(Y) ∪ Pre_{Fo∖Fu}(Y)))  (paper eq. 5);
+    ``start`` warm-starts Y from a superset of W̄ (:func:`w_over_start`)."""
     not_b = alg.difference(alg.full(), b_over)
 
     def step_of(y):
@@ -281,7 +293,8 @@ def w_over(alg, b_over, progress: Progress = None, **kw) -> Result:
         return Step(alg.intersection(seed, by),
                     (Term(Op.UPRE, alg.intersection(y, not_b), t=y),))
 
-    return nu_mu(alg, "w_over", alg.full(), step_of, progress, **kw)
+    return nu_mu(alg, "w_over", alg.full() if start is None else start, step_of, progress,
+                 **kw)
 
 
 def l_over(alg, w_under_set, **kw) -> Result:

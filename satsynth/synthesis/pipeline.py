@@ -220,7 +220,9 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
         iters[key] = {"outer": r.outer, "inner": r.inner}
         return r
 
-    wo = timed("w_over", fp.w_over, bo, progress=progress)
+    wo = timed("w_over", lambda alg_, b, **kw: fp.w_over(   # warm: from the body at full
+        alg_, b, start=fp.w_over_start(alg_, b) if warm_start else None, **kw), bo,
+        progress=progress)
     wu = timed("w_under", lambda alg_, b, **kw: fp.w_under(   # warm: from W̄ ∩ Cpre_Fo(W̄)
         alg_, b, start=fp.w_under_start(alg_, wo.set) if warm_start else None, **kw), bu,
         progress=progress)
