@@ -77,22 +77,28 @@ def test_a_closed_fd_1_is_not_wrapped():
 
 def test_ctrl_c_during_a_dask_check_is_one_line(tmp_path):
     """SIGINT to the whole process group (as a terminal's Ctrl-C) once proofs are arriving
-    (η = 0.025: the check takes ≈ 13 s, so the signal lands while it works even on a loaded
-    machine; at the spec's η = 0.05 it could end first)."""
-    run, ck = tmp_path / "sp", tmp_path / "sp" / "check-checkpoint.jsonl"
+    (η = 0.025: the check takes ≈ 13 s). A check that ends before the signal reaches it
+    (exit 0, seen twice with two full test runs on the two cores) did not test anything: it
+    is tried again, up to three times; every interrupted one must say one line, exit 130."""
+    run = tmp_path / "sp"
     assert _satsynth(["-q", "run", EXAMPLES / "spiral.toml", "--eta", "0.025", "--out",
                       run]).returncode == 0
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen([sys.executable, "-m", "satsynth", "check", str(EXAMPLES / "spiral.toml"),
-                          "--run", str(run), "--jobs", "2"], env=env, cwd=ROOT,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
-    deadline = time.monotonic() + 60
-    while not (ck.is_file() and ck.stat().st_size) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    os.killpg(p.pid, signal.SIGINT)
-    _, err = p.communicate(timeout=60)
-    assert (p.returncode, err) == (130, "satsynth: interrupted\n")
+    for attempt in range(3):
+        ck = run / "check-checkpoint.jsonl"
+        ck.unlink(missing_ok=True)
+        p = subprocess.Popen([sys.executable, "-m", "satsynth", "check",
+                              str(EXAMPLES / "spiral.toml"), "--run", str(run), "--jobs", "2"],
+                             env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+        deadline = time.monotonic() + 60
+        while not (ck.is_file() and ck.stat().st_size) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+        if (p.returncode, err) != (0, ""):
+            break
+    assert (p.returncode, err) == (130, "satsynth: interrupted\n"), attempt
 
 
 def test_refine_until_says_why_it_stopped():
