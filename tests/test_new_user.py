@@ -75,30 +75,31 @@ def test_a_closed_fd_1_is_not_wrapped():
     assert helped.returncode == 0 and "Traceback" not in helped.stderr
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT at its default, as a terminal's foreground job has it
+    (a disposition of SIG_IGN is inherited, and Python then installs no KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_during_a_dask_check_is_one_line(tmp_path):
     """SIGINT to the whole process group (as a terminal's Ctrl-C) once proofs are arriving
-    (η = 0.025: the check takes ≈ 13 s). A check that ends before the signal reaches it
-    (exit 0, seen twice with two full test runs on the two cores) did not test anything: it
-    is tried again, up to three times; every interrupted one must say one line, exit 130."""
-    run = tmp_path / "sp"
+    (η = 0.025: the check takes ≈ 13 s). The child starts with SIGINT at its default: run in
+    a background job (``pytest … &``) the test process ignores SIGINT, the child inherits
+    that, Python installs no KeyboardInterrupt, and the check ran to its end (exit 0)."""
+    run, ck = tmp_path / "sp", tmp_path / "sp" / "check-checkpoint.jsonl"
     assert _satsynth(["-q", "run", EXAMPLES / "spiral.toml", "--eta", "0.025", "--out",
                       run]).returncode == 0
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    for attempt in range(3):
-        ck = run / "check-checkpoint.jsonl"
-        ck.unlink(missing_ok=True)
-        p = subprocess.Popen([sys.executable, "-m", "satsynth", "check",
-                              str(EXAMPLES / "spiral.toml"), "--run", str(run), "--jobs", "2"],
-                             env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True)
-        deadline = time.monotonic() + 60
-        while not (ck.is_file() and ck.stat().st_size) and time.monotonic() < deadline:
-            time.sleep(0.02)
-        os.killpg(p.pid, signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-        if (p.returncode, err) != (0, ""):
-            break
-    assert (p.returncode, err) == (130, "satsynth: interrupted\n"), attempt
+    p = subprocess.Popen([sys.executable, "-m", "satsynth", "check", str(EXAMPLES / "spiral.toml"),
+                          "--run", str(run), "--jobs", "2"], env=env, cwd=ROOT,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True, preexec_fn=_default_sigint)
+    deadline = time.monotonic() + 60
+    while not (ck.is_file() and ck.stat().st_size) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert (p.returncode, err) == (130, "satsynth: interrupted\n")
 
 
 def test_refine_until_says_why_it_stopped():
