@@ -273,11 +273,20 @@ class Circuits:
         (:mod:`.sat_predicates`): the same function of x on every live pair, without the
         bound circuits in its cone (inside :meth:`focus`: on the live pairs of the block, over
         its free bits)."""
-        aig, p, blk = self.aig, self.preds, self._focus
-        w = p.wrap(r, u, d, blk)
+        p, blk = self.preds, self._focus
+        return self._meet_one(p.wrap(r, u, d, blk), rs,
+                              lambda b: p.compare(r, u, d, "lo", "≤", b, blk),
+                              lambda a: p.compare(r, u, d, "hi", "≥", a, blk))
+
+    def _meet_one(self, w: int, rs: tuple, lo_le: Callable[[int], int],
+                  hi_ge: Callable[[int], int]) -> int:
+        """A box ``[lo, hi]`` (wrapped where w: ``[lo, n) ∪ [0, hi]``) meets one of the ranges
+        ``rs``: ``lo ≤ b ∧ a ≤ hi`` (wrapped: ∨) for some ``[a, b]``, from the atoms
+        ``lo_le(b)`` (lo ≤ b) and ``hi_ge(a)`` (hi ≥ a)."""
+        aig = self.aig
         alts = []
         for a, b in rs:
-            A, B = p.compare(r, u, d, "lo", "≤", b, blk), p.compare(r, u, d, "hi", "≥", a, blk)
+            A, B = lo_le(b), hi_ge(a)
             alts.append(aig.MUX(w, aig.OR(A, B), aig.AND(A, B)))
         return aig.or_all(alts)
 
@@ -286,16 +295,12 @@ class Circuits:
         meets one of the ranges ``rs``: ``lo ≤ b ∧ a ≤ hi`` (wrapped: ∨) for some ``[a, b]``,
         by comparators on the bit vectors ``bounds`` (a partition's level bounds; a box
         relation uses its bound predicates, :meth:`box_ranges_meet`)."""
-        aig = self.aig
         lo_bits, hi_bits, w = bounds
         lo_u = tuple(self.fix_u(b, u) for b in lo_bits)
         hi_u = tuple(self.fix_u(b, u) for b in hi_bits)
-        w_u = self.fix_u(w, u)
-        alts = []
-        for a, b in rs:      # comparators with a constant, shared across ranges and targets
-            A, B = self.compare(lo_u, "≤", b), self.compare(hi_u, "≥", a)
-            alts.append(aig.MUX(w_u, aig.OR(A, B), aig.AND(A, B)))
-        return aig.or_all(alts)
+        # comparators with a constant, shared across ranges and targets
+        return self._meet_one(self.fix_u(w, u), rs, lambda b: self.compare(lo_u, "≤", b),
+                              lambda a: self.compare(hi_u, "≥", a))
 
     def compare(self, bits: tuple, op: str, c: int) -> int:
         """``bits ≤ c`` (op "≤") or ``bits ≥ c`` (op "≥") for a bit vector (LSB first) and an
