@@ -84,11 +84,11 @@ def run_phases(a, backend: str, options: dict | None = None, label: str | None =
 
     phase("w_over", lambda: fp.w_over(alg, bo, start=fp.w_over_start(alg, bo)).set)
     phase("w_under", lambda: fp.w_under(alg, bu, start=fp.w_under_start(alg, state["w_over"])).set)
-    phase("controller", lambda: fp.controller(alg, bu, state["w_under"]))
+    phase("controller", lambda: fp.controller(alg, bu, state["w_under"], masks=True))
     phase("worst_case", lambda: fp.worst_case_buchi(alg, bu).set)
     phase("l_over", lambda: fp.l_over(alg, state["w_under"]).set)
     masks = {k: alg.to_mask(state[k]).copy() for k in ("w_over", "w_under", "worst_case", "l_over")}
-    ctrl = Controller.from_sets([alg.to_mask(s) for s in state["controller"]], a.grid, a.inputs)
+    ctrl = Controller.from_sets(state["controller"], a.grid, a.inputs)
     return cpu, counts, masks, ctrl.table, alg.stats()
 
 

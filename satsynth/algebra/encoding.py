@@ -51,6 +51,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..errors import InternalError
+from .aig import bits_as_int
 
 
 def _bits(n: int) -> int:
@@ -285,33 +286,31 @@ class Encoding:
 
     # -- sets as cube covers -------------------------------------------------------------------
     def code_mask_cubes(self, cm: np.ndarray, primed: bool = False) -> list[Cube]:
-        """An exact cube cover of a bool array over index codes (sink bit 0 added).
-
-        Recursive Shannon split on the index bits from the most significant code bit down
-        (an explicit stack, never recursion): a block that is all True becomes one cube, an
-        all-False block nothing; otherwise, if both halves share True codes, their common part is
-        covered once without the split variable.
-        """
+        """An exact cube cover of a bool array over index codes (sink bit 0 added): a Shannon
+        split on the index bits from the most significant code bit down (an explicit stack): a
+        block all True becomes one cube, an all-False block nothing; if both halves share True
+        codes, their common part is covered once without the split variable."""
         nb = self.n_index_bits
         cm = np.asarray(cm, dtype=bool)
         if cm.shape != (1 << nb,):
             raise InternalError(f"a code mask of shape {cm.shape}, expected ({1 << nb},)")
         lit_of = [self.state_var(*self.bit_owner(j), primed) for j in range(nb)]
+        sink = -self.sink_var(primed)
         out: list[Cube] = []
-        stack: list[tuple[np.ndarray, int, tuple[int, ...]]] = [(cm, nb, ())]
+        stack: list[tuple[int, int, tuple[int, ...]]] = [(bits_as_int(cm), nb, ())]
         while stack:
-            arr, k, lits = stack.pop()
-            if not arr.any():
+            w, k, lits = stack.pop()
+            if not w:
                 continue
-            if arr.all():
-                out.append(lits + (-self.sink_var(primed),))
+            if w == (1 << (1 << k)) - 1:
+                out.append(lits + (sink,))
                 continue
-            half = len(arr) // 2
-            # code bit k-1 is the most significant remaining one: arr = [bit=0 half | bit=1 half]
-            f0, f1 = arr[:half], arr[half:]
+            half = 1 << (k - 1)
+            # w is the block as an integer (bit i = code i): bit k-1 = 0 is the low half
+            f0, f1 = w & ((1 << half) - 1), w >> half
             both = f0 & f1
             v = lit_of[k - 1]
-            if both.any():
+            if both:
                 stack.append((both, k - 1, lits))
                 stack.append((f0 & ~f1, k - 1, lits + (-v,)))
                 stack.append((f1 & ~f0, k - 1, lits + (v,)))

@@ -321,6 +321,9 @@ class _SetView:
     def result(self, s):
         return s
 
+    def mask(self, s):
+        return self.alg.to_mask(s)
+
     def equal(self, a, b) -> bool:
         return self.alg.equal(a, b)
 
@@ -363,6 +366,9 @@ class _MaskView(_SetView):
     def result(self, m):
         return self.alg.from_mask(m)
 
+    def mask(self, m):
+        return m
+
     def apre(self, t, s, u, within):
         return self.alg.apre_cells(t, s, u=u, within=within)
 
@@ -370,8 +376,10 @@ class _MaskView(_SetView):
         return self.alg.cpre_cells(rel, t, u=u, within=within)
 
 
-def controller(alg, b_under, w, levels: Any = None) -> list:
-    """The canonical abstract controller of Alg. 1 as one set per input (disjoint, union W̲).
+def controller(alg, b_under, w, levels: Any = None, masks: bool = False) -> list:
+    """The canonical abstract controller of Alg. 1 as one set per input (disjoint, union W̲);
+    with ``masks``, as one cell mask per input (what the controller table is made of, without
+    building formulas of sets that are only decoded).
 
     Replays the last outer iteration (Y = W̲): a cell outside B̲ gets, when it first enters Z,
     the lowest-index input with ``Fo ⊆ Y ∧ Fu ∩ Z ≠ ∅`` or ``Fo ⊆ Z`` (Z the previous inner
@@ -440,4 +448,4 @@ def controller(alg, b_under, w, levels: Any = None) -> list:
     if not view.equal(dom, w_view):
         raise InternalError("controller: the controller's domain is not W̲")
     log.info("controller: %.3fs", time.perf_counter() - t0)
-    return [view.result(s) for s in per_input]
+    return [view.mask(s) if masks else view.result(s) for s in per_input]

@@ -228,7 +228,7 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
         progress=progress)
     t, c = time.perf_counter(), time.process_time()
     levels = LevelRanks(abstraction.n_cells, alg.to_mask)   # the ranks, not a mask per level
-    per_input = fp.controller(alg, bu, wu.set, levels=levels)
+    per_input = fp.controller(alg, bu, wu.set, levels=levels, masks=True)
     times["controller"] = time.perf_counter() - t
     cpu["controller"] = time.process_time() - c
     lo = timed("l_over", fp.l_over, wu.set)
@@ -246,8 +246,7 @@ def synthesize(abstraction: Abstraction, backend: str = "explicit", warm_start: 
     masks = {k: alg.to_mask(v).copy() for k, v in sets.items()}
     if tight_mask is not None:
         masks["w_over_tight"] = tight_mask
-    ctrl = Controller.from_sets([alg.to_mask(s) for s in per_input], abstraction.grid,
-                                abstraction.inputs)
+    ctrl = Controller.from_sets(per_input, abstraction.grid, abstraction.inputs)
     _check_invariants(abstraction, masks, ctrl)
     geo = Geometry.of_cells(name, abstraction.grid, abstraction.valid, abstraction.inputs,
                             abstraction.cell_names)
