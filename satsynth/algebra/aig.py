@@ -53,6 +53,7 @@ class AIG:
         #: node -> (cubes, parity): the node is the union of the cubes (parity 0) or its
         #: complement (parity 1), as built by :meth:`cover`
         self.covers: dict[int, tuple[tuple, int]] = {}
+        self._cubes: dict[tuple, int] = {}          # DIMACS cube -> its literal (cube)
 
     # -- construction ----------------------------------------------------------------------
     @property
@@ -78,14 +79,14 @@ class AIG:
         return self.left[node] >= 0
 
     def AND(self, a: int, b: int) -> int:
-        if a == FALSE or b == FALSE or a == neg(b):
-            return FALSE
-        if a == TRUE:
-            return b
-        if b == TRUE or a == b:
-            return a
         if a > b:
             a, b = b, a
+        if a <= TRUE:                 # FALSE ∧ b = FALSE, TRUE ∧ b = b
+            return b if a else FALSE
+        if a == b:
+            return a
+        if a ^ 1 == b:
+            return FALSE
         key = (a, b)
         n = self._hash.get(key)
         if n is None:
@@ -134,15 +135,20 @@ class AIG:
         return xs[0]
 
     def or_all(self, lits: Iterable[int]) -> int:
-        return neg(self.and_all(neg(a) for a in lits))
+        return self.and_all([a ^ 1 for a in lits]) ^ 1
 
     def cube(self, dimacs_lits: Iterable[int]) -> int:
-        var_node = self.var_node
-        lits = []
-        for l in dimacs_lits:
-            n = var_node.get(abs(l))
-            lits.append(self.lit(l) if n is None else 2 * n + (l < 0))
-        return self.and_all(lits)
+        """The conjunction of DIMACS literals (remembered per tuple: covers repeat cubes)."""
+        key = tuple(dimacs_lits)
+        got = self._cubes.get(key)
+        if got is None:
+            var_node = self.var_node
+            lits = []
+            for l in key:
+                n = var_node.get(abs(l))
+                lits.append(self.lit(l) if n is None else 2 * n + (l < 0))
+            got = self._cubes[key] = self.and_all(lits)
+        return got
 
     def cover(self, cubes: Iterable[Iterable[int]]) -> int:
         """The union of cubes (DIMACS literals each); the node of a union of two or more is
@@ -285,9 +291,24 @@ class AIG:
                     stack.append((c, False))
         return order
 
-    def size(self, roots: Iterable[int]) -> int:
-        """Number of AND gates in the cone."""
-        return len(self.cone(roots))
+    def size(self, roots: Iterable[int], limit: int | None = None) -> int:
+        """Number of AND gates in the cone; with ``limit``, counting stops past it (the
+        answer is then ``limit + 1``: "larger than the limit")."""
+        if limit is None:
+            return len(self.cone(roots))
+        seen: set[int] = set()
+        left, right = self.left, self.right
+        stack = [r >> 1 for r in roots]
+        while stack:
+            n = stack.pop()
+            if n in seen or left[n] < 0:
+                continue
+            seen.add(n)
+            if len(seen) > limit:
+                break
+            stack.append(left[n] >> 1)
+            stack.append(right[n] >> 1)
+        return len(seen)
 
     def support(self, roots: Iterable[int]) -> list[int]:
         """Variable numbers the roots depend on."""

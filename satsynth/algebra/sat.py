@@ -191,32 +191,16 @@ class SatAlgebra(SetAlgebraBase):
             return int_as_bits(word, self.n_cells) & self.enc.valid
         return self.aig.evaluate([s], self._cell_codes())[0] & self.enc.valid
 
-    # Bookkeeping that saves SAT calls without changing any set: ``_sup[r]`` holds literals
-    # known to contain r (r ⊆ a for r = a ∩ b or a ∖ b, r ⊆ within for an operator result), so
-    # ``r ∩ a`` is r itself; ``covers.union_of`` remembers unions, whose cover is the
-    # concatenation.
-    def _contains(self, big, small) -> bool:
-        return big == TRUE or big == small or big in self._sup.get(small, ())
-
-    def _note_sup(self, r, *sups):
-        if r in (TRUE, FALSE):
-            return
-        acc = set(self._sup.get(r, ()))
-        for a in sups:
-            if a not in (TRUE, r):
-                acc.add(a)
-                acc |= self._sup.get(a, frozenset())
-        acc.discard(r)
-        if len(acc) > 64:           # keep the bookkeeping small (it is only a shortcut)
-            acc = set(list(acc)[-64:])
-        self._sup[r] = frozenset(acc)
-
+    # Bookkeeping that saves SAT calls without changing any set (sat_facts.py): ``_sup[r]``
+    # holds literals known to contain r (r ⊆ a for r = a ∩ b or a ∖ b, r ⊆ within for an
+    # operator result), so ``r ∩ a`` is r itself; ``covers.union_of`` remembers unions, whose
+    # cover is the concatenation.
     def union(self, a, b) -> int:
-        if self._contains(a, b):
+        if self.facts.contains(a, b):
             return a
-        if self._contains(b, a):
+        if self.facts.contains(b, a):
             return b
-        out = self._keep_small(self.aig.OR(a, b), a, b)
+        out = self._keep_small(self.aig.OR(a, b), a, b, "join")
         if out not in (TRUE, FALSE, a, b):
             self.covers.grown.setdefault(out, (a, b))
             if out not in self.covers.of:
@@ -227,20 +211,20 @@ class SatAlgebra(SetAlgebraBase):
         return out
 
     def intersection(self, a, b) -> int:
-        if self._contains(b, a):
+        if self.facts.contains(b, a):
             self.counters["shortcuts"] += 1
             return a
-        if self._contains(a, b):
+        if self.facts.contains(a, b):
             self.counters["shortcuts"] += 1
             return b
-        out = self._keep_small(self.aig.AND(a, b), a, b)
-        self._note_sup(out, a, b)
+        out = self._keep_small(self.aig.AND(a, b), a, b, "meet")
+        self.facts.note_sup(out, a, b)
         self.facts.note_meet(out, a, b)
         return out
 
     def difference(self, a, b) -> int:
-        out = self._keep_small(self.aig.AND(a, neg(b)), a, b)
-        self._note_sup(out, a)
+        out = self._keep_small(self.aig.AND(a, neg(b)), a, neg(b), "meet")
+        self.facts.note_sup(out, a)
         self.facts.note_meet(out, a, neg(b))
         return out
 
@@ -251,25 +235,41 @@ class SatAlgebra(SetAlgebraBase):
             self._sizes[lit >> 1] = n
         return n
 
-    def _keep_small(self, out, a, b):
+    def _keep_small(self, out, a, b, how: str):
         """Iterates are re-canonicalised into a SAT-enumerated cube cover when their AIG grows
-        (every SAT call pays for the cone of its formulas)."""
-        if out >> 1 in self._sizes:
+        (every SAT call pays for the cone of its formulas); ``out`` is ``a ∩ b`` (``how`` =
+        "meet") or ``a ∪ b`` ("join")."""
+        if out >> 1 in self._sizes or a == TRUE:     # (a complement: the same gates)
             return self._compacted.get(out, out)
         est = self._size_of(a) + self._size_of(b) + 1
         if est <= self.compact_gates:
             self._sizes[out >> 1] = est
             return out
-        real = self.aig.size([out])
+        real = self.aig.size([out], limit=self.compact_gates)
         if real <= self.compact_gates:
             self._sizes[out >> 1] = real
             return out
-        small = self._compacted[out] = self.compact(out)
+        small = self._compacted[out] = (self._compact_meet(out, a, b) if how == "meet"
+                                        else self.compact(out))
         self._sizes[small >> 1] = self.aig.size([small])
         self._sizes[out >> 1] = self._sizes[small >> 1]
         self.counters["compactions"] += 1
         self.compact_gates = max(self.compact_gates, 2 * self._sizes[small >> 1])
         return small
+
+    def _compact_meet(self, out: int, a: int, b: int) -> int:
+        """:meth:`compact` of ``out = a ∩ b``; where ``b = ¬z`` with ``z = z₀ ∪ d`` recorded
+        and ``a ∩ ¬z₀`` has a cover (a μ-loop's ``W ∩ ¬Z``: Z grows by d each step), that
+        cover cut by d (:meth:`Covers.cut <satsynth.algebra.sat_covers.Covers.cut>`)."""
+        for base, other in ((a, b), (b, a)):
+            g = self.covers.grown.get(neg(other))
+            for z0, d in ((g, g[::-1]) if g else ()):
+                prev = self.facts.meet.get((min(base, neg(z0)), max(base, neg(z0))))
+                if prev is not None and prev in self.covers.of:
+                    cubes = self.covers.cut(out, prev, d)
+                    self.counters["compaction_cubes"] += len(cubes)
+                    return self._cover_formula(cubes)
+        return self.compact(out)
 
     def compact(self, a: int) -> int:
         """An equivalent cube cover of a set: its cells enumerated by SAT, each lifted to a cube
@@ -386,7 +386,7 @@ class SatAlgebra(SetAlgebraBase):
                     cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits)
         out = self._cover_formula(cubes)
         if within is not None:
-            self._note_sup(out, within)
+            self.facts.note_sup(out, within)
         return out
 
     def _increment(self, key, s, within) -> int:

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from typing import Callable
 
+import numpy as np
+
 from .aig import AIG, FALSE, neg
 from .encoding import Encoding
 from .sat_circuits import Circuits
@@ -38,7 +40,7 @@ class Covers:
         self.sim = sim
         #: the simulator's covers need no SAT check (docs/sat-backend.md "Simulation as the proof")
         self.by_simulation = by_simulation and sim is not None
-        for name in ("guided", "guide_fallbacks", "cover_hits"):
+        for name in ("guided", "guide_fallbacks", "cover_hits", "cuts"):
             counters.setdefault(name, 0)
         self.of: dict[int, list] = {FALSE: []}          # set literal -> cell-exact cube cover
         self.bad_of: dict[int, list] = {}               # set literal -> cover of cells ∖ set
@@ -206,24 +208,51 @@ class Covers:
         got = self.bad_of.get(a)
         if got is not None:
             return got
-        kept = []
+        kept: list[tuple] = []
         grown = self.grown.get(a)
         if grown is not None:
             p, n = grown
             if p not in self.bad_of and n in self.bad_of:
                 p, n = n, p
             if p in self.bad_of:
-                ncov = [self._masks(c) for c in self.cover(n)]
-                for c in self.bad_of[p]:
-                    cp, cn = self._masks(c)
-                    if all((cp & dn) | (cn & dp) for dp, dn in ncov):
-                        kept.append(c)
+                kept = self.disjoint(self.bad_of[p], self.cover(n))
         self.counters["target_enumerations"] += 1
         got = kept + self.enum_cells(neg(self.aig.AND(self.c.valid_x, a)), "sets", kept)
         self.counters["cover_cubes"] += len(got) - len(kept)
         self.counters["kept_cubes"] += len(kept)
         self.bad_of[a] = got
         return got
+
+    def cut(self, q: int, prev: int, d: int) -> list[tuple]:
+        """The cell-exact cover of ``q = prev ∖ d`` (the caller knows the equation): the cubes
+        of ``prev``'s cover disjoint from every cube of ``d``'s are kept (they lie inside q),
+        only the rest is enumerated, as cells of ``prev ∧ ¬d`` (q's equal, made of formulas
+        the solver holds already) — as :meth:`bad` does for a grown set."""
+        kept = self.disjoint(self.of[prev], self.cover(d))
+        self.counters["cuts"] += 1
+        self.counters["target_enumerations"] += 1
+        rest = self.aig.and_all([self.c.valid_x, prev, neg(d)])
+        got = kept + self.enum_cells(rest, "sets", kept)
+        self.counters["cover_cubes"] += len(got) - len(kept)
+        self.counters["kept_cubes"] += len(kept)
+        self.of[q] = got
+        return got
+
+    def disjoint(self, cubes: list[tuple], others: list[tuple]) -> list[tuple]:
+        """The cubes of ``cubes`` disjoint from every cube of ``others``, by their literals
+        (two cubes are disjoint iff one has a literal that the other negates): a syntactic
+        fact, no SAT call. Vectorised over the pairs while the variables fit a word."""
+        if not others or not cubes:
+            return list(cubes)
+        cm = [self._masks(c) for c in cubes]
+        om = [self._masks(c) for c in others]
+        if max(max(p, n) for p, n in cm + om) >> 63:
+            return [c for c, (cp, cn) in zip(cubes, cm)
+                    if all((cp & dn) | (cn & dp) for dp, dn in om)]
+        cp, cn = (np.array(x, dtype=np.uint64)[:, None] for x in zip(*cm))
+        dp, dn = (np.array(x, dtype=np.uint64)[None, :] for x in zip(*om))
+        ok = (((cp & dn) | (cn & dp)) != 0).all(axis=1)
+        return [c for c, k in zip(cubes, ok.tolist()) if k]
 
     def _masks(self, cube) -> tuple[int, int]:
         """(positive, negative) literal bit masks of a cube: two cubes are disjoint iff one

@@ -27,12 +27,34 @@ class SetFacts:
     def __init__(self, sup: dict[int, frozenset], grown: dict[int, tuple[int, int]]):
         self.sup, self.grown = sup, grown
         self.meet_of: dict[int, tuple[int, int]] = {}
+        #: the other way round: ``meet[(a, b)] = r`` (a ≤ b) for the recorded ``r = a ∩ b``
+        self.meet: dict[tuple[int, int], int] = {}
         self._shown: set[tuple[int, int]] = set()      # pairs (s, t) with s ⊆ t shown
 
     def note_meet(self, r: int, a: int, b: int) -> None:
         """Record ``r = a ∩ b`` (the first record of a literal is kept: all are true)."""
         if r not in (TRUE, FALSE, a, b):
             self.meet_of.setdefault(r, (a, b))
+            self.meet.setdefault((min(a, b), max(a, b)), r)
+
+    def contains(self, big: int, small: int) -> bool:
+        """Is ``small ⊆ big`` by ``sup`` alone (the shortcut of every intersection and union)?"""
+        return big == TRUE or big == small or big in self.sup.get(small, ())
+
+    def note_sup(self, r: int, *sups: int) -> None:
+        """Record ``r ⊆ a`` for each of ``sups`` (and what contains them); at most 64 literals
+        are kept per set (it is only a shortcut)."""
+        if r in (TRUE, FALSE):
+            return
+        acc = set(self.sup.get(r, ()))
+        for a in sups:
+            if a not in (TRUE, r):
+                acc.add(a)
+                acc |= self.sup.get(a, frozenset())
+        acc.discard(r)
+        if len(acc) > 64:
+            acc = set(list(acc)[-64:])
+        self.sup[r] = frozenset(acc)
 
     def _recorded(self, a: int) -> bool:
         return a in self.grown or a in self.meet_of
