@@ -118,6 +118,35 @@ def test_aig_folding_and_hashing():
     assert g.cofactor(f, 1, False) == y
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_gates=st.integers(0, 60))
+def test_aig_size_counts_the_cone_and_stops_at_a_limit(seed, n_gates):
+    """``size`` is the number of AND nodes of the cone (its walk is its own, no order), the
+    constants fold (``AND`` with TRUE/FALSE, ``x ∧ x``, ``x ∧ ¬x`` on either side), and
+    ``limit`` answers ``limit + 1`` once the cone is larger; cubes are remembered."""
+    rng = np.random.default_rng(seed)
+    g = A.AIG()
+    lits = [A.FALSE, A.TRUE] + [g.var(v) for v in range(1, 6)]
+    for _ in range(n_gates):
+        a, b = (int(lits[i]) ^ int(rng.integers(0, 2)) for i in rng.integers(0, len(lits), 2))
+        out = g.AND(a, b)
+        for x, y in ((a, b), (b, a)):
+            if A.FALSE in (x, y) or x == A.neg(y):
+                assert out == A.FALSE
+            elif x == A.TRUE:
+                assert out == y
+            elif x == y:
+                assert out == x
+        lits.append(out)
+    roots = [int(lits[i]) for i in rng.integers(0, len(lits), 3)]
+    n = len(g.cone(roots))
+    assert g.size(roots) == n
+    for limit in range(n + 2):
+        assert g.size(roots, limit=limit) == min(n, limit + 1)
+    cube = (1, -3, 5)
+    assert g.cube(cube) == g.cube(list(cube)) == g.and_all([g.lit(l) for l in cube])
+
+
 def test_aig_deep_chain_is_iterative(tmp_path):
     g = A.AIG()
     f = A.TRUE

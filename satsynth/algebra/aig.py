@@ -293,21 +293,24 @@ class AIG:
 
     def size(self, roots: Iterable[int], limit: int | None = None) -> int:
         """Number of AND gates in the cone; with ``limit``, counting stops past it (the
-        answer is then ``limit + 1``: "larger than the limit")."""
-        if limit is None:
-            return len(self.cone(roots))
+        answer is then ``limit + 1``: "larger than the limit"). A plain count (no order: twice
+        as fast as :meth:`cone`)."""
         seen: set[int] = set()
-        left, right = self.left, self.right
-        stack = [r >> 1 for r in roots]
+        add, left, right = seen.add, self.left, self.right
+        stack = [r >> 1 for r in roots if left[r >> 1] >= 0]
+        pop, push = stack.pop, stack.append
         while stack:
-            n = stack.pop()
-            if n in seen or left[n] < 0:
+            n = pop()
+            if n in seen:
                 continue
-            seen.add(n)
-            if len(seen) > limit:
+            add(n)
+            if limit is not None and len(seen) > limit:
                 break
-            stack.append(left[n] >> 1)
-            stack.append(right[n] >> 1)
+            a, b = left[n] >> 1, right[n] >> 1
+            if left[a] >= 0 and a not in seen:
+                push(a)
+            if left[b] >= 0 and b not in seen:
+                push(b)
         return len(seen)
 
     def support(self, roots: Iterable[int]) -> list[int]:
