@@ -119,14 +119,17 @@ def test_buchi_controller_by_masks_is_the_controller_by_sets(seed):
     class BySets(SatAlgebra):
         apre_cells = cpre_cells = None      # no mask operators: the replay by sets
 
-    def run(alg):
+    def run(alg, masks=False):
         bu = alg.from_mask(a.b_under)
         wu = fp.w_under(alg, bu).set
         ranks = LevelRanks(a.n_cells, alg.to_mask)
-        per_input = fp.controller(alg, bu, wu, levels=ranks)
-        return [alg.to_mask(s) for s in per_input], ranks.rank
+        per_input = fp.controller(alg, bu, wu, levels=ranks, masks=masks)
+        return [s if masks else alg.to_mask(s) for s in per_input], ranks.rank
 
     masks, ranks = run(make_backend("sat", a))
-    for want in (run(BySets(a)), run(make_backend("explicit", a))):
+    # masks=True (what the pipeline takes): the same cells, as masks, on either view
+    for want in (run(BySets(a)), run(make_backend("explicit", a)), run(BySets(a), True),
+                 run(make_backend("sat", a), True), run(make_backend("explicit", a), True)):
+        assert len(want[0]) == len(masks)
         assert all(np.array_equal(x, y) for x, y in zip(masks, want[0]))
         assert np.array_equal(ranks, want[1])
