@@ -79,6 +79,29 @@ def test_the_next_within_is_cut_and_cell_exact():
     assert np.array_equal(_cover_mask(alg, alg.covers.of[w1]), want)
 
 
+def test_a_compacted_set_takes_its_querys_cells_and_they_are_its_own():
+    """A compaction's formula (enumerated, and cut) gets its value in the simulator from the
+    query it was enumerated as (``Covers.share_cells``): that value is the formula's own, as
+    a fresh simulator computes it gate by gate."""
+    a, alg, rng = _alg(7, dims=(12, 10))
+    t_m, z_m, d_m = (rng.random(a.n_cells) < p for p in (0.8, 0.3, 0.2))
+    t, z0, d = alg.from_mask(t_m), alg.from_mask(z_m), alg.from_mask(d_m)
+    alg.compact_gates = 0
+    w0 = alg.intersection(t, alg.difference(alg.full(), z0))
+    alg.compact_gates = 0
+    z1 = alg.union(z0, d)
+    alg.compact_gates = 0
+    w1 = alg.intersection(t, alg.difference(alg.full(), z1))
+    assert alg.counters["cuts"] == 1
+    fresh = CellSim(alg.enc, alg.aig)
+    sim = alg.covers.sim
+    for lit in (w0, z1, w1):
+        assert lit >> 1 in sim.memo
+        want = fresh.value(lit)
+        got = sim.memo[lit >> 1] ^ (sim.all if lit & 1 else 0)
+        assert got == want, lit
+
+
 def test_a_union_is_never_cut():
     """``T ∪ ¬Z₁`` with the same records as above is a union: compacted as one, not cut as if
     it were ``T ∩ ¬Z₁``."""

@@ -268,7 +268,7 @@ class SatAlgebra(SetAlgebraBase):
                 if prev is not None and prev in self.covers.of:
                     cubes = self.covers.cut(out, prev, d)
                     self.counters["compaction_cubes"] += len(cubes)
-                    return self._cover_formula(cubes)
+                    return self._cover_formula(cubes, out)
         return self.compact(out)
 
     def compact(self, a: int) -> int:
@@ -279,11 +279,13 @@ class SatAlgebra(SetAlgebraBase):
             return a
         cubes = self.covers.cover(a)
         self.counters["compaction_cubes"] += len(cubes)
-        return self._cover_formula(cubes)
+        return self._cover_formula(cubes, a)
 
-    def _cover_formula(self, cubes: list) -> int:
-        """The formula of a proved cover, remembered with it (and cut per block)."""
+    def _cover_formula(self, cubes: list, of: int | None = None) -> int:
+        """The formula of a proved cover (of the set ``of``: its simulated cells are taken,
+        ``Covers.share_cells``), remembered with it (and cut per block)."""
         out = self.aig.cover(cubes)
+        self.covers.share_cells(out, of)
         self.covers.of.setdefault(out, cubes)
         if self.contexts.blocks is not None:
             self.c.block_covers.note(out, cubes)

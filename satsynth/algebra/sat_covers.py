@@ -47,6 +47,7 @@ class Covers:
         self.union_of: dict[int, tuple[int, int]] = {}
         self.grown: dict[int, tuple[int, int]] = {}     # r -> (a, b) with r = a ∪ b
         self._cube_masks: dict[tuple, tuple[int, int]] = {}
+        self._query: dict[int, int] = {}                # set -> the query its cover came from
         self._enumerated: dict[tuple, list[tuple]] = {}  # (q, key, blocked, fixed) -> cover
 
     def enum_cells(self, q: int, key: str, blocked=(), fixed=()) -> list[tuple]:
@@ -195,7 +196,8 @@ class Covers:
                 stack.pop()
                 continue
             self.counters["target_enumerations"] += 1
-            self.of[x] = self.enum_cells(self.aig.AND(self.c.valid_x, x), "sets")
+            q = self._query[x] = self.aig.AND(self.c.valid_x, x)
+            self.of[x] = self.enum_cells(q, "sets")
             self.counters["cover_cubes"] += len(self.of[x])
             stack.pop()
         return self.of[a]
@@ -231,12 +233,22 @@ class Covers:
         kept = self.disjoint(self.of[prev], self.cover(d))
         self.counters["cuts"] += 1
         self.counters["target_enumerations"] += 1
-        rest = self.aig.and_all([self.c.valid_x, prev, neg(d)])
+        rest = self._query[q] = self.aig.and_all([self.c.valid_x, prev, neg(d)])
         got = kept + self.enum_cells(rest, "sets", kept)
         self.counters["cover_cubes"] += len(got) - len(kept)
         self.counters["kept_cubes"] += len(kept)
         self.of[q] = got
         return got
+
+    def share_cells(self, f: int, a: int | None) -> None:
+        """``f``, the formula of a's proved cover, has the cells of the query a's cover was
+        enumerated from (``valid ∧ a``, or :meth:`cut`'s): cell-exact, so false on removed
+        cells, as valid is. The simulator takes that value if it holds it — no gate-by-gate
+        simulation of the new formula (a next :meth:`cut` or query reads it)."""
+        q = None if a is None else self._query.get(a)
+        v = None if self.sim is None or q is None else self.sim.memo.get(q >> 1)
+        if v is not None:
+            self.sim.assume(f, v ^ self.sim.all if q & 1 else v)
 
     def disjoint(self, cubes: list[tuple], others: list[tuple]) -> list[tuple]:
         """The cubes of ``cubes`` disjoint from every cube of ``others``, by their literals

@@ -74,6 +74,14 @@ class CellSim:
                 self.pinned[r >> 1] = v ^ self.all if r & 1 else v
         self.memo = dict(self.pinned)
 
+    def assume(self, lit: int, cells: int) -> None:
+        """Memoise ``cells`` as the value of ``lit`` (the caller knows it: a cover's formula
+        takes its query's cells, :meth:`Covers.share_cells
+        <satsynth.algebra.sat_covers.Covers.share_cells>`)."""
+        n = lit >> 1
+        if n and n not in self.pinned:
+            self.memo[n] = cells ^ self.all if lit & 1 else cells
+
     def value(self, lit: int) -> int | None:
         """The cells whose code satisfies ``lit`` (None when ``lit`` depends on a variable
         other than the state bits)."""
