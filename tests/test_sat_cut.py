@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from satsynth.algebra.sat import SatAlgebra
@@ -100,6 +101,27 @@ def test_a_compacted_set_takes_its_querys_cells_and_they_are_its_own():
         want = fresh.value(lit)
         got = sim.memo[lit >> 1] ^ (sim.all if lit & 1 else 0)
         assert got == want, lit
+
+
+@pytest.mark.parametrize("blocks", [False, True])
+def test_an_operators_cover_takes_its_queries_cells(blocks):
+    """A structural query's result (one query, or one per block of the code space, each
+    inside its block's cube) takes the union of its queries' simulated cells: the formula's
+    own value, gate by gate."""
+    rng = np.random.default_rng(8)
+    a = random_abstraction(rng, "box", (12, 10), [False, True], 3, p_removed=0.2)
+    alg = SatAlgebra(a, block_gates=0 if blocks else None, block_bits=2)
+    assert (alg.contexts.blocks is not None) == blocks
+    t, s, w = (alg.from_mask(rng.random(a.n_cells) < p) for p in (0.7, 0.4, 0.8))
+    fresh = CellSim(alg.enc, alg.aig)
+    sim = alg.covers.sim
+    shared = 0
+    for r in (alg.pre("fo", t, within=w), alg.apre(t, s, within=w), alg.upre(t, s, u=1),
+              alg.cpre("fu", t, within=w)):
+        if r >> 1 in sim.memo and r >> 1 not in sim.pinned:
+            shared += 1
+            assert sim.memo[r >> 1] ^ (sim.all if r & 1 else 0) == fresh.value(r)
+    assert shared >= 2
 
 
 def test_a_union_is_never_cut():

@@ -192,9 +192,8 @@ class SatAlgebra(SetAlgebraBase):
         return self.aig.evaluate([s], self._cell_codes())[0] & self.enc.valid
 
     # Bookkeeping that saves SAT calls without changing any set (sat_facts.py): ``_sup[r]``
-    # holds literals known to contain r (r ⊆ a for r = a ∩ b or a ∖ b, r ⊆ within for an
-    # operator result), so ``r ∩ a`` is r itself; ``covers.union_of`` remembers unions, whose
-    # cover is the concatenation.
+    # holds literals containing r (r ⊆ a for r = a ∩ b or a ∖ b, r ⊆ an operator's within),
+    # so ``r ∩ a`` is r; ``covers.union_of`` remembers unions (covers concatenate).
     def union(self, a, b) -> int:
         if self.facts.contains(a, b):
             return a
@@ -268,7 +267,7 @@ class SatAlgebra(SetAlgebraBase):
                 if prev is not None and prev in self.covers.of:
                     cubes = self.covers.cut(out, prev, d)
                     self.counters["compaction_cubes"] += len(cubes)
-                    return self._cover_formula(cubes, out)
+                    return self._cover_formula(cubes, self.covers.queries.get(out))
         return self.compact(out)
 
     def compact(self, a: int) -> int:
@@ -279,13 +278,13 @@ class SatAlgebra(SetAlgebraBase):
             return a
         cubes = self.covers.cover(a)
         self.counters["compaction_cubes"] += len(cubes)
-        return self._cover_formula(cubes, a)
+        return self._cover_formula(cubes, self.covers.queries.get(a))
 
-    def _cover_formula(self, cubes: list, of: int | None = None) -> int:
-        """The formula of a proved cover (of the set ``of``: its simulated cells are taken,
-        ``Covers.share_cells``), remembered with it (and cut per block)."""
+    def _cover_formula(self, cubes: list, parts: list | None = None) -> int:
+        """The formula of a proved cover of the queries ``parts`` (their simulated cells are
+        its own, ``Covers.share_cells``), remembered with it (and cut per block)."""
         out = self.aig.cover(cubes)
-        self.covers.share_cells(out, of)
+        self.covers.share_cells(out, parts)
         self.covers.of.setdefault(out, cubes)
         if self.contexts.blocks is not None:
             self.c.block_covers.note(out, cubes)
@@ -377,16 +376,17 @@ class SatAlgebra(SetAlgebraBase):
         us = range(self.n_inputs) if u is None else [u]
         w = TRUE if within is None else within
         blocks = self.contexts.blocks
-        cubes = []
+        cubes, parts = [], []      # the cover, and the queries it covers (q, block cube)
         if blocks is None:
             q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
-            cubes = self.covers.enum_cells(q, "x")
+            cubes, parts = self.covers.enum_cells(q, "x"), [(q, ())]
         elif w != FALSE:        # each block's query is its own guide (no whole-space query)
             for b, ((lits, sub), memo) in enumerate(zip(blocks, self.contexts.block_memo)):
                 qb = self.c.block_part(lits, sub, memo, [self.c.valid_x, w], per_u, us)
                 if qb != FALSE:
                     cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits)
-        out = self._cover_formula(cubes)
+                    parts.append((qb, lits))
+        out = self._cover_formula(cubes, parts)
         if within is not None:
             self.facts.note_sup(out, within)
         return out

@@ -47,7 +47,8 @@ class Covers:
         self.union_of: dict[int, tuple[int, int]] = {}
         self.grown: dict[int, tuple[int, int]] = {}     # r -> (a, b) with r = a ∪ b
         self._cube_masks: dict[tuple, tuple[int, int]] = {}
-        self._query: dict[int, int] = {}                # set -> the query its cover came from
+        #: set -> the queries its cover covers, ``[(q, fixed)]`` (:meth:`share_cells`)
+        self.queries: dict[int, list] = {}
         self._enumerated: dict[tuple, list[tuple]] = {}  # (q, key, blocked, fixed) -> cover
 
     def enum_cells(self, q: int, key: str, blocked=(), fixed=()) -> list[tuple]:
@@ -196,7 +197,8 @@ class Covers:
                 stack.pop()
                 continue
             self.counters["target_enumerations"] += 1
-            q = self._query[x] = self.aig.AND(self.c.valid_x, x)
+            q = self.aig.AND(self.c.valid_x, x)
+            self.queries[x] = [(q, ())]
             self.of[x] = self.enum_cells(q, "sets")
             self.counters["cover_cubes"] += len(self.of[x])
             stack.pop()
@@ -233,22 +235,30 @@ class Covers:
         kept = self.disjoint(self.of[prev], self.cover(d))
         self.counters["cuts"] += 1
         self.counters["target_enumerations"] += 1
-        rest = self._query[q] = self.aig.and_all([self.c.valid_x, prev, neg(d)])
+        rest = self.aig.and_all([self.c.valid_x, prev, neg(d)])
+        self.queries[q] = [(rest, ())]
         got = kept + self.enum_cells(rest, "sets", kept)
         self.counters["cover_cubes"] += len(got) - len(kept)
         self.counters["kept_cubes"] += len(kept)
         self.of[q] = got
         return got
 
-    def share_cells(self, f: int, a: int | None) -> None:
-        """``f``, the formula of a's proved cover, has the cells of the query a's cover was
-        enumerated from (``valid ∧ a``, or :meth:`cut`'s): cell-exact, so false on removed
-        cells, as valid is. The simulator takes that value if it holds it — no gate-by-gate
-        simulation of the new formula (a next :meth:`cut` or query reads it)."""
-        q = None if a is None else self._query.get(a)
-        v = None if self.sim is None or q is None else self.sim.memo.get(q >> 1)
-        if v is not None:
-            self.sim.assume(f, v ^ self.sim.all if q & 1 else v)
+    def share_cells(self, f: int, parts: list | None) -> None:
+        """``f``, the formula of a proved cover of the queries ``parts`` (``(q, fixed)``: q's
+        cells inside the cube of ``fixed``, as :meth:`enum_cells` covers them; ``valid ∧ a``
+        for a set a, or :meth:`cut`'s), has their cells: covers are cell-exact, so false on
+        removed cells, as valid is. The simulator takes that value where it holds every q's —
+        no gate-by-gate simulation of the new formula (a next cut or query reads it)."""
+        sim = self.sim
+        if sim is None or not parts:
+            return
+        cells = 0
+        for q, fixed in parts:
+            v = sim.memo.get(q >> 1) if q >> 1 else 0
+            if v is None:
+                return
+            cells |= (v ^ sim.all if q & 1 else v) & sim.cube_mask(fixed)
+        sim.assume(f, cells)
 
     def disjoint(self, cubes: list[tuple], others: list[tuple]) -> list[tuple]:
         """The cubes of ``cubes`` disjoint from every cube of ``others``, by their literals
