@@ -144,8 +144,9 @@ def test_a_union_is_never_cut():
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1))
 def test_cut_runs_agree_with_explicit(seed):
-    """Every set and the controller with compaction at every step (so every μ-step's within
-    is cut), on random box abstractions."""
+    """Every set and the controller with compaction from the start (``compact_gates`` 0; each
+    compaction raises the bound, so not every step compacts, but many μ-steps' withins are
+    cut: :func:`test_a_run_cuts`), on random box abstractions."""
     rng = np.random.default_rng(seed)
     a = random_abstraction(rng, "box", (8, 7), [False, bool(seed % 2)], 3, p_removed=0.1)
     sat_as_explicit(a, {"compact_gates": 0})

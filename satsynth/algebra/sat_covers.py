@@ -29,7 +29,7 @@ class Covers:
     ``counters`` is the backend's statistics dict; ``expand`` turns the greedy expansion of
     lifted cubes on. ``of[a]`` is the cover of a; ``union_of[r] = (a, b)`` records
     ``r = a ∪ b`` for covers by concatenation, ``grown[r] = (a, b)`` every union (the
-    semi-naive steps and :meth:`bad` use it)."""
+    semi-naive steps, :meth:`bad` and :meth:`cut` use it)."""
 
     def __init__(self, enc: Encoding, aig: AIG, circuits: Circuits,
                  context: Callable[[str], SolverContext], counters: dict, expand: bool = True,
@@ -273,7 +273,9 @@ class Covers:
                     if all((cp & dn) | (cn & dp) for dp, dn in om)]
         cp, cn = (np.array(x, dtype=np.uint64)[:, None] for x in zip(*cm))
         dp, dn = (np.array(x, dtype=np.uint64)[None, :] for x in zip(*om))
-        ok = (((cp & dn) | (cn & dp)) != 0).all(axis=1)
+        step = max(1, (1 << 20) // len(om))       # rows at a time: a few MB of temporaries
+        ok = np.concatenate([(((cp[i:i + step] & dn) | (cn[i:i + step] & dp)) != 0).all(axis=1)
+                             for i in range(0, len(cm), step)])
         return [c for c, k in zip(cubes, ok.tolist()) if k]
 
     def _masks(self, cube) -> tuple[int, int]:

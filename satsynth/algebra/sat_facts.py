@@ -2,10 +2,12 @@
 "Semi-naive μ-steps").
 
 A set literal ``a`` denotes ``valid(x) ∧ a`` (:mod:`satsynth.algebra.sat`), so ``¬a`` is the
-complement of ``a`` and ``¬a ⊆ ¬b`` iff ``b ⊆ a``. :class:`SetFacts` reads three records of
-the construction — ``sup[r]`` (literals known to contain r), ``meet_of[r] = (a, b)`` (r = a ∩ b,
-a difference a ∖ b recorded as a ∩ ¬b) and ``grown[r] = (a, b)`` (r = a ∪ b) — and answers
-some subset and disjointness questions from them alone. Every answer True is a consequence of
+complement of ``a`` and ``¬a ⊆ ¬b`` iff ``b ⊆ a``. :class:`SetFacts` keeps ``sup[r]``
+(literals known to contain r; :meth:`SetFacts.contains` is the shortcut of every intersection
+and union) and ``meet_of[r] = (a, b)`` (r = a ∩ b, a difference a ∖ b recorded as a ∩ ¬b; the
+other way round ``meet``, which the cut of a μ-loop's within looks up:
+``SatAlgebra._compact_meet``), reads ``grown[r] = (a, b)`` (r = a ∪ b) too, and answers some
+subset and disjointness questions from them alone. Every answer True is a consequence of
 those equations (each rule below is one line of set algebra); False means "not shown", and the
 caller then asks the SAT solver. The μ-loop's semi-naive preconditions (``W ⊆ W₀`` and
 ``W ∩ R₀ = ∅``, :meth:`SatAlgebra._increment <satsynth.algebra.sat.SatAlgebra._increment>`)

@@ -306,7 +306,7 @@ class SatQEAlgebra(SatAlgebra):
         """Does the set have no valid code? (its truth table; exact)"""
         return not (self.tables.bits(a) & self.tables.valid)
 
-    def _keep_small(self, out, a, b, how: str = "meet"):
+    def _keep_small(self, out, a, b, how: str):
         """Every union, intersection and difference is re-canonicalised (its truth table is
         incremental, its diagram remembered by table): no AIG size walk decides it, and equal
         sets are equal literals, so the remembered operator results hit more often."""
