@@ -263,7 +263,7 @@ class SatAlgebra(SetAlgebraBase):
         for base, other in ((a, b), (b, a)):
             g = self.covers.grown.get(neg(other))
             for z0, d in ((g, g[::-1]) if g else ()):
-                prev = self.facts.meet.get((min(base, neg(z0)), max(base, neg(z0))))
+                prev = self.facts.meet_result(base, neg(z0))
                 if prev is not None and prev in self.covers.of:
                     cubes = self.covers.cut(out, prev, d)
                     self.counters["compaction_cubes"] += len(cubes)

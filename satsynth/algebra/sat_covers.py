@@ -196,11 +196,9 @@ class Covers:
                 self.of[x] = self.of[l] + self.of[r]
                 stack.pop()
                 continue
-            self.counters["target_enumerations"] += 1
             q = self.aig.AND(self.c.valid_x, x)
             self.queries[x] = [(q, ())]
-            self.of[x] = self.enum_cells(q, "sets")
-            self.counters["cover_cubes"] += len(self.of[x])
+            self.of[x] = self._beside(q, [])
             stack.pop()
         return self.of[a]
 
@@ -220,27 +218,30 @@ class Covers:
                 p, n = n, p
             if p in self.bad_of:
                 kept = self.disjoint(self.bad_of[p], self.cover(n))
-        self.counters["target_enumerations"] += 1
-        got = kept + self.enum_cells(neg(self.aig.AND(self.c.valid_x, a)), "sets", kept)
-        self.counters["cover_cubes"] += len(got) - len(kept)
-        self.counters["kept_cubes"] += len(kept)
-        self.bad_of[a] = got
+        got = self.bad_of[a] = self._beside(neg(self.aig.AND(self.c.valid_x, a)), kept)
         return got
 
     def cut(self, q: int, prev: int, d: int) -> list[tuple]:
         """The cell-exact cover of ``q = prev ∖ d`` (the caller knows the equation): the cubes
         of ``prev``'s cover disjoint from every cube of ``d``'s are kept (they lie inside q),
-        only the rest is enumerated, as cells of ``prev ∧ ¬d`` (q's equal, made of formulas
-        the solver holds already) — as :meth:`bad` does for a grown set."""
+        only the rest is enumerated, as cells of ``valid ∧ prev ∧ ¬d`` (q's equal, built on
+        the two proved covers rather than on Z's formula) — as :meth:`bad` does for a grown
+        set."""
         kept = self.disjoint(self.of[prev], self.cover(d))
         self.counters["cuts"] += 1
-        self.counters["target_enumerations"] += 1
         rest = self.aig.and_all([self.c.valid_x, prev, neg(d)])
         self.queries[q] = [(rest, ())]
-        got = kept + self.enum_cells(rest, "sets", kept)
+        got = self.of[q] = self._beside(rest, kept)
+        return got
+
+    def _beside(self, q: int, kept: list[tuple]) -> list[tuple]:
+        """``kept`` (cubes known to lie in q) and the cover of the rest of q's cells,
+        enumerated in the "sets" solver with them blocked (:meth:`cover`, :meth:`bad`,
+        :meth:`cut`), counted."""
+        self.counters["target_enumerations"] += 1
+        got = kept + self.enum_cells(q, "sets", kept)
         self.counters["cover_cubes"] += len(got) - len(kept)
         self.counters["kept_cubes"] += len(kept)
-        self.of[q] = got
         return got
 
     def share_cells(self, f: int, parts: list | None) -> None:

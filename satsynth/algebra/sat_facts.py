@@ -39,6 +39,10 @@ class SetFacts:
             self.meet_of.setdefault(r, (a, b))
             self.meet.setdefault((min(a, b), max(a, b)), r)
 
+    def meet_result(self, a: int, b: int) -> int | None:
+        """The recorded ``r = a ∩ b`` (either order), or None."""
+        return self.meet.get((min(a, b), max(a, b)))
+
     def contains(self, big: int, small: int) -> bool:
         """Is ``small ⊆ big`` by ``sup`` alone (the shortcut of every intersection and union)?"""
         return big == TRUE or big == small or big in self.sup.get(small, ())
