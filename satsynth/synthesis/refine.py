@@ -134,10 +134,12 @@ class Solver:
     backend_options: dict | None = None
 
     def bounds(self, a, partition: Partition) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A round between: the cell masks W̲ and W̄ alone (W̲ warm-started from W̄) and the
-        undecided cells the loop splits, here ``W̄ ∖ W̲``."""
+        """A round between: the cell masks W̲ and W̄ alone (both warm-started, as the pipeline
+        does: W̄ from its body at full, W̲ from W̄) and the undecided cells the loop splits,
+        here ``W̄ ∖ W̲``."""
         alg = make_backend(self.backend, a, **(self.backend_options or {}))
-        wo = fp.w_over(alg, alg.from_mask(a.b_over))
+        bo = alg.from_mask(a.b_over)
+        wo = fp.w_over(alg, bo, start=fp.w_over_start(alg, bo))
         wu = fp.w_under(alg, alg.from_mask(a.b_under), start=fp.w_under_start(alg, wo.set))
         wu_m, wo_m = alg.to_mask(wu.set).copy(), alg.to_mask(wo.set).copy()
         return wu_m, wo_m, wo_m & ~wu_m
