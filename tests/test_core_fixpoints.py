@@ -274,6 +274,35 @@ def check_worklist_is_kleene(a):
     return stats
 
 
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(abstractions("finite"))
+def test_seed_asked_once_keeps_every_iterate(a):
+    """The Kleene loop asks the seed at its first step only (module doc of fixpoints): every
+    fixed point's Kleene iterates — each one, not only the last — its counts, and the
+    controller replay's table are those of the loop that asks the seed at every step."""
+    def run():
+        alg = make_backend("explicit", a, worklist=False)
+        bu, bo = alg.from_mask(a.b_under), alg.from_mask(a.b_over)
+        out = []
+        wu = fp.w_under(alg, bu, keep_iterates=True)
+        for r in (fp.w_over(alg, bo, keep_iterates=True), wu,
+                  fp.almost_sure_reach(alg, bu, keep_iterates=True),
+                  fp.worst_case_reach(alg, bu, keep_iterates=True)):
+            its = [mask_set(alg.to_mask(z)) for z in r.iterates] if r.name.startswith("worst") \
+                else [[mask_set(alg.to_mask(z)) for z in it["Z"]] for it in r.iterates]
+            out.append((r.name, r.outer, r.inner, its))
+        levels: list = []
+        per_input = fp.controller(alg, bu, wu.set, levels=levels)
+        return out, [[mask_set(alg.to_mask(s)) for s in sets] for sets in (per_input, levels)]
+    asked_once = run()
+    real = fp.apply
+    fp.apply = lambda alg, step, z, within, seed=True: real(alg, step, z, within)
+    try:
+        assert run() == asked_once
+    finally:
+        fp.apply = real
+
+
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(abstractions("finite"))
 def test_worklist_lfp_equals_kleene_random(a):

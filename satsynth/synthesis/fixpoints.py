@@ -8,7 +8,7 @@ operations, or hands it to the backend (``alg.lfp(step)``) when the backend can 
 least fixed point in one pass — the explicit backend does it with a worklist whose levels are
 exactly the Kleene iterates, so both give the same set and the same iteration count.
 
-Three exact rewrites keep the work small:
+Four exact rewrites keep the work small:
 
 * A μ-loop asks the backend only for the cells outside the current iterate (``within = ¬Z``):
   the iterates of a monotone operator started at ∅ grow, so ``Z ∪ (F(Z) ∩ ¬Z) = F(Z)``.
@@ -25,6 +25,9 @@ Three exact rewrites keep the work small:
   ``Fo(x,u) ⊆ Y``, so x is in ``Apre(Y,Z)`` already; if ``Fu(x,u)`` is empty, it has no sink
   either (``Fu ⊆ Fo`` with φ, SPEC §3, and Fo(x,u) has none), so x ∈ D. The Cpre term is
   therefore asked only within D — the same sets, a fraction of the work.
+* The seed is asked at the first Kleene step only: every ``F(Z)`` contains the seed, so
+  every iterate after the first does and ``seed ∩ ¬Z`` is empty (the same iterates and
+  count; a backend would otherwise prove that emptiness at every step).
 """
 from __future__ import annotations
 
@@ -90,9 +93,10 @@ class Step:
     terms: tuple[Term, ...]
 
 
-def apply(alg, step: Step, z, within):
-    """``F(Z) ∩ within`` by the algebra's operators."""
-    out = alg.intersection(step.seed, within)
+def apply(alg, step: Step, z, within, seed: bool = True):
+    """``F(Z) ∩ within`` by the algebra's operators; without ``seed`` the seed is left out
+    (a Kleene step after the first: Z ⊇ seed, module doc)."""
+    out = alg.intersection(step.seed, within) if seed else alg.empty()
     for term in step.terms:
         w = alg.intersection(term.within, within)
         if term.op is Op.CPRE:
@@ -142,7 +146,7 @@ def mu(alg, step: Step, keep: list | None = None,
     while True:
         n += 1
         outside = alg.difference(alg.full(), z)
-        new = apply(alg, step, z, outside)
+        new = apply(alg, step, z, outside, seed=n == 1)
         if alg.is_empty(new):
             return z, n
         z = alg.union(z, new)
@@ -407,7 +411,7 @@ def controller(alg, b_under, w, levels: Any = None, masks: bool = False) -> list
     z = alg.empty()
     while True:
         outside = alg.difference(alg.full(), z)
-        new = apply(alg, step, z, outside)
+        new = apply(alg, step, z, outside, seed=alg.is_empty(z))
         if alg.is_empty(new):
             break
         fresh = view.intersection(view.of(new), not_b)
