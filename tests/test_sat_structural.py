@@ -104,14 +104,17 @@ def test_seminaive_steps_are_used_and_exact():
 @given(dims=st.one_of(st.tuples(st.integers(5, 30)), st.tuples(st.integers(5, 9), st.integers(5, 9)),
                       st.tuples(st.integers(3, 5), st.integers(3, 5), st.integers(5, 7))),
        seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
-       per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
-def test_blocked_queries_agree(dims, seed, n_inputs, per, bits):
+       per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2),
+       compact=st.sampled_from([600, 8]))
+def test_blocked_queries_agree(dims, seed, n_inputs, per, bits, compact):
     """The per-block solvers (forced here; used for large relations such as Van der Pol's)
-    give the explicit backend's sets and controller."""
+    give the explicit backend's sets and controller — also where every join is compacted
+    and no meet is (``compact_gates`` tiny: with blocks a meet stays as it is)."""
     from satsynth.synthesis.pipeline import synthesize
     a = random_abstraction(np.random.default_rng(seed), "box", dims, per[:len(dims)], n_inputs)
     ref = synthesize(a, "explicit")
-    r = synthesize(a, "sat", backend_options={"block_gates": 0, "block_bits": bits})
+    r = synthesize(a, "sat", backend_options={"block_gates": 0, "block_bits": bits,
+                                              "compact_gates": compact})
     assert r.stats["blocks"] > 0
     for k in ref.sets:
         assert np.array_equal(ref.sets[k], r.sets[k]), k

@@ -237,11 +237,13 @@ class SatAlgebra(SetAlgebraBase):
     def _keep_small(self, out, a, b, how: str):
         """Iterates are re-canonicalised into a SAT-enumerated cube cover when their AIG grows
         (every SAT call pays for the cone of its formulas); ``out`` is ``a ∩ b`` (``how`` =
-        "meet") or ``a ∪ b`` ("join")."""
+        "meet") or ``a ∪ b`` ("join"). With blocks a meet is kept as it is: each block's
+        query composes only its cofactor, the covers in it seeded by their block parts
+        (docs/sat-backend.md "Blocks"), so a whole-space cover of ``W ∩ ¬Z`` is never asked."""
         if out >> 1 in self._sizes or a == TRUE:     # (a complement: the same gates)
             return self._compacted.get(out, out)
         est = self._size_of(a) + self._size_of(b) + 1
-        if est <= self.compact_gates:
+        if est <= self.compact_gates or (how == "meet" and self.contexts.blocks is not None):
             self._sizes[out >> 1] = est
             return out
         real = self.aig.size([out], limit=self.compact_gates)
@@ -304,9 +306,7 @@ class SatAlgebra(SetAlgebraBase):
         return got
 
     def equal(self, a, b) -> bool:
-        if a == b:
-            return True
-        return self.is_empty(self.aig.XOR(a, b))
+        return a == b or self.is_empty(self.aig.XOR(a, b))
 
     def count(self, a) -> int:
         return int(np.count_nonzero(self.to_mask(a)))
@@ -353,11 +353,8 @@ class SatAlgebra(SetAlgebraBase):
         return self.aig.or_all(self.c.fix_u(lit, uu) for uu in range(self.n_inputs))
 
     def _guard(self, within, u, no_sink=None):
-        aig = self.aig
-        g = aig.AND(TRUE if within is None else within, self.input_lit(u))
-        if no_sink is not None:
-            g = aig.AND(g, neg(self.c.sink[no_sink]))
-        return g
+        g = self.aig.AND(TRUE if within is None else within, self.input_lit(u))
+        return g if no_sink is None else self.aig.AND(g, neg(self.c.sink[no_sink]))
 
     def _two_stage(self, first, second, t, s, u, within):
         band = self.pairs_hit(self._guard(within, u, second), first, s)
