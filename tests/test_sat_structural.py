@@ -193,6 +193,44 @@ def test_focused_hits_equal_the_full_formula_on_the_block(dims, seed, n_inputs, 
                             assert lo <= idx[members, d].min() and idx[members, d].max() <= hi
 
 
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
+       per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
+def test_blocks_left_out_of_a_hit_query_have_no_hit(dims, seed, n_inputs, per, bits):
+    """``BlockHulls.near`` keeps every block whose focused ``hits`` formula is not FALSE for
+    some input, and a block it leaves out has no valid cell with a successor (any input of the
+    set) in the target (brute force): leaving it out of a query drops no cell."""
+    from satsynth.algebra.sat_blocks import BlockHulls
+    from satsynth.algebra.sat_circuits import code_blocks
+    from satsynth.algebra.aig import FALSE
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs, p_removed=0.2)
+    alg = SatAlgebra(a)
+    blocks = code_blocks(alg.enc, bits)
+    if blocks is None:
+        return
+    idx = a.grid.unflat(np.arange(a.n_cells))
+    tmask = (rng.random(a.n_cells) < float(rng.choice([0.02, 0.1, 0.3]))) & a.valid
+    cubes = alg.covers.cover(alg.from_mask(tmask))
+    hulls = BlockHulls(alg.c, blocks)
+    for r in ["fo", "fu"]:
+        rel = a.f_under if r == "fu" else a.f_over
+        for us in [[u] for u in range(a.n_inputs)] + [list(range(a.n_inputs))]:
+            near = hulls.near(r, us, cubes)
+            for b, (lits, _sub) in enumerate(blocks):
+                with alg.c.focus(lits):
+                    some = any(alg.c.hits(r, u, cubes) != FALSE for u in us)
+                assert near[b] or not some, (b, r, us)
+                if near[b]:
+                    continue
+                inb = a.valid.copy()
+                for d, rs in enumerate(alg.enc.cube_ranges(lits)):
+                    inb &= np.isin(idx[:, d], [i for lo, hi in rs for i in range(lo, hi + 1)])
+                for x in np.flatnonzero(inb):
+                    for u in us:
+                        assert not tmask[rel.members(x * a.n_inputs + u)].any(), (b, x, u)
+
+
 @settings(max_examples=40, deadline=None)
 @given(dims=dims_st, seed=st.integers(0, 2**31 - 1), primed=st.booleans())
 def test_cube_ranges_are_the_cube_cells(dims, seed, primed):

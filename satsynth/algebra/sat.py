@@ -362,14 +362,15 @@ class SatAlgebra(SetAlgebraBase):
         return self._project(self.pairs_subset(band, second, t, restrict=False), u)
 
     # -- the structural engine (box relations) -------------------------------------------------
-    def _box_query(self, within, u, per_u: Callable[[int], int]) -> int:
+    def _box_query(self, within, u, per_u: Callable[[int], int], near=None) -> int:
         """``{x ∈ within | ∃u. per_u(u)(x)}`` by SAT enumeration over x (lifted cubes).
 
         With large relation circuits (every SAT call pays for everything its solver holds)
         the code space is split into blocks by the top index bits: the query is cofactored
         per block (``q = ∨_b (block_b ∧ q|_b)``, :meth:`Circuits.block_part
         <satsynth.algebra.sat_circuits.Circuits.block_part>`) and enumerated in that block's
-        solver, every cube keeping the block."""
+        solver, every cube keeping the block. ``near = (rel, cubes)``: per_u(u) is FALSE but
+        where ``F_rel(x, u)`` can meet a cube (:class:`~.sat_blocks.BlockHulls`)."""
         us = range(self.n_inputs) if u is None else [u]
         w = TRUE if within is None else within
         blocks = self.contexts.blocks
@@ -378,7 +379,8 @@ class SatAlgebra(SetAlgebraBase):
             q = self.aig.and_all([self.c.valid_x, w, self.aig.or_all(per_u(uu) for uu in us)])
             cubes, parts = self.covers.enum_cells(q, "x"), [(q, ())]
         elif w != FALSE:        # each block's query is its own guide (no whole-space query)
-            for b, ((lits, sub), memo) in enumerate(zip(blocks, self.contexts.block_memo)):
+            for b in self.contexts.near_blocks(near, us):
+                (lits, sub), memo = blocks[b], self.contexts.block_memo[b]
                 qb = self.c.block_part(lits, sub, memo, [self.c.valid_x, w], per_u, us)
                 if qb != FALSE:
                     cubes += self.covers.enum_cells(qb, f"x/{b}", fixed=lits)
@@ -425,7 +427,7 @@ class SatAlgebra(SetAlgebraBase):
         def per_u(uu):      # the stay part only where a target cube is near (blocks: few)
             h = self.c.hits(hit, uu, cov)
             return h if h == FALSE else self.aig.AND(h, stays(self, stay, uu, t))
-        out = self._box_query(within, u, per_u) if cov else FALSE
+        out = self._box_query(within, u, per_u, (hit, cov)) if cov else FALSE
         self._last[key] = (s, within, out)
         return out
 
@@ -459,8 +461,8 @@ class SatAlgebra(SetAlgebraBase):
             if not self._structural(rel):
                 return self._project(self.pairs_hit(self._guard(within, u), rel, t), u)
             cov = self.covers.cover(self._increment(key, t, within))
-            out = self._box_query(within, u, lambda uu: self.c.hits(rel, uu, cov)) \
-                if cov else FALSE
+            out = self._box_query(within, u, lambda uu: self.c.hits(rel, uu, cov),
+                                  (rel, cov)) if cov else FALSE
             self._last[key] = (t, within, out)
             return out
         return self._remembered(("pre", rel, t, u, within), f"pre_{rel}", compute,

@@ -11,8 +11,17 @@ noted cover's cubes by block once and seeds each block's composition memo with t
 so the composition stops there. The seeded formula is the same function of the free bits as
 the composed one (the block's query, its simulation and its checks are unchanged; the
 formula is smaller, and a block whose iterate has no cell folds to FALSE).
+
+A hit query's block whose successor boxes can meet no target cube is FALSE (``hits`` keeps
+only the cubes within the block's hull): :class:`BlockHulls` finds the blocks that are near
+a target in one vectorised test, so the others' queries are not built (a μ-step's frontier
+lies near a few of them).
 """
 from __future__ import annotations
+
+from typing import Iterable
+
+import numpy as np
 
 from .aig import AIG
 
@@ -61,3 +70,42 @@ class BlockCovers:
                 got.setdefault(k, []).append(rest)
         self._split[lit] = got
         return got
+
+
+class BlockHulls:
+    """The hulls of the blocks' successor boxes (:meth:`Circuits.block_hull
+    <satsynth.algebra.sat_circuits.Circuits.block_hull>`) per relation and input, as arrays
+    over the blocks (``circuits``: anything with ``block_hull`` and ``spans``)."""
+
+    def __init__(self, circuits, blocks: list):
+        self.c, self.blocks = circuits, blocks
+        self._arrays: dict[tuple, tuple] = {}
+
+    def _hulls(self, rel: str, u: int) -> tuple[np.ndarray, np.ndarray]:
+        """(has, hull): per block, does it have a non-empty box, and its hull (blocks, dim, 2)."""
+        got = self._arrays.get((rel, u))
+        if got is None:
+            hs = [self.c.block_hull(rel, u, tuple(lits)) for lits, _ in self.blocks]
+            dim = len(next((h for h in hs if h is not None), ((0, 0),)))
+            has = np.array([h is not None for h in hs], dtype=bool)
+            hull = np.array([h if h is not None else ((0, 0),) * dim for h in hs],
+                            dtype=np.int64).reshape(len(hs), dim, 2)
+            got = self._arrays[(rel, u)] = (has, hull)
+        return got
+
+    def near(self, rel: str, us: Iterable[int], cubes: list) -> np.ndarray:
+        """Per block: can a non-empty box ``F_rel(x, u)`` of one of its cells, for some u of
+        ``us``, meet a cube of ``cubes`` — the test ``hits`` makes inside the block, so a
+        block that fails it has a FALSE hit formula for every u."""
+        out = np.zeros(len(self.blocks), dtype=bool)
+        span, named = self.c.spans(cubes)
+        if not named:
+            return out
+        for u in us:
+            has, hull = self._hulls(rel, u)
+            for i in range(0, len(named), 512):      # (blocks, cubes, dim) at a time
+                s = span[None, i:i + 512]
+                meet = ((s[..., 0] <= hull[:, None, :, 1])
+                        & (s[..., 1] >= hull[:, None, :, 0])).all(axis=2).any(axis=1)
+                out |= meet & has
+        return out

@@ -399,7 +399,7 @@ class Circuits:
             hull = self.block_hull(rel, u, self._focus)
             if hull is None:
                 return FALSE
-            span, cubes = self._spans(cubes)
+            span, cubes = self.spans(cubes)
             h = np.asarray(hull)
             keep = ((span[:, :, 0] <= h[:, 1]) & (span[:, :, 1] >= h[:, 0])).all(axis=1)
             cubes = [cubes[i] for i in np.flatnonzero(keep)]
@@ -432,7 +432,7 @@ class Circuits:
         if self._focus is not None:
             self._local.append(lit)
 
-    def _spans(self, cubes) -> tuple[np.ndarray, list]:
+    def spans(self, cubes) -> tuple[np.ndarray, list]:
         """The cubes that name a cell and, per cube and dimension, the span ``(first, last)``
         of its index ranges (an array of shape (cubes, dim, 2)), cached for the last few
         cube lists (every block of a query filters the same lists) by the list's identity and

@@ -13,10 +13,13 @@ Each is built on first use from its base circuits (:meth:`Contexts.roots`), as a
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Sequence
+
+import numpy as np
 
 from .aig import AIG
 from .encoding import Encoding
+from .sat_blocks import BlockHulls
 from .sat_circuits import Circuits, code_blocks
 from .sat_incremental import IncrementalContext
 from .sat_solver import SolverContext
@@ -60,12 +63,22 @@ class Contexts:
         #: blocks of the code space of the structural queries (None: the whole space)
         self.blocks: Any = None
         self.block_memo: list[dict] = []
+        self.hulls = BlockHulls(circuits, [])
 
     def split(self, block_bits: int | None) -> None:
         """Split the structural queries into blocks by the top ``block_bits`` index bits (None:
         :func:`~satsynth.algebra.sat_circuits.code_blocks`' default, 16 cells a side)."""
         self.blocks = code_blocks(self.enc, block_bits)
         self.block_memo = [{} for _ in self.blocks or []]
+        self.hulls = BlockHulls(self.c, self.blocks or [])
+
+    def near_blocks(self, near: tuple | None, us) -> Sequence[int]:
+        """The blocks whose query can be other than FALSE: for ``near = (rel, cubes)`` (a hit
+        query of ``F_rel`` on the cubes, for the inputs ``us``) those that
+        :meth:`BlockHulls.near <satsynth.algebra.sat_blocks.BlockHulls.near>` keeps, else all."""
+        if near is None:
+            return range(len(self.blocks))
+        return [int(b) for b in np.flatnonzero(self.hulls.near(near[0], us, near[1]))]
 
     def roots(self, key: str) -> list[int]:
         """The circuits encoded into every (re)built solver of a key."""
