@@ -196,6 +196,40 @@ def test_focused_hits_equal_the_full_formula_on_the_block(dims, seed, n_inputs, 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
        per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
+def test_block_flags_are_the_flags_on_the_blocks_valid_cells(dims, seed, n_inputs, per, bits):
+    """The non-empty and sink flags seeded into a block's composition memo (diagrams over the
+    free bits) are, on every valid cell of the block, the relation's own (brute force), and
+    so is the block's cofactor of the whole-space flags composed through that memo."""
+    from satsynth.algebra.sat_circuits import code_blocks
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs, p_removed=0.2)
+    alg = SatAlgebra(a, block_gates=0, block_bits=bits)
+    blocks = code_blocks(alg.enc, bits)
+    if blocks is None:
+        return
+    assert alg.contexts.blocks is not None
+    idx, nu = a.grid.unflat(np.arange(a.n_cells)), a.n_inputs
+    for b, (lits, sub) in enumerate(alg.contexts.blocks):
+        inb = a.valid.copy()
+        for d, rs in enumerate(alg.enc.cube_ranges(lits)):
+            inb &= np.isin(idx[:, d], [i for lo, hi in rs for i in range(lo, hi + 1)])
+        memo = alg.contexts.block_memo[b]
+        for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
+            nonempty = ~(rel.hi < rel.lo).any(axis=1)
+            local = alg.c.preds.flags_in_block(r, 0, tuple(lits))
+            for u in range(nu):
+                want = (nonempty[u::nu], rel.sink[u::nu])
+                whole = (alg.c.fix_u(alg.c.nonempty[r], u), alg.c.fix_u(alg.c.sink[r], u))
+                for k, (flag, w) in enumerate(zip(whole, want)):
+                    got = alg.to_mask(alg.aig.compose(flag, sub, memo))
+                    assert np.array_equal(got[inb], w[inb]), (b, r, u, k)
+                    if u == 0:
+                        assert np.array_equal(alg.to_mask(local[k])[inb], w[inb]), (b, r, k)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
+       per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
 def test_blocks_left_out_of_a_hit_query_have_no_hit(dims, seed, n_inputs, per, bits):
     """``BlockHulls.near`` keeps every block whose focused ``hits`` formula is not FALSE for
     some input, and a block it leaves out has no valid cell with a successor (any input of the

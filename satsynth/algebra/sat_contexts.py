@@ -19,7 +19,7 @@ import numpy as np
 
 from .aig import AIG
 from .encoding import Encoding
-from .sat_blocks import BlockHulls
+from .sat_blocks import BlockHulls, seed_flags
 from .sat_circuits import Circuits, code_blocks
 from .sat_incremental import IncrementalContext
 from .sat_solver import SolverContext
@@ -71,6 +71,8 @@ class Contexts:
         self.blocks = code_blocks(self.enc, block_bits)
         self.block_memo = [{} for _ in self.blocks or []]
         self.hulls = BlockHulls(self.c, self.blocks or [])
+        for (lits, _sub), memo in zip(self.blocks or [], self.block_memo):
+            seed_flags(self.c, tuple(lits), memo)
 
     def near_blocks(self, near: tuple | None, us) -> Sequence[int]:
         """The blocks whose query can be other than FALSE: for ``near = (rel, cubes)`` (a hit

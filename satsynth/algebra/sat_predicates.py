@@ -60,6 +60,13 @@ class _Values:
                 break
 
 
+class _Flag:
+    """A per-cell Boolean flag as :meth:`BoundPredicates._in_block` reads its parts."""
+
+    def __init__(self, vals: np.ndarray):
+        self.vals = np.asarray(vals, dtype=bool)
+
+
 class BlockCells:
     """The cells of one block of the code space (``block``: a cube of index-bit literals):
     ``cells`` (cell ids), ``local`` (each cell's code over the free bits, bit j the value of
@@ -161,6 +168,14 @@ class BoundPredicates:
                                       else self._in_block(block, [o, f], fn, f.care))
         return got
 
+    def flags_in_block(self, r: str, u: int, block: tuple) -> tuple[int, int]:
+        """Relation r's non-empty and sink flags under input u over the block's free bits,
+        each the whole-space flag's function on the block's valid cells (elsewhere a
+        don't-care, as the whole-space flags' diagrams have: every query conjoins validity)."""
+        t, nu, valid = self.tables[r], self.enc.n_inputs, self.enc.valid
+        return tuple(self._in_block(block, [_Flag(a[u::nu])], lambda v: v, valid)
+                     for a in (~t.empty, t.sink))   # type: ignore[return-value]
+
     def block_cells(self, block: tuple) -> BlockCells:
         """The cells and free bits of a block of the code space (remembered)."""
         got = self._blocks.get(block)
@@ -184,7 +199,7 @@ class BoundPredicates:
                 for n, b in zip(self.enc.n, self.canon[r]))
         return self._hulls[key]
 
-    def _in_block(self, block: tuple, parts: list[_Values], fn: Callable, care: np.ndarray
+    def _in_block(self, block: tuple, parts: list[_Values | _Flag], fn: Callable, care: np.ndarray
                   ) -> int:
         """``fn(*values)`` on the cells of ``block`` as a diagram over its free bits (don't-
         cares outside ``care`` and at codes naming no cell, forward-filled in the interleaved
