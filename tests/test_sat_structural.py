@@ -21,6 +21,24 @@ dims_st = st.one_of(st.tuples(st.integers(2, 30)),
                     st.tuples(st.integers(2, 4), st.integers(2, 4), st.integers(2, 5)))
 
 
+def blocked_case(dims, seed, n_inputs, per, bits, **options):
+    """A random box abstraction with removed cells, its SAT backend and its blocks of
+    ``bits`` top bits (None where the grid is too small for them)."""
+    from satsynth.algebra.sat_circuits import code_blocks
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs, p_removed=0.2)
+    alg = SatAlgebra(a, **options)
+    return rng, a, alg, code_blocks(alg.enc, bits)
+
+
+def block_mask(a, alg, lits):
+    """The valid cells whose code lies in the block of ``lits`` (brute force)."""
+    idx, inb = a.grid.unflat(np.arange(a.n_cells)), a.valid.copy()
+    for d, rs in enumerate(alg.enc.cube_ranges(lits)):
+        inb &= np.isin(idx[:, d], [i for lo, hi in rs for i in range(lo, hi + 1)])
+    return inb
+
+
 def box_members(rel, p, n_cells):
     out = np.zeros(n_cells, dtype=bool)
     out[rel.members(p)] = True
@@ -161,11 +179,7 @@ def test_focused_hits_equal_the_full_formula_on_the_block(dims, seed, n_inputs, 
     """``hits`` under ``focus(block)`` (target cubes outside the block's hull left out) is the
     full ``hits`` on every valid cell of the block (periodic, wrapping boxes included), and
     the hull holds every non-empty successor box of the block's valid cells (brute force)."""
-    from satsynth.algebra.sat_circuits import code_blocks
-    rng = np.random.default_rng(seed)
-    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs, p_removed=0.2)
-    alg = SatAlgebra(a)
-    blocks = code_blocks(alg.enc, bits)
+    rng, a, alg, blocks = blocked_case(dims, seed, n_inputs, per, bits)
     if blocks is None:
         return
     idx = a.grid.unflat(np.arange(a.n_cells))
@@ -173,10 +187,7 @@ def test_focused_hits_equal_the_full_formula_on_the_block(dims, seed, n_inputs, 
     cubes = alg.covers.cover(target)
     rels = ["fo", "fu"] + (["fo-fu"] if alg.c.diff_structural else [])
     for lits, _sub in blocks:
-        rr = alg.enc.cube_ranges(lits)
-        inb = a.valid.copy()
-        for d, rs in enumerate(rr):
-            inb &= np.isin(idx[:, d], [i for lo, hi in rs for i in range(lo, hi + 1)])
+        inb = block_mask(a, alg, lits)
         for r in rels:
             for u in range(a.n_inputs):
                 full = alg.to_mask(alg.c.hits(r, u, cubes))
@@ -200,19 +211,14 @@ def test_block_flags_are_the_flags_on_the_blocks_valid_cells(dims, seed, n_input
     """The non-empty and sink flags seeded into a block's composition memo (diagrams over the
     free bits) are, on every valid cell of the block, the relation's own (brute force), and
     so is the block's cofactor of the whole-space flags composed through that memo."""
-    from satsynth.algebra.sat_circuits import code_blocks
-    rng = np.random.default_rng(seed)
-    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs, p_removed=0.2)
-    alg = SatAlgebra(a, block_gates=0, block_bits=bits)
-    blocks = code_blocks(alg.enc, bits)
+    _rng, a, alg, blocks = blocked_case(dims, seed, n_inputs, per, bits, block_gates=0,
+                                        block_bits=bits)
     if blocks is None:
         return
     assert alg.contexts.blocks is not None
-    idx, nu = a.grid.unflat(np.arange(a.n_cells)), a.n_inputs
+    nu = a.n_inputs
     for b, (lits, sub) in enumerate(alg.contexts.blocks):
-        inb = a.valid.copy()
-        for d, rs in enumerate(alg.enc.cube_ranges(lits)):
-            inb &= np.isin(idx[:, d], [i for lo, hi in rs for i in range(lo, hi + 1)])
+        inb = block_mask(a, alg, lits)
         memo = alg.contexts.block_memo[b]
         for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
             nonempty = ~(rel.hi < rel.lo).any(axis=1)
@@ -235,15 +241,10 @@ def test_blocks_left_out_of_a_hit_query_have_no_hit(dims, seed, n_inputs, per, b
     some input, and a block it leaves out has no valid cell with a successor (any input of the
     set) in the target (brute force): leaving it out of a query drops no cell."""
     from satsynth.algebra.sat_blocks import BlockHulls
-    from satsynth.algebra.sat_circuits import code_blocks
     from satsynth.algebra.aig import FALSE
-    rng = np.random.default_rng(seed)
-    a = random_abstraction(rng, "box", dims, per[:len(dims)], n_inputs, p_removed=0.2)
-    alg = SatAlgebra(a)
-    blocks = code_blocks(alg.enc, bits)
+    rng, a, alg, blocks = blocked_case(dims, seed, n_inputs, per, bits)
     if blocks is None:
         return
-    idx = a.grid.unflat(np.arange(a.n_cells))
     tmask = (rng.random(a.n_cells) < float(rng.choice([0.02, 0.1, 0.3]))) & a.valid
     cubes = alg.covers.cover(alg.from_mask(tmask))
     hulls = BlockHulls(alg.c, blocks)
@@ -257,9 +258,7 @@ def test_blocks_left_out_of_a_hit_query_have_no_hit(dims, seed, n_inputs, per, b
                 assert near[b] or not some, (b, r, us)
                 if near[b]:
                     continue
-                inb = a.valid.copy()
-                for d, rs in enumerate(alg.enc.cube_ranges(lits)):
-                    inb &= np.isin(idx[:, d], [i for lo, hi in rs for i in range(lo, hi + 1)])
+                inb = block_mask(a, alg, lits)
                 for x in np.flatnonzero(inb):
                     for u in us:
                         assert not tmask[rel.members(x * a.n_inputs + u)].any(), (b, x, u)
