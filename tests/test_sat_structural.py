@@ -204,13 +204,14 @@ def test_focused_hits_equal_the_full_formula_on_the_block(dims, seed, n_inputs, 
                             assert lo <= idx[members, d].min() and idx[members, d].max() <= hi
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
        per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
 def test_block_flags_are_the_flags_on_the_blocks_valid_cells(dims, seed, n_inputs, per, bits):
     """The non-empty and sink flags seeded into a block's composition memo (diagrams over the
     free bits) are, on every valid cell of the block, the relation's own (brute force), and
-    so is the block's cofactor of the whole-space flags composed through that memo."""
+    the validity circuits composed through that memo are their exact cofactors on every code
+    (the memo is keyed by shared nodes: a flag node inside them must not take a don't-care)."""
     _rng, a, alg, blocks = blocked_case(dims, seed, n_inputs, per, bits, block_gates=0,
                                         block_bits=bits)
     if blocks is None:
@@ -220,6 +221,12 @@ def test_block_flags_are_the_flags_on_the_blocks_valid_cells(dims, seed, n_input
     for b, (lits, sub) in enumerate(alg.contexts.blocks):
         inb = block_mask(a, alg, lits)
         memo = alg.contexts.block_memo[b]
+        codes = np.arange(1 << alg.enc.n_index_bits)
+        bitvals = {v: ((codes >> (v - 1)) & 1).astype(bool)
+                   for v in range(1, alg.enc.n_index_bits + 1)}
+        for root in (alg.c.valid_x, alg.c.cell_x):
+            seeded, fresh = (alg.aig.compose(root, sub, m) for m in (memo, {}))
+            assert np.array_equal(*alg.aig.evaluate([seeded, fresh], bitvals)), (b, root)
         for r, rel in (("fo", a.f_over), ("fu", a.f_under)):
             nonempty = ~(rel.hi < rel.lo).any(axis=1)
             local = alg.c.preds.flags_in_block(r, 0, tuple(lits))
@@ -231,6 +238,34 @@ def test_block_flags_are_the_flags_on_the_blocks_valid_cells(dims, seed, n_input
                     assert np.array_equal(got[inb], w[inb]), (b, r, u, k)
                     if u == 0:
                         assert np.array_equal(alg.to_mask(local[k])[inb], w[inb]), (b, r, k)
+
+
+def test_block_flags_leave_a_removed_cell_out_of_the_validity():
+    """A found case (review of ee903dd): 9 cells, cell 0 removed, two inputs; Fo's non-empty
+    flag under u0 is a node of ``valid_x``'s circuit, and seeding it as a block diagram made
+    the block's validity hold on the removed cell — ``Cpre_Fo({3})`` got the cover [cell 0],
+    so it was not empty and ``Pre_Fo`` of it held cell 1. Both must be the explicit answers."""
+    from satsynth.algebra.protocol import make_backend
+    rng = np.random.default_rng(23)
+    nd = rng.integers(1, 3)
+    dims = tuple(int(rng.integers(3, 12)) for _ in range(nd))
+    per = [bool(rng.integers(0, 2)) for _ in dims]
+    nu = int(rng.integers(1, 4))
+    pr = float(rng.choice([0.2, 0.5]))
+    a = random_abstraction(rng, "box", dims, per, nu, p_removed=pr)
+    guide = bool(rng.integers(0, 2))
+    ex = make_backend("explicit", a)
+    for _ in range(6):
+        t = (rng.random(a.n_cells) < 0.4) & a.valid
+        alg = SatAlgebra(a, block_gates=0, block_bits=1, guide=guide)
+        r = alg.cpre("fo", alg.from_mask(t))
+        want = ex.cpre("fo", t)
+        assert np.array_equal(alg.to_mask(r), want)
+        assert alg.is_empty(r) == (not want.any())
+        assert np.array_equal(alg.to_mask(alg.pre("fo", r)), ex.pre("fo", want))
+    alg = SatAlgebra(a, block_gates=0, block_bits=1, guide=guide)
+    r = alg.cpre("fo", alg.from_mask(np.eye(1, a.n_cells, 3, dtype=bool)[0]))
+    assert alg.is_empty(r) == (not alg.to_mask(r).any())
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

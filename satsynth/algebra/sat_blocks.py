@@ -111,17 +111,19 @@ class BlockHulls:
         return out
 
 
-def seed_flags(circuits, block: tuple, memo: dict) -> None:
+def seed_flags(circuits, block: tuple, memo: dict, exact: set[int]) -> None:
     """Seed a block's composition memo with every box relation's per-input flags (non-empty
     box, sink) as diagrams over the block's free bits (:meth:`BoundPredicates.flags_in_block
     <satsynth.algebra.sat_predicates.BoundPredicates.flags_in_block>`): the same function
     on the block's valid cells as composing the whole-space flags, whose diagrams span every
     x bit — composing them walked their cones once per block (VdP η = 0.05: 1 s of 256
-    blocks × 4,700 gates)."""
+    blocks × 4,700 gates). The memo is keyed by node and nodes are shared, so a flag node in
+    ``exact`` (the cones of the validity circuits, which must compose to their exact
+    cofactors: they are what makes the don't-cares harmless) is left to the composition."""
     preds = circuits.preds
     for r in preds.tables:
         for u in range(circuits.enc.n_inputs):
             flags = (circuits.fix_u(circuits.nonempty[r], u), circuits.fix_u(circuits.sink[r], u))
             for lit, local in zip(flags, preds.flags_in_block(r, u, block)):
-                if lit >> 1:                       # (a constant flag needs nothing)
+                if lit >> 1 and lit >> 1 not in exact:     # (a constant flag needs nothing)
                     memo.setdefault(lit >> 1, local ^ (lit & 1))

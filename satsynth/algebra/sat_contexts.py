@@ -71,8 +71,9 @@ class Contexts:
         self.blocks = code_blocks(self.enc, block_bits)
         self.block_memo = [{} for _ in self.blocks or []]
         self.hulls = BlockHulls(self.c, self.blocks or [])
+        exact = set(self.aig.cone([self.c.valid_x, self.c.cell_x]))
         for (lits, _sub), memo in zip(self.blocks or [], self.block_memo):
-            seed_flags(self.c, tuple(lits), memo)
+            seed_flags(self.c, tuple(lits), memo, exact)
 
     def near_blocks(self, near: tuple | None, us) -> Sequence[int]:
         """The blocks whose query can be other than FALSE: for ``near = (rel, cubes)`` (a hit
