@@ -104,6 +104,7 @@ class BoundPredicates:
         self._preds: dict[tuple, int] = {}
         self._blocks: dict[tuple, BlockCells] = {}
         self._patterns: dict[tuple, int] = {}      # (block, values, care) -> diagram
+        self._diagrams: dict[tuple, int] = {}      # (free bits, filled table) -> diagram
         self._hulls: dict[tuple, tuple | None] = {}
 
     def add(self, r: str, tables: BoxTables, canon: list[Bounds]) -> None:
@@ -228,7 +229,16 @@ class BoundPredicates:
         ``lits[j]``, the lowest the bottom variable) as multiplexers: the function of
         :meth:`AIG.from_truth_table <satsynth.algebra.aig.AIG.from_truth_table>`, built by
         a plain loop over the entries (a block's table has a few hundred, too few for numpy's
-        per-level calls to pay)."""
+        per-level calls to pay). Remembered by the filled table and the literals: blocks share
+        their free bits, and half of VdP η = 0.05's tables recur in another block (the AIG is
+        hash-consed, so the answer is the literal a rebuild would give)."""
+        key = (tuple(lits), np.packbits(table).tobytes())
+        got = self._diagrams.get(key)
+        if got is None:
+            got = self._diagrams[key] = self._build_diagram(table, lits)
+        return got
+
+    def _build_diagram(self, table: np.ndarray, lits: list[int]) -> int:
         aig = self.aig
         cur = [TRUE if b else FALSE for b in table.tolist()]
         for v in lits:
