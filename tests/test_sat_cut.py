@@ -17,9 +17,11 @@ from support import random_abstraction, sat_as_explicit
 
 
 def _alg(seed: int, dims=(7, 6), **options):
+    """A random abstraction and its SAT backend without blocks (with blocks a meet is never
+    compacted, so never cut) unless ``options`` say otherwise."""
     rng = np.random.default_rng(seed)
     a = random_abstraction(rng, "box", dims, [False] * len(dims), 2, p_removed=0.2)
-    return a, SatAlgebra(a, compact_gates=0, **options), rng
+    return a, SatAlgebra(a, compact_gates=0, **{"block_gates": None, **options}), rng
 
 
 def _cover_mask(alg, cubes) -> np.ndarray:
@@ -149,12 +151,13 @@ def test_cut_runs_agree_with_explicit(seed):
     cut: :func:`test_a_run_cuts`), on random box abstractions."""
     rng = np.random.default_rng(seed)
     a = random_abstraction(rng, "box", (8, 7), [False, bool(seed % 2)], 3, p_removed=0.1)
-    sat_as_explicit(a, {"compact_gates": 0})
+    sat_as_explicit(a, {"compact_gates": 0, "block_gates": None})
 
 
 def test_a_run_cuts():
-    """The examples' kind of run does take the cut (else the tests above test nothing)."""
+    """A run without blocks (the robot's kind: no bound couples dimensions) does take the cut
+    (else the tests above test nothing)."""
     rng = np.random.default_rng(11)
     a = random_abstraction(rng, "box", (10, 9), [False, False], 3, p_removed=0.1)
-    r = sat_as_explicit(a, {"compact_gates": 0})
+    r = sat_as_explicit(a, {"compact_gates": 0, "block_gates": None})
     assert r.stats["cuts"] > 0

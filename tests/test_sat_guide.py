@@ -55,7 +55,7 @@ def test_guided_and_enumerated_agree_with_explicit(dims, seed, n_inputs, per, bl
     the per-block solvers, give the explicit backend's sets and canonical controller."""
     a = random_abstraction(np.random.default_rng(seed), "box", dims, per[:len(dims)], n_inputs)
     ref = synthesize(a, "explicit")
-    opts = {"block_gates": 0, "block_bits": 1} if blocks else {}
+    opts = {"block_gates": 0, "block_bits": 1} if blocks else {"block_gates": None}
     g = synthesize(a, "sat", backend_options=opts)
     _same(ref, g)
     assert g.stats["guided"] > 0 and g.stats["guide_fallbacks"] == 0

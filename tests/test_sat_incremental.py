@@ -103,7 +103,7 @@ def test_backend_with_incremental_solvers_agrees_with_explicit(seed, kind, guide
     rng = np.random.default_rng(seed)
     dims = (12,) if kind == "finite" else (7, 6)
     a = random_abstraction(rng, kind, dims, [True, False][:len(dims)], 3)
-    opts: dict = {"dead_vars": dead, "guide": guide}
+    opts: dict = {"dead_vars": dead, "guide": guide, "block_gates": None}
     if blocks:
         opts.update(block_gates=0, block_bits=1)
     assert sat_as_explicit(a, opts).stats["groups"] > 0

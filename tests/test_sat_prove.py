@@ -21,7 +21,7 @@ def test_simulation_proofs_agree_with_explicit(seed, kind, periodic, blocks, n_i
     rng = np.random.default_rng(seed)
     dims = (14,) if kind == "finite" else (8, 7)
     a = random_abstraction(rng, kind, dims, [periodic, False][:len(dims)], n_inputs)
-    opts: dict = {"prove": "simulation"}
+    opts: dict = {"prove": "simulation", "block_gates": None}
     if blocks:
         opts.update(block_gates=0, block_bits=1)
     r = sat_as_explicit(a, opts)

@@ -388,3 +388,21 @@ def test_block_covers_are_the_cofactors_of_their_covers(dims, seed, bits):
             want = aig.compose(f, sub, {})
             g, w = aig.evaluate([got, want], values)
             assert np.array_equal(g, w), (lits, cubes)
+
+
+def test_blocks_by_default_exactly_where_a_bound_couples_dimensions():
+    """``block_gates="coupled"`` (the default) splits Van der Pol (coupled bounds) at a size
+    the old rule (relation circuits > 20,000 gates) left whole, builds no (x, u, x′) circuit
+    to decide it, and leaves the robot (a bound per dimension) whole; an int is the old rule,
+    None never splits, anything else is refused naming the option."""
+    import pytest
+    from satsynth.errors import SpecError
+    from support import load_example
+    vdp = abstract(load_example("vanderpol", [0.25]))
+    alg = SatAlgebra(vdp)
+    assert alg.stats()["blocks"] > 0 and not alg.c.relations_built
+    assert SatAlgebra(vdp, block_gates=20_000).stats()["blocks"] == 0
+    assert SatAlgebra(vdp, block_gates=None).stats()["blocks"] == 0
+    assert SatAlgebra(abstract(load_example("robot", [0.2]))).stats()["blocks"] == 0
+    with pytest.raises(SpecError, match="block_gates"):
+        SatAlgebra(vdp, block_gates="always")

@@ -60,8 +60,8 @@ class SatAlgebra(SetAlgebraBase):
     ``expand``: expand lifted cell cubes greedily; ``solver_options``: passed to the solver's
     ``configure``; ``block_gates``/``block_bits``: split the structural queries into blocks of
     the code space by the top ``block_bits`` index bits of every dimension (None: 16 cells a
-    side) where a bound couples dimensions and the relation circuits exceed ``block_gates``
-    AND gates (0: always; None: never); ``guide``:
+    side) where a bound couples dimensions ("coupled", the default) and, for an int, the
+    relation circuits exceed ``block_gates`` AND gates (0: always; None: never); ``guide``:
     covers proposed by bit-parallel simulation and checked by the solver (``sat_guide``);
     ``dead_vars``: incremental solvers that keep past queries' gates under activation literals
     and rebuild beyond this many (None: plain solvers rebuilt by ``refresh_vars``,
@@ -79,7 +79,7 @@ class SatAlgebra(SetAlgebraBase):
 
     def __init__(self, abstraction, solver: str | None = None, refresh_vars: int = 300,
                  minimize_cores: bool = False, compact_gates: int = 600, expand: bool = True,
-                 solver_options: dict | None = None, block_gates: int | None = 20_000,
+                 solver_options: dict | None = None, block_gates: int | str | None = "coupled",
                  block_bits: int | None = None, guide: bool = True,
                  dead_vars: int | None = None, prove: str = "sat"):
         t0 = time.perf_counter()
@@ -132,12 +132,12 @@ class SatAlgebra(SetAlgebraBase):
                   "seminaive", "seminaive_checks", "memo_hits", "compactions", "compaction_cubes"):
             st[k] = 0
         st["relation"] = {"encoding_vars": self._n_enc, "built": False}
-        # blocks of the code space for the structural queries: where a bound couples
-        # dimensions (its predicates are diagrams over every x bit) and the relation circuits
-        # are large; block_gates = 0 always splits
-        if self.structural and block_gates is not None and (
-                block_gates == 0 or (self.c.coupled() and
-                                     self.contexts.relation_stats()["aig_gates"] > block_gates)):
+        # blocks of the code space for the structural queries (docs/sat-backend.md "Blocks")
+        if block_gates is not None and not isinstance(block_gates, int) and block_gates != "coupled":
+            raise SpecError("block_gates", f"{block_gates!r}", "give 'coupled', 0, N or None")
+        if self.structural and block_gates is not None and (block_gates == 0 or (
+                self.c.coupled() and (isinstance(block_gates, str) or
+                                      self.contexts.relation_stats()["aig_gates"] > block_gates))):
             self.contexts.split(block_bits)
         st["blocks"] = len(self.contexts.blocks or [])
         st["setup_seconds"] = round(time.perf_counter() - t0, 4)
