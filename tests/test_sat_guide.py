@@ -8,6 +8,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from satsynth.algebra import sat_guide
+from satsynth.algebra.aig import bits_as_int
 from satsynth.algebra.sat import SatAlgebra
 from satsynth.synthesis.pipeline import synthesize
 
@@ -45,6 +46,32 @@ def test_values_are_the_aig_simulation(dims, seed):
             assert got is not None
             assert [bool((got >> i) & 1) for i in range(a.n_cells)] == want.tolist()
     assert sim.value(alg.aig.var(alg.enc.input_var(0))) is None     # not a state bit
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1))
+def test_a_blocks_simulator_is_the_whole_one_on_its_cells(dims, seed):
+    """A simulator on some cells (a block's, ``Covers.sim_of``) gives the whole simulator's
+    values on those cells, ``spread`` puts them back at their cells and nowhere else, and its
+    cube masks are the whole ones' on its cells."""
+    rng = np.random.default_rng(seed)
+    a = random_abstraction(rng, "box", dims, [False] * len(dims), 2, p_removed=0.25)
+    alg = SatAlgebra(a)
+    whole = alg.covers.sim
+    assert whole is not None
+    cells = np.flatnonzero(rng.random(a.n_cells) < 0.4)
+    part = sat_guide.CellSim(alg.enc, alg.aig, 1 << 16, cells)
+    s1 = alg.from_mask(rng.random(a.n_cells) < 0.5)
+    inside = np.zeros(a.n_cells, dtype=bool)
+    inside[cells] = True
+    for lit in (s1, alg.aig.XOR(s1, alg.c.valid_x), alg.c.fix_u(alg.c.nonempty["fo"], 1)):
+        w, p = whole.value(lit), part.value(lit)
+        assert w is not None and p is not None
+        assert [bool((p >> i) & 1) for i in range(len(cells))] == \
+            [bool((w >> int(c)) & 1) for c in cells]
+        assert whole.spread(part, p) == w & bits_as_int(inside)
+    cube = next(iter(alg.enc.mask_cubes(rng.random(a.n_cells) < 0.5)), ())
+    assert whole.spread(part, part.cube_mask(cube)) == whole.cube_mask(cube) & bits_as_int(inside)
 
 
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -22,6 +22,10 @@ from .sat_guide import CellSim
 from .sat_solver import SolverContext
 
 
+#: the memo budget of one block's simulator (words of its own cells; ``CellSim``)
+BLOCK_SIM_BYTES = 128 << 10
+
+
 class Covers:
     """The cube covers of set literals of one :class:`~satsynth.algebra.sat.SatAlgebra`.
 
@@ -50,6 +54,8 @@ class Covers:
         #: set -> the queries its cover covers, ``[(q, fixed)]`` (:meth:`share_cells`)
         self.queries: dict[int, list] = {}
         self._enumerated: dict[tuple, list[tuple]] = {}  # (q, key, blocked, fixed) -> cover
+        #: a block's own simulator by its literals (:meth:`sim_of`)
+        self.block_sims: dict[tuple, CellSim] = {}
 
     def enum_cells(self, q: int, key: str, blocked=(), fixed=()) -> list[tuple]:
         """Cubes over the state bits covering exactly the grid-cell codes that satisfy ``q``
@@ -102,7 +108,7 @@ class Covers:
         """The simulator's cover of ``q`` once it is proved — by the
         solver's two checks in ``key``'s context, or with ``by_simulation`` by the simulation
         itself (module docstring) — or None."""
-        sim = self.sim
+        sim = self.sim_of(fixed)
         if sim is None:
             return None
         good = sim.value(q)
@@ -123,6 +129,19 @@ class Covers:
         self.counters["enumerations"] += 1
         self.counters["cubes"] += len(cubes)
         return cubes
+
+    def sim_of(self, fixed) -> CellSim | None:
+        """The simulator of a query inside the cube ``fixed``: for a block of the code space
+        (its queries are composed to its free bits) one on the block's own cells, made on
+        first use with a share of the memo budget; else the whole one."""
+        if self.sim is None or not fixed:
+            return self.sim
+        key = tuple(fixed)
+        got = self.block_sims.get(key)
+        if got is None:
+            got = self.block_sims[key] = CellSim(self.enc, self.aig, BLOCK_SIM_BYTES,
+                                                 self.c.preds.block_cells(key).cells)
+        return got
 
     def known_empty(self, a: int, depth: int = 32) -> bool | None:
         """Is the set ``a`` empty, read off a cover already proved (None: no cover known)?
@@ -255,10 +274,11 @@ class Covers:
             return
         cells = 0
         for q, fixed in parts:
-            v = sim.memo.get(q >> 1) if q >> 1 else 0
-            if v is None:
+            own = self.sim_of(fixed)       # (a block's simulator: only the block's cells)
+            v = own.memo.get(q >> 1) if q >> 1 and own is not None else 0
+            if v is None or own is None:
                 return
-            cells |= (v ^ sim.all if q & 1 else v) & sim.cube_mask(fixed)
+            cells |= sim.spread(own, v ^ own.all if q & 1 else v) & sim.cube_mask(fixed)
         sim.assume(f, cells)
 
     def disjoint(self, cubes: list[tuple], others: list[tuple]) -> list[tuple]:

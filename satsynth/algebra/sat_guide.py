@@ -19,7 +19,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .aig import AIG, bits_as_int
+from .aig import AIG, bits_as_int, int_as_bits
 from .encoding import Encoding
 
 
@@ -28,16 +28,21 @@ class _Unsupported(Exception):
 
 
 class CellSim:
-    """Bit-parallel values of AIG literals over x on every grid cell (module docstring).
+    """Bit-parallel values of AIG literals over x on every grid cell (module docstring), or
+    on the grid cells ``cells`` only (a block of the code space: its queries are formulas of
+    the block's free bits, so their values on its own cells are all a cover needs — words of
+    a few hundred bits instead of every cell's; bit i is then ``cells[i]``).
 
     ``pinned`` nodes (the base circuits, :meth:`pin`) keep their values; other nodes' values
     are memoised until the memo exceeds ``budget_bytes`` and is dropped."""
 
-    def __init__(self, enc: Encoding, aig: AIG, budget_bytes: int = 48 << 20):
+    def __init__(self, enc: Encoding, aig: AIG, budget_bytes: int = 48 << 20,
+                 cells: np.ndarray | None = None):
         self.enc, self.aig = enc, aig
-        n = enc.n_cells
+        self.cells = np.arange(enc.n_cells) if cells is None else np.asarray(cells)
+        n = len(self.cells)
         self.all = (1 << n) - 1
-        codes = enc.code_of_cells(np.arange(n))
+        codes = enc.code_of_cells(self.cells)
         self.codes: list[int] = [int(c) for c in codes]
         #: variable number -> cells whose code has that bit (the sink bit: none)
         self.var_mask: dict[int, int] = {enc.sink_var(): 0}
@@ -54,6 +59,15 @@ class CellSim:
         self.max_memo = max(1024, budget_bytes // max(1, n // 8))
         # cube literals per dimension, least significant bit first (expansion order)
         self.dim_vars = [[enc.state_var(d, k) for k in range(enc.bits[d])] for d in range(enc.dim)]
+
+    def spread(self, sub: "CellSim", word: int) -> int:
+        """A word of the simulator ``sub`` (on some of the cells) as a word of this one (on
+        every grid cell): its cells' bits, no other."""
+        if sub is self:
+            return word
+        out = np.zeros(len(self.cells), dtype=bool)
+        out[sub.cells] = int_as_bits(word, len(sub.cells))
+        return bits_as_int(out)
 
     def lit_mask(self, lit: int) -> int:
         """The cells whose code satisfies the DIMACS literal ``lit`` of a state bit."""
