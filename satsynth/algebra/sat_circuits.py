@@ -458,16 +458,18 @@ class Circuits:
         """A structural query's part in one block of the code space (:func:`code_blocks`):
         ``frame ∧ ∨_u per_u(u)`` with ``per_u`` built under :meth:`focus` (from the target
         cubes the block's boxes can meet), cofactored to the block by ``sub`` (``memo``: the
-        block's composition memo); FALSE without a composition when no target cube is near."""
-        with self.focus(block):
-            body = self.aig.or_all(per_u(u) for u in us)
-        local, self._local = self._local, []
-        if body == FALSE:
-            return FALSE
-        for lit in local:             # over the free bits: the cofactor is the formula itself
-            memo.setdefault(lit >> 1, lit & ~1)
+        block's composition memo); FALSE, with no body built, where the frame has no cell in
+        the block, and without a composition when no target cube is near."""
         self.block_covers.seed(tuple(block), memo)
-        return self.aig.compose(self.aig.and_all(list(frame) + [body]), sub, memo)
+        fr = self.aig.compose(self.aig.and_all(list(frame)), sub, memo)
+        if fr != FALSE:
+            with self.focus(block):
+                body = self.aig.or_all(per_u(u) for u in us)
+            local, self._local = self._local, []
+            for lit in local:         # over the free bits: the cofactor is the formula itself
+                memo.setdefault(lit >> 1, lit & ~1)
+        return FALSE if fr == FALSE or body == FALSE else \
+            self.aig.AND(fr, self.aig.compose(body, sub, memo))
 
     @contextmanager
     def focus(self, block: tuple) -> Iterator[None]:
