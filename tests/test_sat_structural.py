@@ -9,6 +9,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from satsynth.abstraction import abstract
+from satsynth.algebra import make_backend
 from satsynth.algebra.sat import SatAlgebra
 from satsynth.abstraction import load
 
@@ -404,5 +405,40 @@ def test_blocks_by_default_exactly_where_a_bound_couples_dimensions():
     assert SatAlgebra(vdp, block_gates=20_000).stats()["blocks"] == 0
     assert SatAlgebra(vdp, block_gates=None).stats()["blocks"] == 0
     assert SatAlgebra(abstract(load_example("robot", [0.2]))).stats()["blocks"] == 0
-    with pytest.raises(SpecError, match="block_gates"):
-        SatAlgebra(vdp, block_gates="always")
+    for bad in ("always", True, 2e4):
+        with pytest.raises(SpecError, match="block_gates"):
+            SatAlgebra(vdp, block_gates=bad)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(dims=dims_st, seed=st.integers(0, 2**31 - 1), n_inputs=st.integers(1, 3),
+       per=st.lists(st.booleans(), min_size=3, max_size=3), bits=st.integers(1, 2))
+def test_each_block_simulates_its_own_cells_and_a_blocks_without_the_within_build_nothing(
+        dims, seed, n_inputs, per, bits):
+    """The simulator a block's queries get (``Covers.sim_of``) holds exactly the block's grid
+    cells, removed ones included (a cover's cube may hold a removed cell only if the query is
+    true there); and a query whose within lies in one block builds its hits formula in that
+    block only (the frame is composed first; every other block answers FALSE before it)."""
+    rng, a, alg, blocks = blocked_case(dims, seed, n_inputs, per, bits, block_gates=0,
+                                       block_bits=bits)
+    if blocks is None:
+        return
+    whole = alg.covers.sim
+    assert whole is not None and alg.contexts.blocks is not None
+    for lits, _sub in alg.contexts.blocks:
+        own = alg.covers.sim_of(lits)
+        assert own is not None and own is not whole
+        assert whole.spread(own, own.all) == whole.cube_mask(lits)
+    cell = int(rng.integers(a.n_cells))
+    within = alg.from_mask(np.arange(a.n_cells) == cell)
+    focused: list = []
+    real = alg.c.hits
+    def hits(rel, u, cubes):
+        focused.append(alg.c._focus)
+        return real(rel, u, cubes)
+    alg.c.hits = hits
+    alg.pre("fo", alg.from_mask(a.valid), within=within)
+    assert len(set(focused)) <= 1
+    ex = make_backend("explicit", a)
+    got = alg.to_mask(alg.pre("fo", alg.from_mask(a.valid), within=within))
+    assert np.array_equal(got, ex.pre("fo", a.valid, within=np.arange(a.n_cells) == cell))

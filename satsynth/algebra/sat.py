@@ -133,7 +133,8 @@ class SatAlgebra(SetAlgebraBase):
             st[k] = 0
         st["relation"] = {"encoding_vars": self._n_enc, "built": False}
         # blocks of the code space for the structural queries (docs/sat-backend.md "Blocks")
-        if block_gates is not None and not isinstance(block_gates, int) and block_gates != "coupled":
+        if not (block_gates is None or block_gates == "coupled" or
+                (isinstance(block_gates, int) and not isinstance(block_gates, bool))):
             raise SpecError("block_gates", f"{block_gates!r}", "give 'coupled', 0, N or None")
         if self.structural and block_gates is not None and (block_gates == 0 or (
                 self.c.coupled() and (isinstance(block_gates, str) or
