@@ -69,9 +69,9 @@ def test_a_blocks_simulator_is_the_whole_one_on_its_cells(dims, seed):
         assert w is not None and p is not None
         assert [bool((p >> i) & 1) for i in range(len(cells))] == \
             [bool((w >> int(c)) & 1) for c in cells]
-        assert whole.spread(part, p) == w & bits_as_int(inside)
+        assert whole.spread([(part, p)]) == w & bits_as_int(inside)
     cube = next(iter(alg.enc.mask_cubes(rng.random(a.n_cells) < 0.5)), ())
-    assert whole.spread(part, part.cube_mask(cube)) == whole.cube_mask(cube) & bits_as_int(inside)
+    assert whole.spread([(part, part.cube_mask(cube))]) == whole.cube_mask(cube) & bits_as_int(inside)
 
 
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -428,7 +428,7 @@ def test_each_block_simulates_its_own_cells_and_a_blocks_without_the_within_buil
     for lits, _sub in alg.contexts.blocks:
         own = alg.covers.sim_of(lits)
         assert own is not None and own is not whole
-        assert whole.spread(own, own.all) == whole.cube_mask(lits)
+        assert whole.spread([(own, own.all)]) == whole.cube_mask(lits)
     cell = int(rng.integers(a.n_cells))
     within = alg.from_mask(np.arange(a.n_cells) == cell)
     focused: list = []

@@ -72,6 +72,13 @@ class BlockCovers:
         return got
 
 
+def spans_meet(span: np.ndarray, hull: np.ndarray) -> np.ndarray:
+    """Per cube span ``(…, dim, 2)`` and hull ``(…, dim, 2)`` (broadcast): do they overlap in
+    every dimension — the test by which ``Circuits.hits`` keeps a target cube in a block and
+    :class:`BlockHulls` keeps a block in a query."""
+    return np.asarray(((span[..., 0] <= hull[..., 1]) & (span[..., 1] >= hull[..., 0])).all(axis=-1))
+
+
 class BlockHulls:
     """The hulls of the blocks' successor boxes (:meth:`Circuits.block_hull
     <satsynth.algebra.sat_circuits.Circuits.block_hull>`) per relation and input, as arrays
@@ -104,10 +111,7 @@ class BlockHulls:
         for u in us:
             has, hull = self._hulls(rel, u)
             for i in range(0, len(named), 512):      # (blocks, cubes, dim) at a time
-                s = span[None, i:i + 512]
-                meet = ((s[..., 0] <= hull[:, None, :, 1])
-                        & (s[..., 1] >= hull[:, None, :, 0])).all(axis=2).any(axis=1)
-                out |= meet & has
+                out |= spans_meet(span[None, i:i + 512], hull[:, None]).any(axis=1) & has
         return out
 
 

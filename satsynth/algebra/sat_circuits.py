@@ -25,7 +25,7 @@ from ..errors import InternalError, SolverError
 from .aig import AIG, FALSE, TRUE, neg
 from .box_tables import BoxTables, PairCodes, union_tree
 from .encoding import Encoding
-from .sat_blocks import BlockCovers
+from .sat_blocks import BlockCovers, spans_meet
 from .sat_predicates import BoundPredicates
 
 #: truth tables larger than this (entries) are refused (the relation would not fit anyway)
@@ -400,8 +400,7 @@ class Circuits:
             if hull is None:
                 return FALSE
             span, cubes = self.spans(cubes)
-            h = np.asarray(hull)
-            keep = ((span[:, :, 0] <= h[:, 1]) & (span[:, :, 1] >= h[:, 0])).all(axis=1)
+            keep = spans_meet(span, np.asarray(hull))
             cubes = [cubes[i] for i in np.flatnonzero(keep)]
         ranges = [rg for rg in map(self.cube_ranges, cubes) if rg is not None]
         if rel not in self._canon:
@@ -462,14 +461,14 @@ class Circuits:
         the block, and without a composition when no target cube is near."""
         self.block_covers.seed(tuple(block), memo)
         fr = self.aig.compose(self.aig.and_all(list(frame)), sub, memo)
-        if fr != FALSE:
-            with self.focus(block):
-                body = self.aig.or_all(per_u(u) for u in us)
-            local, self._local = self._local, []
-            for lit in local:         # over the free bits: the cofactor is the formula itself
-                memo.setdefault(lit >> 1, lit & ~1)
-        return FALSE if fr == FALSE or body == FALSE else \
-            self.aig.AND(fr, self.aig.compose(body, sub, memo))
+        if fr == FALSE:
+            return FALSE
+        with self.focus(block):
+            body = self.aig.or_all(per_u(u) for u in us)
+        local, self._local = self._local, []
+        for lit in local:             # over the free bits: the cofactor is the formula itself
+            memo.setdefault(lit >> 1, lit & ~1)
+        return FALSE if body == FALSE else self.aig.AND(fr, self.aig.compose(body, sub, memo))
 
     @contextmanager
     def focus(self, block: tuple) -> Iterator[None]:

@@ -272,14 +272,14 @@ class Covers:
         sim = self.sim
         if sim is None or not parts:
             return
-        cells = 0
+        words = []
         for q, fixed in parts:
-            own = self.sim_of(fixed)       # (a block's simulator: only the block's cells)
-            v = own.memo.get(q >> 1) if q >> 1 and own is not None else 0
-            if v is None or own is None:
+            own = self.sim_of(fixed) or sim    # (a block's simulator: only the block's cells)
+            v = own.memo.get(q >> 1) if q >> 1 else 0
+            if v is None:
                 return
-            cells |= sim.spread(own, v ^ own.all if q & 1 else v) & sim.cube_mask(fixed)
-        sim.assume(f, cells)
+            words.append((own, v ^ own.all if q & 1 else v))
+        sim.assume(f, sim.spread(words))
 
     def disjoint(self, cubes: list[tuple], others: list[tuple]) -> list[tuple]:
         """The cubes of ``cubes`` disjoint from every cube of ``others``, by their literals

@@ -60,14 +60,18 @@ class CellSim:
         # cube literals per dimension, least significant bit first (expansion order)
         self.dim_vars = [[enc.state_var(d, k) for k in range(enc.bits[d])] for d in range(enc.dim)]
 
-    def spread(self, sub: "CellSim", word: int) -> int:
-        """A word of the simulator ``sub`` (on some of the cells) as a word of this one (on
-        every grid cell): its cells' bits, no other."""
-        if sub is self:
-            return word
+    def spread(self, words: Sequence[tuple["CellSim", int]]) -> int:
+        """The union of words of simulators ``sub`` (each on some of the cells: ``(sub,
+        word)``) as a word of this one (on every grid cell): their cells' bits, no other —
+        packed once for all of them."""
         out = np.zeros(len(self.cells), dtype=bool)
-        out[sub.cells] = int_as_bits(word, len(sub.cells))
-        return bits_as_int(out)
+        whole = 0
+        for sub, word in words:
+            if sub is self:
+                whole |= word
+            else:
+                out[sub.cells] |= int_as_bits(word, len(sub.cells))
+        return whole | bits_as_int(out) if out.any() else whole
 
     def lit_mask(self, lit: int) -> int:
         """The cells whose code satisfies the DIMACS literal ``lit`` of a state bit."""
